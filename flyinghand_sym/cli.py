@@ -1,0 +1,179 @@
+"""``flyinghand``: the command line face of the toolkit (no model code here).
+
+Commands (each takes --params FILE, a full or partial TOML over the defaults):
+  generate [--check]      write (or check) generated/: host C, the Arduino library, MANIFEST.json
+  derive [--check]        write (or check) derivations/
+  verify --json FILE      passivity, poles, sampled loop, sweeps -> FILE + FILE.md + plots
+  arduino --json FILE     build the Arduino library and example, run them in simavr -> figures
+  all                     derive, generate, arduino, verify with the default outputs
+Errors are one line on stderr and a non-zero exit (2: bad input, 3: toolchain, 1: check failed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .params import FlyingHandError, Params, load_params
+
+
+def _say(msg: str) -> None:
+    print(f"[flyinghand] {msg}", file=sys.stderr, flush=True)
+
+
+def _params(args) -> Params:
+    from .workspace import require_workspace
+
+    p = load_params(args.params)
+    require_workspace(p)
+    return p
+
+
+class CheckFailed(FlyingHandError):
+    exit_code = 1
+
+
+def _check_or_write(root: Path, files: dict, check: bool, what: str, regen: str) -> None:
+    from .fileio import stale_files, write_tree
+
+    if check:
+        stale = stale_files(root, files)
+        if stale:
+            listing = "; ".join(f"{rel} ({why})" for rel, why in stale[:12])
+            more = f" and {len(stale) - 12} more" if len(stale) > 12 else ""
+            raise CheckFailed(f"{root}/ is stale: {listing}{more}. Run `{regen}`")
+        _say(f"{root}/ is up to date ({len(files)} files)")
+        return
+    changed = write_tree(root, files, prune=True)
+    _say(f"{what}: {len(files)} files in {root}/, {len(changed)} changed")
+
+
+def cmd_generate(args) -> None:
+    from .codegen.generate import generated_tree
+
+    params = _params(args)
+    t0 = time.perf_counter()
+    _say("generating C (host double, Arduino float), building and measuring on the AVR in simavr")
+    files = generated_tree(params)
+    _check_or_write(Path(args.out), files, args.check, "generate", "flyinghand generate")
+    _say(f"generate took {time.perf_counter() - t0:.1f} s")
+
+
+def cmd_derive(args) -> None:
+    from .derive.latex import derivation_files
+
+    _params(args)
+    _check_or_write(Path(args.out), derivation_files(), args.check, "derive", "flyinghand derive")
+
+
+def _manifest_hash(root: Path) -> str | None:
+    m = root / "MANIFEST.json"
+    try:
+        return json.loads(m.read_text()).get("input_hash")
+    except (OSError, ValueError):
+        return None
+
+
+def cmd_verify(args) -> None:
+    from .verify.manipulator import verify_manipulator
+    from .verify.report import write_verification
+
+    params = _params(args)
+    res = {"manipulator": verify_manipulator(params, progress=_say)}
+    paths = write_verification(params, res, Path(args.json), _manifest_hash(Path(args.generated)))
+    verdict = "pass" if all(r["verdict"] == "pass" for r in res.values()) else "fail"
+    _say(f"verification verdict: {verdict}; wrote {', '.join(str(p) for p in paths[-2:])} and {len(paths) - 2} plots")
+    if verdict != "pass":
+        reasons = "; ".join(f"{k}: {', '.join(r['reasons'])}" for k, r in res.items() if r["verdict"] != "pass")
+        if args.strict:
+            raise CheckFailed(f"verification failed: {reasons}")
+        _say(f"failing criteria: {reasons}")
+
+
+def cmd_arduino(args) -> None:
+    import tempfile
+
+    from .codegen import avr
+    from .codegen.arduino import arduino_files
+    from .codegen.generate import avr_figures
+    from .fileio import write_atomic, write_tree
+
+    params = _params(args)
+    avr.require_tools(sketch=True)
+    with tempfile.TemporaryDirectory(prefix="fh_arduino_") as tmp:
+        build = Path(args.build_dir) if args.build_dir else Path(tmp)
+        _say("building the Arduino library (-Werror) and the bench firmware; running every function in simavr")
+        figs = avr_figures(params, build / "bench")
+        _say("building the example sketch against the Arduino core and running it in simavr (2 s simulated)")
+        lib = build / "sketch" / "FlyingHand"
+        write_tree(lib, arduino_files(params))
+        elf = avr.build_sketch(lib, build / "sketch")
+        flash, sram = avr.firmware_size(elf)
+        out = avr.run_sketch(elf, avr.build_harness(build / "bench"), 2.0, {0: 2500, 1: 2500, 2: 2500})
+        figs["sketch"] = {"name": "ManipulatorImpedance", "flash_bytes": flash, "sram_bytes": sram,
+                          "serial_output": out.strip().splitlines()}
+    write_atomic(Path(args.json), json.dumps(figs, indent=2, sort_keys=True) + "\n")
+    f = figs["functions"]["fh_manipulator_control"]
+    _say(f"fh_manipulator_control: {f['cycles_max']} cycles ({f['us_per_call_at_16MHz']} us), "
+         f"library {figs['library_flash_bytes']} B flash / {figs['library_sram_bytes']} B SRAM; "
+         f"sketch {flash} B flash / {sram} B SRAM; wrote {args.json}")
+
+
+def cmd_all(args) -> None:
+    for name, fn, extra in (("derive", cmd_derive, {"out": "derivations", "check": False}),
+                            ("generate", cmd_generate, {"out": "generated", "check": False}),
+                            ("arduino", cmd_arduino, {"json": str(Path(args.reports) / "arduino.json"),
+                                                      "build_dir": None}),
+                            ("verify", cmd_verify, {"json": str(Path(args.reports) / "verification.json"),
+                                                    "generated": "generated", "strict": args.strict})):
+        _say(f"== {name} ==")
+        fn(argparse.Namespace(params=args.params, **extra))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="flyinghand", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    def add(name, fn, help_):
+        p = sub.add_parser(name, help=help_)
+        p.add_argument("--params", metavar="FILE", help="TOML overriding data/default.toml (full or partial)")
+        p.set_defaults(fn=fn)
+        return p
+
+    p = add("generate", cmd_generate, "write generated/ (or --check it)")
+    p.add_argument("--check", action="store_true", help="exit 1 naming the stale files instead of writing")
+    p.add_argument("--out", default="generated")
+    p = add("derive", cmd_derive, "write derivations/ (or --check it)")
+    p.add_argument("--check", action="store_true")
+    p.add_argument("--out", default="derivations")
+    p = add("verify", cmd_verify, "verify the closed loops; JSON + Markdown report with plots")
+    p.add_argument("--json", required=True, metavar="FILE")
+    p.add_argument("--generated", default="generated", help="generated/ whose manifest hash the report names")
+    p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
+    p = add("arduino", cmd_arduino, "build the Arduino library + example, run in simavr, write the figures")
+    p.add_argument("--json", required=True, metavar="FILE")
+    p.add_argument("--build-dir", default=None, help="keep the AVR build here (default: a temporary folder)")
+    p = add("all", cmd_all, "derive, generate, arduino and verify on the given parameters")
+    p.add_argument("--reports", default="reports")
+    p.add_argument("--strict", action="store_true")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.fn(args)
+    except FlyingHandError as e:
+        print(f"flyinghand: error: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("flyinghand: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

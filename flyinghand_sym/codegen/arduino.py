@@ -1,0 +1,151 @@
+"""The Arduino library layout: library.properties, src/ (float C of the catalogue), examples/.
+
+``generated/arduino/FlyingHand/`` is a real Arduino library: drop it into ``~/Arduino/libraries`` and
+open ``examples/ManipulatorImpedance``. The example runs the manipulator impedance controller at the
+firmware loop rate (``firmware.loop_rate``) with gains designed from ``[gains.manipulator]``.
+"""
+
+from __future__ import annotations
+
+from ..control.impedance import design_gains
+from ..frames import hover_gravity_m
+from ..params import Params
+from .c_export import library_files, stamp
+
+LIB = "FlyingHand"
+
+
+def _c_float(x: float) -> str:
+    s = repr(float(x))
+    if "e" not in s and "." not in s:
+        s += ".0"
+    return s + "f"
+
+
+def example_sketch(params: Params) -> str:
+    d = params.manipulator
+    gains = design_gains(d.mass, params.gains.manipulator)
+    period_us = int(round(1e6 / params.firmware.loop_rate))
+    payload = params.payload.gripper_mass
+    home = ", ".join(_c_float(x) for x in d.home)
+    g_m = ", ".join(_c_float(x) for x in hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity))
+    return stamp("the catalogue (example sketch) with the parameters of " + params.source, "//") + f"""//
+// ManipulatorImpedance: the delta manipulator's impedance controller (paper (8)-(10)) at a fixed
+// loop rate of {params.firmware.loop_rate:g} Hz ({period_us} us per step).
+// Gains designed from natural_frequency = {gains.natural_frequency:g} rad/s, damping_ratio =
+// {gains.damping_ratio:g}: K = m w^2 = {gains.stiffness:.6g} N/m, D = 2 z m w = {gains.damping:.6g} N*s/m (m = {d.mass:g} kg).
+//
+// Hardware assumed by this example (adapt readJoints / writeMotors to yours):
+//   joint k angle from a potentiometer on analog pin A0+k, 0..5 V spanning theta_min..theta_max;
+//   motor k driven by PWM on pin PWM_PIN[k] (duty ~ |tau| / tau_max) and direction on DIR_PIN[k].
+// Every 0.5 s it prints: loops run, worst controller time (us), status, saturation, p_e_m (mm).
+
+#include <Arduino.h>
+#include <FlyingHand.h>
+
+static const unsigned long PERIOD_US = {period_us}UL;
+static const float THETA_MIN = {_c_float(d.theta_min)};  // rad
+static const float THETA_MAX = {_c_float(d.theta_max)};  // rad
+static const float TAU_MAX = {_c_float(d.max_motor_torque)};  // N*m
+static const float K_GAIN[3] = {{{", ".join([_c_float(gains.stiffness)] * 3)}}};  // N/m
+static const float D_GAIN[3] = {{{", ".join([_c_float(gains.damping)] * 3)}}};  // N*s/m
+static const float P_REF[3] = {{{home}}};  // m, setpoint in F_m
+static const float G_M[3] = {{{g_m}}};  // m/s^2, gravity in F_m at level hover
+static const float ZERO3[3] = {{0.0f, 0.0f, 0.0f}};
+static const float M_PAYLOAD = {_c_float(payload)};  // kg, the gripper (no object)
+static const float RATE_FILTER = 0.3f;  // first-order filter weight of the joint-rate estimate
+static const uint8_t PWM_PIN[3] = {{2, 3, 5}};
+static const uint8_t DIR_PIN[3] = {{22, 24, 26}};
+
+static float theta[3], theta_prev[3], dtheta[3];
+static unsigned long next_us, loops, worst_us;
+static int last_status;
+static fh_real last_saturated;
+static fh_real last_p[3];
+
+static void readJoints(float out[3]) {{
+  for (uint8_t k = 0; k < 3; ++k) {{
+    out[k] = THETA_MIN + (THETA_MAX - THETA_MIN) * (float)analogRead(A0 + k) / 1023.0f;
+  }}
+}}
+
+static void writeMotors(const float tau[3]) {{
+  for (uint8_t k = 0; k < 3; ++k) {{
+    float duty = fabs(tau[k]) / TAU_MAX;
+    if (duty > 1.0f) duty = 1.0f;
+    digitalWrite(DIR_PIN[k], tau[k] >= 0.0f ? HIGH : LOW);
+    analogWrite(PWM_PIN[k], (int)(255.0f * duty));
+  }}
+}}
+
+void setup() {{
+  Serial.begin(115200);
+  for (uint8_t k = 0; k < 3; ++k) {{
+    pinMode(PWM_PIN[k], OUTPUT);
+    pinMode(DIR_PIN[k], OUTPUT);
+  }}
+  readJoints(theta_prev);
+  next_us = micros() + PERIOD_US;
+}}
+
+void loop() {{
+  while ((long)(micros() - next_us) < 0) {{
+  }}
+  next_us += PERIOD_US;
+  unsigned long t0 = micros();
+  readJoints(theta);
+  for (uint8_t k = 0; k < 3; ++k) {{
+    float raw = (theta[k] - theta_prev[k]) * (1e6f / (float)PERIOD_US);
+    dtheta[k] += RATE_FILTER * (raw - dtheta[k]);
+    theta_prev[k] = theta[k];
+  }}
+  float tau[3], dp[3];
+  last_status = fh_manipulator_control(theta, dtheta, P_REF, K_GAIN, D_GAIN, G_M, ZERO3, ZERO3, ZERO3,
+                                       M_PAYLOAD, tau, last_p, dp, &last_saturated);
+  writeMotors(tau);
+  unsigned long dt = micros() - t0;
+  if (dt > worst_us) worst_us = dt;
+  if (++loops % {max(1, int(round(params.firmware.loop_rate / 2)))}UL == 0) {{
+    Serial.print(F("loops "));
+    Serial.print(loops);
+    Serial.print(F(" worst_us "));
+    Serial.print(worst_us);
+    Serial.print(F(" status "));
+    Serial.print(last_status);
+    Serial.print(F(" saturated "));
+    Serial.print((int)last_saturated);
+    Serial.print(F(" p_mm "));
+    for (uint8_t k = 0; k < 3; ++k) {{
+      Serial.print(1000.0f * last_p[k], 2);
+      Serial.print(k < 2 ? ' ' : '\\n');
+    }}
+  }}
+}}
+"""
+
+
+def library_properties(params: Params) -> str:
+    from .. import __version__
+    return stamp("the catalogue (library metadata)", "#") + "\n".join([
+        f"name={LIB}",
+        f"version={__version__}",
+        "author=flyinghand_sym",
+        "maintainer=flyinghand_sym",
+        "sentence=Generated kinematics and impedance control of a flying hand's delta manipulator.",
+        "paragraph=Float C generated from the flyinghand_sym SymPy models through CasADi: delta IK, FK, "
+        "Jacobian and the manipulator impedance controller. No heap; every function returns a status.",
+        "category=Device Control",
+        "url=",
+        "architectures=avr",
+        "includes=FlyingHand.h",
+    ]) + "\n"
+
+
+def arduino_files(params: Params) -> dict[str, str]:
+    """Relative path (under generated/arduino/FlyingHand/) -> text."""
+    out = {"library.properties": library_properties(params)}
+    for name, text in library_files("arduino", params).items():
+        out["src/" + name] = text
+    out["examples/ManipulatorImpedance/ManipulatorImpedance.ino"] = example_sketch(params)
+    return out
+

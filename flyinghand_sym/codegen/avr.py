@@ -1,0 +1,325 @@
+"""The real AVR toolchain: avr-gcc builds, simavr runs, sizes, cycles and stack.
+
+- ``build_library``: compiles the Arduino library's C for the ATmega2560 with
+  ``-Os -std=c99 -Wall -Wextra -Werror -Wno-unused-parameter`` (fails on any warning).
+- ``run_vectors``: builds a bench firmware that calls every Arduino function on input vectors fed by
+  the simavr harness (``templates/simavr_harness.c``, linked with libsimavr), and returns per call the
+  float outputs, the status, the cycles between two GPIOR0 markers (minus the markers' own cost) and
+  the peak stack of the call.
+- ``build_sketch`` / ``run_sketch``: builds the example sketch against the real Arduino core
+  (Debian ``arduino-core-avr``) and runs it in simavr with ADC inputs, capturing its Serial output.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import shutil
+
+import subprocess
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ..fileio import write_tree
+from ..params import FlyingHandError, Params
+from ..symbolic import SymbolicFunction
+from .arduino import arduino_files
+from .catalogue import entries
+
+MCU = "atmega2560"
+CFLAGS = ["-mmcu=" + MCU, "-DF_CPU=16000000UL", "-Os", "-ffunction-sections", "-fdata-sections"]
+WARN = ["-Wall", "-Wextra", "-Werror", "-Wno-unused-parameter"]
+ARDUINO_CORE = Path("/usr/share/arduino/hardware/arduino/avr")
+SIMAVR_INCLUDE = Path("/usr/include/simavr")
+
+
+class ToolchainError(FlyingHandError):
+    exit_code = 3
+
+
+def missing_tools(sketch: bool = False) -> list[str]:
+    """Debian packages that are missing for the AVR work (empty when everything is there)."""
+    need = []
+    if not shutil.which("avr-gcc"):
+        need.append("gcc-avr")
+    if not shutil.which("avr-size") or not shutil.which("avr-nm"):
+        need.append("binutils-avr")
+    if not Path("/usr/lib/avr/include/avr/io.h").exists():
+        need.append("avr-libc")
+    if not (SIMAVR_INCLUDE / "sim_avr.h").exists():
+        need.append("libsimavr-dev")
+    if not shutil.which("simavr"):
+        need.append("simavr")
+    if sketch and not (ARDUINO_CORE / "cores/arduino/Arduino.h").exists():
+        need.append("arduino-core-avr")
+    return need
+
+
+def require_tools(sketch: bool = False) -> None:
+    need = missing_tools(sketch)
+    if need:
+        raise ToolchainError(f"AVR toolchain incomplete: apt-get install -y {' '.join(need)}")
+
+
+def _run(cmd: list[str], what: str, **kw) -> subprocess.CompletedProcess:
+    r = subprocess.run(cmd, capture_output=True, text=True, **kw)
+    if r.returncode != 0:
+        msg = (r.stderr or r.stdout).strip().splitlines()
+        first = next((ln for ln in msg if "error" in ln or "warning" in ln), msg[0] if msg else "")
+        raise ToolchainError(f"{what} failed: {first}")
+    return r
+
+
+@dataclass
+class LibraryBuild:
+    objects: list[Path]
+    flash_bytes: int  # text + data of the library objects
+    sram_bytes: int  # data + bss of the library objects
+    stack_frames: dict[str, int] = field(default_factory=dict)  # -fstack-usage per function
+
+
+def build_library(lib_root: Path, out: Path) -> LibraryBuild:
+    """Compile ``lib_root/src/*.c`` for the ATmega2560, warnings are errors."""
+    require_tools()
+    out.mkdir(parents=True, exist_ok=True)
+    objs = []
+    for c in sorted((lib_root / "src").glob("*.c")):
+        o = out / (c.stem + ".o")
+        _run(["avr-gcc", *CFLAGS, "-std=c99", *WARN, "-fstack-usage", "-c", str(c), "-o", str(o)],
+             f"avr-gcc {c.name}")
+        objs.append(o)
+    text = data = bss = 0
+    for o in objs:
+        t, d, b = _size(o)
+        text, data, bss = text + t, data + d, bss + b
+    frames = {}
+    for su in out.glob("*.su"):
+        for line in su.read_text().splitlines():
+            m = re.match(r".*:\d+:\d+:(\w+)\s+(\d+)\s+", line)
+            if m:
+                frames[m.group(1)] = int(m.group(2))
+    return LibraryBuild(objs, text + data, data + bss, frames)
+
+
+def _size(path: Path) -> tuple[int, int, int]:
+    r = _run(["avr-size", str(path)], "avr-size")
+    t, d, b = r.stdout.strip().splitlines()[-1].split()[:3]
+    return int(t), int(d), int(b)
+
+
+def symbol_sizes(elf: Path) -> dict[str, int]:
+    r = _run(["avr-nm", "-S", "--size-sort", str(elf)], "avr-nm")
+    out = {}
+    for line in r.stdout.splitlines():
+        parts = line.split()
+        if len(parts) == 4:
+            out[parts[3]] = int(parts[1], 16)
+    return out
+
+
+# ---------------------------------------------------------------- bench firmware and the harness
+
+def bench_firmware_source(fns: list[SymbolicFunction]) -> str:
+    lines = ["/* flyinghand_sym bench firmware: inputs from GPIOR2, markers on GPIOR0, results to GPIOR1. */",
+             "#include <avr/io.h>", "#include <avr/interrupt.h>", "#include <avr/sleep.h>", "#include <stdint.h>",
+             '#include "FlyingHand.h"', "",
+             "static float rdf(void) { union { float f; uint8_t b[4]; } u; uint8_t i;",
+             "  for (i = 0; i < 4; ++i) u.b[i] = GPIOR2; return u.f; }",
+             "static void wrf(float x) { union { float f; uint8_t b[4]; } u; uint8_t i; u.f = x;",
+             "  for (i = 0; i < 4; ++i) GPIOR1 = u.b[i]; }",
+             "static void rdv(float *x, uint8_t n) { uint8_t i; for (i = 0; i < n; ++i) x[i] = rdf(); }",
+             "static void wrv(const float *x, uint8_t n) { uint8_t i; for (i = 0; i < n; ++i) wrf(x[i]); }", "",
+             "int main(void) {", "  for (;;) {", "    uint8_t id = GPIOR2;", "    int st = 0;",
+             "    if (id == 0xFF) break;", "    switch (id) {",
+             "    case 0: GPIOR0 = 1; GPIOR0 = 2; break;"]
+    for i, sf in enumerate(fns, start=1):
+        decl, call_args, reads, writes = [], [], [], []
+        for p in sf.inputs:
+            decl.append(f"float in_{p.name}[{p.size}];")
+            reads.append(f"rdv(in_{p.name}, {p.size});")
+            call_args.append(f"in_{p.name}[0]" if p.size == 1 else f"in_{p.name}")
+        for p in sf.outputs:
+            if p.name == "status":
+                continue
+            decl.append(f"float out_{p.name}[{p.size}];")
+            writes.append(f"wrv(out_{p.name}, {p.size});")
+            call_args.append(f"out_{p.name}")
+        lines.append(f"    case {i}: {{ {' '.join(decl)}")
+        lines.append(f"      {' '.join(reads)}")
+        lines.append(f"      GPIOR0 = 1; st = {sf.name}({', '.join(call_args)}); GPIOR0 = 2;")
+        lines.append(f"      GPIOR1 = (uint8_t)st; {' '.join(writes)} }} break;")
+    lines += ["    default: break;", "    }", "  }", "  cli();", "  sleep_enable();", "  sleep_cpu();",
+              "  return 0;", "}", ""]
+    return "\n".join(lines)
+
+
+def build_harness(out: Path) -> Path:
+    require_tools()
+    src = resources.files("flyinghand_sym").joinpath("codegen/templates/simavr_harness.c").read_text()
+    digest = hashlib.sha256(src.encode()).hexdigest()[:16]
+    exe = out / f"fh_simavr_{digest}"
+    if not exe.exists():
+        out.mkdir(parents=True, exist_ok=True)
+        c = out / "simavr_harness.c"
+        c.write_text(src)
+        _run([os.environ.get("CC", "gcc"), "-O2", "-w", "-o", str(exe), str(c), "-lsimavr"], "building the simavr harness")
+    return exe
+
+
+@dataclass
+class Bench:
+    elf: Path
+    harness: Path
+    fns: list[SymbolicFunction]
+    library: LibraryBuild
+    overhead_cycles: int = 0
+
+
+def build_bench(params: Params, out: Path) -> Bench:
+    """Write the Arduino library under ``out``, compile it (-Werror) and link the bench firmware."""
+    require_tools()
+    lib_root = out / "FlyingHand"
+    write_tree(lib_root, arduino_files(params))
+    lib = build_library(lib_root, out / "obj")
+    fns = [e.function(params) for e in entries("arduino")]
+    fw_c = out / "bench.c"
+    fw_c.write_text(bench_firmware_source(fns))
+    fw_o = out / "obj" / "bench.o"
+    _run(["avr-gcc", *CFLAGS, "-std=c99", *WARN, f"-I{lib_root / 'src'}", "-c", str(fw_c), "-o", str(fw_o)],
+         "avr-gcc bench.c")
+    elf = out / "bench.elf"
+    _run(["avr-gcc", "-mmcu=" + MCU, "-Os", "-Wl,--gc-sections", "-o", str(elf), str(fw_o),
+          *map(str, lib.objects), "-lm"], "linking the bench firmware")
+    bench = Bench(elf, build_harness(out), fns, lib)
+    calib = _harness(bench, bytes([0, 0xFF]))
+    bench.overhead_cycles = calib[0][0]
+    return bench
+
+
+def _harness(bench: Bench, stream: bytes) -> list[tuple[int, int, bytes]]:
+    r = subprocess.run([str(bench.harness), str(bench.elf)], input=stream, capture_output=True, timeout=600)
+    if r.returncode != 0:
+        raise ToolchainError(f"simavr run failed: {r.stderr.decode(errors='replace').strip()}")
+    calls = []
+    for line in r.stdout.decode().splitlines():
+        m = re.match(r"call (\d+) cycles (\d+) stack (\d+) out ?(.*)", line)
+        if m:
+            calls.append((int(m.group(2)), int(m.group(3)), bytes(int(h, 16) for h in m.group(4).split())))
+    return calls
+
+
+@dataclass
+class CallResult:
+    outputs: dict[str, np.ndarray]
+    status: int
+    cycles: int
+    stack_bytes: int
+
+
+def run_vectors(bench: Bench, name: str, vectors: list[dict[str, np.ndarray]]) -> list[CallResult]:
+    """Run Arduino function ``name`` in simavr on each input dict (float32-rounded)."""
+    idx = next(i for i, sf in enumerate(bench.fns, start=1) if sf.name == name)
+    sf = bench.fns[idx - 1]
+    stream = bytearray()
+    for v in vectors:
+        stream.append(idx)
+        for p in sf.inputs:
+            x = np.asarray(v[p.name], dtype=np.float32).reshape(-1)
+            if x.size != p.size:
+                raise ValueError(f"{name}: input {p.name} needs {p.size} values, got {x.size}")
+            stream += x.astype("<f4").tobytes()
+    stream.append(0xFF)
+    results = []
+    for cycles, stack, raw in _harness(bench, bytes(stream)):
+        status = raw[0]
+        vals = np.frombuffer(raw[1:], dtype="<f4").astype(float)
+        outs, k = {}, 0
+        for p in sf.outputs:
+            if p.name == "status":
+                continue
+            outs[p.name] = vals[k:k + p.size]
+            k += p.size
+        results.append(CallResult(outs, status, cycles - bench.overhead_cycles, stack))
+    if len(results) != len(vectors):
+        raise ToolchainError(f"simavr returned {len(results)} results for {len(vectors)} calls of {name}")
+    return results
+
+
+def function_flash(bench: Bench) -> dict[str, int]:
+    """Flash bytes per exported function: public wrapper + kernel entry + CasADi kernel body."""
+    sizes = symbol_sizes(bench.elf)
+    out = {}
+    for i, sf in enumerate(bench.fns):
+        k = "fhk_" + sf.name[3:]
+        out[sf.name] = sizes.get(sf.name, 0) + sizes.get(k, 0) + sizes.get(f"casadi_f{i}", 0)
+    return out
+
+
+def firmware_size(elf: Path) -> tuple[int, int]:
+    t, d, b = _size(elf)
+    return t + d, d + b
+
+
+# ---------------------------------------------------------------- the example sketch on the real core
+
+def _core_objects(out: Path) -> list[Path]:
+    core = ARDUINO_CORE / "cores/arduino"
+    inc = [f"-I{core}", f"-I{ARDUINO_CORE / 'variants/mega'}"]
+    defs = ["-DARDUINO=10807", "-DARDUINO_AVR_MEGA2560", "-DARDUINO_ARCH_AVR", "-DDECIMAL_DIG=9"]
+    out.mkdir(parents=True, exist_ok=True)
+    objs = []
+    for src in sorted(core.iterdir()):
+        if src.suffix not in (".c", ".cpp", ".S"):
+            continue
+        o = out / (src.name + ".o")
+        if not o.exists():
+            lang = {".c": ["avr-gcc", "-std=gnu11"], ".cpp": ["avr-g++", "-std=gnu++11", "-fno-exceptions",
+                                                                 "-fno-threadsafe-statics", "-fpermissive"],
+                    ".S": ["avr-gcc", "-x", "assembler-with-cpp"]}[src.suffix]
+            _run([*lang, *CFLAGS, *defs, *inc, "-w", "-c", str(src), "-o", str(o)], f"Arduino core {src.name}")
+        objs.append(o)
+    return objs
+
+
+def build_sketch(lib_root: Path, out: Path, sketch: str = "ManipulatorImpedance") -> Path:
+    """Build ``examples/<sketch>/<sketch>.ino`` against the Arduino core; our code with -Werror."""
+    require_tools(sketch=True)
+    core = ARDUINO_CORE / "cores/arduino"
+    # -I, not -isystem: avr-gcc wraps system headers in an implicit extern "C", which breaks Arduino.h
+    inc = [f"-I{core}", f"-I{ARDUINO_CORE / 'variants/mega'}", f"-I{lib_root / 'src'}"]
+    defs = ["-DARDUINO=10807", "-DARDUINO_AVR_MEGA2560", "-DARDUINO_ARCH_AVR", "-DDECIMAL_DIG=9"]
+    lib = build_library(lib_root, out / "lib")
+    ino = lib_root / "examples" / sketch / f"{sketch}.ino"
+    cpp = out / f"{sketch}.ino.cpp"
+    cpp.write_text(f'#line 1 "{ino.name}"\n' + ino.read_text())
+    o = out / f"{sketch}.o"
+    _run(["avr-g++", "-std=gnu++11", "-fno-exceptions", "-fno-threadsafe-statics", *CFLAGS, *defs, *inc,
+          "-Wall", "-Wextra", "-Werror", "-c", str(cpp), "-o", str(o)], f"avr-g++ {ino.name}")
+    elf = out / f"{sketch}.elf"
+    _run(["avr-gcc", "-mmcu=" + MCU, "-Os", "-Wl,--gc-sections", "-o", str(elf), str(o),
+          *map(str, lib.objects), *map(str, _core_objects(out / "core")), "-lm"], f"linking {sketch}")
+    return elf
+
+
+def run_sketch(elf: Path, harness: Path, seconds: float, adc_mv: dict[int, int]) -> str:
+    """Run a sketch ELF in simavr for ``seconds`` of simulated time; returns its Serial output."""
+    cmd = [str(harness), "--uart", "--cycles", str(int(seconds * 16e6))]
+    for ch, mv in adc_mv.items():
+        cmd += ["--adc", f"{ch}={mv}"]
+    cmd.append(str(elf))
+    r = subprocess.run(cmd, capture_output=True, timeout=900)
+    if r.returncode != 0:
+        raise ToolchainError(f"simavr sketch run failed: {r.stderr.decode(errors='replace').strip()}")
+    return r.stdout.decode(errors="replace")
+
+
+def float32_inputs(sf: SymbolicFunction, vec: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Round inputs to float32 (what the AVR sees), back as float64 for the double reference."""
+    return {p.name: np.asarray(vec[p.name], dtype=np.float32).astype(float).reshape(-1) for p in sf.inputs}
+
+
+

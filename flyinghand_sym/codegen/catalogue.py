@@ -1,0 +1,52 @@
+"""What is exported to C: one entry per public function, with the targets it is built for.
+
+The derivation writer, the C generator, the tests and the simulator all read these same entries.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from ..control.manipulator import manipulator_control
+from ..models import delta
+from ..params import Params
+from ..symbolic import SymbolicFunction
+
+HOST, ARDUINO = "host", "arduino"
+
+
+@dataclass(frozen=True)
+class Entry:
+    name: str
+    build: Callable[[Params], SymbolicFunction]
+    targets: tuple[str, ...]
+    module: str  # where the model lives, for the file stamps
+
+    def function(self, params: Params) -> SymbolicFunction:
+        sf = self.build(params)
+        if sf.name != self.name:
+            raise ValueError(f"catalogue entry {self.name} built {sf.name}")
+        return sf
+
+
+CATALOGUE: tuple[Entry, ...] = (
+    Entry("fh_delta_ik", lambda p: delta.delta_ik(p.manipulator), (HOST, ARDUINO), "models/delta.py"),
+    Entry("fh_delta_fk", lambda p: delta.delta_fk(p.manipulator), (HOST, ARDUINO), "models/delta.py"),
+    Entry("fh_delta_jacobian", lambda p: delta.delta_jacobian(p.manipulator), (HOST, ARDUINO), "models/delta.py"),
+    Entry("fh_manipulator_control", manipulator_control, (HOST, ARDUINO), "control/manipulator.py"),
+    Entry("fh_delta_singularity", lambda p: delta.delta_singularity(p.manipulator), (HOST,), "models/delta.py"),
+    Entry("fh_delta_base_wrench", delta.delta_base_wrench, (HOST,), "models/delta.py"),
+    Entry("fh_delta_forward_dynamics", delta.delta_forward_dynamics, (HOST,), "models/delta.py"),
+)
+
+
+def entries(target: str | None = None) -> tuple[Entry, ...]:
+    return tuple(e for e in CATALOGUE if target is None or target in e.targets)
+
+
+def entry(name: str) -> Entry:
+    for e in CATALOGUE:
+        if e.name == name:
+            return e
+    raise KeyError(f"no catalogue entry named {name}; known: {', '.join(e.name for e in CATALOGUE)}")

@@ -1,0 +1,153 @@
+"""``flyinghand generate``: the whole ``generated/`` tree, deterministic, and its MANIFEST.json.
+
+The tree is computed fully in memory (including the AVR figures, which need a real avr-gcc and simavr
+build) before anything is written, so a failure leaves the previous tree intact.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import subprocess
+import tempfile
+from importlib import resources
+from pathlib import Path
+
+import casadi
+import numpy as np
+import sympy
+
+from .. import __version__
+from ..params import Params
+from ..symbolic import SymbolicFunction
+from . import avr
+from .arduino import arduino_files
+from .c_export import library_files, op_counts
+from .catalogue import entries
+
+HASHED_SOURCES = ("params.py", "frames.py", "symbolic.py", "data/default.toml", "models", "control", "codegen")
+AVR_BUDGET = {"fh_manipulator_control_cycles": 32000, "library_flash_bytes": 32 * 1024, "library_sram_bytes": 1024}
+
+
+def source_digest() -> str:
+    """SHA-256 over the model, control and codegen sources (what decides the generated code)."""
+    root = resources.files("flyinghand_sym")
+    h = hashlib.sha256()
+    for name in HASHED_SOURCES:
+        p = Path(str(root.joinpath(name)))
+        files = sorted(p.rglob("*")) if p.is_dir() else [p]
+        for f in files:
+            if f.is_file() and f.suffix in (".py", ".toml", ".c") and "__pycache__" not in f.parts:
+                h.update(f.relative_to(Path(str(root))).as_posix().encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _cmd_version(cmd: list[str]) -> str:
+    try:
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=20)
+    except (OSError, subprocess.TimeoutExpired):
+        return "not installed"
+    out = (r.stdout or r.stderr).strip().splitlines()
+    return out[0].strip() if r.returncode == 0 and out else "not installed"
+
+
+def tool_versions() -> dict[str, str]:
+    return {
+        "flyinghand_sym": __version__,
+        "casadi": casadi.__version__,
+        "sympy": sympy.__version__,
+        "avr-gcc": _cmd_version(["avr-gcc", "-dumpversion"]),
+        "avr-libc": _cmd_version(["dpkg-query", "-W", "-f", "${Version}", "avr-libc"]),
+        "simavr": _cmd_version(["dpkg-query", "-W", "-f", "${Version}", "simavr"]),
+    }
+
+
+def representative_vectors(params: Params, sf: SymbolicFunction, n: int = 8) -> list[dict]:
+    """Deterministic inputs for the cycle figures: points of the stroke box around home (seeded)."""
+    from .to_casadi import evaluate
+    from ..models.delta import delta_ik
+    from ..control.impedance import design_gains
+
+    rng = np.random.default_rng(2024)
+    home = np.array(params.manipulator.home)
+    g = design_gains(params.manipulator.mass, params.gains.manipulator)
+    ik = delta_ik(params.manipulator)
+    out = []
+    while len(out) < n:
+        p = home + rng.uniform([-0.02, -0.02, -0.05], [0.02, 0.02, 0.05])
+        r = evaluate(ik, p_e_m=p)
+        if r["status"][0] != 0:
+            continue
+        th = r["theta"]
+        pool = {"p_e_m": p, "theta": th, "dtheta": rng.uniform(-1, 1, 3), "p_ref": home,
+                "K": np.full(3, g.stiffness), "D": np.full(3, g.damping),
+                "g_m": np.array([0.0, 0.0, params.environment.gravity]) + rng.normal(0, 0.5, 3),
+                "a_m": rng.normal(0, 0.5, 3), "omega_m": rng.normal(0, 0.3, 3), "domega_m": rng.normal(0, 0.3, 3),
+                "m_payload": np.array([params.payload.gripper_mass])}
+        out.append({p.name: pool[p.name] if p.name in pool else rng.normal(0.0, 0.5, p.size) for p in sf.inputs})
+    return out
+
+
+def avr_figures(params: Params, build_dir: Path | None = None) -> dict:
+    """Build the Arduino library and the bench firmware, run the representative vectors in simavr."""
+    tmp = None
+    if build_dir is None:
+        tmp = tempfile.mkdtemp(prefix="fh_avr_")
+        build_dir = Path(tmp)
+    try:
+        bench = avr.build_bench(params, build_dir)
+        flash = avr.function_flash(bench)
+        fw_flash, fw_sram = avr.firmware_size(bench.elf)
+        funcs = {}
+        for sf in bench.fns:
+            res = avr.run_vectors(bench, sf.name, representative_vectors(params, sf))
+            cyc = [r.cycles for r in res]
+            funcs[sf.name] = {"flash_bytes": flash[sf.name], "sram_bytes": 0,
+                              "cycles_mean": int(round(float(np.mean(cyc)))), "cycles_max": int(max(cyc)),
+                              "stack_peak_bytes": int(max(r.stack_bytes for r in res)),
+                              "us_per_call_at_16MHz": round(max(cyc) / params.firmware.cpu_frequency * 1e6, 1)}
+        return {
+            "mcu": avr.MCU,
+            "cflags": " ".join(avr.CFLAGS + ["-std=c99"] + avr.WARN),
+            "library_flash_bytes": bench.library.flash_bytes,
+            "library_sram_bytes": bench.library.sram_bytes,
+            "bench_firmware_flash_bytes": fw_flash,
+            "bench_firmware_sram_bytes": fw_sram,
+            "marker_overhead_cycles": bench.overhead_cycles,
+            "functions": funcs,
+            "budget": AVR_BUDGET,
+            "within_budget": {
+                "fh_manipulator_control_cycles": funcs["fh_manipulator_control"]["cycles_max"]
+                <= AVR_BUDGET["fh_manipulator_control_cycles"],
+                "library_flash_bytes": bench.library.flash_bytes <= AVR_BUDGET["library_flash_bytes"],
+                "library_sram_bytes": bench.library.sram_bytes <= AVR_BUDGET["library_sram_bytes"],
+            },
+        }
+    finally:
+        if tmp:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def generated_tree(params: Params, build_dir: Path | None = None) -> dict[str, str]:
+    """Relative path (under generated/) -> text for the whole generated tree."""
+    files = {}
+    for rel, text in library_files("host", params).items():
+        files["c/" + rel] = text
+    for rel, text in arduino_files(params).items():
+        files["arduino/FlyingHand/" + rel] = text
+    ops = op_counts(params)
+    manifest = {
+        "_generated_by": "flyinghand_sym (flyinghand generate). Do not edit: edit the model and regenerate.",
+        "input_hash": hashlib.sha256((source_digest() + params.digest()).encode()).hexdigest(),
+        "source_digest": source_digest(),
+        "params_digest": params.digest(),
+        "tools": tool_versions(),
+        "functions": {e.name: {"targets": list(e.targets), "paper": e.function(params).paper_ref,
+                               "ops": ops[e.name]} for e in entries()},
+        "files": {rel: hashlib.sha256(text.encode()).hexdigest() for rel, text in sorted(files.items())},
+        "arduino": avr_figures(params, build_dir),
+    }
+    files["MANIFEST.json"] = json.dumps(manifest, indent=2, sort_keys=True) + "\n"
+    return files

@@ -1,0 +1,62 @@
+"""Impedance control of the delta manipulator (paper (8)-(10)).
+
+With f_act the force the arms apply to the lumped effector mass, choosing f_act = u_man - eta_man
+(eta_man = m (g_m - a_base), models.delta) turns the effector into the mass of (13):
+m p'' = u_man + d. The impedance law u_man = -K (p - p*) - D p' - u_FF, u_FF = m_payload g_m (the
+gravity of the gripper and, when attached, the object) is mapped to the motors by tau = J^T f_act.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import sympy as sp
+
+from ..frames import vec
+from ..models import delta as dm
+from ..params import Params
+from ..symbolic import Chain, Port, SymbolicFunction
+from .impedance import impedance_law
+
+
+@lru_cache(maxsize=None)
+def manipulator_control(params: Params) -> SymbolicFunction:
+    d = params.manipulator
+    g = dm.Geometry(d)
+    m = dm.num(d.mass)
+    tau_max = dm.num(d.max_motor_torque)
+    theta, dtheta, p_ref = vec("theta"), vec("dtheta"), vec("p_ref")
+    K, D = vec("K"), vec("D")
+    bm = dm.base_motion_ports()
+    g_m, a_m, w, dw = (x.value for x in bm)
+    m_pl = sp.Symbol("m_payload", real=True)
+    ch = Chain("mc_")
+    centres, tangents, p, no_assembly = dm.fk_chain(g, ch, theta)
+    A, beta, adj, det, inv_det, singular = dm.jacobian_chain(g, ch, centres, tangents, p)
+    bdt = sp.Matrix([beta[k] * dtheta[k] for k in range(3)])
+    dp = ch.let_matrix("dp", adj * bdt * inv_det)                        # p' = J theta'
+    u_ff = m_pl * g_m                                                     # gravity feed-forward
+    u = ch.let_matrix("u", impedance_law(p, dp, p_ref, K, D, u_ff))
+    f_act = ch.let_matrix("f", u - dm.eta_man(m, p, dp, g_m, a_m, w, dw))  # paper (8)
+    x = ch.let_matrix("x", adj.T * f_act * inv_det)                       # A^-T f
+    tau_raw = [ch.let(f"tr{k}", beta[k] * x[k]) for k in range(3)]        # tau = J^T f = beta o A^-T f
+    tau = sp.Matrix([sp.Min(sp.Max(t, -tau_max), tau_max) for t in tau_raw])
+    saturated = sp.Piecewise((1, sp.Max(*[sp.Abs(t) for t in tau_raw]) > tau_max), (0, True))
+    status = sp.Piecewise((1, no_assembly), (2, singular), (0, True))
+    return SymbolicFunction(
+        name="fh_manipulator_control",
+        inputs=(Port("theta", theta, "measured joint angles (rad)"),
+                Port("dtheta", dtheta, "measured joint rates (rad/s)"),
+                Port("p_ref", p_ref, "end-effector setpoint p*_e_m in F_m (m)"),
+                Port("K", K, "per-axis stiffness K (N/m)"),
+                Port("D", D, "per-axis damping D (N*s/m)")) + bm +
+               (Port("m_payload", sp.Matrix([m_pl]), "gripper + attached object mass for the feed-forward (kg)"),),
+        outputs=(Port("tau", tau, "motor torques, clipped to +-max_motor_torque (N*m)"),
+                 Port("p_e_m", p, "effector position from FK (m)"),
+                 Port("dp_e_m", dp, "effector velocity J theta' (m/s)"),
+                 Port("saturated", sp.Matrix([saturated]), "1 if a torque was clipped, else 0"),
+                 Port("status", sp.Matrix([status]), "0 ok; 1 no assembly; 2 parallel singularity")),
+        doc="Manipulator impedance controller: FK, p' = J theta', u = -K (p - p*) - D p' - m_payload g_m, "
+            "f = u - eta_man, tau = J^T f.",
+        paper_ref="paper (8), (9), (10)", intermediates=ch.as_tuple(),
+        status_doc="1: no assembly; 2: parallel singularity (outputs zeroed)")

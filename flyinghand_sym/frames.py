@@ -1,0 +1,57 @@
+"""Frame conventions in one place.
+
+F_i inertial with z down (gravity +g along z of F_i); F_b body at the UAV c.g. (thrust along -z of F_b);
+F_m manipulator base; F_e end effector (palm base). ``p_a_b`` is the position of frame a's origin in
+frame b; ``R_a_b`` rotates a into b: ``v_b = R_a_b @ v_a``.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+
+def skew(v) -> sp.Matrix:
+    """Skew-symmetric matrix S(v) with S(v) w = v x w."""
+    v = sp.Matrix(v)
+    return sp.Matrix([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def cross(a, b) -> sp.Matrix:
+    """a x b for 3-vectors (SymPy matrices or sequences)."""
+    return sp.Matrix(a).cross(sp.Matrix(b))
+
+
+def rot_z(angle) -> sp.Matrix:
+    """Rotation by ``angle`` about z (R_a_b with b = a turned by -angle)."""
+    c, s = sp.cos(angle), sp.sin(angle)
+    return sp.Matrix([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def vec(name: str, n: int = 3) -> sp.Matrix:
+    """Column of n real symbols name_0 .. name_{n-1}."""
+    return sp.Matrix(sp.symbols(f"{name}_0:{n}", real=True))
+
+
+E_Z = sp.Matrix([0, 0, 1])
+
+
+def rpy_matrix(rpy) -> "np.ndarray":
+    """Numeric R = Rz(yaw) Ry(pitch) Rx(roll) (rotates the child frame into the parent)."""
+    import numpy as np
+
+    r, p, y = (float(a) for a in rpy)
+    cr, sr, cp, sp_, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    Ry = np.array([[cp, 0, sp_], [0, 1, 0], [-sp_, 0, cp]])
+    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
+
+
+def hover_gravity_m(rpy_m_b, g: float) -> "np.ndarray":
+    """Gravity in F_m at level hover (R_b_i = I): R_m_b^T [0, 0, g] (F_i z down)."""
+    import numpy as np
+
+    R_m_b = rpy_matrix(rpy_m_b)
+    v = R_m_b.T @ np.array([0.0, 0.0, g])
+    v[np.abs(v) < 1e-12 * g] = 0.0
+    return v

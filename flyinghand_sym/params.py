@@ -1,0 +1,250 @@
+"""Parameters: TOML in, frozen SI dataclasses out, validated.
+
+Numbers enter the toolkit only here. ``load_params(path)`` reads the packaged defaults
+(``data/default.toml``), overrides them with a user file, and validates every value against the
+schema below (type, sign, range, unit). Any problem raises :class:`ParameterError` whose message is
+one line naming the key, the value, what is allowed and the unit.
+
+A user file overrides any subset of keys, written either as a plain value (``forearm = 0.16``) or as a
+table (``forearm = { value = 0.16, unit = "m" }``). A file with the top-level key ``base = "none"``
+stands alone: every key must be present.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+
+class FlyingHandError(Exception):
+    """An error with a one-line message for the user (the CLI prints it and exits non-zero)."""
+
+    exit_code = 1
+
+
+class ParameterError(FlyingHandError):
+    """A parameter file or value is invalid."""
+
+    exit_code = 2
+
+
+def _p(unit: str, kind: str = "positive", doc: str = "", lo: float | None = None,
+       hi: float | None = None, typ: type = float, length: int | None = None):
+    """Field metadata: unit, constraint kind ('positive', 'nonneg', 'range', 'any', 'int_min'), doc."""
+    return field(metadata={"unit": unit, "kind": kind, "doc": doc, "lo": lo, "hi": hi, "typ": typ,
+                           "length": length})
+
+
+@dataclass(frozen=True)
+class EnvironmentParams:
+    gravity: float = _p("m/s^2", doc="gravitational acceleration, +z of F_i (z down)")
+
+
+@dataclass(frozen=True)
+class DeltaParams:
+    base_radius: float = _p("m", doc="R: base joint circle radius")
+    effector_radius: float = _p("m", doc="r: effector joint circle radius")
+    upper_arm: float = _p("m", doc="L_u: upper arm length")
+    forearm: float = _p("m", doc="L_f: forearm (parallelogram) length")
+    theta_min: float = _p("rad", "range", lo=-math.pi, hi=math.pi, doc="lower joint stop")
+    theta_max: float = _p("rad", "range", lo=-math.pi, hi=math.pi, doc="upper joint stop")
+    mass: float = _p("kg", doc="m_man: manipulator + palm mass lumped at the end effector")
+    max_motor_torque: float = _p("N*m", doc="motor torque limit")
+    singularity_tolerance: float = _p("-", "range", lo=0.0, hi=1.0, doc="|det A|/L_f^3 threshold")
+    home: tuple = _p("m", "any", typ=tuple, length=3, doc="home end-effector position p_e_m")
+
+
+@dataclass(frozen=True)
+class MountParams:
+    rpy_m_b: tuple = _p("rad", "any", typ=tuple, length=3, doc="roll, pitch, yaw of F_m w.r.t. F_b (R_m_b = Rz Ry Rx)")
+    p_m_b: tuple = _p("m", "any", typ=tuple, length=3, doc="position of the F_m origin in F_b")
+
+
+@dataclass(frozen=True)
+class PayloadParams:
+    gripper_mass: float = _p("kg", "nonneg", doc="gripper mass carried by the end effector")
+    object_mass: float = _p("kg", "nonneg", doc="object mass once attached")
+
+
+@dataclass(frozen=True)
+class LoopGains:
+    natural_frequency: float = _p("rad/s", doc="closed-loop natural frequency w")
+    damping_ratio: float = _p("-", doc="closed-loop damping ratio z")
+
+
+@dataclass(frozen=True)
+class GainsParams:
+    manipulator: LoopGains
+
+
+@dataclass(frozen=True)
+class FirmwareParams:
+    loop_rate: float = _p("Hz", doc="manipulator/gripper loop rate on the Arduino")
+    cpu_frequency: float = _p("Hz", doc="AVR clock")
+
+
+@dataclass(frozen=True)
+class VerifyParams:
+    workspace_samples: int = _p("-", "int_min", lo=4, typ=int, doc="points of the workspace sweep")
+    payload_steps: int = _p("-", "int_min", lo=2, typ=int, doc="steps of the payload sweep")
+    max_payload: float = _p("kg", doc="top of the payload sweep")
+
+
+@dataclass(frozen=True)
+class Params:
+    environment: EnvironmentParams
+    manipulator: DeltaParams
+    mount: MountParams
+    payload: PayloadParams
+    gains: GainsParams
+    firmware: FirmwareParams
+    verify: VerifyParams
+    source: str = "default"
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d.pop("source")
+        return d
+
+    def digest(self) -> str:
+        """SHA-256 of the canonical JSON of all values (the parameter part of the manifest hash)."""
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+
+
+def _fmt(v: Any) -> str:
+    return json.dumps(v) if isinstance(v, (str, list, tuple)) else repr(v)
+
+
+def _leaf_value(key: str, raw: Any) -> Any:
+    if isinstance(raw, dict):
+        if "value" not in raw:
+            raise ParameterError(f"{key}: missing key 'value' in its table (give e.g. {key.split('.')[-1]} = {{ value = ..., unit = \"...\" }})")
+        return raw["value"]
+    return raw
+
+
+def _check(key: str, f: dataclasses.Field, v: Any) -> Any:
+    md = f.metadata
+    unit, kind, typ = md["unit"], md["kind"], md["typ"]
+    if typ is tuple:
+        n = md["length"]
+        if not isinstance(v, (list, tuple)) or len(v) != n or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            raise ParameterError(f"{key} = {_fmt(v)}: must be a list of {n} numbers ({unit})")
+        vals = tuple(float(x) for x in v)
+        if not all(math.isfinite(x) for x in vals):
+            raise ParameterError(f"{key} = {_fmt(v)}: must be finite numbers ({unit})")
+        return vals
+    if typ is int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ParameterError(f"{key} = {_fmt(v)}: must be an integer ({unit})")
+        if v < md["lo"]:
+            raise ParameterError(f"{key} = {v}: must be an integer >= {md['lo']} ({unit})")
+        return v
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ParameterError(f"{key} = {_fmt(v)}: must be a number ({unit})")
+    v = float(v)
+    if not math.isfinite(v):
+        raise ParameterError(f"{key} = {v}: must be a finite number ({unit})")
+    if kind == "positive" and not v > 0:
+        raise ParameterError(f"{key} = {v}: must be > 0 ({unit})")
+    if kind == "nonneg" and not v >= 0:
+        raise ParameterError(f"{key} = {v}: must be >= 0 ({unit})")
+    if kind == "range" and not (md["lo"] <= v <= md["hi"]):
+        raise ParameterError(f"{key} = {v}: must be in [{md['lo']:.6g}, {md['hi']:.6g}] ({unit})")
+    return v
+
+
+def _build(cls: type, data: dict, prefix: str) -> Any:
+    if not isinstance(data, dict):
+        raise ParameterError(f"{prefix.rstrip('.')} = {_fmt(data)}: must be a table")
+    names = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
+    for k in data:
+        if k not in names:
+            near = difflib.get_close_matches(k, names, n=1)
+            hint = f" (did you mean '{prefix}{near[0]}'?)" if near else ""
+            raise ParameterError(f"{prefix}{k}: unknown key{hint}; allowed: {', '.join(names)}")
+    kwargs = {}
+    for name, f in names.items():
+        key = prefix + name
+        if name not in data:
+            unit = f.metadata.get("unit", "table") if f.metadata else "table"
+            raise ParameterError(f"{key}: missing key ({unit})")
+        if dataclasses.is_dataclass(f.type if isinstance(f.type, type) else _TYPES.get(f.type)):
+            kwargs[name] = _build(_TYPES.get(f.type, f.type), data[name], key + ".")
+        else:
+            kwargs[name] = _check(key, f, _leaf_value(key, data[name]))
+    return cls(**kwargs)
+
+
+_TYPES = {c.__name__: c for c in (EnvironmentParams, DeltaParams, MountParams, PayloadParams, LoopGains,
+                                  GainsParams, FirmwareParams, VerifyParams)}
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and "value" not in v and isinstance(out.get(k), dict) and "value" not in out[k]:
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _cross_checks(p: Params) -> None:
+    d = p.manipulator
+    if d.theta_min >= d.theta_max:
+        raise ParameterError(f"manipulator.theta_min = {d.theta_min}: must be < manipulator.theta_max = {d.theta_max} (rad)")
+    if p.verify.max_payload < p.payload.gripper_mass + p.payload.object_mass:
+        raise ParameterError(
+            f"verify.max_payload = {p.verify.max_payload}: must be >= payload.gripper_mass + payload.object_mass = "
+            f"{p.payload.gripper_mass + p.payload.object_mass:.6g} (kg)")
+
+
+def default_toml_text() -> str:
+    return resources.files("flyinghand_sym").joinpath("data/default.toml").read_text()
+
+
+def params_from_dict(data: dict, source: str = "<dict>") -> Params:
+    """Validate a complete nested dict (plain values or {value, unit, source} tables) into Params."""
+    data = {k: v for k, v in data.items() if k != "base"}
+    p = _build(Params, data, "")
+    p = dataclasses.replace(p, source=source)
+    _cross_checks(p)
+    return p
+
+
+def load_params(path: str | Path | None = None) -> Params:
+    """Load the defaults, override them with the TOML file at ``path`` (if any), validate.
+
+    Raises
+    ------
+    ParameterError
+        One line naming the key, the value, what is allowed and the unit.
+    """
+    defaults = tomllib.loads(default_toml_text())
+    if path is None:
+        return params_from_dict(defaults, source="default")
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ParameterError(f"--params {path}: cannot read ({e.strerror})") from None
+    try:
+        user = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ParameterError(f"--params {path}: not valid TOML ({e})") from None
+    base = user.get("base", "default")
+    if base not in ("default", "none"):
+        raise ParameterError(f"base = {_fmt(base)}: must be \"default\" or \"none\"")
+    merged = user if base == "none" else _merge(defaults, user)
+    return params_from_dict(merged, source=str(path))
+

@@ -1,0 +1,93 @@
+"""Linear analysis of the generalised closed loop (13): poles, damping, the sampled-data loop.
+
+The loop m p'' + D p' + K (p - p*) = d, per axis, with input d (N) and output p' (m/s), in state space
+x = [p - p*, p'] (n axes): A = [[0, I], [-K/m, -D/m]], B = [[0], [I/m]], C = [0, I].
+
+Sampled loop: the plant (the mass m p'' = u + d) held by a zero-order hold at sample time T, the law
+u_k = -K (p_{k-1} - p*) - D p'_{k-1} applied one sample late (computation delay), so the closed-loop
+state is [p, p', u] and its spectral radius decides stability.
+"""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+
+
+def loop_ss(m: float, K, D) -> ct.StateSpace:
+    """State space of (13) for per-axis stiffness K (N/m) and damping D (N*s/m), mass m (kg)."""
+    K, D = np.atleast_1d(np.asarray(K, float)), np.atleast_1d(np.asarray(D, float))
+    n = K.size
+    Z, I = np.zeros((n, n)), np.eye(n)
+    A = np.block([[Z, I], [-np.diag(K) / m, -np.diag(D) / m]])
+    B = np.vstack([Z, I / m])
+    C = np.hstack([Z, I])
+    return ct.ss(A, B, C, np.zeros((n, n)))
+
+
+def poles(sys: ct.StateSpace) -> np.ndarray:
+    """Poles sorted by (real, imag) so they compare element by element."""
+    p = np.asarray(ct.poles(sys), dtype=complex)
+    return p[np.lexsort((p.imag, p.real))]
+
+
+def damping(sys: ct.StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(natural frequencies rad/s, damping ratios, poles) via python-control's damp (no printing)."""
+    wn, zeta, p = ct.damp(sys, doprint=False)
+    return np.asarray(wn), np.asarray(zeta), np.asarray(p)
+
+
+def zero_state_observable(sys: ct.StateSpace) -> tuple[bool, int, int]:
+    """Rank test of (A, C): with d = 0 and p' = 0, only the equilibrium remains (Khalil Lemma 6.7)."""
+    O = ct.obsv(sys.A, sys.C)
+    r = int(np.linalg.matrix_rank(O))
+    return r == sys.nstates, r, sys.nstates
+
+
+def sampled_loop(m: float, K, D, T: float, delay: int = 1) -> ct.StateSpace:
+    """Closed loop of the ZOH-sampled mass with the impedance law, ``delay`` samples late (0 or 1).
+
+    Input: the force d held over the sample (N); output: p' (m/s).
+    """
+    K, D = np.atleast_1d(np.asarray(K, float)), np.atleast_1d(np.asarray(D, float))
+    n = K.size
+    Z, I = np.zeros((n, n)), np.eye(n)
+    plant = ct.ss(np.block([[Z, I], [Z, Z]]), np.vstack([Z, I / m]), np.eye(2 * n), np.zeros((2 * n, n)))
+    plant_d = ct.c2d(plant, T, "zoh")
+    gain = np.hstack([-np.diag(K), -np.diag(D)])
+    if delay == 0:
+        ctrl = ct.ss(np.zeros((0, 0)), np.zeros((0, 2 * n)), np.zeros((n, 0)), gain, T)
+    elif delay == 1:
+        ctrl = ct.ss(np.zeros((n, n)), gain, I, np.zeros((n, 2 * n)), T)
+    else:
+        raise ValueError("delay must be 0 or 1 sample")
+    cl = ct.feedback(plant_d, ctrl, sign=1)
+    # output p' only
+    return ct.ss(cl.A, cl.B, cl.C[n:2 * n, :], cl.D[n:2 * n, :], T)
+
+
+def spectral_radius(sys: ct.StateSpace) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(sys.A)))) if sys.nstates else 0.0
+
+
+def max_stable_sample_time(m: float, K, D, delay: int = 1, t_hi: float = 1.0, rtol: float = 1e-9) -> float:
+    """Largest T (s) with spectral radius < 1: scan up by factors of 1.25 from a stable T, then bisect."""
+    def rho(T):
+        return spectral_radius(sampled_loop(m, K, D, T, delay))
+
+    wmax = np.sqrt(np.max(np.asarray(K, float)) / m) + np.max(np.asarray(D, float)) / m
+    lo = 1e-3 / wmax
+    if rho(lo) >= 1.0:
+        return 0.0
+    hi = lo
+    while rho(hi) < 1.0:
+        lo, hi = hi, hi * 1.25
+        if hi > t_hi:
+            return float("inf")
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        if rho(mid) < 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return lo

@@ -1,0 +1,194 @@
+"""Verification of the manipulator's impedance loop (paper (8)-(10), (13)).
+
+1. Symbolic: substituting the controller of ``control.manipulator`` into the lumped-mass dynamics of
+   ``models.delta`` gives (m + m_pl) p'' + D p' + K (p - p*) = d - m_pl a_base (13), and the storage
+   function V = T + P satisfies dV/dt = p'^T d_eff - p'^T D p' (SymPy proves both).
+2. python-control + cvxopt: OFP / IFP indices, zero-state observability, poles, damping.
+3. The sampled loop at the firmware rate (ZOH, one sample of delay): spectral radius and the largest
+   stable sample time.
+4. Sweeps: the payload range (poles, damping, sampled stability) and the workspace (the nonlinear
+   loop built from the generated functions, linearised at sampled setpoints, against the design).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from ..codegen.to_casadi import to_casadi
+from ..control.impedance import design_gains, impedance_law
+from ..control.manipulator import manipulator_control
+from ..frames import hover_gravity_m, vec
+from ..models import delta as dm
+from ..params import Params
+from ..workspace import Delta, sample_workspace
+from . import linear, passivity
+
+IFP_TOL = 1e-6  # an IFP index above -IFP_TOL counts as passive (LMI round-off)
+POLE_RTOL = 1e-6  # workspace linearisation vs design
+
+
+def symbolic_closed_loop():
+    """(13) derived from the controller and plant expressions; returns the pieces and the proof."""
+    p, dp, p_ref, d = vec("p"), vec("dp"), vec("p_ref"), vec("d")
+    K, D = vec("K"), vec("D")
+    g_m, a_m, w, dw = vec("g_m"), vec("a_m"), vec("omega_m"), vec("domega_m")
+    m, m_pl = sp.symbols("m m_pl", positive=True)
+    u = impedance_law(p, dp, p_ref, K, D, m_pl * g_m)
+    f_act = u - dm.eta_man(m, p, dp, g_m, a_m, w, dw)
+    a_base = dm.base_acceleration(p, dp, a_m, w, dw)
+    # plant: (m + m_pl) (p'' + a_base) = f_act + (m + m_pl) g_m + d
+    ddp = (f_act + (m + m_pl) * g_m + d) / (m + m_pl) - a_base
+    residual = sp.simplify((m + m_pl) * ddp + sp.Matrix([D[i] * dp[i] + K[i] * (p[i] - p_ref[i]) for i in range(3)])
+                           - (d - m_pl * a_base))
+    d_eff = d - m_pl * a_base
+    proof = passivity.prove_storage_identity(m + m_pl, K, D, p, dp, p_ref, d_eff, ddp)
+    return {"residual_is_zero": residual == sp.zeros(3, 1), "proof": proof, "ddp": ddp,
+            "symbols": dict(m=m, m_pl=m_pl, K=K, D=D, p=p, dp=dp, p_ref=p_ref, d=d)}
+
+
+def _loop_summary(m_eff: float, K: float, D: float, T: float) -> dict:
+    sys = linear.loop_ss(m_eff, [K] * 3, [D] * 3)
+    wn, zeta, _ = linear.damping(sys)
+    sd = linear.sampled_loop(m_eff, [K] * 3, [D] * 3, T, delay=1)
+    return {"poles": linear.poles(sys), "natural_frequency": float(wn[0]), "damping_ratio": float(zeta[0]),
+            "spectral_radius": linear.spectral_radius(sd), "discrete_poles": np.linalg.eigvals(sd.A),
+            "max_stable_sample_time_s": linear.max_stable_sample_time(m_eff, [K] * 3, [D] * 3, delay=1)}
+
+
+def pole_set_distance(a, b) -> float:
+    """Largest distance from a pole of either set to the nearest pole of the other (rad/s)."""
+    a, b = np.asarray(a, complex), np.asarray(b, complex)
+    dist = np.abs(a[:, None] - b[None, :])
+    return float(max(dist.min(axis=1).max(), dist.min(axis=0).max()))
+
+
+def workspace_sweep(params: Params, n: int, rng: np.random.Generator) -> dict:
+    """Linearise the nonlinear closed loop (generated controller + delta forward dynamics, gravity on,
+    gripper carried) at ``n`` sampled setpoints and compare its poles with the design of (13)."""
+    d = params.manipulator
+    g_m = hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity)
+    gains = design_gains(d.mass, params.gains.manipulator)
+    m_pl = params.payload.gripper_mass
+    ctrl = to_casadi(manipulator_control(params))
+    fd = to_casadi(dm.delta_forward_dynamics(params))
+    th, dth, pref = ca.SX.sym("th", 3), ca.SX.sym("dth", 3), ca.SX.sym("pref", 3)
+    zero = ca.DM.zeros(3)
+    K, D = ca.DM([gains.stiffness] * 3), ca.DM([gains.damping] * 3)
+    tau = ctrl(th, dth, pref, K, D, g_m, zero, zero, zero, m_pl)[0]
+    ddth = fd(th, dth, tau, g_m, zero, zero, zero, m_pl, zero)[0]
+    x = ca.vertcat(th, dth)
+    F = ca.vertcat(dth, ddth)
+    lin = ca.Function("lin", [x, pref], [ca.jacobian(F, x), F, tau])
+    design = linear.poles(linear.loop_ss(d.mass + m_pl, [gains.stiffness] * 3, [gains.damping] * 3))
+    ws = sample_workspace(d, per_axis=11)
+    delta = Delta(d)
+    pick = rng.choice(len(ws.points), size=min(n, len(ws.points)), replace=False)
+    rows = []
+    for i in sorted(pick):
+        p_ref = ws.points[i]
+        theta = ws.theta[i]
+        Jx, F0, tau0 = (np.asarray(v) for v in lin(np.concatenate([theta, np.zeros(3)]), p_ref))
+        ev = np.linalg.eigvals(Jx)
+        saturated = bool(np.max(np.abs(tau0)) >= d.max_motor_torque)
+        dev = pole_set_distance(ev, design) / float(np.max(np.abs(design)))
+        rows.append({"p_ref_m": p_ref.tolist(), "theta_rad": theta.tolist(),
+                     "condition_J": delta.condition(theta), "parallel_measure": float(ws.parallel[i]),
+                     "hold_torque_max_Nm": float(np.max(np.abs(tau0))), "saturated": saturated,
+                     "equilibrium_residual": float(np.max(np.abs(F0))), "pole_deviation_rel": dev,
+                     "max_real_pole": float(np.max(ev.real))})
+    ok = [r for r in rows if not r["saturated"]]
+    return {"points": rows, "design_poles": design,
+            "max_pole_deviation_rel": max((r["pole_deviation_rel"] for r in ok), default=float("nan")),
+            "max_real_pole": max(r["max_real_pole"] for r in rows),
+            "condition_J_range": [min(r["condition_J"] for r in rows), max(r["condition_J"] for r in rows)],
+            "saturated_points": sum(r["saturated"] for r in rows), "n_points": len(rows)}
+
+
+def payload_sweep(params: Params) -> list[dict]:
+    d = params.manipulator
+    gains = design_gains(d.mass, params.gains.manipulator)
+    T = 1.0 / params.firmware.loop_rate
+    out = []
+    for m_pl in np.linspace(0.0, params.verify.max_payload, params.verify.payload_steps):
+        s = _loop_summary(d.mass + m_pl, gains.stiffness, gains.damping, T)
+        idx = passivity.passivity_indices(linear.loop_ss(d.mass + m_pl, [gains.stiffness] * 3, [gains.damping] * 3))
+        out.append({"payload_kg": float(m_pl), "natural_frequency_rad_s": s["natural_frequency"],
+                    "damping_ratio": s["damping_ratio"], "max_real_pole": float(np.max(s["poles"].real)),
+                    "ofp_index": idx.ofp_index, "spectral_radius": s["spectral_radius"],
+                    "max_stable_sample_time_s": s["max_stable_sample_time_s"]})
+    return out
+
+
+def verify_manipulator(params: Params, progress=None) -> dict:
+    """All checks of the manipulator loop; numbers in SI units, a verdict with its reasons."""
+    say = progress or (lambda msg: None)
+    d = params.manipulator
+    gains = design_gains(d.mass, params.gains.manipulator)
+    T = 1.0 / params.firmware.loop_rate
+    say("manipulator: symbolic closed loop and storage function")
+    sym = symbolic_closed_loop()
+    say("manipulator: passivity indices (python-control + cvxopt)")
+    m_nom = d.mass  # the paper's loop: the lumped manipulator mass
+    sys = linear.loop_ss(m_nom, [gains.stiffness] * 3, [gains.damping] * 3)
+    idx = passivity.passivity_indices(sys)
+    obs, rank, nstates = linear.zero_state_observable(sys)
+    s = _loop_summary(m_nom, gains.stiffness, gains.damping, T)
+    say("manipulator: payload sweep")
+    pay = payload_sweep(params)
+    say("manipulator: workspace sweep (nonlinear loop linearised)")
+    ws = workspace_sweep(params, params.verify.workspace_samples, np.random.default_rng(42))
+    reasons = []
+    if not sym["residual_is_zero"]:
+        reasons.append("closed loop does not reduce to (13)")
+    if not sym["proof"].holds:
+        reasons.append("dV/dt identity not proven")
+    if idx.ofp_index is None or idx.ofp_index <= 0:
+        reasons.append("not output strictly passive")
+    if idx.ifp_index is not None and idx.ifp_index < -IFP_TOL:
+        reasons.append(f"IFP index {idx.ifp_index:.3g} < 0")
+    if not obs:
+        reasons.append("not zero-state observable")
+    if np.max(s["poles"].real) >= 0:
+        reasons.append("continuous loop unstable")
+    if s["spectral_radius"] >= 1:
+        reasons.append(f"sampled loop unstable at T = {T:g} s (spectral radius {s['spectral_radius']:.4f})")
+    if any(r["spectral_radius"] >= 1 for r in pay):
+        worst = max(pay, key=lambda r: r["spectral_radius"])
+        reasons.append(f"sampled loop unstable with payload {worst['payload_kg']:.3g} kg")
+    if not ws["max_pole_deviation_rel"] <= POLE_RTOL:
+        reasons.append(f"workspace linearisation deviates from the design by {ws['max_pole_deviation_rel']:.3g}")
+    if ws["max_real_pole"] >= 0:
+        reasons.append("unstable linearised loop somewhere in the workspace")
+    return {
+        "paper": "(8), (9), (10), (13)",
+        "closed_loop": "m p'' + D p' + K (p - p*) = d  (per axis, F_m)",
+        "mass_kg": m_nom,
+        "natural_frequency_rad_s": gains.natural_frequency,
+        "damping_ratio_design": gains.damping_ratio,
+        "stiffness": gains.stiffness, "stiffness_unit": "N/m",
+        "damping": gains.damping, "damping_unit": "N*s/m",
+        "storage_function": sp.latex(sym["proof"].V),
+        "storage_identity": "dV/dt = p'^T d - p'^T D p'",
+        "storage_identity_proven": sym["proof"].holds,
+        "closed_loop_derived": sym["residual_is_zero"],
+        "ofp_index": idx.ofp_index, "ofp_expected": gains.damping,
+        "ofp_margin": None if idx.ofp_index is None else idx.ofp_index,
+        "ofp_note": idx.ofp_note,
+        "ifp_index": idx.ifp_index, "ifp_note": idx.ifp_note, "ifp_tolerance": IFP_TOL,
+        "passive": idx.passive,
+        "zero_state_observable": obs, "observability_rank": rank, "n_states": nstates,
+        "lemma_6_7": ("output strictly passive and zero-state observable with a positive definite storage "
+                      "function: the origin (p = p*, p' = 0) is asymptotically stable for d = 0")
+        if (obs and idx.ofp_index and idx.ofp_index > 0) else "conditions of Lemma 6.7 not met",
+        "poles": s["poles"], "natural_frequency": s["natural_frequency"], "damping_ratio": s["damping_ratio"],
+        "discrete": {"sample_time_s": T, "loop_rate_hz": params.firmware.loop_rate, "delay_samples": 1,
+                     "hold": "zero-order", "poles": s["discrete_poles"], "spectral_radius": s["spectral_radius"],
+                     "max_stable_sample_time_s": s["max_stable_sample_time_s"],
+                     "sample_time_margin": s["max_stable_sample_time_s"] / T},
+        "payload_sweep": pay,
+        "workspace_sweep": ws,
+        "verdict": "pass" if not reasons else "fail",
+        "reasons": reasons,
+    }

@@ -1,0 +1,91 @@
+"""Passivity of the closed loops: the symbolic storage-function identity and python-control's indices.
+
+Output-feedback passivity index rho (OFP): the largest rho with  int d^T y >= rho int y^T y ; a system
+is output strictly passive when rho > 0. Input-feedforward index nu (IFP): the largest nu with
+int d^T y >= nu int d^T d. python-control computes both with an LMI (needs cvxopt).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control as ct
+import numpy as np
+import sympy as sp
+
+from ..control.impedance import closed_loop_storage
+
+
+@dataclass(frozen=True)
+class StorageProof:
+    """dV/dt along the loop, the claimed identity, and whether SymPy reduced their difference to 0."""
+
+    V: sp.Expr
+    dVdt: sp.Expr
+    claim: sp.Expr
+    holds: bool
+
+
+def prove_storage_identity(m, K, D, p, dp, p_ref, d, ddp_closed) -> StorageProof:
+    """Show dV/dt = p'^T d - p'^T D p' for V = T + P, given p'' of the closed loop (``ddp_closed``).
+
+    ``m`` scalar mass, ``K``, ``D`` per-axis gains, ``p``, ``dp``, ``p_ref``, ``d`` symbol vectors,
+    ``ddp_closed`` the closed-loop accelerations in terms of those symbols.
+    """
+    T, P = closed_loop_storage(m, K, p, dp, p_ref)
+    V = T + P
+    n = len(p)
+    grad = sum(sp.diff(V, p[i]) * dp[i] + sp.diff(V, dp[i]) * ddp_closed[i] for i in range(n))
+    claim = sum(dp[i] * d[i] - D[i] * dp[i] ** 2 for i in range(n))
+    holds = sp.simplify(sp.expand(grad - claim)) == 0
+    return StorageProof(V, sp.factor_terms(sp.simplify(grad)), claim, bool(holds))
+
+
+@dataclass(frozen=True)
+class PassivityIndices:
+    ofp_index: float | None  # None when not output strictly passive (LMI infeasible)
+    ifp_index: float | None
+    ofp_note: str
+    ifp_note: str
+    passive: bool  # python-control's ispassive at index 0
+
+
+def _soft_import_cvxopt():
+    try:
+        import cvxopt  # noqa: F401
+    except ModuleNotFoundError as e:  # pragma: no cover - cvxopt is a pinned dependency
+        raise ModuleNotFoundError("passivity indices need cvxopt: pip install cvxopt") from e
+
+
+def passivity_indices(sys: ct.StateSpace) -> PassivityIndices:
+    """OFP and IFP indices of ``sys`` (square, d -> p'), an infeasible LMI reported, not raised."""
+    _soft_import_cvxopt()
+    notes = {}
+    vals = {}
+    for key, fn in (("ofp", ct.get_output_fb_index), ("ifp", ct.get_input_ff_index)):
+        try:
+            vals[key] = float(fn(sys))
+            notes[key] = "LMI solved"
+        except RuntimeError as e:
+            vals[key] = None
+            notes[key] = ("not output strictly passive (LMI infeasible)" if key == "ofp"
+                          else "not input feedforward passive (LMI infeasible)") + f": {e}"
+    try:
+        passive = bool(ct.ispassive(sys))
+    except RuntimeError:
+        passive = False
+    return PassivityIndices(vals["ofp"], vals["ifp"], notes["ofp"], notes["ifp"], passive)
+
+
+def shifted_by_output_feedback(sys: ct.StateSpace, rho: float) -> ct.StateSpace:
+    """sys with y fed back positively by rho (d = v + rho y): OFP with index rho_0 - rho."""
+    n = sys.ninputs
+    return ct.feedback(sys, rho * np.eye(n), sign=1)
+
+
+def is_passive(sys: ct.StateSpace) -> bool:
+    _soft_import_cvxopt()
+    try:
+        return bool(ct.ispassive(sys))
+    except RuntimeError:
+        return False

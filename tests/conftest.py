@@ -1,0 +1,68 @@
+"""Shared fixtures: seeded RNG, default parameters, tolerance helpers, tool requirements.
+
+A test that needs a Debian tool skips locally with the package to install; under CI (CI=true) a
+missing tool is a failure, never a skip.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(42)
+
+
+@pytest.fixture(scope="session")
+def params():
+    from flyinghand_sym.params import load_params
+
+    return load_params()
+
+
+def require(what: str, ok: bool, install: str) -> None:
+    """Skip (locally) or fail (CI) when a tool is missing."""
+    if ok:
+        return
+    msg = f"{what} missing: {install}"
+    if os.environ.get("CI"):
+        pytest.fail(msg + " (CI must install it: see .ci/run)")
+    pytest.skip(msg)
+
+
+@pytest.fixture(scope="session")
+def avr_tools():
+    from flyinghand_sym.codegen import avr
+
+    need = avr.missing_tools(sketch=False)
+    require("AVR toolchain", not need, f"apt-get install -y {' '.join(need)}")
+
+
+@pytest.fixture(scope="session")
+def arduino_core():
+    from flyinghand_sym.codegen import avr
+
+    need = avr.missing_tools(sketch=True)
+    require("Arduino AVR core", not need, f"apt-get install -y {' '.join(need)}")
+
+
+@pytest.fixture(scope="session")
+def host_cc():
+    require("host C compiler", shutil.which(os.environ.get("CC", "gcc")) is not None, "apt-get install -y gcc")
+
+
+def assert_rel(actual, expected, rtol: float, what: str = "", scale: float | None = None) -> None:
+    """max |a - e| <= rtol * max(|e|_inf, scale): relative to the vector's size, not per component."""
+    a, e = np.asarray(actual, float).reshape(-1), np.asarray(expected, float).reshape(-1)
+    assert a.shape == e.shape, f"{what}: shape {a.shape} != {e.shape}"
+    ref = max(float(np.max(np.abs(e))) if e.size else 0.0, scale or 0.0, 1e-300)
+    err = float(np.max(np.abs(a - e))) if e.size else 0.0
+    assert err <= rtol * ref, f"{what}: error {err:.3e} > {rtol:g} x {ref:.3e}"

@@ -1,0 +1,118 @@
+"""Generated C against the SymPy model, the no-NaN contract, and generate/--check determinism."""
+
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from flyinghand_sym.codegen.catalogue import entries
+from flyinghand_sym.codegen.generate import representative_vectors
+from flyinghand_sym.codegen.host import HostLibrary, build_host_library
+from flyinghand_sym.codegen.to_casadi import evaluate
+from flyinghand_sym.models import delta as dm
+
+from conftest import ROOT, assert_rel
+from sympy_eval import sympy_evaluate
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory, host_cc):
+    so = build_host_library(ROOT / "generated" / "c", tmp_path_factory.mktemp("host"))
+    return HostLibrary(so)
+
+
+def _random_inputs(params, sf, rng, n):
+    vecs = representative_vectors(params, sf, n)
+    for v in vecs:  # perturb every input away from the representative point
+        for k in v:
+            if k in ("dtheta", "a_m", "omega_m", "domega_m", "f_ext", "M_ext", "ddp_e_m", "dp_e_m", "tau"):
+                v[k] = rng.normal(0, 1.0, np.size(v[k]))
+    return vecs
+
+
+@pytest.mark.parametrize("name", [e.name for e in entries("host")])
+def test_host_c_matches_sympy(params, host, rng, name):
+    e = next(e for e in entries("host") if e.name == name)
+    sf = e.function(params)
+    n_ok = 0
+    for v in _random_inputs(params, sf, rng, 12):
+        full = dict(v)
+        for p in sf.inputs:  # inputs a function needs beyond the representative ones
+            full.setdefault(p.name, rng.normal(0, 0.5, p.size))
+        ref = sympy_evaluate(sf, **full)
+        st, out = host.call(sf, **full)
+        if sf.has_status:
+            assert st == int(ref["status"][0])
+        if st != 0:
+            continue
+        n_ok += 1
+        for p in sf.outputs:
+            if p.name != "status":
+                assert_rel(out[p.name], ref[p.name], 1e-12, f"{name}.{p.name}")
+    assert n_ok >= 6
+
+
+def test_unreachable_returns_nonzero_and_zeroed_outputs(params, host):
+    ik = dm.delta_ik(params.manipulator)
+    st, out = host.call(ik, p_e_m=[0, 0, 0.5])
+    assert st == 1 and np.all(out["theta"] == 0)
+    st, out = host.call(ik, p_e_m=[np.nan, 0, 0.1])
+    assert st != 0 and np.all(np.isfinite(out["theta"])) and np.all(out["theta"] == 0)
+    jac = dm.delta_jacobian(params.manipulator)
+    st, out = host.call(jac, theta=[np.inf, 0, 0])
+    assert st != 0 and np.all(out["J"] == 0)
+
+
+def test_casadi_path_matches_sympy_path(params, rng):
+    """The bridge (SymPy -> CasADi) against SymPy's own printer, for every catalogue function."""
+    for e in entries():
+        sf = e.function(params)
+        for v in _random_inputs(params, sf, rng, 3):
+            for p in sf.inputs:
+                v.setdefault(p.name, rng.normal(0, 0.5, p.size))
+            a, b = evaluate(sf, **v), sympy_evaluate(sf, **v)
+            for p in sf.outputs:
+                assert_rel(a[p.name], b[p.name], 1e-12, f"{e.name}.{p.name}", scale=1e-12)
+
+
+def test_generate_is_deterministic_and_check_detects_drift(tmp_path):
+    gen = tmp_path / "gen"
+    cmd = [sys.executable, "-m", "flyinghand_sym.cli", "generate", "--out", str(gen)]
+    subprocess.run(cmd, check=True, capture_output=True)
+    first = {p.relative_to(gen): p.read_bytes() for p in gen.rglob("*") if p.is_file()}
+    subprocess.run(cmd, check=True, capture_output=True)
+    second = {p.relative_to(gen): p.read_bytes() for p in gen.rglob("*") if p.is_file()}
+    assert first == second
+    # the committed tree is what the code generates
+    committed = {p.relative_to(ROOT / "generated"): p.read_bytes() for p in (ROOT / "generated").rglob("*") if p.is_file()}
+    assert committed == first, "generated/ is stale: run `flyinghand generate`"
+    ok = subprocess.run(cmd + ["--check"], capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    # edit one file, add one: --check names both and exits 1
+    k = gen / "c" / "fh_kernels.c"
+    k.write_text(k.read_text().replace("a1", "a2", 1))
+    (gen / "c" / "stray.c").write_text("int x;\n")
+    bad = subprocess.run(cmd + ["--check"], capture_output=True, text=True)
+    assert bad.returncode == 1
+    assert "c/fh_kernels.c (2 lines differ)" in bad.stderr and "c/stray.c" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 2  # progress line + the one error line
+
+
+def test_changed_parameters_change_the_code(tmp_path, params):
+    from flyinghand_sym.codegen.c_export import library_files
+    from flyinghand_sym.params import load_params
+
+    p2 = tmp_path / "p.toml"
+    p2.write_text("[manipulator]\nforearm = 0.16\n")
+    a = library_files("host", params)["fh_kernels.c"]
+    b = library_files("host", load_params(p2))["fh_kernels.c"]
+    assert a != b
+
+
+def test_every_file_is_stamped():
+    for p in (ROOT / "generated").rglob("*"):
+        if p.is_file():
+            head = p.read_text()[:300]
+            assert "Do not edit" in head or "do not edit" in head, p

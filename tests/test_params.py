@@ -1,0 +1,95 @@
+import subprocess
+import sys
+import tomllib
+
+import pytest
+
+from flyinghand_sym.params import ParameterError, default_toml_text, load_params, params_from_dict
+
+
+def _write(tmp_path, text, name="p.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_every_default_has_value_unit_and_source():
+    data = tomllib.loads(default_toml_text())
+
+    def walk(d, prefix=""):
+        for k, v in d.items():
+            if isinstance(v, dict) and "value" in v:
+                yield prefix + k, v
+            elif isinstance(v, dict):
+                yield from walk(v, prefix + k + ".")
+    leaves = list(walk(data))
+    assert len(leaves) >= 20
+    for key, v in leaves:
+        assert v.get("unit"), f"{key} has no unit"
+        assert v.get("source"), f"{key} has no source"
+
+
+def test_partial_override_and_plain_values(tmp_path):
+    p = load_params(_write(tmp_path, "[manipulator]\nforearm = 0.16\nupper_arm = { value = 0.11, unit = \"m\" }\n"))
+    assert p.manipulator.forearm == 0.16 and p.manipulator.upper_arm == 0.11
+    assert p.manipulator.base_radius == load_params().manipulator.base_radius
+    assert p.digest() != load_params().digest()
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("[manipulator]\nforearm = -0.15\n", "manipulator.forearm = -0.15: must be > 0 (m)"),
+    ("[manipulator]\nmass = 0\n", "manipulator.mass = 0.0: must be > 0 (kg)"),
+    ("[gains.manipulator]\ndamping_ratio = 0.0\n", "gains.manipulator.damping_ratio = 0.0: must be > 0 (-)"),
+    ("[gains.manipulator]\ndamping_ratio = -0.3\n", "gains.manipulator.damping_ratio = -0.3: must be > 0 (-)"),
+    ("[manipulator]\nforearm = \"long\"\n", "manipulator.forearm = \"long\": must be a number (m)"),
+    ("[manipulator]\nforarm = 0.15\n", "manipulator.forarm: unknown key (did you mean 'manipulator.forearm'?)"),
+    ("[manipulator]\nforearm = { unit = \"m\" }\n", "manipulator.forearm: missing key 'value'"),
+    ("[manipulator]\nhome = [0, 0]\n", "manipulator.home = [0, 0]: must be a list of 3 numbers (m)"),
+    ("[manipulator]\ntheta_min = 1.0\ntheta_max = 0.5\n", "manipulator.theta_min = 1.0: must be < manipulator.theta_max"),
+    ("[verify]\npayload_steps = 1.5\n", "verify.payload_steps = 1.5: must be an integer (-)"),
+    ("base = \"none\"\n[environment]\ngravity = 9.81\n", "manipulator: missing key (table)"),
+])
+def test_bad_values_name_key_value_rule_and_unit(tmp_path, text, needle):
+    with pytest.raises(ParameterError) as e:
+        load_params(_write(tmp_path, text))
+    msg = str(e.value)
+    assert needle in msg
+    assert "\n" not in msg
+
+
+def test_missing_key_in_complete_dict():
+    data = tomllib.loads(default_toml_text())
+    del data["manipulator"]["forearm"]
+    with pytest.raises(ParameterError, match=r"^manipulator.forearm: missing key \(m\)$"):
+        params_from_dict(data)
+
+
+def test_no_workspace_is_a_parameter_error(tmp_path):
+    from flyinghand_sym.workspace import require_workspace
+
+    p = load_params(_write(tmp_path, "[manipulator]\nforearm = 0.01\n"))
+    with pytest.raises(ParameterError, match="has no reachable workspace"):
+        require_workspace(p)
+    p = load_params(_write(tmp_path, "[manipulator]\nhome = [0.0, 0.0, 0.5]\n", "h.toml"))
+    with pytest.raises(ParameterError, match=r"manipulator.home = \[0, 0, 0.5\]: not reachable"):
+        require_workspace(p)
+
+
+@pytest.mark.parametrize("cmd", ["generate", "derive", "verify --json OUT/v.json", "arduino --json OUT/a.json"])
+@pytest.mark.parametrize("text", ["[manipulator]\nforearm = -1\n", "[manipulator]\nforearm = 0.01\n", "not toml ["])
+def test_cli_bad_params_exit_2_one_line_nothing_written(tmp_path, cmd, text):
+    bad = _write(tmp_path, text)
+    out = tmp_path / "out"
+    out.mkdir()
+    keep = out / "previous.txt"
+    keep.write_text("earlier result")
+    args = [sys.executable, "-m", "flyinghand_sym.cli", *cmd.replace("OUT", str(out)).split(), "--params", str(bad)]
+    if cmd.split()[0] in ("generate", "derive"):
+        args += ["--out", str(out / "tree")]
+    r = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("flyinghand: error: "), r.stderr
+    assert "Traceback" not in r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["previous.txt"]
+    assert keep.read_text() == "earlier result"
