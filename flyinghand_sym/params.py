@@ -203,7 +203,7 @@ def _cross_checks(p: Params) -> None:
     d = p.manipulator
     if d.theta_min >= d.theta_max:
         raise ParameterError(f"manipulator.theta_min = {d.theta_min}: must be < manipulator.theta_max = {d.theta_max} (rad)")
-    if p.verify.max_payload < p.payload.gripper_mass + p.payload.object_mass:
+    if p.verify.max_payload < (p.payload.gripper_mass + p.payload.object_mass) * (1 - 1e-12):
         raise ParameterError(
             f"verify.max_payload = {p.verify.max_payload}: must be >= payload.gripper_mass + payload.object_mass = "
             f"{p.payload.gripper_mass + p.payload.object_mass:.6g} (kg)")

@@ -314,7 +314,9 @@ def run_sketch(elf: Path, harness: Path, seconds: float, adc_mv: dict[int, int])
     r = subprocess.run(cmd, capture_output=True, timeout=900)
     if r.returncode != 0:
         raise ToolchainError(f"simavr sketch run failed: {r.stderr.decode(errors='replace').strip()}")
-    return r.stdout.decode(errors="replace")
+    text = r.stdout.decode(errors="replace")
+    # simavr's ELF loader reports the sections it loaded on stdout; keep only the firmware's output
+    return "".join(ln for ln in text.splitlines(keepends=True) if not ln.startswith("Loaded "))
 
 
 def float32_inputs(sf: SymbolicFunction, vec: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

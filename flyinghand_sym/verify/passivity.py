@@ -66,6 +66,8 @@ def passivity_indices(sys: ct.StateSpace) -> PassivityIndices:
         try:
             vals[key] = float(fn(sys))
             notes[key] = "LMI solved"
+            if key == "ofp" and vals[key] <= 0:
+                notes[key] = f"LMI solved, index {vals[key]:.6g} <= 0: not output strictly passive"
         except RuntimeError as e:
             vals[key] = None
             notes[key] = ("not output strictly passive (LMI infeasible)" if key == "ofp"

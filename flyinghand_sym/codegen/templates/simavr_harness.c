@@ -87,6 +87,7 @@ int main(int argc, char **argv) {
   avr_init(avr);
   avr->frequency = 16000000;
   avr->log = 0;
+  avr->vcc = avr->avcc = avr->aref = 5000; /* mV: the Mega 2560 runs at 5 V */
   avr_load_firmware(avr, &f);
   if (!uart) {
     size_t cap = 4096;

@@ -1,0 +1,104 @@
+"""The real AVR toolchain: -Werror builds, the float C in simavr against the double model, the
+example sketch on the real Arduino core, and the manifest's figures re-measured."""
+
+import json
+
+import numpy as np
+import pytest
+
+from flyinghand_sym.codegen import avr
+from flyinghand_sym.codegen.arduino import arduino_files
+from flyinghand_sym.codegen.generate import avr_figures, representative_vectors
+from flyinghand_sym.codegen.to_casadi import evaluate
+from flyinghand_sym.fileio import write_tree
+
+from conftest import ROOT
+
+pytestmark = pytest.mark.avr
+
+
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory, params, avr_tools):
+    return avr.build_bench(params, tmp_path_factory.mktemp("avr"))
+
+
+def _vectors(params, sf, rng, n):
+    vecs = representative_vectors(params, sf, n)
+    for v in vecs:
+        for k in ("dtheta", "a_m", "omega_m", "domega_m"):
+            if k in v:
+                v[k] = rng.normal(0, 1.0, 3)
+    return vecs
+
+
+@pytest.mark.parametrize("name", ["fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control"])
+def test_float_c_in_simavr_matches_the_double_model(params, bench, rng, name):
+    sf = next(f for f in bench.fns if f.name == name)
+    vecs = _vectors(params, sf, rng, 16)
+    results = avr.run_vectors(bench, name, vecs)
+    worst = 0.0
+    for v, r in zip(vecs, results):
+        ref = evaluate(sf, **avr.float32_inputs(sf, v))
+        assert r.status == int(ref["status"][0])
+        for p in sf.outputs:
+            if p.name == "status":
+                continue
+            e, a = ref[p.name], r.outputs[p.name]
+            err = float(np.max(np.abs(a - e)) / max(np.max(np.abs(e)), 1e-30))
+            worst = max(worst, err)
+            assert err <= 1e-4, f"{name}.{p.name}: relative error {err:.2e}"
+        assert r.cycles > 100 and r.stack_bytes > 0
+    print(f"{name}: worst relative error {worst:.2e} over {len(vecs)} vectors")
+
+
+def test_avr_status_paths_zero_the_outputs(bench):
+    (r,) = avr.run_vectors(bench, "fh_delta_ik", [{"p_e_m": np.array([0.0, 0.0, 0.5])}])
+    assert r.status == 1 and np.all(r.outputs["theta"] == 0)
+    (r,) = avr.run_vectors(bench, "fh_delta_fk", [{"theta": np.array([np.nan, 0.0, 0.0])}])
+    assert r.status != 0 and np.all(r.outputs["p_e_m"] == 0)
+
+
+def test_library_builds_with_werror_and_fits(bench):
+    assert bench.library.sram_bytes <= 1024
+    assert bench.library.flash_bytes <= 32 * 1024
+    flash, sram = avr.firmware_size(bench.elf)
+    assert flash > bench.library.flash_bytes  # the float runtime and the bench are linked in
+
+
+def test_a_warning_fails_the_library_build(tmp_path, params, avr_tools):
+    lib = tmp_path / "FlyingHand"
+    files = arduino_files(params)
+    files["src/fh_api.c"] += "\nstatic int unused_helper(void) { return 1; }\n"
+    write_tree(lib, files)
+    with pytest.raises(avr.ToolchainError, match="unused_helper"):
+        avr.build_library(lib, tmp_path / "obj")
+
+
+def test_manifest_figures_are_current(params, tmp_path, avr_tools):
+    committed = json.loads((ROOT / "generated" / "MANIFEST.json").read_text())["arduino"]
+    assert committed == json.loads(json.dumps(avr_figures(params, tmp_path)))
+    assert set(committed["functions"]) == {"fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control"}
+
+
+@pytest.mark.arduino
+def test_example_sketch_builds_on_the_arduino_core_and_runs(params, tmp_path, arduino_core):
+    lib = tmp_path / "FlyingHand"
+    write_tree(lib, arduino_files(params))
+    elf = avr.build_sketch(lib, tmp_path / "sketch")
+    flash, sram = avr.firmware_size(elf)
+    assert flash < 64 * 1024 and sram < 4096
+    harness = avr.build_harness(tmp_path / "h")
+    # potentiometers at mid scale: all three joints at the middle of their stops
+    out = avr.run_sketch(elf, harness, 1.1, {0: 2500, 1: 2500, 2: 2500})
+    lines = [ln for ln in out.splitlines() if ln.startswith("loops ")]
+    assert lines, out
+    fields = lines[-1].split()
+    kv = dict(zip(fields[0::2], fields[1::2]))
+    assert kv["status"] == "0"
+    d = params.manipulator
+    th = d.theta_min + (d.theta_max - d.theta_min) * 511 / 1023  # analogRead of 2500 mV at 5 V reference
+    from flyinghand_sym.workspace import Delta
+
+    p = Delta(d).fk([th] * 3)
+    mm = [float(x) for x in fields[fields.index("p_mm") + 1:]]
+    np.testing.assert_allclose(mm, 1000 * p, atol=0.02)

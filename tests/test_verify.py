@@ -1,0 +1,150 @@
+"""Passivity, poles and the sampled loop: boundaries just inside and just outside, and independent
+formulas for every number the report states."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from flyinghand_sym.control.impedance import design_gains
+from flyinghand_sym.verify import linear, passivity
+from flyinghand_sym.verify.manipulator import symbolic_closed_loop, verify_manipulator
+
+pytestmark = pytest.mark.cvxopt
+
+
+@pytest.mark.parametrize("m, K, D", [(0.25, 100.0, 7.0), (0.4, 30.0, 0.5), (1.0, 400.0, 12.0)])
+def test_ofp_index_equals_damping_and_boundary(m, K, D):
+    sys_ = linear.loop_ss(m, [K] * 3, [D] * 3)
+    idx = passivity.passivity_indices(sys_)
+    assert idx.ofp_index == pytest.approx(D, rel=1e-6)
+    assert abs(idx.ifp_index) < 1e-6
+    # one axis of (13): passive with its index shifted by D - 1e-6, not by D + 1e-6
+    axis = linear.loop_ss(m, [K], [D])
+    assert passivity.is_passive(passivity.shifted_by_output_feedback(axis, D - 1e-6))
+    assert not passivity.is_passive(passivity.shifted_by_output_feedback(axis, D + 1e-6))
+    # the 3-axis LMI is solved to a looser tolerance by cvxopt: its boundary at +-1e-4
+    assert passivity.is_passive(passivity.shifted_by_output_feedback(sys_, D - 1e-4))
+    assert not passivity.is_passive(passivity.shifted_by_output_feedback(sys_, D + 1e-4))
+
+
+def test_not_output_strictly_passive_is_reported_not_raised():
+    # no damping: lossless, passive but not output strictly passive
+    idx = passivity.passivity_indices(linear.loop_ss(0.25, [100.0] * 3, [0.0] * 3))
+    assert idx.ofp_index is None or idx.ofp_index <= 1e-6
+    if idx.ofp_index is None:
+        assert "not output strictly passive" in idx.ofp_note
+    # negative damping: active; its OFP index is the (negative) damping
+    idx = passivity.passivity_indices(linear.loop_ss(0.25, [100.0] * 3, [-1.0] * 3))
+    assert idx.ofp_index == pytest.approx(-1.0, rel=1e-6) and "not output strictly passive" in idx.ofp_note
+    assert not idx.passive
+    # force -> position of the same loop (relative degree 2): the LMI is infeasible, reported as such
+    import control as ct
+
+    s = linear.loop_ss(0.25, [100.0], [7.0])
+    idx = passivity.passivity_indices(ct.ss(s.A, s.B, np.array([[1.0, 0.0]]), 0))
+    assert idx.ofp_index is None and idx.ofp_note.startswith("not output strictly passive (LMI infeasible)")
+
+
+def test_poles_damping_and_observability_against_closed_form():
+    m, w, z = 0.3, 15.0, 0.6
+    K, D = m * w * w, 2 * z * m * w
+    sys_ = linear.loop_ss(m, [K] * 3, [D] * 3)
+    p = linear.poles(sys_)
+    expect = np.array([-z * w - 1j * w * np.sqrt(1 - z * z)] * 3 + [-z * w + 1j * w * np.sqrt(1 - z * z)] * 3)
+    np.testing.assert_allclose(np.sort_complex(p), np.sort_complex(expect), rtol=1e-10)
+    wn, zeta, _ = linear.damping(sys_)
+    np.testing.assert_allclose(wn, w, rtol=1e-10)
+    np.testing.assert_allclose(zeta, z, rtol=1e-10)
+    obs, rank, n = linear.zero_state_observable(sys_)
+    assert obs and rank == n == 6
+    # a loop with no stiffness is not zero-state observable: p can sit anywhere with p' = 0
+    assert not linear.zero_state_observable(linear.loop_ss(m, [0.0] * 3, [D] * 3))[0]
+
+
+def _explicit_sampled(m, K, D, T):
+    """ZOH double integrator with the law one sample late, written out by hand (per axis)."""
+    return np.array([[1.0, T, T * T / (2 * m)], [0.0, 1.0, T / m], [-K, -D, 0.0]])
+
+
+@pytest.mark.parametrize("m, K, D", [(0.25, 100.0, 7.0), (0.55, 100.0, 7.0), (0.25, 900.0, 2.0)])
+def test_sampled_loop_and_its_limit(m, K, D):
+    T = 0.002
+    rho = linear.spectral_radius(linear.sampled_loop(m, [K], [D], T))
+    assert rho == pytest.approx(np.max(np.abs(np.linalg.eigvals(_explicit_sampled(m, K, D, T)))), rel=1e-10)
+    Tmax = linear.max_stable_sample_time(m, [K], [D])
+    below = np.max(np.abs(np.linalg.eigvals(_explicit_sampled(m, K, D, Tmax * (1 - 1e-6)))))
+    above = np.max(np.abs(np.linalg.eigvals(_explicit_sampled(m, K, D, Tmax * (1 + 1e-6)))))
+    assert below < 1.0 < above
+    # the 3-axis loop has the same limit
+    assert linear.max_stable_sample_time(m, [K] * 3, [D] * 3) == pytest.approx(Tmax, rel=1e-6)
+
+
+def test_verify_flags_a_loop_rate_below_the_limit(params, tmp_path):
+    g = design_gains(params.manipulator.mass, params.gains.manipulator)
+    Tmax = linear.max_stable_sample_time(params.manipulator.mass, [g.stiffness] * 3, [g.damping] * 3)
+    slow = tmp_path / "slow.toml"
+    slow.write_text(f"[firmware]\nloop_rate = {1.0 / (Tmax * 1.01)}\n")
+    from flyinghand_sym.params import load_params
+
+    res = verify_manipulator(load_params(slow))
+    assert res["verdict"] == "fail"
+    assert any("sampled loop unstable at T" in r for r in res["reasons"])
+    fast = tmp_path / "fast.toml"
+    fast.write_text(f"[firmware]\nloop_rate = {1.0 / (Tmax * 0.99)}\n[verify]\nmax_payload = 0.15\n")
+    res = verify_manipulator(load_params(fast))
+    assert not any("sampled loop unstable at T" in r for r in res["reasons"])
+
+
+def test_symbolic_closed_loop_and_storage_identity():
+    cl = symbolic_closed_loop()
+    assert cl["residual_is_zero"]
+    assert cl["proof"].holds
+    # the identity is not vacuous: a wrong damping term breaks it
+    s = cl["symbols"]
+    wrong = cl["ddp"] + sp_matrix_bump(s)
+    bad = passivity.prove_storage_identity(s["m"] + s["m_pl"], s["K"], s["D"], s["p"], s["dp"], s["p_ref"], s["d"], wrong)
+    assert not bad.holds
+
+
+def sp_matrix_bump(s):
+    import sympy as sp
+
+    return sp.Matrix([s["dp"][0] / (s["m"] + s["m_pl"]), 0, 0])
+
+
+def test_verify_cli_writes_json_report_and_plots(tmp_path):
+    out = tmp_path / "v.json"
+    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "verify", "--json", str(out), "--strict"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(out.read_text())
+    m = doc["subsystems"]["manipulator"]
+    for key in ("stiffness", "damping", "ofp_index", "ifp_index", "poles", "zero_state_observable", "verdict"):
+        assert key in m, key
+    for key in ("sample_time_s", "spectral_radius", "max_stable_sample_time_s"):
+        assert key in m["discrete"], key
+    assert m["verdict"] == "pass" and doc["verdict"] == "pass"
+    assert m["stiffness"] == pytest.approx(0.25 * 20.0 ** 2) and m["damping"] == pytest.approx(2 * 0.7 * 0.25 * 20)
+    assert m["ofp_index"] == pytest.approx(m["damping"], rel=1e-6)
+    assert m["discrete"]["sample_time_s"] == pytest.approx(0.002)
+    assert m["discrete"]["spectral_radius"] < 1 and m["discrete"]["max_stable_sample_time_s"] > 0.002
+    assert len(m["poles"]) == 6 and all(p[0] < 0 for p in m["poles"])
+    assert m["workspace_sweep"]["max_pole_deviation_rel"] < 1e-6
+    md = (tmp_path / "v.md").read_text()
+    assert "verdict **PASS**" in md and f"{m['ofp_index']:.6g}" in md
+    for png in ("v_manipulator_poles.png", "v_manipulator_bode.png", "v_manipulator_step.png"):
+        assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"({png})" in md
+
+
+def test_verify_strict_fails_on_a_failing_verdict(tmp_path):
+    slow = tmp_path / "slow.toml"
+    slow.write_text("[firmware]\nloop_rate = 20.0\n")
+    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "verify", "--json", str(tmp_path / "v.json"),
+                        "--params", str(slow), "--strict"], capture_output=True, text=True)
+    assert r.returncode == 1
+    assert "sampled loop unstable" in r.stderr.strip().splitlines()[-1]
+    assert json.loads((tmp_path / "v.json").read_text())["verdict"] == "fail"
