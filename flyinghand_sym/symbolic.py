@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import sympy as sp
 
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+ANGLE_DOMAIN_STATUS = 3
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,9 @@ class SymbolicFunction:
     paper_ref: str
     intermediates: tuple[tuple[sp.Symbol, sp.Expr], ...] = field(default_factory=tuple)
     status_doc: str = ""
+    # (input port name, lo, hi): valid calls keep that input within [lo, hi] (rad); the embedded build
+    # uses it for polynomial sin/cos and reports status ANGLE_DOMAIN_STATUS outside it
+    angle_domain: tuple | None = None
 
     def __post_init__(self):
         names = [p.name for p in self.inputs + self.outputs]

@@ -102,3 +102,9 @@ def test_example_sketch_builds_on_the_arduino_core_and_runs(params, tmp_path, ar
     p = Delta(d).fk([th] * 3)
     mm = [float(x) for x in fields[fields.index("p_mm") + 1:]]
     np.testing.assert_allclose(mm, 1000 * p, atol=0.02)
+
+
+def test_angles_beyond_the_domain_report_status_3(params, bench):
+    _, lo, hi = __import__("flyinghand_sym.models.delta", fromlist=["x"]).angle_domain(params.manipulator)
+    (r,) = avr.run_vectors(bench, "fh_delta_fk", [{"theta": np.array([hi + 0.01, 0.2, 0.2])}])
+    assert r.status == 3 and np.all(r.outputs["p_e_m"] == 0)

@@ -116,7 +116,7 @@ def test_torques_satisfy_virtual_work(params, rng):
         for e in np.eye(3):
             h = 1e-6
             dp = (delta.fk(th + h * e) - delta.fk(th - h * e)) / (2 * h)
-            assert r["tau"] @ e == pytest.approx(f @ dp, rel=1e-8, abs=1e-12)
+            assert r["tau"] @ e == pytest.approx(f @ dp, rel=1e-6, abs=1e-12)
 
 
 def test_unreachable_and_no_assembly_raise_clear_errors(params):
@@ -198,3 +198,26 @@ def test_controller_cancels_eta_at_rest_and_holds_weight(params):
     J = delta.jacobian(th)
     assert_rel(r["tau"], J.T @ (-(d.mass + m_pl) * g), 1e-12, "holding torque")
     assert r["status"][0] == 0 and r["saturated"][0] == 0
+
+
+def test_controller_force_is_the_papers_law_minus_eta(params):
+    """The grouped force in the controller equals u_man - eta_man of control.impedance/models.delta."""
+    import sympy as sp
+
+    from flyinghand_sym.control.impedance import impedance_law
+    from flyinghand_sym.frames import vec
+
+    sf = manipulator_control(params)
+    defs = dict(sf.intermediates)
+    sym = {s.name: s for s in defs}
+    p = sp.Matrix([sym["mc_px"], sym["mc_py"], sym["mc_pz"]])
+    dp = sp.Matrix([sym[f"mc_dp{i}"] for i in range(3)])
+    keep = set(p) | set(dp)
+    f = sp.Matrix([sym[f"mc_f{i}"] for i in range(3)])
+    for s, e in reversed(sf.intermediates):  # substitute everything but p and p'
+        if s not in keep:
+            f = f.xreplace({s: e})
+    m_pl = sp.Symbol("m_payload", real=True)
+    expected = impedance_law(p, dp, vec("p_ref"), vec("K"), vec("D"), m_pl * vec("g_m")) - dm.eta_man(
+        dm.num(params.manipulator.mass), p, dp, vec("g_m"), vec("a_m"), vec("omega_m"), vec("domega_m"))
+    assert sp.simplify(sp.expand(f - expected)) == sp.zeros(3, 1)

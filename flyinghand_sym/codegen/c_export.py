@@ -17,6 +17,8 @@ import casadi as ca
 from ..params import Params
 from ..symbolic import SymbolicFunction
 from .catalogue import Entry, entries
+from ..symbolic import ANGLE_DOMAIN_STATUS
+from .approx import sincos_poly
 from .to_casadi import op_count, to_casadi
 
 FH_ERR_NONFINITE = 100
@@ -35,17 +37,18 @@ def kernel_name(sf: SymbolicFunction) -> str:
     return KERNEL_PREFIX + sf.name[len("fh_"):]
 
 
-def kernel_function(sf: SymbolicFunction) -> ca.Function:
-    return to_casadi(sf, kernel_name(sf))
+def kernel_function(sf: SymbolicFunction, target: str = "host") -> ca.Function:
+    """The CasADi kernel of ``sf``; the Arduino build uses polynomial sin/cos on the joint angles."""
+    return to_casadi(sf, kernel_name(sf), target == "arduino")
 
 
-def kernels_source(fns: list[SymbolicFunction], real: str) -> str:
+def kernels_source(fns: list[SymbolicFunction], real: str, target: str) -> str:
     """CasADi C of all kernels in one translation unit (deterministic)."""
     opts = {"casadi_real": real, "casadi_int": "int", "with_header": False, "prefix": "fhk_",
             "with_export": False}
     cg = ca.CodeGenerator("fh_kernels.c", opts)
     for sf in fns:
-        cg.add(kernel_function(sf))
+        cg.add(kernel_function(sf, target))
     with tempfile.TemporaryDirectory() as tmp:
         cg.generate(tmp + os.sep)
         with open(os.path.join(tmp, "fh_kernels.c")) as fh:
@@ -113,7 +116,7 @@ def signature(sf: SymbolicFunction) -> str:
     return f"int {sf.name}({', '.join(ins + outs)})"
 
 
-def _doc_comment(sf: SymbolicFunction, e: Entry) -> str:
+def _doc_comment(sf: SymbolicFunction, e: Entry, target: str) -> str:
     lines = [sf.doc, f"Implements {sf.paper_ref}. Catalogue entry {e.name} ({e.module}).", ""]
     for p in sf.inputs:
         lines.append(f"@param[in]  {p.name} [{p.size}] {p.doc}")
@@ -124,6 +127,13 @@ def _doc_comment(sf: SymbolicFunction, e: Entry) -> str:
     lines.append(f"@return {st}; {FH_ERR_NONFINITE} a non-finite result. On non-zero every output is zeroed.")
     if sf.status_doc:
         lines.append(f"        ({sf.status_doc})")
+    if target == "arduino" and sf.angle_domain is not None:
+        name, lo, hi = sf.angle_domain
+        poly = sincos_poly(max(abs(lo), abs(hi)))
+        lines.append(f"        {ANGLE_DOMAIN_STATUS}: {name} outside [{lo:.4f}, {hi:.4f}] rad (beyond a stop by more than "
+                     "0.1 rad: a sensor fault).")
+        lines.append(f"This build evaluates sin/cos of {name} by polynomials with proven |error| <= "
+                     f"{poly.sin_bound:.2e} (sin), {poly.cos_bound:.2e} (cos) on that interval.")
     return "/**\n" + "".join(f" * {ln}".rstrip() + "\n" for ln in lines) + " */\n"
 
 
@@ -136,7 +146,7 @@ def header_source(target: str, params: Params, guard: str) -> str:
            "#define FH_OK 0\n", f"#define FH_ERR_NONFINITE {FH_ERR_NONFINITE}\n\n"]
     for e in entries(target):
         sf = e.function(params)
-        out.append(_doc_comment(sf, e))
+        out.append(_doc_comment(sf, e, target))
         out.append(signature(sf) + ";\n\n")
     out.append("#ifdef __cplusplus\n}\n#endif\n\n#endif\n")
     return "".join(out)
@@ -179,7 +189,7 @@ def library_files(target: str, params: Params) -> dict[str, str]:
     return {
         header: header_source(target, params, guard),
         "fh_api.c": wrappers_source(target, params, header),
-        "fh_kernels.c": kernels_source(fns, real),
+        "fh_kernels.c": kernels_source(fns, real, target),
     }
 
 

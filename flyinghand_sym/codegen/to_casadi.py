@@ -11,13 +11,15 @@ simulation, notebooks) and the generated C go through this one translation.
 
 from __future__ import annotations
 
+import functools
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 import sympy as sp
 
-from ..symbolic import SymbolicFunction
+from ..symbolic import ANGLE_DOMAIN_STATUS, SymbolicFunction
+from .approx import horner, sincos_poly
 
 _UNARY = {
     sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan, sp.asin: ca.asin, sp.acos: ca.acos, sp.atan: ca.atan,
@@ -32,8 +34,24 @@ def _sq(x):
 
 
 class _Translator:
-    def __init__(self, env: dict):
+    def __init__(self, env: dict, poly=None, approx_args=()):
         self.memo: dict = dict(env)
+        self.poly = poly  # SinCosPoly or None
+        self.approx_args = set(approx_args)
+        self._x2: dict = {}
+
+    def _trig_poly(self, e, scale: float = 1.0):
+        """Polynomial sin/cos of an angle input (embedded build), ``scale`` folded into the coefficients."""
+        x = self(e.args[0])
+        if e.args[0] not in self._x2:
+            self._x2[e.args[0]] = x * x
+        t = self._x2[e.args[0]]
+        if isinstance(e, sp.sin):
+            return x * horner(t, self.poly.sin_coef, scale)
+        return horner(t, self.poly.cos_coef, scale)
+
+    def _approximable(self, e) -> bool:
+        return self.poly is not None and isinstance(e, (sp.sin, sp.cos)) and e.args[0] in self.approx_args
 
     def __call__(self, e):
         try:
@@ -87,12 +105,10 @@ class _Translator:
         if e is sp.pi:
             return ca.SX(float(sp.pi))
         if e.is_Add:
-            terms = [self(a) for a in e.args]
-            out = terms[0]
-            for t in terms[1:]:
-                out = out + t
-            return out
+            return functools.reduce(lambda a, b: a + b, [self(a) for a in e.args])
         if e.is_Mul:
+            if len(e.args) == 2 and e.args[0].is_Number and self._approximable(e.args[1]):
+                return self._trig_poly(e.args[1], float(e.args[0]))
             num, den = [], []
             for a in e.args:
                 if a.is_Pow and a.exp.is_Integer and a.exp < 0:
@@ -109,18 +125,9 @@ class _Translator:
             return self._pow(e.base, e.exp)
         if isinstance(e, sp.atan2):
             return ca.atan2(self(e.args[0]), self(e.args[1]))
-        if isinstance(e, sp.Max):
-            args = [self(a) for a in e.args]
-            out = args[0]
-            for a in args[1:]:
-                out = ca.fmax(out, a)
-            return out
-        if isinstance(e, sp.Min):
-            args = [self(a) for a in e.args]
-            out = args[0]
-            for a in args[1:]:
-                out = ca.fmin(out, a)
-            return out
+        for cls, op in ((sp.Max, ca.fmax), (sp.Min, ca.fmin), (sp.Or, ca.logic_or), (sp.And, ca.logic_and)):
+            if isinstance(e, cls):
+                return functools.reduce(op, [self(a) for a in e.args])
         if isinstance(e, sp.Piecewise):
             out = None
             for val, cond in reversed(e.args):
@@ -142,28 +149,23 @@ class _Translator:
             return self(e.lhs) >= self(e.rhs)
         if isinstance(e, sp.Eq):
             return self(e.lhs) == self(e.rhs)
-        if isinstance(e, sp.Or):
-            args = [self(a) for a in e.args]
-            out = args[0]
-            for a in args[1:]:
-                out = ca.logic_or(out, a)
-            return out
-        if isinstance(e, sp.And):
-            args = [self(a) for a in e.args]
-            out = args[0]
-            for a in args[1:]:
-                out = ca.logic_and(out, a)
-            return out
         if isinstance(e, sp.Not):
             return ca.logic_not(self(e.args[0]))
+        if self._approximable(e):
+            return self._trig_poly(e)
         fn = _UNARY.get(e.func)
         if fn is not None:
             return fn(self(e.args[0]))
         raise NotImplementedError(f"no CasADi translation for {e.func.__name__}: {e}")
 
 
-def translate(sf: SymbolicFunction):
-    """SX input symbols and SX outputs (lists, in port order) of a SymbolicFunction."""
+def translate(sf: SymbolicFunction, approx_trig: bool = False):
+    """SX input symbols and SX outputs (lists, in port order) of a SymbolicFunction.
+
+    With ``approx_trig`` (the embedded build) sin/cos of the input named in ``sf.angle_domain`` become
+    the polynomials of :mod:`.approx`, and the status output reports ANGLE_DOMAIN_STATUS for an angle
+    outside the domain.
+    """
     env, sx_in = {}, []
     for port in sf.inputs:
         x = ca.SX.sym(port.name, port.size)
@@ -171,7 +173,15 @@ def translate(sf: SymbolicFunction):
         for i, s in enumerate(flat):
             env[s] = x[i]
         sx_in.append(x)
-    tr = _Translator(env)
+    poly, angles, outside = None, (), None
+    if approx_trig and sf.angle_domain is not None:
+        port_name, lo, hi = sf.angle_domain
+        port = sf.input(port_name)
+        poly = sincos_poly(max(abs(lo), abs(hi)))
+        angles = list(port.value)
+        x = sx_in[[p.name for p in sf.inputs].index(port_name)]
+        outside = ca.logic_or(ca.mmin(x) < lo, ca.mmax(x) > hi)
+    tr = _Translator(env, poly, angles)
     for s, e in sf.intermediates:
         tr.memo[s] = tr(e)
     sx_out = []
@@ -179,21 +189,26 @@ def translate(sf: SymbolicFunction):
         m = port.value
         # column-major flattening, as CasADi and the C API store matrices
         cells = [m[i, j] for j in range(m.cols) for i in range(m.rows)]
-        sx_out.append(ca.vertcat(*[tr(c) for c in cells]) if cells else ca.SX(0, 1))
+        out = ca.vertcat(*[tr(c) for c in cells]) if cells else ca.SX(0, 1)
+        if outside is not None and port.name == "status":
+            out = ca.if_else(outside, float(ANGLE_DOMAIN_STATUS), out)
+        sx_out.append(out)
     return sx_in, sx_out
 
 
 @lru_cache(maxsize=None)
-def to_casadi(sf: SymbolicFunction, name: str | None = None) -> ca.Function:
+def to_casadi(sf: SymbolicFunction, name: str | None = None, approx_trig: bool = False) -> ca.Function:
     """CasADi SX Function of ``sf`` (named ``name`` or ``sf.name``), inputs/outputs named by port."""
-    sx_in, sx_out = translate(sf)
+    sx_in, sx_out = translate(sf, approx_trig)
     return ca.Function(name or sf.name, sx_in, sx_out, [p.name for p in sf.inputs], [p.name for p in sf.outputs],
                        {"cse": True})
 
 
-def evaluate(sf: SymbolicFunction, **inputs) -> dict[str, np.ndarray]:
-    """Evaluate ``sf`` numerically (double) through its CasADi Function. Outputs as flat float arrays."""
-    f = to_casadi(sf)
+def evaluate(sf: SymbolicFunction, approx_trig: bool = False, **inputs) -> dict[str, np.ndarray]:
+    """Evaluate ``sf`` numerically (double) through its CasADi Function. Outputs as flat float arrays.
+
+    ``approx_trig`` evaluates the embedded build's math (polynomial sin/cos) in double."""
+    f = to_casadi(sf, None, approx_trig)
     missing = [p.name for p in sf.inputs if p.name not in inputs]
     if missing:
         raise TypeError(f"{sf.name}: missing inputs {missing}")

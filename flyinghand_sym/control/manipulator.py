@@ -16,7 +16,6 @@ from ..frames import vec
 from ..models import delta as dm
 from ..params import Params
 from ..symbolic import Chain, Port, SymbolicFunction
-from .impedance import impedance_law
 
 
 @lru_cache(maxsize=None)
@@ -31,15 +30,17 @@ def manipulator_control(params: Params) -> SymbolicFunction:
     g_m, a_m, w, dw = (x.value for x in bm)
     m_pl = sp.Symbol("m_payload", real=True)
     ch = Chain("mc_")
-    centres, tangents, p, no_assembly = dm.fk_chain(g, ch, theta)
-    A, beta, adj, det, inv_det, singular = dm.jacobian_chain(g, ch, centres, tangents, p)
-    bdt = sp.Matrix([beta[k] * dtheta[k] for k in range(3)])
-    dp = ch.let_matrix("dp", adj * bdt * inv_det)                        # p' = J theta'
-    u_ff = m_pl * g_m                                                     # gravity feed-forward
-    u = ch.let_matrix("u", impedance_law(p, dp, p_ref, K, D, u_ff))
-    f_act = ch.let_matrix("f", u - dm.eta_man(m, p, dp, g_m, a_m, w, dw))  # paper (8)
-    x = ch.let_matrix("x", adj.T * f_act * inv_det)                       # A^-T f
-    tau_raw = [ch.let(f"tr{k}", beta[k] * x[k]) for k in range(3)]        # tau = J^T f = beta o A^-T f
+    kin = dm.fk_chain(g, ch, theta)
+    jac = dm.jacobian_chain(g, ch, kin)
+    p, no_assembly, singular = kin.p, kin.no_assembly, jac.singular
+    dp = jac.times(ch, "dp", dtheta)                                     # p' = J theta'
+    # f_act = u_man - eta_man (paper (8)) with u_man = -K (p - p*) - D p' - m_pl g_m (paper (10)) and
+    # eta_man = m (g_m - a_base), grouped as -K (p - p*) - D p' - (m + m_pl) g_m + m a_base
+    a_base = dm.base_acceleration(p, dp, a_m, w, dw, ch)
+    mt = ch.let("mt", m + m_pl)
+    f_act = ch.let_matrix("f", sp.Matrix([-K[i] * (p[i] - p_ref[i]) - D[i] * dp[i] - mt * g_m[i] + m * a_base[i]
+                                          for i in range(3)]))
+    tau_raw = jac.transpose_times(ch, "tr", f_act)                        # tau = J^T f
     tau = sp.Matrix([sp.Min(sp.Max(t, -tau_max), tau_max) for t in tau_raw])
     saturated = sp.Piecewise((1, sp.Max(*[sp.Abs(t) for t in tau_raw]) > tau_max), (0, True))
     status = sp.Piecewise((1, no_assembly), (2, singular), (0, True))
@@ -58,5 +59,5 @@ def manipulator_control(params: Params) -> SymbolicFunction:
                  Port("status", sp.Matrix([status]), "0 ok; 1 no assembly; 2 parallel singularity")),
         doc="Manipulator impedance controller: FK, p' = J theta', u = -K (p - p*) - D p' - m_payload g_m, "
             "f = u - eta_man, tau = J^T f.",
-        paper_ref="paper (8), (9), (10)", intermediates=ch.as_tuple(),
+        paper_ref="paper (8), (9), (10)", intermediates=ch.as_tuple(), angle_domain=dm.angle_domain(d),
         status_doc="1: no assembly; 2: parallel singularity (outputs zeroed)")

@@ -18,8 +18,8 @@ from ..symbolic import Chain
 from ..verify.manipulator import symbolic_closed_loop
 
 _GREEK = {"rho": r"\rho", "beta": r"\beta", "th": r"\theta", "eta": r"\eta"}
-_NAMES = {"c": r"\cos\theta", "s": r"\sin\theta", "ea": "a", "eb": "b", "nn": r"|n|^2", "nns": r"|n|^2_{\ge}",
-          "h2": "h^2", "idet": r"\det{}^{-1}", "det": r"\det A", "S2": "S^2", "tr": r"\tau^{raw}", "dp": r"\dot p",
+_NAMES = {"c": r"\cos\theta", "s": r"\sin\theta", "ea": "a", "eb": "b", "ez": r"\Delta z", "ew": r"\Delta w", "lc": r"L_u\cos\theta", "zc": "z", "cx": "c_x", "cy": "c_y",
+          "au": "(a u)", "d2": r"\det M", "id2": r"\det M^{-1}", "disc": r"\Delta", "idet": r"\det{}^{-1}", "det": r"\det A", "S2": "S^2", "tr": r"\tau^{raw}", "dp": r"\dot p",
           "fa": "f_{act}", "ddp": r"\ddot p", "bs": r"\beta^{safe}", "x": "x", "f": "f_{act}"}
 
 
@@ -34,7 +34,7 @@ def _latex_name(sym: sp.Symbol, prefix: str) -> str:
     if base == "A" and len(idx) == 2:
         return f"A_{{{idx[0]}{idx[1]}}}"
     if base == "adj" and len(idx) == 2:
-        return rf"\mathrm{{adj}}(A)_{{{idx[0]}{idx[1]}}}"
+        return rf"\mathrm{{adj}}(A)_{{{idx[1]}{idx[0]}}}"  # adj{j}{i}: entry i of column j
     tex = _GREEK.get(base, _NAMES.get(base, base if len(base) == 1 else rf"\mathrm{{{base}}}"))
     return f"{tex}_{{{idx}}}" if idx else tex
 
@@ -68,10 +68,10 @@ def delta_markdown() -> str:
     ik = Chain("ik_")
     _, ik_status = dm.ik_chain(g, ik, p)
     fk = Chain("fk_")
-    centres, tangents, p_fk, no_asm = dm.fk_chain(g, fk, th)
+    kin = dm.fk_chain(g, fk, th)
     jc = Chain("fk_")
     jc.items = list(fk.items)
-    A, beta, adj, det, inv_det, singular = dm.jacobian_chain(g, jc, centres, tangents, p_fk)
+    dm.jacobian_chain(g, jc, kin)
     jac_only = Chain("fk_")
     jac_only.items = jc.items[len(fk.items):]
     names = _names([(ik, "ik_"), (fk, "fk_"), (jc, "fk_")])
@@ -139,11 +139,15 @@ $[\\theta_{{min}}, \\theta_{{max}}]$ (status 2). As generated (the square root c
 {_chain_block(ik, names, "2.ik")}
 ## Forward kinematics (closed form, working side)
 
-The three spheres $|p - c_k| = L_f$ meet in two points symmetric about the plane of the centres. With
-$a = c_2 - c_1$, $b = c_3 - c_1$, $n = a \\times b$, the circumcentre of the centres is
-$c_1 + q$, $q = \\big((|a|^2 b - |b|^2 a) \\times n\\big) / (2|n|^2)$, and
-$p = c_1 + q + t\\, n$ with $t = \\operatorname{{sign}}(n_z) \\sqrt{{(L_f^2 - |q|^2)/|n|^2}}$, the sign choosing the
-solution further on the working side ($+z_m$). No assembly when $h^2 = L_f^2 - |q|^2 < 0$ (status 1).
+The three spheres $|p - c_k| = L_f$, $c_k = (\\rho_k u_k, z_k)$, $\\rho_k = R - r + L_u\\cos\\theta_k$,
+$z_k = L_u \\sin\\theta_k$. Subtracting the first sphere's equation from the others leaves two equations
+linear in $(x, y)$ for a given $z$ (using $|c_k|^2 = (R-r)^2 + L_u^2 + 2(R-r)L_u\\cos\\theta_k$):
+$M (x, y)^T = \\Delta z\\, z + \\Delta w$ with rows $M_k = (c_k - c_1)_{{xy}}$,
+$\\Delta z_k = z_1 - z_k$, $\\Delta w_k = (R - r) L_u (\\cos\\theta_k - \\cos\\theta_1)$. So $x = a_x z + b_x$,
+$y = a_y z + b_y$, and the first sphere gives $q_a z^2 + 2 q_b z + q_c = 0$, whose larger root
+$z = (-q_b + \\sqrt{{q_b^2 - q_a q_c}})/q_a$ ($q_a > 0$) is the solution further on the working side ($+z_m$).
+No assembly when the discriminant is negative (status 1); $\\det M = \\tfrac{{\\sqrt 3}}{{2}}(\\rho_1\\rho_2 + \\rho_1\\rho_3 +
+\\rho_2\\rho_3)$ vanishes only when the centres' projections are collinear (also status 1).
 
 {_chain_block(fk, names, "2.fk")}
 ## Jacobian from the loop closure
@@ -154,8 +158,9 @@ $\\beta_k = A_k\\, \\partial_{{\\theta_k}} E_k$, $\\partial_{{\\theta_k}} E_k = 
 
 $$ J = A^{{-1}} \\operatorname{{diag}}(\\beta), \\qquad \\dot p = J \\dot\\theta, \\qquad \\tau = J^T f \\;(\\text{{virtual work: }} \\tau^T\\dot\\theta = f^T \\dot p) \\tag{{7.J}}$$
 
-$A^{{-1}} = \\operatorname{{adj}}(A)/\\det A$ with the adjugate formed from placeholders (never a symbolic
-inverse of the full expressions). Singularity measures: parallel (type II) $\\det A / L_f^3$ (status 2 below
+$A^{{-1}} = \\operatorname{{adj}}(A)/\\det A$, the adjugate's columns being cross products of the rows of
+$A$ (placeholders, never a symbolic inverse of the full expressions); $b_k = \\beta_k/\\det A$ so that
+$\\dot p = \\sum_k \\operatorname{{adj}}(A)_{{:,k}}\\, b_k\\dot\\theta_k$ and $\\tau_k = b_k\\, \\operatorname{{adj}}(A)_{{:,k}}^T f$. Singularity measures: parallel (type II) $\\det A / L_f^3$ (status 2 below
 `singularity_tolerance`), serial (type I) $\\prod_k \\beta_k / (L_u L_f)^3$.
 
 {_chain_block(jac_only, names, "7.J")}

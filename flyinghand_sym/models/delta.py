@@ -33,6 +33,7 @@ being massless, the wrench on the UAV at the base is f_man_m = -f_act, M_man_m =
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import lru_cache
 
 import sympy as sp
@@ -43,6 +44,12 @@ from ..symbolic import Chain, Port, SymbolicFunction
 
 PAPER_DELTA = "paper (2), (7)"
 STOP_TOL = sp.Float("1e-6")  # rad
+ANGLE_MARGIN = 0.1  # rad: the embedded build's joint-angle domain is the stops widened by this
+
+
+def angle_domain(d: DeltaParams) -> tuple:
+    """("theta", lo, hi): measured joint angles a valid call may carry (rad)."""
+    return ("theta", d.theta_min - ANGLE_MARGIN, d.theta_max + ANGLE_MARGIN)
 
 
 def num(x: float) -> sp.Float:
@@ -50,13 +57,10 @@ def num(x: float) -> sp.Float:
 
 
 def arm_directions() -> list[sp.Matrix]:
-    """u_k = (cos phi_k, sin phi_k, 0), phi_k = 2 pi (k-1)/3, as floats (folded constants)."""
-    out = []
-    for k in range(3):
-        phi = 2.0 * math.pi * k / 3.0
-        c, s = math.cos(phi), math.sin(phi)
-        out.append(sp.Matrix([num(0.0 if abs(c) < 1e-15 else c), num(0.0 if abs(s) < 1e-15 else s), 0]))
-    return out
+    """u_k = (cos phi_k, sin phi_k, 0), phi_k = 2 pi (k-1)/3: exact 1, 0 and -1/2, sqrt(3)/2 folded."""
+    h = num(math.sqrt(3.0) / 2.0)
+    half = sp.Rational(-1, 2)
+    return [sp.Matrix([1, 0, 0]), sp.Matrix([half, h, 0]), sp.Matrix([half, -h, 0])]
 
 
 def _dot(a, b):
@@ -92,41 +96,138 @@ class Geometry:
         return cls(None)
 
 
-def fk_chain(g: Geometry, ch: Chain, theta: sp.Matrix):
-    """Sphere centres c_k, elbow tangents dE_k, the assembled p (working side) and the FK status."""
+@dataclass
+class Kinematics:
+    """Shared kinematic quantities of one configuration (symbols of a Chain)."""
+
+    cos: list  # cos theta_k
+    sin: list  # sin theta_k
+    rho: list  # R - r + L_u cos theta_k: radial distance of sphere centre k
+    z: list  # L_u sin theta_k: height of sphere centre k
+    lc: list  # L_u cos theta_k
+    centres: list  # c_k = elbow_k - r u_k (3-vectors)
+    tangents: list  # d elbow_k / d theta_k (3-vectors)
+    p: sp.Matrix  # effector position (working side)
+    no_assembly: sp.Basic  # condition
+    M: tuple  # (m11, m12, m21, m22): rows (c_k - c_1)_xy, k = 2, 3
+    ez: tuple  # (z_1 - z_2, z_1 - z_3)
+    idet2: sp.Symbol  # 1 / det M (guarded)
+    ell: tuple  # (a_x, a_y): the FK line p(z) = (a_x z + b_x, a_y z + b_y, z) has direction (a_x, a_y, 1)
+    det2: sp.Symbol
+
+
+def fk_chain(g: Geometry, ch: Chain, theta: sp.Matrix) -> Kinematics:
+    """Forward kinematics by elimination: the differences of the three sphere equations are linear in
+    (x, y) for a given z, which leaves one quadratic in z; its larger root is the working side."""
     cth = [ch.let(f"c{k}", sp.cos(theta[k])) for k in range(3)]
     sth = [ch.let(f"s{k}", sp.sin(theta[k])) for k in range(3)]
-    centres, tangents = [], []
-    for k in range(3):
-        rho = ch.let(f"rho{k}", g.R - g.r + g.Lu * cth[k])
-        centres.append(sp.Matrix([rho * g.u[k][0], rho * g.u[k][1], g.Lu * sth[k]]))
-        tangents.append(g.Lu * (-sth[k] * g.u[k] + cth[k] * E_Z))
-    a = ch.let_matrix("ea", centres[1] - centres[0])
-    b = ch.let_matrix("eb", centres[2] - centres[0])
-    n = ch.let_matrix("n", cross(a, b))
-    nn = ch.let("nn", _dot(n, n))
-    # |n|^2 is (2 x triangle area)^2 of the sphere centres: never 0 for a real delta, guarded anyway.
-    nn_floor = num(1e-12) * g.Lf ** 4
-    nn_safe = ch.let("nns", sp.Max(nn, nn_floor))
-    w = _dot(a, a) * b - _dot(b, b) * a
-    q = ch.let_matrix("q", cross(w, n) / (2 * nn_safe))
-    h2 = ch.let("h2", g.Lf ** 2 - _dot(q, q))
-    t = ch.let("t", _sign_nonneg(n[2]) * sp.sqrt(sp.Max(h2, 0) / nn_safe))
-    p = ch.let_matrix("p", centres[0] + q + t * n)
-    no_assembly = sp.Or(h2 < 0, nn < nn_floor)
-    return centres, tangents, p, no_assembly
+    lc = [ch.let(f"lc{k}", g.Lu * cth[k]) for k in range(3)]
+    zc = [ch.let(f"zc{k}", g.Lu * sth[k]) for k in range(3)]
+    rho = [ch.let(f"rho{k}", (g.R - g.r) + lc[k]) for k in range(3)]
+    cxy = [(rho[0], sp.Integer(0))]
+    for k in (1, 2):
+        cxy.append((ch.let(f"cx{k}", rho[k] * g.u[k][0]), ch.let(f"cy{k}", rho[k] * g.u[k][1])))
+    centres = [sp.Matrix([cxy[k][0], cxy[k][1], zc[k]]) for k in range(3)]
+    tangents = [-zc[k] * g.u[k] + lc[k] * E_Z for k in range(3)]
+    # |p - c_k|^2 = L_f^2 minus the same for arm 1, with |c_k|^2 = (R - r)^2 + L_u^2 + 2 (R - r) L_u cos th_k:
+    # (c_k - c_1)_xy . (x, y) = (R - r)(lc_k - lc_1) - (z_k - z_1) z,   k = 2, 3
+    m11, m12 = ch.let("m11", cxy[1][0] - rho[0]), cxy[1][1]
+    m21, m22 = ch.let("m21", cxy[2][0] - rho[0]), cxy[2][1]
+    e2, e3 = ch.let("ez2", zc[0] - zc[1]), ch.let("ez3", zc[0] - zc[2])
+    f2, f3 = ch.let("ew2", (g.R - g.r) * (lc[1] - lc[0])), ch.let("ew3", (g.R - g.r) * (lc[2] - lc[0]))
+    det2 = ch.let("d2", m11 * m22 - m12 * m21)
+    # det2 = sqrt(3)/2 (rho1 rho2 + rho1 rho3 + rho2 rho3): 0 only when the centres' projections are collinear
+    floor2 = num(1e-9) * g.Lf ** 2
+    idet2 = ch.let("id2", 1 / sp.Piecewise((det2, sp.Abs(det2) >= floor2), (floor2, True)))
+    ax = ch.let("ax", (m22 * e2 - m12 * e3) * idet2)
+    bx = ch.let("bx", (m22 * f2 - m12 * f3) * idet2)
+    ay = ch.let("ay", (m11 * e3 - m21 * e2) * idet2)
+    by = ch.let("by", (m11 * f3 - m21 * f2) * idet2)
+    gx = ch.let("gx", bx - rho[0])
+    # (ax z + gx)^2 + (ay z + by)^2 + (z - z_1)^2 = L_f^2
+    qa = ch.let("qa", ax ** 2 + ay ** 2 + 1)
+    qb = ch.let("qb", ax * gx + ay * by - zc[0])
+    qc = ch.let("qc", gx ** 2 + by ** 2 + zc[0] ** 2 - g.Lf ** 2)
+    disc = ch.let("disc", qb ** 2 - qa * qc)
+    z = ch.let("pz", (sp.sqrt(sp.Max(disc, 0)) - qb) / qa)
+    p = sp.Matrix([ch.let("px", ax * z + bx), ch.let("py", ay * z + by), z])
+    no_assembly = sp.Or(disc < 0, sp.Abs(det2) < floor2)
+    return Kinematics(cth, sth, rho, zc, lc, centres, tangents, p, no_assembly, (m11, m12, m21, m22), (e2, e3),
+                      idet2, (ax, ay), det2)
 
 
-def jacobian_chain(g: Geometry, ch: Chain, centres, tangents, p):
-    """Constraint rows a_k, beta_k, adjugate of A, det A (guarded), and the parallel-singularity flag."""
-    A = ch.let_matrix("A", sp.Matrix.vstack(*[(p - centres[k]).T for k in range(3)]))
-    beta = [ch.let(f"beta{k}", _dot(A[k, :].T, tangents[k])) for k in range(3)]
-    adj = ch.let_matrix("adj", A.adjugate())
-    det = ch.let("det", sum(A[0, j] * adj[j, 0] for j in range(3)))
-    det_safe = sp.Piecewise((det, sp.Abs(det) >= g.det_floor), (g.det_floor, True))
-    inv_det = ch.let("idet", 1 / det_safe)
+@dataclass
+class Jacobian:
+    """A p' = diag(beta) theta' with rows a_k = (p - c_k)^T, solved through the FK's elimination.
+
+    Rows 2 and 3 of A differ from row 1 by d_k = c_k - c_1 = (M_k, -(z_1 - z_k)), whose null direction
+    is the FK line's direction l = (a_x, a_y, 1). So A x = v reduces to the FK's 2x2 M and one scalar
+    delta = a_1 . l, and det A = det M * delta: no 3x3 inverse is ever formed.
+    """
+
+    kin: Kinematics
+    a1: sp.Matrix  # a_1 = p - c_1
+    beta: list  # beta_k = a_k . d elbow_k / d theta_k
+    delta: sp.Symbol  # a_1 . l
+    idelta: sp.Symbol  # 1 / delta (guarded)
+    det: sp.Expr  # det A = det M * delta
+    singular: sp.Basic  # condition |det A| < tol L_f^3
+
+    def solve(self, ch: Chain, name: str, v) -> sp.Matrix:
+        """x = A^-1 v: M (x1, x2) = (v1 - v_k)_k + e x3, then a_1 . x = v1."""
+        m11, m12, m21, m22 = self.kin.M
+        ax, ay = self.kin.ell
+        r2, r3 = ch.let(f"{name}r2", v[0] - v[1]), ch.let(f"{name}r3", v[0] - v[2])
+        q1 = ch.let(f"{name}q1", (m22 * r2 - m12 * r3) * self.kin.idet2)
+        q2 = ch.let(f"{name}q2", (m11 * r3 - m21 * r2) * self.kin.idet2)
+        x3 = ch.let(f"{name}2", (v[0] - self.a1[0] * q1 - self.a1[1] * q2) * self.idelta)
+        return sp.Matrix([ch.let(f"{name}0", q1 + ax * x3), ch.let(f"{name}1", q2 + ay * x3), x3])
+
+    def solve_transpose(self, ch: Chain, name: str, f) -> list:
+        """y = A^-T f: with s = y1 + y2 + y3, s a_1 - y2 d_2 - y3 d_3 = f."""
+        m11, m12, m21, m22 = self.kin.M
+        ax, ay = self.kin.ell
+        s = ch.let(f"{name}s", (f[2] + ax * f[0] + ay * f[1]) * self.idelta)
+        w1, w2 = ch.let(f"{name}w1", s * self.a1[0] - f[0]), ch.let(f"{name}w2", s * self.a1[1] - f[1])
+        y2 = ch.let(f"{name}2", (m22 * w1 - m21 * w2) * self.kin.idet2)
+        y3 = ch.let(f"{name}3", (m11 * w2 - m12 * w1) * self.kin.idet2)
+        return [ch.let(f"{name}1", s - y2 - y3), y2, y3]
+
+    def times(self, ch: Chain, name: str, v) -> sp.Matrix:
+        """J v = A^-1 (beta o v)."""
+        bv = [ch.let(f"{name}b{k}", self.beta[k] * v[k]) for k in range(3)]
+        return self.solve(ch, name, bv)
+
+    def transpose_times(self, ch: Chain, name: str, f) -> list:
+        """J^T f = beta o (A^-T f)."""
+        y = self.solve_transpose(ch, name + "y", f)
+        return [ch.let(f"{name}{k}", self.beta[k] * y[k]) for k in range(3)]
+
+    def matrix(self, ch: Chain) -> sp.Matrix:
+        """J = A^-1 diag(beta), column by column."""
+        cols = [self.solve(ch, f"J{j}", [self.beta[j] if i == j else 0 for i in range(3)]) for j in range(3)]
+        return sp.Matrix.hstack(*cols)
+
+    def rows(self) -> list:
+        """a_k = p - c_k as column vectors (for the dynamics)."""
+        return [self.kin.p - self.kin.centres[k] for k in range(3)]
+
+
+def jacobian_chain(g: Geometry, ch: Chain, kin: Kinematics) -> Jacobian:
+    """beta_k = a_k . d elbow_k/d theta_k = -z_k (a_k . u_k) + L_u cos th_k a_kz, and the scalar delta."""
+    p = kin.p
+    a1 = ch.let_matrix("a1", p - kin.centres[0])
+    beta = [ch.let("beta0", -kin.z[0] * a1[0] + kin.lc[0] * a1[2])]
+    for k in (1, 2):
+        # a_k . u_k = p . u_k - rho_k  (c_k . u_k = rho_k)
+        au = ch.let(f"au{k}", _dot(p, g.u[k]) - kin.rho[k])
+        beta.append(ch.let(f"beta{k}", -kin.z[k] * au + kin.lc[k] * ch.let(f"az{k}", p[2] - kin.z[k])))
+    ax, ay = kin.ell
+    delta = ch.let("delta", a1[0] * ax + a1[1] * ay + a1[2])
+    det = ch.let("det", kin.det2 * delta)
     singular = sp.Abs(det) < g.det_floor
-    return A, beta, adj, det, inv_det, singular
+    idelta = ch.let("idelta", 1 / sp.Piecewise((delta, sp.Abs(det) >= g.det_floor), (1, True)))
+    return Jacobian(kin, a1, beta, delta, idelta, det, singular)
 
 
 def ik_chain(g: Geometry, ch: Chain, p: sp.Matrix):
@@ -172,7 +273,8 @@ def delta_fk(d: DeltaParams) -> SymbolicFunction:
     g = Geometry(d)
     theta = vec("theta")
     ch = Chain("fk_")
-    _, _, p, no_assembly = fk_chain(g, ch, theta)
+    kin = fk_chain(g, ch, theta)
+    p, no_assembly = kin.p, kin.no_assembly
     status = sp.Piecewise((1, no_assembly), (0, True))
     return SymbolicFunction(
         name="fh_delta_fk",
@@ -181,7 +283,7 @@ def delta_fk(d: DeltaParams) -> SymbolicFunction:
                  Port("status", sp.Matrix([status]), "0 ok; 1 no assembly")),
         doc="Forward kinematics of the delta: intersection of the three forearm spheres, the solution further "
             "on the working side (+z_m).",
-        paper_ref=PAPER_DELTA, intermediates=ch.as_tuple(),
+        paper_ref=PAPER_DELTA, intermediates=ch.as_tuple(), angle_domain=angle_domain(d),
         status_doc="1: the forearms cannot close (no assembly)")
 
 
@@ -190,17 +292,17 @@ def delta_jacobian(d: DeltaParams) -> SymbolicFunction:
     g = Geometry(d)
     theta = vec("theta")
     ch = Chain("jc_")
-    centres, tangents, p, fk_status = fk_chain(g, ch, theta)
-    A, beta, adj, det, inv_det, singular = jacobian_chain(g, ch, centres, tangents, p)
-    J = sp.Matrix(3, 3, lambda i, j: adj[i, j] * beta[j] * inv_det)
-    status = sp.Piecewise((1, fk_status), (2, singular), (0, True))
+    kin = fk_chain(g, ch, theta)
+    jac = jacobian_chain(g, ch, kin)
+    J = jac.matrix(ch)
+    status = sp.Piecewise((1, kin.no_assembly), (2, jac.singular), (0, True))
     return SymbolicFunction(
         name="fh_delta_jacobian",
         inputs=(Port("theta", theta, "joint angles (rad)"),),
         outputs=(Port("J", J, "Jacobian p_e_m' = J theta' (m/rad), 3x3 column-major"),
                  Port("status", sp.Matrix([status]), "0 ok; 1 no assembly; 2 parallel singularity")),
         doc="Delta Jacobian from the loop-closure constraints: J = A^-1 diag(beta).",
-        paper_ref=PAPER_DELTA, intermediates=ch.as_tuple(),
+        paper_ref=PAPER_DELTA, intermediates=ch.as_tuple(), angle_domain=angle_domain(d),
         status_doc="1: no assembly; 2: |det A|/L_f^3 below manipulator.singularity_tolerance")
 
 
@@ -210,8 +312,9 @@ def delta_singularity(d: DeltaParams) -> SymbolicFunction:
     g = Geometry(d)
     theta = vec("theta")
     ch = Chain("sg_")
-    centres, tangents, p, fk_status = fk_chain(g, ch, theta)
-    A, beta, adj, det, inv_det, singular = jacobian_chain(g, ch, centres, tangents, p)
+    kin = fk_chain(g, ch, theta)
+    jac = jacobian_chain(g, ch, kin)
+    det, beta, fk_status = jac.det, jac.beta, kin.no_assembly
     return SymbolicFunction(
         name="fh_delta_singularity",
         inputs=(Port("theta", theta, "joint angles (rad)"),),
@@ -231,9 +334,13 @@ def base_motion_ports():
             Port("domega_m", vec("domega_m"), "angular acceleration of F_m, in F_m (rad/s^2)"))
 
 
-def base_acceleration(p, dp, a_m, w, dw):
-    """a_base = a_m + w' x p + w x (w x p) + 2 w x p' (all in F_m)."""
-    return a_m + cross(dw, p) + cross(w, cross(w, p)) + 2 * cross(w, dp)
+def base_acceleration(p, dp, a_m, w, dw, ch: Chain | None = None):
+    """a_base = a_m + w' x p + w x (w x p + 2 p') (all in F_m); with ``ch`` the pieces are shared."""
+    if ch is None:
+        return a_m + cross(dw, p) + cross(w, cross(w, p) + 2 * dp)
+    q = ch.let_matrix("wp", cross(w, p))
+    r = ch.let_matrix("wr", q + dp + dp)
+    return ch.let_matrix("ab", a_m + cross(dw, p) + cross(w, r))
 
 
 def eta_man(mass, p, dp, g_m, a_m, w, dw):
@@ -274,11 +381,12 @@ def delta_forward_dynamics(params: Params) -> SymbolicFunction:
     g_m, a_m, w, dw = (x.value for x in bm)
     m_pl, f_ext = sp.Symbol("m_payload", real=True), vec("f_ext")
     ch = Chain("fd_")
-    centres, tangents, p, fk_status = fk_chain(g, ch, theta)
-    A, beta, adj, det, inv_det, singular = jacobian_chain(g, ch, centres, tangents, p)
-    # p' = A^-1 (beta o theta');  f_act = J^-T tau = A^T (tau / beta)
-    bdt = sp.Matrix([beta[k] * dtheta[k] for k in range(3)])
-    dp = ch.let_matrix("dp", adj * bdt * inv_det)
+    kin = fk_chain(g, ch, theta)
+    jac = jacobian_chain(g, ch, kin)
+    p, beta, tangents = kin.p, jac.beta, kin.tangents
+    A = sp.Matrix.hstack(*jac.rows()).T
+    # p' = J theta';  f_act = J^-T tau = A^T (tau / beta)
+    dp = jac.times(ch, "dp", dtheta)
     beta_safe = [ch.let(f"bs{k}", sp.Piecewise((beta[k], sp.Abs(beta[k]) >= num(1e-9)), (num(1e-9), True)))
                  for k in range(3)]
     f_act = ch.let_matrix("fa", A.T * sp.Matrix([tau[k] / beta_safe[k] for k in range(3)]))
@@ -291,7 +399,7 @@ def delta_forward_dynamics(params: Params) -> SymbolicFunction:
         d2E = g.Lu * (-sp.cos(theta[k]) * g.u[k] - sp.sin(theta[k]) * E_Z)
         dbeta = _dot(da, tangents[k]) + _dot(A[k, :].T, d2E) * dtheta[k]
         ddtheta.append((_dot(da, dp) + _dot(A[k, :].T, ddp) - dbeta * dtheta[k]) / beta_safe[k])
-    status = sp.Piecewise((1, fk_status), (2, singular), (0, True))
+    status = sp.Piecewise((1, kin.no_assembly), (2, jac.singular), (0, True))
     return SymbolicFunction(
         name="fh_delta_forward_dynamics",
         inputs=(Port("theta", theta, "joint angles (rad)"), Port("dtheta", dtheta, "joint rates (rad/s)"),

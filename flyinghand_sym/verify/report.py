@@ -108,9 +108,10 @@ def manipulator_plots(res: dict) -> dict[str, bytes]:
     sdp = ct.ss(sd.A, sd.B, np.array([[1.0, 0.0, 0.0]]), 0, T)
     _, yd = ct.step_response(sdp, T=ka * T)
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    ax.plot(tt, np.asarray(y).reshape(-1) * 1000 * K, label="continuous")
-    ax.step(ka * T, np.asarray(yd).reshape(-1) * 1000 * K, where="post", label=f"sampled {1 / T:g} Hz + 1 delay")
-    ax.set(xlabel="time (s)", ylabel="p - p* per 1 N / K (mm/N*K)",
+    ax.plot(tt, np.asarray(y).reshape(-1) * 1000, label="continuous")
+    ax.step(ka * T, np.asarray(yd).reshape(-1) * 1000, where="post", label=f"sampled {1 / T:g} Hz + 1 delay")
+    ax.axhline(1000 / K, color="k", lw=0.8, ls=":", label=f"1 N / K = {1000 / K:.3g} mm")
+    ax.set(xlabel="time (s)", ylabel="p - p* (mm) for a 1 N step of d",
            title=f"step of the external force d (K = {K:.4g} N/m, D = {D:.4g} N s/m)")
     ax.legend()
     ax.grid(alpha=0.3)
