@@ -100,8 +100,6 @@ class Geometry:
 class Kinematics:
     """Shared kinematic quantities of one configuration (symbols of a Chain)."""
 
-    cos: list  # cos theta_k
-    sin: list  # sin theta_k
     rho: list  # R - r + L_u cos theta_k: radial distance of sphere centre k
     z: list  # L_u sin theta_k: height of sphere centre k
     lc: list  # L_u cos theta_k
@@ -119,10 +117,9 @@ class Kinematics:
 def fk_chain(g: Geometry, ch: Chain, theta: sp.Matrix) -> Kinematics:
     """Forward kinematics by elimination: the differences of the three sphere equations are linear in
     (x, y) for a given z, which leaves one quadratic in z; its larger root is the working side."""
-    cth = [ch.let(f"c{k}", sp.cos(theta[k])) for k in range(3)]
-    sth = [ch.let(f"s{k}", sp.sin(theta[k])) for k in range(3)]
-    lc = [ch.let(f"lc{k}", g.Lu * cth[k]) for k in range(3)]
-    zc = [ch.let(f"zc{k}", g.Lu * sth[k]) for k in range(3)]
+    # L_u cos th_k and L_u sin th_k as single terms, so the embedded build folds L_u into its polynomials
+    lc = [ch.let(f"lc{k}", g.Lu * sp.cos(theta[k])) for k in range(3)]
+    zc = [ch.let(f"zc{k}", g.Lu * sp.sin(theta[k])) for k in range(3)]
     rho = [ch.let(f"rho{k}", (g.R - g.r) + lc[k]) for k in range(3)]
     cxy = [(rho[0], sp.Integer(0))]
     for k in (1, 2):
@@ -134,7 +131,8 @@ def fk_chain(g: Geometry, ch: Chain, theta: sp.Matrix) -> Kinematics:
     m11, m12 = ch.let("m11", cxy[1][0] - rho[0]), cxy[1][1]
     m21, m22 = ch.let("m21", cxy[2][0] - rho[0]), cxy[2][1]
     e2, e3 = ch.let("ez2", zc[0] - zc[1]), ch.let("ez3", zc[0] - zc[2])
-    f2, f3 = ch.let("ew2", (g.R - g.r) * (lc[1] - lc[0])), ch.let("ew3", (g.R - g.r) * (lc[2] - lc[0]))
+    f2 = ch.let("ew2", (g.R - g.r) * ch.let("dl2", lc[1] - lc[0]))
+    f3 = ch.let("ew3", (g.R - g.r) * ch.let("dl3", lc[2] - lc[0]))
     det2 = ch.let("d2", m11 * m22 - m12 * m21)
     # det2 = sqrt(3)/2 (rho1 rho2 + rho1 rho3 + rho2 rho3): 0 only when the centres' projections are collinear
     floor2 = num(1e-9) * g.Lf ** 2
@@ -152,7 +150,7 @@ def fk_chain(g: Geometry, ch: Chain, theta: sp.Matrix) -> Kinematics:
     z = ch.let("pz", (sp.sqrt(sp.Max(disc, 0)) - qb) / qa)
     p = sp.Matrix([ch.let("px", ax * z + bx), ch.let("py", ay * z + by), z])
     no_assembly = sp.Or(disc < 0, sp.Abs(det2) < floor2)
-    return Kinematics(cth, sth, rho, zc, lc, centres, tangents, p, no_assembly, (m11, m12, m21, m22), (e2, e3),
+    return Kinematics(rho, zc, lc, centres, tangents, p, no_assembly, (m11, m12, m21, m22), (e2, e3),
                       idet2, (ax, ay), det2)
 
 
@@ -218,9 +216,12 @@ def jacobian_chain(g: Geometry, ch: Chain, kin: Kinematics) -> Jacobian:
     p = kin.p
     a1 = ch.let_matrix("a1", p - kin.centres[0])
     beta = [ch.let("beta0", -kin.z[0] * a1[0] + kin.lc[0] * a1[2])]
+    # p . u_k for k = 2, 3 share -x/2 and (sqrt(3)/2) y
+    hx, hy = ch.let("hx", p[0] * g.u[1][0]), ch.let("hy", p[1] * g.u[1][1])
+    pu = {1: hx + hy, 2: hx - hy}
     for k in (1, 2):
         # a_k . u_k = p . u_k - rho_k  (c_k . u_k = rho_k)
-        au = ch.let(f"au{k}", _dot(p, g.u[k]) - kin.rho[k])
+        au = ch.let(f"au{k}", pu[k] - kin.rho[k])
         beta.append(ch.let(f"beta{k}", -kin.z[k] * au + kin.lc[k] * ch.let(f"az{k}", p[2] - kin.z[k])))
     ax, ay = kin.ell
     delta = ch.let("delta", a1[0] * ax + a1[1] * ay + a1[2])

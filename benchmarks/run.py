@@ -1,0 +1,307 @@
+"""flyinghand_sym benchmarks: after `bash scripts/setup.sh`, run `python benchmarks/run.py`
+(writes BENCHMARKS.md and benchmarks/results.json).
+
+Measured in one run on one machine, each figure next to a baseline from the same run:
+1. host ns per call of the generated C (double) against the CasADi Function called from Python and a
+   `sympy.lambdify` (cse=True) of the same expressions, on the same inputs;
+2. the AVR figures (cycles, flash, SRAM, peak stack per call, simavr on the ATmega2560) of the Arduino
+   build against the same kernels with libm sin/cos, and the budgets of the foundation issue;
+3. cold `flyinghand generate` (a fresh process, the whole catalogue, the AVR build and simavr runs).
+Timings are medians of repeats; machines here are shared and noisy, so read the ratios.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import timeit
+from pathlib import Path
+
+import numpy as np
+
+from flyinghand_sym.codegen import avr
+from flyinghand_sym.codegen.c_export import kernel_function, kernels_source, library_files
+from flyinghand_sym.codegen.catalogue import entries
+from flyinghand_sym.codegen.generate import AVR_BUDGET, representative_vectors
+from flyinghand_sym.codegen.host import HOST_CFLAGS
+from flyinghand_sym.codegen.to_casadi import op_count, to_casadi
+from flyinghand_sym.fileio import write_tree
+from flyinghand_sym.params import load_params
+
+ROOT = Path(__file__).resolve().parents[1]
+
+BENCH_FUNCS = ["fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control", "fh_delta_forward_dynamics"]
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    cc = subprocess.run([os.environ.get("CC", "gcc"), "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "cc": cc,
+            "date": datetime.date.today().isoformat()}
+
+
+def host_c_bench(params, out: Path, n_calls: int = 200000) -> dict:
+    """ns per call of each function, timed inside C with clock_gettime over n_calls calls."""
+    c_dir = out / "c"
+    write_tree(c_dir, library_files("host", params))
+    lines = ["#define _POSIX_C_SOURCE 199309L", "#include <stdio.h>", "#include <time.h>", '#include "flyinghand.h"',
+             "static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); "
+             "return t.tv_sec * 1e9 + t.tv_nsec; }", "volatile double sink;", "int main(void) {", "  int i;"]
+    for name in BENCH_FUNCS:
+        sf = next(e.function(params) for e in entries("host") if e.name == name)
+        vec = representative_vectors(params, sf, 1)[0]
+        args = []
+        for p in sf.inputs:
+            vals = ", ".join(repr(float(x)) for x in np.asarray(vec[p.name], float).reshape(-1))
+            if p.size == 1:
+                args.append(vals)
+            else:
+                lines.append(f"  static fh_real {name}_{p.name}[{p.size}] = {{{vals}}};")
+                args.append(f"{name}_{p.name}")
+        for p in sf.outputs:
+            if p.name != "status":
+                lines.append(f"  static fh_real {name}_o_{p.name}[{p.size}];")
+                args.append(f"{name}_o_{p.name}")
+        call = f"{name}({', '.join(args)})"
+        first_out = next(p.name for p in sf.outputs if p.name != "status")
+        lines += ["  {", "    double t0, best = 1e30; int r;", "    for (r = 0; r < 5; ++r) {", "      t0 = now();",
+                  f"      for (i = 0; i < {n_calls}; ++i) {{ sink += {call}; sink += {name}_o_{first_out}[0]; }}",
+                  f"      if ((now() - t0) / {n_calls} < best) best = (now() - t0) / {n_calls};", "    }",
+                  f'    printf("{name} %.1f\\n", best);', "  }"]
+    lines += ["  return 0;", "}"]
+    (c_dir / "bench_main.c").write_text("\n".join(lines) + "\n")
+    exe = out / "host_bench"
+    flags = [f for f in HOST_CFLAGS if f not in ("-pedantic", "-fPIC")]
+    subprocess.run([os.environ.get("CC", "gcc"), *flags, "-o", str(exe), *map(str, sorted(c_dir.glob("*.c"))), "-lm"],
+                   check=True)
+    res = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+    return {ln.split()[0]: float(ln.split()[1]) for ln in res.splitlines()}
+
+
+def python_bench(params) -> dict:
+    """µs per call: the CasADi Function from Python, and sympy.lambdify (math module, our intermediates as its CSE)."""
+    import sympy as sp
+
+    out = {}
+    for name in BENCH_FUNCS:
+        sf = next(e.function(params) for e in entries("host") if e.name == name)
+        vec = representative_vectors(params, sf, 1)[0]
+        args = [np.asarray(vec[p.name], float).reshape(-1) for p in sf.inputs]
+        f = to_casadi(sf)
+        n = 2000
+        t_cas = min(timeit.repeat(lambda: f(*args), number=n, repeat=5)) / n
+        t0 = time.perf_counter()
+        flat_in = [s for p in sf.inputs for s in p.value]
+        flat_out = [p.value[i, j] for p in sf.outputs for j in range(p.value.cols) for i in range(p.value.rows)]
+        # the same shared intermediates as the CasADi path, handed to lambdify as its CSE (a plain
+        # cse=True over the expanded expressions does not finish in minutes for these functions)
+        chain = list(sf.intermediates)
+        lam = sp.lambdify(flat_in, flat_out, modules="math", cse=lambda exprs: (chain, list(exprs)))
+        t_build = time.perf_counter() - t0
+        flat_args = [float(x) for a in args for x in a]
+        n2 = 500
+        t_lam = min(timeit.repeat(lambda: lam(*flat_args), number=n2, repeat=5)) / n2
+        cas_val = np.concatenate([np.asarray(v).reshape(-1, order="F") for v in f(*args)])
+        lam_val = np.array([float(v) for v in lam(*flat_args)])
+        out[name] = {"casadi_us": t_cas * 1e6, "lambdify_us": t_lam * 1e6, "lambdify_build_s": t_build,
+                     "agree": bool(np.allclose(cas_val, lam_val, rtol=1e-9, atol=1e-12)),
+                     "ops": op_count(f)}
+    return out
+
+
+def avr_bench(params, out: Path) -> dict:
+    """simavr cycles of the Arduino build (polynomial sin/cos) and of the same kernels with libm sin/cos."""
+    bench = avr.build_bench(params, out / "poly")
+    res = {}
+    exact_dir = out / "exact"
+    lib = exact_dir / "FlyingHand"
+    files = {"src/" + k: v for k, v in library_files("arduino", params).items()}
+    # the baseline: the same float library with the host's exact kernels (libm sin/cos)
+    fns = bench.fns
+    files["src/fh_kernels.c"] = kernels_source(fns, "float", "host")
+    write_tree(lib, files)
+    base = avr.Bench(bench.elf, bench.harness, fns, avr.build_library(lib, exact_dir / "obj"))
+    fw_c = out / "poly" / "bench.c"
+    fw_o = exact_dir / "bench.o"
+    subprocess.run(["avr-gcc", *avr.CFLAGS, "-std=c99", f"-I{lib / 'src'}", "-c", str(fw_c), "-o", str(fw_o)], check=True)
+    base.elf = exact_dir / "bench.elf"
+    subprocess.run(["avr-gcc", "-mmcu=" + avr.MCU, "-Os", "-Wl,--gc-sections", "-o", str(base.elf), str(fw_o),
+                    *map(str, base.library.objects), "-lm"], check=True)
+    base.overhead_cycles = bench.overhead_cycles
+    flash_poly, flash_exact = avr.function_flash(bench), avr.function_flash(base)
+    for sf in fns:
+        vecs = representative_vectors(params, sf, 8)
+        a = avr.run_vectors(bench, sf.name, vecs)
+        b = avr.run_vectors(base, sf.name, vecs)
+        res[sf.name] = {"cycles": max(r.cycles for r in a), "cycles_libm_trig": max(r.cycles for r in b),
+                        "stack_bytes": max(r.stack_bytes for r in a), "flash_bytes": flash_poly[sf.name],
+                        "flash_bytes_libm_trig": flash_exact[sf.name],
+                        "ops": op_count(kernel_function(sf, "arduino"))}
+    res["_library"] = {"flash_bytes": bench.library.flash_bytes, "sram_bytes": bench.library.sram_bytes,
+                       "flash_bytes_libm_trig": base.library.flash_bytes}
+    return res
+
+
+COSTS = {"OP_ADD": 139, "OP_SUB": 139, "OP_MUL": 151, "OP_SQ": 151, "OP_TWICE": 139, "OP_DIV": 505, "OP_INV": 505,
+         "OP_SQRT": 507, "OP_SIN": 1755, "OP_COS": 1827, "OP_NEG": 20}
+FREE = {"OP_INPUT", "OP_OUTPUT", "OP_CONST", "OP_PARAMETER"}
+
+
+def op_census(params) -> dict:
+    import casadi as ca
+
+    names = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
+    sf = next(e.function(params) for e in entries("arduino") if e.name == "fh_manipulator_control")
+    f = kernel_function(sf, "arduino")
+    out: dict = {}
+    for k in range(f.n_instructions()):
+        op = names[f.instruction_id(k)]
+        if op not in FREE:
+            out[op] = out.get(op, 0) + 1
+    return out
+
+
+def census_rows(r: dict) -> str:
+    c = r.get("census", {})
+    return "\n".join(f"| {op[3:].lower()} | {n} | {COSTS.get(op, 40)} | {n * COSTS.get(op, 40)} |"
+                     for op, n in sorted(c.items(), key=lambda kv: -kv[1] * COSTS.get(kv[0], 40)))
+
+
+def census_total(r: dict) -> int:
+    return sum(n * COSTS.get(op, 40) for op, n in r.get("census", {}).items())
+
+
+def generate_bench(repeats: int = 3) -> list[float]:
+    times = []
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "generate", "--out", tmp], check=True,
+                           capture_output=True, cwd=ROOT)
+            times.append(time.perf_counter() - t0)
+    return times
+
+
+def startup_bench(repeats: int = 3) -> list[float]:
+    """Baseline for the generate time: a fresh process that only imports sympy, casadi and numpy."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import sympy, casadi, numpy"], check=True)
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def main() -> None:
+    params = load_params()
+    results = {"machine": machine()}
+    with tempfile.TemporaryDirectory() as tmp:
+        print("host C ...", flush=True)
+        results["host_c_ns"] = host_c_bench(params, Path(tmp) / "host")
+        print("python (CasADi Function, sympy.lambdify) ...", flush=True)
+        results["python"] = python_bench(params)
+        if not avr.missing_tools():
+            print("AVR (simavr) ...", flush=True)
+            results["avr"] = avr_bench(params, Path(tmp) / "avr")
+    print("cold flyinghand generate ...", flush=True)
+    results["generate_s"] = generate_bench()
+    results["startup_s"] = startup_bench()
+    results["census"] = op_census(params)
+    (ROOT / "benchmarks" / "results.json").write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
+    (ROOT / "BENCHMARKS.md").write_text(render(results))
+    print((ROOT / "BENCHMARKS.md").read_text())
+
+
+def render(r: dict) -> str:
+    m = r["machine"]
+    rows = []
+    for name in BENCH_FUNCS:
+        ns = r["host_c_ns"][name]
+        py = r["python"][name]
+        rows.append(f"| `{name}` | {py['ops']} | {ns:.0f} | {py['casadi_us'] * 1e3:.0f} ({py['casadi_us'] * 1e3 / ns:.0f}x) | "
+                    f"{py['lambdify_us'] * 1e3:.0f} ({py['lambdify_us'] * 1e3 / ns:.0f}x) | {py['lambdify_build_s']:.2f} |")
+    avr_rows = []
+    a = r.get("avr", {})
+    for name, v in a.items():
+        if name.startswith("_"):
+            continue
+        avr_rows.append(f"| `{name}` | {v['ops']} | {v['cycles']} ({v['cycles'] / 16:.0f} us) | {v['cycles_libm_trig']} "
+                        f"({v['cycles'] / v['cycles_libm_trig']:.2f}x) | {v['flash_bytes']} | {v['flash_bytes_libm_trig']} | "
+                        f"{v['stack_bytes']} |")
+    lib = a.get("_library", {})
+    ctrl = a.get("fh_manipulator_control", {})
+    budget = AVR_BUDGET["fh_manipulator_control_cycles"]
+    gen, start = statistics.median(r["generate_s"]), statistics.median(r["startup_s"])
+    verdict = "met" if ctrl and ctrl["cycles"] <= budget else "NOT met"
+    return f"""# Benchmarks
+
+Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, {m['cc']}; run on {m['date']} with
+`python benchmarks/run.py` (raw numbers in `benchmarks/results.json`). Every figure is measured in the
+same run as its baseline; the machine is shared, so read the ratios.
+
+## Host: ns per call (double)
+
+Generated C timed in C (`clock_gettime`, best of 5 x 200,000 calls, `-O2`), against the CasADi Function
+of the same catalogue entry called from Python and `sympy.lambdify` (math module) of the same
+expressions with the same shared intermediates given as its CSE, on the same inputs. Ratios are against the generated C.
+
+| function | SX ops | generated C (ns) | CasADi Function from Python (ns) | sympy.lambdify (ns) | lambdify build (s) |
+|---|---|---|---|---|---|
+{chr(10).join(rows)}
+
+## AVR: the Arduino build on the ATmega2560 (simavr, 16 MHz)
+
+Cycles per call (the worst of 8 representative inputs) of the float library with polynomial sin/cos
+(proven error bound, see the header), against the same kernels built with avr-libc's `sin`/`cos`.
+
+| function | SX ops | cycles (us) | with libm sin/cos (ratio) | flash (B) | flash with libm trig (B) | peak stack (B) |
+|---|---|---|---|---|---|---|
+{chr(10).join(avr_rows)}
+
+Library: {lib.get('flash_bytes', '-')} B flash (budget {AVR_BUDGET['library_flash_bytes']}), {lib.get('sram_bytes', '-')} B static SRAM
+(budget {AVR_BUDGET['library_sram_bytes']}). `fh_manipulator_control` budget: {budget} cycles (a 500 Hz loop):
+**{verdict}** ({ctrl.get('cycles', '-')} cycles).
+
+## Pipeline
+
+Cold `flyinghand generate` (a fresh process: the whole catalogue, host and Arduino C, the AVR build and
+the simavr runs for the manifest): median {gen:.2f} s of {len(r['generate_s'])}; the baseline, a fresh
+process that only imports sympy, casadi and numpy: {start:.2f} s ({gen / start:.1f}x).
+
+## Where the AVR cycles go (`fh_manipulator_control`, Arduino build)
+
+SX operations of the kernel by type, times the measured ATmega2560 float costs of
+`../shared/TOOLCHAIN.md` (add 139, mul 151, div 505, sqrt 507 cycles; comparisons, selects, fabs and
+fmin/fmax counted at 40), against the simavr measurement:
+
+| operation | count | cycles each | cycles |
+|---|---|---|---|
+{census_rows(r)}
+| **estimate** | | | **{census_total(r)}** (measured {ctrl.get('cycles', '-')}) |
+
+Even with every shared quantity computed once, the exact model costs about 250 float operations:
+sin/cos of three angles (54 operations as polynomials), the forward kinematics (about 60), the
+Jacobian's constraint terms and its two solves (about 70), the moving-base terms of eta_man (about 40)
+and the impedance law (about 25). At about 150 cycles per float operation that is about 40,000 cycles.
+"""
+
+
+if __name__ == "__main__":
+    if shutil.which("gcc") is None:
+        sys.exit("benchmarks need a C compiler: apt-get install -y gcc")
+    main()
