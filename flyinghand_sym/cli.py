@@ -116,6 +116,9 @@ def cmd_arduino(args) -> None:
         figs["sketch"] = {"name": "ManipulatorImpedance", "flash_bytes": flash, "sram_bytes": sram,
                           "serial_output": out.strip().splitlines()}
     write_atomic(Path(args.json), json.dumps(figs, indent=2, sort_keys=True) + "\n")
+    last = [ln for ln in figs["sketch"]["serial_output"] if ln.startswith("loops ")]
+    if last:
+        _say(f"sketch in simavr: {last[-1]}")
     f = figs["functions"]["fh_manipulator_control"]
     _say(f"fh_manipulator_control: {f['cycles_max']} cycles ({f['us_per_call_at_16MHz']} us), "
          f"library {figs['library_flash_bytes']} B flash / {figs['library_sram_bytes']} B SRAM; "

@@ -129,8 +129,8 @@ def test_verify_cli_writes_json_report_and_plots(tmp_path):
     assert m["verdict"] == "pass" and doc["verdict"] == "pass"
     assert m["stiffness"] == pytest.approx(0.25 * 20.0 ** 2) and m["damping"] == pytest.approx(2 * 0.7 * 0.25 * 20)
     assert m["ofp_index"] == pytest.approx(m["damping"], rel=1e-6)
-    assert m["discrete"]["sample_time_s"] == pytest.approx(0.002)
-    assert m["discrete"]["spectral_radius"] < 1 and m["discrete"]["max_stable_sample_time_s"] > 0.002
+    assert m["discrete"]["sample_time_s"] == pytest.approx(1 / 250.0)
+    assert m["discrete"]["spectral_radius"] < 1 and m["discrete"]["max_stable_sample_time_s"] > 1 / 250.0
     assert len(m["poles"]) == 6 and all(p[0] < 0 for p in m["poles"])
     assert m["workspace_sweep"]["max_pole_deviation_rel"] < 1e-6
     md = (tmp_path / "v.md").read_text()

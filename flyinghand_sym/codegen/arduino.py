@@ -38,7 +38,8 @@ def example_sketch(params: Params) -> str:
 // Hardware assumed by this example (adapt readJoints / writeMotors to yours):
 //   joint k angle from a potentiometer on analog pin A0+k, 0..5 V spanning theta_min..theta_max;
 //   motor k driven by PWM on pin PWM_PIN[k] (duty ~ |tau| / tau_max) and direction on DIR_PIN[k].
-// Every 0.5 s it prints: loops run, worst controller time (us), status, saturation, p_e_m (mm).
+// Every 0.5 s it prints: loops run, worst step time (us), overruns (steps longer than a period), status,
+// saturation, p_e_m (mm).
 
 #include <Arduino.h>
 #include <FlyingHand.h>
@@ -58,7 +59,7 @@ static const uint8_t PWM_PIN[3] = {{2, 3, 5}};
 static const uint8_t DIR_PIN[3] = {{22, 24, 26}};
 
 static float theta[3], theta_prev[3], dtheta[3];
-static unsigned long next_us, loops, worst_us;
+static unsigned long next_us, loops, worst_us, overruns;
 static int last_status;
 static fh_real last_saturated;
 static fh_real last_p[3];
@@ -89,6 +90,10 @@ void setup() {{
 }}
 
 void loop() {{
+  if ((long)(micros() - next_us) > (long)PERIOD_US) {{
+    ++overruns;  // the previous step ran longer than a period: resynchronise, never burst
+    next_us = micros();
+  }}
   while ((long)(micros() - next_us) < 0) {{
   }}
   next_us += PERIOD_US;
@@ -110,6 +115,8 @@ void loop() {{
     Serial.print(loops);
     Serial.print(F(" worst_us "));
     Serial.print(worst_us);
+    Serial.print(F(" overruns "));
+    Serial.print(overruns);
     Serial.print(F(" status "));
     Serial.print(last_status);
     Serial.print(F(" saturated "));

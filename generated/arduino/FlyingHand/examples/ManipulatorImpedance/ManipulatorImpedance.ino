@@ -2,19 +2,20 @@
 // Do not edit: edit the model and regenerate.
 //
 // ManipulatorImpedance: the delta manipulator's impedance controller (paper (8)-(10)) at a fixed
-// loop rate of 500 Hz (2000 us per step).
+// loop rate of 250 Hz (4000 us per step).
 // Gains designed from natural_frequency = 20 rad/s, damping_ratio =
 // 0.7: K = m w^2 = 100 N/m, D = 2 z m w = 7 N*s/m (m = 0.25 kg).
 //
 // Hardware assumed by this example (adapt readJoints / writeMotors to yours):
 //   joint k angle from a potentiometer on analog pin A0+k, 0..5 V spanning theta_min..theta_max;
 //   motor k driven by PWM on pin PWM_PIN[k] (duty ~ |tau| / tau_max) and direction on DIR_PIN[k].
-// Every 0.5 s it prints: loops run, worst controller time (us), status, saturation, p_e_m (mm).
+// Every 0.5 s it prints: loops run, worst step time (us), overruns (steps longer than a period), status,
+// saturation, p_e_m (mm).
 
 #include <Arduino.h>
 #include <FlyingHand.h>
 
-static const unsigned long PERIOD_US = 2000UL;
+static const unsigned long PERIOD_US = 4000UL;
 static const float THETA_MIN = -1.0472f;  // rad
 static const float THETA_MAX = 1.5708f;  // rad
 static const float TAU_MAX = 1.5f;  // N*m
@@ -29,7 +30,7 @@ static const uint8_t PWM_PIN[3] = {2, 3, 5};
 static const uint8_t DIR_PIN[3] = {22, 24, 26};
 
 static float theta[3], theta_prev[3], dtheta[3];
-static unsigned long next_us, loops, worst_us;
+static unsigned long next_us, loops, worst_us, overruns;
 static int last_status;
 static fh_real last_saturated;
 static fh_real last_p[3];
@@ -60,6 +61,10 @@ void setup() {
 }
 
 void loop() {
+  if ((long)(micros() - next_us) > (long)PERIOD_US) {
+    ++overruns;  // the previous step ran longer than a period: resynchronise, never burst
+    next_us = micros();
+  }
   while ((long)(micros() - next_us) < 0) {
   }
   next_us += PERIOD_US;
@@ -76,11 +81,13 @@ void loop() {
   writeMotors(tau);
   unsigned long dt = micros() - t0;
   if (dt > worst_us) worst_us = dt;
-  if (++loops % 250UL == 0) {
+  if (++loops % 125UL == 0) {
     Serial.print(F("loops "));
     Serial.print(loops);
     Serial.print(F(" worst_us "));
     Serial.print(worst_us);
+    Serial.print(F(" overruns "));
+    Serial.print(overruns);
     Serial.print(F(" status "));
     Serial.print(last_status);
     Serial.print(F(" saturated "));
