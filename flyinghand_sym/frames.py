@@ -55,3 +55,26 @@ def hover_gravity_m(rpy_m_b, g: float) -> "np.ndarray":
     v = R_m_b.T @ np.array([0.0, 0.0, g])
     v[np.abs(v) < 1e-12 * g] = 0.0
     return v
+
+
+def quat_to_rot(q) -> sp.Matrix:
+    """R_b_i of the unit quaternion q = (w, x, y, z) (v_i = R v_b). Exact only for |q| = 1."""
+    w, x, y, z = q
+    return sp.Matrix([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def quat_rate(q, w_b) -> sp.Matrix:
+    """q' = 1/2 q (x) (0, w_b): quaternion kinematics with the body rate w_b."""
+    qw, qx, qy, qz = q
+    wx, wy, wz = w_b
+    return sp.Rational(1, 2) * sp.Matrix([-qx * wx - qy * wy - qz * wz,
+                                          qw * wx + qy * wz - qz * wy,
+                                          qw * wy - qx * wz + qz * wx,
+                                          qw * wz + qx * wy - qy * wx])
+
+
+def vee(S) -> sp.Matrix:
+    """(S32, S13, S21) of a skew-symmetric matrix."""
+    return sp.Matrix([S[2, 1], S[0, 2], S[1, 0]])

@@ -49,6 +49,19 @@ class EnvironmentParams:
 
 
 @dataclass(frozen=True)
+class QuadrotorParams:
+    mass: float = _p("kg", doc="m_uav")
+    inertia: tuple = _p("kg*m^2", "positive_vec", typ=tuple, length=3, doc="diagonal of J_uav in F_b")
+    arm_length: float = _p("m", doc="d: c.g. to rotor centre")
+    torque_ratio: float = _p("m", doc="c: rotor reaction torque per thrust")
+    min_rotor_thrust: float = _p("N", "nonneg", doc="lowest rotor thrust")
+    max_rotor_thrust: float = _p("N", doc="highest rotor thrust")
+    rotor_inertia: float = _p("kg*m^2", "nonneg", doc="J_r of one rotor (gyroscopic moment)")
+    thrust_coefficient: float = _p("N*s^2", doc="k_f: f_i = k_f Omega_i^2")
+    control_rate: float = _p("Hz", doc="position loop rate")
+
+
+@dataclass(frozen=True)
 class DeltaParams:
     base_radius: float = _p("m", doc="R: base joint circle radius")
     effector_radius: float = _p("m", doc="r: effector joint circle radius")
@@ -83,6 +96,8 @@ class LoopGains:
 @dataclass(frozen=True)
 class GainsParams:
     manipulator: LoopGains
+    uav: LoopGains
+    attitude: LoopGains
 
 
 @dataclass(frozen=True)
@@ -101,6 +116,7 @@ class VerifyParams:
 @dataclass(frozen=True)
 class Params:
     environment: EnvironmentParams
+    quadrotor: QuadrotorParams
     manipulator: DeltaParams
     mount: MountParams
     payload: PayloadParams
@@ -142,6 +158,8 @@ def _check(key: str, f: dataclasses.Field, v: Any) -> Any:
         vals = tuple(float(x) for x in v)
         if not all(math.isfinite(x) for x in vals):
             raise ParameterError(f"{key} = {_fmt(v)}: must be finite numbers ({unit})")
+        if kind == "positive_vec" and not all(x > 0 for x in vals):
+            raise ParameterError(f"{key} = {_fmt(v)}: every entry must be > 0 ({unit})")
         return vals
     if typ is int:
         if isinstance(v, bool) or not isinstance(v, int):
@@ -185,7 +203,7 @@ def _build(cls: type, data: dict, prefix: str) -> Any:
     return cls(**kwargs)
 
 
-_TYPES = {c.__name__: c for c in (EnvironmentParams, DeltaParams, MountParams, PayloadParams, LoopGains,
+_TYPES = {c.__name__: c for c in (EnvironmentParams, QuadrotorParams, DeltaParams, MountParams, PayloadParams, LoopGains,
                                   GainsParams, FirmwareParams, VerifyParams)}
 
 
@@ -200,6 +218,10 @@ def _merge(base: dict, over: dict) -> dict:
 
 
 def _cross_checks(p: Params) -> None:
+    q = p.quadrotor
+    if q.min_rotor_thrust >= q.max_rotor_thrust:
+        raise ParameterError(f"quadrotor.min_rotor_thrust = {q.min_rotor_thrust}: must be < quadrotor.max_rotor_thrust = "
+                             f"{q.max_rotor_thrust} (N)")
     d = p.manipulator
     if d.theta_min >= d.theta_max:
         raise ParameterError(f"manipulator.theta_min = {d.theta_min}: must be < manipulator.theta_max = {d.theta_max} (rad)")

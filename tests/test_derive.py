@@ -26,3 +26,16 @@ def test_delta_record_names_the_paper_typo_with_numbers():
     for tag in ("\\tag{2.ik}", "\\tag{2.fk}", "\\tag{7.J}", "\\tag{7}", "\\tag{10}", "\\tag{9, 13}"):
         assert tag in text, tag
     assert "SymPy: } true" in text and "residual\nzero: True" in text
+
+
+def test_quadrotor_record_names_the_moment_typo_with_numbers():
+    import numpy as np
+
+    from flyinghand_sym.models import quadrotor as qm
+
+    text = derivation_files()["quadrotor.md"]
+    assert "Paper difference (1)" in text and "R_b^i (R_m^b f_{man}^m \\times p_m^b)" in text
+    R_m_b = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+    ours = qm.derived_moment_term(R_m_b, np.array([1.0, -2.0, 3.0]), np.array([0.12, 0.0, 0.04]))
+    assert "derived $p_m^b \\times R_m^b f$ = (" + ", ".join(f"{y:.4g}" for y in ours) + ") N m" in text
+    assert "\t" not in text and "\b" not in text

@@ -47,7 +47,9 @@ def test_partial_override_and_plain_values(tmp_path):
     ("[manipulator]\nhome = [0, 0]\n", "manipulator.home = [0, 0]: must be a list of 3 numbers (m)"),
     ("[manipulator]\ntheta_min = 1.0\ntheta_max = 0.5\n", "manipulator.theta_min = 1.0: must be < manipulator.theta_max"),
     ("[verify]\npayload_steps = 1.5\n", "verify.payload_steps = 1.5: must be an integer (-)"),
-    ("base = \"none\"\n[environment]\ngravity = 9.81\n", "manipulator: missing key (table)"),
+    ("base = \"none\"\n[environment]\ngravity = 9.81\n", "quadrotor: missing key (table)"),
+    ("[quadrotor]\ninertia = [0.03, 0.0, 0.05]\n", "quadrotor.inertia = [0.03, 0.0, 0.05]: every entry must be > 0 (kg*m^2)"),
+    ("[quadrotor]\nmax_rotor_thrust = 0.2\n", "quadrotor.min_rotor_thrust = 0.3: must be < quadrotor.max_rotor_thrust"),
 ])
 def test_bad_values_name_key_value_rule_and_unit(tmp_path, text, needle):
     with pytest.raises(ParameterError) as e:

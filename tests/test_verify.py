@@ -126,6 +126,11 @@ def test_verify_cli_writes_json_report_and_plots(tmp_path):
         assert key in m, key
     for key in ("sample_time_s", "spectral_radius", "max_stable_sample_time_s"):
         assert key in m["discrete"], key
+    u = doc["subsystems"]["uav"]
+    for key in ("stiffness", "damping", "ofp_index", "ifp_index", "poles", "zero_state_observable", "verdict",
+                "attitude", "hover", "cascade"):
+        assert key in u, key
+    assert u["discrete"]["sample_time_s"] == pytest.approx(0.01)
     assert m["verdict"] == "pass" and doc["verdict"] == "pass"
     assert m["stiffness"] == pytest.approx(0.25 * 20.0 ** 2) and m["damping"] == pytest.approx(2 * 0.7 * 0.25 * 20)
     assert m["ofp_index"] == pytest.approx(m["damping"], rel=1e-6)
@@ -148,3 +153,33 @@ def test_verify_strict_fails_on_a_failing_verdict(tmp_path):
     assert r.returncode == 1
     assert "sampled loop unstable" in r.stderr.strip().splitlines()[-1]
     assert json.loads((tmp_path / "v.json").read_text())["verdict"] == "fail"
+
+
+def test_uav_verification_numbers(params):
+    from flyinghand_sym.verify.uav import cascade_ss, verify_uav
+
+    r = verify_uav(params)
+    assert r["verdict"] == "pass", r["reasons"]
+    q = params.quadrotor
+    w, z = params.gains.uav.natural_frequency, params.gains.uav.damping_ratio
+    assert r["stiffness"] == pytest.approx(q.mass * w * w) and r["damping"] == pytest.approx(2 * z * q.mass * w)
+    assert r["ofp_index"] == pytest.approx(r["damping"], rel=1e-6)
+    assert r["attitude"]["time_scale_ratio"] == pytest.approx(params.gains.attitude.natural_frequency / w)
+    for h in r["hover"].values():
+        assert h["relative_error"] < 1e-12
+    # the cascade: with no manipulator coupling (K = D = 0, no payload) the UAV's poles are those of its
+    # own loop with the manipulator's mass added, and the effector's are zero
+    A = cascade_ss(q.mass, r["stiffness"], r["damping"], 0.25, 0.0, 0.0, 0.0)
+    ev = np.sort_complex(np.linalg.eigvals(A)[np.abs(np.linalg.eigvals(A)) > 1e-9])
+    expect = np.sort_complex(np.roots([q.mass + 0.25, r["damping"], r["stiffness"]]))
+    np.testing.assert_allclose(ev, expect, rtol=1e-9)
+
+
+def test_a_slow_attitude_loop_fails_the_time_scale_check(tmp_path):
+    from flyinghand_sym.params import load_params
+    from flyinghand_sym.verify.uav import verify_uav
+
+    p = tmp_path / "slow.toml"
+    p.write_text("[gains.attitude]\nnatural_frequency = 12.0\n")
+    r = verify_uav(load_params(p))
+    assert r["verdict"] == "fail" and any("faster than the position loop" in x for x in r["reasons"])

@@ -9,7 +9,8 @@ from dataclasses import dataclass
 from typing import Callable
 
 from ..control.manipulator import manipulator_control
-from ..models import delta
+from ..control.uav import attitude_control, uav_control
+from ..models import delta, quadrotor
 from ..params import Params
 from ..symbolic import SymbolicFunction
 
@@ -38,6 +39,11 @@ CATALOGUE: tuple[Entry, ...] = (
     Entry("fh_delta_singularity", lambda p: delta.delta_singularity(p.manipulator), (HOST,), "models/delta.py"),
     Entry("fh_delta_base_wrench", delta.delta_base_wrench, (HOST,), "models/delta.py"),
     Entry("fh_delta_forward_dynamics", delta.delta_forward_dynamics, (HOST,), "models/delta.py"),
+    Entry("fh_quad_mixer", lambda p: quadrotor.quad_mixer(p.quadrotor), (HOST,), "models/quadrotor.py"),
+    Entry("fh_quad_allocate", lambda p: quadrotor.quad_allocate(p.quadrotor), (HOST,), "models/quadrotor.py"),
+    Entry("fh_quad_dynamics", quadrotor.quad_dynamics, (HOST,), "models/quadrotor.py"),
+    Entry("fh_uav_control", uav_control, (HOST,), "control/uav.py"),
+    Entry("fh_attitude_control", attitude_control, (HOST,), "control/uav.py"),
 )
 
 

@@ -55,3 +55,9 @@ def closed_loop_storage(m, K, p, dp, p_ref):
     T = sp.Rational(1, 2) * m * sum(dp[i] ** 2 for i in range(n))
     P = sp.Rational(1, 2) * sum(K[i] * (p[i] - p_ref[i]) ** 2 for i in range(n))
     return T, P
+
+
+def design_attitude_gains(inertia, gains: LoopGains) -> tuple[list, list]:
+    """K_R = J_i w^2 (N*m/rad), K_w = 2 z J_i w (N*m*s/rad) per body axis, J_i the principal inertias."""
+    w, z = gains.natural_frequency, gains.damping_ratio
+    return [j * w * w for j in inertia], [2.0 * z * j * w for j in inertia]

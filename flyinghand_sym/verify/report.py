@@ -51,8 +51,9 @@ def _fig_png(fig) -> bytes:
     return buf.getvalue()
 
 
-def manipulator_plots(res: dict) -> dict[str, bytes]:
-    """Pole map, admittance Bode with the passive-port phase bound, step response, payload sweep."""
+def loop_plots(res: dict, name: str) -> dict[str, bytes]:
+    """Pole map, admittance Bode with the passive-port phase bound, step response (and the payload sweep
+    when ``res`` has one) of a loop (13); files named ``<name>_*.png``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -77,7 +78,7 @@ def manipulator_plots(res: dict) -> dict[str, bytes]:
     ax[1].set(xlabel="Re", ylabel="Im",
               title=f"sampled at {1 / T:g} Hz, ZOH + 1 delay\nspectral radius {res['discrete']['spectral_radius']:.4f}")
     ax[1].grid(alpha=0.3)
-    out["manipulator_poles.png"] = _fig_png(fig)
+    out[f"{name}_poles.png"] = _fig_png(fig)
     plt.close(fig)
 
     w = np.logspace(-1, 4, 600)
@@ -95,7 +96,7 @@ def manipulator_plots(res: dict) -> dict[str, bytes]:
     ax[1].set(xlabel="frequency (rad/s)", ylabel="phase (deg)", ylim=(-100, 100))
     ax[1].text(w[0], 92, "passive port: |phase| <= 90 deg", color="C3", fontsize=8, va="bottom")
     ax[1].grid(alpha=0.3, which="both")
-    out["manipulator_bode.png"] = _fig_png(fig)
+    out[f"{name}_bode.png"] = _fig_png(fig)
     plt.close(fig)
 
     import control as ct
@@ -115,10 +116,12 @@ def manipulator_plots(res: dict) -> dict[str, bytes]:
            title=f"step of the external force d (K = {K:.4g} N/m, D = {D:.4g} N s/m)")
     ax.legend()
     ax.grid(alpha=0.3)
-    out["manipulator_step.png"] = _fig_png(fig)
+    out[f"{name}_step.png"] = _fig_png(fig)
     plt.close(fig)
 
-    pay = res["payload_sweep"]
+    pay = res.get("payload_sweep")
+    if not pay:
+        return out
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.4))
     x = [r["payload_kg"] for r in pay]
     ax[0].plot(x, [r["damping_ratio"] for r in pay], "o-")
@@ -129,7 +132,7 @@ def manipulator_plots(res: dict) -> dict[str, bytes]:
     ax[1].set(xlabel="payload (kg)", ylabel="sample time (ms)")
     ax[1].legend(fontsize=8)
     ax[1].grid(alpha=0.3)
-    out["manipulator_payload.png"] = _fig_png(fig)
+    out[f"{name}_payload.png"] = _fig_png(fig)
     plt.close(fig)
     return out
 
@@ -207,17 +210,62 @@ payload saturates a motor: {ws['saturated_points']}.
 """
 
 
+def uav_markdown(res: dict) -> str:
+    d, a = res["discrete"], res["attitude"]
+    ofp = "not output strictly passive" if res["ofp_index"] is None else f"{res['ofp_index']:.6g} N*s/m"
+    rows = [
+        ("dV/dt = p'^T d - p'^T D p' (SymPy)", res["storage_identity_proven"], "true"),
+        ("OFP index", ofp, f"> 0 (expected D = {res['ofp_expected']:.6g})"),
+        ("IFP index", f"{res['ifp_index']:.3g}" if res["ifp_index"] is not None else "infeasible", ">= -1e-06"),
+        ("zero-state observable", f"{res['zero_state_observable']} (rank {res['observability_rank']}/{res['n_states']})", "full rank"),
+        (f"spectral radius at {d['loop_rate_hz']:g} Hz (ZOH, 1 delay)", f"{d['spectral_radius']:.6f}", "< 1"),
+        ("largest stable sample time", f"{1e3 * d['max_stable_sample_time_s']:.4g} ms", f"> {1e3 * d['sample_time_s']:g} ms"),
+        ("attitude / position natural frequency", f"{a['time_scale_ratio']:.3g}", f">= {a['time_scale_required']:g}"),
+    ]
+    for name, h in res["hover"].items():
+        rows.append((f"hover thrust, {name}", f"{h['thrust_N']:.5g} N ({h['per_rotor_N']:.4g} N per rotor)",
+                     f"= weight {h['weight_N']:.5g} N"))
+    for name, c in res["cascade"].items():
+        rows.append((f"UAV + manipulator cascade, {name}", f"max Re = {c['max_real_pole']:.4g} 1/s", "< 0"))
+    table = "\n".join(f"| {x} | {y} | {z} |" for x, y, z in rows)
+    reasons = "".join(f"\n- {r}" for r in res["reasons"]) or " none"
+    return f"""## UAV (paper (5), (6), (13)): verdict **{res['verdict'].upper()}**
+
+Failing criteria:{reasons}
+
+Closed loop: `{res['closed_loop']}` with m_uav = {res['mass_kg']:g} kg, designed from
+w = {res['natural_frequency_rad_s']:g} rad/s, z = {res['damping_ratio_design']:g}: **K = {res['stiffness']:.6g} N/m,
+D = {res['damping']:.6g} N*s/m** per axis. Attitude (SO(3), per body axis J e'' + K_w e' + K_R e = M_d):
+K_R = {', '.join(f'{x:.4g}' for x in a['K_R'])} N*m/rad, K_w = {', '.join(f'{x:.4g}' for x in a['K_w'])} N*m*s/rad.
+
+| criterion | value | limit |
+|---|---|---|
+{table}
+
+![poles](uav_poles.png)
+
+![admittance](uav_bode.png)
+
+![step](uav_step.png)
+"""
+
+
 def write_verification(params: Params, subsystems: dict, json_path: Path, manifest_hash: str | None) -> list[Path]:
     """Write the JSON to ``json_path`` and ``<stem>.md`` + PNGs next to it. Returns the written paths."""
     doc = results_document(params, subsystems, manifest_hash)
     json_path = Path(json_path)
     stem = json_path.with_suffix("")
-    plots = manipulator_plots(doc["subsystems"]["manipulator"]) if "manipulator" in subsystems else {}
+    plots = {}
+    for name in ("manipulator", "uav"):
+        if name in subsystems:
+            plots.update(loop_plots(doc["subsystems"][name], name))
     md = [f"# flyinghand_sym verification report\n\nParameters: `{params.source}` (digest `{params.digest()[:16]}`); "
           f"generated-code manifest input hash: `{(manifest_hash or 'none')[:16]}`. Overall verdict: "
           f"**{doc['verdict'].upper()}**.\n"]
     if "manipulator" in subsystems:
         md.append(manipulator_markdown(doc["subsystems"]["manipulator"]))
+    if "uav" in subsystems:
+        md.append(uav_markdown(doc["subsystems"]["uav"]))
     text = "\n".join(md)
     prefix = stem.name + "_"
     for name in plots:

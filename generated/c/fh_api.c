@@ -10,6 +10,11 @@ int fhk_manipulator_control(const fh_real** arg, fh_real** res, int* iw, fh_real
 int fhk_delta_singularity(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 int fhk_delta_base_wrench(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 int fhk_delta_forward_dynamics(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
+int fhk_quad_mixer(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
+int fhk_quad_allocate(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
+int fhk_quad_dynamics(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
+int fhk_uav_control(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
+int fhk_attitude_control(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 
 static int fh_finite_(const fh_real *x, int n) {
   int i;
@@ -168,6 +173,106 @@ int fh_delta_forward_dynamics(const fh_real theta[3], const fh_real dtheta[3], c
     fh_zero_(ddtheta, 3);
     fh_zero_(p_e_m, 3);
     fh_zero_(dp_e_m, 3);
+  }
+  return st;
+}
+
+int fh_quad_mixer(const fh_real f[4], fh_real wrench[4]) {
+  const fh_real *arg[1];
+  fh_real *res[1];
+  fh_real status_ = 0;
+  int st;
+  arg[0] = f;
+  res[0] = wrench;
+  st = fhk_quad_mixer(arg, res, 0, 0, 0) ? 100 : (int)status_;
+  if (st == 0 && (!fh_finite_(wrench, 4))) st = 100;
+  if (st != 0) {
+    fh_zero_(wrench, 4);
+  }
+  return st;
+}
+
+int fh_quad_allocate(const fh_real wrench[4], fh_real f[4], fh_real *saturation) {
+  const fh_real *arg[1];
+  fh_real *res[2];
+  fh_real status_ = 0;
+  int st;
+  arg[0] = wrench;
+  res[0] = f;
+  res[1] = saturation;
+  st = fhk_quad_allocate(arg, res, 0, 0, 0) ? 100 : (int)status_;
+  if (st == 0 && (!fh_finite_(f, 4) || !fh_finite_(saturation, 1))) st = 100;
+  if (st != 0) {
+    fh_zero_(f, 4);
+    fh_zero_(saturation, 1);
+  }
+  return st;
+}
+
+int fh_quad_dynamics(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real q_b_i[4], const fh_real omega_b[3], const fh_real f[4], const fh_real f_man_m[3], const fh_real M_man_m[3], fh_real xdot[13]) {
+  const fh_real *arg[7];
+  fh_real *res[1];
+  fh_real status_ = 0;
+  int st;
+  arg[0] = p_b_i;
+  arg[1] = v_b_i;
+  arg[2] = q_b_i;
+  arg[3] = omega_b;
+  arg[4] = f;
+  arg[5] = f_man_m;
+  arg[6] = M_man_m;
+  res[0] = xdot;
+  st = fhk_quad_dynamics(arg, res, 0, 0, 0) ? 100 : (int)status_;
+  if (st == 0 && (!fh_finite_(xdot, 13))) st = 100;
+  if (st != 0) {
+    fh_zero_(xdot, 13);
+  }
+  return st;
+}
+
+int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], fh_real yaw_ref, fh_real state, fh_real *thrust, fh_real R_des[9], fh_real u_uav[3]) {
+  const fh_real *arg[7];
+  fh_real *res[4];
+  fh_real status_ = 0;
+  int st;
+  arg[0] = p_b_i;
+  arg[1] = v_b_i;
+  arg[2] = p_ref;
+  arg[3] = K;
+  arg[4] = D;
+  arg[5] = &yaw_ref;
+  arg[6] = &state;
+  res[0] = thrust;
+  res[1] = R_des;
+  res[2] = u_uav;
+  res[3] = &status_;
+  st = fhk_uav_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
+  if (st == 0 && (!fh_finite_(thrust, 1) || !fh_finite_(R_des, 9) || !fh_finite_(u_uav, 3))) st = 100;
+  if (st != 0) {
+    fh_zero_(thrust, 1);
+    fh_zero_(R_des, 9);
+    fh_zero_(u_uav, 3);
+  }
+  return st;
+}
+
+int fh_attitude_control(const fh_real q_b_i[4], const fh_real omega_b[3], const fh_real R_des[9], const fh_real K_R[3], const fh_real K_w[3], fh_real M_p[3], fh_real e_R[3]) {
+  const fh_real *arg[5];
+  fh_real *res[2];
+  fh_real status_ = 0;
+  int st;
+  arg[0] = q_b_i;
+  arg[1] = omega_b;
+  arg[2] = R_des;
+  arg[3] = K_R;
+  arg[4] = K_w;
+  res[0] = M_p;
+  res[1] = e_R;
+  st = fhk_attitude_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
+  if (st == 0 && (!fh_finite_(M_p, 3) || !fh_finite_(e_R, 3))) st = 100;
+  if (st != 0) {
+    fh_zero_(M_p, 3);
+    fh_zero_(e_R, 3);
   }
   return st;
 }

@@ -120,6 +120,77 @@ int fh_delta_base_wrench(const fh_real p_e_m[3], const fh_real dp_e_m[3], const 
  */
 int fh_delta_forward_dynamics(const fh_real theta[3], const fh_real dtheta[3], const fh_real tau[3], const fh_real g_m[3], const fh_real a_m[3], const fh_real omega_m[3], const fh_real domega_m[3], fh_real m_payload, const fh_real f_ext[3], fh_real ddtheta[3], fh_real p_e_m[3], fh_real dp_e_m[3]);
 
+/**
+ * Quadrotor mixer: rotor thrusts to total thrust and body torques.
+ * Implements paper Sec. II-C (mixer). Catalogue entry fh_quad_mixer (models/quadrotor.py).
+ *
+ * @param[in]  f [4] rotor thrusts f_1..f_4 (N)
+ * @param[out] wrench [4] total thrust f_p (N) and torques M_x, M_y, M_z (N*m) in F_b
+ * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ */
+int fh_quad_mixer(const fh_real f[4], fh_real wrench[4]);
+
+/**
+ * Control allocation with rotor limits: the inverse mixer, keeping the total thrust, scaling the yaw torque first and the roll/pitch torques second so that every rotor stays within its limits.
+ * Implements paper Sec. II-C (mixer inverse). Catalogue entry fh_quad_allocate (models/quadrotor.py).
+ *
+ * @param[in]  wrench [4] desired f_p (N), M_x, M_y, M_z (N*m)
+ * @param[out] f [4] rotor thrusts within [min_rotor_thrust, max_rotor_thrust] (N)
+ * @param[out] saturation [1] bit 1: yaw torque reduced, 2: roll/pitch reduced, 4: thrust clipped
+ * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ */
+int fh_quad_allocate(const fh_real wrench[4], fh_real f[4], fh_real *saturation);
+
+/**
+ * Quadrotor Newton-Euler dynamics with the manipulator's base wrench (paper (1), derived; the paper's moment term R_b^i (R_m^b f x p_m^b) is corrected to p_m^b x R_m^b f, in F_b).
+ * Implements paper (1). Catalogue entry fh_quad_dynamics (models/quadrotor.py).
+ *
+ * @param[in]  p_b_i [3] UAV c.g. position in F_i (m)
+ * @param[in]  v_b_i [3] velocity in F_i (m/s)
+ * @param[in]  q_b_i [4] attitude quaternion (w, x, y, z) of F_b in F_i (normalised inside)
+ * @param[in]  omega_b [3] body rate of F_b w.r.t. F_i, in F_b (rad/s)
+ * @param[in]  f [4] rotor thrusts (N)
+ * @param[in]  f_man_m [3] force of the manipulator on the UAV at the F_m origin, in F_m (N)
+ * @param[in]  M_man_m [3] moment of the manipulator on the UAV, in F_m (N*m)
+ * @param[out] xdot [13] [p', v', q', omega'] (m/s, m/s^2, 1/s, rad/s^2)
+ * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ */
+int fh_quad_dynamics(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real q_b_i[4], const fh_real omega_b[3], const fh_real f[4], const fh_real f_man_m[3], const fh_real M_man_m[3], fh_real xdot[13]);
+
+/**
+ * UAV position impedance law u = -K (p - p*) - D p' - m_stack g e_z and the input transform (6): thrust magnitude and desired attitude for a yaw setpoint.
+ * Implements paper (5), (6), Sec. III-A. Catalogue entry fh_uav_control (control/uav.py).
+ *
+ * @param[in]  p_b_i [3] UAV position in F_i (m)
+ * @param[in]  v_b_i [3] UAV velocity in F_i (m/s)
+ * @param[in]  p_ref [3] position setpoint p*_b_i (m)
+ * @param[in]  K [3] per-axis stiffness (N/m)
+ * @param[in]  D [3] per-axis damping (N*s/m)
+ * @param[in]  yaw_ref [1] yaw setpoint (rad)
+ * @param[in]  state [1] hybrid state: 0 free flight, 1 dock, 2 aerial grasp
+ * @param[out] thrust [1] total thrust f_p (N)
+ * @param[out] R_des [9] desired attitude R_b_i, 3x3 column-major
+ * @param[out] u_uav [3] impedance force u_uav in F_i (N)
+ * @return 0 ok; 1 no thrust direction (free fall asked); 2 yaw undefined; 100 a non-finite result. On non-zero every output is zeroed.
+ *         (1: u_uav - m g e_z = 0 leaves no thrust direction; 2: the thrust axis is along the yaw heading)
+ */
+int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], fh_real yaw_ref, fh_real state, fh_real *thrust, fh_real R_des[9], fh_real u_uav[3]);
+
+/**
+ * Geometric attitude controller on SO(3): M = -K_R e_R - K_w w + w x J w.
+ * Implements paper Sec. III-A (high attitude control authority). Catalogue entry fh_attitude_control (control/uav.py).
+ *
+ * @param[in]  q_b_i [4] attitude quaternion (w, x, y, z)
+ * @param[in]  omega_b [3] body rate (rad/s)
+ * @param[in]  R_des [9] desired attitude R_b_i, 3x3 column-major
+ * @param[in]  K_R [3] attitude stiffness per body axis (N*m/rad)
+ * @param[in]  K_w [3] rate damping per body axis (N*m*s/rad)
+ * @param[out] M_p [3] control torque M_p in F_b (N*m)
+ * @param[out] e_R [3] attitude error vee(R_d^T R - R^T R_d)/2 (-)
+ * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ */
+int fh_attitude_control(const fh_real q_b_i[4], const fh_real omega_b[3], const fh_real R_des[9], const fh_real K_R[3], const fh_real K_w[3], fh_real M_p[3], fh_real e_R[3]);
+
 #ifdef __cplusplus
 }
 #endif

@@ -1,0 +1,98 @@
+"""UAV control: the position impedance law (paper (5), (6) and the law of Sec. III-A) and an SO(3)
+attitude controller that makes the paper's "high attitude control authority" real.
+
+Position: with the thrust vector chosen as f_p R_b_i (-e_z) = u_uav - m g e_z (6), the reduced model (5)
+becomes m v' = u_uav + F_ext, and u_uav = -K (p - p*) - D p' - u_FF with u_FF = m_stack g e_z, m_stack the
+manipulator, the gripper and, in the aerial-grasp state, the object (their weight reaches the UAV as part
+of F_ext). The thrust magnitude is f_p = |u_uav - m g e_z| and the desired body z axis
+b_3 = -(u_uav - m g e_z) / f_p; with the yaw setpoint psi, b_1 is the projection of (cos psi, sin psi, 0)
+orthogonal to b_3 (R_des = [b_1, b_2, b_3]).
+
+Attitude (geometric, on SO(3)): e_R = 1/2 vee(R_d^T R - R^T R_d), e_w = w (rest setpoint),
+M_p = -K_R e_R - K_w e_w + w x J w. About hover it is J e'' + K_w e' + K_R e = 0 per axis, so
+K_R = J w_a^2, K_w = 2 z_a J w_a.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import sympy as sp
+
+from ..frames import cross, quat_to_rot, vec, vee
+from ..models.delta import num
+from ..params import Params
+from ..symbolic import Chain, Port, SymbolicFunction
+from .impedance import impedance_law
+
+STATES = {"free_flight": 0, "dock": 1, "aerial_grasp": 2}
+
+
+def stack_mass(params: Params, state: int) -> float:
+    """Mass the UAV carries besides itself in a hybrid state: manipulator + gripper (+ object when grasped)."""
+    m = params.manipulator.mass + params.payload.gripper_mass
+    return m + (params.payload.object_mass if state == STATES["aerial_grasp"] else 0.0)
+
+
+@lru_cache(maxsize=None)
+def uav_control(params: Params) -> SymbolicFunction:
+    q = params.quadrotor
+    m, g = num(q.mass), num(params.environment.gravity)
+    p, v, p_ref = vec("p_b_i"), vec("v_b_i"), vec("p_ref")
+    K, D = vec("K"), vec("D")
+    yaw, state = sp.Symbol("yaw_ref", real=True), sp.Symbol("state", real=True)
+    m_stack = sp.Piecewise((num(stack_mass(params, 2)), state > 1.5), (num(stack_mass(params, 0)), True))
+    ch = Chain("uc_")
+    e_z = sp.Matrix([0, 0, 1])
+    u = ch.let_matrix("u", impedance_law(p, v, p_ref, K, D, m_stack * g * e_z))
+    F = ch.let_matrix("F", u - m * g * e_z)       # = f_p R_b_i (-e_z), paper (6)
+    fp = ch.let("fp", sp.sqrt(F[0] ** 2 + F[1] ** 2 + F[2] ** 2))
+    ok = fp > num(1e-6)
+    ifp = ch.let("ifp", 1 / sp.Piecewise((fp, ok), (1, True)))
+    b3 = ch.let_matrix("b3", -F * ifp)
+    b1c = sp.Matrix([sp.cos(yaw), sp.sin(yaw), 0])
+    b2r = ch.let_matrix("b2r", cross(b3, b1c))
+    n2 = ch.let("n2", sp.sqrt(b2r[0] ** 2 + b2r[1] ** 2 + b2r[2] ** 2))
+    ok2 = n2 > num(1e-6)
+    b2 = ch.let_matrix("b2", b2r / sp.Piecewise((n2, ok2), (1, True)))
+    b1 = ch.let_matrix("b1", cross(b2, b3))
+    R_des = sp.Matrix.hstack(b1, b2, b3)
+    status = sp.Piecewise((1, sp.Not(ok)), (2, sp.Not(ok2)), (0, True))
+    return SymbolicFunction(
+        name="fh_uav_control",
+        inputs=(Port("p_b_i", p, "UAV position in F_i (m)"), Port("v_b_i", v, "UAV velocity in F_i (m/s)"),
+                Port("p_ref", p_ref, "position setpoint p*_b_i (m)"), Port("K", K, "per-axis stiffness (N/m)"),
+                Port("D", D, "per-axis damping (N*s/m)"), Port("yaw_ref", sp.Matrix([yaw]), "yaw setpoint (rad)"),
+                Port("state", sp.Matrix([state]), "hybrid state: 0 free flight, 1 dock, 2 aerial grasp")),
+        outputs=(Port("thrust", sp.Matrix([fp]), "total thrust f_p (N)"),
+                 Port("R_des", R_des, "desired attitude R_b_i, 3x3 column-major"),
+                 Port("u_uav", u, "impedance force u_uav in F_i (N)"),
+                 Port("status", sp.Matrix([status]), "0 ok; 1 no thrust direction (free fall asked); 2 yaw undefined")),
+        doc="UAV position impedance law u = -K (p - p*) - D p' - m_stack g e_z and the input transform (6): "
+            "thrust magnitude and desired attitude for a yaw setpoint.",
+        paper_ref="paper (5), (6), Sec. III-A", intermediates=ch.as_tuple(),
+        status_doc="1: u_uav - m g e_z = 0 leaves no thrust direction; 2: the thrust axis is along the yaw heading")
+
+
+@lru_cache(maxsize=None)
+def attitude_control(params: Params) -> SymbolicFunction:
+    J = sp.diag(*[num(x) for x in params.quadrotor.inertia])
+    q, w, R_d = vec("q_b_i", 4), vec("omega_b"), sp.Matrix(3, 3, list(vec("R_des", 9)))
+    R_d = R_d.T  # the input is column-major: element (i, j) at 3 j + i
+    K_R, K_w = vec("K_R"), vec("K_w")
+    ch = Chain("ac_")
+    qn = ch.let("qn", 1 / sp.sqrt(sum(x ** 2 for x in q)))
+    R = ch.let_matrix("R", quat_to_rot([x * qn for x in q]))
+    E = ch.let_matrix("E", R_d.T * R - R.T * R_d)
+    e_R = ch.let_matrix("eR", vee(E) / 2)
+    M = sp.Matrix([-K_R[i] * e_R[i] - K_w[i] * w[i] for i in range(3)]) + cross(w, J * w)
+    return SymbolicFunction(
+        name="fh_attitude_control",
+        inputs=(Port("q_b_i", q, "attitude quaternion (w, x, y, z)"), Port("omega_b", w, "body rate (rad/s)"),
+                Port("R_des", sp.Matrix(vec("R_des", 9)), "desired attitude R_b_i, 3x3 column-major"),
+                Port("K_R", K_R, "attitude stiffness per body axis (N*m/rad)"),
+                Port("K_w", K_w, "rate damping per body axis (N*m*s/rad)")),
+        outputs=(Port("M_p", M, "control torque M_p in F_b (N*m)"),
+                 Port("e_R", e_R, "attitude error vee(R_d^T R - R^T R_d)/2 (-)")),
+        doc="Geometric attitude controller on SO(3): M = -K_R e_R - K_w w + w x J w.",
+        paper_ref="paper Sec. III-A (high attitude control authority)", intermediates=ch.as_tuple())

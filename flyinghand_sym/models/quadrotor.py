@@ -1,0 +1,149 @@
+"""The quadrotor: mixer, allocation with rotor limits, Newton-Euler dynamics (1), reduced model (5)-(6).
+
+All parameters are in SI units and come from :class:`flyinghand_sym.params.QuadrotorParams`.
+
+Frames: F_i with z down (gravity +g e_z), F_b at the c.g. (x forward, y right, z down); thrust acts along
+-z_b. Rotor positions implied by the paper's mixer (rows f_p, M_x, M_y, M_z)::
+
+                 x_b
+                  ^   1 (d, 0)
+                  |
+     4 (0, -d) ---+--- 2 (0, d)   -> y_b
+                  |
+                  3 (-d, 0)
+
+A thrust f_i at r_i along -z_b gives the moment r_i x (-f_i e_z) = (-f_i r_iy, f_i r_ix, 0), and the rotor's
+reaction torque s_i c f_i about z_b, s = (-1, +1, -1, +1): the mixer's columns.
+
+Newton-Euler (derived in F_b for the rotation, F_i for the translation; the manipulator's wrench
+(f_man_m, M_man_m) acts at the F_m origin p_m_b, expressed in F_m):
+  m v' = m g e_z + R_b_i (-f_p e_z) + R_b_i R_m_b f_man_m
+  J w' = -w x J w + M_gy + M_p + R_m_b M_man_m + p_m_b x (R_m_b f_man_m)
+with M_gy = -w x (J_r Omega_r e_z), Omega_r = sum_i s_i Omega_i, Omega_i = sqrt(f_i / k_f).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+import sympy as sp
+
+from ..frames import cross, quat_rate, quat_to_rot, rpy_matrix, vec
+from ..params import Params, QuadrotorParams
+from ..symbolic import Chain, Port, SymbolicFunction
+from .delta import num
+
+SPIN = (-1, 1, -1, 1)  # s_i: the sign of rotor i's reaction torque about z_b
+
+
+def rotor_positions(q: QuadrotorParams) -> list[tuple[float, float]]:
+    d = q.arm_length
+    return [(d, 0.0), (0.0, d), (-d, 0.0), (0.0, -d)]
+
+
+def mixer_matrix(q: QuadrotorParams | None = None) -> sp.Matrix:
+    """[f_p, M_x, M_y, M_z]^T = B [f_1..f_4]^T (paper, Sec. II-C); symbolic d, c when q is None."""
+    d, c = (sp.symbols("d c", positive=True) if q is None else (num(q.arm_length), num(q.torque_ratio)))
+    return sp.Matrix([[1, 1, 1, 1], [0, -d, 0, d], [d, 0, -d, 0], [-c, c, -c, c]])
+
+
+@lru_cache(maxsize=None)
+def quad_mixer(q: QuadrotorParams) -> SymbolicFunction:
+    f = vec("f", 4)
+    return SymbolicFunction(
+        name="fh_quad_mixer",
+        inputs=(Port("f", f, "rotor thrusts f_1..f_4 (N)"),),
+        outputs=(Port("wrench", mixer_matrix(q) * f, "total thrust f_p (N) and torques M_x, M_y, M_z (N*m) in F_b"),),
+        doc="Quadrotor mixer: rotor thrusts to total thrust and body torques.", paper_ref="paper Sec. II-C (mixer)")
+
+
+def _feasible_fraction(f0, df, lo, hi):
+    """Largest a in [0, 1] with lo <= f0 + a df <= hi for every rotor (a = 0 if f0 itself is infeasible)."""
+    out = sp.Integer(1)
+    for a, b in zip(f0, df):
+        up = sp.Piecewise(((hi - a) / b, b > 0), ((lo - a) / b, b < 0), (1, True))
+        out = sp.Min(out, up)
+    return sp.Max(out, 0)
+
+
+@lru_cache(maxsize=None)
+def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
+    """Wrench -> rotor thrusts within [min, max]: keep the thrust, give up yaw first, then roll/pitch."""
+    w = vec("wrench", 4)
+    lo, hi = num(q.min_rotor_thrust), num(q.max_rotor_thrust)
+    Binv = mixer_matrix(q).inv()
+    ch = Chain("al_")
+    T = ch.let("T", sp.Min(sp.Max(w[0], 4 * lo), 4 * hi))  # the thrust the rotors can give
+    base = [ch.let(f"b{i}", e) for i, e in enumerate(Binv * sp.Matrix([T, 0, 0, 0]))]
+    drp = [ch.let(f"r{i}", e) for i, e in enumerate(Binv * sp.Matrix([0, w[1], w[2], 0]))]
+    a_rp = ch.let("arp", _feasible_fraction(base, drp, lo, hi))
+    mid = [ch.let(f"m{i}", base[i] + a_rp * drp[i]) for i in range(4)]
+    dyaw = [ch.let(f"y{i}", e) for i, e in enumerate(Binv * sp.Matrix([0, 0, 0, w[3]]))]
+    a_y = ch.let("ay", _feasible_fraction(mid, dyaw, lo, hi))
+    f = sp.Matrix([sp.Min(sp.Max(mid[i] + a_y * dyaw[i], lo), hi) for i in range(4)])
+    eps = num(1e-9)
+    sat = (sp.Piecewise((1, a_y < 1 - eps), (0, True)) + sp.Piecewise((2, a_rp < 1 - eps), (0, True))
+           + sp.Piecewise((4, sp.Abs(T - w[0]) > eps), (0, True)))
+    return SymbolicFunction(
+        name="fh_quad_allocate",
+        inputs=(Port("wrench", w, "desired f_p (N), M_x, M_y, M_z (N*m)"),),
+        outputs=(Port("f", f, "rotor thrusts within [min_rotor_thrust, max_rotor_thrust] (N)"),
+                 Port("saturation", sp.Matrix([sat]), "bit 1: yaw torque reduced, 2: roll/pitch reduced, 4: thrust clipped")),
+        doc="Control allocation with rotor limits: the inverse mixer, keeping the total thrust, scaling the "
+            "yaw torque first and the roll/pitch torques second so that every rotor stays within its limits.",
+        paper_ref="paper Sec. II-C (mixer inverse)", intermediates=ch.as_tuple())
+
+
+def mount(params: Params):
+    R = sp.Matrix(rpy_matrix(params.mount.rpy_m_b))
+    R = R.applyfunc(lambda x: 0 if abs(float(x)) < 1e-15 else num(float(x)))
+    return R, sp.Matrix([num(x) for x in params.mount.p_m_b])
+
+
+@lru_cache(maxsize=None)
+def quad_dynamics(params: Params) -> SymbolicFunction:
+    """State derivative of the full model (1): x = [p_b_i, v_b_i, q_b_i (w,x,y,z), omega_b]."""
+    qp = params.quadrotor
+    m, g = num(qp.mass), num(params.environment.gravity)
+    J = sp.diag(*[num(x) for x in qp.inertia])
+    p, v, q, w = vec("p_b_i"), vec("v_b_i"), vec("q_b_i", 4), vec("omega_b")
+    f, f_man, M_man = vec("f", 4), vec("f_man_m"), vec("M_man_m")
+    R_m_b, p_m_b = mount(params)
+    ch = Chain("qd_")
+    qn = ch.let("qn", 1 / sp.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2))
+    R = ch.let_matrix("R", quat_to_rot([q[i] * qn for i in range(4)]))
+    fp = ch.let("fp", f[0] + f[1] + f[2] + f[3])
+    Mp = mixer_matrix(qp)[1:, :] * f
+    f_b = ch.let_matrix("fb", R_m_b * f_man)                      # manipulator force in F_b
+    e_z = sp.Matrix([0, 0, 1])
+    vdot = g * e_z + (R * (-fp * e_z) + R * f_b) / m
+    kf, Jr = num(qp.thrust_coefficient), num(qp.rotor_inertia)
+    omega_r = sum(SPIN[i] * sp.sqrt(sp.Max(f[i], 0) / kf) for i in range(4))
+    M_gy = -cross(w, Jr * omega_r * e_z)
+    M = -cross(w, J * w) + M_gy + Mp + R_m_b * M_man + cross(p_m_b, f_b)
+    wdot = J.inv() * M
+    qdot = quat_rate(q, w)
+    xdot = sp.Matrix.vstack(v, vdot, qdot, wdot)
+    return SymbolicFunction(
+        name="fh_quad_dynamics",
+        inputs=(Port("p_b_i", p, "UAV c.g. position in F_i (m)"), Port("v_b_i", v, "velocity in F_i (m/s)"),
+                Port("q_b_i", q, "attitude quaternion (w, x, y, z) of F_b in F_i (normalised inside)"),
+                Port("omega_b", w, "body rate of F_b w.r.t. F_i, in F_b (rad/s)"),
+                Port("f", f, "rotor thrusts (N)"),
+                Port("f_man_m", f_man, "force of the manipulator on the UAV at the F_m origin, in F_m (N)"),
+                Port("M_man_m", M_man, "moment of the manipulator on the UAV, in F_m (N*m)")),
+        outputs=(Port("xdot", xdot, "[p', v', q', omega'] (m/s, m/s^2, 1/s, rad/s^2)"),),
+        doc="Quadrotor Newton-Euler dynamics with the manipulator's base wrench (paper (1), derived; the paper's "
+            "moment term R_b^i (R_m^b f x p_m^b) is corrected to p_m^b x R_m^b f, in F_b).",
+        paper_ref="paper (1)", intermediates=ch.as_tuple())
+
+
+def paper_moment_term(R_b_i, R_m_b, f_man, p_m_b):
+    """The paper's printed moment of f_man in (1): R_b^i (R_m^b f_man x p_m^b) (NumPy, for the record)."""
+    return R_b_i @ np.cross(R_m_b @ f_man, p_m_b)
+
+
+def derived_moment_term(R_m_b, f_man, p_m_b):
+    """The derived moment of f_man about the c.g., in F_b: p_m^b x (R_m^b f_man)."""
+    return np.cross(p_m_b, R_m_b @ f_man)

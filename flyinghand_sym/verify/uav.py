@@ -1,0 +1,137 @@
+"""Verification of the UAV loops: the translational impedance loop (13), the attitude loop, their
+time-scale separation, the hover equilibrium of each hybrid state, and the UAV + manipulator cascade.
+
+Cascade (linearised at hover, per axis of F_m, R_b_i = I, attitude held): the manipulator's controller
+cancels eta_man with the measured base acceleration x_u'', so with the payload (gripper, object) carried
+at the effector, m_e = m + m_pl:
+    m_e e'' = -K e - D e' - m_pl x_u''                 (effector error e = p - p*)
+    (m_uav + m) x_u'' = -K_u x_u - D_u x_u' + K e + D e'  (the base reaction f_man = -f_act)
+The paper argues stability of the cascade from the stability of each loop; its poles say whether that
+holds for the gains given.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import sympy as sp
+
+from ..codegen.to_casadi import evaluate
+from ..control.impedance import design_attitude_gains, design_gains
+from ..control.uav import STATES, stack_mass, uav_control
+from ..frames import vec
+from ..params import Params
+from . import linear, passivity
+from .manipulator import IFP_TOL
+
+TIME_SCALE_MIN = 5.0  # attitude natural frequency over the position loop's
+
+
+def cascade_ss(m_uav, K_u, D_u, m, m_pl, K, D) -> np.ndarray:
+    """A matrix of the linearised UAV + manipulator cascade, state [x_u, x_u', e, e'] (one axis)."""
+    mu = m_uav + m
+    me = m + m_pl
+    A = np.zeros((4, 4))
+    A[0, 1] = 1.0
+    A[1] = [-K_u / mu, -D_u / mu, K / mu, D / mu]
+    A[2, 3] = 1.0
+    A[3] = -m_pl / me * A[1] + np.array([0.0, 0.0, -K / me, -D / me])
+    return A
+
+
+def hover_equilibria(params: Params) -> dict:
+    """Thrust of the UAV controller at rest on its setpoint, against (m_uav + m_stack) g, per state."""
+    sf = uav_control(params)
+    g = params.environment.gravity
+    q = params.quadrotor
+    gains = design_gains(q.mass, params.gains.uav)
+    out = {}
+    for name, s in STATES.items():
+        r = evaluate(sf, p_b_i=[0, 0, -1], v_b_i=[0, 0, 0], p_ref=[0, 0, -1], K=[gains.stiffness] * 3,
+                     D=[gains.damping] * 3, yaw_ref=[0.0], state=[s])
+        weight = (q.mass + stack_mass(params, s)) * g
+        thrust = float(r["thrust"][0])
+        out[name] = {"thrust_N": thrust, "weight_N": weight, "relative_error": abs(thrust - weight) / weight,
+                     "per_rotor_N": thrust / 4, "within_rotor_limits": q.min_rotor_thrust <= thrust / 4 <= q.max_rotor_thrust}
+    return out
+
+
+def verify_uav(params: Params, progress=None) -> dict:
+    say = progress or (lambda msg: None)
+    q = params.quadrotor
+    gains = design_gains(q.mass, params.gains.uav)
+    T = 1.0 / q.control_rate
+    say("uav: translational loop (13): storage function, passivity, poles, sampled loop")
+    p, dp, p_ref, d = vec("p"), vec("dp"), vec("p_ref"), vec("d")
+    K, D = vec("K"), vec("D")
+    m = sp.Symbol("m_uav", positive=True)
+    ddp = sp.Matrix([(d[i] - K[i] * (p[i] - p_ref[i]) - D[i] * dp[i]) / m for i in range(3)])
+    proof = passivity.prove_storage_identity(m, K, D, p, dp, p_ref, d, ddp)
+    sys = linear.loop_ss(q.mass, [gains.stiffness] * 3, [gains.damping] * 3)
+    idx = passivity.passivity_indices(sys)
+    obs, rank, n = linear.zero_state_observable(sys)
+    wn, zeta, _ = linear.damping(sys)
+    sd = linear.sampled_loop(q.mass, [gains.stiffness] * 3, [gains.damping] * 3, T)
+    rho = linear.spectral_radius(sd)
+    t_max = linear.max_stable_sample_time(q.mass, [gains.stiffness] * 3, [gains.damping] * 3)
+
+    say("uav: attitude loop and time-scale separation")
+    K_R, K_w = design_attitude_gains(q.inertia, params.gains.attitude)
+    att = [linear.loop_ss(J, [kr], [kw]) for J, kr, kw in zip(q.inertia, K_R, K_w)]
+    att_poles = np.concatenate([linear.poles(s) for s in att])
+    att_wn = float(min(np.abs(att_poles)))
+    ratio = att_wn / float(wn[0])
+
+    say("uav: hover equilibria and the UAV + manipulator cascade")
+    hover = hover_equilibria(params)
+    mg = design_gains(params.manipulator.mass, params.gains.manipulator)
+    cascade = {}
+    for name, s in STATES.items():
+        m_pl = stack_mass(params, s) - params.manipulator.mass
+        A = cascade_ss(q.mass, gains.stiffness, gains.damping, params.manipulator.mass, m_pl, mg.stiffness, mg.damping)
+        ev = np.linalg.eigvals(A)
+        cascade[name] = {"payload_kg": m_pl, "poles": ev[np.lexsort((ev.imag, ev.real))],
+                         "max_real_pole": float(np.max(ev.real)), "stable": bool(np.max(ev.real) < 0)}
+    reasons = []
+    if not proof.holds:
+        reasons.append("dV/dt identity not proven")
+    if idx.ofp_index is None or idx.ofp_index <= 0:
+        reasons.append("not output strictly passive")
+    if idx.ifp_index is not None and idx.ifp_index < -IFP_TOL:
+        reasons.append(f"IFP index {idx.ifp_index:.3g} < 0")
+    if not obs:
+        reasons.append("not zero-state observable")
+    if rho >= 1:
+        reasons.append(f"sampled position loop unstable at T = {T:g} s")
+    if ratio < TIME_SCALE_MIN:
+        reasons.append(f"attitude loop only {ratio:.2f}x faster than the position loop (< {TIME_SCALE_MIN:g}x)")
+    for name, h in hover.items():
+        if h["relative_error"] > 1e-9:
+            reasons.append(f"hover thrust in {name} is not the weight")
+        if not h["within_rotor_limits"]:
+            reasons.append(f"hover in {name} needs {h['per_rotor_N']:.3g} N per rotor, beyond the limits")
+    for name, c in cascade.items():
+        if not c["stable"]:
+            reasons.append(f"UAV + manipulator cascade unstable in {name}")
+    return {
+        "paper": "(5), (6), (13), Sec. III-A",
+        "closed_loop": "m_uav p'' + D p' + K (p - p*) = d  (per axis, F_i)",
+        "mass_kg": q.mass, "natural_frequency_rad_s": gains.natural_frequency,
+        "damping_ratio_design": gains.damping_ratio,
+        "stiffness": gains.stiffness, "stiffness_unit": "N/m", "damping": gains.damping, "damping_unit": "N*s/m",
+        "storage_function": sp.latex(proof.V), "storage_identity_proven": proof.holds,
+        "ofp_index": idx.ofp_index, "ofp_expected": gains.damping, "ofp_note": idx.ofp_note,
+        "ifp_index": idx.ifp_index, "ifp_note": idx.ifp_note, "passive": idx.passive,
+        "zero_state_observable": obs, "observability_rank": rank, "n_states": n,
+        "poles": linear.poles(sys), "natural_frequency": float(wn[0]), "damping_ratio": float(zeta[0]),
+        "discrete": {"sample_time_s": T, "loop_rate_hz": q.control_rate, "delay_samples": 1, "hold": "zero-order",
+                     "poles": np.linalg.eigvals(sd.A), "spectral_radius": rho, "max_stable_sample_time_s": t_max,
+                     "sample_time_margin": t_max / T},
+        "attitude": {"K_R": K_R, "K_R_unit": "N*m/rad", "K_w": K_w, "K_w_unit": "N*m*s/rad",
+                     "natural_frequency_rad_s": params.gains.attitude.natural_frequency,
+                     "damping_ratio": params.gains.attitude.damping_ratio, "poles": att_poles,
+                     "time_scale_ratio": ratio, "time_scale_required": TIME_SCALE_MIN},
+        "hover": hover,
+        "cascade": cascade,
+        "verdict": "pass" if not reasons else "fail",
+        "reasons": reasons,
+    }

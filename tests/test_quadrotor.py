@@ -1,0 +1,187 @@
+"""The quadrotor against independent evaluations: rotor geometry, allocation limits, hover, rigid-body
+invariants, finite-difference linearisation, the paper's moment typo, and the SO(3) attitude loop."""
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from flyinghand_sym.codegen.to_casadi import evaluate, to_casadi
+from flyinghand_sym.control.impedance import design_attitude_gains, design_gains
+from flyinghand_sym.control.uav import STATES, attitude_control, stack_mass, uav_control
+from flyinghand_sym.frames import rpy_matrix
+from flyinghand_sym.models import quadrotor as qm
+
+from conftest import assert_rel
+
+
+def test_mixer_times_its_inverse_is_identity():
+    B = qm.mixer_matrix()
+    assert sp.simplify(B * B.inv() - sp.eye(4)) == sp.zeros(4, 4)
+
+
+def test_each_rotor_gives_the_torque_of_its_position_and_spin(params):
+    q = params.quadrotor
+    B = np.array(qm.mixer_matrix(q), dtype=float)
+    for i, (rx, ry) in enumerate(qm.rotor_positions(q)):
+        f = 2.5
+        force = np.array([0, 0, -f])  # thrust along -z_b
+        moment = np.cross([rx, ry, 0.0], force) + np.array([0, 0, qm.SPIN[i] * q.torque_ratio * f])
+        col = B[:, i] * f
+        assert col[0] == pytest.approx(f)
+        assert_rel(col[1:], moment, 1e-15, f"rotor {i + 1}", scale=1e-12)
+
+
+def test_allocation_inverts_the_mixer_inside_the_limits(params, rng):
+    q = params.quadrotor
+    mix, alloc = qm.quad_mixer(q), qm.quad_allocate(q)
+    for _ in range(20):
+        f = rng.uniform(q.min_rotor_thrust + 0.5, q.max_rotor_thrust - 0.5, 4)
+        w = evaluate(mix, f=f)["wrench"]
+        r = evaluate(alloc, wrench=w)
+        assert r["saturation"][0] == 0
+        assert_rel(r["f"], f, 1e-12, "allocate(mix(f))")
+
+
+def test_allocation_keeps_thrust_and_gives_up_yaw_first(params):
+    q = params.quadrotor
+    alloc, mix = qm.quad_allocate(q), qm.quad_mixer(q)
+    # a yaw demand too large: thrust and roll/pitch kept, yaw reduced (bit 1)
+    w = np.array([20.0, 0.2, -0.1, 2.0])
+    r = evaluate(alloc, wrench=w)
+    got = evaluate(mix, f=r["f"])["wrench"]
+    assert r["saturation"][0] == 1
+    assert got[0] == pytest.approx(20.0) and got[1:3] == pytest.approx(w[1:3])
+    assert 0 < got[3] < 2.0
+    assert np.all(r["f"] >= q.min_rotor_thrust - 1e-12) and np.all(r["f"] <= q.max_rotor_thrust + 1e-12)
+    # roll too large as well: yaw dropped entirely, roll scaled, thrust still kept (bits 1 + 2)
+    r = evaluate(alloc, wrench=[20.0, 5.0, 0.0, 0.5])
+    got = evaluate(mix, f=r["f"])["wrench"]
+    assert r["saturation"][0] == 3 and got[0] == pytest.approx(20.0) and got[3] == pytest.approx(0.0, abs=1e-12)
+    assert 0 < got[1] < 5.0
+    # more thrust than four rotors give: clipped (bit 4)
+    r = evaluate(alloc, wrench=[50.0, 0, 0, 0])
+    assert int(r["saturation"][0]) & 4 and r["f"] == pytest.approx([q.max_rotor_thrust] * 4)
+
+
+@pytest.mark.parametrize("state", list(STATES))
+def test_hover_thrust_is_the_weight_of_the_stack(params, state):
+    q = params.quadrotor
+    g = design_gains(q.mass, params.gains.uav)
+    r = evaluate(uav_control(params), p_b_i=[1, 2, -3], v_b_i=[0, 0, 0], p_ref=[1, 2, -3], K=[g.stiffness] * 3,
+                 D=[g.damping] * 3, yaw_ref=[0.4], state=[STATES[state]])
+    m = q.mass + stack_mass(params, STATES[state])
+    assert r["thrust"][0] == pytest.approx(m * params.environment.gravity, rel=1e-12)
+    R = r["R_des"].reshape(3, 3, order="F")
+    assert_rel(R, rpy_matrix([0, 0, 0.4]), 1e-12, "level attitude with the yaw setpoint")
+    # and the generated dynamics hover with that thrust split evenly and the manipulator's weight
+    # the stack's weight, as the manipulator's base force in F_m
+    weight_m = rpy_matrix(params.mount.rpy_m_b).T @ np.array([0, 0, stack_mass(params, STATES[state]) * params.environment.gravity])
+    x = evaluate(qm.quad_dynamics(params), p_b_i=[1, 2, -3], v_b_i=[0, 0, 0], q_b_i=[1, 0, 0, 0], omega_b=[0, 0, 0],
+                 f=[r["thrust"][0] / 4] * 4, f_man_m=weight_m, M_man_m=np.zeros(3))
+    assert np.max(np.abs(x["xdot"][3:6])) < 1e-12
+
+
+def _rk4(f, x, dt, n):
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f(x + dt / 2 * k1)
+        k3 = f(x + dt / 2 * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def _R(q):
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def test_free_rotation_conserves_angular_momentum_and_energy(params):
+    J = np.diag(params.quadrotor.inertia)
+    F = to_casadi(qm.quad_dynamics(params))
+    zero3, zero4 = np.zeros(3), np.zeros(4)
+
+    def f(x):
+        return np.asarray(F(x[0:3], x[3:6], x[6:10], x[10:13], zero4, zero3, zero3)).reshape(-1)
+
+    w0 = np.array([3.0, -1.0, 2.0])
+    x = np.concatenate([zero3, zero3, [1, 0, 0, 0], w0])
+    L0, E0 = _R(x[6:10]) @ J @ w0, 0.5 * w0 @ J @ w0
+    x = _rk4(f, x, 1e-3, 10000)  # 10 s of tumbling (an intermediate-axis-free case: J_x = J_y)
+    w = x[10:13]
+    assert np.linalg.norm(_R(x[6:10]) @ J @ w - L0) / np.linalg.norm(L0) < 1e-8
+    assert abs(0.5 * w @ J @ w - E0) / E0 < 1e-8
+    assert abs(np.linalg.norm(x[6:10]) - 1) < 1e-8
+
+
+def test_linearisation_at_hover_matches_finite_differences(params):
+    sf = qm.quad_dynamics(params)
+    F = to_casadi(sf)
+    state = [p.value for p in sf.inputs[:4]]
+    xs = sp.Matrix.vstack(*state)
+    fh = params.quadrotor.mass * params.environment.gravity / 4
+    x0 = np.array([0, 0, -2, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0], float)
+    u = ([fh] * 4, np.zeros(3), np.zeros(3))
+    # analytic: SymPy's Jacobian of the closed form at hover
+    xdot = sf.expanded("xdot")
+    sub = {s: v for s, v in zip(list(xs), x0)}
+    sub.update({s: fh for s in sf.input("f").value})
+    sub.update({s: 0 for s in list(sf.input("f_man_m").value) + list(sf.input("M_man_m").value)})
+    A = np.array(xdot.jacobian(xs).xreplace(sub).evalf(), dtype=float)
+    h = 1e-6
+    An = np.column_stack([(np.asarray(F(*np.split(x0 + h * e, [3, 6, 10]), *u)).reshape(-1)
+                           - np.asarray(F(*np.split(x0 - h * e, [3, 6, 10]), *u)).reshape(-1)) / (2 * h)
+                          for e in np.eye(13)])
+    assert_rel(A, An, 1e-7, "A at hover")
+    # a positive roll (about x_b, right side down) tilts the thrust (-z_b) towards +y: d v_y / d q_x = 2 g
+    g = params.environment.gravity
+    assert A[4, 7] == pytest.approx(2 * g, rel=1e-9)
+
+
+def test_the_papers_moment_typo_is_not_reproduced(params, rng):
+    sf = qm.quad_dynamics(params)
+    R_m_b, p_m_b = rpy_matrix(params.mount.rpy_m_b), np.array(params.mount.p_m_b)
+    J = np.diag(params.quadrotor.inertia)
+    f_man = np.array([1.0, -2.0, 3.0])
+    q = np.array([0.9, 0.3, -0.2, 0.1])
+    q /= np.linalg.norm(q)
+    r = evaluate(sf, p_b_i=np.zeros(3), v_b_i=np.zeros(3), q_b_i=q, omega_b=np.zeros(3), f=np.zeros(4),
+                 f_man_m=f_man, M_man_m=np.zeros(3))
+    wdot = r["xdot"][10:13]
+    assert_rel(J @ wdot, qm.derived_moment_term(R_m_b, f_man, p_m_b), 1e-12, "derived moment")
+    paper = qm.paper_moment_term(_R(q), R_m_b, f_man, p_m_b)
+    assert np.linalg.norm(J @ wdot - paper) > 0.1 * np.linalg.norm(paper)
+
+
+def test_attitude_loop_converges_from_60_degrees_without_flipping(params, rng):
+    q_p = params.quadrotor
+    J = np.diag(q_p.inertia)
+    K_R, K_w = design_attitude_gains(q_p.inertia, params.gains.attitude)
+    ctrl = to_casadi(attitude_control(params))
+    R_des = rpy_matrix([0, 0, 0.3]).reshape(-1, order="F")
+    for _ in range(4):
+        axis = rng.normal(size=3)
+        axis[2] *= 0.2
+        axis /= np.linalg.norm(axis)
+        ang = np.radians(60)
+        q = np.concatenate([[np.cos(ang / 2)], np.sin(ang / 2) * axis])
+
+        def f(x):
+            M = np.asarray(ctrl(x[:4], x[4:], R_des, K_R, K_w)[0]).reshape(-1)
+            w = x[4:]
+            qw, qx, qy, qz = x[:4]
+            qd = 0.5 * np.array([-qx * w[0] - qy * w[1] - qz * w[2], qw * w[0] + qy * w[2] - qz * w[1],
+                                 qw * w[1] - qx * w[2] + qz * w[0], qw * w[2] + qx * w[1] - qy * w[0]])
+            return np.concatenate([qd, np.linalg.solve(J, M - np.cross(w, J @ w))])
+
+        x = np.concatenate([q, np.zeros(3)])
+        tilt_max = 0.0
+        for _ in range(150):  # 1.5 s
+            x = _rk4(f, x, 1e-3, 10)
+            tilt = np.degrees(np.arccos(np.clip(_R(x[:4])[2, 2], -1, 1)))
+            tilt_max = max(tilt_max, tilt)
+        assert tilt_max <= 60.5, "the body z axis moved away from vertical"
+        err = np.asarray(ctrl(x[:4], x[4:], R_des, K_R, K_w)[1]).reshape(-1)
+        assert np.linalg.norm(err) < 1e-3 and np.linalg.norm(x[4:]) < 1e-2
