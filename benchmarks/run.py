@@ -38,7 +38,52 @@ from flyinghand_sym.params import load_params
 
 ROOT = Path(__file__).resolve().parents[1]
 
-BENCH_FUNCS = ["fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control", "fh_delta_forward_dynamics"]
+BENCH_FUNCS = ["fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control", "fh_delta_forward_dynamics",
+               "fh_quad_mixer", "fh_quad_allocate", "fh_quad_dynamics", "fh_uav_control", "fh_attitude_control"]
+
+
+def numpy_quad_dynamics(params):
+    """A hand-written NumPy implementation of the quadrotor model (1): the peer a user would write."""
+    from flyinghand_sym.frames import rpy_matrix
+    from flyinghand_sym.models.quadrotor import SPIN
+
+    q_p = params.quadrotor
+    m, g = q_p.mass, params.environment.gravity
+    J = np.diag(q_p.inertia)
+    Jinv = np.linalg.inv(J)
+    d, c = q_p.arm_length, q_p.torque_ratio
+    B = np.array([[0, -d, 0, d], [d, 0, -d, 0], [-c, c, -c, c]])
+    R_m_b, p_m_b = rpy_matrix(params.mount.rpy_m_b), np.array(params.mount.p_m_b)
+    spin = np.array(SPIN, float)
+    e_z = np.array([0.0, 0.0, 1.0])
+
+    def f(p, v, q, w, thrust, f_man, M_man):
+        qw, qx, qy, qz = q / np.linalg.norm(q)
+        R = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+                      [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
+                      [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]])
+        f_b = R_m_b @ f_man
+        vdot = g * e_z + (R @ (-thrust.sum() * e_z) + R @ f_b) / m
+        omega_r = spin @ np.sqrt(np.maximum(thrust, 0) / q_p.thrust_coefficient)
+        M = (-np.cross(w, J @ w) - np.cross(w, q_p.rotor_inertia * omega_r * e_z) + B @ thrust + R_m_b @ M_man
+             + np.cross(p_m_b, f_b))
+        qw_, qx_, qy_, qz_ = q
+        qdot = 0.5 * np.array([-qx_ * w[0] - qy_ * w[1] - qz_ * w[2], qw_ * w[0] + qy_ * w[2] - qz_ * w[1],
+                               qw_ * w[1] - qx_ * w[2] + qz_ * w[0], qw_ * w[2] + qx_ * w[1] - qy_ * w[0]])
+        return np.concatenate([v, vdot, qdot, Jinv @ M])
+    return f
+
+
+def numpy_bench(params) -> dict:
+    sf = next(e.function(params) for e in entries("host") if e.name == "fh_quad_dynamics")
+    vec = representative_vectors(params, sf, 1)[0]
+    args = [np.asarray(vec[p.name], float).reshape(-1) for p in sf.inputs]
+    args[4] = np.abs(args[4]) + 3.0  # rotor thrusts around hover
+    f = numpy_quad_dynamics(params)
+    n = 2000
+    t = min(timeit.repeat(lambda: f(*args), number=n, repeat=5)) / n
+    ref = np.asarray(to_casadi(sf)(*args)).reshape(-1)
+    return {"fh_quad_dynamics_us": t * 1e6, "agree": bool(np.allclose(f(*args), ref, rtol=1e-12, atol=1e-12))}
 
 
 def machine() -> dict:
@@ -116,7 +161,9 @@ def python_bench(params) -> dict:
         flat_args = [float(x) for a in args for x in a]
         n2 = 500
         t_lam = min(timeit.repeat(lambda: lam(*flat_args), number=n2, repeat=5)) / n2
-        cas_val = np.concatenate([np.asarray(v).reshape(-1, order="F") for v in f(*args)])
+        res = f(*args)
+        res = res if isinstance(res, (tuple, list)) else [res]
+        cas_val = np.concatenate([np.asarray(v).reshape(-1, order="F") for v in res])
         lam_val = np.array([float(v) for v in lam(*flat_args)])
         out[name] = {"casadi_us": t_cas * 1e6, "lambdify_us": t_lam * 1e6, "lambdify_build_s": t_build,
                      "agree": bool(np.allclose(cas_val, lam_val, rtol=1e-9, atol=1e-12)),
@@ -213,8 +260,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         print("host C ...", flush=True)
         results["host_c_ns"] = host_c_bench(params, Path(tmp) / "host")
-        print("python (CasADi Function, sympy.lambdify) ...", flush=True)
+        print("python (CasADi Function, sympy.lambdify, hand-written NumPy) ...", flush=True)
         results["python"] = python_bench(params)
+        results["numpy"] = numpy_bench(params)
         if not avr.missing_tools():
             print("AVR (simavr) ...", flush=True)
             results["avr"] = avr_bench(params, Path(tmp) / "avr")
@@ -263,6 +311,10 @@ expressions with the same shared intermediates given as its CSE, on the same inp
 | function | SX ops | generated C (ns) | CasADi Function from Python (ns) | sympy.lambdify (ns) | lambdify build (s) |
 |---|---|---|---|---|---|
 {chr(10).join(rows)}
+
+`fh_quad_dynamics` against a hand-written NumPy implementation of the same model (1) (in
+`benchmarks/run.py`; it agrees with the generated code to 1e-12: {r['numpy']['agree']}):
+{r['numpy']['fh_quad_dynamics_us'] * 1e3:.0f} ns per call from Python, {r['numpy']['fh_quad_dynamics_us'] * 1e3 / r['host_c_ns']['fh_quad_dynamics']:.0f}x the generated C.
 
 ## AVR: the Arduino build on the ATmega2560 (simavr, 16 MHz)
 
