@@ -116,9 +116,19 @@ def test_free_rotation_conserves_angular_momentum_and_energy(params):
     assert abs(np.linalg.norm(x[6:10]) - 1) < 1e-8
 
 
-def test_linearisation_at_hover_matches_finite_differences(params):
+def test_linearisation_at_hover_matches_finite_differences(params, tmp_path, host_cc):
+    """SymPy's Jacobian of (1) at hover against central differences of the generated host C."""
+    from flyinghand_sym.codegen.host import HostLibrary, build_host_library
+
+    from conftest import ROOT
+
+    lib = HostLibrary(build_host_library(ROOT / "generated" / "c", tmp_path))
     sf = qm.quad_dynamics(params)
-    F = to_casadi(sf)
+
+    def F(p, v, q, w, f, fm, mm):
+        st, out = lib.call(sf, p_b_i=p, v_b_i=v, q_b_i=q, omega_b=w, f=f, f_man_m=fm, M_man_m=mm)
+        assert st == 0
+        return out["xdot"]
     state = [p.value for p in sf.inputs[:4]]
     xs = sp.Matrix.vstack(*state)
     fh = params.quadrotor.mass * params.environment.gravity / 4
