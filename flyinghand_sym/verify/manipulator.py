@@ -25,7 +25,7 @@ from ..params import Params
 from ..workspace import Delta, sample_workspace
 from . import linear, passivity
 
-IFP_TOL = 1e-6  # an IFP index above -IFP_TOL counts as passive (LMI round-off)
+IFP_TOL = passivity.IFP_TOL
 POLE_RTOL = 1e-6  # workspace linearisation vs design
 
 
@@ -139,17 +139,8 @@ def verify_manipulator(params: Params, progress=None) -> dict:
     pay = payload_sweep(params)
     say("manipulator: workspace sweep (nonlinear loop linearised)")
     ws = workspace_sweep(params, params.verify.workspace_samples, np.random.default_rng(42))
-    reasons = []
-    if not sym["residual_is_zero"]:
-        reasons.append("closed loop does not reduce to (13)")
-    if not sym["proof"].holds:
-        reasons.append("dV/dt identity not proven")
-    if idx.ofp_index is None or idx.ofp_index <= 0:
-        reasons.append("not output strictly passive")
-    if idx.ifp_index is not None and idx.ifp_index < -IFP_TOL:
-        reasons.append(f"IFP index {idx.ifp_index:.3g} < 0")
-    if not obs:
-        reasons.append("not zero-state observable")
+    reasons = [] if sym["residual_is_zero"] else ["closed loop does not reduce to (13)"]
+    reasons += passivity.loop_reasons(sym["proof"], idx, obs)
     if np.max(s["poles"].real) >= 0:
         reasons.append("continuous loop unstable")
     if s["spectral_radius"] >= 1:

@@ -91,3 +91,20 @@ def is_passive(sys: ct.StateSpace) -> bool:
         return bool(ct.ispassive(sys))
     except RuntimeError:
         return False
+
+
+IFP_TOL = 1e-6  # an IFP index above -IFP_TOL counts as passive (LMI round-off)
+
+
+def loop_reasons(proof: StorageProof, idx: PassivityIndices, observable: bool) -> list[str]:
+    """The failing passivity criteria of a loop (13): storage identity, OSP, IFP, zero-state observability."""
+    reasons = []
+    if not proof.holds:
+        reasons.append("dV/dt identity not proven")
+    if idx.ofp_index is None or idx.ofp_index <= 0:
+        reasons.append("not output strictly passive")
+    if idx.ifp_index is not None and idx.ifp_index < -IFP_TOL:
+        reasons.append(f"IFP index {idx.ifp_index:.3g} < 0")
+    if not observable:
+        reasons.append("not zero-state observable")
+    return reasons

@@ -21,7 +21,6 @@ from ..control.uav import STATES, stack_mass, uav_control
 from ..frames import vec
 from ..params import Params
 from . import linear, passivity
-from .manipulator import IFP_TOL
 
 TIME_SCALE_MIN = 5.0  # attitude natural frequency over the position loop's
 
@@ -91,15 +90,7 @@ def verify_uav(params: Params, progress=None) -> dict:
         ev = np.linalg.eigvals(A)
         cascade[name] = {"payload_kg": m_pl, "poles": ev[np.lexsort((ev.imag, ev.real))],
                          "max_real_pole": float(np.max(ev.real)), "stable": bool(np.max(ev.real) < 0)}
-    reasons = []
-    if not proof.holds:
-        reasons.append("dV/dt identity not proven")
-    if idx.ofp_index is None or idx.ofp_index <= 0:
-        reasons.append("not output strictly passive")
-    if idx.ifp_index is not None and idx.ifp_index < -IFP_TOL:
-        reasons.append(f"IFP index {idx.ifp_index:.3g} < 0")
-    if not obs:
-        reasons.append("not zero-state observable")
+    reasons = passivity.loop_reasons(proof, idx, obs)
     if rho >= 1:
         reasons.append(f"sampled position loop unstable at T = {T:g} s")
     if ratio < TIME_SCALE_MIN:
