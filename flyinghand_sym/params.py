@@ -82,6 +82,28 @@ class MountParams:
 
 
 @dataclass(frozen=True)
+class ContactParams:
+    stiffness: float = _p("N/m^n", doc="Hunt-Crossley k")
+    exponent: float = _p("-", "range", lo=1.0, hi=3.0, doc="Hunt-Crossley n")
+    damping: float = _p("s/m", "nonneg", doc="Hunt-Crossley lambda")
+    friction: float = _p("-", "nonneg", doc="Coulomb mu")
+    slip_velocity: float = _p("m/s", doc="regularisation velocity of the friction law")
+
+
+@dataclass(frozen=True)
+class ObjectParams:
+    radius: float = _p("m", doc="object radius (sphere)")
+    release_force: float = _p("N", doc="pull at which the wall's holder lets the object go")
+    wall_normal_i: tuple = _p("-", "any", typ=tuple, length=3, doc="unit normal of the wall, pointing away from it, in F_i")
+
+
+@dataclass(frozen=True)
+class StatesParams:
+    dock_on_force: float = _p("N", doc="contact force entering the dock state")
+    dock_off_force: float = _p("N", doc="contact force below which contact is lost")
+
+
+@dataclass(frozen=True)
 class PayloadParams:
     gripper_mass: float = _p("kg", "nonneg", doc="gripper mass carried by the end effector")
     object_mass: float = _p("kg", "nonneg", doc="object mass once attached")
@@ -119,6 +141,9 @@ class Params:
     quadrotor: QuadrotorParams
     manipulator: DeltaParams
     mount: MountParams
+    contact: ContactParams
+    object: ObjectParams
+    states: StatesParams
     payload: PayloadParams
     gains: GainsParams
     firmware: FirmwareParams
@@ -203,7 +228,8 @@ def _build(cls: type, data: dict, prefix: str) -> Any:
     return cls(**kwargs)
 
 
-_TYPES = {c.__name__: c for c in (EnvironmentParams, QuadrotorParams, DeltaParams, MountParams, PayloadParams, LoopGains,
+_TYPES = {c.__name__: c for c in (EnvironmentParams, QuadrotorParams, DeltaParams, MountParams, ContactParams,
+                                  ObjectParams, StatesParams, PayloadParams, LoopGains,
                                   GainsParams, FirmwareParams, VerifyParams)}
 
 
@@ -222,6 +248,13 @@ def _cross_checks(p: Params) -> None:
     if q.min_rotor_thrust >= q.max_rotor_thrust:
         raise ParameterError(f"quadrotor.min_rotor_thrust = {q.min_rotor_thrust}: must be < quadrotor.max_rotor_thrust = "
                              f"{q.max_rotor_thrust} (N)")
+    s = p.states
+    if s.dock_off_force >= s.dock_on_force:
+        raise ParameterError(f"states.dock_off_force = {s.dock_off_force}: must be < states.dock_on_force = "
+                             f"{s.dock_on_force} (N)")
+    n = p.object.wall_normal_i
+    if abs(math.sqrt(sum(x * x for x in n)) - 1.0) > 1e-6:
+        raise ParameterError(f"object.wall_normal_i = {list(n)}: must be a unit vector (-)")
     d = p.manipulator
     if d.theta_min >= d.theta_max:
         raise ParameterError(f"manipulator.theta_min = {d.theta_min}: must be < manipulator.theta_max = {d.theta_max} (rad)")

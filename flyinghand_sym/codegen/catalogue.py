@@ -10,7 +10,7 @@ from typing import Callable
 
 from ..control.manipulator import manipulator_control
 from ..control.uav import attitude_control, uav_control
-from ..models import delta, quadrotor
+from ..models import contact, delta, quadrotor
 from ..params import Params
 from ..symbolic import SymbolicFunction
 
@@ -44,6 +44,8 @@ CATALOGUE: tuple[Entry, ...] = (
     Entry("fh_quad_dynamics", quadrotor.quad_dynamics, (HOST,), "models/quadrotor.py"),
     Entry("fh_uav_control", uav_control, (HOST,), "control/uav.py"),
     Entry("fh_attitude_control", attitude_control, (HOST,), "control/uav.py"),
+    Entry("fh_contact_force", lambda p: contact.contact_force(p.contact), (HOST,), "models/contact.py"),
+    Entry("fh_grasp_matrix", lambda p: contact.grasp_matrix(), (HOST,), "models/contact.py"),
 )
 
 

@@ -15,6 +15,8 @@ int fhk_quad_allocate(const fh_real** arg, fh_real** res, int* iw, fh_real* w, i
 int fhk_quad_dynamics(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 int fhk_uav_control(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 int fhk_attitude_control(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
+int fhk_contact_force(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
+int fhk_grasp_matrix(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 
 static int fh_finite_(const fh_real *x, int n) {
   int i;
@@ -273,6 +275,40 @@ int fh_attitude_control(const fh_real q_b_i[4], const fh_real omega_b[3], const 
   if (st != 0) {
     fh_zero_(M_p, 3);
     fh_zero_(e_R, 3);
+  }
+  return st;
+}
+
+int fh_contact_force(fh_real penetration, fh_real penetration_rate, const fh_real v_t[2], fh_real f_c[3]) {
+  const fh_real *arg[3];
+  fh_real *res[1];
+  fh_real status_ = 0;
+  int st;
+  arg[0] = &penetration;
+  arg[1] = &penetration_rate;
+  arg[2] = v_t;
+  res[0] = f_c;
+  st = fhk_contact_force(arg, res, 0, 0, 0) ? 100 : (int)status_;
+  if (st == 0 && (!fh_finite_(f_c, 3))) st = 100;
+  if (st != 0) {
+    fh_zero_(f_c, 3);
+  }
+  return st;
+}
+
+int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]) {
+  const fh_real *arg[2];
+  fh_real *res[2];
+  fh_real status_ = 0;
+  int st;
+  arg[0] = p_c;
+  arg[1] = n_c;
+  res[0] = G;
+  res[1] = &status_;
+  st = fhk_grasp_matrix(arg, res, 0, 0, 0) ? 100 : (int)status_;
+  if (st == 0 && (!fh_finite_(G, 126))) st = 100;
+  if (st != 0) {
+    fh_zero_(G, 126);
   }
   return st;
 }

@@ -191,6 +191,29 @@ int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real
  */
 int fh_attitude_control(const fh_real q_b_i[4], const fh_real omega_b[3], const fh_real R_des[9], const fh_real K_R[3], const fh_real K_w[3], fh_real M_p[3], fh_real e_R[3]);
 
+/**
+ * One contact: Hunt-Crossley normal force k d^n (1 + lambda d') (never pulling) and regularised Coulomb friction mu f_n v_t / sqrt(|v_t|^2 + v_eps^2).
+ * Implements paper (4), Sec. II-F (Hunt-Crossley contacts). Catalogue entry fh_contact_force (models/contact.py).
+ *
+ * @param[in]  penetration [1] penetration d of the phalanx into the object (m), <= 0: apart
+ * @param[in]  penetration_rate [1] d' (m/s), > 0 approaching
+ * @param[in]  v_t [2] sliding velocity of the phalanx over the surface, in (t1, t2) (m/s)
+ * @param[out] f_c [3] force of the hand on the object in the contact frame (t1, t2, n) (N)
+ * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ */
+int fh_contact_force(fh_real penetration, fh_real penetration_rate, const fh_real v_t[2], fh_real f_c[3]);
+
+/**
+ * Grasp matrix of the dock state (paper (4)): the object wrench (force N, moment N*m about the F_o origin, in F_o) of contact forces given in their contact frames (t1, t2, inward normal).
+ * Implements paper (4). Catalogue entry fh_grasp_matrix (models/contact.py).
+ *
+ * @param[in]  p_c [21] positions of the 7 contacts in F_o (m), 3 per contact
+ * @param[in]  n_c [21] inward surface normals at the contacts in F_o (normalised inside), 3 per contact
+ * @param[out] G [126] grasp matrix 6 x 21, column-major: object wrench = G f_c
+ * @return 0 ok; 1 a normal of zero length; 100 a non-finite result. On non-zero every output is zeroed.
+ */
+int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]);
+
 #ifdef __cplusplus
 }
 #endif

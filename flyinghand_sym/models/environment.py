@@ -1,0 +1,58 @@
+"""The environment: the object on the wall and the three hybrid states of the paper (Sec. II-F).
+
+States: free flight (no contact wrench), dock (contact wrench through G, the object held by the wall),
+aerial grasp (the object detached, moving with the hand; its inertia joins the system).
+
+Guards, with hysteresis so that contact chatter cannot toggle the state:
+- free flight -> dock when the summed contact normal force exceeds ``states.dock_on_force``;
+- dock -> free flight when it drops below ``states.dock_off_force`` (contact lost before detaching);
+- dock -> aerial grasp when the pull on the object away from the wall exceeds ``object.release_force``
+  while the grasp holds (normal force above ``dock_on_force``): the holder lets go, once;
+- aerial grasp -> free flight when the grasp force drops below ``dock_off_force`` (object dropped).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..params import Params
+
+FREE_FLIGHT, DOCK, AERIAL_GRASP = 0, 1, 2
+NAMES = {FREE_FLIGHT: "free_flight", DOCK: "dock", AERIAL_GRASP: "aerial_grasp"}
+
+
+@dataclass
+class Event:
+    time_s: float
+    before: str
+    after: str
+    reason: str
+
+
+@dataclass
+class HybridState:
+    """Hybrid-state machine of the flying hand; ``step`` takes the measured contact and pull forces."""
+
+    params: Params
+    state: int = FREE_FLIGHT
+    detached: bool = False
+    events: list = field(default_factory=list)
+
+    def step(self, t: float, contact_force: float, pull_force: float) -> int:
+        """Advance at time t (s) with the summed contact normal force (N) and the pull on the object along
+        the wall normal (N); returns the new state. Every change is appended to ``events``."""
+        s, o = self.params.states, self.params.object
+        new, why = self.state, ""
+        if self.state == FREE_FLIGHT and not self.detached and contact_force > s.dock_on_force:
+            new, why = DOCK, f"contact force {contact_force:.3g} N > {s.dock_on_force:g} N"
+        elif self.state == DOCK and contact_force < s.dock_off_force:
+            new, why = FREE_FLIGHT, f"contact force {contact_force:.3g} N < {s.dock_off_force:g} N (lost)"
+        elif self.state == DOCK and pull_force > o.release_force and contact_force > s.dock_on_force:
+            new, why = AERIAL_GRASP, f"pull {pull_force:.3g} N > release force {o.release_force:g} N"
+            self.detached = True
+        elif self.state == AERIAL_GRASP and contact_force < s.dock_off_force:
+            new, why = FREE_FLIGHT, f"grasp force {contact_force:.3g} N < {s.dock_off_force:g} N (object dropped)"
+        if new != self.state:
+            self.events.append(Event(t, NAMES[self.state], NAMES[new], why))
+            self.state = new
+        return self.state

@@ -1,0 +1,46 @@
+"""Hybrid-state guards: a scripted approach, dock with chatter, pull and carry switch exactly once each."""
+
+import numpy as np
+
+from flyinghand_sym.models.environment import AERIAL_GRASP, DOCK, FREE_FLIGHT, HybridState
+
+
+def test_scripted_mission_switches_exactly_once(params, rng):
+    h = HybridState(params)
+    on, off = params.states.dock_on_force, params.states.dock_off_force
+    release = params.object.release_force
+    t = np.arange(0, 14, 1e-3)
+    for ti in t:
+        if ti < 6.7:            # approach: no contact, tiny sensor noise
+            fc, pull = abs(rng.normal(0, 0.01)), 0.0
+        elif ti < 6.8:          # impact: chatter straddling dock_on but never below dock_off
+            fc, pull = on + 0.7 * (on - off) * np.sin(2 * np.pi * 200 * ti), 0.0
+        elif ti < 10.0:         # grasp closing and holding
+            fc, pull = 3.0 + rng.normal(0, 0.05), 0.5 * rng.random()
+        elif ti < 11.0:         # pull ramps past the release force
+            fc, pull = 3.0, (ti - 10.0) * 1.2 * release
+        else:                   # carried away
+            fc, pull = 2.5, release * 1.5
+        h.step(ti, max(fc, 0.0), pull)
+    changes = [(e.before, e.after) for e in h.events]
+    assert changes == [("free_flight", "dock"), ("dock", "aerial_grasp")]
+    assert 6.7 <= h.events[0].time_s < 6.71
+    assert 10.8 < h.events[1].time_s < 10.9  # 1.2 release * (t - 10) > release at t = 10.83
+    assert h.state == AERIAL_GRASP
+
+
+def test_lost_contact_and_dropped_object(params):
+    h = HybridState(params)
+    on, off = params.states.dock_on_force, params.states.dock_off_force
+    assert h.step(0.0, 2 * on, 0.0) == DOCK
+    assert h.step(0.1, (on + off) / 2, 0.0) == DOCK      # inside the hysteresis band: stays
+    assert h.step(0.2, off / 2, 0.0) == FREE_FLIGHT       # lost before detaching
+    assert h.step(0.3, 2 * on, 0.0) == DOCK
+    assert h.step(0.4, 2 * on, 2 * params.object.release_force) == AERIAL_GRASP
+    assert h.step(0.5, off / 2, 0.0) == FREE_FLIGHT       # dropped
+    assert h.step(0.6, 2 * on, 0.0) == FREE_FLIGHT        # the object is gone from the wall: no new dock
+    assert [e.after for e in h.events] == ["dock", "free_flight", "dock", "aerial_grasp", "free_flight"]
+    # a pull without a holding grasp does not detach
+    h2 = HybridState(params)
+    h2.step(0.0, 2 * on, 0.0)
+    assert h2.step(0.1, (on + off) / 2, 10 * params.object.release_force) == DOCK
