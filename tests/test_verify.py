@@ -183,3 +183,23 @@ def test_a_slow_attitude_loop_fails_the_time_scale_check(tmp_path):
     p.write_text("[gains.attitude]\nnatural_frequency = 12.0\n")
     r = verify_uav(load_params(p))
     assert r["verdict"] == "fail" and any("faster than the position loop" in x for x in r["reasons"])
+
+
+@pytest.mark.parametrize("state", [0, 2])
+def test_coupled_generated_loop_matches_the_hand_derived_cascade(params, state):
+    """The UAV + delta closed loop assembled from the generated functions (rootfinder on the algebraic
+    loop), linearised at hover, has the poles of the hand-derived cascade model, three axes of it."""
+    from flyinghand_sym.control.impedance import design_gains
+    from flyinghand_sym.control.uav import stack_mass
+    from flyinghand_sym.verify.manipulator import pole_set_distance
+    from flyinghand_sym.verify.uav import cascade_ss, coupled_linearisation
+
+    lin = coupled_linearisation(params, state)
+    assert lin["equilibrium_residual"] < 1e-10
+    gu = design_gains(params.quadrotor.mass, params.gains.uav)
+    gm = design_gains(params.manipulator.mass, params.gains.manipulator)
+    m_pl = stack_mass(params, state) - params.manipulator.mass
+    hand = np.linalg.eigvals(cascade_ss(params.quadrotor.mass, gu.stiffness, gu.damping, params.manipulator.mass,
+                                        m_pl, gm.stiffness, gm.damping))
+    assert pole_set_distance(lin["poles"], np.tile(hand, 3)) < 1e-8 * np.max(np.abs(hand))
+    assert lin["stable"]

@@ -227,6 +227,9 @@ def uav_markdown(res: dict) -> str:
                      f"= weight {h['weight_N']:.5g} N"))
     for name, c in res["cascade"].items():
         rows.append((f"UAV + manipulator cascade, {name}", f"max Re = {c['max_real_pole']:.4g} 1/s", "< 0"))
+        cn = c["coupled_nonlinear"]
+        rows.append((f"coupled loop from the generated functions, linearised, {name}",
+                     f"max Re = {cn['max_real_pole']:.4g} 1/s", "< 0"))
     table = "\n".join(f"| {x} | {y} | {z} |" for x, y, z in rows)
     reasons = "".join(f"\n- {r}" for r in res["reasons"]) or " none"
     return f"""## UAV (paper (5), (6), (13)): verdict **{res['verdict'].upper()}**

@@ -7,7 +7,9 @@ at the effector, m_e = m + m_pl:
     m_e e'' = -K e - D e' - m_pl x_u''                 (effector error e = p - p*)
     (m_uav + m) x_u'' = -K_u x_u - D_u x_u' + K e + D e'  (the base reaction f_man = -f_act)
 The paper argues stability of the cascade from the stability of each loop; its poles say whether that
-holds for the gains given.
+holds for the gains given. The same loop is also assembled from the generated functions (UAV law,
+manipulator controller, delta forward dynamics, the base reaction -J^-T tau) and linearised by CasADi at
+hover: an independent check of the hand-derived model.
 """
 
 from __future__ import annotations
@@ -35,6 +37,69 @@ def cascade_ss(m_uav, K_u, D_u, m, m_pl, K, D) -> np.ndarray:
     A[2, 3] = 1.0
     A[3] = -m_pl / me * A[1] + np.array([0.0, 0.0, -K / me, -D / me])
     return A
+
+
+def coupled_closed_loop(params: Params, state: int):
+    """The UAV (reduced model (5), attitude held at R_des: the paper's high-authority assumption, base
+    rotation rates neglected) and the delta (generated controller and forward dynamics) coupled through
+    the base reaction f_man_m = -J^-T tau and the base acceleration the manipulator's controller measures.
+    Returns (vector field Function x -> x', hover state x0), x = [p_b_i, v_b_i, theta, theta'] (12).
+
+    The UAV's acceleration and the manipulator's base force depend on each other; the loop is closed by
+    a Newton rootfinder on the UAV's acceleration (exactly, inside the CasADi graph)."""
+    import casadi as ca
+
+    from ..codegen.to_casadi import to_casadi
+    from ..control.manipulator import manipulator_control
+    from ..frames import rpy_matrix
+    from ..models import delta as dm
+    from ..workspace import Delta
+
+    q, d = params.quadrotor, params.manipulator
+    g = params.environment.gravity
+    gu = design_gains(q.mass, params.gains.uav)
+    gm = design_gains(d.mass, params.gains.manipulator)
+    m_pl = stack_mass(params, state) - d.mass
+    R_m_b = ca.DM(rpy_matrix(params.mount.rpy_m_b))
+    p_ref_i, p_ref_m = ca.DM([0.0, 0.0, -1.0]), ca.DM(list(d.home))
+    uav, ctrl = to_casadi(uav_control(params)), to_casadi(manipulator_control(params))
+    fd, jac = to_casadi(dm.delta_forward_dynamics(params)), to_casadi(dm.delta_jacobian(d))
+    x, a = ca.MX.sym("x", 12), ca.MX.sym("a", 3)
+    p, v, th, dth = x[0:3], x[3:6], x[6:9], x[9:12]
+    zero = ca.DM.zeros(3)
+    _, R_des, u_uav, _ = uav(p, v, p_ref_i, ca.DM([gu.stiffness] * 3), ca.DM([gu.damping] * 3), 0.0, float(state))
+    R = ca.reshape(R_des, 3, 3)
+    g_m = ca.mtimes(R_m_b.T, ca.mtimes(R.T, ca.DM([0.0, 0.0, g])))
+
+    def manipulator(a_i):
+        a_m = ca.mtimes(R_m_b.T, ca.mtimes(R.T, a_i))
+        tau = ctrl(th, dth, p_ref_m, ca.DM([gm.stiffness] * 3), ca.DM([gm.damping] * 3), g_m, a_m, zero, zero,
+                   m_pl)[0]
+        J = ca.reshape(jac(th)[0], 3, 3)
+        f_man_m = -ca.solve(J.T, tau)
+        ddth = fd(th, dth, tau, g_m, a_m, zero, zero, m_pl, zero)[0]
+        return f_man_m, ddth
+
+    f_man_m, _ = manipulator(a)
+    residual = q.mass * a - (u_uav + ca.mtimes(R, ca.mtimes(R_m_b, f_man_m)))
+    rf = ca.rootfinder("rf", "newton", ca.Function("res", [a, x], [residual]))
+    a_star = rf(ca.DM.zeros(3), x)
+    _, ddth = manipulator(a_star)
+    F = ca.Function("coupled", [x], [ca.vertcat(v, a_star, dth, ddth)])
+    x0 = np.concatenate([[0.0, 0.0, -1.0], np.zeros(3), Delta(d).ik(d.home), np.zeros(3)])
+    return F, x0
+
+
+def coupled_linearisation(params: Params, state: int) -> dict:
+    import casadi as ca
+
+    F, x0 = coupled_closed_loop(params, state)
+    xs = ca.MX.sym("xs", 12)
+    A = np.asarray(ca.Function("A", [xs], [ca.jacobian(F(xs), xs)])(x0))
+    ev = np.linalg.eigvals(A)
+    return {"poles": ev[np.lexsort((ev.imag, ev.real))], "max_real_pole": float(np.max(ev.real)),
+            "stable": bool(np.max(ev.real) < 0), "equilibrium_residual": float(np.max(np.abs(np.asarray(F(x0))))),
+            "A": A}
 
 
 def hover_equilibria(params: Params) -> dict:
@@ -88,8 +153,10 @@ def verify_uav(params: Params, progress=None) -> dict:
         m_pl = stack_mass(params, s) - params.manipulator.mass
         A = cascade_ss(q.mass, gains.stiffness, gains.damping, params.manipulator.mass, m_pl, mg.stiffness, mg.damping)
         ev = np.linalg.eigvals(A)
+        lin = coupled_linearisation(params, s)
         cascade[name] = {"payload_kg": m_pl, "poles": ev[np.lexsort((ev.imag, ev.real))],
-                         "max_real_pole": float(np.max(ev.real)), "stable": bool(np.max(ev.real) < 0)}
+                         "max_real_pole": float(np.max(ev.real)), "stable": bool(np.max(ev.real) < 0),
+                         "coupled_nonlinear": {k: v for k, v in lin.items() if k != "A"}}
     reasons = passivity.loop_reasons(proof, idx, obs)
     if rho >= 1:
         reasons.append(f"sampled position loop unstable at T = {T:g} s")
@@ -103,6 +170,8 @@ def verify_uav(params: Params, progress=None) -> dict:
     for name, c in cascade.items():
         if not c["stable"]:
             reasons.append(f"UAV + manipulator cascade unstable in {name}")
+        if not c["coupled_nonlinear"]["stable"]:
+            reasons.append(f"coupled UAV + manipulator (generated functions, linearised) unstable in {name}")
     return {
         "paper": "(5), (6), (13), Sec. III-A",
         "closed_loop": "m_uav p'' + D p' + K (p - p*) = d  (per axis, F_i)",
