@@ -91,6 +91,19 @@ class ContactParams:
 
 
 @dataclass(frozen=True)
+class GripperParams:
+    finger_base_radius: float = _p("m", doc="radius of the finger bases on the palm")
+    proximal_length: float = _p("m", doc="proximal phalanx length")
+    distal_length: float = _p("m", doc="distal phalanx length")
+    phalanx_radius: float = _p("m", doc="phalanx capsule radius")
+    proximal_pulley: float = _p("m", doc="tendon moment arm, base joint")
+    distal_pulley: float = _p("m", doc="tendon moment arm, middle joint")
+    proximal_spring: float = _p("N*m/rad", doc="return spring, base joint")
+    distal_spring: float = _p("N*m/rad", doc="return spring, middle joint")
+    motor_pulley: float = _p("m", doc="motor spool radius")
+
+
+@dataclass(frozen=True)
 class ObjectParams:
     radius: float = _p("m", doc="object radius (sphere)")
     release_force: float = _p("N", doc="pull at which the wall's holder lets the object go")
@@ -142,6 +155,7 @@ class Params:
     manipulator: DeltaParams
     mount: MountParams
     contact: ContactParams
+    gripper: GripperParams
     object: ObjectParams
     states: StatesParams
     payload: PayloadParams
@@ -229,7 +243,7 @@ def _build(cls: type, data: dict, prefix: str) -> Any:
 
 
 _TYPES = {c.__name__: c for c in (EnvironmentParams, QuadrotorParams, DeltaParams, MountParams, ContactParams,
-                                  ObjectParams, StatesParams, PayloadParams, LoopGains,
+                                  GripperParams, ObjectParams, StatesParams, PayloadParams, LoopGains,
                                   GainsParams, FirmwareParams, VerifyParams)}
 
 
