@@ -80,10 +80,12 @@ def _manifest_hash(root: Path) -> str | None:
 def cmd_verify(args) -> None:
     from .verify.manipulator import verify_manipulator
     from .verify.report import write_verification
+    from .verify.gripper import verify_gripper
     from .verify.uav import verify_uav
 
     params = _params(args)
-    res = {"manipulator": verify_manipulator(params, progress=_say), "uav": verify_uav(params, progress=_say)}
+    res = {"manipulator": verify_manipulator(params, progress=_say), "uav": verify_uav(params, progress=_say),
+           "gripper": verify_gripper(params, progress=_say)}
     paths = write_verification(params, res, Path(args.json), _manifest_hash(Path(args.generated)))
     verdict = "pass" if all(r["verdict"] == "pass" for r in res.values()) else "fail"
     _say(f"verification verdict: {verdict}; wrote {', '.join(str(p) for p in paths[-2:])} and {len(paths) - 2} plots")

@@ -101,6 +101,9 @@ class GripperParams:
     proximal_spring: float = _p("N*m/rad", doc="return spring, base joint")
     distal_spring: float = _p("N*m/rad", doc="return spring, middle joint")
     motor_pulley: float = _p("m", doc="motor spool radius")
+    actuator_mass: float = _p("kg", doc="motor and spool inertia reflected to the tendon coordinate")
+    max_motor_torque: float = _p("N*m", doc="gripper motor torque limit")
+    closing_tension: float = _p("N", doc="tendon tension of the default grasp")
 
 
 @dataclass(frozen=True)
@@ -131,6 +134,7 @@ class LoopGains:
 @dataclass(frozen=True)
 class GainsParams:
     manipulator: LoopGains
+    gripper: LoopGains
     uav: LoopGains
     attitude: LoopGains
 

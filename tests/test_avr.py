@@ -31,7 +31,8 @@ def _vectors(params, sf, rng, n):
     return vecs
 
 
-@pytest.mark.parametrize("name", ["fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control"])
+@pytest.mark.parametrize("name", ["fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control",
+                                  "fh_gripper_control"])
 def test_float_c_in_simavr_matches_the_double_model(params, bench, rng, name):
     sf = next(f for f in bench.fns if f.name == name)
     vecs = _vectors(params, sf, rng, 16)
@@ -39,7 +40,7 @@ def test_float_c_in_simavr_matches_the_double_model(params, bench, rng, name):
     worst = 0.0
     for v, r in zip(vecs, results):
         ref = evaluate(sf, **avr.float32_inputs(sf, v))
-        assert r.status == int(ref["status"][0])
+        assert r.status == (int(ref["status"][0]) if "status" in ref else 0)
         for p in sf.outputs:
             if p.name == "status":
                 continue
@@ -77,7 +78,8 @@ def test_a_warning_fails_the_library_build(tmp_path, params, avr_tools):
 def test_manifest_figures_are_current(params, tmp_path, avr_tools):
     committed = json.loads((ROOT / "generated" / "MANIFEST.json").read_text())["arduino"]
     assert committed == json.loads(json.dumps(avr_figures(params, tmp_path)))
-    assert set(committed["functions"]) == {"fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control"}
+    assert set(committed["functions"]) == {"fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control",
+                                           "fh_gripper_control"}
 
 
 @pytest.mark.arduino
@@ -108,3 +110,17 @@ def test_angles_beyond_the_domain_report_status_3(params, bench):
     _, lo, hi = __import__("flyinghand_sym.models.delta", fromlist=["x"]).angle_domain(params.manipulator)
     (r,) = avr.run_vectors(bench, "fh_delta_fk", [{"theta": np.array([hi + 0.01, 0.2, 0.2])}])
     assert r.status == 3 and np.all(r.outputs["p_e_m"] == 0)
+
+
+@pytest.mark.arduino
+def test_gripper_sketch_builds_and_holds_its_setpoint(params, tmp_path, arduino_core):
+    lib = tmp_path / "FlyingHand"
+    write_tree(lib, arduino_files(params))
+    elf = avr.build_sketch(lib, tmp_path / "sketch", "GripperImpedance")
+    out = avr.run_sketch(elf, avr.build_harness(tmp_path / "h"), 0.6, {3: 2000})
+    line = [ln for ln in out.splitlines() if ln.startswith("loops ")][-1].split()
+    kv = dict(zip(line[0::2], line[1::2]))
+    s = params.gripper.motor_pulley * 6.2831853 * (409 / 1023)  # analogRead of 2000 mV at 5 V
+    assert kv["status"] == "0" and float(kv["s_mm"]) == pytest.approx(1000 * s, abs=0.02)
+    assert float(kv["s_ref_mm"]) == pytest.approx(float(kv["s_mm"]), abs=0.02)
+    assert abs(float(kv["tau_mNm"])) < 0.05  # at its setpoint and at rest: no torque

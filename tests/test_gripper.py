@@ -30,7 +30,7 @@ def test_free_closing_is_tendon_over_spring(params):
     assert np.all(r["penetration"][:6] < 0)
 
 
-@pytest.mark.parametrize("tension", [5.0, 6.0])
+@pytest.mark.parametrize("tension", [10.0, 20.0])
 def test_fingers_stop_on_the_object_in_equilibrium(params, tension):
     c = np.array([0.0, 0.0, params.object.radius])
     r = close_on_object(params, tension, c)

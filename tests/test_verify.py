@@ -203,3 +203,34 @@ def test_coupled_generated_loop_matches_the_hand_derived_cascade(params, state):
                                         m_pl, gm.stiffness, gm.damping))
     assert pole_set_distance(lin["poles"], np.tile(hand, 3)) < 1e-8 * np.max(np.abs(hand))
     assert lin["stable"]
+
+
+def test_gripper_verification_and_the_grasp_lps(params):
+    from flyinghand_sym.verify.gripper import _cone_edges, force_closure, max_pull, verify_gripper
+
+    r = verify_gripper(params)
+    assert r["verdict"] == "pass", r["reasons"]
+    assert r["ofp_index"] == pytest.approx(r["damping"], rel=1e-6)
+    assert r["grasp"]["G_rank"] == 6 and r["grasp"]["force_closure"]
+    # the pull LP on an antipodal pinch along x with normal forces N: it holds 2 mu' N along z, mu' the
+    # inscribed pyramid's friction
+    from flyinghand_sym.codegen.to_casadi import evaluate
+    from flyinghand_sym.models.contact import grasp_matrix
+
+    R, N, mu = 0.03, 2.0, 0.5
+    p = np.zeros((7, 3))
+    nrm = np.tile([0.0, 0.0, 1.0], (7, 1))
+    p[0], nrm[0] = [-R, 0, 0], [1, 0, 0]
+    p[1], nrm[1] = [R, 0, 0], [-1, 0, 0]
+    G = evaluate(grasp_matrix(), p_c=p.ravel(), n_c=nrm.ravel())["G"].reshape(6, 21, order="F")
+    fn = np.zeros(7)
+    fn[:2] = N
+    # the contacts. first tangents are -e_z and +e_z (normals near -+e_x); along them the inscribed octagon
+    # reaches mu cos(pi/8)
+    assert np.allclose(G[:3, 0], [0, 0, -1]) and np.allclose(G[:3, 3], [0, 0, 1])
+    assert np.max(_cone_edges(mu)[:, 0]) == pytest.approx(mu * np.cos(np.pi / 8))
+    assert max_pull(G, fn, mu) == pytest.approx(2 * N * mu * np.cos(np.pi / 8), rel=1e-6)
+    # two antipodal point contacts cannot resist a torque about their axis: not force closure
+    touching = np.zeros(7, bool)
+    touching[:2] = True
+    assert not force_closure(G, touching, mu)["force_closure"]

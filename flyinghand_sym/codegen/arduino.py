@@ -131,6 +131,91 @@ void loop() {{
 """
 
 
+def gripper_sketch(params: Params) -> str:
+    gp = params.gripper
+    gains = design_gains(gp.actuator_mass, params.gains.gripper)
+    period_us = int(round(1e6 / params.firmware.loop_rate))
+    return stamp("the catalogue (example sketch) with the parameters of " + params.source, "//") + f"""//
+// GripperImpedance: the gripper's impedance controller on its tendon coordinate (paper (11), (12)) at
+// {params.firmware.loop_rate:g} Hz. Gains from natural_frequency = {gains.natural_frequency:g} rad/s, damping_ratio =
+// {gains.damping_ratio:g}: K_h = m_h w^2 = {gains.stiffness:.6g} N/m, D_h = 2 z m_h w = {gains.damping:.6g} N*s/m
+// (m_h = {gp.actuator_mass:g} kg, the motor and spool reflected to the tendon).
+//
+// Hardware assumed (adapt readTendon / writeMotor): a potentiometer on A3 reads the spool angle over
+// 0..5 V = 0..2 pi rad; PWM on pin 6, direction on pin 28. Send '+' / '-' over Serial to close / open
+// by 5 mm. Every 0.5 s it prints: loops, worst step time (us), s and s* (mm), torque (mN*m).
+
+#include <Arduino.h>
+#include <FlyingHand.h>
+
+static const unsigned long PERIOD_US = {period_us}UL;
+static const float R_M = {_c_float(gp.motor_pulley)};  // m, spool radius
+static const float TAU_MAX = {_c_float(gp.max_motor_torque)};  // N*m
+static const float K_H = {_c_float(gains.stiffness)};  // N/m
+static const float D_H = {_c_float(gains.damping)};  // N*s/m
+static const float RATE_FILTER = 0.3f;
+
+static float s_prev, ds, s_ref;
+static unsigned long next_us, loops, worst_us;
+
+static float readTendon(void) {{
+  return R_M * 6.2831853f * (float)analogRead(A3) / 1023.0f;
+}}
+
+static void writeMotor(float tau) {{
+  float duty = fabs(tau) / TAU_MAX;
+  if (duty > 1.0f) duty = 1.0f;
+  digitalWrite(28, tau >= 0.0f ? HIGH : LOW);
+  analogWrite(6, (int)(255.0f * duty));
+}}
+
+void setup() {{
+  Serial.begin(115200);
+  pinMode(6, OUTPUT);
+  pinMode(28, OUTPUT);
+  s_prev = s_ref = readTendon();
+  next_us = micros() + PERIOD_US;
+}}
+
+void loop() {{
+  if ((long)(micros() - next_us) > (long)PERIOD_US) {{
+    next_us = micros();
+  }}
+  while ((long)(micros() - next_us) < 0) {{
+  }}
+  next_us += PERIOD_US;
+  unsigned long t0 = micros();
+  if (Serial.available() > 0) {{
+    int c = Serial.read();
+    if (c == '+') s_ref += 0.005f;
+    if (c == '-') s_ref -= 0.005f;
+  }}
+  float s = readTendon();
+  ds += RATE_FILTER * ((s - s_prev) * (1e6f / (float)PERIOD_US) - ds);
+  s_prev = s;
+  fh_real tau, sat;
+  int st = fh_gripper_control(s, ds, s_ref, K_H, D_H, 0.0f, &tau, &sat);
+  writeMotor(st == 0 ? tau : 0.0f);
+  unsigned long dt = micros() - t0;
+  if (dt > worst_us) worst_us = dt;
+  if (++loops % {max(1, int(round(params.firmware.loop_rate / 2)))}UL == 0) {{
+    Serial.print(F("loops "));
+    Serial.print(loops);
+    Serial.print(F(" worst_us "));
+    Serial.print(worst_us);
+    Serial.print(F(" status "));
+    Serial.print(st);
+    Serial.print(F(" s_mm "));
+    Serial.print(1000.0f * s, 2);
+    Serial.print(F(" s_ref_mm "));
+    Serial.print(1000.0f * s_ref, 2);
+    Serial.print(F(" tau_mNm "));
+    Serial.println(1000.0f * tau, 2);
+  }}
+}}
+"""
+
+
 def library_properties(params: Params) -> str:
     from .. import __version__
     return stamp("the catalogue (library metadata)", "#") + "\n".join([
@@ -138,9 +223,9 @@ def library_properties(params: Params) -> str:
         f"version={__version__}",
         "author=flyinghand_sym",
         "maintainer=flyinghand_sym",
-        "sentence=Generated kinematics and impedance control of a flying hand's delta manipulator.",
+        "sentence=Generated kinematics and impedance control of a flying hand's delta manipulator and gripper.",
         "paragraph=Float C generated from the flyinghand_sym SymPy models through CasADi: delta IK, FK, "
-        "Jacobian and the manipulator impedance controller. No heap; every function returns a status.",
+        "Jacobian, the manipulator and the gripper impedance controllers. No heap; every function returns a status.",
         "category=Device Control",
         "url=",
         "architectures=avr",
@@ -154,5 +239,6 @@ def arduino_files(params: Params) -> dict[str, str]:
     for name, text in library_files("arduino", params).items():
         out["src/" + name] = text
     out["examples/ManipulatorImpedance/ManipulatorImpedance.ino"] = example_sketch(params)
+    out["examples/GripperImpedance/GripperImpedance.ino"] = gripper_sketch(params)
     return out
 

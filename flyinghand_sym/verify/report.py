@@ -253,13 +253,47 @@ K_R = {', '.join(f'{x:.4g}' for x in a['K_R'])} N*m/rad, K_w = {', '.join(f'{x:.
 """
 
 
+def gripper_markdown(res: dict) -> str:
+    d, g = res["discrete"], res["grasp"]
+    ofp = "not output strictly passive" if res["ofp_index"] is None else f"{res['ofp_index']:.6g} N*s/m"
+    rows = [
+        ("OFP index", ofp, f"> 0 (expected D = {res['damping']:.6g})"),
+        (f"spectral radius at {d['loop_rate_hz']:g} Hz (ZOH, 1 delay)", f"{d['spectral_radius']:.6f}", "< 1"),
+        ("largest stable sample time", f"{1e3 * d['max_stable_sample_time_s']:.4g} ms", f"> {1e3 * d['sample_time_s']:g} ms"),
+        ("contacts touching in the default grasp", g["contacts_touching"], "7 possible (palm at zero force)"),
+        ("rank of G (touching contacts)", g["G_rank"], "6"),
+        ("condition number of G", f"{g['G_condition']:.4g}", "finite"),
+        ("force closure (linearised cones)", f"{g['force_closure']} (margin {g['internal_force_margin']:.3g})", "true"),
+        ("largest pull before slipping", f"{g['max_pull_N']:.4g} N", f">= release force {g['release_force_N']:g} N"),
+    ]
+    table = "\n".join(f"| {x} | {y} | {z} |" for x, y, z in rows)
+    reasons = "".join(f"\n- {r}" for r in res["reasons"]) or " none"
+    return f"""## Gripper (paper (11), (12), (13), (4)): verdict **{res['verdict'].upper()}**
+
+Failing criteria:{reasons}
+
+Closed loop on the tendon coordinate: `{res['closed_loop']}`, m_h = {res['mass_kg']:g} kg:
+**K_h = {res['stiffness']:.6g} N/m, D_h = {res['damping']:.6g} N*s/m**; the same loop in every hybrid state, with the
+object's weight as feed-forward in the aerial grasp. Default grasp: tendon tension {g['closing_tension_N']:g} N,
+joint angles {', '.join(f'{x:.3f}' for x in g['joint_angles_rad'])} rad, friction {g['friction']:g}.
+
+| criterion | value | limit |
+|---|---|---|
+{table}
+
+![poles](gripper_poles.png)
+
+![admittance](gripper_bode.png)
+"""
+
+
 def write_verification(params: Params, subsystems: dict, json_path: Path, manifest_hash: str | None) -> list[Path]:
     """Write the JSON to ``json_path`` and ``<stem>.md`` + PNGs next to it. Returns the written paths."""
     doc = results_document(params, subsystems, manifest_hash)
     json_path = Path(json_path)
     stem = json_path.with_suffix("")
     plots = {}
-    for name in ("manipulator", "uav"):
+    for name in ("manipulator", "uav", "gripper"):
         if name in subsystems:
             plots.update(loop_plots(doc["subsystems"][name], name))
     md = [f"# flyinghand_sym verification report\n\nParameters: `{params.source}` (digest `{params.digest()[:16]}`); "
@@ -269,6 +303,8 @@ def write_verification(params: Params, subsystems: dict, json_path: Path, manife
         md.append(manipulator_markdown(doc["subsystems"]["manipulator"]))
     if "uav" in subsystems:
         md.append(uav_markdown(doc["subsystems"]["uav"]))
+    if "gripper" in subsystems:
+        md.append(gripper_markdown(doc["subsystems"]["gripper"]))
     text = "\n".join(md)
     prefix = stem.name + "_"
     for name in plots:

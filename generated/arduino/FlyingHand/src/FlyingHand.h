@@ -76,6 +76,22 @@ int fh_delta_jacobian(const fh_real theta[3], fh_real J[9]);
  */
 int fh_manipulator_control(const fh_real theta[3], const fh_real dtheta[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], const fh_real g_m[3], const fh_real a_m[3], const fh_real omega_m[3], const fh_real domega_m[3], fh_real m_payload, fh_real tau[3], fh_real p_e_m[3], fh_real dp_e_m[3], fh_real *saturated);
 
+/**
+ * Gripper impedance law on the actuator coordinate: tau_m = r_m (-K_h (s - s*) - D_h s' + T_FF).
+ * Implements paper (11), (12). Catalogue entry fh_gripper_control (control/gripper.py).
+ *
+ * @param[in]  s [1] tendon excursion at the motor, r_m phi_m (m), closing positive
+ * @param[in]  ds [1] its rate (m/s)
+ * @param[in]  s_ref [1] setpoint s* (m)
+ * @param[in]  K_h [1] stiffness on the tendon coordinate (N/m)
+ * @param[in]  D_h [1] damping (N*s/m)
+ * @param[in]  T_ff [1] feed-forward tendon tension, e.g. holding the object's weight (N)
+ * @param[out] tau_m [1] motor torque, clipped to +-max_motor_torque (N*m)
+ * @param[out] saturated [1] 1 if the torque was clipped
+ * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ */
+int fh_gripper_control(fh_real s, fh_real ds, fh_real s_ref, fh_real K_h, fh_real D_h, fh_real T_ff, fh_real *tau_m, fh_real *saturated);
+
 #ifdef __cplusplus
 }
 #endif

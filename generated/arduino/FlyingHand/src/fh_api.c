@@ -7,6 +7,7 @@ int fhk_delta_ik(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int me
 int fhk_delta_fk(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 int fhk_delta_jacobian(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 int fhk_manipulator_control(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
+int fhk_gripper_control(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 
 static int fh_finite_(const fh_real *x, int n) {
   int i;
@@ -93,6 +94,28 @@ int fh_manipulator_control(const fh_real theta[3], const fh_real dtheta[3], cons
     fh_zero_(tau, 3);
     fh_zero_(p_e_m, 3);
     fh_zero_(dp_e_m, 3);
+    fh_zero_(saturated, 1);
+  }
+  return st;
+}
+
+int fh_gripper_control(fh_real s, fh_real ds, fh_real s_ref, fh_real K_h, fh_real D_h, fh_real T_ff, fh_real *tau_m, fh_real *saturated) {
+  const fh_real *arg[6];
+  fh_real *res[2];
+  fh_real status_ = 0;
+  int st;
+  arg[0] = &s;
+  arg[1] = &ds;
+  arg[2] = &s_ref;
+  arg[3] = &K_h;
+  arg[4] = &D_h;
+  arg[5] = &T_ff;
+  res[0] = tau_m;
+  res[1] = saturated;
+  st = fhk_gripper_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
+  if (st == 0 && (!fh_finite_(tau_m, 1) || !fh_finite_(saturated, 1))) st = 100;
+  if (st != 0) {
+    fh_zero_(tau_m, 1);
     fh_zero_(saturated, 1);
   }
   return st;

@@ -32,6 +32,7 @@
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
+#define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_fmin CASADI_PREFIX(fmin)
@@ -1010,5 +1011,48 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 int fhk_manipulator_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f3(arg, res, iw, w, mem);
+}
+
+/* fhk_gripper_control:(s,ds,s_ref,K_h,D_h,T_ff)->(tau_m,saturated) */
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  a00=1.4999999999999999e-01;
+  a01=-1.4999999999999999e-01;
+  a02=1.0000000000000000e-02;
+  a03=arg[5]? arg[5][0] : 0;
+  a04=(a02*a03);
+  a05=-1.0000000000000000e-02;
+  a06=arg[4]? arg[4][0] : 0;
+  a07=(a05*a06);
+  a08=arg[1]? arg[1][0] : 0;
+  a07=(a07*a08);
+  a04=(a04+a07);
+  a07=arg[3]? arg[3][0] : 0;
+  a09=(a05*a07);
+  a10=arg[0]? arg[0][0] : 0;
+  a11=arg[2]? arg[2][0] : 0;
+  a10=(a10-a11);
+  a09=(a09*a10);
+  a04=(a04+a09);
+  a01=casadi_fmax(a01,a04);
+  a01=casadi_fmin(a00,a01);
+  if (res[0]!=0) res[0][0]=a01;
+  a05=(a05*a03);
+  a06=(a02*a06);
+  a06=(a06*a08);
+  a05=(a05+a06);
+  a02=(a02*a07);
+  a02=(a02*a10);
+  a05=(a05+a02);
+  a05=casadi_fabs(a05);
+  a00=(a00<a05);
+  a05=1.;
+  a00=(a00?a05:0);
+  if (res[1]!=0) res[1][0]=a00;
+  return 0;
+}
+
+int fhk_gripper_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f4(arg, res, iw, w, mem);
 }
 

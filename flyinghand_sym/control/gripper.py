@@ -1,0 +1,57 @@
+"""Impedance control of the gripper on its single actuator coordinate (paper (11), (12)).
+
+The coordinate is the tendon excursion at the motor, s = r_m phi_m (m). With the motor and spool
+reflected to the tendon as a mass m_h, m_h s'' = T_m - T_load: the fingers' load (springs, contacts,
+the object) is the external force of (13). The law T_m = u_h - eta_h with u_h = -K_h (s - s*) - D_h s'
+- u_FF (eta_h = 0: the phalanges' mass is neglected, as the paper neglects the palm's) gives
+m_h s'' + D_h s' + K_h (s - s*) = -T_load + ... , the loop (13). The feed-forward u_FF = -T_FF adds the
+tendon tension that holds the object's weight in the aerial-grasp state.
+
+How the paper's pseudoinverse of G is read here: the contact forces that hold the object's weight with
+the least effort are f_c = G^+ (-w_g) (w_g the weight wrench in F_o); the tendon tension that makes the
+fingers apply them follows from the fingers' statics (joint torques J_c^T f_c = r t). That needs the
+6 x 21 pseudoinverse, which belongs on the host (see ``tendon_feedforward``); the firmware takes T_FF as
+an input, as the manipulator takes its payload mass.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+import sympy as sp
+
+from ..models.delta import num
+from ..params import Params
+from ..symbolic import Port, SymbolicFunction
+
+
+@lru_cache(maxsize=None)
+def gripper_control(params: Params) -> SymbolicFunction:
+    gp = params.gripper
+    s, ds, s_ref, K, D, T_ff = sp.symbols("s ds s_ref K_h D_h T_ff", real=True)
+    u_h = -K * (s - s_ref) - D * ds + T_ff
+    tau_max = num(gp.max_motor_torque)
+    tau_raw = num(gp.motor_pulley) * u_h
+    tau = sp.Min(sp.Max(tau_raw, -tau_max), tau_max)
+    sat = sp.Piecewise((1, sp.Abs(tau_raw) > tau_max), (0, True))
+    return SymbolicFunction(
+        name="fh_gripper_control",
+        inputs=(Port("s", sp.Matrix([s]), "tendon excursion at the motor, r_m phi_m (m), closing positive"),
+                Port("ds", sp.Matrix([ds]), "its rate (m/s)"), Port("s_ref", sp.Matrix([s_ref]), "setpoint s* (m)"),
+                Port("K_h", sp.Matrix([K]), "stiffness on the tendon coordinate (N/m)"),
+                Port("D_h", sp.Matrix([D]), "damping (N*s/m)"),
+                Port("T_ff", sp.Matrix([T_ff]), "feed-forward tendon tension, e.g. holding the object's weight (N)")),
+        outputs=(Port("tau_m", sp.Matrix([tau]), "motor torque, clipped to +-max_motor_torque (N*m)"),
+                 Port("saturated", sp.Matrix([sat]), "1 if the torque was clipped")),
+        doc="Gripper impedance law on the actuator coordinate: tau_m = r_m (-K_h (s - s*) - D_h s' + T_FF).",
+        paper_ref="paper (11), (12)")
+
+
+def tendon_feedforward(params: Params, G: np.ndarray, Jc_T: np.ndarray, r: np.ndarray, weight_wrench: np.ndarray):
+    """T_FF from the paper's pseudoinverse: f_c = G^+ (-w_g), then the tension t with r t = J_c^T f_c in
+    the least-squares sense, times the number of fingers on the tendon. Returns (T_FF, f_c)."""
+    f_c = np.linalg.pinv(G) @ (-weight_wrench)
+    tau = Jc_T @ f_c
+    t = float(r @ tau / (r @ r))
+    return 3.0 * max(t, 0.0), f_c

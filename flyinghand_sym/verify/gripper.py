@@ -1,0 +1,163 @@
+"""Verification of the gripper: its impedance loop (13) on the tendon coordinate per hybrid state, and
+the default grasp of the default object: rank and conditioning of G, force closure, and the largest pull
+it holds before slipping.
+
+Grasp: the fingers closed quasi-statically with ``gripper.closing_tension`` on the sphere seated on the
+palm; the contact normal forces are those of the Hunt-Crossley contacts at that equilibrium.
+
+Force closure (frictional point contacts, friction cones linearised by ``CONE_EDGES``-sided inscribed
+pyramids, a conservative test): G has rank 6 and an internal force exists strictly inside every cone,
+found by the LP  max s  s.t.  G f = 0,  f = sum_i sum_j a_ij e_ij,  a_ij >= s,  sum a_ij = 1.
+Largest pull: with the normal forces of the closing fixed and the tangential forces free inside the
+pyramids, the largest P such that the hand can apply -P e_z to the object (pulling it off the wall
+towards the palm) while every other wrench component balances: an LP.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linprog
+
+from ..codegen.to_casadi import evaluate
+from ..control.impedance import design_gains
+from ..models.contact import grasp_matrix
+from ..models.environment import NAMES
+from ..models.gripper import close_on_object
+from ..params import Params
+from . import linear, passivity
+
+CONE_EDGES = 8
+
+
+def default_grasp(params: Params) -> dict:
+    R = params.object.radius
+    c = np.array([0.0, 0.0, R])
+    g = close_on_object(params, params.gripper.closing_tension, c)
+    p = g["p_contact"].reshape(7, 3) - c  # contact points in F_o (origin at the centre, axes of F_e)
+    n = g["n_contact"].reshape(7, 3)
+    G = evaluate(grasp_matrix(), p_c=p.reshape(-1), n_c=n.reshape(-1))["G"].reshape(6, 21, order="F")
+    cp = params.contact
+    pen = g["penetration"]
+    fn = cp.stiffness * np.maximum(pen, 0) ** cp.exponent
+    return {"closing": g, "G": G, "normal_forces": fn, "in_contact": pen > 0}
+
+
+def _cone_edges(mu: float) -> np.ndarray:
+    ang = 2 * np.pi * np.arange(CONE_EDGES) / CONE_EDGES
+    r = mu * np.cos(np.pi / CONE_EDGES)  # inscribed pyramid
+    return np.stack([r * np.cos(ang), r * np.sin(ang), np.ones(CONE_EDGES)], axis=1)  # (edges, 3) in (t1, t2, n)
+
+
+def force_closure(G: np.ndarray, contacts: np.ndarray, mu: float) -> dict:
+    """LP margin of an internal force strictly inside the (linearised) cones of the touching contacts."""
+    edges = _cone_edges(mu)
+    if not np.any(contacts):
+        return {"rank": 0, "internal_force_margin": 0.0, "force_closure": False}
+    cols = []
+    for i in np.flatnonzero(contacts):
+        for e in edges:
+            cols.append(G[:, 3 * i:3 * i + 3] @ e)
+    W = np.array(cols).T  # 6 x m primitive wrenches
+    m = W.shape[1]
+    # variables [a (m), s]; maximise s
+    c = np.zeros(m + 1)
+    c[-1] = -1.0
+    A_eq = np.zeros((7, m + 1))
+    A_eq[:6, :m] = W
+    A_eq[6, :m] = 1.0
+    b_eq = np.r_[np.zeros(6), 1.0]
+    A_ub = np.hstack([-np.eye(m), np.ones((m, 1))])  # s - a_ij <= 0
+    res = linprog(c, A_ub=A_ub, b_ub=np.zeros(m), A_eq=A_eq, b_eq=b_eq, bounds=[(0, None)] * m + [(None, None)])
+    margin = float(-res.fun) if res.status == 0 else 0.0
+    rank = int(np.linalg.matrix_rank(G[:, np.repeat(contacts, 3)], tol=1e-9 * np.linalg.norm(G)))
+    return {"rank": rank, "internal_force_margin": margin, "force_closure": bool(rank == 6 and margin > 1e-9)}
+
+
+def max_pull(G: np.ndarray, fn: np.ndarray, mu: float) -> float:
+    """Largest pull P (N) along -z of F_o the grasp holds with its normal forces fixed (LP)."""
+    edges = _cone_edges(mu)
+    touching = np.flatnonzero(fn > 0)
+    if touching.size == 0:
+        return 0.0
+    # tangential force at contact i = fn_i * sum_j b_ij (e_ij,t), sum_j b_ij = 1, b >= 0 (inside the pyramid)
+    cols, rows_sum = [], []
+    const = np.zeros(6)
+    for k, i in enumerate(touching):
+        Gi = G[:, 3 * i:3 * i + 3]
+        const += Gi @ np.array([0.0, 0.0, fn[i]])
+        for e in edges:
+            cols.append(Gi @ (fn[i] * np.array([e[0], e[1], 0.0])))
+            rows_sum.append(k)
+    W = np.array(cols).T
+    m = W.shape[1]
+    # variables [b (m), P]: W b + const = -P e_z (force), 0 for the other components; maximise P
+    target = np.zeros((6, 1))
+    target[2, 0] = 1.0
+    A_eq = np.hstack([W, target])
+    b_eq = -const
+    A_ub = np.zeros((len(touching), m + 1))
+    for j, k in enumerate(rows_sum):
+        A_ub[k, j] = 1.0
+    res = linprog(np.r_[np.zeros(m), -1.0], A_ub=A_ub, b_ub=np.ones(len(touching)), A_eq=A_eq, b_eq=b_eq,
+                  bounds=[(0, None)] * m + [(None, None)])
+    return float(res.x[-1]) if res.status == 0 else float("nan")
+
+
+def verify_gripper(params: Params, progress=None) -> dict:
+    say = progress or (lambda msg: None)
+    gp = params.gripper
+    gains = design_gains(gp.actuator_mass, params.gains.gripper)
+    T = 1.0 / params.firmware.loop_rate
+    say("gripper: tendon-coordinate loop (13) per state")
+    sys = linear.loop_ss(gp.actuator_mass, [gains.stiffness], [gains.damping])
+    idx = passivity.passivity_indices(sys)
+    obs, rank_o, n = linear.zero_state_observable(sys)
+    wn, zeta, _ = linear.damping(sys)
+    sd = linear.sampled_loop(gp.actuator_mass, [gains.stiffness], [gains.damping], T)
+    rho = linear.spectral_radius(sd)
+    t_max = linear.max_stable_sample_time(gp.actuator_mass, [gains.stiffness], [gains.damping])
+    say("gripper: default grasp (closing statics, G, force closure, largest pull)")
+    grasp = default_grasp(params)
+    G = grasp["G"]
+    s = np.linalg.svd(G[:, np.repeat(grasp["in_contact"], 3)], compute_uv=False)
+    fc = force_closure(G, grasp["in_contact"], params.contact.friction)
+    pull = max_pull(G, grasp["normal_forces"], params.contact.friction)
+    reasons = []
+    if idx.ofp_index is None or idx.ofp_index <= 0:
+        reasons.append("not output strictly passive")
+    if not obs:
+        reasons.append("not zero-state observable")
+    if rho >= 1:
+        reasons.append(f"sampled gripper loop unstable at T = {T:g} s")
+    if not fc["force_closure"]:
+        reasons.append("the default grasp is not force closure")
+    if not (pull >= params.object.release_force):
+        reasons.append(f"the grasp holds {pull:.3g} N before slipping, less than the release force "
+                       f"{params.object.release_force:g} N")
+    loop = {"stiffness": gains.stiffness, "damping": gains.damping, "ofp_index": idx.ofp_index,
+            "ifp_index": idx.ifp_index, "poles": linear.poles(sys), "zero_state_observable": obs,
+            "discrete": {"sample_time_s": T, "spectral_radius": rho, "max_stable_sample_time_s": t_max}}
+    return {
+        "paper": "(11), (12), (13), (4)",
+        "closed_loop": "m_h s'' + D_h s' + K_h (s - s*) = d  (tendon coordinate)",
+        "mass_kg": gp.actuator_mass, "natural_frequency_rad_s": gains.natural_frequency,
+        "damping_ratio_design": gains.damping_ratio,
+        "stiffness": gains.stiffness, "stiffness_unit": "N/m", "damping": gains.damping, "damping_unit": "N*s/m",
+        "ofp_index": idx.ofp_index, "ifp_index": idx.ifp_index, "passive": idx.passive,
+        "zero_state_observable": obs, "observability_rank": rank_o, "n_states": n,
+        "poles": linear.poles(sys), "natural_frequency": float(wn[0]), "damping_ratio": float(zeta[0]),
+        "discrete": {"sample_time_s": T, "loop_rate_hz": params.firmware.loop_rate, "delay_samples": 1,
+                     "hold": "zero-order", "poles": np.linalg.eigvals(sd.A), "spectral_radius": rho,
+                     "max_stable_sample_time_s": t_max, "sample_time_margin": t_max / T},
+        "states": {name: dict(loop, feed_forward="object weight (aerial grasp)" if name == "aerial_grasp" else "none")
+                   for name in NAMES.values()},
+        "grasp": {"closing_tension_N": gp.closing_tension, "joint_angles_rad": grasp["closing"]["q"][:2].tolist(),
+                  "contacts_touching": int(np.sum(grasp["in_contact"])),
+                  "normal_forces_N": grasp["normal_forces"].tolist(), "G_rank": fc["rank"],
+                  "G_singular_values": s.tolist(), "G_condition": float(s[0] / s[-1]) if s[-1] > 0 else float("inf"),
+                  "force_closure": fc["force_closure"], "internal_force_margin": fc["internal_force_margin"],
+                  "max_pull_N": pull, "release_force_N": params.object.release_force,
+                  "friction": params.contact.friction},
+        "verdict": "pass" if not reasons else "fail",
+        "reasons": reasons,
+    }
