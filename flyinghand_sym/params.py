@@ -103,6 +103,9 @@ class GripperParams:
     motor_pulley: float = _p("m", doc="motor spool radius")
     actuator_mass: float = _p("kg", doc="motor and spool inertia reflected to the tendon coordinate")
     max_motor_torque: float = _p("N*m", doc="gripper motor torque limit")
+    phalanx_inertia: float = _p("kg*m^2", doc="each phalanx about its joint")
+    joint_damping: float = _p("N*m*s/rad", "nonneg", doc="viscous friction per finger joint")
+    tendon_stiffness: float = _p("N/m", doc="tendon and bowden cable stiffness")
     closing_tension: float = _p("N", doc="tendon tension of the default grasp")
 
 

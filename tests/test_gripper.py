@@ -54,3 +54,38 @@ def test_fingers_stop_on_the_object_in_equilibrium(params, tension):
     H = np.array([[(U(q + h2 * (ei + ej)) - U(q + h2 * (ei - ej)) - U(q - h2 * (ei - ej)) + U(q - h2 * (ei + ej)))
                    / (4 * h2 * h2) for ej in np.eye(2)] for ei in np.eye(2)])
     assert np.all(np.linalg.eigvalsh(0.5 * (H + H.T)) > 0)
+
+
+def test_gripper_dynamics_rest_at_the_closed_grasp(params):
+    from flyinghand_sym.codegen.to_casadi import evaluate
+    from flyinghand_sym.models.gripper import gripper_dynamics
+
+    T, c = params.gripper.closing_tension, [0.0, 0.0, params.object.radius]
+    r = close_on_object(params, T, c)
+    q = r["q"]
+    g = params.gripper
+    exc = np.mean([g.proximal_pulley * q[2 * k] + g.distal_pulley * q[2 * k + 1] for k in range(3)])
+    out = evaluate(gripper_dynamics(params), s=exc + T / g.tendon_stiffness, ds=0.0, q=q, dq=np.zeros(6),
+                   tau_m=g.motor_pulley * T, c_o=c)
+    assert out["tension"][0] == pytest.approx(T)
+    assert abs(out["dds"][0]) < 1e-9
+    assert np.max(np.abs(out["ddq"])) < 1e-6 * g.proximal_pulley * T / 3 / g.phalanx_inertia
+    # a slack tendon never pushes
+    out = evaluate(gripper_dynamics(params), s=exc - 0.01, ds=0.0, q=q, dq=np.zeros(6), tau_m=0.0, c_o=[0, 0, 1.0])
+    assert out["tension"][0] == 0.0
+
+
+def test_weight_feedforward_through_the_pseudoinverse(params):
+    from flyinghand_sym.control.gripper import tendon_feedforward
+    from flyinghand_sym.verify.gripper import default_grasp, weight_feedforward
+
+    grasp = default_grasp(params)
+    ff = weight_feedforward(params, grasp)
+    assert ff["balance_residual"] < 1e-12 and ff["T_ff_N"] >= 0
+    # a weight pulling the object out of the hand (along -z_e) needs more tendon tension
+    G = grasp["G"]
+    w_axial = np.r_[0, 0, -params.payload.object_mass * params.environment.gravity, 0, 0, 0]
+    Jc_T = np.eye(6, 21)  # any joint map: f_c = G^+ (-w) must balance the wrench whatever the fingers
+    T, f_c = tendon_feedforward(G, Jc_T, np.ones(6), w_axial)
+    np.testing.assert_allclose(G @ f_c, -w_axial, atol=1e-12)
+    assert np.linalg.norm(f_c) <= np.linalg.norm(np.linalg.lstsq(G, -w_axial, rcond=None)[0]) * (1 + 1e-9)

@@ -11,7 +11,7 @@ from typing import Callable
 from ..control.gripper import gripper_control
 from ..control.manipulator import manipulator_control
 from ..control.uav import attitude_control, uav_control
-from ..models import contact, delta, quadrotor
+from ..models import contact, delta, gripper, quadrotor
 from ..params import Params
 from ..symbolic import SymbolicFunction
 
@@ -48,6 +48,7 @@ CATALOGUE: tuple[Entry, ...] = (
     Entry("fh_attitude_control", attitude_control, (HOST,), "control/uav.py"),
     Entry("fh_contact_force", lambda p: contact.contact_force(p.contact), (HOST,), "models/contact.py"),
     Entry("fh_grasp_matrix", lambda p: contact.grasp_matrix(), (HOST,), "models/contact.py"),
+    Entry("fh_gripper_dynamics", gripper.gripper_dynamics, (HOST,), "models/gripper.py"),
 )
 
 

@@ -48,10 +48,12 @@ def gripper_control(params: Params) -> SymbolicFunction:
         paper_ref="paper (11), (12)")
 
 
-def tendon_feedforward(params: Params, G: np.ndarray, Jc_T: np.ndarray, r: np.ndarray, weight_wrench: np.ndarray):
-    """T_FF from the paper's pseudoinverse: f_c = G^+ (-w_g), then the tension t with r t = J_c^T f_c in
-    the least-squares sense, times the number of fingers on the tendon. Returns (T_FF, f_c)."""
-    f_c = np.linalg.pinv(G) @ (-weight_wrench)
+def tendon_feedforward(G: np.ndarray, Jc_T: np.ndarray, r_T: np.ndarray, weight_wrench: np.ndarray):
+    """T_FF from the paper's pseudoinverse: the least-effort contact forces f_c = G^+ (-w_g) that hold the
+    weight wrench w_g, the joint torques tau = J_c^T f_c the fingers must apply for them, and the motor
+    tension T with r_T T = tau in the least-squares sense (r_T: joint torque per newton of motor tension).
+    Returns (T_FF in N, f_c)."""
+    f_c = np.linalg.pinv(G) @ (-np.asarray(weight_wrench, float))
     tau = Jc_T @ f_c
-    t = float(r @ tau / (r @ r))
-    return 3.0 * max(t, 0.0), f_c
+    T = float(r_T @ tau / (r_T @ r_T))
+    return max(T, 0.0), f_c

@@ -63,15 +63,12 @@ def _segment_contact(ch: Chain, name: str, a, b, c, R, rho, c_params):
     return s, x, n, pen, fn
 
 
-@lru_cache(maxsize=None)
-def gripper_statics(params: Params) -> SymbolicFunction:
-    """Joint-torque balance of the three fingers against the tendon, the springs and the contacts."""
+def statics_chain(params: Params, ch: Chain, q, T, c):
+    """Joint torques (tendon - springs + contacts), penetrations, contact points and inward normals."""
     gp, cp = params.gripper, params.contact
     R, rho = num(params.object.radius), num(gp.phalanx_radius)
     l1, l2, rb = num(gp.proximal_length), num(gp.distal_length), num(gp.finger_base_radius)
-    q, T, c = vec("q", 6), sp.Symbol("tension", real=True), vec("c_o")
     u, ez = finger_frames()
-    ch = Chain("gs_")
     t = T / N_FINGERS
     residual, pens, points, normals = [], [], [], []
     for k in range(N_FINGERS):
@@ -99,6 +96,15 @@ def gripper_statics(params: Params) -> SymbolicFunction:
     pens.append(R - c[2])
     points += [c[0], c[1], c[2] - R]
     normals += [0, 0, 1]
+    return residual, pens, points, normals
+
+
+@lru_cache(maxsize=None)
+def gripper_statics(params: Params) -> SymbolicFunction:
+    """Joint-torque balance of the three fingers against the tendon, the springs and the contacts."""
+    q, T, c = vec("q", 6), sp.Symbol("tension", real=True), vec("c_o")
+    ch = Chain("gs_")
+    residual, pens, points, normals = statics_chain(params, ch, q, T, c)
     return SymbolicFunction(
         name="fh_gripper_statics",
         inputs=(Port("q", q, "joint angles q_1, q_2 of fingers 1..3 (rad), closing positive"),
@@ -143,3 +149,38 @@ def close_on_object(params: Params, tension: float, c_o, q0=None, steps: int = 4
     return {"q": qq, "residual": np.asarray(out[0]).reshape(-1), "penetration": np.asarray(out[1]).reshape(-1),
             "p_contact": np.asarray(out[2]).reshape(-1), "n_contact": np.asarray(out[3]).reshape(-1),
             "converged": ok, "free_closing": free}
+
+
+def tendon_excursion(params: Params, q) -> list:
+    """Tendon length each finger takes in, r_1 q_1 + r_2 q_2 (m)."""
+    gp = params.gripper
+    return [num(gp.proximal_pulley) * q[2 * k] + num(gp.distal_pulley) * q[2 * k + 1] for k in range(N_FINGERS)]
+
+
+@lru_cache(maxsize=None)
+def gripper_dynamics(params: Params) -> SymbolicFunction:
+    """Motor, elastic tendon, whiffletree and the six finger joints on a fixed object.
+
+    m_h s'' = tau_m / r_m - T,  T = k_t max(s - mean_k(r_1 q_1k + r_2 q_2k), 0)  (a tendon only pulls),
+    I q_j'' = r_j T/3 - k_j q_j - b q_j' + Q_j(contacts)."""
+    gp = params.gripper
+    s, ds, tau_m = sp.symbols("s ds tau_m", real=True)
+    q, dq, c = vec("q", 6), vec("dq", 6), vec("c_o")
+    ch = Chain("gd_")
+    exc = tendon_excursion(params, q)
+    T = ch.let("T", num(gp.tendon_stiffness) * sp.Max(s - sum(exc) / N_FINGERS, 0))
+    residual, pens, _, _ = statics_chain(params, ch, q, T, c)
+    dds = (tau_m / num(gp.motor_pulley) - T) / num(gp.actuator_mass)
+    ddq = [(residual[j] - num(gp.joint_damping) * dq[j]) / num(gp.phalanx_inertia) for j in range(6)]
+    return SymbolicFunction(
+        name="fh_gripper_dynamics",
+        inputs=(Port("s", sp.Matrix([s]), "tendon excursion at the motor (m)"), Port("ds", sp.Matrix([ds]), "its rate (m/s)"),
+                Port("q", q, "finger joint angles (rad)"), Port("dq", dq, "joint rates (rad/s)"),
+                Port("tau_m", sp.Matrix([tau_m]), "motor torque (N*m)"),
+                Port("c_o", c, "object centre in F_e (m)")),
+        outputs=(Port("dds", sp.Matrix([dds]), "s'' (m/s^2)"), Port("ddq", sp.Matrix(ddq), "q'' (rad/s^2)"),
+                 Port("tension", sp.Matrix([T]), "tendon tension at the motor (N)"),
+                 Port("penetration", sp.Matrix(pens), "contact penetrations, phalanges 1..6 and palm (m)")),
+        doc="Gripper dynamics: motor and spool on an elastic tendon split over three two-phalanx fingers with "
+            "return springs, joint damping and Hunt-Crossley contacts with the object.",
+        paper_ref="paper (3), (11)", intermediates=ch.as_tuple())

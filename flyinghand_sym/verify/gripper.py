@@ -103,12 +103,45 @@ def max_pull(G: np.ndarray, fn: np.ndarray, mu: float) -> float:
     return float(res.x[-1]) if res.status == 0 else float("nan")
 
 
+def weight_feedforward(params: Params, grasp: dict) -> dict:
+    """The aerial-grasp feed-forward: the tendon tension that holds the object's weight (G^+ route)."""
+    import casadi as ca
+
+    from ..codegen.to_casadi import to_casadi
+    from ..control.gripper import tendon_feedforward
+    from ..frames import hover_gravity_m
+    from ..models.gripper import gripper_statics
+
+    gp = params.gripper
+    F = to_casadi(gripper_statics(params))
+    q = ca.SX.sym("q", 6)
+    c = np.array([0.0, 0.0, params.object.radius])
+    x = F(q, gp.closing_tension, c)[2]
+    J = np.asarray(ca.Function("J", [q], [ca.jacobian(x, q)])(grasp["closing"]["q"]))  # 21 x 6
+    G = grasp["G"]
+    Rblk = np.zeros((21, 21))
+    for i in range(7):
+        Rblk[3 * i:3 * i + 3, 3 * i:3 * i + 3] = G[:3, 3 * i:3 * i + 3]
+    Jc_T = -J.T @ Rblk  # joint torques of contact forces (given on the object, in contact frames)
+    r_T = np.tile([gp.proximal_pulley, gp.distal_pulley], 3) / 3.0
+    g_o = hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity)  # F_e, F_o parallel to F_m
+    w_g = np.r_[params.payload.object_mass * g_o, np.zeros(3)]
+    T_ff, f_c = tendon_feedforward(G, Jc_T, r_T, w_g)
+    return {"T_ff_N": T_ff, "tau_ff_Nm": T_ff * gp.motor_pulley, "contact_forces": f_c,
+            "balance_residual": float(np.max(np.abs(G @ f_c + w_g)))}
+
+
 def verify_gripper(params: Params, progress=None) -> dict:
     say = progress or (lambda msg: None)
     gp = params.gripper
     gains = design_gains(gp.actuator_mass, params.gains.gripper)
     T = 1.0 / params.firmware.loop_rate
     say("gripper: tendon-coordinate loop (13) per state")
+    import sympy as sp
+
+    s_, ds_, s_ref_, d_, K_, D_, m_ = sp.symbols("s ds s_ref d K_h D_h m_h", real=True)
+    ddp = sp.Matrix([(d_ - K_ * (s_ - s_ref_) - D_ * ds_) / m_])
+    proof = passivity.prove_storage_identity(m_, [K_], [D_], [s_], [ds_], [s_ref_], [d_], ddp)
     sys = linear.loop_ss(gp.actuator_mass, [gains.stiffness], [gains.damping])
     idx = passivity.passivity_indices(sys)
     obs, rank_o, n = linear.zero_state_observable(sys)
@@ -122,11 +155,8 @@ def verify_gripper(params: Params, progress=None) -> dict:
     s = np.linalg.svd(G[:, np.repeat(grasp["in_contact"], 3)], compute_uv=False)
     fc = force_closure(G, grasp["in_contact"], params.contact.friction)
     pull = max_pull(G, grasp["normal_forces"], params.contact.friction)
-    reasons = []
-    if idx.ofp_index is None or idx.ofp_index <= 0:
-        reasons.append("not output strictly passive")
-    if not obs:
-        reasons.append("not zero-state observable")
+    ff = weight_feedforward(params, grasp)
+    reasons = passivity.loop_reasons(proof, idx, obs)
     if rho >= 1:
         reasons.append(f"sampled gripper loop unstable at T = {T:g} s")
     if not fc["force_closure"]:
@@ -143,14 +173,16 @@ def verify_gripper(params: Params, progress=None) -> dict:
         "mass_kg": gp.actuator_mass, "natural_frequency_rad_s": gains.natural_frequency,
         "damping_ratio_design": gains.damping_ratio,
         "stiffness": gains.stiffness, "stiffness_unit": "N/m", "damping": gains.damping, "damping_unit": "N*s/m",
+        "storage_function": sp.latex(proof.V), "storage_identity_proven": proof.holds,
         "ofp_index": idx.ofp_index, "ifp_index": idx.ifp_index, "passive": idx.passive,
         "zero_state_observable": obs, "observability_rank": rank_o, "n_states": n,
         "poles": linear.poles(sys), "natural_frequency": float(wn[0]), "damping_ratio": float(zeta[0]),
         "discrete": {"sample_time_s": T, "loop_rate_hz": params.firmware.loop_rate, "delay_samples": 1,
                      "hold": "zero-order", "poles": np.linalg.eigvals(sd.A), "spectral_radius": rho,
                      "max_stable_sample_time_s": t_max, "sample_time_margin": t_max / T},
-        "states": {name: dict(loop, feed_forward="object weight (aerial grasp)" if name == "aerial_grasp" else "none")
+        "states": {name: dict(loop, feed_forward_tension_N=ff["T_ff_N"] if name == "aerial_grasp" else 0.0)
                    for name in NAMES.values()},
+        "weight_feedforward": {k: v for k, v in ff.items() if k != "contact_forces"},
         "grasp": {"closing_tension_N": gp.closing_tension, "joint_angles_rad": grasp["closing"]["q"][:2].tolist(),
                   "contacts_touching": int(np.sum(grasp["in_contact"])),
                   "normal_forces_N": grasp["normal_forces"].tolist(), "G_rank": fc["rank"],

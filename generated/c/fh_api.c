@@ -18,6 +18,7 @@ int fhk_uav_control(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int
 int fhk_attitude_control(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 int fhk_contact_force(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 int fhk_grasp_matrix(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
+int fhk_gripper_dynamics(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 
 static int fh_finite_(const fh_real *x, int n) {
   int i;
@@ -332,6 +333,32 @@ int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]
   if (st == 0 && (!fh_finite_(G, 126))) st = 100;
   if (st != 0) {
     fh_zero_(G, 126);
+  }
+  return st;
+}
+
+int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real dq[6], fh_real tau_m, const fh_real c_o[3], fh_real *dds, fh_real ddq[6], fh_real *tension, fh_real penetration[7]) {
+  const fh_real *arg[6];
+  fh_real *res[4];
+  fh_real status_ = 0;
+  int st;
+  arg[0] = &s;
+  arg[1] = &ds;
+  arg[2] = q;
+  arg[3] = dq;
+  arg[4] = &tau_m;
+  arg[5] = c_o;
+  res[0] = dds;
+  res[1] = ddq;
+  res[2] = tension;
+  res[3] = penetration;
+  st = fhk_gripper_dynamics(arg, res, 0, 0, 0) ? 100 : (int)status_;
+  if (st == 0 && (!fh_finite_(dds, 1) || !fh_finite_(ddq, 6) || !fh_finite_(tension, 1) || !fh_finite_(penetration, 7))) st = 100;
+  if (st != 0) {
+    fh_zero_(dds, 1);
+    fh_zero_(ddq, 6);
+    fh_zero_(tension, 1);
+    fh_zero_(penetration, 7);
   }
   return st;
 }

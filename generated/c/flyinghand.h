@@ -230,6 +230,24 @@ int fh_contact_force(fh_real penetration, fh_real penetration_rate, const fh_rea
  */
 int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]);
 
+/**
+ * Gripper dynamics: motor and spool on an elastic tendon split over three two-phalanx fingers with return springs, joint damping and Hunt-Crossley contacts with the object.
+ * Implements paper (3), (11). Catalogue entry fh_gripper_dynamics (models/gripper.py).
+ *
+ * @param[in]  s [1] tendon excursion at the motor (m)
+ * @param[in]  ds [1] its rate (m/s)
+ * @param[in]  q [6] finger joint angles (rad)
+ * @param[in]  dq [6] joint rates (rad/s)
+ * @param[in]  tau_m [1] motor torque (N*m)
+ * @param[in]  c_o [3] object centre in F_e (m)
+ * @param[out] dds [1] s'' (m/s^2)
+ * @param[out] ddq [6] q'' (rad/s^2)
+ * @param[out] tension [1] tendon tension at the motor (N)
+ * @param[out] penetration [7] contact penetrations, phalanges 1..6 and palm (m)
+ * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ */
+int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real dq[6], fh_real tau_m, const fh_real c_o[3], fh_real *dds, fh_real ddq[6], fh_real *tension, fh_real penetration[7]);
+
 #ifdef __cplusplus
 }
 #endif
