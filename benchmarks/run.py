@@ -39,7 +39,8 @@ from flyinghand_sym.params import load_params
 ROOT = Path(__file__).resolve().parents[1]
 
 BENCH_FUNCS = ["fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control", "fh_delta_forward_dynamics",
-               "fh_quad_mixer", "fh_quad_allocate", "fh_quad_dynamics", "fh_uav_control", "fh_attitude_control"]
+               "fh_quad_mixer", "fh_quad_allocate", "fh_quad_dynamics", "fh_uav_control", "fh_attitude_control",
+               "fh_gripper_control", "fh_contact_force", "fh_grasp_matrix", "fh_gripper_dynamics"]
 
 
 def numpy_quad_dynamics(params):

@@ -118,6 +118,11 @@ def cmd_arduino(args) -> None:
         out = avr.run_sketch(elf, avr.build_harness(build / "bench"), 2.0, {0: 2500, 1: 2500, 2: 2500})
         figs["sketch"] = {"name": "ManipulatorImpedance", "flash_bytes": flash, "sram_bytes": sram,
                           "serial_output": out.strip().splitlines()}
+        g_elf = avr.build_sketch(lib, build / "sketch_gripper", "GripperImpedance")
+        g_flash, g_sram = avr.firmware_size(g_elf)
+        g_out = avr.run_sketch(g_elf, avr.build_harness(build / "bench"), 1.0, {3: 2000})
+        figs["gripper_sketch"] = {"name": "GripperImpedance", "flash_bytes": g_flash, "sram_bytes": g_sram,
+                                  "serial_output": g_out.strip().splitlines()}
     write_atomic(Path(args.json), json.dumps(figs, indent=2, sort_keys=True) + "\n")
     last = [ln for ln in figs["sketch"]["serial_output"] if ln.startswith("loops ")]
     if last:

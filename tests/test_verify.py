@@ -131,6 +131,10 @@ def test_verify_cli_writes_json_report_and_plots(tmp_path):
                 "attitude", "hover", "cascade"):
         assert key in u, key
     assert u["discrete"]["sample_time_s"] == pytest.approx(0.01)
+    gr = doc["subsystems"]["gripper"]
+    assert set(gr["states"]) == {"free_flight", "dock", "aerial_grasp"} and gr["verdict"] == "pass"
+    for key in ("G_rank", "G_condition", "force_closure", "max_pull_N"):
+        assert key in gr["grasp"], key
     assert m["verdict"] == "pass" and doc["verdict"] == "pass"
     assert m["stiffness"] == pytest.approx(0.25 * 20.0 ** 2) and m["damping"] == pytest.approx(2 * 0.7 * 0.25 * 20)
     assert m["ofp_index"] == pytest.approx(m["damping"], rel=1e-6)
