@@ -7,6 +7,7 @@ frame b; ``R_a_b`` rotates a into b: ``v_b = R_a_b @ v_a``.
 
 from __future__ import annotations
 
+import numpy as np
 import sympy as sp
 
 
@@ -35,10 +36,8 @@ def vec(name: str, n: int = 3) -> sp.Matrix:
 E_Z = sp.Matrix([0, 0, 1])
 
 
-def rpy_matrix(rpy) -> "np.ndarray":
+def rpy_matrix(rpy) -> np.ndarray:
     """Numeric R = Rz(yaw) Ry(pitch) Rx(roll) (rotates the child frame into the parent)."""
-    import numpy as np
-
     r, p, y = (float(a) for a in rpy)
     cr, sr, cp, sp_, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
     Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
@@ -47,10 +46,8 @@ def rpy_matrix(rpy) -> "np.ndarray":
     return Rz @ Ry @ Rx
 
 
-def hover_gravity_m(rpy_m_b, g: float) -> "np.ndarray":
+def hover_gravity_m(rpy_m_b, g: float) -> np.ndarray:
     """Gravity in F_m at level hover (R_b_i = I): R_m_b^T [0, 0, g] (F_i z down)."""
-    import numpy as np
-
     R_m_b = rpy_matrix(rpy_m_b)
     v = R_m_b.T @ np.array([0.0, 0.0, g])
     v[np.abs(v) < 1e-12 * g] = 0.0

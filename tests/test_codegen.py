@@ -1,6 +1,5 @@
 """Generated C against the SymPy model, the no-NaN contract, and generate/--check determinism."""
 
-import shutil
 import subprocess
 import sys
 

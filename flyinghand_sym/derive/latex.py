@@ -224,15 +224,11 @@ stability of $p = p^*$.
 
 
 def quadrotor_markdown() -> str:
-    from ..control.uav import attitude_control  # noqa: F401  (documented below)
     from ..frames import quat_rate, quat_to_rot
     from ..models import quadrotor as qm
 
     B = qm.mixer_matrix()
-    d, c = sorted(B.free_symbols, key=lambda s: s.name, reverse=True)
     Binv = sp.simplify(B.inv())
-    f = vec("f", 4)
-    fnames = {s: f"f_{{{i + 1}}}" for i, s in enumerate(f)}
     cols = []
     for i, (name, s) in enumerate(zip(("1 (d, 0)", "2 (0, d)", "3 (-d, 0)", "4 (0, -d)"), qm.SPIN)):
         cols.append(f"rotor {name}, spin sign {s:+d}: column $({', '.join(sp.latex(x) for x in B[:, i])})^T$")
