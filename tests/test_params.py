@@ -95,3 +95,17 @@ def test_cli_bad_params_exit_2_one_line_nothing_written(tmp_path, cmd, text):
     assert "Traceback" not in r.stderr
     assert sorted(p.name for p in out.iterdir()) == ["previous.txt"]
     assert keep.read_text() == "earlier result"
+
+
+def test_missing_avr_toolchain_is_one_line_naming_the_packages(tmp_path):
+    """Without avr-gcc on PATH, generate stops before writing, naming the Debian packages to install."""
+    import os
+
+    env = dict(os.environ, PATH=str(tmp_path))  # nothing on PATH but an empty folder
+    out = tmp_path / "gen"
+    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "generate", "--out", str(out)],
+                       capture_output=True, text=True, env=env)
+    assert r.returncode == 3, r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("flyinghand: error: AVR toolchain incomplete: apt-get install -y gcc-avr")
+    assert not out.exists()
