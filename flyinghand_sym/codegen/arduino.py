@@ -22,6 +22,34 @@ def _c_float(x: float) -> str:
     return s + "f"
 
 
+def _wait_for_period() -> str:
+    """Top of loop(): resynchronise after an overrun (never burst), then wait for the next period."""
+    return """  if ((long)(micros() - next_us) > (long)PERIOD_US) {
+    ++overruns;  // the previous step ran longer than a period: resynchronise, never burst
+    next_us = micros();
+  }
+  while ((long)(micros() - next_us) < 0) {
+  }
+  next_us += PERIOD_US;
+  unsigned long t0 = micros();
+"""
+
+
+def _report_header(params: Params) -> str:
+    """End of loop(): the step time, and every 0.5 s the start of the status line."""
+    every = max(1, int(round(params.firmware.loop_rate / 2)))
+    return f"""  unsigned long dt = micros() - t0;
+  if (dt > worst_us) worst_us = dt;
+  if (++loops % {every}UL == 0) {{
+    Serial.print(F("loops "));
+    Serial.print(loops);
+    Serial.print(F(" worst_us "));
+    Serial.print(worst_us);
+    Serial.print(F(" overruns "));
+    Serial.print(overruns);
+"""
+
+
 def example_sketch(params: Params) -> str:
     d = params.manipulator
     gains = design_gains(d.mass, params.gains.manipulator)
@@ -90,15 +118,7 @@ void setup() {{
 }}
 
 void loop() {{
-  if ((long)(micros() - next_us) > (long)PERIOD_US) {{
-    ++overruns;  // the previous step ran longer than a period: resynchronise, never burst
-    next_us = micros();
-  }}
-  while ((long)(micros() - next_us) < 0) {{
-  }}
-  next_us += PERIOD_US;
-  unsigned long t0 = micros();
-  readJoints(theta);
+{_wait_for_period()}  readJoints(theta);
   for (uint8_t k = 0; k < 3; ++k) {{
     float raw = (theta[k] - theta_prev[k]) * (1e6f / (float)PERIOD_US);
     dtheta[k] += RATE_FILTER * (raw - dtheta[k]);
@@ -108,16 +128,7 @@ void loop() {{
   last_status = fh_manipulator_control(theta, dtheta, P_REF, K_GAIN, D_GAIN, G_M, ZERO3, ZERO3, ZERO3,
                                        M_PAYLOAD, tau, last_p, dp, &last_saturated);
   writeMotors(tau);
-  unsigned long dt = micros() - t0;
-  if (dt > worst_us) worst_us = dt;
-  if (++loops % {max(1, int(round(params.firmware.loop_rate / 2)))}UL == 0) {{
-    Serial.print(F("loops "));
-    Serial.print(loops);
-    Serial.print(F(" worst_us "));
-    Serial.print(worst_us);
-    Serial.print(F(" overruns "));
-    Serial.print(overruns);
-    Serial.print(F(" status "));
+{_report_header(params)}    Serial.print(F(" status "));
     Serial.print(last_status);
     Serial.print(F(" saturated "));
     Serial.print((int)last_saturated);
@@ -143,7 +154,7 @@ def gripper_sketch(params: Params) -> str:
 //
 // Hardware assumed (adapt readTendon / writeMotor): a potentiometer on A3 reads the spool angle over
 // 0..5 V = 0..2 pi rad; PWM on pin 6, direction on pin 28. Send '+' / '-' over Serial to close / open
-// by 5 mm. Every 0.5 s it prints: loops, worst step time (us), s and s* (mm), torque (mN*m).
+// by 5 mm. Every 0.5 s it prints: loops, worst step time (us), overruns, s and s* (mm), torque (mN*m).
 
 #include <Arduino.h>
 #include <FlyingHand.h>
@@ -156,7 +167,7 @@ static const float D_H = {_c_float(gains.damping)};  // N*s/m
 static const float RATE_FILTER = 0.3f;
 
 static float s_prev, ds, s_ref;
-static unsigned long next_us, loops, worst_us;
+static unsigned long next_us, loops, worst_us, overruns;
 
 static float readTendon(void) {{
   return R_M * 6.2831853f * (float)analogRead(A3) / 1023.0f;
@@ -178,14 +189,7 @@ void setup() {{
 }}
 
 void loop() {{
-  if ((long)(micros() - next_us) > (long)PERIOD_US) {{
-    next_us = micros();
-  }}
-  while ((long)(micros() - next_us) < 0) {{
-  }}
-  next_us += PERIOD_US;
-  unsigned long t0 = micros();
-  if (Serial.available() > 0) {{
+{_wait_for_period()}  if (Serial.available() > 0) {{
     int c = Serial.read();
     if (c == '+') s_ref += 0.005f;
     if (c == '-') s_ref -= 0.005f;
@@ -196,14 +200,7 @@ void loop() {{
   fh_real tau, sat;
   int st = fh_gripper_control(s, ds, s_ref, K_H, D_H, 0.0f, &tau, &sat);
   writeMotor(st == 0 ? tau : 0.0f);
-  unsigned long dt = micros() - t0;
-  if (dt > worst_us) worst_us = dt;
-  if (++loops % {max(1, int(round(params.firmware.loop_rate / 2)))}UL == 0) {{
-    Serial.print(F("loops "));
-    Serial.print(loops);
-    Serial.print(F(" worst_us "));
-    Serial.print(worst_us);
-    Serial.print(F(" status "));
+{_report_header(params)}    Serial.print(F(" status "));
     Serial.print(st);
     Serial.print(F(" s_mm "));
     Serial.print(1000.0f * s, 2);

@@ -8,7 +8,7 @@
 //
 // Hardware assumed (adapt readTendon / writeMotor): a potentiometer on A3 reads the spool angle over
 // 0..5 V = 0..2 pi rad; PWM on pin 6, direction on pin 28. Send '+' / '-' over Serial to close / open
-// by 5 mm. Every 0.5 s it prints: loops, worst step time (us), s and s* (mm), torque (mN*m).
+// by 5 mm. Every 0.5 s it prints: loops, worst step time (us), overruns, s and s* (mm), torque (mN*m).
 
 #include <Arduino.h>
 #include <FlyingHand.h>
@@ -21,7 +21,7 @@ static const float D_H = 2.7f;  // N*s/m
 static const float RATE_FILTER = 0.3f;
 
 static float s_prev, ds, s_ref;
-static unsigned long next_us, loops, worst_us;
+static unsigned long next_us, loops, worst_us, overruns;
 
 static float readTendon(void) {
   return R_M * 6.2831853f * (float)analogRead(A3) / 1023.0f;
@@ -44,6 +44,7 @@ void setup() {
 
 void loop() {
   if ((long)(micros() - next_us) > (long)PERIOD_US) {
+    ++overruns;  // the previous step ran longer than a period: resynchronise, never burst
     next_us = micros();
   }
   while ((long)(micros() - next_us) < 0) {
@@ -68,6 +69,8 @@ void loop() {
     Serial.print(loops);
     Serial.print(F(" worst_us "));
     Serial.print(worst_us);
+    Serial.print(F(" overruns "));
+    Serial.print(overruns);
     Serial.print(F(" status "));
     Serial.print(st);
     Serial.print(F(" s_mm "));
