@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from flyinghand_sym.codegen import avr
-from flyinghand_sym.codegen.c_export import kernel_function, kernels_source, library_files
+from flyinghand_sym.codegen.c_export import kernel_function, library_files
 from flyinghand_sym.codegen.catalogue import entries
 from flyinghand_sym.codegen.generate import AVR_BUDGET, representative_vectors
 from flyinghand_sym.codegen.host import HOST_CFLAGS
@@ -175,24 +175,10 @@ def python_bench(params) -> dict:
 def avr_bench(params, out: Path) -> dict:
     """simavr cycles of the Arduino build (polynomial sin/cos) and of the same kernels with libm sin/cos."""
     bench = avr.build_bench(params, out / "poly")
-    res = {}
-    exact_dir = out / "exact"
-    lib = exact_dir / "FlyingHand"
-    files = {"src/" + k: v for k, v in library_files("arduino", params).items()}
-    # the baseline: the same float library with the host's exact kernels (libm sin/cos)
-    fns = bench.fns
-    files["src/fh_kernels.c"] = kernels_source(fns, "float", "host")
-    write_tree(lib, files)
-    base = avr.Bench(bench.elf, bench.harness, fns, avr.build_library(lib, exact_dir / "obj"))
-    fw_c = out / "poly" / "bench.c"
-    fw_o = exact_dir / "bench.o"
-    subprocess.run(["avr-gcc", *avr.CFLAGS, "-std=c99", f"-I{lib / 'src'}", "-c", str(fw_c), "-o", str(fw_o)], check=True)
-    base.elf = exact_dir / "bench.elf"
-    subprocess.run(["avr-gcc", "-mmcu=" + avr.MCU, "-Os", "-Wl,--gc-sections", "-o", str(base.elf), str(fw_o),
-                    *map(str, base.library.objects), "-lm"], check=True)
-    base.overhead_cycles = bench.overhead_cycles
+    base = avr.build_bench(params, out / "exact", approx_trig=False)
     flash_poly, flash_exact = avr.function_flash(bench), avr.function_flash(base)
-    for sf in fns:
+    res = {}
+    for sf in bench.fns:
         vecs = representative_vectors(params, sf, 8)
         a = avr.run_vectors(bench, sf.name, vecs)
         b = avr.run_vectors(base, sf.name, vecs)

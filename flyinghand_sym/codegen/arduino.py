@@ -230,10 +230,10 @@ def library_properties(params: Params) -> str:
     ]) + "\n"
 
 
-def arduino_files(params: Params) -> dict[str, str]:
-    """Relative path (under generated/arduino/FlyingHand/) -> text."""
+def arduino_files(params: Params, approx_trig: bool = True) -> dict[str, str]:
+    """Relative path (under generated/arduino/FlyingHand/) -> text (``approx_trig``: polynomial sin/cos)."""
     out = {"library.properties": library_properties(params)}
-    for name, text in library_files("arduino", params).items():
+    for name, text in library_files("arduino", params, approx_trig).items():
         out["src/" + name] = text
     out["examples/ManipulatorImpedance/ManipulatorImpedance.ino"] = example_sketch(params)
     out["examples/GripperImpedance/GripperImpedance.ino"] = gripper_sketch(params)

@@ -179,11 +179,12 @@ class Bench:
     overhead_cycles: int = 0
 
 
-def build_bench(params: Params, out: Path) -> Bench:
-    """Write the Arduino library under ``out``, compile it (-Werror) and link the bench firmware."""
+def build_bench(params: Params, out: Path, approx_trig: bool = True) -> Bench:
+    """Write the Arduino library under ``out``, compile it (-Werror) and link the bench firmware
+    (``approx_trig=False``: the same library with libm sin/cos, a baseline)."""
     require_tools()
     lib_root = out / "FlyingHand"
-    write_tree(lib_root, arduino_files(params))
+    write_tree(lib_root, arduino_files(params, approx_trig))
     lib = build_library(lib_root, out / "obj")
     fns = [e.function(params) for e in entries("arduino")]
     fw_c = out / "bench.c"

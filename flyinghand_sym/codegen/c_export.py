@@ -116,7 +116,7 @@ def signature(sf: SymbolicFunction) -> str:
     return f"int {sf.name}({', '.join(ins + outs)})"
 
 
-def _doc_comment(sf: SymbolicFunction, e: Entry, target: str) -> str:
+def _doc_comment(sf: SymbolicFunction, e: Entry, approx_trig: bool) -> str:
     lines = [sf.doc, f"Implements {sf.paper_ref}. Catalogue entry {e.name} ({e.module}).", ""]
     for p in sf.inputs:
         lines.append(f"@param[in]  {p.name} [{p.size}] {p.doc}")
@@ -127,7 +127,7 @@ def _doc_comment(sf: SymbolicFunction, e: Entry, target: str) -> str:
     lines.append(f"@return {st}; {FH_ERR_NONFINITE} a non-finite result. On non-zero every output is zeroed.")
     if sf.status_doc:
         lines.append(f"        ({sf.status_doc})")
-    if target == "arduino" and sf.angle_domain is not None:
+    if approx_trig and sf.angle_domain is not None:
         name, lo, hi = sf.angle_domain
         poly = sincos_poly(max(abs(lo), abs(hi)))
         lines.append(f"        {ANGLE_DOMAIN_STATUS}: {name} outside [{lo:.4f}, {hi:.4f}] rad (beyond a stop by more than "
@@ -137,7 +137,7 @@ def _doc_comment(sf: SymbolicFunction, e: Entry, target: str) -> str:
     return "/**\n" + "".join(f" * {ln}".rstrip() + "\n" for ln in lines) + " */\n"
 
 
-def header_source(target: str, params: Params, guard: str) -> str:
+def header_source(target: str, params: Params, guard: str, approx_trig: bool) -> str:
     real = "double" if target == "host" else "float"
     out = [stamp("the catalogue (public API)"), f"#ifndef {guard}\n#define {guard}\n\n",
            "#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n",
@@ -146,7 +146,7 @@ def header_source(target: str, params: Params, guard: str) -> str:
            "#define FH_OK 0\n", f"#define FH_ERR_NONFINITE {FH_ERR_NONFINITE}\n\n"]
     for e in entries(target):
         sf = e.function(params)
-        out.append(_doc_comment(sf, e, target))
+        out.append(_doc_comment(sf, e, approx_trig))
         out.append(signature(sf) + ";\n\n")
     out.append("#ifdef __cplusplus\n}\n#endif\n\n#endif\n")
     return "".join(out)
@@ -180,16 +180,20 @@ def wrappers_source(target: str, params: Params, header: str) -> str:
     return "".join(out)
 
 
-def library_files(target: str, params: Params) -> dict[str, str]:
-    """Relative path -> text of the C library for ``target`` ('host' or 'arduino')."""
+def library_files(target: str, params: Params, approx_trig: bool | None = None) -> dict[str, str]:
+    """Relative path -> text of the C library for ``target`` ('host' or 'arduino').
+
+    ``approx_trig`` (default: on for the Arduino, off for the host) selects the polynomial sin/cos of the
+    joint angles; the Arduino build with it off is the benchmarks' libm baseline."""
+    approx = (target == "arduino") if approx_trig is None else approx_trig
     real = "double" if target == "host" else "float"
     header = "flyinghand.h" if target == "host" else "FlyingHand.h"
     guard = "FLYINGHAND_H" if target == "host" else "FLYINGHAND_ARDUINO_H"
     fns = [e.function(params) for e in entries(target)]
     return {
-        header: header_source(target, params, guard),
+        header: header_source(target, params, guard, approx),
         "fh_api.c": wrappers_source(target, params, header),
-        "fh_kernels.c": kernels_source(fns, real, target),
+        "fh_kernels.c": kernels_source(fns, real, "arduino" if approx else "host"),
     }
 
 
