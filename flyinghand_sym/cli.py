@@ -5,7 +5,8 @@ Commands (each takes --params FILE, a full or partial TOML over the defaults):
   derive [--check]        write (or check) derivations/
   verify --json FILE      passivity, poles, sampled loop, sweeps -> FILE + FILE.md + plots
   arduino --json FILE     build the Arduino library and example, run them in simavr -> figures
-  all                     derive, generate, arduino, verify with the default outputs
+  simulate --out DIR      the mission (--mission FILE): time series, events, Fig. 3/4 style plots
+  all                     derive, generate, arduino, verify, simulate with the default outputs
 Errors are one line on stderr and a non-zero exit (2: bad input, 3: toolchain, 1: check failed).
 """
 
@@ -133,13 +134,35 @@ def cmd_arduino(args) -> None:
          f"sketch {flash} B flash / {sram} B SRAM; wrote {args.json}")
 
 
+def cmd_simulate(args) -> None:
+    from .sim.mission import load_mission
+    from .sim.output import summary, write_outputs
+    from .sim.run import SimulationDiverged, _progress_bar, simulate
+
+    p = _params(args)
+    m = load_mission(args.mission)
+    _say(f"simulate {m.source}: {m.duration:g} s")
+    res = simulate(p, m, progress=None if args.quiet else _progress_bar())
+    write_outputs(res, Path(args.out))
+    s = summary(res)
+    ev = s["events_vs_paper"]
+    fmt = lambda v: "none" if v is None else f"{v:.2f} s"  # noqa: E731
+    _say(f"dock at {fmt(ev['dock']['simulated_s'])} (paper 6.7 s), detach at {fmt(ev['aerial_grasp']['simulated_s'])} "
+         f"(paper 11 s); {s['simulated_s']:.2f} s simulated in {s['wall_s']:.2f} s ({s['real_time_factor']:.1f}x real "
+         f"time, RK4 step {s['rk4_step_s'] * 1e6:.1f} us); wrote {args.out}")
+    if res.diverged:
+        raise SimulationDiverged(f"{res.diverged}; what was computed up to then is in {args.out}")
+
+
 def cmd_all(args) -> None:
     for name, fn, extra in (("derive", cmd_derive, {"out": "derivations", "check": False}),
                             ("generate", cmd_generate, {"out": "generated", "check": False}),
                             ("arduino", cmd_arduino, {"json": str(Path(args.reports) / "arduino.json"),
                                                       "build_dir": None}),
                             ("verify", cmd_verify, {"json": str(Path(args.reports) / "verification.json"),
-                                                    "generated": "generated", "strict": args.strict})):
+                                                    "generated": "generated", "strict": args.strict}),
+                            ("simulate", cmd_simulate, {"mission": None, "out": str(Path(args.reports) / "mission"),
+                                                        "quiet": False})):
         _say(f"== {name} ==")
         fn(argparse.Namespace(params=args.params, **extra))
 
@@ -167,6 +190,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("arduino", cmd_arduino, "build the Arduino library + example, run in simavr, write the figures")
     p.add_argument("--json", required=True, metavar="FILE")
     p.add_argument("--build-dir", default=None, help="keep the AVR build here (default: a temporary folder)")
+    p = add("simulate", cmd_simulate, "simulate the mission; time series, events and plots in --out")
+    p.add_argument("--mission", metavar="FILE", help="TOML overriding data/mission.toml (full or partial)")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p = add("all", cmd_all, "derive, generate, arduino and verify on the given parameters")
     p.add_argument("--reports", default="reports")
     p.add_argument("--strict", action="store_true")

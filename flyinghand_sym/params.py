@@ -59,6 +59,7 @@ class QuadrotorParams:
     rotor_inertia: float = _p("kg*m^2", "nonneg", doc="J_r of one rotor (gyroscopic moment)")
     thrust_coefficient: float = _p("N*s^2", doc="k_f: f_i = k_f Omega_i^2")
     control_rate: float = _p("Hz", doc="position loop rate")
+    attitude_rate: float = _p("Hz", doc="attitude loop rate (on board)")
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,9 @@ class ObjectParams:
     radius: float = _p("m", doc="object radius (sphere)")
     release_force: float = _p("N", doc="pull at which the wall's holder lets the object go")
     wall_normal_i: tuple = _p("-", "any", typ=tuple, length=3, doc="unit normal of the wall, pointing away from it, in F_i")
+    position_i: tuple = _p("m", "any", typ=tuple, length=3, doc="object centre on the wall, in F_i (it touches the wall)")
+    holder_stiffness: float = _p("N/m", doc="stiffness of the wall's holder until it lets go")
+    holder_damping: float = _p("N*s/m", "nonneg", doc="damping of the wall's holder")
 
 
 @dataclass(frozen=True)

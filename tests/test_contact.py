@@ -34,8 +34,12 @@ def test_friction_never_exceeds_mu_fn_and_saturates_when_sliding(params, rng):
         f = evaluate(sf, penetration=rng.uniform(0, 1e-3), penetration_rate=rng.normal(0, 0.1), v_t=v)["f_c"]
         assert np.hypot(f[0], f[1]) <= mu * f[2] * (1 + 1e-12)
         assert np.dot(f[:2], v) >= 0  # drags the object along the finger's sliding
-    f = evaluate(sf, penetration=5e-4, penetration_rate=0.0, v_t=[0.3, -0.4])["f_c"]
-    assert np.hypot(f[0], f[1]) == pytest.approx(mu * f[2], rel=1e-5)
+    eps = params.contact.slip_velocity
+    for speed, rel in ((0.5, 1e-12), (1e3 * eps, 1e-6)):
+        v = speed * np.array([0.6, -0.8])
+        f = evaluate(sf, penetration=5e-4, penetration_rate=0.0, v_t=v)["f_c"]
+        assert np.hypot(f[0], f[1]) == pytest.approx(mu * f[2] * speed / np.hypot(speed, eps), rel=1e-12)
+        assert np.hypot(f[0], f[1]) == pytest.approx(mu * f[2], rel=max(rel, 1e-6) if speed > 100 * eps else 1e-2)
 
 
 @pytest.mark.parametrize("v_in", [0.05, 0.3, 1.0])

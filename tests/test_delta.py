@@ -171,6 +171,7 @@ def test_forward_dynamics_obeys_newton(params, rng):
         f_act = np.linalg.solve(J.T, tau)
         mt = d.mass + m_pl
         assert_rel(mt * (ddp + a_base), f_act + mt * g + fe, 1e-6, "Newton")
+        assert_rel(r["f_act"], f_act, 1e-9, "f_act = J^-T tau")
 
 
 def test_base_wrench_is_minus_actuator_force_and_moment_is_p_cross_f(params, rng):

@@ -409,6 +409,8 @@ def delta_forward_dynamics(params: Params) -> SymbolicFunction:
                 Port("f_ext", f_ext, "external force on the effector in F_m (N)")),
         outputs=(Port("ddtheta", sp.Matrix(ddtheta), "joint accelerations (rad/s^2)"),
                  Port("p_e_m", p, "effector position (m)"), Port("dp_e_m", dp, "effector velocity (m/s)"),
+                 Port("f_act", f_act, "force the arms apply to the effector, J^-T tau, in F_m (N); the base "
+                      "feels -f_act at the effector point"),
                  Port("status", sp.Matrix([status]), "0 ok; 1 no assembly; 2 parallel singularity")),
         doc="Forward dynamics of the lumped-mass delta on a moving base: "
             "(m + m_payload)(p'' + a_base) = J^-T tau + (m + m_payload) g_m + f_ext, mapped to theta'' through "

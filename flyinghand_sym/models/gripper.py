@@ -30,7 +30,7 @@ import numpy as np
 import sympy as sp
 from scipy.optimize import root
 
-from ..frames import vec
+from ..frames import cross, vec
 from ..params import Params
 from ..symbolic import Chain, Port, SymbolicFunction
 from .contact import normal_force_expr
@@ -50,8 +50,24 @@ def finger_frames():
     return u, sp.Matrix([0, 0, 1])
 
 
-def _segment_contact(ch: Chain, name: str, a, b, c, R, rho, c_params):
-    """Closest point parameter s on segment a-b to the sphere centre c, penetration, normal, force."""
+def _slide_force(ch: Chain, name: str, c_params, fn, n, v_slide):
+    """Regularised Coulomb friction on the object along the tangential part of the phalanx's sliding
+    velocity over the surface: mu f_n v_t / sqrt(|v_t|^2 + v_eps^2) (models.contact)."""
+    vn = _dot(v_slide, n)
+    vt = ch.let_matrix(f"{name}vt", v_slide - vn * n)
+    sc = ch.let(f"{name}fs", num(c_params.friction) * fn
+                / sp.sqrt(_dot(vt, vt) + num(c_params.slip_velocity) ** 2))
+    return sc * vt
+
+
+def _segment_contact(ch: Chain, name: str, a, b, c, R, rho, c_params, rel=None):
+    """Closest point parameter s on segment a-b to the sphere centre c, penetration, normal, force.
+
+    ``rel`` = (v_mat_a, v_mat_ab, dc, w_o): the material velocities of a and of the segment vector (s held
+    fixed: the material point), the centre's velocity and the object's angular velocity (all in F_e).
+    Then the penetration rate d' = n . (v_mat - c') (> 0 approaching) feeds the Hunt-Crossley damping and
+    the sliding velocity v_mat - (c' + w_o x (-R n)) the friction. Without ``rel`` both are zero (statics).
+    """
     ab = ch.let_matrix(f"{name}ab", b - a)
     s = ch.let(f"{name}s", sp.Min(sp.Max(_dot(c - a, ab) / _dot(ab, ab), 0), 1))
     x = ch.let_matrix(f"{name}x", a + s * ab)
@@ -59,18 +75,41 @@ def _segment_contact(ch: Chain, name: str, a, b, c, R, rho, c_params):
     dist = ch.let(f"{name}dist", sp.sqrt(_dot(w, w)))
     n = ch.let_matrix(f"{name}n", w / sp.Max(dist, num(1e-12)))
     pen = ch.let(f"{name}pen", R + rho - dist)
-    fn = ch.let(f"{name}fn", normal_force_expr(c_params, pen, 0))
-    return s, x, n, pen, fn
+    if rel is None:
+        return s, x, n, pen, ch.let(f"{name}fn", normal_force_expr(c_params, pen, 0)), sp.zeros(3, 1)
+    va, vab, dc, w_o = rel
+    v_mat = ch.let_matrix(f"{name}vm", va + s * vab)
+    rate = ch.let(f"{name}dd", _dot(v_mat - dc, n))
+    fn = ch.let(f"{name}fn", normal_force_expr(c_params, pen, rate))
+    v_surf = dc + cross(w_o, -R * n)
+    return s, x, n, pen, fn, _slide_force(ch, name, c_params, fn, n, v_mat - v_surf)
 
 
-def statics_chain(params: Params, ch: Chain, q, T, c):
-    """Joint torques (tendon - springs + contacts), penetrations, contact points and inward normals."""
+def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None):
+    """The seven hand-object contacts (six phalanges, the palm) and the finger joint balance.
+
+    Returns the joint torque balance (tendon - springs + contacts), penetrations, contact points and
+    inward normals, the force of the hand on the object (F_e, N), its moment about the object centre
+    (N*m), the hand's reaction moment about the F_e origin (N*m) and the seven normal forces (N). With ``dq``, ``dc`` (object centre
+    velocity relative to F_e, in F_e) and ``w_o`` (object angular velocity relative to F_e) the contacts
+    have Hunt-Crossley damping and friction; without them they are the elastic statics.
+    """
     gp, cp = params.gripper, params.contact
     R, rho = num(params.object.radius), num(gp.phalanx_radius)
     l1, l2, rb = num(gp.proximal_length), num(gp.distal_length), num(gp.finger_base_radius)
     u, ez = finger_frames()
+    moving = dq is not None
+    zero = sp.zeros(3, 1)
     t = T / N_FINGERS
-    residual, pens, points, normals = [], [], [], []
+    residual, pens, points, normals, fns = [], [], [], [], []
+    f_obj, m_obj, m_hand = sp.zeros(3, 1), sp.zeros(3, 1), sp.zeros(3, 1)
+
+    def on_object(F, n, x):
+        nonlocal f_obj, m_obj, m_hand
+        f_obj += F
+        m_obj += cross(-R * n, F)
+        m_hand += cross(x, -F)
+
     for k in range(N_FINGERS):
         q1, q2 = q[2 * k], q[2 * k + 1]
         b = rb * u[k]
@@ -82,21 +121,44 @@ def statics_chain(params: Params, ch: Chain, q, T, c):
         d2, d2p = ch.let_matrix(f"d2{k}_", d2), ch.let_matrix(f"d2p{k}_", d2p)
         j = ch.let_matrix(f"j{k}_", b + l1 * d1)
         tip = j + l2 * d2
-        s1, x1, n1, p1, f1 = _segment_contact(ch, f"p{k}", b, j, c, R, rho, cp)
-        s2, x2, n2, p2, f2 = _segment_contact(ch, f"t{k}", j, tip, c, R, rho, cp)
-        F1, F2 = -f1 * n1, -f2 * n2  # the object's push on the phalanges
-        Q1 = _dot(s1 * l1 * d1p, F1) + _dot(l1 * d1p + s2 * l2 * d2p, F2)
-        Q2 = _dot(s2 * l2 * d2p, F2)
+        rel1 = rel2 = None
+        if moving:
+            dq1, dq12 = dq[2 * k], dq[2 * k] + dq[2 * k + 1]
+            vj = ch.let_matrix(f"vj{k}_", l1 * d1p * dq1)
+            rel1 = (zero, vj, dc, w_o)
+            rel2 = (vj, ch.let_matrix(f"vt{k}_", l2 * d2p * dq12), dc, w_o)
+        s1, x1, n1, p1, f1, t1 = _segment_contact(ch, f"p{k}", b, j, c, R, rho, cp, rel1)
+        s2, x2, n2, p2, f2, t2 = _segment_contact(ch, f"t{k}", j, tip, c, R, rho, cp, rel2)
+        F1, F2 = f1 * n1 + t1, f2 * n2 + t2  # the hand's push on the object; the phalanges feel -F
+        Q1 = -_dot(s1 * l1 * d1p, F1) - _dot(l1 * d1p + s2 * l2 * d2p, F2)
+        Q2 = -_dot(s2 * l2 * d2p, F2)
         residual += [num(gp.proximal_pulley) * t - num(gp.proximal_spring) * q1 + Q1,
                      num(gp.distal_pulley) * t - num(gp.distal_spring) * q2 + Q2]
         pens += [p1, p2]
+        fns += [f1, f2]
         points += list(c - R * n1) + list(c - R * n2)
         normals += list(n1) + list(n2)
+        on_object(F1, n1, x1)
+        on_object(F2, n2, x2)
     # the palm (plane z_e = 0) pushes along +z_e
-    pens.append(R - c[2])
+    pen_palm = ch.let("palm_pen", R - c[2])
+    pens.append(pen_palm)
     points += [c[0], c[1], c[2] - R]
     normals += [0, 0, 1]
-    return residual, pens, points, normals
+    if moving:
+        fn = ch.let("palm_fn", normal_force_expr(cp, pen_palm, -dc[2]))
+        Fp = fn * ez + _slide_force(ch, "palm", cp, fn, ez, -(dc + cross(w_o, -R * ez)))
+    else:
+        fn = normal_force_expr(cp, pen_palm, 0)
+        Fp = fn * ez
+    fns.append(fn)
+    on_object(Fp, ez, sp.Matrix([c[0], c[1], 0]))
+    return residual, pens, points, normals, f_obj, m_obj, m_hand, fns
+
+
+def statics_chain(params: Params, ch: Chain, q, T, c):
+    """Joint torques (tendon - springs + contacts), penetrations, contact points and inward normals."""
+    return hand_contacts(params, ch, q, T, c)[:4]
 
 
 @lru_cache(maxsize=None)
@@ -159,17 +221,18 @@ def tendon_excursion(params: Params, q) -> list:
 
 @lru_cache(maxsize=None)
 def gripper_dynamics(params: Params) -> SymbolicFunction:
-    """Motor, elastic tendon, whiffletree and the six finger joints on a fixed object.
+    """Motor, elastic tendon, whiffletree and the six finger joints against the object.
 
     m_h s'' = tau_m / r_m - T,  T = k_t max(s - mean_k(r_1 q_1k + r_2 q_2k), 0)  (a tendon only pulls),
-    I q_j'' = r_j T/3 - k_j q_j - b q_j' + Q_j(contacts)."""
+    I q_j'' = r_j T/3 - k_j q_j - b q_j' + Q_j(contacts), with the seven Hunt-Crossley contacts with
+    friction of ``hand_contacts`` (the object moving relative to the hand at c_o', w_o)."""
     gp = params.gripper
     s, ds, tau_m = sp.symbols("s ds tau_m", real=True)
-    q, dq, c = vec("q", 6), vec("dq", 6), vec("c_o")
+    q, dq, c, dc, w_o = vec("q", 6), vec("dq", 6), vec("c_o"), vec("dc_o"), vec("w_o")
     ch = Chain("gd_")
     exc = tendon_excursion(params, q)
     T = ch.let("T", num(gp.tendon_stiffness) * sp.Max(s - sum(exc) / N_FINGERS, 0))
-    residual, pens, _, _ = statics_chain(params, ch, q, T, c)
+    residual, pens, _, _, f_obj, m_obj, m_hand, fns = hand_contacts(params, ch, q, T, c, dq, dc, w_o)
     dds = (tau_m / num(gp.motor_pulley) - T) / num(gp.actuator_mass)
     ddq = [(residual[j] - num(gp.joint_damping) * dq[j]) / num(gp.phalanx_inertia) for j in range(6)]
     return SymbolicFunction(
@@ -177,10 +240,17 @@ def gripper_dynamics(params: Params) -> SymbolicFunction:
         inputs=(Port("s", sp.Matrix([s]), "tendon excursion at the motor (m)"), Port("ds", sp.Matrix([ds]), "its rate (m/s)"),
                 Port("q", q, "finger joint angles (rad)"), Port("dq", dq, "joint rates (rad/s)"),
                 Port("tau_m", sp.Matrix([tau_m]), "motor torque (N*m)"),
-                Port("c_o", c, "object centre in F_e (m)")),
+                Port("c_o", c, "object centre in F_e (m)"),
+                Port("dc_o", dc, "object centre velocity relative to F_e, in F_e (m/s)"),
+                Port("w_o", w_o, "object angular velocity relative to F_e, in F_e (rad/s)")),
         outputs=(Port("dds", sp.Matrix([dds]), "s'' (m/s^2)"), Port("ddq", sp.Matrix(ddq), "q'' (rad/s^2)"),
                  Port("tension", sp.Matrix([T]), "tendon tension at the motor (N)"),
-                 Port("penetration", sp.Matrix(pens), "contact penetrations, phalanges 1..6 and palm (m)")),
+                 Port("penetration", sp.Matrix(pens), "contact penetrations, phalanges 1..6 and palm (m)"),
+                 Port("f_n", sp.Matrix(fns), "Hunt-Crossley normal forces of the seven contacts (N)"),
+                 Port("f_obj", f_obj, "force of the hand on the object, in F_e (N)"),
+                 Port("M_obj", m_obj, "moment of the hand on the object about its centre, in F_e (N*m)"),
+                 Port("M_hand", m_hand, "moment of the object on the hand about the F_e origin, in F_e (N*m)")),
         doc="Gripper dynamics: motor and spool on an elastic tendon split over three two-phalanx fingers with "
-            "return springs, joint damping and Hunt-Crossley contacts with the object.",
-        paper_ref="paper (3), (11)", intermediates=ch.as_tuple())
+            "return springs, joint damping and seven Hunt-Crossley contacts with regularised Coulomb friction "
+            "against the object; the hand-object wrench for the coupled plant.",
+        paper_ref="paper (3), (4), (11)", intermediates=ch.as_tuple())

@@ -175,9 +175,9 @@ int fh_delta_base_wrench(const fh_real p_e_m[3], const fh_real dp_e_m[3], const 
   return st;
 }
 
-int fh_delta_forward_dynamics(const fh_real theta[3], const fh_real dtheta[3], const fh_real tau[3], const fh_real g_m[3], const fh_real a_m[3], const fh_real omega_m[3], const fh_real domega_m[3], fh_real m_payload, const fh_real f_ext[3], fh_real ddtheta[3], fh_real p_e_m[3], fh_real dp_e_m[3]) {
+int fh_delta_forward_dynamics(const fh_real theta[3], const fh_real dtheta[3], const fh_real tau[3], const fh_real g_m[3], const fh_real a_m[3], const fh_real omega_m[3], const fh_real domega_m[3], fh_real m_payload, const fh_real f_ext[3], fh_real ddtheta[3], fh_real p_e_m[3], fh_real dp_e_m[3], fh_real f_act[3]) {
   const fh_real *arg[9];
-  fh_real *res[4];
+  fh_real *res[5];
   fh_real status_ = 0;
   int st;
   arg[0] = theta;
@@ -192,13 +192,15 @@ int fh_delta_forward_dynamics(const fh_real theta[3], const fh_real dtheta[3], c
   res[0] = ddtheta;
   res[1] = p_e_m;
   res[2] = dp_e_m;
-  res[3] = &status_;
+  res[3] = f_act;
+  res[4] = &status_;
   st = fhk_delta_forward_dynamics(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(ddtheta, 3) || !fh_finite_(p_e_m, 3) || !fh_finite_(dp_e_m, 3))) st = 100;
+  if (st == 0 && (!fh_finite_(ddtheta, 3) || !fh_finite_(p_e_m, 3) || !fh_finite_(dp_e_m, 3) || !fh_finite_(f_act, 3))) st = 100;
   if (st != 0) {
     fh_zero_(ddtheta, 3);
     fh_zero_(p_e_m, 3);
     fh_zero_(dp_e_m, 3);
+    fh_zero_(f_act, 3);
   }
   return st;
 }
@@ -337,9 +339,9 @@ int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]
   return st;
 }
 
-int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real dq[6], fh_real tau_m, const fh_real c_o[3], fh_real *dds, fh_real ddq[6], fh_real *tension, fh_real penetration[7]) {
-  const fh_real *arg[6];
-  fh_real *res[4];
+int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real dq[6], fh_real tau_m, const fh_real c_o[3], const fh_real dc_o[3], const fh_real w_o[3], fh_real *dds, fh_real ddq[6], fh_real *tension, fh_real penetration[7], fh_real f_n[7], fh_real f_obj[3], fh_real M_obj[3], fh_real M_hand[3]) {
+  const fh_real *arg[8];
+  fh_real *res[8];
   fh_real status_ = 0;
   int st;
   arg[0] = &s;
@@ -348,17 +350,27 @@ int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real
   arg[3] = dq;
   arg[4] = &tau_m;
   arg[5] = c_o;
+  arg[6] = dc_o;
+  arg[7] = w_o;
   res[0] = dds;
   res[1] = ddq;
   res[2] = tension;
   res[3] = penetration;
+  res[4] = f_n;
+  res[5] = f_obj;
+  res[6] = M_obj;
+  res[7] = M_hand;
   st = fhk_gripper_dynamics(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(dds, 1) || !fh_finite_(ddq, 6) || !fh_finite_(tension, 1) || !fh_finite_(penetration, 7))) st = 100;
+  if (st == 0 && (!fh_finite_(dds, 1) || !fh_finite_(ddq, 6) || !fh_finite_(tension, 1) || !fh_finite_(penetration, 7) || !fh_finite_(f_n, 7) || !fh_finite_(f_obj, 3) || !fh_finite_(M_obj, 3) || !fh_finite_(M_hand, 3))) st = 100;
   if (st != 0) {
     fh_zero_(dds, 1);
     fh_zero_(ddq, 6);
     fh_zero_(tension, 1);
     fh_zero_(penetration, 7);
+    fh_zero_(f_n, 7);
+    fh_zero_(f_obj, 3);
+    fh_zero_(M_obj, 3);
+    fh_zero_(M_hand, 3);
   }
   return st;
 }

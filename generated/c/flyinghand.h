@@ -132,9 +132,10 @@ int fh_delta_base_wrench(const fh_real p_e_m[3], const fh_real dp_e_m[3], const 
  * @param[out] ddtheta [3] joint accelerations (rad/s^2)
  * @param[out] p_e_m [3] effector position (m)
  * @param[out] dp_e_m [3] effector velocity (m/s)
+ * @param[out] f_act [3] force the arms apply to the effector, J^-T tau, in F_m (N); the base feels -f_act at the effector point
  * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite result. On non-zero every output is zeroed.
  */
-int fh_delta_forward_dynamics(const fh_real theta[3], const fh_real dtheta[3], const fh_real tau[3], const fh_real g_m[3], const fh_real a_m[3], const fh_real omega_m[3], const fh_real domega_m[3], fh_real m_payload, const fh_real f_ext[3], fh_real ddtheta[3], fh_real p_e_m[3], fh_real dp_e_m[3]);
+int fh_delta_forward_dynamics(const fh_real theta[3], const fh_real dtheta[3], const fh_real tau[3], const fh_real g_m[3], const fh_real a_m[3], const fh_real omega_m[3], const fh_real domega_m[3], fh_real m_payload, const fh_real f_ext[3], fh_real ddtheta[3], fh_real p_e_m[3], fh_real dp_e_m[3], fh_real f_act[3]);
 
 /**
  * Quadrotor mixer: rotor thrusts to total thrust and body torques.
@@ -231,8 +232,8 @@ int fh_contact_force(fh_real penetration, fh_real penetration_rate, const fh_rea
 int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]);
 
 /**
- * Gripper dynamics: motor and spool on an elastic tendon split over three two-phalanx fingers with return springs, joint damping and Hunt-Crossley contacts with the object.
- * Implements paper (3), (11). Catalogue entry fh_gripper_dynamics (models/gripper.py).
+ * Gripper dynamics: motor and spool on an elastic tendon split over three two-phalanx fingers with return springs, joint damping and seven Hunt-Crossley contacts with regularised Coulomb friction against the object; the hand-object wrench for the coupled plant.
+ * Implements paper (3), (4), (11). Catalogue entry fh_gripper_dynamics (models/gripper.py).
  *
  * @param[in]  s [1] tendon excursion at the motor (m)
  * @param[in]  ds [1] its rate (m/s)
@@ -240,13 +241,19 @@ int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]
  * @param[in]  dq [6] joint rates (rad/s)
  * @param[in]  tau_m [1] motor torque (N*m)
  * @param[in]  c_o [3] object centre in F_e (m)
+ * @param[in]  dc_o [3] object centre velocity relative to F_e, in F_e (m/s)
+ * @param[in]  w_o [3] object angular velocity relative to F_e, in F_e (rad/s)
  * @param[out] dds [1] s'' (m/s^2)
  * @param[out] ddq [6] q'' (rad/s^2)
  * @param[out] tension [1] tendon tension at the motor (N)
  * @param[out] penetration [7] contact penetrations, phalanges 1..6 and palm (m)
+ * @param[out] f_n [7] Hunt-Crossley normal forces of the seven contacts (N)
+ * @param[out] f_obj [3] force of the hand on the object, in F_e (N)
+ * @param[out] M_obj [3] moment of the hand on the object about its centre, in F_e (N*m)
+ * @param[out] M_hand [3] moment of the object on the hand about the F_e origin, in F_e (N*m)
  * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
  */
-int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real dq[6], fh_real tau_m, const fh_real c_o[3], fh_real *dds, fh_real ddq[6], fh_real *tension, fh_real penetration[7]);
+int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real dq[6], fh_real tau_m, const fh_real c_o[3], const fh_real dc_o[3], const fh_real w_o[3], fh_real *dds, fh_real ddq[6], fh_real *tension, fh_real penetration[7], fh_real f_n[7], fh_real f_obj[3], fh_real M_obj[3], fh_real M_hand[3]);
 
 #ifdef __cplusplus
 }

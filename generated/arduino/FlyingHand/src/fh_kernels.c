@@ -1016,8 +1016,8 @@ int fhk_manipulator_control(const casadi_real** arg, casadi_real** res, casadi_i
 /* fhk_gripper_control:(s,ds,s_ref,K_h,D_h,T_ff)->(tau_m,saturated) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  a00=1.4999999999999999e-01;
-  a01=-1.4999999999999999e-01;
+  a00=4.0000000000000002e-01;
+  a01=-4.0000000000000002e-01;
   a02=1.0000000000000000e-02;
   a03=arg[5]? arg[5][0] : 0;
   a04=(a02*a03);

@@ -15,7 +15,7 @@
 
 static const unsigned long PERIOD_US = 4000UL;
 static const float R_M = 0.01f;  // m, spool radius
-static const float TAU_MAX = 0.15f;  // N*m
+static const float TAU_MAX = 0.4f;  // N*m
 static const float K_H = 45.0f;  // N/m
 static const float D_H = 2.7f;  // N*s/m
 static const float RATE_FILTER = 0.3f;

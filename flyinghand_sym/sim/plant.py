@@ -1,0 +1,182 @@
+"""The coupled plant of the flying hand, assembled from the subsystem models (no second copy of them).
+
+Bodies and their models:
+- the quadrotor 6-DoF, ``models.quadrotor.quad_dynamics`` (rotor thrusts within their limits come from
+  the allocation of the controller), loaded at the F_m origin by the manipulator's base wrench;
+- the delta on its moving base, ``models.delta.delta_forward_dynamics`` (lumped effector mass plus the
+  gripper's mass): the arms push the effector with f_act = J^-T tau, the UAV feels -f_act at the
+  effector point and the hand's contact moment through the parallelograms;
+- the gripper, ``models.gripper.gripper_dynamics``: motor, tendon, six finger joints and the seven
+  Hunt-Crossley contacts with friction against the object, whose reaction loads the effector;
+- the object, a solid sphere: on the wall it is held by a stiff clip (spring-damper to its mount) and
+  touches the wall (``models.contact.contact_force``, the same Hunt-Crossley law with friction); once the
+  clip lets go it is a free body carried by the grasp.
+
+The phalanges' inertia is taken about their joints relative to the palm (the paper neglects the finger
+masses); the effector does not rotate relative to the UAV (the delta's parallelograms), so F_e is F_m
+translated to the effector.
+
+State x (``STATE``): UAV p_b_i, v_b_i, q_b_i, omega_b; delta theta, theta'; gripper s, s', q, q'; object
+p_o_i, v_o_i, omega_o_i; and three port-work integrals W (J) used by the passivity check along the
+trajectory. Inputs u: rotor thrusts (4), delta torques (3), gripper motor torque (1). Parameters held per
+control tick: the clip's state (1 holds, 0 let go) and the feed-forward masses/tension the controllers
+use (they define the ports' external forces).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+import numpy as np
+
+from ..codegen.to_casadi import to_casadi
+from ..frames import rpy_matrix
+from ..models import contact, delta, gripper, quadrotor
+from ..params import Params
+
+_LAYOUT = (("p_b_i", 3), ("v_b_i", 3), ("q_b_i", 4), ("omega_b", 3), ("theta", 3), ("dtheta", 3),
+           ("s", 1), ("ds", 1), ("q", 6), ("dq", 6), ("p_o_i", 3), ("v_o_i", 3), ("omega_o_i", 3),
+           ("W_uav", 1), ("W_man", 1), ("W_grip", 1))
+INPUTS = (("f", 4), ("tau_man", 3), ("tau_m", 1))
+PARAMS = (("attached", 1), ("m_stack_ff", 1), ("m_payload_ff", 1), ("T_ff", 1))
+
+
+def _slices(layout):
+    out, k = {}, 0
+    for name, n in layout:
+        out[name] = slice(k, k + n)
+        k += n
+    return out, k
+
+
+STATE, N_STATE = _slices(_LAYOUT)
+INPUT, N_INPUT = _slices(INPUTS)
+PARAM, N_PARAM = _slices(PARAMS)
+
+
+def sphere_inertia(params: Params) -> float:
+    """Solid sphere about its centre, 2/5 m R^2 (kg*m^2)."""
+    return 0.4 * params.payload.object_mass * params.object.radius ** 2
+
+
+def _quat_R(q):
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    n = ca.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return ca.vertcat(ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+                      ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+                      ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The plant's CasADi Functions: ``rhs(x, u, par) -> (x', out)`` and ``energy(x) -> E``."""
+
+    rhs: ca.Function
+    energy: ca.Function
+    outputs: tuple  # names and sizes of ``out``
+    params: Params
+
+
+PLANT_OUTPUTS = (("p_e_m", 3), ("dp_e_m", 3), ("g_m", 3), ("a_m", 3), ("omega_m", 3), ("domega_m", 3),
+                 ("c_o_e", 3), ("f_n", 7), ("f_hand_e", 3), ("penetration", 7), ("tension", 1),
+                 ("pull", 1), ("wall_pen", 1), ("p_e_i", 3), ("delta_status", 1), ("M_man_b", 3))
+OUTPUT, N_OUTPUT = _slices(PLANT_OUTPUTS)
+
+
+@cache
+def build_plant(params: Params) -> Plant:
+    qp, o = params.quadrotor, params.object
+    g = params.environment.gravity
+    m_o, R_o = params.payload.object_mass, o.radius
+    m_grip = params.payload.gripper_mass
+    quad = to_casadi(quadrotor.quad_dynamics(params))
+    fd = to_casadi(delta.delta_forward_dynamics(params))
+    gd = to_casadi(gripper.gripper_dynamics(params))
+    wall = to_casadi(contact.contact_force(params.contact))
+    R_m_b = ca.DM(rpy_matrix(params.mount.rpy_m_b))
+    p_m_b = ca.DM(list(params.mount.p_m_b))
+    n_w = ca.DM(list(o.wall_normal_i))
+    mount = ca.DM(list(o.position_i))
+    wall_point = mount - R_o * n_w          # the object's back touches the wall at its mount
+    t1 = np.cross([0.0, 0.0, 1.0], list(o.wall_normal_i))
+    if np.linalg.norm(t1) < 1e-6:
+        t1 = np.cross([1.0, 0.0, 0.0], list(o.wall_normal_i))
+    t1 = ca.DM(t1 / np.linalg.norm(t1))
+    t2 = ca.cross(n_w, t1)
+    e_z = ca.DM([0.0, 0.0, 1.0])
+    zero3 = ca.DM.zeros(3)
+
+    x, u, par = ca.SX.sym("x", N_STATE), ca.SX.sym("u", N_INPUT), ca.SX.sym("par", N_PARAM)
+    X = {k: x[s] for k, s in STATE.items()}
+    U = {k: u[s] for k, s in INPUT.items()}
+    P = {k: par[s] for k, s in PARAM.items()}
+    R_b = _quat_R(X["q_b_i"])
+    R_e = ca.mtimes(R_b, R_m_b)
+    w_b = X["omega_b"]
+    g_m = ca.mtimes(R_e.T, g * e_z)
+    # the delta's kinematics and arm force (independent of the base acceleration)
+    _, p_e, dp_e, f_act, st = fd(X["theta"], X["dtheta"], U["tau_man"], g_m, zero3, zero3, zero3, m_grip, zero3)
+    r_b = p_m_b + ca.mtimes(R_m_b, p_e)
+    p_e_i = X["p_b_i"] + ca.mtimes(R_b, r_b)
+    v_e_i = X["v_b_i"] + ca.mtimes(R_b, ca.cross(w_b, r_b) + ca.mtimes(R_m_b, dp_e))
+    w_e = ca.mtimes(R_m_b.T, w_b)
+    # the object relative to the hand, the contacts
+    c_e = ca.mtimes(R_e.T, X["p_o_i"] - p_e_i)
+    dc_e = ca.mtimes(R_e.T, X["v_o_i"] - v_e_i) - ca.cross(w_e, c_e)
+    w_rel = ca.mtimes(R_e.T, X["omega_o_i"]) - w_e
+    dds, ddq, tension, pens, f_n, f_obj, M_obj, M_hand = gd(X["s"], X["ds"], X["q"], X["dq"], U["tau_m"],
+                                                            c_e, dc_e, w_rel)
+    # the UAV under the manipulator's base wrench: -f_act at the effector and the hand's moment
+    f_man = -f_act
+    M_man = ca.cross(p_e, f_man) + M_hand
+    xq = quad(X["p_b_i"], X["v_b_i"], X["q_b_i"], w_b, U["f"], f_man, M_man)
+    dv_b, dw_b = xq[3:6], xq[10:13]
+    a_b = ca.mtimes(R_b.T, dv_b) + ca.cross(dw_b, p_m_b) + ca.cross(w_b, ca.cross(w_b, p_m_b))
+    a_m = ca.mtimes(R_m_b.T, a_b)
+    dw_m = ca.mtimes(R_m_b.T, dw_b)
+    f_ext = -f_obj
+    ddth = fd(X["theta"], X["dtheta"], U["tau_man"], g_m, a_m, w_e, dw_m, m_grip, f_ext)[0]
+    # the object: gravity, the hand, the wall (Hunt-Crossley with friction), the clip while it holds
+    gap = ca.dot(X["p_o_i"] - wall_point, n_w)
+    wall_pen = R_o - gap
+    v_surf = X["v_o_i"] + ca.cross(X["omega_o_i"], -R_o * n_w)
+    f_wall_c = wall(wall_pen, -ca.dot(X["v_o_i"], n_w), ca.vertcat(ca.dot(v_surf, t1), ca.dot(v_surf, t2)))
+    # fh_contact_force gives the wall's force on the object along (t1, t2, n) for the sliding velocity
+    # of the wall over the object, which is -v_surf
+    f_wall = f_wall_c[2] * n_w - f_wall_c[0] * t1 - f_wall_c[1] * t2
+    f_clip = P["attached"] * (-o.holder_stiffness * (X["p_o_i"] - mount) - o.holder_damping * X["v_o_i"])
+    F_o = m_o * g * e_z + ca.mtimes(R_e, f_obj) + f_wall + f_clip
+    M_o = ca.mtimes(R_e, M_obj) + ca.cross(-R_o * n_w, f_wall - f_wall_c[2] * n_w)
+    pull = ca.dot(f_clip, -n_w)
+    # port work (paper (13) per loop): d_uav = R R_m_b f_man - m_stack_ff g e_z; d_man = f_ext -
+    # (m_payload_ff - m_grip) g_m - m_grip a_base; d_grip = T_ff - T
+    a_base = a_m + ca.cross(dw_m, p_e) + ca.cross(w_e, ca.cross(w_e, p_e) + 2 * dp_e)
+    d_uav = ca.mtimes(R_e, f_man) - P["m_stack_ff"] * g * e_z
+    d_man = f_ext - (P["m_payload_ff"] - m_grip) * g_m - m_grip * a_base
+    xdot = ca.vertcat(xq, X["dtheta"], ddth, X["ds"], dds, X["dq"], ddq, X["v_o_i"], F_o / m_o,
+                      M_o / sphere_inertia(params),
+                      ca.dot(X["v_b_i"], d_uav), ca.dot(dp_e, d_man), X["ds"] * (P["T_ff"] - tension))
+    out = ca.vertcat(p_e, dp_e, g_m, a_m, w_e, dw_m, c_e, f_n, f_ext, pens, tension,
+                     pull, wall_pen, p_e_i, st, ca.mtimes(R_m_b, M_man) + ca.cross(p_m_b, ca.mtimes(R_m_b, f_man)))
+    rhs = ca.Function("fh_plant", [x, u, par], [xdot, out], ["x", "u", "par"], ["xdot", "out"], {"cse": True})
+
+    # mechanical energy (J): kinetic, gravity (F_i z down), springs, contacts, the clip
+    cp, gp = params.contact, params.gripper
+    J_b = ca.diag(ca.DM(list(qp.inertia)))
+    m_t = params.manipulator.mass + m_grip
+    n_hc = cp.exponent
+    E = (0.5 * qp.mass * ca.sumsqr(X["v_b_i"]) + 0.5 * ca.dot(w_b, ca.mtimes(J_b, w_b))
+         - qp.mass * g * X["p_b_i"][2]
+         + 0.5 * m_t * ca.sumsqr(v_e_i) - m_t * g * p_e_i[2]
+         + 0.5 * gp.actuator_mass * X["ds"] ** 2 + 0.5 * gp.phalanx_inertia * ca.sumsqr(X["dq"])
+         + 0.5 * m_o * ca.sumsqr(X["v_o_i"]) + 0.5 * sphere_inertia(params) * ca.sumsqr(X["omega_o_i"])
+         - m_o * g * X["p_o_i"][2]
+         + 0.5 * gp.proximal_spring * ca.sumsqr(X["q"][0::2]) + 0.5 * gp.distal_spring * ca.sumsqr(X["q"][1::2])
+         + 0.5 * tension ** 2 / gp.tendon_stiffness
+         + cp.stiffness / (n_hc + 1) * (ca.sum1(ca.fmax(pens, 0) ** (n_hc + 1)) + ca.fmax(wall_pen, 0) ** (n_hc + 1))
+         + P["attached"] * 0.5 * o.holder_stiffness * ca.sumsqr(X["p_o_i"] - mount))
+    energy = ca.Function("fh_plant_energy", [x, par], [E], ["x", "par"], ["E"])
+    return Plant(rhs, energy, PLANT_OUTPUTS, params)

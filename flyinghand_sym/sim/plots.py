@@ -1,0 +1,136 @@
+"""Plots of a mission in the style of the paper's Figs. 3 and 4 (the three states shaded), the loops'
+storage functions against the energy supplied at their ports, and the contacts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..models.environment import NAMES
+
+SHADE = {0: "#ffffff", 1: "#fde9c9", 2: "#d7ecd9"}
+LABEL = {0: "free flight", 1: "dock", 2: "aerial grasp"}
+
+
+def _shade(ax, t, state):
+    if t.size == 0:
+        return
+    k0 = 0
+    for k in range(1, t.size + 1):
+        if k == t.size or state[k] != state[k0]:
+            s = int(state[k0])
+            if s:
+                ax.axvspan(t[k0], t[k - 1], color=SHADE[s], zorder=0, lw=0)
+            k0 = k
+
+
+def _legend_states(ax):
+    from matplotlib.patches import Patch
+    handles = ax.get_legend_handles_labels()[0]
+    handles += [Patch(color=SHADE[s], label=LABEL[s]) for s in (1, 2)]
+    ax.legend(handles=handles, fontsize=7, loc="best", ncol=2)
+
+
+def _tracking_figure(res, path: Path, title: str, actual, ref, frame: str, scale: float, unit: str):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
+    for i, ax in enumerate(axes):
+        _shade(ax, res.t, res.state)
+        ax.plot(res.t, ref[i] * scale, "--", color="tab:red", lw=1, label="setpoint")
+        ax.plot(res.t, actual[i] * scale, color="tab:blue", lw=1.2, label="actual")
+        ax.set_ylabel(f"{'xyz'[i]} in {frame} ({unit})")
+        ax.grid(alpha=0.3)
+    for e in res.events:
+        if e["after"]:
+            for ax in axes:
+                ax.axvline(e["time_s"], color="0.4", lw=0.6, ls=":")
+    _legend_states(axes[0])
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_uav(res, path: Path):
+    """Fig. 3: the UAV's path tracking in F_i."""
+    _tracking_figure(res, path, "UAV path tracking in F_i (paper Fig. 3)", res.x("p_b_i"), res.hold("p_ref_i"),
+                     "F_i", 1.0, "m")
+
+
+def plot_manipulator(res, path: Path):
+    """Fig. 4: the end effector's tracking in F_m."""
+    _tracking_figure(res, path, "End-effector tracking in F_m (paper Fig. 4)", res.out("p_e_m"),
+                     res.hold("p_ref_m"), "F_m", 1e3, "mm")
+
+
+def passivity_excess(res, loop: str) -> np.ndarray:
+    """V(t) - V(0) - (W(t) - W(0)) - (setpoint jumps): the storage gained beyond the energy supplied at
+    the loop's port (J). The designed loop keeps it <= 0 (it falls by the damping's dissipation)."""
+    V = res.storage(f"V_{loop}")
+    W = res.x(f"W_{loop}")[0]
+    J = res.hold(f"J_{loop}")[0]
+    return (V - V[0]) - (W - W[0]) - (J - J[0])
+
+
+def plot_storage(res, path: Path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
+    for ax, loop, name in zip(axes, ("uav", "man", "grip"), ("UAV", "manipulator", "gripper")):
+        _shade(ax, res.t, res.state)
+        V = res.storage(f"V_{loop}")
+        ax.plot(res.t, V, color="tab:blue", lw=1.1, label="storage V")
+        ax.plot(res.t, passivity_excess(res, loop), color="tab:red", lw=1.1,
+                label="V - V(0) - supplied (<= 0: passive)")
+        ax.axhline(0, color="0.3", lw=0.6)
+        ax.set_ylabel(f"{name} (J)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title("Storage functions along the trajectory, against the energy supplied at each port", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_contacts(res, path: Path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+    for ax in axes:
+        _shade(ax, res.t, res.state)
+        ax.grid(alpha=0.3)
+    fn = res.out("f_n")
+    axes[0].plot(res.t, fn[:6].T, lw=0.8)
+    axes[0].plot(res.t, fn[6], "k", lw=1.0, label="palm")
+    axes[0].set_ylabel("normal forces (N)")
+    axes[0].legend(fontsize=7)
+    axes[1].plot(res.t, res.out("tension")[0], label="tendon tension")
+    axes[1].plot(res.t, res.out("pull")[0], label="pull on the wall's clip")
+    axes[1].set_ylabel("(N)")
+    axes[1].legend(fontsize=7)
+    axes[2].plot(res.t, np.max(res.out("penetration"), axis=0) * 1e3, label="largest penetration")
+    axes[2].set_ylabel("(mm)")
+    axes[2].set_xlabel("time (s)")
+    axes[2].legend(fontsize=7)
+    axes[0].set_title("Contacts: the seven Hunt-Crossley contacts, the tendon and the wall's clip", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_plots(res, out: Path) -> list[Path]:
+    paths = [out / "fig3_uav_tracking.png", out / "fig4_manipulator_tracking.png", out / "storage.png",
+             out / "contacts.png"]
+    for fn, p in zip((plot_uav, plot_manipulator, plot_storage, plot_contacts), paths):
+        fn(res, p)
+    return paths
+
+
+__all__ = ["NAMES", "passivity_excess", "write_plots"]

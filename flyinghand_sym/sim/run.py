@@ -1,0 +1,436 @@
+"""The mission simulation: the coupled plant under the four sampled controllers, compiled to native code.
+
+Time is cut into ticks of the fastest common rate of the controllers (attitude, UAV position, the
+Arduino's manipulator and gripper loop) and frames of the slowest common period. One compiled CasADi
+function advances a whole frame: at each tick it runs the controllers whose sample falls there (zero-order
+hold in between), integrates the plant with fixed-step RK4 (the step chosen from the stiffest mode of the
+plant linearised at the closed grasp, see ``choose_step``) and logs the tick. Python runs once per frame:
+the mission's setpoints, the hybrid-state supervisor (``models.environment.HybridState``), the event log
+and the divergence checks.
+
+The manipulator's setpoint in object tracking is computed at its samples from the measured UAV pose and
+the object's position on the wall, limited to the stroke box; the base motion it compensates is the
+ideal IMU of the last tick (zero-order hold).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from functools import cache
+
+import casadi as ca
+import numpy as np
+
+from ..codegen.to_casadi import to_casadi
+from ..control.gripper import gripper_control
+from ..control.impedance import design_attitude_gains, design_gains
+from ..control.manipulator import manipulator_control
+from ..control.uav import attitude_control, stack_mass, uav_control
+from ..frames import rpy_matrix
+from ..models import quadrotor
+from ..models.environment import AERIAL_GRASP, DOCK, NAMES, HybridState
+from ..models.gripper import close_on_object
+from ..params import FlyingHandError, Params
+from ..workspace import Delta
+from .compiled import compiled
+from .mission import Mission
+from .plant import (
+    N_INPUT,
+    N_OUTPUT,
+    N_PARAM,
+    N_STATE,
+    OUTPUT,
+    PARAM,
+    STATE,
+    _quat_R,
+    _slices,
+    build_plant,
+)
+
+
+class SimulationDiverged(FlyingHandError):
+    exit_code = 4
+
+
+# the frame's command vector (set by Python once per frame)
+_CMD = (("p_ref_i", 3), ("dp_ref_i", 3), ("yaw", 1), ("state", 1), ("m_stack_ff", 1), ("track", 1),
+        ("s_ref", 1), ("T_ff", 1), ("m_payload_ff", 1), ("release", 1), ("on", 1))
+# constant through a run: gains, the tracking target and its geometry
+_CONST = (("K_u", 3), ("D_u", 3), ("K_R", 3), ("K_w", 3), ("K_m", 3), ("D_m", 3), ("K_h", 1), ("D_h", 1),
+          ("p_obj_i", 3), ("grasp_e", 3), ("home_m", 3), ("stroke", 3))
+# the zero-order-hold registers and accumulators carried from tick to tick
+_HOLD = (("f", 4), ("tau_man", 3), ("tau_m", 1), ("thrust", 1), ("R_des", 9), ("a_m", 3), ("domega_m", 3),
+         ("p_ref_m", 3), ("p_ref_i", 3), ("s_ref", 1), ("J_uav", 1), ("J_man", 1), ("J_grip", 1),
+         ("attached", 1), ("alloc_sat", 1), ("man_status", 1))
+# logged per tick, after the state and the plant outputs
+_LOG_EXTRA = (("V_uav", 1), ("V_man", 1), ("V_grip", 1))
+
+
+CMD, N_CMD = _slices(_CMD)
+CONST, N_CONST = _slices(_CONST)
+HOLD, N_HOLD = _slices(_HOLD)
+LOG_X = slice(0, N_STATE)
+LOG_OUT = slice(N_STATE, N_STATE + N_OUTPUT)
+LOG_HOLD = slice(N_STATE + N_OUTPUT, N_STATE + N_OUTPUT + N_HOLD)
+_EX, N_EX = _slices(_LOG_EXTRA)
+LOG_EXTRA = {k: slice(LOG_HOLD.stop + s.start, LOG_HOLD.stop + s.stop) for k, s in _EX.items()}
+N_LOG = LOG_HOLD.stop + N_EX
+
+
+@dataclass(frozen=True)
+class Timing:
+    tick: float  # s
+    ticks_per_frame: int
+    every: dict  # controller -> ticks between its samples
+    substeps: int  # RK4 steps per tick
+    step: float  # s
+    fastest_mode: float  # rad/s, |lambda| max of the plant at the closed grasp
+
+
+def _rate_int(name: str, r: float) -> int:
+    k = round(r)
+    if abs(r - k) > 1e-9 or k <= 0:
+        raise FlyingHandError(f"{name} = {r} Hz: the simulation needs whole-hertz controller rates")
+    return k
+
+
+def controller_timing(params: Params) -> tuple[float, int, dict]:
+    rates = {"attitude": _rate_int("quadrotor.attitude_rate", params.quadrotor.attitude_rate),
+             "uav": _rate_int("quadrotor.control_rate", params.quadrotor.control_rate),
+             "firmware": _rate_int("firmware.loop_rate", params.firmware.loop_rate)}
+    lcm = math.lcm(*rates.values())
+    gcd = math.gcd(*rates.values())
+    if lcm > 20000:
+        raise FlyingHandError(f"controller rates {rates} Hz share no tick of 50 us or more; choose rates with a "
+                              "common multiple at or below 20 kHz")
+    return 1.0 / lcm, lcm // gcd, {k: lcm // r for k, r in rates.items()}
+
+
+def grasp_state(params: Params, mission: Mission) -> dict:
+    """The docked, closed configuration (for the step choice and the gripper's closing setpoint)."""
+    gp = params.gripper
+    c = np.array(mission.grasp_point_e)
+    r = close_on_object(params, gp.closing_tension, c)
+    q = r["q"]
+    exc = np.mean([gp.proximal_pulley * q[2 * k] + gp.distal_pulley * q[2 * k + 1] for k in range(3)])
+    return {"q": q, "s": exc + gp.closing_tension / gp.tendon_stiffness, "c_e": c, "converged": r["converged"]}
+
+
+def choose_step(params: Params, mission: Mission, tick: float, safety: float = 0.5) -> tuple[int, float, float]:
+    """RK4 steps per tick so that h |lambda|_max <= safety * 2.78 (RK4's stability bound on the real
+    axis), lambda the eigenvalues of the plant linearised at the closed grasp on the wall (contacts
+    loaded: the stiffest configuration of the mission)."""
+    plant = build_plant(params)
+    g = grasp_state(params, mission)
+    x0 = docked_state(params, mission, g)
+    u = np.zeros(N_INPUT)
+    u[0:4] = stack_mass(params, 0) * params.environment.gravity / 4 + params.quadrotor.mass * params.environment.gravity / 4
+    u[7] = params.gripper.closing_tension * params.gripper.motor_pulley
+    par = np.zeros(N_PARAM)
+    par[PARAM["attached"]] = 1.0
+    # central differences (the contact laws' d^n has no derivative at first touch, AD would give NaN)
+    A = np.zeros((N_STATE, N_STATE))
+    for j in range(N_STATE):
+        dx = np.zeros(N_STATE)
+        dx[j] = 1e-7 * max(1.0, abs(x0[j]))
+        A[:, j] = (np.asarray(plant.rhs(x0 + dx, u, par)[0]) - np.asarray(plant.rhs(x0 - dx, u, par)[0])).ravel() / (2 * dx[j])
+    lam = float(np.max(np.abs(np.linalg.eigvals(A))))
+    n = max(1, math.ceil(tick * lam / (safety * 2.78)))
+    return n, tick / n, lam
+
+
+def docked_state(params: Params, mission: Mission, g: dict) -> np.ndarray:
+    """Level hover with the effector at home and the object at the grasp point, fingers closed."""
+    R_m_b, p_m_b = rpy_matrix(params.mount.rpy_m_b), np.array(params.mount.p_m_b)
+    home = np.array(params.manipulator.home)
+    x = np.zeros(N_STATE)
+    p_obj = np.array(params.object.position_i)
+    x[STATE["p_b_i"]] = p_obj - (p_m_b + R_m_b @ (home + g["c_e"]))
+    x[STATE["q_b_i"]] = [1, 0, 0, 0]
+    x[STATE["theta"]] = Delta(params.manipulator).ik(home)
+    x[STATE["s"]] = g["s"]
+    x[STATE["q"]] = g["q"]
+    x[STATE["p_o_i"]] = p_obj
+    return x
+
+
+def initial_state(params: Params, mission: Mission) -> np.ndarray:
+    x = np.zeros(N_STATE)
+    x[STATE["p_b_i"]] = mission.start_p
+    c, s = math.cos(mission.yaw / 2), math.sin(mission.yaw / 2)
+    x[STATE["q_b_i"]] = [c, 0, 0, s]
+    x[STATE["theta"]] = Delta(params.manipulator).ik(params.manipulator.home)
+    x[STATE["p_o_i"]] = params.object.position_i
+    # the object rests on its clip: sagged by its weight
+    x[STATE["p_o_i"]][2] += params.payload.object_mass * params.environment.gravity / params.object.holder_stiffness
+    return x
+
+
+@cache
+def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: int, step: float):
+    """The compiled frame function (x, hold, cmd, const) -> (x, hold, log[N_LOG x ticks])."""
+    every = dict(every)
+    plant = build_plant(params)
+    h = step
+    xs, us, ps = ca.SX.sym("x", N_STATE), ca.SX.sym("u", N_INPUT), ca.SX.sym("p", N_PARAM)
+    f = lambda x: plant.rhs(x, us, ps)[0]
+    k1 = f(xs)
+    k2 = f(xs + h / 2 * k1)
+    k3 = f(xs + h / 2 * k2)
+    k4 = f(xs + h * k3)
+    rk4 = ca.Function("rk4", [xs, us, ps], [xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)], {"cse": True})
+    advance = rk4.fold(substeps)
+
+    uc, ac = to_casadi(uav_control(params)), to_casadi(attitude_control(params))
+    al = to_casadi(quadrotor.quad_allocate(params.quadrotor))
+    mc, gc = to_casadi(manipulator_control(params)), to_casadi(gripper_control(params))
+    R_m_b, p_m_b = ca.DM(rpy_matrix(params.mount.rpy_m_b)), ca.DM(list(params.mount.p_m_b))
+    m_u = params.quadrotor.mass
+    m_t = params.manipulator.mass + params.payload.gripper_mass
+    m_h = params.gripper.actuator_mass
+
+    x0, hold = ca.MX.sym("x", N_STATE), ca.MX.sym("hold", N_HOLD)
+    x = x0
+    cmd, const = ca.MX.sym("cmd", N_CMD), ca.MX.sym("const", N_CONST)
+    C = {k: cmd[s] for k, s in CMD.items()}
+    K = {k: const[s] for k, s in CONST.items()}
+    H = {k: hold[s] for k, s in HOLD.items()}
+    tick = h * substeps
+
+    def storages(xx, out, Hc):
+        X = {k: xx[s] for k, s in STATE.items()}
+        O = {k: out[s] for k, s in OUTPUT.items()}
+        e_u = X["p_b_i"] - Hc["p_ref_i"]
+        e_m = O["p_e_m"] - Hc["p_ref_m"]
+        V_u = 0.5 * m_u * ca.sumsqr(X["v_b_i"]) + 0.5 * ca.dot(K["K_u"], e_u * e_u)
+        V_m = 0.5 * m_t * ca.sumsqr(O["dp_e_m"]) + 0.5 * ca.dot(K["K_m"], e_m * e_m)
+        V_g = 0.5 * m_h * X["ds"] ** 2 + 0.5 * K["K_h"] * (X["s"] - Hc["s_ref"]) ** 2
+        return V_u, V_m, V_g
+
+    par_fixed = {"m_stack_ff": C["m_stack_ff"], "m_payload_ff": C["m_payload_ff"], "T_ff": C["T_ff"]}
+    logs = []
+    Hc = dict(H)
+    for k in range(ticks_per_frame):
+        X = {n: x[s] for n, s in STATE.items()}
+        par = ca.vertcat(Hc["attached"], par_fixed["m_stack_ff"], par_fixed["m_payload_ff"], par_fixed["T_ff"])
+        out = plant.rhs(x, ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"]), par)[1]
+        O = {n: out[s] for n, s in OUTPUT.items()}
+        V_before = storages(x, out, Hc)
+        t_k = k * tick
+        if k % every["uav"] == 0:
+            p_ref = C["p_ref_i"] + t_k * C["dp_ref_i"]
+            thrust, R_des, _, _ = uc(X["p_b_i"], X["v_b_i"], p_ref, K["K_u"], K["D_u"], C["yaw"], C["state"])
+            Hc["thrust"], Hc["R_des"], Hc["p_ref_i"] = thrust, R_des, p_ref
+        if k % every["attitude"] == 0:
+            # the paper's high attitude authority: the manipulator's moment on the UAV (known on board
+            # from the delta's torques and pose) is compensated by feed-forward
+            M_p = ac(X["q_b_i"], X["omega_b"], Hc["R_des"], K["K_R"], K["K_w"])[0] - C["on"] * O["M_man_b"]
+            f_rot, sat = al(ca.vertcat(Hc["thrust"], M_p))
+            Hc["f"], Hc["alloc_sat"] = C["on"] * f_rot, sat
+        if k % every["firmware"] == 0:
+            # inertial object tracking: the object centre at grasp_e in F_e, from the measured UAV pose
+            R_b = _quat_R(X["q_b_i"])
+            target = ca.mtimes(R_m_b.T, ca.mtimes(R_b.T, K["p_obj_i"] - X["p_b_i"]) - p_m_b) - K["grasp_e"]
+            target = ca.fmin(ca.fmax(target, K["home_m"] - K["stroke"]), K["home_m"] + K["stroke"])
+            p_ref_m = C["track"] * target + (1 - C["track"]) * K["home_m"]
+            tau, _, _, _, st = mc(X["theta"], X["dtheta"], p_ref_m, K["K_m"], K["D_m"], O["g_m"], Hc["a_m"],
+                                 O["omega_m"], Hc["domega_m"], C["m_payload_ff"])
+            tau_m = gc(X["s"], X["ds"], C["s_ref"], K["K_h"], K["D_h"], C["T_ff"])[0]
+            Hc["tau_man"], Hc["tau_m"] = C["on"] * tau, C["on"] * tau_m
+            Hc["p_ref_m"], Hc["s_ref"], Hc["man_status"] = p_ref_m, C["s_ref"], st
+        V_after = storages(x, out, Hc)
+        Hc["J_uav"] = Hc["J_uav"] + V_after[0] - V_before[0]
+        Hc["J_man"] = Hc["J_man"] + V_after[1] - V_before[1]
+        Hc["J_grip"] = Hc["J_grip"] + V_after[2] - V_before[2]
+        par = ca.vertcat(Hc["attached"], par_fixed["m_stack_ff"], par_fixed["m_payload_ff"], par_fixed["T_ff"])
+        x = advance(x, ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"]), par)
+        out = plant.rhs(x, ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"]), par)[1]
+        O = {n: out[s] for n, s in OUTPUT.items()}
+        Hc["a_m"], Hc["domega_m"] = O["a_m"], O["domega_m"]   # the IMU of this tick, for the next samples
+        # the clip lets go once the pull exceeds the release force (and stays open)
+        Hc["attached"] = Hc["attached"] * (O["pull"] < C["release"])
+        V = storages(x, out, Hc)
+        hold_now = ca.vertcat(*[Hc[n] for n, _ in _HOLD])
+        logs.append(ca.vertcat(x, out, hold_now, *V))
+    hold_end = ca.vertcat(*[Hc[n] for n, _ in _HOLD])
+    F = ca.Function("fh_sim_frame", [x0, hold, cmd, const], [x, hold_end, ca.horzcat(*logs)],
+                    ["x", "hold", "cmd", "const"], ["x_end", "hold_end", "log"])
+    return compiled(F)
+
+
+@dataclass
+class Result:
+    t: np.ndarray  # s, per tick
+    log: np.ndarray  # N_LOG x ticks
+    state: np.ndarray  # hybrid state per tick
+    events: list
+    timing: Timing
+    wall_time_s: float
+    diverged: str = ""
+    mission: Mission | None = None
+    params: Params | None = None
+    extra: dict = field(default_factory=dict)
+
+    def x(self, name: str) -> np.ndarray:
+        return self.log[LOG_X][STATE[name]]
+
+    def out(self, name: str) -> np.ndarray:
+        return self.log[LOG_OUT][OUTPUT[name]]
+
+    def hold(self, name: str) -> np.ndarray:
+        return self.log[LOG_HOLD][HOLD[name]]
+
+    def storage(self, name: str) -> np.ndarray:
+        return self.log[LOG_EXTRA[name]][0]
+
+    @property
+    def real_time_factor(self) -> float:
+        return float(self.t[-1] / self.wall_time_s) if self.wall_time_s > 0 and self.t.size else 0.0
+
+
+def _progress_bar(stream=None):
+    stream = stream or sys.stderr
+    last = [-1]
+
+    def show(t: float, total: float, state: str):
+        k = int(40 * t / total)
+        if k != last[0]:
+            last[0] = k
+            stream.write(f"\r  simulate [{'#' * k}{'.' * (40 - k)}] {t:5.2f} / {total:.2f} s  {state:<12}")
+            if k == 40:
+                stream.write("\n")
+            stream.flush()
+    return show
+
+
+def simulate(params: Params, mission: Mission, progress=None, controllers: bool = True,
+             x0: np.ndarray | None = None, release: bool = True, duration: float | None = None) -> Result:
+    """Run ``mission``; ``progress(t, total, state)`` is called once per frame. With ``controllers=False``
+    every actuator is off (rotors, motors) and the mission's commands are ignored (integrator checks)."""
+    tick, n, every = controller_timing(params)
+    sub, h, lam = choose_step(params, mission, tick)
+    timing = Timing(tick, n, every, sub, h, lam)
+    frame = build_frame(params, n, tuple(sorted(every.items())), sub, h)
+    gp = params.gripper
+    grasp = grasp_state(params, mission)
+    from ..verify.gripper import default_grasp, weight_feedforward
+    T_hold = weight_feedforward(params, default_grasp(params))["T_ff_N"] if controllers else 0.0
+    gu, gm = design_gains(params.quadrotor.mass, params.gains.uav), design_gains(params.manipulator.mass, params.gains.manipulator)
+    gh = design_gains(gp.actuator_mass, params.gains.gripper)
+    K_R, K_w = design_attitude_gains(params.quadrotor.inertia, params.gains.attitude)
+    on = 1.0 if controllers else 0.0
+    const = np.concatenate([[gu.stiffness] * 3, [gu.damping] * 3, np.asarray(K_R) * on, np.asarray(K_w) * on,
+                            [gm.stiffness * on] * 3, [gm.damping * on] * 3, [gh.stiffness * on], [gh.damping * on],
+                            params.object.position_i, mission.grasp_point_e, params.manipulator.home, mission.stroke])
+    x = initial_state(params, mission) if x0 is None else np.asarray(x0, float).copy()
+    hold = np.zeros(N_HOLD)
+    hold[HOLD["R_des"]] = np.eye(3).ravel()
+    hold[HOLD["attached"]] = 1.0
+    hold[HOLD["p_ref_m"]] = params.manipulator.home
+    hold[HOLD["p_ref_i"]] = x[STATE["p_b_i"]]
+    sup = HybridState(params)
+    total = mission.duration if duration is None else duration
+    frames = int(round(total / (tick * n)))
+    logs, states, ts = [], [], []
+    close_at, events, diverged = None, [], ""
+    pinned_since = None
+    wall0 = time.perf_counter()
+    t = 0.0
+    for i in range(frames):
+        t = i * n * tick
+        state = sup.state
+        p_ref, dp_ref = mission.setpoint(t)
+        if state == DOCK and close_at is None:
+            close_at = t + mission.close_delay
+        closing = controllers and close_at is not None and t >= close_at and state != 0
+        cmd = np.zeros(N_CMD)
+        cmd[CMD["p_ref_i"]], cmd[CMD["dp_ref_i"]] = p_ref, dp_ref
+        cmd[CMD["yaw"]] = mission.yaw
+        cmd[CMD["state"]] = state
+        cmd[CMD["m_stack_ff"]] = stack_mass(params, state) if controllers else 0.0
+        cmd[CMD["track"]] = 1.0 if mission.tracking(t) and state != AERIAL_GRASP else 0.0
+        ramp = min(1.0, (t - close_at) / mission.close_time) if closing else 0.0
+        cmd[CMD["s_ref"]] = ramp * grasp["s"]
+        cmd[CMD["T_ff"]] = ramp * gp.closing_tension + (T_hold if closing and state == AERIAL_GRASP else 0.0)
+        cmd[CMD["m_payload_ff"]] = (params.payload.gripper_mass +
+                                    (params.payload.object_mass if state == AERIAL_GRASP else 0.0)) if controllers else 0.0
+        cmd[CMD["release"]] = params.object.release_force if release else np.inf
+        cmd[CMD["on"]] = on
+        if not controllers:
+            cmd[CMD["state"]] = 0.0
+        xe, hold_e, log = frame(x, hold, cmd, const)
+        log = np.asarray(log)
+        x, hold = np.asarray(xe).ravel(), np.asarray(hold_e).ravel()
+        for k in range(n):
+            tk = t + (k + 1) * tick
+            fn = log[LOG_OUT][OUTPUT["f_n"], k]
+            pull = log[LOG_OUT][OUTPUT["pull"], k][0]
+            if controllers:
+                sup.step(tk, float(np.sum(fn)), float(pull) if log[LOG_HOLD][HOLD["attached"], k][0] > 0.5
+                         or sup.state != DOCK else params.object.release_force * 2)
+            states.append(sup.state)
+            ts.append(tk)
+        logs.append(log)
+        if progress:
+            progress(min(t + n * tick, total), total, NAMES[sup.state])
+        # divergence: non-finite state, penetration beyond the bound, a rotor pinned at a limit
+        bad = ""
+        if not np.all(np.isfinite(log)):
+            col = int(np.argmax(~np.all(np.isfinite(log), axis=0)))
+            names = [nm for nm, s in STATE.items() if not np.all(np.isfinite(log[LOG_X][s, col]))]
+            bad = f"non-finite state ({', '.join(names) or 'outputs'})"
+        else:
+            pen = np.max(log[LOG_OUT][OUTPUT["penetration"]])
+            pen = max(pen, np.max(log[LOG_OUT][OUTPUT["wall_pen"]]))
+            if pen > mission.max_penetration:
+                bad = f"contact penetration {pen * 1e3:.2f} mm > limit {mission.max_penetration * 1e3:.2f} mm"
+            f_r = log[LOG_HOLD][HOLD["f"]]
+            qp = params.quadrotor
+            at = np.any((f_r <= qp.min_rotor_thrust + 1e-9) | (f_r >= qp.max_rotor_thrust - 1e-9), axis=0)
+            if controllers:
+                for k in range(n):
+                    if at[k]:
+                        pinned_since = ts[-n + k] if pinned_since is None else pinned_since
+                        if ts[-n + k] - pinned_since > mission.rotor_pinned:
+                            bad = f"a rotor pinned at its thrust limit for {ts[-n + k] - pinned_since:.2f} s"
+                    else:
+                        pinned_since = None
+        if bad:
+            p_b = x[STATE["p_b_i"]] if np.all(np.isfinite(x)) else None
+            diverged = f"diverged at t = {t + n * tick:.3f} s in {NAMES[sup.state]}: {bad}" + (
+                f" (UAV at {np.round(p_b, 3).tolist()} m)" if p_b is not None else "")
+            break
+    wall = time.perf_counter() - wall0
+    events = [e.__dict__ for e in sup.events]
+    if close_at is not None and controllers:
+        events.append({"time_s": close_at, "before": "", "after": "", "reason": "gripper closes (dock + close_delay)"})
+    res = Result(np.asarray(ts), np.concatenate(logs, axis=1) if logs else np.zeros((N_LOG, 0)),
+                 np.asarray(states), events, timing, wall, diverged, mission, params)
+    res.events = sorted(events + mission_events(res), key=lambda e: e["time_s"])
+    return res
+
+
+def mission_events(res: Result) -> list:
+    """Tracking on/off and the grasp closing (tension within 10 % of the closing tension, all seven
+    contacts loaded) as events, from the logged ticks."""
+    m, out = res.mission, []
+    if res.t.size == 0:
+        return out
+    for t_e, what in ((m.track_on, "object tracking enabled"), (m.track_off, "object tracking disabled")):
+        if t_e <= res.t[-1]:
+            out.append({"time_s": t_e, "before": "", "after": "", "reason": what})
+    T = res.out("tension")[0]
+    fn = res.out("f_n")
+    ok = (T > 0.9 * res.params.gripper.closing_tension) & np.all(fn > 0, axis=0)
+    if np.any(ok):
+        out.append({"time_s": float(res.t[int(np.argmax(ok))]), "before": "", "after": "",
+                    "reason": "grasp closed (tension within 10 % of the closing tension, all seven contacts loaded)"})
+    att = res.hold("attached")[0]
+    if np.any(att < 0.5):
+        k = int(np.argmax(att < 0.5))
+        out.append({"time_s": float(res.t[k]), "before": "", "after": "",
+                    "reason": f"object detached: the wall's clip let go at a pull above {res.params.object.release_force:g} N"})
+    return out
