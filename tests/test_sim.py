@@ -73,7 +73,7 @@ def test_storage_never_rises_faster_than_the_supplied_power(result, loop):
 def test_energy_drift_with_controllers_off_and_damping_removed(params, mission):
     """The docked hand pushed into the object on its clip (0.1 m/s towards the wall, a slight roll rate; 0.1 s, before the unpowered delta folds),
     without gravity, control, damping or friction: contacts, clip, tendon, springs and bodies trade
-    energy; the RK4 step chosen for the contact stiffness keeps the total within 1 % of the kinetic
+    energy; the RK4 step chosen for the contact stiffness keeps the total within 1e-4 of the kinetic
     energy it started with."""
     p = dataclasses.replace(
         params, environment=dataclasses.replace(params.environment, gravity=0.0),
@@ -94,7 +94,7 @@ def test_energy_drift_with_controllers_off_and_damping_removed(params, mission):
     scale = 0.5 * p.quadrotor.mass * 0.1 ** 2
 
     assert np.ptp(res.out("f_n").sum(axis=0)) > 1.0        # it really hit: the contacts took load
-    assert np.max(np.abs(E - E_0)) < 1e-2 * scale, (np.max(np.abs(E - E_0)), scale)
+    assert np.max(np.abs(E - E_0)) < 1e-4 * scale, (np.max(np.abs(E - E_0)), scale)
 
 
 

@@ -119,10 +119,14 @@ def grasp_state(params: Params, mission: Mission) -> dict:
     return {"q": q, "s": exc + gp.closing_tension / gp.tendon_stiffness, "c_e": c, "converged": r["converged"]}
 
 
-def choose_step(params: Params, mission: Mission, tick: float, safety: float = 0.5) -> tuple[int, float, float]:
-    """RK4 steps per tick so that h |lambda|_max <= safety * 2.78 (RK4's stability bound on the real
-    axis), lambda the eigenvalues of the plant linearised at the closed grasp on the wall (contacts
-    loaded: the stiffest configuration of the mission)."""
+def choose_step(params: Params, mission: Mission, tick: float, stability: float = 0.5,
+                oscillation: float = 0.2) -> tuple[int, float, float]:
+    """RK4 steps per tick from the eigenvalues lambda of the plant linearised at the closed grasp on the
+    wall (contacts loaded: the stiffest configuration of the mission). Decaying modes (|Im| <= 0.1 |Re|)
+    need stability only: h |lambda| <= stability * 2.78 (RK4's bound on the real axis). Oscillating modes
+    (contact, tendon, clip) need accuracy: h |lambda| <= oscillation, where RK4 loses about
+    (h |lambda|)^6 / 144 of a mode's energy per step (3e-7 at 0.2). Returns (steps, h, the |lambda| that
+    set h)."""
     plant = build_plant(params)
     g = grasp_state(params, mission)
     x0 = docked_state(params, mission, g)
@@ -137,9 +141,13 @@ def choose_step(params: Params, mission: Mission, tick: float, safety: float = 0
         dx = np.zeros(N_STATE)
         dx[j] = 1e-7 * max(1.0, abs(x0[j]))
         A[:, j] = (np.asarray(plant.rhs(x0 + dx, u, par)[0]) - np.asarray(plant.rhs(x0 - dx, u, par)[0])).ravel() / (2 * dx[j])
-    lam = float(np.max(np.abs(np.linalg.eigvals(A))))
-    n = max(1, math.ceil(tick * lam / (safety * 2.78)))
-    return n, tick / n, lam
+    lam = np.linalg.eigvals(A)
+    osc = np.abs(lam.imag) > 0.1 * np.abs(lam.real)
+    need = [tick * np.max(np.abs(lam[~osc]), initial=0.0) / (stability * 2.78),
+            tick * np.max(np.abs(lam[osc]), initial=0.0) / oscillation]
+    n = max(1, math.ceil(max(need)))
+    setting = float(np.max(np.abs(lam[~osc]), initial=0.0) if need[0] >= need[1] else np.max(np.abs(lam[osc])))
+    return n, tick / n, setting
 
 
 def docked_state(params: Params, mission: Mission, g: dict) -> np.ndarray:
