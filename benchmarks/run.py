@@ -6,7 +6,9 @@ Measured in one run on one machine, each figure next to a baseline from the same
    `sympy.lambdify` (cse=True) of the same expressions, on the same inputs;
 2. the AVR figures (cycles, flash, SRAM, peak stack per call, simavr on the ATmega2560) of the Arduino
    build against the same kernels with libm sin/cos, and the budgets of the foundation issue;
-3. cold `flyinghand generate` (a fresh process, the whole catalogue, the AVR build and simavr runs).
+3. cold `flyinghand generate` (a fresh process, the whole catalogue, the AVR build and simavr runs);
+4. the compiled mission simulation against the same plant with solve_ivp + sympy.lambdify
+   (`benchmarks/sim_baseline.py`).
 Timings are medians of repeats; machines here are shared and noisy, so read the ratios.
 """
 
@@ -257,6 +259,10 @@ def main() -> None:
     results["generate_s"] = generate_bench()
     results["startup_s"] = startup_bench()
     results["census"] = op_census(params)
+    print("mission simulation against solve_ivp + sympy.lambdify (about 15 s) ...", flush=True)
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from sim_baseline import sim_bench
+    results["sim"] = sim_bench(params)
     (ROOT / "benchmarks" / "results.json").write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
     (ROOT / "BENCHMARKS.md").write_text(render(results))
     print((ROOT / "BENCHMARKS.md").read_text())
@@ -264,6 +270,7 @@ def main() -> None:
 
 def render(r: dict) -> str:
     m = r["machine"]
+    sim = r["sim"]
     rows = []
     for name in BENCH_FUNCS:
         ns = r["host_c_ns"][name]
@@ -337,6 +344,30 @@ Even with every shared quantity computed once, the exact model costs about 250 f
 sin/cos of three angles (54 operations as polynomials), the forward kinematics (about 60), the
 Jacobian's constraint terms and its two solves (about 70), the moving-base terms of eta_man (about 40)
 and the impedance law (about 25). At about 150 cycles per float operation that is about 40,000 cycles.
+
+## Mission simulation (`flyinghand simulate`, the default 20 s mission)
+
+The compiled frame function (the coupled plant and the four sampled controllers, CasADi C compiled with
+the host compiler, cached by content hash; RK4 at {sim['compiled']['rk4_step_s'] * 1e6:.1f} us,
+{sim['compiled']['steps_per_tick']} steps per 2 ms tick) against the same plant (`sim.plant.assemble` on
+NumPy, the subsystem models through `sympy.lambdify`) integrated by `scipy.integrate.solve_ivp` (RK45,
+rtol 1e-6, atol 1e-9) tick by tick under the same inputs (the compiled run's zero-order-hold log). The
+baseline ran a free-flight window and a grasp window of the same run (it agrees with the compiled run
+at their ends to {max(sim['baseline_free_flight']['uav_position_difference_m'], sim['baseline_grasp']['object_position_difference_m']):.1e} m); its
+whole-mission time is projected from them by the {sim['contact_time_s']:.1f} s the mission spends in contact.
+
+| | wall time (s) | real-time factor |
+|---|---|---|
+| compiled (warm; cold incl. build and compile {sim['compiled']['cold_s']:.1f} s) | {sim['compiled']['wall_s']:.2f} | {sim['compiled']['real_time_factor']:.1f}x |
+| baseline, free flight 1..2 s | {sim['baseline_free_flight']['wall_s']:.2f} for 1 s | {sim['baseline_free_flight']['real_time_factor']:.3f}x |
+| baseline, grasp 8.0..8.2 s | {sim['baseline_grasp']['wall_s']:.2f} for 0.2 s | {sim['baseline_grasp']['real_time_factor']:.4f}x |
+| baseline, the mission (projected) | {sim['baseline_projected_wall_s']:.0f} | {sim['baseline_projected_real_time_factor']:.3f}x |
+
+The compiled simulation is **{sim['ratio']:.0f}x** faster than the baseline. The issue's goal of 100x
+faster than real time is **{"met" if sim['compiled']['real_time_factor'] >= 100 else "not met"}**
+({sim['compiled']['real_time_factor']:.1f}x): the step is set by the regularised friction of the held
+object (about 50,000 rad/s at `contact.slip_velocity` 0.02 m/s); a larger regularisation velocity lets
+the object creep out of the grasp, so the next step is an implicit friction treatment.
 """
 
 

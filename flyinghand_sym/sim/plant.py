@@ -61,13 +61,31 @@ def sphere_inertia(params: Params) -> float:
     return 0.4 * params.payload.object_mass * params.object.radius ** 2
 
 
-def _quat_R(q):
+class CasadiOps:
+    """The operations the plant is assembled with, on CasADi symbols (the compiled simulation)."""
+
+    const = staticmethod(lambda v: ca.DM(np.asarray(v, float)))
+    mtimes, cross, dot, sqrt = (staticmethod(f) for f in (ca.mtimes, ca.cross, ca.dot, ca.sqrt))
+    vcat = staticmethod(lambda *a: ca.vertcat(*a))
+    rows = staticmethod(lambda *r: ca.vertcat(*[ca.horzcat(*x) for x in r]))
+
+
+class NumpyOps:
+    """The same operations on NumPy arrays (the plain-Python baseline of the benchmarks)."""
+
+    const = staticmethod(lambda v: np.asarray(v, float))
+    mtimes, cross, dot, sqrt = (staticmethod(f) for f in (np.dot, np.cross, np.dot, np.sqrt))
+    vcat = staticmethod(lambda *a: np.concatenate([np.atleast_1d(np.asarray(v, float)).ravel() for v in a]))
+    rows = staticmethod(lambda *r: np.array([[float(np.squeeze(e)) for e in x] for x in r]))
+
+
+def _quat_R(q, ops=CasadiOps):
     w, x, y, z = q[0], q[1], q[2], q[3]
-    n = ca.sqrt(w * w + x * x + y * y + z * z)
+    n = ops.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / n, x / n, y / n, z / n
-    return ca.vertcat(ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-                      ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-                      ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+    return ops.rows((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+                    (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+                    (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
 
 
 @dataclass(frozen=True)
@@ -86,81 +104,110 @@ PLANT_OUTPUTS = (("p_e_m", 3), ("dp_e_m", 3), ("g_m", 3), ("a_m", 3), ("omega_m"
 OUTPUT, N_OUTPUT = _slices(PLANT_OUTPUTS)
 
 
-@cache
-def build_plant(params: Params) -> Plant:
-    qp, o = params.quadrotor, params.object
+def subsystem_models(params: Params) -> dict:
+    """The SymbolicFunctions the plant is assembled from."""
+    return {"quad": quadrotor.quad_dynamics(params), "fd": delta.delta_forward_dynamics(params),
+            "gd": gripper.gripper_dynamics(params), "wall": contact.contact_force(params.contact)}
+
+
+def assemble(params: Params, ops, fns: dict, x, u, par):
+    """x' and the plant outputs for state x, inputs u and tick parameters par, with the subsystem
+    functions ``fns`` (name -> callable returning the outputs in port order) and the operations ``ops``
+    (``CasadiOps`` or ``NumpyOps``). Returns (x', out, quantities the energy needs)."""
+    o = params.object
     g = params.environment.gravity
     m_o, R_o = params.payload.object_mass, o.radius
     m_grip = params.payload.gripper_mass
-    quad = to_casadi(quadrotor.quad_dynamics(params))
-    fd = to_casadi(delta.delta_forward_dynamics(params))
-    gd = to_casadi(gripper.gripper_dynamics(params))
-    wall = to_casadi(contact.contact_force(params.contact))
-    R_m_b = ca.DM(rpy_matrix(params.mount.rpy_m_b))
-    p_m_b = ca.DM(list(params.mount.p_m_b))
-    n_w = ca.DM(list(o.wall_normal_i))
-    mount = ca.DM(list(o.position_i))
+    quad, fd, gd, wall = fns["quad"], fns["fd"], fns["gd"], fns["wall"]
+    R_m_b = ops.const(rpy_matrix(params.mount.rpy_m_b))
+    p_m_b = ops.const(list(params.mount.p_m_b))
+    n_w = ops.const(list(o.wall_normal_i))
+    mount = ops.const(list(o.position_i))
     wall_point = mount - R_o * n_w          # the object's back touches the wall at its mount
     t1 = np.cross([0.0, 0.0, 1.0], list(o.wall_normal_i))
     if np.linalg.norm(t1) < 1e-6:
         t1 = np.cross([1.0, 0.0, 0.0], list(o.wall_normal_i))
-    t1 = ca.DM(t1 / np.linalg.norm(t1))
-    t2 = ca.cross(n_w, t1)
-    e_z = ca.DM([0.0, 0.0, 1.0])
-    zero3 = ca.DM.zeros(3)
+    t1 = t1 / np.linalg.norm(t1)
+    t2 = ops.const(np.cross(list(o.wall_normal_i), t1))
+    t1 = ops.const(t1)
+    e_z = ops.const([0.0, 0.0, 1.0])
+    zero3 = ops.const([0.0, 0.0, 0.0])
 
-    x, u, par = ca.SX.sym("x", N_STATE), ca.SX.sym("u", N_INPUT), ca.SX.sym("par", N_PARAM)
     X = {k: x[s] for k, s in STATE.items()}
     U = {k: u[s] for k, s in INPUT.items()}
     P = {k: par[s] for k, s in PARAM.items()}
-    R_b = _quat_R(X["q_b_i"])
-    R_e = ca.mtimes(R_b, R_m_b)
+    R_b = _quat_R(X["q_b_i"], ops)
+    R_e = ops.mtimes(R_b, R_m_b)
     w_b = X["omega_b"]
-    g_m = ca.mtimes(R_e.T, g * e_z)
+    g_m = ops.mtimes(R_e.T, g * e_z)
     # the delta's kinematics and arm force (independent of the base acceleration)
     _, p_e, dp_e, f_act, st = fd(X["theta"], X["dtheta"], U["tau_man"], g_m, zero3, zero3, zero3, m_grip, zero3)
-    r_b = p_m_b + ca.mtimes(R_m_b, p_e)
-    p_e_i = X["p_b_i"] + ca.mtimes(R_b, r_b)
-    v_e_i = X["v_b_i"] + ca.mtimes(R_b, ca.cross(w_b, r_b) + ca.mtimes(R_m_b, dp_e))
-    w_e = ca.mtimes(R_m_b.T, w_b)
+    r_b = p_m_b + ops.mtimes(R_m_b, p_e)
+    p_e_i = X["p_b_i"] + ops.mtimes(R_b, r_b)
+    v_e_i = X["v_b_i"] + ops.mtimes(R_b, ops.cross(w_b, r_b) + ops.mtimes(R_m_b, dp_e))
+    w_e = ops.mtimes(R_m_b.T, w_b)
     # the object relative to the hand, the contacts
-    c_e = ca.mtimes(R_e.T, X["p_o_i"] - p_e_i)
-    dc_e = ca.mtimes(R_e.T, X["v_o_i"] - v_e_i) - ca.cross(w_e, c_e)
-    w_rel = ca.mtimes(R_e.T, X["omega_o_i"]) - w_e
+    c_e = ops.mtimes(R_e.T, X["p_o_i"] - p_e_i)
+    dc_e = ops.mtimes(R_e.T, X["v_o_i"] - v_e_i) - ops.cross(w_e, c_e)
+    w_rel = ops.mtimes(R_e.T, X["omega_o_i"]) - w_e
     dds, ddq, tension, pens, f_n, f_obj, M_obj, M_hand = gd(X["s"], X["ds"], X["q"], X["dq"], U["tau_m"],
                                                             c_e, dc_e, w_rel)
     # the UAV under the manipulator's base wrench: -f_act at the effector and the hand's moment
     f_man = -f_act
-    M_man = ca.cross(p_e, f_man) + M_hand
-    xq = quad(X["p_b_i"], X["v_b_i"], X["q_b_i"], w_b, U["f"], f_man, M_man)
+    M_man = ops.cross(p_e, f_man) + M_hand
+    xq = quad(X["p_b_i"], X["v_b_i"], X["q_b_i"], w_b, U["f"], f_man, M_man)[0]
     dv_b, dw_b = xq[3:6], xq[10:13]
-    a_b = ca.mtimes(R_b.T, dv_b) + ca.cross(dw_b, p_m_b) + ca.cross(w_b, ca.cross(w_b, p_m_b))
-    a_m = ca.mtimes(R_m_b.T, a_b)
-    dw_m = ca.mtimes(R_m_b.T, dw_b)
+    a_b = ops.mtimes(R_b.T, dv_b) + ops.cross(dw_b, p_m_b) + ops.cross(w_b, ops.cross(w_b, p_m_b))
+    a_m = ops.mtimes(R_m_b.T, a_b)
+    dw_m = ops.mtimes(R_m_b.T, dw_b)
     f_ext = -f_obj
     ddth = fd(X["theta"], X["dtheta"], U["tau_man"], g_m, a_m, w_e, dw_m, m_grip, f_ext)[0]
     # the object: gravity, the hand, the wall (Hunt-Crossley with friction), the clip while it holds
-    gap = ca.dot(X["p_o_i"] - wall_point, n_w)
+    gap = ops.dot(X["p_o_i"] - wall_point, n_w)
     wall_pen = R_o - gap
-    v_surf = X["v_o_i"] + ca.cross(X["omega_o_i"], -R_o * n_w)
-    f_wall_c = wall(wall_pen, -ca.dot(X["v_o_i"], n_w), ca.vertcat(ca.dot(v_surf, t1), ca.dot(v_surf, t2)))
+    v_surf = X["v_o_i"] + ops.cross(X["omega_o_i"], -R_o * n_w)
+    f_wall_c = wall(wall_pen, -ops.dot(X["v_o_i"], n_w), ops.vcat(ops.dot(v_surf, t1), ops.dot(v_surf, t2)))[0]
     # fh_contact_force gives the wall's force on the object along (t1, t2, n) for the sliding velocity
     # of the wall over the object, which is -v_surf
     f_wall = f_wall_c[2] * n_w - f_wall_c[0] * t1 - f_wall_c[1] * t2
     f_clip = P["attached"] * (-o.holder_stiffness * (X["p_o_i"] - mount) - o.holder_damping * X["v_o_i"])
-    F_o = m_o * g * e_z + ca.mtimes(R_e, f_obj) + f_wall + f_clip
-    M_o = ca.mtimes(R_e, M_obj) + ca.cross(-R_o * n_w, f_wall - f_wall_c[2] * n_w)
-    pull = ca.dot(f_clip, -n_w)
+    F_o = m_o * g * e_z + ops.mtimes(R_e, f_obj) + f_wall + f_clip
+    M_o = ops.mtimes(R_e, M_obj) + ops.cross(-R_o * n_w, f_wall - f_wall_c[2] * n_w)
+    pull = ops.dot(f_clip, -n_w)
     # port work (paper (13) per loop): d_uav = R R_m_b f_man - m_stack_ff g e_z; d_man = f_ext -
     # (m_payload_ff - m_grip) g_m - m_grip a_base; d_grip = T_ff - T
-    a_base = a_m + ca.cross(dw_m, p_e) + ca.cross(w_e, ca.cross(w_e, p_e) + 2 * dp_e)
-    d_uav = ca.mtimes(R_e, f_man) - P["m_stack_ff"] * g * e_z
+    a_base = a_m + ops.cross(dw_m, p_e) + ops.cross(w_e, ops.cross(w_e, p_e) + 2 * dp_e)
+    d_uav = ops.mtimes(R_e, f_man) - P["m_stack_ff"] * g * e_z
     d_man = f_ext - (P["m_payload_ff"] - m_grip) * g_m - m_grip * a_base
-    xdot = ca.vertcat(xq, X["dtheta"], ddth, X["ds"], dds, X["dq"], ddq, X["v_o_i"], F_o / m_o,
-                      M_o / sphere_inertia(params),
-                      ca.dot(X["v_b_i"], d_uav), ca.dot(dp_e, d_man), X["ds"] * (P["T_ff"] - tension))
-    out = ca.vertcat(p_e, dp_e, g_m, a_m, w_e, dw_m, c_e, f_n, f_ext, pens, tension,
-                     pull, wall_pen, p_e_i, st, ca.mtimes(R_m_b, M_man) + ca.cross(p_m_b, ca.mtimes(R_m_b, f_man)))
+    xdot = ops.vcat(xq, X["dtheta"], ddth, X["ds"], dds, X["dq"], ddq, X["v_o_i"], F_o / m_o,
+                    M_o / sphere_inertia(params),
+                    ops.dot(X["v_b_i"], d_uav), ops.dot(dp_e, d_man), X["ds"] * (P["T_ff"] - tension))
+    out = ops.vcat(p_e, dp_e, g_m, a_m, w_e, dw_m, c_e, f_n, f_ext, pens, tension, pull, wall_pen, p_e_i, st,
+                   ops.mtimes(R_m_b, M_man) + ops.cross(p_m_b, ops.mtimes(R_m_b, f_man)))
+    return xdot, out, {"v_e_i": v_e_i, "p_e_i": p_e_i, "pens": pens, "tension": tension, "wall_pen": wall_pen,
+                       "mount": mount}
+
+
+@cache
+def build_plant(params: Params) -> Plant:
+    qp, o = params.quadrotor, params.object
+    g = params.environment.gravity
+    m_o, m_grip = params.payload.object_mass, params.payload.gripper_mass
+
+    def wrap(f):
+        def call(*a):
+            r = f(*a)
+            return r if isinstance(r, tuple) else (r,)
+        return call
+
+    fns = {k: wrap(to_casadi(sf)) for k, sf in subsystem_models(params).items()}
+    x, u, par = ca.SX.sym("x", N_STATE), ca.SX.sym("u", N_INPUT), ca.SX.sym("par", N_PARAM)
+    xdot, out, q = assemble(params, CasadiOps, fns, x, u, par)
+    X = {k: x[s] for k, s in STATE.items()}
+    P = {k: par[s] for k, s in PARAM.items()}
+    w_b = X["omega_b"]
+    v_e_i, p_e_i, pens, tension, wall_pen, mount = (q[k] for k in ("v_e_i", "p_e_i", "pens", "tension",
+                                                                    "wall_pen", "mount"))
     rhs = ca.Function("fh_plant", [x, u, par], [xdot, out], ["x", "u", "par"], ["xdot", "out"], {"cse": True})
 
     # mechanical energy (J): kinetic, gravity (F_i z down), springs, contacts, the clip

@@ -1,0 +1,88 @@
+"""The peer of the compiled mission simulation: the same plant (``sim.plant.assemble`` on NumPy, the
+subsystem models through ``sympy.lambdify`` with their own intermediates as the CSE) integrated with
+``scipy.integrate.solve_ivp`` (RK45, rtol 1e-6, atol 1e-9), tick by tick, under the inputs the compiled
+run's controllers applied (its zero-order-hold log): the same plant, the same inputs, no Python-free loop.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import sympy as sp
+from scipy.integrate import solve_ivp
+
+from flyinghand_sym.sim import run
+from flyinghand_sym.sim.plant import N_PARAM, PARAM, NumpyOps, assemble, subsystem_models
+
+
+def lambdified(sf):
+    """sf as a NumPy callable returning its outputs in port order (flat, column-major)."""
+    flat_in = [s for p in sf.inputs for s in p.value]
+    sizes = [p.size for p in sf.inputs]
+    outs = [p.value for p in sf.outputs]
+    flat_out = [m[i, j] for m in outs for j in range(m.cols) for i in range(m.rows)]
+    chain = list(sf.intermediates)
+    lam = sp.lambdify(flat_in, flat_out, modules="math", cse=lambda exprs: (chain, list(exprs)))
+    cuts = np.cumsum([0] + [m.rows * m.cols for m in outs])
+
+    def call(*args):
+        vals = []
+        for a, n in zip(args, sizes):
+            vals.extend(np.ravel(np.asarray(a, float))[:n] if n > 1 else [float(np.ravel(np.asarray(a, float))[0])])
+        r = np.array(lam(*vals), float)
+        return tuple(r[cuts[k]:cuts[k + 1]] for k in range(len(outs)))
+    return call
+
+
+def baseline_run(params, res, start: float, horizon: float) -> dict:
+    """Replay the compiled run ``res`` from ``start`` for ``horizon`` seconds with the baseline, from
+    the compiled run's state at ``start``."""
+    t0 = time.perf_counter()
+    fns = {k: lambdified(sf) for k, sf in subsystem_models(params).items()}
+    build = time.perf_counter() - t0
+    tick = res.timing.tick
+    k0, n_ticks = int(round(start / tick)), int(round(horizon / tick))
+    hold, xs = res.log[run.LOG_HOLD], res.log[run.LOG_X]
+    x = run.initial_state(params, res.mission) if k0 == 0 else xs[:, k0 - 1].copy()
+    nfev = 0
+    t0 = time.perf_counter()
+    for k in range(k0, k0 + n_ticks):
+        # the inputs held over tick k are the ones logged at its end (set at its start)
+        u = np.concatenate([hold[run.HOLD["f"], k], hold[run.HOLD["tau_man"], k], hold[run.HOLD["tau_m"], k]])
+        par = np.zeros(N_PARAM)
+        par[PARAM["attached"]] = hold[run.HOLD["attached"], k - 1][0] if k else 1.0
+        sol = solve_ivp(lambda t, xx: assemble(params, NumpyOps, fns, xx, u, par)[0], (0.0, tick), x,
+                        method="RK45", rtol=1e-6, atol=1e-9)
+        nfev += sol.nfev
+        x = sol.y[:, -1]
+    wall = time.perf_counter() - t0
+    ref = xs[:, k0 + n_ticks - 1]
+    return {"start_s": start, "horizon_s": horizon, "wall_s": wall, "lambdify_build_s": build,
+            "rhs_evaluations": nfev, "real_time_factor": horizon / wall,
+            "uav_position_difference_m": float(np.linalg.norm(x[run.STATE["p_b_i"]] - ref[run.STATE["p_b_i"]])),
+            "object_position_difference_m": float(np.linalg.norm(x[run.STATE["p_o_i"]] - ref[run.STATE["p_o_i"]]))}
+
+
+def sim_bench(params) -> dict:
+    """The compiled default mission (cold: build and compile; warm: the run) against the baseline on a
+    free-flight window and a grasp window of the same run; the baseline's whole-mission time is
+    projected from the two windows by the time the mission spends in contact."""
+    from flyinghand_sym.sim.mission import load_mission
+
+    mission = load_mission()
+    t0 = time.perf_counter()
+    res = run.simulate(params, mission)
+    cold = time.perf_counter() - t0
+    warm = [run.simulate(params, mission).wall_time_s for _ in range(2)]
+    free = baseline_run(params, res, 1.0, 1.0)
+    grasp = baseline_run(params, res, 8.0, 0.2)
+    in_contact = float(np.mean(np.max(res.out("f_n"), axis=0) > 0) * mission.duration)
+    projected = (mission.duration - in_contact) / free["real_time_factor"] + in_contact / grasp["real_time_factor"]
+    compiled_s = min(warm)
+    return {"compiled": {"wall_s": compiled_s, "cold_s": cold, "real_time_factor": mission.duration / compiled_s,
+                         "rk4_step_s": res.timing.step, "steps_per_tick": res.timing.substeps},
+            "baseline_free_flight": free, "baseline_grasp": grasp, "contact_time_s": in_contact,
+            "baseline_projected_wall_s": projected,
+            "baseline_projected_real_time_factor": mission.duration / projected,
+            "ratio": projected / compiled_s}
