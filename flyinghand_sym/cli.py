@@ -78,15 +78,22 @@ def _manifest_hash(root: Path) -> str | None:
         return None
 
 
-def cmd_verify(args) -> None:
-    from .verify.manipulator import verify_manipulator
-    from .verify.report import write_verification
+def verify_all(params: Params) -> dict:
+    """Every subsystem's verification (the same results for verify and report)."""
+    from .verify.attitude import verify_attitude
     from .verify.gripper import verify_gripper
+    from .verify.manipulator import verify_manipulator
     from .verify.uav import verify_uav
 
+    return {"uav": verify_uav(params, progress=_say), "attitude": verify_attitude(params, progress=_say),
+            "manipulator": verify_manipulator(params, progress=_say), "gripper": verify_gripper(params, progress=_say)}
+
+
+def cmd_verify(args) -> None:
+    from .verify.report import write_verification
+
     params = _params(args)
-    res = {"manipulator": verify_manipulator(params, progress=_say), "uav": verify_uav(params, progress=_say),
-           "gripper": verify_gripper(params, progress=_say)}
+    res = verify_all(params)
     paths = write_verification(params, res, Path(args.json), _manifest_hash(Path(args.generated)))
     verdict = "pass" if all(r["verdict"] == "pass" for r in res.values()) else "fail"
     _say(f"verification verdict: {verdict}; wrote {', '.join(str(p) for p in paths[-2:])} and {len(paths) - 2} plots")

@@ -24,7 +24,7 @@ from ..models.contact import grasp_matrix
 from ..models.environment import NAMES
 from ..models.gripper import close_on_object
 from ..params import Params
-from . import linear, passivity
+from .loop import analyse_loop, lemma_6_7, storage_proof
 
 CONE_EDGES = 8
 
@@ -137,18 +137,8 @@ def verify_gripper(params: Params, progress=None) -> dict:
     gains = design_gains(gp.actuator_mass, params.gains.gripper)
     T = 1.0 / params.firmware.loop_rate
     say("gripper: tendon-coordinate loop (13) per state")
-    import sympy as sp
-
-    s_, ds_, s_ref_, d_, K_, D_, m_ = sp.symbols("s ds s_ref d K_h D_h m_h", real=True)
-    ddp = sp.Matrix([(d_ - K_ * (s_ - s_ref_) - D_ * ds_) / m_])
-    proof = passivity.prove_storage_identity(m_, [K_], [D_], [s_], [ds_], [s_ref_], [d_], ddp)
-    sys = linear.loop_ss(gp.actuator_mass, [gains.stiffness], [gains.damping])
-    idx = passivity.passivity_indices(sys)
-    obs, rank_o, n = linear.zero_state_observable(sys)
-    wn, zeta, _ = linear.damping(sys)
-    sd = linear.sampled_loop(gp.actuator_mass, [gains.stiffness], [gains.damping], T)
-    rho = linear.spectral_radius(sd)
-    t_max = linear.max_stable_sample_time(gp.actuator_mass, [gains.stiffness], [gains.damping])
+    loop = analyse_loop(gp.actuator_mass, [gains.stiffness], [gains.damping], T, params.firmware.loop_rate,
+                        storage_proof(1, ("s", "ds", "s_ref", "d", "K_h", "D_h", "m_h")))
     say("gripper: default grasp (closing statics, G, force closure, largest pull)")
     grasp = default_grasp(params)
     G = grasp["G"]
@@ -156,31 +146,24 @@ def verify_gripper(params: Params, progress=None) -> dict:
     fc = force_closure(G, grasp["in_contact"], params.contact.friction)
     pull = max_pull(G, grasp["normal_forces"], params.contact.friction)
     ff = weight_feedforward(params, grasp)
-    reasons = passivity.loop_reasons(proof, idx, obs)
-    if rho >= 1:
-        reasons.append(f"sampled gripper loop unstable at T = {T:g} s")
+    reasons = list(loop["reasons"])
     if not fc["force_closure"]:
         reasons.append("the default grasp is not force closure")
     if not (pull >= params.object.release_force):
         reasons.append(f"the grasp holds {pull:.3g} N before slipping, less than the release force "
                        f"{params.object.release_force:g} N")
-    loop = {"stiffness": gains.stiffness, "damping": gains.damping, "ofp_index": idx.ofp_index,
-            "ifp_index": idx.ifp_index, "poles": linear.poles(sys), "zero_state_observable": obs,
-            "discrete": {"sample_time_s": T, "spectral_radius": rho, "max_stable_sample_time_s": t_max}}
+    summary = {"stiffness": gains.stiffness, "damping": gains.damping, "ofp_index": loop["ofp_index"],
+               "ifp_index": loop["ifp_index"], "poles": loop["poles"], "zero_state_observable": loop["zero_state_observable"],
+               "discrete": {k: loop["discrete"][k] for k in ("sample_time_s", "spectral_radius", "max_stable_sample_time_s")}}
     return {
         "paper": "(11), (12), (13), (4)",
         "closed_loop": "m_h s'' + D_h s' + K_h (s - s*) = d  (tendon coordinate)",
         "mass_kg": gp.actuator_mass, "natural_frequency_rad_s": gains.natural_frequency,
         "damping_ratio_design": gains.damping_ratio,
         "stiffness": gains.stiffness, "stiffness_unit": "N/m", "damping": gains.damping, "damping_unit": "N*s/m",
-        "storage_function": sp.latex(proof.V), "storage_identity_proven": proof.holds,
-        "ofp_index": idx.ofp_index, "ifp_index": idx.ifp_index, "passive": idx.passive,
-        "zero_state_observable": obs, "observability_rank": rank_o, "n_states": n,
-        "poles": linear.poles(sys), "natural_frequency": float(wn[0]), "damping_ratio": float(zeta[0]),
-        "discrete": {"sample_time_s": T, "loop_rate_hz": params.firmware.loop_rate, "delay_samples": 1,
-                     "hold": "zero-order", "poles": np.linalg.eigvals(sd.A), "spectral_radius": rho,
-                     "max_stable_sample_time_s": t_max, "sample_time_margin": t_max / T},
-        "states": {name: dict(loop, feed_forward_tension_N=ff["T_ff_N"] if name == "aerial_grasp" else 0.0)
+        **{k: v for k, v in loop.items() if k != "reasons"},
+        "lemma_6_7": lemma_6_7(loop, "s = s*, s' = 0"),
+        "states": {name: dict(summary, feed_forward_tension_N=ff["T_ff_N"] if name == "aerial_grasp" else 0.0)
                    for name in NAMES.values()},
         "weight_feedforward": {k: v for k, v in ff.items() if k != "contact_forces"},
         "grasp": {"closing_tension_N": gp.closing_tension, "joint_angles_rad": grasp["closing"]["q"][:2].tolist(),

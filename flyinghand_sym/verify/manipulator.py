@@ -19,11 +19,13 @@ import sympy as sp
 from ..codegen.to_casadi import to_casadi
 from ..control.impedance import design_gains, impedance_law
 from ..control.manipulator import manipulator_control
+from ..control.uav import STATES, stack_mass
 from ..frames import hover_gravity_m, vec
 from ..models import delta as dm
 from ..params import Params
 from ..workspace import Delta, sample_workspace
 from . import linear, passivity
+from .loop import analyse_loop, lemma_6_7
 
 IFP_TOL = passivity.IFP_TOL
 POLE_RTOL = 1e-6  # workspace linearisation vs design
@@ -129,22 +131,28 @@ def verify_manipulator(params: Params, progress=None) -> dict:
     T = 1.0 / params.firmware.loop_rate
     say("manipulator: symbolic closed loop and storage function")
     sym = symbolic_closed_loop()
-    say("manipulator: passivity indices (python-control + cvxopt)")
+    say("manipulator: passivity indices (python-control + cvxopt), poles, sampled loop")
     m_nom = d.mass  # the paper's loop: the lumped manipulator mass
-    sys = linear.loop_ss(m_nom, [gains.stiffness] * 3, [gains.damping] * 3)
-    idx = passivity.passivity_indices(sys)
-    obs, rank, nstates = linear.zero_state_observable(sys)
-    s = _loop_summary(m_nom, gains.stiffness, gains.damping, T)
+    loop = analyse_loop(m_nom, [gains.stiffness] * 3, [gains.damping] * 3, T, params.firmware.loop_rate, sym["proof"])
+    say("manipulator: the loop per hybrid state (the payload it carries)")
+    states = {}
+    for name, st in STATES.items():
+        m_pl = stack_mass(params, st) - d.mass
+        ls = _loop_summary(d.mass + m_pl, gains.stiffness, gains.damping, T)
+        idx_s = passivity.passivity_indices(linear.loop_ss(d.mass + m_pl, [gains.stiffness] * 3, [gains.damping] * 3))
+        states[name] = {"payload_kg": m_pl, "poles": ls["poles"], "natural_frequency": ls["natural_frequency"],
+                        "damping_ratio": ls["damping_ratio"], "ofp_index": idx_s.ofp_index,
+                        "spectral_radius": ls["spectral_radius"],
+                        "max_stable_sample_time_s": ls["max_stable_sample_time_s"],
+                        "contact": "the object on the wall through the grasp (external force d)" if st == 1 else ""}
     say("manipulator: payload sweep")
     pay = payload_sweep(params)
     say("manipulator: workspace sweep (nonlinear loop linearised)")
     ws = workspace_sweep(params, params.verify.workspace_samples, np.random.default_rng(42))
     reasons = [] if sym["residual_is_zero"] else ["closed loop does not reduce to (13)"]
-    reasons += passivity.loop_reasons(sym["proof"], idx, obs)
-    if np.max(s["poles"].real) >= 0:
+    reasons += loop["reasons"]
+    if np.max(loop["poles"].real) >= 0:
         reasons.append("continuous loop unstable")
-    if s["spectral_radius"] >= 1:
-        reasons.append(f"sampled loop unstable at T = {T:g} s (spectral radius {s['spectral_radius']:.4f})")
     if any(r["spectral_radius"] >= 1 for r in pay):
         worst = max(pay, key=lambda r: r["spectral_radius"])
         reasons.append(f"sampled loop unstable with payload {worst['payload_kg']:.3g} kg")
@@ -160,24 +168,11 @@ def verify_manipulator(params: Params, progress=None) -> dict:
         "damping_ratio_design": gains.damping_ratio,
         "stiffness": gains.stiffness, "stiffness_unit": "N/m",
         "damping": gains.damping, "damping_unit": "N*s/m",
-        "storage_function": sp.latex(sym["proof"].V),
+        **{k: v for k, v in loop.items() if k != "reasons"},
         "storage_identity": "dV/dt = p'^T d - p'^T D p'",
-        "storage_identity_proven": sym["proof"].holds,
         "closed_loop_derived": sym["residual_is_zero"],
-        "ofp_index": idx.ofp_index, "ofp_expected": gains.damping,
-        "ofp_margin": None if idx.ofp_index is None else idx.ofp_index,
-        "ofp_note": idx.ofp_note,
-        "ifp_index": idx.ifp_index, "ifp_note": idx.ifp_note, "ifp_tolerance": IFP_TOL,
-        "passive": idx.passive,
-        "zero_state_observable": obs, "observability_rank": rank, "n_states": nstates,
-        "lemma_6_7": ("output strictly passive and zero-state observable with a positive definite storage "
-                      "function: the origin (p = p*, p' = 0) is asymptotically stable for d = 0")
-        if (obs and idx.ofp_index and idx.ofp_index > 0) else "conditions of Lemma 6.7 not met",
-        "poles": s["poles"], "natural_frequency": s["natural_frequency"], "damping_ratio": s["damping_ratio"],
-        "discrete": {"sample_time_s": T, "loop_rate_hz": params.firmware.loop_rate, "delay_samples": 1,
-                     "hold": "zero-order", "poles": s["discrete_poles"], "spectral_radius": s["spectral_radius"],
-                     "max_stable_sample_time_s": s["max_stable_sample_time_s"],
-                     "sample_time_margin": s["max_stable_sample_time_s"] / T},
+        "lemma_6_7": lemma_6_7(loop, "p = p*, p' = 0"),
+        "states": states,
         "payload_sweep": pay,
         "workspace_sweep": ws,
         "verdict": "pass" if not reasons else "fail",

@@ -15,14 +15,13 @@ hover: an independent check of the hand-derived model.
 from __future__ import annotations
 
 import numpy as np
-import sympy as sp
 
 from ..codegen.to_casadi import evaluate
 from ..control.impedance import design_attitude_gains, design_gains
 from ..control.uav import STATES, stack_mass, uav_control
-from ..frames import vec
 from ..params import Params
-from . import linear, passivity
+from . import linear
+from .loop import analyse_loop, lemma_6_7, storage_proof
 
 TIME_SCALE_MIN = 5.0  # attitude natural frequency over the position loop's
 
@@ -125,18 +124,9 @@ def verify_uav(params: Params, progress=None) -> dict:
     gains = design_gains(q.mass, params.gains.uav)
     T = 1.0 / q.control_rate
     say("uav: translational loop (13): storage function, passivity, poles, sampled loop")
-    p, dp, p_ref, d = vec("p"), vec("dp"), vec("p_ref"), vec("d")
-    K, D = vec("K"), vec("D")
-    m = sp.Symbol("m_uav", positive=True)
-    ddp = sp.Matrix([(d[i] - K[i] * (p[i] - p_ref[i]) - D[i] * dp[i]) / m for i in range(3)])
-    proof = passivity.prove_storage_identity(m, K, D, p, dp, p_ref, d, ddp)
-    sys = linear.loop_ss(q.mass, [gains.stiffness] * 3, [gains.damping] * 3)
-    idx = passivity.passivity_indices(sys)
-    obs, rank, n = linear.zero_state_observable(sys)
-    wn, zeta, _ = linear.damping(sys)
-    sd = linear.sampled_loop(q.mass, [gains.stiffness] * 3, [gains.damping] * 3, T)
-    rho = linear.spectral_radius(sd)
-    t_max = linear.max_stable_sample_time(q.mass, [gains.stiffness] * 3, [gains.damping] * 3)
+    loop = analyse_loop(q.mass, [gains.stiffness] * 3, [gains.damping] * 3, T, q.control_rate,
+                        storage_proof(3, ("p", "dp", "p_ref", "d", "K", "D", "m_uav")))
+    wn = [loop["natural_frequency"]]
 
     say("uav: attitude loop and time-scale separation")
     K_R, K_w = design_attitude_gains(q.inertia, params.gains.attitude)
@@ -157,9 +147,7 @@ def verify_uav(params: Params, progress=None) -> dict:
         cascade[name] = {"payload_kg": m_pl, "poles": ev[np.lexsort((ev.imag, ev.real))],
                          "max_real_pole": float(np.max(ev.real)), "stable": bool(np.max(ev.real) < 0),
                          "coupled_nonlinear": {k: v for k, v in lin.items() if k != "A"}}
-    reasons = passivity.loop_reasons(proof, idx, obs)
-    if rho >= 1:
-        reasons.append(f"sampled position loop unstable at T = {T:g} s")
+    reasons = list(loop["reasons"])
     if ratio < TIME_SCALE_MIN:
         reasons.append(f"attitude loop only {ratio:.2f}x faster than the position loop (< {TIME_SCALE_MIN:g}x)")
     for name, h in hover.items():
@@ -178,14 +166,8 @@ def verify_uav(params: Params, progress=None) -> dict:
         "mass_kg": q.mass, "natural_frequency_rad_s": gains.natural_frequency,
         "damping_ratio_design": gains.damping_ratio,
         "stiffness": gains.stiffness, "stiffness_unit": "N/m", "damping": gains.damping, "damping_unit": "N*s/m",
-        "storage_function": sp.latex(proof.V), "storage_identity_proven": proof.holds,
-        "ofp_index": idx.ofp_index, "ofp_expected": gains.damping, "ofp_note": idx.ofp_note,
-        "ifp_index": idx.ifp_index, "ifp_note": idx.ifp_note, "passive": idx.passive,
-        "zero_state_observable": obs, "observability_rank": rank, "n_states": n,
-        "poles": linear.poles(sys), "natural_frequency": float(wn[0]), "damping_ratio": float(zeta[0]),
-        "discrete": {"sample_time_s": T, "loop_rate_hz": q.control_rate, "delay_samples": 1, "hold": "zero-order",
-                     "poles": np.linalg.eigvals(sd.A), "spectral_radius": rho, "max_stable_sample_time_s": t_max,
-                     "sample_time_margin": t_max / T},
+        **{k: v for k, v in loop.items() if k != "reasons"},
+        "lemma_6_7": lemma_6_7(loop, "p = p*, p' = 0"),
         "attitude": {"K_R": K_R, "K_R_unit": "N*m/rad", "K_w": K_w, "K_w_unit": "N*m*s/rad",
                      "natural_frequency_rad_s": params.gains.attitude.natural_frequency,
                      "damping_ratio": params.gains.attitude.damping_ratio, "poles": att_poles,

@@ -1,0 +1,77 @@
+"""The analysis every impedance loop (13) gets: m x'' + D x' + K (x - x*) = d per axis, input d, output x'.
+
+``analyse_loop`` proves the storage identity (SymPy), computes the OFP/IFP indices (python-control +
+cvxopt), zero-state observability, poles, damping, bandwidth, the loop sampled at its implementation rate
+(zero-order hold, one sample of delay), its largest stable sample time and a sample-time sweep; it
+returns the keys the verification JSON uses for every loop and the failing criteria.
+"""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+import sympy as sp
+
+from . import linear, passivity
+
+
+def storage_proof(n_axes: int, names: tuple = ("p", "dp", "p_ref", "d", "K", "D", "m")):
+    """The symbolic loop (13) on n axes and its proven storage identity."""
+    x, dx, xr, d = (sp.Matrix(sp.symbols(f"{s}_0:{n_axes}", real=True)) for s in names[:4])
+    K, D = (sp.Matrix(sp.symbols(f"{s}_0:{n_axes}", positive=True)) for s in names[4:6])
+    m = sp.Symbol(names[6], positive=True)
+    ddx = sp.Matrix([(d[i] - K[i] * (x[i] - xr[i]) - D[i] * dx[i]) / m for i in range(n_axes)])
+    return passivity.prove_storage_identity(m, K, D, x, dx, xr, d, ddx)
+
+
+def sample_time_sweep(m: float, K, D, T: float, t_max: float, n: int = 60) -> dict:
+    """Spectral radius of the sampled loop over T from T/20 to 1.5 max(T, t_max) (log spaced)."""
+    hi = 1.5 * max(T, t_max if np.isfinite(t_max) else T)
+    ts = np.geomspace(T / 20, hi, n)
+    return {"sample_time_s": ts, "spectral_radius": np.array([linear.spectral_radius(linear.sampled_loop(m, K, D, t))
+                                                             for t in ts])}
+
+
+def bandwidth(m: float, K: float, D: float) -> float:
+    """-3 dB bandwidth (rad/s) of the setpoint-to-position response K / (m s^2 + D s + K)."""
+    return float(ct.bandwidth(ct.tf([K], [m, D, K])))
+
+
+def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bool = True) -> dict:
+    K, D = list(np.atleast_1d(np.asarray(K, float))), list(np.atleast_1d(np.asarray(D, float)))
+    proof = proof if proof is not None else storage_proof(len(K))
+    sys = linear.loop_ss(m, K, D)
+    idx = passivity.passivity_indices(sys)
+    obs, rank, n = linear.zero_state_observable(sys)
+    wn, zeta, _ = linear.damping(sys)
+    sd = linear.sampled_loop(m, K, D, T)
+    rho = linear.spectral_radius(sd)
+    t_max = linear.max_stable_sample_time(m, K, D)
+    reasons = passivity.loop_reasons(proof, idx, obs)
+    if rho >= 1:
+        reasons.append(f"sampled loop unstable at T = {T:g} s (spectral radius {rho:.4g})")
+    out = {
+        "storage_function": sp.latex(proof.V), "storage_identity_proven": proof.holds,
+        "ofp_index": idx.ofp_index, "ofp_expected": min(D), "ofp_note": idx.ofp_note,
+        "ofp_margin": (idx.ofp_index - 0.0) if idx.ofp_index is not None else None,
+        "ifp_index": idx.ifp_index, "ifp_note": idx.ifp_note, "ifp_tolerance": passivity.IFP_TOL,
+        "passive": idx.passive, "zero_state_observable": obs, "observability_rank": rank, "n_states": n,
+        "poles": linear.poles(sys), "natural_frequency": float(wn[0]), "damping_ratio": float(zeta[0]),
+        "bandwidth_rad_s": bandwidth(m, K[0], D[0]),
+        "discrete": {"sample_time_s": T, "loop_rate_hz": rate_hz, "delay_samples": 1, "hold": "zero-order",
+                     "poles": np.linalg.eigvals(sd.A), "spectral_radius": rho, "max_stable_sample_time_s": t_max,
+                     "sample_time_margin": t_max / T},
+        "reasons": reasons,
+    }
+    if sweep:
+        out["discrete"]["sweep"] = sample_time_sweep(m, K, D, T, t_max)
+    return out
+
+
+def lemma_6_7(loop: dict, origin: str) -> str:
+    """Khalil's Lemma 6.7 applied to a loop: output strictly passive (OFP index > 0) and zero-state
+    observable with a positive definite storage function make the origin asymptotically stable."""
+    if loop["zero_state_observable"] and loop["ofp_index"] is not None and loop["ofp_index"] > 0:
+        return ("output strictly passive and zero-state observable with a positive definite storage "
+                f"function: the origin ({origin}) is asymptotically stable for d = 0")
+    return "conditions of Lemma 6.7 not met"
