@@ -4,6 +4,7 @@ Commands (each takes --params FILE, a full or partial TOML over the defaults):
   generate [--check]      write (or check) generated/: host C, the Arduino library, MANIFEST.json
   derive [--check]        write (or check) derivations/
   verify --json FILE      passivity, poles, sampled loop, sweeps -> FILE + FILE.md + plots
+  report --out DIR        the passivity check report: report.html (self-contained), report.md + PNGs
   arduino --json FILE     build the Arduino library and example, run them in simavr -> figures
   simulate --out DIR      the mission (--mission FILE): time series, events, Fig. 3/4 style plots
   all                     derive, generate, arduino, verify, simulate with the default outputs
@@ -104,6 +105,21 @@ def cmd_verify(args) -> None:
         _say(f"failing criteria: {reasons}")
 
 
+def cmd_report(args) -> None:
+    from .verify.report import write_report
+
+    params = _params(args)
+    res = verify_all(params)
+    paths = write_report(params, res, Path(args.out), _manifest_hash(Path(args.generated)))
+    verdict = "pass" if all(r["verdict"] == "pass" for r in res.values()) else "fail"
+    _say(f"report verdict: {verdict}; wrote {args.out}/report.html, report.md, report.json and {len(paths) - 3} plots")
+    if verdict != "pass":
+        reasons = "; ".join(f"{k}: {', '.join(r['reasons'])}" for k, r in res.items() if r["verdict"] != "pass")
+        if args.strict:
+            raise CheckFailed(f"verification failed: {reasons}")
+        _say(f"failing criteria: {reasons}")
+
+
 def cmd_arduino(args) -> None:
     import tempfile
 
@@ -192,6 +208,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="derivations")
     p = add("verify", cmd_verify, "verify the closed loops; JSON + Markdown report with plots")
     p.add_argument("--json", required=True, metavar="FILE")
+    p.add_argument("--generated", default="generated", help="generated/ whose manifest hash the report names")
+    p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
+    p = add("report", cmd_report, "the passivity check report of the whole flying hand (HTML and Markdown)")
+    p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--generated", default="generated", help="generated/ whose manifest hash the report names")
     p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
     p = add("arduino", cmd_arduino, "build the Arduino library + example, run in simavr, write the figures")

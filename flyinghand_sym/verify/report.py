@@ -137,178 +137,17 @@ def loop_plots(res: dict, name: str) -> dict[str, bytes]:
     return out
 
 
-def _c(z) -> str:
-    z = complex(*z) if isinstance(z, (list, tuple)) else complex(z)
-    return f"{z.real:.4g} {'+' if z.imag >= 0 else '-'} {abs(z.imag):.4g}j"
-
-
-def manipulator_markdown(res: dict) -> str:
-    d = res["discrete"]
-    ws = res["workspace_sweep"]
-    poles = sorted({_c(p) for p in res["poles"]})
-    ofp = "not output strictly passive" if res["ofp_index"] is None else f"{res['ofp_index']:.6g} N*s/m"
-    ifp = "infeasible" if res["ifp_index"] is None else f"{res['ifp_index']:.3g} m/(N*s)"
-    rows = [
-        ("closed loop derived from the controller reduces to (13)", res["closed_loop_derived"], "true"),
-        ("dV/dt = p'^T d - p'^T D p' (SymPy)", res["storage_identity_proven"], "true"),
-        ("OFP index", ofp, f"> 0 (expected D = {res['ofp_expected']:.6g})"),
-        ("IFP index", ifp, f">= -{res['ifp_tolerance']:g}"),
-        ("zero-state observable", f"{res['zero_state_observable']} (rank {res['observability_rank']}/{res['n_states']})",
-         "full rank"),
-        ("largest real part of the poles", f"{max(complex(*p).real if isinstance(p, list) else p.real for p in res['poles']):.4g} 1/s", "< 0"),
-        (f"spectral radius at {d['loop_rate_hz']:g} Hz (ZOH, 1 delay)", f"{d['spectral_radius']:.6f}", "< 1"),
-        ("largest stable sample time", f"{1e3 * d['max_stable_sample_time_s']:.4g} ms "
-         f"({d['sample_time_margin']:.3g} x the firmware's)", f"> {1e3 * d['sample_time_s']:g} ms"),
-        ("workspace: linearised nonlinear loop vs design", f"{ws['max_pole_deviation_rel']:.2e} (relative)",
-         "<= 1e-6"),
-    ]
-    table = "\n".join(f"| {a} | {b} | {c} |" for a, b, c in rows)
-    pay = "\n".join(f"| {r['payload_kg']:.3g} | {r['natural_frequency_rad_s']:.4g} | {r['damping_ratio']:.4g} | "
-                    f"{r['ofp_index'] if r['ofp_index'] is None else round(r['ofp_index'], 6)} | "
-                    f"{r['spectral_radius']:.5f} | {1e3 * r['max_stable_sample_time_s']:.4g} |"
-                    for r in res["payload_sweep"])
-    reasons = "".join(f"\n- {r}" for r in res["reasons"]) or " none"
-    return f"""## Manipulator (paper (8)-(10), (13)): verdict **{res['verdict'].upper()}**
-
-Failing criteria:{reasons}
-
-Closed loop: `{res['closed_loop']}` with m = {res['mass_kg']:g} kg (lumped at the effector),
-designed from w = {res['natural_frequency_rad_s']:g} rad/s, z = {res['damping_ratio_design']:g}:
-**K = {res['stiffness']:.6g} N/m, D = {res['damping']:.6g} N*s/m** per axis.
-
-Storage function: $V = {res['storage_function']}$ ; {res['storage_identity']} (proven: {res['storage_identity_proven']}).
-
-| criterion | value | limit |
-|---|---|---|
-{table}
-
-Lemma 6.7 (Khalil): {res['lemma_6_7']}.
-
-Poles: {', '.join(poles)} (natural frequency {res['natural_frequency']:.4g} rad/s, damping ratio {res['damping_ratio']:.4g}).
-
-![poles](manipulator_poles.png)
-
-![admittance](manipulator_bode.png)
-
-![step](manipulator_step.png)
-
-### Payload sweep (payload mass carried at the effector, its inertia not compensated)
-
-| payload (kg) | w_n (rad/s) | damping ratio | OFP index (N*s/m) | spectral radius | largest stable T (ms) |
-|---|---|---|---|---|---|
-{pay}
-
-![payload](manipulator_payload.png)
-
-### Workspace sweep
-
-{ws['n_points']} setpoints sampled from the workspace (seeded); at each, the nonlinear loop (generated
-controller + delta forward dynamics, gravity on, gripper carried) linearised about its equilibrium.
-Largest relative pole deviation from the design: {ws['max_pole_deviation_rel']:.2e}; condition number
-of J in [{ws['condition_J_range'][0]:.3g}, {ws['condition_J_range'][1]:.3g}]; points where holding the
-payload saturates a motor: {ws['saturated_points']}.
-"""
-
-
-def uav_markdown(res: dict) -> str:
-    d, a = res["discrete"], res["attitude"]
-    ofp = "not output strictly passive" if res["ofp_index"] is None else f"{res['ofp_index']:.6g} N*s/m"
-    rows = [
-        ("dV/dt = p'^T d - p'^T D p' (SymPy)", res["storage_identity_proven"], "true"),
-        ("OFP index", ofp, f"> 0 (expected D = {res['ofp_expected']:.6g})"),
-        ("IFP index", f"{res['ifp_index']:.3g}" if res["ifp_index"] is not None else "infeasible", ">= -1e-06"),
-        ("zero-state observable", f"{res['zero_state_observable']} (rank {res['observability_rank']}/{res['n_states']})", "full rank"),
-        (f"spectral radius at {d['loop_rate_hz']:g} Hz (ZOH, 1 delay)", f"{d['spectral_radius']:.6f}", "< 1"),
-        ("largest stable sample time", f"{1e3 * d['max_stable_sample_time_s']:.4g} ms", f"> {1e3 * d['sample_time_s']:g} ms"),
-        ("attitude / position natural frequency", f"{a['time_scale_ratio']:.3g}", f">= {a['time_scale_required']:g}"),
-    ]
-    for name, h in res["hover"].items():
-        rows.append((f"hover thrust, {name}", f"{h['thrust_N']:.5g} N ({h['per_rotor_N']:.4g} N per rotor)",
-                     f"= weight {h['weight_N']:.5g} N"))
-    for name, c in res["cascade"].items():
-        rows.append((f"UAV + manipulator cascade, {name}", f"max Re = {c['max_real_pole']:.4g} 1/s", "< 0"))
-        cn = c["coupled_nonlinear"]
-        rows.append((f"coupled loop from the generated functions, linearised, {name}",
-                     f"max Re = {cn['max_real_pole']:.4g} 1/s", "< 0"))
-    table = "\n".join(f"| {x} | {y} | {z} |" for x, y, z in rows)
-    reasons = "".join(f"\n- {r}" for r in res["reasons"]) or " none"
-    return f"""## UAV (paper (5), (6), (13)): verdict **{res['verdict'].upper()}**
-
-Failing criteria:{reasons}
-
-Closed loop: `{res['closed_loop']}` with m_uav = {res['mass_kg']:g} kg, designed from
-w = {res['natural_frequency_rad_s']:g} rad/s, z = {res['damping_ratio_design']:g}: **K = {res['stiffness']:.6g} N/m,
-D = {res['damping']:.6g} N*s/m** per axis. Attitude (SO(3), per body axis J e'' + K_w e' + K_R e = M_d):
-K_R = {', '.join(f'{x:.4g}' for x in a['K_R'])} N*m/rad, K_w = {', '.join(f'{x:.4g}' for x in a['K_w'])} N*m*s/rad.
-
-| criterion | value | limit |
-|---|---|---|
-{table}
-
-![poles](uav_poles.png)
-
-![admittance](uav_bode.png)
-
-![step](uav_step.png)
-"""
-
-
-def gripper_markdown(res: dict) -> str:
-    d, g = res["discrete"], res["grasp"]
-    ofp = "not output strictly passive" if res["ofp_index"] is None else f"{res['ofp_index']:.6g} N*s/m"
-    rows = [
-        ("OFP index", ofp, f"> 0 (expected D = {res['damping']:.6g})"),
-        (f"spectral radius at {d['loop_rate_hz']:g} Hz (ZOH, 1 delay)", f"{d['spectral_radius']:.6f}", "< 1"),
-        ("largest stable sample time", f"{1e3 * d['max_stable_sample_time_s']:.4g} ms", f"> {1e3 * d['sample_time_s']:g} ms"),
-        ("contacts touching in the default grasp", g["contacts_touching"], "7 possible (palm at zero force)"),
-        ("rank of G (touching contacts)", g["G_rank"], "6"),
-        ("condition number of G", f"{g['G_condition']:.4g}", "finite"),
-        ("force closure (linearised cones)", f"{g['force_closure']} (margin {g['internal_force_margin']:.3g})", "true"),
-        ("largest pull before slipping", f"{g['max_pull_N']:.4g} N", f">= release force {g['release_force_N']:g} N"),
-    ]
-    table = "\n".join(f"| {x} | {y} | {z} |" for x, y, z in rows)
-    reasons = "".join(f"\n- {r}" for r in res["reasons"]) or " none"
-    return f"""## Gripper (paper (11), (12), (13), (4)): verdict **{res['verdict'].upper()}**
-
-Failing criteria:{reasons}
-
-Closed loop on the tendon coordinate: `{res['closed_loop']}`, m_h = {res['mass_kg']:g} kg:
-**K_h = {res['stiffness']:.6g} N/m, D_h = {res['damping']:.6g} N*s/m**; the same loop in every hybrid state, with the
-object's weight as feed-forward in the aerial grasp. Default grasp: tendon tension {g['closing_tension_N']:g} N,
-joint angles {', '.join(f'{x:.3f}' for x in g['joint_angles_rad'])} rad, friction {g['friction']:g}.
-
-| criterion | value | limit |
-|---|---|---|
-{table}
-
-![poles](gripper_poles.png)
-
-![admittance](gripper_bode.png)
-"""
-
-
 def write_verification(params: Params, subsystems: dict, json_path: Path, manifest_hash: str | None) -> list[Path]:
     """Write the JSON to ``json_path`` and ``<stem>.md`` + PNGs next to it. Returns the written paths."""
     doc = results_document(params, subsystems, manifest_hash)
     json_path = Path(json_path)
     stem = json_path.with_suffix("")
-    plots = {}
-    for name in ("manipulator", "uav", "gripper"):
-        if name in subsystems:
-            plots.update(loop_plots(doc["subsystems"][name], name))
-    md = [f"# flyinghand_sym verification report\n\nParameters: `{params.source}` (digest `{params.digest()[:16]}`); "
-          f"generated-code manifest input hash: `{(manifest_hash or 'none')[:16]}`. Overall verdict: "
-          f"**{doc['verdict'].upper()}**.\n"]
-    if "manipulator" in subsystems:
-        md.append(manipulator_markdown(doc["subsystems"]["manipulator"]))
-    if "uav" in subsystems:
-        md.append(uav_markdown(doc["subsystems"]["uav"]))
-    if "gripper" in subsystems:
-        md.append(gripper_markdown(doc["subsystems"]["gripper"]))
-    text = "\n".join(md)
+    from .document import build_document, to_markdown
+
+    report = build_document(params, subsystems, manifest_hash, "verification report")
     prefix = stem.name + "_"
-    for name in plots:
-        text = text.replace(f"({name})", f"({prefix}{name})")
+    text = to_markdown(report, prefix)
+    plots = report.figures
     written = []
     for name, data in plots.items():
         p = json_path.parent / f"{prefix}{name}"
@@ -317,3 +156,20 @@ def write_verification(params: Params, subsystems: dict, json_path: Path, manife
     write_atomic(stem.with_suffix(".md"), text)
     write_atomic(json_path, json.dumps(doc, indent=2, sort_keys=True) + "\n")
     return written + [stem.with_suffix(".md"), json_path]
+
+
+def write_report(params: Params, subsystems: dict, out: Path, manifest_hash: str | None) -> list[Path]:
+    """The passivity check report in ``out``: report.html (self-contained), report.md with its PNGs and
+    report.json (the verification results it was made from). Returns the written paths."""
+    from .document import build_document, to_html, to_markdown
+
+    out = Path(out)
+    doc = results_document(params, subsystems, manifest_hash)
+    report = build_document(params, subsystems, manifest_hash)
+    files = {"report.html": to_html(report), "report.md": to_markdown(report),
+             "report.json": json.dumps(doc, indent=2, sort_keys=True) + "\n", **report.figures}
+    written = []
+    for name, data in files.items():
+        write_atomic(out / name, data)
+        written.append(out / name)
+    return written

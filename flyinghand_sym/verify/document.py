@@ -1,0 +1,413 @@
+"""The passivity check report: one document built from the verification results, rendered as Markdown
+(with PNGs next to it) and as a self-contained HTML page (plots and formulas embedded).
+
+The document is a list of blocks (headings, paragraphs, tables, formulas, figures) so that both
+renderings say exactly the same. At the top: the verdict table of every criterion of every subsystem
+(criterion, value, limit, pass/fail); then per subsystem the closed loop (13) with its designed gains,
+the storage function and its proven identity, the passivity indices with margins, zero-state
+observability and the conclusion of Khalil's Lemma 6.7, poles, damping and bandwidth, the sampled loop
+at its implementation rate, the loop in each hybrid state, and the sweeps as plots.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .report import _fig_png, loop_plots
+
+STATE_LABEL = {"free_flight": "free flight", "dock": "dock", "aerial_grasp": "aerial grasp"}
+TITLES = {"uav": "UAV position loop (paper (5), (6), (13))",
+          "attitude": "Attitude loop (paper Sec. III-A, (13) per body axis)",
+          "manipulator": "Manipulator (paper (8)-(10), (13))",
+          "gripper": "Gripper (paper (11), (12), (13), (4))"}
+IDENTITY = {"uav": r"\dot V = \dot p^T d - \dot p^T D \dot p",
+            "attitude": r"\dot V = \dot e\, M_{ext} - K_\omega \dot e^2",
+            "manipulator": r"\dot V = \dot p^T d - \dot p^T D \dot p",
+            "gripper": r"\dot V = \dot s\, d - D_h \dot s^2"}
+
+
+@dataclass
+class Document:
+    blocks: list = field(default_factory=list)  # (kind, payload)
+    figures: dict = field(default_factory=dict)  # file name -> PNG bytes
+
+    def h(self, level: int, text: str):
+        self.blocks.append(("h", (level, text)))
+
+    def p(self, text: str):
+        self.blocks.append(("p", text))
+
+    def math(self, tex: str):
+        self.blocks.append(("math", tex))
+
+    def table(self, header: list, rows: list, status: list | None = None):
+        self.blocks.append(("table", (header, rows, status)))
+
+    def fig(self, name: str, png: bytes, caption: str):
+        self.figures[name] = png
+        self.blocks.append(("fig", (name, caption)))
+
+
+def _c(z) -> str:
+    z = complex(z)
+    return f"{z.real:.4g} {'+' if z.imag >= 0 else '-'} {abs(z.imag):.4g}j"
+
+
+def _poles(ps) -> str:
+    return ", ".join(sorted({_c(p) for p in ps}))
+
+
+def _ok(b) -> str:
+    return "pass" if b else "FAIL"
+
+
+def loop_criteria(res: dict, unit_ofp: str) -> list:
+    """(criterion, value, limit, ok) rows every loop (13) has."""
+    d = res["discrete"]
+    ofp, ifp = res["ofp_index"], res["ifp_index"]
+    exp = res.get("ofp_expected")
+    max_re = max(complex(p).real for p in res["poles"])
+    return [
+        ("dV/dt identity (SymPy)", str(res["storage_identity_proven"]), "proven", bool(res["storage_identity_proven"])),
+        ("OFP index", "not output strictly passive" if ofp is None else
+         f"{ofp:.6g} {unit_ofp} (margin {ofp:.4g} above 0" + (f"; D = {exp:.6g})" if exp is not None else ")"),
+         "> 0", ofp is not None and ofp > 0),
+        ("IFP index", "infeasible" if ifp is None else f"{ifp:.3g}", f">= -{res.get('ifp_tolerance', 1e-6):g}",
+         ifp is not None and ifp >= -res.get("ifp_tolerance", 1e-6)),
+        ("zero-state observable", f"rank {res['observability_rank']}/{res['n_states']}", "full rank",
+         bool(res["zero_state_observable"])),
+        ("largest real part of the poles", f"{max_re:.4g} 1/s", "< 0", max_re < 0),
+        (f"spectral radius at {d['loop_rate_hz']:g} Hz (ZOH, 1 delay)", f"{d['spectral_radius']:.6f}", "< 1",
+         d["spectral_radius"] < 1),
+        ("largest stable sample time", f"{1e3 * d['max_stable_sample_time_s']:.4g} ms "
+         f"({d['max_stable_sample_time_s'] / d['sample_time_s']:.3g} x)", f"> {1e3 * d['sample_time_s']:.4g} ms",
+         d["max_stable_sample_time_s"] > d["sample_time_s"]),
+    ]
+
+
+def criteria(name: str, res: dict) -> list:
+    if name == "attitude":
+        rows = []
+        for axis, a in res["axes"].items():
+            rows += [(f"{axis}: {c}", v, lim, ok) for c, v, lim, ok in loop_criteria(a, "N*m*s/rad")]
+        return rows
+    rows = loop_criteria(res, "N*s/m")
+    if name == "manipulator":
+        ws = res["workspace_sweep"]
+        rows.insert(0, ("closed loop from the controller reduces to (13)", str(res["closed_loop_derived"]), "true",
+                        bool(res["closed_loop_derived"])))
+        rows.append(("workspace: linearised nonlinear loop vs design", f"{ws['max_pole_deviation_rel']:.2e}", "<= 1e-6",
+                     ws["max_pole_deviation_rel"] <= 1e-6))
+        worst = max(res["payload_sweep"], key=lambda r: r["spectral_radius"])
+        rows.append((f"payload sweep to {res['payload_sweep'][-1]['payload_kg']:.3g} kg: worst spectral radius",
+                     f"{worst['spectral_radius']:.5f}", "< 1", worst["spectral_radius"] < 1))
+    if name == "uav":
+        a = res["attitude"]
+        rows.append(("attitude / position natural frequency", f"{a['time_scale_ratio']:.3g}",
+                     f">= {a['time_scale_required']:g}", a["time_scale_ratio"] >= a["time_scale_required"]))
+        for s, h in res["hover"].items():
+            rows.append((f"hover thrust in {STATE_LABEL[s]} = weight", f"{h['thrust_N']:.4g} N ({h['per_rotor_N']:.3g} N per rotor)",
+                         f"{h['weight_N']:.4g} N, rotors within limits", h["relative_error"] < 1e-9 and h["within_rotor_limits"]))
+        for s, c in res["cascade"].items():
+            rows.append((f"UAV + manipulator cascade in {STATE_LABEL[s]}",
+                         f"max Re {c['max_real_pole']:.3g} 1/s; nonlinear {c['coupled_nonlinear']['max_real_pole']:.3g} 1/s",
+                         "< 0", c["stable"] and c["coupled_nonlinear"]["stable"]))
+    if name == "gripper":
+        g = res["grasp"]
+        rows.append(("default grasp is force closure", f"rank G {g['G_rank']}, margin {g['internal_force_margin']:.3g}",
+                     "rank 6, margin > 0", bool(g["force_closure"])))
+        rows.append(("largest pull the grasp holds", f"{g['max_pull_N']:.3g} N", f">= release force {g['release_force_N']:g} N",
+                     g["max_pull_N"] >= g["release_force_N"]))
+    return rows
+
+
+def _sweep_plot(loops: dict) -> bytes:
+    """Spectral radius of every sampled loop against its sample time, the implementation rate marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 4))
+    for k, (label, d) in enumerate(loops.items()):
+        sw = d["sweep"]
+        ax.semilogx(np.asarray(sw["sample_time_s"]) * 1e3, sw["spectral_radius"], color=f"C{k}", label=label)
+        ax.plot(d["sample_time_s"] * 1e3, d["spectral_radius"], "o", color=f"C{k}")
+    ax.axhline(1.0, color="k", lw=0.8, ls="--")
+    ax.set(xlabel="sample time (ms)", ylabel="spectral radius (ZOH, 1 delay)",
+           title="sampled loops: stable below 1; dots at the implementation rates")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    png = _fig_png(fig)
+    plt.close(fig)
+    return png
+
+
+def _workspace_plot(ws: dict) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = ws["points"]
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.4))
+    ax[0].semilogy([r["condition_J"] for r in pts], [max(r["pole_deviation_rel"], 1e-17) for r in pts], "o", ms=4)
+    ax[0].axhline(1e-6, color="C3", ls="--", lw=1, label="limit 1e-6")
+    ax[0].set(xlabel="condition number of J", ylabel="pole deviation (relative)",
+              title="workspace: nonlinear loop linearised")
+    ax[0].legend(fontsize=8)
+    ax[0].grid(alpha=0.3)
+    ax[1].plot([r["p_ref_m"][2] * 1e3 for r in pts], [r["hold_torque_max_Nm"] for r in pts], "o", ms=4)
+    ax[1].set(xlabel="setpoint z_m (mm)", ylabel="largest holding torque (N*m)", title="torque to hold the payload")
+    ax[1].grid(alpha=0.3)
+    png = _fig_png(fig)
+    plt.close(fig)
+    return png
+
+
+def _cascade_plot(cascade: dict) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for k, (s, c) in enumerate(cascade.items()):
+        p = np.asarray(c["poles"], complex)
+        ax.plot(p.real, p.imag, "x", ms=8, mew=2, color=f"C{k}", label=STATE_LABEL[s])
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set(xlabel="Re (1/s)", ylabel="Im (rad/s)", title="UAV + manipulator cascade poles per hybrid state")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    png = _fig_png(fig)
+    plt.close(fig)
+    return png
+
+
+def _loop_section(doc: Document, name: str, res: dict, m_label: str):
+    doc.p(f"Closed loop: `{res['closed_loop']}` with {m_label}, designed from w = "
+          f"{res['natural_frequency_rad_s']:g} rad/s, z = {res['damping_ratio_design']:g}.")
+    doc.p("Storage function V = T + P and the identity SymPy proves along the closed loop "
+          f"(proven: {res['storage_identity_proven']}):")
+    doc.math("V = " + res["storage_function"])
+    doc.math(IDENTITY[name])
+
+
+def build_document(params, subsystems: dict, manifest_hash: str | None, title: str = "Passivity check report") -> Document:
+    doc = Document()
+    verdict = all(r["verdict"] == "pass" for r in subsystems.values())
+    doc.h(1, f"flyinghand_sym {title}")
+    doc.p(f"Parameters: `{params.source}` (digest `{params.digest()[:16]}`); generated-code manifest input hash: "
+          f"`{(manifest_hash or 'none')[:16]}`. Overall verdict: **{'PASS' if verdict else 'FAIL'}**.")
+    rows, status = [], []
+    for name, res in subsystems.items():
+        for c, v, lim, ok in criteria(name, res):
+            rows.append([name, c, v, lim, _ok(ok)])
+            status.append(ok)
+    doc.h(2, "Verdicts")
+    doc.table(["subsystem", "criterion", "value", "limit", "result"], rows, status)
+    failing = [f"{k}: {r}" for k, res in subsystems.items() for r in res["reasons"]]
+    doc.p("Failing criteria: " + ("; ".join(failing) if failing else "none") + ".")
+
+    sweeps = {}
+    if "uav" in subsystems:
+        r = subsystems["uav"]
+        doc.h(2, f"{TITLES['uav']}: verdict **{r['verdict'].upper()}**")
+        _loop_section(doc, "uav", r, f"m_uav = {r['mass_kg']:g} kg")
+        doc.p(f"**K = {r['stiffness']:.6g} N/m, D = {r['damping']:.6g} N*s/m** per axis. Poles: {_poles(r['poles'])} "
+              f"(natural frequency {r['natural_frequency']:.4g} rad/s, damping ratio {r['damping_ratio']:.4g}, "
+              f"bandwidth {r['bandwidth_rad_s']:.4g} rad/s). Lemma 6.7 (Khalil): {r['lemma_6_7']}.")
+        doc.table(["criterion", "value", "limit", "result"], [[c, v, lim, _ok(ok)] for c, v, lim, ok in criteria("uav", r)],
+                  [ok for *_, ok in criteria("uav", r)])
+        doc.h(3, "Per hybrid state")
+        doc.table(["state", "carried mass (kg)", "hover thrust (N)", "cascade max Re (1/s)", "nonlinear coupled max Re (1/s)"],
+                  [[STATE_LABEL[s], f"{r['cascade'][s]['payload_kg'] + params.manipulator.mass:.3g}",
+                    f"{r['hover'][s]['thrust_N']:.4g}", f"{r['cascade'][s]['max_real_pole']:.4g}",
+                    f"{r['cascade'][s]['coupled_nonlinear']['max_real_pole']:.4g}"] for s in r["cascade"]])
+        for k, png in loop_plots(r, "uav").items():
+            doc.fig(k, png, k.replace("uav_", "UAV ").replace(".png", ""))
+        doc.fig("uav_cascade.png", _cascade_plot(r["cascade"]), "cascade poles per state")
+        sweeps[f"UAV position ({r['discrete']['loop_rate_hz']:g} Hz)"] = r["discrete"]
+    if "attitude" in subsystems:
+        r = subsystems["attitude"]
+        doc.h(2, f"{TITLES['attitude']}: verdict **{r['verdict'].upper()}**")
+        _loop_section(doc, "attitude", r, "the principal inertias J = " + ", ".join(f"{j:g}" for j in r["inertia_kg_m2"])
+                      + " kg*m^2")
+        doc.p("K_R = " + ", ".join(f"{k:.4g}" for k in r["stiffness"]) + " N*m/rad, K_w = "
+              + ", ".join(f"{k:.4g}" for k in r["damping"]) + " N*m*s/rad (roll, pitch, yaw).")
+        doc.table(["axis", "poles", "w_n (rad/s)", "damping ratio", "bandwidth (rad/s)", "OFP (N*m*s/rad)",
+                   f"spectral radius at {r['discrete']['loop_rate_hz']:g} Hz", "largest stable T (ms)", "Lemma 6.7"],
+                  [[ax, _poles(a["poles"]), f"{a['natural_frequency']:.4g}", f"{a['damping_ratio']:.4g}",
+                    f"{a['bandwidth_rad_s']:.4g}", f"{a['ofp_index']:.6g}", f"{a['discrete']['spectral_radius']:.5f}",
+                    f"{1e3 * a['discrete']['max_stable_sample_time_s']:.4g}",
+                    "asymptotically stable" if a["ofp_index"] and a["zero_state_observable"] else "not met"]
+                   for ax, a in r["axes"].items()])
+        doc.h(3, "Per hybrid state")
+        doc.p("The loop is the same in every state; what changes is the static moment of the carried masses, "
+              "which the attitude loop cancels by feed-forward. Without it the loop would hold this error:")
+        doc.table(["state", "static moment (N*m)", "pitch error without feed-forward (mrad)",
+                   "UAV position shift without feed-forward (mm)"],
+                  [[STATE_LABEL[s], f"{np.linalg.norm(v['static_moment_Nm']):.4g}",
+                    f"{1e3 * np.max(np.abs(v['attitude_error_without_feedforward_rad'])):.4g}",
+                    f"{1e3 * v['position_shift_without_feedforward_m']:.4g}"] for s, v in r["states"].items()])
+        pitch = dict(r["axes"]["pitch"], mass_kg=r["inertia_kg_m2"][1], stiffness=r["stiffness"][1],
+                     damping=r["damping"][1])
+        for k, png in loop_plots(pitch, "attitude_pitch").items():
+            doc.fig(k, png, k.replace(".png", "").replace("_", " "))
+        for ax, a in r["axes"].items():
+            sweeps[f"attitude {ax} ({a['discrete']['loop_rate_hz']:g} Hz)"] = a["discrete"]
+    if "manipulator" in subsystems:
+        r = subsystems["manipulator"]
+        doc.h(2, f"{TITLES['manipulator']}: verdict **{r['verdict'].upper()}**")
+        _loop_section(doc, "manipulator", r, f"m = {r['mass_kg']:g} kg lumped at the effector")
+        doc.p(f"**K = {r['stiffness']:.6g} N/m, D = {r['damping']:.6g} N*s/m** per axis. Poles: {_poles(r['poles'])} "
+              f"(natural frequency {r['natural_frequency']:.4g} rad/s, damping ratio {r['damping_ratio']:.4g}, "
+              f"bandwidth {r['bandwidth_rad_s']:.4g} rad/s). OFP index {r['ofp_index']:.6g} N*s/m. "
+              f"Lemma 6.7 (Khalil): {r['lemma_6_7']}.")
+        doc.table(["criterion", "value", "limit", "result"],
+                  [[c, v, lim, _ok(ok)] for c, v, lim, ok in criteria("manipulator", r)],
+                  [ok for *_, ok in criteria("manipulator", r)])
+        doc.h(3, "Per hybrid state")
+        doc.table(["state", "payload (kg)", "w_n (rad/s)", "damping ratio", "OFP (N*s/m)", "spectral radius",
+                   "largest stable T (ms)"],
+                  [[STATE_LABEL[s], f"{v['payload_kg']:.3g}", f"{v['natural_frequency']:.4g}", f"{v['damping_ratio']:.4g}",
+                    f"{v['ofp_index']:.6g}", f"{v['spectral_radius']:.5f}", f"{1e3 * v['max_stable_sample_time_s']:.4g}"]
+                   for s, v in r["states"].items()])
+        for k, png in loop_plots(r, "manipulator").items():
+            doc.fig(k, png, k.replace(".png", "").replace("_", " "))
+        ws = r["workspace_sweep"]
+        doc.p(f"Workspace sweep: {ws['n_points']} seeded setpoints, the nonlinear loop (generated controller + delta "
+              f"forward dynamics) linearised at each; largest pole deviation from the design "
+              f"{ws['max_pole_deviation_rel']:.2e}, condition number of J in [{ws['condition_J_range'][0]:.3g}, "
+              f"{ws['condition_J_range'][1]:.3g}], points where holding the payload saturates a motor: "
+              f"{ws['saturated_points']}.")
+        doc.fig("manipulator_workspace.png", _workspace_plot(ws), "workspace sweep")
+        sweeps[f"manipulator ({r['discrete']['loop_rate_hz']:g} Hz)"] = r["discrete"]
+    if "gripper" in subsystems:
+        r = subsystems["gripper"]
+        doc.h(2, f"{TITLES['gripper']}: verdict **{r['verdict'].upper()}**")
+        _loop_section(doc, "gripper", r, f"m_h = {r['mass_kg']:g} kg (motor and spool at the tendon)")
+        doc.p(f"**K_h = {r['stiffness']:.6g} N/m, D_h = {r['damping']:.6g} N*s/m**. Poles: {_poles(r['poles'])} "
+              f"(natural frequency {r['natural_frequency']:.4g} rad/s, damping ratio {r['damping_ratio']:.4g}, "
+              f"bandwidth {r['bandwidth_rad_s']:.4g} rad/s). Lemma 6.7 (Khalil): {r['lemma_6_7']}.")
+        doc.table(["criterion", "value", "limit", "result"], [[c, v, lim, _ok(ok)] for c, v, lim, ok in criteria("gripper", r)],
+                  [ok for *_, ok in criteria("gripper", r)])
+        doc.h(3, "Per hybrid state")
+        doc.table(["state", "tendon feed-forward T_FF (N)", "OFP (N*s/m)", "spectral radius", "largest stable T (ms)"],
+                  [[STATE_LABEL[s], f"{v['feed_forward_tension_N']:.4g}", f"{v['ofp_index']:.6g}",
+                    f"{v['discrete']['spectral_radius']:.5f}", f"{1e3 * v['discrete']['max_stable_sample_time_s']:.4g}"]
+                   for s, v in r["states"].items()])
+        for k, png in loop_plots(r, "gripper").items():
+            doc.fig(k, png, k.replace(".png", "").replace("_", " "))
+        sweeps[f"gripper ({r['discrete']['loop_rate_hz']:g} Hz)"] = r["discrete"]
+    if sweeps:
+        doc.h(2, "Sampled loops and the cascade's time scales")
+        rows = []
+        for name in ("attitude", "uav", "manipulator", "gripper"):
+            r = subsystems.get(name)
+            if r is None:
+                continue
+            wn = r["natural_frequency_rad_s"]
+            rate = r["discrete"]["loop_rate_hz"]
+            rows.append([name, f"{wn:g}", f"{rate:g}", f"{2 * np.pi * rate / wn:.3g}"])
+        doc.table(["loop", "natural frequency (rad/s)", "rate (Hz)", "samples per radian of the loop (2 pi f / w_n)"], rows)
+        if "uav" in subsystems:
+            a = subsystems["uav"]["attitude"]
+            doc.p(f"Time-scale separation: the attitude loop is {a['time_scale_ratio']:.3g}x faster than the position "
+                  f"loop (required {a['time_scale_required']:g}x), the assumption behind the paper's reduced model (5).")
+        doc.fig("sample_time_sweep.png", _sweep_plot(sweeps), "sample-time sweep of every loop")
+    return doc
+
+
+def _markdown_table(header, rows) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def to_markdown(doc: Document, prefix: str = "") -> str:
+    parts = []
+    for kind, x in doc.blocks:
+        if kind == "h":
+            parts.append("#" * x[0] + " " + x[1])
+        elif kind == "p":
+            parts.append(x)
+        elif kind == "math":
+            parts.append(f"$$ {x} $$")
+        elif kind == "table":
+            parts.append(_markdown_table(x[0], x[1]))
+        elif kind == "fig":
+            parts.append(f"![{x[1]}]({prefix}{x[0]})")
+    return "\n\n".join(parts) + "\n"
+
+
+def _math_png(tex: str) -> bytes | None:
+    """The formula rendered with matplotlib's mathtext (None if mathtext cannot parse it)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    # mathtext has no \left/\right: plain parentheses read the same here
+    t = tex.replace(r"\left(", "(").replace(r"\right)", ")")
+    try:
+        fig = plt.figure(figsize=(0.01, 0.01))
+        fig.text(0, 0, f"${t}$", fontsize=13)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=130, bbox_inches="tight", pad_inches=0.05)
+        plt.close(fig)
+        return buf.getvalue()
+    except (ValueError, RuntimeError):
+        plt.close("all")
+        return None
+
+
+def _inline(text: str) -> str:
+    """**bold** and `code` of the Markdown paragraphs, escaped for HTML."""
+    import re
+
+    t = html.escape(text)
+    t = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", t)
+    return re.sub(r"`(.+?)`", r"<code>\1</code>", t)
+
+
+CSS = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:0.8em 0;font-size:0.9em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}
+th{background:#f2f2f2}tr.pass td:last-child{color:#176b2c;font-weight:600}tr.fail td{background:#fde2e1}
+tr.fail td:last-child{color:#b00020;font-weight:700}img{max-width:100%}figure{margin:1em 0}
+figcaption{font-size:0.85em;color:#555}.math{margin:0.6em 0}.math code{font-size:0.8em;color:#555;display:block}"""
+
+
+def to_html(doc: Document) -> str:
+    out = ["<!DOCTYPE html>", "<html><head><meta charset='utf-8'>", "<title>flyinghand_sym passivity check report</title>",
+           f"<style>{CSS}</style></head><body>"]
+    for kind, x in doc.blocks:
+        if kind == "h":
+            out.append(f"<h{x[0]}>{_inline(x[1])}</h{x[0]}>")
+        elif kind == "p":
+            out.append(f"<p>{_inline(x)}</p>")
+        elif kind == "math":
+            png = _math_png(x)
+            img = (f"<img alt='{html.escape(x)}' src='data:image/png;base64,{base64.b64encode(png).decode()}'>"
+                   if png else "")
+            out.append(f"<div class='math'>{img}<code>{html.escape(x)}</code></div>")
+        elif kind == "table":
+            header, rows, status = x
+            out.append("<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header) + "</tr>")
+            for k, r in enumerate(rows):
+                cls = "" if status is None else (" class='pass'" if status[k] else " class='fail'")
+                out.append(f"<tr{cls}>" + "".join(f"<td>{_inline(str(c))}</td>" for c in r) + "</tr>")
+            out.append("</table>")
+        elif kind == "fig":
+            data = base64.b64encode(doc.figures[x[0]]).decode()
+            out.append(f"<figure><img alt='{html.escape(x[1])}' src='data:image/png;base64,{data}'>"
+                       f"<figcaption>{html.escape(x[1])}</figcaption></figure>")
+    out.append("</body></html>")
+    return "\n".join(out) + "\n"
+
+

@@ -1,0 +1,97 @@
+"""The passivity check report: self-contained HTML and Markdown from the verification results, the
+verdict table, failing verdicts shown and --strict, numbers against independent evaluations."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+
+def _report(out, *extra):
+    return subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "report", "--out", str(out), *extra],
+                          capture_output=True, text=True, cwd=ROOT)
+
+
+@pytest.fixture(scope="module")
+def default_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    r = _report(out)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def test_html_is_self_contained_and_says_what_the_markdown_says(default_report):
+    html = (default_report / "report.html").read_text()
+    srcs = re.findall(r"src='([^']*)'", html)
+    assert srcs and all(s.startswith("data:image/png;base64,") for s in srcs)       # nothing outside the page
+    assert "http://" not in html and "https://" not in html
+    md = (default_report / "report.md").read_text()
+    for png in re.findall(r"\]\(([^)]+\.png)\)", md):
+        assert (default_report / png).read_bytes()[:4] == b"\x89PNG"
+    for title in ("UAV position loop", "Attitude loop", "Manipulator", "Gripper", "Per hybrid state",
+                  "sample-time sweep", "Lemma 6.7", "free flight", "dock", "aerial grasp"):
+        assert title in md and title in html, title
+    # the verdict table at the top: every criterion with a result, all passing on the defaults
+    top = md.split("## Verdicts")[1].split("\n## ")[0]
+    rows = [r for r in top.splitlines() if r.startswith("| ") and not r.startswith("| subsystem")]
+    assert len(rows) > 40 and all(r.rstrip().endswith("| pass |") for r in rows)
+    assert {r.split("|")[1].strip() for r in rows} == {"uav", "attitude", "manipulator", "gripper"}
+
+
+def test_report_names_its_parameters_and_the_manifest(default_report):
+    manifest = json.loads((ROOT / "generated" / "MANIFEST.json").read_text())
+    h = manifest["input_hash"]
+    md = (default_report / "report.md").read_text()
+    assert f"`{h[:16]}`" in md and "Parameters: `default`" in md
+    doc = json.loads((default_report / "report.json").read_text())
+    assert doc["generated_manifest_input_hash"] == h and doc["verdict"] == "pass"
+    assert set(doc["subsystems"]) == {"uav", "attitude", "manipulator", "gripper"}
+
+
+def test_attitude_numbers_against_the_design_and_the_sampled_boundary(default_report, params):
+    from flyinghand_sym.verify import linear
+
+    doc = json.loads((default_report / "report.json").read_text())["subsystems"]["attitude"]
+    q, g = params.quadrotor, params.gains.attitude
+    T_att = 1 / q.attitude_rate
+    for J, (axis, a) in zip(q.inertia, doc["axes"].items()):
+        K_w, K_R = 2 * g.damping_ratio * J * g.natural_frequency, J * g.natural_frequency ** 2
+        assert a["ofp_index"] == pytest.approx(K_w, rel=1e-6), axis       # OFP of (13) is its damping
+        t = a["discrete"]["max_stable_sample_time_s"]
+        assert t > T_att
+        rho = [linear.spectral_radius(linear.sampled_loop(J, [K_R], [K_w], f * t)) for f in (0.999, 1.001)]
+        assert rho[0] < 1 < rho[1]                                      # just inside, just outside
+    # without the moment feed-forward the pitch loop would hold M / K_R (aerial grasp carries the most)
+    s = doc["states"]
+    assert abs(s["aerial_grasp"]["static_moment_Nm"][1]) > abs(s["free_flight"]["static_moment_Nm"][1]) > 0
+    err = s["free_flight"]["attitude_error_without_feedforward_rad"][1]
+    assert err == pytest.approx(s["free_flight"]["static_moment_Nm"][1] / doc["stiffness"][1])
+
+
+def test_a_failing_verdict_is_shown_with_its_reason_and_strict_exits_nonzero(tmp_path):
+    slow = tmp_path / "slow.toml"
+    slow.write_text("[firmware]\nloop_rate = 20.0\n")
+    r = _report(tmp_path / "lax", "--params", str(slow))
+    assert r.returncode == 0 and "failing criteria" in r.stderr
+    md = (tmp_path / "lax" / "report.md").read_text()
+    assert "Overall verdict: **FAIL**" in md and "verdict **FAIL**" in md
+    assert re.search(r"\| manipulator \| spectral radius at 20 Hz .*\| FAIL \|", md)
+    assert "sampled loop unstable at T = 0.05 s" in md
+    html = (tmp_path / "lax" / "report.html").read_text()
+    assert "class='fail'" in html
+    r = _report(tmp_path / "strict", "--params", str(slow), "--strict")
+    assert r.returncode == 1 and "sampled loop unstable" in r.stderr.strip().splitlines()[-1]
+
+
+def test_bad_parameters_write_no_report(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[gains.attitude]\ndamping_ratio = -0.5\n")
+    r = _report(tmp_path / "out", "--params", str(bad))
+    assert r.returncode == 2 and "gains.attitude.damping_ratio" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "out").exists()
