@@ -90,19 +90,24 @@ def verify_all(params: Params) -> dict:
             "manipulator": verify_manipulator(params, progress=_say), "gripper": verify_gripper(params, progress=_say)}
 
 
+def _conclude(res: dict, strict: bool, wrote: str) -> None:
+    """Say the verdict; a failing one names its criteria, and with ``strict`` exits 1."""
+    verdict = "pass" if all(r["verdict"] == "pass" for r in res.values()) else "fail"
+    _say(f"verification verdict: {verdict}; {wrote}")
+    if verdict != "pass":
+        reasons = "; ".join(f"{k}: {', '.join(r['reasons'])}" for k, r in res.items() if r["verdict"] != "pass")
+        if strict:
+            raise CheckFailed(f"verification failed: {reasons}")
+        _say(f"failing criteria: {reasons}")
+
+
 def cmd_verify(args) -> None:
     from .verify.report import write_verification
 
     params = _params(args)
     res = verify_all(params)
     paths = write_verification(params, res, Path(args.json), _manifest_hash(Path(args.generated)))
-    verdict = "pass" if all(r["verdict"] == "pass" for r in res.values()) else "fail"
-    _say(f"verification verdict: {verdict}; wrote {', '.join(str(p) for p in paths[-2:])} and {len(paths) - 2} plots")
-    if verdict != "pass":
-        reasons = "; ".join(f"{k}: {', '.join(r['reasons'])}" for k, r in res.items() if r["verdict"] != "pass")
-        if args.strict:
-            raise CheckFailed(f"verification failed: {reasons}")
-        _say(f"failing criteria: {reasons}")
+    _conclude(res, args.strict, f"wrote {', '.join(str(p) for p in paths[-2:])} and {len(paths) - 2} plots")
 
 
 def cmd_report(args) -> None:
@@ -111,13 +116,7 @@ def cmd_report(args) -> None:
     params = _params(args)
     res = verify_all(params)
     paths = write_report(params, res, Path(args.out), _manifest_hash(Path(args.generated)))
-    verdict = "pass" if all(r["verdict"] == "pass" for r in res.values()) else "fail"
-    _say(f"report verdict: {verdict}; wrote {args.out}/report.html, report.md, report.json and {len(paths) - 3} plots")
-    if verdict != "pass":
-        reasons = "; ".join(f"{k}: {', '.join(r['reasons'])}" for k, r in res.items() if r["verdict"] != "pass")
-        if args.strict:
-            raise CheckFailed(f"verification failed: {reasons}")
-        _say(f"failing criteria: {reasons}")
+    _conclude(res, args.strict, f"wrote {args.out}/report.html, report.md, report.json and {len(paths) - 3} plots")
 
 
 def cmd_arduino(args) -> None:

@@ -189,13 +189,24 @@ def _cascade_plot(cascade: dict) -> bytes:
     return png
 
 
-def _loop_section(doc: Document, name: str, res: dict, m_label: str):
+def _loop_section(doc: Document, name: str, res: dict, m_label: str, gains: str | None = None):
+    """Heading with the verdict, the closed loop, the storage function and its identity, and (for a
+    single loop) the designed gains, poles and the criteria table."""
+    doc.h(2, f"{TITLES[name]}: verdict **{res['verdict'].upper()}**")
     doc.p(f"Closed loop: `{res['closed_loop']}` with {m_label}, designed from w = "
           f"{res['natural_frequency_rad_s']:g} rad/s, z = {res['damping_ratio_design']:g}.")
     doc.p("Storage function V = T + P and the identity SymPy proves along the closed loop "
           f"(proven: {res['storage_identity_proven']}):")
     doc.math("V = " + res["storage_function"])
     doc.math(IDENTITY[name])
+    if gains is None:
+        return
+    doc.p(f"**{gains}**. Poles: {_poles(res['poles'])} (natural frequency {res['natural_frequency']:.4g} rad/s, "
+          f"damping ratio {res['damping_ratio']:.4g}, bandwidth {res['bandwidth_rad_s']:.4g} rad/s). "
+          f"OFP index {res['ofp_index']:.6g} N*s/m. Lemma 6.7 (Khalil): {res['lemma_6_7']}.")
+    rows = criteria(name, res)
+    doc.table(["criterion", "value", "limit", "result"], [[c, v, lim, _ok(ok)] for c, v, lim, ok in rows],
+              [ok for *_, ok in rows])
 
 
 def build_document(params, subsystems: dict, manifest_hash: str | None, title: str = "Passivity check report") -> Document:
@@ -217,13 +228,8 @@ def build_document(params, subsystems: dict, manifest_hash: str | None, title: s
     sweeps = {}
     if "uav" in subsystems:
         r = subsystems["uav"]
-        doc.h(2, f"{TITLES['uav']}: verdict **{r['verdict'].upper()}**")
-        _loop_section(doc, "uav", r, f"m_uav = {r['mass_kg']:g} kg")
-        doc.p(f"**K = {r['stiffness']:.6g} N/m, D = {r['damping']:.6g} N*s/m** per axis. Poles: {_poles(r['poles'])} "
-              f"(natural frequency {r['natural_frequency']:.4g} rad/s, damping ratio {r['damping_ratio']:.4g}, "
-              f"bandwidth {r['bandwidth_rad_s']:.4g} rad/s). Lemma 6.7 (Khalil): {r['lemma_6_7']}.")
-        doc.table(["criterion", "value", "limit", "result"], [[c, v, lim, _ok(ok)] for c, v, lim, ok in criteria("uav", r)],
-                  [ok for *_, ok in criteria("uav", r)])
+        _loop_section(doc, "uav", r, f"m_uav = {r['mass_kg']:g} kg",
+                      f"K = {r['stiffness']:.6g} N/m, D = {r['damping']:.6g} N*s/m per axis")
         doc.h(3, "Per hybrid state")
         doc.table(["state", "carried mass (kg)", "hover thrust (N)", "cascade max Re (1/s)", "nonlinear coupled max Re (1/s)"],
                   [[STATE_LABEL[s], f"{r['cascade'][s]['payload_kg'] + params.manipulator.mass:.3g}",
@@ -235,7 +241,6 @@ def build_document(params, subsystems: dict, manifest_hash: str | None, title: s
         sweeps[f"UAV position ({r['discrete']['loop_rate_hz']:g} Hz)"] = r["discrete"]
     if "attitude" in subsystems:
         r = subsystems["attitude"]
-        doc.h(2, f"{TITLES['attitude']}: verdict **{r['verdict'].upper()}**")
         _loop_section(doc, "attitude", r, "the principal inertias J = " + ", ".join(f"{j:g}" for j in r["inertia_kg_m2"])
                       + " kg*m^2")
         doc.p("K_R = " + ", ".join(f"{k:.4g}" for k in r["stiffness"]) + " N*m/rad, K_w = "
@@ -263,15 +268,8 @@ def build_document(params, subsystems: dict, manifest_hash: str | None, title: s
             sweeps[f"attitude {ax} ({a['discrete']['loop_rate_hz']:g} Hz)"] = a["discrete"]
     if "manipulator" in subsystems:
         r = subsystems["manipulator"]
-        doc.h(2, f"{TITLES['manipulator']}: verdict **{r['verdict'].upper()}**")
-        _loop_section(doc, "manipulator", r, f"m = {r['mass_kg']:g} kg lumped at the effector")
-        doc.p(f"**K = {r['stiffness']:.6g} N/m, D = {r['damping']:.6g} N*s/m** per axis. Poles: {_poles(r['poles'])} "
-              f"(natural frequency {r['natural_frequency']:.4g} rad/s, damping ratio {r['damping_ratio']:.4g}, "
-              f"bandwidth {r['bandwidth_rad_s']:.4g} rad/s). OFP index {r['ofp_index']:.6g} N*s/m. "
-              f"Lemma 6.7 (Khalil): {r['lemma_6_7']}.")
-        doc.table(["criterion", "value", "limit", "result"],
-                  [[c, v, lim, _ok(ok)] for c, v, lim, ok in criteria("manipulator", r)],
-                  [ok for *_, ok in criteria("manipulator", r)])
+        _loop_section(doc, "manipulator", r, f"m = {r['mass_kg']:g} kg lumped at the effector",
+                      f"K = {r['stiffness']:.6g} N/m, D = {r['damping']:.6g} N*s/m per axis")
         doc.h(3, "Per hybrid state")
         doc.table(["state", "payload (kg)", "w_n (rad/s)", "damping ratio", "OFP (N*s/m)", "spectral radius",
                    "largest stable T (ms)"],
@@ -290,13 +288,8 @@ def build_document(params, subsystems: dict, manifest_hash: str | None, title: s
         sweeps[f"manipulator ({r['discrete']['loop_rate_hz']:g} Hz)"] = r["discrete"]
     if "gripper" in subsystems:
         r = subsystems["gripper"]
-        doc.h(2, f"{TITLES['gripper']}: verdict **{r['verdict'].upper()}**")
-        _loop_section(doc, "gripper", r, f"m_h = {r['mass_kg']:g} kg (motor and spool at the tendon)")
-        doc.p(f"**K_h = {r['stiffness']:.6g} N/m, D_h = {r['damping']:.6g} N*s/m**. Poles: {_poles(r['poles'])} "
-              f"(natural frequency {r['natural_frequency']:.4g} rad/s, damping ratio {r['damping_ratio']:.4g}, "
-              f"bandwidth {r['bandwidth_rad_s']:.4g} rad/s). Lemma 6.7 (Khalil): {r['lemma_6_7']}.")
-        doc.table(["criterion", "value", "limit", "result"], [[c, v, lim, _ok(ok)] for c, v, lim, ok in criteria("gripper", r)],
-                  [ok for *_, ok in criteria("gripper", r)])
+        _loop_section(doc, "gripper", r, f"m_h = {r['mass_kg']:g} kg (motor and spool at the tendon)",
+                      f"K_h = {r['stiffness']:.6g} N/m, D_h = {r['damping']:.6g} N*s/m")
         doc.h(3, "Per hybrid state")
         doc.table(["state", "tendon feed-forward T_FF (N)", "OFP (N*s/m)", "spectral radius", "largest stable T (ms)"],
                   [[STATE_LABEL[s], f"{v['feed_forward_tension_N']:.4g}", f"{v['ofp_index']:.6g}",
