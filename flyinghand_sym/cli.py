@@ -7,7 +7,7 @@ Commands (each takes --params FILE, a full or partial TOML over the defaults):
   report --out DIR        the passivity check report: report.html (self-contained), report.md + PNGs
   arduino --json FILE     build the Arduino library and example, run them in simavr -> figures
   simulate --out DIR      the mission (--mission FILE): time series, events, Fig. 3/4 style plots
-  all                     derive, generate, arduino, verify, simulate with the default outputs
+  all                     derive, generate, arduino, verify, report, simulate with the default outputs
 Errors are one line on stderr and a non-zero exit (2: bad input, 3: toolchain, 1: check failed).
 """
 
@@ -182,6 +182,8 @@ def cmd_all(args) -> None:
                             ("arduino", cmd_arduino, {"json": str(Path(args.reports) / "arduino.json"),
                                                       "build_dir": None}),
                             ("verify", cmd_verify, {"json": str(Path(args.reports) / "verification.json"),
+                                                    "generated": "generated", "strict": args.strict}),
+                            ("report", cmd_report, {"out": str(Path(args.reports) / "passivity"),
                                                     "generated": "generated", "strict": args.strict}),
                             ("simulate", cmd_simulate, {"mission": None, "out": str(Path(args.reports) / "mission"),
                                                         "quiet": False})):

@@ -1,0 +1,176 @@
+"""Gain tuning: what the notebooks call (they hold no model code).
+
+``design(params, loop, w, z)`` gives, for a natural frequency w (rad/s) and damping ratio z of one of the
+loops (13) (``manipulator``, ``uav``, ``attitude``, ``gripper``), the designed stiffness and damping, the
+poles, the passivity indices, the sampled loop at its implementation rate and its largest stable sample
+time, the plots of the verification report and, for the loops that run on the Arduino, the AVR cycle
+budget of their controller. ``write_gains`` writes the chosen gains as a parameter file (validated by
+loading it back) that every command takes with ``--params``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from .control.impedance import design_gains
+from .fileio import write_atomic
+from .params import LoopGains, ParameterError, Params, load_params
+from .verify.loop import analyse_loop
+from .verify.report import loop_plots
+
+LOOPS = ("manipulator", "uav", "attitude", "gripper")
+AVR_FUNCTION = {"manipulator": "fh_manipulator_control", "gripper": "fh_gripper_control"}
+MANIFEST = Path(__file__).resolve().parents[1] / "generated" / "MANIFEST.json"
+
+
+def _check_loop(loop: str) -> None:
+    if loop not in LOOPS:
+        raise ValueError(f"loop {loop!r}: must be one of {', '.join(LOOPS)}")
+
+
+def loop_mass(params: Params, loop: str) -> tuple[float, str, float]:
+    """(mass or inertia of the loop, its unit, the implementation rate in Hz); the attitude loop is its
+    pitch axis (the one the manipulator loads)."""
+    _check_loop(loop)
+    if loop == "manipulator":
+        return params.manipulator.mass, "kg", params.firmware.loop_rate
+    if loop == "uav":
+        return params.quadrotor.mass, "kg", params.quadrotor.control_rate
+    if loop == "attitude":
+        return params.quadrotor.inertia[1], "kg*m^2", params.quadrotor.attitude_rate
+    return params.gripper.actuator_mass, "kg", params.firmware.loop_rate
+
+
+def avr_budget(params: Params, loop: str, manifest: Path = MANIFEST) -> dict | None:
+    """Cycles of the loop's controller on the ATmega2560 (measured in simavr, generated/MANIFEST.json)
+    against the period of the firmware's loop rate. The gains are runtime inputs of the generated
+    function, so its cycle count does not depend on them. None for loops that do not run on the AVR."""
+    fn = AVR_FUNCTION.get(loop)
+    if fn is None:
+        return None
+    if not Path(manifest).is_file():
+        return {"function": fn, "note": "no generated/MANIFEST.json here: run `flyinghand generate`"}
+    figs = json.loads(Path(manifest).read_text())["arduino"]
+    cycles = figs["functions"][fn]["cycles_max"]
+    f_cpu = params.firmware.cpu_frequency
+    period = f_cpu / params.firmware.loop_rate
+    return {"function": fn, "cycles": cycles, "us_per_call": 1e6 * cycles / f_cpu,
+            "cycles_per_period": period, "period_us": 1e6 / params.firmware.loop_rate, "utilisation": cycles / period,
+            "fastest_rate_hz": f_cpu / cycles}
+
+
+def design(params: Params, loop: str, natural_frequency: float, damping_ratio: float) -> dict:
+    """Everything a designer looks at for one choice of (w, z) of ``loop``; raises ParameterError for
+    a non-positive w or z (the same checks as the parameter files)."""
+    m, unit, rate = loop_mass(params, loop)
+    gains = design_gains(m, _loop_gains(natural_frequency, damping_ratio))
+    res = analyse_loop(m, [gains.stiffness], [gains.damping], 1.0 / rate, rate)
+    res.update({"loop": loop, "mass_kg": m, "mass_unit": unit, "natural_frequency_rad_s": natural_frequency,
+                "damping_ratio_design": damping_ratio, "stiffness": gains.stiffness, "damping": gains.damping,
+                "avr": avr_budget(params, loop)})
+    res["figures"] = loop_plots(res, loop)
+    return res
+
+
+def _loop_gains(w: float, z: float) -> LoopGains:
+    for key, v, unit in (("natural_frequency", w, "rad/s"), ("damping_ratio", z, "-")):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+            raise ParameterError(f"{key} = {v!r}: must be a number > 0 ({unit})")
+    return LoopGains(float(w), float(z))
+
+
+def summary(res: dict) -> str:
+    """The design as a Markdown table (numbers with units)."""
+    d = res["discrete"]
+    k_unit, d_unit = (("N*m/rad", "N*m*s/rad") if res["loop"] == "attitude" else ("N/m", "N*s/m"))
+    rows = [("stiffness K", f"{res['stiffness']:.5g} {k_unit}"), ("damping D", f"{res['damping']:.5g} {d_unit}"),
+            ("poles", ", ".join(f"{p.real:.4g} {'+' if p.imag >= 0 else '-'} {abs(p.imag):.4g}j" for p in res["poles"])),
+            ("natural frequency / damping ratio", f"{res['natural_frequency']:.4g} rad/s / {res['damping_ratio']:.4g}"),
+            ("bandwidth (setpoint to position, -3 dB)", f"{res['bandwidth_rad_s']:.4g} rad/s"),
+            ("OFP index", "not output strictly passive" if res["ofp_index"] is None else f"{res['ofp_index']:.6g} {d_unit}"),
+            ("IFP index", "infeasible" if res["ifp_index"] is None else f"{res['ifp_index']:.3g}"),
+            ("zero-state observable", str(res["zero_state_observable"])),
+            (f"spectral radius at {d['loop_rate_hz']:g} Hz (ZOH, 1 delay)", f"{d['spectral_radius']:.5f}"),
+            ("largest stable sample time", f"{1e3 * d['max_stable_sample_time_s']:.4g} ms "
+             f"({d['sample_time_margin']:.3g} x the implementation's {1e3 * d['sample_time_s']:.4g} ms)")]
+    a = res.get("avr")
+    if a and "cycles" in a:
+        rows.append((f"AVR: {a['function']}", f"{a['cycles']} cycles = {a['us_per_call']:.0f} us per call, "
+                     f"{100 * a['utilisation']:.0f} % of the {a['period_us']:.0f} us period; at most "
+                     f"{a['fastest_rate_hz']:.0f} Hz"))
+    elif a:
+        rows.append((f"AVR: {a['function']}", a["note"]))
+    else:
+        rows.append(("AVR", "this loop does not run on the Arduino"))
+    verdict = "passes" if not res["reasons"] else "FAILS: " + "; ".join(res["reasons"])
+    return "| quantity | value |\n|---|---|\n" + "\n".join(f"| {a} | {b} |" for a, b in rows) + f"\n\nThe loop {verdict}."
+
+
+def gains_toml(choices: dict) -> str:
+    """``choices``: loop -> (natural_frequency, damping_ratio). A partial parameter file."""
+    out = ["# gains chosen in the flyinghand_sym tuning notebooks; use with --params"]
+    for loop, (w, z) in choices.items():
+        _check_loop(loop)
+        out += ["", f"[gains.{loop}]", f"natural_frequency = {float(w)!r}  # rad/s", f"damping_ratio = {float(z)!r}  # -"]
+    return "\n".join(out) + "\n"
+
+
+def write_gains(path: str | Path, choices: dict, keep_existing: bool = True) -> Params:
+    """Write (or update) the gains file at ``path``; returns the parameters it gives (validated first,
+    so an invalid choice writes nothing)."""
+    import tomllib
+
+    path = Path(path)
+    merged = {}
+    if keep_existing and path.is_file():
+        merged = {k: (v["natural_frequency"], v["damping_ratio"]) for k, v in tomllib.loads(path.read_text())["gains"].items()}
+    merged.update(choices)
+    text = gains_toml(merged)
+    tmp = path.with_name(f".{path.name}.check.toml")
+    write_atomic(tmp, text)
+    try:
+        load_params(tmp)
+    finally:
+        tmp.unlink()
+    write_atomic(path, text)
+    return load_params(path)
+
+
+def sliders(update, natural_frequency: float, damping_ratio: float, w_max: float):
+    """ipywidgets sliders calling ``update(natural_frequency, damping_ratio)``; None without ipywidgets
+    (the notebooks then use their plain variables)."""
+    try:
+        import ipywidgets as w
+    except ModuleNotFoundError:
+        return None
+    return w.interactive(update, natural_frequency=w.FloatSlider(value=natural_frequency, min=0.1 * w_max / 10,
+                                                                 max=w_max, step=w_max / 200, description="w (rad/s)"),
+                         damping_ratio=w.FloatSlider(value=damping_ratio, min=0.05, max=2.0, step=0.01,
+                                                     description="zeta (-)"))
+
+
+def show(params: Params, loop: str, natural_frequency: float, damping_ratio: float) -> dict:
+    """Design and display (in a notebook: the table and the plots; elsewhere: the table as text)."""
+    res = design(params, loop, natural_frequency, damping_ratio)
+    try:
+        from IPython.display import Image, Markdown, display
+    except ModuleNotFoundError:  # pragma: no cover - IPython comes with the notebook extras
+        print(summary(res))
+        return res
+    display(Markdown(f"**{loop}**: w = {natural_frequency:g} rad/s, z = {damping_ratio:g}\n\n" + summary(res)))
+    for png in res["figures"].values():
+        display(Image(png))
+    return res
+
+
+def chosen(panel, natural_frequency: float, damping_ratio: float) -> tuple[float, float]:
+    """The sliders' current (w, z) when there are sliders, else the plain variables."""
+    if panel is None:
+        return natural_frequency, damping_ratio
+    return float(panel.kwargs["natural_frequency"]), float(panel.kwargs["damping_ratio"])
+
+
+def load_chosen(path: str | Path = "chosen_gains.toml") -> Params:
+    """The parameters with the gains written by the tuning notebooks, or the defaults if there are none."""
+    return load_params(path) if Path(path).is_file() else load_params()

@@ -1,0 +1,49 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 01 Manipulator gains
+#
+# Choose the natural frequency w and damping ratio z of the manipulator's impedance loop (13),
+# m p'' + D p' + K (p - p*) = d with K = m w^2, D = 2 z m w (m the lumped effector mass). The table shows
+# K and D, the poles, the passivity indices, the loop sampled at the Arduino's rate (zero-order hold,
+# one sample of delay) and its largest stable sample time, and the AVR cycles of
+# `fh_manipulator_control` against the loop period. The last cell writes the choice to
+# `chosen_gains.toml`, which every `flyinghand` command takes with `--params`.
+
+# %%
+from flyinghand_sym import tuning
+from flyinghand_sym.params import load_params
+
+params = load_params()
+natural_frequency = 20.0  # rad/s
+damping_ratio = 0.7       # -
+
+# %%
+res = tuning.show(params, "manipulator", natural_frequency, damping_ratio)
+
+# %% [markdown]
+# With ipywidgets the sliders redo the design as they move (without it, change the variables above).
+
+# %%
+panel = tuning.sliders(lambda natural_frequency, damping_ratio: tuning.show(
+    params, "manipulator", natural_frequency, damping_ratio), natural_frequency, damping_ratio, 80.0)
+panel
+
+# %%
+w, z = tuning.chosen(panel, natural_frequency, damping_ratio)
+p = tuning.write_gains("chosen_gains.toml", {"manipulator": (w, z)})
+print(f"wrote chosen_gains.toml: w = {p.gains.manipulator.natural_frequency:g} rad/s, "
+      f"z = {p.gains.manipulator.damping_ratio:g}")

@@ -1,0 +1,59 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 02 UAV gains
+#
+# Choose the natural frequency w and damping ratio z of the UAV's position impedance loop (13),
+# m_uav p'' + D p' + K (p - p*) = d with K = m_uav w^2, D = 2 z m_uav w per axis. The table shows K and
+# D, the poles, the passivity indices and the loop sampled at the position loop's rate (the ground
+# station, `quadrotor.control_rate`). The attitude loop under it must stay at least 5x faster (the
+# paper's reduced model (5) assumes it); its own design follows. Neither runs on the Arduino.
+# The last cell writes both choices to `chosen_gains.toml`.
+
+# %%
+from flyinghand_sym import tuning
+from flyinghand_sym.params import load_params
+
+params = load_params()
+natural_frequency = 3.0   # rad/s
+damping_ratio = 0.8       # -
+
+# %%
+res = tuning.show(params, "uav", natural_frequency, damping_ratio)
+
+# %% [markdown]
+# With ipywidgets the sliders redo the design as they move (without it, change the variables above).
+
+# %%
+panel = tuning.sliders(lambda natural_frequency, damping_ratio: tuning.show(
+    params, "uav", natural_frequency, damping_ratio), natural_frequency, damping_ratio, 10.0)
+panel
+
+# %% [markdown]
+# The attitude loop (per body axis J e'' + K_w e' + K_R e = M, shown for pitch, the axis the manipulator
+# loads) and its time-scale separation from the position loop.
+
+# %%
+attitude_frequency = 25.0  # rad/s
+attitude_damping = 0.8     # -
+att = tuning.show(params, "attitude", attitude_frequency, attitude_damping)
+print(f"attitude / position natural frequency: {attitude_frequency / natural_frequency:.3g} (at least 5)")
+
+# %%
+w, z = tuning.chosen(panel, natural_frequency, damping_ratio)
+p = tuning.write_gains("chosen_gains.toml", {"uav": (w, z), "attitude": (attitude_frequency, attitude_damping)})
+print(f"wrote chosen_gains.toml: w = {p.gains.uav.natural_frequency:g} rad/s, "
+      f"z = {p.gains.uav.damping_ratio:g}")

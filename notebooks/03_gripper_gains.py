@@ -1,0 +1,49 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 03 Gripper gains
+#
+# Choose the natural frequency w and damping ratio z of the gripper's impedance loop on the tendon
+# coordinate (13), m_h s'' + D_h s' + K_h (s - s*) = d with K_h = m_h w^2, D_h = 2 z m_h w (m_h the
+# motor and spool reflected to the tendon). The table shows K_h and D_h, the poles, the passivity
+# indices, the loop sampled at the Arduino's rate and its largest stable sample time, and the AVR cycles
+# of `fh_gripper_control` against the loop period. The last cell writes the choice to
+# `chosen_gains.toml`.
+
+# %%
+from flyinghand_sym import tuning
+from flyinghand_sym.params import load_params
+
+params = load_params()
+natural_frequency = 30.0  # rad/s
+damping_ratio = 0.9       # -
+
+# %%
+res = tuning.show(params, "gripper", natural_frequency, damping_ratio)
+
+# %% [markdown]
+# With ipywidgets the sliders redo the design as they move (without it, change the variables above).
+
+# %%
+panel = tuning.sliders(lambda natural_frequency, damping_ratio: tuning.show(
+    params, "gripper", natural_frequency, damping_ratio), natural_frequency, damping_ratio, 120.0)
+panel
+
+# %%
+w, z = tuning.chosen(panel, natural_frequency, damping_ratio)
+p = tuning.write_gains("chosen_gains.toml", {"gripper": (w, z)})
+print(f"wrote chosen_gains.toml: w = {p.gains.gripper.natural_frequency:g} rad/s, "
+      f"z = {p.gains.gripper.damping_ratio:g}")

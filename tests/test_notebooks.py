@@ -1,0 +1,88 @@
+"""The tuning notebooks: paired with their text form, stripped of outputs, executed headless in order
+(01-03 write chosen_gains.toml, 04 and 05 use it); any error fails."""
+
+from __future__ import annotations
+
+import shutil
+import tomllib
+
+import pytest
+
+from conftest import ROOT, require
+
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("0*.ipynb"))
+
+
+def test_every_notebook_is_paired_and_stripped():
+    import jupytext
+    import nbformat
+
+    assert [p.stem for p in NOTEBOOKS] == ["01_manipulator_gains", "02_uav_gains", "03_gripper_gains", "04_mission",
+                                           "05_arduino_export"]
+    for nb_path in NOTEBOOKS:
+        nb = nbformat.read(nb_path, as_version=4)
+        text = jupytext.read(nb_path.with_suffix(".py"))
+        assert [c.source for c in nb.cells] == [c.source for c in text.cells], f"{nb_path.name} differs from its .py"
+        for c in nb.cells:
+            if c.cell_type == "code":
+                assert not c.outputs and c.execution_count is None, f"{nb_path.name}: outputs not stripped"
+            assert "def " not in c.source and "sp.Symbol" not in c.source, f"{nb_path.name}: model code in a notebook"
+
+
+@pytest.fixture(scope="module")
+def executed(tmp_path_factory):
+    import nbformat
+    from jupyter_client import KernelManager
+    from nbclient import NotebookClient
+
+    from flyinghand_sym.codegen import avr
+
+    require("the AVR toolchain (notebook 05)", not avr.missing_tools(),
+            "apt-get install -y gcc-avr avr-libc binutils-avr simavr libsimavr-dev")
+    work = tmp_path_factory.mktemp("notebooks")
+    out = {}
+    for nb_path in NOTEBOOKS:
+        shutil.copy(nb_path, work / nb_path.name)
+        nb = nbformat.read(work / nb_path.name, as_version=4)
+        # a fresh kernel per notebook, over IPC sockets: with TCP ports a kernel now and then loses a
+        # message here and the client waits out its whole timeout
+        km = KernelManager(kernel_name="python3", transport="ipc", ip=str(work / f".{nb_path.stem}.kernel"))
+        NotebookClient(nb, km=km, timeout=600, resources={"metadata": {"path": str(work)}}).execute()
+        out[nb_path.stem] = nb
+    return work, out
+
+
+def _text(nb) -> str:
+    parts = []
+    for c in nb.cells:
+        for o in c.get("outputs", []):
+            parts.append(o.get("text", ""))
+            parts += [str(v) for k, v in o.get("data", {}).items() if k.startswith("text/")]
+    return "\n".join(parts)
+
+
+def test_tuning_notebooks_write_the_chosen_gains(executed, params):
+    work, nbs = executed
+    gains = tomllib.loads((work / "chosen_gains.toml").read_text())["gains"]
+    assert gains["manipulator"] == {"natural_frequency": 20.0, "damping_ratio": 0.7}
+    assert gains["uav"] == {"natural_frequency": 3.0, "damping_ratio": 0.8}
+    assert gains["attitude"] == {"natural_frequency": 25.0, "damping_ratio": 0.8}
+    assert gains["gripper"] == {"natural_frequency": 30.0, "damping_ratio": 0.9}
+    t = _text(nbs["01_manipulator_gains"])
+    m = params.manipulator.mass
+    assert f"{m * 20.0 ** 2:.5g} N/m" in t and f"{2 * 0.7 * m * 20.0:.5g} N*s/m" in t     # K = m w^2, D = 2 z m w
+    assert "fh_manipulator_control" in t and "cycles" in t and "The loop passes." in t
+    assert "attitude / position natural frequency: 8.33" in _text(nbs["02_uav_gains"])
+    for nb in nbs.values():
+        assert sum(1 for c in nb.cells for o in c.get("outputs", []) if "image/png" in o.get("data", {})) >= (
+            0 if nb is nbs["05_arduino_export"] else 3)
+
+
+def test_mission_and_arduino_notebooks_report_their_results(executed):
+    work, nbs = executed
+    t = _text(nbs["04_mission"])
+    assert "| contact (dock) |" in t and "| object dropped | False | no |" in t
+    assert (work / "mission_run" / "fig3_uav_tracking.png").is_file()
+    t = _text(nbs["05_arduino_export"])
+    assert "`fh_manipulator_control`" in t and "Library:" in t and "static SRAM" in t
+    assert (work / "FlyingHand_chosen" / "library.properties").is_file()
