@@ -222,15 +222,19 @@ def census_total(r: dict) -> int:
     return sum(n * COSTS.get(op, 40) for op, n in r.get("census", {}).items())
 
 
-def generate_bench(repeats: int = 3) -> list[float]:
-    times = []
+def generate_bench(repeats: int = 3) -> dict:
+    """Cold `flyinghand generate` (an empty cache each time) and the unchanged rerun (the cache filled by
+    the cold run), each a fresh process into a fresh output folder."""
+    cold, warm = [], []
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "generate", "--out", tmp], check=True,
-                           capture_output=True, cwd=ROOT)
-            times.append(time.perf_counter() - t0)
-    return times
+            env = dict(os.environ, FLYINGHAND_CACHE=str(Path(tmp) / "cache"))
+            for out, folder in ((cold, "gen"), (warm, "gen_rerun")):
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "generate", "--out", str(Path(tmp) / folder)],
+                               check=True, capture_output=True, cwd=ROOT, env=env)
+                out.append(time.perf_counter() - t0)
+    return {"cold_s": cold, "rerun_s": warm}
 
 
 def startup_bench(repeats: int = 3) -> list[float]:
@@ -288,7 +292,8 @@ def render(r: dict) -> str:
     lib = a.get("_library", {})
     ctrl = a.get("fh_manipulator_control", {})
     budget = AVR_BUDGET["fh_manipulator_control_cycles"]
-    gen, start = statistics.median(r["generate_s"]), statistics.median(r["startup_s"])
+    gen, start = statistics.median(r["generate_s"]["cold_s"]), statistics.median(r["startup_s"])
+    rerun = statistics.median(r["generate_s"]["rerun_s"])
     verdict = "met" if ctrl and ctrl["cycles"] <= budget else "NOT met"
     return f"""# Benchmarks
 
@@ -325,9 +330,12 @@ Library: {lib.get('flash_bytes', '-')} B flash (budget {AVR_BUDGET['library_flas
 
 ## Pipeline
 
-Cold `flyinghand generate` (a fresh process: the whole catalogue, host and Arduino C, the AVR build and
-the simavr runs for the manifest): median {gen:.2f} s of {len(r['generate_s'])}; the baseline, a fresh
-process that only imports sympy, casadi and numpy: {start:.2f} s ({gen / start:.1f}x).
+Cold `flyinghand generate` (a fresh process and an empty cache: the whole catalogue, host and Arduino C,
+the AVR build and the simavr runs for the manifest): median {gen:.2f} s of {len(r['generate_s']['cold_s'])}
+(goal: under 10 s); the unchanged rerun (a fresh process, the content-hash cache filled by the cold run,
+the tree written into an empty folder): median {rerun:.2f} s (goal: under 1 s; {gen / rerun:.0f}x faster
+than cold). The baseline, a fresh process that only imports sympy, casadi and numpy: {start:.2f} s (the
+cold run is {gen / start:.1f}x it; the rerun needs none of them).
 
 ## Where the AVR cycles go (`fh_manipulator_control`, Arduino build)
 

@@ -53,22 +53,55 @@ def _check_or_write(root: Path, files: dict, check: bool, what: str, regen: str)
     _say(f"{what}: {len(files)} files in {root}/, {len(changed)} changed")
 
 
-def cmd_generate(args) -> None:
-    from .codegen.generate import generated_tree
+def _cached(kind: str, params: Params, sources: tuple, compute, no_cache: bool) -> dict:
+    """The result of ``compute()`` from the content-hash cache when its inputs (sources, parameters,
+    tool versions) are unchanged; computed and stored otherwise."""
+    from . import cache
 
-    params = _params(args)
+    k = cache.key(kind, params.digest(), sources)
+    files = None if no_cache else cache.load(kind, k)
+    if files is not None:
+        _say(f"{kind}: inputs unchanged (key {k[:12]}): from the cache")
+        return files
+    files = compute()
+    cache.store(kind, k, files)
+    return files
+
+
+def cmd_generate(args) -> None:
+    from .cache import GENERATE_SOURCES
+
     t0 = time.perf_counter()
-    _say("generating C (host double, Arduino float), building and measuring on the AVR in simavr")
-    files = generated_tree(params)
+    params = load_params(args.params)
+
+    def compute():
+        from .codegen.generate import generated_tree
+        from .workspace import require_workspace
+
+        require_workspace(params)
+        _say("generating C (host double, Arduino float), building and measuring on the AVR in simavr")
+        return generated_tree(params)
+
+    files = _cached("generate", params, GENERATE_SOURCES, compute, args.no_cache)
     _check_or_write(Path(args.out), files, args.check, "generate", "flyinghand generate")
     _say(f"generate took {time.perf_counter() - t0:.1f} s")
 
 
 def cmd_derive(args) -> None:
-    from .derive.latex import derivation_files
+    from .cache import DERIVE_SOURCES
 
-    _params(args)
-    _check_or_write(Path(args.out), derivation_files(), args.check, "derive", "flyinghand derive")
+    params = load_params(args.params)
+
+    def compute():
+        from .derive.latex import derivation_files
+        from .workspace import require_workspace
+
+        require_workspace(params)
+        return derivation_files()
+
+    # keyed by the parameters too: a file never seen before is checked (workspace) before anything is served
+    files = _cached("derive", params, DERIVE_SOURCES, compute, args.no_cache)
+    _check_or_write(Path(args.out), files, args.check, "derive", "flyinghand derive")
 
 
 def _manifest_hash(root: Path) -> str | None:
@@ -177,8 +210,8 @@ def cmd_simulate(args) -> None:
 
 
 def cmd_all(args) -> None:
-    for name, fn, extra in (("derive", cmd_derive, {"out": "derivations", "check": False}),
-                            ("generate", cmd_generate, {"out": "generated", "check": False}),
+    for name, fn, extra in (("derive", cmd_derive, {"out": "derivations", "check": False, "no_cache": False}),
+                            ("generate", cmd_generate, {"out": "generated", "check": False, "no_cache": False}),
                             ("arduino", cmd_arduino, {"json": str(Path(args.reports) / "arduino.json"),
                                                       "build_dir": None}),
                             ("verify", cmd_verify, {"json": str(Path(args.reports) / "verification.json"),
@@ -204,9 +237,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("generate", cmd_generate, "write generated/ (or --check it)")
     p.add_argument("--check", action="store_true", help="exit 1 naming the stale files instead of writing")
     p.add_argument("--out", default="generated")
+    p.add_argument("--no-cache", action="store_true", help="recompute even when the inputs are unchanged")
     p = add("derive", cmd_derive, "write derivations/ (or --check it)")
     p.add_argument("--check", action="store_true")
     p.add_argument("--out", default="derivations")
+    p.add_argument("--no-cache", action="store_true", help="recompute even when the inputs are unchanged")
     p = add("verify", cmd_verify, "verify the closed loops; JSON + Markdown report with plots")
     p.add_argument("--json", required=True, metavar="FILE")
     p.add_argument("--generated", default="generated", help="generated/ whose manifest hash the report names")

@@ -9,16 +9,12 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
-import subprocess
 import tempfile
-from importlib import resources
 from pathlib import Path
 
-import casadi
 import numpy as np
-import sympy
 
-from .. import __version__
+from ..cache import source_digest, tool_versions
 from ..params import Params
 from ..symbolic import SymbolicFunction
 from . import avr
@@ -26,42 +22,7 @@ from .arduino import arduino_files
 from .c_export import library_files, op_counts
 from .catalogue import entries
 
-HASHED_SOURCES = ("params.py", "frames.py", "symbolic.py", "data/default.toml", "models", "control", "codegen")
 AVR_BUDGET = {"fh_manipulator_control_cycles": 32000, "library_flash_bytes": 32 * 1024, "library_sram_bytes": 1024}
-
-
-def source_digest() -> str:
-    """SHA-256 over the model, control and codegen sources (what decides the generated code)."""
-    root = resources.files("flyinghand_sym")
-    h = hashlib.sha256()
-    for name in HASHED_SOURCES:
-        p = Path(str(root.joinpath(name)))
-        files = sorted(p.rglob("*")) if p.is_dir() else [p]
-        for f in files:
-            if f.is_file() and f.suffix in (".py", ".toml", ".c") and "__pycache__" not in f.parts:
-                h.update(f.relative_to(Path(str(root))).as_posix().encode())
-                h.update(f.read_bytes())
-    return h.hexdigest()
-
-
-def _cmd_version(cmd: list[str]) -> str:
-    try:
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=20)
-    except (OSError, subprocess.TimeoutExpired):
-        return "not installed"
-    out = (r.stdout or r.stderr).strip().splitlines()
-    return out[0].strip() if r.returncode == 0 and out else "not installed"
-
-
-def tool_versions() -> dict[str, str]:
-    return {
-        "flyinghand_sym": __version__,
-        "casadi": casadi.__version__,
-        "sympy": sympy.__version__,
-        "avr-gcc": _cmd_version(["avr-gcc", "-dumpversion"]),
-        "avr-libc": _cmd_version(["dpkg-query", "-W", "-f", "${Version}", "avr-libc"]),
-        "simavr": _cmd_version(["dpkg-query", "-W", "-f", "${Version}", "simavr"]),
-    }
 
 
 def representative_vectors(params: Params, sf: SymbolicFunction, n: int = 8) -> list[dict]:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from ..cache import cache_dir
 from ..params import FlyingHandError
 
 CFLAGS = ["-O2", "-fPIC", "-shared", "-w"]
@@ -24,12 +25,6 @@ CFLAGS = ["-O2", "-fPIC", "-shared", "-w"]
 
 class CompileError(FlyingHandError):
     exit_code = 3
-
-
-def cache_dir() -> Path:
-    d = Path(os.environ.get("FLYINGHAND_CACHE", Path.home() / ".cache" / "flyinghand_sym"))
-    d.mkdir(parents=True, exist_ok=True)
-    return d
 
 
 def compiled(f: ca.Function) -> ca.Function:
