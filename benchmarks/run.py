@@ -1,5 +1,5 @@
 """flyinghand_sym benchmarks: after `bash scripts/setup.sh`, run `python benchmarks/run.py`
-(writes BENCHMARKS.md and benchmarks/results.json).
+(writes BENCHMARKS.md and benchmarks/results.json; `--render` rewrites BENCHMARKS.md from the JSON).
 
 Measured in one run on one machine, each figure next to a baseline from the same run:
 1. host ns per call of the generated C (double) against the CasADi Function called from Python and a
@@ -8,8 +8,11 @@ Measured in one run on one machine, each figure next to a baseline from the same
    build against the same kernels with libm sin/cos, and the budgets of the foundation issue;
 3. cold `flyinghand generate` (a fresh process, the whole catalogue, the AVR build and simavr runs);
 4. the compiled mission simulation against the same plant with solve_ivp + sympy.lambdify
-   (`benchmarks/sim_baseline.py`).
-Timings are medians of repeats; machines here are shared and noisy, so read the ratios.
+   (`benchmarks/sim_baseline.py`);
+5. the peers a user would otherwise pick (SymForce, sympy.printing.c, plain CasADi codegen) for the
+   same functions, host and AVR (`benchmarks/peers.py`).
+The peers need `pip install -e .[bench]` (SymForce) and `apt-get install -y libeigen3-dev g++` (SymForce's
+C++ needs Eigen). Timings are medians of repeats; machines here are shared and noisy, so read the ratios.
 """
 
 from __future__ import annotations
@@ -267,14 +270,48 @@ def main() -> None:
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from sim_baseline import sim_bench
     results["sim"] = sim_bench(params)
+    print("peers: SymForce, sympy.printing.c, plain CasADi (a few minutes: SymForce's codegen) ...", flush=True)
+    import peers
+    with tempfile.TemporaryDirectory() as tmp:
+        results["peers"] = {"host": peers.host_bench(params, Path(tmp) / "host"),
+                            "avr": peers.avr_bench(params, Path(tmp) / "avr") if not avr.missing_tools() else {}}
     (ROOT / "benchmarks" / "results.json").write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
     (ROOT / "BENCHMARKS.md").write_text(render(results))
     print((ROOT / "BENCHMARKS.md").read_text())
 
 
+def peer_rows(r: dict) -> tuple[str, str]:
+    host, avr_p = r["peers"]["host"], r["peers"]["avr"]
+    rows = []
+    for name, v in host.items():
+        ours = v["ours_ns"]
+        sfv = v["symforce"]
+        sym = (f"{sfv['ops']} / {v['symforce_ns']:.1f} ({v['symforce_ns'] / ours:.2f}x); rel. diff {v['symforce_rel_diff']:.1e}"
+               if "symforce_ns" in v else sfv.get("error", "-"))
+        rows.append(f"| `{name}` | {r['python'][name]['ops'] if name in r['python'] else '-'} / {ours:.1f} | "
+                    f"{v['sympy_ops']} / {v['sympy_ns']:.1f} ({v['sympy_ns'] / ours:.2f}x) | "
+                    f"{v['plain_casadi_ops']} / {v['plain_casadi_ns']:.1f} ({v['plain_casadi_ns'] / ours:.2f}x) | {sym} |")
+    arows = []
+    for name, v in avr_p.items():
+        ours = r.get("avr", {}).get(name)
+        lib_sram = r["avr"]["_library"]["sram_bytes"]
+        oc = f"{ours['cycles']} / {ours['flash_bytes']} / {lib_sram} (the whole library)" if ours else "not on the Arduino"
+        cells = []
+        for kind in ("sympy", "plain_casadi"):
+            k = v.get(kind, {})
+            if "cycles" in k and k["cycles"]:
+                ratio = f" ({k['cycles'] / ours['cycles']:.2f}x)" if ours else ""
+                cells.append(f"{k['cycles']}{ratio} / {k['flash_bytes']} / {k['sram_bytes']}")
+            else:
+                cells.append(k.get("error", "-"))
+        arows.append(f"| `{name}` | {oc} | {cells[0]} | {cells[1]} |")
+    return "\n".join(rows), "\n".join(arows)
+
+
 def render(r: dict) -> str:
     m = r["machine"]
     sim = r["sim"]
+    peer_host, peer_avr = peer_rows(r)
     rows = []
     for name in BENCH_FUNCS:
         ns = r["host_c_ns"][name]
@@ -353,6 +390,33 @@ sin/cos of three angles (54 operations as polynomials), the forward kinematics (
 Jacobian's constraint terms and its two solves (about 70), the moving-base terms of eta_man (about 40)
 and the impedance law (about 25). At about 150 cycles per float operation that is about 40,000 cycles.
 
+## Peers: what a user would otherwise pick, for the same functions
+
+The same SymPy expressions (our model, our intermediates) through SymForce 0.12 (C++ with Eigen, the
+chain substituted forward so that SymForce sees the shared subexpressions, Piecewise as its branchless
+selects), `sympy.printing.c` (our intermediates as C statements) and plain CasADi code generation (its
+defaults: no CSE, libm sin/cos, `casadi_int` long long). Host: SX or SymPy op count / ns per call, all
+timed in one C++ executable at -O2 with the same inputs (ratio against ours; each peer's first output
+agrees with ours to the relative difference shown for SymForce, to 1e-15 for the others).
+
+| function | ours: ops / ns | sympy.printing.c: ops / ns | plain CasADi: ops / ns | SymForce: ops / ns |
+|---|---|---|---|---|
+{peer_host}
+
+AVR (ATmega2560, float, simavr): cycles per call (ratio against ours) / flash (B) / static SRAM (B) of the
+function; ours is the Arduino library (polynomial sin/cos with a proven bound, status checks and
+output zeroing included).
+
+| function | ours | sympy.printing.c | plain CasADi |
+|---|---|---|---|
+{peer_avr}
+
+Reading: the gains are in the formulation (FK by elimination, the Jacobian through the FK's 2x2 system),
+which the peers here share because they print our expressions; on the host our C is a few ns slower per
+call than the bare peers: it checks every input and output (status codes, non-finite results zeroed)
+around the kernel. On the AVR the polynomial sin/cos make ours 3 to 11 % faster. SymForce did not finish
+the Jacobian and the impedance law (its CSE over the substituted chain) within the time shown.
+
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)
 
 The compiled frame function (the coupled plant and the four sampled controllers, CasADi C compiled with
@@ -380,6 +444,9 @@ the object creep out of the grasp, so the next step is an implicit friction trea
 
 
 if __name__ == "__main__":
+    if "--render" in sys.argv:  # BENCHMARKS.md again from benchmarks/results.json, nothing measured
+        (ROOT / "BENCHMARKS.md").write_text(render(json.loads((ROOT / "benchmarks" / "results.json").read_text())))
+        sys.exit(0)
     if shutil.which("gcc") is None:
         sys.exit("benchmarks need a C compiler: apt-get install -y gcc")
     main()
