@@ -144,7 +144,7 @@ def sliders(update, natural_frequency: float, damping_ratio: float, w_max: float
         import ipywidgets as w
     except ModuleNotFoundError:
         return None
-    return w.interactive(update, natural_frequency=w.FloatSlider(value=natural_frequency, min=0.1 * w_max / 10,
+    return w.interactive(update, natural_frequency=w.FloatSlider(value=natural_frequency, min=w_max / 100,
                                                                  max=w_max, step=w_max / 200, description="w (rad/s)"),
                          damping_ratio=w.FloatSlider(value=damping_ratio, min=0.05, max=2.0, step=0.01,
                                                      description="zeta (-)"))
