@@ -7,7 +7,7 @@ Commands (each takes --params FILE, a full or partial TOML over the defaults):
   report --out DIR        the passivity check report: report.html (self-contained), report.md + PNGs
   arduino --json FILE     build the Arduino library and example, run them in simavr -> figures
   simulate --out DIR      the mission (--mission FILE): time series, events, Fig. 3/4 style plots
-  all                     derive, generate, arduino, verify, report, simulate with the default outputs
+  all                     derive, generate, arduino, verify (+ the report), simulate with the default outputs
 Errors are one line on stderr and a non-zero exit (2: bad input, 3: toolchain, 1: check failed).
 """
 
@@ -135,12 +135,17 @@ def _conclude(res: dict, strict: bool, wrote: str) -> None:
 
 
 def cmd_verify(args) -> None:
-    from .verify.report import write_verification
+    from .verify.report import write_report, write_verification
 
     params = _params(args)
     res = verify_all(params)
-    paths = write_verification(params, res, Path(args.json), _manifest_hash(Path(args.generated)))
-    _conclude(res, args.strict, f"wrote {', '.join(str(p) for p in paths[-2:])} and {len(paths) - 2} plots")
+    manifest = _manifest_hash(Path(args.generated))
+    paths = write_verification(params, res, Path(args.json), manifest)
+    wrote = f"wrote {', '.join(str(p) for p in paths[-2:])} and {len(paths) - 2} plots"
+    if getattr(args, "report", None):
+        write_report(params, res, Path(args.report), manifest)
+        wrote += f"; the passivity check report in {args.report}/report.html"
+    _conclude(res, args.strict, wrote)
 
 
 def cmd_report(args) -> None:
@@ -215,8 +220,7 @@ def cmd_all(args) -> None:
                             ("arduino", cmd_arduino, {"json": str(Path(args.reports) / "arduino.json"),
                                                       "build_dir": None}),
                             ("verify", cmd_verify, {"json": str(Path(args.reports) / "verification.json"),
-                                                    "generated": "generated", "strict": args.strict}),
-                            ("report", cmd_report, {"out": str(Path(args.reports) / "passivity"),
+                                                    "report": str(Path(args.reports) / "passivity"),
                                                     "generated": "generated", "strict": args.strict}),
                             ("simulate", cmd_simulate, {"mission": None, "out": str(Path(args.reports) / "mission"),
                                                         "quiet": False})):
@@ -246,6 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", required=True, metavar="FILE")
     p.add_argument("--generated", default="generated", help="generated/ whose manifest hash the report names")
     p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
+    p.add_argument("--report", metavar="DIR", help="also write the passivity check report (HTML, Markdown) there")
     p = add("report", cmd_report, "the passivity check report of the whole flying hand (HTML and Markdown)")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--generated", default="generated", help="generated/ whose manifest hash the report names")

@@ -95,3 +95,11 @@ def test_bad_parameters_write_no_report(tmp_path):
     r = _report(tmp_path / "out", "--params", str(bad))
     assert r.returncode == 2 and "gains.attitude.damping_ratio" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_verify_writes_the_report_from_the_same_results(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "verify", "--json", str(tmp_path / "v.json"),
+                        "--report", str(tmp_path / "rep")], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "v.json").read_text()) == json.loads((tmp_path / "rep" / "report.json").read_text())
+    assert (tmp_path / "rep" / "report.html").read_text().count("data:image/png;base64,") > 10
