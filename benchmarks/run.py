@@ -178,8 +178,10 @@ def python_bench(params) -> dict:
 
 
 def avr_bench(params, out: Path) -> dict:
-    """simavr cycles of the Arduino build (polynomial sin/cos) and of the same kernels with libm sin/cos."""
+    """simavr cycles of the Arduino build (polynomial sin/cos, fh_fmul/fh_fadd), of the same kernels with
+    avr-libc's float add and multiply, and with libm sin/cos as well."""
     bench = avr.build_bench(params, out / "poly")
+    libf = avr.build_bench(params, out / "libfloat", fast_float=False)
     base = avr.build_bench(params, out / "exact", approx_trig=False)
     flash_poly, flash_exact = avr.function_flash(bench), avr.function_flash(base)
     res = {}
@@ -187,7 +189,9 @@ def avr_bench(params, out: Path) -> dict:
         vecs = representative_vectors(params, sf, 8)
         a = avr.run_vectors(bench, sf.name, vecs)
         b = avr.run_vectors(base, sf.name, vecs)
+        c = avr.run_vectors(libf, sf.name, vecs)
         res[sf.name] = {"cycles": max(r.cycles for r in a), "cycles_libm_trig": max(r.cycles for r in b),
+                        "cycles_libc_float": max(r.cycles for r in c),
                         "stack_bytes": max(r.stack_bytes for r in a), "flash_bytes": flash_poly[sf.name],
                         "flash_bytes_libm_trig": flash_exact[sf.name],
                         "ops": op_count(kernel_function(sf, "arduino"))}
@@ -196,7 +200,9 @@ def avr_bench(params, out: Path) -> dict:
     return res
 
 
-COSTS = {"OP_ADD": 139, "OP_SUB": 139, "OP_MUL": 151, "OP_SQ": 151, "OP_TWICE": 139, "OP_DIV": 505, "OP_INV": 505,
+# cycles per call measured in simavr: fh_fadd / fh_fmul (tests/test_avr.py, BENCHMARKS.md) for add, sub, mul,
+# sq and twice (a + a); avr-libc for div, inv and sqrt (../shared/TOOLCHAIN.md)
+COSTS = {"OP_ADD": 110, "OP_SUB": 110, "OP_MUL": 97, "OP_SQ": 97, "OP_TWICE": 110, "OP_DIV": 505, "OP_INV": 505,
          "OP_SQRT": 507, "OP_SIN": 1755, "OP_COS": 1827, "OP_NEG": 20}
 FREE = {"OP_INPUT", "OP_OUTPUT", "OP_CONST", "OP_PARAMETER"}
 
@@ -323,7 +329,9 @@ def render(r: dict) -> str:
     for name, v in a.items():
         if name.startswith("_"):
             continue
-        avr_rows.append(f"| `{name}` | {v['ops']} | {v['cycles']} ({v['cycles'] / 16:.0f} us) | {v['cycles_libm_trig']} "
+        lf = v.get("cycles_libc_float")
+        lf = f"{lf} ({v['cycles'] / lf:.2f}x)" if lf else "-"
+        avr_rows.append(f"| `{name}` | {v['ops']} | {v['cycles']} ({v['cycles'] / 16:.0f} us) | {lf} | {v['cycles_libm_trig']} "
                         f"({v['cycles'] / v['cycles_libm_trig']:.2f}x) | {v['flash_bytes']} | {v['flash_bytes_libm_trig']} | "
                         f"{v['stack_bytes']} |")
     lib = a.get("_library", {})
@@ -354,11 +362,13 @@ expressions with the same shared intermediates given as its CSE, on the same inp
 
 ## AVR: the Arduino build on the ATmega2560 (simavr, 16 MHz)
 
-Cycles per call (the worst of 8 representative inputs) of the float library with polynomial sin/cos
-(proven error bound, see the header), against the same kernels built with avr-libc's `sin`/`cos`.
+{f"This section was measured on {r['avr_measured']['date']} ({r['avr_measured']['cpu']}); the others on the date above." + chr(10) + chr(10) if 'avr_measured' in r else ''}Cycles per call (the worst of 8 representative inputs) of the float library with polynomial sin/cos
+(proven error bound, see the header) and the float multiply and add of `fh_fmul.S` / `fh_fadd.S`
+(truncating, < 5 ulp and < 1 ulp, tested in simavr against the exact results), against the same
+kernels with avr-libc's float multiply and add, and with avr-libc's `sin`/`cos` as well.
 
-| function | SX ops | cycles (us) | with libm sin/cos (ratio) | flash (B) | flash with libm trig (B) | peak stack (B) |
-|---|---|---|---|---|---|---|
+| function | SX ops | cycles (us) | with avr-libc float ops (ratio) | with avr-libc float ops and sin/cos (ratio) | flash (B) | flash with libm trig (B) | peak stack (B) |
+|---|---|---|---|---|---|---|---|
 {chr(10).join(avr_rows)}
 
 Library: {lib.get('flash_bytes', '-')} B flash (budget {AVR_BUDGET['library_flash_bytes']}), {lib.get('sram_bytes', '-')} B static SRAM
@@ -376,9 +386,10 @@ cold run is {gen / start:.1f}x it; the rerun needs none of them).
 
 ## Where the AVR cycles go (`fh_manipulator_control`, Arduino build)
 
-SX operations of the kernel by type, times the measured ATmega2560 float costs of
-`../shared/TOOLCHAIN.md` (add 139, mul 151, div 505, sqrt 507 cycles; comparisons, selects, fabs and
-fmin/fmax counted at 40), against the simavr measurement:
+SX operations of the kernel by type, times the measured ATmega2560 costs per call (simavr): add and
+multiply through `fh_fadd.S` / `fh_fmul.S` (about 110 and 97 cycles against avr-libc's 145 and 155),
+divide and square root from avr-libc (505, 507; `../shared/TOOLCHAIN.md`); comparisons, selects, fabs
+and fmin/fmax counted at 40. Against the simavr measurement:
 
 | operation | count | cycles each | cycles |
 |---|---|---|---|
@@ -388,7 +399,8 @@ fmin/fmax counted at 40), against the simavr measurement:
 Even with every shared quantity computed once, the exact model costs about 250 float operations:
 sin/cos of three angles (54 operations as polynomials), the forward kinematics (about 60), the
 Jacobian's constraint terms and its two solves (about 70), the moving-base terms of eta_man (about 40)
-and the impedance law (about 25). At about 150 cycles per float operation that is about 40,000 cycles.
+and the impedance law (about 25). At about 150 cycles per avr-libc float operation that is about 40,000
+cycles; the truncating add and multiply bring it to about 31,000.
 
 ## Peers: what a user would otherwise pick, for the same functions
 

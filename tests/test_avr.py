@@ -124,3 +124,86 @@ def test_gripper_sketch_builds_and_holds_its_setpoint(params, tmp_path, arduino_
     assert kv["status"] == "0" and float(kv["s_mm"]) == pytest.approx(1000 * s, abs=0.02)
     assert float(kv["s_ref_mm"]) == pytest.approx(float(kv["s_mm"]), abs=0.02)
     assert abs(float(kv["tau_mNm"])) < 0.05  # at its setpoint and at rest: no torque
+
+
+_FAST_OPS_FW = r"""
+#include <avr/io.h>
+#include <avr/interrupt.h>
+#include <avr/sleep.h>
+#include <stdint.h>
+float fh_fmul(float a, float b);
+float fh_fadd(float a, float b);
+static float rdf(void) { union { float f; uint8_t b[4]; } u; uint8_t i; for (i = 0; i < 4; ++i) u.b[i] = GPIOR2; return u.f; }
+static void wrf(float x) { union { float f; uint8_t b[4]; } u; uint8_t i; u.f = x; for (i = 0; i < 4; ++i) GPIOR1 = u.b[i]; }
+int main(void) {
+  for (;;) {
+    uint8_t id = GPIOR2;
+    float a, b, r;
+    if (id == 0xFF) break;
+    a = rdf(); b = rdf();
+    GPIOR0 = 1; r = id == 1 ? fh_fmul(a, b) : fh_fadd(a, b); GPIOR0 = 2;
+    wrf(r);
+  }
+  cli(); sleep_enable(); sleep_cpu();
+  return 0;
+}
+"""
+
+
+def _run_fast_ops(tmp_path, op: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    from flyinghand_sym.codegen.c_export import fast_float_sources
+
+    srcs = []
+    for name, text in fast_float_sources().items():
+        (tmp_path / name).write_text(text)
+        srcs.append(str(tmp_path / name))
+    (tmp_path / "fw.c").write_text(_FAST_OPS_FW)
+    elf = tmp_path / "fw.elf"
+    avr._run(["avr-gcc", *avr.CFLAGS, "-std=c99", *avr.WARN, "-o", str(elf), str(tmp_path / "fw.c"), *srcs],
+             "fast float ops firmware")
+    stream = bytearray()
+    for x, y in zip(a.astype(np.float32), b.astype(np.float32)):
+        stream.append(op)
+        stream += np.array([x, y], "<f4").tobytes()
+    stream.append(0xFF)
+    bench = avr.Bench(elf, avr.build_harness(tmp_path), [], None)
+    calls = avr._harness(bench, bytes(stream))
+    return np.frombuffer(b"".join(raw for _, _, raw in calls), "<f4").astype(float)
+
+
+def _operands(rng, n):
+    a = (rng.normal(0, 1, n) * 10.0 ** rng.uniform(-8, 8, n)).astype(np.float32)
+    b = (rng.normal(0, 1, n) * 10.0 ** rng.uniform(-8, 8, n)).astype(np.float32)
+    return a, b
+
+
+def test_fast_multiply_is_within_its_bound_of_the_exact_product(tmp_path, rng, avr_tools):
+    a, b = _operands(rng, 3000)
+    special = [(0.0, 5.0), (-0.0, 3.0), (1.0, 0.0), (np.inf, 2.0), (np.nan, 1.0), (1e30, 1e30), (1e-30, 1e-30),
+               (-2.0, -0.5), (1.0, 1.0), (3.0, -1.0 / 3.0)]
+    a[:len(special)], b[:len(special)] = zip(*special)
+    got = _run_fast_ops(tmp_path, 1, a, b)
+    exact = a.astype(float) * b.astype(float)
+    normal = np.isfinite(exact) & (np.abs(exact) > 1.2e-38) & (np.abs(exact) < 3.4e38)
+    rel = np.abs(got[normal] - exact[normal]) / np.abs(exact[normal])
+    assert rel.max() < 6e-7, f"fh_fmul: relative error {rel.max():.2e} beyond its 5-ulp bound"
+    assert got[0] == 0 and got[2] == 0 and np.isnan(got[3]) and np.isnan(got[4])
+    assert np.isinf(got[5]) and got[6] == 0 and got[7] == 1.0 and got[8] == 1.0
+
+
+def test_fast_add_is_within_one_ulp_of_the_exact_sum(tmp_path, rng, avr_tools):
+    a, b = _operands(rng, 3000)
+    m = 800  # near cancellation: b = -a (1 + eps)
+    b[:m] = (-a[:m] * (1 + rng.normal(0, 1e-4, m))).astype(np.float32)
+    special = [(0.0, 0.0), (1.0, 0.0), (0.0, -2.0), (1.0, -1.0), (np.inf, 1.0), (3e38, 3e38), (1.5, 1e-10),
+               (-3.0, 1.0), (1.0, -3.0)]
+    a[m:m + len(special)], b[m:m + len(special)] = zip(*special)
+    got = _run_fast_ops(tmp_path, 2, a, b)
+    exact = a.astype(float) + b.astype(float)
+    normal = np.isfinite(exact) & (np.abs(exact) > 1.2e-38) & (np.abs(exact) < 3.4e38)
+    ulp = np.spacing(np.abs(exact[normal]).astype(np.float32)).astype(float)
+    err = np.abs(got[normal] - exact[normal]) / ulp
+    assert err.max() < 1.0, f"fh_fadd: error {err.max():.3f} ulp"
+    assert list(got[m:m + 4]) == [0.0, 1.0, -2.0, 0.0]
+    assert np.isinf(got[m + 4]) and np.isinf(got[m + 5]) and got[m + 6] == 1.5
+    assert got[m + 7] == -2.0 and got[m + 8] == -2.0

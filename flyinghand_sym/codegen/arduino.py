@@ -230,10 +230,11 @@ def library_properties(params: Params) -> str:
     ]) + "\n"
 
 
-def arduino_files(params: Params, approx_trig: bool = True) -> dict[str, str]:
-    """Relative path (under generated/arduino/FlyingHand/) -> text (``approx_trig``: polynomial sin/cos)."""
+def arduino_files(params: Params, approx_trig: bool = True, fast_float: bool | None = None) -> dict[str, str]:
+    """Relative path (under generated/arduino/FlyingHand/) -> text (``approx_trig``: polynomial sin/cos;
+    ``fast_float``: fh_fmul/fh_fadd, by default with approx_trig)."""
     out = {"library.properties": library_properties(params)}
-    for name, text in library_files("arduino", params, approx_trig).items():
+    for name, text in library_files("arduino", params, approx_trig, fast_float).items():
         out["src/" + name] = text
     out["examples/ManipulatorImpedance/ManipulatorImpedance.ino"] = example_sketch(params)
     out["examples/GripperImpedance/GripperImpedance.ino"] = gripper_sketch(params)

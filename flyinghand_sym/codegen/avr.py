@@ -83,11 +83,11 @@ class LibraryBuild:
 
 
 def build_library(lib_root: Path, out: Path) -> LibraryBuild:
-    """Compile ``lib_root/src/*.c`` for the ATmega2560, warnings are errors."""
+    """Compile ``lib_root/src/*.c`` and ``*.S`` for the ATmega2560, warnings are errors."""
     require_tools()
     out.mkdir(parents=True, exist_ok=True)
     objs = []
-    for c in sorted((lib_root / "src").glob("*.c")):
+    for c in sorted([*(lib_root / "src").glob("*.c"), *(lib_root / "src").glob("*.S")]):
         o = out / (c.stem + ".o")
         _run(["avr-gcc", *CFLAGS, "-std=c99", *WARN, "-fstack-usage", "-c", str(c), "-o", str(o)],
              f"avr-gcc {c.name}")
@@ -179,12 +179,13 @@ class Bench:
     overhead_cycles: int = 0
 
 
-def build_bench(params: Params, out: Path, approx_trig: bool = True) -> Bench:
+def build_bench(params: Params, out: Path, approx_trig: bool = True, fast_float: bool | None = None) -> Bench:
     """Write the Arduino library under ``out``, compile it (-Werror) and link the bench firmware
-    (``approx_trig=False``: the same library with libm sin/cos, a baseline)."""
+    (baselines: ``approx_trig=False``, the same library with libm sin/cos and avr-libc float ops;
+    ``fast_float=False``, polynomial sin/cos with avr-libc's float add and multiply)."""
     require_tools()
     lib_root = out / "FlyingHand"
-    write_tree(lib_root, arduino_files(params, approx_trig))
+    write_tree(lib_root, arduino_files(params, approx_trig, fast_float))
     lib = build_library(lib_root, out / "obj")
     fns = [e.function(params) for e in entries("arduino")]
     fw_c = out / "bench.c"

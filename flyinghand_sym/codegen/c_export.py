@@ -42,8 +42,35 @@ def kernel_function(sf: SymbolicFunction, target: str = "host") -> ca.Function:
     return to_casadi(sf, kernel_name(sf), target == "arduino")
 
 
-def kernels_source(fns: list[SymbolicFunction], real: str, target: str) -> str:
-    """CasADi C of all kernels in one translation unit (deterministic)."""
+FAST_FILES = ("fh_fmul.S", "fh_fadd.S")
+_MUL = re.compile(r"\((a\d+)\*(a\d+)\)")
+_ADD = re.compile(r"\((a\d+)\+(a\d+)\)")
+_SUB = re.compile(r"\((a\d+)-(a\d+)\)")
+
+
+def fast_float_ops(text: str) -> str:
+    """Route the float multiplies, adds and subtracts of CasADi's kernels (``aI=(aJ*aK);``,
+    ``casadi_sq``, ``(aJ+aK)``, ``(aJ-aK)``) through fh_fmul and fh_fadd (templates/*.S: about 97 and
+    110 AVR cycles instead of avr-libc's 155 and 145)."""
+    text, n_mul = _MUL.subn(r"fh_fmul(\1,\2)", text)
+    text = text.replace("return x*x;", "return fh_fmul(x,x);")
+    text, n_add = _ADD.subn(r"fh_fadd(\1,\2)", text)
+    text, n_sub = _SUB.subn(r"fh_fadd(\1,-\2)", text)
+    proto = ("float fh_fmul(float a, float b); /* fh_fmul.S */\n"
+             "float fh_fadd(float a, float b); /* fh_fadd.S */\n")
+    head, sep, rest = text.partition("\nstatic ")
+    return head + "\n" + proto + sep.lstrip("\n") + rest if sep else proto + text
+
+
+def fast_float_sources() -> dict[str, str]:
+    from importlib import resources
+    return {name: stamp(f"codegen/templates/{name}")
+            + resources.files("flyinghand_sym").joinpath("codegen/templates/" + name).read_text()
+            for name in FAST_FILES}
+
+
+def kernels_source(fns: list[SymbolicFunction], real: str, target: str, fast_float: bool = False) -> str:
+    """CasADi C of all kernels in one translation unit (deterministic); ``fast_float``: see fast_float_ops."""
     opts = {"casadi_real": real, "casadi_int": "int", "with_header": False, "prefix": "fhk_",
             "with_export": False}
     cg = ca.CodeGenerator("fh_kernels.c", opts)
@@ -53,7 +80,8 @@ def kernels_source(fns: list[SymbolicFunction], real: str, target: str) -> str:
         cg.generate(tmp + os.sep)
         with open(os.path.join(tmp, "fh_kernels.c")) as fh:
             text = fh.read()
-    return stamp("the catalogue (CasADi SX kernels)") + _strip_meta(text, [kernel_name(f) for f in fns])
+    text = _strip_meta(text, [kernel_name(f) for f in fns])
+    return stamp("the catalogue (CasADi SX kernels)") + (fast_float_ops(text) if fast_float else text)
 
 
 def _top_level_items(text: str) -> list[str]:
@@ -180,21 +208,27 @@ def wrappers_source(target: str, params: Params, header: str) -> str:
     return "".join(out)
 
 
-def library_files(target: str, params: Params, approx_trig: bool | None = None) -> dict[str, str]:
+def library_files(target: str, params: Params, approx_trig: bool | None = None,
+                  fast_float: bool | None = None) -> dict[str, str]:
     """Relative path -> text of the C library for ``target`` ('host' or 'arduino').
 
     ``approx_trig`` (default: on for the Arduino, off for the host) selects the polynomial sin/cos of the
-    joint angles; the Arduino build with it off is the benchmarks' libm baseline."""
+    joint angles; the Arduino build with it off is the benchmarks' libm baseline. ``fast_float`` (default:
+    as ``approx_trig`` on the Arduino) routes float multiplies and adds through fh_fmul.S and fh_fadd.S."""
     approx = (target == "arduino") if approx_trig is None else approx_trig
+    fast = (target == "arduino" and approx) if fast_float is None else fast_float
     real = "double" if target == "host" else "float"
     header = "flyinghand.h" if target == "host" else "FlyingHand.h"
     guard = "FLYINGHAND_H" if target == "host" else "FLYINGHAND_ARDUINO_H"
     fns = [e.function(params) for e in entries(target)]
-    return {
+    out = {
         header: header_source(target, params, guard, approx),
         "fh_api.c": wrappers_source(target, params, header),
-        "fh_kernels.c": kernels_source(fns, real, "arduino" if approx else "host"),
+        "fh_kernels.c": kernels_source(fns, real, "arduino" if approx else "host", fast),
     }
+    if fast:
+        out.update(fast_float_sources())
+    return out
 
 
 def op_counts(params: Params) -> dict[str, int]:
