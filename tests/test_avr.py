@@ -133,8 +133,7 @@ _FAST_OPS_FW = r"""
 #include <stdint.h>
 float fh_fmul(float a, float b);
 float fh_fadd(float a, float b);
-static float rdf(void) { union { float f; uint8_t b[4]; } u; uint8_t i; for (i = 0; i < 4; ++i) u.b[i] = GPIOR2; return u.f; }
-static void wrf(float x) { union { float f; uint8_t b[4]; } u; uint8_t i; u.f = x; for (i = 0; i < 4; ++i) GPIOR1 = u.b[i]; }
+@FLOAT_IO@
 int main(void) {
   for (;;) {
     uint8_t id = GPIOR2;
@@ -157,7 +156,7 @@ def _run_fast_ops(tmp_path, op: int, a: np.ndarray, b: np.ndarray) -> np.ndarray
     for name, text in fast_float_sources().items():
         (tmp_path / name).write_text(text)
         srcs.append(str(tmp_path / name))
-    (tmp_path / "fw.c").write_text(_FAST_OPS_FW)
+    (tmp_path / "fw.c").write_text(_FAST_OPS_FW.replace("@FLOAT_IO@", avr.FLOAT_IO_C))
     elf = tmp_path / "fw.elf"
     avr._run(["avr-gcc", *avr.CFLAGS, "-std=c99", *avr.WARN, "-o", str(elf), str(tmp_path / "fw.c"), *srcs],
              "fast float ops firmware")

@@ -123,14 +123,18 @@ def symbol_sizes(elf: Path) -> dict[str, int]:
 
 # ---------------------------------------------------------------- bench firmware and the harness
 
+# firmware side of the harness protocol: a float read from GPIOR2, a float written to GPIOR1
+FLOAT_IO_C = ("static float rdf(void) { union { float f; uint8_t b[4]; } u; uint8_t i;\n"
+              "  for (i = 0; i < 4; ++i) u.b[i] = GPIOR2; return u.f; }\n"
+              "static void wrf(float x) { union { float f; uint8_t b[4]; } u; uint8_t i; u.f = x;\n"
+              "  for (i = 0; i < 4; ++i) GPIOR1 = u.b[i]; }")
+
+
 def bench_firmware_source(fns: list[SymbolicFunction]) -> str:
     lines = ["/* flyinghand_sym bench firmware: inputs from GPIOR2, markers on GPIOR0, results to GPIOR1. */",
              "#include <avr/io.h>", "#include <avr/interrupt.h>", "#include <avr/sleep.h>", "#include <stdint.h>",
              '#include "FlyingHand.h"', "",
-             "static float rdf(void) { union { float f; uint8_t b[4]; } u; uint8_t i;",
-             "  for (i = 0; i < 4; ++i) u.b[i] = GPIOR2; return u.f; }",
-             "static void wrf(float x) { union { float f; uint8_t b[4]; } u; uint8_t i; u.f = x;",
-             "  for (i = 0; i < 4; ++i) GPIOR1 = u.b[i]; }",
+             FLOAT_IO_C,
              "static void rdv(float *x, uint8_t n) { uint8_t i; for (i = 0; i < n; ++i) x[i] = rdf(); }",
              "static void wrv(const float *x, uint8_t n) { uint8_t i; for (i = 0; i < n; ++i) wrf(x[i]); }", "",
              "int main(void) {", "  for (;;) {", "    uint8_t id = GPIOR2;", "    int st = 0;",
