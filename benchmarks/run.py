@@ -256,6 +256,52 @@ def startup_bench(repeats: int = 3) -> list[float]:
     return times
 
 
+def sim_section(results: dict) -> str:
+    """The mission simulation's section of BENCHMARKS.md."""
+    sim = results["sim"]
+    c = sim["compiled"]
+    rk4 = sim.get("compiled_rk4")
+    method = c.get("integrator", "rk4")
+    what = ("ros2 (Rosenbrock-W, the grasp's fast velocities implicit; `sim/run.py`)" if method == "ros2"
+            else "RK4")
+    step_s = c.get("step_s", c.get("rk4_step_s"))
+    rows = [f"| compiled, {method} (warm; cold incl. build and compile {c['cold_s']:.1f} s) | {c['wall_s']:.2f} | "
+            f"{c['real_time_factor']:.1f}x |"]
+    if rk4:
+        rows.append(f"| compiled, explicit RK4 at the step the friction needs ({rk4['steps_per_tick']} steps per tick) | "
+                    f"{rk4['wall_s']:.2f} | {rk4['real_time_factor']:.1f}x ({c['real_time_factor'] / rk4['real_time_factor']:.1f}x slower) |")
+    rows += [f"| baseline, free flight 1..2 s | {sim['baseline_free_flight']['wall_s']:.2f} for 1 s | "
+             f"{sim['baseline_free_flight']['real_time_factor']:.3f}x |",
+             f"| baseline, grasp 8.0..8.2 s | {sim['baseline_grasp']['wall_s']:.2f} for 0.2 s | "
+             f"{sim['baseline_grasp']['real_time_factor']:.4f}x |",
+             f"| baseline, the mission (projected) | {sim['baseline_projected_wall_s']:.0f} | "
+             f"{sim['baseline_projected_real_time_factor']:.3f}x |"]
+    agree = ""
+    if rk4:
+        agree = (f" The RK4 run agrees with it to {rk4['object_position_difference_m'] * 1e3:.2f} mm in the object's "
+                 f"position over the whole mission; events (s): {', '.join(f'{t:.3f}' for t in c.get('events_s', []))} "
+                 f"against RK4's {', '.join(f'{t:.3f}' for t in rk4['events_s'])}.")
+    goal = "met" if c["real_time_factor"] >= 100 else "not met"
+    when = (f"This section was measured on {results['sim_measured']['date']} ({results['sim_measured']['cpu']}).\n\n"
+            if "sim_measured" in results else "")
+    return when + f"""The compiled frame function (the coupled plant and the four sampled controllers, CasADi C compiled with
+the host compiler, cached by content hash, called through ctypes) integrated with {what} at
+{step_s * 1e6:.1f} us, {c['steps_per_tick']} steps per 2 ms tick, against the same plant (`sim.plant.assemble` on
+NumPy, the subsystem models through `sympy.lambdify`) integrated by `scipy.integrate.solve_ivp` (RK45,
+rtol 1e-6, atol 1e-9) tick by tick under the same inputs (the compiled run's zero-order-hold log). The
+baseline ran a free-flight window and a grasp window of the same run (it agrees with the compiled run
+at their ends to {max(sim['baseline_free_flight']['uav_position_difference_m'], sim['baseline_grasp']['object_position_difference_m']):.1e} m); its
+whole-mission time is projected from them by the {sim['contact_time_s']:.1f} s the mission spends in contact.{agree}
+
+| | wall time (s) | real-time factor |
+|---|---|---|
+""" + "\n".join(rows) + f"""
+
+The compiled simulation is **{sim['ratio']:.0f}x** faster than the baseline. The issue's goal of 100x
+faster than real time is **{goal}** ({c['real_time_factor']:.1f}x).
+"""
+
+
 def main() -> None:
     params = load_params()
     results = {"machine": machine()}
@@ -431,28 +477,7 @@ the Jacobian and the impedance law (its CSE over the substituted chain) within t
 
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)
 
-The compiled frame function (the coupled plant and the four sampled controllers, CasADi C compiled with
-the host compiler, cached by content hash; RK4 at {sim['compiled']['rk4_step_s'] * 1e6:.1f} us,
-{sim['compiled']['steps_per_tick']} steps per 2 ms tick) against the same plant (`sim.plant.assemble` on
-NumPy, the subsystem models through `sympy.lambdify`) integrated by `scipy.integrate.solve_ivp` (RK45,
-rtol 1e-6, atol 1e-9) tick by tick under the same inputs (the compiled run's zero-order-hold log). The
-baseline ran a free-flight window and a grasp window of the same run (it agrees with the compiled run
-at their ends to {max(sim['baseline_free_flight']['uav_position_difference_m'], sim['baseline_grasp']['object_position_difference_m']):.1e} m); its
-whole-mission time is projected from them by the {sim['contact_time_s']:.1f} s the mission spends in contact.
-
-| | wall time (s) | real-time factor |
-|---|---|---|
-| compiled (warm; cold incl. build and compile {sim['compiled']['cold_s']:.1f} s) | {sim['compiled']['wall_s']:.2f} | {sim['compiled']['real_time_factor']:.1f}x |
-| baseline, free flight 1..2 s | {sim['baseline_free_flight']['wall_s']:.2f} for 1 s | {sim['baseline_free_flight']['real_time_factor']:.3f}x |
-| baseline, grasp 8.0..8.2 s | {sim['baseline_grasp']['wall_s']:.2f} for 0.2 s | {sim['baseline_grasp']['real_time_factor']:.4f}x |
-| baseline, the mission (projected) | {sim['baseline_projected_wall_s']:.0f} | {sim['baseline_projected_real_time_factor']:.3f}x |
-
-The compiled simulation is **{sim['ratio']:.0f}x** faster than the baseline. The issue's goal of 100x
-faster than real time is **{"met" if sim['compiled']['real_time_factor'] >= 100 else "not met"}**
-({sim['compiled']['real_time_factor']:.1f}x): the step is set by the regularised friction of the held
-object (about 50,000 rad/s at `contact.slip_velocity` 0.02 m/s); a larger regularisation velocity lets
-the object creep out of the grasp, so the next step is an implicit friction treatment.
-"""
+{sim_section(r)}"""
 
 
 if __name__ == "__main__":

@@ -75,13 +75,22 @@ def sim_bench(params) -> dict:
     res = run.simulate(params, mission)
     cold = time.perf_counter() - t0
     warm = [run.simulate(params, mission).wall_time_s for _ in range(2)]
+    # the previous integrator, same run: explicit RK4 at the step the grasp's friction needs
+    n_rk4 = run.rk4_steps(params, mission, res.timing.tick)
+    rk4 = run.simulate(params, mission, integrator=("rk4", n_rk4))
+    rk4 = {"wall_s": rk4.wall_time_s, "steps_per_tick": n_rk4, "real_time_factor": rk4.real_time_factor,
+           "object_position_difference_m": float(np.max(np.abs(rk4.x("p_o_i") - res.x("p_o_i")))),
+           "events_s": [e["time_s"] for e in rk4.events if e["after"]]}
     free = baseline_run(params, res, 1.0, 1.0)
     grasp = baseline_run(params, res, 8.0, 0.2)
     in_contact = float(np.mean(np.max(res.out("f_n"), axis=0) > 0) * mission.duration)
     projected = (mission.duration - in_contact) / free["real_time_factor"] + in_contact / grasp["real_time_factor"]
     compiled_s = min(warm)
     return {"compiled": {"wall_s": compiled_s, "cold_s": cold, "real_time_factor": mission.duration / compiled_s,
-                         "rk4_step_s": res.timing.step, "steps_per_tick": res.timing.substeps},
+                         "integrator": res.timing.method, "step_s": res.timing.step,
+                         "steps_per_tick": res.timing.substeps,
+                         "events_s": [e["time_s"] for e in res.events if e["after"]]},
+            "compiled_rk4": rk4,
             "baseline_free_flight": free, "baseline_grasp": grasp, "contact_time_s": in_contact,
             "baseline_projected_wall_s": projected,
             "baseline_projected_real_time_factor": mission.duration / projected,

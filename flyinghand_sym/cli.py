@@ -209,7 +209,7 @@ def cmd_simulate(args) -> None:
     fmt = lambda v: "none" if v is None else f"{v:.2f} s"  # noqa: E731
     _say(f"dock at {fmt(ev['dock']['simulated_s'])} (paper 6.7 s), detach at {fmt(ev['aerial_grasp']['simulated_s'])} "
          f"(paper 11 s); {s['simulated_s']:.2f} s simulated in {s['wall_s']:.2f} s ({s['real_time_factor']:.1f}x real "
-         f"time, RK4 step {s['rk4_step_s'] * 1e6:.1f} us); wrote {args.out}")
+         f"time, {s['integrator']} step {s['step_s'] * 1e6:.1f} us); wrote {args.out}")
     if res.diverged:
         raise SimulationDiverged(f"{res.diverged}; what was computed up to then is in {args.out}")
 

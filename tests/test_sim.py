@@ -73,8 +73,9 @@ def test_storage_never_rises_faster_than_the_supplied_power(result, loop):
 def test_energy_drift_with_controllers_off_and_damping_removed(params, mission):
     """The docked hand pushed into the object on its clip (0.1 m/s towards the wall, a slight roll rate; 0.1 s, before the unpowered delta folds),
     without gravity, control, damping or friction: contacts, clip, tendon, springs and bodies trade
-    energy; the RK4 step chosen for the contact stiffness keeps the total within 1e-4 of the kinetic
-    energy it started with."""
+    energy; the integrator chosen (RK4 here: undamped modes leave nothing to hide a second-order error)
+    at the step chosen for the contact stiffness keeps the total within 1e-4 of the kinetic energy it
+    started with."""
     p = dataclasses.replace(
         params, environment=dataclasses.replace(params.environment, gravity=0.0),
         contact=dataclasses.replace(params.contact, damping=0.0, friction=0.0),
@@ -85,7 +86,7 @@ def test_energy_drift_with_controllers_off_and_damping_removed(params, mission):
     x0[run.STATE["v_b_i"]] = [0.1, 0.0, 0.0]
     x0[run.STATE["omega_b"]] = [0.2, 0.0, 0.0]
     res = run.simulate(p, mission, controllers=False, x0=x0, release=False, duration=0.1)
-    assert not res.diverged
+    assert not res.diverged and res.timing.method == "rk4"
     from flyinghand_sym.sim.plant import build_plant
     E_fn = build_plant(p).energy.map(res.t.size)
     par = np.tile(np.array([1.0, 0, 0, 0])[:, None], (1, res.t.size))
@@ -96,6 +97,75 @@ def test_energy_drift_with_controllers_off_and_damping_removed(params, mission):
     assert np.ptp(res.out("f_n").sum(axis=0)) > 1.0        # it really hit: the contacts took load
     assert np.max(np.abs(E - E_0)) < 1e-4 * scale, (np.max(np.abs(E - E_0)), scale)
 
+
+
+def test_ros2_amplification_is_the_closed_form_on_fast_and_slow_modes():
+    """On x' = diag(lambda) x one ros2 step is R(z) = (1 + (1 - 2 gamma) z) / (1 - gamma z)^2 on the fast
+    states (L-stable: R -> 0 as z -> -inf) and Heun's 1 + z + z^2 / 2 on the others (W = I there)."""
+    rng = np.random.default_rng(3)
+    lam = -rng.uniform(1.0, 6e4, run.N_STATE)
+    F = run.fast_index()
+    R = run.ros2_amplification(np.diag(lam), 3e-4)
+    z = 3e-4 * lam
+    g = run.GAMMA
+    want = 1 + z + z ** 2 / 2
+    want[F] = (1 + (1 - 2 * g) * z[F]) / (1 - g * z[F]) ** 2
+    assert np.allclose(np.diag(R), want, rtol=1e-12, atol=1e-15)
+    assert np.allclose(R - np.diag(np.diag(R)), 0.0)
+    assert np.all(np.abs(want[F]) < 1) and abs((1 + (1 - 2 * g) * -1e9) / (1 + g * 1e9) ** 2) < 1e-8
+
+
+def test_step_choice_takes_the_stiff_friction_implicitly_and_undamped_modes_with_rk4(params, mission):
+    """The default grasp: ros2 at the fewest steps that resolve the linearised plant (one fewer does
+    not), far fewer plant evaluations than RK4 at the step the friction's 50,000 rad/s needs; the
+    undamped, frictionless grasp of the energy check: RK4."""
+    method, n, h, fastest = run.choose_step(params, mission, 0.002)
+    assert method == "ros2" and fastest > 3e4
+    A = run._linearised_grasp(params, mission)
+    lam = np.linalg.eigvals(A)
+    assert run.ros2_resolves(A, 0.002 / n, lam) and not run.ros2_resolves(A, 0.002 / (n - 1), lam)
+    n_rk4 = run.rk4_steps(params, mission, 0.002)
+    assert 2 * n + run.ROS2_TICK_COST < 4 * n_rk4 / 4
+    p = dataclasses.replace(params, contact=dataclasses.replace(params.contact, damping=0.0, friction=0.0),
+                            gripper=dataclasses.replace(params.gripper, joint_damping=0.0),
+                            object=dataclasses.replace(params.object, holder_damping=0.0))
+    assert run.choose_step(p, mission, 0.002)[0] == "rk4"
+
+
+def test_ros2_converges_at_second_order_to_the_fine_rk4_solution(params, mission):
+    """The docked, closed grasp on its clip, the tendon at its closing tension, hover thrust, the UAV
+    nudged (5 cm/s, 0.3 rad/s): the seven loaded contacts slide and stick. 10 ms of ros2 at 12, 24 and 48
+    steps per tick against RK4 at twice the step the friction needs: the error falls about fourfold per
+    halving (order 2 through the stiff friction); at the default step the object is within 0.1 mm."""
+    from flyinghand_sym.control.uav import stack_mass
+    from flyinghand_sym.sim.plant import build_plant
+
+    plant = build_plant(params)
+    x0 = run.docked_state(params, mission, run.grasp_state(params, mission))
+    x0[run.STATE["v_b_i"]] = [0.05, 0.02, 0.0]
+    x0[run.STATE["omega_b"]] = [0.3, 0.0, 0.2]
+    u = np.zeros(run.N_INPUT)
+    u[0:4] = (stack_mass(params, 0) + params.quadrotor.mass) * params.environment.gravity / 4
+    u[7] = params.gripper.closing_tension * params.gripper.motor_pulley
+    par = np.array([1.0, 0.0, 0.0, 0.0])
+
+    def run_for(method, n, ticks=5):
+        f = run.integrator(plant, method, n, 0.002 / n)
+        x = x0.copy()
+        for _ in range(ticks):
+            x = np.asarray(f(x, u, par)).ravel()
+        return x
+    ref = run_for("rk4", 2 * run.rk4_steps(params, mission, 0.002))
+    angles = np.r_[np.arange(run.STATE["theta"].start, run.STATE["theta"].stop), np.arange(run.STATE["q"].start, run.STATE["q"].stop)]
+    p_o = run.STATE["p_o_i"]
+    err = {n: np.max(np.abs(run_for("ros2", n)[angles] - ref[angles])) for n in (12, 24, 48)}
+    n_default = run.choose_step(params, mission, 0.002)[1]
+    x_def = run_for("ros2", n_default)
+    print("ros2 angle errors (rad) per steps per tick:", err)
+    assert np.max(np.abs(ref[p_o] - x0[p_o])) > 1e-4                       # the object moved
+    assert np.max(np.abs(x_def[p_o] - ref[p_o])) < 1e-4
+    assert np.max(np.abs(x_def[angles] - ref[angles])) < 5e-3
+    assert err[12] / err[24] > 2.5 and err[24] / err[48] > 3.0, err
 
 
 def test_divergence_stops_the_run_and_keeps_what_was_computed(params, mission, tmp_path):
@@ -135,7 +205,7 @@ def test_cli_simulate_writes_series_events_and_plots(tmp_path):
     r = _cli("simulate", "--mission", str(m), "--out", str(tmp_path / "o"), "--quiet", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
-    assert s["simulated_s"] == pytest.approx(1.0) and s["rk4_steps_per_tick"] >= 1
+    assert s["simulated_s"] == pytest.approx(1.0) and s["steps_per_tick"] >= 1
     npz = np.load(tmp_path / "o" / "timeseries.npz")
     assert npz["t_s"].size == 500 and np.all(np.isfinite(npz["p_b_i_m_x"]))
     for png in ("fig3_uav_tracking.png", "fig4_manipulator_tracking.png", "storage.png", "contacts.png"):

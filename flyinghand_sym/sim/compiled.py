@@ -4,11 +4,14 @@
 library in the cache folder (``$FLYINGHAND_CACHE`` or ``~/.cache/flyinghand_sym``) named by the SHA-256 of
 the generated source and the compiler flags, and returns ``casadi.external`` of it: the same inputs and
 outputs as ``f``, evaluated in compiled code, no Python per operation. A second call with the same
-function costs a hash and a load.
+function costs a hash and a load. ``native(f)`` loads the same library through ctypes for the inner loop
+of the simulation: inputs and outputs in preallocated NumPy buffers, a few microseconds per call less than
+a CasADi call with its conversions.
 """
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import subprocess
@@ -16,6 +19,7 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from ..cache import cache_dir
 from ..params import FlyingHandError
@@ -27,8 +31,8 @@ class CompileError(FlyingHandError):
     exit_code = 3
 
 
-def compiled(f: ca.Function) -> ca.Function:
-    """Native-code twin of ``f`` (cached by the hash of its generated C)."""
+def shared_library(f: ca.Function) -> Path:
+    """The compiled shared library of ``f`` (built once, cached by the hash of its generated C)."""
     name = f.name()
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
@@ -47,4 +51,50 @@ def compiled(f: ca.Function) -> ca.Function:
             if r.returncode != 0:
                 raise CompileError(f"{cc} could not compile {name}: {(r.stderr or r.stdout).strip().splitlines()[:1]}")
             os.replace(out, so)
-    return ca.external(name, str(so))
+    return so
+
+
+def compiled(f: ca.Function) -> ca.Function:
+    """Native-code twin of ``f`` (cached by the hash of its generated C)."""
+    return ca.external(f.name(), str(shared_library(f)))
+
+
+class Native:
+    """``f`` compiled and called through ctypes. Every input and output must be dense; ``__call__``
+    copies the inputs into its buffers and returns its output buffers (overwritten by the next call)."""
+
+    def __init__(self, f: ca.Function):
+        for i in range(f.n_in()):
+            if not f.sparsity_in(i).is_dense():
+                raise CompileError(f"{f.name()}: input {f.name_in(i)} is sparse; Native needs dense inputs")
+        for i in range(f.n_out()):
+            if not f.sparsity_out(i).is_dense():
+                raise CompileError(f"{f.name()}: output {f.name_out(i)} is sparse; Native needs dense outputs")
+        self.name = f.name()
+        self._lib = ctypes.CDLL(str(shared_library(f)))
+        fn = getattr(self._lib, self.name)
+        work = getattr(self._lib, f"{self.name}_work")
+        sz = [ctypes.c_longlong() for _ in range(4)]
+        work(*[ctypes.byref(v) for v in sz])
+        n_arg, n_res, n_iw, n_w = (v.value for v in sz)
+        self.inputs = [np.zeros(f.sparsity_in(i).shape, order="F") for i in range(f.n_in())]
+        self.outputs = [np.zeros(f.sparsity_out(i).shape, order="F") for i in range(f.n_out())]
+        dp = ctypes.POINTER(ctypes.c_double)
+        self._arg = (dp * max(n_arg, 1))(*[a.ctypes.data_as(dp) for a in self.inputs])
+        self._res = (dp * max(n_res, 1))(*[r.ctypes.data_as(dp) for r in self.outputs])
+        self._iw = (ctypes.c_longlong * max(n_iw, 1))()
+        self._w = (ctypes.c_double * max(n_w, 1))()
+        fn.restype = ctypes.c_int
+        self._fn = fn
+        self._call = lambda: fn(self._arg, self._res, self._iw, self._w, 0)
+
+    def __call__(self, *args):
+        for buf, a in zip(self.inputs, args):
+            buf[...] = np.reshape(a, buf.shape, order="F")
+        if self._call() != 0:
+            raise CompileError(f"{self.name} returned an error")
+        return self.outputs
+
+
+def native(f: ca.Function) -> Native:
+    return Native(f)

@@ -64,7 +64,7 @@ def summary(res) -> dict:
     return {"mission": res.mission.source, "params_digest": res.params.digest(),
             "simulated_s": float(res.t[-1]) if res.t.size else 0.0, "wall_s": res.wall_time_s,
             "real_time_factor": res.real_time_factor, "diverged": res.diverged or None,
-            "tick_s": tm.tick, "rk4_step_s": tm.step, "rk4_steps_per_tick": tm.substeps,
+            "tick_s": tm.tick, "integrator": tm.method, "step_s": tm.step, "steps_per_tick": tm.substeps,
             "fastest_mode_rad_s": tm.fastest_mode, "controller_ticks": tm.every,
             "events_vs_paper": ev, "passivity_along_trajectory": exc,
             "object_dropped": any(e["after"] == "free_flight" and e["before"] == "aerial_grasp" for e in res.events)}

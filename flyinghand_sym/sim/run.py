@@ -3,8 +3,16 @@
 Time is cut into ticks of the fastest common rate of the controllers (attitude, UAV position, the
 Arduino's manipulator and gripper loop) and frames of the slowest common period. One compiled CasADi
 function advances a whole frame: at each tick it runs the controllers whose sample falls there (zero-order
-hold in between), integrates the plant with fixed-step RK4 (the step chosen from the stiffest mode of the
-plant linearised at the closed grasp, see ``choose_step``) and logs the tick. Python runs once per frame:
+hold in between), integrates the plant with a fixed step and logs the tick. Two integrators, the cheaper
+that resolves the plant linearised at the closed grasp is used (``choose_step``):
+- ``rk4``: classical explicit RK4, its step set by the stiffest mode;
+- ``ros2``: the two-stage Rosenbrock-W method of Verwer et al. (1999), gamma = 1 + 1/sqrt(2), with
+  W = I - gamma h J where J is the Jacobian of the grasp's fast velocities (the phalanges' rates and the
+  object's velocity, ``FAST``) at the start of each tick, frozen over it. The regularised friction of the
+  grasp makes those velocities decay at up to about 50,000 rad/s; W takes them implicitly (L-stable), the
+  rest is explicit. A W-method is of order 2 for any W, so freezing J or leaving out the slow states costs
+  stability margin only, which the step choice checks, not order. Its fixed points are those of the plant
+  (a held object does not creep because of the integrator). Python runs once per frame:
 the mission's setpoints, the hybrid-state supervisor (``models.environment.HybridState``), the event log
 and the divergence checks.
 
@@ -35,7 +43,7 @@ from ..models.environment import AERIAL_GRASP, DOCK, NAMES, HybridState
 from ..models.gripper import close_on_object
 from ..params import FlyingHandError, Params
 from ..workspace import Delta
-from .compiled import compiled
+from .compiled import native
 from .mission import Mission
 from .plant import (
     N_INPUT,
@@ -85,9 +93,10 @@ class Timing:
     tick: float  # s
     ticks_per_frame: int
     every: dict  # controller -> ticks between its samples
-    substeps: int  # RK4 steps per tick
+    substeps: int  # integrator steps per tick
     step: float  # s
     fastest_mode: float  # rad/s, |lambda| max of the plant at the closed grasp
+    method: str = "rk4"  # "rk4" or "ros2"
 
 
 def _rate_int(name: str, r: float) -> int:
@@ -119,35 +128,94 @@ def grasp_state(params: Params, mission: Mission) -> dict:
     return {"q": q, "s": exc + gp.closing_tension / gp.tendon_stiffness, "c_e": c, "converged": r["converged"]}
 
 
-def choose_step(params: Params, mission: Mission, tick: float, stability: float = 0.5,
-                oscillation: float = 0.2) -> tuple[int, float, float]:
-    """RK4 steps per tick from the eigenvalues lambda of the plant linearised at the closed grasp on the
-    wall (contacts loaded: the stiffest configuration of the mission). Decaying modes (|Im| <= 0.1 |Re|)
-    need stability only: h |lambda| <= stability * 2.78 (RK4's bound on the real axis). Oscillating modes
-    (contact, tendon, clip) need accuracy: h |lambda| <= oscillation, where RK4 loses about
-    (h |lambda|)^6 / 144 of a mode's energy per step (3e-7 at 0.2). Returns (steps, h, the |lambda| that
-    set h)."""
+# the grasp's fast states, taken implicitly by ros2
+FAST = ("dq", "v_o_i", "omega_o_i")
+GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+# cost of one tick in plant evaluations: rk4 4 per step; ros2 2 per step plus the fast block's Jacobian
+# and the inverse of W once per tick (measured: about 4 evaluations)
+ROS2_TICK_COST = 4.0
+
+
+def fast_index() -> np.ndarray:
+    return np.concatenate([np.arange(STATE[k].start, STATE[k].stop) for k in FAST])
+
+
+def _linearised_grasp(params: Params, mission: Mission) -> np.ndarray:
+    """A = dx'/dx of the plant at the docked, closed grasp on its clip, hovering (central differences: the
+    contact laws' d^n has no derivative at first touch, AD would give NaN)."""
     plant = build_plant(params)
-    g = grasp_state(params, mission)
-    x0 = docked_state(params, mission, g)
+    x0 = docked_state(params, mission, grasp_state(params, mission))
     u = np.zeros(N_INPUT)
-    u[0:4] = stack_mass(params, 0) * params.environment.gravity / 4 + params.quadrotor.mass * params.environment.gravity / 4
+    u[0:4] = (stack_mass(params, 0) + params.quadrotor.mass) * params.environment.gravity / 4
     u[7] = params.gripper.closing_tension * params.gripper.motor_pulley
     par = np.zeros(N_PARAM)
     par[PARAM["attached"]] = 1.0
-    # central differences (the contact laws' d^n has no derivative at first touch, AD would give NaN)
     A = np.zeros((N_STATE, N_STATE))
     for j in range(N_STATE):
         dx = np.zeros(N_STATE)
         dx[j] = 1e-7 * max(1.0, abs(x0[j]))
         A[:, j] = (np.asarray(plant.rhs(x0 + dx, u, par)[0]) - np.asarray(plant.rhs(x0 - dx, u, par)[0])).ravel() / (2 * dx[j])
-    lam = np.linalg.eigvals(A)
+    return A
+
+
+def ros2_amplification(A: np.ndarray, h: float) -> np.ndarray:
+    """One ros2 step on x' = A x: x -> R x (W from the fast block of A)."""
+    F = fast_index()
+    J = np.zeros_like(A)
+    J[np.ix_(F, F)] = A[np.ix_(F, F)]
+    Wi = np.linalg.inv(np.eye(len(A)) - GAMMA * h * J)
+    K1 = Wi @ A
+    K2 = Wi @ (A @ (np.eye(len(A)) + h * K1) - 2 * K1)
+    return np.eye(len(A)) + 1.5 * h * K1 + 0.5 * h * K2
+
+
+def ros2_resolves(A: np.ndarray, h: float, lam: np.ndarray, share: float = 0.05, floor: float = 1e-7) -> bool:
+    """True when one ros2 step of h on the linearisation A (eigenvalues lam) is stable (no eigenvalue of its
+    amplification above the largest of the exact propagator, + floor) and resolves every oscillating mode
+    (|Im| > 0.1 |Re|): h |lambda| <= 1, and the per-step amplitude error of a second-order explicit step,
+    (h w)^4 / 8 (Heun's), at most ``share`` of the mode's physical decay per step, zeta w h, + ``floor``.
+    An undamped mode therefore needs a very short step (with no damping to hide it, the error would show
+    in the energy) and rk4 wins there."""
+    mu = np.linalg.eigvals(ros2_amplification(A, h))
+    if np.max(np.abs(mu)) > np.max(np.abs(np.exp(h * lam))) + floor:
+        return False
+    for lk in lam[np.abs(lam.imag) > 0.1 * np.abs(lam.real)]:
+        w = abs(lk)
+        if h * w > 1.0 or (h * w) ** 4 / 8 > share * max(0.0, -lk.real) * h + floor:
+            return False
+    return True
+
+
+def _rk4_steps(lam: np.ndarray, tick: float, stability: float, oscillation: float) -> int:
     osc = np.abs(lam.imag) > 0.1 * np.abs(lam.real)
     need = [tick * np.max(np.abs(lam[~osc]), initial=0.0) / (stability * 2.78),
             tick * np.max(np.abs(lam[osc]), initial=0.0) / oscillation]
-    n = max(1, math.ceil(max(need)))
-    setting = float(np.max(np.abs(lam[~osc]), initial=0.0) if need[0] >= need[1] else np.max(np.abs(lam[osc])))
-    return n, tick / n, setting
+    return max(1, math.ceil(max(need)))
+
+
+def rk4_steps(params: Params, mission: Mission, tick: float, stability: float = 0.5, oscillation: float = 0.2) -> int:
+    """The RK4 steps per tick the closed grasp needs (``choose_step``'s rk4 rule)."""
+    return _rk4_steps(np.linalg.eigvals(_linearised_grasp(params, mission)), tick, stability, oscillation)
+
+
+def choose_step(params: Params, mission: Mission, tick: float, stability: float = 0.5,
+                oscillation: float = 0.2, max_steps: int = 200) -> tuple[str, int, float, float]:
+    """The integrator and its steps per tick from the eigenvalues lambda of the plant linearised at the
+    closed grasp on the wall (contacts loaded: the stiffest configuration of the mission).
+
+    rk4: decaying modes (|Im| <= 0.1 |Re|) need stability only: h |lambda| <= stability * 2.78 (RK4's
+    bound on the real axis); oscillating modes (contact, tendon, clip) need accuracy: h |lambda| <=
+    oscillation, where RK4 loses about (h |lambda|)^6 / 144 of a mode's energy per step (3e-7 at 0.2).
+    ros2: the fewest steps that ``ros2_resolves``. The cheaper in plant evaluations per tick wins.
+    Returns (method, steps, h, the |lambda| max of the plant)."""
+    A = _linearised_grasp(params, mission)
+    lam = np.linalg.eigvals(A)
+    n_rk4 = _rk4_steps(lam, tick, stability, oscillation)
+    n_ros2 = next((n for n in range(1, max_steps + 1) if ros2_resolves(A, tick / n, lam)), None)
+    fastest = float(np.max(np.abs(lam)))
+    if n_ros2 is not None and 2 * n_ros2 + ROS2_TICK_COST < 4 * n_rk4:
+        return "ros2", n_ros2, tick / n_ros2, fastest
+    return "rk4", n_rk4, tick / n_rk4, fastest
 
 
 def docked_state(params: Params, mission: Mission, g: dict) -> np.ndarray:
@@ -177,20 +245,45 @@ def initial_state(params: Params, mission: Mission) -> np.ndarray:
     return x
 
 
+def integrator(plant, method: str, substeps: int, h: float) -> ca.Function:
+    """(x, u, par) -> x after ``substeps`` steps of ``method`` ("rk4" or "ros2", see the module's text)."""
+    xs, us, ps = ca.SX.sym("x", N_STATE), ca.SX.sym("u", N_INPUT), ca.SX.sym("p", N_PARAM)
+    f = lambda x: plant.rhs(x, us, ps)[0]
+    if method == "rk4":
+        k1 = f(xs)
+        k2 = f(xs + h / 2 * k1)
+        k3 = f(xs + h / 2 * k2)
+        k4 = f(xs + h * k3)
+        rk4 = ca.Function("rk4", [xs, us, ps], [xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)], {"cse": True})
+        return rk4.fold(substeps)
+    if method != "ros2":
+        raise FlyingHandError(f"unknown integrator {method!r} (rk4 or ros2)")
+    F = fast_index().tolist()
+    J = ca.jacobian(f(xs)[F], xs[F])
+    J = ca.if_else(J - J == 0, J, 0)      # a non-finite derivative (a contact's first touch) -> explicit
+    w_inv = ca.Function("ros2_w", [xs, us, ps], [ca.inv(ca.SX.eye(len(F)) - GAMMA * h * J)], {"cse": True})
+    Wi = ca.SX.sym("Wi", len(F), len(F))
+
+    def solve(k):
+        out = ca.SX(k)
+        out[F] = ca.mtimes(Wi, k[F])
+        return out
+    k1 = solve(f(xs))
+    k2 = solve(f(xs + h * k1) - 2 * k1)
+    step = ca.Function("ros2", [xs, us, ps, Wi], [xs + 1.5 * h * k1 + 0.5 * h * k2], {"cse": True})
+    steps = step.fold(substeps)
+    xm, um, pm = ca.MX.sym("x", N_STATE), ca.MX.sym("u", N_INPUT), ca.MX.sym("p", N_PARAM)
+    return ca.Function("ros2_tick", [xm, um, pm], [steps(xm, um, pm, w_inv(xm, um, pm))])
+
+
 @cache
-def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: int, step: float):
+def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: int, step: float,
+                method: str = "rk4"):
     """The compiled frame function (x, hold, cmd, const) -> (x, hold, log[N_LOG x ticks])."""
     every = dict(every)
     plant = build_plant(params)
     h = step
-    xs, us, ps = ca.SX.sym("x", N_STATE), ca.SX.sym("u", N_INPUT), ca.SX.sym("p", N_PARAM)
-    f = lambda x: plant.rhs(x, us, ps)[0]
-    k1 = f(xs)
-    k2 = f(xs + h / 2 * k1)
-    k3 = f(xs + h / 2 * k2)
-    k4 = f(xs + h * k3)
-    rk4 = ca.Function("rk4", [xs, us, ps], [xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)], {"cse": True})
-    advance = rk4.fold(substeps)
+    advance = integrator(plant, method, substeps, step)
 
     uc, ac = to_casadi(uav_control(params)), to_casadi(attitude_control(params))
     al = to_casadi(quadrotor.quad_allocate(params.quadrotor))
@@ -264,9 +357,10 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
         hold_now = ca.vertcat(*[Hc[n] for n, _ in _HOLD])
         logs.append(ca.vertcat(x, out, hold_now, *V))
     hold_end = ca.vertcat(*[Hc[n] for n, _ in _HOLD])
-    F = ca.Function("fh_sim_frame", [x0, hold, cmd, const], [x, hold_end, ca.horzcat(*logs)],
+    F = ca.Function("fh_sim_frame", [x0, hold, cmd, const],
+                    [ca.densify(x), ca.densify(hold_end), ca.densify(ca.horzcat(*logs))],
                     ["x", "hold", "cmd", "const"], ["x_end", "hold_end", "log"])
-    return compiled(F)
+    return native(F)
 
 
 @dataclass
@@ -315,13 +409,20 @@ def _progress_bar(stream=None):
 
 
 def simulate(params: Params, mission: Mission, progress=None, controllers: bool = True,
-             x0: np.ndarray | None = None, release: bool = True, duration: float | None = None) -> Result:
+             x0: np.ndarray | None = None, release: bool = True, duration: float | None = None,
+             integrator: tuple[str, int] | None = None) -> Result:
     """Run ``mission``; ``progress(t, total, state)`` is called once per frame. With ``controllers=False``
-    every actuator is off (rotors, motors) and the mission's commands are ignored (integrator checks)."""
+    every actuator is off (rotors, motors) and the mission's commands are ignored (integrator checks).
+    ``integrator`` = (method, steps per tick) overrides ``choose_step`` (comparisons, convergence)."""
     tick, n, every = controller_timing(params)
-    sub, h, lam = choose_step(params, mission, tick)
-    timing = Timing(tick, n, every, sub, h, lam)
-    frame = build_frame(params, n, tuple(sorted(every.items())), sub, h)
+    method, sub, h, lam = choose_step(params, mission, tick)
+    if integrator is not None:
+        method, sub = integrator
+        if method not in ("rk4", "ros2") or int(sub) != sub or sub < 1:
+            raise FlyingHandError(f"integrator {integrator!r}: needs ('rk4' or 'ros2', a whole number of steps >= 1)")
+        sub, h = int(sub), tick / int(sub)
+    timing = Timing(tick, n, every, sub, h, lam, method)
+    frame = build_frame(params, n, tuple(sorted(every.items())), sub, h, method)
     gp = params.gripper
     grasp = grasp_state(params, mission)
     from ..verify.gripper import default_grasp, weight_feedforward
@@ -345,6 +446,13 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     logs, states, ts = [], [], []
     close_at, events, diverged = None, [], ""
     pinned_since = None
+    f_n_rows = slice(LOG_OUT.start + OUTPUT["f_n"].start, LOG_OUT.start + OUTPUT["f_n"].stop)
+    pull_row = LOG_OUT.start + OUTPUT["pull"].start
+    attached_row = LOG_HOLD.start + HOLD["attached"].start
+    pen_rows = np.r_[np.arange(LOG_OUT.start + OUTPUT["penetration"].start, LOG_OUT.start + OUTPUT["penetration"].stop),
+                     LOG_OUT.start + OUTPUT["wall_pen"].start]
+    f_rows = slice(LOG_HOLD.start + HOLD["f"].start, LOG_HOLD.start + HOLD["f"].stop)
+    qp = params.quadrotor
     wall0 = time.perf_counter()
     t = 0.0
     for i in range(frames):
@@ -370,35 +478,35 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         if not controllers:
             cmd[CMD["state"]] = 0.0
         xe, hold_e, log = frame(x, hold, cmd, const)
-        log = np.asarray(log)
-        x, hold = np.asarray(xe).ravel(), np.asarray(hold_e).ravel()
-        for k in range(n):
-            tk = t + (k + 1) * tick
-            fn = log[LOG_OUT][OUTPUT["f_n"], k]
-            pull = log[LOG_OUT][OUTPUT["pull"], k][0]
-            if controllers:
-                sup.step(tk, float(np.sum(fn)), float(pull) if log[LOG_HOLD][HOLD["attached"], k][0] > 0.5
-                         or sup.state != DOCK else params.object.release_force * 2)
-            states.append(sup.state)
-            ts.append(tk)
+        log = log.copy()
+        x, hold = xe.ravel().copy(), hold_e.ravel().copy()
+        if controllers:
+            fn_sum = log[f_n_rows].sum(axis=0).tolist()
+            pulls = log[pull_row].tolist()
+            att = log[attached_row].tolist()
+            for k in range(n):
+                sup.step(t + (k + 1) * tick, fn_sum[k], pulls[k] if att[k] > 0.5 or sup.state != DOCK
+                         else params.object.release_force * 2)
+                states.append(sup.state)
+        else:
+            states.extend([sup.state] * n)
+        ts.extend(t + (np.arange(n) + 1) * tick)
         logs.append(log)
         if progress:
             progress(min(t + n * tick, total), total, NAMES[sup.state])
         # divergence: non-finite state, penetration beyond the bound, a rotor pinned at a limit
         bad = ""
-        if not np.all(np.isfinite(log)):
+        if not np.isfinite(log.sum()):
             col = int(np.argmax(~np.all(np.isfinite(log), axis=0)))
             names = [nm for nm, s in STATE.items() if not np.all(np.isfinite(log[LOG_X][s, col]))]
             bad = f"non-finite state ({', '.join(names) or 'outputs'})"
         else:
-            pen = np.max(log[LOG_OUT][OUTPUT["penetration"]])
-            pen = max(pen, np.max(log[LOG_OUT][OUTPUT["wall_pen"]]))
+            pen = log[pen_rows].max()
             if pen > mission.max_penetration:
                 bad = f"contact penetration {pen * 1e3:.2f} mm > limit {mission.max_penetration * 1e3:.2f} mm"
-            f_r = log[LOG_HOLD][HOLD["f"]]
-            qp = params.quadrotor
-            at = np.any((f_r <= qp.min_rotor_thrust + 1e-9) | (f_r >= qp.max_rotor_thrust - 1e-9), axis=0)
-            if controllers:
+            f_r = log[f_rows]
+            at = ((f_r <= qp.min_rotor_thrust + 1e-9) | (f_r >= qp.max_rotor_thrust - 1e-9)).any(axis=0)
+            if controllers and (at.any() or pinned_since is not None):
                 for k in range(n):
                     if at[k]:
                         pinned_since = ts[-n + k] if pinned_since is None else pinned_since
