@@ -21,6 +21,7 @@ import datetime
 import json
 import os
 import platform
+import re
 import shutil
 import statistics
 import subprocess
@@ -178,7 +179,7 @@ def python_bench(params) -> dict:
 
 
 def avr_bench(params, out: Path) -> dict:
-    """simavr cycles of the Arduino build (polynomial sin/cos, fh_fmul/fh_fadd), of the same kernels with
+    """simavr cycles of the Arduino build (polynomial sin/cos, fh_fmul/fh_fma/fh_fadd), of the same kernels with
     avr-libc's float add and multiply, and with libm sin/cos as well."""
     bench = avr.build_bench(params, out / "poly")
     libf = avr.build_bench(params, out / "libfloat", fast_float=False)
@@ -200,10 +201,11 @@ def avr_bench(params, out: Path) -> dict:
     return res
 
 
-# cycles per call measured in simavr: fh_fadd / fh_fmul (tests/test_avr.py, BENCHMARKS.md) for add, sub, mul,
-# sq and twice (a + a); avr-libc for div, inv and sqrt (../shared/TOOLCHAIN.md)
-COSTS = {"OP_ADD": 110, "OP_SUB": 110, "OP_MUL": 97, "OP_SQ": 97, "OP_TWICE": 110, "OP_DIV": 505, "OP_INV": 505,
-         "OP_SQRT": 507, "OP_SIN": 1755, "OP_COS": 1827, "OP_NEG": 20}
+# cycles per call measured in simavr: fh_fadd / fh_fmul / fh_fma (tests/test_avr.py's firmware, operands of
+# similar size) for add, sub, mul, sq, twice (a + a) and a product fused into its sum; avr-libc for div, inv
+# and sqrt (../shared/TOOLCHAIN.md)
+COSTS = {"OP_ADD": 114, "OP_SUB": 114, "OP_MUL": 97, "OP_SQ": 97, "OP_TWICE": 114, "OP_DIV": 505, "OP_INV": 505,
+         "OP_SQRT": 507, "OP_SIN": 1755, "OP_COS": 1827, "OP_NEG": 20, "OP_FMA": 181}
 FREE = {"OP_INPUT", "OP_OUTPUT", "OP_CONST", "OP_PARAMETER"}
 
 
@@ -218,6 +220,17 @@ def op_census(params) -> dict:
         op = names[f.instruction_id(k)]
         if op not in FREE:
             out[op] = out.get(op, 0) + 1
+    # the multiplies and adds as the Arduino build runs them: a product read only by one sum is one fh_fma
+    from flyinghand_sym.codegen.arduino import arduino_files
+
+    text = next(v for k, v in arduino_files(params).items() if k.endswith("fh_kernels.c"))
+    body = text[text.index("/* fhk_manipulator_control:"):]
+    body = body[:body.index("\n}\n")]
+    out["OP_FMA"] = body.count("fh_fma(")
+    out["OP_MUL"] = body.count("fh_fmul(")
+    out["OP_SQ"] = body.count("casadi_sq(")
+    out["OP_SUB"] = len(re.findall(r"fh_fadd\(-?a\d+,-a\d+\)", body))
+    out["OP_ADD"] = body.count("fh_fadd(") - out["OP_SUB"]
     return out
 
 
@@ -409,9 +422,10 @@ expressions with the same shared intermediates given as its CSE, on the same inp
 ## AVR: the Arduino build on the ATmega2560 (simavr, 16 MHz)
 
 {f"This section was measured on {r['avr_measured']['date']} ({r['avr_measured']['cpu']}); the others on the date above." + chr(10) + chr(10) if 'avr_measured' in r else ''}Cycles per call (the worst of 8 representative inputs) of the float library with polynomial sin/cos
-(proven error bound, see the header) and the float multiply and add of `fh_fmul.S` / `fh_fadd.S`
-(truncating, < 5 ulp and < 1 ulp, tested in simavr against the exact results), against the same
-kernels with avr-libc's float multiply and add, and with avr-libc's `sin`/`cos` as well.
+(proven error bound, see the header) and the float multiply, fused multiply-add and add of `fh_fmul.S`
+/ `fh_fadd.S` (truncating: < 5 ulp, < 2^-21 |a b| + 2 ulp and < 1 ulp, tested in simavr against the
+exact results; a product read only by one sum is fused), against the same kernels with avr-libc's float
+multiply and add, and with avr-libc's `sin`/`cos` as well.
 
 | function | SX ops | cycles (us) | with avr-libc float ops (ratio) | with avr-libc float ops and sin/cos (ratio) | flash (B) | flash with libm trig (B) | peak stack (B) |
 |---|---|---|---|---|---|---|---|
@@ -432,10 +446,12 @@ cold run is {gen / start:.1f}x it; the rerun needs none of them).
 
 ## Where the AVR cycles go (`fh_manipulator_control`, Arduino build)
 
-SX operations of the kernel by type, times the measured ATmega2560 costs per call (simavr): add and
-multiply through `fh_fadd.S` / `fh_fmul.S` (about 110 and 97 cycles against avr-libc's 145 and 155),
-divide and square root from avr-libc (505, 507; `../shared/TOOLCHAIN.md`); comparisons, selects, fabs
-and fmin/fmax counted at 40. Against the simavr measurement:
+The kernel's operations by type as the Arduino build runs them (the multiplies and adds counted in its
+C: a product read only by one sum is one `fh_fma`; the rest from the SX kernel), times the measured
+ATmega2560 costs per call (simavr, operands of similar size): `fh_fadd` 114, `fh_fmul` 97 and `fh_fma`
+181 cycles (avr-libc: 145 and 155, 300 for the pair), divide and square root from avr-libc (505, 507;
+`../shared/TOOLCHAIN.md`); comparisons, selects, fabs and fmin/fmax counted at 40. Against the simavr
+measurement:
 
 | operation | count | cycles each | cycles |
 |---|---|---|---|
@@ -446,7 +462,11 @@ Even with every shared quantity computed once, the exact model costs about 250 f
 sin/cos of three angles (54 operations as polynomials), the forward kinematics (about 60), the
 Jacobian's constraint terms and its two solves (about 70), the moving-base terms of eta_man (about 40)
 and the impedance law (about 25). At about 150 cycles per avr-libc float operation that is about 40,000
-cycles; the truncating add and multiply bring it to about 31,000.
+cycles; the truncating add and multiply bring it to about 31,000 and fusing 83 products into their sums
+to about 30,000. A float operation here costs about 90 cycles on average: the unpacking, the special
+cases, the alignment and the packing that every call repeats take most of them, so the 16,000-cycle
+goal for the manipulator and gripper steps together would need about half the operations or a
+different arithmetic (registers-resident unpacked floats across operations), not cheaper calls.
 
 ## Peers: what a user would otherwise pick, for the same functions
 
@@ -472,7 +492,8 @@ output zeroing included).
 Reading: the gains are in the formulation (FK by elimination, the Jacobian through the FK's 2x2 system),
 which the peers here share because they print our expressions; on the host our C is a few ns slower per
 call than the bare peers: it checks every input and output (status codes, non-finite results zeroed)
-around the kernel. On the AVR the polynomial sin/cos make ours 3 to 11 % faster. SymForce did not finish
+around the kernel. On the AVR ours is 1.4 to 1.6x faster: the polynomial sin/cos and the library's own
+float multiply, fused multiply-add and add (the peers use avr-libc's). SymForce did not finish
 the Jacobian and the impedance law (its CSE over the substituted chain) within the time shown.
 
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)

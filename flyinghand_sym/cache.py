@@ -40,7 +40,7 @@ def source_digest(names: tuple = GENERATE_SOURCES) -> str:
         p = root / name
         files = sorted(p.rglob("*")) if p.is_dir() else [p]
         for f in files:
-            if f.is_file() and f.suffix in (".py", ".toml", ".c") and "__pycache__" not in f.parts:
+            if f.is_file() and f.suffix in (".py", ".toml", ".c", ".S") and "__pycache__" not in f.parts:
                 h.update(f.relative_to(root).as_posix().encode())
                 h.update(f.read_bytes())
     return h.hexdigest()

@@ -133,14 +133,15 @@ _FAST_OPS_FW = r"""
 #include <stdint.h>
 float fh_fmul(float a, float b);
 float fh_fadd(float a, float b);
+float fh_fma(float a, float b, float c);
 @FLOAT_IO@
 int main(void) {
   for (;;) {
     uint8_t id = GPIOR2;
-    float a, b, r;
+    float a, b, c, r;
     if (id == 0xFF) break;
-    a = rdf(); b = rdf();
-    GPIOR0 = 1; r = id == 1 ? fh_fmul(a, b) : fh_fadd(a, b); GPIOR0 = 2;
+    a = rdf(); b = rdf(); c = rdf();
+    GPIOR0 = 1; r = id == 1 ? fh_fmul(a, b) : id == 2 ? fh_fadd(a, b) : fh_fma(a, b, c); GPIOR0 = 2;
     wrf(r);
   }
   cli(); sleep_enable(); sleep_cpu();
@@ -149,7 +150,7 @@ int main(void) {
 """
 
 
-def _run_fast_ops(tmp_path, op: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def _run_fast_ops(tmp_path, op: int, a: np.ndarray, b: np.ndarray, c: np.ndarray | None = None) -> np.ndarray:
     from flyinghand_sym.codegen.c_export import fast_float_sources
 
     srcs = []
@@ -161,9 +162,10 @@ def _run_fast_ops(tmp_path, op: int, a: np.ndarray, b: np.ndarray) -> np.ndarray
     avr._run(["avr-gcc", *avr.CFLAGS, "-std=c99", *avr.WARN, "-o", str(elf), str(tmp_path / "fw.c"), *srcs],
              "fast float ops firmware")
     stream = bytearray()
-    for x, y in zip(a.astype(np.float32), b.astype(np.float32)):
+    c = np.zeros_like(a) if c is None else c
+    for x, y, z in zip(a.astype(np.float32), b.astype(np.float32), c.astype(np.float32)):
         stream.append(op)
-        stream += np.array([x, y], "<f4").tobytes()
+        stream += np.array([x, y, z], "<f4").tobytes()
     stream.append(0xFF)
     bench = avr.Bench(elf, avr.build_harness(tmp_path), [], None)
     calls = avr._harness(bench, bytes(stream))
@@ -206,3 +208,32 @@ def test_fast_add_is_within_one_ulp_of_the_exact_sum(tmp_path, rng, avr_tools):
     assert list(got[m:m + 4]) == [0.0, 1.0, -2.0, 0.0]
     assert np.isinf(got[m + 4]) and np.isinf(got[m + 5]) and got[m + 6] == 1.5
     assert got[m + 7] == -2.0 and got[m + 8] == -2.0
+
+
+def test_fused_multiply_add_is_within_its_bound_of_the_exact_result(tmp_path, rng, avr_tools):
+    """fh_fma(a, b, c) against the exact a b + c: within 2^-21 |a b| + 2 ulp (the product's dropped
+    partial products, the alignment and the truncation), on 3,000 seeded triples of which 800 nearly
+    cancel and 1,000 have c of the product's size; zero, infinite, NaN, overflowing and underflowing
+    cases."""
+    n = 3000
+    a = (rng.normal(0, 1, n) * 10.0 ** rng.uniform(-4, 4, n)).astype(np.float32)
+    b = (rng.normal(0, 1, n) * 10.0 ** rng.uniform(-4, 4, n)).astype(np.float32)
+    ab = a.astype(float) * b.astype(float)
+    c = (rng.normal(0, 1, n) * 10.0 ** rng.uniform(-8, 8, n)).astype(np.float32)
+    c[:800] = (-ab[:800] * (1 + rng.normal(0, 1e-4, 800))).astype(np.float32)
+    c[800:1800] = (ab[800:1800] * rng.choice([-1, 1], 1000) * 10.0 ** rng.uniform(-1.5, 1.5, 1000)).astype(np.float32)
+    special = [(0.0, 5.0, 3.0), (2.0, 3.0, 0.0), (2.0, 3.0, -6.0), (np.inf, 1.0, 1.0), (1.0, 1.0, np.inf),
+               (1e30, 1e30, 1.0), (1e-30, 1e-30, 2.5), (1.5, 2.0, -1.0), (-1.0, 1e-10, 1.0), (3.0, 1.0, 1e10)]
+    k = 1800
+    a[k:k + len(special)], b[k:k + len(special)], c[k:k + len(special)] = zip(*special)
+    got = _run_fast_ops(tmp_path, 3, a, b, c)
+    exact = a.astype(float) * b.astype(float) + c.astype(float)
+    normal = np.isfinite(exact) & (np.abs(exact) > 1.2e-38) & (np.abs(exact) < 3.4e38)
+    normal[k:k + len(special)] = False
+    ulp = np.spacing(np.abs(exact[normal]).astype(np.float32)).astype(float)
+    bound = 2.0 ** -21 * np.abs(a.astype(float) * b.astype(float))[normal] + 2 * ulp
+    err = np.abs(got[normal] - exact[normal]) / bound
+    assert err.max() < 1.0, f"fh_fma: error {err.max():.3f} of its bound"
+    g = got[k:k + len(special)]
+    assert g[0] == 3.0 and g[1] == 6.0 and g[2] == 0.0 and np.isnan(g[3]) and np.isinf(g[4])
+    assert np.isinf(g[5]) and g[6] == 2.5 and g[7] == 2.0 and g[8] == np.float32(1.0 - 1e-10) and g[9] == 1e10

@@ -65,6 +65,12 @@ def test_parameters_code_and_tools_change_the_key(tmp_path, monkeypatch):
     changed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
                              env=dict(os.environ, PYTHONPATH=str(pkg.parent))).stdout.strip()
     assert changed and changed != k0
+    # an assembly template of the Arduino library
+    with open(pkg / "codegen" / "templates" / "fh_fadd.S", "a") as fh:
+        fh.write("\n; a change\n")
+    changed_s = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
+                               env=dict(os.environ, PYTHONPATH=str(pkg.parent))).stdout.strip()
+    assert changed_s and changed_s not in (k0, changed)
     # tools
     versions = dict(cache.tool_versions(), **{"avr-gcc": "99.0"})
     monkeypatch.setattr(cache, "tool_versions", lambda: versions)

@@ -115,3 +115,55 @@ def test_every_file_is_stamped():
         if p.is_file():
             head = p.read_text()[:300]
             assert "Do not edit" in head or "do not edit" in head, p
+
+
+def _interpret(kernel: str, args: list, ops: dict) -> dict:
+    """Run one CasADi kernel body of straight-line C (``aN=...;`` and ``res[i][j]=aN;``) in Python
+    with the float operations ``ops``; returns {(i, j): value}."""
+    import re
+
+    env = {"arg": args, "sqrt": np.sqrt, "atan2": np.arctan2, **ops}
+    out = {}
+    for ln in kernel.splitlines():
+        ln = ln.strip()
+        m = re.match(r"if \(res\[(\d+)\]!=0\) res\[\d+\]\[(\d+)\]=(a\d+);$", ln)
+        if m:
+            out[(int(m.group(1)), int(m.group(2)))] = env[m.group(3)]
+            continue
+        m = re.match(r"(a\d+)=(.*);$", ln)
+        if not m:
+            continue
+        e = re.sub(r"arg\[(\d+)\]\? arg\[\d+\]\[(\d+)\] : 0", r"arg[\1][\2]", m.group(2))
+        e = re.sub(r"\((a\d+)\?(a\d+):0\)", r"(\2 if \1 else 0.0)", e)
+        e = re.sub(r"\(!(a\d+)\)", r"(not \1)", e).replace("||", " or ").replace("&&", " and ")
+        with np.errstate(all="ignore"):
+            env[m.group(1)] = float(eval(e, env))
+    return out
+
+
+def test_fused_multiply_add_keeps_every_kernel_result(params, rng):
+    """The Arduino kernels before and after ``fuse_multiply_add``, run statement by statement in double
+    (fh_fma(x, y, z) = x y + z, every operation exact) on random inputs: the same outputs to rounding
+    (the pass moves each product to its one sum and deletes it; a wrong liveness call would change them);
+    and it fuses most of the products."""
+    import re
+
+    from flyinghand_sym.codegen.c_export import fast_float_ops, fuse_multiply_add, kernels_source
+
+    fns = [e.function(params) for e in entries("arduino")]
+    plain = fast_float_ops(kernels_source(fns, "float", "arduino"), fuse=False)
+    fused = fuse_multiply_add(plain)
+    ops = {"fh_fmul": lambda x, y: x * y, "fh_fadd": lambda x, y: x + y, "fh_fma": lambda x, y, z: x * y + z,
+           "casadi_sq": lambda x: x * x, "casadi_fabs": abs, "casadi_fmax": max, "casadi_fmin": min}
+    kern = re.compile(r"static int casadi_f\d+\(.*?\n}\n", re.S)
+    pairs = list(zip(kern.findall(plain), kern.findall(fused)))
+    assert len(pairs) == len(fns) and fused.count("fh_fma(") > 150
+    for before, after in pairs:
+        assert before != after
+        n_in = max(int(i) for i in re.findall(r"arg\[(\d+)\]\[", before)) + 1
+        for _ in range(20):
+            args = [rng.uniform(-1.0, 1.0, 12) for _ in range(n_in)]
+            want, got = _interpret(before, args, ops), _interpret(after, args, ops)
+            assert want.keys() == got.keys() and want
+            for key in want:
+                assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-12), (key, before[:60])

@@ -48,15 +48,80 @@ _ADD = re.compile(r"\((a\d+)\+(a\d+)\)")
 _SUB = re.compile(r"\((a\d+)-(a\d+)\)")
 
 
-def fast_float_ops(text: str) -> str:
+_STMT = re.compile(r"^(\s*)(a\d+)=(.*);$")
+_FMUL = re.compile(r"fh_fmul\((a\d+),(a\d+)\)$")
+_FADD = re.compile(r"fh_fadd\((-?)(a\d+),(-?)(a\d+)\)$")
+_FSQ = re.compile(r"casadi_sq\((a\d+)\)$")
+
+
+def fuse_multiply_add(text: str) -> str:
+    """``t=fh_fmul(x,y);`` (or ``casadi_sq(x)``) ``... r=fh_fadd(t,z);`` (or ``fh_fadd(z,-t)``) ->
+    ``r=fh_fma(x,y,z);`` (``fh_fma(-x,y,z)``) where the sum is the only read of t before t is assigned
+    again or the kernel ends, and x and y are not assigned in between (CasADi's kernels are straight-line
+    code of ``aN=...;`` statements)."""
+    lines: list = text.split("\n")
+
+    def target(ln):
+        m = _STMT.match(ln)
+        return m.group(2) if m else None
+    for i, ln in enumerate(lines):
+        m = _STMT.match(ln) if ln is not None else None
+        mul = (_FMUL.match(m.group(3)) or _FSQ.match(m.group(3))) if m else None
+        if not mul:
+            continue
+        t, x = m.group(2), mul.group(1)
+        y = mul.group(2) if mul.re is _FMUL else x
+        word = re.compile(rf"\b{t}\b")
+        use, ok = None, True
+        for j in range(i + 1, len(lines)):
+            cur = lines[j]
+            if cur is None:
+                continue
+            if cur.strip() == "}":
+                break
+            a = target(cur)
+            n = len(word.findall(cur.split("=", 1)[1] if a else cur))
+            if n:
+                if use is not None or n > 1:
+                    ok = False
+                    break
+                use = j
+            if a in (x, y) and a != t and use is None:
+                ok = False
+                break
+            if a == t:
+                break
+        if not ok or use is None:
+            continue
+        mu = _STMT.match(lines[use])
+        add = _FADD.match(mu.group(3)) if mu else None
+        if not add:
+            continue
+        s1, v1, s2, v2 = add.groups()
+        if v1 == t and v2 != t:
+            neg, other = s1, s2 + v2
+        elif v2 == t and v1 != t:
+            neg, other = s2, s1 + v1
+        else:
+            continue
+        lines[use] = f"{mu.group(1)}{mu.group(2)}=fh_fma({neg}{x},{y},{other});"
+        lines[i] = None
+    return "\n".join(ln for ln in lines if ln is not None)
+
+
+def fast_float_ops(text: str, fuse: bool = True) -> str:
     """Route the float multiplies, adds and subtracts of CasADi's kernels (``aI=(aJ*aK);``,
     ``casadi_sq``, ``(aJ+aK)``, ``(aJ-aK)``) through fh_fmul and fh_fadd (templates/*.S: about 97 and
-    110 AVR cycles instead of avr-libc's 155 and 145)."""
+    110 AVR cycles instead of avr-libc's 155 and 145), and a product read only by one sum through
+    fh_fma (``fuse_multiply_add``)."""
     text, n_mul = _MUL.subn(r"fh_fmul(\1,\2)", text)
     text = text.replace("return x*x;", "return fh_fmul(x,x);")
     text, n_add = _ADD.subn(r"fh_fadd(\1,\2)", text)
     text, n_sub = _SUB.subn(r"fh_fadd(\1,-\2)", text)
+    if fuse:
+        text = fuse_multiply_add(text)
     proto = ("float fh_fmul(float a, float b); /* fh_fmul.S */\n"
+             "float fh_fma(float a, float b, float c); /* fh_fmul.S: a b + c */\n"
              "float fh_fadd(float a, float b); /* fh_fadd.S */\n")
     head, sep, rest = text.partition("\nstatic ")
     return head + "\n" + proto + sep.lstrip("\n") + rest if sep else proto + text
