@@ -79,53 +79,73 @@ def plain_casadi(sf, real: str) -> tuple[str, int, ca.Function]:
 
 
 def symforce_cpp(sf, out: Path) -> dict:
-    """SymForce C++ of the same expressions: (header path, SymForce's op count, generation time)."""
-    code = f'''
-import sys, time, json
+    """SymForce C++ of the same expressions: (header path, SymForce's op count, generation time). Two
+    processes: SymForce's branchless selects are built with its SymPy API on each intermediate (in terms
+    of the earlier ones, no substitution: SymPy would query assumptions of every substituted relational),
+    then the chain is substituted forward and generated with its SymEngine API (SymForce's default)."""
+    out.mkdir(parents=True, exist_ok=True)
+    pkl = out / f"{sf.name}.pkl"
+    head = f'''
+import sys, time, json, pickle
 sys.setrecursionlimit(100000)
 import symforce
-symforce.set_symbolic_api("sympy")
+symforce.set_symbolic_api(@API@)
 symforce.set_epsilon_to_number()
 import symforce.symbolic as sf
-from symforce import codegen
-from symforce.codegen import CppConfig
-from symforce.values import Values
 sys.path.insert(0, {str(Path(__file__).parent)!r})
-from peers import branchless_outputs
+t = time.perf_counter()
+'''
+    stage1 = head.replace("@API@", "'sympy'") + f'''
+from peers import branchless_chain
 from flyinghand_sym.params import load_params
 from flyinghand_sym.codegen.catalogue import entry
 fn = entry({sf.name!r}).function(load_params())
-t = time.perf_counter()
-ins, outs = branchless_outputs(fn, sf)
+with open({str(pkl)!r}, "wb") as fh:
+    pickle.dump(branchless_chain(fn, sf), fh)
+print(json.dumps({{"seconds": time.perf_counter() - t}}))
+'''
+    stage2 = head.replace("@API@", "'symengine'") + f'''
+import symengine as se
+from symforce import codegen
+from symforce.codegen import CppConfig
+from symforce.values import Values
+with open({str(pkl)!r}, "rb") as fh:
+    ins, chain, outs = pickle.load(fh)
 X = sf.Matrix(len(ins), 1).symbolic("x")
-sub = {{s: X[i] for i, s in enumerate(ins)}}
-cg = codegen.Codegen(inputs=Values(x=X), outputs=Values(y=sf.Matrix([o.xreplace(sub) for o in outs])),
-                     config=CppConfig(), name={("sf_" + sf.name)!r})
+val = {{se.sympify(s): X[i] for i, s in enumerate(ins)}}
+for s, e in chain:
+    val[se.sympify(s)] = se.sympify(e).xreplace(val)
+y = sf.Matrix([se.sympify(o).xreplace(val) for o in outs])
+cg = codegen.Codegen(inputs=Values(x=X), outputs=Values(y=y), config=CppConfig(), name={("sf_" + sf.name)!r})
 data = cg.generate_function(output_dir={str(out)!r}, skip_directory_nesting=True)
 print(json.dumps({{"header": str(data.generated_files[0]), "seconds": time.perf_counter() - t}}))
 '''
-    try:
-        r = subprocess.run(["python", "-c", code], capture_output=True, text=True, timeout=SYMFORCE_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        return {"error": f"SymForce did not finish in {SYMFORCE_TIMEOUT_S} s"}
-    if r.returncode != 0:
-        return {"error": (r.stderr.strip().splitlines() or ["failed"])[-1][:200]}
-    import json
-    info = json.loads(r.stdout.strip().splitlines()[-1])
+    t0 = time.perf_counter()
+    info = {}
+    for code in (stage1, stage2):
+        left = SYMFORCE_TIMEOUT_S - (time.perf_counter() - t0)
+        try:
+            r = subprocess.run(["python", "-c", code], capture_output=True, text=True, timeout=max(left, 1.0))
+        except subprocess.TimeoutExpired:
+            return {"error": f"SymForce did not finish in {SYMFORCE_TIMEOUT_S} s"}
+        if r.returncode != 0:
+            return {"error": (r.stderr.strip().splitlines() or ["failed"])[-1][:200]}
+        import json
+        info = json.loads(r.stdout.strip().splitlines()[-1])
+    info["seconds"] = time.perf_counter() - t0
     text = Path(info["header"]).read_text()
     m = re.search(r"Total ops: (\d+)", text)
     info["ops"] = int(m.group(1)) if m else None
     return info
 
 
-def branchless_outputs(fn, sf_mod):
-    """The outputs of ``fn`` with the chain substituted forward (a DAG, not a tree) and Piecewise,
-    relationals and logic as SymForce's branchless selects."""
-    val, memo = {}, {}
-    for s, e in fn.intermediates:
-        val[s] = _branchless(e.xreplace(val), sf_mod, memo)
+def branchless_chain(fn, sf_mod):
+    """(inputs, [(intermediate, its expression)], outputs) of ``fn`` with Piecewise, relationals and
+    logic as SymForce's branchless selects, each in terms of the inputs and the earlier intermediates."""
+    memo = {}
     ins, outs = _flat(fn)
-    return ins, [_branchless(sp.sympify(e).xreplace(val), sf_mod, memo) for e in outs]
+    chain = [(s, _branchless(e, sf_mod, memo)) for s, e in fn.intermediates]
+    return ins, chain, [_branchless(sp.sympify(e), sf_mod, memo) for e in outs]
 
 
 def _branchless(e, sfm, memo):

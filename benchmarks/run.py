@@ -375,7 +375,6 @@ def peer_rows(r: dict) -> tuple[str, str]:
 
 def render(r: dict) -> str:
     m = r["machine"]
-    sim = r["sim"]
     peer_host, peer_avr = peer_rows(r)
     rows = []
     for name in BENCH_FUNCS:
@@ -470,9 +469,9 @@ different arithmetic (registers-resident unpacked floats across operations), not
 
 ## Peers: what a user would otherwise pick, for the same functions
 
-The same SymPy expressions (our model, our intermediates) through SymForce 0.12 (C++ with Eigen, the
-chain substituted forward so that SymForce sees the shared subexpressions, Piecewise as its branchless
-selects), `sympy.printing.c` (our intermediates as C statements) and plain CasADi code generation (its
+{f"The host table was measured on {r['peers_host_measured']['date']} ({r['peers_host_measured']['cpu']})." + chr(10) + chr(10) if 'peers_host_measured' in r else ''}The same SymPy expressions (our model, our intermediates) through SymForce 0.12 (C++ with Eigen, its
+SymEngine API; the chain substituted forward so that SymForce sees the shared subexpressions, Piecewise
+as its branchless selects; generation about 1.3 s per function), `sympy.printing.c` (our intermediates as C statements) and plain CasADi code generation (its
 defaults: no CSE, libm sin/cos, `casadi_int` long long). Host: SX or SymPy op count / ns per call, all
 timed in one C++ executable at -O2 with the same inputs (ratio against ours; each peer's first output
 agrees with ours to the relative difference shown for SymForce, to 1e-15 for the others).
@@ -493,8 +492,10 @@ Reading: the gains are in the formulation (FK by elimination, the Jacobian throu
 which the peers here share because they print our expressions; on the host our C is a few ns slower per
 call than the bare peers: it checks every input and output (status codes, non-finite results zeroed)
 around the kernel. On the AVR ours is 1.4 to 1.6x faster: the polynomial sin/cos and the library's own
-float multiply, fused multiply-add and add (the peers use avr-libc's). SymForce did not finish
-the Jacobian and the impedance law (its CSE over the substituted chain) within the time shown.
+float multiply, fused multiply-add and add (the peers use avr-libc's). SymForce's C++ is the fastest
+on the host for the quadrotor dynamics (its CSE over the whole substituted expression finds more sharing
+than our chain) and within 6 % of the others elsewhere; its outputs differ from ours by up to 1.6e-7
+relative: its branchless selects (`sign`-based) and its epsilon.
 
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)
 
