@@ -488,14 +488,16 @@ output zeroing included).
 |---|---|---|---|
 {peer_avr}
 
-Reading: the gains are in the formulation (FK by elimination, the Jacobian through the FK's 2x2 system),
-which the peers here share because they print our expressions; on the host our C is a few ns slower per
-call than the bare peers: it checks every input and output (status codes, non-finite results zeroed)
-around the kernel. On the AVR ours is 1.4 to 1.6x faster: the polynomial sin/cos and the library's own
-float multiply, fused multiply-add and add (the peers use avr-libc's). SymForce's C++ is the fastest
-on the host for the quadrotor dynamics (its CSE over the whole substituted expression finds more sharing
-than our chain) and within 6 % of the others elsewhere; its outputs differ from ours by up to 1.6e-7
-relative: its branchless selects (`sign`-based) and its epsilon.
+Reading: the gains are in the formulation (FK by elimination, the Jacobian through the FK's 2x2 system,
+the rotation of q / |q| without a square root), which the peers here share because they print our
+expressions. On the host our C is up to about 20 % slower per call than the bare peers: the public API
+checks every output for finiteness and returns a status (about 3 ns of `fh_quad_dynamics`' 25 for its 13
+outputs, measured separately), and the kernels sit behind the API wrappers in their own translation unit
+(about 2 ns). SymForce's C++ is the fastest for the quadrotor dynamics (its CSE over the whole
+substituted expression finds more sharing than our chain). Its outputs differ from ours by up to
+1.6e-7 relative (its `sign`-based branchless selects and its epsilon). On the AVR ours is 1.4 to 1.6x
+faster: the polynomial sin/cos and the library's own float multiply, fused multiply-add and add (the
+peers use avr-libc's).
 
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)
 

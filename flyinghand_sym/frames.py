@@ -54,12 +54,13 @@ def hover_gravity_m(rpy_m_b, g: float) -> np.ndarray:
     return v
 
 
-def quat_to_rot(q) -> sp.Matrix:
-    """R_b_i of the unit quaternion q = (w, x, y, z) (v_i = R v_b). Exact only for |q| = 1."""
+def quat_to_rot(q, s=2) -> sp.Matrix:
+    """R_b_i of the quaternion q = (w, x, y, z) (v_i = R v_b). With the default s = 2 exact only for
+    |q| = 1; with s = 2 / |q|^2 it is the rotation of q / |q| (no square root needed)."""
     w, x, y, z = q
-    return sp.Matrix([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return sp.Matrix([[1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
+                      [s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x)],
+                      [s * (x * z - w * y), s * (y * z + w * x), 1 - s * (x * x + y * y)]])
 
 
 def quat_rate(q, w_b) -> sp.Matrix:

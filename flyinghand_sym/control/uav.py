@@ -81,8 +81,8 @@ def attitude_control(params: Params) -> SymbolicFunction:
     R_d = R_d.T  # the input is column-major: element (i, j) at 3 j + i
     K_R, K_w = vec("K_R"), vec("K_w")
     ch = Chain("ac_")
-    qn = ch.let("qn", 1 / sp.sqrt(sum(x ** 2 for x in q)))
-    R = ch.let_matrix("R", quat_to_rot([x * qn for x in q]))
+    s2 = ch.let("s2", 2 / sum(x ** 2 for x in q))       # the rotation of q / |q|, no square root
+    R = ch.let_matrix("R", quat_to_rot(list(q), s2))
     E = ch.let_matrix("E", R_d.T * R - R.T * R_d)
     e_R = ch.let_matrix("eR", vee(E) / 2)
     M = sp.Matrix([-K_R[i] * e_R[i] - K_w[i] * w[i] for i in range(3)]) + cross(w, J * w)

@@ -111,13 +111,14 @@ def quad_dynamics(params: Params) -> SymbolicFunction:
     f, f_man, M_man = vec("f", 4), vec("f_man_m"), vec("M_man_m")
     R_m_b, p_m_b = mount(params)
     ch = Chain("qd_")
-    qn = ch.let("qn", 1 / sp.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2))
-    R = ch.let_matrix("R", quat_to_rot([q[i] * qn for i in range(4)]))
+    # the rotation of q / |q| from s = 2 / |q|^2: no square root, one division
+    s2 = ch.let("s2", 2 / (q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2))
+    R = ch.let_matrix("R", quat_to_rot(list(q), s2))
     fp = ch.let("fp", f[0] + f[1] + f[2] + f[3])
     Mp = mixer_matrix(qp)[1:, :] * f
     f_b = ch.let_matrix("fb", R_m_b * f_man)                      # manipulator force in F_b
     e_z = sp.Matrix([0, 0, 1])
-    vdot = g * e_z + (R * (-fp * e_z) + R * f_b) / m
+    vdot = g * e_z + R * ch.let_matrix("fm", (f_b - fp * e_z) / m)
     kf, Jr = num(qp.thrust_coefficient), num(qp.rotor_inertia)
     omega_r = sum(SPIN[i] * sp.sqrt(sp.Max(f[i], 0) / kf) for i in range(4))
     M_gy = -cross(w, Jr * omega_r * e_z)
