@@ -137,17 +137,13 @@ def test_ros2_converges_at_second_order_to_the_fine_rk4_solution(params, mission
     nudged (5 cm/s, 0.3 rad/s): the seven loaded contacts slide and stick. 10 ms of ros2 at 12, 24 and 48
     steps per tick against RK4 at twice the step the friction needs: the error falls about fourfold per
     halving (order 2 through the stiff friction); at the default step the object is within 0.1 mm."""
-    from flyinghand_sym.control.uav import stack_mass
     from flyinghand_sym.sim.plant import build_plant
 
     plant = build_plant(params)
     x0 = run.docked_state(params, mission, run.grasp_state(params, mission))
     x0[run.STATE["v_b_i"]] = [0.05, 0.02, 0.0]
     x0[run.STATE["omega_b"]] = [0.3, 0.0, 0.2]
-    u = np.zeros(run.N_INPUT)
-    u[0:4] = (stack_mass(params, 0) + params.quadrotor.mass) * params.environment.gravity / 4
-    u[7] = params.gripper.closing_tension * params.gripper.motor_pulley
-    par = np.array([1.0, 0.0, 0.0, 0.0])
+    u, par = run.grasp_hover_inputs(params)
 
     def run_for(method, n, ticks=5):
         f = run.integrator(plant, method, n, 0.002 / n)

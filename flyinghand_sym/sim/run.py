@@ -46,6 +46,7 @@ from ..workspace import Delta
 from .compiled import native
 from .mission import Mission
 from .plant import (
+    INPUT,
     N_INPUT,
     N_OUTPUT,
     N_PARAM,
@@ -145,17 +146,24 @@ def _linearised_grasp(params: Params, mission: Mission) -> np.ndarray:
     contact laws' d^n has no derivative at first touch, AD would give NaN)."""
     plant = build_plant(params)
     x0 = docked_state(params, mission, grasp_state(params, mission))
-    u = np.zeros(N_INPUT)
-    u[0:4] = (stack_mass(params, 0) + params.quadrotor.mass) * params.environment.gravity / 4
-    u[7] = params.gripper.closing_tension * params.gripper.motor_pulley
-    par = np.zeros(N_PARAM)
-    par[PARAM["attached"]] = 1.0
+    u, par = grasp_hover_inputs(params)
     A = np.zeros((N_STATE, N_STATE))
     for j in range(N_STATE):
         dx = np.zeros(N_STATE)
         dx[j] = 1e-7 * max(1.0, abs(x0[j]))
         A[:, j] = (np.asarray(plant.rhs(x0 + dx, u, par)[0]) - np.asarray(plant.rhs(x0 - dx, u, par)[0])).ravel() / (2 * dx[j])
     return A
+
+
+def grasp_hover_inputs(params: Params) -> tuple[np.ndarray, np.ndarray]:
+    """Plant inputs and tick parameters of the docked hover: equal rotor thrusts carrying the UAV and
+    its stack, the gripper's motor at the closing tension, the object on its clip."""
+    u = np.zeros(N_INPUT)
+    u[INPUT["f"]] = (stack_mass(params, 0) + params.quadrotor.mass) * params.environment.gravity / 4
+    u[INPUT["tau_m"]] = params.gripper.closing_tension * params.gripper.motor_pulley
+    par = np.zeros(N_PARAM)
+    par[PARAM["attached"]] = 1.0
+    return u, par
 
 
 def ros2_amplification(A: np.ndarray, h: float) -> np.ndarray:
