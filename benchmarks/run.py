@@ -202,10 +202,10 @@ def avr_bench(params, out: Path) -> dict:
 
 
 # cycles per call measured in simavr: fh_fadd / fh_fmul / fh_fma (tests/test_avr.py's firmware, operands of
-# similar size) for add, sub, mul, sq, twice (a + a) and a product fused into its sum; avr-libc for div, inv
-# and sqrt (../shared/TOOLCHAIN.md)
+# similar size) for add, sub, mul, sq, twice (a + a) and a product fused into its sum; fh_sincos (the median
+# over the joint domain, the same firmware); avr-libc for div, inv and sqrt (../shared/TOOLCHAIN.md)
 COSTS = {"OP_ADD": 114, "OP_SUB": 114, "OP_MUL": 97, "OP_SQ": 97, "OP_TWICE": 114, "OP_DIV": 505, "OP_INV": 505,
-         "OP_SQRT": 507, "OP_SIN": 1755, "OP_COS": 1827, "OP_NEG": 20, "OP_FMA": 181}
+         "OP_SQRT": 507, "OP_SIN": 1755, "OP_COS": 1827, "OP_NEG": 20, "OP_FMA": 181, "OP_SINCOS": 626}
 FREE = {"OP_INPUT", "OP_OUTPUT", "OP_CONST", "OP_PARAMETER"}
 
 
@@ -226,6 +226,8 @@ def op_census(params) -> dict:
     text = next(v for k, v in arduino_files(params).items() if k.endswith("fh_kernels.c"))
     body = text[text.index("/* fhk_manipulator_control:"):]
     body = body[:body.index("\n}\n")]
+    if "=fh_sincos(" in body:   # sin and cos of each angle: one fh_sincos (the SX kernel has polynomials)
+        out["OP_SINCOS"] = body.count("=fh_sincos(")
     out["OP_FMA"] = body.count("fh_fma(")
     out["OP_MUL"] = body.count("fh_fmul(")
     out["OP_SQ"] = body.count("casadi_sq(")

@@ -237,3 +237,80 @@ def test_fused_multiply_add_is_within_its_bound_of_the_exact_result(tmp_path, rn
     g = got[k:k + len(special)]
     assert g[0] == 3.0 and g[1] == 6.0 and g[2] == 0.0 and np.isnan(g[3]) and np.isinf(g[4])
     assert np.isinf(g[5]) and g[6] == 2.5 and g[7] == 2.0 and g[8] == np.float32(1.0 - 1e-10) and g[9] == 1e10
+
+
+_SINCOS_FW = r"""
+#include <avr/io.h>
+#include <avr/interrupt.h>
+#include <avr/sleep.h>
+#include <stdint.h>
+typedef struct { float s, c; } fh_sincos_t;
+fh_sincos_t fh_sincos(float x);
+@FLOAT_IO@
+int main(void) {
+  for (;;) {
+    uint8_t id = GPIOR2;
+    float x; fh_sincos_t r;
+    if (id == 0xFF) break;
+    x = rdf();
+    GPIOR0 = 1; r = fh_sincos(x); GPIOR0 = 2;
+    wrf(r.s); wrf(r.c);
+  }
+  cli(); sleep_enable(); sleep_cpu();
+  return 0;
+}
+"""
+
+
+def _run_sincos(tmp_path, half_width: float, scale: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    from flyinghand_sym.codegen.c_export import sincos_source
+
+    (tmp_path / "fh_sincos.S").write_text(sincos_source(half_width, scale))
+    (tmp_path / "fw.c").write_text(_SINCOS_FW.replace("@FLOAT_IO@", avr.FLOAT_IO_C))
+    elf = tmp_path / "fw.elf"
+    avr._run(["avr-gcc", *avr.CFLAGS, "-std=c99", *avr.WARN, "-o", str(elf), str(tmp_path / "fw.c"),
+              str(tmp_path / "fh_sincos.S")], "fh_sincos firmware")
+    stream = bytearray()
+    for v in x.astype(np.float32):
+        stream.append(1)
+        stream += np.float32(v).tobytes()
+    stream.append(0xFF)
+    calls = avr._harness(avr.Bench(elf, avr.build_harness(tmp_path), [], None), bytes(stream))
+    out = np.frombuffer(b"".join(raw for _, _, raw in calls), "<f4").reshape(-1, 2)
+    return out[:, 0], out[:, 1]
+
+
+@pytest.mark.parametrize("half_width,scale", [(None, None), (1.0, 1.0), (2.5, 3.0)])
+def test_fixed_sincos_in_simavr_is_its_model_bit_for_bit_and_within_its_bound(tmp_path, rng, params, avr_tools,
+                                                                              half_width, scale):
+    """fh_sincos.S in simavr on 2,500 seeded angles of [-h, h] (300 of them tiny), the stops and cos's zero:
+    bit for bit FixedSinCos.model, and L sin, L cos within the proven bounds (double). The library's routine
+    (the parameters' joint domain, L the upper arm), and two others that exercise the last step's shift
+    (h = 1, L = 1) and u = x^2/16 with L > 1 (h = 2.5, L = 3); zero, subnormal, infinite and NaN angles."""
+    from flyinghand_sym.codegen.c_export import fixed_trig
+    from flyinghand_sym.codegen.catalogue import entries
+    from flyinghand_sym.codegen.fixed_trig import fixed_sincos
+
+    if half_width is None:
+        half_width, scale = fixed_trig([e.function(params) for e in entries("arduino")], "arduino", True)
+    f = fixed_sincos(half_width, scale)
+    h = f.half_width
+    x = np.concatenate([rng.uniform(-h, h, 2200), rng.choice([-1, 1], 300) * 10.0 ** rng.uniform(-12, -1, 300),
+                        [h, -h, np.nextafter(np.float32(h), np.float32(0)), 0.5]])
+    if h > np.pi / 2:
+        x = np.concatenate([x, [np.pi / 2, -np.pi / 2, np.pi / 2 + 1e-4]])
+    x = x.astype(np.float32)
+    x = x[np.abs(x) <= np.float32(h)]
+    special = np.float32([0.0, -0.0, 1e-41, -1e-41, np.inf, np.nan, 2.0 ** f.s + 0.5])
+    s, c = _run_sincos(tmp_path, half_width, scale, np.concatenate([x, special]))
+    ms, mc = f.model(x)
+    assert np.array_equal(s[:x.size].view(np.uint32), ms.view(np.uint32)), "sin differs from the model"
+    assert np.array_equal(c[:x.size].view(np.uint32), mc.view(np.uint32)), "cos differs from the model"
+    xd = x.astype(float)
+    assert np.max(np.abs(s[:x.size] - scale * np.sin(xd))) <= f.sin_bound
+    assert np.max(np.abs(c[:x.size] - scale * np.cos(xd))) <= f.cos_bound
+    ss, cs = s[x.size:], c[x.size:]
+    assert np.all(np.abs(cs[:4] - scale) <= f.cos_bound) and list(ss[:4]) == [0.0] * 4
+    assert np.signbit(ss[1]) and np.signbit(ss[3]) and not np.signbit(ss[0])
+    assert np.isnan(ss[4]) and np.isnan(cs[4]) and np.isnan(ss[5]) and np.isnan(cs[5])
+    assert np.isfinite(ss[6]) and np.isfinite(cs[6])

@@ -118,17 +118,23 @@ def test_every_file_is_stamped():
 
 
 def _interpret(kernel: str, args: list, ops: dict) -> dict:
-    """Run one CasADi kernel body of straight-line C (``aN=...;`` and ``res[i][j]=aN;``) in Python
-    with the float operations ``ops``; returns {(i, j): value}."""
+    """Run one CasADi kernel body of straight-line C (``aN=...;``, ``fh_scI=fh_sincos(aN);`` and
+    ``res[i][j]=aN;``) in Python with the float operations ``ops``; returns {(i, j): value}."""
     import re
+    from types import SimpleNamespace
 
     env = {"arg": args, "sqrt": np.sqrt, "atan2": np.arctan2, **ops}
     out = {}
     for ln in kernel.splitlines():
         ln = ln.strip()
-        m = re.match(r"if \(res\[(\d+)\]!=0\) res\[\d+\]\[(\d+)\]=(a\d+);$", ln)
+        m = re.match(r"(?:if \(res\[\d+\]!=0\) )?res\[(\d+)\]\[(\d+)\]=(a\d+);$", ln)
         if m:
             out[(int(m.group(1)), int(m.group(2)))] = env[m.group(3)]
+            continue
+        m = re.match(r"(fh_sc\d+)=fh_sincos\((a\d+)\);$", ln)
+        if m:
+            x = env[m.group(2)]
+            env[m.group(1)] = SimpleNamespace(s=float(ops["fh_sin"](x)), c=float(ops["fh_cos"](x)))
             continue
         m = re.match(r"(a\d+)=(.*);$", ln)
         if not m:
@@ -139,6 +145,19 @@ def _interpret(kernel: str, args: list, ops: dict) -> dict:
         with np.errstate(all="ignore"):
             env[m.group(1)] = float(eval(e, env))
     return out
+
+
+def _same_results(before: str, after: str, ops: dict, rng) -> None:
+    """Two versions of a kernel, interpreted in double on 20 random inputs of [-1, 1]: the same outputs."""
+    import re
+
+    n_in = max(int(i) for i in re.findall(r"arg\[(\d+)\]\[", before)) + 1
+    for _ in range(20):
+        args = [rng.uniform(-1.0, 1.0, 12) for _ in range(n_in)]
+        want, got = _interpret(before, args, ops), _interpret(after, args, ops)
+        assert want.keys() == got.keys() and want
+        for key in want:
+            assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-12), (key, before[:60])
 
 
 def test_fused_multiply_add_keeps_every_kernel_result(params, rng):
@@ -160,10 +179,68 @@ def test_fused_multiply_add_keeps_every_kernel_result(params, rng):
     assert len(pairs) == len(fns) and fused.count("fh_fma(") > 150
     for before, after in pairs:
         assert before != after
-        n_in = max(int(i) for i in re.findall(r"arg\[(\d+)\]\[", before)) + 1
-        for _ in range(20):
-            args = [rng.uniform(-1.0, 1.0, 12) for _ in range(n_in)]
-            want, got = _interpret(before, args, ops), _interpret(after, args, ops)
-            assert want.keys() == got.keys() and want
-            for key in want:
-                assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-12), (key, before[:60])
+        _same_results(before, after, ops, rng)
+
+
+def test_sincos_routing_keeps_every_kernel_result(params, rng):
+    """The Arduino kernels with sin/cos of the joint angles routed through fh_sincos (its polynomials,
+    scaled by the folded factor, evaluated in double) against the kernels with the same polynomials as SX
+    operations, statement by statement in double on random angles of the domain: the same outputs; one
+    fh_sincos per angle and no libm sin/cos of an angle left; the functions without angles untouched."""
+    import re
+
+    from flyinghand_sym.codegen.approx import sincos_poly
+    from flyinghand_sym.codegen.c_export import angle_half_width, fixed_trig, kernels_source
+
+    fns = [e.function(params) for e in entries("arduino")]
+    poly = sincos_poly(angle_half_width(fns))
+    _, L = fixed_trig(fns, "arduino", True)  # fh_sincos returns L sin and L cos
+    ops = {"fh_fmul": lambda x, y: x * y, "fh_fadd": lambda x, y: x + y, "fh_fma": lambda x, y, z: x * y + z,
+           "casadi_sq": lambda x: x * x, "casadi_fabs": abs, "casadi_fmax": max, "casadi_fmin": min,
+           "fh_sin": lambda x: L * poly.sin(x), "fh_cos": lambda x: L * poly.cos(x)}
+    kern = re.compile(r"/\* (fhk_\w+):\(.*?\nstatic int casadi_f\d+\(.*?\n}\n", re.S)
+    poly_k = {m.group(1): m.group(0) for m in kern.finditer(kernels_source(fns, "float", "arduino"))}
+    routed = {m.group(1): m.group(0) for m in kern.finditer(kernels_source(fns, "float", "arduino", True))}
+    assert poly_k.keys() == routed.keys() == {"fhk_" + sf.name[3:] for sf in fns}
+    for sf in fns:
+        name = "fhk_" + sf.name[3:]
+        before, after = poly_k[name], routed[name]
+        if sf.angle_domain is None:
+            assert "fh_sincos" not in after
+            continue
+        assert after.count("=fh_sincos(") == 3 and not re.search(r"\b(sin|cos)\(", after)
+        _same_results(before, after, ops, rng)
+
+
+@pytest.mark.parametrize("half_width", [0.4, 1.0, 1.6708, 1.99, 2.5])
+def test_fixed_sincos_model_is_within_its_proven_bound(half_width):
+    """FixedSinCos.model (bit for bit the AVR routine, tests/test_avr.py) on every 2e-6 rad of [-h, h]
+    against double sin/cos: within the proven bounds, and those bounds are not loose by more than 10x."""
+    from flyinghand_sym.codegen.fixed_trig import fixed_sincos
+
+    f = fixed_sincos(half_width)
+    x = np.linspace(-half_width, half_width, int(half_width / 1e-6)).astype(np.float32)
+    s, c = f.model(x)
+    es, ec = np.max(np.abs(s - np.sin(x.astype(float)))), np.max(np.abs(c - np.cos(x.astype(float))))
+    assert es <= f.sin_bound and ec <= f.cos_bound
+    assert es > f.sin_bound / 10 and ec > f.cos_bound / 10
+
+
+def test_fixed_sincos_rejects_a_range_its_scheme_cannot_hold(params, monkeypatch):
+    """fixed_sincos refuses a joint range its Q1.23 scheme cannot hold; the Arduino library then keeps
+    the polynomials as float operations instead of failing. By default the routine folds in the upper
+    arm length, the one factor of every sin and cos of the angles."""
+    from flyinghand_sym.codegen import c_export
+    from flyinghand_sym.codegen.fixed_trig import fixed_sincos
+
+    with pytest.raises(ValueError, match="too wide for the fixed-point routine"):
+        fixed_sincos(3.2)
+    fns = [e.function(params) for e in entries("arduino")]
+    h, L = c_export.fixed_trig(fns, "arduino", True)
+    assert L == params.manipulator.upper_arm and h == c_export.angle_half_width(fns)
+    assert c_export.fixed_trig(fns, "arduino", False) is None and c_export.fixed_trig(fns, "host", True) is None
+    monkeypatch.setattr(c_export, "angle_half_width", lambda fns: 3.2)
+    assert c_export.fixed_trig(fns, "arduino", True) is None
+    files = c_export.library_files("arduino", params)
+    assert c_export.SINCOS_FILE not in files and "fh_sincos" not in files["fh_kernels.c"]
+    assert files["fh_kernels.c"].count("fh_fma(") > 150

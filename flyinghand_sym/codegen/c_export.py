@@ -19,7 +19,8 @@ from ..symbolic import SymbolicFunction
 from .catalogue import Entry, entries
 from ..symbolic import ANGLE_DOMAIN_STATUS
 from .approx import sincos_poly
-from .to_casadi import op_count, to_casadi
+from .fixed_trig import fixed_sincos
+from .to_casadi import angle_trig_scales, op_count, to_casadi
 
 FH_ERR_NONFINITE = 100
 KERNEL_PREFIX = "fhk_"
@@ -37,12 +38,16 @@ def kernel_name(sf: SymbolicFunction) -> str:
     return KERNEL_PREFIX + sf.name[len("fh_"):]
 
 
-def kernel_function(sf: SymbolicFunction, target: str = "host") -> ca.Function:
-    """The CasADi kernel of ``sf``; the Arduino build uses polynomial sin/cos on the joint angles."""
-    return to_casadi(sf, kernel_name(sf), target == "arduino")
+def kernel_function(sf: SymbolicFunction, target: str = "host", trig_calls: bool = False,
+                    trig_scale: float = 1.0) -> ca.Function:
+    """The CasADi kernel of ``sf``; the Arduino build uses polynomial sin/cos on the joint angles (as
+    SX polynomials, or with ``trig_calls`` as calls, standing for ``trig_scale`` sin and cos, that
+    ``route_sincos`` sends to fh_sincos)."""
+    return to_casadi(sf, kernel_name(sf), target == "arduino", trig_calls and target == "arduino", trig_scale)
 
 
 FAST_FILES = ("fh_fmul.S", "fh_fadd.S")
+SINCOS_FILE = "fh_sincos.S"
 _MUL = re.compile(r"\((a\d+)\*(a\d+)\)")
 _ADD = re.compile(r"\((a\d+)\+(a\d+)\)")
 _SUB = re.compile(r"\((a\d+)-(a\d+)\)")
@@ -109,6 +114,49 @@ def fuse_multiply_add(text: str) -> str:
     return "\n".join(ln for ln in lines if ln is not None)
 
 
+_TRIG = re.compile(r"^(\s*)(a\d+)=(sin|cos)\((a\d+)\);$")
+_LOAD = re.compile(r"^\s*(a\d+)=arg\[(\d+)\]\[(\d+)\];$")
+_KERNEL_DOC = re.compile(r"^/\* (" + KERNEL_PREFIX + r"\w+):\(")
+
+
+def route_sincos(text: str, fns: list[SymbolicFunction]) -> str:
+    """In the kernels of functions with an angle domain, ``t=sin(x);`` / ``t=cos(x);`` where x holds an
+    angle input as loaded from ``arg`` -> one ``fh_sincos`` per angle (fixed_trig.py), its two results
+    kept in ``fh_scI`` for the other. Such a kernel must have no other sin/cos (they stand for the scaled
+    ones: a RuntimeError says which was left)."""
+    port = {kernel_name(sf): [p.name for p in sf.inputs].index(sf.angle_domain[0])
+            for sf in fns if sf.angle_domain is not None}
+    out, angle_port, src, done, decl_at = [], None, {}, set(), None
+    for ln in text.split("\n"):
+        m = _KERNEL_DOC.match(ln)
+        if m:
+            angle_port, src, done, decl_at = port.get(m.group(1)), {}, set(), None
+        elif angle_port is not None and ln.startswith("static int casadi_f"):
+            decl_at = len(out) + 1
+        elif angle_port is not None and ln == "}" and decl_at is not None:
+            left = [x for x in out[decl_at:] if re.search(r"\b(sin|cos)\(", x)]
+            if left:  # the SX call stands for a scaled sin/cos: libm would compute the wrong value
+                raise RuntimeError(f"route_sincos: a sin/cos of the joint angles was not routed: {left[0].strip()}")
+            if done:
+                out.insert(decl_at, "  fh_sincos_t " + ", ".join(f"fh_sc{i}" for i in sorted(done)) + ";")
+            angle_port, decl_at = None, None
+        elif angle_port is not None:
+            st, tr = _STMT.match(ln), _TRIG.match(ln)
+            if tr and tr.group(4) in src:
+                ind, t, fn, x = tr.groups()
+                i = src[x]
+                call = "" if i in done else f"{ind}fh_sc{i}=fh_sincos({x});\n"
+                done.add(i)
+                ln = f"{call}{ind}{t}=fh_sc{i}.{fn[0]};"
+            if st:
+                ld = _LOAD.match(ln)
+                src.pop(st.group(2), None)
+                if ld and int(ld.group(2)) == angle_port:
+                    src[ld.group(1)] = int(ld.group(3))
+        out.append(ln)
+    return "\n".join(out)
+
+
 def fast_float_ops(text: str, fuse: bool = True) -> str:
     """Route the float multiplies, adds and subtracts of CasADi's kernels (``aI=(aJ*aK);``,
     ``casadi_sq``, ``(aJ+aK)``, ``(aJ-aK)``) through fh_fmul and fh_fadd (templates/*.S: about 97 and
@@ -123,8 +171,41 @@ def fast_float_ops(text: str, fuse: bool = True) -> str:
     proto = ("float fh_fmul(float a, float b); /* fh_fmul.S */\n"
              "float fh_fma(float a, float b, float c); /* fh_fmul.S: a b + c */\n"
              "float fh_fadd(float a, float b); /* fh_fadd.S */\n")
+    if "fh_sincos(" in text:
+        proto += ("typedef struct { float s, c; } fh_sincos_t;\n"
+                  "fh_sincos_t fh_sincos(float x); /* fh_sincos.S: sin and cos of a joint angle */\n")
     head, sep, rest = text.partition("\nstatic ")
     return head + "\n" + proto + sep.lstrip("\n") + rest if sep else proto + text
+
+
+def angle_half_width(fns: list[SymbolicFunction]) -> float | None:
+    """The one half width of the joint-angle domains of ``fns`` (None without any)."""
+    widths = {max(abs(sf.angle_domain[1]), abs(sf.angle_domain[2])) for sf in fns if sf.angle_domain is not None}
+    if len(widths) > 1:
+        raise ValueError(f"the Arduino library's functions have different joint-angle domains: {sorted(widths)}")
+    return widths.pop() if widths else None
+
+
+def fixed_trig(fns: list[SymbolicFunction], target: str, fast_float: bool) -> tuple[float, float] | None:
+    """(joint-angle half width, scale L) when the build evaluates sin/cos of the angles by fh_sincos (the
+    Arduino fast build, a domain that fits its fixed-point scheme), else None (SX polynomials or libm).
+    L is the one factor that multiplies every sin and cos of the angles in ``fns`` (else 1)."""
+    h = angle_half_width(fns) if fast_float and target == "arduino" else None
+    if h is None:
+        return None
+    scales = set().union(*(angle_trig_scales(sf) for sf in fns))
+    scale = scales.pop() if len(scales) == 1 else 1.0
+    for L in dict.fromkeys((scale, 1.0)):
+        try:
+            fixed_sincos(h, L)
+            return h, L
+        except ValueError:
+            continue
+    return None
+
+
+def sincos_source(half_width: float, scale: float = 1.0) -> str:
+    return stamp("codegen/fixed_trig.py") + fixed_sincos(half_width, scale).assembly()
 
 
 def fast_float_sources() -> dict[str, str]:
@@ -135,17 +216,21 @@ def fast_float_sources() -> dict[str, str]:
 
 
 def kernels_source(fns: list[SymbolicFunction], real: str, target: str, fast_float: bool = False) -> str:
-    """CasADi C of all kernels in one translation unit (deterministic); ``fast_float``: see fast_float_ops."""
+    """CasADi C of all kernels in one translation unit (deterministic); ``fast_float``: see fast_float_ops
+    (and on the Arduino, sin/cos of the joint angles through fh_sincos: route_sincos)."""
     opts = {"casadi_real": real, "casadi_int": "int", "with_header": False, "prefix": "fhk_",
             "with_export": False}
     cg = ca.CodeGenerator("fh_kernels.c", opts)
+    fixed = fixed_trig(fns, target, fast_float)
     for sf in fns:
-        cg.add(kernel_function(sf, target))
+        cg.add(kernel_function(sf, target, fixed is not None, fixed[1] if fixed else 1.0))
     with tempfile.TemporaryDirectory() as tmp:
         cg.generate(tmp + os.sep)
         with open(os.path.join(tmp, "fh_kernels.c")) as fh:
             text = fh.read()
-    text = _strip_meta(text, [kernel_name(f) for f in fns])
+    text = drop_null_checks(_strip_meta(text, [kernel_name(f) for f in fns]))
+    if fixed:
+        text = route_sincos(text, fns)
     return stamp("the catalogue (CasADi SX kernels)") + (fast_float_ops(text) if fast_float else text)
 
 
@@ -170,6 +255,17 @@ def _top_level_items(text: str) -> list[str]:
 
 _HELPER = re.compile(r"^casadi_real (casadi_\w+)\(")
 _KERNEL = re.compile(r"^(?:/\*.*?\*/\s*)?static int casadi_f\d+\(", re.S)
+
+
+_ARG_LOAD = re.compile(r"=arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0;")
+_RES_STORE = re.compile(r"if \(res\[(\d+)\]!=0\) res\[\1\]\[(\d+)\]=")
+
+
+def drop_null_checks(text: str) -> str:
+    """``a=arg[i]? arg[i][j] : 0;`` -> ``a=arg[i][j];`` and ``if (res[i]!=0) res[i][j]=a;`` ->
+    ``res[i][j]=a;``: the kernels are called only by the public wrappers, which set every input and
+    output pointer (a null test and branch per value, about 500 AVR cycles in fh_manipulator_control)."""
+    return _RES_STORE.sub(r"res[\1][\2]=", _ARG_LOAD.sub(r"=arg[\1][\2];", text))
 
 
 def _strip_meta(text: str, names: list[str]) -> str:
@@ -209,7 +305,7 @@ def signature(sf: SymbolicFunction) -> str:
     return f"int {sf.name}({', '.join(ins + outs)})"
 
 
-def _doc_comment(sf: SymbolicFunction, e: Entry, approx_trig: bool) -> str:
+def _doc_comment(sf: SymbolicFunction, e: Entry, approx_trig: bool, fixed: tuple | None = None) -> str:
     lines = [sf.doc, f"Implements {sf.paper_ref}. Catalogue entry {e.name} ({e.module}).", ""]
     for p in sf.inputs:
         lines.append(f"@param[in]  {p.name} [{p.size}] {p.doc}")
@@ -225,12 +321,18 @@ def _doc_comment(sf: SymbolicFunction, e: Entry, approx_trig: bool) -> str:
         poly = sincos_poly(max(abs(lo), abs(hi)))
         lines.append(f"        {ANGLE_DOMAIN_STATUS}: {name} outside [{lo:.4f}, {hi:.4f}] rad (beyond a stop by more than "
                      "0.1 rad: a sensor fault).")
-        lines.append(f"This build evaluates sin/cos of {name} by polynomials with proven |error| <= "
-                     f"{poly.sin_bound:.2e} (sin), {poly.cos_bound:.2e} (cos) on that interval.")
+        if fixed:
+            fx = fixed_sincos(*fixed)
+            lines.append(f"This build evaluates sin/cos of {name} by polynomials in fixed point (fh_sincos.S) with "
+                         f"proven |error| <= {fx.sin_bound / fx.scale:.2e} (sin), {fx.cos_bound / fx.scale:.2e} (cos) "
+                         "on that interval.")
+        else:
+            lines.append(f"This build evaluates sin/cos of {name} by polynomials with proven |error| <= "
+                         f"{poly.sin_bound:.2e} (sin), {poly.cos_bound:.2e} (cos) on that interval.")
     return "/**\n" + "".join(f" * {ln}".rstrip() + "\n" for ln in lines) + " */\n"
 
 
-def header_source(target: str, params: Params, guard: str, approx_trig: bool) -> str:
+def header_source(target: str, params: Params, guard: str, approx_trig: bool, fixed: tuple | None = None) -> str:
     real = "double" if target == "host" else "float"
     out = [stamp("the catalogue (public API)"), f"#ifndef {guard}\n#define {guard}\n\n",
            "#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n",
@@ -239,7 +341,7 @@ def header_source(target: str, params: Params, guard: str, approx_trig: bool) ->
            "#define FH_OK 0\n", f"#define FH_ERR_NONFINITE {FH_ERR_NONFINITE}\n\n"]
     for e in entries(target):
         sf = e.function(params)
-        out.append(_doc_comment(sf, e, approx_trig))
+        out.append(_doc_comment(sf, e, approx_trig, fixed))
         out.append(signature(sf) + ";\n\n")
     out.append("#ifdef __cplusplus\n}\n#endif\n\n#endif\n")
     return "".join(out)
@@ -286,13 +388,16 @@ def library_files(target: str, params: Params, approx_trig: bool | None = None,
     header = "flyinghand.h" if target == "host" else "FlyingHand.h"
     guard = "FLYINGHAND_H" if target == "host" else "FLYINGHAND_ARDUINO_H"
     fns = [e.function(params) for e in entries(target)]
+    fixed = fixed_trig(fns, "arduino" if approx and target == "arduino" else "host", fast)
     out = {
-        header: header_source(target, params, guard, approx),
+        header: header_source(target, params, guard, approx, fixed),
         "fh_api.c": wrappers_source(target, params, header),
         "fh_kernels.c": kernels_source(fns, real, "arduino" if approx else "host", fast),
     }
     if fast:
         out.update(fast_float_sources())
+    if fixed is not None:
+        out[SINCOS_FILE] = sincos_source(*fixed)
     return out
 
 

@@ -34,15 +34,23 @@ def _sq(x):
 
 
 class _Translator:
-    def __init__(self, env: dict, poly=None, approx_args=()):
+    def __init__(self, env: dict, poly=None, approx_args=(), trig_calls: bool = False, trig_scale: float = 1.0):
         self.memo: dict = dict(env)
         self.poly = poly  # SinCosPoly or None
         self.approx_args = set(approx_args)
+        self.trig_calls = trig_calls  # sin/cos of the angles stay calls (fh_sincos evaluates the polynomials)
+        self.trig_scale = trig_scale  # ... and such a call stands for trig_scale * sin (or cos)
+        self.scales: set = set()      # the scales the angles' sin/cos appear with
         self._x2: dict = {}
 
     def _trig_poly(self, e, scale: float = 1.0):
         """Polynomial sin/cos of an angle input (embedded build), ``scale`` folded into the coefficients."""
         x = self(e.args[0])
+        self.scales.add(scale)
+        if self.trig_calls:
+            y = ca.sin(x) if isinstance(e, sp.sin) else ca.cos(x)
+            f = scale / self.trig_scale
+            return y if f == 1.0 else f * y
         if e.args[0] not in self._x2:
             self._x2[e.args[0]] = x * x
         t = self._x2[e.args[0]]
@@ -159,12 +167,15 @@ class _Translator:
         raise NotImplementedError(f"no CasADi translation for {e.func.__name__}: {e}")
 
 
-def translate(sf: SymbolicFunction, approx_trig: bool = False):
+def translate(sf: SymbolicFunction, approx_trig: bool = False, trig_calls: bool = False, trig_scale: float = 1.0,
+              _scales: set | None = None):
     """SX input symbols and SX outputs (lists, in port order) of a SymbolicFunction.
 
     With ``approx_trig`` (the embedded build) sin/cos of the input named in ``sf.angle_domain`` become
     the polynomials of :mod:`.approx`, and the status output reports ANGLE_DOMAIN_STATUS for an angle
-    outside the domain.
+    outside the domain. With ``trig_calls`` as well they stay sin/cos of the angle input itself, for the
+    C pass that routes them through fh_sincos (:mod:`.fixed_trig`, the same polynomials in fixed point),
+    each standing for ``trig_scale`` sin (cos): fh_sincos returns them scaled.
     """
     env, sx_in = {}, []
     for port in sf.inputs:
@@ -181,7 +192,7 @@ def translate(sf: SymbolicFunction, approx_trig: bool = False):
         angles = list(port.value)
         x = sx_in[[p.name for p in sf.inputs].index(port_name)]
         outside = ca.logic_or(ca.mmin(x) < lo, ca.mmax(x) > hi)
-    tr = _Translator(env, poly, angles)
+    tr = _Translator(env, poly, angles, trig_calls, trig_scale)
     for s, e in sf.intermediates:
         tr.memo[s] = tr(e)
     sx_out = []
@@ -193,13 +204,26 @@ def translate(sf: SymbolicFunction, approx_trig: bool = False):
         if outside is not None and port.name == "status":
             out = ca.if_else(outside, float(ANGLE_DOMAIN_STATUS), out)
         sx_out.append(out)
+    if _scales is not None:
+        _scales.update(tr.scales)
     return sx_in, sx_out
 
 
+def angle_trig_scales(sf: SymbolicFunction) -> set:
+    """The constant factors that multiply sin/cos of ``sf``'s joint angles in its expressions (1.0 for a
+    bare one); empty without an angle domain."""
+    out: set = set()
+    if sf.angle_domain is not None:
+        translate(sf, True, True, 1.0, out)
+    return out
+
+
 @lru_cache(maxsize=None)
-def to_casadi(sf: SymbolicFunction, name: str | None = None, approx_trig: bool = False) -> ca.Function:
-    """CasADi SX Function of ``sf`` (named ``name`` or ``sf.name``), inputs/outputs named by port."""
-    sx_in, sx_out = translate(sf, approx_trig)
+def to_casadi(sf: SymbolicFunction, name: str | None = None, approx_trig: bool = False,
+              trig_calls: bool = False, trig_scale: float = 1.0) -> ca.Function:
+    """CasADi SX Function of ``sf`` (named ``name`` or ``sf.name``), inputs/outputs named by port
+    (``approx_trig``, ``trig_calls``, ``trig_scale``: see translate)."""
+    sx_in, sx_out = translate(sf, approx_trig, trig_calls, trig_scale)
     return ca.Function(name or sf.name, sx_in, sx_out, [p.name for p in sf.inputs], [p.name for p in sf.outputs],
                        {"cse": True})
 

@@ -23,7 +23,7 @@ import sympy as sp
 
 from ..models.delta import num
 from ..params import Params
-from ..symbolic import Port, SymbolicFunction
+from ..symbolic import Chain, Port, SymbolicFunction
 
 
 @lru_cache(maxsize=None)
@@ -32,7 +32,9 @@ def gripper_control(params: Params) -> SymbolicFunction:
     s, ds, s_ref, K, D, T_ff = sp.symbols("s ds s_ref K_h D_h T_ff", real=True)
     u_h = -K * (s - s_ref) - D * ds + T_ff
     tau_max = num(gp.max_motor_torque)
-    tau_raw = num(gp.motor_pulley) * u_h
+    ch = Chain("gc_")
+    # intermediates: the clip and the flag share tau_raw, and r_m multiplies u_h once
+    tau_raw = ch.let("tau_raw", num(gp.motor_pulley) * ch.let("u_h", u_h))
     tau = sp.Min(sp.Max(tau_raw, -tau_max), tau_max)
     sat = sp.Piecewise((1, sp.Abs(tau_raw) > tau_max), (0, True))
     return SymbolicFunction(
@@ -45,7 +47,7 @@ def gripper_control(params: Params) -> SymbolicFunction:
         outputs=(Port("tau_m", sp.Matrix([tau]), "motor torque, clipped to +-max_motor_torque (N*m)"),
                  Port("saturated", sp.Matrix([sat]), "1 if the torque was clipped")),
         doc="Gripper impedance law on the actuator coordinate: tau_m = r_m (-K_h (s - s*) - D_h s' + T_FF).",
-        paper_ref="paper (11), (12)")
+        paper_ref="paper (11), (12)", intermediates=ch.as_tuple())
 
 
 def tendon_feedforward(G: np.ndarray, Jc_T: np.ndarray, r_T: np.ndarray, weight_wrench: np.ndarray):

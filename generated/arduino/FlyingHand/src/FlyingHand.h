@@ -34,7 +34,7 @@ int fh_delta_ik(const fh_real p_e_m[3], fh_real theta[3]);
  * @return 0 ok; 1 no assembly; 100 a non-finite result. On non-zero every output is zeroed.
  *         (1: the forearms cannot close (no assembly))
  *         3: theta outside [-1.1472, 1.6708] rad (beyond a stop by more than 0.1 rad: a sensor fault).
- * This build evaluates sin/cos of theta by polynomials with proven |error| <= 1.31e-08 (sin), 8.66e-08 (cos) on that interval.
+ * This build evaluates sin/cos of theta by polynomials in fixed point (fh_sincos.S) with proven |error| <= 8.09e-07 (sin), 6.26e-07 (cos) on that interval.
  */
 int fh_delta_fk(const fh_real theta[3], fh_real p_e_m[3]);
 
@@ -47,7 +47,7 @@ int fh_delta_fk(const fh_real theta[3], fh_real p_e_m[3]);
  * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite result. On non-zero every output is zeroed.
  *         (1: no assembly; 2: |det A|/L_f^3 below manipulator.singularity_tolerance)
  *         3: theta outside [-1.1472, 1.6708] rad (beyond a stop by more than 0.1 rad: a sensor fault).
- * This build evaluates sin/cos of theta by polynomials with proven |error| <= 1.31e-08 (sin), 8.66e-08 (cos) on that interval.
+ * This build evaluates sin/cos of theta by polynomials in fixed point (fh_sincos.S) with proven |error| <= 8.09e-07 (sin), 6.26e-07 (cos) on that interval.
  */
 int fh_delta_jacobian(const fh_real theta[3], fh_real J[9]);
 
@@ -72,7 +72,7 @@ int fh_delta_jacobian(const fh_real theta[3], fh_real J[9]);
  * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite result. On non-zero every output is zeroed.
  *         (1: no assembly; 2: parallel singularity (outputs zeroed))
  *         3: theta outside [-1.1472, 1.6708] rad (beyond a stop by more than 0.1 rad: a sensor fault).
- * This build evaluates sin/cos of theta by polynomials with proven |error| <= 1.31e-08 (sin), 8.66e-08 (cos) on that interval.
+ * This build evaluates sin/cos of theta by polynomials in fixed point (fh_sincos.S) with proven |error| <= 8.09e-07 (sin), 6.26e-07 (cos) on that interval.
  */
 int fh_manipulator_control(const fh_real theta[3], const fh_real dtheta[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], const fh_real g_m[3], const fh_real a_m[3], const fh_real omega_m[3], const fh_real domega_m[3], fh_real m_payload, fh_real tau[3], fh_real p_e_m[3], fh_real dp_e_m[3], fh_real *saturated);
 
