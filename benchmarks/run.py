@@ -239,7 +239,7 @@ def op_census(params) -> dict:
 def census_rows(r: dict) -> str:
     c = r.get("census", {})
     return "\n".join(f"| {op[3:].lower()} | {n} | {COSTS.get(op, 40)} | {n * COSTS.get(op, 40)} |"
-                     for op, n in sorted(c.items(), key=lambda kv: -kv[1] * COSTS.get(kv[0], 40)))
+                     for op, n in sorted(c.items(), key=lambda kv: -kv[1] * COSTS.get(kv[0], 40)) if n)
 
 
 def census_total(r: dict) -> int:
@@ -358,7 +358,7 @@ def peer_rows(r: dict) -> tuple[str, str]:
         rows.append(f"| `{name}` | {r['python'][name]['ops'] if name in r['python'] else '-'} / {ours:.1f} | "
                     f"{v['sympy_ops']} / {v['sympy_ns']:.1f} ({v['sympy_ns'] / ours:.2f}x) | "
                     f"{v['plain_casadi_ops']} / {v['plain_casadi_ns']:.1f} ({v['plain_casadi_ns'] / ours:.2f}x) | {sym} |")
-    arows = []
+    arows, ratios = [], []
     for name, v in avr_p.items():
         ours = r.get("avr", {}).get(name)
         lib_sram = r["avr"]["_library"]["sram_bytes"]
@@ -368,16 +368,19 @@ def peer_rows(r: dict) -> tuple[str, str]:
             k = v.get(kind, {})
             if "cycles" in k and k["cycles"]:
                 ratio = f" ({k['cycles'] / ours['cycles']:.2f}x)" if ours else ""
+                if ours:
+                    ratios.append(k["cycles"] / ours["cycles"])
                 cells.append(f"{k['cycles']}{ratio} / {k['flash_bytes']} / {k['sram_bytes']}")
             else:
                 cells.append(k.get("error", "-"))
         arows.append(f"| `{name}` | {oc} | {cells[0]} | {cells[1]} |")
-    return "\n".join(rows), "\n".join(arows)
+    span = f"{min(ratios):.1f} to {max(ratios):.1f}x" if ratios else "-"
+    return "\n".join(rows), "\n".join(arows), span
 
 
 def render(r: dict) -> str:
     m = r["machine"]
-    peer_host, peer_avr = peer_rows(r)
+    peer_host, peer_avr, avr_span = peer_rows(r)
     rows = []
     for name in BENCH_FUNCS:
         ns = r["host_c_ns"][name]
@@ -400,6 +403,7 @@ def render(r: dict) -> str:
     gen, start = statistics.median(r["generate_s"]["cold_s"]), statistics.median(r["startup_s"])
     rerun = statistics.median(r["generate_s"]["rerun_s"])
     verdict = "met" if ctrl and ctrl["cycles"] <= budget else "NOT met"
+    pair = ctrl.get("cycles", 0) + a.get("fh_gripper_control", {}).get("cycles", 0)
     return f"""# Benchmarks
 
 Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, {m['cc']}; run on {m['date']} with
@@ -422,11 +426,12 @@ expressions with the same shared intermediates given as its CSE, on the same inp
 
 ## AVR: the Arduino build on the ATmega2560 (simavr, 16 MHz)
 
-{f"This section was measured on {r['avr_measured']['date']} ({r['avr_measured']['cpu']}); the others on the date above." + chr(10) + chr(10) if 'avr_measured' in r else ''}Cycles per call (the worst of 8 representative inputs) of the float library with polynomial sin/cos
-(proven error bound, see the header) and the float multiply, fused multiply-add and add of `fh_fmul.S`
-/ `fh_fadd.S` (truncating: < 5 ulp, < 2^-21 |a b| + 2 ulp and < 1 ulp, tested in simavr against the
-exact results; a product read only by one sum is fused), against the same kernels with avr-libc's float
-multiply and add, and with avr-libc's `sin`/`cos` as well.
+{f"This section was measured on {r['avr_measured']['date']} ({r['avr_measured']['cpu']}); the others on the date above." + chr(10) + chr(10) if 'avr_measured' in r else ''}Cycles per call (the worst of 8 representative inputs) of the float library: sin and cos of each joint
+angle by `fh_sincos.S` (the polynomials in 24-bit fixed point, the upper arm length folded in; proven
+error bound, see the header) and the float multiply, fused multiply-add and add of `fh_fmul.S` /
+`fh_fadd.S` (truncating: < 5 ulp, < 2^-21 |a b| + 2 ulp and < 1 ulp, tested in simavr against the exact
+results; a product read only by one sum is fused), against the same kernels with the polynomials as
+avr-libc float operations, and with avr-libc's `sin`/`cos` as well.
 
 | function | SX ops | cycles (us) | with avr-libc float ops (ratio) | with avr-libc float ops and sin/cos (ratio) | flash (B) | flash with libm trig (B) | peak stack (B) |
 |---|---|---|---|---|---|---|---|
@@ -435,6 +440,8 @@ multiply and add, and with avr-libc's `sin`/`cos` as well.
 Library: {lib.get('flash_bytes', '-')} B flash (budget {AVR_BUDGET['library_flash_bytes']}), {lib.get('sram_bytes', '-')} B static SRAM
 (budget {AVR_BUDGET['library_sram_bytes']}). `fh_manipulator_control` budget: {budget} cycles (a 500 Hz loop):
 **{verdict}** ({ctrl.get('cycles', '-')} cycles).
+The manipulator and gripper control steps together: **{pair} cycles** ({pair / 16:.0f} us); the goal
+for a 1 kHz loop, 16,000 cycles: **{"met" if pair <= 16000 else "NOT met"}**.
 
 ## Pipeline
 
@@ -450,24 +457,29 @@ cold run is {gen / start:.1f}x it; the rerun needs none of them).
 The kernel's operations by type as the Arduino build runs them (the multiplies and adds counted in its
 C: a product read only by one sum is one `fh_fma`; the rest from the SX kernel), times the measured
 ATmega2560 costs per call (simavr, operands of similar size): `fh_fadd` 114, `fh_fmul` 97 and `fh_fma`
-181 cycles (avr-libc: 145 and 155, 300 for the pair), divide and square root from avr-libc (505, 507;
-`../shared/TOOLCHAIN.md`); comparisons, selects, fabs and fmin/fmax counted at 40. Against the simavr
-measurement:
+181 cycles (avr-libc: 145 and 155, 300 for the pair), `fh_sincos` 626 (the median over the joint domain;
+the polynomials as float operations cost about 1,750 per angle), divide and square root from avr-libc
+(505, 507; `../shared/TOOLCHAIN.md`); comparisons, selects, fabs and fmin/fmax counted at 40. Against the
+simavr measurement (the difference is the loads and stores around each call and the API wrapper):
 
 | operation | count | cycles each | cycles |
 |---|---|---|---|
 {census_rows(r)}
 | **estimate** | | | **{census_total(r)}** (measured {ctrl.get('cycles', '-')}) |
 
-Even with every shared quantity computed once, the exact model costs about 250 float operations:
-sin/cos of three angles (54 operations as polynomials), the forward kinematics (about 60), the
-Jacobian's constraint terms and its two solves (about 70), the moving-base terms of eta_man (about 40)
-and the impedance law (about 25). At about 150 cycles per avr-libc float operation that is about 40,000
-cycles; the truncating add and multiply bring it to about 31,000 and fusing 83 products into their sums
-to about 30,000. A float operation here costs about 90 cycles on average: the unpacking, the special
-cases, the alignment and the packing that every call repeats take most of them, so the 16,000-cycle
-goal for the manipulator and gripper steps together would need about half the operations or a
-different arithmetic (registers-resident unpacked floats across operations), not cheaper calls.
+What is left after the trigonometry is float arithmetic the model needs: the forward kinematics
+(the sphere intersection: about 50 operations, a reciprocal, a square root and a divide), the
+Jacobian's constraint terms and its two solves through one adjugate (about 60), the moving-base terms
+of eta_man and the impedance law (about 35). Each float operation pays the unpacking, the special
+cases, the alignment and the packing again, and the loads and stores around its call: about 150 cycles
+on average here. On `fh_manipulator_control`, from the table above: avr-libc float operations with libm
+sin/cos {ctrl.get('cycles_libm_trig', '-')} cycles, with the polynomials {ctrl.get('cycles_libc_float', '-')}, this library
+{ctrl.get('cycles', '-')} (the steps between, in earlier runs: the truncating multiply and add about 31,300, the fused
+multiply-adds 29,800, `fh_sincos` with the arm length folded in 26,500, then no null tests of the
+kernel's argument pointers). The 16,000-cycle goal for both steps would
+need the arithmetic itself to change, for instance floats kept unpacked in registers across a generated
+assembly kernel (estimated here at about 19,000 cycles for this kernel: the loads, stores and the
+alignment shifts remain), or fewer operations than this formulation's near-minimal count.
 
 ## Peers: what a user would otherwise pick, for the same functions
 
@@ -483,7 +495,7 @@ agrees with ours to the relative difference shown for SymForce, to 1e-15 for the
 {peer_host}
 
 AVR (ATmega2560, float, simavr): cycles per call (ratio against ours) / flash (B) / static SRAM (B) of the
-function; ours is the Arduino library (polynomial sin/cos with a proven bound, status checks and
+function; ours is the Arduino library (fixed-point sin/cos with a proven bound, status checks and
 output zeroing included).
 
 | function | ours | sympy.printing.c | plain CasADi |
@@ -497,9 +509,9 @@ checks every output for finiteness and returns a status (about 3 ns of `fh_quad_
 outputs, measured separately), and the kernels sit behind the API wrappers in their own translation unit
 (about 2 ns). SymForce's C++ is the fastest for the quadrotor dynamics (its CSE over the whole
 substituted expression finds more sharing than our chain). Its outputs differ from ours by up to
-1.6e-7 relative (its `sign`-based branchless selects and its epsilon). On the AVR ours is 1.4 to 1.6x
-faster: the polynomial sin/cos and the library's own float multiply, fused multiply-add and add (the
-peers use avr-libc's).
+1.6e-7 relative (its `sign`-based branchless selects and its epsilon). On the AVR ours is {avr_span}
+faster: `fh_sincos` and the library's own float multiply, fused multiply-add and add (the peers use
+avr-libc's float operations and libm's sin/cos).
 
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)
 
