@@ -214,7 +214,8 @@ def host_bench(params, out: Path, n_calls: int = 100000) -> dict:
         t0 = time.perf_counter()
         sym = symforce_cpp(sf, out / "symforce")
         res[name] = {"sympy_ops": sp_ops, "plain_casadi_ops": pc_ops, "symforce": sym}
-        decls += [f'extern "C" void sp_{name}(const double *x, double *y);',
+        decls += [f'extern "C" int fhk_{name[3:]}(const double** arg, double** res, int* iw, double* w, int mem);',
+                  f'extern "C" void sp_{name}(const double *x, double *y);',
                   f'extern "C" int pc_{name}(const double** arg, double** res, long long int* iw, double* w, int mem);']
         xs = ", ".join(repr(float(v)) for v in x)
         n_cmp = sf.outputs[0].size  # the first output port (p_e_m, J, tau, x'): compared with ours
@@ -229,13 +230,15 @@ def host_bench(params, out: Path, n_calls: int = 100000) -> dict:
                 args.append(f"yo + {k}")
             k += p.size
         body.append(f"    time_it(\"{name} ours\", [&]{{ sink += {name}({', '.join(args)}); sink += yo[0]; }});")
-        cmp = f"diff(\"{name}\", \"%s\", y, yo, {n_cmp})"
-        body.append(f"    time_it(\"{name} sympy\", [&]{{ sp_{name}(x, y); sink += y[0]; }}); {cmp % 'sympy'};")
-        # plain CasADi: argument pointers per input port, work vectors of its sizes
+        # our kernel alone (no output checks, status or zeroing), called as plain CasADi is below
         offs = np.cumsum([0] + [p.size for p in sf.inputs])
         oofs = np.cumsum([0] + [p.size for p in sf.outputs])
         body.append(f"    const double* arg[{len(sf.inputs)}] = {{{', '.join(f'x + {o}' for o in offs[:-1])}}};")
         body.append(f"    double* res[{len(sf.outputs)}] = {{{', '.join(f'y + {o}' for o in oofs[:-1])}}};")
+        body.append(f"    time_it(\"{name} ours_kernel\", [&]{{ sink += fhk_{name[3:]}(arg, res, 0, 0, 0); sink += y[0]; }});")
+        cmp = f"diff(\"{name}\", \"%s\", y, yo, {n_cmp})"
+        body.append(f"    time_it(\"{name} sympy\", [&]{{ sp_{name}(x, y); sink += y[0]; }}); {cmp % 'sympy'};")
+        # plain CasADi: the same argument pointers per input port, work vectors of its sizes
         body.append(f"    static long long int iw[{max(1, pf.sz_iw())}]; static double w[{max(1, pf.sz_w())}];")
         body.append(f"    time_it(\"{name} plain_casadi\", [&]{{ pc_{name}(arg, res, iw, w, 0); sink += y[0]; }}); "
                     f"{cmp % 'plain_casadi'};")

@@ -355,7 +355,8 @@ def peer_rows(r: dict) -> tuple[str, str]:
         sfv = v["symforce"]
         sym = (f"{sfv['ops']} / {v['symforce_ns']:.1f} ({v['symforce_ns'] / ours:.2f}x); rel. diff {v['symforce_rel_diff']:.1e}"
                if "symforce_ns" in v else sfv.get("error", "-"))
-        rows.append(f"| `{name}` | {r['python'][name]['ops'] if name in r['python'] else '-'} / {ours:.1f} | "
+        kern = f"{v['ours_kernel_ns']:.1f}" if "ours_kernel_ns" in v else "-"
+        rows.append(f"| `{name}` | {r['python'][name]['ops'] if name in r['python'] else '-'} / {ours:.1f} | {kern} | "
                     f"{v['sympy_ops']} / {v['sympy_ns']:.1f} ({v['sympy_ns'] / ours:.2f}x) | "
                     f"{v['plain_casadi_ops']} / {v['plain_casadi_ns']:.1f} ({v['plain_casadi_ns'] / ours:.2f}x) | {sym} |")
     arows, ratios = [], []
@@ -375,12 +376,17 @@ def peer_rows(r: dict) -> tuple[str, str]:
                 cells.append(k.get("error", "-"))
         arows.append(f"| `{name}` | {oc} | {cells[0]} | {cells[1]} |")
     span = f"{min(ratios):.1f} to {max(ratios):.1f}x" if ratios else "-"
-    return "\n".join(rows), "\n".join(arows), span
+    kr = [v["ours_kernel_ns"] / min(v[k] for k in ("sympy_ns", "plain_casadi_ns", "symforce_ns") if k in v)
+          for v in host.values() if "ours_kernel_ns" in v]
+    api = [v["ours_ns"] - v["ours_kernel_ns"] for v in host.values() if "ours_kernel_ns" in v]
+    kern_span = f"{min(kr):.2f} to {max(kr):.2f}x" if kr else "-"
+    api_span = f"{min(api):.0f} to {max(api):.0f}" if api else "-"
+    return "\n".join(rows), "\n".join(arows), span, kern_span, api_span
 
 
 def render(r: dict) -> str:
     m = r["machine"]
-    peer_host, peer_avr, avr_span = peer_rows(r)
+    peer_host, peer_avr, avr_span, kern_span, api_span = peer_rows(r)
     rows = []
     for name in BENCH_FUNCS:
         ns = r["host_c_ns"][name]
@@ -490,8 +496,8 @@ defaults: no CSE, libm sin/cos, `casadi_int` long long). Host: SX or SymPy op co
 timed in one C++ executable at -O2 with the same inputs (ratio against ours; each peer's first output
 agrees with ours to the relative difference shown for SymForce, to 1e-15 for the others).
 
-| function | ours: ops / ns | sympy.printing.c: ops / ns | plain CasADi: ops / ns | SymForce: ops / ns |
-|---|---|---|---|---|
+| function | ours: ops / ns | our kernel alone: ns | sympy.printing.c: ops / ns | plain CasADi: ops / ns | SymForce: ops / ns |
+|---|---|---|---|---|---|
 {peer_host}
 
 AVR (ATmega2560, float, simavr): cycles per call (ratio against ours) / flash (B) / static SRAM (B) of the
@@ -504,11 +510,11 @@ output zeroing included).
 
 Reading: the gains are in the formulation (FK by elimination, the Jacobian through the FK's 2x2 system,
 the rotation of q / |q| without a square root), which the peers here share because they print our
-expressions. On the host our C is up to about 20 % slower per call than the bare peers: the public API
-checks every output for finiteness and returns a status (about 3 ns of `fh_quad_dynamics`' 25 for its 13
-outputs, measured separately), and the kernels sit behind the API wrappers in their own translation unit
-(about 2 ns). SymForce's C++ is the fastest for the quadrotor dynamics (its CSE over the whole
-substituted expression finds more sharing than our chain). Its outputs differ from ours by up to
+expressions. On the host our kernel alone runs at {kern_span} the time of the fastest peer: the same
+arithmetic, so the same speed within the machine's noise. The public API costs {api_span} ns more per call:
+it checks every output for finiteness, returns a status and zeroes the outputs on failure, and its
+kernels sit behind the wrappers in their own translation unit. SymForce's C++ is the fastest for the
+quadrotor dynamics (its CSE over the whole substituted expression finds more sharing than our chain). Its outputs differ from ours by up to
 1.6e-7 relative (its `sign`-based branchless selects and its epsilon). On the AVR ours is {avr_span}
 faster: `fh_sincos` and the library's own float multiply, fused multiply-add and add (the peers use
 avr-libc's float operations and libm's sin/cos).
