@@ -108,33 +108,28 @@ def _alternating(coef, scale: float) -> list[float]:
     return [abs(v) for v in b]
 
 
-def _scheme_bound(b: list[float], B: list[int], shift: int, u_max: float) -> tuple[float, float, float]:
-    """(proven max |a_0' - P(u)| of the fixed-point scheme on u in [0, u_max] (module doc), the least
-    and the largest a_1..a_n (scaled by 2^-shift) and a_0 take there, margins included)."""
+def _scheme_bound(b: list[float], B: list[int], shift: int, u_max: float) -> tuple[float, float, float, float]:
+    """For the fixed-point scheme on u in [0, u_max] (module doc): (proven max |a_0' - P(u)|, and the least
+    and the largest that a_1..a_n (scaled by 2^-shift) and then a_0 can take as computed: their exact
+    ranges, margins and error bounds included)."""
     grid = np.linspace(0.0, u_max, 200001)
     du = grid[1] - grid[0]
     scaled = [b[0]] + [v * 2.0 ** -shift for v in b[1:]]
     a = np.full_like(grid, scaled[-1])
-    amax = [0.0] * len(b)
-    amax[-1] = scaled[-1]
-    lo_all, hi_all = scaled[-1], scaled[-1]
-    slope = 0.0                                     # sup |d a_k / du|
+    amax, slope = scaled[-1], 0.0                   # max |a_(k+1)|, sup |d a_(k+1) / du|
+    err = abs(B[-1] * 2.0 ** -FRAC - scaled[-1])    # |a_(k+1)' - a_(k+1)|
+    lo_all, hi_all = scaled[-1] - err, scaled[-1] + err
     for k in range(len(b) - 2, -1, -1):
         f = 2.0 ** shift if k == 0 else 1.0
-        slope = f * (amax[k + 1] + u_max * slope)   # a_k = b_k - u a_(k+1)
+        err = abs(B[k] * 2.0 ** -FRAC - scaled[k]) + f * (u_max * err + U_ERR * amax) + STEP_ERR
+        slope = f * (amax + u_max * slope)          # a_k = b_k - f u a_(k+1)
         a = scaled[k] - f * grid * a
-        lo, hi = float(np.min(a)), float(np.max(a))
         margin = du / 2 * slope                     # the grid misses an extremum by at most this
-        amax[k] = max(abs(lo), abs(hi)) + margin
+        lo, hi = float(np.min(a)) - margin - err, float(np.max(a)) + margin + err
+        amax = max(abs(lo), abs(hi))
         if k >= 1:
-            lo_all, hi_all = min(lo_all, lo - margin), max(hi_all, hi + margin)
-        else:
-            a0 = (lo - margin, hi + margin)
-    err = abs(B[-1] * 2.0 ** -FRAC - scaled[-1])
-    for k in range(len(b) - 2, -1, -1):
-        f = 2.0 ** shift if k == 0 else 1.0
-        err = abs(B[k] * 2.0 ** -FRAC - scaled[k]) + f * (u_max * err + U_ERR * amax[k + 1]) + STEP_ERR
-    return err, (lo_all, hi_all), a0
+            lo_all, hi_all = min(lo_all, lo), max(hi_all, hi)
+    return err, lo_all, hi_all, lo, hi
 
 
 def _scheme(b: list[float], u_max: float, name: str, positive: bool):
@@ -142,8 +137,8 @@ def _scheme(b: list[float], u_max: float, name: str, positive: bool):
     top = 2.0 - 2.0 ** -FRAC
     for shift in range(0, 6):
         B = [int(round(b[0] * 2 ** FRAC))] + [int(round(v * 2.0 ** (FRAC - shift))) for v in b[1:]]
-        err, (lo, hi), (lo0, hi0) = _scheme_bound(b, B, shift, u_max)
-        if lo > 0.0 and hi < top and hi0 < top and (lo0 > 0.0 or not positive) and max(abs(lo0), hi0) < top:
+        err, lo, hi, lo0, hi0 = _scheme_bound(b, B, shift, u_max)
+        if lo > 0.0 and hi < top and (lo0 > 0.0 or not positive) and max(abs(lo0), abs(hi0)) < top:
             return B, shift, err
     raise ValueError(f"fh_sincos: no {name} scaling keeps the Horner steps inside Q1.23 on u in [0, {u_max:.4f}] "
                      "(the joint range is too wide for the fixed-point routine)")
