@@ -134,6 +134,8 @@ _FAST_OPS_FW = r"""
 float fh_fmul(float a, float b);
 float fh_fadd(float a, float b);
 float fh_fma(float a, float b, float c);
+float fh_finv(float x);
+float fh_twice(float x);
 @FLOAT_IO@
 int main(void) {
   for (;;) {
@@ -141,7 +143,9 @@ int main(void) {
     float a, b, c, r;
     if (id == 0xFF) break;
     a = rdf(); b = rdf(); c = rdf();
-    GPIOR0 = 1; r = id == 1 ? fh_fmul(a, b) : id == 2 ? fh_fadd(a, b) : fh_fma(a, b, c); GPIOR0 = 2;
+    GPIOR0 = 1; r = id == 1 ? fh_fmul(a, b) : id == 2 ? fh_fadd(a, b) : id == 3 ? fh_fma(a, b, c) : id == 4 ? fh_finv(a)
+        : fh_twice(a);
+    GPIOR0 = 2;
     wrf(r);
   }
   cli(); sleep_enable(); sleep_cpu();
@@ -156,7 +160,8 @@ def _run_fast_ops(tmp_path, op: int, a: np.ndarray, b: np.ndarray, c: np.ndarray
     srcs = []
     for name, text in fast_float_sources().items():
         (tmp_path / name).write_text(text)
-        srcs.append(str(tmp_path / name))
+        if name.endswith(".S"):
+            srcs.append(str(tmp_path / name))
     (tmp_path / "fw.c").write_text(_FAST_OPS_FW.replace("@FLOAT_IO@", avr.FLOAT_IO_C))
     elf = tmp_path / "fw.elf"
     avr._run(["avr-gcc", *avr.CFLAGS, "-std=c99", *avr.WARN, "-o", str(elf), str(tmp_path / "fw.c"), *srcs],
@@ -263,9 +268,10 @@ int main(void) {
 
 
 def _run_sincos(tmp_path, half_width: float, scale: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    from flyinghand_sym.codegen.c_export import sincos_source
+    from flyinghand_sym.codegen.c_export import fast_float_sources, sincos_source
 
     (tmp_path / "fh_sincos.S").write_text(sincos_source(half_width, scale))
+    (tmp_path / "fh_mul24.inc").write_text(fast_float_sources()["fh_mul24.inc"])
     (tmp_path / "fw.c").write_text(_SINCOS_FW.replace("@FLOAT_IO@", avr.FLOAT_IO_C))
     elf = tmp_path / "fw.elf"
     avr._run(["avr-gcc", *avr.CFLAGS, "-std=c99", *avr.WARN, "-o", str(elf), str(tmp_path / "fw.c"),
@@ -314,3 +320,49 @@ def test_fixed_sincos_in_simavr_is_its_model_bit_for_bit_and_within_its_bound(tm
     assert np.signbit(ss[1]) and np.signbit(ss[3]) and not np.signbit(ss[0])
     assert np.isnan(ss[4]) and np.isnan(cs[4]) and np.isnan(ss[5]) and np.isnan(cs[5])
     assert np.isfinite(ss[6]) and np.isfinite(cs[6])
+
+
+def test_fast_reciprocal_is_within_3_ulp_of_the_exact_one(tmp_path, rng, avr_tools):
+    """fh_finv(x) against the exact 1/x on 3,000 seeded operands over the whole exponent range and on
+    every edge of its 64 seed intervals (the mantissas just below and above each, five of each): below
+    3 units in the last place; powers of two exact; zero, infinite, NaN and out-of-range cases."""
+    edges = []
+    for j in range(129):
+        m = np.float32(1.0 + j / 64)
+        for _ in range(5):
+            edges += [np.nextafter(m, np.float32(0)), m]
+            m = np.nextafter(m, np.float32(4))
+    edges = np.float32(edges)
+    edges = edges[(edges >= 1) & (edges < 2)]
+    rand = (rng.uniform(0.5, 1, 3000) * 2.0 ** rng.integers(-125, 126, 3000) * rng.choice([-1, 1], 3000))
+    x = np.concatenate([edges, -edges * 8, rand.astype(np.float32)])
+    special = np.float32([0.0, -0.0, np.inf, -np.inf, np.nan, 1e-40, 2.0 ** 127, 3e38, 0.5, -4.0, 2.0 ** -126])
+    got = _run_fast_ops(tmp_path, 4, np.concatenate([x, special]), np.zeros(x.size + special.size))
+    exact = 1.0 / x.astype(float)
+    ulp = np.spacing(np.abs(exact).astype(np.float32)).astype(float)
+    err = np.abs(got[:x.size] - exact) / ulp
+    assert err.max() < 3.0, f"fh_finv: {err.max():.2f} ulp at {x[np.argmax(err)]!r}"
+    s = got[x.size:]
+    assert s[0] == np.inf and s[1] == -np.inf and s[2] == 0 and s[3] == 0 and np.signbit(s[3]) and np.isnan(s[4])
+    assert s[5] == np.inf and s[6] == 0 and s[7] == 0 and s[8] == 2.0 and s[9] == -0.25 and s[10] == 2.0 ** 126
+
+
+def test_fast_reciprocal_seed_table_is_its_formula():
+    from flyinghand_sym.codegen.c_export import fast_float_sources
+
+    text = fast_float_sources()["fh_finv.S"]
+    table = [int(v) for ln in text.split(".Linv_seed:")[1].splitlines() if ".byte" in ln
+             for v in ln.split(".byte")[1].split(",")]
+    assert table == [round(128 / (0.5 + (j + 0.5) / 128)) for j in range(64)]
+
+
+def test_twice_is_exactly_the_double(tmp_path, rng, avr_tools):
+    a = (rng.normal(0, 1, 2000) * 10.0 ** rng.uniform(-37, 37, 2000)).astype(np.float32)
+    special = np.float32([0.0, -0.0, np.inf, -np.inf, np.nan, 1e-40, 1.7e38, -3.4e38, 2.0 ** -126])
+    got = _run_fast_ops(tmp_path, 5, np.concatenate([a, special]), np.zeros(a.size + special.size))
+    normal = np.abs(a) >= np.float32(2.0 ** -126)
+    assert normal.sum() > 1900 and np.array_equal(got[:a.size][normal].astype(np.float32), 2 * a[normal])
+    assert np.all(got[:a.size][~normal] == 0)  # subnormal operands count as zero, as in fh_fadd
+    s = got[a.size:]
+    assert s[0] == 0 and s[1] == 0 and s[2] == np.inf and s[3] == -np.inf and np.isnan(s[4]) and s[5] == 0
+    assert s[6] == np.float32(3.4e38) and s[7] == -np.inf and s[8] == 2.0 ** -125

@@ -141,6 +141,9 @@ def _interpret(kernel: str, args: list, ops: dict) -> dict:
             continue
         e = re.sub(r"arg\[(\d+)\]\? arg\[\d+\]\[(\d+)\] : 0", r"arg[\1][\2]", m.group(2))
         e = re.sub(r"\((a\d+)\?(a\d+):0\)", r"(\2 if \1 else 0.0)", e)
+        e = re.sub(r"\(fh_nz\((a\d+)\)\?(a\d+):0\)", r"(\2 if \1 != 0 else 0.0)", e)
+        e = re.sub(r"\(fh_nz\((a\d+)\)\?\(casadi_real\)0:\(casadi_real\)1\)", r"(0.0 if \1 != 0 else 1.0)", e)
+        e = re.sub(r"fh_nz\((a\d+)\)", r"(\1 != 0)", e)
         e = re.sub(r"\(!(a\d+)\)", r"(not \1)", e).replace("||", " or ").replace("&&", " and ")
         with np.errstate(all="ignore"):
             env[m.group(1)] = float(eval(e, env))
@@ -173,7 +176,8 @@ def test_fused_multiply_add_keeps_every_kernel_result(params, rng):
     plain = fast_float_ops(kernels_source(fns, "float", "arduino"), fuse=False)
     fused = fuse_multiply_add(plain)
     ops = {"fh_fmul": lambda x, y: x * y, "fh_fadd": lambda x, y: x + y, "fh_fma": lambda x, y, z: x * y + z,
-           "casadi_sq": lambda x: x * x, "casadi_fabs": abs, "casadi_fmax": max, "casadi_fmin": min}
+           "casadi_sq": lambda x: x * x, "casadi_fabs": abs, "casadi_fmax": max, "casadi_fmin": min,
+           "fh_finv": lambda x: 1.0 / x, "fh_twice": lambda x: 2.0 * x}
     kern = re.compile(r"static int casadi_f\d+\(.*?\n}\n", re.S)
     pairs = list(zip(kern.findall(plain), kern.findall(fused)))
     assert len(pairs) == len(fns) and fused.count("fh_fma(") > 150
@@ -197,6 +201,7 @@ def test_sincos_routing_keeps_every_kernel_result(params, rng):
     _, L = fixed_trig(fns, "arduino", True)  # fh_sincos returns L sin and L cos
     ops = {"fh_fmul": lambda x, y: x * y, "fh_fadd": lambda x, y: x + y, "fh_fma": lambda x, y, z: x * y + z,
            "casadi_sq": lambda x: x * x, "casadi_fabs": abs, "casadi_fmax": max, "casadi_fmin": min,
+           "fh_finv": lambda x: 1.0 / x, "fh_twice": lambda x: 2.0 * x,
            "fh_sin": lambda x: L * poly.sin(x), "fh_cos": lambda x: L * poly.cos(x)}
     kern = re.compile(r"/\* (fhk_\w+):\(.*?\nstatic int casadi_f\d+\(.*?\n}\n", re.S)
     poly_k = {m.group(1): m.group(0) for m in kern.finditer(kernels_source(fns, "float", "arduino"))}

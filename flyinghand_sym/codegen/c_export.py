@@ -46,11 +46,17 @@ def kernel_function(sf: SymbolicFunction, target: str = "host", trig_calls: bool
     return to_casadi(sf, kernel_name(sf), target == "arduino", trig_calls and target == "arduino", trig_scale)
 
 
-FAST_FILES = ("fh_fmul.S", "fh_fadd.S")
+FAST_FILES = ("fh_fmul.S", "fh_fadd.S", "fh_finv.S", "fh_mul24.inc")
 SINCOS_FILE = "fh_sincos.S"
 _MUL = re.compile(r"\((a\d+)\*(a\d+)\)")
 _ADD = re.compile(r"\((a\d+)\+(a\d+)\)")
 _SUB = re.compile(r"\((a\d+)-(a\d+)\)")
+_TWICE = re.compile(r"\(2\.\*(a\d+)\)")
+_INV = re.compile(r"\(1\./(a\d+)\)")
+_DIV = re.compile(r"\((a\d+)/(a\d+)\)")
+_SELECT = re.compile(r"\((a\d+)\?")
+_NOT = re.compile(r"\(!(a\d+)\)")
+_LOGIC = re.compile(r"\((a\d+)(\|\||&&)(a\d+)\)")
 
 
 _STMT = re.compile(r"^(\s*)(a\d+)=(.*);$")
@@ -160,17 +166,33 @@ def route_sincos(text: str, fns: list[SymbolicFunction]) -> str:
 def fast_float_ops(text: str, fuse: bool = True) -> str:
     """Route the float multiplies, adds and subtracts of CasADi's kernels (``aI=(aJ*aK);``,
     ``casadi_sq``, ``(aJ+aK)``, ``(aJ-aK)``) through fh_fmul and fh_fadd (templates/*.S: about 97 and
-    110 AVR cycles instead of avr-libc's 155 and 145), and a product read only by one sum through
-    fh_fma (``fuse_multiply_add``)."""
+    110 AVR cycles instead of avr-libc's 155 and 145), a product read only by one sum through
+    fh_fma (``fuse_multiply_add``), ``(2.*aJ)`` through fh_twice and ``(1./aK)``, ``(aJ/aK)`` through
+    fh_finv (fh_finv.S: about 220 cycles instead of avr-libc's 505 for a divide); the truth tests of
+    selects, ``!``, ``||`` and ``&&`` on the float's bits (fh_nz) instead of a float compare."""
     text, n_mul = _MUL.subn(r"fh_fmul(\1,\2)", text)
     text = text.replace("return x*x;", "return fh_fmul(x,x);")
     text, n_add = _ADD.subn(r"fh_fadd(\1,\2)", text)
     text, n_sub = _SUB.subn(r"fh_fadd(\1,-\2)", text)
+    text = _TWICE.sub(r"fh_twice(\1)", text)
+    text = _INV.sub(r"fh_finv(\1)", text)
+    text = _DIV.sub(r"fh_fmul(\1,fh_finv(\2))", text)
+    text = _SELECT.sub(r"(fh_nz(\1)?", text)
+    text = _NOT.sub(r"(fh_nz(\1)?(casadi_real)0:(casadi_real)1)", text)
+    text = _LOGIC.sub(r"(fh_nz(\1)\2fh_nz(\3))", text)
     if fuse:
         text = fuse_multiply_add(text)
     proto = ("float fh_fmul(float a, float b); /* fh_fmul.S */\n"
              "float fh_fma(float a, float b, float c); /* fh_fmul.S: a b + c */\n"
-             "float fh_fadd(float a, float b); /* fh_fadd.S */\n")
+             "float fh_fadd(float a, float b); /* fh_fadd.S */\n"
+             "float fh_twice(float x); /* fh_fadd.S: 2 x */\n"
+             "float fh_finv(float x); /* fh_finv.S: 1 / x */\n"
+             "/* x != 0 on the float's bits (avr-gcc calls __nesf2 for it) */\n"
+             "static inline unsigned char fh_nz(float x) {\n"
+             "  union { float f; unsigned char b[4]; } u;\n"
+             "  u.f = x;\n"
+             "  return ((u.b[3] & 0x7F) | u.b[2] | u.b[1] | u.b[0]) != 0;\n"
+             "}\n")
     if "fh_sincos(" in text:
         proto += ("typedef struct { float s, c; } fh_sincos_t;\n"
                   "fh_sincos_t fh_sincos(float x); /* fh_sincos.S: sin and cos of a joint angle */\n")

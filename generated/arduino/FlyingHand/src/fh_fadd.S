@@ -119,3 +119,36 @@ fh_fadd:
         bld r25, 7
         ret
         .size fh_fadd, .-fh_fadd
+
+/* fh_twice: 2 x (exactly x + x) by one on the exponent, for the kernels' (2.*x) (avr-libc multiplies:
+ * about 150 cycles). Zero and subnormal operands give +0 (as fh_fadd), an infinite or NaN one is
+ * returned as it is, overflow gives +-infinity. Clobbers r0, r26. */
+        .section .text.fh_twice,"ax",@progbits
+        .global fh_twice
+        .type fh_twice, @function
+fh_twice:
+        mov r0, r24
+        lsl r0                  ; carry = exponent bit 0
+        mov r26, r25
+        rol r26                 ; r26 = exponent
+        tst r26
+        breq 2f
+        cpi r26, 0xFF
+        breq 1f                 ; infinite or NaN: as it is
+        cpi r26, 0xFE
+        breq 3f
+        subi r24, 0x80          ; exponent + 1: 0x80 added to r25:r24
+        sbci r25, 0xFF
+1:      ret
+2:      clr r22                 ; zero or subnormal: +0
+        clr r23
+        clr r24
+        clr r25
+        ret
+3:      andi r25, 0x80          ; overflow: +-infinity
+        ori r25, 0x7F
+        ldi r24, 0x80
+        clr r23
+        clr r22
+        ret
+        .size fh_twice, .-fh_twice

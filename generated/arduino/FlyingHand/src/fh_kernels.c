@@ -44,6 +44,14 @@
 float fh_fmul(float a, float b); /* fh_fmul.S */
 float fh_fma(float a, float b, float c); /* fh_fmul.S: a b + c */
 float fh_fadd(float a, float b); /* fh_fadd.S */
+float fh_twice(float x); /* fh_fadd.S: 2 x */
+float fh_finv(float x); /* fh_finv.S: 1 / x */
+/* x != 0 on the float's bits (avr-gcc calls __nesf2 for it) */
+static inline unsigned char fh_nz(float x) {
+  union { float f; unsigned char b[4]; } u;
+  u.f = x;
+  return ((u.b[3] & 0x7F) | u.b[2] | u.b[1] | u.b[0]) != 0;
+}
 typedef struct { float s, c; } fh_sincos_t;
 fh_sincos_t fh_sincos(float x); /* fh_sincos.S: sin and cos of a joint angle */
 static casadi_real casadi_sq(casadi_real x) { return fh_fmul(x,x);}
@@ -104,10 +112,10 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a15=fh_fmul(a04,a14);
   a16=(a13<=a09);
   a17=1.;
-  a18=(a16?a17:0);
-  a16=(!a16);
+  a18=(fh_nz(a16)?a17:0);
+  a16=(fh_nz(a16)?(casadi_real)0:(casadi_real)1);
   a19=-1.;
-  a16=(a16?a19:0);
+  a16=(fh_nz(a16)?a19:0);
   a18=fh_fadd(a18,a16);
   a15=fh_fmul(a15,a18);
   a12=fh_fma(a06,a09,-a15);
@@ -171,8 +179,8 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a05=casadi_fmin(a05,a15);
   a05=casadi_fmin(a05,a07);
   a05=(a05<a13);
-  a17=(a05?a17:0);
-  a05=(!a05);
+  a17=(fh_nz(a05)?a17:0);
+  a05=(fh_nz(a05)?(casadi_real)0:(casadi_real)1);
   a13=1.5708009999999999e+00;
   a07=casadi_fmax(a12,a14);
   a07=casadi_fmax(a07,a19);
@@ -181,10 +189,10 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a12=casadi_fmin(a12,a19);
   a19=-1.0472010000000000e+00;
   a12=(a12<a19);
-  a13=(a13||a12);
+  a13=(fh_nz(a13)||fh_nz(a12));
   a12=2.;
-  a13=(a13?a12:0);
-  a05=(a05?a13:0);
+  a13=(fh_nz(a13)?a12:0);
+  a05=(fh_nz(a05)?a13:0);
   a17=fh_fadd(a17,a05);
   res[1][0]=a17;
   return 0;
@@ -224,11 +232,11 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a14=fh_fma(a01,a10,-a05);
   a05=casadi_fabs(a14);
   a09=(a00<=a05);
-  a14=(1./a14);
-  a14=(a09?a14:0);
-  a09=(!a09);
+  a14=fh_finv(a14);
+  a14=(fh_nz(a09)?a14:0);
+  a09=(fh_nz(a09)?(casadi_real)0:(casadi_real)1);
   a16=4.4444444444444443e+10;
-  a09=(a09?a16:0);
+  a09=(fh_nz(a09)?a16:0);
   a14=fh_fadd(a14,a09);
   a08=fh_fadd(a08,-a12);
   a08=fh_fmul(a02,a08);
@@ -267,7 +275,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a10=casadi_fmax(a15,a02);
   a10=sqrt(a10);
   a10=fh_fadd(a10,-a17);
-  a10=(a10/a06);
+  a10=fh_fmul(a10,fh_finv(a06));
   a09=fh_fma(a01,a10,a09);
   res[0][0]=a09;
   a14=fh_fma(a16,a10,a14);
@@ -281,15 +289,15 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a11=casadi_fmax(a11,a07);
   a11=casadi_fmax(a11,a03);
   a14=(a14<a11);
-  a10=(a10||a14);
+  a10=(fh_nz(a10)||fh_nz(a14));
   a14=3.;
-  a14=(a10?a14:0);
-  a10=(!a10);
+  a14=(fh_nz(a10)?a14:0);
+  a10=(fh_nz(a10)?(casadi_real)0:(casadi_real)1);
   a02=(a02<a15);
   a05=(a05<a00);
-  a02=(a02||a05);
-  a02=(a02?a08:0);
-  a10=(a10?a02:0);
+  a02=(fh_nz(a02)||fh_nz(a05));
+  a02=(fh_nz(a02)?a08:0);
+  a10=(fh_nz(a10)?a02:0);
   a14=fh_fadd(a14,a10);
   res[1][0]=a14;
   return 0;
@@ -330,11 +338,11 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a14=fh_fma(a01,a10,-a18);
   a18=casadi_fabs(a14);
   a19=(a00<=a18);
-  a20=(1./a14);
-  a20=(a19?a20:0);
-  a19=(!a19);
+  a20=fh_finv(a14);
+  a20=(fh_nz(a19)?a20:0);
+  a19=(fh_nz(a19)?(casadi_real)0:(casadi_real)1);
   a21=4.4444444444444443e+10;
-  a19=(a19?a21:0);
+  a19=(fh_nz(a19)?a21:0);
   a20=fh_fadd(a20,a19);
   a19=0.;
   a21=fh_sc0.s;
@@ -373,7 +381,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a32=casadi_fmax(a19,a27);
   a32=sqrt(a32);
   a32=fh_fadd(a32,-a30);
-  a32=(a32/a31);
+  a32=fh_fmul(a32,fh_finv(a31));
   a31=fh_fadd(a32,-a21);
   a28=fh_fma(a24,a32,a28);
   a13=fh_fadd(a28,-a13);
@@ -389,10 +397,10 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a14=fh_fmul(a14,a31);
   a14=casadi_fabs(a14);
   a29=(a30<=a14);
-  a31=(1./a31);
-  a31=(a29?a31:0);
-  a29=(!a29);
-  a29=(a29?a23:0);
+  a31=fh_finv(a31);
+  a31=(fh_nz(a29)?a31:0);
+  a29=(fh_nz(a29)?(casadi_real)0:(casadi_real)1);
+  a29=(fh_nz(a29)?a23:0);
   a31=fh_fadd(a31,a29);
   a29=fh_fma(-a21,a13,a12);
   a33=fh_fmul(a12,a10);
@@ -449,21 +457,21 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a11=casadi_fmax(a11,a07);
   a11=casadi_fmax(a11,a03);
   a26=(a26<a11);
-  a31=(a31||a26);
+  a31=(fh_nz(a31)||fh_nz(a26));
   a26=3.;
-  a26=(a31?a26:0);
-  a31=(!a31);
+  a26=(fh_nz(a31)?a26:0);
+  a31=(fh_nz(a31)?(casadi_real)0:(casadi_real)1);
   a27=(a27<a19);
   a18=(a18<a00);
-  a27=(a27||a18);
-  a23=(a27?a23:0);
-  a27=(!a27);
+  a27=(fh_nz(a27)||fh_nz(a18));
+  a23=(fh_nz(a27)?a23:0);
+  a27=(fh_nz(a27)?(casadi_real)0:(casadi_real)1);
   a14=(a14<a30);
   a30=2.;
-  a14=(a14?a30:0);
-  a27=(a27?a14:0);
+  a14=(fh_nz(a14)?a30:0);
+  a27=(fh_nz(a27)?a14:0);
   a23=fh_fadd(a23,a27);
-  a31=(a31?a23:0);
+  a31=(fh_nz(a31)?a23:0);
   a26=fh_fadd(a26,a31);
   res[1][0]=a26;
   return 0;
@@ -508,11 +516,11 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a17=fh_fma(a04,a13,-a21);
   a21=casadi_fabs(a17);
   a22=(a03<=a21);
-  a23=(1./a17);
-  a23=(a22?a23:0);
-  a22=(!a22);
+  a23=fh_finv(a17);
+  a23=(fh_nz(a22)?a23:0);
+  a22=(fh_nz(a22)?(casadi_real)0:(casadi_real)1);
   a24=4.4444444444444443e+10;
-  a22=(a22?a24:0);
+  a22=(fh_nz(a22)?a24:0);
   a23=fh_fadd(a23,a22);
   a22=fh_sc0.s;
   a24=fh_sc1.s;
@@ -550,7 +558,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a34=casadi_fmax(a02,a29);
   a34=sqrt(a34);
   a34=fh_fadd(a34,-a32);
-  a34=(a34/a33);
+  a34=fh_fmul(a34,fh_finv(a33));
   a33=fh_fadd(a34,-a22);
   a30=fh_fma(a26,a34,a30);
   a16=fh_fadd(a30,-a16);
@@ -563,10 +571,10 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a17=fh_fmul(a17,a33);
   a17=casadi_fabs(a17);
   a32=(a22<=a17);
-  a33=(1./a33);
-  a33=(a32?a33:0);
-  a32=(!a32);
-  a32=(a32?a25:0);
+  a33=fh_finv(a33);
+  a33=(fh_nz(a32)?a33:0);
+  a32=(fh_nz(a32)?(casadi_real)0:(casadi_real)1);
+  a32=(fh_nz(a32)?a25:0);
   a33=fh_fadd(a33,a32);
   a32=2.5000000000000000e-01;
   a31=arg[6][2];
@@ -604,7 +612,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a39=fh_fma(-a07,a05,a39);
   a39=fh_fmul(a33,a39);
   a07=fh_fma(a28,a39,a07);
-  a40=(2.*a07);
+  a40=fh_twice(a07);
   a37=fh_fadd(a37,a40);
   a31=fh_fma(a37,a38,a31);
   a40=arg[8][1];
@@ -613,7 +621,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a12=fh_fmul(a05,a36);
   a24=fh_fma(a34,a09,-a12);
   a27=fh_fma(a26,a39,a27);
-  a12=(2.*a27);
+  a12=fh_twice(a27);
   a24=fh_fadd(a24,a12);
   a31=fh_fma(-a24,a09,a31);
   a12=arg[4][2];
@@ -631,7 +639,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a12=fh_fma(a40,a34,a12);
   a11=fh_fmul(a30,a09);
   a40=fh_fma(a05,a38,-a11);
-  a11=(2.*a39);
+  a11=fh_twice(a39);
   a40=fh_fadd(a40,a11);
   a12=fh_fma(a40,a09,a12);
   a09=arg[8][2];
@@ -697,7 +705,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a41=casadi_fabs(a41);
   a15=casadi_fmax(a15,a41);
   a00=(a00<a15);
-  a00=(a00?a25:0);
+  a00=(fh_nz(a00)?a25:0);
   res[3][0]=a00;
   a00=casadi_fmin(a14,a10);
   a00=casadi_fmin(a00,a06);
@@ -707,21 +715,21 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a14=casadi_fmax(a14,a10);
   a14=casadi_fmax(a14,a06);
   a15=(a15<a14);
-  a00=(a00||a15);
+  a00=(fh_nz(a00)||fh_nz(a15));
   a15=3.;
-  a15=(a00?a15:0);
-  a00=(!a00);
+  a15=(fh_nz(a00)?a15:0);
+  a00=(fh_nz(a00)?(casadi_real)0:(casadi_real)1);
   a29=(a29<a02);
   a21=(a21<a03);
-  a29=(a29||a21);
-  a25=(a29?a25:0);
-  a29=(!a29);
+  a29=(fh_nz(a29)||fh_nz(a21));
+  a25=(fh_nz(a29)?a25:0);
+  a29=(fh_nz(a29)?(casadi_real)0:(casadi_real)1);
   a17=(a17<a22);
   a22=2.;
-  a17=(a17?a22:0);
-  a29=(a29?a17:0);
+  a17=(fh_nz(a17)?a22:0);
+  a29=(fh_nz(a29)?a17:0);
   a25=fh_fadd(a25,a29);
-  a00=(a00?a25:0);
+  a00=(fh_nz(a00)?a25:0);
   a15=fh_fadd(a15,a00);
   res[4][0]=a15;
   return 0;
@@ -753,7 +761,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a2=casadi_fabs(a2);
   a0=(a0<a2);
   a2=1.;
-  a0=(a0?a2:0);
+  a0=(fh_nz(a0)?a2:0);
   res[1][0]=a0;
   return 0;
 }

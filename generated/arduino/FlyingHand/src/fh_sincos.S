@@ -9,46 +9,11 @@
  * Registers: m r24:r22, exponent r25, sign T; u r4:r2; zero r5; cos r8:r6 (sign r9); Horner a r20:r18;
  * products r31:r30:r27:r26:r21. */
 
-        /* r31:r30:r27 (and below it r26) = (x2:x1:x0 * y2:y1:y0 - x0 y0) >> 24, truncated */
-        .macro MUL24HI x0, x1, x2, y0, y1, y2
-        mul \x1, \y0           ; weight 2^8
-        mov r21, r0
-        mov r26, r1
-        clr r27
-        mul \x0, \y1
-        add r21, r0
-        adc r26, r1
-        adc r27, r5
-        clr r30                 ; weight 2^16
-        mul \x2, \y0
-        add r26, r0
-        adc r27, r1
-        adc r30, r5
-        mul \x1, \y1
-        add r26, r0
-        adc r27, r1
-        adc r30, r5
-        mul \x0, \y2
-        add r26, r0
-        adc r27, r1
-        adc r30, r5
-        clr r31                 ; weight 2^24
-        mul \x2, \y1
-        add r27, r0
-        adc r30, r1
-        adc r31, r5
-        mul \x1, \y2
-        add r27, r0
-        adc r30, r1
-        adc r31, r5
-        mul \x2, \y2           ; weight 2^32
-        add r30, r0
-        adc r31, r1
-        .endm
+#include "fh_mul24.inc"
 
         /* a = b - round(2^sigma a u) (Q1.23; sigma > 0 only in the last step); carry set if negative */
         .macro HSTEP sigma, b0, b1, b2
-        MUL24HI r18, r19, r20, r2, r3, r4
+        MUL24HI r5, r18, r19, r20, r2, r3, r4
         .rept \sigma
         lsl r21
         rol r26
@@ -173,7 +138,7 @@ fh_sincos:
         HSTEP 0, 0x15, 0xA7, 0x0D
         HSTEP 0, 0x40, 0x44, 0x44
         HSTEP 0, 0x66, 0x66, 0x66
-        MUL24HI r22, r23, r24, r18, r19, r20   ; sin = m a_0: 2^24 (m a_0 - m0 a0) / 2^48
+        MUL24HI r5, r22, r23, r24, r18, r19, r20   ; sin = m a_0: 2^24 (m a_0 - m0 a0) / 2^48
         subi r25, -(-2)           ; its exponent as it stands (r31 bit 7 clear: m a_0 < 2^47)
 8:      lsl r21                 ; normalise: one place up, exponent - 1
         rol r26
