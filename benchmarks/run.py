@@ -201,10 +201,11 @@ def avr_bench(params, out: Path) -> dict:
     return res
 
 
-# cycles per call measured in simavr: fh_fadd / fh_fmul / fh_fma (tests/test_avr.py's firmware, operands of
-# similar size) for add, sub, mul, sq, twice (a + a) and a product fused into its sum; fh_sincos (the median
-# over the joint domain, the same firmware); avr-libc for div, inv and sqrt (../shared/TOOLCHAIN.md)
-COSTS = {"OP_ADD": 114, "OP_SUB": 114, "OP_MUL": 97, "OP_SQ": 97, "OP_TWICE": 114, "OP_DIV": 505, "OP_INV": 505,
+# cycles per call measured in simavr (tests/test_avr.py's firmware, operands of similar size): fh_fadd /
+# fh_fmul / fh_fma for add, sub, mul, sq and a product fused into its sum; fh_twice for 2 x; fh_finv for a
+# reciprocal and, with fh_fmul, a divide; fh_sincos (the median over the joint domain); avr-libc's sqrt
+# (../shared/TOOLCHAIN.md)
+COSTS = {"OP_ADD": 114, "OP_SUB": 114, "OP_MUL": 97, "OP_SQ": 97, "OP_TWICE": 41, "OP_DIV": 320, "OP_INV": 223,
          "OP_SQRT": 507, "OP_SIN": 1755, "OP_COS": 1827, "OP_NEG": 20, "OP_FMA": 181, "OP_SINCOS": 626}
 FREE = {"OP_INPUT", "OP_OUTPUT", "OP_CONST", "OP_PARAMETER"}
 
@@ -436,8 +437,9 @@ expressions with the same shared intermediates given as its CSE, on the same inp
 angle by `fh_sincos.S` (the polynomials in 24-bit fixed point, the upper arm length folded in; proven
 error bound, see the header) and the float multiply, fused multiply-add and add of `fh_fmul.S` /
 `fh_fadd.S` (truncating: < 5 ulp, < 2^-21 |a b| + 2 ulp and < 1 ulp, tested in simavr against the exact
-results; a product read only by one sum is fused), against the same kernels with the polynomials as
-avr-libc float operations, and with avr-libc's `sin`/`cos` as well.
+results; a product read only by one sum is fused), the reciprocal of `fh_finv.S` (< 3 ulp) for the
+reciprocals and divides, against the same kernels with the polynomials as avr-libc float operations,
+and with avr-libc's `sin`/`cos` as well.
 
 | function | SX ops | cycles (us) | with avr-libc float ops (ratio) | with avr-libc float ops and sin/cos (ratio) | flash (B) | flash with libm trig (B) | peak stack (B) |
 |---|---|---|---|---|---|---|---|
@@ -464,9 +466,10 @@ The kernel's operations by type as the Arduino build runs them (the multiplies a
 C: a product read only by one sum is one `fh_fma`; the rest from the SX kernel), times the measured
 ATmega2560 costs per call (simavr, operands of similar size): `fh_fadd` 114, `fh_fmul` 97 and `fh_fma`
 181 cycles (avr-libc: 145 and 155, 300 for the pair), `fh_sincos` 626 (the median over the joint domain;
-the polynomials as float operations cost about 1,750 per angle), divide and square root from avr-libc
-(505, 507; `../shared/TOOLCHAIN.md`); comparisons, selects, fabs and fmin/fmax counted at 40. Against the
-simavr measurement (the difference is the loads and stores around each call and the API wrapper):
+the polynomials as float operations cost about 1,750 per angle), `fh_twice` 41 and `fh_finv` 223 (a
+divide is `fh_finv` and `fh_fmul`: 320; avr-libc's divide 505), the square root from avr-libc (507;
+`../shared/TOOLCHAIN.md`); comparisons, selects, fabs and fmin/fmax counted at 40. Against the simavr
+measurement (the difference is the loads and stores around each call and the API wrapper):
 
 | operation | count | cycles each | cycles |
 |---|---|---|---|
@@ -481,8 +484,9 @@ cases, the alignment and the packing again, and the loads and stores around its 
 on average here. On `fh_manipulator_control`, from the table above: avr-libc float operations with libm
 sin/cos {ctrl.get('cycles_libm_trig', '-')} cycles, with the polynomials {ctrl.get('cycles_libc_float', '-')}, this library
 {ctrl.get('cycles', '-')} (the steps between, in earlier runs: the truncating multiply and add about 31,300, the fused
-multiply-adds 29,800, `fh_sincos` with the arm length folded in 26,500, then no null tests of the
-kernel's argument pointers). The 16,000-cycle goal for both steps would
+multiply-adds 29,800, `fh_sincos` with the arm length folded in 26,500, no null tests of the kernel's
+argument pointers 26,300, `fh_finv`, `fh_twice` and truth tests on the float's bits 25,300). The
+16,000-cycle goal for both steps would
 need the arithmetic itself to change, for instance floats kept unpacked in registers across a generated
 assembly kernel (estimated here at about 19,000 cycles for this kernel: the loads, stores and the
 alignment shifts remain), or fewer operations than this formulation's near-minimal count.
