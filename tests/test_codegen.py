@@ -240,6 +240,8 @@ def test_fixed_sincos_rejects_a_range_its_scheme_cannot_hold(params, monkeypatch
 
     with pytest.raises(ValueError, match="too wide for the fixed-point routine"):
         fixed_sincos(3.2)
+    with pytest.raises(ValueError, match="scale -0.1 outside"):
+        fixed_sincos(1.0, -0.1)
     fns = [e.function(params) for e in entries("arduino")]
     h, L = c_export.fixed_trig(fns, "arduino", True)
     assert L == params.manipulator.upper_arm and h == c_export.angle_half_width(fns)
@@ -249,3 +251,20 @@ def test_fixed_sincos_rejects_a_range_its_scheme_cannot_hold(params, monkeypatch
     files = c_export.library_files("arduino", params)
     assert c_export.SINCOS_FILE not in files and "fh_sincos" not in files["fh_kernels.c"]
     assert files["fh_kernels.c"].count("fh_fma(") > 150
+
+
+def test_sincos_routing_refuses_a_trig_it_cannot_route(params):
+    """In a kernel with joint angles an SX sin/cos stands for L sin/L cos: one the pass cannot route (here
+    of a value that is not an angle input) would be computed wrongly by libm, so the pass stops with the
+    statement."""
+    from flyinghand_sym.codegen.c_export import route_sincos
+
+    sf = next(e.function(params) for e in entries("arduino") if e.name == "fh_delta_fk")
+    text = ("/* fhk_delta_fk:(theta[3])->(p_e_m[3],status) */\n"
+            "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {\n"
+            "  casadi_real a0, a1, a2;\n  a0=arg[0][0];\n  a1=sin(a0);\n  a2=(a0+a1);\n  a2=cos(a2);\n"
+            "  res[0][0]=a2;\n  return 0;\n}\n")
+    with pytest.raises(RuntimeError, match=r"not routed: a2=cos\(a2\);"):
+        route_sincos(text, [sf])
+    ok = route_sincos(text.replace("a2=cos(a2);", "a2=cos(a0);"), [sf])
+    assert ok.count("fh_sincos(a0)") == 1 and "a1=fh_sc0.s;" in ok and "a2=fh_sc0.c;" in ok
