@@ -6,7 +6,9 @@ For the delta FK, the Jacobian, the manipulator's impedance law and the quadroto
   which is how SymForce expresses branches);
 - sympy.printing.c (``sympy.ccode``) of the same expressions, our intermediates as C statements;
 - plain CasADi: the same SX expressions through CasADi's code generator with its defaults (no CSE, no
-  polynomial sin/cos, ``casadi_int`` long long), the way the CasADi documentation generates C.
+  polynomial sin/cos, ``casadi_int`` long long), the way the CasADi documentation generates C;
+- CasADi with automatic differentiation (the Jacobian and the impedance law): the same closed-form FK
+  in SX and its Jacobian by ``ca.jacobian``, which is how a CasADi user gets J, with the same defaults.
 Host: ns per call in one C++ executable that also times our generated C. AVR (ATmega2560, float, simavr):
 cycles per call, flash and static SRAM of the sympy and plain CasADi variants against our Arduino build.
 """
@@ -75,6 +77,47 @@ def plain_casadi(sf, real: str) -> tuple[str, int, ca.Function]:
         cg.add(f)
         cg.generate(tmp + os.sep)
         text = (Path(tmp) / f"pc_{sf.name}.c").read_text()
+    return text, op_count(f), f
+
+
+AD_FUNCS = ("fh_delta_jacobian", "fh_manipulator_control")
+
+
+def _cross(a, b):
+    return ca.vertcat(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def casadi_ad(params, sf, real: str) -> tuple[str, int, ca.Function]:
+    """What a CasADi user writes for the Jacobian: the same closed-form FK in SX and J = ca.jacobian(p,
+    theta) by automatic differentiation; for the impedance law the same law on that J (paper (8)-(10):
+    f = -K (p - p*) - D p' - (m + m_payload) g_m + m a_base, tau = J^T f clipped; status: the FK's, no
+    singularity test). CasADi's code generator with its defaults, as ``plain_casadi``."""
+    from flyinghand_sym.models import delta as dm
+
+    d = params.manipulator
+    fk_in, fk_out = translate(dm.delta_fk(d), False)
+    sx_in = [ca.SX.sym(p.name, p.size) for p in sf.inputs]
+    theta = sx_in[0]
+    p, status = (ca.substitute(o, fk_in[0], theta) for o in fk_out)
+    J = ca.jacobian(p, theta)
+    if sf.name == "fh_delta_jacobian":
+        outs = [ca.vec(J), status]
+    else:
+        dtheta, p_ref, K, D, g_m, a_m, w, dw, m_pl = sx_in[1:]
+        m, tmax = float(d.mass), float(d.max_motor_torque)
+        dp = ca.mtimes(J, dtheta)
+        a_base = a_m + _cross(dw, p) + _cross(w, _cross(w, p) + 2 * dp)
+        f = -K * (p - p_ref) - D * dp - (m + m_pl) * g_m + m * a_base
+        tau_raw = ca.mtimes(J.T, f)
+        tau = ca.fmin(ca.fmax(tau_raw, -tmax), tmax)
+        sat = ca.if_else(ca.mmax(ca.fabs(tau_raw)) > tmax, 1, 0)
+        outs = [tau, p, dp, sat, status]
+    f = ca.Function(f"ad_{sf.name}", sx_in, outs)
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"ad_{sf.name}.c", {"casadi_real": real, "with_header": False})
+        cg.add(f)
+        cg.generate(tmp + os.sep)
+        text = (Path(tmp) / f"ad_{sf.name}.c").read_text()
     return text, op_count(f), f
 
 
@@ -211,9 +254,17 @@ def host_bench(params, out: Path, n_calls: int = 100000) -> dict:
         ptext, pc_ops, pf = plain_casadi(sf, "double")
         (out / f"pc_{name}.c").write_text(ptext)
         srcs += [out / f"sp_{name}.c", out / f"pc_{name}.c"]
+        if name in AD_FUNCS:
+            atext, ad_ops, af = casadi_ad(params, sf, "double")
+            (out / f"ad_{name}.c").write_text(atext)
+            srcs.append(out / f"ad_{name}.c")
         t0 = time.perf_counter()
         sym = symforce_cpp(sf, out / "symforce")
         res[name] = {"sympy_ops": sp_ops, "plain_casadi_ops": pc_ops, "symforce": sym}
+        if name in AD_FUNCS:
+            res[name]["casadi_ad_ops"] = ad_ops
+            decls.append(f'extern "C" int ad_{name}(const double** arg, double** res, long long int* iw, double* w, '
+                         'int mem);')
         decls += [f'extern "C" int fhk_{name[3:]}(const double** arg, double** res, int* iw, double* w, int mem);',
                   f'extern "C" void sp_{name}(const double *x, double *y);',
                   f'extern "C" int pc_{name}(const double** arg, double** res, long long int* iw, double* w, int mem);']
@@ -242,6 +293,10 @@ def host_bench(params, out: Path, n_calls: int = 100000) -> dict:
         body.append(f"    static long long int iw[{max(1, pf.sz_iw())}]; static double w[{max(1, pf.sz_w())}];")
         body.append(f"    time_it(\"{name} plain_casadi\", [&]{{ pc_{name}(arg, res, iw, w, 0); sink += y[0]; }}); "
                     f"{cmp % 'plain_casadi'};")
+        if name in AD_FUNCS:
+            body.append(f"    {{ static long long int aiw[{max(1, af.sz_iw())}]; static double aw[{max(1, af.sz_w())}];")
+            body.append(f"      time_it(\"{name} casadi_ad\", [&]{{ ad_{name}(arg, res, aiw, aw, 0); sink += y[0]; }}); "
+                        f"{cmp % 'casadi_ad'}; }}")
         if "header" in sym:
             decls.append(f'#include "{sym["header"]}"')
             cls = "".join(w.capitalize() for w in ("sf_" + name).split("_"))
@@ -293,14 +348,19 @@ def avr_bench(params, out: Path) -> dict:
         offs = np.cumsum([0] + [p.size for p in sf.inputs])
         oofs = np.cumsum([0] + [p.size for p in sf.outputs])
         xs = ", ".join(f"{float(v)!r}f" for v in x)
+        def casadi_call(prefix, fn):
+            return (f"{{ const float* arg[{len(sf.inputs)}] = {{{', '.join(f'x + {o}' for o in offs[:-1])}}}; "
+                    f"float* res[{len(sf.outputs)}] = {{{', '.join(f'y + {o}' for o in oofs[:-1])}}}; "
+                    f"static long long int iw[{max(1, fn.sz_iw())}]; static float w[{max(1, fn.sz_w())}]; "
+                    f"{prefix}_{name}(arg, res, iw, w, 0); }}")
+        proto = "int {}_{}(const float** arg, float** res, long long int* iw, float* w, int mem);"
         calls = {
             "sympy": (sp_text, f"void sp_{name}(const float *x, float *y);", f"sp_{name}(x, y);"),
-            "plain_casadi": (pc_text, f"int pc_{name}(const float** arg, float** res, long long int* iw, float* w, int mem);",
-                             f"{{ const float* arg[{len(sf.inputs)}] = {{{', '.join(f'x + {o}' for o in offs[:-1])}}}; "
-                             f"float* res[{len(sf.outputs)}] = {{{', '.join(f'y + {o}' for o in oofs[:-1])}}}; "
-                             f"static long long int iw[{max(1, pf.sz_iw())}]; static float w[{max(1, pf.sz_w())}]; "
-                             f"pc_{name}(arg, res, iw, w, 0); }}"),
+            "plain_casadi": (pc_text, proto.format("pc", name), casadi_call("pc", pf)),
         }
+        if name in AD_FUNCS:
+            ad_text, _, af = casadi_ad(params, sf, "float")
+            calls["casadi_ad"] = (ad_text, proto.format("ad", name), casadi_call("ad", af))
         for kind, (text, decl, call) in calls.items():
             d = out / f"{kind}_{name}"
             d.mkdir(exist_ok=True)

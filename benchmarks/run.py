@@ -348,7 +348,13 @@ def main() -> None:
     print((ROOT / "BENCHMARKS.md").read_text())
 
 
-def peer_rows(r: dict) -> tuple[str, str]:
+def _ad_host(v: dict, ours: float) -> str:
+    if "casadi_ad_ns" not in v:
+        return "-"
+    return f"{v['casadi_ad_ops']} / {v['casadi_ad_ns']:.1f} ({v['casadi_ad_ns'] / ours:.2f}x)"
+
+
+def peer_rows(r: dict) -> tuple[str, str, str, str, str, str]:
     host, avr_p = r["peers"]["host"], r["peers"]["avr"]
     rows = []
     for name, v in host.items():
@@ -359,35 +365,44 @@ def peer_rows(r: dict) -> tuple[str, str]:
         kern = f"{v['ours_kernel_ns']:.1f}" if "ours_kernel_ns" in v else "-"
         rows.append(f"| `{name}` | {r['python'][name]['ops'] if name in r['python'] else '-'} / {ours:.1f} | {kern} | "
                     f"{v['sympy_ops']} / {v['sympy_ns']:.1f} ({v['sympy_ns'] / ours:.2f}x) | "
-                    f"{v['plain_casadi_ops']} / {v['plain_casadi_ns']:.1f} ({v['plain_casadi_ns'] / ours:.2f}x) | {sym} |")
+                    f"{v['plain_casadi_ops']} / {v['plain_casadi_ns']:.1f} ({v['plain_casadi_ns'] / ours:.2f}x) | "
+                    f"{_ad_host(v, ours)} | {sym} |")
     arows, ratios = [], []
     for name, v in avr_p.items():
         ours = r.get("avr", {}).get(name)
         lib_sram = r["avr"]["_library"]["sram_bytes"]
         oc = f"{ours['cycles']} / {ours['flash_bytes']} / {lib_sram} (the whole library)" if ours else "not on the Arduino"
         cells = []
-        for kind in ("sympy", "plain_casadi"):
+        for kind in ("sympy", "plain_casadi", "casadi_ad"):
             k = v.get(kind, {})
             if "cycles" in k and k["cycles"]:
                 ratio = f" ({k['cycles'] / ours['cycles']:.2f}x)" if ours else ""
-                if ours:
+                if ours and kind != "casadi_ad":  # the same expressions: the span of the AVR sentence
                     ratios.append(k["cycles"] / ours["cycles"])
                 cells.append(f"{k['cycles']}{ratio} / {k['flash_bytes']} / {k['sram_bytes']}")
             else:
                 cells.append(k.get("error", "-"))
-        arows.append(f"| `{name}` | {oc} | {cells[0]} | {cells[1]} |")
+        arows.append(f"| `{name}` | {oc} | {cells[0]} | {cells[1]} | {cells[2]} |")
     span = f"{min(ratios):.1f} to {max(ratios):.1f}x" if ratios else "-"
     kr = [v["ours_kernel_ns"] / min(v[k] for k in ("sympy_ns", "plain_casadi_ns", "symforce_ns") if k in v)
           for v in host.values() if "ours_kernel_ns" in v]
     api = [v["ours_ns"] - v["ours_kernel_ns"] for v in host.values() if "ours_kernel_ns" in v]
     kern_span = f"{min(kr):.2f} to {max(kr):.2f}x" if kr else "-"
     api_span = f"{min(api):.0f} to {max(api):.0f}" if api else "-"
-    return "\n".join(rows), "\n".join(arows), span, kern_span, api_span
+    ad = []
+    for name, v in host.items():
+        if "casadi_ad_ops" in v and name in r["python"]:
+            c = avr_p.get(name, {}).get("casadi_ad", {}).get("cycles")
+            ours_c = r.get("avr", {}).get(name, {}).get("cycles")
+            avr_txt = f", {c / ours_c:.1f}x the AVR cycles" if c and ours_c else ""
+            ad.append(f"`{name}` {v['casadi_ad_ops'] / r['python'][name]['ops']:.1f}x the operations{avr_txt}")
+    ad_note = "; ".join(ad) if ad else "-"
+    return "\n".join(rows), "\n".join(arows), span, kern_span, api_span, ad_note
 
 
 def render(r: dict) -> str:
     m = r["machine"]
-    peer_host, peer_avr, avr_span, kern_span, api_span = peer_rows(r)
+    peer_host, peer_avr, avr_span, kern_span, api_span, ad_note = peer_rows(r)
     rows = []
     for name in BENCH_FUNCS:
         ns = r["host_c_ns"][name]
@@ -496,32 +511,36 @@ alignment shifts remain), or fewer operations than this formulation's near-minim
 {f"The host table was measured on {r['peers_host_measured']['date']} ({r['peers_host_measured']['cpu']})." + chr(10) + chr(10) if 'peers_host_measured' in r else ''}The same SymPy expressions (our model, our intermediates) through SymForce 0.12 (C++ with Eigen, its
 SymEngine API; the chain substituted forward so that SymForce sees the shared subexpressions, Piecewise
 as its branchless selects; generation about 1.3 s per function), `sympy.printing.c` (our intermediates as C statements) and plain CasADi code generation (its
-defaults: no CSE, libm sin/cos, `casadi_int` long long). Host: SX or SymPy op count / ns per call, all
+defaults: no CSE, libm sin/cos, `casadi_int` long long). And what a CasADi user writes for the Jacobian:
+the same closed-form FK in SX with J = `ca.jacobian(p, theta)` by automatic differentiation (for the
+impedance law the same law on that J; its status has no singularity test), generated with the same
+defaults. Host: SX or SymPy op count / ns per call, all
 timed in one C++ executable at -O2 with the same inputs (ratio against ours; each peer's first output
 agrees with ours to the relative difference shown for SymForce, to 1e-15 for the others).
 
-| function | ours: ops / ns | our kernel alone: ns | sympy.printing.c: ops / ns | plain CasADi: ops / ns | SymForce: ops / ns |
-|---|---|---|---|---|---|
+| function | ours: ops / ns | our kernel alone: ns | sympy.printing.c: ops / ns | plain CasADi: ops / ns | CasADi, J by AD: ops / ns | SymForce: ops / ns |
+|---|---|---|---|---|---|---|
 {peer_host}
 
 AVR (ATmega2560, float, simavr): cycles per call (ratio against ours) / flash (B) / static SRAM (B) of the
 function; ours is the Arduino library (fixed-point sin/cos with a proven bound, status checks and
 output zeroing included).
 
-| function | ours | sympy.printing.c | plain CasADi |
-|---|---|---|---|
+| function | ours | sympy.printing.c | plain CasADi | CasADi, J by AD |
+|---|---|---|---|---|
 {peer_avr}
 
 Reading: the gains are in the formulation (FK by elimination, the Jacobian through the FK's 2x2 system,
 the rotation of q / |q| without a square root), which the peers here share because they print our
-expressions. On the host our kernel alone runs at {kern_span} the time of the fastest peer: the same
+expressions. Where a user would differentiate the FK instead (CasADi's AD, the same answer to 1e-15)
+the cost is {ad_note}. On the host our kernel alone runs at {kern_span} the time of the fastest peer: the same
 arithmetic, so the same speed within the machine's noise. The public API costs {api_span} ns more per call:
 it checks every output for finiteness, returns a status and zeroes the outputs on failure, and its
 kernels sit behind the wrappers in their own translation unit. SymForce's C++ is the fastest for the
 quadrotor dynamics (its CSE over the whole substituted expression finds more sharing than our chain). Its outputs differ from ours by up to
 1.6e-7 relative (its `sign`-based branchless selects and its epsilon). On the AVR ours is {avr_span}
-faster: `fh_sincos` and the library's own float multiply, fused multiply-add and add (the peers use
-avr-libc's float operations and libm's sin/cos).
+faster than the same expressions printed by the peers: `fh_sincos`, `fh_finv` and the library's own float
+multiply, fused multiply-add and add (the peers use avr-libc's float operations and libm's sin/cos).
 
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)
 
