@@ -71,12 +71,16 @@ def sympy_c(sf, real: str) -> tuple[str, int]:
 def plain_casadi(sf, real: str) -> tuple[str, int, ca.Function]:
     """CasADi's code generator with its default options on the same SX (no CSE, libm trig)."""
     sx_in, sx_out = translate(sf, False)
-    f = ca.Function(f"pc_{sf.name}", sx_in, sx_out)
+    return _casadi_c(ca.Function(f"pc_{sf.name}", sx_in, sx_out), real)
+
+
+def _casadi_c(f: ca.Function, real: str) -> tuple[str, int, ca.Function]:
+    """CasADi's C of ``f`` with its default options (``real`` as casadi_real), its op count, f."""
     with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator(f"pc_{sf.name}.c", {"casadi_real": real, "with_header": False})
+        cg = ca.CodeGenerator(f"{f.name()}.c", {"casadi_real": real, "with_header": False})
         cg.add(f)
         cg.generate(tmp + os.sep)
-        text = (Path(tmp) / f"pc_{sf.name}.c").read_text()
+        text = (Path(tmp) / f"{f.name()}.c").read_text()
     return text, op_count(f), f
 
 
@@ -112,13 +116,7 @@ def casadi_ad(params, sf, real: str) -> tuple[str, int, ca.Function]:
         tau = ca.fmin(ca.fmax(tau_raw, -tmax), tmax)
         sat = ca.if_else(ca.mmax(ca.fabs(tau_raw)) > tmax, 1, 0)
         outs = [tau, p, dp, sat, status]
-    f = ca.Function(f"ad_{sf.name}", sx_in, outs)
-    with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator(f"ad_{sf.name}.c", {"casadi_real": real, "with_header": False})
-        cg.add(f)
-        cg.generate(tmp + os.sep)
-        text = (Path(tmp) / f"ad_{sf.name}.c").read_text()
-    return text, op_count(f), f
+    return _casadi_c(ca.Function(f"ad_{sf.name}", sx_in, outs), real)
 
 
 def symforce_cpp(sf, out: Path) -> dict:
