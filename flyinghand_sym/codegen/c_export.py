@@ -237,13 +237,19 @@ def fast_float_sources() -> dict[str, str]:
             for name in FAST_FILES}
 
 
-def kernels_source(fns: list[SymbolicFunction], real: str, target: str, fast_float: bool = False) -> str:
+_UNSET = object()
+
+
+def kernels_source(fns: list[SymbolicFunction], real: str, target: str, fast_float: bool = False,
+                   fixed=_UNSET) -> str:
     """CasADi C of all kernels in one translation unit (deterministic); ``fast_float``: see fast_float_ops
-    (and on the Arduino, sin/cos of the joint angles through fh_sincos: route_sincos)."""
+    (and on the Arduino, sin/cos of the joint angles through fh_sincos: route_sincos; ``fixed`` is
+    ``fixed_trig``'s answer when the caller has it)."""
     opts = {"casadi_real": real, "casadi_int": "int", "with_header": False, "prefix": "fhk_",
             "with_export": False}
     cg = ca.CodeGenerator("fh_kernels.c", opts)
-    fixed = fixed_trig(fns, target, fast_float)
+    if fixed is _UNSET:
+        fixed = fixed_trig(fns, target, fast_float)
     for sf in fns:
         cg.add(kernel_function(sf, target, fixed is not None, fixed[1] if fixed else 1.0))
     with tempfile.TemporaryDirectory() as tmp:
@@ -414,7 +420,7 @@ def library_files(target: str, params: Params, approx_trig: bool | None = None,
     out = {
         header: header_source(target, params, guard, approx, fixed),
         "fh_api.c": wrappers_source(target, params, header),
-        "fh_kernels.c": kernels_source(fns, real, "arduino" if approx else "host", fast),
+        "fh_kernels.c": kernels_source(fns, real, "arduino" if approx else "host", fast, fixed),
     }
     if fast:
         out.update(fast_float_sources())

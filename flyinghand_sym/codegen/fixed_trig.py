@@ -151,7 +151,7 @@ SCALE_RANGE = (2.0 ** -60, 2.0 ** 60)
 def fixed_sincos(half_width: float, scale: float = 1.0) -> FixedSinCos:
     """The routine for angles of [-half_width, half_width] returning scale * (sin, cos) (scale folded
     into the coefficients and the exponents: no multiply)."""
-    if not SCALE_RANGE[0] <= abs(scale) <= SCALE_RANGE[1] or scale <= 0:
+    if not SCALE_RANGE[0] <= scale <= SCALE_RANGE[1]:
         raise ValueError(f"fh_sincos: scale {scale} outside [{SCALE_RANGE[0]:.1e}, {SCALE_RANGE[1]:.1e}]")
     poly = sincos_poly(half_width)
     h = poly.half_width
