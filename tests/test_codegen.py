@@ -142,6 +142,7 @@ def _interpret(kernel: str, args: list, ops: dict) -> dict:
         e = re.sub(r"arg\[(\d+)\]\? arg\[\d+\]\[(\d+)\] : 0", r"arg[\1][\2]", m.group(2))
         e = re.sub(r"\((a\d+)\?(a\d+):0\)", r"(\2 if \1 else 0.0)", e)
         e = re.sub(r"\(fh_nz\((a\d+)\)\?(a\d+):0\)", r"(\2 if \1 != 0 else 0.0)", e)
+        e = re.sub(r"\(fh_nz\((a\d+)\)\?(a\d+):(a\d+)\)", r"(\2 if \1 != 0 else \3)", e)
         e = re.sub(r"\(fh_nz\((a\d+)\)\?\(casadi_real\)0:\(casadi_real\)1\)", r"(0.0 if \1 != 0 else 1.0)", e)
         e = re.sub(r"fh_nz\((a\d+)\)", r"(\1 != 0)", e)
         e = re.sub(r"\(!(a\d+)\)", r"(not \1)", e).replace("||", " or ").replace("&&", " and ")
@@ -183,6 +184,31 @@ def test_fused_multiply_add_keeps_every_kernel_result(params, rng):
     assert len(pairs) == len(fns) and fused.count("fh_fma(") > 150
     for before, after in pairs:
         assert before != after
+        _same_results(before, after, ops, rng)
+
+
+def test_merged_selects_keep_every_kernel_result(params, rng):
+    """``merge_selects`` turns CasADi's if_else (two selects and an add) into one select: the Arduino
+    kernels before and after it, interpreted in double on random inputs, give the same outputs (a wrong
+    liveness or value call would change them; the guarded reciprocals and the status codes go through
+    it), and it merges at least the reciprocal guards and status codes of the manipulator kernels."""
+    import re
+
+    from flyinghand_sym.codegen.c_export import fast_float_ops, kernels_source, merge_selects
+
+    fns = [e.function(params) for e in entries("arduino")]
+    plain = fast_float_ops(kernels_source(fns, "float", "arduino"), fuse=False, merge=False)
+    merged = merge_selects(plain)
+    kern = re.compile(r"static int casadi_f\d+\(.*?\n}\n", re.S)
+    pairs = list(zip(kern.findall(plain), kern.findall(merged)))
+    assert len(pairs) == len(fns)
+    n = len(re.findall(r"=\(fh_nz\(a\d+\)\?a\d+:a\d+\);", merged))
+    assert n >= 10 and plain.count("fh_fadd(") - merged.count("fh_fadd(") == n
+    assert not re.search(r"=\(fh_nz\(a\d+\)\?a\d+:a\d+\);", plain)
+    ops = {"fh_fmul": lambda x, y: x * y, "fh_fadd": lambda x, y: x + y, "casadi_sq": lambda x: x * x,
+           "casadi_fabs": abs, "casadi_fmax": max, "casadi_fmin": min, "fh_finv": lambda x: 1.0 / x,
+           "fh_twice": lambda x: 2.0 * x, "sin": np.sin, "cos": np.cos}
+    for before, after in pairs:
         _same_results(before, after, ops, rng)
 
 

@@ -65,16 +65,43 @@ _FADD = re.compile(r"fh_fadd\((-?)(a\d+),(-?)(a\d+)\)$")
 _FSQ = re.compile(r"casadi_sq\((a\d+)\)$")
 
 
+def _target(ln: str | None) -> str | None:
+    m = _STMT.match(ln) if ln is not None else None
+    return m.group(2) if m else None
+
+
+def _sole_read(lines: list, i: int, keep: tuple = ()) -> int | None:
+    """The line of the one read of the value that line ``i`` assigns, before its variable is assigned
+    again or the kernel ends; None if it is read twice (or twice in one line) or never, or if a variable
+    of ``keep`` is assigned before that read (CasADi's kernels are straight-line code of ``aN=...;``
+    statements; deleted lines are None)."""
+    t = _target(lines[i])
+    word = re.compile(rf"\b{t}\b")
+    use = None
+    for j in range(i + 1, len(lines)):
+        cur = lines[j]
+        if cur is None:
+            continue
+        if cur.strip() == "}":
+            break
+        a = _target(cur)
+        n = len(word.findall(cur.split("=", 1)[1] if a else cur))
+        if n:
+            if use is not None or n > 1:
+                return None
+            use = j
+        if a in keep and a != t and use is None:
+            return None
+        if a == t:
+            break
+    return use
+
+
 def fuse_multiply_add(text: str) -> str:
     """``t=fh_fmul(x,y);`` (or ``casadi_sq(x)``) ``... r=fh_fadd(t,z);`` (or ``fh_fadd(z,-t)``) ->
     ``r=fh_fma(x,y,z);`` (``fh_fma(-x,y,z)``) where the sum is the only read of t before t is assigned
-    again or the kernel ends, and x and y are not assigned in between (CasADi's kernels are straight-line
-    code of ``aN=...;`` statements)."""
+    again or the kernel ends, and x and y are not assigned in between."""
     lines: list = text.split("\n")
-
-    def target(ln):
-        m = _STMT.match(ln)
-        return m.group(2) if m else None
     for i, ln in enumerate(lines):
         m = _STMT.match(ln) if ln is not None else None
         mul = (_FMUL.match(m.group(3)) or _FSQ.match(m.group(3))) if m else None
@@ -82,27 +109,8 @@ def fuse_multiply_add(text: str) -> str:
             continue
         t, x = m.group(2), mul.group(1)
         y = mul.group(2) if mul.re is _FMUL else x
-        word = re.compile(rf"\b{t}\b")
-        use, ok = None, True
-        for j in range(i + 1, len(lines)):
-            cur = lines[j]
-            if cur is None:
-                continue
-            if cur.strip() == "}":
-                break
-            a = target(cur)
-            n = len(word.findall(cur.split("=", 1)[1] if a else cur))
-            if n:
-                if use is not None or n > 1:
-                    ok = False
-                    break
-                use = j
-            if a in (x, y) and a != t and use is None:
-                ok = False
-                break
-            if a == t:
-                break
-        if not ok or use is None:
+        use = _sole_read(lines, i, (x, y))
+        if use is None:
             continue
         mu = _STMT.match(lines[use])
         add = _FADD.match(mu.group(3)) if mu else None
@@ -116,6 +124,51 @@ def fuse_multiply_add(text: str) -> str:
         else:
             continue
         lines[use] = f"{mu.group(1)}{mu.group(2)}=fh_fma({neg}{x},{y},{other});"
+        lines[i] = None
+    return "\n".join(ln for ln in lines if ln is not None)
+
+
+_SEL0 = re.compile(r"\(fh_nz\((a\d+)\)\?(a\d+):0\)$")
+_NEG = re.compile(r"\(fh_nz\((a\d+)\)\?\(casadi_real\)0:\(casadi_real\)1\)$")
+
+
+def merge_selects(text: str) -> str:
+    """CasADi's if_else(c, a, b) as ``x=(c?a:0); n=!c; ... y=(n?b:0); ... r=fh_fadd(x,y);`` ->
+    ``r=(n?b:x);`` (one select for two selects and an add), where that sum is the one read of y, x is
+    a select on the same value of c that n negates (so x is 0 whenever n holds), and n and b are not
+    assigned between y's line and the sum (y's line is deleted, so they are read there instead)."""
+    lines: list = text.split("\n")
+    last: dict = {}  # variable -> line of its latest assignment, per kernel
+    defs: list = []  # line -> that map before the line
+    for ln in lines:
+        defs.append(dict(last))
+        if ln.strip() == "}":
+            last = {}
+        elif (t := _target(ln)) is not None:
+            last[t] = len(defs) - 1
+    for i, ln in enumerate(lines):
+        m = _STMT.match(ln) if ln is not None else None
+        sel = _SEL0.match(m.group(3)) if m else None
+        if not sel:
+            continue
+        n, b = sel.groups()
+        use = _sole_read(lines, i, (n, b))
+        mu = _STMT.match(lines[use]) if use is not None else None
+        add = _FADD.match(mu.group(3)) if mu else None
+        if not add or add.group(1) or add.group(3):
+            continue
+        y = m.group(2)
+        x = add.group(4) if add.group(2) == y else add.group(2)
+        if x == y or not (x in defs[use] and n in defs[i]):
+            continue
+        mx, mn = _STMT.match(lines[defs[use][x]] or ""), _STMT.match(lines[defs[i][n]] or "")
+        sx, neg = _SEL0.match(mx.group(3)) if mx else None, _NEG.match(mn.group(3)) if mn else None
+        if not (sx and neg and sx.group(1) == neg.group(1)
+                and defs[defs[use][x]].get(sx.group(1)) == defs[defs[i][n]].get(neg.group(1))):
+            continue
+        if any(_target(lines[j]) in (n, b) for j in range(i + 1, use) if lines[j] is not None):
+            continue
+        lines[use] = f"{mu.group(1)}{mu.group(2)}=(fh_nz({n})?{b}:{x});"
         lines[i] = None
     return "\n".join(ln for ln in lines if ln is not None)
 
@@ -163,13 +216,14 @@ def route_sincos(text: str, fns: list[SymbolicFunction]) -> str:
     return "\n".join(out)
 
 
-def fast_float_ops(text: str, fuse: bool = True) -> str:
+def fast_float_ops(text: str, fuse: bool = True, merge: bool = True) -> str:
     """Route the float multiplies, adds and subtracts of CasADi's kernels (``aI=(aJ*aK);``,
     ``casadi_sq``, ``(aJ+aK)``, ``(aJ-aK)``) through fh_fmul and fh_fadd (templates/*.S: about 97 and
     110 AVR cycles instead of avr-libc's 155 and 145), a product read only by one sum through
     fh_fma (``fuse_multiply_add``), ``(2.*aJ)`` through fh_twice and ``(1./aK)``, ``(aJ/aK)`` through
     fh_finv (fh_finv.S: about 220 cycles instead of avr-libc's 505 for a divide); the truth tests of
-    selects, ``!``, ``||`` and ``&&`` on the float's bits (fh_nz) instead of a float compare."""
+    selects, ``!``, ``||`` and ``&&`` on the float's bits (fh_nz) instead of a float compare; CasADi's
+    if_else as one select (``merge_selects``)."""
     text, n_mul = _MUL.subn(r"fh_fmul(\1,\2)", text)
     text = text.replace("return x*x;", "return fh_fmul(x,x);")
     text, n_add = _ADD.subn(r"fh_fadd(\1,\2)", text)
@@ -180,6 +234,8 @@ def fast_float_ops(text: str, fuse: bool = True) -> str:
     text = _SELECT.sub(r"(fh_nz(\1)?", text)
     text = _NOT.sub(r"(fh_nz(\1)?(casadi_real)0:(casadi_real)1)", text)
     text = _LOGIC.sub(r"(fh_nz(\1)\2fh_nz(\3))", text)
+    if merge:
+        text = merge_selects(text)
     if fuse:
         text = fuse_multiply_add(text)
     proto = ("float fh_fmul(float a, float b); /* fh_fmul.S */\n"

@@ -115,8 +115,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a18=(fh_nz(a16)?a17:0);
   a16=(fh_nz(a16)?(casadi_real)0:(casadi_real)1);
   a19=-1.;
-  a16=(fh_nz(a16)?a19:0);
-  a18=fh_fadd(a18,a16);
+  a18=(fh_nz(a16)?a19:a18);
   a15=fh_fmul(a15,a18);
   a12=fh_fma(a06,a09,-a15);
   a14=fh_fmul(a14,a09);
@@ -192,8 +191,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a13=(fh_nz(a13)||fh_nz(a12));
   a12=2.;
   a13=(fh_nz(a13)?a12:0);
-  a05=(fh_nz(a05)?a13:0);
-  a17=fh_fadd(a17,a05);
+  a17=(fh_nz(a05)?a13:a17);
   res[1][0]=a17;
   return 0;
 }
@@ -236,8 +234,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a14=(fh_nz(a09)?a14:0);
   a09=(fh_nz(a09)?(casadi_real)0:(casadi_real)1);
   a16=4.4444444444444443e+10;
-  a09=(fh_nz(a09)?a16:0);
-  a14=fh_fadd(a14,a09);
+  a14=(fh_nz(a09)?a16:a14);
   a08=fh_fadd(a08,-a12);
   a08=fh_fmul(a02,a08);
   a04=fh_fadd(a04,-a12);
@@ -297,8 +294,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a05=(a05<a00);
   a02=(fh_nz(a02)||fh_nz(a05));
   a02=(fh_nz(a02)?a08:0);
-  a10=(fh_nz(a10)?a02:0);
-  a14=fh_fadd(a14,a10);
+  a14=(fh_nz(a10)?a02:a14);
   res[1][0]=a14;
   return 0;
 }
@@ -342,8 +338,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a20=(fh_nz(a19)?a20:0);
   a19=(fh_nz(a19)?(casadi_real)0:(casadi_real)1);
   a21=4.4444444444444443e+10;
-  a19=(fh_nz(a19)?a21:0);
-  a20=fh_fadd(a20,a19);
+  a20=(fh_nz(a19)?a21:a20);
   a19=0.;
   a21=fh_sc0.s;
   a22=fh_sc1.s;
@@ -400,8 +395,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a31=fh_finv(a31);
   a31=(fh_nz(a29)?a31:0);
   a29=(fh_nz(a29)?(casadi_real)0:(casadi_real)1);
-  a29=(fh_nz(a29)?a23:0);
-  a31=fh_fadd(a31,a29);
+  a31=(fh_nz(a29)?a23:a31);
   a29=fh_fma(-a21,a13,a12);
   a33=fh_fmul(a12,a10);
   a33=fh_fma(-a12,a17,a33);
@@ -469,10 +463,8 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a14=(a14<a30);
   a30=2.;
   a14=(fh_nz(a14)?a30:0);
-  a27=(fh_nz(a27)?a14:0);
-  a23=fh_fadd(a23,a27);
-  a31=(fh_nz(a31)?a23:0);
-  a26=fh_fadd(a26,a31);
+  a23=(fh_nz(a27)?a14:a23);
+  a26=(fh_nz(a31)?a23:a26);
   res[1][0]=a26;
   return 0;
 }
@@ -520,8 +512,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a23=(fh_nz(a22)?a23:0);
   a22=(fh_nz(a22)?(casadi_real)0:(casadi_real)1);
   a24=4.4444444444444443e+10;
-  a22=(fh_nz(a22)?a24:0);
-  a23=fh_fadd(a23,a22);
+  a23=(fh_nz(a22)?a24:a23);
   a22=fh_sc0.s;
   a24=fh_sc1.s;
   a25=fh_fadd(a22,-a24);
@@ -574,8 +565,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a33=fh_finv(a33);
   a33=(fh_nz(a32)?a33:0);
   a32=(fh_nz(a32)?(casadi_real)0:(casadi_real)1);
-  a32=(fh_nz(a32)?a25:0);
-  a33=fh_fadd(a33,a32);
+  a33=(fh_nz(a32)?a25:a33);
   a32=2.5000000000000000e-01;
   a31=arg[6][2];
   a35=arg[8][0];
@@ -727,10 +717,8 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a17=(a17<a22);
   a22=2.;
   a17=(fh_nz(a17)?a22:0);
-  a29=(fh_nz(a29)?a17:0);
-  a25=fh_fadd(a25,a29);
-  a00=(fh_nz(a00)?a25:0);
-  a15=fh_fadd(a15,a00);
+  a25=(fh_nz(a29)?a17:a25);
+  a15=(fh_nz(a00)?a25:a15);
   res[4][0]=a15;
   return 0;
 }
