@@ -66,3 +66,18 @@ def assert_rel(actual, expected, rtol: float, what: str = "", scale: float | Non
     ref = max(float(np.max(np.abs(e))) if e.size else 0.0, scale or 0.0, 1e-300)
     err = float(np.max(np.abs(a - e))) if e.size else 0.0
     assert err <= rtol * ref, f"{what}: error {err:.3e} > {rtol:g} x {ref:.3e}"
+
+
+def poisoned_inputs(params, sf, rng):
+    """Inputs of ``sf`` (a representative point) with one element at a time set to NaN, +inf and -inf."""
+    from flyinghand_sym.codegen.generate import representative_vectors
+
+    base = representative_vectors(params, sf, 1)[0]
+    for p in sf.inputs:
+        base.setdefault(p.name, rng.normal(0, 0.5, p.size))
+    for p in sf.inputs:
+        for i in range(p.size):
+            for bad in (np.nan, np.inf, -np.inf):
+                v = {k: np.array(x, float).reshape(-1).copy() for k, x in base.items()}
+                v[p.name][i] = bad
+                yield f"{p.name}[{i}]={bad}", v

@@ -12,7 +12,7 @@ from flyinghand_sym.codegen.generate import avr_figures, representative_vectors
 from flyinghand_sym.codegen.to_casadi import evaluate
 from flyinghand_sym.fileio import write_tree
 
-from conftest import ROOT
+from conftest import ROOT, poisoned_inputs
 
 pytestmark = pytest.mark.avr
 
@@ -57,6 +57,17 @@ def test_avr_status_paths_zero_the_outputs(bench):
     assert r.status == 1 and np.all(r.outputs["theta"] == 0)
     (r,) = avr.run_vectors(bench, "fh_delta_fk", [{"theta": np.array([np.nan, 0.0, 0.0])}])
     assert r.status != 0 and np.all(r.outputs["p_e_m"] == 0)
+
+
+@pytest.mark.parametrize("name", ["fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control",
+                                  "fh_gripper_control"])
+def test_avr_non_finite_input_gives_status_100_and_zero_outputs(params, bench, rng, name):
+    """On the ATmega2560: every element of every input set to NaN or +-inf gives status 100 and zeroed
+    outputs (fh_finite of the inputs; NaN-propagating fh_fmax/fh_fmin behind it)."""
+    sf = next(f for f in bench.fns if f.name == name)
+    cases = list(poisoned_inputs(params, sf, rng))
+    for (what, _), r in zip(cases, avr.run_vectors(bench, name, [v for _, v in cases])):
+        assert r.status == 100 and all(np.all(y == 0) for y in r.outputs.values()), (name, what, r.status)
 
 
 def test_library_builds_with_werror_and_fits(bench):
@@ -136,15 +147,32 @@ float fh_fadd(float a, float b);
 float fh_fma(float a, float b, float c);
 float fh_finv(float x);
 float fh_twice(float x);
+float fh_fmax(float x, float y);
+float fh_fmin(float x, float y);
+float fh_flt(float x, float y);
+float fh_fle(float x, float y);
+unsigned char fh_finite(const float *x, unsigned char n);
 @FLOAT_IO@
 int main(void) {
   for (;;) {
     uint8_t id = GPIOR2;
-    float a, b, c, r;
+    float a, b, c, r, v[3];
     if (id == 0xFF) break;
     a = rdf(); b = rdf(); c = rdf();
-    GPIOR0 = 1; r = id == 1 ? fh_fmul(a, b) : id == 2 ? fh_fadd(a, b) : id == 3 ? fh_fma(a, b, c) : id == 4 ? fh_finv(a)
-        : fh_twice(a);
+    v[0] = a; v[1] = b; v[2] = c;
+    GPIOR0 = 1;
+    switch (id) {
+    case 1: r = fh_fmul(a, b); break;
+    case 2: r = fh_fadd(a, b); break;
+    case 3: r = fh_fma(a, b, c); break;
+    case 4: r = fh_finv(a); break;
+    case 5: r = fh_twice(a); break;
+    case 6: r = fh_fmax(a, b); break;
+    case 7: r = fh_fmin(a, b); break;
+    case 8: r = fh_flt(a, b); break;
+    case 9: r = fh_fle(a, b); break;
+    default: r = fh_finite(v, 3); break;
+    }
     GPIOR0 = 2;
     wrf(r);
   }
@@ -345,6 +373,47 @@ def test_fast_reciprocal_is_within_3_ulp_of_the_exact_one(tmp_path, rng, avr_too
     s = got[x.size:]
     assert s[0] == np.inf and s[1] == -np.inf and s[2] == 0 and s[3] == 0 and np.signbit(s[3]) and np.isnan(s[4])
     assert s[5] == np.inf and s[6] == 0 and s[7] == 0 and s[8] == 2.0 and s[9] == -0.25 and s[10] == 2.0 ** 126
+
+
+def _float_pairs(rng, n):
+    """Random pairs of every sign and size, a quarter of them equal, with the special values paired
+    with each other and with small and large numbers."""
+    a, b = _operands(rng, n)
+    b[: n // 4] = a[: n // 4]
+    b[n // 4: n // 2] = -a[n // 4: n // 2]
+    special = np.float32([0.0, -0.0, np.inf, -np.inf, np.nan, -np.nan, 1e-40, -1e-40, 1.0, -1.0, 3e38, -3e38])
+    sa, sb = np.meshgrid(special, special)
+    return np.concatenate([a, sa.ravel()]), np.concatenate([b, sb.ravel()])
+
+
+def test_fast_max_min_and_compares_follow_ieee(tmp_path, rng, avr_tools):
+    """fh_fmax/fh_fmin against the IEEE 754-2019 maximum and minimum (NaN if either operand is NaN,
+    numpy's maximum/minimum), and fh_flt/fh_fle against x < y and x <= y as 1 or 0 (0 with a NaN; -0
+    equals +0), bit for bit on 2,000 seeded pairs and every pair of the special values."""
+    a, b = _float_pairs(rng, 2000)
+    with np.errstate(invalid="ignore"):
+        want = {6: np.maximum(a, b), 7: np.minimum(a, b), 8: (a < b).astype(np.float32),
+                9: (a <= b).astype(np.float32)}
+    for op, ref in want.items():
+        got = _run_fast_ops(tmp_path, op, a, b).astype(np.float32)
+        same = (got == ref) | (np.isnan(got) & np.isnan(ref))
+        assert same.all(), f"op {op}: {a[~same][:3]} {b[~same][:3]} -> {got[~same][:3]}, want {ref[~same][:3]}"
+        if op in (6, 7):  # equal magnitudes of opposite sign: the right one, zeros either way
+            nz = (a == -b) & (a != 0)
+            assert np.array_equal(np.signbit(got[nz]), np.signbit(ref[nz]))
+
+
+def test_fast_finite_test_finds_every_infinite_and_nan(tmp_path, rng, avr_tools):
+    """fh_finite on three floats: 0 when any of them is infinite or NaN (of either sign, any payload),
+    1 otherwise, including the largest finite float and subnormals."""
+    vals = np.float32([0.0, -0.0, 1.0, -2.5, 3.4028235e38, -3.4028235e38, 1e-45, np.inf, -np.inf, np.nan])
+    nan_payload = np.array([0x7F800001, 0xFFC00000, 0x7FFFFFFF], np.uint32).view(np.float32)
+    vals = np.concatenate([vals, nan_payload])
+    idx = rng.integers(0, vals.size, (600, 3))
+    idx[:vals.size, 0] = np.arange(vals.size)
+    x = vals[idx]
+    got = _run_fast_ops(tmp_path, 10, x[:, 0], x[:, 1], x[:, 2])
+    assert np.array_equal(got, np.all(np.isfinite(x), axis=1).astype(float))
 
 
 def test_fast_reciprocal_seed_table_is_its_formula():

@@ -12,7 +12,7 @@ from flyinghand_sym.codegen.host import HostLibrary, build_host_library
 from flyinghand_sym.codegen.to_casadi import evaluate
 from flyinghand_sym.models import delta as dm
 
-from conftest import ROOT, assert_rel
+from conftest import ROOT, assert_rel, poisoned_inputs
 from sympy_eval import sympy_evaluate
 
 
@@ -62,6 +62,17 @@ def test_unreachable_returns_nonzero_and_zeroed_outputs(params, host):
     jac = dm.delta_jacobian(params.manipulator)
     st, out = host.call(jac, theta=[np.inf, 0, 0])
     assert st != 0 and np.all(out["J"] == 0)
+
+
+@pytest.mark.parametrize("name", [e.name for e in entries("host")])
+def test_a_non_finite_input_gives_status_100_and_zero_outputs(params, host, rng, name):
+    """Every element of every input, set to NaN or +-inf: status FH_ERR_NONFINITE and all outputs 0,
+    also where the value would have been clipped, selected away or not read at all."""
+    sf = next(e for e in entries("host") if e.name == name).function(params)
+    for what, v in poisoned_inputs(params, sf, rng):
+        st, out = host.call(sf, **v)
+        assert st == 100, f"{name} with {what}: status {st}"
+        assert all(np.all(y == 0) for y in out.values()), f"{name} with {what}: outputs not zeroed"
 
 
 def test_casadi_path_matches_sympy_path(params, rng):
@@ -115,6 +126,13 @@ def test_every_file_is_stamped():
         if p.is_file():
             head = p.read_text()[:300]
             assert "Do not edit" in head or "do not edit" in head, p
+
+
+_OPS = {"fh_fmul": lambda x, y: x * y, "fh_fadd": lambda x, y: x + y, "fh_fma": lambda x, y, z: x * y + z,
+        "casadi_sq": lambda x: x * x, "casadi_fabs": abs, "casadi_fmax": max, "casadi_fmin": min,
+        "fh_finv": lambda x: 1.0 / x, "fh_twice": lambda x: 2.0 * x, "fh_flt": lambda x, y: float(x < y),
+        "fh_fle": lambda x, y: float(x <= y)}
+"""The float operations of the Arduino kernels, in double (every one exact), for ``_interpret``."""
 
 
 def _interpret(kernel: str, args: list, ops: dict) -> dict:
@@ -176,9 +194,7 @@ def test_fused_multiply_add_keeps_every_kernel_result(params, rng):
     fns = [e.function(params) for e in entries("arduino")]
     plain = fast_float_ops(kernels_source(fns, "float", "arduino"), fuse=False)
     fused = fuse_multiply_add(plain)
-    ops = {"fh_fmul": lambda x, y: x * y, "fh_fadd": lambda x, y: x + y, "fh_fma": lambda x, y, z: x * y + z,
-           "casadi_sq": lambda x: x * x, "casadi_fabs": abs, "casadi_fmax": max, "casadi_fmin": min,
-           "fh_finv": lambda x: 1.0 / x, "fh_twice": lambda x: 2.0 * x}
+    ops = _OPS
     kern = re.compile(r"static int casadi_f\d+\(.*?\n}\n", re.S)
     pairs = list(zip(kern.findall(plain), kern.findall(fused)))
     assert len(pairs) == len(fns) and fused.count("fh_fma(") > 150
@@ -205,9 +221,7 @@ def test_merged_selects_keep_every_kernel_result(params, rng):
     n = len(re.findall(r"=\(fh_nz\(a\d+\)\?a\d+:a\d+\);", merged))
     assert n >= 10 and plain.count("fh_fadd(") - merged.count("fh_fadd(") == n
     assert not re.search(r"=\(fh_nz\(a\d+\)\?a\d+:a\d+\);", plain)
-    ops = {"fh_fmul": lambda x, y: x * y, "fh_fadd": lambda x, y: x + y, "casadi_sq": lambda x: x * x,
-           "casadi_fabs": abs, "casadi_fmax": max, "casadi_fmin": min, "fh_finv": lambda x: 1.0 / x,
-           "fh_twice": lambda x: 2.0 * x, "sin": np.sin, "cos": np.cos}
+    ops = {**_OPS, "sin": np.sin, "cos": np.cos}
     for before, after in pairs:
         _same_results(before, after, ops, rng)
 
@@ -225,10 +239,7 @@ def test_sincos_routing_keeps_every_kernel_result(params, rng):
     fns = [e.function(params) for e in entries("arduino")]
     poly = sincos_poly(angle_half_width(fns))
     _, L = fixed_trig(fns, "arduino", True)  # fh_sincos returns L sin and L cos
-    ops = {"fh_fmul": lambda x, y: x * y, "fh_fadd": lambda x, y: x + y, "fh_fma": lambda x, y, z: x * y + z,
-           "casadi_sq": lambda x: x * x, "casadi_fabs": abs, "casadi_fmax": max, "casadi_fmin": min,
-           "fh_finv": lambda x: 1.0 / x, "fh_twice": lambda x: 2.0 * x,
-           "fh_sin": lambda x: L * poly.sin(x), "fh_cos": lambda x: L * poly.cos(x)}
+    ops = {**_OPS, "fh_sin": lambda x: L * poly.sin(x), "fh_cos": lambda x: L * poly.cos(x)}
     kern = re.compile(r"/\* (fhk_\w+):\(.*?\nstatic int casadi_f\d+\(.*?\n}\n", re.S)
     poly_k = {m.group(1): m.group(0) for m in kern.finditer(kernels_source(fns, "float", "arduino"))}
     routed = {m.group(1): m.group(0) for m in kern.finditer(kernels_source(fns, "float", "arduino", True))}

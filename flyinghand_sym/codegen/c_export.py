@@ -46,7 +46,7 @@ def kernel_function(sf: SymbolicFunction, target: str = "host", trig_calls: bool
     return to_casadi(sf, kernel_name(sf), target == "arduino", trig_calls and target == "arduino", trig_scale)
 
 
-FAST_FILES = ("fh_fmul.S", "fh_fadd.S", "fh_finv.S", "fh_mul24.inc")
+FAST_FILES = ("fh_fmul.S", "fh_fadd.S", "fh_finv.S", "fh_fcmp.S", "fh_mul24.inc")
 SINCOS_FILE = "fh_sincos.S"
 _MUL = re.compile(r"\((a\d+)\*(a\d+)\)")
 _ADD = re.compile(r"\((a\d+)\+(a\d+)\)")
@@ -57,6 +57,24 @@ _DIV = re.compile(r"\((a\d+)/(a\d+)\)")
 _SELECT = re.compile(r"\((a\d+)\?")
 _NOT = re.compile(r"\(!(a\d+)\)")
 _LOGIC = re.compile(r"\((a\d+)(\|\||&&)(a\d+)\)")
+_LT = re.compile(r"\((a\d+)<(a\d+)\)")
+_LE = re.compile(r"\((a\d+)<=(a\d+)\)")
+_MINMAX = re.compile(r"static casadi_real casadi_(fmax|fmin)\(casadi_real x, casadi_real y\) \{\n.*?\n\}\n", re.S)
+
+
+def nan_propagating_minmax(text: str, fast_float: bool) -> str:
+    """CasADi's casadi_fmax/casadi_fmin (C99 fmax/fmin: a NaN operand gives the other one) as the
+    maximum and minimum that return NaN when either operand is NaN, so that a NaN met by a clip reaches
+    the outputs, where the wrappers' finiteness test catches it, instead of leaving as a clipped value
+    (``fast_float``: through fh_fmax/fh_fmin of fh_fcmp.S)."""
+    def body(m):
+        op = m.group(1)
+        if fast_float:
+            ret = f"fh_{op}(x, y)"
+        else:
+            ret = f"(x != x || x {'>' if op == 'fmax' else '<'} y) ? x : y"
+        return f"static casadi_real casadi_{op}(casadi_real x, casadi_real y) {{\n  return {ret};\n}}\n"
+    return _MINMAX.sub(body, text)
 
 
 _STMT = re.compile(r"^(\s*)(a\d+)=(.*);$")
@@ -234,6 +252,8 @@ def fast_float_ops(text: str, fuse: bool = True, merge: bool = True) -> str:
     text = _SELECT.sub(r"(fh_nz(\1)?", text)
     text = _NOT.sub(r"(fh_nz(\1)?(casadi_real)0:(casadi_real)1)", text)
     text = _LOGIC.sub(r"(fh_nz(\1)\2fh_nz(\3))", text)
+    text = _LT.sub(r"fh_flt(\1,\2)", text)
+    text = _LE.sub(r"fh_fle(\1,\2)", text)
     if merge:
         text = merge_selects(text)
     if fuse:
@@ -243,6 +263,10 @@ def fast_float_ops(text: str, fuse: bool = True, merge: bool = True) -> str:
              "float fh_fadd(float a, float b); /* fh_fadd.S */\n"
              "float fh_twice(float x); /* fh_fadd.S: 2 x */\n"
              "float fh_finv(float x); /* fh_finv.S: 1 / x */\n"
+             "float fh_fmax(float x, float y); /* fh_fcmp.S: the maximum, NaN if either is NaN */\n"
+             "float fh_fmin(float x, float y); /* fh_fcmp.S: the minimum, NaN if either is NaN */\n"
+             "float fh_flt(float x, float y); /* fh_fcmp.S: x < y as 1 or 0 */\n"
+             "float fh_fle(float x, float y); /* fh_fcmp.S: x <= y as 1 or 0 */\n"
              "/* x != 0 on the float's bits (avr-gcc calls __nesf2 for it) */\n"
              "static inline unsigned char fh_nz(float x) {\n"
              "  union { float f; unsigned char b[4]; } u;\n"
@@ -312,7 +336,7 @@ def kernels_source(fns: list[SymbolicFunction], real: str, target: str, fast_flo
         cg.generate(tmp + os.sep)
         with open(os.path.join(tmp, "fh_kernels.c")) as fh:
             text = fh.read()
-    text = drop_null_checks(_strip_meta(text, [kernel_name(f) for f in fns]))
+    text = nan_propagating_minmax(drop_null_checks(_strip_meta(text, [kernel_name(f) for f in fns])), fast_float)
     if fixed:
         text = route_sincos(text, fns)
     return stamp("the catalogue (CasADi SX kernels)") + (fast_float_ops(text) if fast_float else text)
@@ -397,7 +421,8 @@ def _doc_comment(sf: SymbolicFunction, e: Entry, approx_trig: bool, fixed: tuple
         if p.name != "status":
             lines.append(f"@param[out] {p.name} [{p.size}] {p.doc}")
     st = f"{sf.output('status').doc}" if sf.has_status else "0 ok"
-    lines.append(f"@return {st}; {FH_ERR_NONFINITE} a non-finite result. On non-zero every output is zeroed.")
+    lines.append(f"@return {st}; {FH_ERR_NONFINITE} a non-finite input or result. On non-zero every output is "
+                 "zeroed.")
     if sf.status_doc:
         lines.append(f"        ({sf.status_doc})")
     if approx_trig and sf.angle_domain is not None:
@@ -431,13 +456,29 @@ def header_source(target: str, params: Params, guard: str, approx_trig: bool, fi
     return "".join(out)
 
 
-def wrappers_source(target: str, params: Params, header: str) -> str:
+def wrappers_source(target: str, params: Params, header: str, fast: bool = False) -> str:
+    """The public API: every input and output checked for finiteness (``fast``: by fh_finite of
+    fh_fcmp.S), the kernel's status, and the outputs zeroed on a non-zero status."""
     fns = [e.function(params) for e in entries(target)]
     out = [stamp("the catalogue (public API wrappers)"), f'#include "{header}"\n#include <math.h>\n\n']
     for sf in fns:
         out.append(f"int {kernel_name(sf)}(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);\n")
-    out.append("\nstatic int fh_finite_(const fh_real *x, int n) {\n"
-               "  int i;\n  for (i = 0; i < n; ++i) if (!isfinite(x[i])) return 0;\n  return 1;\n}\n\n"
+    if target == "arduino" and fast:
+        finite = ("unsigned char fh_finite(const float *x, unsigned char n); /* fh_fcmp.S */\n"
+                  "#define fh_finite_(x, n) fh_finite((x), (n))\n"
+                  "/* one float finite: its exponent bits (30..23) not all ones */\n"
+                  "static inline unsigned char fh_finite1_(float x) {\n"
+                  "  union { float f; unsigned char b[4]; } u;\n  u.f = x;\n"
+                  "  return (u.b[3] & 0x7F) != 0x7F || !(u.b[2] & 0x80);\n}\n\n")
+    elif target == "arduino":  # a float is infinite or NaN when its exponent bits (30..23) are all ones
+        finite = ("static int fh_finite_(const fh_real *x, int n) {\n"
+                  "  const unsigned char *b = (const unsigned char *)x;\n"
+                  "  for (; n > 0; --n, b += 4) if ((b[3] & 0x7F) == 0x7F && (b[2] & 0x80)) return 0;\n"
+                  "  return 1;\n}\n\n")
+    else:
+        finite = ("static int fh_finite_(const fh_real *x, int n) {\n"
+                  "  int i;\n  for (i = 0; i < n; ++i) if (!isfinite(x[i])) return 0;\n  return 1;\n}\n\n")
+    out.append("\n" + finite +
                "static void fh_zero_(fh_real *x, int n) {\n  int i;\n  for (i = 0; i < n; ++i) x[i] = 0;\n}\n\n")
     for sf in fns:
         body = [signature(sf) + " {\n", f"  const fh_real *arg[{len(sf.inputs)}];\n",
@@ -447,10 +488,14 @@ def wrappers_source(target: str, params: Params, header: str) -> str:
         for i, p in enumerate(sf.outputs):
             ref = "&status_" if p.name == "status" else p.name
             body.append(f"  res[{i}] = {ref};\n")
-        body.append(f"  st = {kernel_name(sf)}(arg, res, 0, 0, 0) ? {FH_ERR_NONFINITE} : (int)status_;\n")
+        one = "!fh_finite1_({})" if target == "arduino" and fast else "!fh_finite_(&{}, 1)"
+        inputs = " || ".join(one.format(p.name) if p.size == 1 else f"!fh_finite_({p.name}, {p.size})"
+                             for p in sf.inputs)
         outs = [p for p in sf.outputs if p.name != "status"]
         checks = " || ".join(f"!fh_finite_({p.name}, {p.size})" for p in outs)
-        body.append(f"  if (st == 0 && ({checks})) st = {FH_ERR_NONFINITE};\n")
+        body.append(f"  if ({inputs}) {{\n    st = {FH_ERR_NONFINITE};\n  }} else {{\n"
+                    f"    st = {kernel_name(sf)}(arg, res, 0, 0, 0) ? {FH_ERR_NONFINITE} : (int)status_;\n"
+                    f"    if (st == 0 && ({checks})) st = {FH_ERR_NONFINITE};\n  }}\n")
         body.append("  if (st != 0) {\n")
         for p in outs:
             body.append(f"    fh_zero_({p.name}, {p.size});\n")
@@ -475,7 +520,7 @@ def library_files(target: str, params: Params, approx_trig: bool | None = None,
     fixed = fixed_trig(fns, "arduino" if approx and target == "arduino" else "host", fast)
     out = {
         header: header_source(target, params, guard, approx, fixed),
-        "fh_api.c": wrappers_source(target, params, header),
+        "fh_api.c": wrappers_source(target, params, header, fast),
         "fh_kernels.c": kernels_source(fns, real, "arduino" if approx else "host", fast, fixed),
     }
     if fast:

@@ -39,8 +39,12 @@ int fh_delta_ik(const fh_real p_e_m[3], fh_real theta[3]) {
   arg[0] = p_e_m;
   res[0] = theta;
   res[1] = &status_;
-  st = fhk_delta_ik(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(theta, 3))) st = 100;
+  if (!fh_finite_(p_e_m, 3)) {
+    st = 100;
+  } else {
+    st = fhk_delta_ik(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(theta, 3))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(theta, 3);
   }
@@ -55,8 +59,12 @@ int fh_delta_fk(const fh_real theta[3], fh_real p_e_m[3]) {
   arg[0] = theta;
   res[0] = p_e_m;
   res[1] = &status_;
-  st = fhk_delta_fk(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(p_e_m, 3))) st = 100;
+  if (!fh_finite_(theta, 3)) {
+    st = 100;
+  } else {
+    st = fhk_delta_fk(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(p_e_m, 3))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(p_e_m, 3);
   }
@@ -71,8 +79,12 @@ int fh_delta_jacobian(const fh_real theta[3], fh_real J[9]) {
   arg[0] = theta;
   res[0] = J;
   res[1] = &status_;
-  st = fhk_delta_jacobian(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(J, 9))) st = 100;
+  if (!fh_finite_(theta, 3)) {
+    st = 100;
+  } else {
+    st = fhk_delta_jacobian(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(J, 9))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(J, 9);
   }
@@ -99,8 +111,12 @@ int fh_manipulator_control(const fh_real theta[3], const fh_real dtheta[3], cons
   res[2] = dp_e_m;
   res[3] = saturated;
   res[4] = &status_;
-  st = fhk_manipulator_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(tau, 3) || !fh_finite_(p_e_m, 3) || !fh_finite_(dp_e_m, 3) || !fh_finite_(saturated, 1))) st = 100;
+  if (!fh_finite_(theta, 3) || !fh_finite_(dtheta, 3) || !fh_finite_(p_ref, 3) || !fh_finite_(K, 3) || !fh_finite_(D, 3) || !fh_finite_(g_m, 3) || !fh_finite_(a_m, 3) || !fh_finite_(omega_m, 3) || !fh_finite_(domega_m, 3) || !fh_finite_(&m_payload, 1)) {
+    st = 100;
+  } else {
+    st = fhk_manipulator_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(tau, 3) || !fh_finite_(p_e_m, 3) || !fh_finite_(dp_e_m, 3) || !fh_finite_(saturated, 1))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(tau, 3);
     fh_zero_(p_e_m, 3);
@@ -123,8 +139,12 @@ int fh_gripper_control(fh_real s, fh_real ds, fh_real s_ref, fh_real K_h, fh_rea
   arg[5] = &T_ff;
   res[0] = tau_m;
   res[1] = saturated;
-  st = fhk_gripper_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(tau_m, 1) || !fh_finite_(saturated, 1))) st = 100;
+  if (!fh_finite_(&s, 1) || !fh_finite_(&ds, 1) || !fh_finite_(&s_ref, 1) || !fh_finite_(&K_h, 1) || !fh_finite_(&D_h, 1) || !fh_finite_(&T_ff, 1)) {
+    st = 100;
+  } else {
+    st = fhk_gripper_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(tau_m, 1) || !fh_finite_(saturated, 1))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(tau_m, 1);
     fh_zero_(saturated, 1);
@@ -141,8 +161,12 @@ int fh_delta_singularity(const fh_real theta[3], fh_real *parallel, fh_real *ser
   res[0] = parallel;
   res[1] = serial;
   res[2] = &status_;
-  st = fhk_delta_singularity(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(parallel, 1) || !fh_finite_(serial, 1))) st = 100;
+  if (!fh_finite_(theta, 3)) {
+    st = 100;
+  } else {
+    st = fhk_delta_singularity(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(parallel, 1) || !fh_finite_(serial, 1))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(parallel, 1);
     fh_zero_(serial, 1);
@@ -166,8 +190,12 @@ int fh_delta_base_wrench(const fh_real p_e_m[3], const fh_real dp_e_m[3], const 
   arg[8] = M_ext;
   res[0] = f_man_m;
   res[1] = M_man_m;
-  st = fhk_delta_base_wrench(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(f_man_m, 3) || !fh_finite_(M_man_m, 3))) st = 100;
+  if (!fh_finite_(p_e_m, 3) || !fh_finite_(dp_e_m, 3) || !fh_finite_(ddp_e_m, 3) || !fh_finite_(g_m, 3) || !fh_finite_(a_m, 3) || !fh_finite_(omega_m, 3) || !fh_finite_(domega_m, 3) || !fh_finite_(f_ext, 3) || !fh_finite_(M_ext, 3)) {
+    st = 100;
+  } else {
+    st = fhk_delta_base_wrench(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(f_man_m, 3) || !fh_finite_(M_man_m, 3))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(f_man_m, 3);
     fh_zero_(M_man_m, 3);
@@ -194,8 +222,12 @@ int fh_delta_forward_dynamics(const fh_real theta[3], const fh_real dtheta[3], c
   res[2] = dp_e_m;
   res[3] = f_act;
   res[4] = &status_;
-  st = fhk_delta_forward_dynamics(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(ddtheta, 3) || !fh_finite_(p_e_m, 3) || !fh_finite_(dp_e_m, 3) || !fh_finite_(f_act, 3))) st = 100;
+  if (!fh_finite_(theta, 3) || !fh_finite_(dtheta, 3) || !fh_finite_(tau, 3) || !fh_finite_(g_m, 3) || !fh_finite_(a_m, 3) || !fh_finite_(omega_m, 3) || !fh_finite_(domega_m, 3) || !fh_finite_(&m_payload, 1) || !fh_finite_(f_ext, 3)) {
+    st = 100;
+  } else {
+    st = fhk_delta_forward_dynamics(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(ddtheta, 3) || !fh_finite_(p_e_m, 3) || !fh_finite_(dp_e_m, 3) || !fh_finite_(f_act, 3))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(ddtheta, 3);
     fh_zero_(p_e_m, 3);
@@ -212,8 +244,12 @@ int fh_quad_mixer(const fh_real f[4], fh_real wrench[4]) {
   int st;
   arg[0] = f;
   res[0] = wrench;
-  st = fhk_quad_mixer(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(wrench, 4))) st = 100;
+  if (!fh_finite_(f, 4)) {
+    st = 100;
+  } else {
+    st = fhk_quad_mixer(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(wrench, 4))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(wrench, 4);
   }
@@ -228,8 +264,12 @@ int fh_quad_allocate(const fh_real wrench[4], fh_real f[4], fh_real *saturation)
   arg[0] = wrench;
   res[0] = f;
   res[1] = saturation;
-  st = fhk_quad_allocate(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(f, 4) || !fh_finite_(saturation, 1))) st = 100;
+  if (!fh_finite_(wrench, 4)) {
+    st = 100;
+  } else {
+    st = fhk_quad_allocate(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(f, 4) || !fh_finite_(saturation, 1))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(f, 4);
     fh_zero_(saturation, 1);
@@ -250,8 +290,12 @@ int fh_quad_dynamics(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_re
   arg[5] = f_man_m;
   arg[6] = M_man_m;
   res[0] = xdot;
-  st = fhk_quad_dynamics(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(xdot, 13))) st = 100;
+  if (!fh_finite_(p_b_i, 3) || !fh_finite_(v_b_i, 3) || !fh_finite_(q_b_i, 4) || !fh_finite_(omega_b, 3) || !fh_finite_(f, 4) || !fh_finite_(f_man_m, 3) || !fh_finite_(M_man_m, 3)) {
+    st = 100;
+  } else {
+    st = fhk_quad_dynamics(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(xdot, 13))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(xdot, 13);
   }
@@ -274,8 +318,12 @@ int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real
   res[1] = R_des;
   res[2] = u_uav;
   res[3] = &status_;
-  st = fhk_uav_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(thrust, 1) || !fh_finite_(R_des, 9) || !fh_finite_(u_uav, 3))) st = 100;
+  if (!fh_finite_(p_b_i, 3) || !fh_finite_(v_b_i, 3) || !fh_finite_(p_ref, 3) || !fh_finite_(K, 3) || !fh_finite_(D, 3) || !fh_finite_(&yaw_ref, 1) || !fh_finite_(&state, 1)) {
+    st = 100;
+  } else {
+    st = fhk_uav_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(thrust, 1) || !fh_finite_(R_des, 9) || !fh_finite_(u_uav, 3))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(thrust, 1);
     fh_zero_(R_des, 9);
@@ -296,8 +344,12 @@ int fh_attitude_control(const fh_real q_b_i[4], const fh_real omega_b[3], const 
   arg[4] = K_w;
   res[0] = M_p;
   res[1] = e_R;
-  st = fhk_attitude_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(M_p, 3) || !fh_finite_(e_R, 3))) st = 100;
+  if (!fh_finite_(q_b_i, 4) || !fh_finite_(omega_b, 3) || !fh_finite_(R_des, 9) || !fh_finite_(K_R, 3) || !fh_finite_(K_w, 3)) {
+    st = 100;
+  } else {
+    st = fhk_attitude_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(M_p, 3) || !fh_finite_(e_R, 3))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(M_p, 3);
     fh_zero_(e_R, 3);
@@ -314,8 +366,12 @@ int fh_contact_force(fh_real penetration, fh_real penetration_rate, const fh_rea
   arg[1] = &penetration_rate;
   arg[2] = v_t;
   res[0] = f_c;
-  st = fhk_contact_force(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(f_c, 3))) st = 100;
+  if (!fh_finite_(&penetration, 1) || !fh_finite_(&penetration_rate, 1) || !fh_finite_(v_t, 2)) {
+    st = 100;
+  } else {
+    st = fhk_contact_force(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(f_c, 3))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(f_c, 3);
   }
@@ -331,8 +387,12 @@ int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]
   arg[1] = n_c;
   res[0] = G;
   res[1] = &status_;
-  st = fhk_grasp_matrix(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(G, 126))) st = 100;
+  if (!fh_finite_(p_c, 21) || !fh_finite_(n_c, 21)) {
+    st = 100;
+  } else {
+    st = fhk_grasp_matrix(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(G, 126))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(G, 126);
   }
@@ -360,8 +420,12 @@ int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real
   res[5] = f_obj;
   res[6] = M_obj;
   res[7] = M_hand;
-  st = fhk_gripper_dynamics(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(dds, 1) || !fh_finite_(ddq, 6) || !fh_finite_(tension, 1) || !fh_finite_(penetration, 7) || !fh_finite_(f_n, 7) || !fh_finite_(f_obj, 3) || !fh_finite_(M_obj, 3) || !fh_finite_(M_hand, 3))) st = 100;
+  if (!fh_finite_(&s, 1) || !fh_finite_(&ds, 1) || !fh_finite_(q, 6) || !fh_finite_(dq, 6) || !fh_finite_(&tau_m, 1) || !fh_finite_(c_o, 3) || !fh_finite_(dc_o, 3) || !fh_finite_(w_o, 3)) {
+    st = 100;
+  } else {
+    st = fhk_gripper_dynamics(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(dds, 1) || !fh_finite_(ddq, 6) || !fh_finite_(tension, 1) || !fh_finite_(penetration, 7) || !fh_finite_(f_n, 7) || !fh_finite_(f_obj, 3) || !fh_finite_(M_obj, 3) || !fh_finite_(M_hand, 3))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(dds, 1);
     fh_zero_(ddq, 6);

@@ -20,7 +20,7 @@ typedef double fh_real;
  *
  * @param[in]  p_e_m [3] end-effector position p_e_m in F_m (m)
  * @param[out] theta [3] joint angles theta_1..3, elbow-out branch (rad)
- * @return 0 ok; 1 out of reach; 2 beyond a joint stop; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 1 out of reach; 2 beyond a joint stop; 100 a non-finite input or result. On non-zero every output is zeroed.
  *         (1: unreachable (an arm cannot reach); 2: the solution lies beyond theta_min/theta_max)
  */
 int fh_delta_ik(const fh_real p_e_m[3], fh_real theta[3]);
@@ -31,7 +31,7 @@ int fh_delta_ik(const fh_real p_e_m[3], fh_real theta[3]);
  *
  * @param[in]  theta [3] joint angles (rad)
  * @param[out] p_e_m [3] end-effector position in F_m, working-side branch (m)
- * @return 0 ok; 1 no assembly; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 1 no assembly; 100 a non-finite input or result. On non-zero every output is zeroed.
  *         (1: the forearms cannot close (no assembly))
  */
 int fh_delta_fk(const fh_real theta[3], fh_real p_e_m[3]);
@@ -42,7 +42,7 @@ int fh_delta_fk(const fh_real theta[3], fh_real p_e_m[3]);
  *
  * @param[in]  theta [3] joint angles (rad)
  * @param[out] J [9] Jacobian p_e_m' = J theta' (m/rad), 3x3 column-major
- * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite input or result. On non-zero every output is zeroed.
  *         (1: no assembly; 2: |det A|/L_f^3 below manipulator.singularity_tolerance)
  */
 int fh_delta_jacobian(const fh_real theta[3], fh_real J[9]);
@@ -65,7 +65,7 @@ int fh_delta_jacobian(const fh_real theta[3], fh_real J[9]);
  * @param[out] p_e_m [3] effector position from FK (m)
  * @param[out] dp_e_m [3] effector velocity J theta' (m/s)
  * @param[out] saturated [1] 1 if a torque was clipped, else 0
- * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite input or result. On non-zero every output is zeroed.
  *         (1: no assembly; 2: parallel singularity (outputs zeroed))
  */
 int fh_manipulator_control(const fh_real theta[3], const fh_real dtheta[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], const fh_real g_m[3], const fh_real a_m[3], const fh_real omega_m[3], const fh_real domega_m[3], fh_real m_payload, fh_real tau[3], fh_real p_e_m[3], fh_real dp_e_m[3], fh_real *saturated);
@@ -82,7 +82,7 @@ int fh_manipulator_control(const fh_real theta[3], const fh_real dtheta[3], cons
  * @param[in]  T_ff [1] feed-forward tendon tension, e.g. holding the object's weight (N)
  * @param[out] tau_m [1] motor torque, clipped to +-max_motor_torque (N*m)
  * @param[out] saturated [1] 1 if the torque was clipped
- * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
 int fh_gripper_control(fh_real s, fh_real ds, fh_real s_ref, fh_real K_h, fh_real D_h, fh_real T_ff, fh_real *tau_m, fh_real *saturated);
 
@@ -93,7 +93,7 @@ int fh_gripper_control(fh_real s, fh_real ds, fh_real s_ref, fh_real K_h, fh_rea
  * @param[in]  theta [3] joint angles (rad)
  * @param[out] parallel [1] det A / L_f^3 (-), 0 at a parallel singularity
  * @param[out] serial [1] prod beta_k / (L_u L_f)^3 (-), 0 at a serial singularity
- * @return 0 ok; 1 no assembly; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 1 no assembly; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
 int fh_delta_singularity(const fh_real theta[3], fh_real *parallel, fh_real *serial);
 
@@ -112,7 +112,7 @@ int fh_delta_singularity(const fh_real theta[3], fh_real *parallel, fh_real *ser
  * @param[in]  M_ext [3] external moment on the effector, in F_m (N*m)
  * @param[out] f_man_m [3] force the manipulator exerts on the UAV at the base, in F_m (N)
  * @param[out] M_man_m [3] moment about the F_m origin on the UAV, in F_m (N*m)
- * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
 int fh_delta_base_wrench(const fh_real p_e_m[3], const fh_real dp_e_m[3], const fh_real ddp_e_m[3], const fh_real g_m[3], const fh_real a_m[3], const fh_real omega_m[3], const fh_real domega_m[3], const fh_real f_ext[3], const fh_real M_ext[3], fh_real f_man_m[3], fh_real M_man_m[3]);
 
@@ -133,7 +133,7 @@ int fh_delta_base_wrench(const fh_real p_e_m[3], const fh_real dp_e_m[3], const 
  * @param[out] p_e_m [3] effector position (m)
  * @param[out] dp_e_m [3] effector velocity (m/s)
  * @param[out] f_act [3] force the arms apply to the effector, J^-T tau, in F_m (N); the base feels -f_act at the effector point
- * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
 int fh_delta_forward_dynamics(const fh_real theta[3], const fh_real dtheta[3], const fh_real tau[3], const fh_real g_m[3], const fh_real a_m[3], const fh_real omega_m[3], const fh_real domega_m[3], fh_real m_payload, const fh_real f_ext[3], fh_real ddtheta[3], fh_real p_e_m[3], fh_real dp_e_m[3], fh_real f_act[3]);
 
@@ -143,7 +143,7 @@ int fh_delta_forward_dynamics(const fh_real theta[3], const fh_real dtheta[3], c
  *
  * @param[in]  f [4] rotor thrusts f_1..f_4 (N)
  * @param[out] wrench [4] total thrust f_p (N) and torques M_x, M_y, M_z (N*m) in F_b
- * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
 int fh_quad_mixer(const fh_real f[4], fh_real wrench[4]);
 
@@ -154,7 +154,7 @@ int fh_quad_mixer(const fh_real f[4], fh_real wrench[4]);
  * @param[in]  wrench [4] desired f_p (N), M_x, M_y, M_z (N*m)
  * @param[out] f [4] rotor thrusts within [min_rotor_thrust, max_rotor_thrust] (N)
  * @param[out] saturation [1] bit 1: yaw torque reduced, 2: roll/pitch reduced, 4: thrust clipped
- * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
 int fh_quad_allocate(const fh_real wrench[4], fh_real f[4], fh_real *saturation);
 
@@ -170,7 +170,7 @@ int fh_quad_allocate(const fh_real wrench[4], fh_real f[4], fh_real *saturation)
  * @param[in]  f_man_m [3] force of the manipulator on the UAV at the F_m origin, in F_m (N)
  * @param[in]  M_man_m [3] moment of the manipulator on the UAV, in F_m (N*m)
  * @param[out] xdot [13] [p', v', q', omega'] (m/s, m/s^2, 1/s, rad/s^2)
- * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
 int fh_quad_dynamics(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real q_b_i[4], const fh_real omega_b[3], const fh_real f[4], const fh_real f_man_m[3], const fh_real M_man_m[3], fh_real xdot[13]);
 
@@ -188,7 +188,7 @@ int fh_quad_dynamics(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_re
  * @param[out] thrust [1] total thrust f_p (N)
  * @param[out] R_des [9] desired attitude R_b_i, 3x3 column-major
  * @param[out] u_uav [3] impedance force u_uav in F_i (N)
- * @return 0 ok; 1 no thrust direction (free fall asked); 2 yaw undefined; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 1 no thrust direction (free fall asked); 2 yaw undefined; 100 a non-finite input or result. On non-zero every output is zeroed.
  *         (1: u_uav - m g e_z = 0 leaves no thrust direction; 2: the thrust axis is along the yaw heading)
  */
 int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], fh_real yaw_ref, fh_real state, fh_real *thrust, fh_real R_des[9], fh_real u_uav[3]);
@@ -204,7 +204,7 @@ int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real
  * @param[in]  K_w [3] rate damping per body axis (N*m*s/rad)
  * @param[out] M_p [3] control torque M_p in F_b (N*m)
  * @param[out] e_R [3] attitude error vee(R_d^T R - R^T R_d)/2 (-)
- * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
 int fh_attitude_control(const fh_real q_b_i[4], const fh_real omega_b[3], const fh_real R_des[9], const fh_real K_R[3], const fh_real K_w[3], fh_real M_p[3], fh_real e_R[3]);
 
@@ -216,7 +216,7 @@ int fh_attitude_control(const fh_real q_b_i[4], const fh_real omega_b[3], const 
  * @param[in]  penetration_rate [1] d' (m/s), > 0 approaching
  * @param[in]  v_t [2] sliding velocity of the phalanx over the surface, in (t1, t2) (m/s)
  * @param[out] f_c [3] force of the hand on the object in the contact frame (t1, t2, n) (N)
- * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
 int fh_contact_force(fh_real penetration, fh_real penetration_rate, const fh_real v_t[2], fh_real f_c[3]);
 
@@ -227,7 +227,7 @@ int fh_contact_force(fh_real penetration, fh_real penetration_rate, const fh_rea
  * @param[in]  p_c [21] positions of the 7 contacts in F_o (m), 3 per contact
  * @param[in]  n_c [21] inward surface normals at the contacts in F_o (normalised inside), 3 per contact
  * @param[out] G [126] grasp matrix 6 x 21, column-major: object wrench = G f_c
- * @return 0 ok; 1 a normal of zero length; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 1 a normal of zero length; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
 int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]);
 
@@ -251,7 +251,7 @@ int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]
  * @param[out] f_obj [3] force of the hand on the object, in F_e (N)
  * @param[out] M_obj [3] moment of the hand on the object about its centre, in F_e (N*m)
  * @param[out] M_hand [3] moment of the object on the hand about the F_e origin, in F_e (N*m)
- * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
 int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real dq[6], fh_real tau_m, const fh_real c_o[3], const fh_real dc_o[3], const fh_real w_o[3], fh_real *dds, fh_real ddq[6], fh_real *tension, fh_real penetration[7], fh_real f_n[7], fh_real f_obj[3], fh_real M_obj[3], fh_real M_hand[3]);
 

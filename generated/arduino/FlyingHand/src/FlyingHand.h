@@ -20,7 +20,7 @@ typedef float fh_real;
  *
  * @param[in]  p_e_m [3] end-effector position p_e_m in F_m (m)
  * @param[out] theta [3] joint angles theta_1..3, elbow-out branch (rad)
- * @return 0 ok; 1 out of reach; 2 beyond a joint stop; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 1 out of reach; 2 beyond a joint stop; 100 a non-finite input or result. On non-zero every output is zeroed.
  *         (1: unreachable (an arm cannot reach); 2: the solution lies beyond theta_min/theta_max)
  */
 int fh_delta_ik(const fh_real p_e_m[3], fh_real theta[3]);
@@ -31,7 +31,7 @@ int fh_delta_ik(const fh_real p_e_m[3], fh_real theta[3]);
  *
  * @param[in]  theta [3] joint angles (rad)
  * @param[out] p_e_m [3] end-effector position in F_m, working-side branch (m)
- * @return 0 ok; 1 no assembly; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 1 no assembly; 100 a non-finite input or result. On non-zero every output is zeroed.
  *         (1: the forearms cannot close (no assembly))
  *         3: theta outside [-1.1472, 1.6708] rad (beyond a stop by more than 0.1 rad: a sensor fault).
  * This build evaluates sin/cos of theta by polynomials in fixed point (fh_sincos.S) with proven |error| <= 8.09e-07 (sin), 6.26e-07 (cos) on that interval.
@@ -44,7 +44,7 @@ int fh_delta_fk(const fh_real theta[3], fh_real p_e_m[3]);
  *
  * @param[in]  theta [3] joint angles (rad)
  * @param[out] J [9] Jacobian p_e_m' = J theta' (m/rad), 3x3 column-major
- * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite input or result. On non-zero every output is zeroed.
  *         (1: no assembly; 2: |det A|/L_f^3 below manipulator.singularity_tolerance)
  *         3: theta outside [-1.1472, 1.6708] rad (beyond a stop by more than 0.1 rad: a sensor fault).
  * This build evaluates sin/cos of theta by polynomials in fixed point (fh_sincos.S) with proven |error| <= 8.09e-07 (sin), 6.26e-07 (cos) on that interval.
@@ -69,7 +69,7 @@ int fh_delta_jacobian(const fh_real theta[3], fh_real J[9]);
  * @param[out] p_e_m [3] effector position from FK (m)
  * @param[out] dp_e_m [3] effector velocity J theta' (m/s)
  * @param[out] saturated [1] 1 if a torque was clipped, else 0
- * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite input or result. On non-zero every output is zeroed.
  *         (1: no assembly; 2: parallel singularity (outputs zeroed))
  *         3: theta outside [-1.1472, 1.6708] rad (beyond a stop by more than 0.1 rad: a sensor fault).
  * This build evaluates sin/cos of theta by polynomials in fixed point (fh_sincos.S) with proven |error| <= 8.09e-07 (sin), 6.26e-07 (cos) on that interval.
@@ -88,7 +88,7 @@ int fh_manipulator_control(const fh_real theta[3], const fh_real dtheta[3], cons
  * @param[in]  T_ff [1] feed-forward tendon tension, e.g. holding the object's weight (N)
  * @param[out] tau_m [1] motor torque, clipped to +-max_motor_torque (N*m)
  * @param[out] saturated [1] 1 if the torque was clipped
- * @return 0 ok; 100 a non-finite result. On non-zero every output is zeroed.
+ * @return 0 ok; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
 int fh_gripper_control(fh_real s, fh_real ds, fh_real s_ref, fh_real K_h, fh_real D_h, fh_real T_ff, fh_real *tau_m, fh_real *saturated);
 

@@ -9,10 +9,13 @@ int fhk_delta_jacobian(const fh_real** arg, fh_real** res, int* iw, fh_real* w, 
 int fhk_manipulator_control(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 int fhk_gripper_control(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 
-static int fh_finite_(const fh_real *x, int n) {
-  int i;
-  for (i = 0; i < n; ++i) if (!isfinite(x[i])) return 0;
-  return 1;
+unsigned char fh_finite(const float *x, unsigned char n); /* fh_fcmp.S */
+#define fh_finite_(x, n) fh_finite((x), (n))
+/* one float finite: its exponent bits (30..23) not all ones */
+static inline unsigned char fh_finite1_(float x) {
+  union { float f; unsigned char b[4]; } u;
+  u.f = x;
+  return (u.b[3] & 0x7F) != 0x7F || !(u.b[2] & 0x80);
 }
 
 static void fh_zero_(fh_real *x, int n) {
@@ -28,8 +31,12 @@ int fh_delta_ik(const fh_real p_e_m[3], fh_real theta[3]) {
   arg[0] = p_e_m;
   res[0] = theta;
   res[1] = &status_;
-  st = fhk_delta_ik(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(theta, 3))) st = 100;
+  if (!fh_finite_(p_e_m, 3)) {
+    st = 100;
+  } else {
+    st = fhk_delta_ik(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(theta, 3))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(theta, 3);
   }
@@ -44,8 +51,12 @@ int fh_delta_fk(const fh_real theta[3], fh_real p_e_m[3]) {
   arg[0] = theta;
   res[0] = p_e_m;
   res[1] = &status_;
-  st = fhk_delta_fk(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(p_e_m, 3))) st = 100;
+  if (!fh_finite_(theta, 3)) {
+    st = 100;
+  } else {
+    st = fhk_delta_fk(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(p_e_m, 3))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(p_e_m, 3);
   }
@@ -60,8 +71,12 @@ int fh_delta_jacobian(const fh_real theta[3], fh_real J[9]) {
   arg[0] = theta;
   res[0] = J;
   res[1] = &status_;
-  st = fhk_delta_jacobian(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(J, 9))) st = 100;
+  if (!fh_finite_(theta, 3)) {
+    st = 100;
+  } else {
+    st = fhk_delta_jacobian(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(J, 9))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(J, 9);
   }
@@ -88,8 +103,12 @@ int fh_manipulator_control(const fh_real theta[3], const fh_real dtheta[3], cons
   res[2] = dp_e_m;
   res[3] = saturated;
   res[4] = &status_;
-  st = fhk_manipulator_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(tau, 3) || !fh_finite_(p_e_m, 3) || !fh_finite_(dp_e_m, 3) || !fh_finite_(saturated, 1))) st = 100;
+  if (!fh_finite_(theta, 3) || !fh_finite_(dtheta, 3) || !fh_finite_(p_ref, 3) || !fh_finite_(K, 3) || !fh_finite_(D, 3) || !fh_finite_(g_m, 3) || !fh_finite_(a_m, 3) || !fh_finite_(omega_m, 3) || !fh_finite_(domega_m, 3) || !fh_finite1_(m_payload)) {
+    st = 100;
+  } else {
+    st = fhk_manipulator_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(tau, 3) || !fh_finite_(p_e_m, 3) || !fh_finite_(dp_e_m, 3) || !fh_finite_(saturated, 1))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(tau, 3);
     fh_zero_(p_e_m, 3);
@@ -112,8 +131,12 @@ int fh_gripper_control(fh_real s, fh_real ds, fh_real s_ref, fh_real K_h, fh_rea
   arg[5] = &T_ff;
   res[0] = tau_m;
   res[1] = saturated;
-  st = fhk_gripper_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
-  if (st == 0 && (!fh_finite_(tau_m, 1) || !fh_finite_(saturated, 1))) st = 100;
+  if (!fh_finite1_(s) || !fh_finite1_(ds) || !fh_finite1_(s_ref) || !fh_finite1_(K_h) || !fh_finite1_(D_h) || !fh_finite1_(T_ff)) {
+    st = 100;
+  } else {
+    st = fhk_gripper_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(tau_m, 1) || !fh_finite_(saturated, 1))) st = 100;
+  }
   if (st != 0) {
     fh_zero_(tau_m, 1);
     fh_zero_(saturated, 1);

@@ -46,6 +46,10 @@ float fh_fma(float a, float b, float c); /* fh_fmul.S: a b + c */
 float fh_fadd(float a, float b); /* fh_fadd.S */
 float fh_twice(float x); /* fh_fadd.S: 2 x */
 float fh_finv(float x); /* fh_finv.S: 1 / x */
+float fh_fmax(float x, float y); /* fh_fcmp.S: the maximum, NaN if either is NaN */
+float fh_fmin(float x, float y); /* fh_fcmp.S: the minimum, NaN if either is NaN */
+float fh_flt(float x, float y); /* fh_fcmp.S: x < y as 1 or 0 */
+float fh_fle(float x, float y); /* fh_fcmp.S: x <= y as 1 or 0 */
 /* x != 0 on the float's bits (avr-gcc calls __nesf2 for it) */
 static inline unsigned char fh_nz(float x) {
   union { float f; unsigned char b[4]; } u;
@@ -57,21 +61,11 @@ fh_sincos_t fh_sincos(float x); /* fh_sincos.S: sin and cos of a joint angle */
 static casadi_real casadi_sq(casadi_real x) { return fh_fmul(x,x);}
 
 static casadi_real casadi_fmax(casadi_real x, casadi_real y) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x>y ? x : y;
-#else
-  return fmax(x, y);
-#endif
+  return fh_fmax(x, y);
 }
 
 static casadi_real casadi_fmin(casadi_real x, casadi_real y) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x<y ? x : y;
-#else
-  return fmin(x, y);
-#endif
+  return fh_fmin(x, y);
 }
 
 static casadi_real casadi_fabs(casadi_real x) {
@@ -110,7 +104,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a14=casadi_fmax(a13,a05);
   a14=sqrt(a14);
   a15=fh_fmul(a04,a14);
-  a16=(a13<=a09);
+  a16=fh_fle(a13,a09);
   a17=1.;
   a18=(fh_nz(a16)?a17:0);
   a16=(fh_nz(a16)?(casadi_real)0:(casadi_real)1);
@@ -177,17 +171,17 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   res[0][2]=a19;
   a05=casadi_fmin(a05,a15);
   a05=casadi_fmin(a05,a07);
-  a05=(a05<a13);
+  a05=fh_flt(a05,a13);
   a17=(fh_nz(a05)?a17:0);
   a05=(fh_nz(a05)?(casadi_real)0:(casadi_real)1);
   a13=1.5708009999999999e+00;
   a07=casadi_fmax(a12,a14);
   a07=casadi_fmax(a07,a19);
-  a13=(a13<a07);
+  a13=fh_flt(a13,a07);
   a12=casadi_fmin(a12,a14);
   a12=casadi_fmin(a12,a19);
   a19=-1.0472010000000000e+00;
-  a12=(a12<a19);
+  a12=fh_flt(a12,a19);
   a13=(fh_nz(a13)||fh_nz(a12));
   a12=2.;
   a13=(fh_nz(a13)?a12:0);
@@ -229,7 +223,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a05=fh_fmul(a15,a06);
   a14=fh_fma(a01,a10,-a05);
   a05=casadi_fabs(a14);
-  a09=(a00<=a05);
+  a09=fh_fle(a00,a05);
   a14=fh_finv(a14);
   a14=(fh_nz(a09)?a14:0);
   a09=(fh_nz(a09)?(casadi_real)0:(casadi_real)1);
@@ -281,17 +275,17 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a10=casadi_fmin(a11,a07);
   a10=casadi_fmin(a10,a03);
   a14=-1.1472000000000000e+00;
-  a10=(a10<a14);
+  a10=fh_flt(a10,a14);
   a14=1.6708000000000001e+00;
   a11=casadi_fmax(a11,a07);
   a11=casadi_fmax(a11,a03);
-  a14=(a14<a11);
+  a14=fh_flt(a14,a11);
   a10=(fh_nz(a10)||fh_nz(a14));
   a14=3.;
   a14=(fh_nz(a10)?a14:0);
   a10=(fh_nz(a10)?(casadi_real)0:(casadi_real)1);
-  a02=(a02<a15);
-  a05=(a05<a00);
+  a02=fh_flt(a02,a15);
+  a05=fh_flt(a05,a00);
   a02=(fh_nz(a02)||fh_nz(a05));
   a02=(fh_nz(a02)?a08:0);
   a14=(fh_nz(a10)?a02:a14);
@@ -333,7 +327,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a18=fh_fmul(a16,a17);
   a14=fh_fma(a01,a10,-a18);
   a18=casadi_fabs(a14);
-  a19=(a00<=a18);
+  a19=fh_fle(a00,a18);
   a20=fh_finv(a14);
   a20=(fh_nz(a19)?a20:0);
   a19=(fh_nz(a19)?(casadi_real)0:(casadi_real)1);
@@ -391,7 +385,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a31=fh_fma(a26,a02,a31);
   a14=fh_fmul(a14,a31);
   a14=casadi_fabs(a14);
-  a29=(a30<=a14);
+  a29=fh_fle(a30,a14);
   a31=fh_finv(a31);
   a31=(fh_nz(a29)?a31:0);
   a29=(fh_nz(a29)?(casadi_real)0:(casadi_real)1);
@@ -446,21 +440,21 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a31=casadi_fmin(a11,a07);
   a31=casadi_fmin(a31,a03);
   a26=-1.1472000000000000e+00;
-  a31=(a31<a26);
+  a31=fh_flt(a31,a26);
   a26=1.6708000000000001e+00;
   a11=casadi_fmax(a11,a07);
   a11=casadi_fmax(a11,a03);
-  a26=(a26<a11);
+  a26=fh_flt(a26,a11);
   a31=(fh_nz(a31)||fh_nz(a26));
   a26=3.;
   a26=(fh_nz(a31)?a26:0);
   a31=(fh_nz(a31)?(casadi_real)0:(casadi_real)1);
-  a27=(a27<a19);
-  a18=(a18<a00);
+  a27=fh_flt(a27,a19);
+  a18=fh_flt(a18,a00);
   a27=(fh_nz(a27)||fh_nz(a18));
   a23=(fh_nz(a27)?a23:0);
   a27=(fh_nz(a27)?(casadi_real)0:(casadi_real)1);
-  a14=(a14<a30);
+  a14=fh_flt(a14,a30);
   a30=2.;
   a14=(fh_nz(a14)?a30:0);
   a23=(fh_nz(a27)?a14:a23);
@@ -507,7 +501,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a21=fh_fmul(a19,a20);
   a17=fh_fma(a04,a13,-a21);
   a21=casadi_fabs(a17);
-  a22=(a03<=a21);
+  a22=fh_fle(a03,a21);
   a23=fh_finv(a17);
   a23=(fh_nz(a22)?a23:0);
   a22=(fh_nz(a22)?(casadi_real)0:(casadi_real)1);
@@ -561,7 +555,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a33=fh_fma(a28,a05,a33);
   a17=fh_fmul(a17,a33);
   a17=casadi_fabs(a17);
-  a32=(a22<=a17);
+  a32=fh_fle(a22,a17);
   a33=fh_finv(a33);
   a33=(fh_nz(a32)?a33:0);
   a32=(fh_nz(a32)?(casadi_real)0:(casadi_real)1);
@@ -694,27 +688,27 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a15=casadi_fmax(a15,a08);
   a41=casadi_fabs(a41);
   a15=casadi_fmax(a15,a41);
-  a00=(a00<a15);
+  a00=fh_flt(a00,a15);
   a00=(fh_nz(a00)?a25:0);
   res[3][0]=a00;
   a00=casadi_fmin(a14,a10);
   a00=casadi_fmin(a00,a06);
   a15=-1.1472000000000000e+00;
-  a00=(a00<a15);
+  a00=fh_flt(a00,a15);
   a15=1.6708000000000001e+00;
   a14=casadi_fmax(a14,a10);
   a14=casadi_fmax(a14,a06);
-  a15=(a15<a14);
+  a15=fh_flt(a15,a14);
   a00=(fh_nz(a00)||fh_nz(a15));
   a15=3.;
   a15=(fh_nz(a00)?a15:0);
   a00=(fh_nz(a00)?(casadi_real)0:(casadi_real)1);
-  a29=(a29<a02);
-  a21=(a21<a03);
+  a29=fh_flt(a29,a02);
+  a21=fh_flt(a21,a03);
   a29=(fh_nz(a29)||fh_nz(a21));
   a25=(fh_nz(a29)?a25:0);
   a29=(fh_nz(a29)?(casadi_real)0:(casadi_real)1);
-  a17=(a17<a22);
+  a17=fh_flt(a17,a22);
   a22=2.;
   a17=(fh_nz(a17)?a22:0);
   a25=(fh_nz(a29)?a17:a25);
@@ -747,7 +741,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a1=casadi_fmin(a0,a1);
   res[0][0]=a1;
   a2=casadi_fabs(a2);
-  a0=(a0<a2);
+  a0=fh_flt(a0,a2);
   a2=1.;
   a0=(fh_nz(a0)?a2:0);
   res[1][0]=a0;
