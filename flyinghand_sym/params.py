@@ -283,6 +283,11 @@ def _cross_checks(p: Params) -> None:
     d = p.manipulator
     if d.theta_min >= d.theta_max:
         raise ParameterError(f"manipulator.theta_min = {d.theta_min}: must be < manipulator.theta_max = {d.theta_max} (rad)")
+    f = p.firmware
+    if f.loop_rate > f.cpu_frequency / 1000:
+        raise ParameterError(
+            f"firmware.loop_rate = {f.loop_rate:g}: must be <= firmware.cpu_frequency / 1000 = {f.cpu_frequency / 1000:g} "
+            "(Hz; a control step takes well over 1,000 cycles)")
     if p.verify.max_payload < (p.payload.gripper_mass + p.payload.object_mass) * (1 - 1e-12):
         raise ParameterError(
             f"verify.max_payload = {p.verify.max_payload}: must be >= payload.gripper_mass + payload.object_mass = "
