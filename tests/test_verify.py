@@ -238,3 +238,22 @@ def test_gripper_verification_and_the_grasp_lps(params):
     touching = np.zeros(7, bool)
     touching[:2] = True
     assert not force_closure(G, touching, mu)["force_closure"]
+
+
+@pytest.mark.parametrize("wn", [1e6, 0.05])
+def test_step_plot_covers_a_loop_far_faster_or_slower_than_the_sampling(wn):
+    """The force-step plot of a loop whose natural frequency is far above the loop rate (its whole
+    continuous response inside one sample, which once left a single sample for the sampled step and
+    raised inside python-control) or far below it: it is drawn."""
+    import tomllib
+
+    from flyinghand_sym.params import default_toml_text, params_from_dict
+    from flyinghand_sym.verify.gripper import verify_gripper
+    from flyinghand_sym.verify.report import loop_plots
+
+    d = tomllib.loads(default_toml_text())
+    d["gains"]["gripper"]["natural_frequency"]["value"] = wn
+    r = verify_gripper(params_from_dict(d))
+    assert r["passive"] is not None
+    pngs = loop_plots(r, "gripper")
+    assert pngs["gripper_step.png"].startswith(b"\x89PNG")

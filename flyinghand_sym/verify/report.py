@@ -102,7 +102,8 @@ def loop_plots(res: dict, name: str) -> dict[str, bytes]:
     import control as ct
 
     pos = ct.ss(sys1.A, sys1.B, np.array([[1.0, 0.0]]), 0)
-    tt = np.linspace(0, 8 / res["natural_frequency"] * 2 * np.pi / 2, 600)
+    # about four periods of the loop, and at least 40 samples of the sampled one
+    tt = np.linspace(0, max(8 / res["natural_frequency"] * 2 * np.pi / 2, 40 * T), 600)
     _, y = ct.step_response(pos, T=tt)
     sd = linear.sampled_loop(m, [K], [D], T, delay=1)
     ka = np.arange(int(tt[-1] / T) + 1)
