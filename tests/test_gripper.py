@@ -89,3 +89,22 @@ def test_weight_feedforward_through_the_pseudoinverse(params):
     T, f_c = tendon_feedforward(G, Jc_T, np.ones(6), w_axial)
     np.testing.assert_allclose(G @ f_c, -w_axial, atol=1e-12)
     assert np.linalg.norm(f_c) <= np.linalg.norm(np.linalg.lstsq(G, -w_axial, rcond=None)[0]) * (1 + 1e-9)
+
+
+def test_the_palm_is_a_disc_not_a_plane(params):
+    """The palm touches an object over its face (penetration R - c_z, as a plane would) and not one
+    beside the hand that crosses its plane, e.g. one falling past it (which once met the palm's infinite
+    plane at hundreds of m/s and ended the simulation with NaN); near the rim the contact fades out."""
+    from flyinghand_sym.codegen.to_casadi import evaluate
+    from flyinghand_sym.models.gripper import gripper_dynamics
+
+    R, rb = params.object.radius, params.gripper.finger_base_radius
+    open_hand = dict(s=0.0, ds=0.0, q=np.zeros(6), dq=np.zeros(6), tau_m=0.0, w_o=np.zeros(3))
+
+    def palm(c, dc=(0.0, 0.0, 0.0)):
+        return evaluate(gripper_dynamics(params), c_o=c, dc_o=list(dc), **open_hand)["penetration"][6]
+
+    assert palm([0.0, 0.0, R - 0.002]) == pytest.approx(0.002, rel=1e-12)
+    assert palm([0.5 * rb, 0.0, R - 0.001], (0.0, 0.0, -0.1)) == pytest.approx(0.001, rel=1e-12)
+    assert palm([10 * rb, 0.0, 0.0], (0.0, 0.0, -500.0)) < -R  # beside the hand, in the palm's plane
+    assert 0 < palm([rb - 1e-4, 0.0, R - 0.002]) < 0.002  # the rim: the contact fades out

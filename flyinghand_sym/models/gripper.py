@@ -140,13 +140,17 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
         normals += list(n1) + list(n2)
         on_object(F1, n1, x1)
         on_object(F2, n2, x2)
-    # the palm (plane z_e = 0) pushes along +z_e
-    pen_palm = ch.let("palm_pen", R - c[2])
+    # the palm, the disc z_e = 0 of radius r_b (the fingers stand on its rim), pushes along +z_e: the
+    # penetration R - c_z, capped by (r_b^2 - c_x^2 - c_y^2) / (2 r_b) (about r_b - |c_xy| near the rim)
+    # so that an object beside the hand, e.g. one falling past it, does not meet the palm's plane
+    face, rim = R - c[2], (rb ** 2 - c[0] ** 2 - c[1] ** 2) / (2 * rb)
+    pen_palm = ch.let("palm_pen", sp.Min(face, rim))
     pens.append(pen_palm)
     points += [c[0], c[1], c[2] - R]
     normals += [0, 0, 1]
     if moving:
-        fn = ch.let("palm_fn", normal_force_expr(cp, pen_palm, -dc[2]))
+        rate = sp.Piecewise((-dc[2], face <= rim), (-(c[0] * dc[0] + c[1] * dc[1]) / rb, True))
+        fn = ch.let("palm_fn", normal_force_expr(cp, pen_palm, rate))
         Fp = fn * ez + _slide_force(ch, "palm", cp, fn, ez, -(dc + cross(w_o, -R * ez)))
     else:
         fn = normal_force_expr(cp, pen_palm, 0)
