@@ -183,7 +183,11 @@ def _cli(*args, cwd):
 @pytest.mark.parametrize("text, key", [("duration = -1.0\n", "duration"),
                                        ("[start]\nyaw = 0.0\np_b_i = [0, 0]\n", "start.p_b_i"),
                                        ("[tracking]\nenable_at = 9.0\ndisable_at = 5.0\n", "tracking.disable_at"),
-                                       ("speed = 3\n", "speed")])
+                                       ("speed = 3\n", "speed"),
+                                       ("[start]\np_b_i = [-1.5, 0, -5.0]\n", "needs about 1.8 s"),
+                                       ("[start]\np_b_i = [0.0, 0, -1.04]\n", "closer than the rotor arms"),
+                                       ("[[waypoint]]\nt = 2.0\np = [-1.5, 0, -1.0]\n[[waypoint]]\nt = 2.5\n"
+                                        "p = [-3.5, 0, -1.0]\n", "waypoint[1].p: the minimum-jerk segment")])
 def test_bad_mission_is_one_line_and_writes_nothing(tmp_path, text, key):
     f = tmp_path / "m.toml"
     f.write_text(text)

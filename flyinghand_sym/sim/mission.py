@@ -137,3 +137,64 @@ def load_mission(path: str | Path | None = None) -> Mission:
     pen = _num("limits.max_penetration", _get(lim, "max_penetration", "limits."), "positive", "m")
     pinned = _num("limits.rotor_pinned", _get(lim, "rotor_pinned", "limits."), "positive")
     return Mission(duration, start_p, yaw, tuple(wps), on, off, grasp, stroke, delay, ctime, pen, pinned, source)
+
+
+MAX_TILT_DEG = 75.0  # the thrust axis of a feasible setpoint stays within this of the vertical
+
+
+def min_jerk_peak(dp: np.ndarray, T: float, n: int = 201) -> tuple[np.ndarray, np.ndarray]:
+    """Times (as fractions of T) and accelerations (m/s^2) of the minimum-jerk segment dp over T (s)."""
+    s = np.linspace(0.0, 1.0, n)
+    return s, np.outer(60 * s - 180 * s ** 2 + 120 * s ** 3, dp) / T ** 2
+
+
+def check_feasible(mission: Mission, params) -> None:
+    """Raise MissionError, naming the waypoint, when a point is closer to the wall than the rotor arms or
+    a minimum-jerk segment asks for an acceleration the rotors cannot give upright: total thrust at most
+    4 f_max for the UAV with the heaviest stack, its axis within MAX_TILT_DEG of the vertical (a descent
+    faster than free fall would turn the UAV over). A segment of zero duration is a step of the setpoint,
+    which the impedance law takes as it can."""
+    from ..control.uav import stack_mass
+
+    q = params.quadrotor
+    g = params.environment.gravity
+    m = q.mass + stack_mass(params, 2)
+    f_max = 4 * q.max_rotor_thrust
+    cos_tilt = math.cos(math.radians(MAX_TILT_DEG))
+    n = np.asarray(params.object.wall_normal_i, float)
+    c = np.asarray(params.object.position_i, float)
+    pts = [("start.p_b_i", 0.0, np.asarray(mission.start_p, float))]
+    pts += [(f"waypoint[{i}].p", t, np.asarray(p, float)) for i, (t, p) in enumerate(mission.waypoints)]
+    for key, _, p in pts:
+        gap = float(n @ (p - c)) + params.object.radius
+        if gap < q.arm_length:
+            raise MissionError(f"mission {key} = {_fmt(p)}: {gap:.3g} m from the wall (on its free side along "
+                               f"object.wall_normal_i), closer than the rotor arms (quadrotor.arm_length = "
+                               f"{q.arm_length:g} m) (m)")
+
+    def worst(dp, T):
+        s, a = min_jerk_peak(dp, T)
+        F = m * (a - np.array([0.0, 0.0, g]))            # thrust force, F_i z down
+        norm = np.linalg.norm(F, axis=1)
+        bad = (norm > f_max) | (-F[:, 2] < cos_tilt * norm)
+        return s, a, bad
+
+    for (k0, t0, p0), (key, t1, p1) in zip(pts, pts[1:]):
+        T = t1 - t0
+        if T <= 0 or not np.any(p1 != p0):
+            continue
+        s, a, bad = worst(p1 - p0, T)
+        if not bad.any():
+            continue
+        i = int(np.argmax(np.linalg.norm(a, axis=1) * bad))  # the largest of the accelerations it cannot give
+        T_ok = T
+        while worst(p1 - p0, T_ok)[2].any():
+            T_ok *= 1.05
+        raise MissionError(
+            f"mission {key}: the minimum-jerk segment from {k0} ({_fmt(p1 - p0)} m in {T:g} s) asks for "
+            f"{_fmt(a[i])} m/s^2 at t = {t0 + s[i] * T:.3g} s, which the rotors cannot give upright (thrust <= "
+            f"{f_max:g} N for {m:g} kg, tilt <= {MAX_TILT_DEG:g} deg); it needs about {T_ok:.2g} s or more (s)")
+
+
+def _fmt(v) -> str:
+    return "[" + ", ".join(f"{x + 0.0:.4g}" for x in np.asarray(v, float).reshape(-1)) + "]"

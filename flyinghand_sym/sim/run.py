@@ -44,7 +44,7 @@ from ..models.gripper import close_on_object
 from ..params import FlyingHandError, Params
 from ..workspace import Delta
 from .compiled import native
-from .mission import Mission
+from .mission import Mission, check_feasible
 from .plant import (
     INPUT,
     N_INPUT,
@@ -422,6 +422,8 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     """Run ``mission``; ``progress(t, total, state)`` is called once per frame. With ``controllers=False``
     every actuator is off (rotors, motors) and the mission's commands are ignored (integrator checks).
     ``integrator`` = (method, steps per tick) overrides ``choose_step`` (comparisons, convergence)."""
+    if controllers:
+        check_feasible(mission, params)
     tick, n, every = controller_timing(params)
     method, sub, h, lam = choose_step(params, mission, tick)
     if integrator is not None:
