@@ -185,6 +185,7 @@ def _cli(*args, cwd):
                                        ("[tracking]\nenable_at = 9.0\ndisable_at = 5.0\n", "tracking.disable_at"),
                                        ("speed = 3\n", "speed"),
                                        ("[start]\np_b_i = [-1.5, 0, -5.0]\n", "needs about 1.8 s"),
+                                       ("[tracking]\nstroke = [0.2, 0.0, 0.0]\n", "tracking.stroke = [0.2, 0, 0]"),
                                        ("[start]\np_b_i = [0.0, 0, -1.04]\n", "closer than the rotor arms"),
                                        ("[[waypoint]]\nt = 2.0\np = [-1.5, 0, -1.0]\n[[waypoint]]\nt = 2.5\n"
                                         "p = [-3.5, 0, -1.0]\n", "waypoint[1].p: the minimum-jerk segment")])

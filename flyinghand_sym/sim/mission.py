@@ -149,7 +149,8 @@ def min_jerk_peak(dp: np.ndarray, T: float, n: int = 201) -> tuple[np.ndarray, n
 
 
 def check_feasible(mission: Mission, params) -> None:
-    """Raise MissionError, naming the waypoint, when a point is closer to the wall than the rotor arms or
+    """Raise MissionError, naming the key, when the tracking's stroke box leaves the delta's workspace (its
+    corners, edge and face centres are checked), a waypoint is closer to the wall than the rotor arms, or
     a minimum-jerk segment asks for an acceleration the rotors cannot give upright: total thrust at most
     4 f_max for the UAV with the heaviest stack, its axis within MAX_TILT_DEG of the vertical (a descent
     faster than free fall would turn the UAV over). A segment of zero duration is a step of the setpoint,
@@ -171,6 +172,17 @@ def check_feasible(mission: Mission, params) -> None:
             raise MissionError(f"mission {key} = {_fmt(p)}: {gap:.3g} m from the wall (on its free side along "
                                f"object.wall_normal_i), closer than the rotor arms (quadrotor.arm_length = "
                                f"{q.arm_length:g} m) (m)")
+
+    from ..workspace import Delta, UnreachableError
+
+    delta, home, half = Delta(params.manipulator), np.asarray(params.manipulator.home), np.asarray(mission.stroke)
+    for corner in np.array(np.meshgrid(*[[-1, 0, 1]] * 3)).reshape(3, -1).T:  # corners, edges, faces, centre
+        p = home + corner * half
+        try:
+            delta.ik(p)
+        except UnreachableError as e:
+            raise MissionError(f"mission tracking.stroke = {_fmt(half)}: the stroke box about manipulator.home "
+                               f"= {_fmt(home)} leaves the workspace: {e} (m)") from None
 
     def worst(dp, T):
         s, a = min_jerk_peak(dp, T)
