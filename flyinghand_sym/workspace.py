@@ -25,6 +25,15 @@ def _fmt(v) -> str:
     return "[" + ", ".join(f"{x:.6g}" for x in np.asarray(v).reshape(-1)) + "]"
 
 
+def _finite(name: str, v, unit: str) -> np.ndarray:
+    """``v`` as three floats; ValueError naming it unless all are finite (the model's compares would
+    otherwise pass a NaN through as a result)."""
+    x = np.asarray(v, float).reshape(-1)
+    if x.size != 3 or not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} = {_fmt(x)} {unit}: must be 3 finite numbers")
+    return x
+
+
 class Delta:
     """The delta of one parameter set. Methods take and return NumPy arrays in SI units."""
 
@@ -35,6 +44,7 @@ class Delta:
 
     def ik(self, p_e_m) -> np.ndarray:
         """Joint angles (rad) for effector position p_e_m (m, F_m). Raises UnreachableError."""
+        p_e_m = _finite("p_e_m", p_e_m, "m")
         r = evaluate(self._ik, p_e_m=p_e_m)
         st = int(r["status"][0])
         if st == 1:
@@ -45,14 +55,15 @@ class Delta:
         return r["theta"]
 
     def fk(self, theta) -> np.ndarray:
-        r = evaluate(self._fk, theta=theta)
+        """Effector position p_e_m (m, F_m) for joint angles theta (rad). Raises UnreachableError."""
+        r = evaluate(self._fk, theta=_finite("theta", theta, "rad"))
         if r["status"][0] != 0:
             raise UnreachableError(f"theta = {_fmt(theta)} rad: the forearms cannot close (no assembly)")
         return r["p_e_m"]
 
     def jacobian(self, theta) -> np.ndarray:
         """3x3 J with p' = J theta' (m/rad)."""
-        r = evaluate(self._jac, theta=theta)
+        r = evaluate(self._jac, theta=_finite("theta", theta, "rad"))
         st = int(r["status"][0])
         if st == 1:
             raise UnreachableError(f"theta = {_fmt(theta)} rad: no assembly")
@@ -63,7 +74,7 @@ class Delta:
 
     def singularity(self, theta) -> tuple[float, float]:
         """(det A / L_f^3, prod beta / (L_u L_f)^3): parallel and serial singularity measures (-)."""
-        r = evaluate(self._sing, theta=theta)
+        r = evaluate(self._sing, theta=_finite("theta", theta, "rad"))
         return float(r["parallel"][0]), float(r["serial"][0])
 
     def condition(self, theta) -> float:

@@ -134,6 +134,17 @@ def test_unreachable_and_no_assembly_raise_clear_errors(params):
         stopped.ik([0.0, 0.0, 0.2])
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_a_non_finite_input_is_a_clear_error_not_a_nan_result(params, bad):
+    """The model's compares are false on NaN, so its status would say 0 and the result be NaN: the
+    numeric face refuses the input instead, naming it."""
+    delta = Delta(params.manipulator)
+    for call, name, v in ((delta.ik, "p_e_m", [0.0, bad, 0.12]), (delta.fk, "theta", [bad, 0.0, 0.0]),
+                          (delta.jacobian, "theta", [0.0, 0.0, bad]), (delta.singularity, "theta", [bad, 0, 0])):
+        with pytest.raises(ValueError, match=rf"^{name} = \[.*\] (m|rad): must be 3 finite numbers$"):
+            call(v)
+
+
 def test_singularity_status_in_jacobian(params):
     d = params.manipulator
     # search along a line for a parallel singularity (det A changes sign)
