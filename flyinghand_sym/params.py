@@ -197,6 +197,13 @@ def _leaf_value(key: str, raw: Any) -> Any:
     return raw
 
 
+FLOAT_LIMIT = 1e30  # the Arduino build's float holds about 1.2e-38 .. 3.4e38; products need headroom
+
+
+def _in_float_range(v: float) -> bool:
+    return v == 0 or 1 / FLOAT_LIMIT <= abs(v) <= FLOAT_LIMIT
+
+
 def _check(key: str, f: dataclasses.Field, v: Any) -> Any:
     md = f.metadata
     unit, kind, typ = md["unit"], md["kind"], md["typ"]
@@ -208,6 +215,9 @@ def _check(key: str, f: dataclasses.Field, v: Any) -> Any:
         vals = tuple(float(x) for x in v)
         if not all(math.isfinite(x) for x in vals):
             raise ParameterError(f"{key} = {_fmt(v)}: must be finite numbers ({unit})")
+        if not all(_in_float_range(x) for x in vals):
+            raise ParameterError(f"{key} = {_fmt(v)}: every entry must be 0 or of a size in [{1 / FLOAT_LIMIT:g}, "
+                                 f"{FLOAT_LIMIT:g}] (the float range of the Arduino build) ({unit})")
         if kind == "positive_vec" and not all(x > 0 for x in vals):
             raise ParameterError(f"{key} = {_fmt(v)}: every entry must be > 0 ({unit})")
         return vals
@@ -222,6 +232,9 @@ def _check(key: str, f: dataclasses.Field, v: Any) -> Any:
     v = float(v)
     if not math.isfinite(v):
         raise ParameterError(f"{key} = {v}: must be a finite number ({unit})")
+    if not _in_float_range(v):
+        raise ParameterError(f"{key} = {v:g}: must be 0 or of a size in [{1 / FLOAT_LIMIT:g}, {FLOAT_LIMIT:g}] "
+                             f"(the float range of the Arduino build) ({unit})")
     if kind == "positive" and not v > 0:
         raise ParameterError(f"{key} = {v}: must be > 0 ({unit})")
     if kind == "nonneg" and not v >= 0:

@@ -50,6 +50,8 @@ def test_partial_override_and_plain_values(tmp_path):
     ("base = \"none\"\n[environment]\ngravity = 9.81\n", "quadrotor: missing key (table)"),
     ("[quadrotor]\ninertia = [0.03, 0.0, 0.05]\n", "quadrotor.inertia = [0.03, 0.0, 0.05]: every entry must be > 0 (kg*m^2)"),
     ("[quadrotor]\nmax_rotor_thrust = 0.2\n", "quadrotor.min_rotor_thrust = 0.3: must be < quadrotor.max_rotor_thrust"),
+    ("[manipulator]\nmax_motor_torque = 1e39\n", "manipulator.max_motor_torque = 1e+39: must be 0 or of a size in"),
+    ("[mount]\np_m_b = [0.12, 0.0, 1e-45]\n", "mount.p_m_b = [0.12, 0.0, 1e-45]: every entry must be 0 or of a size in [1e-30, 1e+30]"),
     ("[firmware]\nloop_rate = 1e9\n", "firmware.loop_rate = 1e+09: must be <= firmware.cpu_frequency / 1000 = 16000"),
 ])
 def test_bad_values_name_key_value_rule_and_unit(tmp_path, text, needle):
