@@ -282,7 +282,7 @@ def sim_section(results: dict) -> str:
     what = ("ros2 (Rosenbrock-W, the grasp's fast velocities implicit; `sim/run.py`)" if method == "ros2"
             else "RK4")
     step_s = c.get("step_s", c.get("rk4_step_s"))
-    rows = [f"| compiled, {method} (warm; cold incl. build and compile {c['cold_s']:.1f} s) | {c['wall_s']:.2f} | "
+    rows = [f"| compiled, {method} (warm, best of 5; cold incl. build and compile {c['cold_s']:.1f} s) | {c['wall_s']:.2f} | "
             f"{c['real_time_factor']:.1f}x |"]
     if rk4:
         rows.append(f"| compiled, explicit RK4 at the step the friction needs ({rk4['steps_per_tick']} steps per tick) | "
@@ -389,7 +389,8 @@ def peer_rows(r: dict) -> tuple[str, str, str, str, str, str]:
           for v in host.values() if "ours_kernel_ns" in v]
     api = [v["ours_ns"] - v["ours_kernel_ns"] for v in host.values() if "ours_kernel_ns" in v]
     kern_span = f"{min(kr):.2f} to {max(kr):.2f}x" if kr else "-"
-    api_span = f"{min(api):.0f} to {max(api):.0f}" if api else "-"
+    # the two timings are separate measurements: a difference within the noise shows as 0, not below it
+    api_span = f"{max(min(api), 0.0):.0f} to {max(api):.0f}" if api else "-"
     ad = []
     for name, v in host.items():
         if "casadi_ad_ops" in v and name in r["python"]:

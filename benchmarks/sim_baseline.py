@@ -74,7 +74,7 @@ def sim_bench(params) -> dict:
     t0 = time.perf_counter()
     res = run.simulate(params, mission)
     cold = time.perf_counter() - t0
-    warm = [run.simulate(params, mission).wall_time_s for _ in range(2)]
+    warm = [run.simulate(params, mission).wall_time_s for _ in range(5)]  # best of 5: the machine is shared
     # the previous integrator, same run: explicit RK4 at the step the grasp's friction needs
     n_rk4 = run.rk4_steps(params, mission, res.timing.tick)
     rk4 = run.simulate(params, mission, integrator=("rk4", n_rk4))
