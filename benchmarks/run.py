@@ -238,10 +238,64 @@ def op_census(params) -> dict:
     return out
 
 
+# the calls of the Arduino kernel's C and the census operation each stands for
+_CALLS = {"fh_fma(": "OP_FMA", "fh_fmul(": "OP_MUL", "casadi_sq(": "OP_SQ", "fh_fadd(": "OP_ADD",
+          "=fh_sincos(": "OP_SINCOS", "fh_finv(": "OP_INV", "sqrt(": "OP_SQRT", "fh_twice(": "OP_TWICE",
+          "casadi_fmax(": "OP_FMAX", "casadi_fmin(": "OP_FMIN", "fh_flt(": "OP_LT", "fh_fle(": "OP_LE",
+          "casadi_fabs(": "OP_FABS", "fh_nz(": "OP_IF_ELSE_ZERO"}
+
+
+def census_split(params) -> dict:
+    """The census of ``fh_manipulator_control``'s Arduino C in two parts: the statements that depend on
+    the joint angles alone (the kinematic core: FK, the constraint rows, their guards) and the rest
+    (what reads the rates, the setpoint, the gains or the base motion), each the sum of its calls
+    times COSTS (a truth test at 20, as one of the selects it stands in)."""
+    from flyinghand_sym.codegen.arduino import arduino_files
+
+    text = next(v for k, v in arduino_files(params).items() if k.endswith("fh_kernels.c"))
+    body = text[text.index("/* fhk_manipulator_control:"):]
+    body = body[body.index("static int casadi_f"):body.index("\n}\n")]
+    law: dict = {}  # variable -> reads more than the angles
+    parts = {"kinematic": 0, "law": 0}
+    for ln in body.splitlines():
+        m = re.match(r"\s*(a\d+|fh_sc\d+)=(.*);$", ln)
+        if not m:
+            continue
+        expr = m.group(2)
+        arg = re.match(r"arg\[(\d+)\]", expr)
+        reads = re.findall(r"\b(a\d+|fh_sc\d+)\b", expr)
+        law[m.group(1)] = int(arg.group(1)) != 0 if arg else any(law.get(v, False) for v in reads)
+        cost = sum(expr.count(call) * (20 if op == "OP_IF_ELSE_ZERO" else COSTS.get(op, 40))
+                   for call, op in _CALLS.items())
+        parts["law" if law[m.group(1)] else "kinematic"] += cost
+    return parts
+
+
 def census_rows(r: dict) -> str:
     c = r.get("census", {})
     return "\n".join(f"| {op[3:].lower()} | {n} | {COSTS.get(op, 40)} | {n * COSTS.get(op, 40)} |"
                      for op, n in sorted(c.items(), key=lambda kv: -kv[1] * COSTS.get(kv[0], 40)) if n)
+
+
+def split_text(r: dict) -> str:
+    sp, avr = r.get("census_split"), r.get("avr", {})
+    g, ctrl = avr.get("fh_gripper_control"), avr.get("fh_manipulator_control")
+    g = g.get("cycles") if isinstance(g, dict) else g
+    ctrl = ctrl.get("cycles") if isinstance(ctrl, dict) else ctrl
+    if not sp or not g or not ctrl:
+        return ""
+    ratio = ctrl / (sp["kinematic"] + sp["law"])  # the loads, stores, wrapper around the counted calls
+    room = (16000 - g) / ratio - sp["law"]
+    return (f"Split by what the statements read: the kinematic core, which depends on the joint angles "
+            f"alone (the three `fh_sincos`, the FK, the constraint rows, the guards and the joint-stop "
+            f"test), comes to {sp['kinematic']:,} cycles by these costs; the rest, which reads the rates, the "
+            f"setpoint, the gains or the base motion (the two solves, a_base, f, the clip, the saturation "
+            f"flag), to {sp['law']:,}. The function measures {ratio:.2f}x these two together (the loads, "
+            f"stores and the wrapper); at that ratio, with the gripper's {g:,} cycles, the pair fits 16,000 "
+            f"only if the kinematic core comes down to {room:,.0f} cycles, where its three `fh_sincos` "
+            f"alone cost {3 * COSTS['OP_SINCOS']:,}"
+            + (": the operations of the rest have to get cheaper too.\n\n" if room < 3 * COSTS["OP_SINCOS"]
+               else ".\n\n"))
 
 
 def census_total(r: dict) -> int:
@@ -335,6 +389,7 @@ def main() -> None:
     results["generate_s"] = generate_bench()
     results["startup_s"] = startup_bench()
     results["census"] = op_census(params)
+    results["census_split"] = census_split(params)
     print("mission simulation against solve_ivp + sympy.lambdify (about 15 s) ...", flush=True)
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from sim_baseline import sim_bench
@@ -496,7 +551,7 @@ measurement (the difference is the loads and stores around each call and the API
 {census_rows(r)}
 | **estimate** | | | **{census_total(r)}** (measured {ctrl.get('cycles', '-')}) |
 
-What is left after the trigonometry is float arithmetic the model needs: the forward kinematics
+{split_text(r)}What is left after the trigonometry is float arithmetic the model needs: the forward kinematics
 (the sphere intersection: about 50 operations, a reciprocal, a square root and a divide), the
 Jacobian's constraint terms and its two solves through one adjugate (about 60), the moving-base terms
 of eta_man and the impedance law (about 35). Each float operation pays the unpacking, the special
