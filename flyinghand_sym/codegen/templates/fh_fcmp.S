@@ -8,10 +8,10 @@
  * the library as a finite, clipped value. fh_flt(x, y) and fh_fle(x, y) are x < y and x <= y as the
  * float 1 or 0 (0 when either is NaN; -0 equals +0), the value CasADi's kernels store for a compare.
  * Ordering on the bits: two floats of the same sign compare as their unsigned words (reversed when
- * negative); the NaN tests only run when an exponent is all ones. Tested in simavr on special values and random pairs
- * (tests/test_avr.py). */
+ * negative); the NaN tests only run when an exponent is all ones. Tested in simavr, bit for bit, on
+ * special values and random pairs (tests/test_avr.py). */
 
-        /* to \nan when the float in \b3:\b2:\b1:\b0 (b0, b3 in r16-r31) is a NaN: |x| > 0x7F800000 */
+        /* to \nan when the float in \b3:\b2:\b1:\b0 (b0 in r16-r31) is a NaN: |x| > 0x7F800000 */
         .macro FH_IFNAN b3, b2, b1, b0, nan
         mov r26, \b3
         andi r26, 0x7F
