@@ -204,9 +204,10 @@ def avr_bench(params, out: Path) -> dict:
 # cycles per call measured in simavr (tests/test_avr.py's firmware, operands of similar size): fh_fadd /
 # fh_fmul / fh_fma for add, sub, mul, sq and a product fused into its sum; fh_twice for 2 x; fh_finv for a
 # reciprocal and, with fh_fmul, a divide; fh_sincos (the median over the joint domain); fh_fcmp.S's
-# maximum, minimum and compares (simavr, operands of either sign); avr-libc's sqrt (../shared/TOOLCHAIN.md)
+# maximum, minimum and compares (simavr, operands of either sign); fh_fsqrt (the median over operands of
+# every size; avr-libc's sqrt about 490)
 COSTS = {"OP_ADD": 114, "OP_SUB": 114, "OP_MUL": 97, "OP_SQ": 97, "OP_TWICE": 41, "OP_DIV": 320, "OP_INV": 223,
-         "OP_SQRT": 507, "OP_SIN": 1755, "OP_COS": 1827, "OP_NEG": 20, "OP_FMA": 181, "OP_SINCOS": 626,
+         "OP_SQRT": 193, "OP_SIN": 1755, "OP_COS": 1827, "OP_NEG": 20, "OP_FMA": 181, "OP_SINCOS": 626,
          "OP_FMAX": 48, "OP_FMIN": 48, "OP_LT": 52, "OP_LE": 52}
 FREE = {"OP_INPUT", "OP_OUTPUT", "OP_CONST", "OP_PARAMETER"}
 
@@ -510,8 +511,8 @@ angle by `fh_sincos.S` (the polynomials in 24-bit fixed point, the upper arm len
 error bound, see the header) and the float multiply, fused multiply-add and add of `fh_fmul.S` /
 `fh_fadd.S` (truncating: < 5 ulp, < 2^-21 |a b| + 2 ulp and < 1 ulp, tested in simavr against the exact
 results; a product read only by one sum is fused), the reciprocal of `fh_finv.S` (< 3 ulp) for the
-reciprocals and divides, and the maximum, minimum and compares of `fh_fcmp.S` (a NaN operand gives NaN;
-exact), against the same kernels with the polynomials as avr-libc float operations,
+reciprocals and divides, the maximum, minimum and compares of `fh_fcmp.S` (a NaN operand gives NaN;
+exact) and the square root of `fh_fsqrt.S` (< 2.3 ulp, bounded on every mantissa), against the same kernels with the polynomials as avr-libc float operations,
 and with avr-libc's `sin`/`cos` as well.
 
 | function | SX ops | cycles (us) | with avr-libc float ops (ratio) | with avr-libc float ops and sin/cos (ratio) | flash (B) | flash with libm trig (B) | peak stack (B) |
@@ -540,8 +541,8 @@ C: a product read only by one sum is one `fh_fma`; the rest from the SX kernel),
 ATmega2560 costs per call (simavr, operands of similar size): `fh_fadd` 114, `fh_fmul` 97 and `fh_fma`
 181 cycles (avr-libc: 145 and 155, 300 for the pair), `fh_sincos` 626 (the median over the joint domain;
 the polynomials as float operations cost about 1,750 per angle), `fh_twice` 41 and `fh_finv` 223 (a
-divide is `fh_finv` and `fh_fmul`: 320; avr-libc's divide 505), the square root from avr-libc (507;
-`../shared/TOOLCHAIN.md`), `fh_fmax`/`fh_fmin` 48 and the compares `fh_flt`/`fh_fle` 52 (avr-libc's C99
+divide is `fh_finv` and `fh_fmul`: 320; avr-libc's divide 505), `fh_fsqrt` 193 (avr-libc's sqrt 489),
+`fh_fmax`/`fh_fmin` 48 and the compares `fh_flt`/`fh_fle` 52 (avr-libc's C99
 fmax 45 to 51, which would clip a NaN away; a compare through `__ltsf2` 69); selects, fabs and the logic
 counted at 40. Against the simavr
 measurement (the difference is the loads and stores around each call and the API wrapper):

@@ -152,6 +152,7 @@ float fh_fmin(float x, float y);
 float fh_flt(float x, float y);
 float fh_fle(float x, float y);
 unsigned char fh_finite(const float *x, unsigned char n);
+float fh_fsqrt(float x);
 @FLOAT_IO@
 int main(void) {
   for (;;) {
@@ -171,7 +172,8 @@ int main(void) {
     case 7: r = fh_fmin(a, b); break;
     case 8: r = fh_flt(a, b); break;
     case 9: r = fh_fle(a, b); break;
-    default: r = fh_finite(v, 3); break;
+    case 10: r = fh_finite(v, 3); break;
+    default: r = fh_fsqrt(a); break;
     }
     GPIOR0 = 2;
     wrf(r);
@@ -414,6 +416,61 @@ def test_fast_finite_test_finds_every_infinite_and_nan(tmp_path, rng, avr_tools)
     x = vals[idx]
     got = _run_fast_ops(tmp_path, 10, x[:, 0], x[:, 1], x[:, 2])
     assert np.array_equal(got, np.all(np.isfinite(x), axis=1).astype(float))
+
+
+def _sqrt_expected(x: np.ndarray) -> np.ndarray:
+    """fh_fsqrt's result for positive normal floats x by codegen/fast_sqrt.py's model."""
+    from flyinghand_sym.codegen.fast_sqrt import model, radicand
+
+    bits = x.astype(np.float32).view(np.uint32)
+    e = ((bits >> 23) & 0xFF).astype(np.int64)
+    m = ((bits & 0x7FFFFF) | 0x800000).astype(np.int64)
+    odd = e % 2 == 1
+    mant = np.where(odd, model(radicand(m, True)), model(radicand(m, False)))
+    ep = (e + (e & 1)) // 2 + 63
+    return ((ep << 23) | (mant & 0x7FFFFF)).astype(np.uint32).view(np.float32)
+
+
+def test_fast_square_root_is_its_model_and_within_its_bound(tmp_path, rng, avr_tools):
+    """fh_fsqrt in simavr: bit for bit codegen/fast_sqrt.py's model on 3,000 seeded positive floats of
+    every size and on both sides of every seed-interval edge for both exponent parities, within the
+    model's 2.3-ulp bound of the exact root; powers of 4 exact; zeros, subnormals, negatives,
+    infinities and NaN as documented."""
+    x = (rng.uniform(1, 4, 3000) * 2.0 ** rng.integers(-120, 120, 3000)).astype(np.float32)
+    edges = np.array([j / 32 for j in range(32, 129)], np.float32)
+    edges = np.concatenate([np.nextafter(edges, np.float32(0)), edges])
+    edges = edges[(edges >= 1) & (edges < 4)]
+    x = np.concatenate([x, edges, edges * 4, np.float32([1.0, 4.0, 16.0, 0.25, 2.0 ** -126, 3.4e38])])
+    special = np.float32([0.0, -0.0, 1e-40, -1e-40, -1.0, -np.inf, np.inf, np.nan])
+    got = _run_fast_ops(tmp_path, 11, np.concatenate([x, special]), np.zeros(x.size + special.size))
+    got = got.astype(np.float32)
+    same = got[:x.size] == _sqrt_expected(x)
+    assert same.all(), f"fh_fsqrt differs from its model at {x[~same][:4]}"
+    exact = np.sqrt(x.astype(float))
+    ulp = np.spacing(exact.astype(np.float32)).astype(float)
+    assert np.max(np.abs(got[:x.size] - exact) / ulp) < 2.3
+    assert got[x.size - 6] == 1.0 and got[x.size - 5] == 2.0 and got[x.size - 4] == 4.0
+    assert got[x.size - 3] == 0.5
+    s = got[x.size:]
+    assert s[0] == 0 and not np.signbit(s[0]) and s[1] == 0 and np.signbit(s[1]) and s[2] == 0 and s[3] == 0
+    assert np.isnan(s[4]) and np.isnan(s[5]) and s[6] == np.inf and np.isnan(s[7])
+
+
+def test_fast_square_root_model_bound_holds_on_every_mantissa():
+    """codegen/fast_sqrt.py's model on all 2^23 mantissas of both exponent parities: below 2.3 ulp of the
+    exact root (and not loose: above 2 ulp), the seed keeps g0 below 2, and the template's table is
+    sqrt_tables()."""
+    from flyinghand_sym.codegen.c_export import fast_float_sources
+    from flyinghand_sym.codegen.fast_sqrt import max_error_ulp, seed, sqrt_tables
+
+    assert 2.0 < max_error_ulp() < 2.3
+    y0, g0 = seed(np.arange(1 << 22, 1 << 24, dtype=np.int64))
+    assert g0.max() < 1 << 24 and y0.max() <= 1 << 15  # the routine's 24-bit g0 and 16-bit y0
+    text = fast_float_sources()["fh_fsqrt.S"]
+    table = [int(v, 16) for ln in text.split(".Lsq_table:")[1].splitlines() if ".byte" in ln
+             for v in ln.split(".byte")[1].split(",")]
+    A, B = sqrt_tables()
+    assert table == [b for a, bb in zip(A.tolist(), B.tolist()) for b in (a & 0xFF, a >> 8, bb & 0xFF, bb >> 8)]
 
 
 def test_fast_reciprocal_seed_table_is_its_formula():

@@ -131,7 +131,7 @@ def test_every_file_is_stamped():
 _OPS = {"fh_fmul": lambda x, y: x * y, "fh_fadd": lambda x, y: x + y, "fh_fma": lambda x, y, z: x * y + z,
         "casadi_sq": lambda x: x * x, "casadi_fabs": abs, "casadi_fmax": max, "casadi_fmin": min,
         "fh_finv": lambda x: 1.0 / x, "fh_twice": lambda x: 2.0 * x, "fh_flt": lambda x, y: float(x < y),
-        "fh_fle": lambda x, y: float(x <= y)}
+        "fh_fle": lambda x, y: float(x <= y), "fh_fsqrt": np.sqrt}
 """The float operations of the Arduino kernels, in double (every one exact), for ``_interpret``."""
 
 

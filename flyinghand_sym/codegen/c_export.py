@@ -46,7 +46,7 @@ def kernel_function(sf: SymbolicFunction, target: str = "host", trig_calls: bool
     return to_casadi(sf, kernel_name(sf), target == "arduino", trig_calls and target == "arduino", trig_scale)
 
 
-FAST_FILES = ("fh_fmul.S", "fh_fadd.S", "fh_finv.S", "fh_fcmp.S", "fh_mul24.inc")
+FAST_FILES = ("fh_fmul.S", "fh_fadd.S", "fh_finv.S", "fh_fcmp.S", "fh_fsqrt.S", "fh_mul24.inc")
 SINCOS_FILE = "fh_sincos.S"
 _MUL = re.compile(r"\((a\d+)\*(a\d+)\)")
 _ADD = re.compile(r"\((a\d+)\+(a\d+)\)")
@@ -241,7 +241,8 @@ def fast_float_ops(text: str, fuse: bool = True, merge: bool = True) -> str:
     fh_fma (``fuse_multiply_add``), ``(2.*aJ)`` through fh_twice and ``(1./aK)``, ``(aJ/aK)`` through
     fh_finv (fh_finv.S: about 220 cycles instead of avr-libc's 505 for a divide); the truth tests of
     selects, ``!``, ``||`` and ``&&`` on the float's bits (fh_nz) instead of a float compare; CasADi's
-    if_else as one select (``merge_selects``)."""
+    if_else as one select (``merge_selects``); ``sqrt`` through fh_fsqrt (about 190 cycles instead of
+    avr-libc's 490)."""
     text, n_mul = _MUL.subn(r"fh_fmul(\1,\2)", text)
     text = text.replace("return x*x;", "return fh_fmul(x,x);")
     text, n_add = _ADD.subn(r"fh_fadd(\1,\2)", text)
@@ -252,6 +253,7 @@ def fast_float_ops(text: str, fuse: bool = True, merge: bool = True) -> str:
     text = _SELECT.sub(r"(fh_nz(\1)?", text)
     text = _NOT.sub(r"(fh_nz(\1)?(casadi_real)0:(casadi_real)1)", text)
     text = _LOGIC.sub(r"(fh_nz(\1)\2fh_nz(\3))", text)
+    text = re.sub(r"\bsqrt\(", "fh_fsqrt(", text)
     text = _LT.sub(r"fh_flt(\1,\2)", text)
     text = _LE.sub(r"fh_fle(\1,\2)", text)
     if merge:
@@ -266,6 +268,7 @@ def fast_float_ops(text: str, fuse: bool = True, merge: bool = True) -> str:
              "float fh_fmax(float x, float y); /* fh_fcmp.S: the maximum, NaN if either is NaN */\n"
              "float fh_fmin(float x, float y); /* fh_fcmp.S: the minimum, NaN if either is NaN */\n"
              "float fh_flt(float x, float y); /* fh_fcmp.S: x < y as 1 or 0 */\n"
+             "float fh_fsqrt(float x); /* fh_fsqrt.S: the square root, < 2.3 ulp */\n"
              "float fh_fle(float x, float y); /* fh_fcmp.S: x <= y as 1 or 0 */\n"
              "/* x != 0 on the float's bits (avr-gcc calls __nesf2 for it) */\n"
              "static inline unsigned char fh_nz(float x) {\n"

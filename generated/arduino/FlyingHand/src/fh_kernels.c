@@ -49,6 +49,7 @@ float fh_finv(float x); /* fh_finv.S: 1 / x */
 float fh_fmax(float x, float y); /* fh_fcmp.S: the maximum, NaN if either is NaN */
 float fh_fmin(float x, float y); /* fh_fcmp.S: the minimum, NaN if either is NaN */
 float fh_flt(float x, float y); /* fh_fcmp.S: x < y as 1 or 0 */
+float fh_fsqrt(float x); /* fh_fsqrt.S: the square root, < 2.3 ulp */
 float fh_fle(float x, float y); /* fh_fcmp.S: x <= y as 1 or 0 */
 /* x != 0 on the float's bits (avr-gcc calls __nesf2 for it) */
 static inline unsigned char fh_nz(float x) {
@@ -102,7 +103,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a05=fh_fadd(a05,a10);
   a05=fh_fma(-a06,a06,a05);
   a14=casadi_fmax(a13,a05);
-  a14=sqrt(a14);
+  a14=fh_fsqrt(a14);
   a15=fh_fmul(a04,a14);
   a16=fh_fle(a13,a09);
   a17=1.;
@@ -137,7 +138,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a15=fh_fadd(a15,a10);
   a15=fh_fma(-a16,a16,a15);
   a20=casadi_fmax(a13,a15);
-  a20=sqrt(a20);
+  a20=fh_fsqrt(a20);
   a21=fh_fmul(a06,a20);
   a21=fh_fmul(a21,a18);
   a14=fh_fma(a16,a09,-a21);
@@ -160,7 +161,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a07=fh_fadd(a07,a10);
   a07=fh_fma(-a00,a00,a07);
   a10=casadi_fmax(a13,a07);
-  a10=sqrt(a10);
+  a10=fh_fsqrt(a10);
   a04=fh_fmul(a02,a10);
   a04=fh_fmul(a04,a18);
   a19=fh_fma(a00,a09,-a04);
@@ -264,7 +265,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a10=fh_fmul(a06,a10);
   a02=fh_fma(a17,a17,-a10);
   a10=casadi_fmax(a15,a02);
-  a10=sqrt(a10);
+  a10=fh_fsqrt(a10);
   a10=fh_fadd(a10,-a17);
   a10=fh_fmul(a10,fh_finv(a06));
   a09=fh_fma(a01,a10,a09);
@@ -368,7 +369,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a32=fh_fmul(a31,a32);
   a27=fh_fma(a30,a30,-a32);
   a32=casadi_fmax(a19,a27);
-  a32=sqrt(a32);
+  a32=fh_fsqrt(a32);
   a32=fh_fadd(a32,-a30);
   a32=fh_fmul(a32,fh_finv(a31));
   a31=fh_fadd(a32,-a21);
@@ -541,7 +542,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a34=fh_fmul(a33,a34);
   a29=fh_fma(a32,a32,-a34);
   a34=casadi_fmax(a02,a29);
-  a34=sqrt(a34);
+  a34=fh_fsqrt(a34);
   a34=fh_fadd(a34,-a32);
   a34=fh_fmul(a34,fh_finv(a33));
   a33=fh_fadd(a34,-a22);
