@@ -154,7 +154,7 @@ def merge_selects(text: str) -> str:
     """CasADi's if_else(c, a, b) as ``x=(c?a:0); n=!c; ... y=(n?b:0); ... r=fh_fadd(x,y);`` ->
     ``r=(n?b:x);`` (one select for two selects and an add), where that sum is the one read of y, x is
     a select on the same value of c that n negates (so x is 0 whenever n holds), and n and b are not
-    assigned between y's line and the sum (y's line is deleted, so they are read there instead)."""
+    assigned between y's line and the sum (_sole_read: y's line is deleted, so they are read there)."""
     lines: list = text.split("\n")
     last: dict = {}  # variable -> line of its latest assignment, per kernel
     defs: list = []  # line -> that map before the line
@@ -183,8 +183,6 @@ def merge_selects(text: str) -> str:
         sx, neg = _SEL0.match(mx.group(3)) if mx else None, _NEG.match(mn.group(3)) if mn else None
         if not (sx and neg and sx.group(1) == neg.group(1)
                 and defs[defs[use][x]].get(sx.group(1)) == defs[defs[i][n]].get(neg.group(1))):
-            continue
-        if any(_target(lines[j]) in (n, b) for j in range(i + 1, use) if lines[j] is not None):
             continue
         lines[use] = f"{mu.group(1)}{mu.group(2)}=(fh_nz({n})?{b}:{x});"
         lines[i] = None
