@@ -84,8 +84,11 @@ def delta_markdown() -> str:
     uk = sp.Matrix([sp.cos(phi), sp.sin(phi), 0])
     elbow = (Rs + Lu * sp.cos(t)) * uk + Lu * sp.sin(t) * sp.Matrix([0, 0, 1])
     pp = sp.Matrix([x, y, z])
-    constraint = sp.collect(sp.trigsimp(sp.expand(((pp + rs * uk - elbow).T * (pp + rs * uk - elbow))[0] - Lf ** 2)),
-                            [Lu], evaluate=True)
+    # sin^2 = 1 - cos^2 of both angles, then expand: the same form trigsimp finds, by a fixed procedure
+    constraint = sp.expand(((pp + rs * uk - elbow).T * (pp + rs * uk - elbow))[0] - Lf ** 2)
+    for a in (phi, t):
+        constraint = sp.expand(constraint.subs(sp.sin(a) ** 2, 1 - sp.cos(a) ** 2))
+    constraint = sp.collect(constraint, [Lu], evaluate=True)
 
     constraint_tex = _tex(constraint, {x: "x", y: "y", z: "z", t: r"\theta_k", phi: r"\phi_k", Lu: "L_u", Lf: "L_f"})
 
@@ -228,7 +231,7 @@ def quadrotor_markdown() -> str:
     from ..models import quadrotor as qm
 
     B = qm.mixer_matrix()
-    Binv = sp.simplify(B.inv())
+    Binv = B.inv().applyfunc(lambda e: sp.factor(sp.cancel(e)))
     cols = []
     for i, (name, s) in enumerate(zip(("1 (d, 0)", "2 (0, d)", "3 (-d, 0)", "4 (0, -d)"), qm.SPIN)):
         cols.append(f"rotor {name}, spin sign {s:+d}: column $({', '.join(sp.latex(x) for x in B[:, i])})^T$")

@@ -42,8 +42,8 @@ def symbolic_closed_loop():
     a_base = dm.base_acceleration(p, dp, a_m, w, dw)
     # plant: (m + m_pl) (p'' + a_base) = f_act + (m + m_pl) g_m + d
     ddp = (f_act + (m + m_pl) * g_m + d) / (m + m_pl) - a_base
-    residual = sp.simplify((m + m_pl) * ddp + sp.Matrix([D[i] * dp[i] + K[i] * (p[i] - p_ref[i]) for i in range(3)])
-                           - (d - m_pl * a_base))
+    residual = ((m + m_pl) * ddp + sp.Matrix([D[i] * dp[i] + K[i] * (p[i] - p_ref[i]) for i in range(3)])
+                - (d - m_pl * a_base)).applyfunc(lambda e: sp.expand(sp.cancel(e)))
     d_eff = d - m_pl * a_base
     proof = passivity.prove_storage_identity(m + m_pl, K, D, p, dp, p_ref, d_eff, ddp)
     return {"residual_is_zero": residual == sp.zeros(3, 1), "proof": proof, "ddp": ddp,

@@ -37,8 +37,10 @@ def prove_storage_identity(m, K, D, p, dp, p_ref, d, ddp_closed) -> StorageProof
     n = len(p)
     grad = sum(sp.diff(V, p[i]) * dp[i] + sp.diff(V, dp[i]) * ddp_closed[i] for i in range(n))
     claim = sum(dp[i] * d[i] - D[i] * dp[i] ** 2 for i in range(n))
-    holds = sp.simplify(sp.expand(grad - claim)) == 0
-    return StorageProof(V, sp.factor_terms(sp.simplify(grad)), claim, bool(holds))
+    # cancel (the canonical numerator / denominator) and expand decide a rational identity outright,
+    # where simplify's heuristics can take far longer on an unlucky term order
+    holds = sp.expand(sp.cancel(grad - claim)) == 0
+    return StorageProof(V, sp.factor_terms(sp.expand(sp.cancel(grad))), claim, bool(holds))
 
 
 @dataclass(frozen=True)
