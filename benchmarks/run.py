@@ -43,6 +43,8 @@ from flyinghand_sym.fileio import write_tree
 from flyinghand_sym.params import load_params
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import fixed_point  # noqa: E402  (benchmarks/fixed_point.py)
 
 BENCH_FUNCS = ["fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control", "fh_delta_forward_dynamics",
                "fh_quad_mixer", "fh_quad_allocate", "fh_quad_dynamics", "fh_uav_control", "fh_attitude_control",
@@ -386,6 +388,8 @@ def main() -> None:
         if not avr.missing_tools():
             print("AVR (simavr) ...", flush=True)
             results["avr"] = avr_bench(params, Path(tmp) / "avr")
+            print("AVR: the fixed-point probe ...", flush=True)
+            results["fixed_point"] = fixed_point.probe(params, Path(tmp) / "fixed")
     print("cold flyinghand generate ...", flush=True)
     results["generate_s"] = generate_bench()
     results["startup_s"] = startup_bench()
@@ -562,12 +566,10 @@ sin/cos {ctrl.get('cycles_libm_trig', '-')} cycles, with the polynomials {ctrl.g
 {ctrl.get('cycles', '-')} (the steps between, in earlier runs: the truncating multiply and add about 31,300, the fused
 multiply-adds 29,800, `fh_sincos` with the arm length folded in 26,500, no null tests of the kernel's
 argument pointers 26,300, `fh_finv`, `fh_twice` and truth tests on the float's bits 25,300). The
-16,000-cycle goal for both steps would
-need the arithmetic itself to change, for instance floats kept unpacked in registers across a generated
-assembly kernel (estimated here at about 19,000 cycles for this kernel: the loads, stores and the
-alignment shifts remain), or fewer operations than this formulation's near-minimal count.
+16,000-cycle goal for both steps would need the arithmetic itself to change; the next section measures
+what integer arithmetic would buy.
 
-## Peers: what a user would otherwise pick, for the same functions
+{fixed_point.section(r)}## Peers: what a user would otherwise pick, for the same functions
 
 {f"The host table was measured on {r['peers_host_measured']['date']} ({r['peers_host_measured']['cpu']})." + chr(10) + chr(10) if 'peers_host_measured' in r else ''}The same SymPy expressions (our model, our intermediates) through SymForce 0.12 (C++ with Eigen, its
 SymEngine API; the chain substituted forward so that SymForce sees the shared subexpressions, Piecewise

@@ -6,6 +6,7 @@ import sys
 import numpy as np
 import pytest
 
+from flyinghand_sym.codegen.c_interp import EXACT_OPS, interpret
 from flyinghand_sym.codegen.catalogue import entries
 from flyinghand_sym.codegen.generate import representative_vectors
 from flyinghand_sym.codegen.host import HostLibrary, build_host_library
@@ -128,47 +129,6 @@ def test_every_file_is_stamped():
             assert "Do not edit" in head or "do not edit" in head, p
 
 
-_OPS = {"fh_fmul": lambda x, y: x * y, "fh_fadd": lambda x, y: x + y, "fh_fma": lambda x, y, z: x * y + z,
-        "casadi_sq": lambda x: x * x, "casadi_fabs": abs, "casadi_fmax": max, "casadi_fmin": min,
-        "fh_finv": lambda x: 1.0 / x, "fh_twice": lambda x: 2.0 * x, "fh_flt": lambda x, y: float(x < y),
-        "fh_fle": lambda x, y: float(x <= y), "fh_fsqrt": np.sqrt}
-"""The float operations of the Arduino kernels, in double (every one exact), for ``_interpret``."""
-
-
-def _interpret(kernel: str, args: list, ops: dict) -> dict:
-    """Run one CasADi kernel body of straight-line C (``aN=...;``, ``fh_scI=fh_sincos(aN);`` and
-    ``res[i][j]=aN;``) in Python with the float operations ``ops``; returns {(i, j): value}."""
-    import re
-    from types import SimpleNamespace
-
-    env = {"arg": args, "sqrt": np.sqrt, "atan2": np.arctan2, **ops}
-    out = {}
-    for ln in kernel.splitlines():
-        ln = ln.strip()
-        m = re.match(r"(?:if \(res\[\d+\]!=0\) )?res\[(\d+)\]\[(\d+)\]=(a\d+);$", ln)
-        if m:
-            out[(int(m.group(1)), int(m.group(2)))] = env[m.group(3)]
-            continue
-        m = re.match(r"(fh_sc\d+)=fh_sincos\((a\d+)\);$", ln)
-        if m:
-            x = env[m.group(2)]
-            env[m.group(1)] = SimpleNamespace(s=float(ops["fh_sin"](x)), c=float(ops["fh_cos"](x)))
-            continue
-        m = re.match(r"(a\d+)=(.*);$", ln)
-        if not m:
-            continue
-        e = re.sub(r"arg\[(\d+)\]\? arg\[\d+\]\[(\d+)\] : 0", r"arg[\1][\2]", m.group(2))
-        e = re.sub(r"\((a\d+)\?(a\d+):0\)", r"(\2 if \1 else 0.0)", e)
-        e = re.sub(r"\(fh_nz\((a\d+)\)\?(a\d+):0\)", r"(\2 if \1 != 0 else 0.0)", e)
-        e = re.sub(r"\(fh_nz\((a\d+)\)\?(a\d+):(a\d+)\)", r"(\2 if \1 != 0 else \3)", e)
-        e = re.sub(r"\(fh_nz\((a\d+)\)\?\(casadi_real\)0:\(casadi_real\)1\)", r"(0.0 if \1 != 0 else 1.0)", e)
-        e = re.sub(r"fh_nz\((a\d+)\)", r"(\1 != 0)", e)
-        e = re.sub(r"\(!(a\d+)\)", r"(not \1)", e).replace("||", " or ").replace("&&", " and ")
-        with np.errstate(all="ignore"):
-            env[m.group(1)] = float(eval(e, env))
-    return out
-
-
 def _same_results(before: str, after: str, ops: dict, rng) -> None:
     """Two versions of a kernel, interpreted in double on 20 random inputs of [-1, 1]: the same outputs."""
     import re
@@ -176,7 +136,7 @@ def _same_results(before: str, after: str, ops: dict, rng) -> None:
     n_in = max(int(i) for i in re.findall(r"arg\[(\d+)\]\[", before)) + 1
     for _ in range(20):
         args = [rng.uniform(-1.0, 1.0, 12) for _ in range(n_in)]
-        want, got = _interpret(before, args, ops), _interpret(after, args, ops)
+        want, got = interpret(before, args, ops), interpret(after, args, ops)
         assert want.keys() == got.keys() and want
         for key in want:
             assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-12), (key, before[:60])
@@ -194,7 +154,7 @@ def test_fused_multiply_add_keeps_every_kernel_result(params, rng):
     fns = [e.function(params) for e in entries("arduino")]
     plain = fast_float_ops(kernels_source(fns, "float", "arduino"), fuse=False)
     fused = fuse_multiply_add(plain)
-    ops = _OPS
+    ops = EXACT_OPS
     kern = re.compile(r"static int casadi_f\d+\(.*?\n}\n", re.S)
     pairs = list(zip(kern.findall(plain), kern.findall(fused)))
     assert len(pairs) == len(fns) and fused.count("fh_fma(") > 150
@@ -221,7 +181,7 @@ def test_merged_selects_keep_every_kernel_result(params, rng):
     n = len(re.findall(r"=\(fh_nz\(a\d+\)\?a\d+:a\d+\);", merged))
     assert n >= 10 and plain.count("fh_fadd(") - merged.count("fh_fadd(") == n
     assert not re.search(r"=\(fh_nz\(a\d+\)\?a\d+:a\d+\);", plain)
-    ops = {**_OPS, "sin": np.sin, "cos": np.cos}
+    ops = {**EXACT_OPS, "sin": np.sin, "cos": np.cos}
     for before, after in pairs:
         _same_results(before, after, ops, rng)
 
@@ -239,7 +199,7 @@ def test_sincos_routing_keeps_every_kernel_result(params, rng):
     fns = [e.function(params) for e in entries("arduino")]
     poly = sincos_poly(angle_half_width(fns))
     _, L = fixed_trig(fns, "arduino", True)  # fh_sincos returns L sin and L cos
-    ops = {**_OPS, "fh_sin": lambda x: L * poly.sin(x), "fh_cos": lambda x: L * poly.cos(x)}
+    ops = {**EXACT_OPS, "fh_sin": lambda x: L * poly.sin(x), "fh_cos": lambda x: L * poly.cos(x)}
     kern = re.compile(r"/\* (fhk_\w+):\(.*?\nstatic int casadi_f\d+\(.*?\n}\n", re.S)
     poly_k = {m.group(1): m.group(0) for m in kern.finditer(kernels_source(fns, "float", "arduino"))}
     routed = {m.group(1): m.group(0) for m in kern.finditer(kernels_source(fns, "float", "arduino", True))}

@@ -21,6 +21,7 @@ import subprocess
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -183,13 +184,16 @@ class Bench:
     overhead_cycles: int = 0
 
 
-def build_bench(params: Params, out: Path, approx_trig: bool = True, fast_float: bool | None = None) -> Bench:
+def build_bench(params: Params, out: Path, approx_trig: bool = True, fast_float: bool | None = None,
+                transform: Callable[[dict], dict] | None = None) -> Bench:
     """Write the Arduino library under ``out``, compile it (-Werror) and link the bench firmware
     (baselines: ``approx_trig=False``, the same library with libm sin/cos and avr-libc float ops;
-    ``fast_float=False``, polynomial sin/cos with avr-libc's float add and multiply)."""
+    ``fast_float=False``, polynomial sin/cos with avr-libc's float add and multiply; ``transform``
+    rewrites the library's files {path: text} first, for the benchmarks' probes of other arithmetic)."""
     require_tools()
     lib_root = out / "FlyingHand"
-    write_tree(lib_root, arduino_files(params, approx_trig, fast_float))
+    files = arduino_files(params, approx_trig, fast_float)
+    write_tree(lib_root, transform(files) if transform is not None else files)
     lib = build_library(lib_root, out / "obj")
     fns = [e.function(params) for e in entries("arduino")]
     fw_c = out / "bench.c"
