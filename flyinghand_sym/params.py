@@ -6,7 +6,8 @@ schema below (type, sign, range, unit). Any problem raises :class:`ParameterErro
 one line naming the key, the value, what is allowed and the unit.
 
 A user file overrides any subset of keys, written either as a plain value (``forearm = 0.16``) or as a
-table (``forearm = { value = 0.16, unit = "m" }``). A file with the top-level key ``base = "none"``
+table (``forearm = { value = 0.16, unit = "m" }``; the unit, when given, must be the key's own: nothing
+is converted). A file with the top-level key ``base = "none"``
 stands alone: every key must be present.
 """
 
@@ -189,10 +190,22 @@ def _fmt(v: Any) -> str:
     return json.dumps(v) if isinstance(v, (str, list, tuple)) else repr(v)
 
 
-def _leaf_value(key: str, raw: Any) -> Any:
+_LEAF_KEYS = ("value", "unit", "source")
+
+
+def _leaf_value(key: str, raw: Any, unit: str) -> Any:
+    """The value of a plain value or a {value, unit, source} table; a table's unit must be the key's own:
+    the toolkit converts nothing, so 0.1 with unit "mm" would otherwise be read as 0.1 m."""
     if isinstance(raw, dict):
         if "value" not in raw:
             raise ParameterError(f"{key}: missing key 'value' in its table (give e.g. {key.split('.')[-1]} = {{ value = ..., unit = \"...\" }})")
+        extra = [k for k in raw if k not in _LEAF_KEYS]
+        if extra:
+            raise ParameterError(f"{key}: unknown key '{extra[0]}' in its table; allowed: {', '.join(_LEAF_KEYS)}")
+        given = raw.get("unit")
+        if given is not None and str(given).replace(" ", "") != unit.replace(" ", ""):
+            raise ParameterError(f"{key}: unit {_fmt(given)} given, but this key is in {unit} (give the value in {unit}; "
+                                 f"units are not converted)")
         return raw["value"]
     return raw
 
@@ -262,7 +275,7 @@ def _build(cls: type, data: dict, prefix: str) -> Any:
         if dataclasses.is_dataclass(f.type if isinstance(f.type, type) else _TYPES.get(f.type)):
             kwargs[name] = _build(_TYPES.get(f.type, f.type), data[name], key + ".")
         else:
-            kwargs[name] = _check(key, f, _leaf_value(key, data[name]))
+            kwargs[name] = _check(key, f, _leaf_value(key, data[name], f.metadata["unit"]))
     return cls(**kwargs)
 
 

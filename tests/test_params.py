@@ -30,7 +30,8 @@ def test_every_default_has_value_unit_and_source():
 
 
 def test_partial_override_and_plain_values(tmp_path):
-    p = load_params(_write(tmp_path, "[manipulator]\nforearm = 0.16\nupper_arm = { value = 0.11, unit = \"m\" }\n"))
+    p = load_params(_write(tmp_path, "[manipulator]\nforearm = 0.16\nupper_arm = { value = 0.11, unit = \"m\" }\n"
+                                     "[quadrotor]\ninertia = { value = [0.03, 0.03, 0.05], unit = \"kg * m^2\" }\n"))
     assert p.manipulator.forearm == 0.16 and p.manipulator.upper_arm == 0.11
     assert p.manipulator.base_radius == load_params().manipulator.base_radius
     assert p.digest() != load_params().digest()
@@ -53,6 +54,11 @@ def test_partial_override_and_plain_values(tmp_path):
     ("[manipulator]\nmax_motor_torque = 1e39\n", "manipulator.max_motor_torque = 1e+39: must be 0 or of a size in"),
     ("[mount]\np_m_b = [0.12, 0.0, 1e-45]\n", "mount.p_m_b = [0.12, 0.0, 1e-45]: every entry must be 0 or of a size in [1e-30, 1e+30]"),
     ("[firmware]\nloop_rate = 1e9\n", "firmware.loop_rate = 1e+09: must be <= firmware.cpu_frequency / 1000 = 16000"),
+    # a table's unit must be the key's own (nothing is converted: 100 "mm" would be read as 100 m)
+    ("[manipulator]\nupper_arm = { value = 100, unit = \"mm\" }\n",
+     "manipulator.upper_arm: unit \"mm\" given, but this key is in m"),
+    ("[manipulator]\ntheta_max = { value = 90, unit = \"deg\" }\n", "manipulator.theta_max: unit \"deg\" given, but this key is in rad"),
+    ("[manipulator]\nforearm = { value = 0.15, unti = \"m\" }\n", "manipulator.forearm: unknown key 'unti' in its table"),
 ])
 def test_bad_values_name_key_value_rule_and_unit(tmp_path, text, needle):
     with pytest.raises(ParameterError) as e:
