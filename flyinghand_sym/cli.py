@@ -197,11 +197,12 @@ def cmd_arduino(args) -> None:
 def cmd_simulate(args) -> None:
     from .sim.mission import check_feasible, load_mission
     from .sim.output import summary, write_outputs
-    from .sim.run import SimulationDiverged, _progress_bar, simulate
+    from .sim.run import SimulationDiverged, _progress_bar, check_log_size, controller_timing, simulate
 
     p = _params(args)
     m = load_mission(args.mission)
     check_feasible(m, p)
+    check_log_size(m.duration, controller_timing(p)[0])
     _say(f"simulate {m.source}: {m.duration:g} s")
     res = simulate(p, m, progress=None if args.quiet else _progress_bar())
     write_outputs(res, Path(args.out))

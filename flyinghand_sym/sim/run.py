@@ -44,7 +44,7 @@ from ..models.gripper import close_on_object
 from ..params import FlyingHandError, Params
 from ..workspace import Delta
 from .compiled import native
-from .mission import Mission, check_feasible
+from .mission import Mission, MissionError, check_feasible
 from .plant import (
     INPUT,
     N_INPUT,
@@ -87,6 +87,17 @@ LOG_HOLD = slice(N_STATE + N_OUTPUT, N_STATE + N_OUTPUT + N_HOLD)
 _EX, N_EX = _slices(_LOG_EXTRA)
 LOG_EXTRA = {k: slice(LOG_HOLD.stop + s.start, LOG_HOLD.stop + s.stop) for k, s in _EX.items()}
 N_LOG = LOG_HOLD.stop + N_EX
+LOG_BUDGET_GIB = 4.0  # the in-memory time series of one run (N_LOG values, time and hybrid state per tick)
+
+
+def check_log_size(duration: float, tick: float) -> None:
+    """Refuse, before anything runs, a duration whose time series would not fit LOG_BUDGET_GIB."""
+    per_s = (N_LOG + 2) * 8 / tick
+    need = duration * per_s / 2 ** 30
+    if need > LOG_BUDGET_GIB:
+        raise MissionError(f"mission duration = {duration:g}: its time series would take {need:.3g} GiB ({N_LOG} values "
+                           f"every {tick * 1e3:g} ms tick), beyond the {LOG_BUDGET_GIB:g} GiB allowed; at most "
+                           f"{math.floor(LOG_BUDGET_GIB * 2 ** 30 / per_s):,} s fit (s)")
 
 
 @dataclass(frozen=True)
@@ -425,6 +436,7 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     if controllers:
         check_feasible(mission, params)
     tick, n, every = controller_timing(params)
+    check_log_size(mission.duration if duration is None else duration, tick)
     method, sub, h, lam = choose_step(params, mission, tick)
     if integrator is not None:
         method, sub = integrator
