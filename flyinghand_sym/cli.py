@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -270,13 +271,44 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+class OutputError(FlyingHandError):
+    """An output path that cannot be written (bad input: exit 2)."""
+
+    exit_code = 2
+
+
+# the output arguments of the commands: what each must be
+_OUTPUTS = {"out": "folder", "report": "folder", "build_dir": "folder", "reports": "folder", "json": "file"}
+
+
+def _check_output(path: Path, kind: str, flag: str) -> None:
+    """Refuse, before any work, an output that cannot be written: a file where a folder goes (or the
+    reverse), a file on the way to it, a folder that is not writable."""
+    if path.exists() and (kind == "folder") != path.is_dir():
+        raise OutputError(f"{flag} {path}: exists and is {'not a folder' if kind == 'folder' else 'a folder'}")
+    a = path if path.exists() else path.parent
+    while not a.exists() and a != a.parent:
+        a = a.parent
+    if not a.is_dir():
+        raise OutputError(f"{flag} {path}: {a} is a file, not a folder")
+    if not os.access(a, os.W_OK | os.X_OK):
+        raise OutputError(f"{flag} {path}: {a} is not writable")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        for name, kind in _OUTPUTS.items():
+            value = getattr(args, name, None)
+            if value is not None and not (name == "out" and getattr(args, "check", False)):
+                _check_output(Path(value), kind, "--" + name.replace("_", "-"))
         args.fn(args)
     except FlyingHandError as e:
         print(f"flyinghand: error: {e}", file=sys.stderr)
         return e.exit_code
+    except OSError as e:  # a write that fails anyway (a full disk): one line; write_atomic leaves no half file
+        print(f"flyinghand: error: {e.strerror or e}: {e.filename}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("flyinghand: interrupted", file=sys.stderr)
         return 130

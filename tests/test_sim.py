@@ -201,6 +201,19 @@ def test_bad_mission_is_one_line_and_writes_nothing(tmp_path, text, key):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("args, needle", [(("simulate", "--out", "taken"), "--out taken: exists and is not a folder"),
+                                          (("simulate", "--out", "taken/sub"), "--out taken/sub: taken is a file"),
+                                          (("verify", "--json", "folder"), "--json folder: exists and is a folder"),
+                                          (("report", "--out", "taken"), "--out taken: exists and is not a folder")])
+def test_an_output_that_cannot_be_written_is_one_line_before_any_work(tmp_path, args, needle):
+    (tmp_path / "taken").write_text("keep me\n")
+    (tmp_path / "folder").mkdir()
+    r = _cli(*args, cwd=tmp_path)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith(f"flyinghand: error: {needle}"), r.stderr
+    assert (tmp_path / "taken").read_text() == "keep me\n" and not any((tmp_path / "folder").iterdir())
+
+
 def test_cli_simulate_writes_series_events_and_plots(tmp_path):
     m = tmp_path / "short.toml"
     m.write_text("duration = 1.0\n")
