@@ -176,6 +176,22 @@ def test_divergence_stops_the_run_and_keeps_what_was_computed(params, mission, t
     assert data.shape[0] == res.t.size and data[-1, 0] == pytest.approx(t_stop)
 
 
+def test_a_divergence_under_unstable_sampled_gains_names_the_loop(params, mission):
+    """The UAV position loop at w = 300 rad/s and 100 Hz (spectral radius 3.2): the run stops early, and
+    the message says which sampled loop the gains make unstable; the default gains' divergence above
+    (a penetration limit) names none."""
+    from flyinghand_sym.params import params_from_dict
+
+    d = params.to_dict()
+    d["gains"]["uav"]["natural_frequency"] = 300.0
+    res = run.simulate(params_from_dict(d), dataclasses.replace(mission, duration=2.0))
+    assert "diverged at t =" in res.diverged and res.t[-1] < 1.0
+    assert "these gains make the sampled UAV position loop (gains.uav.natural_frequency = 300 rad/s at 100 Hz: " \
+           "spectral radius 3.2) unstable" in res.diverged
+    res = run.simulate(params, dataclasses.replace(mission, max_penetration=1e-5))
+    assert res.diverged and "sampled" not in res.diverged
+
+
 def _cli(*args, cwd):
     return subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", *args], capture_output=True, text=True, cwd=cwd)
 

@@ -98,6 +98,29 @@ def test_verify_flags_a_loop_rate_below_the_limit(params, tmp_path):
     assert not any("sampled loop unstable at T" in r for r in res["reasons"])
 
 
+def test_unstable_sampled_loops_names_the_loop_just_outside_its_limit(params, tmp_path):
+    """The simulation's hint on a divergence: the gripper loop (w = 30 rad/s at 250 Hz by default) with its
+    natural frequency 1 % inside and 1 % outside the one where the sampled loop's limit meets 1 / loop_rate
+    (the limit scales as 1 / w at a fixed damping ratio); the other loops stay stable throughout."""
+    from flyinghand_sym.params import load_params
+
+    assert linear.unstable_sampled_loops(params) == []
+    g = params.gains.gripper
+    T = 1.0 / params.firmware.loop_rate
+    w_crit = g.natural_frequency * linear.max_stable_sample_time(
+        1.0, [g.natural_frequency ** 2], [2 * g.damping_ratio * g.natural_frequency]) / T
+    for scale, unstable in ((0.99, False), (1.01, True)):
+        f = tmp_path / f"g{scale}.toml"
+        f.write_text(f"[gains.gripper]\nnatural_frequency = {float(w_crit * scale)!r}\n")
+        loops = linear.unstable_sampled_loops(load_params(f))
+        if not unstable:
+            assert loops == []
+            continue
+        head = f"gripper loop (gains.gripper.natural_frequency = {w_crit * scale:g} rad/s at {1 / T:g} Hz: spectral radius "
+        assert len(loops) == 1 and loops[0].startswith(head), loops
+        assert float(loops[0][len(head):].rstrip(")")) >= 1.0
+
+
 def test_symbolic_closed_loop_and_storage_identity():
     cl = symbolic_closed_loop()
     assert cl["residual_is_zero"]

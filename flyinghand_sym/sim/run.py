@@ -540,6 +540,10 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
             p_b = x[STATE["p_b_i"]] if np.all(np.isfinite(x)) else None
             diverged = f"diverged at t = {t + n * tick:.3f} s in {NAMES[sup.state]}: {bad}" + (
                 f" (UAV at {np.round(p_b, 3).tolist()} m)" if p_b is not None else "")
+            from ..verify.linear import unstable_sampled_loops
+            loops = unstable_sampled_loops(params) if controllers else []
+            if loops:
+                diverged += f"; these gains make the sampled {' and '.join(loops)} unstable (see flyinghand verify)"
             break
     wall = time.perf_counter() - wall0
     events = [e.__dict__ for e in sup.events]

@@ -91,3 +91,21 @@ def max_stable_sample_time(m: float, K, D, delay: int = 1, t_hi: float = 1.0, rt
         else:
             hi = mid
     return lo
+
+
+def unstable_sampled_loops(params) -> list[str]:
+    """The loops whose sampled form (ZOH, one sample late, as verify checks it) the gains make unstable.
+
+    With K = m w^2 and D = 2 z m w the spectral radius depends on w, z and the rate alone (the mass
+    cancels), so each loop is checked on a unit mass: the UAV position loop at quadrotor.control_rate,
+    the attitude at quadrotor.attitude_rate, the manipulator and the gripper at firmware.loop_rate."""
+    q, g, f = params.quadrotor, params.gains, params.firmware
+    out = []
+    for name, gains, rate in (("UAV position", g.uav, q.control_rate), ("attitude", g.attitude, q.attitude_rate),
+                              ("manipulator", g.manipulator, f.loop_rate), ("gripper", g.gripper, f.loop_rate)):
+        w, z = gains.natural_frequency, gains.damping_ratio
+        rho = spectral_radius(sampled_loop(1.0, [w * w], [2.0 * z * w], 1.0 / rate, delay=1))
+        if rho >= 1.0:
+            out.append(f"{name} loop (gains.{name.split()[0].lower()}.natural_frequency = {w:g} rad/s at "
+                       f"{rate:g} Hz: spectral radius {rho:.3g})")
+    return out
