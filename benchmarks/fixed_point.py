@@ -46,16 +46,18 @@ PROTO = ('#pragma GCC diagnostic ignored "-Wunused-variable"\n'
          "int32_t fh_f2q(float x, signed char F); /* trunc(x 2^F) */\n")
 
 
-def _frac_bits(maxabs: float) -> int:
-    """Fraction bits F of an int32 format that holds |v| <= maxabs with HEADROOM spare bits."""
-    return 31 - HEADROOM - (math.ceil(math.log2(maxabs * (1 + 1e-9))) if maxabs > 0 else -30)
+def _frac_bits(maxabs: float, byte: bool = False) -> int:
+    """Fraction bits F of an int32 format that holds |v| <= maxabs with HEADROOM spare bits (``byte``:
+    rounded down to a multiple of 8, so that every change of format is a move of whole bytes)."""
+    f = 31 - HEADROOM - (math.ceil(math.log2(maxabs * (1 + 1e-9))) if maxabs > 0 else -30)
+    return 8 * (f // 8) if byte else f
 
 
 def _shift(expr: str, f_from: int, f_to: int) -> str:
     if f_to == f_from:
         return expr
     if f_to < f_from:
-        return f"({expr}>>{f_from - f_to})"
+        return f"({expr}>>{f_from - f_to})" if f_from - f_to < 31 else "((int32_t)0)"  # nothing left of it
     return f"(int32_t)((uint32_t)({expr})<<{f_to - f_from})"
 
 
@@ -83,9 +85,9 @@ def sample_ranges(body: str, sf, params, n: int = SAMPLES, seed: int = 0) -> dic
     return mx
 
 
-def rewrite(body: str, ranges: dict[int, float], scope: str) -> tuple[str, dict]:
-    """``body`` with its arithmetic in fixed point (``scope`` "core" or "all"); and the counts of the
-    fixed-point multiplies and of the conversions each way."""
+def rewrite(body: str, ranges: dict[int, float], scope: str, byte: bool = False) -> tuple[str, dict]:
+    """``body`` with its arithmetic in fixed point (``scope`` "core" or "all"; ``byte``: formats of whole
+    bytes); and the counts of the fixed-point multiplies and of the conversions each way."""
     lines = body.splitlines()
     angle_only: dict[str, bool] = {}
     kind: dict[int, str] = {}
@@ -119,7 +121,7 @@ def rewrite(body: str, ranges: dict[int, float], scope: str) -> tuple[str, dict]
             return q[v]
         if v in literal:
             x = literal[v]
-            F = _frac_bits(abs(x))
+            F = _frac_bits(abs(x), byte)
             return f"((int32_t){math.floor(x * 2.0 ** F)}L)", F
         name = f"q{next(names)}_"
         out.append(f"{ind}int32_t {name}=fh_f2q({v},{fmt[v]});")
@@ -151,12 +153,12 @@ def rewrite(body: str, ranges: dict[int, float], scope: str) -> tuple[str, dict]
             if kind[i] == "literal":
                 literal[dst] = float(e)
             if i in ranges:
-                fmt[dst] = _frac_bits(ranges[i])
+                fmt[dst] = _frac_bits(ranges[i], byte)
             continue
         am = _ARITH.match(e)
         fn, args = am.group(1), am.group(2).split(",")
         ops = [(a.startswith("-"), *fixed_of(a.lstrip("-"), ind)) for a in args]
-        fo = _frac_bits(ranges[i])
+        fo = _frac_bits(ranges[i], byte)
         if fn == "fh_twice":
             (_, x, f), = ops
             expr = _shift(x, f - 1, fo)
@@ -217,7 +219,7 @@ def _measure(params, out: Path, transform=None) -> dict:
 
 
 def probe(params, out: Path) -> dict:
-    """{"float": ..., "core": ..., "all": ...}: cycles (worst of the representative inputs), the worst
+    """{"float": ..., "core": ..., "all": ..., "all_bytes": ...}: cycles (worst of the representative inputs), the worst
     relative error against the double model, flash, and the fixed-point operation counts."""
     from flyinghand_sym.codegen.arduino import arduino_files
 
@@ -227,9 +229,9 @@ def probe(params, out: Path) -> dict:
     sf = next(e.function(params) for e in entries("arduino") if e.name == NAME)
     ranges = sample_ranges(body, sf, params)
     res = {"float": _measure(params, out / "float")}
-    for scope in ("core", "all"):
-        new, count = rewrite(body, ranges, scope)
-        res[scope] = {**_measure(params, out / scope, _transform(new)), **count}
+    for key, scope, byte in (("core", "core", False), ("all", "all", False), ("all_bytes", "all", True)):
+        new, count = rewrite(body, ranges, scope, byte)
+        res[key] = {**_measure(params, out / key, _transform(new)), **count}
     return res
 
 
@@ -243,12 +245,13 @@ def section(r: dict) -> str:
     f = fp["float"]
     rows = []
     for key, what in (("float", "this library (float)"), ("core", "the angle-only statements in fixed point"),
-                      ("all", "every multiply and add in fixed point (a cost probe: sampled formats)")):
+                      ("all", "every multiply and add in fixed point (a cost probe: sampled formats)"),
+                      ("all_bytes", "the same with formats of whole bytes (shifts are moves)")):
         v = fp[key]
         ops = f"{v['qmul']} / {v['f2q']} / {v['q2f']}" if "qmul" in v else "-"
         rows.append(f"| {what} | {v['cycles']:,} ({v['cycles'] / f['cycles']:.2f}x) | {v['cycles'] + g:,} | "
                     f"{v['rel_error']:.1e} | {v['flash_bytes']:,} | {ops} |")
-    a = fp["all"]
+    a, ab = fp["all"], fp["all_bytes"]
     return f"""## Fixed point, probed (`benchmarks/fixed_point.py`)
 
 Would integer arithmetic reach the 16,000 cycles? The probe rewrites `fh_manipulator_control`'s float
@@ -266,7 +269,9 @@ The second row could become a real build (the joint domain bounds those values).
 from below, not a kernel one could ship: other gains, rates or base motion overflow its formats, and a
 fixed format cannot hold a small joint rate to 1e-4 (a block-floating-point kernel would add exponent
 work to it). Even so the manipulator step costs {a['cycles']:,} cycles, and with the gripper
-{a['cycles'] + g:,} against the goal's 16,000. Through avr-gcc the multiplies remain ({a['qmul']} calls of
+{a['cycles'] + g:,} against the goal's 16,000. With formats of whole bytes, so that no change of format
+costs a bit-by-bit shift, it still costs {ab['cycles']:,} ({ab['cycles'] + g:,} with the gripper), and the
+precision the rounding of the formats throws away leaves an error of {ab['rel_error']:.1e}. Through avr-gcc the multiplies remain ({a['qmul']} calls of
 about 65 cycles with the call and return by their instruction timings, against `fh_fmul`'s 97), each change of format is a shift that avr-gcc
 loops bit by bit, and every value that meets a float operation is converted. What would remain is a
 code generator of our own for the AVR (values in registers across the kernel, the formats chosen so
