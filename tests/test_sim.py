@@ -192,6 +192,20 @@ def test_a_divergence_under_unstable_sampled_gains_names_the_loop(params, missio
     assert res.diverged and "sampled" not in res.diverged
 
 
+def test_a_joint_beyond_its_stop_stops_the_run_and_names_the_joint(params, mission):
+    """A UAV of 0.1 kg under the 0.25 kg delta: the base is thrown about, joint 1 leaves its range and the
+    run stops there, naming the joint and the stop, before the state turns non-finite."""
+    from flyinghand_sym.params import params_from_dict
+
+    d = params.to_dict()
+    d["quadrotor"]["mass"] = 0.1
+    res = run.simulate(params_from_dict(d), dataclasses.replace(mission, duration=2.0))
+    assert "joint angle theta_1 = " in res.diverged and "rad beyond manipulator.theta_max = 1.5708 rad by more " \
+        "than 0.1 rad" in res.diverged, res.diverged
+    th = res.log[run.LOG_X][run.STATE["theta"]]
+    assert np.all(np.isfinite(th)) and th.max() > params.manipulator.theta_max + 0.1
+
+
 def _cli(*args, cwd):
     return subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", *args], capture_output=True, text=True, cwd=cwd)
 

@@ -40,6 +40,7 @@ from ..control.uav import attitude_control, stack_mass, uav_control
 from ..frames import rpy_matrix
 from ..models import quadrotor
 from ..models.environment import AERIAL_GRASP, DOCK, NAMES, HybridState
+from ..models.delta import ANGLE_MARGIN, angle_domain
 from ..models.gripper import close_on_object
 from ..params import FlyingHandError, Params
 from ..workspace import Delta
@@ -474,6 +475,8 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     pen_rows = np.r_[np.arange(LOG_OUT.start + OUTPUT["penetration"].start, LOG_OUT.start + OUTPUT["penetration"].stop),
                      LOG_OUT.start + OUTPUT["wall_pen"].start]
     f_rows = slice(LOG_HOLD.start + HOLD["f"].start, LOG_HOLD.start + HOLD["f"].stop)
+    th_rows = slice(LOG_X.start + STATE["theta"].start, LOG_X.start + STATE["theta"].stop)
+    th_lo, th_hi = angle_domain(params.manipulator)[1:]   # the stops widened by the embedded build's margin
     qp = params.quadrotor
     wall0 = time.perf_counter()
     t = 0.0
@@ -524,8 +527,15 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
             bad = f"non-finite state ({', '.join(names) or 'outputs'})"
         else:
             pen = log[pen_rows].max()
+            th = log[th_rows]
             if pen > mission.max_penetration:
                 bad = f"contact penetration {pen * 1e3:.2f} mm > limit {mission.max_penetration * 1e3:.2f} mm"
+            elif th.min() < th_lo or th.max() > th_hi:
+                over = np.maximum(th_lo - th, th - th_hi)        # > 0 beyond the widened stops
+                k, j = np.unravel_index(np.argmax(over), over.shape)
+                side = "min" if th[k, j] < th_lo else "max"
+                bad = (f"joint angle theta_{k + 1} = {th[k, j]:.3f} rad beyond manipulator.theta_{side} = "
+                       f"{getattr(params.manipulator, 'theta_' + side):g} rad by more than {ANGLE_MARGIN:g} rad")
             f_r = log[f_rows]
             at = ((f_r <= qp.min_rotor_thrust + 1e-9) | (f_r >= qp.max_rotor_thrust - 1e-9)).any(axis=0)
             if controllers and (at.any() or pinned_since is not None):
