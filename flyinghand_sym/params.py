@@ -61,6 +61,8 @@ class QuadrotorParams:
     thrust_coefficient: float = _p("N*s^2", doc="k_f: f_i = k_f Omega_i^2")
     control_rate: float = _p("Hz", doc="position loop rate")
     attitude_rate: float = _p("Hz", doc="attitude loop rate (on board)")
+    max_tilt: float = _p("rad", "range", lo=1e-3, hi=math.pi / 2 - 1e-3,
+                         doc="largest angle of the commanded thrust axis from the vertical")
 
 
 @dataclass(frozen=True)

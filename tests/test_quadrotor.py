@@ -195,3 +195,41 @@ def test_attitude_loop_converges_from_60_degrees_without_flipping(params, rng):
         assert tilt_max <= 60.5, "the body z axis moved away from vertical"
         err = np.asarray(ctrl(x[:4], x[4:], R_des, K_R, K_w)[1]).reshape(-1)
         assert np.linalg.norm(err) < 1e-3 and np.linalg.norm(x[4:]) < 1e-2
+
+
+def _paper_law(params, p, v, p_ref, K, D, state):
+    """Paper (6) without a limit, in NumPy: u, F = u - m g e_z, f_p = |F|, b_3 = -F / f_p."""
+    q, g = params.quadrotor, params.environment.gravity
+    u = -np.asarray(K) * (np.asarray(p) - p_ref) - np.asarray(D) * v - np.array([0, 0, stack_mass(params, state) * g])
+    F = u - np.array([0.0, 0.0, q.mass * g])
+    return u, F
+
+
+@pytest.mark.parametrize("err, limited", [([0.3, -0.2, 0.1], 0), ([40.0, 0.0, 0.0], 1), ([3.0, -9.0, 1.0], 1),
+                                          ([0.0, 0.0, 60.0], 1), ([5.0, 0.0, 60.0], 1), ([0.0, 0.0, -60.0], 0)])
+def test_uav_thrust_vector_is_the_paper_law_inside_the_tilt_cone_and_limited_outside(params, err, limited):
+    """Inside the cone (a modest error) the thrust and b_3 are paper (6) itself; a large horizontal error
+    gives b_3 at exactly quadrotor.max_tilt from the vertical with the upward part kept; a setpoint far
+    below (z down: F_i +z) that would need downward thrust gives the rotors' least thrust 4 f_min, upright
+    (within the cone); ``limited`` says which."""
+    q = params.quadrotor
+    gains = design_gains(q.mass, params.gains.uav)
+    K, D = [gains.stiffness] * 3, [gains.damping] * 3
+    p, v = np.array([0.0, 0.0, -1.0]), np.array([0.2, -0.1, 0.05])
+    p_ref = p + np.asarray(err)
+    r = evaluate(uav_control(params), p_b_i=p, v_b_i=v, p_ref=p_ref, K=K, D=D, yaw_ref=[0.3], state=[0])
+    u, F = _paper_law(params, p, v, p_ref, K, D, 0)
+    assert r["u_uav"] == pytest.approx(u, rel=1e-12) and int(r["limited"][0]) == limited and r["status"][0] == 0
+    b3 = r["R_des"].reshape(3, 3, order="F")[:, 2]
+    tilt = np.arccos(b3[2])
+    if not limited:
+        assert r["thrust"][0] == pytest.approx(np.linalg.norm(F), rel=1e-12)
+        assert_rel(b3, -F / np.linalg.norm(F), 1e-12, "b_3 of paper (6)")
+        return
+    up = max(-F[2], 4 * q.min_rotor_thrust)
+    assert tilt <= q.max_tilt + 1e-12
+    assert r["thrust"][0] * b3[2] == pytest.approx(up, rel=1e-12)          # the upward part
+    h = np.hypot(F[0], F[1])
+    if h > up * np.tan(q.max_tilt):
+        assert tilt == pytest.approx(q.max_tilt, abs=1e-12)
+        assert_rel(-b3[:2] / np.linalg.norm(b3[:2]), F[:2] / h, 1e-12, "the horizontal direction kept")

@@ -8,6 +8,13 @@ of F_ext). The thrust magnitude is f_p = |u_uav - m g e_z| and the desired body 
 b_3 = -(u_uav - m g e_z) / f_p; with the yaw setpoint psi, b_1 is the projection of (cos psi, sin psi, 0)
 orthogonal to b_3 (R_des = [b_1, b_2, b_3]).
 
+Thrust limit (not in the paper, which leaves it to the autopilot): rotors push only upwards along their
+axis, so F = u_uav - m g e_z is limited before (6) to an upward part of at least the rotors' least total
+thrust, F_up = max(-F_z, 4 f_min), and a horizontal part of at most F_up tan(quadrotor.max_tilt) (scaled,
+its direction kept). Inside that cone (the paper's mission, every hover) F is unchanged and so is the
+loop (13); outside it the law asks for what the UAV cannot do upright, and the ``limited`` output says
+so. Without it a large disturbance could command the UAV upside down.
+
 Attitude (geometric, on SO(3)): e_R = 1/2 vee(R_d^T R - R^T R_d), e_w = w (rest setpoint),
 M_p = -K_R e_R - K_w e_w + w x J w. About hover it is J e'' + K_w e' + K_R e = 0 per axis, so
 K_R = J w_a^2, K_w = 2 z_a J w_a.
@@ -15,6 +22,7 @@ K_R = J w_a^2, K_w = 2 z_a J w_a.
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import sympy as sp
@@ -45,7 +53,15 @@ def uav_control(params: Params) -> SymbolicFunction:
     ch = Chain("uc_")
     e_z = sp.Matrix([0, 0, 1])
     u = ch.let_matrix("u", impedance_law(p, v, p_ref, K, D, m_stack * g * e_z))
-    F = ch.let_matrix("F", u - m * g * e_z)       # = f_p R_b_i (-e_z), paper (6)
+    Fu = ch.let_matrix("Fu", u - m * g * e_z)     # = f_p R_b_i (-e_z), paper (6), before the limit
+    up_min = num(4 * q.min_rotor_thrust)
+    up = ch.let("up", sp.Max(-Fu[2], up_min))     # the upward part, at least the rotors' least thrust
+    h = ch.let("h", sp.sqrt(Fu[0] ** 2 + Fu[1] ** 2))
+    h_max = ch.let("hmax", up * num(math.tan(q.max_tilt)))
+    over = h > h_max                               # h > h_max >= 0: h > 0 wherever the scale divides by it
+    sc = ch.let("sc", sp.Piecewise((h_max / sp.Piecewise((h, over), (1, True)), over), (1, True)))
+    F = ch.let_matrix("F", sp.Matrix([sc * Fu[0], sc * Fu[1], -up]))
+    limited = sp.Piecewise((1, sp.Or(over, -Fu[2] < up_min)), (0, True))
     fp = ch.let("fp", sp.sqrt(F[0] ** 2 + F[1] ** 2 + F[2] ** 2))
     ok = fp > num(1e-6)
     ifp = ch.let("ifp", 1 / sp.Piecewise((fp, ok), (1, True)))
@@ -67,9 +83,13 @@ def uav_control(params: Params) -> SymbolicFunction:
         outputs=(Port("thrust", sp.Matrix([fp]), "total thrust f_p (N)"),
                  Port("R_des", R_des, "desired attitude R_b_i, 3x3 column-major"),
                  Port("u_uav", u, "impedance force u_uav in F_i (N)"),
+                 Port("limited", sp.Matrix([limited]),
+                      "1 if the thrust vector was limited (tilt beyond quadrotor.max_tilt, or less upward thrust "
+                      "than 4 min_rotor_thrust asked), else 0"),
                  Port("status", sp.Matrix([status]), "0 ok; 1 no thrust direction (free fall asked); 2 yaw undefined")),
         doc="UAV position impedance law u = -K (p - p*) - D p' - m_stack g e_z and the input transform (6): "
-            "thrust magnitude and desired attitude for a yaw setpoint.",
+            "thrust magnitude and desired attitude for a yaw setpoint, the thrust vector limited to an upward "
+            "part of at least 4 min_rotor_thrust and a tilt of at most quadrotor.max_tilt.",
         paper_ref="paper (5), (6), Sec. III-A", intermediates=ch.as_tuple(),
         status_doc="1: u_uav - m g e_z = 0 leaves no thrust direction; 2: the thrust axis is along the yaw heading")
 

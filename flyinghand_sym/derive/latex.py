@@ -296,6 +296,12 @@ $f_p R_b^i(-e_z) = u_{{uav}} - m_{{uav}} g\, e_z$ (6) leaves $m_{{uav}} \dot v^i
 $f_p = |u_{{uav}} - m_{{uav}} g e_z|$, the desired body axis $b_3 = -(u_{{uav}} - m_{{uav}} g e_z)/f_p$, and with the yaw
 setpoint $\psi$: $b_2 = b_3 \times (\cos\psi, \sin\psi, 0) / |\cdot|$, $b_1 = b_2 \times b_3$, $R_{{des}} = [b_1, b_2, b_3]$.
 
+Thrust limit (ours; the paper leaves it to the autopilot). Rotors push only upwards along their axis, so
+$F = u_{{uav}} - m_{{uav}} g e_z$ is limited before (6): its upward part to
+$F_{{up}} = \max(-F_z,\ 4 f_{{min}})$ and its horizontal part, direction kept, to $|F_{{xy}}| \le F_{{up}} \tan\theta_{{max}}$
+(quadrotor.max_tilt). Inside that cone, which holds every hover and the paper's mission, $F$ and the loop (13)
+are unchanged; outside it the output `limited` is 1.
+
 ## UAV impedance law and attitude control
 
 $$ u_{{uav}} = -K_{{uav}}(p_b^i - p_b^{{*i}}) - D_{{uav}} \dot p_b^i - u_{{FF,uav}}, \qquad u_{{FF,uav}} = m_{{stack}}\, g\, e_z $$

@@ -139,7 +139,6 @@ def load_mission(path: str | Path | None = None) -> Mission:
     return Mission(duration, start_p, yaw, tuple(wps), on, off, grasp, stroke, delay, ctime, pen, pinned, source)
 
 
-MAX_TILT_DEG = 75.0  # the thrust axis of a feasible setpoint stays within this of the vertical
 
 
 def min_jerk_peak(dp: np.ndarray, T: float, n: int = 201) -> tuple[np.ndarray, np.ndarray]:
@@ -152,8 +151,8 @@ def check_feasible(mission: Mission, params) -> None:
     """Raise MissionError, naming the key, when the tracking's stroke box leaves the delta's workspace (its
     corners, edge and face centres are checked), a waypoint is closer to the wall than the rotor arms, or
     a minimum-jerk segment asks for an acceleration the rotors cannot give upright: total thrust at most
-    4 f_max for the UAV with the heaviest stack, its axis within MAX_TILT_DEG of the vertical (a descent
-    faster than free fall would turn the UAV over). A segment of zero duration is a step of the setpoint,
+    4 f_max for the UAV with the heaviest stack, its axis within quadrotor.max_tilt of the vertical (the
+    UAV law's limit; a descent faster than free fall would turn the UAV over). A segment of zero duration is a step of the setpoint,
     which the impedance law takes as it can."""
     from ..control.uav import stack_mass
 
@@ -161,7 +160,7 @@ def check_feasible(mission: Mission, params) -> None:
     g = params.environment.gravity
     m = q.mass + stack_mass(params, 2)
     f_max = 4 * q.max_rotor_thrust
-    cos_tilt = math.cos(math.radians(MAX_TILT_DEG))
+    cos_tilt = math.cos(q.max_tilt)
     n = np.asarray(params.object.wall_normal_i, float)
     c = np.asarray(params.object.position_i, float)
     pts = [("start.p_b_i", 0.0, np.asarray(mission.start_p, float))]
@@ -205,7 +204,7 @@ def check_feasible(mission: Mission, params) -> None:
         raise MissionError(
             f"mission {key}: the minimum-jerk segment from {k0} ({_fmt(p1 - p0)} m in {T:g} s) asks for "
             f"{_fmt(a[i])} m/s^2 at t = {t0 + s[i] * T:.3g} s, which the rotors cannot give upright (thrust <= "
-            f"{f_max:g} N for {m:g} kg, tilt <= {MAX_TILT_DEG:g} deg); it needs about {T_ok:.2g} s or more (s)")
+            f"{f_max:g} N for {m:g} kg, tilt <= quadrotor.max_tilt = {math.degrees(q.max_tilt):.3g} deg); it needs about {T_ok:.2g} s or more (s)")
 
 
 def _fmt(v) -> str:

@@ -343,7 +343,7 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
         t_k = k * tick
         if k % every["uav"] == 0:
             p_ref = C["p_ref_i"] + t_k * C["dp_ref_i"]
-            thrust, R_des, _, _ = uc(X["p_b_i"], X["v_b_i"], p_ref, K["K_u"], K["D_u"], C["yaw"], C["state"])
+            thrust, R_des, _, _, _ = uc(X["p_b_i"], X["v_b_i"], p_ref, K["K_u"], K["D_u"], C["yaw"], C["state"])
             Hc["thrust"], Hc["R_des"], Hc["p_ref_i"] = thrust, R_des, p_ref
         if k % every["attitude"] == 0:
             # the paper's high attitude authority: the manipulator's moment on the UAV (known on board

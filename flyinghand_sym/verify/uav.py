@@ -66,7 +66,7 @@ def coupled_closed_loop(params: Params, state: int):
     x, a = ca.MX.sym("x", 12), ca.MX.sym("a", 3)
     p, v, th, dth = x[0:3], x[3:6], x[6:9], x[9:12]
     zero = ca.DM.zeros(3)
-    _, R_des, u_uav, _ = uav(p, v, p_ref_i, ca.DM([gu.stiffness] * 3), ca.DM([gu.damping] * 3), 0.0, float(state))
+    _, R_des, u_uav, _, _ = uav(p, v, p_ref_i, ca.DM([gu.stiffness] * 3), ca.DM([gu.damping] * 3), 0.0, float(state))
     R = ca.reshape(R_des, 3, 3)
     g_m = ca.mtimes(R_m_b.T, ca.mtimes(R.T, ca.DM([0.0, 0.0, g])))
 

@@ -302,9 +302,9 @@ int fh_quad_dynamics(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_re
   return st;
 }
 
-int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], fh_real yaw_ref, fh_real state, fh_real *thrust, fh_real R_des[9], fh_real u_uav[3]) {
+int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], fh_real yaw_ref, fh_real state, fh_real *thrust, fh_real R_des[9], fh_real u_uav[3], fh_real *limited) {
   const fh_real *arg[7];
-  fh_real *res[4];
+  fh_real *res[5];
   fh_real status_ = 0;
   int st;
   arg[0] = p_b_i;
@@ -317,17 +317,19 @@ int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real
   res[0] = thrust;
   res[1] = R_des;
   res[2] = u_uav;
-  res[3] = &status_;
+  res[3] = limited;
+  res[4] = &status_;
   if (!fh_finite_(p_b_i, 3) || !fh_finite_(v_b_i, 3) || !fh_finite_(p_ref, 3) || !fh_finite_(K, 3) || !fh_finite_(D, 3) || !fh_finite_(&yaw_ref, 1) || !fh_finite_(&state, 1)) {
     st = 100;
   } else {
     st = fhk_uav_control(arg, res, 0, 0, 0) ? 100 : (int)status_;
-    if (st == 0 && (!fh_finite_(thrust, 1) || !fh_finite_(R_des, 9) || !fh_finite_(u_uav, 3))) st = 100;
+    if (st == 0 && (!fh_finite_(thrust, 1) || !fh_finite_(R_des, 9) || !fh_finite_(u_uav, 3) || !fh_finite_(limited, 1))) st = 100;
   }
   if (st != 0) {
     fh_zero_(thrust, 1);
     fh_zero_(R_des, 9);
     fh_zero_(u_uav, 3);
+    fh_zero_(limited, 1);
   }
   return st;
 }

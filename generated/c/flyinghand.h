@@ -175,7 +175,7 @@ int fh_quad_allocate(const fh_real wrench[4], fh_real f[4], fh_real *saturation)
 int fh_quad_dynamics(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real q_b_i[4], const fh_real omega_b[3], const fh_real f[4], const fh_real f_man_m[3], const fh_real M_man_m[3], fh_real xdot[13]);
 
 /**
- * UAV position impedance law u = -K (p - p*) - D p' - m_stack g e_z and the input transform (6): thrust magnitude and desired attitude for a yaw setpoint.
+ * UAV position impedance law u = -K (p - p*) - D p' - m_stack g e_z and the input transform (6): thrust magnitude and desired attitude for a yaw setpoint, the thrust vector limited to an upward part of at least 4 min_rotor_thrust and a tilt of at most quadrotor.max_tilt.
  * Implements paper (5), (6), Sec. III-A. Catalogue entry fh_uav_control (control/uav.py).
  *
  * @param[in]  p_b_i [3] UAV position in F_i (m)
@@ -188,10 +188,11 @@ int fh_quad_dynamics(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_re
  * @param[out] thrust [1] total thrust f_p (N)
  * @param[out] R_des [9] desired attitude R_b_i, 3x3 column-major
  * @param[out] u_uav [3] impedance force u_uav in F_i (N)
+ * @param[out] limited [1] 1 if the thrust vector was limited (tilt beyond quadrotor.max_tilt, or less upward thrust than 4 min_rotor_thrust asked), else 0
  * @return 0 ok; 1 no thrust direction (free fall asked); 2 yaw undefined; 100 a non-finite input or result. On non-zero every output is zeroed.
  *         (1: u_uav - m g e_z = 0 leaves no thrust direction; 2: the thrust axis is along the yaw heading)
  */
-int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], fh_real yaw_ref, fh_real state, fh_real *thrust, fh_real R_des[9], fh_real u_uav[3]);
+int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], fh_real yaw_ref, fh_real state, fh_real *thrust, fh_real R_des[9], fh_real u_uav[3], fh_real *limited);
 
 /**
  * Geometric attitude controller on SO(3): M = -K_R e_R - K_w w + w x J w.
