@@ -206,6 +206,27 @@ def test_a_joint_beyond_its_stop_stops_the_run_and_names_the_joint(params, missi
     assert np.all(np.isfinite(th)) and th.max() > params.manipulator.theta_max + 0.1
 
 
+def test_a_large_setpoint_step_is_flown_at_the_tilt_limit(params, tmp_path):
+    """A 3 m step of the UAV setpoint away from the wall (a zero-length segment): the commanded thrust
+    axis stays within quadrotor.max_tilt (reached, 45 deg), the attitude follows it to within a degree and
+    the UAV arrives with little overshoot. (Without the limit the law asked for a near-horizontal thrust,
+    the UAV turned over and hit the wall about 0.5 s after the step.)"""
+    f = tmp_path / "step.toml"
+    f.write_text("duration = 8.0\n[[waypoint]]\nt = 1.0\np = [-1.5, 0.0, -1.04]\n[[waypoint]]\nt = 1.0\n"
+                 "p = [-4.5, 0.0, -1.04]\n[[waypoint]]\nt = 8.0\np = [-4.5, 0.0, -1.04]\n")
+    res = run.simulate(params, load_mission(f))
+    assert not res.diverged
+    x = res.log[run.LOG_X]
+    R_des = res.log[run.LOG_HOLD][run.HOLD["R_des"]]
+    q = x[run.STATE["q_b_i"]] / np.linalg.norm(x[run.STATE["q_b_i"]], axis=0)
+    tilt_cmd = np.arccos(np.clip(R_des[8], -1, 1))             # R_des column-major: b_3 . e_z at index 8
+    tilt = np.arccos(np.clip(1 - 2 * (q[1] ** 2 + q[2] ** 2), -1, 1))
+    assert tilt_cmd.max() == pytest.approx(params.quadrotor.max_tilt, abs=1e-9)
+    assert tilt.max() < params.quadrotor.max_tilt + np.radians(1.0)
+    p_b = x[run.STATE["p_b_i"]]
+    assert np.abs(p_b[:, -1] - [-4.5, 0.0, -1.04]).max() < 0.01 and p_b[0].min() > -4.6 and p_b[0].max() < -1.49
+
+
 def _cli(*args, cwd):
     return subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", *args], capture_output=True, text=True, cwd=cwd)
 
