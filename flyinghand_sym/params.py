@@ -157,8 +157,9 @@ class FirmwareParams:
 
 @dataclass(frozen=True)
 class VerifyParams:
-    workspace_samples: int = _p("-", "int_min", lo=4, typ=int, doc="points of the workspace sweep")
-    payload_steps: int = _p("-", "int_min", lo=2, typ=int, doc="steps of the payload sweep")
+    # the upper bounds keep a verification within about a minute each (3 ms a point, 50 ms a step here)
+    workspace_samples: int = _p("-", "int_min", lo=4, hi=20000, typ=int, doc="points of the workspace sweep")
+    payload_steps: int = _p("-", "int_min", lo=2, hi=1001, typ=int, doc="steps of the payload sweep")
     max_payload: float = _p("kg", doc="top of the payload sweep")
 
 
@@ -241,6 +242,8 @@ def _check(key: str, f: dataclasses.Field, v: Any) -> Any:
             raise ParameterError(f"{key} = {_fmt(v)}: must be an integer ({unit})")
         if v < md["lo"]:
             raise ParameterError(f"{key} = {v}: must be an integer >= {md['lo']} ({unit})")
+        if md["hi"] is not None and v > md["hi"]:
+            raise ParameterError(f"{key} = {v}: must be an integer in [{md['lo']}, {md['hi']}] ({unit})")
         return v
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ParameterError(f"{key} = {_fmt(v)}: must be a number ({unit})")
