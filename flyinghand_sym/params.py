@@ -351,9 +351,11 @@ def load_params(path: str | Path | None = None) -> Params:
         return params_from_dict(defaults, source="default")
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as e:
         raise ParameterError(f"--params {path}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise ParameterError(f"--params {path}: not UTF-8 text (byte {e.start}), so not a TOML file") from None
     try:
         user = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -70,6 +70,19 @@ def test_bad_values_name_key_value_rule_and_unit(tmp_path, text, needle):
     assert "\n" not in msg
 
 
+def test_a_file_that_is_not_text_is_one_line(tmp_path):
+    from flyinghand_sym.sim.mission import MissionError, load_mission
+
+    f = tmp_path / "bin.toml"
+    f.write_bytes(b"\xff\xfe\x00 binary")
+    with pytest.raises(ParameterError, match=r"^--params .*bin.toml: not UTF-8 text \(byte 0\), so not a TOML file$"):
+        load_params(f)
+    with pytest.raises(MissionError, match=r"^mission file .*bin.toml: not UTF-8 text \(byte 0\)"):
+        load_mission(f)
+    with pytest.raises(MissionError, match=r"^mission file .*: a folder, not a file$"):
+        load_mission(tmp_path)
+
+
 def test_missing_key_in_complete_dict():
     data = tomllib.loads(default_toml_text())
     del data["manipulator"]["forearm"]

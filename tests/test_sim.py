@@ -235,6 +235,7 @@ def _cli(*args, cwd):
                                        ("[start]\nyaw = 0.0\np_b_i = [0, 0]\n", "start.p_b_i"),
                                        ("[tracking]\nenable_at = 9.0\ndisable_at = 5.0\n", "tracking.disable_at"),
                                        ("speed = 3\n", "speed"),
+                                       ("[start]\nyaw = 1e300\n", "start.yaw = 1e+300: must be in [-pi, pi]"),
                                        ("duration = 1e9\n", "mission duration = 1e+09: its time series would take"),
                                        ("[start]\np_b_i = [-1.5, 0, -5.0]\n", "needs about 1.8 s"),
                                        ("[tracking]\nstroke = [0.2, 0.0, 0.0]\n", "tracking.stroke = [0.2, 0, 0]"),

@@ -66,6 +66,8 @@ def _num(key: str, v, kind: str = "nonneg", unit: str = "s") -> float:
         raise MissionError(f"mission {key} = {v!r}: must be > 0 ({unit})")
     if kind == "nonneg" and not v >= 0:
         raise MissionError(f"mission {key} = {v!r}: must be >= 0 ({unit})")
+    if kind == "angle" and not -math.pi <= v <= math.pi:
+        raise MissionError(f"mission {key} = {v!r}: must be in [-pi, pi] ({unit})")
     return float(v)
 
 
@@ -98,11 +100,13 @@ def load_mission(path: str | Path | None = None) -> Mission:
     if path is not None:
         p = Path(path)
         if not p.is_file():
-            raise MissionError(f"mission file {p}: not found")
+            raise MissionError(f"mission file {p}: {'a folder, not a file' if p.is_dir() else 'not found'}")
         try:
-            over = tomllib.loads(p.read_text())
+            over = tomllib.loads(p.read_text(encoding="utf-8"))
         except tomllib.TOMLDecodeError as e:
             raise MissionError(f"mission file {p}: not valid TOML ({e})") from None
+        except UnicodeDecodeError as e:
+            raise MissionError(f"mission file {p}: not UTF-8 text (byte {e.start}), so not a TOML file") from None
         known = set(data)
         for k in over:
             if k not in known:
@@ -112,7 +116,7 @@ def load_mission(path: str | Path | None = None) -> Mission:
     duration = _num("duration", _get(data, "duration", ""), "positive")
     st = _get(data, "start", "")
     start_p = _vec("start.p_b_i", _get(st, "p_b_i", "start."))
-    yaw = _num("start.yaw", _get(st, "yaw", "start."), "any", "rad")
+    yaw = _num("start.yaw", _get(st, "yaw", "start."), "angle", "rad")
     wps, last = [], 0.0
     raw = _get(data, "waypoint", "")
     if not isinstance(raw, list) or not raw:
