@@ -7,6 +7,7 @@ the value and what is allowed (exit code 2), as for parameter files.
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from dataclasses import dataclass
@@ -90,6 +91,27 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
+def _unknown(key: str, path: str, known) -> MissionError:
+    near = difflib.get_close_matches(key, list(known), n=1)
+    hint = f" (did you mean '{path}{near[0]}'?)" if near else ""
+    return MissionError(f"mission key '{path}{key}' is unknown{hint}; known: {', '.join(sorted(known))}")
+
+
+def _check_keys(over: dict, base: dict, path: str) -> None:
+    """Every key of a user's mission file, in every table and waypoint, must be one of the default's
+    (a misspelt key would otherwise be ignored and its default used)."""
+    for k, v in over.items():
+        if k not in base:
+            raise _unknown(k, path, base)
+        if isinstance(v, dict) and isinstance(base[k], dict):
+            _check_keys(v, base[k], f"{path}{k}.")
+        elif k == "waypoint" and isinstance(v, list):
+            for i, w in enumerate(v):
+                for kk in (w if isinstance(w, dict) else {}):
+                    if kk not in ("t", "p"):
+                        raise _unknown(kk, f"waypoint[{i}].", ("t", "p"))
+
+
 def default_mission_text() -> str:
     return resources.files("flyinghand_sym").joinpath("data/mission.toml").read_text()
 
@@ -107,10 +129,7 @@ def load_mission(path: str | Path | None = None) -> Mission:
             raise MissionError(f"mission file {p}: not valid TOML ({e})") from None
         except UnicodeDecodeError as e:
             raise MissionError(f"mission file {p}: not UTF-8 text (byte {e.start}), so not a TOML file") from None
-        known = set(data)
-        for k in over:
-            if k not in known:
-                raise MissionError(f"mission key {k!r} is unknown; known: {', '.join(sorted(known))}")
+        _check_keys(over, data, "")
         data = _merge(data, over)
         source = str(p)
     duration = _num("duration", _get(data, "duration", ""), "positive")
