@@ -286,7 +286,7 @@ def _check_output(path: Path, kind: str, flag: str) -> None:
     reverse), a file on the way to it, a folder that is not writable."""
     if path.exists() and (kind == "folder") != path.is_dir():
         raise OutputError(f"{flag} {path}: exists and is {'not a folder' if kind == 'folder' else 'a folder'}")
-    a = path if path.exists() else path.parent
+    a = path if path.exists() and kind == "folder" else path.parent   # an existing file is overwritten
     while not a.exists() and a != a.parent:
         a = a.parent
     if not a.is_dir():

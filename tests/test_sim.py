@@ -270,6 +270,19 @@ def test_an_output_that_cannot_be_written_is_one_line_before_any_work(tmp_path, 
     assert (tmp_path / "taken").read_text() == "keep me\n" and not any((tmp_path / "folder").iterdir())
 
 
+def test_outputs_that_can_be_written_pass_the_check(tmp_path):
+    """An existing file where a file goes is overwritten, an existing folder where a folder goes is
+    written into, and missing folders on the way are made: none of them is refused."""
+    from flyinghand_sym.cli import _check_output
+
+    (tmp_path / "old.json").write_text("{}")
+    (tmp_path / "dir").mkdir()
+    _check_output(tmp_path / "old.json", "file", "--json")
+    _check_output(tmp_path / "dir", "folder", "--out")
+    _check_output(tmp_path / "new" / "deeper" / "v.json", "file", "--json")
+    _check_output(tmp_path / "new" / "deeper", "folder", "--out")
+
+
 def test_cli_simulate_writes_series_events_and_plots(tmp_path):
     m = tmp_path / "short.toml"
     m.write_text("duration = 1.0\n")
