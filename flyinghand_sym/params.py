@@ -137,8 +137,10 @@ class PayloadParams:
 
 @dataclass(frozen=True)
 class LoopGains:
-    natural_frequency: float = _p("rad/s", doc="closed-loop natural frequency w")
-    damping_ratio: float = _p("-", doc="closed-loop damping ratio z")
+    # bounded where the verification's numerics (poles, LMIs, the sampled-loop limit) still hold: far
+    # beyond, 1e20 rad/s or 1e-20, they broke down with a traceback instead of a verdict
+    natural_frequency: float = _p("rad/s", "range", lo=1e-3, hi=1e5, doc="closed-loop natural frequency w")
+    damping_ratio: float = _p("-", "range", lo=1e-3, hi=1e3, doc="closed-loop damping ratio z")
 
 
 @dataclass(frozen=True)
@@ -220,7 +222,8 @@ def _in_float_range(v: float) -> bool:
     return v == 0 or 1 / FLOAT_LIMIT <= abs(v) <= FLOAT_LIMIT
 
 
-def _check(key: str, f: dataclasses.Field, v: Any) -> Any:
+def check_field(key: str, f: dataclasses.Field, v: Any) -> Any:
+    """One value against its schema field (type, finiteness, sign or range); ParameterError naming ``key``."""
     md = f.metadata
     unit, kind, typ = md["unit"], md["kind"], md["typ"]
     if typ is tuple:
@@ -280,7 +283,7 @@ def _build(cls: type, data: dict, prefix: str) -> Any:
         if dataclasses.is_dataclass(f.type if isinstance(f.type, type) else _TYPES.get(f.type)):
             kwargs[name] = _build(_TYPES.get(f.type, f.type), data[name], key + ".")
         else:
-            kwargs[name] = _check(key, f, _leaf_value(key, data[name], f.metadata["unit"]))
+            kwargs[name] = check_field(key, f, _leaf_value(key, data[name], f.metadata["unit"]))
     return cls(**kwargs)
 
 

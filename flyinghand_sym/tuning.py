@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .control.impedance import design_gains
 from .fileio import write_atomic
-from .params import LoopGains, ParameterError, Params, load_params
+from .params import LoopGains, Params, load_params
 from .verify.loop import analyse_loop
 from .verify.report import loop_plots
 
@@ -74,10 +74,14 @@ def design(params: Params, loop: str, natural_frequency: float, damping_ratio: f
 
 
 def _loop_gains(w: float, z: float) -> LoopGains:
-    for key, v, unit in (("natural_frequency", w, "rad/s"), ("damping_ratio", z, "-")):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
-            raise ParameterError(f"{key} = {v!r}: must be a number > 0 ({unit})")
-    return LoopGains(float(w), float(z))
+    """The parameter files' own checks (type, finiteness, range) on a (w, z) choice."""
+    import dataclasses
+
+    from .params import check_field
+
+    f = {x.name: x for x in dataclasses.fields(LoopGains)}
+    return LoopGains(check_field("natural_frequency", f["natural_frequency"], w),
+                     check_field("damping_ratio", f["damping_ratio"], z))
 
 
 def summary(res: dict) -> str:

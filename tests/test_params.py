@@ -40,8 +40,12 @@ def test_partial_override_and_plain_values(tmp_path):
 @pytest.mark.parametrize("text, needle", [
     ("[manipulator]\nforearm = -0.15\n", "manipulator.forearm = -0.15: must be > 0 (m)"),
     ("[manipulator]\nmass = 0\n", "manipulator.mass = 0.0: must be > 0 (kg)"),
-    ("[gains.manipulator]\ndamping_ratio = 0.0\n", "gains.manipulator.damping_ratio = 0.0: must be > 0 (-)"),
-    ("[gains.manipulator]\ndamping_ratio = -0.3\n", "gains.manipulator.damping_ratio = -0.3: must be > 0 (-)"),
+    ("[gains.manipulator]\ndamping_ratio = 0.0\n", "gains.manipulator.damping_ratio = 0.0: must be in [0.001, 1000] (-)"),
+    ("[gains.manipulator]\ndamping_ratio = -0.3\n", "gains.manipulator.damping_ratio = -0.3: must be in [0.001, 1000] (-)"),
+    # beyond these the verification's numerics broke down (a traceback, not a verdict)
+    ("[gains.manipulator]\nnatural_frequency = 1e20\n",
+     "gains.manipulator.natural_frequency = 1e+20: must be in [0.001, 100000] (rad/s)"),
+    ("[gains.uav]\nnatural_frequency = 1e-20\n", "gains.uav.natural_frequency = 1e-20: must be in [0.001, 100000] (rad/s)"),
     ("[manipulator]\nforearm = \"long\"\n", "manipulator.forearm = \"long\": must be a number (m)"),
     ("[manipulator]\nforarm = 0.15\n", "manipulator.forarm: unknown key (did you mean 'manipulator.forearm'?)"),
     ("[manipulator]\nforearm = { unit = \"m\" }\n", "manipulator.forearm: missing key 'value'"),
@@ -133,3 +137,16 @@ def test_missing_avr_toolchain_is_one_line_naming_the_packages(tmp_path):
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("flyinghand: error: AVR toolchain incomplete: apt-get install -y gcc-avr")
     assert not out.exists()
+
+
+@pytest.mark.parametrize("w, z, needle", [(float("inf"), 0.7, "natural_frequency = inf: must be a finite number (rad/s)"),
+                                          (1e20, 0.7, "natural_frequency = 1e+20: must be in [0.001, 100000] (rad/s)"),
+                                          (20.0, 0.0, "damping_ratio = 0.0: must be in [0.001, 1000] (-)"),
+                                          ("20", 0.7, "natural_frequency = \"20\": must be a number (rad/s)")])
+def test_tuning_design_applies_the_parameter_files_checks(params, w, z, needle):
+    from flyinghand_sym import tuning
+
+    with pytest.raises(ParameterError) as e:
+        tuning.design(params, "manipulator", w, z)
+    assert str(e.value) == needle
+    assert tuning._loop_gains(20, 0.7).natural_frequency == 20.0
