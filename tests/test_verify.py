@@ -263,7 +263,7 @@ def test_gripper_verification_and_the_grasp_lps(params):
     assert not force_closure(G, touching, mu)["force_closure"]
 
 
-@pytest.mark.parametrize("wn", [1e6, 0.05])
+@pytest.mark.parametrize("wn", [1e5, 0.05])  # 1e5 rad/s: the top of the range, a response well inside one sample
 def test_step_plot_covers_a_loop_far_faster_or_slower_than_the_sampling(wn):
     """The force-step plot of a loop whose natural frequency is far above the loop rate (its whole
     continuous response inside one sample, which once left a single sample for the sampled step and
