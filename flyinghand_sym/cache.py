@@ -23,7 +23,7 @@ from .fileio import write_atomic
 GENERATE_SOURCES = ("params.py", "frames.py", "symbolic.py", "workspace.py", "data/default.toml", "models",
                     "control", "codegen")
 DERIVE_SOURCES = ("params.py", "frames.py", "symbolic.py", "data/default.toml", "models", "control", "codegen",
-                  "derive")
+                  "verify", "derive")  # derivations/delta.md prints the storage proof of verify/passivity.py
 
 
 def cache_dir() -> Path:

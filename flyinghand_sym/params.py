@@ -163,6 +163,17 @@ class VerifyParams:
     workspace_samples: int = _p("-", "int_min", lo=4, hi=20000, typ=int, doc="points of the workspace sweep")
     payload_steps: int = _p("-", "int_min", lo=2, hi=1001, typ=int, doc="steps of the payload sweep")
     max_payload: float = _p("kg", doc="top of the payload sweep")
+    attitude_over_position: float = _p(
+        "-", doc="least attitude / UAV position natural frequency: the reduced model (5) takes the attitude as "
+                 "instantaneous, which holds while the attitude loop's phase lag at the position loop's frequency "
+                 "stays small (about 18 deg at 5x with z = 0.8)")
+    attitude_over_manipulator: float = _p(
+        "-", doc="least attitude / manipulator natural frequency: the attitude loop absorbs the manipulator's "
+                 "reaction moments (paper Sec. III-A) with the measured moment fed forward; what is left must be "
+                 "within its bandwidth, so at least as fast (a phase lag below 90 deg at the manipulator's frequency)")
+    gripper_over_manipulator: float = _p(
+        "-", doc="least gripper / manipulator natural frequency: the tendon loop settles the grasp force while the "
+                 "manipulator moves the object (paper Sec. III-C), so at least as fast as the manipulator loop")
 
 
 @dataclass(frozen=True)

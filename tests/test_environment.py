@@ -44,3 +44,13 @@ def test_lost_contact_and_dropped_object(params):
     h2 = HybridState(params)
     h2.step(0.0, 2 * on, 0.0)
     assert h2.step(0.1, (on + off) / 2, 10 * params.object.release_force) == DOCK
+
+
+def test_the_clips_release_is_a_transition_at_the_measured_pull(params):
+    """Once the plant's clip has let go, the supervisor is told so with the pull that opened it: the
+    event names that number, not a stand-in."""
+    h = HybridState(params)
+    on = params.states.dock_on_force
+    h.step(0.0, 2 * on, 0.0)
+    assert h.step(0.1, 2 * on, 2.5013, released=True) == AERIAL_GRASP
+    assert "2.501 N" in h.events[-1].reason and str(params.object.release_force * 2) not in h.events[-1].reason

@@ -31,15 +31,74 @@ def test_each_rotor_gives_the_torque_of_its_position_and_spin(params):
         assert_rel(col[1:], moment, 1e-15, f"rotor {i + 1}", scale=1e-12)
 
 
-def test_allocation_inverts_the_mixer_inside_the_limits(params, rng):
+def _allocate_many(q, W):
+    """fh_quad_allocate on the rows of W (n x 4), vectorised through CasADi's map."""
+    F = to_casadi(qm.quad_allocate(q)).map(W.shape[0])
+    f, sat = F(W.T)
+    return np.asarray(f).T, np.asarray(sat).reshape(-1)
+
+
+def _box_samples(q, rng, n):
+    """Rotor thrusts inside the limits: uniform, on the faces, edges and corners of the box."""
+    lo, hi = q.min_rotor_thrust, q.max_rotor_thrust
+    f = rng.uniform(lo, hi, (n, 4))
+    pin = rng.integers(0, 3, (n, 4))             # 0 free, 1 at the minimum, 2 at the maximum
+    f = np.where(pin == 1, lo, np.where(pin == 2, hi, f))
+    corners = np.array(np.meshgrid(*[[lo, hi]] * 4)).reshape(4, -1).T
+    return np.vstack([f, corners])
+
+
+def test_allocation_is_exact_on_the_feasible_set(params, rng):
+    """Every wrench that thrusts within the limits produce comes back exactly, with flag 0 (uniform
+    inside, on the limits themselves, and the 16 corners)."""
     q = params.quadrotor
-    mix, alloc = qm.quad_mixer(q), qm.quad_allocate(q)
-    for _ in range(20):
-        f = rng.uniform(q.min_rotor_thrust + 0.5, q.max_rotor_thrust - 0.5, 4)
-        w = evaluate(mix, f=f)["wrench"]
-        r = evaluate(alloc, wrench=w)
-        assert r["saturation"][0] == 0
-        assert_rel(r["f"], f, 1e-12, "allocate(mix(f))")
+    f = _box_samples(q, rng, 4000)
+    B = np.array(qm.mixer_matrix(q), dtype=float)
+    got, sat = _allocate_many(q, f @ B.T)
+    assert np.all(sat == 0), f"{int(np.sum(sat != 0))} feasible wrenches flagged, e.g. f = {f[np.argmax(sat != 0)]}"
+    assert np.max(np.abs(got - f)) < 1e-9
+    # the issue's example: the yaw torque is what lifts rotor 4 above its minimum
+    g1, s1 = _allocate_many(q, (B @ np.array([2.0, 7.0, 2.0, 1.0]))[None, :])
+    assert s1[0] == 0 and g1[0] == pytest.approx([2.0, 7.0, 2.0, 1.0], abs=1e-12)
+
+
+def _priority_by_lp(q, w):
+    """The documented priority solved independently by two linear programs (SciPy's HiGHS): the thrust
+    clipped to [4 f_min, 4 f_max]; the largest roll/pitch fraction a in [0, 1] for which some yaw fraction
+    b in [0, 1] keeps every rotor within its limits; then the largest b at that a."""
+    from scipy.optimize import linprog
+
+    B = np.array(qm.mixer_matrix(q), dtype=float)
+    Bi = np.linalg.inv(B)
+    lo, hi = q.min_rotor_thrust, q.max_rotor_thrust
+    T = min(max(w[0], 4 * lo), 4 * hi)
+    f0, frp, fy = Bi @ [T, 0, 0, 0], Bi @ [0, w[1], w[2], 0], Bi @ [0, 0, 0, w[3]]
+    A = np.vstack([np.c_[frp, fy], -np.c_[frp, fy]])
+    ub = np.concatenate([hi - f0, f0 - lo]) + 1e-12
+    r1 = linprog([-1, 0], A_ub=A, b_ub=ub, bounds=[(0, 1), (0, 1)], method="highs")
+    a = r1.x[0]
+    r2 = linprog([0, -1], A_ub=A, b_ub=ub, bounds=[(a - 1e-10, a), (0, 1)], method="highs")
+    return f0 + a * frp + r2.x[1] * fy, a, r2.x[1]
+
+
+def test_allocation_follows_its_priority_against_an_independent_solve(params, rng):
+    """Wrenches the rotors cannot give (and some they can): the same priority solved by linear programs."""
+    q = params.quadrotor
+    n = 1500
+    W = np.c_[rng.uniform(0, 5 * q.max_rotor_thrust, n), rng.uniform(-4, 4, (n, 2)), rng.uniform(-0.6, 0.6, n)]
+    W[:100, 0] = 4 * q.min_rotor_thrust          # the thrust at the limits themselves
+    W[100:200, 0] = 4 * q.max_rotor_thrust
+    W[200:300, 3] = 0.0                          # no yaw asked
+    got, sat = _allocate_many(q, W)
+    B = np.array(qm.mixer_matrix(q), dtype=float)
+    for w, f, s in zip(W, got, sat):
+        ref, a, b = _priority_by_lp(q, w)
+        assert np.max(np.abs(f - ref)) < 1e-6, f"wrench {w}: {f} against the LP's {ref}"
+        assert q.min_rotor_thrust - 1e-12 <= f.min() and f.max() <= q.max_rotor_thrust + 1e-12
+        assert bool(int(s) & 2) == (a < 1 - 1e-6) or abs(a - (1 - 1e-9)) < 1e-6
+        if w[3] != 0 and a > 0:
+            assert bool(int(s) & 1) == (b < 1 - 1e-6) or abs(b - 1) < 1e-5
+        assert (B @ f)[0] == pytest.approx(min(max(w[0], 4 * q.min_rotor_thrust), 4 * q.max_rotor_thrust), abs=1e-9)
 
 
 def test_allocation_keeps_thrust_and_gives_up_yaw_first(params):
@@ -61,6 +120,25 @@ def test_allocation_keeps_thrust_and_gives_up_yaw_first(params):
     # more thrust than four rotors give: clipped (bit 4)
     r = evaluate(alloc, wrench=[50.0, 0, 0, 0])
     assert int(r["saturation"][0]) & 4 and r["f"] == pytest.approx([q.max_rotor_thrust] * 4)
+
+
+def test_uav_control_status_1_only_without_a_least_rotor_thrust(params):
+    """Free fall asked (u_uav = m g e_z): with the default least rotor thrust the limit keeps 4 f_min upward
+    (status 0, limited 1); only with min_rotor_thrust = 0 is there no thrust direction (status 1)."""
+    import dataclasses
+
+    q = params.quadrotor
+    m, g = q.mass, params.environment.gravity
+    # free fall asked through the stiffness: K (p* - p) = (m + m_stack) g e_z makes u_uav - m g e_z = 0
+    k = 1.0
+    dz = (m + stack_mass(params, 0)) * g / k
+    for qq, status, thrust in ((q, 0, 4 * q.min_rotor_thrust), (dataclasses.replace(q, min_rotor_thrust=0.0), 1, 0.0)):
+        p = dataclasses.replace(params, quadrotor=qq)
+        r = evaluate(uav_control(p), p_b_i=[0, 0, -1], v_b_i=[0, 0, 0], p_ref=[0, 0, -1 + dz], K=[k] * 3, D=[0] * 3,
+                     yaw_ref=[0.0], state=[0])
+        assert r["status"][0] == status
+        if status == 0:
+            assert r["thrust"][0] == pytest.approx(thrust, rel=1e-9) and r["limited"][0] == 1
 
 
 @pytest.mark.parametrize("state", list(STATES))
@@ -114,6 +192,51 @@ def test_free_rotation_conserves_angular_momentum_and_energy(params):
     assert np.linalg.norm(_R(x[6:10]) @ J @ w - L0) / np.linalg.norm(L0) < 1e-8
     assert abs(0.5 * w @ J @ w - E0) / E0 < 1e-8
     assert abs(np.linalg.norm(x[6:10]) - 1) < 1e-8
+
+
+def _rotor_momentum(q, f):
+    """The rotors' angular momentum in F_b from the mixer alone: rotor i's reaction torque on the body is
+    its yaw coefficient B[3, i] f_i, and the rotor spins the other way: h_i = -sign(B[3, i]) J_r Omega_i z_b."""
+    B = np.array(qm.mixer_matrix(q), dtype=float)
+    omega = np.sqrt(np.asarray(f) / q.thrust_coefficient)
+    return np.array([0.0, 0.0, -q.rotor_inertia * np.sum(np.sign(B[3]) * omega)])
+
+
+def test_gyroscopic_moment_turns_the_body_the_way_the_rotors_momentum_does(params):
+    """Thrusts (9, 0.3, 9, 0.3) N, omega = (1, 0, 0) rad/s, level: domega_y = +2.533 rad/s^2."""
+    q = params.quadrotor
+    f, w = np.array([9.0, 0.3, 9.0, 0.3]), np.array([1.0, 0.0, 0.0])
+    J = np.array(q.inertia)
+    x = evaluate(qm.quad_dynamics(params), p_b_i=np.zeros(3), v_b_i=np.zeros(3), q_b_i=[1, 0, 0, 0], omega_b=w, f=f,
+                 f_man_m=np.zeros(3), M_man_m=np.zeros(3))["xdot"]
+    B = np.array(qm.mixer_matrix(q), dtype=float)
+    M = -np.cross(w, J * w) - np.cross(w, _rotor_momentum(q, f)) + B[1:] @ f
+    assert_rel(x[10:13], M / J, 1e-12, "omega'")
+    assert x[11] == pytest.approx(2.5327, abs=1e-3)
+
+
+def test_body_and_rotors_angular_momentum_balance(params):
+    """L = R (J w + h_r) of the body and its spinning rotors changes only by the external moment: the air's
+    drag torque on the rotors (M_z of the mixer), integrated; the thrusts pass the c.g. (M_x = M_y = 0)."""
+    q = params.quadrotor
+    J = np.diag(q.inertia)
+    F = to_casadi(qm.quad_dynamics(params))
+    f = np.array([7.0, 1.5, 7.0, 1.5])
+    B = np.array(qm.mixer_matrix(q), dtype=float)
+    Mz = (B @ f)[3]
+    h = _rotor_momentum(q, f)
+    zero3 = np.zeros(3)
+
+    def rhs(y):
+        x = y[:13]
+        xd = np.asarray(F(x[0:3], x[3:6], x[6:10], x[10:13], f, zero3, zero3)).reshape(-1)
+        return np.concatenate([xd, _R(x[6:10]) @ [0.0, 0.0, Mz]])  # + the impulse of the external moment
+
+    x0 = np.concatenate([zero3, zero3, [1, 0, 0, 0], [4.0, -3.0, 0.5]])
+    y = _rk4(rhs, np.concatenate([x0, zero3]), 2e-4, 5000)  # 1 s of tumbling with the rotors spinning
+    L0 = J @ x0[10:13] + h
+    L1 = _R(y[6:10]) @ (J @ y[10:13] + h) - y[13:16]
+    assert np.linalg.norm(L1 - L0) / np.linalg.norm(L0) < 1e-8
 
 
 def test_linearisation_at_hover_matches_finite_differences(params, tmp_path, host_cc):

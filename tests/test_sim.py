@@ -51,6 +51,19 @@ def test_object_is_held_through_the_pull_and_carried(result, params, mission):
     assert np.max(result.out("f_n")[:6, k].sum(axis=0)) > 1.0
 
 
+def test_the_detach_event_names_the_measured_pull(result, params):
+    """The number in the detach event is the logged pull at the tick the clip let go (>= the release force)."""
+    import re
+
+    ev = next(e for e in result.events if e["after"] == "aerial_grasp")
+    said = float(re.search(r"pull of ([0-9.]+) N", ev["reason"]).group(1))
+    k = int(np.argmax(result.hold("attached")[0] < 0.5))
+    measured = result.out("pull")[0][k]
+    assert measured >= params.object.release_force
+    assert said == pytest.approx(measured, rel=1e-3)
+    assert np.max(result.out("pull")[0]) == pytest.approx(measured, rel=1e-9)
+
+
 def test_uav_tracking_error_converges_when_the_setpoint_is_held(result, mission):
     t_last = mission.waypoints[-1][0]
     err = np.linalg.norm(result.x("p_b_i") - result.hold("p_ref_i"), axis=0)

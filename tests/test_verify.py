@@ -212,6 +212,42 @@ def test_a_slow_attitude_loop_fails_the_time_scale_check(tmp_path):
     assert r["verdict"] == "fail" and any("faster than the position loop" in x for x in r["reasons"])
 
 
+@pytest.mark.parametrize("scale, ok", [(0.99, False), (1.01, True)])
+def test_separations_from_the_manipulator_just_inside_and_outside_their_requirement(tmp_path, scale, ok):
+    """The attitude loop against the manipulator's (verify.attitude_over_manipulator) and the gripper's
+    against the manipulator's (verify.gripper_over_manipulator), 1 % either side of the requirement."""
+    from flyinghand_sym.params import load_params
+    from flyinghand_sym.verify.gripper import verify_gripper
+    from flyinghand_sym.verify.uav import verify_uav
+
+    base = load_params()
+    w_m = base.gains.manipulator.natural_frequency
+    p = tmp_path / "sep.toml"
+    p.write_text(f"[gains.attitude]\nnatural_frequency = {scale * w_m * base.verify.attitude_over_manipulator}\n"
+                 f"[gains.gripper]\nnatural_frequency = {scale * w_m * base.verify.gripper_over_manipulator}\n")
+    params = load_params(p)
+    r = verify_uav(params)
+    sep = r["attitude"]["separations"][1]
+    assert sep["slower"] == "manipulator" and sep["ratio"] == pytest.approx(scale * base.verify.attitude_over_manipulator)
+    assert sep["ok"] is ok and (r["verdict"] == "pass") is ok, r["reasons"]
+    assert ok or any("faster than the manipulator loop" in x for x in r["reasons"])
+    assert sep["reason"] and sep["parameter"] == "verify.attitude_over_manipulator"
+    # the lag of a second-order loop (z) at w: atan2(2 z w / w_a, 1 - (w / w_a)^2)
+    z, rr = params.gains.attitude.damping_ratio, 1 / sep["ratio"]
+    assert sep["phase_lag_deg"] == pytest.approx(np.degrees(np.arctan2(2 * z * rr, 1 - rr ** 2)))
+    g = verify_gripper(params)
+    assert g["separation"]["ok"] is ok and (g["verdict"] == "pass") is ok, g["reasons"]
+
+
+def test_default_separations_are_reported(params):
+    from flyinghand_sym.verify.uav import verify_uav
+
+    seps = verify_uav(params)["attitude"]["separations"]
+    assert [s["slower"] for s in seps] == ["position", "manipulator"]
+    assert seps[1]["ratio"] == pytest.approx(params.gains.attitude.natural_frequency
+                                             / params.gains.manipulator.natural_frequency)
+
+
 @pytest.mark.parametrize("state", [0, 2])
 def test_coupled_generated_loop_matches_the_hand_derived_cascade(params, state):
     """The UAV + delta closed loop assembled from the generated functions (rootfinder on the algebraic

@@ -86,12 +86,16 @@ def uav_control(params: Params) -> SymbolicFunction:
                  Port("limited", sp.Matrix([limited]),
                       "1 if the thrust vector was limited (tilt beyond quadrotor.max_tilt, or less upward thrust "
                       "than 4 min_rotor_thrust asked), else 0"),
-                 Port("status", sp.Matrix([status]), "0 ok; 1 no thrust direction (free fall asked); 2 yaw undefined")),
+                 Port("status", sp.Matrix([status]), "0 ok; 1 no thrust direction (the limited thrust below 1e-6 N: "
+                      "only with quadrotor.min_rotor_thrust < 2.5e-7 N and free fall asked); 2 yaw undefined")),
         doc="UAV position impedance law u = -K (p - p*) - D p' - m_stack g e_z and the input transform (6): "
             "thrust magnitude and desired attitude for a yaw setpoint, the thrust vector limited to an upward "
             "part of at least 4 min_rotor_thrust and a tilt of at most quadrotor.max_tilt.",
         paper_ref="paper (5), (6), Sec. III-A", intermediates=ch.as_tuple(),
-        status_doc="1: u_uav - m g e_z = 0 leaves no thrust direction; 2: the thrust axis is along the yaw heading")
+        status_doc="1: the thrust vector after the limit is shorter than 1e-6 N and has no direction; the limit "
+                   "keeps at least 4 min_rotor_thrust upward, so this happens only when min_rotor_thrust < 2.5e-7 N "
+                   "and u_uav - m g e_z = 0 (free fall) is asked; otherwise free fall gives the least thrust, "
+                   "level, with limited = 1. 2: the thrust axis is along the yaw heading")
 
 
 @lru_cache(maxsize=None)

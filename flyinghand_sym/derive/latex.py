@@ -265,9 +265,17 @@ A thrust $f_i$ at $r_i$ along $-z_b$ has the moment $r_i \times (-f_i e_z) = (-f
 reaction torque $s_i c f_i$ about $z_b$; the mixer's columns are those of the rotor positions and spins:
 {chr(10).join("- " + x for x in cols)}
 
-Allocation with limits $f_{{min}} \le f_i \le f_{{max}}$: the total thrust is kept (clipped to $[4f_{{min}}, 4f_{{max}}]$),
-then the largest fraction $\alpha_{{rp}} \in [0, 1]$ of the roll/pitch torques that fits, then the largest
-fraction $\alpha_y$ of the yaw torque; the saturation flag reports which were reduced.
+Allocation with limits $f_{{min}} \le f_i \le f_{{max}}$: the total thrust $T$ is kept (clipped to
+$[4f_{{min}}, 4f_{{max}}]$), then the largest fraction $\alpha_{{rp}} \in [0, 1]$ of the roll/pitch torques for which
+some fraction of the yaw torque fits, then the largest fraction $\alpha_y \in [0, 1]$ of the yaw torque at that
+$\alpha_{{rp}}$; the saturation flag reports which were reduced. With $f = T/4 + \alpha_{{rp}} f_{{rp}} + t\, s$
+($f_{{rp}} = B^{{-1}}(0, M_x, M_y, 0)$, $s_i$ the spins, $t = \alpha_y M_z / (4c)$) every rotor limit bounds $t$ from
+one side by a line in $\alpha_{{rp}}$; the largest $\alpha_{{rp}}$ at which the highest lower bound still lies below
+the lowest upper bound is the least crossing of the 25 pairs (Fourier-Motzkin elimination of $t$), and $t$
+is then $M_z/(4c)$ clipped to what is left. So every wrench that thrusts within the limits produce comes
+back exactly ($\alpha_{{rp}} = \alpha_y = 1$, flag 0): sizing $\alpha_{{rp}}$ without the yaw torque would lose the
+wrenches where the yaw torque is what keeps a rotor inside its limits (about 11 % of thrusts drawn
+uniformly within the limits).
 
 ## Newton-Euler dynamics (paper (1))
 
@@ -278,7 +286,8 @@ $$ m_{{uav}} \dot v^i = m_{{uav}} g\, e_z + R_b^i (-f_p e_z) + R_b^i R_m^b f_{{m
 
 $$ J \dot\omega_b = -\omega_b \times J\omega_b + M_{{gy}} + M_p^b + R_m^b M_{{man}}^m + p_m^b \times (R_m^b f_{{man}}^m) \tag{{1b}}$$
 
-with $M_{{gy}} = -\omega_b \times (J_r \Omega_r e_z)$, $\Omega_r = \sum_i s_i \sqrt{{f_i / k_f}}$, and the attitude as a unit
+with $M_{{gy}} = -\omega_b \times h_r$ the rotors' gyroscopic moment, $h_r = -J_r \sum_i s_i \sqrt{{f_i / k_f}}\, e_z$ their
+angular momentum (rotor $i$ spins opposite to its reaction torque $s_i c f_i$ on the body), and the attitude as a unit
 quaternion $q = (q_w, q_x, q_y, q_z)$, normalised where $R_b^i$ is formed:
 
 $$ R_b^i(q) = {sp.latex(quat_to_rot(qv), symbol_names=qn)}, \qquad \dot q = {sp.latex(quat_rate(qv, w), symbol_names=qn)} $$
@@ -310,8 +319,11 @@ $m_{{stack}}$ = manipulator + gripper (+ object in the aerial-grasp state): at r
 The loop is (13) with $m = m_{{uav}}$, $K = m\omega^2$, $D = 2\zeta m\omega$.
 
 Attitude (geometric, on SO(3)): $e_R = \tfrac12 (R_d^T R - R^T R_d)^\vee$, $M_p = -K_R e_R - K_\omega \omega + \omega \times J\omega$;
-about hover $J\ddot e + K_\omega \dot e + K_R e = 0$ per axis, so $K_R = J\omega_a^2$, $K_\omega = 2\zeta_a J \omega_a$, and the
-verification requires $\omega_a \ge 5\,\omega_{{uav}}$ (the paper's high attitude authority made a number).
+about hover $J\ddot e + K_\omega \dot e + K_R e = 0$ per axis, so $K_R = J\omega_a^2$, $K_\omega = 2\zeta_a J \omega_a$. The
+paper's high attitude authority made numbers: the verification requires $\omega_a \ge$ `verify.attitude_over_position`
+$\omega_{{uav}}$ (the reduced model (5)) and $\omega_a \ge$ `verify.attitude_over_manipulator` $\omega_{{man}}$ (the
+manipulator's moments, fed forward, absorbed by the attitude loop), each reported with the attitude loop's
+phase lag $\arctan(2\zeta_a r / (1 - r^2))$, $r = \omega / \omega_a$, at the slower loop's frequency.
 """
 
 
@@ -355,9 +367,14 @@ tension $T$ at the motor, split equally ($t = T/3$), over pulleys $r_1$, $r_2$ a
 
 $$ \tau_1 = r_1 t - k_1 q_1 + Q_1, \qquad \tau_2 = r_2 t - k_2 q_2 + Q_2 $$
 
-$Q$ the contacts' generalised forces (capsule phalanges on a sphere: closest point, penetration
-$R + 
-ho - |c - x|$, the object's push $-f_n n$ through the transposed Jacobian of the material point).
+$Q$ the contacts' generalised forces (capsule phalanges of radius $\rho$ on a sphere: closest point $x$ of
+the phalanx's axis to the centre $c$, penetration $R + \rho - |c - x|$, inward normal $n = (c - x)/|c - x|$).
+Every contact force acts at the object's surface point $p = c - R n$ on both bodies: the hand pushes the
+object with $F$ there, the object pushes the phalanx back with $-F$ there, so that the moment of the
+object on the hand about the $F_e$ origin is exactly $-(M_{{obj}} + c \times f_{{obj}})$ (Newton's third law,
+friction included), and $Q_j = -\sum (a_k \times (p - o_j)) \cdot F$ over the contacts the joint carries
+($a_k = u_k \times e_z$ the joint axis, $o_j$ the joint). The sliding velocity is that of the phalanx's
+material point at $p$, $v_x + \omega_{{ph}} \times (p - x)$, against the object's surface point there.
 Closing is quasi-static (continuation in $T$ from the open hand): the proximal phalanx stops on the
 object and the tendon goes on closing the distal one, so the fingers wrap the object. The dynamics add
 the motor and spool ($m_h \ddot s = \tau_m / r_m - T$), an elastic tendon

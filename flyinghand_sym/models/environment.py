@@ -38,17 +38,20 @@ class HybridState:
     detached: bool = False
     events: list = field(default_factory=list)
 
-    def step(self, t: float, contact_force: float, pull_force: float) -> int:
-        """Advance at time t (s) with the summed contact normal force (N) and the pull on the object along
-        the wall normal (N); returns the new state. Every change is appended to ``events``."""
+    def step(self, t: float, contact_force: float, pull_force: float, released: bool = False) -> int:
+        """Advance at time t (s) with the summed contact normal force (N), the measured pull on the object
+        along the wall normal (N) and whether the wall's clip has let go (the plant's own release, at the
+        measured ``pull_force``); returns the new state. Every change is appended to ``events``."""
         s, o = self.params.states, self.params.object
         new, why = self.state, ""
         if self.state == FREE_FLIGHT and not self.detached and contact_force > s.dock_on_force:
             new, why = DOCK, f"contact force {contact_force:.3g} N > {s.dock_on_force:g} N"
         elif self.state == DOCK and contact_force < s.dock_off_force:
             new, why = FREE_FLIGHT, f"contact force {contact_force:.3g} N < {s.dock_off_force:g} N (lost)"
-        elif self.state == DOCK and pull_force > o.release_force and contact_force > s.dock_on_force:
-            new, why = AERIAL_GRASP, f"pull {pull_force:.3g} N > release force {o.release_force:g} N"
+        elif self.state == DOCK and (released or pull_force > o.release_force) and contact_force > s.dock_on_force:
+            new, why = AERIAL_GRASP, (f"the clip let go at a pull of {pull_force:.4g} N (release force "
+                                      f"{o.release_force:g} N)" if released else
+                                      f"pull {pull_force:.4g} N > release force {o.release_force:g} N")
             self.detached = True
         elif self.state == AERIAL_GRASP and contact_force < s.dock_off_force:
             new, why = FREE_FLIGHT, f"grasp force {contact_force:.3g} N < {s.dock_off_force:g} N (object dropped)"

@@ -17,8 +17,10 @@ over pulleys of radii r_1, r_2 at the joints, against return springs k_1, k_2:
 With a stiffer distal spring the proximal phalanx closes first; once it touches, the tendon closes the
 distal one: the fingers wrap the object (self-adaptive). Phalanges are capsules of radius rho; a
 phalanx touches a sphere (centre c, radius R) at its closest point x with penetration
-d = R + rho - |c - x| and inward normal n = (c - x)/|c - x|; the object pushes back with -f_n n, which
-reaches the joints through the transposed contact Jacobian (the material point held fixed).
+d = R + rho - |c - x| and inward normal n = (c - x)/|c - x|. Every contact force acts at the point
+c - R n of the object's surface on both bodies: the object pushes the phalanx back with -F there, which
+reaches the joints through the transposed Jacobian of the phalanx's material point at that point (so
+the hand's reaction is exactly the opposite of the object's wrench, friction included).
 """
 
 from __future__ import annotations
@@ -63,10 +65,14 @@ def _slide_force(ch: Chain, name: str, c_params, fn, n, v_slide):
 def _segment_contact(ch: Chain, name: str, a, b, c, R, rho, c_params, rel=None):
     """Closest point parameter s on segment a-b to the sphere centre c, penetration, normal, force.
 
-    ``rel`` = (v_mat_a, v_mat_ab, dc, w_o): the material velocities of a and of the segment vector (s held
-    fixed: the material point), the centre's velocity and the object's angular velocity (all in F_e).
-    Then the penetration rate d' = n . (v_mat - c') (> 0 approaching) feeds the Hunt-Crossley damping and
-    the sliding velocity v_mat - (c' + w_o x (-R n)) the friction. Without ``rel`` both are zero (statics).
+    The contact point is p = c - R n on the object's surface; the force acts there on both bodies (so that
+    the hand's reaction is exactly the opposite of the object's wrench). ``rel`` = (v_mat_a, v_mat_ab, dc,
+    w_o, w_ph): the material velocities of a and of the segment vector (s held fixed), the centre's
+    velocity, the object's and the phalanx's angular velocities (all in F_e). Then the phalanx's material
+    point at p moves at v_h = v_mat_a + s v_mat_ab + w_ph x (p - x), the penetration rate
+    d' = n . (v_h - c') (> 0 approaching) feeds the Hunt-Crossley damping and the sliding velocity
+    v_h - (c' + w_o x (-R n)) the friction. Without ``rel`` both are zero (statics).
+    Returns s, p, n, penetration, f_n and the friction force on the object.
     """
     ab = ch.let_matrix(f"{name}ab", b - a)
     s = ch.let(f"{name}s", sp.Min(sp.Max(_dot(c - a, ab) / _dot(ab, ab), 0), 1))
@@ -75,14 +81,15 @@ def _segment_contact(ch: Chain, name: str, a, b, c, R, rho, c_params, rel=None):
     dist = ch.let(f"{name}dist", sp.sqrt(_dot(w, w)))
     n = ch.let_matrix(f"{name}n", w / sp.Max(dist, num(1e-12)))
     pen = ch.let(f"{name}pen", R + rho - dist)
+    p = ch.let_matrix(f"{name}pc", c - R * n)
     if rel is None:
-        return s, x, n, pen, ch.let(f"{name}fn", normal_force_expr(c_params, pen, 0)), sp.zeros(3, 1)
-    va, vab, dc, w_o = rel
-    v_mat = ch.let_matrix(f"{name}vm", va + s * vab)
+        return s, p, n, pen, ch.let(f"{name}fn", normal_force_expr(c_params, pen, 0)), sp.zeros(3, 1)
+    va, vab, dc, w_o, w_ph = rel
+    v_mat = ch.let_matrix(f"{name}vm", va + s * vab + cross(w_ph, p - x))
     rate = ch.let(f"{name}dd", _dot(v_mat - dc, n))
     fn = ch.let(f"{name}fn", normal_force_expr(c_params, pen, rate))
     v_surf = dc + cross(w_o, -R * n)
-    return s, x, n, pen, fn, _slide_force(ch, name, c_params, fn, n, v_mat - v_surf)
+    return s, p, n, pen, fn, _slide_force(ch, name, c_params, fn, n, v_mat - v_surf)
 
 
 def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None):
@@ -104,11 +111,12 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
     residual, pens, points, normals, fns = [], [], [], [], []
     f_obj, m_obj, m_hand = sp.zeros(3, 1), sp.zeros(3, 1), sp.zeros(3, 1)
 
-    def on_object(F, n, x):
+    def on_object(F, n, p):
+        """The hand's push F on the object at the contact point p = c - R n; the hand feels -F there."""
         nonlocal f_obj, m_obj, m_hand
         f_obj += F
         m_obj += cross(-R * n, F)
-        m_hand += cross(x, -F)
+        m_hand += cross(p, -F)
 
     for k in range(N_FINGERS):
         q1, q2 = q[2 * k], q[2 * k + 1]
@@ -121,25 +129,28 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
         d2, d2p = ch.let_matrix(f"d2{k}_", d2), ch.let_matrix(f"d2p{k}_", d2p)
         j = ch.let_matrix(f"j{k}_", b + l1 * d1)
         tip = j + l2 * d2
+        axis = cross(u[k], ez)                 # the joints' axis: d_i' = axis x d_i (closing positive)
         rel1 = rel2 = None
         if moving:
             dq1, dq12 = dq[2 * k], dq[2 * k] + dq[2 * k + 1]
             vj = ch.let_matrix(f"vj{k}_", l1 * d1p * dq1)
-            rel1 = (zero, vj, dc, w_o)
-            rel2 = (vj, ch.let_matrix(f"vt{k}_", l2 * d2p * dq12), dc, w_o)
-        s1, x1, n1, p1, f1, t1 = _segment_contact(ch, f"p{k}", b, j, c, R, rho, cp, rel1)
-        s2, x2, n2, p2, f2, t2 = _segment_contact(ch, f"t{k}", j, tip, c, R, rho, cp, rel2)
+            rel1 = (zero, vj, dc, w_o, dq1 * axis)
+            rel2 = (vj, ch.let_matrix(f"vt{k}_", l2 * d2p * dq12), dc, w_o, dq12 * axis)
+        s1, pc1, n1, p1, f1, t1 = _segment_contact(ch, f"p{k}", b, j, c, R, rho, cp, rel1)
+        s2, pc2, n2, p2, f2, t2 = _segment_contact(ch, f"t{k}", j, tip, c, R, rho, cp, rel2)
         F1, F2 = f1 * n1 + t1, f2 * n2 + t2  # the hand's push on the object; the phalanges feel -F
-        Q1 = -_dot(s1 * l1 * d1p, F1) - _dot(l1 * d1p + s2 * l2 * d2p, F2)
-        Q2 = -_dot(s2 * l2 * d2p, F2)
+        # joint torques of -F at the contact points pc1, pc2: the virtual work of the material point there,
+        # d(x)/dq_1 = axis x (x - b) on both phalanges, d(pc2)/dq_2 = axis x (pc2 - j)
+        Q1 = -_dot(cross(axis, pc1 - b), F1) - _dot(cross(axis, pc2 - b), F2)
+        Q2 = -_dot(cross(axis, pc2 - j), F2)
         residual += [num(gp.proximal_pulley) * t - num(gp.proximal_spring) * q1 + Q1,
                      num(gp.distal_pulley) * t - num(gp.distal_spring) * q2 + Q2]
         pens += [p1, p2]
         fns += [f1, f2]
-        points += list(c - R * n1) + list(c - R * n2)
+        points += list(pc1) + list(pc2)
         normals += list(n1) + list(n2)
-        on_object(F1, n1, x1)
-        on_object(F2, n2, x2)
+        on_object(F1, n1, pc1)
+        on_object(F2, n2, pc2)
     # the palm, the disc z_e = 0 of radius r_b (the fingers stand on its rim), pushes along +z_e: the
     # penetration R - c_z, capped by (r_b^2 - c_x^2 - c_y^2) / (2 r_b) (about r_b - |c_xy| near the rim)
     # so that an object beside the hand, e.g. one falling past it, does not meet the palm's plane
@@ -156,7 +167,7 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
         fn = normal_force_expr(cp, pen_palm, 0)
         Fp = fn * ez
     fns.append(fn)
-    on_object(Fp, ez, sp.Matrix([c[0], c[1], 0]))
+    on_object(Fp, ez, c - R * ez)
     return residual, pens, points, normals, f_obj, m_obj, m_hand, fns
 
 

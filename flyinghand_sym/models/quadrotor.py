@@ -19,7 +19,8 @@ Newton-Euler (derived in F_b for the rotation, F_i for the translation; the mani
 (f_man_m, M_man_m) acts at the F_m origin p_m_b, expressed in F_m):
   m v' = m g e_z + R_b_i (-f_p e_z) + R_b_i R_m_b f_man_m
   J w' = -w x J w + M_gy + M_p + R_m_b M_man_m + p_m_b x (R_m_b f_man_m)
-with M_gy = -w x (J_r Omega_r e_z), Omega_r = sum_i s_i Omega_i, Omega_i = sqrt(f_i / k_f).
+with M_gy = -w x h_r, h_r = -J_r (sum_i s_i Omega_i) e_z the rotors' angular momentum (rotor i spins
+opposite to its reaction torque s_i c f_i on the body), Omega_i = sqrt(f_i / k_f).
 """
 
 from __future__ import annotations
@@ -58,18 +59,29 @@ def quad_mixer(q: QuadrotorParams) -> SymbolicFunction:
         doc="Quadrotor mixer: rotor thrusts to total thrust and body torques.", paper_ref="paper Sec. II-C (mixer)")
 
 
-def _feasible_fraction(f0, df, lo, hi):
-    """Largest a in [0, 1] with lo <= f0 + a df <= hi for every rotor (a = 0 if f0 itself is infeasible)."""
+def _feasible_fraction(g0, dg):
+    """Largest a in [0, 1] with g0_k + a dg_k <= 0 for every k, given g0_k <= 0 (a = 0 feasible)."""
     out = sp.Integer(1)
-    for a, b in zip(f0, df):
-        up = sp.Piecewise(((hi - a) / b, b > 0), ((lo - a) / b, b < 0), (1, True))
-        out = sp.Min(out, up)
+    for a, b in zip(g0, dg):
+        if b == 0:
+            continue
+        out = sp.Min(out, sp.Piecewise((-a / b, b > 0), (1, True)))
     return sp.Max(out, 0)
 
 
 @lru_cache(maxsize=None)
 def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
-    """Wrench -> rotor thrusts within [min, max]: keep the thrust, give up yaw first, then roll/pitch."""
+    """Wrench -> rotor thrusts within [min, max]: keep the thrust, then as much roll/pitch as any yaw allows,
+    then as much yaw as is left (paper Sec. II-C, the mixer inverse with rotor limits).
+
+    With the thrust T clipped to [4 f_min, 4 f_max], f = f_T + a f_rp + t s, where f_T = T/4 per rotor,
+    f_rp the inverse mixer of (0, M_x, M_y, 0), s = SPIN and t the yaw thrust per rotor (t = M_z / (4 c)
+    for the whole yaw torque), t between 0 and M_z / (4 c). Each rotor limit bounds t from one side by a
+    line in a: f_min <= f_Ti + a f_rp,i + s_i t <= f_max. The largest a in [0, 1] for which some t is left
+    is the least of the crossings of every lower bound with every upper bound (Fourier-Motzkin: 25 pairs
+    of lines), and t is then the whole yaw thrust clipped to what is left at that a. Every wrench that
+    thrusts within the limits produce is returned exactly (a = 1, t = M_z / (4 c)).
+    """
     w = vec("wrench", 4)
     lo, hi = num(q.min_rotor_thrust), num(q.max_rotor_thrust)
     Binv = mixer_matrix(q).inv()
@@ -77,21 +89,35 @@ def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
     T = ch.let("T", sp.Min(sp.Max(w[0], 4 * lo), 4 * hi))  # the thrust the rotors can give
     base = [ch.let(f"b{i}", e) for i, e in enumerate(Binv * sp.Matrix([T, 0, 0, 0]))]
     drp = [ch.let(f"r{i}", e) for i, e in enumerate(Binv * sp.Matrix([0, w[1], w[2], 0]))]
-    a_rp = ch.let("arp", _feasible_fraction(base, drp, lo, hi))
-    mid = [ch.let(f"m{i}", base[i] + a_rp * drp[i]) for i in range(4)]
-    dyaw = [ch.let(f"y{i}", e) for i, e in enumerate(Binv * sp.Matrix([0, 0, 0, w[3]]))]
-    a_y = ch.let("ay", _feasible_fraction(mid, dyaw, lo, hi))
-    f = sp.Matrix([sp.Min(sp.Max(mid[i] + a_y * dyaw[i], lo), hi) for i in range(4)])
+    t_full = ch.let("tz", (Binv * sp.Matrix([0, 0, 0, w[3]]))[3] / SPIN[3])  # the yaw thrust t of the whole M_z
+    # bounds on t as lines alpha + beta a: lower (t >= ...) and upper (t <= ...); the limits widened by
+    # 1e-12 f_max so that a wrench made by thrusts on a limit, rounded, still counts as feasible
+    tol = num(1e-12 * q.max_rotor_thrust)
+    lw, hw = lo - tol, hi + tol
+    lower = [(sp.Min(t_full, 0), 0)] + [((lw - base[i]), -drp[i]) if SPIN[i] > 0
+                                         else ((base[i] - hw), drp[i]) for i in range(4)]
+    upper = [(sp.Max(t_full, 0), 0)] + [((hw - base[i]), -drp[i]) if SPIN[i] > 0
+                                         else ((base[i] - lw), drp[i]) for i in range(4)]
+    # a = 0 is feasible (T is clipped, t = 0): g0 <= 0 up to rounding, which the Min removes
+    g0 = [ch.let(f"g{j}{k}", sp.Min(lw[0] - up[0], 0)) for j, lw in enumerate(lower) for k, up in enumerate(upper)]
+    dg = [ch.let(f"h{j}{k}", lw[1] - up[1]) for j, lw in enumerate(lower) for k, up in enumerate(upper)]
+    a_rp = ch.let("arp", _feasible_fraction(g0, dg))
+    t_lo = ch.let("tlo", sp.Max(*[a + b * a_rp for a, b in lower]))
+    t_hi = ch.let("thi", sp.Min(*[a + b * a_rp for a, b in upper]))
+    t = ch.let("t", sp.Min(sp.Max(t_full, t_lo), t_hi))
+    f = sp.Matrix([sp.Min(sp.Max(base[i] + a_rp * drp[i] + SPIN[i] * t, lo), hi) for i in range(4)])
     eps = num(1e-9)
-    sat = (sp.Piecewise((1, a_y < 1 - eps), (0, True)) + sp.Piecewise((2, a_rp < 1 - eps), (0, True))
+    sat = (sp.Piecewise((1, sp.Abs(t - t_full) > eps * (1 + sp.Abs(t_full))), (0, True))
+           + sp.Piecewise((2, a_rp < 1 - eps), (0, True))
            + sp.Piecewise((4, sp.Abs(T - w[0]) > eps), (0, True)))
     return SymbolicFunction(
         name="fh_quad_allocate",
         inputs=(Port("wrench", w, "desired f_p (N), M_x, M_y, M_z (N*m)"),),
         outputs=(Port("f", f, "rotor thrusts within [min_rotor_thrust, max_rotor_thrust] (N)"),
                  Port("saturation", sp.Matrix([sat]), "bit 1: yaw torque reduced, 2: roll/pitch reduced, 4: thrust clipped")),
-        doc="Control allocation with rotor limits: the inverse mixer, keeping the total thrust, scaling the "
-            "yaw torque first and the roll/pitch torques second so that every rotor stays within its limits.",
+        doc="Control allocation with rotor limits: the inverse mixer, exact for every wrench the rotors can give; "
+            "otherwise the total thrust kept (clipped to what four rotors give), then the largest fraction of the "
+            "roll/pitch torques for which some yaw torque fits, then the largest fraction of the yaw torque.",
         paper_ref="paper Sec. II-C (mixer inverse)", intermediates=ch.as_tuple())
 
 
@@ -120,8 +146,10 @@ def quad_dynamics(params: Params) -> SymbolicFunction:
     e_z = sp.Matrix([0, 0, 1])
     vdot = g * e_z + R * ch.let_matrix("fm", (f_b - fp * e_z) / m)
     kf, Jr = num(qp.thrust_coefficient), num(qp.rotor_inertia)
-    omega_r = sum(SPIN[i] * sp.sqrt(sp.Max(f[i], 0) / kf) for i in range(4))
-    M_gy = -cross(w, Jr * omega_r * e_z)
+    # rotor i spins opposite to its reaction torque on the body (s_i about z_b): its angular momentum is
+    # h_i = -s_i J_r Omega_i z_b, and the rotors' gyroscopic moment on the body is -w x sum_i h_i
+    h_r = -Jr * sum(SPIN[i] * sp.sqrt(sp.Max(f[i], 0) / kf) for i in range(4)) * e_z
+    M_gy = -cross(w, h_r)
     M = -cross(w, J * w) + M_gy + Mp + R_m_b * M_man + cross(p_m_b, f_b)
     wdot = J.inv() * M
     qdot = quat_rate(q, w)

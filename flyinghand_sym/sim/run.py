@@ -469,6 +469,7 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     logs, states, ts = [], [], []
     close_at, events, diverged = None, [], ""
     pinned_since = None
+    release_pull = None
     f_n_rows = slice(LOG_OUT.start + OUTPUT["f_n"].start, LOG_OUT.start + OUTPUT["f_n"].stop)
     pull_row = LOG_OUT.start + OUTPUT["pull"].start
     attached_row = LOG_HOLD.start + HOLD["attached"].start
@@ -510,8 +511,10 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
             pulls = log[pull_row].tolist()
             att = log[attached_row].tolist()
             for k in range(n):
-                sup.step(t + (k + 1) * tick, fn_sum[k], pulls[k] if att[k] > 0.5 or sup.state != DOCK
-                         else params.object.release_force * 2)
+                if att[k] < 0.5 and release_pull is None:
+                    release_pull = pulls[k]     # the tick the clip let go logs the pull that opened it
+                sup.step(t + (k + 1) * tick, fn_sum[k], pulls[k] if att[k] > 0.5 else release_pull,
+                         released=att[k] < 0.5)
                 states.append(sup.state)
         else:
             states.extend([sup.state] * n)
@@ -583,6 +586,8 @@ def mission_events(res: Result) -> list:
     att = res.hold("attached")[0]
     if np.any(att < 0.5):
         k = int(np.argmax(att < 0.5))
+        pull = float(res.out("pull")[0][k])
         out.append({"time_s": float(res.t[k]), "before": "", "after": "",
-                    "reason": f"object detached: the wall's clip let go at a pull above {res.params.object.release_force:g} N"})
+                    "reason": f"object detached: the wall's clip let go at a pull of {pull:.4g} N "
+                              f"(release force {res.params.object.release_force:g} N)"})
     return out

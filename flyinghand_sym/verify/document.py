@@ -90,6 +90,14 @@ def loop_criteria(res: dict, unit_ofp: str) -> list:
     ]
 
 
+def separation_row(sep: dict) -> tuple:
+    """A criteria row of a time-scale separation (``verify.loop.separation``)."""
+    return (f"{sep['faster']} / {sep['slower']} natural frequency",
+            f"{sep['ratio']:.3g} ({sep['faster_rad_s']:.3g} / {sep['slower_rad_s']:.3g} rad/s; lag "
+            f"{sep['phase_lag_deg']:.0f} deg at {sep['slower_rad_s']:.3g} rad/s)",
+            f">= {sep['required']:g} ({sep['parameter']})", sep["ok"])
+
+
 def criteria(name: str, res: dict) -> list:
     if name == "attitude":
         rows = []
@@ -107,9 +115,8 @@ def criteria(name: str, res: dict) -> list:
         rows.append((f"payload sweep to {res['payload_sweep'][-1]['payload_kg']:.3g} kg: worst spectral radius",
                      f"{worst['spectral_radius']:.5f}", "< 1", worst["spectral_radius"] < 1))
     if name == "uav":
-        a = res["attitude"]
-        rows.append(("attitude / position natural frequency", f"{a['time_scale_ratio']:.3g}",
-                     f">= {a['time_scale_required']:g}", a["time_scale_ratio"] >= a["time_scale_required"]))
+        for sep in res["attitude"]["separations"]:
+            rows.append(separation_row(sep))
         for s, h in res["hover"].items():
             rows.append((f"hover thrust in {STATE_LABEL[s]} = weight", f"{h['thrust_N']:.4g} N ({h['per_rotor_N']:.3g} N per rotor)",
                          f"{h['weight_N']:.4g} N, rotors within limits", h["relative_error"] < 1e-9 and h["within_rotor_limits"]))
@@ -118,6 +125,7 @@ def criteria(name: str, res: dict) -> list:
                          f"max Re {c['max_real_pole']:.3g} 1/s; nonlinear {c['coupled_nonlinear']['max_real_pole']:.3g} 1/s",
                          "< 0", c["stable"] and c["coupled_nonlinear"]["stable"]))
     if name == "gripper":
+        rows.append(separation_row(res["separation"]))
         g = res["grasp"]
         rows.append(("default grasp is force closure", f"rank G {g['G_rank']}, margin {g['internal_force_margin']:.3g}",
                      "rank 6, margin > 0", bool(g["force_closure"])))
@@ -310,9 +318,14 @@ def build_document(params, subsystems: dict, manifest_hash: str | None, title: s
             rows.append([name, f"{wn:g}", f"{rate:g}", f"{2 * np.pi * rate / wn:.3g}"])
         doc.table(["loop", "natural frequency (rad/s)", "rate (Hz)", "samples per radian of the loop (2 pi f / w_n)"], rows)
         if "uav" in subsystems:
-            a = subsystems["uav"]["attitude"]
-            doc.p(f"Time-scale separation: the attitude loop is {a['time_scale_ratio']:.3g}x faster than the position "
-                  f"loop (required {a['time_scale_required']:g}x), the assumption behind the paper's reduced model (5).")
+            seps = list(subsystems["uav"]["attitude"]["separations"])
+            if "gripper" in subsystems:
+                seps.append(subsystems["gripper"]["separation"])
+            doc.p("Time-scale separations, each against its requirement (a parameter of `[verify]`, with its reason):")
+            doc.table(["faster loop", "slower loop", "ratio", "required", "lag of the faster loop at the slower's "
+                       "frequency", "reason"],
+                      [[s_["faster"], s_["slower"], f"{s_['ratio']:.3g}", f">= {s_['required']:g} ({s_['parameter']})",
+                        f"{s_['phase_lag_deg']:.0f} deg", s_["reason"]] for s_ in seps])
         doc.fig("sample_time_sweep.png", _sweep_plot(sweeps), "sample-time sweep of every loop")
     return doc
 

@@ -24,7 +24,7 @@ from ..models.contact import grasp_matrix
 from ..models.environment import NAMES
 from ..models.gripper import close_on_object
 from ..params import Params
-from .loop import analyse_loop, lemma_6_7, storage_proof
+from .loop import analyse_loop, lemma_6_7, separation, storage_proof
 
 CONE_EDGES = 8
 
@@ -146,7 +146,12 @@ def verify_gripper(params: Params, progress=None) -> dict:
     fc = force_closure(G, grasp["in_contact"], params.contact.friction)
     pull = max_pull(G, grasp["normal_forces"], params.contact.friction)
     ff = weight_feedforward(params, grasp)
+    sep = separation(params, "gripper", gains.natural_frequency, gains.damping_ratio, "manipulator",
+                     params.gains.manipulator.natural_frequency, "gripper_over_manipulator")
     reasons = list(loop["reasons"])
+    if not sep["ok"]:
+        reasons.append(f"gripper loop only {sep['ratio']:.3g}x faster than the manipulator loop "
+                       f"(< {sep['required']:g}x, {sep['parameter']})")
     if not fc["force_closure"]:
         reasons.append("the default grasp is not force closure")
     if not (pull >= params.object.release_force):
@@ -163,6 +168,7 @@ def verify_gripper(params: Params, progress=None) -> dict:
         "stiffness": gains.stiffness, "stiffness_unit": "N/m", "damping": gains.damping, "damping_unit": "N*s/m",
         **{k: v for k, v in loop.items() if k != "reasons"},
         "lemma_6_7": lemma_6_7(loop, "s = s*, s' = 0"),
+        "separation": sep,
         "states": {name: dict(summary, feed_forward_tension_N=ff["T_ff_N"] if name == "aerial_grasp" else 0.0)
                    for name in NAMES.values()},
         "weight_feedforward": {k: v for k, v in ff.items() if k != "contact_forces"},

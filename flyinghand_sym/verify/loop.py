@@ -8,10 +8,14 @@ returns the keys the verification JSON uses for every loop and the failing crite
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import control as ct
 import numpy as np
 import sympy as sp
 
+from ..params import Params
 from . import linear, passivity
 
 
@@ -75,3 +79,19 @@ def lemma_6_7(loop: dict, origin: str) -> str:
         return ("output strictly passive and zero-state observable with a positive definite storage "
                 f"function: the origin ({origin}) is asymptotically stable for d = 0")
     return "conditions of Lemma 6.7 not met"
+
+
+def separation(params: Params, faster: str, w_fast: float, z_fast: float, slower: str, w_slow: float,
+               key: str) -> dict:
+    """Time-scale separation of two loops against the requirement ``verify.<key>`` (its reason the field's
+    doc): the ratio of natural frequencies w_fast / w_slow (-) and the phase lag (deg) of the faster loop,
+    a second-order loop with damping ratio z_fast, at the slower loop's natural frequency,
+    atan2(2 z r, 1 - r^2) with r = w_slow / w_fast."""
+    required = float(getattr(params.verify, key))
+    reason = next(f.metadata["doc"] for f in dataclasses.fields(params.verify) if f.name == key)
+    ratio = float(w_fast / w_slow)
+    r = 1.0 / ratio
+    lag = math.degrees(math.atan2(2 * z_fast * r, 1 - r * r))
+    return {"faster": faster, "slower": slower, "faster_rad_s": float(w_fast), "slower_rad_s": float(w_slow),
+            "ratio": ratio, "required": required, "parameter": f"verify.{key}", "reason": reason,
+            "phase_lag_deg": lag, "ok": bool(ratio >= required)}

@@ -21,9 +21,7 @@ from ..control.impedance import design_attitude_gains, design_gains
 from ..control.uav import STATES, stack_mass, uav_control
 from ..params import Params
 from . import linear
-from .loop import analyse_loop, lemma_6_7, storage_proof
-
-TIME_SCALE_MIN = 5.0  # attitude natural frequency over the position loop's
+from .loop import analyse_loop, lemma_6_7, separation, storage_proof
 
 
 def cascade_ss(m_uav, K_u, D_u, m, m_pl, K, D) -> np.ndarray:
@@ -147,9 +145,15 @@ def verify_uav(params: Params, progress=None) -> dict:
         cascade[name] = {"payload_kg": m_pl, "poles": ev[np.lexsort((ev.imag, ev.real))],
                          "max_real_pole": float(np.max(ev.real)), "stable": bool(np.max(ev.real) < 0),
                          "coupled_nonlinear": {k: v for k, v in lin.items() if k != "A"}}
+    za = params.gains.attitude.damping_ratio
+    seps = [separation(params, "attitude", att_wn, za, "position", float(wn[0]), "attitude_over_position"),
+            separation(params, "attitude", att_wn, za, "manipulator", params.gains.manipulator.natural_frequency,
+                       "attitude_over_manipulator")]
     reasons = list(loop["reasons"])
-    if ratio < TIME_SCALE_MIN:
-        reasons.append(f"attitude loop only {ratio:.2f}x faster than the position loop (< {TIME_SCALE_MIN:g}x)")
+    for sp_ in seps:
+        if not sp_["ok"]:
+            reasons.append(f"{sp_['faster']} loop only {sp_['ratio']:.3g}x faster than the {sp_['slower']} loop "
+                           f"(< {sp_['required']:g}x, {sp_['parameter']})")
     for name, h in hover.items():
         if h["relative_error"] > 1e-9:
             reasons.append(f"hover thrust in {name} is not the weight")
@@ -171,7 +175,8 @@ def verify_uav(params: Params, progress=None) -> dict:
         "attitude": {"K_R": K_R, "K_R_unit": "N*m/rad", "K_w": K_w, "K_w_unit": "N*m*s/rad",
                      "natural_frequency_rad_s": params.gains.attitude.natural_frequency,
                      "damping_ratio": params.gains.attitude.damping_ratio, "poles": att_poles,
-                     "time_scale_ratio": ratio, "time_scale_required": TIME_SCALE_MIN},
+                     "time_scale_ratio": ratio, "time_scale_required": seps[0]["required"],
+                     "separations": seps},
         "hover": hover,
         "cascade": cascade,
         "verdict": "pass" if not reasons else "fail",

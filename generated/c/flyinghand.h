@@ -148,7 +148,7 @@ int fh_delta_forward_dynamics(const fh_real theta[3], const fh_real dtheta[3], c
 int fh_quad_mixer(const fh_real f[4], fh_real wrench[4]);
 
 /**
- * Control allocation with rotor limits: the inverse mixer, keeping the total thrust, scaling the yaw torque first and the roll/pitch torques second so that every rotor stays within its limits.
+ * Control allocation with rotor limits: the inverse mixer, exact for every wrench the rotors can give; otherwise the total thrust kept (clipped to what four rotors give), then the largest fraction of the roll/pitch torques for which some yaw torque fits, then the largest fraction of the yaw torque.
  * Implements paper Sec. II-C (mixer inverse). Catalogue entry fh_quad_allocate (models/quadrotor.py).
  *
  * @param[in]  wrench [4] desired f_p (N), M_x, M_y, M_z (N*m)
@@ -189,8 +189,8 @@ int fh_quad_dynamics(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_re
  * @param[out] R_des [9] desired attitude R_b_i, 3x3 column-major
  * @param[out] u_uav [3] impedance force u_uav in F_i (N)
  * @param[out] limited [1] 1 if the thrust vector was limited (tilt beyond quadrotor.max_tilt, or less upward thrust than 4 min_rotor_thrust asked), else 0
- * @return 0 ok; 1 no thrust direction (free fall asked); 2 yaw undefined; 100 a non-finite input or result. On non-zero every output is zeroed.
- *         (1: u_uav - m g e_z = 0 leaves no thrust direction; 2: the thrust axis is along the yaw heading)
+ * @return 0 ok; 1 no thrust direction (the limited thrust below 1e-6 N: only with quadrotor.min_rotor_thrust < 2.5e-7 N and free fall asked); 2 yaw undefined; 100 a non-finite input or result. On non-zero every output is zeroed.
+ *         (1: the thrust vector after the limit is shorter than 1e-6 N and has no direction; the limit keeps at least 4 min_rotor_thrust upward, so this happens only when min_rotor_thrust < 2.5e-7 N and u_uav - m g e_z = 0 (free fall) is asked; otherwise free fall gives the least thrust, level, with limited = 1. 2: the thrust axis is along the yaw heading)
  */
 int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], fh_real yaw_ref, fh_real state, fh_real *thrust, fh_real R_des[9], fh_real u_uav[3], fh_real *limited);
 
