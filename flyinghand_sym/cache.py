@@ -5,6 +5,10 @@ SHA-256 of everything that decides it: the package sources it depends on, the pa
 versions of the tools (Python packages and the Debian AVR toolchain). Any change of parameters, code or
 tool versions gives a new key, so a stale result is never served. The cache lives in
 ``$FLYINGHAND_CACHE`` (default ``~/.cache/flyinghand_sym``); deleting it only costs time.
+
+An entry is never trusted for being there: it carries its schema, its key and the SHA-256 of its own
+content, and paths only inside the output tree; an entry failing any check is a miss (recomputed, one
+warning line). A cache folder that cannot be created or written makes every command run uncached.
 """
 
 from __future__ import annotations
@@ -13,11 +17,13 @@ import hashlib
 import json
 import os
 import subprocess
+import sys
+import tempfile
 from functools import cache
 from importlib import metadata, resources
 from pathlib import Path
 
-from .fileio import write_atomic
+from .fileio import safe_relative, write_atomic
 
 # what decides the generated C (and its AVR figures) and the derivations
 GENERATE_SOURCES = ("params.py", "frames.py", "symbolic.py", "workspace.py", "data/default.toml", "models",
@@ -26,9 +32,27 @@ DERIVE_SOURCES = ("params.py", "frames.py", "symbolic.py", "data/default.toml", 
                   "verify", "derive")  # derivations/delta.md prints the storage proof of verify/passivity.py
 
 
-def cache_dir() -> Path:
+def _warn(msg: str) -> None:
+    print(f"[flyinghand] warning: {msg}", file=sys.stderr, flush=True)
+
+
+_WARNED: set = set()
+
+
+def cache_dir() -> Path | None:
+    """The cache folder (``$FLYINGHAND_CACHE`` or ``~/.cache/flyinghand_sym``), or None when it cannot be
+    used (a file there, no permission to create or write it): then every command runs uncached, with
+    one warning."""
     d = Path(os.environ.get("FLYINGHAND_CACHE", Path.home() / ".cache" / "flyinghand_sym"))
-    d.mkdir(parents=True, exist_ok=True)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=d, prefix=".probe.", delete=True)
+        probe.close()
+    except OSError as e:
+        if str(d) not in _WARNED:
+            _WARNED.add(str(d))
+            _warn(f"cache folder {d} cannot be used ({e.strerror or e}): running uncached")
+        return None
     return d
 
 
@@ -76,18 +100,61 @@ def key(kind: str, params_digest: str, sources: tuple) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _path(kind: str, k: str) -> Path:
-    return cache_dir() / kind / f"{k}.json"
+SCHEMA = 2  # the layout of an entry: {"schema", "kind", "key", "files": {path: text}, "sha256"}
+
+
+def _path(kind: str, k: str) -> Path | None:
+    d = cache_dir()
+    return None if d is None else d / kind / f"{k}.json"
+
+
+def _content_digest(files: dict) -> str:
+    return hashlib.sha256(json.dumps(files, sort_keys=True, ensure_ascii=False).encode()).hexdigest()
+
+
+def _problem(entry, kind: str, k: str) -> str:
+    """Why ``entry`` cannot be served ('' when it can): schema, key, paths inside the tree, content digest."""
+    if not isinstance(entry, dict) or entry.get("schema") != SCHEMA:
+        return "not an entry of this version"
+    if entry.get("kind") != kind or entry.get("key") != k:
+        return "stored under another key"
+    files = entry.get("files")
+    if not isinstance(files, dict) or not files:
+        return "no files"
+    for rel, text in files.items():
+        if not safe_relative(rel):
+            return f"a path outside the tree ({rel[:60]!r})"
+        if not isinstance(text, str):
+            return f"{rel[:60]}: not text"
+    if entry.get("sha256") != _content_digest(files):
+        return "content does not match its digest"
+    return ""
 
 
 def load(kind: str, k: str) -> dict | None:
-    """The stored result for key ``k``, or None (missing or unreadable: treated as a miss)."""
+    """The stored files for key ``k``, or None: missing, unreadable, or failing its checks (schema, key,
+    relative paths inside the tree, the digest of its content), which is said in one warning line."""
     p = _path(kind, k)
-    try:
-        return json.loads(p.read_text())
-    except (OSError, ValueError):
+    if p is None or not p.exists():
         return None
+    try:
+        entry = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError):
+        entry = None
+    why = "unreadable" if entry is None else _problem(entry, kind, k)
+    if why:
+        _warn(f"cache entry {p} is not used ({why}): recomputing")
+        return None
+    return entry["files"]
 
 
 def store(kind: str, k: str, files: dict) -> None:
-    write_atomic(_path(kind, k), json.dumps(files, sort_keys=True))
+    """Store ``files`` under key ``k`` with its digest; a cache that cannot be written is a warning."""
+    p = _path(kind, k)
+    if p is None:
+        return
+    entry = {"schema": SCHEMA, "kind": kind, "key": k, "files": files, "sha256": _content_digest(files)}
+    try:
+        write_atomic(p, json.dumps(entry, sort_keys=True))
+    except OSError as e:
+        _warn(f"cache entry {p} not stored ({e.strerror or e})")

@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+from .fileio import OutputError, claim_tree, record_tree
 from .params import FlyingHandError, Params, load_params
 
 
@@ -40,7 +41,9 @@ class CheckFailed(FlyingHandError):
 
 
 def _check_or_write(root: Path, files: dict, check: bool, what: str, regen: str) -> None:
-    from .fileio import stale_files, write_tree
+    from .fileio import OWNED, ownership_text, stale_files, write_tree
+
+    files = {**files, OWNED: ownership_text(what, files)}   # the tree names what it holds: --check covers it
 
     if check:
         stale = stale_files(root, files)
@@ -50,7 +53,7 @@ def _check_or_write(root: Path, files: dict, check: bool, what: str, regen: str)
             raise CheckFailed(f"{root}/ is stale: {listing}{more}. Run `{regen}`")
         _say(f"{root}/ is up to date ({len(files)} files)")
         return
-    changed = write_tree(root, files, prune=True)
+    changed = write_tree(root, files, prune=True, command=what)
     _say(f"{what}: {len(files)} files in {root}/, {len(changed)} changed")
 
 
@@ -144,7 +147,7 @@ def cmd_verify(args) -> None:
     paths = write_verification(params, res, Path(args.json), manifest)
     wrote = f"wrote {', '.join(str(p) for p in paths[-2:])} and {len(paths) - 2} plots"
     if getattr(args, "report", None):
-        write_report(params, res, Path(args.report), manifest)
+        record_tree(Path(args.report), write_report(params, res, Path(args.report), manifest), "report")
         wrote += f"; the passivity check report in {args.report}/report.html"
     _conclude(res, args.strict, wrote)
 
@@ -155,6 +158,7 @@ def cmd_report(args) -> None:
     params = _params(args)
     res = verify_all(params)
     paths = write_report(params, res, Path(args.out), _manifest_hash(Path(args.generated)))
+    record_tree(Path(args.out), paths, "report")
     _conclude(res, args.strict, f"wrote {args.out}/report.html, report.md, report.json and {len(paths) - 3} plots")
 
 
@@ -168,6 +172,9 @@ def cmd_arduino(args) -> None:
 
     params = _params(args)
     avr.require_tools(sketch=True)
+    from .fileio import foreign_files
+
+    theirs = set(foreign_files(Path(args.build_dir))) if args.build_dir else set()
     with tempfile.TemporaryDirectory(prefix="fh_arduino_") as tmp:
         build = Path(args.build_dir) if args.build_dir else Path(tmp)
         _say("building the Arduino library (-Werror) and the bench firmware; running every function in simavr")
@@ -185,6 +192,9 @@ def cmd_arduino(args) -> None:
         g_out = avr.run_sketch(g_elf, avr.build_harness(build / "bench"), 1.0, {3: 2000})
         figs["gripper_sketch"] = {"name": "GripperImpedance", "flash_bytes": g_flash, "sram_bytes": g_sram,
                                   "serial_output": g_out.strip().splitlines()}
+        if args.build_dir:
+            record_tree(build, [p for p in build.rglob("*") if p.is_file() and p.name != ".flyinghand-owned.json"
+                                and p.relative_to(build).as_posix() not in theirs], "arduino")
     write_atomic(Path(args.json), json.dumps(figs, indent=2, sort_keys=True) + "\n")
     last = [ln for ln in figs["sketch"]["serial_output"] if ln.startswith("loops ")]
     if last:
@@ -206,7 +216,7 @@ def cmd_simulate(args) -> None:
     check_log_size(m.duration, controller_timing(p)[0])
     _say(f"simulate {m.source}: {m.duration:g} s")
     res = simulate(p, m, progress=None if args.quiet else _progress_bar())
-    write_outputs(res, Path(args.out))
+    record_tree(Path(args.out), write_outputs(res, Path(args.out)), "simulate")
     s = summary(res)
     ev = s["events_vs_paper"]
     fmt = lambda v: "none" if v is None else f"{v:.2f} s"  # noqa: E731
@@ -228,7 +238,7 @@ def cmd_all(args) -> None:
                             ("simulate", cmd_simulate, {"mission": None, "out": str(Path(args.reports) / "mission"),
                                                         "quiet": False})):
         _say(f"== {name} ==")
-        fn(argparse.Namespace(params=args.params, **extra))
+        fn(argparse.Namespace(params=args.params, force=args.force, cmd=name, **extra))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -238,6 +248,8 @@ def build_parser() -> argparse.ArgumentParser:
     def add(name, fn, help_):
         p = sub.add_parser(name, help=help_)
         p.add_argument("--params", metavar="FILE", help="TOML overriding data/default.toml (full or partial)")
+        p.add_argument("--force", action="store_true",
+                       help="write into an output folder that holds files flyinghand did not write (they are kept)")
         p.set_defaults(fn=fn)
         return p
 
@@ -271,12 +283,6 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-class OutputError(FlyingHandError):
-    """An output path that cannot be written (bad input: exit 2)."""
-
-    exit_code = 2
-
-
 # the output arguments of the commands: what each must be
 _OUTPUTS = {"out": "folder", "report": "folder", "build_dir": "folder", "reports": "folder", "json": "file"}
 
@@ -295,6 +301,35 @@ def _check_output(path: Path, kind: str, flag: str) -> None:
         raise OutputError(f"{flag} {path}: {a} is not writable")
 
 
+def _claim_outputs(args) -> None:
+    """Before any work: every output tree holds only what flyinghand wrote there (or --force), and no
+    folder stands where an output file goes."""
+    from .fileio import refuse_folders_at
+
+    force = getattr(args, "force", False)
+    trees = []
+    if args.cmd in ("generate", "derive") and not args.check:
+        trees.append((Path(args.out), "--out"))
+    if args.cmd in ("report", "simulate"):
+        trees.append((Path(args.out), "--out"))
+    if getattr(args, "report", None):
+        trees.append((Path(args.report), "--report"))
+    if getattr(args, "build_dir", None):
+        trees.append((Path(args.build_dir), "--build-dir"))
+    if args.cmd == "all":
+        r = Path(args.reports)
+        trees += [(Path("derivations"), "derivations"), (Path("generated"), "generated"),
+                  (r / "passivity", "--reports"), (r / "mission", "--reports")]
+        refuse_folders_at("--reports", [r / "arduino.json", r / "verification.json", r / "verification.md"],
+                          r, "verification_")
+    for root, flag in trees:
+        claim_tree(root, flag, force)
+        refuse_folders_at(flag, [], root)
+    if getattr(args, "json", None):
+        j = Path(args.json)
+        refuse_folders_at("--json", [j, j.with_suffix(".md")], j.parent, j.with_suffix("").name + "_")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -302,6 +337,7 @@ def main(argv: list[str] | None = None) -> int:
             value = getattr(args, name, None)
             if value is not None and not (name == "out" and getattr(args, "check", False)):
                 _check_output(Path(value), kind, "--" + name.replace("_", "-"))
+        _claim_outputs(args)
         args.fn(args)
     except FlyingHandError as e:
         print(f"flyinghand: error: {e}", file=sys.stderr)

@@ -1,11 +1,80 @@
-"""Atomic file output and stale-tree checks shared by every writer (generate, derive, verify, ...)."""
+"""Atomic file output, ownership of output trees and stale-tree checks shared by every writer.
+
+A command that writes a tree (``generate``, ``derive``, ``report``, ``simulate``, ...) records the files it
+wrote in ``OWNED`` at the tree's root. It removes only files listed there, and refuses a folder that holds
+anything it did not write unless told (``force``): a user's notes beside the outputs are never lost.
+"""
 
 from __future__ import annotations
 
 import difflib
+import json
 import os
 import tempfile
 from pathlib import Path
+
+from .params import FlyingHandError
+
+OWNED = ".flyinghand-owned.json"  # the list of files a command wrote in its output tree
+
+
+class OutputError(FlyingHandError):
+    """An output path that cannot be written, or a folder holding files the command did not write
+    (bad input: exit 2)."""
+
+    exit_code = 2
+
+
+def owned_files(root: Path) -> set[str] | None:
+    """The files recorded in ``root``'s ownership list, or None if it has none (or it is unreadable)."""
+    try:
+        data = json.loads((Path(root) / OWNED).read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+    files = data.get("files") if isinstance(data, dict) else None
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        return None
+    return {f for f in files if safe_relative(f)}
+
+
+def ownership_text(command: str, files) -> str:
+    """The content of ``OWNED`` for the files (relative paths) a command writes."""
+    return json.dumps({"written_by": f"flyinghand {command}",
+                       "note": "the files flyinghand wrote in this folder; it removes only these. Do not edit.",
+                       "files": sorted(set(files) - {OWNED})}, indent=1) + "\n"
+
+
+def safe_relative(rel: str) -> bool:
+    """True for a relative POSIX path that stays inside its tree (no '..', not absolute, no empty part)."""
+    if not isinstance(rel, str) or not rel or rel.startswith("/") or "\\" in rel or "\0" in rel:
+        return False
+    parts = rel.split("/")
+    return all(p not in ("", ".", "..") for p in parts)
+
+
+def foreign_files(root: Path) -> list[str]:
+    """Files under ``root`` that its ownership list does not name (all of them if it has none)."""
+    root = Path(root)
+    if not root.is_dir():
+        return []
+    mine = owned_files(root) or set()
+    out = []
+    for p in sorted(root.rglob("*")):
+        if p.is_file() or p.is_symlink():
+            rel = p.relative_to(root).as_posix()
+            if rel != OWNED and rel not in mine:
+                out.append(rel)
+    return out
+
+
+def claim_tree(root: Path, flag: str, force: bool = False) -> None:
+    """Refuse, before any work, an existing folder ``root`` that holds files this toolkit did not write
+    there, unless ``force`` (then they are kept, never removed)."""
+    foreign = foreign_files(root)
+    if foreign and not force:
+        shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+        raise OutputError(f"{flag} {root}: holds files flyinghand did not write ({shown}); choose an empty or "
+                          f"new folder, or pass --force to write beside them (they are kept)")
 
 
 def write_atomic(path: Path, text: str | bytes) -> None:
@@ -24,14 +93,18 @@ def write_atomic(path: Path, text: str | bytes) -> None:
         raise
 
 
-def write_tree(root: Path, files: dict[str, str | bytes], prune: bool = False) -> list[str]:
+def write_tree(root: Path, files: dict[str, str | bytes], prune: bool = False, command: str = "") -> list[str]:
     """Write ``files`` (relative path -> content) under ``root``; returns the paths that changed.
 
-    Content is fully computed before this is called, so a failure upstream writes nothing. With
-    ``prune`` files under root that are not in ``files`` are removed (a renamed function leaves no
-    stale file behind).
+    Content is fully computed before this is called, so a failure upstream writes nothing. The tree's
+    ownership list (``OWNED``) is written last. With ``prune`` the files an earlier run recorded there that
+    are not in ``files`` are removed (a renamed function leaves no stale file behind); nothing else is.
     """
     root = Path(root)
+    for rel in files:
+        if not safe_relative(rel):
+            raise OutputError(f"{root}: refusing to write {rel!r} outside the tree")
+    before = owned_files(root) or set()
     changed = []
     for rel, text in sorted(files.items()):
         p = root / rel
@@ -39,12 +112,15 @@ def write_tree(root: Path, files: dict[str, str | bytes], prune: bool = False) -
         if not p.exists() or p.read_bytes() != data:
             write_atomic(p, data)
             changed.append(rel)
-    if prune and root.exists():
-        for p in sorted(root.rglob("*")):
-            rel = p.relative_to(root).as_posix()
-            if p.is_file() and rel not in files:
+    if prune:
+        for rel in sorted(before - set(files)):
+            p = root / rel
+            if p.is_file():
                 p.unlink()
                 changed.append(rel)
+    own = ownership_text(command or "write", files)
+    if OWNED not in files and (not (root / OWNED).exists() or (root / OWNED).read_text() != own):
+        write_atomic(root / OWNED, own)
     return changed
 
 
@@ -66,9 +142,33 @@ def stale_files(root: Path, files: dict[str, str | bytes]) -> list[tuple[str, st
                 out.append((rel, f"{n} lines differ"))
             except UnicodeDecodeError:
                 out.append((rel, "binary content differs"))
-    if root.exists():
-        for p in sorted(root.rglob("*")):
-            rel = p.relative_to(root).as_posix()
-            if p.is_file() and rel not in files:
-                out.append((rel, "not generated by the current code (stale extra file)"))
+    for rel in sorted((owned_files(root) or set()) - set(files)):
+        if (root / rel).is_file():
+            out.append((rel, "not generated by the current code (stale extra file)"))
+    for rel in foreign_files(root):
+        if rel not in files:
+            out.append((rel, "not written by flyinghand (an extra file; generate leaves it alone)"))
     return out
+
+
+OUTPUT_SUFFIXES = (".png", ".gif", ".mp4", ".csv", ".npz", ".json", ".md", ".html", ".c", ".h", ".ino")
+
+
+def refuse_folders_at(flag: str, paths, root: Path | None = None, prefix: str = "") -> None:
+    """Refuse, before any work, a folder where an output file goes: each of ``paths``, and under ``root``
+    every folder named like an output (``prefix`` + a name with an output suffix)."""
+    for p in paths:
+        if Path(p).is_dir():
+            raise OutputError(f"{flag}: {p} is a folder where an output file goes")
+    if root is not None and Path(root).is_dir():
+        for p in sorted(Path(root).iterdir()):
+            if p.is_dir() and p.name.startswith(prefix) and p.suffix in OUTPUT_SUFFIXES:
+                raise OutputError(f"{flag}: {p} is a folder where an output file goes")
+
+
+def record_tree(root: Path, paths, command: str) -> None:
+    """Add the files ``paths`` (under ``root``) to the tree's ownership list, written atomically."""
+    root = Path(root)
+    mine = owned_files(root) or set()
+    mine |= {Path(p).resolve().relative_to(root.resolve()).as_posix() for p in paths}
+    write_atomic(root / OWNED, ownership_text(command, mine))

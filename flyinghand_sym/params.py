@@ -18,6 +18,7 @@ import difflib
 import hashlib
 import json
 import math
+import stat
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -203,7 +204,8 @@ class Params:
 
 
 def _fmt(v: Any) -> str:
-    return json.dumps(v) if isinstance(v, (str, list, tuple)) else repr(v)
+    """A value as an error line quotes it (cut to a readable length)."""
+    return shown(json.dumps(v) if isinstance(v, (str, list, tuple)) else repr(v))
 
 
 _LEAF_KEYS = ("value", "unit", "source")
@@ -217,7 +219,7 @@ def _leaf_value(key: str, raw: Any, unit: str) -> Any:
             raise ParameterError(f"{key}: missing key 'value' in its table (give e.g. {key.split('.')[-1]} = {{ value = ..., unit = \"...\" }})")
         extra = [k for k in raw if k not in _LEAF_KEYS]
         if extra:
-            raise ParameterError(f"{key}: unknown key '{extra[0]}' in its table; allowed: {', '.join(_LEAF_KEYS)}")
+            raise ParameterError(f"{key}: unknown key '{shown(extra[0])}' in its table; allowed: {', '.join(_LEAF_KEYS)}")
         given = raw.get("unit")
         if given is not None and str(given).replace(" ", "") != unit.replace(" ", ""):
             raise ParameterError(f"{key}: unit {_fmt(given)} given, but this key is in {unit} (give the value in {unit}; "
@@ -255,24 +257,24 @@ def check_field(key: str, f: dataclasses.Field, v: Any) -> Any:
         if isinstance(v, bool) or not isinstance(v, int):
             raise ParameterError(f"{key} = {_fmt(v)}: must be an integer ({unit})")
         if v < md["lo"]:
-            raise ParameterError(f"{key} = {v}: must be an integer >= {md['lo']} ({unit})")
+            raise ParameterError(f"{key} = {shown(v)}: must be an integer >= {md['lo']} ({unit})")
         if md["hi"] is not None and v > md["hi"]:
-            raise ParameterError(f"{key} = {v}: must be an integer in [{md['lo']}, {md['hi']}] ({unit})")
+            raise ParameterError(f"{key} = {shown(v)}: must be an integer in [{md['lo']}, {md['hi']}] ({unit})")
         return v
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ParameterError(f"{key} = {_fmt(v)}: must be a number ({unit})")
     v = float(v)
     if not math.isfinite(v):
-        raise ParameterError(f"{key} = {v}: must be a finite number ({unit})")
+        raise ParameterError(f"{key} = {shown(v)}: must be a finite number ({unit})")
     if not _in_float_range(v):
         raise ParameterError(f"{key} = {v:g}: must be 0 or of a size in [{1 / FLOAT_LIMIT:g}, {FLOAT_LIMIT:g}] "
                              f"(the float range of the Arduino build) ({unit})")
     if kind == "positive" and not v > 0:
-        raise ParameterError(f"{key} = {v}: must be > 0 ({unit})")
+        raise ParameterError(f"{key} = {shown(v)}: must be > 0 ({unit})")
     if kind == "nonneg" and not v >= 0:
-        raise ParameterError(f"{key} = {v}: must be >= 0 ({unit})")
+        raise ParameterError(f"{key} = {shown(v)}: must be >= 0 ({unit})")
     if kind == "range" and not (md["lo"] <= v <= md["hi"]):
-        raise ParameterError(f"{key} = {v}: must be in [{md['lo']:.6g}, {md['hi']:.6g}] ({unit})")
+        raise ParameterError(f"{key} = {shown(v)}: must be in [{md['lo']:.6g}, {md['hi']:.6g}] ({unit})")
     return v
 
 
@@ -284,7 +286,7 @@ def _build(cls: type, data: dict, prefix: str) -> Any:
         if k not in names:
             near = difflib.get_close_matches(k, names, n=1)
             hint = f" (did you mean '{prefix}{near[0]}'?)" if near else ""
-            raise ParameterError(f"{prefix}{k}: unknown key{hint}; allowed: {', '.join(names)}")
+            raise ParameterError(f"{prefix}{shown(k)}: unknown key{hint}; allowed: {', '.join(names)}")
     kwargs = {}
     for name, f in names.items():
         key = prefix + name
@@ -352,6 +354,44 @@ def params_from_dict(data: dict, source: str = "<dict>") -> Params:
     return p
 
 
+INPUT_LIMIT = 1 << 20  # bytes: a parameter or mission file is kilobytes
+
+
+def read_input_text(path: Path, what: str, error: type, limit: int = INPUT_LIMIT) -> str:
+    """The UTF-8 text of the regular file ``path``, at most ``limit`` bytes; anything else (missing, a
+    folder, a FIFO or device, too large, not UTF-8) raises ``error`` with one line naming ``what``."""
+    path = Path(path)
+    try:
+        st = path.stat()
+    except OSError as e:
+        raise error(f"{what} {path}: cannot read ({e.strerror})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise error(f"{what} {path}: a folder, not a file")
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{what} {path}: not a regular file (a FIFO, socket or device is not read)")
+    if st.st_size > limit:
+        raise error(f"{what} {path}: {st.st_size} bytes, more than the {limit} a TOML file of this kind can need")
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as e:
+        raise error(f"{what} {path}: cannot read ({e.strerror})") from None
+    if len(data) > limit:
+        raise error(f"{what} {path}: more than {limit} bytes")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise error(f"{what} {path}: not UTF-8 text (byte {e.start}), so not a TOML file") from None
+
+
+def shown(value, limit: int = 80) -> str:
+    """``value`` as an error line quotes it: its text cut to ``limit`` characters, the length said."""
+    text = value if isinstance(value, str) else str(value)
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text)} characters)"
+
+
 def load_params(path: str | Path | None = None) -> Params:
     """Load the defaults, override them with the TOML file at ``path`` (if any), validate.
 
@@ -364,16 +404,11 @@ def load_params(path: str | Path | None = None) -> Params:
     if path is None:
         return params_from_dict(defaults, source="default")
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise ParameterError(f"--params {path}: cannot read ({e.strerror})") from None
-    except UnicodeDecodeError as e:
-        raise ParameterError(f"--params {path}: not UTF-8 text (byte {e.start}), so not a TOML file") from None
+    text = read_input_text(path, "--params", ParameterError)
     try:
         user = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise ParameterError(f"--params {path}: not valid TOML ({e})") from None
+        raise ParameterError(f"--params {path}: not valid TOML ({shown(str(e), 200)})") from None
     base = user.get("base", "default")
     if base not in ("default", "none"):
         raise ParameterError(f"base = {_fmt(base)}: must be \"default\" or \"none\"")

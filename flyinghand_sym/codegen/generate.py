@@ -46,7 +46,8 @@ def representative_vectors(params: Params, sf: SymbolicFunction, n: int = 8) -> 
                 "K": np.full(3, g.stiffness), "D": np.full(3, g.damping),
                 "g_m": np.array([0.0, 0.0, params.environment.gravity]) + rng.normal(0, 0.5, 3),
                 "a_m": rng.normal(0, 0.5, 3), "omega_m": rng.normal(0, 0.3, 3), "domega_m": rng.normal(0, 0.3, 3),
-                "m_payload": np.array([params.payload.gripper_mass])}
+                "m_payload": np.array([params.payload.gripper_mass]),
+                "state": np.array([float(len(out) % 3)])}   # the hybrid states in turn
         out.append({p.name: pool[p.name] if p.name in pool else rng.normal(0.0, 0.5, p.size) for p in sf.inputs})
     return out
 

@@ -73,7 +73,8 @@ def uav_control(params: Params) -> SymbolicFunction:
     b2 = ch.let_matrix("b2", b2r / sp.Piecewise((n2, ok2), (1, True)))
     b1 = ch.let_matrix("b1", cross(b2, b3))
     R_des = sp.Matrix.hstack(b1, b2, b3)
-    status = sp.Piecewise((1, sp.Not(ok)), (2, sp.Not(ok2)), (0, True))
+    known = sp.Or(*[sp.Eq(state, v) for v in STATES.values()])
+    status = sp.Piecewise((3, sp.Not(known)), (1, sp.Not(ok)), (2, sp.Not(ok2)), (0, True))
     return SymbolicFunction(
         name="fh_uav_control",
         inputs=(Port("p_b_i", p, "UAV position in F_i (m)"), Port("v_b_i", v, "UAV velocity in F_i (m/s)"),
@@ -87,7 +88,8 @@ def uav_control(params: Params) -> SymbolicFunction:
                       "1 if the thrust vector was limited (tilt beyond quadrotor.max_tilt, or less upward thrust "
                       "than 4 min_rotor_thrust asked), else 0"),
                  Port("status", sp.Matrix([status]), "0 ok; 1 no thrust direction (the limited thrust below 1e-6 N: "
-                      "only with quadrotor.min_rotor_thrust < 2.5e-7 N and free fall asked); 2 yaw undefined")),
+                      "only with quadrotor.min_rotor_thrust < 2.5e-7 N and free fall asked); 2 yaw undefined; "
+                      "3 state not 0, 1 or 2")),
         doc="UAV position impedance law u = -K (p - p*) - D p' - m_stack g e_z and the input transform (6): "
             "thrust magnitude and desired attitude for a yaw setpoint, the thrust vector limited to an upward "
             "part of at least 4 min_rotor_thrust and a tilt of at most quadrotor.max_tilt.",
@@ -95,7 +97,8 @@ def uav_control(params: Params) -> SymbolicFunction:
         status_doc="1: the thrust vector after the limit is shorter than 1e-6 N and has no direction; the limit "
                    "keeps at least 4 min_rotor_thrust upward, so this happens only when min_rotor_thrust < 2.5e-7 N "
                    "and u_uav - m g e_z = 0 (free fall) is asked; otherwise free fall gives the least thrust, "
-                   "level, with limited = 1. 2: the thrust axis is along the yaw heading")
+                   "level, with limited = 1. 2: the thrust axis is along the yaw heading. 3: the hybrid state is not "
+                   "0, 1 or 2 (outputs zeroed)")
 
 
 @lru_cache(maxsize=None)

@@ -82,10 +82,14 @@ def grasp_matrix(n_contacts: int = N_CONTACTS) -> SymbolicFunction:
     blocks, bad = [], []
     for i in range(n_contacts):
         pi = sp.Matrix(p[3 * i:3 * i + 3])
-        ni_raw = sp.Matrix(nrm[3 * i:3 * i + 3])
+        # the normal scaled by its largest entry before its length is formed: no overflow of the squares
+        # for any finite normal (1e300 included), no underflow for the smallest that count
+        raw = sp.Matrix(nrm[3 * i:3 * i + 3])
+        big = ch.let(f"nm{i}", sp.Max(sp.Abs(raw[0]), sp.Abs(raw[1]), sp.Abs(raw[2])))
+        ni_raw = ch.let_matrix(f"ns{i}_", raw / sp.Piecewise((big, big >= num(1e-9)), (1, True)))
         ln = ch.let(f"ln{i}", sp.sqrt(ni_raw[0] ** 2 + ni_raw[1] ** 2 + ni_raw[2] ** 2))
-        bad.append(ln < num(1e-9))
-        ni = ch.let_matrix(f"n{i}_", ni_raw / sp.Piecewise((ln, ln >= num(1e-9)), (1, True)))
+        bad.append(big * ln < num(1e-9))
+        ni = ch.let_matrix(f"n{i}_", ni_raw / sp.Piecewise((ln, big >= num(1e-9)), (1, True)))
         t_raw, _ = tangent_basis(ni)
         t_raw = ch.let_matrix(f"tr{i}_", t_raw)
         lt = ch.let(f"lt{i}", sp.sqrt(t_raw[0] ** 2 + t_raw[1] ** 2 + t_raw[2] ** 2))

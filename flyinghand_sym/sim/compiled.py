@@ -11,10 +11,12 @@ a CasADi call with its conversions.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import hashlib
 import os
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -22,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from ..cache import cache_dir
+from ..fileio import write_atomic
 from ..params import FlyingHandError
 
 CFLAGS = ["-O2", "-fPIC", "-shared", "-w"]
@@ -31,8 +34,30 @@ class CompileError(FlyingHandError):
     exit_code = 3
 
 
+_SCRATCH: list = []
+
+
+def _library_folder() -> Path:
+    """The cache folder, or (when it cannot be used) a folder of this process's own, removed at exit."""
+    d = cache_dir()
+    if d is not None:
+        return d
+    if not _SCRATCH:
+        t = tempfile.TemporaryDirectory(prefix="fh_native_")
+        atexit.register(t.cleanup)
+        _SCRATCH.append(t)
+    return Path(_SCRATCH[0].name)
+
+
+def _digest_file(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
 def shared_library(f: ca.Function) -> Path:
-    """The compiled shared library of ``f`` (built once, cached by the hash of its generated C)."""
+    """The compiled shared library of ``f`` (built once, cached by the hash of its generated C).
+
+    A cached library is loaded only if its bytes match the SHA-256 recorded beside it when it was built
+    (a truncated or edited ``.so`` is rebuilt with one warning, never loaded)."""
     name = f.name()
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
@@ -41,16 +66,27 @@ def shared_library(f: ca.Function) -> Path:
         text = (Path(tmp) / f"{name}.c").read_text()
     cc = os.environ.get("CC", "gcc")
     digest = hashlib.sha256((text + cc + " ".join(CFLAGS)).encode()).hexdigest()[:20]
-    so = cache_dir() / f"{name}_{digest}.so"
-    if not so.exists():
-        with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
-            c = Path(tmp) / f"{name}.c"
-            c.write_text(text)
-            out = Path(tmp) / so.name
-            r = subprocess.run([cc, *CFLAGS, "-o", str(out), str(c), "-lm"], capture_output=True, text=True)
-            if r.returncode != 0:
-                raise CompileError(f"{cc} could not compile {name}: {(r.stderr or r.stdout).strip().splitlines()[:1]}")
-            os.replace(out, so)
+    folder = _library_folder()
+    so = folder / f"{name}_{digest}.so"
+    check = so.with_name(so.name + ".sha256")
+    if so.exists():
+        try:
+            ok = check.read_text().strip() == _digest_file(so)
+        except OSError:
+            ok = False
+        if ok:
+            return so
+        print(f"[flyinghand] warning: cached library {so} does not match its recorded digest: rebuilding",
+              file=sys.stderr, flush=True)
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        c = Path(tmp) / f"{name}.c"
+        c.write_text(text)
+        out = Path(tmp) / so.name
+        r = subprocess.run([cc, *CFLAGS, "-o", str(out), str(c), "-lm"], capture_output=True, text=True)
+        if r.returncode != 0:
+            raise CompileError(f"{cc} could not compile {name}: {(r.stderr or r.stdout).strip().splitlines()[:1]}")
+        write_atomic(check, _digest_file(out) + "\n")
+        os.replace(out, so)
     return so
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..params import ParameterError
+from ..params import ParameterError, read_input_text, shown
 
 
 class MissionError(ParameterError):
@@ -62,19 +62,19 @@ class Mission:
 
 def _num(key: str, v, kind: str = "nonneg", unit: str = "s") -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise MissionError(f"mission {key} = {v!r}: must be a finite number ({unit})")
+        raise MissionError(f"mission {key} = {shown(repr(v))}: must be a finite number ({unit})")
     if kind == "positive" and not v > 0:
-        raise MissionError(f"mission {key} = {v!r}: must be > 0 ({unit})")
+        raise MissionError(f"mission {key} = {shown(repr(v))}: must be > 0 ({unit})")
     if kind == "nonneg" and not v >= 0:
-        raise MissionError(f"mission {key} = {v!r}: must be >= 0 ({unit})")
+        raise MissionError(f"mission {key} = {shown(repr(v))}: must be >= 0 ({unit})")
     if kind == "angle" and not -math.pi <= v <= math.pi:
-        raise MissionError(f"mission {key} = {v!r}: must be in [-pi, pi] ({unit})")
+        raise MissionError(f"mission {key} = {shown(repr(v))}: must be in [-pi, pi] ({unit})")
     return float(v)
 
 
 def _vec(key: str, v, unit: str = "m", kind: str = "any") -> tuple:
     if not isinstance(v, list) or len(v) != 3:
-        raise MissionError(f"mission {key} = {v!r}: must be a list of 3 numbers ({unit})")
+        raise MissionError(f"mission {key} = {shown(repr(v))}: must be a list of 3 numbers ({unit})")
     return tuple(_num(key, x, kind, unit) for x in v)
 
 
@@ -94,7 +94,7 @@ def _merge(base: dict, over: dict) -> dict:
 def _unknown(key: str, path: str, known) -> MissionError:
     near = difflib.get_close_matches(key, list(known), n=1)
     hint = f" (did you mean '{path}{near[0]}'?)" if near else ""
-    return MissionError(f"mission key '{path}{key}' is unknown{hint}; known: {', '.join(sorted(known))}")
+    return MissionError(f"mission key '{path}{shown(key)}' is unknown{hint}; known: {', '.join(sorted(known))}")
 
 
 def _check_keys(over: dict, base: dict, path: str) -> None:
@@ -121,14 +121,13 @@ def load_mission(path: str | Path | None = None) -> Mission:
     source = "default mission"
     if path is not None:
         p = Path(path)
-        if not p.is_file():
-            raise MissionError(f"mission file {p}: {'a folder, not a file' if p.is_dir() else 'not found'}")
+        if not p.exists() and not p.is_symlink():
+            raise MissionError(f"mission file {p}: not found")
+        text = read_input_text(p, "mission file", MissionError)
         try:
-            over = tomllib.loads(p.read_text(encoding="utf-8"))
+            over = tomllib.loads(text)
         except tomllib.TOMLDecodeError as e:
-            raise MissionError(f"mission file {p}: not valid TOML ({e})") from None
-        except UnicodeDecodeError as e:
-            raise MissionError(f"mission file {p}: not UTF-8 text (byte {e.start}), so not a TOML file") from None
+            raise MissionError(f"mission file {p}: not valid TOML ({shown(str(e), 200)})") from None
         _check_keys(over, data, "")
         data = _merge(data, over)
         source = str(p)

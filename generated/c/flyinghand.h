@@ -189,8 +189,8 @@ int fh_quad_dynamics(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_re
  * @param[out] R_des [9] desired attitude R_b_i, 3x3 column-major
  * @param[out] u_uav [3] impedance force u_uav in F_i (N)
  * @param[out] limited [1] 1 if the thrust vector was limited (tilt beyond quadrotor.max_tilt, or less upward thrust than 4 min_rotor_thrust asked), else 0
- * @return 0 ok; 1 no thrust direction (the limited thrust below 1e-6 N: only with quadrotor.min_rotor_thrust < 2.5e-7 N and free fall asked); 2 yaw undefined; 100 a non-finite input or result. On non-zero every output is zeroed.
- *         (1: the thrust vector after the limit is shorter than 1e-6 N and has no direction; the limit keeps at least 4 min_rotor_thrust upward, so this happens only when min_rotor_thrust < 2.5e-7 N and u_uav - m g e_z = 0 (free fall) is asked; otherwise free fall gives the least thrust, level, with limited = 1. 2: the thrust axis is along the yaw heading)
+ * @return 0 ok; 1 no thrust direction (the limited thrust below 1e-6 N: only with quadrotor.min_rotor_thrust < 2.5e-7 N and free fall asked); 2 yaw undefined; 3 state not 0, 1 or 2; 100 a non-finite input or result. On non-zero every output is zeroed.
+ *         (1: the thrust vector after the limit is shorter than 1e-6 N and has no direction; the limit keeps at least 4 min_rotor_thrust upward, so this happens only when min_rotor_thrust < 2.5e-7 N and u_uav - m g e_z = 0 (free fall) is asked; otherwise free fall gives the least thrust, level, with limited = 1. 2: the thrust axis is along the yaw heading. 3: the hybrid state is not 0, 1 or 2 (outputs zeroed))
  */
 int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], fh_real yaw_ref, fh_real state, fh_real *thrust, fh_real R_des[9], fh_real u_uav[3], fh_real *limited);
 
