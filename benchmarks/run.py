@@ -513,8 +513,8 @@ expressions with the same shared intermediates given as its CSE, on the same inp
 {f"This section was measured on {r['avr_measured']['date']} ({r['avr_measured']['cpu']}); the others on the date above." + chr(10) + chr(10) if 'avr_measured' in r else ''}Cycles per call (the worst of 8 representative inputs) of the float library: sin and cos of each joint
 angle by `fh_sincos.S` (the polynomials in 24-bit fixed point, the upper arm length folded in; proven
 error bound, see the header) and the float multiply, fused multiply-add and add of `fh_fmul.S` /
-`fh_fadd.S` (truncating: < 5 ulp, < 2^-21 |a b| + 2 ulp and < 1 ulp, tested in simavr against the exact
-results; a product read only by one sum is fused), the reciprocal of `fh_finv.S` (< 3 ulp) for the
+`fh_fadd.S` (truncating: < 5 ulp and < 2^-21 |a b| + 2 ulp; the add faithful, < 1 ulp; tested in simavr against the
+exact results over the whole float range and every special value; a product read only by one sum is fused), the reciprocal of `fh_finv.S` (< 3 ulp) for the
 reciprocals and divides, the maximum, minimum and compares of `fh_fcmp.S` (a NaN operand gives NaN;
 exact) and the square root of `fh_fsqrt.S` (< 2.3 ulp, bounded on every mantissa), against the same kernels with the polynomials as avr-libc float operations,
 and with avr-libc's `sin`/`cos` as well.

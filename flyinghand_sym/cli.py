@@ -8,7 +8,8 @@ Commands (each takes --params FILE, a full or partial TOML over the defaults):
   arduino --json FILE     build the Arduino library and example, run them in simavr -> figures
   simulate --out DIR      the mission (--mission FILE): time series, events, Fig. 3/4 style plots
   all                     derive, generate, arduino, verify (+ the report), simulate with the default outputs
-Errors are one line on stderr and a non-zero exit (2: bad input, 3: toolchain, 1: check failed).
+Errors are one line on stderr and a non-zero exit (2: bad input, 3: toolchain, 1: check failed,
+4: the mission diverged; what was computed up to then is written).
 """
 
 from __future__ import annotations
@@ -206,14 +207,13 @@ def cmd_arduino(args) -> None:
 
 
 def cmd_simulate(args) -> None:
-    from .sim.mission import check_feasible, load_mission
+    from .sim.mission import load_mission
     from .sim.output import summary, write_outputs
-    from .sim.run import SimulationDiverged, _progress_bar, check_log_size, controller_timing, simulate
+    from .sim.run import SimulationDiverged, _progress_bar, preflight, simulate
 
     p = _params(args)
     m = load_mission(args.mission)
-    check_feasible(m, p)
-    check_log_size(m.duration, controller_timing(p)[0])
+    preflight(p, m)
     _say(f"simulate {m.source}: {m.duration:g} s")
     res = simulate(p, m, progress=None if args.quiet else _progress_bar())
     record_tree(Path(args.out), write_outputs(res, Path(args.out)), "simulate")

@@ -60,8 +60,9 @@ class QuadrotorParams:
     max_rotor_thrust: float = _p("N", doc="highest rotor thrust")
     rotor_inertia: float = _p("kg*m^2", "nonneg", doc="J_r of one rotor (gyroscopic moment)")
     thrust_coefficient: float = _p("N*s^2", doc="k_f: f_i = k_f Omega_i^2")
-    control_rate: float = _p("Hz", doc="position loop rate")
-    attitude_rate: float = _p("Hz", doc="attitude loop rate (on board)")
+    # the rates: sampled loops of at least 1 Hz, the simulation's common tick at most 20 kHz
+    control_rate: float = _p("Hz", "range", lo=1.0, hi=1e4, doc="position loop rate")
+    attitude_rate: float = _p("Hz", "range", lo=1.0, hi=2e4, doc="attitude loop rate (on board)")
     max_tilt: float = _p("rad", "range", lo=1e-3, hi=math.pi / 2 - 1e-3,
                          doc="largest angle of the commanded thrust axis from the vertical")
 
@@ -154,8 +155,9 @@ class GainsParams:
 
 @dataclass(frozen=True)
 class FirmwareParams:
-    loop_rate: float = _p("Hz", doc="manipulator/gripper loop rate on the Arduino")
-    cpu_frequency: float = _p("Hz", doc="AVR clock")
+    loop_rate: float = _p("Hz", "range", lo=1.0, hi=1e4, doc="manipulator/gripper loop rate on the Arduino")
+    # simavr takes the clock as a 32-bit integer; an AVR runs at 1 .. 32 MHz
+    cpu_frequency: float = _p("Hz", "range", lo=1e5, hi=1e9, doc="AVR clock")
 
 
 @dataclass(frozen=True)
@@ -274,7 +276,8 @@ def check_field(key: str, f: dataclasses.Field, v: Any) -> Any:
     if kind == "nonneg" and not v >= 0:
         raise ParameterError(f"{key} = {shown(v)}: must be >= 0 ({unit})")
     if kind == "range" and not (md["lo"] <= v <= md["hi"]):
-        raise ParameterError(f"{key} = {shown(v)}: must be in [{md['lo']:.6g}, {md['hi']:.6g}] ({unit})")
+        text = f"{v:g}" if v != 0 and not 1e-4 <= abs(v) < 1e6 else shown(v)
+        raise ParameterError(f"{key} = {text}: must be in [{md['lo']:.6g}, {md['hi']:.6g}] ({unit})")
     return v
 
 
@@ -415,3 +418,31 @@ def load_params(path: str | Path | None = None) -> Params:
     merged = user if base == "none" else _merge(defaults, user)
     return params_from_dict(merged, source=str(path))
 
+
+
+def scalar_keys() -> list[str]:
+    """Every scalar (number) key of the defaults, dotted (``quadrotor.mass``), in file order."""
+    out: list[str] = []
+
+    def walk(table: dict, prefix: str) -> None:
+        for k, v in table.items():
+            if isinstance(v, dict) and "value" not in v:
+                walk(v, f"{prefix}{k}.")
+            elif isinstance(v.get("value") if isinstance(v, dict) else v, (int, float)):
+                out.append(prefix + k)
+
+    walk(tomllib.loads(default_toml_text()), "")
+    return out
+
+
+def scaled_params_text(key: str, factor: float) -> str:
+    """A parameter file (TOML text) setting the scalar ``key`` to its default times ``factor`` (an
+    integer key rounded down, at least 0); the extreme-value sweeps are made of these."""
+    table = tomllib.loads(default_toml_text())
+    *path, name = key.split(".")
+    for part in path:
+        table = table[part]
+    default = table[name]["value"] if isinstance(table[name], dict) else table[name]
+    value = default * factor
+    value = max(int(value), 0) if isinstance(default, int) else float(value)
+    return f"[{'.'.join(path)}]\n{name} = {value!r}\n"

@@ -117,6 +117,24 @@ def test_example_sketch_builds_on_the_arduino_core_and_runs(params, tmp_path, ar
     np.testing.assert_allclose(mm, 1000 * p, atol=0.02)
 
 
+def test_joint_angles_near_the_smallest_normal_are_status_0_as_on_the_host(params, bench, rng):
+    """A joint angle of 1.5e-38 rad (between 2^-126 and 2^-124, where fh_sincos's L sin once left the float
+    range) gives the double model's status 0 and outputs on the AVR, in every function that takes sin
+    and cos of the joint angles."""
+    for name in ("fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control"):
+        sf = next(f for f in bench.fns if f.name == name)
+        vecs = _vectors(params, sf, rng, 3)
+        for v, theta in zip(vecs, ([1.5e-38, 0.35, 0.2], [0.3, -4.6e-38, 2.0 ** -126], [-1.2e-38, 3e-38, 0.1])):
+            v["theta"] = np.array(theta)
+        for v, r in zip(vecs, avr.run_vectors(bench, name, vecs)):
+            ref = evaluate(sf, **avr.float32_inputs(sf, v))
+            assert r.status == 0 == (int(ref["status"][0]) if "status" in ref else 0), f"{name} {v['theta']}: {r.status}"
+            for p in sf.outputs:
+                if p.name != "status":
+                    e = ref[p.name]
+                    assert np.max(np.abs(r.outputs[p.name] - e)) <= 1e-4 * max(np.max(np.abs(e)), 1e-30), p.name
+
+
 def test_angles_beyond_the_domain_report_status_3(params, bench):
     _, lo, hi = __import__("flyinghand_sym.models.delta", fromlist=["x"]).angle_domain(params.manipulator)
     (r,) = avr.run_vectors(bench, "fh_delta_fk", [{"theta": np.array([hi + 0.01, 0.2, 0.2])}])
@@ -184,7 +202,10 @@ int main(void) {
 """
 
 
-def _run_fast_ops(tmp_path, op: int, a: np.ndarray, b: np.ndarray, c: np.ndarray | None = None) -> np.ndarray:
+def _run_fast_ops(tmp_path, op: int, a: np.ndarray, b: np.ndarray, c: np.ndarray | None = None,
+                  raw: bool = False) -> np.ndarray:
+    """The results of fast-float operation ``op`` in simavr: doubles, or with ``raw`` the float32 words
+    as they came (a NaN's payload kept)."""
     from flyinghand_sym.codegen.c_export import fast_float_sources
 
     srcs = []
@@ -198,13 +219,15 @@ def _run_fast_ops(tmp_path, op: int, a: np.ndarray, b: np.ndarray, c: np.ndarray
              "fast float ops firmware")
     stream = bytearray()
     c = np.zeros_like(a) if c is None else c
-    for x, y, z in zip(a.astype(np.float32), b.astype(np.float32), c.astype(np.float32)):
+    words = np.stack([np.asarray(v, np.float32).view(np.uint32) for v in (a, b, c)], axis=1)
+    for row in words:
         stream.append(op)
-        stream += np.array([x, y, z], "<f4").tobytes()
+        stream += row.astype("<u4").tobytes()
     stream.append(0xFF)
     bench = avr.Bench(elf, avr.build_harness(tmp_path), [], None)
     calls = avr._harness(bench, bytes(stream))
-    return np.frombuffer(b"".join(raw for _, _, raw in calls), "<f4").astype(float)
+    out = np.frombuffer(b"".join(data for _, _, data in calls), "<u4").view(np.float32)
+    return out.copy() if raw else out.astype(float)
 
 
 def _operands(rng, n):
@@ -213,65 +236,181 @@ def _operands(rng, n):
     return a, b
 
 
-def test_fast_multiply_is_within_its_bound_of_the_exact_product(tmp_path, rng, avr_tools):
-    a, b = _operands(rng, 3000)
-    special = [(0.0, 5.0), (-0.0, 3.0), (1.0, 0.0), (np.inf, 2.0), (np.nan, 1.0), (1e30, 1e30), (1e-30, 1e-30),
-               (-2.0, -0.5), (1.0, 1.0), (3.0, -1.0 / 3.0)]
-    a[:len(special)], b[:len(special)] = zip(*special)
-    got = _run_fast_ops(tmp_path, 1, a, b)
-    exact = a.astype(float) * b.astype(float)
-    normal = np.isfinite(exact) & (np.abs(exact) > 1.2e-38) & (np.abs(exact) < 3.4e38)
-    rel = np.abs(got[normal] - exact[normal]) / np.abs(exact[normal])
-    assert rel.max() < 6e-7, f"fh_fmul: relative error {rel.max():.2e} beyond its 5-ulp bound"
-    assert got[0] == 0 and got[2] == 0 and np.isnan(got[3]) and np.isnan(got[4])
-    assert np.isinf(got[5]) and got[6] == 0 and got[7] == 1.0 and got[8] == 1.0
+TINY, HUGE = 2.0 ** -126, 2.0 ** 128          # the smallest normal float and the overflow threshold
+MAXF = float(np.finfo(np.float32).max)
+SPECIALS = np.concatenate([np.float32([0.0, -0.0, np.inf, -np.inf, np.nan, 1.0, -1.0, 1.5, MAXF, -MAXF, TINY, -TINY,
+                                       2.0 ** -125, 1e-45, -1e-45, 1.1754942e-38, -1.1754942e-38, 3.0, 2.0 ** 127]),
+                           np.array([0x7FC00001, 0xFF800001, 0x7FFFFFFF], np.uint32).view(np.float32)])
 
 
-def test_fast_add_is_within_one_ulp_of_the_exact_sum(tmp_path, rng, avr_tools):
-    a, b = _operands(rng, 3000)
-    m = 800  # near cancellation: b = -a (1 + eps)
-    b[:m] = (-a[:m] * (1 + rng.normal(0, 1e-4, m))).astype(np.float32)
-    special = [(0.0, 0.0), (1.0, 0.0), (0.0, -2.0), (1.0, -1.0), (np.inf, 1.0), (3e38, 3e38), (1.5, 1e-10),
-               (-3.0, 1.0), (1.0, -3.0)]
-    a[m:m + len(special)], b[m:m + len(special)] = zip(*special)
-    got = _run_fast_ops(tmp_path, 2, a, b)
-    exact = a.astype(float) + b.astype(float)
-    normal = np.isfinite(exact) & (np.abs(exact) > 1.2e-38) & (np.abs(exact) < 3.4e38)
-    ulp = np.spacing(np.abs(exact[normal]).astype(np.float32)).astype(float)
-    err = np.abs(got[normal] - exact[normal]) / ulp
-    assert err.max() < 1.0, f"fh_fadd: error {err.max():.3f} ulp"
-    assert list(got[m:m + 4]) == [0.0, 1.0, -2.0, 0.0]
-    assert np.isinf(got[m + 4]) and np.isinf(got[m + 5]) and got[m + 6] == 1.5
-    assert got[m + 7] == -2.0 and got[m + 8] == -2.0
+def _whole_range(rng, n):
+    """n floats of uniformly random bits: every exponent (subnormals, inf and NaN included) and sign."""
+    return rng.integers(0, 2 ** 32, n, dtype=np.uint64).astype(np.uint32).view(np.float32)
 
 
-def test_fused_multiply_add_is_within_its_bound_of_the_exact_result(tmp_path, rng, avr_tools):
-    """fh_fma(a, b, c) against the exact a b + c: within 2^-21 |a b| + 2 ulp (the product's dropped
-    partial products, the alignment and the truncation), on 3,000 seeded triples of which 800 nearly
-    cancel and 1,000 have c of the product's size; zero, infinite, NaN, overflowing and underflowing
-    cases."""
+def _pairs_at_the_ends(rng, n):
+    """Pairs whose exact product falls within a few ulp of 2^-126 or of 2^128, on either side."""
+    a = (rng.uniform(1, 2, n) * 2.0 ** rng.integers(-60, 60, n) * rng.choice([-1, 1], n)).astype(np.float32)
+    target = np.where(rng.random(n) < 0.5, TINY, HUGE) * (1 + rng.uniform(-3e-7, 3e-7, n))
+    with np.errstate(over="ignore"):
+        b = (target / np.abs(a.astype(float)) * rng.choice([-1, 1], n)).astype(np.float32)
+    return a, b
+
+
+def _all_pairs(rng, n):
+    """Random whole-range pairs, pairs at the range ends, and every special value with every other and
+    with random operands, in both places."""
+    a, b = _whole_range(rng, n), _whole_range(rng, n)
+    ea, eb = _pairs_at_the_ends(rng, n // 2)
+    sa, sb = np.meshgrid(SPECIALS, SPECIALS)
+    r = _whole_range(rng, SPECIALS.size * 8)
+    sx = np.repeat(SPECIALS, 8)
+    return (np.concatenate([a, ea, sa.ravel(), sx, r]), np.concatenate([b, eb, sb.ravel(), r, sx]))
+
+
+def _ulp(x):
+    """The unit in the last place of a float32 in the binade of |x| (x double, nonzero, normal range)."""
+    return np.ldexp(1.0, np.frexp(np.abs(x))[1] - 24)
+
+
+def _bits(x):
+    return np.asarray(x, np.float32).view(np.uint32)
+
+
+def _check(ok, what, a, b, got, c=None):
+    if not np.all(ok):
+        i = np.flatnonzero(~ok)[:4]
+        extra = f", c = {c[i]!r}" if c is not None else ""
+        raise AssertionError(f"{what}: {int(np.sum(~ok))} cases off their promise, e.g. a = {a[i]!r}, b = {b[i]!r}"
+                             f"{extra} -> {got[i]!r}")
+
+
+def test_fast_multiply_keeps_its_header_over_the_whole_float_range(tmp_path, rng, avr_tools):
+    """fh_fmul(a, b) against the exact product (exact in double) over every exponent, both signs of zero,
+    subnormals, inf and NaN in both operands and products within a few ulp of 2^-126 and 2^128: within 5
+    ulp between 2^-126 and the largest float; +-0 below 2^-126 (or, within 2^-21 above it, either); +-inf
+    from 2^128 (or, within 2^-21 above it, a float within 5 ulp); NaN for an infinite or NaN factor; the sign
+    the product's, as fh_fmul.S's header promises."""
+    a, b = _all_pairs(rng, 6000)
+    got = _run_fast_ops(tmp_path, 1, a, b, raw=True)
+    ea, eb = (_bits(a) >> 23) & 0xFF, (_bits(b) >> 23) & 0xFF
+    special = (ea == 0xFF) | (eb == 0xFF)
+    zero = ~special & ((ea == 0) | (eb == 0))
+    with np.errstate(invalid="ignore"):
+        P = np.where(special | zero, 0.0, a.astype(float) * b.astype(float))
+    sign_ok = np.signbit(got) == (np.signbit(a) ^ np.signbit(b))
+    mag, g = np.abs(P), np.abs(got.astype(float))
+    with np.errstate(invalid="ignore", over="ignore"):
+        within = np.abs(got.astype(float) - P) < 5 * _ulp(np.where(mag > 0, mag, 1.0))
+    ok = np.where(special, np.isnan(got),
+         np.where(zero | (mag < TINY), (g == 0) & sign_ok,
+         np.where(mag < TINY * (1 + 2 ** -21), ((g == 0) | within) & sign_ok,
+         np.where(mag < HUGE, within & sign_ok,
+         np.where(mag < HUGE * (1 + 2 ** -21), ((g == np.inf) | within) & sign_ok, (g == np.inf) & sign_ok)))))
+    _check(ok, "fh_fmul", a, b, got)
+    assert (mag < TINY * (1 + 2 ** -21)).sum() > 200 and (mag > MAXF).sum() > 200   # the ends were reached
+
+
+def _exact_sum(a, b):
+    from fractions import Fraction
+
+    return [Fraction(float(x)) + Fraction(float(y)) for x, y in zip(a, b)]
+
+
+def test_fast_add_keeps_its_header_over_the_whole_float_range(tmp_path, rng, avr_tools):
+    """fh_fadd(a, b) against the exact sum (fractions) over the whole float range, near cancellations and
+    every special value in either operand: faithful (the exact sum when it is a float, else one of its
+    two neighbours); subnormals count as zeros of their sign (-0 only from two negative zeros); a result
+    below 2^-126 or an exact cancellation +0; +-inf from 2^128 (within 2^-31 above it, the largest float
+    too); inf - inf NaN; an infinite or NaN operand otherwise returned bit for bit."""
+    a, b = _all_pairs(rng, 4000)
+    m = 1500  # near cancellation: b = -a (1 + eps)
+    a2 = (rng.normal(0, 1, m) * 10.0 ** rng.uniform(-30, 30, m)).astype(np.float32)
+    b2 = (-a2 * (1 + rng.normal(0, 1e-4, m))).astype(np.float32)
+    a, b = np.concatenate([a, a2, np.float32([MAXF, 2 ** 127])]), np.concatenate([b, b2, np.float32([MAXF, 2 ** 104])])
+    got = _run_fast_ops(tmp_path, 2, a, b, raw=True)
+    ea, eb = (_bits(a) >> 23) & 0xFF, (_bits(b) >> 23) & 0xFF
+    ok = np.zeros(a.size, bool)
+    for i in range(a.size):
+        x, y, r = a[i], b[i], got[i]
+        if ea[i] == 0xFF or eb[i] == 0xFF:
+            if np.isnan(x) or np.isnan(y) or (np.isinf(x) and np.isinf(y) and np.signbit(x) != np.signbit(y)):
+                ok[i] = np.isnan(r)
+            else:
+                ok[i] = _bits(r) == _bits(x if np.isinf(x) else y)
+        elif ea[i] == 0 and eb[i] == 0:
+            ok[i] = _bits(r) == (0x80000000 if np.signbit(x) and np.signbit(y) else 0)
+        elif ea[i] == 0 or eb[i] == 0:
+            ok[i] = _bits(r) == _bits(y if ea[i] == 0 else x)
+        else:
+            (S,) = _exact_sum([x], [y])
+            mag = abs(S)
+            if S == 0 or mag < TINY:
+                ok[i] = _bits(r) == 0
+            elif mag >= HUGE:
+                ok[i] = (abs(float(r)) == np.inf or (mag < HUGE * (1 + 2 ** -31) and abs(float(r)) == MAXF)) \
+                    and np.signbit(r) == (S < 0)
+            else:
+                near = float(S)
+                err = abs(S - type(S)(float(r))) if np.isfinite(r) else mag
+                exact_float = type(S)(float(np.float32(near))) == S
+                ok[i] = (err == 0) if exact_float else (err < float(_ulp(near)))
+    _check(ok, "fh_fadd", a, b, got)
+
+
+def test_fused_multiply_add_keeps_its_header_over_the_whole_float_range(tmp_path, rng, avr_tools):
+    """fh_fma(a, b, c) against the exact a b + c (fractions): within 2^-21 |a b| + 2 ulp between 2^-126 and
+    the largest float; c bit for bit when a b is below 2^-126 (or within 2^-21 above it) or c is infinite
+    or NaN, also when a b overflows, except inf - inf, NaN; +-inf when a b or the sum reach 2^128 (within
+    the bound above it, the largest float too); NaN for an infinite or NaN factor. Triples over the whole
+    range, near cancellations, c of the product's size, products at the ends, special values in every
+    operand."""
+    from fractions import Fraction
+
     n = 3000
-    a = (rng.normal(0, 1, n) * 10.0 ** rng.uniform(-4, 4, n)).astype(np.float32)
-    b = (rng.normal(0, 1, n) * 10.0 ** rng.uniform(-4, 4, n)).astype(np.float32)
+    a, b = _all_pairs(rng, n)
+    k = a.size
     ab = a.astype(float) * b.astype(float)
-    c = (rng.normal(0, 1, n) * 10.0 ** rng.uniform(-8, 8, n)).astype(np.float32)
-    c[:800] = (-ab[:800] * (1 + rng.normal(0, 1e-4, 800))).astype(np.float32)
-    c[800:1800] = (ab[800:1800] * rng.choice([-1, 1], 1000) * 10.0 ** rng.uniform(-1.5, 1.5, 1000)).astype(np.float32)
-    special = [(0.0, 5.0, 3.0), (2.0, 3.0, 0.0), (2.0, 3.0, -6.0), (np.inf, 1.0, 1.0), (1.0, 1.0, np.inf),
-               (1e30, 1e30, 1.0), (1e-30, 1e-30, 2.5), (1.5, 2.0, -1.0), (-1.0, 1e-10, 1.0), (3.0, 1.0, 1e10)]
-    k = 1800
-    a[k:k + len(special)], b[k:k + len(special)], c[k:k + len(special)] = zip(*special)
-    got = _run_fast_ops(tmp_path, 3, a, b, c)
-    exact = a.astype(float) * b.astype(float) + c.astype(float)
-    normal = np.isfinite(exact) & (np.abs(exact) > 1.2e-38) & (np.abs(exact) < 3.4e38)
-    normal[k:k + len(special)] = False
-    ulp = np.spacing(np.abs(exact[normal]).astype(np.float32)).astype(float)
-    bound = 2.0 ** -21 * np.abs(a.astype(float) * b.astype(float))[normal] + 2 * ulp
-    err = np.abs(got[normal] - exact[normal]) / bound
-    assert err.max() < 1.0, f"fh_fma: error {err.max():.3f} of its bound"
-    g = got[k:k + len(special)]
-    assert g[0] == 3.0 and g[1] == 6.0 and g[2] == 0.0 and np.isnan(g[3]) and np.isinf(g[4])
-    assert np.isinf(g[5]) and g[6] == 2.5 and g[7] == 2.0 and g[8] == np.float32(1.0 - 1e-10) and g[9] == 1e10
+    c = _whole_range(rng, k)
+    with np.errstate(over="ignore", invalid="ignore"):
+        sel = rng.random(k) < 0.5
+        c[sel] = (-ab[sel] * (1 + rng.normal(0, 1e-4, sel.sum())) * 10.0 ** rng.uniform(-1.5, 1.5, sel.sum())).astype(np.float32)
+    cs = np.tile(SPECIALS, k // SPECIALS.size + 1)[:k]
+    a, b, c = np.concatenate([a, a]), np.concatenate([b, b]), np.concatenate([c, cs])
+    got = _run_fast_ops(tmp_path, 3, a, b, c, raw=True)
+    ea, eb, ec = ((_bits(v) >> 23) & 0xFF for v in (a, b, c))
+    ok = np.zeros(a.size, bool)
+    for i in range(a.size):
+        x, y, z, r = a[i], b[i], c[i], got[i]
+        if ea[i] == 0xFF or eb[i] == 0xFF:
+            ok[i] = np.isnan(r)
+            continue
+        P = 0.0 if ea[i] == 0 or eb[i] == 0 else float(x) * float(y)
+        same_c = _bits(r) == _bits(z)
+        if abs(P) < TINY:
+            ok[i] = same_c
+            continue
+        if ec[i] == 0xFF:
+            inf_minus_inf = np.isinf(z) and abs(P) >= HUGE and (P < 0) != np.signbit(z)
+            ok[i] = np.isnan(r) if inf_minus_inf else same_c
+            if abs(P) >= HUGE and abs(P) < HUGE * (1 + 2 ** -21):
+                ok[i] = ok[i] or same_c
+            continue
+        if abs(P) >= HUGE * (1 + 2 ** -21):
+            ok[i] = abs(float(r)) == np.inf and np.signbit(r) == (P < 0)
+            continue
+        E = Fraction(P) + (Fraction(float(z)) if ec[i] else 0)
+        bound = Fraction(abs(P)) * Fraction(2) ** -21 + 2 * Fraction(float(_ulp(max(float(abs(E)), TINY))))
+        within = np.isfinite(r) and abs(Fraction(float(r)) - E) <= bound
+        if abs(P) < TINY * (1 + 2 ** -21) and same_c:
+            ok[i] = True
+        elif abs(E) >= HUGE:
+            ok[i] = (abs(float(r)) == np.inf and np.signbit(r) == (E < 0)) or within
+        elif abs(E) < TINY:
+            ok[i] = _bits(r) == 0 or within
+        else:
+            ok[i] = within or (abs(P) >= HUGE and abs(float(r)) == np.inf)
+    _check(ok, "fh_fma", a, b, got, c)
 
 
 _SINCOS_FW = r"""
@@ -319,7 +458,8 @@ def _run_sincos(tmp_path, half_width: float, scale: float, x: np.ndarray) -> tup
 @pytest.mark.parametrize("half_width,scale", [(None, None), (1.0, 1.0), (2.5, 3.0)])
 def test_fixed_sincos_in_simavr_is_its_model_bit_for_bit_and_within_its_bound(tmp_path, rng, params, avr_tools,
                                                                               half_width, scale):
-    """fh_sincos.S in simavr on 2,500 seeded angles of [-h, h] (300 of them tiny), the stops and cos's zero:
+    """fh_sincos.S in simavr on 2,700 seeded angles of [-h, h] (500 of them tiny, down to the smallest normal
+    2^-126, where the exponent of L sin x leaves the normal range), the stops and cos's zero:
     bit for bit FixedSinCos.model, and L sin, L cos within the proven bounds (double). The library's routine
     (the parameters' joint domain, L the upper arm), and two others that exercise the last step's shift
     (h = 1, L = 1) and u = x^2/16 with L > 1 (h = 2.5, L = 3); zero, subnormal, infinite and NaN angles."""
@@ -331,7 +471,9 @@ def test_fixed_sincos_in_simavr_is_its_model_bit_for_bit_and_within_its_bound(tm
         half_width, scale = fixed_trig([e.function(params) for e in entries("arduino")], "arduino", True)
     f = fixed_sincos(half_width, scale)
     h = f.half_width
+    tiny = np.float32([2.0 ** -126, 1.5e-38, 3e-38, 4.69e-38, 2.0 ** -124, 2.0 ** -123, 2.0 ** -120, 1e-30, 1e-20])
     x = np.concatenate([rng.uniform(-h, h, 2200), rng.choice([-1, 1], 300) * 10.0 ** rng.uniform(-12, -1, 300),
+                        rng.choice([-1, 1], 200) * 10.0 ** rng.uniform(-37.93, -12, 200), tiny, -tiny,
                         [h, -h, np.nextafter(np.float32(h), np.float32(0)), 0.5]])
     if h > np.pi / 2:
         x = np.concatenate([x, [np.pi / 2, -np.pi / 2, np.pi / 2 + 1e-4]])
@@ -390,7 +532,7 @@ def _float_pairs(rng, n):
 
 def test_fast_max_min_and_compares_follow_ieee(tmp_path, rng, avr_tools):
     """fh_fmax/fh_fmin against the IEEE 754-2019 maximum and minimum (NaN if either operand is NaN,
-    numpy's maximum/minimum), and fh_flt/fh_fle against x < y and x <= y as 1 or 0 (0 with a NaN; -0
+    numpy's maximum/minimum; -0 < +0, so fh_fmax(-0, +0) = +0 and fh_fmin(+0, -0) = -0), and fh_flt/fh_fle against x < y and x <= y as 1 or 0 (0 with a NaN; -0
     equals +0), bit for bit on 2,000 seeded pairs and every pair of the special values."""
     a, b = _float_pairs(rng, 2000)
     with np.errstate(invalid="ignore"):
@@ -400,9 +542,12 @@ def test_fast_max_min_and_compares_follow_ieee(tmp_path, rng, avr_tools):
         got = _run_fast_ops(tmp_path, op, a, b).astype(np.float32)
         same = (got == ref) | (np.isnan(got) & np.isnan(ref))
         assert same.all(), f"op {op}: {a[~same][:3]} {b[~same][:3]} -> {got[~same][:3]}, want {ref[~same][:3]}"
-        if op in (6, 7):  # equal magnitudes of opposite sign: the right one, zeros either way
+        if op in (6, 7):  # equal magnitudes of opposite sign: the right one; -0 < +0
             nz = (a == -b) & (a != 0)
             assert np.array_equal(np.signbit(got[nz]), np.signbit(ref[nz]))
+            zeros = (a == 0) & (b == 0)
+            want_neg = (np.signbit(a) & np.signbit(b)) if op == 6 else (np.signbit(a) | np.signbit(b))
+            assert np.array_equal(np.signbit(got[zeros]), want_neg[zeros]), f"op {op}: the sign of a zero"
 
 
 def test_fast_finite_test_finds_every_infinite_and_nan(tmp_path, rng, avr_tools):

@@ -59,7 +59,10 @@ def test_partial_override_and_plain_values(tmp_path):
     ("[quadrotor]\nmax_rotor_thrust = 0.2\n", "quadrotor.min_rotor_thrust = 0.3: must be < quadrotor.max_rotor_thrust"),
     ("[manipulator]\nmax_motor_torque = 1e39\n", "manipulator.max_motor_torque = 1e+39: must be 0 or of a size in"),
     ("[mount]\np_m_b = [0.12, 0.0, 1e-45]\n", "mount.p_m_b = [0.12, 0.0, 1e-45]: every entry must be 0 or of a size in [1e-30, 1e+30]"),
-    ("[firmware]\nloop_rate = 1e9\n", "firmware.loop_rate = 1e+09: must be <= firmware.cpu_frequency / 1000 = 16000"),
+    ("[firmware]\ncpu_frequency = 1e5\n", "firmware.loop_rate = 250: must be <= firmware.cpu_frequency / 1000 = 100"),
+    ("[firmware]\nloop_rate = 1e9\n", "firmware.loop_rate = 1e+09: must be in [1, 10000] (Hz)"),
+    ("[firmware]\ncpu_frequency = 1e30\n", "firmware.cpu_frequency = 1e+30: must be in [100000, 1e+09] (Hz)"),
+    ("[quadrotor]\ncontrol_rate = 1e-30\n", "quadrotor.control_rate = 1e-30: must be in [1, 10000] (Hz)"),
     # a table's unit must be the key's own (nothing is converted: 100 "mm" would be read as 100 m)
     ("[manipulator]\nupper_arm = { value = 100, unit = \"mm\" }\n",
      "manipulator.upper_arm: unit \"mm\" given, but this key is in m"),

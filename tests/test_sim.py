@@ -207,11 +207,14 @@ def test_a_divergence_under_unstable_sampled_gains_names_the_loop(params, missio
 
 def test_a_joint_beyond_its_stop_stops_the_run_and_names_the_joint(params, mission):
     """A UAV of 0.1 kg under the 0.25 kg delta: the base is thrown about, joint 1 leaves its range and the
-    run stops there, naming the joint and the stop, before the state turns non-finite."""
+    run stops there, naming the joint and the stop, before the state turns non-finite. (The delta is
+    mounted with its home over the c.g., so that the pre-flight's hover trim holds: 0.12 m ahead, the
+    stack's moment would need a negative rear thrust and the mission would be refused before it runs.)"""
     from flyinghand_sym.params import params_from_dict
 
     d = params.to_dict()
     d["quadrotor"]["mass"] = 0.1
+    d["mount"]["p_m_b"] = [-0.12, 0.0, 0.04]
     res = run.simulate(params_from_dict(d), dataclasses.replace(mission, duration=2.0))
     assert "joint angle theta_1 = " in res.diverged and "rad beyond manipulator.theta_max = 1.5708 rad by more " \
         "than 0.1 rad" in res.diverged, res.diverged

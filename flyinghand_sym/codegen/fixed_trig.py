@@ -81,7 +81,7 @@ class FixedSinCos:
         ex = e + 1 + self.eps - k
         r = (q << k) >> 24
         sin = np.where(x < 0, -1.0, 1.0) * r.astype(np.float64) * 2.0 ** (ex.astype(np.float64) - 150)
-        tiny = e == 0
+        tiny = e < max(1, -self.eps)   # zero, subnormal, or L sin x below the smallest normal (the zero path)
         sin = np.where(tiny | (ex <= 0) | (q <= 0), np.copysign(0.0, x), sin)
         cos = np.where(tiny, self.cos_at_zero, cos)
         return sin.astype(np.float32), cos.astype(np.float32)
@@ -173,7 +173,8 @@ def fixed_sincos(half_width: float, scale: float = 1.0) -> FixedSinCos:
 _HEAD = """/* fh_sincos: L sin x and L cos x (L = {L:.9g}) for a joint angle x of [-{h:.6g}, {h:.6g}] rad in fixed point
  * (codegen/fixed_trig.py)
  * float x in r25:r22 -> {{float s; float c;}} in r21:r18 (sin) and r25:r22 (cos), avr-gcc's ABI for an
- * 8-byte struct. Proven |error|: L sin < {sb:.2e}, L cos < {cb:.2e}. x = 0 or subnormal: (+-0, L cos 0);
+ * 8-byte struct. Proven |error|: L sin < {sb:.2e}, L cos < {cb:.2e}. x = 0, subnormal or below
+ * 2^({sin_min_e} - 127) (where the exponent of L sin x would not reach the normal range): (+-0, L cos 0);
  * infinite or NaN: (NaN, NaN); |x| >= {lim:g} gives finite values (outside the joint stops the public
  * wrappers report the angle-domain status). Clobbers r0, r18-r27, r30, r31, clears r1; saves r2-r9.
  * Registers: m r24:r22, exponent r25, sign T; u r4:r2; zero r5; cos r8:r6 (sign r9); Horner a r20:r18;
@@ -227,9 +228,9 @@ fh_sincos:
         cpi r25, 0xFF
         brne 1f
         rjmp .Lsc_nan
-1:      tst r25
-        brne 2f
-        rjmp .Lsc_zero
+1:      cpi r25, {sin_min_e}
+        brsh 2f
+        rjmp .Lsc_zero          ; zero, subnormal, or so small that L sin x is below the smallest normal
 2:      mul r23, r22            ; the square's cross terms m1 m0 + m2 m0 2^8 + m2 m1 2^16 ...
         movw r26, r0
         clr r30
@@ -398,7 +399,7 @@ def _steps(b: tuple, shift: int) -> str:
 def _assembly(f: FixedSinCos) -> str:
     z = int(np.float32(f.cos_at_zero).view(np.uint32))
     return _HEAD.format(h=f.half_width, sb=f.sin_bound, cb=f.cos_bound, lim=2.0 ** f.s, s=f.s, L=f.scale,
-                        sin_exp=1 + f.eps, cos_exp=127 + f.eps,
+                        sin_exp=1 + f.eps, cos_exp=127 + f.eps, sin_min_e=max(1, 1 - (1 + f.eps)),
                         z0=f"0x{z & 0xFF:02X}", z1=f"0x{(z >> 8) & 0xFF:02X}", z2=f"0x{(z >> 16) & 0xFF:02X}",
                         z3=f"0x{z >> 24:02X}",
                         cos_steps=_steps(f.cos_b, f.cos_shift), sin_steps=_steps(f.sin_b, f.sin_shift))

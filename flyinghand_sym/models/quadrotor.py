@@ -121,6 +121,18 @@ def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
         paper_ref="paper Sec. II-C (mixer inverse)", intermediates=ch.as_tuple())
 
 
+def hover_thrusts(params: Params, stack_kg: float, p_stack_b) -> np.ndarray:
+    """Rotor thrusts (N) that hold the UAV level at rest with a point mass ``stack_kg`` (kg) at
+    ``p_stack_b`` (m, F_b): the inverse mixer of [f_p, M_x, M_y, M_z] = [(m_uav + m_s) g, -(p x m_s g e_z), 0]
+    (paper (1) at rest, level: the rotors carry the weight and cancel the stack's moment about the c.g.).
+    No limits are applied: compare the result with the rotor limits to see whether the trim exists."""
+    q, g = params.quadrotor, params.environment.gravity
+    weight = stack_kg * g * np.array([0.0, 0.0, 1.0])
+    moment = -np.cross(np.asarray(p_stack_b, float), weight)
+    B = np.array(mixer_matrix(q).evalf(), dtype=float)
+    return np.linalg.solve(B, np.array([(q.mass + stack_kg) * g, moment[0], moment[1], 0.0]))
+
+
 def mount(params: Params):
     R = sp.Matrix(rpy_matrix(params.mount.rpy_m_b))
     R = R.applyfunc(lambda x: 0 if abs(float(x)) < 1e-15 else num(float(x)))

@@ -7,6 +7,7 @@ the value and what is allowed (exit code 2), as for parameter files.
 
 from __future__ import annotations
 
+import bisect
 import difflib
 import math
 import tomllib
@@ -40,21 +41,32 @@ class Mission:
     source: str
 
     def setpoint(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """UAV setpoint p*_b_i and its rate at time t (s): rest at the start until the first waypoint,
-        minimum-jerk segments between waypoints, rest after the last."""
-        pts = [(0.0, np.asarray(self.start_p, float))] + [(tw, np.asarray(p, float)) for tw, p in self.waypoints]
-        if t <= pts[0][0]:
-            return pts[0][1].copy(), np.zeros(3)
-        for (t0, p0), (t1, p1) in zip(pts, pts[1:]):
-            if t <= t1:
-                T = t1 - t0
-                if T <= 0:
-                    return p1.copy(), np.zeros(3)
-                s = (t - t0) / T
-                h = s ** 3 * (10 - 15 * s + 6 * s * s)
-                dh = 30 * s * s * (1 - s) ** 2 / T
-                return p0 + h * (p1 - p0), dh * (p1 - p0)
-        return pts[-1][1].copy(), np.zeros(3)
+        """UAV setpoint p*_b_i (m) and its rate (m/s) at time t (s): rest at the start until the first
+        waypoint, minimum-jerk segments between waypoints, rest after the last (a bisection: the cost does
+        not grow with the number of waypoints)."""
+        times = self._times()
+        if t <= 0.0:
+            return np.asarray(self.start_p, float), np.zeros(3)
+        i = bisect.bisect_left(times, t)          # the first waypoint at or after t
+        if i == len(times):
+            return np.asarray(self.waypoints[-1][1], float), np.zeros(3)
+        t1, p1 = self.waypoints[i][0], np.asarray(self.waypoints[i][1], float)
+        t0, p0 = (0.0, np.asarray(self.start_p, float)) if i == 0 else (
+            self.waypoints[i - 1][0], np.asarray(self.waypoints[i - 1][1], float))
+        T = t1 - t0
+        if T <= 0:
+            return p1, np.zeros(3)
+        s = (t - t0) / T
+        h = s ** 3 * (10 - 15 * s + 6 * s * s)
+        dh = 30 * s * s * (1 - s) ** 2 / T
+        return p0 + h * (p1 - p0), dh * (p1 - p0)
+
+    def _times(self) -> list:
+        times = self.__dict__.get("_wp_times")
+        if times is None:
+            times = [tw for tw, _ in self.waypoints]
+            object.__setattr__(self, "_wp_times", times)
+        return times
 
     def tracking(self, t: float) -> bool:
         return self.track_on <= t < self.track_off
@@ -79,6 +91,9 @@ def _vec(key: str, v, unit: str = "m", kind: str = "any") -> tuple:
 
 
 def _get(d: dict, key: str, path: str):
+    if not isinstance(d, dict):
+        raise MissionError(f"mission {path.rstrip('.')} = {shown(repr(d))}: must be a table (see the default mission, "
+                           "flyinghand_sym/data/mission.toml)")
     if key not in d:
         raise MissionError(f"mission {path}{key} is missing (see the default mission, flyinghand_sym/data/mission.toml)")
     return d[key]
@@ -112,6 +127,9 @@ def _check_keys(over: dict, base: dict, path: str) -> None:
                         raise _unknown(kk, f"waypoint[{i}].", ("t", "p"))
 
 
+MAX_WAYPOINTS = 10000  # a mission is minutes of flight; each waypoint is a rest, so this is plenty
+
+
 def default_mission_text() -> str:
     return resources.files("flyinghand_sym").joinpath("data/mission.toml").read_text()
 
@@ -139,6 +157,8 @@ def load_mission(path: str | Path | None = None) -> Mission:
     raw = _get(data, "waypoint", "")
     if not isinstance(raw, list) or not raw:
         raise MissionError("mission waypoint: must be a list of [[waypoint]] tables with t (s) and p (m)")
+    if len(raw) > MAX_WAYPOINTS:
+        raise MissionError(f"mission waypoint: {len(raw)} waypoints, more than the {MAX_WAYPOINTS} a mission may have")
     for i, w in enumerate(raw):
         t = _num(f"waypoint[{i}].t", _get(w, "t", f"waypoint[{i}]."))
         if t < last:
@@ -170,13 +190,22 @@ def min_jerk_peak(dp: np.ndarray, T: float, n: int = 201) -> tuple[np.ndarray, n
 
 
 def check_feasible(mission: Mission, params) -> None:
-    """Raise MissionError, naming the key, when the tracking's stroke box leaves the delta's workspace (its
-    corners, edge and face centres are checked), a waypoint is closer to the wall than the rotor arms, or
-    a minimum-jerk segment asks for an acceleration the rotors cannot give upright: total thrust at most
-    4 f_max for the UAV with the heaviest stack, its axis within quadrotor.max_tilt of the vertical (the
-    UAV law's limit; a descent faster than free fall would turn the UAV over). A segment of zero duration is a step of the setpoint,
-    which the impedance law takes as it can."""
-    from ..control.uav import stack_mass
+    """Raise MissionError, naming the key, when the mission cannot be flown with these parameters:
+
+    - the UAV cannot hold its stack level (the hover trim, ``hover_thrusts``: the manipulator, gripper
+      and, once grasped, the object at the effector anywhere in the tracking's stroke box, every rotor
+      within [min_rotor_thrust, max_rotor_thrust]);
+    - a waypoint is closer to the wall than the rotor arms, or puts the palm (the effector at home)
+      through the wall; the hand starts touching the object (its open fingers, a sphere of
+      finger_base_radius + proximal + distal + phalanx_radius about the effector, at the start);
+    - the tracking's stroke box leaves the delta's workspace (its corners, edge and face centres);
+    - a minimum-jerk segment asks for an acceleration the rotors cannot give upright: total thrust at
+      most 4 f_max for the UAV with the heaviest stack, its axis within quadrotor.max_tilt of the
+      vertical (the UAV law's limit; a descent faster than free fall would turn the UAV over). A segment
+      of zero duration is a step of the setpoint, which the impedance law takes as it can."""
+    from ..control.uav import STATES, stack_mass
+    from ..frames import rpy_matrix
+    from ..models.quadrotor import hover_thrusts
 
     q = params.quadrotor
     g = params.environment.gravity
@@ -185,6 +214,39 @@ def check_feasible(mission: Mission, params) -> None:
     cos_tilt = math.cos(q.max_tilt)
     n = np.asarray(params.object.wall_normal_i, float)
     c = np.asarray(params.object.position_i, float)
+    R_m_b, p_m_b = np.asarray(rpy_matrix(params.mount.rpy_m_b), float), np.asarray(params.mount.p_m_b, float)
+    home, half = np.asarray(params.manipulator.home, float), np.asarray(mission.stroke, float)
+    box = [home + corner * half for corner in np.array(np.meshgrid(*[[-1, 0, 1]] * 3)).reshape(3, -1).T]
+
+    for state in ("free_flight", "aerial_grasp"):
+        m_s = stack_mass(params, STATES[state])
+        for p_e in [home, *box]:
+            f = hover_thrusts(params, m_s, p_m_b + R_m_b @ p_e)
+            i = int(np.argmax(np.maximum(f - q.max_rotor_thrust, q.min_rotor_thrust - f)))
+            if not q.min_rotor_thrust <= f[i] <= q.max_rotor_thrust:
+                at_home = bool(np.allclose(p_e, home))
+                where = "at manipulator.home" if at_home else f"at {_fmt(p_e)} m in F_m, a corner of the stroke box"
+                raise MissionError(
+                    f"{'parameters' if at_home else 'mission tracking.stroke'}: the UAV cannot hover level with its stack ({m_s:.3g} kg of manipulator, "
+                    f"gripper{' and object' if state == 'aerial_grasp' else ''} at the effector, {where}): rotor {i + 1} "
+                    f"would need {f[i]:.3g} N, outside [{q.min_rotor_thrust:g}, {q.max_rotor_thrust:g}] N "
+                    f"(quadrotor.min_rotor_thrust, max_rotor_thrust; {(q.mass + m_s) * g:.3g} N of weight, "
+                    "payload and mount.p_m_b set the moment)")
+
+    def yaw_rot(yaw: float) -> np.ndarray:
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        return np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+
+    gp = params.gripper
+    reach = gp.finger_base_radius + gp.proximal_length + gp.distal_length + gp.phalanx_radius
+    R0 = yaw_rot(mission.yaw)
+    palm = np.asarray(mission.start_p, float) + R0 @ (p_m_b + R_m_b @ home)
+    clear = float(np.linalg.norm(palm - c)) - params.object.radius - reach
+    if clear <= 0:
+        raise MissionError(f"mission start.p_b_i = {_fmt(mission.start_p)}: the hand starts touching the object (the "
+                           f"palm {_fmt(palm)} m, the open fingers reaching {reach:.3g} m, the object's centre "
+                           f"{float(np.linalg.norm(palm - c)):.3g} m away; mount.p_m_b = {_fmt(p_m_b)}) (m)")
+
     pts = [("start.p_b_i", 0.0, np.asarray(mission.start_p, float))]
     pts += [(f"waypoint[{i}].p", t, np.asarray(p, float)) for i, (t, p) in enumerate(mission.waypoints)]
     for key, _, p in pts:
@@ -193,12 +255,15 @@ def check_feasible(mission: Mission, params) -> None:
             raise MissionError(f"mission {key} = {_fmt(p)}: {gap:.3g} m from the wall (on its free side along "
                                f"object.wall_normal_i), closer than the rotor arms (quadrotor.arm_length = "
                                f"{q.arm_length:g} m) (m)")
+        palm_gap = float(n @ (p + R0 @ (p_m_b + R_m_b @ home) - c)) + params.object.radius
+        if palm_gap < 0:
+            raise MissionError(f"mission {key} = {_fmt(p)}: puts the palm {-palm_gap:.3g} m through the wall (the "
+                               f"effector at manipulator.home, mount.p_m_b = {_fmt(p_m_b)}) (m)")
 
     from ..workspace import Delta, UnreachableError
 
-    delta, home, half = Delta(params.manipulator), np.asarray(params.manipulator.home), np.asarray(mission.stroke)
-    for corner in np.array(np.meshgrid(*[[-1, 0, 1]] * 3)).reshape(3, -1).T:  # corners, edges, faces, centre
-        p = home + corner * half
+    delta = Delta(params.manipulator)
+    for p in box:  # corners, edges, faces, centre
         try:
             delta.ik(p)
         except UnreachableError as e:
@@ -221,7 +286,9 @@ def check_feasible(mission: Mission, params) -> None:
             continue
         i = int(np.argmax(np.linalg.norm(a, axis=1) * bad))  # the largest of the accelerations it cannot give
         T_ok = T
-        while worst(p1 - p0, T_ok)[2].any():
+        for _ in range(2000):     # hover is feasible (checked above): a slower segment is eventually flyable
+            if not worst(p1 - p0, T_ok)[2].any():
+                break
             T_ok *= 1.05
         raise MissionError(
             f"mission {key}: the minimum-jerk segment from {k0} ({_fmt(p1 - p0)} m in {T:g} s) asks for "

@@ -39,10 +39,10 @@ from ..control.manipulator import manipulator_control
 from ..control.uav import attitude_control, stack_mass, uav_control
 from ..frames import rpy_matrix
 from ..models import quadrotor
-from ..models.environment import AERIAL_GRASP, DOCK, NAMES, HybridState
 from ..models.delta import ANGLE_MARGIN, angle_domain
+from ..models.environment import AERIAL_GRASP, DOCK, NAMES, HybridState
 from ..models.gripper import close_on_object
-from ..params import FlyingHandError, Params
+from ..params import FlyingHandError, ParameterError, Params
 from ..workspace import Delta
 from .compiled import native
 from .mission import Mission, MissionError, check_feasible
@@ -101,6 +101,23 @@ def check_log_size(duration: float, tick: float) -> None:
                            f"{math.floor(LOG_BUDGET_GIB * 2 ** 30 / per_s):,} s fit (s)")
 
 
+def preflight(params: Params, mission: Mission, controllers: bool = True,
+              duration: float | None = None) -> tuple[float, int, dict]:
+    """Every check a mission passes before anything is built or written (MissionError / ParameterError,
+    one line): it can be flown (``check_feasible``, with the controllers on), the controller rates share
+    a tick, the duration holds at least one log frame and its time series fits. Returns
+    ``controller_timing(params)``."""
+    if controllers:
+        check_feasible(mission, params)
+    tick, n, every = controller_timing(params)
+    total = mission.duration if duration is None else duration
+    if round(total / (tick * n)) < 1:
+        raise MissionError(f"mission duration = {total:g}: shorter than one frame of the controllers' common period "
+                           f"({tick * n * 1e3:g} ms); give at least {tick * n:g} s (s)")
+    check_log_size(total, tick)
+    return tick, n, every
+
+
 @dataclass(frozen=True)
 class Timing:
     tick: float  # s
@@ -115,7 +132,7 @@ class Timing:
 def _rate_int(name: str, r: float) -> int:
     k = round(r)
     if abs(r - k) > 1e-9 or k <= 0:
-        raise FlyingHandError(f"{name} = {r} Hz: the simulation needs whole-hertz controller rates")
+        raise ParameterError(f"{name} = {r:g}: the simulation needs whole-hertz controller rates, at least 1 (Hz)")
     return k
 
 
@@ -126,7 +143,7 @@ def controller_timing(params: Params) -> tuple[float, int, dict]:
     lcm = math.lcm(*rates.values())
     gcd = math.gcd(*rates.values())
     if lcm > 20000:
-        raise FlyingHandError(f"controller rates {rates} Hz share no tick of 50 us or more; choose rates with a "
+        raise ParameterError(f"controller rates {rates} Hz share no tick of 50 us or more; choose rates with a "
                               "common multiple at or below 20 kHz")
     return 1.0 / lcm, lcm // gcd, {k: lcm // r for k, r in rates.items()}
 
@@ -196,8 +213,16 @@ def ros2_resolves(A: np.ndarray, h: float, lam: np.ndarray, share: float = 0.05,
     (h w)^4 / 8 (Heun's), at most ``share`` of the mode's physical decay per step, zeta w h, + ``floor``.
     An undamped mode therefore needs a very short step (with no damping to hide it, the error would show
     in the energy) and rk4 wins there."""
-    mu = np.linalg.eigvals(ros2_amplification(A, h))
-    if np.max(np.abs(mu)) > np.max(np.abs(np.exp(h * lam))) + floor:
+    try:
+        R = ros2_amplification(A, h)
+    except np.linalg.LinAlgError:        # W singular at this step: not a usable step
+        return False
+    if not np.all(np.isfinite(R)):
+        return False
+    mu = np.linalg.eigvals(R)
+    with np.errstate(over="ignore"):
+        exact = np.max(np.abs(np.exp(h * lam)))
+    if np.max(np.abs(mu)) > exact + floor:
         return False
     for lk in lam[np.abs(lam.imag) > 0.1 * np.abs(lam.real)]:
         w = abs(lk)
@@ -218,6 +243,9 @@ def rk4_steps(params: Params, mission: Mission, tick: float, stability: float = 
     return _rk4_steps(np.linalg.eigvals(_linearised_grasp(params, mission)), tick, stability, oscillation)
 
 
+MAX_RK4_STEPS = 10000  # per tick: about 2,000 s of wall time a simulated second at the default tick
+
+
 def choose_step(params: Params, mission: Mission, tick: float, stability: float = 0.5,
                 oscillation: float = 0.2, max_steps: int = 200) -> tuple[str, int, float, float]:
     """The integrator and its steps per tick from the eigenvalues lambda of the plant linearised at the
@@ -229,12 +257,25 @@ def choose_step(params: Params, mission: Mission, tick: float, stability: float 
     ros2: the fewest steps that ``ros2_resolves``. The cheaper in plant evaluations per tick wins.
     Returns (method, steps, h, the |lambda| max of the plant)."""
     A = _linearised_grasp(params, mission)
+    if not np.all(np.isfinite(A)):
+        bad = sorted({name for name, sl in STATE.items() if not np.all(np.isfinite(A[sl]))})
+        raise ParameterError(f"the plant linearised at the closed grasp is not finite (in {', '.join(bad)}): the "
+                             "parameters are outside the range its models can be evaluated in")
     lam = np.linalg.eigvals(A)
     n_rk4 = _rk4_steps(lam, tick, stability, oscillation)
     n_ros2 = next((n for n in range(1, max_steps + 1) if ros2_resolves(A, tick / n, lam)), None)
     fastest = float(np.max(np.abs(lam)))
     if n_ros2 is not None and 2 * n_ros2 + ROS2_TICK_COST < 4 * n_rk4:
         return "ros2", n_ros2, tick / n_ros2, fastest
+    if n_rk4 > MAX_RK4_STEPS:
+        k = int(np.argmax(np.abs(lam)))
+        vec = np.abs(np.linalg.eig(A)[1][:, k])
+        part = max(STATE, key=lambda name: float(np.max(vec[STATE[name]], initial=0.0)))
+        raise ParameterError(
+            f"the plant's fastest mode at the closed grasp, {abs(lam[k]):.3g} rad/s (mostly {part}), would need "
+            f"{n_rk4:.3g} explicit integration steps per {tick * 1e3:g} ms tick (more than {MAX_RK4_STEPS:,}), and the "
+            f"implicit step does not resolve it in {max_steps}: a mass, inertia, stiffness or damping in the "
+            "parameters is far outside the flying hand's range")
     return "rk4", n_rk4, tick / n_rk4, fastest
 
 
@@ -434,10 +475,7 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     """Run ``mission``; ``progress(t, total, state)`` is called once per frame. With ``controllers=False``
     every actuator is off (rotors, motors) and the mission's commands are ignored (integrator checks).
     ``integrator`` = (method, steps per tick) overrides ``choose_step`` (comparisons, convergence)."""
-    if controllers:
-        check_feasible(mission, params)
-    tick, n, every = controller_timing(params)
-    check_log_size(mission.duration if duration is None else duration, tick)
+    tick, n, every = preflight(params, mission, controllers, duration)
     method, sub, h, lam = choose_step(params, mission, tick)
     if integrator is not None:
         method, sub = integrator

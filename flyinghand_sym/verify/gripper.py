@@ -152,6 +152,8 @@ def verify_gripper(params: Params, progress=None) -> dict:
     if not sep["ok"]:
         reasons.append(f"gripper loop only {sep['ratio']:.3g}x faster than the manipulator loop "
                        f"(< {sep['required']:g}x, {sep['parameter']})")
+    if not np.any(grasp["in_contact"]):
+        reasons.append(f"the default grasp does not touch the object (gripper.closing_tension = {gp.closing_tension:g} N)")
     if not fc["force_closure"]:
         reasons.append("the default grasp is not force closure")
     if not (pull >= params.object.release_force):
@@ -175,7 +177,7 @@ def verify_gripper(params: Params, progress=None) -> dict:
         "grasp": {"closing_tension_N": gp.closing_tension, "joint_angles_rad": grasp["closing"]["q"][:2].tolist(),
                   "contacts_touching": int(np.sum(grasp["in_contact"])),
                   "normal_forces_N": grasp["normal_forces"].tolist(), "G_rank": fc["rank"],
-                  "G_singular_values": s.tolist(), "G_condition": float(s[0] / s[-1]) if s[-1] > 0 else float("inf"),
+                  "G_singular_values": s.tolist(), "G_condition": float(s[0] / s[-1]) if len(s) and s[-1] > 0 else float("inf"),
                   "force_closure": fc["force_closure"], "internal_force_margin": fc["internal_force_margin"],
                   "max_pull_N": pull, "release_force_N": params.object.release_force,
                   "friction": params.contact.friction},

@@ -19,6 +19,8 @@ import numpy as np
 from ..codegen.to_casadi import evaluate
 from ..control.impedance import design_attitude_gains, design_gains
 from ..control.uav import STATES, stack_mass, uav_control
+from ..frames import rpy_matrix
+from ..models.quadrotor import hover_thrusts
 from ..params import Params
 from . import linear
 from .loop import analyse_loop, lemma_6_7, separation, storage_proof
@@ -100,7 +102,11 @@ def coupled_linearisation(params: Params, state: int) -> dict:
 
 
 def hover_equilibria(params: Params) -> dict:
-    """Thrust of the UAV controller at rest on its setpoint, against (m_uav + m_stack) g, per state."""
+    """Thrust of the UAV controller at rest on its setpoint, against (m_uav + m_stack) g, per state, and
+    the rotor thrusts of the level hover trim with the stack at the effector's home (``hover_thrusts``):
+    the stack's moment about the c.g. must be within the rotors' reach too."""
+    R_m_b, p_m_b = np.asarray(rpy_matrix(params.mount.rpy_m_b), float), np.asarray(params.mount.p_m_b, float)
+    p_home_b = p_m_b + R_m_b @ np.asarray(params.manipulator.home, float)
     sf = uav_control(params)
     g = params.environment.gravity
     q = params.quadrotor
@@ -111,8 +117,11 @@ def hover_equilibria(params: Params) -> dict:
                      D=[gains.damping] * 3, yaw_ref=[0.0], state=[s])
         weight = (q.mass + stack_mass(params, s)) * g
         thrust = float(r["thrust"][0])
+        trim = hover_thrusts(params, stack_mass(params, s), p_home_b)
         out[name] = {"thrust_N": thrust, "weight_N": weight, "relative_error": abs(thrust - weight) / weight,
-                     "per_rotor_N": thrust / 4, "within_rotor_limits": q.min_rotor_thrust <= thrust / 4 <= q.max_rotor_thrust}
+                     "per_rotor_N": thrust / 4, "trim_rotor_N": trim.tolist(),
+                     "rotor_limits_N": [q.min_rotor_thrust, q.max_rotor_thrust],
+                     "within_rotor_limits": bool(np.all((q.min_rotor_thrust <= trim) & (trim <= q.max_rotor_thrust)))}
     return out
 
 
@@ -158,7 +167,9 @@ def verify_uav(params: Params, progress=None) -> dict:
         if h["relative_error"] > 1e-9:
             reasons.append(f"hover thrust in {name} is not the weight")
         if not h["within_rotor_limits"]:
-            reasons.append(f"hover in {name} needs {h['per_rotor_N']:.3g} N per rotor, beyond the limits")
+            lo, hi = min(h["trim_rotor_N"]), max(h["trim_rotor_N"])
+            reasons.append(f"hover in {name} needs rotor thrusts {lo:.3g} .. {hi:.3g} N (the stack's weight and moment), "
+                           f"beyond the limits [{q.min_rotor_thrust:g}, {q.max_rotor_thrust:g}] N")
     for name, c in cascade.items():
         if not c["stable"]:
             reasons.append(f"UAV + manipulator cascade unstable in {name}")

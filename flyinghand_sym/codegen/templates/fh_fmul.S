@@ -5,14 +5,20 @@
  * The product (both): the 24-bit mantissas multiplied from the six byte products of weight 2^16 and up
  * (the dropped a0 b1 + a1 b0 + a0 b0 < 2^25 + 2^16, below 2^-21 of the product), normalised to 32 bits.
  * fh_fmul(a, b) (97 cycles, avr-libc's __mulsf3 about 155) truncates it: |error| < 5 units in the last
- * place (6e-7 relative). fh_fma(a, b, c) = a b + c (about 150 cycles against about 207 for the two
- * calls) adds c to the 32-bit product without rounding it first: c is aligned to the larger magnitude,
- * the bits below 2^-32 of it are dropped, the sum is normalised and truncated: |error| < 2^-21 |a b|
- * + 2 ulp of the result.
- * Subnormal results and operands flush to +-0 (a zero or underflowing product gives c as it is),
- * overflow gives +-infinity, an infinite or NaN factor gives NaN, an infinite or NaN c is returned as it
- * is (the public wrappers turn any non-finite output into a non-zero status). Tested in simavr against
- * the exact results (tests/test_avr.py). */
+ * place. fh_fma(a, b, c) = a b + c (about 150 cycles against about 207 for the two calls) adds c to the
+ * 32-bit product without rounding it first: c is aligned to the larger magnitude, the bits below 2^-32
+ * of it are dropped, the sum is normalised and truncated: |error| < 2^-21 |a b| + 2 ulp of the result.
+ * Both bounds hold for results between the smallest normal 2^-126 and the largest float.
+ * The ends of the range: a subnormal operand counts as zero; a product below 2^-126 is zero (fh_fmul
+ * gives +-0, fh_fma c as it is), and so is one within 2^-21 above 2^-126 (the product as computed, with
+ * the dropped partial products, can fall below it); fh_fma's results below 2^-126 flush to +0. A product
+ * or sum at or above 2^128 gives +-infinity, except within 2^-21 above 2^128, where the truncated product
+ * can still be finite, within the bound of 2^128 (as round-towards-zero gives the largest float).
+ * Special values: an infinite or NaN factor gives NaN (a zero factor included); fh_fma returns an
+ * infinite or NaN c as it is, also when a b overflows, except inf - inf (a b overflowing to the opposite
+ * infinity of c), which gives NaN. The public wrappers turn any non-finite output into a non-zero status.
+ * Tested in simavr against the exact results over the whole float range and every special value in
+ * every operand (tests/test_avr.py). */
 
         /* sign in T, a and b unpacked, the normalised 32-bit product in r31:r30:r27:r26, its biased
          * exponent in r21:r25 (16 bits, not yet range-checked) */
@@ -232,7 +238,7 @@ fh_fma:
         inc r25
         cpi r25, 0xFF
         brne .Lfma_pack
-        rjmp .Lfma_inf
+        rjmp .Lmul_inf          ; the sum overflows (c finite): +-infinity
 8:      sub r26, r18            ; signs differ: subtract the smaller magnitude
         sbc r27, r19
         sbc r30, r20
@@ -267,7 +273,24 @@ fh_fma:
         sbrc r21, 7
         rjmp .Lfma_c            ; the product underflows: c
 .Lfma_inf:
-        rjmp .Lmul_inf          ; overflow: +-infinity
+        mov r23, r16            ; the product overflows: +-infinity, unless c is infinite or NaN
+        lsl r23
+        mov r24, r17
+        rol r24                 ; r24 = exponent of c
+        cpi r24, 0xFF
+        breq .+2
+        rjmp .Lmul_inf          ; c finite: +-infinity
+        mov r23, r16
+        andi r23, 0x7F
+        or r23, r15
+        or r23, r14
+        breq .+2
+        rjmp .Lfma_c            ; c NaN: c
+        clr r23
+        bld r23, 7
+        eor r23, r17            ; bit 7: c's infinity is of the other sign
+        brpl .Lfma_c            ; the same infinity: c
+        rjmp .Lmul_nan          ; inf - inf: NaN
 .Lfma_zero:
         clr r25                 ; zero or underflow: +0
         clr r24

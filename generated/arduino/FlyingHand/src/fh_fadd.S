@@ -6,11 +6,16 @@
  *
  * avr-libc's __addsf3 (about 145 cycles with the call on random operands, measured in simavr) rounds
  * to nearest. This one (about 110) orders the operands by magnitude, aligns the smaller one with a
- * guard byte, adds or subtracts, normalises and truncates: |error| < 1 unit in the last place of the
- * result. Subnormal operands count as zero and subnormal results flush to +0, overflow gives
- * +-infinity, an infinite or NaN operand is returned as it is (the public wrappers turn any
- * non-finite output into a non-zero status). Tested in simavr against the exact sum
- * (tests/test_avr.py). */
+ * guard byte (its bits below it are dropped), adds or subtracts, normalises and truncates the result.
+ * It is faithful: the exact sum when that is a float, otherwise one of the two floats either side of it
+ * (|error| < 1 unit in the last place; a difference can come out on the far side, as the smaller
+ * operand was cut before the subtraction).
+ * Special values: subnormal operands count as zeros of their sign (a sum of two zeros is -0 only when
+ * both are negative, as IEEE 754), subnormal results flush to +0, an exact cancellation gives +0,
+ * overflow gives +-infinity (an exact sum within 2^-31 above 2^128 may give the largest float, the
+ * smaller operand cut), inf + (-inf) gives NaN, an infinite or NaN operand is otherwise returned as it
+ * is (the public wrappers turn any non-finite output into a non-zero status). Tested in simavr against
+ * the exact sum over the whole float range and every special value (tests/test_avr.py). */
         .section .text.fh_fadd,"ax",@progbits
         .global fh_fadd
         .type fh_fadd, @function
@@ -39,10 +44,10 @@ fh_fadd:
         rol r21                 ; r21 = exponent of b
         cpi r25, 0xFF
         brne .+2
-        rjmp 2f                 ; a infinite or NaN: a
+        rjmp .Ladd_special      ; a infinite or NaN
         tst r21
         brne .+2
-        rjmp 2f                 ; b zero or subnormal: a
+        rjmp .Ladd_bzero        ; b zero or subnormal
         sec
         ror r24                 ; hidden bits
         sec
@@ -106,6 +111,26 @@ fh_fadd:
         brne 7b
 8:      clr r25                 ; zero or underflow: +0
         clr r24
+        clr r23
+        clr r22
+        ret
+.Ladd_bzero:
+        tst r25
+        brne 2f                 ; a normal: a
+        clr r22                 ; both count as zero: +0, or -0 when both are negative
+        clr r23
+        clr r24
+        clr r25
+        sbrs r30, 7
+        bld r25, 7
+        ret
+.Ladd_special:
+        cpi r21, 0xFF
+        brne 2f                 ; b finite: a
+        sbrs r30, 7
+        rjmp 2f                 ; the same signs: a (inf + inf, or a NaN)
+        ldi r25, 0x7F           ; inf + (-inf), or a NaN: NaN
+        ldi r24, 0xC0
         clr r23
         clr r22
         ret

@@ -4,8 +4,8 @@
  * flyinghand_sym (avr-gcc ABI: x in r25:r22, y in r21:r18, the result in r25:r22; clobber r0, r26,
  * r27; r1 stays zero), and fh_finite, the public wrappers' test of their inputs and outputs.
  *
- * fh_fmax(x, y) and fh_fmin(x, y) return NaN when either operand is NaN (IEEE 754-2019 maximum and
- * minimum), where C99's fmax/fmin return the other operand: a NaN met by a clip then reaches the
+ * fh_fmax(x, y) and fh_fmin(x, y) are IEEE 754-2019 maximum and minimum: -0 < +0 (fh_fmax(-0, +0) =
+ * +0, fh_fmin(+0, -0) = -0) and NaN when either operand is NaN, where C99's fmax/fmin return the other operand: a NaN met by a clip then reaches the
  * outputs and the public wrappers' finiteness test turns it into a non-zero status, instead of leaving
  * the library as a finite, clipped value. fh_flt(x, y) and fh_fle(x, y) are x < y and x <= y as the
  * float 1 or 0 (0 when either is NaN; -0 equals +0), the value CasADi's kernels store for a compare.
@@ -28,8 +28,9 @@
         rjmp \nan
         .endm
 
-        /* carry = (x < y) for two non-NaN floats x = \x3:\x0 and y = \y3:\y0 (-0 equals +0) */
-        .macro FH_LESS x3, x2, x1, x0, y3, y2, y1, y0
+        /* carry = (x < y) for two non-NaN floats x = \x3:\x0 and y = \y3:\y0 (-0 equals +0, or with
+         * \zeros = 1 -0 < +0, the order of IEEE 754-2019 maximum and minimum) */
+        .macro FH_LESS zeros, x3, x2, x1, x0, y3, y2, y1, y0
         mov r0, \x3
         eor r0, \y3
         brmi 2f                 ; the signs differ
@@ -48,6 +49,9 @@
 2:      clc
         sbrs \x3, 7
         rjmp 4f                 ; x positive, y negative: not less
+        .if \zeros
+        sec                     ; x negative, y positive: less (-0 < +0)
+        .else
         mov r0, \x3             ; x negative, y positive: less unless both are zero
         or r0, \y3
         lsl r0
@@ -60,6 +64,7 @@
         clc
         breq 4f
         sec
+        .endif
 4:
         .endm
 
@@ -74,7 +79,7 @@
 
         /* carry = (x < y) with x in r25:r22 and y in r21:r18, or (y < x) with \swap = 1, after the
          * jump to \nanx when x is NaN and to \nany when y is */
-        .macro FH_ORDER swap, nanx, nany
+        .macro FH_ORDER swap, zeros, nanx, nany
         FH_EXPONENT r25, r24
         breq 7f
         FH_EXPONENT r21, r20
@@ -84,9 +89,9 @@
         FH_IFNAN r21, r20, r19, r18, \nany
 8:
         .if \swap
-        FH_LESS r21, r20, r19, r18, r25, r24, r23, r22
+        FH_LESS \zeros, r21, r20, r19, r18, r25, r24, r23, r22
         .else
-        FH_LESS r25, r24, r23, r22, r21, r20, r19, r18
+        FH_LESS \zeros, r25, r24, r23, r22, r21, r20, r19, r18
         .endif
         .endm
 
@@ -94,7 +99,7 @@
         .global fh_fmax
         .type fh_fmax, @function
 fh_fmax:
-        FH_ORDER 0, .Lret_x, .Lret_y
+        FH_ORDER 0, 1, .Lret_x, .Lret_y
         brcs .Lret_y            ; x < y: y
 .Lret_x:
         ret
@@ -107,7 +112,7 @@ fh_fmax:
         .global fh_fmin
         .type fh_fmin, @function
 fh_fmin:
-        FH_ORDER 1, .Lret_x, .Lret_y
+        FH_ORDER 1, 1, .Lret_x, .Lret_y
         brcs 5f
         ret
 5:      rjmp .Lret_y            ; y < x: y
@@ -117,7 +122,7 @@ fh_fmin:
         .global fh_flt
         .type fh_flt, @function
 fh_flt:
-        FH_ORDER 0, .Lfalse, .Lfalse
+        FH_ORDER 0, 0, .Lfalse, .Lfalse
         brcs .Ltrue
 .Lfalse:
         clr r22                 ; 0.0f
@@ -135,7 +140,7 @@ fh_flt:
         .global fh_fle
         .type fh_fle, @function
 fh_fle:
-        FH_ORDER 1, .Lfalse, .Lfalse
+        FH_ORDER 1, 0, .Lfalse, .Lfalse
         brcs 5f
         rjmp .Ltrue             ; not y < x: x <= y
 5:      rjmp .Lfalse

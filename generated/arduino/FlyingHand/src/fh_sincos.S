@@ -3,7 +3,8 @@
 /* fh_sincos: L sin x and L cos x (L = 0.1) for a joint angle x of [-1.6708, 1.6708] rad in fixed point
  * (codegen/fixed_trig.py)
  * float x in r25:r22 -> {float s; float c;} in r21:r18 (sin) and r25:r22 (cos), avr-gcc's ABI for an
- * 8-byte struct. Proven |error|: L sin < 8.09e-08, L cos < 6.26e-08. x = 0 or subnormal: (+-0, L cos 0);
+ * 8-byte struct. Proven |error|: L sin < 8.09e-08, L cos < 6.26e-08. x = 0, subnormal or below
+ * 2^(3 - 127) (where the exponent of L sin x would not reach the normal range): (+-0, L cos 0);
  * infinite or NaN: (NaN, NaN); |x| >= 2 gives finite values (outside the joint stops the public
  * wrappers report the angle-domain status). Clobbers r0, r18-r27, r30, r31, clears r1; saves r2-r9.
  * Registers: m r24:r22, exponent r25, sign T; u r4:r2; zero r5; cos r8:r6 (sign r9); Horner a r20:r18;
@@ -57,9 +58,9 @@ fh_sincos:
         cpi r25, 0xFF
         brne 1f
         rjmp .Lsc_nan
-1:      tst r25
-        brne 2f
-        rjmp .Lsc_zero
+1:      cpi r25, 3
+        brsh 2f
+        rjmp .Lsc_zero          ; zero, subnormal, or so small that L sin x is below the smallest normal
 2:      mul r23, r22            ; the square's cross terms m1 m0 + m2 m0 2^8 + m2 m1 2^16 ...
         movw r26, r0
         clr r30

@@ -1,0 +1,125 @@
+"""Every scalar parameter at extreme values through every command: no traceback, ever.
+
+After `bash scripts/setup.sh`, run `python benchmarks/fuzz_params.py` (``--help`` for the options).
+
+For each scalar key of ``data/default.toml`` and each factor (default 1e-6 and 1e6), a parameter file
+with that one key scaled (an integer key rounded, at least 0) goes through the commands in a fresh
+process each (``python -m flyinghand_sym.cli``): ``simulate`` (the default mission), ``verify`` (with
+``--report``, the passivity check report's rendering too), ``generate``, ``derive`` and ``arduino``. A run is *clean* when it exits 0, 1 (a check failed), 2 (bad
+input), 3 (toolchain) or 4 (the mission diverged) with no traceback on stderr; anything else (a traceback, a signal, a hang past
+the time limit) is a *failure*, listed with its last stderr line. The results go to
+``benchmarks/fuzz_results.json`` (written atomically) and a table on stdout; the exit status is 1 when
+any run failed. The CI test ``tests/test_hostile_values.py`` runs the same sets through the pre-flight
+checks of every command and a sample of them through the commands themselves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import datetime
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from flyinghand_sym.fileio import write_atomic
+from flyinghand_sym.params import scalar_keys, scaled_params_text
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMANDS = {
+    "simulate": ["simulate", "--out", "sim", "--quiet"],
+    "verify": ["verify", "--json", "v.json", "--report", "rep"],   # verify and the report's rendering
+    "generate": ["generate", "--out", "gen", "--no-cache"],
+    "derive": ["derive", "--out", "der", "--no-cache"],
+    "arduino": ["arduino", "--json", "a.json"],
+}
+CLEAN_EXITS = (0, 1, 2, 3, 4)  # 4: a mission that diverged, said in one line
+
+
+def run_one(key: str, factor: float, commands: list[str], timeout: float) -> list[dict]:
+    """The commands on the default parameters with ``key`` scaled by ``factor``, each in a fresh process."""
+    out = []
+    with tempfile.TemporaryDirectory(prefix="fh_fuzz_") as tmp:
+        params = Path(tmp) / "p.toml"
+        params.write_text(scaled_params_text(key, factor))
+        for name in commands:
+            t0 = time.perf_counter()
+            try:
+                r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", *COMMANDS[name], "--params", str(params)],
+                                   cwd=tmp, capture_output=True, text=True, timeout=timeout, check=False)
+                code, err = r.returncode, r.stderr
+            except subprocess.TimeoutExpired as e:
+                code, err = None, (e.stderr or b"").decode(errors="replace") if isinstance(e.stderr, bytes) else (e.stderr or "")
+            lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+            last = lines[-1] if lines else ""
+            clean = code in CLEAN_EXITS and "Traceback (most recent call last)" not in err
+            out.append({"key": key, "factor": factor, "command": name, "exit": code, "clean": clean,
+                        "seconds": round(time.perf_counter() - t0, 1), "last_line": last[:300]})
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--factors", type=float, nargs="+", default=[1e-6, 1e6])
+    ap.add_argument("--commands", nargs="+", default=list(COMMANDS), choices=list(COMMANDS))
+    ap.add_argument("--keys", nargs="*", help="only these keys (default: every scalar key)")
+    ap.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 1)))
+    ap.add_argument("--timeout", type=float, default=300.0, help="s per command")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "fuzz_results.json"))
+    ap.add_argument("--resume", action="store_true",
+                    help="keep the runs already in --out and make only the missing ones (a sweep takes hours)")
+    a = ap.parse_args(argv)
+    keys = a.keys or scalar_keys()
+    sets = [(k, f) for k in keys for f in a.factors]
+    out = Path(a.out)
+    rows: list = []
+    if a.resume and out.exists():
+        rows = json.loads(out.read_text())["rows"]
+    done = {(r["key"], r["factor"], r["command"]) for r in rows}
+    todo = [(k, f, [c for c in a.commands if (k, f, c) not in done]) for k, f in sets]
+    todo = [(k, f, cs) for k, f, cs in todo if cs]
+    print(f"{len(sets)} parameter sets x {len(a.commands)} commands on {a.jobs} processes; {len(todo)} sets to run",
+          flush=True)
+    t0 = time.perf_counter()
+
+    def save() -> dict:
+        ordered = sorted(rows, key=lambda r: (r["key"], r["factor"], r["command"]))
+        doc = {"date": datetime.date.today().isoformat(), "machine": f"{platform.processor() or platform.machine()}, "
+               f"{os.cpu_count()} cores, Python {platform.python_version()}", "factors": a.factors,
+               "commands": sorted({r["command"] for r in rows}), "sets": len({(r["key"], r["factor"]) for r in rows}),
+               "runs": len(rows), "failures": sum(not r["clean"] for r in rows),
+               "wall_s_this_run": round(time.perf_counter() - t0, 1), "rows": ordered}
+        write_atomic(out, json.dumps(doc, indent=1) + "\n")    # after every set: a stopped sweep keeps its runs
+        return doc
+
+    with cf.ThreadPoolExecutor(a.jobs) as ex:
+        futs = [ex.submit(run_one, k, f, cs, a.timeout) for k, f, cs in todo]
+        for i, fu in enumerate(cf.as_completed(futs), 1):
+            res = fu.result()
+            rows += res
+            save()
+            bad = [r for r in res if not r["clean"]]
+            tag = "FAIL " + ", ".join(f"{r['command']}: {r['last_line'][:120]}" for r in bad) if bad else "clean"
+            print(f"[{i}/{len(todo)}] {res[0]['key']} x{res[0]['factor']:g}: {tag}", flush=True)
+    doc = save()
+    failures = [r for r in doc["rows"] if not r["clean"]]
+    by_exit: dict = {}
+    for r in rows:
+        by_exit.setdefault((r["command"], r["exit"]), 0)
+        by_exit[(r["command"], r["exit"])] += 1
+    print("command  exit  runs")
+    for (c, e), n in sorted(by_exit.items(), key=lambda x: (x[0][0], str(x[0][1]))):
+        print(f"{c:9s} {e!s:5s} {n}")
+    print(f"{len(failures)} failures of {len(rows)} runs ({doc['wall_s_this_run']} s this run); wrote {a.out}")
+    for r in failures:
+        print(f"  {r['key']} x{r['factor']:g} {r['command']}: exit {r['exit']}: {r['last_line']}")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
