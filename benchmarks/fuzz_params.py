@@ -63,6 +63,33 @@ def run_one(key: str, factor: float, commands: list[str], timeout: float) -> lis
     return out
 
 
+def markdown(doc: dict) -> str:
+    """BENCHMARKS.md's section on a sweep: what ran, the exits per command, every failure."""
+    rows = doc["rows"]
+    commands = sorted({r["command"] for r in rows})
+    sets = {(r["key"], r["factor"]) for r in rows}
+    keys = {r["key"] for r in rows}
+    exits: dict = {}
+    for r in rows:
+        exits.setdefault(r["command"], {}).setdefault(r["exit"], 0)
+        exits[r["command"]][r["exit"]] += 1
+    names = {0: "0 (ran)", 1: "1 (a check failed)", 2: "2 (refused in one line)", 3: "3 (toolchain)",
+             4: "4 (the mission diverged, said in one line)"}
+    lines = ["| command | sets | exits | failures (traceback, signal, hang) | median s |", "|---|---|---|---|---|"]
+    for c in commands:
+        rc = [r for r in rows if r["command"] == c]
+        ex = ", ".join(f"{names.get(k, str(k))}: {n}" for k, n in sorted(exits[c].items(), key=lambda x: str(x[0])))
+        secs = sorted(r["seconds"] for r in rc)
+        lines.append(f"| `{c}` | {len(rc)} | {ex} | {sum(not r['clean'] for r in rc)} | {secs[len(secs) // 2]:.1f} |")
+    bad = [r for r in rows if not r["clean"]]
+    tail = "\n".join(f"- `{r['key']}` x{r['factor']:g} `{r['command']}`: exit {r['exit']}: {r['last_line']}" for r in bad)
+    return (f"Every scalar key of `default.toml` ({len(keys)} keys) at {' and '.join(f'{f:g}x' for f in doc['factors'])} "
+            f"its default ({len(sets)} parameter sets), each command in a fresh process (`python "
+            f"benchmarks/fuzz_params.py`, {doc['date']}, {doc['machine']}; raw rows in "
+            "`benchmarks/fuzz_results.json`). A run is clean when it exits 0-4 with no traceback.\n\n"
+            + "\n".join(lines) + "\n\n" + (f"Failures:\n\n{tail}\n" if bad else "No failures.\n"))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--factors", type=float, nargs="+", default=[1e-6, 1e6])

@@ -607,7 +607,19 @@ multiply, fused multiply-add and add (the peers use avr-libc's float operations 
 
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)
 
-{sim_section(r)}"""
+{sim_section(r)}
+{fuzz_section()}"""
+
+
+def fuzz_section() -> str:
+    """The extreme-value sweep's section (benchmarks/fuzz_params.py), when its results are there."""
+    f = ROOT / "benchmarks" / "fuzz_results.json"
+    if not f.exists():
+        return ""
+    from fuzz_params import markdown  # benchmarks/fuzz_params.py
+
+    return "\n## Extreme values: every scalar parameter at 1e-6x and 1e6x through the commands\n\n" + markdown(
+        json.loads(f.read_text()))
 
 
 if __name__ == "__main__":

@@ -82,6 +82,8 @@ PARAM_CASES = [
     ("quadrotor", "control_rate = 1e-30", "verify", 2, "quadrotor.control_rate"),
     ("firmware", "cpu_frequency = 1e30", "arduino", 2, "firmware.cpu_frequency"),
     ("quadrotor", "control_rate = 100.5", "simulate", 2, "whole-hertz"),
+    # the sweep's 1e-6x: a 50 ug tendon actuator, 6,325 RK4 steps a tick (about an hour); refused before it runs
+    ("gripper", "actuator_mass = 5e-8", "simulate", 2, "fastest mode"),
 ]
 
 

@@ -243,7 +243,9 @@ def rk4_steps(params: Params, mission: Mission, tick: float, stability: float = 
     return _rk4_steps(np.linalg.eigvals(_linearised_grasp(params, mission)), tick, stability, oscillation)
 
 
-MAX_RK4_STEPS = 10000  # per tick: about 2,000 s of wall time a simulated second at the default tick
+# per tick: at about 24 us an RK4 step (measured here, compiled), 1,000 steps of the default 2 ms tick are 12 s
+# of wall time per simulated second (4 minutes for the default mission); beyond, a run would take hours
+MAX_RK4_STEPS = 1000
 
 
 def choose_step(params: Params, mission: Mission, tick: float, stability: float = 0.5,
