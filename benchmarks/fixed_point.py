@@ -30,7 +30,7 @@ from flyinghand_sym.codegen.c_export import fixed_trig
 from flyinghand_sym.codegen.c_interp import EXACT_OPS, interpret
 from flyinghand_sym.codegen.catalogue import entries
 from flyinghand_sym.codegen.generate import representative_vectors
-from flyinghand_sym.codegen.to_casadi import evaluate
+from flyinghand_sym.numeric.bridge import evaluate
 
 NAME = "fh_manipulator_control"
 HEADROOM = 2  # bits above each value's sampled maximum

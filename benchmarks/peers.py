@@ -30,7 +30,7 @@ from flyinghand_sym.codegen import avr
 from flyinghand_sym.codegen.c_export import library_files
 from flyinghand_sym.codegen.catalogue import entry
 from flyinghand_sym.codegen.generate import representative_vectors
-from flyinghand_sym.codegen.to_casadi import op_count, translate
+from flyinghand_sym.numeric.bridge import op_count, translate
 from flyinghand_sym.fileio import write_tree
 
 PEER_FUNCS = ["fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control", "fh_quad_dynamics"]

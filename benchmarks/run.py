@@ -38,7 +38,7 @@ from flyinghand_sym.codegen.c_export import kernel_function, library_files
 from flyinghand_sym.codegen.catalogue import entries
 from flyinghand_sym.codegen.generate import AVR_BUDGET, representative_vectors
 from flyinghand_sym.codegen.host import HOST_CFLAGS
-from flyinghand_sym.codegen.to_casadi import op_count, to_casadi
+from flyinghand_sym.numeric.bridge import op_count, to_casadi
 from flyinghand_sym.fileio import write_tree
 from flyinghand_sym.params import load_params
 

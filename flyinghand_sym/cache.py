@@ -25,11 +25,62 @@ from pathlib import Path
 
 from .fileio import safe_relative, write_atomic
 
+PACKAGE = Path(__file__).resolve().parent
+
+
+def _room(rel: Path) -> str:
+    """The room of a module: its folder under the package (``codegen``), or the module (``params``)."""
+    return rel.parts[0] if len(rel.parts) > 1 else rel.stem
+
+
+def _room_path(room: str) -> str:
+    return room if (PACKAGE / room).is_dir() else f"{room}.py"
+
+
+def package_imports() -> list[tuple[str, str, str, int]]:
+    """(importing file, its room, the imported room, line) for every import of the package by itself,
+    also those inside functions (read from the sources with ``ast``; nothing is imported)."""
+    import ast
+
+    out = []
+    for f in sorted(PACKAGE.rglob("*.py")):
+        rel = f.relative_to(PACKAGE)
+        pkg = list(rel.parts[:-1])
+        for node in ast.walk(ast.parse(f.read_text(), str(f))):
+            if isinstance(node, ast.ImportFrom) and node.level > 0:
+                parts = pkg[: len(pkg) - (node.level - 1)] + (node.module.split(".") if node.module else [])
+                targets = [parts[0]] if parts else [
+                    a.name if (PACKAGE / a.name).is_dir() or (PACKAGE / f"{a.name}.py").exists() else "__init__"
+                    for a in node.names]
+            elif isinstance(node, ast.ImportFrom | ast.Import):
+                names = [node.module or ""] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names]
+                targets = [n.split(".")[1] if "." in n else "__init__" for n in names
+                           if n.split(".")[0] == "flyinghand_sym"]
+            else:
+                continue
+            out += [(rel.as_posix(), _room(rel), t, node.lineno) for t in targets]
+    return out
+
+
+def sources_of(*rooms: str) -> tuple[str, ...]:
+    """The sources that decide what ``rooms`` compute: the rooms, every room they import, transitively,
+    and the default parameters (paths under flyinghand_sym/, for ``source_digest``). Derived from the
+    imports themselves, so a new dependency is in the key the moment it is imported."""
+    graph: dict[str, set] = {}
+    for _, room, target, _ in package_imports():
+        graph.setdefault(room, set()).add(target)
+    seen, todo = set(), list(rooms)
+    while todo:
+        r = todo.pop()
+        if r not in seen:
+            seen.add(r)
+            todo += sorted(graph.get(r, ()))
+    return tuple(sorted(_room_path(r) for r in seen)) + ("data/default.toml",)
+
+
 # what decides the generated C (and its AVR figures) and the derivations
-GENERATE_SOURCES = ("params.py", "frames.py", "symbolic.py", "workspace.py", "data/default.toml", "models",
-                    "control", "codegen")
-DERIVE_SOURCES = ("params.py", "frames.py", "symbolic.py", "data/default.toml", "models", "control", "codegen",
-                  "verify", "derive")  # derivations/delta.md prints the storage proof of verify/passivity.py
+GENERATE_SOURCES = sources_of("codegen")
+DERIVE_SOURCES = sources_of("derive")
 
 
 def _warn(msg: str) -> None:

@@ -30,7 +30,7 @@ def _say(msg: str) -> None:
 
 
 def _params(args) -> Params:
-    from .workspace import require_workspace
+    from .numeric.workspace import require_workspace
 
     p = load_params(args.params)
     require_workspace(p)
@@ -81,7 +81,7 @@ def cmd_generate(args) -> None:
 
     def compute():
         from .codegen.generate import generated_tree
-        from .workspace import require_workspace
+        from .numeric.workspace import require_workspace
 
         require_workspace(params)
         _say("generating C (host double, Arduino float), building and measuring on the AVR in simavr")
@@ -99,7 +99,7 @@ def cmd_derive(args) -> None:
 
     def compute():
         from .derive.latex import derivation_files
-        from .workspace import require_workspace
+        from .numeric.workspace import require_workspace
 
         require_workspace(params)
         return derivation_files()

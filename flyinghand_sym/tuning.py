@@ -16,8 +16,8 @@ from pathlib import Path
 from .control.impedance import design_gains
 from .fileio import write_atomic
 from .params import LoopGains, Params, load_params
+from .verify.figures import loop_plots
 from .verify.loop import analyse_loop
-from .verify.report import loop_plots
 
 LOOPS = ("manipulator", "uav", "attitude", "gripper")
 AVR_FUNCTION = {"manipulator": "fh_manipulator_control", "gripper": "fh_gripper_control"}

@@ -4,9 +4,9 @@ domain are reported, never silently approximated."""
 import numpy as np
 import pytest
 
-from flyinghand_sym.codegen.approx import sincos_poly
-from flyinghand_sym.codegen.to_casadi import evaluate
 from flyinghand_sym.models import delta as dm
+from flyinghand_sym.numeric.approx import sincos_poly
+from flyinghand_sym.numeric.bridge import evaluate
 from flyinghand_sym.symbolic import ANGLE_DOMAIN_STATUS
 
 

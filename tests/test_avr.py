@@ -5,14 +5,13 @@ import json
 
 import numpy as np
 import pytest
+from conftest import ROOT, poisoned_inputs
 
 from flyinghand_sym.codegen import avr
 from flyinghand_sym.codegen.arduino import arduino_files
 from flyinghand_sym.codegen.generate import avr_figures, representative_vectors
-from flyinghand_sym.codegen.to_casadi import evaluate
 from flyinghand_sym.fileio import write_tree
-
-from conftest import ROOT, poisoned_inputs
+from flyinghand_sym.numeric.bridge import evaluate
 
 pytestmark = pytest.mark.avr
 
@@ -370,7 +369,8 @@ def test_fused_multiply_add_keeps_its_header_over_the_whole_float_range(tmp_path
     n = 3000
     a, b = _all_pairs(rng, n)
     k = a.size
-    ab = a.astype(float) * b.astype(float)
+    with np.errstate(invalid="ignore"):
+        ab = a.astype(float) * b.astype(float)
     c = _whole_range(rng, k)
     with np.errstate(over="ignore", invalid="ignore"):
         sel = rng.random(k) < 0.5

@@ -5,16 +5,15 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import ROOT, assert_rel, poisoned_inputs
+from sympy_eval import sympy_evaluate
 
 from flyinghand_sym.codegen.c_interp import EXACT_OPS, interpret
 from flyinghand_sym.codegen.catalogue import entries
 from flyinghand_sym.codegen.generate import representative_vectors
 from flyinghand_sym.codegen.host import HostLibrary, build_host_library
-from flyinghand_sym.codegen.to_casadi import evaluate
 from flyinghand_sym.models import delta as dm
-
-from conftest import ROOT, assert_rel, poisoned_inputs
-from sympy_eval import sympy_evaluate
+from flyinghand_sym.numeric.bridge import evaluate
 
 
 @pytest.fixture(scope="module")
@@ -149,7 +148,11 @@ def test_fused_multiply_add_keeps_every_kernel_result(params, rng):
     and it fuses most of the products."""
     import re
 
-    from flyinghand_sym.codegen.c_export import fast_float_ops, fuse_multiply_add, kernels_source
+    from flyinghand_sym.codegen.c_export import (
+        fast_float_ops,
+        fuse_multiply_add,
+        kernels_source,
+    )
 
     fns = [e.function(params) for e in entries("arduino")]
     plain = fast_float_ops(kernels_source(fns, "float", "arduino"), fuse=False)
@@ -170,7 +173,11 @@ def test_merged_selects_keep_every_kernel_result(params, rng):
     it), and it merges at least the reciprocal guards and status codes of the manipulator kernels."""
     import re
 
-    from flyinghand_sym.codegen.c_export import fast_float_ops, kernels_source, merge_selects
+    from flyinghand_sym.codegen.c_export import (
+        fast_float_ops,
+        kernels_source,
+        merge_selects,
+    )
 
     fns = [e.function(params) for e in entries("arduino")]
     plain = fast_float_ops(kernels_source(fns, "float", "arduino"), fuse=False, merge=False)
@@ -193,8 +200,12 @@ def test_sincos_routing_keeps_every_kernel_result(params, rng):
     fh_sincos per angle and no libm sin/cos of an angle left; the functions without angles untouched."""
     import re
 
-    from flyinghand_sym.codegen.approx import sincos_poly
-    from flyinghand_sym.codegen.c_export import angle_half_width, fixed_trig, kernels_source
+    from flyinghand_sym.codegen.c_export import (
+        angle_half_width,
+        fixed_trig,
+        kernels_source,
+    )
+    from flyinghand_sym.numeric.approx import sincos_poly
 
     fns = [e.function(params) for e in entries("arduino")]
     poly = sincos_poly(angle_half_width(fns))

@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
-
-from flyinghand_sym.codegen.to_casadi import evaluate, to_casadi
-from flyinghand_sym.models import contact as cm
-
 from conftest import assert_rel
+
+from flyinghand_sym.models import contact as cm
+from flyinghand_sym.numeric.bridge import evaluate, to_casadi
 
 
 def test_zero_force_at_zero_penetration_and_never_pulling(params, rng):

@@ -3,13 +3,12 @@ differences, virtual work, and Newton's law for the forward dynamics."""
 
 import numpy as np
 import pytest
+from conftest import assert_rel
 
-from flyinghand_sym.codegen.to_casadi import evaluate
 from flyinghand_sym.control.manipulator import manipulator_control
 from flyinghand_sym.models import delta as dm
+from flyinghand_sym.numeric.bridge import evaluate
 from flyinghand_sym.workspace import Delta, UnreachableError, sample_workspace
-
-from conftest import assert_rel
 
 
 def _raw_constraint(d, p, theta):

@@ -1,9 +1,9 @@
 import subprocess
 import sys
 
-from flyinghand_sym.derive.latex import derivation_files
-
 from conftest import ROOT
+
+from flyinghand_sym.derive.latex import derivation_files
 
 
 def test_derivations_are_current_and_check_detects_drift(tmp_path):

@@ -2,7 +2,12 @@
 
 import numpy as np
 
-from flyinghand_sym.models.environment import AERIAL_GRASP, DOCK, FREE_FLIGHT, HybridState
+from flyinghand_sym.models.environment import (
+    AERIAL_GRASP,
+    DOCK,
+    FREE_FLIGHT,
+    HybridState,
+)
 
 
 def test_scripted_mission_switches_exactly_once(params, rng):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from flyinghand_sym.models.gripper import close_on_object
+from flyinghand_sym.numeric.grasp import close_on_object
 
 
 def _potential(params, q1, q2, tension, c):
@@ -57,8 +57,8 @@ def test_fingers_stop_on_the_object_in_equilibrium(params, tension):
 
 
 def test_gripper_dynamics_rest_at_the_closed_grasp(params):
-    from flyinghand_sym.codegen.to_casadi import evaluate
     from flyinghand_sym.models.gripper import gripper_dynamics
+    from flyinghand_sym.numeric.bridge import evaluate
 
     T, c = params.gripper.closing_tension, [0.0, 0.0, params.object.radius]
     r = close_on_object(params, T, c)
@@ -95,8 +95,8 @@ def test_the_palm_is_a_disc_not_a_plane(params):
     """The palm touches an object over its face (penetration R - c_z, as a plane would) and not one
     beside the hand that crosses its plane, e.g. one falling past it (which once met the palm's infinite
     plane at hundreds of m/s and ended the simulation with NaN); near the rim the contact fades out."""
-    from flyinghand_sym.codegen.to_casadi import evaluate
     from flyinghand_sym.models.gripper import gripper_dynamics
+    from flyinghand_sym.numeric.bridge import evaluate
 
     R, rb = params.object.radius, params.gripper.finger_base_radius
     open_hand = dict(s=0.0, ds=0.0, q=np.zeros(6), dq=np.zeros(6), tau_m=0.0, w_o=np.zeros(3))

@@ -7,7 +7,6 @@ import shutil
 import tomllib
 
 import pytest
-
 from conftest import ROOT, require
 
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("0*.ipynb"))

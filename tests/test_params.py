@@ -4,7 +4,12 @@ import tomllib
 
 import pytest
 
-from flyinghand_sym.params import ParameterError, default_toml_text, load_params, params_from_dict
+from flyinghand_sym.params import (
+    ParameterError,
+    default_toml_text,
+    load_params,
+    params_from_dict,
+)
 
 
 def _write(tmp_path, text, name="p.toml"):

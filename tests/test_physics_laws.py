@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import assert_rel
 
-from flyinghand_sym.codegen.to_casadi import evaluate, to_casadi
 from flyinghand_sym.models import delta as dm
 from flyinghand_sym.models import gripper as gm
+from flyinghand_sym.numeric.bridge import evaluate, to_casadi
 from flyinghand_sym.workspace import Delta
-
-from conftest import assert_rel
 
 
 def _rot(axis, angle):

@@ -4,14 +4,13 @@ invariants, finite-difference linearisation, the paper's moment typo, and the SO
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import assert_rel
 
-from flyinghand_sym.codegen.to_casadi import evaluate, to_casadi
 from flyinghand_sym.control.impedance import design_attitude_gains, design_gains
 from flyinghand_sym.control.uav import STATES, attitude_control, stack_mass, uav_control
 from flyinghand_sym.frames import rpy_matrix
 from flyinghand_sym.models import quadrotor as qm
-
-from conftest import assert_rel
+from flyinghand_sym.numeric.bridge import evaluate, to_casadi
 
 
 def test_mixer_times_its_inverse_is_identity():
@@ -241,9 +240,9 @@ def test_body_and_rotors_angular_momentum_balance(params):
 
 def test_linearisation_at_hover_matches_finite_differences(params, tmp_path, host_cc):
     """SymPy's Jacobian of (1) at hover against central differences of the generated host C."""
-    from flyinghand_sym.codegen.host import HostLibrary, build_host_library
-
     from conftest import ROOT
+
+    from flyinghand_sym.codegen.host import HostLibrary, build_host_library
 
     lib = HostLibrary(build_host_library(ROOT / "generated" / "c", tmp_path))
     sf = qm.quad_dynamics(params)

@@ -9,7 +9,6 @@ import subprocess
 import sys
 
 import pytest
-
 from conftest import ROOT
 
 
@@ -55,7 +54,7 @@ def test_report_names_its_parameters_and_the_manifest(default_report):
 
 
 def test_attitude_numbers_against_the_design_and_the_sampled_boundary(default_report, params):
-    from flyinghand_sym.verify import linear
+    from flyinghand_sym.control import linear
 
     doc = json.loads((default_report / "report.json").read_text())["subsystems"]["attitude"]
     q, g = params.quadrotor, params.gains.attitude

@@ -1,14 +1,13 @@
 """Native-code twins of the catalogue's CasADi Functions: same numbers, cached by content hash."""
 
 import numpy as np
+from conftest import assert_rel
 
 from flyinghand_sym.codegen.generate import representative_vectors
-from flyinghand_sym.codegen.to_casadi import to_casadi
 from flyinghand_sym.control.manipulator import manipulator_control
 from flyinghand_sym.models.quadrotor import quad_dynamics
+from flyinghand_sym.numeric.bridge import to_casadi
 from flyinghand_sym.sim.compiled import compiled
-
-from conftest import assert_rel
 
 
 def test_compiled_twins_match_and_are_cached(params, tmp_path, monkeypatch, host_cc):

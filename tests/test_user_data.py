@@ -12,7 +12,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import ROOT
 
 
@@ -173,9 +172,9 @@ def test_a_folder_where_an_output_file_goes_is_refused_before_any_work(tmp_path,
 
 
 def test_grasp_matrix_of_a_huge_normal_and_uav_control_of_an_unknown_state(params, rng):
-    from flyinghand_sym.codegen.to_casadi import evaluate
     from flyinghand_sym.control.uav import uav_control
     from flyinghand_sym.models import contact as cm
+    from flyinghand_sym.numeric.bridge import evaluate
 
     sf = cm.grasp_matrix()
     P, N = rng.normal(size=21), rng.normal(size=21)

@@ -8,8 +8,9 @@ import sys
 import numpy as np
 import pytest
 
+from flyinghand_sym.control import linear
 from flyinghand_sym.control.impedance import design_gains
-from flyinghand_sym.verify import linear, passivity
+from flyinghand_sym.verify import passivity
 from flyinghand_sym.verify.manipulator import symbolic_closed_loop, verify_manipulator
 
 pytestmark = pytest.mark.cvxopt
@@ -269,7 +270,12 @@ def test_coupled_generated_loop_matches_the_hand_derived_cascade(params, state):
 
 
 def test_gripper_verification_and_the_grasp_lps(params):
-    from flyinghand_sym.verify.gripper import _cone_edges, force_closure, max_pull, verify_gripper
+    from flyinghand_sym.verify.gripper import (
+        _cone_edges,
+        force_closure,
+        max_pull,
+        verify_gripper,
+    )
 
     r = verify_gripper(params)
     assert r["verdict"] == "pass", r["reasons"]
@@ -277,8 +283,8 @@ def test_gripper_verification_and_the_grasp_lps(params):
     assert r["grasp"]["G_rank"] == 6 and r["grasp"]["force_closure"]
     # the pull LP on an antipodal pinch along x with normal forces N: it holds 2 mu' N along z, mu' the
     # inscribed pyramid's friction
-    from flyinghand_sym.codegen.to_casadi import evaluate
     from flyinghand_sym.models.contact import grasp_matrix
+    from flyinghand_sym.numeric.bridge import evaluate
 
     R, N, mu = 0.03, 2.0, 0.5
     p = np.zeros((7, 3))

@@ -16,7 +16,6 @@ import hashlib
 import os
 import re
 import shutil
-
 import subprocess
 from dataclasses import dataclass, field
 from importlib import resources

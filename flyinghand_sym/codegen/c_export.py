@@ -14,13 +14,12 @@ import tempfile
 
 import casadi as ca
 
+from ..numeric.approx import sincos_poly
+from ..numeric.bridge import angle_trig_scales, op_count, to_casadi
 from ..params import Params
-from ..symbolic import SymbolicFunction
+from ..symbolic import ANGLE_DOMAIN_STATUS, SymbolicFunction
 from .catalogue import Entry, entries
-from ..symbolic import ANGLE_DOMAIN_STATUS
-from .approx import sincos_poly
 from .fixed_trig import fixed_sincos
-from .to_casadi import angle_trig_scales, op_count, to_casadi
 
 FH_ERR_NONFINITE = 100
 KERNEL_PREFIX = "fhk_"

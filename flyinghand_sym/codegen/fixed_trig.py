@@ -31,7 +31,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .approx import sincos_poly
+from ..numeric.approx import sincos_poly
 
 FRAC = 23          # a_k in Q1.23
 U_FRAC = 24        # u in Q0.24

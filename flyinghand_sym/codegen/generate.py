@@ -27,9 +27,9 @@ AVR_BUDGET = {"fh_manipulator_control_cycles": 32000, "library_flash_bytes": 32 
 
 def representative_vectors(params: Params, sf: SymbolicFunction, n: int = 8) -> list[dict]:
     """Deterministic inputs for the cycle figures: points of the stroke box around home (seeded)."""
-    from .to_casadi import evaluate
-    from ..models.delta import delta_ik
     from ..control.impedance import design_gains
+    from ..models.delta import delta_ik
+    from ..numeric.bridge import evaluate
 
     rng = np.random.default_rng(2024)
     home = np.array(params.manipulator.home)

@@ -16,6 +16,7 @@ from ..frames import vec
 from ..models import delta as dm
 from ..params import Params
 from ..symbolic import Chain, Port, SymbolicFunction
+from .impedance import impedance_law, prove_storage_identity
 
 
 @lru_cache(maxsize=None)
@@ -61,3 +62,22 @@ def manipulator_control(params: Params) -> SymbolicFunction:
             "f = u - eta_man, tau = J^T f.",
         paper_ref="paper (8), (9), (10)", intermediates=ch.as_tuple(), angle_domain=dm.angle_domain(d),
         status_doc="1: no assembly; 2: parallel singularity (outputs zeroed)")
+
+
+def symbolic_closed_loop():
+    """(13) derived from the controller and plant expressions; returns the pieces and the proof."""
+    p, dp, p_ref, d = vec("p"), vec("dp"), vec("p_ref"), vec("d")
+    K, D = vec("K"), vec("D")
+    g_m, a_m, w, dw = vec("g_m"), vec("a_m"), vec("omega_m"), vec("domega_m")
+    m, m_pl = sp.symbols("m m_pl", positive=True)
+    u = impedance_law(p, dp, p_ref, K, D, m_pl * g_m)
+    f_act = u - dm.eta_man(m, p, dp, g_m, a_m, w, dw)
+    a_base = dm.base_acceleration(p, dp, a_m, w, dw)
+    # plant: (m + m_pl) (p'' + a_base) = f_act + (m + m_pl) g_m + d
+    ddp = (f_act + (m + m_pl) * g_m + d) / (m + m_pl) - a_base
+    residual = ((m + m_pl) * ddp + sp.Matrix([D[i] * dp[i] + K[i] * (p[i] - p_ref[i]) for i in range(3)])
+                - (d - m_pl * a_base)).applyfunc(lambda e: sp.expand(sp.cancel(e)))
+    d_eff = d - m_pl * a_base
+    proof = prove_storage_identity(m + m_pl, K, D, p, dp, p_ref, d_eff, ddp)
+    return {"residual_is_zero": residual == sp.zeros(3, 1), "proof": proof, "ddp": ddp,
+            "symbols": dict(m=m, m_pl=m_pl, K=K, D=D, p=p, dp=dp, p_ref=p_ref, d=d)}

@@ -12,10 +12,10 @@ import numpy as np
 import sympy as sp
 
 from ..control.impedance import impedance_law
+from ..control.manipulator import symbolic_closed_loop
 from ..frames import vec
 from ..models import delta as dm
 from ..symbolic import Chain
-from ..verify.manipulator import symbolic_closed_loop
 
 _GREEK = {"rho": r"\rho", "beta": r"\beta", "th": r"\theta", "eta": r"\eta"}
 _NAMES = {"c": r"\cos\theta", "s": r"\sin\theta", "ea": "a", "eb": "b", "ez": r"\Delta z", "ew": r"\Delta w", "lc": r"L_u\cos\theta", "zc": "z", "cx": "c_x", "cy": "c_y",

@@ -28,9 +28,7 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
-import numpy as np
 import sympy as sp
-from scipy.optimize import root
 
 from ..frames import cross, vec
 from ..params import Params
@@ -194,38 +192,6 @@ def gripper_statics(params: Params) -> SymbolicFunction:
         doc="Gripper statics: tendon torques r_i T/3, return springs, and the Hunt-Crossley contact forces "
             "of the six phalanges on a sphere mapped to the joints.",
         paper_ref="paper (3), (11)", intermediates=ch.as_tuple())
-
-
-def close_on_object(params: Params, tension: float, c_o, q0=None, steps: int = 40) -> dict:
-    """Quasi-static closing: the joint angles where the fingers rest under ``tension`` (N) against the
-    object at ``c_o`` (m, F_e), by symmetry one finger's two angles. Returns q, residual, penetrations."""
-    from ..codegen.to_casadi import to_casadi
-
-    sf = gripper_statics(params)
-    F = to_casadi(sf)
-    c_o = np.asarray(c_o, float)
-
-    def res(x):
-        qq = np.tile(x, N_FINGERS)
-        return np.asarray(F(qq, tension, c_o)[0]).reshape(-1)[:2]
-
-    gp = params.gripper
-    t = tension / N_FINGERS
-    free = np.array([gp.proximal_pulley * t / gp.proximal_spring, gp.distal_pulley * t / gp.distal_spring])
-    # continuation in the tension from the open hand: the quasi-static closing, robust with stiff contacts
-    x = np.zeros(2) if q0 is None else np.asarray(q0, float)
-    for T_k in np.linspace(0.0, tension, steps + 1)[1:]:
-        def res_k(xx, T_k=T_k):
-            return np.asarray(F(np.tile(xx, N_FINGERS), T_k, c_o)[0]).reshape(-1)[:2]
-        x = root(res_k, x, method="hybr", options={"xtol": 1e-13}).x
-    del res
-    qq = np.tile(x, N_FINGERS)
-    out = F(qq, tension, c_o)
-    scale = max(gp.proximal_pulley, gp.distal_pulley) * max(t, 1e-9)
-    ok = bool(np.max(np.abs(np.asarray(out[0]))) < 1e-9 * scale)
-    return {"q": qq, "residual": np.asarray(out[0]).reshape(-1), "penetration": np.asarray(out[1]).reshape(-1),
-            "p_contact": np.asarray(out[2]).reshape(-1), "n_contact": np.asarray(out[3]).reshape(-1),
-            "converged": ok, "free_closing": free}
 
 
 def tendon_excursion(params: Params, q) -> list:

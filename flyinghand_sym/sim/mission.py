@@ -260,7 +260,7 @@ def check_feasible(mission: Mission, params) -> None:
             raise MissionError(f"mission {key} = {_fmt(p)}: puts the palm {-palm_gap:.3g} m through the wall (the "
                                f"effector at manipulator.home, mount.p_m_b = {_fmt(p_m_b)}) (m)")
 
-    from ..workspace import Delta, UnreachableError
+    from ..numeric.workspace import Delta, UnreachableError
 
     delta = Delta(params.manipulator)
     for p in box:  # corners, edges, faces, centre

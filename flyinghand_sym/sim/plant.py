@@ -31,9 +31,9 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from ..codegen.to_casadi import to_casadi
 from ..frames import rpy_matrix
 from ..models import contact, delta, gripper, quadrotor
+from ..numeric.bridge import to_casadi
 from ..params import Params
 
 _LAYOUT = (("p_b_i", 3), ("v_b_i", 3), ("q_b_i", 4), ("omega_b", 3), ("theta", 3), ("dtheta", 3),

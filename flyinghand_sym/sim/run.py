@@ -32,7 +32,6 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from ..codegen.to_casadi import to_casadi
 from ..control.gripper import gripper_control
 from ..control.impedance import design_attitude_gains, design_gains
 from ..control.manipulator import manipulator_control
@@ -41,9 +40,10 @@ from ..frames import rpy_matrix
 from ..models import quadrotor
 from ..models.delta import ANGLE_MARGIN, angle_domain
 from ..models.environment import AERIAL_GRASP, DOCK, NAMES, HybridState
-from ..models.gripper import close_on_object
+from ..numeric.bridge import to_casadi
+from ..numeric.grasp import close_on_object, default_grasp, weight_feedforward
+from ..numeric.workspace import Delta
 from ..params import FlyingHandError, ParameterError, Params
-from ..workspace import Delta
 from .compiled import native
 from .mission import Mission, MissionError, check_feasible
 from .plant import (
@@ -488,7 +488,6 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     frame = build_frame(params, n, tuple(sorted(every.items())), sub, h, method)
     gp = params.gripper
     grasp = grasp_state(params, mission)
-    from ..verify.gripper import default_grasp, weight_feedforward
     T_hold = weight_feedforward(params, default_grasp(params))["T_ff_N"] if controllers else 0.0
     gu, gm = design_gains(params.quadrotor.mass, params.gains.uav), design_gains(params.manipulator.mass, params.gains.manipulator)
     gh = design_gains(gp.actuator_mass, params.gains.gripper)
@@ -593,7 +592,7 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
             p_b = x[STATE["p_b_i"]] if np.all(np.isfinite(x)) else None
             diverged = f"diverged at t = {t + n * tick:.3f} s in {NAMES[sup.state]}: {bad}" + (
                 f" (UAV at {np.round(p_b, 3).tolist()} m)" if p_b is not None else "")
-            from ..verify.linear import unstable_sampled_loops
+            from ..control.linear import unstable_sampled_loops
             loops = unstable_sampled_loops(params) if controllers else []
             if loops:
                 diverged += f"; these gains make the sampled {' and '.join(loops)} unstable (see flyinghand verify)"

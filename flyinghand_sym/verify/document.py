@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .report import _fig_png, loop_plots
+from .figures import fig_png, loop_plots
 
 STATE_LABEL = {"free_flight": "free flight", "dock": "dock", "aerial_grasp": "aerial grasp"}
 TITLES = {"uav": "UAV position loop (paper (5), (6), (13))",
@@ -155,7 +155,7 @@ def _sweep_plot(loops: dict) -> bytes:
            title="sampled loops: stable below 1; dots at the implementation rates")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
-    png = _fig_png(fig)
+    png = fig_png(fig)
     plt.close(fig)
     return png
 
@@ -177,7 +177,7 @@ def _workspace_plot(ws: dict) -> bytes:
     ax[1].plot([r["p_ref_m"][2] * 1e3 for r in pts], [r["hold_torque_max_Nm"] for r in pts], "o", ms=4)
     ax[1].set(xlabel="setpoint z_m (mm)", ylabel="largest holding torque (N*m)", title="torque to hold the payload")
     ax[1].grid(alpha=0.3)
-    png = _fig_png(fig)
+    png = fig_png(fig)
     plt.close(fig)
     return png
 
@@ -196,7 +196,7 @@ def _cascade_plot(cascade: dict) -> bytes:
     ax.set(xlabel="Re (1/s)", ylabel="Im (rad/s)", title="UAV + manipulator cascade poles per hybrid state")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    png = _fig_png(fig)
+    png = fig_png(fig)
     plt.close(fig)
     return png
 

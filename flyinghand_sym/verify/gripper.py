@@ -18,28 +18,13 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linprog
 
-from ..codegen.to_casadi import evaluate
 from ..control.impedance import design_gains
-from ..models.contact import grasp_matrix
 from ..models.environment import NAMES
-from ..models.gripper import close_on_object
+from ..numeric.grasp import default_grasp, weight_feedforward  # noqa: F401  (re-exported)
 from ..params import Params
 from .loop import analyse_loop, lemma_6_7, separation, storage_proof
 
 CONE_EDGES = 8
-
-
-def default_grasp(params: Params) -> dict:
-    R = params.object.radius
-    c = np.array([0.0, 0.0, R])
-    g = close_on_object(params, params.gripper.closing_tension, c)
-    p = g["p_contact"].reshape(7, 3) - c  # contact points in F_o (origin at the centre, axes of F_e)
-    n = g["n_contact"].reshape(7, 3)
-    G = evaluate(grasp_matrix(), p_c=p.reshape(-1), n_c=n.reshape(-1))["G"].reshape(6, 21, order="F")
-    cp = params.contact
-    pen = g["penetration"]
-    fn = cp.stiffness * np.maximum(pen, 0) ** cp.exponent
-    return {"closing": g, "G": G, "normal_forces": fn, "in_contact": pen > 0}
 
 
 def _cone_edges(mu: float) -> np.ndarray:
@@ -101,34 +86,6 @@ def max_pull(G: np.ndarray, fn: np.ndarray, mu: float) -> float:
     res = linprog(np.r_[np.zeros(m), -1.0], A_ub=A_ub, b_ub=np.ones(len(touching)), A_eq=A_eq, b_eq=b_eq,
                   bounds=[(0, None)] * m + [(None, None)])
     return float(res.x[-1]) if res.status == 0 else float("nan")
-
-
-def weight_feedforward(params: Params, grasp: dict) -> dict:
-    """The aerial-grasp feed-forward: the tendon tension that holds the object's weight (G^+ route)."""
-    import casadi as ca
-
-    from ..codegen.to_casadi import to_casadi
-    from ..control.gripper import tendon_feedforward
-    from ..frames import hover_gravity_m
-    from ..models.gripper import gripper_statics
-
-    gp = params.gripper
-    F = to_casadi(gripper_statics(params))
-    q = ca.SX.sym("q", 6)
-    c = np.array([0.0, 0.0, params.object.radius])
-    x = F(q, gp.closing_tension, c)[2]
-    J = np.asarray(ca.Function("J", [q], [ca.jacobian(x, q)])(grasp["closing"]["q"]))  # 21 x 6
-    G = grasp["G"]
-    Rblk = np.zeros((21, 21))
-    for i in range(7):
-        Rblk[3 * i:3 * i + 3, 3 * i:3 * i + 3] = G[:3, 3 * i:3 * i + 3]
-    Jc_T = -J.T @ Rblk  # joint torques of contact forces (given on the object, in contact frames)
-    r_T = np.tile([gp.proximal_pulley, gp.distal_pulley], 3) / 3.0
-    g_o = hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity)  # F_e, F_o parallel to F_m
-    w_g = np.r_[params.payload.object_mass * g_o, np.zeros(3)]
-    T_ff, f_c = tendon_feedforward(G, Jc_T, r_T, w_g)
-    return {"T_ff_N": T_ff, "tau_ff_Nm": T_ff * gp.motor_pulley, "contact_forces": f_c,
-            "balance_residual": float(np.max(np.abs(G @ f_c + w_g)))}
 
 
 def verify_gripper(params: Params, progress=None) -> dict:

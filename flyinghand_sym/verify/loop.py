@@ -15,8 +15,9 @@ import control as ct
 import numpy as np
 import sympy as sp
 
+from ..control import linear
 from ..params import Params
-from . import linear, passivity
+from . import passivity
 
 
 def storage_proof(n_axes: int, names: tuple = ("p", "dp", "p_ref", "d", "K", "D", "m")):

@@ -14,40 +14,21 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-import sympy as sp
 
-from ..codegen.to_casadi import to_casadi
-from ..control.impedance import design_gains, impedance_law
-from ..control.manipulator import manipulator_control
+from ..control import linear
+from ..control.impedance import design_gains
+from ..control.manipulator import manipulator_control, symbolic_closed_loop  # noqa: F401  (re-exported)
 from ..control.uav import STATES, stack_mass
-from ..frames import hover_gravity_m, vec
+from ..frames import hover_gravity_m
 from ..models import delta as dm
+from ..numeric.bridge import to_casadi
+from ..numeric.workspace import Delta, sample_workspace
 from ..params import Params
-from ..workspace import Delta, sample_workspace
-from . import linear, passivity
+from . import passivity
 from .loop import analyse_loop, lemma_6_7
 
 IFP_TOL = passivity.IFP_TOL
 POLE_RTOL = 1e-6  # workspace linearisation vs design
-
-
-def symbolic_closed_loop():
-    """(13) derived from the controller and plant expressions; returns the pieces and the proof."""
-    p, dp, p_ref, d = vec("p"), vec("dp"), vec("p_ref"), vec("d")
-    K, D = vec("K"), vec("D")
-    g_m, a_m, w, dw = vec("g_m"), vec("a_m"), vec("omega_m"), vec("domega_m")
-    m, m_pl = sp.symbols("m m_pl", positive=True)
-    u = impedance_law(p, dp, p_ref, K, D, m_pl * g_m)
-    f_act = u - dm.eta_man(m, p, dp, g_m, a_m, w, dw)
-    a_base = dm.base_acceleration(p, dp, a_m, w, dw)
-    # plant: (m + m_pl) (p'' + a_base) = f_act + (m + m_pl) g_m + d
-    ddp = (f_act + (m + m_pl) * g_m + d) / (m + m_pl) - a_base
-    residual = ((m + m_pl) * ddp + sp.Matrix([D[i] * dp[i] + K[i] * (p[i] - p_ref[i]) for i in range(3)])
-                - (d - m_pl * a_base)).applyfunc(lambda e: sp.expand(sp.cancel(e)))
-    d_eff = d - m_pl * a_base
-    proof = passivity.prove_storage_identity(m + m_pl, K, D, p, dp, p_ref, d_eff, ddp)
-    return {"residual_is_zero": residual == sp.zeros(3, 1), "proof": proof, "ddp": ddp,
-            "symbols": dict(m=m, m_pl=m_pl, K=K, D=D, p=p, dp=dp, p_ref=p_ref, d=d)}
 
 
 def _loop_summary(m_eff: float, K: float, D: float, T: float) -> dict:

@@ -11,36 +11,8 @@ from dataclasses import dataclass
 
 import control as ct
 import numpy as np
-import sympy as sp
 
-from ..control.impedance import closed_loop_storage
-
-
-@dataclass(frozen=True)
-class StorageProof:
-    """dV/dt along the loop, the claimed identity, and whether SymPy reduced their difference to 0."""
-
-    V: sp.Expr
-    dVdt: sp.Expr
-    claim: sp.Expr
-    holds: bool
-
-
-def prove_storage_identity(m, K, D, p, dp, p_ref, d, ddp_closed) -> StorageProof:
-    """Show dV/dt = p'^T d - p'^T D p' for V = T + P, given p'' of the closed loop (``ddp_closed``).
-
-    ``m`` scalar mass, ``K``, ``D`` per-axis gains, ``p``, ``dp``, ``p_ref``, ``d`` symbol vectors,
-    ``ddp_closed`` the closed-loop accelerations in terms of those symbols.
-    """
-    T, P = closed_loop_storage(m, K, p, dp, p_ref)
-    V = T + P
-    n = len(p)
-    grad = sum(sp.diff(V, p[i]) * dp[i] + sp.diff(V, dp[i]) * ddp_closed[i] for i in range(n))
-    claim = sum(dp[i] * d[i] - D[i] * dp[i] ** 2 for i in range(n))
-    # cancel (the canonical numerator / denominator) and expand decide a rational identity outright,
-    # where simplify's heuristics can take far longer on an unlucky term order
-    holds = sp.expand(sp.cancel(grad - claim)) == 0
-    return StorageProof(V, sp.factor_terms(sp.expand(sp.cancel(grad))), claim, bool(holds))
+from ..control.impedance import StorageProof, prove_storage_identity  # noqa: F401  (re-exported)
 
 
 @dataclass(frozen=True)

@@ -16,13 +16,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..codegen.to_casadi import evaluate
+from ..control import linear
 from ..control.impedance import design_attitude_gains, design_gains
 from ..control.uav import STATES, stack_mass, uav_control
 from ..frames import rpy_matrix
 from ..models.quadrotor import hover_thrusts
+from ..numeric.bridge import evaluate
 from ..params import Params
-from . import linear
 from .loop import analyse_loop, lemma_6_7, separation, storage_proof
 
 
@@ -48,11 +48,11 @@ def coupled_closed_loop(params: Params, state: int):
     a Newton rootfinder on the UAV's acceleration (exactly, inside the CasADi graph)."""
     import casadi as ca
 
-    from ..codegen.to_casadi import to_casadi
     from ..control.manipulator import manipulator_control
     from ..frames import rpy_matrix
     from ..models import delta as dm
-    from ..workspace import Delta
+    from ..numeric.bridge import to_casadi
+    from ..numeric.workspace import Delta
 
     q, d = params.quadrotor, params.manipulator
     g = params.environment.gravity

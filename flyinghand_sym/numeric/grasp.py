@@ -1,0 +1,77 @@
+"""The grasp solves: the quasi-static closing of the fingers on the object, the default grasp with its
+grasp matrix, and the tendon feed-forward that holds the object's weight (paper (3), (4), (11))."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import root
+
+from ..control.gripper import tendon_feedforward
+from ..frames import hover_gravity_m
+from ..models.contact import grasp_matrix
+from ..models.gripper import N_FINGERS, gripper_statics
+from ..params import Params
+from .bridge import evaluate, to_casadi
+
+
+def close_on_object(params: Params, tension: float, c_o, q0=None, steps: int = 40) -> dict:
+    """Quasi-static closing: the joint angles where the fingers rest under ``tension`` (N) against the
+    object at ``c_o`` (m, F_e), by symmetry one finger's two angles. Returns q, residual, penetrations."""
+    sf = gripper_statics(params)
+    F = to_casadi(sf)
+    c_o = np.asarray(c_o, float)
+
+    gp = params.gripper
+    t = tension / N_FINGERS
+    free = np.array([gp.proximal_pulley * t / gp.proximal_spring, gp.distal_pulley * t / gp.distal_spring])
+    # continuation in the tension from the open hand: the quasi-static closing, robust with stiff contacts
+    x = np.zeros(2) if q0 is None else np.asarray(q0, float)
+    for T_k in np.linspace(0.0, tension, steps + 1)[1:]:
+        def res_k(xx, T_k=T_k):
+            return np.asarray(F(np.tile(xx, N_FINGERS), T_k, c_o)[0]).reshape(-1)[:2]
+        x = root(res_k, x, method="hybr", options={"xtol": 1e-13}).x
+    qq = np.tile(x, N_FINGERS)
+    out = F(qq, tension, c_o)
+    scale = max(gp.proximal_pulley, gp.distal_pulley) * max(t, 1e-9)
+    ok = bool(np.max(np.abs(np.asarray(out[0]))) < 1e-9 * scale)
+    return {"q": qq, "residual": np.asarray(out[0]).reshape(-1), "penetration": np.asarray(out[1]).reshape(-1),
+            "p_contact": np.asarray(out[2]).reshape(-1), "n_contact": np.asarray(out[3]).reshape(-1),
+            "converged": ok, "free_closing": free}
+
+
+def default_grasp(params: Params) -> dict:
+    """The default grasp: the fingers closed at gripper.closing_tension on the object at its grasp
+    point (its radius above the palm, F_e), with the grasp matrix G of its seven contacts (paper (4)),
+    their Hunt-Crossley normal forces (N) and which of them touch."""
+    R = params.object.radius
+    c = np.array([0.0, 0.0, R])
+    g = close_on_object(params, params.gripper.closing_tension, c)
+    p = g["p_contact"].reshape(7, 3) - c  # contact points in F_o (origin at the centre, axes of F_e)
+    n = g["n_contact"].reshape(7, 3)
+    G = evaluate(grasp_matrix(), p_c=p.reshape(-1), n_c=n.reshape(-1))["G"].reshape(6, 21, order="F")
+    cp = params.contact
+    pen = g["penetration"]
+    fn = cp.stiffness * np.maximum(pen, 0) ** cp.exponent
+    return {"closing": g, "G": G, "normal_forces": fn, "in_contact": pen > 0}
+
+
+def weight_feedforward(params: Params, grasp: dict) -> dict:
+    """The aerial-grasp feed-forward: the tendon tension that holds the object's weight (G^+ route)."""
+    gp = params.gripper
+    F = to_casadi(gripper_statics(params))
+    q = ca.SX.sym("q", 6)
+    c = np.array([0.0, 0.0, params.object.radius])
+    x = F(q, gp.closing_tension, c)[2]
+    J = np.asarray(ca.Function("J", [q], [ca.jacobian(x, q)])(grasp["closing"]["q"]))  # 21 x 6
+    G = grasp["G"]
+    Rblk = np.zeros((21, 21))
+    for i in range(7):
+        Rblk[3 * i:3 * i + 3, 3 * i:3 * i + 3] = G[:3, 3 * i:3 * i + 3]
+    Jc_T = -J.T @ Rblk  # joint torques of contact forces (given on the object, in contact frames)
+    r_T = np.tile([gp.proximal_pulley, gp.distal_pulley], 3) / 3.0
+    g_o = hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity)  # F_e, F_o parallel to F_m
+    w_g = np.r_[params.payload.object_mass * g_o, np.zeros(3)]
+    T_ff, f_c = tendon_feedforward(G, Jc_T, r_T, w_g)
+    return {"T_ff_N": T_ff, "tau_ff_Nm": T_ff * gp.motor_pulley, "contact_forces": f_c,
+            "balance_residual": float(np.max(np.abs(G @ f_c + w_g)))}
