@@ -87,7 +87,8 @@ def markdown(doc: dict) -> str:
             f"its default ({len(sets)} parameter sets), each command in a fresh process (`python "
             f"benchmarks/fuzz_params.py`, {doc['date']}, {doc['machine']}; raw rows in "
             "`benchmarks/fuzz_results.json`). A run is clean when it exits 0-4 with no traceback.\n\n"
-            + "\n".join(lines) + "\n\n" + (f"Failures:\n\n{tail}\n" if bad else "No failures.\n"))
+            + "\n".join(lines) + "\n\n" + (f"Failures:\n\n{tail}\n" if bad else "No failures.\n")
+            + (f"\n{doc['note']}\n" if doc.get("note") else ""))
 
 
 def main(argv: list[str] | None = None) -> int:
