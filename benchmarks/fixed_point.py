@@ -27,10 +27,10 @@ import numpy as np
 
 from flyinghand_sym.codegen import avr
 from flyinghand_sym.codegen.c_export import fixed_trig
-from flyinghand_sym.codegen.c_interp import EXACT_OPS, interpret
 from flyinghand_sym.codegen.catalogue import entries
 from flyinghand_sym.codegen.generate import representative_vectors
 from flyinghand_sym.numeric.bridge import evaluate
+from flyinghand_sym.testing.c_interp import EXACT_OPS, interpret
 
 NAME = "fh_manipulator_control"
 HEADROOM = 2  # bits above each value's sampled maximum

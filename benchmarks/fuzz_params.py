@@ -5,12 +5,13 @@ After `bash scripts/setup.sh`, run `python benchmarks/fuzz_params.py` (``--help`
 For each scalar key of ``data/default.toml`` and each factor (default 1e-6 and 1e6), a parameter file
 with that one key scaled (an integer key rounded, at least 0) goes through the commands in a fresh
 process each (``python -m flyinghand_sym.cli``): ``simulate`` (the default mission), ``verify`` (with
-``--report``, the passivity check report's rendering too), ``generate``, ``derive`` and ``arduino``. A run is *clean* when it exits 0, 1 (a check failed), 2 (bad
-input), 3 (toolchain) or 4 (the mission diverged) with no traceback on stderr; anything else (a traceback, a signal, a hang past
-the time limit) is a *failure*, listed with its last stderr line. The results go to
-``benchmarks/fuzz_results.json`` (written atomically) and a table on stdout; the exit status is 1 when
-any run failed. The CI test ``tests/test_hostile_values.py`` runs the same sets through the pre-flight
-checks of every command and a sample of them through the commands themselves.
+``--report``, the passivity check report's rendering too), ``generate``, ``derive`` and ``arduino``. A
+run is *clean* when it exits 0, 1 (a check failed), 2 (bad input), 3 (toolchain) or 4 (the mission
+diverged) with no traceback on stderr; anything else (a traceback, a signal, a hang past the time limit)
+is a *failure*, listed with its last stderr line. The results go to ``benchmarks/fuzz_results.json``
+(written atomically) and a table on stdout; the exit status is 1 when any run failed. The CI test
+``tests/test_hostile_values.py`` runs the same sets through the pre-flight checks of every command and a
+sample of them through the commands themselves.
 """
 
 from __future__ import annotations
@@ -50,11 +51,13 @@ def run_one(key: str, factor: float, commands: list[str], timeout: float) -> lis
         for name in commands:
             t0 = time.perf_counter()
             try:
-                r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", *COMMANDS[name], "--params", str(params)],
+                r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", *COMMANDS[name], "--params",
+                                    str(params)],
                                    cwd=tmp, capture_output=True, text=True, timeout=timeout, check=False)
                 code, err = r.returncode, r.stderr
             except subprocess.TimeoutExpired as e:
-                code, err = None, (e.stderr or b"").decode(errors="replace") if isinstance(e.stderr, bytes) else (e.stderr or "")
+                raw = e.stderr or b""
+                code, err = None, raw.decode(errors="replace") if isinstance(raw, bytes) else raw
             lines = [ln for ln in err.strip().splitlines() if ln.strip()]
             last = lines[-1] if lines else ""
             clean = code in CLEAN_EXITS and "Traceback (most recent call last)" not in err
@@ -82,8 +85,10 @@ def markdown(doc: dict) -> str:
         secs = sorted(r["seconds"] for r in rc)
         lines.append(f"| `{c}` | {len(rc)} | {ex} | {sum(not r['clean'] for r in rc)} | {secs[len(secs) // 2]:.1f} |")
     bad = [r for r in rows if not r["clean"]]
-    tail = "\n".join(f"- `{r['key']}` x{r['factor']:g} `{r['command']}`: exit {r['exit']}: {r['last_line']}" for r in bad)
-    return (f"Every scalar key of `default.toml` ({len(keys)} keys) at {' and '.join(f'{f:g}x' for f in doc['factors'])} "
+    tail = "\n".join(f"- `{r['key']}` x{r['factor']:g} `{r['command']}`: exit {r['exit']}: {r['last_line']}"
+                     for r in bad)
+    return (f"Every scalar key of `default.toml` ({len(keys)} keys) at "
+            f"{' and '.join(f'{f:g}x' for f in doc['factors'])} "
             f"its default ({len(sets)} parameter sets), each command in a fresh process (`python "
             f"benchmarks/fuzz_params.py`, {doc['date']}, {doc['machine']}; raw rows in "
             "`benchmarks/fuzz_results.json`). A run is clean when it exits 0-4 with no traceback.\n\n"

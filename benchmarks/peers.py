@@ -30,8 +30,8 @@ from flyinghand_sym.codegen import avr
 from flyinghand_sym.codegen.c_export import library_files
 from flyinghand_sym.codegen.catalogue import entry
 from flyinghand_sym.codegen.generate import representative_vectors
-from flyinghand_sym.numeric.bridge import op_count, translate
 from flyinghand_sym.fileio import write_tree
+from flyinghand_sym.numeric.bridge import op_count, translate
 
 PEER_FUNCS = ["fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control", "fh_quad_dynamics"]
 SYMFORCE_TIMEOUT_S = 120
@@ -70,7 +70,7 @@ def sympy_c(sf, real: str) -> tuple[str, int]:
 
 def plain_casadi(sf, real: str) -> tuple[str, int, ca.Function]:
     """CasADi's code generator with its default options on the same SX (no CSE, libm trig)."""
-    sx_in, sx_out = translate(sf, False)
+    sx_in, sx_out = translate(sf)
     return _casadi_c(ca.Function(f"pc_{sf.name}", sx_in, sx_out), real)
 
 
@@ -99,7 +99,7 @@ def casadi_ad(params, sf, real: str) -> tuple[str, int, ca.Function]:
     from flyinghand_sym.models import delta as dm
 
     d = params.manipulator
-    fk_in, fk_out = translate(dm.delta_fk(d), False)
+    fk_in, fk_out = translate(dm.delta_fk(d))
     sx_in = [ca.SX.sym(p.name, p.size) for p in sf.inputs]
     theta = sx_in[0]
     p, status = (ca.substitute(o, fk_in[0], theta) for o in fk_out)
@@ -126,14 +126,13 @@ def symforce_cpp(sf, out: Path) -> dict:
     then the chain is substituted forward and generated with its SymEngine API (SymForce's default)."""
     out.mkdir(parents=True, exist_ok=True)
     pkl = out / f"{sf.name}.pkl"
-    head = f'''
+    head = '''
 import sys, time, json, pickle
 sys.setrecursionlimit(100000)
 import symforce
 symforce.set_symbolic_api(@API@)
 symforce.set_epsilon_to_number()
 import symforce.symbolic as sf
-sys.path.insert(0, {str(Path(__file__).parent)!r})
 t = time.perf_counter()
 '''
     stage1 = head.replace("@API@", "'sympy'") + f'''
@@ -166,7 +165,10 @@ print(json.dumps({{"header": str(data.generated_files[0]), "seconds": time.perf_
     for code in (stage1, stage2):
         left = SYMFORCE_TIMEOUT_S - (time.perf_counter() - t0)
         try:
-            r = subprocess.run(["python", "-c", code], capture_output=True, text=True, timeout=max(left, 1.0))
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(Path(__file__).parent),
+                                                                               os.environ.get("PYTHONPATH")])))
+            r = subprocess.run(["python", "-c", code], capture_output=True, text=True, timeout=max(left, 1.0),
+                               env=env)
         except subprocess.TimeoutExpired:
             return {"error": f"SymForce did not finish in {SYMFORCE_TIMEOUT_S} s"}
         if r.returncode != 0:
@@ -284,7 +286,8 @@ def host_bench(params, out: Path, n_calls: int = 100000) -> dict:
         oofs = np.cumsum([0] + [p.size for p in sf.outputs])
         body.append(f"    const double* arg[{len(sf.inputs)}] = {{{', '.join(f'x + {o}' for o in offs[:-1])}}};")
         body.append(f"    double* res[{len(sf.outputs)}] = {{{', '.join(f'y + {o}' for o in oofs[:-1])}}};")
-        body.append(f"    time_it(\"{name} ours_kernel\", [&]{{ sink += fhk_{name[3:]}(arg, res, 0, 0, 0); sink += y[0]; }});")
+        body.append(f"    time_it(\"{name} ours_kernel\", "
+                    f"[&]{{ sink += fhk_{name[3:]}(arg, res, 0, 0, 0); sink += y[0]; }});")
         cmp = f"diff(\"{name}\", \"%s\", y, yo, {n_cmp})"
         body.append(f"    time_it(\"{name} sympy\", [&]{{ sp_{name}(x, y); sink += y[0]; }}); {cmp % 'sympy'};")
         # plain CasADi: the same argument pointers per input port, work vectors of its sizes
@@ -292,13 +295,16 @@ def host_bench(params, out: Path, n_calls: int = 100000) -> dict:
         body.append(f"    time_it(\"{name} plain_casadi\", [&]{{ pc_{name}(arg, res, iw, w, 0); sink += y[0]; }}); "
                     f"{cmp % 'plain_casadi'};")
         if name in AD_FUNCS:
-            body.append(f"    {{ static long long int aiw[{max(1, af.sz_iw())}]; static double aw[{max(1, af.sz_w())}];")
-            body.append(f"      time_it(\"{name} casadi_ad\", [&]{{ ad_{name}(arg, res, aiw, aw, 0); sink += y[0]; }}); "
+            body.append(f"    {{ static long long int aiw[{max(1, af.sz_iw())}]; "
+                        f"static double aw[{max(1, af.sz_w())}];")
+            body.append(f"      time_it(\"{name} casadi_ad\", "
+                        f"[&]{{ ad_{name}(arg, res, aiw, aw, 0); sink += y[0]; }}); "
                         f"{cmp % 'casadi_ad'}; }}")
         if "header" in sym:
             decls.append(f'#include "{sym["header"]}"')
             cls = "".join(w.capitalize() for w in ("sf_" + name).split("_"))
-            body.append(f"    {{ Eigen::Matrix<double, {x.size}, 1> xv; for (int i = 0; i < {x.size}; ++i) xv[i] = x[i];")
+            body.append("    "
+                        f"{{ Eigen::Matrix<double, {x.size}, 1> xv; for (int i = 0; i < {x.size}; ++i) xv[i] = x[i];")
             body.append(f"      Eigen::Matrix<double, {n_out}, 1> yv;")
             body.append(f"      time_it(\"{name} symforce\", [&]{{ sym::{cls}<double>(xv, &yv); sink += yv[0]; }});")
             body.append(f"      for (int i = 0; i < {n_out}; ++i) y[i] = yv[i]; {cmp % 'symforce'}; }}")
@@ -312,7 +318,8 @@ def host_bench(params, out: Path, n_calls: int = 100000) -> dict:
             "    double ns = std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t0).count()"
             f" / {n_calls};", "    if (ns < best) best = ns;", "  }", '  std::printf("%s %.2f\\n", what, best);', "}",
             "void diff(const char* name, const char* kind, const double* y, const double* yo, int n) {",
-            "  double d = 0, s = 0;", "  for (int i = 0; i < n; ++i) { double e = y[i] - yo[i]; d += e * e; s += yo[i] * yo[i]; }",
+            "  double d = 0, s = 0;",
+            "  for (int i = 0; i < n; ++i) { double e = y[i] - yo[i]; d += e * e; s += yo[i] * yo[i]; }",
             '  std::printf("%s %s_rel_diff %.3g\\n", name, kind, std::sqrt(d / (s > 0 ? s : 1)));', "}",
             "int main() {", *body, "  return 0;", "}"]
     (out / "peers_main.cpp").write_text("\n".join(main) + "\n")
@@ -367,25 +374,27 @@ def avr_bench(params, out: Path) -> dict:
                 "#include <avr/io.h>", "#include <avr/interrupt.h>", "#include <avr/sleep.h>", decl,
                 "volatile float sink;", "int main(void) {", f"  float x[{x.size}] = {{{xs}}};", f"  float y[{n_out}];",
                 "  unsigned char i;", f"  GPIOR0 = 1; {call} GPIOR0 = 2;",
-                f"  for (i = 0; i < {n_out}; ++i) sink = y[i];", "  cli(); sleep_enable(); sleep_cpu(); return 0;", "}"]) + "\n")
-            flags = ["-mmcu=" + avr.MCU, "-DF_CPU=16000000UL", "-Os", "-std=c99", "-ffunction-sections", "-fdata-sections", "-w"]
-            r = subprocess.run(["avr-gcc", *flags, "-c", str(d / "peer.c"), "-o", str(d / "peer.o")], capture_output=True, text=True)
-            if r.returncode != 0:
-                res[name][kind] = {"error": r.stderr.strip().splitlines()[-1][:200]}
+                f"  for (i = 0; i < {n_out}; ++i) sink = y[i];", "  cli(); sleep_enable(); sleep_cpu(); return 0;",
+                "}"]) + "\n")
+            try:
+                avr.compile_object(d / "peer.c", d / "peer.o", warnings_are_errors=False)
+            except avr.ToolchainError as e:
+                res[name][kind] = {"error": str(e)[:200]}
                 continue
-            subprocess.run(["avr-gcc", *flags, "-c", str(d / "main.c"), "-o", str(d / "main.o")], check=True)
-            elf = d / "fw.elf"
-            r = subprocess.run(["avr-gcc", "-mmcu=" + avr.MCU, "-Os", "-Wl,--gc-sections", "-o", str(elf),
-                                str(d / "main.o"), str(d / "peer.o"), "-lm"], capture_output=True, text=True)
-            if r.returncode != 0:
-                res[name][kind] = {"error": (r.stderr.strip().splitlines() or ["link failed"])[-1][:200]}
+            avr.compile_object(d / "main.c", d / "main.o", warnings_are_errors=False)
+            try:
+                elf = avr.link_firmware(d / "fw.elf", [d / "main.o", d / "peer.o"])
+            except avr.ToolchainError as e:
+                res[name][kind] = {"error": str(e)[:200]}
                 continue
-            size = subprocess.run(["avr-size", "-A", str(d / "peer.o")], capture_output=True, text=True, check=True).stdout
-            sec = {ln.split()[0]: int(ln.split()[1]) for ln in size.splitlines() if ln.startswith(".") and len(ln.split()) >= 2}
+            size = subprocess.run(["avr-size", "-A", str(d / "peer.o")], capture_output=True, text=True,
+                                  check=True).stdout
+            sec = {ln.split()[0]: int(ln.split()[1]) for ln in size.splitlines()
+                   if ln.startswith(".") and len(ln.split()) >= 2}
             flash = sum(v for k, v in sec.items() if k.startswith((".text", ".rodata", ".progmem")))
             sram = sum(v for k, v in sec.items() if k.startswith((".data", ".bss")))
-            run = subprocess.run([str(harness), str(elf)], input=b"", capture_output=True, timeout=600)
-            m = re.search(rb"call \d+ cycles (\d+) stack (\d+)", run.stdout)
-            res[name][kind] = {"cycles": int(m.group(1)) if m else None, "stack_bytes": int(m.group(2)) if m else None,
+            calls = avr.run_harness(harness, elf)
+            cycles, stack = calls[0][:2] if calls else (None, None)
+            res[name][kind] = {"cycles": cycles, "stack_bytes": stack,
                                "flash_bytes": flash, "sram_bytes": sram}
     return res

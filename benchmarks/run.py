@@ -31,20 +31,19 @@ import time
 import timeit
 from pathlib import Path
 
+import fixed_point  # benchmarks/fixed_point.py (a script's folder is on its import path)
 import numpy as np
 
 from flyinghand_sym.codegen import avr
 from flyinghand_sym.codegen.c_export import kernel_function, library_files
 from flyinghand_sym.codegen.catalogue import entries
 from flyinghand_sym.codegen.generate import AVR_BUDGET, representative_vectors
-from flyinghand_sym.codegen.host import HOST_CFLAGS
-from flyinghand_sym.numeric.bridge import op_count, to_casadi
 from flyinghand_sym.fileio import write_tree
+from flyinghand_sym.numeric.bridge import op_count, to_casadi
 from flyinghand_sym.params import load_params
+from flyinghand_sym.testing.host import HOST_CFLAGS
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-import fixed_point  # noqa: E402  (benchmarks/fixed_point.py)
 
 BENCH_FUNCS = ["fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control", "fh_delta_forward_dynamics",
                "fh_quad_mixer", "fh_quad_allocate", "fh_quad_dynamics", "fh_uav_control", "fh_attitude_control",
@@ -104,7 +103,8 @@ def machine() -> dict:
                 break
     except OSError:
         pass
-    cc = subprocess.run([os.environ.get("CC", "gcc"), "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    cc = subprocess.run([os.environ.get("CC", "gcc"), "--version"], capture_output=True,
+                        text=True).stdout.splitlines()[0]
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "cc": cc,
             "date": datetime.date.today().isoformat()}
 
@@ -314,7 +314,8 @@ def generate_bench(repeats: int = 3) -> dict:
             env = dict(os.environ, FLYINGHAND_CACHE=str(Path(tmp) / "cache"))
             for out, folder in ((cold, "gen"), (warm, "gen_rerun")):
                 t0 = time.perf_counter()
-                subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "generate", "--out", str(Path(tmp) / folder)],
+                subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "generate", "--out",
+                                str(Path(tmp) / folder)],
                                check=True, capture_output=True, cwd=ROOT, env=env)
                 out.append(time.perf_counter() - t0)
     return {"cold_s": cold, "rerun_s": warm}
@@ -339,11 +340,14 @@ def sim_section(results: dict) -> str:
     what = ("ros2 (Rosenbrock-W, the grasp's fast velocities implicit; `sim/run.py`)" if method == "ros2"
             else "RK4")
     step_s = c.get("step_s", c.get("rk4_step_s"))
-    rows = [f"| compiled, {method} (warm, best of 5; cold incl. build and compile {c['cold_s']:.1f} s) | {c['wall_s']:.2f} | "
+    rows = [f"| compiled, {method} (warm, best of 5; cold incl. build and compile {c['cold_s']:.1f} s) | "
+            f"{c['wall_s']:.2f} | "
             f"{c['real_time_factor']:.1f}x |"]
     if rk4:
-        rows.append(f"| compiled, explicit RK4 at the step the friction needs ({rk4['steps_per_tick']} steps per tick) | "
-                    f"{rk4['wall_s']:.2f} | {rk4['real_time_factor']:.1f}x ({c['real_time_factor'] / rk4['real_time_factor']:.1f}x slower) |")
+        rows.append(f"| compiled, explicit RK4 at the step the friction needs ({rk4['steps_per_tick']} steps per tick) "
+                    "| "
+                    f"{rk4['wall_s']:.2f} | {rk4['real_time_factor']:.1f}x "
+                    f"({c['real_time_factor'] / rk4['real_time_factor']:.1f}x slower) |")
     rows += [f"| baseline, free flight 1..2 s | {sim['baseline_free_flight']['wall_s']:.2f} for 1 s | "
              f"{sim['baseline_free_flight']['real_time_factor']:.3f}x |",
              f"| baseline, grasp 8.0..8.2 s | {sim['baseline_grasp']['wall_s']:.2f} for 0.2 s | "
@@ -396,7 +400,6 @@ def main() -> None:
     results["census"] = op_census(params)
     results["census_split"] = census_split(params)
     print("mission simulation against solve_ivp + sympy.lambdify (about 15 s) ...", flush=True)
-    sys.path.insert(0, str(ROOT / "benchmarks"))
     from sim_baseline import sim_bench
     results["sim"] = sim_bench(params)
     print("peers: SymForce, sympy.printing.c, plain CasADi (a few minutes: SymForce's codegen) ...", flush=True)
@@ -421,7 +424,8 @@ def peer_rows(r: dict) -> tuple[str, str, str, str, str, str]:
     for name, v in host.items():
         ours = v["ours_ns"]
         sfv = v["symforce"]
-        sym = (f"{sfv['ops']} / {v['symforce_ns']:.1f} ({v['symforce_ns'] / ours:.2f}x); rel. diff {v['symforce_rel_diff']:.1e}"
+        sym = (f"{sfv['ops']} / {v['symforce_ns']:.1f} ({v['symforce_ns'] / ours:.2f}x); rel. diff "
+               f"{v['symforce_rel_diff']:.1e}"
                if "symforce_ns" in v else sfv.get("error", "-"))
         kern = f"{v['ours_kernel_ns']:.1f}" if "ours_kernel_ns" in v else "-"
         rows.append(f"| `{name}` | {r['python'][name]['ops'] if name in r['python'] else '-'} / {ours:.1f} | {kern} | "
@@ -469,8 +473,10 @@ def render(r: dict) -> str:
     for name in BENCH_FUNCS:
         ns = r["host_c_ns"][name]
         py = r["python"][name]
-        rows.append(f"| `{name}` | {py['ops']} | {ns:.0f} | {py['casadi_us'] * 1e3:.0f} ({py['casadi_us'] * 1e3 / ns:.0f}x) | "
-                    f"{py['lambdify_us'] * 1e3:.0f} ({py['lambdify_us'] * 1e3 / ns:.0f}x) | {py['lambdify_build_s']:.2f} |")
+        rows.append(f"| `{name}` | {py['ops']} | {ns:.0f} | {py['casadi_us'] * 1e3:.0f} "
+                    f"({py['casadi_us'] * 1e3 / ns:.0f}x) | "
+                    f"{py['lambdify_us'] * 1e3:.0f} ({py['lambdify_us'] * 1e3 / ns:.0f}x) | "
+                    f"{py['lambdify_build_s']:.2f} |")
     avr_rows = []
     a = r.get("avr", {})
     for name, v in a.items():
@@ -478,8 +484,10 @@ def render(r: dict) -> str:
             continue
         lf = v.get("cycles_libc_float")
         lf = f"{lf} ({v['cycles'] / lf:.2f}x)" if lf else "-"
-        avr_rows.append(f"| `{name}` | {v['ops']} | {v['cycles']} ({v['cycles'] / 16:.0f} us) | {lf} | {v['cycles_libm_trig']} "
-                        f"({v['cycles'] / v['cycles_libm_trig']:.2f}x) | {v['flash_bytes']} | {v['flash_bytes_libm_trig']} | "
+        avr_rows.append(f"| `{name}` | {v['ops']} | {v['cycles']} ({v['cycles'] / 16:.0f} us) | {lf} | "
+                        f"{v['cycles_libm_trig']} "
+                        f"({v['cycles'] / v['cycles_libm_trig']:.2f}x) | {v['flash_bytes']} | "
+                        f"{v['flash_bytes_libm_trig']} | "
                         f"{v['stack_bytes']} |")
     lib = a.get("_library", {})
     ctrl = a.get("fh_manipulator_control", {})

@@ -13,7 +13,8 @@ import sympy as sp
 from scipy.integrate import solve_ivp
 
 from flyinghand_sym.sim import run
-from flyinghand_sym.sim.plant import N_PARAM, PARAM, NumpyOps, assemble, subsystem_models
+from flyinghand_sym.sim.plant import N_PARAM, PARAM, assemble, subsystem_models
+from flyinghand_sym.testing.numpy_ops import NumpyOps
 
 
 def lambdified(sf):

@@ -39,7 +39,13 @@ def _room_path(room: str) -> str:
 
 def package_imports() -> list[tuple[str, str, str, int]]:
     """(importing file, its room, the imported room, line) for every import of the package by itself,
-    also those inside functions (read from the sources with ``ast``; nothing is imported)."""
+    also those inside functions (read from the sources with ``ast``; nothing is imported).
+
+    Returns
+    -------
+    list of (str, str, str, int)
+        One tuple per import.
+    """
     import ast
 
     out = []
@@ -65,7 +71,18 @@ def package_imports() -> list[tuple[str, str, str, int]]:
 def sources_of(*rooms: str) -> tuple[str, ...]:
     """The sources that decide what ``rooms`` compute: the rooms, every room they import, transitively,
     and the default parameters (paths under flyinghand_sym/, for ``source_digest``). Derived from the
-    imports themselves, so a new dependency is in the key the moment it is imported."""
+    imports themselves, so a new dependency is in the key the moment it is imported.
+
+    Parameters
+    ----------
+    *rooms : str
+        Rooms of the package (``codegen``, ``derive``).
+
+    Returns
+    -------
+    tuple of str
+        The paths.
+    """
     graph: dict[str, set] = {}
     for _, room, target, _ in package_imports():
         graph.setdefault(room, set()).add(target)
@@ -93,7 +110,13 @@ _WARNED: set = set()
 def cache_dir() -> Path | None:
     """The cache folder (``$FLYINGHAND_CACHE`` or ``~/.cache/flyinghand_sym``), or None when it cannot be
     used (a file there, no permission to create or write it): then every command runs uncached, with
-    one warning."""
+    one warning.
+
+    Returns
+    -------
+    Path or None
+        The folder.
+    """
     d = Path(os.environ.get("FLYINGHAND_CACHE", Path.home() / ".cache" / "flyinghand_sym"))
     try:
         d.mkdir(parents=True, exist_ok=True)
@@ -108,7 +131,18 @@ def cache_dir() -> Path | None:
 
 
 def source_digest(names: tuple = GENERATE_SOURCES) -> str:
-    """SHA-256 over the package sources ``names`` (files or folders under flyinghand_sym/)."""
+    """SHA-256 over the package sources ``names`` (files or folders under flyinghand_sym/).
+
+    Parameters
+    ----------
+    names : tuple of str
+        Paths under flyinghand_sym/ (``sources_of``).
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
     root = Path(str(resources.files("flyinghand_sym")))
     h = hashlib.sha256()
     for name in names:
@@ -132,7 +166,13 @@ def _cmd_version(cmd: list[str]) -> str:
 
 @cache
 def tool_versions() -> dict[str, str]:
-    """Versions of the tools that decide the results (read from package metadata, nothing imported)."""
+    """Versions of the tools that decide the results (read from package metadata, nothing imported).
+
+    Returns
+    -------
+    dict of str to str
+        flyinghand_sym, casadi, sympy (and the others that decide results) -> version.
+    """
     out = {}
     for name in ("flyinghand_sym", "casadi", "sympy"):
         try:
@@ -146,6 +186,22 @@ def tool_versions() -> dict[str, str]:
 
 
 def key(kind: str, params_digest: str, sources: tuple) -> str:
+    """The cache key of a command's result: its kind, the parameters' digest, the sources' digest and the tools.
+
+    Parameters
+    ----------
+    kind : str
+        The command (``generate``, ``derive``).
+    params_digest : str
+        ``Params.digest()``.
+    sources : tuple of str
+        The sources that decide the result (``sources_of``).
+
+    Returns
+    -------
+    str
+        The SHA-256 hex key.
+    """
     text = json.dumps({"kind": kind, "params": params_digest, "sources": source_digest(sources),
                        "tools": tool_versions()}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
@@ -184,7 +240,20 @@ def _problem(entry, kind: str, k: str) -> str:
 
 def load(kind: str, k: str) -> dict | None:
     """The stored files for key ``k``, or None: missing, unreadable, or failing its checks (schema, key,
-    relative paths inside the tree, the digest of its content), which is said in one warning line."""
+    relative paths inside the tree, the digest of its content), which is said in one warning line.
+
+    Parameters
+    ----------
+    kind : str
+        The command.
+    k : str
+        The key (``key``).
+
+    Returns
+    -------
+    dict or None
+        Relative path -> content.
+    """
     p = _path(kind, k)
     if p is None or not p.exists():
         return None
@@ -200,7 +269,17 @@ def load(kind: str, k: str) -> dict | None:
 
 
 def store(kind: str, k: str, files: dict) -> None:
-    """Store ``files`` under key ``k`` with its digest; a cache that cannot be written is a warning."""
+    """Store ``files`` under key ``k`` with its digest; a cache that cannot be written is a warning.
+
+    Parameters
+    ----------
+    kind : str
+        The command.
+    k : str
+        The key.
+    files : dict
+        Relative path -> content.
+    """
     p = _path(kind, k)
     if p is None:
         return

@@ -38,6 +38,7 @@ def _params(args) -> Params:
 
 
 class CheckFailed(FlyingHandError):
+    """A check failed (``--check``, ``--strict``): exit 1."""
     exit_code = 1
 
 
@@ -74,6 +75,14 @@ def _cached(kind: str, params: Params, sources: tuple, compute, no_cache: bool) 
 
 
 def cmd_generate(args) -> None:
+    """``flyinghand generate [--check]``: write (or check) generated/, the host C, the Arduino library and
+    MANIFEST.json (cached by the sources, the parameters and the tools).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (``build_parser``).
+    """
     from .cache import GENERATE_SOURCES
 
     t0 = time.perf_counter()
@@ -93,6 +102,13 @@ def cmd_generate(args) -> None:
 
 
 def cmd_derive(args) -> None:
+    """``flyinghand derive [--check]``: write (or check) derivations/ (cached like generate).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (``build_parser``).
+    """
     from .cache import DERIVE_SOURCES
 
     params = load_params(args.params)
@@ -102,7 +118,7 @@ def cmd_derive(args) -> None:
         from .numeric.workspace import require_workspace
 
         require_workspace(params)
-        return derivation_files()
+        return derivation_files(params)
 
     # keyed by the parameters too: a file never seen before is checked (workspace) before anything is served
     files = _cached("derive", params, DERIVE_SOURCES, compute, args.no_cache)
@@ -117,17 +133,6 @@ def _manifest_hash(root: Path) -> str | None:
         return None
 
 
-def verify_all(params: Params) -> dict:
-    """Every subsystem's verification (the same results for verify and report)."""
-    from .verify.attitude import verify_attitude
-    from .verify.gripper import verify_gripper
-    from .verify.manipulator import verify_manipulator
-    from .verify.uav import verify_uav
-
-    return {"uav": verify_uav(params, progress=_say), "attitude": verify_attitude(params, progress=_say),
-            "manipulator": verify_manipulator(params, progress=_say), "gripper": verify_gripper(params, progress=_say)}
-
-
 def _conclude(res: dict, strict: bool, wrote: str) -> None:
     """Say the verdict; a failing one names its criteria, and with ``strict`` exits 1."""
     verdict = "pass" if all(r["verdict"] == "pass" for r in res.values()) else "fail"
@@ -140,10 +145,19 @@ def _conclude(res: dict, strict: bool, wrote: str) -> None:
 
 
 def cmd_verify(args) -> None:
+    """``flyinghand verify --json FILE [--report DIR]``: every loop's verification to FILE, FILE.md and its
+    plots (and the passivity check report); with --strict a failing verdict exits 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (``build_parser``).
+    """
+    from .verify import verify_all
     from .verify.report import write_report, write_verification
 
     params = _params(args)
-    res = verify_all(params)
+    res = verify_all(params, progress=_say)
     manifest = _manifest_hash(Path(args.generated))
     paths = write_verification(params, res, Path(args.json), manifest)
     wrote = f"wrote {', '.join(str(p) for p in paths[-2:])} and {len(paths) - 2} plots"
@@ -154,22 +168,37 @@ def cmd_verify(args) -> None:
 
 
 def cmd_report(args) -> None:
+    """``flyinghand report --out DIR``: the passivity check report (HTML, Markdown with PNGs, JSON).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (``build_parser``).
+    """
+    from .verify import verify_all
     from .verify.report import write_report
 
     params = _params(args)
-    res = verify_all(params)
+    res = verify_all(params, progress=_say)
     paths = write_report(params, res, Path(args.out), _manifest_hash(Path(args.generated)))
     record_tree(Path(args.out), paths, "report")
     _conclude(res, args.strict, f"wrote {args.out}/report.html, report.md, report.json and {len(paths) - 3} plots")
 
 
 def cmd_arduino(args) -> None:
+    """``flyinghand arduino --json FILE``: build the Arduino library, its bench and the example sketches, run
+    them in simavr, write the figures.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (``build_parser``).
+    """
     import tempfile
 
     from .codegen import avr
-    from .codegen.arduino import arduino_files
-    from .codegen.generate import avr_figures
-    from .fileio import write_atomic, write_tree
+    from .codegen.generate import arduino_figures
+    from .fileio import write_atomic
 
     params = _params(args)
     avr.require_tools(sketch=True)
@@ -178,21 +207,7 @@ def cmd_arduino(args) -> None:
     theirs = set(foreign_files(Path(args.build_dir))) if args.build_dir else set()
     with tempfile.TemporaryDirectory(prefix="fh_arduino_") as tmp:
         build = Path(args.build_dir) if args.build_dir else Path(tmp)
-        _say("building the Arduino library (-Werror) and the bench firmware; running every function in simavr")
-        figs = avr_figures(params, build / "bench")
-        _say("building the example sketch against the Arduino core and running it in simavr (2 s simulated)")
-        lib = build / "sketch" / "FlyingHand"
-        write_tree(lib, arduino_files(params))
-        elf = avr.build_sketch(lib, build / "sketch")
-        flash, sram = avr.firmware_size(elf)
-        out = avr.run_sketch(elf, avr.build_harness(build / "bench"), 2.0, {0: 2500, 1: 2500, 2: 2500})
-        figs["sketch"] = {"name": "ManipulatorImpedance", "flash_bytes": flash, "sram_bytes": sram,
-                          "serial_output": out.strip().splitlines()}
-        g_elf = avr.build_sketch(lib, build / "sketch_gripper", "GripperImpedance")
-        g_flash, g_sram = avr.firmware_size(g_elf)
-        g_out = avr.run_sketch(g_elf, avr.build_harness(build / "bench"), 1.0, {3: 2000})
-        figs["gripper_sketch"] = {"name": "GripperImpedance", "flash_bytes": g_flash, "sram_bytes": g_sram,
-                                  "serial_output": g_out.strip().splitlines()}
+        figs = arduino_figures(params, build, _say)
         if args.build_dir:
             record_tree(build, [p for p in build.rglob("*") if p.is_file() and p.name != ".flyinghand-owned.json"
                                 and p.relative_to(build).as_posix() not in theirs], "arduino")
@@ -203,19 +218,33 @@ def cmd_arduino(args) -> None:
     f = figs["functions"]["fh_manipulator_control"]
     _say(f"fh_manipulator_control: {f['cycles_max']} cycles ({f['us_per_call_at_16MHz']} us), "
          f"library {figs['library_flash_bytes']} B flash / {figs['library_sram_bytes']} B SRAM; "
-         f"sketch {flash} B flash / {sram} B SRAM; wrote {args.json}")
+         f"sketch {figs['sketch']['flash_bytes']} B flash / {figs['sketch']['sram_bytes']} B SRAM; wrote {args.json}")
 
 
 def cmd_simulate(args) -> None:
+    """``flyinghand simulate``: fly the mission, write the time series, events, summary and plots; a diverged
+    run exits 4 with what was computed kept.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (``build_parser``).
+    """
     from .sim.mission import load_mission
     from .sim.output import summary, write_outputs
-    from .sim.run import SimulationDiverged, _progress_bar, preflight, simulate
+    from .sim.run import SimulationDiverged, _progress_bar, simulate
 
     p = _params(args)
     m = load_mission(args.mission)
-    preflight(p, m)
-    _say(f"simulate {m.source}: {m.duration:g} s")
-    res = simulate(p, m, progress=None if args.quiet else _progress_bar())
+    bar, said = (None if args.quiet else _progress_bar()), []
+
+    def progress(t, total, state):
+        if not said:  # the mission passed its pre-flight checks: say what runs
+            said.append(_say(f"simulate {m.source}: {m.duration:g} s"))
+        if bar is not None:
+            bar(t, total, state)
+
+    res = simulate(p, m, progress=progress)
     record_tree(Path(args.out), write_outputs(res, Path(args.out)), "simulate")
     s = summary(res)
     ev = s["events_vs_paper"]
@@ -228,6 +257,14 @@ def cmd_simulate(args) -> None:
 
 
 def cmd_all(args) -> None:
+    """``flyinghand all``: derive, generate, arduino, verify (with the report) and simulate with the default
+    outputs.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (``build_parser``).
+    """
     for name, fn, extra in (("derive", cmd_derive, {"out": "derivations", "check": False, "no_cache": False}),
                             ("generate", cmd_generate, {"out": "generated", "check": False, "no_cache": False}),
                             ("arduino", cmd_arduino, {"json": str(Path(args.reports) / "arduino.json"),
@@ -242,6 +279,13 @@ def cmd_all(args) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser: one subcommand per job, each with ``--params`` and its outputs.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The parser.
+    """
     ap = argparse.ArgumentParser(prog="flyinghand", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
 
@@ -331,6 +375,19 @@ def _claim_outputs(args) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (``sys.argv[1:]`` by default).
+
+    Returns
+    -------
+    int
+        The exit status: 0 done, 1 a check failed, 2 bad input, 3 a tool missing or failing, 4 the
+        simulation diverged (one line on stderr for each).
+    """
     args = build_parser().parse_args(argv)
     try:
         for name, kind in _OUTPUTS.items():

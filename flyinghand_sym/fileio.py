@@ -26,7 +26,18 @@ class OutputError(FlyingHandError):
 
 
 def owned_files(root: Path) -> set[str] | None:
-    """The files recorded in ``root``'s ownership list, or None if it has none (or it is unreadable)."""
+    """The files recorded in ``root``'s ownership list, or None if it has none (or it is unreadable).
+
+    Parameters
+    ----------
+    root : Path
+        A folder.
+
+    Returns
+    -------
+    set of str or None
+        Relative POSIX paths.
+    """
     try:
         data = json.loads((Path(root) / OWNED).read_text())
     except (OSError, ValueError, UnicodeDecodeError):
@@ -38,14 +49,38 @@ def owned_files(root: Path) -> set[str] | None:
 
 
 def ownership_text(command: str, files) -> str:
-    """The content of ``OWNED`` for the files (relative paths) a command writes."""
+    """The content of ``OWNED`` for the files (relative paths) a command writes.
+
+    Parameters
+    ----------
+    command : str
+        The command that wrote them.
+    files : iterable of str
+        Relative paths.
+
+    Returns
+    -------
+    str
+        JSON.
+    """
     return json.dumps({"written_by": f"flyinghand {command}",
                        "note": "the files flyinghand wrote in this folder; it removes only these. Do not edit.",
                        "files": sorted(set(files) - {OWNED})}, indent=1) + "\n"
 
 
 def safe_relative(rel: str) -> bool:
-    """True for a relative POSIX path that stays inside its tree (no '..', not absolute, no empty part)."""
+    """True for a relative POSIX path that stays inside its tree (no '..', not absolute, no empty part).
+
+    Parameters
+    ----------
+    rel : str
+        A path.
+
+    Returns
+    -------
+    bool
+        Whether it may be written under a tree.
+    """
     if not isinstance(rel, str) or not rel or rel.startswith("/") or "\\" in rel or "\0" in rel:
         return False
     parts = rel.split("/")
@@ -53,7 +88,18 @@ def safe_relative(rel: str) -> bool:
 
 
 def foreign_files(root: Path) -> list[str]:
-    """Files under ``root`` that its ownership list does not name (all of them if it has none)."""
+    """Files under ``root`` that its ownership list does not name (all of them if it has none).
+
+    Parameters
+    ----------
+    root : Path
+        A folder.
+
+    Returns
+    -------
+    list of str
+        Relative POSIX paths, sorted.
+    """
     root = Path(root)
     if not root.is_dir():
         return []
@@ -68,8 +114,18 @@ def foreign_files(root: Path) -> list[str]:
 
 
 def claim_tree(root: Path, flag: str, force: bool = False) -> None:
-    """Refuse, before any work, an existing folder ``root`` that holds files this toolkit did not write
-    there, unless ``force`` (then they are kept, never removed)."""
+    """Refuse, before any work, an existing folder ``root`` that holds files this toolkit did not write there,
+    unless ``force`` (then they are kept, never removed).
+
+    Parameters
+    ----------
+    root : Path
+        The output folder.
+    flag : str
+        The option that named it, for the error line.
+    force : bool, default False
+        Write beside foreign files.
+    """
     foreign = foreign_files(root)
     if foreign and not force:
         shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
@@ -78,7 +134,15 @@ def claim_tree(root: Path, flag: str, force: bool = False) -> None:
 
 
 def write_atomic(path: Path, text: str | bytes) -> None:
-    """Write ``path`` through a temporary file and a rename: never a half-written file."""
+    """Write ``path`` through a temporary file and a rename: never a half-written file.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    text : str or bytes
+        Its content (str as UTF-8).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     data = text.encode() if isinstance(text, str) else text
@@ -99,6 +163,22 @@ def write_tree(root: Path, files: dict[str, str | bytes], prune: bool = False, c
     Content is fully computed before this is called, so a failure upstream writes nothing. The tree's
     ownership list (``OWNED``) is written last. With ``prune`` the files an earlier run recorded there that
     are not in ``files`` are removed (a renamed function leaves no stale file behind); nothing else is.
+
+    Parameters
+    ----------
+    root : Path
+        The folder.
+    files : dict of str to str or bytes
+        Relative path -> content.
+    prune : bool, default False
+        Remove the files an earlier run recorded that are not in ``files``.
+    command : str
+        The command recorded as the writer.
+
+    Returns
+    -------
+    list of str
+        The relative paths written (changed or new).
     """
     root = Path(root)
     for rel in files:
@@ -125,7 +205,20 @@ def write_tree(root: Path, files: dict[str, str | bytes], prune: bool = False, c
 
 
 def stale_files(root: Path, files: dict[str, str | bytes]) -> list[tuple[str, str]]:
-    """(relative path, one-line reason) for every file under ``root`` that differs from ``files``."""
+    """(relative path, one-line reason) for every file under ``root`` that differs from ``files``.
+
+    Parameters
+    ----------
+    root : Path
+        The folder.
+    files : dict of str to str or bytes
+        What it should hold.
+
+    Returns
+    -------
+    list of (str, str)
+        Empty when the tree is current.
+    """
     root = Path(root)
     out = []
     for rel, text in sorted(files.items()):
@@ -156,7 +249,19 @@ OUTPUT_SUFFIXES = (".png", ".gif", ".mp4", ".csv", ".npz", ".json", ".md", ".htm
 
 def refuse_folders_at(flag: str, paths, root: Path | None = None, prefix: str = "") -> None:
     """Refuse, before any work, a folder where an output file goes: each of ``paths``, and under ``root``
-    every folder named like an output (``prefix`` + a name with an output suffix)."""
+    every folder named like an output (``prefix`` + a name with an output suffix).
+
+    Parameters
+    ----------
+    flag : str
+        The option, for the error line.
+    paths : iterable of Path
+        Output files.
+    root : Path, optional
+        An output folder.
+    prefix : str
+        The outputs' name prefix there.
+    """
     for p in paths:
         if Path(p).is_dir():
             raise OutputError(f"{flag}: {p} is a folder where an output file goes")
@@ -167,7 +272,17 @@ def refuse_folders_at(flag: str, paths, root: Path | None = None, prefix: str = 
 
 
 def record_tree(root: Path, paths, command: str) -> None:
-    """Add the files ``paths`` (under ``root``) to the tree's ownership list, written atomically."""
+    """Add the files ``paths`` (under ``root``) to the tree's ownership list, written atomically.
+
+    Parameters
+    ----------
+    root : Path
+        The folder.
+    paths : iterable of Path
+        Files written under it.
+    command : str
+        The command that wrote them.
+    """
     root = Path(root)
     mine = owned_files(root) or set()
     mine |= {Path(p).resolve().relative_to(root.resolve()).as_posix() for p in paths}

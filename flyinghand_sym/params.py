@@ -47,11 +47,18 @@ def _p(unit: str, kind: str = "positive", doc: str = "", lo: float | None = None
 
 @dataclass(frozen=True)
 class EnvironmentParams:
+    """The ``[environment]`` table of a parameter file: gravity. Each field's unit and meaning are in its
+    metadata (``dataclasses.fields``) and in ``data/default.toml``.
+    """
     gravity: float = _p("m/s^2", doc="gravitational acceleration, +z of F_i (z down)")
 
 
 @dataclass(frozen=True)
 class QuadrotorParams:
+    """The ``[quadrotor]`` table of a parameter file: mass, inertia, arm length, rotor limits, tilt limit and
+    the controllers' rates. Each field's unit and meaning are in its metadata (``dataclasses.fields``) and
+    in ``data/default.toml``.
+    """
     mass: float = _p("kg", doc="m_uav")
     inertia: tuple = _p("kg*m^2", "positive_vec", typ=tuple, length=3, doc="diagonal of J_uav in F_b")
     arm_length: float = _p("m", doc="d: c.g. to rotor centre")
@@ -69,6 +76,10 @@ class QuadrotorParams:
 
 @dataclass(frozen=True)
 class DeltaParams:
+    """The ``[manipulator]`` table of a parameter file: the delta's geometry, joint stops, lumped mass, motor
+    torque and home point. Each field's unit and meaning are in its metadata (``dataclasses.fields``) and in
+    ``data/default.toml``.
+    """
     base_radius: float = _p("m", doc="R: base joint circle radius")
     effector_radius: float = _p("m", doc="r: effector joint circle radius")
     upper_arm: float = _p("m", doc="L_u: upper arm length")
@@ -83,12 +94,18 @@ class DeltaParams:
 
 @dataclass(frozen=True)
 class MountParams:
+    """The ``[mount]`` table of a parameter file: where and how the manipulator sits on the UAV. Each field's
+    unit and meaning are in its metadata (``dataclasses.fields``) and in ``data/default.toml``.
+    """
     rpy_m_b: tuple = _p("rad", "any", typ=tuple, length=3, doc="roll, pitch, yaw of F_m w.r.t. F_b (R_m_b = Rz Ry Rx)")
     p_m_b: tuple = _p("m", "any", typ=tuple, length=3, doc="position of the F_m origin in F_b")
 
 
 @dataclass(frozen=True)
 class ContactParams:
+    """The ``[contact]`` table of a parameter file: the Hunt-Crossley law and the friction of the contacts.
+    Each field's unit and meaning are in its metadata (``dataclasses.fields``) and in ``data/default.toml``.
+    """
     stiffness: float = _p("N/m^n", doc="Hunt-Crossley k")
     exponent: float = _p("-", "range", lo=1.0, hi=3.0, doc="Hunt-Crossley n")
     damping: float = _p("s/m", "nonneg", doc="Hunt-Crossley lambda")
@@ -98,6 +115,9 @@ class ContactParams:
 
 @dataclass(frozen=True)
 class GripperParams:
+    """The ``[gripper]`` table of a parameter file: fingers, tendon, springs, motor and the closing tension.
+    Each field's unit and meaning are in its metadata (``dataclasses.fields``) and in ``data/default.toml``.
+    """
     finger_base_radius: float = _p("m", doc="radius of the finger bases on the palm")
     proximal_length: float = _p("m", doc="proximal phalanx length")
     distal_length: float = _p("m", doc="distal phalanx length")
@@ -117,22 +137,33 @@ class GripperParams:
 
 @dataclass(frozen=True)
 class ObjectParams:
+    """The ``[object]`` table of a parameter file: the sphere on the wall and its clip. Each field's unit and
+    meaning are in its metadata (``dataclasses.fields``) and in ``data/default.toml``.
+    """
     radius: float = _p("m", doc="object radius (sphere)")
     release_force: float = _p("N", doc="pull at which the wall's holder lets the object go")
-    wall_normal_i: tuple = _p("-", "any", typ=tuple, length=3, doc="unit normal of the wall, pointing away from it, in F_i")
-    position_i: tuple = _p("m", "any", typ=tuple, length=3, doc="object centre on the wall, in F_i (it touches the wall)")
+    wall_normal_i: tuple = _p("-", "any", typ=tuple, length=3,
+                              doc="unit normal of the wall, pointing away from it, in F_i")
+    position_i: tuple = _p("m", "any", typ=tuple, length=3,
+                           doc="object centre on the wall, in F_i (it touches the wall)")
     holder_stiffness: float = _p("N/m", doc="stiffness of the wall's holder until it lets go")
     holder_damping: float = _p("N*s/m", "nonneg", doc="damping of the wall's holder")
 
 
 @dataclass(frozen=True)
 class StatesParams:
+    """The ``[states]`` table of a parameter file: the hybrid states' guards. Each field's unit and meaning are
+    in its metadata (``dataclasses.fields``) and in ``data/default.toml``.
+    """
     dock_on_force: float = _p("N", doc="contact force entering the dock state")
     dock_off_force: float = _p("N", doc="contact force below which contact is lost")
 
 
 @dataclass(frozen=True)
 class PayloadParams:
+    """The ``[payload]`` table of a parameter file: the gripper's and the object's masses. Each field's unit
+    and meaning are in its metadata (``dataclasses.fields``) and in ``data/default.toml``.
+    """
     gripper_mass: float = _p("kg", "nonneg", doc="gripper mass carried by the end effector")
     object_mass: float = _p("kg", "nonneg", doc="object mass once attached")
 
@@ -141,12 +172,16 @@ class PayloadParams:
 class LoopGains:
     # bounded where the verification's numerics (poles, LMIs, the sampled-loop limit) still hold: far
     # beyond, 1e20 rad/s or 1e-20, they broke down with a traceback instead of a verdict
+    """One loop's design: natural frequency (rad/s) and damping ratio (-); K = m w^2, D = 2 z m w (paper (13))."""
     natural_frequency: float = _p("rad/s", "range", lo=1e-3, hi=1e5, doc="closed-loop natural frequency w")
     damping_ratio: float = _p("-", "range", lo=1e-3, hi=1e3, doc="closed-loop damping ratio z")
 
 
 @dataclass(frozen=True)
 class GainsParams:
+    """The ``[gains]`` table of a parameter file: the design of each loop. Each field's unit and meaning are in
+    its metadata (``dataclasses.fields``) and in ``data/default.toml``.
+    """
     manipulator: LoopGains
     gripper: LoopGains
     uav: LoopGains
@@ -155,6 +190,9 @@ class GainsParams:
 
 @dataclass(frozen=True)
 class FirmwareParams:
+    """The ``[firmware]`` table of a parameter file: the Arduino's loop rate and CPU clock. Each field's unit
+    and meaning are in its metadata (``dataclasses.fields``) and in ``data/default.toml``.
+    """
     loop_rate: float = _p("Hz", "range", lo=1.0, hi=1e4, doc="manipulator/gripper loop rate on the Arduino")
     # simavr takes the clock as a 32-bit integer; an AVR runs at 1 .. 32 MHz
     cpu_frequency: float = _p("Hz", "range", lo=1e5, hi=1e9, doc="AVR clock")
@@ -163,6 +201,9 @@ class FirmwareParams:
 @dataclass(frozen=True)
 class VerifyParams:
     # the upper bounds keep a verification within about a minute each (3 ms a point, 50 ms a step here)
+    """The ``[verify]`` table of a parameter file: the verification's requirements and sweeps. Each field's
+    unit and meaning are in its metadata (``dataclasses.fields``) and in ``data/default.toml``.
+    """
     workspace_samples: int = _p("-", "int_min", lo=4, hi=20000, typ=int, doc="points of the workspace sweep")
     payload_steps: int = _p("-", "int_min", lo=2, hi=1001, typ=int, doc="steps of the payload sweep")
     max_payload: float = _p("kg", doc="top of the payload sweep")
@@ -181,6 +222,7 @@ class VerifyParams:
 
 @dataclass(frozen=True)
 class Params:
+    """A whole, validated parameter set (SI units), one field per table; ``source`` says where it came from."""
     environment: EnvironmentParams
     quadrotor: QuadrotorParams
     manipulator: DeltaParams
@@ -218,14 +260,16 @@ def _leaf_value(key: str, raw: Any, unit: str) -> Any:
     the toolkit converts nothing, so 0.1 with unit "mm" would otherwise be read as 0.1 m."""
     if isinstance(raw, dict):
         if "value" not in raw:
-            raise ParameterError(f"{key}: missing key 'value' in its table (give e.g. {key.split('.')[-1]} = {{ value = ..., unit = \"...\" }})")
+            raise ParameterError(f"{key}: missing key 'value' in its table (give e.g. {key.split('.')[-1]} = "
+                                 f"{{ value = ..., unit = \"...\" }})")
         extra = [k for k in raw if k not in _LEAF_KEYS]
         if extra:
-            raise ParameterError(f"{key}: unknown key '{shown(extra[0])}' in its table; allowed: {', '.join(_LEAF_KEYS)}")
+            raise ParameterError(f"{key}: unknown key '{shown(extra[0])}' in its table; allowed: "
+                                 f"{', '.join(_LEAF_KEYS)}")
         given = raw.get("unit")
         if given is not None and str(given).replace(" ", "") != unit.replace(" ", ""):
-            raise ParameterError(f"{key}: unit {_fmt(given)} given, but this key is in {unit} (give the value in {unit}; "
-                                 f"units are not converted)")
+            raise ParameterError(f"{key}: unit {_fmt(given)} given, but this key is in {unit} (give the value in "
+                                 f"{unit}; units are not converted)")
         return raw["value"]
     return raw
 
@@ -238,7 +282,22 @@ def _in_float_range(v: float) -> bool:
 
 
 def check_field(key: str, f: dataclasses.Field, v: Any) -> Any:
-    """One value against its schema field (type, finiteness, sign or range); ParameterError naming ``key``."""
+    """One value against its schema field (type, finiteness, sign or range); ParameterError naming ``key``.
+
+    Parameters
+    ----------
+    key : str
+        The dotted key, named in the error.
+    f : dataclasses.Field
+        The schema field (unit, kind, type, bounds in its metadata).
+    v : object
+        The value read.
+
+    Returns
+    -------
+    object
+        The value as the field's type (a tuple for a list).
+    """
     md = f.metadata
     unit, kind, typ = md["unit"], md["kind"], md["typ"]
     if typ is tuple:
@@ -321,8 +380,8 @@ def _merge(base: dict, over: dict) -> dict:
 def _cross_checks(p: Params) -> None:
     q = p.quadrotor
     if q.min_rotor_thrust >= q.max_rotor_thrust:
-        raise ParameterError(f"quadrotor.min_rotor_thrust = {q.min_rotor_thrust}: must be < quadrotor.max_rotor_thrust = "
-                             f"{q.max_rotor_thrust} (N)")
+        raise ParameterError(f"quadrotor.min_rotor_thrust = {q.min_rotor_thrust}: must be < "
+                             f"quadrotor.max_rotor_thrust = {q.max_rotor_thrust} (N)")
     s = p.states
     if s.dock_off_force >= s.dock_on_force:
         raise ParameterError(f"states.dock_off_force = {s.dock_off_force}: must be < states.dock_on_force = "
@@ -332,11 +391,13 @@ def _cross_checks(p: Params) -> None:
         raise ParameterError(f"object.wall_normal_i = {list(n)}: must be a unit vector (-)")
     d = p.manipulator
     if d.theta_min >= d.theta_max:
-        raise ParameterError(f"manipulator.theta_min = {d.theta_min}: must be < manipulator.theta_max = {d.theta_max} (rad)")
+        raise ParameterError(f"manipulator.theta_min = {d.theta_min}: must be < "
+                             f"manipulator.theta_max = {d.theta_max} (rad)")
     f = p.firmware
     if f.loop_rate > f.cpu_frequency / 1000:
         raise ParameterError(
-            f"firmware.loop_rate = {f.loop_rate:g}: must be <= firmware.cpu_frequency / 1000 = {f.cpu_frequency / 1000:g} "
+            f"firmware.loop_rate = {f.loop_rate:g}: must be <= firmware.cpu_frequency / 1000 = "
+            f"{f.cpu_frequency / 1000:g} "
             "(Hz; a control step takes well over 1,000 cycles)")
     if p.verify.max_payload < (p.payload.gripper_mass + p.payload.object_mass) * (1 - 1e-12):
         raise ParameterError(
@@ -345,11 +406,31 @@ def _cross_checks(p: Params) -> None:
 
 
 def default_toml_text() -> str:
+    """The text of the default parameters, ``data/default.toml``.
+
+    Returns
+    -------
+    str
+        TOML.
+    """
     return resources.files("flyinghand_sym").joinpath("data/default.toml").read_text()
 
 
 def params_from_dict(data: dict, source: str = "<dict>") -> Params:
-    """Validate a complete nested dict (plain values or {value, unit, source} tables) into Params."""
+    """Validate a complete nested dict (plain values or {value, unit, source} tables) into Params.
+
+    Parameters
+    ----------
+    data : dict
+        Every table and key of ``default.toml``.
+    source : str, default "<dict>"
+        Where it came from (reports quote it).
+
+    Returns
+    -------
+    Params
+        Validated, in SI units.
+    """
     data = {k: v for k, v in data.items() if k != "base"}
     p = _build(Params, data, "")
     p = dataclasses.replace(p, source=source)
@@ -362,7 +443,24 @@ INPUT_LIMIT = 1 << 20  # bytes: a parameter or mission file is kilobytes
 
 def read_input_text(path: Path, what: str, error: type, limit: int = INPUT_LIMIT) -> str:
     """The UTF-8 text of the regular file ``path``, at most ``limit`` bytes; anything else (missing, a
-    folder, a FIFO or device, too large, not UTF-8) raises ``error`` with one line naming ``what``."""
+    folder, a FIFO or device, too large, not UTF-8) raises ``error`` with one line naming ``what``.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    what : str
+        How the error line names it (``--params``).
+    error : type
+        The FlyingHandError subclass to raise.
+    limit : int
+        The largest size accepted (bytes).
+
+    Returns
+    -------
+    str
+        The file's text.
+    """
     path = Path(path)
     try:
         st = path.stat()
@@ -388,7 +486,20 @@ def read_input_text(path: Path, what: str, error: type, limit: int = INPUT_LIMIT
 
 
 def shown(value, limit: int = 80) -> str:
-    """``value`` as an error line quotes it: its text cut to ``limit`` characters, the length said."""
+    """``value`` as an error line quotes it: its text cut to ``limit`` characters, the length said.
+
+    Parameters
+    ----------
+    value : object
+        The value.
+    limit : int, default 80
+        The most characters quoted.
+
+    Returns
+    -------
+    str
+        The text to quote.
+    """
     text = value if isinstance(value, str) else str(value)
     if len(text) <= limit:
         return text
@@ -402,6 +513,16 @@ def load_params(path: str | Path | None = None) -> Params:
     ------
     ParameterError
         One line naming the key, the value, what is allowed and the unit.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A TOML file overriding any of the defaults' keys.
+
+    Returns
+    -------
+    Params
+        Validated, in SI units.
     """
     defaults = tomllib.loads(default_toml_text())
     if path is None:
@@ -421,7 +542,13 @@ def load_params(path: str | Path | None = None) -> Params:
 
 
 def scalar_keys() -> list[str]:
-    """Every scalar (number) key of the defaults, dotted (``quadrotor.mass``), in file order."""
+    """Every scalar (number) key of the defaults, dotted (``quadrotor.mass``), in file order.
+
+    Returns
+    -------
+    list of str
+        The keys.
+    """
     out: list[str] = []
 
     def walk(table: dict, prefix: str) -> None:
@@ -437,7 +564,20 @@ def scalar_keys() -> list[str]:
 
 def scaled_params_text(key: str, factor: float) -> str:
     """A parameter file (TOML text) setting the scalar ``key`` to its default times ``factor`` (an
-    integer key rounded down, at least 0); the extreme-value sweeps are made of these."""
+    integer key rounded down, at least 0); the extreme-value sweeps are made of these.
+
+    Parameters
+    ----------
+    key : str
+        A dotted scalar key.
+    factor : float
+        The factor (-).
+
+    Returns
+    -------
+    str
+        TOML setting that one key.
+    """
     table = tomllib.loads(default_toml_text())
     *path, name = key.split(".")
     for part in path:

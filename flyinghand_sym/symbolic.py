@@ -15,8 +15,10 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
+from .status import KinStatus
+
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-ANGLE_DOMAIN_STATUS = 3
+ANGLE_DOMAIN_STATUS = KinStatus.ANGLE_DOMAIN.value
 
 
 @dataclass(frozen=True)
@@ -38,6 +40,9 @@ class Port:
 
 @dataclass(frozen=True)
 class SymbolicFunction:
+    """A model or a law as SymPy: named input and output ports, the intermediate chain that shares
+    subexpressions, the paper's reference, and the status codes and angle domain the C API documents.
+    """
     name: str
     inputs: tuple[Port, ...]
     outputs: tuple[Port, ...]
@@ -112,7 +117,7 @@ class Chain:
                 out[i, j] = self.let(f"{name}{suffix}", m[i, j])
         return out
 
-    def extend(self, other: "Chain") -> None:
+    def extend(self, other: Chain) -> None:
         self.items.extend(other.items)
 
     def as_tuple(self) -> tuple:

@@ -13,7 +13,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .control.impedance import design_gains
+from .control import impedance
+from .control.impedance import design_gains, loop_rate
 from .fileio import write_atomic
 from .params import LoopGains, Params, load_params
 from .verify.figures import loop_plots
@@ -30,22 +31,45 @@ def _check_loop(loop: str) -> None:
 
 
 def loop_mass(params: Params, loop: str) -> tuple[float, str, float]:
-    """(mass or inertia of the loop, its unit, the implementation rate in Hz); the attitude loop is its
-    pitch axis (the one the manipulator loads)."""
+    """The mass (or inertia) of a loop, its unit and the rate its controller runs at.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    loop : {"manipulator", "uav", "attitude", "gripper"}
+        The loop; the attitude loop is its pitch axis (the one the manipulator loads).
+
+    Returns
+    -------
+    (float, str, float)
+        m (kg) or J (kg*m^2), the unit, the rate (Hz).
+    """
     _check_loop(loop)
-    if loop == "manipulator":
-        return params.manipulator.mass, "kg", params.firmware.loop_rate
-    if loop == "uav":
-        return params.quadrotor.mass, "kg", params.quadrotor.control_rate
     if loop == "attitude":
-        return params.quadrotor.inertia[1], "kg*m^2", params.quadrotor.attitude_rate
-    return params.gripper.actuator_mass, "kg", params.firmware.loop_rate
+        return params.quadrotor.inertia[1], "kg*m^2", loop_rate(params, loop)
+    return impedance.loop_mass(params, loop), "kg", loop_rate(params, loop)
 
 
 def avr_budget(params: Params, loop: str, manifest: Path = MANIFEST) -> dict | None:
     """Cycles of the loop's controller on the ATmega2560 (measured in simavr, generated/MANIFEST.json)
     against the period of the firmware's loop rate. The gains are runtime inputs of the generated
-    function, so its cycle count does not depend on them. None for loops that do not run on the AVR."""
+    function, so its cycle count does not depend on them. None for loops that do not run on the AVR.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    loop : str
+        The loop.
+    manifest : Path
+        ``generated/MANIFEST.json``.
+
+    Returns
+    -------
+    dict or None
+        function, cycles, us_per_call, cycles_per_period, period_us, utilisation, fastest_rate_hz.
+    """
     fn = AVR_FUNCTION.get(loop)
     if fn is None:
         return None
@@ -62,10 +86,32 @@ def avr_budget(params: Params, loop: str, manifest: Path = MANIFEST) -> dict | N
 
 def design(params: Params, loop: str, natural_frequency: float, damping_ratio: float) -> dict:
     """Everything a designer looks at for one choice of (w, z) of ``loop``; raises ParameterError for
-    a non-positive w or z (the same checks as the parameter files)."""
+    a non-positive w or z (the same checks as the parameter files).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    loop : {"manipulator", "uav", "attitude", "gripper"}
+        The loop.
+    natural_frequency : float
+        w (rad/s).
+    damping_ratio : float
+        z (-).
+
+    Returns
+    -------
+    dict
+        The loop's analysis (``verify.loop.analyse_loop``'s keys), the gains, the AVR budget and the
+        figures (PNG bytes).
+
+    References
+    ----------
+    Paper (13).
+    """
     m, unit, rate = loop_mass(params, loop)
     gains = design_gains(m, _loop_gains(natural_frequency, damping_ratio))
-    res = analyse_loop(m, [gains.stiffness], [gains.damping], 1.0 / rate, rate)
+    res = analyse_loop(m, [gains.stiffness], [gains.damping], 1.0 / rate, rate).as_dict()
     res.update({"loop": loop, "mass_kg": m, "mass_unit": unit, "natural_frequency_rad_s": natural_frequency,
                 "damping_ratio_design": damping_ratio, "stiffness": gains.stiffness, "damping": gains.damping,
                 "avr": avr_budget(params, loop)})
@@ -85,14 +131,27 @@ def _loop_gains(w: float, z: float) -> LoopGains:
 
 
 def summary(res: dict) -> str:
-    """The design as a Markdown table (numbers with units)."""
+    """The design as a Markdown table (numbers with units).
+
+    Parameters
+    ----------
+    res : dict
+        ``design``'s result.
+
+    Returns
+    -------
+    str
+        Markdown.
+    """
     d = res["discrete"]
     k_unit, d_unit = (("N*m/rad", "N*m*s/rad") if res["loop"] == "attitude" else ("N/m", "N*s/m"))
     rows = [("stiffness K", f"{res['stiffness']:.5g} {k_unit}"), ("damping D", f"{res['damping']:.5g} {d_unit}"),
-            ("poles", ", ".join(f"{p.real:.4g} {'+' if p.imag >= 0 else '-'} {abs(p.imag):.4g}j" for p in res["poles"])),
+            ("poles",
+             ", ".join(f"{p.real:.4g} {'+' if p.imag >= 0 else '-'} {abs(p.imag):.4g}j" for p in res["poles"])),
             ("natural frequency / damping ratio", f"{res['natural_frequency']:.4g} rad/s / {res['damping_ratio']:.4g}"),
             ("bandwidth (setpoint to position, -3 dB)", f"{res['bandwidth_rad_s']:.4g} rad/s"),
-            ("OFP index", "not output strictly passive" if res["ofp_index"] is None else f"{res['ofp_index']:.6g} {d_unit}"),
+            ("OFP index",
+             "not output strictly passive" if res["ofp_index"] is None else f"{res['ofp_index']:.6g} {d_unit}"),
             ("IFP index", "infeasible" if res["ifp_index"] is None else f"{res['ifp_index']:.3g}"),
             ("zero-state observable", str(res["zero_state_observable"])),
             (f"spectral radius at {d['loop_rate_hz']:g} Hz (ZOH, 1 delay)", f"{d['spectral_radius']:.5f}"),
@@ -108,27 +167,56 @@ def summary(res: dict) -> str:
     else:
         rows.append(("AVR", "this loop does not run on the Arduino"))
     verdict = "passes" if not res["reasons"] else "FAILS: " + "; ".join(res["reasons"])
-    return "| quantity | value |\n|---|---|\n" + "\n".join(f"| {a} | {b} |" for a, b in rows) + f"\n\nThe loop {verdict}."
+    return "| quantity | value |\n|---|---|\n" + "\n".join(f"| {a} | {b} |" for a,
+                                                           b in rows) + f"\n\nThe loop {verdict}."
 
 
 def gains_toml(choices: dict) -> str:
-    """``choices``: loop -> (natural_frequency, damping_ratio). A partial parameter file."""
+    """``choices``: loop -> (natural_frequency, damping_ratio). A partial parameter file.
+
+    Parameters
+    ----------
+    choices : dict
+        Loop -> (w in rad/s, z).
+
+    Returns
+    -------
+    str
+        TOML of ``[gains.<loop>]`` tables.
+    """
     out = ["# gains chosen in the flyinghand_sym tuning notebooks; use with --params"]
     for loop, (w, z) in choices.items():
         _check_loop(loop)
-        out += ["", f"[gains.{loop}]", f"natural_frequency = {float(w)!r}  # rad/s", f"damping_ratio = {float(z)!r}  # -"]
+        out += ["", f"[gains.{loop}]", f"natural_frequency = {float(w)!r}  # rad/s",
+                f"damping_ratio = {float(z)!r}  # -"]
     return "\n".join(out) + "\n"
 
 
 def write_gains(path: str | Path, choices: dict, keep_existing: bool = True) -> Params:
     """Write (or update) the gains file at ``path``; returns the parameters it gives (validated first,
-    so an invalid choice writes nothing)."""
+    so an invalid choice writes nothing).
+
+    Parameters
+    ----------
+    path : str or Path
+        The gains file.
+    choices : dict
+        Loop -> (w in rad/s, z).
+    keep_existing : bool, default True
+        Keep the other loops' gains already in the file.
+
+    Returns
+    -------
+    Params
+        The parameters with these gains.
+    """
     import tomllib
 
     path = Path(path)
     merged = {}
     if keep_existing and path.is_file():
-        merged = {k: (v["natural_frequency"], v["damping_ratio"]) for k, v in tomllib.loads(path.read_text())["gains"].items()}
+        merged = {k: (v["natural_frequency"], v["damping_ratio"]) for k,
+                  v in tomllib.loads(path.read_text())["gains"].items()}
     merged.update(choices)
     text = gains_toml(merged)
     tmp = path.with_name(f".{path.name}.check.toml")
@@ -143,7 +231,24 @@ def write_gains(path: str | Path, choices: dict, keep_existing: bool = True) -> 
 
 def sliders(update, natural_frequency: float, damping_ratio: float, w_max: float):
     """ipywidgets sliders calling ``update(natural_frequency, damping_ratio)``; None without ipywidgets
-    (the notebooks then use their plain variables)."""
+    (the notebooks then use their plain variables).
+
+    Parameters
+    ----------
+    update : callable
+        update(natural_frequency, damping_ratio).
+    natural_frequency : float
+        The start (rad/s).
+    damping_ratio : float
+        The start (-).
+    w_max : float
+        The slider's top (rad/s).
+
+    Returns
+    -------
+    ipywidgets.interactive or None
+        The panel.
+    """
     try:
         import ipywidgets as w
     except ModuleNotFoundError:
@@ -155,7 +260,24 @@ def sliders(update, natural_frequency: float, damping_ratio: float, w_max: float
 
 
 def show(params: Params, loop: str, natural_frequency: float, damping_ratio: float) -> dict:
-    """Design and display (in a notebook: the table and the plots; elsewhere: the table as text)."""
+    """Design and display (in a notebook: the table and the plots; elsewhere: the table as text).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    loop : str
+        The loop.
+    natural_frequency : float
+        w (rad/s).
+    damping_ratio : float
+        z (-).
+
+    Returns
+    -------
+    dict
+        ``design``'s result.
+    """
     res = design(params, loop, natural_frequency, damping_ratio)
     try:
         from IPython.display import Image, Markdown, display
@@ -169,12 +291,38 @@ def show(params: Params, loop: str, natural_frequency: float, damping_ratio: flo
 
 
 def chosen(panel, natural_frequency: float, damping_ratio: float) -> tuple[float, float]:
-    """The sliders' current (w, z) when there are sliders, else the plain variables."""
+    """The sliders' current (w, z) when there are sliders, else the plain variables.
+
+    Parameters
+    ----------
+    panel : ipywidgets.interactive or None
+        ``sliders``'s result.
+    natural_frequency : float
+        The plain variable (rad/s).
+    damping_ratio : float
+        The plain variable (-).
+
+    Returns
+    -------
+    (float, float)
+        (w in rad/s, z).
+    """
     if panel is None:
         return natural_frequency, damping_ratio
     return float(panel.kwargs["natural_frequency"]), float(panel.kwargs["damping_ratio"])
 
 
 def load_chosen(path: str | Path = "chosen_gains.toml") -> Params:
-    """The parameters with the gains written by the tuning notebooks, or the defaults if there are none."""
+    """The parameters with the gains written by the tuning notebooks, or the defaults if there are none.
+
+    Parameters
+    ----------
+    path : str or Path, default "chosen_gains.toml"
+        The gains file.
+
+    Returns
+    -------
+    Params
+        Validated.
+    """
     return load_params(path) if Path(path).is_file() else load_params()

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from flyinghand_sym.models import delta as dm
-from flyinghand_sym.numeric.approx import sincos_poly
+from flyinghand_sym.numeric.approx import EmbeddedTrig, sincos_poly
 from flyinghand_sym.numeric.bridge import evaluate
 from flyinghand_sym.symbolic import ANGLE_DOMAIN_STATUS
 
@@ -31,9 +31,9 @@ def test_embedded_math_in_double_matches_exact_and_flags_the_domain(params, rng)
     _, lo, hi = dm.angle_domain(d)
     for _ in range(20):
         th = rng.uniform(d.theta_min, d.theta_max, 3)
-        a, b = evaluate(fk, theta=th), evaluate(fk, approx_trig=True, theta=th)
+        a, b = evaluate(fk, theta=th), evaluate(fk, EmbeddedTrig(), theta=th)
         assert b["status"][0] == a["status"][0] == 0
         assert np.max(np.abs(a["p_e_m"] - b["p_e_m"])) < 2 * d.upper_arm * 1e-7
     for bad in ([hi + 1e-3, 0.2, 0.2], [0.2, lo - 1e-3, 0.2]):
-        assert evaluate(fk, approx_trig=True, theta=bad)["status"][0] == ANGLE_DOMAIN_STATUS
+        assert evaluate(fk, EmbeddedTrig(), theta=bad)["status"][0] == ANGLE_DOMAIN_STATUS
         assert evaluate(fk, theta=bad)["status"][0] == 0  # the host build is exact everywhere

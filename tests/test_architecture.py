@@ -10,11 +10,12 @@ from flyinghand_sym.cache import PACKAGE, _room, package_imports, sources_of
 
 PKG = PACKAGE
 
-GROUND = {"errors", "params", "frames", "symbolic", "fileio", "cache", "__init__"}
+GROUND = {"params", "frames", "symbolic", "fileio", "cache", "status", "__init__"}
 # the faces: the command line, the tuning helpers of the notebooks, and workspace.py (the README's
 # ``from flyinghand_sym.workspace import Delta``, a re-export of numeric.workspace)
+# and on top the harnesses of the tests and benchmarks (testing/), which nothing in the toolkit imports
 LAYERS = [GROUND, {"models"}, {"control"}, {"numeric"}, {"codegen", "verify", "derive", "sim"},
-          {"cli", "tuning", "workspace"}]
+          {"cli", "tuning", "workspace"}, {"testing"}]
 
 
 def _layer(room: str) -> int:

@@ -127,7 +127,8 @@ def test_joint_angles_near_the_smallest_normal_are_status_0_as_on_the_host(param
             v["theta"] = np.array(theta)
         for v, r in zip(vecs, avr.run_vectors(bench, name, vecs)):
             ref = evaluate(sf, **avr.float32_inputs(sf, v))
-            assert r.status == 0 == (int(ref["status"][0]) if "status" in ref else 0), f"{name} {v['theta']}: {r.status}"
+            ref_status = int(ref["status"][0]) if "status" in ref else 0
+            assert r.status == 0 == ref_status, f"{name} {v['theta']}: {r.status}"
             for p in sf.outputs:
                 if p.name != "status":
                     e = ref[p.name]
@@ -374,7 +375,8 @@ def test_fused_multiply_add_keeps_its_header_over_the_whole_float_range(tmp_path
     c = _whole_range(rng, k)
     with np.errstate(over="ignore", invalid="ignore"):
         sel = rng.random(k) < 0.5
-        c[sel] = (-ab[sel] * (1 + rng.normal(0, 1e-4, sel.sum())) * 10.0 ** rng.uniform(-1.5, 1.5, sel.sum())).astype(np.float32)
+        m = sel.sum()
+        c[sel] = (-ab[sel] * (1 + rng.normal(0, 1e-4, m)) * 10.0 ** rng.uniform(-1.5, 1.5, m)).astype(np.float32)
     cs = np.tile(SPECIALS, k // SPECIALS.size + 1)[:k]
     a, b, c = np.concatenate([a, a]), np.concatenate([b, b]), np.concatenate([c, cs])
     got = _run_fast_ops(tmp_path, 3, a, b, c, raw=True)
@@ -531,9 +533,10 @@ def _float_pairs(rng, n):
 
 
 def test_fast_max_min_and_compares_follow_ieee(tmp_path, rng, avr_tools):
-    """fh_fmax/fh_fmin against the IEEE 754-2019 maximum and minimum (NaN if either operand is NaN,
-    numpy's maximum/minimum; -0 < +0, so fh_fmax(-0, +0) = +0 and fh_fmin(+0, -0) = -0), and fh_flt/fh_fle against x < y and x <= y as 1 or 0 (0 with a NaN; -0
-    equals +0), bit for bit on 2,000 seeded pairs and every pair of the special values."""
+    """fh_fmax/fh_fmin against the IEEE 754-2019 maximum and minimum (NaN if either operand is NaN, numpy's
+    maximum/minimum; -0 < +0, so fh_fmax(-0, +0) = +0 and fh_fmin(+0, -0) = -0), and fh_flt/fh_fle
+    against x < y and x <= y as 1 or 0 (0 with a NaN; -0 equals +0), bit for bit on 2,000 seeded pairs
+    and every pair of the special values."""
     a, b = _float_pairs(rng, 2000)
     with np.errstate(invalid="ignore"):
         want = {6: np.maximum(a, b), 7: np.minimum(a, b), 8: (a < b).astype(np.float32),

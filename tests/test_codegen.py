@@ -8,12 +8,12 @@ import pytest
 from conftest import ROOT, assert_rel, poisoned_inputs
 from sympy_eval import sympy_evaluate
 
-from flyinghand_sym.codegen.c_interp import EXACT_OPS, interpret
 from flyinghand_sym.codegen.catalogue import entries
 from flyinghand_sym.codegen.generate import representative_vectors
-from flyinghand_sym.codegen.host import HostLibrary, build_host_library
 from flyinghand_sym.models import delta as dm
 from flyinghand_sym.numeric.bridge import evaluate
+from flyinghand_sym.testing.c_interp import EXACT_OPS, interpret
+from flyinghand_sym.testing.host import HostLibrary, build_host_library
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +96,8 @@ def test_generate_is_deterministic_and_check_detects_drift(tmp_path):
     second = {p.relative_to(gen): p.read_bytes() for p in gen.rglob("*") if p.is_file()}
     assert first == second
     # the committed tree is what the code generates
-    committed = {p.relative_to(ROOT / "generated"): p.read_bytes() for p in (ROOT / "generated").rglob("*") if p.is_file()}
+    root = ROOT / "generated"
+    committed = {p.relative_to(root): p.read_bytes() for p in root.rglob("*") if p.is_file()}
     assert committed == first, "generated/ is stale: run `flyinghand generate`"
     ok = subprocess.run(cmd + ["--check"], capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
@@ -148,11 +149,8 @@ def test_fused_multiply_add_keeps_every_kernel_result(params, rng):
     and it fuses most of the products."""
     import re
 
-    from flyinghand_sym.codegen.c_export import (
-        fast_float_ops,
-        fuse_multiply_add,
-        kernels_source,
-    )
+    from flyinghand_sym.codegen.c_export import kernels_source
+    from flyinghand_sym.codegen.c_passes import fast_float_ops, fuse_multiply_add
 
     fns = [e.function(params) for e in entries("arduino")]
     plain = fast_float_ops(kernels_source(fns, "float", "arduino"), fuse=False)
@@ -173,11 +171,8 @@ def test_merged_selects_keep_every_kernel_result(params, rng):
     it), and it merges at least the reciprocal guards and status codes of the manipulator kernels."""
     import re
 
-    from flyinghand_sym.codegen.c_export import (
-        fast_float_ops,
-        kernels_source,
-        merge_selects,
-    )
+    from flyinghand_sym.codegen.c_export import kernels_source
+    from flyinghand_sym.codegen.c_passes import fast_float_ops, merge_selects
 
     fns = [e.function(params) for e in entries("arduino")]
     plain = fast_float_ops(kernels_source(fns, "float", "arduino"), fuse=False, merge=False)
@@ -265,14 +260,38 @@ def test_sincos_routing_refuses_a_trig_it_cannot_route(params):
     """In a kernel with joint angles an SX sin/cos stands for L sin/L cos: one the pass cannot route (here
     of a value that is not an angle input) would be computed wrongly by libm, so the pass stops with the
     statement."""
-    from flyinghand_sym.codegen.c_export import route_sincos
+    from flyinghand_sym.codegen.c_passes import route_sincos
 
     sf = next(e.function(params) for e in entries("arduino") if e.name == "fh_delta_fk")
     text = ("/* fhk_delta_fk:(theta[3])->(p_e_m[3],status) */\n"
-            "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {\n"
+            "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) "
+            "{\n"
             "  casadi_real a0, a1, a2;\n  a0=arg[0][0];\n  a1=sin(a0);\n  a2=(a0+a1);\n  a2=cos(a2);\n"
             "  res[0][0]=a2;\n  return 0;\n}\n")
     with pytest.raises(RuntimeError, match=r"not routed: a2=cos\(a2\);"):
         route_sincos(text, [sf])
     ok = route_sincos(text.replace("a2=cos(a2);", "a2=cos(a0);"), [sf])
     assert ok.count("fh_sincos(a0)") == 1 and "a1=fh_sc0.s;" in ok and "a2=fh_sc0.c;" in ok
+
+
+def test_status_codes_are_one_enum_each_and_the_header_defines_them():
+    import re
+
+    from flyinghand_sym.models import delta as dm
+    from flyinghand_sym.numeric.bridge import evaluate
+    from flyinghand_sym.params import load_params
+    from flyinghand_sym.status import FAMILIES, IkStatus, KinStatus
+
+    header = (ROOT / "generated" / "c" / "flyinghand.h").read_text()
+    defined = {m.group(1): int(m.group(2)) for m in re.finditer(r"#define (FH_\w+) (\d+)\n", header)}
+    for prefix, family in FAMILIES.items():
+        for m in family:
+            name = f"FH_{prefix}{m.name}"
+            if m.value:
+                assert defined.pop(name) == m.value, name
+    assert defined == {"FH_OK": 0}, f"defines no enum writes: {defined}"
+    # the models emit their family's members: an unreachable point, a point beyond a stop, no assembly
+    d = load_params(None).manipulator
+    ik, fk = dm.delta_ik(d), dm.delta_fk(d)
+    assert IkStatus(int(evaluate(ik, p_e_m=[0.0, 0.0, 5.0])["status"][0])) is IkStatus.UNREACHABLE
+    assert KinStatus(int(evaluate(fk, theta=[0.0, 0.0, 3.0])["status"][0])) is KinStatus.NO_ASSEMBLY

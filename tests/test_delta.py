@@ -17,7 +17,8 @@ def _raw_constraint(d, p, theta):
     for k in range(3):
         phi = 2 * np.pi * k / 3
         u = np.array([np.cos(phi), np.sin(phi), 0.0])
-        elbow = (d.base_radius + d.upper_arm * np.cos(theta[k])) * u + d.upper_arm * np.sin(theta[k]) * np.array([0, 0, 1.0])
+        e_z = np.array([0, 0, 1.0])
+        elbow = (d.base_radius + d.upper_arm * np.cos(theta[k])) * u + d.upper_arm * np.sin(theta[k]) * e_z
         out.append(np.linalg.norm(p + d.effector_radius * u - elbow) - d.forearm)
     return np.array(out)
 

@@ -14,7 +14,8 @@ def _potential(params, q1, q2, tension, c):
     b = g.finger_base_radius * u
     j = b + g.proximal_length * (np.cos(q1) * ez - np.sin(q1) * u)
     tip = j + g.distal_length * (np.cos(q1 + q2) * ez - np.sin(q1 + q2) * u)
-    U = 0.5 * g.proximal_spring * q1 ** 2 + 0.5 * g.distal_spring * q2 ** 2 - t * (g.proximal_pulley * q1 + g.distal_pulley * q2)
+    U = (0.5 * g.proximal_spring * q1 ** 2 + 0.5 * g.distal_spring * q2 ** 2
+         - t * (g.proximal_pulley * q1 + g.distal_pulley * q2))
     for a, bb in ((b, j), (j, tip)):
         s = np.clip(np.dot(c - a, bb - a) / np.dot(bb - a, bb - a), 0, 1)
         d = R + g.phalanx_radius - np.linalg.norm(c - (a + s * (bb - a)))
@@ -25,7 +26,8 @@ def _potential(params, q1, q2, tension, c):
 def test_free_closing_is_tendon_over_spring(params):
     r = close_on_object(params, 6.0, [0, 0, 1.0])  # object out of reach
     g = params.gripper
-    np.testing.assert_allclose(r["q"][:2], [g.proximal_pulley * 2 / g.proximal_spring, g.distal_pulley * 2 / g.distal_spring],
+    np.testing.assert_allclose(r["q"][:2], [g.proximal_pulley * 2 / g.proximal_spring,
+                                            g.distal_pulley * 2 / g.distal_spring],
                                rtol=1e-12)
     assert np.all(r["penetration"][:6] < 0)
 
@@ -71,7 +73,8 @@ def test_gripper_dynamics_rest_at_the_closed_grasp(params):
     assert abs(out["dds"][0]) < 1e-9
     assert np.max(np.abs(out["ddq"])) < 1e-6 * g.proximal_pulley * T / 3 / g.phalanx_inertia
     # a slack tendon never pushes
-    out = evaluate(gripper_dynamics(params), s=exc - 0.01, ds=0.0, q=q, dq=np.zeros(6), tau_m=0.0, c_o=[0, 0, 1.0], dc_o=np.zeros(3), w_o=np.zeros(3))
+    out = evaluate(gripper_dynamics(params), s=exc - 0.01, ds=0.0, q=q, dq=np.zeros(6), tau_m=0.0, c_o=[0, 0, 1.0],
+                   dc_o=np.zeros(3), w_o=np.zeros(3))
     assert out["tension"][0] == 0.0
 
 

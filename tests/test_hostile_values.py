@@ -137,7 +137,8 @@ MISSION_CASES = [
     ("duration = 0.01\n", "shorter than one frame"),
     ("[start]\np_b_i = [-0.3, 0.0, -1.04]\n", "the hand starts touching the object"),
     ("[[waypoint]]\nt = 1.0\np = [-0.18, 0.0, -1.04]\n", "through the wall"),
-    ("".join(f"[[waypoint]]\nt = {i * 1e-3:.3f}\np = [-1.5, 0.0, -1.04]\n" for i in range(10001)), "more than the 10000"),
+    ("".join(f"[[waypoint]]\nt = {i * 1e-3:.3f}\np = [-1.5, 0.0, -1.04]\n" for i in range(10001)),
+     "more than the 10000"),
 ]
 
 

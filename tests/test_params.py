@@ -45,25 +45,31 @@ def test_partial_override_and_plain_values(tmp_path):
 @pytest.mark.parametrize("text, needle", [
     ("[manipulator]\nforearm = -0.15\n", "manipulator.forearm = -0.15: must be > 0 (m)"),
     ("[manipulator]\nmass = 0\n", "manipulator.mass = 0.0: must be > 0 (kg)"),
-    ("[gains.manipulator]\ndamping_ratio = 0.0\n", "gains.manipulator.damping_ratio = 0.0: must be in [0.001, 1000] (-)"),
-    ("[gains.manipulator]\ndamping_ratio = -0.3\n", "gains.manipulator.damping_ratio = -0.3: must be in [0.001, 1000] (-)"),
+    ("[gains.manipulator]\ndamping_ratio = 0.0\n",
+     "gains.manipulator.damping_ratio = 0.0: must be in [0.001, 1000] (-)"),
+    ("[gains.manipulator]\ndamping_ratio = -0.3\n",
+     "gains.manipulator.damping_ratio = -0.3: must be in [0.001, 1000] (-)"),
     # beyond these the verification's numerics broke down (a traceback, not a verdict)
     ("[gains.manipulator]\nnatural_frequency = 1e20\n",
      "gains.manipulator.natural_frequency = 1e+20: must be in [0.001, 100000] (rad/s)"),
-    ("[gains.uav]\nnatural_frequency = 1e-20\n", "gains.uav.natural_frequency = 1e-20: must be in [0.001, 100000] (rad/s)"),
+    ("[gains.uav]\nnatural_frequency = 1e-20\n",
+     "gains.uav.natural_frequency = 1e-20: must be in [0.001, 100000] (rad/s)"),
     ("[manipulator]\nforearm = \"long\"\n", "manipulator.forearm = \"long\": must be a number (m)"),
     ("[manipulator]\nforarm = 0.15\n", "manipulator.forarm: unknown key (did you mean 'manipulator.forearm'?)"),
     ("[manipulator]\nforearm = { unit = \"m\" }\n", "manipulator.forearm: missing key 'value'"),
     ("[manipulator]\nhome = [0, 0]\n", "manipulator.home = [0, 0]: must be a list of 3 numbers (m)"),
-    ("[manipulator]\ntheta_min = 1.0\ntheta_max = 0.5\n", "manipulator.theta_min = 1.0: must be < manipulator.theta_max"),
+    ("[manipulator]\ntheta_min = 1.0\ntheta_max = 0.5\n",
+     "manipulator.theta_min = 1.0: must be < manipulator.theta_max"),
     ("[verify]\npayload_steps = 1.5\n", "verify.payload_steps = 1.5: must be an integer (-)"),
     ("[verify]\npayload_steps = 100000\n", "verify.payload_steps = 100000: must be an integer in [2, 1001] (-)"),
     ("[verify]\nworkspace_samples = 1000000\n", "verify.workspace_samples = 1000000: must be an integer in [4, 20000]"),
     ("base = \"none\"\n[environment]\ngravity = 9.81\n", "quadrotor: missing key (table)"),
-    ("[quadrotor]\ninertia = [0.03, 0.0, 0.05]\n", "quadrotor.inertia = [0.03, 0.0, 0.05]: every entry must be > 0 (kg*m^2)"),
+    ("[quadrotor]\ninertia = [0.03, 0.0, 0.05]\n",
+     "quadrotor.inertia = [0.03, 0.0, 0.05]: every entry must be > 0 (kg*m^2)"),
     ("[quadrotor]\nmax_rotor_thrust = 0.2\n", "quadrotor.min_rotor_thrust = 0.3: must be < quadrotor.max_rotor_thrust"),
     ("[manipulator]\nmax_motor_torque = 1e39\n", "manipulator.max_motor_torque = 1e+39: must be 0 or of a size in"),
-    ("[mount]\np_m_b = [0.12, 0.0, 1e-45]\n", "mount.p_m_b = [0.12, 0.0, 1e-45]: every entry must be 0 or of a size in [1e-30, 1e+30]"),
+    ("[mount]\np_m_b = [0.12, 0.0, 1e-45]\n",
+     "mount.p_m_b = [0.12, 0.0, 1e-45]: every entry must be 0 or of a size in [1e-30, 1e+30]"),
     ("[firmware]\ncpu_frequency = 1e5\n", "firmware.loop_rate = 250: must be <= firmware.cpu_frequency / 1000 = 100"),
     ("[firmware]\nloop_rate = 1e9\n", "firmware.loop_rate = 1e+09: must be in [1, 10000] (Hz)"),
     ("[firmware]\ncpu_frequency = 1e30\n", "firmware.cpu_frequency = 1e+30: must be in [100000, 1e+09] (Hz)"),
@@ -71,8 +77,10 @@ def test_partial_override_and_plain_values(tmp_path):
     # a table's unit must be the key's own (nothing is converted: 100 "mm" would be read as 100 m)
     ("[manipulator]\nupper_arm = { value = 100, unit = \"mm\" }\n",
      "manipulator.upper_arm: unit \"mm\" given, but this key is in m"),
-    ("[manipulator]\ntheta_max = { value = 90, unit = \"deg\" }\n", "manipulator.theta_max: unit \"deg\" given, but this key is in rad"),
-    ("[manipulator]\nforearm = { value = 0.15, unti = \"m\" }\n", "manipulator.forearm: unknown key 'unti' in its table"),
+    ("[manipulator]\ntheta_max = { value = 90, unit = \"deg\" }\n",
+     "manipulator.theta_max: unit \"deg\" given, but this key is in rad"),
+    ("[manipulator]\nforearm = { value = 0.15, unti = \"m\" }\n",
+     "manipulator.forearm: unknown key 'unti' in its table"),
 ])
 def test_bad_values_name_key_value_rule_and_unit(tmp_path, text, needle):
     with pytest.raises(ParameterError) as e:
@@ -147,7 +155,8 @@ def test_missing_avr_toolchain_is_one_line_naming_the_packages(tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("w, z, needle", [(float("inf"), 0.7, "natural_frequency = inf: must be a finite number (rad/s)"),
+@pytest.mark.parametrize("w, z, needle", [(float("inf"), 0.7,
+                                           "natural_frequency = inf: must be a finite number (rad/s)"),
                                           (1e20, 0.7, "natural_frequency = 1e+20: must be in [0.001, 100000] (rad/s)"),
                                           (20.0, 0.0, "damping_ratio = 0.0: must be in [0.001, 1000] (-)"),
                                           ("20", 0.7, "natural_frequency = \"20\": must be a number (rad/s)")])

@@ -166,7 +166,7 @@ def test_whole_plant_linear_momentum_balance(params, rng):
     The effector's acceleration is rebuilt from rigid-body kinematics: the UAV's motion, the mount and
     the delta's forward kinematics and Jacobian (``workspace.Delta``) with theta'' of the plant."""
     from flyinghand_sym.frames import rpy_matrix
-    from flyinghand_sym.sim import run
+    from flyinghand_sym.sim import integrators, run
     from flyinghand_sym.sim.mission import load_mission
     from flyinghand_sym.sim.plant import INPUT, PARAM, STATE, build_plant
 
@@ -174,11 +174,11 @@ def test_whole_plant_linear_momentum_balance(params, rng):
     plant = build_plant(params)
     delta = Delta(params.manipulator)
     R_m_b, p_m_b = rpy_matrix(params.mount.rpy_m_b), np.array(params.mount.p_m_b)
-    x0 = run.docked_state(params, mission, run.grasp_state(params, mission))
+    x0 = integrators.docked_state(params, mission, run.grasp_state(params, mission))
     away = np.array([-0.3, 0.0, 0.0])  # off the wall (its normal is -x_i): no wall force, the clip open
     x0[STATE["p_b_i"]] += away
     x0[STATE["p_o_i"]] += away
-    u0, par = run.grasp_hover_inputs(params)
+    u0, par = integrators.grasp_hover_inputs(params)
     par[PARAM["attached"]] = 0.0
     q, m_t, m_o = params.quadrotor, params.manipulator.mass + params.payload.gripper_mass, params.payload.object_mass
     g = params.environment.gravity
@@ -204,7 +204,8 @@ def test_whole_plant_linear_momentum_balance(params, rng):
         Jdot = (delta.jacobian(th + hh * dth) - delta.jacobian(th - hh * dth)) / (2 * hh)
         r = p_m_b + R_m_b @ delta.fk(th)
         v_rel, a_rel = R_m_b @ (J @ dth), R_m_b @ (J @ ddth + Jdot @ dth)
-        a_e = xd[STATE["v_b_i"]] + R_b @ (np.cross(dw, r) + np.cross(w, np.cross(w, r)) + 2 * np.cross(w, v_rel) + a_rel)
+        a_rel_i = np.cross(dw, r) + np.cross(w, np.cross(w, r)) + 2 * np.cross(w, v_rel) + a_rel
+        a_e = xd[STATE["v_b_i"]] + R_b @ a_rel_i
         thrust = -np.sum(u[INPUT["f"]]) * R_b[:, 2]
         lhs = q.mass * xd[STATE["v_b_i"]] + m_t * a_e + m_o * xd[STATE["v_o_i"]]
         rhs = (q.mass + m_t + m_o) * g * np.array([0, 0, 1.0]) + thrust

@@ -6,7 +6,7 @@ import pytest
 import sympy as sp
 from conftest import assert_rel
 
-from flyinghand_sym.control.impedance import design_attitude_gains, design_gains
+from flyinghand_sym.control.impedance import attitude_gains, loop_gains
 from flyinghand_sym.control.uav import STATES, attitude_control, stack_mass, uav_control
 from flyinghand_sym.frames import rpy_matrix
 from flyinghand_sym.models import quadrotor as qm
@@ -143,7 +143,7 @@ def test_uav_control_status_1_only_without_a_least_rotor_thrust(params):
 @pytest.mark.parametrize("state", list(STATES))
 def test_hover_thrust_is_the_weight_of_the_stack(params, state):
     q = params.quadrotor
-    g = design_gains(q.mass, params.gains.uav)
+    g = loop_gains(params, "uav")
     r = evaluate(uav_control(params), p_b_i=[1, 2, -3], v_b_i=[0, 0, 0], p_ref=[1, 2, -3], K=[g.stiffness] * 3,
                  D=[g.damping] * 3, yaw_ref=[0.4], state=[STATES[state]])
     m = q.mass + stack_mass(params, STATES[state])
@@ -152,7 +152,8 @@ def test_hover_thrust_is_the_weight_of_the_stack(params, state):
     assert_rel(R, rpy_matrix([0, 0, 0.4]), 1e-12, "level attitude with the yaw setpoint")
     # and the generated dynamics hover with that thrust split evenly and the manipulator's weight
     # the stack's weight, as the manipulator's base force in F_m
-    weight_m = rpy_matrix(params.mount.rpy_m_b).T @ np.array([0, 0, stack_mass(params, STATES[state]) * params.environment.gravity])
+    weight = stack_mass(params, STATES[state]) * params.environment.gravity
+    weight_m = rpy_matrix(params.mount.rpy_m_b).T @ np.array([0, 0, weight])
     x = evaluate(qm.quad_dynamics(params), p_b_i=[1, 2, -3], v_b_i=[0, 0, 0], q_b_i=[1, 0, 0, 0], omega_b=[0, 0, 0],
                  f=[r["thrust"][0] / 4] * 4, f_man_m=weight_m, M_man_m=np.zeros(3))
     assert np.max(np.abs(x["xdot"][3:6])) < 1e-12
@@ -242,7 +243,7 @@ def test_linearisation_at_hover_matches_finite_differences(params, tmp_path, hos
     """SymPy's Jacobian of (1) at hover against central differences of the generated host C."""
     from conftest import ROOT
 
-    from flyinghand_sym.codegen.host import HostLibrary, build_host_library
+    from flyinghand_sym.testing.host import HostLibrary, build_host_library
 
     lib = HostLibrary(build_host_library(ROOT / "generated" / "c", tmp_path))
     sf = qm.quad_dynamics(params)
@@ -290,7 +291,7 @@ def test_the_papers_moment_typo_is_not_reproduced(params, rng):
 def test_attitude_loop_converges_from_60_degrees_without_flipping(params, rng):
     q_p = params.quadrotor
     J = np.diag(q_p.inertia)
-    K_R, K_w = design_attitude_gains(q_p.inertia, params.gains.attitude)
+    K_R, K_w = attitude_gains(params)
     ctrl = to_casadi(attitude_control(params))
     R_des = rpy_matrix([0, 0, 0.3]).reshape(-1, order="F")
     for _ in range(4):
@@ -335,7 +336,7 @@ def test_uav_thrust_vector_is_the_paper_law_inside_the_tilt_cone_and_limited_out
     below (z down: F_i +z) that would need downward thrust gives the rotors' least thrust 4 f_min, upright
     (within the cone); ``limited`` says which."""
     q = params.quadrotor
-    gains = design_gains(q.mass, params.gains.uav)
+    gains = loop_gains(params, "uav")
     K, D = [gains.stiffness] * 3, [gains.damping] * 3
     p, v = np.array([0.0, 0.0, -1.0]), np.array([0.2, -0.1, 0.05])
     p_ref = p + np.asarray(err)

@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from flyinghand_sym.sim import run
+from flyinghand_sym.sim import integrators, plant, run
 from flyinghand_sym.sim.mission import load_mission
 from flyinghand_sym.sim.plots import passivity_excess
 
@@ -84,18 +84,18 @@ def test_storage_never_rises_faster_than_the_supplied_power(result, loop):
 
 
 def test_energy_drift_with_controllers_off_and_damping_removed(params, mission):
-    """The docked hand pushed into the object on its clip (0.1 m/s towards the wall, a slight roll rate; 0.1 s, before the unpowered delta folds),
-    without gravity, control, damping or friction: contacts, clip, tendon, springs and bodies trade
-    energy; the integrator chosen (RK4 here: undamped modes leave nothing to hide a second-order error)
-    at the step chosen for the contact stiffness keeps the total within 1e-4 of the kinetic energy it
-    started with."""
+    """The docked hand pushed into the object on its clip (0.1 m/s towards the wall, a slight roll rate;
+    0.1 s, before the unpowered delta folds), without gravity, control, damping or friction: contacts, clip,
+    tendon, springs and bodies trade energy; the integrator chosen (RK4 here: undamped modes leave
+    nothing to hide a second-order error) at the step chosen for the contact stiffness keeps the total
+    within 1e-4 of the kinetic energy it started with."""
     p = dataclasses.replace(
         params, environment=dataclasses.replace(params.environment, gravity=0.0),
         contact=dataclasses.replace(params.contact, damping=0.0, friction=0.0),
         gripper=dataclasses.replace(params.gripper, joint_damping=0.0),
         object=dataclasses.replace(params.object, holder_damping=0.0))
     g = run.grasp_state(p, mission)
-    x0 = run.docked_state(p, mission, g)
+    x0 = integrators.docked_state(p, mission, g)
     x0[run.STATE["v_b_i"]] = [0.1, 0.0, 0.0]
     x0[run.STATE["omega_b"]] = [0.2, 0.0, 0.0]
     res = run.simulate(p, mission, controllers=False, x0=x0, release=False, duration=0.1)
@@ -116,11 +116,11 @@ def test_ros2_amplification_is_the_closed_form_on_fast_and_slow_modes():
     """On x' = diag(lambda) x one ros2 step is R(z) = (1 + (1 - 2 gamma) z) / (1 - gamma z)^2 on the fast
     states (L-stable: R -> 0 as z -> -inf) and Heun's 1 + z + z^2 / 2 on the others (W = I there)."""
     rng = np.random.default_rng(3)
-    lam = -rng.uniform(1.0, 6e4, run.N_STATE)
-    F = run.fast_index()
-    R = run.ros2_amplification(np.diag(lam), 3e-4)
+    lam = -rng.uniform(1.0, 6e4, plant.N_STATE)
+    F = integrators.fast_index()
+    R = integrators.ros2_amplification(np.diag(lam), 3e-4)
     z = 3e-4 * lam
-    g = run.GAMMA
+    g = integrators.GAMMA
     want = 1 + z + z ** 2 / 2
     want[F] = (1 + (1 - 2 * g) * z[F]) / (1 - g * z[F]) ** 2
     assert np.allclose(np.diag(R), want, rtol=1e-12, atol=1e-15)
@@ -134,11 +134,11 @@ def test_step_choice_takes_the_stiff_friction_implicitly_and_undamped_modes_with
     undamped, frictionless grasp of the energy check: RK4."""
     method, n, h, fastest = run.choose_step(params, mission, 0.002)
     assert method == "ros2" and fastest > 3e4
-    A = run._linearised_grasp(params, mission)
+    A = integrators._linearised_grasp(params, mission)
     lam = np.linalg.eigvals(A)
-    assert run.ros2_resolves(A, 0.002 / n, lam) and not run.ros2_resolves(A, 0.002 / (n - 1), lam)
-    n_rk4 = run.rk4_steps(params, mission, 0.002)
-    assert 2 * n + run.ROS2_TICK_COST < 4 * n_rk4 / 4
+    assert integrators.ros2_resolves(A, 0.002 / n, lam) and not integrators.ros2_resolves(A, 0.002 / (n - 1), lam)
+    n_rk4 = integrators.rk4_steps(params, mission, 0.002)
+    assert 2 * n + integrators.ROS2_TICK_COST < 4 * n_rk4 / 4
     p = dataclasses.replace(params, contact=dataclasses.replace(params.contact, damping=0.0, friction=0.0),
                             gripper=dataclasses.replace(params.gripper, joint_damping=0.0),
                             object=dataclasses.replace(params.object, holder_damping=0.0))
@@ -153,19 +153,20 @@ def test_ros2_converges_at_second_order_to_the_fine_rk4_solution(params, mission
     from flyinghand_sym.sim.plant import build_plant
 
     plant = build_plant(params)
-    x0 = run.docked_state(params, mission, run.grasp_state(params, mission))
+    x0 = integrators.docked_state(params, mission, run.grasp_state(params, mission))
     x0[run.STATE["v_b_i"]] = [0.05, 0.02, 0.0]
     x0[run.STATE["omega_b"]] = [0.3, 0.0, 0.2]
-    u, par = run.grasp_hover_inputs(params)
+    u, par = integrators.grasp_hover_inputs(params)
 
     def run_for(method, n, ticks=5):
-        f = run.integrator(plant, method, n, 0.002 / n)
+        f = integrators.integrator(plant, method, n, 0.002 / n)
         x = x0.copy()
         for _ in range(ticks):
             x = np.asarray(f(x, u, par)).ravel()
         return x
-    ref = run_for("rk4", 2 * run.rk4_steps(params, mission, 0.002))
-    angles = np.r_[np.arange(run.STATE["theta"].start, run.STATE["theta"].stop), np.arange(run.STATE["q"].start, run.STATE["q"].stop)]
+    ref = run_for("rk4", 2 * integrators.rk4_steps(params, mission, 0.002))
+    th, q = run.STATE["theta"], run.STATE["q"]
+    angles = np.r_[np.arange(th.start, th.stop), np.arange(q.start, q.stop)]
     p_o = run.STATE["p_o_i"]
     err = {n: np.max(np.abs(run_for("ros2", n)[angles] - ref[angles])) for n in (12, 24, 48)}
     n_default = run.choose_step(params, mission, 0.002)[1]

@@ -190,8 +190,8 @@ def test_grasp_matrix_of_a_huge_normal_and_uav_control_of_an_unknown_state(param
 
 
 def test_the_c_api_zeroes_the_outputs_of_an_unknown_state(params, tmp_path, host_cc):
-    from flyinghand_sym.codegen.host import HostLibrary, build_host_library
     from flyinghand_sym.control.uav import uav_control
+    from flyinghand_sym.testing.host import HostLibrary, build_host_library
 
     lib = HostLibrary(build_host_library(ROOT / "generated" / "c", tmp_path))
     sf = uav_control(params)

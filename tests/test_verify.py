@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from flyinghand_sym.control import linear
-from flyinghand_sym.control.impedance import design_gains
+from flyinghand_sym.control.impedance import loop_gains
 from flyinghand_sym.verify import passivity
 from flyinghand_sym.verify.manipulator import symbolic_closed_loop, verify_manipulator
 
@@ -84,7 +84,7 @@ def test_sampled_loop_and_its_limit(m, K, D):
 
 
 def test_verify_flags_a_loop_rate_below_the_limit(params, tmp_path):
-    g = design_gains(params.manipulator.mass, params.gains.manipulator)
+    g = loop_gains(params, "manipulator")
     Tmax = linear.max_stable_sample_time(params.manipulator.mass, [g.stiffness] * 3, [g.damping] * 3)
     slow = tmp_path / "slow.toml"
     slow.write_text(f"[firmware]\nloop_rate = {1.0 / (Tmax * 1.01)}\n")
@@ -117,7 +117,8 @@ def test_unstable_sampled_loops_names_the_loop_just_outside_its_limit(params, tm
         if not unstable:
             assert loops == []
             continue
-        head = f"gripper loop (gains.gripper.natural_frequency = {w_crit * scale:g} rad/s at {1 / T:g} Hz: spectral radius "
+        head = (f"gripper loop (gains.gripper.natural_frequency = {w_crit * scale:g} rad/s at {1 / T:g} Hz: "
+                "spectral radius ")
         assert len(loops) == 1 and loops[0].startswith(head), loops
         assert float(loops[0][len(head):].rstrip(")")) >= 1.0
 
@@ -129,7 +130,8 @@ def test_symbolic_closed_loop_and_storage_identity():
     # the identity is not vacuous: a wrong damping term breaks it
     s = cl["symbols"]
     wrong = cl["ddp"] + sp_matrix_bump(s)
-    bad = passivity.prove_storage_identity(s["m"] + s["m_pl"], s["K"], s["D"], s["p"], s["dp"], s["p_ref"], s["d"], wrong)
+    bad = passivity.prove_storage_identity(s["m"] + s["m_pl"], s["K"], s["D"], s["p"], s["dp"], s["p_ref"], s["d"],
+                                           wrong)
     assert not bad.holds
 
 
@@ -229,7 +231,8 @@ def test_separations_from_the_manipulator_just_inside_and_outside_their_requirem
     params = load_params(p)
     r = verify_uav(params)
     sep = r["attitude"]["separations"][1]
-    assert sep["slower"] == "manipulator" and sep["ratio"] == pytest.approx(scale * base.verify.attitude_over_manipulator)
+    assert sep["slower"] == "manipulator"
+    assert sep["ratio"] == pytest.approx(scale * base.verify.attitude_over_manipulator)
     assert sep["ok"] is ok and (r["verdict"] == "pass") is ok, r["reasons"]
     assert ok or any("faster than the manipulator loop" in x for x in r["reasons"])
     assert sep["reason"] and sep["parameter"] == "verify.attitude_over_manipulator"
@@ -253,15 +256,15 @@ def test_default_separations_are_reported(params):
 def test_coupled_generated_loop_matches_the_hand_derived_cascade(params, state):
     """The UAV + delta closed loop assembled from the generated functions (rootfinder on the algebraic
     loop), linearised at hover, has the poles of the hand-derived cascade model, three axes of it."""
-    from flyinghand_sym.control.impedance import design_gains
+    from flyinghand_sym.control.impedance import loop_gains
     from flyinghand_sym.control.uav import stack_mass
     from flyinghand_sym.verify.manipulator import pole_set_distance
     from flyinghand_sym.verify.uav import cascade_ss, coupled_linearisation
 
     lin = coupled_linearisation(params, state)
     assert lin["equilibrium_residual"] < 1e-10
-    gu = design_gains(params.quadrotor.mass, params.gains.uav)
-    gm = design_gains(params.manipulator.mass, params.gains.manipulator)
+    gu = loop_gains(params, "uav")
+    gm = loop_gains(params, "manipulator")
     m_pl = stack_mass(params, state) - params.manipulator.mass
     hand = np.linalg.eigvals(cascade_ss(params.quadrotor.mass, gu.stiffness, gu.damping, params.manipulator.mass,
                                         m_pl, gm.stiffness, gm.damping))
@@ -322,3 +325,31 @@ def test_step_plot_covers_a_loop_far_faster_or_slower_than_the_sampling(wn):
     assert r["passive"] is not None
     pngs = loop_plots(r, "gripper")
     assert pngs["gripper_step.png"].startswith(b"\x89PNG")
+
+
+def test_verdicts_are_typed_and_serialise_to_the_documented_keys(params):
+    import json
+
+    from flyinghand_sym.control.impedance import loop_gains
+    from flyinghand_sym.verify.gripper import verify_gripper
+    from flyinghand_sym.verify.report import jsonable
+    from flyinghand_sym.verify.results import DiscreteLoop, GripperVerdict, LoopAnalysis
+
+    r = verify_gripper(params)
+    assert isinstance(r, GripperVerdict) and isinstance(r.loop, LoopAnalysis)
+    assert isinstance(r.loop.discrete, DiscreteLoop)
+    assert r.gains == loop_gains(params, "gripper")
+    d = json.loads(json.dumps(jsonable(r)))
+    assert d == json.loads(json.dumps(jsonable(r.as_dict())))
+    # the keys of every loop's JSON, as they were before the results were typed
+    loop_keys = {"paper", "closed_loop", "mass_kg", "natural_frequency_rad_s", "damping_ratio_design", "stiffness",
+                 "stiffness_unit", "damping", "damping_unit", "storage_function", "storage_identity_proven",
+                 "ofp_index", "ofp_expected", "ofp_note", "ofp_margin", "ifp_index", "ifp_note", "ifp_tolerance",
+                 "passive", "zero_state_observable", "observability_rank", "n_states", "poles", "natural_frequency",
+                 "damping_ratio", "bandwidth_rad_s", "discrete", "lemma_6_7", "verdict", "reasons"}
+    assert set(d) == loop_keys | {"separation", "states", "weight_feedforward", "grasp"}
+    assert set(d["discrete"]) == {"sample_time_s", "loop_rate_hz", "delay_samples", "hold", "poles", "spectral_radius",
+                                  "max_stable_sample_time_s", "sample_time_margin", "sweep"}
+    assert d["verdict"] == r.verdict == "pass" and d["reasons"] == []
+    disc = r.loop.discrete
+    assert r["discrete"]["sample_time_margin"] == disc.max_stable_sample_time_s / disc.sample_time_s

@@ -7,7 +7,7 @@ firmware loop rate (``firmware.loop_rate``) with gains designed from ``[gains.ma
 
 from __future__ import annotations
 
-from ..control.impedance import design_gains
+from ..control.impedance import loop_gains
 from ..frames import hover_gravity_m
 from ..params import Params
 from .c_export import library_files, stamp
@@ -51,17 +51,36 @@ def _report_header(params: Params) -> str:
 
 
 def example_sketch(params: Params) -> str:
+    """The ManipulatorImpedance example sketch: the manipulator's impedance controller at the firmware rate,
+    gains designed from the parameters, joints read from the ADC, motors driven by PWM, a report on Serial.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    str
+        The ``.ino`` text.
+
+    References
+    ----------
+    Paper (8)-(10).
+    """
     d = params.manipulator
-    gains = design_gains(d.mass, params.gains.manipulator)
+    gains = loop_gains(params, "manipulator")
     period_us = int(round(1e6 / params.firmware.loop_rate))
     payload = params.payload.gripper_mass
     home = ", ".join(_c_float(x) for x in d.home)
     g_m = ", ".join(_c_float(x) for x in hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity))
+    design = (f"{gains.damping_ratio:g}: K = m w^2 = {gains.stiffness:.6g} N/m, "
+              f"D = 2 z m w = {gains.damping:.6g} N*s/m (m = {d.mass:g} kg).")
     return stamp("the catalogue (example sketch) with the parameters of " + params.source, "//") + f"""//
 // ManipulatorImpedance: the delta manipulator's impedance controller (paper (8)-(10)) at a fixed
 // loop rate of {params.firmware.loop_rate:g} Hz ({period_us} us per step).
 // Gains designed from natural_frequency = {gains.natural_frequency:g} rad/s, damping_ratio =
-// {gains.damping_ratio:g}: K = m w^2 = {gains.stiffness:.6g} N/m, D = 2 z m w = {gains.damping:.6g} N*s/m (m = {d.mass:g} kg).
+// {design}
 //
 // Hardware assumed by this example (adapt readJoints / writeMotors to yours):
 //   joint k angle from a potentiometer on analog pin A0+k, 0..5 V spanning theta_min..theta_max;
@@ -143,8 +162,24 @@ void loop() {{
 
 
 def gripper_sketch(params: Params) -> str:
+    """The GripperImpedance example sketch: the gripper's tendon impedance controller at the firmware rate.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    str
+        The ``.ino`` text.
+
+    References
+    ----------
+    Paper (11), (12).
+    """
     gp = params.gripper
-    gains = design_gains(gp.actuator_mass, params.gains.gripper)
+    gains = loop_gains(params, "gripper")
     period_us = int(round(1e6 / params.firmware.loop_rate))
     return stamp("the catalogue (example sketch) with the parameters of " + params.source, "//") + f"""//
 // GripperImpedance: the gripper's impedance controller on its tendon coordinate (paper (11), (12)) at
@@ -214,6 +249,18 @@ void loop() {{
 
 
 def library_properties(params: Params) -> str:
+    """The Arduino library's ``library.properties``.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (its source is quoted).
+
+    Returns
+    -------
+    str
+        The file's text.
+    """
     from .. import __version__
     return stamp("the catalogue (library metadata)", "#") + "\n".join([
         f"name={LIB}",
@@ -232,7 +279,22 @@ def library_properties(params: Params) -> str:
 
 def arduino_files(params: Params, approx_trig: bool = True, fast_float: bool | None = None) -> dict[str, str]:
     """Relative path (under generated/arduino/FlyingHand/) -> text (``approx_trig``: polynomial sin/cos;
-    ``fast_float``: fh_fmul/fh_fadd, by default with approx_trig)."""
+    ``fast_float``: fh_fmul/fh_fadd, by default with approx_trig).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    approx_trig : bool, default True
+        Polynomial sin/cos of the joint angles.
+    fast_float : bool, optional
+        The assembly float routines (default: as ``approx_trig``).
+
+    Returns
+    -------
+    dict of str to str
+        Relative path -> text.
+    """
     out = {"library.properties": library_properties(params)}
     for name, text in library_files("arduino", params, approx_trig, fast_float).items():
         out["src/" + name] = text

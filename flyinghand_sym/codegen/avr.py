@@ -17,10 +17,10 @@ import os
 import re
 import shutil
 import subprocess
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -38,11 +38,23 @@ SIMAVR_INCLUDE = Path("/usr/include/simavr")
 
 
 class ToolchainError(FlyingHandError):
+    """The AVR toolchain, the Arduino core or simavr is missing or failed: exit 3."""
     exit_code = 3
 
 
 def missing_tools(sketch: bool = False) -> list[str]:
-    """Debian packages that are missing for the AVR work (empty when everything is there)."""
+    """Debian packages that are missing for the AVR work (empty when everything is there).
+
+    Parameters
+    ----------
+    sketch : bool, default False
+        Also the Arduino AVR core (the example sketches).
+
+    Returns
+    -------
+    list of str
+        Debian package names.
+    """
     need = []
     if not shutil.which("avr-gcc"):
         need.append("gcc-avr")
@@ -60,6 +72,13 @@ def missing_tools(sketch: bool = False) -> list[str]:
 
 
 def require_tools(sketch: bool = False) -> None:
+    """Raise ToolchainError (exit 3) naming the Debian packages to install when a tool is missing.
+
+    Parameters
+    ----------
+    sketch : bool, default False
+        Also require the Arduino AVR core.
+    """
     need = missing_tools(sketch)
     if need:
         raise ToolchainError(f"AVR toolchain incomplete: apt-get install -y {' '.join(need)}")
@@ -74,8 +93,105 @@ def _run(cmd: list[str], what: str, **kw) -> subprocess.CompletedProcess:
     return r
 
 
+def compile_object(src: Path, obj: Path, include: tuple = (), warnings_are_errors: bool = True,
+                   stack_usage: bool = False) -> Path:
+    """Compile one C or assembly file for the ATmega2560 with the library's flags.
+
+    Parameters
+    ----------
+    src, obj : Path
+        The source and the object to write.
+    include : tuple of Path
+        Include folders.
+    warnings_are_errors : bool, default True
+        ``-Wall -Wextra -Werror`` (the library's own code); False compiles with ``-w`` (foreign code,
+        such as the benchmarks' peers).
+    stack_usage : bool, default False
+        Write ``-fstack-usage`` frames next to the object.
+
+    Returns
+    -------
+    Path
+        ``obj``. Raises ToolchainError (exit 3) with the compiler's first error line.
+    """
+    flags = [*CFLAGS, "-std=c99", *(WARN if warnings_are_errors else ["-w"]), *(f"-I{d}" for d in include)]
+    if stack_usage:
+        flags.append("-fstack-usage")
+    _run(["avr-gcc", *flags, "-c", str(src), "-o", str(obj)], f"avr-gcc {Path(src).name}")
+    return Path(obj)
+
+
+def link_firmware(elf: Path, objects: list, what: str = "linking the firmware") -> Path:
+    """Link objects (with avr-libc's libm) into an ELF for the ATmega2560, unused sections dropped.
+
+    Parameters
+    ----------
+    elf : Path
+        The firmware to write.
+    objects : list of Path
+        The objects.
+    what : str
+        Named in the error line.
+
+    Returns
+    -------
+    Path
+        ``elf``. Raises ToolchainError (exit 3).
+    """
+    _run(["avr-gcc", "-mmcu=" + MCU, "-Os", "-Wl,--gc-sections", "-o", str(elf), *map(str, objects), "-lm"], what)
+    return Path(elf)
+
+
+def object_size(path: Path) -> tuple[int, int]:
+    """(flash, static SRAM) bytes of an object or firmware: text + data and data + bss (avr-size).
+
+    Parameters
+    ----------
+    path : Path
+        An object or ELF.
+
+    Returns
+    -------
+    (int, int)
+        Flash and static SRAM (bytes).
+    """
+    t, d, b = _size(path)
+    return t + d, d + b
+
+
+def run_harness(harness: Path, elf: Path, stream: bytes = b"", timeout: float = 600) -> list[tuple[int, int, bytes]]:
+    """Run a firmware in the simavr harness and read its calls.
+
+    Parameters
+    ----------
+    harness : Path
+        The harness (``build_harness``).
+    elf : Path
+        A firmware that marks each call on GPIOR0 (1 before, 2 after) and writes its results to GPIOR1.
+    stream : bytes
+        Bytes the firmware reads from GPIOR2.
+    timeout : float
+        Wall-clock limit (s).
+
+    Returns
+    -------
+    list of (int, int, bytes)
+        Per call: cycles, peak stack (bytes) and the bytes written. Raises ToolchainError.
+    """
+    r = subprocess.run([str(harness), str(elf)], input=stream, capture_output=True, timeout=timeout)
+    if r.returncode != 0:
+        raise ToolchainError(f"simavr run failed: {r.stderr.decode(errors='replace').strip()}")
+    calls = []
+    for line in r.stdout.decode().splitlines():
+        m = re.match(r"call (\d+) cycles (\d+) stack (\d+) out ?(.*)", line)
+        if m:
+            calls.append((int(m.group(2)), int(m.group(3)), bytes(int(h, 16) for h in m.group(4).split())))
+    return calls
+
+
 @dataclass
 class LibraryBuild:
+    """The compiled Arduino library: objects, flash and SRAM (bytes), each function's stack frame (bytes)."""
     objects: list[Path]
     flash_bytes: int  # text + data of the library objects
     sram_bytes: int  # data + bss of the library objects
@@ -83,15 +199,25 @@ class LibraryBuild:
 
 
 def build_library(lib_root: Path, out: Path) -> LibraryBuild:
-    """Compile ``lib_root/src/*.c`` and ``*.S`` for the ATmega2560, warnings are errors."""
+    """Compile ``lib_root/src/*.c`` and ``*.S`` for the ATmega2560, warnings are errors.
+
+    Parameters
+    ----------
+    lib_root : Path
+        The Arduino library (``src/`` inside).
+    out : Path
+        The folder for the objects and their ``-fstack-usage`` frames.
+
+    Returns
+    -------
+    LibraryBuild
+        The objects, flash and SRAM bytes of the library, and each function's stack frame (bytes).
+    """
     require_tools()
     out.mkdir(parents=True, exist_ok=True)
     objs = []
     for c in sorted([*(lib_root / "src").glob("*.c"), *(lib_root / "src").glob("*.S")]):
-        o = out / (c.stem + ".o")
-        _run(["avr-gcc", *CFLAGS, "-std=c99", *WARN, "-fstack-usage", "-c", str(c), "-o", str(o)],
-             f"avr-gcc {c.name}")
-        objs.append(o)
+        objs.append(compile_object(c, out / (c.stem + ".o"), stack_usage=True))
     text = data = bss = 0
     for o in objs:
         t, d, b = _size(o)
@@ -112,6 +238,18 @@ def _size(path: Path) -> tuple[int, int, int]:
 
 
 def symbol_sizes(elf: Path) -> dict[str, int]:
+    """The size of every symbol of a firmware (``avr-nm -S``).
+
+    Parameters
+    ----------
+    elf : Path
+        The firmware.
+
+    Returns
+    -------
+    dict of str to int
+        Symbol -> bytes.
+    """
     r = _run(["avr-nm", "-S", "--size-sort", str(elf)], "avr-nm")
     out = {}
     for line in r.stdout.splitlines():
@@ -131,6 +269,19 @@ FLOAT_IO_C = ("static float rdf(void) { union { float f; uint8_t b[4]; } u; uint
 
 
 def bench_firmware_source(fns: list[SymbolicFunction]) -> str:
+    """The C of the bench firmware: it reads a function number and its inputs from GPIOR2, calls the function
+    between the GPIOR0 markers and writes its status and outputs to GPIOR1, until 0xFF.
+
+    Parameters
+    ----------
+    fns : list of SymbolicFunction
+        The Arduino library's functions, numbered from 1.
+
+    Returns
+    -------
+    str
+        C source.
+    """
     lines = ["/* flyinghand_sym bench firmware: inputs from GPIOR2, markers on GPIOR0, results to GPIOR1. */",
              "#include <avr/io.h>", "#include <avr/interrupt.h>", "#include <avr/sleep.h>", "#include <stdint.h>",
              '#include "FlyingHand.h"', "",
@@ -162,6 +313,18 @@ def bench_firmware_source(fns: list[SymbolicFunction]) -> str:
 
 
 def build_harness(out: Path) -> Path:
+    """The simavr harness (``templates/simavr_harness.c``) built with the host compiler, cached by its digest.
+
+    Parameters
+    ----------
+    out : Path
+        Where the executable goes.
+
+    Returns
+    -------
+    Path
+        The executable: ``harness firmware.elf < input`` prints one line per call (cycles, peak stack, bytes).
+    """
     require_tools()
     src = resources.files("flyinghand_sym").joinpath("codegen/templates/simavr_harness.c").read_text()
     digest = hashlib.sha256(src.encode()).hexdigest()[:16]
@@ -170,12 +333,16 @@ def build_harness(out: Path) -> Path:
         out.mkdir(parents=True, exist_ok=True)
         c = out / "simavr_harness.c"
         c.write_text(src)
-        _run([os.environ.get("CC", "gcc"), "-O2", "-w", "-o", str(exe), str(c), "-lsimavr"], "building the simavr harness")
+        _run([os.environ.get("CC", "gcc"), "-O2", "-w", "-o", str(exe), str(c), "-lsimavr"],
+             "building the simavr harness")
     return exe
 
 
 @dataclass
 class Bench:
+    """The bench firmware: the ELF, the simavr harness, the functions by number, the library build and the
+    harness's own cycles per call.
+    """
     elf: Path
     harness: Path
     fns: list[SymbolicFunction]
@@ -188,7 +355,26 @@ def build_bench(params: Params, out: Path, approx_trig: bool = True, fast_float:
     """Write the Arduino library under ``out``, compile it (-Werror) and link the bench firmware
     (baselines: ``approx_trig=False``, the same library with libm sin/cos and avr-libc float ops;
     ``fast_float=False``, polynomial sin/cos with avr-libc's float add and multiply; ``transform``
-    rewrites the library's files {path: text} first, for the benchmarks' probes of other arithmetic)."""
+    rewrites the library's files {path: text} first, for the benchmarks' probes of other arithmetic).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    out : Path
+        The build folder.
+    approx_trig : bool, default True
+        Polynomial sin/cos of the joint angles.
+    fast_float : bool, optional
+        The assembly float routines (default: as ``approx_trig``).
+    transform : callable, optional
+        {path: text} -> {path: text}, applied to the library's files first.
+
+    Returns
+    -------
+    Bench
+        The firmware, the harness, the functions, the library build and the harness's own cycles per call.
+    """
     require_tools()
     lib_root = out / "FlyingHand"
     files = arduino_files(params, approx_trig, fast_float)
@@ -197,12 +383,8 @@ def build_bench(params: Params, out: Path, approx_trig: bool = True, fast_float:
     fns = [e.function(params) for e in entries("arduino")]
     fw_c = out / "bench.c"
     fw_c.write_text(bench_firmware_source(fns))
-    fw_o = out / "obj" / "bench.o"
-    _run(["avr-gcc", *CFLAGS, "-std=c99", *WARN, f"-I{lib_root / 'src'}", "-c", str(fw_c), "-o", str(fw_o)],
-         "avr-gcc bench.c")
-    elf = out / "bench.elf"
-    _run(["avr-gcc", "-mmcu=" + MCU, "-Os", "-Wl,--gc-sections", "-o", str(elf), str(fw_o),
-          *map(str, lib.objects), "-lm"], "linking the bench firmware")
+    fw_o = compile_object(fw_c, out / "obj" / "bench.o", include=(lib_root / "src",))
+    elf = link_firmware(out / "bench.elf", [fw_o, *lib.objects], "linking the bench firmware")
     bench = Bench(elf, build_harness(out), fns, lib)
     calib = _harness(bench, bytes([0, 0xFF]))
     bench.overhead_cycles = calib[0][0]
@@ -210,19 +392,12 @@ def build_bench(params: Params, out: Path, approx_trig: bool = True, fast_float:
 
 
 def _harness(bench: Bench, stream: bytes) -> list[tuple[int, int, bytes]]:
-    r = subprocess.run([str(bench.harness), str(bench.elf)], input=stream, capture_output=True, timeout=600)
-    if r.returncode != 0:
-        raise ToolchainError(f"simavr run failed: {r.stderr.decode(errors='replace').strip()}")
-    calls = []
-    for line in r.stdout.decode().splitlines():
-        m = re.match(r"call (\d+) cycles (\d+) stack (\d+) out ?(.*)", line)
-        if m:
-            calls.append((int(m.group(2)), int(m.group(3)), bytes(int(h, 16) for h in m.group(4).split())))
-    return calls
+    return run_harness(bench.harness, bench.elf, stream)
 
 
 @dataclass
 class CallResult:
+    """One call in simavr: outputs by port, status, cycles and peak stack (bytes)."""
     outputs: dict[str, np.ndarray]
     status: int
     cycles: int
@@ -230,7 +405,22 @@ class CallResult:
 
 
 def run_vectors(bench: Bench, name: str, vectors: list[dict[str, np.ndarray]]) -> list[CallResult]:
-    """Run Arduino function ``name`` in simavr on each input dict (float32-rounded)."""
+    """Run Arduino function ``name`` in simavr on each input dict (float32-rounded).
+
+    Parameters
+    ----------
+    bench : Bench
+        The bench (``build_bench``).
+    name : str
+        The function (``fh_...``).
+    vectors : list of dict
+        Inputs by port name, in the ports' units.
+
+    Returns
+    -------
+    list of CallResult
+        Outputs, status, cycles (the harness's own subtracted) and peak stack bytes per call.
+    """
     idx = next(i for i, sf in enumerate(bench.fns, start=1) if sf.name == name)
     sf = bench.fns[idx - 1]
     stream = bytearray()
@@ -259,7 +449,18 @@ def run_vectors(bench: Bench, name: str, vectors: list[dict[str, np.ndarray]]) -
 
 
 def function_flash(bench: Bench) -> dict[str, int]:
-    """Flash bytes per exported function: public wrapper + kernel entry + CasADi kernel body."""
+    """Flash bytes per exported function: public wrapper + kernel entry + CasADi kernel body.
+
+    Parameters
+    ----------
+    bench : Bench
+        The bench.
+
+    Returns
+    -------
+    dict of str to int
+        Function -> flash bytes.
+    """
     sizes = symbol_sizes(bench.elf)
     out = {}
     for i, sf in enumerate(bench.fns):
@@ -269,8 +470,19 @@ def function_flash(bench: Bench) -> dict[str, int]:
 
 
 def firmware_size(elf: Path) -> tuple[int, int]:
-    t, d, b = _size(elf)
-    return t + d, d + b
+    """(flash, static SRAM) bytes of a firmware (``object_size``).
+
+    Parameters
+    ----------
+    elf : Path
+        The firmware.
+
+    Returns
+    -------
+    (int, int)
+        Flash and static SRAM (bytes).
+    """
+    return object_size(elf)
 
 
 # ---------------------------------------------------------------- the example sketch on the real core
@@ -295,7 +507,22 @@ def _core_objects(out: Path) -> list[Path]:
 
 
 def build_sketch(lib_root: Path, out: Path, sketch: str = "ManipulatorImpedance") -> Path:
-    """Build ``examples/<sketch>/<sketch>.ino`` against the Arduino core; our code with -Werror."""
+    """Build ``examples/<sketch>/<sketch>.ino`` against the Arduino core; our code with -Werror.
+
+    Parameters
+    ----------
+    lib_root : Path
+        The Arduino library with its ``examples/``.
+    out : Path
+        The build folder.
+    sketch : str, default "ManipulatorImpedance"
+        The example's name.
+
+    Returns
+    -------
+    Path
+        The firmware (ELF).
+    """
     require_tools(sketch=True)
     core = ARDUINO_CORE / "cores/arduino"
     # -I, not -isystem: avr-gcc wraps system headers in an implicit extern "C", which breaks Arduino.h
@@ -315,7 +542,24 @@ def build_sketch(lib_root: Path, out: Path, sketch: str = "ManipulatorImpedance"
 
 
 def run_sketch(elf: Path, harness: Path, seconds: float, adc_mv: dict[int, int]) -> str:
-    """Run a sketch ELF in simavr for ``seconds`` of simulated time; returns its Serial output."""
+    """Run a sketch ELF in simavr for ``seconds`` of simulated time; returns its Serial output.
+
+    Parameters
+    ----------
+    elf : Path
+        The sketch's firmware.
+    harness : Path
+        The simavr harness.
+    seconds : float
+        Simulated time (s).
+    adc_mv : dict of int to int
+        ADC channel -> the millivolts it reads.
+
+    Returns
+    -------
+    str
+        What the sketch printed on Serial.
+    """
     cmd = [str(harness), "--uart", "--cycles", str(int(seconds * 16e6))]
     for ch, mv in adc_mv.items():
         cmd += ["--adc", f"{ch}={mv}"]
@@ -329,7 +573,20 @@ def run_sketch(elf: Path, harness: Path, seconds: float, adc_mv: dict[int, int])
 
 
 def float32_inputs(sf: SymbolicFunction, vec: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Round inputs to float32 (what the AVR sees), back as float64 for the double reference."""
+    """Round inputs to float32 (what the AVR sees), back as float64 for the double reference.
+
+    Parameters
+    ----------
+    sf : SymbolicFunction
+        The function.
+    vec : dict
+        Inputs by port name.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        The same inputs, rounded through float32.
+    """
     return {p.name: np.asarray(vec[p.name], dtype=np.float32).astype(float).reshape(-1) for p in sf.inputs}
 
 

@@ -5,8 +5,8 @@ The derivation writer, the C generator, the tests and the simulator all read the
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from ..control.gripper import gripper_control
 from ..control.manipulator import manipulator_control
@@ -20,6 +20,7 @@ HOST, ARDUINO = "host", "arduino"
 
 @dataclass(frozen=True)
 class Entry:
+    """One function of the generated libraries: its name, builder, targets and the module it comes from."""
     name: str
     build: Callable[[Params], SymbolicFunction]
     targets: tuple[str, ...]
@@ -53,10 +54,34 @@ CATALOGUE: tuple[Entry, ...] = (
 
 
 def entries(target: str | None = None) -> tuple[Entry, ...]:
+    """The catalogue's entries, in their order.
+
+    Parameters
+    ----------
+    target : {"host", "arduino"}, optional
+        Only those built for it.
+
+    Returns
+    -------
+    tuple of Entry
+        Name, builder, targets and module per function.
+    """
     return tuple(e for e in CATALOGUE if target is None or target in e.targets)
 
 
 def entry(name: str) -> Entry:
+    """The catalogue entry of a function.
+
+    Parameters
+    ----------
+    name : str
+        ``fh_...``.
+
+    Returns
+    -------
+    Entry
+        Raises KeyError naming the known functions.
+    """
     for e in CATALOGUE:
         if e.name == name:
             return e

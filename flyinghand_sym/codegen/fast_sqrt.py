@@ -11,7 +11,7 @@ routine against the model in simavr and the bound on all mantissas).
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -19,12 +19,18 @@ N_SEED = 96          # intervals of width 1/32 over M in [1, 4)
 FIRST = 32           # the first interval's index: M's top 7 bits (M_i >> 17) run over 32 .. 127
 
 
-@lru_cache(maxsize=None)
+@cache
 def sqrt_tables() -> tuple[np.ndarray, np.ndarray]:
     """(A, B): y0 = A - (B delta) >> 8 on interval j (A in Q1.15, B the drop over the interval). The
     minimax line of the convex 1/sqrt on each interval (the chord lowered by half its sag); 1 exactly
     at M = 1, and on the last interval the line below the function (by its sag and the 8-bit offset's
-    truncation) so that g0 = M y0 stays below 2."""
+    truncation) so that g0 = M y0 stays below 2.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        A (Q1.15) and B per interval of the seed table.
+    """
     f = lambda x: 1.0 / np.sqrt(x)  # noqa: E731
     A, B = np.zeros(N_SEED, np.int64), np.zeros(N_SEED, np.int64)
     for k in range(N_SEED):
@@ -41,7 +47,18 @@ def sqrt_tables() -> tuple[np.ndarray, np.ndarray]:
 
 
 def seed(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(y0, g0 = M y0) for radicands M (Q2.22 integers in [2^22, 2^24)): y0 in Q1.15, g0 in Q1.23."""
+    """(y0, g0 = M y0) for radicands M (Q2.22 integers in [2^22, 2^24)): y0 in Q1.15, g0 in Q1.23.
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        Radicands (Q2.22 integers).
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        y0 and g0.
+    """
     A, B = sqrt_tables()
     M = np.asarray(M, np.int64)
     j = (M >> 17) - FIRST
@@ -50,7 +67,18 @@ def seed(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def model(M: np.ndarray) -> np.ndarray:
-    """The result mantissa (Q1.23, hidden bit included) for radicands M (Q2.22 integers in [2^22, 2^24))."""
+    """The result mantissa (Q1.23, hidden bit included) for radicands M (Q2.22 integers in [2^22, 2^24)).
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        Radicands (Q2.22 integers).
+
+    Returns
+    -------
+    numpy.ndarray
+        The mantissas fh_fsqrt.S returns, bit for bit.
+    """
     y0, g0 = seed(M)
     r = (1 << 23) - ((g0 * y0) >> 15)
     g1 = g0 + ((g0 * r) >> 24)
@@ -59,14 +87,33 @@ def model(M: np.ndarray) -> np.ndarray:
 
 def radicand(m: np.ndarray, odd_exponent: bool) -> np.ndarray:
     """M (Q2.22) from the mantissa m (Q1.23 with its hidden bit): m for an odd biased exponent (an even
-    unbiased one), its low bit dropped, else 2 m."""
+    unbiased one), its low bit dropped, else 2 m.
+
+    Parameters
+    ----------
+    m : numpy.ndarray
+        Mantissas (Q1.23 integers with the hidden bit).
+    odd_exponent : bool
+        The biased exponent is odd.
+
+    Returns
+    -------
+    numpy.ndarray
+        M (Q2.22).
+    """
     m = np.asarray(m, np.int64)
     return m >> 1 if odd_exponent else m
 
 
 def max_error_ulp() -> float:
     """The largest |error| of the result over every mantissa and both exponent parities, in units in the
-    last place of the result (2^-23 of a mantissa in [1, 2))."""
+    last place of the result (2^-23 of a mantissa in [1, 2)).
+
+    Returns
+    -------
+    float
+        The bound (ulp), measured over all 2^24 cases.
+    """
     worst = 0.0
     for odd in (True, False):
         for lo in range(1 << 23, 1 << 24, 1 << 21):

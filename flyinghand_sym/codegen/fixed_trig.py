@@ -27,7 +27,8 @@ routine is generated per parameter set: its constants depend on the joint stops 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
+from importlib import resources
 
 import numpy as np
 
@@ -42,6 +43,9 @@ SIN_ROUND = 1.02 * 2.0 ** -FRAC    # x a_0 truncated to 24 bits (relative)
 
 @dataclass(frozen=True)
 class FixedSinCos:
+    """The fixed-point sin/cos routine for one angle domain and scale: its scheme, coefficients and proven
+    error bounds, and its assembly (``assembly()``).
+    """
     half_width: float
     s: int                  # u = x^2 / 4^s
     cos_b: tuple            # b_0, b_1 2^-sigma, ..., b_n 2^-sigma as Q1.23 integers (signs alternate)
@@ -147,10 +151,23 @@ def _scheme(b: list[float], u_max: float, name: str, positive: bool):
 SCALE_RANGE = (2.0 ** -60, 2.0 ** 60)
 
 
-@lru_cache(maxsize=None)
+@cache
 def fixed_sincos(half_width: float, scale: float = 1.0) -> FixedSinCos:
     """The routine for angles of [-half_width, half_width] returning scale * (sin, cos) (scale folded
-    into the coefficients and the exponents: no multiply)."""
+    into the coefficients and the exponents: no multiply).
+
+    Parameters
+    ----------
+    half_width : float
+        The angles' half width (rad).
+    scale : float, default 1.0
+        L (-), within SCALE_RANGE.
+
+    Returns
+    -------
+    FixedSinCos
+        The scheme, its coefficients and its proven error bounds (cached).
+    """
     if not SCALE_RANGE[0] <= scale <= SCALE_RANGE[1]:
         raise ValueError(f"fh_sincos: scale {scale} outside [{SCALE_RANGE[0]:.1e}, {SCALE_RANGE[1]:.1e}]")
     poly = sincos_poly(half_width)
@@ -170,221 +187,9 @@ def fixed_sincos(half_width: float, scale: float = 1.0) -> FixedSinCos:
 
 
 # ---------------------------------------------------------------------------------------------- asm
-_HEAD = """/* fh_sincos: L sin x and L cos x (L = {L:.9g}) for a joint angle x of [-{h:.6g}, {h:.6g}] rad in fixed point
- * (codegen/fixed_trig.py)
- * float x in r25:r22 -> {{float s; float c;}} in r21:r18 (sin) and r25:r22 (cos), avr-gcc's ABI for an
- * 8-byte struct. Proven |error|: L sin < {sb:.2e}, L cos < {cb:.2e}. x = 0, subnormal or below
- * 2^({sin_min_e} - 127) (where the exponent of L sin x would not reach the normal range): (+-0, L cos 0);
- * infinite or NaN: (NaN, NaN); |x| >= {lim:g} gives finite values (outside the joint stops the public
- * wrappers report the angle-domain status). Clobbers r0, r18-r27, r30, r31, clears r1; saves r2-r9.
- * Registers: m r24:r22, exponent r25, sign T; u r4:r2; zero r5; cos r8:r6 (sign r9); Horner a r20:r18;
- * products r31:r30:r27:r26:r21. */
-
-#include "fh_mul24.inc"
-
-        /* a = b - round(2^sigma a u) (Q1.23; sigma > 0 only in the last step); carry set if negative */
-        .macro HSTEP sigma, b0, b1, b2
-        MUL24HI r5, r18, r19, r20, r2, r3, r4
-        .rept \\sigma
-        lsl r21
-        rol r26
-        rol r27
-        rol r30
-        rol r31
-        .endr
-        lsl r26                 ; carry = the rounding bit
-        ldi r18, \\b0
-        ldi r19, \\b1
-        ldi r20, \\b2
-        sbc r18, r27
-        sbc r19, r30
-        sbc r20, r31
-        .endm
-
-        .macro HORNER0 b0, b1, b2
-        ldi r18, \\b0
-        ldi r19, \\b1
-        ldi r20, \\b2
-        .endm
-
-        .section .text.fh_sincos,"ax",@progbits
-        .global fh_sincos
-        .type fh_sincos, @function
-fh_sincos:
-        push r2
-        push r3
-        push r4
-        push r5
-        push r6
-        push r7
-        push r8
-        push r9
-        clr r5
-        bst r25, 7              ; T = sign of x
-        lsl r24
-        rol r25                 ; r25 = biased exponent
-        sec
-        ror r24                 ; r24:r22 = mantissa with its hidden bit
-        cpi r25, 0xFF
-        brne 1f
-        rjmp .Lsc_nan
-1:      cpi r25, {sin_min_e}
-        brsh 2f
-        rjmp .Lsc_zero          ; zero, subnormal, or so small that L sin x is below the smallest normal
-2:      mul r23, r22            ; the square's cross terms m1 m0 + m2 m0 2^8 + m2 m1 2^16 ...
-        movw r26, r0
-        clr r30
-        clr r31
-        clr r21
-        mul r24, r22
-        add r27, r0
-        adc r30, r1
-        mul r24, r23
-        add r30, r0
-        adc r31, r1
-        lsl r26                 ; ... doubled
-        rol r27
-        rol r30
-        rol r31
-        rol r21
-        mul r23, r23            ; + m1^2 2^16 + m2^2 2^32 (m0^2 dropped)
-        add r27, r0
-        adc r30, r1
-        adc r31, r5
-        adc r21, r5
-        mul r24, r24
-        add r31, r0
-        adc r21, r1             ; the top 24 bits of m^2: r21:r31:r30
-        cpi r25, 127 + {s}
-        brlo 3f
-        ldi r26, 0xFF           ; |x| >= 2^s: u saturates (outside the joint stops)
-        mov r2, r26
-        mov r3, r26
-        mov r4, r26
-        rjmp 6f
-3:      ldi r26, 126 + {s}
-        sub r26, r25            ; k = 126 + s - e >= 0: u = top >> 2k
-        cpi r26, 12
-        brlo 4f
-        clr r2
-        clr r3
-        clr r4
-        rjmp 6f
-4:      lsl r26
-5:      cpi r26, 8
-        brlo 51f
-        mov r30, r31            ; by a byte
-        mov r31, r21
-        clr r21
-        subi r26, 8
-        rjmp 5b
-51:     tst r26
-        breq 53f
-52:     lsr r21
-        ror r31
-        ror r30
-        dec r26
-        brne 52b
-53:     mov r2, r30
-        mov r3, r31
-        mov r4, r21
-6:
-{cos_steps}
-        clr r9
-        brcc 7f
-        com r20                 ; cos < 0: its magnitude, sign in r9
-        com r19
-        neg r18
-        sbci r19, 0xFF
-        sbci r20, 0xFF
-        inc r9
-7:      movw r6, r18
-        mov r8, r20
-{sin_steps}
-        MUL24HI r5, r22, r23, r24, r18, r19, r20   ; sin = m a_0: 2^24 (m a_0 - m0 a0) / 2^48
-        subi r25, -({sin_exp})           ; its exponent as it stands (r31 bit 7 clear: m a_0 < 2^47)
-8:      lsl r21                 ; normalise: one place up, exponent - 1
-        rol r26
-        rol r27
-        rol r30
-        rol r31
-        dec r25
-        breq 81f
-        sbrs r31, 7
-        rjmp 8b
-        rjmp 82f
-81:     clr r31                 ; underflow: +-0
-        clr r30
-        clr r27
-82:     mov r21, r25
-8:      lsl r31                 ; pack sin into r21:r18
-        lsr r21
-        ror r31
-        bld r21, 7
-        mov r20, r31
-        mov r19, r30
-        mov r18, r27
-        mov r22, r6             ; cos from r8:r6 (Q1.23) and r9
-        mov r23, r7
-        mov r24, r8
-        ldi r25, {cos_exp}
-        mov r0, r22
-        or r0, r23
-        or r0, r24
-        breq 12f
-9:      tst r24
-        brne 10f
-        mov r24, r23            ; normalise by a byte
-        mov r23, r22
-        clr r22
-        subi r25, 8
-        rjmp 9b
-10:     sbrc r24, 7
-        rjmp 11f
-        lsl r22
-        rol r23
-        rol r24
-        dec r25
-        rjmp 10b
-11:     lsl r24
-        lsr r25
-        ror r24
-        sbrc r9, 0
-        ori r25, 0x80
-        rjmp .Lsc_out
-12:     clr r25                 ; cos = +0
-        rjmp .Lsc_out
-.Lsc_zero:
-        clr r18                 ; x = 0 or subnormal: sin = +-0, cos as at u = 0
-        clr r19
-        clr r20
-        clr r21
-        bld r21, 7
-        ldi r25, {z3}
-        ldi r24, {z2}
-        ldi r23, {z1}
-        ldi r22, {z0}
-        rjmp .Lsc_out
-.Lsc_nan:
-        ldi r25, 0x7F           ; infinite or NaN: NaN, NaN
-        ldi r24, 0xC0
-        clr r23
-        clr r22
-        movw r18, r22
-        movw r20, r24
-.Lsc_out:
-        pop r9
-        pop r8
-        pop r7
-        pop r6
-        pop r5
-        pop r4
-        pop r3
-        pop r2
-        clr r1
-        ret
-        .size fh_sincos, .-fh_sincos
-"""
+# the routine's text: templates/fh_sincos.S.in, a str.format template (literal braces doubled)
+def _template() -> str:
+    return resources.files("flyinghand_sym").joinpath("codegen/templates/fh_sincos.S.in").read_text()
 
 
 def _steps(b: tuple, shift: int) -> str:
@@ -398,7 +203,7 @@ def _steps(b: tuple, shift: int) -> str:
 
 def _assembly(f: FixedSinCos) -> str:
     z = int(np.float32(f.cos_at_zero).view(np.uint32))
-    return _HEAD.format(h=f.half_width, sb=f.sin_bound, cb=f.cos_bound, lim=2.0 ** f.s, s=f.s, L=f.scale,
+    return _template().format(h=f.half_width, sb=f.sin_bound, cb=f.cos_bound, lim=2.0 ** f.s, s=f.s, L=f.scale,
                         sin_exp=1 + f.eps, cos_exp=127 + f.eps, sin_min_e=max(1, 1 - (1 + f.eps)),
                         z0=f"0x{z & 0xFF:02X}", z1=f"0x{(z >> 8) & 0xFF:02X}", z2=f"0x{(z >> 16) & 0xFF:02X}",
                         z3=f"0x{z >> 24:02X}",

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..cache import source_digest, tool_versions
+from ..fileio import write_tree
 from ..params import Params
 from ..symbolic import SymbolicFunction
 from . import avr
@@ -26,14 +27,29 @@ AVR_BUDGET = {"fh_manipulator_control_cycles": 32000, "library_flash_bytes": 32 
 
 
 def representative_vectors(params: Params, sf: SymbolicFunction, n: int = 8) -> list[dict]:
-    """Deterministic inputs for the cycle figures: points of the stroke box around home (seeded)."""
-    from ..control.impedance import design_gains
+    """Deterministic inputs for the cycle figures: points of the stroke box around home (seeded).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    sf : SymbolicFunction
+        The function.
+    n : int, default 8
+        How many.
+
+    Returns
+    -------
+    list of dict
+        Inputs by port name, in the ports' units.
+    """
+    from ..control.impedance import loop_gains
     from ..models.delta import delta_ik
     from ..numeric.bridge import evaluate
 
     rng = np.random.default_rng(2024)
     home = np.array(params.manipulator.home)
-    g = design_gains(params.manipulator.mass, params.gains.manipulator)
+    g = loop_gains(params, "manipulator")
     ik = delta_ik(params.manipulator)
     out = []
     while len(out) < n:
@@ -53,7 +69,21 @@ def representative_vectors(params: Params, sf: SymbolicFunction, n: int = 8) -> 
 
 
 def avr_figures(params: Params, build_dir: Path | None = None) -> dict:
-    """Build the Arduino library and the bench firmware, run the representative vectors in simavr."""
+    """Build the Arduino library and the bench firmware, run the representative vectors in simavr.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    build_dir : Path, optional
+        The build folder (a temporary one when omitted).
+
+    Returns
+    -------
+    dict
+        Per function: cycles (max and per vector), microseconds at the CPU clock, flash and stack bytes;
+        the library's and the bench firmware's flash and SRAM.
+    """
     tmp = None
     if build_dir is None:
         tmp = tempfile.mkdtemp(prefix="fh_avr_")
@@ -92,8 +122,57 @@ def avr_figures(params: Params, build_dir: Path | None = None) -> dict:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+def arduino_figures(params: Params, build: Path, say=None) -> dict:
+    """The ``flyinghand arduino`` figures: the library and the bench firmware built and every function run
+    in simavr (``avr_figures``), then the two example sketches built against the Arduino core and run.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    build : Path
+        The build folder (``bench/``, ``sketch/``, ``sketch_gripper/`` inside).
+    say : callable, optional
+        Called with one line per step.
+
+    Returns
+    -------
+    dict
+        ``avr_figures``'s keys plus ``sketch`` and ``gripper_sketch``: flash and SRAM bytes and the serial
+        output of 2 s (manipulator) and 1 s (gripper) simulated.
+    """
+    say = say or (lambda msg: None)
+    say("building the Arduino library (-Werror) and the bench firmware; running every function in simavr")
+    figs = avr_figures(params, build / "bench")
+    say("building the example sketch against the Arduino core and running it in simavr (2 s simulated)")
+    lib = build / "sketch" / "FlyingHand"
+    write_tree(lib, arduino_files(params))
+    harness = avr.build_harness(build / "bench")
+    sketches = (("sketch", "ManipulatorImpedance", "sketch", 2.0, {0: 2500, 1: 2500, 2: 2500}),
+                ("gripper_sketch", "GripperImpedance", "sketch_gripper", 1.0, {3: 2000}))
+    for key, name, folder, seconds, adc in sketches:
+        elf = avr.build_sketch(lib, build / folder, name)
+        flash, sram = avr.firmware_size(elf)
+        out = avr.run_sketch(elf, harness, seconds, adc)
+        figs[key] = {"name": name, "flash_bytes": flash, "sram_bytes": sram, "serial_output": out.strip().splitlines()}
+    return figs
+
+
 def generated_tree(params: Params, build_dir: Path | None = None) -> dict[str, str]:
-    """Relative path (under generated/) -> text for the whole generated tree."""
+    """Relative path (under generated/) -> text for the whole generated tree.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    build_dir : Path, optional
+        The AVR build folder.
+
+    Returns
+    -------
+    dict of str to str
+        The host C, the Arduino library and ``MANIFEST.json``.
+    """
     files = {}
     for rel, text in library_files("host", params).items():
         files["c/" + rel] = text

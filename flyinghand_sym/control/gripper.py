@@ -16,7 +16,7 @@ an input, as the manipulator takes its payload mass.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import sympy as sp
@@ -26,8 +26,24 @@ from ..params import Params
 from ..symbolic import Chain, Port, SymbolicFunction
 
 
-@lru_cache(maxsize=None)
+@cache
 def gripper_control(params: Params) -> SymbolicFunction:
+    """The gripper's tendon-coordinate impedance law as a generated function, ``fh_gripper_control``.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``gripper`` motor pulley radius in m, ``max_motor_torque`` in N*m).
+
+    Returns
+    -------
+    SymbolicFunction
+        s (m), s' (m/s), s_ref (m), K_h (N/m), D_h (N*s/m), T_ff (N) -> tau_m (N*m), saturated.
+
+    References
+    ----------
+    Paper (11), (12).
+    """
     gp = params.gripper
     s, ds, s_ref, K, D, T_ff = sp.symbols("s ds s_ref K_h D_h T_ff", real=True)
     u_h = -K * (s - s_ref) - D * ds + T_ff
@@ -51,10 +67,32 @@ def gripper_control(params: Params) -> SymbolicFunction:
 
 
 def tendon_feedforward(G: np.ndarray, Jc_T: np.ndarray, r_T: np.ndarray, weight_wrench: np.ndarray):
-    """T_FF from the paper's pseudoinverse: the least-effort contact forces f_c = G^+ (-w_g) that hold the
-    weight wrench w_g, the joint torques tau = J_c^T f_c the fingers must apply for them, and the motor
-    tension T with r_T T = tau in the least-squares sense (r_T: joint torque per newton of motor tension).
-    Returns (T_FF in N, f_c)."""
+    """T_FF from the paper's pseudoinverse.
+
+    The least-effort contact forces f_c = G^+ (-w_g) that hold the weight wrench w_g, the joint torques
+    tau = J_c^T f_c the fingers must apply for them, and the motor tension T with r_T T = tau in the
+    least-squares sense.
+
+    Parameters
+    ----------
+    G : (6, 3 n) numpy.ndarray
+        The grasp matrix of the touching contacts.
+    Jc_T : (6, 3 n) numpy.ndarray
+        The contacts' Jacobian transposed (joint torque per contact force, m).
+    r_T : (6,) numpy.ndarray
+        Joint torque per newton of motor tension (m).
+    weight_wrench : (6,) array_like
+        The object's weight as a wrench (N, N*m).
+
+    Returns
+    -------
+    (float, numpy.ndarray)
+        T_FF (N, at least 0) and f_c (N).
+
+    References
+    ----------
+    Paper (12).
+    """
     f_c = np.linalg.pinv(G) @ (-np.asarray(weight_wrench, float))
     tau = Jc_T @ f_c
     T = float(r_T @ tau / (r_T @ r_T))

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from ..params import LoopGains
+from ..params import LoopGains, Params
 
 
 @dataclass(frozen=True)
@@ -38,27 +38,186 @@ def design_gains(mass: float, gains: LoopGains) -> DesignedGains:
     References
     ----------
     Paper (13): m p'' + D p' + K (p - p*) = d.
+
+    Parameters
+    ----------
+    mass : float
+        Loop mass (kg).
+    gains : LoopGains
+        Natural frequency w (rad/s) and damping ratio z (-).
+
+    Returns
+    -------
+    DesignedGains
+        Mass (kg), w, z, K (N/m) and D (N*s/m).
     """
     w, z = gains.natural_frequency, gains.damping_ratio
     return DesignedGains(mass, w, z, mass * w * w, 2.0 * z * mass * w)
 
 
+HALF = sp.Rational(1, 2)
+
+# the registry of the impedance loops (13): each loop's mass and gains, paired in one place
+LOOP_MASS = {
+    "uav": ("quadrotor.mass", lambda params: params.quadrotor.mass),
+    "manipulator": ("manipulator.mass", lambda params: params.manipulator.mass),
+    "gripper": ("gripper.actuator_mass", lambda params: params.gripper.actuator_mass),
+}
+
+
+def loop_mass(params: Params, loop: str) -> float:
+    """The mass m of an impedance loop (kg): the UAV's, the delta's lumped effector or the tendon actuator's.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    loop : {"uav", "manipulator", "gripper"}
+        The loop (its gains are ``params.gains.<loop>``).
+
+    Returns
+    -------
+    float
+        m (kg) of the loop's (13).
+    """
+    if loop not in LOOP_MASS:
+        raise KeyError(f"no impedance loop {loop!r}; the loops are {', '.join(LOOP_MASS)}")
+    return LOOP_MASS[loop][1](params)
+
+
+def loop_rate(params: Params, loop: str) -> float:
+    """The rate its controller runs at (Hz): the UAV's position loop, the attitude loop, or the Arduino's.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    loop : {"uav", "attitude", "manipulator", "gripper"}
+        The loop.
+
+    Returns
+    -------
+    float
+        ``quadrotor.control_rate``, ``quadrotor.attitude_rate`` or ``firmware.loop_rate`` (Hz).
+    """
+    rates = {"uav": params.quadrotor.control_rate, "attitude": params.quadrotor.attitude_rate,
+             "manipulator": params.firmware.loop_rate, "gripper": params.firmware.loop_rate}
+    if loop not in rates:
+        raise KeyError(f"no loop {loop!r}; the loops are {', '.join(rates)}")
+    return rates[loop]
+
+
+def loop_gains(params: Params, loop: str) -> DesignedGains:
+    """K = m w^2 and D = 2 z m w of a loop, from its mass and ``params.gains.<loop>``.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    loop : {"uav", "manipulator", "gripper"}
+        The loop.
+
+    Returns
+    -------
+    DesignedGains
+        Mass (kg), natural frequency (rad/s), damping ratio, K (N/m) and D (N*s/m).
+
+    References
+    ----------
+    Paper (13).
+    """
+    return design_gains(loop_mass(params, loop), getattr(params.gains, loop))
+
+
+def attitude_gains(params: Params) -> tuple[list, list]:
+    """K_R (N*m/rad) and K_w (N*m*s/rad) per body axis of the attitude loop, from the UAV's inertia.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``quadrotor.inertia``, ``gains.attitude``).
+
+    Returns
+    -------
+    (list of 3, list of 3)
+        K_R and K_w.
+    """
+    return design_attitude_gains(params.quadrotor.inertia, params.gains.attitude)
+
+
 def impedance_law(p, dp, p_ref, K, D, u_ff):
-    """u = -K o (p - p*) - D o p' - u_FF, K and D per-axis (elementwise) gains (paper (10))."""
+    """u = -K o (p - p*) - D o p' - u_FF, K and D per-axis (elementwise) gains (paper (10)).
+
+    Parameters
+    ----------
+    p, dp, p_ref : sequences
+        Position (m), velocity (m/s) and set point (m) per axis.
+    K, D : sequences
+        Per-axis stiffness (N/m) and damping (N*s/m).
+    u_ff : sequence
+        Feed-forward per axis (N).
+
+    Returns
+    -------
+    sympy.Matrix
+        u (N) per axis.
+
+    References
+    ----------
+    Paper (10).
+    """
     n = len(p)
     return sp.Matrix([-K[i] * (p[i] - p_ref[i]) - D[i] * dp[i] - u_ff[i] for i in range(n)])
 
 
-def closed_loop_storage(m, K, p, dp, p_ref):
-    """Storage function V = T + P = 1/2 m |p'|^2 + 1/2 sum K_i (p_i - p*_i)^2 of the loop (13)."""
-    n = len(p)
-    T = sp.Rational(1, 2) * m * sum(dp[i] ** 2 for i in range(n))
-    P = sp.Rational(1, 2) * sum(K[i] * (p[i] - p_ref[i]) ** 2 for i in range(n))
+def closed_loop_storage(m, K, p, dp, p_ref, half=HALF):
+    """Storage function V = T + P of the impedance loop (13), in any arithmetic.
+
+    Parameters
+    ----------
+    m : scalar
+        Loop mass (kg).
+    K : sequence
+        Per-axis stiffness K_i (N/m).
+    p, dp, p_ref : sequences
+        Position (m), velocity (m/s) and set point (m), one entry per axis.
+    half : scalar, default sympy.Rational(1, 2)
+        The constant 1/2 in the arithmetic of the arguments (0.5 for CasADi or NumPy).
+
+    Returns
+    -------
+    (T, P)
+        Kinetic energy 1/2 m |p'|^2 and spring energy 1/2 sum K_i (p_i - p*_i)^2 (J).
+
+    References
+    ----------
+    Paper (13), Lemma 6.7: dV/dt = p'^T d - p'^T D p'.
+    """
+    n = p.shape[0] if hasattr(p, "shape") else len(p)
+    T = half * m * sum(dp[i] ** 2 for i in range(n))
+    P = half * sum(K[i] * (p[i] - p_ref[i]) ** 2 for i in range(n))
     return T, P
 
 
 def design_attitude_gains(inertia, gains: LoopGains) -> tuple[list, list]:
-    """K_R = J_i w^2 (N*m/rad), K_w = 2 z J_i w (N*m*s/rad) per body axis, J_i the principal inertias."""
+    """K_R = J_i w^2 (N*m/rad), K_w = 2 z J_i w (N*m*s/rad) per body axis, J_i the principal inertias.
+
+    Parameters
+    ----------
+    inertia : sequence of 3
+        Principal inertias J_i (kg*m^2).
+    gains : LoopGains
+        Natural frequency (rad/s) and damping ratio (-) of the attitude loop.
+
+    Returns
+    -------
+    (list of 3, list of 3)
+        K_R (N*m/rad), K_w (N*m*s/rad).
+
+    References
+    ----------
+    Paper (13) per body axis about hover.
+    """
     w, z = gains.natural_frequency, gains.damping_ratio
     return [j * w * w for j in inertia], [2.0 * z * j * w for j in inertia]
 
@@ -74,10 +233,27 @@ class StorageProof:
 
 
 def prove_storage_identity(m, K, D, p, dp, p_ref, d, ddp_closed) -> StorageProof:
-    """Show dV/dt = p'^T d - p'^T D p' for V = T + P, given p'' of the closed loop (``ddp_closed``).
+    """Show dV/dt = p'^T d - p'^T D p' for V = T + P, given p'' of the closed loop.
 
-    ``m`` scalar mass, ``K``, ``D`` per-axis gains, ``p``, ``dp``, ``p_ref``, ``d`` symbol vectors,
-    ``ddp_closed`` the closed-loop accelerations in terms of those symbols.
+    Parameters
+    ----------
+    m : sympy.Expr
+        Loop mass (kg).
+    K, D : sequences of sympy.Expr
+        Per-axis stiffness (N/m) and damping (N*s/m).
+    p, dp, p_ref, d : sequences of sympy.Symbol
+        Position (m), velocity (m/s), set point (m) and external force (N) per axis.
+    ddp_closed : sequence of sympy.Expr
+        The closed loop's accelerations (m/s^2) in those symbols.
+
+    Returns
+    -------
+    StorageProof
+        V, dV/dt, the claimed identity and whether SymPy reduced their difference to 0.
+
+    References
+    ----------
+    Paper (13), Lemma 6.7.
     """
     T, P = closed_loop_storage(m, K, p, dp, p_ref)
     V = T + P

@@ -15,7 +15,24 @@ import numpy as np
 
 
 def loop_ss(m: float, K, D) -> ct.StateSpace:
-    """State space of (13) for per-axis stiffness K (N/m) and damping D (N*s/m), mass m (kg)."""
+    """State space of (13) for per-axis stiffness K (N/m) and damping D (N*s/m), mass m (kg).
+
+    Parameters
+    ----------
+    m : float
+        Loop mass (kg).
+    K, D : float or sequence
+        Per-axis stiffness (N/m) and damping (N*s/m).
+
+    Returns
+    -------
+    control.StateSpace
+        States (p - p*, p'), input d (N), output p' (m/s).
+
+    References
+    ----------
+    Paper (13).
+    """
     K, D = np.atleast_1d(np.asarray(K, float)), np.atleast_1d(np.asarray(D, float))
     n = K.size
     Z, I = np.zeros((n, n)), np.eye(n)
@@ -26,19 +43,52 @@ def loop_ss(m: float, K, D) -> ct.StateSpace:
 
 
 def poles(sys: ct.StateSpace) -> np.ndarray:
-    """Poles sorted by (real, imag) so they compare element by element."""
+    """Poles sorted by (real, imag) so they compare element by element.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        A linear system.
+
+    Returns
+    -------
+    numpy.ndarray
+        Its poles (rad/s, complex).
+    """
     p = np.asarray(ct.poles(sys), dtype=complex)
     return p[np.lexsort((p.imag, p.real))]
 
 
 def damping(sys: ct.StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(natural frequencies rad/s, damping ratios, poles) via python-control's damp (no printing)."""
+    """(natural frequencies rad/s, damping ratios, poles) via python-control's damp (no printing).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        A linear system.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray, numpy.ndarray)
+        Natural frequencies (rad/s), damping ratios (-) and poles.
+    """
     wn, zeta, p = ct.damp(sys, doprint=False)
     return np.asarray(wn), np.asarray(zeta), np.asarray(p)
 
 
 def zero_state_observable(sys: ct.StateSpace) -> tuple[bool, int, int]:
-    """Rank test of (A, C): with d = 0 and p' = 0, only the equilibrium remains (Khalil Lemma 6.7)."""
+    """Rank test of (A, C): with d = 0 and p' = 0, only the equilibrium remains (Khalil Lemma 6.7).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        A loop (``loop_ss``).
+
+    Returns
+    -------
+    (bool, int, int)
+        Observable, the rank of the observability matrix, the number of states.
+    """
     O = ct.obsv(sys.A, sys.C)
     r = int(np.linalg.matrix_rank(O))
     return r == sys.nstates, r, sys.nstates
@@ -48,6 +98,26 @@ def sampled_loop(m: float, K, D, T: float, delay: int = 1) -> ct.StateSpace:
     """Closed loop of the ZOH-sampled mass with the impedance law, ``delay`` samples late (0 or 1).
 
     Input: the force d held over the sample (N); output: p' (m/s).
+
+    Parameters
+    ----------
+    m : float
+        Loop mass (kg).
+    K, D : float or sequence
+        Per-axis stiffness (N/m) and damping (N*s/m).
+    T : float
+        Sample time (s).
+    delay : {0, 1}, default 1
+        Samples between the measurement and the force it commands.
+
+    Returns
+    -------
+    control.StateSpace
+        The discrete closed loop (sample time T).
+
+    References
+    ----------
+    Paper (13), sampled at the implementation's rate.
     """
     K, D = np.atleast_1d(np.asarray(K, float)), np.atleast_1d(np.asarray(D, float))
     n = K.size
@@ -67,11 +137,42 @@ def sampled_loop(m: float, K, D, T: float, delay: int = 1) -> ct.StateSpace:
 
 
 def spectral_radius(sys: ct.StateSpace) -> float:
+    """The largest |eigenvalue| of a discrete system's A (0 for a static gain).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        A discrete system.
+
+    Returns
+    -------
+    float
+        max |z| (-): stable below 1.
+    """
     return float(np.max(np.abs(np.linalg.eigvals(sys.A)))) if sys.nstates else 0.0
 
 
 def max_stable_sample_time(m: float, K, D, delay: int = 1, t_hi: float = 1.0, rtol: float = 1e-9) -> float:
-    """Largest T (s) with spectral radius < 1: scan up by factors of 1.25 from a stable T, then bisect."""
+    """Largest T (s) with spectral radius < 1: scan up by factors of 1.25 from a stable T, then bisect.
+
+    Parameters
+    ----------
+    m : float
+        Loop mass (kg).
+    K, D : float or sequence
+        Per-axis stiffness (N/m) and damping (N*s/m).
+    delay : {0, 1}, default 1
+        Samples of delay.
+    t_hi : float, default 1.0
+        The largest T searched (s).
+    rtol : float, default 1e-9
+        Relative tolerance of the bisection.
+
+    Returns
+    -------
+    float
+        T_max (s); inf when stable up to ``t_hi``.
+    """
     def rho(T):
         return spectral_radius(sampled_loop(m, K, D, T, delay))
 
@@ -98,7 +199,18 @@ def unstable_sampled_loops(params) -> list[str]:
 
     With K = m w^2 and D = 2 z m w the spectral radius depends on w, z and the rate alone (the mass
     cancels), so each loop is checked on a unit mass: the UAV position loop at quadrotor.control_rate,
-    the attitude at quadrotor.attitude_rate, the manipulator and the gripper at firmware.loop_rate."""
+    the attitude at quadrotor.attitude_rate, the manipulator and the gripper at firmware.loop_rate.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``gains``, the controllers' rates).
+
+    Returns
+    -------
+    list of str
+        One line per unstable loop, naming its gains, rate and spectral radius (empty: all stable).
+    """
     q, g, f = params.quadrotor, params.gains, params.firmware
     out = []
     for name, gains, rate in (("UAV position", g.uav, q.control_rate), ("attitude", g.attitude, q.attitude_rate),

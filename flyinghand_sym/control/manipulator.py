@@ -8,19 +8,37 @@ gravity of the gripper and, when attached, the object) is mapped to the motors b
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import sympy as sp
 
 from ..frames import vec
 from ..models import delta as dm
 from ..params import Params
+from ..status import KinStatus
 from ..symbolic import Chain, Port, SymbolicFunction
 from .impedance import impedance_law, prove_storage_identity
 
 
-@lru_cache(maxsize=None)
+@cache
 def manipulator_control(params: Params) -> SymbolicFunction:
+    """The manipulator's impedance controller as a generated function, ``fh_manipulator_control``.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``manipulator`` geometry in m, mass in kg, ``max_motor_torque`` in N*m).
+
+    Returns
+    -------
+    SymbolicFunction
+        theta (rad), theta' (rad/s), p_ref (m), K (N/m), D (N*s/m), base motion, m_payload (kg) -> tau (N*m),
+        p_e_m (m), its rate (m/s), saturated, status (``KinStatus``).
+
+    References
+    ----------
+    Paper (8), (9), (10).
+    """
     d = params.manipulator
     g = dm.Geometry(d)
     m = dm.num(d.mass)
@@ -44,7 +62,8 @@ def manipulator_control(params: Params) -> SymbolicFunction:
     tau_raw = jac.transpose_times(ch, "tr", f_act)                        # tau = J^T f
     tau = sp.Matrix([sp.Min(sp.Max(t, -tau_max), tau_max) for t in tau_raw])
     saturated = sp.Piecewise((1, sp.Max(*[sp.Abs(t) for t in tau_raw]) > tau_max), (0, True))
-    status = sp.Piecewise((1, no_assembly), (2, singular), (0, True))
+    status = sp.Piecewise((KinStatus.NO_ASSEMBLY.value, no_assembly), (KinStatus.SINGULAR.value, singular),
+                          (KinStatus.OK.value, True))
     return SymbolicFunction(
         name="fh_manipulator_control",
         inputs=(Port("theta", theta, "measured joint angles (rad)"),
@@ -65,7 +84,18 @@ def manipulator_control(params: Params) -> SymbolicFunction:
 
 
 def symbolic_closed_loop():
-    """(13) derived from the controller and plant expressions; returns the pieces and the proof."""
+    """(13) derived from the controller and plant expressions; returns the pieces and the proof.
+
+    Returns
+    -------
+    dict
+        The symbols, the closed loop's accelerations ``ddp``, the residual against (13) and whether it is
+        zero, and the storage proof.
+
+    References
+    ----------
+    Paper (8)-(10), (13).
+    """
     p, dp, p_ref, d = vec("p"), vec("dp"), vec("p_ref"), vec("d")
     K, D = vec("K"), vec("D")
     g_m, a_m, w, dw = vec("g_m"), vec("a_m"), vec("omega_m"), vec("domega_m")

@@ -23,33 +23,67 @@ K_R = J w_a^2, K_w = 2 z_a J w_a.
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import cache
 
 import sympy as sp
 
 from ..frames import cross, quat_to_rot, vec, vee
 from ..models.delta import num
+from ..models.environment import STATES, Mode
 from ..params import Params
+from ..status import UavStatus
 from ..symbolic import Chain, Port, SymbolicFunction
 from .impedance import impedance_law
 
-STATES = {"free_flight": 0, "dock": 1, "aerial_grasp": 2}
+__all__ = ["STATES", "attitude_control", "stack_mass", "uav_control"]
 
 
 def stack_mass(params: Params, state: int) -> float:
-    """Mass the UAV carries besides itself in a hybrid state: manipulator + gripper (+ object when grasped)."""
+    """Mass the UAV carries besides itself in a hybrid state: manipulator + gripper (+ object when grasped).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``manipulator.mass``, ``payload``, kg).
+    state : int or Mode
+        The hybrid state.
+
+    Returns
+    -------
+    float
+        m_stack (kg).
+    """
     m = params.manipulator.mass + params.payload.gripper_mass
-    return m + (params.payload.object_mass if state == STATES["aerial_grasp"] else 0.0)
+    return m + (params.payload.object_mass if state == Mode.AERIAL_GRASP else 0.0)
 
 
-@lru_cache(maxsize=None)
+@cache
 def uav_control(params: Params) -> SymbolicFunction:
+    """The UAV's position impedance law and the input transform as a generated function, ``fh_uav_control``.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``quadrotor`` mass in kg, rotor limits in N, ``max_tilt`` in rad; the stack's
+        masses).
+
+    Returns
+    -------
+    SymbolicFunction
+        p_b_i (m), v_b_i (m/s), p_ref (m), K (N/m), D (N*s/m), yaw_ref (rad), state -> thrust (N), R_des,
+        u_uav (N), limited, status (``UavStatus``).
+
+    References
+    ----------
+    Paper (5), (6), Sec. III-A.
+    """
     q = params.quadrotor
     m, g = num(q.mass), num(params.environment.gravity)
     p, v, p_ref = vec("p_b_i"), vec("v_b_i"), vec("p_ref")
     K, D = vec("K"), vec("D")
     yaw, state = sp.Symbol("yaw_ref", real=True), sp.Symbol("state", real=True)
-    m_stack = sp.Piecewise((num(stack_mass(params, 2)), state > 1.5), (num(stack_mass(params, 0)), True))
+    m_stack = sp.Piecewise((num(stack_mass(params, Mode.AERIAL_GRASP)), state > Mode.AERIAL_GRASP - 0.5),
+                           (num(stack_mass(params, Mode.FREE_FLIGHT)), True))
     ch = Chain("uc_")
     e_z = sp.Matrix([0, 0, 1])
     u = ch.let_matrix("u", impedance_law(p, v, p_ref, K, D, m_stack * g * e_z))
@@ -74,7 +108,9 @@ def uav_control(params: Params) -> SymbolicFunction:
     b1 = ch.let_matrix("b1", cross(b2, b3))
     R_des = sp.Matrix.hstack(b1, b2, b3)
     known = sp.Or(*[sp.Eq(state, v) for v in STATES.values()])
-    status = sp.Piecewise((3, sp.Not(known)), (1, sp.Not(ok)), (2, sp.Not(ok2)), (0, True))
+    status = sp.Piecewise((UavStatus.UNKNOWN_STATE.value, sp.Not(known)),
+                          (UavStatus.NO_THRUST_DIRECTION.value, sp.Not(ok)),
+                          (UavStatus.NO_YAW_DIRECTION.value, sp.Not(ok2)), (UavStatus.OK.value, True))
     return SymbolicFunction(
         name="fh_uav_control",
         inputs=(Port("p_b_i", p, "UAV position in F_i (m)"), Port("v_b_i", v, "UAV velocity in F_i (m/s)"),
@@ -101,8 +137,24 @@ def uav_control(params: Params) -> SymbolicFunction:
                    "0, 1 or 2 (outputs zeroed)")
 
 
-@lru_cache(maxsize=None)
+@cache
 def attitude_control(params: Params) -> SymbolicFunction:
+    """The geometric attitude controller on SO(3) as a generated function, ``fh_attitude_control``.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``quadrotor.inertia``, kg*m^2).
+
+    Returns
+    -------
+    SymbolicFunction
+        q_b_i, omega_b (rad/s), R_des, K_R (N*m/rad), K_w (N*m*s/rad) -> M_p (N*m), e_R.
+
+    References
+    ----------
+    Paper Sec. III-A (high attitude control authority).
+    """
     J = sp.diag(*[num(x) for x in params.quadrotor.inertia])
     q, w, R_d = vec("q_b_i", 4), vec("omega_b"), sp.Matrix(3, 3, list(vec("R_des", 9)))
     R_d = R_d.T  # the input is column-major: element (i, j) at 3 j + i

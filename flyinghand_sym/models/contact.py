@@ -22,7 +22,7 @@ independent of m, k and n: the coefficient of restitution the model predicts for
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import sympy as sp
@@ -30,6 +30,7 @@ from scipy.optimize import brentq
 
 from ..frames import cross, skew, vec
 from ..params import ContactParams
+from ..status import GraspStatus
 from ..symbolic import Chain, Port, SymbolicFunction
 from .delta import num
 
@@ -41,13 +42,68 @@ def _exponent(n: float):
     return sp.Rational(round(2 * n), 2) if abs(2 * n - round(2 * n)) < 1e-12 else num(n)
 
 
+def normal_force_law(k, n, lam, d, dd):
+    """The Hunt-Crossley normal force max(k max(d, 0)^n (1 + lambda d'), 0) with the given coefficients.
+
+    Parameters
+    ----------
+    k : SymPy scalar
+        Stiffness (N/m^n).
+    n : SymPy scalar
+        Exponent (-).
+    lam : SymPy scalar
+        Damping lambda (s/m).
+    d, dd : SymPy scalars
+        Penetration d (m), > 0 in contact, and its rate d' (m/s), > 0 approaching.
+
+    Returns
+    -------
+    sympy.Expr
+        f_n (N), never negative: the contact pushes, it never pulls.
+
+    References
+    ----------
+    Paper Sec. II-F (Hunt and Crossley 1975).
+    """
+    return sp.Max(k * sp.Max(d, 0) ** n * (1 + lam * dd), 0)
+
+
 def normal_force_expr(c: ContactParams, d, dd):
-    d_pos = sp.Max(d, 0)
-    return sp.Max(num(c.stiffness) * d_pos ** _exponent(c.exponent) * (1 + num(c.damping) * dd), 0)
+    """``normal_force_law`` with the coefficients of ``c`` (half-integer exponents exact).
+
+    Parameters
+    ----------
+    c : ContactParams
+        Stiffness (N/m^n), exponent (-) and damping (s/m) of the contact.
+    d, dd : SymPy scalars
+        Penetration (m) and its rate (m/s).
+
+    Returns
+    -------
+    sympy.Expr
+        f_n (N).
+    """
+    return normal_force_law(num(c.stiffness), _exponent(c.exponent), num(c.damping), d, dd)
 
 
-@lru_cache(maxsize=None)
+@cache
 def contact_force(c: ContactParams) -> SymbolicFunction:
+    """One Hunt-Crossley contact with regularised Coulomb friction as a generated function, ``fh_contact_force``.
+
+    Parameters
+    ----------
+    c : ContactParams
+        Stiffness (N/m^n), exponent, damping (s/m), friction (-) and slip velocity (m/s).
+
+    Returns
+    -------
+    SymbolicFunction
+        penetration (m), its rate (m/s), v_t (m/s) -> f_c (N) in (t1, t2, n).
+
+    References
+    ----------
+    Paper (4), Sec. II-F.
+    """
     d, dd = sp.symbols("penetration penetration_rate", real=True)
     v_t = vec("v_t", 2)
     ch = Chain("cf_")
@@ -66,7 +122,18 @@ def contact_force(c: ContactParams) -> SymbolicFunction:
 
 
 def tangent_basis(n):
-    """(t1, t2) orthonormal to the unit normal n: t1 from e_x x n, or e_y x n when n is near e_x."""
+    """(t1, t2) orthonormal to the unit normal n: t1 from e_x x n, or e_y x n when n is near e_x.
+
+    Parameters
+    ----------
+    n : 3-vector
+        A unit normal (SymPy).
+
+    Returns
+    -------
+    (sympy.Matrix, sympy.Expr)
+        t1 before its normalisation, and the condition |n_x| > 0.9 that chose e_y.
+    """
     ex, ey = sp.Matrix([1, 0, 0]), sp.Matrix([0, 1, 0])
     near_x = sp.Abs(n[0]) > num(0.9)
     a = cross(ex, n)
@@ -75,8 +142,25 @@ def tangent_basis(n):
     return raw, near_x
 
 
-@lru_cache(maxsize=None)
+@cache
 def grasp_matrix(n_contacts: int = N_CONTACTS) -> SymbolicFunction:
+    """The grasp matrix of the dock state as a generated function, ``fh_grasp_matrix``.
+
+    Parameters
+    ----------
+    n_contacts : int, default 7
+        The number of contacts (six phalanges and the palm).
+
+    Returns
+    -------
+    SymbolicFunction
+        p_c (m), n_c -> G (6 x 3 n_contacts: object wrench in N, N*m of the contact forces in N), status
+        (``GraspStatus``).
+
+    References
+    ----------
+    Paper (4).
+    """
     p, nrm = vec("p_c", 3 * n_contacts), vec("n_c", 3 * n_contacts)
     ch = Chain("gm_")
     blocks, bad = [], []
@@ -98,7 +182,7 @@ def grasp_matrix(n_contacts: int = N_CONTACTS) -> SymbolicFunction:
         R = sp.Matrix.hstack(t1, t2, ni)
         blocks.append(sp.Matrix.vstack(R, skew(pi) * R))
     G = sp.Matrix.hstack(*blocks)
-    status = sp.Piecewise((1, sp.Or(*bad)), (0, True))
+    status = sp.Piecewise((GraspStatus.ZERO_NORMAL.value, sp.Or(*bad)), (GraspStatus.OK.value, True))
     return SymbolicFunction(
         name="fh_grasp_matrix",
         inputs=(Port("p_c", p, f"positions of the {n_contacts} contacts in F_o (m), 3 per contact"),
@@ -111,7 +195,24 @@ def grasp_matrix(n_contacts: int = N_CONTACTS) -> SymbolicFunction:
 
 
 def restitution(damping: float, v_in: float) -> float:
-    """Coefficient of restitution v_out / v_in of the Hunt-Crossley law for impact speed v_in (m/s)."""
+    """Coefficient of restitution v_out / v_in of the Hunt-Crossley law for impact speed v_in (m/s).
+
+    Parameters
+    ----------
+    damping : float
+        lambda (s/m).
+    v_in : float
+        Impact speed (m/s), > 0.
+
+    Returns
+    -------
+    float
+        v_out / v_in (-): 1 without damping.
+
+    References
+    ----------
+    Hunt and Crossley (1975); paper Sec. II-F.
+    """
     a = damping
     if a == 0:
         return 1.0

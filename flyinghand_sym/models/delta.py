@@ -34,12 +34,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import sympy as sp
 
 from ..frames import E_Z, cross, vec
 from ..params import DeltaParams, Params
+from ..status import IkStatus, KinStatus
 from ..symbolic import Chain, Port, SymbolicFunction
 
 PAPER_DELTA = "paper (2), (7)"
@@ -48,16 +49,45 @@ ANGLE_MARGIN = 0.1  # rad: the embedded build's joint-angle domain is the stops 
 
 
 def angle_domain(d: DeltaParams) -> tuple:
-    """("theta", lo, hi): measured joint angles a valid call may carry (rad)."""
+    """The joint angles a valid call may carry: the stops widened by ANGLE_MARGIN.
+
+    Parameters
+    ----------
+    d : DeltaParams
+        The delta (``theta_min``, ``theta_max``, rad).
+
+    Returns
+    -------
+    tuple
+        ("theta", lo, hi) (rad): the input's name and its interval, the embedded build's sin/cos domain.
+    """
     return ("theta", d.theta_min - ANGLE_MARGIN, d.theta_max + ANGLE_MARGIN)
 
 
 def num(x: float) -> sp.Float:
+    """A float as a SymPy Float of 17 significant digits (exactly the double it came from).
+
+    Parameters
+    ----------
+    x : float
+        A parameter value (its unit).
+
+    Returns
+    -------
+    sympy.Float
+        The same number in SymPy.
+    """
     return sp.Float(repr(float(x)), 17)
 
 
 def arm_directions() -> list[sp.Matrix]:
-    """u_k = (cos phi_k, sin phi_k, 0), phi_k = 2 pi (k-1)/3: exact 1, 0 and -1/2, sqrt(3)/2 folded."""
+    """The directions u_k = (cos phi_k, sin phi_k, 0), phi_k = 2 pi (k - 1) / 3, of the three arms in F_m.
+
+    Returns
+    -------
+    list of 3 sympy.Matrix
+        Exact 1, 0 and -1/2 entries, sqrt(3)/2 folded to one number (paper (2)).
+    """
     h = num(math.sqrt(3.0) / 2.0)
     half = sp.Rational(-1, 2)
     return [sp.Matrix([1, 0, 0]), sp.Matrix([half, h, 0]), sp.Matrix([half, -h, 0])]
@@ -92,7 +122,7 @@ class Geometry:
         self.det_floor = num(d.singularity_tolerance * d.forearm ** 3)
 
     @classmethod
-    def symbolic(cls) -> "Geometry":
+    def symbolic(cls) -> Geometry:
         return cls(None)
 
 
@@ -115,8 +145,29 @@ class Kinematics:
 
 
 def fk_chain(g: Geometry, ch: Chain, theta: sp.Matrix) -> Kinematics:
-    """Forward kinematics by elimination: the differences of the three sphere equations are linear in
-    (x, y) for a given z, which leaves one quadratic in z; its larger root is the working side."""
+    """Forward kinematics by elimination, as chain intermediates.
+
+    The differences of the three sphere equations are linear in (x, y) for a given z, which leaves one
+    quadratic in z; its larger root is the working side.
+
+    Parameters
+    ----------
+    g : Geometry
+        The delta's geometry (numbers or symbols).
+    ch : Chain
+        The chain the intermediates go into.
+    theta : sympy.Matrix
+        Joint angles (rad), 3 x 1.
+
+    Returns
+    -------
+    Kinematics
+        The effector position p_e_m (m), the elbow centres, the arms' terms and the no-assembly condition.
+
+    References
+    ----------
+    Paper (2).
+    """
     # L_u cos th_k and L_u sin th_k as single terms, so the embedded build folds L_u into its polynomials
     lc = [ch.let(f"lc{k}", g.Lu * sp.cos(theta[k])) for k in range(3)]
     zc = [ch.let(f"zc{k}", g.Lu * sp.sin(theta[k])) for k in range(3)]
@@ -212,7 +263,29 @@ class Jacobian:
 
 
 def jacobian_chain(g: Geometry, ch: Chain, kin: Kinematics) -> Jacobian:
-    """beta_k = a_k . d elbow_k/d theta_k = -z_k (a_k . u_k) + L_u cos th_k a_kz, and the scalar delta."""
+    """The velocity Jacobian of the delta from its constraints, as chain intermediates.
+
+    beta_k = a_k . d elbow_k / d theta_k = -z_k (a_k . u_k) + L_u cos theta_k a_kz, A = [a_1 a_2 a_3]^T, and
+    J = A^-1 diag(beta) with the scalar determinant of A.
+
+    Parameters
+    ----------
+    g : Geometry
+        The delta's geometry.
+    ch : Chain
+        The chain the intermediates go into.
+    kin : Kinematics
+        The forward kinematics (``fk_chain``) at the same angles.
+
+    Returns
+    -------
+    Jacobian
+        beta (m^2), det A (m^3), the singular condition and the matrix J (m/rad) on demand.
+
+    References
+    ----------
+    Paper (7).
+    """
     p = kin.p
     a1 = ch.let_matrix("a1", p - kin.centres[0])
     beta = [ch.let("beta0", -kin.z[0] * a1[0] + kin.lc[0] * a1[2])]
@@ -232,7 +305,28 @@ def jacobian_chain(g: Geometry, ch: Chain, kin: Kinematics) -> Jacobian:
 
 
 def ik_chain(g: Geometry, ch: Chain, p: sp.Matrix):
-    """Per arm: A_k cos th + B sin th = C_k, its discriminant S2_k and the elbow-out root; status."""
+    """Inverse kinematics per arm, as chain intermediates.
+
+    Per arm A_k cos theta + B sin theta = C_k; its discriminant S2_k and the elbow-out root.
+
+    Parameters
+    ----------
+    g : Geometry
+        The delta's geometry.
+    ch : Chain
+        The chain the intermediates go into.
+    p : sympy.Matrix
+        Effector position p_e_m (m), 3 x 1.
+
+    Returns
+    -------
+    (list of 3 sympy.Expr, sympy.Expr)
+        The joint angles (rad) and the status (``IkStatus``: out of reach, beyond a stop).
+
+    References
+    ----------
+    Paper (2).
+    """
     theta, s2 = [], []
     for k in range(3):
         A = ch.let(f"A{k}", _dot(p, g.u[k]) + g.r - g.R)
@@ -247,13 +341,30 @@ def ik_chain(g: Geometry, ch: Chain, p: sp.Matrix):
         theta.append(ch.let(f"th{k}", sp.atan2(B * C - sg * A * S, A * C + sg * B * S)))
         s2.append(S2)
     # stops checked with a 1e-6 rad allowance (float round-off of a point exactly at a stop)
-    status = sp.Piecewise((1, sp.Min(*s2) < 0), (2, sp.Min(*theta) < g.tmin - STOP_TOL),
-                          (2, sp.Max(*theta) > g.tmax + STOP_TOL), (0, True))
+    status = sp.Piecewise((IkStatus.UNREACHABLE.value, sp.Min(*s2) < 0),
+                          (IkStatus.BEYOND_STOP.value, sp.Min(*theta) < g.tmin - STOP_TOL),
+                          (IkStatus.BEYOND_STOP.value, sp.Max(*theta) > g.tmax + STOP_TOL), (IkStatus.OK.value, True))
     return theta, status
 
 
-@lru_cache(maxsize=None)
+@cache
 def delta_ik(d: DeltaParams) -> SymbolicFunction:
+    """The delta's inverse kinematics as a generated function, ``fh_delta_ik``.
+
+    Parameters
+    ----------
+    d : DeltaParams
+        The delta's geometry (m) and joint stops (rad).
+
+    Returns
+    -------
+    SymbolicFunction
+        p_e_m (m) -> theta (rad), status (``IkStatus``).
+
+    References
+    ----------
+    Paper (2).
+    """
     g = Geometry(d)
     p = vec("p_e_m")
     ch = Chain("ik_")
@@ -269,14 +380,30 @@ def delta_ik(d: DeltaParams) -> SymbolicFunction:
         status_doc="1: unreachable (an arm cannot reach); 2: the solution lies beyond theta_min/theta_max")
 
 
-@lru_cache(maxsize=None)
+@cache
 def delta_fk(d: DeltaParams) -> SymbolicFunction:
+    """The delta's forward kinematics as a generated function, ``fh_delta_fk``.
+
+    Parameters
+    ----------
+    d : DeltaParams
+        The delta's geometry (m).
+
+    Returns
+    -------
+    SymbolicFunction
+        theta (rad) -> p_e_m (m), status (``KinStatus``: no assembly).
+
+    References
+    ----------
+    Paper (2).
+    """
     g = Geometry(d)
     theta = vec("theta")
     ch = Chain("fk_")
     kin = fk_chain(g, ch, theta)
     p, no_assembly = kin.p, kin.no_assembly
-    status = sp.Piecewise((1, no_assembly), (0, True))
+    status = sp.Piecewise((KinStatus.NO_ASSEMBLY.value, no_assembly), (KinStatus.OK.value, True))
     return SymbolicFunction(
         name="fh_delta_fk",
         inputs=(Port("theta", theta, "joint angles (rad)"),),
@@ -288,15 +415,32 @@ def delta_fk(d: DeltaParams) -> SymbolicFunction:
         status_doc="1: the forearms cannot close (no assembly)")
 
 
-@lru_cache(maxsize=None)
+@cache
 def delta_jacobian(d: DeltaParams) -> SymbolicFunction:
+    """The delta's velocity Jacobian as a generated function, ``fh_delta_jacobian``.
+
+    Parameters
+    ----------
+    d : DeltaParams
+        The delta's geometry (m) and ``singularity_tolerance`` (-).
+
+    Returns
+    -------
+    SymbolicFunction
+        theta (rad) -> J (m/rad, p' = J theta', column-major), status (``KinStatus``: no assembly, singular).
+
+    References
+    ----------
+    Paper (7).
+    """
     g = Geometry(d)
     theta = vec("theta")
     ch = Chain("jc_")
     kin = fk_chain(g, ch, theta)
     jac = jacobian_chain(g, ch, kin)
     J = jac.matrix(ch)
-    status = sp.Piecewise((1, kin.no_assembly), (2, jac.singular), (0, True))
+    status = sp.Piecewise((KinStatus.NO_ASSEMBLY.value, kin.no_assembly), (KinStatus.SINGULAR.value, jac.singular),
+                          (KinStatus.OK.value, True))
     return SymbolicFunction(
         name="fh_delta_jacobian",
         inputs=(Port("theta", theta, "joint angles (rad)"),),
@@ -307,9 +451,26 @@ def delta_jacobian(d: DeltaParams) -> SymbolicFunction:
         status_doc="1: no assembly; 2: |det A|/L_f^3 below manipulator.singularity_tolerance")
 
 
-@lru_cache(maxsize=None)
+@cache
 def delta_singularity(d: DeltaParams) -> SymbolicFunction:
-    """det A / L_f^3 (parallel, type II), prod beta_k / (L_u L_f)^3 (serial, type I), and FK status."""
+    """The delta's singularity measures as a generated function, ``fh_delta_singularity``.
+
+    det A / L_f^3 (parallel, type II) and prod beta_k / (L_u L_f)^3 (serial, type I), with the FK status.
+
+    Parameters
+    ----------
+    d : DeltaParams
+        The delta's geometry (m).
+
+    Returns
+    -------
+    SymbolicFunction
+        theta (rad) -> parallel (-), serial (-), status (``KinStatus``).
+
+    References
+    ----------
+    Paper (7).
+    """
     g = Geometry(d)
     theta = vec("theta")
     ch = Chain("sg_")
@@ -322,21 +483,48 @@ def delta_singularity(d: DeltaParams) -> SymbolicFunction:
         outputs=(Port("parallel", sp.Matrix([det / g.Lf ** 3]), "det A / L_f^3 (-), 0 at a parallel singularity"),
                  Port("serial", sp.Matrix([beta[0] * beta[1] * beta[2] / (g.Lu * g.Lf) ** 3]),
                       "prod beta_k / (L_u L_f)^3 (-), 0 at a serial singularity"),
-                 Port("status", sp.Matrix([sp.Piecewise((1, fk_status), (0, True))]), "0 ok; 1 no assembly")),
+                 Port("status", sp.Matrix([sp.Piecewise((KinStatus.NO_ASSEMBLY.value, fk_status),
+                                                        (KinStatus.OK.value, True))]),
+                      "0 ok; 1 no assembly")),
         doc="Singularity measures of the delta: normalised determinants of the two constraint matrices.",
         paper_ref=PAPER_DELTA, intermediates=ch.as_tuple())
 
 
 def base_motion_ports():
-    """Inputs describing the moving base (the UAV), all in F_m."""
+    """The inputs describing the moving base (the UAV), all in F_m.
+
+    Returns
+    -------
+    tuple of 4 Port
+        g_m (m/s^2), a_m (m/s^2), omega_m (rad/s), domega_m (rad/s^2).
+    """
     return (Port("g_m", vec("g_m"), "gravity acceleration in F_m, R_i_m [0,0,g] (m/s^2)"),
             Port("a_m", vec("a_m"), "acceleration of the F_m origin in F_m (m/s^2)"),
             Port("omega_m", vec("omega_m"), "angular velocity of F_m w.r.t. F_i, in F_m (rad/s)"),
             Port("domega_m", vec("domega_m"), "angular acceleration of F_m, in F_m (rad/s^2)"))
 
 
-def base_acceleration(p, dp, a_m, w, dw, ch: Chain | None = None):
-    """a_base = a_m + w' x p + w x (w x p + 2 p') (all in F_m); with ``ch`` the pieces are shared."""
+def base_acceleration(p, dp, a_m, w, dw, ch: Chain | None = None, cross=cross):
+    """The acceleration of the base frame at the effector, a_base = a_m + w' x p + w x (w x p + 2 p').
+
+    Parameters
+    ----------
+    p, dp : 3-vectors
+        Effector position (m) and velocity (m/s) in F_m.
+    a_m : 3-vector
+        Acceleration of the F_m origin, in F_m (m/s^2).
+    w, dw : 3-vectors
+        Angular velocity (rad/s) and acceleration (rad/s^2) of F_m, in F_m.
+    ch : Chain, optional
+        With a chain (SymPy only) the pieces become shared intermediates.
+    cross : callable, default frames.cross
+        The cross product of the arithmetic in use (CasADi's for the compiled plant).
+
+    Returns
+    -------
+    3-vector
+        a_base (m/s^2) in F_m; the effector's absolute acceleration is p'' + a_base (paper's eta_man).
+    """
     if ch is None:
         return a_m + cross(dw, p) + cross(w, cross(w, p) + 2 * dp)
     q = ch.let_matrix("wp", cross(w, p))
@@ -345,13 +533,52 @@ def base_acceleration(p, dp, a_m, w, dw, ch: Chain | None = None):
 
 
 def eta_man(mass, p, dp, g_m, a_m, w, dw):
-    """Paper's eta_man for the lumped mass: m (g_m - a_base) (gravity, Coriolis, centrifugal, base motion)."""
+    """The paper's eta_man for the lumped mass: m (g_m - a_base), gravity with the Coriolis, centrifugal and
+    base-motion terms.
+
+    Parameters
+    ----------
+    mass : scalar
+        The lumped effector mass (kg).
+    p, dp : 3-vectors
+        Effector position (m) and velocity (m/s) in F_m.
+    g_m : 3-vector
+        Gravity in F_m (m/s^2).
+    a_m : 3-vector
+        Acceleration of the F_m origin, in F_m (m/s^2).
+    w, dw : 3-vectors
+        Angular velocity (rad/s) and acceleration (rad/s^2) of F_m.
+
+    Returns
+    -------
+    3-vector
+        eta_man (N) in F_m.
+
+    References
+    ----------
+    Paper (7), (8).
+    """
     return mass * (g_m - base_acceleration(p, dp, a_m, w, dw))
 
 
-@lru_cache(maxsize=None)
+@cache
 def delta_base_wrench(params: Params) -> SymbolicFunction:
-    """Reaction wrench the manipulator exerts on the UAV at its base, in F_m (paper (2), (7))."""
+    """The reaction wrench the manipulator exerts on the UAV at its base, in F_m, ``fh_delta_base_wrench``.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``manipulator.mass``, kg).
+
+    Returns
+    -------
+    SymbolicFunction
+        Effector motion, base motion and the external wrench -> f_man_m (N), M_man_m (N*m).
+
+    References
+    ----------
+    Paper (2), (7).
+    """
     m = num(params.manipulator.mass)
     p, dp, ddp = vec("p_e_m"), vec("dp_e_m"), vec("ddp_e_m")
     bm = base_motion_ports()
@@ -372,9 +599,26 @@ def delta_base_wrench(params: Params) -> SymbolicFunction:
         paper_ref="paper (2), (7)")
 
 
-@lru_cache(maxsize=None)
+@cache
 def delta_forward_dynamics(params: Params) -> SymbolicFunction:
-    """theta'' of the lumped-mass delta (mass m + carried payload) under motor torques and base motion."""
+    """theta'' of the lumped-mass delta (its mass plus the carried payload) under motor torques and base
+    motion, ``fh_delta_forward_dynamics``.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``manipulator``: geometry in m, mass in kg).
+
+    Returns
+    -------
+    SymbolicFunction
+        theta (rad), theta' (rad/s), tau (N*m), base motion, m_payload (kg), f_ext (N) -> theta'' (rad/s^2),
+        p_e_m (m), its rate (m/s), the arms' force f_act (N), status (``KinStatus``).
+
+    References
+    ----------
+    Paper (7).
+    """
     d = params.manipulator
     g = Geometry(d)
     theta, dtheta, tau = vec("theta"), vec("dtheta"), vec("tau")
@@ -400,7 +644,8 @@ def delta_forward_dynamics(params: Params) -> SymbolicFunction:
         d2E = g.Lu * (-sp.cos(theta[k]) * g.u[k] - sp.sin(theta[k]) * E_Z)
         dbeta = _dot(da, tangents[k]) + _dot(A[k, :].T, d2E) * dtheta[k]
         ddtheta.append((_dot(da, dp) + _dot(A[k, :].T, ddp) - dbeta * dtheta[k]) / beta_safe[k])
-    status = sp.Piecewise((1, kin.no_assembly), (2, jac.singular), (0, True))
+    status = sp.Piecewise((KinStatus.NO_ASSEMBLY.value, kin.no_assembly), (KinStatus.SINGULAR.value, jac.singular),
+                          (KinStatus.OK.value, True))
     return SymbolicFunction(
         name="fh_delta_forward_dynamics",
         inputs=(Port("theta", theta, "joint angles (rad)"), Port("dtheta", dtheta, "joint rates (rad/s)"),

@@ -14,15 +14,32 @@ Guards, with hysteresis so that contact chatter cannot toggle the state:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import IntEnum
 
 from ..params import Params
 
-FREE_FLIGHT, DOCK, AERIAL_GRASP = 0, 1, 2
-NAMES = {FREE_FLIGHT: "free_flight", DOCK: "dock", AERIAL_GRASP: "aerial_grasp"}
+
+class Mode(IntEnum):
+    """The hybrid states (paper Sec. II-F), numbered as the controllers' ``state`` input takes them."""
+
+    FREE_FLIGHT = 0
+    DOCK = 1
+    AERIAL_GRASP = 2
+
+    @property
+    def label(self) -> str:
+        """The state's name in logs, reports and JSON (``free_flight``, ``dock``, ``aerial_grasp``)."""
+        return self.name.lower()
+
+
+FREE_FLIGHT, DOCK, AERIAL_GRASP = Mode.FREE_FLIGHT, Mode.DOCK, Mode.AERIAL_GRASP
+NAMES = {int(m): m.label for m in Mode}
+STATES = {m.label: int(m) for m in Mode}
 
 
 @dataclass
 class Event:
+    """A change of the hybrid state: when (s), from, to, and why (with the force that crossed its guard)."""
     time_s: float
     before: str
     after: str

@@ -26,7 +26,7 @@ the hand's reaction is exactly the opposite of the object's wrench, friction inc
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import cache
 
 import sympy as sp
 
@@ -44,7 +44,13 @@ def _dot(a, b):
 
 
 def finger_frames():
-    """(u_k, e_z) for the three fingers (u_k exact at 0, 120, 240 deg)."""
+    """(u_k, e_z) for the three fingers (u_k exact at 0, 120, 240 deg).
+
+    Returns
+    -------
+    (list of 3 sympy.Matrix, sympy.Matrix)
+        The fingers' radial directions u_k and the palm normal e_z, in F_e.
+    """
     h = num(math.sqrt(3.0) / 2.0)
     u = [sp.Matrix([1, 0, 0]), sp.Matrix([-sp.Rational(1, 2), h, 0]), sp.Matrix([-sp.Rational(1, 2), -h, 0])]
     return u, sp.Matrix([0, 0, 1])
@@ -95,9 +101,39 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
 
     Returns the joint torque balance (tendon - springs + contacts), penetrations, contact points and
     inward normals, the force of the hand on the object (F_e, N), its moment about the object centre
-    (N*m), the hand's reaction moment about the F_e origin (N*m) and the seven normal forces (N). With ``dq``, ``dc`` (object centre
-    velocity relative to F_e, in F_e) and ``w_o`` (object angular velocity relative to F_e) the contacts
+    (N*m), the hand's reaction moment about the F_e origin (N*m) and the seven normal forces (N). With
+    ``dq``, ``dc`` (object centre velocity relative to F_e, in F_e) and ``w_o`` (object angular velocity
+    relative to F_e) the contacts
     have Hunt-Crossley damping and friction; without them they are the elastic statics.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``gripper``, ``contact``, ``object.radius``).
+    ch : Chain
+        The chain the intermediates go into.
+    q : sequence of 6
+        Joint angles (rad), closing positive.
+    T : sympy.Expr
+        Tendon tension at the motor (N).
+    c : 3-vector
+        Object (sphere) centre in F_e (m).
+    dq : sequence of 6, optional
+        Joint rates (rad/s).
+    dc : 3-vector, optional
+        Object centre velocity relative to F_e, in F_e (m/s).
+    w_o : 3-vector, optional
+        Object angular velocity relative to F_e (rad/s).
+
+    Returns
+    -------
+    tuple
+        (residual (N*m), penetrations (m), contact points (m), normals, f_obj (N), M_obj (N*m), M_hand (N*m),
+        normal forces (N)).
+
+    References
+    ----------
+    Paper (3), (4), (11).
     """
     gp, cp = params.gripper, params.contact
     R, rho = num(params.object.radius), num(gp.phalanx_radius)
@@ -170,13 +206,48 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
 
 
 def statics_chain(params: Params, ch: Chain, q, T, c):
-    """Joint torques (tendon - springs + contacts), penetrations, contact points and inward normals."""
+    """Joint torques (tendon - springs + contacts), penetrations, contact points and inward normals.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    ch : Chain
+        The chain the intermediates go into.
+    q : sequence of 6
+        Joint angles (rad).
+    T : sympy.Expr
+        Tendon tension (N).
+    c : 3-vector
+        Object centre in F_e (m).
+
+    Returns
+    -------
+    tuple
+        (residual (N*m), penetrations (m), contact points (m), inward normals): ``hand_contacts`` at rest.
+    """
     return hand_contacts(params, ch, q, T, c)[:4]
 
 
-@lru_cache(maxsize=None)
+@cache
 def gripper_statics(params: Params) -> SymbolicFunction:
-    """Joint-torque balance of the three fingers against the tendon, the springs and the contacts."""
+    """Joint-torque balance of the three fingers against the tendon, the springs and the contacts.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``gripper``, ``contact``, ``object.radius``).
+
+    Returns
+    -------
+    SymbolicFunction
+        ``fh_gripper_statics``: q (rad), tension (N), c_o (m) -> residual (N*m), penetrations (m), contact
+        points (m), normals.
+
+    References
+    ----------
+    Paper (3), (11).
+    """
     q, T, c = vec("q", 6), sp.Symbol("tension", real=True), vec("c_o")
     ch = Chain("gs_")
     residual, pens, points, normals = statics_chain(params, ch, q, T, c)
@@ -186,7 +257,8 @@ def gripper_statics(params: Params) -> SymbolicFunction:
                 Port("tension", sp.Matrix([T]), "tendon tension at the motor, T = tau_m / r_m (N)"),
                 Port("c_o", c, "object (sphere) centre in F_e (m)")),
         outputs=(Port("residual", sp.Matrix(residual), "joint torque balance per joint (N*m): 0 at equilibrium"),
-                 Port("penetration", sp.Matrix(pens), "penetrations of phalanges 1..6 and the palm (m), > 0 in contact"),
+                 Port("penetration", sp.Matrix(pens),
+                      "penetrations of phalanges 1..6 and the palm (m), > 0 in contact"),
                  Port("p_contact", sp.Matrix(points), "contact points on the object surface, in F_e (m)"),
                  Port("n_contact", sp.Matrix(normals), "inward normals at the contacts, in F_e")),
         doc="Gripper statics: tendon torques r_i T/3, return springs, and the Hunt-Crossley contact forces "
@@ -195,18 +267,52 @@ def gripper_statics(params: Params) -> SymbolicFunction:
 
 
 def tendon_excursion(params: Params, q) -> list:
-    """Tendon length each finger takes in, r_1 q_1 + r_2 q_2 (m)."""
+    """Tendon length each finger takes in, r_1 q_1 + r_2 q_2 (m).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``gripper`` pulley radii, m).
+    q : sequence of 6
+        Joint angles (rad).
+
+    Returns
+    -------
+    list of 3
+        The tendon length per finger (m).
+
+    References
+    ----------
+    Paper (11).
+    """
     gp = params.gripper
     return [num(gp.proximal_pulley) * q[2 * k] + num(gp.distal_pulley) * q[2 * k + 1] for k in range(N_FINGERS)]
 
 
-@lru_cache(maxsize=None)
+@cache
 def gripper_dynamics(params: Params) -> SymbolicFunction:
     """Motor, elastic tendon, whiffletree and the six finger joints against the object.
 
     m_h s'' = tau_m / r_m - T,  T = k_t max(s - mean_k(r_1 q_1k + r_2 q_2k), 0)  (a tendon only pulls),
     I q_j'' = r_j T/3 - k_j q_j - b q_j' + Q_j(contacts), with the seven Hunt-Crossley contacts with
-    friction of ``hand_contacts`` (the object moving relative to the hand at c_o', w_o)."""
+    friction of ``hand_contacts`` (the object moving relative to the hand at c_o', w_o).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``gripper``, ``contact``, ``object.radius``).
+
+    Returns
+    -------
+    SymbolicFunction
+        ``fh_gripper_dynamics``: s (m), s' (m/s), q (rad), q' (rad/s), tau_m (N*m), the object's motion
+        relative to the hand -> s'', q'', the tension (N), penetrations (m), normal forces (N) and the wrench
+        between hand and object.
+
+    References
+    ----------
+    Paper (3), (4), (11).
+    """
     gp = params.gripper
     s, ds, tau_m = sp.symbols("s ds tau_m", real=True)
     q, dq, c, dc, w_o = vec("q", 6), vec("dq", 6), vec("c_o"), vec("dc_o"), vec("w_o")
@@ -218,7 +324,8 @@ def gripper_dynamics(params: Params) -> SymbolicFunction:
     ddq = [(residual[j] - num(gp.joint_damping) * dq[j]) / num(gp.phalanx_inertia) for j in range(6)]
     return SymbolicFunction(
         name="fh_gripper_dynamics",
-        inputs=(Port("s", sp.Matrix([s]), "tendon excursion at the motor (m)"), Port("ds", sp.Matrix([ds]), "its rate (m/s)"),
+        inputs=(Port("s", sp.Matrix([s]), "tendon excursion at the motor (m)"), Port("ds", sp.Matrix([ds]),
+                                                                                     "its rate (m/s)"),
                 Port("q", q, "finger joint angles (rad)"), Port("dq", dq, "joint rates (rad/s)"),
                 Port("tau_m", sp.Matrix([tau_m]), "motor torque (N*m)"),
                 Port("c_o", c, "object centre in F_e (m)"),

@@ -25,7 +25,7 @@ opposite to its reaction torque s_i c f_i on the body), Omega_i = sqrt(f_i / k_f
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import sympy as sp
@@ -39,18 +39,57 @@ SPIN = (-1, 1, -1, 1)  # s_i: the sign of rotor i's reaction torque about z_b
 
 
 def rotor_positions(q: QuadrotorParams) -> list[tuple[float, float]]:
+    """The rotors' positions in the body plane, the '+' configuration: front, left, back, right.
+
+    Parameters
+    ----------
+    q : QuadrotorParams
+        The quadrotor (``arm_length``, m).
+
+    Returns
+    -------
+    list of 4 (float, float)
+        (x, y) of rotors 1..4 in F_b (m).
+    """
     d = q.arm_length
     return [(d, 0.0), (0.0, d), (-d, 0.0), (0.0, -d)]
 
 
 def mixer_matrix(q: QuadrotorParams | None = None) -> sp.Matrix:
-    """[f_p, M_x, M_y, M_z]^T = B [f_1..f_4]^T (paper, Sec. II-C); symbolic d, c when q is None."""
+    """[f_p, M_x, M_y, M_z]^T = B [f_1..f_4]^T (paper, Sec. II-C); symbolic d, c when q is None.
+
+    Parameters
+    ----------
+    q : QuadrotorParams, optional
+        The quadrotor (``arm_length`` d in m, ``torque_ratio`` c in m); symbols d and c when omitted.
+
+    Returns
+    -------
+    sympy.Matrix
+        B (4 x 4): thrust (N) and torques (N*m) of the rotor thrusts (N).
+    """
     d, c = (sp.symbols("d c", positive=True) if q is None else (num(q.arm_length), num(q.torque_ratio)))
     return sp.Matrix([[1, 1, 1, 1], [0, -d, 0, d], [d, 0, -d, 0], [-c, c, -c, c]])
 
 
-@lru_cache(maxsize=None)
+@cache
 def quad_mixer(q: QuadrotorParams) -> SymbolicFunction:
+    """The mixer as a generated function, ``fh_quad_mixer``: rotor thrusts to total thrust and body torques.
+
+    Parameters
+    ----------
+    q : QuadrotorParams
+        The quadrotor (``arm_length``, ``torque_ratio``, m).
+
+    Returns
+    -------
+    SymbolicFunction
+        f (N, 4) -> wrench [f_p (N), M_x, M_y, M_z (N*m)] in F_b.
+
+    References
+    ----------
+    Paper Sec. II-C.
+    """
     f = vec("f", 4)
     return SymbolicFunction(
         name="fh_quad_mixer",
@@ -69,7 +108,7 @@ def _feasible_fraction(g0, dg):
     return sp.Max(out, 0)
 
 
-@lru_cache(maxsize=None)
+@cache
 def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
     """Wrench -> rotor thrusts within [min, max]: keep the thrust, then as much roll/pitch as any yaw allows,
     then as much yaw as is left (paper Sec. II-C, the mixer inverse with rotor limits).
@@ -81,6 +120,16 @@ def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
     is the least of the crossings of every lower bound with every upper bound (Fourier-Motzkin: 25 pairs
     of lines), and t is then the whole yaw thrust clipped to what is left at that a. Every wrench that
     thrusts within the limits produce is returned exactly (a = 1, t = M_z / (4 c)).
+
+    Parameters
+    ----------
+    q : QuadrotorParams
+        The quadrotor (geometry in m, rotor limits in N).
+
+    Returns
+    -------
+    SymbolicFunction
+        ``fh_quad_allocate``: wrench [f_p (N), M (N*m)] -> f (N, 4), saturation flags.
     """
     w = vec("wrench", 4)
     lo, hi = num(q.min_rotor_thrust), num(q.max_rotor_thrust)
@@ -114,7 +163,8 @@ def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
         name="fh_quad_allocate",
         inputs=(Port("wrench", w, "desired f_p (N), M_x, M_y, M_z (N*m)"),),
         outputs=(Port("f", f, "rotor thrusts within [min_rotor_thrust, max_rotor_thrust] (N)"),
-                 Port("saturation", sp.Matrix([sat]), "bit 1: yaw torque reduced, 2: roll/pitch reduced, 4: thrust clipped")),
+                 Port("saturation", sp.Matrix([sat]),
+                      "bit 1: yaw torque reduced, 2: roll/pitch reduced, 4: thrust clipped")),
         doc="Control allocation with rotor limits: the inverse mixer, exact for every wrench the rotors can give; "
             "otherwise the total thrust kept (clipped to what four rotors give), then the largest fraction of the "
             "roll/pitch torques for which some yaw torque fits, then the largest fraction of the yaw torque.",
@@ -125,7 +175,26 @@ def hover_thrusts(params: Params, stack_kg: float, p_stack_b) -> np.ndarray:
     """Rotor thrusts (N) that hold the UAV level at rest with a point mass ``stack_kg`` (kg) at
     ``p_stack_b`` (m, F_b): the inverse mixer of [f_p, M_x, M_y, M_z] = [(m_uav + m_s) g, -(p x m_s g e_z), 0]
     (paper (1) at rest, level: the rotors carry the weight and cancel the stack's moment about the c.g.).
-    No limits are applied: compare the result with the rotor limits to see whether the trim exists."""
+    No limits are applied: compare the result with the rotor limits to see whether the trim exists.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``quadrotor``, ``environment.gravity``).
+    stack_kg : float
+        The stack's mass (kg).
+    p_stack_b : 3-vector
+        Its position in F_b (m).
+
+    Returns
+    -------
+    numpy.ndarray
+        f_1..f_4 (N).
+
+    References
+    ----------
+    Paper (1) at rest, Sec. II-C.
+    """
     q, g = params.quadrotor, params.environment.gravity
     weight = stack_kg * g * np.array([0.0, 0.0, 1.0])
     moment = -np.cross(np.asarray(p_stack_b, float), weight)
@@ -134,14 +203,42 @@ def hover_thrusts(params: Params, stack_kg: float, p_stack_b) -> np.ndarray:
 
 
 def mount(params: Params):
+    """The manipulator's mount on the UAV as SymPy numbers.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``mount.rpy_m_b`` in rad, ``mount.p_m_b`` in m).
+
+    Returns
+    -------
+    (sympy.Matrix, sympy.Matrix)
+        R_m_b (3 x 3, entries below 1e-15 exact zeros) and p_m_b (m).
+    """
     R = sp.Matrix(rpy_matrix(params.mount.rpy_m_b))
     R = R.applyfunc(lambda x: 0 if abs(float(x)) < 1e-15 else num(float(x)))
     return R, sp.Matrix([num(x) for x in params.mount.p_m_b])
 
 
-@lru_cache(maxsize=None)
+@cache
 def quad_dynamics(params: Params) -> SymbolicFunction:
-    """State derivative of the full model (1): x = [p_b_i, v_b_i, q_b_i (w,x,y,z), omega_b]."""
+    """State derivative of the full model (1): x = [p_b_i, v_b_i, q_b_i (w,x,y,z), omega_b].
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``quadrotor`` mass in kg and inertia in kg*m^2, ``mount``, gravity in m/s^2).
+
+    Returns
+    -------
+    SymbolicFunction
+        ``fh_quad_dynamics``: state, rotor thrusts f (N), the manipulator's base force f_man_m (N) and
+        moment M_man_m (N*m) in F_m -> x' (the quaternion's rate normalising).
+
+    References
+    ----------
+    Paper (1), with its moment term corrected (``derived_moment_term``).
+    """
     qp = params.quadrotor
     m, g = num(qp.mass), num(params.environment.gravity)
     J = sp.diag(*[num(x) for x in qp.inertia])
@@ -181,10 +278,48 @@ def quad_dynamics(params: Params) -> SymbolicFunction:
 
 
 def paper_moment_term(R_b_i, R_m_b, f_man, p_m_b):
-    """The paper's printed moment of f_man in (1): R_b^i (R_m^b f_man x p_m^b) (NumPy, for the record)."""
+    """The paper's printed moment of f_man in (1): R_b^i (R_m^b f_man x p_m^b) (NumPy, for the record).
+
+    Parameters
+    ----------
+    R_b_i, R_m_b : (3, 3) array_like
+        The UAV's attitude and the mount's rotation (-).
+    f_man : 3-vector
+        The manipulator's force on the UAV in F_m (N).
+    p_m_b : 3-vector
+        The mount's position in F_b (m).
+
+    Returns
+    -------
+    numpy.ndarray
+        The printed term (N*m), of the opposite sign to the moment.
+
+    References
+    ----------
+    Paper (1).
+    """
     return R_b_i @ np.cross(R_m_b @ f_man, p_m_b)
 
 
 def derived_moment_term(R_m_b, f_man, p_m_b):
-    """The derived moment of f_man about the c.g., in F_b: p_m^b x (R_m^b f_man)."""
+    """The derived moment of f_man about the c.g., in F_b: p_m^b x (R_m^b f_man).
+
+    Parameters
+    ----------
+    R_m_b : (3, 3) array_like
+        The mount's rotation (-).
+    f_man : 3-vector
+        The manipulator's force on the UAV in F_m (N).
+    p_m_b : 3-vector
+        The mount's position in F_b (m).
+
+    Returns
+    -------
+    numpy.ndarray
+        The moment (N*m) in F_b.
+
+    References
+    ----------
+    Paper (1), corrected.
+    """
     return np.cross(p_m_b, R_m_b @ f_man)

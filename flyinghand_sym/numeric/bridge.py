@@ -6,20 +6,20 @@ expression DAG with memoisation, so a subexpression shared in SymPy is one SX no
 subexpressions survive), intermediates are translated once each, integer powers become products,
 and Piecewise / Min / Max / Abs / relations / logic become CasADi's branch-free ``if_else`` / ``fmin`` /
 ``fmax`` / ``fabs`` / comparisons. Every numeric evaluation in the toolkit (tests, verification,
-simulation, notebooks) and the generated C go through this one translation.
+simulation, notebooks) and the generated C go through this one translation. A consumer may inject a
+rewrite of chosen nodes (the embedded build's polynomial sin/cos, ``numeric.approx.EmbeddedTrig``, which
+codegen passes in); the bridge itself knows no target.
 """
 
 from __future__ import annotations
 
 import functools
-from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 import sympy as sp
 
-from ..symbolic import ANGLE_DOMAIN_STATUS, SymbolicFunction
-from .approx import horner, sincos_poly
+from ..symbolic import SymbolicFunction
 
 _UNARY = {
     sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan, sp.asin: ca.asin, sp.acos: ca.acos, sp.atan: ca.atan,
@@ -34,32 +34,12 @@ def _sq(x):
 
 
 class _Translator:
-    def __init__(self, env: dict, poly=None, approx_args=(), trig_calls: bool = False, trig_scale: float = 1.0):
+    def __init__(self, env: dict, rewrite=None):
         self.memo: dict = dict(env)
-        self.poly = poly  # SinCosPoly or None
-        self.approx_args = set(approx_args)
-        self.trig_calls = trig_calls  # sin/cos of the angles stay calls (fh_sincos evaluates the polynomials)
-        self.trig_scale = trig_scale  # ... and such a call stands for trig_scale * sin (or cos)
-        self.scales: set = set()      # the scales the angles' sin/cos appear with
-        self._x2: dict = {}
+        self.rewrite = rewrite  # a bound rewrite (see ``translate``) or None
 
-    def _trig_poly(self, e, scale: float = 1.0):
-        """Polynomial sin/cos of an angle input (embedded build), ``scale`` folded into the coefficients."""
-        x = self(e.args[0])
-        self.scales.add(scale)
-        if self.trig_calls:
-            y = ca.sin(x) if isinstance(e, sp.sin) else ca.cos(x)
-            f = scale / self.trig_scale
-            return y if f == 1.0 else f * y
-        if e.args[0] not in self._x2:
-            self._x2[e.args[0]] = x * x
-        t = self._x2[e.args[0]]
-        if isinstance(e, sp.sin):
-            return x * horner(t, self.poly.sin_coef, scale)
-        return horner(t, self.poly.cos_coef, scale)
-
-    def _approximable(self, e) -> bool:
-        return self.poly is not None and isinstance(e, (sp.sin, sp.cos)) and e.args[0] in self.approx_args
+    def _rewritten(self, e) -> bool:
+        return self.rewrite is not None and self.rewrite.applies(e)
 
     def __call__(self, e):
         try:
@@ -115,8 +95,8 @@ class _Translator:
         if e.is_Add:
             return functools.reduce(lambda a, b: a + b, [self(a) for a in e.args])
         if e.is_Mul:
-            if len(e.args) == 2 and e.args[0].is_Number and self._approximable(e.args[1]):
-                return self._trig_poly(e.args[1], float(e.args[0]))
+            if len(e.args) == 2 and e.args[0].is_Number and self._rewritten(e.args[1]):
+                return self.rewrite(self, e.args[1], float(e.args[0]))
             num, den = [], []
             for a in e.args:
                 if a.is_Pow and a.exp.is_Integer and a.exp < 0:
@@ -159,23 +139,32 @@ class _Translator:
             return self(e.lhs) == self(e.rhs)
         if isinstance(e, sp.Not):
             return ca.logic_not(self(e.args[0]))
-        if self._approximable(e):
-            return self._trig_poly(e)
+        if self._rewritten(e):
+            return self.rewrite(self, e)
         fn = _UNARY.get(e.func)
         if fn is not None:
             return fn(self(e.args[0]))
         raise NotImplementedError(f"no CasADi translation for {e.func.__name__}: {e}")
 
 
-def translate(sf: SymbolicFunction, approx_trig: bool = False, trig_calls: bool = False, trig_scale: float = 1.0,
-              _scales: set | None = None):
+def translate(sf: SymbolicFunction, rewrite=None):
     """SX input symbols and SX outputs (lists, in port order) of a SymbolicFunction.
 
-    With ``approx_trig`` (the embedded build) sin/cos of the input named in ``sf.angle_domain`` become
-    the polynomials of :mod:`.approx`, and the status output reports ANGLE_DOMAIN_STATUS for an angle
-    outside the domain. With ``trig_calls`` as well they stay sin/cos of the angle input itself, for the
-    C pass that routes them through fh_sincos (:mod:`.fixed_trig`, the same polynomials in fixed point),
-    each standing for ``trig_scale`` sin (cos): fh_sincos returns them scaled.
+    Parameters
+    ----------
+    sf : SymbolicFunction
+        The function.
+    rewrite : object, optional
+        A rewrite a consumer injects (the embedded build's ``numeric.approx.EmbeddedTrig``): its
+        ``bind(sf, sx_in)`` returns None (nothing to rewrite in ``sf``) or an object with
+        ``applies(e)`` (this SymPy node is rewritten), ``__call__(translator, e, factor=1.0)`` (the SX of
+        ``factor * e``; ``translator(sub)`` translates a sub-expression) and ``output(port, sx)`` (the
+        output port's final SX).
+
+    Returns
+    -------
+    (list of casadi.SX, list of casadi.SX)
+        One SX input per input port, one SX column per output port (matrices column-major).
     """
     env, sx_in = {}, []
     for port in sf.inputs:
@@ -184,15 +173,8 @@ def translate(sf: SymbolicFunction, approx_trig: bool = False, trig_calls: bool 
         for i, s in enumerate(flat):
             env[s] = x[i]
         sx_in.append(x)
-    poly, angles, outside = None, (), None
-    if approx_trig and sf.angle_domain is not None:
-        port_name, lo, hi = sf.angle_domain
-        port = sf.input(port_name)
-        poly = sincos_poly(max(abs(lo), abs(hi)))
-        angles = list(port.value)
-        x = sx_in[[p.name for p in sf.inputs].index(port_name)]
-        outside = ca.logic_or(ca.mmin(x) < lo, ca.mmax(x) > hi)
-    tr = _Translator(env, poly, angles, trig_calls, trig_scale)
+    bound = rewrite.bind(sf, sx_in) if rewrite is not None else None
+    tr = _Translator(env, bound)
     for s, e in sf.intermediates:
         tr.memo[s] = tr(e)
     sx_out = []
@@ -201,38 +183,52 @@ def translate(sf: SymbolicFunction, approx_trig: bool = False, trig_calls: bool 
         # column-major flattening, as CasADi and the C API store matrices
         cells = [m[i, j] for j in range(m.cols) for i in range(m.rows)]
         out = ca.vertcat(*[tr(c) for c in cells]) if cells else ca.SX(0, 1)
-        if outside is not None and port.name == "status":
-            out = ca.if_else(outside, float(ANGLE_DOMAIN_STATUS), out)
-        sx_out.append(out)
-    if _scales is not None:
-        _scales.update(tr.scales)
+        sx_out.append(bound.output(port, out) if bound is not None else out)
     return sx_in, sx_out
 
 
-def angle_trig_scales(sf: SymbolicFunction) -> set:
-    """The constant factors that multiply sin/cos of ``sf``'s joint angles in its expressions (1.0 for a
-    bare one); empty without an angle domain."""
-    out: set = set()
-    if sf.angle_domain is not None:
-        translate(sf, True, True, 1.0, out)
-    return out
+@functools.cache
+def to_casadi(sf: SymbolicFunction, name: str | None = None, rewrite=None) -> ca.Function:
+    """CasADi SX Function of ``sf``, inputs and outputs named by port.
 
+    Parameters
+    ----------
+    sf : SymbolicFunction
+        The function.
+    name : str, optional
+        The Function's name (``sf.name`` when omitted).
+    rewrite : hashable object, optional
+        Injected into ``translate`` (the embedded build's rewrite).
 
-@lru_cache(maxsize=None)
-def to_casadi(sf: SymbolicFunction, name: str | None = None, approx_trig: bool = False,
-              trig_calls: bool = False, trig_scale: float = 1.0) -> ca.Function:
-    """CasADi SX Function of ``sf`` (named ``name`` or ``sf.name``), inputs/outputs named by port
-    (``approx_trig``, ``trig_calls``, ``trig_scale``: see translate)."""
-    sx_in, sx_out = translate(sf, approx_trig, trig_calls, trig_scale)
+    Returns
+    -------
+    casadi.Function
+        With CSE; cached per (sf, name, rewrite).
+    """
+    sx_in, sx_out = translate(sf, rewrite)
     return ca.Function(name or sf.name, sx_in, sx_out, [p.name for p in sf.inputs], [p.name for p in sf.outputs],
                        {"cse": True})
 
 
-def evaluate(sf: SymbolicFunction, approx_trig: bool = False, **inputs) -> dict[str, np.ndarray]:
-    """Evaluate ``sf`` numerically (double) through its CasADi Function. Outputs as flat float arrays.
+def evaluate(sf: SymbolicFunction, rewrite=None, **inputs) -> dict[str, np.ndarray]:
+    """Evaluate ``sf`` numerically (double) through its CasADi Function.
 
-    ``approx_trig`` evaluates the embedded build's math (polynomial sin/cos) in double."""
-    f = to_casadi(sf, None, approx_trig)
+    Parameters
+    ----------
+    sf : SymbolicFunction
+        The function.
+    rewrite : hashable object, optional
+        A rewrite injected into the translation (``numeric.approx.EmbeddedTrig()``: the embedded
+        build's math, polynomial sin/cos, in double).
+    **inputs : array_like
+        One value per input port, in the port's unit.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Every output port as a flat float array (matrices column-major).
+    """
+    f = to_casadi(sf, None, rewrite)
     missing = [p.name for p in sf.inputs if p.name not in inputs]
     if missing:
         raise TypeError(f"{sf.name}: missing inputs {missing}")
@@ -243,7 +239,18 @@ def evaluate(sf: SymbolicFunction, approx_trig: bool = False, **inputs) -> dict[
 
 
 def op_count(f: ca.Function) -> int:
-    """Number of SX instructions that are arithmetic operations (inputs/outputs/constants excluded)."""
+    """Number of SX instructions that are arithmetic operations (inputs/outputs/constants excluded).
+
+    Parameters
+    ----------
+    f : casadi.Function
+        An SX Function.
+
+    Returns
+    -------
+    int
+        The number of operations (the generated C's size, one per instruction).
+    """
     n = 0
     for k in range(f.n_instructions()):
         op = f.instruction_id(k)

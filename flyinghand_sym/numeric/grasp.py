@@ -17,7 +17,31 @@ from .bridge import evaluate, to_casadi
 
 def close_on_object(params: Params, tension: float, c_o, q0=None, steps: int = 40) -> dict:
     """Quasi-static closing: the joint angles where the fingers rest under ``tension`` (N) against the
-    object at ``c_o`` (m, F_e), by symmetry one finger's two angles. Returns q, residual, penetrations."""
+    object at ``c_o`` (m, F_e), by symmetry one finger's two angles. Returns q, residual, penetrations.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``gripper``, ``contact``, ``object.radius``).
+    tension : float
+        Motor tension (N).
+    c_o : 3-vector
+        Object centre in F_e (m).
+    q0 : sequence of 2, optional
+        Starting angles of one finger (rad).
+    steps : int, default 40
+        Continuation steps of the tension.
+
+    Returns
+    -------
+    dict
+        ``q`` (rad, 6), ``residual`` (N*m), ``penetration`` (m, 7), ``p_contact`` (m), ``n_contact``,
+        ``converged``.
+
+    References
+    ----------
+    Paper (3), (11).
+    """
     sf = gripper_statics(params)
     F = to_casadi(sf)
     c_o = np.asarray(c_o, float)
@@ -43,7 +67,19 @@ def close_on_object(params: Params, tension: float, c_o, q0=None, steps: int = 4
 def default_grasp(params: Params) -> dict:
     """The default grasp: the fingers closed at gripper.closing_tension on the object at its grasp
     point (its radius above the palm, F_e), with the grasp matrix G of its seven contacts (paper (4)),
-    their Hunt-Crossley normal forces (N) and which of them touch."""
+    their Hunt-Crossley normal forces (N) and which of them touch.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    dict
+        ``closing`` (``close_on_object``'s result), ``G`` (6 x 21), ``normal_forces`` (N, 7), ``in_contact``
+        (bool, 7).
+    """
     R = params.object.radius
     c = np.array([0.0, 0.0, R])
     g = close_on_object(params, params.gripper.closing_tension, c)
@@ -57,7 +93,24 @@ def default_grasp(params: Params) -> dict:
 
 
 def weight_feedforward(params: Params, grasp: dict) -> dict:
-    """The aerial-grasp feed-forward: the tendon tension that holds the object's weight (G^+ route)."""
+    """The aerial-grasp feed-forward: the tendon tension that holds the object's weight (G^+ route).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    grasp : dict
+        ``default_grasp``'s result.
+
+    Returns
+    -------
+    dict
+        ``T_ff_N`` (N), the contact forces (N) and the pieces of the pseudoinverse route.
+
+    References
+    ----------
+    Paper (12).
+    """
     gp = params.gripper
     F = to_casadi(gripper_statics(params))
     q = ca.SX.sym("q", 6)

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..models import delta as dm
 from ..params import DeltaParams, FlyingHandError, ParameterError, Params
+from ..status import IkStatus, KinStatus
 from .bridge import evaluate, to_casadi
 
 
@@ -46,10 +47,10 @@ class Delta:
         """Joint angles (rad) for effector position p_e_m (m, F_m). Raises UnreachableError."""
         p_e_m = _finite("p_e_m", p_e_m, "m")
         r = evaluate(self._ik, p_e_m=p_e_m)
-        st = int(r["status"][0])
-        if st == 1:
+        st = IkStatus(int(r["status"][0]))
+        if st == IkStatus.UNREACHABLE:
             raise UnreachableError(f"p_e_m = {_fmt(p_e_m)} m is out of the delta's reach")
-        if st == 2:
+        if st == IkStatus.BEYOND_STOP:
             raise UnreachableError(f"p_e_m = {_fmt(p_e_m)} m needs theta = {_fmt(r['theta'])} rad, beyond the "
                                    f"joint stops [{self.params.theta_min:.4g}, {self.params.theta_max:.4g}] rad")
         return r["theta"]
@@ -57,17 +58,17 @@ class Delta:
     def fk(self, theta) -> np.ndarray:
         """Effector position p_e_m (m, F_m) for joint angles theta (rad). Raises UnreachableError."""
         r = evaluate(self._fk, theta=_finite("theta", theta, "rad"))
-        if r["status"][0] != 0:
+        if KinStatus(int(r["status"][0])) != KinStatus.OK:
             raise UnreachableError(f"theta = {_fmt(theta)} rad: the forearms cannot close (no assembly)")
         return r["p_e_m"]
 
     def jacobian(self, theta) -> np.ndarray:
         """3x3 J with p' = J theta' (m/rad)."""
         r = evaluate(self._jac, theta=_finite("theta", theta, "rad"))
-        st = int(r["status"][0])
-        if st == 1:
+        st = KinStatus(int(r["status"][0]))
+        if st == KinStatus.NO_ASSEMBLY:
             raise UnreachableError(f"theta = {_fmt(theta)} rad: no assembly")
-        if st == 2:
+        if st == KinStatus.SINGULAR:
             raise UnreachableError(f"theta = {_fmt(theta)} rad: parallel singularity (|det A|/L_f^3 < "
                                    f"{self.params.singularity_tolerance:g})")
         return r["J"].reshape(3, 3, order="F")
@@ -84,6 +85,7 @@ class Delta:
 
 @dataclass
 class Workspace:
+    """Sampled workspace of the delta: points (m, F_m), their joint angles (rad) and singularity measures."""
     theta: np.ndarray  # (n, 3) rad
     points: np.ndarray  # (n, 3) m, in F_m
     parallel: np.ndarray  # (n,) det A / L_f^3
@@ -96,7 +98,20 @@ class Workspace:
 
 def sample_workspace(d: DeltaParams, per_axis: int = 13) -> Workspace:
     """Joint-space grid over [theta_min, theta_max]^3 mapped through FK, kept where it assembles and is
-    away from parallel singularities. Vectorised through CasADi's map."""
+    away from parallel singularities. Vectorised through CasADi's map.
+
+    Parameters
+    ----------
+    d : DeltaParams
+        The delta.
+    per_axis : int, default 13
+        Grid points per joint.
+
+    Returns
+    -------
+    Workspace
+        The points (m, F_m), their joint angles (rad) and singularity measures.
+    """
     g = np.linspace(d.theta_min, d.theta_max, per_axis)
     th = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1)
     fk = to_casadi(dm.delta_fk(d)).map(th.shape[1])
@@ -108,7 +123,13 @@ def sample_workspace(d: DeltaParams, per_axis: int = 13) -> Workspace:
 
 
 def require_workspace(params: Params) -> None:
-    """Raise ParameterError unless the geometry has a reachable workspace and the home point is in it."""
+    """Raise ParameterError unless the geometry has a reachable workspace and the home point is in it.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``manipulator``).
+    """
     d = params.manipulator
     ws = sample_workspace(d, per_axis=7)
     if len(ws.points) == 0:

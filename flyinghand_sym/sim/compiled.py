@@ -31,6 +31,7 @@ CFLAGS = ["-O2", "-fPIC", "-shared", "-w"]
 
 
 class CompileError(FlyingHandError):
+    """The host C compiler failed on a generated function: exit 3."""
     exit_code = 3
 
 
@@ -57,7 +58,18 @@ def shared_library(f: ca.Function) -> Path:
     """The compiled shared library of ``f`` (built once, cached by the hash of its generated C).
 
     A cached library is loaded only if its bytes match the SHA-256 recorded beside it when it was built
-    (a truncated or edited ``.so`` is rebuilt with one warning, never loaded)."""
+    (a truncated or edited ``.so`` is rebuilt with one warning, never loaded).
+
+    Parameters
+    ----------
+    f : casadi.Function
+        The function.
+
+    Returns
+    -------
+    Path
+        The ``.so``.
+    """
     name = f.name()
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
@@ -91,7 +103,18 @@ def shared_library(f: ca.Function) -> Path:
 
 
 def compiled(f: ca.Function) -> ca.Function:
-    """Native-code twin of ``f`` (cached by the hash of its generated C)."""
+    """Native-code twin of ``f`` (cached by the hash of its generated C).
+
+    Parameters
+    ----------
+    f : casadi.Function
+        The function.
+
+    Returns
+    -------
+    casadi.Function
+        ``casadi.external`` of the library.
+    """
     return ca.external(f.name(), str(shared_library(f)))
 
 
@@ -133,4 +156,16 @@ class Native:
 
 
 def native(f: ca.Function) -> Native:
+    """``f`` compiled and called through ctypes (the fast path of the frame function).
+
+    Parameters
+    ----------
+    f : casadi.Function
+        Dense inputs and outputs.
+
+    Returns
+    -------
+    Native
+        Callable on NumPy arrays.
+    """
     return Native(f)

@@ -26,6 +26,9 @@ class MissionError(ParameterError):
 
 @dataclass(frozen=True)
 class Mission:
+    """A validated mission: the start, the waypoints (s, m), the yaw, the grasp point, the tracking and
+    closing times and the duration (s).
+    """
     duration: float
     start_p: tuple
     yaw: float
@@ -95,7 +98,8 @@ def _get(d: dict, key: str, path: str):
         raise MissionError(f"mission {path.rstrip('.')} = {shown(repr(d))}: must be a table (see the default mission, "
                            "flyinghand_sym/data/mission.toml)")
     if key not in d:
-        raise MissionError(f"mission {path}{key} is missing (see the default mission, flyinghand_sym/data/mission.toml)")
+        raise MissionError(f"mission {path}{key} is missing "
+                           "(see the default mission, flyinghand_sym/data/mission.toml)")
     return d[key]
 
 
@@ -131,10 +135,29 @@ MAX_WAYPOINTS = 10000  # a mission is minutes of flight; each waypoint is a rest
 
 
 def default_mission_text() -> str:
+    """The text of the default mission, ``data/mission.toml``.
+
+    Returns
+    -------
+    str
+        TOML.
+    """
     return resources.files("flyinghand_sym").joinpath("data/mission.toml").read_text()
 
 
 def load_mission(path: str | Path | None = None) -> Mission:
+    """The default mission, overridden by the TOML file at ``path`` (if any), validated.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A mission file.
+
+    Returns
+    -------
+    Mission
+        Raises MissionError (exit 2) with one line naming the key, the value and what is allowed.
+    """
     data = tomllib.loads(default_mission_text())
     source = "default mission"
     if path is not None:
@@ -184,7 +207,22 @@ def load_mission(path: str | Path | None = None) -> Mission:
 
 
 def min_jerk_peak(dp: np.ndarray, T: float, n: int = 201) -> tuple[np.ndarray, np.ndarray]:
-    """Times (as fractions of T) and accelerations (m/s^2) of the minimum-jerk segment dp over T (s)."""
+    """Times (as fractions of T) and accelerations (m/s^2) of the minimum-jerk segment dp over T (s).
+
+    Parameters
+    ----------
+    dp : numpy.ndarray
+        The segment's displacement (m, 3).
+    T : float
+        Its duration (s).
+    n : int, default 201
+        Samples.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        s (n,) and the accelerations (n x 3).
+    """
     s = np.linspace(0.0, 1.0, n)
     return s, np.outer(60 * s - 180 * s ** 2 + 120 * s ** 3, dp) / T ** 2
 
@@ -202,7 +240,15 @@ def check_feasible(mission: Mission, params) -> None:
     - a minimum-jerk segment asks for an acceleration the rotors cannot give upright: total thrust at
       most 4 f_max for the UAV with the heaviest stack, its axis within quadrotor.max_tilt of the
       vertical (the UAV law's limit; a descent faster than free fall would turn the UAV over). A segment
-      of zero duration is a step of the setpoint, which the impedance law takes as it can."""
+      of zero duration is a step of the setpoint, which the impedance law takes as it can.
+
+    Parameters
+    ----------
+    mission : Mission
+        The mission.
+    params : Params
+        The parameter set.
+    """
     from ..control.uav import STATES, stack_mass
     from ..frames import rpy_matrix
     from ..models.quadrotor import hover_thrusts
@@ -227,8 +273,10 @@ def check_feasible(mission: Mission, params) -> None:
                 at_home = bool(np.allclose(p_e, home))
                 where = "at manipulator.home" if at_home else f"at {_fmt(p_e)} m in F_m, a corner of the stroke box"
                 raise MissionError(
-                    f"{'parameters' if at_home else 'mission tracking.stroke'}: the UAV cannot hover level with its stack ({m_s:.3g} kg of manipulator, "
-                    f"gripper{' and object' if state == 'aerial_grasp' else ''} at the effector, {where}): rotor {i + 1} "
+                    f"{'parameters' if at_home else 'mission tracking.stroke'}: the UAV cannot hover level with its "
+                    f"stack ({m_s:.3g} kg of manipulator, "
+                    f"gripper{' and object' if state == 'aerial_grasp' else ''} at the effector, {where}): rotor "
+                    f"{i + 1} "
                     f"would need {f[i]:.3g} N, outside [{q.min_rotor_thrust:g}, {q.max_rotor_thrust:g}] N "
                     f"(quadrotor.min_rotor_thrust, max_rotor_thrust; {(q.mass + m_s) * g:.3g} N of weight, "
                     "payload and mount.p_m_b set the moment)")
@@ -293,7 +341,8 @@ def check_feasible(mission: Mission, params) -> None:
         raise MissionError(
             f"mission {key}: the minimum-jerk segment from {k0} ({_fmt(p1 - p0)} m in {T:g} s) asks for "
             f"{_fmt(a[i])} m/s^2 at t = {t0 + s[i] * T:.3g} s, which the rotors cannot give upright (thrust <= "
-            f"{f_max:g} N for {m:g} kg, tilt <= quadrotor.max_tilt = {math.degrees(q.max_tilt):.3g} deg); it needs about {T_ok:.2g} s or more (s)")
+            f"{f_max:g} N for {m:g} kg, tilt <= quadrotor.max_tilt = {math.degrees(q.max_tilt):.3g} deg); it needs "
+            f"about {T_ok:.2g} s or more (s)")
 
 
 def _fmt(v) -> str:

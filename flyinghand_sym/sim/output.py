@@ -19,7 +19,18 @@ PAPER_EVENTS = {"dock": 6.7, "aerial_grasp": 11.0}
 
 
 def series(res) -> dict[str, np.ndarray]:
-    """The named time series of a run (SI units)."""
+    """The named time series of a run (SI units).
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Column name (with its unit) -> values per tick.
+    """
     cols = {"t_s": res.t, "state": res.state.astype(float)}
 
     def add(prefix, arr, names):
@@ -51,6 +62,19 @@ def series(res) -> dict[str, np.ndarray]:
 
 
 def summary(res) -> dict:
+    """The run in numbers: the events against the paper's, the timing and the integrator.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+
+    Returns
+    -------
+    dict
+        ``events_vs_paper`` (s), ``simulated_s``, ``wall_s``, ``real_time_factor``, ``integrator``,
+        ``step_s`` and the rest of ``summary.json``.
+    """
     first = {}
     for e in res.events:
         if e["after"] and e["after"] not in first:
@@ -71,6 +95,20 @@ def summary(res) -> dict:
 
 
 def write_outputs(res, out: Path) -> list[Path]:
+    """A run's files into ``out``: the time series, the summary, the events and the plots, each written atomically.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+    out : Path
+        The folder.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cols = series(res)

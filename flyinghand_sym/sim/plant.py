@@ -31,7 +31,7 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from ..frames import rpy_matrix
+from ..frames import quat_rotation_rows, rpy_matrix
 from ..models import contact, delta, gripper, quadrotor
 from ..numeric.bridge import to_casadi
 from ..params import Params
@@ -57,7 +57,18 @@ PARAM, N_PARAM = _slices(PARAMS)
 
 
 def sphere_inertia(params: Params) -> float:
-    """Solid sphere about its centre, 2/5 m R^2 (kg*m^2)."""
+    """Solid sphere about its centre, 2/5 m R^2 (kg*m^2).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``payload.object_mass``, ``object.radius``).
+
+    Returns
+    -------
+    float
+        The object's inertia (kg*m^2).
+    """
     return 0.4 * params.payload.object_mass * params.object.radius ** 2
 
 
@@ -70,22 +81,10 @@ class CasadiOps:
     rows = staticmethod(lambda *r: ca.vertcat(*[ca.horzcat(*x) for x in r]))
 
 
-class NumpyOps:
-    """The same operations on NumPy arrays (the plain-Python baseline of the benchmarks)."""
-
-    const = staticmethod(lambda v: np.asarray(v, float))
-    mtimes, cross, dot, sqrt = (staticmethod(f) for f in (np.dot, np.cross, np.dot, np.sqrt))
-    vcat = staticmethod(lambda *a: np.concatenate([np.atleast_1d(np.asarray(v, float)).ravel() for v in a]))
-    rows = staticmethod(lambda *r: np.array([[float(np.squeeze(e)) for e in x] for x in r]))
-
-
 def _quat_R(q, ops=CasadiOps):
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    n = ops.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / n, x / n, y / n, z / n
-    return ops.rows((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-                    (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-                    (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+    """R_b_i of the quaternion q (normalised inside), assembled with ``ops`` (frames.quat_rotation_rows)."""
+    n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
+    return ops.rows(*quat_rotation_rows(q, 2 / n2))
 
 
 @dataclass(frozen=True)
@@ -105,7 +104,18 @@ OUTPUT, N_OUTPUT = _slices(PLANT_OUTPUTS)
 
 
 def subsystem_models(params: Params) -> dict:
-    """The SymbolicFunctions the plant is assembled from."""
+    """The SymbolicFunctions the plant is assembled from.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    dict of str to SymbolicFunction
+        ``quad``, ``fd``, ``gd``, ``wall``.
+    """
     return {"quad": quadrotor.quad_dynamics(params), "fd": delta.delta_forward_dynamics(params),
             "gd": gripper.gripper_dynamics(params), "wall": contact.contact_force(params.contact)}
 
@@ -113,7 +123,29 @@ def subsystem_models(params: Params) -> dict:
 def assemble(params: Params, ops, fns: dict, x, u, par):
     """x' and the plant outputs for state x, inputs u and tick parameters par, with the subsystem
     functions ``fns`` (name -> callable returning the outputs in port order) and the operations ``ops``
-    (``CasadiOps`` or ``NumpyOps``). Returns (x', out, quantities the energy needs)."""
+    (``CasadiOps``, or ``flyinghand_sym.testing.numpy_ops.NumpyOps`` for the plain-Python baseline).
+    Returns (x', out, quantities the energy needs).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    ops : class
+        The arithmetic.
+    fns : dict
+        The subsystems' functions.
+    x, u, par : vectors
+        State (``STATE``), inputs (``INPUT``: N, N*m) and tick parameters (``PARAM``).
+
+    Returns
+    -------
+    tuple
+        (x', out (``PLANT_OUTPUTS``), dict of the quantities the energy needs).
+
+    References
+    ----------
+    Paper (1), (2), (3), (4), (7), (11).
+    """
     o = params.object
     g = params.environment.gravity
     m_o, R_o = params.payload.object_mass, o.radius
@@ -176,7 +208,7 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     pull = ops.dot(f_clip, -n_w)
     # port work (paper (13) per loop): d_uav = R R_m_b f_man - m_stack_ff g e_z; d_man = f_ext -
     # (m_payload_ff - m_grip) g_m - m_grip a_base; d_grip = T_ff - T
-    a_base = a_m + ops.cross(dw_m, p_e) + ops.cross(w_e, ops.cross(w_e, p_e) + 2 * dp_e)
+    a_base = delta.base_acceleration(p_e, dp_e, a_m, w_e, dw_m, cross=ops.cross)
     d_uav = ops.mtimes(R_e, f_man) - P["m_stack_ff"] * g * e_z
     d_man = f_ext - (P["m_payload_ff"] - m_grip) * g_m - m_grip * a_base
     xdot = ops.vcat(xq, X["dtheta"], ddth, X["ds"], dds, X["dq"], ddq, X["v_o_i"], F_o / m_o,
@@ -190,6 +222,18 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
 
 @cache
 def build_plant(params: Params) -> Plant:
+    """The coupled plant as CasADi Functions (cached per parameter set).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    Plant
+        ``rhs(x, u, par) -> (x', out)`` and ``energy(x, par) -> E`` (J).
+    """
     qp, o = params.quadrotor, params.object
     g = params.environment.gravity
     m_o, m_grip = params.payload.object_mass, params.payload.gripper_mass

@@ -55,28 +55,70 @@ def _tracking_figure(res, path: Path, title: str, actual, ref, frame: str, scale
     plt.close(fig)
 
 
-def plot_uav(res, path: Path):
-    """Fig. 3: the UAV's path tracking in F_i."""
+def plot_uav(res, path: Path) -> None:
+    """Fig. 3: the UAV's path tracking in F_i, written as a PNG.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+    path : Path
+        The PNG.
+    """
     _tracking_figure(res, path, "UAV path tracking in F_i (paper Fig. 3)", res.x("p_b_i"), res.hold("p_ref_i"),
                      "F_i", 1.0, "m")
 
 
-def plot_manipulator(res, path: Path):
-    """Fig. 4: the end effector's tracking in F_m."""
+def plot_manipulator(res, path: Path) -> None:
+    """Fig. 4: the end effector's tracking in F_m, written as a PNG.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+    path : Path
+        The PNG.
+    """
     _tracking_figure(res, path, "End-effector tracking in F_m (paper Fig. 4)", res.out("p_e_m"),
                      res.hold("p_ref_m"), "F_m", 1e3, "mm")
 
 
 def passivity_excess(res, loop: str) -> np.ndarray:
     """V(t) - V(0) - (W(t) - W(0)) - (setpoint jumps): the storage gained beyond the energy supplied at
-    the loop's port (J). The designed loop keeps it <= 0 (it falls by the damping's dissipation)."""
+    the loop's port (J). The designed loop keeps it <= 0 (it falls by the damping's dissipation).
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+    loop : {"uav", "man", "grip"}
+        The loop.
+
+    Returns
+    -------
+    numpy.ndarray
+        Per tick (J).
+
+    References
+    ----------
+    Paper (13), Lemma 6.
+    """
     V = res.storage(f"V_{loop}")
     W = res.x(f"W_{loop}")[0]
     J = res.hold(f"J_{loop}")[0]
     return (V - V[0]) - (W - W[0]) - (J - J[0])
 
 
-def plot_storage(res, path: Path):
+def plot_storage(res, path: Path) -> None:
+    """The three loops' storage functions against the work supplied at their ports, written as a PNG.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+    path : Path
+        The PNG.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -98,7 +140,16 @@ def plot_storage(res, path: Path):
     plt.close(fig)
 
 
-def plot_contacts(res, path: Path):
+def plot_contacts(res, path: Path) -> None:
+    """The contacts' normal forces, the tendon tension and the pull on the object, written as a PNG.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+    path : Path
+        The PNG.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -126,6 +177,20 @@ def plot_contacts(res, path: Path):
 
 
 def write_plots(res, out: Path) -> list[Path]:
+    """Every figure of a run into ``out``.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+    out : Path
+        The folder.
+
+    Returns
+    -------
+    list of Path
+        Figs. 3 and 4, the storage and the contacts (PNG).
+    """
     paths = [out / "fig3_uav_tracking.png", out / "fig4_manipulator_tracking.png", out / "storage.png",
              out / "contacts.png"]
     for fn, p in zip((plot_uav, plot_manipulator, plot_storage, plot_contacts), paths):

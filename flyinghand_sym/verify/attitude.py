@@ -17,34 +17,66 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control.impedance import design_attitude_gains, design_gains
+from ..control.impedance import attitude_gains, loop_gains
 from ..control.uav import STATES, stack_mass
 from ..frames import rpy_matrix
 from ..params import Params
 from .loop import analyse_loop, storage_proof
+from .results import AttitudeVerdict
 
 AXES = ("roll", "pitch", "yaw")
 
 
 def static_moment(params: Params, state: int) -> np.ndarray:
     """Moment (N*m, F_b) of the carried masses' weight about the c.g. at level hover, the effector at home
-    (the object and the gripper at the effector in this lumped picture)."""
+    (the object and the gripper at the effector in this lumped picture).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    state : int or Mode
+        The hybrid state.
+
+    Returns
+    -------
+    numpy.ndarray
+        The moment (N*m, F_b).
+    """
     R_m_b, p_m_b = rpy_matrix(params.mount.rpy_m_b), np.array(params.mount.p_m_b)
     r = p_m_b + R_m_b @ np.array(params.manipulator.home)
     w = np.array([0.0, 0.0, stack_mass(params, state) * params.environment.gravity])
     return np.cross(r, w)
 
 
-def verify_attitude(params: Params, progress=None) -> dict:
+def verify_attitude(params: Params, progress=None) -> AttitudeVerdict:
+    """The attitude loop per body axis about hover, and the manipulator's static moment per state.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    progress : callable, optional
+        Called with one line per step.
+
+    Returns
+    -------
+    AttitudeVerdict
+        Numbers in SI units, a verdict with its reasons.
+
+    References
+    ----------
+    Paper Sec. III-A, (13) per body axis.
+    """
     say = progress or (lambda msg: None)
     q = params.quadrotor
-    K_R, K_w = design_attitude_gains(q.inertia, params.gains.attitude)
+    K_R, K_w = attitude_gains(params)
     T = 1.0 / q.attitude_rate
     say("attitude: per-axis loop (13): storage function, passivity, poles, sampled loop")
     proof = storage_proof(1, ("e", "de", "e_ref", "M_ext", "K_R", "K_w", "J"))
     axes = {name: analyse_loop(J, [kr], [kw], T, q.attitude_rate, proof)
             for name, J, kr, kw in zip(AXES, q.inertia, K_R, K_w)}
-    gu = design_gains(q.mass, params.gains.uav)
+    gu = loop_gains(params, "uav")
     states = {}
     for name, s in STATES.items():
         M = static_moment(params, s)
@@ -54,17 +86,9 @@ def verify_attitude(params: Params, progress=None) -> dict:
                         "position_shift_without_feedforward_m": float(thrust * np.max(np.abs(err)) / gu.stiffness),
                         "feedforward": "the manipulator's moment on the UAV, from the delta's torques and pose"}
     reasons = [f"{a}: {r}" for a, res in axes.items() for r in res["reasons"]]
-    first = axes["roll"]
-    return {
-        "paper": "Sec. III-A (high attitude control authority), (13) per body axis",
-        "closed_loop": "J_i e'' + K_w,i e' + K_R,i e = M_ext,i  (per body axis, about hover)",
-        "inertia_kg_m2": list(q.inertia), "natural_frequency_rad_s": params.gains.attitude.natural_frequency,
-        "damping_ratio_design": params.gains.attitude.damping_ratio,
-        "stiffness": K_R, "stiffness_unit": "N*m/rad", "damping": K_w, "damping_unit": "N*m*s/rad",
-        "storage_function": first["storage_function"], "storage_identity_proven": proof.holds,
-        "axes": axes, "states": states,
-        "discrete": {"sample_time_s": T, "loop_rate_hz": q.attitude_rate,
-                     "spectral_radius": max(a["discrete"]["spectral_radius"] for a in axes.values()),
-                     "max_stable_sample_time_s": min(a["discrete"]["max_stable_sample_time_s"] for a in axes.values())},
-        "verdict": "pass" if not reasons else "fail", "reasons": reasons,
-    }
+    return AttitudeVerdict(
+        paper="Sec. III-A (high attitude control authority), (13) per body axis",
+        closed_loop="J_i e'' + K_w,i e' + K_R,i e = M_ext,i  (per body axis, about hover)",
+        inertia_kg_m2=list(q.inertia), natural_frequency_rad_s=params.gains.attitude.natural_frequency,
+        damping_ratio_design=params.gains.attitude.damping_ratio, stiffness=K_R, damping=K_w,
+        storage_identity_proven=proof.holds, axes=axes, states=states, reasons=reasons)

@@ -33,6 +33,7 @@ IDENTITY = {"uav": r"\dot V = \dot p^T d - \dot p^T D \dot p",
 
 @dataclass
 class Document:
+    """A report's content, rendering-neutral: headings, paragraphs, tables and figures (PNG bytes)."""
     blocks: list = field(default_factory=list)  # (kind, payload)
     figures: dict = field(default_factory=dict)  # file name -> PNG bytes
 
@@ -67,7 +68,20 @@ def _ok(b) -> str:
 
 
 def loop_criteria(res: dict, unit_ofp: str) -> list:
-    """(criterion, value, limit, ok) rows every loop (13) has."""
+    """(criterion, value, limit, ok) rows every loop (13) has.
+
+    Parameters
+    ----------
+    res : Mapping
+        A loop's verdict (``LoopVerdict``) or analysis.
+    unit_ofp : str
+        The unit of its OFP index (N*s/m or N*m*s/rad).
+
+    Returns
+    -------
+    list of tuple
+        The report's criteria rows.
+    """
     d = res["discrete"]
     ofp, ifp = res["ofp_index"], res["ifp_index"]
     exp = res.get("ofp_expected")
@@ -91,7 +105,18 @@ def loop_criteria(res: dict, unit_ofp: str) -> list:
 
 
 def separation_row(sep: dict) -> tuple:
-    """A criteria row of a time-scale separation (``verify.loop.separation``)."""
+    """A criteria row of a time-scale separation (``verify.loop.separation``).
+
+    Parameters
+    ----------
+    sep : dict
+        ``verify.loop.separation``'s result.
+
+    Returns
+    -------
+    tuple
+        (criterion, value, limit, ok).
+    """
     return (f"{sep['faster']} / {sep['slower']} natural frequency",
             f"{sep['ratio']:.3g} ({sep['faster_rad_s']:.3g} / {sep['slower_rad_s']:.3g} rad/s; lag "
             f"{sep['phase_lag_deg']:.0f} deg at {sep['slower_rad_s']:.3g} rad/s)",
@@ -99,6 +124,20 @@ def separation_row(sep: dict) -> tuple:
 
 
 def criteria(name: str, res: dict) -> list:
+    """A subsystem's criteria rows, as the report's tables list them.
+
+    Parameters
+    ----------
+    name : str
+        ``uav``, ``attitude``, ``manipulator`` or ``gripper``.
+    res : Mapping
+        Its verdict.
+
+    Returns
+    -------
+    list of tuple
+        (criterion, value, limit, ok).
+    """
     if name == "attitude":
         rows = []
         for axis, a in res["axes"].items():
@@ -126,14 +165,16 @@ def criteria(name: str, res: dict) -> list:
                          h["within_rotor_limits"]))
         for s, c in res["cascade"].items():
             rows.append((f"UAV + manipulator cascade in {STATE_LABEL[s]}",
-                         f"max Re {c['max_real_pole']:.3g} 1/s; nonlinear {c['coupled_nonlinear']['max_real_pole']:.3g} 1/s",
+                         f"max Re {c['max_real_pole']:.3g} 1/s; nonlinear "
+                         f"{c['coupled_nonlinear']['max_real_pole']:.3g} 1/s",
                          "< 0", c["stable"] and c["coupled_nonlinear"]["stable"]))
     if name == "gripper":
         rows.append(separation_row(res["separation"]))
         g = res["grasp"]
         rows.append(("default grasp is force closure", f"rank G {g['G_rank']}, margin {g['internal_force_margin']:.3g}",
                      "rank 6, margin > 0", bool(g["force_closure"])))
-        rows.append(("largest pull the grasp holds", f"{g['max_pull_N']:.3g} N", f">= release force {g['release_force_N']:g} N",
+        rows.append(("largest pull the grasp holds", f"{g['max_pull_N']:.3g} N",
+                     f">= release force {g['release_force_N']:g} N",
                      g["max_pull_N"] >= g["release_force_N"]))
     return rows
 
@@ -221,7 +262,26 @@ def _loop_section(doc: Document, name: str, res: dict, m_label: str, gains: str 
               [ok for *_, ok in rows])
 
 
-def build_document(params, subsystems: dict, manifest_hash: str | None, title: str = "Passivity check report") -> Document:
+def build_document(params, subsystems: dict, manifest_hash: str | None,
+                   title: str = "Passivity check report") -> Document:
+    """The report's content, one structure for its Markdown and HTML renderings.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    subsystems : dict
+        ``verify_all``'s result.
+    manifest_hash : str or None
+        The input hash of ``generated/MANIFEST.json`` the report belongs to.
+    title : str
+        The report's title.
+
+    Returns
+    -------
+    Document
+        Headings, paragraphs, tables and the figures (PNG bytes).
+    """
     doc = Document()
     verdict = all(r["verdict"] == "pass" for r in subsystems.values())
     doc.h(1, f"flyinghand_sym {title}")
@@ -243,7 +303,8 @@ def build_document(params, subsystems: dict, manifest_hash: str | None, title: s
         _loop_section(doc, "uav", r, f"m_uav = {r['mass_kg']:g} kg",
                       f"K = {r['stiffness']:.6g} N/m, D = {r['damping']:.6g} N*s/m per axis")
         doc.h(3, "Per hybrid state")
-        doc.table(["state", "carried mass (kg)", "hover thrust (N)", "cascade max Re (1/s)", "nonlinear coupled max Re (1/s)"],
+        doc.table(["state", "carried mass (kg)", "hover thrust (N)", "cascade max Re (1/s)",
+                   "nonlinear coupled max Re (1/s)"],
                   [[STATE_LABEL[s], f"{r['cascade'][s]['payload_kg'] + params.manipulator.mass:.3g}",
                     f"{r['hover'][s]['thrust_N']:.4g}", f"{r['cascade'][s]['max_real_pole']:.4g}",
                     f"{r['cascade'][s]['coupled_nonlinear']['max_real_pole']:.4g}"] for s in r["cascade"]])
@@ -253,7 +314,8 @@ def build_document(params, subsystems: dict, manifest_hash: str | None, title: s
         sweeps[f"UAV position ({r['discrete']['loop_rate_hz']:g} Hz)"] = r["discrete"]
     if "attitude" in subsystems:
         r = subsystems["attitude"]
-        _loop_section(doc, "attitude", r, "the principal inertias J = " + ", ".join(f"{j:g}" for j in r["inertia_kg_m2"])
+        _loop_section(doc, "attitude", r,
+                      "the principal inertias J = " + ", ".join(f"{j:g}" for j in r["inertia_kg_m2"])
                       + " kg*m^2")
         doc.p("K_R = " + ", ".join(f"{k:.4g}" for k in r["stiffness"]) + " N*m/rad, K_w = "
               + ", ".join(f"{k:.4g}" for k in r["damping"]) + " N*m*s/rad (roll, pitch, yaw).")
@@ -285,8 +347,10 @@ def build_document(params, subsystems: dict, manifest_hash: str | None, title: s
         doc.h(3, "Per hybrid state")
         doc.table(["state", "payload (kg)", "w_n (rad/s)", "damping ratio", "OFP (N*s/m)", "spectral radius",
                    "largest stable T (ms)"],
-                  [[STATE_LABEL[s], f"{v['payload_kg']:.3g}", f"{v['natural_frequency']:.4g}", f"{v['damping_ratio']:.4g}",
-                    f"{v['ofp_index']:.6g}", f"{v['spectral_radius']:.5f}", f"{1e3 * v['max_stable_sample_time_s']:.4g}"]
+                  [[STATE_LABEL[s], f"{v['payload_kg']:.3g}", f"{v['natural_frequency']:.4g}",
+                    f"{v['damping_ratio']:.4g}",
+                    f"{v['ofp_index']:.6g}", f"{v['spectral_radius']:.5f}",
+                    f"{1e3 * v['max_stable_sample_time_s']:.4g}"]
                    for s, v in r["states"].items()])
         for k, png in loop_plots(r, "manipulator").items():
             doc.fig(k, png, k.replace(".png", "").replace("_", " "))
@@ -320,7 +384,8 @@ def build_document(params, subsystems: dict, manifest_hash: str | None, title: s
             wn = r["natural_frequency_rad_s"]
             rate = r["discrete"]["loop_rate_hz"]
             rows.append([name, f"{wn:g}", f"{rate:g}", f"{2 * np.pi * rate / wn:.3g}"])
-        doc.table(["loop", "natural frequency (rad/s)", "rate (Hz)", "samples per radian of the loop (2 pi f / w_n)"], rows)
+        doc.table(["loop", "natural frequency (rad/s)", "rate (Hz)", "samples per radian of the loop (2 pi f / w_n)"],
+                  rows)
         if "uav" in subsystems:
             seps = list(subsystems["uav"]["attitude"]["separations"])
             if "gripper" in subsystems:
@@ -341,6 +406,20 @@ def _markdown_table(header, rows) -> str:
 
 
 def to_markdown(doc: Document, prefix: str = "") -> str:
+    """The document as Markdown, its figures referred to by file name.
+
+    Parameters
+    ----------
+    doc : Document
+        ``build_document``'s result.
+    prefix : str
+        The figures' file-name prefix.
+
+    Returns
+    -------
+    str
+        Markdown.
+    """
     parts = []
     for kind, x in doc.blocks:
         if kind == "h":
@@ -387,14 +466,28 @@ def _inline(text: str) -> str:
 
 
 CSS = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
-table{border-collapse:collapse;margin:0.8em 0;font-size:0.9em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}
+table{border-collapse:collapse;margin:0.8em 0;font-size:0.9em}
+td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}
 th{background:#f2f2f2}tr.pass td:last-child{color:#176b2c;font-weight:600}tr.fail td{background:#fde2e1}
 tr.fail td:last-child{color:#b00020;font-weight:700}img{max-width:100%}figure{margin:1em 0}
 figcaption{font-size:0.85em;color:#555}.math{margin:0.6em 0}.math code{font-size:0.8em;color:#555;display:block}"""
 
 
 def to_html(doc: Document) -> str:
-    out = ["<!DOCTYPE html>", "<html><head><meta charset='utf-8'>", "<title>flyinghand_sym passivity check report</title>",
+    """The document as one self-contained HTML page (figures inlined as data URIs).
+
+    Parameters
+    ----------
+    doc : Document
+        ``build_document``'s result.
+
+    Returns
+    -------
+    str
+        HTML.
+    """
+    out = ["<!DOCTYPE html>", "<html><head><meta charset='utf-8'>",
+           "<title>flyinghand_sym passivity check report</title>",
            f"<style>{CSS}</style></head><body>"]
     for kind, x in doc.blocks:
         if kind == "h":

@@ -11,6 +11,18 @@ from ..control import linear
 
 
 def fig_png(fig) -> bytes:
+    """A Matplotlib figure as PNG bytes (110 dpi, tight bounding box).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+
+    Returns
+    -------
+    bytes
+        PNG.
+    """
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     return buf.getvalue()
@@ -18,7 +30,20 @@ def fig_png(fig) -> bytes:
 
 def loop_plots(res: dict, name: str) -> dict[str, bytes]:
     """Pole map, admittance Bode with the passive-port phase bound, step response (and the payload sweep
-    when ``res`` has one) of a loop (13); files named ``<name>_*.png``."""
+    when ``res`` has one) of a loop (13); files named ``<name>_*.png``.
+
+    Parameters
+    ----------
+    res : Mapping
+        A loop's verdict or ``tuning.design``'s result.
+    name : str
+        The files' prefix.
+
+    Returns
+    -------
+    dict of str to bytes
+        File name -> PNG.
+    """
     import matplotlib
 
     matplotlib.use("Agg")

@@ -18,11 +18,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linprog
 
-from ..control.impedance import design_gains
+from ..control.impedance import loop_gains
 from ..models.environment import NAMES
 from ..numeric.grasp import default_grasp, weight_feedforward  # noqa: F401  (re-exported)
 from ..params import Params
 from .loop import analyse_loop, lemma_6_7, separation, storage_proof
+from .results import GripperVerdict
 
 CONE_EDGES = 8
 
@@ -34,7 +35,26 @@ def _cone_edges(mu: float) -> np.ndarray:
 
 
 def force_closure(G: np.ndarray, contacts: np.ndarray, mu: float) -> dict:
-    """LP margin of an internal force strictly inside the (linearised) cones of the touching contacts."""
+    """LP margin of an internal force strictly inside the (linearised) cones of the touching contacts.
+
+    Parameters
+    ----------
+    G : numpy.ndarray
+        The grasp matrix (6 x 21).
+    contacts : numpy.ndarray
+        Which contacts touch (bool, 7).
+    mu : float
+        Friction coefficient (-).
+
+    Returns
+    -------
+    dict
+        ``rank`` of G over the touching contacts, ``internal_force_margin``, ``force_closure``.
+
+    References
+    ----------
+    Paper (4).
+    """
     edges = _cone_edges(mu)
     if not np.any(contacts):
         return {"rank": 0, "internal_force_margin": 0.0, "force_closure": False}
@@ -59,7 +79,22 @@ def force_closure(G: np.ndarray, contacts: np.ndarray, mu: float) -> dict:
 
 
 def max_pull(G: np.ndarray, fn: np.ndarray, mu: float) -> float:
-    """Largest pull P (N) along -z of F_o the grasp holds with its normal forces fixed (LP)."""
+    """Largest pull P (N) along -z of F_o the grasp holds with its normal forces fixed (LP).
+
+    Parameters
+    ----------
+    G : numpy.ndarray
+        The grasp matrix (6 x 21).
+    fn : numpy.ndarray
+        The contacts' normal forces (N, 7).
+    mu : float
+        Friction coefficient (-).
+
+    Returns
+    -------
+    float
+        P (N); NaN when the LP fails.
+    """
     edges = _cone_edges(mu)
     touching = np.flatnonzero(fn > 0)
     if touching.size == 0:
@@ -88,10 +123,28 @@ def max_pull(G: np.ndarray, fn: np.ndarray, mu: float) -> float:
     return float(res.x[-1]) if res.status == 0 else float("nan")
 
 
-def verify_gripper(params: Params, progress=None) -> dict:
+def verify_gripper(params: Params, progress=None) -> GripperVerdict:
+    """All checks of the gripper: the tendon loop (13), its separation, the default grasp and its pull.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    progress : callable, optional
+        Called with one line per step.
+
+    Returns
+    -------
+    GripperVerdict
+        Numbers in SI units, a verdict with its reasons.
+
+    References
+    ----------
+    Paper (4), (11), (12), (13).
+    """
     say = progress or (lambda msg: None)
     gp = params.gripper
-    gains = design_gains(gp.actuator_mass, params.gains.gripper)
+    gains = loop_gains(params, "gripper")
     T = 1.0 / params.firmware.loop_rate
     say("gripper: tendon-coordinate loop (13) per state")
     loop = analyse_loop(gp.actuator_mass, [gains.stiffness], [gains.damping], T, params.firmware.loop_rate,
@@ -110,34 +163,29 @@ def verify_gripper(params: Params, progress=None) -> dict:
         reasons.append(f"gripper loop only {sep['ratio']:.3g}x faster than the manipulator loop "
                        f"(< {sep['required']:g}x, {sep['parameter']})")
     if not np.any(grasp["in_contact"]):
-        reasons.append(f"the default grasp does not touch the object (gripper.closing_tension = {gp.closing_tension:g} N)")
+        reasons.append(f"the default grasp does not touch the object (gripper.closing_tension = {gp.closing_tension:g} "
+                       "N)")
     if not fc["force_closure"]:
         reasons.append("the default grasp is not force closure")
     if not (pull >= params.object.release_force):
         reasons.append(f"the grasp holds {pull:.3g} N before slipping, less than the release force "
                        f"{params.object.release_force:g} N")
     summary = {"stiffness": gains.stiffness, "damping": gains.damping, "ofp_index": loop["ofp_index"],
-               "ifp_index": loop["ifp_index"], "poles": loop["poles"], "zero_state_observable": loop["zero_state_observable"],
-               "discrete": {k: loop["discrete"][k] for k in ("sample_time_s", "spectral_radius", "max_stable_sample_time_s")}}
-    return {
-        "paper": "(11), (12), (13), (4)",
-        "closed_loop": "m_h s'' + D_h s' + K_h (s - s*) = d  (tendon coordinate)",
-        "mass_kg": gp.actuator_mass, "natural_frequency_rad_s": gains.natural_frequency,
-        "damping_ratio_design": gains.damping_ratio,
-        "stiffness": gains.stiffness, "stiffness_unit": "N/m", "damping": gains.damping, "damping_unit": "N*s/m",
-        **{k: v for k, v in loop.items() if k != "reasons"},
-        "lemma_6_7": lemma_6_7(loop, "s = s*, s' = 0"),
-        "separation": sep,
-        "states": {name: dict(summary, feed_forward_tension_N=ff["T_ff_N"] if name == "aerial_grasp" else 0.0)
-                   for name in NAMES.values()},
-        "weight_feedforward": {k: v for k, v in ff.items() if k != "contact_forces"},
-        "grasp": {"closing_tension_N": gp.closing_tension, "joint_angles_rad": grasp["closing"]["q"][:2].tolist(),
-                  "contacts_touching": int(np.sum(grasp["in_contact"])),
-                  "normal_forces_N": grasp["normal_forces"].tolist(), "G_rank": fc["rank"],
-                  "G_singular_values": s.tolist(), "G_condition": float(s[0] / s[-1]) if len(s) and s[-1] > 0 else float("inf"),
-                  "force_closure": fc["force_closure"], "internal_force_margin": fc["internal_force_margin"],
-                  "max_pull_N": pull, "release_force_N": params.object.release_force,
-                  "friction": params.contact.friction},
-        "verdict": "pass" if not reasons else "fail",
-        "reasons": reasons,
-    }
+               "ifp_index": loop["ifp_index"], "poles": loop["poles"],
+               "zero_state_observable": loop["zero_state_observable"],
+               "discrete": {k: loop["discrete"][k] for k in ("sample_time_s", "spectral_radius",
+                                                             "max_stable_sample_time_s")}}
+    return GripperVerdict(
+        paper="(11), (12), (13), (4)", closed_loop="m_h s'' + D_h s' + K_h (s - s*) = d  (tendon coordinate)",
+        gains=gains, loop=loop, lemma_6_7=lemma_6_7(loop, "s = s*, s' = 0"), reasons=reasons, separation=sep,
+        states={name: dict(summary, feed_forward_tension_N=ff["T_ff_N"] if name == "aerial_grasp" else 0.0)
+                for name in NAMES.values()},
+        weight_feedforward={k: v for k, v in ff.items() if k != "contact_forces"},
+        grasp={"closing_tension_N": gp.closing_tension, "joint_angles_rad": grasp["closing"]["q"][:2].tolist(),
+               "contacts_touching": int(np.sum(grasp["in_contact"])),
+               "normal_forces_N": grasp["normal_forces"].tolist(), "G_rank": fc["rank"],
+               "G_singular_values": s.tolist(),
+               "G_condition": float(s[0] / s[-1]) if len(s) and s[-1] > 0 else float("inf"),
+               "force_closure": fc["force_closure"], "internal_force_margin": fc["internal_force_margin"],
+               "max_pull_N": pull, "release_force_N": params.object.release_force,
+               "friction": params.contact.friction})

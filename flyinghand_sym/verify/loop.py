@@ -18,10 +18,28 @@ import sympy as sp
 from ..control import linear
 from ..params import Params
 from . import passivity
+from .results import DiscreteLoop, LoopAnalysis
 
 
 def storage_proof(n_axes: int, names: tuple = ("p", "dp", "p_ref", "d", "K", "D", "m")):
-    """The symbolic loop (13) on n axes and its proven storage identity."""
+    """The symbolic loop (13) on n axes and its proven storage identity.
+
+    Parameters
+    ----------
+    n_axes : int
+        Axes of the loop.
+    names : tuple of 7 str
+        The symbols' names: position, velocity, set point, force, stiffness, damping, mass.
+
+    Returns
+    -------
+    StorageProof
+        V, dV/dt and whether the identity holds.
+
+    References
+    ----------
+    Paper (13).
+    """
     x, dx, xr, d = (sp.Matrix(sp.symbols(f"{s}_0:{n_axes}", real=True)) for s in names[:4])
     K, D = (sp.Matrix(sp.symbols(f"{s}_0:{n_axes}", positive=True)) for s in names[4:6])
     m = sp.Symbol(names[6], positive=True)
@@ -30,7 +48,26 @@ def storage_proof(n_axes: int, names: tuple = ("p", "dp", "p_ref", "d", "K", "D"
 
 
 def sample_time_sweep(m: float, K, D, T: float, t_max: float, n: int = 60) -> dict:
-    """Spectral radius of the sampled loop over T from T/20 to 1.5 max(T, t_max) (log spaced)."""
+    """Spectral radius of the sampled loop over T from T/20 to 1.5 max(T, t_max) (log spaced).
+
+    Parameters
+    ----------
+    m : float
+        Loop mass (kg).
+    K, D : sequences
+        Stiffness (N/m) and damping (N*s/m).
+    T : float
+        The implementation's sample time (s).
+    t_max : float
+        The largest stable sample time (s).
+    n : int, default 60
+        Points.
+
+    Returns
+    -------
+    dict
+        ``sample_time_s`` and ``spectral_radius`` arrays.
+    """
     hi = 1.5 * max(T, t_max if np.isfinite(t_max) else T)
     ts = np.geomspace(T / 20, hi, n)
     return {"sample_time_s": ts, "spectral_radius": np.array([linear.spectral_radius(linear.sampled_loop(m, K, D, t))
@@ -38,11 +75,53 @@ def sample_time_sweep(m: float, K, D, T: float, t_max: float, n: int = 60) -> di
 
 
 def bandwidth(m: float, K: float, D: float) -> float:
-    """-3 dB bandwidth (rad/s) of the setpoint-to-position response K / (m s^2 + D s + K)."""
+    """-3 dB bandwidth (rad/s) of the setpoint-to-position response K / (m s^2 + D s + K).
+
+    Parameters
+    ----------
+    m : float
+        Mass (kg).
+    K : float
+        Stiffness (N/m).
+    D : float
+        Damping (N*s/m).
+
+    Returns
+    -------
+    float
+        The bandwidth (rad/s).
+    """
     return float(ct.bandwidth(ct.tf([K], [m, D, K])))
 
 
-def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bool = True) -> dict:
+def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bool = True) -> LoopAnalysis:
+    """The loop (13) of mass ``m`` (kg) with per-axis K (N/m) and D (N*s/m), sampled every T (s).
+
+    Parameters
+    ----------
+    m : float
+        Loop mass (kg).
+    K, D : float or sequence
+        Per-axis stiffness (N/m) and damping (N*s/m).
+    T : float
+        Sample time of the implementation (s).
+    rate_hz : float
+        Its rate (Hz), reported.
+    proof : StorageProof, optional
+        The storage proof to report (``storage_proof(len(K))`` when omitted).
+    sweep : bool, default True
+        Add the spectral radius over a range of sample times.
+
+    Returns
+    -------
+    LoopAnalysis
+        Storage proof, passivity indices, observability, poles, bandwidth, the sampled loop and the
+        failing criteria.
+
+    References
+    ----------
+    Paper (13); Khalil, Lemma 6.7.
+    """
     K, D = list(np.atleast_1d(np.asarray(K, float))), list(np.atleast_1d(np.asarray(D, float)))
     proof = proof if proof is not None else storage_proof(len(K))
     sys = linear.loop_ss(m, K, D)
@@ -55,27 +134,34 @@ def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bo
     reasons = passivity.loop_reasons(proof, idx, obs)
     if rho >= 1:
         reasons.append(f"sampled loop unstable at T = {T:g} s (spectral radius {rho:.4g})")
-    out = {
-        "storage_function": sp.latex(proof.V), "storage_identity_proven": proof.holds,
-        "ofp_index": idx.ofp_index, "ofp_expected": min(D), "ofp_note": idx.ofp_note,
-        "ofp_margin": (idx.ofp_index - 0.0) if idx.ofp_index is not None else None,
-        "ifp_index": idx.ifp_index, "ifp_note": idx.ifp_note, "ifp_tolerance": passivity.IFP_TOL,
-        "passive": idx.passive, "zero_state_observable": obs, "observability_rank": rank, "n_states": n,
-        "poles": linear.poles(sys), "natural_frequency": float(wn[0]), "damping_ratio": float(zeta[0]),
-        "bandwidth_rad_s": bandwidth(m, K[0], D[0]),
-        "discrete": {"sample_time_s": T, "loop_rate_hz": rate_hz, "delay_samples": 1, "hold": "zero-order",
-                     "poles": np.linalg.eigvals(sd.A), "spectral_radius": rho, "max_stable_sample_time_s": t_max,
-                     "sample_time_margin": t_max / T},
-        "reasons": reasons,
-    }
-    if sweep:
-        out["discrete"]["sweep"] = sample_time_sweep(m, K, D, T, t_max)
-    return out
+    disc = DiscreteLoop(sample_time_s=T, loop_rate_hz=rate_hz, poles=np.linalg.eigvals(sd.A), spectral_radius=rho,
+                        max_stable_sample_time_s=t_max,
+                        sweep=sample_time_sweep(m, K, D, T, t_max) if sweep else None)
+    return LoopAnalysis(
+        storage_function=sp.latex(proof.V), storage_identity_proven=proof.holds,
+        ofp_index=idx.ofp_index, ofp_expected=min(D), ofp_note=idx.ofp_note,
+        ifp_index=idx.ifp_index, ifp_note=idx.ifp_note, ifp_tolerance=passivity.IFP_TOL,
+        passive=idx.passive, zero_state_observable=obs, observability_rank=rank, n_states=n,
+        poles=linear.poles(sys), natural_frequency=float(wn[0]), damping_ratio=float(zeta[0]),
+        bandwidth_rad_s=bandwidth(m, K[0], D[0]), discrete=disc, reasons=reasons)
 
 
 def lemma_6_7(loop: dict, origin: str) -> str:
     """Khalil's Lemma 6.7 applied to a loop: output strictly passive (OFP index > 0) and zero-state
-    observable with a positive definite storage function make the origin asymptotically stable."""
+    observable with a positive definite storage function make the origin asymptotically stable.
+
+    Parameters
+    ----------
+    loop : Mapping
+        A ``LoopAnalysis``.
+    origin : str
+        The equilibrium in words.
+
+    Returns
+    -------
+    str
+        The conclusion, or that the conditions are not met.
+    """
     if loop["zero_state_observable"] and loop["ofp_index"] is not None and loop["ofp_index"] > 0:
         return ("output strictly passive and zero-state observable with a positive definite storage "
                 f"function: the origin ({origin}) is asymptotically stable for d = 0")
@@ -87,7 +173,30 @@ def separation(params: Params, faster: str, w_fast: float, z_fast: float, slower
     """Time-scale separation of two loops against the requirement ``verify.<key>`` (its reason the field's
     doc): the ratio of natural frequencies w_fast / w_slow (-) and the phase lag (deg) of the faster loop,
     a second-order loop with damping ratio z_fast, at the slower loop's natural frequency,
-    atan2(2 z r, 1 - r^2) with r = w_slow / w_fast."""
+    atan2(2 z r, 1 - r^2) with r = w_slow / w_fast.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    faster : str
+        The faster loop's name.
+    w_fast : float
+        Its natural frequency (rad/s).
+    z_fast : float
+        Its damping ratio (-).
+    slower : str
+        The slower loop's name.
+    w_slow : float
+        Its natural frequency (rad/s).
+    key : str
+        The requirement's key in ``[verify]``.
+
+    Returns
+    -------
+    dict
+        faster, slower, their frequencies (rad/s), ratio, required, parameter, reason, phase_lag_deg, ok.
+    """
     required = float(getattr(params.verify, key))
     reason = next(f.metadata["doc"] for f in dataclasses.fields(params.verify) if f.name == key)
     ratio = float(w_fast / w_slow)

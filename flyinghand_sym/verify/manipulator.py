@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 
 from ..control import linear
-from ..control.impedance import design_gains
+from ..control.impedance import loop_gains
 from ..control.manipulator import manipulator_control, symbolic_closed_loop  # noqa: F401  (re-exported)
 from ..control.uav import STATES, stack_mass
 from ..frames import hover_gravity_m
@@ -26,6 +26,7 @@ from ..numeric.workspace import Delta, sample_workspace
 from ..params import Params
 from . import passivity
 from .loop import analyse_loop, lemma_6_7
+from .results import ManipulatorVerdict
 
 IFP_TOL = passivity.IFP_TOL
 POLE_RTOL = 1e-6  # workspace linearisation vs design
@@ -41,7 +42,18 @@ def _loop_summary(m_eff: float, K: float, D: float, T: float) -> dict:
 
 
 def pole_set_distance(a, b) -> float:
-    """Largest distance from a pole of either set to the nearest pole of the other (rad/s)."""
+    """Largest distance from a pole of either set to the nearest pole of the other (rad/s).
+
+    Parameters
+    ----------
+    a, b : array_like
+        Two pole sets (rad/s, complex).
+
+    Returns
+    -------
+    float
+        The distance (rad/s).
+    """
     a, b = np.asarray(a, complex), np.asarray(b, complex)
     dist = np.abs(a[:, None] - b[None, :])
     return float(max(dist.min(axis=1).max(), dist.min(axis=0).max()))
@@ -49,10 +61,29 @@ def pole_set_distance(a, b) -> float:
 
 def workspace_sweep(params: Params, n: int, rng: np.random.Generator) -> dict:
     """Linearise the nonlinear closed loop (generated controller + delta forward dynamics, gravity on,
-    gripper carried) at ``n`` sampled setpoints and compare its poles with the design of (13)."""
+    gripper carried) at ``n`` sampled setpoints and compare its poles with the design of (13).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    n : int
+        Setpoints.
+    rng : numpy.random.Generator
+        The sampler (seeded by the caller).
+
+    Returns
+    -------
+    dict
+        Per setpoint: p_ref_m (m), theta (rad), the poles; the largest relative deviation and real pole.
+
+    References
+    ----------
+    Paper (8)-(10), (13).
+    """
     d = params.manipulator
     g_m = hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity)
-    gains = design_gains(d.mass, params.gains.manipulator)
+    gains = loop_gains(params, "manipulator")
     m_pl = params.payload.gripper_mass
     ctrl = to_casadi(manipulator_control(params))
     fd = to_casadi(dm.delta_forward_dynamics(params))
@@ -90,8 +121,21 @@ def workspace_sweep(params: Params, n: int, rng: np.random.Generator) -> dict:
 
 
 def payload_sweep(params: Params) -> list[dict]:
+    """The manipulator's loop over payloads from 0 to ``verify.max_payload`` (``verify.payload_steps``).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    list of dict
+        Per payload (kg): natural frequency (rad/s), damping ratio, largest real pole, OFP index, spectral
+        radius and the largest stable sample time (s).
+    """
     d = params.manipulator
-    gains = design_gains(d.mass, params.gains.manipulator)
+    gains = loop_gains(params, "manipulator")
     T = 1.0 / params.firmware.loop_rate
     out = []
     for m_pl in np.linspace(0.0, params.verify.max_payload, params.verify.payload_steps):
@@ -104,11 +148,28 @@ def payload_sweep(params: Params) -> list[dict]:
     return out
 
 
-def verify_manipulator(params: Params, progress=None) -> dict:
-    """All checks of the manipulator loop; numbers in SI units, a verdict with its reasons."""
+def verify_manipulator(params: Params, progress=None) -> ManipulatorVerdict:
+    """All checks of the manipulator loop: the closed loop derived, (13) per state, payload and workspace.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    progress : callable, optional
+        Called with one line per step.
+
+    Returns
+    -------
+    ManipulatorVerdict
+        Numbers in SI units, a verdict with its reasons.
+
+    References
+    ----------
+    Paper (8), (9), (10), (13).
+    """
     say = progress or (lambda msg: None)
     d = params.manipulator
-    gains = design_gains(d.mass, params.gains.manipulator)
+    gains = loop_gains(params, "manipulator")
     T = 1.0 / params.firmware.loop_rate
     say("manipulator: symbolic closed loop and storage function")
     sym = symbolic_closed_loop()
@@ -141,21 +202,8 @@ def verify_manipulator(params: Params, progress=None) -> dict:
         reasons.append(f"workspace linearisation deviates from the design by {ws['max_pole_deviation_rel']:.3g}")
     if ws["max_real_pole"] >= 0:
         reasons.append("unstable linearised loop somewhere in the workspace")
-    return {
-        "paper": "(8), (9), (10), (13)",
-        "closed_loop": "m p'' + D p' + K (p - p*) = d  (per axis, F_m)",
-        "mass_kg": m_nom,
-        "natural_frequency_rad_s": gains.natural_frequency,
-        "damping_ratio_design": gains.damping_ratio,
-        "stiffness": gains.stiffness, "stiffness_unit": "N/m",
-        "damping": gains.damping, "damping_unit": "N*s/m",
-        **{k: v for k, v in loop.items() if k != "reasons"},
-        "storage_identity": "dV/dt = p'^T d - p'^T D p'",
-        "closed_loop_derived": sym["residual_is_zero"],
-        "lemma_6_7": lemma_6_7(loop, "p = p*, p' = 0"),
-        "states": states,
-        "payload_sweep": pay,
-        "workspace_sweep": ws,
-        "verdict": "pass" if not reasons else "fail",
-        "reasons": reasons,
-    }
+    return ManipulatorVerdict(
+        paper="(8), (9), (10), (13)", closed_loop="m p'' + D p' + K (p - p*) = d  (per axis, F_m)",
+        gains=gains, loop=loop, lemma_6_7=lemma_6_7(loop, "p = p*, p' = 0"),
+        reasons=reasons, storage_identity="dV/dt = p'^T d - p'^T D p'",
+        closed_loop_derived=sym["residual_is_zero"], states=states, payload_sweep=pay, workspace_sweep=ws)

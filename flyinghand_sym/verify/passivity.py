@@ -17,6 +17,7 @@ from ..control.impedance import StorageProof, prove_storage_identity  # noqa: F4
 
 @dataclass(frozen=True)
 class PassivityIndices:
+    """OFP and IFP indices of a loop (None when the LMI is infeasible), notes, and whether it is passive."""
     ofp_index: float | None  # None when not output strictly passive (LMI infeasible)
     ifp_index: float | None
     ofp_note: str
@@ -32,7 +33,22 @@ def _soft_import_cvxopt():
 
 
 def passivity_indices(sys: ct.StateSpace) -> PassivityIndices:
-    """OFP and IFP indices of ``sys`` (square, d -> p'), an infeasible LMI reported, not raised."""
+    """OFP and IFP indices of ``sys`` (square, d -> p'), an infeasible LMI reported, not raised.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        A square system, input d (N), output p' (m/s).
+
+    Returns
+    -------
+    PassivityIndices
+        The OFP and IFP indices (None when an LMI is infeasible) with notes.
+
+    References
+    ----------
+    Paper Lemma 6; python-control's ``get_output_fb_index``, ``get_input_ff_index``.
+    """
     _soft_import_cvxopt()
     notes = {}
     vals = {}
@@ -54,12 +70,37 @@ def passivity_indices(sys: ct.StateSpace) -> PassivityIndices:
 
 
 def shifted_by_output_feedback(sys: ct.StateSpace, rho: float) -> ct.StateSpace:
-    """sys with y fed back positively by rho (d = v + rho y): OFP with index rho_0 - rho."""
+    """sys with y fed back positively by rho (d = v + rho y): OFP with index rho_0 - rho.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        A square system.
+    rho : float
+        The feedback gain.
+
+    Returns
+    -------
+    control.StateSpace
+        The shifted system.
+    """
     n = sys.ninputs
     return ct.feedback(sys, rho * np.eye(n), sign=1)
 
 
 def is_passive(sys: ct.StateSpace) -> bool:
+    """Whether ``sys`` is passive (python-control's LMI with cvxopt); an infeasible LMI is False.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        A square system.
+
+    Returns
+    -------
+    bool
+        Passive.
+    """
     _soft_import_cvxopt()
     try:
         return bool(ct.ispassive(sys))
@@ -71,7 +112,22 @@ IFP_TOL = 1e-6  # an IFP index above -IFP_TOL counts as passive (LMI round-off)
 
 
 def loop_reasons(proof: StorageProof, idx: PassivityIndices, observable: bool) -> list[str]:
-    """The failing passivity criteria of a loop (13): storage identity, OSP, IFP, zero-state observability."""
+    """The failing passivity criteria of a loop (13): storage identity, OSP, IFP, zero-state observability.
+
+    Parameters
+    ----------
+    proof : StorageProof
+        The storage proof.
+    idx : PassivityIndices
+        The indices.
+    observable : bool
+        Zero-state observable.
+
+    Returns
+    -------
+    list of str
+        The failing criteria (empty: all hold).
+    """
     reasons = []
     if not proof.holds:
         reasons.append("dV/dt identity not proven")

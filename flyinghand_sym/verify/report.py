@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +15,19 @@ from .figures import loop_plots  # noqa: F401  (re-exported: tuning, the noteboo
 
 
 def jsonable(x):
-    """NumPy / complex values to JSON: complex as [re, im], arrays as lists, floats as floats."""
-    if isinstance(x, dict):
+    """NumPy / complex values to JSON: complex as [re, im], arrays as lists, floats as floats.
+
+    Parameters
+    ----------
+    x : object
+        A result (mappings, sequences, arrays, numbers).
+
+    Returns
+    -------
+    object
+        Plain JSON values (a non-finite float as its string).
+    """
+    if isinstance(x, Mapping):
         return {k: jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [jsonable(v) for v in x]
@@ -34,6 +46,23 @@ def jsonable(x):
 
 
 def results_document(params: Params, subsystems: dict, manifest_hash: str | None) -> dict:
+    """The verification JSON: generator, parameters and their digest, the manifest it belongs to, the overall
+    verdict and every subsystem's results.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    subsystems : dict
+        ``verify_all``'s result.
+    manifest_hash : str or None
+        The input hash of ``generated/MANIFEST.json``.
+
+    Returns
+    -------
+    dict
+        The document (the documented ``verify --json`` keys).
+    """
     return {
         "generator": f"flyinghand_sym {__version__} (flyinghand verify)",
         "params": params.source,
@@ -45,7 +74,24 @@ def results_document(params: Params, subsystems: dict, manifest_hash: str | None
 
 
 def write_verification(params: Params, subsystems: dict, json_path: Path, manifest_hash: str | None) -> list[Path]:
-    """Write the JSON to ``json_path`` and ``<stem>.md`` + PNGs next to it. Returns the written paths."""
+    """Write the JSON to ``json_path`` and ``<stem>.md`` + PNGs next to it. Returns the written paths.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    subsystems : dict
+        ``verify_all``'s result.
+    json_path : Path
+        The JSON file.
+    manifest_hash : str or None
+        The manifest's input hash.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
     doc = results_document(params, subsystems, manifest_hash)
     json_path = Path(json_path)
     stem = json_path.with_suffix("")
@@ -67,7 +113,24 @@ def write_verification(params: Params, subsystems: dict, json_path: Path, manife
 
 def write_report(params: Params, subsystems: dict, out: Path, manifest_hash: str | None) -> list[Path]:
     """The passivity check report in ``out``: report.html (self-contained), report.md with its PNGs and
-    report.json (the verification results it was made from). Returns the written paths."""
+    report.json (the verification results it was made from). Returns the written paths.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    subsystems : dict
+        ``verify_all``'s result.
+    out : Path
+        The folder.
+    manifest_hash : str or None
+        The manifest's input hash.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
     from .document import build_document, to_html, to_markdown
 
     out = Path(out)

@@ -17,17 +17,37 @@ from __future__ import annotations
 import numpy as np
 
 from ..control import linear
-from ..control.impedance import design_attitude_gains, design_gains
+from ..control.impedance import attitude_gains, loop_gains
 from ..control.uav import STATES, stack_mass, uav_control
 from ..frames import rpy_matrix
 from ..models.quadrotor import hover_thrusts
 from ..numeric.bridge import evaluate
 from ..params import Params
 from .loop import analyse_loop, lemma_6_7, separation, storage_proof
+from .results import UavVerdict
 
 
 def cascade_ss(m_uav, K_u, D_u, m, m_pl, K, D) -> np.ndarray:
-    """A matrix of the linearised UAV + manipulator cascade, state [x_u, x_u', e, e'] (one axis)."""
+    """A matrix of the linearised UAV + manipulator cascade, state [x_u, x_u', e, e'] (one axis).
+
+    Parameters
+    ----------
+    m_uav : float
+        UAV mass (kg).
+    K_u, D_u : float
+        The UAV loop's stiffness (N/m) and damping (N*s/m).
+    m : float
+        The delta's lumped mass (kg).
+    m_pl : float
+        Its payload (kg).
+    K, D : float
+        The manipulator loop's stiffness (N/m) and damping (N*s/m).
+
+    Returns
+    -------
+    numpy.ndarray
+        4 x 4 (1/s).
+    """
     mu = m_uav + m
     me = m + m_pl
     A = np.zeros((4, 4))
@@ -45,7 +65,24 @@ def coupled_closed_loop(params: Params, state: int):
     Returns (vector field Function x -> x', hover state x0), x = [p_b_i, v_b_i, theta, theta'] (12).
 
     The UAV's acceleration and the manipulator's base force depend on each other; the loop is closed by
-    a Newton rootfinder on the UAV's acceleration (exactly, inside the CasADi graph)."""
+    a Newton rootfinder on the UAV's acceleration (exactly, inside the CasADi graph).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    state : int or Mode
+        The hybrid state (the stack's mass).
+
+    Returns
+    -------
+    (casadi.Function, numpy.ndarray)
+        The vector field and the hover state.
+
+    References
+    ----------
+    Paper (5), (7)-(10).
+    """
     import casadi as ca
 
     from ..control.manipulator import manipulator_control
@@ -56,8 +93,8 @@ def coupled_closed_loop(params: Params, state: int):
 
     q, d = params.quadrotor, params.manipulator
     g = params.environment.gravity
-    gu = design_gains(q.mass, params.gains.uav)
-    gm = design_gains(d.mass, params.gains.manipulator)
+    gu = loop_gains(params, "uav")
+    gm = loop_gains(params, "manipulator")
     m_pl = stack_mass(params, state) - d.mass
     R_m_b = ca.DM(rpy_matrix(params.mount.rpy_m_b))
     p_ref_i, p_ref_m = ca.DM([0.0, 0.0, -1.0]), ca.DM(list(d.home))
@@ -90,6 +127,21 @@ def coupled_closed_loop(params: Params, state: int):
 
 
 def coupled_linearisation(params: Params, state: int) -> dict:
+    """The coupled UAV + manipulator closed loop (``coupled_closed_loop``) linearised at hover by CasADi's
+    Jacobian: its poles and stability.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    state : int or Mode
+        The hybrid state.
+
+    Returns
+    -------
+    dict
+        ``poles`` (rad/s), ``max_real_pole``, ``stable``, ``equilibrium_residual``, ``A``.
+    """
     import casadi as ca
 
     F, x0 = coupled_closed_loop(params, state)
@@ -104,13 +156,29 @@ def coupled_linearisation(params: Params, state: int) -> dict:
 def hover_equilibria(params: Params) -> dict:
     """Thrust of the UAV controller at rest on its setpoint, against (m_uav + m_stack) g, per state, and
     the rotor thrusts of the level hover trim with the stack at the effector's home (``hover_thrusts``):
-    the stack's moment about the c.g. must be within the rotors' reach too."""
+    the stack's moment about the c.g. must be within the rotors' reach too.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    dict
+        Per hybrid state: thrust_N, weight_N, relative_error, per_rotor_N, trim_rotor_N, rotor_limits_N,
+        within_rotor_limits.
+
+    References
+    ----------
+    Paper (1), (6).
+    """
     R_m_b, p_m_b = np.asarray(rpy_matrix(params.mount.rpy_m_b), float), np.asarray(params.mount.p_m_b, float)
     p_home_b = p_m_b + R_m_b @ np.asarray(params.manipulator.home, float)
     sf = uav_control(params)
     g = params.environment.gravity
     q = params.quadrotor
-    gains = design_gains(q.mass, params.gains.uav)
+    gains = loop_gains(params, "uav")
     out = {}
     for name, s in STATES.items():
         r = evaluate(sf, p_b_i=[0, 0, -1], v_b_i=[0, 0, 0], p_ref=[0, 0, -1], K=[gains.stiffness] * 3,
@@ -125,10 +193,28 @@ def hover_equilibria(params: Params) -> dict:
     return out
 
 
-def verify_uav(params: Params, progress=None) -> dict:
+def verify_uav(params: Params, progress=None) -> UavVerdict:
+    """All checks of the UAV: its loop (13), the attitude loop's separation, hover and the cascade.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    progress : callable, optional
+        Called with one line per step.
+
+    Returns
+    -------
+    UavVerdict
+        Numbers in SI units, a verdict with its reasons.
+
+    References
+    ----------
+    Paper (5), (6), (13), Sec. III-A.
+    """
     say = progress or (lambda msg: None)
     q = params.quadrotor
-    gains = design_gains(q.mass, params.gains.uav)
+    gains = loop_gains(params, "uav")
     T = 1.0 / q.control_rate
     say("uav: translational loop (13): storage function, passivity, poles, sampled loop")
     loop = analyse_loop(q.mass, [gains.stiffness] * 3, [gains.damping] * 3, T, q.control_rate,
@@ -136,7 +222,7 @@ def verify_uav(params: Params, progress=None) -> dict:
     wn = [loop["natural_frequency"]]
 
     say("uav: attitude loop and time-scale separation")
-    K_R, K_w = design_attitude_gains(q.inertia, params.gains.attitude)
+    K_R, K_w = attitude_gains(params)
     att = [linear.loop_ss(J, [kr], [kw]) for J, kr, kw in zip(q.inertia, K_R, K_w)]
     att_poles = np.concatenate([linear.poles(s) for s in att])
     att_wn = float(min(np.abs(att_poles)))
@@ -144,7 +230,7 @@ def verify_uav(params: Params, progress=None) -> dict:
 
     say("uav: hover equilibria and the UAV + manipulator cascade")
     hover = hover_equilibria(params)
-    mg = design_gains(params.manipulator.mass, params.gains.manipulator)
+    mg = loop_gains(params, "manipulator")
     cascade = {}
     for name, s in STATES.items():
         m_pl = stack_mass(params, s) - params.manipulator.mass
@@ -168,28 +254,19 @@ def verify_uav(params: Params, progress=None) -> dict:
             reasons.append(f"hover thrust in {name} is not the weight")
         if not h["within_rotor_limits"]:
             lo, hi = min(h["trim_rotor_N"]), max(h["trim_rotor_N"])
-            reasons.append(f"hover in {name} needs rotor thrusts {lo:.3g} .. {hi:.3g} N (the stack's weight and moment), "
+            reasons.append(f"hover in {name} needs rotor thrusts {lo:.3g} .. {hi:.3g} N (the stack's weight and "
+                           "moment), "
                            f"beyond the limits [{q.min_rotor_thrust:g}, {q.max_rotor_thrust:g}] N")
     for name, c in cascade.items():
         if not c["stable"]:
             reasons.append(f"UAV + manipulator cascade unstable in {name}")
         if not c["coupled_nonlinear"]["stable"]:
             reasons.append(f"coupled UAV + manipulator (generated functions, linearised) unstable in {name}")
-    return {
-        "paper": "(5), (6), (13), Sec. III-A",
-        "closed_loop": "m_uav p'' + D p' + K (p - p*) = d  (per axis, F_i)",
-        "mass_kg": q.mass, "natural_frequency_rad_s": gains.natural_frequency,
-        "damping_ratio_design": gains.damping_ratio,
-        "stiffness": gains.stiffness, "stiffness_unit": "N/m", "damping": gains.damping, "damping_unit": "N*s/m",
-        **{k: v for k, v in loop.items() if k != "reasons"},
-        "lemma_6_7": lemma_6_7(loop, "p = p*, p' = 0"),
-        "attitude": {"K_R": K_R, "K_R_unit": "N*m/rad", "K_w": K_w, "K_w_unit": "N*m*s/rad",
-                     "natural_frequency_rad_s": params.gains.attitude.natural_frequency,
-                     "damping_ratio": params.gains.attitude.damping_ratio, "poles": att_poles,
-                     "time_scale_ratio": ratio, "time_scale_required": seps[0]["required"],
-                     "separations": seps},
-        "hover": hover,
-        "cascade": cascade,
-        "verdict": "pass" if not reasons else "fail",
-        "reasons": reasons,
-    }
+    return UavVerdict(
+        paper="(5), (6), (13), Sec. III-A", closed_loop="m_uav p'' + D p' + K (p - p*) = d  (per axis, F_i)",
+        gains=gains, loop=loop, lemma_6_7=lemma_6_7(loop, "p = p*, p' = 0"), reasons=reasons,
+        attitude={"K_R": K_R, "K_R_unit": "N*m/rad", "K_w": K_w, "K_w_unit": "N*m*s/rad",
+                  "natural_frequency_rad_s": params.gains.attitude.natural_frequency,
+                  "damping_ratio": params.gains.attitude.damping_ratio, "poles": att_poles,
+                  "time_scale_ratio": ratio, "time_scale_required": seps[0]["required"], "separations": seps},
+        hover=hover, cascade=cascade)

@@ -10,9 +10,23 @@ extern "C" {
 /** Real type of this build: double. */
 typedef double fh_real;
 
-/** Status codes shared by all functions (function-specific codes are documented per function). */
+/** Status codes: FH_OK and FH_ERR_NONFINITE shared by all functions, then each family's own (every
+ * function's comment says which it returns). */
 #define FH_OK 0
 #define FH_ERR_NONFINITE 100
+/* fh_delta_ik: the joint angles of an effector position. */
+#define FH_IK_UNREACHABLE 1
+#define FH_IK_BEYOND_STOP 2
+/* fh_delta_fk, fh_delta_jacobian, fh_delta_singularity, fh_delta_base_wrench, fh_delta_forward_dynamics, fh_manipulator_control: the delta at given joint angles (ANGLE_DOMAIN from the embedded build's polynomial sin/cos only). */
+#define FH_KIN_NO_ASSEMBLY 1
+#define FH_KIN_SINGULAR 2
+#define FH_KIN_ANGLE_DOMAIN 3
+/* fh_grasp_matrix. */
+#define FH_GRASP_ZERO_NORMAL 1
+/* fh_uav_control. */
+#define FH_UAV_NO_THRUST_DIRECTION 1
+#define FH_UAV_NO_YAW_DIRECTION 2
+#define FH_UAV_UNKNOWN_STATE 3
 
 /**
  * Inverse kinematics of the delta: joint angles (rad) that place the effector at p_e_m (m) in F_m, elbow-out branch, closed form (one sqrt and one atan2 per arm).

@@ -20,11 +20,25 @@ HOST_CFLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wno-unu
 
 
 class HostBuildError(FlyingHandError):
+    """The host C compiler failed on the generated library: exit 3."""
     exit_code = 3
 
 
 def build_host_library(c_dir: Path, out_dir: Path) -> Path:
-    """Compile ``c_dir/*.c`` into a shared library (warnings are errors); cached by content hash."""
+    """Compile ``c_dir/*.c`` into a shared library (warnings are errors); cached by content hash.
+
+    Parameters
+    ----------
+    c_dir : Path
+        The host C (``generated/c``).
+    out_dir : Path
+        Where the library goes.
+
+    Returns
+    -------
+    Path
+        The ``.so``.
+    """
     c_dir, out_dir = Path(c_dir), Path(out_dir)
     srcs = sorted(c_dir.glob("*.c"))
     h = hashlib.sha256()

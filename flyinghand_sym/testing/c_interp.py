@@ -1,6 +1,6 @@
 """The Arduino kernels' straight-line C, run statement by statement in Python.
 
-The kernels are CasADi C after the passes of :mod:`.c_export`: ``aN=...;`` assignments of calls
+The kernels are CasADi C after the passes of :mod:`flyinghand_sym.codegen.c_export`: ``aN=...;`` assignments of calls
 (``fh_fmul``, ``fh_fma``, ...), selects on ``fh_nz``, ``fh_scI=fh_sincos(aN);`` and ``res[i][j]=aN;``.
 :func:`interpret` evaluates them with the float operations given as Python functions: in double
 (every operation exact) it checks that a pass keeps a kernel's results (tests/test_codegen.py); with
@@ -10,8 +10,8 @@ The kernels are CasADi C after the passes of :mod:`.c_export`: ``aN=...;`` assig
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from types import SimpleNamespace
-from typing import Callable
 
 import numpy as np
 
@@ -41,7 +41,24 @@ def interpret(kernel: str, args: list, ops: dict,
               on_assign: Callable[[int, str, float], None] | None = None) -> dict:
     """Run one kernel body with the float operations ``ops`` (``fh_sin``/``fh_cos`` stand for what
     fh_sincos returns); returns {(i, j): value} of its ``res`` stores. ``on_assign(line, name, value)``
-    is called after every ``aN=...;`` (line: its index in ``kernel.splitlines()``)."""
+    is called after every ``aN=...;`` (line: its index in ``kernel.splitlines()``).
+
+    Parameters
+    ----------
+    kernel : str
+        One kernel's C body.
+    args : list
+        The inputs, per ``arg`` index a sequence of floats.
+    ops : dict
+        C function name -> Python callable.
+    on_assign : callable, optional
+        on_assign(line, variable, value).
+
+    Returns
+    -------
+    dict
+        (result index, element) -> value.
+    """
     env = {"arg": args, "sqrt": np.sqrt, "atan2": np.arctan2, **ops}
     out = {}
     for k, ln in enumerate(kernel.splitlines()):

@@ -1,0 +1,135 @@
+"""The compiled frame: one CasADi function that advances a whole frame of ticks, running at each tick the
+controllers whose sample falls there (zero-order hold in between), integrating the plant and logging.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import casadi as ca
+
+from ..control.gripper import gripper_control
+from ..control.impedance import closed_loop_storage
+from ..control.manipulator import manipulator_control
+from ..control.uav import attitude_control, uav_control
+from ..frames import rpy_matrix
+from ..models import quadrotor
+from ..numeric.bridge import to_casadi
+from ..params import Params
+from .compiled import native
+from .integrators import integrator
+from .layout import CMD, CONST, HOLD, N_CMD, N_CONST, N_HOLD
+from .plant import (
+    N_STATE,
+    OUTPUT,
+    STATE,
+    _quat_R,
+    build_plant,
+)
+
+
+@cache
+def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: int, step: float,
+                method: str = "rk4"):
+    """The compiled frame function (x, hold, cmd, const) -> (x, hold, log[N_LOG x ticks]).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    ticks_per_frame : int
+        Ticks per call.
+    every : tuple
+        (controller, ticks per sample) pairs.
+    substeps : int
+        Integrator steps per tick.
+    step : float
+        The step (s).
+    method : {"rk4", "ros2"}
+        The integrator.
+
+    Returns
+    -------
+    Native
+        The compiled frame (cached).
+    """
+    every = dict(every)
+    plant = build_plant(params)
+    h = step
+    advance = integrator(plant, method, substeps, step)
+
+    uc, ac = to_casadi(uav_control(params)), to_casadi(attitude_control(params))
+    al = to_casadi(quadrotor.quad_allocate(params.quadrotor))
+    mc, gc = to_casadi(manipulator_control(params)), to_casadi(gripper_control(params))
+    R_m_b, p_m_b = ca.DM(rpy_matrix(params.mount.rpy_m_b)), ca.DM(list(params.mount.p_m_b))
+    m_u = params.quadrotor.mass
+    m_t = params.manipulator.mass + params.payload.gripper_mass
+    m_h = params.gripper.actuator_mass
+
+    x0, hold = ca.MX.sym("x", N_STATE), ca.MX.sym("hold", N_HOLD)
+    x = x0
+    cmd, const = ca.MX.sym("cmd", N_CMD), ca.MX.sym("const", N_CONST)
+    C = {k: cmd[s] for k, s in CMD.items()}
+    K = {k: const[s] for k, s in CONST.items()}
+    H = {k: hold[s] for k, s in HOLD.items()}
+    tick = h * substeps
+
+    def storages(xx, out, Hc):
+        X = {k: xx[s] for k, s in STATE.items()}
+        O = {k: out[s] for k, s in OUTPUT.items()}
+        return (sum(closed_loop_storage(m_u, K["K_u"], X["p_b_i"], X["v_b_i"], Hc["p_ref_i"], 0.5)),
+                sum(closed_loop_storage(m_t, K["K_m"], O["p_e_m"], O["dp_e_m"], Hc["p_ref_m"], 0.5)),
+                sum(closed_loop_storage(m_h, [K["K_h"]], [X["s"]], [X["ds"]], [Hc["s_ref"]], 0.5)))
+
+    par_fixed = {"m_stack_ff": C["m_stack_ff"], "m_payload_ff": C["m_payload_ff"], "T_ff": C["T_ff"]}
+    logs = []
+    Hc = dict(H)
+    for k in range(ticks_per_frame):
+        X = {n: x[s] for n, s in STATE.items()}
+        par = ca.vertcat(Hc["attached"], par_fixed["m_stack_ff"], par_fixed["m_payload_ff"], par_fixed["T_ff"])
+        out = plant.rhs(x, ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"]), par)[1]
+        O = {n: out[s] for n, s in OUTPUT.items()}
+        V_before = storages(x, out, Hc)
+        t_k = k * tick
+        if k % every["uav"] == 0:
+            p_ref = C["p_ref_i"] + t_k * C["dp_ref_i"]
+            thrust, R_des, _, _, _ = uc(X["p_b_i"], X["v_b_i"], p_ref, K["K_u"], K["D_u"], C["yaw"], C["state"])
+            Hc["thrust"], Hc["R_des"], Hc["p_ref_i"] = thrust, R_des, p_ref
+        if k % every["attitude"] == 0:
+            # the paper's high attitude authority: the manipulator's moment on the UAV (known on board
+            # from the delta's torques and pose) is compensated by feed-forward
+            M_p = ac(X["q_b_i"], X["omega_b"], Hc["R_des"], K["K_R"], K["K_w"])[0] - C["on"] * O["M_man_b"]
+            f_rot, sat = al(ca.vertcat(Hc["thrust"], M_p))
+            Hc["f"], Hc["alloc_sat"] = C["on"] * f_rot, sat
+        if k % every["firmware"] == 0:
+            # inertial object tracking: the object centre at grasp_e in F_e, from the measured UAV pose
+            R_b = _quat_R(X["q_b_i"])
+            target = ca.mtimes(R_m_b.T, ca.mtimes(R_b.T, K["p_obj_i"] - X["p_b_i"]) - p_m_b) - K["grasp_e"]
+            target = ca.fmin(ca.fmax(target, K["home_m"] - K["stroke"]), K["home_m"] + K["stroke"])
+            p_ref_m = C["track"] * target + (1 - C["track"]) * K["home_m"]
+            tau, _, _, _, st = mc(X["theta"], X["dtheta"], p_ref_m, K["K_m"], K["D_m"], O["g_m"], Hc["a_m"],
+                                 O["omega_m"], Hc["domega_m"], C["m_payload_ff"])
+            tau_m = gc(X["s"], X["ds"], C["s_ref"], K["K_h"], K["D_h"], C["T_ff"])[0]
+            Hc["tau_man"], Hc["tau_m"] = C["on"] * tau, C["on"] * tau_m
+            Hc["p_ref_m"], Hc["s_ref"], Hc["man_status"] = p_ref_m, C["s_ref"], st
+        V_after = storages(x, out, Hc)
+        Hc["J_uav"] = Hc["J_uav"] + V_after[0] - V_before[0]
+        Hc["J_man"] = Hc["J_man"] + V_after[1] - V_before[1]
+        Hc["J_grip"] = Hc["J_grip"] + V_after[2] - V_before[2]
+        par = ca.vertcat(Hc["attached"], par_fixed["m_stack_ff"], par_fixed["m_payload_ff"], par_fixed["T_ff"])
+        x = advance(x, ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"]), par)
+        out = plant.rhs(x, ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"]), par)[1]
+        O = {n: out[s] for n, s in OUTPUT.items()}
+        Hc["a_m"], Hc["domega_m"] = O["a_m"], O["domega_m"]   # the IMU of this tick, for the next samples
+        # the clip lets go once the pull exceeds the release force (and stays open)
+        Hc["attached"] = Hc["attached"] * (O["pull"] < C["release"])
+        V = storages(x, out, Hc)
+        hold_now = ca.vertcat(*[Hc[n] for n in HOLD])
+        logs.append(ca.vertcat(x, out, hold_now, *V))
+    hold_end = ca.vertcat(*[Hc[n] for n in HOLD])
+    F = ca.Function("fh_sim_frame", [x0, hold, cmd, const],
+                    [ca.densify(x), ca.densify(hold_end), ca.densify(ca.horzcat(*logs))],
+                    ["x", "hold", "cmd", "const"], ["x_end", "hold_end", "log"])
+    return native(F)
+
+

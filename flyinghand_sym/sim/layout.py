@@ -1,0 +1,62 @@
+"""The simulation's vectors, each a named layout: the frame's commands (set once per frame by Python),
+its constants (gains and the tracking target), the zero-order-hold registers carried from tick to tick,
+and the log (state, plant outputs, registers and the loops' storage functions per tick). The plant's
+own state, input and parameter layouts are ``sim.plant``'s.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .mission import MissionError
+from .plant import (
+    N_OUTPUT,
+    N_STATE,
+    _slices,
+)
+
+# the frame's command vector (set by Python once per frame)
+_CMD = (("p_ref_i", 3), ("dp_ref_i", 3), ("yaw", 1), ("state", 1), ("m_stack_ff", 1), ("track", 1),
+        ("s_ref", 1), ("T_ff", 1), ("m_payload_ff", 1), ("release", 1), ("on", 1))
+# constant through a run: gains, the tracking target and its geometry
+_CONST = (("K_u", 3), ("D_u", 3), ("K_R", 3), ("K_w", 3), ("K_m", 3), ("D_m", 3), ("K_h", 1), ("D_h", 1),
+          ("p_obj_i", 3), ("grasp_e", 3), ("home_m", 3), ("stroke", 3))
+# the zero-order-hold registers and accumulators carried from tick to tick
+_HOLD = (("f", 4), ("tau_man", 3), ("tau_m", 1), ("thrust", 1), ("R_des", 9), ("a_m", 3), ("domega_m", 3),
+         ("p_ref_m", 3), ("p_ref_i", 3), ("s_ref", 1), ("J_uav", 1), ("J_man", 1), ("J_grip", 1),
+         ("attached", 1), ("alloc_sat", 1), ("man_status", 1))
+# logged per tick, after the state and the plant outputs
+_LOG_EXTRA = (("V_uav", 1), ("V_man", 1), ("V_grip", 1))
+
+
+CMD, N_CMD = _slices(_CMD)
+CONST, N_CONST = _slices(_CONST)
+HOLD, N_HOLD = _slices(_HOLD)
+LOG_X = slice(0, N_STATE)
+LOG_OUT = slice(N_STATE, N_STATE + N_OUTPUT)
+LOG_HOLD = slice(N_STATE + N_OUTPUT, N_STATE + N_OUTPUT + N_HOLD)
+_EX, N_EX = _slices(_LOG_EXTRA)
+LOG_EXTRA = {k: slice(LOG_HOLD.stop + s.start, LOG_HOLD.stop + s.stop) for k, s in _EX.items()}
+N_LOG = LOG_HOLD.stop + N_EX
+LOG_BUDGET_GIB = 4.0  # the in-memory time series of one run (N_LOG values, time and hybrid state per tick)
+
+
+def check_log_size(duration: float, tick: float) -> None:
+    """Refuse, before anything runs, a duration whose time series would not fit LOG_BUDGET_GIB.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time (s).
+    tick : float
+        The tick (s).
+    """
+    per_s = (N_LOG + 2) * 8 / tick
+    need = duration * per_s / 2 ** 30
+    if need > LOG_BUDGET_GIB:
+        raise MissionError(f"mission duration = {duration:g}: its time series would take {need:.3g} GiB ({N_LOG} "
+                           "values "
+                           f"every {tick * 1e3:g} ms tick), beyond the {LOG_BUDGET_GIB:g} GiB allowed; at most "
+                           f"{math.floor(LOG_BUDGET_GIB * 2 ** 30 / per_s):,} s fit (s)")
+
+

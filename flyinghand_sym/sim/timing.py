@@ -1,0 +1,93 @@
+"""The controllers' common time base: the tick (the fastest common rate) and the frame (the slowest common
+period), and the mission's pre-flight checks that rest on it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..params import ParameterError, Params
+from .layout import check_log_size
+from .mission import Mission, MissionError, check_feasible
+
+
+@dataclass(frozen=True)
+class Timing:
+    """The run's time base: tick (s), ticks per frame, samples per controller, integrator and its step (s)."""
+    tick: float  # s
+    ticks_per_frame: int
+    every: dict  # controller -> ticks between its samples
+    substeps: int  # integrator steps per tick
+    step: float  # s
+    fastest_mode: float  # rad/s, |lambda| max of the plant at the closed grasp
+    method: str = "rk4"  # "rk4" or "ros2"
+
+
+def _rate_int(name: str, r: float) -> int:
+    k = round(r)
+    if abs(r - k) > 1e-9 or k <= 0:
+        raise ParameterError(f"{name} = {r:g}: the simulation needs whole-hertz controller rates, at least 1 (Hz)")
+    return k
+
+
+def controller_timing(params: Params) -> tuple[float, int, dict]:
+    """The tick (the fastest common rate of the controllers), ticks per frame (the slowest common period) and
+    each controller's ticks between samples.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (the attitude, UAV and firmware rates, whole Hz).
+
+    Returns
+    -------
+    (float, int, dict)
+        tick (s), ticks per frame, {controller: ticks per sample}. Raises ParameterError for rates with no
+        common tick of 50 us or more.
+    """
+    rates = {"attitude": _rate_int("quadrotor.attitude_rate", params.quadrotor.attitude_rate),
+             "uav": _rate_int("quadrotor.control_rate", params.quadrotor.control_rate),
+             "firmware": _rate_int("firmware.loop_rate", params.firmware.loop_rate)}
+    lcm = math.lcm(*rates.values())
+    gcd = math.gcd(*rates.values())
+    if lcm > 20000:
+        raise ParameterError(f"controller rates {rates} Hz share no tick of 50 us or more; choose rates with a "
+                              "common multiple at or below 20 kHz")
+    return 1.0 / lcm, lcm // gcd, {k: lcm // r for k, r in rates.items()}
+
+
+def preflight(params: Params, mission: Mission, controllers: bool = True,
+              duration: float | None = None) -> tuple[float, int, dict]:
+    """Every check a mission passes before anything is built or written (MissionError / ParameterError,
+    one line): it can be flown (``check_feasible``, with the controllers on), the controller rates share
+    a tick, the duration holds at least one log frame and its time series fits. Returns
+    ``controller_timing(params)``.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    mission : Mission
+        The mission.
+    controllers : bool, default True
+        The controllers fly it (else only the timing is checked).
+    duration : float, optional
+        Simulated time (s), the mission's by default.
+
+    Returns
+    -------
+    (float, int, dict)
+        ``controller_timing(params)``.
+    """
+    if controllers:
+        check_feasible(mission, params)
+    tick, n, every = controller_timing(params)
+    total = mission.duration if duration is None else duration
+    if round(total / (tick * n)) < 1:
+        raise MissionError(f"mission duration = {total:g}: shorter than one frame of the controllers' common period "
+                           f"({tick * n * 1e3:g} ms); give at least {tick * n:g} s (s)")
+    check_log_size(total, tick)
+    return tick, n, every
+
+
