@@ -6,12 +6,12 @@ For each scalar key of ``data/default.toml`` and each factor (default 1e-6 and 1
 with that one key scaled (an integer key rounded, at least 0) goes through the commands in a fresh
 process each (``python -m flyinghand_sym.cli``): ``simulate`` (the default mission), ``verify`` (with
 ``--report``, the passivity check report's rendering too), ``generate``, ``derive`` and ``arduino``. A
-run is *clean* when it exits 0, 1 (a check failed), 2 (bad input), 3 (toolchain) or 4 (the mission
-diverged) with no traceback on stderr; anything else (a traceback, a signal, a hang past the time limit)
-is a *failure*, listed with its last stderr line. The results go to ``benchmarks/fuzz_results.json``
-(written atomically) and a table on stdout; the exit status is 1 when any run failed. The CI test
-``tests/test_hostile_values.py`` runs the same sets through the pre-flight checks of every command and a
-sample of them through the commands themselves.
+run is *clean* when it exits 0, 1 (a check failed), 2 (bad input), 3 (toolchain), 4 (the mission
+diverged) or 5 (the mission missed its goal) with no traceback on stderr; anything else (a traceback, a
+signal, a hang past the time limit) is a *failure*, listed with its last stderr line. The results go to
+``benchmarks/fuzz_results.json`` (written atomically) and a table on stdout; the exit status is 1 when
+any run failed. The CI test ``tests/test_hostile_values.py`` runs the same sets through the pre-flight
+checks of every command and a sample of them through the commands themselves.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ COMMANDS = {
     "derive": ["derive", "--out", "der", "--no-cache"],
     "arduino": ["arduino", "--json", "a.json"],
 }
-CLEAN_EXITS = (0, 1, 2, 3, 4)  # 4: a mission that diverged, said in one line
+CLEAN_EXITS = (0, 1, 2, 3, 4, 5)  # 4: a mission that diverged, 5: one that missed its goal, said in one line
 
 
 def run_one(key: str, factor: float, commands: list[str], timeout: float) -> list[dict]:
@@ -77,7 +77,8 @@ def markdown(doc: dict) -> str:
         exits.setdefault(r["command"], {}).setdefault(r["exit"], 0)
         exits[r["command"]][r["exit"]] += 1
     names = {0: "0 (ran)", 1: "1 (a check failed)", 2: "2 (refused in one line)", 3: "3 (toolchain)",
-             4: "4 (the mission diverged, said in one line)"}
+             4: "4 (the mission diverged, said in one line)",
+             5: "5 (the mission missed its goal, said in one line)"}
     lines = ["| command | sets | exits | failures (traceback, signal, hang) | median s |", "|---|---|---|---|---|"]
     for c in commands:
         rc = [r for r in rows if r["command"] == c]

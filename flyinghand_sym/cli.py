@@ -9,7 +9,7 @@ Commands (each takes --params FILE, a full or partial TOML over the defaults):
   simulate --out DIR      the mission (--mission FILE): time series, events, Fig. 3/4 style plots
   all                     derive, generate, arduino, verify (+ the report), simulate with the default outputs
 Errors are one line on stderr and a non-zero exit (2: bad input, 3: toolchain, 1: check failed,
-4: the mission diverged; what was computed up to then is written).
+4: the mission diverged, 5: the mission did not reach its goal; in both what was computed is written).
 """
 
 from __future__ import annotations
@@ -231,8 +231,8 @@ def cmd_simulate(args) -> None:
         The command line (``build_parser``).
     """
     from .sim.mission import load_mission
-    from .sim.output import summary, write_outputs
-    from .sim.run import SimulationDiverged, _progress_bar, simulate
+    from .sim.output import goal_line, summary, write_outputs
+    from .sim.run import GoalNotReached, SimulationDiverged, _progress_bar, simulate
 
     p = _params(args)
     m = load_mission(args.mission)
@@ -254,6 +254,9 @@ def cmd_simulate(args) -> None:
          f"time, {s['integrator']} step {s['step_s'] * 1e6:.1f} us); wrote {args.out}")
     if res.diverged:
         raise SimulationDiverged(f"{res.diverged}; what was computed up to then is in {args.out}")
+    missed = goal_line(res)
+    if missed:
+        raise GoalNotReached(f"{missed}; every result is in {args.out}")
 
 
 def cmd_all(args) -> None:
@@ -386,7 +389,7 @@ def main(argv: list[str] | None = None) -> int:
     -------
     int
         The exit status: 0 done, 1 a check failed, 2 bad input, 3 a tool missing or failing, 4 the
-        simulation diverged (one line on stderr for each).
+        simulation diverged, 5 the mission did not reach its goal (one line on stderr for each).
     """
     args = build_parser().parse_args(argv)
     try:

@@ -44,7 +44,9 @@ display(Markdown(
     f"| | simulated | paper |\n|---|---|---|\n"
     f"| contact (dock) | {ev['dock']['simulated_s']:.2f} s | 6.7 s |\n"
     f"| object detached | {ev['aerial_grasp']['simulated_s']:.2f} s | 11 s |\n"
-    f"| object dropped | {s['object_dropped']} | no |\n"
+    f"| object dropped | {s['object_dropped']['dropped']} | no |\n"
+    f"| slip in the hand (largest) | {s['slip_in_hand']['max_mm']:.2f} mm | |\n"
+    f"| mission goal reached | {s['goal']['reached']} | |\n"
     f"| wall time | {s['wall_s']:.2f} s ({s['real_time_factor']:.1f}x real time) | |"))
 for e in res.events:
     print(f"{e['time_s']:7.3f} s  {e['reason']}")

@@ -188,7 +188,7 @@ SWEEP_SAMPLE = [("contact.stiffness", 1e6), ("gripper.joint_damping", 1e6), ("ma
 
 @pytest.mark.parametrize("key,factor", SWEEP_SAMPLE)
 def test_a_sample_of_the_sweep_runs_every_heavy_command_without_a_traceback(tmp_path, capsys, key, factor):
-    """A sample of the extreme-value sweep through verify and a short mission: exit 0, 1, 2 or 4 and, when
+    """A sample of the extreme-value sweep through verify and a short mission: exit 0, 1, 2, 4 or 5 and, when
     not 0, one error line (the full sweep over every key and command is benchmarks/fuzz_params.py)."""
     f = tmp_path / "p.toml"
     f.write_text(scaled_params_text(key, factor))
@@ -197,6 +197,6 @@ def test_a_sample_of_the_sweep_runs_every_heavy_command_without_a_traceback(tmp_
     for argv in (["verify", "--json", str(tmp_path / "v.json")],
                  ["simulate", "--mission", str(m), "--out", str(tmp_path / "sim"), "--quiet"]):
         code, err = _run(capsys, [argv[0], "--params", str(f), *argv[1:]])
-        assert code in (0, 1, 2, 4) and "Traceback" not in err, (argv[0], code, err[-1500:])
+        assert code in (0, 1, 2, 4, 5) and "Traceback" not in err, (argv[0], code, err[-1500:])
         if code:
             _one_line_error(err)

@@ -81,6 +81,7 @@ def test_mission_and_arduino_notebooks_report_their_results(executed):
     work, nbs = executed
     t = _text(nbs["04_mission"])
     assert "| contact (dock) |" in t and "| object dropped | False | no |" in t
+    assert "| mission goal reached | True | |" in t
     assert (work / "mission_run" / "fig3_uav_tracking.png").is_file()
     t = _text(nbs["05_arduino_export"])
     assert "`fh_manipulator_control`" in t and "Library:" in t and "static SRAM" in t

@@ -304,10 +304,53 @@ def test_cli_simulate_writes_series_events_and_plots(tmp_path):
     m = tmp_path / "short.toml"
     m.write_text("duration = 1.0\n")
     r = _cli("simulate", "--mission", str(m), "--out", str(tmp_path / "o"), "--quiet", cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
+    # one second does not reach the wall: every result is written, the last line names the missed goal
+    assert r.returncode == 5, r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("flyinghand: error: mission goal not reached: not docked, not grasped, not detached")
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["goal"]["reached"] is False and s["goal"]["docked"] == {"reached": False, "time_s": None}
     assert s["simulated_s"] == pytest.approx(1.0) and s["steps_per_tick"] >= 1
     npz = np.load(tmp_path / "o" / "timeseries.npz")
     assert npz["t_s"].size == 500 and np.all(np.isfinite(npz["p_b_i_m_x"]))
     for png in ("fig3_uav_tracking.png", "fig4_manipulator_tracking.png", "storage.png", "contacts.png"):
         assert (tmp_path / "o" / png).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_summary_says_whether_the_goal_was_reached(result, params):
+    """summary.json's goal: docked, grasped, detached, held to the end, each at the time of its event, in
+    that order; the slip of the object in the hand from the grasp's closing (its displacement in F_e);
+    event times on the tick."""
+    from flyinghand_sym.sim.output import goal_line, summary
+
+    s = json.loads(json.dumps(summary(result), default=float))
+    g = s["goal"]
+    assert g["reached"] and goal_line(result) == ""
+    times = [g[k]["time_s"] for k in ("docked", "grasped", "detached", "held_to_end")]
+    assert times == sorted(times) and times[0] == _first(result, "dock") and times[2] == _first(result, "aerial_grasp")
+    assert times[3] == pytest.approx(result.t[-1])
+    assert not s["object_dropped"]["dropped"] and s["object_dropped"]["time_s"] is None
+    k0 = int(np.argmax(result.t >= g["grasped"]["time_s"] - 1e-9))
+    c = result.out("c_o_e")
+    assert s["slip_in_hand"]["end_mm"] == pytest.approx(1e3 * np.linalg.norm(c[:, -1] - c[:, k0]), rel=1e-9)
+    assert s["slip_in_hand"]["max_mm"] >= s["slip_in_hand"]["end_mm"]
+    assert 0 <= s["grasp_at_end"]["contacts_loaded"] <= 7
+    tick = result.timing.tick
+    for e in result.events:
+        assert abs(e["time_s"] / tick - round(e["time_s"] / tick)) < 1e-6, e
+
+
+def test_a_dropped_object_is_a_missed_goal_with_its_time(params, mission):
+    """The default mission held to 25 s: the regularised friction lets the object creep out of the hand
+    (dropped at about 21.9 s). The supervisor sees it dropped, the summary says when, and the goal is
+    missed at 'held to end' with the drop named."""
+    from flyinghand_sym.sim.output import goal_line, outcome
+
+    res = run.simulate(params, dataclasses.replace(mission, duration=25.0))
+    o = outcome(res)
+    drop = next(e for e in res.events if e["before"] == "aerial_grasp" and e["after"] == "free_flight")
+    assert o["object_dropped"] == {"dropped": True, "time_s": drop["time_s"]}
+    g = o["goal"]
+    assert not g["reached"] and not g["held_to_end"]["reached"] and g["detached"]["reached"]
+    line = goal_line(res)
+    assert line.startswith("mission goal not reached: not held to end") and f"dropped at {drop['time_s']:.3f} s" in line

@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from ..fileio import write_atomic
+from ..models.environment import Mode
 from .plots import passivity_excess, write_plots
+from .run import grasp_closed
 
 PAPER_EVENTS = {"dock": 6.7, "aerial_grasp": 11.0}
 
@@ -61,6 +63,82 @@ def series(res) -> dict[str, np.ndarray]:
     return cols
 
 
+def outcome(res) -> dict:
+    """Whether the mission reached its goal, and how well the hand kept the object.
+
+    The goal is four steps, each with the time it was reached: docked (the first dock), grasped (the
+    grasp closed: ``run.grasp_closed``), detached (the clip let go, the aerial grasp), held to the end
+    (the run ends in the aerial grasp, the supervisor's grasp force above ``states.dock_off_force``: the
+    object never dropped, no divergence). How many of the seven contacts are loaded at the end is
+    reported beside it.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+
+    Returns
+    -------
+    dict
+        ``goal`` (``docked``, ``grasped``, ``detached``, ``held_to_end``: {reached, time_s}; ``reached``),
+        ``object_dropped`` ({dropped, time_s}), ``slip_in_hand`` (the object's displacement in F_e from
+        the grasp's closing: ``max_mm``, ``end_mm``, ``from_s``; None before it closed) and ``grasp_at_end``
+        (``closed`` and the contacts loaded, of 7).
+    """
+    def first(pred):
+        return next((e["time_s"] for e in res.events if pred(e)), None)
+
+    t = res.t
+    dock_t = first(lambda e: e["after"] == "dock")
+    detach_t = first(lambda e: e["after"] == "aerial_grasp")
+    drop_t = first(lambda e: e["before"] == "aerial_grasp" and e["after"] == "free_flight")
+    closed = grasp_closed(res) if t.size else np.zeros(0, bool)
+    k0 = int(np.argmax(closed)) if closed.any() else None
+    grasp_t = float(t[k0]) if k0 is not None else None
+    slip = None
+    if k0 is not None:
+        c = res.out("c_o_e")
+        d = np.linalg.norm(c[:, k0:] - c[:, [k0]], axis=0) * 1e3
+        slip = {"max_mm": float(d.max()), "end_mm": float(d[-1]), "from_s": grasp_t}
+    end_closed = bool(closed[-1]) if t.size else False
+    held = (detach_t is not None and drop_t is None and not res.diverged and t.size > 0
+            and int(res.state[-1]) == Mode.AERIAL_GRASP)
+    goal = {"docked": {"reached": dock_t is not None, "time_s": dock_t},
+            "grasped": {"reached": grasp_t is not None, "time_s": grasp_t},
+            "detached": {"reached": detach_t is not None, "time_s": detach_t},
+            "held_to_end": {"reached": bool(held), "time_s": float(t[-1]) if held else None}}
+    goal["reached"] = all(g["reached"] for g in goal.values())
+    return {"goal": goal, "object_dropped": {"dropped": drop_t is not None, "time_s": drop_t},
+            "slip_in_hand": slip,
+            "grasp_at_end": {"closed": end_closed,
+                             "contacts_loaded": int(np.sum(res.out("f_n")[:, -1] > 0)) if t.size else 0}}
+
+
+def goal_line(res) -> str:
+    """One line saying which steps of the goal a run missed, with the times of those it reached.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+
+    Returns
+    -------
+    str
+        Empty when the goal was reached.
+    """
+    o = outcome(res)
+    g = o["goal"]
+    if g["reached"]:
+        return ""
+    steps = ("docked", "grasped", "detached", "held_to_end")
+    missed = [k.replace("_", " ") for k in steps if not g[k]["reached"]]
+    done = [f"{k.replace('_', ' ')} at {g[k]['time_s']:.3f} s" for k in steps if g[k]["reached"]]
+    why = f"; the object was dropped at {o['object_dropped']['time_s']:.3f} s" if o["object_dropped"]["dropped"] else ""
+    return (f"mission goal not reached: not {', not '.join(missed)}" + (f" ({', '.join(done)})" if done else "")
+            + why)
+
+
 def summary(res) -> dict:
     """The run in numbers: the events against the paper's, the timing and the integrator.
 
@@ -73,7 +151,8 @@ def summary(res) -> dict:
     -------
     dict
         ``events_vs_paper`` (s), ``simulated_s``, ``wall_s``, ``real_time_factor``, ``integrator``,
-        ``step_s`` and the rest of ``summary.json``.
+        ``step_s``, the ``outcome`` (goal, drop, slip in the hand, the grasp at the end) and the rest of
+        ``summary.json``.
     """
     first = {}
     for e in res.events:
@@ -90,8 +169,7 @@ def summary(res) -> dict:
             "real_time_factor": res.real_time_factor, "diverged": res.diverged or None,
             "tick_s": tm.tick, "integrator": tm.method, "step_s": tm.step, "steps_per_tick": tm.substeps,
             "fastest_mode_rad_s": tm.fastest_mode, "controller_ticks": tm.every,
-            "events_vs_paper": ev, "passivity_along_trajectory": exc,
-            "object_dropped": any(e["after"] == "free_flight" and e["before"] == "aerial_grasp" for e in res.events)}
+            "events_vs_paper": ev, "passivity_along_trajectory": exc, **outcome(res)}
 
 
 def write_outputs(res, out: Path) -> list[Path]:

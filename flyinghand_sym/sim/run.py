@@ -35,6 +35,12 @@ from .plant import OUTPUT, STATE
 from .timing import Timing, preflight
 
 
+class GoalNotReached(FlyingHandError):
+    """The mission ran but did not reach its goal (docked, grasped, detached, held to the end): exit 5,
+    after every result is written."""
+    exit_code = 5
+
+
 class SimulationDiverged(FlyingHandError):
     """The simulation left its valid range (a non-finite state, a contact penetration beyond the mission's
     limit, a joint beyond its stops, a rotor pinned at its limit): exit 4."""
@@ -249,8 +255,28 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         events.append({"time_s": close_at, "before": "", "after": "", "reason": "gripper closes (dock + close_delay)"})
     res = Result(np.asarray(ts), np.concatenate(logs, axis=1) if logs else np.zeros((N_LOG, 0)),
                  np.asarray(states), events, timing, wall, diverged, mission, params)
-    res.events = sorted(events + mission_events(res), key=lambda e: e["time_s"])
+    # every event at the tick it was seen on (the gripper's closing and the tracking window included)
+    res.events = sorted(({**e, "time_s": round(round(e["time_s"] / tick) * tick, 9)}
+                         for e in events + mission_events(res)), key=lambda e: e["time_s"])
     return res
+
+
+def grasp_closed(res: Result) -> np.ndarray:
+    """Per tick, whether the grasp is closed: the tendon's tension within 10 % of the closing tension and
+    all seven contacts loaded.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        One per tick.
+    """
+    T = res.out("tension")[0]
+    return (T > 0.9 * res.params.gripper.closing_tension) & np.all(res.out("f_n") > 0, axis=0)
 
 
 def mission_events(res: Result) -> list:
@@ -273,9 +299,7 @@ def mission_events(res: Result) -> list:
     for t_e, what in ((m.track_on, "object tracking enabled"), (m.track_off, "object tracking disabled")):
         if t_e <= res.t[-1]:
             out.append({"time_s": t_e, "before": "", "after": "", "reason": what})
-    T = res.out("tension")[0]
-    fn = res.out("f_n")
-    ok = (T > 0.9 * res.params.gripper.closing_tension) & np.all(fn > 0, axis=0)
+    ok = grasp_closed(res)
     if np.any(ok):
         out.append({"time_s": float(res.t[int(np.argmax(ok))]), "before": "", "after": "",
                     "reason": "grasp closed (tension within 10 % of the closing tension, all seven contacts loaded)"})
