@@ -157,6 +157,8 @@ class StatesParams:
     """
     dock_on_force: float = _p("N", doc="contact force entering the dock state")
     dock_off_force: float = _p("N", doc="contact force below which contact is lost")
+    lost_dwell: float = _p("s", "nonneg", doc="how long the contact force must stay below dock_off_force before "
+                           "contact counts as lost (a bounce shorter than this is counted, not a transition)")
 
 
 @dataclass(frozen=True)

@@ -354,3 +354,29 @@ def test_a_dropped_object_is_a_missed_goal_with_its_time(params, mission):
     assert not g["reached"] and not g["held_to_end"]["reached"] and g["detached"]["reached"]
     line = goal_line(res)
     assert line.startswith("mission goal not reached: not held to end") and f"dropped at {drop['time_s']:.3f} s" in line
+
+
+def test_the_manipulator_setpoint_never_steps_at_the_tracking_windows_edges(result, mission):
+    """The tracking's share of the setpoint blends by minimum jerk over tracking.blend at enable_at and
+    disable_at: the logged setpoint moves at most 2 mm a tick (it stepped 60 mm at 6 s before the
+    blend), and the weight is 0 before the window, 1 inside it once blended, 0 after."""
+    p_ref = result.hold("p_ref_m")
+    assert np.max(np.linalg.norm(np.diff(p_ref, axis=1), axis=0)) < 2e-3
+    T, on, off = mission.track_blend, mission.track_on, mission.track_off
+    assert T > 0
+    w = [mission.tracking_weight(t) for t in (on - 1e-9, on + T / 2, on + T, off - 1e-9, off + T / 2, off + T)]
+    assert w == pytest.approx([0.0, 0.5, 1.0, 1.0, 0.5, 0.0], abs=1e-9)
+    ts = np.linspace(on - 0.1, on + T + 0.1, 2001)
+    ws = np.array([mission.tracking_weight(t) for t in ts])
+    slope = np.diff(ws) / np.diff(ts)
+    assert np.all(np.diff(ws) >= -1e-15) and np.max(slope) == pytest.approx(1.875 / T, rel=1e-3)
+
+
+def test_one_dock_for_the_impact_bounces(result):
+    """The dock's impact bounces (the hand leaves the object for 26 to 68 ms three times) are one
+    transition into the dock and a count of bounces in the summary."""
+    from flyinghand_sym.sim.output import summary
+
+    docks = [e for e in result.events if e["after"] == "dock"]
+    assert len(docks) == 1 and not any(e["before"] == "dock" and e["after"] == "free_flight" for e in result.events)
+    assert summary(result)["contact_bounces"] >= 1

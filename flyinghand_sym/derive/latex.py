@@ -437,9 +437,10 @@ $G^{{+T}}$, which is how finger quantities ($p_f$, $\dot p_f$) and object-frame 
 ## Hybrid states (Sec. II-F)
 
 free flight $\to$ dock when the contact normal forces exceed `states.dock_on_force`; dock $\to$ free flight
-below `states.dock_off_force` (hysteresis); dock $\to$ aerial grasp when the pull on the object exceeds
-`object.release_force` while the grasp holds; aerial grasp $\to$ free flight below `dock_off_force`
-(dropped).
+when they stay below `states.dock_off_force` for `states.lost_dwell` (hysteresis in force and in time: a
+shorter dip, an impact's bounce, is counted, not a transition); dock $\to$ aerial grasp when the pull on the
+object exceeds `object.release_force` while the grasp holds; aerial grasp $\to$ free flight when the grasp
+force stays below `dock_off_force` for `lost_dwell` (dropped).
 """
 
 

@@ -106,7 +106,8 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
             R_b = _quat_R(X["q_b_i"])
             target = ca.mtimes(R_m_b.T, ca.mtimes(R_b.T, K["p_obj_i"] - X["p_b_i"]) - p_m_b) - K["grasp_e"]
             target = ca.fmin(ca.fmax(target, K["home_m"] - K["stroke"]), K["home_m"] + K["stroke"])
-            p_ref_m = C["track"] * target + (1 - C["track"]) * K["home_m"]
+            w_track = C["track"] + t_k * C["dtrack"]   # the tracking's blend, linear within the frame
+            p_ref_m = w_track * target + (1 - w_track) * K["home_m"]
             tau, _, _, _, st = mc(X["theta"], X["dtheta"], p_ref_m, K["K_m"], K["D_m"], O["g_m"], Hc["a_m"],
                                  O["omega_m"], Hc["domega_m"], C["m_payload_ff"])
             tau_m = gc(X["s"], X["ds"], C["s_ref"], K["K_h"], K["D_h"], C["T_ff"])[0]

@@ -16,7 +16,7 @@ from .plant import (
 )
 
 # the frame's command vector (set by Python once per frame)
-_CMD = (("p_ref_i", 3), ("dp_ref_i", 3), ("yaw", 1), ("state", 1), ("m_stack_ff", 1), ("track", 1),
+_CMD = (("p_ref_i", 3), ("dp_ref_i", 3), ("yaw", 1), ("state", 1), ("m_stack_ff", 1), ("track", 1), ("dtrack", 1),
         ("s_ref", 1), ("T_ff", 1), ("m_payload_ff", 1), ("release", 1), ("on", 1))
 # constant through a run: gains, the tracking target and its geometry
 _CONST = (("K_u", 3), ("D_u", 3), ("K_R", 3), ("K_w", 3), ("K_m", 3), ("D_m", 3), ("K_h", 1), ("D_h", 1),

@@ -42,6 +42,7 @@ class Mission:
     max_penetration: float
     rotor_pinned: float
     source: str
+    track_blend: float = 0.5  # s: the minimum-jerk blend at each edge of the tracking window
 
     def setpoint(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """UAV setpoint p*_b_i (m) and its rate (m/s) at time t (s): rest at the start until the first
@@ -72,7 +73,46 @@ class Mission:
         return times
 
     def tracking(self, t: float) -> bool:
+        """Whether t (s) is inside the object-tracking window [enable_at, disable_at).
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+
+        Returns
+        -------
+        bool
+            Inside the window.
+        """
         return self.track_on <= t < self.track_off
+
+    def tracking_weight(self, t: float) -> float:
+        """The share w of the object tracking in the manipulator's setpoint, p* = w target + (1 - w) home.
+
+        0 before enable_at, rising to 1 over ``track_blend`` by a minimum-jerk blend (10 s^3 - 15 s^4 +
+        6 s^5: continuous with its first two derivatives), 1 until disable_at, and back to 0 over the
+        same blend: the setpoint never steps at the window's edges.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+
+        Returns
+        -------
+        float
+            w in [0, 1].
+        """
+        T = self.track_blend
+
+        def mj(x):
+            x = min(max(x, 0.0), 1.0)
+            return x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+
+        if T <= 0:
+            return 1.0 if self.tracking(t) else 0.0
+        return mj((t - self.track_on) / T) * (1.0 - mj((t - self.track_off) / T))
 
 
 def _num(key: str, v, kind: str = "nonneg", unit: str = "s") -> float:
@@ -195,13 +235,15 @@ def load_mission(path: str | Path | None = None) -> Mission:
         raise MissionError(f"mission tracking.disable_at = {off}: must be >= tracking.enable_at = {on} (s)")
     grasp = _vec("tracking.grasp_point_e", _get(tr, "grasp_point_e", "tracking."))
     stroke = _vec("tracking.stroke", _get(tr, "stroke", "tracking."), kind="nonneg")
+    blend = _num("tracking.blend", _get(tr, "blend", "tracking."), "nonneg")
     gr = _get(data, "gripper", "")
     delay = _num("gripper.close_delay", _get(gr, "close_delay", "gripper."))
     ctime = _num("gripper.close_time", _get(gr, "close_time", "gripper."), "positive")
     lim = _get(data, "limits", "")
     pen = _num("limits.max_penetration", _get(lim, "max_penetration", "limits."), "positive", "m")
     pinned = _num("limits.rotor_pinned", _get(lim, "rotor_pinned", "limits."), "positive")
-    return Mission(duration, start_p, yaw, tuple(wps), on, off, grasp, stroke, delay, ctime, pen, pinned, source)
+    return Mission(duration, start_p, yaw, tuple(wps), on, off, grasp, stroke, delay, ctime, pen, pinned, source,
+                   blend)
 
 
 

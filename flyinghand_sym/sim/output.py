@@ -169,7 +169,8 @@ def summary(res) -> dict:
             "real_time_factor": res.real_time_factor, "diverged": res.diverged or None,
             "tick_s": tm.tick, "integrator": tm.method, "step_s": tm.step, "steps_per_tick": tm.substeps,
             "fastest_mode_rad_s": tm.fastest_mode, "controller_ticks": tm.every,
-            "events_vs_paper": ev, "passivity_along_trajectory": exc, **outcome(res)}
+            "events_vs_paper": ev, "passivity_along_trajectory": exc, **outcome(res),
+            "contact_bounces": res.extra.get("bounces", 0)}
 
 
 def write_outputs(res, out: Path) -> list[Path]:

@@ -184,7 +184,9 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         cmd[CMD["yaw"]] = mission.yaw
         cmd[CMD["state"]] = state
         cmd[CMD["m_stack_ff"]] = stack_mass(params, state) if controllers else 0.0
-        cmd[CMD["track"]] = 1.0 if mission.tracking(t) and state != AERIAL_GRASP else 0.0
+        if state != AERIAL_GRASP:   # the blend sampled at the frame's ends, interpolated inside it
+            w0, w1 = mission.tracking_weight(t), mission.tracking_weight(t + n * tick)
+            cmd[CMD["track"]], cmd[CMD["dtrack"]] = w0, (w1 - w0) / (n * tick)
         ramp = min(1.0, (t - close_at) / mission.close_time) if closing else 0.0
         cmd[CMD["s_ref"]] = ramp * grasp["s"]
         cmd[CMD["T_ff"]] = ramp * gp.closing_tension + (T_hold if closing and state == AERIAL_GRASP else 0.0)
@@ -254,7 +256,8 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     if close_at is not None and controllers:
         events.append({"time_s": close_at, "before": "", "after": "", "reason": "gripper closes (dock + close_delay)"})
     res = Result(np.asarray(ts), np.concatenate(logs, axis=1) if logs else np.zeros((N_LOG, 0)),
-                 np.asarray(states), events, timing, wall, diverged, mission, params)
+                 np.asarray(states), events, timing, wall, diverged, mission, params,
+                 extra={"bounces": sup.bounces})
     # every event at the tick it was seen on (the gripper's closing and the tracking window included)
     res.events = sorted(({**e, "time_s": round(round(e["time_s"] / tick) * tick, 9)}
                          for e in events + mission_events(res)), key=lambda e: e["time_s"])
