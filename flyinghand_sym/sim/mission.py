@@ -42,7 +42,7 @@ class Mission:
     max_penetration: float
     rotor_pinned: float
     source: str
-    track_blend: float = 0.5  # s: the minimum-jerk blend at each edge of the tracking window
+    track_blend: float  # s: the minimum-jerk blend at each edge of the tracking window
 
     def setpoint(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """UAV setpoint p*_b_i (m) and its rate (m/s) at time t (s): rest at the start until the first
