@@ -86,39 +86,125 @@ def normal_force_expr(c: ContactParams, d, dd):
     return normal_force_law(num(c.stiffness), _exponent(c.exponent), num(c.damping), d, dd)
 
 
+BRISTLE_TINY = 1e-12  # m: the deflection scale below which a bristle counts as undeflected
+BRISTLE_FLOOR = 1e-6  # m: the least sliding deflection the flow divides by (a contact loaded below about 8 mN)
+
+
+def _dot(a, b):
+    return sum(a[i] * b[i] for i in range(len(a)))
+
+
+def bristle_friction(ch: Chain, name: str, c: ContactParams, fn, v_t, z, n=None):
+    """Elastoplastic friction with stiction (Dupont, Hayward, Armstrong and Altpeter 2002), isotropic in
+    the contact's tangent plane, with a bristle deflection z per contact.
+
+    With z_t the tangential part of z, |z| = sqrt(|z_t|^2 + eps^2), z_ss = mu f_n / sigma_0 (the sliding
+    deflection) and z_ba = beta z_ss (breakaway)::
+
+        alpha = 0 for |z| <= z_ba, 1 for |z| >= z_ss, 1/2 + 1/2 sin(pi ((|z| - z_ba) / (z_ss - z_ba) - 1/2))
+        z'_el = v_t - alpha max(z_t . v_t, 0) / (|z| max(z_ss, |z|)) z_t
+        z'    = z'_el - r max(|z| - z_ss, 0) / |z| z_t - r (z . n) n
+        F     = sigma_0 min(1, z_ss / |z|) z_t + sigma_1 z'_el
+
+    (z_ss in the divisions at least 1 um, BRISTLE_FLOOR: a contact loaded below about 8 mN flows more
+    slowly, its force still capped at mu f_n). An open contact (f_n = 0) has no friction force and
+    z' = -r z. Below breakaway the contact is elastic (F = sigma_0 z_t + sigma_1 v_t: it holds exactly and does not
+    drift under vibration); sliding, z_t settles at z_ss along v_t and |F| = mu f_n (Coulomb). A
+    deflection beyond z_ss (the normal force fell, the contact opened: z_ss = 0) pushes with at most
+    mu f_n and relaxes at the rate r, and so does a part of z along the normal. The dissipation
+    D = F . v_t - d/dt(sigma_0 |z|^2 / 2) is never negative: below z_ss it is sigma_0 alpha
+    max(z_t . v_t, 0) |z_t|^2 / |z|^2 + sigma_1 z'_el . v_t + sigma_0 r (z . n)^2, with
+    z'_el . v_t >= |v_t|^2 - (z_t . v_t)^2 / |z|^2 >= 0; beyond it the capped force and the relaxation
+    only add to it. A frictionless contact (mu = 0) has no force and its z relaxes.
+
+    Parameters
+    ----------
+    ch : Chain
+        The chain the intermediates go into.
+    name : str
+        The contact's prefix in the chain.
+    c : ContactParams
+        mu (-), sigma_0 (N/m), sigma_1 (N*s/m), beta (-), r (1/s).
+    fn : sympy.Expr
+        The contact's normal force (N).
+    v_t : sympy.Matrix
+        The sliding velocity of the body that carries the bristle over the other (m/s), tangential.
+    z : sympy.Matrix
+        The bristle deflection (m), in the same coordinates as v_t.
+    n : sympy.Matrix, optional
+        The contact normal in those coordinates (3-D); without it z and v_t are 2-D in the tangent plane.
+
+    Returns
+    -------
+    (sympy.Matrix, sympy.Matrix)
+        F, the friction force on the other body (N), and z' (m/s).
+
+    References
+    ----------
+    Dupont, Hayward, Armstrong, Altpeter, "Single state elastoplastic friction models", IEEE TAC 47(5),
+    2002; the paper's Sec. II-F (contacts).
+    """
+    z, v_t = sp.Matrix(z), sp.Matrix(v_t)
+    r = num(c.bristle_relaxation)
+    zn = ch.let(f"{name}zn", _dot(z, n)) if n is not None else 0
+    zt = ch.let_matrix(f"{name}zt", z - zn * n) if n is not None else z
+    normal = r * zn * n if n is not None else sp.zeros(len(z), 1)
+    if c.friction == 0:
+        return sp.zeros(len(z), 1), -r * z
+    s0, s1, beta = num(c.bristle_stiffness), num(c.bristle_damping), num(c.breakaway)
+    tiny, floor = num(BRISTLE_TINY), num(BRISTLE_FLOOR)
+    zz = ch.let(f"{name}zz", sp.sqrt(_dot(zt, zt) + tiny ** 2))
+    zss = ch.let(f"{name}zss", num(c.friction) * fn / s0)
+    zba = beta * zss
+    phase = (zz - zba) / sp.Max((1 - beta) * zss, floor) - sp.Rational(1, 2)
+    alpha = ch.let(f"{name}al", sp.Piecewise((0, zz <= zba), (1, zz >= zss),
+                                             (sp.Rational(1, 2) + sp.sin(sp.pi * phase) / 2, True)))
+    flow = ch.let(f"{name}fl", alpha * sp.Max(_dot(zt, v_t), 0) / (zz * sp.Max(zss, zz, floor)))
+    dz_el = ch.let_matrix(f"{name}de", v_t - flow * zt)
+    relax = ch.let(f"{name}rx", r * sp.Max(zz - zss, 0) / zz)
+    cap = ch.let(f"{name}cp", sp.Min(1, zss / zz))
+    closed = fn > 0
+    force = (s0 * cap * zt + s1 * dz_el).applyfunc(lambda e: sp.Piecewise((e, closed), (0, True)))
+    rate = (dz_el - relax * zt - normal).applyfunc(lambda e: e)
+    rate = sp.Matrix([sp.Piecewise((rate[i], closed), (-r * z[i], True)) for i in range(len(z))])
+    return force, rate
+
+
 @cache
 def contact_force(c: ContactParams) -> SymbolicFunction:
-    """One Hunt-Crossley contact with regularised Coulomb friction as a generated function, ``fh_contact_force``.
+    """One Hunt-Crossley contact with elastoplastic friction as a generated function, ``fh_contact_force``.
 
     Parameters
     ----------
     c : ContactParams
-        Stiffness (N/m^n), exponent, damping (s/m), friction (-) and slip velocity (m/s).
+        Stiffness (N/m^n), exponent, damping (s/m), friction (-) and the bristle's parameters.
 
     Returns
     -------
     SymbolicFunction
-        penetration (m), its rate (m/s), v_t (m/s) -> f_c (N) in (t1, t2, n).
+        penetration (m), its rate (m/s), v_t (m/s), z (m) -> f_c (N) in (t1, t2, n), z' (m/s).
 
     References
     ----------
-    Paper (4), Sec. II-F.
+    Paper (4), Sec. II-F; Dupont et al. (2002).
     """
     d, dd = sp.symbols("penetration penetration_rate", real=True)
-    v_t = vec("v_t", 2)
+    v_t, z = vec("v_t", 2), vec("z", 2)
     ch = Chain("cf_")
     fn = ch.let("fn", normal_force_expr(c, d, dd))
-    scale = ch.let("sc", num(c.friction) * fn / sp.sqrt(v_t[0] ** 2 + v_t[1] ** 2 + num(c.slip_velocity) ** 2))
-    f = sp.Matrix([scale * v_t[0], scale * v_t[1], fn])
+    ft, dz = bristle_friction(ch, "f", c, fn, v_t, z)
+    f = sp.Matrix([ft[0], ft[1], fn])
     return SymbolicFunction(
         name="fh_contact_force",
         inputs=(Port("penetration", sp.Matrix([d]), "penetration d of the phalanx into the object (m), <= 0: apart"),
                 Port("penetration_rate", sp.Matrix([dd]), "d' (m/s), > 0 approaching"),
-                Port("v_t", v_t, "sliding velocity of the phalanx over the surface, in (t1, t2) (m/s)")),
-        outputs=(Port("f_c", f, "force of the hand on the object in the contact frame (t1, t2, n) (N)"),),
-        doc="One contact: Hunt-Crossley normal force k d^n (1 + lambda d') (never pulling) and regularised "
-            "Coulomb friction mu f_n v_t / sqrt(|v_t|^2 + v_eps^2).",
-        paper_ref="paper (4), Sec. II-F (Hunt-Crossley contacts)", intermediates=ch.as_tuple())
+                Port("v_t", v_t, "sliding velocity of the phalanx over the surface, in (t1, t2) (m/s)"),
+                Port("z", z, "the contact's bristle deflection, in (t1, t2) (m)")),
+        outputs=(Port("f_c", f, "force of the hand on the object in the contact frame (t1, t2, n) (N)"),
+                 Port("dz", dz, "the bristle deflection's rate z' (m/s)")),
+        doc="One contact: Hunt-Crossley normal force k d^n (1 + lambda d') (never pulling) and elastoplastic "
+            "friction with stiction (a bristle deflection z: sticks below breakaway, slides at mu f_n).",
+        paper_ref="paper (4), Sec. II-F (Hunt-Crossley contacts); Dupont et al. 2002", intermediates=ch.as_tuple())
 
 
 def tangent_basis(n):

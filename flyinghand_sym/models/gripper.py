@@ -33,7 +33,7 @@ import sympy as sp
 from ..frames import cross, vec
 from ..params import Params
 from ..symbolic import Chain, Port, SymbolicFunction
-from .contact import normal_force_expr
+from .contact import N_CONTACTS, bristle_friction, normal_force_expr
 from .delta import num
 
 N_FINGERS = 3
@@ -56,17 +56,16 @@ def finger_frames():
     return u, sp.Matrix([0, 0, 1])
 
 
-def _slide_force(ch: Chain, name: str, c_params, fn, n, v_slide):
-    """Regularised Coulomb friction on the object along the tangential part of the phalanx's sliding
-    velocity over the surface: mu f_n v_t / sqrt(|v_t|^2 + v_eps^2) (models.contact)."""
+def _slide_force(ch: Chain, name: str, c_params, fn, n, v_slide, z):
+    """The elastoplastic friction on the object (``models.contact.bristle_friction``) for the tangential
+    part of the phalanx's sliding velocity over the surface, with the contact's bristle deflection z
+    (F_e): the force and z'."""
     vn = _dot(v_slide, n)
     vt = ch.let_matrix(f"{name}vt", v_slide - vn * n)
-    sc = ch.let(f"{name}fs", num(c_params.friction) * fn
-                / sp.sqrt(_dot(vt, vt) + num(c_params.slip_velocity) ** 2))
-    return sc * vt
+    return bristle_friction(ch, name, c_params, fn, vt, z, n)
 
 
-def _segment_contact(ch: Chain, name: str, a, b, c, R, rho, c_params, rel=None):
+def _segment_contact(ch: Chain, name: str, a, b, c, R, rho, c_params, rel=None, z=None):
     """Closest point parameter s on segment a-b to the sphere centre c, penetration, normal, force.
 
     The contact point is p = c - R n on the object's surface; the force acts there on both bodies (so that
@@ -76,7 +75,8 @@ def _segment_contact(ch: Chain, name: str, a, b, c, R, rho, c_params, rel=None):
     point at p moves at v_h = v_mat_a + s v_mat_ab + w_ph x (p - x), the penetration rate
     d' = n . (v_h - c') (> 0 approaching) feeds the Hunt-Crossley damping and the sliding velocity
     v_h - (c' + w_o x (-R n)) the friction. Without ``rel`` both are zero (statics).
-    Returns s, p, n, penetration, f_n and the friction force on the object.
+    ``z`` is the contact's bristle deflection (F_e) with ``rel``.
+    Returns s, p, n, penetration, f_n, the friction force on the object and z' (None in statics).
     """
     ab = ch.let_matrix(f"{name}ab", b - a)
     s = ch.let(f"{name}s", sp.Min(sp.Max(_dot(c - a, ab) / _dot(ab, ab), 0), 1))
@@ -87,24 +87,25 @@ def _segment_contact(ch: Chain, name: str, a, b, c, R, rho, c_params, rel=None):
     pen = ch.let(f"{name}pen", R + rho - dist)
     p = ch.let_matrix(f"{name}pc", c - R * n)
     if rel is None:
-        return s, p, n, pen, ch.let(f"{name}fn", normal_force_expr(c_params, pen, 0)), sp.zeros(3, 1)
+        return s, p, n, pen, ch.let(f"{name}fn", normal_force_expr(c_params, pen, 0)), sp.zeros(3, 1), None
     va, vab, dc, w_o, w_ph = rel
     v_mat = ch.let_matrix(f"{name}vm", va + s * vab + cross(w_ph, p - x))
     rate = ch.let(f"{name}dd", _dot(v_mat - dc, n))
     fn = ch.let(f"{name}fn", normal_force_expr(c_params, pen, rate))
     v_surf = dc + cross(w_o, -R * n)
-    return s, p, n, pen, fn, _slide_force(ch, name, c_params, fn, n, v_mat - v_surf)
+    ft, dz = _slide_force(ch, name, c_params, fn, n, v_mat - v_surf, z)
+    return s, p, n, pen, fn, ft, dz
 
 
-def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None):
+def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None, z=None):
     """The seven hand-object contacts (six phalanges, the palm) and the finger joint balance.
 
     Returns the joint torque balance (tendon - springs + contacts), penetrations, contact points and
     inward normals, the force of the hand on the object (F_e, N), its moment about the object centre
     (N*m), the hand's reaction moment about the F_e origin (N*m) and the seven normal forces (N). With
-    ``dq``, ``dc`` (object centre velocity relative to F_e, in F_e) and ``w_o`` (object angular velocity
-    relative to F_e) the contacts
-    have Hunt-Crossley damping and friction; without them they are the elastic statics.
+    ``dq``, ``dc`` (object centre velocity relative to F_e, in F_e), ``w_o`` (object angular velocity
+    relative to F_e) and ``z`` (the seven contacts' bristle deflections, F_e) the contacts have
+    Hunt-Crossley damping and elastoplastic friction; without them they are the elastic statics.
 
     Parameters
     ----------
@@ -124,12 +125,14 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
         Object centre velocity relative to F_e, in F_e (m/s).
     w_o : 3-vector, optional
         Object angular velocity relative to F_e (rad/s).
+    z : sequence of 21, optional
+        The bristle deflections of the six phalanges and the palm, 3 each, in F_e (m).
 
     Returns
     -------
     tuple
         (residual (N*m), penetrations (m), contact points (m), normals, f_obj (N), M_obj (N*m), M_hand (N*m),
-        normal forces (N)).
+        normal forces (N), z' (m/s, 21; empty in statics)).
 
     References
     ----------
@@ -142,7 +145,7 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
     moving = dq is not None
     zero = sp.zeros(3, 1)
     t = T / N_FINGERS
-    residual, pens, points, normals, fns = [], [], [], [], []
+    residual, pens, points, normals, fns, dzs = [], [], [], [], [], []
     f_obj, m_obj, m_hand = sp.zeros(3, 1), sp.zeros(3, 1), sp.zeros(3, 1)
 
     def on_object(F, n, p):
@@ -170,8 +173,12 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
             vj = ch.let_matrix(f"vj{k}_", l1 * d1p * dq1)
             rel1 = (zero, vj, dc, w_o, dq1 * axis)
             rel2 = (vj, ch.let_matrix(f"vt{k}_", l2 * d2p * dq12), dc, w_o, dq12 * axis)
-        s1, pc1, n1, p1, f1, t1 = _segment_contact(ch, f"p{k}", b, j, c, R, rho, cp, rel1)
-        s2, pc2, n2, p2, f2, t2 = _segment_contact(ch, f"t{k}", j, tip, c, R, rho, cp, rel2)
+        z1 = sp.Matrix(z[6 * k:6 * k + 3]) if moving else None
+        z2 = sp.Matrix(z[6 * k + 3:6 * k + 6]) if moving else None
+        s1, pc1, n1, p1, f1, t1, dz1 = _segment_contact(ch, f"p{k}", b, j, c, R, rho, cp, rel1, z1)
+        s2, pc2, n2, p2, f2, t2, dz2 = _segment_contact(ch, f"t{k}", j, tip, c, R, rho, cp, rel2, z2)
+        if moving:
+            dzs += list(dz1) + list(dz2)
         F1, F2 = f1 * n1 + t1, f2 * n2 + t2  # the hand's push on the object; the phalanges feel -F
         # joint torques of -F at the contact points pc1, pc2: the virtual work of the material point there,
         # d(x)/dq_1 = axis x (x - b) on both phalanges, d(pc2)/dq_2 = axis x (pc2 - j)
@@ -196,13 +203,15 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
     if moving:
         rate = sp.Piecewise((-dc[2], face <= rim), (-(c[0] * dc[0] + c[1] * dc[1]) / rb, True))
         fn = ch.let("palm_fn", normal_force_expr(cp, pen_palm, rate))
-        Fp = fn * ez + _slide_force(ch, "palm", cp, fn, ez, -(dc + cross(w_o, -R * ez)))
+        ftp, dzp = _slide_force(ch, "palm", cp, fn, ez, -(dc + cross(w_o, -R * ez)), sp.Matrix(z[18:21]))
+        Fp = fn * ez + ftp
+        dzs += list(dzp)
     else:
         fn = normal_force_expr(cp, pen_palm, 0)
         Fp = fn * ez
     fns.append(fn)
     on_object(Fp, ez, c - R * ez)
-    return residual, pens, points, normals, f_obj, m_obj, m_hand, fns
+    return residual, pens, points, normals, f_obj, m_obj, m_hand, fns, dzs
 
 
 def statics_chain(params: Params, ch: Chain, q, T, c):
@@ -315,11 +324,11 @@ def gripper_dynamics(params: Params) -> SymbolicFunction:
     """
     gp = params.gripper
     s, ds, tau_m = sp.symbols("s ds tau_m", real=True)
-    q, dq, c, dc, w_o = vec("q", 6), vec("dq", 6), vec("c_o"), vec("dc_o"), vec("w_o")
+    q, dq, c, dc, w_o, z = vec("q", 6), vec("dq", 6), vec("c_o"), vec("dc_o"), vec("w_o"), vec("z", 3 * N_CONTACTS)
     ch = Chain("gd_")
     exc = tendon_excursion(params, q)
     T = ch.let("T", num(gp.tendon_stiffness) * sp.Max(s - sum(exc) / N_FINGERS, 0))
-    residual, pens, _, _, f_obj, m_obj, m_hand, fns = hand_contacts(params, ch, q, T, c, dq, dc, w_o)
+    residual, pens, _, _, f_obj, m_obj, m_hand, fns, dz = hand_contacts(params, ch, q, T, c, dq, dc, w_o, z)
     dds = (tau_m / num(gp.motor_pulley) - T) / num(gp.actuator_mass)
     ddq = [(residual[j] - num(gp.joint_damping) * dq[j]) / num(gp.phalanx_inertia) for j in range(6)]
     return SymbolicFunction(
@@ -330,15 +339,18 @@ def gripper_dynamics(params: Params) -> SymbolicFunction:
                 Port("tau_m", sp.Matrix([tau_m]), "motor torque (N*m)"),
                 Port("c_o", c, "object centre in F_e (m)"),
                 Port("dc_o", dc, "object centre velocity relative to F_e, in F_e (m/s)"),
-                Port("w_o", w_o, "object angular velocity relative to F_e, in F_e (rad/s)")),
+                Port("w_o", w_o, "object angular velocity relative to F_e, in F_e (rad/s)"),
+                Port("z", z, "bristle deflections of phalanges 1..6 and the palm, 3 each, in F_e (m)")),
         outputs=(Port("dds", sp.Matrix([dds]), "s'' (m/s^2)"), Port("ddq", sp.Matrix(ddq), "q'' (rad/s^2)"),
                  Port("tension", sp.Matrix([T]), "tendon tension at the motor (N)"),
                  Port("penetration", sp.Matrix(pens), "contact penetrations, phalanges 1..6 and palm (m)"),
                  Port("f_n", sp.Matrix(fns), "Hunt-Crossley normal forces of the seven contacts (N)"),
                  Port("f_obj", f_obj, "force of the hand on the object, in F_e (N)"),
                  Port("M_obj", m_obj, "moment of the hand on the object about its centre, in F_e (N*m)"),
-                 Port("M_hand", m_hand, "moment of the object on the hand about the F_e origin, in F_e (N*m)")),
+                 Port("M_hand", m_hand, "moment of the object on the hand about the F_e origin, in F_e (N*m)"),
+                 Port("dz", sp.Matrix(dz), "the bristle deflections' rates z' (m/s)")),
         doc="Gripper dynamics: motor and spool on an elastic tendon split over three two-phalanx fingers with "
-            "return springs, joint damping and seven Hunt-Crossley contacts with regularised Coulomb friction "
+            "return springs, joint damping and seven Hunt-Crossley contacts with elastoplastic friction (a bristle "
+            "deflection per contact: stiction below breakaway) "
             "against the object; the hand-object wrench for the coupled plant.",
         paper_ref="paper (3), (4), (11)", intermediates=ch.as_tuple())

@@ -38,7 +38,7 @@ from ..params import Params
 
 _LAYOUT = (("p_b_i", 3), ("v_b_i", 3), ("q_b_i", 4), ("omega_b", 3), ("theta", 3), ("dtheta", 3),
            ("s", 1), ("ds", 1), ("q", 6), ("dq", 6), ("p_o_i", 3), ("v_o_i", 3), ("omega_o_i", 3),
-           ("W_uav", 1), ("W_man", 1), ("W_grip", 1))
+           ("z_c", 21), ("z_w", 2), ("W_uav", 1), ("W_man", 1), ("W_grip", 1))
 INPUTS = (("f", 4), ("tau_man", 3), ("tau_m", 1))
 PARAMS = (("attached", 1), ("m_stack_ff", 1), ("m_payload_ff", 1), ("T_ff", 1))
 
@@ -182,8 +182,8 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     c_e = ops.mtimes(R_e.T, X["p_o_i"] - p_e_i)
     dc_e = ops.mtimes(R_e.T, X["v_o_i"] - v_e_i) - ops.cross(w_e, c_e)
     w_rel = ops.mtimes(R_e.T, X["omega_o_i"]) - w_e
-    dds, ddq, tension, pens, f_n, f_obj, M_obj, M_hand = gd(X["s"], X["ds"], X["q"], X["dq"], U["tau_m"],
-                                                            c_e, dc_e, w_rel)
+    dds, ddq, tension, pens, f_n, f_obj, M_obj, M_hand, dz_c = gd(X["s"], X["ds"], X["q"], X["dq"], U["tau_m"],
+                                                                  c_e, dc_e, w_rel, X["z_c"])
     # the UAV under the manipulator's base wrench: -f_act at the effector and the hand's moment
     f_man = -f_act
     M_man = ops.cross(p_e, f_man) + M_hand
@@ -198,7 +198,8 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     gap = ops.dot(X["p_o_i"] - wall_point, n_w)
     wall_pen = R_o - gap
     v_surf = X["v_o_i"] + ops.cross(X["omega_o_i"], -R_o * n_w)
-    f_wall_c = wall(wall_pen, -ops.dot(X["v_o_i"], n_w), ops.vcat(ops.dot(v_surf, t1), ops.dot(v_surf, t2)))[0]
+    f_wall_c, dz_w = wall(wall_pen, -ops.dot(X["v_o_i"], n_w), ops.vcat(ops.dot(v_surf, t1), ops.dot(v_surf, t2)),
+                          X["z_w"])
     # fh_contact_force gives the wall's force on the object along (t1, t2, n) for the sliding velocity
     # of the wall over the object, which is -v_surf
     f_wall = f_wall_c[2] * n_w - f_wall_c[0] * t1 - f_wall_c[1] * t2
@@ -212,7 +213,7 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     d_uav = ops.mtimes(R_e, f_man) - P["m_stack_ff"] * g * e_z
     d_man = f_ext - (P["m_payload_ff"] - m_grip) * g_m - m_grip * a_base
     xdot = ops.vcat(xq, X["dtheta"], ddth, X["ds"], dds, X["dq"], ddq, X["v_o_i"], F_o / m_o,
-                    M_o / sphere_inertia(params),
+                    M_o / sphere_inertia(params), dz_c, dz_w,
                     ops.dot(X["v_b_i"], d_uav), ops.dot(dp_e, d_man), X["ds"] * (P["T_ff"] - tension))
     out = ops.vcat(p_e, dp_e, g_m, a_m, w_e, dw_m, c_e, f_n, f_ext, pens, tension, pull, wall_pen, p_e_i, st,
                    ops.mtimes(R_m_b, M_man) + ops.cross(p_m_b, ops.mtimes(R_m_b, f_man)))
@@ -268,6 +269,7 @@ def build_plant(params: Params) -> Plant:
          + 0.5 * gp.proximal_spring * ca.sumsqr(X["q"][0::2]) + 0.5 * gp.distal_spring * ca.sumsqr(X["q"][1::2])
          + 0.5 * tension ** 2 / gp.tendon_stiffness
          + cp.stiffness / (n_hc + 1) * (ca.sum1(ca.fmax(pens, 0) ** (n_hc + 1)) + ca.fmax(wall_pen, 0) ** (n_hc + 1))
-         + P["attached"] * 0.5 * o.holder_stiffness * ca.sumsqr(X["p_o_i"] - mount))
+         + P["attached"] * 0.5 * o.holder_stiffness * ca.sumsqr(X["p_o_i"] - mount)
+         + (0.5 * cp.bristle_stiffness * (ca.sumsqr(X["z_c"]) + ca.sumsqr(X["z_w"])) if cp.friction > 0 else 0))
     energy = ca.Function("fh_plant_energy", [x, par], [E], ["x", "par"], ["E"])
     return Plant(rhs, energy, PLANT_OUTPUTS, params)
