@@ -110,8 +110,10 @@ class ContactParams:
     exponent: float = _p("-", "range", lo=1.0, hi=3.0, doc="Hunt-Crossley n")
     damping: float = _p("s/m", "nonneg", doc="Hunt-Crossley lambda")
     friction: float = _p("-", "nonneg", doc="Coulomb mu")
-    bristle_stiffness: float = _p("N/m", doc="sigma_0 of the elastoplastic friction: tangential stiffness before sliding")
-    bristle_damping: float = _p("N*s/m", "nonneg", doc="sigma_1 of the elastoplastic friction: damping of the bristle")
+    bristle_stiffness: float = _p("N/m", doc="sigma_0 of the elastoplastic friction: tangential stiffness before "
+                                  "sliding")
+    bristle_damping: float = _p("s/m", "nonneg", doc="c_1: the bristle's damping per newton of normal force, "
+                                "sigma_1 = c_1 f_n")
     breakaway: float = _p("-", "range", lo=0.05, hi=0.95,
                           doc="z_ba / z_ss: below this share of the sliding deflection the contact sticks exactly")
     bristle_relaxation: float = _p("1/s", doc="rate at which a deflection beyond mu f_n / sigma_0 relaxes (the "

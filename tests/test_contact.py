@@ -12,12 +12,15 @@ def test_zero_force_at_zero_penetration_and_never_pulling(params, rng):
     sf = cm.contact_force(params.contact)
     for dd in (-5.0, 0.0, 3.0):
         for d in (0.0, -1e-3):
-            f = evaluate(sf, penetration=d, penetration_rate=dd, v_t=rng.normal(0, 1, 2))["f_c"]
-            assert np.all(f == 0)
+            z = rng.normal(0, 1e-4, 2)
+            r = evaluate(sf, penetration=d, penetration_rate=dd, v_t=rng.normal(0, 1, 2), z=z)
+            assert np.all(r["f_c"] == 0)
+            # an open contact's bristle relaxes to zero
+            assert_rel(r["dz"], -params.contact.bristle_relaxation * z, 1e-12, "z' of an open contact")
     F = to_casadi(sf)
     d, dd = rng.uniform(-1e-3, 2e-3, 2000), rng.normal(0, 3.0, 2000)
-    vt = rng.normal(0, 0.1, (2, 2000))
-    fn = np.asarray(F.map(2000)(d, dd, vt)).reshape(3, -1)[2]
+    vt, z = rng.normal(0, 0.1, (2, 2000)), rng.normal(0, 1e-4, (2, 2000))
+    fn = np.asarray(F.map(2000)(d, dd, vt, z)[0]).reshape(3, -1)[2]
     assert np.all(fn >= 0)
     # separating fast enough releases (1 + lambda d' < 0), and the force is the law elsewhere
     c = params.contact
@@ -25,20 +28,32 @@ def test_zero_force_at_zero_penetration_and_never_pulling(params, rng):
     np.testing.assert_allclose(fn, np.maximum(law, 0), rtol=1e-12, atol=1e-12)
 
 
-def test_friction_never_exceeds_mu_fn_and_saturates_when_sliding(params, rng):
-    sf = cm.contact_force(params.contact)
-    mu = params.contact.friction
-    for _ in range(200):
-        v = rng.normal(0, 10 ** rng.uniform(-5, 0), 2)
-        f = evaluate(sf, penetration=rng.uniform(0, 1e-3), penetration_rate=rng.normal(0, 0.1), v_t=v)["f_c"]
-        assert np.hypot(f[0], f[1]) <= mu * f[2] * (1 + 1e-12)
-        assert np.dot(f[:2], v) >= 0  # drags the object along the finger's sliding
-    eps = params.contact.slip_velocity
-    for speed, rel in ((0.5, 1e-12), (1e3 * eps, 1e-6)):
-        v = speed * np.array([0.6, -0.8])
-        f = evaluate(sf, penetration=5e-4, penetration_rate=0.0, v_t=v)["f_c"]
-        assert np.hypot(f[0], f[1]) == pytest.approx(mu * f[2] * speed / np.hypot(speed, eps), rel=1e-12)
-        assert np.hypot(f[0], f[1]) == pytest.approx(mu * f[2], rel=max(rel, 1e-6) if speed > 100 * eps else 1e-2)
+def _loaded(c, fn):
+    """The penetration (m) at which a contact at rest carries f_n (N)."""
+    return (fn / c.stiffness) ** (1 / c.exponent)
+
+
+def test_friction_dissipates_and_its_spring_never_exceeds_mu_fn(params, rng):
+    """The friction element is passive: F . v_t - d/dt(sigma_0 |z|^2 / 2) >= 0 at any state (the
+    bristle's storage, z' from the law), and its elastic part is at most mu f_n."""
+    c = params.contact
+    F = to_casadi(cm.contact_force(c))
+    n = 4000
+    fn = 10 ** rng.uniform(-3, 1, n)
+    d = _loaded(c, fn)
+    zss = c.friction * fn / c.bristle_stiffness
+    z = rng.normal(0, 1, (2, n)) * zss * rng.uniform(0, 2.5, n)  # inside, in the transition and beyond z_ss
+    v = rng.normal(0, 1, (2, n)) * 10 ** rng.uniform(-6, 0, n)
+    f, dz = (np.asarray(a) for a in F.map(n)(d, np.zeros(n), v, z))
+    f = f.reshape(3, -1)
+    dz = dz.reshape(2, -1)
+    np.testing.assert_allclose(f[2], fn, rtol=1e-12)
+    D = np.sum(f[:2] * v, axis=0) - c.bristle_stiffness * np.sum(z * dz, axis=0)
+    assert np.all(D >= -1e-12 * (np.abs(np.sum(f[:2] * v, axis=0)) + 1e-12)), np.min(D)
+    # at rest (v_t = 0, no flow, z'_el = 0) the force is the bristle's elastic part
+    at_rest = np.asarray(F.map(n)(d, np.zeros(n), np.zeros((2, n)), z)[0]).reshape(3, -1)
+    spring = np.hypot(at_rest[0], at_rest[1])
+    assert np.all(spring <= c.friction * fn * (1 + 1e-12))
 
 
 @pytest.mark.parametrize("v_in", [0.05, 0.3, 1.0])
@@ -49,7 +64,7 @@ def test_impact_restitution_matches_the_model_prediction(params, v_in):
     m = 0.05
 
     def acc(d, dd):
-        return -float(np.asarray(F(d, dd, np.zeros(2))).reshape(-1)[2]) / m
+        return -float(np.asarray(F(d, dd, np.zeros(2), np.zeros(2))[0]).reshape(-1)[2]) / m
 
     d, dd, dt = 0.0, v_in, 1e-6
     steps = 0
@@ -119,3 +134,74 @@ def test_grasp_matrix_rank_of_a_seven_point_grasp_of_a_sphere(params):
 def test_zero_normal_is_reported(params):
     r = evaluate(cm.grasp_matrix(), p_c=np.zeros(21), n_c=np.r_[np.zeros(3), np.ones(18)])
     assert r["status"][0] == 1
+
+
+def _block_on_contact(params, fn, load, t_end, n_out):
+    """An object of 50 g on one loaded contact (f_n held, the phalanx at rest), pushed along the tangent
+    plane by load(t) (N, 2-vector, CasADi): its position (m), velocity (m/s), the bristle z (m) and the
+    friction force (N) at n_out + 1 times over [0, t_end], integrated by CVODES (rtol 1e-10)."""
+    import casadi as ca
+    c = params.contact
+    F = to_casadi(cm.contact_force(c))
+    m = 0.05
+    x = ca.SX.sym("x", 7)  # position 2, velocity 2, z 2, time
+    fc, dz = F(_loaded(c, fn), 0.0, -x[2:4], x[4:6])  # the phalanx slides over the object at -v
+    ode = ca.vertcat(x[2:4], (load(x[6]) + fc[:2]) / m, dz, 1)
+    grid = np.linspace(0, t_end, n_out + 1)
+    integ = ca.integrator("block", "cvodes", {"x": x, "ode": ode}, 0.0, grid[1:],
+                          {"reltol": 1e-10, "abstol": 1e-14, "max_num_steps": 1000000})
+    xs = np.hstack([np.zeros((7, 1)), np.asarray(integ(x0=np.zeros(7))["xf"])])
+    f_fric = np.hstack([np.asarray(F(_loaded(c, fn), 0.0, -xs[2:4, k], xs[4:6, k])[0])[:2] for k in range(len(grid))])
+    return grid, xs[0:2], xs[2:4], xs[4:6], f_fric
+
+
+def _ramp(t, t_ramp=0.2):
+    """0 -> 1 over t_ramp (s) by minimum jerk."""
+    import casadi as ca
+    s = ca.fmin(t / t_ramp, 1)
+    return s ** 3 * (10 - 15 * s + 6 * s ** 2)
+
+
+@pytest.mark.parametrize("share, bound", [(0.9, 1.05), (0.99, 5.0)])
+def test_a_loaded_contact_sticks_below_mu_fn_without_drift(params, share, bound):
+    """Stiction on one contact (f_n = 1 N): a constant tangential load at 90 % and 99 % of mu f_n, ramped
+    in over 0.2 s, moves the object by its presliding displacement only (the bristle's elastic
+    deflection and the plastic share of the transition above breakaway: measured 1.0014 and 4.1 times
+    mu f_n / sigma_0, settled within 2 s), and from 2 s to 10 s by less than 1 nm (measured 1e-11 m)."""
+    c = params.contact
+    fn, u = 1.0, np.array([0.6, 0.8])
+    t, p, v, z, f = _block_on_contact(params, fn, lambda s: share * c.friction * fn * _ramp(s) * u, 10.0, 100)
+    zss = c.friction * fn / c.bristle_stiffness
+    assert np.max(np.linalg.norm(p, axis=0)) <= bound * zss
+    assert np.linalg.norm(p[:, -1] - p[:, 20]) < 1e-9, "drift under a constant load"
+    assert_rel(f[:, -1], -share * c.friction * fn * u, 1e-6, "the friction balances the load")
+
+
+def test_a_loaded_contact_does_not_drift_under_vibration(params):
+    """A 10 Hz tangential load of 50 % of mu f_n, alone and on a bias of 40 % (peaks at 65 %, below
+    breakaway): elastic, the object back at the same place every period to 1 nm over 10 s."""
+    import casadi as ca
+    c = params.contact
+    fn, u = 1.0, np.array([1.0, 0.0])
+    for bias, amp in ((0.0, 0.5), (0.4, 0.25)):
+        def load(s, bias=bias, amp=amp):
+            return c.friction * fn * _ramp(s) * (bias + amp * ca.sin(2 * np.pi * 10 * s)) * u
+        t, p, v, z, f = _block_on_contact(params, fn, load, 10.0, 100)  # samples 0.1 s apart: one per period
+        assert np.max(np.linalg.norm(p, axis=0)) < c.friction * fn / c.bristle_stiffness
+        assert np.max(np.linalg.norm(p[:, 10:] - p[:, 10:11], axis=0)) < 1e-9, f"drift at bias {bias}"
+
+
+def test_a_loaded_contact_slides_above_mu_fn_at_coulombs_force(params):
+    """Just above mu f_n (101 %) the object slides without end; sliding, the friction
+    force is within 5 % of mu f_n and opposes the sliding (above 1 cm/s)."""
+    c = params.contact
+    fn, u = 1.0, np.array([0.6, -0.8])
+    t, p, v, z, f = _block_on_contact(params, fn, lambda s: 1.01 * c.friction * fn * _ramp(s) * u, 2.0, 200)
+    travel = p.T @ u
+    assert travel[-1] > 5e-3, "the object does not slide at 101 % of mu f_n"
+    assert np.all(np.diff(travel[100:]) > 0)
+    sliding = np.linalg.norm(v, axis=0) > 1e-2
+    assert np.count_nonzero(sliding) > 50
+    mag = np.linalg.norm(f[:, sliding], axis=0)
+    np.testing.assert_allclose(mag, c.friction * fn, rtol=0.05)
+    assert np.all(np.sum(f[:, sliding] * v[:, sliding], axis=0) < 0)

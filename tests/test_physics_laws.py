@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from conftest import assert_rel
 
+from flyinghand_sym.models import contact as cm
 from flyinghand_sym.models import delta as dm
 from flyinghand_sym.models import gripper as gm
 from flyinghand_sym.numeric.bridge import evaluate, to_casadi
@@ -62,16 +63,18 @@ def _loaded_states(params, rng, n):
         else:
             q, c = np.tile([0.9, 0.7], 3) + rng.normal(0, 0.005, 6), np.array([0, 0, 0.0655]) + rng.normal(0, 2e-4, 3)
         yield dict(s=[0.02 + rng.uniform(0, 0.002)], ds=[rng.normal(0, 0.05)], q=q, dq=rng.normal(0, 0.5, 6),
-                   tau_m=[rng.normal(0.2, 0.05)], c_o=c, dc_o=rng.normal(0, 0.02, 3), w_o=rng.normal(0, 1.0, 3))
+                   tau_m=[rng.normal(0.2, 0.05)], c_o=c, dc_o=rng.normal(0, 0.02, 3), w_o=rng.normal(0, 1.0, 3),
+                   z=rng.normal(0, 5e-5, 21))
 
 
 def test_hand_reaction_is_the_opposite_of_the_object_wrench(params, rng):
     """Newton's third law at the grasp (paper (3)): the moment of the object on the hand about the F_e
-    origin is -(M_obj + c_o x f_obj), friction included (the issue's example: 0.007100 N*m)."""
+    origin is -(M_obj + c_o x f_obj), friction included."""
     sf = gm.gripper_dynamics(params)
     r = evaluate(sf, s=[0.01], ds=[0], q=[0.9, 0.7] * 3, dq=np.zeros(6), tau_m=[0], c_o=[0, 0, 0.067],
-                 dc_o=[0.01, 0, 0], w_o=np.zeros(3))
-    assert r["M_hand"][1] == pytest.approx(0.0071, abs=5e-7)
+                 dc_o=[0.01, 0, 0], w_o=np.zeros(3), z=np.zeros(21))
+    assert_rel(r["M_hand"], -(r["M_obj"] + np.cross([0, 0, 0.067], r["f_obj"])), 1e-12, "M_hand", scale=1e-9)
+    assert abs(r["M_hand"][1]) > 1e-3  # friction included: the sliding object loads the hand
     for st in _loaded_states(params, rng, 20):
         r = evaluate(sf, **st)
         assert np.count_nonzero(r["f_n"]) >= 1
@@ -79,18 +82,28 @@ def test_hand_reaction_is_the_opposite_of_the_object_wrench(params, rng):
         assert_rel(r["M_hand"], ref, 1e-12, "M_hand = -(M_obj + c x f_obj)", scale=1e-9)
 
 
+def _tangents(n):
+    """Two unit vectors completing the unit normal n to a right-handed frame (t1, t2, n)."""
+    t1 = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
+    t1 /= np.linalg.norm(t1)
+    return t1, np.cross(n, t1)
+
+
 def test_gripper_power_balance_with_its_contacts(params, rng):
     """Motor power - power given to the object = dE/dt + dissipation, E the actuator's and the fingers'
-    kinetic energy, the tendon's, the springs' and the contacts' potential energy; the dissipation of
-    the joints, of Hunt-Crossley's damping and of friction from the velocities of the phalanges' material
-    points at the contacts (rigid-body kinematics) and of the object's surface there."""
+    kinetic energy, the tendon's, the springs', the contacts' potential energy and the bristles'
+    sigma_0 |z|^2 / 2; the dissipation of the joints, of Hunt-Crossley's damping and of friction,
+    F_i . v_t,i - sigma_0 z_i . z'_i at each contact, with F_i from the single-contact law
+    (``fh_contact_force``) at the sliding velocity of the phalanges' material points over the object's
+    surface (rigid-body kinematics). Each contact's friction dissipates (D_i >= 0)."""
     gp, cp = params.gripper, params.contact
     sf, st_sf = gm.gripper_dynamics(params), gm.gripper_statics(params)
-    n_hc = cp.exponent
+    one = cm.contact_force(cp)
+    n_hc, s0 = cp.exponent, cp.bristle_stiffness
     loaded = np.zeros(7, int)
     for st in _loaded_states(params, rng, 24):
         r = evaluate(sf, **st)
-        q, dq, c, dc, w_o = st["q"], st["dq"], st["c_o"], st["dc_o"], st["w_o"]
+        q, dq, c, dc, w_o, z = st["q"], st["dq"], st["c_o"], st["dc_o"], st["w_o"], st["z"]
         h = 1e-7
         pen = r["penetration"]
         pen_rate = (evaluate(st_sf, q=q + h * dq, tension=[0], c_o=c + h * dc)["penetration"]
@@ -101,12 +114,17 @@ def test_gripper_power_balance_with_its_contacts(params, rng):
         dE = (gp.actuator_mass * st["ds"][0] * r["dds"][0] + gp.phalanx_inertia * dq @ r["ddq"]
               + (T * (st["ds"][0] - exc_rate) if T > 0 else 0.0)
               + gp.proximal_spring * q[0::2] @ dq[0::2] + gp.distal_spring * q[1::2] @ dq[1::2]
-              + np.sum(cp.stiffness * np.maximum(pen, 0) ** n_hc * pen_rate))
+              + np.sum(cp.stiffness * np.maximum(pen, 0) ** n_hc * pen_rate)
+              + s0 * z @ r["dz"])
         P_motor = st["tau_m"][0] / gp.motor_pulley * st["ds"][0]
         P_obj = r["f_obj"] @ dc + r["M_obj"] @ w_o
         D = gp.joint_damping * dq @ dq
         for i in range(7):
-            if pen[i] <= 0:
+            zi, dzi = z[3 * i:3 * i + 3], r["dz"][3 * i:3 * i + 3]
+            if pen[i] <= 0:  # open: no force, the bristle relaxes
+                D_i = -s0 * zi @ dzi
+                assert D_i >= 0
+                D += D_i
                 continue
             p_i, n_i = geo["p_contact"][3 * i:3 * i + 3], geo["n_contact"][3 * i:3 * i + 3]
             v_h = (np.zeros(3) if i == 6 else
@@ -114,9 +132,16 @@ def test_gripper_power_balance_with_its_contacts(params, rng):
             v_rel = v_h - (dc + np.cross(w_o, p_i - c))
             rate = n_i @ v_rel if i < 6 else pen_rate[i]
             v_t = v_rel - (n_i @ v_rel) * n_i
+            t1, t2 = _tangents(n_i)
+            law = evaluate(one, penetration=[pen[i]], penetration_rate=[rate], v_t=[v_t @ t1, v_t @ t2],
+                           z=[zi @ t1, zi @ t2])
             fn = r["f_n"][i]
+            assert law["f_c"][2] == pytest.approx(fn, rel=1e-9, abs=1e-12)
+            F_i = law["f_c"][0] * t1 + law["f_c"][1] * t2
             D += (fn - cp.stiffness * pen[i] ** n_hc) * rate
-            D += cp.friction * fn * (v_t @ v_t) / np.sqrt(v_t @ v_t + cp.slip_velocity ** 2)
+            D_i = F_i @ v_t - s0 * zi @ dzi
+            assert D_i >= -1e-9 * (abs(F_i @ v_t) + 1e-12), f"contact {i}: friction gives power {D_i:.3g} W"
+            D += D_i
         scale = abs(P_motor) + abs(P_obj) + abs(D) + abs(dE)
         assert abs(P_motor - P_obj - dE - D) < 1e-6 * scale, (P_motor, P_obj, dE, D)
         loaded += pen > 0

@@ -43,9 +43,8 @@ def test_object_is_held_through_the_pull_and_carried(result, params, mission):
     assert not any(e["before"] == "aerial_grasp" for e in result.events)   # never dropped
     k = result.t > _first(result, "aerial_grasp") + 0.5
     c = result.out("c_o_e")[:, k]
-    # the object stays in the hand while the UAV flies away with it: it creeps (the regularised Coulomb
-    # law lets a loaded contact slide at a fraction of contact.slip_velocity) but by less than 2 cm
-    assert np.max(np.linalg.norm(c - np.array(mission.grasp_point_e)[:, None], axis=0)) < 0.02
+    # the object stays in the hand while the UAV flies away with it: the contacts stick
+    assert np.max(np.linalg.norm(c - c[:, :1], axis=0)) < 5e-4
     p_o, p_b = result.x("p_o_i")[:, k], result.x("p_b_i")[:, k]
     assert np.ptp(p_b[0]) > 0.5 and np.ptp(p_o[0]) > 0.5                # carried, not left on the wall
     assert np.max(result.out("f_n")[:6, k].sum(axis=0)) > 1.0
@@ -72,7 +71,7 @@ def test_uav_tracking_error_converges_when_the_setpoint_is_held(result, mission)
     assert err[k1] < 0.02
 
 
-@pytest.mark.parametrize("loop", ["uav", "man", "grip"])
+@pytest.mark.parametrize("loop", ["uav", "man", "grip", "fric"])
 def test_storage_never_rises_faster_than_the_supplied_power(result, loop):
     """V(t) - V(0) <= energy supplied at the port (contacts, base motion, setpoint moves) along the whole
     nonlinear, sampled trajectory, across the state switches; the sampled-data loop may exceed it only
@@ -81,6 +80,18 @@ def test_storage_never_rises_faster_than_the_supplied_power(result, loop):
     dissipated = -np.min(exc)
     assert dissipated > 0
     assert np.max(exc) <= 0.01 * dissipated
+
+
+def test_the_friction_dissipates_at_every_tick_of_the_mission(result):
+    """The contacts' friction along the whole mission: the bristles' energy sigma_0 |z|^2 / 2 gained
+    beyond the work the friction took from the bodies falls: it rises from one tick to the next only by
+    the integration's error where contacts open within a step (the dock's bounces: at most 1.4e-5 of the
+    total a tick, 3.9e-5 in all, measured), so the friction only dissipates (1.2 mJ)."""
+    exc = passivity_excess(result, "fric")
+    total = -exc[-1]
+    rise = np.diff(exc)
+    assert total > 1e-4
+    assert np.max(rise) <= 1e-4 * total and np.sum(rise[rise > 0]) <= 1e-3 * total, np.max(rise)
 
 
 def test_energy_drift_with_controllers_off_and_damping_removed(params, mission):
@@ -130,11 +141,11 @@ def test_ros2_amplification_is_the_closed_form_on_fast_and_slow_modes():
 
 def test_step_choice_takes_the_stiff_friction_implicitly_and_undamped_modes_with_rk4(params, mission):
     """The default grasp: ros2 at the fewest steps that resolve the linearised plant (one fewer does
-    not), far fewer plant evaluations than RK4 at the step the friction's 50,000 rad/s needs; the
-    undamped, frictionless grasp of the energy check: RK4."""
+    not), far fewer plant evaluations than RK4 at the step the grasp's 15,000 rad/s need (the bristles'
+    damping on the phalanges); the undamped, frictionless grasp of the energy check: RK4."""
     method, n, h, fastest = run.choose_step(params, mission, 0.002)
-    assert method == "ros2" and fastest > 3e4
-    A = integrators._linearised_grasp(params, mission)
+    assert method == "ros2" and fastest > 1e4
+    A = integrators.linearised_grasp(params, mission)
     lam = np.linalg.eigvals(A)
     assert integrators.ros2_resolves(A, 0.002 / n, lam) and not integrators.ros2_resolves(A, 0.002 / (n - 1), lam)
     n_rk4 = integrators.rk4_steps(params, mission, 0.002)
@@ -145,11 +156,13 @@ def test_step_choice_takes_the_stiff_friction_implicitly_and_undamped_modes_with
     assert run.choose_step(p, mission, 0.002)[0] == "rk4"
 
 
-def test_ros2_converges_at_second_order_to_the_fine_rk4_solution(params, mission):
+def test_ros2_converges_to_the_fine_rk4_solution(params, mission):
     """The docked, closed grasp on its clip, the tendon at its closing tension, hover thrust, the UAV
-    nudged (5 cm/s, 0.3 rad/s): the seven loaded contacts slide and stick. 10 ms of ros2 at 12, 24 and 48
-    steps per tick against RK4 at twice the step the friction needs: the error falls about fourfold per
-    halving (order 2 through the stiff friction); at the default step the object is within 0.1 mm."""
+    nudged (5 cm/s, 0.3 rad/s): the seven loaded contacts stick and slip. 10 ms of ros2 at 12, 24 and 48
+    steps per tick against RK4 at twice the step the plant needs (8 times gives the same errors to 1e-9
+    rad): the error falls 2.5 to 2.9 times per halving (measured; order 1.3 to 1.5, not 2: the
+    friction's flow switches on at z . v_t = 0, where the law is continuous but not smooth); at the
+    default step the object is within 0.1 mm."""
     from flyinghand_sym.sim.plant import build_plant
 
     plant = build_plant(params)
@@ -175,7 +188,7 @@ def test_ros2_converges_at_second_order_to_the_fine_rk4_solution(params, mission
     assert np.max(np.abs(ref[p_o] - x0[p_o])) > 1e-4                       # the object moved
     assert np.max(np.abs(x_def[p_o] - ref[p_o])) < 1e-4
     assert np.max(np.abs(x_def[angles] - ref[angles])) < 5e-3
-    assert err[12] / err[24] > 2.5 and err[24] / err[48] > 3.0, err
+    assert err[12] / err[24] > 2.3 and err[24] / err[48] > 2.3, err
 
 
 def test_divergence_stops_the_run_and_keeps_what_was_computed(params, mission, tmp_path):
@@ -340,13 +353,41 @@ def test_the_summary_says_whether_the_goal_was_reached(result, params):
         assert abs(e["time_s"] / tick - round(e["time_s"] / tick)) < 1e-6, e
 
 
-def test_a_dropped_object_is_a_missed_goal_with_its_time(params, mission):
-    """The default mission held to 25 s: the regularised friction lets the object creep out of the hand
-    (dropped at about 21.9 s). The supervisor sees it dropped, the summary says when, and the goal is
-    missed at 'held to end' with the drop named."""
+def test_the_grasp_holds_the_object_for_70_s(params, mission):
+    """The default mission flown for 70 s (the object held in the air from 11.4 s on): from the grasp's
+    closing to the end the object slips less than 0.5 mm in the hand (measured 0.106 mm, 0.089 mm at the
+    end: the contacts stick), it is not dropped, the seven contacts stay loaded at every tick, and the
+    dock and the detach come within 0.3 s of 6.86 s and 11.44 s."""
+    from flyinghand_sym.sim.output import outcome
+
+    res = run.simulate(params, dataclasses.replace(mission, duration=70.0))
+    o = outcome(res)
+    assert o["goal"]["reached"] and not o["object_dropped"]["dropped"]
+    assert o["slip_in_hand"]["max_mm"] < 0.5 and o["grasp_at_end"] == {"closed": True, "contacts_loaded": 7}
+    k = res.t >= o["slip_in_hand"]["from_s"]
+    assert np.all(res.out("f_n")[:, k] > 0)
+    assert o["goal"]["docked"]["time_s"] == pytest.approx(6.86, abs=0.3)
+    assert o["goal"]["detached"]["time_s"] == pytest.approx(11.44, abs=0.3)
+
+
+def slippery(params):
+    """A slippery (mu = 0.05), heavier (150 g) object: pulled off the wall, it slides out of the hand."""
+    return dataclasses.replace(params, contact=dataclasses.replace(params.contact, friction=0.05),
+                               payload=dataclasses.replace(params.payload, object_mass=0.15))
+
+
+@pytest.fixture(scope="module")
+def dropped(params, mission):
+    return run.simulate(slippery(params), mission)
+
+
+def test_a_dropped_object_is_a_missed_goal_with_its_time(dropped):
+    """The slippery object is dropped just after it is pulled off (measured: detached 11.474 s, dropped
+    11.776 s). The supervisor sees it dropped, the summary says when, and the goal is missed at 'held to
+    end' with the drop named."""
     from flyinghand_sym.sim.output import goal_line, outcome
 
-    res = run.simulate(params, dataclasses.replace(mission, duration=25.0))
+    res = dropped
     o = outcome(res)
     drop = next(e for e in res.events if e["before"] == "aerial_grasp" and e["after"] == "free_flight")
     assert o["object_dropped"] == {"dropped": True, "time_s": drop["time_s"]}

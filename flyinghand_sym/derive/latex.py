@@ -384,11 +384,29 @@ def gripper_markdown(params: Params) -> str:
 Each of the seven contacts (six phalanges, the palm) has the frame $[t_1, t_2, n]$, $n$ the inward normal
 of the object surface. The hand's force on the object there, $f_c = (f_{{t1}}, f_{{t2}}, f_n)$:
 
-$$ f_n = {sp.latex(hc)}, \qquad f_t = \mu f_n \frac{{v_t}}{{\sqrt{{|v_t|^2 + v_\epsilon^2}}}} $$
+$$ f_n = {sp.latex(hc)} $$
 
-(penetration $d$, its rate $d'$, sliding velocity $v_t$; with this parameter set's `[contact]`, $f_n = {sp.latex(example)}$, $\mu = {params.contact.friction:g}$,
-$v_\epsilon = {params.contact.slip_velocity:g}$ m/s).
-It never pulls, $|f_t| < \mu f_n$, and an impact at $v_{{in}}$ leaves at $v_{{out}}$ with
+(penetration $d$, its rate $d'$; with this parameter set's `[contact]`, $f_n = {sp.latex(example)}$).
+Friction is elastoplastic with stiction (Dupont, Hayward, Armstrong and Altpeter, IEEE TAC 47(5), 2002):
+each contact carries a bristle deflection $z$ (3 states per hand contact in $F_e$, 2 at the wall), $z_t$
+its tangential part, $v_t$ the sliding velocity of the phalanx over the surface,
+$z_{{ss}} = \mu f_n / \sigma_0$ the sliding deflection and $z_{{ba}} = \beta z_{{ss}}$ breakaway:
+
+$$ \alpha(|z|) = \begin{{cases}} 0 & |z| \le z_{{ba}} \\ \tfrac12 + \tfrac12 \sin\left(\pi \frac{{|z| - z_{{ba}}}}{{z_{{ss}} - z_{{ba}}}} - \tfrac\pi2\right) & z_{{ba}} < |z| < z_{{ss}} \\ 1 & |z| \ge z_{{ss}} \end{{cases}} $$
+
+$$ \dot z_{{el}} = v_t - \alpha \frac{{\max(z_t \cdot v_t, 0)}}{{|z| \max(z_{{ss}}, |z|)}} z_t, \qquad
+\dot z = \dot z_{{el}} - r \frac{{\max(|z| - z_{{ss}}, 0)}}{{|z|}} z_t - r (z \cdot n) n, \qquad
+f_t = \sigma_0 \min\left(1, \frac{{z_{{ss}}}}{{|z|}}\right) z_t + c_1 f_n \dot z_{{el}} $$
+
+and an open contact ($f_n = 0$) has $f_t = 0$, $\dot z = -r z$. With this parameter set: $\mu = {params.contact.friction:g}$,
+$\sigma_0 = {params.contact.bristle_stiffness:g}$ N/m, $c_1 = {params.contact.bristle_damping:g}$ s/m,
+$\beta = {params.contact.breakaway:g}$, $r = {params.contact.bristle_relaxation:g}$ 1/s. Below breakaway
+the contact is elastic and holds exactly (no drift under a constant or vibrating load); sliding,
+$|f_t| = \mu f_n$ (Coulomb). The bristle stores $\sigma_0 |z|^2 / 2$, and
+$f_t \cdot v_t - \frac{{d}}{{dt}} \frac{{\sigma_0 |z|^2}}{{2}} \ge 0$: the friction dissipates. The paper
+states the friction cone only (Sec. II-F); a stateless regularised Coulomb law lets a held object creep
+out of the hand, which is why the state is here.
+The normal force never pulls, and an impact at $v_{{in}}$ leaves at $v_{{out}}$ with
 $-\lambda v_{{out}} - \ln(1 - \lambda v_{{out}}) = \lambda v_{{in}} - \ln(1 + \lambda v_{{in}})$ (integrating
 $m \ddot d = -k d^n(1 + \lambda \dot d)$ over the phase plane): the model's coefficient of restitution.
 

@@ -1,5 +1,5 @@
-"""Contacts between the phalanges/palm and the object: Hunt-Crossley normal force, regularised Coulomb
-friction, and the grasp matrix G of the paper's dock state (4).
+"""Contacts between the phalanges/palm and the object: Hunt-Crossley normal force, elastoplastic friction
+with stiction, and the grasp matrix G of the paper's dock state (4).
 
 Contact frame of contact i: [t1_i, t2_i, n_i] with n_i the inward normal of the object surface at the
 contact (pointing into the object). f_ci = (f_t1, f_t2, f_n) is the force the hand applies to the object
@@ -11,8 +11,12 @@ and the paper's w_obj, the wrench the object exerts on the hand, is -G f_c.
 
 Normal force (Hunt and Crossley 1975): f_n = k d^n (1 + lambda d') for penetration d > 0 (rate d' > 0
 approaching), clipped at 0: the contact releases instead of pulling when it separates fast. Friction on
-the object: f_t = mu f_n v_t / sqrt(|v_t|^2 + v_eps^2), v_t the finger's sliding velocity over the
-surface: |f_t| < mu f_n always, -> mu f_n when sliding (>> v_eps).
+the object: the elastoplastic model of Dupont et al. (2002) with a bristle deflection z per contact
+(``bristle_friction``): below breakaway the contact is a spring sigma_0 z and holds exactly, without
+drift under a constant or vibrating load; sliding, its force is Coulomb's mu f_n. The paper's friction
+cone |f_t| <= mu f_n (Sec. II-F) is the law's sliding limit. The paper gives no friction law; a
+regularised Coulomb law (no state) lets every loaded contact creep, so that a held object slides out of
+the hand within tens of seconds.
 
 For an impact of a mass m at speed v_in on this law the outgoing speed v_out solves (from integrating
 m d'' = -k d^n (1 + lambda d') over the phase plane)
@@ -87,7 +91,7 @@ def normal_force_expr(c: ContactParams, d, dd):
 
 
 BRISTLE_TINY = 1e-12  # m: the deflection scale below which a bristle counts as undeflected
-BRISTLE_FLOOR = 1e-6  # m: the least sliding deflection the flow divides by (a contact loaded below about 8 mN)
+BRISTLE_FLOOR = 1e-6  # m: the least width of the breakaway-to-sliding transition (a contact loaded below about 8 mN)
 
 
 def _dot(a, b):
@@ -104,16 +108,18 @@ def bristle_friction(ch: Chain, name: str, c: ContactParams, fn, v_t, z, n=None)
         alpha = 0 for |z| <= z_ba, 1 for |z| >= z_ss, 1/2 + 1/2 sin(pi ((|z| - z_ba) / (z_ss - z_ba) - 1/2))
         z'_el = v_t - alpha max(z_t . v_t, 0) / (|z| max(z_ss, |z|)) z_t
         z'    = z'_el - r max(|z| - z_ss, 0) / |z| z_t - r (z . n) n
-        F     = sigma_0 min(1, z_ss / |z|) z_t + sigma_1 z'_el
+        F     = sigma_0 min(1, z_ss / |z|) z_t + c_1 f_n z'_el
 
-    (z_ss in the divisions at least 1 um, BRISTLE_FLOOR: a contact loaded below about 8 mN flows more
-    slowly, its force still capped at mu f_n). An open contact (f_n = 0) has no friction force and
-    z' = -r z. Below breakaway the contact is elastic (F = sigma_0 z_t + sigma_1 v_t: it holds exactly and does not
-    drift under vibration); sliding, z_t settles at z_ss along v_t and |F| = mu f_n (Coulomb). A
+    (the transition's width (1 - beta) z_ss at least 1 um, BRISTLE_FLOOR, in alpha: a contact loaded
+    below about 8 mN). An open contact (f_n = 0) has no friction force and
+    z' = -r z. Below breakaway the contact is elastic (F = sigma_0 z_t + c_1 f_n v_t: it holds exactly and does not
+    drift under vibration); sliding, z_t settles at z_ss along v_t and |F| = mu f_n (Coulomb). The
+    bristle's damping sigma_1 = c_1 f_n scales with the normal force (as Hunt-Crossley's does), so the
+    whole force vanishes continuously as the contact unloads. A
     deflection beyond z_ss (the normal force fell, the contact opened: z_ss = 0) pushes with at most
     mu f_n and relaxes at the rate r, and so does a part of z along the normal. The dissipation
     D = F . v_t - d/dt(sigma_0 |z|^2 / 2) is never negative: below z_ss it is sigma_0 alpha
-    max(z_t . v_t, 0) |z_t|^2 / |z|^2 + sigma_1 z'_el . v_t + sigma_0 r (z . n)^2, with
+    max(z_t . v_t, 0) |z_t|^2 / |z|^2 + c_1 f_n z'_el . v_t + sigma_0 r (z . n)^2, with
     z'_el . v_t >= |v_t|^2 - (z_t . v_t)^2 / |z|^2 >= 0; beyond it the capped force and the relaxation
     only add to it. A frictionless contact (mu = 0) has no force and its z relaxes.
 
@@ -124,7 +130,7 @@ def bristle_friction(ch: Chain, name: str, c: ContactParams, fn, v_t, z, n=None)
     name : str
         The contact's prefix in the chain.
     c : ContactParams
-        mu (-), sigma_0 (N/m), sigma_1 (N*s/m), beta (-), r (1/s).
+        mu (-), sigma_0 (N/m), c_1 (s/m), beta (-), r (1/s).
     fn : sympy.Expr
         The contact's normal force (N).
     v_t : sympy.Matrix
@@ -159,15 +165,34 @@ def bristle_friction(ch: Chain, name: str, c: ContactParams, fn, v_t, z, n=None)
     phase = (zz - zba) / sp.Max((1 - beta) * zss, floor) - sp.Rational(1, 2)
     alpha = ch.let(f"{name}al", sp.Piecewise((0, zz <= zba), (1, zz >= zss),
                                              (sp.Rational(1, 2) + sp.sin(sp.pi * phase) / 2, True)))
-    flow = ch.let(f"{name}fl", alpha * sp.Max(_dot(zt, v_t), 0) / (zz * sp.Max(zss, zz, floor)))
+    flow = ch.let(f"{name}fl", alpha * sp.Max(_dot(zt, v_t), 0) / (zz * sp.Max(zss, zz)))
     dz_el = ch.let_matrix(f"{name}de", v_t - flow * zt)
     relax = ch.let(f"{name}rx", r * sp.Max(zz - zss, 0) / zz)
     cap = ch.let(f"{name}cp", sp.Min(1, zss / zz))
     closed = fn > 0
-    force = (s0 * cap * zt + s1 * dz_el).applyfunc(lambda e: sp.Piecewise((e, closed), (0, True)))
+    force = (s0 * cap * zt + s1 * fn * dz_el).applyfunc(lambda e: sp.Piecewise((e, closed), (0, True)))
     rate = (dz_el - relax * zt - normal).applyfunc(lambda e: e)
     rate = sp.Matrix([sp.Piecewise((rate[i], closed), (-r * z[i], True)) for i in range(len(z))])
     return force, rate
+
+
+def bristle_energy(c: ContactParams, z_squared):
+    """The energy the bristles store, sigma_0 |z|^2 / 2 (J), in any arithmetic (0 without friction: the
+    deflection of a frictionless contact only relaxes).
+
+    Parameters
+    ----------
+    c : ContactParams
+        sigma_0 (N/m) and mu.
+    z_squared : expression
+        The summed squares of the deflections (m^2).
+
+    Returns
+    -------
+    expression
+        J.
+    """
+    return 0.5 * c.bristle_stiffness * z_squared if c.friction > 0 else 0.0 * z_squared
 
 
 @cache
@@ -182,7 +207,8 @@ def contact_force(c: ContactParams) -> SymbolicFunction:
     Returns
     -------
     SymbolicFunction
-        penetration (m), its rate (m/s), v_t (m/s), z (m) -> f_c (N) in (t1, t2, n), z' (m/s).
+        penetration (m), its rate (m/s), v_t (m/s), z (m) -> f_c (N) in (t1, t2, n), z' (m/s) and the
+        friction's power f_t . v_t (W).
 
     References
     ----------
@@ -201,7 +227,9 @@ def contact_force(c: ContactParams) -> SymbolicFunction:
                 Port("v_t", v_t, "sliding velocity of the phalanx over the surface, in (t1, t2) (m/s)"),
                 Port("z", z, "the contact's bristle deflection, in (t1, t2) (m)")),
         outputs=(Port("f_c", f, "force of the hand on the object in the contact frame (t1, t2, n) (N)"),
-                 Port("dz", dz, "the bristle deflection's rate z' (m/s)")),
+                 Port("dz", dz, "the bristle deflection's rate z' (m/s)"),
+                 Port("P_fric", sp.Matrix([_dot(ft, v_t)]),
+                      "the friction's power f_t . v_t, taken from the bodies (W)")),
         doc="One contact: Hunt-Crossley normal force k d^n (1 + lambda d') (never pulling) and elastoplastic "
             "friction with stiction (a bristle deflection z: sticks below breakaway, slides at mu f_n).",
         paper_ref="paper (4), Sec. II-F (Hunt-Crossley contacts); Dupont et al. 2002", intermediates=ch.as_tuple())

@@ -59,10 +59,11 @@ def finger_frames():
 def _slide_force(ch: Chain, name: str, c_params, fn, n, v_slide, z):
     """The elastoplastic friction on the object (``models.contact.bristle_friction``) for the tangential
     part of the phalanx's sliding velocity over the surface, with the contact's bristle deflection z
-    (F_e): the force and z'."""
+    (F_e): the force, z' and the friction's power F . v_t (W)."""
     vn = _dot(v_slide, n)
     vt = ch.let_matrix(f"{name}vt", v_slide - vn * n)
-    return bristle_friction(ch, name, c_params, fn, vt, z, n)
+    ft, dz = bristle_friction(ch, name, c_params, fn, vt, z, n)
+    return ft, dz, _dot(ft, vt)
 
 
 def _segment_contact(ch: Chain, name: str, a, b, c, R, rho, c_params, rel=None, z=None):
@@ -76,7 +77,8 @@ def _segment_contact(ch: Chain, name: str, a, b, c, R, rho, c_params, rel=None, 
     d' = n . (v_h - c') (> 0 approaching) feeds the Hunt-Crossley damping and the sliding velocity
     v_h - (c' + w_o x (-R n)) the friction. Without ``rel`` both are zero (statics).
     ``z`` is the contact's bristle deflection (F_e) with ``rel``.
-    Returns s, p, n, penetration, f_n, the friction force on the object and z' (None in statics).
+    Returns s, p, n, penetration, f_n, the friction force on the object, z' and the friction's power (None
+    in statics).
     """
     ab = ch.let_matrix(f"{name}ab", b - a)
     s = ch.let(f"{name}s", sp.Min(sp.Max(_dot(c - a, ab) / _dot(ab, ab), 0), 1))
@@ -87,14 +89,14 @@ def _segment_contact(ch: Chain, name: str, a, b, c, R, rho, c_params, rel=None, 
     pen = ch.let(f"{name}pen", R + rho - dist)
     p = ch.let_matrix(f"{name}pc", c - R * n)
     if rel is None:
-        return s, p, n, pen, ch.let(f"{name}fn", normal_force_expr(c_params, pen, 0)), sp.zeros(3, 1), None
+        return s, p, n, pen, ch.let(f"{name}fn", normal_force_expr(c_params, pen, 0)), sp.zeros(3, 1), None, None
     va, vab, dc, w_o, w_ph = rel
     v_mat = ch.let_matrix(f"{name}vm", va + s * vab + cross(w_ph, p - x))
     rate = ch.let(f"{name}dd", _dot(v_mat - dc, n))
     fn = ch.let(f"{name}fn", normal_force_expr(c_params, pen, rate))
     v_surf = dc + cross(w_o, -R * n)
-    ft, dz = _slide_force(ch, name, c_params, fn, n, v_mat - v_surf, z)
-    return s, p, n, pen, fn, ft, dz
+    ft, dz, power = _slide_force(ch, name, c_params, fn, n, v_mat - v_surf, z)
+    return s, p, n, pen, fn, ft, dz, power
 
 
 def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None, z=None):
@@ -132,7 +134,7 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
     -------
     tuple
         (residual (N*m), penetrations (m), contact points (m), normals, f_obj (N), M_obj (N*m), M_hand (N*m),
-        normal forces (N), z' (m/s, 21; empty in statics)).
+        normal forces (N), z' (m/s, 21; empty in statics), the friction's power (W, 0 in statics)).
 
     References
     ----------
@@ -146,6 +148,7 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
     zero = sp.zeros(3, 1)
     t = T / N_FINGERS
     residual, pens, points, normals, fns, dzs = [], [], [], [], [], []
+    power = 0
     f_obj, m_obj, m_hand = sp.zeros(3, 1), sp.zeros(3, 1), sp.zeros(3, 1)
 
     def on_object(F, n, p):
@@ -175,10 +178,11 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
             rel2 = (vj, ch.let_matrix(f"vt{k}_", l2 * d2p * dq12), dc, w_o, dq12 * axis)
         z1 = sp.Matrix(z[6 * k:6 * k + 3]) if moving else None
         z2 = sp.Matrix(z[6 * k + 3:6 * k + 6]) if moving else None
-        s1, pc1, n1, p1, f1, t1, dz1 = _segment_contact(ch, f"p{k}", b, j, c, R, rho, cp, rel1, z1)
-        s2, pc2, n2, p2, f2, t2, dz2 = _segment_contact(ch, f"t{k}", j, tip, c, R, rho, cp, rel2, z2)
+        s1, pc1, n1, p1, f1, t1, dz1, w1 = _segment_contact(ch, f"p{k}", b, j, c, R, rho, cp, rel1, z1)
+        s2, pc2, n2, p2, f2, t2, dz2, w2 = _segment_contact(ch, f"t{k}", j, tip, c, R, rho, cp, rel2, z2)
         if moving:
             dzs += list(dz1) + list(dz2)
+            power += w1 + w2
         F1, F2 = f1 * n1 + t1, f2 * n2 + t2  # the hand's push on the object; the phalanges feel -F
         # joint torques of -F at the contact points pc1, pc2: the virtual work of the material point there,
         # d(x)/dq_1 = axis x (x - b) on both phalanges, d(pc2)/dq_2 = axis x (pc2 - j)
@@ -203,15 +207,16 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
     if moving:
         rate = sp.Piecewise((-dc[2], face <= rim), (-(c[0] * dc[0] + c[1] * dc[1]) / rb, True))
         fn = ch.let("palm_fn", normal_force_expr(cp, pen_palm, rate))
-        ftp, dzp = _slide_force(ch, "palm", cp, fn, ez, -(dc + cross(w_o, -R * ez)), sp.Matrix(z[18:21]))
+        ftp, dzp, wp = _slide_force(ch, "palm", cp, fn, ez, -(dc + cross(w_o, -R * ez)), sp.Matrix(z[18:21]))
         Fp = fn * ez + ftp
         dzs += list(dzp)
+        power += wp
     else:
         fn = normal_force_expr(cp, pen_palm, 0)
         Fp = fn * ez
     fns.append(fn)
     on_object(Fp, ez, c - R * ez)
-    return residual, pens, points, normals, f_obj, m_obj, m_hand, fns, dzs
+    return residual, pens, points, normals, f_obj, m_obj, m_hand, fns, dzs, power
 
 
 def statics_chain(params: Params, ch: Chain, q, T, c):
@@ -328,7 +333,7 @@ def gripper_dynamics(params: Params) -> SymbolicFunction:
     ch = Chain("gd_")
     exc = tendon_excursion(params, q)
     T = ch.let("T", num(gp.tendon_stiffness) * sp.Max(s - sum(exc) / N_FINGERS, 0))
-    residual, pens, _, _, f_obj, m_obj, m_hand, fns, dz = hand_contacts(params, ch, q, T, c, dq, dc, w_o, z)
+    residual, pens, _, _, f_obj, m_obj, m_hand, fns, dz, p_fric = hand_contacts(params, ch, q, T, c, dq, dc, w_o, z)
     dds = (tau_m / num(gp.motor_pulley) - T) / num(gp.actuator_mass)
     ddq = [(residual[j] - num(gp.joint_damping) * dq[j]) / num(gp.phalanx_inertia) for j in range(6)]
     return SymbolicFunction(
@@ -348,7 +353,9 @@ def gripper_dynamics(params: Params) -> SymbolicFunction:
                  Port("f_obj", f_obj, "force of the hand on the object, in F_e (N)"),
                  Port("M_obj", m_obj, "moment of the hand on the object about its centre, in F_e (N*m)"),
                  Port("M_hand", m_hand, "moment of the object on the hand about the F_e origin, in F_e (N*m)"),
-                 Port("dz", sp.Matrix(dz), "the bristle deflections' rates z' (m/s)")),
+                 Port("dz", sp.Matrix(dz), "the bristle deflections' rates z' (m/s)"),
+                 Port("P_fric", sp.Matrix([p_fric]), "the seven contacts' friction power sum F_i . v_t,i, taken from "
+                      "the hand and the object (W)")),
         doc="Gripper dynamics: motor and spool on an elastic tendon split over three two-phalanx fingers with "
             "return springs, joint damping and seven Hunt-Crossley contacts with elastoplastic friction (a bristle "
             "deflection per contact: stiction below breakaway) "

@@ -14,6 +14,7 @@ from ..control.manipulator import manipulator_control
 from ..control.uav import attitude_control, uav_control
 from ..frames import rpy_matrix
 from ..models import quadrotor
+from ..models.contact import bristle_energy
 from ..numeric.bridge import to_casadi
 from ..params import Params
 from .compiled import native
@@ -79,7 +80,8 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
         O = {k: out[s] for k, s in OUTPUT.items()}
         return (sum(closed_loop_storage(m_u, K["K_u"], X["p_b_i"], X["v_b_i"], Hc["p_ref_i"], 0.5)),
                 sum(closed_loop_storage(m_t, K["K_m"], O["p_e_m"], O["dp_e_m"], Hc["p_ref_m"], 0.5)),
-                sum(closed_loop_storage(m_h, [K["K_h"]], [X["s"]], [X["ds"]], [Hc["s_ref"]], 0.5)))
+                sum(closed_loop_storage(m_h, [K["K_h"]], [X["s"]], [X["ds"]], [Hc["s_ref"]], 0.5)),
+                bristle_energy(params.contact, ca.sumsqr(X["z_c"]) + ca.sumsqr(X["z_w"])))
 
     par_fixed = {"m_stack_ff": C["m_stack_ff"], "m_payload_ff": C["m_payload_ff"], "T_ff": C["T_ff"]}
     logs = []

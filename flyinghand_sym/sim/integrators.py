@@ -3,11 +3,12 @@
 - ``rk4``: classical explicit RK4, its step set by the stiffest mode;
 - ``ros2``: the two-stage Rosenbrock-W method of Verwer et al. (1999), gamma = 1 + 1/sqrt(2), with
   W = I - gamma h J where J is the Jacobian of the grasp's fast velocities (the phalanges' rates and the
-  object's velocity, ``FAST``) at the start of each tick, frozen over it. The regularised friction of the
-  grasp makes those velocities decay at up to about 50,000 rad/s; W takes them implicitly (L-stable), the
-  rest is explicit. A W-method is of order 2 for any W, so freezing J or leaving out the slow states costs
-  stability margin only, which the step choice checks, not order. Its fixed points are those of the plant
-  (a held object does not creep because of the integrator).
+  object's velocity, ``FAST``) at the start of each tick, frozen over it. The bristles' damping at the
+  grasp's contacts makes those velocities decay at up to about 15,000 rad/s; W takes them implicitly
+  (L-stable), the rest is explicit. A W-method is of order 2 for any W, so freezing J or leaving out the
+  slow states costs stability margin only, which the step choice checks, not order (the friction's
+  flow switch, continuous but not smooth, brings the order seen in the grasp to about 1.4). Its fixed
+  points are those of the plant (a held object does not creep because of the integrator).
 
 ``choose_step`` takes the cheaper that resolves the plant linearised at the closed grasp.
 """
@@ -136,9 +137,22 @@ def fast_index() -> np.ndarray:
     return np.concatenate([np.arange(STATE[k].start, STATE[k].stop) for k in FAST])
 
 
-def _linearised_grasp(params: Params, mission: Mission) -> np.ndarray:
+def linearised_grasp(params: Params, mission: Mission) -> np.ndarray:
     """A = dx'/dx of the plant at the docked, closed grasp on its clip, hovering (central differences: the
-    contact laws' d^n has no derivative at first touch, AD would give NaN)."""
+    contact laws' d^n has no derivative at first touch, AD would give NaN).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    mission : Mission
+        The mission (its grasp point).
+
+    Returns
+    -------
+    numpy.ndarray
+        N_STATE x N_STATE (1/s).
+    """
     plant = build_plant(params)
     x0 = docked_state(params, mission, grasp_state(params, mission))
     u, par = grasp_hover_inputs(params)
@@ -149,6 +163,54 @@ def _linearised_grasp(params: Params, mission: Mission) -> np.ndarray:
         up, down = np.asarray(plant.rhs(x0 + dx, u, par)[0]), np.asarray(plant.rhs(x0 - dx, u, par)[0])
         A[:, j] = (up - down).ravel() / (2 * dx[j])
     return A
+
+
+FRICTION = ("z_c", "z_w")  # the friction's bristle states
+
+
+def mode_shares(A: np.ndarray, names) -> tuple[np.ndarray, np.ndarray]:
+    """The eigenvalues of A and the share each mode has in the states ``names``, from its participation
+    factors |l_i r_i| / |l^H r| (left and right eigenvectors; scale-free, Perez-Arriaga et al. 1982).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        N_STATE x N_STATE (1/s).
+    names : sequence of str
+        State names (``plant.STATE``).
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        lambda (1/s) and the shares in [0, 1] (0 for a defective mode, whose factors are undefined).
+    """
+    from scipy.linalg import eig
+
+    lam, L, R = eig(A, left=True, right=True)
+    P = np.abs(L.conj() * R)
+    total = P.sum(axis=0)
+    idx = np.concatenate([np.arange(STATE[k].start, STATE[k].stop) for k in names])
+    defective = np.abs(np.sum(L.conj() * R, axis=0)) < 1e-12
+    share = np.where(defective | (total == 0), 0.0, P[idx].sum(axis=0) / np.where(total == 0, 1.0, total))
+    return lam, share
+
+
+def friction_mode(A: np.ndarray) -> float:
+    """The fastest mode (|lambda|, rad/s) of the linearised plant that lives mostly (participation above
+    one half) in the friction's bristle states (``FRICTION``): the stiffest mode the friction state adds.
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        The plant linearised at the closed grasp (1/s).
+
+    Returns
+    -------
+    float
+        |lambda| (rad/s), 0 when no mode is mostly friction.
+    """
+    lam, share = mode_shares(A, FRICTION)
+    return float(np.max(np.abs(lam[share > 0.5]), initial=0.0))
 
 
 def grasp_hover_inputs(params: Params) -> tuple[np.ndarray, np.ndarray]:
@@ -273,7 +335,7 @@ def rk4_steps(params: Params, mission: Mission, tick: float, stability: float = 
     int
         Steps per tick.
     """
-    return _rk4_steps(np.linalg.eigvals(_linearised_grasp(params, mission)), tick, stability, oscillation)
+    return _rk4_steps(np.linalg.eigvals(linearised_grasp(params, mission)), tick, stability, oscillation)
 
 
 # per tick: at about 24 us an RK4 step (measured here, compiled), 1,000 steps of the default 2 ms tick are 12 s
@@ -282,7 +344,8 @@ MAX_RK4_STEPS = 1000
 
 
 def choose_step(params: Params, mission: Mission, tick: float, stability: float = 0.5,
-                oscillation: float = 0.2, max_steps: int = 200) -> tuple[str, int, float, float]:
+                oscillation: float = 0.2, max_steps: int = 200,
+                A: np.ndarray | None = None) -> tuple[str, int, float, float]:
     """The integrator and its steps per tick from the eigenvalues lambda of the plant linearised at the
     closed grasp on the wall (contacts loaded: the stiffest configuration of the mission).
 
@@ -306,6 +369,8 @@ def choose_step(params: Params, mission: Mission, tick: float, stability: float 
         h |lambda| allowed on an oscillating mode.
     max_steps : int, default 200
         The most ros2 steps per tick tried.
+    A : numpy.ndarray, optional
+        The plant linearised at the closed grasp (``linearised_grasp``), when already at hand.
 
     Returns
     -------
@@ -313,7 +378,7 @@ def choose_step(params: Params, mission: Mission, tick: float, stability: float 
         The method, steps per tick, the step h (s), max |lambda| (1/s). Raises ParameterError when neither
         resolves the plant within MAX_RK4_STEPS.
     """
-    A = _linearised_grasp(params, mission)
+    A = linearised_grasp(params, mission) if A is None else A
     if not np.all(np.isfinite(A)):
         bad = sorted({name for name, sl in STATE.items() if not np.all(np.isfinite(A[sl]))})
         raise ParameterError(f"the plant linearised at the closed grasp is not finite (in {', '.join(bad)}): the "

@@ -26,7 +26,7 @@ _HOLD = (("f", 4), ("tau_man", 3), ("tau_m", 1), ("thrust", 1), ("R_des", 9), ("
          ("p_ref_m", 3), ("p_ref_i", 3), ("s_ref", 1), ("J_uav", 1), ("J_man", 1), ("J_grip", 1),
          ("attached", 1), ("alloc_sat", 1), ("man_status", 1))
 # logged per tick, after the state and the plant outputs
-_LOG_EXTRA = (("V_uav", 1), ("V_man", 1), ("V_grip", 1))
+_LOG_EXTRA = (("V_uav", 1), ("V_man", 1), ("V_grip", 1), ("V_fric", 1))
 
 
 CMD, N_CMD = _slices(_CMD)

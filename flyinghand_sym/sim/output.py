@@ -14,7 +14,7 @@ import numpy as np
 
 from ..fileio import write_atomic
 from ..models.environment import Mode
-from .plots import passivity_excess, write_plots
+from .plots import STORAGES, passivity_excess, write_plots
 from .run import grasp_closed
 
 PAPER_EVENTS = {"dock": 6.7, "aerial_grasp": 11.0}
@@ -57,7 +57,7 @@ def series(res) -> dict[str, np.ndarray]:
     cols["tension_N"] = res.out("tension")[0]
     cols["pull_N"] = res.out("pull")[0]
     cols["attached"] = res.hold("attached")[0]
-    for loop in ("uav", "man", "grip"):
+    for loop in STORAGES:
         cols[f"V_{loop}_J"] = res.storage(f"V_{loop}")
         cols[f"excess_{loop}_J"] = passivity_excess(res, loop)
     return cols
@@ -162,13 +162,14 @@ def summary(res) -> dict:
               "difference_s": (first[k] - v) if k in first else None} for k, v in PAPER_EVENTS.items()}
     exc = {loop: {"max_excess_J": float(np.max(passivity_excess(res, loop))) if res.t.size else 0.0,
                   "dissipated_J": float(-np.min(passivity_excess(res, loop))) if res.t.size else 0.0}
-           for loop in ("uav", "man", "grip")}
+           for loop in STORAGES}
     tm = res.timing
     return {"mission": res.mission.source, "params_digest": res.params.digest(),
             "simulated_s": float(res.t[-1]) if res.t.size else 0.0, "wall_s": res.wall_time_s,
             "real_time_factor": res.real_time_factor, "diverged": res.diverged or None,
             "tick_s": tm.tick, "integrator": tm.method, "step_s": tm.step, "steps_per_tick": tm.substeps,
-            "fastest_mode_rad_s": tm.fastest_mode, "controller_ticks": tm.every,
+            "fastest_mode_rad_s": tm.fastest_mode,
+            "friction_fastest_mode_rad_s": tm.friction_mode, "controller_ticks": tm.every,
             "events_vs_paper": ev, "passivity_along_trajectory": exc, **outcome(res),
             "contact_bounces": res.extra.get("bounces", 0)}
 

@@ -7,7 +7,8 @@ Bodies and their models:
   gripper's mass): the arms push the effector with f_act = J^-T tau, the UAV feels -f_act at the
   effector point and the hand's contact moment through the parallelograms;
 - the gripper, ``models.gripper.gripper_dynamics``: motor, tendon, six finger joints and the seven
-  Hunt-Crossley contacts with friction against the object, whose reaction loads the effector;
+  Hunt-Crossley contacts with elastoplastic friction (a bristle deflection per contact) against the
+  object, whose reaction loads the effector;
 - the object, a solid sphere: on the wall it is held by a stiff clip (spring-damper to its mount) and
   touches the wall (``models.contact.contact_force``, the same Hunt-Crossley law with friction); once the
   clip lets go it is a free body carried by the grasp.
@@ -17,10 +18,12 @@ masses); the effector does not rotate relative to the UAV (the delta's parallelo
 translated to the effector.
 
 State x (``STATE``): UAV p_b_i, v_b_i, q_b_i, omega_b; delta theta, theta'; gripper s, s', q, q'; object
-p_o_i, v_o_i, omega_o_i; and three port-work integrals W (J) used by the passivity check along the
-trajectory. Inputs u: rotor thrusts (4), delta torques (3), gripper motor torque (1). Parameters held per
-control tick: the clip's state (1 holds, 0 let go) and the feed-forward masses/tension the controllers
-use (they define the ports' external forces).
+p_o_i, v_o_i, omega_o_i; the bristle deflections of the seven hand contacts (z_c, F_e) and of the wall
+contact (z_w, its tangent plane); three port-work integrals W (J) used by the passivity check along the
+trajectory and the work the friction took from the bodies (W_fric, J). Inputs u: rotor thrusts (4),
+delta torques (3), gripper motor torque (1). Parameters held per control tick: the clip's state (1
+holds, 0 let go) and the feed-forward masses/tension the controllers use (they define the ports'
+external forces).
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ from ..params import Params
 
 _LAYOUT = (("p_b_i", 3), ("v_b_i", 3), ("q_b_i", 4), ("omega_b", 3), ("theta", 3), ("dtheta", 3),
            ("s", 1), ("ds", 1), ("q", 6), ("dq", 6), ("p_o_i", 3), ("v_o_i", 3), ("omega_o_i", 3),
-           ("z_c", 21), ("z_w", 2), ("W_uav", 1), ("W_man", 1), ("W_grip", 1))
+           ("z_c", 21), ("z_w", 2), ("W_uav", 1), ("W_man", 1), ("W_grip", 1), ("W_fric", 1))
 INPUTS = (("f", 4), ("tau_man", 3), ("tau_m", 1))
 PARAMS = (("attached", 1), ("m_stack_ff", 1), ("m_payload_ff", 1), ("T_ff", 1))
 
@@ -182,7 +185,7 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     c_e = ops.mtimes(R_e.T, X["p_o_i"] - p_e_i)
     dc_e = ops.mtimes(R_e.T, X["v_o_i"] - v_e_i) - ops.cross(w_e, c_e)
     w_rel = ops.mtimes(R_e.T, X["omega_o_i"]) - w_e
-    dds, ddq, tension, pens, f_n, f_obj, M_obj, M_hand, dz_c = gd(X["s"], X["ds"], X["q"], X["dq"], U["tau_m"],
+    dds, ddq, tension, pens, f_n, f_obj, M_obj, M_hand, dz_c, p_hand = gd(X["s"], X["ds"], X["q"], X["dq"], U["tau_m"],
                                                                   c_e, dc_e, w_rel, X["z_c"])
     # the UAV under the manipulator's base wrench: -f_act at the effector and the hand's moment
     f_man = -f_act
@@ -198,8 +201,8 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     gap = ops.dot(X["p_o_i"] - wall_point, n_w)
     wall_pen = R_o - gap
     v_surf = X["v_o_i"] + ops.cross(X["omega_o_i"], -R_o * n_w)
-    f_wall_c, dz_w = wall(wall_pen, -ops.dot(X["v_o_i"], n_w), ops.vcat(ops.dot(v_surf, t1), ops.dot(v_surf, t2)),
-                          X["z_w"])
+    f_wall_c, dz_w, p_wall = wall(wall_pen, -ops.dot(X["v_o_i"], n_w),
+                                  ops.vcat(ops.dot(v_surf, t1), ops.dot(v_surf, t2)), X["z_w"])
     # fh_contact_force gives the wall's force on the object along (t1, t2, n) for the sliding velocity
     # of the wall over the object, which is -v_surf
     f_wall = f_wall_c[2] * n_w - f_wall_c[0] * t1 - f_wall_c[1] * t2
@@ -214,7 +217,8 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     d_man = f_ext - (P["m_payload_ff"] - m_grip) * g_m - m_grip * a_base
     xdot = ops.vcat(xq, X["dtheta"], ddth, X["ds"], dds, X["dq"], ddq, X["v_o_i"], F_o / m_o,
                     M_o / sphere_inertia(params), dz_c, dz_w,
-                    ops.dot(X["v_b_i"], d_uav), ops.dot(dp_e, d_man), X["ds"] * (P["T_ff"] - tension))
+                    ops.dot(X["v_b_i"], d_uav), ops.dot(dp_e, d_man), X["ds"] * (P["T_ff"] - tension),
+                    p_hand + p_wall)
     out = ops.vcat(p_e, dp_e, g_m, a_m, w_e, dw_m, c_e, f_n, f_ext, pens, tension, pull, wall_pen, p_e_i, st,
                    ops.mtimes(R_m_b, M_man) + ops.cross(p_m_b, ops.mtimes(R_m_b, f_man)))
     return xdot, out, {"v_e_i": v_e_i, "p_e_i": p_e_i, "pens": pens, "tension": tension, "wall_pen": wall_pen,
@@ -270,6 +274,6 @@ def build_plant(params: Params) -> Plant:
          + 0.5 * tension ** 2 / gp.tendon_stiffness
          + cp.stiffness / (n_hc + 1) * (ca.sum1(ca.fmax(pens, 0) ** (n_hc + 1)) + ca.fmax(wall_pen, 0) ** (n_hc + 1))
          + P["attached"] * 0.5 * o.holder_stiffness * ca.sumsqr(X["p_o_i"] - mount)
-         + (0.5 * cp.bristle_stiffness * (ca.sumsqr(X["z_c"]) + ca.sumsqr(X["z_w"])) if cp.friction > 0 else 0))
+         + contact.bristle_energy(cp, ca.sumsqr(X["z_c"]) + ca.sumsqr(X["z_w"])))
     energy = ca.Function("fh_plant_energy", [x, par], [E], ["x", "par"], ["E"])
     return Plant(rhs, energy, PLANT_OUTPUTS, params)

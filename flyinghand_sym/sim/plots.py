@@ -83,16 +83,22 @@ def plot_manipulator(res, path: Path) -> None:
                      res.hold("p_ref_m"), "F_m", 1e3, "mm")
 
 
+# the storage checks along a run: the three loops and the contacts' friction
+STORAGES = ("uav", "man", "grip", "fric")
+
+
 def passivity_excess(res, loop: str) -> np.ndarray:
     """V(t) - V(0) - (W(t) - W(0)) - (setpoint jumps): the storage gained beyond the energy supplied at
-    the loop's port (J). The designed loop keeps it <= 0 (it falls by the damping's dissipation).
+    the loop's port (J). The designed loop keeps it <= 0 (it falls by the damping's dissipation). For
+    "fric", the contacts' friction: V the bristles' sigma_0 |z|^2 / 2 and W the work the friction took
+    from the bodies; it falls by what the friction dissipated.
 
     Parameters
     ----------
     res : Result
         A run.
-    loop : {"uav", "man", "grip"}
-        The loop.
+    loop : {"uav", "man", "grip", "fric"}
+        The loop, or the friction.
 
     Returns
     -------
@@ -105,12 +111,15 @@ def passivity_excess(res, loop: str) -> np.ndarray:
     """
     V = res.storage(f"V_{loop}")
     W = res.x(f"W_{loop}")[0]
+    if loop == "fric":
+        return (V - V[0]) - (W - W[0])
     J = res.hold(f"J_{loop}")[0]
     return (V - V[0]) - (W - W[0]) - (J - J[0])
 
 
 def plot_storage(res, path: Path) -> None:
-    """The three loops' storage functions against the work supplied at their ports, written as a PNG.
+    """The three loops' storage functions against the work supplied at their ports, and the contacts'
+    friction (the bristles' energy against the work the friction took), written as a PNG.
 
     Parameters
     ----------
@@ -122,8 +131,8 @@ def plot_storage(res, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
-    for ax, loop, name in zip(axes, ("uav", "man", "grip"), ("UAV", "manipulator", "gripper")):
+    fig, axes = plt.subplots(4, 1, figsize=(7, 8.5), sharex=True)
+    for ax, loop, name in zip(axes, STORAGES, ("UAV", "manipulator", "gripper", "friction")):
         _shade(ax, res.t, res.state)
         V = res.storage(f"V_{loop}")
         ax.plot(res.t, V, color="tab:blue", lw=1.1, label="storage V")
@@ -198,4 +207,4 @@ def write_plots(res, out: Path) -> list[Path]:
     return paths
 
 
-__all__ = ["NAMES", "passivity_excess", "write_plots"]
+__all__ = ["NAMES", "STORAGES", "passivity_excess", "write_plots"]

@@ -28,7 +28,7 @@ from ..models.environment import AERIAL_GRASP, DOCK, NAMES, HybridState
 from ..numeric.grasp import default_grasp, weight_feedforward
 from ..params import FlyingHandError, Params
 from .frame import build_frame
-from .integrators import choose_step, grasp_state, initial_state
+from .integrators import choose_step, friction_mode, grasp_state, initial_state, linearised_grasp
 from .layout import CMD, HOLD, LOG_EXTRA, LOG_HOLD, LOG_OUT, LOG_X, N_CMD, N_HOLD, N_LOG
 from .mission import Mission
 from .plant import OUTPUT, STATE
@@ -130,13 +130,14 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     tick, n, every = preflight(params, mission, controllers, duration)
     if progress is not None:
         progress(0.0, mission.duration if duration is None else duration, NAMES[0])
-    method, sub, h, lam = choose_step(params, mission, tick)
+    A = linearised_grasp(params, mission)
+    method, sub, h, lam = choose_step(params, mission, tick, A=A)
     if integrator is not None:
         method, sub = integrator
         if method not in ("rk4", "ros2") or int(sub) != sub or sub < 1:
             raise FlyingHandError(f"integrator {integrator!r}: needs ('rk4' or 'ros2', a whole number of steps >= 1)")
         sub, h = int(sub), tick / int(sub)
-    timing = Timing(tick, n, every, sub, h, lam, method)
+    timing = Timing(tick, n, every, sub, h, lam, method, friction_mode(A))
     frame = build_frame(params, n, tuple(sorted(every.items())), sub, h, method)
     gp = params.gripper
     grasp = grasp_state(params, mission)

@@ -14,7 +14,8 @@ from .mission import Mission, MissionError, check_feasible
 
 @dataclass(frozen=True)
 class Timing:
-    """The run's time base: tick (s), ticks per frame, samples per controller, integrator and its step (s)."""
+    """The run's time base: tick (s), ticks per frame, samples per controller, integrator and its step (s), the
+    plant's fastest mode and the friction's fastest (rad/s)."""
     tick: float  # s
     ticks_per_frame: int
     every: dict  # controller -> ticks between its samples
@@ -22,6 +23,7 @@ class Timing:
     step: float  # s
     fastest_mode: float  # rad/s, |lambda| max of the plant at the closed grasp
     method: str = "rk4"  # "rk4" or "ros2"
+    friction_mode: float = 0.0  # rad/s, the fastest mode mostly in the friction's bristle states
 
 
 def _rate_int(name: str, r: float) -> int:

@@ -359,23 +359,28 @@ int fh_attitude_control(const fh_real q_b_i[4], const fh_real omega_b[3], const 
   return st;
 }
 
-int fh_contact_force(fh_real penetration, fh_real penetration_rate, const fh_real v_t[2], fh_real f_c[3]) {
-  const fh_real *arg[3];
-  fh_real *res[1];
+int fh_contact_force(fh_real penetration, fh_real penetration_rate, const fh_real v_t[2], const fh_real z[2], fh_real f_c[3], fh_real dz[2], fh_real *P_fric) {
+  const fh_real *arg[4];
+  fh_real *res[3];
   fh_real status_ = 0;
   int st;
   arg[0] = &penetration;
   arg[1] = &penetration_rate;
   arg[2] = v_t;
+  arg[3] = z;
   res[0] = f_c;
-  if (!fh_finite_(&penetration, 1) || !fh_finite_(&penetration_rate, 1) || !fh_finite_(v_t, 2)) {
+  res[1] = dz;
+  res[2] = P_fric;
+  if (!fh_finite_(&penetration, 1) || !fh_finite_(&penetration_rate, 1) || !fh_finite_(v_t, 2) || !fh_finite_(z, 2)) {
     st = 100;
   } else {
     st = fhk_contact_force(arg, res, 0, 0, 0) ? 100 : (int)status_;
-    if (st == 0 && (!fh_finite_(f_c, 3))) st = 100;
+    if (st == 0 && (!fh_finite_(f_c, 3) || !fh_finite_(dz, 2) || !fh_finite_(P_fric, 1))) st = 100;
   }
   if (st != 0) {
     fh_zero_(f_c, 3);
+    fh_zero_(dz, 2);
+    fh_zero_(P_fric, 1);
   }
   return st;
 }
@@ -401,9 +406,9 @@ int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]
   return st;
 }
 
-int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real dq[6], fh_real tau_m, const fh_real c_o[3], const fh_real dc_o[3], const fh_real w_o[3], fh_real *dds, fh_real ddq[6], fh_real *tension, fh_real penetration[7], fh_real f_n[7], fh_real f_obj[3], fh_real M_obj[3], fh_real M_hand[3]) {
-  const fh_real *arg[8];
-  fh_real *res[8];
+int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real dq[6], fh_real tau_m, const fh_real c_o[3], const fh_real dc_o[3], const fh_real w_o[3], const fh_real z[21], fh_real *dds, fh_real ddq[6], fh_real *tension, fh_real penetration[7], fh_real f_n[7], fh_real f_obj[3], fh_real M_obj[3], fh_real M_hand[3], fh_real dz[21], fh_real *P_fric) {
+  const fh_real *arg[9];
+  fh_real *res[10];
   fh_real status_ = 0;
   int st;
   arg[0] = &s;
@@ -414,6 +419,7 @@ int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real
   arg[5] = c_o;
   arg[6] = dc_o;
   arg[7] = w_o;
+  arg[8] = z;
   res[0] = dds;
   res[1] = ddq;
   res[2] = tension;
@@ -422,11 +428,13 @@ int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real
   res[5] = f_obj;
   res[6] = M_obj;
   res[7] = M_hand;
-  if (!fh_finite_(&s, 1) || !fh_finite_(&ds, 1) || !fh_finite_(q, 6) || !fh_finite_(dq, 6) || !fh_finite_(&tau_m, 1) || !fh_finite_(c_o, 3) || !fh_finite_(dc_o, 3) || !fh_finite_(w_o, 3)) {
+  res[8] = dz;
+  res[9] = P_fric;
+  if (!fh_finite_(&s, 1) || !fh_finite_(&ds, 1) || !fh_finite_(q, 6) || !fh_finite_(dq, 6) || !fh_finite_(&tau_m, 1) || !fh_finite_(c_o, 3) || !fh_finite_(dc_o, 3) || !fh_finite_(w_o, 3) || !fh_finite_(z, 21)) {
     st = 100;
   } else {
     st = fhk_gripper_dynamics(arg, res, 0, 0, 0) ? 100 : (int)status_;
-    if (st == 0 && (!fh_finite_(dds, 1) || !fh_finite_(ddq, 6) || !fh_finite_(tension, 1) || !fh_finite_(penetration, 7) || !fh_finite_(f_n, 7) || !fh_finite_(f_obj, 3) || !fh_finite_(M_obj, 3) || !fh_finite_(M_hand, 3))) st = 100;
+    if (st == 0 && (!fh_finite_(dds, 1) || !fh_finite_(ddq, 6) || !fh_finite_(tension, 1) || !fh_finite_(penetration, 7) || !fh_finite_(f_n, 7) || !fh_finite_(f_obj, 3) || !fh_finite_(M_obj, 3) || !fh_finite_(M_hand, 3) || !fh_finite_(dz, 21) || !fh_finite_(P_fric, 1))) st = 100;
   }
   if (st != 0) {
     fh_zero_(dds, 1);
@@ -437,6 +445,8 @@ int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real
     fh_zero_(f_obj, 3);
     fh_zero_(M_obj, 3);
     fh_zero_(M_hand, 3);
+    fh_zero_(dz, 21);
+    fh_zero_(P_fric, 1);
   }
   return st;
 }

@@ -224,16 +224,19 @@ int fh_uav_control(const fh_real p_b_i[3], const fh_real v_b_i[3], const fh_real
 int fh_attitude_control(const fh_real q_b_i[4], const fh_real omega_b[3], const fh_real R_des[9], const fh_real K_R[3], const fh_real K_w[3], fh_real M_p[3], fh_real e_R[3]);
 
 /**
- * One contact: Hunt-Crossley normal force k d^n (1 + lambda d') (never pulling) and regularised Coulomb friction mu f_n v_t / sqrt(|v_t|^2 + v_eps^2).
- * Implements paper (4), Sec. II-F (Hunt-Crossley contacts). Catalogue entry fh_contact_force (models/contact.py).
+ * One contact: Hunt-Crossley normal force k d^n (1 + lambda d') (never pulling) and elastoplastic friction with stiction (a bristle deflection z: sticks below breakaway, slides at mu f_n).
+ * Implements paper (4), Sec. II-F (Hunt-Crossley contacts); Dupont et al. 2002. Catalogue entry fh_contact_force (models/contact.py).
  *
  * @param[in]  penetration [1] penetration d of the phalanx into the object (m), <= 0: apart
  * @param[in]  penetration_rate [1] d' (m/s), > 0 approaching
  * @param[in]  v_t [2] sliding velocity of the phalanx over the surface, in (t1, t2) (m/s)
+ * @param[in]  z [2] the contact's bristle deflection, in (t1, t2) (m)
  * @param[out] f_c [3] force of the hand on the object in the contact frame (t1, t2, n) (N)
+ * @param[out] dz [2] the bristle deflection's rate z' (m/s)
+ * @param[out] P_fric [1] the friction's power f_t . v_t, taken from the bodies (W)
  * @return 0 ok; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
-int fh_contact_force(fh_real penetration, fh_real penetration_rate, const fh_real v_t[2], fh_real f_c[3]);
+int fh_contact_force(fh_real penetration, fh_real penetration_rate, const fh_real v_t[2], const fh_real z[2], fh_real f_c[3], fh_real dz[2], fh_real *P_fric);
 
 /**
  * Grasp matrix of the dock state (paper (4)): the object wrench (force N, moment N*m about the F_o origin, in F_o) of contact forces given in their contact frames (t1, t2, inward normal).
@@ -247,7 +250,7 @@ int fh_contact_force(fh_real penetration, fh_real penetration_rate, const fh_rea
 int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]);
 
 /**
- * Gripper dynamics: motor and spool on an elastic tendon split over three two-phalanx fingers with return springs, joint damping and seven Hunt-Crossley contacts with regularised Coulomb friction against the object; the hand-object wrench for the coupled plant.
+ * Gripper dynamics: motor and spool on an elastic tendon split over three two-phalanx fingers with return springs, joint damping and seven Hunt-Crossley contacts with elastoplastic friction (a bristle deflection per contact: stiction below breakaway) against the object; the hand-object wrench for the coupled plant.
  * Implements paper (3), (4), (11). Catalogue entry fh_gripper_dynamics (models/gripper.py).
  *
  * @param[in]  s [1] tendon excursion at the motor (m)
@@ -258,6 +261,7 @@ int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]
  * @param[in]  c_o [3] object centre in F_e (m)
  * @param[in]  dc_o [3] object centre velocity relative to F_e, in F_e (m/s)
  * @param[in]  w_o [3] object angular velocity relative to F_e, in F_e (rad/s)
+ * @param[in]  z [21] bristle deflections of phalanges 1..6 and the palm, 3 each, in F_e (m)
  * @param[out] dds [1] s'' (m/s^2)
  * @param[out] ddq [6] q'' (rad/s^2)
  * @param[out] tension [1] tendon tension at the motor (N)
@@ -266,9 +270,11 @@ int fh_grasp_matrix(const fh_real p_c[21], const fh_real n_c[21], fh_real G[126]
  * @param[out] f_obj [3] force of the hand on the object, in F_e (N)
  * @param[out] M_obj [3] moment of the hand on the object about its centre, in F_e (N*m)
  * @param[out] M_hand [3] moment of the object on the hand about the F_e origin, in F_e (N*m)
+ * @param[out] dz [21] the bristle deflections' rates z' (m/s)
+ * @param[out] P_fric [1] the seven contacts' friction power sum F_i . v_t,i, taken from the hand and the object (W)
  * @return 0 ok; 100 a non-finite input or result. On non-zero every output is zeroed.
  */
-int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real dq[6], fh_real tau_m, const fh_real c_o[3], const fh_real dc_o[3], const fh_real w_o[3], fh_real *dds, fh_real ddq[6], fh_real *tension, fh_real penetration[7], fh_real f_n[7], fh_real f_obj[3], fh_real M_obj[3], fh_real M_hand[3]);
+int fh_gripper_dynamics(fh_real s, fh_real ds, const fh_real q[6], const fh_real dq[6], fh_real tau_m, const fh_real c_o[3], const fh_real dc_o[3], const fh_real w_o[3], const fh_real z[21], fh_real *dds, fh_real ddq[6], fh_real *tension, fh_real penetration[7], fh_real f_n[7], fh_real f_obj[3], fh_real M_obj[3], fh_real M_hand[3], fh_real dz[21], fh_real *P_fric);
 
 #ifdef __cplusplus
 }
