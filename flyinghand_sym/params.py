@@ -47,10 +47,12 @@ def _p(unit: str, kind: str = "positive", doc: str = "", lo: float | None = None
 
 @dataclass(frozen=True)
 class EnvironmentParams:
-    """The ``[environment]`` table of a parameter file: gravity. Each field's unit and meaning are in its
+    """The ``[environment]`` table of a parameter file: gravity and the floor. Each field's unit and meaning are in its
     metadata (``dataclasses.fields``) and in ``data/default.toml``.
     """
     gravity: float = _p("m/s^2", doc="gravitational acceleration, +z of F_i (z down)")
+    floor_height: float = _p("m", "any", doc="height of the floor above F_i's origin: the floor is the plane "
+                             "z_i = -floor_height (F_i z down)")
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,9 @@ class QuadrotorParams:
     attitude_rate: float = _p("Hz", "range", lo=1.0, hi=2e4, doc="attitude loop rate (on board)")
     max_tilt: float = _p("rad", "range", lo=1e-3, hi=math.pi / 2 - 1e-3,
                          doc="largest angle of the commanded thrust axis from the vertical")
+    gear_radius: float = _p("m", doc="the four landing feet's distance from the z_b axis, at 45 deg between the "
+                            "arms")
+    gear_depth: float = _p("m", "nonneg", doc="the landing feet's depth below the c.g. along z_b")
 
 
 @dataclass(frozen=True)

@@ -137,6 +137,7 @@ MISSION_CASES = [
     ("duration = 0.01\n", "shorter than one frame"),
     ("[start]\np_b_i = [-0.3, 0.0, -1.04]\n", "the hand starts touching the object"),
     ("[[waypoint]]\nt = 1.0\np = [-0.18, 0.0, -1.04]\n", "through the wall"),
+    ("[start]\np_b_i = [-1.5, 0.0, -0.1]\n", "puts the landing feet 0.02 m into the floor"),
     ("".join(f"[[waypoint]]\nt = {i * 1e-3:.3f}\np = [-1.5, 0.0, -1.04]\n" for i in range(10001)),
      "more than the 10000"),
 ]
@@ -150,6 +151,23 @@ def test_hostile_missions_give_one_line_and_exit_2(tmp_path, capsys, text, says)
     line = _one_line_error(err)
     assert code == 2 and says in line, line
     assert not (tmp_path / "sim").exists(), "a refused mission left its output folder"
+
+
+def test_the_start_may_stand_on_the_floor_but_not_in_it(params):
+    """The landing feet gear_depth (0.12 m) below the c.g., the floor at z_i = 0: a start 0.5 mm above
+    it is flown, 0.5 mm into it is refused, as is an object mount that puts the object into the floor."""
+    import dataclasses
+
+    from flyinghand_sym.sim.mission import MissionError, check_feasible, load_mission
+
+    m = load_mission()
+    depth = params.quadrotor.gear_depth
+    check_feasible(dataclasses.replace(m, start_p=(-1.5, 0.0, -depth - 5e-4)), params)
+    with pytest.raises(MissionError, match="landing feet 0.0005 m into the floor"):
+        check_feasible(dataclasses.replace(m, start_p=(-1.5, 0.0, -depth + 5e-4)), params)
+    low = dataclasses.replace(params, environment=dataclasses.replace(params.environment, floor_height=0.98))
+    with pytest.raises(MissionError, match="object.position_i .* reaches 0.01 m into the floor"):
+        check_feasible(m, low)
 
 
 def test_many_waypoints_cost_what_few_do():

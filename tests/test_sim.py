@@ -397,6 +397,40 @@ def test_a_dropped_object_is_a_missed_goal_with_its_time(dropped):
     assert line.startswith("mission goal not reached: not held to end") and f"dropped at {drop['time_s']:.3f} s" in line
 
 
+def test_a_dropped_object_lands_on_the_floor_and_rests_there(dropped, params):
+    """The dropped object falls about 1 m onto the floor (environment.floor_height, the contact law of
+    the hand's contacts) and rests there: at the end its floor contact carries its weight (1 %) at the
+    static penetration (m g / k)^(1 / n), and it neither sinks nor bounces."""
+    p = dataclasses.replace(params, payload=dataclasses.replace(params.payload, object_mass=0.15))
+    c = p.contact
+    W = p.payload.object_mass * p.environment.gravity
+    f, pen = dropped.out("f_floor")[0], dropped.out("floor_pen")[0]
+    k = dropped.t > dropped.t[-1] - 0.5
+    assert np.max(f) > 2 * W                              # it landed, with an impact
+    assert f[-1] == pytest.approx(W, rel=0.01)
+    assert pen[-1] == pytest.approx((W / c.stiffness) ** (1 / c.exponent), rel=0.01)
+    assert np.max(np.abs(dropped.x("v_o_i")[2, k])) < 1e-3
+    assert dropped.x("p_o_i")[2, -1] == pytest.approx(-p.environment.floor_height - p.object.radius, abs=1e-3)
+
+
+def test_the_uav_lands_on_its_four_feet(params, mission):
+    """A waypoint at the floor: the UAV comes down and stands on its landing feet, all four loaded, at
+    rest; vertical momentum balance: the feet's normal forces and the rotors' thrust carry the weight of
+    the UAV and its stack (0.5 %)."""
+    from flyinghand_sym.control.uav import stack_mass
+
+    m = dataclasses.replace(mission, start_p=(-1.5, 0.0, -0.5), waypoints=((1.0, (-1.5, 0.0, -0.5)),
+                                                                           (4.0, (-1.5, 0.0, 0.0))), duration=6.0)
+    res = run.simulate(params, m)
+    assert not res.diverged
+    feet = res.out("f_floor")[1:, -1]
+    W = (params.quadrotor.mass + stack_mass(params, 0)) * params.environment.gravity
+    assert np.all(feet > 0.1)
+    assert np.sum(feet) + np.sum(res.hold("f")[:, -1]) == pytest.approx(W, rel=5e-3)
+    assert np.linalg.norm(res.x("v_b_i")[:, -1]) < 1e-3
+    assert np.all(res.out("floor_pen")[1:, -1] < 1e-3)
+
+
 def test_the_manipulator_setpoint_never_steps_at_the_tracking_windows_edges(result, mission):
     """The tracking's share of the setpoint blends by minimum jerk over tracking.blend at enable_at and
     disable_at: the logged setpoint moves at most 2 mm a tick (it stepped 60 mm at 6 s before the

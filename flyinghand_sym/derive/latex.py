@@ -452,6 +452,18 @@ the least-squares $T_{{FF}}$ with $r_T T_{{FF}} = J_c^T f_c$. The $6 \times 21$ 
 firmware takes $T_{{FF}}$ as an input. Going the other way, finger displacements map to the object through
 $G^{{+T}}$, which is how finger quantities ($p_f$, $\dot p_f$) and object-frame ones meet.
 
+## The wall and the floor
+
+The object's back meets the wall, and the object and the UAV's four landing feet meet the floor, through
+the same law (one contact each, 2 bristle states): the floor is the plane $z_i = -h_f$ ($h_f$ =
+`environment.floor_height` = {params.environment.floor_height:g} m, $F_i$ $z$ down), the object's lowest
+point $c_o + R e_z$ penetrates by $(c_o + R e_z) \cdot e_z + h_f$ and each foot $p_b + R_b r_k$ ($r_k$ at
+`quadrotor.gear_radius` from $z_b$, 45 deg between the arms, `gear_depth` below the c.g.) by its $z_i +
+h_f$; the floor pushes back along $-e_z$ with friction against the contact point's sliding in $(x_i,
+y_i)$. The feet's wrench loads the UAV at its c.g. (and is part of the UAV port's external force). The
+paper's experiment has neither floor nor landing; they are here so that a dropped object, or a UAV that
+comes down, stops instead of falling for ever.
+
 ## Hybrid states (Sec. II-F)
 
 free flight $\to$ dock when the contact normal forces exceed `states.dock_on_force`; dock $\to$ free flight

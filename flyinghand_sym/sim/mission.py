@@ -43,6 +43,7 @@ class Mission:
     rotor_pinned: float
     source: str
     track_blend: float  # s: the minimum-jerk blend at each edge of the tracking window
+    max_floor_penetration: float  # m: the object or a landing foot into the floor
 
     def setpoint(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """UAV setpoint p*_b_i (m) and its rate (m/s) at time t (s): rest at the start until the first
@@ -242,8 +243,9 @@ def load_mission(path: str | Path | None = None) -> Mission:
     lim = _get(data, "limits", "")
     pen = _num("limits.max_penetration", _get(lim, "max_penetration", "limits."), "positive", "m")
     pinned = _num("limits.rotor_pinned", _get(lim, "rotor_pinned", "limits."), "positive")
+    floor = _num("limits.max_floor_penetration", _get(lim, "max_floor_penetration", "limits."), "positive", "m")
     return Mission(duration, start_p, yaw, tuple(wps), on, off, grasp, stroke, delay, ctime, pen, pinned, source,
-                   blend)
+                   blend, floor)
 
 
 
@@ -278,6 +280,9 @@ def check_feasible(mission: Mission, params) -> None:
     - a waypoint is closer to the wall than the rotor arms, or puts the palm (the effector at home)
       through the wall; the hand starts touching the object (its open fingers, a sphere of
       finger_base_radius + proximal + distal + phalanx_radius about the effector, at the start);
+    - the start puts the landing feet (level, quadrotor.gear_depth below the c.g.) below the floor, or
+      the object on its mount reaches into the floor (a waypoint below the floor lands the UAV: it
+      presses on its feet);
     - the tracking's stroke box leaves the delta's workspace (its corners, edge and face centres);
     - a minimum-jerk segment asks for an acceleration the rotors cannot give upright: total thrust at
       most 4 f_max for the UAV with the heaviest stack, its axis within quadrotor.max_tilt of the
@@ -337,8 +342,19 @@ def check_feasible(mission: Mission, params) -> None:
                            f"palm {_fmt(palm)} m, the open fingers reaching {reach:.3g} m, the object's centre "
                            f"{float(np.linalg.norm(palm - c)):.3g} m away; mount.p_m_b = {_fmt(p_m_b)}) (m)")
 
+    z_floor = -params.environment.floor_height
+    if c[2] + params.object.radius > z_floor:
+        raise MissionError(f"parameters object.position_i = {_fmt(c)}: the object (radius {params.object.radius:g} m) "
+                           f"reaches {c[2] + params.object.radius - z_floor:.3g} m into the floor at z_i = "
+                           f"{z_floor:g} (environment.floor_height = {params.environment.floor_height:g}, F_i z "
+                           "down) (m)")
     pts = [("start.p_b_i", 0.0, np.asarray(mission.start_p, float))]
     pts += [(f"waypoint[{i}].p", t, np.asarray(p, float)) for i, (t, p) in enumerate(mission.waypoints)]
+    below = mission.start_p[2] + q.gear_depth - z_floor
+    if below > 0:
+        raise MissionError(f"mission start.p_b_i = {_fmt(mission.start_p)}: puts the landing feet {below:.3g} m into "
+                           f"the floor (the feet quadrotor.gear_depth = {q.gear_depth:g} m below the c.g., the floor "
+                           f"at z_i = {z_floor:g}, F_i z down) (m)")
     for key, _, p in pts:
         gap = float(n @ (p - c)) + params.object.radius
         if gap < q.arm_length:

@@ -54,6 +54,7 @@ def series(res) -> dict[str, np.ndarray]:
     add("q_finger_rad", res.x("q"), [f"{k}{j}" for k in range(1, 4) for j in (1, 2)])
     add("p_o_i_m", res.x("p_o_i"), xyz)
     add("f_n_N", res.out("f_n"), [f"phalanx{k}" for k in range(1, 7)] + ["palm"])
+    add("f_floor_N", res.out("f_floor"), ["object"] + [f"foot{k}" for k in range(1, 5)])
     cols["tension_N"] = res.out("tension")[0]
     cols["pull_N"] = res.out("pull")[0]
     cols["attached"] = res.hold("attached")[0]

@@ -41,7 +41,7 @@ from ..params import Params
 
 _LAYOUT = (("p_b_i", 3), ("v_b_i", 3), ("q_b_i", 4), ("omega_b", 3), ("theta", 3), ("dtheta", 3),
            ("s", 1), ("ds", 1), ("q", 6), ("dq", 6), ("p_o_i", 3), ("v_o_i", 3), ("omega_o_i", 3),
-           ("z_c", 21), ("z_w", 2), ("W_uav", 1), ("W_man", 1), ("W_grip", 1), ("W_fric", 1))
+           ("z_c", 21), ("z_w", 2), ("z_g", 2), ("z_f", 8), ("W_uav", 1), ("W_man", 1), ("W_grip", 1), ("W_fric", 1))
 INPUTS = (("f", 4), ("tau_man", 3), ("tau_m", 1))
 PARAMS = (("attached", 1), ("m_stack_ff", 1), ("m_payload_ff", 1), ("T_ff", 1))
 
@@ -102,7 +102,8 @@ class Plant:
 
 PLANT_OUTPUTS = (("p_e_m", 3), ("dp_e_m", 3), ("g_m", 3), ("a_m", 3), ("omega_m", 3), ("domega_m", 3),
                  ("c_o_e", 3), ("f_n", 7), ("f_hand_e", 3), ("penetration", 7), ("tension", 1),
-                 ("pull", 1), ("wall_pen", 1), ("p_e_i", 3), ("delta_status", 1), ("M_man_b", 3))
+                 ("pull", 1), ("wall_pen", 1), ("p_e_i", 3), ("delta_status", 1), ("M_man_b", 3),
+                 ("floor_pen", 5), ("f_floor", 5))
 OUTPUT, N_OUTPUT = _slices(PLANT_OUTPUTS)
 
 
@@ -190,7 +191,24 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     # the UAV under the manipulator's base wrench: -f_act at the effector and the hand's moment
     f_man = -f_act
     M_man = ops.cross(p_e, f_man) + M_hand
-    xq = quad(X["p_b_i"], X["v_b_i"], X["q_b_i"], w_b, U["f"], f_man, M_man)[0]
+    # the floor (z_i = z_floor) under the four landing feet, through the same contact law as the hand's
+    z_floor = -params.environment.floor_height
+    feet = landing_feet(params)
+    F_feet, M_feet_b, dz_f, p_feet, pen_f, fn_f = zero3, zero3, [], 0, [], []
+    for k in range(4):
+        r_k = ops.const(list(feet[k]))
+        p_k = X["p_b_i"] + ops.mtimes(R_b, r_k)
+        v_k = X["v_b_i"] + ops.mtimes(R_b, ops.cross(w_b, r_k))
+        pen_f.append(p_k[2] - z_floor)
+        F_k, dz_k, pw_k, fn_k = _on_floor(ops, wall, pen_f[-1], v_k, X["z_f"][2 * k:2 * k + 2])
+        F_feet, p_feet = F_feet + F_k, p_feet + pw_k
+        M_feet_b = M_feet_b + ops.cross(r_k - p_m_b, ops.mtimes(R_b.T, F_k))
+        dz_f.append(dz_k)
+        fn_f.append(fn_k)
+    # the floor's wrench on the UAV, at the F_m origin in F_m as the manipulator's
+    f_floor_m = ops.mtimes(R_m_b.T, ops.mtimes(R_b.T, F_feet))
+    M_floor_m = ops.mtimes(R_m_b.T, M_feet_b)
+    xq = quad(X["p_b_i"], X["v_b_i"], X["q_b_i"], w_b, U["f"], f_man + f_floor_m, M_man + M_floor_m)[0]
     dv_b, dw_b = xq[3:6], xq[10:13]
     a_b = ops.mtimes(R_b.T, dv_b) + ops.cross(dw_b, p_m_b) + ops.cross(w_b, ops.cross(w_b, p_m_b))
     a_m = ops.mtimes(R_m_b.T, a_b)
@@ -207,22 +225,56 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     # of the wall over the object, which is -v_surf
     f_wall = f_wall_c[2] * n_w - f_wall_c[0] * t1 - f_wall_c[1] * t2
     f_clip = P["attached"] * (-o.holder_stiffness * (X["p_o_i"] - mount) - o.holder_damping * X["v_o_i"])
-    F_o = m_o * g * e_z + ops.mtimes(R_e, f_obj) + f_wall + f_clip
-    M_o = ops.mtimes(R_e, M_obj) + ops.cross(-R_o * n_w, f_wall - f_wall_c[2] * n_w)
+    # the object on the floor: its lowest point R_o e_z from the centre
+    pen_o = X["p_o_i"][2] + R_o - z_floor
+    F_g, dz_g, p_g, fn_g = _on_floor(ops, wall, pen_o, X["v_o_i"] + ops.cross(X["omega_o_i"], R_o * e_z), X["z_g"])
+    F_o = m_o * g * e_z + ops.mtimes(R_e, f_obj) + f_wall + f_clip + F_g
+    M_o = ops.mtimes(R_e, M_obj) + ops.cross(-R_o * n_w, f_wall - f_wall_c[2] * n_w) + ops.cross(R_o * e_z, F_g)
     pull = ops.dot(f_clip, -n_w)
     # port work (paper (13) per loop): d_uav = R R_m_b f_man - m_stack_ff g e_z; d_man = f_ext -
     # (m_payload_ff - m_grip) g_m - m_grip a_base; d_grip = T_ff - T
     a_base = delta.base_acceleration(p_e, dp_e, a_m, w_e, dw_m, cross=ops.cross)
-    d_uav = ops.mtimes(R_e, f_man) - P["m_stack_ff"] * g * e_z
+    d_uav = ops.mtimes(R_e, f_man) + F_feet - P["m_stack_ff"] * g * e_z
     d_man = f_ext - (P["m_payload_ff"] - m_grip) * g_m - m_grip * a_base
     xdot = ops.vcat(xq, X["dtheta"], ddth, X["ds"], dds, X["dq"], ddq, X["v_o_i"], F_o / m_o,
-                    M_o / sphere_inertia(params), dz_c, dz_w,
+                    M_o / sphere_inertia(params), dz_c, dz_w, dz_g, *dz_f,
                     ops.dot(X["v_b_i"], d_uav), ops.dot(dp_e, d_man), X["ds"] * (P["T_ff"] - tension),
-                    p_hand + p_wall)
+                    p_hand + p_wall + p_g + p_feet)
+    floor_pen = ops.vcat(pen_o, *pen_f)
     out = ops.vcat(p_e, dp_e, g_m, a_m, w_e, dw_m, c_e, f_n, f_ext, pens, tension, pull, wall_pen, p_e_i, st,
-                   ops.mtimes(R_m_b, M_man) + ops.cross(p_m_b, ops.mtimes(R_m_b, f_man)))
+                   ops.mtimes(R_m_b, M_man) + ops.cross(p_m_b, ops.mtimes(R_m_b, f_man)), floor_pen,
+                   ops.vcat(fn_g, *fn_f))
     return xdot, out, {"v_e_i": v_e_i, "p_e_i": p_e_i, "pens": pens, "tension": tension, "wall_pen": wall_pen,
-                       "mount": mount}
+                       "mount": mount, "floor_pen": floor_pen}
+
+
+def landing_feet(params: Params) -> np.ndarray:
+    """The four landing feet in F_b (m): at ``quadrotor.gear_radius`` from the z_b axis, 45 deg between the
+    arms, ``quadrotor.gear_depth`` below the c.g.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    numpy.ndarray
+        4 x 3 (m).
+    """
+    qp = params.quadrotor
+    a = qp.gear_radius / np.sqrt(2.0)
+    return np.array([[a, a, qp.gear_depth], [-a, a, qp.gear_depth], [-a, -a, qp.gear_depth],
+                     [a, -a, qp.gear_depth]])
+
+
+def _on_floor(ops, law, pen, v, z):
+    """One body on the floor through the contact law (``fh_contact_force``, the body's side carrying the
+    bristle): penetration (m), the contact point's velocity in F_i (m/s) and the bristle z (m, along
+    x_i, y_i). Returns the floor's force on the body in F_i (N), z', the friction's power (W) and f_n."""
+    f_c, dz, power = law(pen, v[2], ops.vcat(v[0], v[1]), z)
+    # f_c is the body's force on the floor along (x_i, y_i, z_i): the floor pushes back
+    return -ops.vcat(f_c[0], f_c[1], f_c[2]), dz, power, f_c[2]
 
 
 @cache
@@ -255,8 +307,8 @@ def build_plant(params: Params) -> Plant:
     X = {k: x[s] for k, s in STATE.items()}
     P = {k: par[s] for k, s in PARAM.items()}
     w_b = X["omega_b"]
-    v_e_i, p_e_i, pens, tension, wall_pen, mount = (q[k] for k in ("v_e_i", "p_e_i", "pens", "tension",
-                                                                    "wall_pen", "mount"))
+    v_e_i, p_e_i, pens, tension, wall_pen, mount, floor_pen = (
+        q[k] for k in ("v_e_i", "p_e_i", "pens", "tension", "wall_pen", "mount", "floor_pen"))
     rhs = ca.Function("fh_plant", [x, u, par], [xdot, out], ["x", "u", "par"], ["xdot", "out"], {"cse": True})
 
     # mechanical energy (J): kinetic, gravity (F_i z down), springs, contacts, the clip
@@ -272,8 +324,10 @@ def build_plant(params: Params) -> Plant:
          - m_o * g * X["p_o_i"][2]
          + 0.5 * gp.proximal_spring * ca.sumsqr(X["q"][0::2]) + 0.5 * gp.distal_spring * ca.sumsqr(X["q"][1::2])
          + 0.5 * tension ** 2 / gp.tendon_stiffness
-         + cp.stiffness / (n_hc + 1) * (ca.sum1(ca.fmax(pens, 0) ** (n_hc + 1)) + ca.fmax(wall_pen, 0) ** (n_hc + 1))
+         + cp.stiffness / (n_hc + 1) * (ca.sum1(ca.fmax(pens, 0) ** (n_hc + 1)) + ca.fmax(wall_pen, 0) ** (n_hc + 1)
+                                        + ca.sum1(ca.fmax(floor_pen, 0) ** (n_hc + 1)))
          + P["attached"] * 0.5 * o.holder_stiffness * ca.sumsqr(X["p_o_i"] - mount)
-         + contact.bristle_energy(cp, ca.sumsqr(X["z_c"]) + ca.sumsqr(X["z_w"])))
+         + contact.bristle_energy(cp, ca.sumsqr(X["z_c"]) + ca.sumsqr(X["z_w"]) + ca.sumsqr(X["z_g"])
+                                  + ca.sumsqr(X["z_f"])))
     energy = ca.Function("fh_plant_energy", [x, par], [E], ["x", "par"], ["E"])
     return Plant(rhs, energy, PLANT_OUTPUTS, params)

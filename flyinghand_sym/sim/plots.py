@@ -173,13 +173,20 @@ def plot_contacts(res, path: Path) -> None:
     axes[0].legend(fontsize=7)
     axes[1].plot(res.t, res.out("tension")[0], label="tendon tension")
     axes[1].plot(res.t, res.out("pull")[0], label="pull on the wall's clip")
+    floor = res.out("f_floor")
+    if np.any(floor > 0):
+        axes[1].plot(res.t, floor[0], label="floor under the object")
+        axes[1].plot(res.t, floor[1:].sum(axis=0), label="floor under the UAV's feet")
     axes[1].set_ylabel("(N)")
     axes[1].legend(fontsize=7)
-    axes[2].plot(res.t, np.max(res.out("penetration"), axis=0) * 1e3, label="largest penetration")
+    axes[2].plot(res.t, np.max(res.out("penetration"), axis=0) * 1e3, label="largest penetration in the hand")
+    if np.any(floor > 0):
+        axes[2].plot(res.t, np.max(res.out("floor_pen"), axis=0) * 1e3, label="largest into the floor")
     axes[2].set_ylabel("(mm)")
     axes[2].set_xlabel("time (s)")
     axes[2].legend(fontsize=7)
-    axes[0].set_title("Contacts: the seven Hunt-Crossley contacts, the tendon and the wall's clip", fontsize=10)
+    axes[0].set_title("Contacts: the seven Hunt-Crossley contacts, the tendon, the wall's clip and the floor",
+                      fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

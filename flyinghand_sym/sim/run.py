@@ -167,6 +167,7 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     attached_row = LOG_HOLD.start + HOLD["attached"].start
     pen_rows = np.r_[np.arange(LOG_OUT.start + OUTPUT["penetration"].start, LOG_OUT.start + OUTPUT["penetration"].stop),
                      LOG_OUT.start + OUTPUT["wall_pen"].start]
+    floor_rows = slice(LOG_OUT.start + OUTPUT["floor_pen"].start, LOG_OUT.start + OUTPUT["floor_pen"].stop)
     f_rows = slice(LOG_HOLD.start + HOLD["f"].start, LOG_HOLD.start + HOLD["f"].stop)
     th_rows = slice(LOG_X.start + STATE["theta"].start, LOG_X.start + STATE["theta"].stop)
     th_lo, th_hi = angle_domain(params.manipulator)[1:]   # the stops widened by the embedded build's margin
@@ -225,8 +226,12 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         else:
             pen = log[pen_rows].max()
             th = log[th_rows]
+            floor = log[floor_rows].max()
             if pen > mission.max_penetration:
                 bad = f"contact penetration {pen * 1e3:.2f} mm > limit {mission.max_penetration * 1e3:.2f} mm"
+            elif floor > mission.max_floor_penetration:
+                bad = (f"penetration into the floor {floor * 1e3:.2f} mm > limit "
+                       f"{mission.max_floor_penetration * 1e3:.2f} mm")
             elif th.min() < th_lo or th.max() > th_hi:
                 over = np.maximum(th_lo - th, th - th_hi)        # > 0 beyond the widened stops
                 k, j = np.unravel_index(np.argmax(over), over.shape)
