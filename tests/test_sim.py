@@ -447,6 +447,36 @@ def test_the_manipulator_setpoint_never_steps_at_the_tracking_windows_edges(resu
     assert np.all(np.diff(ws) >= -1e-15) and np.max(slope) == pytest.approx(1.875 / T, rel=1e-3)
 
 
+def test_the_tracking_blends_out_from_where_it_was_when_the_object_comes_off(mission):
+    """Detached inside the blend-out (or the window), the tracking's share falls from its value then to
+    0 over tracking.blend by minimum jerk: continuous at the detach, 0 a blend later, never above the
+    window's own share."""
+    T, off = mission.track_blend, mission.track_off
+    for t_d in (off - 1.0, off + 0.3 * T):
+        w_d = mission.tracking_weight(t_d)
+        assert mission.tracking_weight(t_d, t_d) == pytest.approx(w_d)
+        assert mission.tracking_weight(t_d + 1e-6, t_d) == pytest.approx(w_d, abs=1e-5)
+        assert mission.tracking_weight(t_d + T / 2, t_d) == pytest.approx(min(mission.tracking_weight(t_d + T / 2),
+                                                                              w_d / 2))
+        assert mission.tracking_weight(t_d + T, t_d) == 0.0
+        ts = np.linspace(t_d, t_d + T, 501)
+        assert np.all(np.diff([mission.tracking_weight(t, t_d) for t in ts]) <= 1e-15)
+
+
+def test_stiff_gains_detach_without_a_setpoint_step(params, mission):
+    """Manipulator 40 rad/s, UAV 2 rad/s: the manipulator's own retraction to home pulls the object off
+    inside the tracking's blend-out (measured 10.172 s); the setpoint stays continuous through the detach
+    (at most 1.19 mm a tick measured; it stepped 42.6 mm when the share was cut to 0 at the detach)."""
+    g = params.gains
+    p = dataclasses.replace(params, gains=dataclasses.replace(
+        g, manipulator=dataclasses.replace(g.manipulator, natural_frequency=40.0),
+        uav=dataclasses.replace(g.uav, natural_frequency=2.0)))
+    res = run.simulate(p, mission)
+    detach = _first(res, "aerial_grasp")
+    assert mission.track_off < detach < mission.track_off + mission.track_blend
+    assert np.max(np.linalg.norm(np.diff(res.hold("p_ref_m"), axis=1), axis=0)) < 2e-3
+
+
 def test_one_dock_for_the_impact_bounces(result):
     """The dock's impact bounces (the hand leaves the object for 26 to 68 ms three times) are one
     transition into the dock and a count of bounces in the summary."""

@@ -88,17 +88,20 @@ class Mission:
         """
         return self.track_on <= t < self.track_off
 
-    def tracking_weight(self, t: float) -> float:
+    def tracking_weight(self, t: float, detached_at: float | None = None) -> float:
         """The share w of the object tracking in the manipulator's setpoint, p* = w target + (1 - w) home.
 
         0 before enable_at, rising to 1 over ``track_blend`` by a minimum-jerk blend (10 s^3 - 15 s^4 +
         6 s^5: continuous with its first two derivatives), 1 until disable_at, and back to 0 over the
-        same blend: the setpoint never steps at the window's edges.
+        same blend: the setpoint never steps at the window's edges. Once the object is off the wall
+        (``detached_at``) there is nothing to track: w blends from its value then to 0 over the same time.
 
         Parameters
         ----------
         t : float
             Time (s).
+        detached_at : float, optional
+            When the object came off the wall (s).
 
         Returns
         -------
@@ -111,9 +114,16 @@ class Mission:
             x = min(max(x, 0.0), 1.0)
             return x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
 
+        def window(s):
+            if T <= 0:
+                return 1.0 if self.tracking(s) else 0.0
+            return mj((s - self.track_on) / T) * (1.0 - mj((s - self.track_off) / T))
+
+        if detached_at is None or t < detached_at:
+            return window(t)
         if T <= 0:
-            return 1.0 if self.tracking(t) else 0.0
-        return mj((t - self.track_on) / T) * (1.0 - mj((t - self.track_off) / T))
+            return 0.0
+        return min(window(t), window(detached_at) * (1.0 - mj((t - detached_at) / T)))
 
 
 def _num(key: str, v, kind: str = "nonneg", unit: str = "s") -> float:

@@ -159,7 +159,7 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     total = mission.duration if duration is None else duration
     frames = int(round(total / (tick * n)))
     logs, states, ts = [], [], []
-    close_at, events, diverged = None, [], ""
+    close_at, detached_at, events, diverged = None, None, [], ""
     pinned_since = None
     release_pull = None
     f_n_rows = slice(LOG_OUT.start + OUTPUT["f_n"].start, LOG_OUT.start + OUTPUT["f_n"].stop)
@@ -186,9 +186,11 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         cmd[CMD["yaw"]] = mission.yaw
         cmd[CMD["state"]] = state
         cmd[CMD["m_stack_ff"]] = stack_mass(params, state) if controllers else 0.0
-        if state != AERIAL_GRASP:   # the blend sampled at the frame's ends, interpolated inside it
-            w0, w1 = mission.tracking_weight(t), mission.tracking_weight(t + n * tick)
-            cmd[CMD["track"]], cmd[CMD["dtrack"]] = w0, (w1 - w0) / (n * tick)
+        if state == AERIAL_GRASP and detached_at is None:
+            detached_at = t
+        # the blend sampled at the frame's ends, interpolated inside it
+        w0, w1 = mission.tracking_weight(t, detached_at), mission.tracking_weight(t + n * tick, detached_at)
+        cmd[CMD["track"]], cmd[CMD["dtrack"]] = w0, (w1 - w0) / (n * tick)
         ramp = min(1.0, (t - close_at) / mission.close_time) if closing else 0.0
         cmd[CMD["s_ref"]] = ramp * grasp["s"]
         cmd[CMD["T_ff"]] = ramp * gp.closing_tension + (T_hold if closing and state == AERIAL_GRASP else 0.0)
