@@ -6,7 +6,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -19,7 +19,8 @@
 # Runs the paper's mission (approach, dock, grasp, pull the object off the wall, fly away) with the
 # gains of `chosen_gains.toml` (written by notebooks 01-03; the defaults when it is missing) and shows
 # the UAV's tracking in F_i (the paper's Fig. 3), the end effector's in F_m (Fig. 4), the loops' storage
-# functions against the energy supplied at their ports, and the contacts.
+# functions against the energy supplied at their ports (and the contacts' friction, which only
+# dissipates), and the contacts.
 
 # %%
 from pathlib import Path
@@ -46,6 +47,8 @@ display(Markdown(
     f"| object detached | {ev['aerial_grasp']['simulated_s']:.2f} s | 11 s |\n"
     f"| object dropped | {s['object_dropped']['dropped']} | no |\n"
     f"| slip in the hand (largest) | {s['slip_in_hand']['max_mm']:.2f} mm | |\n"
+    f"| friction dissipated | {s['passivity_along_trajectory']['fric']['dissipated_J'] * 1e3:.2f} mJ | |\n"
+    f"| fastest mode (friction's) | {s['fastest_mode_rad_s']:.0f} ({s['friction_fastest_mode_rad_s']:.0f}) rad/s | |\n"
     f"| mission goal reached | {s['goal']['reached']} | |\n"
     f"| wall time | {s['wall_s']:.2f} s ({s['real_time_factor']:.1f}x real time) | |"))
 for e in res.events:
