@@ -44,10 +44,11 @@ def test_friction_dissipates_and_its_spring_never_exceeds_mu_fn(params, rng):
     zss = c.friction * fn / c.bristle_stiffness
     z = rng.normal(0, 1, (2, n)) * zss * rng.uniform(0, 2.5, n)  # inside, in the transition and beyond z_ss
     v = rng.normal(0, 1, (2, n)) * 10 ** rng.uniform(-6, 0, n)
-    f, dz = (np.asarray(a) for a in F.map(n)(d, np.zeros(n), v, z))
+    f, dz, power = (np.asarray(a) for a in F.map(n)(d, np.zeros(n), v, z))
     f = f.reshape(3, -1)
     dz = dz.reshape(2, -1)
     np.testing.assert_allclose(f[2], fn, rtol=1e-12)
+    np.testing.assert_allclose(power.ravel(), np.sum(f[:2] * v, axis=0), rtol=1e-12, atol=1e-300)
     D = np.sum(f[:2] * v, axis=0) - c.bristle_stiffness * np.sum(z * dz, axis=0)
     assert np.all(D >= -1e-12 * (np.abs(np.sum(f[:2] * v, axis=0)) + 1e-12)), np.min(D)
     # at rest (v_t = 0, no flow, z'_el = 0) the force is the bristle's elastic part
@@ -145,7 +146,7 @@ def _block_on_contact(params, fn, load, t_end, n_out):
     F = to_casadi(cm.contact_force(c))
     m = 0.05
     x = ca.SX.sym("x", 7)  # position 2, velocity 2, z 2, time
-    fc, dz = F(_loaded(c, fn), 0.0, -x[2:4], x[4:6])  # the phalanx slides over the object at -v
+    fc, dz, _ = F(_loaded(c, fn), 0.0, -x[2:4], x[4:6])  # the phalanx slides over the object at -v
     ode = ca.vertcat(x[2:4], (load(x[6]) + fc[:2]) / m, dz, 1)
     grid = np.linspace(0, t_end, n_out + 1)
     integ = ca.integrator("block", "cvodes", {"x": x, "ode": ode}, 0.0, grid[1:],

@@ -68,13 +68,13 @@ def test_gripper_dynamics_rest_at_the_closed_grasp(params):
     g = params.gripper
     exc = np.mean([g.proximal_pulley * q[2 * k] + g.distal_pulley * q[2 * k + 1] for k in range(3)])
     out = evaluate(gripper_dynamics(params), s=exc + T / g.tendon_stiffness, ds=0.0, q=q, dq=np.zeros(6),
-                   tau_m=g.motor_pulley * T, c_o=c, dc_o=np.zeros(3), w_o=np.zeros(3))
+                   tau_m=g.motor_pulley * T, c_o=c, dc_o=np.zeros(3), w_o=np.zeros(3), z=np.zeros(21))
     assert out["tension"][0] == pytest.approx(T)
     assert abs(out["dds"][0]) < 1e-9
     assert np.max(np.abs(out["ddq"])) < 1e-6 * g.proximal_pulley * T / 3 / g.phalanx_inertia
     # a slack tendon never pushes
     out = evaluate(gripper_dynamics(params), s=exc - 0.01, ds=0.0, q=q, dq=np.zeros(6), tau_m=0.0, c_o=[0, 0, 1.0],
-                   dc_o=np.zeros(3), w_o=np.zeros(3))
+                   dc_o=np.zeros(3), w_o=np.zeros(3), z=np.zeros(21))
     assert out["tension"][0] == 0.0
 
 
@@ -102,7 +102,7 @@ def test_the_palm_is_a_disc_not_a_plane(params):
     from flyinghand_sym.numeric.bridge import evaluate
 
     R, rb = params.object.radius, params.gripper.finger_base_radius
-    open_hand = dict(s=0.0, ds=0.0, q=np.zeros(6), dq=np.zeros(6), tau_m=0.0, w_o=np.zeros(3))
+    open_hand = dict(s=0.0, ds=0.0, q=np.zeros(6), dq=np.zeros(6), tau_m=0.0, w_o=np.zeros(3), z=np.zeros(21))
 
     def palm(c, dc=(0.0, 0.0, 0.0)):
         return evaluate(gripper_dynamics(params), c_o=c, dc_o=list(dc), **open_hand)["penetration"][6]

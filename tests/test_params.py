@@ -63,7 +63,7 @@ def test_partial_override_and_plain_values(tmp_path):
     ("[verify]\npayload_steps = 1.5\n", "verify.payload_steps = 1.5: must be an integer (-)"),
     ("[verify]\npayload_steps = 100000\n", "verify.payload_steps = 100000: must be an integer in [2, 1001] (-)"),
     ("[verify]\nworkspace_samples = 1000000\n", "verify.workspace_samples = 1000000: must be an integer in [4, 20000]"),
-    ("base = \"none\"\n[environment]\ngravity = 9.81\n", "quadrotor: missing key (table)"),
+    ("base = \"none\"\n[environment]\ngravity = 9.81\nfloor_height = 0.0\n", "quadrotor: missing key (table)"),
     ("[quadrotor]\ninertia = [0.03, 0.0, 0.05]\n",
      "quadrotor.inertia = [0.03, 0.0, 0.05]: every entry must be > 0 (kg*m^2)"),
     ("[quadrotor]\nmax_rotor_thrust = 0.2\n", "quadrotor.min_rotor_thrust = 0.3: must be < quadrotor.max_rotor_thrust"),
