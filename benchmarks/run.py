@@ -344,7 +344,7 @@ def sim_section(results: dict) -> str:
             f"{c['wall_s']:.2f} | "
             f"{c['real_time_factor']:.1f}x |"]
     if rk4:
-        rows.append(f"| compiled, explicit RK4 at the step the friction needs ({rk4['steps_per_tick']} steps per tick) "
+        rows.append(f"| compiled, explicit RK4 at the step the plant needs ({rk4['steps_per_tick']} steps per tick) "
                     "| "
                     f"{rk4['wall_s']:.2f} | {rk4['real_time_factor']:.1f}x "
                     f"({c['real_time_factor'] / rk4['real_time_factor']:.1f}x slower) |")
@@ -360,6 +360,11 @@ def sim_section(results: dict) -> str:
                  f"position over the whole mission; events (s): {', '.join(f'{t:.3f}' for t in c.get('events_s', []))} "
                  f"against RK4's {', '.join(f'{t:.3f}' for t in rk4['events_s'])}.")
     goal = "met" if c["real_time_factor"] >= 100 else "not met"
+    before = sim.get("before")
+    if before:
+        rows.insert(1, f"| the same, at commit {before['commit']} (warm, best of {len(before['wall_s'])}, same run) | "
+                       f"{min(before['wall_s']):.2f} | {before['real_time_factor']:.1f}x "
+                       f"({c['real_time_factor'] / before['real_time_factor']:.2f}x of it) |")
     when = (f"This section was measured on {results['sim_measured']['date']} ({results['sim_measured']['cpu']}).\n\n"
             if "sim_measured" in results else "")
     return when + f"""The compiled frame function (the coupled plant and the four sampled controllers, CasADi C compiled with
@@ -376,8 +381,16 @@ whole-mission time is projected from them by the {sim['contact_time_s']:.1f} s t
 """ + "\n".join(rows) + f"""
 
 The compiled simulation is **{sim['ratio']:.0f}x** faster than the baseline. The issue's goal of 100x
-faster than real time is **{goal}** ({c['real_time_factor']:.1f}x).
+faster than real time is **{goal}** ({c['real_time_factor']:.1f}x).{_friction_note(sim)}
 """
+
+
+def _friction_note(sim: dict) -> str:
+    if "friction_fastest_mode_rad_s" not in sim:
+        return ""
+    return (f" At the closed grasp the plant's fastest mode is {sim['fastest_mode_rad_s']:,.0f} rad/s and the "
+            f"friction states' fastest {sim['friction_fastest_mode_rad_s']:,.0f} rad/s (`summary.json`); the object "
+            f"slipped {sim['slip_in_hand_max_mm']:.3f} mm in the hand.")
 
 
 def main() -> None:
@@ -630,7 +643,26 @@ def fuzz_section() -> str:
         json.loads(f.read_text()))
 
 
+def sim_only(against: str | None) -> None:
+    """Re-measure the mission simulation's section only (``--sim [--against REF]``), keeping the other
+    sections' results, and re-render BENCHMARKS.md."""
+    from sim_baseline import sim_bench
+
+    f = ROOT / "benchmarks" / "results.json"
+    results = json.loads(f.read_text())
+    print("mission simulation against solve_ivp + sympy.lambdify"
+          + (f" and the warm runs at {against}" if against else "") + " ...", flush=True)
+    results["sim"] = sim_bench(load_params(), against)
+    results["sim_measured"] = machine()
+    f.write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
+    (ROOT / "BENCHMARKS.md").write_text(render(results))
+
+
 if __name__ == "__main__":
+    if "--sim" in sys.argv:
+        i = sys.argv.index("--against") if "--against" in sys.argv else None
+        sim_only(sys.argv[i + 1] if i is not None else None)
+        sys.exit(0)
     if "--render" in sys.argv:  # BENCHMARKS.md again from benchmarks/results.json, nothing measured
         (ROOT / "BENCHMARKS.md").write_text(render(json.loads((ROOT / "benchmarks" / "results.json").read_text())))
         sys.exit(0)

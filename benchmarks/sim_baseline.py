@@ -6,13 +6,20 @@ run's controllers applied (its zero-order-hold log): the same plant, the same in
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import sympy as sp
 from scipy.integrate import solve_ivp
 
 from flyinghand_sym.sim import run
+from flyinghand_sym.sim.integrators import rk4_steps
 from flyinghand_sym.sim.plant import N_PARAM, PARAM, assemble, subsystem_models
 from flyinghand_sym.testing.numpy_ops import NumpyOps
 
@@ -65,7 +72,52 @@ def baseline_run(params, res, start: float, horizon: float) -> dict:
             "object_position_difference_m": float(np.linalg.norm(x[run.STATE["p_o_i"]] - ref[run.STATE["p_o_i"]]))}
 
 
-def sim_bench(params) -> dict:
+WARM_RUNS = 5
+_WARM = """
+import json, sys
+from flyinghand_sym.params import load_params
+from flyinghand_sym.sim.mission import load_mission
+from flyinghand_sym.sim import run
+from flyinghand_sym.sim.integrators import rk4_steps
+p, m = load_params(), load_mission()
+run.simulate(p, m)
+print(json.dumps({"duration": m.duration, "walls": [run.simulate(p, m).wall_time_s for _ in range(int(sys.argv[1]))]}))
+"""
+
+
+def warm_at(ref: str) -> dict:
+    """The default mission's warm wall times (best of WARM_RUNS) at git ``ref`` of this repository: a
+    temporary worktree of it (removed after, with only what it made), run in a fresh process with that
+    tree first on the path.
+
+    Parameters
+    ----------
+    ref : str
+        A commit or branch.
+
+    Returns
+    -------
+    dict
+        The commit, its wall times (s) and best real-time factor.
+    """
+    root = Path(__file__).resolve().parents[1]
+    sha = subprocess.run(["git", "-C", str(root), "rev-parse", ref], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "-C", str(root), "worktree", "add", "--detach", str(tree), sha], check=True,
+                       capture_output=True)
+        try:
+            env = dict(os.environ, PYTHONPATH=str(tree))
+            out = subprocess.run([sys.executable, "-c", _WARM, str(WARM_RUNS)], capture_output=True, text=True,
+                                 env=env, cwd=tmp, check=True).stdout
+        finally:
+            subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(tree)], capture_output=True)
+    got = json.loads(out.strip().splitlines()[-1])
+    return {"commit": sha[:7], "wall_s": got["walls"], "real_time_factor": got["duration"] / min(got["walls"])}
+
+
+def sim_bench(params, against: str | None = None) -> dict:
     """The compiled default mission (cold: build and compile; warm: the run) against the baseline on a
     free-flight window and a grasp window of the same run; the baseline's whole-mission time is
     projected from the two windows by the time the mission spends in contact."""
@@ -75,9 +127,10 @@ def sim_bench(params) -> dict:
     t0 = time.perf_counter()
     res = run.simulate(params, mission)
     cold = time.perf_counter() - t0
-    warm = [run.simulate(params, mission).wall_time_s for _ in range(5)]  # best of 5: the machine is shared
+    warm = [run.simulate(params, mission).wall_time_s for _ in range(WARM_RUNS)]  # best of 5: the machine is shared
+    before = warm_at(against) if against else None
     # the previous integrator, same run: explicit RK4 at the step the grasp's friction needs
-    n_rk4 = run.rk4_steps(params, mission, res.timing.tick)
+    n_rk4 = rk4_steps(params, mission, res.timing.tick)
     rk4 = run.simulate(params, mission, integrator=("rk4", n_rk4))
     rk4 = {"wall_s": rk4.wall_time_s, "steps_per_tick": n_rk4, "real_time_factor": rk4.real_time_factor,
            "object_position_difference_m": float(np.max(np.abs(rk4.x("p_o_i") - res.x("p_o_i")))),
@@ -95,4 +148,14 @@ def sim_bench(params) -> dict:
             "baseline_free_flight": free, "baseline_grasp": grasp, "contact_time_s": in_contact,
             "baseline_projected_wall_s": projected,
             "baseline_projected_real_time_factor": mission.duration / projected,
-            "ratio": projected / compiled_s}
+            "ratio": projected / compiled_s,
+            **({"before": before} if before else {}),
+            "friction_fastest_mode_rad_s": res.timing.friction_mode, "fastest_mode_rad_s": res.timing.fastest_mode,
+            "slip_in_hand_max_mm": _slip(res)}
+
+
+def _slip(res) -> float:
+    from flyinghand_sym.sim.output import outcome
+
+    s = outcome(res)["slip_in_hand"]
+    return s["max_mm"] if s else float("nan")
