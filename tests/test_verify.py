@@ -284,6 +284,9 @@ def test_gripper_verification_and_the_grasp_lps(params):
     assert r["verdict"] == "pass", r["reasons"]
     assert r["ofp_index"] == pytest.approx(r["damping"], rel=1e-6)
     assert r["grasp"]["G_rank"] == 6 and r["grasp"]["force_closure"]
+    # the contacts' friction element is checked to dissipate (20,000 sampled states)
+    assert r["friction"]["dissipative"] and r["friction"]["states"] == 20000
+    assert r["friction"]["min_dissipation_W"] >= -1e-12
     # the pull LP on an antipodal pinch along x with normal forces N: it holds 2 mu' N along z, mu' the
     # inscribed pyramid's friction
     from flyinghand_sym.models.contact import grasp_matrix
@@ -347,7 +350,7 @@ def test_verdicts_are_typed_and_serialise_to_the_documented_keys(params):
                  "ofp_index", "ofp_expected", "ofp_note", "ofp_margin", "ifp_index", "ifp_note", "ifp_tolerance",
                  "passive", "zero_state_observable", "observability_rank", "n_states", "poles", "natural_frequency",
                  "damping_ratio", "bandwidth_rad_s", "discrete", "lemma_6_7", "verdict", "reasons"}
-    assert set(d) == loop_keys | {"separation", "states", "weight_feedforward", "grasp"}
+    assert set(d) == loop_keys | {"separation", "states", "weight_feedforward", "grasp", "friction"}
     assert set(d["discrete"]) == {"sample_time_s", "loop_rate_hz", "delay_samples", "hold", "poles", "spectral_radius",
                                   "max_stable_sample_time_s", "sample_time_margin", "sweep"}
     assert d["verdict"] == r.verdict == "pass" and d["reasons"] == []

@@ -176,6 +176,11 @@ def criteria(name: str, res: dict) -> list:
         rows.append(("largest pull the grasp holds", f"{g['max_pull_N']:.3g} N",
                      f">= release force {g['release_force_N']:g} N",
                      g["max_pull_N"] >= g["release_force_N"]))
+        fr = res.get("friction")
+        if fr:
+            rows.append(("contact friction dissipates: f_t . v_t - d/dt(sigma_0 |z|^2 / 2)",
+                         f"least {fr['min_dissipation_W']:.3g} W over {fr['states']:,} states", ">= 0",
+                         fr["dissipative"]))
     return rows
 
 

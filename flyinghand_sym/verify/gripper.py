@@ -23,6 +23,7 @@ from ..models.environment import NAMES
 from ..numeric.grasp import default_grasp, weight_feedforward  # noqa: F401  (re-exported)
 from ..params import Params
 from .loop import analyse_loop, lemma_6_7, separation, storage_proof
+from .passivity import friction_dissipation
 from .results import GripperVerdict
 
 CONE_EDGES = 8
@@ -158,7 +159,11 @@ def verify_gripper(params: Params, progress=None) -> GripperVerdict:
     ff = weight_feedforward(params, grasp)
     sep = separation(params, "gripper", gains.natural_frequency, gains.damping_ratio, "manipulator",
                      params.gains.manipulator.natural_frequency, "gripper_over_manipulator")
+    say("gripper: the contacts' friction dissipates (sampled states of fh_contact_force)")
+    fric = friction_dissipation(params.contact)
     reasons = list(loop["reasons"])
+    if not fric["dissipative"]:
+        reasons.append(f"the contacts' friction gives energy ({fric['min_dissipation_W']:.3g} W at a sampled state)")
     if not sep["ok"]:
         reasons.append(f"gripper loop only {sep['ratio']:.3g}x faster than the manipulator loop "
                        f"(< {sep['required']:g}x, {sep['parameter']})")
@@ -188,4 +193,5 @@ def verify_gripper(params: Params, progress=None) -> GripperVerdict:
                "G_condition": float(s[0] / s[-1]) if len(s) and s[-1] > 0 else float("inf"),
                "force_closure": fc["force_closure"], "internal_force_margin": fc["internal_force_margin"],
                "max_pull_N": pull, "release_force_N": params.object.release_force,
-               "friction": params.contact.friction})
+               "friction": params.contact.friction},
+        friction=fric)

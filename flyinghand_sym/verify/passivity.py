@@ -138,3 +138,46 @@ def loop_reasons(proof: StorageProof, idx: PassivityIndices, observable: bool) -
     if not observable:
         reasons.append("not zero-state observable")
     return reasons
+
+
+def friction_dissipation(c, n: int = 20000, seed: int = 0) -> dict:
+    """The contact friction's dissipation D = f_t . v_t - d/dt(sigma_0 |z|^2 / 2) (W) of the generated
+    ``fh_contact_force`` over ``n`` sampled states: normal forces 1 mN to 10 N, bristle deflections from
+    zero to 2.5 times the sliding deflection mu f_n / sigma_0 (stuck, breaking away, beyond it), sliding
+    speeds 1 um/s to 1 m/s in any direction (a fixed seed: the same states every run). The element is
+    passive when D >= 0 at every one.
+
+    Parameters
+    ----------
+    c : ContactParams
+        The contact law's parameters.
+    n : int, default 20000
+        States sampled.
+    seed : int, default 0
+        The sampling's seed.
+
+    Returns
+    -------
+    dict
+        states, min_dissipation_W (the least D, relative to |f_t . v_t| where that is larger than 1e-12 W),
+        dissipative (bool).
+
+    References
+    ----------
+    Dupont et al. (2002); paper Sec. II-F.
+    """
+    from ..models.contact import contact_force
+    from ..numeric.bridge import to_casadi
+
+    rng = np.random.default_rng(seed)
+    F = to_casadi(contact_force(c))
+    fn = 10 ** rng.uniform(-3, 1, n)
+    d = (fn / c.stiffness) ** (1 / c.exponent)
+    zss = c.friction * fn / c.bristle_stiffness if c.bristle_stiffness > 0 else np.zeros(n)
+    z = rng.normal(0, 1, (2, n)) * zss * rng.uniform(0, 2.5, n)
+    v = rng.normal(0, 1, (2, n)) * 10 ** rng.uniform(-6, 0, n)
+    f, dz, power = (np.asarray(a) for a in F.map(n)(d, np.zeros(n), v, z))
+    D = power.ravel() - c.bristle_stiffness * np.sum(z * dz.reshape(2, -1), axis=0)
+    tol = 1e-12 * np.maximum(np.abs(power.ravel()), 1e-12)
+    worst = int(np.argmin(D + tol))
+    return {"states": n, "min_dissipation_W": float(D[worst]), "dissipative": bool(np.all(D >= -tol))}

@@ -243,12 +243,15 @@ class GripperVerdict(LoopVerdict):
     grasp : dict
         The default grasp: joint angles (rad), normal forces (N), G's rank and condition, force closure,
         the largest pull it holds (N).
+    friction : dict
+        The contacts' friction element over sampled states: the least dissipation (W), dissipative.
     """
 
     separation: dict = field(default_factory=dict)
     states: dict = field(default_factory=dict)
     weight_feedforward: dict = field(default_factory=dict)
     grasp: dict = field(default_factory=dict)
+    friction: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
