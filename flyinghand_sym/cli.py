@@ -7,6 +7,8 @@ Commands (each takes --params FILE, a full or partial TOML over the defaults):
   report --out DIR        the passivity check report: report.html (self-contained), report.md + PNGs
   arduino --json FILE     build the Arduino library and example, run them in simavr -> figures
   simulate --out DIR      the mission (--mission FILE): time series, events, Fig. 3/4 style plots
+  link --port PORT        stream the mission's setpoints to the board, its telemetry to CSV (--dry-run FILE:
+                          the frames to a file)
   all                     derive, generate, arduino, verify (+ the report), simulate with the default outputs
 Errors are one line on stderr and a non-zero exit (2: bad input, 3: toolchain, 1: check failed,
 4: the mission diverged, 5: the mission did not reach its goal; in both what was computed is written).
@@ -221,6 +223,69 @@ def cmd_arduino(args) -> None:
          f"sketch {figs['sketch']['flash_bytes']} B flash / {figs['sketch']['sram_bytes']} B SRAM; wrote {args.json}")
 
 
+def cmd_link(args) -> None:
+    """``flyinghand link``: stream a mission's manipulator and gripper setpoints and base motion over the
+    link (``--port``) at the ground station's rate, the board's telemetry to ``--telemetry`` (CSV) with a
+    live status line; ``--dry-run FILE`` writes the frames to FILE instead.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (``build_parser``).
+    """
+    import csv
+    import io
+
+    from .fileio import write_atomic
+    from .link.codec import encode
+    from .link.messages import markdown_table
+    from .sim.mission import load_mission
+    from .sim.run import simulate
+    from .sim.stream import ground_station_messages
+
+    if args.table:
+        sys.stdout.write(markdown_table())
+        return
+    if not args.port and not args.dry_run:
+        raise OutputError("link: give --port PORT to stream, or --dry-run FILE to write the frames")
+    p = _params(args)
+    m = load_mission(args.mission)
+    _say(f"link: simulating {m.source} ({m.duration:g} s) for its setpoints")
+    msgs = ground_station_messages(simulate(p, m), p, args.rate)
+    if args.dry_run:
+        frames = b"".join(encode(name, (i + 1) & 0xFFFF, int(round(t * 1e6)), **v)
+                          for i, (t, name, v) in enumerate(msgs))
+        write_atomic(Path(args.dry_run), frames)
+        _say(f"link --dry-run: {len(msgs)} frames ({len(frames):,} bytes) over {msgs[-1][0]:g} s; "
+             f"wrote {args.dry_run}")
+        return
+    from .link.port import TELEMETRY_COLUMNS, Link, stream
+
+    try:
+        link = Link(args.port, args.baud)
+    except Exception as e:  # serial.SerialException and OSError: the port cannot be opened
+        raise OutputError(f"--port {args.port}: cannot open it ({e})") from None
+
+    def status(t, total, sent, telemetry, rejected):
+        sys.stderr.write(f"\r  link {t:6.2f} / {total:.2f} s  sent {sent}  telemetry {telemetry}  "
+                         f"rejected {rejected}   ")
+        sys.stderr.flush()
+
+    try:
+        rows = stream(link, msgs, None if args.quiet else status)
+    finally:
+        link.close()
+    if not args.quiet:
+        sys.stderr.write("\n")
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(TELEMETRY_COLUMNS)
+    w.writerows(rows)
+    write_atomic(Path(args.telemetry), buf.getvalue())
+    _say(f"link: {len(msgs)} frames sent, {len(rows)} telemetry frames received "
+         f"({sum(link.decoder.rejected.values())} rejected); wrote {args.telemetry}")
+
+
 def cmd_simulate(args) -> None:
     """``flyinghand simulate``: fly the mission, write the time series, events, summary and plots; a diverged
     run exits 4 with what was computed kept.
@@ -324,6 +389,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mission", metavar="FILE", help="TOML overriding data/mission.toml (full or partial)")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p = add("link", cmd_link, "stream a mission's setpoints to the board over the serial link; telemetry to CSV")
+    p.add_argument("--mission", metavar="FILE", help="TOML overriding data/mission.toml (full or partial)")
+    p.add_argument("--port", help="serial port (/dev/ttyUSB0, a pty, or a pyserial URL such as socket://host:port)")
+    p.add_argument("--baud", type=int, default=115200)
+    p.add_argument("--rate", type=float, default=None, help="Hz (default: quadrotor.control_rate)")
+    p.add_argument("--telemetry", default="link_telemetry.csv", metavar="FILE", help="the board's telemetry (CSV)")
+    p.add_argument("--dry-run", metavar="FILE", help="write the frames to FILE instead of a port")
+    p.add_argument("--table", action="store_true", help="print the messages' table (Markdown) and exit")
+    p.add_argument("--quiet", action="store_true", help="no status line")
     p = add("all", cmd_all, "derive, generate, arduino and verify on the given parameters")
     p.add_argument("--reports", default="reports")
     p.add_argument("--strict", action="store_true")
@@ -331,7 +405,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # the output arguments of the commands: what each must be
-_OUTPUTS = {"out": "folder", "report": "folder", "build_dir": "folder", "reports": "folder", "json": "file"}
+_OUTPUTS = {"out": "folder", "report": "folder", "build_dir": "folder", "reports": "folder", "json": "file",
+            "telemetry": "file", "dry_run": "file"}
 
 
 def _check_output(path: Path, kind: str, flag: str) -> None:

@@ -11,6 +11,7 @@ from ..control.impedance import loop_gains
 from ..frames import hover_gravity_m
 from ..params import Params
 from .c_export import library_files, stamp
+from .link_c import link_files
 
 LIB = "FlyingHand"
 
@@ -297,6 +298,8 @@ def arduino_files(params: Params, approx_trig: bool = True, fast_float: bool | N
     """
     out = {"library.properties": library_properties(params)}
     for name, text in library_files("arduino", params, approx_trig, fast_float).items():
+        out["src/" + name] = text
+    for name, text in link_files().items():
         out["src/" + name] = text
     out["examples/ManipulatorImpedance/ManipulatorImpedance.ino"] = example_sketch(params)
     out["examples/GripperImpedance/GripperImpedance.ino"] = gripper_sketch(params)

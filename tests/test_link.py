@@ -1,0 +1,304 @@
+"""The link's frames, on both sides: the Python codec (the ``cobs`` and ``crc`` packages) and the C the
+Arduino library is generated with (``codegen.link_c``, compiled here with the host compiler, -Wall
+-Wextra -Werror), against each other: every message round-trips, COBS and the CRC agree, and thousands of
+corrupted frames are all rejected, for the same reason on both sides, with every valid frame around them
+accepted."""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import struct
+import subprocess
+
+import numpy as np
+import pytest
+
+from flyinghand_sym.link import codec
+from flyinghand_sym.link.messages import BY_NAME, HEADER, MAX_FRAME, MESSAGES, Reject
+
+
+@pytest.fixture(scope="module")
+def clink(tmp_path_factory):
+    """The generated fh_link.c as a host shared library."""
+    from flyinghand_sym.codegen.link_c import link_files
+
+    d = tmp_path_factory.mktemp("link")
+    for name, text in link_files().items():
+        (d / name).write_text(text)
+    so = d / "libfhlink.so"
+    r = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-fPIC", "-shared",
+                        "-o", str(so), str(d / "fh_link.c")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    lib = ctypes.CDLL(str(so))
+    lib.fh_link_crc16.restype = ctypes.c_uint16
+    lib.fh_link_crc16.argtypes = [ctypes.c_char_p, ctypes.c_size_t]
+    lib.fh_link_cobs_encode.restype = ctypes.c_size_t
+    lib.fh_link_cobs_encode.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p]
+    lib.fh_link_decode.restype = ctypes.c_int
+    lib.fh_link_decode.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_void_p, ctypes.c_void_p]
+    lib.fh_link_encode.restype = ctypes.c_size_t
+    lib.fh_link_encode.argtypes = [ctypes.c_uint8, ctypes.c_uint16, ctypes.c_uint32, ctypes.c_void_p, ctypes.c_char_p]
+    lib.fh_link_push.restype = ctypes.c_int
+    lib.fh_link_push.argtypes = [ctypes.c_void_p, ctypes.c_uint8]
+    return lib
+
+
+def _c_decode(lib, frame: bytes):
+    """(reason, re-encoded frame or None) from the C decoder and encoder."""
+    hdr, msg, out = ctypes.create_string_buffer(64), ctypes.create_string_buffer(512), ctypes.create_string_buffer(512)
+    body = frame[:-1] if frame.endswith(b"\x00") else frame
+    r = lib.fh_link_decode(body, len(body), hdr, msg)
+    if r != 0:
+        return r, None
+    mid, seq, t_us = hdr.raw[1], struct.unpack_from("<H", hdr.raw, 2)[0], struct.unpack_from("<I", hdr.raw, 4)[0]
+    n = lib.fh_link_encode(mid, seq, t_us, msg, out)
+    return 0, out.raw[:n]
+
+
+def _random_values(m, rng):
+    vals = {}
+    for f in m.fields:
+        if f.type == "f32":
+            lo = max(f.lo, -1e6) if math.isfinite(f.lo) else -1e6
+            hi = min(f.hi, 1e6) if math.isfinite(f.hi) else 1e6
+            v = rng.uniform(lo, hi, f.count)
+        else:
+            top = {"u8": 255, "u16": 65535, "u32": 2 ** 32 - 1}[f.type]
+            lo = max(f.lo, 0) if math.isfinite(f.lo) else 0
+            hi = min(f.hi, top) if math.isfinite(f.hi) else top
+            v = rng.integers(lo, hi + 1, f.count)
+        vals[f.name] = [float(x) if f.type == "f32" else int(x) for x in v] if f.count > 1 else (
+            float(v[0]) if f.type == "f32" else int(v[0]))
+    return vals
+
+
+def test_the_crc_is_mcrf4xx_and_both_sides_agree(clink, rng):
+    assert codec.crc16(b"123456789") == 0x6F91           # CRC-16/MCRF4XX's check value
+    assert clink.fh_link_crc16(b"123456789", 9) == 0x6F91
+    for n in (0, 1, 7, 90, 254):
+        data = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
+        assert clink.fh_link_crc16(data, n) == codec.crc16(data)
+
+
+def test_cobs_of_the_c_side_is_the_cobs_packages(clink, rng):
+    from cobs import cobs
+
+    for n in (1, 2, 10, 90, 253, 254):
+        for zeros in (0.0, 0.3, 1.0):
+            data = bytes(0 if rng.random() < zeros else int(b) for b in rng.integers(1, 256, n))
+            out = ctypes.create_string_buffer(n + 2)
+            k = clink.fh_link_cobs_encode(data, n, out)
+            assert out.raw[:k] == cobs.encode(data), (n, zeros)
+
+
+@pytest.mark.parametrize("name", [m.name for m in MESSAGES])
+def test_every_message_round_trips_between_python_and_c(clink, rng, name):
+    """Python encode -> Python decode gives the values (as float32); Python encode -> C decode -> C
+    encode gives the same bytes, for random values across each field's range."""
+    m = BY_NAME[name]
+    for _ in range(50):
+        vals = _random_values(m, rng)
+        frame = codec.encode(name, seq=int(rng.integers(0, 65536)), t_us=int(rng.integers(0, 2 ** 32)), **vals)
+        assert len(frame) <= MAX_FRAME and frame.count(0) == 1 and frame[-1] == 0
+        got = codec.decode(frame[:-1])
+        assert got.message is m
+        for f in m.fields:
+            want = np.asarray(vals[f.name], dtype=np.float32 if f.type == "f32" else np.int64)
+            assert np.array_equal(np.asarray(got.values[f.name]), want), f.name
+        r, again = _c_decode(clink, frame)
+        assert r == 0 and again == frame
+
+
+def test_ranges_just_inside_are_accepted_and_just_outside_rejected_on_both_sides(clink):
+    base = {"p_ref": [0.0, 0.0, 0.15], "s_ref": 0.01, "state": 1}
+    f = BY_NAME["setpoint"].fields[0]
+    inside = float(np.nextafter(np.float32(f.hi), np.float32(0)))
+    for v, ok in ((f.hi, True), (inside, True), (float(np.nextafter(np.float32(f.hi), np.float32(2))), False),
+                  (math.nan, False), (math.inf, False)):
+        vals = dict(base, p_ref=[v, 0.0, 0.15])
+        if ok:
+            frame = codec.encode("setpoint", 1, 0, **vals)
+            assert _c_decode(clink, frame)[0] == 0
+        else:
+            with pytest.raises(codec.LinkError) as e:
+                codec.encode("setpoint", 1, 0, **vals)
+            assert e.value.reason == Reject.RANGE
+            # the same frame built by hand reaches the C decoder: rejected for its range
+            raw = HEADER.pack(1, 1, 1, 0) + struct.pack("<3ffB", v, 0.0, 0.15, 0.01, 1)
+            from cobs import cobs
+            frame = cobs.encode(raw + codec.crc16(raw).to_bytes(2, "little"))
+            assert _c_decode(clink, frame)[0] == Reject.RANGE
+            with pytest.raises(codec.LinkError) as e:
+                codec.decode(frame)
+            assert e.value.reason == Reject.RANGE
+    with pytest.raises(codec.LinkError):
+        codec.encode("setpoint", 1, 0, **dict(base, state=3))
+
+
+def _corrupt(frame: bytes, rng, kind: str) -> bytes:
+    body = bytearray(frame[:-1])
+    if kind == "flip":   # 1 to 3 distinct bits
+        for bit in rng.choice(8 * len(body), int(rng.integers(1, 4)), replace=False):
+            body[bit // 8] ^= 1 << (bit % 8)
+    elif kind == "truncate":
+        body = body[:int(rng.integers(0, len(body)))]
+    elif kind == "insert":
+        i = int(rng.integers(0, len(body) + 1))
+        body[i:i] = bytes(int(x) for x in rng.integers(1, 256, int(rng.integers(1, 4))))
+    elif kind == "random":
+        body = bytearray(int(x) for x in rng.integers(1, 256, int(rng.integers(1, 100))))
+    return bytes(b for b in body if b != 0)   # a 0x00 inside would end the frame: the rest is its own frame
+
+
+def test_ten_thousand_corrupted_frames_are_all_rejected_and_every_valid_one_accepted(clink, rng):
+    """Bit flips (1 to 3), truncations, insertions, random bytes, replays of an accepted frame and
+    out-of-range values, 2,000 of each kind (12,000), each between two valid frames, through the C
+    receiver byte by byte and the Python Decoder: none of them accepted, every valid frame accepted, and
+    both sides reject each corrupted frame for the same reason."""
+    rx = ctypes.create_string_buffer(4096)
+    dec = codec.Decoder()
+    seq = 0
+    kinds = ["flip", "truncate", "insert", "random", "replay", "range"]
+    accepted = rejected = 0
+
+    def push(data: bytes) -> list[int]:
+        return [r for r in (clink.fh_link_push(rx, b) for b in data) if r]
+
+    def valid() -> bytes:
+        nonlocal seq
+        seq = (seq + 1) & 0xFFFF
+        m = MESSAGES[int(rng.integers(0, len(MESSAGES)))]
+        return codec.encode(m.name, seq, int(rng.integers(0, 2 ** 32)), **_random_values(m, rng))
+
+    last = valid()
+    assert push(last) == [1] and len(dec.feed(last)) == 1
+    for i in range(12000):
+        kind = kinds[i % len(kinds)]
+        if kind == "replay":
+            bad = last
+        elif kind == "range":
+            raw = HEADER.pack(1, 1, (seq + 1) & 0xFFFF, 0) + struct.pack("<3ffB", 0.0, 0.0, 0.1, 0.01, 7)
+            from cobs import cobs
+            bad = cobs.encode(raw + codec.crc16(raw).to_bytes(2, "little")) + b"\x00"
+        else:
+            bad = _corrupt(last, rng, kind) + b"\x00"
+        before = dict(dec.rejected)
+        got_c, got_py = push(bad), dec.feed(bad)
+        if bad != b"\x00":
+            assert got_c == [2] and got_py == [], (kind, bad.hex())
+            why = [r for r in Reject if dec.rejected[r] != before[r]]
+            assert len(why) == 1
+            body = bad[:-1]
+            c_reason = _c_decode(clink, body)[0] if kind != "replay" else Reject.SEQUENCE
+            assert c_reason == why[0], (kind, c_reason, why[0])
+            rejected += 1
+        last = valid()
+        assert push(last) == [1] and len(dec.feed(last)) == 1, kind
+        accepted += 1
+    assert rejected >= 11900 and accepted == 12000
+    assert sum(dec.rejected.values()) == rejected
+
+
+def test_the_docs_table_is_the_definitions():
+    from conftest import ROOT
+
+    from flyinghand_sym.link.messages import markdown_table
+
+    text = (ROOT / "docs" / "LINK.md").read_text()
+    assert text.endswith(markdown_table()), "docs/LINK.md is stale: paste `flyinghand link --table` under ## Messages"
+
+
+def _cli(*args, cwd):
+    import os
+    import sys
+
+    from conftest import ROOT
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", *args], capture_output=True, text=True,
+                          cwd=cwd, env=env)
+
+
+def test_dry_run_writes_the_missions_frames_in_order(tmp_path, params):
+    """``flyinghand link --dry-run``: gains and arm, then a setpoint and the base motion every 10 ms (the
+    ground station's 100 Hz) as the simulation logged them, then disarm; sequence numbers 1, 2, ..."""
+    m = tmp_path / "m.toml"
+    m.write_text("duration = 1.0\n")
+    out = tmp_path / "frames.bin"
+    r = _cli("link", "--mission", str(m), "--dry-run", str(out), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    dec = codec.Decoder()
+    frames = dec.feed(out.read_bytes())
+    assert sum(dec.rejected.values()) == 0
+    names = [f.message.name for f in frames]
+    n = int(round(1.0 * params.quadrotor.control_rate))
+    assert names[:2] == ["gains", "arm"] and names[-1] == "arm" and frames[-1].values["armed"] == 0
+    assert names[2:-1] == ["setpoint", "base_motion"] * n
+    assert [f.seq for f in frames] == list(range(1, len(frames) + 1))
+    sp = [f for f in frames if f.message.name == "setpoint"]
+    assert [f.t_us for f in sp[:3]] == [0, 10000, 20000]
+    assert np.allclose(sp[0].values["p_ref"], params.manipulator.home, atol=1e-6)
+    bm = next(f for f in frames if f.message.name == "base_motion")
+    assert np.linalg.norm(bm.values["g_m"]) == pytest.approx(params.environment.gravity, rel=1e-3)
+    assert "frames" in r.stderr.splitlines()[-1]
+
+
+def test_the_link_streams_over_a_serial_port_and_logs_the_telemetry(tmp_path):
+    """``flyinghand link --port`` on a pseudo-terminal (a real serial port for pyserial): this test plays
+    the board, decoding every frame with the Python decoder and answering each setpoint with a telemetry
+    frame (and one corrupted frame, which the ground station rejects and counts); the telemetry CSV has
+    one row per answer."""
+    import os
+    import pty
+    import select
+    import sys
+    import time
+
+    master, slave = pty.openpty()
+    import termios
+    import tty
+
+    tty.setraw(slave)
+    attrs = termios.tcgetattr(slave)
+    termios.tcsetattr(slave, termios.TCSANOW, attrs)
+    m = tmp_path / "m.toml"
+    m.write_text("duration = 0.3\n")
+    csv_path = tmp_path / "tele.csv"
+    from conftest import ROOT
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-m", "flyinghand_sym.cli", "link", "--mission", str(m), "--port",
+                             os.ttyname(slave), "--telemetry", str(csv_path), "--quiet"], cwd=tmp_path, env=env,
+                            stderr=subprocess.PIPE, text=True)
+    board = codec.Decoder()
+    got, answered, seq = [], 0, 0
+    tele = {f.name: ([0.0] * f.count if f.count > 1 else 0) for f in BY_NAME["telemetry"].fields}
+    deadline = time.monotonic() + 120
+    while proc.poll() is None and time.monotonic() < deadline:
+        ready, _, _ = select.select([master], [], [], 0.05)
+        if not ready:
+            continue
+        try:
+            data = os.read(master, 4096)
+        except OSError:
+            break
+        for f in board.feed(data):
+            got.append(f.message.name)
+            if f.message.name == "setpoint":
+                seq += 1
+                tele["theta"] = [0.1 * answered, 0.2, 0.3]
+                os.write(master, codec.encode("telemetry", seq, seq * 2000, **tele))
+                answered += 1
+                if answered == 3:
+                    os.write(master, b"\x01\x02\x03\x00")       # garbage: rejected and counted
+    err = proc.communicate(timeout=60)[1]
+    os.close(master)
+    os.close(slave)
+    assert proc.returncode == 0, err
+    assert got[:2] == ["gains", "arm"] and got[-1] == "arm" and got.count("setpoint") == 30
+    assert sum(board.rejected.values()) == 0
+    rows = csv_path.read_text().splitlines()
+    assert rows[0].startswith("t_s,seq,t_us,theta_0") and len(rows) - 1 == answered
+    assert float(rows[2].split(",")[3]) == pytest.approx(0.1)
+    assert "1 rejected" in err.splitlines()[-1]
