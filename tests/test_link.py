@@ -302,3 +302,37 @@ def test_the_link_streams_over_a_serial_port_and_logs_the_telemetry(tmp_path):
     assert rows[0].startswith("t_s,seq,t_us,theta_0") and len(rows) - 1 == answered
     assert float(rows[2].split(",")[3]) == pytest.approx(0.1)
     assert "1 rejected" in err.splitlines()[-1]
+
+
+def test_every_message_round_trips_through_the_avr_decoder_and_back(tmp_path, rng):
+    """On the ATmega2560 in simavr: the generated fh_link.c, fed every message type's frames (20 each,
+    random values) byte by byte through fh_link_push, re-encodes each to the same bytes; corrupted frames
+    (a bit flip, a replay) are rejected and counted; the decoding's cycles per frame are measured."""
+    from conftest import ROOT, require
+
+    from flyinghand_sym.codegen import avr
+
+    require("the AVR toolchain and simavr", not avr.missing_tools(),
+            "apt-get install -y gcc-avr avr-libc binutils-avr simavr libsimavr-dev")
+    elf = avr.build_link_bench(ROOT / "generated" / "arduino" / "FlyingHand" / "src", tmp_path / "build")
+    harness = avr.build_harness(tmp_path / "harness")
+    frames, seq = [], 0
+    for m in MESSAGES:
+        for _ in range(20):
+            seq += 1
+            frames.append(codec.encode(m.name, seq, int(rng.integers(0, 2 ** 32)), **_random_values(m, rng)))
+    bad = bytearray(frames[-1])
+    bad[3] ^= 0x10
+    stream = b"".join(b"\x01" + bytes([len(f)]) + f for f in frames)
+    stream += b"\x01" + bytes([len(bad)]) + bytes(bad) + b"\x01" + bytes([len(frames[-1])]) + frames[-1] + b"\xff"
+    calls = avr.run_harness(harness, elf, stream)
+    assert len(calls) == len(frames) + 2
+    for (cycles, stack, out), f in zip(calls, frames):
+        assert out[0] == 1 and out[1:] == f
+    assert calls[-2][2][0] == 2 and calls[-1][2][0] == 2             # the flip, then the replay: rejected
+    counts = list(calls[-1][2][1:])
+    assert counts[Reject.SEQUENCE - 1] == 1 and sum(counts) == 2
+    worst = {m.name: max(c for (c, _, _), f in zip(calls, frames) if codec.decode(f[:-1]).message is m)
+             for m in MESSAGES}
+    print("AVR cycles to decode a frame, worst per message:", worst)
+    assert all(0 < c < 16e6 / 500 for c in worst.values())   # each within one 500 Hz period

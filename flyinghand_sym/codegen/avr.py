@@ -312,6 +312,70 @@ def bench_firmware_source(fns: list[SymbolicFunction]) -> str:
     return "\n".join(lines)
 
 
+LINK_BENCH_C = """/* flyinghand_sym link bench firmware: frames from GPIOR2, markers on GPIOR0, results to GPIOR1. */
+#include <avr/io.h>
+#include <avr/interrupt.h>
+#include <avr/sleep.h>
+#include <stdint.h>
+#include "fh_link.h"
+
+static fh_link_rx rx;
+static uint8_t buf[FH_LINK_MAX_FRAME + 8];
+static uint8_t out[FH_LINK_MAX_FRAME];
+
+int main(void) {
+  fh_link_rx_init(&rx);
+  for (;;) {
+    uint8_t cmd = GPIOR2;   /* 1: a frame follows (length, bytes incl. its 0x00); 0xFF: stop */
+    if (cmd != 1) break;
+    uint8_t n = GPIOR2;
+    for (uint8_t i = 0; i < n; ++i) buf[i] = GPIOR2;
+    int r = 0;
+    GPIOR0 = 1;
+    for (uint8_t i = 0; i < n; ++i) { int k = fh_link_push(&rx, buf[i]); if (k) r = k; }
+    GPIOR0 = 2;
+    GPIOR1 = (uint8_t)r;
+    if (r == 1) {
+      size_t m = fh_link_encode(rx.hdr.id, rx.hdr.seq, rx.hdr.t_us, &rx.msg, out);
+      for (size_t i = 0; i < m; ++i) GPIOR1 = out[i];
+    } else {
+      for (uint8_t i = 0; i < FH_LINK_REASONS; ++i) GPIOR1 = (uint8_t)rx.rejected[i];
+    }
+  }
+  cli();
+  sleep_enable();
+  sleep_cpu();
+  return 0;
+}
+"""
+
+
+def build_link_bench(lib_src: Path, out: Path) -> Path:
+    """The link's bench firmware for the ATmega2560: the generated ``fh_link.c`` of the Arduino library
+    (``lib_src``, its src/ folder) and a main that pushes each frame it reads from GPIOR2 through
+    ``fh_link_push`` between the GPIOR0 markers, then writes the result and the re-encoded frame (or the
+    reject counts) to GPIOR1 (``run_harness`` reads them).
+
+    Parameters
+    ----------
+    lib_src : Path
+        The library's src/ (fh_link.h, fh_link.c).
+    out : Path
+        The build folder.
+
+    Returns
+    -------
+    Path
+        The ELF. Raises ToolchainError (exit 3).
+    """
+    require_tools()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "link_bench.c").write_text(LINK_BENCH_C)
+    objs = [compile_object(Path(lib_src) / "fh_link.c", out / "fh_link.o"),
+            compile_object(out / "link_bench.c", out / "link_bench.o", include=(Path(lib_src),))]
+    return link_firmware(out / "link_bench.elf", objs, "linking the link bench")
+
+
 def build_harness(out: Path) -> Path:
     """The simavr harness (``templates/simavr_harness.c``) built with the host compiler, cached by its digest.
 

@@ -4,13 +4,16 @@
 
 #include <string.h>
 
+/* four bits at a time: a 16-entry table of the reflected polynomial 0x8408 (32 bytes) */
+static const uint16_t fh_link_crc_nibble[16] = {0x0000, 0x1081, 0x2102, 0x3183, 0x4204, 0x5285, 0x6306, 0x7387, 0x8408, 0x9489, 0xA50A, 0xB58B, 0xC60C, 0xD68D, 0xE70E, 0xF78F};
+
 uint16_t fh_link_crc16(const uint8_t *p, size_t n)
 {
     uint16_t crc = 0xFFFF;
     while (n--) {
-        crc ^= *p++;
-        for (uint8_t b = 0; b < 8; b++)
-            crc = (crc & 1) ? (uint16_t)((crc >> 1) ^ 0x8408) : (uint16_t)(crc >> 1);
+        uint8_t b = *p++;
+        crc = (uint16_t)((crc >> 4) ^ fh_link_crc_nibble[(crc ^ b) & 0x0F]);
+        crc = (uint16_t)((crc >> 4) ^ fh_link_crc_nibble[(crc ^ (b >> 4)) & 0x0F]);
     }
     return crc;
 }
