@@ -327,7 +327,7 @@ def test_every_message_round_trips_through_the_avr_decoder_and_back(tmp_path, rn
     stream += b"\x01" + bytes([len(bad)]) + bytes(bad) + b"\x01" + bytes([len(frames[-1])]) + frames[-1] + b"\xff"
     calls = avr.run_harness(harness, elf, stream)
     assert len(calls) == len(frames) + 2
-    for (cycles, stack, out), f in zip(calls, frames):
+    for (_, _, out), f in zip(calls, frames):
         assert out[0] == 1 and out[1:] == f
     assert calls[-2][2][0] == 2 and calls[-1][2][0] == 2             # the flip, then the replay: rejected
     counts = list(calls[-1][2][1:])

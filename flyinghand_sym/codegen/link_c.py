@@ -21,6 +21,7 @@ from ..link.messages import (
     Reject,
 )
 
+
 def _nibble_table() -> str:
     """The CRC's 16 entries: each nibble n run through four steps of the reflected polynomial 0x8408."""
     out = []
