@@ -73,7 +73,10 @@ def test_library_builds_with_werror_and_fits(bench):
     assert bench.library.sram_bytes <= 1024
     assert bench.library.flash_bytes <= 32 * 1024
     flash, sram = avr.firmware_size(bench.elf)
-    assert flash > bench.library.flash_bytes  # the float runtime and the bench are linked in
+    # the float runtime and the bench are linked in (the link's fh_link.o, which the bench does not call,
+    # is dropped by --gc-sections)
+    used = sum(avr.object_size(o)[0] for o in bench.library.objects if o.stem != "fh_link")
+    assert flash > used
 
 
 def test_a_warning_fails_the_library_build(tmp_path, params, avr_tools):
