@@ -178,7 +178,7 @@ def criteria(name: str, res: dict) -> list:
                      g["max_pull_N"] >= g["release_force_N"]))
         fr = res.get("friction")
         if fr:
-            rows.append(("contact friction dissipates: f_t . v_t - d/dt(sigma_0 |z|^2 / 2)",
+            rows.append(("contact friction dissipates: f_t . v_t - d/dt(sigma_0 z . z / 2)",
                          f"least {fr['min_dissipation_W']:.3g} W over {fr['states']:,} states", ">= 0",
                          fr["dissipative"]))
     return rows
