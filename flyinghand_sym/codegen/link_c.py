@@ -2,8 +2,8 @@
 reject reasons, the API) and ``fh_link.c`` (CRC-16/MCRF4XX, COBS, encode by id, and a byte-at-a-time
 receiver that accepts a frame only when framing, length, CRC, version, id, ranges and sequence are all
 right). COBS and the CRC are written out here: the Arduino core has neither, and each is some twenty
-lines of C (the CRC four bits at a time from a 32-byte table, not a 512-byte one, in the board's 8 KB of
-SRAM).
+lines of C. The CRC on the AVR is avr-libc's ``_crc_ccitt_update`` (``util/crc16.h``, the same CRC);
+elsewhere four bits at a time from a 32-byte table.
 """
 
 from __future__ import annotations
@@ -134,13 +134,18 @@ def source() -> str:
         C.
     """
     L = [GENERATED, '#include "fh_link.h"', "", "#include <string.h>", "",
+         "#if defined(__AVR__)",
+         "/* avr-libc's CRC-CCITT step (reflected 0x8408, the same CRC from 0xFFFF): hand-scheduled assembly */",
+         "#include <util/crc16.h>", "",
+         "uint16_t fh_link_crc16(const uint8_t *p, size_t n)", "{", "    uint16_t crc = 0xFFFF;",
+         "    while (n--)", "        crc = _crc_ccitt_update(crc, *p++);", "    return crc;", "}", "#else",
          "/* four bits at a time: a 16-entry table of the reflected polynomial 0x8408 (32 bytes) */",
          f"static const uint16_t fh_link_crc_nibble[16] = {{{_NIBBLES}}};", "",
          "uint16_t fh_link_crc16(const uint8_t *p, size_t n)", "{", "    uint16_t crc = 0xFFFF;",
          "    while (n--) {", "        uint8_t b = *p++;",
          "        crc = (uint16_t)((crc >> 4) ^ fh_link_crc_nibble[(crc ^ b) & 0x0F]);",
          "        crc = (uint16_t)((crc >> 4) ^ fh_link_crc_nibble[(crc ^ (b >> 4)) & 0x0F]);", "    }",
-         "    return crc;", "}", "",
+         "    return crc;", "}", "#endif", "",
          "size_t fh_link_cobs_encode(const uint8_t *in, size_t n, uint8_t *out)", "{",
          "    size_t code_at = 0, o = 1;", "    uint8_t code = 1;", "    for (size_t i = 0; i < n; i++) {",
          "        if (in[i] == 0) {", "            out[code_at] = code;", "            code_at = o++;",
@@ -191,10 +196,14 @@ def source() -> str:
           "    memcpy(&hdr->t_us, raw + 4, 4);", "    *msg = tmp;  /* all or nothing: never half-applied */",
           "    return FH_LINK_ACCEPTED;", "}", "",
           "void fh_link_rx_init(fh_link_rx *rx)", "{", "    memset(rx, 0, sizeof *rx);", "}", "",
+          "/* the delimiter: decode, check the sequence, accept all or nothing (kept out of fh_link_push so",
+          "   that a byte inside a frame costs a store, not this function's frame) */",
+          "static int fh_link_end(fh_link_rx *rx) __attribute__((noinline));", "",
           "int fh_link_push(fh_link_rx *rx, uint8_t byte)", "{", "    if (byte != 0) {",
           "        if (rx->n < FH_LINK_MAX_FRAME)", "            rx->buf[rx->n++] = byte;", "        else",
           "            rx->overflow = 1;", "        return 0;", "    }", "    if (rx->n == 0 && !rx->overflow)",
-          "        return 0;", "    int r;", "    fh_link_header hdr;", "    fh_link_msg msg;",
+          "        return 0;", "    return fh_link_end(rx);", "}", "",
+          "static int fh_link_end(fh_link_rx *rx)", "{", "    int r;", "    fh_link_header hdr;", "    fh_link_msg msg;",
           "    if (rx->overflow)", "        r = FH_LINK_REJECT_LENGTH;", "    else",
           "        r = fh_link_decode(rx->buf, rx->n, &hdr, &msg);", "    rx->n = 0;", "    rx->overflow = 0;",
           "    if (r == FH_LINK_ACCEPTED && rx->have_seq) {",

@@ -4,6 +4,18 @@
 
 #include <string.h>
 
+#if defined(__AVR__)
+/* avr-libc's CRC-CCITT step (reflected 0x8408, the same CRC from 0xFFFF): hand-scheduled assembly */
+#include <util/crc16.h>
+
+uint16_t fh_link_crc16(const uint8_t *p, size_t n)
+{
+    uint16_t crc = 0xFFFF;
+    while (n--)
+        crc = _crc_ccitt_update(crc, *p++);
+    return crc;
+}
+#else
 /* four bits at a time: a 16-entry table of the reflected polynomial 0x8408 (32 bytes) */
 static const uint16_t fh_link_crc_nibble[16] = {0x0000, 0x1081, 0x2102, 0x3183, 0x4204, 0x5285, 0x6306, 0x7387, 0x8408, 0x9489, 0xA50A, 0xB58B, 0xC60C, 0xD68D, 0xE70E, 0xF78F};
 
@@ -17,6 +29,7 @@ uint16_t fh_link_crc16(const uint8_t *p, size_t n)
     }
     return crc;
 }
+#endif
 
 size_t fh_link_cobs_encode(const uint8_t *in, size_t n, uint8_t *out)
 {
@@ -263,6 +276,10 @@ void fh_link_rx_init(fh_link_rx *rx)
     memset(rx, 0, sizeof *rx);
 }
 
+/* the delimiter: decode, check the sequence, accept all or nothing (kept out of fh_link_push so
+   that a byte inside a frame costs a store, not this function's frame) */
+static int fh_link_end(fh_link_rx *rx) __attribute__((noinline));
+
 int fh_link_push(fh_link_rx *rx, uint8_t byte)
 {
     if (byte != 0) {
@@ -274,6 +291,11 @@ int fh_link_push(fh_link_rx *rx, uint8_t byte)
     }
     if (rx->n == 0 && !rx->overflow)
         return 0;
+    return fh_link_end(rx);
+}
+
+static int fh_link_end(fh_link_rx *rx)
+{
     int r;
     fh_link_header hdr;
     fh_link_msg msg;
