@@ -360,11 +360,11 @@ def sim_section(results: dict) -> str:
                  f"position over the whole mission; events (s): {', '.join(f'{t:.3f}' for t in c.get('events_s', []))} "
                  f"against RK4's {', '.join(f'{t:.3f}' for t in rk4['events_s'])}.")
     goal = "met" if c["real_time_factor"] >= 100 else "not met"
-    before = sim.get("before")
-    if before:
-        rows.insert(1, f"| the same, at commit {before['commit']} (warm, best of {len(before['wall_s'])}, same run) | "
-                       f"{min(before['wall_s']):.2f} | {before['real_time_factor']:.1f}x "
-                       f"({c['real_time_factor'] / before['real_time_factor']:.2f}x of it) |")
+    before = sim.get("before") or []
+    for k, b in enumerate([before] if isinstance(before, dict) else before):
+        rows.insert(1 + k, f"| the same, at commit {b['commit']} (warm, best of {len(b['wall_s'])}, same run) | "
+                           f"{min(b['wall_s']):.2f} | {b['real_time_factor']:.1f}x "
+                           f"({c['real_time_factor'] / b['real_time_factor']:.2f}x of it) |")
     when = (f"This section was measured on {results['sim_measured']['date']} ({results['sim_measured']['cpu']}).\n\n"
             if "sim_measured" in results else "")
     return when + f"""The compiled frame function (the coupled plant and the four sampled controllers, CasADi C compiled with
@@ -381,7 +381,7 @@ whole-mission time is projected from them by the {sim['contact_time_s']:.1f} s t
 """ + "\n".join(rows) + f"""
 
 The compiled simulation is **{sim['ratio']:.0f}x** faster than the baseline. The issue's goal of 100x
-faster than real time is **{goal}** ({c['real_time_factor']:.1f}x).{_friction_note(sim)}
+faster than real time is **{goal}** ({c['real_time_factor']:.1f}x).{_friction_note(sim)}{_commits_note(before)}
 """
 
 
@@ -643,15 +643,23 @@ def fuzz_section() -> str:
         json.loads(f.read_text()))
 
 
-def sim_only(against: str | None) -> None:
-    """Re-measure the mission simulation's section only (``--sim [--against REF]``), keeping the other
+def _commits_note(before) -> str:
+    """A sentence on the rows timed at earlier commits (their ratio is the code's, not the machine's)."""
+    if not before:
+        return ""
+    return (" The rows at earlier commits are this repository's mission at those commits, timed in the same run on"
+            " the same machine: their ratios compare the code, free of the machine's load.")
+
+
+def sim_only(against: tuple = ()) -> None:
+    """Re-measure the mission simulation's section only (``--sim [--against REF[,REF...]]``), keeping the other
     sections' results, and re-render BENCHMARKS.md."""
     from sim_baseline import sim_bench
 
     f = ROOT / "benchmarks" / "results.json"
     results = json.loads(f.read_text())
     print("mission simulation against solve_ivp + sympy.lambdify"
-          + (f" and the warm runs at {against}" if against else "") + " ...", flush=True)
+          + (f" and the warm runs at {', '.join(against)}" if against else "") + " ...", flush=True)
     results["sim"] = sim_bench(load_params(), against)
     results["sim_measured"] = machine()
     f.write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
@@ -661,7 +669,7 @@ def sim_only(against: str | None) -> None:
 if __name__ == "__main__":
     if "--sim" in sys.argv:
         i = sys.argv.index("--against") if "--against" in sys.argv else None
-        sim_only(sys.argv[i + 1] if i is not None else None)
+        sim_only(tuple(sys.argv[i + 1].split(",")) if i is not None else ())
         sys.exit(0)
     if "--render" in sys.argv:  # BENCHMARKS.md again from benchmarks/results.json, nothing measured
         (ROOT / "BENCHMARKS.md").write_text(render(json.loads((ROOT / "benchmarks" / "results.json").read_text())))

@@ -78,7 +78,6 @@ import json, sys
 from flyinghand_sym.params import load_params
 from flyinghand_sym.sim.mission import load_mission
 from flyinghand_sym.sim import run
-from flyinghand_sym.sim.integrators import rk4_steps
 p, m = load_params(), load_mission()
 run.simulate(p, m)
 print(json.dumps({"duration": m.duration, "walls": [run.simulate(p, m).wall_time_s for _ in range(int(sys.argv[1]))]}))
@@ -117,10 +116,11 @@ def warm_at(ref: str) -> dict:
     return {"commit": sha[:7], "wall_s": got["walls"], "real_time_factor": got["duration"] / min(got["walls"])}
 
 
-def sim_bench(params, against: str | None = None) -> dict:
+def sim_bench(params, against: tuple = ()) -> dict:
     """The compiled default mission (cold: build and compile; warm: the run) against the baseline on a
     free-flight window and a grasp window of the same run; the baseline's whole-mission time is
-    projected from the two windows by the time the mission spends in contact."""
+    projected from the two windows by the time the mission spends in contact. ``against``: git refs whose
+    warm runs are measured in the same run (``before``, one entry each)."""
     from flyinghand_sym.sim.mission import load_mission
 
     mission = load_mission()
@@ -128,7 +128,7 @@ def sim_bench(params, against: str | None = None) -> dict:
     res = run.simulate(params, mission)
     cold = time.perf_counter() - t0
     warm = [run.simulate(params, mission).wall_time_s for _ in range(WARM_RUNS)]  # best of 5: the machine is shared
-    before = warm_at(against) if against else None
+    before = [warm_at(ref) for ref in against]
     # the previous integrator, same run: explicit RK4 at the step the grasp's friction needs
     n_rk4 = rk4_steps(params, mission, res.timing.tick)
     rk4 = run.simulate(params, mission, integrator=("rk4", n_rk4))
