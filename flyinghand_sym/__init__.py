@@ -5,3 +5,5 @@ A quadrotor UAV carrying a 3-DoF delta parallel manipulator and an underactuated
 """
 
 __version__ = "0.1.0"
+__url__ = "https://github.com/flyinghand-sym/flyinghand_sym"
+__maintainer__ = "flyinghand_sym developers <dev@flyinghand-sym.invalid>"

@@ -238,7 +238,7 @@ def cmd_link(args) -> None:
 
     from .fileio import write_atomic
     from .link.codec import encode
-    from .link.messages import markdown_table
+    from .link.messages import BAUD, Failsafe, markdown_table
     from .sim.mission import load_mission
     from .sim.run import simulate
     from .sim.stream import ground_station_messages
@@ -262,13 +262,18 @@ def cmd_link(args) -> None:
     from .link.port import TELEMETRY_COLUMNS, Link, stream
 
     try:
-        link = Link(args.port, args.baud)
+        link = Link(args.port, args.baud or BAUD)
     except Exception as e:  # serial.SerialException and OSError: the port cannot be opened
         raise OutputError(f"--port {args.port}: cannot open it ({e})") from None
 
-    def status(t, total, sent, telemetry, rejected):
+    def status(t, total, sent, telemetry, rejected, board):
+        said = ""
+        if board is not None:
+            fs = Failsafe(board["failsafe"]).name if board["failsafe"] in iter(Failsafe) else str(board["failsafe"])
+            said = (f"  board: {fs.lower()}, state {board['state']}, worst tick {board['worst_tick']:,} cycles, "
+                    f"{sum(board['rejected'])} rejected")
         sys.stderr.write(f"\r  link {t:6.2f} / {total:.2f} s  sent {sent}  telemetry {telemetry}  "
-                         f"rejected {rejected}   ")
+                         f"rejected {rejected}{said}   ")
         sys.stderr.flush()
 
     try:
@@ -392,7 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("link", cmd_link, "stream a mission's setpoints to the board over the serial link; telemetry to CSV")
     p.add_argument("--mission", metavar="FILE", help="TOML overriding data/mission.toml (full or partial)")
     p.add_argument("--port", help="serial port (/dev/ttyUSB0, a pty, or a pyserial URL such as socket://host:port)")
-    p.add_argument("--baud", type=int, default=115200)
+    p.add_argument("--baud", type=int, default=None, help="bit/s (default: the protocol's, link.messages.BAUD)")
     p.add_argument("--rate", type=float, default=None, help="Hz (default: quadrotor.control_rate)")
     p.add_argument("--telemetry", default="link_telemetry.csv", metavar="FILE", help="the board's telemetry (CSV)")
     p.add_argument("--dry-run", metavar="FILE", help="write the frames to FILE instead of a port")

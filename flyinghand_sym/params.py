@@ -95,6 +95,9 @@ class DeltaParams:
     max_motor_torque: float = _p("N*m", doc="motor torque limit")
     singularity_tolerance: float = _p("-", "range", lo=0.0, hi=1.0, doc="|det A|/L_f^3 threshold")
     home: tuple = _p("m", "any", typ=tuple, length=3, doc="home end-effector position p_e_m")
+    setpoint_box: tuple = _p("m", "positive_vec", typ=tuple, length=3,
+                             doc="half-widths of the box about home the firmware takes setpoints in (inside the "
+                                 "workspace)")
 
 
 @dataclass(frozen=True)
@@ -171,6 +174,8 @@ class StatesParams:
     dock_off_force: float = _p("N", doc="contact force below which contact is lost")
     lost_dwell: float = _p("s", "nonneg", doc="how long the contact force must stay below dock_off_force before "
                            "contact counts as lost (a bounce shorter than this is counted, not a transition)")
+    grasp_lost_load: float = _p("N", doc="the board's guard: in the aerial grasp, the tendon's load below its "
+                                "feed-forward by this much for lost_dwell is a lost grasp")
 
 
 @dataclass(frozen=True)
@@ -204,12 +209,25 @@ class GainsParams:
 
 @dataclass(frozen=True)
 class FirmwareParams:
-    """The ``[firmware]`` table of a parameter file: the Arduino's loop rate and CPU clock. Each field's unit
+    """The ``[firmware]`` table of a parameter file: the Arduino's loop rate and CPU clock, the link's
+    timeout and telemetry rate, the fail-safe's ramp home and the gains the board accepts. Each field's unit
     and meaning are in its metadata (``dataclasses.fields``) and in ``data/default.toml``.
     """
     loop_rate: float = _p("Hz", "range", lo=1.0, hi=1e4, doc="manipulator/gripper loop rate on the Arduino")
     # simavr takes the clock as a 32-bit integer; an AVR runs at 1 .. 32 MHz
     cpu_frequency: float = _p("Hz", "range", lo=1e5, hi=1e9, doc="AVR clock")
+    link_timeout: float = _p("s", "range", lo=1e-3, hi=60.0,
+                             doc="no valid setpoint for this long: the link is lost (the last pose is held)")
+    link_hold: float = _p("s", "range", lo=0.0, hi=60.0,
+                          doc="after the link timeout, how long the last pose is held before the ramp home")
+    home_ramp: float = _p("s", "range", lo=1e-3, hi=60.0,
+                          doc="the fail-safe's minimum-jerk ramp of the effector setpoint to manipulator.home")
+    telemetry_rate: float = _p("Hz", "range", lo=0.1, hi=1e4,
+                               doc="telemetry frames per second (every round(loop_rate / telemetry_rate) ticks)")
+    gain_min_factor: float = _p("-", "range", lo=1e-3, hi=1.0,
+                                doc="the smallest gain the board accepts, as a factor of the designed K and D")
+    gain_max_factor: float = _p("-", "range", lo=1.0, hi=1e3,
+                                doc="the largest gain the board accepts, as a factor of the designed K and D")
 
 
 @dataclass(frozen=True)

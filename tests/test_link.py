@@ -16,6 +16,7 @@ import pytest
 
 from flyinghand_sym.link import codec
 from flyinghand_sym.link.messages import BY_NAME, HEADER, MAX_FRAME, MESSAGES, Reject
+from flyinghand_sym.testing.link_frames import corrupt, random_values
 
 
 @pytest.fixture(scope="module")
@@ -26,9 +27,13 @@ def clink(tmp_path_factory):
     d = tmp_path_factory.mktemp("link")
     for name, text in link_files().items():
         (d / name).write_text(text)
+    # the test's own accessor of the receiver's counters (the struct's layout stays the compiler's)
+    (d / "rejected.c").write_text('#include "fh_link.h"\n'
+                                  "unsigned fh_test_rejected(const fh_link_rx *rx, int reason)\n"
+                                  "{ return rx->rejected[reason - 1]; }\n")
     so = d / "libfhlink.so"
     r = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-fPIC", "-shared",
-                        "-o", str(so), str(d / "fh_link.c")], capture_output=True, text=True)
+                        "-o", str(so), str(d / "fh_link.c"), str(d / "rejected.c")], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     lib = ctypes.CDLL(str(so))
     lib.fh_link_crc16.restype = ctypes.c_uint16
@@ -41,6 +46,12 @@ def clink(tmp_path_factory):
     lib.fh_link_encode.argtypes = [ctypes.c_uint8, ctypes.c_uint16, ctypes.c_uint32, ctypes.c_void_p, ctypes.c_char_p]
     lib.fh_link_push.restype = ctypes.c_int
     lib.fh_link_push.argtypes = [ctypes.c_void_p, ctypes.c_uint8]
+    lib.fh_test_rejected.restype = ctypes.c_uint
+    lib.fh_test_rejected.argtypes = [ctypes.c_void_p, ctypes.c_int]
+    lib.fh_link_tx_begin.restype = ctypes.c_size_t
+    lib.fh_link_tx_begin.argtypes = [ctypes.c_void_p, ctypes.c_uint8, ctypes.c_uint16, ctypes.c_uint32, ctypes.c_void_p]
+    lib.fh_link_tx_next.restype = ctypes.c_int
+    lib.fh_link_tx_next.argtypes = [ctypes.c_void_p]
     return lib
 
 
@@ -54,23 +65,6 @@ def _c_decode(lib, frame: bytes):
     mid, seq, t_us = hdr.raw[1], struct.unpack_from("<H", hdr.raw, 2)[0], struct.unpack_from("<I", hdr.raw, 4)[0]
     n = lib.fh_link_encode(mid, seq, t_us, msg, out)
     return 0, out.raw[:n]
-
-
-def _random_values(m, rng):
-    vals = {}
-    for f in m.fields:
-        if f.type == "f32":
-            lo = max(f.lo, -1e6) if math.isfinite(f.lo) else -1e6
-            hi = min(f.hi, 1e6) if math.isfinite(f.hi) else 1e6
-            v = rng.uniform(lo, hi, f.count)
-        else:
-            top = {"u8": 255, "u16": 65535, "u32": 2 ** 32 - 1}[f.type]
-            lo = max(f.lo, 0) if math.isfinite(f.lo) else 0
-            hi = min(f.hi, top) if math.isfinite(f.hi) else top
-            v = rng.integers(lo, hi + 1, f.count)
-        vals[f.name] = [float(x) if f.type == "f32" else int(x) for x in v] if f.count > 1 else (
-            float(v[0]) if f.type == "f32" else int(v[0]))
-    return vals
 
 
 def test_the_crc_is_mcrf4xx_and_both_sides_agree(clink, rng):
@@ -98,7 +92,7 @@ def test_every_message_round_trips_between_python_and_c(clink, rng, name):
     encode gives the same bytes, for random values across each field's range."""
     m = BY_NAME[name]
     for _ in range(50):
-        vals = _random_values(m, rng)
+        vals = random_values(m, rng)
         frame = codec.encode(name, seq=int(rng.integers(0, 65536)), t_us=int(rng.integers(0, 2 ** 32)), **vals)
         assert len(frame) <= MAX_FRAME and frame.count(0) == 1 and frame[-1] == 0
         got = codec.decode(frame[:-1])
@@ -108,6 +102,29 @@ def test_every_message_round_trips_between_python_and_c(clink, rng, name):
             assert np.array_equal(np.asarray(got.values[f.name]), want), f.name
         r, again = _c_decode(clink, frame)
         assert r == 0 and again == frame
+
+
+def test_the_sender_spread_over_calls_sends_the_encoders_bytes(clink, rng):
+    """fh_link_tx_begin / fh_link_tx_next (COBS a byte at a time, as the firmware sends its telemetry) give
+    fh_link_encode's bytes, which the Python decoder takes, for 50 random frames of every message, payloads
+    with and without zero bytes; an unknown id sends nothing."""
+    tx, msg, out = ctypes.create_string_buffer(256), ctypes.create_string_buffer(512), ctypes.create_string_buffer(512)
+    for m in MESSAGES:
+        for k in range(50):
+            vals = random_values(m, rng) if k % 5 else {f.name: [0] * f.count if f.count > 1 else 0 for f in m.fields}
+            frame = codec.encode(m.name, k + 1, int(rng.integers(0, 2 ** 32)), **vals)
+            r, _ = _c_decode(clink, frame)
+            assert r == 0
+            body = frame[:-1]
+            clink.fh_link_decode(body, len(body), ctypes.create_string_buffer(64), msg)
+            t_us = struct.unpack_from("<I", codec.cobs.decode(body), 4)[0]
+            n = clink.fh_link_encode(m.id, k + 1, t_us, msg, out)
+            assert clink.fh_link_tx_begin(tx, m.id, k + 1, t_us, msg) > 0
+            sent = bytearray()
+            while (b := clink.fh_link_tx_next(tx)) >= 0:
+                sent.append(b)
+            assert bytes(sent) == out.raw[:n] == frame, m.name
+    assert clink.fh_link_tx_begin(tx, 99, 1, 0, msg) == 0 and clink.fh_link_tx_next(tx) == -1
 
 
 def test_ranges_just_inside_are_accepted_and_just_outside_rejected_on_both_sides(clink):
@@ -136,21 +153,6 @@ def test_ranges_just_inside_are_accepted_and_just_outside_rejected_on_both_sides
         codec.encode("setpoint", 1, 0, **dict(base, state=3))
 
 
-def _corrupt(frame: bytes, rng, kind: str) -> bytes:
-    body = bytearray(frame[:-1])
-    if kind == "flip":   # 1 to 3 distinct bits
-        for bit in rng.choice(8 * len(body), int(rng.integers(1, 4)), replace=False):
-            body[bit // 8] ^= 1 << (bit % 8)
-    elif kind == "truncate":
-        body = body[:int(rng.integers(0, len(body)))]
-    elif kind == "insert":
-        i = int(rng.integers(0, len(body) + 1))
-        body[i:i] = bytes(int(x) for x in rng.integers(1, 256, int(rng.integers(1, 4))))
-    elif kind == "random":
-        body = bytearray(int(x) for x in rng.integers(1, 256, int(rng.integers(1, 100))))
-    return bytes(b for b in body if b != 0)   # a 0x00 inside would end the frame: the rest is its own frame
-
-
 def test_ten_thousand_corrupted_frames_are_all_rejected_and_every_valid_one_accepted(clink, rng):
     """Bit flips (1 to 3), truncations, insertions, random bytes, replays of an accepted frame and
     out-of-range values, 2,000 of each kind (12,000), each between two valid frames, through the C
@@ -169,7 +171,7 @@ def test_ten_thousand_corrupted_frames_are_all_rejected_and_every_valid_one_acce
         nonlocal seq
         seq = (seq + 1) & 0xFFFF
         m = MESSAGES[int(rng.integers(0, len(MESSAGES)))]
-        return codec.encode(m.name, seq, int(rng.integers(0, 2 ** 32)), **_random_values(m, rng))
+        return codec.encode(m.name, seq, int(rng.integers(0, 2 ** 32)), **random_values(m, rng))
 
     last = valid()
     assert push(last) == [1] and len(dec.feed(last)) == 1
@@ -182,7 +184,7 @@ def test_ten_thousand_corrupted_frames_are_all_rejected_and_every_valid_one_acce
             from cobs import cobs
             bad = cobs.encode(raw + codec.crc16(raw).to_bytes(2, "little")) + b"\x00"
         else:
-            bad = _corrupt(last, rng, kind) + b"\x00"
+            bad = corrupt(last, rng, kind) + b"\x00"
         before = dict(dec.rejected)
         got_c, got_py = push(bad), dec.feed(bad)
         if bad != b"\x00":
@@ -198,6 +200,8 @@ def test_ten_thousand_corrupted_frames_are_all_rejected_and_every_valid_one_acce
         accepted += 1
     assert rejected >= 11900 and accepted == 12000
     assert sum(dec.rejected.values()) == rejected
+    # the receiver (COBS and the CRC a byte at a time) counted each reason as the Python decoder did
+    assert {r: clink.fh_test_rejected(rx, int(r)) for r in Reject} == dict(dec.rejected)
 
 
 def test_the_docs_table_is_the_definitions():
@@ -320,7 +324,7 @@ def test_every_message_round_trips_through_the_avr_decoder_and_back(tmp_path, rn
     for m in MESSAGES:
         for _ in range(20):
             seq += 1
-            frames.append(codec.encode(m.name, seq, int(rng.integers(0, 2 ** 32)), **_random_values(m, rng)))
+            frames.append(codec.encode(m.name, seq, int(rng.integers(0, 2 ** 32)), **random_values(m, rng)))
     bad = bytearray(frames[-1])
     bad[3] ^= 0x10
     stream = b"".join(b"\x01" + bytes([len(f)]) + f for f in frames)

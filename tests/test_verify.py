@@ -350,7 +350,7 @@ def test_verdicts_are_typed_and_serialise_to_the_documented_keys(params):
                  "ofp_index", "ofp_expected", "ofp_note", "ofp_margin", "ifp_index", "ifp_note", "ifp_tolerance",
                  "passive", "zero_state_observable", "observability_rank", "n_states", "poles", "natural_frequency",
                  "damping_ratio", "bandwidth_rad_s", "discrete", "lemma_6_7", "verdict", "reasons"}
-    assert set(d) == loop_keys | {"separation", "states", "weight_feedforward", "grasp", "friction"}
+    assert set(d) == loop_keys | {"separation", "states", "weight_feedforward", "grasp", "friction", "gain_range"}
     assert set(d["discrete"]) == {"sample_time_s", "loop_rate_hz", "delay_samples", "hold", "poles", "spectral_radius",
                                   "max_stable_sample_time_s", "sample_time_margin", "sweep"}
     assert d["verdict"] == r.verdict == "pass" and d["reasons"] == []

@@ -9,31 +9,14 @@ from __future__ import annotations
 
 from ..control.impedance import loop_gains
 from ..frames import hover_gravity_m
+from ..link.messages import BAUD
 from ..params import Params
 from .c_export import library_files, stamp
+from .firmware import firmware_files
 from .link_c import link_files
+from .sketch_parts import c_float, joint_io, tendon_io, wait_for_period
 
 LIB = "FlyingHand"
-
-
-def _c_float(x: float) -> str:
-    s = repr(float(x))
-    if "e" not in s and "." not in s:
-        s += ".0"
-    return s + "f"
-
-
-def _wait_for_period() -> str:
-    """Top of loop(): resynchronise after an overrun (never burst), then wait for the next period."""
-    return """  if ((long)(micros() - next_us) > (long)PERIOD_US) {
-    ++overruns;  // the previous step ran longer than a period: resynchronise, never burst
-    next_us = micros();
-  }
-  while ((long)(micros() - next_us) < 0) {
-  }
-  next_us += PERIOD_US;
-  unsigned long t0 = micros();
-"""
 
 
 def _report_header(params: Params) -> str:
@@ -73,8 +56,8 @@ def example_sketch(params: Params) -> str:
     gains = loop_gains(params, "manipulator")
     period_us = int(round(1e6 / params.firmware.loop_rate))
     payload = params.payload.gripper_mass
-    home = ", ".join(_c_float(x) for x in d.home)
-    g_m = ", ".join(_c_float(x) for x in hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity))
+    home = ", ".join(c_float(x) for x in d.home)
+    g_m = ", ".join(c_float(x) for x in hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity))
     design = (f"{gains.damping_ratio:g}: K = m w^2 = {gains.stiffness:.6g} N/m, "
               f"D = 2 z m w = {gains.damping:.6g} N*s/m (m = {d.mass:g} kg).")
     return stamp("the catalogue (example sketch) with the parameters of " + params.source, "//") + f"""//
@@ -93,42 +76,22 @@ def example_sketch(params: Params) -> str:
 #include <FlyingHand.h>
 
 static const unsigned long PERIOD_US = {period_us}UL;
-static const float THETA_MIN = {_c_float(d.theta_min)};  // rad
-static const float THETA_MAX = {_c_float(d.theta_max)};  // rad
-static const float TAU_MAX = {_c_float(d.max_motor_torque)};  // N*m
-static const float K_GAIN[3] = {{{", ".join([_c_float(gains.stiffness)] * 3)}}};  // N/m
-static const float D_GAIN[3] = {{{", ".join([_c_float(gains.damping)] * 3)}}};  // N*s/m
+static const float K_GAIN[3] = {{{", ".join([c_float(gains.stiffness)] * 3)}}};  // N/m
+static const float D_GAIN[3] = {{{", ".join([c_float(gains.damping)] * 3)}}};  // N*s/m
 static const float P_REF[3] = {{{home}}};  // m, setpoint in F_m
 static const float G_M[3] = {{{g_m}}};  // m/s^2, gravity in F_m at level hover
 static const float ZERO3[3] = {{0.0f, 0.0f, 0.0f}};
-static const float M_PAYLOAD = {_c_float(payload)};  // kg, the gripper (no object)
+static const float M_PAYLOAD = {c_float(payload)};  // kg, the gripper (no object)
 static const float RATE_FILTER = 0.3f;  // first-order filter weight of the joint-rate estimate
-static const uint8_t PWM_PIN[3] = {{2, 3, 5}};
-static const uint8_t DIR_PIN[3] = {{22, 24, 26}};
-
+{joint_io(params)}
 static float theta[3], theta_prev[3], dtheta[3];
 static unsigned long next_us, loops, worst_us, overruns;
 static int last_status;
 static fh_real last_saturated;
 static fh_real last_p[3];
 
-static void readJoints(float out[3]) {{
-  for (uint8_t k = 0; k < 3; ++k) {{
-    out[k] = THETA_MIN + (THETA_MAX - THETA_MIN) * (float)analogRead(A0 + k) / 1023.0f;
-  }}
-}}
-
-static void writeMotors(const float tau[3]) {{
-  for (uint8_t k = 0; k < 3; ++k) {{
-    float duty = fabs(tau[k]) / TAU_MAX;
-    if (duty > 1.0f) duty = 1.0f;
-    digitalWrite(DIR_PIN[k], tau[k] >= 0.0f ? HIGH : LOW);
-    analogWrite(PWM_PIN[k], (int)(255.0f * duty));
-  }}
-}}
-
 void setup() {{
-  Serial.begin(115200);
+  Serial.begin({BAUD});
   for (uint8_t k = 0; k < 3; ++k) {{
     pinMode(PWM_PIN[k], OUTPUT);
     pinMode(DIR_PIN[k], OUTPUT);
@@ -138,7 +101,7 @@ void setup() {{
 }}
 
 void loop() {{
-{_wait_for_period()}  readJoints(theta);
+{wait_for_period()}  readJoints(theta);
   for (uint8_t k = 0; k < 3; ++k) {{
     float raw = (theta[k] - theta_prev[k]) * (1e6f / (float)PERIOD_US);
     dtheta[k] += RATE_FILTER * (raw - dtheta[k]);
@@ -188,7 +151,7 @@ def gripper_sketch(params: Params) -> str:
 // {gains.damping_ratio:g}: K_h = m_h w^2 = {gains.stiffness:.6g} N/m, D_h = 2 z m_h w = {gains.damping:.6g} N*s/m
 // (m_h = {gp.actuator_mass:g} kg, the motor and spool reflected to the tendon).
 //
-// Hardware assumed (adapt readTendon / writeMotor): a potentiometer on A3 reads the spool angle over
+// Hardware assumed (adapt readTendon / writeGripper): a potentiometer on A3 reads the spool angle over
 // 0..5 V = 0..2 pi rad; PWM on pin 6, direction on pin 28. Send '+' / '-' over Serial to close / open
 // by 5 mm. Every 0.5 s it prints: loops, worst step time (us), overruns, s and s* (mm), torque (mN*m).
 
@@ -196,36 +159,23 @@ def gripper_sketch(params: Params) -> str:
 #include <FlyingHand.h>
 
 static const unsigned long PERIOD_US = {period_us}UL;
-static const float R_M = {_c_float(gp.motor_pulley)};  // m, spool radius
-static const float TAU_MAX = {_c_float(gp.max_motor_torque)};  // N*m
-static const float K_H = {_c_float(gains.stiffness)};  // N/m
-static const float D_H = {_c_float(gains.damping)};  // N*s/m
+static const float K_H = {c_float(gains.stiffness)};  // N/m
+static const float D_H = {c_float(gains.damping)};  // N*s/m
 static const float RATE_FILTER = 0.3f;
-
+{tendon_io(params)}
 static float s_prev, ds, s_ref;
 static unsigned long next_us, loops, worst_us, overruns;
 
-static float readTendon(void) {{
-  return R_M * 6.2831853f * (float)analogRead(A3) / 1023.0f;
-}}
-
-static void writeMotor(float tau) {{
-  float duty = fabs(tau) / TAU_MAX;
-  if (duty > 1.0f) duty = 1.0f;
-  digitalWrite(28, tau >= 0.0f ? HIGH : LOW);
-  analogWrite(6, (int)(255.0f * duty));
-}}
-
 void setup() {{
-  Serial.begin(115200);
-  pinMode(6, OUTPUT);
-  pinMode(28, OUTPUT);
+  Serial.begin({BAUD});
+  pinMode(GRIP_PWM_PIN, OUTPUT);
+  pinMode(GRIP_DIR_PIN, OUTPUT);
   s_prev = s_ref = readTendon();
   next_us = micros() + PERIOD_US;
 }}
 
 void loop() {{
-{_wait_for_period()}  if (Serial.available() > 0) {{
+{wait_for_period()}  if (Serial.available() > 0) {{
     int c = Serial.read();
     if (c == '+') s_ref += 0.005f;
     if (c == '-') s_ref -= 0.005f;
@@ -235,7 +185,7 @@ void loop() {{
   s_prev = s;
   fh_real tau, sat;
   int st = fh_gripper_control(s, ds, s_ref, K_H, D_H, 0.0f, &tau, &sat);
-  writeMotor(st == 0 ? tau : 0.0f);
+  writeGripper(st == 0 ? tau : 0.0f);
 {_report_header(params)}    Serial.print(F(" status "));
     Serial.print(st);
     Serial.print(F(" s_mm "));
@@ -262,20 +212,125 @@ def library_properties(params: Params) -> str:
     str
         The file's text.
     """
-    from .. import __version__
+    from .. import __maintainer__, __url__, __version__
     return stamp("the catalogue (library metadata)", "#") + "\n".join([
         f"name={LIB}",
         f"version={__version__}",
-        "author=flyinghand_sym",
-        "maintainer=flyinghand_sym",
-        "sentence=Generated kinematics and impedance control of a flying hand's delta manipulator and gripper.",
+        f"author={__maintainer__}",
+        f"maintainer={__maintainer__}",
+        "sentence=Generated kinematics, impedance control and flight firmware of a flying hand's delta manipulator "
+        "and gripper.",
         "paragraph=Float C generated from the flyinghand_sym SymPy models through CasADi: delta IK, FK, "
-        "Jacobian, the manipulator and the gripper impedance controllers. No heap; every function returns a status.",
+        "Jacobian, the manipulator and the gripper impedance controllers, the ground station's serial link "
+        "(COBS, CRC-16/MCRF4XX) and the FlyingHandFirmware sketch with its fail-safes. No heap; every function "
+        "returns a status.",
         "category=Device Control",
-        "url=",
+        f"url={__url__}",
         "architectures=avr",
-        "includes=FlyingHand.h",
+        "includes=FlyingHand.h,fh_link.h",
     ]) + "\n"
+
+
+def keywords_txt(headers: dict[str, str]) -> str:
+    """The Arduino IDE's ``keywords.txt`` from the library's headers: their types (KEYWORD1), functions
+    (KEYWORD2) and constants (LITERAL1), tab-separated as the IDE reads them.
+
+    Parameters
+    ----------
+    headers : dict of str to str
+        Header name -> text.
+
+    Returns
+    -------
+    str
+        The file's text.
+    """
+    import re
+
+    types, funcs, consts = [], [], []
+    for text in headers.values():
+        types += re.findall(r"^typedef\s+[\w\s]+?\b(\w+);", text, re.M) + re.findall(r"^}\s*(\w+);", text, re.M)
+        funcs += re.findall(r"^[\w][\w\s\*]*?\b(fh_\w+)\(", text, re.M)
+        consts += [c for c in re.findall(r"^#define\s+(FH_\w+)", text, re.M) if not c.endswith("_H")]
+    out = [stamp("the library's headers (the IDE's syntax colouring)", "#").rstrip("\n"), ""]
+    for kind, names in (("KEYWORD1", types), ("KEYWORD2", funcs), ("LITERAL1", consts)):
+        out += [f"{n}\t{kind}" for n in dict.fromkeys(names)]
+    return "\n".join(out) + "\n"
+
+
+def library_readme(params: Params) -> str:
+    """The library's ``README.md``: installing it in the Arduino IDE, uploading the flight firmware, what to
+    adapt, and the build flags of the Debian Arduino core.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (the loop rate, the link's timeout and the defaults quoted).
+
+    Returns
+    -------
+    str
+        Markdown.
+    """
+    from .. import __url__
+
+    fw = params.firmware
+    return stamp("the catalogue (library README) with the parameters of " + params.source, "html") + f"""
+# FlyingHand: an Arduino library for a flying hand's manipulator and gripper
+
+Generated by [flyinghand_sym]({__url__}) from its SymPy models and the parameter set `{params.source}`:
+the delta manipulator's kinematics and impedance controller (paper (8)-(10)), the gripper's (paper
+(11)-(12)), the ground station's serial link, and `FlyingHandFirmware`, the flight firmware that runs both
+laws at {fw.loop_rate:g} Hz on an Arduino Mega 2560 (ATmega2560, 16 MHz). Every number in it comes from the
+parameters: regenerate (`flyinghand generate`) rather than edit.
+
+## Install in the Arduino IDE
+
+1. Copy this folder (`FlyingHand`, with `library.properties` inside) into your sketchbook's `libraries`
+   folder (`~/Arduino/libraries/FlyingHand`), or zip it and use *Sketch > Include Library > Add .ZIP
+   Library...*. Restart the IDE.
+2. *Tools > Board*: **Arduino Mega or Mega 2560**; *Tools > Processor*: **ATmega2560**; the port.
+3. *File > Examples > FlyingHand > FlyingHandFirmware*, then *Upload*.
+
+The examples `ManipulatorImpedance` and `GripperImpedance` are the minimal ones: one law each, a status
+line on Serial, fixed setpoints (the gripper's moved by sending `+` / `-`).
+
+## Adapt to your hardware
+
+In `FlyingHandFirmware.ino` only these four functions and the pins above them touch the hardware:
+
+| function | default | adapt when |
+|---|---|---|
+| `readJoints(theta)` | potentiometers on A0..A2, 0..5 V over [theta_min, theta_max] | encoders, another range or zero |
+| `readTendon()` | a potentiometer on A3 over one spool turn, s = r_m phi | an encoder on the gripper motor |
+| `writeMotors(tau)` | PWM on 2, 3, 5 (duty: the torque over max_motor_torque), direction on 22, 24, 26 | \
+another driver, a torque constant |
+| `writeGripper(tau_m)` | PWM on 6, direction on 28 | another driver |
+
+Timer 1 counts the CPU clock for the telemetry's worst tick: keep `analogWrite` off pins 11 and 12.
+The watchdog resets the board if a tick hangs for 60 ms; a board whose bootloader does not clear the
+watchdog after a reset (some old Mega bootloaders) needs the current bootloader burnt first.
+
+## Fly it
+
+The ground station talks to `Serial` at {BAUD} baud (USB, or a WiFi module's serial bridge on the same
+pins): `flyinghand link --port PORT --mission FILE` streams a mission's setpoints and the UAV's motion at
+the manipulator's base, and logs the board's telemetry. The board gives no torque until it is armed and
+has a valid setpoint; with no valid setpoint for {fw.link_timeout:g} s it holds its last pose for
+{fw.link_hold:g} s, then brings the effector home over {fw.home_ramp:g} s; the gripper never opens on its own. The
+protocol and the fail-safes are in flyinghand_sym's `docs/LINK.md`.
+
+## Building outside the IDE
+
+The library and the sketches build with no warning at the IDE's "All" level (`-Wall -Wextra`). The
+Debian package `arduino-core-avr` (core 1.8.7) uses `DECIMAL_DIG` in `WString.cpp` without `<float.h>`
+defining it there: pass `-DDECIMAL_DIG=9` (a float's) when you build that core with your own makefile or
+toolchain. This library needs no flag of its own.
+
+## License
+
+BSD 3-Clause, as flyinghand_sym; see `LICENSE`.
+"""
 
 
 def arduino_files(params: Params, approx_trig: bool = True, fast_float: bool | None = None) -> dict[str, str]:
@@ -296,12 +351,19 @@ def arduino_files(params: Params, approx_trig: bool = True, fast_float: bool | N
     dict of str to str
         Relative path -> text.
     """
-    out = {"library.properties": library_properties(params)}
+    from importlib import resources
+
+    licence = resources.files("flyinghand_sym").joinpath("data/LICENSE").read_text()
+    out = {"library.properties": library_properties(params), "README.md": library_readme(params),
+           "LICENSE": "".join(ln.strip() + "\n" for ln in stamp("flyinghand_sym's LICENSE", "").splitlines()) + "\n"
+           + licence}
     for name, text in library_files("arduino", params, approx_trig, fast_float).items():
         out["src/" + name] = text
     for name, text in link_files().items():
         out["src/" + name] = text
+    out["keywords.txt"] = keywords_txt({k: v for k, v in out.items() if k.endswith(".h")})
     out["examples/ManipulatorImpedance/ManipulatorImpedance.ino"] = example_sketch(params)
     out["examples/GripperImpedance/GripperImpedance.ino"] = gripper_sketch(params)
+    out.update(firmware_files(params))
     return out
 

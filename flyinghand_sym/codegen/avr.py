@@ -1,7 +1,7 @@
 """The real AVR toolchain: avr-gcc builds, simavr runs, sizes, cycles and stack.
 
 - ``build_library``: compiles the Arduino library's C for the ATmega2560 with
-  ``-Os -std=c99 -Wall -Wextra -Werror -Wno-unused-parameter`` (fails on any warning).
+  ``-Os -std=c99 -Wall -Wextra -Werror`` (the Arduino IDE's "All" level; fails on any warning).
 - ``run_vectors``: builds a bench firmware that calls every Arduino function on input vectors fed by
   the simavr harness (``templates/simavr_harness.c``, linked with libsimavr), and returns per call the
   float outputs, the status, the cycles between two GPIOR0 markers (minus the markers' own cost) and
@@ -17,6 +17,7 @@ import os
 import re
 import shutil
 import subprocess
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
@@ -32,7 +33,7 @@ from .catalogue import entries
 
 MCU = "atmega2560"
 CFLAGS = ["-mmcu=" + MCU, "-DF_CPU=16000000UL", "-Os", "-ffunction-sections", "-fdata-sections"]
-WARN = ["-Wall", "-Wextra", "-Werror", "-Wno-unused-parameter"]
+WARN = ["-Wall", "-Wextra", "-Werror"]  # the Arduino IDE's "All" warning level, as errors
 ARDUINO_CORE = Path("/usr/share/arduino/hardware/arduino/avr")
 SIMAVR_INCLUDE = Path("/usr/include/simavr")
 
@@ -624,16 +625,60 @@ def run_sketch(elf: Path, harness: Path, seconds: float, adc_mv: dict[int, int])
     str
         What the sketch printed on Serial.
     """
-    cmd = [str(harness), "--uart", "--cycles", str(int(seconds * 16e6))]
-    for ch, mv in adc_mv.items():
-        cmd += ["--adc", f"{ch}={mv}"]
-    cmd.append(str(elf))
-    r = subprocess.run(cmd, capture_output=True, timeout=900)
-    if r.returncode != 0:
-        raise ToolchainError(f"simavr sketch run failed: {r.stderr.decode(errors='replace').strip()}")
-    text = r.stdout.decode(errors="replace")
-    # simavr's ELF loader reports the sections it loaded on stdout; keep only the firmware's output
-    return "".join(ln for ln in text.splitlines(keepends=True) if not ln.startswith("Loaded "))
+    return run_firmware(elf, harness, seconds, adc_mv).uart.decode(errors="replace")
+
+
+@dataclass
+class FirmwareRun:
+    """What a firmware did in simavr: the bytes it sent on UART0 and, for each tick it marked, its start, its
+    cycles and the byte it left in GPIOR1."""
+    uart: bytes
+    tick_start: np.ndarray   # cycle at each tick's start
+    tick_cycles: np.ndarray  # cycles from each tick's start marker to its end marker
+    tick_flags: np.ndarray   # GPIOR1 at each tick's end
+
+
+def run_firmware(elf: Path, harness: Path, seconds: float, adc_mv: dict[int, int],
+                 rx: list[tuple[float, bytes]] = ()) -> FirmwareRun:
+    """Run a firmware ELF in simavr for ``seconds`` of simulated time with bytes arriving on its UART0.
+
+    Parameters
+    ----------
+    elf : Path
+        The firmware.
+    harness : Path
+        The simavr harness (``build_harness``).
+    seconds : float
+        Simulated time (s).
+    adc_mv : dict of int to int
+        ADC channel -> the millivolts it reads.
+    rx : list of (float, bytes)
+        (time s, bytes): each burst queued on UART0's receiver from that time on, in order, at the
+        firmware's baud rate.
+
+    Returns
+    -------
+    FirmwareRun
+        Its UART0 output and the cycles of every tick it marked on GPIOR0.
+    """
+    f_cpu = 16e6
+    with tempfile.TemporaryDirectory() as tmp:
+        rx_file, ticks_file = Path(tmp) / "rx.txt", Path(tmp) / "ticks.txt"
+        rx_file.write_text("".join(f"{int(round(t * f_cpu))} {b.hex()}\n" for t, b in rx if b))
+        cmd = [str(harness), "--uart", "--cycles", str(int(seconds * f_cpu)), "--rx", str(rx_file),
+               "--ticks", str(ticks_file)]
+        for ch, mv in adc_mv.items():
+            cmd += ["--adc", f"{ch}={mv}"]
+        cmd.append(str(elf))
+        r = subprocess.run(cmd, capture_output=True, timeout=1800)
+        if r.returncode != 0:
+            raise ToolchainError(f"simavr firmware run failed: {r.stderr.decode(errors='replace').strip()}")
+        rows = np.loadtxt(ticks_file, dtype=np.int64, ndmin=2) if ticks_file.stat().st_size else np.zeros((0, 3), int)
+    out = r.stdout
+    # simavr's ELF loader reports the sections it loaded on stdout before the firmware runs
+    while out.startswith(b"Loaded "):
+        out = out[out.index(b"\n") + 1:] if b"\n" in out else b""
+    return FirmwareRun(out, rows[:, 0], rows[:, 1], rows[:, 2])
 
 
 def float32_inputs(sf: SymbolicFunction, vec: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

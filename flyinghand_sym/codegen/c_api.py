@@ -26,7 +26,8 @@ def stamp(what: str, comment: str = "c") -> str:
     what : str
         What it was generated from.
     comment : str, default "c"
-        ``c`` for a C comment, else the line-comment prefix (``//``, ``#``).
+        ``c`` for a C comment, ``html`` for an HTML (Markdown) comment, else the line-comment prefix
+        (``//``, ``#``).
 
     Returns
     -------
@@ -37,6 +38,8 @@ def stamp(what: str, comment: str = "c") -> str:
             "Do not edit: edit the model and regenerate.")
     if comment == "c":
         return "/* " + text.replace("\n", "\n * ") + " */\n"
+    if comment == "html":
+        return "<!-- " + text.replace("\n", " ") + " -->\n"
     return "".join(f"{comment} {line}\n" for line in text.splitlines())
 
 

@@ -19,7 +19,14 @@ from ..numeric.bridge import op_count, to_casadi
 from ..params import Params
 from ..symbolic import SymbolicFunction
 from .c_api import header_source, kernel_name, stamp, wrappers_source
-from .c_passes import drop_null_checks, fast_float_ops, nan_propagating_minmax, route_sincos, strip_meta
+from .c_passes import (
+    drop_null_checks,
+    fast_float_ops,
+    nan_propagating_minmax,
+    route_sincos,
+    silence_unused_work,
+    strip_meta,
+)
 from .catalogue import entries
 from .fixed_trig import fixed_sincos
 
@@ -174,7 +181,8 @@ def kernels_source(fns: list[SymbolicFunction], real: str, target: str, fast_flo
         cg.generate(tmp + os.sep)
         with open(os.path.join(tmp, "fh_kernels.c")) as fh:
             text = fh.read()
-    text = nan_propagating_minmax(drop_null_checks(strip_meta(text, [kernel_name(f) for f in fns])), fast_float)
+    text = silence_unused_work(nan_propagating_minmax(drop_null_checks(strip_meta(text, [kernel_name(f) for f in fns])),
+                                                      fast_float))
     if fixed:
         text = route_sincos(text, fns)
     return stamp("the catalogue (CasADi SX kernels)") + (fast_float_ops(text) if fast_float else text)

@@ -336,6 +336,26 @@ _ARG_LOAD = re.compile(r"=arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0;")
 _RES_STORE = re.compile(r"if \(res\[(\d+)\]!=0\) res\[\1\]\[(\d+)\]=")
 
 
+def silence_unused_work(text: str) -> str:
+    """Mark the work arguments CasADi gives every kernel (``iw``, ``w``, ``mem``) as used, so the library
+    builds with no warning at the Arduino IDE's "All" level (-Wall -Wextra: -Wunused-parameter); a cast to
+    void emits no instruction.
+
+    Parameters
+    ----------
+    text : str
+        CasADi C.
+
+    Returns
+    -------
+    str
+        The same C with ``(void)iw; (void)w; (void)mem;`` opening each kernel.
+    """
+    head = re.compile(r"^(static int \w+\(const casadi_real\*\* arg, casadi_real\*\* res, casadi_int\* iw, "
+                      r"casadi_real\* w, int mem\) \{)$", re.M)
+    return head.sub(r"\1\n  (void)iw; (void)w; (void)mem;", text)
+
+
 def drop_null_checks(text: str) -> str:
     """``a=arg[i]? arg[i][j] : 0;`` -> ``a=arg[i][j];`` and ``if (res[i]!=0) res[i][j]=a;`` ->
     ``res[i][j]=a;``: the kernels are called only by the public wrappers, which set every input and

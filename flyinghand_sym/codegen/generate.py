@@ -22,8 +22,10 @@ from . import avr
 from .arduino import arduino_files
 from .c_export import library_files, op_counts
 from .catalogue import entries
+from .firmware import SKETCH
 
-AVR_BUDGET = {"fh_manipulator_control_cycles": 32000, "library_flash_bytes": 32 * 1024, "library_sram_bytes": 1024}
+AVR_BUDGET = {"fh_manipulator_control_cycles": 32000, "library_flash_bytes": 32 * 1024, "library_sram_bytes": 1024,
+              "flight_firmware_sram_bytes": 4096}
 
 
 def representative_vectors(params: Params, sf: SymbolicFunction, n: int = 8) -> list[dict]:
@@ -82,7 +84,8 @@ def avr_figures(params: Params, build_dir: Path | None = None) -> dict:
     -------
     dict
         Per function: cycles (max and per vector), microseconds at the CPU clock, flash and stack bytes;
-        the library's and the bench firmware's flash and SRAM.
+        the library's, the bench firmware's and the flight firmware's (``examples/FlyingHandFirmware``, built
+        against the Arduino core) flash and SRAM.
     """
     tmp = None
     if build_dir is None:
@@ -92,6 +95,7 @@ def avr_figures(params: Params, build_dir: Path | None = None) -> dict:
         bench = avr.build_bench(params, build_dir)
         flash = avr.function_flash(bench)
         fw_flash, fw_sram = avr.firmware_size(bench.elf)
+        flight = avr.firmware_size(avr.build_sketch(build_dir / "FlyingHand", build_dir / "flight", SKETCH))
         funcs = {}
         for sf in bench.fns:
             res = avr.run_vectors(bench, sf.name, representative_vectors(params, sf))
@@ -107,6 +111,8 @@ def avr_figures(params: Params, build_dir: Path | None = None) -> dict:
             "library_sram_bytes": bench.library.sram_bytes,
             "bench_firmware_flash_bytes": fw_flash,
             "bench_firmware_sram_bytes": fw_sram,
+            "flight_firmware_flash_bytes": flight[0],
+            "flight_firmware_sram_bytes": flight[1],
             "marker_overhead_cycles": bench.overhead_cycles,
             "functions": funcs,
             "budget": AVR_BUDGET,
@@ -115,6 +121,7 @@ def avr_figures(params: Params, build_dir: Path | None = None) -> dict:
                 <= AVR_BUDGET["fh_manipulator_control_cycles"],
                 "library_flash_bytes": bench.library.flash_bytes <= AVR_BUDGET["library_flash_bytes"],
                 "library_sram_bytes": bench.library.sram_bytes <= AVR_BUDGET["library_sram_bytes"],
+                "flight_firmware_sram_bytes": flight[1] <= AVR_BUDGET["flight_firmware_sram_bytes"],
             },
         }
     finally:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 from ..link.messages import (
+    BAUD,
     CRC_SIZE,
     HEADER,
     MAX_FRAME,
@@ -18,6 +19,7 @@ from ..link.messages import (
     MESSAGES,
     PROTOCOL_VERSION,
     TYPES,
+    Failsafe,
     Reject,
 )
 
@@ -58,6 +60,8 @@ def header_source() -> str:
              f"#define FH_LINK_MAX_FRAME {MAX_FRAME}  /* COBS bytes and the 0x00 delimiter */",
              f"#define FH_LINK_REASONS {len(Reject)}", "#define FH_LINK_ACCEPTED 0"]
     lines += [f"#define FH_LINK_REJECT_{r.name} {r.value}" for r in Reject]
+    lines += [f"#define FH_LINK_FAILSAFE_{r.name} {r.value}" for r in Failsafe]
+    lines.append(f"#define FH_LINK_BAUD {BAUD}UL")
     lines += [f"#define FH_LINK_ID_{m.name.upper()} {m.id}" for m in MESSAGES]
     lines.append("")
     for m in MESSAGES:
@@ -71,8 +75,15 @@ def header_source() -> str:
     lines += ["typedef union {"] + [f"    fh_link_{m.name} {m.name};" for m in MESSAGES] + ["} fh_link_msg;", ""]
     lines += ["typedef struct {", "    uint8_t version;", "    uint8_t id;", "    uint16_t seq;", "    uint32_t t_us;",
               "} fh_link_header;", "",
-              "/* a receiver: feed it bytes with fh_link_push; the last accepted frame is in hdr / msg */",
-              "typedef struct {", "    uint8_t buf[FH_LINK_MAX_FRAME];", "    uint16_t n;", "    uint8_t overflow;",
+              "/* a receiver: feed it bytes with fh_link_push; the last accepted frame is in hdr / msg. It decodes",
+              "   COBS and runs the CRC a byte at a time, so a frame's end costs only its checks */",
+              "typedef struct {", f"    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + {CRC_SIZE}];",
+              "    uint16_t n;        /* COBS bytes of the frame so far */",
+              "    uint8_t m;         /* decoded bytes so far (at most sizeof raw; more is an overflow) */",
+              "    uint8_t left;      /* bytes left in the current COBS block */",
+              "    uint8_t zero;      /* the block ended below 0xFF: a 0x00 before the next block */",
+              "    uint8_t overflow;  /* more decoded bytes than the largest frame */",
+              "    uint16_t crc;      /* CRC of raw[0 .. m - 3] (two bytes behind: the last two are the CRC) */",
               "    uint8_t have_seq;", "    uint16_t last_seq;", "    uint16_t rejected[FH_LINK_REASONS];",
               "    fh_link_header hdr;", "    fh_link_msg msg;", "} fh_link_rx;", "",
               "/* CRC-16/MCRF4XX of n bytes (check value 0x6F91 for \"123456789\") */",
@@ -86,6 +97,20 @@ def header_source() -> str:
               "/* one frame of message id (COBS and the 0x00 delimiter) into out (FH_LINK_MAX_FRAME bytes);",
               "   returns its length, 0 for an unknown id */",
               "size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out);",
+              "/* a sender that spreads a frame over calls: fh_link_tx_begin serialises it and its CRC, then",
+              "   fh_link_tx_next hands out its wire bytes one at a time (COBS as it goes, then the 0x00) and -1",
+              "   once it is out; the bytes are fh_link_encode's */",
+              "typedef struct {", f"    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + {CRC_SIZE}];",
+              "    uint8_t n;           /* raw bytes */", "    uint8_t i;           /* the next raw byte */",
+              "    uint8_t left;        /* raw bytes left in the current COBS block */",
+              "    uint8_t zero_after;  /* the block ends at a 0x00 of raw (not at its end) */",
+              "    uint8_t state;       /* 0 idle, 1 a block's code due, 2 in a block, 3 the delimiter due */",
+              "} fh_link_tx;",
+              "/* start sending a frame of message id; returns its raw length, 0 (and idle) for an unknown id */",
+              "size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us,",
+              "                        const fh_link_msg *msg);",
+              "/* the frame's next wire byte, or -1 when it is all out */",
+              "int fh_link_tx_next(fh_link_tx *tx);",
               "/* one frame (without its delimiter): FH_LINK_ACCEPTED with hdr and msg filled, or the reason it",
               "   is rejected (framing, length, CRC, version, id, range; the sequence is the receiver's) */",
               "int fh_link_decode(const uint8_t *frame, size_t n, fh_link_header *hdr, fh_link_msg *msg);",
@@ -137,15 +162,15 @@ def source() -> str:
          "#if defined(__AVR__)",
          "/* avr-libc's CRC-CCITT step (reflected 0x8408, the same CRC from 0xFFFF): hand-scheduled assembly */",
          "#include <util/crc16.h>", "",
-         "uint16_t fh_link_crc16(const uint8_t *p, size_t n)", "{", "    uint16_t crc = 0xFFFF;",
-         "    while (n--)", "        crc = _crc_ccitt_update(crc, *p++);", "    return crc;", "}", "#else",
+         "static uint16_t fh_link_crc_step(uint16_t crc, uint8_t b)", "{", "    return _crc_ccitt_update(crc, b);",
+         "}", "#else",
          "/* four bits at a time: a 16-entry table of the reflected polynomial 0x8408 (32 bytes) */",
          f"static const uint16_t fh_link_crc_nibble[16] = {{{_NIBBLES}}};", "",
+         "static uint16_t fh_link_crc_step(uint16_t crc, uint8_t b)", "{",
+         "    crc = (uint16_t)((crc >> 4) ^ fh_link_crc_nibble[(crc ^ b) & 0x0F]);",
+         "    return (uint16_t)((crc >> 4) ^ fh_link_crc_nibble[(crc ^ (b >> 4)) & 0x0F]);", "}", "#endif", "",
          "uint16_t fh_link_crc16(const uint8_t *p, size_t n)", "{", "    uint16_t crc = 0xFFFF;",
-         "    while (n--) {", "        uint8_t b = *p++;",
-         "        crc = (uint16_t)((crc >> 4) ^ fh_link_crc_nibble[(crc ^ b) & 0x0F]);",
-         "        crc = (uint16_t)((crc >> 4) ^ fh_link_crc_nibble[(crc ^ (b >> 4)) & 0x0F]);", "    }",
-         "    return crc;", "}", "#endif", "",
+         "    while (n--)", "        crc = fh_link_crc_step(crc, *p++);", "    return crc;", "}", "",
          "size_t fh_link_cobs_encode(const uint8_t *in, size_t n, uint8_t *out)", "{",
          "    size_t code_at = 0, o = 1;", "    uint8_t code = 1;", "    for (size_t i = 0; i < n; i++) {",
          "        if (in[i] == 0) {", "            out[code_at] = code;", "            code_at = o++;",
@@ -161,9 +186,12 @@ def source() -> str:
          "uint8_t fh_link_payload_size(uint8_t id)", "{", "    switch (id) {"]
     L += [f"    case {m.id}: return {m.size};" for m in MESSAGES]
     L += ["    default: return 0;", "    }", "}", "",
-          "size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out)", "{",
-          f"    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + {CRC_SIZE}];", "    uint8_t *p = raw;",
-          "    *p++ = FH_LINK_VERSION;", "    *p++ = id;", "    memcpy(p, &seq, 2); p += 2;",
+          "/* header, payload and CRC of a frame into raw (FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2 bytes);",
+          "   returns their length, 0 for an unknown id */",
+          "static size_t fh_link_serialise(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg,",
+          "                                uint8_t *raw)",
+          "{", "    uint8_t *p = raw;", "    *p++ = FH_LINK_VERSION;", "    *p++ = id;",
+          "    memcpy(p, &seq, 2); p += 2;",
           "    memcpy(p, &t_us, 4); p += 4;", "    switch (id) {"]
     for m in MESSAGES:
         L.append(f"    case {m.id}:")
@@ -171,13 +199,36 @@ def source() -> str:
             L += ["    " + x for x in _put(f, f"msg->{m.name}.")]
         L.append("        break;")
     L += ["    default: return 0;", "    }", "    uint16_t crc = fh_link_crc16(raw, (size_t)(p - raw));",
-          "    memcpy(p, &crc, 2); p += 2;", "    size_t n = fh_link_cobs_encode(raw, (size_t)(p - raw), out);",
-          "    out[n++] = 0;", "    return n;", "}", ""]
+          "    memcpy(p, &crc, 2); p += 2;", "    return (size_t)(p - raw);", "}", "",
+          "size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out)", "{",
+          f"    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + {CRC_SIZE}];",
+          "    size_t m = fh_link_serialise(id, seq, t_us, msg, raw);", "    if (m == 0)", "        return 0;",
+          "    size_t n = fh_link_cobs_encode(raw, m, out);", "    out[n++] = 0;", "    return n;", "}", "",
+          "size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg)",
+          "{", "    size_t m = fh_link_serialise(id, seq, t_us, msg, tx->raw);", "    tx->n = (uint8_t)m;",
+          "    tx->i = 0;", "    tx->left = 0;", "    tx->zero_after = 0;", "    tx->state = m ? 1 : 0;",
+          "    return m;",
+          "}", "",
+          "int fh_link_tx_next(fh_link_tx *tx)", "{", "    for (;;) {", "        switch (tx->state) {",
+          "        case 1: {  /* a block: the bytes up to the next 0x00 or the end; its code first */",
+          "            uint8_t j = tx->i;", "            while (j < tx->n && tx->raw[j] != 0)", "                j++;",
+          "            tx->left = (uint8_t)(j - tx->i);", "            tx->zero_after = j < tx->n;",
+          "            tx->state = 2;", "            return tx->left + 1;", "        }", "        case 2:",
+          "            if (tx->left) {", "                tx->left--;", "                return tx->raw[tx->i++];",
+          "            }", "            if (tx->zero_after) {  /* the 0x00 the block's code stands for */",
+          "                tx->i++;", "                tx->state = 1;", "                continue;", "            }",
+          "            tx->state = 3;", "            continue;", "        case 3:", "            tx->state = 0;",
+          "            return 0;  /* the delimiter */", "        default:", "            return -1;", "        }",
+          "    }", "}", ""]
     for m in MESSAGES:
         L += [f"static int fh_link_get_{m.name}(const uint8_t *p, fh_link_msg *msg)", "{"]
         for f in m.fields:
             L += _get_and_check(m, f)
         L += ["    return FH_LINK_ACCEPTED;", "}", ""]
+    L += ["/* the payload of message id at p into msg, its ranges checked */",
+          "static int fh_link_get(uint8_t id, const uint8_t *p, fh_link_msg *msg)", "{", "    switch (id) {"]
+    L += [f"    case {m.id}: return fh_link_get_{m.name}(p, msg);" for m in MESSAGES]
+    L += ["    default: return FH_LINK_REJECT_ID;", "    }", "}", ""]
     L += ["int fh_link_decode(const uint8_t *frame, size_t n, fh_link_header *hdr, fh_link_msg *msg)", "{",
           "    uint8_t raw[FH_LINK_MAX_FRAME];", "    if (n > FH_LINK_MAX_FRAME - 1)",
           "        return FH_LINK_REJECT_LENGTH;",
@@ -188,28 +239,45 @@ def source() -> str:
           "    if (raw[0] != FH_LINK_VERSION)", "        return FH_LINK_REJECT_VERSION;",
           "    uint8_t size = fh_link_payload_size(raw[1]);", "    if (size == 0)", "        return FH_LINK_REJECT_ID;",
           f"    if (m != FH_LINK_HEADER_SIZE + size + {CRC_SIZE})", "        return FH_LINK_REJECT_LENGTH;",
-          "    fh_link_msg tmp;", "    const uint8_t *p = raw + FH_LINK_HEADER_SIZE;", "    int r;",
-          "    switch (raw[1]) {"]
-    L += [f"    case {m.id}: r = fh_link_get_{m.name}(p, &tmp); break;" for m in MESSAGES]
-    L += ["    default: return FH_LINK_REJECT_ID;", "    }", "    if (r != FH_LINK_ACCEPTED)", "        return r;",
+          "    fh_link_msg tmp;", "    int r = fh_link_get(raw[1], raw + FH_LINK_HEADER_SIZE, &tmp);",
+          "    if (r != FH_LINK_ACCEPTED)", "        return r;",
           "    hdr->version = raw[0];", "    hdr->id = raw[1];", "    memcpy(&hdr->seq, raw + 2, 2);",
           "    memcpy(&hdr->t_us, raw + 4, 4);", "    *msg = tmp;  /* all or nothing: never half-applied */",
           "    return FH_LINK_ACCEPTED;", "}", "",
           "void fh_link_rx_init(fh_link_rx *rx)", "{", "    memset(rx, 0, sizeof *rx);", "}", "",
-          "/* the delimiter: decode, check the sequence, accept all or nothing (kept out of fh_link_push so",
-          "   that a byte inside a frame costs a store, not this function's frame) */",
+          "/* the delimiter: the checks in fh_link_decode's order on what was decoded byte by byte, then the",
+          "   sequence; all or nothing (kept out of fh_link_push: a byte inside a frame stays cheap) */",
           "static int fh_link_end(fh_link_rx *rx) __attribute__((noinline));", "",
+          "static void fh_link_put(fh_link_rx *rx, uint8_t b)", "{",
+          "    if (rx->m >= sizeof rx->raw) {", "        rx->overflow = 1;", "        return;", "    }",
+          "    if (rx->m >= 2)  /* the CRC starts at 0xFFFF with the first byte: a zeroed receiver is a fresh one */",
+          "        rx->crc = fh_link_crc_step(rx->m == 2 ? 0xFFFF : rx->crc, rx->raw[rx->m - 2]);",
+          "    rx->raw[rx->m++] = b;", "}", "",
           "int fh_link_push(fh_link_rx *rx, uint8_t byte)", "{", "    if (byte != 0) {",
-          "        if (rx->n < FH_LINK_MAX_FRAME)", "            rx->buf[rx->n++] = byte;", "        else",
-          "            rx->overflow = 1;", "        return 0;", "    }", "    if (rx->n == 0 && !rx->overflow)",
-          "        return 0;", "    return fh_link_end(rx);", "}", "",
-          "static int fh_link_end(fh_link_rx *rx)", "{", "    int r;", "    fh_link_header hdr;",
-          "    fh_link_msg msg;",
-          "    if (rx->overflow)", "        r = FH_LINK_REJECT_LENGTH;", "    else",
-          "        r = fh_link_decode(rx->buf, rx->n, &hdr, &msg);", "    rx->n = 0;", "    rx->overflow = 0;",
-          "    if (r == FH_LINK_ACCEPTED && rx->have_seq) {",
-          "        uint16_t ahead = (uint16_t)(hdr.seq - rx->last_seq);",
-          "        if (ahead == 0 || ahead >= 0x8000u)", "            r = FH_LINK_REJECT_SEQUENCE;", "    }",
+          "        if (rx->n < 0xFFFF)", "            rx->n++;",
+          "        if (rx->left) {              /* a data byte of the block */", "            rx->left--;",
+          "            fh_link_put(rx, byte);", "        } else {                     /* a code byte: a new block */",
+          "            if (rx->zero)", "                fh_link_put(rx, 0);", "            rx->left = byte - 1;",
+          "            rx->zero = byte < 0xFF;", "        }", "        return 0;", "    }",
+          "    if (rx->n == 0)", "        return 0;", "    return fh_link_end(rx);", "}", "",
+          "static int fh_link_end(fh_link_rx *rx)", "{", "    int r;", "    fh_link_msg msg;",
+          "    uint8_t m = rx->m, size = 0;",
+          "    if (rx->n > FH_LINK_MAX_FRAME - 1 || rx->overflow)", "        r = FH_LINK_REJECT_LENGTH;",
+          "    else if (rx->left)", "        r = FH_LINK_REJECT_FRAMING;",
+          f"    else if (m < FH_LINK_HEADER_SIZE + {CRC_SIZE})", "        r = FH_LINK_REJECT_LENGTH;",
+          "    else if (rx->crc != (uint16_t)(rx->raw[m - 2] | (rx->raw[m - 1] << 8)))",
+          "        r = FH_LINK_REJECT_CRC;", "    else if (rx->raw[0] != FH_LINK_VERSION)",
+          "        r = FH_LINK_REJECT_VERSION;", "    else if ((size = fh_link_payload_size(rx->raw[1])) == 0)",
+          "        r = FH_LINK_REJECT_ID;", f"    else if (m != FH_LINK_HEADER_SIZE + size + {CRC_SIZE})",
+          "        r = FH_LINK_REJECT_LENGTH;", "    else",
+          "        r = fh_link_get(rx->raw[1], rx->raw + FH_LINK_HEADER_SIZE, &msg);",
+          "    fh_link_header hdr;", "    if (r == FH_LINK_ACCEPTED) {", "        hdr.version = rx->raw[0];",
+          "        hdr.id = rx->raw[1];", "        memcpy(&hdr.seq, rx->raw + 2, 2);",
+          "        memcpy(&hdr.t_us, rx->raw + 4, 4);", "        if (rx->have_seq) {",
+          "            uint16_t ahead = (uint16_t)(hdr.seq - rx->last_seq);",
+          "            if (ahead == 0 || ahead >= 0x8000u)", "                r = FH_LINK_REJECT_SEQUENCE;",
+          "        }", "    }", "    rx->n = 0;", "    rx->m = 0;", "    rx->left = 0;", "    rx->zero = 0;",
+          "    rx->overflow = 0;",
           "    if (r != FH_LINK_ACCEPTED) {", "        if (rx->rejected[r - 1] < 0xFFFF)",
           "            rx->rejected[r - 1]++;",
           "        return 2;", "    }", "    rx->have_seq = 1;", "    rx->last_seq = hdr.seq;", "    rx->hdr = hdr;",

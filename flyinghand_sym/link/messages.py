@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 PROTOCOL_VERSION = 1
+BAUD = 115200  # bit/s: the serial port's rate on both ends (8N1: 11,520 bytes/s)
 HEADER = struct.Struct("<BBHI")  # version, id, seq, t_us
 CRC_SIZE = 2
 
@@ -40,6 +41,19 @@ class Reject(IntEnum):
     ID = 5        # no such message (or one the receiver does not take)
     RANGE = 6     # a value outside its field's range (or not finite)
     SEQUENCE = 7  # not newer than the last accepted frame: stale or replayed
+
+
+class Failsafe(IntEnum):
+    """Why the board's outputs are not (or not only) the ground station's commands, as the telemetry's
+    ``failsafe`` reports it (0: flying on the commands)."""
+
+    NONE = 0
+    DISARMED = 1       # not armed: no torque
+    NO_SETPOINT = 2    # armed, but no valid setpoint since: no torque
+    LINK_HOLD = 3      # no valid setpoint for firmware.link_timeout: the last pose held (firmware.link_hold)
+    LINK_HOME = 4      # then: the effector ramping to manipulator.home (the gripper keeps its setpoint)
+    STATUS = 5         # a library call returned a status other than 0: its outputs zeroed
+    GRASP_LOST = 6     # the board's own guard: the tendon's load fell in the aerial grasp
 
 
 @dataclass(frozen=True)
@@ -126,6 +140,7 @@ MESSAGES: tuple[Message, ...] = (
         Field("saturation", "u8", 1, "-", "bit k set: output k at its limit"),
         Field("state", "u8", 1, "-", "hybrid state on the board"),
         Field("armed", "u8", 1, "-", "1 when armed"),
+        Field("failsafe", "u8", 1, "-", "why the outputs are not the commands (Failsafe, 0: none)"),
         Field("worst_tick", "u32", 1, "cycles", "longest control tick since the last telemetry"),
         Field("overruns", "u16", 1, "-", "ticks that ran over their period"),
         Field("rejected", "u16", _REASONS, "-", "frames rejected, per reason (Reject 1.. in order)"))),
@@ -159,4 +174,6 @@ def markdown_table() -> str:
         out.append("")
     out += ["### Reject reasons", "", "| code | reason |", "|---|---|"]
     out += [f"| {r.value} | `{r.name}` |" for r in Reject]
+    out += ["", "### Fail-safe codes (telemetry `failsafe`)", "", "| code | state |", "|---|---|"]
+    out += [f"| {r.value} | `{r.name}` |" for r in Failsafe]
     return "\n".join(out) + "\n"

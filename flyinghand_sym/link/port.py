@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 
 from .codec import Decoder, Frame, encode
-from .messages import BY_NAME, Reject
+from .messages import BAUD, BY_NAME, Reject
 
 
 class Link:
@@ -22,7 +22,7 @@ class Link:
         Baud rate.
     """
 
-    def __init__(self, port: str, baud: int = 115200):
+    def __init__(self, port: str, baud: int = BAUD):
         import serial
 
         self.serial = serial.serial_for_url(port, baudrate=baud, timeout=0, write_timeout=1.0)
@@ -103,7 +103,8 @@ def stream(link: Link, messages: list, status=None, speed: float = 1.0) -> list[
     messages : list
         (time s, message name, values), in time order.
     status : callable, optional
-        Called about ten times a second with (t s, total s, frames sent, telemetry frames, rejected).
+        Called about ten times a second with (t s, total s, frames sent, telemetry frames, rejected, the
+        last telemetry's values or None).
     speed : float, default 1.0
         Replay speed.
 
@@ -114,10 +115,14 @@ def stream(link: Link, messages: list, status=None, speed: float = 1.0) -> list[
     """
     rows, start, last_status = [], time.monotonic(), 0.0
     total = messages[-1][0] if messages else 0.0
+    board = [None]
 
     def collect():
         now = (time.monotonic() - start) * speed
-        rows.extend(telemetry_row(now, f) for f in link.receive() if f.message.name == "telemetry")
+        for f in link.receive():
+            if f.message.name == "telemetry":
+                rows.append(telemetry_row(now, f))
+                board[0] = f.values
         return now
 
     for i, (t, name, values) in enumerate(messages):
@@ -126,7 +131,7 @@ def stream(link: Link, messages: list, status=None, speed: float = 1.0) -> list[
         link.send(name, **values)
         if status is not None and now - last_status >= 0.1:
             last_status = now
-            status(now, total, i + 1, len(rows), sum(link.decoder.rejected[r] for r in Reject))
+            status(now, total, i + 1, len(rows), sum(link.decoder.rejected[r] for r in Reject), board[0])
     end = time.monotonic() + 0.2          # the last telemetry in flight
     while time.monotonic() < end:
         collect()

@@ -10,7 +10,7 @@ from scipy.optimize import root
 from ..control.gripper import tendon_feedforward
 from ..frames import hover_gravity_m
 from ..models.contact import grasp_matrix
-from ..models.gripper import N_FINGERS, gripper_statics
+from ..models.gripper import N_FINGERS, gripper_statics, tendon_excursion
 from ..params import Params
 from .bridge import evaluate, to_casadi
 
@@ -62,6 +62,31 @@ def close_on_object(params: Params, tension: float, c_o, q0=None, steps: int = 4
     return {"q": qq, "residual": np.asarray(out[0]).reshape(-1), "penetration": np.asarray(out[1]).reshape(-1),
             "p_contact": np.asarray(out[2]).reshape(-1), "n_contact": np.asarray(out[3]).reshape(-1),
             "converged": ok, "free_closing": free}
+
+
+def closing_setpoint(params: Params, q) -> float:
+    """The gripper's closing setpoint for fingers at q: the tendon's excursion at the motor, the fingers' mean
+    r_1 q_1 + r_2 q_2 plus the tendon's stretch at ``gripper.closing_tension`` (m).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    q : sequence of 6
+        Joint angles (rad).
+
+    Returns
+    -------
+    float
+        s (m), closing positive.
+
+    References
+    ----------
+    Paper (11).
+    """
+    gp = params.gripper
+    exc = float(np.mean([float(e) for e in tendon_excursion(params, q)]))
+    return exc + gp.closing_tension / gp.tendon_stiffness
 
 
 def default_grasp(params: Params) -> dict:

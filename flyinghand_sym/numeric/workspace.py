@@ -122,6 +122,32 @@ def sample_workspace(d: DeltaParams, per_axis: int = 13) -> Workspace:
     return Workspace(th[:, ok].T, p[:, ok].T, par.reshape(-1)[ok], ser.reshape(-1)[ok])
 
 
+def box_reachable(d: DeltaParams, half, n: int = 7) -> bool:
+    """Every point of an n x n x n grid over the box manipulator.home +- half (m, F_m) is reached by the IK
+    within the joint stops and at least singularity_tolerance away from a parallel singularity.
+
+    Parameters
+    ----------
+    d : DeltaParams
+        The delta.
+    half : sequence of 3
+        The box's half-widths (m).
+    n : int, default 7
+        Grid points per axis (odd: the centre is on it).
+
+    Returns
+    -------
+    bool
+        The whole grid is reachable.
+    """
+    g = np.linspace(-1.0, 1.0, n)
+    pts = (np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1) * np.asarray(half, float)[:, None]
+           + np.asarray(d.home, float)[:, None])
+    th, st = (np.asarray(x) for x in to_casadi(dm.delta_ik(d)).map(pts.shape[1])(pts))
+    par = np.asarray(to_casadi(dm.delta_singularity(d)).map(pts.shape[1])(th)[0]).reshape(-1)
+    return bool(np.all(st.reshape(-1) == 0) and np.all(np.abs(par) >= d.singularity_tolerance))
+
+
 def require_workspace(params: Params) -> None:
     """Raise ParameterError unless the geometry has a reachable workspace and the home point is in it.
 

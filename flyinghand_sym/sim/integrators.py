@@ -22,8 +22,7 @@ import numpy as np
 
 from ..control.uav import stack_mass
 from ..frames import rpy_matrix
-from ..models.gripper import tendon_excursion
-from ..numeric.grasp import close_on_object
+from ..numeric.grasp import close_on_object, closing_setpoint
 from ..numeric.workspace import Delta
 from ..params import FlyingHandError, ParameterError, Params
 from .mission import Mission
@@ -57,8 +56,7 @@ def grasp_state(params: Params, mission: Mission) -> dict:
     c = np.array(mission.grasp_point_e)
     r = close_on_object(params, gp.closing_tension, c)
     q = r["q"]
-    exc = float(np.mean([float(e) for e in tendon_excursion(params, q)]))
-    return {"q": q, "s": exc + gp.closing_tension / gp.tendon_stiffness, "c_e": c, "converged": r["converged"]}
+    return {"q": q, "s": closing_setpoint(params, q), "c_e": c, "converged": r["converged"]}
 
 
 def docked_state(params: Params, mission: Mission, g: dict) -> np.ndarray:

@@ -293,7 +293,8 @@ def check_feasible(mission: Mission, params) -> None:
     - the start puts the landing feet (level, quadrotor.gear_depth below the c.g.) below the floor, or
       the object on its mount reaches into the floor (a waypoint below the floor lands the UAV: it
       presses on its feet);
-    - the tracking's stroke box leaves the delta's workspace (its corners, edge and face centres);
+    - the tracking's stroke box leaves the delta's workspace (its corners, edge and face centres), or
+      ``manipulator.setpoint_box`` (the flight firmware would refuse those setpoints);
     - a minimum-jerk segment asks for an acceleration the rotors cannot give upright: total thrust at
       most 4 f_max for the UAV with the heaviest stack, its axis within quadrotor.max_tilt of the
       vertical (the UAV law's limit; a descent faster than free fall would turn the UAV over). A segment
@@ -378,6 +379,10 @@ def check_feasible(mission: Mission, params) -> None:
 
     from ..numeric.workspace import Delta, UnreachableError
 
+    box_fw = np.asarray(params.manipulator.setpoint_box, float)
+    if np.any(half > box_fw * (1 + 1e-12)):
+        raise MissionError(f"mission tracking.stroke = {_fmt(half)}: exceeds manipulator.setpoint_box = "
+                           f"{_fmt(box_fw)}, the box about home the firmware takes setpoints in (m)")
     delta = Delta(params.manipulator)
     for p in box:  # corners, edges, faces, centre
         try:

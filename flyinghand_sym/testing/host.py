@@ -16,7 +16,7 @@ import numpy as np
 from ..params import FlyingHandError
 from ..symbolic import SymbolicFunction
 
-HOST_CFLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wno-unused-parameter", "-O2", "-fPIC"]
+HOST_CFLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC"]
 
 
 class HostBuildError(FlyingHandError):

@@ -144,6 +144,12 @@ def criteria(name: str, res: dict) -> list:
             rows += [(f"{axis}: {c}", v, lim, ok) for c, v, lim, ok in loop_criteria(a, "N*m*s/rad")]
         return rows
     rows = loop_criteria(res, "N*s/m")
+    gr = res.get("gain_range")
+    if gr:
+        rows.append((f"the gains the firmware accepts ({gr['factors'][0]:g}x to {gr['factors'][1]:g}x the design, "
+                     f"{gr['points']} points): worst sampled spectral radius; passive at the corners",
+                     f"{gr['max_spectral_radius']:.5f}; {'yes' if gr['corners_passive'] else 'no'}", "< 1; yes",
+                     gr["stable"] and gr["corners_passive"]))
     if name == "manipulator":
         ws = res["workspace_sweep"]
         rows.insert(0, ("closed loop from the controller reduces to (13)", str(res["closed_loop_derived"]), "true",

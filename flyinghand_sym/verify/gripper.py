@@ -22,7 +22,7 @@ from ..control.impedance import loop_gains
 from ..models.environment import NAMES
 from ..numeric.grasp import default_grasp, weight_feedforward  # noqa: F401  (re-exported)
 from ..params import Params
-from .loop import analyse_loop, lemma_6_7, separation, storage_proof
+from .loop import analyse_loop, gain_range, lemma_6_7, range_reasons, separation, storage_proof
 from .passivity import friction_dissipation
 from .results import GripperVerdict
 
@@ -161,7 +161,10 @@ def verify_gripper(params: Params, progress=None) -> GripperVerdict:
                      params.gains.manipulator.natural_frequency, "gripper_over_manipulator")
     say("gripper: the contacts' friction dissipates (sampled states of fh_contact_force)")
     fric = friction_dissipation(params.contact)
-    reasons = list(loop["reasons"])
+    fw = params.firmware
+    say("gripper: the tendon loop over the gains the firmware accepts")
+    gr = gain_range([gp.actuator_mass], gains.stiffness, gains.damping, fw.gain_min_factor, fw.gain_max_factor, T)
+    reasons = list(loop["reasons"]) + range_reasons(gr, "gripper")
     if not fric["dissipative"]:
         reasons.append(f"the contacts' friction gives energy ({fric['min_dissipation_W']:.3g} W at a sampled state)")
     if not sep["ok"]:
@@ -194,4 +197,4 @@ def verify_gripper(params: Params, progress=None) -> GripperVerdict:
                "force_closure": fc["force_closure"], "internal_force_margin": fc["internal_force_margin"],
                "max_pull_N": pull, "release_force_N": params.object.release_force,
                "friction": params.contact.friction},
-        friction=fric)
+        friction=fric, gain_range=gr)

@@ -205,3 +205,80 @@ def separation(params: Params, faster: str, w_fast: float, z_fast: float, slower
     return {"faster": faster, "slower": slower, "faster_rad_s": float(w_fast), "slower_rad_s": float(w_slow),
             "ratio": ratio, "required": required, "parameter": f"verify.{key}", "reason": reason,
             "phase_lag_deg": lag, "ok": bool(ratio >= required)}
+
+
+def gain_range(masses, K: float, D: float, lo: float, hi: float, T: float, n: int = 7) -> dict:
+    """The loop (13) over the gains a board accepts: K and D each from ``lo`` to ``hi`` times the design,
+    independently, on an n x n geometric grid, for each loop mass; the loop sampled every T with one sample
+    of delay must be stable everywhere (spectral radius < 1), and the continuous loop output-feedback
+    passive (python-control + cvxopt) at the grid's four corners for the lightest and heaviest mass.
+
+    Parameters
+    ----------
+    masses : sequence of float
+        Loop masses (kg), e.g. without and with the heaviest payload.
+    K, D : float
+        The designed stiffness (N/m) and damping (N*s/m).
+    lo, hi : float
+        The accepted range as factors of the design (``firmware.gain_min_factor``, ``gain_max_factor``).
+    T : float
+        Sample time of the implementation (s).
+    n : int, default 7
+        Grid points per gain.
+
+    Returns
+    -------
+    dict
+        ``factors``, ``K_N_m`` and ``D_N_s_m`` ([lo, hi]), ``masses_kg``, ``max_spectral_radius`` and where
+        (``worst``: K, D, m), ``corners_passive``, ``least_ofp_index``, ``stable``, ``points``.
+
+    References
+    ----------
+    Paper (13); Khalil, Lemma 6.7 (at every point of the range).
+    """
+    f = np.geomspace(lo, hi, n)
+    worst = (-1.0, None)
+    for m in masses:
+        for fk in f:
+            for fd in f:
+                rho = linear.spectral_radius(linear.sampled_loop(m, [fk * K], [fd * D], T, delay=1))
+                if rho > worst[0]:
+                    worst = (rho, (fk * K, fd * D, m))
+    ofp = []
+    for m in (min(masses), max(masses)):
+        for fk in (lo, hi):
+            for fd in (lo, hi):
+                idx = passivity.passivity_indices(linear.loop_ss(m, [fk * K], [fd * D]))
+                ofp.append((idx.ofp_index, idx.passive))
+    return {"factors": [lo, hi], "K_N_m": [lo * K, hi * K], "D_N_s_m": [lo * D, hi * D],
+            "masses_kg": [float(m) for m in masses], "sample_time_s": T, "points": n * n * len(masses),
+            "max_spectral_radius": worst[0],
+            "worst": {"K_N_m": worst[1][0], "D_N_s_m": worst[1][1], "mass_kg": worst[1][2]},
+            "corners_passive": all(p for _, p in ofp), "least_ofp_index": min(o for o, _ in ofp),
+            "stable": worst[0] < 1}
+
+
+def range_reasons(gr: dict, loop: str) -> list[str]:
+    """The failing criteria of a ``gain_range`` result.
+
+    Parameters
+    ----------
+    gr : dict
+        ``gain_range``'s result.
+    loop : str
+        The loop's name, for the message.
+
+    Returns
+    -------
+    list of str
+        Empty when the whole range is verified.
+    """
+    out = []
+    w = gr["worst"]
+    if not gr["stable"]:
+        out.append(f"{loop} loop unstable sampled at {gr['sample_time_s']:g} s within the accepted gains (spectral "
+                   f"radius {gr['max_spectral_radius']:.4g} at K = {w['K_N_m']:.4g} N/m, D = {w['D_N_s_m']:.4g} N*s/m, "
+                   f"m = {w['mass_kg']:.4g} kg): narrow firmware.gain_min_factor / gain_max_factor")
+    if not gr["corners_passive"]:
+        out.append(f"{loop} loop not passive at a corner of the accepted gains")
+    return out

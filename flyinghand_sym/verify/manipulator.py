@@ -25,7 +25,7 @@ from ..numeric.bridge import to_casadi
 from ..numeric.workspace import Delta, sample_workspace
 from ..params import Params
 from . import passivity
-from .loop import analyse_loop, lemma_6_7
+from .loop import analyse_loop, gain_range, lemma_6_7, range_reasons
 from .results import ManipulatorVerdict
 
 IFP_TOL = passivity.IFP_TOL
@@ -191,7 +191,12 @@ def verify_manipulator(params: Params, progress=None) -> ManipulatorVerdict:
     pay = payload_sweep(params)
     say("manipulator: workspace sweep (nonlinear loop linearised)")
     ws = workspace_sweep(params, params.verify.workspace_samples, np.random.default_rng(42))
+    fw = params.firmware
+    say("manipulator: the loop over the gains the firmware accepts")
+    gr = gain_range([d.mass + params.payload.gripper_mass, d.mass + params.verify.max_payload], gains.stiffness,
+                    gains.damping, fw.gain_min_factor, fw.gain_max_factor, T)
     reasons = [] if sym["residual_is_zero"] else ["closed loop does not reduce to (13)"]
+    reasons += range_reasons(gr, "manipulator")
     reasons += loop["reasons"]
     if np.max(loop["poles"].real) >= 0:
         reasons.append("continuous loop unstable")
@@ -206,4 +211,5 @@ def verify_manipulator(params: Params, progress=None) -> ManipulatorVerdict:
         paper="(8), (9), (10), (13)", closed_loop="m p'' + D p' + K (p - p*) = d  (per axis, F_m)",
         gains=gains, loop=loop, lemma_6_7=lemma_6_7(loop, "p = p*, p' = 0"),
         reasons=reasons, storage_identity="dV/dt = p'^T d - p'^T D p'",
-        closed_loop_derived=sym["residual_is_zero"], states=states, payload_sweep=pay, workspace_sweep=ws)
+        closed_loop_derived=sym["residual_is_zero"], states=states, payload_sweep=pay, workspace_sweep=ws,
+        gain_range=gr)

@@ -219,6 +219,8 @@ class ManipulatorVerdict(LoopVerdict):
         The loop over payloads up to ``verify.max_payload``.
     workspace_sweep : dict
         The nonlinear loop linearised over the workspace against the design.
+    gain_range : dict
+        The loop over the gains the firmware accepts (``verify.loop.gain_range``).
     """
 
     storage_identity: str = ""
@@ -226,6 +228,7 @@ class ManipulatorVerdict(LoopVerdict):
     states: dict = field(default_factory=dict)
     payload_sweep: list = field(default_factory=list)
     workspace_sweep: dict = field(default_factory=dict)
+    gain_range: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
@@ -245,6 +248,8 @@ class GripperVerdict(LoopVerdict):
         the largest pull it holds (N).
     friction : dict
         The contacts' friction element over sampled states: the least dissipation (W), dissipative.
+    gain_range : dict
+        The tendon loop over the gains the firmware accepts (``verify.loop.gain_range``).
     """
 
     separation: dict = field(default_factory=dict)
@@ -252,6 +257,7 @@ class GripperVerdict(LoopVerdict):
     weight_feedforward: dict = field(default_factory=dict)
     grasp: dict = field(default_factory=dict)
     friction: dict = field(default_factory=dict)
+    gain_range: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)

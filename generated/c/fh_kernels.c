@@ -82,6 +82,7 @@ static casadi_real casadi_fabs(casadi_real x) {
 
 /* fhk_delta_ik:(p_e_m[3])->(theta[3],status) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
   a00=-6.2500000000000000e-02;
@@ -213,6 +214,7 @@ int fhk_delta_ik(const casadi_real** arg, casadi_real** res, casadi_int* iw, cas
 
 /* fhk_delta_fk:(theta[3])->(p_e_m[3],status) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17;
   a00=2.2500000000000000e-11;
@@ -324,6 +326,7 @@ int fhk_delta_fk(const casadi_real** arg, casadi_real** res, casadi_int* iw, cas
 
 /* fhk_delta_jacobian:(theta[3])->(J[9],status) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30;
@@ -521,6 +524,7 @@ int fhk_delta_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* i
 
 /* fhk_manipulator_control:(theta[3],dtheta[3],p_ref[3],K[3],D[3],g_m[3],a_m[3],omega_m[3],domega_m[3],m_payload)->(tau[3],p_e_m[3],dp_e_m[3],saturated,status) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -828,6 +832,7 @@ int fhk_manipulator_control(const casadi_real** arg, casadi_real** res, casadi_i
 
 /* fhk_gripper_control:(s,ds,s_ref,K_h,D_h,T_ff)->(tau_m,saturated) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=4.0000000000000002e-01;
   a1=-4.0000000000000002e-01;
@@ -861,6 +866,7 @@ int fhk_gripper_control(const casadi_real** arg, casadi_real** res, casadi_int* 
 
 /* fhk_delta_singularity:(theta[3])->(parallel,serial,status) */
 static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26;
@@ -1002,6 +1008,7 @@ int fhk_delta_singularity(const casadi_real** arg, casadi_real** res, casadi_int
 
 /* fhk_delta_base_wrench:(p_e_m[3],dp_e_m[3],ddp_e_m[3],g_m[3],a_m[3],omega_m[3],domega_m[3],f_ext[3],M_ext[3])->(f_man_m[3],M_man_m[3]) */
 static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15;
   a00=arg[7][0];
@@ -1129,6 +1136,7 @@ int fhk_delta_base_wrench(const casadi_real** arg, casadi_real** res, casadi_int
 
 /* fhk_delta_forward_dynamics:(theta[3],dtheta[3],tau[3],g_m[3],a_m[3],omega_m[3],domega_m[3],m_payload,f_ext[3])->(ddtheta[3],p_e_m[3],dp_e_m[3],f_act[3],status) */
 static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -1545,6 +1553,7 @@ int fhk_delta_forward_dynamics(const casadi_real** arg, casadi_real** res, casad
 
 /* fhk_quad_mixer:(f[4])->(wrench[4]) */
 static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7;
   a0=arg[0][0];
   a1=arg[0][1];
@@ -1583,6 +1592,7 @@ int fhk_quad_mixer(const casadi_real** arg, casadi_real** res, casadi_int* iw, c
 
 /* fhk_quad_allocate:(wrench[4])->(f[4],saturation) */
 static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26;
@@ -1869,6 +1879,7 @@ int fhk_quad_allocate(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 /* fhk_quad_dynamics:(p_b_i[3],v_b_i[3],q_b_i[4],omega_b[3],f[4],f_man_m[3],M_man_m[3])->(xdot[13]) */
 static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25;
@@ -2076,6 +2087,7 @@ int fhk_quad_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 /* fhk_uav_control:(p_b_i[3],v_b_i[3],p_ref[3],K[3],D[3],yaw_ref,state)->(thrust,R_des[9],u_uav[3],limited,status) */
 static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18;
   a00=9.9999999999999989e-01;
@@ -2239,6 +2251,7 @@ int fhk_uav_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, 
 
 /* fhk_attitude_control:(q_b_i[4],omega_b[3],R_des[9],K_R[3],K_w[3])->(M_p[3],e_R[3]) */
 static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27;
@@ -2371,6 +2384,7 @@ int fhk_attitude_control(const casadi_real** arg, casadi_real** res, casadi_int*
 
 /* fhk_contact_force:(penetration,penetration_rate,v_t[2],z[2])->(f_c[3],dz[2],P_fric) */
 static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18;
   a00=0.;
@@ -2491,6 +2505,7 @@ int fhk_contact_force(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 /* fhk_grasp_matrix:(p_c[21],n_c[21])->(G[126],status) */
 static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28;
@@ -3389,6 +3404,7 @@ int fhk_grasp_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 /* fhk_gripper_dynamics:(s,ds,q[6],dq[6],tau_m,c_o[3],dc_o[3],w_o[3],z[21])->(dds,ddq[6],tension,penetration[7],f_n[7],f_obj[3],M_obj[3],M_hand[3],dz[21],P_fric) */
 static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;

@@ -82,6 +82,7 @@ static casadi_real casadi_fabs(casadi_real x) {
 
 /* fhk_delta_ik:(p_e_m[3])->(theta[3],status) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
   a00=-6.2500000000000000e-02;
@@ -198,6 +199,7 @@ int fhk_delta_ik(const casadi_real** arg, casadi_real** res, casadi_int* iw, cas
 /* fhk_delta_fk:(theta[3])->(p_e_m[3],status) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   fh_sincos_t fh_sc0, fh_sc1, fh_sc2;
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17;
   a00=2.2500000000000000e-11;
@@ -301,6 +303,7 @@ int fhk_delta_fk(const casadi_real** arg, casadi_real** res, casadi_int* iw, cas
 /* fhk_delta_jacobian:(theta[3])->(J[9],status) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   fh_sincos_t fh_sc0, fh_sc1, fh_sc2;
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33;
@@ -471,6 +474,7 @@ int fhk_delta_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* i
 /* fhk_manipulator_control:(theta[3],dtheta[3],p_ref[3],K[3],D[3],g_m[3],a_m[3],omega_m[3],domega_m[3],m_payload)->(tau[3],p_e_m[3],dp_e_m[3],saturated,status) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   fh_sincos_t fh_sc0, fh_sc1, fh_sc2;
+  (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -724,6 +728,7 @@ int fhk_manipulator_control(const casadi_real** arg, casadi_real** res, casadi_i
 
 /* fhk_gripper_control:(s,ds,s_ref,K_h,D_h,T_ff)->(tau_m,saturated) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=4.0000000000000002e-01;
   a1=-4.0000000000000002e-01;

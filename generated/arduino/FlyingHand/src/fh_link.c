@@ -8,28 +8,28 @@
 /* avr-libc's CRC-CCITT step (reflected 0x8408, the same CRC from 0xFFFF): hand-scheduled assembly */
 #include <util/crc16.h>
 
-uint16_t fh_link_crc16(const uint8_t *p, size_t n)
+static uint16_t fh_link_crc_step(uint16_t crc, uint8_t b)
 {
-    uint16_t crc = 0xFFFF;
-    while (n--)
-        crc = _crc_ccitt_update(crc, *p++);
-    return crc;
+    return _crc_ccitt_update(crc, b);
 }
 #else
 /* four bits at a time: a 16-entry table of the reflected polynomial 0x8408 (32 bytes) */
 static const uint16_t fh_link_crc_nibble[16] = {0x0000, 0x1081, 0x2102, 0x3183, 0x4204, 0x5285, 0x6306, 0x7387, 0x8408, 0x9489, 0xA50A, 0xB58B, 0xC60C, 0xD68D, 0xE70E, 0xF78F};
 
+static uint16_t fh_link_crc_step(uint16_t crc, uint8_t b)
+{
+    crc = (uint16_t)((crc >> 4) ^ fh_link_crc_nibble[(crc ^ b) & 0x0F]);
+    return (uint16_t)((crc >> 4) ^ fh_link_crc_nibble[(crc ^ (b >> 4)) & 0x0F]);
+}
+#endif
+
 uint16_t fh_link_crc16(const uint8_t *p, size_t n)
 {
     uint16_t crc = 0xFFFF;
-    while (n--) {
-        uint8_t b = *p++;
-        crc = (uint16_t)((crc >> 4) ^ fh_link_crc_nibble[(crc ^ b) & 0x0F]);
-        crc = (uint16_t)((crc >> 4) ^ fh_link_crc_nibble[(crc ^ (b >> 4)) & 0x0F]);
-    }
+    while (n--)
+        crc = fh_link_crc_step(crc, *p++);
     return crc;
 }
-#endif
 
 size_t fh_link_cobs_encode(const uint8_t *in, size_t n, uint8_t *out)
 {
@@ -81,14 +81,16 @@ uint8_t fh_link_payload_size(uint8_t id)
     case 2: return 48;
     case 3: return 32;
     case 4: return 1;
-    case 16: return 80;
+    case 16: return 81;
     default: return 0;
     }
 }
 
-size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out)
+/* header, payload and CRC of a frame into raw (FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2 bytes);
+   returns their length, 0 for an unknown id */
+static size_t fh_link_serialise(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg,
+                                uint8_t *raw)
 {
-    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2];
     uint8_t *p = raw;
     *p++ = FH_LINK_VERSION;
     *p++ = id;
@@ -126,6 +128,7 @@ size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg
         memcpy(p, &msg->telemetry.saturation, 1); p += 1;
         memcpy(p, &msg->telemetry.state, 1); p += 1;
         memcpy(p, &msg->telemetry.armed, 1); p += 1;
+        memcpy(p, &msg->telemetry.failsafe, 1); p += 1;
         memcpy(p, &msg->telemetry.worst_tick, 4); p += 4;
         memcpy(p, &msg->telemetry.overruns, 2); p += 2;
         memcpy(p, msg->telemetry.rejected, 14); p += 14;
@@ -134,9 +137,63 @@ size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg
     }
     uint16_t crc = fh_link_crc16(raw, (size_t)(p - raw));
     memcpy(p, &crc, 2); p += 2;
-    size_t n = fh_link_cobs_encode(raw, (size_t)(p - raw), out);
+    return (size_t)(p - raw);
+}
+
+size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out)
+{
+    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2];
+    size_t m = fh_link_serialise(id, seq, t_us, msg, raw);
+    if (m == 0)
+        return 0;
+    size_t n = fh_link_cobs_encode(raw, m, out);
     out[n++] = 0;
     return n;
+}
+
+size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg)
+{
+    size_t m = fh_link_serialise(id, seq, t_us, msg, tx->raw);
+    tx->n = (uint8_t)m;
+    tx->i = 0;
+    tx->left = 0;
+    tx->zero_after = 0;
+    tx->state = m ? 1 : 0;
+    return m;
+}
+
+int fh_link_tx_next(fh_link_tx *tx)
+{
+    for (;;) {
+        switch (tx->state) {
+        case 1: {  /* a block: the bytes up to the next 0x00 or the end; its code first */
+            uint8_t j = tx->i;
+            while (j < tx->n && tx->raw[j] != 0)
+                j++;
+            tx->left = (uint8_t)(j - tx->i);
+            tx->zero_after = j < tx->n;
+            tx->state = 2;
+            return tx->left + 1;
+        }
+        case 2:
+            if (tx->left) {
+                tx->left--;
+                return tx->raw[tx->i++];
+            }
+            if (tx->zero_after) {  /* the 0x00 the block's code stands for */
+                tx->i++;
+                tx->state = 1;
+                continue;
+            }
+            tx->state = 3;
+            continue;
+        case 3:
+            tx->state = 0;
+            return 0;  /* the delimiter */
+        default:
+            return -1;
+        }
+    }
 }
 
 static int fh_link_get_setpoint(const uint8_t *p, fh_link_msg *msg)
@@ -223,10 +280,24 @@ static int fh_link_get_telemetry(const uint8_t *p, fh_link_msg *msg)
     memcpy(&msg->telemetry.saturation, p, 1); p += 1;
     memcpy(&msg->telemetry.state, p, 1); p += 1;
     memcpy(&msg->telemetry.armed, p, 1); p += 1;
+    memcpy(&msg->telemetry.failsafe, p, 1); p += 1;
     memcpy(&msg->telemetry.worst_tick, p, 4); p += 4;
     memcpy(&msg->telemetry.overruns, p, 2); p += 2;
     memcpy(msg->telemetry.rejected, p, 14); p += 14;
     return FH_LINK_ACCEPTED;
+}
+
+/* the payload of message id at p into msg, its ranges checked */
+static int fh_link_get(uint8_t id, const uint8_t *p, fh_link_msg *msg)
+{
+    switch (id) {
+    case 1: return fh_link_get_setpoint(p, msg);
+    case 2: return fh_link_get_base_motion(p, msg);
+    case 3: return fh_link_get_gains(p, msg);
+    case 4: return fh_link_get_arm(p, msg);
+    case 16: return fh_link_get_telemetry(p, msg);
+    default: return FH_LINK_REJECT_ID;
+    }
 }
 
 int fh_link_decode(const uint8_t *frame, size_t n, fh_link_header *hdr, fh_link_msg *msg)
@@ -251,16 +322,7 @@ int fh_link_decode(const uint8_t *frame, size_t n, fh_link_header *hdr, fh_link_
     if (m != FH_LINK_HEADER_SIZE + size + 2)
         return FH_LINK_REJECT_LENGTH;
     fh_link_msg tmp;
-    const uint8_t *p = raw + FH_LINK_HEADER_SIZE;
-    int r;
-    switch (raw[1]) {
-    case 1: r = fh_link_get_setpoint(p, &tmp); break;
-    case 2: r = fh_link_get_base_motion(p, &tmp); break;
-    case 3: r = fh_link_get_gains(p, &tmp); break;
-    case 4: r = fh_link_get_arm(p, &tmp); break;
-    case 16: r = fh_link_get_telemetry(p, &tmp); break;
-    default: return FH_LINK_REJECT_ID;
-    }
+    int r = fh_link_get(raw[1], raw + FH_LINK_HEADER_SIZE, &tmp);
     if (r != FH_LINK_ACCEPTED)
         return r;
     hdr->version = raw[0];
@@ -276,20 +338,38 @@ void fh_link_rx_init(fh_link_rx *rx)
     memset(rx, 0, sizeof *rx);
 }
 
-/* the delimiter: decode, check the sequence, accept all or nothing (kept out of fh_link_push so
-   that a byte inside a frame costs a store, not this function's frame) */
+/* the delimiter: the checks in fh_link_decode's order on what was decoded byte by byte, then the
+   sequence; all or nothing (kept out of fh_link_push: a byte inside a frame stays cheap) */
 static int fh_link_end(fh_link_rx *rx) __attribute__((noinline));
+
+static void fh_link_put(fh_link_rx *rx, uint8_t b)
+{
+    if (rx->m >= sizeof rx->raw) {
+        rx->overflow = 1;
+        return;
+    }
+    if (rx->m >= 2)  /* the CRC starts at 0xFFFF with the first byte: a zeroed receiver is a fresh one */
+        rx->crc = fh_link_crc_step(rx->m == 2 ? 0xFFFF : rx->crc, rx->raw[rx->m - 2]);
+    rx->raw[rx->m++] = b;
+}
 
 int fh_link_push(fh_link_rx *rx, uint8_t byte)
 {
     if (byte != 0) {
-        if (rx->n < FH_LINK_MAX_FRAME)
-            rx->buf[rx->n++] = byte;
-        else
-            rx->overflow = 1;
+        if (rx->n < 0xFFFF)
+            rx->n++;
+        if (rx->left) {              /* a data byte of the block */
+            rx->left--;
+            fh_link_put(rx, byte);
+        } else {                     /* a code byte: a new block */
+            if (rx->zero)
+                fh_link_put(rx, 0);
+            rx->left = byte - 1;
+            rx->zero = byte < 0xFF;
+        }
         return 0;
     }
-    if (rx->n == 0 && !rx->overflow)
+    if (rx->n == 0)
         return 0;
     return fh_link_end(rx);
 }
@@ -297,19 +377,41 @@ int fh_link_push(fh_link_rx *rx, uint8_t byte)
 static int fh_link_end(fh_link_rx *rx)
 {
     int r;
-    fh_link_header hdr;
     fh_link_msg msg;
-    if (rx->overflow)
+    uint8_t m = rx->m, size = 0;
+    if (rx->n > FH_LINK_MAX_FRAME - 1 || rx->overflow)
+        r = FH_LINK_REJECT_LENGTH;
+    else if (rx->left)
+        r = FH_LINK_REJECT_FRAMING;
+    else if (m < FH_LINK_HEADER_SIZE + 2)
+        r = FH_LINK_REJECT_LENGTH;
+    else if (rx->crc != (uint16_t)(rx->raw[m - 2] | (rx->raw[m - 1] << 8)))
+        r = FH_LINK_REJECT_CRC;
+    else if (rx->raw[0] != FH_LINK_VERSION)
+        r = FH_LINK_REJECT_VERSION;
+    else if ((size = fh_link_payload_size(rx->raw[1])) == 0)
+        r = FH_LINK_REJECT_ID;
+    else if (m != FH_LINK_HEADER_SIZE + size + 2)
         r = FH_LINK_REJECT_LENGTH;
     else
-        r = fh_link_decode(rx->buf, rx->n, &hdr, &msg);
-    rx->n = 0;
-    rx->overflow = 0;
-    if (r == FH_LINK_ACCEPTED && rx->have_seq) {
-        uint16_t ahead = (uint16_t)(hdr.seq - rx->last_seq);
-        if (ahead == 0 || ahead >= 0x8000u)
-            r = FH_LINK_REJECT_SEQUENCE;
+        r = fh_link_get(rx->raw[1], rx->raw + FH_LINK_HEADER_SIZE, &msg);
+    fh_link_header hdr;
+    if (r == FH_LINK_ACCEPTED) {
+        hdr.version = rx->raw[0];
+        hdr.id = rx->raw[1];
+        memcpy(&hdr.seq, rx->raw + 2, 2);
+        memcpy(&hdr.t_us, rx->raw + 4, 4);
+        if (rx->have_seq) {
+            uint16_t ahead = (uint16_t)(hdr.seq - rx->last_seq);
+            if (ahead == 0 || ahead >= 0x8000u)
+                r = FH_LINK_REJECT_SEQUENCE;
+        }
     }
+    rx->n = 0;
+    rx->m = 0;
+    rx->left = 0;
+    rx->zero = 0;
+    rx->overflow = 0;
     if (r != FH_LINK_ACCEPTED) {
         if (rx->rejected[r - 1] < 0xFFFF)
             rx->rejected[r - 1]++;

@@ -12,8 +12,8 @@ extern "C" {
 
 #define FH_LINK_VERSION 1
 #define FH_LINK_HEADER_SIZE 8
-#define FH_LINK_MAX_PAYLOAD 80
-#define FH_LINK_MAX_FRAME 92  /* COBS bytes and the 0x00 delimiter */
+#define FH_LINK_MAX_PAYLOAD 81
+#define FH_LINK_MAX_FRAME 93  /* COBS bytes and the 0x00 delimiter */
 #define FH_LINK_REASONS 7
 #define FH_LINK_ACCEPTED 0
 #define FH_LINK_REJECT_FRAMING 1
@@ -23,6 +23,14 @@ extern "C" {
 #define FH_LINK_REJECT_ID 5
 #define FH_LINK_REJECT_RANGE 6
 #define FH_LINK_REJECT_SEQUENCE 7
+#define FH_LINK_FAILSAFE_NONE 0
+#define FH_LINK_FAILSAFE_DISARMED 1
+#define FH_LINK_FAILSAFE_NO_SETPOINT 2
+#define FH_LINK_FAILSAFE_LINK_HOLD 3
+#define FH_LINK_FAILSAFE_LINK_HOME 4
+#define FH_LINK_FAILSAFE_STATUS 5
+#define FH_LINK_FAILSAFE_GRASP_LOST 6
+#define FH_LINK_BAUD 115200UL
 #define FH_LINK_ID_SETPOINT 1
 #define FH_LINK_ID_BASE_MOTION 2
 #define FH_LINK_ID_GAINS 3
@@ -69,6 +77,7 @@ typedef struct {
     uint8_t saturation;  /* -: bit k set: output k at its limit */
     uint8_t state;  /* -: hybrid state on the board */
     uint8_t armed;  /* -: 1 when armed */
+    uint8_t failsafe;  /* -: why the outputs are not the commands (Failsafe, 0: none) */
     uint32_t worst_tick;  /* cycles: longest control tick since the last telemetry */
     uint16_t overruns;  /* -: ticks that ran over their period */
     uint16_t rejected[7];  /* -: frames rejected, per reason (Reject 1.. in order) */
@@ -89,11 +98,16 @@ typedef struct {
     uint32_t t_us;
 } fh_link_header;
 
-/* a receiver: feed it bytes with fh_link_push; the last accepted frame is in hdr / msg */
+/* a receiver: feed it bytes with fh_link_push; the last accepted frame is in hdr / msg. It decodes
+   COBS and runs the CRC a byte at a time, so a frame's end costs only its checks */
 typedef struct {
-    uint8_t buf[FH_LINK_MAX_FRAME];
-    uint16_t n;
-    uint8_t overflow;
+    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2];
+    uint16_t n;        /* COBS bytes of the frame so far */
+    uint8_t m;         /* decoded bytes so far (at most sizeof raw; more is an overflow) */
+    uint8_t left;      /* bytes left in the current COBS block */
+    uint8_t zero;      /* the block ended below 0xFF: a 0x00 before the next block */
+    uint8_t overflow;  /* more decoded bytes than the largest frame */
+    uint16_t crc;      /* CRC of raw[0 .. m - 3] (two bytes behind: the last two are the CRC) */
     uint8_t have_seq;
     uint16_t last_seq;
     uint16_t rejected[FH_LINK_REASONS];
@@ -112,6 +126,22 @@ uint8_t fh_link_payload_size(uint8_t id);
 /* one frame of message id (COBS and the 0x00 delimiter) into out (FH_LINK_MAX_FRAME bytes);
    returns its length, 0 for an unknown id */
 size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out);
+/* a sender that spreads a frame over calls: fh_link_tx_begin serialises it and its CRC, then
+   fh_link_tx_next hands out its wire bytes one at a time (COBS as it goes, then the 0x00) and -1
+   once it is out; the bytes are fh_link_encode's */
+typedef struct {
+    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2];
+    uint8_t n;           /* raw bytes */
+    uint8_t i;           /* the next raw byte */
+    uint8_t left;        /* raw bytes left in the current COBS block */
+    uint8_t zero_after;  /* the block ends at a 0x00 of raw (not at its end) */
+    uint8_t state;       /* 0 idle, 1 a block's code due, 2 in a block, 3 the delimiter due */
+} fh_link_tx;
+/* start sending a frame of message id; returns its raw length, 0 (and idle) for an unknown id */
+size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us,
+                        const fh_link_msg *msg);
+/* the frame's next wire byte, or -1 when it is all out */
+int fh_link_tx_next(fh_link_tx *tx);
 /* one frame (without its delimiter): FH_LINK_ACCEPTED with hdr and msg filled, or the reason it
    is rejected (framing, length, CRC, version, id, range; the sequence is the receiver's) */
 int fh_link_decode(const uint8_t *frame, size_t n, fh_link_header *hdr, fh_link_msg *msg);

@@ -6,7 +6,7 @@
 // 0.9: K_h = m_h w^2 = 45 N/m, D_h = 2 z m_h w = 2.7 N*s/m
 // (m_h = 0.05 kg, the motor and spool reflected to the tendon).
 //
-// Hardware assumed (adapt readTendon / writeMotor): a potentiometer on A3 reads the spool angle over
+// Hardware assumed (adapt readTendon / writeGripper): a potentiometer on A3 reads the spool angle over
 // 0..5 V = 0..2 pi rad; PWM on pin 6, direction on pin 28. Send '+' / '-' over Serial to close / open
 // by 5 mm. Every 0.5 s it prints: loops, worst step time (us), overruns, s and s* (mm), torque (mN*m).
 
@@ -14,30 +14,36 @@
 #include <FlyingHand.h>
 
 static const unsigned long PERIOD_US = 4000UL;
-static const float R_M = 0.01f;  // m, spool radius
-static const float TAU_MAX = 0.4f;  // N*m
 static const float K_H = 45.0f;  // N/m
 static const float D_H = 2.7f;  // N*s/m
 static const float RATE_FILTER = 0.3f;
+static const float R_M = 0.01f;  // m, the gripper's spool radius
+static const float TAU_M_MAX = 0.4f;  // N*m, the gripper motor
+static const float S_PER_COUNT = R_M * 6.2831853f / 1023.0f;  // m per ADC count (folded)
+static const float DUTY_PER_TAU_M = 1.0f / TAU_M_MAX;  // 1/(N*m)
+static const uint8_t GRIP_PWM_PIN = 6;
+static const uint8_t GRIP_DIR_PIN = 28;
+
+// the tendon at the motor, s = r_m phi (m, closing positive): adapt to your sensor
+static float readTendon(void) {
+  return S_PER_COUNT * (float)analogRead(A3);
+}
+
+// the gripper motor's torque (N*m): adapt to your motor driver
+static void writeGripper(float tau_m) {
+  float duty = fabs(tau_m) * DUTY_PER_TAU_M;
+  if (duty > 1.0f) duty = 1.0f;
+  digitalWrite(GRIP_DIR_PIN, tau_m >= 0.0f ? HIGH : LOW);
+  analogWrite(GRIP_PWM_PIN, (int)(255.0f * duty));
+}
 
 static float s_prev, ds, s_ref;
 static unsigned long next_us, loops, worst_us, overruns;
 
-static float readTendon(void) {
-  return R_M * 6.2831853f * (float)analogRead(A3) / 1023.0f;
-}
-
-static void writeMotor(float tau) {
-  float duty = fabs(tau) / TAU_MAX;
-  if (duty > 1.0f) duty = 1.0f;
-  digitalWrite(28, tau >= 0.0f ? HIGH : LOW);
-  analogWrite(6, (int)(255.0f * duty));
-}
-
 void setup() {
   Serial.begin(115200);
-  pinMode(6, OUTPUT);
-  pinMode(28, OUTPUT);
+  pinMode(GRIP_PWM_PIN, OUTPUT);
+  pinMode(GRIP_DIR_PIN, OUTPUT);
   s_prev = s_ref = readTendon();
   next_us = micros() + PERIOD_US;
 }
@@ -61,7 +67,7 @@ void loop() {
   s_prev = s;
   fh_real tau, sat;
   int st = fh_gripper_control(s, ds, s_ref, K_H, D_H, 0.0f, &tau, &sat);
-  writeMotor(st == 0 ? tau : 0.0f);
+  writeGripper(st == 0 ? tau : 0.0f);
   unsigned long dt = micros() - t0;
   if (dt > worst_us) worst_us = dt;
   if (++loops % 125UL == 0) {

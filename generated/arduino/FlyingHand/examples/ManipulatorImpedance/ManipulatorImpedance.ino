@@ -16,9 +16,6 @@
 #include <FlyingHand.h>
 
 static const unsigned long PERIOD_US = 4000UL;
-static const float THETA_MIN = -1.0472f;  // rad
-static const float THETA_MAX = 1.5708f;  // rad
-static const float TAU_MAX = 1.5f;  // N*m
 static const float K_GAIN[3] = {100.0f, 100.0f, 100.0f};  // N/m
 static const float D_GAIN[3] = {7.0f, 7.0f, 7.0f};  // N*s/m
 static const float P_REF[3] = {0.0f, 0.0f, 0.12f};  // m, setpoint in F_m
@@ -26,29 +23,36 @@ static const float G_M[3] = {-9.81f, 0.0f, 0.0f};  // m/s^2, gravity in F_m at l
 static const float ZERO3[3] = {0.0f, 0.0f, 0.0f};
 static const float M_PAYLOAD = 0.1f;  // kg, the gripper (no object)
 static const float RATE_FILTER = 0.3f;  // first-order filter weight of the joint-rate estimate
+static const float THETA_MIN = -1.0472f;  // rad
+static const float THETA_MAX = 1.5708f;  // rad
+static const float TAU_MAX = 1.5f;  // N*m, each joint
+static const float THETA_PER_COUNT = (THETA_MAX - THETA_MIN) / 1023.0f;  // rad per ADC count (folded)
+static const float DUTY_PER_TAU = 1.0f / TAU_MAX;  // 1/(N*m): a multiply, not a float division each call
 static const uint8_t PWM_PIN[3] = {2, 3, 5};
 static const uint8_t DIR_PIN[3] = {22, 24, 26};
+
+// the joint angles (rad): adapt to your sensors
+static void readJoints(float out[3]) {
+  for (uint8_t k = 0; k < 3; ++k) {
+    out[k] = THETA_MIN + THETA_PER_COUNT * (float)analogRead(A0 + k);
+  }
+}
+
+// the joint torques (N*m): adapt to your motor drivers
+static void writeMotors(const float tau[3]) {
+  for (uint8_t k = 0; k < 3; ++k) {
+    float duty = fabs(tau[k]) * DUTY_PER_TAU;
+    if (duty > 1.0f) duty = 1.0f;
+    digitalWrite(DIR_PIN[k], tau[k] >= 0.0f ? HIGH : LOW);
+    analogWrite(PWM_PIN[k], (int)(255.0f * duty));
+  }
+}
 
 static float theta[3], theta_prev[3], dtheta[3];
 static unsigned long next_us, loops, worst_us, overruns;
 static int last_status;
 static fh_real last_saturated;
 static fh_real last_p[3];
-
-static void readJoints(float out[3]) {
-  for (uint8_t k = 0; k < 3; ++k) {
-    out[k] = THETA_MIN + (THETA_MAX - THETA_MIN) * (float)analogRead(A0 + k) / 1023.0f;
-  }
-}
-
-static void writeMotors(const float tau[3]) {
-  for (uint8_t k = 0; k < 3; ++k) {
-    float duty = fabs(tau[k]) / TAU_MAX;
-    if (duty > 1.0f) duty = 1.0f;
-    digitalWrite(DIR_PIN[k], tau[k] >= 0.0f ? HIGH : LOW);
-    analogWrite(PWM_PIN[k], (int)(255.0f * duty));
-  }
-}
 
 void setup() {
   Serial.begin(115200);

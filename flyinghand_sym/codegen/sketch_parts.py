@@ -1,0 +1,196 @@
+"""The pieces every generated sketch shares: float literals, the joints' and the tendon's I/O a user adapts
+to their hardware, and the fixed-rate loop's top. Written once here; the examples and the flight firmware
+splice them in.
+"""
+
+from __future__ import annotations
+
+from ..params import Params
+
+
+def c_float(x: float) -> str:
+    """A float literal of x for C (``1.0f``, ``2.5e-07f``).
+
+    Parameters
+    ----------
+    x : float
+        The value.
+
+    Returns
+    -------
+    str
+        C.
+    """
+    s = repr(float(x))
+    if "e" not in s and "." not in s:
+        s += ".0"
+    return s + "f"
+
+
+def c_floats(xs) -> str:
+    """A brace list of float literals (``{0.0f, 0.12f}``).
+
+    Parameters
+    ----------
+    xs : sequence of float
+        The values.
+
+    Returns
+    -------
+    str
+        C.
+    """
+    return "{" + ", ".join(c_float(x) for x in xs) + "}"
+
+
+def joint_io(params: Params, sweep: bool = False) -> str:
+    """The delta's hardware: constants and ``readJoints`` / ``writeMotors`` (potentiometers on A0..A2 over
+    [theta_min, theta_max]; PWM with duty |tau| / max_motor_torque on PWM_PIN[k], direction on DIR_PIN[k]).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``manipulator``).
+    sweep : bool, default False
+        Read the channels from ``adc_sweep()``'s last sweep instead of ``analogRead`` (which waits some
+        1,700 cycles a channel for the conversion).
+
+    Returns
+    -------
+    str
+        C++.
+    """
+    d = params.manipulator
+    read_k = "adcValue(k)" if sweep else "analogRead(A0 + k)"
+    return f"""static const float THETA_MIN = {c_float(d.theta_min)};  // rad
+static const float THETA_MAX = {c_float(d.theta_max)};  // rad
+static const float TAU_MAX = {c_float(d.max_motor_torque)};  // N*m, each joint
+static const float THETA_PER_COUNT = (THETA_MAX - THETA_MIN) / 1023.0f;  // rad per ADC count (folded)
+static const float DUTY_PER_TAU = 1.0f / TAU_MAX;  // 1/(N*m): a multiply, not a float division each call
+static const uint8_t PWM_PIN[3] = {{2, 3, 5}};
+static const uint8_t DIR_PIN[3] = {{22, 24, 26}};
+
+// the joint angles (rad): adapt to your sensors
+static void readJoints(float out[3]) {{
+  for (uint8_t k = 0; k < 3; ++k) {{
+    out[k] = THETA_MIN + THETA_PER_COUNT * (float){read_k};
+  }}
+}}
+
+// the joint torques (N*m): adapt to your motor drivers
+static void writeMotors(const float tau[3]) {{
+  for (uint8_t k = 0; k < 3; ++k) {{
+    float duty = fabs(tau[k]) * DUTY_PER_TAU;
+    if (duty > 1.0f) duty = 1.0f;
+    digitalWrite(DIR_PIN[k], tau[k] >= 0.0f ? HIGH : LOW);
+    analogWrite(PWM_PIN[k], (int)(255.0f * duty));
+  }}
+}}
+"""
+
+
+def tendon_io(params: Params, sweep: bool = False) -> str:
+    """The gripper's hardware: constants and ``readTendon`` / ``writeGripper`` (a potentiometer on A3 over
+    one spool turn, s = r_m phi; PWM on GRIP_PWM_PIN with duty |tau_m| / max_motor_torque, direction on
+    GRIP_DIR_PIN).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``gripper``).
+    sweep : bool, default False
+        Read A3 from ``adc_sweep()``'s last sweep instead of ``analogRead``.
+
+    Returns
+    -------
+    str
+        C++.
+    """
+    gp = params.gripper
+    read = "adcValue(3)" if sweep else "analogRead(A3)"
+    return f"""static const float R_M = {c_float(gp.motor_pulley)};  // m, the gripper's spool radius
+static const float TAU_M_MAX = {c_float(gp.max_motor_torque)};  // N*m, the gripper motor
+static const float S_PER_COUNT = R_M * 6.2831853f / 1023.0f;  // m per ADC count (folded)
+static const float DUTY_PER_TAU_M = 1.0f / TAU_M_MAX;  // 1/(N*m)
+static const uint8_t GRIP_PWM_PIN = 6;
+static const uint8_t GRIP_DIR_PIN = 28;
+
+// the tendon at the motor, s = r_m phi (m, closing positive): adapt to your sensor
+static float readTendon(void) {{
+  return S_PER_COUNT * (float){read};
+}}
+
+// the gripper motor's torque (N*m): adapt to your motor driver
+static void writeGripper(float tau_m) {{
+  float duty = fabs(tau_m) * DUTY_PER_TAU_M;
+  if (duty > 1.0f) duty = 1.0f;
+  digitalWrite(GRIP_DIR_PIN, tau_m >= 0.0f ? HIGH : LOW);
+  analogWrite(GRIP_PWM_PIN, (int)(255.0f * duty));
+}}
+"""
+
+
+def adc_sweep(channels: int = 4) -> str:
+    """A conversion sweep of A0 .. A(channels - 1) in the background: ``adcStart()`` starts it, the ADC's
+    interrupt stores each result and starts the next channel (about 110 us each at the core's 125 kHz ADC
+    clock), ``adcValue(k)`` reads channel k's last result. Started at a tick's start, the sweep is done long
+    before the next tick reads it: the joints are read one tick old, the delay the sampled-data analysis
+    takes (one sample), and no tick waits for a conversion.
+
+    Parameters
+    ----------
+    channels : int, default 4
+        Channels swept (A0 up).
+
+    Returns
+    -------
+    str
+        C++ (needs ``<avr/interrupt.h>``).
+    """
+    return f"""static const uint8_t ADC_CHANNELS = {channels};
+static volatile uint16_t adc_raw[ADC_CHANNELS];
+static volatile uint8_t adc_ch;
+
+ISR(ADC_vect) {{
+  adc_raw[adc_ch] = ADC;
+  if (++adc_ch < ADC_CHANNELS) {{
+    ADMUX = (uint8_t)(_BV(REFS0) | adc_ch);  // AVcc reference, the next channel
+    ADCSRA |= _BV(ADSC);
+  }}
+}}
+
+static void adcStart(void) {{
+  adc_ch = 0;
+  ADCSRB = 0;
+  ADMUX = _BV(REFS0);
+  ADCSRA = _BV(ADEN) | _BV(ADIE) | _BV(ADSC) | _BV(ADPS2) | _BV(ADPS1) | _BV(ADPS0);  // clk / 128
+}}
+
+static uint16_t adcValue(uint8_t k) {{
+  uint8_t s = SREG;
+  cli();
+  uint16_t v = adc_raw[k];
+  SREG = s;
+  return v;
+}}
+"""
+
+
+def wait_for_period() -> str:
+    """Top of loop(): resynchronise after an overrun (never burst), then wait for the next period; leaves
+    the tick's start in ``t0`` (us).
+
+    Returns
+    -------
+    str
+        C++.
+    """
+    return """  if ((long)(micros() - next_us) > (long)PERIOD_US) {
+    ++overruns;  // the previous step ran longer than a period: resynchronise, never burst
+    next_us = micros();
+  }
+  while ((long)(micros() - next_us) < 0) {
+  }
+  next_us += PERIOD_US;
+  unsigned long t0 = micros();
+"""
