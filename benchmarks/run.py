@@ -415,6 +415,11 @@ def main() -> None:
     print("mission simulation against solve_ivp + sympy.lambdify (about 15 s) ...", flush=True)
     from sim_baseline import sim_bench
     results["sim"] = sim_bench(params)
+    if not avr.missing_tools(sketch=True):
+        print("flight firmware in simavr (about 10 minutes) ...", flush=True)
+        from firmware import firmware_bench
+        results["firmware"] = firmware_bench(params)
+        results["firmware_measured"] = machine()
     print("peers: SymForce, sympy.printing.c, plain CasADi (a few minutes: SymForce's codegen) ...", flush=True)
     import peers
     with tempfile.TemporaryDirectory() as tmp:
@@ -629,7 +634,19 @@ multiply, fused multiply-add and add (the peers use avr-libc's float operations 
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)
 
 {sim_section(r)}
-{fuzz_section()}"""
+{_firmware(r)}{fuzz_section()}"""
+
+
+def _firmware(r: dict) -> str:
+    """The flight firmware's section, when measured (``--firmware``)."""
+    if "firmware" not in r:
+        return ""
+    from firmware import firmware_section  # benchmarks/firmware.py
+
+    fns = json.loads((ROOT / "generated" / "MANIFEST.json").read_text())["arduino"]["functions"]
+    laws = fns["fh_manipulator_control"]["cycles_max"] + fns["fh_gripper_control"]["cycles_max"]
+    when = f"\n\nThis section was measured on {r['firmware_measured']['date']} ({r['firmware_measured']['cpu']}).\n"
+    return firmware_section(r["firmware"], laws).replace("\n\nThe shipped firmware", when + "\nThe shipped firmware", 1)
 
 
 def fuzz_section() -> str:
@@ -666,7 +683,23 @@ def sim_only(against: tuple = ()) -> None:
     (ROOT / "BENCHMARKS.md").write_text(render(results))
 
 
+def firmware_only() -> None:
+    """Re-measure the flight firmware's section only (``--firmware``), keeping the other sections' results."""
+    from firmware import firmware_bench
+
+    f = ROOT / "benchmarks" / "results.json"
+    results = json.loads(f.read_text())
+    print("flight firmware in simavr (about 10 minutes) ...", flush=True)
+    results["firmware"] = firmware_bench(load_params())
+    results["firmware_measured"] = machine()
+    f.write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
+    (ROOT / "BENCHMARKS.md").write_text(render(results))
+
+
 if __name__ == "__main__":
+    if "--firmware" in sys.argv:
+        firmware_only()
+        sys.exit(0)
     if "--sim" in sys.argv:
         i = sys.argv.index("--against") if "--against" in sys.argv else None
         sim_only(tuple(sys.argv[i + 1].split(",")) if i is not None else ())

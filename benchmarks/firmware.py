@@ -1,0 +1,165 @@
+"""The flight firmware in simavr at full size: 10,000 corrupted frames at the link's full rate on its real
+UART0 (the board must count exactly what the Python decoder counts in the same bytes), and its ticks in
+cycles (GPIOR0 markers) under that traffic and under the ground station's own stream of the default
+mission, against its period and the 500 Hz goal (80 % of 2 ms: 25,600 cycles at 16 MHz).
+
+``python benchmarks/run.py --firmware`` re-measures this section only (about 10 minutes here).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from flyinghand_sym.codegen import avr
+from flyinghand_sym.codegen.firmware import SKETCH, firmware_constants
+from flyinghand_sym.link import codec
+from flyinghand_sym.link.messages import BAUD, Reject
+from flyinghand_sym.testing.link_frames import corrupted_stream
+
+ROOT = Path(__file__).resolve().parents[1]
+F_CPU = 16e6
+GOAL_CYCLES = 25600  # 80 % of a 500 Hz period at 16 MHz
+MID = {0: 2500, 1: 2500, 2: 2500, 3: 100}
+N_CORRUPT = 10000
+
+
+def _ticks(run, period_cycles: float) -> dict:
+    c = run.tick_cycles
+    return {"ticks": int(c.size), "max_cycles": int(c.max()), "p99_cycles": int(np.percentile(c, 99)),
+            "median_cycles": int(np.median(c)), "over_period": int(np.sum(c > period_cycles)),
+            "over_goal": int(np.sum(c > GOAL_CYCLES))}
+
+
+def _mission_stream(params) -> list[tuple[float, bytes]]:
+    """The ground station's frames for the default mission's first 3 s (``flyinghand link``'s)."""
+    from flyinghand_sym.sim.mission import load_mission
+    from flyinghand_sym.sim.run import simulate
+    from flyinghand_sym.sim.stream import ground_station_messages
+
+    res = simulate(params, load_mission(), duration=3.0)
+    msgs = ground_station_messages(res, params)
+    return [(t + 0.02, codec.encode(name, i + 1, int(t * 1e6), **v)) for i, (t, name, v) in enumerate(msgs)]
+
+
+def firmware_bench(params) -> dict:
+    """Build the shipped FlyingHandFirmware and fly it in simavr under the two traffics.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set the shipped library was generated with.
+
+    Returns
+    -------
+    dict
+        Flash and SRAM (B), the corrupted-frame run (counts by reason, the board's and the decoder's, wall
+        time) and the tick statistics (cycles) of both runs.
+    """
+    c = firmware_constants(params)
+    period = c["period_us"] * 1e-6 * F_CPU
+    with tempfile.TemporaryDirectory() as tmp:
+        elf = avr.build_sketch(ROOT / "generated" / "arduino" / "FlyingHand", Path(tmp) / "build", SKETCH)
+        harness = avr.build_harness(Path(tmp) / "harness")
+        flash, sram = avr.firmware_size(elf)
+        print("  the ground station's stream of the default mission (3 s) ...", flush=True)
+        stream = _mission_stream(params)
+        t0 = time.perf_counter()
+        mission_run = avr.run_firmware(elf, harness, stream[-1][0] + 0.1, MID, stream)
+        wall_mission = time.perf_counter() - t0
+        print(f"  {N_CORRUPT:,} corrupted frames at the link's full rate ...", flush=True)
+        wire = corrupted_stream(N_CORRUPT, c, np.random.default_rng(7))
+        seconds = 0.02 + len(wire) * 10 / BAUD * 1.3 + 0.1
+        t0 = time.perf_counter()
+        run = avr.run_firmware(elf, harness, seconds, MID, [(0.02, wire)])
+        wall = time.perf_counter() - t0
+        print("  the same firmware generated for 500 Hz, 300 corrupted frames ...", flush=True)
+        fast = _at_500_hz(params, Path(tmp) / "fast", harness)
+    expect = codec.Decoder()
+    expect.feed(wire)
+    tel = [f.values for f in codec.Decoder().feed(run.uart)]
+    tel_mission = [f.values for f in codec.Decoder().feed(mission_run.uart)]
+    board = dict(zip((r.name for r in Reject), tel[-1]["rejected"]))
+    decoder = {r.name: expect.rejected[r] for r in Reject}
+    return {"flash_bytes": flash, "sram_bytes": sram, "loop_rate_hz": params.firmware.loop_rate,
+            "period_cycles": int(period), "goal_cycles": GOAL_CYCLES,
+            "corrupted": {"frames": N_CORRUPT, "bytes": len(wire), "simulated_s": seconds, "wall_s": wall,
+                          "board": board, "decoder": decoder, "same": board == decoder,
+                          "ticks": _ticks(run, period), "overruns": tel[-1]["overruns"]},
+            "mission": {"frames": len(stream), "simulated_s": stream[-1][0] + 0.1, "wall_s": wall_mission,
+                        "ticks": _ticks(mission_run, period), "rejected": int(sum(tel_mission[-1]["rejected"])),
+                        "overruns": tel_mission[-1]["overruns"]},
+            "at_500_hz": fast}
+
+
+def _at_500_hz(params, out: Path, harness: Path) -> dict:
+    """The firmware generated with firmware.loop_rate = 500 Hz (all else the same), flown under 300 corrupted
+    frames at the line's full rate: its ticks against the 32,000-cycle period."""
+    import dataclasses
+
+    from flyinghand_sym.codegen.arduino import arduino_files
+    from flyinghand_sym.fileio import write_tree
+
+    p = dataclasses.replace(params, firmware=dataclasses.replace(params.firmware, loop_rate=500.0))
+    write_tree(out / "FlyingHand", arduino_files(p))
+    elf = avr.build_sketch(out / "FlyingHand", out / "build", SKETCH)
+    c = firmware_constants(p)
+    wire = corrupted_stream(300, c, np.random.default_rng(8))
+    run = avr.run_firmware(elf, harness, 0.02 + len(wire) * 10 / BAUD * 1.3 + 0.1, MID, [(0.02, wire)])
+    tel = [f.values for f in codec.Decoder().feed(run.uart)]
+    return {"period_cycles": int(F_CPU / 500), "ticks": _ticks(run, F_CPU / 500), "overruns": tel[-1]["overruns"]}
+
+
+def firmware_section(r: dict, laws_cycles: int) -> str:
+    """BENCHMARKS.md's section of the firmware.
+
+    Parameters
+    ----------
+    r : dict
+        ``firmware_bench``'s result.
+    laws_cycles : int
+        The two laws' cycles alone (the manifest's fh_manipulator_control + fh_gripper_control worst).
+
+    Returns
+    -------
+    str
+        Markdown.
+    """
+    cr, ms, fa = r["corrupted"], r["mission"], r["at_500_hz"]
+    rows = []
+    for name, t in (("the default mission's ground-station stream (setpoints and base motion at 100 Hz)", ms["ticks"]),
+                    (f"{cr['frames']:,} corrupted frames between valid ones, the line full", cr["ticks"])):
+        rows.append(f"| {name} | {t['ticks']:,} | {t['median_cycles']:,} | {t['p99_cycles']:,} | "
+                    f"{t['max_cycles']:,} | {t['over_period']} | {t['over_goal']:,} |")
+    by = ", ".join(f"{k} {v:,}" for k, v in cr["board"].items() if v)
+    worst = max(ms["ticks"]["max_cycles"], cr["ticks"]["max_cycles"])
+    verdict = "met" if worst <= r["goal_cycles"] else "not met"
+    return f"""
+## Flight firmware (`examples/FlyingHandFirmware`, simavr, the real UART)
+
+The shipped firmware built with avr-gcc against the Arduino core: {r['flash_bytes']:,} B of flash and
+{r['sram_bytes']:,} B of static SRAM (of 8 KB). Each tick is timed in cycles between its GPIOR0 markers, at
+{r['loop_rate_hz']:g} Hz ({r['period_cycles']:,} cycles a period), every interrupt inside it (the serial port's,
+the ADC's, Timer 0's) counted.
+
+| traffic | ticks | median | 99 % | worst | over a period | over 25,600 |
+|---|---|---|---|---|---|---|
+{chr(10).join(rows)}
+
+The {cr['frames']:,} corrupted frames ({cr['bytes']:,} bytes, {cr['simulated_s']:.1f} s of simulated time in
+{cr['wall_s']:.0f} s of wall time): the board counted {by} rejections, {'exactly' if cr['same'] else 'NOT'} what the
+Python decoder counts in the same bytes, so every valid frame between them was taken; {cr['overruns']} ticks
+overran.
+
+Generated for 500 Hz (2 ms, {fa['period_cycles']:,} cycles) the same firmware's median tick is
+{fa['ticks']['median_cycles']:,} cycles and its worst {fa['ticks']['max_cycles']:,} under 300 corrupted frames at the
+line's full rate: {fa['ticks']['over_period']:,} of {fa['ticks']['ticks']:,} ticks run over the period
+({fa['overruns']:,} overruns counted by the board), so it cannot run at 500 Hz as it is.
+
+The two laws alone take {laws_cycles:,} cycles (the manifest's worst calls of `fh_manipulator_control` and
+`fh_gripper_control`); the whole tick's worst is {worst:,}. The 500 Hz goal (the whole tick within 25,600
+cycles) is **{verdict}**: it needs a cheaper law per tick (the kinematic core at a lower rate), not yet built.
+"""
