@@ -78,6 +78,8 @@ def firmware_bench(params) -> dict:
         wall = time.perf_counter() - t0
         print("  the same firmware generated for 500 Hz, 300 corrupted frames ...", flush=True)
         fast = _at_500_hz(params, Path(tmp) / "fast", harness)
+        print("  the tick's census: the firmware without its laws, without its link's bytes ...", flush=True)
+        census = _census(params, Path(tmp) / "census", harness)
     expect = codec.Decoder()
     expect.feed(wire)
     tel = [f.values for f in codec.Decoder().feed(run.uart)]
@@ -92,7 +94,47 @@ def firmware_bench(params) -> dict:
             "mission": {"frames": len(stream), "simulated_s": stream[-1][0] + 0.1, "wall_s": wall_mission,
                         "ticks": _ticks(mission_run, period), "rejected": int(sum(tel_mission[-1]["rejected"])),
                         "overruns": tel_mission[-1]["overruns"]},
-            "at_500_hz": fast}
+            "at_500_hz": fast, "census": census}
+
+
+# the census's variants: the shipped sketch with a piece of its tick taken out (the text replaced)
+_LAW_M = ("  int st_m = fh_manipulator_control(", "  int st_m = 0;\n  if (0) fh_manipulator_control(")
+_LAW_G = ("  int st_g = fh_gripper_control(", "  int st_g = 0;\n  if (0) fh_gripper_control(")
+_LINK = ("  while (Serial.available() > 0) {", "  while (0) {")
+CENSUS = {"the whole tick": (), "without the manipulator's law": (_LAW_M,), "without both laws": (_LAW_M, _LAW_G),
+          "without both laws and the link's bytes": (_LAW_M, _LAW_G, _LINK)}
+
+
+def _census(params, out: Path, harness: Path) -> dict:
+    """The tick's median and worst cycles with pieces taken out, under the same stream (a setpoint and a
+    base motion every 10 ms, the docked state): the differences are what each piece costs in the firmware."""
+    from flyinghand_sym.codegen.arduino import arduino_files
+    from flyinghand_sym.fileio import write_tree
+
+    c = firmware_constants(params)
+    frames, seq = [], 0
+    for i in range(80):
+        t = 0.03 + 0.01 * i
+        for name, values in (("setpoint", {"p_ref": [0.01, 0.0, 0.12], "s_ref": 0.5 * c["s_grasp"], "state": 1}),
+                             ("base_motion", {"g_m": list(c["g_hover"]), "a_m": [0.1, 0.0, 0.0],
+                                              "omega_m": [0.0, 0.1, 0.0], "domega_m": [0.0, 0.0, 0.0]})):
+            seq += 1
+            frames.append((t + 0.002 * (name == "base_motion"), codec.encode(name, seq, int(t * 1e6), **values)))
+    frames.insert(0, (0.02, codec.encode("arm", 0xFFFF, 0, armed=1)))
+    key = f"examples/{SKETCH}/{SKETCH}.ino"
+    rows = {}
+    for k, (label, cuts) in enumerate(CENSUS.items()):
+        files = arduino_files(params)
+        for old, new in cuts:
+            if old not in files[key]:
+                raise RuntimeError(f"the census cannot take out {old.strip()!r}: the sketch changed")
+            files[key] = files[key].replace(old, new)
+        write_tree(out / str(k) / "FlyingHand", files)
+        elf = avr.build_sketch(out / str(k) / "FlyingHand", out / str(k) / "build", SKETCH)
+        run = avr.run_firmware(elf, harness, 0.85, MID, frames)
+        cyc = run.tick_cycles[10:]
+        rows[label] = {"median_cycles": int(np.median(cyc)), "max_cycles": int(cyc.max())}
+    return rows
 
 
 def _at_500_hz(params, out: Path, harness: Path) -> dict:
@@ -129,12 +171,17 @@ def firmware_section(r: dict, laws_cycles: int) -> str:
         Markdown.
     """
     cr, ms, fa = r["corrupted"], r["mission"], r["at_500_hz"]
+    cen = r["census"]
+    # in CENSUS's order (results.json keeps its keys sorted)
+    census_rows = "\n".join(f"| {k} | {cen[k]['median_cycles']:,} | {cen[k]['max_cycles']:,} |" for k in CENSUS)
+    med = [cen[k]["median_cycles"] for k in CENSUS]
+    cen_m, cen_l, cen_r = med[0] - med[1], med[2] - med[3], med[3]
     rows = []
     for name, t in (("the default mission's ground-station stream (setpoints and base motion at 100 Hz)", ms["ticks"]),
                     (f"{cr['frames']:,} corrupted frames between valid ones, the line full", cr["ticks"])):
         rows.append(f"| {name} | {t['ticks']:,} | {t['median_cycles']:,} | {t['p99_cycles']:,} | "
                     f"{t['max_cycles']:,} | {t['over_period']} | {t['over_goal']:,} |")
-    by = ", ".join(f"{k} {v:,}" for k, v in cr["board"].items() if v)
+    by = ", ".join(f"{r.name} {cr['board'][r.name]:,}" for r in Reject if cr["board"][r.name])  # reasons' order
     worst = max(ms["ticks"]["max_cycles"], cr["ticks"]["max_cycles"])
     verdict = "met" if worst <= r["goal_cycles"] else "not met"
     return f"""
@@ -159,7 +206,20 @@ Generated for 500 Hz (2 ms, {fa['period_cycles']:,} cycles) the same firmware's 
 line's full rate: {fa['ticks']['over_period']:,} of {fa['ticks']['ticks']:,} ticks run over the period
 ({fa['overruns']:,} overruns counted by the board), so it cannot run at 500 Hz as it is.
 
+Where the cycles go: the same firmware with pieces of its tick taken out, under a setpoint and a base
+motion frame every 10 ms (the docked state), as the ground station sends them:
+
+| firmware | median tick | worst tick |
+|---|---|---|
+{census_rows}
+
+The differences are what each piece costs in the tick: the manipulator's law
+{cen_m:,} cycles (median), the link's bytes {cen_l:,} (the serial port's interrupt, `Serial.read`, the receiver
+and the frames' checks), the rest {cen_r:,} (the ADC sweep, the rate filters, the motors' pins, the telemetry's
+bytes).
+
 The two laws alone take {laws_cycles:,} cycles (the manifest's worst calls of `fh_manipulator_control` and
 `fh_gripper_control`); the whole tick's worst is {worst:,}. The 500 Hz goal (the whole tick within 25,600
-cycles) is **{verdict}**: it needs a cheaper law per tick (the kinematic core at a lower rate), not yet built.
+cycles) is **{verdict}**: by the census it needs both a cheaper law per tick (the kinematic core at a lower
+rate) and cheaper link bytes, neither built yet.
 """
