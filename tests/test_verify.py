@@ -356,3 +356,33 @@ def test_verdicts_are_typed_and_serialise_to_the_documented_keys(params):
     assert d["verdict"] == r.verdict == "pass" and d["reasons"] == []
     disc = r.loop.discrete
     assert r["discrete"]["sample_time_margin"] == disc.max_stable_sample_time_s / disc.sample_time_s
+
+
+def test_the_gain_range_check_finds_a_range_whose_sampled_loop_grows():
+    """verify.loop.gain_range against the loop stepped by hand (the mass under a force held over each tick,
+    computed one tick late from the measured position and velocity, no python-control): over 0.25x to 4x the
+    designed gains the stiffest, least damped corner grows and gain_range says unstable there; over the
+    default 0.5x to 2x every corner's motion decays and gain_range says stable."""
+    from flyinghand_sym.params import load_params
+    from flyinghand_sym.verify.loop import gain_range, range_reasons
+
+    p = load_params()
+    K, D, T = 100.0, 7.0, 1.0 / p.firmware.loop_rate   # the designed manipulator gains (N/m, N*s/m)
+    m = p.manipulator.mass + p.payload.gripper_mass
+
+    def grows(k: float, d: float) -> bool:
+        x, v, f = 1e-3, 0.0, 0.0
+        for _ in range(4000):
+            f_next = -k * x - d * v                      # measured now, applied from the next tick
+            x, v = x + v * T + 0.5 * f / m * T ** 2, v + f / m * T
+            f = f_next
+        return abs(x) > 1e-3
+
+    wide = gain_range([m], K, D, 0.25, 4.0, T, n=5)
+    assert not wide["stable"] and range_reasons(wide, "manipulator")
+    assert grows(wide["worst"]["K_N_m"], wide["worst"]["D_N_s_m"])
+    narrow = gain_range([m], K, D, p.firmware.gain_min_factor, p.firmware.gain_max_factor, T, n=5)
+    assert narrow["stable"] and narrow["corners_passive"] and not range_reasons(narrow, "manipulator")
+    for fk in (p.firmware.gain_min_factor, p.firmware.gain_max_factor):
+        for fd in (p.firmware.gain_min_factor, p.firmware.gain_max_factor):
+            assert not grows(fk * K, fd * D)

@@ -3,7 +3,10 @@ reject reasons, the API) and ``fh_link.c`` (CRC-16/MCRF4XX, COBS, encode by id, 
 receiver that accepts a frame only when framing, length, CRC, version, id, ranges and sequence are all
 right). COBS and the CRC are written out here: the Arduino core has neither, and each is some twenty
 lines of C. The CRC on the AVR is avr-libc's ``_crc_ccitt_update`` (``util/crc16.h``, the same CRC);
-elsewhere four bits at a time from a 32-byte table.
+elsewhere four bits at a time from a 32-byte table. Each frame path exists once: the receiver decodes COBS
+and runs the CRC a byte at a time and ``fh_link_decode`` feeds a frame through the same bytes and the same
+chain of checks; the sender hands out a frame's bytes one at a time and ``fh_link_encode`` collects them.
+(``fh_link_cobs_encode`` / ``fh_link_cobs_decode`` stay as the API's COBS of a buffer.)
 """
 
 from __future__ import annotations
@@ -200,10 +203,7 @@ def source() -> str:
         L.append("        break;")
     L += ["    default: return 0;", "    }", "    uint16_t crc = fh_link_crc16(raw, (size_t)(p - raw));",
           "    memcpy(p, &crc, 2); p += 2;", "    return (size_t)(p - raw);", "}", "",
-          "size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out)", "{",
-          f"    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + {CRC_SIZE}];",
-          "    size_t m = fh_link_serialise(id, seq, t_us, msg, raw);", "    if (m == 0)", "        return 0;",
-          "    size_t n = fh_link_cobs_encode(raw, m, out);", "    out[n++] = 0;", "    return n;", "}", "",
+
           "size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg)",
           "{", "    size_t m = fh_link_serialise(id, seq, t_us, msg, tx->raw);", "    tx->n = (uint8_t)m;",
           "    tx->i = 0;", "    tx->left = 0;", "    tx->zero_after = 0;", "    tx->state = m ? 1 : 0;",
@@ -219,7 +219,13 @@ def source() -> str:
           "                tx->i++;", "                tx->state = 1;", "                continue;", "            }",
           "            tx->state = 3;", "            continue;", "        case 3:", "            tx->state = 0;",
           "            return 0;  /* the delimiter */", "        default:", "            return -1;", "        }",
-          "    }", "}", ""]
+          "    }", "}", "",
+          "/* the whole frame at once: the sender's bytes */",
+          "size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out)", "{",
+          "    fh_link_tx tx;", "    size_t n = 0;", "    int b;",
+          "    if (fh_link_tx_begin(&tx, id, seq, t_us, msg) == 0)", "        return 0;",
+          "    while ((b = fh_link_tx_next(&tx)) >= 0)", "        out[n++] = (uint8_t)b;", "    return n;",
+          "}", ""]
     for m in MESSAGES:
         L += [f"static int fh_link_get_{m.name}(const uint8_t *p, fh_link_msg *msg)", "{"]
         for f in m.fields:
@@ -229,38 +235,22 @@ def source() -> str:
           "static int fh_link_get(uint8_t id, const uint8_t *p, fh_link_msg *msg)", "{", "    switch (id) {"]
     L += [f"    case {m.id}: return fh_link_get_{m.name}(p, msg);" for m in MESSAGES]
     L += ["    default: return FH_LINK_REJECT_ID;", "    }", "}", ""]
-    L += ["int fh_link_decode(const uint8_t *frame, size_t n, fh_link_header *hdr, fh_link_msg *msg)", "{",
-          "    uint8_t raw[FH_LINK_MAX_FRAME];", "    if (n > FH_LINK_MAX_FRAME - 1)",
-          "        return FH_LINK_REJECT_LENGTH;",
-          "    int m = fh_link_cobs_decode(frame, n, raw);", "    if (m < 0)", "        return FH_LINK_REJECT_FRAMING;",
-          f"    if (m < FH_LINK_HEADER_SIZE + {CRC_SIZE})", "        return FH_LINK_REJECT_LENGTH;",
-          "    uint16_t got;", f"    memcpy(&got, raw + m - {CRC_SIZE}, 2);",
-          f"    if (fh_link_crc16(raw, (size_t)m - {CRC_SIZE}) != got)", "        return FH_LINK_REJECT_CRC;",
-          "    if (raw[0] != FH_LINK_VERSION)", "        return FH_LINK_REJECT_VERSION;",
-          "    uint8_t size = fh_link_payload_size(raw[1]);", "    if (size == 0)", "        return FH_LINK_REJECT_ID;",
-          f"    if (m != FH_LINK_HEADER_SIZE + size + {CRC_SIZE})", "        return FH_LINK_REJECT_LENGTH;",
-          "    fh_link_msg tmp;", "    int r = fh_link_get(raw[1], raw + FH_LINK_HEADER_SIZE, &tmp);",
-          "    if (r != FH_LINK_ACCEPTED)", "        return r;",
-          "    hdr->version = raw[0];", "    hdr->id = raw[1];", "    memcpy(&hdr->seq, raw + 2, 2);",
-          "    memcpy(&hdr->t_us, raw + 4, 4);", "    *msg = tmp;  /* all or nothing: never half-applied */",
-          "    return FH_LINK_ACCEPTED;", "}", "",
-          "void fh_link_rx_init(fh_link_rx *rx)", "{", "    memset(rx, 0, sizeof *rx);", "}", "",
-          "/* the delimiter: the checks in fh_link_decode's order on what was decoded byte by byte, then the",
-          "   sequence; all or nothing (kept out of fh_link_push: a byte inside a frame stays cheap) */",
-          "static int fh_link_end(fh_link_rx *rx) __attribute__((noinline));", "",
+    L += ["void fh_link_rx_init(fh_link_rx *rx)", "{", "    memset(rx, 0, sizeof *rx);", "}", "",
           "static void fh_link_put(fh_link_rx *rx, uint8_t b)", "{",
           "    if (rx->m >= sizeof rx->raw) {", "        rx->overflow = 1;", "        return;", "    }",
           "    if (rx->m >= 2)  /* the CRC starts at 0xFFFF with the first byte: a zeroed receiver is a fresh one */",
           "        rx->crc = fh_link_crc_step(rx->m == 2 ? 0xFFFF : rx->crc, rx->raw[rx->m - 2]);",
           "    rx->raw[rx->m++] = b;", "}", "",
-          "int fh_link_push(fh_link_rx *rx, uint8_t byte)", "{", "    if (byte != 0) {",
-          "        if (rx->n < 0xFFFF)", "            rx->n++;",
-          "        if (rx->left) {              /* a data byte of the block */", "            rx->left--;",
-          "            fh_link_put(rx, byte);", "        } else {                     /* a code byte: a new block */",
-          "            if (rx->zero)", "                fh_link_put(rx, 0);", "            rx->left = byte - 1;",
-          "            rx->zero = byte < 0xFF;", "        }", "        return 0;", "    }",
-          "    if (rx->n == 0)", "        return 0;", "    return fh_link_end(rx);", "}", "",
-          "static int fh_link_end(fh_link_rx *rx)", "{", "    int r;", "    fh_link_msg msg;",
+          "/* a byte of a frame, not its delimiter: COBS decoded and the CRC run as it comes */",
+          "static inline void fh_link_byte(fh_link_rx *rx, uint8_t byte)", "{",
+          "    if (rx->n < 0xFFFF)", "        rx->n++;",
+          "    if (rx->left) {              /* a data byte of the block */", "        rx->left--;",
+          "        fh_link_put(rx, byte);", "    } else {                     /* a code byte: a new block */",
+          "        if (rx->zero)", "            fh_link_put(rx, 0);", "        rx->left = byte - 1;",
+          "        rx->zero = byte < 0xFF;", "    }", "}", "",
+          "/* the frame decoded so far, checked in order (length, framing, length, CRC, version, id, length, ranges):",
+          "   FH_LINK_ACCEPTED with hdr and msg filled, or the reason; the receiver is ready for the next frame */",
+          "static int fh_link_check(fh_link_rx *rx, fh_link_header *hdr, fh_link_msg *msg)", "{", "    int r;",
           "    uint8_t m = rx->m, size = 0;",
           "    if (rx->n > FH_LINK_MAX_FRAME - 1 || rx->overflow)", "        r = FH_LINK_REJECT_LENGTH;",
           "    else if (rx->left)", "        r = FH_LINK_REJECT_FRAMING;",
@@ -270,14 +260,30 @@ def source() -> str:
           "        r = FH_LINK_REJECT_VERSION;", "    else if ((size = fh_link_payload_size(rx->raw[1])) == 0)",
           "        r = FH_LINK_REJECT_ID;", f"    else if (m != FH_LINK_HEADER_SIZE + size + {CRC_SIZE})",
           "        r = FH_LINK_REJECT_LENGTH;", "    else",
-          "        r = fh_link_get(rx->raw[1], rx->raw + FH_LINK_HEADER_SIZE, &msg);",
-          "    fh_link_header hdr;", "    if (r == FH_LINK_ACCEPTED) {", "        hdr.version = rx->raw[0];",
-          "        hdr.id = rx->raw[1];", "        memcpy(&hdr.seq, rx->raw + 2, 2);",
-          "        memcpy(&hdr.t_us, rx->raw + 4, 4);", "        if (rx->have_seq) {",
-          "            uint16_t ahead = (uint16_t)(hdr.seq - rx->last_seq);",
-          "            if (ahead == 0 || ahead >= 0x8000u)", "                r = FH_LINK_REJECT_SEQUENCE;",
-          "        }", "    }", "    rx->n = 0;", "    rx->m = 0;", "    rx->left = 0;", "    rx->zero = 0;",
-          "    rx->overflow = 0;",
+          "        r = fh_link_get(rx->raw[1], rx->raw + FH_LINK_HEADER_SIZE, msg);",
+          "    if (r == FH_LINK_ACCEPTED) {", "        hdr->version = rx->raw[0];", "        hdr->id = rx->raw[1];",
+          "        memcpy(&hdr->seq, rx->raw + 2, 2);", "        memcpy(&hdr->t_us, rx->raw + 4, 4);", "    }",
+          "    rx->n = 0;", "    rx->m = 0;", "    rx->left = 0;", "    rx->zero = 0;", "    rx->overflow = 0;",
+          "    return r;", "}", "",
+          "int fh_link_decode(const uint8_t *frame, size_t n, fh_link_header *hdr, fh_link_msg *msg)", "{",
+          "    fh_link_rx rx;", "    fh_link_header h;", "    fh_link_msg tmp;",
+          "    if (n > FH_LINK_MAX_FRAME - 1)", "        return FH_LINK_REJECT_LENGTH;",
+          "    memset(&rx, 0, sizeof rx);", "    for (size_t i = 0; i < n; i++) {",
+          "        if (frame[i] == 0)  /* a 0x00 inside a COBS frame */", "            return FH_LINK_REJECT_FRAMING;",
+          "        fh_link_byte(&rx, frame[i]);", "    }", "    int r = fh_link_check(&rx, &h, &tmp);",
+          "    if (r == FH_LINK_ACCEPTED) {  /* all or nothing: never half-applied */", "        *hdr = h;",
+          "        *msg = tmp;", "    }", "    return r;", "}", "",
+          "/* the delimiter: the checks, then the sequence; all or nothing (kept out of fh_link_push: a byte",
+          "   inside a frame stays cheap) */",
+          "static int fh_link_end(fh_link_rx *rx) __attribute__((noinline));", "",
+          "int fh_link_push(fh_link_rx *rx, uint8_t byte)", "{", "    if (byte != 0) {",
+          "        fh_link_byte(rx, byte);", "        return 0;", "    }", "    if (rx->n == 0)", "        return 0;",
+          "    return fh_link_end(rx);", "}", "",
+          "static int fh_link_end(fh_link_rx *rx)", "{", "    fh_link_header hdr;", "    fh_link_msg msg;",
+          "    int r = fh_link_check(rx, &hdr, &msg);",
+          "    if (r == FH_LINK_ACCEPTED && rx->have_seq) {",
+          "        uint16_t ahead = (uint16_t)(hdr.seq - rx->last_seq);",
+          "        if (ahead == 0 || ahead >= 0x8000u)", "            r = FH_LINK_REJECT_SEQUENCE;", "    }",
           "    if (r != FH_LINK_ACCEPTED) {", "        if (rx->rejected[r - 1] < 0xFFFF)",
           "            rx->rejected[r - 1]++;",
           "        return 2;", "    }", "    rx->have_seq = 1;", "    rx->last_seq = hdr.seq;", "    rx->hdr = hdr;",

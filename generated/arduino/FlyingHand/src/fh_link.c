@@ -140,17 +140,6 @@ static size_t fh_link_serialise(uint8_t id, uint16_t seq, uint32_t t_us, const f
     return (size_t)(p - raw);
 }
 
-size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out)
-{
-    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2];
-    size_t m = fh_link_serialise(id, seq, t_us, msg, raw);
-    if (m == 0)
-        return 0;
-    size_t n = fh_link_cobs_encode(raw, m, out);
-    out[n++] = 0;
-    return n;
-}
-
 size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg)
 {
     size_t m = fh_link_serialise(id, seq, t_us, msg, tx->raw);
@@ -194,6 +183,19 @@ int fh_link_tx_next(fh_link_tx *tx)
             return -1;
         }
     }
+}
+
+/* the whole frame at once: the sender's bytes */
+size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out)
+{
+    fh_link_tx tx;
+    size_t n = 0;
+    int b;
+    if (fh_link_tx_begin(&tx, id, seq, t_us, msg) == 0)
+        return 0;
+    while ((b = fh_link_tx_next(&tx)) >= 0)
+        out[n++] = (uint8_t)b;
+    return n;
 }
 
 static int fh_link_get_setpoint(const uint8_t *p, fh_link_msg *msg)
@@ -300,47 +302,10 @@ static int fh_link_get(uint8_t id, const uint8_t *p, fh_link_msg *msg)
     }
 }
 
-int fh_link_decode(const uint8_t *frame, size_t n, fh_link_header *hdr, fh_link_msg *msg)
-{
-    uint8_t raw[FH_LINK_MAX_FRAME];
-    if (n > FH_LINK_MAX_FRAME - 1)
-        return FH_LINK_REJECT_LENGTH;
-    int m = fh_link_cobs_decode(frame, n, raw);
-    if (m < 0)
-        return FH_LINK_REJECT_FRAMING;
-    if (m < FH_LINK_HEADER_SIZE + 2)
-        return FH_LINK_REJECT_LENGTH;
-    uint16_t got;
-    memcpy(&got, raw + m - 2, 2);
-    if (fh_link_crc16(raw, (size_t)m - 2) != got)
-        return FH_LINK_REJECT_CRC;
-    if (raw[0] != FH_LINK_VERSION)
-        return FH_LINK_REJECT_VERSION;
-    uint8_t size = fh_link_payload_size(raw[1]);
-    if (size == 0)
-        return FH_LINK_REJECT_ID;
-    if (m != FH_LINK_HEADER_SIZE + size + 2)
-        return FH_LINK_REJECT_LENGTH;
-    fh_link_msg tmp;
-    int r = fh_link_get(raw[1], raw + FH_LINK_HEADER_SIZE, &tmp);
-    if (r != FH_LINK_ACCEPTED)
-        return r;
-    hdr->version = raw[0];
-    hdr->id = raw[1];
-    memcpy(&hdr->seq, raw + 2, 2);
-    memcpy(&hdr->t_us, raw + 4, 4);
-    *msg = tmp;  /* all or nothing: never half-applied */
-    return FH_LINK_ACCEPTED;
-}
-
 void fh_link_rx_init(fh_link_rx *rx)
 {
     memset(rx, 0, sizeof *rx);
 }
-
-/* the delimiter: the checks in fh_link_decode's order on what was decoded byte by byte, then the
-   sequence; all or nothing (kept out of fh_link_push: a byte inside a frame stays cheap) */
-static int fh_link_end(fh_link_rx *rx) __attribute__((noinline));
 
 static void fh_link_put(fh_link_rx *rx, uint8_t b)
 {
@@ -353,31 +318,27 @@ static void fh_link_put(fh_link_rx *rx, uint8_t b)
     rx->raw[rx->m++] = b;
 }
 
-int fh_link_push(fh_link_rx *rx, uint8_t byte)
+/* a byte of a frame, not its delimiter: COBS decoded and the CRC run as it comes */
+static inline void fh_link_byte(fh_link_rx *rx, uint8_t byte)
 {
-    if (byte != 0) {
-        if (rx->n < 0xFFFF)
-            rx->n++;
-        if (rx->left) {              /* a data byte of the block */
-            rx->left--;
-            fh_link_put(rx, byte);
-        } else {                     /* a code byte: a new block */
-            if (rx->zero)
-                fh_link_put(rx, 0);
-            rx->left = byte - 1;
-            rx->zero = byte < 0xFF;
-        }
-        return 0;
+    if (rx->n < 0xFFFF)
+        rx->n++;
+    if (rx->left) {              /* a data byte of the block */
+        rx->left--;
+        fh_link_put(rx, byte);
+    } else {                     /* a code byte: a new block */
+        if (rx->zero)
+            fh_link_put(rx, 0);
+        rx->left = byte - 1;
+        rx->zero = byte < 0xFF;
     }
-    if (rx->n == 0)
-        return 0;
-    return fh_link_end(rx);
 }
 
-static int fh_link_end(fh_link_rx *rx)
+/* the frame decoded so far, checked in order (length, framing, length, CRC, version, id, length, ranges):
+   FH_LINK_ACCEPTED with hdr and msg filled, or the reason; the receiver is ready for the next frame */
+static int fh_link_check(fh_link_rx *rx, fh_link_header *hdr, fh_link_msg *msg)
 {
     int r;
-    fh_link_msg msg;
     uint8_t m = rx->m, size = 0;
     if (rx->n > FH_LINK_MAX_FRAME - 1 || rx->overflow)
         r = FH_LINK_REJECT_LENGTH;
@@ -394,24 +355,67 @@ static int fh_link_end(fh_link_rx *rx)
     else if (m != FH_LINK_HEADER_SIZE + size + 2)
         r = FH_LINK_REJECT_LENGTH;
     else
-        r = fh_link_get(rx->raw[1], rx->raw + FH_LINK_HEADER_SIZE, &msg);
-    fh_link_header hdr;
+        r = fh_link_get(rx->raw[1], rx->raw + FH_LINK_HEADER_SIZE, msg);
     if (r == FH_LINK_ACCEPTED) {
-        hdr.version = rx->raw[0];
-        hdr.id = rx->raw[1];
-        memcpy(&hdr.seq, rx->raw + 2, 2);
-        memcpy(&hdr.t_us, rx->raw + 4, 4);
-        if (rx->have_seq) {
-            uint16_t ahead = (uint16_t)(hdr.seq - rx->last_seq);
-            if (ahead == 0 || ahead >= 0x8000u)
-                r = FH_LINK_REJECT_SEQUENCE;
-        }
+        hdr->version = rx->raw[0];
+        hdr->id = rx->raw[1];
+        memcpy(&hdr->seq, rx->raw + 2, 2);
+        memcpy(&hdr->t_us, rx->raw + 4, 4);
     }
     rx->n = 0;
     rx->m = 0;
     rx->left = 0;
     rx->zero = 0;
     rx->overflow = 0;
+    return r;
+}
+
+int fh_link_decode(const uint8_t *frame, size_t n, fh_link_header *hdr, fh_link_msg *msg)
+{
+    fh_link_rx rx;
+    fh_link_header h;
+    fh_link_msg tmp;
+    if (n > FH_LINK_MAX_FRAME - 1)
+        return FH_LINK_REJECT_LENGTH;
+    memset(&rx, 0, sizeof rx);
+    for (size_t i = 0; i < n; i++) {
+        if (frame[i] == 0)  /* a 0x00 inside a COBS frame */
+            return FH_LINK_REJECT_FRAMING;
+        fh_link_byte(&rx, frame[i]);
+    }
+    int r = fh_link_check(&rx, &h, &tmp);
+    if (r == FH_LINK_ACCEPTED) {  /* all or nothing: never half-applied */
+        *hdr = h;
+        *msg = tmp;
+    }
+    return r;
+}
+
+/* the delimiter: the checks, then the sequence; all or nothing (kept out of fh_link_push: a byte
+   inside a frame stays cheap) */
+static int fh_link_end(fh_link_rx *rx) __attribute__((noinline));
+
+int fh_link_push(fh_link_rx *rx, uint8_t byte)
+{
+    if (byte != 0) {
+        fh_link_byte(rx, byte);
+        return 0;
+    }
+    if (rx->n == 0)
+        return 0;
+    return fh_link_end(rx);
+}
+
+static int fh_link_end(fh_link_rx *rx)
+{
+    fh_link_header hdr;
+    fh_link_msg msg;
+    int r = fh_link_check(rx, &hdr, &msg);
+    if (r == FH_LINK_ACCEPTED && rx->have_seq) {
+        uint16_t ahead = (uint16_t)(hdr.seq - rx->last_seq);
+        if (ahead == 0 || ahead >= 0x8000u)
+            r = FH_LINK_REJECT_SEQUENCE;
+    }
     if (r != FH_LINK_ACCEPTED) {
         if (rx->rejected[r - 1] < 0xFFFF)
             rx->rejected[r - 1]++;
