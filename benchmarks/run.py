@@ -420,6 +420,10 @@ def main() -> None:
         from firmware import firmware_bench
         results["firmware"] = firmware_bench(params)
         results["firmware_measured"] = machine()
+        print("the mission with the firmware in the loop (about 5 minutes) ...", flush=True)
+        from pil import pil_bench
+        results["pil"] = pil_bench(params)
+        results["pil_measured"] = machine()
     print("peers: SymForce, sympy.printing.c, plain CasADi (a few minutes: SymForce's codegen) ...", flush=True)
     import peers
     with tempfile.TemporaryDirectory() as tmp:
@@ -634,7 +638,7 @@ multiply, fused multiply-add and add (the peers use avr-libc's float operations 
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)
 
 {sim_section(r)}
-{_firmware(r)}{fuzz_section()}"""
+{_firmware(r)}{_pil(r)}{fuzz_section()}"""
 
 
 def _firmware(r: dict) -> str:
@@ -647,6 +651,16 @@ def _firmware(r: dict) -> str:
     laws = fns["fh_manipulator_control"]["cycles_max"] + fns["fh_gripper_control"]["cycles_max"]
     when = f"\n\nThis section was measured on {r['firmware_measured']['date']} ({r['firmware_measured']['cpu']}).\n"
     return firmware_section(r["firmware"], laws).replace("\n\nThe shipped firmware", when + "\nThe shipped firmware", 1)
+
+
+def _pil(r: dict) -> str:
+    """The section of the mission with the firmware in the loop, when measured (``--pil``)."""
+    if "pil" not in r:
+        return ""
+    from pil import pil_section  # benchmarks/pil.py
+
+    when = f"\nThis section was measured on {r['pil_measured']['date']} ({r['pil_measured']['cpu']}).\n"
+    return pil_section(r["pil"]).replace("\n\nThe default", "\n" + when + "\nThe default", 1)
 
 
 def fuzz_section() -> str:
@@ -683,22 +697,26 @@ def sim_only(against: tuple = ()) -> None:
     (ROOT / "BENCHMARKS.md").write_text(render(results))
 
 
-def firmware_only() -> None:
-    """Re-measure the flight firmware's section only (``--firmware``), keeping the other sections' results."""
-    from firmware import firmware_bench
-
+def section_only(key: str, what: str, bench) -> None:
+    """Re-measure one section only (``results[key] = bench(params)``, with the machine and date), keeping the
+    other sections' results, and re-render BENCHMARKS.md."""
     f = ROOT / "benchmarks" / "results.json"
     results = json.loads(f.read_text())
-    print("flight firmware in simavr (about 10 minutes) ...", flush=True)
-    results["firmware"] = firmware_bench(load_params())
-    results["firmware_measured"] = machine()
+    print(f"{what} ...", flush=True)
+    results[key] = bench(load_params())
+    results[f"{key}_measured"] = machine()
     f.write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
     (ROOT / "BENCHMARKS.md").write_text(render(results))
 
 
 if __name__ == "__main__":
+    if "--pil" in sys.argv:
+        from pil import pil_bench
+        section_only("pil", "the mission with the firmware in the loop (about 5 minutes)", pil_bench)
+        sys.exit(0)
     if "--firmware" in sys.argv:
-        firmware_only()
+        from firmware import firmware_bench
+        section_only("firmware", "flight firmware in simavr (about 10 minutes)", firmware_bench)
         sys.exit(0)
     if "--sim" in sys.argv:
         i = sys.argv.index("--against") if "--against" in sys.argv else None

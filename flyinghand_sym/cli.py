@@ -7,24 +7,27 @@ Commands (each takes --params FILE, a full or partial TOML over the defaults):
   report --out DIR        the passivity check report: report.html (self-contained), report.md + PNGs
   arduino --json FILE     build the Arduino library and example, run them in simavr -> figures
   simulate --out DIR      the mission (--mission FILE): time series, events, Fig. 3/4 style plots
+                          (--firmware: with the flight firmware in simavr in the loop, beside the simulation)
   link --port PORT        stream the mission's setpoints to the board, its telemetry to CSV (--dry-run FILE:
                           the frames to a file)
   all                     derive, generate, arduino, verify (+ the report), simulate with the default outputs
 Errors are one line on stderr and a non-zero exit (2: bad input, 3: toolchain, 1: check failed,
-4: the mission diverged, 5: the mission did not reach its goal; in both what was computed is written).
+4: the mission diverged, 5: the mission did not reach its goal, 6: the firmware in the loop disagreed with
+the simulation beyond the bounds; in these what was computed is written).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
 from pathlib import Path
 
 from .fileio import OutputError, claim_tree, record_tree
-from .params import FlyingHandError, Params, load_params
+from .params import FlyingHandError, ParameterError, Params, load_params
 
 
 def _say(msg: str) -> None:
@@ -314,6 +317,11 @@ def cmd_simulate(args) -> None:
         if bar is not None:
             bar(t, total, state)
 
+    if args.firmware:
+        return _simulate_firmware(args, p, m, progress)
+    if args.link_loss or args.corrupt or args.adc_noise is not None:
+        raise OptionError("--link-loss, --corrupt and --adc-noise are faults of the firmware in the loop: "
+                          "add --firmware")
     res = simulate(p, m, progress=progress)
     record_tree(Path(args.out), write_outputs(res, Path(args.out)), "simulate")
     s = summary(res)
@@ -327,6 +335,81 @@ def cmd_simulate(args) -> None:
     missed = goal_line(res)
     if missed:
         raise GoalNotReached(f"{missed}; every result is in {args.out}")
+
+
+class OptionError(ParameterError):
+    """A command-line option's value is invalid: exit 2."""
+
+
+class FirmwareDisagrees(FlyingHandError):
+    """The mission with the firmware in the loop left the side-by-side bounds (``pil.compare``): exit 6,
+    after every result is written."""
+    exit_code = 6
+
+
+def _pairs(values, flag: str, kinds) -> tuple:
+    """``--flag A,B`` values as tuples of numbers of ``kinds``; one clear line when one is not."""
+    out = []
+    for v in values or ():
+        parts = v.split(",")
+        try:
+            if len(parts) != len(kinds):
+                raise ValueError
+            nums = tuple(k(x) for k, x in zip(kinds, parts))
+        except ValueError:
+            raise OptionError(f"{flag} {v}: needs {len(kinds)} numbers separated by a comma") from None
+        if not (nums[0] >= 0 and nums[1] > 0 and all(map(math.isfinite, nums))):
+            raise OptionError(f"{flag} {v}: needs a time >= 0 s and a size > 0")
+        out.append(nums)
+    return tuple(out)
+
+
+def _simulate_firmware(args, p, m, progress) -> None:
+    """``simulate --firmware``: the mission with the firmware in the loop and as simulated, side by side."""
+    import io
+
+    import numpy as np
+
+    from .fileio import write_atomic
+    from .pil.board import Faults
+    from .pil.compare import EVENT_BOUND_S, PATH_BOUND_M, compare, fly_both, plot_side_by_side
+    from .sim.output import write_outputs
+
+    if args.adc_noise is not None and not (args.adc_noise >= 0):
+        raise OptionError(f"--adc-noise {args.adc_noise}: needs a standard deviation >= 0 (mV)")
+    faults = Faults(link_loss=_pairs(args.link_loss, "--link-loss", (float, float)),
+                    corrupt_bursts=_pairs(args.corrupt, "--corrupt", (float, int)),
+                    noise_mv=args.adc_noise or 0.0)
+    _say("building FlyingHandFirmware (the Arduino core, the library, the sketch) for simavr")
+    ref, pil, board = fly_both(p, m, faults=faults, progress=progress)
+    out = Path(args.out)
+    paths = write_outputs(pil, out) + write_outputs(ref, out / "simulation")
+    r = compare(ref, pil)
+    write_atomic(out / "firmware.json", json.dumps(r, indent=2, default=float) + "\n")
+    plot_side_by_side(ref, pil, board, out / "firmware.png")
+    log = board.run_log
+    rows = np.column_stack([log.tick_start / board.f_cpu, log.tick_cycles, log.tick_cycles / log.period_cycles,
+                            log.tick_flags & 0x0F, log.tick_flags >> 4])
+    buf = io.StringIO()
+    np.savetxt(buf, rows, delimiter=",", header="t_s,cycles,load,failsafe,state", comments="", fmt="%.9g")
+    write_atomic(out / "board_ticks.csv", buf.getvalue())
+    paths += [out / "firmware.json", out / "firmware.png", out / "board_ticks.csv"]
+    record_tree(out, paths, "simulate")
+    b, c = r["board"], r["checks"]
+    _say(f"firmware in the loop: worst tick {b['worst_tick_cycles']:,} cycles ({100 * b['worst_load']:.0f} % of "
+         f"{b['period_cycles']:,}), {c['overruns']['value']} overruns; events within "
+         f"{c['events_within_s']['value'] * 1e3:.0f} ms of the simulation's (bound {EVENT_BOUND_S * 1e3:g} ms), paths "
+         f"within {c['path_rms_m']['value'] * 1e3:.2f} mm RMS (bound {PATH_BOUND_M * 1e3:g} mm); "
+         f"{pil.t[-1] if pil.t.size else 0:.2f} s in {pil.wall_time_s:.0f} s ({pil.real_time_factor:.2f}x real "
+         f"time); wrote {out}")
+    if pil.diverged:
+        from .sim.run import SimulationDiverged
+        raise SimulationDiverged(f"with the firmware in the loop: {pil.diverged}; what was computed is in {out}")
+    if not r["met"]:
+        bad = ", ".join(k for k, v in c.items() if not v["met"])
+        raise FirmwareDisagrees(f"the firmware in the loop left the side-by-side bounds ({bad}); see "
+                                f"{out / 'firmware.json'}")
+
 
 
 def cmd_all(args) -> None:
@@ -394,6 +477,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mission", metavar="FILE", help="TOML overriding data/mission.toml (full or partial)")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--firmware", action="store_true",
+                   help="the manipulator's and gripper's controllers as FlyingHandFirmware in simavr, in lock-step "
+                        "with the plant, beside the plain simulation (firmware.json, firmware.png; exit 6 beyond "
+                        "the bounds)")
+    p.add_argument("--link-loss", action="append", metavar="START,DURATION",
+                   help="with --firmware: no frame reaches the board over [START, START + DURATION) s (repeatable)")
+    p.add_argument("--corrupt", action="append", metavar="TIME,FRAMES",
+                   help="with --firmware: that many corrupted frames sent at TIME s (repeatable)")
+    p.add_argument("--adc-noise", type=float, default=None, metavar="MV",
+                   help="with --firmware: Gaussian noise on the ADC inputs, standard deviation in mV")
     p = add("link", cmd_link, "stream a mission's setpoints to the board over the serial link; telemetry to CSV")
     p.add_argument("--mission", metavar="FILE", help="TOML overriding data/mission.toml (full or partial)")
     p.add_argument("--port", help="serial port (/dev/ttyUSB0, a pty, or a pyserial URL such as socket://host:port)")
@@ -469,7 +562,8 @@ def main(argv: list[str] | None = None) -> int:
     -------
     int
         The exit status: 0 done, 1 a check failed, 2 bad input, 3 a tool missing or failing, 4 the
-        simulation diverged, 5 the mission did not reach its goal (one line on stderr for each).
+        simulation diverged, 5 the mission did not reach its goal, 6 the firmware in the loop disagreed
+        with the simulation (one line on stderr for each).
     """
     args = build_parser().parse_args(argv)
     try:

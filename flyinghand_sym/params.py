@@ -32,6 +32,11 @@ class FlyingHandError(Exception):
     exit_code = 1
 
 
+# the default hardware's resolutions (the Arduino Mega 2560): the 10-bit ADC's levels (ADC = 1024 V_in / V_ref)
+# and analogWrite's largest duty (8 bits); the firmware's sketch and the simulation's model of it share them
+ADC_LEVELS, PWM_TOP = 1024, 255
+
+
 class ParameterError(FlyingHandError):
     """A parameter file or value is invalid."""
 
@@ -228,6 +233,10 @@ class FirmwareParams:
                                 doc="the smallest gain the board accepts, as a factor of the designed K and D")
     gain_max_factor: float = _p("-", "range", lo=1.0, hi=1e3,
                                 doc="the largest gain the board accepts, as a factor of the designed K and D")
+    rate_filter: float = _p("-", "range", lo=1e-3, hi=1.0,
+                            doc="the first-order filter weight of the board's rate estimates (1: the raw difference)")
+    adc_reference: float = _p("V", "range", lo=1.0, hi=5.5,
+                              doc="the ADC's reference (AVcc): the potentiometers span 0 V to it over their range")
 
 
 @dataclass(frozen=True)

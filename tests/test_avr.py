@@ -111,7 +111,8 @@ def test_example_sketch_builds_on_the_arduino_core_and_runs(params, tmp_path, ar
     kv = dict(zip(fields[0::2], fields[1::2]))
     assert kv["status"] == "0"
     d = params.manipulator
-    th = d.theta_min + (d.theta_max - d.theta_min) * 511 / 1023  # analogRead of 2500 mV at 5 V reference
+    # 2500 mV at the 5 V reference: count floor(1024 * 2500 / 5000) = 512, read at its centre
+    th = d.theta_min + (d.theta_max - d.theta_min) * (512 + 0.5) / 1024
     from flyinghand_sym.workspace import Delta
 
     p = Delta(d).fk([th] * 3)
@@ -152,7 +153,7 @@ def test_gripper_sketch_builds_and_holds_its_setpoint(params, tmp_path, arduino_
     out = avr.run_sketch(elf, avr.build_harness(tmp_path / "h"), 0.6, {3: 2000})
     line = [ln for ln in out.splitlines() if ln.startswith("loops ")][-1].split()
     kv = dict(zip(line[0::2], line[1::2]))
-    s = params.gripper.motor_pulley * 6.2831853 * (409 / 1023)  # analogRead of 2000 mV at 5 V
+    s = params.gripper.motor_pulley * 6.2831853 * (409 + 0.5) / 1024  # 2000 mV at 5 V: count 409, its centre
     assert kv["status"] == "0" and float(kv["s_mm"]) == pytest.approx(1000 * s, abs=0.02)
     assert float(kv["s_ref_mm"]) == pytest.approx(float(kv["s_mm"]), abs=0.02)
     assert abs(float(kv["tau_mNm"])) < 0.05  # at its setpoint and at rest: no torque

@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 
 from flyinghand_sym.link import codec
+from flyinghand_sym.link.faults import corrupt
 from flyinghand_sym.link.messages import BY_NAME, HEADER, MAX_FRAME, MESSAGES, Reject
-from flyinghand_sym.testing.link_frames import corrupt, random_values
+from flyinghand_sym.testing.link_frames import random_values
 
 
 @pytest.fixture(scope="module")

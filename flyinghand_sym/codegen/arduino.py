@@ -82,7 +82,7 @@ static const float P_REF[3] = {{{home}}};  // m, setpoint in F_m
 static const float G_M[3] = {{{g_m}}};  // m/s^2, gravity in F_m at level hover
 static const float ZERO3[3] = {{0.0f, 0.0f, 0.0f}};
 static const float M_PAYLOAD = {c_float(payload)};  // kg, the gripper (no object)
-static const float RATE_FILTER = 0.3f;  // first-order filter weight of the joint-rate estimate
+static const float RATE_FILTER = {c_float(params.firmware.rate_filter)};  // first-order filter of the rate estimate
 {joint_io(params)}
 static float theta[3], theta_prev[3], dtheta[3];
 static unsigned long next_us, loops, worst_us, overruns;
@@ -161,7 +161,7 @@ def gripper_sketch(params: Params) -> str:
 static const unsigned long PERIOD_US = {period_us}UL;
 static const float K_H = {c_float(gains.stiffness)};  // N/m
 static const float D_H = {c_float(gains.damping)};  // N*s/m
-static const float RATE_FILTER = 0.3f;
+static const float RATE_FILTER = {c_float(params.firmware.rate_filter)};
 {tendon_io(params)}
 static float s_prev, ds, s_ref;
 static unsigned long next_us, loops, worst_us, overruns;

@@ -182,7 +182,7 @@ static const float K_LO = {c_float(kr[0])}, K_HI = {c_float(kr[1])};  // N/m, ac
 static const float D_LO = {c_float(dr[0])}, D_HI = {c_float(dr[1])};  // N*s/m, accepted
 static const float K_H_LO = {c_float(khr[0])}, K_H_HI = {c_float(khr[1])};  // N/m, accepted
 static const float D_H_LO = {c_float(dhr[0])}, D_H_HI = {c_float(dhr[1])};  // N*s/m, accepted
-static const float RATE_FILTER = 0.3f;  // first-order filter weight of the rate estimates
+static const float RATE_FILTER = {c_float(params.firmware.rate_filter)};  // first-order filter of the rates
 
 static const uint8_t FREE_FLIGHT = 0, DOCK = 1, AERIAL_GRASP = 2;  // the hybrid states
 

@@ -5,7 +5,7 @@ splice them in.
 
 from __future__ import annotations
 
-from ..params import Params
+from ..params import ADC_LEVELS, PWM_TOP, Params
 
 
 def c_float(x: float) -> str:
@@ -43,9 +43,17 @@ def c_floats(xs) -> str:
     return "{" + ", ".join(c_float(x) for x in xs) + "}"
 
 
+# the default hardware's pins (Arduino Mega): the joints' PWM and direction pins, the gripper motor's
+JOINT_PWM_PINS, JOINT_DIR_PINS = (2, 3, 5), (22, 24, 26)
+GRIP_PWM_PIN, GRIP_DIR_PIN = 6, 28
+
+
+
 def joint_io(params: Params, sweep: bool = False) -> str:
     """The delta's hardware: constants and ``readJoints`` / ``writeMotors`` (potentiometers on A0..A2 over
-    [theta_min, theta_max]; PWM with duty |tau| / max_motor_torque on PWM_PIN[k], direction on DIR_PIN[k]).
+    [theta_min, theta_max], each count read at its centre, theta_min + (n + 1/2) (theta_max - theta_min) /
+    1024: no bias of half a count; PWM with duty |tau| / max_motor_torque rounded to the nearest of 255
+    counts on PWM_PIN[k], direction on DIR_PIN[k]).
 
     Parameters
     ----------
@@ -65,25 +73,26 @@ def joint_io(params: Params, sweep: bool = False) -> str:
     return f"""static const float THETA_MIN = {c_float(d.theta_min)};  // rad
 static const float THETA_MAX = {c_float(d.theta_max)};  // rad
 static const float TAU_MAX = {c_float(d.max_motor_torque)};  // N*m, each joint
-static const float THETA_PER_COUNT = (THETA_MAX - THETA_MIN) / 1023.0f;  // rad per ADC count (folded)
-static const float DUTY_PER_TAU = 1.0f / TAU_MAX;  // 1/(N*m): a multiply, not a float division each call
-static const uint8_t PWM_PIN[3] = {{2, 3, 5}};
-static const uint8_t DIR_PIN[3] = {{22, 24, 26}};
+static const float THETA_PER_COUNT = (THETA_MAX - THETA_MIN) / {ADC_LEVELS}.0f;  // rad per ADC count (folded)
+static const float THETA_0 = THETA_MIN + 0.5f * THETA_PER_COUNT;  // rad: a count's centre, not its low edge
+static const float DUTY_PER_TAU = {PWM_TOP}.0f / TAU_MAX;  // PWM counts per N*m: a multiply, not a division each call
+static const uint8_t PWM_PIN[3] = {{{", ".join(map(str, JOINT_PWM_PINS))}}};
+static const uint8_t DIR_PIN[3] = {{{", ".join(map(str, JOINT_DIR_PINS))}}};
 
 // the joint angles (rad): adapt to your sensors
 static void readJoints(float out[3]) {{
   for (uint8_t k = 0; k < 3; ++k) {{
-    out[k] = THETA_MIN + THETA_PER_COUNT * (float){read_k};
+    out[k] = THETA_0 + THETA_PER_COUNT * (float){read_k};
   }}
 }}
 
 // the joint torques (N*m): adapt to your motor drivers
 static void writeMotors(const float tau[3]) {{
   for (uint8_t k = 0; k < 3; ++k) {{
-    float duty = fabs(tau[k]) * DUTY_PER_TAU;
-    if (duty > 1.0f) duty = 1.0f;
+    float duty = fabs(tau[k]) * DUTY_PER_TAU + 0.5f;  // rounded to the nearest count, not down
+    if (duty > {PWM_TOP}.0f) duty = {PWM_TOP}.0f;
     digitalWrite(DIR_PIN[k], tau[k] >= 0.0f ? HIGH : LOW);
-    analogWrite(PWM_PIN[k], (int)(255.0f * duty));
+    analogWrite(PWM_PIN[k], (int)duty);
   }}
 }}
 """
@@ -91,8 +100,8 @@ static void writeMotors(const float tau[3]) {{
 
 def tendon_io(params: Params, sweep: bool = False) -> str:
     """The gripper's hardware: constants and ``readTendon`` / ``writeGripper`` (a potentiometer on A3 over
-    one spool turn, s = r_m phi; PWM on GRIP_PWM_PIN with duty |tau_m| / max_motor_torque, direction on
-    GRIP_DIR_PIN).
+    one spool turn, s = r_m phi, each count read at its centre; PWM on GRIP_PWM_PIN with duty |tau_m| /
+    max_motor_torque rounded to the nearest count, direction on GRIP_DIR_PIN).
 
     Parameters
     ----------
@@ -110,22 +119,23 @@ def tendon_io(params: Params, sweep: bool = False) -> str:
     read = "adcValue(3)" if sweep else "analogRead(A3)"
     return f"""static const float R_M = {c_float(gp.motor_pulley)};  // m, the gripper's spool radius
 static const float TAU_M_MAX = {c_float(gp.max_motor_torque)};  // N*m, the gripper motor
-static const float S_PER_COUNT = R_M * 6.2831853f / 1023.0f;  // m per ADC count (folded)
-static const float DUTY_PER_TAU_M = 1.0f / TAU_M_MAX;  // 1/(N*m)
-static const uint8_t GRIP_PWM_PIN = 6;
-static const uint8_t GRIP_DIR_PIN = 28;
+static const float S_PER_COUNT = R_M * 6.2831853f / {ADC_LEVELS}.0f;  // m per ADC count (folded)
+static const float S_0 = 0.5f * S_PER_COUNT;  // m: a count's centre
+static const float DUTY_PER_TAU_M = {PWM_TOP}.0f / TAU_M_MAX;  // PWM counts per N*m
+static const uint8_t GRIP_PWM_PIN = {GRIP_PWM_PIN};
+static const uint8_t GRIP_DIR_PIN = {GRIP_DIR_PIN};
 
 // the tendon at the motor, s = r_m phi (m, closing positive): adapt to your sensor
 static float readTendon(void) {{
-  return S_PER_COUNT * (float){read};
+  return S_0 + S_PER_COUNT * (float){read};
 }}
 
 // the gripper motor's torque (N*m): adapt to your motor driver
 static void writeGripper(float tau_m) {{
-  float duty = fabs(tau_m) * DUTY_PER_TAU_M;
-  if (duty > 1.0f) duty = 1.0f;
+  float duty = fabs(tau_m) * DUTY_PER_TAU_M + 0.5f;  // rounded to the nearest count
+  if (duty > {PWM_TOP}.0f) duty = {PWM_TOP}.0f;
   digitalWrite(GRIP_DIR_PIN, tau_m >= 0.0f ? HIGH : LOW);
-  analogWrite(GRIP_PWM_PIN, (int)(255.0f * duty));
+  analogWrite(GRIP_PWM_PIN, (int)duty);
 }}
 """
 

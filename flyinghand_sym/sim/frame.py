@@ -4,6 +4,7 @@ controllers whose sample falls there (zero-order hold in between), integrating t
 
 from __future__ import annotations
 
+import math
 from functools import cache
 
 import casadi as ca
@@ -16,7 +17,7 @@ from ..frames import rpy_matrix
 from ..models import quadrotor
 from ..models.contact import bristle_energy
 from ..numeric.bridge import to_casadi
-from ..params import Params
+from ..params import ADC_LEVELS, PWM_TOP, Params
 from .compiled import native
 from .integrators import integrator
 from .layout import CMD, CONST, HOLD, N_CMD, N_CONST, N_HOLD
@@ -29,10 +30,62 @@ from .plant import (
 )
 
 
+def quantise_reading(params: Params, theta, s):
+    """The joint angles (rad) and the tendon (m) as the firmware reads them on its hardware: the 10-bit ADC's
+    count of each potentiometer (``ADC_LEVELS`` over [theta_min, theta_max], the tendon's over one spool
+    turn), read at the count's centre (``codegen.sketch_parts.joint_io``, ``tendon_io``).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    theta, s : casadi.MX
+        The true angles (rad, 3) and tendon (m).
+
+    Returns
+    -------
+    (casadi.MX, casadi.MX)
+        The readings.
+    """
+    d, r_m = params.manipulator, params.gripper.motor_pulley
+    q_th, q_s = (d.theta_max - d.theta_min) / ADC_LEVELS, 2 * math.pi * r_m / ADC_LEVELS
+
+    def count(share):
+        return ca.fmin(ca.fmax(ca.floor(share), 0), ADC_LEVELS - 1) + 0.5
+    return d.theta_min + count((theta - d.theta_min) / q_th) * q_th, count(s / q_s) * q_s
+
+
+def quantise_torque(params: Params, tau, tau_m):
+    """The torques (N*m) as the firmware's PWM drives them: |tau| / max_motor_torque rounded to the nearest of
+    ``PWM_TOP`` counts (``codegen.sketch_parts.joint_io``, ``tendon_io``), the sign by the direction pin.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    tau, tau_m : casadi.MX
+        The laws' torques (N*m, 3 and 1).
+
+    Returns
+    -------
+    (casadi.MX, casadi.MX)
+        The torques the motors get.
+    """
+    def pwm(t, t_max):
+        lsb = t_max / PWM_TOP
+        return ca.if_else(t >= 0, 1, -1) * ca.fmin(ca.floor(ca.fabs(t) / lsb + 0.5), PWM_TOP) * lsb
+    return pwm(tau, params.manipulator.max_motor_torque), pwm(tau_m, params.gripper.max_motor_torque)
+
+
 @cache
 def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: int, step: float,
-                method: str = "rk4"):
+                method: str = "rk4", external: bool = False, quantised: bool = False):
     """The compiled frame function (x, hold, cmd, const) -> (x, hold, log[N_LOG x ticks]).
+
+    With ``external`` the frame is one tick with the manipulator's and the gripper's controllers outside
+    it (a firmware in the loop): their torques come in ``cmd`` (``tau_man_ext``, ``tau_m_ext``, held from
+    this tick on), the ground station's effector setpoint is still computed (when ``due_firmware``), and
+    the UAV's loops sample when ``cmd`` says (``due_uav``, ``due_attitude``).
 
     Parameters
     ----------
@@ -48,6 +101,10 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
         The step (s).
     method : {"rk4", "ros2"}
         The integrator.
+    external : bool, default False
+        The manipulator's and the gripper's controllers outside the frame (one tick a call).
+    quantised : bool, default False
+        The firmware's readings and torques at its hardware's resolution (``quantise_io``).
 
     Returns
     -------
@@ -55,6 +112,8 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
         The compiled frame (cached).
     """
     every = dict(every)
+    if external and ticks_per_frame != 1:
+        raise ValueError("a frame with the firmware outside it is one tick")
     plant = build_plant(params)
     h = step
     advance = integrator(plant, method, substeps, step)
@@ -74,6 +133,7 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
     K = {k: const[s] for k, s in CONST.items()}
     H = {k: hold[s] for k, s in HOLD.items()}
     tick = h * substeps
+    alpha, T_fw = params.firmware.rate_filter, every["firmware"] * tick   # the firmware's rate filter, its period
 
     def storages(xx, out, Hc):
         X = {k: xx[s] for k, s in STATE.items()}
@@ -86,6 +146,18 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
     par_fixed = {"m_stack_ff": C["m_stack_ff"], "m_payload_ff": C["m_payload_ff"], "T_ff": C["T_ff"]}
     logs = []
     Hc = dict(H)
+
+    def due(name, k):
+        """Whether the controller ``name`` samples at the frame's tick k: known when the frame is built, or
+        (``external``) the flag in ``cmd``; None when it does not."""
+        return C["due_" + name] if external else (1.0 if k % every[name] == 0 else None)
+
+    def sample(name, k, values):
+        """The registers ``values`` taken when the controller ``name`` samples at tick k."""
+        d = due(name, k)
+        for key, v in values.items():
+            Hc[key] = ca.if_else(d > 0.5, v, Hc[key]) if external else v
+
     for k in range(ticks_per_frame):
         X = {n: x[s] for n, s in STATE.items()}
         par = ca.vertcat(Hc["attached"], par_fixed["m_stack_ff"], par_fixed["m_payload_ff"], par_fixed["T_ff"])
@@ -93,28 +165,44 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
         O = {n: out[s] for n, s in OUTPUT.items()}
         V_before = storages(x, out, Hc)
         t_k = k * tick
-        if k % every["uav"] == 0:
+        if due("uav", k) is not None:
             p_ref = C["p_ref_i"] + t_k * C["dp_ref_i"]
             thrust, R_des, _, _, _ = uc(X["p_b_i"], X["v_b_i"], p_ref, K["K_u"], K["D_u"], C["yaw"], C["state"])
-            Hc["thrust"], Hc["R_des"], Hc["p_ref_i"] = thrust, R_des, p_ref
-        if k % every["attitude"] == 0:
+            sample("uav", k, {"thrust": thrust, "R_des": R_des, "p_ref_i": p_ref})
+        if due("attitude", k) is not None:
             # the paper's high attitude authority: the manipulator's moment on the UAV (known on board
             # from the delta's torques and pose) is compensated by feed-forward
             M_p = ac(X["q_b_i"], X["omega_b"], Hc["R_des"], K["K_R"], K["K_w"])[0] - C["on"] * O["M_man_b"]
             f_rot, sat = al(ca.vertcat(Hc["thrust"], M_p))
-            Hc["f"], Hc["alloc_sat"] = C["on"] * f_rot, sat
-        if k % every["firmware"] == 0:
+            sample("attitude", k, {"f": C["on"] * f_rot, "alloc_sat": sat})
+        if due("firmware", k) is not None:
             # inertial object tracking: the object centre at grasp_e in F_e, from the measured UAV pose
             R_b = _quat_R(X["q_b_i"])
             target = ca.mtimes(R_m_b.T, ca.mtimes(R_b.T, K["p_obj_i"] - X["p_b_i"]) - p_m_b) - K["grasp_e"]
             target = ca.fmin(ca.fmax(target, K["home_m"] - K["stroke"]), K["home_m"] + K["stroke"])
             w_track = C["track"] + t_k * C["dtrack"]   # the tracking's blend, linear within the frame
             p_ref_m = w_track * target + (1 - w_track) * K["home_m"]
-            tau, _, _, _, st = mc(X["theta"], X["dtheta"], p_ref_m, K["K_m"], K["D_m"], O["g_m"], Hc["a_m"],
-                                 O["omega_m"], Hc["domega_m"], C["m_payload_ff"])
-            tau_m = gc(X["s"], X["ds"], C["s_ref"], K["K_h"], K["D_h"], C["T_ff"])[0]
-            Hc["tau_man"], Hc["tau_m"] = C["on"] * tau, C["on"] * tau_m
-            Hc["p_ref_m"], Hc["s_ref"], Hc["man_status"] = p_ref_m, C["s_ref"], st
+            if external:
+                sample("firmware", k, {"p_ref_m": p_ref_m, "s_ref": C["s_ref"]})
+            else:
+                # the firmware's sensing (codegen.firmware): the readings of the sweep started a sample before,
+                # the rates from two readings through its first-order filter
+                th, s_h = Hc["theta_s"], Hc["s_s"]
+                dth = Hc["dtheta_est"] + alpha * ((th - Hc["theta_prev"]) / T_fw - Hc["dtheta_est"])
+                ds_h = Hc["ds_est"] + alpha * ((s_h - Hc["s_prev"]) / T_fw - Hc["ds_est"])
+                th_new, s_new = (quantise_reading(params, X["theta"], X["s"]) if quantised
+                                 else (X["theta"], X["s"]))
+                Hc["theta_prev"], Hc["dtheta_est"], Hc["theta_s"] = th, dth, th_new
+                Hc["s_prev"], Hc["ds_est"], Hc["s_s"] = s_h, ds_h, s_new
+                tau, _, _, _, st = mc(th, dth, p_ref_m, K["K_m"], K["D_m"], O["g_m"], Hc["a_m"],
+                                     O["omega_m"], Hc["domega_m"], C["m_payload_ff"])
+                tau_m = gc(s_h, ds_h, C["s_ref"], K["K_h"], K["D_h"], C["T_ff"])[0]
+                if quantised:
+                    tau, tau_m = quantise_torque(params, tau, tau_m)
+                Hc["tau_man"], Hc["tau_m"] = C["on"] * tau, C["on"] * tau_m
+                Hc["p_ref_m"], Hc["s_ref"], Hc["man_status"] = p_ref_m, C["s_ref"], st
+        if external:
+            Hc["tau_man"], Hc["tau_m"] = C["on"] * C["tau_man_ext"], C["on"] * C["tau_m_ext"]
         V_after = storages(x, out, Hc)
         Hc["J_uav"] = Hc["J_uav"] + V_after[0] - V_before[0]
         Hc["J_man"] = Hc["J_man"] + V_after[1] - V_before[1]

@@ -97,11 +97,15 @@ def _progress_bar(stream=None):
 
 def simulate(params: Params, mission: Mission, progress=None, controllers: bool = True,
              x0: np.ndarray | None = None, release: bool = True, duration: float | None = None,
-             integrator: tuple[str, int] | None = None) -> Result:
+             integrator: tuple[str, int] | None = None, firmware=None, quantised: bool = False) -> Result:
     """Run ``mission``; ``progress(t, total, state)`` is called once the mission has passed its pre-flight
     checks (t = 0, before the frame is compiled) and then once per frame. With ``controllers=False``
     every actuator is off (rotors, motors) and the mission's commands are ignored (integrator checks).
     ``integrator`` = (method, steps per tick) overrides ``choose_step`` (comparisons, convergence).
+    With ``firmware`` (a board in the loop, ``pil.board.Board``) the manipulator's and the gripper's
+    controllers are the board's: the plant goes one tick a call, and before each tick
+    ``firmware.run(t, t + tick, x, hold, out, state)`` runs the board through it (its sensors read the
+    plant at t, the ground station's messages go to it) and returns the torques it drives at t.
 
     Parameters
     ----------
@@ -121,6 +125,11 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         Simulated time (s).
     integrator : (str, int), optional
         (method, steps per tick).
+    firmware : object, optional
+        A board in the loop (``run`` as above); the controllers must be on.
+    quantised : bool, default False
+        The firmware's model with its hardware's resolution: its readings through the 10-bit ADC and its
+        torques through the 8-bit PWM (``frame.quantise_reading``, ``quantise_torque``).
 
     Returns
     -------
@@ -128,6 +137,10 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         The log per tick, the hybrid state, the events, the timing; ``diverged`` says where a run stopped.
     """
     tick, n, every = preflight(params, mission, controllers, duration)
+    if firmware is not None:
+        if not controllers:
+            raise FlyingHandError("a firmware in the loop needs the controllers on")
+        n = 1       # the board and the plant meet at every tick
     if progress is not None:
         progress(0.0, mission.duration if duration is None else duration, NAMES[0])
     A = linearised_grasp(params, mission)
@@ -138,7 +151,8 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
             raise FlyingHandError(f"integrator {integrator!r}: needs ('rk4' or 'ros2', a whole number of steps >= 1)")
         sub, h = int(sub), tick / int(sub)
     timing = Timing(tick, n, every, sub, h, lam, method, friction_mode(A))
-    frame = build_frame(params, n, tuple(sorted(every.items())), sub, h, method)
+    frame = build_frame(params, n, tuple(sorted(every.items())), sub, h, method, external=firmware is not None,
+                        quantised=quantised and firmware is None)
     gp = params.gripper
     grasp = grasp_state(params, mission)
     T_hold = weight_feedforward(params, default_grasp(params))["T_ff_N"] if controllers else 0.0
@@ -155,6 +169,8 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     hold[HOLD["attached"]] = 1.0
     hold[HOLD["p_ref_m"]] = params.manipulator.home
     hold[HOLD["p_ref_i"]] = x[STATE["p_b_i"]]
+    for reading, last, now in (("theta_s", "theta_prev", "theta"), ("s_s", "s_prev", "s")):
+        hold[HOLD[reading]] = hold[HOLD[last]] = x[STATE[now]]     # at rest before the start
     sup = HybridState(params)
     total = mission.duration if duration is None else duration
     frames = int(round(total / (tick * n)))
@@ -178,8 +194,8 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         t = i * n * tick
         state = sup.state
         p_ref, dp_ref = mission.setpoint(t)
-        if state == DOCK and close_at is None:
-            close_at = t + mission.close_delay
+        if state == DOCK and close_at is None:   # close_delay after the dock, at the tick it was seen on
+            close_at = next(e.time_s for e in sup.events if e.after == NAMES[DOCK]) + mission.close_delay
         closing = controllers and close_at is not None and t >= close_at and state != 0
         cmd = np.zeros(N_CMD)
         cmd[CMD["p_ref_i"]], cmd[CMD["dp_ref_i"]] = p_ref, dp_ref
@@ -200,6 +216,13 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         cmd[CMD["on"]] = on
         if not controllers:
             cmd[CMD["state"]] = 0.0
+        if firmware is not None:
+            for name in ("uav", "attitude"):
+                cmd[CMD["due_" + name]] = float(i % every[name] == 0)
+            cmd[CMD["due_firmware"]] = 1.0       # the ground station's setpoint, from the tracked pose
+            tau_ext, tau_m_ext = firmware.run(t, t + tick, x, hold, logs[-1][LOG_OUT, -1] if logs else None,
+                                              sup.state, cmd)
+            cmd[CMD["tau_man_ext"]], cmd[CMD["tau_m_ext"]] = tau_ext, tau_m_ext
         xe, hold_e, log = frame(x, hold, cmd, const)
         log = log.copy()
         x, hold = xe.ravel().copy(), hold_e.ravel().copy()
@@ -263,9 +286,11 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     events = [e.__dict__ for e in sup.events]
     if close_at is not None and controllers:
         events.append({"time_s": close_at, "before": "", "after": "", "reason": "gripper closes (dock + close_delay)"})
+    extra = {"bounces": sup.bounces}
+    if firmware is not None:
+        extra["firmware"] = firmware.finish()
     res = Result(np.asarray(ts), np.concatenate(logs, axis=1) if logs else np.zeros((N_LOG, 0)),
-                 np.asarray(states), events, timing, wall, diverged, mission, params,
-                 extra={"bounces": sup.bounces})
+                 np.asarray(states), events, timing, wall, diverged, mission, params, extra=extra)
     # every event at the tick it was seen on (the gripper's closing and the tracking window included)
     res.events = sorted(({**e, "time_s": round(round(e["time_s"] / tick) * tick, 9)}
                          for e in events + mission_events(res)), key=lambda e: e["time_s"])

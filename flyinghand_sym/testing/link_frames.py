@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+from ..link.faults import corrupt
+
 
 def random_values(m, rng) -> dict:
     """Random values of message m's fields, each within its accepted range (floats within +-1e6).
@@ -34,38 +36,6 @@ def random_values(m, rng) -> dict:
         vals[f.name] = [float(x) if f.type == "f32" else int(x) for x in v] if f.count > 1 else (
             float(v[0]) if f.type == "f32" else int(v[0]))
     return vals
-
-
-def corrupt(frame: bytes, rng, kind: str) -> bytes:
-    """A frame's body (no delimiter) corrupted by kind: 1 to 3 bit flips ("flip"), cut short ("truncate"),
-    1 to 3 bytes inserted ("insert"), or replaced by random bytes ("random"); never containing 0x00.
-
-    Parameters
-    ----------
-    frame : bytes
-        A valid frame with its 0x00 delimiter.
-    rng : numpy.random.Generator
-        The random source.
-    kind : {"flip", "truncate", "insert", "random"}
-        The corruption.
-
-    Returns
-    -------
-    bytes
-        The corrupted body, without a delimiter.
-    """
-    body = bytearray(frame[:-1])
-    if kind == "flip":   # 1 to 3 distinct bits
-        for bit in rng.choice(8 * len(body), int(rng.integers(1, 4)), replace=False):
-            body[bit // 8] ^= 1 << (bit % 8)
-    elif kind == "truncate":
-        body = body[:int(rng.integers(0, len(body)))]
-    elif kind == "insert":
-        i = int(rng.integers(0, len(body) + 1))
-        body[i:i] = bytes(int(x) for x in rng.integers(1, 256, int(rng.integers(1, 4))))
-    elif kind == "random":
-        body = bytearray(int(x) for x in rng.integers(1, 256, int(rng.integers(1, 100))))
-    return bytes(b for b in body if b != 0)   # a 0x00 inside would end the frame: the rest is its own frame
 
 
 KINDS = ("flip", "truncate", "insert", "random", "replay", "range")

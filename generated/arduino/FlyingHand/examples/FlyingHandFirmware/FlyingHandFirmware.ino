@@ -53,7 +53,7 @@ static const float K_LO = 50.0f, K_HI = 200.0f;  // N/m, accepted
 static const float D_LO = 3.5f, D_HI = 14.0f;  // N*s/m, accepted
 static const float K_H_LO = 22.5f, K_H_HI = 90.0f;  // N/m, accepted
 static const float D_H_LO = 1.35f, D_H_HI = 5.4f;  // N*s/m, accepted
-static const float RATE_FILTER = 0.3f;  // first-order filter weight of the rate estimates
+static const float RATE_FILTER = 0.3f;  // first-order filter of the rates
 
 static const uint8_t FREE_FLIGHT = 0, DOCK = 1, AERIAL_GRASP = 2;  // the hybrid states
 
@@ -88,46 +88,48 @@ static uint16_t adcValue(uint8_t k) {
 static const float THETA_MIN = -1.0472f;  // rad
 static const float THETA_MAX = 1.5708f;  // rad
 static const float TAU_MAX = 1.5f;  // N*m, each joint
-static const float THETA_PER_COUNT = (THETA_MAX - THETA_MIN) / 1023.0f;  // rad per ADC count (folded)
-static const float DUTY_PER_TAU = 1.0f / TAU_MAX;  // 1/(N*m): a multiply, not a float division each call
+static const float THETA_PER_COUNT = (THETA_MAX - THETA_MIN) / 1024.0f;  // rad per ADC count (folded)
+static const float THETA_0 = THETA_MIN + 0.5f * THETA_PER_COUNT;  // rad: a count's centre, not its low edge
+static const float DUTY_PER_TAU = 255.0f / TAU_MAX;  // PWM counts per N*m: a multiply, not a division each call
 static const uint8_t PWM_PIN[3] = {2, 3, 5};
 static const uint8_t DIR_PIN[3] = {22, 24, 26};
 
 // the joint angles (rad): adapt to your sensors
 static void readJoints(float out[3]) {
   for (uint8_t k = 0; k < 3; ++k) {
-    out[k] = THETA_MIN + THETA_PER_COUNT * (float)adcValue(k);
+    out[k] = THETA_0 + THETA_PER_COUNT * (float)adcValue(k);
   }
 }
 
 // the joint torques (N*m): adapt to your motor drivers
 static void writeMotors(const float tau[3]) {
   for (uint8_t k = 0; k < 3; ++k) {
-    float duty = fabs(tau[k]) * DUTY_PER_TAU;
-    if (duty > 1.0f) duty = 1.0f;
+    float duty = fabs(tau[k]) * DUTY_PER_TAU + 0.5f;  // rounded to the nearest count, not down
+    if (duty > 255.0f) duty = 255.0f;
     digitalWrite(DIR_PIN[k], tau[k] >= 0.0f ? HIGH : LOW);
-    analogWrite(PWM_PIN[k], (int)(255.0f * duty));
+    analogWrite(PWM_PIN[k], (int)duty);
   }
 }
 
 static const float R_M = 0.01f;  // m, the gripper's spool radius
 static const float TAU_M_MAX = 0.4f;  // N*m, the gripper motor
-static const float S_PER_COUNT = R_M * 6.2831853f / 1023.0f;  // m per ADC count (folded)
-static const float DUTY_PER_TAU_M = 1.0f / TAU_M_MAX;  // 1/(N*m)
+static const float S_PER_COUNT = R_M * 6.2831853f / 1024.0f;  // m per ADC count (folded)
+static const float S_0 = 0.5f * S_PER_COUNT;  // m: a count's centre
+static const float DUTY_PER_TAU_M = 255.0f / TAU_M_MAX;  // PWM counts per N*m
 static const uint8_t GRIP_PWM_PIN = 6;
 static const uint8_t GRIP_DIR_PIN = 28;
 
 // the tendon at the motor, s = r_m phi (m, closing positive): adapt to your sensor
 static float readTendon(void) {
-  return S_PER_COUNT * (float)adcValue(3);
+  return S_0 + S_PER_COUNT * (float)adcValue(3);
 }
 
 // the gripper motor's torque (N*m): adapt to your motor driver
 static void writeGripper(float tau_m) {
-  float duty = fabs(tau_m) * DUTY_PER_TAU_M;
-  if (duty > 1.0f) duty = 1.0f;
+  float duty = fabs(tau_m) * DUTY_PER_TAU_M + 0.5f;  // rounded to the nearest count
+  if (duty > 255.0f) duty = 255.0f;
   digitalWrite(GRIP_DIR_PIN, tau_m >= 0.0f ? HIGH : LOW);
-  analogWrite(GRIP_PWM_PIN, (int)(255.0f * duty));
+  analogWrite(GRIP_PWM_PIN, (int)duty);
 }
 
 // ---- the board's state

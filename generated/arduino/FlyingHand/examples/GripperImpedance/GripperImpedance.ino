@@ -19,22 +19,23 @@ static const float D_H = 2.7f;  // N*s/m
 static const float RATE_FILTER = 0.3f;
 static const float R_M = 0.01f;  // m, the gripper's spool radius
 static const float TAU_M_MAX = 0.4f;  // N*m, the gripper motor
-static const float S_PER_COUNT = R_M * 6.2831853f / 1023.0f;  // m per ADC count (folded)
-static const float DUTY_PER_TAU_M = 1.0f / TAU_M_MAX;  // 1/(N*m)
+static const float S_PER_COUNT = R_M * 6.2831853f / 1024.0f;  // m per ADC count (folded)
+static const float S_0 = 0.5f * S_PER_COUNT;  // m: a count's centre
+static const float DUTY_PER_TAU_M = 255.0f / TAU_M_MAX;  // PWM counts per N*m
 static const uint8_t GRIP_PWM_PIN = 6;
 static const uint8_t GRIP_DIR_PIN = 28;
 
 // the tendon at the motor, s = r_m phi (m, closing positive): adapt to your sensor
 static float readTendon(void) {
-  return S_PER_COUNT * (float)analogRead(A3);
+  return S_0 + S_PER_COUNT * (float)analogRead(A3);
 }
 
 // the gripper motor's torque (N*m): adapt to your motor driver
 static void writeGripper(float tau_m) {
-  float duty = fabs(tau_m) * DUTY_PER_TAU_M;
-  if (duty > 1.0f) duty = 1.0f;
+  float duty = fabs(tau_m) * DUTY_PER_TAU_M + 0.5f;  // rounded to the nearest count
+  if (duty > 255.0f) duty = 255.0f;
   digitalWrite(GRIP_DIR_PIN, tau_m >= 0.0f ? HIGH : LOW);
-  analogWrite(GRIP_PWM_PIN, (int)(255.0f * duty));
+  analogWrite(GRIP_PWM_PIN, (int)duty);
 }
 
 static float s_prev, ds, s_ref;

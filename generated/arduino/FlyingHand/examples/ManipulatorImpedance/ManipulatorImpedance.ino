@@ -22,29 +22,30 @@ static const float P_REF[3] = {0.0f, 0.0f, 0.12f};  // m, setpoint in F_m
 static const float G_M[3] = {-9.81f, 0.0f, 0.0f};  // m/s^2, gravity in F_m at level hover
 static const float ZERO3[3] = {0.0f, 0.0f, 0.0f};
 static const float M_PAYLOAD = 0.1f;  // kg, the gripper (no object)
-static const float RATE_FILTER = 0.3f;  // first-order filter weight of the joint-rate estimate
+static const float RATE_FILTER = 0.3f;  // first-order filter of the rate estimate
 static const float THETA_MIN = -1.0472f;  // rad
 static const float THETA_MAX = 1.5708f;  // rad
 static const float TAU_MAX = 1.5f;  // N*m, each joint
-static const float THETA_PER_COUNT = (THETA_MAX - THETA_MIN) / 1023.0f;  // rad per ADC count (folded)
-static const float DUTY_PER_TAU = 1.0f / TAU_MAX;  // 1/(N*m): a multiply, not a float division each call
+static const float THETA_PER_COUNT = (THETA_MAX - THETA_MIN) / 1024.0f;  // rad per ADC count (folded)
+static const float THETA_0 = THETA_MIN + 0.5f * THETA_PER_COUNT;  // rad: a count's centre, not its low edge
+static const float DUTY_PER_TAU = 255.0f / TAU_MAX;  // PWM counts per N*m: a multiply, not a division each call
 static const uint8_t PWM_PIN[3] = {2, 3, 5};
 static const uint8_t DIR_PIN[3] = {22, 24, 26};
 
 // the joint angles (rad): adapt to your sensors
 static void readJoints(float out[3]) {
   for (uint8_t k = 0; k < 3; ++k) {
-    out[k] = THETA_MIN + THETA_PER_COUNT * (float)analogRead(A0 + k);
+    out[k] = THETA_0 + THETA_PER_COUNT * (float)analogRead(A0 + k);
   }
 }
 
 // the joint torques (N*m): adapt to your motor drivers
 static void writeMotors(const float tau[3]) {
   for (uint8_t k = 0; k < 3; ++k) {
-    float duty = fabs(tau[k]) * DUTY_PER_TAU;
-    if (duty > 1.0f) duty = 1.0f;
+    float duty = fabs(tau[k]) * DUTY_PER_TAU + 0.5f;  // rounded to the nearest count, not down
+    if (duty > 255.0f) duty = 255.0f;
     digitalWrite(DIR_PIN[k], tau[k] >= 0.0f ? HIGH : LOW);
-    analogWrite(PWM_PIN[k], (int)(255.0f * duty));
+    analogWrite(PWM_PIN[k], (int)duty);
   }
 }
 
