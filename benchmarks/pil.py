@@ -78,7 +78,7 @@ def pil_section(r: dict) -> str:
                    for e in c["events"])
     q = r["compare_quantised"]["paths"]
     paths = "\n".join(f"| {k} | {1e3 * v['rms_m']:.2f} | {1e3 * v['max_m']:.2f} | {v['ticks']:,} | "
-                      f"{1e3 * v['transient_rms_m']:.2f} / {1e3 * v['transient_max_m']:.2f} | "
+                      f"{_tr(v)} | "
                       f"{1e3 * v['all_rms_m']:.2f} | "
                       f"{1e3 * q[k]['rms_m']:.2f} / {1e3 * q[k]['all_rms_m']:.2f} |"
                       for k, v in c["paths"].items())
@@ -132,6 +132,12 @@ overhead as measured): **not met** ({r['pil_rtf']:.3f}x), by simavr's speed on t
 
 def _s(v) -> str:
     return "-" if v is None else f"{v:.3f}"
+
+
+def _tr(v: dict) -> str:
+    if not v["transient_max_m"]:
+        return "- (no transition into it)"
+    return f"{1e3 * v['transient_rms_m']:.2f} / {1e3 * v['transient_max_m']:.2f}"
 
 
 def _ms(v) -> str:

@@ -71,6 +71,8 @@ def test_the_mission_in_the_loop_agrees_with_the_simulation(both):
     r = compare(ref, pil)
     assert r["met"], r["checks"]
     assert r["checks"]["events_within_s"]["value"] <= EVENT_BOUND_S
+    names = [e["event"] for e in r["events"]]
+    assert {"free_flight -> dock", "dock -> aerial_grasp", "object tracking enabled"} <= set(names), names
     assert set(r["paths"]) == {"free flight", "dock", "aerial grasp"}
     assert all(v["rms_m"] <= PATH_BOUND_M and v["ticks"] > 200 for v in r["paths"].values()), r["paths"]
     assert outcome(pil)["goal"]["reached"] and not outcome(pil)["object_dropped"]["dropped"]

@@ -26,10 +26,11 @@ TRANSIENT_S = 1.0
 
 
 def _key(e: dict) -> tuple:
-    """An event's identity across the two runs: its transition, or its reason with the numbers taken out."""
+    """An event's identity across the two runs and its name: its transition, or its reason with the numbers
+    taken out."""
     if e.get("before") or e.get("after"):
-        return (e["before"], e["after"])
-    return ("", re.sub(r"[-+]?\d[\d.e+-]*", "#", e["reason"]))
+        return (f"{e['before']} -> {e['after']}",)
+    return (re.sub(r"[-+]?\d[\d.e+-]*", "#", e["reason"]),)
 
 
 def pair_events(ref: list, pil: list) -> list[dict]:
@@ -57,8 +58,7 @@ def pair_events(ref: list, pil: list) -> list[dict]:
     rows = []
     for k in list(a) + [k for k in b if k not in a]:
         ea, eb = a.get(k), b.get(k)
-        name = (f"{k[0][0]} -> {k[0][1]}" if k[0][0] or k[0][1] else (ea or eb)["reason"]) + (
-            f" (#{k[1]})" if k[1] > 1 else "")
+        name = k[0][0] + (f" (#{k[1]})" if k[1] > 1 else "")
         ta, tb = (ea or {}).get("time_s"), (eb or {}).get("time_s")
         rows.append({"event": name, "simulation_s": ta, "firmware_s": tb,
                      "difference_s": None if ta is None or tb is None else round(tb - ta, 6)})
