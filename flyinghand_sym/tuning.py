@@ -111,7 +111,9 @@ def design(params: Params, loop: str, natural_frequency: float, damping_ratio: f
     """
     m, unit, rate = loop_mass(params, loop)
     gains = design_gains(m, _loop_gains(natural_frequency, damping_ratio))
-    res = analyse_loop(m, [gains.stiffness], [gains.damping], 1.0 / rate, rate).as_dict()
+    on_board = loop in ("manipulator", "gripper")     # sampled as the firmware runs them, with its rate filter
+    res = analyse_loop(m, [gains.stiffness], [gains.damping], 1.0 / rate, rate,
+                       rate_filter=params.firmware.rate_filter if on_board else None).as_dict()
     res.update({"loop": loop, "mass_kg": m, "mass_unit": unit, "natural_frequency_rad_s": natural_frequency,
                 "damping_ratio_design": damping_ratio, "stiffness": gains.stiffness, "damping": gains.damping,
                 "avr": avr_budget(params, loop)})

@@ -96,7 +96,7 @@ def test_a_board_that_drives_half_the_torque_is_caught(params, short, both, ardu
             return 0.5 * tau, 0.5 * tau_m
 
     ref = both[0]
-    pil = simulate(params, short, duration=2.0, firmware=Weak(params))
+    pil = simulate(params, short, duration=0.6, firmware=Weak(params))   # half the hold against gravity: mm at once
     r = compare(ref, pil)
     assert not r["met"] and not r["checks"]["path_rms_m"]["met"], r["paths"]
 
@@ -111,10 +111,10 @@ def test_link_loss_in_the_dock_and_a_corrupted_burst(params, short, both, arduin
     dock = next(e["time_s"] for e in clean.events if e["after"] == "dock")
     # the burst's 2,400 bytes fill the line's spare capacity for some 0.8 s (the valid frames queue behind
     # them): the silence comes after the queue has drained, so its timeout runs from a frame sent on time
-    t_burst, t_loss = dock + 0.3, dock + 1.5
+    t_burst, t_loss = dock + 0.3, dock + 1.3
     faults = Faults(link_loss=((t_loss, 0.5),), corrupt_bursts=((t_burst, 60),), noise_mv=2.0, seed=3)
     board = Board(params, faults)
-    pil = simulate(params, short, duration=t_loss + 0.9, firmware=board)
+    pil = simulate(params, short, duration=t_loss + 0.65, firmware=board)
     s = pil.extra["firmware"]
     assert not pil.diverged
     ch = s["failsafe_changes"]

@@ -85,7 +85,8 @@ def test_sampled_loop_and_its_limit(m, K, D):
 
 def test_verify_flags_a_loop_rate_below_the_limit(params, tmp_path):
     g = loop_gains(params, "manipulator")
-    Tmax = linear.max_stable_sample_time(params.manipulator.mass, [g.stiffness] * 3, [g.damping] * 3)
+    Tmax = linear.max_stable_sample_time(params.manipulator.mass, [g.stiffness] * 3, [g.damping] * 3,
+                                         rate_filter=params.firmware.rate_filter)   # the law as the firmware runs it
     slow = tmp_path / "slow.toml"
     slow.write_text(f"[firmware]\nloop_rate = {1.0 / (Tmax * 1.01)}\n")
     from flyinghand_sym.params import load_params
@@ -109,7 +110,8 @@ def test_unstable_sampled_loops_names_the_loop_just_outside_its_limit(params, tm
     g = params.gains.gripper
     T = 1.0 / params.firmware.loop_rate
     w_crit = g.natural_frequency * linear.max_stable_sample_time(
-        1.0, [g.natural_frequency ** 2], [2 * g.damping_ratio * g.natural_frequency]) / T
+        1.0, [g.natural_frequency ** 2], [2 * g.damping_ratio * g.natural_frequency],
+        rate_filter=params.firmware.rate_filter) / T
     for scale, unstable in ((0.99, False), (1.01, True)):
         f = tmp_path / f"g{scale}.toml"
         f.write_text(f"[gains.gripper]\nnatural_frequency = {float(w_crit * scale)!r}\n")
@@ -352,17 +354,56 @@ def test_verdicts_are_typed_and_serialise_to_the_documented_keys(params):
                  "damping_ratio", "bandwidth_rad_s", "discrete", "lemma_6_7", "verdict", "reasons"}
     assert set(d) == loop_keys | {"separation", "states", "weight_feedforward", "grasp", "friction", "gain_range"}
     assert set(d["discrete"]) == {"sample_time_s", "loop_rate_hz", "delay_samples", "hold", "poles", "spectral_radius",
-                                  "max_stable_sample_time_s", "sample_time_margin", "sweep"}
+                                  "max_stable_sample_time_s", "sample_time_margin", "sweep", "rate_filter"}
     assert d["verdict"] == r.verdict == "pass" and d["reasons"] == []
     disc = r.loop.discrete
     assert r["discrete"]["sample_time_margin"] == disc.max_stable_sample_time_s / disc.sample_time_s
+
+
+def firmware_law_grows(m: float, k: float, d: float, T: float, a: float, ticks: int = 4000) -> bool:
+    """The mass under the firmware's law stepped by hand as FlyingHandFirmware's loop() runs it (no
+    python-control): each tick it reads the position its ADC sweep took a tick before, filters the rate
+    from two readings (dtheta += a ((theta - theta_prev) / T - dtheta)), and the force it computes holds
+    over the tick. True when a 1 mm start grows."""
+    x, v, reading, prev, rate = 1e-3, 0.0, 1e-3, 1e-3, 0.0
+    for _ in range(ticks):
+        now = reading                          # the sweep started a tick ago
+        rate += a * ((now - prev) / T - rate)
+        prev = now
+        f = -k * now - d * rate
+        reading = x                            # the next sweep starts now
+        x, v = x + v * T + 0.5 * f / m * T ** 2, v + f / m * T
+    return abs(x) > 1e-3
+
+
+@pytest.mark.parametrize("k, d, a", [(100.0, 7.0, 0.3), (800.0, 3.5, 0.3), (25.0, 14.0, 1.0), (900.0, 2.0, 0.5)])
+def test_the_firmware_law_sampled_as_the_firmware_runs_it(k, d, a):
+    """control.linear.sampled_loop with the rate filter against the firmware's loop stepped by hand: the
+    spectral radius decides the same growth (a 1 mm start over 4,000 ticks), and the 5-state matrix has
+    the trajectory's decay rate (its spectral radius from the stepped motion's envelope)."""
+    m, T = 0.25, 1.0 / 250
+    rho = linear.spectral_radius(linear.sampled_loop(m, [k], [d], T, rate_filter=a))
+    assert (rho >= 1.0) == firmware_law_grows(m, k, d, T, a), rho
+    sd = linear.sampled_loop(m, [k], [d], T, rate_filter=a)
+    z = np.array([1e-3, 0.0, 1e-3, 1e-3, 0.0])   # x, v, the reading, the one before, the rate
+    x, v, reading, prev, rate = 1e-3, 0.0, 1e-3, 1e-3, 0.0
+    for _ in range(50):                          # the matrix and the hand-stepped loop, state for state
+        now = reading
+        rate += a * ((now - prev) / T - rate)
+        prev = now
+        f = -k * now - d * rate
+        reading = x
+        x, v = x + v * T + 0.5 * f / m * T ** 2, v + f / m * T
+        z = sd.A @ z
+        np.testing.assert_allclose(z, [x, v, reading, prev, rate], rtol=1e-9, atol=1e-15)
 
 
 def test_the_gain_range_check_finds_a_range_whose_sampled_loop_grows():
     """verify.loop.gain_range against the loop stepped by hand (the mass under a force held over each tick,
     computed one tick late from the measured position and velocity, no python-control): over 0.25x to 4x the
     designed gains the stiffest, least damped corner grows and gain_range says unstable there; over the
-    default 0.5x to 2x every corner's motion decays and gain_range says stable."""
+    default 0.5x to 2x every corner's motion decays and gain_range says stable. The same with the law as
+    the firmware runs it (its rate filter), as verify checks the range."""
     from flyinghand_sym.params import load_params
     from flyinghand_sym.verify.loop import gain_range, range_reasons
 
@@ -386,3 +427,11 @@ def test_the_gain_range_check_finds_a_range_whose_sampled_loop_grows():
     for fk in (p.firmware.gain_min_factor, p.firmware.gain_max_factor):
         for fd in (p.firmware.gain_min_factor, p.firmware.gain_max_factor):
             assert not grows(fk * K, fd * D)
+    a = p.firmware.rate_filter
+    wide = gain_range([m], K, D, 0.25, 4.0, T, n=5, rate_filter=a)
+    assert not wide["stable"] and firmware_law_grows(m, wide["worst"]["K_N_m"], wide["worst"]["D_N_s_m"], T, a)
+    narrow = gain_range([m], K, D, p.firmware.gain_min_factor, p.firmware.gain_max_factor, T, n=5, rate_filter=a)
+    assert narrow["stable"] and not range_reasons(narrow, "manipulator")
+    for fk in (p.firmware.gain_min_factor, p.firmware.gain_max_factor):
+        for fd in (p.firmware.gain_min_factor, p.firmware.gain_max_factor):
+            assert not firmware_law_grows(m, fk * K, fd * D, T, a)

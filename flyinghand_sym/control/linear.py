@@ -5,7 +5,10 @@ x = [p - p*, p'] (n axes): A = [[0, I], [-K/m, -D/m]], B = [[0], [I/m]], C = [0,
 
 Sampled loop: the plant (the mass m p'' = u + d) held by a zero-order hold at sample time T, the law
 u_k = -K (p_{k-1} - p*) - D p'_{k-1} applied one sample late (computation delay), so the closed-loop
-state is [p, p', u] and its spectral radius decides stability.
+state is [p, p', u] and its spectral radius decides stability. With a rate filter a, the law as the
+flight firmware runs it: its reading r_k = p_{k-1} (the ADC sweep of the sample before), the rate from two
+readings through its filter, v_k = (1 - a) v_{k-1} + a (r_k - r_{k-1}) / T, and u_k = -K (r_k - p*) - D v_k;
+the closed-loop state is [p, p', r_k, r_{k-1}, v_{k-1}].
 """
 
 from __future__ import annotations
@@ -94,8 +97,10 @@ def zero_state_observable(sys: ct.StateSpace) -> tuple[bool, int, int]:
     return r == sys.nstates, r, sys.nstates
 
 
-def sampled_loop(m: float, K, D, T: float, delay: int = 1) -> ct.StateSpace:
-    """Closed loop of the ZOH-sampled mass with the impedance law, ``delay`` samples late (0 or 1).
+def sampled_loop(m: float, K, D, T: float, delay: int = 1, rate_filter: float | None = None) -> ct.StateSpace:
+    """Closed loop of the ZOH-sampled mass with the impedance law, ``delay`` samples late (0 or 1); with
+    ``rate_filter`` the law as the firmware runs it (the module's text: its readings a sample late, the
+    rate from two readings through the filter).
 
     Input: the force d held over the sample (N); output: p' (m/s).
 
@@ -109,6 +114,8 @@ def sampled_loop(m: float, K, D, T: float, delay: int = 1) -> ct.StateSpace:
         Sample time (s).
     delay : {0, 1}, default 1
         Samples between the measurement and the force it commands.
+    rate_filter : float, optional
+        The firmware's rate filter weight a in (0, 1] (``firmware.rate_filter``); needs ``delay`` 1.
 
     Returns
     -------
@@ -124,6 +131,18 @@ def sampled_loop(m: float, K, D, T: float, delay: int = 1) -> ct.StateSpace:
     Z, I = np.zeros((n, n)), np.eye(n)
     plant = ct.ss(np.block([[Z, I], [Z, Z]]), np.vstack([Z, I / m]), np.eye(2 * n), np.zeros((2 * n, n)))
     plant_d = ct.c2d(plant, T, "zoh")
+    if rate_filter is not None:
+        if delay != 1 or not 0 < rate_filter <= 1:
+            raise ValueError("the firmware's law reads a sample late (delay 1) with a rate filter in (0, 1]")
+        Phi, Gam, a, Kd, Dd = plant_d.A, plant_d.B, rate_filter / T, np.diag(K), np.diag(D)
+        O = np.zeros((n, 2 * n))
+        A = np.block([[Phi, -Gam @ (Kd + a * Dd), a * Gam @ Dd, -(1 - rate_filter) * Gam @ Dd],
+                      [np.hstack([I, Z]), Z, Z, Z],
+                      [O, I, Z, Z],
+                      [O, a * I, -a * I, (1 - rate_filter) * I]])
+        B = np.vstack([Gam, np.zeros((3 * n, n))])
+        C = np.hstack([Z, I, Z, Z, Z])
+        return ct.ss(A, B, C, np.zeros((n, n)), T)
     gain = np.hstack([-np.diag(K), -np.diag(D)])
     if delay == 0:
         ctrl = ct.ss(np.zeros((0, 0)), np.zeros((0, 2 * n)), np.zeros((n, 0)), gain, T)
@@ -152,7 +171,8 @@ def spectral_radius(sys: ct.StateSpace) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(sys.A)))) if sys.nstates else 0.0
 
 
-def max_stable_sample_time(m: float, K, D, delay: int = 1, t_hi: float = 1.0, rtol: float = 1e-9) -> float:
+def max_stable_sample_time(m: float, K, D, delay: int = 1, t_hi: float = 1.0, rtol: float = 1e-9,
+                           rate_filter: float | None = None) -> float:
     """Largest T (s) with spectral radius < 1: scan up by factors of 1.25 from a stable T, then bisect.
 
     Parameters
@@ -167,6 +187,8 @@ def max_stable_sample_time(m: float, K, D, delay: int = 1, t_hi: float = 1.0, rt
         The largest T searched (s).
     rtol : float, default 1e-9
         Relative tolerance of the bisection.
+    rate_filter : float, optional
+        The firmware's law with this rate filter (``sampled_loop``).
 
     Returns
     -------
@@ -174,7 +196,7 @@ def max_stable_sample_time(m: float, K, D, delay: int = 1, t_hi: float = 1.0, rt
         T_max (s); inf when stable up to ``t_hi``.
     """
     def rho(T):
-        return spectral_radius(sampled_loop(m, K, D, T, delay))
+        return spectral_radius(sampled_loop(m, K, D, T, delay, rate_filter))
 
     wmax = np.sqrt(np.max(np.asarray(K, float)) / m) + np.max(np.asarray(D, float)) / m
     lo = 1e-3 / wmax
@@ -199,7 +221,8 @@ def unstable_sampled_loops(params) -> list[str]:
 
     With K = m w^2 and D = 2 z m w the spectral radius depends on w, z and the rate alone (the mass
     cancels), so each loop is checked on a unit mass: the UAV position loop at quadrotor.control_rate,
-    the attitude at quadrotor.attitude_rate, the manipulator and the gripper at firmware.loop_rate.
+    the attitude at quadrotor.attitude_rate, the manipulator and the gripper at firmware.loop_rate as the
+    firmware runs them (its rate filter, ``firmware.rate_filter``).
 
     Parameters
     ----------
@@ -213,10 +236,12 @@ def unstable_sampled_loops(params) -> list[str]:
     """
     q, g, f = params.quadrotor, params.gains, params.firmware
     out = []
-    for name, gains, rate in (("UAV position", g.uav, q.control_rate), ("attitude", g.attitude, q.attitude_rate),
-                              ("manipulator", g.manipulator, f.loop_rate), ("gripper", g.gripper, f.loop_rate)):
+    for name, gains, rate, rf in (("UAV position", g.uav, q.control_rate, None),
+                                  ("attitude", g.attitude, q.attitude_rate, None),
+                                  ("manipulator", g.manipulator, f.loop_rate, f.rate_filter),
+                                  ("gripper", g.gripper, f.loop_rate, f.rate_filter)):
         w, z = gains.natural_frequency, gains.damping_ratio
-        rho = spectral_radius(sampled_loop(1.0, [w * w], [2.0 * z * w], 1.0 / rate, delay=1))
+        rho = spectral_radius(sampled_loop(1.0, [w * w], [2.0 * z * w], 1.0 / rate, delay=1, rate_filter=rf))
         if rho >= 1.0:
             out.append(f"{name} loop (gains.{name.split()[0].lower()}.natural_frequency = {w:g} rad/s at "
                        f"{rate:g} Hz: spectral radius {rho:.3g})")

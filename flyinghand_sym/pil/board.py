@@ -354,24 +354,19 @@ class Board:
         return now
 
     def _boot(self, x: np.ndarray, hold: np.ndarray, state: int, cmd: np.ndarray) -> None:
-        """Boot the board, arm it and give it the first setpoint, the plant held at x, over ``BOOT_S``."""
+        """Boot the board, arm it and give it its setpoints, the plant held at x, over ``BOOT_S``: the ground
+        station talks from a quarter of it on (the board's setup has opened its port by then)."""
         self._booted = True
-        self._next = -BOOT_S / 2                  # the first setpoint halfway through the boot
-        wire = b""
-        for k in range(int(round(BOOT_S * 1e3))):  # 1 ms steps: the gains and arm once the port is open
+        talk = -0.75 * BOOT_S
+        self._next, tel = talk, None
+        for k in range(int(round(BOOT_S * 1e3))):      # 1 ms steps
             t = -BOOT_S + (k + 1) * 1e-3
-            if k == int(round(BOOT_S * 1e3 / 4)):
-                wire = self._messages(t, hold, None, state, cmd)
-            elif k > BOOT_S * 1e3 / 4:
-                wire = self._messages(t, hold, None, state, cmd) if self._next <= t else b""
+            wire = self._messages(t, hold, None, state, cmd) if t >= talk - 1e-12 else b""
             self.run_log.sent += wire.count(b"\x00")
             step = self._ls.step(int(round((t + BOOT_S) * self.f_cpu)), self.adc_mv(x), wire)
-            wire = b""
-            for f in self._decoder.feed(step.uart):
-                if f.message.name == "telemetry":
-                    self._boot_telemetry = f.values
+            tel = next((f.values for f in reversed(self._decoder.feed(step.uart))
+                        if f.message.name == "telemetry"), tel)
             self._taus = self.torques(step)
-        tel = getattr(self, "_boot_telemetry", None)
         if tel is None or not tel["armed"] or tel["failsafe"] != 0:
             raise FlyingHandError(f"the firmware in simavr did not arm in its {BOOT_S:g} s boot (its last "
                                   f"telemetry: {tel})")

@@ -194,8 +194,8 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
                                  else (X["theta"], X["s"]))
                 Hc["theta_prev"], Hc["dtheta_est"], Hc["theta_s"] = th, dth, th_new
                 Hc["s_prev"], Hc["ds_est"], Hc["s_s"] = s_h, ds_h, s_new
-                tau, _, _, _, st = mc(th, dth, p_ref_m, K["K_m"], K["D_m"], O["g_m"], Hc["a_m"],
-                                     O["omega_m"], Hc["domega_m"], C["m_payload_ff"])
+                tau, Hc["p_law"], Hc["dp_law"], _, st = mc(th, dth, p_ref_m, K["K_m"], K["D_m"], O["g_m"], Hc["a_m"],
+                                                           O["omega_m"], Hc["domega_m"], C["m_payload_ff"])
                 tau_m = gc(s_h, ds_h, C["s_ref"], K["K_h"], K["D_h"], C["T_ff"])[0]
                 if quantised:
                     tau, tau_m = quantise_torque(params, tau, tau_m)

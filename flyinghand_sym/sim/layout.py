@@ -29,7 +29,9 @@ _HOLD = (("f", 4), ("tau_man", 3), ("tau_m", 1), ("thrust", 1), ("R_des", 9), ("
          ("p_ref_m", 3), ("p_ref_i", 3), ("s_ref", 1), ("J_uav", 1), ("J_man", 1), ("J_grip", 1),
          ("attached", 1), ("alloc_sat", 1), ("man_status", 1),
          # the firmware's sensing: the readings it takes a sample late, the last one, the filtered rates
-         ("theta_s", 3), ("theta_prev", 3), ("dtheta_est", 3), ("s_s", 1), ("s_prev", 1), ("ds_est", 1))
+         ("theta_s", 3), ("theta_prev", 3), ("dtheta_est", 3), ("s_s", 1), ("s_prev", 1), ("ds_est", 1),
+         # the effector's position and rate as the manipulator's law saw them (its FK and J of its readings)
+         ("p_law", 3), ("dp_law", 3))
 # logged per tick, after the state and the plant outputs
 _LOG_EXTRA = (("V_uav", 1), ("V_man", 1), ("V_grip", 1), ("V_fric", 1))
 

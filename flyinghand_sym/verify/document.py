@@ -96,7 +96,9 @@ def loop_criteria(res: dict, unit_ofp: str) -> list:
         ("zero-state observable", f"rank {res['observability_rank']}/{res['n_states']}", "full rank",
          bool(res["zero_state_observable"])),
         ("largest real part of the poles", f"{max_re:.4g} 1/s", "< 0", max_re < 0),
-        (f"spectral radius at {d['loop_rate_hz']:g} Hz (ZOH, 1 delay)", f"{d['spectral_radius']:.6f}", "< 1",
+        (f"spectral radius at {d['loop_rate_hz']:g} Hz (ZOH, 1 delay"
+         + (f", the firmware's rate filter {d['rate_filter']:g})" if d.get("rate_filter") else ")"),
+         f"{d['spectral_radius']:.6f}", "< 1",
          d["spectral_radius"] < 1),
         ("largest stable sample time", f"{1e3 * d['max_stable_sample_time_s']:.4g} ms "
          f"({d['max_stable_sample_time_s'] / d['sample_time_s']:.3g} x)", f"> {1e3 * d['sample_time_s']:.4g} ms",

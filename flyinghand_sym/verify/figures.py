@@ -66,7 +66,9 @@ def loop_plots(res: dict, name: str) -> dict[str, bytes]:
     ax[1].plot(zd.real, zd.imag, "x", ms=9, mew=2, color="C3")
     ax[1].set_aspect("equal")
     ax[1].set(xlabel="Re", ylabel="Im",
-              title=f"sampled at {1 / T:g} Hz, ZOH + 1 delay\nspectral radius {res['discrete']['spectral_radius']:.4f}")
+              title=f"sampled at {1 / T:g} Hz, ZOH + 1 delay" + (" + rate filter" if res["discrete"].get("rate_filter")
+                                                                 else "")
+              + f"\nspectral radius {res['discrete']['spectral_radius']:.4f}")
     ax[1].grid(alpha=0.3)
     out[f"{name}_poles.png"] = fig_png(fig)
     plt.close(fig)
@@ -95,13 +97,15 @@ def loop_plots(res: dict, name: str) -> dict[str, bytes]:
     # about four periods of the loop, and at least 40 samples of the sampled one
     tt = np.linspace(0, max(8 / res["natural_frequency"] * 2 * np.pi / 2, 40 * T), 600)
     _, y = ct.step_response(pos, T=tt)
-    sd = linear.sampled_loop(m, [K], [D], T, delay=1)
+    rf = res["discrete"].get("rate_filter")
+    sd = linear.sampled_loop(m, [K], [D], T, delay=1, rate_filter=rf)
     ka = np.arange(int(tt[-1] / T) + 1)
-    sdp = ct.ss(sd.A, sd.B, np.array([[1.0, 0.0, 0.0]]), 0, T)
+    sdp = ct.ss(sd.A, sd.B, np.eye(1, sd.A.shape[0]), 0, T)   # its position, the first state
     _, yd = ct.step_response(sdp, T=ka * T)
     fig, ax = plt.subplots(figsize=(7, 3.6))
     ax.plot(tt, np.asarray(y).reshape(-1) * 1000, label="continuous")
-    ax.step(ka * T, np.asarray(yd).reshape(-1) * 1000, where="post", label=f"sampled {1 / T:g} Hz + 1 delay")
+    ax.step(ka * T, np.asarray(yd).reshape(-1) * 1000, where="post",
+            label=f"sampled {1 / T:g} Hz + 1 delay" + (f", rate filter {rf:g} (the firmware's)" if rf else ""))
     ax.axhline(1000 / K, color="k", lw=0.8, ls=":", label=f"1 N / K = {1000 / K:.3g} mm")
     ax.set(xlabel="time (s)", ylabel="p - p* (mm) for a 1 N step of d",
            title=f"step of the external force d (K = {K:.4g} N/m, D = {D:.4g} N s/m)")

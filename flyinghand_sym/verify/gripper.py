@@ -149,7 +149,8 @@ def verify_gripper(params: Params, progress=None) -> GripperVerdict:
     T = 1.0 / params.firmware.loop_rate
     say("gripper: tendon-coordinate loop (13) per state")
     loop = analyse_loop(gp.actuator_mass, [gains.stiffness], [gains.damping], T, params.firmware.loop_rate,
-                        storage_proof(1, ("s", "ds", "s_ref", "d", "K_h", "D_h", "m_h")))
+                        storage_proof(1, ("s", "ds", "s_ref", "d", "K_h", "D_h", "m_h")),
+                        rate_filter=params.firmware.rate_filter)
     say("gripper: default grasp (closing statics, G, force closure, largest pull)")
     grasp = default_grasp(params)
     G = grasp["G"]
@@ -163,7 +164,8 @@ def verify_gripper(params: Params, progress=None) -> GripperVerdict:
     fric = friction_dissipation(params.contact)
     fw = params.firmware
     say("gripper: the tendon loop over the gains the firmware accepts")
-    gr = gain_range([gp.actuator_mass], gains.stiffness, gains.damping, fw.gain_min_factor, fw.gain_max_factor, T)
+    gr = gain_range([gp.actuator_mass], gains.stiffness, gains.damping, fw.gain_min_factor, fw.gain_max_factor, T,
+                    rate_filter=fw.rate_filter)
     reasons = list(loop["reasons"]) + range_reasons(gr, "gripper")
     if not fric["dissipative"]:
         reasons.append(f"the contacts' friction gives energy ({fric['min_dissipation_W']:.3g} W at a sampled state)")

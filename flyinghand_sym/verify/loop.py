@@ -47,7 +47,7 @@ def storage_proof(n_axes: int, names: tuple = ("p", "dp", "p_ref", "d", "K", "D"
     return passivity.prove_storage_identity(m, K, D, x, dx, xr, d, ddx)
 
 
-def sample_time_sweep(m: float, K, D, T: float, t_max: float, n: int = 60) -> dict:
+def sample_time_sweep(m: float, K, D, T: float, t_max: float, n: int = 60, rate_filter: float | None = None) -> dict:
     """Spectral radius of the sampled loop over T from T/20 to 1.5 max(T, t_max) (log spaced).
 
     Parameters
@@ -62,6 +62,8 @@ def sample_time_sweep(m: float, K, D, T: float, t_max: float, n: int = 60) -> di
         The largest stable sample time (s).
     n : int, default 60
         Points.
+    rate_filter : float, optional
+        The firmware's law with this rate filter (``control.linear.sampled_loop``).
 
     Returns
     -------
@@ -70,8 +72,8 @@ def sample_time_sweep(m: float, K, D, T: float, t_max: float, n: int = 60) -> di
     """
     hi = 1.5 * max(T, t_max if np.isfinite(t_max) else T)
     ts = np.geomspace(T / 20, hi, n)
-    return {"sample_time_s": ts, "spectral_radius": np.array([linear.spectral_radius(linear.sampled_loop(m, K, D, t))
-                                                             for t in ts])}
+    return {"sample_time_s": ts, "spectral_radius": np.array([
+        linear.spectral_radius(linear.sampled_loop(m, K, D, t, rate_filter=rate_filter)) for t in ts])}
 
 
 def bandwidth(m: float, K: float, D: float) -> float:
@@ -94,7 +96,8 @@ def bandwidth(m: float, K: float, D: float) -> float:
     return float(ct.bandwidth(ct.tf([K], [m, D, K])))
 
 
-def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bool = True) -> LoopAnalysis:
+def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bool = True,
+                 rate_filter: float | None = None) -> LoopAnalysis:
     """The loop (13) of mass ``m`` (kg) with per-axis K (N/m) and D (N*s/m), sampled every T (s).
 
     Parameters
@@ -111,6 +114,8 @@ def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bo
         The storage proof to report (``storage_proof(len(K))`` when omitted).
     sweep : bool, default True
         Add the spectral radius over a range of sample times.
+    rate_filter : float, optional
+        Sample the law as the firmware runs it, with this rate filter (``control.linear.sampled_loop``).
 
     Returns
     -------
@@ -128,15 +133,15 @@ def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bo
     idx = passivity.passivity_indices(sys)
     obs, rank, n = linear.zero_state_observable(sys)
     wn, zeta, _ = linear.damping(sys)
-    sd = linear.sampled_loop(m, K, D, T)
+    sd = linear.sampled_loop(m, K, D, T, rate_filter=rate_filter)
     rho = linear.spectral_radius(sd)
-    t_max = linear.max_stable_sample_time(m, K, D)
+    t_max = linear.max_stable_sample_time(m, K, D, rate_filter=rate_filter)
     reasons = passivity.loop_reasons(proof, idx, obs)
     if rho >= 1:
         reasons.append(f"sampled loop unstable at T = {T:g} s (spectral radius {rho:.4g})")
     disc = DiscreteLoop(sample_time_s=T, loop_rate_hz=rate_hz, poles=np.linalg.eigvals(sd.A), spectral_radius=rho,
-                        max_stable_sample_time_s=t_max,
-                        sweep=sample_time_sweep(m, K, D, T, t_max) if sweep else None)
+                        max_stable_sample_time_s=t_max, rate_filter=rate_filter,
+                        sweep=sample_time_sweep(m, K, D, T, t_max, rate_filter=rate_filter) if sweep else None)
     return LoopAnalysis(
         storage_function=sp.latex(proof.V), storage_identity_proven=proof.holds,
         ofp_index=idx.ofp_index, ofp_expected=min(D), ofp_note=idx.ofp_note,
@@ -207,7 +212,8 @@ def separation(params: Params, faster: str, w_fast: float, z_fast: float, slower
             "phase_lag_deg": lag, "ok": bool(ratio >= required)}
 
 
-def gain_range(masses, K: float, D: float, lo: float, hi: float, T: float, n: int = 7) -> dict:
+def gain_range(masses, K: float, D: float, lo: float, hi: float, T: float, n: int = 7,
+               rate_filter: float | None = None) -> dict:
     """The loop (13) over the gains a board accepts: K and D each from ``lo`` to ``hi`` times the design,
     independently, on an n x n geometric grid, for each loop mass; the loop sampled every T with one sample
     of delay must be stable everywhere (spectral radius < 1), and the continuous loop output-feedback
@@ -225,6 +231,8 @@ def gain_range(masses, K: float, D: float, lo: float, hi: float, T: float, n: in
         Sample time of the implementation (s).
     n : int, default 7
         Grid points per gain.
+    rate_filter : float, optional
+        Sample the law as the firmware runs it, with this rate filter (``control.linear.sampled_loop``).
 
     Returns
     -------
@@ -241,7 +249,8 @@ def gain_range(masses, K: float, D: float, lo: float, hi: float, T: float, n: in
     for m in masses:
         for fk in f:
             for fd in f:
-                rho = linear.spectral_radius(linear.sampled_loop(m, [fk * K], [fd * D], T, delay=1))
+                rho = linear.spectral_radius(linear.sampled_loop(m, [fk * K], [fd * D], T, delay=1,
+                                                                 rate_filter=rate_filter))
                 if rho > worst[0]:
                     worst = (rho, (fk * K, fd * D, m))
     ofp = []

@@ -4,7 +4,8 @@
    ``models.delta`` gives (m + m_pl) p'' + D p' + K (p - p*) = d - m_pl a_base (13), and the storage
    function V = T + P satisfies dV/dt = p'^T d_eff - p'^T D p' (SymPy proves both).
 2. python-control + cvxopt: OFP / IFP indices, zero-state observability, poles, damping.
-3. The sampled loop at the firmware rate (ZOH, one sample of delay): spectral radius and the largest
+3. The sampled loop at the firmware rate as the firmware runs it (ZOH, its readings a sample late, the rate
+   from two readings through ``firmware.rate_filter``): spectral radius and the largest
    stable sample time.
 4. Sweeps: the payload range (poles, damping, sampled stability) and the workspace (the nonlinear
    loop built from the generated functions, linearised at sampled setpoints, against the design).
@@ -32,13 +33,14 @@ IFP_TOL = passivity.IFP_TOL
 POLE_RTOL = 1e-6  # workspace linearisation vs design
 
 
-def _loop_summary(m_eff: float, K: float, D: float, T: float) -> dict:
+def _loop_summary(m_eff: float, K: float, D: float, T: float, rate_filter: float | None = None) -> dict:
     sys = linear.loop_ss(m_eff, [K] * 3, [D] * 3)
     wn, zeta, _ = linear.damping(sys)
-    sd = linear.sampled_loop(m_eff, [K] * 3, [D] * 3, T, delay=1)
+    sd = linear.sampled_loop(m_eff, [K] * 3, [D] * 3, T, delay=1, rate_filter=rate_filter)
     return {"poles": linear.poles(sys), "natural_frequency": float(wn[0]), "damping_ratio": float(zeta[0]),
             "spectral_radius": linear.spectral_radius(sd), "discrete_poles": np.linalg.eigvals(sd.A),
-            "max_stable_sample_time_s": linear.max_stable_sample_time(m_eff, [K] * 3, [D] * 3, delay=1)}
+            "max_stable_sample_time_s": linear.max_stable_sample_time(m_eff, [K] * 3, [D] * 3, delay=1,
+                                                                      rate_filter=rate_filter)}
 
 
 def pole_set_distance(a, b) -> float:
@@ -139,7 +141,7 @@ def payload_sweep(params: Params) -> list[dict]:
     T = 1.0 / params.firmware.loop_rate
     out = []
     for m_pl in np.linspace(0.0, params.verify.max_payload, params.verify.payload_steps):
-        s = _loop_summary(d.mass + m_pl, gains.stiffness, gains.damping, T)
+        s = _loop_summary(d.mass + m_pl, gains.stiffness, gains.damping, T, params.firmware.rate_filter)
         idx = passivity.passivity_indices(linear.loop_ss(d.mass + m_pl, [gains.stiffness] * 3, [gains.damping] * 3))
         out.append({"payload_kg": float(m_pl), "natural_frequency_rad_s": s["natural_frequency"],
                     "damping_ratio": s["damping_ratio"], "max_real_pole": float(np.max(s["poles"].real)),
@@ -175,12 +177,13 @@ def verify_manipulator(params: Params, progress=None) -> ManipulatorVerdict:
     sym = symbolic_closed_loop()
     say("manipulator: passivity indices (python-control + cvxopt), poles, sampled loop")
     m_nom = d.mass  # the paper's loop: the lumped manipulator mass
-    loop = analyse_loop(m_nom, [gains.stiffness] * 3, [gains.damping] * 3, T, params.firmware.loop_rate, sym["proof"])
+    loop = analyse_loop(m_nom, [gains.stiffness] * 3, [gains.damping] * 3, T, params.firmware.loop_rate, sym["proof"],
+                        rate_filter=params.firmware.rate_filter)
     say("manipulator: the loop per hybrid state (the payload it carries)")
     states = {}
     for name, st in STATES.items():
         m_pl = stack_mass(params, st) - d.mass
-        ls = _loop_summary(d.mass + m_pl, gains.stiffness, gains.damping, T)
+        ls = _loop_summary(d.mass + m_pl, gains.stiffness, gains.damping, T, params.firmware.rate_filter)
         idx_s = passivity.passivity_indices(linear.loop_ss(d.mass + m_pl, [gains.stiffness] * 3, [gains.damping] * 3))
         states[name] = {"payload_kg": m_pl, "poles": ls["poles"], "natural_frequency": ls["natural_frequency"],
                         "damping_ratio": ls["damping_ratio"], "ofp_index": idx_s.ofp_index,
@@ -194,7 +197,7 @@ def verify_manipulator(params: Params, progress=None) -> ManipulatorVerdict:
     fw = params.firmware
     say("manipulator: the loop over the gains the firmware accepts")
     gr = gain_range([d.mass + params.payload.gripper_mass, d.mass + params.verify.max_payload], gains.stiffness,
-                    gains.damping, fw.gain_min_factor, fw.gain_max_factor, T)
+                    gains.damping, fw.gain_min_factor, fw.gain_max_factor, T, rate_filter=fw.rate_filter)
     reasons = [] if sym["residual_is_zero"] else ["closed loop does not reduce to (13)"]
     reasons += range_reasons(gr, "manipulator")
     reasons += loop["reasons"]

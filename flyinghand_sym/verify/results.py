@@ -50,6 +50,10 @@ class DiscreteLoop(_Mapping):
         The largest T with a spectral radius below 1 (s).
     sweep : dict or None
         ``sample_time_s`` and ``spectral_radius`` over a log-spaced range of T, when computed.
+    rate_filter : float or None
+        The firmware's rate filter when the law is sampled as the firmware runs it (its readings a sample
+        late, the rate from two readings through the filter: ``control.linear.sampled_loop``), else None
+        (the exact rate, a sample late).
     """
 
     sample_time_s: float
@@ -60,6 +64,7 @@ class DiscreteLoop(_Mapping):
     sweep: dict | None = None
     delay_samples: int = 1
     hold: str = "zero-order"
+    rate_filter: float | None = None
 
     @property
     def sample_time_margin(self) -> float:
@@ -70,7 +75,7 @@ class DiscreteLoop(_Mapping):
         out = {"sample_time_s": self.sample_time_s, "loop_rate_hz": self.loop_rate_hz,
                "delay_samples": self.delay_samples, "hold": self.hold, "poles": self.poles,
                "spectral_radius": self.spectral_radius, "max_stable_sample_time_s": self.max_stable_sample_time_s,
-               "sample_time_margin": self.sample_time_margin}
+               "sample_time_margin": self.sample_time_margin, "rate_filter": self.rate_filter}
         if self.sweep is not None:
             out["sweep"] = self.sweep
         return out
