@@ -412,6 +412,36 @@ def _simulate_firmware(args, p, m, progress) -> None:
 
 
 
+def all_steps(args) -> list:
+    """The jobs ``flyinghand all`` runs, in order, each with the command line its own command would parse:
+    every option of that command at its default, then the outputs ``all`` gives it.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``all``'s command line (``build_parser``).
+
+    Returns
+    -------
+    list of (str, callable, argparse.Namespace)
+        The command's name, its function and its arguments.
+    """
+    r = Path(args.reports)
+    steps = (("derive", cmd_derive, {"out": "derivations", "check": False, "no_cache": False}),
+             ("generate", cmd_generate, {"out": "generated", "check": False, "no_cache": False}),
+             ("arduino", cmd_arduino, {"json": str(r / "arduino.json"), "build_dir": None}),
+             ("verify", cmd_verify, {"json": str(r / "verification.json"), "report": str(r / "passivity"),
+                                     "generated": "generated", "strict": args.strict}),
+             ("simulate", cmd_simulate, {"mission": None, "out": str(r / "mission"), "quiet": False}))
+    subs = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)).choices
+    out = []
+    for name, fn, extra in steps:
+        defaults = {a.dest: a.default for a in subs[name]._actions if a.dest != "help"}
+        out.append((name, fn, argparse.Namespace(**{**defaults, **extra, "params": args.params, "force": args.force,
+                                                    "cmd": name})))
+    return out
+
+
 def cmd_all(args) -> None:
     """``flyinghand all``: derive, generate, arduino, verify (with the report) and simulate with the default
     outputs.
@@ -421,17 +451,9 @@ def cmd_all(args) -> None:
     args : argparse.Namespace
         The command line (``build_parser``).
     """
-    for name, fn, extra in (("derive", cmd_derive, {"out": "derivations", "check": False, "no_cache": False}),
-                            ("generate", cmd_generate, {"out": "generated", "check": False, "no_cache": False}),
-                            ("arduino", cmd_arduino, {"json": str(Path(args.reports) / "arduino.json"),
-                                                      "build_dir": None}),
-                            ("verify", cmd_verify, {"json": str(Path(args.reports) / "verification.json"),
-                                                    "report": str(Path(args.reports) / "passivity"),
-                                                    "generated": "generated", "strict": args.strict}),
-                            ("simulate", cmd_simulate, {"mission": None, "out": str(Path(args.reports) / "mission"),
-                                                        "quiet": False})):
+    for name, fn, ns in all_steps(args):
         _say(f"== {name} ==")
-        fn(argparse.Namespace(params=args.params, force=args.force, cmd=name, **extra))
+        fn(ns)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -201,3 +201,23 @@ def test_the_c_api_zeroes_the_outputs_of_an_unknown_state(params, tmp_path, host
     st, out = lib.call(sf, p_b_i=[0, 0, -1], v_b_i=[0, 0, 0], p_ref=[0, 0, -1.5], K=[5] * 3, D=[1] * 3,
                        yaw_ref=[0.0], state=[2])
     assert st == 0 and out["thrust"][0] > 0
+
+
+def test_all_gives_each_job_every_option_its_command_has():
+    """``flyinghand all`` runs each job with the namespace its own command would parse (every option at its
+    default, then all's outputs): an option added to a command cannot be missing from all's run of it (it
+    was: ``simulate --firmware`` broke ``all`` until the steps were built from the parser)."""
+    import argparse
+
+    from flyinghand_sym import cli
+
+    args = cli.build_parser().parse_args(["all"])
+    subs = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction)).choices
+    steps = cli.all_steps(args)
+    assert [name for name, _, _ in steps] == ["derive", "generate", "arduino", "verify", "simulate"]
+    for name, fn, ns in steps:
+        dests = {a.dest for a in subs[name]._actions if a.dest != "help"}
+        assert dests <= set(vars(ns)), (name, dests - set(vars(ns)))
+        assert fn is getattr(cli, "cmd_" + name)
+    sim = dict(steps[-1][2].__dict__)
+    assert sim["firmware"] is False and sim["link_loss"] is None and sim["out"].endswith("mission")
