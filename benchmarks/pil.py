@@ -19,6 +19,9 @@ from flyinghand_sym.sim.mission import load_mission
 from flyinghand_sym.sim.run import simulate
 
 ALONE_S = 2.0  # simulated seconds of the firmware alone in simavr (its batch mode)
+# the order the section shows them in (results.json keeps its keys sorted)
+STATES = ("free flight", "dock", "aerial grasp")
+CHECKS = ("events_within_s", "path_rms_m", "goal_as_simulated", "overruns", "diverged")
 MID = {0: 2500, 1: 2500, 2: 2500, 3: 100}
 
 
@@ -81,10 +84,10 @@ def pil_section(r: dict) -> str:
                       f"{_tr(v)} | "
                       f"{1e3 * v['all_rms_m']:.2f} | "
                       f"{1e3 * q[k]['rms_m']:.2f} / {1e3 * q[k]['all_rms_m']:.2f} |"
-                      for k, v in c["paths"].items())
+                      for k, v in sorted(c["paths"].items(), key=lambda kv: STATES.index(kv[0])))
     qev = "; ".join(f"{e['event']} {_ms(e['difference_s'])} ms" for e in r["compare_quantised"]["events"]
                     if e["difference_s"])
-    checks = ", ".join(f"{k} {'met' if v['met'] else '**not met**'}" for k, v in c["checks"].items())
+    checks = ", ".join(f"{k} {'met' if c['checks'][k]['met'] else '**not met**'}" for k in CHECKS if k in c["checks"])
     need = 2.0 * r["simavr_mhz_in_loop"] / r["pil_rtf"]
     slower, idle = r["sim_rtf"] / r["pil_rtf"], 100 - 100 * r["busy_share"]
     return f"""
