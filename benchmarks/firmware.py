@@ -1,9 +1,10 @@
 """The flight firmware in simavr at full size: 10,000 corrupted frames at the link's full rate on its real
 UART0 (the board must count exactly what the Python decoder counts in the same bytes), and its ticks in
 cycles (GPIOR0 markers) under that traffic and under the ground station's own stream of the default
-mission, against its period and the 500 Hz goal (80 % of 2 ms: 25,600 cycles at 16 MHz).
+mission; the same firmware generated for 500 Hz under both against the 500 Hz goal (80 % of 2 ms: 25,600
+cycles at 16 MHz), with the census of its tick and its laws' pieces.
 
-``python benchmarks/run.py --firmware`` re-measures this section only (about 10 minutes here).
+``python benchmarks/run.py --firmware`` re-measures this section only (about 15 minutes here).
 """
 
 from __future__ import annotations
@@ -46,7 +47,8 @@ def _mission_stream(params) -> list[tuple[float, bytes]]:
 
 
 def firmware_bench(params) -> dict:
-    """Build the shipped FlyingHandFirmware and fly it in simavr under the two traffics.
+    """Build the shipped FlyingHandFirmware and fly it in simavr under the two traffics, then the same
+    firmware generated for 500 Hz (the goal), its tick's census and its laws' pieces.
 
     Parameters
     ----------
@@ -57,7 +59,7 @@ def firmware_bench(params) -> dict:
     -------
     dict
         Flash and SRAM (B), the corrupted-frame run (counts by reason, the board's and the decoder's, wall
-        time) and the tick statistics (cycles) of both runs.
+        time), the tick statistics (cycles) of both runs, and the 500 Hz build's.
     """
     c = firmware_constants(params)
     period = c["period_us"] * 1e-6 * F_CPU
@@ -76,10 +78,9 @@ def firmware_bench(params) -> dict:
         t0 = time.perf_counter()
         run = avr.run_firmware(elf, harness, seconds, MID, [(0.02, wire)])
         wall = time.perf_counter() - t0
-        print("  the same firmware generated for 500 Hz, 300 corrupted frames ...", flush=True)
-        fast = _at_500_hz(params, Path(tmp) / "fast", harness)
-        print("  the tick's census: the firmware without its laws, without its link's bytes ...", flush=True)
-        census = _census(params, Path(tmp) / "census", harness)
+        print(f"  the same firmware generated for 500 Hz: the stream, {N_CORRUPT_500:,} corrupted frames, the "
+              "census ...", flush=True)
+        fast = _at_500_hz(params, stream, Path(tmp) / "fast", harness)
     expect = codec.Decoder()
     expect.feed(wire)
     tel = [f.values for f in codec.Decoder().feed(run.uart)]
@@ -94,24 +95,25 @@ def firmware_bench(params) -> dict:
             "mission": {"frames": len(stream), "simulated_s": stream[-1][0] + 0.1, "wall_s": wall_mission,
                         "ticks": _ticks(mission_run, period), "rejected": int(sum(tel_mission[-1]["rejected"])),
                         "overruns": tel_mission[-1]["overruns"]},
-            "at_500_hz": fast, "census": census}
+            "at_500_hz": fast}
 
 
-# the census's variants: the shipped sketch with a piece of its tick taken out (the text replaced)
+# the census's variants: the firmware with a piece of its tick taken out (the text replaced)
 _LAW_M = ("  int st_m = fh_manipulator_control(", "  int st_m = 0;\n  if (0) fh_manipulator_control(")
 _LAW_G = ("  int st_g = fh_gripper_control(", "  int st_g = 0;\n  if (0) fh_gripper_control(")
-_LINK = ("  while (Serial.available() > 0) {", "  while (0) {")
+_LINK = ("for (uint8_t t = rx_tail; t != rx_head; t = rx_tail) {",
+         "for (uint8_t t = rx_tail; 0 && t != rx_head; t = rx_tail) {")
 CENSUS = {"the whole tick": (), "without the manipulator's law": (_LAW_M,), "without both laws": (_LAW_M, _LAW_G),
           "without both laws and the link's bytes": (_LAW_M, _LAW_G, _LINK)}
+N_CORRUPT_500 = 2000
 
 
-def _census(params, out: Path, harness: Path) -> dict:
+def _census(p500, files: dict, out: Path, harness: Path) -> dict:
     """The tick's median and worst cycles with pieces taken out, under the same stream (a setpoint and a
     base motion every 10 ms, the docked state): the differences are what each piece costs in the firmware."""
-    from flyinghand_sym.codegen.arduino import arduino_files
     from flyinghand_sym.fileio import write_tree
 
-    c = firmware_constants(params)
+    c = firmware_constants(p500)
     frames, seq = [], 0
     for i in range(80):
         t = 0.03 + 0.01 * i
@@ -124,12 +126,12 @@ def _census(params, out: Path, harness: Path) -> dict:
     key = f"examples/{SKETCH}/{SKETCH}.ino"
     rows = {}
     for k, (label, cuts) in enumerate(CENSUS.items()):
-        files = arduino_files(params)
+        variant = dict(files)
         for old, new in cuts:
-            if old not in files[key]:
+            if old not in variant[key]:
                 raise RuntimeError(f"the census cannot take out {old.strip()!r}: the sketch changed")
-            files[key] = files[key].replace(old, new)
-        write_tree(out / str(k) / "FlyingHand", files)
+            variant[key] = variant[key].replace(old, new)
+        write_tree(out / str(k) / "FlyingHand", variant)
         elf = avr.build_sketch(out / str(k) / "FlyingHand", out / str(k) / "build", SKETCH)
         run = avr.run_firmware(elf, harness, 0.85, MID, frames)
         cyc = run.tick_cycles[10:]
@@ -137,22 +139,31 @@ def _census(params, out: Path, harness: Path) -> dict:
     return rows
 
 
-def _at_500_hz(params, out: Path, harness: Path) -> dict:
-    """The firmware generated with firmware.loop_rate = 500 Hz (all else the same), flown under 300 corrupted
-    frames at the line's full rate: its ticks against the 32,000-cycle period."""
+def _at_500_hz(params, stream, out: Path, harness: Path) -> dict:
+    """The firmware generated with firmware.loop_rate = 500 Hz (all else the same), flown under the default
+    mission's stream and under corrupted frames at the line's full rate, against the 32,000-cycle period and
+    the goal; its census."""
     import dataclasses
 
     from flyinghand_sym.codegen.arduino import arduino_files
     from flyinghand_sym.fileio import write_tree
 
     p = dataclasses.replace(params, firmware=dataclasses.replace(params.firmware, loop_rate=500.0))
-    write_tree(out / "FlyingHand", arduino_files(p))
+    files = arduino_files(p)
+    write_tree(out / "FlyingHand", files)
     elf = avr.build_sketch(out / "FlyingHand", out / "build", SKETCH)
     c = firmware_constants(p)
-    wire = corrupted_stream(300, c, np.random.default_rng(8))
+    period = F_CPU / 500
+    mission_run = avr.run_firmware(elf, harness, stream[-1][0] + 0.1, MID, stream)
+    wire = corrupted_stream(N_CORRUPT_500, c, np.random.default_rng(8))
     run = avr.run_firmware(elf, harness, 0.02 + len(wire) * 10 / BAUD * 1.3 + 0.1, MID, [(0.02, wire)])
     tel = [f.values for f in codec.Decoder().feed(run.uart)]
-    return {"period_cycles": int(F_CPU / 500), "ticks": _ticks(run, F_CPU / 500), "overruns": tel[-1]["overruns"]}
+    tel_m = [f.values for f in codec.Decoder().feed(mission_run.uart)]
+    return {"period_cycles": int(period), "flash_bytes": avr.firmware_size(elf)[0],
+            "mission": {"ticks": _ticks(mission_run, period), "overruns": tel_m[-1]["overruns"],
+                        "rejected": int(sum(tel_m[-1]["rejected"]))},
+            "corrupted": {"frames": N_CORRUPT_500, "ticks": _ticks(run, period), "overruns": tel[-1]["overruns"]},
+            "census": _census(p, files, out / "census", harness)}
 
 
 def firmware_section(r: dict, laws_cycles: int) -> str:
@@ -171,26 +182,32 @@ def firmware_section(r: dict, laws_cycles: int) -> str:
         Markdown.
     """
     cr, ms, fa = r["corrupted"], r["mission"], r["at_500_hz"]
-    cen = r["census"]
+    cen = fa["census"]
     # in CENSUS's order (results.json keeps its keys sorted)
     census_rows = "\n".join(f"| {k} | {cen[k]['median_cycles']:,} | {cen[k]['max_cycles']:,} |" for k in CENSUS)
     med = [cen[k]["median_cycles"] for k in CENSUS]
-    cen_m, cen_l, cen_r = med[0] - med[1], med[2] - med[3], med[3]
-    rows = []
-    for name, t in (("the default mission's ground-station stream (setpoints and base motion at 100 Hz)", ms["ticks"]),
-                    (f"{cr['frames']:,} corrupted frames between valid ones, the line full", cr["ticks"])):
-        rows.append(f"| {name} | {t['ticks']:,} | {t['median_cycles']:,} | {t['p99_cycles']:,} | "
-                    f"{t['max_cycles']:,} | {t['over_period']} | {t['over_goal']:,} |")
+    d_man, d_grip, d_link, rest = med[0] - med[1], med[1] - med[2], med[2] - med[3], med[3]
+
+    def row(name, t):
+        return (f"| {name} | {t['ticks']:,} | {t['median_cycles']:,} | {t['p99_cycles']:,} | {t['max_cycles']:,} | "
+                f"{t['over_period']} | {t['over_goal']:,} |")
+
+    rows = [row(f"{r['loop_rate_hz']:g} Hz (shipped): the default mission's ground-station stream", ms["ticks"]),
+            row(f"{r['loop_rate_hz']:g} Hz (shipped): {cr['frames']:,} corrupted frames, the line full", cr["ticks"]),
+            row("500 Hz: the default mission's ground-station stream", fa["mission"]["ticks"]),
+            row(f"500 Hz: {fa['corrupted']['frames']:,} corrupted frames, the line full", fa["corrupted"]["ticks"])]
     by = ", ".join(f"{r.name} {cr['board'][r.name]:,}" for r in Reject if cr["board"][r.name])  # reasons' order
-    worst = max(ms["ticks"]["max_cycles"], cr["ticks"]["max_cycles"])
+    worst = max(fa["mission"]["ticks"]["max_cycles"], fa["corrupted"]["ticks"]["max_cycles"])
     verdict = "met" if worst <= r["goal_cycles"] else "not met"
+    need = "" if worst <= r["goal_cycles"] else ": it needs a cheaper law per tick (the kinematic core at a lower rate)"
     return f"""
 ## Flight firmware (`examples/FlyingHandFirmware`, simavr, the real UART)
 
 The shipped firmware built with avr-gcc against the Arduino core: {r['flash_bytes']:,} B of flash and
-{r['sram_bytes']:,} B of static SRAM (of 8 KB). Each tick is timed in cycles between its GPIOR0 markers, at
-{r['loop_rate_hz']:g} Hz ({r['period_cycles']:,} cycles a period), every interrupt inside it (the serial port's,
-the ADC's, Timer 0's) counted.
+{r['sram_bytes']:,} B of static SRAM (of 8 KB). Each tick is timed in cycles between its GPIOR0 markers, every
+interrupt inside it (the serial port's, the ADC's, Timer 0's) counted; the shipped build runs at
+{r['loop_rate_hz']:g} Hz ({r['period_cycles']:,} cycles a period), the same firmware generated for 500 Hz
+(`firmware.loop_rate = 500`: {fa['period_cycles']:,} cycles, {fa['flash_bytes']:,} B of flash) is the goal's.
 
 | traffic | ticks | median | 99 % | worst | over a period | over 25,600 |
 |---|---|---|---|---|---|---|
@@ -199,27 +216,21 @@ the ADC's, Timer 0's) counted.
 The {cr['frames']:,} corrupted frames ({cr['bytes']:,} bytes, {cr['simulated_s']:.1f} s of simulated time in
 {cr['wall_s']:.0f} s of wall time): the board counted {by} rejections, {'exactly' if cr['same'] else 'NOT'} what the
 Python decoder counts in the same bytes, so every valid frame between them was taken; {cr['overruns']} ticks
-overran.
+overran ({fa['corrupted']['overruns']} at 500 Hz).
 
-Generated for 500 Hz (2 ms, {fa['period_cycles']:,} cycles) the same firmware's median tick is
-{fa['ticks']['median_cycles']:,} cycles and its worst {fa['ticks']['max_cycles']:,} under 300 corrupted frames at the
-line's full rate: {fa['ticks']['over_period']:,} of {fa['ticks']['ticks']:,} ticks run over the period
-({fa['overruns']:,} overruns counted by the board), so it cannot run at 500 Hz as it is.
+**The 500 Hz goal (the whole tick within 80 % of the period, 25,600 cycles) is {verdict}**: the worst tick at
+500 Hz is {worst:,} cycles ({100 * worst / fa['period_cycles']:.1f} % of the period), where the two laws alone
+take {laws_cycles:,} (the manifest's worst `fh_manipulator_control` and `fh_gripper_control`){need}.
 
-Where the cycles go: the same firmware with pieces of its tick taken out, under a setpoint and a base
-motion frame every 10 ms (the docked state), as the ground station sends them:
+Where the cycles go at 500 Hz: the firmware with pieces of its tick taken out, under a setpoint and a base motion
+frame every 10 ms (the docked state), as the ground station sends them:
 
 | firmware | median tick | worst tick |
 |---|---|---|
 {census_rows}
 
-The differences are what each piece costs in the tick: the manipulator's law
-{cen_m:,} cycles (median), the link's bytes {cen_l:,} (the serial port's interrupt, `Serial.read`, the receiver
-and the frames' checks), the rest {cen_r:,} (the ADC sweep, the rate filters, the motors' pins, the telemetry's
-bytes).
-
-The two laws alone take {laws_cycles:,} cycles (the manifest's worst calls of `fh_manipulator_control` and
-`fh_gripper_control`); the whole tick's worst is {worst:,}. The 500 Hz goal (the whole tick within 25,600
-cycles) is **{verdict}**: by the census it needs both a cheaper law per tick (the kinematic core at a lower
-rate) and cheaper link bytes, neither built yet.
+The differences are what each piece costs in the tick (medians): the manipulator's law {d_man:,} cycles, the
+gripper's law {d_grip:,}, the link's bytes {d_link:,} (UART0's interrupt into a ring, the receiver, the frames'
+checks), the rest {rest:,} (the ADC sweep, the rate filters, the motors' registers, the telemetry's bytes and
+its CRC a piece a tick, the state logic).
 """

@@ -31,7 +31,8 @@ def _compile(sf):
     args = []
     for i, port in enumerate(sf.inputs):
         args.append(f"in{i}")
-        flat = list(port.value)
+        m = port.value  # column-major, as the C API and CasADi take a matrix input
+        flat = [m[r, c] for c in range(m.cols) for r in range(m.rows)]
         for j, s in enumerate(flat):
             names[s] = f"in{i}[{j}]"
     def rename(e):

@@ -341,3 +341,22 @@ def test_every_message_round_trips_through_the_avr_decoder_and_back(tmp_path, rn
              for m in MESSAGES}
     print("AVR cycles to decode a frame, worst per message:", worst)
     assert all(0 < c < 16e6 / 500 for c in worst.values())   # each within one 500 Hz period
+
+
+def test_the_range_keys_order_floats_as_their_values(rng):
+    """codegen.link_c.float_key, the integers fh_link_out compares a float's bits as: for finite float32s
+    key(x) <= key(y) exactly when x <= y (-0 and +0 alike, subnormals and the largest floats included), and
+    NaN and the infinities fall outside every finite range."""
+    from flyinghand_sym.codegen.link_c import FLT_MAX, float_key
+
+    special = np.array([0.0, -0.0, 1e-45, -1e-45, 1.17549435e-38, -1.17549435e-38, FLT_MAX, -FLT_MAX, 1.0, -1.0],
+                       dtype=np.float32)
+    x = np.concatenate([special, (rng.standard_normal(3000) * 10.0 ** rng.integers(-30, 30, 3000)).astype(np.float32)])
+    keys = np.array([float_key(float(v)) for v in x])
+    i, j = rng.integers(0, x.size, 20000), rng.integers(0, x.size, 20000)
+    assert np.array_equal(keys[i] <= keys[j], x[i] <= x[j])
+    lo, hi = float_key(-FLT_MAX), float_key(FLT_MAX)
+    for bad in (np.inf, -np.inf, np.nan):
+        bits = int(np.float32(bad).view(np.uint32))
+        k = -(bits & 0x7FFFFFFF) if bits & 0x80000000 else bits
+        assert not (lo <= k <= hi)

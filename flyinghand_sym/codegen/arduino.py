@@ -307,17 +307,21 @@ In `FlyingHandFirmware.ino` only these four functions and the pins above them to
 another driver, a torque constant |
 | `writeGripper(tau_m)` | PWM on 6, direction on 28 | another driver |
 
-Timer 1 counts the CPU clock for the telemetry's worst tick: keep `analogWrite` off pins 11 and 12.
+Timer 1 counts the CPU clock for the telemetry's worst tick: keep `analogWrite` off pins 11 and 12. The
+motors' PWM pins are looked up once (`outPin`) and then written straight into their timers' compare
+registers.
 The watchdog resets the board if a tick hangs for 60 ms; a board whose bootloader does not clear the
 watchdog after a reset (some old Mega bootloaders) needs the current bootloader burnt first.
 
 ## Fly it
 
-The ground station talks to `Serial` at {BAUD} baud (USB, or a WiFi module's serial bridge on the same
-pins): `flyinghand link --port PORT --mission FILE` streams a mission's setpoints and the UAV's motion at
-the manipulator's base, and logs the board's telemetry. The board gives no torque until it is armed and
-has a valid setpoint; with no valid setpoint for {fw.link_timeout:g} s it holds its last pose for
-{fw.link_hold:g} s, then brings the effector home over {fw.home_ramp:g} s; the gripper never opens on its own. The
+The ground station talks to the board's first serial port (UART0: USB, or a WiFi module's serial bridge
+on pins 0 and 1) at {BAUD} baud; the firmware drives UART0 itself (its two interrupts into rings, cheaper a
+byte than `Serial`), so a sketch built from it must not use `Serial` too. `flyinghand link --port PORT
+--mission FILE` streams a mission's setpoints and the UAV's motion at the manipulator's base, and logs
+the board's telemetry. The board gives no torque until it is armed and has a valid setpoint; with no
+valid setpoint for {fw.link_timeout:g} s it holds its last pose for {fw.link_hold:g} s, then brings the
+effector home over {fw.home_ramp:g} s; the gripper never opens on its own. The
 protocol and the fail-safes are in flyinghand_sym's `docs/LINK.md`.
 
 ## Building outside the IDE

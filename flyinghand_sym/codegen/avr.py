@@ -571,6 +571,16 @@ def _core_objects(out: Path) -> list[Path]:
     return objs
 
 
+def _core_archive(out: Path) -> Path:
+    """The Arduino core as the IDE links it, an archive (``core.a``): only the objects the sketch needs come
+    in (a sketch with its own UART interrupts and no ``Serial`` does not get HardwareSerial's)."""
+    objs = _core_objects(out)
+    archive = out / "core.a"
+    if not archive.exists():
+        _run(["avr-gcc-ar", "rcs", str(archive), *map(str, objs)], "the Arduino core's archive")
+    return archive
+
+
 def build_sketch(lib_root: Path, out: Path, sketch: str = "ManipulatorImpedance") -> Path:
     """Build ``examples/<sketch>/<sketch>.ino`` against the Arduino core; our code with -Werror.
 
@@ -602,7 +612,7 @@ def build_sketch(lib_root: Path, out: Path, sketch: str = "ManipulatorImpedance"
           "-Wall", "-Wextra", "-Werror", "-c", str(cpp), "-o", str(o)], f"avr-g++ {ino.name}")
     elf = out / f"{sketch}.elf"
     _run(["avr-gcc", "-mmcu=" + MCU, "-Os", "-Wl,--gc-sections", "-o", str(elf), str(o),
-          *map(str, lib.objects), *map(str, _core_objects(out / "core")), "-lm"], f"linking {sketch}")
+          *map(str, lib.objects), str(_core_archive(out / "core")), "-lm"], f"linking {sketch}")
     return elf
 
 

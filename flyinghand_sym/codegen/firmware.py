@@ -44,7 +44,8 @@ from ..numeric.grasp import closing_setpoint, default_grasp, weight_feedforward
 from ..numeric.workspace import box_reachable
 from ..params import ParameterError, Params
 from .c_export import stamp
-from .sketch_parts import adc_sweep, c_float, c_floats, joint_io, tendon_io, wait_for_period
+from .link_c import float_key as _float_key
+from .sketch_parts import adc_sweep, c_float, c_floats, joint_io, out_pins, tendon_io, wait_for_period
 
 SKETCH = "FlyingHandFirmware"
 WATCHDOG_MS = 60
@@ -128,6 +129,11 @@ def firmware_sketch(params: Params) -> str:
     # the watchdog: the shortest that is at least 60 ms and 4 periods
     wdt = next((wd[ms] for ms in sorted(wd) if ms >= max(WATCHDOG_MS, 4e-3 * c["period_us"])), "WDTO_2S")
     kr, dr, khr, dhr = c["K_range"], c["D_range"], c["K_h_range"], c["D_h_range"]
+
+    def keys(lo, hi):
+        return f"{{{_float_key(lo)}L, {_float_key(hi)}L}}"
+
+    box_keys = ", ".join(keys(lo, hi) for lo, hi in zip(c["box_lo"], c["box_hi"]))
     head = stamp("the catalogue (flight firmware) with the parameters of " + params.source, "//")
     return head + f"""//
 // FlyingHandFirmware: the flying hand's manipulator and gripper at {fw.loop_rate:g} Hz, flown from the
@@ -147,9 +153,9 @@ def firmware_sketch(params: Params) -> str:
 //
 // Adapt to your hardware: readJoints, readTendon, writeMotors, writeGripper and the pins below (the
 // defaults: potentiometers on A0..A2 over [theta_min, theta_max] and on A3 over one spool turn; PWM on 2,
-// 3, 5 and 6 with direction on 22, 24, 26 and 28). Serial (USB or a WiFi module's serial bridge) at
-// {BAUD} baud carries the link. Timer 1 counts the CPU clock for the worst tick: do not use
-// analogWrite on pins 11 and 12.
+// 3, 5 and 6 with direction on 22, 24, 26 and 28). UART0 (Serial's port: USB or a WiFi module's serial
+// bridge) at {BAUD} baud carries the link, driven by this sketch itself: do not use Serial. Timer 1
+// counts the CPU clock for the worst tick: do not use analogWrite on pins 11 and 12.
 
 #include <Arduino.h>
 #include <avr/interrupt.h>
@@ -168,7 +174,8 @@ static const uint16_t TELEMETRY_TICKS = {c["telemetry_ticks"]};
 static const float HOME[3] = {c_floats(c["home"])};  // m, manipulator.home in F_m
 static const float BOX_LO[3] = {c_floats(c["box_lo"])};  // m, the setpoint box's low corner in F_m
 static const float BOX_HI[3] = {c_floats(c["box_hi"])};  // m, its high corner
-static const uint8_t TX_PER_TICK = {c["tx_per_tick"]};  // telemetry bytes handed to Serial a tick at most
+static const uint8_t TX_PER_TICK = {c["tx_per_tick"]};  // telemetry bytes handed to the port a tick at most
+static const uint8_t TX_CRC_PER_TICK = 32;  // a telemetry frame's CRC, bytes a tick (no tick pays for a whole one)
 static const float G_HOVER[3] = {c_floats(c["g_hover"])};  // m/s^2, gravity in F_m at level hover
 static const float M_GRIPPER = {c_float(pl.gripper_mass)};  // kg
 static const float M_OBJECT = {c_float(pl.object_mass)};  // kg
@@ -182,14 +189,65 @@ static const float K_LO = {c_float(kr[0])}, K_HI = {c_float(kr[1])};  // N/m, ac
 static const float D_LO = {c_float(dr[0])}, D_HI = {c_float(dr[1])};  // N*s/m, accepted
 static const float K_H_LO = {c_float(khr[0])}, K_H_HI = {c_float(khr[1])};  // N/m, accepted
 static const float D_H_LO = {c_float(dhr[0])}, D_H_HI = {c_float(dhr[1])};  // N*s/m, accepted
+// the same bounds as the keys fh_link_out compares (the floats' bits in sign-magnitude order: a few cycles
+// where a float compare costs some 70)
+static const int32_t BOX_KEY[3][2] = {{{box_keys}}};
+static const int32_t K_KEY[2] = {keys(*kr)}, D_KEY[2] = {keys(*dr)};
+static const int32_t K_H_KEY[2] = {keys(*khr)}, D_H_KEY[2] = {keys(*dhr)};
 static const float RATE_FILTER = {c_float(params.firmware.rate_filter)};  // first-order filter of the rates
 
 static const uint8_t FREE_FLIGHT = 0, DOCK = 1, AERIAL_GRASP = 2;  // the hybrid states
 
 // ---- the hardware: adapt these four to yours
 {adc_sweep()}
+{out_pins()}
 {joint_io(params, sweep=True)}
 {tendon_io(params, sweep=True)}
+// ---- the serial port, UART0 (Serial's: USB, or a WiFi module's serial bridge on pins 0 and 1) at
+// FH_LINK_BAUD, driven here by its own two interrupts into two rings (Serial is not used: its calls and
+// interrupt cost some 170 cycles a byte, these about 50)
+static const uint8_t RX_RING = 128, TX_RING = 64;  // bytes, powers of two
+static volatile uint8_t rx_ring[RX_RING], rx_head, rx_tail;
+static volatile uint8_t tx_ring[TX_RING], tx_head, tx_tail;
+
+ISR(USART0_RX_vect) {{
+  uint8_t c = UDR0;
+  uint8_t h = (uint8_t)((rx_head + 1) & (RX_RING - 1));
+  if (h != rx_tail) {{  // a full ring drops the byte: its frame then fails its checks, counted
+    rx_ring[rx_head] = c;
+    rx_head = h;
+  }}
+}}
+
+ISR(USART0_UDRE_vect) {{
+  uint8_t t = tx_tail;
+  if (t == tx_head) {{
+    UCSR0B &= (uint8_t)~_BV(UDRIE0);  // nothing left: this interrupt off until the next byte
+    return;
+  }}
+  UDR0 = tx_ring[t];
+  tx_tail = (uint8_t)((t + 1) & (TX_RING - 1));
+}}
+
+static void uartBegin(void) {{
+  UCSR0A = _BV(U2X0);  // as the Arduino core sets FH_LINK_BAUD: double speed, the same divisor
+  UBRR0 = (uint16_t)((F_CPU / 4 / FH_LINK_BAUD - 1) / 2);
+  UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);  // 8 data bits, no parity, 1 stop bit
+  UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
+}}
+
+// room in the send ring (bytes)
+static uint8_t uartFree(void) {{
+  return (uint8_t)((tx_tail - tx_head - 1) & (TX_RING - 1));
+}}
+
+static void uartPut(uint8_t b) {{
+  uint8_t h = tx_head;
+  tx_ring[h] = b;
+  tx_head = (uint8_t)((h + 1) & (TX_RING - 1));
+  UCSR0B |= _BV(UDRIE0);
+}}
+
 // ---- the board's state
 static fh_link_rx rx;
 static uint8_t armed, have_setpoint, commanded = FREE_FLIGHT, state = FREE_FLIGHT, grasp_lost, failsafe;
@@ -209,15 +267,15 @@ static void count_reject(uint8_t reason) {{
   if (rx.rejected[reason - 1] < 0xFFFF) rx.rejected[reason - 1]++;
 }}
 
-static bool within(float x, float lo, float hi) {{
-  return x >= lo && x <= hi;
+static bool within(float x, const int32_t key[2]) {{
+  return !fh_link_out(x, key[0], key[1]);
 }}
 
 static bool gains_ok(const fh_link_gains &g) {{
   for (uint8_t k = 0; k < 3; ++k) {{
-    if (!within(g.K[k], K_LO, K_HI) || !within(g.D[k], D_LO, D_HI)) return false;
+    if (!within(g.K[k], K_KEY) || !within(g.D[k], D_KEY)) return false;
   }}
-  return within(g.K_h, K_H_LO, K_H_HI) && within(g.D_h, D_H_LO, D_H_HI);
+  return within(g.K_h, K_H_KEY) && within(g.D_h, D_H_KEY);
 }}
 
 // one accepted frame, applied whole or not at all
@@ -226,7 +284,7 @@ static void apply(unsigned long now) {{
   switch (rx.hdr.id) {{
   case FH_LINK_ID_SETPOINT: {{
     for (uint8_t k = 0; k < 3; ++k) {{
-      if (!within(m.setpoint.p_ref[k], BOX_LO[k], BOX_HI[k])) {{  // outside manipulator.setpoint_box
+      if (!within(m.setpoint.p_ref[k], BOX_KEY[k])) {{  // outside manipulator.setpoint_box
         count_reject(FH_LINK_REJECT_RANGE);
         return;
       }}
@@ -287,20 +345,16 @@ static void send_telemetry(unsigned long now) {{
   m.telemetry.worst_tick = worst_cycles;
   m.telemetry.overruns = (uint16_t)(overruns < 0xFFFFUL ? overruns : 0xFFFFUL);
   memcpy(m.telemetry.rejected, rx.rejected, sizeof m.telemetry.rejected);
-  fh_link_tx_begin(&tx, FH_LINK_ID_TELEMETRY, ++tx_seq, now, &m);  // its CRC now, COBS as it goes out
+  fh_link_tx_load(&tx, FH_LINK_ID_TELEMETRY, ++tx_seq, now, &m);  // its CRC over the next ticks, COBS as it goes out
   worst_cycles = 0;
 }}
 
 void setup() {{
   MCUSR = 0;
   wdt_disable();
-  Serial.begin(FH_LINK_BAUD);
-  for (uint8_t k = 0; k < 3; ++k) {{
-    pinMode(PWM_PIN[k], OUTPUT);
-    pinMode(DIR_PIN[k], OUTPUT);
-  }}
-  pinMode(GRIP_PWM_PIN, OUTPUT);
-  pinMode(GRIP_DIR_PIN, OUTPUT);
+  uartBegin();
+  motorsBegin();
+  gripperBegin();
   TCCR1A = 0;  // Timer 1 counts the CPU clock (the worst tick in cycles)
   TCCR1B = _BV(CS10);
   fh_link_rx_init(&rx);
@@ -326,8 +380,10 @@ void loop() {{
   wdt_reset();
 
   // 1. the link
-  while (Serial.available() > 0) {{
-    if (fh_link_push(&rx, (uint8_t)Serial.read()) == 1) apply(t0);
+  for (uint8_t t = rx_tail; t != rx_head; t = rx_tail) {{
+    uint8_t b = rx_ring[t];
+    rx_tail = (uint8_t)((t + 1) & (RX_RING - 1));
+    if (fh_link_push(&rx, b) == 1) apply(t0);
   }}
 
   // 2. sensing: the sweep started a tick ago, then the next one
@@ -394,13 +450,15 @@ void loop() {{
   writeMotors(tau);
   writeGripper(tau_m);
 
-  // 6. telemetry, as the port's buffer takes it
+  // 6. telemetry, as the port's ring takes it
   if (++telemetry_count >= TELEMETRY_TICKS && tx.state == 0) {{
     telemetry_count = 0;
     send_telemetry(t0);
   }}
-  for (uint8_t k = 0; k < TX_PER_TICK && tx.state != 0 && Serial.availableForWrite() > 0; ++k) {{
-    Serial.write((uint8_t)fh_link_tx_next(&tx));
+  if (fh_link_tx_crc(&tx, TX_CRC_PER_TICK)) {{
+    for (uint8_t k = 0; k < TX_PER_TICK && tx.state != 0 && uartFree() > 0; ++k) {{
+      uartPut((uint8_t)fh_link_tx_next(&tx));
+    }}
   }}
 
   unsigned long us = micros() - t0;

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ..link.messages import (
     BAUD,
     CRC_SIZE,
@@ -80,14 +82,17 @@ def header_source() -> str:
               "} fh_link_header;", "",
               "/* a receiver: feed it bytes with fh_link_push; the last accepted frame is in hdr / msg. It decodes",
               "   COBS and runs the CRC a byte at a time, so a frame's end costs only its checks */",
-              "typedef struct {", f"    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + {CRC_SIZE}];",
+              "typedef struct {",
+              "    /* the per-byte state first: within the AVR's 63-byte reach of a pointer's displacement */",
               "    uint16_t n;        /* COBS bytes of the frame so far */",
               "    uint8_t m;         /* decoded bytes so far (at most sizeof raw; more is an overflow) */",
               "    uint8_t left;      /* bytes left in the current COBS block */",
               "    uint8_t zero;      /* the block ended below 0xFF: a 0x00 before the next block */",
               "    uint8_t overflow;  /* more decoded bytes than the largest frame */",
               "    uint16_t crc;      /* CRC of raw[0 .. m - 3] (two bytes behind: the last two are the CRC) */",
-              "    uint8_t have_seq;", "    uint16_t last_seq;", "    uint16_t rejected[FH_LINK_REASONS];",
+              "    uint8_t have_seq;", "    uint16_t last_seq;",
+              f"    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + {CRC_SIZE}];",
+              "    uint16_t rejected[FH_LINK_REASONS];",
               "    fh_link_header hdr;", "    fh_link_msg msg;", "} fh_link_rx;", "",
               "/* CRC-16/MCRF4XX of n bytes (check value 0x6F91 for \"123456789\") */",
               "uint16_t fh_link_crc16(const uint8_t *p, size_t n);",
@@ -100,19 +105,27 @@ def header_source() -> str:
               "/* one frame of message id (COBS and the 0x00 delimiter) into out (FH_LINK_MAX_FRAME bytes);",
               "   returns its length, 0 for an unknown id */",
               "size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out);",
-              "/* a sender that spreads a frame over calls: fh_link_tx_begin serialises it and its CRC, then",
+              "/* a sender that spreads a frame over calls: fh_link_tx_begin serialises it and its CRC (or",
+              "   fh_link_tx_load serialises it and fh_link_tx_crc runs its CRC a few bytes a call), then",
               "   fh_link_tx_next hands out its wire bytes one at a time (COBS as it goes, then the 0x00) and -1",
               "   once it is out; the bytes are fh_link_encode's */",
               "typedef struct {", f"    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + {CRC_SIZE}];",
               "    uint8_t n;           /* raw bytes */", "    uint8_t i;           /* the next raw byte */",
               "    uint8_t left;        /* raw bytes left in the current COBS block */",
               "    uint8_t zero_after;  /* the block ends at a 0x00 of raw (not at its end) */",
-              "    uint8_t state;       /* 0 idle, 1 a block's code due, 2 in a block, 3 the delimiter due */",
+              "    uint8_t state;       /* 0 idle, 1 a block's code due, 2 in a block, 3 the delimiter due,",
+              "                            4 its CRC being computed (fh_link_tx_crc) */",
+              "    uint16_t crc;        /* the CRC so far (state 4) */",
               "} fh_link_tx;",
               "/* start sending a frame of message id; returns its raw length, 0 (and idle) for an unknown id */",
               "size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us,",
               "                        const fh_link_msg *msg);",
-              "/* the frame's next wire byte, or -1 when it is all out */",
+              "/* start a frame as fh_link_tx_begin does, its CRC left to fh_link_tx_crc (state 4) */",
+              "size_t fh_link_tx_load(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us,",
+              "                       const fh_link_msg *msg);",
+              "/* run a loaded frame's CRC over at most n more bytes; 1 once the frame is ready to send */",
+              "int fh_link_tx_crc(fh_link_tx *tx, uint8_t n);",
+              "/* the frame's next wire byte (a loaded frame's CRC finished first), or -1 when it is all out */",
               "int fh_link_tx_next(fh_link_tx *tx);",
               "/* one frame (without its delimiter): FH_LINK_ACCEPTED with hdr and msg filled, or the reason it",
               "   is rejected (framing, length, CRC, version, id, range; the sequence is the receiver's) */",
@@ -121,7 +134,11 @@ def header_source() -> str:
               "void fh_link_rx_init(fh_link_rx *rx);",
               "/* one byte in: 0 nothing complete, 1 a frame accepted (rx->hdr, rx->msg), 2 a frame rejected",
               "   (counted in rx->rejected[reason - 1]) */",
-              "int fh_link_push(fh_link_rx *rx, uint8_t byte);", "",
+              "int fh_link_push(fh_link_rx *rx, uint8_t byte);",
+              "/* 1 when x is outside [lo, hi] or not finite, lo and hi given as keys: the floats' bits as",
+              "   integers in sign-magnitude order (-(bits & 0x7FFFFFFF) for a negative float), which order",
+              "   finite floats as their values do; a few cycles where a float compare costs some 70 */",
+              "int fh_link_out(float x, int32_t lo, int32_t hi);", "",
               "#ifdef __cplusplus", "}", "#endif", "", "#endif", ""]
     return "\n".join(lines)
 
@@ -133,6 +150,27 @@ def _put(f, src: str) -> list[str]:
     return [f"    memcpy(p, {src}{f.name}, {size * f.count}); p += {size * f.count};"]
 
 
+FLT_MAX = float(np.finfo(np.float32).max)
+
+
+def float_key(v: float) -> int:
+    """The float32 nearest v as the integer its bits are in sign-magnitude order (``fh_link_out``'s): for
+    finite floats, key(x) <= key(y) exactly when x <= y, with -0 and +0 both 0.
+
+    Parameters
+    ----------
+    v : float
+        The bound.
+
+    Returns
+    -------
+    int
+        Its key.
+    """
+    bits = int(np.float32(v).view(np.uint32))
+    return -(bits & 0x7FFFFFFF) if bits & 0x80000000 else bits
+
+
 def _get_and_check(m, f) -> list[str]:
     size = TYPES[f.type][2]
     dst = f"msg->{m.name}.{f.name}"
@@ -140,10 +178,11 @@ def _get_and_check(m, f) -> list[str]:
            [f"    memcpy({dst}, p, {size * f.count}); p += {size * f.count};"])
     lo_inf, hi_inf = math.isinf(f.lo), math.isinf(f.hi)
     items = [dst] if f.count == 1 else [f"{dst}[{k}]" for k in range(f.count)]
+    if f.type == "f32":  # as integers: the float's bits in sign-magnitude order (NaN and inf fall outside)
+        lo, hi = float_key(max(f.lo, -FLT_MAX)), float_key(min(f.hi, FLT_MAX))
+        return out + [f"    if (fh_link_out({it}, {lo}L, {hi}L)) return FH_LINK_REJECT_RANGE;" for it in items]
     for it in items:
         conds = []
-        if f.type == "f32":
-            conds.append(f"!fh_link_finite({it})")
         if not lo_inf and not (f.type != "f32" and f.lo <= 0):
             conds.append(f"!({it} >= {_c_num(f.lo, f.type)})")
         if not hi_inf:
@@ -184,12 +223,15 @@ def source() -> str:
          "            return -1;", "        for (uint8_t k = 1; k < code; k++) {", "            if (in[i] == 0)",
          "                return -1;", "            out[o++] = in[i++];", "        }",
          "        if (code < 0xFF && i < n)", "            out[o++] = 0;", "    }", "    return (int)o;", "}", "",
-         "static int fh_link_finite(float x)", "{", "    uint32_t u;", "    memcpy(&u, &x, 4);",
-         "    return (u & 0x7F800000UL) != 0x7F800000UL;", "}", "",
+         "/* x outside [lo, hi] (their keys), or not finite: the float's bits compared as integers in",
+         "   sign-magnitude order, a few cycles where the float compares cost some 70 each */",
+         "int fh_link_out(float x, int32_t lo, int32_t hi)", "{", "    uint32_t u;", "    int32_t k;",
+         "    memcpy(&u, &x, 4);", "    k = (u & 0x80000000UL) ? -(int32_t)(u & 0x7FFFFFFFUL) : (int32_t)u;",
+         "    return k < lo || k > hi;", "}", "",
          "uint8_t fh_link_payload_size(uint8_t id)", "{", "    switch (id) {"]
     L += [f"    case {m.id}: return {m.size};" for m in MESSAGES]
     L += ["    default: return 0;", "    }", "}", "",
-          "/* header, payload and CRC of a frame into raw (FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2 bytes);",
+          "/* header and payload of a frame into raw (FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2 bytes);",
           "   returns their length, 0 for an unknown id */",
           "static size_t fh_link_serialise(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg,",
           "                                uint8_t *raw)",
@@ -201,15 +243,21 @@ def source() -> str:
         for f in m.fields:
             L += ["    " + x for x in _put(f, f"msg->{m.name}.")]
         L.append("        break;")
-    L += ["    default: return 0;", "    }", "    uint16_t crc = fh_link_crc16(raw, (size_t)(p - raw));",
-          "    memcpy(p, &crc, 2); p += 2;", "    return (size_t)(p - raw);", "}", "",
-
-          "size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg)",
+    L += ["    default: return 0;", "    }", "    return (size_t)(p - raw);", "}", "",
+          "size_t fh_link_tx_load(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg)",
           "{", "    size_t m = fh_link_serialise(id, seq, t_us, msg, tx->raw);", "    tx->n = (uint8_t)m;",
-          "    tx->i = 0;", "    tx->left = 0;", "    tx->zero_after = 0;", "    tx->state = m ? 1 : 0;",
-          "    return m;",
-          "}", "",
-          "int fh_link_tx_next(fh_link_tx *tx)", "{", "    for (;;) {", "        switch (tx->state) {",
+          "    tx->i = 0;", "    tx->crc = 0xFFFF;", "    tx->state = m ? 4 : 0;", "    return m ? m + 2 : 0;", "}", "",
+          "int fh_link_tx_crc(fh_link_tx *tx, uint8_t n)", "{", "    if (tx->state != 4)",
+          "        return tx->state != 0;", "    uint16_t crc = tx->crc;", "    uint8_t i = tx->i;",
+          "    while (n-- && i < tx->n)", "        crc = fh_link_crc_step(crc, tx->raw[i++]);", "    tx->crc = crc;",
+          "    tx->i = i;", "    if (i < tx->n)", "        return 0;",
+          "    memcpy(tx->raw + tx->n, &crc, 2);", "    tx->n = (uint8_t)(tx->n + 2);", "    tx->i = 0;",
+          "    tx->left = 0;", "    tx->zero_after = 0;", "    tx->state = 1;", "    return 1;", "}", "",
+          "size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg)",
+          "{", "    size_t m = fh_link_tx_load(tx, id, seq, t_us, msg);", "    fh_link_tx_crc(tx, 0xFF);",
+          "    return m;", "}", "",
+          "int fh_link_tx_next(fh_link_tx *tx)", "{", "    fh_link_tx_crc(tx, 0xFF);", "    for (;;) {",
+          "        switch (tx->state) {",
           "        case 1: {  /* a block: the bytes up to the next 0x00 or the end; its code first */",
           "            uint8_t j = tx->i;", "            while (j < tx->n && tx->raw[j] != 0)", "                j++;",
           "            tx->left = (uint8_t)(j - tx->i);", "            tx->zero_after = j < tx->n;",
@@ -236,13 +284,13 @@ def source() -> str:
     L += [f"    case {m.id}: return fh_link_get_{m.name}(p, msg);" for m in MESSAGES]
     L += ["    default: return FH_LINK_REJECT_ID;", "    }", "}", ""]
     L += ["void fh_link_rx_init(fh_link_rx *rx)", "{", "    memset(rx, 0, sizeof *rx);", "}", "",
-          "static void fh_link_put(fh_link_rx *rx, uint8_t b)", "{",
+          "static inline __attribute__((always_inline)) void fh_link_put(fh_link_rx *rx, uint8_t b)", "{",
           "    if (rx->m >= sizeof rx->raw) {", "        rx->overflow = 1;", "        return;", "    }",
           "    if (rx->m >= 2)  /* the CRC starts at 0xFFFF with the first byte: a zeroed receiver is a fresh one */",
           "        rx->crc = fh_link_crc_step(rx->m == 2 ? 0xFFFF : rx->crc, rx->raw[rx->m - 2]);",
           "    rx->raw[rx->m++] = b;", "}", "",
           "/* a byte of a frame, not its delimiter: COBS decoded and the CRC run as it comes */",
-          "static inline void fh_link_byte(fh_link_rx *rx, uint8_t byte)", "{",
+          "static inline __attribute__((always_inline)) void fh_link_byte(fh_link_rx *rx, uint8_t byte)", "{",
           "    if (rx->n < 0xFFFF)", "        rx->n++;",
           "    if (rx->left) {              /* a data byte of the block */", "        rx->left--;",
           "        fh_link_put(rx, byte);", "    } else {                     /* a code byte: a new block */",

@@ -86,7 +86,10 @@ static void readJoints(float out[3]) {{
   }}
 }}
 
-// the joint torques (N*m): adapt to your motor drivers
+{_write_motors() if sweep else _WRITE_MOTORS}"""
+
+
+_WRITE_MOTORS = f"""// the joint torques (N*m): adapt to your motor drivers
 static void writeMotors(const float tau[3]) {{
   for (uint8_t k = 0; k < 3; ++k) {{
     float duty = fabs(tau[k]) * DUTY_PER_TAU + 0.5f;  // rounded to the nearest count, not down
@@ -95,6 +98,20 @@ static void writeMotors(const float tau[3]) {{
     analogWrite(PWM_PIN[k], (int)duty);
   }}
 }}
+"""
+
+
+def _write_motors() -> str:
+    return """// the joint torques (N*m): adapt to your motor drivers (the pins set up by motorsBegin)
+static OutPin joint_out[3];
+
+static void motorsBegin(void) {
+  for (uint8_t k = 0; k < 3; ++k) joint_out[k] = outPin(PWM_PIN[k], DIR_PIN[k]);
+}
+
+static void writeMotors(const float tau[3]) {
+  for (uint8_t k = 0; k < 3; ++k) writeOut(joint_out[k], tau[k], DUTY_PER_TAU);
+}
 """
 
 
@@ -130,12 +147,81 @@ static float readTendon(void) {{
   return S_0 + S_PER_COUNT * (float){read};
 }}
 
-// the gripper motor's torque (N*m): adapt to your motor driver
+{_WRITE_GRIPPER_FAST if sweep else _WRITE_GRIPPER}"""
+
+
+_WRITE_GRIPPER = f"""// the gripper motor's torque (N*m): adapt to your motor driver
 static void writeGripper(float tau_m) {{
   float duty = fabs(tau_m) * DUTY_PER_TAU_M + 0.5f;  // rounded to the nearest count
   if (duty > {PWM_TOP}.0f) duty = {PWM_TOP}.0f;
   digitalWrite(GRIP_DIR_PIN, tau_m >= 0.0f ? HIGH : LOW);
   analogWrite(GRIP_PWM_PIN, (int)duty);
+}}
+"""
+
+_WRITE_GRIPPER_FAST = """// the gripper motor's torque (N*m): adapt to your motor driver (gripperBegin sets its pins)
+static OutPin grip_out;
+
+static void gripperBegin(void) {
+  grip_out = outPin(GRIP_PWM_PIN, GRIP_DIR_PIN);
+}
+
+static void writeGripper(float tau_m) {
+  writeOut(grip_out, tau_m, DUTY_PER_TAU_M);
+}
+"""
+
+
+def out_pins() -> str:
+    """A motor output (a PWM pin and a direction pin) written straight into its timer's compare register
+    and its port: ``outPin`` looks the pins up once (the Arduino core's tables) and connects the PWM pin
+    to its timer, ``writeOut`` writes the duty |tau| * duty_per_tau rounded to the nearest of 255 counts and
+    the direction, what ``analogWrite`` and ``digitalWrite`` do after their lookups at some 250 cycles less a
+    motor. A pin on no timer the firmware leaves free goes through ``analogWrite``.
+
+    Returns
+    -------
+    str
+        C++.
+    """
+    timers = [("TIMER0A", "OCR0A", None), ("TIMER0B", "OCR0B", None), ("TIMER2A", "OCR2A", None),
+              ("TIMER2B", "OCR2B", None)] + [(f"TIMER{t}{c}", f"OCR{t}{c}L", f"OCR{t}{c}H")
+                                              for t in (3, 4, 5) for c in "ABC"]
+    cases = "\n".join(f"    case {t}: o.lo = &{lo};{f' o.hi = &{hi};' if hi else ''} break;" for t, lo, hi in timers)
+    return f"""struct OutPin {{
+  volatile uint8_t *lo, *hi;  // the compare register (a 16-bit timer's low and high bytes), or none
+  volatile uint8_t *dir;      // the direction pin's port
+  uint8_t bit, pin;
+}};
+
+static void writeOut(const OutPin &o, float tau, float duty_per_tau);
+
+static OutPin outPin(uint8_t pwm, uint8_t dir) {{
+  OutPin o = {{0, 0, portOutputRegister(digitalPinToPort(dir)), digitalPinToBitMask(dir), pwm}};
+  pinMode(pwm, OUTPUT);
+  pinMode(dir, OUTPUT);
+  analogWrite(pwm, 1);  // the core connects the pin to its timer; from here on only the register is written
+  switch (digitalPinToTimer(pwm)) {{
+{cases}
+    default: break;  // Timer 1 counts the cycles: its pins, and pins on no timer, through analogWrite
+  }}
+  writeOut(o, 0.0f, 0.0f);
+  return o;
+}}
+
+static void writeOut(const OutPin &o, float tau, float duty_per_tau) {{
+  uint16_t duty = (uint16_t)(fabs(tau) * duty_per_tau + 0.5f);  // rounded to the nearest count, not down
+  if (duty > {PWM_TOP}) duty = {PWM_TOP};
+  uint8_t b[4];
+  memcpy(b, &tau, 4);  // the sign bit: no float compare
+  if (b[3] & 0x80) *o.dir &= (uint8_t)~o.bit;
+  else *o.dir |= o.bit;
+  if (!o.lo) {{
+    analogWrite(o.pin, duty);
+    return;
+  }}
+  if (o.hi) *o.hi = 0;  // a 16-bit register: its high byte first (into the timer's TEMP), then the low byte
+  *o.lo = (uint8_t)duty;
 }}
 """
 

@@ -67,11 +67,15 @@ int fh_link_cobs_decode(const uint8_t *in, size_t n, uint8_t *out)
     return (int)o;
 }
 
-static int fh_link_finite(float x)
+/* x outside [lo, hi] (their keys), or not finite: the float's bits compared as integers in
+   sign-magnitude order, a few cycles where the float compares cost some 70 each */
+int fh_link_out(float x, int32_t lo, int32_t hi)
 {
     uint32_t u;
+    int32_t k;
     memcpy(&u, &x, 4);
-    return (u & 0x7F800000UL) != 0x7F800000UL;
+    k = (u & 0x80000000UL) ? -(int32_t)(u & 0x7FFFFFFFUL) : (int32_t)u;
+    return k < lo || k > hi;
 }
 
 uint8_t fh_link_payload_size(uint8_t id)
@@ -86,7 +90,7 @@ uint8_t fh_link_payload_size(uint8_t id)
     }
 }
 
-/* header, payload and CRC of a frame into raw (FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2 bytes);
+/* header and payload of a frame into raw (FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2 bytes);
    returns their length, 0 for an unknown id */
 static size_t fh_link_serialise(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg,
                                 uint8_t *raw)
@@ -135,24 +139,50 @@ static size_t fh_link_serialise(uint8_t id, uint16_t seq, uint32_t t_us, const f
         break;
     default: return 0;
     }
-    uint16_t crc = fh_link_crc16(raw, (size_t)(p - raw));
-    memcpy(p, &crc, 2); p += 2;
     return (size_t)(p - raw);
 }
 
-size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg)
+size_t fh_link_tx_load(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg)
 {
     size_t m = fh_link_serialise(id, seq, t_us, msg, tx->raw);
     tx->n = (uint8_t)m;
     tx->i = 0;
+    tx->crc = 0xFFFF;
+    tx->state = m ? 4 : 0;
+    return m ? m + 2 : 0;
+}
+
+int fh_link_tx_crc(fh_link_tx *tx, uint8_t n)
+{
+    if (tx->state != 4)
+        return tx->state != 0;
+    uint16_t crc = tx->crc;
+    uint8_t i = tx->i;
+    while (n-- && i < tx->n)
+        crc = fh_link_crc_step(crc, tx->raw[i++]);
+    tx->crc = crc;
+    tx->i = i;
+    if (i < tx->n)
+        return 0;
+    memcpy(tx->raw + tx->n, &crc, 2);
+    tx->n = (uint8_t)(tx->n + 2);
+    tx->i = 0;
     tx->left = 0;
     tx->zero_after = 0;
-    tx->state = m ? 1 : 0;
+    tx->state = 1;
+    return 1;
+}
+
+size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg)
+{
+    size_t m = fh_link_tx_load(tx, id, seq, t_us, msg);
+    fh_link_tx_crc(tx, 0xFF);
     return m;
 }
 
 int fh_link_tx_next(fh_link_tx *tx)
 {
+    fh_link_tx_crc(tx, 0xFF);
     for (;;) {
         switch (tx->state) {
         case 1: {  /* a block: the bytes up to the next 0x00 or the end; its code first */
@@ -201,11 +231,11 @@ size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg
 static int fh_link_get_setpoint(const uint8_t *p, fh_link_msg *msg)
 {
     memcpy(msg->setpoint.p_ref, p, 12); p += 12;
-    if (!fh_link_finite(msg->setpoint.p_ref[0]) || !(msg->setpoint.p_ref[0] >= -1.0f) || !(msg->setpoint.p_ref[0] <= 1.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->setpoint.p_ref[1]) || !(msg->setpoint.p_ref[1] >= -1.0f) || !(msg->setpoint.p_ref[1] <= 1.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->setpoint.p_ref[2]) || !(msg->setpoint.p_ref[2] >= -1.0f) || !(msg->setpoint.p_ref[2] <= 1.0f)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->setpoint.p_ref[0], -1065353216L, 1065353216L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->setpoint.p_ref[1], -1065353216L, 1065353216L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->setpoint.p_ref[2], -1065353216L, 1065353216L)) return FH_LINK_REJECT_RANGE;
     memcpy(&msg->setpoint.s_ref, p, 4); p += 4;
-    if (!fh_link_finite(msg->setpoint.s_ref) || !(msg->setpoint.s_ref >= -0.1f) || !(msg->setpoint.s_ref <= 0.1f)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->setpoint.s_ref, -1036831949L, 1036831949L)) return FH_LINK_REJECT_RANGE;
     memcpy(&msg->setpoint.state, p, 1); p += 1;
     if (!(msg->setpoint.state <= 2)) return FH_LINK_REJECT_RANGE;
     return FH_LINK_ACCEPTED;
@@ -214,38 +244,38 @@ static int fh_link_get_setpoint(const uint8_t *p, fh_link_msg *msg)
 static int fh_link_get_base_motion(const uint8_t *p, fh_link_msg *msg)
 {
     memcpy(msg->base_motion.g_m, p, 12); p += 12;
-    if (!fh_link_finite(msg->base_motion.g_m[0]) || !(msg->base_motion.g_m[0] >= -50.0f) || !(msg->base_motion.g_m[0] <= 50.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->base_motion.g_m[1]) || !(msg->base_motion.g_m[1] >= -50.0f) || !(msg->base_motion.g_m[1] <= 50.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->base_motion.g_m[2]) || !(msg->base_motion.g_m[2] >= -50.0f) || !(msg->base_motion.g_m[2] <= 50.0f)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->base_motion.g_m[0], -1112014848L, 1112014848L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->base_motion.g_m[1], -1112014848L, 1112014848L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->base_motion.g_m[2], -1112014848L, 1112014848L)) return FH_LINK_REJECT_RANGE;
     memcpy(msg->base_motion.a_m, p, 12); p += 12;
-    if (!fh_link_finite(msg->base_motion.a_m[0]) || !(msg->base_motion.a_m[0] >= -100.0f) || !(msg->base_motion.a_m[0] <= 100.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->base_motion.a_m[1]) || !(msg->base_motion.a_m[1] >= -100.0f) || !(msg->base_motion.a_m[1] <= 100.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->base_motion.a_m[2]) || !(msg->base_motion.a_m[2] >= -100.0f) || !(msg->base_motion.a_m[2] <= 100.0f)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->base_motion.a_m[0], -1120403456L, 1120403456L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->base_motion.a_m[1], -1120403456L, 1120403456L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->base_motion.a_m[2], -1120403456L, 1120403456L)) return FH_LINK_REJECT_RANGE;
     memcpy(msg->base_motion.omega_m, p, 12); p += 12;
-    if (!fh_link_finite(msg->base_motion.omega_m[0]) || !(msg->base_motion.omega_m[0] >= -50.0f) || !(msg->base_motion.omega_m[0] <= 50.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->base_motion.omega_m[1]) || !(msg->base_motion.omega_m[1] >= -50.0f) || !(msg->base_motion.omega_m[1] <= 50.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->base_motion.omega_m[2]) || !(msg->base_motion.omega_m[2] >= -50.0f) || !(msg->base_motion.omega_m[2] <= 50.0f)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->base_motion.omega_m[0], -1112014848L, 1112014848L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->base_motion.omega_m[1], -1112014848L, 1112014848L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->base_motion.omega_m[2], -1112014848L, 1112014848L)) return FH_LINK_REJECT_RANGE;
     memcpy(msg->base_motion.domega_m, p, 12); p += 12;
-    if (!fh_link_finite(msg->base_motion.domega_m[0]) || !(msg->base_motion.domega_m[0] >= -500.0f) || !(msg->base_motion.domega_m[0] <= 500.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->base_motion.domega_m[1]) || !(msg->base_motion.domega_m[1] >= -500.0f) || !(msg->base_motion.domega_m[1] <= 500.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->base_motion.domega_m[2]) || !(msg->base_motion.domega_m[2] >= -500.0f) || !(msg->base_motion.domega_m[2] <= 500.0f)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->base_motion.domega_m[0], -1140457472L, 1140457472L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->base_motion.domega_m[1], -1140457472L, 1140457472L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->base_motion.domega_m[2], -1140457472L, 1140457472L)) return FH_LINK_REJECT_RANGE;
     return FH_LINK_ACCEPTED;
 }
 
 static int fh_link_get_gains(const uint8_t *p, fh_link_msg *msg)
 {
     memcpy(msg->gains.K, p, 12); p += 12;
-    if (!fh_link_finite(msg->gains.K[0]) || !(msg->gains.K[0] >= 0.0f) || !(msg->gains.K[0] <= 10000.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->gains.K[1]) || !(msg->gains.K[1] >= 0.0f) || !(msg->gains.K[1] <= 10000.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->gains.K[2]) || !(msg->gains.K[2] >= 0.0f) || !(msg->gains.K[2] <= 10000.0f)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->gains.K[0], 0L, 1176256512L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->gains.K[1], 0L, 1176256512L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->gains.K[2], 0L, 1176256512L)) return FH_LINK_REJECT_RANGE;
     memcpy(msg->gains.D, p, 12); p += 12;
-    if (!fh_link_finite(msg->gains.D[0]) || !(msg->gains.D[0] >= 0.0f) || !(msg->gains.D[0] <= 1000.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->gains.D[1]) || !(msg->gains.D[1] >= 0.0f) || !(msg->gains.D[1] <= 1000.0f)) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->gains.D[2]) || !(msg->gains.D[2] >= 0.0f) || !(msg->gains.D[2] <= 1000.0f)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->gains.D[0], 0L, 1148846080L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->gains.D[1], 0L, 1148846080L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->gains.D[2], 0L, 1148846080L)) return FH_LINK_REJECT_RANGE;
     memcpy(&msg->gains.K_h, p, 4); p += 4;
-    if (!fh_link_finite(msg->gains.K_h) || !(msg->gains.K_h >= 0.0f) || !(msg->gains.K_h <= 100000.0f)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->gains.K_h, 0L, 1203982336L)) return FH_LINK_REJECT_RANGE;
     memcpy(&msg->gains.D_h, p, 4); p += 4;
-    if (!fh_link_finite(msg->gains.D_h) || !(msg->gains.D_h >= 0.0f) || !(msg->gains.D_h <= 10000.0f)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->gains.D_h, 0L, 1176256512L)) return FH_LINK_REJECT_RANGE;
     return FH_LINK_ACCEPTED;
 }
 
@@ -259,25 +289,25 @@ static int fh_link_get_arm(const uint8_t *p, fh_link_msg *msg)
 static int fh_link_get_telemetry(const uint8_t *p, fh_link_msg *msg)
 {
     memcpy(msg->telemetry.theta, p, 12); p += 12;
-    if (!fh_link_finite(msg->telemetry.theta[0])) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->telemetry.theta[1])) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->telemetry.theta[2])) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.theta[0], -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.theta[1], -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.theta[2], -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
     memcpy(msg->telemetry.dtheta, p, 12); p += 12;
-    if (!fh_link_finite(msg->telemetry.dtheta[0])) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->telemetry.dtheta[1])) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->telemetry.dtheta[2])) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.dtheta[0], -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.dtheta[1], -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.dtheta[2], -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
     memcpy(msg->telemetry.p_e, p, 12); p += 12;
-    if (!fh_link_finite(msg->telemetry.p_e[0])) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->telemetry.p_e[1])) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->telemetry.p_e[2])) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.p_e[0], -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.p_e[1], -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.p_e[2], -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
     memcpy(msg->telemetry.tau, p, 12); p += 12;
-    if (!fh_link_finite(msg->telemetry.tau[0])) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->telemetry.tau[1])) return FH_LINK_REJECT_RANGE;
-    if (!fh_link_finite(msg->telemetry.tau[2])) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.tau[0], -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.tau[1], -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.tau[2], -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
     memcpy(&msg->telemetry.s, p, 4); p += 4;
-    if (!fh_link_finite(msg->telemetry.s)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.s, -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
     memcpy(&msg->telemetry.tau_m, p, 4); p += 4;
-    if (!fh_link_finite(msg->telemetry.tau_m)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->telemetry.tau_m, -2139095039L, 2139095039L)) return FH_LINK_REJECT_RANGE;
     memcpy(&msg->telemetry.status, p, 1); p += 1;
     memcpy(&msg->telemetry.saturation, p, 1); p += 1;
     memcpy(&msg->telemetry.state, p, 1); p += 1;
@@ -307,7 +337,7 @@ void fh_link_rx_init(fh_link_rx *rx)
     memset(rx, 0, sizeof *rx);
 }
 
-static void fh_link_put(fh_link_rx *rx, uint8_t b)
+static inline __attribute__((always_inline)) void fh_link_put(fh_link_rx *rx, uint8_t b)
 {
     if (rx->m >= sizeof rx->raw) {
         rx->overflow = 1;
@@ -319,7 +349,7 @@ static void fh_link_put(fh_link_rx *rx, uint8_t b)
 }
 
 /* a byte of a frame, not its delimiter: COBS decoded and the CRC run as it comes */
-static inline void fh_link_byte(fh_link_rx *rx, uint8_t byte)
+static inline __attribute__((always_inline)) void fh_link_byte(fh_link_rx *rx, uint8_t byte)
 {
     if (rx->n < 0xFFFF)
         rx->n++;

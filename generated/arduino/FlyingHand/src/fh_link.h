@@ -101,7 +101,7 @@ typedef struct {
 /* a receiver: feed it bytes with fh_link_push; the last accepted frame is in hdr / msg. It decodes
    COBS and runs the CRC a byte at a time, so a frame's end costs only its checks */
 typedef struct {
-    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2];
+    /* the per-byte state first: within the AVR's 63-byte reach of a pointer's displacement */
     uint16_t n;        /* COBS bytes of the frame so far */
     uint8_t m;         /* decoded bytes so far (at most sizeof raw; more is an overflow) */
     uint8_t left;      /* bytes left in the current COBS block */
@@ -110,6 +110,7 @@ typedef struct {
     uint16_t crc;      /* CRC of raw[0 .. m - 3] (two bytes behind: the last two are the CRC) */
     uint8_t have_seq;
     uint16_t last_seq;
+    uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2];
     uint16_t rejected[FH_LINK_REASONS];
     fh_link_header hdr;
     fh_link_msg msg;
@@ -126,7 +127,8 @@ uint8_t fh_link_payload_size(uint8_t id);
 /* one frame of message id (COBS and the 0x00 delimiter) into out (FH_LINK_MAX_FRAME bytes);
    returns its length, 0 for an unknown id */
 size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out);
-/* a sender that spreads a frame over calls: fh_link_tx_begin serialises it and its CRC, then
+/* a sender that spreads a frame over calls: fh_link_tx_begin serialises it and its CRC (or
+   fh_link_tx_load serialises it and fh_link_tx_crc runs its CRC a few bytes a call), then
    fh_link_tx_next hands out its wire bytes one at a time (COBS as it goes, then the 0x00) and -1
    once it is out; the bytes are fh_link_encode's */
 typedef struct {
@@ -135,12 +137,19 @@ typedef struct {
     uint8_t i;           /* the next raw byte */
     uint8_t left;        /* raw bytes left in the current COBS block */
     uint8_t zero_after;  /* the block ends at a 0x00 of raw (not at its end) */
-    uint8_t state;       /* 0 idle, 1 a block's code due, 2 in a block, 3 the delimiter due */
+    uint8_t state;       /* 0 idle, 1 a block's code due, 2 in a block, 3 the delimiter due,
+                            4 its CRC being computed (fh_link_tx_crc) */
+    uint16_t crc;        /* the CRC so far (state 4) */
 } fh_link_tx;
 /* start sending a frame of message id; returns its raw length, 0 (and idle) for an unknown id */
 size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us,
                         const fh_link_msg *msg);
-/* the frame's next wire byte, or -1 when it is all out */
+/* start a frame as fh_link_tx_begin does, its CRC left to fh_link_tx_crc (state 4) */
+size_t fh_link_tx_load(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us,
+                       const fh_link_msg *msg);
+/* run a loaded frame's CRC over at most n more bytes; 1 once the frame is ready to send */
+int fh_link_tx_crc(fh_link_tx *tx, uint8_t n);
+/* the frame's next wire byte (a loaded frame's CRC finished first), or -1 when it is all out */
 int fh_link_tx_next(fh_link_tx *tx);
 /* one frame (without its delimiter): FH_LINK_ACCEPTED with hdr and msg filled, or the reason it
    is rejected (framing, length, CRC, version, id, range; the sequence is the receiver's) */
@@ -150,6 +159,10 @@ void fh_link_rx_init(fh_link_rx *rx);
 /* one byte in: 0 nothing complete, 1 a frame accepted (rx->hdr, rx->msg), 2 a frame rejected
    (counted in rx->rejected[reason - 1]) */
 int fh_link_push(fh_link_rx *rx, uint8_t byte);
+/* 1 when x is outside [lo, hi] or not finite, lo and hi given as keys: the floats' bits as
+   integers in sign-magnitude order (-(bits & 0x7FFFFFFF) for a negative float), which order
+   finite floats as their values do; a few cycles where a float compare costs some 70 */
+int fh_link_out(float x, int32_t lo, int32_t hi);
 
 #ifdef __cplusplus
 }

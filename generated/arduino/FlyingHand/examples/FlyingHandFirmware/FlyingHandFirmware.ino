@@ -18,9 +18,9 @@
 //
 // Adapt to your hardware: readJoints, readTendon, writeMotors, writeGripper and the pins below (the
 // defaults: potentiometers on A0..A2 over [theta_min, theta_max] and on A3 over one spool turn; PWM on 2,
-// 3, 5 and 6 with direction on 22, 24, 26 and 28). Serial (USB or a WiFi module's serial bridge) at
-// 115200 baud carries the link. Timer 1 counts the CPU clock for the worst tick: do not use
-// analogWrite on pins 11 and 12.
+// 3, 5 and 6 with direction on 22, 24, 26 and 28). UART0 (Serial's port: USB or a WiFi module's serial
+// bridge) at 115200 baud carries the link, driven by this sketch itself: do not use Serial. Timer 1
+// counts the CPU clock for the worst tick: do not use analogWrite on pins 11 and 12.
 
 #include <Arduino.h>
 #include <avr/interrupt.h>
@@ -39,7 +39,8 @@ static const uint16_t TELEMETRY_TICKS = 10;
 static const float HOME[3] = {0.0f, 0.0f, 0.12f};  // m, manipulator.home in F_m
 static const float BOX_LO[3] = {-0.035f, -0.035f, 0.06f};  // m, the setpoint box's low corner in F_m
 static const float BOX_HI[3] = {0.035f, 0.035f, 0.18f};  // m, its high corner
-static const uint8_t TX_PER_TICK = 14;  // telemetry bytes handed to Serial a tick at most
+static const uint8_t TX_PER_TICK = 14;  // telemetry bytes handed to the port a tick at most
+static const uint8_t TX_CRC_PER_TICK = 32;  // a telemetry frame's CRC, bytes a tick (no tick pays for a whole one)
 static const float G_HOVER[3] = {-9.81f, 0.0f, 0.0f};  // m/s^2, gravity in F_m at level hover
 static const float M_GRIPPER = 0.1f;  // kg
 static const float M_OBJECT = 0.05f;  // kg
@@ -53,6 +54,11 @@ static const float K_LO = 50.0f, K_HI = 200.0f;  // N/m, accepted
 static const float D_LO = 3.5f, D_HI = 14.0f;  // N*s/m, accepted
 static const float K_H_LO = 22.5f, K_H_HI = 90.0f;  // N/m, accepted
 static const float D_H_LO = 1.35f, D_H_HI = 5.4f;  // N*s/m, accepted
+// the same bounds as the keys fh_link_out compares (the floats' bits in sign-magnitude order: a few cycles
+// where a float compare costs some 70)
+static const int32_t BOX_KEY[3][2] = {{-1024416809L, 1024416809L}, {-1024416809L, 1024416809L}, {1031127695L, 1043878380L}};
+static const int32_t K_KEY[2] = {1112014848L, 1128792064L}, D_KEY[2] = {1080033280L, 1096810496L};
+static const int32_t K_H_KEY[2] = {1102315520L, 1119092736L}, D_H_KEY[2] = {1068289229L, 1085066445L};
 static const float RATE_FILTER = 0.3f;  // first-order filter of the rates
 
 static const uint8_t FREE_FLIGHT = 0, DOCK = 1, AERIAL_GRASP = 2;  // the hybrid states
@@ -85,6 +91,54 @@ static uint16_t adcValue(uint8_t k) {
   return v;
 }
 
+struct OutPin {
+  volatile uint8_t *lo, *hi;  // the compare register (a 16-bit timer's low and high bytes), or none
+  volatile uint8_t *dir;      // the direction pin's port
+  uint8_t bit, pin;
+};
+
+static void writeOut(const OutPin &o, float tau, float duty_per_tau);
+
+static OutPin outPin(uint8_t pwm, uint8_t dir) {
+  OutPin o = {0, 0, portOutputRegister(digitalPinToPort(dir)), digitalPinToBitMask(dir), pwm};
+  pinMode(pwm, OUTPUT);
+  pinMode(dir, OUTPUT);
+  analogWrite(pwm, 1);  // the core connects the pin to its timer; from here on only the register is written
+  switch (digitalPinToTimer(pwm)) {
+    case TIMER0A: o.lo = &OCR0A; break;
+    case TIMER0B: o.lo = &OCR0B; break;
+    case TIMER2A: o.lo = &OCR2A; break;
+    case TIMER2B: o.lo = &OCR2B; break;
+    case TIMER3A: o.lo = &OCR3AL; o.hi = &OCR3AH; break;
+    case TIMER3B: o.lo = &OCR3BL; o.hi = &OCR3BH; break;
+    case TIMER3C: o.lo = &OCR3CL; o.hi = &OCR3CH; break;
+    case TIMER4A: o.lo = &OCR4AL; o.hi = &OCR4AH; break;
+    case TIMER4B: o.lo = &OCR4BL; o.hi = &OCR4BH; break;
+    case TIMER4C: o.lo = &OCR4CL; o.hi = &OCR4CH; break;
+    case TIMER5A: o.lo = &OCR5AL; o.hi = &OCR5AH; break;
+    case TIMER5B: o.lo = &OCR5BL; o.hi = &OCR5BH; break;
+    case TIMER5C: o.lo = &OCR5CL; o.hi = &OCR5CH; break;
+    default: break;  // Timer 1 counts the cycles: its pins, and pins on no timer, through analogWrite
+  }
+  writeOut(o, 0.0f, 0.0f);
+  return o;
+}
+
+static void writeOut(const OutPin &o, float tau, float duty_per_tau) {
+  uint16_t duty = (uint16_t)(fabs(tau) * duty_per_tau + 0.5f);  // rounded to the nearest count, not down
+  if (duty > 255) duty = 255;
+  uint8_t b[4];
+  memcpy(b, &tau, 4);  // the sign bit: no float compare
+  if (b[3] & 0x80) *o.dir &= (uint8_t)~o.bit;
+  else *o.dir |= o.bit;
+  if (!o.lo) {
+    analogWrite(o.pin, duty);
+    return;
+  }
+  if (o.hi) *o.hi = 0;  // a 16-bit register: its high byte first (into the timer's TEMP), then the low byte
+  *o.lo = (uint8_t)duty;
+}
+
 static const float THETA_MIN = -1.0472f;  // rad
 static const float THETA_MAX = 1.5708f;  // rad
 static const float TAU_MAX = 1.5f;  // N*m, each joint
@@ -101,14 +155,15 @@ static void readJoints(float out[3]) {
   }
 }
 
-// the joint torques (N*m): adapt to your motor drivers
+// the joint torques (N*m): adapt to your motor drivers (the pins set up by motorsBegin)
+static OutPin joint_out[3];
+
+static void motorsBegin(void) {
+  for (uint8_t k = 0; k < 3; ++k) joint_out[k] = outPin(PWM_PIN[k], DIR_PIN[k]);
+}
+
 static void writeMotors(const float tau[3]) {
-  for (uint8_t k = 0; k < 3; ++k) {
-    float duty = fabs(tau[k]) * DUTY_PER_TAU + 0.5f;  // rounded to the nearest count, not down
-    if (duty > 255.0f) duty = 255.0f;
-    digitalWrite(DIR_PIN[k], tau[k] >= 0.0f ? HIGH : LOW);
-    analogWrite(PWM_PIN[k], (int)duty);
-  }
+  for (uint8_t k = 0; k < 3; ++k) writeOut(joint_out[k], tau[k], DUTY_PER_TAU);
 }
 
 static const float R_M = 0.01f;  // m, the gripper's spool radius
@@ -124,12 +179,60 @@ static float readTendon(void) {
   return S_0 + S_PER_COUNT * (float)adcValue(3);
 }
 
-// the gripper motor's torque (N*m): adapt to your motor driver
+// the gripper motor's torque (N*m): adapt to your motor driver (gripperBegin sets its pins)
+static OutPin grip_out;
+
+static void gripperBegin(void) {
+  grip_out = outPin(GRIP_PWM_PIN, GRIP_DIR_PIN);
+}
+
 static void writeGripper(float tau_m) {
-  float duty = fabs(tau_m) * DUTY_PER_TAU_M + 0.5f;  // rounded to the nearest count
-  if (duty > 255.0f) duty = 255.0f;
-  digitalWrite(GRIP_DIR_PIN, tau_m >= 0.0f ? HIGH : LOW);
-  analogWrite(GRIP_PWM_PIN, (int)duty);
+  writeOut(grip_out, tau_m, DUTY_PER_TAU_M);
+}
+
+// ---- the serial port, UART0 (Serial's: USB, or a WiFi module's serial bridge on pins 0 and 1) at
+// FH_LINK_BAUD, driven here by its own two interrupts into two rings (Serial is not used: its calls and
+// interrupt cost some 170 cycles a byte, these about 50)
+static const uint8_t RX_RING = 128, TX_RING = 64;  // bytes, powers of two
+static volatile uint8_t rx_ring[RX_RING], rx_head, rx_tail;
+static volatile uint8_t tx_ring[TX_RING], tx_head, tx_tail;
+
+ISR(USART0_RX_vect) {
+  uint8_t c = UDR0;
+  uint8_t h = (uint8_t)((rx_head + 1) & (RX_RING - 1));
+  if (h != rx_tail) {  // a full ring drops the byte: its frame then fails its checks, counted
+    rx_ring[rx_head] = c;
+    rx_head = h;
+  }
+}
+
+ISR(USART0_UDRE_vect) {
+  uint8_t t = tx_tail;
+  if (t == tx_head) {
+    UCSR0B &= (uint8_t)~_BV(UDRIE0);  // nothing left: this interrupt off until the next byte
+    return;
+  }
+  UDR0 = tx_ring[t];
+  tx_tail = (uint8_t)((t + 1) & (TX_RING - 1));
+}
+
+static void uartBegin(void) {
+  UCSR0A = _BV(U2X0);  // as the Arduino core sets FH_LINK_BAUD: double speed, the same divisor
+  UBRR0 = (uint16_t)((F_CPU / 4 / FH_LINK_BAUD - 1) / 2);
+  UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);  // 8 data bits, no parity, 1 stop bit
+  UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
+}
+
+// room in the send ring (bytes)
+static uint8_t uartFree(void) {
+  return (uint8_t)((tx_tail - tx_head - 1) & (TX_RING - 1));
+}
+
+static void uartPut(uint8_t b) {
+  uint8_t h = tx_head;
+  tx_ring[h] = b;
+  tx_head = (uint8_t)((h + 1) & (TX_RING - 1));
+  UCSR0B |= _BV(UDRIE0);
 }
 
 // ---- the board's state
@@ -151,15 +254,15 @@ static void count_reject(uint8_t reason) {
   if (rx.rejected[reason - 1] < 0xFFFF) rx.rejected[reason - 1]++;
 }
 
-static bool within(float x, float lo, float hi) {
-  return x >= lo && x <= hi;
+static bool within(float x, const int32_t key[2]) {
+  return !fh_link_out(x, key[0], key[1]);
 }
 
 static bool gains_ok(const fh_link_gains &g) {
   for (uint8_t k = 0; k < 3; ++k) {
-    if (!within(g.K[k], K_LO, K_HI) || !within(g.D[k], D_LO, D_HI)) return false;
+    if (!within(g.K[k], K_KEY) || !within(g.D[k], D_KEY)) return false;
   }
-  return within(g.K_h, K_H_LO, K_H_HI) && within(g.D_h, D_H_LO, D_H_HI);
+  return within(g.K_h, K_H_KEY) && within(g.D_h, D_H_KEY);
 }
 
 // one accepted frame, applied whole or not at all
@@ -168,7 +271,7 @@ static void apply(unsigned long now) {
   switch (rx.hdr.id) {
   case FH_LINK_ID_SETPOINT: {
     for (uint8_t k = 0; k < 3; ++k) {
-      if (!within(m.setpoint.p_ref[k], BOX_LO[k], BOX_HI[k])) {  // outside manipulator.setpoint_box
+      if (!within(m.setpoint.p_ref[k], BOX_KEY[k])) {  // outside manipulator.setpoint_box
         count_reject(FH_LINK_REJECT_RANGE);
         return;
       }
@@ -229,20 +332,16 @@ static void send_telemetry(unsigned long now) {
   m.telemetry.worst_tick = worst_cycles;
   m.telemetry.overruns = (uint16_t)(overruns < 0xFFFFUL ? overruns : 0xFFFFUL);
   memcpy(m.telemetry.rejected, rx.rejected, sizeof m.telemetry.rejected);
-  fh_link_tx_begin(&tx, FH_LINK_ID_TELEMETRY, ++tx_seq, now, &m);  // its CRC now, COBS as it goes out
+  fh_link_tx_load(&tx, FH_LINK_ID_TELEMETRY, ++tx_seq, now, &m);  // its CRC over the next ticks, COBS as it goes out
   worst_cycles = 0;
 }
 
 void setup() {
   MCUSR = 0;
   wdt_disable();
-  Serial.begin(FH_LINK_BAUD);
-  for (uint8_t k = 0; k < 3; ++k) {
-    pinMode(PWM_PIN[k], OUTPUT);
-    pinMode(DIR_PIN[k], OUTPUT);
-  }
-  pinMode(GRIP_PWM_PIN, OUTPUT);
-  pinMode(GRIP_DIR_PIN, OUTPUT);
+  uartBegin();
+  motorsBegin();
+  gripperBegin();
   TCCR1A = 0;  // Timer 1 counts the CPU clock (the worst tick in cycles)
   TCCR1B = _BV(CS10);
   fh_link_rx_init(&rx);
@@ -276,8 +375,10 @@ void loop() {
   wdt_reset();
 
   // 1. the link
-  while (Serial.available() > 0) {
-    if (fh_link_push(&rx, (uint8_t)Serial.read()) == 1) apply(t0);
+  for (uint8_t t = rx_tail; t != rx_head; t = rx_tail) {
+    uint8_t b = rx_ring[t];
+    rx_tail = (uint8_t)((t + 1) & (RX_RING - 1));
+    if (fh_link_push(&rx, b) == 1) apply(t0);
   }
 
   // 2. sensing: the sweep started a tick ago, then the next one
@@ -344,13 +445,15 @@ void loop() {
   writeMotors(tau);
   writeGripper(tau_m);
 
-  // 6. telemetry, as the port's buffer takes it
+  // 6. telemetry, as the port's ring takes it
   if (++telemetry_count >= TELEMETRY_TICKS && tx.state == 0) {
     telemetry_count = 0;
     send_telemetry(t0);
   }
-  for (uint8_t k = 0; k < TX_PER_TICK && tx.state != 0 && Serial.availableForWrite() > 0; ++k) {
-    Serial.write((uint8_t)fh_link_tx_next(&tx));
+  if (fh_link_tx_crc(&tx, TX_CRC_PER_TICK)) {
+    for (uint8_t k = 0; k < TX_PER_TICK && tx.state != 0 && uartFree() > 0; ++k) {
+      uartPut((uint8_t)fh_link_tx_next(&tx));
+    }
   }
 
   unsigned long us = micros() - t0;
