@@ -2,9 +2,9 @@
 UART0 (the board must count exactly what the Python decoder counts in the same bytes), and its ticks in
 cycles (GPIOR0 markers) under that traffic and under the ground station's own stream of the default
 mission; the same firmware generated for 500 Hz under both against the 500 Hz goal (80 % of 2 ms: 25,600
-cycles at 16 MHz), with the census of its tick and its laws' pieces.
+cycles at 16 MHz), with the census of its tick.
 
-``python benchmarks/run.py --firmware`` re-measures this section only (about 15 minutes here).
+``python benchmarks/run.py --firmware`` re-measures this section only (about 20 minutes here).
 """
 
 from __future__ import annotations
@@ -190,7 +190,7 @@ def firmware_section(r: dict, laws_cycles: int) -> str:
 
     def row(name, t):
         return (f"| {name} | {t['ticks']:,} | {t['median_cycles']:,} | {t['p99_cycles']:,} | {t['max_cycles']:,} | "
-                f"{t['over_period']} | {t['over_goal']:,} |")
+                f"{t['over_period']:,} | {t['over_goal']:,} |")
 
     rows = [row(f"{r['loop_rate_hz']:g} Hz (shipped): the default mission's ground-station stream", ms["ticks"]),
             row(f"{r['loop_rate_hz']:g} Hz (shipped): {cr['frames']:,} corrupted frames, the line full", cr["ticks"]),

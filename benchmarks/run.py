@@ -716,7 +716,7 @@ if __name__ == "__main__":
         sys.exit(0)
     if "--firmware" in sys.argv:
         from firmware import firmware_bench
-        section_only("firmware", "flight firmware in simavr (about 10 minutes)", firmware_bench)
+        section_only("firmware", "flight firmware in simavr (about 20 minutes)", firmware_bench)
         sys.exit(0)
     if "--sim" in sys.argv:
         i = sys.argv.index("--against") if "--against" in sys.argv else None
