@@ -86,7 +86,7 @@ static void readJoints(float out[3]) {{
   }}
 }}
 
-{_write_motors() if sweep else _WRITE_MOTORS}"""
+{_WRITE_MOTORS_FAST if sweep else _WRITE_MOTORS}"""
 
 
 _WRITE_MOTORS = f"""// the joint torques (N*m): adapt to your motor drivers
@@ -101,8 +101,7 @@ static void writeMotors(const float tau[3]) {{
 """
 
 
-def _write_motors() -> str:
-    return """// the joint torques (N*m): adapt to your motor drivers (the pins set up by motorsBegin)
+_WRITE_MOTORS_FAST = """// the joint torques (N*m): adapt to your motor drivers (the pins set up by motorsBegin)
 static OutPin joint_out[3];
 
 static void motorsBegin(void) {
