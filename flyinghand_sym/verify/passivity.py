@@ -66,6 +66,11 @@ def passivity_indices(sys: ct.StateSpace) -> PassivityIndices:
         passive = bool(ct.ispassive(sys))
     except RuntimeError:
         passive = False
+    except ValueError:
+        # cvxopt failed on the LMI at index 0 (python-control: "probably ill conditioned", a loop far faster
+        # than the others); passive is IFP with nu = 0, which the index's own LMI decides
+        passive = vals["ifp"] is not None and vals["ifp"] >= -IFP_TOL
+        notes["ifp"] += "; ispassive's LMI ill-conditioned: passive from this index"
     return PassivityIndices(vals["ofp"], vals["ifp"], notes["ofp"], notes["ifp"], passive)
 
 
@@ -89,7 +94,8 @@ def shifted_by_output_feedback(sys: ct.StateSpace, rho: float) -> ct.StateSpace:
 
 
 def is_passive(sys: ct.StateSpace) -> bool:
-    """Whether ``sys`` is passive (python-control's LMI with cvxopt); an infeasible LMI is False.
+    """Whether ``sys`` is passive (python-control's LMI with cvxopt); an infeasible LMI is False, an
+    ill-conditioned one is decided by the IFP index's LMI.
 
     Parameters
     ----------
@@ -106,6 +112,8 @@ def is_passive(sys: ct.StateSpace) -> bool:
         return bool(ct.ispassive(sys))
     except RuntimeError:
         return False
+    except ValueError:      # ill-conditioned at index 0: passive is IFP with nu = 0 (``passivity_indices``)
+        return passivity_indices(sys).passive
 
 
 IFP_TOL = 1e-6  # an IFP index above -IFP_TOL counts as passive (LMI round-off)
