@@ -111,9 +111,10 @@ def test_energy_drift_with_controllers_off_and_damping_removed(params, mission):
     x0[run.STATE["omega_b"]] = [0.2, 0.0, 0.0]
     res = run.simulate(p, mission, controllers=False, x0=x0, release=False, duration=0.1)
     assert not res.diverged and res.timing.method == "rk4"
-    from flyinghand_sym.sim.plant import build_plant
+    from flyinghand_sym.sim.plant import N_PARAM, PARAM, build_plant
     E_fn = build_plant(p).energy.map(res.t.size)
-    par = np.tile(np.array([1.0, 0, 0, 0])[:, None], (1, res.t.size))
+    par = np.zeros((N_PARAM, res.t.size))
+    par[PARAM["attached"]] = 1.0
     E = np.asarray(E_fn(res.log[run.LOG_X], par)).ravel()
     E_0 = float(build_plant(p).energy(x0, par[:, 0]))
     scale = 0.5 * p.quadrotor.mass * 0.1 ** 2
@@ -220,8 +221,9 @@ def test_a_divergence_under_unstable_sampled_gains_names_the_loop(params, missio
 
 
 def test_a_joint_beyond_its_stop_stops_the_run_and_names_the_joint(params, mission):
-    """A UAV of 0.1 kg under the 0.25 kg delta: the base is thrown about, joint 1 leaves its range and the
-    run stops there, naming the joint and the stop, before the state turns non-finite. (The delta is
+    """A UAV of 0.1 kg under the 0.25 kg delta: the base is thrown about, a joint leaves its range and the
+    run stops at the first tick it does, naming the joint, its angle and the stop, before the state turns
+    non-finite (within the same frame it may). (The delta is
     mounted with its home over the c.g., so that the pre-flight's hover trim holds: 0.12 m ahead, the
     stack's moment would need a negative rear thrust and the mission would be refused before it runs.)"""
     from flyinghand_sym.params import params_from_dict
@@ -229,18 +231,36 @@ def test_a_joint_beyond_its_stop_stops_the_run_and_names_the_joint(params, missi
     d = params.to_dict()
     d["quadrotor"]["mass"] = 0.1
     d["mount"]["p_m_b"] = [-0.12, 0.0, 0.04]
+    import re
+
     res = run.simulate(params_from_dict(d), dataclasses.replace(mission, duration=2.0))
-    assert "joint angle theta_1 = " in res.diverged and "rad beyond manipulator.theta_max = 1.5708 rad by more " \
-        "than 0.1 rad" in res.diverged, res.diverged
+    m = re.search(r"diverged at t = ([0-9.]+) s .*: joint angle theta_([123]) = (-?[0-9.]+) rad beyond "
+                  r"manipulator\.theta_(min|max) = (-?[0-9.]+) rad by more than 0\.1 rad", res.diverged)
+    assert m, res.diverged
+    t_at, j, said, side = float(m[1]), int(m[2]) - 1, float(m[3]), m[4]
+    k = int(np.argmin(np.abs(res.t - t_at)))
     th = res.log[run.LOG_X][run.STATE["theta"]]
-    assert np.all(np.isfinite(th)) and th.max() > params.manipulator.theta_max + 0.1
+    stop = getattr(params.manipulator, "theta_" + side)
+    assert th[j, k] == pytest.approx(said, abs=1e-3)
+    assert (said < stop - 0.1) if side == "min" else (said > stop + 0.1)
+    assert np.all(np.isfinite(th[:, :k + 1]))               # named before anything turned non-finite
+    assert np.all((th[:, :k] >= params.manipulator.theta_min - 0.1) & (th[:, :k] <= params.manipulator.theta_max + 0.1))
 
 
-def test_a_large_setpoint_step_is_flown_at_the_tilt_limit(params, tmp_path):
+@pytest.mark.parametrize("loop_rate", [None, 500.0])
+def test_a_large_setpoint_step_is_flown_at_the_tilt_limit(params, tmp_path, loop_rate):
     """A 3 m step of the UAV setpoint away from the wall (a zero-length segment): the commanded thrust
     axis stays within quadrotor.max_tilt (reached, 45 deg), the attitude follows it to within a degree and
     the UAV arrives with little overshoot. (Without the limit the law asked for a near-horizontal thrust,
-    the UAV turned over and hit the wall about 0.5 s after the step.)"""
+    the UAV turned over and hit the wall about 0.5 s after the step.) With the firmware at 500 Hz too:
+    when its law read the base motion from each tick's plant, not the ground station's 100 Hz frames, the
+    UAV drifted 3 cm in its first second of hover and turned over 1.7 s after the step."""
+    if loop_rate is not None:
+        from flyinghand_sym.params import params_from_dict
+
+        d = params.to_dict()
+        d["firmware"]["loop_rate"] = loop_rate
+        params = params_from_dict(d)
     f = tmp_path / "step.toml"
     f.write_text("duration = 8.0\n[[waypoint]]\nt = 1.0\np = [-1.5, 0.0, -1.04]\n[[waypoint]]\nt = 1.0\n"
                  "p = [-4.5, 0.0, -1.04]\n[[waypoint]]\nt = 8.0\np = [-4.5, 0.0, -1.04]\n")
@@ -383,7 +403,7 @@ def dropped(params, mission):
 
 def test_a_dropped_object_is_a_missed_goal_with_its_time(dropped):
     """The slippery object is dropped just after it is pulled off (measured: detached 11.474 s, dropped
-    11.776 s). The supervisor sees it dropped, the summary says when, and the goal is missed at 'held to
+    11.758 s). The supervisor sees it dropped, the summary says when, and the goal is missed at 'held to
     end' with the drop named."""
     from flyinghand_sym.sim.output import goal_line, outcome
 
@@ -410,6 +430,11 @@ def test_a_dropped_object_lands_on_the_floor_and_rests_there(dropped, params):
     assert f[-1] == pytest.approx(W, rel=0.01)
     assert pen[-1] == pytest.approx((W / c.stiffness) ** (1 / c.exponent), rel=0.01)
     assert np.max(np.abs(dropped.x("v_o_i")[2, k])) < 1e-3
+    # the object slides out of the hand and lands sliding: frames where a contact closed
+    # while it slid, beyond the step chosen at the closed grasp, were run again with finer steps (without,
+    # the state turned non-finite)
+    refined = dropped.extra["refined_frames"]
+    assert refined and all(n > dropped.timing.substeps for _, n in refined)
     assert dropped.x("p_o_i")[2, -1] == pytest.approx(-p.environment.floor_height - p.object.radius, abs=1e-3)
 
 

@@ -20,7 +20,7 @@ from ..numeric.bridge import to_casadi
 from ..params import ADC_LEVELS, PWM_TOP, Params
 from .compiled import native
 from .integrators import integrator
-from .layout import CMD, CONST, HOLD, N_CMD, N_CONST, N_HOLD
+from .layout import BASE_MOTION, CMD, CONST, HOLD, N_CMD, N_CONST, N_HOLD
 from .plant import (
     N_STATE,
     OUTPUT,
@@ -79,7 +79,7 @@ def quantise_torque(params: Params, tau, tau_m):
 
 @cache
 def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: int, step: float,
-                method: str = "rk4", external: bool = False, quantised: bool = False):
+                method: str = "rk4", external: bool = False, quantised: bool = False, refresh_w: bool = False):
     """The compiled frame function (x, hold, cmd, const) -> (x, hold, log[N_LOG x ticks]).
 
     With ``external`` the frame is one tick with the manipulator's and the gripper's controllers outside
@@ -105,6 +105,8 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
         The manipulator's and the gripper's controllers outside the frame (one tick a call).
     quantised : bool, default False
         The firmware's readings and torques at its hardware's resolution (``quantise_io``).
+    refresh_w : bool, default False
+        ros2's W at every step (``integrators.integrator``).
 
     Returns
     -------
@@ -116,7 +118,7 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
         raise ValueError("a frame with the firmware outside it is one tick")
     plant = build_plant(params)
     h = step
-    advance = integrator(plant, method, substeps, step)
+    advance = integrator(plant, method, substeps, step, refresh_w)
 
     uc, ac = to_casadi(uav_control(params)), to_casadi(attitude_control(params))
     al = to_casadi(quadrotor.quad_allocate(params.quadrotor))
@@ -160,7 +162,8 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
 
     for k in range(ticks_per_frame):
         X = {n: x[s] for n, s in STATE.items()}
-        par = ca.vertcat(Hc["attached"], par_fixed["m_stack_ff"], par_fixed["m_payload_ff"], par_fixed["T_ff"])
+        par = ca.vertcat(Hc["attached"], par_fixed["m_stack_ff"], par_fixed["m_payload_ff"], par_fixed["T_ff"],
+                         Hc["g_m"], Hc["a_m"], Hc["omega_m"], Hc["domega_m"])
         out = plant.rhs(x, ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"]), par)[1]
         O = {n: out[s] for n, s in OUTPUT.items()}
         V_before = storages(x, out, Hc)
@@ -169,6 +172,10 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
             p_ref = C["p_ref_i"] + t_k * C["dp_ref_i"]
             thrust, R_des, _, _, _ = uc(X["p_b_i"], X["v_b_i"], p_ref, K["K_u"], K["D_u"], C["yaw"], C["state"])
             sample("uav", k, {"thrust": thrust, "R_des": R_des, "p_ref_i": p_ref})
+        if external:
+            # the board's base motion: the ground station's frame of this tick (the plant as last logged)
+            for key in BASE_MOTION:
+                Hc[key] = ca.if_else(C["due_base"] > 0.5, O[key], Hc[key])
         if due("attitude", k) is not None:
             # the paper's high attitude authority: the manipulator's moment on the UAV (known on board
             # from the delta's torques and pose) is compensated by feed-forward
@@ -194,8 +201,8 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
                                  else (X["theta"], X["s"]))
                 Hc["theta_prev"], Hc["dtheta_est"], Hc["theta_s"] = th, dth, th_new
                 Hc["s_prev"], Hc["ds_est"], Hc["s_s"] = s_h, ds_h, s_new
-                tau, Hc["p_law"], Hc["dp_law"], _, st = mc(th, dth, p_ref_m, K["K_m"], K["D_m"], O["g_m"], Hc["a_m"],
-                                                           O["omega_m"], Hc["domega_m"], C["m_payload_ff"])
+                tau, Hc["p_law"], Hc["dp_law"], _, st = mc(th, dth, p_ref_m, K["K_m"], K["D_m"], Hc["g_m"], Hc["a_m"],
+                                                           Hc["omega_m"], Hc["domega_m"], C["m_payload_ff"])
                 tau_m = gc(s_h, ds_h, C["s_ref"], K["K_h"], K["D_h"], C["T_ff"])[0]
                 if quantised:
                     tau, tau_m = quantise_torque(params, tau, tau_m)
@@ -207,11 +214,20 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
         Hc["J_uav"] = Hc["J_uav"] + V_after[0] - V_before[0]
         Hc["J_man"] = Hc["J_man"] + V_after[1] - V_before[1]
         Hc["J_grip"] = Hc["J_grip"] + V_after[2] - V_before[2]
-        par = ca.vertcat(Hc["attached"], par_fixed["m_stack_ff"], par_fixed["m_payload_ff"], par_fixed["T_ff"])
+        par = ca.vertcat(Hc["attached"], par_fixed["m_stack_ff"], par_fixed["m_payload_ff"], par_fixed["T_ff"],
+                         Hc["g_m"], Hc["a_m"], Hc["omega_m"], Hc["domega_m"])
         x = advance(x, ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"]), par)
         out = plant.rhs(x, ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"]), par)[1]
         O = {n: out[s] for n, s in OUTPUT.items()}
-        Hc["a_m"], Hc["domega_m"] = O["a_m"], O["domega_m"]   # the IMU of this tick, for the next samples
+        if not external and (k + 1) % every["uav"] == 0:
+            # the ground station sends the firmware the base motion it tracks (g_m, a_m, omega_m, domega_m in
+            # F_m) with the UAV loop's setpoint, as over the link (pil.board): the plant at the end of this
+            # tick, held by the firmware until the next frame (before the first, its level-hover start).
+            # (Read from every tick's plant instead, the manipulator's feed-forward m a_base closes a loop
+            # through the UAV's rotation with the attitude loop's moment compensation a tick behind it: at a
+            # 500 Hz firmware it grows, and the UAV turns over.)
+            for key in BASE_MOTION:
+                Hc[key] = O[key]
         # the clip lets go once the pull exceeds the release force (and stays open)
         Hc["attached"] = Hc["attached"] * (O["pull"] < C["release"])
         V = storages(x, out, Hc)

@@ -10,7 +10,10 @@
   flow switch, continuous but not smooth, brings the order seen in the grasp to about 1.4). Its fixed
   points are those of the plant (a held object does not creep because of the integrator).
 
-``choose_step`` takes the cheaper that resolves the plant linearised at the closed grasp.
+``choose_step`` takes the cheaper that resolves the plant linearised at the closed grasp. A stiffness that
+arises elsewhere (a contact closing while it slides, its bristle's rate v sigma_0 / (mu f_n) unbounded as
+f_n builds up) is met by ``sim.run``: a frame whose state turns non-finite is run again with its step
+halved and W taken at every step (``refresh_w``).
 """
 
 from __future__ import annotations
@@ -399,7 +402,7 @@ def choose_step(params: Params, mission: Mission, tick: float, stability: float 
     return "rk4", n_rk4, tick / n_rk4, fastest
 
 
-def integrator(plant, method: str, substeps: int, h: float) -> ca.Function:
+def integrator(plant, method: str, substeps: int, h: float, refresh_w: bool = False) -> ca.Function:
     """(x, u, par) -> x after ``substeps`` steps of ``method`` ("rk4" or "ros2", see the module's text).
 
     Parameters
@@ -412,6 +415,9 @@ def integrator(plant, method: str, substeps: int, h: float) -> ca.Function:
         Steps per call.
     h : float
         Step (s).
+    refresh_w : bool, default False
+        ros2's W from the Jacobian at every step, not once a call (a frame run again because a stiffness
+        arose within it: a contact closing while it slides).
 
     Returns
     -------
@@ -445,8 +451,11 @@ def integrator(plant, method: str, substeps: int, h: float) -> ca.Function:
     k1 = solve(f(xs))
     k2 = solve(f(xs + h * k1) - 2 * k1)
     step = ca.Function("ros2", [xs, us, ps, Wi], [xs + 1.5 * h * k1 + 0.5 * h * k2], {"cse": True})
-    steps = step.fold(substeps)
     xm, um, pm = ca.MX.sym("x", N_STATE), ca.MX.sym("u", N_INPUT), ca.MX.sym("p", N_PARAM)
+    if refresh_w:
+        fresh = ca.Function("ros2_fresh", [xm, um, pm], [step(xm, um, pm, w_inv(xm, um, pm))])
+        return fresh.fold(substeps)
+    steps = step.fold(substeps)
     return ca.Function("ros2_tick", [xm, um, pm], [steps(xm, um, pm, w_inv(xm, um, pm))])
 
 

@@ -20,18 +20,24 @@ _CMD = (("p_ref_i", 3), ("dp_ref_i", 3), ("yaw", 1), ("state", 1), ("m_stack_ff"
         ("s_ref", 1), ("T_ff", 1), ("m_payload_ff", 1), ("release", 1), ("on", 1),
         # a frame with the firmware outside (``build_frame(..., external=True)``, one tick): which controllers
         # sample this tick, and the torques the firmware drives
-        ("due_uav", 1), ("due_attitude", 1), ("due_firmware", 1), ("tau_man_ext", 3), ("tau_m_ext", 1))
+        ("due_uav", 1), ("due_attitude", 1), ("due_firmware", 1), ("tau_man_ext", 3), ("tau_m_ext", 1),
+        # and whether the ground station's base-motion frame goes out this tick (not at the start: it has none)
+        ("due_base", 1))
 # constant through a run: gains, the tracking target and its geometry
 _CONST = (("K_u", 3), ("D_u", 3), ("K_R", 3), ("K_w", 3), ("K_m", 3), ("D_m", 3), ("K_h", 1), ("D_h", 1),
           ("p_obj_i", 3), ("grasp_e", 3), ("home_m", 3), ("stroke", 3))
 # the zero-order-hold registers and accumulators carried from tick to tick
-_HOLD = (("f", 4), ("tau_man", 3), ("tau_m", 1), ("thrust", 1), ("R_des", 9), ("a_m", 3), ("domega_m", 3),
+_HOLD = (("f", 4), ("tau_man", 3), ("tau_m", 1), ("thrust", 1), ("R_des", 9),
+         # the base motion in F_m as the ground station last sent it to the firmware (at the UAV loop's rate)
+         ("g_m", 3), ("a_m", 3), ("omega_m", 3), ("domega_m", 3),
          ("p_ref_m", 3), ("p_ref_i", 3), ("s_ref", 1), ("J_uav", 1), ("J_man", 1), ("J_grip", 1),
          ("attached", 1), ("alloc_sat", 1), ("man_status", 1),
          # the firmware's sensing: the readings it takes a sample late, the last one, the filtered rates
          ("theta_s", 3), ("theta_prev", 3), ("dtheta_est", 3), ("s_s", 1), ("s_prev", 1), ("ds_est", 1),
          # the effector's position and rate as the manipulator's law saw them (its FK and J of its readings)
          ("p_law", 3), ("dp_law", 3))
+# the base motion the firmware's law holds (HOLD registers named as the plant's outputs)
+BASE_MOTION = ("g_m", "a_m", "omega_m", "domega_m")
 # logged per tick, after the state and the plant outputs
 _LOG_EXTRA = (("V_uav", 1), ("V_man", 1), ("V_grip", 1), ("V_fric", 1))
 

@@ -172,7 +172,9 @@ def summary(res) -> dict:
             "fastest_mode_rad_s": tm.fastest_mode,
             "friction_fastest_mode_rad_s": tm.friction_mode, "controller_ticks": tm.every,
             "events_vs_paper": ev, "passivity_along_trajectory": exc, **outcome(res),
-            "contact_bounces": res.extra.get("bounces", 0)}
+            "contact_bounces": res.extra.get("bounces", 0),
+            # the frames run again with finer steps (a stiffness the chosen step does not resolve)
+            "refined_frames": [{"t_s": t, "steps_per_tick": n} for t, n in res.extra.get("refined_frames", [])]}
 
 
 def write_outputs(res, out: Path) -> list[Path]:

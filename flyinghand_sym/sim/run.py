@@ -9,8 +9,9 @@ sample falls there (zero-order hold in between), integrates the plant with a fix
 supervisor (``models.environment.HybridState``), the event log and the divergence checks.
 
 The manipulator's setpoint in object tracking is computed at its samples from the measured UAV pose and
-the object's position on the wall, limited to the stroke box; the base motion it compensates is the
-ideal IMU of the last tick (zero-order hold).
+the object's position on the wall, limited to the stroke box; the base motion it compensates is the one
+the ground station sends over the link with the UAV loop's setpoint (the plant's at the UAV loop's samples,
+held between them), as the firmware receives it.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 
 from ..control.impedance import attitude_gains, loop_gains
 from ..control.uav import stack_mass
+from ..frames import hover_gravity_m
 from ..models.delta import ANGLE_MARGIN, angle_domain
 from ..models.environment import AERIAL_GRASP, DOCK, NAMES, HybridState
 from ..numeric.grasp import default_grasp, weight_feedforward
@@ -45,6 +47,10 @@ class SimulationDiverged(FlyingHandError):
     """The simulation left its valid range (a non-finite state, a contact penetration beyond the mission's
     limit, a joint beyond its stops, a rotor pinned at its limit): exit 4."""
     exit_code = 4
+
+
+# a frame whose state turns non-finite is run again with its step halved, at most this many times (1/4 of it)
+REFINE_LEVELS = 2
 
 
 @dataclass
@@ -151,8 +157,10 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
             raise FlyingHandError(f"integrator {integrator!r}: needs ('rk4' or 'ros2', a whole number of steps >= 1)")
         sub, h = int(sub), tick / int(sub)
     timing = Timing(tick, n, every, sub, h, lam, method, friction_mode(A))
-    frame = build_frame(params, n, tuple(sorted(every.items())), sub, h, method, external=firmware is not None,
-                        quantised=quantised and firmware is None)
+    frame_args = (params, n, tuple(sorted(every.items())))
+    frame_kw = {"external": firmware is not None, "quantised": quantised and firmware is None}
+    frame = build_frame(*frame_args, sub, h, method, **frame_kw)
+    refined = []       # (t, substeps) of the frames run again with finer steps
     gp = params.gripper
     grasp = grasp_state(params, mission)
     T_hold = weight_feedforward(params, default_grasp(params))["T_ff_N"] if controllers else 0.0
@@ -169,6 +177,7 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     hold[HOLD["attached"]] = 1.0
     hold[HOLD["p_ref_m"]] = params.manipulator.home
     hold[HOLD["p_ref_i"]] = x[STATE["p_b_i"]]
+    hold[HOLD["g_m"]] = hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity)   # the firmware's start
     for reading, last, now in (("theta_s", "theta_prev", "theta"), ("s_s", "s_prev", "s")):
         hold[HOLD[reading]] = hold[HOLD[last]] = x[STATE[now]]     # at rest before the start
     sup = HybridState(params)
@@ -219,11 +228,23 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         if firmware is not None:
             for name in ("uav", "attitude"):
                 cmd[CMD["due_" + name]] = float(i % every[name] == 0)
+            cmd[CMD["due_base"]] = float(i % every["uav"] == 0 and i > 0)
             cmd[CMD["due_firmware"]] = 1.0       # the ground station's setpoint, from the tracked pose
             tau_ext, tau_m_ext = firmware.run(t, t + tick, x, hold, logs[-1][LOG_OUT, -1] if logs else None,
                                               sup.state, cmd)
             cmd[CMD["tau_man_ext"]], cmd[CMD["tau_m_ext"]] = tau_ext, tau_m_ext
         xe, hold_e, log = frame(x, hold, cmd, const)
+        level = 0
+        while not np.isfinite(log).all() and level < REFINE_LEVELS:
+            # a stiffness the step chosen at the closed grasp does not resolve (a contact closing while it
+            # slides: its bristle's rate v sigma_0 / (mu f_n)): the frame again from its start (a pure function
+            # of its inputs), its step halved and ros2's W taken at every step (compiled on first use)
+            level += 1
+            finer = build_frame(*frame_args, sub * 2 ** level, h / 2 ** level, method, **frame_kw,
+                                refresh_w=True)
+            xe, hold_e, log = finer(x, hold, cmd, const)
+        if level:
+            refined.append((round(t, 9), sub * 2 ** level))
         log = log.copy()
         x, hold = xe.ravel().copy(), hold_e.ravel().copy()
         if controllers:
@@ -242,40 +263,46 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         logs.append(log)
         if progress:
             progress(min(t + n * tick, total), total, NAMES[sup.state])
-        # divergence: non-finite state, penetration beyond the bound, a rotor pinned at a limit
-        bad = ""
-        if not np.isfinite(log.sum()):
-            col = int(np.argmax(~np.all(np.isfinite(log), axis=0)))
-            names = [nm for nm, s in STATE.items() if not np.all(np.isfinite(log[LOG_X][s, col]))]
-            bad = f"non-finite state ({', '.join(names) or 'outputs'})"
-        else:
-            pen = log[pen_rows].max()
-            th = log[th_rows]
-            floor = log[floor_rows].max()
-            if pen > mission.max_penetration:
-                bad = f"contact penetration {pen * 1e3:.2f} mm > limit {mission.max_penetration * 1e3:.2f} mm"
-            elif floor > mission.max_floor_penetration:
-                bad = (f"penetration into the floor {floor * 1e3:.2f} mm > limit "
+        # divergence: non-finite state, penetration beyond the bound, a joint beyond its stops (the first
+        # tick of the frame where one holds, so that a joint leaving its range is named before the state
+        # it throws about turns non-finite), a rotor pinned at a limit
+        bad, col = "", n - 1
+        finite = np.all(np.isfinite(log), axis=0)
+        with np.errstate(invalid="ignore"):
+            pen, floor, th = log[pen_rows].max(axis=0), log[floor_rows].max(axis=0), log[th_rows]
+            over = np.maximum(th_lo - th, th - th_hi)        # > 0 beyond the widened stops
+            flags = ~finite | (pen > mission.max_penetration) | (floor > mission.max_floor_penetration) | \
+                (over.max(axis=0) > 0)
+        if flags.any():
+            col = int(np.argmax(flags))
+            if not finite[col]:
+                names = [nm for nm, s in STATE.items() if not np.all(np.isfinite(log[LOG_X][s, col]))]
+                bad = f"non-finite state ({', '.join(names) or 'outputs'})"
+            elif pen[col] > mission.max_penetration:
+                bad = f"contact penetration {pen[col] * 1e3:.2f} mm > limit {mission.max_penetration * 1e3:.2f} mm"
+            elif floor[col] > mission.max_floor_penetration:
+                bad = (f"penetration into the floor {floor[col] * 1e3:.2f} mm > limit "
                        f"{mission.max_floor_penetration * 1e3:.2f} mm")
-            elif th.min() < th_lo or th.max() > th_hi:
-                over = np.maximum(th_lo - th, th - th_hi)        # > 0 beyond the widened stops
-                k, j = np.unravel_index(np.argmax(over), over.shape)
-                side = "min" if th[k, j] < th_lo else "max"
-                bad = (f"joint angle theta_{k + 1} = {th[k, j]:.3f} rad beyond manipulator.theta_{side} = "
+            else:
+                k = int(np.argmax(over[:, col]))
+                side = "min" if th[k, col] < th_lo else "max"
+                bad = (f"joint angle theta_{k + 1} = {th[k, col]:.3f} rad beyond manipulator.theta_{side} = "
                        f"{getattr(params.manipulator, 'theta_' + side):g} rad by more than {ANGLE_MARGIN:g} rad")
+        else:
             f_r = log[f_rows]
             at = ((f_r <= qp.min_rotor_thrust + 1e-9) | (f_r >= qp.max_rotor_thrust - 1e-9)).any(axis=0)
             if controllers and (at.any() or pinned_since is not None):
                 for k in range(n):
                     if at[k]:
                         pinned_since = ts[-n + k] if pinned_since is None else pinned_since
-                        if ts[-n + k] - pinned_since > mission.rotor_pinned:
-                            bad = f"a rotor pinned at its thrust limit for {ts[-n + k] - pinned_since:.2f} s"
+                        if ts[-n + k] - pinned_since > mission.rotor_pinned and not bad:
+                            bad, col = f"a rotor pinned at its thrust limit for {ts[-n + k] - pinned_since:.2f} s", k
                     else:
                         pinned_since = None
         if bad:
-            p_b = x[STATE["p_b_i"]] if np.all(np.isfinite(x)) else None
-            diverged = f"diverged at t = {t + n * tick:.3f} s in {NAMES[sup.state]}: {bad}" + (
+            p_b = log[LOG_X][STATE["p_b_i"], col]
+            p_b = p_b if np.all(np.isfinite(p_b)) else None
+            diverged = f"diverged at t = {ts[-n + col]:.3f} s in {NAMES[sup.state]}: {bad}" + (
                 f" (UAV at {np.round(p_b, 3).tolist()} m)" if p_b is not None else "")
             from ..control.linear import unstable_sampled_loops
             loops = unstable_sampled_loops(params) if controllers else []
@@ -286,7 +313,7 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     events = [e.__dict__ for e in sup.events]
     if close_at is not None and controllers:
         events.append({"time_s": close_at, "before": "", "after": "", "reason": "gripper closes (dock + close_delay)"})
-    extra = {"bounces": sup.bounces}
+    extra = {"bounces": sup.bounces, "refined_frames": refined}
     if firmware is not None:
         extra["firmware"] = firmware.finish()
     res = Result(np.asarray(ts), np.concatenate(logs, axis=1) if logs else np.zeros((N_LOG, 0)),
