@@ -709,7 +709,35 @@ def section_only(key: str, what: str, bench) -> None:
     (ROOT / "BENCHMARKS.md").write_text(render(results))
 
 
+USAGE = ("usage: python benchmarks/run.py [--render | --sim [--against REF[,REF...]] | --firmware | --pil]  "
+         "(no option: every section, about 45 minutes)")
+
+
+def check_arguments(argv: list) -> None:
+    """One line and exit 2 for an option this script does not know, before anything is measured (an unknown
+    one once ran every section).
+
+    Parameters
+    ----------
+    argv : list of str
+        The arguments after the script's name.
+    """
+    known = {"--render", "--sim", "--against", "--firmware", "--pil"}
+    args = list(argv)
+    if "--against" in args:
+        i = args.index("--against")
+        if i + 1 >= len(args) or args[i + 1].startswith("--") or "--sim" not in args:
+            print(f"benchmarks/run.py: --against needs --sim and a list of references\n{USAGE}", file=sys.stderr)
+            sys.exit(2)
+        del args[i + 1]
+    bad = [a for a in args if a not in known]
+    if bad:
+        print(f"benchmarks/run.py: unknown option {bad[0]!r}\n{USAGE}", file=sys.stderr)
+        sys.exit(2)
+
+
 if __name__ == "__main__":
+    check_arguments(sys.argv[1:])
     if "--pil" in sys.argv:
         from pil import pil_bench
         section_only("pil", "the mission with the firmware in the loop (about 5 minutes)", pil_bench)
@@ -727,4 +755,6 @@ if __name__ == "__main__":
         sys.exit(0)
     if shutil.which("gcc") is None:
         sys.exit("benchmarks need a C compiler: apt-get install -y gcc")
+    if not Path("/usr/include/eigen3/Eigen/Dense").exists():   # the peers' section, measured last
+        sys.exit("benchmarks need Eigen for the SymForce peer: apt-get install -y libeigen3-dev")
     main()
