@@ -541,3 +541,25 @@ def test_the_loops_power_balance_along_the_mission(result, params, loop):
     exc = passivity_excess(result, loop)
     assert dissipated[-1] > 0
     assert np.max(np.abs(exc + dissipated)) < 0.05 * dissipated[-1]
+
+
+def test_one_frame_serves_every_gain_set(params, mission):
+    """The gains are run-time inputs of the compiled frame (its ``const``): built for other gains, bypassing
+    the shared key (``frame.frame_params``), the frame's generated C is the same library; flown, the
+    other gains take effect."""
+    from flyinghand_sym.params import params_from_dict
+    from flyinghand_sym.sim.frame import build_frame, frame_params
+
+    d = params.to_dict()
+    for loop, w in (("manipulator", 31.0), ("gripper", 41.0), ("uav", 2.5), ("attitude", 22.0)):
+        d["gains"][loop]["natural_frequency"] = w
+        d["gains"][loop]["damping_ratio"] = 0.6
+    other = params_from_dict(d, source="other gains")
+    assert frame_params(other) == frame_params(params)
+    every = (("attitude", 1), ("firmware", 2), ("uav", 5))
+    a = build_frame.__wrapped__(params, 10, every, 6, 0.002 / 6, "ros2")
+    b = build_frame.__wrapped__(other, 10, every, 6, 0.002 / 6, "ros2")
+    assert a._lib._name == b._lib._name
+    short = dataclasses.replace(mission, duration=1.0)
+    ra, rb = run.simulate(params, short), run.simulate(other, short)
+    assert np.abs(ra.x("p_b_i") - rb.x("p_b_i")).max() > 1e-4      # the UAV loop's other gains flew it

@@ -4,6 +4,7 @@ controllers whose sample falls there (zero-order hold in between), integrating t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from functools import cache
 
@@ -75,6 +76,30 @@ def quantise_torque(params: Params, tau, tau_m):
         lsb = t_max / PWM_TOP
         return ca.if_else(t >= 0, 1, -1) * ca.fmin(ca.floor(ca.fabs(t) / lsb + 0.5), PWM_TOP) * lsb
     return pwm(tau, params.manipulator.max_motor_torque), pwm(tau_m, params.gripper.max_motor_torque)
+
+
+def frame_params(params: Params) -> Params:
+    """``params`` as the frame depends on them: the gains are run-time inputs (``const``), so every gain set
+    shares one frame (a campaign over gains builds it once), and the source is only a name.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    Params
+        The same with the defaults' gains and no source (``build_frame``'s cache key).
+    """
+    return dataclasses.replace(params, gains=_default_gains(), source="")
+
+
+@cache
+def _default_gains():
+    from ..params import load_params
+
+    return load_params().gains
 
 
 @cache

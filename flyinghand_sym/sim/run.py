@@ -29,7 +29,7 @@ from ..models.delta import ANGLE_MARGIN, angle_domain
 from ..models.environment import AERIAL_GRASP, DOCK, NAMES, HybridState
 from ..numeric.grasp import default_grasp, weight_feedforward
 from ..params import FlyingHandError, Params
-from .frame import build_frame
+from .frame import build_frame, frame_params
 from .integrators import choose_step, friction_mode, grasp_state, initial_state, linearised_grasp
 from .layout import CMD, HOLD, LOG_EXTRA, LOG_HOLD, LOG_OUT, LOG_X, N_CMD, N_HOLD, N_LOG
 from .mission import Mission
@@ -149,7 +149,8 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         n = 1       # the board and the plant meet at every tick
     if progress is not None:
         progress(0.0, mission.duration if duration is None else duration, NAMES[0])
-    A = linearised_grasp(params, mission)
+    fp = frame_params(params)           # the plant and the frame as they depend on the parameters (not the gains)
+    A = linearised_grasp(fp, mission)
     method, sub, h, lam = choose_step(params, mission, tick, A=A)
     if integrator is not None:
         method, sub = integrator
@@ -157,13 +158,13 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
             raise FlyingHandError(f"integrator {integrator!r}: needs ('rk4' or 'ros2', a whole number of steps >= 1)")
         sub, h = int(sub), tick / int(sub)
     timing = Timing(tick, n, every, sub, h, lam, method, friction_mode(A))
-    frame_args = (params, n, tuple(sorted(every.items())))
+    frame_args = (fp, n, tuple(sorted(every.items())))
     frame_kw = {"external": firmware is not None, "quantised": quantised and firmware is None}
     frame = build_frame(*frame_args, sub, h, method, **frame_kw)
     refined = []       # (t, substeps) of the frames run again with finer steps
     gp = params.gripper
-    grasp = grasp_state(params, mission)
-    T_hold = weight_feedforward(params, default_grasp(params))["T_ff_N"] if controllers else 0.0
+    grasp = grasp_state(fp, mission)
+    T_hold = weight_feedforward(fp, default_grasp(fp))["T_ff_N"] if controllers else 0.0
     gu, gm = loop_gains(params, "uav"), loop_gains(params, "manipulator")
     gh = loop_gains(params, "gripper")
     K_R, K_w = attitude_gains(params)
