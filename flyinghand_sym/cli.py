@@ -442,6 +442,58 @@ def all_steps(args) -> list:
     return out
 
 
+def cmd_campaign(args) -> None:
+    """``flyinghand campaign SPEC --out DIR``: every run of a robustness campaign on Dask, written per batch,
+    then its report; ``--replay DIR RUN_ID`` runs one recorded run again and compares its outcome.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (``build_parser``).
+    """
+    from .campaign import engine
+    from .campaign.report import write_report
+    from .campaign.spec import load_campaign
+
+    if args.replay:
+        out, rid = Path(args.replay[0]), args.replay[1]
+        if not rid.isdigit():
+            raise OptionError(f"--replay {out} {rid}: the run id must be a whole number >= 0")
+        row, old, res, diff = engine.replay(out, int(rid))
+        folder = out / f"replay-{int(rid)}"
+        if res is not None:
+            from .sim.output import write_outputs
+            claim_tree(out, "--replay", args.force)       # the campaign's folder, the replay's files in its list
+            record_tree(out, write_outputs(res, folder), "campaign --replay")
+        what = "goal reached" if row["goal_reached"] else f"goal not reached ({row['diverged'] or 'see its outputs'})"
+        if row["status"] != "ok":
+            what = f"failed: {row['failure']}"
+        if old is None:
+            _say(f"run {rid} replayed: {what}; not recorded in {out} yet" + (f"; wrote {folder}" if res else ""))
+        elif diff:
+            raise CheckFailed(f"run {rid} replayed with another outcome than recorded in {out}: {', '.join(diff)}")
+        else:
+            _say(f"run {rid} replayed: {what}, the outcome recorded in {out}" + (f"; wrote {folder}" if res else ""))
+        return
+    if not args.spec or not args.out:
+        raise OptionError("campaign: give SPEC.toml and --out DIR (or --replay DIR RUN_ID)")
+    c = load_campaign(args.spec)
+    base = _params(args)
+    out = Path(args.out)
+    if args.workers is not None and args.workers < 1:
+        raise OptionError(f"--workers {args.workers}: must be >= 1")
+    s = engine.run_campaign(c, base, out, scheduler=args.scheduler, workers=args.workers, quiet=args.quiet)
+    rows = engine.read_rows(out)
+    files = write_report(c, rows, out)
+    record_tree(out, files, "campaign")
+    ok = sum(1 for r in rows if r["status"] == "ok" and r["goal_reached"])
+    over = (f", scheduling overhead {s['overhead_per_run_s']:.2f} s a run" if s["overhead_per_run_s"] is not None
+            else "")
+    _say(f"campaign {c.source}: {len(rows)} of {c.runs} runs recorded ({s['done_before']} before, {s['done_now']} "
+         f"now on {s['workers']} workers in batches of {s['batch']}, {s['wall_s']:.1f} s{over}); {ok} reached "
+         f"the goal; wrote {out}")
+
+
 def cmd_all(args) -> None:
     """``flyinghand all``: derive, generate, arduino, verify (with the report) and simulate with the default
     outputs.
@@ -518,6 +570,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dry-run", metavar="FILE", help="write the frames to FILE instead of a port")
     p.add_argument("--table", action="store_true", help="print the messages' table (Markdown) and exit")
     p.add_argument("--quiet", action="store_true", help="no status line")
+    p = add("campaign", cmd_campaign, "a robustness campaign: many missions with varied parameters on Dask, "
+                                       "results per batch (Parquet) and a report in --out")
+    p.add_argument("spec", nargs="?", metavar="SPEC.toml", help="the campaign file (keys, distributions, runs, seed)")
+    p.add_argument("--out", metavar="DIR", help="the results; a rerun into it skips the runs done")
+    p.add_argument("--replay", nargs=2, metavar=("DIR", "RUN_ID"), help="run one recorded run again and compare")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: a local cluster)")
+    p.add_argument("--workers", type=int, metavar="N", help="the local cluster's workers (default: the cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
     p = add("all", cmd_all, "derive, generate, arduino and verify on the given parameters")
     p.add_argument("--reports", default="reports")
     p.add_argument("--strict", action="store_true")
@@ -552,7 +612,7 @@ def _claim_outputs(args) -> None:
     trees = []
     if args.cmd in ("generate", "derive") and not args.check:
         trees.append((Path(args.out), "--out"))
-    if args.cmd in ("report", "simulate"):
+    if args.cmd in ("report", "simulate") or (args.cmd == "campaign" and args.out):
         trees.append((Path(args.out), "--out"))
     if getattr(args, "report", None):
         trees.append((Path(args.report), "--report"))

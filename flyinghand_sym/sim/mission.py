@@ -196,13 +196,16 @@ def default_mission_text() -> str:
     return resources.files("flyinghand_sym").joinpath("data/mission.toml").read_text()
 
 
-def load_mission(path: str | Path | None = None) -> Mission:
-    """The default mission, overridden by the TOML file at ``path`` (if any), validated.
+def load_mission(path: str | Path | None = None, overrides: dict | None = None) -> Mission:
+    """The default mission, overridden by the TOML file at ``path`` (if any) and then by ``overrides``,
+    validated.
 
     Parameters
     ----------
     path : str or Path, optional
         A mission file.
+    overrides : dict, optional
+        Keys as the mission file's tables (``{"gripper": {"close_delay": 0.4}}``), applied last.
 
     Returns
     -------
@@ -223,6 +226,9 @@ def load_mission(path: str | Path | None = None) -> Mission:
         _check_keys(over, data, "")
         data = _merge(data, over)
         source = str(p)
+    if overrides:
+        _check_keys(overrides, data, "")
+        data = _merge(data, overrides)
     duration = _num("duration", _get(data, "duration", ""), "positive")
     st = _get(data, "start", "")
     start_p = _vec("start.p_b_i", _get(st, "p_b_i", "start."))

@@ -1,0 +1,1 @@
+"""Robustness campaigns: many missions with varied parameters, on Dask distributed."""

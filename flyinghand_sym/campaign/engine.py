@@ -1,0 +1,511 @@
+"""Running a campaign on Dask distributed: a local cluster on this machine's cores, or an existing one.
+
+Runs go to the workers in batches (``Campaign.batch`` runs a task, by default enough for four tasks per
+worker, at least 1 and at most 8 runs). A worker keeps the plant and frame it built (``sim.frame``'s cache
+in its process, keyed by ``frame_params``: the gains are run-time inputs) and the compiled library in the
+shared cache folder, so a campaign that varies gains and mission keys builds once per worker; a varied
+physical parameter (a mass, the contact law) is compiled into the plant, so each distinct value costs a
+build (about 11 s here).
+
+Results: ``DIR/runs/batch-<first>-<last>.parquet`` (pyarrow), one file per finished task, written
+atomically as it arrives; ``DIR/campaign.toml`` is the campaign's file as run. A rerun of the same
+campaign into DIR skips the runs its files hold (a different campaign there is refused); Ctrl-C or a
+killed worker loses no finished run. A task that fails (a worker that died) is retried once by Dask;
+failing again, its runs go one by one, and a run that still fails is recorded as failed with the reason.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from ..fileio import record_tree, write_atomic
+from ..params import FlyingHandError, Params, load_params, params_from_dict
+from .spec import Campaign, CampaignError, parse_campaign, run_seed, run_values
+
+CAMPAIGN_FILE = "campaign.json"   # the campaign as run: its file's text and path, the parameters it varies
+RUNS_DIR = "runs"
+# the outcome's columns besides the varied values (v:<key>); times in s, lengths in mm or m, forces in N
+COLUMNS = ("run_id", "seed_entropy", "spawn_key", "status", "failure", "goal_reached", "docked_s", "grasped_s",
+           "detached_s", "held_to_end", "dropped_s", "slip_max_mm", "peak_contact_N", "uav_tracking_rms_m",
+           "effector_tracking_rms_m", "diverged", "divergence_cause", "simulated_s", "wall_s", "attempts")
+# the divergence message's cause, as a short kind for the report
+CAUSES = (("non-finite state", "non-finite state"), ("contact penetration", "contact penetration"),
+          ("penetration into the floor", "floor penetration"), ("joint angle", "joint beyond its stop"),
+          ("rotor pinned", "rotor pinned"))
+
+
+def _cause(msg: str) -> str:
+    return next((kind for text, kind in CAUSES if text in msg), "other") if msg else ""
+
+
+def _mission(c: Campaign, values: dict):
+    from importlib import resources
+
+    from ..sim.mission import load_mission
+    over: dict = {}
+    for key, v in values.items():
+        if key.startswith("mission."):
+            *tables, name = key.split(".")[1:]
+            t = over
+            for tb in tables:
+                t = t.setdefault(tb, {})
+            t[name] = v
+    if c.mission == "default":
+        return load_mission(None, over)
+    if c.mission == "short":
+        with resources.as_file(resources.files("flyinghand_sym.data") / "mission_short.toml") as f:
+            return load_mission(f, over)
+    return load_mission(c.mission, over)
+
+
+def _params(base: Params, values: dict) -> Params:
+    d = base.to_dict()
+    for key, v in values.items():
+        if not key.startswith("mission."):
+            *tables, name = key.split(".")
+            t = d
+            for tb in tables:
+                t = t[tb]
+            t[name] = int(v) if isinstance(t[name], int) and not isinstance(t[name], bool) and v == int(v) else v
+    return params_from_dict(d, source=f"{base.source} + campaign")
+
+
+def run_one(c: Campaign, run_id: int, base: Params | None = None, keep: bool = False):
+    """One run of the campaign: its values, the compiled mission, its outcome (the columns of ``COLUMNS``
+    and ``v:<key>`` for each varied key). An invalid value or a failing run is recorded, not raised.
+
+    Parameters
+    ----------
+    c : Campaign
+        The campaign.
+    run_id : int
+        The run.
+    base : Params, optional
+        The parameters the campaign varies (``data/default.toml`` by default).
+    keep : bool, default False
+        Return the run's ``sim.run.Result`` too (None when it did not run).
+
+    Returns
+    -------
+    dict or (dict, Result)
+        The run's row (and its result with ``keep``).
+    """
+    from ..sim.output import outcome
+    from ..sim.run import simulate
+
+    row = _row_head(c, run_id)
+    values = {k[2:]: v for k, v in row.items() if k.startswith("v:")}
+    t0 = time.perf_counter()
+    try:
+        params = _params(base or load_params(), values)
+        mission = _mission(c, values)
+        res = simulate(params, mission)
+    except FlyingHandError as e:        # a value outside a parameter's range, a mission it cannot fly
+        row.update(status="failed", failure=f"{type(e).__name__}: {e}", wall_s=time.perf_counter() - t0)
+        return (row, None) if keep else row
+    o = outcome(res)
+    g = o["goal"]
+    f_n = res.out("f_n")
+    err_uav = np.linalg.norm(res.x("p_b_i") - res.hold("p_ref_i"), axis=0)
+    err_e = np.linalg.norm(res.out("p_e_m") - res.hold("p_ref_m"), axis=0)
+    row.update(goal_reached=bool(g["reached"]), docked_s=g["docked"]["time_s"], grasped_s=g["grasped"]["time_s"],
+               detached_s=g["detached"]["time_s"], held_to_end=bool(g["held_to_end"]["reached"]),
+               dropped_s=o["object_dropped"]["time_s"],
+               slip_max_mm=o["slip_in_hand"]["max_mm"] if o["slip_in_hand"] else None,
+               peak_contact_N=float(f_n.sum(axis=0).max()) if f_n.size else 0.0,
+               uav_tracking_rms_m=float(np.sqrt(np.nanmean(err_uav ** 2))) if err_uav.size else None,
+               effector_tracking_rms_m=float(np.sqrt(np.nanmean(err_e ** 2))) if err_e.size else None,
+               diverged=res.diverged, divergence_cause=_cause(res.diverged),
+               simulated_s=float(res.t[-1]) if res.t.size else 0.0, wall_s=time.perf_counter() - t0)
+    return (row, res) if keep else row
+
+
+# the columns a replay must reproduce (everything but the wall time and the attempts)
+OUTCOME = tuple(k for k in COLUMNS if k not in ("wall_s", "attempts"))
+
+
+def replay(out: Path, run_id: int) -> tuple:
+    """Run ``run_id`` of the campaign recorded in ``out`` again, alone, from its recorded seed.
+
+    Parameters
+    ----------
+    out : Path
+        The campaign's folder.
+    run_id : int
+        The run.
+
+    Returns
+    -------
+    (dict, dict or None, Result or None, list of str)
+        The new row, the recorded one (None if not recorded yet), the run's result and the outcome columns
+        that differ from the recorded ones (floats to 1e-9 relative).
+    """
+    c, base = load_record(out)
+    row, res = run_one(c, run_id, base, keep=True)
+    old = next((r for r in read_rows(out) if r["run_id"] == run_id), None)
+    diff = []
+    if old is not None:
+        for k in OUTCOME + tuple(f"v:{v.key}" for v in c.vary):
+            a, b = row.get(k), old.get(k)
+            same = (a == b or (isinstance(a, float) and isinstance(b, float)
+                               and math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)))
+            if not same:
+                diff.append(k)
+    return row, old, res, diff
+
+
+def run_batch(campaign_text: str, source: str, base: dict, run_ids: list) -> list:
+    """The rows of ``run_ids`` (a worker's task: the campaign travels as its text, the parameters as a dict).
+
+    Parameters
+    ----------
+    campaign_text : str
+        The campaign file's text.
+    source : str
+        Its path (for relative mission files).
+    base : dict
+        The parameters it varies (``Params.to_dict``).
+    run_ids : list of int
+        The runs.
+
+    Returns
+    -------
+    list of dict
+        Their rows.
+    """
+    c = _from_text(campaign_text, source)
+    p = params_from_dict(base, source="campaign base")
+    return [run_one(c, i, p) for i in run_ids]
+
+
+def _from_text(text: str, source: str) -> Campaign:
+    return parse_campaign(text, source, Path(source).parent)
+
+
+def _table(rows: list, c: Campaign):
+    import pyarrow as pa
+    cols = list(COLUMNS) + [f"v:{v.key}" for v in c.vary]
+    types = {"run_id": pa.int64(), "attempts": pa.int64(), "goal_reached": pa.bool_(), "held_to_end": pa.bool_()}
+    str_cols = {"seed_entropy", "spawn_key", "status", "failure", "diverged", "divergence_cause"}
+    arrays = []
+    for k in cols:
+        t = types.get(k, pa.string() if k in str_cols else pa.float64())
+        arrays.append(pa.array([r.get(k) for r in rows], type=t))
+    return pa.table(arrays, names=cols)
+
+
+def write_rows(out: Path, rows: list, c: Campaign) -> Path:
+    """One finished task's rows as ``runs/batch-<first>-<last>.parquet``, written atomically.
+
+    Parameters
+    ----------
+    out : Path
+        The campaign's folder.
+    rows : list of dict
+        The rows.
+    c : Campaign
+        The campaign.
+
+    Returns
+    -------
+    Path
+        The file.
+    """
+    import io
+
+    import pyarrow.parquet as pq
+    ids = sorted(r["run_id"] for r in rows)
+    f = out / RUNS_DIR / f"batch-{ids[0]:07d}-{ids[-1]:07d}.parquet"
+    buf = io.BytesIO()
+    pq.write_table(_table(rows, c), buf)
+    record_tree(out, [f], "campaign")        # owned before it exists: an interrupted write leaves no foreign file
+    write_atomic(f, buf.getvalue())
+    return f
+
+
+def read_rows(out: Path) -> list:
+    """Every recorded row of the campaign in ``out`` (sorted by run id).
+
+    Parameters
+    ----------
+    out : Path
+        The campaign's folder.
+
+    Returns
+    -------
+    list of dict
+        The rows.
+    """
+    import pyarrow.parquet as pq
+    rows = []
+    for f in sorted((out / RUNS_DIR).glob("batch-*.parquet")):
+        try:
+            rows += pq.read_table(f).to_pylist()
+        except Exception as e:  # noqa: BLE001 - a damaged file is named, never half-read
+            raise CampaignError(f"{f}: not a readable Parquet file ({e}); remove it to run its runs again") from None
+    return sorted(rows, key=lambda r: r["run_id"])
+
+
+def campaign_record(c: Campaign, base: Params) -> dict:
+    """What ``CAMPAIGN_FILE`` holds: the campaign file's text and path and the parameters it varies.
+
+    Parameters
+    ----------
+    c : Campaign
+        The campaign.
+    base : Params
+        Its parameters.
+
+    Returns
+    -------
+    dict
+        ``text``, ``source``, ``sha256``, ``params``.
+    """
+    return {"text": c.text, "source": c.source, "sha256": c.digest,
+            "params": json.loads(json.dumps(base.to_dict()))}      # as JSON holds it (tuples as lists)
+
+
+def load_record(out: Path) -> tuple:
+    """The campaign recorded in ``out`` and its parameters (for ``--replay`` and the report).
+
+    Parameters
+    ----------
+    out : Path
+        The campaign's folder.
+
+    Returns
+    -------
+    (Campaign, Params)
+        Raises CampaignError when ``out`` holds no campaign.
+    """
+    f = out / CAMPAIGN_FILE
+    if not f.is_file():
+        raise CampaignError(f"{out}: holds no campaign ({CAMPAIGN_FILE} missing)")
+    try:
+        d = json.loads(f.read_text())
+        return _from_text(d["text"], d["source"]), params_from_dict(d["params"], source=f"{f}")
+    except (ValueError, KeyError, TypeError) as e:
+        raise CampaignError(f"{f}: not a campaign record ({e})") from None
+
+
+def prepare(c: Campaign, base: Params, out: Path) -> set:
+    """Claim ``out`` for the campaign (its record written there) and return the run ids already done. A
+    folder holding another campaign's results (another file, other parameters) is refused.
+
+    Parameters
+    ----------
+    c : Campaign
+        The campaign.
+    base : Params
+        Its parameters.
+    out : Path
+        The folder.
+
+    Returns
+    -------
+    set of int
+        The runs recorded there.
+    """
+    f = out / CAMPAIGN_FILE
+    rec = campaign_record(c, base)
+    if f.exists():
+        try:
+            old = json.loads(f.read_text())
+        except ValueError:
+            old = None
+        if not isinstance(old, dict) or old.get("text") != rec["text"] or old.get("params") != rec["params"]:
+            raise CampaignError(f"--out {out}: holds the results of another campaign (its file or parameters "
+                                f"differ from {c.source}'s); give another folder")
+    else:
+        record_tree(out, [f], "campaign")
+        write_atomic(f, json.dumps(rec, indent=1, sort_keys=True) + "\n")
+    (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
+    done = {r["run_id"] for r in read_rows(out)}
+    bad = sorted(i for i in done if i >= c.runs)
+    if bad:
+        raise CampaignError(f"--out {out}: holds run {bad[0]}, beyond this campaign's {c.runs} runs")
+    return done
+
+
+def batches(todo: list, size: int) -> list:
+    """``todo`` cut into consecutive batches of ``size`` runs.
+
+    Parameters
+    ----------
+    todo : list of int
+        The runs.
+    size : int
+        Runs per batch.
+
+    Returns
+    -------
+    list of list of int
+        The batches.
+    """
+    return [todo[i:i + size] for i in range(0, len(todo), size)]
+
+
+def batch_size(c: Campaign, n_todo: int, workers: int) -> int:
+    """The campaign's batch, or four tasks per worker (at least 1, at most 8 runs a task).
+
+    Parameters
+    ----------
+    c : Campaign
+        The campaign.
+    n_todo : int
+        Runs to do.
+    workers : int
+        Workers.
+
+    Returns
+    -------
+    int
+        Runs per task.
+    """
+    return c.batch or max(1, min(8, math.ceil(n_todo / (4 * max(1, workers)))))
+
+
+class Progress:
+    """Runs done, failures and the time left: one line redrawn on a terminal, a line every 10 s otherwise."""
+
+    def __init__(self, total: int, done: int, stream=None, quiet: bool = False):
+        self.total, self.done, self.failed, self.new = total, done, 0, 0
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty()
+        self.quiet = quiet
+        self.t0 = self.last = time.monotonic()
+
+    def line(self) -> str:
+        el = time.monotonic() - self.t0
+        left = self.total - self.done
+        eta = f", about {el / self.new * left:.0f} s left" if self.new and left else ""
+        return (f"[flyinghand] campaign: {self.done}/{self.total} runs, {self.failed} not reaching the goal or "
+                f"failed{eta}")
+
+    def update(self, rows: list) -> None:
+        self.done += len(rows)
+        self.new += len(rows)
+        self.failed += sum(1 for r in rows if r["status"] != "ok" or not r["goal_reached"])
+        if self.quiet:
+            return
+        now = time.monotonic()
+        if self.tty:
+            self.stream.write("\r" + self.line() + "\033[K")
+            self.stream.flush()
+        elif now - self.last >= 10.0 or self.done == self.total:
+            self.stream.write(self.line() + "\n")
+            self.stream.flush()
+            self.last = now
+
+    def close(self) -> None:
+        if self.tty and not self.quiet:
+            self.stream.write("\n")
+
+
+def _client(scheduler: str | None, workers: int | None):
+    from distributed import Client, LocalCluster
+    if scheduler:
+        return Client(scheduler, timeout="20s"), None
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=40)
+    return Client(cluster), cluster
+
+
+def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = None, workers: int | None = None,
+                 quiet: bool = False) -> dict:
+    """Run every run of ``c`` not yet recorded in ``out`` on Dask (see the module's text).
+
+    Parameters
+    ----------
+    c : Campaign
+        The campaign.
+    base : Params
+        The parameters it varies.
+    out : Path
+        Its folder.
+    scheduler : str, optional
+        An existing Dask scheduler's address (a local cluster of ``workers`` processes by default).
+    workers : int, optional
+        The local cluster's workers (this machine's cores by default).
+    quiet : bool, default False
+        No progress line.
+
+    Returns
+    -------
+    dict
+        ``runs``, ``done_before``, ``done_now``, ``failed_tasks``, ``workers``, ``batch``, ``wall_s``,
+        ``work_s`` (the runs' own wall time) and ``overhead_per_run_s``.
+    """
+    from distributed import as_completed
+    done = prepare(c, base, out)
+    bd = base.to_dict()
+    todo = [i for i in range(c.runs) if i not in done]
+    summary = {"runs": c.runs, "done_before": len(done), "done_now": 0, "failed_tasks": 0, "workers": 0,
+               "batch": 0, "wall_s": 0.0, "work_s": 0.0, "overhead_per_run_s": None}
+    if not todo:
+        return summary
+    t0 = time.perf_counter()
+    client, cluster = _client(scheduler, workers)
+    try:
+        n_workers = max(1, len(client.scheduler_info()["workers"]))
+        size = batch_size(c, len(todo), n_workers)
+        summary.update(workers=n_workers, batch=size)
+        prog = Progress(c.runs, len(done), quiet=quiet)
+        futs = {client.submit(run_batch, c.text, c.source, bd, b, retries=1, pure=False): b
+                for b in batches(todo, size)}
+        pending = as_completed(list(futs))
+        for fut in pending:
+            ids = futs.pop(fut)
+            try:
+                rows = fut.result()
+            except Exception as e:  # noqa: BLE001 - the task died twice: its runs one by one, then recorded
+                if len(ids) > 1:
+                    summary["failed_tasks"] += 1
+                    for i in ids:
+                        f = client.submit(run_batch, c.text, c.source, bd, [i], retries=0, pure=False)
+                        futs[f] = [i]
+                        pending.add(f)
+                    continue
+                rows = [_failed_row(c, ids[0], e)]
+            write_rows(out, rows, c)
+            summary["done_now"] += len(rows)
+            summary["work_s"] += sum(r["wall_s"] or 0.0 for r in rows)
+            prog.update(rows)
+        prog.close()
+    finally:
+        import logging
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)   # the workers' goodbyes are not news
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    summary["wall_s"] = time.perf_counter() - t0
+    if summary["done_now"]:
+        per_worker = summary["wall_s"] * summary["workers"]
+        summary["overhead_per_run_s"] = max(0.0, per_worker - summary["work_s"]) / summary["done_now"]
+    return summary
+
+
+def _row_head(c: Campaign, run_id: int) -> dict:
+    """A run's row before it runs: its id, seed and values, status ok, the outcome empty."""
+    seed = run_seed(c, run_id)
+    row = {k: None for k in COLUMNS}
+    row.update({"run_id": run_id, "seed_entropy": str(seed.entropy), "spawn_key": ",".join(map(str, seed.spawn_key)),
+                "status": "ok", "failure": "", "attempts": 1})
+    row.update({f"v:{k}": v for k, v in run_values(c, run_id).items()})
+    return row
+
+
+def _failed_row(c: Campaign, run_id: int, e: BaseException) -> dict:
+    row = _row_head(c, run_id)
+    row.update(status="failed", attempts=2,
+               failure=f"{type(e).__name__}: {''.join(traceback.format_exception_only(e)).strip()[:300]}")
+    return row

@@ -1,0 +1,167 @@
+"""Robustness campaigns (flyinghand campaign): the file, the runs' seeds and values, a small campaign on a
+local Dask cluster of two workers with a run that diverges on purpose, Ctrl-C and the resume, the replay of
+one run, the report's numbers."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from flyinghand_sym.campaign import engine
+from flyinghand_sym.campaign.report import summarise, wilson
+from flyinghand_sym.campaign.spec import CampaignError, load_campaign, run_seed, run_values
+
+SMALL = """runs = 4
+seed = 7
+mission = "short"
+batch = 1
+[[vary]]
+key = "gains.manipulator.natural_frequency"
+dist = "uniform"
+low = 15.0
+high = 25.0
+[[vary]]
+key = "gains.uav.natural_frequency"   # 300 rad/s at 100 Hz: the sampled UAV loop is unstable, the run diverges
+dist = "grid"
+values = [3.0, 300.0]
+"""
+
+
+def _cli(*args, cwd, timeout=600):
+    return subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", *args], capture_output=True, text=True,
+                          cwd=cwd, timeout=timeout)
+
+
+def test_run_values_come_from_the_runs_own_seed(tmp_path):
+    """Run i draws from SeedSequence(seed, spawn_key=(i,)), the i-th child of SeedSequence(seed): the same
+    values whatever else runs, the grid enumerated by the run id."""
+    f = tmp_path / "c.toml"
+    f.write_text(SMALL)
+    c = load_campaign(f)
+    kids = np.random.SeedSequence(7).spawn(4)
+    for i in range(4):
+        assert np.array_equal(run_seed(c, i).generate_state(4), kids[i].generate_state(4))
+        v = run_values(c, i)
+        assert v["gains.uav.natural_frequency"] == (3.0, 300.0)[i % 2]
+        assert v == run_values(c, i)
+        assert 15.0 <= v["gains.manipulator.natural_frequency"] <= 25.0
+        assert v["gains.manipulator.natural_frequency"] == np.random.default_rng(kids[i]).uniform(15.0, 25.0)
+    with pytest.raises(CampaignError, match="run 4: not in this campaign"):
+        run_values(c, 4)
+
+
+@pytest.mark.parametrize("text, says", [
+    ("runs = 2\nseed = 1\n", "needs at least one [[vary]]"),
+    ("runs = 2\nseed = 1\nrun = 3\n[[vary]]\nkey = 'contact.friction'\ndist = 'choice'\nvalues = [0.5]\n",
+     "campaign key 'run' is unknown"),
+    ("runs = 0\nseed = 1\n[[vary]]\nkey = 'contact.friction'\ndist = 'choice'\nvalues = [0.5]\n",
+     "campaign runs = 0: must be a whole number"),
+    ("runs = 2\nseed = 1\n[[vary]]\nkey = 'contact.fricton'\ndist = 'uniform'\nlow = 0.1\nhigh = 0.2\n",
+     "did you mean 'contact.friction'?"),
+    ("runs = 2\nseed = 1\n[[vary]]\nkey = 'contact.friction'\ndist = 'uniform'\nlow = 0.3\nhigh = 0.2\n",
+     "low = 0.3 must be below high = 0.2"),
+    ("runs = 2\nseed = 1\n[[vary]]\nkey = 'contact.friction'\ndist = 'gamma'\n", "must be one of uniform"),
+    ("runs = 2\nseed = 1\n[[vary]]\nkey = 'contact.friction'\ndist = 'normal'\nmean = 0.5\n", "vary[0].std: missing"),
+    ("runs = 2\nseed = 1\n[[vary]]\nkey = 'mission.gripper.close_delay'\ndist = 'grid'\nvalues = [0.1, 0.2, 0.3]\n",
+     "fewer than the grid's 3 points"),
+    ("runs = 2\nseed = 1\nmission = 'nowhere.toml'\n[[vary]]\nkey = 'contact.friction'\ndist = 'choice'\n"
+     "values = [0.5]\n", "campaign mission = 'nowhere.toml': no such file"),
+])
+def test_a_bad_campaign_file_is_one_line_and_exit_2(tmp_path, text, says):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    r = _cli("campaign", str(f), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and says in lines[0], r.stderr
+    assert not (tmp_path / "out").exists()            # refused before anything is written
+
+
+def test_wilson_interval_is_the_score_interval():
+    """The 95 % Wilson score interval, by its formula: centre (k + z^2/2) / (n + z^2), half-width
+    z / (n + z^2) sqrt(k (n - k) / n + z^2 / 4)."""
+    z = 1.959963984540054
+    for k, n in ((2, 4), (0, 10), (37, 40)):
+        c = (k + z * z / 2) / (n + z * z)
+        h = z / (n + z * z) * math.sqrt(k * (n - k) / n + z * z / 4)
+        assert wilson(k, n) == pytest.approx((c - h, c + h), abs=1e-12)
+
+
+def test_a_small_campaign_on_two_workers_interrupted_resumed_and_replayed(tmp_path):
+    """Four short missions on a local cluster of two workers, the two at gains.uav.natural_frequency = 300
+    rad/s diverging on purpose. Ctrl-C after the first finished run: what finished is kept; the rerun does
+    the rest, no run lost or done twice. One run replayed alone gives the recorded outcome. The report's
+    success rate is the runs' with its Wilson interval, and its failure type is the divergence with a
+    replay command."""
+    f = tmp_path / "c.toml"
+    f.write_text(SMALL)
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "flyinghand_sym.cli", "campaign", str(f), "--out", str(out),
+                          "--workers", "2", "--quiet"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    while not list((out / "runs").glob("*.parquet")) and time.monotonic() - t0 < 300 and p.poll() is None:
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    first = engine.read_rows(out)
+    assert 1 <= len(first) <= 4, err
+    r = _cli("campaign", str(f), "--out", str(out), "--workers", "2", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert f"({len(first)} before, {4 - len(first)} now on 2 workers" in r.stderr
+    rows = engine.read_rows(out)
+    assert [row["run_id"] for row in rows] == [0, 1, 2, 3]
+    for row in first:                                   # the runs done before the interruption stay as they were
+        assert rows[row["run_id"]] == row
+    for row in rows:
+        assert row["status"] == "ok"
+        if row["v:gains.uav.natural_frequency"] == 300.0:
+            assert not row["goal_reached"] and row["diverged"].startswith("diverged at t =")
+            assert "gains.uav.natural_frequency = 300 rad/s" in row["diverged"]
+        else:
+            assert row["goal_reached"] and row["docked_s"] > 0 and row["detached_s"] > row["docked_s"]
+            assert row["peak_contact_N"] > 1.0 and row["slip_max_mm"] is not None
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["success"]["k"] == 2 and rep["success"]["n"] == 4
+    assert rep["success"]["wilson_95"] == pytest.approx(list(wilson(2, 4)))
+    assert sum(v["count"] for v in rep["failures"].values()) == 2
+    for kind, fail in rep["failures"].items():        # the divergence's cause: penetration, non-finite, ...
+        assert kind.startswith("diverged: ") and rows[fail["example_run"]]["v:gains.uav.natural_frequency"] == 300
+        assert fail["replay"] == f"flyinghand campaign --replay {out} {fail['example_run']}"
+    assert (out / "report.html").read_text().startswith("<!DOCTYPE html>")
+    assert (out / "ecdf.png").read_bytes().startswith(b"\x89PNG")
+    r = _cli("campaign", "--replay", str(out), "2", cwd=tmp_path)
+    assert r.returncode == 0 and "run 2 replayed: goal reached, the outcome recorded" in r.stderr, r.stderr
+    assert (out / "replay-2" / "summary.json").is_file()
+    # the same folder for another campaign is refused, its results kept
+    g = tmp_path / "other.toml"
+    g.write_text(SMALL.replace("seed = 7", "seed = 8"))
+    r = _cli("campaign", str(g), "--out", str(out), cwd=tmp_path)
+    assert r.returncode == 2 and "holds the results of another campaign" in r.stderr
+    assert engine.read_rows(out) == rows
+
+
+def test_the_report_names_each_failure_and_bins_the_drawn_values(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text(SMALL.replace("runs = 4", "runs = 10"))
+    c = load_campaign(f)
+    rows = []
+    for i in range(10):
+        r = {k: None for k in engine.COLUMNS}
+        r.update(run_id=i, status="ok", failure="", goal_reached=i % 3 != 0, docked_s=2.0, grasped_s=2.5,
+                 detached_s=6.0 if i % 3 else None, diverged="", divergence_cause="")
+        r.update({f"v:{k}": v for k, v in run_values(c, i).items()})
+        rows.append(r)
+    rows[9].update(status="failed", failure="ParameterError: gains out of range", goal_reached=False)
+    s = summarise(c, rows, tmp_path)
+    assert s["success"]["k"] == 6 and s["success"]["n"] == 10
+    assert s["failures"]["not detached"]["count"] == 3 and s["failures"]["failed: ParameterError"]["count"] == 1
+    groups = s["by_key"]["gains.manipulator.natural_frequency"]
+    assert sum(g["n"] for g in groups) == 10 and len(groups) == 5
+    assert [g["values"] for g in s["by_key"]["gains.uav.natural_frequency"]] == ["3", "300"]
