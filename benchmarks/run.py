@@ -424,6 +424,10 @@ def main() -> None:
         from pil import pil_bench
         results["pil"] = pil_bench(params)
         results["pil_measured"] = machine()
+    print("campaign throughput: a serial loop and a local Dask cluster (about 2 minutes) ...", flush=True)
+    from campaign import campaign_bench
+    results["campaign"] = campaign_bench(params)
+    results["campaign_measured"] = machine()
     print("peers: SymForce, sympy.printing.c, plain CasADi (a few minutes: SymForce's codegen) ...", flush=True)
     import peers
     with tempfile.TemporaryDirectory() as tmp:
@@ -638,7 +642,7 @@ multiply, fused multiply-add and add (the peers use avr-libc's float operations 
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)
 
 {sim_section(r)}
-{_firmware(r)}{_pil(r)}{fuzz_section()}"""
+{_firmware(r)}{_pil(r)}{_campaign(r)}{fuzz_section()}"""
 
 
 def _firmware(r: dict) -> str:
@@ -661,6 +665,16 @@ def _pil(r: dict) -> str:
 
     when = f"\nThis section was measured on {r['pil_measured']['date']} ({r['pil_measured']['cpu']}).\n"
     return pil_section(r["pil"]).replace("\n\nThe default", "\n" + when + "\nThe default", 1)
+
+
+def _campaign(r: dict) -> str:
+    """The campaigns' section, when measured (``--campaign``)."""
+    if "campaign" not in r:
+        return ""
+    from campaign import campaign_section  # benchmarks/campaign.py
+
+    when = f"\nThis section was measured on {r['campaign_measured']['date']} ({r['campaign_measured']['cpu']}).\n"
+    return campaign_section(r["campaign"]).replace("\n\n", "\n" + when + "\n", 1)
 
 
 def fuzz_section() -> str:
@@ -709,7 +723,8 @@ def section_only(key: str, what: str, bench) -> None:
     (ROOT / "BENCHMARKS.md").write_text(render(results))
 
 
-USAGE = ("usage: python benchmarks/run.py [--render | --sim [--against REF[,REF...]] | --firmware | --pil]  "
+USAGE = ("usage: python benchmarks/run.py [--render | --sim [--against REF[,REF...]] | --firmware | --pil | "
+         "--campaign]  "
          "(no option: every section, about 45 minutes)")
 
 
@@ -722,7 +737,7 @@ def check_arguments(argv: list) -> None:
     argv : list of str
         The arguments after the script's name.
     """
-    known = {"--render", "--sim", "--against", "--firmware", "--pil"}
+    known = {"--render", "--sim", "--against", "--firmware", "--pil", "--campaign"}
     args = list(argv)
     if "--against" in args:
         i = args.index("--against")
@@ -741,6 +756,11 @@ if __name__ == "__main__":
     if "--pil" in sys.argv:
         from pil import pil_bench
         section_only("pil", "the mission with the firmware in the loop (about 5 minutes)", pil_bench)
+        sys.exit(0)
+    if "--campaign" in sys.argv:
+        from campaign import campaign_bench
+        section_only("campaign", "campaign throughput: a serial loop and a local Dask cluster (about 2 minutes)",
+                     campaign_bench)
         sys.exit(0)
     if "--firmware" in sys.argv:
         from firmware import firmware_bench

@@ -1,0 +1,111 @@
+"""Campaign throughput: the same runs as a serial loop in one process and on a local Dask cluster of this
+machine's cores (``flyinghand campaign``), measured in one run (``python benchmarks/run.py --campaign``).
+
+The campaign: RUNS short missions (``mission_short.toml``, 9 s: dock, grasp, pull-off) with the
+manipulator's and the gripper's gains and the gripper's closing delay drawn per run. Gains and mission keys
+are run-time inputs of the compiled mission, so each process builds the frame once. The serial loop is
+``campaign.engine.run_one`` over the runs in this process (its first run builds, as a worker's does);
+the cluster's wall time counts its start, the workers' imports and builds, the scheduling and the Parquet
+writes. The scheduling overhead per run is the cluster's worker-seconds beyond the runs' own wall time.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from pathlib import Path
+
+RUNS = 96
+SPEC = f"""runs = {RUNS}
+seed = 2026
+mission = "short"
+[[vary]]
+key = "gains.manipulator.natural_frequency"
+dist = "uniform"
+low = 15.0
+high = 25.0
+[[vary]]
+key = "gains.gripper.natural_frequency"
+dist = "uniform"
+low = 25.0
+high = 35.0
+[[vary]]
+key = "mission.gripper.close_delay"
+dist = "uniform"
+low = 0.2
+high = 0.4
+"""
+
+
+def campaign_bench(params) -> dict:
+    """The serial loop and the cluster over the same RUNS runs; their rows must agree.
+
+    Parameters
+    ----------
+    params : Params
+        The parameters the campaign varies.
+
+    Returns
+    -------
+    dict
+        ``runs``, ``workers``, ``batch``, ``serial_s``, ``cluster_s``, ``speedup``, ``overhead_per_run_s``,
+        ``run_s_median``, ``goal_reached`` and ``same_outcomes``.
+    """
+    import numpy as np
+
+    from flyinghand_sym.campaign import engine
+    from flyinghand_sym.campaign.spec import load_campaign
+
+    with tempfile.TemporaryDirectory() as tmp:
+        f = Path(tmp) / "campaign.toml"
+        f.write_text(SPEC)
+        c = load_campaign(f)
+        t0 = time.perf_counter()
+        serial = [engine.run_one(c, i, params) for i in range(RUNS)]
+        serial_s = time.perf_counter() - t0
+        out = Path(tmp) / "out"
+        s = engine.run_campaign(c, params, out, workers=os.cpu_count(), quiet=True)
+        rows = engine.read_rows(out)
+    same = all(all(a[k] == b[k] for k in engine.OUTCOME if k != "wall_s") for a, b in zip(serial, rows))
+    return {"runs": RUNS, "workers": s["workers"], "batch": s["batch"], "serial_s": serial_s,
+            "cluster_s": s["wall_s"], "speedup": serial_s / s["wall_s"],
+            "overhead_per_run_s": s["overhead_per_run_s"],
+            "run_s_median": float(np.median([r["wall_s"] for r in serial])),
+            "goal_reached": sum(1 for r in rows if r["goal_reached"]), "same_outcomes": bool(same)}
+
+
+def campaign_section(r: dict) -> str:
+    """BENCHMARKS.md's campaign section.
+
+    Parameters
+    ----------
+    r : dict
+        ``campaign_bench``'s result.
+
+    Returns
+    -------
+    str
+        Markdown.
+    """
+    met = "met" if r["speedup"] >= 1.8 else "**not met**"
+    rate = r["runs"] / r["cluster_s"]
+    return f"""
+## Campaigns (`flyinghand campaign`, Dask distributed)
+
+{r['runs']} short missions (9 s each: dock, grasp, pull-off) with the manipulator's and the gripper's gains
+and the gripper's closing delay drawn per run (`benchmarks/campaign.py`), as a serial loop in one process
+and on a local Dask cluster of {r['workers']} workers (one per core, batches of {r['batch']} runs), in the
+same run; both build the compiled mission once per process (the gains and the mission are its run-time
+inputs). A run's median wall time in the loop: {r['run_s_median']:.2f} s.
+
+| | wall time (s) | runs per s |
+|---|---|---|
+| serial loop | {r['serial_s']:.1f} | {r['runs'] / r['serial_s']:.2f} |
+| Dask, {r['workers']} workers (its start, imports and builds included) | {r['cluster_s']:.1f} | {rate:.2f} |
+
+Throughput {r['speedup']:.2f}x the serial loop (goal 1.8x on this machine's 2 cores: {met}); the scheduling
+overhead {r['overhead_per_run_s']:.3f} s a run (the cluster's worker-seconds beyond the runs' own wall
+time: its start, the workers' imports and first builds, the Parquet writes). {r['goal_reached']} of
+{r['runs']} runs reached the goal; the cluster's outcomes equal the loop's run for run: {r['same_outcomes']}.
+"""
