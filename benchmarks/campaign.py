@@ -16,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-RUNS = 96
+RUNS = 320
 SPEC = f"""runs = {RUNS}
 seed = 2026
 mission = "short"

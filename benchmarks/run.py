@@ -424,7 +424,7 @@ def main() -> None:
         from pil import pil_bench
         results["pil"] = pil_bench(params)
         results["pil_measured"] = machine()
-    print("campaign throughput: a serial loop and a local Dask cluster (about 2 minutes) ...", flush=True)
+    print("campaign throughput: a serial loop and a local Dask cluster (about 5 minutes) ...", flush=True)
     from campaign import campaign_bench
     results["campaign"] = campaign_bench(params)
     results["campaign_measured"] = machine()
@@ -759,7 +759,7 @@ if __name__ == "__main__":
         sys.exit(0)
     if "--campaign" in sys.argv:
         from campaign import campaign_bench
-        section_only("campaign", "campaign throughput: a serial loop and a local Dask cluster (about 2 minutes)",
+        section_only("campaign", "campaign throughput: a serial loop and a local Dask cluster (about 5 minutes)",
                      campaign_bench)
         sys.exit(0)
     if "--firmware" in sys.argv:

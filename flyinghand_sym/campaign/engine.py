@@ -411,10 +411,14 @@ class Progress:
 
 
 def _client(scheduler: str | None, workers: int | None):
+    import dask
     from distributed import Client, LocalCluster
     if scheduler:
         return Client(scheduler, timeout="20s"), None
     n = workers or os.cpu_count() or 1
+    # the local workers' statistical profiler samples the task's stack every 10 ms under the GIL: the
+    # runs are Python loops over frames, which it slowed by about a third (campaign.engine's note)
+    dask.config.set({"distributed.worker.profile.enabled": False})
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=40)
     return Client(cluster), cluster
