@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import signal
 import subprocess
 import sys
@@ -165,3 +166,91 @@ def test_the_report_names_each_failure_and_bins_the_drawn_values(tmp_path):
     groups = s["by_key"]["gains.manipulator.natural_frequency"]
     assert sum(g["n"] for g in groups) == 10 and len(groups) == 5
     assert [g["values"] for g in s["by_key"]["gains.uav.natural_frequency"]] == ["3", "300"]
+
+
+TWO_KEYS = """runs = {runs}
+seed = 3
+sampling = "{sampling}"
+[[vary]]
+key = "contact.friction"
+dist = "uniform"
+low = 0.4
+high = 0.8
+[[vary]]
+key = "contact.stiffness"
+dist = "log-uniform"
+low = 1.0e5
+high = 4.0e5
+"""
+
+
+@pytest.mark.parametrize("sampling, runs, says", [
+    ("morris", 10, "needs a multiple of 3"), ("sobol", 18, "N (2 D + 2) = 6 N with N a power of 2"),
+    ("latin", 9, "must be one of random, morris, sobol")])
+def test_a_sensitivity_design_needs_its_number_of_runs(tmp_path, sampling, runs, says):
+    f = tmp_path / "c.toml"
+    f.write_text(TWO_KEYS.format(runs=runs, sampling=sampling))
+    with pytest.raises(CampaignError, match=re.escape(says)):
+        load_campaign(f)
+    f.write_text(TWO_KEYS.format(runs=9, sampling="morris") + "[[vary]]\nkey = 'mission.gripper.close_delay'\n"
+                 "dist = 'grid'\nvalues = [0.2, 0.3]\n")
+    with pytest.raises(CampaignError, match="is grid; its design takes uniform, log-uniform"):
+        load_campaign(f)
+
+
+def test_sensitivity_indices_rank_the_key_the_outcome_depends_on(tmp_path):
+    """On outcomes of known form (no simulation: the indices' wiring): Morris's mu* and Sobol's S1 and ST
+    find the key an output depends on and give ~0 to the one it does not; the runs fly SALib's design
+    (a log-uniform key in its logarithm), the same on every call."""
+    from SALib.sample import morris as morris_sample
+
+    from flyinghand_sym.campaign.report import sensitivity
+    from flyinghand_sym.campaign.spec import design, salib_problem
+
+    for sampling, runs in (("morris", 3 * 8), ("sobol", 6 * 256)):
+        f = tmp_path / f"{sampling}.toml"
+        f.write_text(TWO_KEYS.format(runs=runs, sampling=sampling))
+        c = load_campaign(f)
+        X, vals = design(c)
+        assert np.allclose(np.log(vals[:, 1]), X[:, 1]) and vals.shape == (runs, 2)
+        assert run_values(c, 5) == {"contact.friction": vals[5, 0], "contact.stiffness": vals[5, 1]}
+        if sampling == "morris":
+            assert np.array_equal(X, morris_sample.sample(salib_problem(c), N=8, num_levels=4, seed=3))
+        rows = []
+        for i in range(runs):
+            r = {k: None for k in engine.COLUMNS}
+            mu, k = vals[i]
+            r.update(run_id=i, status="ok", goal_reached=bool(mu > 0.6), peak_contact_N=10.0 + 5.0 * mu,
+                     detached_s=6.0 + 1e-6 * k, slip_max_mm=None)
+            rows.append(r)
+        s = sensitivity(c, rows)
+        force, pull = s["outputs"]["peak_contact_N"], s["outputs"]["detached_s"]
+        assert "not defined for" in s["outputs"]["slip_max_mm"]["note"]
+        if sampling == "morris":
+            # a linear output: every elementary effect is its slope over the key's range, 5 N x 0.4
+            assert force["contact.friction"]["mu_star"] == pytest.approx(5.0 * 0.4, rel=1e-9)
+            assert force["contact.stiffness"]["mu_star"] == pytest.approx(0.0, abs=1e-9)
+            assert pull["contact.friction"]["mu_star"] == pytest.approx(0.0, abs=1e-9)
+        else:
+            assert force["contact.friction"]["S1"] > 0.95 and force["contact.stiffness"]["ST"] < 0.02
+            assert pull["contact.stiffness"]["S1"] > 0.9 and pull["contact.friction"]["ST"] < 0.02
+    assert sensitivity(c, rows[:-1])["note"].startswith(f"{runs - 1} of {runs} runs recorded")
+
+
+def test_a_morris_campaign_reports_the_elementary_effects(tmp_path):
+    """Six short missions, SALib's Morris design over the manipulator's stiffness and the closing delay (two
+    trajectories), on two workers: the report gives mu* and sigma per key for each output every run has."""
+    f = tmp_path / "m.toml"
+    f.write_text('runs = 6\nseed = 5\nmission = "short"\nsampling = "morris"\n[[vary]]\n'
+                 'key = "gains.manipulator.natural_frequency"\ndist = "uniform"\nlow = 15.0\nhigh = 25.0\n'
+                 '[[vary]]\nkey = "mission.gripper.close_delay"\ndist = "uniform"\nlow = 0.2\nhigh = 0.4\n')
+    out = tmp_path / "out"
+    r = _cli("campaign", str(f), "--out", str(out), "--workers", "2", "--quiet", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((out / "report.json").read_text())
+    sens = rep["sensitivity"]
+    assert sens["method"] == "morris"
+    pull = sens["outputs"]["detached_s"]
+    assert set(pull) == {"gains.manipulator.natural_frequency", "mission.gripper.close_delay"}
+    assert all(v["mu_star"] >= 0 and v["sigma"] >= 0 for v in pull.values())
+    assert "Morris's elementary effects" in (out / "report.md").read_text()

@@ -66,6 +66,60 @@ def failure_kind(r: dict) -> str:
     return "dropped" if r["dropped_s"] is not None else "not held to the end"
 
 
+# the outputs the sensitivity indices are computed for (each where every run of the design has it)
+SENS_OUTPUTS = (("goal_reached", "goal reached (0/1)"), ("detached_s", "pull-off time (s)"),
+                ("peak_contact_N", "peak contact force (N)"), ("slip_max_mm", "slip in the hand (mm)"))
+
+
+def _num(x):
+    return float(x) if x is not None and np.isfinite(x) else None
+
+
+def sensitivity(c: Campaign, rows: list) -> dict | None:
+    """Global sensitivity indices of a Morris or Sobol campaign (SALib): Morris's mu* (its 95 % bootstrap
+    half-width) and sigma, or Sobol's first-order S1 and total ST (with theirs), per varied key, for each
+    output of ``SENS_OUTPUTS`` every run has. None for a campaign of independent draws.
+
+    Parameters
+    ----------
+    c : Campaign
+        The campaign.
+    rows : list of dict
+        Its recorded runs (all of them: the indices need the whole design).
+
+    Returns
+    -------
+    dict or None
+        ``method``, ``outputs`` ({output: {key: indices}} or {output: {"note": ...}}) or a ``note``.
+    """
+    if c.sampling == "random":
+        return None
+    from .spec import design, salib_problem
+    if len(rows) != c.runs:
+        return {"method": c.sampling, "note": f"{len(rows)} of {c.runs} runs recorded: the indices need the whole "
+                                              "design (run the campaign again to finish it)"}
+    X, _ = design(c)
+    prob = salib_problem(c)
+    outs = {}
+    for col, _label in SENS_OUTPUTS:
+        y = [r[col] for r in rows]
+        if any(v is None for v in y):
+            outs[col] = {"note": f"not defined for {sum(v is None for v in y)} of the runs"}
+            continue
+        Y = np.asarray(y, float)
+        if c.sampling == "morris":
+            from SALib.analyze import morris
+            res = morris.analyze(prob, X, Y, num_levels=4, seed=c.seed)
+            outs[col] = {k: {"mu_star": _num(res["mu_star"][j]), "mu_star_conf": _num(res["mu_star_conf"][j]),
+                             "sigma": _num(res["sigma"][j])} for j, k in enumerate(prob["names"])}
+        else:
+            from SALib.analyze import sobol
+            res = sobol.analyze(prob, Y, calc_second_order=True, seed=c.seed)
+            outs[col] = {k: {"S1": _num(res["S1"][j]), "S1_conf": _num(res["S1_conf"][j]), "ST": _num(res["ST"][j]),
+                             "ST_conf": _num(res["ST_conf"][j])} for j, k in enumerate(prob["names"])}
+    return {"method": c.sampling, "outputs": outs}
+
+
 def summarise(c: Campaign, rows: list, out: Path) -> dict:
     """The report's numbers.
 
@@ -113,7 +167,8 @@ def summarise(c: Campaign, rows: list, out: Path) -> dict:
             e["count"] += 1
     ecdf = {col: sorted(float(r[col]) for r in rows if r[col] is not None) for col, _ in ECDF_COLUMNS}
     return {"campaign": c.source, "campaign_sha256": c.digest, "runs": c.runs, "recorded": n, "success": success,
-            "by_key": by_key, "failures": dict(sorted(kinds.items(), key=lambda kv: -kv[1]["count"])), "ecdf": ecdf}
+            "by_key": by_key, "failures": dict(sorted(kinds.items(), key=lambda kv: -kv[1]["count"])), "ecdf": ecdf,
+            "sensitivity": sensitivity(c, rows)}
 
 
 def _plots(s: dict, out: Path) -> list:
@@ -156,6 +211,10 @@ def _plots(s: dict, out: Path) -> list:
     plt.close(fig)
     write_atomic(out / "ecdf.png", buf.getvalue())
     return names + ["ecdf.png"]
+
+
+def _g(x) -> str:
+    return "-" if x is None else f"{x:.3g}"
 
 
 def _pct(x) -> str:
@@ -201,6 +260,34 @@ def write_report(c: Campaign, rows: list, out: Path) -> list:
     else:
         md.append("None: every recorded run reached the goal.")
     md += ["", "## Distributions", "", "![empirical CDFs](ecdf.png)", ""]
+    sens = s["sensitivity"]
+    if sens:
+        name = {"morris": "Morris's elementary effects", "sobol": "Sobol's indices (Saltelli's scheme)"}
+        md += [f"## Global sensitivity: {name[sens['method']]} (SALib)", "",
+               ("mu* is the mean absolute elementary effect: the output's change, in its unit, over the key's "
+                "whole range (a log-uniform key's in its logarithm); sigma their spread (interactions, "
+                "nonlinearity)." if sens["method"] == "morris" else
+                "S1 is the share of the output's variance the key explains alone, ST with all its interactions."),
+               ""]
+        if "note" in sens:
+            md += [sens["note"] + ".", ""]
+        for col, label in SENS_OUTPUTS:
+            res = sens.get("outputs", {}).get(col)
+            if res is None:
+                continue
+            md += [f"### {label}", ""]
+            if "note" in res:
+                md += [res["note"] + ".", ""]
+                continue
+            if sens["method"] == "morris":
+                md += ["| key | mu* (95 % half-width) | sigma |", "|---|---|---|"]
+                md += [f"| {k} | {_g(v['mu_star'])} ({_g(v['mu_star_conf'])}) | {_g(v['sigma'])} |"
+                       for k, v in res.items()]
+            else:
+                md += ["| key | S1 (95 % half-width) | ST (95 % half-width) |", "|---|---|---|"]
+                md += [f"| {k} | {_g(v['S1'])} ({_g(v['S1_conf'])}) | {_g(v['ST'])} ({_g(v['ST_conf'])}) |"
+                       for k, v in res.items()]
+            md.append("")
     body = []
     for line in md:
         if line.startswith("#"):

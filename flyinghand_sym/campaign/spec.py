@@ -6,6 +6,7 @@ A campaign file (TOML)::
     seed = 2026             # numpy.random.SeedSequence's entropy: run i draws from SeedSequence(seed, spawn_key=(i,))
     mission = "short"       # "default", "short" (the package's mission_short.toml) or a mission file's path
     batch = 4               # runs per task sent to a worker (optional; see campaign.engine)
+    sampling = "random"     # or "morris" / "sobol": the runs are SALib's design for global sensitivity indices
 
     [[vary]]
     key = "payload.object_mass"           # a parameter key (data/default.toml), or mission.<key>
@@ -13,7 +14,11 @@ A campaign file (TOML)::
     low = 0.05                            # choice (values) or grid (values)
     high = 0.15
 
-Run i's values: first the grid keys (their Cartesian product, enumerated by i in the order of the file,
+With ``sampling = "morris"`` (r trajectories of D + 1 runs, uniform and log-uniform keys) or ``"sobol"``
+(Saltelli's N (2 D + 2) runs, N a power of 2; normal keys too) run i flies row i of SALib's design, drawn
+from the seed; the report then gives Morris's mu* and sigma or Sobol's S1 and ST per key.
+
+Otherwise run i's values: first the grid keys (their Cartesian product, enumerated by i in the order of the file,
 the last key fastest), then every other key drawn from ``numpy.random.default_rng(SeedSequence(seed,
 spawn_key=(i,)))`` in the order of the file. The same file and run id give the same values on any
 machine; the run's seed (entropy and spawn key) is recorded with its values.
@@ -34,7 +39,11 @@ from ..sim.mission import default_mission_text
 
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "log-uniform": ("low", "high"),
                  "choice": ("values",), "grid": ("values",)}
-TOP_KEYS = {"runs", "seed", "mission", "batch", "vary"}
+TOP_KEYS = {"runs", "seed", "mission", "batch", "vary", "sampling"}
+# "random": every run draws its own values; "morris" / "sobol": the runs are SALib's design for the
+# global sensitivity indices (Morris's elementary effects, r trajectories of D + 1 runs; Saltelli's
+# scheme for Sobol's indices, N (2 D + 2) runs with N a power of 2), each run a row of it
+SAMPLINGS = {"random": None, "morris": ("uniform", "log-uniform"), "sobol": ("uniform", "log-uniform", "normal")}
 MAX_RUNS = 1_000_000
 
 
@@ -61,6 +70,7 @@ class Campaign:
     vary: tuple
     text: str  # the file's text, recorded with the results
     source: str
+    sampling: str = "random"
 
     @property
     def digest(self) -> str:
@@ -200,9 +210,24 @@ def parse_campaign(text: str, source: str, base: Path) -> Campaign:
     dup = next((k for k in seen if seen.count(k) > 1), None)
     if dup:
         raise CampaignError(f"campaign vary: the key '{dup}' is varied twice")
-    c = Campaign(runs, seed, mission, batch, vary, text, str(p))
+    sampling = d.get("sampling", "random")
+    if sampling not in SAMPLINGS:
+        raise CampaignError(f"campaign sampling = {shown(sampling)}: must be one of {', '.join(SAMPLINGS)}")
+    c = Campaign(runs, seed, mission, batch, vary, text, str(p), sampling)
     if runs < c.grid_size:
         raise CampaignError(f"campaign runs = {runs}: fewer than the grid's {c.grid_size} points")
+    if sampling != "random":
+        bad = next((v for v in vary if v.dist not in SAMPLINGS[sampling]), None)
+        if bad:
+            raise CampaignError(f"campaign sampling = '{sampling}': vary key '{bad.key}' is {bad.dist}; its design "
+                                f"takes {', '.join(SAMPLINGS[sampling])}")
+        n_d = len(vary)
+        per = n_d + 1 if sampling == "morris" else 2 * n_d + 2
+        base = runs // per
+        if runs % per or (sampling == "sobol" and base & (base - 1)):
+            ok = (f"a multiple of {per} (r trajectories of D + 1 = {per} runs)" if sampling == "morris" else
+                  f"N (2 D + 2) = {per} N with N a power of 2 ({per}, {2 * per}, {4 * per}, {8 * per}, ...)")
+            raise CampaignError(f"campaign runs = {runs}: sampling = '{sampling}' over {n_d} keys needs {ok}")
     return c
 
 
@@ -241,6 +266,9 @@ def run_values(c: Campaign, run_id: int) -> dict:
     """
     if not 0 <= run_id < c.runs:
         raise CampaignError(f"run {run_id}: not in this campaign (runs 0 to {c.runs - 1})")
+    if c.sampling != "random":
+        row = design(c)[1][run_id]
+        return {v.key: float(x) for v, x in zip(c.vary, row)}
     out, k = {}, run_id % c.grid_size
     for v in reversed([v for v in c.vary if v.dist == "grid"]):
         k, j = divmod(k, len(v.args[0]))
@@ -256,3 +284,61 @@ def run_values(c: Campaign, run_id: int) -> dict:
         elif v.dist == "choice":
             out[v.key] = float(v.args[0][int(rng.integers(len(v.args[0])))])
     return {v.key: out[v.key] for v in c.vary}
+
+
+def salib_problem(c: Campaign) -> dict:
+    """SALib's problem of a Morris or Sobol campaign: its keys, their bounds and distributions (a log-uniform
+    key sampled uniformly in its logarithm).
+
+    Parameters
+    ----------
+    c : Campaign
+        The campaign.
+
+    Returns
+    -------
+    dict
+        ``num_vars``, ``names``, ``bounds`` and ``dists``.
+    """
+    bounds, dists = [], []
+    for v in c.vary:
+        if v.dist == "log-uniform":
+            bounds.append([math.log(v.args[0]), math.log(v.args[1])])
+        else:
+            bounds.append(list(v.args))
+        dists.append("norm" if v.dist == "normal" else "unif")
+    return {"num_vars": len(c.vary), "names": [v.key for v in c.vary], "bounds": bounds, "dists": dists}
+
+
+_DESIGNS: dict = {}
+
+
+def design(c: Campaign) -> tuple:
+    """The SALib design of a Morris or Sobol campaign, from its seed: (the matrix in SALib's space, the
+    values per run in the keys' units), runs x keys.
+
+    Parameters
+    ----------
+    c : Campaign
+        The campaign (``sampling`` morris or sobol).
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        X as SALib analyses it and the values each run flies.
+    """
+    key = (c.digest, c.source)
+    if key not in _DESIGNS:
+        from SALib.sample import morris, sobol
+        prob = salib_problem(c)
+        n_d = prob["num_vars"]
+        if c.sampling == "morris":
+            X = morris.sample(prob, N=c.runs // (n_d + 1), num_levels=4, seed=c.seed)
+        else:
+            X = sobol.sample(prob, c.runs // (2 * n_d + 2), calc_second_order=True, seed=c.seed)
+        vals = X.copy()
+        for j, v in enumerate(c.vary):
+            if v.dist == "log-uniform":
+                vals[:, j] = np.exp(X[:, j])
+        _DESIGNS[key] = (X, vals)
+    return _DESIGNS[key]
