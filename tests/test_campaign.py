@@ -254,3 +254,27 @@ def test_a_morris_campaign_reports_the_elementary_effects(tmp_path):
     assert set(pull) == {"gains.manipulator.natural_frequency", "mission.gripper.close_delay"}
     assert all(v["mu_star"] >= 0 and v["sigma"] >= 0 for v in pull.values())
     assert "Morris's elementary effects" in (out / "report.md").read_text()
+
+
+def test_a_killed_worker_loses_no_run(tmp_path):
+    """SIGKILL one of the two workers once the first batch is written: its nanny starts another, the task it
+    held is run again (Dask's retry), and the campaign ends with every run recorded once, each with its
+    outcome."""
+    import psutil
+
+    f = tmp_path / "c.toml"
+    f.write_text(SMALL.replace("runs = 4", "runs = 8"))
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "flyinghand_sym.cli", "campaign", str(f), "--out", str(out),
+                          "--workers", "2", "--quiet"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    while not list((out / "runs").glob("*.parquet")) and time.monotonic() - t0 < 300 and p.poll() is None:
+        time.sleep(0.1)
+    workers = [c for c in psutil.Process(p.pid).children() if "resource_tracker" not in " ".join(c.cmdline())]
+    assert len(workers) == 2, [c.cmdline() for c in workers]
+    workers[0].kill()
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    rows = engine.read_rows(out)
+    assert [r["run_id"] for r in rows] == list(range(8))
+    assert all(r["status"] == "ok" and r["simulated_s"] > 0 for r in rows)

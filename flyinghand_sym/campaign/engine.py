@@ -418,7 +418,9 @@ def _client(scheduler: str | None, workers: int | None):
     n = workers or os.cpu_count() or 1
     # the local workers' statistical profiler samples the task's stack every 10 ms under the GIL: the
     # runs are Python loops over frames, which it slowed by about a third (campaign.engine's note)
-    dask.config.set({"distributed.worker.profile.enabled": False})
+    # and a task whose worker dies is run once more (Dask's default is three times): a run that kills its
+    # worker again comes back as KilledWorker, its batch then goes run by run and that run is recorded failed
+    dask.config.set({"distributed.worker.profile.enabled": False, "distributed.scheduler.allowed-failures": 1})
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=40)
     return Client(cluster), cluster
