@@ -278,3 +278,22 @@ def test_a_killed_worker_loses_no_run(tmp_path):
     rows = engine.read_rows(out)
     assert [r["run_id"] for r in rows] == list(range(8))
     assert all(r["status"] == "ok" and r["simulated_s"] > 0 for r in rows)
+
+
+def test_a_relative_mission_file_is_found_from_anywhere(tmp_path, monkeypatch):
+    """A campaign given by a relative path, naming a mission file beside it: the campaign as recorded (its
+    text and source, what a worker or a later --replay parses) finds that file from another folder. The
+    shipped example campaign loads."""
+    from importlib import resources
+
+    (tmp_path / "m.toml").write_text("duration = 3.0\n")
+    (tmp_path / "c.toml").write_text(SMALL.replace('mission = "short"', 'mission = "m.toml"'))
+    monkeypatch.chdir(tmp_path)
+    c = load_campaign("c.toml")
+    monkeypatch.chdir(tmp_path.parent)
+    again = engine._from_text(c.text, c.source)
+    assert again.mission == str((tmp_path / "m.toml").resolve()) == c.mission
+    assert engine._mission(again, {}).duration == 3.0
+    root = resources.files("flyinghand_sym").parent
+    ex = load_campaign(root / "examples" / "campaign.toml")
+    assert ex.runs == 64 and {v.key for v in ex.vary} >= {"payload.object_mass", "contact.friction"}

@@ -158,6 +158,8 @@ def load_campaign(path: str | Path) -> Campaign:
     p = Path(path)
     if not p.is_file():
         raise CampaignError(f"campaign file {p}: not found")
+    # its absolute path: the workers and a later --replay, elsewhere, find a mission file it names beside it
+    p = p.resolve()
     return parse_campaign(read_input_text(p, "campaign file", CampaignError), str(p), p.parent)
 
 
