@@ -297,3 +297,25 @@ def test_a_relative_mission_file_is_found_from_anywhere(tmp_path, monkeypatch):
     root = resources.files("flyinghand_sym").parent
     ex = load_campaign(root / "examples" / "campaign.toml")
     assert ex.runs == 64 and {v.key for v in ex.vary} >= {"payload.object_mass", "contact.friction"}
+
+
+def test_a_campaign_runs_on_an_existing_scheduler(tmp_path):
+    """--scheduler ADDRESS: the runs go to a cluster the user started (here one worker in this process);
+    without a terminal the progress comes as whole lines."""
+    from distributed import LocalCluster
+
+    f = tmp_path / "c.toml"
+    f.write_text(SMALL.replace("runs = 4", "runs = 2"))
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+                      dashboard_address=None) as cluster:
+        r = _cli("campaign", str(f), "--out", str(tmp_path / "out"), "--scheduler", cluster.scheduler_address,
+                 cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    lines = r.stderr.splitlines()
+    assert "[flyinghand] campaign: 2/2 runs, 1 not reaching the goal or failed" in lines
+    assert "\r" not in r.stderr and "2 now on 1 workers" in lines[-1]
+    assert [row["run_id"] for row in engine.read_rows(tmp_path / "out")] == [0, 1]
+    r = _cli("campaign", str(f), "--out", str(tmp_path / "out2"), "--scheduler", "tcp://no-such-host.invalid:8786",
+             cwd=tmp_path)
+    assert r.returncode == 3 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "--scheduler tcp://no-such-host.invalid:8786: cannot reach a Dask scheduler there" in r.stderr

@@ -42,6 +42,11 @@ CAUSES = (("non-finite state", "non-finite state"), ("contact penetration", "con
           ("rotor pinned", "rotor pinned"))
 
 
+class SchedulerError(FlyingHandError):
+    """The Dask scheduler named by --scheduler cannot be reached: exit 3, one line."""
+    exit_code = 3
+
+
 def _cause(msg: str) -> str:
     return next((kind for text, kind in CAUSES if text in msg), "other") if msg else ""
 
@@ -414,7 +419,11 @@ def _client(scheduler: str | None, workers: int | None):
     import dask
     from distributed import Client, LocalCluster
     if scheduler:
-        return Client(scheduler, timeout="20s"), None
+        try:
+            return Client(scheduler, timeout="20s"), None
+        except (OSError, ValueError, TypeError) as e:     # refused, timed out, not an address
+            raise SchedulerError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
+                                 f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else e!r})") from None
     n = workers or os.cpu_count() or 1
     # the local workers' statistical profiler samples the task's stack every 10 ms under the GIL: the
     # runs are Python loops over frames, which it slowed by about a third (campaign.engine's note)
