@@ -28,11 +28,16 @@ MID = {0: 2500, 1: 2500, 2: 2500, 3: 100}
 N_CORRUPT = 10000
 
 
-def _ticks(run, period_cycles: float) -> dict:
+def _ticks(run, period_cycles: float, core_ticks: int) -> dict:
+    """The ticks' cycles, and the least time they leave the background's kinematic core in any core_ticks
+    consecutive periods (their sum from the first tick's start to the last one's end, against the periods)."""
     c = run.tick_cycles
+    k = core_ticks
+    busy = np.convolve(c, np.ones(k, dtype=np.int64), "valid") if c.size >= k else np.zeros(0)
     return {"ticks": int(c.size), "max_cycles": int(c.max()), "p99_cycles": int(np.percentile(c, 99)),
             "median_cycles": int(np.median(c)), "over_period": int(np.sum(c > period_cycles)),
-            "over_goal": int(np.sum(c > GOAL_CYCLES))}
+            "over_goal": int(np.sum(c > GOAL_CYCLES)),
+            "least_free_for_core_cycles": int(k * period_cycles - busy.max()) if busy.size else 0}
 
 
 def _mission_stream(params) -> list[tuple[float, bytes]]:
@@ -88,18 +93,20 @@ def firmware_bench(params) -> dict:
     board = dict(zip((r.name for r in Reject), tel[-1]["rejected"]))
     decoder = {r.name: expect.rejected[r] for r in Reject}
     return {"flash_bytes": flash, "sram_bytes": sram, "loop_rate_hz": params.firmware.loop_rate,
+            "core_ticks": c["core_ticks"], "kinematics_rate_hz": params.firmware.loop_rate / c["core_ticks"],
             "period_cycles": int(period), "goal_cycles": GOAL_CYCLES,
             "corrupted": {"frames": N_CORRUPT, "bytes": len(wire), "simulated_s": seconds, "wall_s": wall,
                           "board": board, "decoder": decoder, "same": board == decoder,
-                          "ticks": _ticks(run, period), "overruns": tel[-1]["overruns"]},
+                          "ticks": _ticks(run, period, c["core_ticks"]), "overruns": tel[-1]["overruns"]},
             "mission": {"frames": len(stream), "simulated_s": stream[-1][0] + 0.1, "wall_s": wall_mission,
-                        "ticks": _ticks(mission_run, period), "rejected": int(sum(tel_mission[-1]["rejected"])),
+                        "ticks": _ticks(mission_run, period, c["core_ticks"]),
+                        "rejected": int(sum(tel_mission[-1]["rejected"])),
                         "overruns": tel_mission[-1]["overruns"]},
             "at_500_hz": fast}
 
 
 # the census's variants: the firmware with a piece of its tick taken out (the text replaced)
-_LAW_M = ("  int st_m = fh_manipulator_control(", "  int st_m = 0;\n  if (0) fh_manipulator_control(")
+_LAW_M = ("  int st_i = fh_manipulator_impedance(", "  int st_i = 0;\n  if (0) fh_manipulator_impedance(")
 _LAW_G = ("  int st_g = fh_gripper_control(", "  int st_g = 0;\n  if (0) fh_gripper_control(")
 _LINK = ("for (uint8_t t = rx_tail; t != rx_head; t = rx_tail) {",
          "for (uint8_t t = rx_tail; 0 && t != rx_head; t = rx_tail) {")
@@ -160,21 +167,23 @@ def _at_500_hz(params, stream, out: Path, harness: Path) -> dict:
     tel = [f.values for f in codec.Decoder().feed(run.uart)]
     tel_m = [f.values for f in codec.Decoder().feed(mission_run.uart)]
     return {"period_cycles": int(period), "flash_bytes": avr.firmware_size(elf)[0],
-            "mission": {"ticks": _ticks(mission_run, period), "overruns": tel_m[-1]["overruns"],
+            "core_ticks": c["core_ticks"],
+            "mission": {"ticks": _ticks(mission_run, period, c["core_ticks"]), "overruns": tel_m[-1]["overruns"],
                         "rejected": int(sum(tel_m[-1]["rejected"]))},
-            "corrupted": {"frames": N_CORRUPT_500, "ticks": _ticks(run, period), "overruns": tel[-1]["overruns"]},
+            "corrupted": {"frames": N_CORRUPT_500, "ticks": _ticks(run, period, c["core_ticks"]),
+                          "overruns": tel[-1]["overruns"]},
             "census": _census(p, files, out / "census", harness)}
 
 
-def firmware_section(r: dict, laws_cycles: int) -> str:
+def firmware_section(r: dict, fns: dict) -> str:
     """BENCHMARKS.md's section of the firmware.
 
     Parameters
     ----------
     r : dict
         ``firmware_bench``'s result.
-    laws_cycles : int
-        The two laws' cycles alone (the manifest's fh_manipulator_control + fh_gripper_control worst).
+    fns : dict
+        The manifest's AVR figures per function (``MANIFEST.json``'s ``arduino.functions``).
 
     Returns
     -------
@@ -187,40 +196,54 @@ def firmware_section(r: dict, laws_cycles: int) -> str:
     census_rows = "\n".join(f"| {k} | {cen[k]['median_cycles']:,} | {cen[k]['max_cycles']:,} |" for k in CENSUS)
     med = [cen[k]["median_cycles"] for k in CENSUS]
     d_man, d_grip, d_link, rest = med[0] - med[1], med[1] - med[2], med[2] - med[3], med[3]
+    single = fns["fh_manipulator_control"]["cycles_max"] + fns["fh_gripper_control"]["cycles_max"]
+    tick_laws = fns["fh_manipulator_impedance"]["cycles_max"] + fns["fh_gripper_control"]["cycles_max"]
+    core = fns["fh_manipulator_kinematics"]["cycles_max"]
 
-    def row(name, t):
+    def row(name, t, core_ticks):
         return (f"| {name} | {t['ticks']:,} | {t['median_cycles']:,} | {t['p99_cycles']:,} | {t['max_cycles']:,} | "
-                f"{t['over_period']:,} | {t['over_goal']:,} |")
+                f"{t['over_period']:,} | {t['over_goal']:,} | {t['least_free_for_core_cycles']:,} ({core_ticks}) |")
 
-    rows = [row(f"{r['loop_rate_hz']:g} Hz (shipped): the default mission's ground-station stream", ms["ticks"]),
-            row(f"{r['loop_rate_hz']:g} Hz (shipped): {cr['frames']:,} corrupted frames, the line full", cr["ticks"]),
-            row("500 Hz: the default mission's ground-station stream", fa["mission"]["ticks"]),
-            row(f"500 Hz: {fa['corrupted']['frames']:,} corrupted frames, the line full", fa["corrupted"]["ticks"])]
+    n0, n5 = r["core_ticks"], fa["core_ticks"]
+    rows = [row(f"{r['loop_rate_hz']:g} Hz (shipped): the default mission's ground-station stream", ms["ticks"], n0),
+            row(f"{r['loop_rate_hz']:g} Hz (shipped): {cr['frames']:,} corrupted frames, the line full", cr["ticks"],
+                n0),
+            row("500 Hz: the default mission's ground-station stream", fa["mission"]["ticks"], n5),
+            row(f"500 Hz: {fa['corrupted']['frames']:,} corrupted frames, the line full", fa["corrupted"]["ticks"], n5)]
     by = ", ".join(f"{r.name} {cr['board'][r.name]:,}" for r in Reject if cr["board"][r.name])  # reasons' order
     worst = max(fa["mission"]["ticks"]["max_cycles"], fa["corrupted"]["ticks"]["max_cycles"])
     verdict = "met" if worst <= r["goal_cycles"] else "not met"
-    need = "" if worst <= r["goal_cycles"] else ": it needs a cheaper law per tick (the kinematic core at a lower rate)"
+    late = fa["mission"]["overruns"] + fa["corrupted"]["overruns"]
     return f"""
 ## Flight firmware (`examples/FlyingHandFirmware`, simavr, the real UART)
 
 The shipped firmware built with avr-gcc against the Arduino core: {r['flash_bytes']:,} B of flash and
-{r['sram_bytes']:,} B of static SRAM (of 8 KB). Each tick is timed in cycles between its GPIOR0 markers, every
-interrupt inside it (the serial port's, the ADC's, Timer 0's) counted; the shipped build runs at
-{r['loop_rate_hz']:g} Hz ({r['period_cycles']:,} cycles a period), the same firmware generated for 500 Hz
-(`firmware.loop_rate = 500`: {fa['period_cycles']:,} cycles, {fa['flash_bytes']:,} B of flash) is the goal's.
+{r['sram_bytes']:,} B of static SRAM (of 8 KB). Its tick is Timer 5's interrupt; the manipulator's law is
+multi-rate: the kinematic core (`fh_manipulator_kinematics`, {core:,} cycles at worst) runs in `loop()`, in
+the time the ticks leave, on the sample a tick hands it every ceil(`loop_rate / kinematics_rate`) ticks, and the
+tick runs the impedance law on the last finished core (`fh_manipulator_impedance`,
+{fns['fh_manipulator_impedance']['cycles_max']:,} cycles). Each tick is timed in cycles between its GPIOR0
+markers, every interrupt inside it (the serial port's, the ADC's, Timer 0's) counted; the shipped build runs
+at {r['loop_rate_hz']:g} Hz ({r['period_cycles']:,} cycles a period, the core every {n0} ticks), the same
+firmware generated for 500 Hz (`firmware.loop_rate = 500`: {fa['period_cycles']:,} cycles, the core every
+{n5} ticks, {fa['flash_bytes']:,} B of flash) is the goal's. The last column is the least time (cycles) any run
+of that many consecutive periods leaves outside the ticks, where the core runs (the interrupts between the
+ticks not subtracted); a core not done in its ticks would be counted with the overruns.
 
-| traffic | ticks | median | 99 % | worst | over a period | over 25,600 |
-|---|---|---|---|---|---|---|
+| traffic | ticks | median | 99 % | worst | over a period | over 25,600 | least left for the core (ticks) |
+|---|---|---|---|---|---|---|---|
 {chr(10).join(rows)}
 
 The {cr['frames']:,} corrupted frames ({cr['bytes']:,} bytes, {cr['simulated_s']:.1f} s of simulated time in
 {cr['wall_s']:.0f} s of wall time): the board counted {by} rejections, {'exactly' if cr['same'] else 'NOT'} what the
 Python decoder counts in the same bytes, so every valid frame between them was taken; {cr['overruns']} ticks
-overran ({fa['corrupted']['overruns']} at 500 Hz).
+overran or cores were late ({fa['corrupted']['overruns']} at 500 Hz).
 
 **The 500 Hz goal (the whole tick within 80 % of the period, 25,600 cycles) is {verdict}**: the worst tick at
-500 Hz is {worst:,} cycles ({100 * worst / fa['period_cycles']:.1f} % of the period), where the two laws alone
-take {laws_cycles:,} (the manifest's worst `fh_manipulator_control` and `fh_gripper_control`){need}.
+500 Hz is {worst:,} cycles ({100 * worst / fa['period_cycles']:.1f} % of the period), with {late} overruns or late
+cores in both runs. The laws in the tick cost {tick_laws:,} cycles (the manifest's worst `fh_manipulator_impedance`
+and `fh_gripper_control`), where the single-rate law with the gripper's took {single:,} (`fh_manipulator_control`
+and `fh_gripper_control`), more than the goal's whole tick.
 
 Where the cycles go at 500 Hz: the firmware with pieces of its tick taken out, under a setpoint and a base motion
 frame every 10 ms (the docked state), as the ground station sends them:
@@ -229,8 +252,8 @@ frame every 10 ms (the docked state), as the ground station sends them:
 |---|---|---|
 {census_rows}
 
-The differences are what each piece costs in the tick (medians): the manipulator's law {d_man:,} cycles, the
-gripper's law {d_grip:,}, the link's bytes {d_link:,} (UART0's interrupt into a ring, the receiver, the frames'
-checks), the rest {rest:,} (the ADC sweep, the rate filters, the motors' registers, the telemetry's bytes and
-its CRC a piece a tick, the state logic).
+The differences are what each piece costs in the tick (medians): the manipulator's impedance law {d_man:,} cycles,
+the gripper's law {d_grip:,}, the link's bytes {d_link:,} (UART0's interrupt into a ring, the receiver, the frames'
+checks), the rest {rest:,} (the ADC sweep, the rate filters, the core's hand-over, the motors' registers, the
+telemetry's bytes and its CRC a piece a tick, the state logic).
 """

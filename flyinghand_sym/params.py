@@ -219,6 +219,10 @@ class FirmwareParams:
     and meaning are in its metadata (``dataclasses.fields``) and in ``data/default.toml``.
     """
     loop_rate: float = _p("Hz", "range", lo=1.0, hi=1e4, doc="manipulator/gripper loop rate on the Arduino")
+    kinematics_rate: float = _p("Hz", "range", lo=0.1, hi=1e4,
+                                doc="the highest rate of the manipulator law's kinematic core (fh_manipulator_"
+                                    "kinematics, run in the background): every ceil(loop_rate / kinematics_rate) "
+                                    "ticks")
     # simavr takes the clock as a 32-bit integer; an AVR runs at 1 .. 32 MHz
     cpu_frequency: float = _p("Hz", "range", lo=1e5, hi=1e9, doc="AVR clock")
     link_timeout: float = _p("s", "range", lo=1e-3, hi=60.0,
@@ -235,8 +239,25 @@ class FirmwareParams:
                                 doc="the largest gain the board accepts, as a factor of the designed K and D")
     rate_filter: float = _p("-", "range", lo=1e-3, hi=1.0,
                             doc="the first-order filter weight of the board's rate estimates (1: the raw difference)")
+    def core_ticks(self) -> int:
+        """The ticks between two kinematic cores: ceil(loop_rate / kinematics_rate), at least 1.
+
+        Returns
+        -------
+        int
+            Ticks (the core's rate is loop_rate / this, at most ``kinematics_rate``).
+        """
+        return max(1, math.ceil(self.loop_rate / self.kinematics_rate - 1e-9))
+
     adc_reference: float = _p("V", "range", lo=1.0, hi=5.5,
                               doc="the ADC's reference (AVcc): the potentiometers span 0 V to it over their range")
+    adc_noise: float = _p("LSB", "range", lo=0.0, hi=100.0,
+                          doc="white noise on every potentiometer reading, RMS in counts of the 10-bit ADC")
+    noise_seed: int = _p("-", "int_min", lo=0, hi=2 ** 63 - 1, typ=int,
+                         doc="the seed of the readings' noise (numpy's default generator)")
+    link_delay: float = _p("s", "range", lo=0.0, hi=1.0,
+                           doc="the ground station's frames reach the board this long after they are sent (to the "
+                               "board's tick)")
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ def _vectors(params, sf, rng, n):
 
 
 @pytest.mark.parametrize("name", ["fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control",
+                                  "fh_manipulator_kinematics", "fh_manipulator_impedance",
                                   "fh_gripper_control"])
 def test_float_c_in_simavr_matches_the_double_model(params, bench, rng, name):
     sf = next(f for f in bench.fns if f.name == name)
@@ -59,6 +60,7 @@ def test_avr_status_paths_zero_the_outputs(bench):
 
 
 @pytest.mark.parametrize("name", ["fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control",
+                                  "fh_manipulator_kinematics", "fh_manipulator_impedance",
                                   "fh_gripper_control"])
 def test_avr_non_finite_input_gives_status_100_and_zero_outputs(params, bench, rng, name):
     """On the ATmega2560: every element of every input set to NaN or +-inf gives status 100 and zeroed
@@ -92,6 +94,7 @@ def test_manifest_figures_are_current(params, tmp_path, avr_tools):
     committed = json.loads((ROOT / "generated" / "MANIFEST.json").read_text())["arduino"]
     assert committed == json.loads(json.dumps(avr_figures(params, tmp_path)))
     assert set(committed["functions"]) == {"fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulator_control",
+                                           "fh_manipulator_kinematics", "fh_manipulator_impedance",
                                            "fh_gripper_control"}
 
 

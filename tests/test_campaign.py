@@ -296,7 +296,24 @@ def test_a_relative_mission_file_is_found_from_anywhere(tmp_path, monkeypatch):
     assert engine._mission(again, {}).duration == 3.0
     root = resources.files("flyinghand_sym").parent
     ex = load_campaign(root / "examples" / "campaign.toml")
-    assert ex.runs == 64 and {v.key for v in ex.vary} >= {"payload.object_mass", "contact.friction"}
+    assert ex.runs == 64 and {v.key for v in ex.vary} >= {"payload.object_mass", "contact.friction",
+                                                           "firmware.adc_noise", "firmware.link_delay"}
+
+
+def test_each_run_draws_its_own_noise_unless_the_campaign_sets_its_seed(tmp_path):
+    """firmware.noise_seed from the run's SeedSequence: another run, another seed; the same run (a replay),
+    the same; a campaign that varies the key keeps its values."""
+    f = tmp_path / "c.toml"
+    f.write_text('runs = 3\nseed = 5\n[[vary]]\nkey = "firmware.adc_noise"\ndist = "uniform"\nlow = 0.0\n'
+                 'high = 2.0\n')
+    c = load_campaign(f)
+    seeds = [engine.run_params(c, i, run_values(c, i)).firmware.noise_seed for i in range(3)]
+    assert len(set(seeds)) == 3
+    assert engine.run_params(c, 1, run_values(c, 1)).firmware.noise_seed == seeds[1]
+    assert seeds[0] == int(np.random.SeedSequence(5, spawn_key=(0,)).generate_state(1)[0])
+    f.write_text(f.read_text() + '[[vary]]\nkey = "firmware.noise_seed"\ndist = "choice"\nvalues = [7]\n')
+    c = load_campaign(f)
+    assert engine.run_params(c, 2, run_values(c, 2)).firmware.noise_seed == 7
 
 
 def test_a_campaign_runs_on_an_existing_scheduler(tmp_path):
@@ -319,3 +336,26 @@ def test_a_campaign_runs_on_an_existing_scheduler(tmp_path):
              cwd=tmp_path)
     assert r.returncode == 3 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "--scheduler tcp://no-such-host.invalid:8786: cannot reach a Dask scheduler there" in r.stderr
+
+
+def test_a_run_that_kills_its_worker_twice_is_recorded_failed_with_the_reason(tmp_path):
+    """A run whose time series outgrows its worker's memory (a 2,000 s mission on workers limited to 400 MB):
+    Dask's nanny kills the worker, the task goes to a new one once (allowed-failures 1), dies again, and the
+    run is recorded failed with KilledWorker as its reason; the other run is recorded done."""
+    import dask
+    from distributed import LocalCluster
+
+    f = tmp_path / "c.toml"
+    f.write_text('runs = 2\nseed = 1\nmission = "short"\nbatch = 1\n[[vary]]\nkey = "mission.duration"\n'
+                 'dist = "grid"\nvalues = [3.0, 2000.0]\n')
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                          "distributed.worker.profile.enabled": False}), \
+            LocalCluster(n_workers=1, threads_per_worker=1, processes=True, memory_limit="400MB",
+                         dashboard_address=None, silence_logs=50) as cluster:
+        r = _cli("campaign", str(f), "--out", str(tmp_path / "out"), "--scheduler", cluster.scheduler_address,
+                 cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    rows = {row["run_id"]: row for row in engine.read_rows(tmp_path / "out")}
+    assert rows[0]["status"] == "ok" and rows[0]["goal_reached"] is not None
+    assert rows[1]["status"] == "failed" and rows[1]["attempts"] == 2
+    assert rows[1]["failure"].startswith("KilledWorker"), rows[1]["failure"]

@@ -139,16 +139,24 @@ def test_link_loss_in_the_dock_and_a_corrupted_burst(params, short, both, arduin
     assert n > 40 and d.max() < 1e-3
 
 
-def test_a_loop_rate_that_does_not_fit_is_reported(params, short, arduino_core):
-    """The firmware generated for 500 Hz runs longer than its 2 ms period: the overruns are counted and
-    reported, the side-by-side check names them."""
+def test_500_hz_fits_and_a_loop_rate_that_does_not_is_reported(params, short, arduino_core):
+    """The firmware generated for 500 Hz (the multi-rate law) flies the mission with no tick over its 2 ms
+    period and every kinematic core in time; generated for 1 kHz its ticks run longer than their 1 ms: the
+    overruns are counted and reported, the side-by-side check names them."""
     p = dataclasses.replace(params, firmware=dataclasses.replace(params.firmware, loop_rate=500.0))
     pil = simulate(p, short, duration=0.6, firmware=Board(p))
     s = pil.extra["firmware"]
-    assert s["ticks_over_period"] > 0 or s["overruns"] > 0, s
-    ref = simulate(p, short, duration=0.6)
-    assert not compare(ref, pil)["checks"]["overruns"]["met"]
     assert s["period_cycles"] == 32000 and BOOT_S > 0
+    assert s["ticks_over_period"] == 0 and s["overruns"] == 0 and s["worst_tick_cycles"] <= 25600, s
+    ref = simulate(p, short, duration=0.6)
+    assert compare(ref, pil)["checks"]["overruns"]["met"]
+    p = dataclasses.replace(params, firmware=dataclasses.replace(params.firmware, loop_rate=1000.0))
+    pil = simulate(p, short, duration=0.3, firmware=Board(p))
+    s = pil.extra["firmware"]
+    assert s["period_cycles"] == 16000
+    assert s["ticks_over_period"] > 0 or s["overruns"] > 0, s
+    ref = simulate(p, short, duration=0.3)
+    assert not compare(ref, pil)["checks"]["overruns"]["met"]
 
 
 def test_the_models_resolution_is_the_firmwares(params):

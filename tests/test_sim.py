@@ -391,8 +391,8 @@ def test_the_grasp_holds_the_object_for_70_s(params, mission):
 
 
 def slippery(params):
-    """A slippery (mu = 0.05), heavier (150 g) object: pulled off the wall, it slides out of the hand."""
-    return dataclasses.replace(params, contact=dataclasses.replace(params.contact, friction=0.05),
+    """A slippery (mu = 0.03), heavier (150 g) object: pulled off the wall, it slides out of the hand."""
+    return dataclasses.replace(params, contact=dataclasses.replace(params.contact, friction=0.03),
                                payload=dataclasses.replace(params.payload, object_mass=0.15))
 
 
@@ -402,8 +402,8 @@ def dropped(params, mission):
 
 
 def test_a_dropped_object_is_a_missed_goal_with_its_time(dropped):
-    """The slippery object is dropped just after it is pulled off (measured: detached 11.474 s, dropped
-    11.758 s). The supervisor sees it dropped, the summary says when, and the goal is missed at 'held to
+    """The slippery object is dropped just after it is pulled off (measured: detached 11.460 s, dropped
+    11.732 s). The supervisor sees it dropped, the summary says when, and the goal is missed at 'held to
     end' with the drop named."""
     from flyinghand_sym.sim.output import goal_line, outcome
 
@@ -432,7 +432,8 @@ def test_a_dropped_object_lands_on_the_floor_and_rests_there(dropped, params):
     assert np.max(np.abs(dropped.x("v_o_i")[2, k])) < 1e-3
     # the object slides out of the hand and lands sliding: frames where a contact closed
     # while it slid, beyond the step chosen at the closed grasp, were run again with finer steps (without,
-    # the state turned non-finite)
+    # the state turned non-finite; measured: the frames at 11.60 s and 11.98 s, at mu = 0.03 here: at 0.05
+    # the same flight needs none)
     refined = dropped.extra["refined_frames"]
     assert refined and all(n > dropped.timing.substeps for _, n in refined)
     assert dropped.x("p_o_i")[2, -1] == pytest.approx(-p.environment.floor_height - p.object.radius, abs=1e-3)

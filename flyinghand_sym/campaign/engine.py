@@ -16,9 +16,11 @@ failing again, its runs go one by one, and a run that still fails is recorded as
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
+import re
 import sys
 import time
 import traceback
@@ -83,6 +85,34 @@ def _params(base: Params, values: dict) -> Params:
     return params_from_dict(d, source=f"{base.source} + campaign")
 
 
+def run_params(c: Campaign, run_id: int, values: dict, base: Params | None = None) -> Params:
+    """The parameters of run ``run_id``: ``base`` with the run's values, and (unless the campaign varies
+    ``firmware.noise_seed``) the readings' noise seeded from the run's own seed, so that every run draws its
+    own noise and a replay the same.
+
+    Parameters
+    ----------
+    c : Campaign
+        The campaign.
+    run_id : int
+        The run.
+    values : dict
+        Its values (``run_values``).
+    base : Params, optional
+        The parameters the campaign varies (``data/default.toml`` by default).
+
+    Returns
+    -------
+    Params
+        The run's parameters (ParameterError for a value outside a parameter's range).
+    """
+    params = _params(base or load_params(), values)
+    if "firmware.noise_seed" not in values:
+        params = dataclasses.replace(params, firmware=dataclasses.replace(
+            params.firmware, noise_seed=int(run_seed(c, run_id).generate_state(1)[0])))
+    return params
+
+
 def run_one(c: Campaign, run_id: int, base: Params | None = None, keep: bool = False):
     """One run of the campaign: its values, the compiled mission, its outcome (the columns of ``COLUMNS``
     and ``v:<key>`` for each varied key). An invalid value or a failing run is recorded, not raised.
@@ -110,7 +140,7 @@ def run_one(c: Campaign, run_id: int, base: Params | None = None, keep: bool = F
     values = {k[2:]: v for k, v in row.items() if k.startswith("v:")}
     t0 = time.perf_counter()
     try:
-        params = _params(base or load_params(), values)
+        params = run_params(c, run_id, values, base)
         mission = _mission(c, values)
         res = simulate(params, mission)
     except FlyingHandError as e:        # a value outside a parameter's range, a mission it cannot fly
@@ -521,6 +551,8 @@ def _row_head(c: Campaign, run_id: int) -> dict:
 
 def _failed_row(c: Campaign, run_id: int, e: BaseException) -> dict:
     row = _row_head(c, run_id)
-    row.update(status="failed", attempts=2,
+    # the workers a dying task was tried on, as the scheduler reports them; else the task's own retry
+    tried = re.search(r"on (\d+) different workers", str(e))
+    row.update(status="failed", attempts=int(tried.group(1)) if tried else 2,
                failure=f"{type(e).__name__}: {''.join(traceback.format_exception_only(e)).strip()[:300]}")
     return row

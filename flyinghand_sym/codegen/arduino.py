@@ -307,7 +307,12 @@ In `FlyingHandFirmware.ino` only these four functions and the pins above them to
 another driver, a torque constant |
 | `writeGripper(tau_m)` | PWM on 6, direction on 28 | another driver |
 
-Timer 1 counts the CPU clock for the telemetry's worst tick: keep `analogWrite` off pins 11 and 12. The
+Timer 1 counts the CPU clock for the telemetry's worst tick: keep `analogWrite` off pins 11 and 12.
+Timer 5 paces the ticks (its compare interrupt is the tick): keep `analogWrite` off pins 44 to 46. `loop()`
+is the background: it computes the manipulator law's kinematic core (`fh_manipulator_kinematics`, the FK,
+the Jacobian and the feed-forward) every {fw.core_ticks()} ticks
+({fw.loop_rate / fw.core_ticks():g} Hz) on the sample a tick hands it, and the ticks run the impedance law on it
+(`fh_manipulator_impedance`); add nothing to `loop()` that could hold it up for that long. The
 motors' PWM pins are looked up once (`outPin`) and then written straight into their timers' compare
 registers.
 The watchdog resets the board if a tick hangs for 60 ms; a board whose bootloader does not clear the

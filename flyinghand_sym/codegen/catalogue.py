@@ -9,7 +9,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from ..control.gripper import gripper_control
-from ..control.manipulator import manipulator_control
+from ..control.manipulator import manipulator_control, manipulator_impedance, manipulator_kinematics
 from ..control.uav import attitude_control, uav_control
 from ..models import contact, delta, gripper, quadrotor
 from ..params import Params
@@ -38,6 +38,8 @@ CATALOGUE: tuple[Entry, ...] = (
     Entry("fh_delta_fk", lambda p: delta.delta_fk(p.manipulator), (HOST, ARDUINO), "models/delta.py"),
     Entry("fh_delta_jacobian", lambda p: delta.delta_jacobian(p.manipulator), (HOST, ARDUINO), "models/delta.py"),
     Entry("fh_manipulator_control", manipulator_control, (HOST, ARDUINO), "control/manipulator.py"),
+    Entry("fh_manipulator_kinematics", manipulator_kinematics, (HOST, ARDUINO), "control/manipulator.py"),
+    Entry("fh_manipulator_impedance", manipulator_impedance, (HOST, ARDUINO), "control/manipulator.py"),
     Entry("fh_gripper_control", gripper_control, (HOST, ARDUINO), "control/gripper.py"),
     Entry("fh_delta_singularity", lambda p: delta.delta_singularity(p.manipulator), (HOST,), "models/delta.py"),
     Entry("fh_delta_base_wrench", delta.delta_base_wrench, (HOST,), "models/delta.py"),

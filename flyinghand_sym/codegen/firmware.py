@@ -19,12 +19,21 @@ One sketch runs, every ``firmware.loop_rate`` period, in this order:
    ``firmware.home_ramp`` (minimum jerk); from the timeout on, the base motion's
    accelerations and rates are zeroed (gravity kept); the gripper keeps its setpoint, and in the aerial grasp a
    setpoint never opens it; a library status other than 0 zeroes that law's outputs;
-5. both impedance laws (``fh_manipulator_control``, paper (8)-(10); ``fh_gripper_control``, (11)-(12)) with the
-   payload and the tendon's feed-forward of the state, the motors written (``writeMotors``, ``writeGripper``);
-6. telemetry every round(loop_rate / telemetry_rate) ticks, handed to the serial port a few bytes a tick
+5. the manipulator law's kinematic core (``fh_manipulator_kinematics``: the FK p_k, the Jacobian J_k and the
+   feed-forward at a sample theta_k, paper (2), (7), (8)), multi-rate: every ceil(loop_rate / kinematics_rate) ticks
+   the tick takes the core ``loop()`` has finished and hands it this tick's sample (the readings, the rates,
+   the base motion and the payload); ``loop()`` computes it in the time the ticks leave (a core not done
+   in its ticks is counted with the overruns, and the last one stays in use);
+6. both impedance laws (``fh_manipulator_impedance`` on the last core: p = p_k + J_k (theta - theta_k),
+   p' = J_k theta', tau = J_k^T f, paper (8)-(10); ``fh_gripper_control``, (11)-(12)) with the payload and the
+   tendon's feed-forward of the state, the motors written (``writeMotors``, ``writeGripper``);
+7. telemetry every round(loop_rate / telemetry_rate) ticks: the tick takes its values, ``loop()`` frames it and
+   runs its CRC (no tick pays for them), and the ticks hand it to the serial port a few bytes a tick
    (1.5x its mean share: a tick never waits for the port, and no tick pays for a whole frame).
 
-The hardware watchdog (60 ms) is reset once a tick. GPIOR0 is written 1 at a tick's start and 2 at its end,
+The tick is Timer 5's compare interrupt, with interrupts enabled inside it (the serial port's bytes are never
+held up by a tick); a tick that runs past the next one's start drops that one (counted as an overrun, never a
+burst). The hardware watchdog (60 ms) is reset once a tick. GPIOR0 is written 1 at a tick's start and 2 at its end,
 GPIOR1 holds the fail-safe code (low nibble) and the hybrid state (high nibble) at a tick's end (one
 instruction each; general-purpose I/O registers nothing else uses): simavr's harness measures every tick in
 cycles and reads the board's state from them. The worst tick in the telemetry comes from Timer 1 counting
@@ -45,10 +54,40 @@ from ..numeric.workspace import box_reachable
 from ..params import ParameterError, Params
 from .c_export import stamp
 from .link_c import float_key as _float_key
-from .sketch_parts import adc_sweep, c_float, c_floats, joint_io, out_pins, tendon_io, wait_for_period
+from .sketch_parts import adc_sweep, c_float, c_floats, joint_io, out_pins, tendon_io
 
 SKETCH = "FlyingHandFirmware"
 WATCHDOG_MS = 60
+
+
+TIMER_PRESCALERS = ((1, "_BV(CS50)"), (8, "_BV(CS51)"), (64, "_BV(CS51) | _BV(CS50)"), (256, "_BV(CS52)"),
+                    (1024, "_BV(CS52) | _BV(CS50)"))
+
+
+def tick_timer(cpu_frequency: float, loop_rate: float) -> dict:
+    """Timer 5's set-up for the tick interrupt: the smallest prescaler whose compare value fits 16 bits.
+
+    Parameters
+    ----------
+    cpu_frequency : float
+        The AVR clock (Hz).
+    loop_rate : float
+        The tick rate (Hz).
+
+    Returns
+    -------
+    dict
+        ``prescaler``, its clock-select bits ``cs`` (C), ``ocr`` (the CTC compare value) and ``rate_error``,
+        the achieved rate's relative error (0 when the period is a whole number of timer counts).
+    """
+    cycles = cpu_frequency / loop_rate
+    for div, cs in TIMER_PRESCALERS:
+        counts = round(cycles / div)
+        if counts <= 65536:
+            return {"prescaler": div, "cs": cs, "ocr": int(counts) - 1,
+                    "rate_error": abs(counts * div - cycles) / cycles}
+    raise ParameterError(f"firmware.loop_rate = {loop_rate:g}: its period is beyond Timer 5's 16 bits at a 1024 "
+                         "prescaler (Hz)")
 
 
 def firmware_constants(params: Params) -> dict:
@@ -89,6 +128,8 @@ def firmware_constants(params: Params) -> dict:
         # the telemetry's bytes a tick: 1.5x its mean share, at least one, at most the port's 64-byte buffer
         "tx_per_tick": int(min(64, max(1, math.ceil(1.5 * telemetry_bytes * fw.telemetry_rate * period_s)))),
         "period_us": int(round(1e6 / fw.loop_rate)),
+        "core_ticks": fw.core_ticks(),
+        "timer": tick_timer(fw.cpu_frequency, fw.loop_rate),
         "link_timeout_us": int(round(fw.link_timeout * 1e6)),
         "link_hold_us": int(round(fw.link_hold * 1e6)),
         "home_ramp_us": int(round(fw.home_ramp * 1e6)),
@@ -139,10 +180,14 @@ def firmware_sketch(params: Params) -> str:
 // FlyingHandFirmware: the flying hand's manipulator and gripper at {fw.loop_rate:g} Hz, flown from the
 // ground station over the serial link (docs/LINK.md of flyinghand_sym; `flyinghand link`).
 //
-// Every tick: the link's frames applied whole, the joints and the tendon read, the hybrid state (free
-// flight 0, dock 1, aerial grasp 2) from the ground station's command and the board's own guard (the
-// tendon's load), the fail-safes, both impedance laws (paper (8)-(12)), the motors written, and the
-// telemetry sent a few bytes at a time.
+// Every tick (Timer 5's interrupt): the link's frames applied whole, the joints and the tendon read, the
+// hybrid state (free flight 0, dock 1, aerial grasp 2) from the ground station's command and the board's
+// own guard (the tendon's load), the fail-safes, both impedance laws (paper (8)-(12)), the motors written,
+// and the telemetry sent a few bytes at a time. The manipulator's law is multi-rate: its kinematic core
+// (fh_manipulator_kinematics: the FK, the Jacobian and the feed-forward at a sample theta_k) runs in
+// loop(), in the time the ticks leave, on the sample a tick hands it every {c["core_ticks"]} ticks
+// ({fw.loop_rate / c["core_ticks"]:g} Hz); the tick runs the impedance law on the last finished core
+// (fh_manipulator_impedance), which it takes {c["core_ticks"]} ticks after handing over its sample.
 //
 // Fail-safes: no torque while disarmed or before the first valid setpoint after arming; no valid setpoint
 // for {fw.link_timeout:g} s: hold the last pose {fw.link_hold:g} s, then ramp home over {fw.home_ramp:g} s; the gripper
@@ -155,7 +200,8 @@ def firmware_sketch(params: Params) -> str:
 // defaults: potentiometers on A0..A2 over [theta_min, theta_max] and on A3 over one spool turn; PWM on 2,
 // 3, 5 and 6 with direction on 22, 24, 26 and 28). UART0 (Serial's port: USB or a WiFi module's serial
 // bridge) at {BAUD} baud carries the link, driven by this sketch itself: do not use Serial. Timer 1
-// counts the CPU clock for the worst tick: do not use analogWrite on pins 11 and 12.
+// counts the CPU clock for the worst tick: do not use analogWrite on pins 11 and 12. Timer 5 paces the
+// ticks: do not use analogWrite on pins 44 to 46.
 
 #include <Arduino.h>
 #include <avr/interrupt.h>
@@ -165,7 +211,7 @@ def firmware_sketch(params: Params) -> str:
 #include <fh_link.h>
 
 // ---- the parameters this firmware was generated with
-static const unsigned long PERIOD_US = {c["period_us"]}UL;
+static const uint8_t CORE_TICKS = {c["core_ticks"]};  // ticks between two cores: ceil(loop_rate / kinematics_rate)
 static const unsigned long LINK_TIMEOUT_US = {c["link_timeout_us"]}UL;
 static const unsigned long LINK_HOLD_US = {c["link_hold_us"]}UL;
 static const unsigned long HOME_RAMP_US = {c["home_ramp_us"]}UL;
@@ -175,7 +221,6 @@ static const float HOME[3] = {c_floats(c["home"])};  // m, manipulator.home in F
 static const float BOX_LO[3] = {c_floats(c["box_lo"])};  // m, the setpoint box's low corner in F_m
 static const float BOX_HI[3] = {c_floats(c["box_hi"])};  // m, its high corner
 static const uint8_t TX_PER_TICK = {c["tx_per_tick"]};  // telemetry bytes handed to the port a tick at most
-static const uint8_t TX_CRC_PER_TICK = 32;  // a telemetry frame's CRC, bytes a tick (no tick pays for a whole one)
 static const float G_HOVER[3] = {c_floats(c["g_hover"])};  // m/s^2, gravity in F_m at level hover
 static const float M_GRIPPER = {c_float(pl.gripper_mass)};  // kg
 static const float M_OBJECT = {c_float(pl.object_mass)};  // kg
@@ -194,7 +239,9 @@ static const float D_H_LO = {c_float(dhr[0])}, D_H_HI = {c_float(dhr[1])};  // N
 static const int32_t BOX_KEY[3][2] = {{{box_keys}}};
 static const int32_t K_KEY[2] = {keys(*kr)}, D_KEY[2] = {keys(*dr)};
 static const int32_t K_H_KEY[2] = {keys(*khr)}, D_H_KEY[2] = {keys(*dhr)};
-static const float RATE_FILTER = {c_float(params.firmware.rate_filter)};  // first-order filter of the rates
+// the rates' first-order filter x += a ((y - y_prev) / T - x), as x = (1 - a) x + (a / T) (y - y_prev)
+static const float RATE_KEEP = {c_float(1.0 - params.firmware.rate_filter)};  // 1 - a
+static const float RATE_GAIN = {c_float(params.firmware.rate_filter * params.firmware.loop_rate)};  // a / T (1/s)
 
 static const uint8_t FREE_FLIGHT = 0, DOCK = 1, AERIAL_GRASP = 2;  // the hybrid states
 
@@ -258,9 +305,37 @@ static uint8_t low_load;
 static float theta[3], theta_prev[3], dtheta[3], s_meas, s_prev, ds;
 static float tau[3], tau_m, p_e[3];
 static uint8_t status_out, saturation;
-static unsigned long next_us, overruns;
+static unsigned long overruns;  // ticks that ran over their period, and kinematic cores not done in time
+
+// the manipulator law's kinematic core, shared by the tick and loop(): the tick hands a sample over in
+// core_in and sets CORE_REQUESTED; loop() computes core_out from it and sets CORE_DONE; only then does
+// the tick read core_out and write core_in again (each side touches them only in its own state)
+struct fh_core {{
+  fh_real theta_k[3], p_k[3], J_k[9], ff[3];
+  int status;
+}};
+static const uint8_t CORE_DONE = 0, CORE_REQUESTED = 1;
+static struct {{
+  fh_real theta[3], dtheta[3], g_m[3], a_m[3], omega_m[3], domega_m[3], m_payload;
+}} core_in;
+static fh_core core_out, core;  // loop()'s result; the tick's copy, the one its law runs on
+static volatile uint8_t core_state = CORE_DONE;
+static uint8_t core_count;
+
+static void runCore(void) {{
+  core_out.status = fh_manipulator_kinematics(core_in.theta, core_in.dtheta, core_in.g_m, core_in.a_m, core_in.omega_m,
+                                              core_in.domega_m, core_in.m_payload, core_out.p_k, core_out.J_k,
+                                              core_out.ff);
+  memcpy(core_out.theta_k, core_in.theta, sizeof core_out.theta_k);
+}}
 static uint32_t worst_cycles;
 static uint16_t tx_seq, telemetry_count;
+// the telemetry: the tick takes its values (tel_msg, tel_t) and sets TEL_REQUESTED; loop() frames it and runs its
+// CRC (tx) and sets TEL_READY; the ticks hand its bytes to the port, then TEL_IDLE
+static const uint8_t TEL_IDLE = 0, TEL_REQUESTED = 1, TEL_READY = 2;
+static fh_link_msg tel_msg;
+static unsigned long tel_t;
+static volatile uint8_t tel_state = TEL_IDLE;
 static fh_link_tx tx;
 
 static void count_reject(uint8_t reason) {{
@@ -329,8 +404,9 @@ static float min_jerk(float x) {{
   return x * x * x * (10.0f + x * (-15.0f + 6.0f * x));
 }}
 
-static void send_telemetry(unsigned long now) {{
-  fh_link_msg m;
+// the telemetry's values at this tick (framed by loop())
+static void take_telemetry(unsigned long now) {{
+  fh_link_msg &m = tel_msg;
   memcpy(m.telemetry.theta, theta, sizeof theta);
   memcpy(m.telemetry.dtheta, dtheta, sizeof dtheta);
   memcpy(m.telemetry.p_e, p_e, sizeof p_e);
@@ -345,7 +421,7 @@ static void send_telemetry(unsigned long now) {{
   m.telemetry.worst_tick = worst_cycles;
   m.telemetry.overruns = (uint16_t)(overruns < 0xFFFFUL ? overruns : 0xFFFFUL);
   memcpy(m.telemetry.rejected, rx.rejected, sizeof m.telemetry.rejected);
-  fh_link_tx_load(&tx, FH_LINK_ID_TELEMETRY, ++tx_seq, now, &m);  // its CRC over the next ticks, COBS as it goes out
+  tel_t = now;
   worst_cycles = 0;
 }}
 
@@ -370,13 +446,41 @@ void setup() {{
   delay(2);  // the first sweep
   readJoints(theta_prev);
   s_prev = readTendon();
+  // the first kinematic core, at rest at the first reading, level hover, the gripper carried
+  memcpy(core_in.theta, theta_prev, sizeof core_in.theta);
+  memcpy(core_in.g_m, g_m, sizeof core_in.g_m);
+  core_in.m_payload = M_GRIPPER;
+  runCore();
+  core_state = CORE_DONE;
   wdt_enable({wdt});
-  next_us = micros() + PERIOD_US;
+  TCCR5A = 0;  // Timer 5: CTC at the loop rate ({c["timer"]["prescaler"]}x prescaler), its compare interrupt the tick
+  TCCR5B = _BV(WGM52) | {c["timer"]["cs"]};
+  OCR5A = {c["timer"]["ocr"]};
+  TCNT5 = 0;
+  TIFR5 = _BV(OCF5A);
+  TIMSK5 = _BV(OCIE5A);
 }}
 
+// the background: a telemetry frame and the kinematic core whenever a tick has handed one over
 void loop() {{
-{wait_for_period()}  GPIOR0 = 1;
+  if (tel_state == TEL_REQUESTED) {{
+    fh_link_tx_load(&tx, FH_LINK_ID_TELEMETRY, ++tx_seq, tel_t, &tel_msg);  // COBS as it goes out
+    while (tx.state == 4) fh_link_tx_crc(&tx, 255);  // its CRC, all at once
+    tel_state = TEL_READY;
+  }}
+  if (core_state == CORE_REQUESTED) {{
+    runCore();
+    core_state = CORE_DONE;
+  }}
+}}
+
+// the tick
+ISR(TIMER5_COMPA_vect) {{
+  TIMSK5 &= (uint8_t)~_BV(OCIE5A);  // no tick within a tick
+  sei();  // the serial port's, the ADC's and Timer 0's interrupts run during the tick
+  GPIOR0 = 1;
   uint16_t c0 = TCNT1;
+  unsigned long t0 = micros();
   wdt_reset();
 
   // 1. the link
@@ -389,12 +493,12 @@ void loop() {{
   // 2. sensing: the sweep started a tick ago, then the next one
   readJoints(theta);
   for (uint8_t k = 0; k < 3; ++k) {{
-    dtheta[k] += RATE_FILTER * ((theta[k] - theta_prev[k]) * (1e6f / (float)PERIOD_US) - dtheta[k]);
+    dtheta[k] = RATE_KEEP * dtheta[k] + RATE_GAIN * (theta[k] - theta_prev[k]);
     theta_prev[k] = theta[k];
   }}
   s_meas = readTendon();
   adcStart();
-  ds += RATE_FILTER * ((s_meas - s_prev) * (1e6f / (float)PERIOD_US) - ds);
+  ds = RATE_KEEP * ds + RATE_GAIN * (s_meas - s_prev);
   s_prev = s_meas;
 
   // 3. the hybrid state: the command, unless the board's guard has seen the grasp lost
@@ -423,10 +527,29 @@ void loop() {{
     failsafe = lost > LINK_HOLD_US ? FH_LINK_FAILSAFE_LINK_HOME : FH_LINK_FAILSAFE_LINK_HOLD;
   }}
 
-  // 5. both laws
-  fh_real sat_m, sat_g, dp[3];
-  int st_m = fh_manipulator_control(theta, dtheta, p_cmd, K, D, g_m, a_m, omega_m, domega_m, m_payload, tau, p_e, dp,
-                                    &sat_m);
+  // 5. the kinematic core: every CORE_TICKS ticks the finished one taken and this tick's sample handed over
+  if (core_count == 0) {{
+    if (core_state == CORE_DONE) {{
+      memcpy(&core, &core_out, sizeof core);
+      memcpy(core_in.theta, theta, sizeof core_in.theta);
+      memcpy(core_in.dtheta, dtheta, sizeof core_in.dtheta);
+      memcpy(core_in.g_m, g_m, sizeof core_in.g_m);
+      memcpy(core_in.a_m, a_m, sizeof core_in.a_m);
+      memcpy(core_in.omega_m, omega_m, sizeof core_in.omega_m);
+      memcpy(core_in.domega_m, domega_m, sizeof core_in.domega_m);
+      core_in.m_payload = m_payload;
+      core_state = CORE_REQUESTED;
+    }} else {{
+      ++overruns;  // the core not done in its CORE_TICKS ticks: the last one stays in use
+    }}
+  }}
+  if (++core_count >= CORE_TICKS) core_count = 0;
+
+  // 6. both laws
+  fh_real sat_g, dp[3];
+  int st_i = fh_manipulator_impedance(theta, dtheta, p_cmd, K, D, core.theta_k, core.p_k, core.J_k, core.ff, tau, p_e,
+                                      dp);
+  int st_m = core.status != 0 ? core.status : st_i;
   int st_g = fh_gripper_control(s_meas, ds, s_ref, K_h, D_h, T_ff, &tau_m, &sat_g);
   status_out = (uint8_t)(st_m != 0 ? st_m : st_g);
   if (status_out != 0 && failsafe == FH_LINK_FAILSAFE_NONE) failsafe = FH_LINK_FAILSAFE_STATUS;
@@ -450,15 +573,17 @@ void loop() {{
   writeMotors(tau);
   writeGripper(tau_m);
 
-  // 6. telemetry, as the port's ring takes it
-  if (++telemetry_count >= TELEMETRY_TICKS && tx.state == 0) {{
+  // 7. telemetry, as the port's ring takes it
+  if (++telemetry_count >= TELEMETRY_TICKS && tel_state == TEL_IDLE) {{
     telemetry_count = 0;
-    send_telemetry(t0);
+    take_telemetry(t0);
+    tel_state = TEL_REQUESTED;
   }}
-  if (fh_link_tx_crc(&tx, TX_CRC_PER_TICK)) {{
+  if (tel_state == TEL_READY) {{
     for (uint8_t k = 0; k < TX_PER_TICK && tx.state != 0 && uartFree() > 0; ++k) {{
       uartPut((uint8_t)fh_link_tx_next(&tx));
     }}
+    if (tx.state == 0) tel_state = TEL_IDLE;
   }}
 
   unsigned long us = micros() - t0;
@@ -466,6 +591,12 @@ void loop() {{
   if (cycles > worst_cycles) worst_cycles = cycles;
   GPIOR1 = (uint8_t)(failsafe | (state << 4));
   GPIOR0 = 2;
+  cli();
+  if (TIFR5 & _BV(OCF5A)) {{  // this tick ran past the next one's start: that one is dropped, never a burst
+    TIFR5 = _BV(OCF5A);
+    ++overruns;
+  }}
+  TIMSK5 |= _BV(OCIE5A);
 }}
 """
 

@@ -46,6 +46,7 @@ def representative_vectors(params: Params, sf: SymbolicFunction, n: int = 8) -> 
         Inputs by port name, in the ports' units.
     """
     from ..control.impedance import loop_gains
+    from ..control.manipulator import manipulator_kinematics
     from ..models.delta import delta_ik
     from ..numeric.bridge import evaluate
 
@@ -66,6 +67,12 @@ def representative_vectors(params: Params, sf: SymbolicFunction, n: int = 8) -> 
                 "a_m": rng.normal(0, 0.5, 3), "omega_m": rng.normal(0, 0.3, 3), "domega_m": rng.normal(0, 0.3, 3),
                 "m_payload": np.array([params.payload.gripper_mass]),
                 "state": np.array([float(len(out) % 3)])}   # the hybrid states in turn
+        if any(q.name == "theta_k" for q in sf.inputs):
+            # the multi-rate law's fast half: the kinematics of a sample a few ticks before (0.02 rad away)
+            pool["theta_k"] = th + rng.uniform(-0.02, 0.02, 3)
+            k = evaluate(manipulator_kinematics(params), theta=pool["theta_k"], dtheta=pool["dtheta"],
+                         **{n: pool[n] for n in ("g_m", "a_m", "omega_m", "domega_m", "m_payload")})
+            pool.update(p_k=k["p_k"], J_k=k["J_k"], ff=k["ff"])
         out.append({p.name: pool[p.name] if p.name in pool else rng.normal(0.0, 0.5, p.size) for p in sf.inputs})
     return out
 

@@ -12,7 +12,7 @@ import numpy as np
 import sympy as sp
 
 from ..control.impedance import impedance_law
-from ..control.manipulator import symbolic_closed_loop
+from ..control.manipulator import multirate_at_sample, symbolic_closed_loop
 from ..frames import vec
 from ..models import delta as dm
 from ..params import Params, load_params
@@ -115,6 +115,7 @@ def delta_markdown() -> str:
     dyn_names.update({sp.Symbol(f"a_m_{i}", real=True): f"a_{{m,{i}}}" for i in range(3)})
     eta = dm.eta_man(m, vec("p"), dp, gm, am, w, dw)
     cl = symbolic_closed_loop()
+    mr = multirate_at_sample()
     proof = cl["proof"]
     u = impedance_law(vec("p"), dp, vec("p_ref"), vec("K"), vec("D"), m_pl * gm)
 
@@ -224,6 +225,21 @@ zero: {cl['residual_is_zero']})
 $$ (m + m_{{pl}})\\ddot p + D\\dot p + K(p - p^*) = d - m_{{pl}}\\, a_{{base}} \\tag{{9, 13}}$$
 
 the generalised loop (13) with mass $m + m_{{pl}}$ and the uncompensated payload inertia as a disturbance.
+
+## The law as the flight firmware runs it (multi-rate)
+
+On the ATmega2560 the kinematic core runs at `firmware.kinematics_rate` in the background, on a sample
+$(\\theta_k, \\dot\\theta_k)$ of the readings with the base motion and payload of that tick
+(`fh_manipulator_kinematics`): $p_k = FK(\\theta_k)$, $J_k = A^{{-1}}(\\theta_k)\\,\\mathrm{{diag}}(\\beta(\\theta_k))$ and the
+feed-forward $ff_k = -(m + m_{{pl}}) g^m + m\\, a_{{base}}(p_k, J_k \\dot\\theta_k)$. Every tick the impedance law runs on the
+last finished core (`fh_manipulator_impedance`):
+
+$$ \\hat p = p_k + J_k(\\theta - \\theta_k), \\quad \\dot{{\\hat p}} = J_k \\dot\\theta, \\quad
+   f = -K \\circ (\\hat p - p^*) - D \\circ \\dot{{\\hat p}} + ff_k, \\quad \\tau = J_k^T f $$
+
+At its own sample ($\\theta = \\theta_k$) $f$ is (8)-(10)'s $f_{{act}}$ at $p = p_k$, $\\dot p = J_k\\dot\\theta$ (SymPy, residual
+zero: {mr['is_zero']}); away from it $\\hat p$ is the FK to second order in $\\theta - \\theta_k$ and $\\tau$ is $J^T f$ to
+first order. The loop is periodic over the core's period; `verify` analyses it lifted over that period.
 
 ## Storage function and passivity (paper Sec. III-D)
 

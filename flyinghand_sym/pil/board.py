@@ -229,6 +229,10 @@ class Board:
         c = firmware_constants(params)
         self.period_cycles = c["period_us"] * 1e-6 * self.f_cpu
         self._rng = np.random.default_rng(self.faults.seed)
+        # the readings' noise: the faults', else firmware.adc_noise (counts of the 10-bit ADC) in mV
+        fw = params.firmware
+        self._noise_mv = self.faults.noise_mv or fw.adc_noise * fw.adc_reference * 1e3 / 1024
+        self._inflight: list = []      # (arrival s, bytes): frames on their way (firmware.link_delay)
         self._bursts = sorted(self.faults.corrupt_bursts)
         self._taus = (np.zeros(3), 0.0)
         self._seq, self._next = 0, 0.0
@@ -253,9 +257,8 @@ class Board:
             mV, 4.
         """
         mv = sensor_mv(self.params, x)
-        if self.faults.noise_mv > 0:
-            mv = np.clip(mv + self._rng.normal(0.0, self.faults.noise_mv, 4), 0.0,
-                         self.params.firmware.adc_reference * 1e3)
+        if self._noise_mv > 0:
+            mv = np.clip(mv + self._rng.normal(0.0, self._noise_mv, 4), 0.0, self.params.firmware.adc_reference * 1e3)
         return mv
 
     def torques(self, step: avr.Step) -> tuple[np.ndarray, float]:
@@ -343,6 +346,11 @@ class Board:
             self.run_log.dropped += wire.count(b"\x00")
             wire = b""
         self.run_log.sent += wire.count(b"\x00")
+        if self.params.firmware.link_delay > 0:     # the frames arrive link_delay after they are sent
+            if wire:
+                self._inflight.append((t0 + self.params.firmware.link_delay, wire))
+            wire = b"".join(w for t, w in self._inflight if t <= t0 + 1e-9)
+            self._inflight = [(t, w) for t, w in self._inflight if t > t0 + 1e-9]
         w0 = time.perf_counter()
         step = self._ls.step(int(round((t1 + BOOT_S) * self.f_cpu)), self.adc_mv(x), wire)
         self.run_log.simavr_wall_s += time.perf_counter() - w0

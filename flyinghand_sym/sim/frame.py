@@ -12,16 +12,29 @@ import casadi as ca
 
 from ..control.gripper import gripper_control
 from ..control.impedance import closed_loop_storage
-from ..control.manipulator import manipulator_control
+from ..control.manipulator import manipulator_impedance, manipulator_kinematics
 from ..control.uav import attitude_control, uav_control
 from ..frames import rpy_matrix
-from ..models import quadrotor
+from ..models import delta, quadrotor
 from ..models.contact import bristle_energy
 from ..numeric.bridge import to_casadi
 from ..params import ADC_LEVELS, PWM_TOP, Params
 from .compiled import native
 from .integrators import integrator
-from .layout import BASE_MOTION, CMD, CONST, HOLD, N_CMD, N_CONST, N_HOLD
+from .layout import (
+    BASE_MOTION,
+    CMD,
+    CONST,
+    CORE,
+    HOLD,
+    LINK,
+    LOGGED,
+    N_CMD,
+    N_CONST,
+    N_HOLD,
+    N_LINK,
+    link_delay_samples,
+)
 from .plant import (
     N_STATE,
     OUTPUT,
@@ -80,7 +93,8 @@ def quantise_torque(params: Params, tau, tau_m):
 
 def frame_params(params: Params) -> Params:
     """``params`` as the frame depends on them: the gains are run-time inputs (``const``), so every gain set
-    shares one frame (a campaign over gains builds it once), and the source is only a name.
+    shares one frame (a campaign over gains builds it once), and the source is only a name; the readings'
+    noise comes in ``cmd`` (only whether there is any counts) and the link's delay in whole firmware samples.
 
     Parameters
     ----------
@@ -92,7 +106,10 @@ def frame_params(params: Params) -> Params:
     Params
         The same with the defaults' gains and no source (``build_frame``'s cache key).
     """
-    return dataclasses.replace(params, gains=_default_gains(), source="")
+    fw = params.firmware
+    fw = dataclasses.replace(fw, adc_noise=float(fw.adc_noise > 0), noise_seed=0,
+                             link_delay=link_delay_samples(params) / fw.loop_rate)
+    return dataclasses.replace(params, gains=_default_gains(), source="", firmware=fw)
 
 
 @cache
@@ -147,7 +164,11 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
 
     uc, ac = to_casadi(uav_control(params)), to_casadi(attitude_control(params))
     al = to_casadi(quadrotor.quad_allocate(params.quadrotor))
-    mc, gc = to_casadi(manipulator_control(params)), to_casadi(gripper_control(params))
+    mk, mi = to_casadi(manipulator_kinematics(params)), to_casadi(manipulator_impedance(params))
+    gc = to_casadi(gripper_control(params))
+    n_core = params.firmware.core_ticks()          # firmware samples between two kinematic cores
+    n_delay = link_delay_samples(params)          # firmware samples the ground station's frames take to arrive
+    noisy = params.firmware.adc_noise > 0
     R_m_b, p_m_b = ca.DM(rpy_matrix(params.mount.rpy_m_b)), ca.DM(list(params.mount.p_m_b))
     m_u = params.quadrotor.mass
     m_t = params.manipulator.mass + params.payload.gripper_mass
@@ -170,7 +191,31 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
                 sum(closed_loop_storage(m_h, [K["K_h"]], [X["s"]], [X["ds"]], [Hc["s_ref"]], 0.5)),
                 bristle_energy(params.contact, ca.sumsqr(X["z_c"]) + ca.sumsqr(X["z_w"])))
 
-    par_fixed = {"m_stack_ff": C["m_stack_ff"], "m_payload_ff": C["m_payload_ff"], "T_ff": C["T_ff"]}
+    m_d = params.manipulator.mass
+
+    def link(key):
+        """What the firmware last took from the link: the ground station's frame of n_delay samples before."""
+        if not n_delay or external:
+            return C[key] if key in ("s_ref", "T_ff", "m_payload_ff") else Hc[key]
+        s = LINK[key]
+        return Hc["link_line"][N_LINK * n_delay + s.start:N_LINK * n_delay + s.stop]
+
+    def fixed(key):
+        """The plant's feed-forward parameters: the UAV's stack mass, and the payload and tension as the
+        firmware holds them."""
+        return C["m_stack_ff"] if key == "m_stack_ff" else link(key)
+
+    def plant_par(O):
+        """The plant's parameters: the clip, the feed-forward masses and tension, and the manipulator law's
+        feed-forward force: its kinematic core's, or (the firmware outside) that of the base motion the board
+        holds at the effector's p, p' of the tick's start."""
+        if external:
+            a_law = delta.base_acceleration(O["p_e_m"], O["dp_e_m"], Hc["a_m"], Hc["omega_m"], Hc["domega_m"],
+                                            cross=lambda a, b: ca.cross(a, b))
+            ff = -(m_d + fixed("m_payload_ff")) * Hc["g_m"] + m_d * a_law
+        else:
+            ff = Hc["core"][CORE["ff"]]
+        return ca.vertcat(Hc["attached"], fixed("m_stack_ff"), fixed("m_payload_ff"), fixed("T_ff"), ff)
     logs = []
     Hc = dict(H)
 
@@ -187,8 +232,9 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
 
     for k in range(ticks_per_frame):
         X = {n: x[s] for n, s in STATE.items()}
-        par = ca.vertcat(Hc["attached"], par_fixed["m_stack_ff"], par_fixed["m_payload_ff"], par_fixed["T_ff"],
-                         Hc["g_m"], Hc["a_m"], Hc["omega_m"], Hc["domega_m"])
+        # the plant's outputs do not depend on the feed-forward parameter (only the port's work does)
+        par = ca.vertcat(Hc["attached"], fixed("m_stack_ff"), fixed("m_payload_ff"), fixed("T_ff"),
+                         ca.DM.zeros(3))
         out = plant.rhs(x, ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"]), par)[1]
         O = {n: out[s] for n, s in OUTPUT.items()}
         V_before = storages(x, out, Hc)
@@ -216,31 +262,52 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
             p_ref_m = w_track * target + (1 - w_track) * K["home_m"]
             if external:
                 sample("firmware", k, {"p_ref_m": p_ref_m, "s_ref": C["s_ref"]})
-            else:
+            elif n_delay:
+                # the ground station's frame of this sample into the link's delay line; the firmware takes the
+                # one sent n_delay samples before (its setpoints, the state's payload and tension, the base motion)
+                now = ca.vertcat(p_ref_m, C["s_ref"], C["T_ff"], C["m_payload_ff"], Hc["gs_base"])
+                Hc["link_line"] = ca.vertcat(now, Hc["link_line"][:-N_LINK])
+                p_ref_m = link("p_ref_m")
+                for key in BASE_MOTION:
+                    Hc[key] = link(key)
+            if not external:
                 # the firmware's sensing (codegen.firmware): the readings of the sweep started a sample before,
                 # the rates from two readings through its first-order filter
                 th, s_h = Hc["theta_s"], Hc["s_s"]
                 dth = Hc["dtheta_est"] + alpha * ((th - Hc["theta_prev"]) / T_fw - Hc["dtheta_est"])
                 ds_h = Hc["ds_est"] + alpha * ((s_h - Hc["s_prev"]) / T_fw - Hc["ds_est"])
-                th_new, s_new = (quantise_reading(params, X["theta"], X["s"]) if quantised
-                                 else (X["theta"], X["s"]))
+                th_true, s_true = X["theta"], X["s"]
+                if noisy:     # the readings' noise of this firmware sample (from cmd, drawn by the run)
+                    j = 4 * (k // every["firmware"])
+                    th_true, s_true = th_true + C["noise"][j:j + 3], s_true + C["noise"][j + 3]
+                th_new, s_new = (quantise_reading(params, th_true, s_true) if quantised else (th_true, s_true))
                 Hc["theta_prev"], Hc["dtheta_est"], Hc["theta_s"] = th, dth, th_new
                 Hc["s_prev"], Hc["ds_est"], Hc["s_s"] = s_h, ds_h, s_new
-                tau, Hc["p_law"], Hc["dp_law"], _, st = mc(th, dth, p_ref_m, K["K_m"], K["D_m"], Hc["g_m"], Hc["a_m"],
-                                                           Hc["omega_m"], Hc["domega_m"], C["m_payload_ff"])
-                tau_m = gc(s_h, ds_h, C["s_ref"], K["K_h"], K["D_h"], C["T_ff"])[0]
+                # the multi-rate law (codegen.firmware): every n_core samples the core computed from the last
+                # sample handed over is taken and this sample's is computed; the impedance law runs on the one taken
+                take = Hc["core_count"] < 0.5
+                p_k, J_k, ff_k, st_k = mk(th, dth, Hc["g_m"], Hc["a_m"], Hc["omega_m"], Hc["domega_m"],
+                                          link("m_payload_ff"))
+                core = ca.if_else(take, Hc["core_next"], Hc["core"])
+                Hc["core"] = core
+                Hc["core_next"] = ca.if_else(take, ca.vertcat(th, p_k, J_k, ff_k, st_k), Hc["core_next"])
+                Hc["core_count"] = ca.if_else(Hc["core_count"] + 1 > n_core - 0.5, 0, Hc["core_count"] + 1)
+                st = core[CORE["status"]]
+                tau, Hc["p_law"], Hc["dp_law"] = mi(th, dth, p_ref_m, K["K_m"], K["D_m"], core[CORE["theta_k"]],
+                                                       core[CORE["p_k"]], core[CORE["J_k"]], core[CORE["ff"]])
+                tau = ca.if_else(st == 0, tau, 0)   # a library status other than 0 zeroes the torques
+                tau_m = gc(s_h, ds_h, link("s_ref"), K["K_h"], K["D_h"], link("T_ff"))[0]
                 if quantised:
                     tau, tau_m = quantise_torque(params, tau, tau_m)
                 Hc["tau_man"], Hc["tau_m"] = C["on"] * tau, C["on"] * tau_m
-                Hc["p_ref_m"], Hc["s_ref"], Hc["man_status"] = p_ref_m, C["s_ref"], st
+                Hc["p_ref_m"], Hc["s_ref"], Hc["man_status"] = p_ref_m, link("s_ref"), st
         if external:
             Hc["tau_man"], Hc["tau_m"] = C["on"] * C["tau_man_ext"], C["on"] * C["tau_m_ext"]
         V_after = storages(x, out, Hc)
         Hc["J_uav"] = Hc["J_uav"] + V_after[0] - V_before[0]
         Hc["J_man"] = Hc["J_man"] + V_after[1] - V_before[1]
         Hc["J_grip"] = Hc["J_grip"] + V_after[2] - V_before[2]
-        par = ca.vertcat(Hc["attached"], par_fixed["m_stack_ff"], par_fixed["m_payload_ff"], par_fixed["T_ff"],
-                         Hc["g_m"], Hc["a_m"], Hc["omega_m"], Hc["domega_m"])
+        par = plant_par(O)
         x = advance(x, ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"]), par)
         out = plant.rhs(x, ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"]), par)[1]
         O = {n: out[s] for n, s in OUTPUT.items()}
@@ -251,12 +318,15 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
             # (Read from every tick's plant instead, the manipulator's feed-forward m a_base closes a loop
             # through the UAV's rotation with the attitude loop's moment compensation a tick behind it: at a
             # 500 Hz firmware it grows, and the UAV turns over.)
-            for key in BASE_MOTION:
-                Hc[key] = O[key]
+            if n_delay:
+                Hc["gs_base"] = ca.vertcat(*[O[key] for key in BASE_MOTION])   # sent, still on its way
+            else:
+                for key in BASE_MOTION:
+                    Hc[key] = O[key]
         # the clip lets go once the pull exceeds the release force (and stays open)
         Hc["attached"] = Hc["attached"] * (O["pull"] < C["release"])
         V = storages(x, out, Hc)
-        hold_now = ca.vertcat(*[Hc[n] for n in HOLD])
+        hold_now = ca.vertcat(*[Hc[n] for n in LOGGED])
         logs.append(ca.vertcat(x, out, hold_now, *V))
     hold_end = ca.vertcat(*[Hc[n] for n in HOLD])
     F = ca.Function("fh_sim_frame", [x0, hold, cmd, const],

@@ -8,12 +8,21 @@ from __future__ import annotations
 
 import math
 
+from ..params import ParameterError
 from .mission import MissionError
 from .plant import (
     N_OUTPUT,
     N_STATE,
     _slices,
 )
+
+NOISE_SAMPLES = 64  # firmware samples a frame can carry readings' noise for
+LINK_SAMPLES = 32  # firmware samples the link's delay can span (firmware.link_delay)
+# what a ground-station frame carries to the firmware, in the link's delay line: the effector setpoint (m),
+# the gripper's (m), the tendon's feed-forward (N), the payload (kg), the base motion
+LINK_VALUES = (("p_ref_m", 3), ("s_ref", 1), ("T_ff", 1), ("m_payload_ff", 1), ("g_m", 3), ("a_m", 3),
+               ("omega_m", 3), ("domega_m", 3))
+N_LINK = sum(n for _, n in LINK_VALUES)
 
 # the frame's command vector (set by Python once per frame)
 _CMD = (("p_ref_i", 3), ("dp_ref_i", 3), ("yaw", 1), ("state", 1), ("m_stack_ff", 1), ("track", 1), ("dtrack", 1),
@@ -22,7 +31,10 @@ _CMD = (("p_ref_i", 3), ("dp_ref_i", 3), ("yaw", 1), ("state", 1), ("m_stack_ff"
         # sample this tick, and the torques the firmware drives
         ("due_uav", 1), ("due_attitude", 1), ("due_firmware", 1), ("tau_man_ext", 3), ("tau_m_ext", 1),
         # and whether the ground station's base-motion frame goes out this tick (not at the start: it has none)
-        ("due_base", 1))
+        ("due_base", 1),
+        # the readings' noise (firmware.adc_noise) at the frame's firmware samples: 3 joints (rad) and the
+        # tendon (m) per sample
+        ("noise", 4 * NOISE_SAMPLES))
 # constant through a run: gains, the tracking target and its geometry
 _CONST = (("K_u", 3), ("D_u", 3), ("K_R", 3), ("K_w", 3), ("K_m", 3), ("D_m", 3), ("K_h", 1), ("D_h", 1),
           ("p_obj_i", 3), ("grasp_e", 3), ("home_m", 3), ("stroke", 3))
@@ -35,7 +47,16 @@ _HOLD = (("f", 4), ("tau_man", 3), ("tau_m", 1), ("thrust", 1), ("R_des", 9),
          # the firmware's sensing: the readings it takes a sample late, the last one, the filtered rates
          ("theta_s", 3), ("theta_prev", 3), ("dtheta_est", 3), ("s_s", 1), ("s_prev", 1), ("ds_est", 1),
          # the effector's position and rate as the manipulator's law saw them (its FK and J of its readings)
-         ("p_law", 3), ("dp_law", 3))
+         ("p_law", 3), ("dp_law", 3),
+         # the law's kinematic core (``CORE``): the one the law runs on, the one computed from the last
+         # sample handed over, and the firmware samples until the next hand-over
+         ("core", 19), ("core_next", 19), ("core_count", 1),
+         # not logged (after the logged ones): the link's delay line, the ground station's frames of the last
+         # LINK_SAMPLES + 1 firmware samples, newest first, and the base motion the ground station last sampled
+         ("link_line", N_LINK * (LINK_SAMPLES + 1)), ("gs_base", 12))
+UNLOGGED = ("link_line", "gs_base")
+# a kinematic core's registers: its sample's angles and fh_manipulator_kinematics's outputs
+_CORE = (("theta_k", 3), ("p_k", 3), ("J_k", 9), ("ff", 3), ("status", 1))
 # the base motion the firmware's law holds (HOLD registers named as the plant's outputs)
 BASE_MOTION = ("g_m", "a_m", "omega_m", "domega_m")
 # logged per tick, after the state and the plant outputs
@@ -43,15 +64,41 @@ _LOG_EXTRA = (("V_uav", 1), ("V_man", 1), ("V_grip", 1), ("V_fric", 1))
 
 
 CMD, N_CMD = _slices(_CMD)
+CORE, N_CORE = _slices(_CORE)
 CONST, N_CONST = _slices(_CONST)
 HOLD, N_HOLD = _slices(_HOLD)
+LINK, _ = _slices(LINK_VALUES)
+N_HOLD_LOGGED = min(HOLD[k].start for k in UNLOGGED)
+LOGGED = tuple(k for k in HOLD if k not in UNLOGGED)
 LOG_X = slice(0, N_STATE)
 LOG_OUT = slice(N_STATE, N_STATE + N_OUTPUT)
-LOG_HOLD = slice(N_STATE + N_OUTPUT, N_STATE + N_OUTPUT + N_HOLD)
+LOG_HOLD = slice(N_STATE + N_OUTPUT, N_STATE + N_OUTPUT + N_HOLD_LOGGED)
 _EX, N_EX = _slices(_LOG_EXTRA)
 LOG_EXTRA = {k: slice(LOG_HOLD.stop + s.start, LOG_HOLD.stop + s.stop) for k, s in _EX.items()}
 N_LOG = LOG_HOLD.stop + N_EX
 LOG_BUDGET_GIB = 4.0  # the in-memory time series of one run (N_LOG values, time and hybrid state per tick)
+
+
+def link_delay_samples(params) -> int:
+    """``firmware.link_delay`` in the firmware's samples (rounded), within the delay line's LINK_SAMPLES.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    int
+        Samples (0: no delay).
+    """
+    fw = params.firmware
+    n = int(round(fw.link_delay * fw.loop_rate))
+    if n > LINK_SAMPLES:
+        raise ParameterError(f"firmware.link_delay = {fw.link_delay:g}: at most {LINK_SAMPLES} samples of the "
+                             f"{fw.loop_rate:g} Hz firmware loop ({LINK_SAMPLES / fw.loop_rate:g} s) can be "
+                             "simulated (s)")
+    return n
 
 
 def check_log_size(duration: float, tick: float) -> None:

@@ -44,8 +44,9 @@ _LAYOUT = (("p_b_i", 3), ("v_b_i", 3), ("q_b_i", 4), ("omega_b", 3), ("theta", 3
            ("z_c", 21), ("z_w", 2), ("z_g", 2), ("z_f", 8), ("W_uav", 1), ("W_man", 1), ("W_grip", 1), ("W_fric", 1))
 INPUTS = (("f", 4), ("tau_man", 3), ("tau_m", 1))
 PARAMS = (("attached", 1), ("m_stack_ff", 1), ("m_payload_ff", 1), ("T_ff", 1),
-          # the base motion in F_m the manipulator's law holds (the ground station's last frame)
-          ("g_m_law", 3), ("a_m_law", 3), ("omega_m_law", 3), ("domega_m_law", 3))
+          # the feed-forward force the manipulator's law applies, -(m + m_payload) g_m + m a_base (N, F_m), of the
+          # base motion it holds (the ground station's last frame)
+          ("ff_law", 3))
 
 
 def _slices(layout):
@@ -234,16 +235,14 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     M_o = ops.mtimes(R_e, M_obj) + ops.cross(-R_o * n_w, f_wall - f_wall_c[2] * n_w) + ops.cross(R_o * e_z, F_g)
     pull = ops.dot(f_clip, -n_w)
     # port work (paper (13) per loop): d_uav = R R_m_b f_man - m_stack_ff g e_z; d_man = f_ext -
-    # (m_payload_ff - m_grip) g_m - m_grip a_base + the base motion the law's feed-forward misses, holding
-    # the ground station's last frame: m (a_base,law - a_base) - (m + m_payload_ff) (g_m,law - g_m) (both
-    # a_base at the effector's true p, p': the law's own readings' error is the sampled loop's, not the port's);
+    # (m_payload_ff - m_grip) g_m - m_grip a_base + what the law's feed-forward misses of the true one,
+    # ff_law - (-(m + m_payload_ff) g_m + m a_base) (the held base motion's, and the kinematic core's sample's);
     # d_grip = T_ff - T
     a_base = delta.base_acceleration(p_e, dp_e, a_m, w_e, dw_m, cross=ops.cross)
-    a_law = delta.base_acceleration(p_e, dp_e, P["a_m_law"], P["omega_m_law"], P["domega_m_law"], cross=ops.cross)
     m_d = params.manipulator.mass
     d_uav = ops.mtimes(R_e, f_man) + F_feet - P["m_stack_ff"] * g * e_z
-    d_man = (f_ext - (P["m_payload_ff"] - m_grip) * g_m - m_grip * a_base + m_d * (a_law - a_base)
-             - (m_d + P["m_payload_ff"]) * (P["g_m_law"] - g_m))
+    d_man = (f_ext - (P["m_payload_ff"] - m_grip) * g_m - m_grip * a_base
+             + P["ff_law"] + (m_d + P["m_payload_ff"]) * g_m - m_d * a_base)
     xdot = ops.vcat(xq, X["dtheta"], ddth, X["ds"], dds, X["dq"], ddq, X["v_o_i"], F_o / m_o,
                     M_o / sphere_inertia(params), dz_c, dz_w, dz_g, *dz_f,
                     ops.dot(X["v_b_i"], d_uav), ops.dot(dp_e, d_man), X["ds"] * (P["T_ff"] - tension),

@@ -28,10 +28,23 @@ from ..frames import hover_gravity_m
 from ..models.delta import ANGLE_MARGIN, angle_domain
 from ..models.environment import AERIAL_GRASP, DOCK, NAMES, HybridState
 from ..numeric.grasp import default_grasp, weight_feedforward
-from ..params import FlyingHandError, Params
+from ..params import ADC_LEVELS, FlyingHandError, Params
 from .frame import build_frame, frame_params
 from .integrators import choose_step, friction_mode, grasp_state, initial_state, linearised_grasp
-from .layout import CMD, HOLD, LOG_EXTRA, LOG_HOLD, LOG_OUT, LOG_X, N_CMD, N_HOLD, N_LOG
+from .layout import (
+    CMD,
+    HOLD,
+    LINK,
+    LINK_SAMPLES,
+    LOG_EXTRA,
+    LOG_HOLD,
+    LOG_OUT,
+    LOG_X,
+    N_CMD,
+    N_HOLD,
+    N_LINK,
+    N_LOG,
+)
 from .mission import Mission
 from .plant import OUTPUT, STATE
 from .timing import Timing, preflight
@@ -85,6 +98,36 @@ class Result:
     def real_time_factor(self) -> float:
         return float(self.t[-1] / self.wall_time_s) if self.wall_time_s > 0 and self.t.size else 0.0
 
+
+
+def first_core(params: Params, theta) -> np.ndarray:
+    """The flight firmware's first kinematic core (``sim.layout.CORE``), as its set-up computes it: at the
+    joint angles theta (rad) at rest, in level hover, the gripper carried.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    theta : array_like
+        The joint angles (rad).
+
+    Returns
+    -------
+    numpy.ndarray
+        theta_k (rad), p_k (m), J_k (m/rad, row-major), ff (N), status.
+
+    References
+    ----------
+    Paper (2), (7), (8).
+    """
+    from ..control.manipulator import manipulator_kinematics
+    from ..numeric.bridge import evaluate
+
+    zero = np.zeros(3)
+    k = evaluate(manipulator_kinematics(params), theta=np.asarray(theta, float), dtheta=zero,
+                 g_m=hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity), a_m=zero, omega_m=zero,
+                 domega_m=zero, m_payload=np.array([params.payload.gripper_mass]))
+    return np.concatenate([np.asarray(theta, float), k["p_k"], k["J_k"], k["ff"], k["status"]])
 
 def _progress_bar(stream=None):
     stream = stream or sys.stderr
@@ -181,6 +224,22 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     hold[HOLD["g_m"]] = hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity)   # the firmware's start
     for reading, last, now in (("theta_s", "theta_prev", "theta"), ("s_s", "s_prev", "s")):
         hold[HOLD[reading]] = hold[HOLD[last]] = x[STATE[now]]     # at rest before the start
+    # the firmware's first kinematic core, from its set-up: at rest at the first reading, level hover, the
+    # gripper carried (the first tick takes it and hands over its own sample)
+    hold[HOLD["core"]] = hold[HOLD["core_next"]] = first_core(params, x[STATE["theta"]])
+    # the link's delay line before the first frame: the firmware's own start (home, the gripper open, level
+    # hover)
+    boot = np.zeros(N_LINK)
+    boot[LINK["p_ref_m"]], boot[LINK["m_payload_ff"]] = params.manipulator.home, params.payload.gripper_mass
+    boot[LINK["g_m"]] = hold[HOLD["g_m"]]
+    hold[HOLD["link_line"]] = np.tile(boot, LINK_SAMPLES + 1)
+    hold[HOLD["gs_base"]] = boot[LINK["g_m"].start:]
+    # the readings' noise (firmware.adc_noise counts RMS of the 10-bit ADC), per firmware sample
+    fw_per_frame = n // every["firmware"]
+    noise_rng = np.random.default_rng(params.firmware.noise_seed)
+    d = params.manipulator
+    noise_sd = params.firmware.adc_noise * np.array([(d.theta_max - d.theta_min) / ADC_LEVELS] * 3
+                                                    + [2 * np.pi * params.gripper.motor_pulley / ADC_LEVELS])
     sup = HybridState(params)
     total = mission.duration if duration is None else duration
     frames = int(round(total / (tick * n)))
@@ -224,6 +283,8 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         cmd[CMD["m_payload_ff"]] = m_payload if controllers else 0.0
         cmd[CMD["release"]] = params.object.release_force if release else np.inf
         cmd[CMD["on"]] = on
+        if params.firmware.adc_noise > 0:
+            cmd[CMD["noise"]][:4 * fw_per_frame] = (noise_rng.standard_normal((fw_per_frame, 4)) * noise_sd).ravel()
         if not controllers:
             cmd[CMD["state"]] = 0.0
         if firmware is not None:

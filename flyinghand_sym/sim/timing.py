@@ -8,7 +8,7 @@ import math
 from dataclasses import dataclass
 
 from ..params import ParameterError, Params
-from .layout import check_log_size
+from .layout import NOISE_SAMPLES, check_log_size, link_delay_samples
 from .mission import Mission, MissionError, check_feasible
 
 
@@ -90,6 +90,12 @@ def preflight(params: Params, mission: Mission, controllers: bool = True,
         raise MissionError(f"mission duration = {total:g}: shorter than one frame of the controllers' common period "
                            f"({tick * n * 1e3:g} ms); give at least {tick * n:g} s (s)")
     check_log_size(total, tick)
+    link_delay_samples(params)
+    if params.firmware.adc_noise > 0 and n // every["firmware"] > NOISE_SAMPLES:
+        raise ParameterError(f"firmware.adc_noise = {params.firmware.adc_noise:g}: the readings' noise is "
+                             f"simulated for at most {NOISE_SAMPLES} firmware samples a frame, and this frame of the "
+                             f"controllers' common period has {n // every['firmware']} (choose rates with a shorter "
+                             "common period) (LSB)")
     return tick, n, every
 
 

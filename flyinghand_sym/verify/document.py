@@ -158,6 +158,14 @@ def criteria(name: str, res: dict) -> list:
                         bool(res["closed_loop_derived"])))
         rows.append(("workspace: linearised nonlinear loop vs design", f"{ws['max_pole_deviation_rel']:.2e}", "<= 1e-6",
                      ws["max_pole_deviation_rel"] <= 1e-6))
+        mr = res.get("multirate")
+        if mr:
+            rows.append((f"the multi-rate law as the firmware runs it (the kinematic core at "
+                         f"{mr['kinematics_rate_hz']:g} Hz, taken {mr['core_ticks']} samples after its sample; "
+                         f"{mr['n_points']} setpoints of the box, the designed gains and the range's corners): worst "
+                         f"spectral radius a sample (the single-rate law's "
+                         f"{mr['max_spectral_radius_single_rate']:.5f})",
+                         f"{mr['max_spectral_radius']:.5f}", "< 1", bool(mr["stable"])))
         worst = max(res["payload_sweep"], key=lambda r: r["spectral_radius"])
         rows.append((f"payload sweep to {res['payload_sweep'][-1]['payload_kg']:.3g} kg: worst spectral radius",
                      f"{worst['spectral_radius']:.5f}", "< 1", worst["spectral_radius"] < 1))
@@ -374,6 +382,20 @@ def build_document(params, subsystems: dict, manifest_hash: str | None,
               f"{ws['condition_J_range'][1]:.3g}], points where holding the payload saturates a motor: "
               f"{ws['saturated_points']}.")
         doc.fig("manipulator_workspace.png", _workspace_plot(ws), "workspace sweep")
+        mr = r.get("multirate")
+        if mr:
+            doc.p(f"The law as the flight firmware runs it is multi-rate: its kinematic core (the FK p_k, the Jacobian "
+                  f"J_k and the feed-forward, `fh_manipulator_kinematics`) at {mr['kinematics_rate_hz']:g} Hz in the "
+                  f"background, taken {mr['core_ticks']} samples after the sample it was computed from, and the "
+                  f"impedance law on it (`fh_manipulator_impedance`: p = p_k + J_k (theta - theta_k), p' = J_k theta', "
+                  f"tau = J_k^T f) every sample at {mr['loop_rate_hz']:g} Hz. The joint-space loop (the delta's "
+                  f"forward "
+                  f"dynamics, ZOH, the readings a sample late, the filtered rates, the core's hand-over) is periodic "
+                  f"over the core's {mr['core_ticks']} samples; lifted over that period at {mr['n_points']} seeded "
+                  f"setpoints of the setpoint box, at the designed gains and the corners of "
+                  f"{mr['gain_factors'][0]:g}x to {mr['gain_factors'][1]:g}x, its worst spectral radius a sample is "
+                  f"{mr['max_spectral_radius']:.5f}, against {mr['max_spectral_radius_single_rate']:.5f} for the "
+                  f"single-rate law in the same model (largest difference {mr['max_difference']:.2e}).")
         sweeps[f"manipulator ({r['discrete']['loop_rate_hz']:g} Hz)"] = r["discrete"]
     if "gripper" in subsystems:
         r = subsystems["gripper"]

@@ -122,6 +122,137 @@ def workspace_sweep(params: Params, n: int, rng: np.random.Generator) -> dict:
             "saturated_points": sum(r["saturated"] for r in rows), "n_points": len(rows)}
 
 
+def _sampled_joint_loop(Phi, Gam, T: float, a: float, G_th, G_v, G_k=None, G_kd=None, core_ticks: int = 1):
+    """The joint-space loop over one kinematic-core period as the firmware runs it: the readings a sample
+    late, the rate from two readings through the filter, the core handed its sample every ``core_ticks``
+    samples and taken ``core_ticks`` samples later (``G_k``, ``G_kd``: the torques' Jacobians in the core's
+    sample; None for the single-rate law). Returns the monodromy matrix (the map over ``core_ticks`` samples).
+    """
+    n = 3
+    I = np.eye(n)
+    multi = G_k is not None
+    blocks = ["x", "rs", "rp", "e"] + (["act", "pend"] if multi else [])
+    size = {"x": 2 * n, "rs": n, "rp": n, "e": n, "act": 2 * n, "pend": 2 * n}
+    at, k = {}, 0
+    for b in blocks:
+        at[b] = slice(k, k + size[b])
+        k += size[b]
+    dim = k
+
+    def sample(core: bool) -> np.ndarray:
+        # rows: each register's next value as a linear map of the state
+        th = np.zeros((n, dim))
+        th[:, at["rs"]] = I
+        dth = np.zeros((n, dim))
+        dth[:, at["e"]] = (1 - a) * I
+        dth[:, at["rs"]] += a / T * I
+        dth[:, at["rp"]] -= a / T * I
+        M = np.zeros((dim, dim))
+        tau = G_th @ th + G_v @ dth
+        if multi:
+            sample_now = np.vstack([th, dth])
+            act = np.zeros((2 * n, dim))
+            act[:, at["pend" if core else "act"]] = np.eye(2 * n)
+            tau = tau + G_k @ act[:n] + G_kd @ act[n:]
+            M[at["act"]] = act
+            M[at["pend"]] = sample_now if core else np.eye(2 * n, dim, at["pend"].start)
+        X = np.zeros((2 * n, dim))
+        X[:, at["x"]] = np.eye(2 * n)
+        M[at["x"]] = Phi @ X + Gam @ tau
+        M[at["rs"]] = X[:n]
+        M[at["rp"]] = th
+        M[at["e"]] = dth
+        return M
+
+    mono = sample(True)
+    plain = sample(False)
+    for _ in range(core_ticks - 1):
+        mono = plain @ mono
+    return mono
+
+
+def multirate_sweep(params: Params, n: int, rng: np.random.Generator) -> dict:
+    """The manipulator's law sampled exactly as the flight firmware runs it, multi-rate, against the same law
+    single-rate: the delta's joint dynamics (``fh_delta_forward_dynamics``) linearised at seeded setpoints of
+    ``manipulator.setpoint_box`` (the setpoints the firmware takes), ZOH at the loop rate, the readings a sample
+    late, the rates through ``firmware.rate_filter``, and ``fh_manipulator_impedance`` on the core
+    ``fh_manipulator_kinematics`` computed from the sample handed over ``firmware.core_ticks()`` samples
+    before: the loop is periodic, so its stability is that of the map over a core's period (lifted). Each point
+    at the designed gains and at the corners of the range the firmware accepts.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    n : int
+        Setpoints.
+    rng : numpy.random.Generator
+        The sampler (seeded by the caller).
+
+    Returns
+    -------
+    dict
+        ``core_ticks``, the worst per-sample spectral radius (the lifted map's radius to the power 1 / core_ticks)
+        of the multi-rate and of the single-rate law over points and gains, the largest difference between the
+        two, and per point its setpoint (m) and the worst of both.
+
+    References
+    ----------
+    Paper (8)-(10), (13); sampled at the firmware's rates.
+    """
+    from scipy.linalg import expm
+
+    from ..control.manipulator import manipulator_impedance, manipulator_kinematics
+
+    d, fw = params.manipulator, params.firmware
+    T, a = 1.0 / fw.loop_rate, fw.rate_filter
+    N = fw.core_ticks()
+    g_m = hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity)
+    gains = loop_gains(params, "manipulator")
+    m_pl = params.payload.gripper_mass
+    mk, mi = to_casadi(manipulator_kinematics(params)), to_casadi(manipulator_impedance(params))
+    mc, fd = to_casadi(manipulator_control(params)), to_casadi(dm.delta_forward_dynamics(params))
+    th, dth, thk, dthk = (ca.SX.sym(s, 3) for s in ("th", "dth", "thk", "dthk"))
+    pref, K, D, tau = (ca.SX.sym(s, 3) for s in ("pref", "K", "D", "tau"))
+    zero = ca.DM.zeros(3)
+    p_k, J_k, ff, _ = mk(thk, dthk, g_m, zero, zero, zero, m_pl)
+    t_mr = mi(th, dth, pref, K, D, thk, p_k, J_k, ff)[0]
+    t_ex = mc(th, dth, pref, K, D, g_m, zero, zero, zero, m_pl)[0]
+    dd = fd(th, dth, tau, g_m, zero, zero, zero, m_pl, zero)[0]
+    law = ca.Function("law", [th, dth, thk, dthk, pref, K, D],
+                      [ca.jacobian(t_mr, th), ca.jacobian(t_mr, dth), ca.jacobian(t_mr, thk), ca.jacobian(t_mr, dthk),
+                       ca.jacobian(t_ex, th), ca.jacobian(t_ex, dth), t_ex])
+    plant = ca.Function("plant", [th, dth, tau], [ca.jacobian(dd, th), ca.jacobian(dd, dth), ca.jacobian(dd, tau)])
+    ws = sample_workspace(d, per_axis=11)
+    # the setpoints the firmware takes: within manipulator.setpoint_box about home
+    box = np.flatnonzero(np.all(np.abs(ws.points - np.asarray(d.home)) <= np.asarray(d.setpoint_box), axis=1))
+    pick = sorted(rng.choice(box, size=min(n, box.size), replace=False))
+    lo, hi = fw.gain_min_factor, fw.gain_max_factor
+    gain_sets = [(1.0, 1.0), (lo, lo), (lo, hi), (hi, lo), (hi, hi)]
+    rows, worst_mr, worst_ex, worst_diff = [], 0.0, 0.0, 0.0
+    for i in pick:
+        theta, p_ref = ws.theta[i], ws.points[i]
+        point_mr = point_ex = 0.0
+        for fk, fdd in gain_sets:
+            Kv, Dv = [fk * gains.stiffness] * 3, [fdd * gains.damping] * 3
+            Gt, Gv, Gk, Gkd, Et, Ev, tau0 = (np.asarray(v) for v in law(theta, zero, theta, zero, p_ref, Kv, Dv))
+            Ft, Fv, Fu = (np.asarray(v) for v in plant(theta, zero, tau0))
+            Ac = np.block([[np.zeros((3, 3)), np.eye(3), np.zeros((3, 3))], [Ft, Fv, Fu], [np.zeros((3, 9))]])
+            E = expm(Ac * T)
+            Phi, Gam = E[:6, :6], E[:6, 6:]
+            rho_mr = max(abs(np.linalg.eigvals(_sampled_joint_loop(Phi, Gam, T, a, Gt, Gv, Gk, Gkd, N)))) ** (1 / N)
+            rho_ex = max(abs(np.linalg.eigvals(_sampled_joint_loop(Phi, Gam, T, a, Et, Ev))))
+            point_mr, point_ex = max(point_mr, rho_mr), max(point_ex, rho_ex)
+            worst_diff = max(worst_diff, abs(rho_mr - rho_ex))
+        worst_mr, worst_ex = max(worst_mr, point_mr), max(worst_ex, point_ex)
+        rows.append({"p_ref_m": p_ref.tolist(), "spectral_radius_multirate": float(point_mr),
+                     "spectral_radius_single_rate": float(point_ex)})
+    return {"core_ticks": N, "loop_rate_hz": fw.loop_rate, "kinematics_rate_hz": fw.loop_rate / N,
+            "gain_factors": [lo, hi], "n_points": len(rows), "points": rows,
+            "max_spectral_radius": float(worst_mr), "max_spectral_radius_single_rate": float(worst_ex),
+            "max_difference": float(worst_diff), "stable": bool(worst_mr < 1)}
+
+
 def payload_sweep(params: Params) -> list[dict]:
     """The manipulator's loop over payloads from 0 to ``verify.max_payload`` (``verify.payload_steps``).
 
@@ -195,6 +326,8 @@ def verify_manipulator(params: Params, progress=None) -> ManipulatorVerdict:
     say("manipulator: workspace sweep (nonlinear loop linearised)")
     ws = workspace_sweep(params, params.verify.workspace_samples, np.random.default_rng(42))
     fw = params.firmware
+    say("manipulator: the multi-rate law as the firmware runs it, lifted over the kinematic core's period")
+    mr = multirate_sweep(params, params.verify.workspace_samples, np.random.default_rng(7))
     say("manipulator: the loop over the gains the firmware accepts")
     gr = gain_range([d.mass + params.payload.gripper_mass, d.mass + params.verify.max_payload], gains.stiffness,
                     gains.damping, fw.gain_min_factor, fw.gain_max_factor, T, rate_filter=fw.rate_filter)
@@ -210,9 +343,12 @@ def verify_manipulator(params: Params, progress=None) -> ManipulatorVerdict:
         reasons.append(f"workspace linearisation deviates from the design by {ws['max_pole_deviation_rel']:.3g}")
     if ws["max_real_pole"] >= 0:
         reasons.append("unstable linearised loop somewhere in the workspace")
+    if not mr["stable"]:
+        reasons.append(f"the multi-rate law as the firmware runs it is unstable (spectral radius "
+                       f"{mr['max_spectral_radius']:.5f} a sample)")
     return ManipulatorVerdict(
         paper="(8), (9), (10), (13)", closed_loop="m p'' + D p' + K (p - p*) = d  (per axis, F_m)",
         gains=gains, loop=loop, lemma_6_7=lemma_6_7(loop, "p = p*, p' = 0"),
         reasons=reasons, storage_identity="dV/dt = p'^T d - p'^T D p'",
         closed_loop_derived=sym["residual_is_zero"], states=states, payload_sweep=pay, workspace_sweep=ws,
-        gain_range=gr)
+        gain_range=gr, multirate=mr)

@@ -226,6 +226,9 @@ class ManipulatorVerdict(LoopVerdict):
         The nonlinear loop linearised over the workspace against the design.
     gain_range : dict
         The loop over the gains the firmware accepts (``verify.loop.gain_range``).
+    multirate : dict
+        The multi-rate law as the flight firmware runs it, against the single-rate one
+        (``verify.manipulator.multirate_sweep``).
     """
 
     storage_identity: str = ""
@@ -234,6 +237,7 @@ class ManipulatorVerdict(LoopVerdict):
     payload_sweep: list = field(default_factory=list)
     workspace_sweep: dict = field(default_factory=dict)
     gain_range: dict = field(default_factory=dict)
+    multirate: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)

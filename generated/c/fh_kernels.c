@@ -36,6 +36,8 @@
 #define casadi_f13 CASADI_PREFIX(f13)
 #define casadi_f14 CASADI_PREFIX(f14)
 #define casadi_f15 CASADI_PREFIX(f15)
+#define casadi_f16 CASADI_PREFIX(f16)
+#define casadi_f17 CASADI_PREFIX(f17)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -706,18 +708,18 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a13=(a11*a10);
   a28=(a28-a13);
   a28=(a29*a28);
-  a13=arg[4][2];
-  a13=(a13*a36);
-  a28=(a28-a13);
-  a13=arg[3][2];
-  a19=arg[2][2];
-  a19=(a31-a19);
-  a13=(a13*a19);
-  a28=(a28-a13);
   a13=arg[5][2];
   a19=arg[9][0];
   a19=(a29+a19);
   a13=(a13*a19);
+  a28=(a28-a13);
+  a13=arg[4][2];
+  a13=(a13*a36);
+  a28=(a28-a13);
+  a13=arg[3][2];
+  a12=arg[2][2];
+  a12=(a31-a12);
+  a13=(a13*a12);
   a28=(a28-a13);
   a13=arg[6][0];
   a37=(a37*a31);
@@ -735,6 +737,9 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a34=(a34*a33);
   a13=(a13-a34);
   a13=(a29*a13);
+  a34=arg[5][0];
+  a34=(a34*a19);
+  a13=(a13-a34);
   a34=arg[4][0];
   a34=(a34*a06);
   a13=(a13-a34);
@@ -742,9 +747,6 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a12=arg[2][0];
   a12=(a27-a12);
   a34=(a34*a12);
-  a13=(a13-a34);
-  a34=arg[5][0];
-  a34=(a34*a19);
   a13=(a13-a34);
   a25=(a25*a13);
   a28=(a28+a25);
@@ -758,15 +760,15 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a37=(a37*a35);
   a25=(a25-a37);
   a29=(a29*a25);
+  a25=arg[5][1];
+  a25=(a25*a19);
+  a29=(a29-a25);
   a25=arg[4][1];
   a25=(a25*a08);
   a29=(a29-a25);
   a25=arg[3][1];
-  a37=arg[2][1];
-  a37=(a05-a37);
-  a25=(a25*a37);
-  a29=(a29-a25);
-  a25=arg[5][1];
+  a19=arg[2][1];
+  a19=(a05-a19);
   a25=(a25*a19);
   a29=(a29-a25);
   a07=(a07*a29);
@@ -830,8 +832,421 @@ int fhk_manipulator_control(const casadi_real** arg, casadi_real** res, casadi_i
   return casadi_f3(arg, res, iw, w, mem);
 }
 
-/* fhk_gripper_control:(s,ds,s_ref,K_h,D_h,T_ff)->(tau_m,saturated) */
+/* fhk_manipulator_kinematics:(theta[3],dtheta[3],g_m[3],a_m[3],omega_m[3],domega_m[3],m_payload)->(p_k[3],J_k[9],ff[3],status) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30;
+  a00=2.2500000000000000e-11;
+  a01=-8.6602540378443860e-01;
+  a02=2.9999999999999999e-02;
+  a03=1.0000000000000001e-01;
+  a04=arg[0][2];
+  a05=cos(a04);
+  a05=(a03*a05);
+  a06=(a02+a05);
+  a01=(a01*a06);
+  a07=-5.0000000000000000e-01;
+  a08=arg[0][1];
+  a09=cos(a08);
+  a09=(a03*a09);
+  a10=(a02+a09);
+  a11=(a07*a10);
+  a12=arg[0][0];
+  a13=cos(a12);
+  a13=(a03*a13);
+  a14=(a02+a13);
+  a11=(a11-a14);
+  a15=(a01*a11);
+  a16=8.6602540378443860e-01;
+  a17=(a16*a10);
+  a18=(a07*a06);
+  a18=(a18-a14);
+  a19=(a17*a18);
+  a15=(a15-a19);
+  a19=casadi_fabs(a15);
+  a20=(a00<=a19);
+  a21=(1./a15);
+  a21=(a20?a21:0);
+  a20=(!a20);
+  a22=4.4444444444444443e+10;
+  a20=(a20?a22:0);
+  a21=(a21+a20);
+  a20=(a09-a13);
+  a20=(a02*a20);
+  a22=(a01*a20);
+  a23=(a05-a13);
+  a02=(a02*a23);
+  a23=(a17*a02);
+  a22=(a22-a23);
+  a22=(a21*a22);
+  a12=sin(a12);
+  a12=(a03*a12);
+  a08=sin(a08);
+  a08=(a03*a08);
+  a23=(a12-a08);
+  a24=(a01*a23);
+  a04=sin(a04);
+  a03=(a03*a04);
+  a04=(a12-a03);
+  a25=(a17*a04);
+  a24=(a24-a25);
+  a24=(a21*a24);
+  a25=0.;
+  a26=(a22-a14);
+  a27=(a24*a26);
+  a27=(a27-a12);
+  a04=(a04*a11);
+  a23=(a23*a18);
+  a04=(a04-a23);
+  a04=(a21*a04);
+  a02=(a02*a11);
+  a20=(a20*a18);
+  a02=(a02-a20);
+  a02=(a21*a02);
+  a20=(a04*a02);
+  a27=(a27+a20);
+  a20=casadi_sq(a27);
+  a23=1.;
+  a28=casadi_sq(a24);
+  a28=(a23+a28);
+  a29=casadi_sq(a04);
+  a28=(a28+a29);
+  a29=-2.2499999999999999e-02;
+  a30=casadi_sq(a02);
+  a29=(a29+a30);
+  a26=casadi_sq(a26);
+  a29=(a29+a26);
+  a26=casadi_sq(a12);
+  a29=(a29+a26);
+  a29=(a28*a29);
+  a20=(a20-a29);
+  a29=casadi_fmax(a25,a20);
+  a29=sqrt(a29);
+  a29=(a29-a27);
+  a29=(a29/a28);
+  a28=(a24*a29);
+  a22=(a22+a28);
+  res[0][0]=a22;
+  a28=(a04*a29);
+  a02=(a02+a28);
+  res[0][1]=a02;
+  res[0][2]=a29;
+  a28=(a29-a12);
+  a13=(a28*a13);
+  a14=(a22-a14);
+  a12=(a14*a12);
+  a13=(a13-a12);
+  a12=(a13*a01);
+  a27=(a13*a17);
+  a12=(a12-a27);
+  a12=(a21*a12);
+  a27=6.7499999999999987e-05;
+  a26=(a14*a24);
+  a28=(a28+a26);
+  a26=(a04*a02);
+  a28=(a28+a26);
+  a15=(a15*a28);
+  a15=casadi_fabs(a15);
+  a26=(a27<=a15);
+  a28=(1./a28);
+  a28=(a26?a28:0);
+  a26=(!a26);
+  a26=(a26?a23:0);
+  a28=(a28+a26);
+  a26=(a12*a14);
+  a26=(a13-a26);
+  a30=(a13*a11);
+  a13=(a13*a18);
+  a30=(a30-a13);
+  a30=(a21*a30);
+  a13=(a30*a02);
+  a26=(a26-a13);
+  a26=(a28*a26);
+  a13=(a26*a24);
+  a12=(a12+a13);
+  res[1][0]=a12;
+  a13=(a29-a08);
+  a13=(a13*a09);
+  a07=(a07*a22);
+  a16=(a16*a02);
+  a09=(a07+a16);
+  a09=(a09-a10);
+  a09=(a09*a08);
+  a13=(a13-a09);
+  a01=(a13*a01);
+  a01=(a01*a21);
+  a09=(a01*a14);
+  a13=(a13*a21);
+  a13=(a13*a18);
+  a18=(a13*a02);
+  a09=(a09-a18);
+  a09=(a28*a09);
+  a18=(a09*a24);
+  a18=(a18-a01);
+  res[1][1]=a18;
+  a01=(a29-a03);
+  a01=(a01*a05);
+  a07=(a07-a16);
+  a07=(a07-a06);
+  a07=(a07*a03);
+  a01=(a01-a07);
+  a17=(a01*a17);
+  a17=(a17*a21);
+  a01=(a01*a21);
+  a01=(a01*a11);
+  a11=(a01*a02);
+  a14=(a17*a14);
+  a11=(a11-a14);
+  a28=(a28*a11);
+  a24=(a28*a24);
+  a17=(a17+a24);
+  res[1][2]=a17;
+  a24=(a26*a04);
+  a30=(a30+a24);
+  res[1][3]=a30;
+  a24=(a09*a04);
+  a13=(a13+a24);
+  res[1][4]=a13;
+  a04=(a28*a04);
+  a04=(a04-a01);
+  res[1][5]=a04;
+  res[1][6]=a26;
+  res[1][7]=a09;
+  res[1][8]=a28;
+  a01=2.5000000000000000e-01;
+  a24=arg[3][0];
+  a11=arg[5][1];
+  a14=(a11*a29);
+  a24=(a24+a14);
+  a14=arg[4][0];
+  a21=(a02*a14);
+  a07=arg[4][1];
+  a03=(a22*a07);
+  a21=(a21-a03);
+  a03=arg[1][0];
+  a26=(a03*a26);
+  a06=arg[1][1];
+  a09=(a06*a09);
+  a26=(a26+a09);
+  a09=arg[1][2];
+  a28=(a09*a28);
+  a26=(a26+a28);
+  a26=(2.*a26);
+  a21=(a21+a26);
+  a26=(a21*a07);
+  a24=(a24+a26);
+  a26=arg[5][2];
+  a28=(a26*a02);
+  a24=(a24-a28);
+  a28=arg[4][2];
+  a16=(a22*a28);
+  a05=(a29*a14);
+  a16=(a16-a05);
+  a30=(a03*a30);
+  a13=(a06*a13);
+  a30=(a30+a13);
+  a04=(a09*a04);
+  a30=(a30+a04);
+  a30=(2.*a30);
+  a16=(a16+a30);
+  a30=(a16*a28);
+  a24=(a24-a30);
+  a24=(a01*a24);
+  a30=arg[2][0];
+  a04=arg[6][0];
+  a04=(a01+a04);
+  a30=(a30*a04);
+  a24=(a24-a30);
+  res[2][0]=a24;
+  a24=arg[3][1];
+  a26=(a26*a22);
+  a24=(a24+a26);
+  a26=(a29*a07);
+  a30=(a02*a28);
+  a26=(a26-a30);
+  a03=(a03*a12);
+  a06=(a06*a18);
+  a03=(a03+a06);
+  a09=(a09*a17);
+  a03=(a03+a09);
+  a03=(2.*a03);
+  a26=(a26+a03);
+  a28=(a26*a28);
+  a24=(a24+a28);
+  a28=arg[5][0];
+  a29=(a28*a29);
+  a24=(a24-a29);
+  a21=(a21*a14);
+  a24=(a24-a21);
+  a24=(a01*a24);
+  a21=arg[2][1];
+  a21=(a21*a04);
+  a24=(a24-a21);
+  res[2][1]=a24;
+  a24=arg[3][2];
+  a28=(a28*a02);
+  a24=(a24+a28);
+  a16=(a16*a14);
+  a24=(a24+a16);
+  a11=(a11*a22);
+  a24=(a24-a11);
+  a26=(a26*a07);
+  a24=(a24-a26);
+  a01=(a01*a24);
+  a24=arg[2][2];
+  a24=(a24*a04);
+  a01=(a01-a24);
+  res[2][2]=a01;
+  a20=(a20<a25);
+  a19=(a19<a00);
+  a20=(a20||a19);
+  a23=(a20?a23:0);
+  a20=(!a20);
+  a15=(a15<a27);
+  a27=2.;
+  a15=(a15?a27:0);
+  a20=(a20?a15:0);
+  a23=(a23+a20);
+  res[3][0]=a23;
+  return 0;
+}
+
+int fhk_manipulator_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f4(arg, res, iw, w, mem);
+}
+
+/* fhk_manipulator_impedance:(theta[3],dtheta[3],p_ref[3],K[3],D[3],theta_k[3],p_k[3],J_k[9],ff[3])->(tau[3],p_e_m[3],dp_e_m[3]) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22;
+  a00=1.5000000000000000e+00;
+  a01=-1.5000000000000000e+00;
+  a02=arg[7][0];
+  a03=arg[8][0];
+  a04=arg[4][0];
+  a05=arg[1][0];
+  a06=(a02*a05);
+  a07=arg[7][1];
+  a08=arg[1][1];
+  a09=(a07*a08);
+  a06=(a06+a09);
+  a09=arg[7][2];
+  a10=arg[1][2];
+  a11=(a09*a10);
+  a06=(a06+a11);
+  a04=(a04*a06);
+  a03=(a03-a04);
+  a04=arg[3][0];
+  a11=arg[6][0];
+  a12=arg[0][0];
+  a13=arg[5][0];
+  a12=(a12-a13);
+  a13=(a02*a12);
+  a11=(a11+a13);
+  a13=arg[0][1];
+  a14=arg[5][1];
+  a13=(a13-a14);
+  a14=(a07*a13);
+  a11=(a11+a14);
+  a14=arg[0][2];
+  a15=arg[5][2];
+  a14=(a14-a15);
+  a15=(a09*a14);
+  a11=(a11+a15);
+  a15=arg[2][0];
+  a15=(a11-a15);
+  a04=(a04*a15);
+  a03=(a03-a04);
+  a02=(a02*a03);
+  a04=arg[7][3];
+  a15=arg[8][1];
+  a16=arg[4][1];
+  a17=(a04*a05);
+  a18=arg[7][4];
+  a19=(a18*a08);
+  a17=(a17+a19);
+  a19=arg[7][5];
+  a20=(a19*a10);
+  a17=(a17+a20);
+  a16=(a16*a17);
+  a15=(a15-a16);
+  a16=arg[3][1];
+  a20=arg[6][1];
+  a21=(a04*a12);
+  a20=(a20+a21);
+  a21=(a18*a13);
+  a20=(a20+a21);
+  a21=(a19*a14);
+  a20=(a20+a21);
+  a21=arg[2][1];
+  a21=(a20-a21);
+  a16=(a16*a21);
+  a15=(a15-a16);
+  a04=(a04*a15);
+  a02=(a02+a04);
+  a04=arg[7][6];
+  a16=arg[8][2];
+  a21=arg[4][2];
+  a05=(a04*a05);
+  a22=arg[7][7];
+  a08=(a22*a08);
+  a05=(a05+a08);
+  a08=arg[7][8];
+  a10=(a08*a10);
+  a05=(a05+a10);
+  a21=(a21*a05);
+  a16=(a16-a21);
+  a21=arg[3][2];
+  a10=arg[6][2];
+  a12=(a04*a12);
+  a10=(a10+a12);
+  a13=(a22*a13);
+  a10=(a10+a13);
+  a14=(a08*a14);
+  a10=(a10+a14);
+  a14=arg[2][2];
+  a14=(a10-a14);
+  a21=(a21*a14);
+  a16=(a16-a21);
+  a04=(a04*a16);
+  a02=(a02+a04);
+  a02=casadi_fmax(a01,a02);
+  a02=casadi_fmin(a00,a02);
+  res[0][0]=a02;
+  a07=(a07*a03);
+  a18=(a18*a15);
+  a07=(a07+a18);
+  a22=(a22*a16);
+  a07=(a07+a22);
+  a07=casadi_fmax(a01,a07);
+  a07=casadi_fmin(a00,a07);
+  res[0][1]=a07;
+  a09=(a09*a03);
+  a19=(a19*a15);
+  a09=(a09+a19);
+  a08=(a08*a16);
+  a09=(a09+a08);
+  a01=casadi_fmax(a01,a09);
+  a00=casadi_fmin(a00,a01);
+  res[0][2]=a00;
+  res[1][0]=a11;
+  res[1][1]=a20;
+  res[1][2]=a10;
+  res[2][0]=a06;
+  res[2][1]=a17;
+  res[2][2]=a05;
+  return 0;
+}
+
+int fhk_manipulator_impedance(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f5(arg, res, iw, w, mem);
+}
+
+/* fhk_gripper_control:(s,ds,s_ref,K_h,D_h,T_ff)->(tau_m,saturated) */
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=4.0000000000000002e-01;
@@ -861,11 +1276,11 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 int fhk_gripper_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 /* fhk_delta_singularity:(theta[3])->(parallel,serial,status) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1003,11 +1418,11 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 int fhk_delta_singularity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 /* fhk_delta_base_wrench:(p_e_m[3],dp_e_m[3],ddp_e_m[3],g_m[3],a_m[3],omega_m[3],domega_m[3],f_ext[3],M_ext[3])->(f_man_m[3],M_man_m[3]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15;
@@ -1131,11 +1546,11 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 int fhk_delta_base_wrench(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 /* fhk_delta_forward_dynamics:(theta[3],dtheta[3],tau[3],g_m[3],a_m[3],omega_m[3],domega_m[3],m_payload,f_ext[3])->(ddtheta[3],p_e_m[3],dp_e_m[3],f_act[3],status) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1548,11 +1963,11 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 int fhk_delta_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 /* fhk_quad_mixer:(f[4])->(wrench[4]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7;
   a0=arg[0][0];
@@ -1587,11 +2002,11 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 int fhk_quad_mixer(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 /* fhk_quad_allocate:(wrench[4])->(f[4],saturation) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1874,11 +2289,11 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 int fhk_quad_allocate(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 /* fhk_quad_dynamics:(p_b_i[3],v_b_i[3],q_b_i[4],omega_b[3],f[4],f_man_m[3],M_man_m[3])->(xdot[13]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -2082,11 +2497,11 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 int fhk_quad_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 /* fhk_uav_control:(p_b_i[3],v_b_i[3],p_ref[3],K[3],D[3],yaw_ref,state)->(thrust,R_des[9],u_uav[3],limited,status) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18;
@@ -2246,11 +2661,11 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 int fhk_uav_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 /* fhk_attitude_control:(q_b_i[4],omega_b[3],R_des[9],K_R[3],K_w[3])->(M_p[3],e_R[3]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -2379,11 +2794,11 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 int fhk_attitude_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 /* fhk_contact_force:(penetration,penetration_rate,v_t[2],z[2])->(f_c[3],dz[2],P_fric) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18;
@@ -2500,11 +2915,11 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 int fhk_contact_force(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 /* fhk_grasp_matrix:(p_c[21],n_c[21])->(G[126],status) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -3399,11 +3814,11 @@ static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 int fhk_grasp_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f14(arg, res, iw, w, mem);
+  return casadi_f16(arg, res, iw, w, mem);
 }
 
 /* fhk_gripper_dynamics:(s,ds,q[6],dq[6],tau_m,c_o[3],dc_o[3],w_o[3],z[21])->(dds,ddq[6],tension,penetration[7],f_n[7],f_obj[3],M_obj[3],M_hand[3],dz[21],P_fric) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -5499,6 +5914,6 @@ static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 int fhk_gripper_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f15(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 

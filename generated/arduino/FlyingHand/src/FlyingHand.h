@@ -91,6 +91,47 @@ int fh_delta_jacobian(const fh_real theta[3], fh_real J[9]);
 int fh_manipulator_control(const fh_real theta[3], const fh_real dtheta[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], const fh_real g_m[3], const fh_real a_m[3], const fh_real omega_m[3], const fh_real domega_m[3], fh_real m_payload, fh_real tau[3], fh_real p_e_m[3], fh_real dp_e_m[3], fh_real *saturated);
 
 /**
+ * The manipulator law's kinematic core at theta_k: FK p_k, the Jacobian J_k = A^-1 diag(beta) and the feed-forward -(m + m_payload) g_m + m a_base.
+ * Implements paper (2), (7), (8), (10). Catalogue entry fh_manipulator_kinematics (control/manipulator.py).
+ *
+ * @param[in]  theta [3] joint angles theta_k at the sample (rad)
+ * @param[in]  dtheta [3] joint rates theta'_k at the sample (rad/s)
+ * @param[in]  g_m [3] gravity acceleration in F_m, R_i_m [0,0,g] (m/s^2)
+ * @param[in]  a_m [3] acceleration of the F_m origin in F_m (m/s^2)
+ * @param[in]  omega_m [3] angular velocity of F_m w.r.t. F_i, in F_m (rad/s)
+ * @param[in]  domega_m [3] angular acceleration of F_m, in F_m (rad/s^2)
+ * @param[in]  m_payload [1] gripper + attached object mass for the feed-forward (kg)
+ * @param[out] p_k [3] effector position from FK at theta_k, p_k (m)
+ * @param[out] J_k [9] the Jacobian dp/dtheta at theta_k, row-major: J_k[3 i + j] = dp_i / dtheta_j (m/rad)
+ * @param[out] ff [3] the feed-forward force -(m + m_payload) g_m + m a_base(p_k, J_k theta'_k) (N)
+ * @return 0 ok; 1 no assembly; 2 parallel singularity; 100 a non-finite input or result. On non-zero every output is zeroed.
+ *         (1: no assembly; 2: parallel singularity (outputs zeroed))
+ *         3: theta outside [-1.1472, 1.6708] rad (beyond a stop by more than 0.1 rad: a sensor fault).
+ * This build evaluates sin/cos of theta by polynomials in fixed point (fh_sincos.S) with proven |error| <= 8.09e-07 (sin), 6.26e-07 (cos) on that interval.
+ */
+int fh_manipulator_kinematics(const fh_real theta[3], const fh_real dtheta[3], const fh_real g_m[3], const fh_real a_m[3], const fh_real omega_m[3], const fh_real domega_m[3], fh_real m_payload, fh_real p_k[3], fh_real J_k[9], fh_real ff[3]);
+
+/**
+ * Manipulator impedance law on sampled kinematics: p = p_k + J_k (theta - theta_k), p' = J_k theta', f = -K (p - p*) - D p' + ff, tau = J_k^T f.
+ * Implements paper (8), (9), (10). Catalogue entry fh_manipulator_impedance (control/manipulator.py).
+ *
+ * @param[in]  theta [3] measured joint angles (rad)
+ * @param[in]  dtheta [3] measured joint rates (rad/s)
+ * @param[in]  p_ref [3] end-effector setpoint p*_e_m in F_m (m)
+ * @param[in]  K [3] per-axis stiffness K (N/m)
+ * @param[in]  D [3] per-axis damping D (N*s/m)
+ * @param[in]  theta_k [3] the joint angles of the kinematics' sample (rad)
+ * @param[in]  p_k [3] fh_manipulator_kinematics's p_k (m)
+ * @param[in]  J_k [9] fh_manipulator_kinematics's J_k, row-major (m/rad)
+ * @param[in]  ff [3] fh_manipulator_kinematics's feed-forward (N)
+ * @param[out] tau [3] motor torques, clipped to +-max_motor_torque (N*m)
+ * @param[out] p_e_m [3] effector position p_k + J_k (theta - theta_k) (m)
+ * @param[out] dp_e_m [3] effector velocity J_k theta' (m/s)
+ * @return 0 ok; 100 a non-finite input or result. On non-zero every output is zeroed.
+ */
+int fh_manipulator_impedance(const fh_real theta[3], const fh_real dtheta[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], const fh_real theta_k[3], const fh_real p_k[3], const fh_real J_k[9], const fh_real ff[3], fh_real tau[3], fh_real p_e_m[3], fh_real dp_e_m[3]);
+
+/**
  * Gripper impedance law on the actuator coordinate: tau_m = r_m (-K_h (s - s*) - D_h s' + T_FF).
  * Implements paper (11), (12). Catalogue entry fh_gripper_control (control/gripper.py).
  *

@@ -7,6 +7,8 @@ int fhk_delta_ik(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int me
 int fhk_delta_fk(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 int fhk_delta_jacobian(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 int fhk_manipulator_control(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
+int fhk_manipulator_kinematics(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
+int fhk_manipulator_impedance(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 int fhk_gripper_control(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);
 
 unsigned char fh_finite(const float *x, unsigned char n); /* fh_fcmp.S */
@@ -114,6 +116,67 @@ int fh_manipulator_control(const fh_real theta[3], const fh_real dtheta[3], cons
     fh_zero_(p_e_m, 3);
     fh_zero_(dp_e_m, 3);
     fh_zero_(saturated, 1);
+  }
+  return st;
+}
+
+int fh_manipulator_kinematics(const fh_real theta[3], const fh_real dtheta[3], const fh_real g_m[3], const fh_real a_m[3], const fh_real omega_m[3], const fh_real domega_m[3], fh_real m_payload, fh_real p_k[3], fh_real J_k[9], fh_real ff[3]) {
+  const fh_real *arg[7];
+  fh_real *res[4];
+  fh_real status_ = 0;
+  int st;
+  arg[0] = theta;
+  arg[1] = dtheta;
+  arg[2] = g_m;
+  arg[3] = a_m;
+  arg[4] = omega_m;
+  arg[5] = domega_m;
+  arg[6] = &m_payload;
+  res[0] = p_k;
+  res[1] = J_k;
+  res[2] = ff;
+  res[3] = &status_;
+  if (!fh_finite_(theta, 3) || !fh_finite_(dtheta, 3) || !fh_finite_(g_m, 3) || !fh_finite_(a_m, 3) || !fh_finite_(omega_m, 3) || !fh_finite_(domega_m, 3) || !fh_finite1_(m_payload)) {
+    st = 100;
+  } else {
+    st = fhk_manipulator_kinematics(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(p_k, 3) || !fh_finite_(J_k, 9) || !fh_finite_(ff, 3))) st = 100;
+  }
+  if (st != 0) {
+    fh_zero_(p_k, 3);
+    fh_zero_(J_k, 9);
+    fh_zero_(ff, 3);
+  }
+  return st;
+}
+
+int fh_manipulator_impedance(const fh_real theta[3], const fh_real dtheta[3], const fh_real p_ref[3], const fh_real K[3], const fh_real D[3], const fh_real theta_k[3], const fh_real p_k[3], const fh_real J_k[9], const fh_real ff[3], fh_real tau[3], fh_real p_e_m[3], fh_real dp_e_m[3]) {
+  const fh_real *arg[9];
+  fh_real *res[3];
+  fh_real status_ = 0;
+  int st;
+  arg[0] = theta;
+  arg[1] = dtheta;
+  arg[2] = p_ref;
+  arg[3] = K;
+  arg[4] = D;
+  arg[5] = theta_k;
+  arg[6] = p_k;
+  arg[7] = J_k;
+  arg[8] = ff;
+  res[0] = tau;
+  res[1] = p_e_m;
+  res[2] = dp_e_m;
+  if (!fh_finite_(theta, 3) || !fh_finite_(dtheta, 3) || !fh_finite_(p_ref, 3) || !fh_finite_(K, 3) || !fh_finite_(D, 3) || !fh_finite_(theta_k, 3) || !fh_finite_(p_k, 3) || !fh_finite_(J_k, 9) || !fh_finite_(ff, 3)) {
+    st = 100;
+  } else {
+    st = fhk_manipulator_impedance(arg, res, 0, 0, 0) ? 100 : (int)status_;
+    if (st == 0 && (!fh_finite_(tau, 3) || !fh_finite_(p_e_m, 3) || !fh_finite_(dp_e_m, 3))) st = 100;
+  }
+  if (st != 0) {
+    fh_zero_(tau, 3);
+    fh_zero_(p_e_m, 3);
+    fh_zero_(dp_e_m, 3);
   }
   return st;
 }
