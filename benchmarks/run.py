@@ -428,6 +428,10 @@ def main() -> None:
     from campaign import campaign_bench
     results["campaign"] = campaign_bench(params)
     results["campaign_measured"] = machine()
+    print("MuJoCo side by side (about 3 minutes) ...", flush=True)
+    from mujoco_check import mujoco_bench
+    results["mujoco"] = mujoco_bench(params)
+    results["mujoco_measured"] = machine()
     print("peers: SymForce, sympy.printing.c, plain CasADi (a few minutes: SymForce's codegen) ...", flush=True)
     import peers
     with tempfile.TemporaryDirectory() as tmp:
@@ -642,7 +646,7 @@ multiply, fused multiply-add and add (the peers use avr-libc's float operations 
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)
 
 {sim_section(r)}
-{_firmware(r)}{_pil(r)}{_campaign(r)}{fuzz_section()}"""
+{_firmware(r)}{_pil(r)}{_campaign(r)}{_mujoco(r)}{fuzz_section()}"""
 
 
 def _firmware(r: dict) -> str:
@@ -652,9 +656,8 @@ def _firmware(r: dict) -> str:
     from firmware import firmware_section  # benchmarks/firmware.py
 
     fns = json.loads((ROOT / "generated" / "MANIFEST.json").read_text())["arduino"]["functions"]
-    laws = fns["fh_manipulator_control"]["cycles_max"] + fns["fh_gripper_control"]["cycles_max"]
     when = f"\n\nThis section was measured on {r['firmware_measured']['date']} ({r['firmware_measured']['cpu']}).\n"
-    return firmware_section(r["firmware"], laws).replace("\n\nThe shipped firmware", when + "\nThe shipped firmware", 1)
+    return firmware_section(r["firmware"], fns).replace("\n\nThe shipped firmware", when + "\nThe shipped firmware", 1)
 
 
 def _pil(r: dict) -> str:
@@ -675,6 +678,16 @@ def _campaign(r: dict) -> str:
 
     when = f"\nThis section was measured on {r['campaign_measured']['date']} ({r['campaign_measured']['cpu']}).\n"
     return campaign_section(r["campaign"]).replace("\n\n", "\n" + when + "\n", 1)
+
+
+def _mujoco(r: dict) -> str:
+    """The MuJoCo cross-check's section, when measured (``--mujoco``)."""
+    if "mujoco" not in r:
+        return ""
+    from mujoco_check import mujoco_section  # benchmarks/mujoco_check.py
+
+    when = f"\nThis section was measured on {r['mujoco_measured']['date']} ({r['mujoco_measured']['cpu']}).\n"
+    return mujoco_section(r["mujoco"]).replace("\n\n", "\n" + when + "\n", 1)
 
 
 def fuzz_section() -> str:
@@ -724,7 +737,7 @@ def section_only(key: str, what: str, bench) -> None:
 
 
 USAGE = ("usage: python benchmarks/run.py [--render | --sim [--against REF[,REF...]] | --firmware | --pil | "
-         "--campaign]  "
+         "--campaign | --mujoco]  "
          "(no option: every section, about 45 minutes)")
 
 
@@ -737,7 +750,7 @@ def check_arguments(argv: list) -> None:
     argv : list of str
         The arguments after the script's name.
     """
-    known = {"--render", "--sim", "--against", "--firmware", "--pil", "--campaign"}
+    known = {"--render", "--sim", "--against", "--firmware", "--pil", "--campaign", "--mujoco"}
     args = list(argv)
     if "--against" in args:
         i = args.index("--against")
@@ -761,6 +774,10 @@ if __name__ == "__main__":
         from campaign import campaign_bench
         section_only("campaign", "campaign throughput: a serial loop and a local Dask cluster (about 5 minutes)",
                      campaign_bench)
+        sys.exit(0)
+    if "--mujoco" in sys.argv:
+        from mujoco_check import mujoco_bench
+        section_only("mujoco", "MuJoCo side by side (about 3 minutes)", mujoco_bench)
         sys.exit(0)
     if "--firmware" in sys.argv:
         from firmware import firmware_bench

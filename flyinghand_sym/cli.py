@@ -494,6 +494,49 @@ def cmd_campaign(args) -> None:
          f"the goal; wrote {out}")
 
 
+def cmd_export_mjcf(args) -> None:
+    """``flyinghand export-mjcf --out DIR``: the flying hand as MJCF (``flying_hand.xml``) from the parameters;
+    with ``--check`` MuJoCo and our compiled plant side by side on the mission's free flight
+    (``crosscheck.md``, ``crosscheck.json``, ``crosscheck.png``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (``build_parser``).
+    """
+    import numpy as np
+
+    from .fileio import write_tree
+    from .mjcf.model import write_mjcf
+
+    params = _params(args)
+    out = Path(args.out)
+    ex = write_mjcf(params, contacts=True)
+    files = {"flying_hand.xml": ex.xml}
+    try:
+        from .mjcf import compare
+        mujoco = compare.require_mujoco()
+        m = mujoco.MjModel.from_xml_string(ex.xml)
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        gap = max(float(np.linalg.norm(d.site(f"fore_end{k + 1}").xpos - d.site(f"attach{k + 1}").xpos))
+                  for k in range(3))
+        closure = f"MuJoCo loads it; loop closure at the pose written {gap:.1e} m"
+    except FlyingHandError:
+        if args.check:
+            raise
+        closure = "loop closure not checked (MuJoCo is not installed: pip install 'flyinghand_sym[mujoco]')"
+    if args.check:
+        res = compare.cross_check(params, duration=args.duration, progress=_say)
+        res.pop("_series")
+        files["crosscheck.md"] = "# MuJoCo and our compiled plant side by side\n\n" + compare.markdown(res)
+        files["crosscheck.json"] = json.dumps(res, indent=2, sort_keys=True) + "\n"
+        files["crosscheck.png"] = compare.convergence_plot(res)
+    written = write_tree(out, files, command="export-mjcf")
+    _say(f"wrote {out}/flying_hand.xml ({closure})" + (", crosscheck.md, .json and .png" if args.check else "")
+         + ("" if written else "; unchanged"))
+
+
 def cmd_all(args) -> None:
     """``flyinghand all``: derive, generate, arduino, verify (with the report) and simulate with the default
     outputs.
@@ -578,6 +621,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: a local cluster)")
     p.add_argument("--workers", type=int, metavar="N", help="the local cluster's workers (default: the cores)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p = add("export-mjcf", cmd_export_mjcf, "write the flying hand as an MJCF model for MuJoCo; with --check, MuJoCo "
+                                             "and our compiled plant side by side")
+    p.add_argument("--out", required=True, metavar="DIR", help="the folder for flying_hand.xml")
+    p.add_argument("--check", action="store_true",
+                   help="fly the mission's free flight in both engines tick by tick (crosscheck.md, .json, .png)")
+    p.add_argument("--duration", type=float, default=2.0, metavar="S", help="with --check: seconds of flight")
     p = add("all", cmd_all, "derive, generate, arduino and verify on the given parameters")
     p.add_argument("--reports", default="reports")
     p.add_argument("--strict", action="store_true")

@@ -16,8 +16,8 @@ GROUND = {"params", "frames", "symbolic", "fileio", "cache", "status", "link", "
 # the faces: the command line, the tuning helpers of the notebooks, and workspace.py (the README's
 # ``from flyinghand_sym.workspace import Delta``, a re-export of numeric.workspace)
 # and on top the harnesses of the tests and benchmarks (testing/), which nothing in the toolkit imports
-LAYERS = [GROUND, {"models"}, {"control"}, {"numeric"}, {"codegen", "verify", "derive", "sim"}, {"pil", "campaign"},
-          {"cli", "tuning", "workspace"}, {"testing"}]
+LAYERS = [GROUND, {"models"}, {"control"}, {"numeric"}, {"codegen", "verify", "derive", "sim"},
+          {"pil", "campaign", "mjcf"}, {"cli", "tuning", "workspace"}, {"testing"}]
 
 
 def _layer(room: str) -> int:
