@@ -95,9 +95,9 @@ def campaign_section(r: dict) -> str:
 
 {r['runs']} short missions (9 s each: dock, grasp, pull-off) with the manipulator's and the gripper's gains
 and the gripper's closing delay drawn per run (`benchmarks/campaign.py`), as a serial loop in one process
-and on a local Dask cluster of {r['workers']} workers (one per core, batches of {r['batch']} runs), in the
-same run; both build the compiled mission once per process (the gains and the mission are its run-time
-inputs). A run's median wall time in the loop: {r['run_s_median']:.2f} s.
+and on a local Dask cluster of {r['workers']} workers (one per core, batches of at most {r['batch']} runs,
+shrinking to single runs at the end), in the same run; both build the compiled mission once per process
+(the gains and the mission are its run-time inputs). A run's median wall time in the loop: {r['run_s_median']:.2f} s.
 
 | | wall time (s) | runs per s |
 |---|---|---|

@@ -359,3 +359,17 @@ def test_a_run_that_kills_its_worker_twice_is_recorded_failed_with_the_reason(tm
     assert rows[0]["status"] == "ok" and rows[0]["goal_reached"] is not None
     assert rows[1]["status"] == "failed" and rows[1]["attempts"] == 2
     assert rows[1]["failure"].startswith("KilledWorker"), rows[1]["failure"]
+
+
+def test_batches_cover_every_run_once_and_shrink_to_single_runs_at_the_end():
+    """The runs in order, each once; no batch above the size; the last ones single runs, each at most a
+    (2 workers)-th of what is left, so that the workers finish together."""
+    todo = list(range(3, 323))
+    b = engine.batches(todo, 8, 2)
+    assert [i for x in b for i in x] == todo
+    assert max(len(x) for x in b) == 8 and [len(x) for x in b[-4:]] == [1, 1, 1, 1]
+    left = len(todo)
+    for x in b:
+        assert len(x) <= max(1, math.ceil(left / 4))
+        left -= len(x)
+    assert engine.batches([], 8, 2) == [] and engine.batches([5], 8, 2) == [[5]]

@@ -370,22 +370,30 @@ def prepare(c: Campaign, base: Params, out: Path) -> set:
     return done
 
 
-def batches(todo: list, size: int) -> list:
-    """``todo`` cut into consecutive batches of ``size`` runs.
+def batches(todo: list, size: int, workers: int = 1) -> list:
+    """``todo`` cut into consecutive batches of at most ``size`` runs, shrinking towards the end (each at most
+    a (2 workers)-th of the runs left) so that the workers finish together: the last batches are single runs.
 
     Parameters
     ----------
     todo : list of int
         The runs.
     size : int
-        Runs per batch.
+        Runs per batch at most.
+    workers : int, default 1
+        The workers they go to.
 
     Returns
     -------
     list of list of int
-        The batches.
+        The batches, in order.
     """
-    return [todo[i:i + size] for i in range(0, len(todo), size)]
+    out, i = [], 0
+    while i < len(todo):
+        s = max(1, min(size, math.ceil((len(todo) - i) / (2 * max(1, workers)))))
+        out.append(todo[i:i + s])
+        i += s
+    return out
 
 
 def batch_size(c: Campaign, n_todo: int, workers: int) -> int:
@@ -506,7 +514,7 @@ def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = N
         summary.update(workers=n_workers, batch=size)
         prog = Progress(c.runs, len(done), quiet=quiet)
         futs = {client.submit(run_batch, c.text, c.source, bd, b, retries=1, pure=False): b
-                for b in batches(todo, size)}
+                for b in batches(todo, size, n_workers)}
         pending = as_completed(list(futs))
         for fut in pending:
             ids = futs.pop(fut)
