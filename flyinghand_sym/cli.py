@@ -10,6 +10,8 @@ Commands (each takes --params FILE, a full or partial TOML over the defaults):
                           (--firmware: with the flight firmware in simavr in the loop, beside the simulation)
   link --port PORT        stream the mission's setpoints to the board, its telemetry to CSV (--dry-run FILE:
                           the frames to a file)
+  campaign SPEC --out DIR many missions with varied parameters on Dask (--replay DIR RUN_ID: one again)
+  export-mjcf --out DIR   the flying hand as MJCF for MuJoCo (--check: both engines side by side)
   all                     derive, generate, arduino, verify (+ the report), simulate with the default outputs
 Errors are one line on stderr and a non-zero exit (2: bad input, 3: toolchain, 1: check failed,
 4: the mission diverged, 5: the mission did not reach its goal, 6: the firmware in the loop disagreed with
@@ -53,6 +55,9 @@ def _check_or_write(root: Path, files: dict, check: bool, what: str, regen: str)
     files = {**files, OWNED: ownership_text(what, files)}   # the tree names what it holds: --check covers it
 
     if check:
+        if not root.is_dir():
+            raise CheckFailed(f"{root}/: no such folder here, so nothing to check: run --check from the root of a "
+                              f"flyinghand_sym checkout, or name the tree with --out DIR")
         stale = stale_files(root, files)
         if stale:
             listing = "; ".join(f"{rel} ({why})" for rel, why in stale[:12])
@@ -305,11 +310,11 @@ def cmd_simulate(args) -> None:
     """
     from .sim.mission import load_mission
     from .sim.output import goal_line, summary, write_outputs
-    from .sim.run import GoalNotReached, SimulationDiverged, _progress_bar, simulate
+    from .sim.run import GoalNotReached, SimulationDiverged, progress_bar, simulate
 
     p = _params(args)
     m = load_mission(args.mission)
-    bar, said = (None if args.quiet else _progress_bar()), []
+    bar, said = (None if args.quiet else progress_bar()), []
 
     def progress(t, total, state):
         if not said:  # the mission passed its pre-flight checks: say what runs
@@ -509,6 +514,8 @@ def cmd_export_mjcf(args) -> None:
     from .fileio import write_tree
     from .mjcf.model import write_mjcf
 
+    if args.check and not (math.isfinite(args.duration) and 0 < args.duration <= 20.0):
+        raise ParameterError(f"--duration {args.duration:g}: the check flies 0 to 20 s (s)")
     params = _params(args)
     out = Path(args.out)
     ex = write_mjcf(params, contacts=True)
@@ -559,8 +566,20 @@ def build_parser() -> argparse.ArgumentParser:
     argparse.ArgumentParser
         The parser.
     """
-    ap = argparse.ArgumentParser(prog="flyinghand", description=__doc__.split("\n")[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
+    from . import __version__
+
+    ap = argparse.ArgumentParser(
+        prog="flyinghand", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Model, verify, generate and fly a flying hand: a quadrotor with a delta manipulator and a "
+                    "three-finger gripper\n(SymPy models, CasADi C for the host and the Arduino Mega, "
+                    "python-control verification, the compiled mission).\nEvery command takes --params FILE, a "
+                    "full or partial TOML over the defaults (flyinghand_sym/data/default.toml).",
+        epilog="exit status: 0 done; 1 a check failed; 2 bad input (one line names it; nothing half-written); 3 a "
+               "tool missing or\nfailing; 4 the mission diverged; 5 the mission did not reach its goal; 6 the "
+               "firmware in the loop disagreed\nwith the simulation. 'flyinghand COMMAND --help' for a command's "
+               "options.")
+    ap.add_argument("--version", action="version", version=f"flyinghand_sym {__version__}")
+    sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
 
     def add(name, fn, help_):
         p = sub.add_parser(name, help=help_)
@@ -570,30 +589,34 @@ def build_parser() -> argparse.ArgumentParser:
         p.set_defaults(fn=fn)
         return p
 
-    p = add("generate", cmd_generate, "write generated/ (or --check it)")
+    p = add("generate", cmd_generate, "write generated/: the host C, the Arduino library and MANIFEST.json (or "
+                                       "--check it)")
     p.add_argument("--check", action="store_true", help="exit 1 naming the stale files instead of writing")
-    p.add_argument("--out", default="generated")
+    p.add_argument("--out", default="generated", metavar="DIR", help="the folder (default: generated)")
     p.add_argument("--no-cache", action="store_true", help="recompute even when the inputs are unchanged")
-    p = add("derive", cmd_derive, "write derivations/ (or --check it)")
-    p.add_argument("--check", action="store_true")
-    p.add_argument("--out", default="derivations")
+    p = add("derive", cmd_derive, "write derivations/: the models' derivations in Markdown with LaTeX (or --check "
+                                   "it)")
+    p.add_argument("--check", action="store_true", help="exit 1 naming the stale files instead of writing")
+    p.add_argument("--out", default="derivations", metavar="DIR", help="the folder (default: derivations)")
     p.add_argument("--no-cache", action="store_true", help="recompute even when the inputs are unchanged")
     p = add("verify", cmd_verify, "verify the closed loops; JSON + Markdown report with plots")
-    p.add_argument("--json", required=True, metavar="FILE")
+    p.add_argument("--json", required=True, metavar="FILE", help="the verdicts (JSON; FILE.md beside it, with plots)")
     p.add_argument("--generated", default="generated", help="generated/ whose manifest hash the report names")
     p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
     p.add_argument("--report", metavar="DIR", help="also write the passivity check report (HTML, Markdown) there")
     p = add("report", cmd_report, "the passivity check report of the whole flying hand (HTML and Markdown)")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--out", required=True, metavar="DIR", help="the folder for report.html, report.md, report.json "
+                                                               "and the plots")
     p.add_argument("--generated", default="generated", help="generated/ whose manifest hash the report names")
     p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
     p = add("arduino", cmd_arduino, "build the Arduino library + example, run in simavr, write the figures")
-    p.add_argument("--json", required=True, metavar="FILE")
+    p.add_argument("--json", required=True, metavar="FILE", help="the figures: cycles, flash, SRAM, stack (JSON)")
     p.add_argument("--build-dir", default=None, help="keep the AVR build here (default: a temporary folder)")
     p = add("simulate", cmd_simulate, "simulate the mission; time series, events and plots in --out")
     p.add_argument("--mission", metavar="FILE", help="TOML overriding data/mission.toml (full or partial)")
-    p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", required=True, metavar="DIR", help="the folder for the time series, events, summary "
+                                                               "and plots")
+    p.add_argument("--quiet", action="store_true", help="no progress")
     p.add_argument("--firmware", action="store_true",
                    help="the manipulator's and gripper's controllers as FlyingHandFirmware in simavr, in lock-step "
                         "with the plant, beside the plain simulation (firmware.json, firmware.png; exit 6 beyond "
@@ -627,9 +650,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--check", action="store_true",
                    help="fly the mission's free flight in both engines tick by tick (crosscheck.md, .json, .png)")
     p.add_argument("--duration", type=float, default=2.0, metavar="S", help="with --check: seconds of flight")
-    p = add("all", cmd_all, "derive, generate, arduino and verify on the given parameters")
-    p.add_argument("--reports", default="reports")
-    p.add_argument("--strict", action="store_true")
+    p = add("all", cmd_all, "the main job: derive, generate, arduino, verify with the passivity check report, and "
+                             "simulate the mission, on the given parameters")
+    p.add_argument("--reports", default="reports", metavar="DIR",
+                   help="the folder for arduino.json, verification.json/.md, passivity/ and mission/ (default: "
+                        "reports)")
+    p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
     return ap
 
 
@@ -661,7 +687,7 @@ def _claim_outputs(args) -> None:
     trees = []
     if args.cmd in ("generate", "derive") and not args.check:
         trees.append((Path(args.out), "--out"))
-    if args.cmd in ("report", "simulate") or (args.cmd == "campaign" and args.out):
+    if args.cmd in ("report", "simulate", "export-mjcf") or (args.cmd == "campaign" and args.out):
         trees.append((Path(args.out), "--out"))
     if getattr(args, "report", None):
         trees.append((Path(args.report), "--report"))
@@ -700,7 +726,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for name, kind in _OUTPUTS.items():
             value = getattr(args, name, None)
-            if value is not None and not (name == "out" and getattr(args, "check", False)):
+            if value is not None and not (name == "out" and args.cmd in ("generate", "derive") and args.check):
                 _check_output(Path(value), kind, "--" + name.replace("_", "-"))
         _claim_outputs(args)
         args.fn(args)

@@ -133,8 +133,17 @@ def claim_tree(root: Path, flag: str, force: bool = False) -> None:
                           f"new folder, or pass --force to write beside them (they are kept)")
 
 
+def _umask() -> int:
+    """The process's file-creation mask (read by setting it and setting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_atomic(path: Path, text: str | bytes) -> None:
-    """Write ``path`` through a temporary file and a rename: never a half-written file.
+    """Write ``path`` through a temporary file and a rename: never a half-written file. The file gets the
+    permissions a plain ``open`` would give it (0666 less the user's umask; the temporary file's own are
+    0600).
 
     Parameters
     ----------
@@ -150,6 +159,7 @@ def write_atomic(path: Path, text: str | bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+            os.fchmod(fh.fileno(), 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

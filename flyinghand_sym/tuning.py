@@ -17,8 +17,10 @@ from .control import impedance
 from .control.impedance import design_gains, loop_rate
 from .fileio import write_atomic
 from .params import LoopGains, Params, load_params
+from .verify.document import ifp_text
 from .verify.figures import loop_plots
 from .verify.loop import analyse_loop
+from .verify.passivity import IFP_TOL
 
 LOOPS = ("manipulator", "uav", "attitude", "gripper")
 AVR_FUNCTION = {"manipulator": "fh_manipulator_control", "gripper": "fh_gripper_control"}
@@ -154,7 +156,7 @@ def summary(res: dict) -> str:
             ("bandwidth (setpoint to position, -3 dB)", f"{res['bandwidth_rad_s']:.4g} rad/s"),
             ("OFP index",
              "not output strictly passive" if res["ofp_index"] is None else f"{res['ofp_index']:.6g} {d_unit}"),
-            ("IFP index", "infeasible" if res["ifp_index"] is None else f"{res['ifp_index']:.3g}"),
+            ("IFP index", ifp_text(res["ifp_index"], IFP_TOL)),
             ("zero-state observable", str(res["zero_state_observable"])),
             (f"spectral radius at {d['loop_rate_hz']:g} Hz (ZOH, 1 delay)", f"{d['spectral_radius']:.5f}"),
             ("largest stable sample time", f"{1e3 * d['max_stable_sample_time_s']:.4g} ms "
@@ -169,7 +171,8 @@ def summary(res: dict) -> str:
     else:
         rows.append(("AVR", "this loop does not run on the Arduino"))
     verdict = "passes" if not res["reasons"] else "FAILS: " + "; ".join(res["reasons"])
-    return "| quantity | value |\n|---|---|\n" + "\n".join(f"| {a} | {b} |" for a,
+    # units such as N*m*s/rad: the asterisks escaped, or Markdown renders them as emphasis
+    return "| quantity | value |\n|---|---|\n" + "\n".join(f"| {a} | {b.replace('*', chr(92) + '*')} |" for a,
                                                            b in rows) + f"\n\nThe loop {verdict}."
 
 

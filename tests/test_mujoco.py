@@ -104,3 +104,13 @@ def test_export_mjcf_writes_the_model_and_refuses_a_bad_folder(tmp_path):
     r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "export-mjcf", "--out", str(tmp_path / "f")],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "not a folder" in r.stderr
+    (tmp_path / "theirs").mkdir()
+    (tmp_path / "theirs" / "notes.txt").write_text("a user's file")
+    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "export-mjcf", "--out", str(tmp_path / "theirs")],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 2 and "holds files flyinghand did not write (notes.txt)" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "export-mjcf", "--out", str(tmp_path / "mj2"),
+                        "--check", "--duration", "-1"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 2 and r.stderr.strip() == "flyinghand: error: --duration -1: the check flies 0 to 20 s (s)"
+    assert not (tmp_path / "mj2").exists()
+    assert sorted(p.name for p in (tmp_path / "theirs").iterdir()) == ["notes.txt"]

@@ -69,7 +69,8 @@ def test_tuning_notebooks_write_the_chosen_gains(executed, params):
     assert gains["gripper"] == {"natural_frequency": 30.0, "damping_ratio": 0.9}
     t = _text(nbs["01_manipulator_gains"])
     m = params.manipulator.mass
-    assert f"{m * 20.0 ** 2:.5g} N/m" in t and f"{2 * 0.7 * m * 20.0:.5g} N*s/m" in t     # K = m w^2, D = 2 z m w
+    # K = m w^2, D = 2 z m w (the unit's asterisk escaped for Markdown)
+    assert f"{m * 20.0 ** 2:.5g} N/m" in t and f"{2 * 0.7 * m * 20.0:.5g} N\\*s/m" in t
     assert "fh_manipulator_control" in t and "cycles" in t and "The loop passes." in t
     assert "attitude / position natural frequency: 8.33" in _text(nbs["02_uav_gains"])
     for nb in nbs.values():
@@ -86,3 +87,11 @@ def test_mission_and_arduino_notebooks_report_their_results(executed):
     t = _text(nbs["05_arduino_export"])
     assert "`fh_manipulator_control`" in t and "Library:" in t and "static SRAM" in t
     assert (work / "FlyingHand_chosen" / "library.properties").is_file()
+
+
+def test_the_design_tables_units_are_not_markdown_emphasis(params):
+    """N*m*s/rad in a Markdown table: the asterisks escaped, so that the unit renders as written."""
+    from flyinghand_sym import tuning
+
+    t = tuning.summary(tuning.design(params, "attitude", 25.0, 0.8))
+    assert r"N\*m\*s/rad" in t and "N*m*s/rad" not in t.replace(r"\*", "")

@@ -102,3 +102,39 @@ def test_verify_writes_the_report_from_the_same_results(tmp_path):
     assert r.returncode == 0, r.stderr
     assert json.loads((tmp_path / "v.json").read_text()) == json.loads((tmp_path / "rep" / "report.json").read_text())
     assert (tmp_path / "rep" / "report.html").read_text().count("data:image/png;base64,") > 10
+
+
+def test_the_attitude_loops_plots_speak_in_its_own_units():
+    """An attitude loop's step and Bode plots in N*m/rad, N*m*s/rad, rad and N*m; the translational loops'
+    in N/m and m."""
+    from flyinghand_sym.verify.figures import plot_units
+
+    a = plot_units("attitude_pitch")
+    assert (a["K"], a["D"], a["d_unit"], a["q_unit"], a["Y"]) == ("N*m/rad", "N*m*s/rad", "N*m", "mrad", "rad/(N*m*s)")
+    for name in ("uav", "manipulator", "gripper"):
+        t = plot_units(name)
+        assert (t["K"], t["D"], t["d_unit"], t["q_unit"]) == ("N/m", "N*s/m", "N", "mm")
+
+
+def test_the_report_says_when_by_what_and_how_it_was_made(default_report):
+    """The header: the date, the package's version and commit (this checkout's), the command line, the
+    parameters' digest."""
+    import subprocess
+
+    from flyinghand_sym import __version__
+
+    md = (default_report / "report.md").read_text()
+    head = md.split("## ")[0]
+    commit = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True,
+                            cwd=ROOT).stdout.strip()
+    assert re.search(r"Made \d{4}-\d\d-\d\d \d\d:\d\d UTC by flyinghand_sym " + re.escape(__version__), head)
+    assert f"(commit `{commit}" in head and " with `" in head and "digest `" in head
+
+
+def test_an_ifp_index_zero_to_the_solvers_precision_is_shown_as_zero_with_its_reason():
+    from flyinghand_sym.verify.document import ifp_text
+
+    t = ifp_text(-7.5e-9, 1e-6)
+    assert t.startswith("0 within 1e-06 (computed -7.5e-09)") and "no direct feedthrough" in t
+    assert ifp_text(0.2, 1e-6) == "0.2" and ifp_text(None, 1e-6) == "infeasible"
+    assert ifp_text(-3e-6, 1e-6) == "-3e-06"

@@ -564,3 +564,19 @@ def test_one_frame_serves_every_gain_set(params, mission):
     short = dataclasses.replace(mission, duration=1.0)
     ra, rb = run.simulate(params, short), run.simulate(other, short)
     assert np.abs(ra.x("p_b_i") - rb.x("p_b_i")).max() > 1e-4      # the UAV loop's other gains flew it
+
+
+def test_events_json_gives_each_event_its_kind_at_its_tick(result):
+    """events.json: in time order, every time a whole number of ticks, the hybrid-state changes as transitions
+    with their states, the rest (tracking, the grasp closed, the detach) as events."""
+    from flyinghand_sym.sim.output import events_record
+
+    rec = events_record(result)
+    tick = result.timing.tick
+    assert [r["time_s"] for r in rec] == sorted(r["time_s"] for r in rec)
+    for r in rec:
+        assert abs(r["time_s"] / tick - round(r["time_s"] / tick)) < 1e-6
+        assert r["kind"] == ("transition" if r["before"] else "event")
+    kinds = {r["kind"] for r in rec}
+    assert kinds == {"transition", "event"}
+    assert any(r["after"] == "dock" for r in rec) and any("tracking enabled" in r["reason"] for r in rec)

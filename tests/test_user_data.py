@@ -221,3 +221,21 @@ def test_all_gives_each_job_every_option_its_command_has():
         assert fn is getattr(cli, "cmd_" + name)
     sim = dict(steps[-1][2].__dict__)
     assert sim["firmware"] is False and sim["link_loss"] is None and sim["out"].endswith("mission")
+
+
+def test_files_are_written_with_the_users_umask(tmp_path):
+    """An output file gets 0666 less the umask, as a plain open gives it (the atomic write's temporary file
+    is 0600), under two umasks."""
+    import os
+
+    from flyinghand_sym.fileio import write_atomic
+
+    old = os.umask(0o022)
+    try:
+        write_atomic(tmp_path / "a.txt", "x")
+        assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644
+        os.umask(0o007)
+        write_atomic(tmp_path / "b.txt", "x")
+        assert (tmp_path / "b.txt").stat().st_mode & 0o777 == 0o660
+    finally:
+        os.umask(old)

@@ -34,8 +34,10 @@ from .catalogue import entries
 MCU = "atmega2560"
 CFLAGS = ["-mmcu=" + MCU, "-DF_CPU=16000000UL", "-Os", "-ffunction-sections", "-fdata-sections"]
 WARN = ["-Wall", "-Wextra", "-Werror"]  # the Arduino IDE's "All" warning level, as errors
-ARDUINO_CORE = Path("/usr/share/arduino/hardware/arduino/avr")
-SIMAVR_INCLUDE = Path("/usr/include/simavr")
+# the Arduino AVR core and simavr's headers: Debian's places, or where FLYINGHAND_ARDUINO_CORE and
+# FLYINGHAND_SIMAVR_INCLUDE say (another system, an arduino-cli install)
+ARDUINO_CORE = Path(os.environ.get("FLYINGHAND_ARDUINO_CORE", "/usr/share/arduino/hardware/arduino/avr"))
+SIMAVR_INCLUDE = Path(os.environ.get("FLYINGHAND_SIMAVR_INCLUDE", "/usr/include/simavr"))
 
 
 class ToolchainError(FlyingHandError):
@@ -398,8 +400,9 @@ def build_harness(out: Path) -> Path:
         out.mkdir(parents=True, exist_ok=True)
         c = out / "simavr_harness.c"
         c.write_text(src)
-        _run([os.environ.get("CC", "gcc"), "-O2", "-w", "-o", str(exe), str(c), "-lsimavr"],
-             "building the simavr harness")
+        # <simavr/sim_avr.h>: the folder above SIMAVR_INCLUDE (the system's own when it is /usr/include/simavr)
+        _run([os.environ.get("CC", "gcc"), "-O2", "-w", f"-I{SIMAVR_INCLUDE.parent}", "-o", str(exe), str(c),
+              "-lsimavr"], "building the simavr harness")
     return exe
 
 

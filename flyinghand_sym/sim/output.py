@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -177,6 +178,31 @@ def summary(res) -> dict:
             "refined_frames": [{"t_s": t, "steps_per_tick": n} for t, n in res.extra.get("refined_frames", [])]}
 
 
+def events_record(res) -> list[dict]:
+    """``events.json``: the run's events in time order, each at its tick (the time rounded to the tick) with
+    its ``kind``: ``transition`` (a hybrid-state change, with ``before`` and ``after``) or ``event`` (tracking
+    on or off, the grasp closed, the object detached).
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+
+    Returns
+    -------
+    list of dict
+        time_s (s), kind, before, after (empty for an event), reason.
+    """
+    tick = res.timing.tick
+    digits = max(0, -int(math.floor(math.log10(tick))) + 3)
+    rows = []
+    for e in res.events:
+        k = "transition" if e.get("before") else "event"
+        rows.append({"time_s": round(round(e["time_s"] / tick) * tick, digits), "kind": k,
+                     "before": e.get("before", ""), "after": e.get("after", ""), "reason": e["reason"]})
+    return sorted(rows, key=lambda r: r["time_s"])
+
+
 def write_outputs(res, out: Path) -> list[Path]:
     """A run's files into ``out``: the time series, the summary, the events and the plots, each written atomically.
 
@@ -203,7 +229,7 @@ def write_outputs(res, out: Path) -> list[Path]:
     nb = io.BytesIO()
     np.savez_compressed(nb, **cols, log=res.log)
     write_atomic(out / "timeseries.npz", nb.getvalue())
-    write_atomic(out / "events.json", json.dumps(res.events, indent=2) + "\n")
+    write_atomic(out / "events.json", json.dumps(events_record(res), indent=2) + "\n")
     write_atomic(out / "summary.json", json.dumps(summary(res), indent=2, default=float) + "\n")
     paths = [out / "timeseries.csv", out / "timeseries.npz", out / "events.json", out / "summary.json"]
     if res.t.size:

@@ -129,17 +129,40 @@ def first_core(params: Params, theta) -> np.ndarray:
                  domega_m=zero, m_payload=np.array([params.payload.gripper_mass]))
     return np.concatenate([np.asarray(theta, float), k["p_k"], k["J_k"], k["ff"], k["status"]])
 
-def _progress_bar(stream=None):
+def progress_bar(stream=None, every_s: float = 10.0):
+    """The simulation's progress: on a terminal a bar redrawn in place; otherwise (a log, a pipe) a whole line
+    every ``every_s`` of wall time and at the end, with the simulated time and the hybrid state.
+
+    Parameters
+    ----------
+    stream : file, optional
+        Where (standard error by default).
+    every_s : float, default 10.0
+        Wall seconds between two lines off a terminal.
+
+    Returns
+    -------
+    callable
+        ``show(t, total, state)``: simulated seconds so far, in all, and the hybrid state's name.
+    """
     stream = stream or sys.stderr
-    last = [-1]
+    tty = hasattr(stream, "isatty") and stream.isatty()
+    last, t_wall = [-1], [time.monotonic()]
 
     def show(t: float, total: float, state: str):
         k = int(40 * t / total)
-        if k != last[0]:
-            last[0] = k
-            stream.write(f"\r  simulate [{'#' * k}{'.' * (40 - k)}] {t:5.2f} / {total:.2f} s  {state:<12}")
-            if k == 40:
-                stream.write("\n")
+        if tty:
+            if k != last[0]:
+                last[0] = k
+                stream.write(f"\r  simulate [{'#' * k}{'.' * (40 - k)}] {t:5.2f} / {total:.2f} s  {state:<12}")
+                if k == 40:
+                    stream.write("\n")
+                stream.flush()
+            return
+        now = time.monotonic()
+        if k == 40 or now - t_wall[0] >= every_s:
+            t_wall[0] = now
+            stream.write(f"[flyinghand] simulate: {t:.2f} / {total:.2f} s simulated, {state}\n")
             stream.flush()
     return show
 

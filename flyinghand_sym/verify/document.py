@@ -67,6 +67,30 @@ def _ok(b) -> str:
     return "pass" if b else "FAIL"
 
 
+def ifp_text(ifp: float | None, tol: float) -> str:
+    """The IFP index as the report shows it: 0 when it is zero to the solver's tolerance, with the reason.
+
+    Parameters
+    ----------
+    ifp : float or None
+        The index the LMI found (None: infeasible).
+    tol : float
+        The tolerance.
+
+    Returns
+    -------
+    str
+        The text.
+    """
+    if ifp is None:
+        return "infeasible"
+    if abs(ifp) <= tol:
+        return (f"0 within {tol:g} (computed {ifp:.2g}): the admittance s / (m s^2 + D s + K) has no direct "
+                "feedthrough, its real part goes to 0 at high frequency, so no index above 0 exists, and the "
+                "port is passive, so none below")
+    return f"{ifp:.3g}"
+
+
 def loop_criteria(res: dict, unit_ofp: str) -> list:
     """(criterion, value, limit, ok) rows every loop (13) has.
 
@@ -91,7 +115,7 @@ def loop_criteria(res: dict, unit_ofp: str) -> list:
         ("OFP index", "not output strictly passive" if ofp is None else
          f"{ofp:.6g} {unit_ofp} (margin {ofp:.4g} above 0" + (f"; D = {exp:.6g})" if exp is not None else ")"),
          "> 0", ofp is not None and ofp > 0),
-        ("IFP index", "infeasible" if ifp is None else f"{ifp:.3g}", f">= -{res.get('ifp_tolerance', 1e-6):g}",
+        ("IFP index", ifp_text(ifp, res.get("ifp_tolerance", 1e-6)), f">= -{res.get('ifp_tolerance', 1e-6):g}",
          ifp is not None and ifp >= -res.get("ifp_tolerance", 1e-6)),
         ("zero-state observable", f"rank {res['observability_rank']}/{res['n_states']}", "full rank",
          bool(res["zero_state_observable"])),
@@ -283,6 +307,39 @@ def _loop_section(doc: Document, name: str, res: dict, m_label: str, gains: str 
               [ok for *_, ok in rows])
 
 
+def provenance() -> dict:
+    """Where a report comes from: the date (UTC), the package's version, the git commit of the checkout it
+    runs from (with ``+changes`` when the tree differs from it; none outside a checkout) and the command line.
+
+    Returns
+    -------
+    dict
+        ``date``, ``version``, ``commit`` (or None), ``command``.
+    """
+    import datetime
+    import shlex
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from .. import __version__
+
+    root = Path(__file__).resolve().parents[2]
+    commit = None
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                              text=True, timeout=10)
+        if head.returncode == 0:
+            dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                   capture_output=True, text=True, timeout=10).stdout.strip()
+            commit = head.stdout.strip() + ("+changes" if dirty else "")
+    except (OSError, subprocess.SubprocessError):     # no git here: no commit to name
+        commit = None
+    argv = [Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "python"] + sys.argv[1:]
+    return {"date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+            "version": __version__, "commit": commit, "command": shlex.join(argv)}
+
+
 def build_document(params, subsystems: dict, manifest_hash: str | None,
                    title: str = "Passivity check report") -> Document:
     """The report's content, one structure for its Markdown and HTML renderings.
@@ -306,6 +363,10 @@ def build_document(params, subsystems: dict, manifest_hash: str | None,
     doc = Document()
     verdict = all(r["verdict"] == "pass" for r in subsystems.values())
     doc.h(1, f"flyinghand_sym {title}")
+    pv = provenance()
+    doc.p(f"Made {pv['date']} by flyinghand_sym {pv['version']}"
+          + (f" (commit `{pv['commit']}`)" if pv["commit"] else " (not from a git checkout)")
+          + f" with `{pv['command']}`.")
     doc.p(f"Parameters: `{params.source}` (digest `{params.digest()[:16]}`); generated-code manifest input hash: "
           f"`{(manifest_hash or 'none')[:16]}`. Overall verdict: **{'PASS' if verdict else 'FAIL'}**.")
     rows, status = [], []

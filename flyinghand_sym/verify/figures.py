@@ -28,6 +28,29 @@ def fig_png(fig) -> bytes:
     return buf.getvalue()
 
 
+def plot_units(name: str) -> dict:
+    """The words and units of a loop's plots: a translational loop (the UAV, the manipulator, the tendon) in
+    N/m and m, an attitude loop (named ``attitude...``) in N*m/rad and rad.
+
+    Parameters
+    ----------
+    name : str
+        The loop's name as the plots' files are named.
+
+    Returns
+    -------
+    dict
+        ``K``, ``D`` (the gains' units), ``q`` (the coordinate), ``q_unit`` and ``scale`` (its plotted unit and
+        the factor to it), ``d`` (the disturbance's name), ``d_unit``, ``rate`` (the output), ``Y`` (the
+        admittance's unit).
+    """
+    if name.startswith("attitude"):
+        return {"K": "N*m/rad", "D": "N*m*s/rad", "q": "attitude error", "q_unit": "mrad", "scale": 1e3,
+                "d": "external moment", "d_unit": "N*m", "rate": "omega", "Y": "rad/(N*m*s)"}
+    return {"K": "N/m", "D": "N*s/m", "q": "p - p*", "q_unit": "mm", "scale": 1e3, "d": "external force d",
+            "d_unit": "N", "rate": "p'", "Y": "m/(N*s)"}
+
+
 def loop_plots(res: dict, name: str) -> dict[str, bytes]:
     """Pole map, admittance Bode with the passive-port phase bound, step response (and the payload sweep
     when ``res`` has one) of a loop (13); files named ``<name>_*.png``.
@@ -50,6 +73,7 @@ def loop_plots(res: dict, name: str) -> dict[str, bytes]:
     import matplotlib.pyplot as plt
 
     m, K, D = res["mass_kg"], res["stiffness"], res["damping"]
+    u = plot_units(name)
     T = res["discrete"]["sample_time_s"]
     sys1 = linear.loop_ss(m, [K], [D])
     out = {}
@@ -78,8 +102,8 @@ def loop_plots(res: dict, name: str) -> dict[str, bytes]:
     G = np.asarray(resp).reshape(-1)
     fig, ax = plt.subplots(2, 1, figsize=(7, 5.2), sharex=True)
     ax[0].loglog(w, np.abs(G))
-    ax[0].axhline(1 / D, color="C2", ls="--", lw=1, label=f"1/D = {1 / D:.3g} m/(N s) (OFP bound on |Y|)")
-    ax[0].set(ylabel="|p'/d| (m/(N s))", title="admittance d -> p' of one axis")
+    ax[0].axhline(1 / D, color="C2", ls="--", lw=1, label=f"1/D = {1 / D:.3g} {u['Y']} (OFP bound on |Y|)")
+    ax[0].set(ylabel=f"|{u['rate']}/d| ({u['Y']})", title=f"admittance {u['d']} -> {u['rate']} of one axis")
     ax[0].legend(fontsize=8)
     ax[0].grid(alpha=0.3, which="both")
     ax[1].semilogx(w, np.degrees(np.angle(G)))
@@ -103,12 +127,13 @@ def loop_plots(res: dict, name: str) -> dict[str, bytes]:
     sdp = ct.ss(sd.A, sd.B, np.eye(1, sd.A.shape[0]), 0, T)   # its position, the first state
     _, yd = ct.step_response(sdp, T=ka * T)
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    ax.plot(tt, np.asarray(y).reshape(-1) * 1000, label="continuous")
-    ax.step(ka * T, np.asarray(yd).reshape(-1) * 1000, where="post",
+    ax.plot(tt, np.asarray(y).reshape(-1) * u["scale"], label="continuous")
+    ax.step(ka * T, np.asarray(yd).reshape(-1) * u["scale"], where="post",
             label=f"sampled {1 / T:g} Hz + 1 delay" + (f", rate filter {rf:g} (the firmware's)" if rf else ""))
-    ax.axhline(1000 / K, color="k", lw=0.8, ls=":", label=f"1 N / K = {1000 / K:.3g} mm")
-    ax.set(xlabel="time (s)", ylabel="p - p* (mm) for a 1 N step of d",
-           title=f"step of the external force d (K = {K:.4g} N/m, D = {D:.4g} N s/m)")
+    ax.axhline(u["scale"] / K, color="k", lw=0.8, ls=":",
+               label=f"1 {u['d_unit']} / K = {u['scale'] / K:.3g} {u['q_unit']}")
+    ax.set(xlabel="time (s)", ylabel=f"{u['q']} ({u['q_unit']}) for a 1 {u['d_unit']} step",
+           title=f"step of the {u['d']} (K = {K:.4g} {u['K']}, D = {D:.4g} {u['D']})")
     ax.legend()
     ax.grid(alpha=0.3)
     out[f"{name}_step.png"] = fig_png(fig)
