@@ -580,3 +580,13 @@ def test_events_json_gives_each_event_its_kind_at_its_tick(result):
     kinds = {r["kind"] for r in rec}
     assert kinds == {"transition", "event"}
     assert any(r["after"] == "dock" for r in rec) and any("tracking enabled" in r["reason"] for r in rec)
+
+
+def test_the_tracking_plots_say_ned_and_which_panel_is_only_noise(result):
+    """Fig. 3's z label says NED (down); its y panel, where the UAV moves some 1e-5 m against metres in x and
+    z, is marked as numerical noise; x and z are not."""
+    from flyinghand_sym.sim.plots import axis_label, noise_only
+
+    assert axis_label(2, "F_i", "m") == "z in F_i (m, NED: down)" and axis_label(2, "F_m", "mm") == "z in F_m (mm)"
+    p = result.x("p_b_i")
+    assert [noise_only(p[i], p) for i in range(3)] == [False, True, False]

@@ -32,6 +32,52 @@ def _legend_states(ax):
     ax.legend(handles=handles, fontsize=7, loc="best", ncol=2)
 
 
+def axis_label(i: int, frame: str, unit: str) -> str:
+    """A tracking panel's axis label: F_i's z says it points down (NED).
+
+    Parameters
+    ----------
+    i : int
+        The axis (0 x, 1 y, 2 z).
+    frame : str
+        ``F_i`` or ``F_m``.
+    unit : str
+        The plotted unit.
+
+    Returns
+    -------
+    str
+        The label.
+    """
+    down = ", NED: down" if frame == "F_i" and i == 2 else ""
+    return f"{'xyz'[i]} in {frame} ({unit}{down})"
+
+
+def noise_only(values, others, rel: float = 1e-3) -> bool:
+    """Whether a panel's motion is only numerical noise: its range below ``rel`` of the largest range of the
+    panels beside it (Fig. 3's y moves some 1e-5 m where x and z move metres).
+
+    Parameters
+    ----------
+    values : array_like
+        The panel's series.
+    others : sequence of array_like
+        Every panel's series (this one included).
+    rel : float, default 1e-3
+        The share.
+
+    Returns
+    -------
+    bool
+        True when the panel's range is below rel times the largest.
+    """
+    import numpy as np
+
+    span = float(np.ptp(values))
+    top = max(float(np.ptp(o)) for o in others)
+    return top > 0 and span < rel * top
+
+
 def _tracking_figure(res, path: Path, title: str, actual, ref, frame: str, scale: float, unit: str):
     import matplotlib
     matplotlib.use("Agg")
@@ -41,7 +87,11 @@ def _tracking_figure(res, path: Path, title: str, actual, ref, frame: str, scale
         _shade(ax, res.t, res.state)
         ax.plot(res.t, ref[i] * scale, "--", color="tab:red", lw=1, label="setpoint")
         ax.plot(res.t, actual[i] * scale, color="tab:blue", lw=1.2, label="actual")
-        ax.set_ylabel(f"{'xyz'[i]} in {frame} ({unit})")
+        ax.set_ylabel(axis_label(i, frame, unit))
+        if noise_only(actual[i], actual):
+            span = float(max(actual[i]) - min(actual[i])) * scale
+            ax.text(0.01, 0.05, f"its motion is numerical noise: {span:.1e} {unit} over the mission",
+                    transform=ax.transAxes, fontsize=8, color="0.3")
         ax.grid(alpha=0.3)
     for e in res.events:
         if e["after"]:
