@@ -4,7 +4,6 @@ sampled-data analysis of ``verify`` against a step-by-step run of the nonlinear 
 
 import dataclasses
 
-import casadi as ca
 import numpy as np
 import pytest
 
@@ -15,7 +14,7 @@ from flyinghand_sym.frames import hover_gravity_m
 from flyinghand_sym.models import delta as dm
 from flyinghand_sym.numeric.bridge import evaluate, to_casadi
 from flyinghand_sym.params import ParameterError, load_params
-from flyinghand_sym.verify.manipulator import _sampled_joint_loop, multirate_sweep
+from flyinghand_sym.verify.manipulator import _sampled_joint_loop, lifted_maps, multirate_sweep
 
 MOTION = ("g_m", "a_m", "omega_m", "domega_m", "m_payload")
 
@@ -158,30 +157,14 @@ def test_the_lifted_analysis_is_the_nonlinear_loop_linearised(params, rate):
     Jz = np.column_stack([(run(z0 + h * e) - run(z0 - h * e)) / (2 * h) for e in np.eye(z0.size)])
     rho_nl = max(abs(np.linalg.eigvals(Jz)))
     # verify's lifted model at the same point and gains
-    from scipy.linalg import expm
-
-    import flyinghand_sym.verify.manipulator as vm
-
     fw = p.firmware
-    T, N = 1.0 / fw.loop_rate, int(round(fw.loop_rate / fw.kinematics_rate))
-    g_m = hover_gravity_m(p.mount.rpy_m_b, p.environment.gravity)
-    z3 = ca.DM.zeros(3)
-    mk, mi = to_casadi(manipulator_kinematics(p)), to_casadi(manipulator_impedance(p))
-    th, dth, thk, dthk, tau = (ca.SX.sym(s, 3) for s in ("th", "dth", "thk", "dthk", "tau"))
+    N = fw.core_ticks()
     p_ref = evaluate(dm.delta_fk(p.manipulator), theta=theta0)["p_e_m"]
-    kk = mk(thk, dthk, g_m, z3, z3, z3, p.payload.gripper_mass)
-    t_mr = mi(th, dth, p_ref, K, D, thk, kk[0], kk[1], kk[2])[0]
-    G = ca.Function("G", [th, dth, thk, dthk], [ca.jacobian(t_mr, v) for v in (th, dth, thk, dthk)] + [t_mr])
-    Gt, Gv, Gk, Gkd, tau0 = (np.asarray(x) for x in G(theta0, z3, theta0, z3))
-    fd = to_casadi(dm.delta_forward_dynamics(p))
-    dd = fd(th, dth, tau, g_m, z3, z3, z3, p.payload.gripper_mass, z3)[0]
-    F = ca.Function("F", [th, dth, tau], [ca.jacobian(dd, v) for v in (th, dth, tau)])
-    Ft, Fv, Fu = (np.asarray(x) for x in F(theta0, z3, tau0))
-    Ac = np.block([[np.zeros((3, 3)), np.eye(3), np.zeros((3, 3))], [Ft, Fv, Fu], [np.zeros((3, 9))]])
-    E = expm(Ac * T)
-    mono = vm._sampled_joint_loop(E[:6, :6], E[:6, 6:], T, fw.rate_filter, Gt, Gv, Gk, Gkd, N)
-    rho_lift = max(abs(np.linalg.eigvals(mono)))
+    lm = lifted_maps(p)(theta0, p_ref, K, D)
+    rho_lift = max(abs(np.linalg.eigvals(lm["multirate"])))
     assert abs(rho_lift - rho_nl) < 2e-3 * rho_nl, (rho_lift, rho_nl)
     # and a core taken a period early (no hand-over delay) is a different loop: the test tells them apart
-    swapped = _sampled_joint_loop(E[:6, :6], E[:6, 6:], T, fw.rate_filter, Gt + Gk, Gv + Gkd)
+    q = lm["parts"]
+    swapped = _sampled_joint_loop(q["Phi"], q["Gam"], q["T"], q["rate_filter"], q["G_th"] + q["G_k"],
+                                  q["G_v"] + q["G_kd"])
     assert abs(max(abs(np.linalg.eigvals(swapped))) ** N - rho_nl) > 10 * abs(rho_lift - rho_nl)

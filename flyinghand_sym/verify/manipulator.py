@@ -171,6 +171,62 @@ def _sampled_joint_loop(Phi, Gam, T: float, a: float, G_th, G_v, G_k=None, G_kd=
     return mono
 
 
+def lifted_maps(params: Params):
+    """The joint-space sampled loop of the manipulator's law as the firmware runs it, linearised at rest: a
+    function of the joint angles theta (rad), the setpoint p_ref (m) and the gains K (N/m), D (N*s/m) giving
+    the map over one kinematic-core period of the multi-rate law (``multirate``), the single-rate law's map
+    over one sample (``single_rate``), and the pieces (``parts``: the ZOH plant Phi, Gam, the sample time, the
+    rate filter and the torques' Jacobians in the readings, the rates and the core's sample).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (the hover gravity, the gripper carried, no base motion).
+
+    Returns
+    -------
+    callable
+        ``maps(theta, p_ref, K, D) -> dict``.
+
+    References
+    ----------
+    Paper (7)-(10), (13); sampled at the firmware's rates.
+    """
+    from scipy.linalg import expm
+
+    from ..control.manipulator import manipulator_impedance, manipulator_kinematics
+
+    fw = params.firmware
+    T, a, N = 1.0 / fw.loop_rate, fw.rate_filter, fw.core_ticks()
+    g_m = hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity)
+    m_pl = params.payload.gripper_mass
+    mk, mi = to_casadi(manipulator_kinematics(params)), to_casadi(manipulator_impedance(params))
+    mc, fd = to_casadi(manipulator_control(params)), to_casadi(dm.delta_forward_dynamics(params))
+    th, dth, thk, dthk = (ca.SX.sym(s, 3) for s in ("th", "dth", "thk", "dthk"))
+    pref, K, D, tau = (ca.SX.sym(s, 3) for s in ("pref", "K", "D", "tau"))
+    zero = ca.DM.zeros(3)
+    p_k, J_k, ff, _ = mk(thk, dthk, g_m, zero, zero, zero, m_pl)
+    t_mr = mi(th, dth, pref, K, D, thk, p_k, J_k, ff)[0]
+    t_ex = mc(th, dth, pref, K, D, g_m, zero, zero, zero, m_pl)[0]
+    dd = fd(th, dth, tau, g_m, zero, zero, zero, m_pl, zero)[0]
+    law = ca.Function("law", [th, dth, thk, dthk, pref, K, D],
+                      [ca.jacobian(t_mr, th), ca.jacobian(t_mr, dth), ca.jacobian(t_mr, thk), ca.jacobian(t_mr, dthk),
+                       ca.jacobian(t_ex, th), ca.jacobian(t_ex, dth), t_ex])
+    plant = ca.Function("plant", [th, dth, tau], [ca.jacobian(dd, th), ca.jacobian(dd, dth), ca.jacobian(dd, tau)])
+
+    def maps(theta, p_ref, Kv, Dv) -> dict:
+        Gt, Gv, Gk, Gkd, Et, Ev, tau0 = (np.asarray(v) for v in law(theta, zero, theta, zero, p_ref, Kv, Dv))
+        Ft, Fv, Fu = (np.asarray(v) for v in plant(theta, zero, tau0))
+        Ac = np.block([[np.zeros((3, 3)), np.eye(3), np.zeros((3, 3))], [Ft, Fv, Fu], [np.zeros((3, 9))]])
+        E = expm(Ac * T)
+        Phi, Gam = E[:6, :6], E[:6, 6:]
+        return {"multirate": _sampled_joint_loop(Phi, Gam, T, a, Gt, Gv, Gk, Gkd, N),
+                "single_rate": _sampled_joint_loop(Phi, Gam, T, a, Et, Ev),
+                "parts": {"Phi": Phi, "Gam": Gam, "T": T, "rate_filter": a, "G_th": Gt, "G_v": Gv, "G_k": Gk,
+                          "G_kd": Gkd}}
+    return maps
+
+
 def multirate_sweep(params: Params, n: int, rng: np.random.Generator) -> dict:
     """The manipulator's law sampled exactly as the flight firmware runs it, multi-rate, against the same law
     single-rate: the delta's joint dynamics (``fh_delta_forward_dynamics``) linearised at seeded setpoints of
@@ -200,29 +256,10 @@ def multirate_sweep(params: Params, n: int, rng: np.random.Generator) -> dict:
     ----------
     Paper (8)-(10), (13); sampled at the firmware's rates.
     """
-    from scipy.linalg import expm
-
-    from ..control.manipulator import manipulator_impedance, manipulator_kinematics
-
     d, fw = params.manipulator, params.firmware
-    T, a = 1.0 / fw.loop_rate, fw.rate_filter
     N = fw.core_ticks()
-    g_m = hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity)
     gains = loop_gains(params, "manipulator")
-    m_pl = params.payload.gripper_mass
-    mk, mi = to_casadi(manipulator_kinematics(params)), to_casadi(manipulator_impedance(params))
-    mc, fd = to_casadi(manipulator_control(params)), to_casadi(dm.delta_forward_dynamics(params))
-    th, dth, thk, dthk = (ca.SX.sym(s, 3) for s in ("th", "dth", "thk", "dthk"))
-    pref, K, D, tau = (ca.SX.sym(s, 3) for s in ("pref", "K", "D", "tau"))
-    zero = ca.DM.zeros(3)
-    p_k, J_k, ff, _ = mk(thk, dthk, g_m, zero, zero, zero, m_pl)
-    t_mr = mi(th, dth, pref, K, D, thk, p_k, J_k, ff)[0]
-    t_ex = mc(th, dth, pref, K, D, g_m, zero, zero, zero, m_pl)[0]
-    dd = fd(th, dth, tau, g_m, zero, zero, zero, m_pl, zero)[0]
-    law = ca.Function("law", [th, dth, thk, dthk, pref, K, D],
-                      [ca.jacobian(t_mr, th), ca.jacobian(t_mr, dth), ca.jacobian(t_mr, thk), ca.jacobian(t_mr, dthk),
-                       ca.jacobian(t_ex, th), ca.jacobian(t_ex, dth), t_ex])
-    plant = ca.Function("plant", [th, dth, tau], [ca.jacobian(dd, th), ca.jacobian(dd, dth), ca.jacobian(dd, tau)])
+    maps = lifted_maps(params)
     ws = sample_workspace(d, per_axis=11)
     # the setpoints the firmware takes: within manipulator.setpoint_box about home
     box = np.flatnonzero(np.all(np.abs(ws.points - np.asarray(d.home)) <= np.asarray(d.setpoint_box), axis=1))
@@ -234,14 +271,9 @@ def multirate_sweep(params: Params, n: int, rng: np.random.Generator) -> dict:
         theta, p_ref = ws.theta[i], ws.points[i]
         point_mr = point_ex = 0.0
         for fk, fdd in gain_sets:
-            Kv, Dv = [fk * gains.stiffness] * 3, [fdd * gains.damping] * 3
-            Gt, Gv, Gk, Gkd, Et, Ev, tau0 = (np.asarray(v) for v in law(theta, zero, theta, zero, p_ref, Kv, Dv))
-            Ft, Fv, Fu = (np.asarray(v) for v in plant(theta, zero, tau0))
-            Ac = np.block([[np.zeros((3, 3)), np.eye(3), np.zeros((3, 3))], [Ft, Fv, Fu], [np.zeros((3, 9))]])
-            E = expm(Ac * T)
-            Phi, Gam = E[:6, :6], E[:6, 6:]
-            rho_mr = max(abs(np.linalg.eigvals(_sampled_joint_loop(Phi, Gam, T, a, Gt, Gv, Gk, Gkd, N)))) ** (1 / N)
-            rho_ex = max(abs(np.linalg.eigvals(_sampled_joint_loop(Phi, Gam, T, a, Et, Ev))))
+            lm = maps(theta, p_ref, [fk * gains.stiffness] * 3, [fdd * gains.damping] * 3)
+            rho_mr = max(abs(np.linalg.eigvals(lm["multirate"]))) ** (1 / N)
+            rho_ex = max(abs(np.linalg.eigvals(lm["single_rate"])))
             point_mr, point_ex = max(point_mr, rho_mr), max(point_ex, rho_ex)
             worst_diff = max(worst_diff, abs(rho_mr - rho_ex))
         worst_mr, worst_ex = max(worst_mr, point_mr), max(worst_ex, point_ex)
