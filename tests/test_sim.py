@@ -590,3 +590,18 @@ def test_the_tracking_plots_say_ned_and_which_panel_is_only_noise(result):
     assert axis_label(2, "F_i", "m") == "z in F_i (m, NED: down)" and axis_label(2, "F_m", "mm") == "z in F_m (mm)"
     p = result.x("p_b_i")
     assert [noise_only(p[i], p) for i in range(3)] == [False, True, False]
+
+
+def test_the_manipulators_storage_falls_by_what_its_damping_dissipates(result, params):
+    """The power balance both ways: V(t) - V(0) - supplied work = -(dissipated by D p'^2) to within 20 % of the
+    dissipation over the mission (measured 16 %: the sampled law's delay, its filtered rates and its
+    linearised kinematics are not the continuous loop); the one-sided test above cannot see a port term that
+    supplies too much (mutation: the law's feed-forward left out of the port's work gives 29 %)."""
+    from flyinghand_sym.control.impedance import loop_gains
+
+    exc = passivity_excess(result, "man")
+    D = loop_gains(params, "manipulator").damping
+    dp = result.out("dp_e_m")
+    diss = np.concatenate([[0.0], np.cumsum(D * np.sum(dp[:, 1:] ** 2, axis=0) * np.diff(result.t))])
+    assert diss[-1] > 0.05
+    assert np.max(np.abs(exc + diss)) <= 0.2 * diss[-1]
