@@ -2,9 +2,11 @@
 machine's cores (``flyinghand campaign``), measured in one run (``python benchmarks/run.py --campaign``).
 
 The campaign: RUNS short missions (``mission_short.toml``, 9 s: dock, grasp, pull-off) with the
-manipulator's and the gripper's gains and the gripper's closing delay drawn per run. Gains and mission keys
-are run-time inputs of the compiled mission, so each process builds the frame once. The serial loop is
-``campaign.engine.run_one`` over the runs in this process (its first run builds, as a worker's does);
+manipulator's and the gripper's gains, the gripper's closing delay, the object's mass and the contact law's
+stiffness and friction drawn per run. All of them are run-time inputs of the compiled mission and the runs
+share the campaign's integration step (``engine.common_step``), so each process builds the frame once. The
+serial loop is ``campaign.engine.run_one`` over the runs in this process (its first run builds, as a
+worker's does);
 the cluster's wall time counts its start, the workers' imports and builds, the scheduling and the Parquet
 writes. The scheduling overhead per run is the cluster's worker-seconds beyond the runs' own wall time.
 """
@@ -35,7 +37,23 @@ key = "mission.gripper.close_delay"
 dist = "uniform"
 low = 0.2
 high = 0.4
+[[vary]]
+key = "payload.object_mass"
+dist = "uniform"
+low = 0.03
+high = 0.08
+[[vary]]
+key = "contact.stiffness"
+dist = "log-uniform"
+low = 1.0e5
+high = 4.0e5
+[[vary]]
+key = "contact.friction"
+dist = "normal"
+mean = 0.6
+std = 0.1
 """
+BUILD_S = 5.0  # s: a run this long built the compiled mission (a run takes about 0.6 s here, a build some 10 s)
 
 
 def campaign_bench(params) -> dict:
@@ -50,20 +68,25 @@ def campaign_bench(params) -> dict:
     -------
     dict
         ``runs``, ``workers``, ``batch``, ``serial_s``, ``cluster_s``, ``speedup``, ``overhead_per_run_s``,
-        ``run_s_median``, ``goal_reached`` and ``same_outcomes``.
+        ``run_s_median``, ``goal_reached``, ``same_outcomes``, ``step``, ``serial_builds`` (frames the loop's
+        process built) and ``cluster_builds`` (the cluster's runs of more than BUILD_S: those that built).
     """
     import numpy as np
 
     from flyinghand_sym.campaign import engine
     from flyinghand_sym.campaign.spec import load_campaign
+    from flyinghand_sym.sim.frame import build_frame
 
     with tempfile.TemporaryDirectory() as tmp:
         f = Path(tmp) / "campaign.toml"
         f.write_text(SPEC)
         c = load_campaign(f)
         t0 = time.perf_counter()
-        serial = [engine.run_one(c, i, params) for i in range(RUNS)]
+        step = engine.common_step(c, params)
+        builds = build_frame.cache_info().misses
+        serial = [engine.run_one(c, i, params, step=step) for i in range(RUNS)]
         serial_s = time.perf_counter() - t0
+        builds = build_frame.cache_info().misses - builds
         out = Path(tmp) / "out"
         s = engine.run_campaign(c, params, out, workers=os.cpu_count(), quiet=True)
         rows = engine.read_rows(out)
@@ -72,7 +95,9 @@ def campaign_bench(params) -> dict:
             "cluster_s": s["wall_s"], "speedup": serial_s / s["wall_s"],
             "overhead_per_run_s": s["overhead_per_run_s"],
             "run_s_median": float(np.median([r["wall_s"] for r in serial])),
-            "goal_reached": sum(1 for r in rows if r["goal_reached"]), "same_outcomes": bool(same)}
+            "goal_reached": sum(1 for r in rows if r["goal_reached"]), "same_outcomes": bool(same),
+            "step": list(step) if step else None, "serial_builds": builds,
+            "cluster_builds": sum(1 for r in rows if (r["wall_s"] or 0.0) > BUILD_S)}
 
 
 def campaign_section(r: dict) -> str:
@@ -93,11 +118,15 @@ def campaign_section(r: dict) -> str:
     return f"""
 ## Campaigns (`flyinghand campaign`, Dask distributed)
 
-{r['runs']} short missions (9 s each: dock, grasp, pull-off) with the manipulator's and the gripper's gains
-and the gripper's closing delay drawn per run (`benchmarks/campaign.py`), as a serial loop in one process
-and on a local Dask cluster of {r['workers']} workers (one per core, batches of at most {r['batch']} runs,
-shrinking to single runs at the end), in the same run; both build the compiled mission once per process
-(the gains and the mission are its run-time inputs). A run's median wall time in the loop: {r['run_s_median']:.2f} s.
+{r['runs']} short missions (9 s each: dock, grasp, pull-off) with the manipulator's and the gripper's gains,
+the gripper's closing delay, the object's mass and the contact law's stiffness and friction drawn per run
+(`benchmarks/campaign.py`), as a serial loop in one process and on a local Dask cluster of {r['workers']}
+workers (one per core, batches of at most {r['batch']} runs, shrinking to single runs at the end), in the same
+run. All the varied keys are run-time inputs of the compiled mission and every run takes the campaign's
+integration step ({r['step'][0] if r['step'] else 'each its own'}, {r['step'][1] if r['step'] else ''} steps a
+tick, the finest the ranges' corners need): the loop's process built the mission {r['serial_builds']} time(s),
+and {r['cluster_builds']} of the cluster's runs took over {BUILD_S:g} s (a build) for its {r['workers']} workers.
+A run's median wall time in the loop: {r['run_s_median']:.2f} s.
 
 | | wall time (s) | runs per s |
 |---|---|---|

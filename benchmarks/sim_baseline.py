@@ -20,7 +20,7 @@ from scipy.integrate import solve_ivp
 
 from flyinghand_sym.sim import run
 from flyinghand_sym.sim.integrators import rk4_steps
-from flyinghand_sym.sim.plant import N_PARAM, PARAM, assemble, subsystem_models
+from flyinghand_sym.sim.plant import assemble, subsystem_models, tick_par
 from flyinghand_sym.testing.numpy_ops import NumpyOps
 
 
@@ -58,8 +58,7 @@ def baseline_run(params, res, start: float, horizon: float) -> dict:
     for k in range(k0, k0 + n_ticks):
         # the inputs held over tick k are the ones logged at its end (set at its start)
         u = np.concatenate([hold[run.HOLD["f"], k], hold[run.HOLD["tau_man"], k], hold[run.HOLD["tau_m"], k]])
-        par = np.zeros(N_PARAM)
-        par[PARAM["attached"]] = hold[run.HOLD["attached"], k - 1][0] if k else 1.0
+        par = tick_par(params, attached=hold[run.HOLD["attached"], k - 1][0] if k else 1.0)
         sol = solve_ivp(lambda t, xx: assemble(params, NumpyOps, fns, xx, u, par)[0], (0.0, tick), x,
                         method="RK45", rtol=1e-6, atol=1e-9)
         nfev += sol.nfev

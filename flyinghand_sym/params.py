@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import hashlib
 import json
 import math
@@ -600,6 +601,18 @@ def load_params(path: str | Path | None = None) -> Params:
         raise ParameterError(f"base = {_fmt(base)}: must be \"default\" or \"none\"")
     merged = user if base == "none" else _merge(defaults, user)
     return params_from_dict(merged, source=str(path))
+
+
+@functools.cache
+def default_params() -> Params:
+    """The defaults (``data/default.toml``), loaded once a process (``Params`` is immutable).
+
+    Returns
+    -------
+    Params
+        ``load_params()``.
+    """
+    return load_params()
 
 
 

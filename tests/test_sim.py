@@ -111,10 +111,9 @@ def test_energy_drift_with_controllers_off_and_damping_removed(params, mission):
     x0[run.STATE["omega_b"]] = [0.2, 0.0, 0.0]
     res = run.simulate(p, mission, controllers=False, x0=x0, release=False, duration=0.1)
     assert not res.diverged and res.timing.method == "rk4"
-    from flyinghand_sym.sim.plant import N_PARAM, PARAM, build_plant
+    from flyinghand_sym.sim.plant import build_plant, tick_par
     E_fn = build_plant(p).energy.map(res.t.size)
-    par = np.zeros((N_PARAM, res.t.size))
-    par[PARAM["attached"]] = 1.0
+    par = np.tile(tick_par(p)[:, None], (1, res.t.size))
     E = np.asarray(E_fn(res.log[run.LOG_X], par)).ravel()
     E_0 = float(build_plant(p).energy(x0, par[:, 0]))
     scale = 0.5 * p.quadrotor.mass * 0.1 ** 2

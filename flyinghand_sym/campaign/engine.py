@@ -2,10 +2,14 @@
 
 Runs go to the workers in batches (``Campaign.batch`` runs a task, by default enough for four tasks per
 worker, at least 1 and at most 8 runs). A worker keeps the plant and frame it built (``sim.frame``'s cache
-in its process, keyed by ``frame_params``: the gains are run-time inputs) and the compiled library in the
-shared cache folder, so a campaign that varies gains and mission keys builds once per worker; a varied
-physical parameter (a mass, the contact law) is compiled into the plant, so each distinct value costs a
-build (about 11 s here).
+in its process, keyed by ``frame_params``) and the compiled library in the shared cache folder. The gains,
+the readings' noise and the plant's run-time physical parameters (``sim.plant.RUNTIME_PARAMETERS``: the
+object's mass, the contact law's stiffness, damping and friction, the object's mount) are inputs of the
+compiled mission, and every run takes the campaign's integration step (``common_step``: the finest the
+varied ranges' corners need) unless it needs a finer one, so such a campaign builds its mission once per
+worker (or loads it from the cache), once more when its link delays include 0 (the frame without the delay
+line). Any other varied physical parameter (the UAV's mass, the geometry) is compiled into the plant: each
+distinct value costs a build (about 10 s here).
 
 Results: ``DIR/runs/batch-<first>-<last>.parquet`` (pyarrow), one file per finished task, written
 atomically as it arrives; ``DIR/campaign.toml`` is the campaign's file as run. A rerun of the same
@@ -113,7 +117,62 @@ def run_params(c: Campaign, run_id: int, values: dict, base: Params | None = Non
     return params
 
 
-def run_one(c: Campaign, run_id: int, base: Params | None = None, keep: bool = False):
+def _span(v) -> tuple:
+    """The ends of a varied key's values: its bounds, its choices' extremes, or (normal) mean -/+ 3 std."""
+    if v.dist in ("uniform", "log-uniform"):
+        return v.args
+    if v.dist == "normal":
+        return v.args[0] - 3 * v.args[1], v.args[0] + 3 * v.args[1]
+    return min(v.args[0]), max(v.args[0])
+
+
+def common_step(c: Campaign, base: Params | None = None) -> tuple | None:
+    """The integration step a campaign's runs share (``sim.run.simulate``'s ``step_floor``): ``choose_step``
+    at every corner of the ranges of the varied ``RUNTIME_PARAMETERS`` (the other keys at ``base``), the
+    method most corners take with the most steps any of them needs. A run whose own need is finer keeps
+    its own (a second build), so the corners only decide how often the mission is built, never how
+    finely a run is integrated.
+
+    Parameters
+    ----------
+    c : Campaign
+        The campaign.
+    base : Params, optional
+        The parameters it varies (``data/default.toml`` by default).
+
+    Returns
+    -------
+    (str, int) or None
+        (method, steps per tick); None when no run-time physical parameter varies (every run's own step
+        is then the same) or no corner can be flown.
+    """
+    import itertools
+
+    from ..sim.integrators import choose_step
+    from ..sim.plant import RUNTIME_PARAMETERS
+    from ..sim.timing import controller_timing
+
+    base = base or load_params()
+    keys = [v for v in c.vary if v.key in RUNTIME_PARAMETERS]
+    if not keys:
+        return None
+    mission = _mission(c, {})
+    found = []
+    for corner in itertools.product(*(_span(v) for v in keys)):
+        try:
+            params = _params(base, {v.key: x for v, x in zip(keys, corner)})
+            found.append(choose_step(params, mission, controller_timing(params)[0])[:2])
+        except FlyingHandError:      # a corner outside a parameter's range or beyond the models: the runs decide
+            continue
+    if not found:
+        return None
+    methods = [m for m, _ in found]
+    method = max(sorted(set(methods)), key=methods.count)
+    return method, max(n for m, n in found if m == method)
+
+
+def run_one(c: Campaign, run_id: int, base: Params | None = None, keep: bool = False,
+            step: tuple | None = None):
     """One run of the campaign: its values, the compiled mission, its outcome (the columns of ``COLUMNS``
     and ``v:<key>`` for each varied key). An invalid value or a failing run is recorded, not raised.
 
@@ -127,6 +186,8 @@ def run_one(c: Campaign, run_id: int, base: Params | None = None, keep: bool = F
         The parameters the campaign varies (``data/default.toml`` by default).
     keep : bool, default False
         Return the run's ``sim.run.Result`` too (None when it did not run).
+    step : (str, int), optional
+        The campaign's integration step (``common_step``).
 
     Returns
     -------
@@ -142,7 +203,7 @@ def run_one(c: Campaign, run_id: int, base: Params | None = None, keep: bool = F
     try:
         params = run_params(c, run_id, values, base)
         mission = _mission(c, values)
-        res = simulate(params, mission)
+        res = simulate(params, mission, step_floor=step)
     except FlyingHandError as e:        # a value outside a parameter's range, a mission it cannot fly
         row.update(status="failed", failure=f"{type(e).__name__}: {e}", wall_s=time.perf_counter() - t0)
         return (row, None) if keep else row
@@ -184,7 +245,7 @@ def replay(out: Path, run_id: int) -> tuple:
         that differ from the recorded ones (floats to 1e-9 relative).
     """
     c, base = load_record(out)
-    row, res = run_one(c, run_id, base, keep=True)
+    row, res = run_one(c, run_id, base, keep=True, step=common_step(c, base))
     old = next((r for r in read_rows(out) if r["run_id"] == run_id), None)
     diff = []
     if old is not None:
@@ -197,7 +258,7 @@ def replay(out: Path, run_id: int) -> tuple:
     return row, old, res, diff
 
 
-def run_batch(campaign_text: str, source: str, base: dict, run_ids: list) -> list:
+def run_batch(campaign_text: str, source: str, base: dict, run_ids: list, step: tuple | None = None) -> list:
     """The rows of ``run_ids`` (a worker's task: the campaign travels as its text, the parameters as a dict).
 
     Parameters
@@ -210,6 +271,8 @@ def run_batch(campaign_text: str, source: str, base: dict, run_ids: list) -> lis
         The parameters it varies (``Params.to_dict``).
     run_ids : list of int
         The runs.
+    step : (str, int), optional
+        The campaign's integration step (``common_step``).
 
     Returns
     -------
@@ -218,7 +281,7 @@ def run_batch(campaign_text: str, source: str, base: dict, run_ids: list) -> lis
     """
     c = _from_text(campaign_text, source)
     p = params_from_dict(base, source="campaign base")
-    return [run_one(c, i, p) for i in run_ids]
+    return [run_one(c, i, p, step=step) for i in run_ids]
 
 
 def _from_text(text: str, source: str) -> Campaign:
@@ -495,25 +558,28 @@ def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = N
     Returns
     -------
     dict
-        ``runs``, ``done_before``, ``done_now``, ``failed_tasks``, ``workers``, ``batch``, ``wall_s``,
-        ``work_s`` (the runs' own wall time) and ``overhead_per_run_s``.
+        ``runs``, ``done_before``, ``done_now``, ``failed_tasks``, ``workers``, ``batch``, ``step`` (the
+        runs' shared integration step, ``common_step``), ``wall_s``, ``work_s`` (the runs' own wall time) and
+        ``overhead_per_run_s``.
     """
     from distributed import as_completed
     done = prepare(c, base, out)
     bd = base.to_dict()
     todo = [i for i in range(c.runs) if i not in done]
     summary = {"runs": c.runs, "done_before": len(done), "done_now": 0, "failed_tasks": 0, "workers": 0,
-               "batch": 0, "wall_s": 0.0, "work_s": 0.0, "overhead_per_run_s": None}
+               "batch": 0, "step": None, "wall_s": 0.0, "work_s": 0.0, "overhead_per_run_s": None}
     if not todo:
         return summary
     t0 = time.perf_counter()
+    step = common_step(c, base)
+    summary["step"] = list(step) if step else None
     client, cluster = _client(scheduler, workers)
     try:
         n_workers = max(1, len(client.scheduler_info()["workers"]))
         size = batch_size(c, len(todo), n_workers)
         summary.update(workers=n_workers, batch=size)
         prog = Progress(c.runs, len(done), quiet=quiet)
-        futs = {client.submit(run_batch, c.text, c.source, bd, b, retries=1, pure=False): b
+        futs = {client.submit(run_batch, c.text, c.source, bd, b, step, retries=1, pure=False): b
                 for b in batches(todo, size, n_workers)}
         pending = as_completed(list(futs))
         for fut in pending:
@@ -524,7 +590,7 @@ def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = N
                 if len(ids) > 1:
                     summary["failed_tasks"] += 1
                     for i in ids:
-                        f = client.submit(run_batch, c.text, c.source, bd, [i], retries=0, pure=False)
+                        f = client.submit(run_batch, c.text, c.source, bd, [i], step, retries=0, pure=False)
                         futs[f] = [i]
                         pending.add(f)
                     continue

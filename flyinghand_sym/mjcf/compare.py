@@ -27,7 +27,7 @@ from ..frames import rpy_matrix
 from ..models.quadrotor import SPIN
 from ..params import FlyingHandError, Params
 from ..sim.integrators import initial_state, integrator
-from ..sim.plant import N_PARAM, OUTPUT, PARAM, STATE, build_plant
+from ..sim.plant import OUTPUT, STATE, build_plant, tick_par
 from . import model as mjm
 
 
@@ -202,8 +202,7 @@ def ours(params: Params, x0, U, timing):
     """
     plant = build_plant(params)
     adv = integrator(plant, timing.method, timing.substeps, timing.step)
-    par = np.zeros(N_PARAM)
-    par[PARAM["attached"]] = 1.0
+    par = tick_par(params)
     xs = [np.asarray(x0, float)]
     t0 = time.perf_counter()
     for u in U:
@@ -446,7 +445,8 @@ def cross_check(params: Params, mission=None, duration: float = 2.0, arm_masses=
     -------
     dict
         JSON-ready: per input set and arm mass the tickwise summary; the open-loop differences; the speeds
-        (steps/s, real-time factor) of our compiled plant and of MuJoCo on the recorded flight.
+        (steps/s, real-time factor) of our compiled plant and of MuJoCo on the recorded flight (the contacts
+        are ``squeeze.squeeze_check``'s).
 
     References
     ----------

@@ -26,6 +26,7 @@ independent of m, k and n: the coefficient of restitution the model predicts for
 
 from __future__ import annotations
 
+import dataclasses
 from functools import cache
 
 import numpy as np
@@ -195,19 +196,47 @@ def bristle_energy(c: ContactParams, z_squared):
     return 0.5 * c.bristle_stiffness * z_squared if c.friction > 0 else 0.0 * z_squared
 
 
+# the contact law's coefficients a compiled simulation takes at run time (``runtime_contact``): a campaign
+# over them builds its plant once
+RUNTIME_COEFFICIENTS = ("stiffness", "damping", "friction")
+
+
+def runtime_contact(c: ContactParams) -> tuple[ContactParams, Port]:
+    """``c`` with the coefficients of ``RUNTIME_COEFFICIENTS`` (k in N/m^n, lambda in s/m, mu) as SymPy
+    symbols, and the input port that carries them. The friction's structure stays ``c``'s: a frictionless
+    contact (mu = 0: no bristle force, its deflection only relaxes) is another law, not mu = 0 in this one.
+
+    Parameters
+    ----------
+    c : ContactParams
+        The contact's parameters (the exponent and the bristle's stay numbers).
+
+    Returns
+    -------
+    (ContactParams, Port)
+        The symbolic parameters and the port ``coef`` = (k, lambda, mu).
+    """
+    k, lam, mu = sp.symbols("k_contact lambda_contact mu_contact", real=True)
+    port = Port("coef", sp.Matrix([k, lam, mu]),
+                "the contact law's stiffness k (N/m^n), damping lambda (s/m) and friction mu (-)")
+    return dataclasses.replace(c, stiffness=k, damping=lam, friction=mu if c.friction != 0 else 0.0), port
+
+
 @cache
-def contact_force(c: ContactParams) -> SymbolicFunction:
+def contact_force(c: ContactParams, runtime: bool = False) -> SymbolicFunction:
     """One Hunt-Crossley contact with elastoplastic friction as a generated function, ``fh_contact_force``.
 
     Parameters
     ----------
     c : ContactParams
         Stiffness (N/m^n), exponent, damping (s/m), friction (-) and the bristle's parameters.
+    runtime : bool, default False
+        k, lambda and mu an input (``coef``, ``runtime_contact``), not numbers of ``c``.
 
     Returns
     -------
     SymbolicFunction
-        penetration (m), its rate (m/s), v_t (m/s), z (m) -> f_c (N) in (t1, t2, n), z' (m/s) and the
+        penetration (m), its rate (m/s), v_t (m/s), z (m)[, coef] -> f_c (N) in (t1, t2, n), z' (m/s) and the
         friction's power f_t . v_t (W).
 
     References
@@ -216,6 +245,7 @@ def contact_force(c: ContactParams) -> SymbolicFunction:
     """
     d, dd = sp.symbols("penetration penetration_rate", real=True)
     v_t, z = vec("v_t", 2), vec("z", 2)
+    c, extra = runtime_contact(c) if runtime else (c, None)
     ch = Chain("cf_")
     fn = ch.let("fn", normal_force_expr(c, d, dd))
     ft, dz = bristle_friction(ch, "f", c, fn, v_t, z)
@@ -225,7 +255,7 @@ def contact_force(c: ContactParams) -> SymbolicFunction:
         inputs=(Port("penetration", sp.Matrix([d]), "penetration d of the phalanx into the object (m), <= 0: apart"),
                 Port("penetration_rate", sp.Matrix([dd]), "d' (m/s), > 0 approaching"),
                 Port("v_t", v_t, "sliding velocity of the phalanx over the surface, in (t1, t2) (m/s)"),
-                Port("z", z, "the contact's bristle deflection, in (t1, t2) (m)")),
+                Port("z", z, "the contact's bristle deflection, in (t1, t2) (m)")) + ((extra,) if extra else ()),
         outputs=(Port("f_c", f, "force of the hand on the object in the contact frame (t1, t2, n) (N)"),
                  Port("dz", dz, "the bristle deflection's rate z' (m/s)"),
                  Port("P_fric", sp.Matrix([_dot(ft, v_t)]),

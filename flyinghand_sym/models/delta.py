@@ -65,18 +65,21 @@ def angle_domain(d: DeltaParams) -> tuple:
 
 
 def num(x: float) -> sp.Float:
-    """A float as a SymPy Float of 17 significant digits (exactly the double it came from).
+    """A float as a SymPy Float of 17 significant digits (exactly the double it came from); a SymPy
+    expression (a parameter taken at run time, ``models.contact.runtime_contact``) as it is.
 
     Parameters
     ----------
-    x : float
+    x : float or sympy.Expr
         A parameter value (its unit).
 
     Returns
     -------
-    sympy.Float
+    sympy.Float or sympy.Expr
         The same number in SymPy.
     """
+    if isinstance(x, sp.Basic):
+        return x
     return sp.Float(repr(float(x)), 17)
 
 

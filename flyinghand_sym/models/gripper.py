@@ -25,6 +25,7 @@ the hand's reaction is exactly the opposite of the object's wrench, friction inc
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from functools import cache
 
@@ -33,7 +34,7 @@ import sympy as sp
 from ..frames import cross, vec
 from ..params import Params
 from ..symbolic import Chain, Port, SymbolicFunction
-from .contact import N_CONTACTS, bristle_friction, normal_force_expr
+from .contact import N_CONTACTS, bristle_friction, normal_force_expr, runtime_contact
 from .delta import num
 
 N_FINGERS = 3
@@ -304,7 +305,7 @@ def tendon_excursion(params: Params, q) -> list:
 
 
 @cache
-def gripper_dynamics(params: Params) -> SymbolicFunction:
+def gripper_dynamics(params: Params, runtime: bool = False) -> SymbolicFunction:
     """Motor, elastic tendon, whiffletree and the six finger joints against the object.
 
     m_h s'' = tau_m / r_m - T,  T = k_t max(s - mean_k(r_1 q_1k + r_2 q_2k), 0)  (a tendon only pulls),
@@ -315,12 +316,15 @@ def gripper_dynamics(params: Params) -> SymbolicFunction:
     ----------
     params : Params
         The parameter set (``gripper``, ``contact``, ``object.radius``).
+    runtime : bool, default False
+        The contact law's k, lambda and mu an input (``coef``, ``models.contact.runtime_contact``), not
+        numbers of ``params.contact``.
 
     Returns
     -------
     SymbolicFunction
         ``fh_gripper_dynamics``: s (m), s' (m/s), q (rad), q' (rad/s), tau_m (N*m), the object's motion
-        relative to the hand -> s'', q'', the tension (N), penetrations (m), normal forces (N) and the wrench
+        relative to the hand[, coef] -> s'', q'', the tension (N), penetrations (m), normal forces (N) and the wrench
         between hand and object.
 
     References
@@ -328,6 +332,10 @@ def gripper_dynamics(params: Params) -> SymbolicFunction:
     Paper (3), (4), (11).
     """
     gp = params.gripper
+    extra = ()
+    if runtime:
+        cp, coef = runtime_contact(params.contact)
+        params, extra = dataclasses.replace(params, contact=cp), (coef,)
     s, ds, tau_m = sp.symbols("s ds tau_m", real=True)
     q, dq, c, dc, w_o, z = vec("q", 6), vec("dq", 6), vec("c_o"), vec("dc_o"), vec("w_o"), vec("z", 3 * N_CONTACTS)
     ch = Chain("gd_")
@@ -345,7 +353,7 @@ def gripper_dynamics(params: Params) -> SymbolicFunction:
                 Port("c_o", c, "object centre in F_e (m)"),
                 Port("dc_o", dc, "object centre velocity relative to F_e, in F_e (m/s)"),
                 Port("w_o", w_o, "object angular velocity relative to F_e, in F_e (rad/s)"),
-                Port("z", z, "bristle deflections of phalanges 1..6 and the palm, 3 each, in F_e (m)")),
+                Port("z", z, "bristle deflections of phalanges 1..6 and the palm, 3 each, in F_e (m)")) + extra,
         outputs=(Port("dds", sp.Matrix([dds]), "s'' (m/s^2)"), Port("ddq", sp.Matrix(ddq), "q'' (rad/s^2)"),
                  Port("tension", sp.Matrix([T]), "tendon tension at the motor (N)"),
                  Port("penetration", sp.Matrix(pens), "contact penetrations, phalanges 1..6 and palm (m)"),

@@ -18,7 +18,7 @@ from ..frames import rpy_matrix
 from ..models import delta, quadrotor
 from ..models.contact import bristle_energy
 from ..numeric.bridge import to_casadi
-from ..params import ADC_LEVELS, PWM_TOP, Params
+from ..params import ADC_LEVELS, PWM_TOP, Params, default_params
 from .compiled import native
 from .integrators import integrator
 from .layout import (
@@ -28,6 +28,7 @@ from .layout import (
     CORE,
     HOLD,
     LINK,
+    LINK_SAMPLES,
     LOGGED,
     N_CMD,
     N_CONST,
@@ -41,6 +42,7 @@ from .plant import (
     STATE,
     _quat_R,
     build_plant,
+    plant_structure,
 )
 
 
@@ -92,9 +94,11 @@ def quantise_torque(params: Params, tau, tau_m):
 
 
 def frame_params(params: Params) -> Params:
-    """``params`` as the frame depends on them: the gains are run-time inputs (``const``), so every gain set
-    shares one frame (a campaign over gains builds it once), and the source is only a name; the readings'
-    noise comes in ``cmd`` (only whether there is any counts) and the link's delay in whole firmware samples.
+    """``params`` as the frame depends on them: the gains and the plant's run-time physical parameters
+    (``plant.RUNTIME_PARAMETERS``: the object's mass, the contact law's k, lambda and mu, the object's
+    mount) are inputs (``const``), so that every set of them shares one frame (a campaign over them builds
+    it once), and the source is only a name; the readings' noise comes in ``cmd`` and the link's delay (in
+    whole firmware samples) in ``const``: the frame depends only on whether there is any.
 
     Parameters
     ----------
@@ -104,19 +108,13 @@ def frame_params(params: Params) -> Params:
     Returns
     -------
     Params
-        The same with the defaults' gains and no source (``build_frame``'s cache key).
+        The same with the defaults' gains and run-time physical parameters, and no source (``build_frame``'s
+        cache key).
     """
     fw = params.firmware
     fw = dataclasses.replace(fw, adc_noise=float(fw.adc_noise > 0), noise_seed=0,
-                             link_delay=link_delay_samples(params) / fw.loop_rate)
-    return dataclasses.replace(params, gains=_default_gains(), source="", firmware=fw)
-
-
-@cache
-def _default_gains():
-    from ..params import load_params
-
-    return load_params().gains
+                             link_delay=float(link_delay_samples(params) > 0) / fw.loop_rate)
+    return dataclasses.replace(plant_structure(params), gains=default_params().gains, firmware=fw)
 
 
 @cache
@@ -167,7 +165,7 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
     mk, mi = to_casadi(manipulator_kinematics(params)), to_casadi(manipulator_impedance(params))
     gc = to_casadi(gripper_control(params))
     n_core = params.firmware.core_ticks()          # firmware samples between two kinematic cores
-    n_delay = link_delay_samples(params)          # firmware samples the ground station's frames take to arrive
+    n_delay = link_delay_samples(params)          # whether the ground station's frames are delayed (frame_params)
     noisy = params.firmware.adc_noise > 0
     R_m_b, p_m_b = ca.DM(rpy_matrix(params.mount.rpy_m_b)), ca.DM(list(params.mount.p_m_b))
     m_u = params.quadrotor.mass
@@ -193,12 +191,16 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
 
     m_d = params.manipulator.mass
 
+    def arrived():
+        """The ground station's frame the firmware takes: the delay line's slot the run's delay names (the
+        one-hot ``link_slot`` of ``const``: every delay shares the frame)."""
+        return ca.mtimes(ca.reshape(Hc["link_line"], N_LINK, LINK_SAMPLES + 1), K["link_slot"])
+
     def link(key):
-        """What the firmware last took from the link: the ground station's frame of n_delay samples before."""
+        """What the firmware last took from the link: the ground station's frame of the run's delay before."""
         if not n_delay or external:
             return C[key] if key in ("s_ref", "T_ff", "m_payload_ff") else Hc[key]
-        s = LINK[key]
-        return Hc["link_line"][N_LINK * n_delay + s.start:N_LINK * n_delay + s.stop]
+        return taken[0][LINK[key]]
 
     def fixed(key):
         """The plant's feed-forward parameters: the UAV's stack mass, and the payload and tension as the
@@ -215,9 +217,10 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
             ff = -(m_d + fixed("m_payload_ff")) * Hc["g_m"] + m_d * a_law
         else:
             ff = Hc["core"][CORE["ff"]]
-        return ca.vertcat(Hc["attached"], fixed("m_stack_ff"), fixed("m_payload_ff"), fixed("T_ff"), ff)
+        return ca.vertcat(Hc["attached"], fixed("m_stack_ff"), fixed("m_payload_ff"), fixed("T_ff"), ff, K["physical"])
     logs = []
     Hc = dict(H)
+    taken = [arrived() if n_delay and not external else None]   # the frame the firmware last took from the link
 
     def due(name, k):
         """Whether the controller ``name`` samples at the frame's tick k: known when the frame is built, or
@@ -234,7 +237,7 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
         X = {n: x[s] for n, s in STATE.items()}
         # the plant's outputs do not depend on the feed-forward parameter (only the port's work does)
         par = ca.vertcat(Hc["attached"], fixed("m_stack_ff"), fixed("m_payload_ff"), fixed("T_ff"),
-                         ca.DM.zeros(3))
+                         ca.DM.zeros(3), K["physical"])
         out = plant.rhs(x, ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"]), par)[1]
         O = {n: out[s] for n, s in OUTPUT.items()}
         V_before = storages(x, out, Hc)
@@ -267,6 +270,7 @@ def build_frame(params: Params, ticks_per_frame: int, every: tuple, substeps: in
                 # one sent n_delay samples before (its setpoints, the state's payload and tension, the base motion)
                 now = ca.vertcat(p_ref_m, C["s_ref"], C["T_ff"], C["m_payload_ff"], Hc["gs_base"])
                 Hc["link_line"] = ca.vertcat(now, Hc["link_line"][:-N_LINK])
+                taken[0] = arrived()
                 p_ref_m = link("p_ref_m")
                 for key in BASE_MOTION:
                     Hc[key] = link(key)

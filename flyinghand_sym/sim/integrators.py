@@ -34,9 +34,9 @@ from .plant import (
     N_INPUT,
     N_PARAM,
     N_STATE,
-    PARAM,
     STATE,
     build_plant,
+    tick_par,
 )
 
 
@@ -231,9 +231,7 @@ def grasp_hover_inputs(params: Params) -> tuple[np.ndarray, np.ndarray]:
     u = np.zeros(N_INPUT)
     u[INPUT["f"]] = (stack_mass(params, 0) + params.quadrotor.mass) * params.environment.gravity / 4
     u[INPUT["tau_m"]] = params.gripper.closing_tension * params.gripper.motor_pulley
-    par = np.zeros(N_PARAM)
-    par[PARAM["attached"]] = 1.0
-    return u, par
+    return u, tick_par(params)
 
 
 def ros2_amplification(A: np.ndarray, h: float) -> np.ndarray:

@@ -28,6 +28,7 @@ law holds (they define the ports' external forces).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import cache
 
@@ -37,7 +38,7 @@ import numpy as np
 from ..frames import quat_rotation_rows, rpy_matrix
 from ..models import contact, delta, gripper, quadrotor
 from ..numeric.bridge import to_casadi
-from ..params import Params
+from ..params import Params, default_params
 
 _LAYOUT = (("p_b_i", 3), ("v_b_i", 3), ("q_b_i", 4), ("omega_b", 3), ("theta", 3), ("dtheta", 3),
            ("s", 1), ("ds", 1), ("q", 6), ("dq", 6), ("p_o_i", 3), ("v_o_i", 3), ("omega_o_i", 3),
@@ -46,7 +47,14 @@ INPUTS = (("f", 4), ("tau_man", 3), ("tau_m", 1))
 PARAMS = (("attached", 1), ("m_stack_ff", 1), ("m_payload_ff", 1), ("T_ff", 1),
           # the feed-forward force the manipulator's law applies, -(m + m_payload) g_m + m a_base (N, F_m), of the
           # base motion it holds (the ground station's last frame)
-          ("ff_law", 3))
+          ("ff_law", 3),
+          # the physical parameters the compiled plant takes at run time (RUNTIME_PARAMETERS): the object's mass
+          # (kg), the contact law's k (N/m^n), lambda (s/m), mu (-), and the object's mount on the wall (m, F_i)
+          ("m_object", 1), ("coef", 3), ("mount_i", 3))
+# the parameters (file keys) the plant takes at run time, in PARAMS' order from m_object: a campaign over
+# them builds one plant (``plant_structure``); every other parameter is compiled into it
+RUNTIME_PARAMETERS = ("payload.object_mass", "contact.stiffness", "contact.damping", "contact.friction",
+                      "object.position_i")
 
 
 def _slices(layout):
@@ -62,20 +70,94 @@ INPUT, N_INPUT = _slices(INPUTS)
 PARAM, N_PARAM = _slices(PARAMS)
 
 
-def sphere_inertia(params: Params) -> float:
+def sphere_inertia(params: Params, mass=None):
     """Solid sphere about its centre, 2/5 m R^2 (kg*m^2).
 
     Parameters
     ----------
     params : Params
         The parameter set (``payload.object_mass``, ``object.radius``).
+    mass : float or symbol, optional
+        The object's mass (kg), ``payload.object_mass`` by default.
 
     Returns
     -------
-    float
+    float or symbol
         The object's inertia (kg*m^2).
     """
-    return 0.4 * params.payload.object_mass * params.object.radius ** 2
+    m = params.payload.object_mass if mass is None else mass
+    return 0.4 * m * params.object.radius ** 2
+
+
+def physical_values(params: Params) -> np.ndarray:
+    """The values of ``RUNTIME_PARAMETERS`` as the plant's ``par`` takes them (from ``m_object`` on).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    numpy.ndarray
+        m_o (kg), k (N/m^n), lambda (s/m), mu (-), the object's mount (m, 3).
+    """
+    c = params.contact
+    return np.array([params.payload.object_mass, c.stiffness, c.damping, c.friction, *params.object.position_i],
+                    float)
+
+
+def tick_par(params: Params, attached: float = 1.0, m_stack_ff: float = 0.0, m_payload_ff: float = 0.0,
+             T_ff: float = 0.0, ff_law=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """The plant's ``par`` (``PARAMS``) with the run-time physical parameters of ``params``.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    attached : float, default 1
+        The clip holds (1) or has let go (0).
+    m_stack_ff, m_payload_ff : float, default 0
+        The feed-forward masses of the UAV's and the manipulator's loops (kg).
+    T_ff : float, default 0
+        The tendon's feed-forward tension (N).
+    ff_law : 3-vector, default 0
+        The manipulator law's feed-forward force (N, F_m).
+
+    Returns
+    -------
+    numpy.ndarray
+        N_PARAM values.
+    """
+    par = np.zeros(N_PARAM)
+    par[PARAM["attached"]], par[PARAM["m_stack_ff"]] = attached, m_stack_ff
+    par[PARAM["m_payload_ff"]], par[PARAM["T_ff"]], par[PARAM["ff_law"]] = m_payload_ff, T_ff, ff_law
+    par[PARAM["m_object"].start:] = physical_values(params)
+    return par
+
+
+def plant_structure(params: Params) -> Params:
+    """``params`` as the compiled plant depends on them: the ``RUNTIME_PARAMETERS`` set to the defaults'
+    (they come in ``par``), except a frictionless contact, which is another law (``models.contact.
+    runtime_contact``). ``build_plant``'s cache key.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    Params
+        The same with the defaults' run-time parameters.
+    """
+    d = default_params()
+    friction = d.contact.friction if params.contact.friction != 0 else 0.0
+    return dataclasses.replace(
+        params, source="", payload=dataclasses.replace(params.payload, object_mass=d.payload.object_mass),
+        contact=dataclasses.replace(params.contact, stiffness=d.contact.stiffness, damping=d.contact.damping,
+                                    friction=friction),
+        object=dataclasses.replace(params.object, position_i=d.object.position_i))
 
 
 class CasadiOps:
@@ -121,10 +203,12 @@ def subsystem_models(params: Params) -> dict:
     Returns
     -------
     dict of str to SymbolicFunction
-        ``quad``, ``fd``, ``gd``, ``wall``.
+        ``quad``, ``fd``, ``gd``, ``wall``; the contact law's k, lambda and mu an input of ``gd`` and ``wall``
+        (``coef``, the plant's ``par``).
     """
     return {"quad": quadrotor.quad_dynamics(params), "fd": delta.delta_forward_dynamics(params),
-            "gd": gripper.gripper_dynamics(params), "wall": contact.contact_force(params.contact)}
+            "gd": gripper.gripper_dynamics(params, runtime=True),
+            "wall": contact.contact_force(params.contact, runtime=True)}
 
 
 def assemble(params: Params, ops, fns: dict, x, u, par):
@@ -155,13 +239,14 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     """
     o = params.object
     g = params.environment.gravity
-    m_o, R_o = params.payload.object_mass, o.radius
+    P = {k: par[s] for k, s in PARAM.items()}
+    m_o, R_o, coef = P["m_object"], o.radius, P["coef"]
     m_grip = params.payload.gripper_mass
     quad, fd, gd, wall = fns["quad"], fns["fd"], fns["gd"], fns["wall"]
     R_m_b = ops.const(rpy_matrix(params.mount.rpy_m_b))
     p_m_b = ops.const(list(params.mount.p_m_b))
     n_w = ops.const(list(o.wall_normal_i))
-    mount = ops.const(list(o.position_i))
+    mount = P["mount_i"]
     wall_point = mount - R_o * n_w          # the object's back touches the wall at its mount
     t1 = np.cross([0.0, 0.0, 1.0], list(o.wall_normal_i))
     if np.linalg.norm(t1) < 1e-6:
@@ -174,7 +259,6 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
 
     X = {k: x[s] for k, s in STATE.items()}
     U = {k: u[s] for k, s in INPUT.items()}
-    P = {k: par[s] for k, s in PARAM.items()}
     R_b = _quat_R(X["q_b_i"], ops)
     R_e = ops.mtimes(R_b, R_m_b)
     w_b = X["omega_b"]
@@ -190,7 +274,7 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     dc_e = ops.mtimes(R_e.T, X["v_o_i"] - v_e_i) - ops.cross(w_e, c_e)
     w_rel = ops.mtimes(R_e.T, X["omega_o_i"]) - w_e
     dds, ddq, tension, pens, f_n, f_obj, M_obj, M_hand, dz_c, p_hand = gd(X["s"], X["ds"], X["q"], X["dq"], U["tau_m"],
-                                                                  c_e, dc_e, w_rel, X["z_c"])
+                                                                  c_e, dc_e, w_rel, X["z_c"], coef)
     # the UAV under the manipulator's base wrench: -f_act at the effector and the hand's moment
     f_man = -f_act
     M_man = ops.cross(p_e, f_man) + M_hand
@@ -203,7 +287,7 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
         p_k = X["p_b_i"] + ops.mtimes(R_b, r_k)
         v_k = X["v_b_i"] + ops.mtimes(R_b, ops.cross(w_b, r_k))
         pen_f.append(p_k[2] - z_floor)
-        F_k, dz_k, pw_k, fn_k = _on_floor(ops, wall, pen_f[-1], v_k, X["z_f"][2 * k:2 * k + 2])
+        F_k, dz_k, pw_k, fn_k = _on_floor(ops, wall, pen_f[-1], v_k, X["z_f"][2 * k:2 * k + 2], coef)
         F_feet, p_feet = F_feet + F_k, p_feet + pw_k
         M_feet_b = M_feet_b + ops.cross(r_k - p_m_b, ops.mtimes(R_b.T, F_k))
         dz_f.append(dz_k)
@@ -223,14 +307,15 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     wall_pen = R_o - gap
     v_surf = X["v_o_i"] + ops.cross(X["omega_o_i"], -R_o * n_w)
     f_wall_c, dz_w, p_wall = wall(wall_pen, -ops.dot(X["v_o_i"], n_w),
-                                  ops.vcat(ops.dot(v_surf, t1), ops.dot(v_surf, t2)), X["z_w"])
+                                  ops.vcat(ops.dot(v_surf, t1), ops.dot(v_surf, t2)), X["z_w"], coef)
     # fh_contact_force gives the wall's force on the object along (t1, t2, n) for the sliding velocity
     # of the wall over the object, which is -v_surf
     f_wall = f_wall_c[2] * n_w - f_wall_c[0] * t1 - f_wall_c[1] * t2
     f_clip = P["attached"] * (-o.holder_stiffness * (X["p_o_i"] - mount) - o.holder_damping * X["v_o_i"])
     # the object on the floor: its lowest point R_o e_z from the centre
     pen_o = X["p_o_i"][2] + R_o - z_floor
-    F_g, dz_g, p_g, fn_g = _on_floor(ops, wall, pen_o, X["v_o_i"] + ops.cross(X["omega_o_i"], R_o * e_z), X["z_g"])
+    F_g, dz_g, p_g, fn_g = _on_floor(ops, wall, pen_o, X["v_o_i"] + ops.cross(X["omega_o_i"], R_o * e_z), X["z_g"],
+                                     coef)
     F_o = m_o * g * e_z + ops.mtimes(R_e, f_obj) + f_wall + f_clip + F_g
     M_o = ops.mtimes(R_e, M_obj) + ops.cross(-R_o * n_w, f_wall - f_wall_c[2] * n_w) + ops.cross(R_o * e_z, F_g)
     pull = ops.dot(f_clip, -n_w)
@@ -244,7 +329,7 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     d_man = (f_ext - (P["m_payload_ff"] - m_grip) * g_m - m_grip * a_base
              + P["ff_law"] + (m_d + P["m_payload_ff"]) * g_m - m_d * a_base)
     xdot = ops.vcat(xq, X["dtheta"], ddth, X["ds"], dds, X["dq"], ddq, X["v_o_i"], F_o / m_o,
-                    M_o / sphere_inertia(params), dz_c, dz_w, dz_g, *dz_f,
+                    M_o / sphere_inertia(params, m_o), dz_c, dz_w, dz_g, *dz_f,
                     ops.dot(X["v_b_i"], d_uav), ops.dot(dp_e, d_man), X["ds"] * (P["T_ff"] - tension),
                     p_hand + p_wall + p_g + p_feet)
     floor_pen = ops.vcat(pen_o, *pen_f)
@@ -275,18 +360,19 @@ def landing_feet(params: Params) -> np.ndarray:
                      [a, -a, qp.gear_depth]])
 
 
-def _on_floor(ops, law, pen, v, z):
+def _on_floor(ops, law, pen, v, z, coef):
     """One body on the floor through the contact law (``fh_contact_force``, the body's side carrying the
-    bristle): penetration (m), the contact point's velocity in F_i (m/s) and the bristle z (m, along
-    x_i, y_i). Returns the floor's force on the body in F_i (N), z', the friction's power (W) and f_n."""
-    f_c, dz, power = law(pen, v[2], ops.vcat(v[0], v[1]), z)
+    bristle): penetration (m), the contact point's velocity in F_i (m/s), the bristle z (m, along
+    x_i, y_i) and the law's coefficients. Returns the floor's force on the body in F_i (N), z', the
+    friction's power (W) and f_n."""
+    f_c, dz, power = law(pen, v[2], ops.vcat(v[0], v[1]), z, coef)
     # f_c is the body's force on the floor along (x_i, y_i, z_i): the floor pushes back
     return -ops.vcat(f_c[0], f_c[1], f_c[2]), dz, power, f_c[2]
 
 
-@cache
 def build_plant(params: Params) -> Plant:
-    """The coupled plant as CasADi Functions (cached per parameter set).
+    """The coupled plant as CasADi Functions, cached per ``plant_structure``: the ``RUNTIME_PARAMETERS``
+    come in ``par`` (``tick_par``), so every value of them shares one plant.
 
     Parameters
     ----------
@@ -296,11 +382,16 @@ def build_plant(params: Params) -> Plant:
     Returns
     -------
     Plant
-        ``rhs(x, u, par) -> (x', out)`` and ``energy(x, par) -> E`` (J).
+        ``rhs(x, u, par) -> (x', out)`` and ``energy(x, par) -> E`` (J); its ``params`` are the structure's.
     """
+    return _build_plant(plant_structure(params))
+
+
+@cache
+def _build_plant(params: Params) -> Plant:
     qp, o = params.quadrotor, params.object
     g = params.environment.gravity
-    m_o, m_grip = params.payload.object_mass, params.payload.gripper_mass
+    m_grip = params.payload.gripper_mass
 
     def wrap(f):
         def call(*a):
@@ -313,6 +404,7 @@ def build_plant(params: Params) -> Plant:
     xdot, out, q = assemble(params, CasadiOps, fns, x, u, par)
     X = {k: x[s] for k, s in STATE.items()}
     P = {k: par[s] for k, s in PARAM.items()}
+    m_o, k_c = P["m_object"], P["coef"][0]
     w_b = X["omega_b"]
     v_e_i, p_e_i, pens, tension, wall_pen, mount, floor_pen = (
         q[k] for k in ("v_e_i", "p_e_i", "pens", "tension", "wall_pen", "mount", "floor_pen"))
@@ -327,11 +419,11 @@ def build_plant(params: Params) -> Plant:
          - qp.mass * g * X["p_b_i"][2]
          + 0.5 * m_t * ca.sumsqr(v_e_i) - m_t * g * p_e_i[2]
          + 0.5 * gp.actuator_mass * X["ds"] ** 2 + 0.5 * gp.phalanx_inertia * ca.sumsqr(X["dq"])
-         + 0.5 * m_o * ca.sumsqr(X["v_o_i"]) + 0.5 * sphere_inertia(params) * ca.sumsqr(X["omega_o_i"])
+         + 0.5 * m_o * ca.sumsqr(X["v_o_i"]) + 0.5 * sphere_inertia(params, m_o) * ca.sumsqr(X["omega_o_i"])
          - m_o * g * X["p_o_i"][2]
          + 0.5 * gp.proximal_spring * ca.sumsqr(X["q"][0::2]) + 0.5 * gp.distal_spring * ca.sumsqr(X["q"][1::2])
          + 0.5 * tension ** 2 / gp.tendon_stiffness
-         + cp.stiffness / (n_hc + 1) * (ca.sum1(ca.fmax(pens, 0) ** (n_hc + 1)) + ca.fmax(wall_pen, 0) ** (n_hc + 1)
+         + k_c / (n_hc + 1) * (ca.sum1(ca.fmax(pens, 0) ** (n_hc + 1)) + ca.fmax(wall_pen, 0) ** (n_hc + 1)
                                         + ca.sum1(ca.fmax(floor_pen, 0) ** (n_hc + 1)))
          + P["attached"] * 0.5 * o.holder_stiffness * ca.sumsqr(X["p_o_i"] - mount)
          + contact.bristle_energy(cp, ca.sumsqr(X["z_c"]) + ca.sumsqr(X["z_w"]) + ca.sumsqr(X["z_g"])

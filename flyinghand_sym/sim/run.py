@@ -44,9 +44,10 @@ from .layout import (
     N_HOLD,
     N_LINK,
     N_LOG,
+    link_delay_samples,
 )
 from .mission import Mission
-from .plant import OUTPUT, STATE
+from .plant import OUTPUT, STATE, physical_values
 from .timing import Timing, preflight
 
 
@@ -169,7 +170,8 @@ def progress_bar(stream=None, every_s: float = 10.0):
 
 def simulate(params: Params, mission: Mission, progress=None, controllers: bool = True,
              x0: np.ndarray | None = None, release: bool = True, duration: float | None = None,
-             integrator: tuple[str, int] | None = None, firmware=None, quantised: bool = False) -> Result:
+             integrator: tuple[str, int] | None = None, firmware=None, quantised: bool = False,
+             step_floor: tuple[str, int] | None = None) -> Result:
     """Run ``mission``; ``progress(t, total, state)`` is called once the mission has passed its pre-flight
     checks (t = 0, before the frame is compiled) and then once per frame. With ``controllers=False``
     every actuator is off (rotors, motors) and the mission's commands are ignored (integrator checks).
@@ -202,6 +204,10 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     quantised : bool, default False
         The firmware's model with its hardware's resolution: its readings through the 10-bit ADC and its
         torques through the 8-bit PWM (``frame.quantise_reading``, ``quantise_torque``).
+    step_floor : (str, int), optional
+        (method, steps per tick) that runs share (a campaign's, ``campaign.engine.common_step``): taken
+        instead of ``choose_step``'s when that is the same method with no more steps, so that the runs
+        share one compiled frame; a run that needs a finer step keeps its own.
 
     Returns
     -------
@@ -216,8 +222,11 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     if progress is not None:
         progress(0.0, mission.duration if duration is None else duration, NAMES[0])
     fp = frame_params(params)           # the plant and the frame as they depend on the parameters (not the gains)
-    A = linearised_grasp(fp, mission)
+    A = linearised_grasp(params, mission)
     method, sub, h, lam = choose_step(params, mission, tick, A=A)
+    if integrator is None and step_floor is not None and step_floor[0] == method and int(step_floor[1]) >= sub:
+        sub = int(step_floor[1])
+        h = tick / sub
     if integrator is not None:
         method, sub = integrator
         if method not in ("rk4", "ros2") or int(sub) != sub or sub < 1:
@@ -229,15 +238,16 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     frame = build_frame(*frame_args, sub, h, method, **frame_kw)
     refined = []       # (t, substeps) of the frames run again with finer steps
     gp = params.gripper
-    grasp = grasp_state(fp, mission)
-    T_hold = weight_feedforward(fp, default_grasp(fp))["T_ff_N"] if controllers else 0.0
+    grasp = grasp_state(params, mission)
+    T_hold = weight_feedforward(params, default_grasp(params))["T_ff_N"] if controllers else 0.0
     gu, gm = loop_gains(params, "uav"), loop_gains(params, "manipulator")
     gh = loop_gains(params, "gripper")
     K_R, K_w = attitude_gains(params)
     on = 1.0 if controllers else 0.0
     const = np.concatenate([[gu.stiffness] * 3, [gu.damping] * 3, np.asarray(K_R) * on, np.asarray(K_w) * on,
                             [gm.stiffness * on] * 3, [gm.damping * on] * 3, [gh.stiffness * on], [gh.damping * on],
-                            params.object.position_i, mission.grasp_point_e, params.manipulator.home, mission.stroke])
+                            params.object.position_i, mission.grasp_point_e, params.manipulator.home, mission.stroke,
+                            physical_values(params), np.eye(LINK_SAMPLES + 1)[link_delay_samples(params)]])
     x = initial_state(params, mission) if x0 is None else np.asarray(x0, float).copy()
     hold = np.zeros(N_HOLD)
     hold[HOLD["R_des"]] = np.eye(3).ravel()
