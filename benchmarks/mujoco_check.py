@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from flyinghand_sym.mjcf import compare
+from flyinghand_sym.mjcf import compare, squeeze
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,7 +31,10 @@ def mujoco_bench(params) -> dict:
 
     res = compare.cross_check(params, duration=2.0, progress=lambda m: print("  " + m, flush=True))
     res.pop("_series")
+    print("  contacts: the closed grasp's squeeze and its frictionless pull-off", flush=True)
+    res["contact"] = squeeze.squeeze_check(params)
     (ROOT / "benchmarks" / "mujoco_crosscheck.png").write_bytes(compare.convergence_plot(res))
+    (ROOT / "benchmarks" / "mujoco_contact.png").write_bytes(squeeze.pull_plot(res["contact"]))
     res["mujoco_version"] = mujoco.__version__
     return res
 
@@ -61,10 +64,14 @@ mission's first {r['inputs']['recorded']['seconds']:g} s of free flight as its c
 its workspace within a second).
 
 {compare.markdown(r)}
+### Contacts
+
+{squeeze.markdown(r["contact"])}
 MuJoCo's speed is of its lighter model (the UAV, the delta's arm links and the lumped effector) at the step the
 check needs; ours is the whole flying hand (the gripper's fingers and tendon, the object, the friction states)
 at the mission's step: MuJoCo's real-time factor is {ratio:.2g}x ours here. The plot
 (`benchmarks/mujoco_crosscheck.png`) shows the errors against the arm link mass: the joint rates' error falls
 in proportion to it (our arms are massless); at the lightest links the soft loop closure's error takes over
-the angles'.
+the angles'. The contacts' plot (`benchmarks/mujoco_contact.png`) shows the pull that holds the object at
+each step out of the hand in both engines.
 """

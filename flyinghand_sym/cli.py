@@ -521,7 +521,7 @@ def cmd_export_mjcf(args) -> None:
     ex = write_mjcf(params, contacts=True)
     files = {"flying_hand.xml": ex.xml}
     try:
-        from .mjcf import compare
+        from .mjcf import compare, squeeze
         mujoco = compare.require_mujoco()
         m = mujoco.MjModel.from_xml_string(ex.xml)
         d = mujoco.MjData(m)
@@ -536,11 +536,16 @@ def cmd_export_mjcf(args) -> None:
     if args.check:
         res = compare.cross_check(params, duration=args.duration, progress=_say)
         res.pop("_series")
-        files["crosscheck.md"] = "# MuJoCo and our compiled plant side by side\n\n" + compare.markdown(res)
+        _say("contacts: the closed grasp's squeeze and its frictionless pull-off")
+        res["contact"] = squeeze.squeeze_check(params)
+        files["crosscheck.md"] = ("# MuJoCo and our compiled plant side by side\n\n" + compare.markdown(res)
+                                  + "\n## Contacts\n\n" + squeeze.markdown(res["contact"]))
         files["crosscheck.json"] = json.dumps(res, indent=2, sort_keys=True) + "\n"
         files["crosscheck.png"] = compare.convergence_plot(res)
+        files["crosscheck_contact.png"] = squeeze.pull_plot(res["contact"])
     written = write_tree(out, files, command="export-mjcf")
-    _say(f"wrote {out}/flying_hand.xml ({closure})" + (", crosscheck.md, .json and .png" if args.check else "")
+    _say(f"wrote {out}/flying_hand.xml ({closure})" + (", crosscheck.md, .json, .png and crosscheck_contact.png"
+                                                         if args.check else "")
          + ("" if written else "; unchanged"))
 
 

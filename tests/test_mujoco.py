@@ -14,12 +14,17 @@ from flyinghand_sym.sim.plant import OUTPUT
 
 mujoco = pytest.importorskip("mujoco", reason="MuJoCo is not installed: pip install 'flyinghand_sym[mujoco]'")
 
-from flyinghand_sym.mjcf import compare, model  # noqa: E402
+from flyinghand_sym.mjcf import compare, model, squeeze  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def short_check(params):
     return compare.cross_check(params, duration=0.5, arm_masses=(1e-3, 1e-4), random_s=0.2, open_loop_s=0.1)
+
+
+@pytest.fixture(scope="module")
+def contact_check(params):
+    return squeeze.squeeze_check(params, pull_steps=12)
 
 
 def test_the_exported_model_is_the_parameters_with_its_loops_closed(params):
@@ -67,6 +72,34 @@ def test_the_difference_shrinks_with_the_arms_mass(short_check):
     for name, r in short_check["inputs"].items():
         a, b = r["tickwise"]["0.001"]["max_dtheta_rad_s"], r["tickwise"]["0.0001"]["max_dtheta_rad_s"]
         assert 6 < a / b < 14, (name, a, b)
+
+
+def test_mujocos_fingers_rest_on_the_object_where_ours_do(contact_check):
+    """The closed grasp at the closing tension, frictionless, each MuJoCo pair's K matched to our law's secant
+    at our squeeze: closing from the open hand, MuJoCo's fingers come to rest (joint rates below 1e-6 rad/s)
+    at our joint angles (1e-6 rad), with our penetrations and normal forces per contact (1e-4 relative,
+    measured 1e-8): MuJoCo's collision geometry, Jacobians and joint statics against ours."""
+    s = contact_check["squeeze"]
+    assert s["mujoco_joint_speed_rad_s"] < 1e-6
+    np.testing.assert_allclose(s["mujoco_q_rad"], s["ours_q_rad"], atol=1e-6)
+    np.testing.assert_allclose(s["mujoco_penetration_m"], s["ours_penetration_m"], rtol=1e-4, atol=1e-9)
+    np.testing.assert_allclose(s["mujoco_f_n_N"], s["ours_f_n_N"], rtol=1e-4, atol=1e-6)
+    assert min(s["ours_f_n_N"][:6]) > 0.1           # every phalanx loaded: the comparison is of a real squeeze
+
+
+def test_the_pull_off_differs_by_the_contact_laws_shape_only(contact_check):
+    """Out of the hand along +z_e: ours and MuJoCo's pull-off agree within 2 % (measured 0.4 %); with MuJoCo's
+    K matched again at each step's own load the pull agrees to 1e-4 N at every step (the linear law against
+    Hunt-Crossley's d^n was the difference); one K for every pair is another stiffness on each phalanx
+    (MuJoCo scales it by the contact's inverse weight), and the squeeze then rests elsewhere."""
+    c = contact_check
+    po, pl = c["pull_off_N"], c["pull"]
+    assert po["mujoco"] == pytest.approx(po["ours"], rel=0.02)
+    assert po["ours"] > 1.0
+    np.testing.assert_allclose(pl["mujoco_rematched_N"], pl["ours_N"], atol=1e-4)
+    assert np.max(np.abs(np.subtract(pl["mujoco_N"], pl["ours_N"]))) > 10 * 1e-4   # the shapes do differ
+    s = c["squeeze"]
+    assert abs(s["uniform_penetration_m"][0] / s["ours_penetration_m"][0] - 1) > 0.2
 
 
 def test_mujocos_own_energy_is_ours(params):
