@@ -39,6 +39,10 @@ def mujoco_bench(params) -> dict:
     return res
 
 
+def _contact(r: dict) -> str:
+    return f"### Contacts\n\n{squeeze.markdown(r['contact'])}" if "contact" in r else ""
+
+
 def mujoco_section(r: dict) -> str:
     """BENCHMARKS.md's section of the MuJoCo cross-check.
 
@@ -64,9 +68,7 @@ mission's first {r['inputs']['recorded']['seconds']:g} s of free flight as its c
 its workspace within a second).
 
 {compare.markdown(r)}
-### Contacts
-
-{squeeze.markdown(r["contact"])}
+{_contact(r)}
 MuJoCo's speed is of its lighter model (the UAV, the delta's arm links and the lumped effector) at the step the
 check needs; ours is the whole flying hand (the gripper's fingers and tendon, the object, the friction states)
 at the mission's step: MuJoCo's real-time factor is {ratio:.2g}x ours here. The plot

@@ -281,6 +281,15 @@ class VerifyParams:
     gripper_over_manipulator: float = _p(
         "-", doc="least gripper / manipulator natural frequency: the tendon loop settles the grasp force while the "
                  "manipulator moves the object (paper Sec. III-C), so at least as fast as the manipulator loop")
+    min_ofp_share: float = _p(
+        "-", "range", lo=0.0, hi=1.0,
+        doc="least OFP index of a loop as a share of its damping D: by the passivity theorem the loop then stays "
+            "stable against any environment whose input-feedforward shortage is below it; the report's OFP margin "
+            "is the index less this")
+    port_damping_share: float = _p(
+        "-", "nonneg", doc="the physical damping at a sampled port the law may count on (joint friction, the "
+                          "motor's), as a share of the loop's D: with it the sampled port is passive while its OFP "
+                          "index is above minus this damping")
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from .fileio import write_atomic
 from .params import LoopGains, Params, load_params
 from .verify.document import ifp_text
 from .verify.figures import loop_plots
-from .verify.loop import analyse_loop
+from .verify.loop import analyse_loop, requirements
 from .verify.passivity import IFP_TOL
 
 LOOPS = ("manipulator", "uav", "attitude", "gripper")
@@ -115,7 +115,8 @@ def design(params: Params, loop: str, natural_frequency: float, damping_ratio: f
     gains = design_gains(m, _loop_gains(natural_frequency, damping_ratio))
     on_board = loop in ("manipulator", "gripper")     # sampled as the firmware runs them, with its rate filter
     res = analyse_loop(m, [gains.stiffness], [gains.damping], 1.0 / rate, rate,
-                       rate_filter=params.firmware.rate_filter if on_board else None).as_dict()
+                       rate_filter=params.firmware.rate_filter if on_board else None,
+                       **requirements(params)).as_dict()
     res.update({"loop": loop, "mass_kg": m, "mass_unit": unit, "natural_frequency_rad_s": natural_frequency,
                 "damping_ratio_design": damping_ratio, "stiffness": gains.stiffness, "damping": gains.damping,
                 "avr": avr_budget(params, loop)})

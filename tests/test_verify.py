@@ -172,9 +172,20 @@ def test_verify_cli_writes_json_report_and_plots(tmp_path):
     assert m["workspace_sweep"]["max_pole_deviation_rel"] < 1e-6
     md = (tmp_path / "v.md").read_text()
     assert "verdict **PASS**" in md and f"{m['ofp_index']:.6g}" in md
-    for png in ("v_manipulator_poles.png", "v_manipulator_bode.png", "v_manipulator_step.png"):
+    for png in ("v_manipulator_poles.png", "v_manipulator_bode.png", "v_manipulator_step.png",
+                "v_manipulator_nyquist.png", "v_gripper_nyquist.png", "v_attitude_pitch_nyquist.png"):
         assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"({png})" in md
+    # margins, continuous and sampled, and the sampled port's passivity, in the JSON and the report
+    mg = m["discrete"]["margins"]
+    assert mg["continuous"]["gain_margin"] == "inf" and 0 < mg["sampled"]["phase_margin_deg"] < 90
+    assert mg["sampled"]["phase_margin_deg"] < mg["continuous"]["phase_margin_deg"]
+    assert f"{mg['sampled']['phase_margin_deg']:.3g} |" in md and "| delay margin (ms) |" in md
+    port = m["discrete"]["port"]
+    assert port["ofp"] < 0 and port["port_damping"] == 0 and port["max_passive_sample_time_s"] is None
+    assert f"needs {-port['ofp']:.4g} N*s/m of physical damping" in md
+    assert m["ofp_required"] == pytest.approx(0.5 * m["damping"])
+    assert m["ofp_margin"] == pytest.approx(0.5 * m["damping"])
 
 
 def test_verify_strict_fails_on_a_failing_verdict(tmp_path):
@@ -349,12 +360,14 @@ def test_verdicts_are_typed_and_serialise_to_the_documented_keys(params):
     # the keys of every loop's JSON, as they were before the results were typed
     loop_keys = {"paper", "closed_loop", "mass_kg", "natural_frequency_rad_s", "damping_ratio_design", "stiffness",
                  "stiffness_unit", "damping", "damping_unit", "storage_function", "storage_identity_proven",
-                 "ofp_index", "ofp_expected", "ofp_note", "ofp_margin", "ifp_index", "ifp_note", "ifp_tolerance",
+                 "ofp_index", "ofp_expected", "ofp_required", "ofp_note", "ofp_margin", "ifp_index", "ifp_note",
+                 "ifp_tolerance",
                  "passive", "zero_state_observable", "observability_rank", "n_states", "poles", "natural_frequency",
                  "damping_ratio", "bandwidth_rad_s", "discrete", "lemma_6_7", "verdict", "reasons"}
     assert set(d) == loop_keys | {"separation", "states", "weight_feedforward", "grasp", "friction", "gain_range"}
     assert set(d["discrete"]) == {"sample_time_s", "loop_rate_hz", "delay_samples", "hold", "poles", "spectral_radius",
-                                  "max_stable_sample_time_s", "sample_time_margin", "sweep", "rate_filter"}
+                                  "max_stable_sample_time_s", "sample_time_margin", "sweep", "rate_filter",
+                                  "margins", "port"}
     assert d["verdict"] == r.verdict == "pass" and d["reasons"] == []
     disc = r.loop.discrete
     assert r["discrete"]["sample_time_margin"] == disc.max_stable_sample_time_s / disc.sample_time_s

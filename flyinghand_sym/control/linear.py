@@ -155,6 +155,82 @@ def sampled_loop(m: float, K, D, T: float, delay: int = 1, rate_filter: float | 
     return ct.ss(cl.A, cl.B, cl.C[n:2 * n, :], cl.D[n:2 * n, :], T)
 
 
+def open_loop(m: float, K: float, D: float, T: float | None = None,
+              rate_filter: float | None = None) -> ct.TransferFunction:
+    """One axis of the impedance loop (13) broken at the plant's input: the law's force back to itself, so
+    that the closed loop is ``feedback(L, 1)`` (negative feedback).
+
+    Continuous: L(s) = (D s + K) / (m s^2). Sampled every T (the loop as ``sampled_loop`` runs it, one
+    sample of delay): L(z) = z^-1 (K P_x(z) + D P_v(z)) with the ZOH plant's force-to-position and
+    -velocity P_x, P_v; with ``rate_filter`` the firmware's law, L(z) = z^-1 (K + D F(z)) P_x(z), F(z) =
+    a (1 - z^-1) / (T (1 - (1 - a) z^-1)) its filtered rate from two readings.
+
+    Parameters
+    ----------
+    m : float
+        Loop mass (kg).
+    K, D : float
+        Stiffness (N/m) and damping (N*s/m) of the axis.
+    T : float, optional
+        Sample time (s); continuous without it.
+    rate_filter : float, optional
+        The firmware's rate filter weight a in (0, 1].
+
+    Returns
+    -------
+    control.TransferFunction
+        L, dimensionless (N/N).
+
+    References
+    ----------
+    Paper (13).
+    """
+    s_x = ct.tf([1.0], [m, 0.0, 0.0])
+    if T is None:
+        return ct.tf([D, K], [m, 0.0, 0.0])
+    z_inv = ct.tf([1.0], [1.0, 0.0], T)
+    p_x = ct.c2d(s_x, T, "zoh")
+    if rate_filter is not None:
+        if not 0 < rate_filter <= 1:
+            raise ValueError("the rate filter weight is in (0, 1]")
+        F = ct.tf([rate_filter, -rate_filter], [T, -T * (1 - rate_filter)], T)
+        return ct.minreal(z_inv * (K + D * F) * p_x, verbose=False)
+    p_v = ct.c2d(ct.tf([1.0], [m, 0.0]), T, "zoh")
+    return ct.minreal(z_inv * (K * p_x + D * p_v), verbose=False)
+
+
+def sampled_port(m: float, K, D, T: float, rate_filter: float | None = None) -> ct.StateSpace:
+    """The sampled loop as a discrete port: input the force d held over the sample (N), output the mean
+    velocity over it, (p_{k+1} - p_k) / T (m/s), so that d_k (p_{k+1} - p_k) is exactly the work d does
+    in the sample: passive in this pairing is passive in energy.
+
+    Parameters
+    ----------
+    m : float
+        Loop mass (kg).
+    K, D : float or sequence
+        Per-axis stiffness (N/m) and damping (N*s/m).
+    T : float
+        Sample time (s).
+    rate_filter : float, optional
+        The firmware's law (``sampled_loop``).
+
+    Returns
+    -------
+    control.StateSpace
+        The discrete port (sample time T).
+
+    References
+    ----------
+    Paper (13), sampled; Colgate and Schenkel, "Passivity of a class of sampled-data systems", 1997.
+    """
+    cl = sampled_loop(m, K, D, T, rate_filter=rate_filter)   # its states: the positions first
+    n = np.atleast_1d(K).size
+    Cx = np.eye(n, cl.A.shape[0])      # the positions, the state's first n
+    A, B = cl.A, cl.B
+    return ct.ss(A, B, Cx @ (A - np.eye(A.shape[0])) / T, Cx @ B / T, T)
+
+
 def spectral_radius(sys: ct.StateSpace) -> float:
     """The largest |eigenvalue| of a discrete system's A (0 for a static gain).
 

@@ -21,7 +21,7 @@ from ..control.impedance import attitude_gains, loop_gains
 from ..control.uav import STATES, stack_mass
 from ..frames import rpy_matrix
 from ..params import Params
-from .loop import analyse_loop, storage_proof
+from .loop import analyse_loop, requirements, storage_proof
 from .results import AttitudeVerdict
 
 AXES = ("roll", "pitch", "yaw")
@@ -74,7 +74,7 @@ def verify_attitude(params: Params, progress=None) -> AttitudeVerdict:
     T = 1.0 / q.attitude_rate
     say("attitude: per-axis loop (13): storage function, passivity, poles, sampled loop")
     proof = storage_proof(1, ("e", "de", "e_ref", "M_ext", "K_R", "K_w", "J"))
-    axes = {name: analyse_loop(J, [kr], [kw], T, q.attitude_rate, proof)
+    axes = {name: analyse_loop(J, [kr], [kw], T, q.attitude_rate, proof, **requirements(params))
             for name, J, kr, kw in zip(AXES, q.inertia, K_R, K_w)}
     gu = loop_gains(params, "uav")
     states = {}

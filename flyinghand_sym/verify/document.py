@@ -109,12 +109,15 @@ def loop_criteria(res: dict, unit_ofp: str) -> list:
     d = res["discrete"]
     ofp, ifp = res["ofp_index"], res["ifp_index"]
     exp = res.get("ofp_expected")
+    req = res.get("ofp_required", 0.0)
     max_re = max(complex(p).real for p in res["poles"])
     return [
         ("dV/dt identity (SymPy)", str(res["storage_identity_proven"]), "proven", bool(res["storage_identity_proven"])),
-        ("OFP index", "not output strictly passive" if ofp is None else
-         f"{ofp:.6g} {unit_ofp} (margin {ofp:.4g} above 0" + (f"; D = {exp:.6g})" if exp is not None else ")"),
-         "> 0", ofp is not None and ofp > 0),
+        ("OFP index against the requirement (verify.min_ofp_share of D: the environment's input-feedforward "
+         "shortage the loop tolerates)", "not output strictly passive" if ofp is None else
+         f"{ofp:.6g} {unit_ofp} (margin {ofp - req:.4g} above the required {req:.4g}"
+         + (f"; D = {exp:.6g})" if exp is not None else ")"),
+         f">= {req:.4g}" if req > 0 else "> 0", ofp is not None and ofp >= req and ofp > 0),
         ("IFP index", ifp_text(ifp, res.get("ifp_tolerance", 1e-6)), f">= -{res.get('ifp_tolerance', 1e-6):g}",
          ifp is not None and ifp >= -res.get("ifp_tolerance", 1e-6)),
         ("zero-state observable", f"rank {res['observability_rank']}/{res['n_states']}", "full rank",
@@ -128,6 +131,76 @@ def loop_criteria(res: dict, unit_ofp: str) -> list:
          f"({d['max_stable_sample_time_s'] / d['sample_time_s']:.3g} x)", f"> {1e3 * d['sample_time_s']:.4g} ms",
          d["max_stable_sample_time_s"] > d["sample_time_s"]),
     ]
+
+
+def _margin_cells(m: dict) -> list:
+    gm = m["gain_margin"]
+    gm_txt = ("inf (the phase never reaches -180 deg)" if not np.isfinite(gm)
+              else f"{gm:.3g} ({m['gain_margin_db']:.3g} dB)")
+    dm = m["delay_margin_s"]
+    dm_txt = f"{1e3 * dm:.3g}" + (f" ({m['delay_margin_samples']:.3g} samples)" if "delay_margin_samples" in m else "")
+    return [gm_txt, f"{m['phase_margin_deg']:.3g}", f"{m['gain_crossover_rad_s']:.4g}", dm_txt]
+
+
+def margins_rows(label: str, res: dict) -> list:
+    """The margins table's rows of a loop (``verify.loop.stability_margins``): continuous and sampled.
+
+    Parameters
+    ----------
+    label : str
+        The loop (or axis) named in the rows.
+    res : Mapping
+        A loop's verdict or analysis.
+
+    Returns
+    -------
+    list of list
+        [loop, how, gain margin, phase margin (deg), gain crossover (rad/s), delay margin (ms)].
+    """
+    d = res["discrete"]
+    mg = d.get("margins")
+    if not mg:
+        return []
+    how = f"sampled at {d['loop_rate_hz']:g} Hz (ZOH, 1 delay" + (", rate filter)" if d.get("rate_filter") else ")")
+    return [[label, "continuous", *_margin_cells(mg["continuous"])], [label, how, *_margin_cells(mg["sampled"])]]
+
+
+MARGINS_HEADER = ["loop", "model", "gain margin", "phase margin (deg)", "gain crossover (rad/s)",
+                  "delay margin (ms)"]
+
+
+def port_text(res: dict, unit: str) -> str:
+    """What the sampled port's passivity (``verify.loop.port_passivity``) means, in one paragraph.
+
+    Parameters
+    ----------
+    res : Mapping
+        A loop's verdict or analysis.
+    unit : str
+        Its OFP unit (N*s/m or N*m*s/rad).
+
+    Returns
+    -------
+    str
+        Markdown.
+    """
+    d = res["discrete"]
+    p = d.get("port")
+    if not p:
+        return "The sampled loop is unstable: its port has no passivity indices."
+    T = d["sample_time_s"]
+    t_max = p["max_passive_sample_time_s"]
+    text = (f"Sampled port (the force held over a {1e3 * T:g} ms sample in, the mean velocity over it out, so that "
+            f"their product is the work done): OFP index {p['ofp']:.4g} {unit}, IFP index {p['ifp']:.3g}; "
+            f"{p['ofp_small_T']:.4g} {unit} at T / 100. ")
+    if p["ofp"] < 0:
+        text += (f"The sampled spring-damper law is not passive on its own: the port needs {-p['ofp']:.4g} {unit} of "
+                 f"physical damping (joint friction, the motor's) to be passive at this rate. ")
+    text += (f"With the physical damping stated ({p['port_damping']:.4g} {unit}, verify.port_damping_share of D) "
+             + ("it is passive at no sample time (Colgate and Schenkel 1997: a sampled virtual spring-damper needs "
+                "physical damping)." if t_max is None else
+                f"it is passive up to T = {1e3 * t_max:.4g} ms ({t_max / T:.3g} x the implementation's)."))
+    return text
 
 
 def separation_row(sep: dict) -> tuple:
@@ -305,6 +378,10 @@ def _loop_section(doc: Document, name: str, res: dict, m_label: str, gains: str 
     rows = criteria(name, res)
     doc.table(["criterion", "value", "limit", "result"], [[c, v, lim, _ok(ok)] for c, v, lim, ok in rows],
               [ok for *_, ok in rows])
+    doc.p("Stability margins of one axis (python-control's `stability_margins`, the loop broken at the plant's "
+          "input; the delay margin is the extra delay the loop tolerates):")
+    doc.table(MARGINS_HEADER, margins_rows({"uav": "UAV position"}.get(name, name), res))
+    doc.p(port_text(res, "N*s/m"))
 
 
 def provenance() -> dict:
@@ -408,6 +485,10 @@ def build_document(params, subsystems: dict, manifest_hash: str | None,
                     f"{1e3 * a['discrete']['max_stable_sample_time_s']:.4g}",
                     "asymptotically stable" if a["ofp_index"] and a["zero_state_observable"] else "not met"]
                    for ax, a in r["axes"].items()])
+        doc.p("Stability margins per axis (python-control's `stability_margins`, the loop broken at the plant's "
+              "input; the delay margin is the extra delay the loop tolerates):")
+        doc.table(MARGINS_HEADER, [row for ax, a in r["axes"].items() for row in margins_rows(ax, a)])
+        doc.p(" ".join(f"{ax}: " + port_text(a, "N*m*s/rad") for ax, a in r["axes"].items()))
         doc.h(3, "Per hybrid state")
         doc.p("The loop is the same in every state; what changes is the static moment of the carried masses, "
               "which the attitude loop cancels by feed-forward. Without it the loop would hold this error:")

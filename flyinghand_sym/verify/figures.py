@@ -51,6 +51,60 @@ def plot_units(name: str) -> dict:
             "d_unit": "N", "rate": "p'", "Y": "m/(N*s)"}
 
 
+def nyquist_png(m: float, K: float, D: float, T: float, rate_filter: float | None, margins: dict | None) -> bytes:
+    """Nyquist plot of one axis's loop broken at the plant's input (``control.linear.open_loop``), continuous
+    and sampled, near the critical point -1 with the unit circle (where the gain crossover lies).
+
+    Parameters
+    ----------
+    m : float
+        Loop mass (kg).
+    K, D : float
+        Stiffness and damping (N/m, N*s/m or the attitude's N*m/rad, N*m*s/rad).
+    T : float
+        Sample time (s).
+    rate_filter : float or None
+        The firmware's rate filter.
+    margins : dict or None
+        ``verify.loop.stability_margins``'s result, annotated.
+
+    Returns
+    -------
+    bytes
+        PNG.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    w_n = np.sqrt(K / m)
+    w = np.geomspace(w_n / 30, np.pi / T, 3000)
+    Lc = np.asarray(linear.open_loop(m, K, D)(1j * w)).reshape(-1)
+    Ld = np.asarray(linear.open_loop(m, K, D, T, rate_filter)(np.exp(1j * w * T))).reshape(-1)
+    fig, ax = plt.subplots(figsize=(6.2, 5.4))
+    t = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(np.cos(t), np.sin(t), color="0.6", lw=0.8, ls=":", label="|L| = 1")
+    ax.plot(Lc.real, Lc.imag, label="continuous")
+    ax.plot(Lc.real, -Lc.imag, color="C0", lw=0.6, alpha=0.5)
+    ax.plot(Ld.real, Ld.imag,
+            label=f"sampled at {1 / T:g} Hz (ZOH, 1 delay" + (", rate filter)" if rate_filter else ")"))
+    ax.plot(Ld.real, -Ld.imag, color="C1", lw=0.6, alpha=0.5)
+    ax.plot([-1], [0], "r+", ms=14, mew=2, label="-1")
+    if margins:
+        c, s = margins["continuous"], margins["sampled"]
+        ax.set_title(f"Nyquist of one axis: phase margin {c['phase_margin_deg']:.3g} deg continuous, "
+                     f"{s['phase_margin_deg']:.3g} deg sampled;\ngain margin sampled {s['gain_margin']:.3g} "
+                     f"({s['gain_margin_db']:.3g} dB); delay margin {1e3 * s['delay_margin_s']:.3g} ms", fontsize=9)
+    ax.set(xlim=(-3, 1.5), ylim=(-2.5, 2.5), xlabel="Re L", ylabel="Im L")
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    png = fig_png(fig)
+    plt.close(fig)
+    return png
+
+
 def loop_plots(res: dict, name: str) -> dict[str, bytes]:
     """Pole map, admittance Bode with the passive-port phase bound, step response (and the payload sweep
     when ``res`` has one) of a loop (13); files named ``<name>_*.png``.
@@ -138,6 +192,8 @@ def loop_plots(res: dict, name: str) -> dict[str, bytes]:
     ax.grid(alpha=0.3)
     out[f"{name}_step.png"] = fig_png(fig)
     plt.close(fig)
+
+    out[f"{name}_nyquist.png"] = nyquist_png(m, K, D, T, rf, res["discrete"].get("margins"))
 
     pay = res.get("payload_sweep")
     if not pay:

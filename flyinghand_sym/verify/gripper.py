@@ -22,7 +22,7 @@ from ..control.impedance import loop_gains
 from ..models.environment import NAMES
 from ..numeric.grasp import default_grasp, weight_feedforward  # noqa: F401  (re-exported)
 from ..params import Params
-from .loop import analyse_loop, gain_range, lemma_6_7, range_reasons, separation, storage_proof
+from .loop import analyse_loop, gain_range, lemma_6_7, range_reasons, requirements, separation, storage_proof
 from .passivity import friction_dissipation
 from .results import GripperVerdict
 
@@ -150,7 +150,7 @@ def verify_gripper(params: Params, progress=None) -> GripperVerdict:
     say("gripper: tendon-coordinate loop (13) per state")
     loop = analyse_loop(gp.actuator_mass, [gains.stiffness], [gains.damping], T, params.firmware.loop_rate,
                         storage_proof(1, ("s", "ds", "s_ref", "d", "K_h", "D_h", "m_h")),
-                        rate_filter=params.firmware.rate_filter)
+                        rate_filter=params.firmware.rate_filter, **requirements(params))
     say("gripper: default grasp (closing statics, G, force closure, largest pull)")
     grasp = default_grasp(params)
     G = grasp["G"]

@@ -76,6 +76,107 @@ def sample_time_sweep(m: float, K, D, T: float, t_max: float, n: int = 60, rate_
         linear.spectral_radius(linear.sampled_loop(m, K, D, t, rate_filter=rate_filter)) for t in ts])}
 
 
+def stability_margins(m: float, K: float, D: float, T: float, rate_filter: float | None = None) -> dict:
+    """Gain, phase and delay margins of one axis of the loop (13), continuous and sampled every T (ZOH,
+    one sample of delay; with ``rate_filter`` the law as the firmware runs it), from python-control's
+    ``stability_margins`` on the loop broken at the plant's input (``control.linear.open_loop``).
+
+    Parameters
+    ----------
+    m : float
+        Loop mass (kg).
+    K, D : float
+        Stiffness (N/m) and damping (N*s/m).
+    T : float
+        Sample time (s).
+    rate_filter : float, optional
+        The firmware's rate filter.
+
+    Returns
+    -------
+    dict
+        ``continuous`` and ``sampled``: ``gain_margin`` (-, inf when the phase never crosses -180 deg),
+        ``gain_margin_db``, ``phase_margin_deg``, ``gain_crossover_rad_s``, ``phase_crossover_rad_s`` (None
+        without a crossing), ``delay_margin_s`` (the phase margin over the gain crossover: the extra delay the
+        loop tolerates) and, sampled, ``delay_margin_samples``.
+
+    References
+    ----------
+    Paper (13); python-control ``stability_margins``.
+    """
+    import warnings
+
+    out = {}
+    for key, L in (("continuous", linear.open_loop(m, K, D)), ("sampled", linear.open_loop(m, K, D, T, rate_filter))):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")      # python-control's note that it falls back to the 'frd' method
+            gm, pm, _, w_pc, w_gc, _ = (float(v) for v in ct.stability_margins(L))
+        dm = math.radians(pm) / w_gc if (math.isfinite(pm) and w_gc > 0) else math.inf
+        out[key] = {"gain_margin": gm, "gain_margin_db": 20 * math.log10(gm) if 0 < gm < math.inf else math.inf,
+                    "phase_margin_deg": pm, "gain_crossover_rad_s": w_gc,
+                    "phase_crossover_rad_s": w_pc if math.isfinite(w_pc) else None, "delay_margin_s": dm}
+    out["sampled"]["delay_margin_samples"] = out["sampled"]["delay_margin_s"] / T
+    return out
+
+
+def port_passivity(m: float, K: float, D: float, T: float, rate_filter: float | None = None,
+                   port_damping: float = 0.0, n_t: int = 24) -> dict:
+    """Passivity of one axis's sampled port (``control.linear.sampled_port``: the force held over a sample
+    in, the mean velocity over it out, so that their product is the work done): its IFP and OFP indices at
+    T, and the largest sample time at which it is passive with the physical damping ``port_damping`` at the
+    port (passive while OFP + port_damping >= 0: the damper adds to the port's impedance).
+
+    Parameters
+    ----------
+    m : float
+        Loop mass (kg).
+    K, D : float
+        Stiffness (N/m) and damping (N*s/m).
+    T : float
+        Sample time (s).
+    rate_filter : float, optional
+        The firmware's rate filter.
+    port_damping : float, default 0
+        Physical damping at the port (N*s/m).
+    n_t : int, default 24
+        Sample times of the search, log-spaced from T / 100 to 20 T (the edge then bisected to 0.1 %).
+
+    Returns
+    -------
+    dict
+        ``ifp`` (m/(N*s)), ``ofp`` (N*s/m), ``passive`` (with the damping), ``port_damping``, the OFP as T
+        falls (``ofp_small_T``, at T / 100) and ``max_passive_sample_time_s`` (None: passive at no T in the
+        range; the range's top when passive over all of it).
+
+    References
+    ----------
+    Colgate and Schenkel, "Passivity of a class of sampled-data systems: application to haptic interfaces",
+    J. Robotic Systems 14(1), 1997.
+    """
+    def ofp(t):
+        G = linear.sampled_port(m, [K], [D], t, rate_filter)
+        if linear.spectral_radius(G) >= 1:
+            return None, None
+        r = passivity.discrete_indices(G, n=2000)
+        return r["ofp"], r["ifp"]
+    rho, nu = ofp(T)
+    ts = np.geomspace(T / 100, 20 * T, n_t)
+    ok = [r is not None and r + port_damping >= 0 for r, _ in (ofp(t) for t in ts)]
+    t_max = None
+    if ok[0]:
+        k = next((i for i, v in enumerate(ok) if not v), len(ok))
+        t_max = float(ts[k - 1])
+        if k < len(ok):          # bisect between the last passive and the first that is not, to 0.1 %
+            lo, hi = ts[k - 1], ts[k]
+            while hi / lo > 1.001:
+                mid = math.sqrt(lo * hi)
+                r = ofp(mid)[0]
+                lo, hi = (mid, hi) if r is not None and r + port_damping >= 0 else (lo, mid)
+            t_max = float(lo)
+    return {"ifp": nu, "ofp": rho, "port_damping": float(port_damping), "ofp_small_T": ofp(ts[0])[0],
+            "passive": bool(rho is not None and rho + port_damping >= 0), "max_passive_sample_time_s": t_max}
+
+
 def bandwidth(m: float, K: float, D: float) -> float:
     """-3 dB bandwidth (rad/s) of the setpoint-to-position response K / (m s^2 + D s + K).
 
@@ -97,7 +198,8 @@ def bandwidth(m: float, K: float, D: float) -> float:
 
 
 def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bool = True,
-                 rate_filter: float | None = None) -> LoopAnalysis:
+                 rate_filter: float | None = None, min_ofp_share: float = 0.5,
+                 port_damping_share: float = 0.0) -> LoopAnalysis:
     """The loop (13) of mass ``m`` (kg) with per-axis K (N/m) and D (N*s/m), sampled every T (s).
 
     Parameters
@@ -116,12 +218,16 @@ def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bo
         Add the spectral radius over a range of sample times.
     rate_filter : float, optional
         Sample the law as the firmware runs it, with this rate filter (``control.linear.sampled_loop``).
+    min_ofp_share : float, default 0.5
+        The OFP index required, as a share of min D (``verify.min_ofp_share``).
+    port_damping_share : float, default 0
+        The physical damping at the sampled port, as a share of min D (``verify.port_damping_share``).
 
     Returns
     -------
     LoopAnalysis
-        Storage proof, passivity indices, observability, poles, bandwidth, the sampled loop and the
-        failing criteria.
+        Storage proof, passivity indices against the requirement, observability, poles, bandwidth, the
+        sampled loop (its margins and its port's passivity) and the failing criteria.
 
     References
     ----------
@@ -137,18 +243,42 @@ def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bo
     rho = linear.spectral_radius(sd)
     t_max = linear.max_stable_sample_time(m, K, D, rate_filter=rate_filter)
     reasons = passivity.loop_reasons(proof, idx, obs)
+    required = min_ofp_share * min(D)
+    if idx.ofp_index is not None and idx.ofp_index < required:
+        reasons.append(f"OFP index {idx.ofp_index:.6g} below the required {required:.6g} "
+                       f"(verify.min_ofp_share = {min_ofp_share:g} of D)")
     if rho >= 1:
         reasons.append(f"sampled loop unstable at T = {T:g} s (spectral radius {rho:.4g})")
     disc = DiscreteLoop(sample_time_s=T, loop_rate_hz=rate_hz, poles=np.linalg.eigvals(sd.A), spectral_radius=rho,
                         max_stable_sample_time_s=t_max, rate_filter=rate_filter,
-                        sweep=sample_time_sweep(m, K, D, T, t_max, rate_filter=rate_filter) if sweep else None)
+                        sweep=sample_time_sweep(m, K, D, T, t_max, rate_filter=rate_filter) if sweep else None,
+                        margins=stability_margins(m, K[0], D[0], T, rate_filter),
+                        port=port_passivity(m, K[0], D[0], T, rate_filter, port_damping_share * D[0])
+                        if rho < 1 else None)
     return LoopAnalysis(
         storage_function=sp.latex(proof.V), storage_identity_proven=proof.holds,
-        ofp_index=idx.ofp_index, ofp_expected=min(D), ofp_note=idx.ofp_note,
+        ofp_index=idx.ofp_index, ofp_expected=min(D), ofp_required=required, ofp_note=idx.ofp_note,
         ifp_index=idx.ifp_index, ifp_note=idx.ifp_note, ifp_tolerance=passivity.IFP_TOL,
         passive=idx.passive, zero_state_observable=obs, observability_rank=rank, n_states=n,
         poles=linear.poles(sys), natural_frequency=float(wn[0]), damping_ratio=float(zeta[0]),
         bandwidth_rad_s=bandwidth(m, K[0], D[0]), discrete=disc, reasons=reasons)
+
+
+def requirements(params: Params) -> dict:
+    """``analyse_loop``'s requirements from the parameters' ``[verify]`` table.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    dict
+        ``min_ofp_share`` and ``port_damping_share`` (both -).
+    """
+    v = params.verify
+    return {"min_ofp_share": v.min_ofp_share, "port_damping_share": v.port_damping_share}
 
 
 def lemma_6_7(loop: dict, origin: str) -> str:

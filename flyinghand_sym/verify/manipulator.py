@@ -26,7 +26,7 @@ from ..numeric.bridge import to_casadi
 from ..numeric.workspace import Delta, sample_workspace
 from ..params import Params
 from . import passivity
-from .loop import analyse_loop, gain_range, lemma_6_7, range_reasons
+from .loop import analyse_loop, gain_range, lemma_6_7, range_reasons, requirements
 from .results import ManipulatorVerdict
 
 IFP_TOL = passivity.IFP_TOL
@@ -341,7 +341,7 @@ def verify_manipulator(params: Params, progress=None) -> ManipulatorVerdict:
     say("manipulator: passivity indices (python-control + cvxopt), poles, sampled loop")
     m_nom = d.mass  # the paper's loop: the lumped manipulator mass
     loop = analyse_loop(m_nom, [gains.stiffness] * 3, [gains.damping] * 3, T, params.firmware.loop_rate, sym["proof"],
-                        rate_filter=params.firmware.rate_filter)
+                        rate_filter=params.firmware.rate_filter, **requirements(params))
     say("manipulator: the loop per hybrid state (the payload it carries)")
     states = {}
     for name, st in STATES.items():

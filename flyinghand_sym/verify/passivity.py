@@ -189,3 +189,61 @@ def friction_dissipation(c, n: int = 20000, seed: int = 0) -> dict:
     tol = 1e-12 * np.maximum(np.abs(power.ravel()), 1e-12)
     worst = int(np.argmin(D + tol))
     return {"states": n, "min_dissipation_W": float(D[worst]), "dissipative": bool(np.all(D >= -tol))}
+
+
+
+def _circle_response(A, B, C, D, w) -> np.ndarray:
+    """C (e^{jw} I - A)^-1 B + D of a SISO system at the angles w (rad per sample), batched."""
+    n = A.shape[0]
+    z = np.exp(1j * w)[:, None, None]
+    X = np.linalg.solve(z * np.eye(n)[None] - A[None], np.broadcast_to(B, (len(w), n, 1)))
+    return (C @ X)[:, 0, 0] + D[0, 0]
+
+
+def discrete_indices(sys: ct.StateSpace, n: int = 4000) -> dict:
+    """IFP and OFP indices of a stable single-input single-output discrete system from its frequency
+    response on the unit circle: nu = min Re G(e^{jw}) and rho = min Re Z(e^{jw}), Z = 1 / G (evaluated as
+    the inverse system, so that it stays accurate where G is small), over 0 <= w <= pi (a log-spaced grid
+    denser towards both ends, and the ends themselves). For a SISO system these are the indices the LMIs
+    give (``get_input_ff_index``, ``get_output_fb_index``), also when they are negative, where an LMI may
+    not solve.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Discrete, SISO, stable (spectral radius < 1), with a feedthrough (for rho; without one rho is None).
+    n : int, default 4000
+        Frequencies.
+
+    Returns
+    -------
+    dict
+        ``ifp`` (output unit per input unit), ``ofp`` (input unit per output unit, None without a
+        feedthrough), the frequencies where the minima fall (``ifp_at_rad``, ``ofp_at_rad``: w in rad per
+        sample), and ``passive`` (nu >= 0).
+
+    References
+    ----------
+    Kottenstette and Antsaklis, "Relationships between positive real, passive dissipative and positive
+    systems", ACC 2010 (discrete positive realness).
+    """
+    if not sys.isdtime(strict=True) or sys.ninputs != 1 or sys.noutputs != 1:
+        raise ValueError("discrete_indices takes a discrete SISO system")
+    A, B, C, D = (np.asarray(x, float) for x in (sys.A, sys.B, sys.C, sys.D))
+    if np.max(np.abs(np.linalg.eigvals(A)), initial=0.0) >= 1:
+        raise ValueError("discrete_indices takes a stable system")
+    half = np.geomspace(1e-6, np.pi / 2, n // 2)
+    w = np.unique(np.concatenate([[0.0], half, np.pi - half, [np.pi]]))
+    re = _circle_response(A, B, C, D, w).real
+    k_i = int(np.argmin(re))
+    out = {"ifp": float(re[k_i]), "ifp_at_rad": float(w[k_i]), "ofp": None, "ofp_at_rad": None,
+           "passive": bool(re[k_i] >= 0)}
+    if abs(D[0, 0]) > 0:
+        Di = 1.0 / D[0, 0]
+        # 1 / G may have poles on the circle, at z = 1 (a spring: G(1) = 0) and z = -1 (a port whose output
+        # is a difference over the sample): Re Z is finite beside them, 0 / 0 on them
+        wz = w[(w > 0) & (w < np.pi)]
+        rz = _circle_response(A - B @ C * Di, B * Di, -Di * C, np.array([[Di]]), wz).real
+        k_o = int(np.argmin(rz))
+        out.update(ofp=float(rz[k_o]), ofp_at_rad=float(wz[k_o]))
+    return out

@@ -54,6 +54,10 @@ class DiscreteLoop(_Mapping):
         The firmware's rate filter when the law is sampled as the firmware runs it (its readings a sample
         late, the rate from two readings through the filter: ``control.linear.sampled_loop``), else None
         (the exact rate, a sample late).
+    margins : dict or None
+        Gain, phase and delay margins of one axis, continuous and sampled (``verify.loop.stability_margins``).
+    port : dict or None
+        The sampled port's passivity (``verify.loop.port_passivity``), None when the sampled loop is unstable.
     """
 
     sample_time_s: float
@@ -65,6 +69,8 @@ class DiscreteLoop(_Mapping):
     delay_samples: int = 1
     hold: str = "zero-order"
     rate_filter: float | None = None
+    margins: dict | None = None
+    port: dict | None = None
 
     @property
     def sample_time_margin(self) -> float:
@@ -75,7 +81,8 @@ class DiscreteLoop(_Mapping):
         out = {"sample_time_s": self.sample_time_s, "loop_rate_hz": self.loop_rate_hz,
                "delay_samples": self.delay_samples, "hold": self.hold, "poles": self.poles,
                "spectral_radius": self.spectral_radius, "max_stable_sample_time_s": self.max_stable_sample_time_s,
-               "sample_time_margin": self.sample_time_margin, "rate_filter": self.rate_filter}
+               "sample_time_margin": self.sample_time_margin, "rate_filter": self.rate_filter,
+               "margins": self.margins, "port": self.port}
         if self.sweep is not None:
             out["sweep"] = self.sweep
         return out
@@ -95,6 +102,8 @@ class LoopAnalysis(_Mapping):
         Output / input feedforward passivity indices (python-control + cvxopt), None when the LMI failed.
     ofp_expected : float
         min D (N*s/m): the OFP index the loop has by construction.
+    ofp_required : float
+        The OFP index the loop must have (N*s/m): ``verify.min_ofp_share`` of min D.
     passive : bool
         The loop is passive.
     zero_state_observable : bool
@@ -115,6 +124,7 @@ class LoopAnalysis(_Mapping):
     storage_identity_proven: bool
     ofp_index: float | None
     ofp_expected: float
+    ofp_required: float
     ofp_note: str
     ifp_index: float | None
     ifp_note: str
@@ -132,8 +142,8 @@ class LoopAnalysis(_Mapping):
 
     @property
     def ofp_margin(self) -> float | None:
-        """The OFP index's margin above 0 (N*s/m), None without an index."""
-        return (self.ofp_index - 0.0) if self.ofp_index is not None else None
+        """The OFP index's margin above the required one (N*s/m), None without an index."""
+        return (self.ofp_index - self.ofp_required) if self.ofp_index is not None else None
 
     def as_dict(self) -> dict:
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

@@ -23,7 +23,7 @@ from ..frames import rpy_matrix
 from ..models.quadrotor import hover_thrusts
 from ..numeric.bridge import evaluate
 from ..params import Params
-from .loop import analyse_loop, lemma_6_7, separation, storage_proof
+from .loop import analyse_loop, lemma_6_7, requirements, separation, storage_proof
 from .results import UavVerdict
 
 
@@ -218,7 +218,7 @@ def verify_uav(params: Params, progress=None) -> UavVerdict:
     T = 1.0 / q.control_rate
     say("uav: translational loop (13): storage function, passivity, poles, sampled loop")
     loop = analyse_loop(q.mass, [gains.stiffness] * 3, [gains.damping] * 3, T, q.control_rate,
-                        storage_proof(3, ("p", "dp", "p_ref", "d", "K", "D", "m_uav")))
+                        storage_proof(3, ("p", "dp", "p_ref", "d", "K", "D", "m_uav")), **requirements(params))
     wn = [loop["natural_frequency"]]
 
     say("uav: attitude loop and time-scale separation")
