@@ -222,6 +222,40 @@ def runtime_contact(c: ContactParams) -> tuple[ContactParams, Port]:
     return dataclasses.replace(c, stiffness=k, damping=lam, friction=mu if c.friction != 0 else 0.0), port
 
 
+def contact_structure(c: ContactParams) -> ContactParams:
+    """``c`` as a law whose ``RUNTIME_COEFFICIENTS`` come at run time depends on it: those set to 1 (a
+    frictionless contact keeps mu = 0: another law). The cache key of the functions built with
+    ``runtime=True``.
+
+    Parameters
+    ----------
+    c : ContactParams
+        The contact's parameters.
+
+    Returns
+    -------
+    ContactParams
+        The same with k = lambda = 1 and mu = 1 (or 0).
+    """
+    return dataclasses.replace(c, stiffness=1.0, damping=1.0, friction=1.0 if c.friction != 0 else 0.0)
+
+
+def coefficients(c: ContactParams) -> list:
+    """The values of the ``coef`` port (``runtime_contact``): k (N/m^n), lambda (s/m), mu (-).
+
+    Parameters
+    ----------
+    c : ContactParams
+        The contact's parameters.
+
+    Returns
+    -------
+    list of 3 float
+        [k, lambda, mu].
+    """
+    return [float(getattr(c, k)) for k in RUNTIME_COEFFICIENTS]
+
+
 @cache
 def contact_force(c: ContactParams, runtime: bool = False) -> SymbolicFunction:
     """One Hunt-Crossley contact with elastoplastic friction as a generated function, ``fh_contact_force``.

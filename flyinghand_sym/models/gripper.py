@@ -245,24 +245,30 @@ def statics_chain(params: Params, ch: Chain, q, T, c):
 
 
 @cache
-def gripper_statics(params: Params) -> SymbolicFunction:
+def gripper_statics(params: Params, runtime: bool = False) -> SymbolicFunction:
     """Joint-torque balance of the three fingers against the tendon, the springs and the contacts.
 
     Parameters
     ----------
     params : Params
         The parameter set (``gripper``, ``contact``, ``object.radius``).
+    runtime : bool, default False
+        The contact law's k, lambda and mu an input (``coef``, ``models.contact.runtime_contact``).
 
     Returns
     -------
     SymbolicFunction
-        ``fh_gripper_statics``: q (rad), tension (N), c_o (m) -> residual (N*m), penetrations (m), contact
-        points (m), normals.
+        ``fh_gripper_statics``: q (rad), tension (N), c_o (m)[, coef] -> residual (N*m), penetrations (m),
+        contact points (m), normals.
 
     References
     ----------
     Paper (3), (11).
     """
+    extra = ()
+    if runtime:
+        cp, coef = runtime_contact(params.contact)
+        params, extra = dataclasses.replace(params, contact=cp), (coef,)
     q, T, c = vec("q", 6), sp.Symbol("tension", real=True), vec("c_o")
     ch = Chain("gs_")
     residual, pens, points, normals = statics_chain(params, ch, q, T, c)
@@ -270,7 +276,7 @@ def gripper_statics(params: Params) -> SymbolicFunction:
         name="fh_gripper_statics",
         inputs=(Port("q", q, "joint angles q_1, q_2 of fingers 1..3 (rad), closing positive"),
                 Port("tension", sp.Matrix([T]), "tendon tension at the motor, T = tau_m / r_m (N)"),
-                Port("c_o", c, "object (sphere) centre in F_e (m)")),
+                Port("c_o", c, "object (sphere) centre in F_e (m)")) + extra,
         outputs=(Port("residual", sp.Matrix(residual), "joint torque balance per joint (N*m): 0 at equilibrium"),
                  Port("penetration", sp.Matrix(pens),
                       "penetrations of phalanges 1..6 and the palm (m), > 0 in contact"),

@@ -3,16 +3,27 @@ grasp matrix, and the tendon feed-forward that holds the object's weight (paper 
 
 from __future__ import annotations
 
+import dataclasses
+from functools import cache
+
 import casadi as ca
 import numpy as np
 from scipy.optimize import root
 
 from ..control.gripper import tendon_feedforward
 from ..frames import hover_gravity_m
-from ..models.contact import grasp_matrix
+from ..models.contact import coefficients, contact_structure, grasp_matrix
 from ..models.gripper import N_FINGERS, gripper_statics, tendon_excursion
-from ..params import Params
+from ..params import Params, default_params
 from .bridge import evaluate, to_casadi
+
+
+@cache
+def _statics(gripper, obj, contact) -> ca.Function:
+    """``fh_gripper_statics`` in CasADi with the contact law's coefficients an input: built once for every
+    value of them (and of everything the statics does not depend on)."""
+    key = dataclasses.replace(default_params(), gripper=gripper, object=obj, contact=contact)
+    return to_casadi(gripper_statics(key, runtime=True))
 
 
 def close_on_object(params: Params, tension: float, c_o, q0=None, steps: int = 40) -> dict:
@@ -42,8 +53,11 @@ def close_on_object(params: Params, tension: float, c_o, q0=None, steps: int = 4
     ----------
     Paper (3), (11).
     """
-    sf = gripper_statics(params)
-    F = to_casadi(sf)
+    statics = _statics(params.gripper, params.object, contact_structure(params.contact))
+    coef = coefficients(params.contact)
+
+    def F(q, T, c):
+        return statics(q, T, c, coef)
     c_o = np.asarray(c_o, float)
 
     gp = params.gripper
@@ -137,10 +151,10 @@ def weight_feedforward(params: Params, grasp: dict) -> dict:
     Paper (12).
     """
     gp = params.gripper
-    F = to_casadi(gripper_statics(params))
+    F = _statics(params.gripper, params.object, contact_structure(params.contact))
     q = ca.SX.sym("q", 6)
     c = np.array([0.0, 0.0, params.object.radius])
-    x = F(q, gp.closing_tension, c)[2]
+    x = F(q, gp.closing_tension, c, coefficients(params.contact))[2]
     J = np.asarray(ca.Function("J", [q], [ca.jacobian(x, q)])(grasp["closing"]["q"]))  # 21 x 6
     G = grasp["G"]
     Rblk = np.zeros((21, 21))

@@ -139,7 +139,8 @@ def tick_par(params: Params, attached: float = 1.0, m_stack_ff: float = 0.0, m_p
 def plant_structure(params: Params) -> Params:
     """``params`` as the compiled plant depends on them: the ``RUNTIME_PARAMETERS`` set to the defaults'
     (they come in ``par``), except a frictionless contact, which is another law (``models.contact.
-    runtime_contact``). ``build_plant``'s cache key.
+    contact_structure``), and the tables the plant does not read (the gains, the firmware, the supervisor's
+    thresholds, the verification's) the defaults'. ``build_plant``'s cache key.
 
     Parameters
     ----------
@@ -152,12 +153,11 @@ def plant_structure(params: Params) -> Params:
         The same with the defaults' run-time parameters.
     """
     d = default_params()
-    friction = d.contact.friction if params.contact.friction != 0 else 0.0
     return dataclasses.replace(
         params, source="", payload=dataclasses.replace(params.payload, object_mass=d.payload.object_mass),
-        contact=dataclasses.replace(params.contact, stiffness=d.contact.stiffness, damping=d.contact.damping,
-                                    friction=friction),
-        object=dataclasses.replace(params.object, position_i=d.object.position_i))
+        contact=contact.contact_structure(params.contact),
+        object=dataclasses.replace(params.object, position_i=d.object.position_i),
+        gains=d.gains, firmware=d.firmware, states=d.states, verify=d.verify)
 
 
 class CasadiOps:
