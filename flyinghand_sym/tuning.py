@@ -15,11 +15,12 @@ from pathlib import Path
 
 from .control import impedance
 from .control.impedance import design_gains, loop_rate
+from .control.linear import unstable_sampled_loops
 from .fileio import write_atomic
-from .params import LoopGains, Params, load_params
+from .params import FlyingHandError, LoopGains, Params, load_params
 from .verify.document import ifp_text
 from .verify.figures import loop_plots
-from .verify.loop import analyse_loop, requirements
+from .verify.loop import analyse_loop, requirements, separation
 from .verify.passivity import IFP_TOL
 
 LOOPS = ("manipulator", "uav", "attitude", "gripper")
@@ -177,6 +178,58 @@ def summary(res: dict) -> str:
                                                            b in rows) + f"\n\nThe loop {verdict}."
 
 
+class GainsRejected(FlyingHandError):
+    """Gains the verification would fail, refused by ``write_gains``: exit 2, one line naming the failures."""
+    exit_code = 2
+
+
+# the time-scale separations the verification requires: (faster, slower, the [verify] key)
+SEPARATIONS = (("attitude", "uav", "attitude_over_position"), ("attitude", "manipulator", "attitude_over_manipulator"),
+               ("gripper", "manipulator", "gripper_over_manipulator"))
+
+
+def separation_line(params: Params, faster: str, slower: str) -> str:
+    """One line: the natural frequencies' ratio of two loops of ``params.gains`` against its requirement.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (its gains and ``[verify]``).
+    faster, slower : str
+        The loops (``attitude``, ``uav``, ``manipulator``, ``gripper``).
+
+    Returns
+    -------
+    str
+        E.g. "attitude / uav natural frequency: 2.78, below the required 5 (verify.attitude_over_position)".
+    """
+    key = next(k for f, s, k in SEPARATIONS if (f, s) == (faster, slower))
+    gf, gs = getattr(params.gains, faster), getattr(params.gains, slower)
+    s = separation(params, faster, gf.natural_frequency, gf.damping_ratio, slower, gs.natural_frequency, key)
+    verdict = "at least" if s["ok"] else "BELOW"
+    return (f"{faster} / {slower} natural frequency: {s['ratio']:.3g}, {verdict} the required {s['required']:g} "
+            f"({s['parameter']})")
+
+
+def gain_problems(params: Params) -> list[str]:
+    """What the verification fails in the gains of ``params``: each time-scale separation below its
+    requirement (``verify.loop.separation``), each loop unstable as it is sampled
+    (``control.linear.unstable_sampled_loops``).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    list of str
+        One line per failure (empty: the gains pass these checks).
+    """
+    out = [separation_line(params, f, s) for f, s, _ in SEPARATIONS]
+    return [x for x in out if "BELOW" in x] + [f"{x} is unstable" for x in unstable_sampled_loops(params)]
+
+
 def gains_toml(choices: dict) -> str:
     """``choices``: loop -> (natural_frequency, damping_ratio). A partial parameter file.
 
@@ -198,9 +251,11 @@ def gains_toml(choices: dict) -> str:
     return "\n".join(out) + "\n"
 
 
-def write_gains(path: str | Path, choices: dict, keep_existing: bool = True) -> Params:
+def write_gains(path: str | Path, choices: dict, keep_existing: bool = True, allow_failing: bool = False) -> Params:
     """Write (or update) the gains file at ``path``; returns the parameters it gives (validated first,
-    so an invalid choice writes nothing).
+    so an invalid choice writes nothing). Gains the verification fails (``gain_problems``: a time-scale
+    separation below its requirement, a sampled loop unstable) are refused with ``GainsRejected``, or with
+    ``allow_failing`` written with a header naming the failures and a warning printed.
 
     Parameters
     ----------
@@ -210,6 +265,8 @@ def write_gains(path: str | Path, choices: dict, keep_existing: bool = True) -> 
         Loop -> (w in rad/s, z).
     keep_existing : bool, default True
         Keep the other loops' gains already in the file.
+    allow_failing : bool, default False
+        Write gains that fail the verification (saying so in the file and on the output).
 
     Returns
     -------
@@ -228,9 +285,15 @@ def write_gains(path: str | Path, choices: dict, keep_existing: bool = True) -> 
     tmp = path.with_name(f".{path.name}.check.toml")
     write_atomic(tmp, text)
     try:
-        load_params(tmp)
+        problems = gain_problems(load_params(tmp))
     finally:
         tmp.unlink()
+    if problems and not allow_failing:
+        raise GainsRejected(f"{path}: not written: these gains fail the verification: {'; '.join(problems)} "
+                            "(write_gains(..., allow_failing=True) writes them anyway)")
+    if problems:
+        text = "".join(f"# FAILS THE VERIFICATION: {x}\n" for x in problems) + text
+        print(f"[flyinghand] warning: {path} holds gains that fail the verification: {'; '.join(problems)}")
     write_atomic(path, text)
     return load_params(path)
 
@@ -259,14 +322,41 @@ def sliders(update, natural_frequency: float, damping_ratio: float, w_max: float
         import ipywidgets as w
     except ModuleNotFoundError:
         return None
+    # the design (some 0.3 to 1 s) reruns when a slider is let go, not at every step of a drag
     return w.interactive(update, natural_frequency=w.FloatSlider(value=natural_frequency, min=w_max / 100,
-                                                                 max=w_max, step=w_max / 200, description="w (rad/s)"),
+                                                                 max=w_max, step=w_max / 200, description="w (rad/s)",
+                                                                 continuous_update=False),
                          damping_ratio=w.FloatSlider(value=damping_ratio, min=0.05, max=2.0, step=0.01,
-                                                     description="zeta (-)"))
+                                                     description="zeta (-)", continuous_update=False))
 
 
-def show(params: Params, loop: str, natural_frequency: float, damping_ratio: float) -> dict:
-    """Design and display (in a notebook: the table and the plots; elsewhere: the table as text).
+def with_gains(params: Params, choices: dict) -> Params:
+    """``params`` with the gains ``choices`` (loop -> (w in rad/s, z)).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    choices : dict
+        Loop -> (natural frequency in rad/s, damping ratio).
+
+    Returns
+    -------
+    Params
+        The same with those loops' gains.
+    """
+    import dataclasses
+
+    for loop in choices:
+        _check_loop(loop)
+    g = dataclasses.replace(params.gains, **{k: _loop_gains(w, z) for k, (w, z) in choices.items()})
+    return dataclasses.replace(params, gains=g)
+
+
+def show(params: Params, loop: str, natural_frequency: float, damping_ratio: float, others: dict | None = None) -> dict:
+    """Design and display (in a notebook: the table and the plots; elsewhere: the table as text); with
+    ``others`` (loop -> (w, z)) also the time-scale separations between ``loop`` and them against the
+    verification's requirements (``separation_line``), so that they follow the sliders.
 
     Parameters
     ----------
@@ -278,19 +368,26 @@ def show(params: Params, loop: str, natural_frequency: float, damping_ratio: flo
         w (rad/s).
     damping_ratio : float
         z (-).
+    others : dict, optional
+        The other loops' gains the separations are checked against.
 
     Returns
     -------
     dict
-        ``design``'s result.
+        ``design``'s result, with ``separations`` (lines) when ``others`` are given.
     """
     res = design(params, loop, natural_frequency, damping_ratio)
+    if others:
+        p = with_gains(params, {loop: (natural_frequency, damping_ratio), **others})
+        res["separations"] = [separation_line(p, f, s) for f, s, _ in SEPARATIONS
+                              if loop in (f, s) and ({f, s} - {loop}) <= set(others)]
     try:
         from IPython.display import Image, Markdown, display
     except ModuleNotFoundError:  # pragma: no cover - IPython comes with the notebook extras
-        print(summary(res))
+        print("\n".join([summary(res), *res.get("separations", [])]))
         return res
-    display(Markdown(f"**{loop}**: w = {natural_frequency:g} rad/s, z = {damping_ratio:g}\n\n" + summary(res)))
+    display(Markdown(f"**{loop}**: w = {natural_frequency:g} rad/s, z = {damping_ratio:g}\n\n" + summary(res)
+                     + "".join(f"\n\n{line}" for line in res.get("separations", []))))
     for png in res["figures"].values():
         display(Image(png))
     return res

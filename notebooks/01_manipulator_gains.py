@@ -21,7 +21,9 @@
 # K and D, the poles, the passivity indices, the loop sampled at the Arduino's rate (zero-order hold,
 # one sample of delay) and its largest stable sample time, and the AVR cycles of
 # `fh_manipulator_control` against the loop period. The last cell writes the choice to
-# `chosen_gains.toml`, which every `flyinghand` command takes with `--params`.
+# `chosen_gains.toml` in the folder the notebook runs in (its `[gains.manipulator]` table; the other loops'
+# tables already there are kept), which every `flyinghand` command takes with `--params` and notebooks 04
+# and 05 read. Gains the verification fails are refused with the reason, and nothing is written.
 
 # %%
 from flyinghand_sym import tuning

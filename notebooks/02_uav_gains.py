@@ -20,8 +20,9 @@
 # m_uav p'' + D p' + K (p - p*) = d with K = m_uav w^2, D = 2 z m_uav w per axis. The table shows K and
 # D, the poles, the passivity indices and the loop sampled at the position loop's rate (the ground
 # station, `quadrotor.control_rate`). The attitude loop under it must stay at least 5x faster (the
-# paper's reduced model (5) assumes it); its own design follows. Neither runs on the Arduino.
-# The last cell writes both choices to `chosen_gains.toml`.
+# paper's reduced model (5) assumes it; `verify.attitude_over_position`): the ratio is shown under the
+# design and follows the sliders. Its own design follows. Neither runs on the Arduino.
+# The last cell writes both choices to `chosen_gains.toml` (in the folder the notebook runs in).
 
 # %%
 from flyinghand_sym import tuning
@@ -30,16 +31,21 @@ from flyinghand_sym.params import load_params
 params = load_params()
 natural_frequency = 3.0   # rad/s
 damping_ratio = 0.8       # -
+attitude_frequency = 25.0  # rad/s, the attitude loop under it (designed below)
+attitude_damping = 0.8     # -
 
 # %%
-res = tuning.show(params, "uav", natural_frequency, damping_ratio)
+res = tuning.show(params, "uav", natural_frequency, damping_ratio, {"attitude": (attitude_frequency, attitude_damping)})
 
 # %% [markdown]
-# With ipywidgets the sliders redo the design as they move (without it, change the variables above).
+# With ipywidgets the sliders redo the design when a slider is let go (without it, change the variables
+# above); under the design, the ratio of the attitude loop's natural frequency to the one chosen, against
+# the verification's requirement (`verify.attitude_over_position`).
 
 # %%
+others = {"attitude": (attitude_frequency, attitude_damping)}
 panel = tuning.sliders(lambda natural_frequency, damping_ratio: tuning.show(
-    params, "uav", natural_frequency, damping_ratio), natural_frequency, damping_ratio, 10.0)
+    params, "uav", natural_frequency, damping_ratio, others), natural_frequency, damping_ratio, 10.0)
 panel
 
 # %% [markdown]
@@ -47,13 +53,19 @@ panel
 # loads) and its time-scale separation from the position loop.
 
 # %%
-attitude_frequency = 25.0  # rad/s
-attitude_damping = 0.8     # -
 att = tuning.show(params, "attitude", attitude_frequency, attitude_damping)
-print(f"attitude / position natural frequency: {attitude_frequency / natural_frequency:.3g} (at least 5)")
+
+# %% [markdown]
+# The choice goes to `chosen_gains.toml` in the folder the notebook runs in (the `[gains.uav]` and
+# `[gains.attitude]` tables; the other loops' tables already there are kept). Notebooks 04 and 05 read it
+# (`tuning.load_chosen`), and any command takes it with `--params chosen_gains.toml`. Gains the
+# verification fails (here: an attitude loop less than 5x the position loop) are refused with the reason,
+# and nothing is written.
 
 # %%
 w, z = tuning.chosen(panel, natural_frequency, damping_ratio)
+chosen = tuning.with_gains(params, {"uav": (w, z), "attitude": (attitude_frequency, attitude_damping)})
+print(tuning.separation_line(chosen, "attitude", "uav"))
 p = tuning.write_gains("chosen_gains.toml", {"uav": (w, z), "attitude": (attitude_frequency, attitude_damping)})
 print(f"wrote chosen_gains.toml: w = {p.gains.uav.natural_frequency:g} rad/s, "
       f"z = {p.gains.uav.damping_ratio:g}")

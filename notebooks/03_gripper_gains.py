@@ -21,7 +21,9 @@
 # motor and spool reflected to the tendon). The table shows K_h and D_h, the poles, the passivity
 # indices, the loop sampled at the Arduino's rate and its largest stable sample time, and the AVR cycles
 # of `fh_gripper_control` against the loop period. The last cell writes the choice to
-# `chosen_gains.toml`.
+# `chosen_gains.toml` in the folder the notebook runs in (its `[gains.gripper]` table; the other loops'
+# tables already there are kept), which notebooks 04 and 05 read. Gains the verification fails (a tendon
+# loop slower than the manipulator's, `verify.gripper_over_manipulator`) are refused with the reason.
 
 # %%
 from flyinghand_sym import tuning

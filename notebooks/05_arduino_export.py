@@ -16,10 +16,18 @@
 # %% [markdown]
 # # 05 Arduino export
 #
-# Regenerates the Arduino library (float C, the `fh_*` API, the example sketches) with the parameters of
-# `chosen_gains.toml` (the defaults when it is missing), builds it with avr-gcc for the ATmega2560 and
-# runs every function in simavr: flash, static SRAM, peak stack and cycles per call. Needs the Debian
-# packages `gcc-avr avr-libc binutils-avr simavr libsimavr-dev` (`scripts/setup.sh` installs them).
+# Regenerates the Arduino library (float C, the `fh_*` API, the example sketches and the flight firmware)
+# with the parameters of `chosen_gains.toml` in the folder the notebook runs in (written by notebooks
+# 01-03; the defaults when it is missing), and builds and runs in simavr what you will flash: every
+# function (flash, static SRAM, peak stack and cycles per call), the two example sketches against the
+# Arduino core, and the flight firmware flown in the loop with the simulated plant. Needs the Debian
+# packages `gcc-avr avr-libc binutils-avr simavr libsimavr-dev arduino-core-avr` (`scripts/setup.sh`
+# installs them).
+#
+# The gains are run-time inputs of the library's functions (`fh_manipulator_impedance(..., K, D, ...)`,
+# `fh_gripper_control(..., K_h, D_h, ...)`): the chosen ones are the sketches' and the firmware's
+# constants at boot, and the ground station can send others over the link (the `gains` message) within the
+# range the firmware accepts; changing them needs no new library.
 
 # %%
 from pathlib import Path
@@ -28,8 +36,12 @@ from IPython.display import Markdown, display
 
 from flyinghand_sym import tuning
 from flyinghand_sym.codegen.arduino import arduino_files
-from flyinghand_sym.codegen.generate import avr_figures
+from flyinghand_sym.codegen.firmware import firmware_constants
+from flyinghand_sym.codegen.generate import arduino_figures
 from flyinghand_sym.fileio import write_tree
+from flyinghand_sym.params import default_params
+from flyinghand_sym.pil.compare import fly_both
+from flyinghand_sym.sim.mission import load_mission
 
 params = tuning.load_chosen("chosen_gains.toml")
 library = Path("FlyingHand_chosen")
@@ -37,7 +49,7 @@ library = Path("FlyingHand_chosen")
 # %%
 write_tree(library, arduino_files(params), prune=True)
 print(f"wrote the Arduino library to {library}/ ({sum(1 for p in library.rglob('*') if p.is_file())} files)")
-figs = avr_figures(params, Path("avr_build"))
+figs = arduino_figures(params, Path("avr_build"), say=print)
 
 # %%
 rate = params.firmware.loop_rate
@@ -50,3 +62,34 @@ display(Markdown(
     f"|---|---|---|---|---|---|\n{rows}\n\n"
     f"Library: {figs['library_flash_bytes']} B flash (budget {figs['budget']['library_flash_bytes']}), "
     f"{figs['library_sram_bytes']} B static SRAM (budget {figs['budget']['library_sram_bytes']})."))
+
+# %% [markdown]
+# The example sketches, built against the Arduino core and run in simavr (their first lines on the serial
+# port):
+
+# %%
+for key in ("sketch", "gripper_sketch"):
+    sk = figs[key]
+    print(f"{sk['name']}: {sk['flash_bytes']} B flash, {sk['sram_bytes']} B SRAM; serial:")
+    print("\n".join("    " + line for line in sk["serial_output"][:4]))
+
+# %% [markdown]
+# What the chosen parameters change in the flight firmware (`FlyingHandFirmware`), against the defaults:
+
+# %%
+mine, base = firmware_constants(params), firmware_constants(default_params())
+changed = [f"| `{k}` | {base[k]} | {mine[k]} |" for k in mine if str(mine[k]) != str(base[k])]
+display(Markdown("| constant | defaults | chosen |\n|---|---|---|\n" + "\n".join(changed) if changed
+                 else "No constant of the firmware differs from the defaults'."))
+
+# %% [markdown]
+# The flight firmware built as you will flash it and flown in the loop: the mission's first 0.5 s with the
+# plant simulated and the board in simavr, cycle by cycle (the whole mission: `flyinghand pil`).
+
+# %%
+ref, pil, board = fly_both(params, load_mission(), duration=0.5)
+b = pil.extra["firmware"]
+display(Markdown(
+    f"In the loop: {b['ticks']} ticks at {rate:g} Hz, the worst {b['worst_tick_cycles']} of the "
+    f"{b['period_cycles']} cycles of a period ({100 * b['worst_load']:.1f} %), {b['overruns']} overruns, "
+    f"{b['telemetry_frames']} telemetry frames back."))

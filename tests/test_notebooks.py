@@ -72,7 +72,7 @@ def test_tuning_notebooks_write_the_chosen_gains(executed, params):
     # K = m w^2, D = 2 z m w (the unit's asterisk escaped for Markdown)
     assert f"{m * 20.0 ** 2:.5g} N/m" in t and f"{2 * 0.7 * m * 20.0:.5g} N\\*s/m" in t
     assert "fh_manipulator_control" in t and "cycles" in t and "The loop passes." in t
-    assert "attitude / position natural frequency: 8.33" in _text(nbs["02_uav_gains"])
+    assert "attitude / uav natural frequency: 8.33, at least the required 5" in _text(nbs["02_uav_gains"])
     for nb in nbs.values():
         assert sum(1 for c in nb.cells for o in c.get("outputs", []) if "image/png" in o.get("data", {})) >= (
             0 if nb is nbs["05_arduino_export"] else 3)
@@ -87,6 +87,10 @@ def test_mission_and_arduino_notebooks_report_their_results(executed):
     t = _text(nbs["05_arduino_export"])
     assert "`fh_manipulator_control`" in t and "Library:" in t and "static SRAM" in t
     assert (work / "FlyingHand_chosen" / "library.properties").is_file()
+    # what will be flashed, built and run: the example sketches, the flight firmware in the loop
+    assert "ManipulatorImpedance:" in t and "GripperImpedance:" in t and "serial:" in t
+    assert "No constant of the firmware differs from the defaults'." in t     # 01-03 chose the defaults
+    assert "In the loop: " in t and " 0 overruns" in t and "run-time inputs" in nbs["05_arduino_export"].cells[0].source
 
 
 def test_the_design_tables_units_are_not_markdown_emphasis(params):
@@ -95,3 +99,32 @@ def test_the_design_tables_units_are_not_markdown_emphasis(params):
 
     t = tuning.summary(tuning.design(params, "attitude", 25.0, 0.8))
     assert r"N\*m\*s/rad" in t and "N*m*s/rad" not in t.replace(r"\*", "")
+
+
+def test_gains_the_verification_fails_are_not_written_without_saying_so(params, tmp_path, capsys):
+    """Notebook 02's guard: w = 9 rad/s for the UAV under the attitude loop's 25 (ratio 2.78, 5 required: the
+    mission then diverges at 8.46 s) is refused in one line naming the ratio and the requirement, and the
+    file is left as it was; 5 rad/s (ratio 5) is written; with allow_failing the failing gains are written
+    with the failure in the file's header and a warning on the output. The ratio follows the gains shown."""
+    from flyinghand_sym import tuning
+
+    f = tmp_path / "chosen_gains.toml"
+    tuning.write_gains(f, {"manipulator": (20.0, 0.7)})
+    before = f.read_text()
+    with pytest.raises(tuning.GainsRejected, match=r"attitude / uav natural frequency: 2\.78, BELOW the required 5 "
+                                                   r"\(verify\.attitude_over_position\)") as e:
+        tuning.write_gains(f, {"uav": (9.0, 0.8), "attitude": (25.0, 0.8)})
+    assert e.value.exit_code == 2 and "\n" not in str(e.value)
+    assert f.read_text() == before
+    p = tuning.write_gains(f, {"uav": (5.0, 0.8), "attitude": (25.0, 0.8)})
+    assert p.gains.uav.natural_frequency == 5.0 and p.gains.manipulator.natural_frequency == 20.0
+    tuning.write_gains(f, {"uav": (9.0, 0.8)}, allow_failing=True)
+    assert f.read_text().startswith("# FAILS THE VERIFICATION: attitude / uav natural frequency: 2.78")
+    assert "warning" in capsys.readouterr().out
+    shown = tuning.show(params, "uav", 9.0, 0.8, {"attitude": (25.0, 0.8)})
+    assert shown["separations"] == ["attitude / uav natural frequency: 2.78, BELOW the required 5 "
+                                    "(verify.attitude_over_position)"]
+    # a tendon loop slower than the manipulator's, and a sampled loop the gains make unstable
+    assert any("gripper / manipulator" in x for x in tuning.gain_problems(
+        tuning.with_gains(params, {"gripper": (10.0, 0.9)})))
+    assert any("unstable" in x for x in tuning.gain_problems(tuning.with_gains(params, {"uav": (300.0, 0.8)})))
