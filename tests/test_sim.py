@@ -199,7 +199,7 @@ def test_divergence_stops_the_run_and_keeps_what_was_computed(params, mission, t
     assert 6.0 < t_stop < 7.5 and res.t[-1] == pytest.approx(t_stop)
     from flyinghand_sym.sim.output import write_outputs
     write_outputs(res, tmp_path)
-    data = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)
+    data = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1, usecols=(0, 2))
     assert data.shape[0] == res.t.size and data[-1, 0] == pytest.approx(t_stop)
 
 
@@ -604,3 +604,28 @@ def test_the_manipulators_storage_falls_by_what_its_damping_dissipates(result, p
     diss = np.concatenate([[0.0], np.cumsum(D * np.sum(dp[:, 1:] ** 2, axis=0) * np.diff(result.t))])
     assert diss[-1] > 0.05
     assert np.max(np.abs(exc + diss)) <= 0.2 * diss[-1]
+
+
+def test_the_time_series_names_the_state_and_fig_4_marks_the_tracking(result, tmp_path):
+    """timeseries.csv and .npz: the hybrid state by name (free_flight, dock, aerial_grasp) with its code
+    beside it, in time order as the events say; the object-tracking window Fig. 4 marks is the events'
+    (6 s to 10 s on the default mission)."""
+    import csv
+
+    from flyinghand_sym.sim.output import write_outputs
+    from flyinghand_sym.sim.plots import tracking_window
+
+    write_outputs(result, tmp_path)
+    with open(tmp_path / "timeseries.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == result.t.size and list(rows[0])[:3] == ["t_s", "state", "state_code"]
+    names = [r["state"] for r in rows]
+    assert names[0] == "free_flight" and names[-1] == "aerial_grasp" and "dock" in names
+    assert {(r["state"], float(r["state_code"])) for r in rows} == {("free_flight", 0.0), ("dock", 1.0),
+                                                                     ("aerial_grasp", 2.0)}
+    dock = next(e["time_s"] for e in result.events if e["after"] == "dock")
+    first_dock = next(float(r["t_s"]) for r in rows if r["state"] == "dock")
+    assert first_dock == pytest.approx(dock, abs=result.timing.tick * 1.01)
+    npz = np.load(tmp_path / "timeseries.npz")
+    assert list(npz["state"][:1]) == ["free_flight"] and npz["state_code"][-1] == 2.0
+    assert tracking_window(result) == (pytest.approx(6.0), pytest.approx(10.0))

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..fileio import write_atomic
-from ..models.environment import Mode
+from ..models.environment import NAMES, Mode
 from .plots import STORAGES, passivity_excess, write_plots
 from .run import grasp_closed
 
@@ -32,9 +32,11 @@ def series(res) -> dict[str, np.ndarray]:
     Returns
     -------
     dict of str to numpy.ndarray
-        Column name (with its unit) -> values per tick.
+        Column name (with its unit) -> values per tick; ``state`` the hybrid state's name (free_flight,
+        dock, aerial_grasp), ``state_code`` its number (``models.environment.Mode``).
     """
-    cols = {"t_s": res.t, "state": res.state.astype(float)}
+    cols = {"t_s": res.t, "state": np.array([NAMES[int(s)] for s in res.state], dtype=str),
+            "state_code": res.state.astype(float)}
 
     def add(prefix, arr, names):
         for i, n in enumerate(names):
@@ -221,11 +223,13 @@ def write_outputs(res, out: Path) -> list[Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cols = series(res)
-    names = list(cols)
+    names = [n for n in cols if n != "state"]          # the numbers; the state's name goes in the second column
     data = np.column_stack([cols[n] for n in names]) if res.t.size else np.zeros((0, len(names)))
     buf = io.StringIO()
-    np.savetxt(buf, data, delimiter=",", header=",".join(names), comments="", fmt="%.9g")
-    write_atomic(out / "timeseries.csv", buf.getvalue())
+    np.savetxt(buf, data, delimiter=",", comments="", fmt="%.9g")
+    lines = buf.getvalue().splitlines()
+    rows = [f"{t},{s},{rest}" for (t, _, rest), s in zip((ln.partition(",") for ln in lines), cols["state"])]
+    write_atomic(out / "timeseries.csv", "\n".join([",".join(["t_s", "state", *names[1:]]), *rows]) + "\n")
     nb = io.BytesIO()
     np.savez_compressed(nb, **cols, log=res.log)
     write_atomic(out / "timeseries.npz", nb.getvalue())

@@ -78,7 +78,30 @@ def noise_only(values, others, rel: float = 1e-3) -> bool:
     return top > 0 and span < rel * top
 
 
-def _tracking_figure(res, path: Path, title: str, actual, ref, frame: str, scale: float, unit: str):
+def tracking_window(res) -> tuple | None:
+    """When the ground station's object tracking was on (``object tracking enabled`` to ``disabled``, or the
+    run's end), from the run's events.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+
+    Returns
+    -------
+    (float, float) or None
+        (start, end) in s; None when tracking never started.
+    """
+    on = next((e["time_s"] for e in res.events if e["reason"] == "object tracking enabled"), None)
+    if on is None:
+        return None
+    off = next((e["time_s"] for e in res.events if e["reason"] == "object tracking disabled" and e["time_s"] >= on),
+               float(res.t[-1]) if res.t.size else on)
+    return on, off
+
+
+def _tracking_figure(res, path: Path, title: str, actual, ref, frame: str, scale: float, unit: str,
+                     window: tuple | None = None):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -93,6 +116,9 @@ def _tracking_figure(res, path: Path, title: str, actual, ref, frame: str, scale
             ax.text(0.01, 0.05, f"its motion is numerical noise: {span:.1e} {unit} over the mission",
                     transform=ax.transAxes, fontsize=8, color="0.3")
         ax.grid(alpha=0.3)
+        if window:
+            ax.axvspan(*window, facecolor="none", edgecolor="tab:purple", hatch="//", lw=0, alpha=0.35,
+                       label="object tracking (the setpoint follows the object)")
     for e in res.events:
         if e["after"]:
             for ax in axes:
@@ -130,7 +156,7 @@ def plot_manipulator(res, path: Path) -> None:
         The PNG.
     """
     _tracking_figure(res, path, "End-effector tracking in F_m (paper Fig. 4)", res.out("p_e_m"),
-                     res.hold("p_ref_m"), "F_m", 1e3, "mm")
+                     res.hold("p_ref_m"), "F_m", 1e3, "mm", window=tracking_window(res))
 
 
 # the storage checks along a run: the three loops and the contacts' friction
@@ -217,10 +243,12 @@ def plot_contacts(res, path: Path) -> None:
         _shade(ax, res.t, res.state)
         ax.grid(alpha=0.3)
     fn = res.out("f_n")
-    axes[0].plot(res.t, fn[:6].T, lw=0.8)
+    for k in range(6):
+        axes[0].plot(res.t, fn[k], lw=0.8, ls="-" if k % 2 == 0 else "--", color=f"C{k // 2}",
+                     label=f"finger {k // 2 + 1} {'proximal' if k % 2 == 0 else 'distal'}")
     axes[0].plot(res.t, fn[6], "k", lw=1.0, label="palm")
     axes[0].set_ylabel("normal forces (N)")
-    axes[0].legend(fontsize=7)
+    axes[0].legend(fontsize=6, ncol=4)
     axes[1].plot(res.t, res.out("tension")[0], label="tendon tension")
     axes[1].plot(res.t, res.out("pull")[0], label="pull on the wall's clip")
     floor = res.out("f_floor")
@@ -229,10 +257,12 @@ def plot_contacts(res, path: Path) -> None:
         axes[1].plot(res.t, floor[1:].sum(axis=0), label="floor under the UAV's feet")
     axes[1].set_ylabel("(N)")
     axes[1].legend(fontsize=7)
-    axes[2].plot(res.t, np.max(res.out("penetration"), axis=0) * 1e3, label="largest penetration in the hand")
+    # penetrations where there is contact (apart, the gap is up to a metre: it would hide them)
+    axes[2].plot(res.t, np.maximum(np.max(res.out("penetration"), axis=0), 0) * 1e3,
+                 label="largest penetration in the hand (0 apart)")
     if np.any(floor > 0):
-        axes[2].plot(res.t, np.max(res.out("floor_pen"), axis=0) * 1e3, label="largest into the floor")
-    axes[2].set_ylabel("(mm)")
+        axes[2].plot(res.t, np.maximum(np.max(res.out("floor_pen"), axis=0), 0) * 1e3, label="largest into the floor")
+    axes[2].set_ylabel("penetration (mm)")
     axes[2].set_xlabel("time (s)")
     axes[2].legend(fontsize=7)
     axes[0].set_title("Contacts: the seven Hunt-Crossley contacts, the tendon, the wall's clip and the floor",
