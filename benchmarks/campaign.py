@@ -15,10 +15,9 @@ from __future__ import annotations
 
 import os
 import tempfile
-import time
 from pathlib import Path
 
-RUNS = 320
+RUNS = 640
 SPEC = f"""runs = {RUNS}
 seed = 2026
 mission = "short"
@@ -54,6 +53,22 @@ mean = 0.6
 std = 0.1
 """
 BUILD_S = 5.0  # s: a run this long built the compiled mission (a run takes about 0.6 s here, a build some 10 s)
+SERIAL = """
+import json, sys, time
+from flyinghand_sym.campaign import engine
+from flyinghand_sym.campaign.spec import load_campaign
+from flyinghand_sym.params import params_from_dict
+from flyinghand_sym.sim.frame import build_frame
+c = load_campaign(sys.argv[1])
+params = params_from_dict(json.loads(open(sys.argv[2]).read()), source="campaign base")
+t0 = time.perf_counter()
+step = engine.common_step(c, params)
+b0 = build_frame.cache_info().misses
+rows = [engine.run_one(c, i, params, step=step) for i in range(int(sys.argv[4]))]
+out = {"rows": rows, "serial_s": time.perf_counter() - t0, "builds": build_frame.cache_info().misses - b0,
+       "step": list(step) if step else None}
+open(sys.argv[3], "w").write(json.dumps(out, default=float))
+"""
 
 
 def campaign_bench(params) -> dict:
@@ -71,22 +86,31 @@ def campaign_bench(params) -> dict:
         ``run_s_median``, ``goal_reached``, ``same_outcomes``, ``step``, ``serial_builds`` (frames the loop's
         process built) and ``cluster_builds`` (the cluster's runs of more than BUILD_S: those that built).
     """
+    import json
+    import subprocess
+    import sys
+
+    import dask
+    import distributed  # noqa: F401  (its configuration: the workers' environment)
     import numpy as np
 
     from flyinghand_sym.campaign import engine
     from flyinghand_sym.campaign.spec import load_campaign
-    from flyinghand_sym.sim.frame import build_frame
 
     with tempfile.TemporaryDirectory() as tmp:
         f = Path(tmp) / "campaign.toml"
         f.write_text(SPEC)
         c = load_campaign(f)
-        t0 = time.perf_counter()
-        step = engine.common_step(c, params)
-        builds = build_frame.cache_info().misses
-        serial = [engine.run_one(c, i, params, step=step) for i in range(RUNS)]
-        serial_s = time.perf_counter() - t0
-        builds = build_frame.cache_info().misses - builds
+        # the serial loop in a process of its own with the environment Dask gives its workers (one BLAS /
+        # OpenMP thread: distributed.nanny.pre-spawn-environ), so that both run the same single-threaded runs
+        env = {**os.environ, **{k: str(v) for k, v in dask.config.get("distributed.nanny.pre-spawn-environ").items()}}
+        (Path(tmp) / "params.json").write_text(json.dumps(params.to_dict()))
+        r = subprocess.run([sys.executable, "-c", SERIAL, str(f), str(Path(tmp) / "params.json"),
+                            str(Path(tmp) / "serial.json"), str(RUNS)], env=env, capture_output=True, text=True)
+        if r.returncode:
+            raise RuntimeError(f"the serial loop failed: {r.stderr.strip()[-2000:]}")
+        d = json.loads((Path(tmp) / "serial.json").read_text())
+        serial, serial_s, builds, step = d["rows"], d["serial_s"], d["builds"], d["step"]
         out = Path(tmp) / "out"
         s = engine.run_campaign(c, params, out, workers=os.cpu_count(), quiet=True)
         rows = engine.read_rows(out)
@@ -96,7 +120,7 @@ def campaign_bench(params) -> dict:
             "overhead_per_run_s": s["overhead_per_run_s"],
             "run_s_median": float(np.median([r["wall_s"] for r in serial])),
             "goal_reached": sum(1 for r in rows if r["goal_reached"]), "same_outcomes": bool(same),
-            "step": list(step) if step else None, "serial_builds": builds,
+            "step": step, "serial_builds": builds,
             "cluster_builds": sum(1 for r in rows if (r["wall_s"] or 0.0) > BUILD_S)}
 
 
@@ -120,12 +144,13 @@ def campaign_section(r: dict) -> str:
 
 {r['runs']} short missions (9 s each: dock, grasp, pull-off) with the manipulator's and the gripper's gains,
 the gripper's closing delay, the object's mass and the contact law's stiffness and friction drawn per run
-(`benchmarks/campaign.py`), as a serial loop in one process and on a local Dask cluster of {r['workers']}
-workers (one per core, batches of at most {r['batch']} runs, shrinking to single runs at the end), in the same
-run. All the varied keys are run-time inputs of the compiled mission and every run takes the campaign's
-integration step ({r['step'][0] if r['step'] else 'each its own'}, {r['step'][1] if r['step'] else ''} steps a
-tick, the finest the ranges' corners need): the loop's process built the mission {r['serial_builds']} time(s),
-and {r['cluster_builds']} of the cluster's runs took over {BUILD_S:g} s (a build) for its {r['workers']} workers.
+(`benchmarks/campaign.py`), as a serial loop in one process (with the one BLAS / OpenMP thread Dask gives
+its workers) and on a local Dask cluster of {r['workers']} workers (one per core, batches of at most
+{r['batch']} runs, shrinking to single runs at the end), in the same run. All the varied keys are run-time
+inputs of the compiled mission and every run takes the campaign's integration step
+({r['step'][0] if r['step'] else 'each its own'}, {r['step'][1] if r['step'] else ''} steps a tick, the
+finest the ranges' corners need): the loop's process built the mission {r['serial_builds']} time(s), and
+{r['cluster_builds']} of the cluster's runs took over {BUILD_S:g} s (a build) for its {r['workers']} workers.
 A run's median wall time in the loop: {r['run_s_median']:.2f} s.
 
 | | wall time (s) | runs per s |
