@@ -185,12 +185,29 @@ def cmd_report(args) -> None:
     args : argparse.Namespace
         The command line (``build_parser``).
     """
+    import tempfile
+
+    from .sim.mission import load_mission
+    from .sim.output import storage_check
+    from .sim.plots import plot_storage
+    from .sim.run import simulate
     from .verify import verify_all
     from .verify.report import write_report
 
     params = _params(args)
     res = verify_all(params, progress=_say)
-    paths = write_report(params, res, Path(args.out), _manifest_hash(Path(args.generated)))
+    m = load_mission(None)
+    _say(f"the storage check along the mission's trajectory: simulate {m.source} ({m.duration:g} s)")
+    try:
+        run = simulate(params, m)
+    except FlyingHandError as e:      # parameters the mission cannot be flown with: the report says so
+        trajectory = {"mission": m.source, "error": str(e)}
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            plot_storage(run, Path(tmp) / "storage.png")
+            trajectory = {"mission": m.source, "loops": storage_check(run), "diverged": run.diverged,
+                          "storage_png": (Path(tmp) / "storage.png").read_bytes()}
+    paths = write_report(params, res, Path(args.out), _manifest_hash(Path(args.generated)), trajectory)
     record_tree(Path(args.out), paths, "report")
     _conclude(res, args.strict, f"wrote {args.out}/report.html, report.md, report.json and {len(paths) - 3} plots")
 
@@ -322,13 +339,22 @@ def cmd_simulate(args) -> None:
         if bar is not None:
             bar(t, total, state)
 
+    if args.firmware and args.animate:
+        raise OptionError("--animate draws the plain simulation: run it without --firmware")
     if args.firmware:
         return _simulate_firmware(args, p, m, progress)
     if args.link_loss or args.corrupt or args.adc_noise is not None:
         raise OptionError("--link-loss, --corrupt and --adc-noise are faults of the firmware in the loop: "
                           "add --firmware")
     res = simulate(p, m, progress=progress)
-    record_tree(Path(args.out), write_outputs(res, Path(args.out)), "simulate")
+    written = write_outputs(res, Path(args.out))
+    if args.animate and res.t.size:
+        from .sim.scene import ANIMATION_EVERY_S, ANIMATION_FPS, animate
+
+        n = int(res.t[-1] / ANIMATION_EVERY_S) + 1
+        _say(f"animating the mission: {n} frames ({ANIMATION_EVERY_S:g} s each, {ANIMATION_FPS} frames/s)")
+        written.append(animate(res, Path(args.out) / "mission.gif"))
+    record_tree(Path(args.out), written, "simulate")
     s = summary(res)
     ev = s["events_vs_paper"]
     fmt = lambda v: "none" if v is None else f"{v:.2f} s"  # noqa: E731
@@ -622,6 +648,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="the folder for the time series, events, summary "
                                                                "and plots")
     p.add_argument("--quiet", action="store_true", help="no progress")
+    p.add_argument("--animate", action="store_true",
+                   help="also write mission.gif: the mission from the side (x-z of F_i), a frame every 0.1 s "
+                        "played at 10 frames/s")
     p.add_argument("--firmware", action="store_true",
                    help="the manipulator's and gripper's controllers as FlyingHandFirmware in simavr, in lock-step "
                         "with the plant, beside the plain simulation (firmware.json, firmware.png; exit 6 beyond "

@@ -138,3 +138,15 @@ def test_an_ifp_index_zero_to_the_solvers_precision_is_shown_as_zero_with_its_re
     assert t.startswith("0 within 1e-06 (computed -7.5e-09)") and "no direct feedthrough" in t
     assert ifp_text(0.2, 1e-6) == "0.2" and ifp_text(None, 1e-6) == "infeasible"
     assert ifp_text(-3e-6, 1e-6) == "-3e-06"
+
+
+def test_the_report_has_the_missions_storage_check_with_each_excess_explained(default_report):
+    """The report flies the default mission and shows each loop's largest storage excess along it, when,
+    and what explains it; the storage plot is embedded."""
+    md = (default_report / "report.md").read_text()
+    assert "## Along the mission's trajectory" in md
+    assert re.search(r"\| manipulator \| [0-9.e-]+ \| [0-9.]+ \| [0-9.e-]+ \| [^|]*the firmware law acts on its "
+                     r"readings[^|]*\|", md)
+    assert re.search(r"\| gripper \| [^|]*\| [^|]*\| [^|]*\| [^|]*after: gripper closes", md)
+    assert "(report_trajectory_storage.png)" in md or "trajectory_storage.png" in md
+    assert (default_report / "trajectory_storage.png").read_bytes()[:4] == b"\x89PNG"

@@ -629,3 +629,26 @@ def test_the_time_series_names_the_state_and_fig_4_marks_the_tracking(result, tm
     npz = np.load(tmp_path / "timeseries.npz")
     assert list(npz["state"][:1]) == ["free_flight"] and npz["state_code"][-1] == 2.0
     assert tracking_window(result) == (pytest.approx(6.0), pytest.approx(10.0))
+
+
+def test_each_excess_of_the_storage_check_is_explained_by_the_power_balance(result):
+    """summary.json's storage check: for the loops the firmware runs, the largest excess of the storage over
+    the supplied work is the work the law's reading error did (it acts on readings a sample late and its
+    filtered rates) less what its damper took out by then, to within 5 % of the latter (the ticks'
+    rectangle rule); each excess names the event before it; the friction's excess is none or rounding."""
+    from flyinghand_sym.sim.output import storage_check
+
+    sc = storage_check(result)
+    assert set(sc) == {"uav", "man", "grip", "fric"}
+    for loop in ("man", "grip"):
+        r = sc[loop]
+        assert r["reading_work_J"] is not None and r["damper_work_J"] > 0
+        assert abs(r["unexplained_J"]) <= 0.05 * r["damper_work_J"], (loop, r)
+        assert "the firmware law acts on its readings" in r["explanation"] or "no excess" in r["explanation"]
+    for loop, r in sc.items():
+        before = [e for e in result.events if e["time_s"] <= r["at_s"] + 1e-12]
+        assert r["after_event"] == ({"time_s": before[-1]["time_s"], "reason": before[-1]["reason"]} if before
+                                    else None), loop
+        assert r["max_excess_J"] <= 1e-2 * r["dissipated_J"], loop       # small beside what was dissipated
+    assert sc["man"]["max_excess_J"] > 0 and f"{sc['man']['at_s']:.3f} s" in sc["man"]["explanation"]
+    assert sc["uav"]["reading_work_J"] is None and "sampled at its control rate" in sc["uav"]["explanation"]

@@ -15,8 +15,9 @@ import numpy as np
 
 from ..fileio import write_atomic
 from ..models.environment import NAMES, Mode
-from .plots import STORAGES, passivity_excess, write_plots
+from .plots import STORAGES, damper_work, passivity_excess, reading_work, write_plots
 from .run import grasp_closed
+from .scene import plot_side_view
 
 PAPER_EVENTS = {"dock": 6.7, "aerial_grasp": 11.0}
 
@@ -164,9 +165,7 @@ def summary(res) -> dict:
             first[e["after"]] = e["time_s"]
     ev = {k: {"simulated_s": first.get(k), "paper_s": v,
               "difference_s": (first[k] - v) if k in first else None} for k, v in PAPER_EVENTS.items()}
-    exc = {loop: {"max_excess_J": float(np.max(passivity_excess(res, loop))) if res.t.size else 0.0,
-                  "dissipated_J": float(-np.min(passivity_excess(res, loop))) if res.t.size else 0.0}
-           for loop in STORAGES}
+    exc = storage_check(res)
     tm = res.timing
     return {"mission": res.mission.source, "params_digest": res.params.digest(),
             "simulated_s": float(res.t[-1]) if res.t.size else 0.0, "wall_s": res.wall_time_s,
@@ -178,6 +177,59 @@ def summary(res) -> dict:
             "contact_bounces": res.extra.get("bounces", 0),
             # the frames run again with finer steps (a stiffness the chosen step does not resolve)
             "refined_frames": [{"t_s": t, "steps_per_tick": n} for t, n in res.extra.get("refined_frames", [])]}
+
+
+EXCESS_FLOOR_J = 1e-9  # an excess below this is rounding (J)
+
+
+def storage_check(res) -> dict:
+    """The storage check along the run (``plots.passivity_excess``), per loop: the largest excess, when, what
+    came before it, and what explains it: for the loops the firmware runs, the work its reading error did
+    up to then (``plots.reading_work``: it acts on readings a sample late and its filtered rates, not on the
+    state) less what its damper had dissipated (``plots.damper_work``): the power balance's two terms, whose
+    difference is the excess up to the integration's error.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+
+    Returns
+    -------
+    dict
+        Loop -> ``max_excess_J``, ``at_s``, ``dissipated_J``, ``after_event`` (the last event before, or None),
+        ``reading_work_J`` and ``damper_work_J`` (None where not measured), ``unexplained_J`` (the excess less
+        their difference) and ``explanation`` (a sentence).
+    """
+    out = {}
+    for loop in STORAGES:
+        e = passivity_excess(res, loop) if res.t.size else np.zeros(1)
+        k = int(np.argmax(e))
+        mx, t = float(e[k]), float(res.t[k]) if res.t.size else 0.0
+        before = [x for x in res.events if x["time_s"] <= t + 1e-12]
+        last = before[-1] if before else None
+        w, d = (reading_work(res, loop), damper_work(res, loop)) if res.t.size else (None, None)
+        wk, dk = (float(w[k]), float(d[k])) if w is not None else (None, None)
+        row = {"max_excess_J": max(mx, 0.0), "at_s": t, "dissipated_J": float(-np.min(e)),
+               "after_event": None if last is None else {"time_s": last["time_s"], "reason": last["reason"]},
+               "reading_work_J": wk, "damper_work_J": dk, "unexplained_J": (mx - (wk - dk)) if wk is not None else None}
+        when = "" if last is None else f", {1e3 * (t - last['time_s']):.0f} ms after: {last['reason']}"
+        when += f" ({mx / max(row['dissipated_J'], 1e-300):.1e} of the energy dissipated)" if mx > 0 else ""
+        if mx <= EXCESS_FLOOR_J:
+            text = "no excess: the storage never rose above the work supplied (passive along the trajectory)"
+        elif loop == "fric":
+            text = f"{mx:.3g} J at {t:.3f} s{when}: the step's integration error in the bristles' stiff states"
+        elif wk is None:
+            text = (f"{mx:.3g} J at {t:.3f} s{when}: the UAV's law is sampled at its control rate and held, so its "
+                    "force between samples differs from (13)'s (not measured along the run)")
+        else:
+            text = (f"{mx:.3g} J at {t:.3f} s{when}: the firmware law acts on its readings (a sample late, the rate "
+                    f"through its filter), not on the state; that difference had done {wk:.3g} J of work by then, "
+                    f"against {dk:.3g} J its damper had taken out: {wk - dk:.3g} J, the excess to "
+                    f"{abs(mx - (wk - dk)):.1g} J")
+        row["explanation"] = text
+        out[loop] = row
+    return out
 
 
 def events_record(res) -> list[dict]:
@@ -238,4 +290,6 @@ def write_outputs(res, out: Path) -> list[Path]:
     paths = [out / "timeseries.csv", out / "timeseries.npz", out / "events.json", out / "summary.json"]
     if res.t.size:
         paths += write_plots(res, out)
+        plot_side_view(res, out / "side_view.png")
+        paths.append(out / "side_view.png")
     return paths

@@ -193,6 +193,63 @@ def passivity_excess(res, loop: str) -> np.ndarray:
     return (V - V[0]) - (W - W[0]) - (J - J[0])
 
 
+def reading_work(res, loop: str) -> np.ndarray | None:
+    """The work the firmware law's reading error does on its port, cumulated per tick (J): the law acts on
+    its readings (a sample late, the rate through its filter, the kinematic core's linearisation: ``p_law``,
+    ``p'_law``; the tendon's ``s_s``, ``s'_est``), not on the state, so its force differs from (13)'s by
+    e = -K (x_law - x) - D (x'_law - x'), and e . x' is power the storage identity does not count. None for
+    a loop the firmware does not run (the UAV's) and for the friction.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+    loop : {"uav", "man", "grip", "fric"}
+        The loop.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        Per tick (J), 0 at the start.
+    """
+    return _law_work(res, loop)[0]
+
+
+def damper_work(res, loop: str) -> np.ndarray | None:
+    """What the loop's damper D |x'|^2 on the true rate took out, cumulated per tick (J); None for the UAV's
+    loop and the friction (``reading_work``'s loops).
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+    loop : {"uav", "man", "grip", "fric"}
+        The loop.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        Per tick (J), 0 at the start.
+    """
+    return _law_work(res, loop)[1]
+
+
+def _law_work(res, loop: str):
+    from ..control.impedance import loop_gains
+
+    if loop == "man":
+        g = loop_gains(res.params, "manipulator")
+        x, dx, x_l, dx_l = res.out("p_e_m"), res.out("dp_e_m"), res.hold("p_law"), res.hold("dp_law")
+    elif loop == "grip":
+        g = loop_gains(res.params, "gripper")
+        x, dx, x_l, dx_l = res.x("s"), res.x("ds"), res.hold("s_s"), res.hold("ds_est")
+    else:
+        return None, None
+    e = -g.stiffness * (x_l - x) - g.damping * (dx_l - dx)
+    dt = np.diff(res.t, prepend=0.0)
+    return np.cumsum(np.sum(e * dx, axis=0) * dt), np.cumsum(g.damping * np.sum(dx * dx, axis=0) * dt)
+
+
 def plot_storage(res, path: Path) -> None:
     """The three loops' storage functions against the work supplied at their ports, and the contacts'
     friction (the bristles' energy against the work the friction took), written as a PNG.

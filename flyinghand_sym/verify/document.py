@@ -384,6 +384,26 @@ def _loop_section(doc: Document, name: str, res: dict, m_label: str, gains: str 
     doc.p(port_text(res, "N*s/m"))
 
 
+LOOP_NAMES = {"uav": "UAV position", "man": "manipulator", "grip": "gripper", "fric": "contacts' friction"}
+
+
+def _trajectory_section(doc: Document, tr: dict):
+    """The mission's storage check along its trajectory: per loop the largest excess and what explains it."""
+    doc.h(2, "Along the mission's trajectory")
+    if tr.get("error"):
+        doc.p(f"The mission `{tr['mission']}` could not be flown with these parameters: {tr['error']}.")
+        return
+    doc.p(f"The mission `{tr['mission']}` flown by the compiled simulation: each loop's storage V against the work "
+          "supplied at its port W (and the setpoint's jumps), V(t) - V(0) - (W(t) - W(0)) <= 0 for a passive "
+          "loop; for the contacts' friction the bristles' energy against the work the friction took."
+          + (f" The run diverged ({tr['diverged']}): the check covers it up to there." if tr.get("diverged") else ""))
+    rows = [[LOOP_NAMES[k], f"{v['max_excess_J']:.3g}", f"{v['at_s']:.3f}", f"{v['dissipated_J']:.3g}",
+             v["explanation"]] for k, v in tr["loops"].items()]
+    doc.table(["loop", "largest excess (J)", "at (s)", "dissipated (J)", "explanation"], rows)
+    if tr.get("storage_png"):
+        doc.fig("trajectory_storage.png", tr["storage_png"], "storage functions along the mission")
+
+
 def provenance() -> dict:
     """Where a report comes from: the date (UTC), the package's version, the git commit of the checkout it
     runs from (with ``+changes`` when the tree differs from it; none outside a checkout) and the command line.
@@ -418,7 +438,7 @@ def provenance() -> dict:
 
 
 def build_document(params, subsystems: dict, manifest_hash: str | None,
-                   title: str = "Passivity check report") -> Document:
+                   title: str = "Passivity check report", trajectory: dict | None = None) -> Document:
     """The report's content, one structure for its Markdown and HTML renderings.
 
     Parameters
@@ -431,6 +451,9 @@ def build_document(params, subsystems: dict, manifest_hash: str | None,
         The input hash of ``generated/MANIFEST.json`` the report belongs to.
     title : str
         The report's title.
+    trajectory : dict, optional
+        The mission's storage check along its trajectory (``sim.output.storage_check``'s result, with
+        ``mission``, ``storage_png``), a section of its own.
 
     Returns
     -------
@@ -573,6 +596,8 @@ def build_document(params, subsystems: dict, manifest_hash: str | None,
                       [[s_["faster"], s_["slower"], f"{s_['ratio']:.3g}", f">= {s_['required']:g} ({s_['parameter']})",
                         f"{s_['phase_lag_deg']:.0f} deg", s_["reason"]] for s_ in seps])
         doc.fig("sample_time_sweep.png", _sweep_plot(sweeps), "sample-time sweep of every loop")
+    if trajectory:
+        _trajectory_section(doc, trajectory)
     return doc
 
 

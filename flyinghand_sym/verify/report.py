@@ -111,7 +111,8 @@ def write_verification(params: Params, subsystems: dict, json_path: Path, manife
     return written + [stem.with_suffix(".md"), json_path]
 
 
-def write_report(params: Params, subsystems: dict, out: Path, manifest_hash: str | None) -> list[Path]:
+def write_report(params: Params, subsystems: dict, out: Path, manifest_hash: str | None,
+                 trajectory: dict | None = None) -> list[Path]:
     """The passivity check report in ``out``: report.html (self-contained), report.md with its PNGs and
     report.json (the verification results it was made from). Returns the written paths.
 
@@ -125,6 +126,8 @@ def write_report(params: Params, subsystems: dict, out: Path, manifest_hash: str
         The folder.
     manifest_hash : str or None
         The manifest's input hash.
+    trajectory : dict, optional
+        The mission's storage check along its trajectory (``document.build_document``).
 
     Returns
     -------
@@ -135,7 +138,7 @@ def write_report(params: Params, subsystems: dict, out: Path, manifest_hash: str
 
     out = Path(out)
     doc = results_document(params, subsystems, manifest_hash)
-    report = build_document(params, subsystems, manifest_hash)
+    report = build_document(params, subsystems, manifest_hash, trajectory=trajectory)
     files = {"report.html": to_html(report), "report.md": to_markdown(report),
              "report.json": json.dumps(doc, indent=2, sort_keys=True) + "\n", **report.figures}
     written = []
