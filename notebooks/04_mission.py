@@ -17,7 +17,8 @@
 # # 04 The mission with the chosen gains
 #
 # Runs the paper's mission (approach, dock, grasp, pull the object off the wall, fly away) with the
-# gains of `chosen_gains.toml` (written by notebooks 01-03; the defaults when it is missing) and shows
+# gains of `chosen_gains.toml`, which it reads from the folder it runs in (written by notebooks 01-03; the
+# defaults when it is missing; it writes nothing there but the mission's outputs) and shows
 # the UAV's tracking in F_i (the paper's Fig. 3), the end effector's in F_m (Fig. 4), the loops' storage
 # functions against the energy supplied at their ports (and the contacts' friction, which only
 # dissipates), and the contacts.

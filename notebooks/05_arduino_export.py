@@ -17,9 +17,9 @@
 # # 05 Arduino export
 #
 # Regenerates the Arduino library (float C, the `fh_*` API, the example sketches and the flight firmware)
-# with the parameters of `chosen_gains.toml` in the folder the notebook runs in (written by notebooks
-# 01-03; the defaults when it is missing), and builds and runs in simavr what you will flash: every
-# function (flash, static SRAM, peak stack and cycles per call), the two example sketches against the
+# with the parameters of `chosen_gains.toml`, which it reads from the folder the notebook runs in
+# (written by notebooks 01-03; the defaults when it is missing), and builds and runs in simavr what you
+# will flash: every function (flash, static SRAM, peak stack and cycles per call), the two example sketches against the
 # Arduino core, and the flight firmware flown in the loop with the simulated plant. Needs the Debian
 # packages `gcc-avr avr-libc binutils-avr simavr libsimavr-dev arduino-core-avr` (`scripts/setup.sh`
 # installs them).

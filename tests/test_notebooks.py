@@ -128,3 +128,25 @@ def test_gains_the_verification_fails_are_not_written_without_saying_so(params, 
     assert any("gripper / manipulator" in x for x in tuning.gain_problems(
         tuning.with_gains(params, {"gripper": (10.0, 0.9)})))
     assert any("unstable" in x for x in tuning.gain_problems(tuning.with_gains(params, {"uav": (300.0, 0.8)})))
+
+
+def test_the_sliders_redo_the_design_on_release_and_each_notebook_says_where_its_gains_file_is():
+    """The design (some 0.3 s) reruns when a slider is let go, not at every step of a drag; each notebook's
+    text names chosen_gains.toml and says whether it writes it (01-03, in the folder it runs in) or reads it
+    (04, 05)."""
+    import jupytext
+
+    from flyinghand_sym import tuning
+
+    calls = []
+    panel = tuning.sliders(lambda natural_frequency, damping_ratio: calls.append(natural_frequency), 3.0, 0.8, 10.0)
+    sliders = [c for c in panel.children if hasattr(c, "continuous_update")]
+    assert len(sliders) == 2 and not any(c.continuous_update for c in sliders)
+    for nb_path in NOTEBOOKS:
+        text = "\n".join(c.source for c in jupytext.read(nb_path.with_suffix(".py")).cells
+                         if c.cell_type == "markdown")
+        assert "chosen_gains.toml" in text, nb_path.name
+        if nb_path.stem[:2] in ("01", "02", "03"):
+            assert "writes" in text and "in the folder the notebook runs in" in text, nb_path.name
+        else:
+            assert "which it reads from the folder" in text, nb_path.name

@@ -652,3 +652,24 @@ def test_each_excess_of_the_storage_check_is_explained_by_the_power_balance(resu
         assert r["max_excess_J"] <= 1e-2 * r["dissipated_J"], loop       # small beside what was dissipated
     assert sc["man"]["max_excess_J"] > 0 and f"{sc['man']['at_s']:.3f} s" in sc["man"]["explanation"]
     assert sc["uav"]["reading_work_J"] is None and "sampled at its control rate" in sc["uav"]["explanation"]
+
+
+def test_the_contacts_plot_names_every_contact_and_shows_penetrations_at_contact_scale(result, tmp_path,
+                                                                                      monkeypatch):
+    """contacts.png: the legend names the six phalanges and the palm; the penetration panel starts at 0 (the
+    approach's metre-long gap is not drawn) and reaches the grasp's tenths of a millimetre."""
+    import matplotlib.figure
+
+    from flyinghand_sym.sim.plots import plot_contacts
+
+    figs = []
+    real = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda self, *a, **k: (figs.append(self),
+                                                                                     real(self, *a, **k)))
+    plot_contacts(result, tmp_path / "contacts.png")
+    ax = figs[0].axes
+    names = [t.get_text() for t in ax[0].get_legend().get_texts()]
+    assert names == [f"finger {f} {ph}" for f in (1, 2, 3) for ph in ("proximal", "distal")] + ["palm"]
+    pen = ax[2].get_lines()[0].get_ydata()
+    assert np.min(pen) == 0.0 and 0.1 < np.max(pen) < 5.0                   # mm
+    assert ax[2].get_ylabel() == "penetration (mm)"
