@@ -26,11 +26,11 @@ The contact models differ:
 
 from __future__ import annotations
 
-import math
 import xml.etree.ElementTree as ET
 
 import numpy as np
 
+from ..models.gripper import finger_frames
 from ..numeric.grasp import close_on_object, default_grasp
 from ..params import Params
 from .compare import require_mujoco
@@ -44,8 +44,8 @@ PHALANX_MASS = 1e-3  # kg at each phalanx's middle (ours neglects the fingers' m
 
 
 def _u(k: int) -> np.ndarray:
-    a = 2 * math.pi * k / 3
-    return np.array([math.cos(a), math.sin(a), 0.0])
+    """Finger k's radial direction in F_e (``models.gripper.finger_frames``)."""
+    return np.array(finger_frames()[0][k], dtype=float).reshape(3)
 
 
 def _v(x) -> str:
