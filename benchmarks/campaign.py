@@ -1,14 +1,21 @@
-"""Campaign throughput: the same runs as a serial loop in one process and on a local Dask cluster of this
-machine's cores (``flyinghand campaign``), measured in one run (``python benchmarks/run.py --campaign``).
+"""Campaign throughput: the same runs as a serial loop in one process, as two plain processes (the
+machine's own parallelism, no Dask) and on a local Dask cluster of this machine's cores (``flyinghand
+campaign``'s ``run_campaign``), measured in one run (``python benchmarks/run.py --campaign``).
 
 The campaign: RUNS short missions (``mission_short.toml``, 9 s: dock, grasp, pull-off) with the
 manipulator's and the gripper's gains, the gripper's closing delay, the object's mass and the contact law's
 stiffness and friction drawn per run. All of them are run-time inputs of the compiled mission and the runs
-share the campaign's integration step (``engine.common_step``), so each process builds the frame once. The
-serial loop is ``campaign.engine.run_one`` over the runs in this process (its first run builds, as a
-worker's does);
-the cluster's wall time counts its start, the workers' imports and builds, the scheduling and the Parquet
-writes. The scheduling overhead per run is the cluster's worker-seconds beyond the runs' own wall time.
+share the campaign's integration step (``engine.common_step``), so each process builds the frame once.
+
+This machine's second core is shared with its host's other guests: over a few seconds, two busy processes
+get anything from 1.2x to 2.2x one process's throughput. So the three are interleaved: the runs go in
+ROUNDS consecutive blocks, and each block is run by the serial loop, by the pair and by the cluster in
+turn (the order rotating from block to block), so that a slow spell of the host falls on all three alike.
+Each contestant keeps its processes over the rounds, as one campaign would: the serial loop's and the
+pair's processes (with the one BLAS / OpenMP thread Dask gives its workers) are timed from their first
+run's step choice and build on, the cluster from its start, with the workers' imports and builds, every
+block a ``run_campaign`` call on the same client (its step choice, its Parquet writes and each block's tail,
+where one worker waits for the other's last run, included).
 """
 
 from __future__ import annotations
@@ -16,6 +23,8 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 RUNS = 640
 SPEC = f"""runs = {RUNS}
@@ -52,8 +61,9 @@ dist = "normal"
 mean = 0.6
 std = 0.1
 """
-BUILD_S = 5.0  # s: a run this long built the compiled mission (a run takes about 0.6 s here, a build some 10 s)
-SERIAL = """
+ROUNDS = 10
+BUILD_S = 5.0  # s: a run this long built the compiled mission (a run takes about 0.5 s here, a build some 10 s)
+SERVER = """
 import json, sys, time
 from flyinghand_sym.campaign import engine
 from flyinghand_sym.campaign.spec import load_campaign
@@ -61,18 +71,73 @@ from flyinghand_sym.params import params_from_dict
 from flyinghand_sym.sim.frame import build_frame
 c = load_campaign(sys.argv[1])
 params = params_from_dict(json.loads(open(sys.argv[2]).read()), source="campaign base")
-t0 = time.perf_counter()
-step = engine.common_step(c, params)
-b0 = build_frame.cache_info().misses
-rows = [engine.run_one(c, i, params, step=step) for i in range(int(sys.argv[4]))]
-out = {"rows": rows, "serial_s": time.perf_counter() - t0, "builds": build_frame.cache_info().misses - b0,
-       "step": list(step) if step else None}
-open(sys.argv[3], "w").write(json.dumps(out, default=float))
+step, b0 = None, build_frame.cache_info().misses
+print("ready", flush=True)
+for line in sys.stdin:
+    t0 = time.perf_counter()
+    step = engine.common_step(c, params) if step is None else step
+    rows = [engine.run_one(c, i, params, step=step) for i in json.loads(line)]
+    print(json.dumps({"rows": rows, "s": time.perf_counter() - t0, "builds": build_frame.cache_info().misses - b0,
+                      "step": list(step) if step else None}, default=float), flush=True)
 """
 
 
+class _Loop:
+    """Processes running ``engine.run_one`` over the blocks they are sent, a share each (1: the serial loop)."""
+
+    def __init__(self, n: int, args: list, env: dict):
+        import subprocess
+        import sys
+        self.procs = [subprocess.Popen([sys.executable, "-c", SERVER, *args], env=env, stdin=subprocess.PIPE,
+                                       stdout=subprocess.PIPE, text=True) for _ in range(n)]
+        for p in self.procs:
+            if p.stdout.readline().strip() != "ready":
+                raise RuntimeError("a benchmark process did not start: " + (p.communicate()[1] or ""))
+        self.s, self.rows, self.builds, self.step = 0.0, [], 0, None
+
+    def block(self, ids: list) -> float:
+        import json
+        import time
+        t0 = time.perf_counter()
+        n = len(self.procs)
+        for k, p in enumerate(self.procs):
+            p.stdin.write(json.dumps(ids[k::n]) + "\n")
+            p.stdin.flush()
+        replies = []
+        for p in self.procs:
+            line = p.stdout.readline()
+            if not line:
+                raise RuntimeError("a benchmark process died")
+            replies.append(json.loads(line))
+        dt = time.perf_counter() - t0
+        self.s += dt
+        self.rows += [r for d in replies for r in d["rows"]]
+        self.builds = sum(d["builds"] for d in replies)
+        self.step = replies[0]["step"]
+        return dt
+
+    def close(self) -> None:
+        for p in self.procs:
+            p.stdin.close()
+            p.wait()
+
+
+def _cpu_s(procs) -> float:
+    """The CPU seconds (user + system) of these processes so far (those gone count 0)."""
+    import psutil
+    total = 0.0
+    for p in procs:
+        try:
+            t = p.cpu_times()
+            total += t.user + t.system
+        except psutil.Error:
+            pass
+    return total
+
+
 def campaign_bench(params) -> dict:
-    """The serial loop and the cluster over the same RUNS runs; their rows must agree.
+    """The serial loop, the pair of plain processes and the cluster over the same RUNS runs, interleaved in
+    ROUNDS blocks; their rows must agree.
 
     Parameters
     ----------
@@ -82,45 +147,86 @@ def campaign_bench(params) -> dict:
     Returns
     -------
     dict
-        ``runs``, ``workers``, ``batch``, ``serial_s``, ``cluster_s``, ``speedup``, ``overhead_per_run_s``,
-        ``run_s_median``, ``goal_reached``, ``same_outcomes``, ``step``, ``serial_builds`` (frames the loop's
-        process built) and ``cluster_builds`` (the cluster's runs of more than BUILD_S: those that built).
+        ``runs``, ``rounds``, ``workers``, ``batch``, ``serial_s``, ``pair_s``, ``cluster_s`` (its start
+        included), ``cluster_start_s``, ``speedup`` (serial / cluster), ``pair_speedup`` (serial / pair: what
+        the machine gave two processes), ``dask_share`` (pair / cluster), ``round_speedups`` and
+        ``round_pair_speedups`` (per block), ``overhead_per_run_s``, ``run_s_median`` (serial loop),
+        ``pair_run_s_median`` and ``cluster_run_s_median``, ``idle_cluster_cpu`` (the idle cluster's CPU use
+        while the others ran, in cores), ``goal_reached``, ``same_outcomes``, ``step``, ``serial_builds`` and
+        ``cluster_builds`` (the cluster's runs of more than BUILD_S: those that built).
     """
     import json
-    import subprocess
-    import sys
+    import time
 
     import dask
     import distributed  # noqa: F401  (its configuration: the workers' environment)
-    import numpy as np
+    import psutil
 
     from flyinghand_sym.campaign import engine
     from flyinghand_sym.campaign.spec import load_campaign
 
+    workers = os.cpu_count() or 1
     with tempfile.TemporaryDirectory() as tmp:
         f = Path(tmp) / "campaign.toml"
         f.write_text(SPEC)
         c = load_campaign(f)
-        # the serial loop in a process of its own with the environment Dask gives its workers (one BLAS /
-        # OpenMP thread: distributed.nanny.pre-spawn-environ), so that both run the same single-threaded runs
+        # the loops' processes with the environment Dask gives its workers (one BLAS / OpenMP thread:
+        # distributed.nanny.pre-spawn-environ), so that all three run the same single-threaded runs
         env = {**os.environ, **{k: str(v) for k, v in dask.config.get("distributed.nanny.pre-spawn-environ").items()}}
         (Path(tmp) / "params.json").write_text(json.dumps(params.to_dict()))
-        r = subprocess.run([sys.executable, "-c", SERIAL, str(f), str(Path(tmp) / "params.json"),
-                            str(Path(tmp) / "serial.json"), str(RUNS)], env=env, capture_output=True, text=True)
-        if r.returncode:
-            raise RuntimeError(f"the serial loop failed: {r.stderr.strip()[-2000:]}")
-        d = json.loads((Path(tmp) / "serial.json").read_text())
-        serial, serial_s, builds, step = d["rows"], d["serial_s"], d["builds"], d["step"]
+        args = [str(f), str(Path(tmp) / "params.json")]
+        serial, pair = _Loop(1, args, env), _Loop(workers, args, env)
         out = Path(tmp) / "out"
-        s = engine.run_campaign(c, params, out, workers=os.cpu_count(), quiet=True)
+        t0 = time.perf_counter()
+        client, cluster = engine.connect(None, workers)
+        start_s = time.perf_counter() - t0
+        me = psutil.Process()
+        loops = {p.pid for p in serial.procs + pair.procs}
+        dask_procs = [me] + [p for p in me.children(recursive=True) if p.pid not in loops]
+        cluster_s, work_s, idle_cpu, idle_s = start_s, 0.0, 0.0, 0.0
+        rounds, round_pairs = [], []
+        try:
+            blocks = np.array_split(np.arange(RUNS), ROUNDS)
+            for r, ids in enumerate(blocks):
+                ids = [int(i) for i in ids]
+                times = {}
+                for who in (["serial", "pair", "cluster"] * 2)[r % 3:r % 3 + 3]:
+                    if who == "cluster":
+                        s = engine.run_campaign(c, params, out, quiet=True, client=client, run_ids=ids)
+                        times[who] = s["wall_s"]
+                        cluster_s += s["wall_s"]
+                        work_s += s["work_s"]
+                    else:
+                        cpu0 = _cpu_s(dask_procs)
+                        times[who] = (serial if who == "serial" else pair).block(ids)
+                        idle_cpu += _cpu_s(dask_procs) - cpu0
+                        idle_s += times[who]
+                rounds.append(times["serial"] / times["cluster"])
+                round_pairs.append(times["serial"] / times["pair"])
+                print(f"  block {r + 1}/{ROUNDS}: serial {times['serial']:.1f} s, pair {times['pair']:.1f} s, "
+                      f"cluster {times['cluster']:.1f} s", flush=True)
+        finally:
+            client.close()
+            cluster.close()
+            serial.close()
+            pair.close()
         rows = engine.read_rows(out)
-    same = all(all(a[k] == b[k] for k in engine.OUTCOME if k != "wall_s") for a, b in zip(serial, rows))
-    return {"runs": RUNS, "workers": s["workers"], "batch": s["batch"], "serial_s": serial_s,
-            "cluster_s": s["wall_s"], "speedup": serial_s / s["wall_s"],
-            "overhead_per_run_s": s["overhead_per_run_s"],
-            "run_s_median": float(np.median([r["wall_s"] for r in serial])),
+        batch = engine.batch_size(c, len(blocks[0]), workers)
+    srows = sorted(serial.rows, key=lambda r: r["run_id"])
+    prows = sorted(pair.rows, key=lambda r: r["run_id"])
+    same = all(all(a[k] == b[k] == d[k] for k in engine.OUTCOME if k != "wall_s")
+               for a, b, d in zip(srows, rows, prows)) and len(srows) == len(rows) == len(prows) == RUNS
+    return {"runs": RUNS, "rounds": ROUNDS, "workers": workers, "batch": batch, "serial_s": serial.s,
+            "pair_s": pair.s, "cluster_s": cluster_s, "cluster_start_s": start_s,
+            "speedup": serial.s / cluster_s, "pair_speedup": serial.s / pair.s, "dask_share": pair.s / cluster_s,
+            "round_speedups": rounds, "round_pair_speedups": round_pairs,
+            "overhead_per_run_s": max(0.0, cluster_s * workers - work_s) / RUNS,
+            "run_s_median": float(np.median([r["wall_s"] for r in srows])),
+            "pair_run_s_median": float(np.median([r["wall_s"] for r in prows])),
+            "cluster_run_s_median": float(np.median([r["wall_s"] for r in rows])),
+            "idle_cluster_cpu": idle_cpu / idle_s if idle_s else 0.0,
             "goal_reached": sum(1 for r in rows if r["goal_reached"]), "same_outcomes": bool(same),
-            "step": step, "serial_builds": builds,
+            "step": serial.step, "serial_builds": serial.builds,
             "cluster_builds": sum(1 for r in rows if (r["wall_s"] or 0.0) > BUILD_S)}
 
 
@@ -138,28 +244,44 @@ def campaign_section(r: dict) -> str:
         Markdown.
     """
     met = "met" if r["speedup"] >= 1.8 else "**not met**"
-    rate = r["runs"] / r["cluster_s"]
+    if "pair_s" not in r:       # measured before the interleaving: no pair, no blocks
+        return ""
+    lo, med, hi = np.percentile(r["round_pair_speedups"], [0, 50, 100])
+    clo, cmed, chi = np.percentile(r["round_speedups"], [0, 50, 100])
     return f"""
 ## Campaigns (`flyinghand campaign`, Dask distributed)
 
 {r['runs']} short missions (9 s each: dock, grasp, pull-off) with the manipulator's and the gripper's gains,
 the gripper's closing delay, the object's mass and the contact law's stiffness and friction drawn per run
-(`benchmarks/campaign.py`), as a serial loop in one process (with the one BLAS / OpenMP thread Dask gives
-its workers) and on a local Dask cluster of {r['workers']} workers (one per core, batches of at most
-{r['batch']} runs, shrinking to single runs at the end), in the same run. All the varied keys are run-time
-inputs of the compiled mission and every run takes the campaign's integration step
-({r['step'][0] if r['step'] else 'each its own'}, {r['step'][1] if r['step'] else ''} steps a tick, the
-finest the ranges' corners need): the loop's process built the mission {r['serial_builds']} time(s), and
-{r['cluster_builds']} of the cluster's runs took over {BUILD_S:g} s (a build) for its {r['workers']} workers.
-A run's median wall time in the loop: {r['run_s_median']:.2f} s.
+(`benchmarks/campaign.py`), run three ways in the same run: a serial loop in one process; two plain processes
+sharing each block's runs (no Dask: what this machine gives two processes); and `run_campaign` on a local Dask
+cluster of {r['workers']} workers (one per core, batches of at most {r['batch']} runs shrinking to single runs
+at each block's end). All three use the one BLAS / OpenMP thread Dask gives its workers. This machine's
+second core is shared with its host's other guests, so the three are interleaved: the runs go in
+{r['rounds']} blocks of {r['runs'] // r['rounds']}, each block run by the three in turn (the order rotating),
+and each keeps its processes from block to block. The cluster's time includes its start
+({r['cluster_start_s']:.1f} s), the workers' imports and builds, each block's step choice, Parquet writes and
+tail. All the varied keys are run-time inputs of the compiled mission and every run takes the campaign's
+integration step ({r['step'][0] if r['step'] else 'each its own'}, {r['step'][1] if r['step'] else ''} steps
+a tick, the finest the ranges' corners need): the serial loop's process built the mission
+{r['serial_builds']} time(s), and {r['cluster_builds']} of the cluster's runs took over {BUILD_S:g} s (a build)
+for its {r['workers']} workers.
 
-| | wall time (s) | runs per s |
-|---|---|---|
-| serial loop | {r['serial_s']:.1f} | {r['runs'] / r['serial_s']:.2f} |
-| Dask, {r['workers']} workers (its start, imports and builds included) | {r['cluster_s']:.1f} | {rate:.2f} |
+| | wall time (s) | runs per s | a run's median wall time (s) |
+|---|---|---|---|
+| serial loop | {r['serial_s']:.1f} | {r['runs'] / r['serial_s']:.2f} | {r['run_s_median']:.3f} |
+| two plain processes | {r['pair_s']:.1f} | {r['runs'] / r['pair_s']:.2f} | {r['pair_run_s_median']:.3f} |
+| Dask, {r['workers']} workers | {r['cluster_s']:.1f} | {r['runs'] / r['cluster_s']:.2f} | \
+{r['cluster_run_s_median']:.3f} |
 
-Throughput {r['speedup']:.2f}x the serial loop (goal 1.8x on this machine's 2 cores: {met}); the scheduling
-overhead {r['overhead_per_run_s']:.3f} s a run (the cluster's worker-seconds beyond the runs' own wall
-time: its start, the workers' imports and first builds, the Parquet writes). {r['goal_reached']} of
-{r['runs']} runs reached the goal; the cluster's outcomes equal the loop's run for run: {r['same_outcomes']}.
+**Throughput {r['speedup']:.2f}x the serial loop** (goal 1.8x on this machine's 2 cores: {met}). The two plain
+processes reached {r['pair_speedup']:.2f}x, so Dask delivered {100 * r['dask_share']:.0f} % of what the machine
+gave two processes. Block by block the plain pair ranged from {lo:.2f}x to {hi:.2f}x (median {med:.2f}x) and the
+cluster from {clo:.2f}x to {chi:.2f}x (median {cmed:.2f}x): the host's share of the second core, not the
+engine, sets the spread. The scheduling overhead: {r['overhead_per_run_s']:.3f} s a run (the cluster's
+worker-seconds beyond the runs' own wall time, its start included), {100 * r['overhead_per_run_s'] /
+r['cluster_run_s_median']:.1f} % of a run; the idle cluster used {100 * r['idle_cluster_cpu']:.1f} % of a core
+while the loops ran. {r['goal_reached']} of {r['runs']} runs reached the goal; the three agree run for run on
+every outcome:
+{r['same_outcomes']}.
 """

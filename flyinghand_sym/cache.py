@@ -37,14 +37,15 @@ def _room_path(room: str) -> str:
     return room if (PACKAGE / room).is_dir() else f"{room}.py"
 
 
-def package_imports() -> list[tuple[str, str, str, int]]:
+@cache
+def package_imports() -> tuple[tuple[str, str, str, int], ...]:
     """(importing file, its room, the imported room, line) for every import of the package by itself,
     also those inside functions (read from the sources with ``ast``; nothing is imported).
 
     Returns
     -------
-    list of (str, str, str, int)
-        One tuple per import.
+    tuple of (str, str, str, int)
+        One per import (read once per process).
     """
     import ast
 
@@ -65,7 +66,7 @@ def package_imports() -> list[tuple[str, str, str, int]]:
             else:
                 continue
             out += [(rel.as_posix(), _room(rel), t, node.lineno) for t in targets]
-    return out
+    return tuple(out)
 
 
 def sources_of(*rooms: str) -> tuple[str, ...]:
@@ -95,9 +96,17 @@ def sources_of(*rooms: str) -> tuple[str, ...]:
     return tuple(sorted(_room_path(r) for r in seen)) + ("data/default.toml",)
 
 
-# what decides the generated C (and its AVR figures) and the derivations
-GENERATE_SOURCES = sources_of("codegen")
-DERIVE_SOURCES = sources_of("derive")
+# what decides the generated C (and its AVR figures) and the derivations: module attributes computed on
+# first use (reading the package's sources took 1.3 s of every process that imports the simulation)
+_LAZY = {"GENERATE_SOURCES": "codegen", "DERIVE_SOURCES": "derive"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = sources_of(_LAZY[name])
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _warn(msg: str) -> None:
@@ -130,19 +139,20 @@ def cache_dir() -> Path | None:
     return d
 
 
-def source_digest(names: tuple = GENERATE_SOURCES) -> str:
+def source_digest(names: tuple | None = None) -> str:
     """SHA-256 over the package sources ``names`` (files or folders under flyinghand_sym/).
 
     Parameters
     ----------
-    names : tuple of str
-        Paths under flyinghand_sym/ (``sources_of``).
+    names : tuple of str, optional
+        Paths under flyinghand_sym/ (``sources_of``); ``GENERATE_SOURCES`` by default.
 
     Returns
     -------
     str
         The hex digest.
     """
+    names = __getattr__("GENERATE_SOURCES") if names is None else names
     root = Path(str(resources.files("flyinghand_sym")))
     h = hashlib.sha256()
     for name in names:

@@ -373,3 +373,36 @@ def test_batches_cover_every_run_once_and_shrink_to_single_runs_at_the_end():
         assert len(x) <= max(1, math.ceil(left / 4))
         left -= len(x)
     assert engine.batches([], 8, 2) == [] and engine.batches([5], 8, 2) == [[5]]
+
+
+def test_a_campaign_runs_block_by_block_on_a_client_it_leaves_open(tmp_path):
+    """``run_campaign(client=..., run_ids=...)``: the runs named, those recorded skipped, on the caller's
+    client (left open, its workers' frames kept) with the local cluster's quiet housekeeping; the rows are
+    the serial loop's; a run beyond the campaign is refused before anything runs."""
+    import dask
+
+    from flyinghand_sym.params import load_params
+
+    f = tmp_path / "c.toml"
+    f.write_text(SMALL.replace("runs = 4", "runs = 3").replace("values = [3.0, 300.0]", "values = [3.0]"))
+    c, base, out = load_campaign(f), load_params(), tmp_path / "out"
+    client, cluster = engine.connect(None, 1)
+    try:
+        assert client.run(lambda: dask.config.get("distributed.admin.tick.interval")) == \
+            {w: "500ms" for w in client.scheduler_info()["workers"]}
+        s = engine.run_campaign(c, base, out, quiet=True, client=client, run_ids=[2, 0])
+        assert s["done_now"] == 2 and [r["run_id"] for r in engine.read_rows(out)] == [0, 2]
+        s = engine.run_campaign(c, base, out, quiet=True, client=client, run_ids=[0, 1])
+        assert s["done_before"] == 2 and s["done_now"] == 1 and s["wall_s"] < 60   # the worker's frame kept
+        assert client.status == "running"
+        with pytest.raises(CampaignError, match=r"run 3: not a run of this campaign \(0 to 2\)"):
+            engine.run_campaign(c, base, out, quiet=True, client=client, run_ids=[1, 3])
+    finally:
+        client.close()
+        cluster.close()
+    rows = engine.read_rows(out)
+    step = engine.common_step(c, base)
+    for row in rows:
+        alone = engine.run_one(c, row["run_id"], base, step=step)
+        assert all(alone[k] == row[k] for k in engine.OUTCOME), row["run_id"]
+        assert row["goal_reached"]

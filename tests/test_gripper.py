@@ -111,3 +111,22 @@ def test_the_palm_is_a_disc_not_a_plane(params):
     assert palm([0.5 * rb, 0.0, R - 0.001], (0.0, 0.0, -0.1)) == pytest.approx(0.001, rel=1e-12)
     assert palm([10 * rb, 0.0, 0.0], (0.0, 0.0, -500.0)) < -R  # beside the hand, in the palm's plane
     assert 0 < palm([rb - 1e-4, 0.0, R - 0.002]) < 0.002  # the rim: the contact fades out
+
+
+def test_a_repeated_closing_is_the_first_one_and_not_shared(params):
+    """``close_on_object`` keeps its last answers (a run asks it three times with the same arguments): the
+    same arguments give the same closing, each caller its own arrays, and another contact law or object
+    place its own closing."""
+    import dataclasses
+
+    T, c = params.gripper.closing_tension, [0.0, 0.0, params.object.radius]
+    a = close_on_object(params, T, c)
+    a["q"][:] = 0.0                                  # a caller that writes into its answer
+    b = close_on_object(params, T, np.array(c))
+    assert b["converged"] and np.all(b["q"] != 0.0)
+    contact = dataclasses.replace(params.contact, stiffness=2 * params.contact.stiffness)
+    stiffer = dataclasses.replace(params, contact=contact)
+    s = close_on_object(stiffer, T, c)
+    assert np.all(s["penetration"][:6] < b["penetration"][:6])    # a stiffer contact: less penetration
+    moved = close_on_object(params, T, [0.0, 0.0, 1.01 * params.object.radius])
+    assert not np.allclose(moved["q"], b["q"])

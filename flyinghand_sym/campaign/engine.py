@@ -28,6 +28,7 @@ import re
 import sys
 import time
 import traceback
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +47,19 @@ COLUMNS = ("run_id", "seed_entropy", "spawn_key", "status", "failure", "goal_rea
 CAUSES = (("non-finite state", "non-finite state"), ("contact penetration", "contact penetration"),
           ("penetration into the floor", "floor penetration"), ("joint angle", "joint beyond its stop"),
           ("rotor pinned", "rotor pinned"))
+
+
+# the local cluster's housekeeping, made rarer: Dask's defaults (each server's event-loop health check every
+# 20 ms, the nannies' and workers' memory check every 100 ms, the system monitor every 500 ms with the
+# disk's and the GIL's statistics) kept an idle cluster of two workers at 10.8 % of a core here (5.8 % in
+# the client's process, which holds the scheduler and the nannies), these settings at 1.7 %; on 2 cores
+# that is some 4 % of a campaign's throughput. Memory is still checked every second, far within the time a
+# run takes to grow.
+QUIET_CLUSTER = {"distributed.admin.tick.interval": "500ms", "distributed.admin.tick.cycle": "5s",
+                 "distributed.worker.memory.monitor-interval": "1s",
+                 "distributed.admin.system-monitor.interval": "5s",
+                 "distributed.admin.system-monitor.gil.enabled": False,
+                 "distributed.admin.system-monitor.disk": False}
 
 
 class SchedulerError(FlyingHandError):
@@ -146,13 +160,19 @@ def common_step(c: Campaign, base: Params | None = None) -> tuple | None:
         (method, steps per tick); None when no run-time physical parameter varies (every run's own step
         is then the same) or no corner can be flown.
     """
+    return _common_step(c, base or load_params())
+
+
+@lru_cache(maxsize=8)
+def _common_step(c: Campaign, base: Params) -> tuple | None:
+    """``common_step`` for a campaign and its parameters (both frozen: a rerun into the same folder, a round of
+    a benchmark, a replay ask it again)."""
     import itertools
 
     from ..sim.integrators import choose_step
     from ..sim.plant import RUNTIME_PARAMETERS
     from ..sim.timing import controller_timing
 
-    base = base or load_params()
     keys = [v for v in c.vary if v.key in RUNTIME_PARAMETERS]
     if not keys:
         return None
@@ -516,7 +536,23 @@ class Progress:
             self.stream.write("\n")
 
 
-def _client(scheduler: str | None, workers: int | None):
+def connect(scheduler: str | None = None, workers: int | None = None) -> tuple:
+    """A Dask client for campaigns: on the scheduler at ``scheduler``, or on a new local cluster of ``workers``
+    single-threaded worker processes (this machine's cores by default) with the workers' profiler off and a
+    task whose worker dies tried once more.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        An existing Dask scheduler's address (SchedulerError, exit 3, when it cannot be reached).
+    workers : int, optional
+        The local cluster's workers.
+
+    Returns
+    -------
+    (distributed.Client, distributed.LocalCluster or None)
+        The client and the cluster it started (None on an existing scheduler); the caller closes both.
+    """
     import dask
     from distributed import Client, LocalCluster
     if scheduler:
@@ -531,13 +567,14 @@ def _client(scheduler: str | None, workers: int | None):
     # and a task whose worker dies is run once more (Dask's default is three times): a run that kills its
     # worker again comes back as KilledWorker, its batch then goes run by run and that run is recorded failed
     dask.config.set({"distributed.worker.profile.enabled": False, "distributed.scheduler.allowed-failures": 1})
+    dask.config.set(QUIET_CLUSTER)
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=40)
     return Client(cluster), cluster
 
 
 def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = None, workers: int | None = None,
-                 quiet: bool = False) -> dict:
+                 quiet: bool = False, client=None, run_ids=None) -> dict:
     """Run every run of ``c`` not yet recorded in ``out`` on Dask (see the module's text).
 
     Parameters
@@ -554,6 +591,11 @@ def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = N
         The local cluster's workers (this machine's cores by default).
     quiet : bool, default False
         No progress line.
+    client : distributed.Client, optional
+        Run on this client (``connect``'s, say, kept open over several calls) and leave it open; ``scheduler``
+        and ``workers`` are then not used.
+    run_ids : iterable of int, optional
+        Only these runs (each below ``c.runs``; those already recorded are skipped); all by default.
 
     Returns
     -------
@@ -565,7 +607,11 @@ def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = N
     from distributed import as_completed
     done = prepare(c, base, out)
     bd = base.to_dict()
-    todo = [i for i in range(c.runs) if i not in done]
+    wanted = range(c.runs) if run_ids is None else sorted({int(i) for i in run_ids})
+    beyond = [i for i in wanted if not 0 <= i < c.runs]
+    if beyond:
+        raise CampaignError(f"run {beyond[0]}: not a run of this campaign (0 to {c.runs - 1})")
+    todo = [i for i in wanted if i not in done]
     summary = {"runs": c.runs, "done_before": len(done), "done_now": 0, "failed_tasks": 0, "workers": 0,
                "batch": 0, "step": None, "wall_s": 0.0, "work_s": 0.0, "overhead_per_run_s": None}
     if not todo:
@@ -573,7 +619,8 @@ def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = N
     t0 = time.perf_counter()
     step = common_step(c, base)
     summary["step"] = list(step) if step else None
-    client, cluster = _client(scheduler, workers)
+    own = client is None
+    client, cluster = connect(scheduler, workers) if own else (client, None)
     try:
         n_workers = max(1, len(client.scheduler_info()["workers"]))
         size = batch_size(c, len(todo), n_workers)
@@ -601,11 +648,12 @@ def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = N
             prog.update(rows)
         prog.close()
     finally:
-        import logging
-        logging.getLogger("distributed").setLevel(logging.CRITICAL)   # the workers' goodbyes are not news
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        if own:
+            import logging
+            logging.getLogger("distributed").setLevel(logging.CRITICAL)   # the workers' goodbyes are not news
+            client.close()
+            if cluster is not None:
+                cluster.close()
     summary["wall_s"] = time.perf_counter() - t0
     if summary["done_now"]:
         per_worker = summary["wall_s"] * summary["workers"]

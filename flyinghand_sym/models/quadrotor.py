@@ -198,8 +198,15 @@ def hover_thrusts(params: Params, stack_kg: float, p_stack_b) -> np.ndarray:
     q, g = params.quadrotor, params.environment.gravity
     weight = stack_kg * g * np.array([0.0, 0.0, 1.0])
     moment = -np.cross(np.asarray(p_stack_b, float), weight)
+    return np.linalg.solve(_mixer_values(q), np.array([(q.mass + stack_kg) * g, moment[0], moment[1], 0.0]))
+
+
+@cache
+def _mixer_values(q: QuadrotorParams) -> np.ndarray:
+    """``mixer_matrix(q)`` as floats (read only: every trim of a campaign's runs asks it)."""
     B = np.array(mixer_matrix(q).evalf(), dtype=float)
-    return np.linalg.solve(B, np.array([(q.mass + stack_kg) * g, moment[0], moment[1], 0.0]))
+    B.setflags(write=False)
+    return B
 
 
 def mount(params: Params):

@@ -3,8 +3,9 @@ grasp matrix, and the tendon feed-forward that holds the object's weight (paper 
 
 from __future__ import annotations
 
+import copy
 import dataclasses
-from functools import cache
+from functools import cache, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -53,14 +54,23 @@ def close_on_object(params: Params, tension: float, c_o, q0=None, steps: int = 4
     ----------
     Paper (3), (11).
     """
-    statics = _statics(params.gripper, params.object, contact_structure(params.contact))
-    coef = coefficients(params.contact)
+    key = (params.gripper, params.object, params.contact, float(tension), tuple(np.asarray(c_o, float).tolist()),
+           None if q0 is None else tuple(np.asarray(q0, float).tolist()), int(steps))
+    return copy.deepcopy(_closing(*key))
+
+
+@lru_cache(maxsize=32)
+def _closing(gripper, obj, contact, tension: float, c_o: tuple, q0: tuple | None, steps: int) -> dict:
+    """``close_on_object`` for its arguments (a run asks it up to three times with the same ones: the
+    step choice, the closing setpoint and the default grasp)."""
+    statics = _statics(gripper, obj, contact_structure(contact))
+    coef = coefficients(contact)
 
     def F(q, T, c):
         return statics(q, T, c, coef)
     c_o = np.asarray(c_o, float)
 
-    gp = params.gripper
+    gp = gripper
     t = tension / N_FINGERS
     free = np.array([gp.proximal_pulley * t / gp.proximal_spring, gp.distal_pulley * t / gp.distal_spring])
     # continuation in the tension from the open hand: the quasi-static closing, robust with stiff contacts
