@@ -11,11 +11,11 @@ This machine's second core is shared with its host's other guests: over a few se
 get anything from 1.2x to 2.2x one process's throughput. So the three are interleaved: the runs go in
 ROUNDS consecutive blocks, and each block is run by the serial loop, by the pair and by the cluster in
 turn (the order rotating from block to block), so that a slow spell of the host falls on all three alike.
-Each contestant keeps its processes over the rounds, as one campaign would: the serial loop's and the
-pair's processes (with the one BLAS / OpenMP thread Dask gives its workers) are timed from their first
-run's step choice and build on, the cluster from its start, with the workers' imports and builds, every
-block a ``run_campaign`` call on the same client (its step choice, its Parquet writes and each block's tail,
-where one worker waits for the other's last run, included).
+Each contestant keeps its processes over the rounds, as one campaign would, and is timed from its
+processes' start: the serial loop's and the pair's processes (with the one BLAS / OpenMP thread Dask gives
+its workers) with their imports, the campaign's step choice and their builds; the cluster with its start,
+the workers' imports and builds, every block a ``run_campaign`` call on the same client (its step choice,
+its Parquet writes and each block's tail, where one worker waits for the other's last run, included).
 """
 
 from __future__ import annotations
@@ -88,12 +88,15 @@ class _Loop:
     def __init__(self, n: int, args: list, env: dict):
         import subprocess
         import sys
+        import time
+        t0 = time.perf_counter()
         self.procs = [subprocess.Popen([sys.executable, "-c", SERVER, *args], env=env, stdin=subprocess.PIPE,
                                        stdout=subprocess.PIPE, text=True) for _ in range(n)]
         for p in self.procs:
             if p.stdout.readline().strip() != "ready":
                 raise RuntimeError("a benchmark process did not start: " + (p.communicate()[1] or ""))
-        self.s, self.rows, self.builds, self.step = 0.0, [], 0, None
+        self.start_s = time.perf_counter() - t0      # the processes' start and imports, counted as the cluster's
+        self.s, self.rows, self.builds, self.step = self.start_s, [], 0, None
 
     def block(self, ids: list) -> float:
         import json
@@ -148,7 +151,8 @@ def campaign_bench(params) -> dict:
     -------
     dict
         ``runs``, ``rounds``, ``workers``, ``batch``, ``serial_s``, ``pair_s``, ``cluster_s`` (its start
-        included), ``cluster_start_s``, ``speedup`` (serial / cluster), ``pair_speedup`` (serial / pair: what
+        included), ``cluster_start_s``, ``serial_start_s``, ``pair_start_s`` (the loops' imports),
+        ``speedup`` (serial / cluster), ``pair_speedup`` (serial / pair: what
         the machine gave two processes), ``dask_share`` (pair / cluster), ``round_speedups`` and
         ``round_pair_speedups`` (per block), ``overhead_per_run_s``, ``run_s_median`` (serial loop),
         ``pair_run_s_median`` and ``cluster_run_s_median``, ``idle_cluster_cpu`` (the idle cluster's CPU use
@@ -217,7 +221,8 @@ def campaign_bench(params) -> dict:
     same = all(all(a[k] == b[k] == d[k] for k in engine.OUTCOME if k != "wall_s")
                for a, b, d in zip(srows, rows, prows)) and len(srows) == len(rows) == len(prows) == RUNS
     return {"runs": RUNS, "rounds": ROUNDS, "workers": workers, "batch": batch, "serial_s": serial.s,
-            "pair_s": pair.s, "cluster_s": cluster_s, "cluster_start_s": start_s,
+            "pair_s": pair.s, "cluster_s": cluster_s, "cluster_start_s": start_s, "serial_start_s": serial.start_s,
+            "pair_start_s": pair.start_s,
             "speedup": serial.s / cluster_s, "pair_speedup": serial.s / pair.s, "dask_share": pair.s / cluster_s,
             "round_speedups": rounds, "round_pair_speedups": round_pairs,
             "overhead_per_run_s": max(0.0, cluster_s * workers - work_s) / RUNS,
@@ -259,7 +264,8 @@ cluster of {r['workers']} workers (one per core, batches of at most {r['batch']}
 at each block's end). All three use the one BLAS / OpenMP thread Dask gives its workers. This machine's
 second core is shared with its host's other guests, so the three are interleaved: the runs go in
 {r['rounds']} blocks of {r['runs'] // r['rounds']}, each block run by the three in turn (the order rotating),
-and each keeps its processes from block to block. The cluster's time includes its start
+and each keeps its processes from block to block. Each is timed from its processes' start: the loops' with
+their imports ({r['serial_start_s']:.1f} s and {r['pair_start_s']:.1f} s), the cluster's with its start
 ({r['cluster_start_s']:.1f} s), the workers' imports and builds, each block's step choice, Parquet writes and
 tail. All the varied keys are run-time inputs of the compiled mission and every run takes the campaign's
 integration step ({r['step'][0] if r['step'] else 'each its own'}, {r['step'][1] if r['step'] else ''} steps

@@ -424,7 +424,7 @@ def main() -> None:
         from pil import pil_bench
         results["pil"] = pil_bench(params)
         results["pil_measured"] = machine()
-    print("campaign throughput: a serial loop and a local Dask cluster (about 5 minutes) ...", flush=True)
+    print(f"{CAMPAIGN_WHAT} ...", flush=True)
     from campaign import campaign_bench
     results["campaign"] = campaign_bench(params)
     results["campaign_measured"] = machine()
@@ -736,6 +736,8 @@ def section_only(key: str, what: str, bench) -> None:
     (ROOT / "BENCHMARKS.md").write_text(render(results))
 
 
+CAMPAIGN_WHAT = ("campaign throughput: a serial loop, two plain processes and a local Dask cluster, interleaved "
+                 "(about 12 minutes)")
 USAGE = ("usage: python benchmarks/run.py [--render | --sim [--against REF[,REF...]] | --firmware | --pil | "
          "--campaign | --mujoco]  "
          "(no option: every section, about 45 minutes)")
@@ -772,8 +774,7 @@ if __name__ == "__main__":
         sys.exit(0)
     if "--campaign" in sys.argv:
         from campaign import campaign_bench
-        section_only("campaign", "campaign throughput: a serial loop and a local Dask cluster (about 5 minutes)",
-                     campaign_bench)
+        section_only("campaign", CAMPAIGN_WHAT, campaign_bench)
         sys.exit(0)
     if "--mujoco" in sys.argv:
         from mujoco_check import mujoco_bench

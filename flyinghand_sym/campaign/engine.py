@@ -11,6 +11,11 @@ worker (or loads it from the cache), once more when its link delays include 0 (t
 line). Any other varied physical parameter (the UAV's mass, the geometry) is compiled into the plant: each
 distinct value costs a build (about 10 s here).
 
+The local cluster (``connect``) has one single-threaded worker process per core, its statistical profiler
+off and its housekeeping made rarer (``QUIET_CLUSTER``). From Python, ``run_campaign(..., client=client,
+run_ids=...)`` runs chosen runs on a client the caller keeps open over several calls, its workers keeping
+their builds.
+
 Results: ``DIR/runs/batch-<first>-<last>.parquet`` (pyarrow), one file per finished task, written
 atomically as it arrives; ``DIR/campaign.toml`` is the campaign's file as run. A rerun of the same
 campaign into DIR skips the runs its files hold (a different campaign there is refused); Ctrl-C or a
