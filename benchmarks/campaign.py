@@ -235,20 +235,71 @@ def campaign_bench(params) -> dict:
             "cluster_builds": sum(1 for r in rows if (r["wall_s"] or 0.0) > BUILD_S)}
 
 
-def campaign_section(r: dict) -> str:
+def history_entry(r: dict, measured: dict) -> dict:
+    """One interleaved measurement as the history keeps it.
+
+    Parameters
+    ----------
+    r : dict
+        ``campaign_bench``'s result.
+    measured : dict
+        The machine and date (``run.machine``).
+
+    Returns
+    -------
+    dict
+        ``date``, ``cpu``, ``runs``, ``speedup``, ``pair_speedup``, ``dask_share``, ``serial_s``, ``pair_s``,
+        ``cluster_s``, ``overhead_per_run_s``, ``loops_imports`` (whether the loops' imports were timed).
+    """
+    return {"date": measured.get("date"), "cpu": measured.get("cpu"), "runs": r["runs"], "speedup": r["speedup"],
+            "pair_speedup": r["pair_speedup"], "dask_share": r["dask_share"], "serial_s": r["serial_s"],
+            "pair_s": r["pair_s"], "cluster_s": r["cluster_s"], "overhead_per_run_s": r["overhead_per_run_s"],
+            "loops_imports": "serial_start_s" in r}
+
+
+def keep_history(before: dict, new: dict, measured: dict) -> list:
+    """Every interleaved measurement so far, the new one last: a single run on this shared machine is not the
+    whole story, so none is dropped for a better one.
+
+    Parameters
+    ----------
+    before : dict
+        The results file before this measurement (its ``campaign_history`` and ``campaign``).
+    new : dict
+        This measurement (``campaign_bench``).
+    measured : dict
+        Its machine and date.
+
+    Returns
+    -------
+    list of dict
+        ``history_entry`` per measurement.
+    """
+    hist = list(before.get("campaign_history", []))
+    old = before.get("campaign")
+    if old and "pair_s" in old and not any(h["serial_s"] == old["serial_s"] for h in hist):
+        hist.append(history_entry(old, before.get("campaign_measured", {})))
+    return hist + [history_entry(new, measured)]
+
+
+def campaign_section(r: dict, history: list = ()) -> str:
     """BENCHMARKS.md's campaign section.
 
     Parameters
     ----------
     r : dict
         ``campaign_bench``'s result.
+    history : list of dict, optional
+        Every interleaved measurement (``keep_history``), this one last.
 
     Returns
     -------
     str
         Markdown.
     """
-    met = "met" if r["speedup"] >= 1.8 else "**not met**"
+    met = "met in this run" if r["speedup"] >= 1.8 else "**not met** in this run"
+    above = (" (above 100 %: the host's slow spells fell unevenly on the two within the blocks)"
+             if r["dask_share"] > 1 else "")
     if "pair_s" not in r:       # measured before the interleaving: no pair, no blocks
         return ""
     lo, med, hi = np.percentile(r["round_pair_speedups"], [0, 50, 100])
@@ -282,7 +333,7 @@ for its {r['workers']} workers.
 
 **Throughput {r['speedup']:.2f}x the serial loop** (goal 1.8x on this machine's 2 cores: {met}). The two plain
 processes reached {r['pair_speedup']:.2f}x, so Dask delivered {100 * r['dask_share']:.0f} % of what the machine
-gave two processes. Block by block the plain pair ranged from {lo:.2f}x to {hi:.2f}x (median {med:.2f}x) and the
+gave two processes{above}. Block by block the plain pair ranged from {lo:.2f}x to {hi:.2f}x (median {med:.2f}x) and the
 cluster from {clo:.2f}x to {chi:.2f}x (median {cmed:.2f}x): the host's share of the second core, not the
 engine, sets the spread. The scheduling overhead: {r['overhead_per_run_s']:.3f} s a run (the cluster's
 worker-seconds beyond the runs' own wall time, its start included), {100 * r['overhead_per_run_s'] /
@@ -290,4 +341,25 @@ r['cluster_run_s_median']:.1f} % of a run; the idle cluster used {100 * r['idle_
 while the loops ran. {r['goal_reached']} of {r['runs']} runs reached the goal; the three agree run for run on
 every outcome:
 {r['same_outcomes']}.
+{_history_table(history)}"""
+
+
+UNTIMED = "the loops' imports (1.7 s) not timed"
+
+
+def _history_table(history: list) -> str:
+    if len(history) < 2:
+        return ""
+    rows = "\n".join(f"| {h['date']} | {h['runs']} | {h['speedup']:.2f}x | {h['pair_speedup']:.2f}x | "
+                     f"{100 * h['dask_share']:.0f} % | {h['overhead_per_run_s']:.3f} | "
+                     f"{'' if h['loops_imports'] else UNTIMED} |" for h in history)
+    ds = [h["speedup"] for h in history]
+    return f"""
+Every interleaved measurement of this benchmark, the one above last (none left out: on this shared machine
+the throughput of a whole run moves by more than the goal's margin, from {min(ds):.2f}x to {max(ds):.2f}x so
+far):
+
+| date | runs | Dask / serial | two plain processes / serial | Dask / plain processes | overhead (s a run) | note |
+|---|---|---|---|---|---|---|
+{rows}
 """

@@ -425,9 +425,11 @@ def main() -> None:
         results["pil"] = pil_bench(params)
         results["pil_measured"] = machine()
     print(f"{CAMPAIGN_WHAT} ...", flush=True)
-    from campaign import campaign_bench
+    from campaign import campaign_bench, keep_history
+    before = _previous()
     results["campaign"] = campaign_bench(params)
     results["campaign_measured"] = machine()
+    results["campaign_history"] = keep_history(before, results["campaign"], results["campaign_measured"])
     print("MuJoCo side by side (about 3 minutes) ...", flush=True)
     from mujoco_check import mujoco_bench
     results["mujoco"] = mujoco_bench(params)
@@ -677,7 +679,7 @@ def _campaign(r: dict) -> str:
     from campaign import campaign_section  # benchmarks/campaign.py
 
     when = f"\nThis section was measured on {r['campaign_measured']['date']} ({r['campaign_measured']['cpu']}).\n"
-    return campaign_section(r["campaign"]).replace("\n\n", "\n" + when + "\n", 1)
+    return campaign_section(r["campaign"], r.get("campaign_history", [])).replace("\n\n", "\n" + when + "\n", 1)
 
 
 def _mujoco(r: dict) -> str:
@@ -724,14 +726,26 @@ def sim_only(against: tuple = ()) -> None:
     (ROOT / "BENCHMARKS.md").write_text(render(results))
 
 
+def _previous() -> dict:
+    """The results file as it stands (empty when there is none or it cannot be read)."""
+    try:
+        return json.loads((ROOT / "benchmarks" / "results.json").read_text())
+    except (OSError, ValueError):
+        return {}
+
+
 def section_only(key: str, what: str, bench) -> None:
     """Re-measure one section only (``results[key] = bench(params)``, with the machine and date), keeping the
     other sections' results, and re-render BENCHMARKS.md."""
     f = ROOT / "benchmarks" / "results.json"
     results = json.loads(f.read_text())
     print(f"{what} ...", flush=True)
+    before = dict(results)
     results[key] = bench(load_params())
     results[f"{key}_measured"] = machine()
+    if key == "campaign":
+        from campaign import keep_history
+        results["campaign_history"] = keep_history(before, results[key], results[f"{key}_measured"])
     f.write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
     (ROOT / "BENCHMARKS.md").write_text(render(results))
 
