@@ -154,7 +154,8 @@ def campaign_bench(params) -> dict:
         included), ``cluster_start_s``, ``serial_start_s``, ``pair_start_s`` (the loops' imports),
         ``speedup`` (serial / cluster), ``pair_speedup`` (serial / pair: what
         the machine gave two processes), ``dask_share`` (pair / cluster), ``round_speedups`` and
-        ``round_pair_speedups`` (per block), ``overhead_per_run_s``, ``run_s_median`` (serial loop),
+        ``round_pair_speedups`` (per block), ``overhead_per_run_s`` (over the whole campaign, its start
+        included) and ``block_overheads_per_run_s`` (each block's, its tail included), ``run_s_median`` (serial loop),
         ``pair_run_s_median`` and ``cluster_run_s_median``, ``idle_cluster_cpu`` (the idle cluster's CPU use
         while the others ran, in cores), ``goal_reached``, ``same_outcomes``, ``step``, ``serial_builds`` and
         ``cluster_builds`` (the cluster's runs of more than BUILD_S: those that built).
@@ -188,7 +189,7 @@ def campaign_bench(params) -> dict:
         loops = {p.pid for p in serial.procs + pair.procs}
         dask_procs = [me] + [p for p in me.children(recursive=True) if p.pid not in loops]
         cluster_s, work_s, idle_cpu, idle_s = start_s, 0.0, 0.0, 0.0
-        rounds, round_pairs = [], []
+        rounds, round_pairs, block_overheads = [], [], []
         try:
             blocks = np.array_split(np.arange(RUNS), ROUNDS)
             for r, ids in enumerate(blocks):
@@ -200,6 +201,7 @@ def campaign_bench(params) -> dict:
                         times[who] = s["wall_s"]
                         cluster_s += s["wall_s"]
                         work_s += s["work_s"]
+                        block_overheads.append(max(0.0, s["wall_s"] * workers - s["work_s"]) / len(ids))
                     else:
                         cpu0 = _cpu_s(dask_procs)
                         times[who] = (serial if who == "serial" else pair).block(ids)
@@ -226,6 +228,7 @@ def campaign_bench(params) -> dict:
             "speedup": serial.s / cluster_s, "pair_speedup": serial.s / pair.s, "dask_share": pair.s / cluster_s,
             "round_speedups": rounds, "round_pair_speedups": round_pairs,
             "overhead_per_run_s": max(0.0, cluster_s * workers - work_s) / RUNS,
+            "block_overheads_per_run_s": block_overheads,
             "run_s_median": float(np.median([r["wall_s"] for r in srows])),
             "pair_run_s_median": float(np.median([r["wall_s"] for r in prows])),
             "cluster_run_s_median": float(np.median([r["wall_s"] for r in rows])),
@@ -298,7 +301,8 @@ def campaign_section(r: dict, history: list = ()) -> str:
         Markdown.
     """
     met = "met in this run" if r["speedup"] >= 1.8 else "**not met** in this run"
-    above = (" (above 100 %: the host's slow spells fell unevenly on the two within the blocks)"
+    above = (" (above 100 %: the pair splits each block in halves beforehand, so when the host slows one core "
+             "the other waits at the block's end; Dask hands out batches as its workers free up)"
              if r["dask_share"] > 1 else "")
     if "pair_s" not in r:       # measured before the interleaving: no pair, no blocks
         return ""
@@ -310,10 +314,11 @@ def campaign_section(r: dict, history: list = ()) -> str:
 {r['runs']} short missions (9 s each: dock, grasp, pull-off) with the manipulator's and the gripper's gains,
 the gripper's closing delay, the object's mass and the contact law's stiffness and friction drawn per run
 (`benchmarks/campaign.py`), run three ways in the same run: a serial loop in one process; two plain processes
-sharing each block's runs (no Dask: what this machine gives two processes); and `run_campaign` on a local Dask
-cluster of {r['workers']} workers (one per core, batches of at most {r['batch']} runs shrinking to single runs
-at each block's end). All three use the one BLAS / OpenMP thread Dask gives its workers. This machine's
-second core is shared with its host's other guests, so the three are interleaved: the runs go in
+each taking half of every block's runs, split beforehand (no Dask: what this machine gives two processes);
+and `run_campaign` on a local Dask cluster of {r['workers']} workers (one per core, batches of at most
+{r['batch']} runs shrinking to single runs at each block's end). All three use the one BLAS / OpenMP thread
+Dask gives its workers. This machine's second core is shared with its host's other guests, so the three
+are interleaved: the runs go in
 {r['rounds']} blocks of {r['runs'] // r['rounds']}, each block run by the three in turn (the order rotating),
 and each keeps its processes from block to block. Each is timed from its processes' start: the loops' with
 their imports ({r['serial_start_s']:.1f} s and {r['pair_start_s']:.1f} s), the cluster's with its start
@@ -335,13 +340,28 @@ for its {r['workers']} workers.
 processes reached {r['pair_speedup']:.2f}x, so Dask delivered {100 * r['dask_share']:.0f} % of what the machine
 gave two processes{above}. Block by block the plain pair ranged from {lo:.2f}x to {hi:.2f}x (median {med:.2f}x) and the
 cluster from {clo:.2f}x to {chi:.2f}x (median {cmed:.2f}x): the host's share of the second core, not the
-engine, sets the spread. The scheduling overhead: {r['overhead_per_run_s']:.3f} s a run (the cluster's
-worker-seconds beyond the runs' own wall time, its start included), {100 * r['overhead_per_run_s'] /
-r['cluster_run_s_median']:.1f} % of a run; the idle cluster used {100 * r['idle_cluster_cpu']:.1f} % of a core
+engine, sets the spread.
+
+The scheduling overhead (the cluster's worker-seconds beyond the runs' own wall time, a run's share):
+{_overheads(r)}; the idle cluster used {100 * r['idle_cluster_cpu']:.1f} % of a core
 while the loops ran. {r['goal_reached']} of {r['runs']} runs reached the goal; the three agree run for run on
 every outcome:
 {r['same_outcomes']}.
 {_history_table(history)}"""
+
+
+def _overheads(r: dict) -> str:
+    run = r["cluster_run_s_median"]
+    whole = f"over the whole campaign, the cluster's start included, {r['overhead_per_run_s']:.3f} s a run " \
+            f"({100 * r['overhead_per_run_s'] / run:.1f} % of a run's median wall time)"
+    b = r.get("block_overheads_per_run_s")
+    if not b or len(b) < 2:
+        return whole
+    steady = float(np.median(b[1:]))
+    return (f"{whole}; in the first block, with the workers' imports, {b[0]:.3f} s a run; in the blocks after it, "
+            f"each with its own tail (one worker waiting for the other's last run) and its own step choice and "
+            f"resume check, a median {steady:.3f} s a run ({100 * steady / run:.1f} %; from {min(b[1:]):.3f} to "
+            f"{max(b[1:]):.3f} s)")
 
 
 UNTIMED = "the loops' imports (1.7 s) not timed"
