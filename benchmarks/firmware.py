@@ -67,7 +67,7 @@ def firmware_bench(params) -> dict:
         time), the tick statistics (cycles) of both runs, and the 500 Hz build's.
     """
     c = firmware_constants(params)
-    period = c["period_us"] * 1e-6 * F_CPU
+    period = c.period_us * 1e-6 * F_CPU
     with tempfile.TemporaryDirectory() as tmp:
         elf = avr.build_sketch(ROOT / "generated" / "arduino" / "FlyingHand", Path(tmp) / "build", SKETCH)
         harness = avr.build_harness(Path(tmp) / "harness")
@@ -93,13 +93,13 @@ def firmware_bench(params) -> dict:
     board = dict(zip((r.name for r in Reject), tel[-1]["rejected"]))
     decoder = {r.name: expect.rejected[r] for r in Reject}
     return {"flash_bytes": flash, "sram_bytes": sram, "loop_rate_hz": params.firmware.loop_rate,
-            "core_ticks": c["core_ticks"], "kinematics_rate_hz": params.firmware.loop_rate / c["core_ticks"],
+            "core_ticks": c.core_ticks, "kinematics_rate_hz": params.firmware.loop_rate / c.core_ticks,
             "period_cycles": int(period), "goal_cycles": GOAL_CYCLES,
             "corrupted": {"frames": N_CORRUPT, "bytes": len(wire), "simulated_s": seconds, "wall_s": wall,
                           "board": board, "decoder": decoder, "same": board == decoder,
-                          "ticks": _ticks(run, period, c["core_ticks"]), "overruns": tel[-1]["overruns"]},
+                          "ticks": _ticks(run, period, c.core_ticks), "overruns": tel[-1]["overruns"]},
             "mission": {"frames": len(stream), "simulated_s": stream[-1][0] + 0.1, "wall_s": wall_mission,
-                        "ticks": _ticks(mission_run, period, c["core_ticks"]),
+                        "ticks": _ticks(mission_run, period, c.core_ticks),
                         "rejected": int(sum(tel_mission[-1]["rejected"])),
                         "overruns": tel_mission[-1]["overruns"]},
             "at_500_hz": fast}
@@ -124,8 +124,8 @@ def _census(p500, files: dict, out: Path, harness: Path) -> dict:
     frames, seq = [], 0
     for i in range(80):
         t = 0.03 + 0.01 * i
-        for name, values in (("setpoint", {"p_ref": [0.01, 0.0, 0.12], "s_ref": 0.5 * c["s_grasp"], "state": 1}),
-                             ("base_motion", {"g_m": list(c["g_hover"]), "a_m": [0.1, 0.0, 0.0],
+        for name, values in (("setpoint", {"p_ref": [0.01, 0.0, 0.12], "s_ref": 0.5 * c.s_grasp, "state": 1}),
+                             ("base_motion", {"g_m": list(c.g_hover), "a_m": [0.1, 0.0, 0.0],
                                               "omega_m": [0.0, 0.1, 0.0], "domega_m": [0.0, 0.0, 0.0]})):
             seq += 1
             frames.append((t + 0.002 * (name == "base_motion"), codec.encode(name, seq, int(t * 1e6), **values)))
@@ -167,10 +167,10 @@ def _at_500_hz(params, stream, out: Path, harness: Path) -> dict:
     tel = [f.values for f in codec.Decoder().feed(run.uart)]
     tel_m = [f.values for f in codec.Decoder().feed(mission_run.uart)]
     return {"period_cycles": int(period), "flash_bytes": avr.firmware_size(elf)[0],
-            "core_ticks": c["core_ticks"],
-            "mission": {"ticks": _ticks(mission_run, period, c["core_ticks"]), "overruns": tel_m[-1]["overruns"],
+            "core_ticks": c.core_ticks,
+            "mission": {"ticks": _ticks(mission_run, period, c.core_ticks), "overruns": tel_m[-1]["overruns"],
                         "rejected": int(sum(tel_m[-1]["rejected"]))},
-            "corrupted": {"frames": N_CORRUPT_500, "ticks": _ticks(run, period, c["core_ticks"]),
+            "corrupted": {"frames": N_CORRUPT_500, "ticks": _ticks(run, period, c.core_ticks),
                           "overruns": tel[-1]["overruns"]},
             "census": _census(p, files, out / "census", harness)}
 

@@ -29,6 +29,7 @@ from flyinghand_sym.codegen import avr
 from flyinghand_sym.codegen.c_export import fixed_trig
 from flyinghand_sym.codegen.catalogue import entries
 from flyinghand_sym.codegen.generate import representative_vectors
+from flyinghand_sym.codegen.target import ARDUINO
 from flyinghand_sym.numeric.bridge import evaluate
 from flyinghand_sym.testing.c_interp import EXACT_OPS, interpret
 
@@ -66,7 +67,7 @@ def sample_ranges(body: str, sf, params, n: int = SAMPLES, seed: int = 0) -> dic
     inputs the representative vectors scaled by U(0.5, 2) (rates and base motion N(0, 1), as tested)."""
     _, lo, hi = sf.angle_domain
     fns = [e.function(params) for e in entries("arduino")]
-    _, L = fixed_trig(fns, "arduino", True)
+    _, L = fixed_trig(fns, ARDUINO)
     ops = {**EXACT_OPS, "fh_sin": lambda x: L * np.sin(x), "fh_cos": lambda x: L * np.cos(x)}
     vecs = representative_vectors(params, sf, 8)
     rng = np.random.default_rng(seed)

@@ -30,6 +30,7 @@ from flyinghand_sym.codegen import avr
 from flyinghand_sym.codegen.c_export import library_files
 from flyinghand_sym.codegen.catalogue import entry
 from flyinghand_sym.codegen.generate import representative_vectors
+from flyinghand_sym.codegen.target import HOST
 from flyinghand_sym.fileio import write_tree
 from flyinghand_sym.numeric.bridge import op_count, translate
 
@@ -242,7 +243,7 @@ def _vector(params, sf):
 def host_bench(params, out: Path, n_calls: int = 100000) -> dict:
     """ns per call of ours, sympy C, plain CasADi and SymForce in one C++ executable (best of 5)."""
     out.mkdir(parents=True, exist_ok=True)
-    write_tree(out / "ours", library_files("host", params))
+    write_tree(out / "ours", library_files(HOST, params))
     res = {}
     srcs, decls, body = [], [], []
     for name in PEER_FUNCS:

@@ -38,6 +38,7 @@ from flyinghand_sym.codegen import avr
 from flyinghand_sym.codegen.c_export import kernel_function, library_files
 from flyinghand_sym.codegen.catalogue import entries
 from flyinghand_sym.codegen.generate import AVR_BUDGET, representative_vectors
+from flyinghand_sym.codegen.target import ARDUINO, ARDUINO_LIBFLOAT, ARDUINO_LIBM, HOST
 from flyinghand_sym.fileio import write_tree
 from flyinghand_sym.numeric.bridge import op_count, to_casadi
 from flyinghand_sym.params import load_params
@@ -112,7 +113,7 @@ def machine() -> dict:
 def host_c_bench(params, out: Path, n_calls: int = 200000) -> dict:
     """ns per call of each function, timed inside C with clock_gettime over n_calls calls."""
     c_dir = out / "c"
-    write_tree(c_dir, library_files("host", params))
+    write_tree(c_dir, library_files(HOST, params))
     lines = ["#define _POSIX_C_SOURCE 199309L", "#include <stdio.h>", "#include <time.h>", '#include "flyinghand.h"',
              "static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); "
              "return t.tv_sec * 1e9 + t.tv_nsec; }", "volatile double sink;", "int main(void) {", "  int i;"]
@@ -184,8 +185,8 @@ def avr_bench(params, out: Path) -> dict:
     """simavr cycles of the Arduino build (polynomial sin/cos, fh_fmul/fh_fma/fh_fadd), of the same kernels with
     avr-libc's float add and multiply, and with libm sin/cos as well."""
     bench = avr.build_bench(params, out / "poly")
-    libf = avr.build_bench(params, out / "libfloat", fast_float=False)
-    base = avr.build_bench(params, out / "exact", approx_trig=False)
+    libf = avr.build_bench(params, out / "libfloat", ARDUINO_LIBFLOAT)
+    base = avr.build_bench(params, out / "exact", ARDUINO_LIBM)
     flash_poly, flash_exact = avr.function_flash(bench), avr.function_flash(base)
     res = {}
     for sf in bench.fns:
@@ -197,7 +198,7 @@ def avr_bench(params, out: Path) -> dict:
                         "cycles_libc_float": max(r.cycles for r in c),
                         "stack_bytes": max(r.stack_bytes for r in a), "flash_bytes": flash_poly[sf.name],
                         "flash_bytes_libm_trig": flash_exact[sf.name],
-                        "ops": op_count(kernel_function(sf, "arduino"))}
+                        "ops": op_count(kernel_function(sf, ARDUINO))}
     res["_library"] = {"flash_bytes": bench.library.flash_bytes, "sram_bytes": bench.library.sram_bytes,
                        "flash_bytes_libm_trig": base.library.flash_bytes}
     return res
@@ -219,7 +220,7 @@ def op_census(params) -> dict:
 
     names = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
     sf = next(e.function(params) for e in entries("arduino") if e.name == "fh_manipulator_control")
-    f = kernel_function(sf, "arduino")
+    f = kernel_function(sf, ARDUINO)
     out: dict = {}
     for k in range(f.n_instructions()):
         op = names[f.instruction_id(k)]

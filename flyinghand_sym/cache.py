@@ -159,7 +159,8 @@ def source_digest(names: tuple | None = None) -> str:
         p = root / name
         files = sorted(p.rglob("*")) if p.is_dir() else [p]
         for f in files:
-            if f.is_file() and f.suffix in (".py", ".toml", ".c", ".S") and "__pycache__" not in f.parts:
+            # every file of the room: its code, its data and its templates (.j2, .S, .inc, .in), not bytecode
+            if f.is_file() and f.suffix != ".pyc" and "__pycache__" not in f.parts:
                 h.update(f.relative_to(root).as_posix().encode())
                 h.update(f.read_bytes())
     return h.hexdigest()

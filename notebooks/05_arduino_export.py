@@ -77,7 +77,7 @@ for key in ("sketch", "gripper_sketch"):
 # What the chosen parameters change in the flight firmware (`FlyingHandFirmware`), against the defaults:
 
 # %%
-mine, base = firmware_constants(params), firmware_constants(default_params())
+mine, base = firmware_constants(params).as_dict(), firmware_constants(default_params()).as_dict()
 changed = [f"| `{k}` | {base[k]} | {mine[k]} |" for k in mine if str(mine[k]) != str(base[k])]
 display(Markdown("| constant | defaults | chosen |\n|---|---|---|\n" + "\n".join(changed) if changed
                  else "No constant of the firmware differs from the defaults'."))

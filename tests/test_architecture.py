@@ -12,7 +12,8 @@ PKG = PACKAGE
 
 # link/ is the ground station's protocol (the messages, their frames, the serial port): the vocabulary the
 # C side (codegen) and the command line share, below both
-GROUND = {"params", "frames", "symbolic", "fileio", "cache", "status", "link", "__init__"}
+# templating.py renders every room's templates; extras.py names the optional dependencies' extras
+GROUND = {"params", "frames", "symbolic", "fileio", "cache", "status", "link", "templating", "extras", "__init__"}
 # the faces: the command line, the tuning helpers of the notebooks, and workspace.py (the README's
 # ``from flyinghand_sym.workspace import Delta``, a re-export of numeric.workspace)
 # and on top the harnesses of the tests and benchmarks (testing/), which nothing in the toolkit imports

@@ -10,6 +10,7 @@ from conftest import ROOT, poisoned_inputs
 from flyinghand_sym.codegen import avr
 from flyinghand_sym.codegen.arduino import arduino_files
 from flyinghand_sym.codegen.generate import avr_figures, representative_vectors
+from flyinghand_sym.codegen.target import ARDUINO
 from flyinghand_sym.fileio import write_tree
 from flyinghand_sym.numeric.bridge import evaluate
 
@@ -90,6 +91,7 @@ def test_a_warning_fails_the_library_build(tmp_path, params, avr_tools):
         avr.build_library(lib, tmp_path / "obj")
 
 
+@pytest.mark.slow
 def test_manifest_figures_are_current(params, tmp_path, avr_tools):
     committed = json.loads((ROOT / "generated" / "MANIFEST.json").read_text())["arduino"]
     assert committed == json.loads(json.dumps(avr_figures(params, tmp_path)))
@@ -98,6 +100,7 @@ def test_manifest_figures_are_current(params, tmp_path, avr_tools):
                                            "fh_gripper_control"}
 
 
+@pytest.mark.slow
 @pytest.mark.arduino
 def test_example_sketch_builds_on_the_arduino_core_and_runs(params, tmp_path, arduino_core):
     lib = tmp_path / "FlyingHand"
@@ -148,6 +151,7 @@ def test_angles_beyond_the_domain_report_status_3(params, bench):
     assert r.status == 3 and np.all(r.outputs["p_e_m"] == 0)
 
 
+@pytest.mark.slow
 @pytest.mark.arduino
 def test_gripper_sketch_builds_and_holds_its_setpoint(params, tmp_path, arduino_core):
     lib = tmp_path / "FlyingHand"
@@ -222,7 +226,7 @@ def _run_fast_ops(tmp_path, op: int, a: np.ndarray, b: np.ndarray, c: np.ndarray
             srcs.append(str(tmp_path / name))
     (tmp_path / "fw.c").write_text(_FAST_OPS_FW.replace("@FLOAT_IO@", avr.FLOAT_IO_C))
     elf = tmp_path / "fw.elf"
-    avr._run(["avr-gcc", *avr.CFLAGS, "-std=c99", *avr.WARN, "-o", str(elf), str(tmp_path / "fw.c"), *srcs],
+    avr.run_tool(["avr-gcc", *avr.CFLAGS, "-std=c99", *avr.WARN, "-o", str(elf), str(tmp_path / "fw.c"), *srcs],
              "fast float ops firmware")
     stream = bytearray()
     c = np.zeros_like(a) if c is None else c
@@ -232,7 +236,7 @@ def _run_fast_ops(tmp_path, op: int, a: np.ndarray, b: np.ndarray, c: np.ndarray
         stream += row.astype("<u4").tobytes()
     stream.append(0xFF)
     bench = avr.Bench(elf, avr.build_harness(tmp_path), [], None)
-    calls = avr._harness(bench, bytes(stream))
+    calls = avr.run_stream(bench, bytes(stream))
     out = np.frombuffer(b"".join(data for _, _, data in calls), "<u4").view(np.float32)
     return out.copy() if raw else out.astype(float)
 
@@ -452,14 +456,14 @@ def _run_sincos(tmp_path, half_width: float, scale: float, x: np.ndarray) -> tup
     (tmp_path / "fh_mul24.inc").write_text(fast_float_sources()["fh_mul24.inc"])
     (tmp_path / "fw.c").write_text(_SINCOS_FW.replace("@FLOAT_IO@", avr.FLOAT_IO_C))
     elf = tmp_path / "fw.elf"
-    avr._run(["avr-gcc", *avr.CFLAGS, "-std=c99", *avr.WARN, "-o", str(elf), str(tmp_path / "fw.c"),
+    avr.run_tool(["avr-gcc", *avr.CFLAGS, "-std=c99", *avr.WARN, "-o", str(elf), str(tmp_path / "fw.c"),
               str(tmp_path / "fh_sincos.S")], "fh_sincos firmware")
     stream = bytearray()
     for v in x.astype(np.float32):
         stream.append(1)
         stream += np.float32(v).tobytes()
     stream.append(0xFF)
-    calls = avr._harness(avr.Bench(elf, avr.build_harness(tmp_path), [], None), bytes(stream))
+    calls = avr.run_stream(avr.Bench(elf, avr.build_harness(tmp_path), [], None), bytes(stream))
     out = np.frombuffer(b"".join(raw for _, _, raw in calls), "<f4").reshape(-1, 2)
     return out[:, 0], out[:, 1]
 
@@ -477,7 +481,7 @@ def test_fixed_sincos_in_simavr_is_its_model_bit_for_bit_and_within_its_bound(tm
     from flyinghand_sym.codegen.fixed_trig import fixed_sincos
 
     if half_width is None:
-        half_width, scale = fixed_trig([e.function(params) for e in entries("arduino")], "arduino", True)
+        half_width, scale = fixed_trig([e.function(params) for e in entries("arduino")], ARDUINO)
     f = fixed_sincos(half_width, scale)
     h = f.half_width
     tiny = np.float32([2.0 ** -126, 1.5e-38, 3e-38, 4.69e-38, 2.0 ** -124, 2.0 ** -123, 2.0 ** -120, 1e-30, 1e-20])
@@ -611,6 +615,7 @@ def test_fast_square_root_is_its_model_and_within_its_bound(tmp_path, rng, avr_t
     assert np.isnan(s[4]) and np.isnan(s[5]) and s[6] == np.inf and np.isnan(s[7])
 
 
+@pytest.mark.slow
 def test_fast_square_root_model_bound_holds_on_every_mantissa():
     """codegen/fast_sqrt.py's model on all 2^23 mantissas of both exponent parities: below 2.3 ulp of the
     exact root (and not loose: above 2 ulp), the seed keeps g0 below 2, and the template's table is

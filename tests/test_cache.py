@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import sys
 
+import pytest
 from conftest import ROOT
 
 
@@ -23,6 +24,7 @@ def _tree(root):
     return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.slow
 def test_a_cache_hit_writes_exactly_the_cold_tree(tmp_path):
     cache = tmp_path / "cache"
     cold = _cli("generate", "--out", str(tmp_path / "cold"), cache=cache)
@@ -43,6 +45,7 @@ def test_a_cache_hit_writes_exactly_the_cold_tree(tmp_path):
     assert _tree(tmp_path / "again") == _tree(tmp_path / "cold")
 
 
+@pytest.mark.slow
 def test_parameters_code_and_tools_change_the_key(tmp_path, monkeypatch):
     from flyinghand_sym import cache
     from flyinghand_sym.params import load_params
@@ -71,12 +74,24 @@ def test_parameters_code_and_tools_change_the_key(tmp_path, monkeypatch):
     changed_s = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
                                env=dict(os.environ, PYTHONPATH=str(pkg.parent))).stdout.strip()
     assert changed_s and changed_s not in (k0, changed)
+    # a Jinja template of the generated sketches, and one of the derivations (their text is the output's)
+    keys = {k0, changed, changed_s}
+    for rel, sources in ((("codegen", "templates", "firmware", "FlyingHandFirmware.ino.j2"), "GENERATE_SOURCES"),
+                         (("derive", "templates", "delta.md.j2"), "DERIVE_SOURCES")):
+        with open(pkg.joinpath(*rel), "a") as fh:
+            fh.write("\n// a change\n")
+        code_t = code.replace("cache.GENERATE_SOURCES", f"cache.{sources}")
+        k_t = subprocess.run([sys.executable, "-c", code_t], capture_output=True, text=True, cwd=tmp_path,
+                             env=dict(os.environ, PYTHONPATH=str(pkg.parent))).stdout.strip()
+        assert k_t and k_t not in keys, rel
+        keys.add(k_t)
     # tools
     versions = dict(cache.tool_versions(), **{"avr-gcc": "99.0"})
     monkeypatch.setattr(cache, "tool_versions", lambda: versions)
     assert cache.key("generate", p0.digest(), cache.GENERATE_SOURCES) != k0
 
 
+@pytest.mark.slow
 def test_bad_geometry_is_refused_even_with_a_warm_cache(tmp_path):
     cache = tmp_path / "cache"
     assert _cli("derive", "--out", str(tmp_path / "d"), cache=cache).returncode == 0

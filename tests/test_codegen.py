@@ -10,6 +10,7 @@ from sympy_eval import sympy_evaluate
 
 from flyinghand_sym.codegen.catalogue import entries
 from flyinghand_sym.codegen.generate import representative_vectors
+from flyinghand_sym.codegen.target import ARDUINO, ARDUINO_LIBFLOAT, HOST
 from flyinghand_sym.models import delta as dm
 from flyinghand_sym.numeric.bridge import evaluate
 from flyinghand_sym.testing.c_interp import EXACT_OPS, interpret
@@ -31,6 +32,7 @@ def _random_inputs(params, sf, rng, n):
     return vecs
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", [e.name for e in entries("host")])
 def test_host_c_matches_sympy(params, host, rng, name):
     e = next(e for e in entries("host") if e.name == name)
@@ -87,6 +89,7 @@ def test_casadi_path_matches_sympy_path(params, rng):
                 assert_rel(a[p.name], b[p.name], 1e-12, f"{e.name}.{p.name}", scale=1e-12)
 
 
+@pytest.mark.slow
 def test_generate_is_deterministic_and_check_detects_drift(tmp_path):
     gen = tmp_path / "gen"
     cmd = [sys.executable, "-m", "flyinghand_sym.cli", "generate", "--out", str(gen)]
@@ -117,8 +120,8 @@ def test_changed_parameters_change_the_code(tmp_path, params):
 
     p2 = tmp_path / "p.toml"
     p2.write_text("[manipulator]\nforearm = 0.16\n")
-    a = library_files("host", params)["fh_kernels.c"]
-    b = library_files("host", load_params(p2))["fh_kernels.c"]
+    a = library_files(HOST, params)["fh_kernels.c"]
+    b = library_files(HOST, load_params(p2))["fh_kernels.c"]
     assert a != b
 
 
@@ -153,7 +156,7 @@ def test_fused_multiply_add_keeps_every_kernel_result(params, rng):
     from flyinghand_sym.codegen.c_passes import fast_float_ops, fuse_multiply_add
 
     fns = [e.function(params) for e in entries("arduino")]
-    plain = fast_float_ops(kernels_source(fns, "float", "arduino"), fuse=False)
+    plain = fast_float_ops(kernels_source(fns, ARDUINO_LIBFLOAT), fuse=False)
     fused = fuse_multiply_add(plain)
     ops = EXACT_OPS
     kern = re.compile(r"static int casadi_f\d+\(.*?\n}\n", re.S)
@@ -175,7 +178,7 @@ def test_merged_selects_keep_every_kernel_result(params, rng):
     from flyinghand_sym.codegen.c_passes import fast_float_ops, merge_selects
 
     fns = [e.function(params) for e in entries("arduino")]
-    plain = fast_float_ops(kernels_source(fns, "float", "arduino"), fuse=False, merge=False)
+    plain = fast_float_ops(kernels_source(fns, ARDUINO_LIBFLOAT), fuse=False, merge=False)
     merged = merge_selects(plain)
     kern = re.compile(r"static int casadi_f\d+\(.*?\n}\n", re.S)
     pairs = list(zip(kern.findall(plain), kern.findall(merged)))
@@ -204,11 +207,11 @@ def test_sincos_routing_keeps_every_kernel_result(params, rng):
 
     fns = [e.function(params) for e in entries("arduino")]
     poly = sincos_poly(angle_half_width(fns))
-    _, L = fixed_trig(fns, "arduino", True)  # fh_sincos returns L sin and L cos
+    _, L = fixed_trig(fns, ARDUINO)  # fh_sincos returns L sin and L cos
     ops = {**EXACT_OPS, "fh_sin": lambda x: L * poly.sin(x), "fh_cos": lambda x: L * poly.cos(x)}
     kern = re.compile(r"/\* (fhk_\w+):\(.*?\nstatic int casadi_f\d+\(.*?\n}\n", re.S)
-    poly_k = {m.group(1): m.group(0) for m in kern.finditer(kernels_source(fns, "float", "arduino"))}
-    routed = {m.group(1): m.group(0) for m in kern.finditer(kernels_source(fns, "float", "arduino", True))}
+    poly_k = {m.group(1): m.group(0) for m in kern.finditer(kernels_source(fns, ARDUINO_LIBFLOAT))}
+    routed = {m.group(1): m.group(0) for m in kern.finditer(kernels_source(fns, ARDUINO))}
     assert poly_k.keys() == routed.keys() == {"fhk_" + sf.name[3:] for sf in fns}
     for sf in fns:
         name = "fhk_" + sf.name[3:]
@@ -246,12 +249,12 @@ def test_fixed_sincos_rejects_a_range_its_scheme_cannot_hold(params, monkeypatch
     with pytest.raises(ValueError, match="scale -0.1 outside"):
         fixed_sincos(1.0, -0.1)
     fns = [e.function(params) for e in entries("arduino")]
-    h, L = c_export.fixed_trig(fns, "arduino", True)
+    h, L = c_export.fixed_trig(fns, ARDUINO)
     assert L == params.manipulator.upper_arm and h == c_export.angle_half_width(fns)
-    assert c_export.fixed_trig(fns, "arduino", False) is None and c_export.fixed_trig(fns, "host", True) is None
+    assert c_export.fixed_trig(fns, ARDUINO_LIBFLOAT) is None and c_export.fixed_trig(fns, HOST) is None
     monkeypatch.setattr(c_export, "angle_half_width", lambda fns: 3.2)
-    assert c_export.fixed_trig(fns, "arduino", True) is None
-    files = c_export.library_files("arduino", params)
+    assert c_export.fixed_trig(fns, ARDUINO) is None
+    files = c_export.library_files(ARDUINO, params)
     assert c_export.SINCOS_FILE not in files and "fh_sincos" not in files["fh_kernels.c"]
     assert files["fh_kernels.c"].count("fh_fma(") > 150
 

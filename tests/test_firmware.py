@@ -49,6 +49,7 @@ def _timeline(run) -> list[tuple[float, int, int]]:
     return [(run.tick_start[k] / F_CPU, int(fl[k] & 15), int(fl[k] >> 4)) for k in at]
 
 
+@pytest.mark.slow
 def test_the_firmware_takes_its_setpoints_only_armed_and_falls_back_when_the_link_is_lost(board, params):
     """Disarmed: no torque. Armed: no torque until the first valid setpoint after arming (one before it does
     not count). Gains outside the verified range and a setpoint outside manipulator.setpoint_box are
@@ -58,20 +59,20 @@ def test_the_firmware_takes_its_setpoints_only_armed_and_falls_back_when_the_lin
     (within one period); the gripper's torque never changes."""
     elf, harness = board
     c = firmware_constants(params)
-    period = c["period_us"] * 1e-6
+    period = c.period_us * 1e-6
     g = Ground()
-    g.send(0.020, "gains", K=[c["K_range"][1] * 1.01] * 3, D=[c["D"]] * 3, K_h=c["K_h"], D_h=c["D_h"])
-    g.send(0.050, "setpoint", p_ref=list(c["home"]), s_ref=0.0, state=0)       # taken, but before arming
+    g.send(0.020, "gains", K=[c.K_range[1] * 1.01] * 3, D=[c.D] * 3, K_h=c.K_h, D_h=c.D_h)
+    g.send(0.050, "setpoint", p_ref=list(c.home), s_ref=0.0, state=0)       # taken, but before arming
     g.send(0.090, "arm", armed=1)           # a telemetry frame (every 40 ms) falls in each state before
     g.send(0.100, "setpoint", p_ref=[0.0, 0.0, 0.5], s_ref=0.0, state=0)        # out of the workspace
     for i in range(30):
         t = 0.15 + 0.01 * i
-        g.send(t, "setpoint", p_ref=[0.02, 0.0, 0.12], s_ref=c["s_grasp"], state=2)
-        g.send(t + 0.002, "base_motion", g_m=list(c["g_hover"]), a_m=[0.0] * 3, omega_m=[0.0] * 3,
+        g.send(t, "setpoint", p_ref=[0.02, 0.0, 0.12], s_ref=c.s_grasp, state=2)
+        g.send(t + 0.002, "base_motion", g_m=list(c.g_hover), a_m=[0.0] * 3, omega_m=[0.0] * 3,
                domega_m=[0.0] * 3)
     last = 0.46
     g.send(last, "setpoint", p_ref=[0.02, 0.0, 0.12], s_ref=0.0, state=2)       # would open the gripper
-    t_end = last + (c["link_timeout_us"] + c["link_hold_us"]) * 1e-6 + 0.05
+    t_end = last + (c.link_timeout_us + c.link_hold_us) * 1e-6 + 0.05
     run = avr.run_firmware(elf, harness, t_end, MID, g.frames)
     line = _timeline(run)
     codes = [(code, st) for _, code, st in line]
@@ -81,8 +82,8 @@ def test_the_firmware_takes_its_setpoints_only_armed_and_falls_back_when_the_lin
     # most one period later), and the hold starts at most one period after the timeout from there
     arrived = last + len(g.frames[-1][1]) * 10 / 115200
     t_hold, t_home = line[3][0], line[4][0]
-    assert 0 < t_hold - (arrived + c["link_timeout_us"] * 1e-6) <= 2 * period, line
-    assert abs(t_home - t_hold - c["link_hold_us"] * 1e-6) <= period, line
+    assert 0 < t_hold - (arrived + c.link_timeout_us * 1e-6) <= 2 * period, line
+    assert abs(t_home - t_hold - c.link_hold_us * 1e-6) <= period, line
     tel = [f.values for f in codec.Decoder().feed(run.uart)]
     assert len(tel) >= 0.9 * t_end * params.firmware.telemetry_rate
     by_code = {code: [v for v in tel if v["failsafe"] == code] for code in Failsafe}
@@ -106,19 +107,20 @@ def test_the_boards_guard_sees_the_grasp_lost_from_the_tendons_load(board, param
     g = Ground()
     g.send(0.02, "arm", armed=1)
     for i in range(40):
-        g.send(0.03 + 0.01 * i, "setpoint", p_ref=list(c["home"]), s_ref=c["s_grasp"], state=2)
+        g.send(0.03 + 0.01 * i, "setpoint", p_ref=list(c.home), s_ref=c.s_grasp, state=2)
     s = 0.031   # m: A3 at 2.5 V reads 0.5 of a spool turn, 2 pi r_m / 2
     run = avr.run_firmware(elf, harness, 0.35, {**MID, 3: 2500}, g.frames)
     line = _timeline(run)
     assert [(code, st) for _, code, st in line] == [(Failsafe.DISARMED, 0), (Failsafe.NO_SETPOINT, 0),
                                                      (Failsafe.NONE, 2), (Failsafe.GRASP_LOST, 0)], line
-    assert s - c["s_grasp"] > params.states.grasp_lost_load / c["K_h"]
+    assert s - c.s_grasp > params.states.grasp_lost_load / c.K_h
     dwell = line[3][0] - line[2][0]
-    assert abs(dwell - params.states.lost_dwell) <= c["period_us"] * 1e-6 + 1e-6, line
+    assert abs(dwell - params.states.lost_dwell) <= c.period_us * 1e-6 + 1e-6, line
     tel = [f.values for f in codec.Decoder().feed(run.uart)]
     assert tel[-1]["failsafe"] == Failsafe.GRASP_LOST and tel[-1]["tau_m"] > 0
 
 
+@pytest.mark.slow
 def test_corrupted_frames_on_the_real_uart_are_all_rejected_and_every_valid_one_taken(board, params, rng):
     """1,200 corrupted frames (bit flips, truncations, insertions, random bytes, replays, out-of-range
     values; 200 of each) between valid frames of every message the board takes, at the link's full rate

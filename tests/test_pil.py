@@ -16,6 +16,7 @@ from flyinghand_sym.link import codec
 from flyinghand_sym.link.messages import Failsafe
 from flyinghand_sym.pil.board import BOOT_S, Board, Faults, build_firmware, motor_torques
 from flyinghand_sym.pil.compare import EVENT_BOUND_S, PATH_BOUND_M, compare, fly_both
+from flyinghand_sym.pil.lockstep import LockStep
 from flyinghand_sym.sim.mission import load_mission
 from flyinghand_sym.sim.output import outcome
 from flyinghand_sym.sim.run import simulate
@@ -34,13 +35,14 @@ def both(params, short, arduino_core):
     return fly_both(params, short)
 
 
+@pytest.mark.slow
 def test_the_board_drives_the_torques_it_reports(params, tmp_path, arduino_core):
     """The interface's two sides agree: the torque the motor model reads off the pins (PWM duty and
     direction) is the torque the firmware reports in its telemetry, to the half count of rounding."""
     elf = build_firmware(params, tmp_path)
     pins = dict(pwm_pins=(*JOINT_PWM_PINS, GRIP_PWM_PIN), digital_pins=(*JOINT_DIR_PINS, GRIP_DIR_PIN))
     seq, dec, seen = 0, codec.Decoder(), 0
-    with avr.LockStep(elf, avr.build_harness(tmp_path / "h"), **pins) as ls:
+    with LockStep(elf, avr.build_harness(tmp_path / "h"), **pins) as ls:
         for k in range(160):               # 0.32 s at 2 ms
             wire = b""
             if k == 10:
@@ -63,6 +65,7 @@ def test_the_board_drives_the_torques_it_reports(params, tmp_path, arduino_core)
     assert seen >= 1
 
 
+@pytest.mark.slow
 def test_the_mission_in_the_loop_agrees_with_the_simulation(both):
     """Side by side on the short mission: events within 50 ms, effector paths within 1 mm RMS in each
     state (outside the transitions' transients, TRANSIENT_S), the goal reached in both, no overrun, every
@@ -87,6 +90,7 @@ def params_rate(res) -> float:
     return res.params.firmware.loop_rate
 
 
+@pytest.mark.slow
 def test_a_board_that_drives_half_the_torque_is_caught(params, short, both, arduino_core):
     """The side-by-side bounds catch a disagreement: the same firmware with motors of half the torque
     constant (the motor model at 0.5) leaves them."""
@@ -101,6 +105,7 @@ def test_a_board_that_drives_half_the_torque_is_caught(params, short, both, ardu
     assert not r["met"] and not r["checks"]["path_rms_m"]["met"], r["paths"]
 
 
+@pytest.mark.slow
 def test_link_loss_in_the_dock_and_a_corrupted_burst(params, short, both, arduino_core):
     """Docked, the link is silent for 0.5 s: the board holds the last pose (LINK_HOLD within one period of
     firmware.link_timeout), the grasp is not lost, and it takes the setpoints again after. A burst of 60
@@ -139,6 +144,7 @@ def test_link_loss_in_the_dock_and_a_corrupted_burst(params, short, both, arduin
     assert n > 40 and d.max() < 1e-3
 
 
+@pytest.mark.slow
 def test_500_hz_fits_and_a_loop_rate_that_does_not_is_reported(params, short, arduino_core):
     """The firmware generated for 500 Hz (the multi-rate law) flies the mission with no tick over its 2 ms
     period and every kinematic core in time; generated for 1 kHz its ticks run longer than their 1 ms: the
@@ -182,6 +188,7 @@ def test_the_models_resolution_is_the_firmwares(params):
     assert float(tau_m) == 0.0
 
 
+@pytest.mark.slow
 def test_simulate_firmware_on_the_command_line(tmp_path, arduino_core):
     """``flyinghand simulate --firmware``: the run in the loop and the plain one written side by side, the
     board's ticks and the comparison, exit 0 within the bounds; a malformed fault is one line, exit 2,

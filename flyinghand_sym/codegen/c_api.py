@@ -6,6 +6,8 @@ Every public function checks its inputs and results for finiteness, returns ``FH
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from ..numeric.approx import sincos_poly
 from ..params import Params
 from ..status import Common
@@ -13,6 +15,8 @@ from ..status import c_defines as status_c_defines
 from ..symbolic import ANGLE_DOMAIN_STATUS, SymbolicFunction
 from .catalogue import Entry, entries
 from .fixed_trig import fixed_sincos
+from .render import render
+from .target import Target
 
 FH_ERR_NONFINITE = Common.ERR_NONFINITE.value
 KERNEL_PREFIX = "fhk_"
@@ -87,7 +91,7 @@ def signature(sf: SymbolicFunction) -> str:
     return f"int {sf.name}({', '.join(ins + outs)})"
 
 
-def _doc_comment(sf: SymbolicFunction, e: Entry, approx_trig: bool, fixed: tuple | None = None) -> str:
+def _doc_lines(sf: SymbolicFunction, e: Entry, approx_trig: bool, fixed: tuple | None = None) -> tuple[str, ...]:
     lines = [sf.doc, f"Implements {sf.paper_ref}. Catalogue entry {e.name} ({e.module}).", ""]
     for p in sf.inputs:
         lines.append(f"@param[in]  {p.name} [{p.size}] {p.doc}")
@@ -103,8 +107,7 @@ def _doc_comment(sf: SymbolicFunction, e: Entry, approx_trig: bool, fixed: tuple
         name, lo, hi = sf.angle_domain
         poly = sincos_poly(max(abs(lo), abs(hi)))
         lines.append(f"        {ANGLE_DOMAIN_STATUS}: {name} outside [{lo:.4f}, {hi:.4f}] rad (beyond a stop by more "
-                     "than "
-                     "0.1 rad: a sensor fault).")
+                     "than 0.1 rad: a sensor fault).")
         if fixed:
             fx = fixed_sincos(*fixed)
             lines.append(f"This build evaluates sin/cos of {name} by polynomials in fixed point (fh_sincos.S) with "
@@ -113,23 +116,71 @@ def _doc_comment(sf: SymbolicFunction, e: Entry, approx_trig: bool, fixed: tuple
         else:
             lines.append(f"This build evaluates sin/cos of {name} by polynomials with proven |error| <= "
                          f"{poly.sin_bound:.2e} (sin), {poly.cos_bound:.2e} (cos) on that interval.")
-    return "/**\n" + "".join(f" * {ln}".rstrip() + "\n" for ln in lines) + " */\n"
+    return tuple(lines)
 
 
-def header_source(target: str, params: Params, guard: str, approx_trig: bool, fixed: tuple | None = None) -> str:
+@dataclass(frozen=True)
+class ApiFunction:
+    """One public function of the library as its header and wrapper are written."""
+
+    name: str  # fh_...
+    kernel: str  # its CasADi kernel, fhk_...
+    signature: str  # its public C signature
+    doc_lines: tuple  # its documentation comment, line by line
+    inputs: tuple  # its inputs (``Port``: name, size)
+    outputs: tuple  # every output of the kernel, the status among them
+    results: tuple  # the outputs the caller gets (all but the status)
+
+
+@dataclass(frozen=True)
+class ApiContext:
+    """What ``templates/library/api.h.j2`` and ``fh_api.c.j2`` read."""
+
+    stamp: str  # the generated-file notice
+    target: Target  # the build
+    status_defines: str  # the status codes' #defines
+    nonfinite: int  # FH_ERR_NONFINITE
+    functions: tuple  # every ApiFunction of the build's catalogue
+
+
+def api_context(target: Target, params: Params, stamp_what: str, fixed: tuple | None = None) -> ApiContext:
+    """The public API of a build: its functions, their signatures and documentation.
+
+    Parameters
+    ----------
+    target : Target
+        The build.
+    params : Params
+        The parameter set.
+    stamp_what : str
+        What the file is generated from (its stamp).
+    fixed : tuple or None, optional
+        ``fixed_trig``'s answer (the fixed-point routine's bounds, documented).
+
+    Returns
+    -------
+    ApiContext
+        What the templates read.
+    """
+    fns = []
+    for e in entries(target.catalogue):
+        sf = e.function(params)
+        fns.append(ApiFunction(sf.name, kernel_name(sf), signature(sf), _doc_lines(sf, e, target.approx_trig, fixed),
+                               tuple(sf.inputs), tuple(sf.outputs),
+                               tuple(p for p in sf.outputs if p.name != "status")))
+    return ApiContext(stamp(stamp_what), target, status_c_defines(), FH_ERR_NONFINITE, tuple(fns))
+
+
+def header_source(target: Target, params: Params, fixed: tuple | None = None) -> str:
     """The public header: the real type, the status codes (``status.c_defines``) and every function's
     documented prototype.
 
     Parameters
     ----------
-    target : {"host", "arduino"}
-        The build.
+    target : Target
+        The build (its real type, include guard and polynomial sin/cos, documented with their error bounds).
     params : Params
         The parameter set.
-    guard : str
-        The include guard.
-    approx_trig : bool
-        The build's polynomial sin/cos (documented with their error bounds).
     fixed : tuple or None, optional
         ``fixed_trig``'s answer (the fixed-point routine's bounds).
 
@@ -138,82 +189,23 @@ def header_source(target: str, params: Params, guard: str, approx_trig: bool, fi
     str
         The header.
     """
-    real = "double" if target == "host" else "float"
-    out = [stamp("the catalogue (public API)"), f"#ifndef {guard}\n#define {guard}\n\n",
-           "#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n",
-           f"/** Real type of this build: {real}. */\ntypedef {real} fh_real;\n\n",
-           "/** Status codes: FH_OK and FH_ERR_NONFINITE shared by all functions, then each family's own (every\n"
-           " * function's comment says which it returns). */\n", status_c_defines(), "\n"]
-    for e in entries(target):
-        sf = e.function(params)
-        out.append(_doc_comment(sf, e, approx_trig, fixed))
-        out.append(signature(sf) + ";\n\n")
-    out.append("#ifdef __cplusplus\n}\n#endif\n\n#endif\n")
-    return "".join(out)
+    return render("library/api.h.j2", api_context(target, params, "the catalogue (public API)", fixed))
 
 
-def wrappers_source(target: str, params: Params, header: str, fast: bool = False) -> str:
-    """The public API: every input and output checked for finiteness (``fast``: by fh_finite of
-    fh_fcmp.S), the kernel's status, and the outputs zeroed on a non-zero status.
+def wrappers_source(target: Target, params: Params) -> str:
+    """The public API: every input and output checked for finiteness (with the target's ``fast_float``: by
+    fh_finite of fh_fcmp.S), the kernel's status, and the outputs zeroed on a non-zero status.
 
     Parameters
     ----------
-    target : {"host", "arduino"}
-        The build.
+    target : Target
+        The build (its header's name, its finiteness test).
     params : Params
         The parameter set.
-    header : str
-        The header's file name.
-    fast : bool, default False
-        The assembly finiteness test.
 
     Returns
     -------
     str
         ``fh_api.c``.
     """
-    fns = [e.function(params) for e in entries(target)]
-    out = [stamp("the catalogue (public API wrappers)"), f'#include "{header}"\n#include <math.h>\n\n']
-    for sf in fns:
-        out.append(f"int {kernel_name(sf)}(const fh_real** arg, fh_real** res, int* iw, fh_real* w, int mem);\n")
-    if target == "arduino" and fast:
-        finite = ("unsigned char fh_finite(const float *x, unsigned char n); /* fh_fcmp.S */\n"
-                  "#define fh_finite_(x, n) fh_finite((x), (n))\n"
-                  "/* one float finite: its exponent bits (30..23) not all ones */\n"
-                  "static inline unsigned char fh_finite1_(float x) {\n"
-                  "  union { float f; unsigned char b[4]; } u;\n  u.f = x;\n"
-                  "  return (u.b[3] & 0x7F) != 0x7F || !(u.b[2] & 0x80);\n}\n\n")
-    elif target == "arduino":  # a float is infinite or NaN when its exponent bits (30..23) are all ones
-        finite = ("static int fh_finite_(const fh_real *x, int n) {\n"
-                  "  const unsigned char *b = (const unsigned char *)x;\n"
-                  "  for (; n > 0; --n, b += 4) if ((b[3] & 0x7F) == 0x7F && (b[2] & 0x80)) return 0;\n"
-                  "  return 1;\n}\n\n")
-    else:
-        finite = ("static int fh_finite_(const fh_real *x, int n) {\n"
-                  "  int i;\n  for (i = 0; i < n; ++i) if (!isfinite(x[i])) return 0;\n  return 1;\n}\n\n")
-    out.append("\n" + finite +
-               "static void fh_zero_(fh_real *x, int n) {\n  int i;\n  for (i = 0; i < n; ++i) x[i] = 0;\n}\n\n")
-    for sf in fns:
-        body = [signature(sf) + " {\n", f"  const fh_real *arg[{len(sf.inputs)}];\n",
-                f"  fh_real *res[{len(sf.outputs)}];\n", "  fh_real status_ = 0;\n", "  int st;\n"]
-        for i, p in enumerate(sf.inputs):
-            body.append(f"  arg[{i}] = {'&' if p.size == 1 else ''}{p.name};\n")
-        for i, p in enumerate(sf.outputs):
-            ref = "&status_" if p.name == "status" else p.name
-            body.append(f"  res[{i}] = {ref};\n")
-        one = "!fh_finite1_({})" if target == "arduino" and fast else "!fh_finite_(&{}, 1)"
-        inputs = " || ".join(one.format(p.name) if p.size == 1 else f"!fh_finite_({p.name}, {p.size})"
-                             for p in sf.inputs)
-        outs = [p for p in sf.outputs if p.name != "status"]
-        checks = " || ".join(f"!fh_finite_({p.name}, {p.size})" for p in outs)
-        body.append(f"  if ({inputs}) {{\n    st = {FH_ERR_NONFINITE};\n  }} else {{\n"
-                    f"    st = {kernel_name(sf)}(arg, res, 0, 0, 0) ? {FH_ERR_NONFINITE} : (int)status_;\n"
-                    f"    if (st == 0 && ({checks})) st = {FH_ERR_NONFINITE};\n  }}\n")
-        body.append("  if (st != 0) {\n")
-        for p in outs:
-            body.append(f"    fh_zero_({p.name}, {p.size});\n")
-        body.append("  }\n  return st;\n}\n\n")
-        out.append("".join(body))
-    return "".join(out)
-
-
+    return render("library/fh_api.c.j2", api_context(target, params, "the catalogue (public API wrappers)"))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from dataclasses import dataclass
 
 import casadi as ca
 
@@ -28,20 +29,23 @@ from .c_passes import (
     strip_meta,
 )
 from .catalogue import entries
+from .fast_sqrt import sqrt_table_rows
 from .fixed_trig import fixed_sincos
+from .render import render
+from .target import HOST, Target
 
 
-def kernel_function(sf: SymbolicFunction, target: str = "host", trig_calls: bool = False,
+def kernel_function(sf: SymbolicFunction, target: Target = HOST, trig_calls: bool = False,
                     trig_scale: float = 1.0) -> ca.Function:
-    """The CasADi kernel of ``sf``; the Arduino build uses polynomial sin/cos on the joint angles (as
-    SX polynomials, or with ``trig_calls`` as calls, standing for ``trig_scale`` sin and cos, that
+    """The CasADi kernel of ``sf``; a target with ``approx_trig`` uses polynomial sin/cos on the joint angles
+    (as SX polynomials, or with ``trig_calls`` as calls, standing for ``trig_scale`` sin and cos, that
     ``route_sincos`` sends to fh_sincos).
 
     Parameters
     ----------
     sf : SymbolicFunction
         The function.
-    target : {"host", "arduino"}
+    target : Target, default HOST
         The build.
     trig_calls : bool, default False
         Keep sin/cos of the angles as calls (the fh_sincos build).
@@ -53,12 +57,20 @@ def kernel_function(sf: SymbolicFunction, target: str = "host", trig_calls: bool
     casadi.Function
         Named ``fhk_...``.
     """
-    rewrite = EmbeddedTrig(calls=trig_calls, scale=trig_scale) if target == "arduino" else None
+    rewrite = EmbeddedTrig(calls=trig_calls, scale=trig_scale) if target.approx_trig else None
     return to_casadi(sf, kernel_name(sf), rewrite)
 
 
 FAST_FILES = ("fh_fmul.S", "fh_fadd.S", "fh_finv.S", "fh_fcmp.S", "fh_fsqrt.S", "fh_mul24.inc")
 SINCOS_FILE = "fh_sincos.S"
+SQRT_FILE = "fh_fsqrt.S"
+
+
+@dataclass(frozen=True)
+class SqrtTableContext:
+    """What ``templates/fh_fsqrt.S.j2`` reads."""
+
+    table: tuple  # the seed table's rows of 16 bytes (A low, A high, B low, B high per interval)
 def angle_half_width(fns: list[SymbolicFunction]) -> float | None:
     """The one half width of the joint-angle domains of ``fns`` (None without any).
 
@@ -78,26 +90,24 @@ def angle_half_width(fns: list[SymbolicFunction]) -> float | None:
     return widths.pop() if widths else None
 
 
-def fixed_trig(fns: list[SymbolicFunction], target: str, fast_float: bool) -> tuple[float, float] | None:
-    """(joint-angle half width, scale L) when the build evaluates sin/cos of the angles by fh_sincos (the
-    Arduino fast build, a domain that fits its fixed-point scheme), else None (SX polynomials or libm).
-    L is the one factor that multiplies every sin and cos of the angles in ``fns`` (else 1).
+def fixed_trig(fns: list[SymbolicFunction], target: Target) -> tuple[float, float] | None:
+    """(joint-angle half width, scale L) when the build evaluates sin/cos of the angles by fh_sincos (a
+    target with ``fixed_point``, a domain that fits its fixed-point scheme), else None (SX polynomials or
+    libm). L is the one factor that multiplies every sin and cos of the angles in ``fns`` (else 1).
 
     Parameters
     ----------
     fns : list of SymbolicFunction
         The library's functions.
-    target : {"host", "arduino"}
+    target : Target
         The build.
-    fast_float : bool
-        The assembly float routines are in.
 
     Returns
     -------
     (float, float) or None
         (h in rad, L in m).
     """
-    h = angle_half_width(fns) if fast_float and target == "arduino" else None
+    h = angle_half_width(fns) if target.fixed_point else None
     if h is None:
         return None
     scales = set().union(*(angle_trig_scales(sf) for sf in fns))
@@ -130,7 +140,8 @@ def sincos_source(half_width: float, scale: float = 1.0) -> str:
 
 
 def fast_float_sources() -> dict[str, str]:
-    """The AVR float routines (``fh_fmul.S``, ``fh_fadd.S``, ...), stamped.
+    """The AVR float routines (``fh_fmul.S``, ``fh_fadd.S``, ...), stamped; ``fh_fsqrt.S`` with its seed
+    table rendered from ``fast_sqrt.sqrt_tables`` (the bytes the model of the routine reads).
 
     Returns
     -------
@@ -138,30 +149,32 @@ def fast_float_sources() -> dict[str, str]:
         File name -> assembly.
     """
     from importlib import resources
-    return {name: stamp(f"codegen/templates/{name}")
-            + resources.files("flyinghand_sym").joinpath("codegen/templates/" + name).read_text()
-            for name in FAST_FILES}
+
+    out = {}
+    for name in FAST_FILES:
+        if name == SQRT_FILE:
+            text = render(name + ".j2", SqrtTableContext(table=sqrt_table_rows()))
+            out[name] = stamp(f"codegen/templates/{name}.j2 and codegen/fast_sqrt.py") + text
+        else:
+            out[name] = (stamp(f"codegen/templates/{name}")
+                         + resources.files("flyinghand_sym").joinpath("codegen/templates/" + name).read_text())
+    return out
 
 
 _UNSET = object()
 
 
-def kernels_source(fns: list[SymbolicFunction], real: str, target: str, fast_float: bool = False,
-                   fixed=_UNSET) -> str:
-    """CasADi C of all kernels in one translation unit (deterministic); ``fast_float``: see fast_float_ops
-    (and on the Arduino, sin/cos of the joint angles through fh_sincos: route_sincos; ``fixed`` is
-    ``fixed_trig``'s answer when the caller has it).
+def kernels_source(fns: list[SymbolicFunction], target: Target, fixed=_UNSET) -> str:
+    """CasADi C of all kernels in one translation unit (deterministic); a target with ``fast_float``: see
+    fast_float_ops (and with ``fixed_point``, sin/cos of the joint angles through fh_sincos: route_sincos;
+    ``fixed`` is ``fixed_trig``'s answer when the caller has it).
 
     Parameters
     ----------
     fns : list of SymbolicFunction
         The functions.
-    real : {"double", "float"}
-        The C type.
-    target : {"host", "arduino"}
-        The build.
-    fast_float : bool, default False
-        Through the assembly float routines.
+    target : Target
+        The build (its ``real`` is the C type).
     fixed : tuple or None, optional
         ``fixed_trig``'s answer.
 
@@ -170,61 +183,48 @@ def kernels_source(fns: list[SymbolicFunction], real: str, target: str, fast_flo
     str
         ``fh_kernels.c``.
     """
-    opts = {"casadi_real": real, "casadi_int": "int", "with_header": False, "prefix": "fhk_",
+    opts = {"casadi_real": target.real, "casadi_int": "int", "with_header": False, "prefix": "fhk_",
             "with_export": False}
     cg = ca.CodeGenerator("fh_kernels.c", opts)
     if fixed is _UNSET:
-        fixed = fixed_trig(fns, target, fast_float)
+        fixed = fixed_trig(fns, target)
     for sf in fns:
         cg.add(kernel_function(sf, target, fixed is not None, fixed[1] if fixed else 1.0))
     with tempfile.TemporaryDirectory() as tmp:
         cg.generate(tmp + os.sep)
         with open(os.path.join(tmp, "fh_kernels.c")) as fh:
             text = fh.read()
+    fast = target.fast_float
     text = silence_unused_work(nan_propagating_minmax(drop_null_checks(strip_meta(text, [kernel_name(f) for f in fns])),
-                                                      fast_float))
+                                                      fast))
     if fixed:
         text = route_sincos(text, fns)
-    return stamp("the catalogue (CasADi SX kernels)") + (fast_float_ops(text) if fast_float else text)
+    return stamp("the catalogue (CasADi SX kernels)") + (fast_float_ops(text) if fast else text)
 
 
-def library_files(target: str, params: Params, approx_trig: bool | None = None,
-                  fast_float: bool | None = None) -> dict[str, str]:
-    """Relative path -> text of the C library for ``target`` ('host' or 'arduino').
-
-    ``approx_trig`` (default: on for the Arduino, off for the host) selects the polynomial sin/cos of the
-    joint angles; the Arduino build with it off is the benchmarks' libm baseline. ``fast_float`` (default:
-    as ``approx_trig`` on the Arduino) routes float multiplies and adds through fh_fmul.S and fh_fadd.S.
+def library_files(target: Target, params: Params) -> dict[str, str]:
+    """Relative path -> text of the C library for ``target``.
 
     Parameters
     ----------
-    target : {"host", "arduino"}
-        The build.
+    target : Target
+        The build: ``HOST``, ``ARDUINO`` or a baseline (``codegen.target``).
     params : Params
         The parameter set.
-    approx_trig : bool, optional
-        Polynomial sin/cos of the joint angles.
-    fast_float : bool, optional
-        The assembly float routines.
 
     Returns
     -------
     dict of str to str
         Relative path -> text.
     """
-    approx = (target == "arduino") if approx_trig is None else approx_trig
-    fast = (target == "arduino" and approx) if fast_float is None else fast_float
-    real = "double" if target == "host" else "float"
-    header = "flyinghand.h" if target == "host" else "FlyingHand.h"
-    guard = "FLYINGHAND_H" if target == "host" else "FLYINGHAND_ARDUINO_H"
-    fns = [e.function(params) for e in entries(target)]
-    fixed = fixed_trig(fns, "arduino" if approx and target == "arduino" else "host", fast)
+    fns = [e.function(params) for e in entries(target.catalogue)]
+    fixed = fixed_trig(fns, target)
     out = {
-        header: header_source(target, params, guard, approx, fixed),
-        "fh_api.c": wrappers_source(target, params, header, fast),
-        "fh_kernels.c": kernels_source(fns, real, "arduino" if approx else "host", fast, fixed),
+        target.header: header_source(target, params, fixed),
+        "fh_api.c": wrappers_source(target, params),
+        "fh_kernels.c": kernels_source(fns, target, fixed),
     }
-    if fast:
+    if target.fast_float:
         out.update(fast_float_sources())
     if fixed is not None:
         out[SINCOS_FILE] = sincos_source(*fixed)

@@ -1,4 +1,5 @@
-"""The seed table and the bit-exact model of ``fh_fsqrt`` (templates/fh_fsqrt.S), and its error bound.
+"""The seed table and the bit-exact model of ``fh_fsqrt`` (templates/fh_fsqrt.S.j2, its table rendered from
+``sqrt_tables``), and its error bound.
 
 The mantissa path: the radicand M in [1, 4) (Q2.22: m, or 2 m for an odd unbiased exponent) gets a
 seed y0 of 1 / sqrt(M) (Q1.15) by linear interpolation in a 96-entry table over M's top 7 bits (an
@@ -44,6 +45,26 @@ def sqrt_tables() -> tuple[np.ndarray, np.ndarray]:
             A[k] = int(np.floor((f(a) - sag) * 2 ** 15)) - int(np.ceil(B[k] / 256)) - 1
     A[0] = 2 ** 15
     return A, B
+
+
+def sqrt_table_rows(per_row: int = 4) -> tuple[tuple[str, ...], ...]:
+    """The seed table as ``fh_fsqrt.S`` holds it: per interval A then B, each 16 bits little-endian, as
+    ``0x..`` bytes, ``per_row`` intervals a ``.byte`` line.
+
+    Parameters
+    ----------
+    per_row : int, default 4
+        Intervals per row.
+
+    Returns
+    -------
+    tuple of tuple of str
+        The rows' bytes.
+    """
+    A, B = sqrt_tables()
+    flat = [f"0x{(int(v) >> s) & 0xFF:02X}" for a, b in zip(A, B) for v in (a, b) for s in (0, 8)]
+    n = 4 * per_row
+    return tuple(tuple(flat[i:i + n]) for i in range(0, len(flat), n))
 
 
 def seed(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -28,11 +28,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache
-from importlib import resources
 
 import numpy as np
 
 from ..numeric.approx import sincos_poly
+from .render import render
 
 FRAC = 23          # a_k in Q1.23
 U_FRAC = 24        # u in Q0.24
@@ -187,24 +187,33 @@ def fixed_sincos(half_width: float, scale: float = 1.0) -> FixedSinCos:
 
 
 # ---------------------------------------------------------------------------------------------- asm
-# the routine's text: templates/fh_sincos.S.in, a str.format template (literal braces doubled)
-def _template() -> str:
-    return resources.files("flyinghand_sym").joinpath("codegen/templates/fh_sincos.S.in").read_text()
+@dataclass(frozen=True)
+class SinCosContext:
+    """What ``templates/fh_sincos.S.j2`` reads: the routine's constants."""
 
-
-def _steps(b: tuple, shift: int) -> str:
-    def args(v):
-        return f"0x{v & 0xFF:02X}, 0x{(v >> 8) & 0xFF:02X}, 0x{(v >> 16) & 0xFF:02X}"
-    out = [f"        HORNER0 {args(b[-1])}"]
-    out += [f"        HSTEP 0, {args(v)}" for v in reversed(b[1:-1])]
-    out.append(f"        HSTEP {shift}, {args(b[0])}")
-    return "\n".join(out)
+    h: float  # rad, the angles' half width
+    sb: float  # the proven bound of L sin
+    cb: float  # of L cos
+    lim: float  # rad, where the routine's range reduction ends
+    s: int  # the halvings of the argument
+    L: float  # the folded scale
+    sin_exp: int  # the exponent of L sin's result as it stands
+    cos_exp: int  # of L cos's
+    sin_min_e: int  # the biased exponent below which x returns (+-0, L cos 0)
+    z0: str  # L cos 0 as a float's four bytes (low to high)
+    z1: str
+    z2: str
+    z3: str
+    cos_b: tuple  # the cos polynomial's Q-coefficients (Horner, from the constant)
+    cos_shift: int  # its last step's shift
+    sin_b: tuple  # the sin polynomial's
+    sin_shift: int
 
 
 def _assembly(f: FixedSinCos) -> str:
     z = int(np.float32(f.cos_at_zero).view(np.uint32))
-    return _template().format(h=f.half_width, sb=f.sin_bound, cb=f.cos_bound, lim=2.0 ** f.s, s=f.s, L=f.scale,
-                        sin_exp=1 + f.eps, cos_exp=127 + f.eps, sin_min_e=max(1, 1 - (1 + f.eps)),
-                        z0=f"0x{z & 0xFF:02X}", z1=f"0x{(z >> 8) & 0xFF:02X}", z2=f"0x{(z >> 16) & 0xFF:02X}",
-                        z3=f"0x{z >> 24:02X}",
-                        cos_steps=_steps(f.cos_b, f.cos_shift), sin_steps=_steps(f.sin_b, f.sin_shift))
+    return render("fh_sincos.S.j2", SinCosContext(
+        h=f.half_width, sb=f.sin_bound, cb=f.cos_bound, lim=2.0 ** f.s, s=f.s, L=f.scale, sin_exp=1 + f.eps,
+        cos_exp=127 + f.eps, sin_min_e=max(1, 1 - (1 + f.eps)), z0=f"0x{z & 0xFF:02X}", z1=f"0x{(z >> 8) & 0xFF:02X}",
+        z2=f"0x{(z >> 16) & 0xFF:02X}", z3=f"0x{z >> 24:02X}", cos_b=tuple(f.cos_b), cos_shift=f.cos_shift,
+        sin_b=tuple(f.sin_b), sin_shift=f.sin_shift))

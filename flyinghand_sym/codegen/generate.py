@@ -23,6 +23,7 @@ from .arduino import arduino_files
 from .c_export import library_files, op_counts
 from .catalogue import entries
 from .firmware import SKETCH
+from .target import HOST
 
 AVR_BUDGET = {"fh_manipulator_control_cycles": 32000, "library_flash_bytes": 32 * 1024, "library_sram_bytes": 1024,
               "flight_firmware_sram_bytes": 4096}
@@ -188,7 +189,7 @@ def generated_tree(params: Params, build_dir: Path | None = None) -> dict[str, s
         The host C, the Arduino library and ``MANIFEST.json``.
     """
     files = {}
-    for rel, text in library_files("host", params).items():
+    for rel, text in library_files(HOST, params).items():
         files["c/" + rel] = text
     for rel, text in arduino_files(params).items():
         files["arduino/FlyingHand/" + rel] = text

@@ -1,46 +1,50 @@
-"""The pieces every generated sketch shares: float literals, the joints' and the tendon's I/O a user adapts
-to their hardware, and the fixed-rate loop's top. Written once here; the examples and the flight firmware
-splice them in.
+"""The pieces every generated sketch shares: the joints' and the tendon's I/O a user adapts to their
+hardware, the motor outputs, the ADC sweep and the fixed-rate loop's top (templates under
+``templates/sketch/``). Written once here; the examples and the flight firmware splice them in.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from ..params import ADC_LEVELS, PWM_TOP, Params
+from .render import render
 
 
-def c_float(x: float) -> str:
-    """A float literal of x for C (``1.0f``, ``2.5e-07f``).
+@dataclass(frozen=True)
+class HardwareContext:
+    """What ``templates/sketch/joint_io.ino.j2`` and ``tendon_io.ino.j2`` read: the hardware a user adapts."""
 
-    Parameters
-    ----------
-    x : float
-        The value.
-
-    Returns
-    -------
-    str
-        C.
-    """
-    s = repr(float(x))
-    if "e" not in s and "." not in s:
-        s += ".0"
-    return s + "f"
+    params: Params  # the parameter set
+    sweep: bool  # the readings from the ADC's background sweep, the outputs by ``out_pins``'s writeOut
+    adc_levels: int  # the ADC's counts
+    pwm_top: int  # the PWM's counts
+    d: object = None  # params.manipulator (the joints)
+    gp: object = None  # params.gripper (the tendon)
+    pwm_pins: tuple = ()  # the joints' PWM pins
+    dir_pins: tuple = ()  # their direction pins
+    pwm_pin: int = 0  # the gripper motor's PWM pin
+    dir_pin: int = 0  # its direction pin
 
 
-def c_floats(xs) -> str:
-    """A brace list of float literals (``{0.0f, 0.12f}``).
+@dataclass(frozen=True)
+class OutPinsContext:
+    """What ``templates/sketch/out_pins.ino.j2`` reads."""
 
-    Parameters
-    ----------
-    xs : sequence of float
-        The values.
+    timers: tuple  # (the core's timer name, its compare register's low byte, its high byte or None)
+    pwm_top: int  # the PWM's counts
 
-    Returns
-    -------
-    str
-        C.
-    """
-    return "{" + ", ".join(c_float(x) for x in xs) + "}"
+
+@dataclass(frozen=True)
+class AdcSweepContext:
+    """What ``templates/sketch/adc_sweep.ino.j2`` reads."""
+
+    channels: int  # channels swept (A0 up)
+
+
+@dataclass(frozen=True)
+class NoContext:
+    """A template that reads no name."""
 
 
 # the default hardware's pins (Arduino Mega): the joints' PWM and direction pins, the gripper motor's
@@ -68,50 +72,9 @@ def joint_io(params: Params, sweep: bool = False) -> str:
     str
         C++.
     """
-    d = params.manipulator
-    read_k = "adcValue(k)" if sweep else "analogRead(A0 + k)"
-    return f"""static const float THETA_MIN = {c_float(d.theta_min)};  // rad
-static const float THETA_MAX = {c_float(d.theta_max)};  // rad
-static const float TAU_MAX = {c_float(d.max_motor_torque)};  // N*m, each joint
-static const float THETA_PER_COUNT = (THETA_MAX - THETA_MIN) / {ADC_LEVELS}.0f;  // rad per ADC count (folded)
-static const float THETA_0 = THETA_MIN + 0.5f * THETA_PER_COUNT;  // rad: a count's centre, not its low edge
-static const float DUTY_PER_TAU = {PWM_TOP}.0f / TAU_MAX;  // PWM counts per N*m: a multiply, not a division each call
-static const uint8_t PWM_PIN[3] = {{{", ".join(map(str, JOINT_PWM_PINS))}}};
-static const uint8_t DIR_PIN[3] = {{{", ".join(map(str, JOINT_DIR_PINS))}}};
-
-// the joint angles (rad): adapt to your sensors
-static void readJoints(float out[3]) {{
-  for (uint8_t k = 0; k < 3; ++k) {{
-    out[k] = THETA_0 + THETA_PER_COUNT * (float){read_k};
-  }}
-}}
-
-{_WRITE_MOTORS_FAST if sweep else _WRITE_MOTORS}"""
-
-
-_WRITE_MOTORS = f"""// the joint torques (N*m): adapt to your motor drivers
-static void writeMotors(const float tau[3]) {{
-  for (uint8_t k = 0; k < 3; ++k) {{
-    float duty = fabs(tau[k]) * DUTY_PER_TAU + 0.5f;  // rounded to the nearest count, not down
-    if (duty > {PWM_TOP}.0f) duty = {PWM_TOP}.0f;
-    digitalWrite(DIR_PIN[k], tau[k] >= 0.0f ? HIGH : LOW);
-    analogWrite(PWM_PIN[k], (int)duty);
-  }}
-}}
-"""
-
-
-_WRITE_MOTORS_FAST = """// the joint torques (N*m): adapt to your motor drivers (the pins set up by motorsBegin)
-static OutPin joint_out[3];
-
-static void motorsBegin(void) {
-  for (uint8_t k = 0; k < 3; ++k) joint_out[k] = outPin(PWM_PIN[k], DIR_PIN[k]);
-}
-
-static void writeMotors(const float tau[3]) {
-  for (uint8_t k = 0; k < 3; ++k) writeOut(joint_out[k], tau[k], DUTY_PER_TAU);
-}
-"""
+    return render("sketch/joint_io.ino.j2", HardwareContext(
+        params=params, sweep=sweep, adc_levels=ADC_LEVELS, pwm_top=PWM_TOP, d=params.manipulator,
+        pwm_pins=JOINT_PWM_PINS, dir_pins=JOINT_DIR_PINS))
 
 
 def tendon_io(params: Params, sweep: bool = False) -> str:
@@ -131,44 +94,9 @@ def tendon_io(params: Params, sweep: bool = False) -> str:
     str
         C++.
     """
-    gp = params.gripper
-    read = "adcValue(3)" if sweep else "analogRead(A3)"
-    return f"""static const float R_M = {c_float(gp.motor_pulley)};  // m, the gripper's spool radius
-static const float TAU_M_MAX = {c_float(gp.max_motor_torque)};  // N*m, the gripper motor
-static const float S_PER_COUNT = R_M * 6.2831853f / {ADC_LEVELS}.0f;  // m per ADC count (folded)
-static const float S_0 = 0.5f * S_PER_COUNT;  // m: a count's centre
-static const float DUTY_PER_TAU_M = {PWM_TOP}.0f / TAU_M_MAX;  // PWM counts per N*m
-static const uint8_t GRIP_PWM_PIN = {GRIP_PWM_PIN};
-static const uint8_t GRIP_DIR_PIN = {GRIP_DIR_PIN};
-
-// the tendon at the motor, s = r_m phi (m, closing positive): adapt to your sensor
-static float readTendon(void) {{
-  return S_0 + S_PER_COUNT * (float){read};
-}}
-
-{_WRITE_GRIPPER_FAST if sweep else _WRITE_GRIPPER}"""
-
-
-_WRITE_GRIPPER = f"""// the gripper motor's torque (N*m): adapt to your motor driver
-static void writeGripper(float tau_m) {{
-  float duty = fabs(tau_m) * DUTY_PER_TAU_M + 0.5f;  // rounded to the nearest count
-  if (duty > {PWM_TOP}.0f) duty = {PWM_TOP}.0f;
-  digitalWrite(GRIP_DIR_PIN, tau_m >= 0.0f ? HIGH : LOW);
-  analogWrite(GRIP_PWM_PIN, (int)duty);
-}}
-"""
-
-_WRITE_GRIPPER_FAST = """// the gripper motor's torque (N*m): adapt to your motor driver (gripperBegin sets its pins)
-static OutPin grip_out;
-
-static void gripperBegin(void) {
-  grip_out = outPin(GRIP_PWM_PIN, GRIP_DIR_PIN);
-}
-
-static void writeGripper(float tau_m) {
-  writeOut(grip_out, tau_m, DUTY_PER_TAU_M);
-}
-"""
+    return render("sketch/tendon_io.ino.j2", HardwareContext(
+        params=params, sweep=sweep, adc_levels=ADC_LEVELS, pwm_top=PWM_TOP, gp=params.gripper,
+        pwm_pin=GRIP_PWM_PIN, dir_pin=GRIP_DIR_PIN))
 
 
 def out_pins() -> str:
@@ -186,43 +114,7 @@ def out_pins() -> str:
     timers = [("TIMER0A", "OCR0A", None), ("TIMER0B", "OCR0B", None), ("TIMER2A", "OCR2A", None),
               ("TIMER2B", "OCR2B", None)] + [(f"TIMER{t}{c}", f"OCR{t}{c}L", f"OCR{t}{c}H")
                                               for t in (3, 4, 5) for c in "ABC"]
-    cases = "\n".join(f"    case {t}: o.lo = &{lo};{f' o.hi = &{hi};' if hi else ''} break;" for t, lo, hi in timers)
-    return f"""struct OutPin {{
-  volatile uint8_t *lo, *hi;  // the compare register (a 16-bit timer's low and high bytes), or none
-  volatile uint8_t *dir;      // the direction pin's port
-  uint8_t bit, pin;
-}};
-
-static void writeOut(const OutPin &o, float tau, float duty_per_tau);
-
-static OutPin outPin(uint8_t pwm, uint8_t dir) {{
-  OutPin o = {{0, 0, portOutputRegister(digitalPinToPort(dir)), digitalPinToBitMask(dir), pwm}};
-  pinMode(pwm, OUTPUT);
-  pinMode(dir, OUTPUT);
-  analogWrite(pwm, 1);  // the core connects the pin to its timer; from here on only the register is written
-  switch (digitalPinToTimer(pwm)) {{
-{cases}
-    default: break;  // Timer 1 counts the cycles: its pins, and pins on no timer, through analogWrite
-  }}
-  writeOut(o, 0.0f, 0.0f);
-  return o;
-}}
-
-static void writeOut(const OutPin &o, float tau, float duty_per_tau) {{
-  uint16_t duty = (uint16_t)(fabs(tau) * duty_per_tau + 0.5f);  // rounded to the nearest count, not down
-  if (duty > {PWM_TOP}) duty = {PWM_TOP};
-  uint8_t b[4];
-  memcpy(b, &tau, 4);  // the sign bit: no float compare
-  if (b[3] & 0x80) *o.dir &= (uint8_t)~o.bit;
-  else *o.dir |= o.bit;
-  if (!o.lo) {{
-    analogWrite(o.pin, duty);
-    return;
-  }}
-  if (o.hi) *o.hi = 0;  // a 16-bit register: its high byte first (into the timer's TEMP), then the low byte
-  *o.lo = (uint8_t)duty;
-}}
-"""
+    return render("sketch/out_pins.ino.j2", OutPinsContext(timers=tuple(timers), pwm_top=PWM_TOP))
 
 
 def adc_sweep(channels: int = 4) -> str:
@@ -242,33 +134,7 @@ def adc_sweep(channels: int = 4) -> str:
     str
         C++ (needs ``<avr/interrupt.h>``).
     """
-    return f"""static const uint8_t ADC_CHANNELS = {channels};
-static volatile uint16_t adc_raw[ADC_CHANNELS];
-static volatile uint8_t adc_ch;
-
-ISR(ADC_vect) {{
-  adc_raw[adc_ch] = ADC;
-  if (++adc_ch < ADC_CHANNELS) {{
-    ADMUX = (uint8_t)(_BV(REFS0) | adc_ch);  // AVcc reference, the next channel
-    ADCSRA |= _BV(ADSC);
-  }}
-}}
-
-static void adcStart(void) {{
-  adc_ch = 0;
-  ADCSRB = 0;
-  ADMUX = _BV(REFS0);
-  ADCSRA = _BV(ADEN) | _BV(ADIE) | _BV(ADSC) | _BV(ADPS2) | _BV(ADPS1) | _BV(ADPS0);  // clk / 128
-}}
-
-static uint16_t adcValue(uint8_t k) {{
-  uint8_t s = SREG;
-  cli();
-  uint16_t v = adc_raw[k];
-  SREG = s;
-  return v;
-}}
-"""
+    return render("sketch/adc_sweep.ino.j2", AdcSweepContext(channels=channels))
 
 
 def wait_for_period() -> str:
@@ -280,12 +146,4 @@ def wait_for_period() -> str:
     str
         C++.
     """
-    return """  if ((long)(micros() - next_us) > (long)PERIOD_US) {
-    ++overruns;  // the previous step ran longer than a period: resynchronise, never burst
-    next_us = micros();
-  }
-  while ((long)(micros() - next_us) < 0) {
-  }
-  next_us += PERIOD_US;
-  unsigned long t0 = micros();
-"""
+    return render("sketch/wait_for_period.ino.j2", NoContext())

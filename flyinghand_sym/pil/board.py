@@ -43,6 +43,7 @@ from ..link.messages import Reject
 from ..params import PWM_TOP, FlyingHandError, Params
 from ..sim.layout import CMD, HOLD
 from ..sim.plant import OUTPUT, STATE
+from .lockstep import LockStep, Step
 
 BOOT_S = 0.2  # s of the board's boot and arming before the mission's t = 0 (its telemetry says armed by then)
 
@@ -155,7 +156,7 @@ def sensor_mv(params: Params, x: np.ndarray) -> np.ndarray:
     return np.clip(v_ref * share, 0.0, v_ref)
 
 
-def motor_torques(params: Params, step: avr.Step) -> tuple[np.ndarray, float]:
+def motor_torques(params: Params, step: Step) -> tuple[np.ndarray, float]:
     """The motor model: the joints' and the gripper motor's torques (N*m) from the pins the board drives,
     ``tau = (+1 if the direction pin is high else -1) * duty / 255 * max_motor_torque``.
 
@@ -163,7 +164,7 @@ def motor_torques(params: Params, step: avr.Step) -> tuple[np.ndarray, float]:
     ----------
     params : Params
         The parameter set (``max_motor_torque`` of the manipulator and the gripper).
-    step : codegen.avr.Step
+    step : pil.lockstep.Step
         The pins' state after a lock-step.
 
     Returns
@@ -223,11 +224,11 @@ class Board:
         self._tmp = tempfile.TemporaryDirectory()
         tmp = Path(self._tmp.name)
         elf = build_firmware(params, tmp)
-        self._ls = avr.LockStep(elf, avr.build_harness(tmp / "harness"),
+        self._ls = LockStep(elf, avr.build_harness(tmp / "harness"),
                                 pwm_pins=(*JOINT_PWM_PINS, GRIP_PWM_PIN),
                                 digital_pins=(*JOINT_DIR_PINS, GRIP_DIR_PIN), vcc=params.firmware.adc_reference)
         c = firmware_constants(params)
-        self.period_cycles = c["period_us"] * 1e-6 * self.f_cpu
+        self.period_cycles = c.period_us * 1e-6 * self.f_cpu
         self._rng = np.random.default_rng(self.faults.seed)
         # the readings' noise: the faults', else firmware.adc_noise (counts of the 10-bit ADC) in mV
         fw = params.firmware
@@ -261,12 +262,12 @@ class Board:
             mv = np.clip(mv + self._rng.normal(0.0, self._noise_mv, 4), 0.0, self.params.firmware.adc_reference * 1e3)
         return mv
 
-    def torques(self, step: avr.Step) -> tuple[np.ndarray, float]:
+    def torques(self, step: Step) -> tuple[np.ndarray, float]:
         """The torques the board drives (``motor_torques``).
 
         Parameters
         ----------
-        step : codegen.avr.Step
+        step : pil.lockstep.Step
             The pins' state after a lock-step.
 
         Returns

@@ -89,12 +89,12 @@ def board_values(name: str, c: dict, rng) -> dict:
     from ..link.messages import BY_NAME
 
     if name == "setpoint":
-        lo, hi = np.asarray(c["box_lo"]), np.asarray(c["box_hi"])
-        return {"p_ref": [float(x) for x in rng.uniform(lo, hi)], "s_ref": float(rng.uniform(0, c["s_grasp"])),
+        lo, hi = np.asarray(c.box_lo), np.asarray(c.box_hi)
+        return {"p_ref": [float(x) for x in rng.uniform(lo, hi)], "s_ref": float(rng.uniform(0, c.s_grasp)),
                 "state": int(rng.integers(0, 3))}
     if name == "gains":
-        return {"K": [float(rng.uniform(*c["K_range"]))] * 3, "D": [float(rng.uniform(*c["D_range"]))] * 3,
-                "K_h": float(rng.uniform(*c["K_h_range"])), "D_h": float(rng.uniform(*c["D_h_range"]))}
+        return {"K": [float(rng.uniform(*c.K_range))] * 3, "D": [float(rng.uniform(*c.D_range))] * 3,
+                "K_h": float(rng.uniform(*c.K_h_range)), "D_h": float(rng.uniform(*c.D_h_range))}
     if name == "arm":
         return {"armed": 1}
     return random_values(BY_NAME[name], rng)
