@@ -273,6 +273,10 @@ def cmd_link(args) -> None:
         return
     if not args.port and not args.dry_run:
         raise OutputError("link: give --port PORT to stream, or --dry-run FILE to write the frames")
+    if args.port:
+        from .extras import require
+
+        require("serial", "the serial link")  # before the mission is simulated: one line naming the extra
     p = _params(args)
     m = load_mission(args.mission)
     _say(f"link: simulating {m.source} ({m.duration:g} s) for its setpoints")
@@ -485,7 +489,10 @@ def cmd_campaign(args) -> None:
     from .campaign import engine
     from .campaign.report import write_report
     from .campaign.spec import load_campaign
+    from .extras import require
 
+    for module in ("distributed", "pyarrow"):
+        require(module, "campaigns")  # before any work: one line naming the extra
     if args.replay:
         out, rid = Path(args.replay[0]), args.replay[1]
         if not rid.isdigit():

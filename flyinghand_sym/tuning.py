@@ -11,6 +11,7 @@ loading it back) that every command takes with ``--params``.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 from .control import impedance
@@ -23,9 +24,27 @@ from .verify.figures import loop_plots
 from .verify.loop import analyse_loop, requirements, separation
 from .verify.passivity import IFP_TOL
 
-LOOPS = ("manipulator", "uav", "attitude", "gripper")
-AVR_FUNCTION = {"manipulator": "fh_manipulator_control", "gripper": "fh_gripper_control"}
-MANIFEST = Path(__file__).resolve().parents[1] / "generated" / "MANIFEST.json"
+LOOPS = tuple(lp.name for lp in impedance.LOOPS)  # the registry's (control.impedance.LOOPS)
+AVR_FUNCTION = {lp.name: lp.avr_function for lp in impedance.LOOPS if lp.avr_function}
+CHECKOUT_MANIFEST = Path(__file__).resolve().parents[1] / "generated" / "MANIFEST.json"
+
+
+def find_manifest() -> Path | None:
+    """``generated/MANIFEST.json`` wherever this package runs from: the folder ``FLYINGHAND_GENERATED`` names,
+    else ``generated/`` in the current folder (where ``flyinghand generate`` writes it), else the checkout's
+    beside the package (an editable install). None when there is none: an installed package carries no
+    generated tree of its own.
+
+    Returns
+    -------
+    Path or None
+        The manifest.
+    """
+    env = os.environ.get("FLYINGHAND_GENERATED")
+    for folder in ([Path(env)] if env else []) + [Path.cwd() / "generated", CHECKOUT_MANIFEST.parent]:
+        if (folder / "MANIFEST.json").is_file():
+            return folder / "MANIFEST.json"
+    return None
 
 
 def _check_loop(loop: str) -> None:
@@ -49,12 +68,11 @@ def loop_mass(params: Params, loop: str) -> tuple[float, str, float]:
         m (kg) or J (kg*m^2), the unit, the rate (Hz).
     """
     _check_loop(loop)
-    if loop == "attitude":
-        return params.quadrotor.inertia[1], "kg*m^2", loop_rate(params, loop)
-    return impedance.loop_mass(params, loop), "kg", loop_rate(params, loop)
+    lp = impedance.LOOP[loop]
+    return impedance.parameter_value(params, lp.mass_key), lp.mass_unit, loop_rate(params, loop)
 
 
-def avr_budget(params: Params, loop: str, manifest: Path = MANIFEST) -> dict | None:
+def avr_budget(params: Params, loop: str, manifest: Path | None = None) -> dict | None:
     """Cycles of the loop's controller on the ATmega2560 (measured in simavr, generated/MANIFEST.json)
     against the period of the firmware's loop rate. The gains are runtime inputs of the generated
     function, so its cycle count does not depend on them. None for loops that do not run on the AVR.
@@ -65,8 +83,8 @@ def avr_budget(params: Params, loop: str, manifest: Path = MANIFEST) -> dict | N
         The parameter set.
     loop : str
         The loop.
-    manifest : Path
-        ``generated/MANIFEST.json``.
+    manifest : Path, optional
+        ``generated/MANIFEST.json`` (default: ``find_manifest``'s).
 
     Returns
     -------
@@ -76,8 +94,10 @@ def avr_budget(params: Params, loop: str, manifest: Path = MANIFEST) -> dict | N
     fn = AVR_FUNCTION.get(loop)
     if fn is None:
         return None
-    if not Path(manifest).is_file():
-        return {"function": fn, "note": "no generated/MANIFEST.json here: run `flyinghand generate`"}
+    manifest = find_manifest() if manifest is None else manifest
+    if manifest is None or not Path(manifest).is_file():
+        return {"function": fn, "note": "no generated/MANIFEST.json here: run `flyinghand generate` (or set "
+                                        "FLYINGHAND_GENERATED to the folder it wrote)"}
     figs = json.loads(Path(manifest).read_text())["arduino"]
     cycles = figs["functions"][fn]["cycles_max"]
     f_cpu = params.firmware.cpu_frequency
@@ -114,7 +134,7 @@ def design(params: Params, loop: str, natural_frequency: float, damping_ratio: f
     """
     m, unit, rate = loop_mass(params, loop)
     gains = design_gains(m, _loop_gains(natural_frequency, damping_ratio))
-    on_board = loop in ("manipulator", "gripper")     # sampled as the firmware runs them, with its rate filter
+    on_board = impedance.LOOP[loop].on_board     # sampled as the firmware runs them, with its rate filter
     res = analyse_loop(m, [gains.stiffness], [gains.damping], 1.0 / rate, rate,
                        rate_filter=params.firmware.rate_filter if on_board else None,
                        **requirements(params)).as_dict()

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..extras import require
 from ..fileio import record_tree, write_atomic
 from ..params import FlyingHandError, Params, load_params, params_from_dict
 from .spec import Campaign, CampaignError, parse_campaign, run_seed, run_values
@@ -314,7 +315,7 @@ def _from_text(text: str, source: str) -> Campaign:
 
 
 def _table(rows: list, c: Campaign):
-    import pyarrow as pa
+    pa = require("pyarrow", "campaigns")
     cols = list(COLUMNS) + [f"v:{v.key}" for v in c.vary]
     types = {"run_id": pa.int64(), "attempts": pa.int64(), "goal_reached": pa.bool_(), "held_to_end": pa.bool_()}
     str_cols = {"seed_entropy", "spawn_key", "status", "failure", "diverged", "divergence_cause"}
@@ -344,7 +345,7 @@ def write_rows(out: Path, rows: list, c: Campaign) -> Path:
     """
     import io
 
-    import pyarrow.parquet as pq
+    pq = require("pyarrow.parquet", "campaigns")
     ids = sorted(r["run_id"] for r in rows)
     f = out / RUNS_DIR / f"batch-{ids[0]:07d}-{ids[-1]:07d}.parquet"
     buf = io.BytesIO()
@@ -367,7 +368,7 @@ def read_rows(out: Path) -> list:
     list of dict
         The rows.
     """
-    import pyarrow.parquet as pq
+    pq = require("pyarrow.parquet", "campaigns")
     rows = []
     for f in sorted((out / RUNS_DIR).glob("batch-*.parquet")):
         try:
@@ -558,8 +559,9 @@ def connect(scheduler: str | None = None, workers: int | None = None) -> tuple:
     (distributed.Client, distributed.LocalCluster or None)
         The client and the cluster it started (None on an existing scheduler); the caller closes both.
     """
-    import dask
-    from distributed import Client, LocalCluster
+    dask = require("dask", "campaigns")
+    distributed = require("distributed", "campaigns")
+    Client, LocalCluster = distributed.Client, distributed.LocalCluster
     if scheduler:
         try:
             return Client(scheduler, timeout="20s"), None
@@ -609,7 +611,7 @@ def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = N
         runs' shared integration step, ``common_step``), ``wall_s``, ``work_s`` (the runs' own wall time) and
         ``overhead_per_run_s``.
     """
-    from distributed import as_completed
+    as_completed = require("distributed", "campaigns").as_completed
     done = prepare(c, base, out)
     bd = base.to_dict()
     wanted = range(c.runs) if run_ids is None else sorted({int(i) for i in run_ids})

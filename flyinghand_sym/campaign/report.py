@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..extras import require
 from ..fileio import write_atomic
 from .spec import Campaign
 
@@ -108,12 +109,12 @@ def sensitivity(c: Campaign, rows: list) -> dict | None:
             continue
         Y = np.asarray(y, float)
         if c.sampling == "morris":
-            from SALib.analyze import morris
+            morris = require("SALib.analyze.morris", "global sensitivity analyses")
             res = morris.analyze(prob, X, Y, num_levels=4, seed=c.seed)
             outs[col] = {k: {"mu_star": _num(res["mu_star"][j]), "mu_star_conf": _num(res["mu_star_conf"][j]),
                              "sigma": _num(res["sigma"][j])} for j, k in enumerate(prob["names"])}
         else:
-            from SALib.analyze import sobol
+            sobol = require("SALib.analyze.sobol", "global sensitivity analyses")
             res = sobol.analyze(prob, Y, calc_second_order=True, seed=c.seed)
             outs[col] = {k: {"S1": _num(res["S1"][j]), "S1_conf": _num(res["S1_conf"][j]), "ST": _num(res["ST"][j]),
                              "ST_conf": _num(res["ST_conf"][j])} for j, k in enumerate(prob["names"])}

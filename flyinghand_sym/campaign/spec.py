@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..extras import require
 from ..params import FlyingHandError, read_input_text, scalar_keys, shown
 from ..sim.mission import default_mission_text
 
@@ -331,7 +332,8 @@ def design(c: Campaign) -> tuple:
     """
     key = (c.digest, c.source)
     if key not in _DESIGNS:
-        from SALib.sample import morris, sobol
+        morris = require("SALib.sample.morris", "global sensitivity designs")
+        sobol = require("SALib.sample.sobol", "global sensitivity designs")
         prob = salib_problem(c)
         n_d = prob["num_vars"]
         if c.sampling == "morris":

@@ -57,12 +57,63 @@ def design_gains(mass: float, gains: LoopGains) -> DesignedGains:
 
 HALF = sp.Rational(1, 2)
 
-# the registry of the impedance loops (13): each loop's mass and gains, paired in one place
-LOOP_MASS = {
-    "uav": ("quadrotor.mass", lambda params: params.quadrotor.mass),
-    "manipulator": ("manipulator.mass", lambda params: params.manipulator.mass),
-    "gripper": ("gripper.actuator_mass", lambda params: params.gripper.actuator_mass),
-}
+@dataclass(frozen=True)
+class Loop:
+    """One impedance loop of the flying hand: what it moves, what runs it and how fast."""
+
+    name: str  # its gains' table, ``params.gains.<name>``
+    title: str  # its name for people
+    mass_key: str  # the parameter that is its mass (kg) or inertia (kg*m^2)
+    mass_unit: str  # kg or kg*m^2
+    rate_key: str  # the parameter that is its controller's rate (Hz)
+    clock: str  # the simulation's controller clock that samples it (``sim.timing.controller_timing``)
+    on_board: bool  # the Arduino runs it: its readings a sample late, its rates through firmware.rate_filter
+    avr_function: str | None  # the library function the board's budget is measured by, None off the board
+    translational: bool  # a loop (13) of one mass, K = m w^2 (the attitude loop is per body axis)
+
+
+# THE registry of the loops (13): their masses, gains, rates and where they run. Everything that lists the
+# loops (their design, verification, sampled forms, the simulation's clocks, the notebooks) reads it.
+LOOPS = (
+    Loop("manipulator", "manipulator", "manipulator.mass", "kg", "firmware.loop_rate", "firmware", True,
+         "fh_manipulator_control", True),
+    Loop("uav", "UAV position", "quadrotor.mass", "kg", "quadrotor.control_rate", "uav", False, None, True),
+    Loop("attitude", "attitude", "quadrotor.inertia[1]", "kg*m^2", "quadrotor.attitude_rate", "attitude", False, None,
+         False),
+    Loop("gripper", "gripper", "gripper.actuator_mass", "kg", "firmware.loop_rate", "firmware", True,
+         "fh_gripper_control", True),
+)
+LOOP = {loop.name: loop for loop in LOOPS}
+
+
+def parameter_value(params: Params, key: str) -> float:
+    """The value of a parameter named by its file key (``table.field``, or ``table.field[i]``).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    key : str
+        E.g. ``"quadrotor.mass"``, ``"quadrotor.inertia[1]"``.
+
+    Returns
+    -------
+    float
+        Its value.
+    """
+    table, name = key.split(".")
+    index = None
+    if name.endswith("]"):
+        name, index = name[:-1].split("[")
+    v = getattr(getattr(params, table), name)
+    return float(v[int(index)] if index is not None else v)
+
+
+def _loop(loop: str, translational: bool = False) -> Loop:
+    names = [n for n, lp in LOOP.items() if lp.translational or not translational]
+    if loop not in names:
+        raise KeyError(f"no {'impedance ' if translational else ''}loop {loop!r}; the loops are {', '.join(names)}")
+    return LOOP[loop]
 
 
 def loop_mass(params: Params, loop: str) -> float:
@@ -80,9 +131,7 @@ def loop_mass(params: Params, loop: str) -> float:
     float
         m (kg) of the loop's (13).
     """
-    if loop not in LOOP_MASS:
-        raise KeyError(f"no impedance loop {loop!r}; the loops are {', '.join(LOOP_MASS)}")
-    return LOOP_MASS[loop][1](params)
+    return parameter_value(params, _loop(loop, translational=True).mass_key)
 
 
 def loop_rate(params: Params, loop: str) -> float:
@@ -100,11 +149,7 @@ def loop_rate(params: Params, loop: str) -> float:
     float
         ``quadrotor.control_rate``, ``quadrotor.attitude_rate`` or ``firmware.loop_rate`` (Hz).
     """
-    rates = {"uav": params.quadrotor.control_rate, "attitude": params.quadrotor.attitude_rate,
-             "manipulator": params.firmware.loop_rate, "gripper": params.firmware.loop_rate}
-    if loop not in rates:
-        raise KeyError(f"no loop {loop!r}; the loops are {', '.join(rates)}")
-    return rates[loop]
+    return parameter_value(params, _loop(loop).rate_key)
 
 
 def loop_gains(params: Params, loop: str) -> DesignedGains:

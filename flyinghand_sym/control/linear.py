@@ -16,6 +16,8 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
+from .impedance import LOOPS, loop_rate
+
 
 def loop_ss(m: float, K, D) -> ct.StateSpace:
     """State space of (13) for per-axis stiffness K (N/m) and damping D (N*s/m), mass m (kg).
@@ -310,15 +312,13 @@ def unstable_sampled_loops(params) -> list[str]:
     list of str
         One line per unstable loop, naming its gains, rate and spectral radius (empty: all stable).
     """
-    q, g, f = params.quadrotor, params.gains, params.firmware
     out = []
-    for name, gains, rate, rf in (("UAV position", g.uav, q.control_rate, None),
-                                  ("attitude", g.attitude, q.attitude_rate, None),
-                                  ("manipulator", g.manipulator, f.loop_rate, f.rate_filter),
-                                  ("gripper", g.gripper, f.loop_rate, f.rate_filter)):
+    for lp in sorted(LOOPS, key=lambda lp: lp.on_board):  # the UAV's loops first, then the board's
+        gains, rate = getattr(params.gains, lp.name), loop_rate(params, lp.name)
+        rf = params.firmware.rate_filter if lp.on_board else None
         w, z = gains.natural_frequency, gains.damping_ratio
         rho = spectral_radius(sampled_loop(1.0, [w * w], [2.0 * z * w], 1.0 / rate, delay=1, rate_filter=rf))
         if rho >= 1.0:
-            out.append(f"{name} loop (gains.{name.split()[0].lower()}.natural_frequency = {w:g} rad/s at "
+            out.append(f"{lp.title} loop (gains.{lp.name}.natural_frequency = {w:g} rad/s at "
                        f"{rate:g} Hz: spectral radius {rho:.3g})")
     return out

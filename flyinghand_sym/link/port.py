@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 
+from ..extras import require
 from .codec import Decoder, Frame, encode
 from .messages import BAUD, BY_NAME, Reject
 
@@ -23,7 +24,7 @@ class Link:
     """
 
     def __init__(self, port: str, baud: int = BAUD):
-        import serial
+        serial = require("serial", "the serial link")
 
         self.serial = serial.serial_for_url(port, baudrate=baud, timeout=0, write_timeout=1.0)
         self.decoder = Decoder()

@@ -23,33 +23,26 @@ import time
 
 import numpy as np
 
+from ..extras import ExtraMissing, require
 from ..frames import rpy_matrix
 from ..models.quadrotor import SPIN
-from ..params import FlyingHandError, Params
+from ..params import Params
 from ..sim.integrators import initial_state, integrator
 from ..sim.plant import OUTPUT, STATE, build_plant, tick_par
 from . import model as mjm
 
-
-class MujocoMissing(FlyingHandError):
-    """The MuJoCo package is not installed: exit 2."""
-    exit_code = 2
+MujocoMissing = ExtraMissing  # the MuJoCo package is not installed: exit 2
 
 
 def require_mujoco():
-    """The ``mujoco`` module, or MujocoMissing naming what to install.
+    """The ``mujoco`` module, or ExtraMissing naming what to install.
 
     Returns
     -------
     module
         ``mujoco``.
     """
-    try:
-        import mujoco
-    except ImportError:
-        raise MujocoMissing("MuJoCo is not installed: pip install 'flyinghand_sym[mujoco]' (or pip install mujoco)") \
-            from None
-    return mujoco
+    return require("mujoco", "the MuJoCo cross-check")
 
 
 def quat_R(q) -> np.ndarray:

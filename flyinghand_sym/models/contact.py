@@ -199,6 +199,7 @@ def bristle_energy(c: ContactParams, z_squared):
 # the contact law's coefficients a compiled simulation takes at run time (``runtime_contact``): a campaign
 # over them builds its plant once
 RUNTIME_COEFFICIENTS = ("stiffness", "damping", "friction")
+RUNTIME_UNITS = ("N/m^n", "s/m", "-")  # theirs, in that order
 
 
 def runtime_contact(c: ContactParams) -> tuple[ContactParams, Port]:

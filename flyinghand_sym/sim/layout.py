@@ -12,6 +12,7 @@ from ..params import ParameterError
 from .mission import MissionError
 from .plant import (
     N_OUTPUT,
+    N_RUNTIME,
     N_STATE,
     _slices,
 )
@@ -38,8 +39,8 @@ _CMD = (("p_ref_i", 3), ("dp_ref_i", 3), ("yaw", 1), ("state", 1), ("m_stack_ff"
 # constant through a run: gains, the tracking target and its geometry, the plant's physical parameters
 _CONST = (("K_u", 3), ("D_u", 3), ("K_R", 3), ("K_w", 3), ("K_m", 3), ("D_m", 3), ("K_h", 1), ("D_h", 1),
           ("p_obj_i", 3), ("grasp_e", 3), ("home_m", 3), ("stroke", 3),
-          # the plant's run-time physical parameters (``plant.physical_values``: its par from m_object on)
-          ("physical", 7),
+          # the plant's run-time physical parameters (``plant.RUNTIME``, ``plant.physical_values``)
+          ("physical", N_RUNTIME),
           # the link's delay: one-hot over the delay line's slots, 1 at the delay in firmware samples
           ("link_slot", LINK_SAMPLES + 1))
 # the zero-order-hold registers and accumulators carried from tick to tick

@@ -44,17 +44,31 @@ _LAYOUT = (("p_b_i", 3), ("v_b_i", 3), ("q_b_i", 4), ("omega_b", 3), ("theta", 3
            ("s", 1), ("ds", 1), ("q", 6), ("dq", 6), ("p_o_i", 3), ("v_o_i", 3), ("omega_o_i", 3),
            ("z_c", 21), ("z_w", 2), ("z_g", 2), ("z_f", 8), ("W_uav", 1), ("W_man", 1), ("W_grip", 1), ("W_fric", 1))
 INPUTS = (("f", 4), ("tau_man", 3), ("tau_m", 1))
+@dataclass(frozen=True)
+class RuntimeParameter:
+    """A physical parameter the compiled plant takes at run time (in its ``par``), not compiled into it."""
+
+    key: str  # the parameter file's key
+    slot: str  # the plant's par entry it fills (``PARAMS``; entries of one slot follow one another)
+    size: int  # its values
+    unit: str  # their unit
+
+
+# THE table of the run-time physical parameters: the plant's inputs (its par from the first slot on, in this
+# order), the frame's ``physical`` constants (``layout.CONST``), the keys a campaign varies without a second
+# build (``plant_structure``). The contact law's entries are ``models.contact.RUNTIME_COEFFICIENTS``.
+RUNTIME = (RuntimeParameter("payload.object_mass", "m_object", 1, "kg"),
+           *(RuntimeParameter(f"contact.{name}", "coef", 1, unit)
+             for name, unit in zip(contact.RUNTIME_COEFFICIENTS, contact.RUNTIME_UNITS)),
+           RuntimeParameter("object.position_i", "mount_i", 3, "m"))
+RUNTIME_PARAMETERS = tuple(r.key for r in RUNTIME)
+N_RUNTIME = sum(r.size for r in RUNTIME)
 PARAMS = (("attached", 1), ("m_stack_ff", 1), ("m_payload_ff", 1), ("T_ff", 1),
           # the feed-forward force the manipulator's law applies, -(m + m_payload) g_m + m a_base (N, F_m), of the
           # base motion it holds (the ground station's last frame)
           ("ff_law", 3),
-          # the physical parameters the compiled plant takes at run time (RUNTIME_PARAMETERS): the object's mass
-          # (kg), the contact law's k (N/m^n), lambda (s/m), mu (-), and the object's mount on the wall (m, F_i)
-          ("m_object", 1), ("coef", 3), ("mount_i", 3))
-# the parameters (file keys) the plant takes at run time, in PARAMS' order from m_object: a campaign over
-# them builds one plant (``plant_structure``); every other parameter is compiled into it
-RUNTIME_PARAMETERS = ("payload.object_mass", "contact.stiffness", "contact.damping", "contact.friction",
-                      "object.position_i")
+          # the run-time physical parameters (``RUNTIME``), one slot each, in the table's order
+          *((slot, sum(r.size for r in RUNTIME if r.slot == slot)) for slot in dict.fromkeys(r.slot for r in RUNTIME)))
 
 
 def _slices(layout):
@@ -68,6 +82,12 @@ def _slices(layout):
 STATE, N_STATE = _slices(_LAYOUT)
 INPUT, N_INPUT = _slices(INPUTS)
 PARAM, N_PARAM = _slices(PARAMS)
+RUNTIME_SLICE = slice(PARAM[RUNTIME[0].slot].start, N_PARAM)  # the run-time parameters' part of par
+
+
+def _value(params: Params, key: str):
+    table, name = key.split(".")
+    return getattr(getattr(params, table), name)
 
 
 def sphere_inertia(params: Params, mass=None):
@@ -90,7 +110,7 @@ def sphere_inertia(params: Params, mass=None):
 
 
 def physical_values(params: Params) -> np.ndarray:
-    """The values of ``RUNTIME_PARAMETERS`` as the plant's ``par`` takes them (from ``m_object`` on).
+    """The values of ``RUNTIME`` as the plant's ``par`` takes them (``RUNTIME_SLICE``).
 
     Parameters
     ----------
@@ -100,11 +120,10 @@ def physical_values(params: Params) -> np.ndarray:
     Returns
     -------
     numpy.ndarray
-        m_o (kg), k (N/m^n), lambda (s/m), mu (-), the object's mount (m, 3).
+        ``N_RUNTIME`` values in the table's order: m_o (kg), k (N/m^n), lambda (s/m), mu (-), the object's
+        mount (m, 3).
     """
-    c = params.contact
-    return np.array([params.payload.object_mass, c.stiffness, c.damping, c.friction, *params.object.position_i],
-                    float)
+    return np.concatenate([np.atleast_1d(np.asarray(_value(params, r.key), float)) for r in RUNTIME])
 
 
 def tick_par(params: Params, attached: float = 1.0, m_stack_ff: float = 0.0, m_payload_ff: float = 0.0,
@@ -132,7 +151,7 @@ def tick_par(params: Params, attached: float = 1.0, m_stack_ff: float = 0.0, m_p
     par = np.zeros(N_PARAM)
     par[PARAM["attached"]], par[PARAM["m_stack_ff"]] = attached, m_stack_ff
     par[PARAM["m_payload_ff"]], par[PARAM["T_ff"]], par[PARAM["ff_law"]] = m_payload_ff, T_ff, ff_law
-    par[PARAM["m_object"].start:] = physical_values(params)
+    par[RUNTIME_SLICE] = physical_values(params)
     return par
 
 
@@ -153,10 +172,14 @@ def plant_structure(params: Params) -> Params:
         The same with the defaults' run-time parameters.
     """
     d = default_params()
+    tables: dict = {}
+    for r in RUNTIME:
+        table, name = r.key.split(".")
+        if table != "contact":  # the law's coefficients: contact_structure, which keeps a frictionless law
+            tables.setdefault(table, {})[name] = _value(d, r.key)
     return dataclasses.replace(
-        params, source="", payload=dataclasses.replace(params.payload, object_mass=d.payload.object_mass),
-        contact=contact.contact_structure(params.contact),
-        object=dataclasses.replace(params.object, position_i=d.object.position_i),
+        params, source="", contact=contact.contact_structure(params.contact),
+        **{t: dataclasses.replace(getattr(params, t), **v) for t, v in tables.items()},
         gains=d.gains, firmware=d.firmware, states=d.states, verify=d.verify)
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..control.impedance import LOOPS, loop_rate
 from ..params import ParameterError, Params
 from .layout import NOISE_SAMPLES, check_log_size, link_delay_samples
 from .mission import Mission, MissionError, check_feasible
@@ -48,9 +49,9 @@ def controller_timing(params: Params) -> tuple[float, int, dict]:
         tick (s), ticks per frame, {controller: ticks per sample}. Raises ParameterError for rates with no
         common tick of 50 us or more.
     """
-    rates = {"attitude": _rate_int("quadrotor.attitude_rate", params.quadrotor.attitude_rate),
-             "uav": _rate_int("quadrotor.control_rate", params.quadrotor.control_rate),
-             "firmware": _rate_int("firmware.loop_rate", params.firmware.loop_rate)}
+    # one clock per rate the loops of the registry run at (control.impedance.LOOPS), fastest first
+    loops = sorted(LOOPS, key=lambda lp: -loop_rate(params, lp.name))
+    rates = {lp.clock: _rate_int(lp.rate_key, loop_rate(params, lp.name)) for lp in loops}
     lcm = math.lcm(*rates.values())
     gcd = math.gcd(*rates.values())
     if lcm > 20000:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linprog
 
-from ..control.impedance import loop_gains
+from ..control.impedance import loop_gains, loop_rate
 from ..models.environment import NAMES
 from ..numeric.grasp import default_grasp, weight_feedforward  # noqa: F401  (re-exported)
 from ..params import Params
@@ -146,9 +146,10 @@ def verify_gripper(params: Params, progress=None) -> GripperVerdict:
     say = progress or (lambda msg: None)
     gp = params.gripper
     gains = loop_gains(params, "gripper")
-    T = 1.0 / params.firmware.loop_rate
+    rate = loop_rate(params, "gripper")
+    T = 1.0 / rate
     say("gripper: tendon-coordinate loop (13) per state")
-    loop = analyse_loop(gp.actuator_mass, [gains.stiffness], [gains.damping], T, params.firmware.loop_rate,
+    loop = analyse_loop(gp.actuator_mass, [gains.stiffness], [gains.damping], T, rate,
                         storage_proof(1, ("s", "ds", "s_ref", "d", "K_h", "D_h", "m_h")),
                         rate_filter=params.firmware.rate_filter, **requirements(params))
     say("gripper: default grasp (closing statics, G, force closure, largest pull)")

@@ -17,11 +17,12 @@ import casadi as ca
 import numpy as np
 
 from ..control import linear
-from ..control.impedance import loop_gains
+from ..control.impedance import loop_gains, loop_rate
 from ..control.manipulator import manipulator_control, symbolic_closed_loop  # noqa: F401  (re-exported)
 from ..control.uav import STATES, stack_mass
 from ..frames import hover_gravity_m
 from ..models import delta as dm
+from ..models.environment import Mode
 from ..numeric.bridge import to_casadi
 from ..numeric.workspace import Delta, sample_workspace
 from ..params import Params
@@ -301,7 +302,7 @@ def payload_sweep(params: Params) -> list[dict]:
     """
     d = params.manipulator
     gains = loop_gains(params, "manipulator")
-    T = 1.0 / params.firmware.loop_rate
+    T = 1.0 / loop_rate(params, "manipulator")
     out = []
     for m_pl in np.linspace(0.0, params.verify.max_payload, params.verify.payload_steps):
         s = _loop_summary(d.mass + m_pl, gains.stiffness, gains.damping, T, params.firmware.rate_filter)
@@ -335,12 +336,12 @@ def verify_manipulator(params: Params, progress=None) -> ManipulatorVerdict:
     say = progress or (lambda msg: None)
     d = params.manipulator
     gains = loop_gains(params, "manipulator")
-    T = 1.0 / params.firmware.loop_rate
+    T = 1.0 / loop_rate(params, "manipulator")
     say("manipulator: symbolic closed loop and storage function")
     sym = symbolic_closed_loop()
     say("manipulator: passivity indices (python-control + cvxopt), poles, sampled loop")
     m_nom = d.mass  # the paper's loop: the lumped manipulator mass
-    loop = analyse_loop(m_nom, [gains.stiffness] * 3, [gains.damping] * 3, T, params.firmware.loop_rate, sym["proof"],
+    loop = analyse_loop(m_nom, [gains.stiffness] * 3, [gains.damping] * 3, T, 1.0 / T, sym["proof"],
                         rate_filter=params.firmware.rate_filter, **requirements(params))
     say("manipulator: the loop per hybrid state (the payload it carries)")
     states = {}
@@ -352,7 +353,8 @@ def verify_manipulator(params: Params, progress=None) -> ManipulatorVerdict:
                         "damping_ratio": ls["damping_ratio"], "ofp_index": idx_s.ofp_index,
                         "spectral_radius": ls["spectral_radius"],
                         "max_stable_sample_time_s": ls["max_stable_sample_time_s"],
-                        "contact": "the object on the wall through the grasp (external force d)" if st == 1 else ""}
+                        "contact": ("the object on the wall through the grasp (external force d)" if st == Mode.DOCK
+                                    else "")}
     say("manipulator: payload sweep")
     pay = payload_sweep(params)
     say("manipulator: workspace sweep (nonlinear loop linearised)")
