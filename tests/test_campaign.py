@@ -95,6 +95,7 @@ def test_wilson_interval_is_the_score_interval():
         assert wilson(k, n) == pytest.approx((c - h, c + h), abs=1e-12)
 
 
+@pytest.mark.slow
 def test_a_small_campaign_on_two_workers_interrupted_resumed_and_replayed(tmp_path):
     """Four short missions on a local cluster of two workers, the two at gains.uav.natural_frequency = 300
     rad/s diverging on purpose. Ctrl-C after the first finished run: what finished is kept; the rerun does
@@ -237,6 +238,7 @@ def test_sensitivity_indices_rank_the_key_the_outcome_depends_on(tmp_path):
     assert sensitivity(c, rows[:-1])["note"].startswith(f"{runs - 1} of {runs} runs recorded")
 
 
+@pytest.mark.slow
 def test_a_morris_campaign_reports_the_elementary_effects(tmp_path):
     """Six short missions, SALib's Morris design over the manipulator's stiffness and the closing delay (two
     trajectories), on two workers: the report gives mu* and sigma per key for each output every run has."""
@@ -256,6 +258,7 @@ def test_a_morris_campaign_reports_the_elementary_effects(tmp_path):
     assert "Morris's elementary effects" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_a_killed_worker_loses_no_run(tmp_path):
     """SIGKILL one of the two workers once the first batch is written: its nanny starts another, the task it
     held is run again (Dask's retry), and the campaign ends with every run recorded once, each with its
@@ -316,6 +319,7 @@ def test_each_run_draws_its_own_noise_unless_the_campaign_sets_its_seed(tmp_path
     assert engine.run_params(c, 2, run_values(c, 2)).firmware.noise_seed == 7
 
 
+@pytest.mark.slow
 def test_a_campaign_runs_on_an_existing_scheduler(tmp_path):
     """--scheduler ADDRESS: the runs go to a cluster the user started (here one worker in this process);
     without a terminal the progress comes as whole lines."""
@@ -338,6 +342,7 @@ def test_a_campaign_runs_on_an_existing_scheduler(tmp_path):
     assert "--scheduler tcp://no-such-host.invalid:8786: cannot reach a Dask scheduler there" in r.stderr
 
 
+@pytest.mark.slow
 def test_a_run_that_kills_its_worker_twice_is_recorded_failed_with_the_reason(tmp_path):
     """A run whose time series outgrows its worker's memory (a 2,000 s mission on workers limited to 400 MB):
     Dask's nanny kills the worker, the task goes to a new one once (allowed-failures 1), dies again, and the
@@ -375,6 +380,7 @@ def test_batches_cover_every_run_once_and_shrink_to_single_runs_at_the_end():
     assert engine.batches([], 8, 2) == [] and engine.batches([5], 8, 2) == [[5]]
 
 
+@pytest.mark.slow
 def test_a_campaign_runs_block_by_block_on_a_client_it_leaves_open(tmp_path):
     """``run_campaign(client=..., run_ids=...)``: the runs named, those recorded skipped, on the caller's
     client (left open, its workers' frames kept) with the local cluster's quiet housekeeping; the rows are

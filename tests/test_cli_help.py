@@ -6,6 +6,8 @@ import argparse
 import subprocess
 import sys
 
+import pytest
+
 from flyinghand_sym import __version__
 from flyinghand_sym.cli import build_parser
 
@@ -33,6 +35,7 @@ def test_every_command_and_option_says_what_it_is():
     assert not missing, missing
 
 
+@pytest.mark.slow
 def test_progress_off_a_terminal_is_whole_lines_not_carriage_returns(tmp_path):
     """simulate into a log: no carriage return, a line at the end naming the simulated time."""
     r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "simulate", "--out", str(tmp_path / "o"),
@@ -63,6 +66,7 @@ def _short_mission(tmp_path):
     return f
 
 
+@pytest.mark.slow
 def test_generate_check_outside_a_checkout_says_so(tmp_path):
     """Run where there is no generated/ tree: one line saying so, exit 1 (not the list of every file)."""
     from pathlib import Path

@@ -57,6 +57,7 @@ def test_friction_dissipates_and_its_spring_never_exceeds_mu_fn(params, rng):
     assert np.all(spring <= c.friction * fn * (1 + 1e-12))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("v_in", [0.05, 0.3, 1.0])
 def test_impact_restitution_matches_the_model_prediction(params, v_in):
     """A mass dropped on the contact at v_in leaves at e(v_in) v_in, e from the closed-form relation."""

@@ -1,11 +1,13 @@
 import subprocess
 import sys
 
+import pytest
 from conftest import ROOT
 
 from flyinghand_sym.derive.latex import derivation_files
 
 
+@pytest.mark.slow
 def test_derivations_are_current_and_check_detects_drift(tmp_path):
     files = derivation_files()
     for rel, text in files.items():

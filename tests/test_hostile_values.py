@@ -43,6 +43,7 @@ def test_the_sweep_covers_every_scalar_key():
     assert text == "[verify]\npayload_steps = 0\n"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("factor", FACTORS)
 def test_every_scalar_at_an_extreme_passes_or_fails_the_preflight_in_one_line(tmp_path, factor):
     """Every scalar key at 1e-6x and 1e6x its default through the checks each command makes before any
@@ -87,6 +88,7 @@ PARAM_CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("section,assignment,command,code,says", PARAM_CASES)
 def test_extreme_parameters_give_one_line_and_exit_2(tmp_path, capsys, section, assignment, command, code, says):
     f = tmp_path / "p.toml"
@@ -223,6 +225,7 @@ def test_the_hand_inside_the_object_fails_verification_too(tmp_path):
 SWEEP_SAMPLE = [("contact.stiffness", 1e6), ("gripper.joint_damping", 1e6), ("manipulator.mass", 1e-6)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("key,factor", SWEEP_SAMPLE)
 def test_a_sample_of_the_sweep_runs_every_heavy_command_without_a_traceback(tmp_path, capsys, key, factor):
     """A sample of the extreme-value sweep through verify and a short mission: exit 0, 1, 2, 4 or 5 and, when

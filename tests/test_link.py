@@ -154,6 +154,7 @@ def test_ranges_just_inside_are_accepted_and_just_outside_rejected_on_both_sides
         codec.encode("setpoint", 1, 0, **dict(base, state=3))
 
 
+@pytest.mark.slow
 def test_ten_thousand_corrupted_frames_are_all_rejected_and_every_valid_one_accepted(clink, rng):
     """Bit flips (1 to 3), truncations, insertions, random bytes, replays of an accepted frame and
     out-of-range values, 2,000 of each kind (12,000), each between two valid frames, through the C
@@ -225,6 +226,7 @@ def _cli(*args, cwd):
                           cwd=cwd, env=env)
 
 
+@pytest.mark.slow
 def test_dry_run_writes_the_missions_frames_in_order(tmp_path, params):
     """``flyinghand link --dry-run``: gains and arm, then a setpoint and the base motion every 10 ms (the
     ground station's 100 Hz) as the simulation logged them, then disarm; sequence numbers 1, 2, ..."""
@@ -249,6 +251,7 @@ def test_dry_run_writes_the_missions_frames_in_order(tmp_path, params):
     assert "frames" in r.stderr.splitlines()[-1]
 
 
+@pytest.mark.slow
 def test_the_link_streams_over_a_serial_port_and_logs_the_telemetry(tmp_path):
     """``flyinghand link --port`` on a pseudo-terminal (a real serial port for pyserial): this test plays
     the board, decoding every frame with the Python decoder and answering each setpoint with a telemetry

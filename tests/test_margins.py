@@ -70,6 +70,7 @@ def test_the_discrete_indices_of_a_hand_computed_system():
         passivity.discrete_indices(ct.ss(ct.tf([1.0], [1.0, -1.5], 1.0)))
 
 
+@pytest.mark.slow
 def test_the_sampled_port_is_passive_with_its_shortage_of_damping_and_not_below_it():
     """The manipulator's sampled port (the firmware's law at 250 Hz) is not passive on its own (OFP < 0,
     also as T falls: a sampled spring-damper needs physical damping); with physical damping 1 % above its

@@ -53,6 +53,7 @@ def test_the_exported_model_is_the_parameters_with_its_loops_closed(params):
         np.testing.assert_allclose(wrench[3:], B[1:, i], atol=1e-12)
 
 
+@pytest.mark.slow
 def test_mujoco_and_our_plant_agree_tick_by_tick(short_check):
     """The mission's free flight (0.5 s here) and random smooth inputs about it (0.2 s): from the same state,
     after each 2 ms tick, MuJoCo (0.1 g arm links) and our plant agree to 0.1 um in the UAV's position,
@@ -66,6 +67,7 @@ def test_mujoco_and_our_plant_agree_tick_by_tick(short_check):
         assert t["sum_position_m"] < 0.25e-3 and t["sum_theta_rad"] < 0.25e-3, (name, t)
 
 
+@pytest.mark.slow
 def test_the_difference_shrinks_with_the_arms_mass(short_check):
     """Our arms are massless, MuJoCo's are not: the joint rates' error after a tick falls in proportion to
     MuJoCo's arm link mass (ten times lighter, some ten times smaller)."""
@@ -126,6 +128,7 @@ def test_mujocos_own_energy_is_ours(params):
     assert float(np.sum(mp.d.energy)) - obj == pytest.approx(ours, abs=1e-4)
 
 
+@pytest.mark.slow
 def test_export_mjcf_writes_the_model_and_refuses_a_bad_folder(tmp_path):
     r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "export-mjcf", "--out", str(tmp_path / "mj")],
                        capture_output=True, text=True, timeout=600)

@@ -141,6 +141,7 @@ def _nonlinear_core_period(params, theta0, K, D):
     return run, z0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rate", [125.0, 25.0])
 def test_the_lifted_analysis_is_the_nonlinear_loop_linearised(params, rate):
     """The spectral radius over a core period from verify's lifted model equals that of the step-by-step

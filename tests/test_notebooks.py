@@ -60,6 +60,7 @@ def _text(nb) -> str:
     return "\n".join(parts)
 
 
+@pytest.mark.slow
 def test_tuning_notebooks_write_the_chosen_gains(executed, params):
     work, nbs = executed
     gains = tomllib.loads((work / "chosen_gains.toml").read_text())["gains"]
@@ -78,6 +79,7 @@ def test_tuning_notebooks_write_the_chosen_gains(executed, params):
             0 if nb is nbs["05_arduino_export"] else 3)
 
 
+@pytest.mark.slow
 def test_mission_and_arduino_notebooks_report_their_results(executed):
     work, nbs = executed
     t = _text(nbs["04_mission"])
@@ -93,6 +95,7 @@ def test_mission_and_arduino_notebooks_report_their_results(executed):
     assert "In the loop: " in t and " 0 overruns" in t and "run-time inputs" in nbs["05_arduino_export"].cells[0].source
 
 
+@pytest.mark.slow
 def test_the_design_tables_units_are_not_markdown_emphasis(params):
     """N*m*s/rad in a Markdown table: the asterisks escaped, so that the unit renders as written."""
     from flyinghand_sym import tuning
@@ -101,6 +104,7 @@ def test_the_design_tables_units_are_not_markdown_emphasis(params):
     assert r"N\*m\*s/rad" in t and "N*m*s/rad" not in t.replace(r"\*", "")
 
 
+@pytest.mark.slow
 def test_gains_the_verification_fails_are_not_written_without_saying_so(params, tmp_path, capsys):
     """Notebook 02's guard: w = 9 rad/s for the UAV under the attitude loop's 25 (ratio 2.78, 5 required: the
     mission then diverges at 8.46 s) is refused in one line naming the ratio and the requirement, and the

@@ -121,6 +121,7 @@ def test_no_workspace_is_a_parameter_error(tmp_path):
         require_workspace(p)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cmd", ["generate", "derive", "verify --json OUT/v.json", "arduino --json OUT/a.json"])
 @pytest.mark.parametrize("text", ["[manipulator]\nforearm = -1\n", "[manipulator]\nforearm = 0.01\n", "not toml ["])
 def test_cli_bad_params_exit_2_one_line_nothing_written(tmp_path, cmd, text):
@@ -141,6 +142,7 @@ def test_cli_bad_params_exit_2_one_line_nothing_written(tmp_path, cmd, text):
     assert keep.read_text() == "earlier result"
 
 
+@pytest.mark.slow
 def test_missing_avr_toolchain_is_one_line_naming_the_packages(tmp_path):
     """Without avr-gcc on PATH, generate stops before writing, naming the Debian packages to install."""
     import os

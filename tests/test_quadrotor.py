@@ -80,6 +80,7 @@ def _priority_by_lp(q, w):
     return f0 + a * frp + r2.x[1] * fy, a, r2.x[1]
 
 
+@pytest.mark.slow
 def test_allocation_follows_its_priority_against_an_independent_solve(params, rng):
     """Wrenches the rotors cannot give (and some they can): the same priority solved by linear programs."""
     q = params.quadrotor
@@ -176,6 +177,7 @@ def _R(q):
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
+@pytest.mark.slow
 def test_free_rotation_conserves_angular_momentum_and_energy(params):
     J = np.diag(params.quadrotor.inertia)
     F = to_casadi(qm.quad_dynamics(params))
@@ -215,6 +217,7 @@ def test_gyroscopic_moment_turns_the_body_the_way_the_rotors_momentum_does(param
     assert x[11] == pytest.approx(2.5327, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_body_and_rotors_angular_momentum_balance(params):
     """L = R (J w + h_r) of the body and its spinning rotors changes only by the external moment: the air's
     drag torque on the rotors (M_z of the mixer), integrated; the thrusts pass the c.g. (M_x = M_y = 0)."""
@@ -239,6 +242,7 @@ def test_body_and_rotors_angular_momentum_balance(params):
     assert np.linalg.norm(L1 - L0) / np.linalg.norm(L0) < 1e-8
 
 
+@pytest.mark.slow
 def test_linearisation_at_hover_matches_finite_differences(params, tmp_path, host_cc):
     """SymPy's Jacobian of (1) at hover against central differences of the generated host C."""
     from conftest import ROOT
@@ -288,6 +292,7 @@ def test_the_papers_moment_typo_is_not_reproduced(params, rng):
     assert np.linalg.norm(J @ wdot - paper) > 0.1 * np.linalg.norm(paper)
 
 
+@pytest.mark.slow
 def test_attitude_loop_converges_from_60_degrees_without_flipping(params, rng):
     q_p = params.quadrotor
     J = np.diag(q_p.inertia)
@@ -356,3 +361,33 @@ def test_uav_thrust_vector_is_the_paper_law_inside_the_tilt_cone_and_limited_out
     if h > up * np.tan(q.max_tilt):
         assert tilt == pytest.approx(q.max_tilt, abs=1e-12)
         assert_rel(-b3[:2] / np.linalg.norm(b3[:2]), F[:2] / h, 1e-12, "the horizontal direction kept")
+
+
+def test_the_loop_registry_is_the_one_list_of_the_loops():
+    """``control.impedance.LOOPS`` is the only list of the impedance loops: each has its gains' table, its
+    mass and rate keys name real parameters, the notebooks' loops, the board's AVR functions, the sampled
+    check of every loop, the simulation's clocks and the verification's results all follow it (a loop added
+    in one place only fails here)."""
+    import dataclasses
+
+    from flyinghand_sym import tuning
+    from flyinghand_sym.control import impedance
+    from flyinghand_sym.control.linear import unstable_sampled_loops
+    from flyinghand_sym.params import LoopGains, load_params
+    from flyinghand_sym.sim.timing import controller_timing
+
+    params = load_params()
+    names = [lp.name for lp in impedance.LOOPS]
+    assert len(set(names)) == len(names) and set(names) == {f.name for f in dataclasses.fields(params.gains)}
+    assert tuning.LOOPS == tuple(names)
+    assert tuning.AVR_FUNCTION == {lp.name: lp.avr_function for lp in impedance.LOOPS if lp.on_board}
+    for lp in impedance.LOOPS:
+        assert impedance.parameter_value(params, lp.mass_key) > 0 and impedance.loop_rate(params, lp.name) > 0
+        assert tuning.loop_mass(params, lp.name)[1] == lp.mass_unit
+    _, _, every = controller_timing(params)
+    assert set(every) == {lp.clock for lp in impedance.LOOPS}
+    # the sampled check covers every loop: each one made unstable in turn is named
+    for lp in impedance.LOOPS:
+        fast = dataclasses.replace(params.gains, **{lp.name: LoopGains(1e5, 0.7)})
+        lines = unstable_sampled_loops(dataclasses.replace(params, gains=fast))
+        assert len(lines) == 1 and f"gains.{lp.name}." in lines[0], (lp.name, lines)

@@ -25,6 +25,7 @@ def default_report(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_html_is_self_contained_and_says_what_the_markdown_says(default_report):
     html = (default_report / "report.html").read_text()
     srcs = re.findall(r"src='([^']*)'", html)
@@ -43,6 +44,7 @@ def test_html_is_self_contained_and_says_what_the_markdown_says(default_report):
     assert {r.split("|")[1].strip() for r in rows} == {"uav", "attitude", "manipulator", "gripper"}
 
 
+@pytest.mark.slow
 def test_report_names_its_parameters_and_the_manifest(default_report):
     manifest = json.loads((ROOT / "generated" / "MANIFEST.json").read_text())
     h = manifest["input_hash"]
@@ -53,6 +55,7 @@ def test_report_names_its_parameters_and_the_manifest(default_report):
     assert set(doc["subsystems"]) == {"uav", "attitude", "manipulator", "gripper"}
 
 
+@pytest.mark.slow
 def test_attitude_numbers_against_the_design_and_the_sampled_boundary(default_report, params):
     from flyinghand_sym.control import linear
 
@@ -73,6 +76,7 @@ def test_attitude_numbers_against_the_design_and_the_sampled_boundary(default_re
     assert err == pytest.approx(s["free_flight"]["static_moment_Nm"][1] / doc["stiffness"][1])
 
 
+@pytest.mark.slow
 def test_a_failing_verdict_is_shown_with_its_reason_and_strict_exits_nonzero(tmp_path):
     slow = tmp_path / "slow.toml"
     slow.write_text("[firmware]\nloop_rate = 20.0\n")
@@ -88,6 +92,7 @@ def test_a_failing_verdict_is_shown_with_its_reason_and_strict_exits_nonzero(tmp
     assert r.returncode == 1 and "sampled loop unstable" in r.stderr.strip().splitlines()[-1]
 
 
+@pytest.mark.slow
 def test_bad_parameters_write_no_report(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[gains.attitude]\ndamping_ratio = -0.5\n")
@@ -96,6 +101,7 @@ def test_bad_parameters_write_no_report(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_verify_writes_the_report_from_the_same_results(tmp_path):
     r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "verify", "--json", str(tmp_path / "v.json"),
                         "--report", str(tmp_path / "rep")], capture_output=True, text=True, cwd=ROOT)
@@ -116,6 +122,7 @@ def test_the_attitude_loops_plots_speak_in_its_own_units():
         assert (t["K"], t["D"], t["d_unit"], t["q_unit"]) == ("N/m", "N*s/m", "N", "mm")
 
 
+@pytest.mark.slow
 def test_the_report_says_when_by_what_and_how_it_was_made(default_report):
     """The header: the date, the package's version and commit (this checkout's), the command line, the
     parameters' digest."""
@@ -140,6 +147,7 @@ def test_an_ifp_index_zero_to_the_solvers_precision_is_shown_as_zero_with_its_re
     assert ifp_text(-3e-6, 1e-6) == "-3e-06"
 
 
+@pytest.mark.slow
 def test_the_report_has_the_missions_storage_check_with_each_excess_explained(default_report):
     """The report flies the default mission and shows each loop's largest storage excess along it, when,
     and what explains it; the storage plot is embedded."""

@@ -89,6 +89,7 @@ def test_a_sliding_contact_takes_the_runs_coulomb_limit_and_turns_the_sphere(par
     assert np.linalg.norm(spin) == pytest.approx(R * c.friction * f_n / (0.4 * m * R ** 2), rel=1e-6)
 
 
+@pytest.mark.slow
 def test_one_compiled_mission_flies_every_runtime_value_and_each_reaches_the_plant(params, mission):
     """Two runs with other masses, contact laws and mounts share the first's compiled frame (the same
     integration step given); in each the object rests on its clip at its own mount, sagged by its own
@@ -130,6 +131,7 @@ values = [0.008, 0.02]
 """
 
 
+@pytest.mark.slow
 def test_a_campaign_over_the_physics_and_the_delay_builds_its_mission_once(params, tmp_path):
     """Three runs of different masses, contact laws and link delays (2 and 5 firmware samples) on one
     worker: one frame built; the campaign's step is at least as fine as every run's own need, and every run
@@ -147,3 +149,48 @@ def test_a_campaign_over_the_physics_and_the_delay_builds_its_mission_once(param
         own = choose_step(p, mission, controller_timing(p)[0])
         assert own[0] == step[0] and own[1] <= step[1]
     assert len({r["v:firmware.link_delay"] for r in rows}) == 2
+
+
+def test_the_runtime_table_is_the_one_source_of_the_plants_inputs_the_frames_slots_and_the_campaign_keys():
+    """``sim.plant.RUNTIME`` is the only list of the run-time physical parameters: the plant's par from its
+    first slot on, the frame's ``physical`` constants, ``physical_values`` and ``plant_structure`` all
+    follow it, each key is a key of the parameter files, the contact law's entries are the model's own
+    ``RUNTIME_COEFFICIENTS``, and ``plant_structure`` resets exactly those keys (a run-time parameter added
+    to one of these places and not the others fails here)."""
+    import dataclasses
+
+    from flyinghand_sym.control.impedance import parameter_value
+    from flyinghand_sym.models import contact
+    from flyinghand_sym.params import load_params, scalar_keys
+    from flyinghand_sym.sim import layout, plant
+
+    params = load_params()
+    sizes = sum(r.size for r in plant.RUNTIME)
+    assert plant.N_RUNTIME == sizes == len(plant.physical_values(params))
+    assert plant.RUNTIME_SLICE.stop - plant.RUNTIME_SLICE.start == sizes and plant.RUNTIME_SLICE.stop == plant.N_PARAM
+    assert layout.CONST["physical"].stop - layout.CONST["physical"].start == sizes
+    slots = [name for name, _ in plant.PARAMS[plant.PARAMS.index((plant.RUNTIME[0].slot,
+                                                                  sum(r.size for r in plant.RUNTIME
+                                                                      if r.slot == plant.RUNTIME[0].slot))):]]
+    assert slots == list(dict.fromkeys(r.slot for r in plant.RUNTIME))
+    assert [r.key.split(".")[1] for r in plant.RUNTIME if r.key.startswith("contact.")] == \
+        list(contact.RUNTIME_COEFFICIENTS)
+    keys = set(scalar_keys())
+    for r in plant.RUNTIME:
+        assert r.key in keys or all(f"{r.key}[{i}]" in keys or r.size > 1 for i in range(r.size)), r.key
+    # physical_values reads each key where the table says
+    par = plant.tick_par(params)
+    at = plant.RUNTIME_SLICE.start
+    for r in plant.RUNTIME:
+        v = np.atleast_1d(getattr(getattr(params, r.key.split(".")[0]), r.key.split(".")[1]))
+        assert np.array_equal(par[at:at + r.size], np.asarray(v, float)), r.key
+        at += r.size
+    # plant_structure: every run-time key back at the defaults', nothing else of the plant's
+    changed = dataclasses.replace(
+        params, payload=dataclasses.replace(params.payload, object_mass=0.2),
+        contact=dataclasses.replace(params.contact, stiffness=3e5, damping=0.4, friction=0.3),
+        object=dataclasses.replace(params.object, position_i=(0.1, 0.2, -1.1)))
+    assert plant.plant_structure(changed) == plant.plant_structure(params)
+    assert parameter_value(changed, "payload.object_mass") == 0.2
+    heavier = dataclasses.replace(params, quadrotor=dataclasses.replace(params.quadrotor, mass=2.0))
+    assert plant.plant_structure(heavier) != plant.plant_structure(params)

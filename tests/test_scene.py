@@ -19,6 +19,7 @@ def result(params):
     return run.simulate(params, load_mission())
 
 
+@pytest.mark.slow
 def test_the_side_view_draws_the_runs_geometry_at_its_events(result, params, tmp_path):
     """The effector drawn is the UAV's pose carried through the mount to the delta's p_e in F_m (1e-9 m);
     the rotors span 2 arm lengths through the c.g.; at the start the object sits on its mount with its back
@@ -43,6 +44,7 @@ def test_the_side_view_draws_the_runs_geometry_at_its_events(result, params, tmp
     assert (tmp_path / "side.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_simulate_animate_writes_a_gif_of_the_run(tmp_path):
     """simulate --animate on a 1.5 s mission: mission.gif with a frame every 0.1 s (16), a few hundred kB at
     most, and the side view beside the other plots; --animate with --firmware is one line, exit 2."""

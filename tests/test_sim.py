@@ -30,6 +30,7 @@ def _first(res, state):
     return next((e["time_s"] for e in res.events if e["after"] == state), None)
 
 
+@pytest.mark.slow
 def test_events_come_near_the_papers_times(result):
     assert not result.diverged
     dock, detach = _first(result, "dock"), _first(result, "aerial_grasp")
@@ -94,6 +95,7 @@ def test_the_friction_dissipates_at_every_tick_of_the_mission(result):
     assert np.max(rise) <= 1e-4 * total and np.sum(rise[rise > 0]) <= 1e-3 * total, np.max(rise)
 
 
+@pytest.mark.slow
 def test_energy_drift_with_controllers_off_and_damping_removed(params, mission):
     """The docked hand pushed into the object on its clip (0.1 m/s towards the wall, a slight roll rate;
     0.1 s, before the unpowered delta folds), without gravity, control, damping or friction: contacts, clip,
@@ -191,6 +193,7 @@ def test_ros2_converges_to_the_fine_rk4_solution(params, mission):
     assert err[12] / err[24] > 2.3 and err[24] / err[48] > 2.3, err
 
 
+@pytest.mark.slow
 def test_divergence_stops_the_run_and_keeps_what_was_computed(params, mission, tmp_path):
     m = dataclasses.replace(mission, max_penetration=1e-5)
     res = run.simulate(params, m)
@@ -203,6 +206,7 @@ def test_divergence_stops_the_run_and_keeps_what_was_computed(params, mission, t
     assert data.shape[0] == res.t.size and data[-1, 0] == pytest.approx(t_stop)
 
 
+@pytest.mark.slow
 def test_a_divergence_under_unstable_sampled_gains_names_the_loop(params, mission):
     """The UAV position loop at w = 300 rad/s and 100 Hz (spectral radius 3.2): the run stops early, and
     the message says which sampled loop the gains make unstable; the default gains' divergence above
@@ -219,6 +223,7 @@ def test_a_divergence_under_unstable_sampled_gains_names_the_loop(params, missio
     assert res.diverged and "sampled" not in res.diverged
 
 
+@pytest.mark.slow
 def test_a_joint_beyond_its_stop_stops_the_run_and_names_the_joint(params, mission):
     """A UAV of 0.1 kg under the 0.25 kg delta: the base is thrown about, a joint leaves its range and the
     run stops at the first tick it does, naming the joint, its angle and the stop, before the state turns
@@ -246,6 +251,7 @@ def test_a_joint_beyond_its_stop_stops_the_run_and_names_the_joint(params, missi
     assert np.all((th[:, :k] >= params.manipulator.theta_min - 0.1) & (th[:, :k] <= params.manipulator.theta_max + 0.1))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("loop_rate", [None, 500.0])
 def test_a_large_setpoint_step_is_flown_at_the_tilt_limit(params, tmp_path, loop_rate):
     """A 3 m step of the UAV setpoint away from the wall (a zero-length segment): the commanded thrust
@@ -280,6 +286,7 @@ def _cli(*args, cwd):
     return subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("text, key", [("duration = -1.0\n", "duration"),
                                        ("[start]\nyaw = 0.0\np_b_i = [0, 0]\n", "start.p_b_i"),
                                        ("[tracking]\nenable_at = 9.0\ndisable_at = 5.0\n", "tracking.disable_at"),
@@ -332,6 +339,7 @@ def test_outputs_that_can_be_written_pass_the_check(tmp_path):
     _check_output(tmp_path / "new" / "deeper", "folder", "--out")
 
 
+@pytest.mark.slow
 def test_cli_simulate_writes_series_events_and_plots(tmp_path):
     m = tmp_path / "short.toml"
     m.write_text("duration = 1.0\n")
@@ -372,6 +380,7 @@ def test_the_summary_says_whether_the_goal_was_reached(result, params):
         assert abs(e["time_s"] / tick - round(e["time_s"] / tick)) < 1e-6, e
 
 
+@pytest.mark.slow
 def test_the_grasp_holds_the_object_for_70_s(params, mission):
     """The default mission flown for 70 s (the object held in the air from 11.4 s on): from the grasp's
     closing to the end the object slips less than 0.5 mm in the hand (measured 0.106 mm, 0.089 mm at the
@@ -400,6 +409,7 @@ def dropped(params, mission):
     return run.simulate(slippery(params), mission)
 
 
+@pytest.mark.slow
 def test_a_dropped_object_is_a_missed_goal_with_its_time(dropped):
     """The slippery object is dropped just after it is pulled off (measured: detached 11.460 s, dropped
     11.732 s). The supervisor sees it dropped, the summary says when, and the goal is missed at 'held to
@@ -606,6 +616,7 @@ def test_the_manipulators_storage_falls_by_what_its_damping_dissipates(result, p
     assert np.max(np.abs(exc + diss)) <= 0.2 * diss[-1]
 
 
+@pytest.mark.slow
 def test_the_time_series_names_the_state_and_fig_4_marks_the_tracking(result, tmp_path):
     """timeseries.csv and .npz: the hybrid state by name (free_flight, dock, aerial_grasp) with its code
     beside it, in time order as the events say; the object-tracking window Fig. 4 marks is the events'

@@ -29,6 +29,7 @@ def _reading_error(res, every_fw):
     return res.hold("theta_s")[:, ks] - res.x("theta")[:, ks - 1]
 
 
+@pytest.mark.slow
 def test_the_readings_carry_the_noise_asked_for_and_the_seed_replays_it(params, mission):
     """adc_noise = 2 counts RMS: the readings' error is white noise of 2 counts of the potentiometers' range
     (within the statistics of 375 draws), the same seed gives the same flight to the bit, another seed
@@ -55,6 +56,7 @@ def test_the_readings_carry_the_noise_asked_for_and_the_seed_replays_it(params, 
     assert not np.array_equal(other.log, noisy.log)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("samples", [1, 5])
 def test_the_firmware_takes_the_ground_stations_frames_link_delay_late(params, mission, samples):
     """The base motion the ground station sends is first used by the firmware's law `samples` firmware

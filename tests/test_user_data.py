@@ -25,6 +25,7 @@ def _tree(root):
     return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cmd", ["generate", "derive"])
 def test_a_folder_with_the_users_files_is_refused_then_kept_with_force(tmp_path, cmd):
     u = tmp_path / "u"
@@ -50,6 +51,7 @@ def test_a_folder_with_the_users_files_is_refused_then_kept_with_force(tmp_path,
     assert r.returncode == 0 and not (u / "old_output.c").exists() and (u / "notes.txt").exists()
 
 
+@pytest.mark.slow
 def test_a_rerun_into_its_own_folder_needs_no_force(tmp_path):
     cache = tmp_path / "cache"
     assert _cli("derive", "--out", str(tmp_path / "d"), cache=cache).returncode == 0
@@ -70,6 +72,7 @@ def warm(tmp_path_factory):
     return t
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("bad", ["[]", '"hello"', '{"c/fh_api.c": 5}', "{}", "edited", "../x", "/abs",
                                  "truncated"])
 def test_a_cache_entry_that_fails_its_checks_is_a_miss_never_served(tmp_path, bad, warm):
@@ -109,6 +112,7 @@ def test_a_cache_entry_that_fails_its_checks_is_a_miss_never_served(tmp_path, ba
     assert r.returncode == 0 and "up to date" in r.stderr and "not used" in r.stderr
 
 
+@pytest.mark.slow
 def test_an_unusable_cache_folder_runs_uncached_with_a_warning(tmp_path):
     blocker = tmp_path / "cachefile"
     blocker.write_text("a file where the cache folder goes")
@@ -133,6 +137,7 @@ def test_a_truncated_compiled_library_is_rebuilt_not_loaded(tmp_path, monkeypatc
     assert float(compiled.native(f)(np.array([0.5, 1.0]))[0][0, 0]) == pytest.approx(3 * np.sin(0.5))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("what", ["fifo", "dev", "folder", "big"])
 def test_inputs_that_are_not_regular_files_are_one_line(tmp_path, what):
     p = tmp_path / "in.toml"
@@ -189,6 +194,7 @@ def test_grasp_matrix_of_a_huge_normal_and_uav_control_of_an_unknown_state(param
         assert r["status"][0] == status
 
 
+@pytest.mark.slow
 def test_the_c_api_zeroes_the_outputs_of_an_unknown_state(params, tmp_path, host_cc):
     from flyinghand_sym.control.uav import uav_control
     from flyinghand_sym.testing.host import HostLibrary, build_host_library

@@ -83,6 +83,7 @@ def test_sampled_loop_and_its_limit(m, K, D):
     assert linear.max_stable_sample_time(m, [K] * 3, [D] * 3) == pytest.approx(Tmax, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_verify_flags_a_loop_rate_below_the_limit(params, tmp_path):
     g = loop_gains(params, "manipulator")
     Tmax = linear.max_stable_sample_time(params.manipulator.mass, [g.stiffness] * 3, [g.damping] * 3,
@@ -143,6 +144,7 @@ def sp_matrix_bump(s):
     return sp.Matrix([s["dp"][0] / (s["m"] + s["m_pl"]), 0, 0])
 
 
+@pytest.mark.slow
 def test_verify_cli_writes_json_report_and_plots(tmp_path):
     out = tmp_path / "v.json"
     r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "verify", "--json", str(out), "--strict"],
@@ -188,6 +190,7 @@ def test_verify_cli_writes_json_report_and_plots(tmp_path):
     assert m["ofp_margin"] == pytest.approx(0.5 * m["damping"])
 
 
+@pytest.mark.slow
 def test_verify_strict_fails_on_a_failing_verdict(tmp_path):
     slow = tmp_path / "slow.toml"
     slow.write_text("[firmware]\nloop_rate = 20.0\n")
@@ -198,6 +201,7 @@ def test_verify_strict_fails_on_a_failing_verdict(tmp_path):
     assert json.loads((tmp_path / "v.json").read_text())["verdict"] == "fail"
 
 
+@pytest.mark.slow
 def test_uav_verification_numbers(params):
     from flyinghand_sym.verify.uav import cascade_ss, verify_uav
 
@@ -218,6 +222,7 @@ def test_uav_verification_numbers(params):
     np.testing.assert_allclose(ev, expect, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_a_slow_attitude_loop_fails_the_time_scale_check(tmp_path):
     from flyinghand_sym.params import load_params
     from flyinghand_sym.verify.uav import verify_uav
@@ -228,6 +233,7 @@ def test_a_slow_attitude_loop_fails_the_time_scale_check(tmp_path):
     assert r["verdict"] == "fail" and any("faster than the position loop" in x for x in r["reasons"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scale, ok", [(0.99, False), (1.01, True)])
 def test_separations_from_the_manipulator_just_inside_and_outside_their_requirement(tmp_path, scale, ok):
     """The attitude loop against the manipulator's (verify.attitude_over_manipulator) and the gripper's
@@ -324,6 +330,7 @@ def test_gripper_verification_and_the_grasp_lps(params):
     assert not force_closure(G, touching, mu)["force_closure"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("wn", [1e5, 0.05])  # 1e5 rad/s: the top of the range, a response well inside one sample
 def test_step_plot_covers_a_loop_far_faster_or_slower_than_the_sampling(wn):
     """The force-step plot of a loop whose natural frequency is far above the loop rate (its whole
