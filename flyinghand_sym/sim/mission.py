@@ -313,28 +313,46 @@ def check_feasible(mission: Mission, params) -> None:
     params : Params
         The parameter set.
     """
-    from ..control.uav import STATES, stack_mass
     from ..frames import rpy_matrix
-    from ..models.quadrotor import hover_thrusts
 
-    q = params.quadrotor
-    g = params.environment.gravity
-    m = q.mass + stack_mass(params, 2)
-    f_max = 4 * q.max_rotor_thrust
-    cos_tilt = math.cos(q.max_tilt)
-    n = np.asarray(params.object.wall_normal_i, float)
-    c = np.asarray(params.object.position_i, float)
     R_m_b, p_m_b = np.asarray(rpy_matrix(params.mount.rpy_m_b), float), np.asarray(params.mount.p_m_b, float)
     home, half = np.asarray(params.manipulator.home, float), np.asarray(mission.stroke, float)
     box = [home + corner * half for corner in np.array(np.meshgrid(*[[-1, 0, 1]] * 3)).reshape(3, -1).T]
+    pts = [("start.p_b_i", 0.0, np.asarray(mission.start_p, float))]
+    pts += [(f"waypoint[{i}].p", t, np.asarray(p, float)) for i, (t, p) in enumerate(mission.waypoints)]
+    g = _Feasibility(R_m_b, p_m_b, home, half, box, pts)
+    _check_hover(params, g)
+    _check_clearances(mission, params, g)
+    _check_stroke(params, g)
+    _check_segments(params, g)
 
+
+@dataclass(frozen=True)
+class _Feasibility:
+    """What the pre-flight checks share: the mount, the stroke box about home (its corners, edge and face
+    centres, the centre) and the mission's points (key, time, position)."""
+
+    R_m_b: np.ndarray
+    p_m_b: np.ndarray
+    home: np.ndarray
+    half: np.ndarray
+    box: list
+    pts: list
+
+
+def _check_hover(params, g: _Feasibility) -> None:
+    """The UAV holds its stack level (the hover trim) with the effector anywhere in the stroke box."""
+    from ..control.uav import STATES, stack_mass
+    from ..models.quadrotor import hover_thrusts
+
+    q = params.quadrotor
     for state in ("free_flight", "aerial_grasp"):
         m_s = stack_mass(params, STATES[state])
-        for p_e in [home, *box]:
-            f = hover_thrusts(params, m_s, p_m_b + R_m_b @ p_e)
+        for p_e in [g.home, *g.box]:
+            f = hover_thrusts(params, m_s, g.p_m_b + g.R_m_b @ p_e)
             i = int(np.argmax(np.maximum(f - q.max_rotor_thrust, q.min_rotor_thrust - f)))
             if not q.min_rotor_thrust <= f[i] <= q.max_rotor_thrust:
-                at_home = bool(np.allclose(p_e, home))
+                at_home = bool(np.allclose(p_e, g.home))
                 where = "at manipulator.home" if at_home else f"at {_fmt(p_e)} m in F_m, a corner of the stroke box"
                 raise MissionError(
                     f"{'parameters' if at_home else 'mission tracking.stroke'}: the UAV cannot hover level with its "
@@ -342,69 +360,83 @@ def check_feasible(mission: Mission, params) -> None:
                     f"gripper{' and object' if state == 'aerial_grasp' else ''} at the effector, {where}): rotor "
                     f"{i + 1} "
                     f"would need {f[i]:.3g} N, outside [{q.min_rotor_thrust:g}, {q.max_rotor_thrust:g}] N "
-                    f"(quadrotor.min_rotor_thrust, max_rotor_thrust; {(q.mass + m_s) * g:.3g} N of weight, "
-                    "payload and mount.p_m_b set the moment)")
+                    f"(quadrotor.min_rotor_thrust, max_rotor_thrust; {(q.mass + m_s) * params.environment.gravity:.3g}"
+                    " N of weight, payload and mount.p_m_b set the moment)")
 
-    def yaw_rot(yaw: float) -> np.ndarray:
-        cy, sy = math.cos(yaw), math.sin(yaw)
-        return np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
 
-    gp = params.gripper
+def _check_clearances(mission: Mission, params, g: _Feasibility) -> None:
+    """The hand starts clear of the object; the object and the landing feet above the floor; every point
+    farther from the wall than the rotor arms, the palm not through it."""
+    q, gp = params.quadrotor, params.gripper
+    n = np.asarray(params.object.wall_normal_i, float)
+    c = np.asarray(params.object.position_i, float)
+    cy, sy = math.cos(mission.yaw), math.sin(mission.yaw)
+    R0 = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
     reach = gp.finger_base_radius + gp.proximal_length + gp.distal_length + gp.phalanx_radius
-    R0 = yaw_rot(mission.yaw)
-    palm = np.asarray(mission.start_p, float) + R0 @ (p_m_b + R_m_b @ home)
+    palm = np.asarray(mission.start_p, float) + R0 @ (g.p_m_b + g.R_m_b @ g.home)
     clear = float(np.linalg.norm(palm - c)) - params.object.radius - reach
     if clear <= 0:
         raise MissionError(f"mission start.p_b_i = {_fmt(mission.start_p)}: the hand starts touching the object (the "
                            f"palm {_fmt(palm)} m, the open fingers reaching {reach:.3g} m, the object's centre "
-                           f"{float(np.linalg.norm(palm - c)):.3g} m away; mount.p_m_b = {_fmt(p_m_b)}) (m)")
-
+                           f"{float(np.linalg.norm(palm - c)):.3g} m away; mount.p_m_b = {_fmt(g.p_m_b)}) (m)")
     z_floor = -params.environment.floor_height
     if c[2] + params.object.radius > z_floor:
         raise MissionError(f"parameters object.position_i = {_fmt(c)}: the object (radius {params.object.radius:g} m) "
                            f"reaches {c[2] + params.object.radius - z_floor:.3g} m into the floor at z_i = "
                            f"{z_floor:g} (environment.floor_height = {params.environment.floor_height:g}, F_i z "
                            "down) (m)")
-    pts = [("start.p_b_i", 0.0, np.asarray(mission.start_p, float))]
-    pts += [(f"waypoint[{i}].p", t, np.asarray(p, float)) for i, (t, p) in enumerate(mission.waypoints)]
     below = mission.start_p[2] + q.gear_depth - z_floor
     if below > 0:
         raise MissionError(f"mission start.p_b_i = {_fmt(mission.start_p)}: puts the landing feet {below:.3g} m into "
                            f"the floor (the feet quadrotor.gear_depth = {q.gear_depth:g} m below the c.g., the floor "
                            f"at z_i = {z_floor:g}, F_i z down) (m)")
-    for key, _, p in pts:
+    for key, _, p in g.pts:
         gap = float(n @ (p - c)) + params.object.radius
         if gap < q.arm_length:
             raise MissionError(f"mission {key} = {_fmt(p)}: {gap:.3g} m from the wall (on its free side along "
                                f"object.wall_normal_i), closer than the rotor arms (quadrotor.arm_length = "
                                f"{q.arm_length:g} m) (m)")
-        palm_gap = float(n @ (p + R0 @ (p_m_b + R_m_b @ home) - c)) + params.object.radius
+        palm_gap = float(n @ (p + R0 @ (g.p_m_b + g.R_m_b @ g.home) - c)) + params.object.radius
         if palm_gap < 0:
             raise MissionError(f"mission {key} = {_fmt(p)}: puts the palm {-palm_gap:.3g} m through the wall (the "
-                               f"effector at manipulator.home, mount.p_m_b = {_fmt(p_m_b)}) (m)")
+                               f"effector at manipulator.home, mount.p_m_b = {_fmt(g.p_m_b)}) (m)")
 
+
+def _check_stroke(params, g: _Feasibility) -> None:
+    """The tracking's stroke box within ``manipulator.setpoint_box`` and the delta's workspace."""
     from ..numeric.workspace import Delta, UnreachableError
 
     box_fw = np.asarray(params.manipulator.setpoint_box, float)
-    if np.any(half > box_fw * (1 + 1e-12)):
-        raise MissionError(f"mission tracking.stroke = {_fmt(half)}: exceeds manipulator.setpoint_box = "
+    if np.any(g.half > box_fw * (1 + 1e-12)):
+        raise MissionError(f"mission tracking.stroke = {_fmt(g.half)}: exceeds manipulator.setpoint_box = "
                            f"{_fmt(box_fw)}, the box about home the firmware takes setpoints in (m)")
     delta = Delta(params.manipulator)
-    for p in box:  # corners, edges, faces, centre
+    for p in g.box:  # corners, edges, faces, centre
         try:
             delta.ik(p)
         except UnreachableError as e:
-            raise MissionError(f"mission tracking.stroke = {_fmt(half)}: the stroke box about manipulator.home "
-                               f"= {_fmt(home)} leaves the workspace: {e} (m)") from None
+            raise MissionError(f"mission tracking.stroke = {_fmt(g.half)}: the stroke box about manipulator.home "
+                               f"= {_fmt(g.home)} leaves the workspace: {e} (m)") from None
+
+
+def _check_segments(params, g: _Feasibility) -> None:
+    """Every minimum-jerk segment within the rotors' thrust upright, with the heaviest stack; a refusal says
+    how long the segment needs."""
+    from ..control.uav import STATES, stack_mass
+
+    q, grav = params.quadrotor, params.environment.gravity
+    m = q.mass + stack_mass(params, STATES["aerial_grasp"])
+    f_max = 4 * q.max_rotor_thrust
+    cos_tilt = math.cos(q.max_tilt)
 
     def worst(dp, T):
         s, a = min_jerk_peak(dp, T)
-        F = m * (a - np.array([0.0, 0.0, g]))            # thrust force, F_i z down
+        F = m * (a - np.array([0.0, 0.0, grav]))            # thrust force, F_i z down
         norm = np.linalg.norm(F, axis=1)
         bad = (norm > f_max) | (-F[:, 2] < cos_tilt * norm)
         return s, a, bad
 
-    for (k0, t0, p0), (key, t1, p1) in zip(pts, pts[1:]):
+    for (k0, t0, p0), (key, t1, p1) in zip(g.pts, g.pts[1:]):
         T = t1 - t0
         if T <= 0 or not np.any(p1 != p0):
             continue

@@ -33,6 +33,7 @@ from .frame import build_frame, frame_params
 from .integrators import choose_step, friction_mode, grasp_state, initial_state, linearised_grasp
 from .layout import (
     CMD,
+    CONST,
     HOLD,
     LINK,
     LINK_SAMPLES,
@@ -41,6 +42,7 @@ from .layout import (
     LOG_OUT,
     LOG_X,
     N_CMD,
+    N_CONST,
     N_HOLD,
     N_LINK,
     N_LOG,
@@ -219,9 +221,45 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         if not controllers:
             raise FlyingHandError("a firmware in the loop needs the controllers on")
         n = 1       # the board and the plant meet at every tick
+    total = mission.duration if duration is None else duration
     if progress is not None:
-        progress(0.0, mission.duration if duration is None else duration, NAMES[0])
-    fp = frame_params(params)           # the plant and the frame as they depend on the parameters (not the gains)
+        progress(0.0, total, NAMES[0])
+    timing = run_timing(params, mission, tick, n, every, integrator, step_floor)
+    run = _Run(params, mission, timing, total, controllers, release, firmware, quantised)
+    run.start(x0)
+    for i in range(run.frames):
+        if not run.frame(i, progress):
+            break
+    return run.result()
+
+
+def run_timing(params: Params, mission: Mission, tick: float, n: int, every: dict,
+               integrator: tuple[str, int] | None = None, step_floor: tuple[str, int] | None = None) -> Timing:
+    """The run's time base with its integrator: ``choose_step``'s, a campaign's shared ``step_floor`` where
+    it is the same method with no fewer steps, or the ``integrator`` asked for.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    mission : Mission
+        The mission.
+    tick : float
+        The tick (s).
+    n : int
+        Ticks per frame.
+    every : dict
+        Controller clock -> ticks between its samples.
+    integrator : (str, int), optional
+        (method, steps per tick).
+    step_floor : (str, int), optional
+        A campaign's (method, steps per tick).
+
+    Returns
+    -------
+    Timing
+        The tick, the frame, the clocks, the integrator and its step, the plant's fastest modes.
+    """
     A = linearised_grasp(params, mission)
     method, sub, h, lam = choose_step(params, mission, tick, A=A)
     if integrator is None and step_floor is not None and step_floor[0] == method and int(step_floor[1]) >= sub:
@@ -232,23 +270,60 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
         if method not in ("rk4", "ros2") or int(sub) != sub or sub < 1:
             raise FlyingHandError(f"integrator {integrator!r}: needs ('rk4' or 'ros2', a whole number of steps >= 1)")
         sub, h = int(sub), tick / int(sub)
-    timing = Timing(tick, n, every, sub, h, lam, method, friction_mode(A))
-    frame_args = (fp, n, tuple(sorted(every.items())))
-    frame_kw = {"external": firmware is not None, "quantised": quantised and firmware is None}
-    frame = build_frame(*frame_args, sub, h, method, **frame_kw)
-    refined = []       # (t, substeps) of the frames run again with finer steps
-    gp = params.gripper
-    grasp = grasp_state(params, mission)
-    T_hold = weight_feedforward(params, default_grasp(params))["T_ff_N"] if controllers else 0.0
-    gu, gm = loop_gains(params, "uav"), loop_gains(params, "manipulator")
-    gh = loop_gains(params, "gripper")
+    return Timing(tick, n, every, sub, h, lam, method, friction_mode(A))
+
+
+def frame_constants(params: Params, mission: Mission, controllers: bool = True) -> np.ndarray:
+    """The frame's ``const`` (``layout.CONST``), every slot filled by its name: the gains (the attitude's,
+    the manipulator's and the gripper's zero with the controllers off), the tracking target and its
+    geometry, the plant's run-time physical parameters, the link's delay as a one-hot slot.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    mission : Mission
+        The mission (the grasp point and the stroke box).
+    controllers : bool, default True
+        The controllers on.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``N_CONST`` values.
+    """
+    gu, gm, gh = (loop_gains(params, name) for name in ("uav", "manipulator", "gripper"))
     K_R, K_w = attitude_gains(params)
     on = 1.0 if controllers else 0.0
-    const = np.concatenate([[gu.stiffness] * 3, [gu.damping] * 3, np.asarray(K_R) * on, np.asarray(K_w) * on,
-                            [gm.stiffness * on] * 3, [gm.damping * on] * 3, [gh.stiffness * on], [gh.damping * on],
-                            params.object.position_i, mission.grasp_point_e, params.manipulator.home, mission.stroke,
-                            physical_values(params), np.eye(LINK_SAMPLES + 1)[link_delay_samples(params)]])
-    x = initial_state(params, mission) if x0 is None else np.asarray(x0, float).copy()
+    values = {"K_u": [gu.stiffness] * 3, "D_u": [gu.damping] * 3, "K_R": np.asarray(K_R) * on,
+              "K_w": np.asarray(K_w) * on, "K_m": [gm.stiffness * on] * 3, "D_m": [gm.damping * on] * 3,
+              "K_h": gh.stiffness * on, "D_h": gh.damping * on, "p_obj_i": params.object.position_i,
+              "grasp_e": mission.grasp_point_e, "home_m": params.manipulator.home, "stroke": mission.stroke,
+              "physical": physical_values(params), "link_slot": np.eye(LINK_SAMPLES + 1)[link_delay_samples(params)]}
+    if set(values) != set(CONST):
+        raise AssertionError(f"frame_constants fills {sorted(values)}, the layout has {sorted(CONST)}")
+    const = np.zeros(N_CONST)
+    for name, v in values.items():
+        const[CONST[name]] = v
+    return const
+
+
+def initial_hold(params: Params, x: np.ndarray) -> np.ndarray:
+    """The registers at the start (``layout.HOLD``): the firmware's own start (home, level hover, at rest at
+    its first readings, its first kinematic core) and the link's delay line before the first frame.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    x : numpy.ndarray
+        The plant's initial state.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``N_HOLD`` values.
+    """
     hold = np.zeros(N_HOLD)
     hold[HOLD["R_des"]] = np.eye(3).ravel()
     hold[HOLD["attached"]] = 1.0
@@ -267,156 +342,221 @@ def simulate(params: Params, mission: Mission, progress=None, controllers: bool 
     boot[LINK["g_m"]] = hold[HOLD["g_m"]]
     hold[HOLD["link_line"]] = np.tile(boot, LINK_SAMPLES + 1)
     hold[HOLD["gs_base"]] = boot[LINK["g_m"].start:]
-    # the readings' noise (firmware.adc_noise counts RMS of the 10-bit ADC), per firmware sample
-    fw_per_frame = n // every["firmware"]
-    noise_rng = np.random.default_rng(params.firmware.noise_seed)
-    d = params.manipulator
-    noise_sd = params.firmware.adc_noise * np.array([(d.theta_max - d.theta_min) / ADC_LEVELS] * 3
-                                                    + [2 * np.pi * params.gripper.motor_pulley / ADC_LEVELS])
-    sup = HybridState(params)
-    total = mission.duration if duration is None else duration
-    frames = int(round(total / (tick * n)))
-    logs, states, ts = [], [], []
-    close_at, detached_at, events, diverged = None, None, [], ""
-    pinned_since = None
-    release_pull = None
-    f_n_rows = slice(LOG_OUT.start + OUTPUT["f_n"].start, LOG_OUT.start + OUTPUT["f_n"].stop)
-    pull_row = LOG_OUT.start + OUTPUT["pull"].start
-    attached_row = LOG_HOLD.start + HOLD["attached"].start
-    pen_rows = np.r_[np.arange(LOG_OUT.start + OUTPUT["penetration"].start, LOG_OUT.start + OUTPUT["penetration"].stop),
-                     LOG_OUT.start + OUTPUT["wall_pen"].start]
-    floor_rows = slice(LOG_OUT.start + OUTPUT["floor_pen"].start, LOG_OUT.start + OUTPUT["floor_pen"].stop)
-    f_rows = slice(LOG_HOLD.start + HOLD["f"].start, LOG_HOLD.start + HOLD["f"].stop)
-    th_rows = slice(LOG_X.start + STATE["theta"].start, LOG_X.start + STATE["theta"].stop)
-    th_lo, th_hi = angle_domain(params.manipulator)[1:]   # the stops widened by the embedded build's margin
-    qp = params.quadrotor
-    wall0 = time.perf_counter()
-    t = 0.0
-    for i in range(frames):
-        t = i * n * tick
-        state = sup.state
+    return hold
+
+
+class _LogRows:
+    """The log's rows the run reads every frame (the supervisor's and the divergence checks')."""
+
+    def __init__(self):
+        def out(name):
+            return slice(LOG_OUT.start + OUTPUT[name].start, LOG_OUT.start + OUTPUT[name].stop)
+
+        self.f_n, self.floor = out("f_n"), out("floor_pen")
+        self.pull = LOG_OUT.start + OUTPUT["pull"].start
+        self.attached = LOG_HOLD.start + HOLD["attached"].start
+        self.pen = np.r_[np.arange(out("penetration").start, out("penetration").stop), out("wall_pen").start]
+        self.f = slice(LOG_HOLD.start + HOLD["f"].start, LOG_HOLD.start + HOLD["f"].stop)
+        self.theta = slice(LOG_X.start + STATE["theta"].start, LOG_X.start + STATE["theta"].stop)
+
+
+class _Run:
+    """One run, frame by frame: the commands of a frame, the compiled frame (its step refined where the state
+    turns non-finite), the hybrid-state supervisor, the divergence checks, and the Result."""
+
+    def __init__(self, params: Params, mission: Mission, timing: Timing, total: float, controllers: bool,
+                 release: bool, firmware, quantised: bool):
+        self.params, self.mission, self.timing, self.total = params, mission, timing, total
+        self.controllers, self.release, self.firmware = controllers, release, firmware
+        self.frame_args = (frame_params(params), timing.ticks_per_frame, tuple(sorted(timing.every.items())))
+        self.frame_kw = {"external": firmware is not None, "quantised": quantised and firmware is None}
+        self.compiled = build_frame(*self.frame_args, timing.substeps, timing.step, timing.method, **self.frame_kw)
+        self.const = frame_constants(params, mission, controllers)
+        self.grasp = grasp_state(params, mission)
+        self.T_hold = weight_feedforward(params, default_grasp(params))["T_ff_N"] if controllers else 0.0
+        self.fw_per_frame = timing.ticks_per_frame // timing.every["firmware"]
+        self.noise_rng = np.random.default_rng(params.firmware.noise_seed)
+        d = params.manipulator
+        self.noise_sd = params.firmware.adc_noise * np.array([(d.theta_max - d.theta_min) / ADC_LEVELS] * 3
+                                                             + [2 * np.pi * params.gripper.motor_pulley / ADC_LEVELS])
+        self.sup = HybridState(params)
+        self.frames = int(round(total / (timing.tick * timing.ticks_per_frame)))
+        self.rows = _LogRows()
+        self.th_lo, self.th_hi = angle_domain(params.manipulator)[1:]   # the stops widened by the embedded margin
+        self.logs, self.states, self.ts, self.refined = [], [], [], []
+        self.close_at = self.detached_at = self.pinned_since = self.release_pull = None
+        self.diverged = ""
+
+    def start(self, x0):
+        """The initial state and registers; the wall clock starts."""
+        self.x = initial_state(self.params, self.mission) if x0 is None else np.asarray(x0, float).copy()
+        self.hold = initial_hold(self.params, self.x)
+        self.wall0 = time.perf_counter()
+
+    def command(self, i: int, t: float) -> np.ndarray:
+        """The frame's ``cmd`` (``layout.CMD``) at t: the mission's setpoint, the hybrid state's feed-forward,
+        the gripper's closing, the readings' noise, and with a board in the loop its torques."""
+        params, mission, n, tick = self.params, self.mission, self.timing.ticks_per_frame, self.timing.tick
+        gp, ctl, state = params.gripper, self.controllers, self.sup.state
         p_ref, dp_ref = mission.setpoint(t)
-        if state == DOCK and close_at is None:   # close_delay after the dock, at the tick it was seen on
-            close_at = next(e.time_s for e in sup.events if e.after == NAMES[DOCK]) + mission.close_delay
-        closing = controllers and close_at is not None and t >= close_at and state != 0
+        if state == DOCK and self.close_at is None:   # close_delay after the dock, at the tick it was seen on
+            self.close_at = next(e.time_s for e in self.sup.events if e.after == NAMES[DOCK]) + mission.close_delay
+        closing = ctl and self.close_at is not None and t >= self.close_at and state != 0
         cmd = np.zeros(N_CMD)
         cmd[CMD["p_ref_i"]], cmd[CMD["dp_ref_i"]] = p_ref, dp_ref
         cmd[CMD["yaw"]] = mission.yaw
-        cmd[CMD["state"]] = state
-        cmd[CMD["m_stack_ff"]] = stack_mass(params, state) if controllers else 0.0
-        if state == AERIAL_GRASP and detached_at is None:
-            detached_at = t
+        cmd[CMD["state"]] = state if ctl else 0.0
+        cmd[CMD["m_stack_ff"]] = stack_mass(params, state) if ctl else 0.0
+        if state == AERIAL_GRASP and self.detached_at is None:
+            self.detached_at = t
         # the blend sampled at the frame's ends, interpolated inside it
-        w0, w1 = mission.tracking_weight(t, detached_at), mission.tracking_weight(t + n * tick, detached_at)
+        w0, w1 = mission.tracking_weight(t, self.detached_at), mission.tracking_weight(t + n * tick, self.detached_at)
         cmd[CMD["track"]], cmd[CMD["dtrack"]] = w0, (w1 - w0) / (n * tick)
-        ramp = min(1.0, (t - close_at) / mission.close_time) if closing else 0.0
-        cmd[CMD["s_ref"]] = ramp * grasp["s"]
-        cmd[CMD["T_ff"]] = ramp * gp.closing_tension + (T_hold if closing and state == AERIAL_GRASP else 0.0)
+        ramp = min(1.0, (t - self.close_at) / mission.close_time) if closing else 0.0
+        cmd[CMD["s_ref"]] = ramp * self.grasp["s"]
+        cmd[CMD["T_ff"]] = ramp * gp.closing_tension + (self.T_hold if closing and state == AERIAL_GRASP else 0.0)
         m_payload = params.payload.gripper_mass + (params.payload.object_mass if state == AERIAL_GRASP else 0.0)
-        cmd[CMD["m_payload_ff"]] = m_payload if controllers else 0.0
-        cmd[CMD["release"]] = params.object.release_force if release else np.inf
-        cmd[CMD["on"]] = on
+        cmd[CMD["m_payload_ff"]] = m_payload if ctl else 0.0
+        cmd[CMD["release"]] = params.object.release_force if self.release else np.inf
+        cmd[CMD["on"]] = 1.0 if ctl else 0.0
         if params.firmware.adc_noise > 0:
-            cmd[CMD["noise"]][:4 * fw_per_frame] = (noise_rng.standard_normal((fw_per_frame, 4)) * noise_sd).ravel()
-        if not controllers:
-            cmd[CMD["state"]] = 0.0
-        if firmware is not None:
+            draw = self.noise_rng.standard_normal((self.fw_per_frame, 4)) * self.noise_sd
+            cmd[CMD["noise"]][:4 * self.fw_per_frame] = draw.ravel()
+        if self.firmware is not None:
+            every = self.timing.every
             for name in ("uav", "attitude"):
                 cmd[CMD["due_" + name]] = float(i % every[name] == 0)
             cmd[CMD["due_base"]] = float(i % every["uav"] == 0 and i > 0)
             cmd[CMD["due_firmware"]] = 1.0       # the ground station's setpoint, from the tracked pose
-            tau_ext, tau_m_ext = firmware.run(t, t + tick, x, hold, logs[-1][LOG_OUT, -1] if logs else None,
-                                              sup.state, cmd)
-            cmd[CMD["tau_man_ext"]], cmd[CMD["tau_m_ext"]] = tau_ext, tau_m_ext
-        xe, hold_e, log = frame(x, hold, cmd, const)
-        level = 0
+            last = self.logs[-1][LOG_OUT, -1] if self.logs else None
+            cmd[CMD["tau_man_ext"]], cmd[CMD["tau_m_ext"]] = self.firmware.run(t, t + tick, self.x, self.hold,
+                                                                              last, state, cmd)
+        return cmd
+
+    def advance(self, cmd: np.ndarray, t: float) -> np.ndarray:
+        """The frame run from the run's state: a frame whose state turns non-finite (a stiffness the step
+        chosen at the closed grasp does not resolve: a contact closing while it slides, its bristle's rate
+        v sigma_0 / (mu f_n)) again from its start (a pure function of its inputs), its step halved and ros2's
+        W taken at every step (compiled on first use), at most ``REFINE_LEVELS`` times. Returns its log."""
+        xe, hold_e, log = self.compiled(self.x, self.hold, cmd, self.const)
+        level, tm = 0, self.timing
         while not np.isfinite(log).all() and level < REFINE_LEVELS:
-            # a stiffness the step chosen at the closed grasp does not resolve (a contact closing while it
-            # slides: its bristle's rate v sigma_0 / (mu f_n)): the frame again from its start (a pure function
-            # of its inputs), its step halved and ros2's W taken at every step (compiled on first use)
             level += 1
-            finer = build_frame(*frame_args, sub * 2 ** level, h / 2 ** level, method, **frame_kw,
-                                refresh_w=True)
-            xe, hold_e, log = finer(x, hold, cmd, const)
+            finer = build_frame(*self.frame_args, tm.substeps * 2 ** level, tm.step / 2 ** level, tm.method,
+                                **self.frame_kw, refresh_w=True)
+            xe, hold_e, log = finer(self.x, self.hold, cmd, self.const)
         if level:
-            refined.append((round(t, 9), sub * 2 ** level))
-        log = log.copy()
-        x, hold = xe.ravel().copy(), hold_e.ravel().copy()
-        if controllers:
-            fn_sum = log[f_n_rows].sum(axis=0).tolist()
-            pulls = log[pull_row].tolist()
-            att = log[attached_row].tolist()
+            self.refined.append((round(t, 9), tm.substeps * 2 ** level))
+        self.x, self.hold = xe.ravel().copy(), hold_e.ravel().copy()
+        return log.copy()
+
+    def supervise(self, log: np.ndarray, t: float):
+        """The hybrid-state supervisor tick by tick over the frame's log (the contact forces, the pull, the
+        clip), and the frame's times."""
+        n, tick = self.timing.ticks_per_frame, self.timing.tick
+        if self.controllers:
+            r = self.rows
+            fn_sum, pulls, att = log[r.f_n].sum(axis=0).tolist(), log[r.pull].tolist(), log[r.attached].tolist()
             for k in range(n):
-                if att[k] < 0.5 and release_pull is None:
-                    release_pull = pulls[k]     # the tick the clip let go logs the pull that opened it
-                sup.step(t + (k + 1) * tick, fn_sum[k], pulls[k] if att[k] > 0.5 else release_pull,
-                         released=att[k] < 0.5)
-                states.append(sup.state)
+                if att[k] < 0.5 and self.release_pull is None:
+                    self.release_pull = pulls[k]     # the tick the clip let go logs the pull that opened it
+                self.sup.step(t + (k + 1) * tick, fn_sum[k], pulls[k] if att[k] > 0.5 else self.release_pull,
+                              released=att[k] < 0.5)
+                self.states.append(self.sup.state)
         else:
-            states.extend([sup.state] * n)
-        ts.extend(t + (np.arange(n) + 1) * tick)
-        logs.append(log)
+            self.states.extend([self.sup.state] * n)
+        self.ts.extend(t + (np.arange(n) + 1) * tick)
+        self.logs.append(log)
+
+    def frame(self, i: int, progress) -> bool:
+        """One frame: its commands, its run, the supervisor, the checks. False once the run diverged."""
+        n, tick = self.timing.ticks_per_frame, self.timing.tick
+        t = i * n * tick
+        log = self.advance(self.command(i, t), t)
+        self.supervise(log, t)
         if progress:
-            progress(min(t + n * tick, total), total, NAMES[sup.state])
-        # divergence: non-finite state, penetration beyond the bound, a joint beyond its stops (the first
-        # tick of the frame where one holds, so that a joint leaving its range is named before the state
-        # it throws about turns non-finite), a rotor pinned at a limit
-        bad, col = "", n - 1
+            progress(min(t + n * tick, self.total), self.total, NAMES[self.sup.state])
+        bad, col = self.limits(log)
+        if not bad:
+            bad, col = self.pinned(log)
+        if bad:
+            self.diverged = self.divergence(log, bad, col)
+        return not bad
+
+    def limits(self, log: np.ndarray) -> tuple[str, int]:
+        """The first tick of the frame where the state is non-finite, a penetration beyond its bound or a joint
+        beyond its widened stops (so that a joint leaving its range is named before the state it throws about
+        turns non-finite): what, and the tick (empty: none)."""
+        m, r, n = self.mission, self.rows, self.timing.ticks_per_frame
         finite = np.all(np.isfinite(log), axis=0)
         with np.errstate(invalid="ignore"):
-            pen, floor, th = log[pen_rows].max(axis=0), log[floor_rows].max(axis=0), log[th_rows]
-            over = np.maximum(th_lo - th, th - th_hi)        # > 0 beyond the widened stops
-            flags = ~finite | (pen > mission.max_penetration) | (floor > mission.max_floor_penetration) | \
-                (over.max(axis=0) > 0)
-        if flags.any():
-            col = int(np.argmax(flags))
-            if not finite[col]:
-                names = [nm for nm, s in STATE.items() if not np.all(np.isfinite(log[LOG_X][s, col]))]
-                bad = f"non-finite state ({', '.join(names) or 'outputs'})"
-            elif pen[col] > mission.max_penetration:
-                bad = f"contact penetration {pen[col] * 1e3:.2f} mm > limit {mission.max_penetration * 1e3:.2f} mm"
-            elif floor[col] > mission.max_floor_penetration:
-                bad = (f"penetration into the floor {floor[col] * 1e3:.2f} mm > limit "
-                       f"{mission.max_floor_penetration * 1e3:.2f} mm")
-            else:
-                k = int(np.argmax(over[:, col]))
-                side = "min" if th[k, col] < th_lo else "max"
-                bad = (f"joint angle theta_{k + 1} = {th[k, col]:.3f} rad beyond manipulator.theta_{side} = "
-                       f"{getattr(params.manipulator, 'theta_' + side):g} rad by more than {ANGLE_MARGIN:g} rad")
-        else:
-            f_r = log[f_rows]
-            at = ((f_r <= qp.min_rotor_thrust + 1e-9) | (f_r >= qp.max_rotor_thrust - 1e-9)).any(axis=0)
-            if controllers and (at.any() or pinned_since is not None):
-                for k in range(n):
-                    if at[k]:
-                        pinned_since = ts[-n + k] if pinned_since is None else pinned_since
-                        if ts[-n + k] - pinned_since > mission.rotor_pinned and not bad:
-                            bad, col = f"a rotor pinned at its thrust limit for {ts[-n + k] - pinned_since:.2f} s", k
-                    else:
-                        pinned_since = None
-        if bad:
-            p_b = log[LOG_X][STATE["p_b_i"], col]
-            p_b = p_b if np.all(np.isfinite(p_b)) else None
-            diverged = f"diverged at t = {ts[-n + col]:.3f} s in {NAMES[sup.state]}: {bad}" + (
-                f" (UAV at {np.round(p_b, 3).tolist()} m)" if p_b is not None else "")
-            from ..control.linear import unstable_sampled_loops
-            loops = unstable_sampled_loops(params) if controllers else []
-            if loops:
-                diverged += f"; these gains make the sampled {' and '.join(loops)} unstable (see flyinghand verify)"
-            break
-    wall = time.perf_counter() - wall0
-    events = [e.__dict__ for e in sup.events]
-    if close_at is not None and controllers:
-        events.append({"time_s": close_at, "before": "", "after": "", "reason": "gripper closes (dock + close_delay)"})
-    extra = {"bounces": sup.bounces, "refined_frames": refined}
-    if firmware is not None:
-        extra["firmware"] = firmware.finish()
-    res = Result(np.asarray(ts), np.concatenate(logs, axis=1) if logs else np.zeros((N_LOG, 0)),
-                 np.asarray(states), events, timing, wall, diverged, mission, params, extra=extra)
-    # every event at the tick it was seen on (the gripper's closing and the tracking window included)
-    res.events = sorted(({**e, "time_s": round(round(e["time_s"] / tick) * tick, 9)}
-                         for e in events + mission_events(res)), key=lambda e: e["time_s"])
-    return res
+            pen, floor, th = log[r.pen].max(axis=0), log[r.floor].max(axis=0), log[r.theta]
+            over = np.maximum(self.th_lo - th, th - self.th_hi)        # > 0 beyond the widened stops
+            flags = ~finite | (pen > m.max_penetration) | (floor > m.max_floor_penetration) | (over.max(axis=0) > 0)
+        if not flags.any():
+            return "", n - 1
+        col = int(np.argmax(flags))
+        if not finite[col]:
+            names = [nm for nm, s in STATE.items() if not np.all(np.isfinite(log[LOG_X][s, col]))]
+            return f"non-finite state ({', '.join(names) or 'outputs'})", col
+        if pen[col] > m.max_penetration:
+            return f"contact penetration {pen[col] * 1e3:.2f} mm > limit {m.max_penetration * 1e3:.2f} mm", col
+        if floor[col] > m.max_floor_penetration:
+            return (f"penetration into the floor {floor[col] * 1e3:.2f} mm > limit "
+                    f"{m.max_floor_penetration * 1e3:.2f} mm"), col
+        k = int(np.argmax(over[:, col]))
+        side = "min" if th[k, col] < self.th_lo else "max"
+        return (f"joint angle theta_{k + 1} = {th[k, col]:.3f} rad beyond manipulator.theta_{side} = "
+                f"{getattr(self.params.manipulator, 'theta_' + side):g} rad by more than {ANGLE_MARGIN:g} rad"), col
+
+    def pinned(self, log: np.ndarray) -> tuple[str, int]:
+        """A rotor at a thrust limit for longer than the mission's ``rotor_pinned``: what, and the tick."""
+        qp, n = self.params.quadrotor, self.timing.ticks_per_frame
+        f_r = log[self.rows.f]
+        at = ((f_r <= qp.min_rotor_thrust + 1e-9) | (f_r >= qp.max_rotor_thrust - 1e-9)).any(axis=0)
+        bad, col = "", n - 1
+        if self.controllers and (at.any() or self.pinned_since is not None):
+            for k in range(n):
+                if at[k]:
+                    t_k = self.ts[-n + k]
+                    self.pinned_since = t_k if self.pinned_since is None else self.pinned_since
+                    if t_k - self.pinned_since > self.mission.rotor_pinned and not bad:
+                        bad, col = f"a rotor pinned at its thrust limit for {t_k - self.pinned_since:.2f} s", k
+                else:
+                    self.pinned_since = None
+        return bad, col
+
+    def divergence(self, log: np.ndarray, bad: str, col: int) -> str:
+        """The line that says where and why the run stopped, with the sampled loops the gains make unstable."""
+        n = self.timing.ticks_per_frame
+        p_b = log[LOG_X][STATE["p_b_i"], col]
+        p_b = p_b if np.all(np.isfinite(p_b)) else None
+        line = f"diverged at t = {self.ts[-n + col]:.3f} s in {NAMES[self.sup.state]}: {bad}" + (
+            f" (UAV at {np.round(p_b, 3).tolist()} m)" if p_b is not None else "")
+        from ..control.linear import unstable_sampled_loops
+        loops = unstable_sampled_loops(self.params) if self.controllers else []
+        if loops:
+            line += f"; these gains make the sampled {' and '.join(loops)} unstable (see flyinghand verify)"
+        return line
+
+    def result(self) -> Result:
+        """The Result: the log, the states, the events at the ticks they were seen on (the gripper's closing
+        and the tracking window included), the timing, the wall time."""
+        wall = time.perf_counter() - self.wall0
+        events = [e.__dict__ for e in self.sup.events]
+        if self.close_at is not None and self.controllers:
+            events.append({"time_s": self.close_at, "before": "", "after": "",
+                           "reason": "gripper closes (dock + close_delay)"})
+        extra = {"bounces": self.sup.bounces, "refined_frames": self.refined}
+        if self.firmware is not None:
+            extra["firmware"] = self.firmware.finish()
+        res = Result(np.asarray(self.ts), np.concatenate(self.logs, axis=1) if self.logs else np.zeros((N_LOG, 0)),
+                     np.asarray(self.states), events, self.timing, wall, self.diverged, self.mission, self.params,
+                     extra=extra)
+        tick = self.timing.tick
+        res.events = sorted(({**e, "time_s": round(round(e["time_s"] / tick) * tick, 9)}
+                             for e in events + mission_events(res)), key=lambda e: e["time_s"])
+        return res
 
 
 def grasp_closed(res: Result) -> np.ndarray:
