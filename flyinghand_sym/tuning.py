@@ -101,9 +101,10 @@ def avr_budget(params: Params, loop: str, manifest: Path | None = None) -> dict 
     figs = json.loads(Path(manifest).read_text())["arduino"]
     cycles = figs["functions"][fn]["cycles_max"]
     f_cpu = params.firmware.cpu_frequency
-    period = f_cpu / params.firmware.loop_rate
+    rate = loop_rate(params, loop)
+    period = f_cpu / rate
     return {"function": fn, "cycles": cycles, "us_per_call": 1e6 * cycles / f_cpu,
-            "cycles_per_period": period, "period_us": 1e6 / params.firmware.loop_rate, "utilisation": cycles / period,
+            "cycles_per_period": period, "period_us": 1e6 / rate, "utilisation": cycles / period,
             "fastest_rate_hz": f_cpu / cycles}
 
 

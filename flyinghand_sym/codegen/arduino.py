@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..control.impedance import DesignedGains, loop_gains
+from ..control.impedance import DesignedGains, loop_gains, loop_rate
 from ..frames import hover_gravity_m
 from ..link.messages import BAUD
 from ..params import Params
@@ -71,7 +71,7 @@ class LibraryReadmeContext:
 
 def _report_header(params: Params) -> str:
     """End of loop(): the step time, and every 0.5 s the start of the status line."""
-    every = max(1, int(round(params.firmware.loop_rate / 2)))
+    every = max(1, int(round(loop_rate(params, "manipulator") / 2)))
     return render("examples/report_header.ino.j2", ReportHeaderContext(every=every))
 
 
@@ -95,7 +95,7 @@ def example_sketch(params: Params) -> str:
     """
     d = params.manipulator
     gains = loop_gains(params, "manipulator")
-    period_us = int(round(1e6 / params.firmware.loop_rate))
+    period_us = int(round(1e6 / loop_rate(params, "manipulator")))
     g_m = tuple(hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity))
     design = (f"{gains.damping_ratio:g}: K = m w^2 = {gains.stiffness:.6g} N/m, "
               f"D = 2 z m w = {gains.damping:.6g} N*s/m (m = {d.mass:g} kg).")
@@ -124,7 +124,7 @@ def gripper_sketch(params: Params) -> str:
     Paper (11), (12).
     """
     gains = loop_gains(params, "gripper")
-    period_us = int(round(1e6 / params.firmware.loop_rate))
+    period_us = int(round(1e6 / loop_rate(params, "gripper")))
     return stamp("the catalogue (example sketch) with the parameters of " + params.source, "//") + render(
         "examples/GripperImpedance.ino.j2", ExampleSketchContext(
             params=params, gains=gains, period_us=period_us, baud=BAUD, io=tendon_io(params),

@@ -21,9 +21,11 @@ from ..symbolic import Chain
 from ..templating import renderer
 
 _GREEK = {"rho": r"\rho", "beta": r"\beta", "th": r"\theta", "eta": r"\eta"}
-_NAMES = {"c": r"\cos\theta", "s": r"\sin\theta", "ea": "a", "eb": "b", "ez": r"\Delta z", "ew": r"\Delta w", "lc": r"L_u\cos\theta", "zc": "z", "cx": "c_x", "cy": "c_y",
-          "au": "(a u)", "d2": r"\det M", "id2": r"\det M^{-1}", "disc": r"\Delta", "idet": r"\det{}^{-1}", "det": r"\det A", "S2": "S^2", "tr": r"\tau^{raw}", "dp": r"\dot p",
-          "fa": "f_{act}", "ddp": r"\ddot p", "bs": r"\beta^{safe}", "x": "x", "f": "f_{act}"}
+_NAMES = {"c": r"\cos\theta", "s": r"\sin\theta", "ea": "a", "eb": "b", "ez": r"\Delta z", "ew": r"\Delta w",
+          "lc": r"L_u\cos\theta", "zc": "z", "cx": "c_x", "cy": "c_y", "au": "(a u)", "d2": r"\det M",
+          "id2": r"\det M^{-1}", "disc": r"\Delta", "idet": r"\det{}^{-1}", "det": r"\det A", "S2": "S^2",
+          "tr": r"\tau^{raw}", "dp": r"\dot p", "fa": "f_{act}", "ddp": r"\ddot p", "bs": r"\beta^{safe}", "x": "x",
+          "f": "f_{act}"}
 
 
 def _vec3(x) -> str:
@@ -219,7 +221,8 @@ def quadrotor_markdown() -> str:
 
     return render("quadrotor.md.j2", QuadrotorDerivationContext(
         mixer=sp.latex(B), mixer_inverse=sp.latex(Binv), rotor_columns="\n".join("- " + x for x in cols),
-        rotation=sp.latex(quat_to_rot(qv), symbol_names=qn), quaternion_rate=sp.latex(quat_rate(qv, w), symbol_names=qn),
+        rotation=sp.latex(quat_to_rot(qv), symbol_names=qn),
+        quaternion_rate=sp.latex(quat_rate(qv, w), symbol_names=qn),
         p_m_b=tuple(p_m_b), f_man=tuple(f_man), ours=tuple(ours), paper=tuple(paper)))
 
 

@@ -198,7 +198,7 @@ def lifted_maps(params: Params):
     from ..control.manipulator import manipulator_impedance, manipulator_kinematics
 
     fw = params.firmware
-    T, a, N = 1.0 / fw.loop_rate, fw.rate_filter, fw.core_ticks()
+    T, a, N = 1.0 / loop_rate(params, "manipulator"), fw.rate_filter, fw.core_ticks()
     g_m = hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity)
     m_pl = params.payload.gripper_mass
     mk, mi = to_casadi(manipulator_kinematics(params)), to_casadi(manipulator_impedance(params))
@@ -280,7 +280,8 @@ def multirate_sweep(params: Params, n: int, rng: np.random.Generator) -> dict:
         worst_mr, worst_ex = max(worst_mr, point_mr), max(worst_ex, point_ex)
         rows.append({"p_ref_m": p_ref.tolist(), "spectral_radius_multirate": float(point_mr),
                      "spectral_radius_single_rate": float(point_ex)})
-    return {"core_ticks": N, "loop_rate_hz": fw.loop_rate, "kinematics_rate_hz": fw.loop_rate / N,
+    rate = loop_rate(params, "manipulator")
+    return {"core_ticks": N, "loop_rate_hz": rate, "kinematics_rate_hz": rate / N,
             "gain_factors": [lo, hi], "n_points": len(rows), "points": rows,
             "max_spectral_radius": float(worst_mr), "max_spectral_radius_single_rate": float(worst_ex),
             "max_difference": float(worst_diff), "stable": bool(worst_mr < 1)}
