@@ -1,6 +1,6 @@
 """``flyinghand``: the command line face of the toolkit (no model code here).
 
-Commands (each takes --params FILE, a full or partial TOML over the defaults):
+Commands (each takes --params FILE, a full or partial TOML over the defaults; several --params merge in order):
   generate [--check]      write (or check) generated/: host C, the Arduino library, MANIFEST.json
   derive [--check]        write (or check) derivations/
   verify --json FILE      passivity, poles, sampled loop, sweeps -> FILE + FILE.md + plots
@@ -36,10 +36,21 @@ def _say(msg: str) -> None:
     print(f"[flyinghand] {msg}", file=sys.stderr, flush=True)
 
 
+def _load(args) -> Params:
+    """``--params`` (a file, or several merged in order: each key two of them set is named once)."""
+    from .params import repeated_keys
+
+    files = args.params or []
+    if len(files) > 1:
+        for key, first, later in repeated_keys(files):
+            _say(f"--params: {key} is set in {first} and again in {later}: {later}'s value is taken")
+    return load_params(files or None)
+
+
 def _params(args) -> Params:
     from .numeric.workspace import require_workspace
 
-    p = load_params(args.params)
+    p = _load(args)
     require_workspace(p)
     return p
 
@@ -96,7 +107,7 @@ def cmd_generate(args) -> None:
     from .cache import GENERATE_SOURCES
 
     t0 = time.perf_counter()
-    params = load_params(args.params)
+    params = _load(args)
 
     def compute():
         from .codegen.generate import generated_tree
@@ -121,7 +132,7 @@ def cmd_derive(args) -> None:
     """
     from .cache import DERIVE_SOURCES
 
-    params = load_params(args.params)
+    params = _load(args)
 
     def compute():
         from .derive.latex import derivation_files
@@ -144,19 +155,19 @@ def _manifest_hash(root: Path) -> str | None:
 
 
 def _conclude(res: dict, strict: bool, wrote: str) -> None:
-    """Say the verdict; a failing one names its criteria, and with ``strict`` exits 1."""
+    """Say the verdict, after every file is written; a failing one names its criteria and exits 1 (a script
+    or CI reading the exit code must not take a failed verification for a pass: ``--strict``, which asked
+    for that, is now what always happens)."""
     verdict = "pass" if all(r["verdict"] == "pass" for r in res.values()) else "fail"
     _say(f"verification verdict: {verdict}; {wrote}")
     if verdict != "pass":
         reasons = "; ".join(f"{k}: {', '.join(r['reasons'])}" for k, r in res.items() if r["verdict"] != "pass")
-        if strict:
-            raise CheckFailed(f"verification failed: {reasons}")
-        _say(f"failing criteria: {reasons}")
+        raise CheckFailed(f"verification failed: {reasons}")
 
 
 def cmd_verify(args) -> None:
     """``flyinghand verify --json FILE [--report DIR]``: every loop's verification to FILE, FILE.md and its
-    plots (and the passivity check report); with --strict a failing verdict exits 1.
+    plots (and the passivity check report); a failing verdict exits 1, after everything is written.
 
     Parameters
     ----------
@@ -611,17 +622,20 @@ def build_parser() -> argparse.ArgumentParser:
         description="Model, verify, generate and fly a flying hand: a quadrotor with a delta manipulator and a "
                     "three-finger gripper\n(SymPy models, CasADi C for the host and the Arduino Mega, "
                     "python-control verification, the compiled mission).\nEvery command takes --params FILE, a "
-                    "full or partial TOML over the defaults (flyinghand_sym/data/default.toml).",
-        epilog="exit status: 0 done; 1 a check failed; 2 bad input (one line names it; nothing half-written); 3 a "
-               "tool missing or\nfailing; 4 the mission diverged; 5 the mission did not reach its goal; 6 the "
-               "firmware in the loop disagreed\nwith the simulation. 'flyinghand COMMAND --help' for a command's "
-               "options.")
+                    "full or partial TOML over the defaults (flyinghand_sym/data/default.toml); several merge in "
+                    "order.",
+        epilog="exit status: 0 done; 1 a check failed (a stale tree, a failed verification); 2 bad input (one line\n"
+               "names it; nothing half-written); 3 a tool missing or failing; 4 the mission diverged; 5 the mission\n"
+               "did not reach its goal; 6 the firmware in the loop disagreed with the simulation.\n"
+               "'flyinghand COMMAND --help' for a command's options.")
     ap.add_argument("--version", action="version", version=f"flyinghand_sym {__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
 
     def add(name, fn, help_):
         p = sub.add_parser(name, help=help_)
-        p.add_argument("--params", metavar="FILE", help="TOML overriding data/default.toml (full or partial)")
+        p.add_argument("--params", metavar="FILE", action="append",
+                       help="TOML overriding data/default.toml (full or partial); given more than once, the files "
+                            "are merged in order, a later file's key over an earlier one's (each such key is named)")
         p.add_argument("--force", action="store_true",
                        help="write into an output folder that holds files flyinghand did not write (they are kept)")
         p.set_defaults(fn=fn)
@@ -640,13 +654,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("verify", cmd_verify, "verify the closed loops; JSON + Markdown report with plots")
     p.add_argument("--json", required=True, metavar="FILE", help="the verdicts (JSON; FILE.md beside it, with plots)")
     p.add_argument("--generated", default="generated", help="generated/ whose manifest hash the report names")
-    p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
+    p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails (what every run "
+                   "does now: kept for scripts that pass it)")
     p.add_argument("--report", metavar="DIR", help="also write the passivity check report (HTML, Markdown) there")
     p = add("report", cmd_report, "the passivity check report of the whole flying hand (HTML and Markdown)")
     p.add_argument("--out", required=True, metavar="DIR", help="the folder for report.html, report.md, report.json "
                                                                "and the plots")
     p.add_argument("--generated", default="generated", help="generated/ whose manifest hash the report names")
-    p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
+    p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails (what every run "
+                   "does now: kept for scripts that pass it)")
     p = add("arduino", cmd_arduino, "build the Arduino library + example, run in simavr, write the figures")
     p.add_argument("--json", required=True, metavar="FILE", help="the figures: cycles, flash, SRAM, stack (JSON)")
     p.add_argument("--build-dir", default=None, help="keep the AVR build here (default: a temporary folder)")
@@ -696,7 +712,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reports", default="reports", metavar="DIR",
                    help="the folder for arduino.json, verification.json/.md, passivity/ and mission/ (default: "
                         "reports)")
-    p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
+    p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails (what every run "
+                   "does now: kept for scripts that pass it)")
     return ap
 
 

@@ -11,8 +11,8 @@ campaign     distributed (Dask), pyarrow,      ``flyinghand campaign``: the runs
              SALib                             Parquet record, the global sensitivity
 link         pyserial                          ``flyinghand link``: the serial port
 mujoco       mujoco                            ``flyinghand export-mjcf --check``
-notebooks    ipywidgets, jupytext, nbclient,   the gain-tuning notebooks
-             ipykernel
+notebooks    ipywidgets, jupytext, nbclient,   the gain-tuning notebooks (tomlkit: their gains
+             ipykernel, tomlkit                written into a parameter file, the rest kept)
 ===========  ================================  ==========================================
 """
 
@@ -30,6 +30,7 @@ EXTRAS = {
     "SALib": ("campaign", "SALib"),
     "serial": ("link", "pyserial"),
     "mujoco": ("mujoco", "mujoco"),
+    "tomlkit": ("notebooks", "tomlkit"),
 }
 
 

@@ -578,38 +578,111 @@ def shown(value, limit: int = 80) -> str:
     return f"{text[:limit]}... ({len(text)} characters)"
 
 
-def load_params(path: str | Path | None = None) -> Params:
-    """Load the defaults, override them with the TOML file at ``path`` (if any), validate.
+def _leaf_keys(table: dict, prefix: str = "") -> list[str]:
+    """The dotted keys a parsed parameter file sets (a ``{value = ..., unit = ...}`` table is one key)."""
+    out = []
+    for k, v in table.items():
+        if isinstance(v, dict) and "value" not in v:
+            out += _leaf_keys(v, f"{prefix}{k}.")
+        else:
+            out.append(prefix + k)
+    return out
 
-    Raises
-    ------
-    ParameterError
-        One line naming the key, the value, what is allowed and the unit.
+
+def _read_params_file(path: Path) -> dict:
+    text = read_input_text(path, "--params", ParameterError)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ParameterError(f"--params {path}: not valid TOML ({shown(str(e), 200)})") from None
+
+
+def params_from_toml(text: str, source: str) -> Params:
+    """The parameters of a parameter file's text (the defaults it overrides merged in, validated): what
+    ``load_params`` does for a file, for text that is not (yet) one.
 
     Parameters
     ----------
-    path : str or Path, optional
-        A TOML file overriding any of the defaults' keys.
+    text : str
+        TOML, full or partial (``base = "none"``: full).
+    source : str
+        Its name, in errors and in ``Params.source``.
 
     Returns
     -------
     Params
         Validated, in SI units.
     """
-    defaults = tomllib.loads(default_toml_text())
-    if path is None:
-        return params_from_dict(defaults, source="default")
-    path = Path(path)
-    text = read_input_text(path, "--params", ParameterError)
     try:
         user = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise ParameterError(f"--params {path}: not valid TOML ({shown(str(e), 200)})") from None
-    base = user.get("base", "default")
-    if base not in ("default", "none"):
-        raise ParameterError(f"base = {_fmt(base)}: must be \"default\" or \"none\"")
-    merged = user if base == "none" else _merge(defaults, user)
-    return params_from_dict(merged, source=str(path))
+        raise ParameterError(f"--params {source}: not valid TOML ({shown(str(e), 200)})") from None
+    return _params_of([(source, user)])
+
+
+def _params_of(files: list) -> Params:
+    defaults = tomllib.loads(default_toml_text())
+    merged = defaults
+    for name, user in files:
+        base = user.get("base", "default")
+        if base not in ("default", "none"):
+            raise ParameterError(f"--params {name}: base = {_fmt(base)}: must be \"default\" or \"none\"")
+        merged = user if base == "none" else _merge(merged, user)
+    merged = {k: v for k, v in merged.items() if k != "base"} if len(files) > 1 else merged
+    return params_from_dict(merged, source=" + ".join(name for name, _ in files))
+
+
+def repeated_keys(paths) -> list[tuple[str, str, str]]:
+    """The keys that two of the parameter files ``paths`` both set (the later one's value is taken).
+
+    Parameters
+    ----------
+    paths : sequence of str or Path
+        The files, in the order they are merged.
+
+    Returns
+    -------
+    list of (str, str, str)
+        (key, the earlier file, the later file), in the later files' order.
+    """
+    seen: dict[str, str] = {}
+    out = []
+    for path in map(Path, paths):
+        for key in _leaf_keys(_read_params_file(path)):
+            if key == "base":
+                continue
+            if key in seen:
+                out.append((key, seen[key], str(path)))
+            seen[key] = str(path)
+    return out
+
+
+def load_params(path=None) -> Params:
+    """Load the defaults, override them with the TOML file at ``path`` (or the files, merged in order: a
+    later file's key overrides an earlier one's, ``repeated_keys`` names them), validate.
+
+    Raises
+    ------
+    ParameterError
+        One line naming the file, the key, the value, what is allowed and the unit.
+
+    Parameters
+    ----------
+    path : str, Path or sequence of them, optional
+        TOML files overriding any of the defaults' keys (``base = "none"`` in a file: it is a whole set,
+        the files before it are not merged in).
+
+    Returns
+    -------
+    Params
+        Validated, in SI units.
+    """
+    if path is None:
+        return params_from_dict(tomllib.loads(default_toml_text()), source="default")
+    paths = [Path(path)] if isinstance(path, (str, Path)) else [Path(x) for x in path]
+    if not paths:
+        return load_params(None)
+    return _params_of([(str(x), _read_params_file(x)) for x in paths])
 
 
 @functools.cache

@@ -10,15 +10,28 @@ loading it back) that every command takes with ``--params``.
 
 from __future__ import annotations
 
+import fcntl
 import json
+import math
 import os
+from contextlib import contextmanager
 from pathlib import Path
 
 from .control import impedance
 from .control.impedance import design_gains, loop_rate
 from .control.linear import unstable_sampled_loops
+from .extras import require
 from .fileio import write_atomic
-from .params import FlyingHandError, LoopGains, Params, load_params
+from .params import (
+    FlyingHandError,
+    LoopGains,
+    ParameterError,
+    Params,
+    load_params,
+    params_from_toml,
+    read_input_text,
+    shown,
+)
 from .verify.document import ifp_text
 from .verify.figures import loop_plots
 from .verify.loop import analyse_loop, requirements, separation
@@ -272,11 +285,81 @@ def gains_toml(choices: dict) -> str:
     return "\n".join(out) + "\n"
 
 
+class GainsFileError(ParameterError):
+    """A gains file or choice ``write_gains`` cannot take (not TOML, a [gains] that is not a table, an unknown
+    loop, a value that is not a positive number): exit 2, one line, nothing written."""
+
+
+FAILS = "# FAILS THE VERIFICATION: "
+
+
+def _check_choices(choices: dict) -> dict:
+    if not isinstance(choices, dict):
+        raise GainsFileError(f"write_gains: the choices are {type(choices).__name__}, not a dict of loop -> "
+                             "(natural_frequency rad/s, damping_ratio)")
+    out = {}
+    for loop, v in choices.items():
+        if loop not in LOOPS:
+            raise GainsFileError(f"write_gains: no loop {loop!r}; the loops are {', '.join(LOOPS)}")
+        if not isinstance(v, (tuple, list)) or len(v) != 2:
+            raise GainsFileError(f"write_gains: {loop} = {v!r}: must be (natural_frequency rad/s, damping_ratio)")
+        for name, unit, x in zip(("natural_frequency", "damping_ratio"), ("rad/s", "-"), v):
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x <= 0:
+                raise GainsFileError(f"write_gains: gains.{loop}.{name} = {x!r}: must be a positive finite number "
+                                     f"({unit})")
+        out[loop] = (float(v[0]), float(v[1]))
+    return out
+
+
+@contextmanager
+def _folder_lock(folder: Path):
+    """An exclusive lock on a folder (flock on its descriptor): two writers of one gains file take turns, and
+    no lock file is left in the user's folder."""
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
+
+
+def _updated_text(path: Path, text: str | None, choices: dict, keep_existing: bool) -> str:
+    """The gains file's new text: ``choices`` set in its [gains] tables, every other table, key and comment of
+    the file kept (tomlkit), the last verification failures' header dropped."""
+    if text is None:
+        return gains_toml(choices)
+    tomlkit = require("tomlkit", "writing a gains file into an existing parameter file")
+    body = "".join(ln for ln in text.splitlines(keepends=True) if not ln.startswith(FAILS))
+    try:
+        doc = tomlkit.parse(body)
+    except tomlkit.exceptions.ParseError as e:
+        raise GainsFileError(f"{path}: not valid TOML ({e}): nothing written; fix it or write to another file") \
+            from None
+    gains = doc.get("gains")
+    if gains is not None and not isinstance(gains, dict):
+        raise GainsFileError(f"{path}: gains = {shown(gains)}: must be a table of loops: nothing written")
+    if gains is None or not keep_existing:
+        doc["gains"] = gains = tomlkit.table(is_super_table=True)
+    for loop, (w, z) in choices.items():
+        table = gains.get(loop)
+        if not isinstance(table, dict):
+            gains[loop] = table = tomlkit.table()
+        table["natural_frequency"] = tomlkit.item(w).comment("rad/s")
+        table["damping_ratio"] = tomlkit.item(z).comment("-")
+    return tomlkit.dumps(doc)
+
+
 def write_gains(path: str | Path, choices: dict, keep_existing: bool = True, allow_failing: bool = False) -> Params:
     """Write (or update) the gains file at ``path``; returns the parameters it gives (validated first,
     so an invalid choice writes nothing). Gains the verification fails (``gain_problems``: a time-scale
     separation below its requirement, a sampled loop unstable) are refused with ``GainsRejected``, or with
     ``allow_failing`` written with a header naming the failures and a warning printed.
+
+    An existing file keeps every other table, key and comment (a parameter file of the user's plant with
+    its gains in it stays that); a symbolic link is written through (the file it names changes, the link
+    stays); two writers at once take turns (an exclusive lock on the folder), and no file but the gains file
+    itself is written or removed.
 
     Parameters
     ----------
@@ -294,29 +377,24 @@ def write_gains(path: str | Path, choices: dict, keep_existing: bool = True, all
     Params
         The parameters with these gains.
     """
-    import tomllib
-
+    choices = _check_choices(choices)
     path = Path(path)
-    merged = {}
-    if keep_existing and path.is_file():
-        merged = {k: (v["natural_frequency"], v["damping_ratio"]) for k,
-                  v in tomllib.loads(path.read_text())["gains"].items()}
-    merged.update(choices)
-    text = gains_toml(merged)
-    tmp = path.with_name(f".{path.name}.check.toml")
-    write_atomic(tmp, text)
-    try:
-        problems = gain_problems(load_params(tmp))
-    finally:
-        tmp.unlink()
-    if problems and not allow_failing:
-        raise GainsRejected(f"{path}: not written: these gains fail the verification: {'; '.join(problems)} "
-                            "(write_gains(..., allow_failing=True) writes them anyway)")
-    if problems:
-        text = "".join(f"# FAILS THE VERIFICATION: {x}\n" for x in problems) + text
-        print(f"[flyinghand] warning: {path} holds gains that fail the verification: {'; '.join(problems)}")
-    write_atomic(path, text)
-    return load_params(path)
+    target = path.resolve() if path.is_symlink() else path    # through a link to the file it names
+    if target.exists() and not target.is_file():
+        raise GainsFileError(f"{path}: not a regular file: nothing written")
+    with _folder_lock(target.parent if str(target.parent) else Path(".")):
+        text = read_input_text(target, "gains file", GainsFileError) if target.exists() else None
+        new = _updated_text(path, text, choices, keep_existing)
+        params = params_from_toml(new, str(path))
+        problems = gain_problems(params)
+        if problems and not allow_failing:
+            raise GainsRejected(f"{path}: not written: these gains fail the verification: {'; '.join(problems)} "
+                                "(write_gains(..., allow_failing=True) writes them anyway)")
+        if problems:
+            new = "".join(f"{FAILS}{x}\n" for x in problems) + new
+            print(f"[flyinghand] warning: {path} holds gains that fail the verification: {'; '.join(problems)}")
+        write_atomic(target, new)
+    return params
 
 
 def sliders(update, natural_frequency: float, damping_ratio: float, w_max: float):

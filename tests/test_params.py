@@ -169,3 +169,37 @@ def test_tuning_design_applies_the_parameter_files_checks(params, w, z, needle):
         tuning.design(params, "manipulator", w, z)
     assert str(e.value) == needle
     assert tuning._loop_gains(20, 0.7).natural_frequency == 20.0
+
+
+def test_several_params_files_merge_in_order_and_a_key_given_twice_is_named(tmp_path, capsys):
+    """``--params a --params b``: b's keys over a's over the defaults; a key both set is named once, with the
+    file whose value is taken; base = "none" in a later file drops what came before it; a bad second file is
+    one line naming that file."""
+    import argparse
+
+    from flyinghand_sym.cli import _load, build_parser
+    from flyinghand_sym.params import ParameterError, load_params, repeated_keys
+
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    a.write_text("[gains.uav]\nnatural_frequency = 3.0\ndamping_ratio = 0.8\n")
+    b.write_text("[gains.uav]\nnatural_frequency = 3.5\n[payload]\nobject_mass = 0.075\n")
+    p = load_params([a, b])
+    assert (p.gains.uav.natural_frequency, p.gains.uav.damping_ratio, p.payload.object_mass) == (3.5, 0.8, 0.075)
+    assert p.source == f"{a} + {b}" and load_params([b, a]).gains.uav.natural_frequency == 3.0
+    assert repeated_keys([a, b]) == [("gains.uav.natural_frequency", str(a), str(b))]
+    args = build_parser().parse_args(["derive", "--params", str(a), "--params", str(b)])
+    assert args.params == [str(a), str(b)]
+    assert _load(args) == p
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"[flyinghand] --params: gains.uav.natural_frequency is set in {a} and again in {b}: {b}'s "
+                   "value is taken"]
+    assert _load(argparse.Namespace(params=None)) == load_params()
+    from flyinghand_sym.params import default_toml_text
+
+    whole = tmp_path / "whole.toml"
+    whole.write_text('base = "none"\n' + default_toml_text())
+    assert load_params([a, whole]).gains.uav == load_params().gains.uav   # a's gains dropped by a whole set
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[gains.uav\n")
+    with pytest.raises(ParameterError, match=f"--params {bad}: not valid TOML"):
+        load_params([a, bad])

@@ -77,11 +77,13 @@ def test_attitude_numbers_against_the_design_and_the_sampled_boundary(default_re
 
 
 @pytest.mark.slow
-def test_a_failing_verdict_is_shown_with_its_reason_and_strict_exits_nonzero(tmp_path):
+def test_a_failing_verdict_is_shown_with_its_reason_and_exits_nonzero(tmp_path):
+    """A failing verdict writes the whole report, then exits 1 naming the failing criteria, with or without
+    --strict (a script reading the exit code must not take it for a pass)."""
     slow = tmp_path / "slow.toml"
     slow.write_text("[firmware]\nloop_rate = 20.0\n")
     r = _report(tmp_path / "lax", "--params", str(slow))
-    assert r.returncode == 0 and "failing criteria" in r.stderr
+    assert r.returncode == 1 and "verification failed" in r.stderr.strip().splitlines()[-1]
     md = (tmp_path / "lax" / "report.md").read_text()
     assert "Overall verdict: **FAIL**" in md and "verdict **FAIL**" in md
     assert re.search(r"\| manipulator \| spectral radius at 20 Hz .*\| FAIL \|", md)
