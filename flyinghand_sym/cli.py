@@ -48,11 +48,24 @@ def _load(args) -> Params:
 
 
 def _params(args) -> Params:
-    from .numeric.workspace import require_workspace
+    """The parameters, refused before any work where the board cannot take them (``preflight``: the
+    workspace, the setpoint box, the firmware's build), the same line from every command."""
+    from .preflight import require_board
 
     p = _load(args)
-    require_workspace(p)
+    require_board(p)
     return p
+
+
+def _with_preflight(params: Params, res: dict, mission_file) -> dict:
+    """``verify_all``'s result with the commands' pre-flight checks as one more criterion (``preflight``:
+    the board's and the mission's), so that verify passes only where every command accepts."""
+    from .preflight import checks
+    from .sim.mission import load_mission
+    from .verify.results import PreflightVerdict
+
+    m = load_mission(mission_file)
+    return {**res, "preflight": PreflightVerdict(tuple(checks(params, m)), m.source)}
 
 
 class CheckFailed(FlyingHandError):
@@ -107,13 +120,11 @@ def cmd_generate(args) -> None:
     from .cache import GENERATE_SOURCES
 
     t0 = time.perf_counter()
-    params = _load(args)
+    params = _params(args)
 
     def compute():
         from .codegen.generate import generated_tree
-        from .numeric.workspace import require_workspace
 
-        require_workspace(params)
         _say("generating C (host double, Arduino float), building and measuring on the AVR in simavr")
         return generated_tree(params)
 
@@ -178,7 +189,7 @@ def cmd_verify(args) -> None:
     from .verify.report import write_report, write_verification
 
     params = _params(args)
-    res = verify_all(params, progress=_say)
+    res = _with_preflight(params, verify_all(params, progress=_say), args.mission)
     manifest = _manifest_hash(Path(args.generated))
     paths = write_verification(params, res, Path(args.json), manifest)
     wrote = f"wrote {', '.join(str(p) for p in paths[-2:])} and {len(paths) - 2} plots"
@@ -206,8 +217,8 @@ def cmd_report(args) -> None:
     from .verify.report import write_report
 
     params = _params(args)
-    res = verify_all(params, progress=_say)
-    m = load_mission(None)
+    res = _with_preflight(params, verify_all(params, progress=_say), args.mission)
+    m = load_mission(args.mission)
     _say(f"the storage check along the mission's trajectory: simulate {m.source} ({m.duration:g} s)")
     try:
         run = simulate(params, m)
@@ -477,7 +488,7 @@ def all_steps(args) -> list:
              ("generate", cmd_generate, {"out": "generated", "check": False, "no_cache": False}),
              ("arduino", cmd_arduino, {"json": str(r / "arduino.json"), "build_dir": None}),
              ("verify", cmd_verify, {"json": str(r / "verification.json"), "report": str(r / "passivity"),
-                                     "generated": "generated", "strict": args.strict}),
+                                     "generated": "generated", "strict": args.strict, "mission": None}),
              ("simulate", cmd_simulate, {"mission": None, "out": str(r / "mission"), "quiet": False}))
     subs = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)).choices
     out = []
@@ -657,12 +668,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails (what every run "
                    "does now: kept for scripts that pass it)")
     p.add_argument("--report", metavar="DIR", help="also write the passivity check report (HTML, Markdown) there")
+    p.add_argument("--mission", metavar="FILE", default=None,
+                   help="the mission the simulation's pre-flight checks are made on (default: the shipped one)")
     p = add("report", cmd_report, "the passivity check report of the whole flying hand (HTML and Markdown)")
     p.add_argument("--out", required=True, metavar="DIR", help="the folder for report.html, report.md, report.json "
                                                                "and the plots")
     p.add_argument("--generated", default="generated", help="generated/ whose manifest hash the report names")
     p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails (what every run "
                    "does now: kept for scripts that pass it)")
+    p.add_argument("--mission", metavar="FILE", default=None,
+                   help="the mission the simulation's pre-flight checks are made on (default: the shipped one)")
     p = add("arduino", cmd_arduino, "build the Arduino library + example, run in simavr, write the figures")
     p.add_argument("--json", required=True, metavar="FILE", help="the figures: cycles, flash, SRAM, stack (JSON)")
     p.add_argument("--build-dir", default=None, help="keep the AVR build here (default: a temporary folder)")

@@ -18,7 +18,7 @@ GROUND = {"params", "frames", "symbolic", "fileio", "cache", "status", "link", "
 # ``from flyinghand_sym.workspace import Delta``, a re-export of numeric.workspace)
 # and on top the harnesses of the tests and benchmarks (testing/), which nothing in the toolkit imports
 LAYERS = [GROUND, {"models"}, {"control"}, {"numeric"}, {"codegen", "verify", "derive", "sim"},
-          {"pil", "campaign", "mjcf"}, {"cli", "tuning", "workspace"}, {"testing"}]
+          {"pil", "campaign", "mjcf", "preflight"}, {"cli", "tuning", "workspace"}, {"testing"}]
 
 
 def _layer(room: str) -> int:

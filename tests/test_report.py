@@ -41,7 +41,7 @@ def test_html_is_self_contained_and_says_what_the_markdown_says(default_report):
     top = md.split("## Verdicts")[1].split("\n## ")[0]
     rows = [r for r in top.splitlines() if r.startswith("| ") and not r.startswith("| subsystem")]
     assert len(rows) > 40 and all(r.rstrip().endswith("| pass |") for r in rows)
-    assert {r.split("|")[1].strip() for r in rows} == {"uav", "attitude", "manipulator", "gripper"}
+    assert {r.split("|")[1].strip() for r in rows} == {"uav", "attitude", "manipulator", "gripper", "preflight"}
 
 
 @pytest.mark.slow
@@ -52,7 +52,7 @@ def test_report_names_its_parameters_and_the_manifest(default_report):
     assert f"`{h[:16]}`" in md and "Parameters: `default`" in md
     doc = json.loads((default_report / "report.json").read_text())
     assert doc["generated_manifest_input_hash"] == h and doc["verdict"] == "pass"
-    assert set(doc["subsystems"]) == {"uav", "attitude", "manipulator", "gripper"}
+    assert set(doc["subsystems"]) == {"uav", "attitude", "manipulator", "gripper", "preflight"}
 
 
 @pytest.mark.slow

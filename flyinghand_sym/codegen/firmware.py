@@ -52,7 +52,7 @@ from ..control.impedance import loop_gains
 from ..frames import hover_gravity_m
 from ..link.messages import BAUD, MAX_FRAME
 from ..numeric.grasp import closing_setpoint, default_grasp, weight_feedforward
-from ..numeric.workspace import box_reachable
+from ..numeric.workspace import setpoint_box_refusal
 from ..params import ParameterError, Params
 from .c_export import stamp
 from .render import float_keys
@@ -164,10 +164,9 @@ def firmware_constants(params: Params) -> FirmwareConstants:
     lo, hi = fw.gain_min_factor, fw.gain_max_factor
     d = params.manipulator
     box = np.asarray(d.setpoint_box, float)
-    if not box_reachable(d, box, 15):
-        raise ParameterError(f"manipulator.setpoint_box = {list(d.setpoint_box)}: the box about manipulator.home = "
-                             f"{list(d.home)} leaves the delta's workspace (the IK fails within the stops, or near a "
-                             "singularity, on a 15^3 grid over it) (m)")
+    refusal = setpoint_box_refusal(d)
+    if refusal:
+        raise ParameterError(refusal)
     period_s = 1.0 / fw.loop_rate
     telemetry_bytes = MAX_FRAME  # the largest frame: telemetry
     return FirmwareConstants(

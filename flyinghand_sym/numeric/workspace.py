@@ -6,6 +6,7 @@ numbers are those of the generated C.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -143,9 +144,115 @@ def box_reachable(d: DeltaParams, half, n: int = 7) -> bool:
     g = np.linspace(-1.0, 1.0, n)
     pts = (np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1) * np.asarray(half, float)[:, None]
            + np.asarray(d.home, float)[:, None])
+    return bool(np.all(_reached(d, pts)))
+
+
+def _reached(d: DeltaParams, pts: np.ndarray) -> np.ndarray:
+    """Which of the points (3 x n, m, F_m) the IK reaches within the stops, away from a parallel singularity."""
     th, st = (np.asarray(x) for x in to_casadi(dm.delta_ik(d)).map(pts.shape[1])(pts))
     par = np.asarray(to_casadi(dm.delta_singularity(d)).map(pts.shape[1])(th)[0]).reshape(-1)
-    return bool(np.all(st.reshape(-1) == 0) and np.all(np.abs(par) >= d.singularity_tolerance))
+    return (st.reshape(-1) == 0) & (np.abs(par) >= d.singularity_tolerance)
+
+
+def reach_along(d: DeltaParams, axis: int, step: float = 1e-3) -> tuple[float, float] | None:
+    """The interval of the line through ``manipulator.home`` along ``axis`` (0 x, 1 y, 2 z of F_m) that the
+    delta reaches about home without a gap (``box_reachable``'s test), to ``step``.
+
+    Parameters
+    ----------
+    d : DeltaParams
+        The delta.
+    axis : int
+        0, 1 or 2.
+    step : float, default 1e-3
+        The scan's spacing (m).
+
+    Returns
+    -------
+    (float, float) or None
+        The coordinate's reachable interval (m), None when home itself is not reached.
+    """
+    span = 2.0 * (d.upper_arm + d.forearm + d.base_radius)
+    c = float(d.home[axis])
+    coords = np.arange(c - span, c + span + step / 2, step)
+    pts = np.repeat(np.asarray(d.home, float)[:, None], coords.size, axis=1)
+    pts[axis] = coords
+    ok = _reached(d, pts)
+    i0 = int(np.argmin(np.abs(coords - c)))
+    if not ok[i0]:
+        return None
+    lo, hi = i0, i0
+    while lo > 0 and ok[lo - 1]:
+        lo -= 1
+    while hi < coords.size - 1 and ok[hi + 1]:
+        hi += 1
+    return float(coords[lo]), float(coords[hi])
+
+
+def setpoint_box_refusal(d: DeltaParams, n: int = 15) -> str | None:
+    """Why ``manipulator.setpoint_box`` about ``manipulator.home`` cannot be the flight firmware's box (the IK
+    fails within the stops, or near a singularity, on an n^3 grid over it), with how to fix it in numbers:
+    where the delta reaches along each axis through home, the home that would hold the box, or the largest
+    box about this home; None when the box is reachable.
+
+    Parameters
+    ----------
+    d : DeltaParams
+        The delta.
+    n : int, default 15
+        Grid points per axis.
+
+    Returns
+    -------
+    str or None
+        The one-line refusal.
+    """
+    box = np.asarray(d.setpoint_box, float)
+    if box_reachable(d, box, n):
+        return None
+    head = (f"manipulator.setpoint_box = {_fmt(box)}: the box about manipulator.home = {_fmt(d.home)} leaves the "
+            f"delta's workspace (the IK fails within the stops, or near a singularity, on a {n}^3 grid over it)")
+    fixes = []
+    for axis, name in enumerate("xyz"):
+        r = reach_along(d, axis)
+        if r is None:
+            continue
+        lo, hi = r
+        if d.home[axis] - box[axis] >= lo - 1e-12 and d.home[axis] + box[axis] <= hi + 1e-12:
+            continue
+        fixes.append(f"along {name}_m the delta reaches [{lo:.3f}, {hi:.3f}] m through home")
+        if hi - lo >= 2 * box[axis]:
+            lo_h, hi_h = lo + box[axis], hi - box[axis]
+            home = list(d.home)
+            home[axis] = min(max(home[axis], lo_h), hi_h)
+            if box_reachable(dataclasses.replace(d, home=tuple(home)), box, n):
+                fixes.append(f"move manipulator.home to {_fmt(home)}")
+    if not any(f.startswith("move") for f in fixes):
+        # the corners fail, not the axes: the homes along z_m (the delta's reach is longest there) that hold
+        # the whole box, scanned at 1 mm
+        r = reach_along(d, 2)
+        if r is not None:
+            zs = np.arange(r[0] + box[2], r[1] - box[2] + 5e-4, 1e-3)
+            ok = [box_reachable(dataclasses.replace(d, home=(d.home[0], d.home[1], float(z))), box, n) for z in zs]
+            if any(ok):
+                i = min((k for k in range(len(zs)) if ok[k]), key=lambda k: abs(zs[k] - d.home[2]))
+                lo, hi = i, i
+                while lo > 0 and ok[lo - 1]:
+                    lo -= 1
+                while hi < len(zs) - 1 and ok[hi + 1]:
+                    hi += 1
+                fixes.append(f"move manipulator.home to z_m = {zs[i]:.3f} m (the whole box holds for z_m from "
+                             f"{zs[lo]:.3f} to {zs[hi]:.3f} m)")
+    s_lo, s_hi = 0.0, 1.0          # the largest uniform shrink of the box about this home that is reached
+    for _ in range(20):
+        mid = 0.5 * (s_lo + s_hi)
+        if box_reachable(d, box * mid, n):
+            s_lo = mid
+        else:
+            s_hi = mid
+    if s_lo > 0:
+        fixes.append(f"shrink manipulator.setpoint_box to {_fmt(np.floor(box * s_lo * 1e4) / 1e4)}")
+    return head + ": " + "; or ".join(fixes) + " (m)" if fixes else head + " (m)"
 
 
 def require_workspace(params: Params) -> None:

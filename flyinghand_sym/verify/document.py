@@ -228,7 +228,7 @@ def criteria(name: str, res: dict) -> list:
     Parameters
     ----------
     name : str
-        ``uav``, ``attitude``, ``manipulator`` or ``gripper``.
+        ``uav``, ``attitude``, ``manipulator``, ``gripper`` or ``preflight``.
     res : Mapping
         Its verdict.
 
@@ -237,6 +237,9 @@ def criteria(name: str, res: dict) -> list:
     list of tuple
         (criterion, value, limit, ok).
     """
+    if name == "preflight":
+        return [(c["check"], "accepted" if c["passed"] else c["refusal"], "accepted", c["passed"])
+                for c in res["checks"]]
     if name == "attitude":
         rows = []
         for axis, a in res["axes"].items():

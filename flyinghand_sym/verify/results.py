@@ -332,3 +332,34 @@ class AttitudeVerdict(_Mapping):
                              "spectral_radius": max(x.discrete.spectral_radius for x in a),
                              "max_stable_sample_time_s": min(x.discrete.max_stable_sample_time_s for x in a)},
                 "verdict": self.verdict, "reasons": list(self.reasons)}
+
+
+@dataclass(frozen=True, eq=False)
+class PreflightVerdict(_Mapping):
+    """The checks every command makes before it works (``flyinghand_sym.preflight``), as a verification
+    criterion: verify passes only where generate, arduino and simulate (on its mission) accept.
+
+    Attributes
+    ----------
+    checks : tuple of (str, str or None)
+        Each check's name and its refusal (None: passed), in the order the commands make them.
+    mission : str
+        The mission the simulation's checks were made on.
+    """
+
+    checks: tuple
+    mission: str
+
+    @property
+    def reasons(self) -> list:
+        """The refusals."""
+        return [r for _, r in self.checks if r]
+
+    @property
+    def verdict(self) -> str:
+        """``pass`` without a refusal, else ``fail``."""
+        return "pass" if not self.reasons else "fail"
+
+    def as_dict(self) -> dict:
+        return {"checks": [{"check": c, "passed": r is None, "refusal": r} for c, r in self.checks],
+                "mission": self.mission, "verdict": self.verdict, "reasons": self.reasons}
