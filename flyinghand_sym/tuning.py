@@ -14,6 +14,7 @@ import fcntl
 import json
 import math
 import os
+import tomllib
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -264,6 +265,115 @@ def gain_problems(params: Params) -> list[str]:
     return [x for x in out if "BELOW" in x] + [f"{x} is unstable" for x in unstable_sampled_loops(params)]
 
 
+def verification_problems(params: Params) -> list[str]:
+    """What the whole verification fails with these parameters: ``gain_problems`` (quick: the separations and
+    the sampled loops), and when they pass, every failing criterion of ``verify.verify_all`` and of the
+    commands' pre-flight checks (``preflight``), as ``flyinghand verify`` would name them.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    list of str
+        One line per failure (empty: verify passes).
+    """
+    from .preflight import checks
+    from .verify import verify_all
+
+    quick = gain_problems(params)
+    if quick:
+        return quick
+    found = checks(params)
+    out = [f"preflight: {r}" for _, r in found if r]
+    if any(r for c, r in found if c != "mission"):
+        return out     # the board refuses: verify refuses it before its analysis, which needs the workspace
+    return out + [f"{name}: {r}" for name, v in verify_all(params).items() for r in v["reasons"]]
+
+
+def params_files(files=None) -> list[str]:
+    """The user's plant as parameter files, merged in order: ``files`` when given, else the paths in the
+    ``FLYINGHAND_PARAMS`` environment variable (separated by the system's path separator, ``:`` here), else
+    none (the defaults). What each notebook's first cell reads.
+
+    Parameters
+    ----------
+    files : sequence of str, optional
+        The files.
+
+    Returns
+    -------
+    list of str
+        The files.
+    """
+    if files is not None:
+        return [str(f) for f in files]
+    env = os.environ.get(PARAMS_ENV, "")
+    return [f for f in env.split(os.pathsep) if f]
+
+
+PARAMS_ENV = "FLYINGHAND_PARAMS"
+
+
+def plant(files=None) -> Params:
+    """The user's plant: the defaults with ``params_files(files)`` merged in order, refused (one line) where
+    no command would take it (``preflight.require_board``).
+
+    Parameters
+    ----------
+    files : sequence of str, optional
+        Parameter files (``params_files``'s default: ``FLYINGHAND_PARAMS``).
+
+    Returns
+    -------
+    Params
+        Validated.
+    """
+    from .preflight import require_board
+
+    p = load_params(params_files(files) or None)
+    require_board(p)
+    return p
+
+
+def plant_markdown(params: Params) -> str:
+    """The plant a notebook works on, for its first cell: its files and every key it sets away from the
+    defaults, with both values.
+
+    Parameters
+    ----------
+    params : Params
+        The plant (``plant``).
+
+    Returns
+    -------
+    str
+        Markdown.
+    """
+    import dataclasses
+
+    from .params import default_params
+
+    base = default_params()
+    rows = []
+    for table in dataclasses.fields(params):
+        mine, theirs = getattr(params, table.name), getattr(base, table.name)
+        if not dataclasses.is_dataclass(mine) or mine == theirs:
+            continue
+        for f in dataclasses.fields(mine):
+            a, b = getattr(theirs, f.name), getattr(mine, f.name)
+            if a != b:
+                unit = f.metadata.get("unit", "") if f.metadata else ""
+                rows.append(f"| `{table.name}.{f.name}` | {a} | {b} | {unit} |")
+    head = (f"**The plant:** `{params.source}`" + (" (the defaults)" if params.source == "default" else "")
+            + f"; set `{PARAMS_ENV}` (files separated by `{os.pathsep}`) or the list above to use yours.")
+    if not rows:
+        return head + " It sets nothing away from the defaults."
+    return head + "\n\n| key | default | this plant | unit |\n|---|---|---|---|\n" + "\n".join(rows)
+
+
 def gains_toml(choices: dict) -> str:
     """``choices``: loop -> (natural_frequency, damping_ratio). A partial parameter file.
 
@@ -345,16 +455,22 @@ def _updated_text(path: Path, text: str | None, choices: dict, keep_existing: bo
         table = gains.get(loop)
         if not isinstance(table, dict):
             gains[loop] = table = tomlkit.table()
-        table["natural_frequency"] = tomlkit.item(w).comment("rad/s")
-        table["damping_ratio"] = tomlkit.item(z).comment("-")
+        for key, value, unit in (("natural_frequency", w, "rad/s"), ("damping_ratio", z, "-")):
+            item = tomlkit.item(value)
+            item.comment(unit)
+            item.trivia.comment_ws = "  "     # as gains_toml writes them
+            table[key] = item
     return tomlkit.dumps(doc)
 
 
-def write_gains(path: str | Path, choices: dict, keep_existing: bool = True, allow_failing: bool = False) -> Params:
-    """Write (or update) the gains file at ``path``; returns the parameters it gives (validated first,
-    so an invalid choice writes nothing). Gains the verification fails (``gain_problems``: a time-scale
-    separation below its requirement, a sampled loop unstable) are refused with ``GainsRejected``, or with
-    ``allow_failing`` written with a header naming the failures and a warning printed.
+def write_gains(path: str | Path, choices: dict, keep_existing: bool = True, allow_failing: bool = False,
+                plant: Params | None = None, gate: str = "full") -> Params:
+    """Write (or update) the gains file at ``path``; returns the parameters of the plant with the file's gains
+    (validated first, so an invalid choice writes nothing). Gains the verification fails on the plant are
+    refused with ``GainsRejected``, or with ``allow_failing`` written with a header naming the failures and a
+    warning printed: first ``gain_problems`` (a time-scale separation below its requirement, a sampled loop
+    unstable), then, when those pass, the whole verification (``verify.verify_all``: the multi-rate loop, the
+    gain range the board accepts, the sweeps) and the commands' pre-flight checks.
 
     An existing file keeps every other table, key and comment (a parameter file of the user's plant with
     its gains in it stays that); a symbolic link is written through (the file it names changes, the link
@@ -371,13 +487,21 @@ def write_gains(path: str | Path, choices: dict, keep_existing: bool = True, all
         Keep the other loops' gains already in the file.
     allow_failing : bool, default False
         Write gains that fail the verification (saying so in the file and on the output).
+    plant : Params, optional
+        The user's plant the gains are for (``tuning.plant``); the file's own parameters (the defaults with
+        what the file sets) when None.
+    gate : {"full", "quick"}, default "full"
+        ``full``: the whole verification (``verification_problems``, some seconds); ``quick``: only
+        ``gain_problems`` (the separations and the sampled loops, milliseconds).
 
     Returns
     -------
     Params
-        The parameters with these gains.
+        The plant with the file's gains.
     """
     choices = _check_choices(choices)
+    if gate not in ("full", "quick"):
+        raise GainsFileError(f"write_gains: gate = {gate!r}: must be 'full' or 'quick'")
     path = Path(path)
     target = path.resolve() if path.is_symlink() else path    # through a link to the file it names
     if target.exists() and not target.is_file():
@@ -385,8 +509,11 @@ def write_gains(path: str | Path, choices: dict, keep_existing: bool = True, all
     with _folder_lock(target.parent if str(target.parent) else Path(".")):
         text = read_input_text(target, "gains file", GainsFileError) if target.exists() else None
         new = _updated_text(path, text, choices, keep_existing)
-        params = params_from_toml(new, str(path))
-        problems = gain_problems(params)
+        own = params_from_toml(new, str(path))          # the file itself is a valid parameter file
+        gains = {lp: (getattr(own.gains, lp).natural_frequency, getattr(own.gains, lp).damping_ratio)
+                 for lp in tomllib.loads(new).get("gains", {})}
+        params = with_gains(plant, gains) if plant is not None else own
+        problems = verification_problems(params) if gate == "full" else gain_problems(params)
         if problems and not allow_failing:
             raise GainsRejected(f"{path}: not written: these gains fail the verification: {'; '.join(problems)} "
                                 "(write_gains(..., allow_failing=True) writes them anyway)")
@@ -514,17 +641,21 @@ def chosen(panel, natural_frequency: float, damping_ratio: float) -> tuple[float
     return float(panel.kwargs["natural_frequency"]), float(panel.kwargs["damping_ratio"])
 
 
-def load_chosen(path: str | Path = "chosen_gains.toml") -> Params:
-    """The parameters with the gains written by the tuning notebooks, or the defaults if there are none.
+def load_chosen(path: str | Path = "chosen_gains.toml", files=None) -> Params:
+    """The plant (``params_files(files)``) with the gains written by the tuning notebooks over it, or the
+    plant alone if there are none.
 
     Parameters
     ----------
     path : str or Path, default "chosen_gains.toml"
         The gains file.
+    files : sequence of str, optional
+        The plant's parameter files (``params_files``'s default: ``FLYINGHAND_PARAMS``).
 
     Returns
     -------
     Params
         Validated.
     """
-    return load_params(path) if Path(path).is_file() else load_params()
+    plant_files = params_files(files)
+    return load_params([*plant_files, path] if Path(path).is_file() else (plant_files or None))

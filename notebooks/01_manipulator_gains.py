@@ -25,11 +25,18 @@
 # tables already there are kept), which every `flyinghand` command takes with `--params` and notebooks 04
 # and 05 read. Gains the verification fails are refused with the reason, and nothing is written.
 
-# %%
-from flyinghand_sym import tuning
-from flyinghand_sym.params import load_params
+# %% [markdown]
+# The plant: the defaults, or your own flying hand's parameter files, merged in order (the list below, or the
+# `FLYINGHAND_PARAMS` environment variable). Every design, check and file of this notebook is of that plant.
 
-params = load_params()
+# %%
+from IPython.display import Markdown, display
+
+from flyinghand_sym import tuning
+
+PARAMS_FILES = tuning.params_files()  # your plant's files, e.g. ["my_hand.toml"]; [] for the defaults
+params = tuning.plant(PARAMS_FILES)
+display(Markdown(tuning.plant_markdown(params)))
 natural_frequency = 20.0  # rad/s
 damping_ratio = 0.7       # -
 
@@ -46,6 +53,6 @@ panel
 
 # %%
 w, z = tuning.chosen(panel, natural_frequency, damping_ratio)
-p = tuning.write_gains("chosen_gains.toml", {"manipulator": (w, z)})
+p = tuning.write_gains("chosen_gains.toml", plant=params, choices={"manipulator": (w, z)})
 print(f"wrote chosen_gains.toml: w = {p.gains.manipulator.natural_frequency:g} rad/s, "
       f"z = {p.gains.manipulator.damping_ratio:g}")

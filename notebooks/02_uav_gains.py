@@ -24,11 +24,18 @@
 # design and follows the sliders. Its own design follows. Neither runs on the Arduino.
 # The last cell writes both choices to `chosen_gains.toml` (in the folder the notebook runs in).
 
-# %%
-from flyinghand_sym import tuning
-from flyinghand_sym.params import load_params
+# %% [markdown]
+# The plant: the defaults, or your own flying hand's parameter files, merged in order (the list below, or the
+# `FLYINGHAND_PARAMS` environment variable). Every design, check and file of this notebook is of that plant.
 
-params = load_params()
+# %%
+from IPython.display import Markdown, display
+
+from flyinghand_sym import tuning
+
+PARAMS_FILES = tuning.params_files()  # your plant's files, e.g. ["my_hand.toml"]; [] for the defaults
+params = tuning.plant(PARAMS_FILES)
+display(Markdown(tuning.plant_markdown(params)))
 natural_frequency = 3.0   # rad/s
 damping_ratio = 0.8       # -
 attitude_frequency = 25.0  # rad/s, the attitude loop under it (designed below)
@@ -66,6 +73,7 @@ att = tuning.show(params, "attitude", attitude_frequency, attitude_damping)
 w, z = tuning.chosen(panel, natural_frequency, damping_ratio)
 chosen = tuning.with_gains(params, {"uav": (w, z), "attitude": (attitude_frequency, attitude_damping)})
 print(tuning.separation_line(chosen, "attitude", "uav"))
-p = tuning.write_gains("chosen_gains.toml", {"uav": (w, z), "attitude": (attitude_frequency, attitude_damping)})
+p = tuning.write_gains("chosen_gains.toml", plant=params,
+                       choices={"uav": (w, z), "attitude": (attitude_frequency, attitude_damping)})
 print(f"wrote chosen_gains.toml: w = {p.gains.uav.natural_frequency:g} rad/s, "
       f"z = {p.gains.uav.damping_ratio:g}")

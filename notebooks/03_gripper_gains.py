@@ -25,11 +25,18 @@
 # tables already there are kept), which notebooks 04 and 05 read. Gains the verification fails (a tendon
 # loop slower than the manipulator's, `verify.gripper_over_manipulator`) are refused with the reason.
 
-# %%
-from flyinghand_sym import tuning
-from flyinghand_sym.params import load_params
+# %% [markdown]
+# The plant: the defaults, or your own flying hand's parameter files, merged in order (the list below, or the
+# `FLYINGHAND_PARAMS` environment variable). Every design, check and file of this notebook is of that plant.
 
-params = load_params()
+# %%
+from IPython.display import Markdown, display
+
+from flyinghand_sym import tuning
+
+PARAMS_FILES = tuning.params_files()  # your plant's files, e.g. ["my_hand.toml"]; [] for the defaults
+params = tuning.plant(PARAMS_FILES)
+display(Markdown(tuning.plant_markdown(params)))
 natural_frequency = 30.0  # rad/s
 damping_ratio = 0.9       # -
 
@@ -46,6 +53,6 @@ panel
 
 # %%
 w, z = tuning.chosen(panel, natural_frequency, damping_ratio)
-p = tuning.write_gains("chosen_gains.toml", {"gripper": (w, z)})
+p = tuning.write_gains("chosen_gains.toml", plant=params, choices={"gripper": (w, z)})
 print(f"wrote chosen_gains.toml: w = {p.gains.gripper.natural_frequency:g} rad/s, "
       f"z = {p.gains.gripper.damping_ratio:g}")

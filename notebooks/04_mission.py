@@ -33,7 +33,9 @@ from flyinghand_sym.sim.mission import load_mission
 from flyinghand_sym.sim.output import summary, write_outputs
 from flyinghand_sym.sim.run import simulate
 
-params = tuning.load_chosen("chosen_gains.toml")
+PARAMS_FILES = tuning.params_files()  # your plant's files, e.g. ["my_hand.toml"]; [] for the defaults
+params = tuning.load_chosen("chosen_gains.toml", PARAMS_FILES)
+display(Markdown(tuning.plant_markdown(params)))
 mission = load_mission()          # or load_mission("my_mission.toml")
 out = Path("mission_run")
 

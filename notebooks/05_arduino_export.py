@@ -43,7 +43,9 @@ from flyinghand_sym.params import default_params
 from flyinghand_sym.pil.compare import fly_both
 from flyinghand_sym.sim.mission import load_mission
 
-params = tuning.load_chosen("chosen_gains.toml")
+PARAMS_FILES = tuning.params_files()  # your plant's files, e.g. ["my_hand.toml"]; [] for the defaults
+params = tuning.load_chosen("chosen_gains.toml", PARAMS_FILES)
+display(Markdown(tuning.plant_markdown(params)))
 library = Path("FlyingHand_chosen")
 
 # %%

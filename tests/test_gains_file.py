@@ -28,7 +28,7 @@ natural_frequency = 3.0
 def test_the_other_tables_keys_and_comments_are_kept(tmp_path):
     f = tmp_path / "plant.toml"
     f.write_text(PLANT)
-    p = write_gains(f, {"manipulator": (19.0, 0.9)})
+    p = write_gains(f, gate="quick", choices={"manipulator": (19.0, 0.9)})
     text = f.read_text()
     assert text.startswith("# my flying hand") and "object_mass = 0.075  # kg, weighed" in text
     data = tomllib.loads(text)
@@ -36,13 +36,13 @@ def test_the_other_tables_keys_and_comments_are_kept(tmp_path):
     assert data["gains"]["manipulator"] == {"natural_frequency": 19.0, "damping_ratio": 0.9}
     assert p == load_params(f) and p.payload.object_mass == 0.075 and p.gains.manipulator.damping_ratio == 0.9
     # a loop's table without damping_ratio (hand-edited) and a file without [gains]
-    write_gains(f, {"gripper": (40.0, 0.8)})
+    write_gains(f, gate="quick", choices={"gripper": (40.0, 0.8)})
     assert load_params(f).gains.uav.damping_ratio == load_params().gains.uav.damping_ratio
     g = tmp_path / "nogains.toml"
     g.write_text("[payload]\nobject_mass = 0.06\n")
-    assert write_gains(g, {"uav": (3.2, 0.75)}).payload.object_mass == 0.06
+    assert write_gains(g, gate="quick", choices={"uav": (3.2, 0.75)}).payload.object_mass == 0.06
     # keep_existing=False drops the other loops' gains, not the other tables
-    write_gains(f, {"attitude": (30.0, 0.7)}, keep_existing=False)
+    write_gains(f, gate="quick", choices={"attitude": (30.0, 0.7)}, keep_existing=False)
     data = tomllib.loads(f.read_text())
     assert set(data["gains"]) == {"attitude"} and data["payload"]["object_mass"] == 0.075
 
@@ -55,7 +55,7 @@ def test_a_link_is_written_through_and_nothing_else_is_touched(tmp_path):
     users = tmp_path / ".chosen_gains.toml.check.toml"   # the name the writer once used for its check
     users.write_text("mine\n")
     before = sorted(p.name for p in tmp_path.iterdir())
-    write_gains(link, {"manipulator": (21.0, 0.7)})
+    write_gains(link, gate="quick", choices={"manipulator": (21.0, 0.7)})
     assert link.is_symlink() and os.readlink(link) == str(real)
     assert tomllib.loads(real.read_text())["gains"]["manipulator"]["natural_frequency"] == 21.0
     assert users.read_text() == "mine\n" and sorted(p.name for p in tmp_path.iterdir()) == before
@@ -75,7 +75,7 @@ def test_a_bad_file_or_choice_is_one_line_and_nothing_is_written(tmp_path, text,
     f = tmp_path / "g.toml"
     f.write_text(text)
     with pytest.raises(GainsFileError, match=match) as e:
-        write_gains(f, choices)
+        write_gains(f, choices, gate="quick")
     assert "\n" not in str(e.value) and e.value.exit_code == 2
     assert f.read_text() == text and [p.name for p in tmp_path.iterdir()] == ["g.toml"]
 
@@ -88,7 +88,7 @@ def _write(args):
 
     time.sleep(max(0.0, start - time.time()))     # every writer starts at once
     for w in values:
-        wg(path, {loop: (w, 0.7)})
+        wg(path, {loop: (w, 0.7)}, gate="quick")
     return loop
 
 
@@ -110,3 +110,22 @@ def test_two_writers_at_once_lose_nothing(tmp_path):
     data = tomllib.loads(f.read_text())["gains"]
     assert {loop: t["natural_frequency"] for loop, t in data.items()} == {j[1]: j[2][-1] for j in jobs}
     assert [p.name for p in tmp_path.iterdir()] == ["chosen_gains.toml"]
+
+
+@pytest.mark.slow
+def test_the_gate_is_the_whole_verification_on_the_users_plant(tmp_path):
+    """The full gate verifies the user's plant with the gains, not the defaults: gains that the quick checks
+    pass are refused on a plant verify fails (an object too heavy for the UAV to hover with: the pre-flight
+    criterion), naming it, with the file left as it was; on the defaults the same gains are written."""
+    from flyinghand_sym.tuning import GainsRejected, gain_problems, plant, with_gains
+
+    f = tmp_path / "chosen_gains.toml"
+    assert write_gains(f, {"gripper": (30.0, 0.9)}).gains.gripper.natural_frequency == 30.0
+    before = f.read_text()
+    heavy = tmp_path / "heavy.toml"
+    heavy.write_text("[payload]\nobject_mass = 3.0\n[verify]\nmax_payload = 3.2\n")
+    mine = plant([heavy])
+    assert gain_problems(with_gains(mine, {"gripper": (31.0, 0.9)})) == []
+    with pytest.raises(GainsRejected, match="preflight: parameters: the UAV cannot hover level"):
+        write_gains(f, {"gripper": (31.0, 0.9)}, plant=mine)
+    assert f.read_text() == before

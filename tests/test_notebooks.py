@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import shutil
 import tomllib
+from pathlib import Path
 
 import pytest
 from conftest import ROOT, require
@@ -28,8 +29,11 @@ def test_every_notebook_is_paired_and_stripped():
             assert "def " not in c.source and "sp.Symbol" not in c.source, f"{nb_path.name}: model code in a notebook"
 
 
-@pytest.fixture(scope="module")
-def executed(tmp_path_factory):
+def _execute(work: Path, plant_files=()):
+    """Every notebook run in ``work``, in order, each in a fresh kernel; the plant from ``plant_files``
+    through FLYINGHAND_PARAMS, as a user sets it."""
+    import os
+
     import nbformat
     from jupyter_client import KernelManager
     from nbclient import NotebookClient
@@ -38,17 +42,54 @@ def executed(tmp_path_factory):
 
     require("the AVR toolchain (notebook 05)", not avr.missing_tools(),
             "apt-get install -y gcc-avr avr-libc binutils-avr simavr libsimavr-dev")
-    work = tmp_path_factory.mktemp("notebooks")
     out = {}
-    for nb_path in NOTEBOOKS:
-        shutil.copy(nb_path, work / nb_path.name)
-        nb = nbformat.read(work / nb_path.name, as_version=4)
-        # a fresh kernel per notebook, over IPC sockets: with TCP ports a kernel now and then loses a
-        # message here and the client waits out its whole timeout
-        km = KernelManager(kernel_name="python3", transport="ipc", ip=str(work / f".{nb_path.stem}.kernel"))
-        NotebookClient(nb, km=km, timeout=600, resources={"metadata": {"path": str(work)}}).execute()
-        out[nb_path.stem] = nb
-    return work, out
+    before = os.environ.get("FLYINGHAND_PARAMS")
+    os.environ["FLYINGHAND_PARAMS"] = os.pathsep.join(str(f) for f in plant_files)
+    try:
+        for nb_path in NOTEBOOKS:
+            shutil.copy(nb_path, work / nb_path.name)
+            nb = nbformat.read(work / nb_path.name, as_version=4)
+            # a fresh kernel per notebook, over IPC sockets: with TCP ports a kernel now and then loses a
+            # message here and the client waits out its whole timeout
+            km = KernelManager(kernel_name="python3", transport="ipc", ip=str(work / f".{nb_path.stem}.kernel"))
+            NotebookClient(nb, km=km, timeout=600, resources={"metadata": {"path": str(work)}}).execute()
+            out[nb_path.stem] = nb
+    finally:
+        if before is None:
+            del os.environ["FLYINGHAND_PARAMS"]
+        else:
+            os.environ["FLYINGHAND_PARAMS"] = before
+    return out
+
+
+@pytest.fixture(scope="module")
+def executed(tmp_path_factory):
+    work = tmp_path_factory.mktemp("notebooks")
+    return work, _execute(work)
+
+
+# another flying hand: a heavier UAV carrying a 50 % heavier object
+PLANT = "[quadrotor]\nmass = 1.8\n[payload]\nobject_mass = 0.075\n"
+
+
+@pytest.mark.slow
+def test_every_notebook_runs_on_the_users_own_plant(tmp_path):
+    """With FLYINGHAND_PARAMS naming a plant file, every notebook works on that plant: each shows it at its
+    top (the file and the keys it changes with both values), the tuning notebooks check and write their
+    gains on it (the file beside the plant's, not merged into it), and 04 and 05 fly and build that plant
+    with those gains."""
+    plant = tmp_path / "my_hand.toml"
+    plant.write_text(PLANT)
+    nbs = _execute(tmp_path, [plant])
+    for name, nb in nbs.items():
+        t = _text(nb)
+        assert f"**The plant:** `{plant}" in t, name
+        assert "| `payload.object_mass` | 0.05 | 0.075 | kg |" in t and "| `quadrotor.mass` | 1.65 | 1.8 | kg |" in t
+    assert plant.read_text() == PLANT
+    gains = tomllib.loads((tmp_path / "chosen_gains.toml").read_text())["gains"]
+    assert set(gains) == {"manipulator", "uav", "attitude", "gripper"}
+    assert f"`{plant} + chosen_gains.toml`" in _text(nbs["04_mission"])
+    assert "| `T_hold` |" in _text(nbs["05_arduino_export"])   # the firmware holds the heavier object
 
 
 def _text(nb) -> str:
