@@ -207,10 +207,14 @@ def summary(res: dict) -> str:
         rows.append((f"AVR: {a['function']}", a["note"]))
     else:
         rows.append(("AVR", "this loop does not run on the Arduino"))
-    verdict = "passes" if not res["reasons"] else "FAILS: " + "; ".join(res["reasons"])
+    # the separations from the other loops (``show``'s) are the loop's criteria too: listed, then one verdict
+    seps = res.get("separations", [])
+    reasons = list(res["reasons"]) + [x for x in seps if "BELOW" in x]
+    verdict = "passes" if not reasons else "FAILS: " + "; ".join(reasons)
     # units such as N*m*s/rad: the asterisks escaped, or Markdown renders them as emphasis
-    return "| quantity | value |\n|---|---|\n" + "\n".join(f"| {a} | {b.replace('*', chr(92) + '*')} |" for a,
-                                                           b in rows) + f"\n\nThe loop {verdict}."
+    table = "\n".join(f"| {a} | {b.replace('*', chr(92) + '*')} |" for a, b in rows)
+    return ("| quantity | value |\n|---|---|\n" + table + "".join(f"\n\n{line}" for line in seps)
+            + f"\n\nThe loop {verdict}.")
 
 
 class GainsRejected(FlyingHandError):
@@ -610,10 +614,9 @@ def show(params: Params, loop: str, natural_frequency: float, damping_ratio: flo
     try:
         from IPython.display import Image, Markdown, display
     except ModuleNotFoundError:  # pragma: no cover - IPython comes with the notebook extras
-        print("\n".join([summary(res), *res.get("separations", [])]))
+        print(summary(res))
         return res
-    display(Markdown(f"**{loop}**: w = {natural_frequency:g} rad/s, z = {damping_ratio:g}\n\n" + summary(res)
-                     + "".join(f"\n\n{line}" for line in res.get("separations", []))))
+    display(Markdown(f"**{loop}**: w = {natural_frequency:g} rad/s, z = {damping_ratio:g}\n\n" + summary(res)))
     for png in res["figures"].values():
         display(Image(png))
     return res

@@ -44,7 +44,7 @@ damping_ratio = 0.9       # -
 res = tuning.show(params, "gripper", natural_frequency, damping_ratio)
 
 # %% [markdown]
-# With ipywidgets the sliders redo the design as they move (without it, change the variables above).
+# With ipywidgets the sliders redo the design when you let go of them (without it, change the variables above).
 
 # %%
 panel = tuning.sliders(lambda natural_frequency, damping_ratio: tuning.show(

@@ -86,7 +86,7 @@ display(Markdown("| constant | defaults | chosen |\n|---|---|---|\n" + "\n".join
 
 # %% [markdown]
 # The flight firmware built as you will flash it and flown in the loop: the mission's first 0.5 s with the
-# plant simulated and the board in simavr, cycle by cycle (the whole mission: `flyinghand pil`).
+# plant simulated and the board in simavr, cycle by cycle (the whole mission: `flyinghand simulate --firmware`).
 
 # %%
 ref, pil, board = fly_both(params, load_mission(), duration=0.5)

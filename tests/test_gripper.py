@@ -130,3 +130,17 @@ def test_a_repeated_closing_is_the_first_one_and_not_shared(params):
     assert np.all(s["penetration"][:6] < b["penetration"][:6])    # a stiffer contact: less penetration
     moved = close_on_object(params, T, [0.0, 0.0, 1.01 * params.object.radius])
     assert not np.allclose(moved["q"], b["q"])
+
+
+def test_the_analysis_per_state_feeds_the_tension_the_firmware_and_the_mission_hold(params):
+    """The gripper's per-state table gives the tendon's feed-forward the board holds: 0 open in free flight,
+    the closing tension in the dock, the closing tension and the weight's hold in the aerial grasp, the
+    firmware's T_CLOSE and T_HOLD (it read 0 N in every state)."""
+    from flyinghand_sym.codegen.firmware import firmware_constants
+    from flyinghand_sym.verify.gripper import verify_gripper
+
+    c = firmware_constants(params)
+    states = verify_gripper(params)["states"]
+    got = {k: v["feed_forward_tension_N"] for k, v in states.items()}
+    assert got == {"free_flight": 0.0, "dock": c.T_close, "aerial_grasp": c.T_close + c.T_hold}
+    assert got["dock"] == params.gripper.closing_tension > 0

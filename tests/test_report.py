@@ -122,6 +122,9 @@ def test_the_attitude_loops_plots_speak_in_its_own_units():
     for name in ("uav", "manipulator", "gripper"):
         t = plot_units(name)
         assert (t["K"], t["D"], t["d_unit"], t["q_unit"]) == ("N/m", "N*s/m", "N", "mm")
+    # the tendon's loop in its own coordinate s, not the effector's p
+    assert (plot_units("gripper")["q"], plot_units("gripper")["rate"]) == ("s - s*", "s'")
+    assert (plot_units("manipulator")["q"], plot_units("manipulator")["rate"]) == ("p - p*", "p'")
 
 
 @pytest.mark.slow

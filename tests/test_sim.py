@@ -593,12 +593,12 @@ def test_events_json_gives_each_event_its_kind_at_its_tick(result):
 
 def test_the_tracking_plots_say_ned_and_which_panel_is_only_noise(result):
     """Fig. 3's z label says NED (down); its y panel, where the UAV moves some 1e-5 m against metres in x and
-    z, is marked as numerical noise; x and z are not."""
-    from flyinghand_sym.sim.plots import axis_label, noise_only
+    z, is marked as small beside the others (drawn to its own scale); x and z are not."""
+    from flyinghand_sym.sim.plots import axis_label, small_beside_others
 
     assert axis_label(2, "F_i", "m") == "z in F_i (m, NED: down)" and axis_label(2, "F_m", "mm") == "z in F_m (mm)"
     p = result.x("p_b_i")
-    assert [noise_only(p[i], p) for i in range(3)] == [False, True, False]
+    assert [small_beside_others(p[i], p) for i in range(3)] == [False, True, False]
 
 
 def test_the_manipulators_storage_falls_by_what_its_damping_dissipates(result, params):

@@ -141,6 +141,37 @@ def default_grasp(params: Params) -> dict:
     return {"closing": g, "G": G, "normal_forces": fn, "in_contact": pen > 0}
 
 
+def held_tension(params: Params, state: str, grasp: dict | None = None) -> float:
+    """The tendon's feed-forward tension the mission holds in a hybrid state once the grasp has closed (the
+    commanded ``T_ff``, the firmware's ``T_CLOSE`` and ``T_HOLD``): 0 in free flight (the hand open), the
+    closing tension in the dock, the closing tension and the weight's hold (``weight_feedforward``) in the
+    aerial grasp.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    state : {"free_flight", "dock", "aerial_grasp"}
+        The hybrid state.
+    grasp : dict, optional
+        ``default_grasp(params)`` when the caller has it.
+
+    Returns
+    -------
+    float
+        T_FF (N).
+
+    References
+    ----------
+    Paper (11), (12).
+    """
+    if state == "free_flight":
+        return 0.0
+    hold = float(weight_feedforward(params, grasp or default_grasp(params))["T_ff_N"]) if state == "aerial_grasp" \
+        else 0.0
+    return params.gripper.closing_tension + hold
+
+
 def weight_feedforward(params: Params, grasp: dict) -> dict:
     """The aerial-grasp feed-forward: the tendon tension that holds the object's weight (G^+ route).
 

@@ -53,9 +53,10 @@ def axis_label(i: int, frame: str, unit: str) -> str:
     return f"{'xyz'[i]} in {frame} ({unit}{down})"
 
 
-def noise_only(values, others, rel: float = 1e-3) -> bool:
-    """Whether a panel's motion is only numerical noise: its range below ``rel`` of the largest range of the
-    panels beside it (Fig. 3's y moves some 1e-5 m where x and z move metres).
+def small_beside_others(values, others, rel: float = 1e-3) -> bool:
+    """Whether a panel's motion is small beside its neighbours': its range below ``rel`` of the largest range
+    of the panels beside it (Fig. 3's y moves some 1e-5 m, following the events, where x and z move metres),
+    so that the panel says its own scale is not theirs.
 
     Parameters
     ----------
@@ -111,9 +112,9 @@ def _tracking_figure(res, path: Path, title: str, actual, ref, frame: str, scale
         ax.plot(res.t, ref[i] * scale, "--", color="tab:red", lw=1, label="setpoint")
         ax.plot(res.t, actual[i] * scale, color="tab:blue", lw=1.2, label="actual")
         ax.set_ylabel(axis_label(i, frame, unit))
-        if noise_only(actual[i], actual):
+        if small_beside_others(actual[i], actual):
             span = float(max(actual[i]) - min(actual[i])) * scale
-            ax.text(0.01, 0.05, f"its motion is numerical noise: {span:.1e} {unit} over the mission",
+            ax.text(0.01, 0.05, f"small beside the other axes: {span:.1e} {unit} over the mission (its own scale)",
                     transform=ax.transAxes, fontsize=8, color="0.3")
         ax.grid(alpha=0.3)
         if window:
@@ -309,16 +310,16 @@ def plot_contacts(res, path: Path) -> None:
     axes[1].plot(res.t, res.out("tension")[0], label="tendon tension")
     axes[1].plot(res.t, res.out("pull")[0], label="pull on the wall's clip")
     floor = res.out("f_floor")
-    if np.any(floor > 0):
-        axes[1].plot(res.t, floor[0], label="floor under the object")
-        axes[1].plot(res.t, floor[1:].sum(axis=0), label="floor under the UAV's feet")
-    axes[1].set_ylabel("(N)")
+    none = "" if np.any(floor > 0) else " (no contact in this run)"
+    axes[1].plot(res.t, floor[0], label=f"floor under the object{none}")
+    axes[1].plot(res.t, floor[1:].sum(axis=0), label=f"floor under the UAV's feet{none}")
+    axes[1].set_ylabel("tension, pull, floor (N)")
     axes[1].legend(fontsize=7)
     # penetrations where there is contact (apart, the gap is up to a metre: it would hide them)
     axes[2].plot(res.t, np.maximum(np.max(res.out("penetration"), axis=0), 0) * 1e3,
                  label="largest penetration in the hand (0 apart)")
-    if np.any(floor > 0):
-        axes[2].plot(res.t, np.maximum(np.max(res.out("floor_pen"), axis=0), 0) * 1e3, label="largest into the floor")
+    axes[2].plot(res.t, np.maximum(np.max(res.out("floor_pen"), axis=0), 0) * 1e3,
+                 label=f"largest into the floor (0 apart){none}")
     axes[2].set_ylabel("penetration (mm)")
     axes[2].set_xlabel("time (s)")
     axes[2].legend(fontsize=7)

@@ -605,6 +605,9 @@ def mission_events(res: Result) -> list:
     if np.any(att < 0.5):
         k = int(np.argmax(att < 0.5))
         pull = float(res.out("pull")[0][k])
+        tick = res.timing.tick
+        if any(e.get("after") == NAMES[AERIAL_GRASP] and abs(e["time_s"] - res.t[k]) < tick / 2 for e in res.events):
+            return out      # the supervisor's own transition to the aerial grasp says it, at this tick
         out.append({"time_s": float(res.t[k]), "before": "", "after": "",
                     "reason": f"object detached: the wall's clip let go at a pull of {pull:.4g} N "
                               f"(release force {res.params.object.release_force:g} N)"})

@@ -29,8 +29,8 @@ def fig_png(fig) -> bytes:
 
 
 def plot_units(name: str) -> dict:
-    """The words and units of a loop's plots: a translational loop (the UAV, the manipulator, the tendon) in
-    N/m and m, an attitude loop (named ``attitude...``) in N*m/rad and rad.
+    """The words and units of a loop's plots: a translational loop (the UAV, the manipulator in p, the tendon
+    in s) in N/m and m, an attitude loop (named ``attitude...``) in N*m/rad and rad.
 
     Parameters
     ----------
@@ -47,6 +47,9 @@ def plot_units(name: str) -> dict:
     if name.startswith("attitude"):
         return {"K": "N*m/rad", "D": "N*m*s/rad", "q": "attitude error", "q_unit": "mrad", "scale": 1e3,
                 "d": "external moment", "d_unit": "N*m", "rate": "omega", "Y": "rad/(N*m*s)"}
+    if name.startswith("gripper"):   # the tendon coordinate s at the motor, paper (11), (12)
+        return {"K": "N/m", "D": "N*s/m", "q": "s - s*", "q_unit": "mm", "scale": 1e3, "d": "external force d",
+                "d_unit": "N", "rate": "s'", "Y": "m/(N*s)"}
     return {"K": "N/m", "D": "N*s/m", "q": "p - p*", "q_unit": "mm", "scale": 1e3, "d": "external force d",
             "d_unit": "N", "rate": "p'", "Y": "m/(N*s)"}
 

@@ -20,7 +20,7 @@ from scipy.optimize import linprog
 
 from ..control.impedance import loop_gains, loop_rate
 from ..models.environment import NAMES
-from ..numeric.grasp import default_grasp, weight_feedforward  # noqa: F401  (re-exported)
+from ..numeric.grasp import default_grasp, held_tension, weight_feedforward  # noqa: F401  (re-exported)
 from ..params import Params
 from .loop import analyse_loop, gain_range, lemma_6_7, range_reasons, requirements, separation, storage_proof
 from .passivity import friction_dissipation
@@ -189,7 +189,7 @@ def verify_gripper(params: Params, progress=None) -> GripperVerdict:
     return GripperVerdict(
         paper="(11), (12), (13), (4)", closed_loop="m_h s'' + D_h s' + K_h (s - s*) = d  (tendon coordinate)",
         gains=gains, loop=loop, lemma_6_7=lemma_6_7(loop, "s = s*, s' = 0"), reasons=reasons, separation=sep,
-        states={name: dict(summary, feed_forward_tension_N=ff["T_ff_N"] if name == "aerial_grasp" else 0.0)
+        states={name: dict(summary, feed_forward_tension_N=held_tension(params, name, grasp))
                 for name in NAMES.values()},
         weight_feedforward={k: v for k, v in ff.items() if k != "contact_forces"},
         grasp={"closing_tension_N": gp.closing_tension, "joint_angles_rad": grasp["closing"]["q"][:2].tolist(),
