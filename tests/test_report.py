@@ -163,3 +163,22 @@ def test_the_report_has_the_missions_storage_check_with_each_excess_explained(de
     assert re.search(r"\| gripper \| [^|]*\| [^|]*\| [^|]*\| [^|]*after: gripper closes", md)
     assert "(report_trajectory_storage.png)" in md or "trajectory_storage.png" in md
     assert (default_report / "trajectory_storage.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.slow
+def test_the_report_opens_with_a_one_screen_summary_and_explains_the_ifp_index_once(default_report):
+    """The summary comes before the details: a row per loop (the attitude per axis) with passive, stable as
+    sampled, the sampled margins and the one with least room; the IFP index's zero is explained once, not
+    in every loop's table."""
+    from flyinghand_sym.verify.document import IFP_ZERO_REASON
+
+    md = (default_report / "report.md").read_text()
+    assert md.index("## Summary") < md.index("## Verdicts")
+    summary = md[md.index("## Summary"):md.index("## Verdicts")]
+    rows = [r for r in summary.splitlines() if r.startswith("| ") and "---" not in r][1:]
+    assert sorted(r.split("|")[1].strip() for r in rows) == sorted(["UAV position", "attitude pitch", "attitude roll",
+                                                                    "attitude yaw", "manipulator", "gripper"])
+    assert all("| yes | yes (radius" in r for r in rows)
+    gripper = next(r for r in rows if r.startswith("| gripper"))
+    assert "| 24.3 |" in gripper and "phase (0.54x the usual)" in gripper      # the trial's 24.3 deg
+    assert md.count(IFP_ZERO_REASON) == 1

@@ -65,3 +65,32 @@ def test_simulate_animate_writes_a_gif_of_the_run(tmp_path):
                         "--animate", "--firmware"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].endswith("run it without --firmware")
     assert not (tmp_path / "f" / "mission.gif").exists()
+
+
+def test_the_legends_and_labels_stay_off_the_data():
+    """Fig. 4's legend sits above its plots (not over the detach's transient), and the side view lists its
+    instants in time order, numbered where they are drawn (long labels at one place overlapped)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from flyinghand_sym.params import load_params
+    from flyinghand_sym.sim.mission import load_mission
+    from flyinghand_sym.sim.plots import tracking_figure, tracking_window
+    from flyinghand_sym.sim.run import simulate
+
+    res = simulate(load_params(), load_mission(), duration=2.0)
+    fig = tracking_figure(res, "t", res.out("p_e_m"), res.hold("p_ref_m"), "F_m", 1e3, "mm",
+                          window=tracking_window(res))
+    fig.canvas.draw()
+    top = fig.axes[0]
+    legend = top.get_legend()
+    assert legend.get_window_extent().y0 >= top.get_window_extent().y1 - 1
+    plt.close(fig)
+    fig = scene.side_view_figure(res)
+    ax = fig.axes[0]
+    listing = next(t.get_text() for t in ax.texts if "\n" in t.get_text())
+    times = [float(line.split()[1]) for line in listing.splitlines()]
+    numbers = sorted(int(t.get_text()) for t in ax.texts if t.get_text().isdigit())
+    assert times == sorted(times) and numbers == list(range(1, len(times) + 1)) and len(times) >= 2
+    plt.close(fig)

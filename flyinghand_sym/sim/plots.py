@@ -25,11 +25,14 @@ def _shade(ax, t, state):
             k0 = k
 
 
-def _legend_states(ax):
+def _legend_states(ax, above: bool = False):
     from matplotlib.patches import Patch
     handles = ax.get_legend_handles_labels()[0]
     handles += [Patch(color=SHADE[s], label=LABEL[s]) for s in (1, 2)]
-    ax.legend(handles=handles, fontsize=7, loc="best", ncol=2)
+    if above:   # over the axes, never over the data (the detach's transient, the events)
+        return ax.legend(handles=handles, fontsize=7, loc="lower left", bbox_to_anchor=(0.0, 1.02, 1.0, 0.2),
+                         mode="expand", ncol=3, borderaxespad=0.0)
+    return ax.legend(handles=handles, fontsize=7, loc="best", ncol=2)
 
 
 def axis_label(i: int, frame: str, unit: str) -> str:
@@ -101,12 +104,36 @@ def tracking_window(res) -> tuple | None:
     return on, off
 
 
-def _tracking_figure(res, path: Path, title: str, actual, ref, frame: str, scale: float, unit: str,
-                     window: tuple | None = None):
+def tracking_figure(res, title: str, actual, ref, frame: str, scale: float, unit: str, window: tuple | None = None):
+    """A tracking figure (Fig. 3, Fig. 4): per axis the setpoint and the actual, the hybrid states shaded, the
+    events marked, the legend above the plots (never over the data).
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+    title : str
+        The figure's title.
+    actual, ref : array_like
+        3 x ticks: the position and its setpoint.
+    frame : str
+        ``F_i`` or ``F_m``.
+    scale : float
+        The factor to the unit.
+    unit : str
+        The plotted unit.
+    window : (float, float), optional
+        The object tracking's window (s), hatched.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (the caller saves and closes it).
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True, layout="constrained")
     for i, ax in enumerate(axes):
         _shade(ax, res.t, res.state)
         ax.plot(res.t, ref[i] * scale, "--", color="tab:red", lw=1, label="setpoint")
@@ -124,10 +151,17 @@ def _tracking_figure(res, path: Path, title: str, actual, ref, frame: str, scale
         if e["after"]:
             for ax in axes:
                 ax.axvline(e["time_s"], color="0.4", lw=0.6, ls=":")
-    _legend_states(axes[0])
+    _legend_states(axes[0], above=True)
     axes[-1].set_xlabel("time (s)")
-    axes[0].set_title(title, fontsize=10)
-    fig.tight_layout()
+    fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def _tracking_figure(res, path: Path, title: str, actual, ref, frame: str, scale: float, unit: str,
+                     window: tuple | None = None):
+    import matplotlib.pyplot as plt
+
+    fig = tracking_figure(res, title, actual, ref, frame, scale, unit, window)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 

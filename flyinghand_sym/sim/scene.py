@@ -127,6 +127,27 @@ def plot_side_view(res, path: Path) -> None:
     path : Path
         The PNG.
     """
+    import matplotlib.pyplot as plt
+
+    fig = side_view_figure(res)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def side_view_figure(res):
+    """The side view at ``instants`` (the later the darker), each numbered where it is drawn and listed in
+    time order in the corner.
+
+    Parameters
+    ----------
+    res : Result
+        A run.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (the caller saves and closes it).
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -134,16 +155,24 @@ def plot_side_view(res, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(8, 5))
     _frame_axes(ax, res)
     ks = instants(res)
+    # each instant numbered at the UAV, the numbers of instants near one another side by side above it, and the
+    # list in time order beside the picture: long labels of instants at one place would overlap
+    placed, lines = [], []
     for j, k in enumerate(ks):
         s = _draw(ax, res, k, alpha=0.25 + 0.75 * (j + 1) / len(ks), label=j == len(ks) - 1)
-        ax.annotate(f"{s['t']:.2f} s {s['state'].replace('_', ' ')}", (s["uav"][0], -s["uav"][2]),
-                    textcoords="offset points", xytext=(0, 8 + 9 * (j % 2)), fontsize=7, ha="center")
+        at = np.array([s["uav"][0], -s["uav"][2]])
+        near = sum(1 for q in placed if np.linalg.norm(q - at) < 0.15)
+        placed.append(at)
+        ax.annotate(str(j + 1), at, textcoords="offset points", xytext=(9 * near, 8), fontsize=8,
+                    ha="center", weight="bold")
+        lines.append(f"{j + 1}  {s['t']:6.2f} s  {s['state'].replace('_', ' ')}")
+    ax.text(0.99, 0.99, "\n".join(lines), transform=ax.transAxes, ha="right", va="top", multialignment="left",
+            fontsize=7, family="monospace", bbox={"facecolor": "white", "alpha": 0.85, "lw": 0.5})
     ax.plot(res.x("p_b_i")[0], -res.x("p_b_i")[2], ":", color="tab:blue", lw=0.8, label="UAV path")
     ax.set_title("The mission from the side (x-z of F_i)", fontsize=10)
     ax.legend(fontsize=7, loc="lower left")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 def animate(res, path: Path, fps: int = ANIMATION_FPS, every_s: float = ANIMATION_EVERY_S, progress=None) -> Path:

@@ -67,8 +67,13 @@ def _ok(b) -> str:
     return "pass" if b else "FAIL"
 
 
-def ifp_text(ifp: float | None, tol: float) -> str:
-    """The IFP index as the report shows it: 0 when it is zero to the solver's tolerance, with the reason.
+IFP_ZERO_REASON = ("the admittance s / (m s^2 + D s + K) has no direct feedthrough, its real part goes to 0 at "
+                   "high frequency, so no index above 0 exists, and the port is passive, so none below")
+
+
+def ifp_text(ifp: float | None, tol: float, brief: bool = False) -> str:
+    """The IFP index as the report shows it: 0 when it is zero to the solver's tolerance, with the reason
+    (``brief``: a pointer to the report's one note on it, ``IFP_ZERO_REASON``).
 
     Parameters
     ----------
@@ -76,6 +81,8 @@ def ifp_text(ifp: float | None, tol: float) -> str:
         The index the LMI found (None: infeasible).
     tol : float
         The tolerance.
+    brief : bool, default False
+        Leave the reason to the report's note.
 
     Returns
     -------
@@ -85,9 +92,9 @@ def ifp_text(ifp: float | None, tol: float) -> str:
     if ifp is None:
         return "infeasible"
     if abs(ifp) <= tol:
-        return (f"0 within {tol:g} (computed {ifp:.2g}): the admittance s / (m s^2 + D s + K) has no direct "
-                "feedthrough, its real part goes to 0 at high frequency, so no index above 0 exists, and the "
-                "port is passive, so none below")
+        if brief:
+            return f"0 within {tol:g} (computed {ifp:.2g}; see the note on the IFP index)"
+        return f"0 within {tol:g} (computed {ifp:.2g}): {IFP_ZERO_REASON}"
     return f"{ifp:.3g}"
 
 
@@ -118,7 +125,8 @@ def loop_criteria(res: dict, unit_ofp: str) -> list:
          f"{ofp:.6g} {unit_ofp} (margin {ofp - req:.4g} above the required {req:.4g}"
          + (f"; D = {exp:.6g})" if exp is not None else ")"),
          f">= {req:.4g}" if req > 0 else "> 0", ofp is not None and ofp >= req and ofp > 0),
-        ("IFP index", ifp_text(ifp, res.get("ifp_tolerance", 1e-6)), f">= -{res.get('ifp_tolerance', 1e-6):g}",
+        ("IFP index", ifp_text(ifp, res.get("ifp_tolerance", 1e-6), brief=True),
+         f">= -{res.get('ifp_tolerance', 1e-6):g}",
          ifp is not None and ifp >= -res.get("ifp_tolerance", 1e-6)),
         ("zero-state observable", f"rank {res['observability_rank']}/{res['n_states']}", "full rank",
          bool(res["zero_state_observable"])),
@@ -167,6 +175,56 @@ def margins_rows(label: str, res: dict) -> list:
 
 MARGINS_HEADER = ["loop", "model", "gain margin", "phase margin (deg)", "gain crossover (rad/s)",
                   "delay margin (ms)"]
+SUMMARY_HEADER = ["loop", "passive", "stable sampled", "phase margin (deg)", "gain margin (dB)",
+                  "delay margin (samples)", "least room", "verdict"]
+# the sampled margins a control engineer commonly asks for, only to say which of a loop's has least room
+_USUAL = {"phase_margin_deg": 45.0, "gain_margin_db": 6.0, "delay_margin_samples": 2.0}
+
+
+def summary_table(subsystems: dict) -> tuple[list, list]:
+    """The report's one-screen summary: per loop (the attitude per axis), passive, stable as sampled, the
+    sampled phase, gain and delay margins, the margin with least room against the usual 45 deg, 6 dB and 2
+    samples (a ratio, so that the three compare), the verdict.
+
+    Parameters
+    ----------
+    subsystems : dict
+        ``verify_all``'s result.
+
+    Returns
+    -------
+    (list of list, list of bool)
+        The rows and each row's verdict.
+    """
+    loops = []
+    for name in ("uav", "attitude", "manipulator", "gripper"):
+        r = subsystems.get(name)
+        if r is None:
+            continue
+        if name == "attitude":
+            loops += [(f"attitude {ax}", a, r["verdict"]) for ax, a in r["axes"].items()]
+        else:
+            loops.append(({"uav": "UAV position"}.get(name, name), r, r["verdict"]))
+    rows, ok = [], []
+    for label, r, verdict in loops:
+        d = r["discrete"]
+        m = (d.get("margins") or {}).get("sampled")
+        ofp = r["ofp_index"]
+        cells = [label, "yes" if ofp is not None and ofp > 0 else "no",
+                 f"yes (radius {d['spectral_radius']:.3f})" if d["spectral_radius"] < 1 else
+                 f"no (radius {d['spectral_radius']:.3f})"]
+        if m:
+            room = {k: (m[k] / v if np.isfinite(m[k]) else np.inf) for k, v in _USUAL.items() if k in m}
+            least = min(room, key=room.get) if room else None
+            words = {"phase_margin_deg": "phase", "gain_margin_db": "gain", "delay_margin_samples": "delay"}
+            cells += [f"{m['phase_margin_deg']:.3g}", f"{m['gain_margin_db']:.3g}",
+                      f"{m.get('delay_margin_samples', float('nan')):.3g}",
+                      f"{words[least]} ({room[least]:.2g}x the usual)" if least else "-"]
+        else:
+            cells += ["-", "-", "-", "-"]
+        rows.append(cells + [verdict.upper()])
+        ok.append(verdict == "pass")
+    return rows, ok
 
 
 def port_text(res: dict, unit: str) -> str:
@@ -308,10 +366,13 @@ def _sweep_plot(loops: dict) -> bytes:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7.5, 4))
+    # loops with one curve (the attitude's roll and pitch under its yaw): each its own dash, the first widest
+    dashes = ["-", "--", ":", "-."]
     for k, (label, d) in enumerate(loops.items()):
         sw = d["sweep"]
-        ax.semilogx(np.asarray(sw["sample_time_s"]) * 1e3, sw["spectral_radius"], color=f"C{k}", label=label)
-        ax.plot(d["sample_time_s"] * 1e3, d["spectral_radius"], "o", color=f"C{k}")
+        ax.semilogx(np.asarray(sw["sample_time_s"]) * 1e3, sw["spectral_radius"], color=f"C{k}", label=label,
+                    ls=dashes[k % len(dashes)], lw=max(0.8, 2.6 - 0.3 * k))
+        ax.plot(d["sample_time_s"] * 1e3, d["spectral_radius"], "o", color=f"C{k}", ms=max(3, 8 - k))
     ax.axhline(1.0, color="k", lw=0.8, ls="--")
     ax.set(xlabel="sample time (ms)", ylabel="spectral radius (ZOH, 1 delay)",
            title="sampled loops: stable below 1; dots at the implementation rates")
@@ -351,9 +412,12 @@ def _cascade_plot(cascade: dict) -> bytes:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.5, 4))
+    # the states' poles may coincide: each its own marker and size, the largest first, so that none hides
+    styles = [("o", 12, "none"), ("x", 8, None), ("+", 6, None)]
     for k, (s, c) in enumerate(cascade.items()):
         p = np.asarray(c["poles"], complex)
-        ax.plot(p.real, p.imag, "x", ms=8, mew=2, color=f"C{k}", label=STATE_LABEL[s])
+        marker, ms, mfc = styles[k % len(styles)]
+        ax.plot(p.real, p.imag, marker, ms=ms, mew=1.5, mfc=mfc, color=f"C{k}", label=STATE_LABEL[s])
     ax.axvline(0, color="k", lw=0.8)
     ax.set(xlabel="Re (1/s)", ylabel="Im (rad/s)", title="UAV + manipulator cascade poles per hybrid state")
     ax.legend(fontsize=8)
@@ -472,6 +536,13 @@ def build_document(params, subsystems: dict, manifest_hash: str | None,
           + f" with `{pv['command']}`.")
     doc.p(f"Parameters: `{params.source}` (digest `{params.digest()[:16]}`); generated-code manifest input hash: "
           f"`{(manifest_hash or 'none')[:16]}`. Overall verdict: **{'PASS' if verdict else 'FAIL'}**.")
+    summary_rows, summary_ok = summary_table(subsystems)
+    if summary_rows:
+        doc.h(2, "Summary")
+        doc.p("Per loop, what a control engineer scans first: passive (the OFP index of its port), stable as it "
+              "is sampled, its sampled margins (python-control's, the loop broken at the plant's input) and the "
+              "one with least room, then the verdict. The details follow.")
+        doc.table(SUMMARY_HEADER, summary_rows, summary_ok)
     rows, status = [], []
     for name, res in subsystems.items():
         for c, v, lim, ok in criteria(name, res):
@@ -481,6 +552,8 @@ def build_document(params, subsystems: dict, manifest_hash: str | None,
     doc.table(["subsystem", "criterion", "value", "limit", "result"], rows, status)
     failing = [f"{k}: {r}" for k, res in subsystems.items() for r in res["reasons"]]
     doc.p("Failing criteria: " + ("; ".join(failing) if failing else "none") + ".")
+    doc.p(f"The note on the IFP index: an IFP index shown as 0 within the solver's tolerance is exact: "
+          f"{IFP_ZERO_REASON}.")
 
     sweeps = {}
     if "uav" in subsystems:
