@@ -298,3 +298,21 @@ def test_status_codes_are_one_enum_each_and_the_header_defines_them():
     ik, fk = dm.delta_ik(d), dm.delta_fk(d)
     assert IkStatus(int(evaluate(ik, p_e_m=[0.0, 0.0, 5.0])["status"][0])) is IkStatus.UNREACHABLE
     assert KinStatus(int(evaluate(fk, theta=[0.0, 0.0, 3.0])["status"][0])) is KinStatus.NO_ASSEMBLY
+
+
+def test_a_target_is_one_of_the_builds_that_exist():
+    """``Target``: the shipped builds and the baselines carry the C type and header of their platform, and a
+    combination no build has (the AVR routines on the host, fixed point without them, an unknown platform)
+    is refused when it is made, not deep in code generation."""
+    from flyinghand_sym.codegen.target import ARDUINO_LIBM, Target
+
+    assert (HOST.real, HOST.header, ARDUINO.real, ARDUINO.header) == ("double", "flyinghand.h", "float",
+                                                                      "FlyingHand.h")
+    assert ARDUINO.fixed_point and ARDUINO_LIBFLOAT.approx_trig and not ARDUINO_LIBFLOAT.fast_float
+    assert not (ARDUINO_LIBM.approx_trig or ARDUINO_LIBM.fast_float)
+    for bad, match in ((dict(platform="host", fast_float=True, approx_trig=True), "host build"),
+                       (dict(platform="arduino", fixed_point=True, approx_trig=True), "fast_float"),
+                       (dict(platform="arduino", fast_float=True), "approx_trig"),
+                       (dict(platform="esp32"), "must be one of")):
+        with pytest.raises(ValueError, match=match):
+            Target(**bad)
