@@ -191,12 +191,56 @@ def cmd_verify(args) -> None:
     params = _params(args)
     res = _with_preflight(params, verify_all(params, progress=_say), args.mission)
     manifest = _manifest_hash(Path(args.generated))
-    paths = write_verification(params, res, Path(args.json), manifest)
-    wrote = f"wrote {', '.join(str(p) for p in paths[-2:])} and {len(paths) - 2} plots"
-    if getattr(args, "report", None):
-        record_tree(Path(args.report), write_report(params, res, Path(args.report), manifest), "report")
-        wrote += f"; the passivity check report in {args.report}/report.html"
+    report = getattr(args, "report", None)
+    if report:      # first: the verification's Markdown then shows the report's plots (written once)
+        record_tree(Path(report), write_report(params, res, Path(report), manifest), "report")
+    paths = write_verification(params, res, Path(args.json), manifest, figures_at=Path(report) if report else None)
+    wrote = f"wrote {', '.join(str(p) for p in paths[-2:])}"
+    wrote += f" and {len(paths) - 2} plots" if len(paths) > 2 else f", its plots those of {report}"
+    if report:
+        wrote += f"; the passivity check report in {report}/report.html"
     _conclude(res, args.strict, wrote)
+
+
+def cmd_tune(args) -> None:
+    """``flyinghand tune --out FILE``: gains for every loop of the plant that meet every requirement of
+    ``[requirements]`` (``synthesis.tune``), verified as ``verify`` verifies, written as ``[gains.*]`` tables
+    to FILE (a parameter file that merges with the user's; an existing FILE keeps its other tables). Exit 7
+    when no gains meet the requirements (the binding one named, by how much), 1 when the tuned gains meet
+    them but the whole verification fails (its criteria named); nothing is written then.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (``build_parser``).
+    """
+    import json
+
+    from .fileio import write_atomic
+    from .synthesis import Infeasible, report_lines, tune
+    from .tuning import GainsRejected, write_gains
+
+    params = _params(args)
+    loops = [x.strip() for x in args.loops.split(",")] if args.loops else None
+    res = tune(params, loops=loops, progress=None if args.quiet else _say)
+    for line in report_lines(res):
+        print(line)
+    b = res.binding
+    if args.json:
+        write_atomic(Path(args.json), json.dumps(res.as_dict(), indent=2, default=float) + "\n")
+    if not res.feasible:
+        raise Infeasible(f"no gains meet every requirement: {b.reason()} (at the gains nearest to meeting them "
+                         f"all, {-b.margin:.1%} of its bound short); nothing written")
+    _say(f"tuned in {res.seconds:.1f} s ({res.iterations} iterations, {res.evaluations} loop evaluations); "
+         f"the binding requirement: {b.loop} {b.name} {b.value:.4g} {b.unit} against {b.bound:.4g} "
+         f"({b.key}, {b.margin:+.1%}); verifying the plant with them")
+    try:
+        write_gains(args.out, res.choices(), plant=params, gate="full",
+                    header=f"gains found by flyinghand tune (binding: {b.loop} {b.name}, {b.margin:+.1%})")
+    except GainsRejected as e:
+        raise CheckFailed(f"the tuned gains meet every requirement but the verification fails: {e}") from None
+    files = " ".join(f"--params {f}" for f in (args.params or [])) + f" --params {args.out}"
+    _say(f"wrote {args.out}: verify passes with it (flyinghand verify {files.strip()} --json ...)")
 
 
 def cmd_report(args) -> None:
@@ -637,7 +681,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "order.",
         epilog="exit status: 0 done; 1 a check failed (a stale tree, a failed verification); 2 bad input (one line\n"
                "names it; nothing half-written); 3 a tool missing or failing; 4 the mission diverged; 5 the mission\n"
-               "did not reach its goal; 6 the firmware in the loop disagreed with the simulation.\n"
+               "did not reach its goal; 6 the firmware in the loop disagreed with the simulation; 7 no gains meet\n"
+               "the requirements (tune).\n"
                "'flyinghand COMMAND --help' for a command's options.")
     ap.add_argument("--version", action="version", version=f"flyinghand_sym {__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
@@ -670,6 +715,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report", metavar="DIR", help="also write the passivity check report (HTML, Markdown) there")
     p.add_argument("--mission", metavar="FILE", default=None,
                    help="the mission the simulation's pre-flight checks are made on (default: the shipped one)")
+    p = add("tune", cmd_tune, "gains for every loop that meet [requirements], verified, written to a parameter "
+                               "file that merges with yours")
+    p.add_argument("--out", required=True, metavar="FILE",
+                   help="the gains file ([gains.*] tables; an existing file keeps its other tables and comments)")
+    p.add_argument("--loops", metavar="LIST", help="comma-separated loops to tune (default: manipulator, uav, "
+                                                   "attitude, gripper); the others keep their gains")
+    p.add_argument("--json", metavar="FILE", help="also the result: each requirement's value, bound and margin")
+    p.add_argument("--quiet", action="store_true", help="no progress")
     p = add("report", cmd_report, "the passivity check report of the whole flying hand (HTML and Markdown)")
     p.add_argument("--out", required=True, metavar="DIR", help="the folder for report.html, report.md, report.json "
                                                                "and the plots")
@@ -793,13 +846,14 @@ def main(argv: list[str] | None = None) -> int:
     int
         The exit status: 0 done, 1 a check failed, 2 bad input, 3 a tool missing or failing, 4 the
         simulation diverged, 5 the mission did not reach its goal, 6 the firmware in the loop disagreed
-        with the simulation (one line on stderr for each).
+        with the simulation, 7 no gains meet the requirements (one line on stderr for each).
     """
     args = build_parser().parse_args(argv)
     try:
         for name, kind in _OUTPUTS.items():
             value = getattr(args, name, None)
             if value is not None and not (name == "out" and args.cmd in ("generate", "derive") and args.check):
+                kind = "file" if (name == "out" and args.cmd == "tune") else kind    # tune writes a gains file
                 _check_output(Path(value), kind, "--" + name.replace("_", "-"))
         _claim_outputs(args)
         args.fn(args)

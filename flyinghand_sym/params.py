@@ -264,12 +264,39 @@ class FirmwareParams:
 @dataclass(frozen=True)
 class VerifyParams:
     # the upper bounds keep a verification within about a minute each (3 ms a point, 50 ms a step here)
-    """The ``[verify]`` table of a parameter file: the verification's requirements and sweeps. Each field's
-    unit and meaning are in its metadata (``dataclasses.fields``) and in ``data/default.toml``.
+    """The ``[verify]`` table of a parameter file: the verification's sweeps and the ports' physical damping.
+    Each field's unit and meaning are in its metadata (``dataclasses.fields``) and in ``data/default.toml``.
     """
     workspace_samples: int = _p("-", "int_min", lo=4, hi=20000, typ=int, doc="points of the workspace sweep")
     payload_steps: int = _p("-", "int_min", lo=2, hi=1001, typ=int, doc="steps of the payload sweep")
     max_payload: float = _p("kg", doc="top of the payload sweep")
+    port_damping_share: float = _p(
+        "-", "nonneg", doc="the physical damping at a sampled port the law may count on (joint friction, the "
+                          "motor's), as a share of the loop's D: with it the sampled port is passive while its OFP "
+                          "index is above minus this damping")
+
+
+@dataclass(frozen=True)
+class RequirementsParams:
+    """The ``[requirements]`` table of a parameter file: what every impedance loop must meet, checked by
+    ``verify`` (``verify.requirements``) and met by ``tune`` (``synthesis``). Each field's unit and meaning
+    are in its metadata (``dataclasses.fields``) and its source in ``data/default.toml``.
+    """
+    min_phase_margin: float = _p("deg", "range", lo=0.0, hi=90.0,
+                                 doc="least phase margin of each loop sampled as it runs (one axis, broken at the "
+                                     "plant's input)")
+    min_gain_margin: float = _p("dB", "range", lo=0.0, hi=60.0,
+                                doc="least gain margin of each loop sampled as it runs")
+    min_delay_margin: float = _p("samples", "range", lo=0.0, hi=1e3,
+                                 doc="least delay margin of each loop sampled as it runs, in its own samples (the "
+                                     "extra delay it tolerates)")
+    pole_tolerance: float = _p("-", "range", lo=0.0, hi=1.0,
+                               doc="the realised natural frequency and damping ratio of each loop within this "
+                                   "share of the design in every hybrid state (the mass it carries there against "
+                                   "its design mass)")
+    max_spectral_radius: float = _p("-", "range", lo=0.5, hi=1.0,
+                                    doc="every sampled loop over the gains the board accepts, and the multi-rate "
+                                        "manipulator law over the workspace, has a spectral radius below this")
     attitude_over_position: float = _p(
         "-", doc="least attitude / UAV position natural frequency: the reduced model (5) takes the attitude as "
                  "instantaneous, which holds while the attitude loop's phase lag at the position loop's frequency "
@@ -286,10 +313,6 @@ class VerifyParams:
         doc="least OFP index of a loop as a share of its damping D: by the passivity theorem the loop then stays "
             "stable against any environment whose input-feedforward shortage is below it; the report's OFP margin "
             "is the index less this")
-    port_damping_share: float = _p(
-        "-", "nonneg", doc="the physical damping at a sampled port the law may count on (joint friction, the "
-                          "motor's), as a share of the loop's D: with it the sampled port is passive while its OFP "
-                          "index is above minus this damping")
 
 
 @dataclass(frozen=True)
@@ -307,6 +330,7 @@ class Params:
     gains: GainsParams
     firmware: FirmwareParams
     verify: VerifyParams
+    requirements: RequirementsParams
     source: str = "default"
 
     def to_dict(self) -> dict:
@@ -412,11 +436,19 @@ def check_field(key: str, f: dataclasses.Field, v: Any) -> Any:
     return v
 
 
+# keys that moved to another table: a file that still gives one is told where it went
+MOVED = {f"verify.{k}": f"requirements.{k}" for k in ("attitude_over_position", "attitude_over_manipulator",
+                                                      "gripper_over_manipulator", "min_ofp_share")}
+
+
 def _build(cls: type, data: dict, prefix: str) -> Any:
     if not isinstance(data, dict):
         raise ParameterError(f"{prefix.rstrip('.')} = {_fmt(data)}: must be a table")
     names = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
     for k in data:
+        if prefix + k in MOVED:
+            raise ParameterError(f"{prefix}{k}: moved to {MOVED[prefix + k]} (write it in the "
+                                 f"[{MOVED[prefix + k].rsplit('.', 1)[0]}] table)")
         if k not in names:
             near = difflib.get_close_matches(k, names, n=1)
             hint = f" (did you mean '{prefix}{near[0]}'?)" if near else ""
@@ -436,7 +468,8 @@ def _build(cls: type, data: dict, prefix: str) -> Any:
 
 _TYPES = {c.__name__: c for c in (EnvironmentParams, QuadrotorParams, DeltaParams, MountParams, ContactParams,
                                   GripperParams, ObjectParams, StatesParams, PayloadParams, LoopGains,
-                                  GainsParams, FirmwareParams, VerifyParams)}
+                                  GainsParams, FirmwareParams, VerifyParams,
+                                  RequirementsParams)}
 
 
 def _merge(base: dict, over: dict) -> dict:

@@ -35,11 +35,11 @@ from .params import (
 )
 from .verify.document import ifp_text
 from .verify.figures import loop_plots
-from .verify.loop import analyse_loop, requirements, separation
+from .verify.loop import analyse_loop, requirements
 from .verify.passivity import IFP_TOL
+from .verify.requirements import SEPARATIONS, loop_checks, separations
 
 LOOPS = tuple(lp.name for lp in impedance.LOOPS)  # the registry's (control.impedance.LOOPS)
-AVR_FUNCTION = {lp.name: lp.avr_function for lp in impedance.LOOPS if lp.avr_function}
 CHECKOUT_MANIFEST = Path(__file__).resolve().parents[1] / "generated" / "MANIFEST.json"
 
 
@@ -67,7 +67,8 @@ def _check_loop(loop: str) -> None:
 
 
 def loop_mass(params: Params, loop: str) -> tuple[float, str, float]:
-    """The mass (or inertia) of a loop, its unit and the rate its controller runs at.
+    """The design mass (or inertia) of a loop (``control.impedance.loop_mass``), its unit and the rate its
+    controller runs at.
 
     Parameters
     ----------
@@ -83,13 +84,18 @@ def loop_mass(params: Params, loop: str) -> tuple[float, str, float]:
     """
     _check_loop(loop)
     lp = impedance.LOOP[loop]
-    return impedance.parameter_value(params, lp.mass_key), lp.mass_unit, loop_rate(params, loop)
+    m = impedance.loop_mass(params, loop) if lp.translational else impedance.parameter_value(params, lp.mass_key)
+    return m, lp.mass_unit, loop_rate(params, loop)
 
 
 def avr_budget(params: Params, loop: str, manifest: Path | None = None) -> dict | None:
-    """Cycles of the loop's controller on the ATmega2560 (measured in simavr, generated/MANIFEST.json)
-    against the period of the firmware's loop rate. The gains are runtime inputs of the generated
-    function, so its cycle count does not depend on them. None for loops that do not run on the AVR.
+    """Cycles of what the flight firmware runs for the loop on the ATmega2560 (measured in simavr,
+    generated/MANIFEST.json) against the period of the firmware's loop rate: its law every tick
+    (``Loop.avr_function``) and, for the manipulator, the kinematic core in the background every
+    ``firmware.core_ticks()`` ticks (``Loop.avr_background``). The gains are run-time inputs of the generated
+    functions, so their cycles do not depend on them. The whole tick (the link's bytes, the ADC sweep, both
+    laws) is measured with the firmware in the loop (``flyinghand simulate --firmware``). None for loops that
+    do not run on the AVR.
 
     Parameters
     ----------
@@ -103,23 +109,31 @@ def avr_budget(params: Params, loop: str, manifest: Path | None = None) -> dict 
     Returns
     -------
     dict or None
-        function, cycles, us_per_call, cycles_per_period, period_us, utilisation, fastest_rate_hz.
+        function, cycles (a tick's), background and background_cycles (None without), every (ticks),
+        cycles_per_tick (the law and its share of the background), us_per_call, cycles_per_period, period_us,
+        utilisation, fastest_rate_hz.
     """
-    fn = AVR_FUNCTION.get(loop)
+    lp = impedance.LOOP[loop]
+    fn = lp.avr_function
     if fn is None:
         return None
     manifest = find_manifest() if manifest is None else manifest
     if manifest is None or not Path(manifest).is_file():
         return {"function": fn, "note": "no generated/MANIFEST.json here: run `flyinghand generate` (or set "
                                         "FLYINGHAND_GENERATED to the folder it wrote)"}
-    figs = json.loads(Path(manifest).read_text())["arduino"]
-    cycles = figs["functions"][fn]["cycles_max"]
+    figs = json.loads(Path(manifest).read_text())["arduino"]["functions"]
+    cycles = figs[fn]["cycles_max"]
+    bg = lp.avr_background
+    every = params.firmware.core_ticks() if bg else 1
+    bg_cycles = figs[bg]["cycles_max"] if bg else 0
+    per_tick = cycles + bg_cycles / every
     f_cpu = params.firmware.cpu_frequency
     rate = loop_rate(params, loop)
     period = f_cpu / rate
-    return {"function": fn, "cycles": cycles, "us_per_call": 1e6 * cycles / f_cpu,
-            "cycles_per_period": period, "period_us": 1e6 / rate, "utilisation": cycles / period,
-            "fastest_rate_hz": f_cpu / cycles}
+    return {"function": fn, "cycles": cycles, "background": bg, "background_cycles": bg_cycles if bg else None,
+            "every": every, "cycles_per_tick": per_tick, "us_per_call": 1e6 * cycles / f_cpu,
+            "cycles_per_period": period, "period_us": 1e6 / rate, "utilisation": per_tick / period,
+            "fastest_rate_hz": f_cpu / per_tick}
 
 
 def design(params: Params, loop: str, natural_frequency: float, damping_ratio: float) -> dict:
@@ -156,6 +170,9 @@ def design(params: Params, loop: str, natural_frequency: float, damping_ratio: f
     res.update({"loop": loop, "mass_kg": m, "mass_unit": unit, "natural_frequency_rad_s": natural_frequency,
                 "damping_ratio_design": damping_ratio, "stiffness": gains.stiffness, "damping": gains.damping,
                 "avr": avr_budget(params, loop)})
+    checks = loop_checks(params, loop, gains=LoopGains(float(natural_frequency), float(damping_ratio))).checks
+    res["requirements"] = [c.as_dict() for c in checks]
+    res["reasons"] = list(res["reasons"]) + [c.reason() for c in checks if not c.ok]
     res["figures"] = loop_plots(res, loop)
     return res
 
@@ -200,13 +217,21 @@ def summary(res: dict) -> str:
              f"({d['sample_time_margin']:.3g} x the implementation's {1e3 * d['sample_time_s']:.4g} ms)")]
     a = res.get("avr")
     if a and "cycles" in a:
-        rows.append((f"AVR: {a['function']}", f"{a['cycles']} cycles = {a['us_per_call']:.0f} us per call, "
-                     f"{100 * a['utilisation']:.0f} % of the {a['period_us']:.0f} us period; at most "
+        bg = (f" + `{a['background']}` {a['background_cycles']} cycles every {a['every']} ticks in the background"
+              if a.get("background") else "")
+        rows.append(("AVR: what the flight firmware runs for it", f"`{a['function']}` {a['cycles']} cycles a tick"
+                     f"{bg}: {a['cycles_per_tick']:.0f} cycles a tick, {100 * a['utilisation']:.0f} % of the "
+                     f"{a['period_us']:.0f} us period (the whole tick, with the link and the ADC, is measured in "
+                     f"the loop: `flyinghand simulate --firmware`); the law alone fits up to "
                      f"{a['fastest_rate_hz']:.0f} Hz"))
     elif a:
         rows.append((f"AVR: {a['function']}", a["note"]))
     else:
         rows.append(("AVR", "this loop does not run on the Arduino"))
+    for c in res.get("requirements", []):
+        unit = "" if c["unit"] == "-" else f" {c['unit']}"
+        rows.append((f"requirement: {c['name']} (`{c['key']}`)", f"{c['value']:.4g}{unit} ({c['sense']} "
+                     f"{c['bound']:.4g}{unit}): {'met' if c['ok'] else 'FAILS'}, margin {c['margin']:+.1%}"))
     # the separations from the other loops (``show``'s) are the loop's criteria too: listed, then one verdict
     seps = res.get("separations", [])
     reasons = list(res["reasons"]) + [x for x in seps if "BELOW" in x]
@@ -222,29 +247,23 @@ class GainsRejected(FlyingHandError):
     exit_code = 2
 
 
-# the time-scale separations the verification requires: (faster, slower, the [verify] key)
-SEPARATIONS = (("attitude", "uav", "attitude_over_position"), ("attitude", "manipulator", "attitude_over_manipulator"),
-               ("gripper", "manipulator", "gripper_over_manipulator"))
-
-
 def separation_line(params: Params, faster: str, slower: str) -> str:
     """One line: the natural frequencies' ratio of two loops of ``params.gains`` against its requirement.
 
     Parameters
     ----------
     params : Params
-        The parameter set (its gains and ``[verify]``).
+        The parameter set (its gains and ``[requirements]``).
     faster, slower : str
         The loops (``attitude``, ``uav``, ``manipulator``, ``gripper``).
 
     Returns
     -------
     str
-        E.g. "attitude / uav natural frequency: 2.78, below the required 5 (verify.attitude_over_position)".
+        E.g. "attitude / uav natural frequency: 2.78, below the required 5 (requirements.attitude_over_position)".
     """
-    key = next(k for f, s, k in SEPARATIONS if (f, s) == (faster, slower))
-    gf, gs = getattr(params.gains, faster), getattr(params.gains, slower)
-    s = separation(params, faster, gf.natural_frequency, gf.damping_ratio, slower, gs.natural_frequency, key)
+    i = next(i for i, (f, sl, _) in enumerate(SEPARATIONS) if (f, sl) == (faster, slower))
+    s = separations(params)[i]
     verdict = "at least" if s["ok"] else "BELOW"
     return (f"{faster} / {slower} natural frequency: {s['ratio']:.3g}, {verdict} the required {s['required']:g} "
             f"({s['parameter']})")
@@ -378,20 +397,22 @@ def plant_markdown(params: Params) -> str:
     return head + "\n\n| key | default | this plant | unit |\n|---|---|---|---|\n" + "\n".join(rows)
 
 
-def gains_toml(choices: dict) -> str:
+def gains_toml(choices: dict, header: str = "gains chosen in the flyinghand_sym tuning notebooks") -> str:
     """``choices``: loop -> (natural_frequency, damping_ratio). A partial parameter file.
 
     Parameters
     ----------
     choices : dict
         Loop -> (w in rad/s, z).
+    header : str
+        The file's first comment: where the gains came from.
 
     Returns
     -------
     str
         TOML of ``[gains.<loop>]`` tables.
     """
-    out = ["# gains chosen in the flyinghand_sym tuning notebooks; use with --params"]
+    out = [f"# {header}; use with --params"]
     for loop, (w, z) in choices.items():
         _check_loop(loop)
         out += ["", f"[gains.{loop}]", f"natural_frequency = {float(w)!r}  # rad/s",
@@ -438,11 +459,11 @@ def _folder_lock(folder: Path):
         os.close(fd)
 
 
-def _updated_text(path: Path, text: str | None, choices: dict, keep_existing: bool) -> str:
+def _updated_text(path: Path, text: str | None, choices: dict, keep_existing: bool, header: str | None) -> str:
     """The gains file's new text: ``choices`` set in its [gains] tables, every other table, key and comment of
     the file kept (tomlkit), the last verification failures' header dropped."""
     if text is None:
-        return gains_toml(choices)
+        return gains_toml(choices) if header is None else gains_toml(choices, header)
     tomlkit = require("tomlkit", "writing a gains file into an existing parameter file")
     body = "".join(ln for ln in text.splitlines(keepends=True) if not ln.startswith(FAILS))
     try:
@@ -468,7 +489,7 @@ def _updated_text(path: Path, text: str | None, choices: dict, keep_existing: bo
 
 
 def write_gains(path: str | Path, choices: dict, keep_existing: bool = True, allow_failing: bool = False,
-                plant: Params | None = None, gate: str = "full") -> Params:
+                plant: Params | None = None, gate: str = "full", header: str | None = None) -> Params:
     """Write (or update) the gains file at ``path``; returns the parameters of the plant with the file's gains
     (validated first, so an invalid choice writes nothing). Gains the verification fails on the plant are
     refused with ``GainsRejected``, or with ``allow_failing`` written with a header naming the failures and a
@@ -497,6 +518,8 @@ def write_gains(path: str | Path, choices: dict, keep_existing: bool = True, all
     gate : {"full", "quick"}, default "full"
         ``full``: the whole verification (``verification_problems``, some seconds); ``quick``: only
         ``gain_problems`` (the separations and the sampled loops, milliseconds).
+    header : str, optional
+        A new file's first comment: where the gains came from (``gains_toml``'s default otherwise).
 
     Returns
     -------
@@ -512,7 +535,7 @@ def write_gains(path: str | Path, choices: dict, keep_existing: bool = True, all
         raise GainsFileError(f"{path}: not a regular file: nothing written")
     with _folder_lock(target.parent if str(target.parent) else Path(".")):
         text = read_input_text(target, "gains file", GainsFileError) if target.exists() else None
-        new = _updated_text(path, text, choices, keep_existing)
+        new = _updated_text(path, text, choices, keep_existing, header)
         own = params_from_toml(new, str(path))          # the file itself is a valid parameter file
         gains = {lp: (getattr(own.gains, lp).natural_frequency, getattr(own.gains, lp).damping_ratio)
                  for lp in tomllib.loads(new).get("gains", {})}

@@ -17,10 +17,12 @@
 # # 01 Manipulator gains
 #
 # Choose the natural frequency w and damping ratio z of the manipulator's impedance loop (13),
-# m p'' + D p' + K (p - p*) = d with K = m w^2, D = 2 z m w (m the lumped effector mass). The table shows
-# K and D, the poles, the passivity indices, the loop sampled at the Arduino's rate (zero-order hold,
-# one sample of delay) and its largest stable sample time, and the AVR cycles of
-# `fh_manipulator_control` against the loop period. The last cell writes the choice to
+# m p'' + D p' + K (p - p*) = d with K = m w^2, D = 2 z m w (m the design mass: the effector with what it
+# carries over the hybrid states). The table shows K and D, the poles, the passivity indices, the loop
+# sampled at the Arduino's rate (zero-order hold, one sample of delay) and its largest stable sample time,
+# each requirement of `[requirements]` against its bound, and the AVR cycles of what the flight firmware
+# runs for it (`fh_manipulator_impedance` every tick, `fh_manipulator_kinematics` in the background)
+# against the loop period. The last cell writes the choice to
 # `chosen_gains.toml` in the folder the notebook runs in (its `[gains.manipulator]` table; the other loops'
 # tables already there are kept), which every `flyinghand` command takes with `--params` and notebooks 04
 # and 05 read. Gains the verification fails are refused with the reason, and nothing is written.
@@ -37,8 +39,8 @@ from flyinghand_sym import tuning
 PARAMS_FILES = tuning.params_files()  # your plant's files, e.g. ["my_hand.toml"]; [] for the defaults
 params = tuning.plant(PARAMS_FILES)
 display(Markdown(tuning.plant_markdown(params)))
-natural_frequency = 20.0  # rad/s
-damping_ratio = 0.7       # -
+natural_frequency = params.gains.manipulator.natural_frequency  # rad/s: the plant's own, to start from
+damping_ratio = params.gains.manipulator.damping_ratio  # -
 
 # %%
 res = tuning.show(params, "manipulator", natural_frequency, damping_ratio)

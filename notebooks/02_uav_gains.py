@@ -20,7 +20,7 @@
 # m_uav p'' + D p' + K (p - p*) = d with K = m_uav w^2, D = 2 z m_uav w per axis. The table shows K and
 # D, the poles, the passivity indices and the loop sampled at the position loop's rate (the ground
 # station, `quadrotor.control_rate`). The attitude loop under it must stay at least 5x faster (the
-# paper's reduced model (5) assumes it; `verify.attitude_over_position`): the ratio is shown under the
+# paper's reduced model (5) assumes it; `requirements.attitude_over_position`): the ratio is shown under the
 # design and follows the sliders. Its own design follows. Neither runs on the Arduino.
 # The last cell writes both choices to `chosen_gains.toml` (in the folder the notebook runs in).
 
@@ -36,8 +36,8 @@ from flyinghand_sym import tuning
 PARAMS_FILES = tuning.params_files()  # your plant's files, e.g. ["my_hand.toml"]; [] for the defaults
 params = tuning.plant(PARAMS_FILES)
 display(Markdown(tuning.plant_markdown(params)))
-natural_frequency = 3.0   # rad/s
-damping_ratio = 0.8       # -
+natural_frequency = params.gains.uav.natural_frequency  # rad/s: the plant's own, to start from
+damping_ratio = params.gains.uav.damping_ratio  # -
 attitude_frequency = 25.0  # rad/s, the attitude loop under it (designed below)
 attitude_damping = 0.8     # -
 
@@ -47,7 +47,7 @@ res = tuning.show(params, "uav", natural_frequency, damping_ratio, {"attitude": 
 # %% [markdown]
 # With ipywidgets the sliders redo the design when a slider is let go (without it, change the variables
 # above); under the design, the ratio of the attitude loop's natural frequency to the one chosen, against
-# the verification's requirement (`verify.attitude_over_position`).
+# the verification's requirement (`requirements.attitude_over_position`).
 
 # %%
 others = {"attitude": (attitude_frequency, attitude_damping)}

@@ -23,7 +23,7 @@
 # of `fh_gripper_control` against the loop period. The last cell writes the choice to
 # `chosen_gains.toml` in the folder the notebook runs in (its `[gains.gripper]` table; the other loops'
 # tables already there are kept), which notebooks 04 and 05 read. Gains the verification fails (a tendon
-# loop slower than the manipulator's, `verify.gripper_over_manipulator`) are refused with the reason.
+# loop slower than the manipulator's, `requirements.gripper_over_manipulator`) are refused with the reason.
 
 # %% [markdown]
 # The plant: the defaults, or your own flying hand's parameter files, merged in order (the list below, or the
@@ -37,8 +37,8 @@ from flyinghand_sym import tuning
 PARAMS_FILES = tuning.params_files()  # your plant's files, e.g. ["my_hand.toml"]; [] for the defaults
 params = tuning.plant(PARAMS_FILES)
 display(Markdown(tuning.plant_markdown(params)))
-natural_frequency = 30.0  # rad/s
-damping_ratio = 0.9       # -
+natural_frequency = params.gains.gripper.natural_frequency  # rad/s: the plant's own, to start from
+damping_ratio = params.gains.gripper.damping_ratio  # -
 
 # %%
 res = tuning.show(params, "gripper", natural_frequency, damping_ratio)

@@ -1,5 +1,5 @@
 """The package's one-way flow: ground -> models -> control -> numeric -> codegen / verify / derive / sim
-(siblings) -> the faces (cli, tuning). A room imports only rooms below it; siblings never import each
+(siblings) -> the faces (tuning, then cli over it). A room imports only rooms below it; siblings never import each
 other. Every import counts, also those inside functions."""
 
 from __future__ import annotations
@@ -14,11 +14,12 @@ PKG = PACKAGE
 # C side (codegen) and the command line share, below both
 # templating.py renders every room's templates; extras.py names the optional dependencies' extras
 GROUND = {"params", "frames", "symbolic", "fileio", "cache", "status", "link", "templating", "extras", "__init__"}
+# synthesis.py finds gains on the verification's checks (above verify, beside pil and campaign)
 # the faces: the command line, the tuning helpers of the notebooks, and workspace.py (the README's
 # ``from flyinghand_sym.workspace import Delta``, a re-export of numeric.workspace)
 # and on top the harnesses of the tests and benchmarks (testing/), which nothing in the toolkit imports
 LAYERS = [GROUND, {"models"}, {"control"}, {"numeric"}, {"codegen", "verify", "derive", "sim"},
-          {"pil", "campaign", "mjcf", "preflight"}, {"cli", "tuning", "workspace"}, {"testing"}]
+          {"pil", "campaign", "mjcf", "preflight", "synthesis"}, {"tuning", "workspace"}, {"cli"}, {"testing"}]
 
 
 def _layer(room: str) -> int:

@@ -97,14 +97,15 @@ def test_tuning_finds_generated_from_an_installed_package(tmp_path, monkeypatch)
     monkeypatch.delenv("FLYINGHAND_GENERATED", raising=False)
     assert tuning.find_manifest() is None
     assert "flyinghand generate" in tuning.avr_budget(params, "manipulator")["note"]
-    manifest = {"arduino": {"functions": {"fh_manipulator_control": {"cycles_max": 16000}}}}
+    manifest = {"arduino": {"functions": {"fh_manipulator_impedance": {"cycles_max": 16000},
+                                          "fh_manipulator_kinematics": {"cycles_max": 24000}}}}
     (tmp_path / "generated").mkdir()
     (tmp_path / "generated" / "MANIFEST.json").write_text(json.dumps(manifest))
     assert tuning.find_manifest() == tmp_path / "generated" / "MANIFEST.json"
     assert tuning.avr_budget(params, "manipulator")["cycles"] == 16000
     other = tmp_path / "elsewhere"
     other.mkdir()
-    (other / "MANIFEST.json").write_text(json.dumps({"arduino": {"functions": {"fh_manipulator_control":
-                                                                               {"cycles_max": 8000}}}}))
+    (other / "MANIFEST.json").write_text(json.dumps({"arduino": {"functions": {
+        "fh_manipulator_impedance": {"cycles_max": 8000}, "fh_manipulator_kinematics": {"cycles_max": 24000}}}}))
     monkeypatch.setenv("FLYINGHAND_GENERATED", str(other))
     assert tuning.avr_budget(params, "manipulator")["cycles"] == 8000

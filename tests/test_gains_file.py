@@ -28,12 +28,12 @@ natural_frequency = 3.0
 def test_the_other_tables_keys_and_comments_are_kept(tmp_path):
     f = tmp_path / "plant.toml"
     f.write_text(PLANT)
-    p = write_gains(f, gate="quick", choices={"manipulator": (19.0, 0.9)})
+    p = write_gains(f, gate="quick", choices={"manipulator": (14.0, 0.9)})
     text = f.read_text()
     assert text.startswith("# my flying hand") and "object_mass = 0.075  # kg, weighed" in text
     data = tomllib.loads(text)
     assert data["manipulator"]["upper_arm"] == 0.11 and data["gains"]["uav"] == {"natural_frequency": 3.0}
-    assert data["gains"]["manipulator"] == {"natural_frequency": 19.0, "damping_ratio": 0.9}
+    assert data["gains"]["manipulator"] == {"natural_frequency": 14.0, "damping_ratio": 0.9}
     assert p == load_params(f) and p.payload.object_mass == 0.075 and p.gains.manipulator.damping_ratio == 0.9
     # a loop's table without damping_ratio (hand-edited) and a file without [gains]
     write_gains(f, gate="quick", choices={"gripper": (40.0, 0.8)})
@@ -55,9 +55,9 @@ def test_a_link_is_written_through_and_nothing_else_is_touched(tmp_path):
     users = tmp_path / ".chosen_gains.toml.check.toml"   # the name the writer once used for its check
     users.write_text("mine\n")
     before = sorted(p.name for p in tmp_path.iterdir())
-    write_gains(link, gate="quick", choices={"manipulator": (21.0, 0.7)})
+    write_gains(link, gate="quick", choices={"manipulator": (14.5, 0.8)})
     assert link.is_symlink() and os.readlink(link) == str(real)
-    assert tomllib.loads(real.read_text())["gains"]["manipulator"]["natural_frequency"] == 21.0
+    assert tomllib.loads(real.read_text())["gains"]["manipulator"]["natural_frequency"] == 14.5
     assert users.read_text() == "mine\n" and sorted(p.name for p in tmp_path.iterdir()) == before
 
 
@@ -120,12 +120,12 @@ def test_the_gate_is_the_whole_verification_on_the_users_plant(tmp_path):
     from flyinghand_sym.tuning import GainsRejected, gain_problems, plant, with_gains
 
     f = tmp_path / "chosen_gains.toml"
-    assert write_gains(f, {"gripper": (30.0, 0.9)}).gains.gripper.natural_frequency == 30.0
+    assert write_gains(f, {"gripper": (16.0, 0.85)}).gains.gripper.natural_frequency == 16.0
     before = f.read_text()
     heavy = tmp_path / "heavy.toml"
     heavy.write_text("[payload]\nobject_mass = 3.0\n[verify]\nmax_payload = 3.2\n")
     mine = plant([heavy])
-    assert gain_problems(with_gains(mine, {"gripper": (31.0, 0.9)})) == []
+    assert gain_problems(with_gains(mine, {"gripper": (16.0, 0.9)})) == []
     with pytest.raises(GainsRejected, match="preflight: parameters: the UAV cannot hover level"):
-        write_gains(f, {"gripper": (31.0, 0.9)}, plant=mine)
+        write_gains(f, {"gripper": (16.0, 0.9)}, plant=mine)
     assert f.read_text() == before

@@ -144,3 +144,21 @@ def test_the_analysis_per_state_feeds_the_tension_the_firmware_and_the_mission_h
     got = {k: v["feed_forward_tension_N"] for k, v in states.items()}
     assert got == {"free_flight": 0.0, "dock": c.T_close, "aerial_grasp": c.T_close + c.T_hold}
     assert got["dock"] == params.gripper.closing_tension > 0
+
+
+@pytest.mark.parametrize("stiffness", [5.0e4, 4.0e5])
+def test_the_closing_follows_the_object_on_a_softer_and_a_stiffer_contact(params, stiffness):
+    """The quasi-static closing on a 4x softer and a 2x stiffer contact: every phalanx touches the object
+    (force closure), as on the default one. On the stiffer contact a continuation step at the default's
+    40 steps once leapt through the object to the free closing (11.2 rad): the step is halved where a joint
+    would jump more than MAX_JUMP."""
+    import dataclasses
+
+    from flyinghand_sym.numeric.grasp import default_grasp
+    from flyinghand_sym.verify.gripper import force_closure
+
+    p = dataclasses.replace(params, contact=dataclasses.replace(params.contact, stiffness=stiffness))
+    g = default_grasp(p)
+    assert g["closing"]["converged"] and g["in_contact"][:6].all()
+    assert np.all(np.abs(g["closing"]["q"]) < np.pi / 2)
+    assert force_closure(g["G"], g["in_contact"], p.contact.friction)["force_closure"]

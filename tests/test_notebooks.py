@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 from conftest import ROOT, require
 
+from flyinghand_sym.control.impedance import loop_mass
+
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("0*.ipynb"))
 
 
@@ -89,7 +91,8 @@ def test_every_notebook_runs_on_the_users_own_plant(tmp_path):
     gains = tomllib.loads((tmp_path / "chosen_gains.toml").read_text())["gains"]
     assert set(gains) == {"manipulator", "uav", "attitude", "gripper"}
     assert f"`{plant} + chosen_gains.toml`" in _text(nbs["04_mission"])
-    assert "| `T_hold` |" in _text(nbs["05_arduino_export"])   # the firmware holds the heavier object
+    # the firmware's gains follow the heavier object (the manipulator's design mass carries it)
+    assert "| `K` |" in _text(nbs["05_arduino_export"]) and "| `D` |" in _text(nbs["05_arduino_export"])
 
 
 def _text(nb) -> str:
@@ -105,16 +108,17 @@ def _text(nb) -> str:
 def test_tuning_notebooks_write_the_chosen_gains(executed, params):
     work, nbs = executed
     gains = tomllib.loads((work / "chosen_gains.toml").read_text())["gains"]
-    assert gains["manipulator"] == {"natural_frequency": 20.0, "damping_ratio": 0.7}
-    assert gains["uav"] == {"natural_frequency": 3.0, "damping_ratio": 0.8}
+    assert gains["manipulator"] == {"natural_frequency": 15.0, "damping_ratio": 0.8}
+    assert gains["uav"] == {"natural_frequency": 2.7, "damping_ratio": 0.8}
     assert gains["attitude"] == {"natural_frequency": 25.0, "damping_ratio": 0.8}
-    assert gains["gripper"] == {"natural_frequency": 30.0, "damping_ratio": 0.9}
+    assert gains["gripper"] == {"natural_frequency": 15.5, "damping_ratio": 0.85}
     t = _text(nbs["01_manipulator_gains"])
-    m = params.manipulator.mass
+    m = loop_mass(params, "manipulator")      # the design mass: what the effector carries over the states
     # K = m w^2, D = 2 z m w (the unit's asterisk escaped for Markdown)
-    assert f"{m * 20.0 ** 2:.5g} N/m" in t and f"{2 * 0.7 * m * 20.0:.5g} N\\*s/m" in t
-    assert "fh_manipulator_control" in t and "cycles" in t and "The loop passes." in t
-    assert "attitude / uav natural frequency: 8.33, at least the required 5" in _text(nbs["02_uav_gains"])
+    assert f"{m * 15.0 ** 2:.5g} N/m" in t and f"{2 * 0.8 * m * 15.0:.5g} N\\*s/m" in t
+    assert "fh_manipulator_impedance" in t and "fh_manipulator_kinematics" in t and "cycles" in t
+    assert "The loop passes." in t and "requirements.min_phase_margin" in t
+    assert "attitude / uav natural frequency: 9.26, at least the required 5" in _text(nbs["02_uav_gains"])
     for nb in nbs.values():
         assert sum(1 for c in nb.cells for o in c.get("outputs", []) if "image/png" in o.get("data", {})) >= (
             0 if nb is nbs["05_arduino_export"] else 3)
@@ -154,21 +158,21 @@ def test_gains_the_verification_fails_are_not_written_without_saying_so(params, 
     from flyinghand_sym import tuning
 
     f = tmp_path / "chosen_gains.toml"
-    tuning.write_gains(f, {"manipulator": (20.0, 0.7)})
+    tuning.write_gains(f, {"manipulator": (15.0, 0.8)})
     before = f.read_text()
     with pytest.raises(tuning.GainsRejected, match=r"attitude / uav natural frequency: 2\.78, BELOW the required 5 "
-                                                   r"\(verify\.attitude_over_position\)") as e:
+                                                   r"\(requirements\.attitude_over_position\)") as e:
         tuning.write_gains(f, {"uav": (9.0, 0.8), "attitude": (25.0, 0.8)})
     assert e.value.exit_code == 2 and "\n" not in str(e.value)
     assert f.read_text() == before
     p = tuning.write_gains(f, {"uav": (5.0, 0.8), "attitude": (25.0, 0.8)})
-    assert p.gains.uav.natural_frequency == 5.0 and p.gains.manipulator.natural_frequency == 20.0
+    assert p.gains.uav.natural_frequency == 5.0 and p.gains.manipulator.natural_frequency == 15.0
     tuning.write_gains(f, {"uav": (9.0, 0.8)}, allow_failing=True)
     assert f.read_text().startswith("# FAILS THE VERIFICATION: attitude / uav natural frequency: 2.78")
     assert "warning" in capsys.readouterr().out
     shown = tuning.show(params, "uav", 9.0, 0.8, {"attitude": (25.0, 0.8)})
     assert shown["separations"] == ["attitude / uav natural frequency: 2.78, BELOW the required 5 "
-                                    "(verify.attitude_over_position)"]
+                                    "(requirements.attitude_over_position)"]
     # a tendon loop slower than the manipulator's, and a sampled loop the gains make unstable
     assert any("gripper / manipulator" in x for x in tuning.gain_problems(
         tuning.with_gains(params, {"gripper": (10.0, 0.9)})))

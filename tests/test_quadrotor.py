@@ -380,7 +380,7 @@ def test_the_loop_registry_is_the_one_list_of_the_loops():
     names = [lp.name for lp in impedance.LOOPS]
     assert len(set(names)) == len(names) and set(names) == {f.name for f in dataclasses.fields(params.gains)}
     assert tuning.LOOPS == tuple(names)
-    assert tuning.AVR_FUNCTION == {lp.name: lp.avr_function for lp in impedance.LOOPS if lp.on_board}
+    assert all((lp.avr_function is not None) == lp.on_board for lp in impedance.LOOPS)
     for lp in impedance.LOOPS:
         assert impedance.parameter_value(params, lp.mass_key) > 0 and impedance.loop_rate(params, lp.name) > 0
         assert tuning.loop_mass(params, lp.name)[1] == lp.mass_unit

@@ -168,8 +168,8 @@ def test_the_report_has_the_missions_storage_check_with_each_excess_explained(de
 @pytest.mark.slow
 def test_the_report_opens_with_a_one_screen_summary_and_explains_the_ifp_index_once(default_report):
     """The summary comes before the details: a row per loop (the attitude per axis) with passive, stable as
-    sampled, the sampled margins and the one with least room; the IFP index's zero is explained once, not
-    in every loop's table."""
+    sampled, the sampled margins each against its requirement and the requirement with least room; the IFP
+    index's zero is explained once, not in every loop's table."""
     from flyinghand_sym.verify.document import IFP_ZERO_REASON
 
     md = (default_report / "report.md").read_text()
@@ -180,5 +180,21 @@ def test_the_report_opens_with_a_one_screen_summary_and_explains_the_ifp_index_o
                                                                     "attitude yaw", "manipulator", "gripper"])
     assert all("| yes | yes (radius" in r for r in rows)
     gripper = next(r for r in rows if r.startswith("| gripper"))
-    assert "| 24.3 |" in gripper and "phase (0.54x the usual)" in gripper      # the trial's 24.3 deg
+    # the tuned gripper's 46.0 deg against the 45 required (the trial's 24.3 deg failed it); its binding
+    # requirement the spectral radius over the gains the board accepts (0.9908 below 1)
+    assert "| 46 (>= 45) |" in gripper and "| 6.98 (>= 2) |" in gripper and "FAILS" not in summary
+    assert "spectral radius over the gains the board accepts (+0.9% of < 1)" in gripper
     assert md.count(IFP_ZERO_REASON) == 1
+
+
+@pytest.mark.slow
+def test_verify_with_its_report_writes_each_plot_once(tmp_path):
+    """verify --report: the verification's Markdown shows the report's plots (the same figures), so no PNG
+    is written twice; every image it shows is there."""
+    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "verify", "--json", "out/v.json", "--report",
+                        "out/passivity"], cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "out"
+    assert not list(out.glob("*.png")) and list((out / "passivity").glob("*.png"))
+    links = re.findall(r"!\[[^]]*\]\(([^)]+)\)", (out / "v.md").read_text())
+    assert links and all(x.startswith("passivity/") and (out / x).is_file() for x in links)

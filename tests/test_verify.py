@@ -86,7 +86,7 @@ def test_sampled_loop_and_its_limit(m, K, D):
 @pytest.mark.slow
 def test_verify_flags_a_loop_rate_below_the_limit(params, tmp_path):
     g = loop_gains(params, "manipulator")
-    Tmax = linear.max_stable_sample_time(params.manipulator.mass, [g.stiffness] * 3, [g.damping] * 3,
+    Tmax = linear.max_stable_sample_time(g.mass, [g.stiffness] * 3, [g.damping] * 3,
                                          rate_filter=params.firmware.rate_filter)   # the law as the firmware runs it
     slow = tmp_path / "slow.toml"
     slow.write_text(f"[firmware]\nloop_rate = {1.0 / (Tmax * 1.01)}\n")
@@ -166,7 +166,10 @@ def test_verify_cli_writes_json_report_and_plots(tmp_path):
     for key in ("G_rank", "G_condition", "force_closure", "max_pull_N"):
         assert key in gr["grasp"], key
     assert m["verdict"] == "pass" and doc["verdict"] == "pass"
-    assert m["stiffness"] == pytest.approx(0.25 * 20.0 ** 2) and m["damping"] == pytest.approx(2 * 0.7 * 0.25 * 20)
+    # the design mass: the effector with the gripper (0.35 kg) and with the object (0.40 kg), their geometric mean
+    mm = (0.35 * 0.40) ** 0.5
+    assert m["mass_kg"] == pytest.approx(mm) and m["stiffness"] == pytest.approx(mm * 15.0 ** 2)
+    assert m["damping"] == pytest.approx(2 * 0.8 * mm * 15.0)
     assert m["ofp_index"] == pytest.approx(m["damping"], rel=1e-6)
     assert m["discrete"]["sample_time_s"] == pytest.approx(1 / 250.0)
     assert m["discrete"]["spectral_radius"] < 1 and m["discrete"]["max_stable_sample_time_s"] > 1 / 250.0
@@ -209,7 +212,9 @@ def test_uav_verification_numbers(params):
     assert r["verdict"] == "pass", r["reasons"]
     q = params.quadrotor
     w, z = params.gains.uav.natural_frequency, params.gains.uav.damping_ratio
-    assert r["stiffness"] == pytest.approx(q.mass * w * w) and r["damping"] == pytest.approx(2 * z * q.mass * w)
+    m = ((q.mass + 0.35) * (q.mass + 0.40)) ** 0.5     # the UAV with its stack, free and grasped
+    assert r["mass_kg"] == pytest.approx(m)
+    assert r["stiffness"] == pytest.approx(m * w * w) and r["damping"] == pytest.approx(2 * z * m * w)
     assert r["ofp_index"] == pytest.approx(r["damping"], rel=1e-6)
     assert r["attitude"]["time_scale_ratio"] == pytest.approx(params.gains.attitude.natural_frequency / w)
     for h in r["hover"].values():
@@ -236,8 +241,8 @@ def test_a_slow_attitude_loop_fails_the_time_scale_check(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("scale, ok", [(0.99, False), (1.01, True)])
 def test_separations_from_the_manipulator_just_inside_and_outside_their_requirement(tmp_path, scale, ok):
-    """The attitude loop against the manipulator's (verify.attitude_over_manipulator) and the gripper's
-    against the manipulator's (verify.gripper_over_manipulator), 1 % either side of the requirement."""
+    """The attitude loop against the manipulator's (requirements.attitude_over_manipulator) and the gripper's
+    against the manipulator's (requirements.gripper_over_manipulator), 1 % either side of the requirement."""
     from flyinghand_sym.params import load_params
     from flyinghand_sym.verify.gripper import verify_gripper
     from flyinghand_sym.verify.uav import verify_uav
@@ -245,16 +250,16 @@ def test_separations_from_the_manipulator_just_inside_and_outside_their_requirem
     base = load_params()
     w_m = base.gains.manipulator.natural_frequency
     p = tmp_path / "sep.toml"
-    p.write_text(f"[gains.attitude]\nnatural_frequency = {scale * w_m * base.verify.attitude_over_manipulator}\n"
-                 f"[gains.gripper]\nnatural_frequency = {scale * w_m * base.verify.gripper_over_manipulator}\n")
+    p.write_text(f"[gains.attitude]\nnatural_frequency = {scale * w_m * base.requirements.attitude_over_manipulator}\n"
+                 f"[gains.gripper]\nnatural_frequency = {scale * w_m * base.requirements.gripper_over_manipulator}\n")
     params = load_params(p)
     r = verify_uav(params)
     sep = r["attitude"]["separations"][1]
     assert sep["slower"] == "manipulator"
-    assert sep["ratio"] == pytest.approx(scale * base.verify.attitude_over_manipulator)
+    assert sep["ratio"] == pytest.approx(scale * base.requirements.attitude_over_manipulator)
     assert sep["ok"] is ok and (r["verdict"] == "pass") is ok, r["reasons"]
     assert ok or any("faster than the manipulator loop" in x for x in r["reasons"])
-    assert sep["reason"] and sep["parameter"] == "verify.attitude_over_manipulator"
+    assert sep["reason"] and sep["parameter"] == "requirements.attitude_over_manipulator"
     # the lag of a second-order loop (z) at w: atan2(2 z w / w_a, 1 - (w / w_a)^2)
     z, rr = params.gains.attitude.damping_ratio, 1 / sep["ratio"]
     assert sep["phase_lag_deg"] == pytest.approx(np.degrees(np.arctan2(2 * z * rr, 1 - rr ** 2)))
@@ -370,7 +375,7 @@ def test_verdicts_are_typed_and_serialise_to_the_documented_keys(params):
                  "ofp_index", "ofp_expected", "ofp_required", "ofp_note", "ofp_margin", "ifp_index", "ifp_note",
                  "ifp_tolerance",
                  "passive", "zero_state_observable", "observability_rank", "n_states", "poles", "natural_frequency",
-                 "damping_ratio", "bandwidth_rad_s", "discrete", "lemma_6_7", "verdict", "reasons"}
+                 "damping_ratio", "bandwidth_rad_s", "discrete", "lemma_6_7", "requirements", "verdict", "reasons"}
     assert set(d) == loop_keys | {"separation", "states", "weight_feedforward", "grasp", "friction", "gain_range"}
     assert set(d["discrete"]) == {"sample_time_s", "loop_rate_hz", "delay_samples", "hold", "poles", "spectral_radius",
                                   "max_stable_sample_time_s", "sample_time_margin", "sweep", "rate_filter",

@@ -9,10 +9,12 @@ Gains are designed per axis from a natural frequency w (rad/s) and a damping rat
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import sympy as sp
 
+from ..models.environment import STATES, Mode
 from ..params import LoopGains, Params
 
 
@@ -68,16 +70,20 @@ class Loop:
     rate_key: str  # the parameter that is its controller's rate (Hz)
     clock: str  # the simulation's controller clock that samples it (``sim.timing.controller_timing``)
     on_board: bool  # the Arduino runs it: its readings a sample late, its rates through firmware.rate_filter
-    avr_function: str | None  # the library function the board's budget is measured by, None off the board
+    avr_function: str | None  # the generated function the flight firmware runs every tick for it, None off the board
     translational: bool  # a loop (13) of one mass, K = m w^2 (the attitude loop is per body axis)
+    avr_background: str | None = None  # the one it runs in the background every firmware.core_ticks() ticks
+    carries: str = ""  # what it moves besides its own mass: "payload" (the gripper, and the object grasped),
+    #                    "stack" (the manipulator and its payload), "" nothing that changes with the state
 
 
 # THE registry of the loops (13): their masses, gains, rates and where they run. Everything that lists the
 # loops (their design, verification, sampled forms, the simulation's clocks, the notebooks) reads it.
 LOOPS = (
     Loop("manipulator", "manipulator", "manipulator.mass", "kg", "firmware.loop_rate", "firmware", True,
-         "fh_manipulator_control", True),
-    Loop("uav", "UAV position", "quadrotor.mass", "kg", "quadrotor.control_rate", "uav", False, None, True),
+         "fh_manipulator_impedance", True, "fh_manipulator_kinematics", "payload"),
+    Loop("uav", "UAV position", "quadrotor.mass", "kg", "quadrotor.control_rate", "uav", False, None, True,
+         carries="stack"),
     Loop("attitude", "attitude", "quadrotor.inertia[1]", "kg*m^2", "quadrotor.attitude_rate", "attitude", False, None,
          False),
     Loop("gripper", "gripper", "gripper.actuator_mass", "kg", "firmware.loop_rate", "firmware", True,
@@ -116,8 +122,72 @@ def _loop(loop: str, translational: bool = False) -> Loop:
     return LOOP[loop]
 
 
+def payload_mass(params: Params, state: int) -> float:
+    """Mass the delta's effector carries in a hybrid state: the gripper, and the object when grasped (kg).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``payload``, kg).
+    state : int or Mode
+        The hybrid state.
+
+    Returns
+    -------
+    float
+        m_payload (kg).
+    """
+    return params.payload.gripper_mass + (params.payload.object_mass if state == Mode.AERIAL_GRASP else 0.0)
+
+
+def stack_mass(params: Params, state: int) -> float:
+    """Mass the UAV carries besides itself in a hybrid state: manipulator + gripper (+ object when grasped).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``manipulator.mass``, ``payload``, kg).
+    state : int or Mode
+        The hybrid state.
+
+    Returns
+    -------
+    float
+        m_stack (kg).
+    """
+    m = params.manipulator.mass + params.payload.gripper_mass     # summed in this order: the generated C's constant
+    return m + (params.payload.object_mass if state == Mode.AERIAL_GRASP else 0.0)
+
+
+def carried_mass(params: Params, loop: str, state: int) -> float:
+    """The mass a loop moves in a hybrid state (kg, or kg*m^2 for the attitude loop): its own (the
+    ``Loop.mass_key``) and what it carries there (``Loop.carries``). The UAV's position loop, slow beside the
+    manipulator's, moves the whole stack with it; the manipulator's moves its effector with the gripper and,
+    grasped, the object; the gripper's tendon and the attitude loop carry nothing that changes with the state.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    loop : {"manipulator", "uav", "attitude", "gripper"}
+        The loop.
+    state : int or Mode
+        The hybrid state.
+
+    Returns
+    -------
+    float
+        m (kg; kg*m^2 for the attitude loop).
+    """
+    lp = _loop(loop)
+    extra = {"": 0.0, "payload": payload_mass, "stack": stack_mass}[lp.carries]
+    return parameter_value(params, lp.mass_key) + (extra(params, state) if lp.carries else 0.0)
+
+
 def loop_mass(params: Params, loop: str) -> float:
-    """The mass m of an impedance loop (kg): the UAV's, the delta's lumped effector or the tendon actuator's.
+    """The design mass m of an impedance loop (kg): the geometric mean of the least and the most it carries over
+    the hybrid states (``carried_mass``), so that the natural frequency and damping ratio it realises in every
+    state, w sqrt(m / m_state) and z sqrt(m / m_state), are as close to the design above as below.
 
     Parameters
     ----------
@@ -129,9 +199,37 @@ def loop_mass(params: Params, loop: str) -> float:
     Returns
     -------
     float
-        m (kg) of the loop's (13).
+        m (kg) of the loop's (13), K = m w^2 and D = 2 z m w.
+
+    References
+    ----------
+    Paper (13).
     """
-    return parameter_value(params, _loop(loop, translational=True).mass_key)
+    ms = [carried_mass(params, _loop(loop, translational=True).name, s) for s in STATES.values()]
+    return float(math.sqrt(min(ms) * max(ms)))
+
+
+def realised_design(params: Params, loop: str, state: int) -> tuple[float, float]:
+    """The natural frequency (rad/s) and damping ratio (-) a loop's gains realise in a hybrid state, K and D
+    designed on ``loop_mass`` acting on ``carried_mass``: w sqrt(m / m_state), z sqrt(m / m_state).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    loop : {"uav", "manipulator", "gripper"}
+        The loop.
+    state : int or Mode
+        The hybrid state.
+
+    Returns
+    -------
+    (float, float)
+        w (rad/s) and z (-) realised.
+    """
+    g = loop_gains(params, loop)
+    m = carried_mass(params, loop, state)
+    return math.sqrt(g.stiffness / m), g.damping / (2.0 * math.sqrt(g.stiffness * m))
 
 
 def loop_rate(params: Params, loop: str) -> float:

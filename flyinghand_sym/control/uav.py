@@ -33,28 +33,9 @@ from ..models.environment import STATES, Mode
 from ..params import Params
 from ..status import UavStatus
 from ..symbolic import Chain, Port, SymbolicFunction
-from .impedance import impedance_law
+from .impedance import impedance_law, stack_mass
 
 __all__ = ["STATES", "attitude_control", "stack_mass", "uav_control"]
-
-
-def stack_mass(params: Params, state: int) -> float:
-    """Mass the UAV carries besides itself in a hybrid state: manipulator + gripper (+ object when grasped).
-
-    Parameters
-    ----------
-    params : Params
-        The parameter set (``manipulator.mass``, ``payload``, kg).
-    state : int or Mode
-        The hybrid state.
-
-    Returns
-    -------
-    float
-        m_stack (kg).
-    """
-    m = params.manipulator.mass + params.payload.gripper_mass
-    return m + (params.payload.object_mass if state == Mode.AERIAL_GRASP else 0.0)
 
 
 @cache

@@ -27,6 +27,9 @@ def _statics(gripper, obj, contact) -> ca.Function:
     return to_casadi(gripper_statics(key, runtime=True))
 
 
+MAX_JUMP = 0.2  # rad: the largest change of a joint angle over one continuation step of the closing
+
+
 def close_on_object(params: Params, tension: float, c_o, q0=None, steps: int = 40) -> dict:
     """Quasi-static closing: the joint angles where the fingers rest under ``tension`` (N) against the
     object at ``c_o`` (m, F_e), by symmetry one finger's two angles. Returns q, residual, penetrations.
@@ -73,12 +76,23 @@ def _closing(gripper, obj, contact, tension: float, c_o: tuple, q0: tuple | None
     gp = gripper
     t = tension / N_FINGERS
     free = np.array([gp.proximal_pulley * t / gp.proximal_spring, gp.distal_pulley * t / gp.distal_spring])
-    # continuation in the tension from the open hand: the quasi-static closing, robust with stiff contacts
-    x = np.zeros(2) if q0 is None else np.asarray(q0, float)
-    for T_k in np.linspace(0.0, tension, steps + 1)[1:]:
-        def res_k(xx, T_k=T_k):
+    # continuation in the tension from the open hand: the quasi-static closing. A step whose solution jumps
+    # by more than MAX_JUMP rad (on a stiff contact the solver can leap through the object to the free
+    # closing) is halved, down to 1/2^12 of a step, so the fingers follow the object's surface
+    def solve(x, T_k):
+        def res_k(xx):
             return np.asarray(F(np.tile(xx, N_FINGERS), T_k, c_o)[0]).reshape(-1)[:2]
-        x = root(res_k, x, method="hybr", options={"xtol": 1e-13}).x
+        return root(res_k, x, method="hybr", options={"xtol": 1e-13}).x
+
+    x = np.zeros(2) if q0 is None else np.asarray(q0, float)
+    T_prev, dT = 0.0, tension / steps
+    while T_prev < tension * (1 - 1e-12):
+        T_k = min(tension, T_prev + dT)
+        x_k = solve(x, T_k)
+        if np.max(np.abs(x_k - x)) > MAX_JUMP and dT > tension / steps / 4096:
+            dT /= 2
+            continue
+        x, T_prev, dT = x_k, T_k, min(2 * dT, tension / steps)
     qq = np.tile(x, N_FINGERS)
     out = F(qq, tension, c_o)
     scale = max(gp.proximal_pulley, gp.distal_pulley) * max(t, 1e-9)

@@ -481,6 +481,11 @@ class _Run:
             bad, col = self.pinned(log)
         if bad:
             self.diverged = self.divergence(log, bad, col)
+            drop = n - 1 - col           # the run stops at the tick it diverged at: the frame's later ticks go
+            if drop:
+                self.logs[-1] = self.logs[-1][:, :col + 1]
+                del self.ts[-drop:]
+                del self.states[-drop:]
         return not bad
 
     def limits(self, log: np.ndarray) -> tuple[str, int]:

@@ -22,6 +22,7 @@ from ..control.uav import STATES, stack_mass
 from ..frames import rpy_matrix
 from ..params import Params
 from .loop import analyse_loop, requirements, storage_proof
+from .requirements import loop_checks
 from .results import AttitudeVerdict
 
 AXES = ("roll", "pitch", "yaw")
@@ -85,10 +86,12 @@ def verify_attitude(params: Params, progress=None) -> AttitudeVerdict:
         states[name] = {"static_moment_Nm": M, "attitude_error_without_feedforward_rad": err,
                         "position_shift_without_feedforward_m": float(thrust * np.max(np.abs(err)) / gu.stiffness),
                         "feedforward": "the manipulator's moment on the UAV, from the delta's torques and pose"}
-    reasons = [f"{a}: {r}" for a, res in axes.items() for r in res["reasons"]]
+    rq = loop_checks(params, "attitude")
+    reasons = [f"{a}: {r}" for a, res in axes.items() for r in res["reasons"]] + [c.reason() for c in rq.failing]
     return AttitudeVerdict(
         paper="Sec. III-A (high attitude control authority), (13) per body axis",
         closed_loop="J_i e'' + K_w,i e' + K_R,i e = M_ext,i  (per body axis, about hover)",
         inertia_kg_m2=list(q.inertia), natural_frequency_rad_s=params.gains.attitude.natural_frequency,
         damping_ratio_design=params.gains.attitude.damping_ratio, stiffness=K_R, damping=K_w,
-        storage_identity_proven=proof.holds, axes=axes, states=states, reasons=reasons)
+        storage_identity_proven=proof.holds, axes=axes, states=states, reasons=reasons,
+        requirements=list(rq.checks))

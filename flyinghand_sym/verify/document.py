@@ -120,7 +120,7 @@ def loop_criteria(res: dict, unit_ofp: str) -> list:
     max_re = max(complex(p).real for p in res["poles"])
     return [
         ("dV/dt identity (SymPy)", str(res["storage_identity_proven"]), "proven", bool(res["storage_identity_proven"])),
-        ("OFP index against the requirement (verify.min_ofp_share of D: the environment's input-feedforward "
+        ("OFP index against the requirement (requirements.min_ofp_share of D: the environment's input-feedforward "
          "shortage the loop tolerates)", "not output strictly passive" if ofp is None else
          f"{ofp:.6g} {unit_ofp} (margin {ofp - req:.4g} above the required {req:.4g}"
          + (f"; D = {exp:.6g})" if exp is not None else ")"),
@@ -176,15 +176,31 @@ def margins_rows(label: str, res: dict) -> list:
 MARGINS_HEADER = ["loop", "model", "gain margin", "phase margin (deg)", "gain crossover (rad/s)",
                   "delay margin (ms)"]
 SUMMARY_HEADER = ["loop", "passive", "stable sampled", "phase margin (deg)", "gain margin (dB)",
-                  "delay margin (samples)", "least room", "verdict"]
-# the sampled margins a control engineer commonly asks for, only to say which of a loop's has least room
-_USUAL = {"phase_margin_deg": 45.0, "gain_margin_db": 6.0, "delay_margin_samples": 2.0}
+                  "delay margin (samples)", "binding requirement", "verdict"]
+_MARGIN_KEYS = {"phase_margin_deg": "requirements.min_phase_margin", "gain_margin_db": "requirements.min_gain_margin",
+                "delay_margin_samples": "requirements.min_delay_margin"}
+
+
+def _binding_text(checks: list) -> str:
+    """The requirement with the least room (its share of the bound), or the one that fails by most."""
+    if not checks:
+        return "-"
+    b = min(checks, key=lambda c: c["margin"])
+    unit = "" if b["unit"] == "-" else f" {b['unit']}"
+    return f"{b['name']} ({b['margin']:+.1%} of {b['sense']} {b['bound']:.4g}{unit})"
+
+
+def _against(value: float, checks: list, key: str) -> str:
+    """A margin's value with its requirement (``>= bound``) beside it."""
+    c = next((c for c in checks if c["key"] == key), None)
+    text = f"{value:.3g}"
+    return text if c is None else f"{text} (>= {c['bound']:g})" + ("" if c["ok"] else " FAILS")
 
 
 def summary_table(subsystems: dict) -> tuple[list, list]:
     """The report's one-screen summary: per loop (the attitude per axis), passive, stable as sampled, the
-    sampled phase, gain and delay margins, the margin with least room against the usual 45 deg, 6 dB and 2
-    samples (a ratio, so that the three compare), the verdict.
+    sampled phase, gain and delay margins each against its requirement (``[requirements]``), the requirement
+    with least room (``verify.requirements``: its margin as a share of its bound), the verdict.
 
     Parameters
     ----------
@@ -201,12 +217,13 @@ def summary_table(subsystems: dict) -> tuple[list, list]:
         r = subsystems.get(name)
         if r is None:
             continue
+        checks = [c if isinstance(c, dict) else c.as_dict() for c in r.get("requirements", [])]
         if name == "attitude":
-            loops += [(f"attitude {ax}", a, r["verdict"]) for ax, a in r["axes"].items()]
+            loops += [(f"attitude {ax}", a, r["verdict"], checks) for ax, a in r["axes"].items()]
         else:
-            loops.append(({"uav": "UAV position"}.get(name, name), r, r["verdict"]))
+            loops.append(({"uav": "UAV position"}.get(name, name), r, r["verdict"], checks))
     rows, ok = [], []
-    for label, r, verdict in loops:
+    for label, r, verdict, checks in loops:
         d = r["discrete"]
         m = (d.get("margins") or {}).get("sampled")
         ofp = r["ofp_index"]
@@ -214,12 +231,7 @@ def summary_table(subsystems: dict) -> tuple[list, list]:
                  f"yes (radius {d['spectral_radius']:.3f})" if d["spectral_radius"] < 1 else
                  f"no (radius {d['spectral_radius']:.3f})"]
         if m:
-            room = {k: (m[k] / v if np.isfinite(m[k]) else np.inf) for k, v in _USUAL.items() if k in m}
-            least = min(room, key=room.get) if room else None
-            words = {"phase_margin_deg": "phase", "gain_margin_db": "gain", "delay_margin_samples": "delay"}
-            cells += [f"{m['phase_margin_deg']:.3g}", f"{m['gain_margin_db']:.3g}",
-                      f"{m.get('delay_margin_samples', float('nan')):.3g}",
-                      f"{words[least]} ({room[least]:.2g}x the usual)" if least else "-"]
+            cells += [_against(m[k], checks, key) for k, key in _MARGIN_KEYS.items()] + [_binding_text(checks)]
         else:
             cells += ["-", "-", "-", "-"]
         rows.append(cells + [verdict.upper()])
@@ -280,6 +292,26 @@ def separation_row(sep: dict) -> tuple:
             f">= {sep['required']:g} ({sep['parameter']})", sep["ok"])
 
 
+def requirement_row(c: dict) -> tuple:
+    """A requirement's row in a criteria table: the requirement and its key, the value (where it was found),
+    the bound, met.
+
+    Parameters
+    ----------
+    c : dict
+        ``verify.requirements.Check.as_dict``.
+
+    Returns
+    -------
+    tuple
+        (criterion, value, limit, ok).
+    """
+    where = f" ({c['where']})" if c["where"] else ""
+    unit = "" if c["unit"] == "-" else f" {c['unit']}"
+    return (f"requirement: {c['name']} (`{c['key']}`)", f"{c['value']:.4g}{unit}{where}",
+            f"{c['sense']} {c['bound']:.4g}{unit}", bool(c["ok"]))
+
+
 def criteria(name: str, res: dict) -> list:
     """A subsystem's criteria rows, as the report's tables list them.
 
@@ -298,12 +330,13 @@ def criteria(name: str, res: dict) -> list:
     if name == "preflight":
         return [(c["check"], "accepted" if c["passed"] else c["refusal"], "accepted", c["passed"])
                 for c in res["checks"]]
+    reqs = [requirement_row(c if isinstance(c, dict) else c.as_dict()) for c in res.get("requirements", [])]
     if name == "attitude":
         rows = []
         for axis, a in res["axes"].items():
             rows += [(f"{axis}: {c}", v, lim, ok) for c, v, lim, ok in loop_criteria(a, "N*m*s/rad")]
-        return rows
-    rows = loop_criteria(res, "N*s/m")
+        return rows + reqs
+    rows = loop_criteria(res, "N*s/m") + reqs
     gr = res.get("gain_range")
     if gr:
         rows.append((f"the gains the firmware accepts ({gr['factors'][0]:g}x to {gr['factors'][1]:g}x the design, "
@@ -666,7 +699,8 @@ def build_document(params, subsystems: dict, manifest_hash: str | None,
             seps = list(subsystems["uav"]["attitude"]["separations"])
             if "gripper" in subsystems:
                 seps.append(subsystems["gripper"]["separation"])
-            doc.p("Time-scale separations, each against its requirement (a parameter of `[verify]`, with its reason):")
+            doc.p("Time-scale separations, each against its requirement (a parameter of `[requirements]`, with its "
+                  "reason):")
             doc.table(["faster loop", "slower loop", "ratio", "required", "lag of the faster loop at the slower's "
                        "frequency", "reason"],
                       [[s_["faster"], s_["slower"], f"{s_['ratio']:.3g}", f">= {s_['required']:g} ({s_['parameter']})",

@@ -20,10 +20,16 @@ from scipy.optimize import linprog
 
 from ..control.impedance import loop_gains, loop_rate
 from ..models.environment import NAMES
-from ..numeric.grasp import default_grasp, held_tension, weight_feedforward  # noqa: F401  (re-exported)
+from ..numeric.grasp import (  # noqa: F401  (re-exported)
+    closing_setpoint,
+    default_grasp,
+    held_tension,
+    weight_feedforward,
+)
 from ..params import Params
-from .loop import analyse_loop, gain_range, lemma_6_7, range_reasons, requirements, separation, storage_proof
+from .loop import analyse_loop, lemma_6_7, range_reasons, requirements, storage_proof
 from .passivity import friction_dissipation
+from .requirements import loop_checks, separations
 from .results import GripperVerdict
 
 CONE_EDGES = 8
@@ -124,6 +130,31 @@ def max_pull(G: np.ndarray, fn: np.ndarray, mu: float) -> float:
     return float(res.x[-1]) if res.status == 0 else float("nan")
 
 
+def guard_travel(params: Params, grasp: dict) -> dict:
+    """Whether the board's guard can see a lost grasp (the fingers closing on nothing): its tendon's load, the
+    impedance law's force K_h (s - s*), must fall ``states.grasp_lost_load`` below the feed-forward within the
+    tendon the potentiometer reads (one spool turn, 2 pi r_m) beyond the grasp's setpoint s*.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    grasp : dict
+        ``numeric.grasp.default_grasp``'s result.
+
+    Returns
+    -------
+    dict
+        ``needed_m`` (grasp_lost_load / K_h), ``travel_m`` (2 pi r_m - s*), ``largest_load_N`` (K_h times the
+        travel) and ``sees_a_lost_grasp``.
+    """
+    K_h = loop_gains(params, "gripper").stiffness
+    travel = 2 * np.pi * params.gripper.motor_pulley - closing_setpoint(params, grasp["closing"]["q"])
+    need = params.states.grasp_lost_load / K_h
+    return {"needed_m": float(need), "travel_m": float(travel), "largest_load_N": float(K_h * travel),
+            "sees_a_lost_grasp": bool(need < travel)}
+
+
 def verify_gripper(params: Params, progress=None) -> GripperVerdict:
     """All checks of the gripper: the tendon loop (13), its separation, the default grasp and its pull.
 
@@ -159,15 +190,13 @@ def verify_gripper(params: Params, progress=None) -> GripperVerdict:
     fc = force_closure(G, grasp["in_contact"], params.contact.friction)
     pull = max_pull(G, grasp["normal_forces"], params.contact.friction)
     ff = weight_feedforward(params, grasp)
-    sep = separation(params, "gripper", gains.natural_frequency, gains.damping_ratio, "manipulator",
-                     params.gains.manipulator.natural_frequency, "gripper_over_manipulator")
+    sep = separations(params, "gripper")[0]
     say("gripper: the contacts' friction dissipates (sampled states of fh_contact_force)")
     fric = friction_dissipation(params.contact)
-    fw = params.firmware
-    say("gripper: the tendon loop over the gains the firmware accepts")
-    gr = gain_range([gp.actuator_mass], gains.stiffness, gains.damping, fw.gain_min_factor, fw.gain_max_factor, T,
-                    rate_filter=fw.rate_filter)
-    reasons = list(loop["reasons"]) + range_reasons(gr, "gripper")
+    say("gripper: its requirements, and the tendon loop over the gains the firmware accepts")
+    rq = loop_checks(params, "gripper")
+    gr = rq.gain_range
+    reasons = list(loop["reasons"]) + range_reasons(gr, "gripper", stability=False) + [c.reason() for c in rq.failing]
     if not fric["dissipative"]:
         reasons.append(f"the contacts' friction gives energy ({fric['min_dissipation_W']:.3g} W at a sampled state)")
     if not sep["ok"]:
@@ -178,6 +207,13 @@ def verify_gripper(params: Params, progress=None) -> GripperVerdict:
                        "N)")
     if not fc["force_closure"]:
         reasons.append("the default grasp is not force closure")
+    guard = guard_travel(params, grasp)
+    if not guard["sees_a_lost_grasp"]:
+        reasons.append(f"the board's guard cannot see a lost grasp: states.grasp_lost_load = "
+                       f"{params.states.grasp_lost_load:g} N needs {1e3 * guard['needed_m']:.3g} mm of tendon beyond "
+                       f"the grasp's setpoint at K_h = {gains.stiffness:.4g} N/m, and the potentiometer reads only "
+                       f"{1e3 * guard['travel_m']:.3g} mm beyond it: lower states.grasp_lost_load below "
+                       f"{guard['largest_load_N']:.3g} N, or raise gains.gripper.natural_frequency")
     if not (pull >= params.object.release_force):
         reasons.append(f"the grasp holds {pull:.3g} N before slipping, less than the release force "
                        f"{params.object.release_force:g} N")
@@ -200,4 +236,4 @@ def verify_gripper(params: Params, progress=None) -> GripperVerdict:
                "force_closure": fc["force_closure"], "internal_force_margin": fc["internal_force_margin"],
                "max_pull_N": pull, "release_force_N": params.object.release_force,
                "friction": params.contact.friction},
-        friction=fric, gain_range=gr)
+        friction=fric, gain_range=gr, requirements=list(rq.checks))

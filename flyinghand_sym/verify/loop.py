@@ -219,7 +219,7 @@ def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bo
     rate_filter : float, optional
         Sample the law as the firmware runs it, with this rate filter (``control.linear.sampled_loop``).
     min_ofp_share : float, default 0.5
-        The OFP index required, as a share of min D (``verify.min_ofp_share``).
+        The OFP index required, as a share of min D (``requirements.min_ofp_share``).
     port_damping_share : float, default 0
         The physical damping at the sampled port, as a share of min D (``verify.port_damping_share``).
 
@@ -246,7 +246,7 @@ def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bo
     required = min_ofp_share * min(D)
     if idx.ofp_index is not None and idx.ofp_index < required:
         reasons.append(f"OFP index {idx.ofp_index:.6g} below the required {required:.6g} "
-                       f"(verify.min_ofp_share = {min_ofp_share:g} of D)")
+                       f"(requirements.min_ofp_share = {min_ofp_share:g} of D)")
     if rho >= 1:
         reasons.append(f"sampled loop unstable at T = {T:g} s (spectral radius {rho:.4g})")
     disc = DiscreteLoop(sample_time_s=T, loop_rate_hz=rate_hz, poles=np.linalg.eigvals(sd.A), spectral_radius=rho,
@@ -265,7 +265,7 @@ def analyse_loop(m: float, K, D, T: float, rate_hz: float, proof=None, sweep: bo
 
 
 def requirements(params: Params) -> dict:
-    """``analyse_loop``'s requirements from the parameters' ``[verify]`` table.
+    """``analyse_loop``'s requirement and port damping from the ``[requirements]`` and ``[verify]`` tables.
 
     Parameters
     ----------
@@ -277,8 +277,8 @@ def requirements(params: Params) -> dict:
     dict
         ``min_ofp_share`` and ``port_damping_share`` (both -).
     """
-    v = params.verify
-    return {"min_ofp_share": v.min_ofp_share, "port_damping_share": v.port_damping_share}
+    return {"min_ofp_share": params.requirements.min_ofp_share,
+            "port_damping_share": params.verify.port_damping_share}
 
 
 def lemma_6_7(loop: dict, origin: str) -> str:
@@ -325,25 +325,25 @@ def separation(params: Params, faster: str, w_fast: float, z_fast: float, slower
     w_slow : float
         Its natural frequency (rad/s).
     key : str
-        The requirement's key in ``[verify]``.
+        The requirement's key in ``[requirements]``.
 
     Returns
     -------
     dict
         faster, slower, their frequencies (rad/s), ratio, required, parameter, reason, phase_lag_deg, ok.
     """
-    required = float(getattr(params.verify, key))
-    reason = next(f.metadata["doc"] for f in dataclasses.fields(params.verify) if f.name == key)
+    required = float(getattr(params.requirements, key))
+    reason = next(f.metadata["doc"] for f in dataclasses.fields(params.requirements) if f.name == key)
     ratio = float(w_fast / w_slow)
     r = 1.0 / ratio
     lag = math.degrees(math.atan2(2 * z_fast * r, 1 - r * r))
     return {"faster": faster, "slower": slower, "faster_rad_s": float(w_fast), "slower_rad_s": float(w_slow),
-            "ratio": ratio, "required": required, "parameter": f"verify.{key}", "reason": reason,
+            "ratio": ratio, "required": required, "parameter": f"requirements.{key}", "reason": reason,
             "phase_lag_deg": lag, "ok": bool(ratio >= required)}
 
 
 def gain_range(masses, K: float, D: float, lo: float, hi: float, T: float, n: int = 7,
-               rate_filter: float | None = None) -> dict:
+               rate_filter: float | None = None, corners: bool = True) -> dict:
     """The loop (13) over the gains a board accepts: K and D each from ``lo`` to ``hi`` times the design,
     independently, on an n x n geometric grid, for each loop mass; the loop sampled every T with one sample
     of delay must be stable everywhere (spectral radius < 1), and the continuous loop output-feedback
@@ -363,6 +363,8 @@ def gain_range(masses, K: float, D: float, lo: float, hi: float, T: float, n: in
         Grid points per gain.
     rate_filter : float, optional
         Sample the law as the firmware runs it, with this rate filter (``control.linear.sampled_loop``).
+    corners : bool, default True
+        Also the passivity LMIs at the corners (``corners_passive`` and ``least_ofp_index`` None without).
 
     Returns
     -------
@@ -384,7 +386,7 @@ def gain_range(masses, K: float, D: float, lo: float, hi: float, T: float, n: in
                 if rho > worst[0]:
                     worst = (rho, (fk * K, fd * D, m))
     ofp = []
-    for m in (min(masses), max(masses)):
+    for m in (min(masses), max(masses)) if corners else ():
         for fk in (lo, hi):
             for fd in (lo, hi):
                 idx = passivity.passivity_indices(linear.loop_ss(m, [fk * K], [fd * D]))
@@ -393,11 +395,12 @@ def gain_range(masses, K: float, D: float, lo: float, hi: float, T: float, n: in
             "masses_kg": [float(m) for m in masses], "sample_time_s": T, "points": n * n * len(masses),
             "max_spectral_radius": worst[0],
             "worst": {"K_N_m": worst[1][0], "D_N_s_m": worst[1][1], "mass_kg": worst[1][2]},
-            "corners_passive": all(p for _, p in ofp), "least_ofp_index": min(o for o, _ in ofp),
+            "corners_passive": all(p for _, p in ofp) if corners else None,
+            "least_ofp_index": min(o for o, _ in ofp) if corners else None,
             "stable": worst[0] < 1}
 
 
-def range_reasons(gr: dict, loop: str) -> list[str]:
+def range_reasons(gr: dict, loop: str, stability: bool = True) -> list[str]:
     """The failing criteria of a ``gain_range`` result.
 
     Parameters
@@ -406,6 +409,9 @@ def range_reasons(gr: dict, loop: str) -> list[str]:
         ``gain_range``'s result.
     loop : str
         The loop's name, for the message.
+    stability : bool, default True
+        Name an unstable point of the range (the verification leaves that to its requirement,
+        ``verify.requirements.loop_checks``'s spectral radius against ``requirements.max_spectral_radius``).
 
     Returns
     -------
@@ -414,10 +420,10 @@ def range_reasons(gr: dict, loop: str) -> list[str]:
     """
     out = []
     w = gr["worst"]
-    if not gr["stable"]:
+    if stability and not gr["stable"]:
         out.append(f"{loop} loop unstable sampled at {gr['sample_time_s']:g} s within the accepted gains (spectral "
                    f"radius {gr['max_spectral_radius']:.4g} at K = {w['K_N_m']:.4g} N/m, D = {w['D_N_s_m']:.4g} N*s/m, "
                    f"m = {w['mass_kg']:.4g} kg): narrow firmware.gain_min_factor / gain_max_factor")
-    if not gr["corners_passive"]:
+    if gr["corners_passive"] is False:
         out.append(f"{loop} loop not passive at a corner of the accepted gains")
     return out

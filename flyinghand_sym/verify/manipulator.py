@@ -27,7 +27,8 @@ from ..numeric.bridge import to_casadi
 from ..numeric.workspace import Delta, sample_workspace
 from ..params import Params
 from . import passivity
-from .loop import analyse_loop, gain_range, lemma_6_7, range_reasons, requirements
+from .loop import analyse_loop, lemma_6_7, range_reasons, requirements
+from .requirements import loop_checks, multirate_check
 from .results import ManipulatorVerdict
 
 IFP_TOL = passivity.IFP_TOL
@@ -341,8 +342,7 @@ def verify_manipulator(params: Params, progress=None) -> ManipulatorVerdict:
     say("manipulator: symbolic closed loop and storage function")
     sym = symbolic_closed_loop()
     say("manipulator: passivity indices (python-control + cvxopt), poles, sampled loop")
-    m_nom = d.mass  # the paper's loop: the lumped manipulator mass
-    loop = analyse_loop(m_nom, [gains.stiffness] * 3, [gains.damping] * 3, T, 1.0 / T, sym["proof"],
+    loop = analyse_loop(gains.mass, [gains.stiffness] * 3, [gains.damping] * 3, T, 1.0 / T, sym["proof"],
                         rate_filter=params.firmware.rate_filter, **requirements(params))
     say("manipulator: the loop per hybrid state (the payload it carries)")
     states = {}
@@ -360,14 +360,15 @@ def verify_manipulator(params: Params, progress=None) -> ManipulatorVerdict:
     pay = payload_sweep(params)
     say("manipulator: workspace sweep (nonlinear loop linearised)")
     ws = workspace_sweep(params, params.verify.workspace_samples, np.random.default_rng(42))
-    fw = params.firmware
     say("manipulator: the multi-rate law as the firmware runs it, lifted over the kinematic core's period")
     mr = multirate_sweep(params, params.verify.workspace_samples, np.random.default_rng(7))
-    say("manipulator: the loop over the gains the firmware accepts")
-    gr = gain_range([d.mass + params.payload.gripper_mass, d.mass + params.verify.max_payload], gains.stiffness,
-                    gains.damping, fw.gain_min_factor, fw.gain_max_factor, T, rate_filter=fw.rate_filter)
+    say("manipulator: its requirements, and the loop over the gains the firmware accepts")
+    rq = loop_checks(params, "manipulator")
+    gr = rq.gain_range
+    mr_check = multirate_check(params, mr)
     reasons = [] if sym["residual_is_zero"] else ["closed loop does not reduce to (13)"]
-    reasons += range_reasons(gr, "manipulator")
+    reasons += range_reasons(gr, "manipulator", stability=False)
+    reasons += [c.reason() for c in rq.failing]
     reasons += loop["reasons"]
     if np.max(loop["poles"].real) >= 0:
         reasons.append("continuous loop unstable")
@@ -381,9 +382,11 @@ def verify_manipulator(params: Params, progress=None) -> ManipulatorVerdict:
     if not mr["stable"]:
         reasons.append(f"the multi-rate law as the firmware runs it is unstable (spectral radius "
                        f"{mr['max_spectral_radius']:.5f} a sample)")
+    elif not mr_check.ok:
+        reasons.append(mr_check.reason())
     return ManipulatorVerdict(
         paper="(8), (9), (10), (13)", closed_loop="m p'' + D p' + K (p - p*) = d  (per axis, F_m)",
         gains=gains, loop=loop, lemma_6_7=lemma_6_7(loop, "p = p*, p' = 0"),
         reasons=reasons, storage_identity="dV/dt = p'^T d - p'^T D p'",
         closed_loop_derived=sym["residual_is_zero"], states=states, payload_sweep=pay, workspace_sweep=ws,
-        gain_range=gr, multirate=mr)
+        gain_range=gr, multirate=mr, requirements=list(rq.checks) + [mr_check])

@@ -73,8 +73,11 @@ def results_document(params: Params, subsystems: dict, manifest_hash: str | None
     }
 
 
-def write_verification(params: Params, subsystems: dict, json_path: Path, manifest_hash: str | None) -> list[Path]:
+def write_verification(params: Params, subsystems: dict, json_path: Path, manifest_hash: str | None,
+                       figures_at: Path | None = None) -> list[Path]:
     """Write the JSON to ``json_path`` and ``<stem>.md`` + PNGs next to it. Returns the written paths.
+    With ``figures_at`` (the passivity check report's folder, written first: ``write_report``) the Markdown
+    shows the report's plots, which are the same, and no PNG is written twice.
 
     Parameters
     ----------
@@ -86,12 +89,16 @@ def write_verification(params: Params, subsystems: dict, json_path: Path, manife
         The JSON file.
     manifest_hash : str or None
         The manifest's input hash.
+    figures_at : Path, optional
+        A folder that already holds these plots by the same names (the report's).
 
     Returns
     -------
     list of Path
         The files written.
     """
+    import os
+
     doc = results_document(params, subsystems, manifest_hash)
     json_path = Path(json_path)
     stem = json_path.with_suffix("")
@@ -99,8 +106,11 @@ def write_verification(params: Params, subsystems: dict, json_path: Path, manife
 
     report = build_document(params, subsystems, manifest_hash, "verification report")
     prefix = stem.name + "_"
-    text = to_markdown(report, prefix)
     plots = report.figures
+    if figures_at is not None and all((Path(figures_at) / name).is_file() for name in plots):
+        rel = Path(os.path.relpath(Path(figures_at).resolve(), json_path.parent.resolve())).as_posix()
+        prefix, plots = f"{rel}/", {}
+    text = to_markdown(report, prefix)
     written = []
     for name, data in plots.items():
         p = json_path.parent / f"{prefix}{name}"

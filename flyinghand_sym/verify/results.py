@@ -103,7 +103,7 @@ class LoopAnalysis(_Mapping):
     ofp_expected : float
         min D (N*s/m): the OFP index the loop has by construction.
     ofp_required : float
-        The OFP index the loop must have (N*s/m): ``verify.min_ofp_share`` of min D.
+        The OFP index the loop must have (N*s/m): ``requirements.min_ofp_share`` of min D.
     passive : bool
         The loop is passive.
     zero_state_observable : bool
@@ -170,6 +170,8 @@ class LoopVerdict(_Mapping):
         What Khalil's Lemma 6.7 concludes from the analysis.
     reasons : list of str
         Every failing criterion of the subsystem (empty: it passes).
+    requirements : list of Check
+        Each requirement of ``[requirements]`` on the loop (``verify.requirements.loop_checks``).
     """
 
     paper: str
@@ -178,6 +180,7 @@ class LoopVerdict(_Mapping):
     loop: LoopAnalysis
     lemma_6_7: str
     reasons: list
+    requirements: list = field(default_factory=list)
 
     @property
     def verdict(self) -> str:
@@ -195,7 +198,8 @@ class LoopVerdict(_Mapping):
         return {"paper": self.paper, "closed_loop": self.closed_loop, "mass_kg": g.mass,
                 "natural_frequency_rad_s": g.natural_frequency, "damping_ratio_design": g.damping_ratio,
                 "stiffness": g.stiffness, "stiffness_unit": "N/m", "damping": g.damping, "damping_unit": "N*s/m",
-                **loop, "lemma_6_7": self.lemma_6_7, **self.sections(), "verdict": self.verdict,
+                **loop, "lemma_6_7": self.lemma_6_7, **self.sections(),
+                "requirements": [c.as_dict() for c in self.requirements], "verdict": self.verdict,
                 "reasons": list(self.reasons)}
 
 
@@ -299,6 +303,8 @@ class AttitudeVerdict(_Mapping):
         Per hybrid state: the manipulator's static moment (N*m) and what it would do without feed-forward.
     reasons : list of str
         The failing criteria.
+    requirements : list of Check
+        Each requirement of ``[requirements]`` on the loop (``verify.requirements.loop_checks``).
     """
 
     paper: str
@@ -312,6 +318,7 @@ class AttitudeVerdict(_Mapping):
     axes: dict
     states: dict
     reasons: list
+    requirements: list = field(default_factory=list)
 
     @property
     def verdict(self) -> str:
@@ -331,7 +338,8 @@ class AttitudeVerdict(_Mapping):
                 "discrete": {"sample_time_s": T, "loop_rate_hz": a[0].discrete.loop_rate_hz,
                              "spectral_radius": max(x.discrete.spectral_radius for x in a),
                              "max_stable_sample_time_s": min(x.discrete.max_stable_sample_time_s for x in a)},
-                "verdict": self.verdict, "reasons": list(self.reasons)}
+                "requirements": [c.as_dict() for c in self.requirements], "verdict": self.verdict,
+                "reasons": list(self.reasons)}
 
 
 @dataclass(frozen=True, eq=False)

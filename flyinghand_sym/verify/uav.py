@@ -23,7 +23,8 @@ from ..frames import rpy_matrix
 from ..models.quadrotor import hover_thrusts
 from ..numeric.bridge import evaluate
 from ..params import Params
-from .loop import analyse_loop, lemma_6_7, requirements, separation, storage_proof
+from .loop import analyse_loop, lemma_6_7, requirements, storage_proof
+from .requirements import loop_checks, separations
 from .results import UavVerdict
 
 
@@ -217,16 +218,13 @@ def verify_uav(params: Params, progress=None) -> UavVerdict:
     gains = loop_gains(params, "uav")
     T = 1.0 / q.control_rate
     say("uav: translational loop (13): storage function, passivity, poles, sampled loop")
-    loop = analyse_loop(q.mass, [gains.stiffness] * 3, [gains.damping] * 3, T, q.control_rate,
+    loop = analyse_loop(gains.mass, [gains.stiffness] * 3, [gains.damping] * 3, T, q.control_rate,
                         storage_proof(3, ("p", "dp", "p_ref", "d", "K", "D", "m_uav")), **requirements(params))
-    wn = [loop["natural_frequency"]]
 
     say("uav: attitude loop and time-scale separation")
     K_R, K_w = attitude_gains(params)
     att = [linear.loop_ss(J, [kr], [kw]) for J, kr, kw in zip(q.inertia, K_R, K_w)]
     att_poles = np.concatenate([linear.poles(s) for s in att])
-    att_wn = float(min(np.abs(att_poles)))
-    ratio = att_wn / float(wn[0])
 
     say("uav: hover equilibria and the UAV + manipulator cascade")
     hover = hover_equilibria(params)
@@ -240,11 +238,10 @@ def verify_uav(params: Params, progress=None) -> UavVerdict:
         cascade[name] = {"payload_kg": m_pl, "poles": ev[np.lexsort((ev.imag, ev.real))],
                          "max_real_pole": float(np.max(ev.real)), "stable": bool(np.max(ev.real) < 0),
                          "coupled_nonlinear": {k: v for k, v in lin.items() if k != "A"}}
-    za = params.gains.attitude.damping_ratio
-    seps = [separation(params, "attitude", att_wn, za, "position", float(wn[0]), "attitude_over_position"),
-            separation(params, "attitude", att_wn, za, "manipulator", params.gains.manipulator.natural_frequency,
-                       "attitude_over_manipulator")]
-    reasons = list(loop["reasons"])
+    seps = separations(params, "attitude")
+    say("uav: its requirements")
+    rq = loop_checks(params, "uav")
+    reasons = list(loop["reasons"]) + [c.reason() for c in rq.failing]
     for sp_ in seps:
         if not sp_["ok"]:
             reasons.append(f"{sp_['faster']} loop only {sp_['ratio']:.3g}x faster than the {sp_['slower']} loop "
@@ -268,5 +265,6 @@ def verify_uav(params: Params, progress=None) -> UavVerdict:
         attitude={"K_R": K_R, "K_R_unit": "N*m/rad", "K_w": K_w, "K_w_unit": "N*m*s/rad",
                   "natural_frequency_rad_s": params.gains.attitude.natural_frequency,
                   "damping_ratio": params.gains.attitude.damping_ratio, "poles": att_poles,
-                  "time_scale_ratio": ratio, "time_scale_required": seps[0]["required"], "separations": seps},
-        hover=hover, cascade=cascade)
+                  "time_scale_ratio": seps[0]["ratio"], "time_scale_required": seps[0]["required"],
+                  "separations": seps},
+        hover=hover, cascade=cascade, requirements=list(rq.checks))

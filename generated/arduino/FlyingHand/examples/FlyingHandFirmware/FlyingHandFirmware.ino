@@ -48,21 +48,21 @@ static const uint8_t TX_PER_TICK = 14;  // telemetry bytes handed to the port a 
 static const float G_HOVER[3] = {-9.81f, 0.0f, 0.0f};  // m/s^2, gravity in F_m at level hover
 static const float M_GRIPPER = 0.1f;  // kg
 static const float M_OBJECT = 0.05f;  // kg
-static const float S_GRASP = 0.00620635283240132f;  // m, the tendon at the default grasp
+static const float S_GRASP = 0.006206352832401321f;  // m, the tendon at the default grasp
 static const float T_CLOSE = 28.0f;  // N, gripper.closing_tension
 static const float T_HOLD = 0.0f;  // N, the tension that holds the object's weight (12)
-static const float GRASP_LOST_LOAD = 1.0f;  // N
-static const float K_DESIGN = 100.0f, D_DESIGN = 7.0f;  // N/m, N*s/m
-static const float K_H_DESIGN = 45.0f, D_H_DESIGN = 2.7f;  // N/m, N*s/m
-static const float K_LO = 50.0f, K_HI = 200.0f;  // N/m, accepted
-static const float D_LO = 3.5f, D_HI = 14.0f;  // N*s/m, accepted
-static const float K_H_LO = 22.5f, K_H_HI = 90.0f;  // N/m, accepted
-static const float D_H_LO = 1.35f, D_H_HI = 5.4f;  // N*s/m, accepted
+static const float GRASP_LOST_LOAD = 0.2f;  // N
+static const float K_DESIGN = 84.18729120241368f, D_DESIGN = 8.979977728257458f;  // N/m, N*s/m
+static const float K_H_DESIGN = 12.012500000000001f, D_H_DESIGN = 1.3175000000000001f;  // N/m, N*s/m
+static const float K_LO = 42.09364560120684f, K_HI = 168.37458240482735f;  // N/m, accepted
+static const float D_LO = 4.489988864128729f, D_HI = 17.959955456514916f;  // N*s/m, accepted
+static const float K_H_LO = 6.0062500000000005f, K_H_HI = 24.025000000000002f;  // N/m, accepted
+static const float D_H_LO = 0.6587500000000001f, D_H_HI = 2.6350000000000002f;  // N*s/m, accepted
 // the same bounds as the keys fh_link_out compares (the floats' bits in sign-magnitude order: a few cycles
 // where a float compare costs some 70)
 static const int32_t BOX_KEY[3][2] = {{-1024416809L, 1024416809L}, {-1024416809L, 1024416809L}, {1031127695L, 1043878380L}};
-static const int32_t K_KEY[2] = {1112014848L, 1128792064L}, D_KEY[2] = {1080033280L, 1096810496L};
-static const int32_t K_H_KEY[2] = {1102315520L, 1119092736L}, D_H_KEY[2] = {1068289229L, 1085066445L};
+static const int32_t K_KEY[2] = {1109942245L, 1126719461L}, D_KEY[2] = {1083158013L, 1099935229L};
+static const int32_t K_H_KEY[2] = {1086337843L, 1103115059L}, D_H_KEY[2] = {1059627991L, 1076405207L};
 // the rates' first-order filter x += a ((y - y_prev) / T - x), as x = (1 - a) x + (a / T) (y - y_prev)
 static const float RATE_KEEP = 0.7f;  // 1 - a
 static const float RATE_GAIN = 75.0f;  // a / T (1/s)

@@ -2,8 +2,8 @@
 // Do not edit: edit the model and regenerate.
 //
 // GripperImpedance: the gripper's impedance controller on its tendon coordinate (paper (11), (12)) at
-// 250 Hz. Gains from natural_frequency = 30 rad/s, damping_ratio =
-// 0.9: K_h = m_h w^2 = 45 N/m, D_h = 2 z m_h w = 2.7 N*s/m
+// 250 Hz. Gains from natural_frequency = 15.5 rad/s, damping_ratio =
+// 0.85: K_h = m_h w^2 = 12.0125 N/m, D_h = 2 z m_h w = 1.3175 N*s/m
 // (m_h = 0.05 kg, the motor and spool reflected to the tendon).
 //
 // Hardware assumed (adapt readTendon / writeGripper): a potentiometer on A3 reads the spool angle over
@@ -14,8 +14,8 @@
 #include <FlyingHand.h>
 
 static const unsigned long PERIOD_US = 4000UL;
-static const float K_H = 45.0f;  // N/m
-static const float D_H = 2.7f;  // N*s/m
+static const float K_H = 12.012500000000001f;  // N/m
+static const float D_H = 1.3175000000000001f;  // N*s/m
 static const float RATE_FILTER = 0.3f;
 static const float R_M = 0.01f;  // m, the gripper's spool radius
 static const float TAU_M_MAX = 0.4f;  // N*m, the gripper motor

@@ -3,8 +3,8 @@
 //
 // ManipulatorImpedance: the delta manipulator's impedance controller (paper (8)-(10)) at a fixed
 // loop rate of 250 Hz (4000 us per step).
-// Gains designed from natural_frequency = 20 rad/s, damping_ratio =
-// 0.7: K = m w^2 = 100 N/m, D = 2 z m w = 7 N*s/m (m = 0.25 kg).
+// Gains designed from natural_frequency = 15 rad/s, damping_ratio =
+// 0.8: K = m w^2 = 84.1873 N/m, D = 2 z m w = 8.97998 N*s/m (m = 0.25 kg).
 //
 // Hardware assumed by this example (adapt readJoints / writeMotors to yours):
 //   joint k angle from a potentiometer on analog pin A0+k, 0..5 V spanning theta_min..theta_max;
@@ -16,8 +16,8 @@
 #include <FlyingHand.h>
 
 static const unsigned long PERIOD_US = 4000UL;
-static const float K_GAIN[3] = {100.0f, 100.0f, 100.0f};  // N/m
-static const float D_GAIN[3] = {7.0f, 7.0f, 7.0f};  // N*s/m
+static const float K_GAIN[3] = {84.18729120241368f, 84.18729120241368f, 84.18729120241368f};  // N/m
+static const float D_GAIN[3] = {8.979977728257458f, 8.979977728257458f, 8.979977728257458f};  // N*s/m
 static const float P_REF[3] = {0.0f, 0.0f, 0.12f};  // m, setpoint in F_m
 static const float G_M[3] = {-9.81f, 0.0f, 0.0f};  // m/s^2, gravity in F_m at level hover
 static const float ZERO3[3] = {0.0f, 0.0f, 0.0f};
