@@ -524,7 +524,7 @@ def render(r: dict) -> str:
                         f"{v['stack_bytes']} |")
     lib = a.get("_library", {})
     ctrl = a.get("fh_manipulator_control", {})
-    budget = AVR_BUDGET["fh_manipulator_control_cycles"]
+    budget = load_params().firmware.cpu_frequency / 500.0     # cycles: a 500 Hz loop's period
     gen, start = statistics.median(r["generate_s"]["cold_s"]), statistics.median(r["startup_s"])
     rerun = statistics.median(r["generate_s"]["rerun_s"])
     verdict = "met" if ctrl and ctrl["cycles"] <= budget else "NOT met"

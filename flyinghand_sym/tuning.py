@@ -92,10 +92,10 @@ def avr_budget(params: Params, loop: str, manifest: Path | None = None) -> dict 
     """Cycles of what the flight firmware runs for the loop on the ATmega2560 (measured in simavr,
     generated/MANIFEST.json) against the period of the firmware's loop rate: its law every tick
     (``Loop.avr_function``) and, for the manipulator, the kinematic core in the background every
-    ``firmware.core_ticks()`` ticks (``Loop.avr_background``). The gains are run-time inputs of the generated
-    functions, so their cycles do not depend on them. The whole tick (the link's bytes, the ADC sweep, both
-    laws) is measured with the firmware in the loop (``flyinghand simulate --firmware``). None for loops that
-    do not run on the AVR.
+    ``firmware.core_ticks()`` ticks (``Loop.avr_background``); and the flight firmware's worst whole tick (the
+    link's bytes, the ADC sweep, both laws) as ``flyinghand generate`` measured it under the ground station's
+    traffic, against the share of the period it may take. The gains are run-time inputs of the generated
+    functions, so their cycles do not depend on them. None for loops that do not run on the AVR.
 
     Parameters
     ----------
@@ -111,7 +111,8 @@ def avr_budget(params: Params, loop: str, manifest: Path | None = None) -> dict 
     dict or None
         function, cycles (a tick's), background and background_cycles (None without), every (ticks),
         cycles_per_tick (the law and its share of the background), us_per_call, cycles_per_period, period_us,
-        utilisation, fastest_rate_hz.
+        utilisation, fastest_rate_hz; ``tick`` (the firmware's measured ticks, ``codegen.generate.firmware_tick``,
+        with ``budget_cycles``; None in a manifest without them).
     """
     lp = impedance.LOOP[loop]
     fn = lp.avr_function
@@ -121,7 +122,11 @@ def avr_budget(params: Params, loop: str, manifest: Path | None = None) -> dict 
     if manifest is None or not Path(manifest).is_file():
         return {"function": fn, "note": "no generated/MANIFEST.json here: run `flyinghand generate` (or set "
                                         "FLYINGHAND_GENERATED to the folder it wrote)"}
-    figs = json.loads(Path(manifest).read_text())["arduino"]["functions"]
+    arduino = json.loads(Path(manifest).read_text())["arduino"]
+    figs = arduino["functions"]
+    tick = arduino.get("flight_firmware_tick")
+    if tick is not None:
+        tick = {**tick, "budget_cycles": arduino["budget"]["flight_firmware_tick_cycles"]}
     cycles = figs[fn]["cycles_max"]
     bg = lp.avr_background
     every = params.firmware.core_ticks() if bg else 1
@@ -133,7 +138,7 @@ def avr_budget(params: Params, loop: str, manifest: Path | None = None) -> dict 
     return {"function": fn, "cycles": cycles, "background": bg, "background_cycles": bg_cycles if bg else None,
             "every": every, "cycles_per_tick": per_tick, "us_per_call": 1e6 * cycles / f_cpu,
             "cycles_per_period": period, "period_us": 1e6 / rate, "utilisation": per_tick / period,
-            "fastest_rate_hz": f_cpu / per_tick}
+            "fastest_rate_hz": f_cpu / per_tick, "tick": tick}
 
 
 def design(params: Params, loop: str, natural_frequency: float, damping_ratio: float) -> dict:
@@ -224,6 +229,13 @@ def summary(res: dict) -> str:
                      f"{a['period_us']:.0f} us period (the whole tick, with the link and the ADC, is measured in "
                      f"the loop: `flyinghand simulate --firmware`); the law alone fits up to "
                      f"{a['fastest_rate_hz']:.0f} Hz"))
+        t = a.get("tick")
+        if t:
+            rows.append(("AVR: the flight firmware's worst tick (simavr)",
+                         f"{t['worst_cycles']:,} of the {t['period_cycles']:,.0f} cycles of a period "
+                         f"({100 * t['load']:.0f} %; budget {t['budget_cycles']:,.0f}: "
+                         f"{'within' if t['worst_cycles'] <= t['budget_cycles'] else 'OVER'}), over {t['ticks']} "
+                         f"ticks of {t['traffic']}"))
     elif a:
         rows.append((f"AVR: {a['function']}", a["note"]))
     else:

@@ -591,7 +591,8 @@ def build_document(params, subsystems: dict, manifest_hash: str | None,
     sweeps = {}
     if "uav" in subsystems:
         r = subsystems["uav"]
-        _loop_section(doc, "uav", r, f"m_uav = {r['mass_kg']:g} kg",
+        _loop_section(doc, "uav", r, f"the design mass m = {r['mass_kg']:.4g} kg (the UAV with the stack it carries, "
+                      "the geometric mean over the states)",
                       f"K = {r['stiffness']:.6g} N/m, D = {r['damping']:.6g} N*s/m per axis")
         doc.h(3, "Per hybrid state")
         doc.table(["state", "carried mass (kg)", "hover thrust (N)", "cascade max Re (1/s)",
@@ -637,7 +638,8 @@ def build_document(params, subsystems: dict, manifest_hash: str | None,
             sweeps[f"attitude {ax} ({a['discrete']['loop_rate_hz']:g} Hz)"] = a["discrete"]
     if "manipulator" in subsystems:
         r = subsystems["manipulator"]
-        _loop_section(doc, "manipulator", r, f"m = {r['mass_kg']:g} kg lumped at the effector",
+        _loop_section(doc, "manipulator", r, f"the design mass m = {r['mass_kg']:.4g} kg at the effector (the "
+                      "effector with the gripper and, grasped, the object: the geometric mean over the states)",
                       f"K = {r['stiffness']:.6g} N/m, D = {r['damping']:.6g} N*s/m per axis")
         doc.h(3, "Per hybrid state")
         doc.table(["state", "payload (kg)", "w_n (rad/s)", "damping ratio", "OFP (N*s/m)", "spectral radius",
