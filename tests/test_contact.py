@@ -207,3 +207,59 @@ def test_a_loaded_contact_slides_above_mu_fn_at_coulombs_force(params):
     mag = np.linalg.norm(f[:, sliding], axis=0)
     np.testing.assert_allclose(mag, c.friction * fn, rtol=0.05)
     assert np.all(np.sum(f[:, sliding] * v[:, sliding], axis=0) < 0)
+
+
+def _documented_rate(c, fn, v, z):
+    """z' of a closed contact by the law as ``derivations/gripper.md`` writes it (Dupont et al. 2002's alpha
+    over the band (1 - beta) z_ss, in 2-D), written again here in NumPy."""
+    zz = np.sqrt(z @ z + cm.BRISTLE_TINY ** 2)
+    zss = c.friction * fn / c.bristle_stiffness
+    zba = c.breakaway * zss
+    if zz <= zba:
+        alpha = 0.0
+    elif zz >= zss:
+        alpha = 1.0
+    else:
+        alpha = 0.5 + 0.5 * np.sin(np.pi * ((zz - zba) / (zss - zba) - 0.5))
+    dz_el = v - alpha * max(z @ v, 0.0) / (zz * max(zss, zz)) * z
+    return dz_el - c.bristle_relaxation * max(zz - zss, 0.0) / zz * z
+
+
+@pytest.mark.parametrize("fn", np.geomspace(1e-3, 10.0, 9))
+def test_the_friction_law_is_continuous_through_its_band_at_every_load(params, fn):
+    """z swept through breakaway and sliding (0.5 to 1.5 z_ss) at normal forces from 1 mN to 10 N: z' is the
+    documented law at every point, and continuous at z_ba and z_ss (either side within 1e-9 z_ss: a change
+    of 1e-6 of its scale at most). A floor
+    on the band's width (1 um, once) widened it below some 28 mN of load, so that alpha jumped to 1 at z_ss
+    there (at 6.3 mN, z = 0.99 z_ss: z' 8.86e-4 m/s against the law's 1.27e-5)."""
+    c = params.contact
+    sf = cm.contact_force(c)
+    d = _loaded(c, fn)
+    v = np.array([1e-3, 0.0])
+    zss = c.friction * fn / c.bristle_stiffness
+
+    def rate(s):
+        z = np.array([s * zss, 0.0])
+        return np.asarray(evaluate(sf, penetration=d, penetration_rate=0.0, v_t=v, z=z)["dz"]).ravel(), z
+    for s in np.linspace(0.5, 1.5, 41):
+        dz, z = rate(s)
+        np.testing.assert_allclose(dz, _documented_rate(c, fn, v, z), rtol=1e-8, atol=1e-12 * np.abs(v).max())
+    for edge in (c.breakaway, 1.0):
+        lo, _ = rate(edge * (1 - 1e-9))
+        hi, _ = rate(edge * (1 + 1e-9))
+        # across 2e-9 z_ss: the law's own slope (the relaxation's r, the band's |v| / width) moves it far less
+        assert np.max(np.abs(hi - lo)) < 1e-6 * (np.abs(v).max() + c.bristle_relaxation * zss), (fn, edge, lo, hi)
+
+
+def test_a_light_contact_follows_the_documented_law():
+    """The example that found the floor: d = 1e-5 m (6.3 mN), d' = 0, v_t = (1 mm/s, 0), z = 0.99 z_ss."""
+    from flyinghand_sym.params import load_params
+
+    c = load_params().contact
+    d = 1e-5
+    fn = c.stiffness * d ** c.exponent
+    zss = c.friction * fn / c.bristle_stiffness
+    z, v = np.array([0.99 * zss, 0.0]), np.array([1e-3, 0.0])
+    dz = np.asarray(evaluate(cm.contact_force(c), penetration=d, penetration_rate=0.0, v_t=v, z=z)["dz"]).ravel()
+    assert fn == pytest.approx(6.32e-3, rel=1e-2)
+    assert dz[0] == pytest.approx(1.27e-5, rel=1e-2) and dz[0] == pytest.approx(_documented_rate(c, fn, v, z)[0])

@@ -92,7 +92,11 @@ def normal_force_expr(c: ContactParams, d, dd):
 
 
 BRISTLE_TINY = 1e-12  # m: the deflection scale below which a bristle counts as undeflected
-BRISTLE_FLOOR = 1e-6  # m: the least width of the breakaway-to-sliding transition (a contact loaded below about 8 mN)
+# m: guards only the division by the breakaway-to-sliding band's width (1 - beta) z_ss where it vanishes, an
+# unloaded contact (f_n = 0: z_ss = 0, where alpha is 1 whatever the band); at every load above some 1e-25 N the
+# band is the law's own, so alpha is continuous in z at every normal force (a floor of 1 um once widened the band
+# below about 28 mN of load, and alpha jumped to 1 at z_ss there)
+BRISTLE_BAND_GUARD = 1e-30
 
 
 def _dot(a, b):
@@ -111,8 +115,9 @@ def bristle_friction(ch: Chain, name: str, c: ContactParams, fn, v_t, z, n=None)
         z'    = z'_el - r max(|z| - z_ss, 0) / |z| z_t - r (z . n) n
         F     = sigma_0 min(1, z_ss / |z|) z_t + c_1 f_n z'_el
 
-    (the transition's width (1 - beta) z_ss at least 1 um, BRISTLE_FLOOR, in alpha: a contact loaded
-    below about 8 mN). An open contact (f_n = 0) has no friction force and
+    (the band's width (1 - beta) z_ss exactly, at every load: only its vanishing at no load is guarded,
+    BRISTLE_BAND_GUARD, where alpha is 1 before the band is read; so alpha, z' and F are continuous in z at
+    every normal force). An open contact (f_n = 0) has no friction force and
     z' = -r z. Below breakaway the contact is elastic (F = sigma_0 z_t + c_1 f_n v_t: it holds exactly and does not
     drift under vibration); sliding, z_t settles at z_ss along v_t and |F| = mu f_n (Coulomb). The
     bristle's damping sigma_1 = c_1 f_n scales with the normal force (as Hunt-Crossley's does), so the
@@ -159,11 +164,11 @@ def bristle_friction(ch: Chain, name: str, c: ContactParams, fn, v_t, z, n=None)
     if c.friction == 0:
         return sp.zeros(len(z), 1), -r * z
     s0, s1, beta = num(c.bristle_stiffness), num(c.bristle_damping), num(c.breakaway)
-    tiny, floor = num(BRISTLE_TINY), num(BRISTLE_FLOOR)
+    tiny, guard = num(BRISTLE_TINY), num(BRISTLE_BAND_GUARD)
     zz = ch.let(f"{name}zz", sp.sqrt(_dot(zt, zt) + tiny ** 2))
     zss = ch.let(f"{name}zss", num(c.friction) * fn / s0)
     zba = beta * zss
-    phase = (zz - zba) / sp.Max((1 - beta) * zss, floor) - sp.Rational(1, 2)
+    phase = (zz - zba) / sp.Max((1 - beta) * zss, guard) - sp.Rational(1, 2)
     alpha = ch.let(f"{name}al", sp.Piecewise((0, zz <= zba), (1, zz >= zss),
                                              (sp.Rational(1, 2) + sp.sin(sp.pi * phase) / 2, True)))
     flow = ch.let(f"{name}fl", alpha * sp.Max(_dot(zt, v_t), 0) / (zz * sp.Max(zss, zz)))

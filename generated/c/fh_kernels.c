@@ -2842,7 +2842,7 @@ static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a16=-8.3999999999999995e-05;
   a16=(a16*a01);
   a16=(a06+a16);
-  a17=9.9999999999999995e-07;
+  a17=1.0000000000000001e-30;
   a18=3.6000000000000001e-05;
   a18=(a18*a01);
   a17=casadi_fmax(a17,a18);
@@ -4032,7 +4032,7 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a080=-8.3999999999999995e-05;
   a081=(a080*a040);
   a081=(a068+a081);
-  a082=9.9999999999999995e-07;
+  a082=1.0000000000000001e-30;
   a083=3.6000000000000001e-05;
   a084=(a083*a040);
   a084=casadi_fmax(a082,a084);
