@@ -29,6 +29,7 @@ def test_gains_that_meet_every_requirement_are_kept(params):
     assert r.binding == min(r.checks, key=lambda c: c.margin)
 
 
+@pytest.mark.slow
 def test_failing_gains_move_least_to_meet_every_requirement(params):
     """The earlier defaults (manipulator 20 rad/s, z 0.7: a sampled phase margin of 37.8 deg; gripper 30 rad/s,
     0.9: 24.3 deg and 1.9 samples): tune moves them to the nearest gains (in ln w, ln z) that meet every
@@ -58,6 +59,7 @@ def test_a_requirement_no_gain_moves_is_named_at_once(params):
     assert r.binding.key == "requirements.pole_tolerance" and "+-21.0% at best" in r.binding.reason()
 
 
+@pytest.mark.slow
 def test_tune_refuses_in_one_line_and_writes_nothing(tmp_path):
     """Bad input exits 2 in one line (an unknown loop, an unknown or impossible requirement, a folder for the
     file); requirements no gain can meet exit 7 naming the binding one; nothing is written."""
