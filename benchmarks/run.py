@@ -37,7 +37,8 @@ import numpy as np
 from flyinghand_sym.codegen import avr
 from flyinghand_sym.codegen.c_export import kernel_function, library_files
 from flyinghand_sym.codegen.catalogue import entries
-from flyinghand_sym.codegen.generate import AVR_BUDGET, representative_vectors
+from flyinghand_sym.codegen.fit import AVR_BUDGET
+from flyinghand_sym.codegen.generate import representative_vectors
 from flyinghand_sym.codegen.target import ARDUINO, ARDUINO_LIBFLOAT, ARDUINO_LIBM, HOST
 from flyinghand_sym.fileio import write_tree
 from flyinghand_sym.numeric.bridge import op_count, to_casadi

@@ -47,25 +47,32 @@ def _load(args) -> Params:
     return load_params(files or None)
 
 
-def _params(args) -> Params:
+def _params(args, fit: bool = False) -> Params:
     """The parameters, refused before any work where the board cannot take them (``preflight``: the
-    workspace, the setpoint box, the firmware's build), the same line from every command."""
+    workspace, the setpoint box, the firmware's build and, with ``fit``, for the commands that build the
+    firmware, its measured fit), the same line from every command."""
     from .preflight import require_board
 
     p = _load(args)
-    require_board(p)
+    require_board(p, fit)
     return p
 
 
 def _with_preflight(params: Params, res: dict, mission_file) -> dict:
     """``verify_all``'s result with the commands' pre-flight checks as one more criterion (``preflight``:
     the board's and the mission's), so that verify passes only where every command accepts."""
+    from .codegen.fit import firmware_fit
+    from .codegen.toolchain import missing_tools
     from .preflight import checks
     from .sim.mission import load_mission
     from .verify.results import PreflightVerdict
 
     m = load_mission(mission_file)
-    return {**res, "preflight": PreflightVerdict(tuple(checks(params, m)), m.source)}
+    found = tuple(checks(params, m))
+    fit = None
+    if dict(found).get("firmware", "refused") is None and not missing_tools(sketch=True):
+        fit = firmware_fit(params)      # measured by the checks: from the cache
+    return {**res, "preflight": PreflightVerdict(found, m.source, fit)}
 
 
 class CheckFailed(FlyingHandError):
@@ -120,7 +127,7 @@ def cmd_generate(args) -> None:
     from .cache import GENERATE_SOURCES
 
     t0 = time.perf_counter()
-    params = _params(args)
+    params = _params(args, fit=True)
 
     def compute():
         from .codegen.generate import generated_tree
@@ -293,8 +300,8 @@ def cmd_arduino(args) -> None:
     from .codegen.generate import arduino_figures
     from .fileio import write_atomic
 
-    params = _params(args)
     avr.require_tools(sketch=True)
+    params = _params(args, fit=True)
     from .fileio import foreign_files
 
     theirs = set(foreign_files(Path(args.build_dir))) if args.build_dir else set()

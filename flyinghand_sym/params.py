@@ -308,6 +308,10 @@ class RequirementsParams:
     gripper_over_manipulator: float = _p(
         "-", doc="least gripper / manipulator natural frequency: the tendon loop settles the grasp force while the "
                  "manipulator moves the object (paper Sec. III-C), so at least as fast as the manipulator loop")
+    max_tick_share: float = _p(
+        "-", "range", lo=0.05, hi=1.0,
+        doc="most of a period at firmware.loop_rate that the flight firmware's worst tick may take, measured in "
+            "simavr under the ground station's traffic (generate, arduino and verify refuse more)")
     min_ofp_share: float = _p(
         "-", "range", lo=0.0, hi=1.0,
         doc="least OFP index of a loop as a share of its damping D: by the passivity theorem the loop then stays "

@@ -320,20 +320,20 @@ def test_a_target_is_one_of_the_builds_that_exist():
 
 def test_the_manifest_holds_the_flight_firmwares_worst_tick_against_its_budget(params):
     """generate measures the flight firmware's whole tick in simavr under the ground station's traffic (the
-    link's bytes, the ADC sweep, both laws; ``codegen.generate.firmware_tick``): one tick a period over the
-    stream, the worst within TICK_SHARE of the period at firmware.loop_rate, and the notebooks' AVR budget
-    shows that figure, not a function the firmware does not run."""
+    link's bytes, the ADC sweep, both laws; ``codegen.fit.firmware_tick``): one tick a period over the
+    stream, the worst within requirements.max_tick_share of the period at firmware.loop_rate, and the
+    notebooks' AVR budget shows that figure, not a function the firmware does not run."""
     import json
 
     from flyinghand_sym import tuning
-    from flyinghand_sym.codegen.generate import TICK_SHARE, TICK_STREAM_S, avr_budget
+    from flyinghand_sym.codegen.fit import TICK_STREAM_S, avr_budget
 
     a = json.loads((ROOT / "generated" / "MANIFEST.json").read_text())["arduino"]
     t, period = a["flight_firmware_tick"], params.firmware.cpu_frequency / params.firmware.loop_rate
     assert t["period_cycles"] == period and a["budget"] == avr_budget(params)
-    assert a["budget"]["flight_firmware_tick_cycles"] == TICK_SHARE * period
+    assert a["budget"]["flight_firmware_tick_cycles"] == params.requirements.max_tick_share * period
     assert abs(t["ticks"] - TICK_STREAM_S * params.firmware.loop_rate) <= 2
-    assert 0 < t["median_cycles"] <= t["worst_cycles"] <= TICK_SHARE * period
+    assert 0 < t["median_cycles"] <= t["worst_cycles"] <= params.requirements.max_tick_share * period
     assert a["within_budget"]["flight_firmware_tick_cycles"] is True
     b = tuning.avr_budget(params, "manipulator", ROOT / "generated" / "MANIFEST.json")
     assert b["function"] == "fh_manipulator_impedance" and b["background"] == "fh_manipulator_kinematics"

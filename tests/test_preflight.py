@@ -65,12 +65,13 @@ def test_verify_shows_the_checks_as_a_criterion_and_fails_on_the_mission():
 
     heavy = dataclasses.replace(load_params(), payload=dataclasses.replace(load_params().payload, object_mass=3.0))
     found = checks(heavy)
-    assert [c for c, _ in found] == ["workspace", "firmware", "mission"]
-    assert found[0][1] is None and found[1][1] is None and "cannot hover level" in found[2][1]
+    assert [c for c, _ in found] == ["workspace", "firmware", "fit", "mission"]
+    assert found[0][1] is None and found[1][1] is None and found[2][1] is None
+    assert "cannot hover level" in found[3][1]
     v = PreflightVerdict(tuple(found), "default mission")
-    assert v.verdict == "fail" and v.reasons == [found[2][1]]
+    assert v.verdict == "fail" and v.reasons == [found[3][1]]
     rows = criteria("preflight", v)
-    assert [r[3] for r in rows] == [True, True, False] and rows[2][1] == found[2][1]
+    assert [r[3] for r in rows] == [True, True, True, False] and rows[3][1] == found[3][1]
     assert PreflightVerdict(tuple(checks(load_params())), "default").verdict == "pass"
 
 
@@ -84,18 +85,21 @@ SWEEP = [
     ("a wide setpoint box", "[manipulator]\nsetpoint_box = [0.08, 0.08, 0.06]\n"),
     ("an object too heavy to hover with", "[payload]\nobject_mass = 3.0\n[verify]\nmax_payload = 3.2\n"),
     ("weak rotors", "[quadrotor]\nmax_rotor_thrust = 4.0\n"),
+    ("the board at 1 kHz (its tick does not fit)", "[firmware]\nloop_rate = 1000.0\n"),
 ]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name, text", SWEEP, ids=[s[0] for s in SWEEP])
 def test_verify_and_every_command_agree(tmp_path, name, text):
-    """Over parameter sets around the defaults (geometry, home, the box, the payload, the rotors): where the
-    pre-flight checks pass, generate's whole text (host C and the Arduino library, the firmware among it) is
-    made and the default mission flies its first ticks; where they refuse, the board's refusal is the one
+    """Over parameter sets around the defaults (geometry, home, the box, the payload, the rotors, the board's
+    rate): where the pre-flight checks pass, generate's whole text (host C and the Arduino library, the
+    firmware among it) is made, the firmware built from it fits (its measured tick and sizes against the
+    budgets) and the default mission flies its first ticks; where they refuse, the board's refusal is the one
     generate raises and the mission's the one simulate raises."""
     from flyinghand_sym.codegen.arduino import arduino_files
     from flyinghand_sym.codegen.c_export import library_files
+    from flyinghand_sym.codegen.fit import firmware_fit
     from flyinghand_sym.codegen.target import HOST
     from flyinghand_sym.params import ParameterError
     from flyinghand_sym.sim.mission import load_mission
@@ -114,6 +118,15 @@ def test_verify_and_every_command_agree(tmp_path, name, text):
         generate = str(e)
     assert generate == board, name
     if board is None:
+        # the firmware's fit: the measured tick against the budget, and generate's refusal the same line
+        fit = firmware_fit(p)
+        fits = (fit["tick"]["worst_cycles"] <= p.requirements.max_tick_share * p.firmware.cpu_frequency
+                / p.firmware.loop_rate and fit["sram_bytes"] <= 4096 and fit["flash_bytes"] <= 253_952)
+        assert (found["fit"] is None) == fits, name
+        if not fits:
+            assert main(["generate", "--params", str(f), "--out", str(tmp_path / "g")]) == 2
+            assert not (tmp_path / "g").exists()
+    if board is None and found["fit"] is None:
         try:
             res = simulate(p, load_mission(), duration=0.02)
             sim = None
@@ -121,3 +134,60 @@ def test_verify_and_every_command_agree(tmp_path, name, text):
         except ParameterError as e:
             sim = str(e)
         assert sim == found["mission"], name
+
+
+def _share(params, share):
+    return dataclasses.replace(params, requirements=dataclasses.replace(params.requirements, max_tick_share=share))
+
+
+def test_the_firmwares_fit_just_inside_and_just_outside_its_tick_budget(arduino_core):
+    """The fit check against the measured worst tick: a share of the period 0.1 % above the tick's passes,
+    0.1 % below refuses, naming both numbers and the key; the budget is the requirement's share of the
+    period at firmware.loop_rate."""
+    from flyinghand_sym.codegen.fit import firmware_fit, fit_refusal
+
+    p = load_params()
+    fit = firmware_fit(p)
+    period = p.firmware.cpu_frequency / p.firmware.loop_rate
+    assert fit["budget"]["flight_firmware_tick_cycles"] == p.requirements.max_tick_share * period
+    load = fit["tick"]["worst_cycles"] / period
+    assert fit_refusal(_share(p, load * 1.001)) is None
+    msg = fit_refusal(_share(p, load * 0.999))
+    assert msg and f"{fit['tick']['worst_cycles']:,} cycles" in msg and "requirements.max_tick_share" in msg
+    assert "lower firmware.loop_rate to" in msg
+
+
+@pytest.mark.slow
+def test_a_board_whose_tick_does_not_fit_is_refused_by_every_command_with_a_rate_that_fits(tmp_path, capsys):
+    """At 1 kHz the flight firmware's measured tick is over its budget: verify fails (exit 1) naming it,
+    generate and arduino refuse (exit 2) with the same line before writing anything, and the loop rate the
+    line names was measured to fit (the fix fixes it)."""
+    from flyinghand_sym.codegen.fit import fit_refusal
+
+    f = tmp_path / "fast.toml"
+    f.write_text("[firmware]\nloop_rate = 1000.0\n")
+    assert main(["verify", "--params", str(f), "--json", str(tmp_path / "v" / "v.json")]) == 1
+    line = _err(capsys)[0]
+    assert "max_tick_share" in line
+    for argv in (["generate", "--out", str(tmp_path / "g")], ["arduino", "--json", str(tmp_path / "a.json")]):
+        assert main([argv[0], "--params", str(f), *argv[1:]]) == 2, argv
+        err = _err(capsys)
+        assert len(err) == 1 and err[0].split("error: ")[1] in line, (argv, err)
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["fast.toml", "v"]
+    rate = float(re.search(r"lower firmware.loop_rate to ([\d.]+) Hz", line).group(1))
+    assert rate < 1000.0
+    p = load_params(f)
+    assert fit_refusal(dataclasses.replace(p, firmware=dataclasses.replace(p.firmware, loop_rate=rate))) is None
+
+
+def test_what_does_not_fit_names_each_figure_against_its_budget():
+    """Flash and static SRAM over the board's (the Mega 2560's 253,952 B beside its bootloader; half its
+    8 KiB for static data) are each named with both numbers; within them nothing is."""
+    from flyinghand_sym.codegen.fit import avr_budget, fit_problems
+
+    p = load_params()
+    b = avr_budget(p)
+    tick = {"worst_cycles": 1000, "period_cycles": 64000.0}
+    assert fit_problems({"flash_bytes": 253_952, "sram_bytes": 4096, "tick": tick}, b, p) == []
+    out = fit_problems({"flash_bytes": 253_953, "sram_bytes": 4097, "tick": tick}, b, p)
+    assert len(out) == 2 and "253,953 B of flash" in out[0] and "by 1 B" in out[0] and "4,097 B" in out[1]

@@ -35,6 +35,16 @@ def test_the_defaults_meet_every_requirement(params):
     assert all(c.ok for c in separation_checks(params))
 
 
+def test_each_loops_rows_speak_its_own_units(params):
+    """The attitude loop is of an inertia: its OFP row is in N*m*s/rad with its inertia, never the
+    manipulator's mass units; the loops of a mass are in N*s/m and kg."""
+    for lp in LOOPS:
+        ofp = next(c for c in loop_checks(params, lp.name).checks if c.key == "requirements.min_ofp_share")
+        row = str(ofp.as_dict())
+        want, wrong = (("N*m*s/rad", "N*s/m") if lp.name == "attitude" else ("N*s/m", "N*m*s/rad"))
+        assert want in row and wrong not in row, (lp.name, row)
+
+
 @pytest.mark.parametrize("loop", [lp.name for lp in LOOPS])
 def test_each_margin_is_the_sampled_loops_and_its_boundary_decides(params, loop):
     """The check's margins are python-control's on the loop as it runs (its rate, the board's rate filter);

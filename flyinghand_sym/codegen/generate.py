@@ -22,76 +22,8 @@ from . import avr
 from .arduino import arduino_files
 from .c_export import library_files, op_counts
 from .catalogue import entries
-from .firmware import SKETCH
+from .fit import firmware_fit
 from .target import HOST
-
-AVR_BUDGET = {"library_flash_bytes": 32 * 1024, "library_sram_bytes": 1024, "flight_firmware_sram_bytes": 4096}
-# the share of a period the flight firmware's tick may take: the rest is the kinematic core's, in the background
-TICK_SHARE = 0.8
-# the ground station's traffic the flight firmware's tick is measured under (s of simulated time)
-TICK_STREAM_S = 0.6
-
-
-def avr_budget(params: Params) -> dict:
-    """The budgets the AVR figures are held to: flash and SRAM (bytes), the flight firmware's worst tick
-    (``TICK_SHARE`` of the period at ``firmware.loop_rate``) and the example sketch's law, which it runs once a
-    tick (the period).
-
-    Parameters
-    ----------
-    params : Params
-        The parameter set (``firmware.cpu_frequency``, ``loop_rate``).
-
-    Returns
-    -------
-    dict
-        The budgets by figure (bytes or cycles).
-    """
-    period = params.firmware.cpu_frequency / params.firmware.loop_rate
-    return {**AVR_BUDGET, "flight_firmware_tick_cycles": TICK_SHARE * period, "fh_manipulator_control_cycles": period}
-
-
-def firmware_tick(params: Params, elf: Path, harness: Path) -> dict:
-    """The flight firmware's ticks in simavr under the ground station's traffic: its gains, the arm and, at
-    ``quadrotor.control_rate``, a setpoint in the aerial grasp (both laws running, the tendon closing) with its
-    base motion, for ``TICK_STREAM_S`` of simulated time, the potentiometers mid-range.
-
-    Parameters
-    ----------
-    params : Params
-        The parameter set.
-    elf : Path
-        The flight firmware (``examples/FlyingHandFirmware``, built against the Arduino core).
-    harness : Path
-        The simavr harness (``avr.build_harness``).
-
-    Returns
-    -------
-    dict
-        ``ticks``, ``worst_cycles``, ``median_cycles``, ``period_cycles``, ``load`` (worst / period), ``traffic``.
-    """
-    from ..link import codec
-    from .firmware import firmware_constants
-
-    c = firmware_constants(params)
-    frames = []
-
-    def send(t, name, **values):
-        frames.append((t, codec.encode(name, len(frames) + 1, int(t * 1e6), **values)))
-    send(0.02, "gains", K=[c.K] * 3, D=[c.D] * 3, K_h=c.K_h, D_h=c.D_h)
-    send(0.04, "arm", armed=1)
-    dt = 1.0 / params.quadrotor.control_rate
-    for i in range(int((TICK_STREAM_S - 0.05) / dt)):
-        t = 0.05 + i * dt
-        send(t, "setpoint", p_ref=list(c.home), s_ref=c.s_grasp, state=2)
-        send(t + 0.002, "base_motion", g_m=list(c.g_hover), a_m=[0.0] * 3, omega_m=[0.0] * 3, domega_m=[0.0] * 3)
-    run = avr.run_firmware(elf, harness, TICK_STREAM_S, {0: 2500, 1: 2500, 2: 2500, 3: 100}, frames)
-    cyc = run.tick_cycles
-    period = params.firmware.cpu_frequency / params.firmware.loop_rate
-    return {"ticks": int(cyc.size), "worst_cycles": int(cyc.max()), "median_cycles": int(np.median(cyc)),
-            "period_cycles": period, "load": float(cyc.max() / period),
-            "traffic": f"{len(frames)} frames: gains, arm, then a setpoint and its base motion every {1e3 * dt:g} ms "
-                       f"in the aerial grasp, {TICK_STREAM_S:g} s simulated"}
 
 
 def representative_vectors(params: Params, sf: SymbolicFunction, n: int = 8) -> list[dict]:
@@ -168,9 +100,8 @@ def avr_figures(params: Params, build_dir: Path | None = None) -> dict:
         bench = avr.build_bench(params, build_dir)
         flash = avr.function_flash(bench)
         fw_flash, fw_sram = avr.firmware_size(bench.elf)
-        flight_elf = avr.build_sketch(build_dir / "FlyingHand", build_dir / "flight", SKETCH)
-        flight = avr.firmware_size(flight_elf)
-        tick = firmware_tick(params, flight_elf, avr.build_harness(build_dir / "harness"))
+        flight = firmware_fit(params)
+        tick = flight["tick"]
         funcs = {}
         for sf in bench.fns:
             res = avr.run_vectors(bench, sf.name, representative_vectors(params, sf))
@@ -186,19 +117,20 @@ def avr_figures(params: Params, build_dir: Path | None = None) -> dict:
             "library_sram_bytes": bench.library.sram_bytes,
             "bench_firmware_flash_bytes": fw_flash,
             "bench_firmware_sram_bytes": fw_sram,
-            "flight_firmware_flash_bytes": flight[0],
-            "flight_firmware_sram_bytes": flight[1],
+            "flight_firmware_flash_bytes": flight["flash_bytes"],
+            "flight_firmware_sram_bytes": flight["sram_bytes"],
             "marker_overhead_cycles": bench.overhead_cycles,
             "functions": funcs,
             "flight_firmware_tick": tick,
-            "budget": (budget := avr_budget(params)),
+            "budget": (budget := flight["budget"]),
             "within_budget": {
                 "flight_firmware_tick_cycles": tick["worst_cycles"] <= budget["flight_firmware_tick_cycles"],
                 "fh_manipulator_control_cycles": funcs["fh_manipulator_control"]["cycles_max"]
                 <= budget["fh_manipulator_control_cycles"],
                 "library_flash_bytes": bench.library.flash_bytes <= budget["library_flash_bytes"],
                 "library_sram_bytes": bench.library.sram_bytes <= budget["library_sram_bytes"],
-                "flight_firmware_sram_bytes": flight[1] <= budget["flight_firmware_sram_bytes"],
+                "flight_firmware_flash_bytes": flight["flash_bytes"] <= budget["flight_firmware_flash_bytes"],
+                "flight_firmware_sram_bytes": flight["sram_bytes"] <= budget["flight_firmware_sram_bytes"],
             },
         }
     finally:

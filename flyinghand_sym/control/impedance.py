@@ -76,6 +76,16 @@ class Loop:
     carries: str = ""  # what it moves besides its own mass: "payload" (the gripper, and the object grasped),
     #                    "stack" (the manipulator and its payload), "" nothing that changes with the state
 
+    @property
+    def stiffness_unit(self) -> str:
+        """K's unit: N/m for a mass, N*m/rad for an inertia."""
+        return "N/m" if self.mass_unit == "kg" else "N*m/rad"
+
+    @property
+    def damping_unit(self) -> str:
+        """D's unit (and its OFP index's): N*s/m for a mass, N*m*s/rad for an inertia."""
+        return "N*s/m" if self.mass_unit == "kg" else "N*m*s/rad"
+
 
 # THE registry of the loops (13): their masses, gains, rates and where they run. Everything that lists the
 # loops (their design, verification, sampled forms, the simulation's clocks, the notebooks) reads it.

@@ -328,8 +328,21 @@ def criteria(name: str, res: dict) -> list:
         (criterion, value, limit, ok).
     """
     if name == "preflight":
-        return [(c["check"], "accepted" if c["passed"] else c["refusal"], "accepted", c["passed"])
+        rows = [(c["check"], "accepted" if c["passed"] else c["refusal"], "accepted", c["passed"])
                 for c in res["checks"]]
+        fit = res.get("fit")
+        if fit:
+            b, t = fit["budget"], fit["tick"]
+            rows = [(f"fit: the flight firmware's worst tick in simavr ({t['traffic']})",
+                     f"{t['worst_cycles']:,} cycles ({t['load']:.1%} of the period)",
+                     f"<= {b['flight_firmware_tick_cycles']:,.0f}", ok)
+                    if c == "fit" else (c, v, lim, ok) for c, v, lim, ok in rows]
+            rows += [("fit: the flight firmware's flash and static SRAM",
+                      f"{fit['flash_bytes']:,} B; {fit['sram_bytes']:,} B",
+                      f"<= {b['flight_firmware_flash_bytes']:,} B; <= {b['flight_firmware_sram_bytes']:,} B",
+                      fit["flash_bytes"] <= b["flight_firmware_flash_bytes"]
+                      and fit["sram_bytes"] <= b["flight_firmware_sram_bytes"])]
+        return rows
     reqs = [requirement_row(c if isinstance(c, dict) else c.as_dict()) for c in res.get("requirements", [])]
     if name == "attitude":
         rows = []

@@ -170,7 +170,8 @@ def loop_checks(params: Params, loop: str, gains: LoopGains | None = None, corne
     -------
     LoopRequirements
         The checks: sampled phase (deg), gain (dB) and delay (samples) margins, the realised natural frequency
-        and damping ratio in every state (relative deviation), the OFP index (N*s/m), the spectral radius.
+        and damping ratio in every state (relative deviation), the OFP index (``Loop.damping_unit``), the spectral
+        radius.
 
     References
     ----------
@@ -222,8 +223,8 @@ def loop_checks(params: Params, loop: str, gains: LoopGains | None = None, corne
     idx = passivity.passivity_indices(linear.loop_ss(m, [dg.stiffness], [dg.damping]))
     need = req.min_ofp_share * dg.damping
     checks.append(Check(loop, "OFP index", "requirements.min_ofp_share",
-                        idx.ofp_index if idx.ofp_index is not None else -math.inf, need, ">=", "N*s/m",
-                        f"{req.min_ofp_share:g} of D = {dg.damping:.4g} N*s/m",
+                        idx.ofp_index if idx.ofp_index is not None else -math.inf, need, ">=", lp.damping_unit,
+                        f"{req.min_ofp_share:g} of D = {dg.damping:.4g} {lp.damping_unit}",
                         f"raise gains.{loop}.damping_ratio"))
     gr = None
     if lp.on_board:
@@ -233,7 +234,8 @@ def loop_checks(params: Params, loop: str, gains: LoopGains | None = None, corne
         checks.append(Check(loop, "spectral radius over the gains the board accepts",
                             "requirements.max_spectral_radius", gr["max_spectral_radius"],
                             req.max_spectral_radius, "<", "-",
-                            f"K = {w['K_N_m']:.4g} N/m, D = {w['D_N_s_m']:.4g} N*s/m, m = {w['mass_kg']:.4g} kg",
+                            f"K = {w['K_N_m']:.4g} {lp.stiffness_unit}, D = {w['D_N_s_m']:.4g} {lp.damping_unit}, "
+                            f"m = {w['mass_kg']:.4g} {lp.mass_unit}",
                             "narrow firmware.gain_min_factor / gain_max_factor, or lower the gains"))
     else:
         rho = linear.spectral_radius(linear.sampled_loop(m, [dg.stiffness], [dg.damping], T, rate_filter=rf))

@@ -353,10 +353,14 @@ class PreflightVerdict(_Mapping):
         Each check's name and its refusal (None: passed), in the order the commands make them.
     mission : str
         The mission the simulation's checks were made on.
+    fit : dict or None
+        The flight firmware's measured fit (``codegen.fit.firmware_fit``: flash, SRAM, the worst tick and their
+        budgets) when it was measured.
     """
 
     checks: tuple
     mission: str
+    fit: dict | None = None
 
     @property
     def reasons(self) -> list:
@@ -370,4 +374,4 @@ class PreflightVerdict(_Mapping):
 
     def as_dict(self) -> dict:
         return {"checks": [{"check": c, "passed": r is None, "refusal": r} for c, r in self.checks],
-                "mission": self.mission, "verdict": self.verdict, "reasons": self.reasons}
+                "mission": self.mission, "fit": self.fit, "verdict": self.verdict, "reasons": self.reasons}
