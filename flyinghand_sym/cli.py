@@ -593,7 +593,8 @@ def cmd_campaign(args) -> None:
     out = Path(args.out)
     if args.workers is not None and args.workers < 1:
         raise OptionError(f"--workers {args.workers}: must be >= 1")
-    s = engine.run_campaign(c, base, out, scheduler=args.scheduler, workers=args.workers, quiet=args.quiet)
+    s = engine.run_campaign(c, base, out, scheduler=args.scheduler, workers=args.workers, quiet=args.quiet,
+                            params_files=args.params or [], restart=args.restart)
     rows = engine.read_rows(out)
     files = write_report(c, rows, out)
     record_tree(out, files, "campaign")
@@ -617,6 +618,7 @@ def cmd_export_mjcf(args) -> None:
     """
     import numpy as np
 
+    from .extras import ExtraMissing
     from .fileio import write_tree
     from .mjcf.model import write_mjcf
 
@@ -629,13 +631,13 @@ def cmd_export_mjcf(args) -> None:
     try:
         from .mjcf import compare, squeeze
         mujoco = compare.require_mujoco()
-        m = mujoco.MjModel.from_xml_string(ex.xml)
+        m = compare.load_model(ex.xml, params)
         d = mujoco.MjData(m)
         mujoco.mj_forward(m, d)
         gap = max(float(np.linalg.norm(d.site(f"fore_end{k + 1}").xpos - d.site(f"attach{k + 1}").xpos))
                   for k in range(3))
         closure = f"MuJoCo loads it; loop closure at the pose written {gap:.1e} m"
-    except FlyingHandError:
+    except ExtraMissing:
         if args.check:
             raise
         closure = "loop closure not checked (MuJoCo is not installed: pip install 'flyinghand_sym[mujoco]')"
@@ -776,6 +778,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: a local cluster)")
     p.add_argument("--workers", type=int, metavar="N", help="the local cluster's workers (default: the cores)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--restart", action="store_true",
+                   help="discard the runs recorded in --out (the files the campaign wrote) and run every run again")
     p = add("export-mjcf", cmd_export_mjcf, "write the flying hand as an MJCF model for MuJoCo; with --check, MuJoCo "
                                              "and our compiled plant side by side")
     p.add_argument("--out", required=True, metavar="DIR", help="the folder for flying_hand.xml")

@@ -18,6 +18,7 @@ import pytest
 from flyinghand_sym.campaign import engine
 from flyinghand_sym.campaign.report import summarise, wilson
 from flyinghand_sym.campaign.spec import CampaignError, load_campaign, run_seed, run_values
+from flyinghand_sym.params import load_params
 
 SMALL = """runs = 4
 seed = 7
@@ -340,6 +341,7 @@ def test_a_campaign_runs_on_an_existing_scheduler(tmp_path):
              cwd=tmp_path)
     assert r.returncode == 3 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "--scheduler tcp://no-such-host.invalid:8786: cannot reach a Dask scheduler there" in r.stderr
+    assert not (tmp_path / "out2").exists()        # checked before anything is created
 
 
 @pytest.mark.slow
@@ -412,3 +414,101 @@ def test_a_campaign_runs_block_by_block_on_a_client_it_leaves_open(tmp_path):
         alone = engine.run_one(c, row["run_id"], base, step=step)
         assert all(alone[k] == row[k] for k in engine.OUTCOME), row["run_id"]
         assert row["goal_reached"]
+
+
+TINY = """runs = 2
+seed = 3
+mission = "MISSION"
+batch = 1
+[[vary]]
+key = "gains.manipulator.natural_frequency"
+dist = "uniform"
+low = 14.0
+high = 16.0
+"""
+
+
+def _tiny(tmp_path, mission_dir=None, duration=0.3):
+    """A two-run campaign whose mission file (beside it, or in ``mission_dir``) flies ``duration`` s."""
+    d = mission_dir or tmp_path
+    d.mkdir(exist_ok=True)
+    (d / "m.toml").write_text(f"duration = {duration}\n")
+    f = tmp_path / "c.toml"
+    f.write_text(TINY.replace("MISSION", str(d / "m.toml") if mission_dir else "m.toml"))
+    return f, d / "m.toml"
+
+
+@pytest.mark.slow
+def test_a_resume_whose_inputs_changed_is_refused_naming_the_file(tmp_path):
+    """The issue's case: a campaign killed after its first run, its mission file then edited. The resume is
+    refused in one line naming the mission file (exit 2) and the recorded run is kept; a replay is refused
+    the same; --restart discards the campaign's runs (and only its files) and flies every run with the new
+    mission, so no campaign mixes runs of two missions. An edited parameter file and the code are inputs too."""
+    f, m = _tiny(tmp_path)
+    pf = tmp_path / "p.toml"
+    pf.write_text("[payload]\nobject_mass = 0.05\n")
+    out = tmp_path / "out"
+    c = load_campaign(f)
+    base = load_params(str(pf))
+    engine.run_campaign(c, base, out, workers=1, quiet=True, run_ids=[0], params_files=[str(pf)])
+    first = engine.read_rows(out)
+    assert [r["simulated_s"] for r in first] == [pytest.approx(0.3, abs=0.01)]
+    rec = json.loads((out / "campaign.json").read_text())
+    assert rec["inputs"]["mission"] == {"path": str(m.resolve()), "sha256": engine._sha256(m.read_bytes())}
+    assert rec["inputs"]["params"] == [{"path": str(pf.resolve()), "sha256": engine._sha256(pf.read_bytes())}]
+    assert rec["mission_text"] == "duration = 0.3\n"
+    (out / "notes.txt").write_text("mine")                  # a user's file in the folder
+    m.write_text("duration = 0.2\n")
+    args = ("campaign", str(f), "--out", str(out), "--params", str(pf), "--workers", "1", "--quiet", "--force")
+    r = _cli(*args, cwd=tmp_path)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert f"the mission file {m.resolve()} changed since" in r.stderr and "--restart" in r.stderr
+    assert engine.read_rows(out) == first
+    r = _cli("campaign", "--replay", str(out), "0", cwd=tmp_path)
+    assert r.returncode == 2 and f"the mission file {m.resolve()} changed since" in r.stderr, r.stderr
+    r = _cli(*args, "--restart", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    rows = engine.read_rows(out)
+    assert [r["run_id"] for r in rows] == [0, 1]
+    assert [r["simulated_s"] for r in rows] == [pytest.approx(0.2, abs=0.01)] * 2
+    assert (out / "notes.txt").read_text() == "mine"
+    assert json.loads((out / "campaign.json").read_text())["mission_text"] == "duration = 0.2\n"
+    pf.write_text("[payload]\nobject_mass = 0.05   # the same value, another file\n")
+    r = _cli(*args, cwd=tmp_path)
+    assert r.returncode == 2 and f"the parameter file {pf.resolve()} changed since" in r.stderr, r.stderr
+
+
+def test_what_changed_is_named_input_by_input(tmp_path):
+    """changed_input names the first input whose digest moved: the campaign file, the mission, a parameter
+    file, the list of parameter files, the code; a file no longer there is not a change; a record of an
+    earlier version (no digests) is named as such."""
+    f, m = _tiny(tmp_path, mission_dir=tmp_path / "elsewhere")
+    pf = tmp_path / "p.toml"
+    pf.write_text("[payload]\nobject_mass = 0.05\n")
+    c = load_campaign(f)
+    rec = {"inputs": engine.campaign_inputs(c, [str(pf)])}
+    assert rec["inputs"]["mission"]["path"] == str(m.resolve())        # outside the campaign's folder: absolute
+    assert engine.changed_input(rec, engine.campaign_inputs(c, [str(pf)])) == ""
+    assert "the mission file" in engine.changed_input(rec, engine.campaign_inputs(c, [str(pf)], "duration = 1\n"))
+    assert "the parameter files are none" in engine.changed_input(rec, engine.campaign_inputs(c, []))
+    pf.write_text("[payload]\nobject_mass = 0.06\n")
+    now = engine.campaign_inputs(c, [str(pf)])
+    assert f"the parameter file {pf.resolve()} changed" in engine.changed_input(rec, now)
+    pf.unlink()
+    assert engine.changed_input(rec, engine.campaign_inputs(c, [str(pf)], present_only=True)) == ""
+    now = engine.campaign_inputs(c, [str(pf)])
+    now["code"] = {**now["code"], "sha256": "0" * 64}
+    assert engine.changed_input(rec, now).startswith("the code changed since")
+    f.write_text(f.read_text() + "# edited\n")
+    assert "the campaign file" in engine.changed_input(rec, engine.campaign_inputs(load_campaign(f), [],
+                                                                                      present_only=True))
+    assert "predates" in engine.changed_input({}, now)
+
+
+def test_a_mission_that_does_not_parse_creates_nothing(tmp_path):
+    """The campaign's mission is read and parsed before --out is created: exit 2, one line, no folder."""
+    f, m = _tiny(tmp_path)
+    m.write_text("duration = [\n")
+    r = _cli("campaign", str(f), "--out", str(tmp_path / "out"), "--quiet", cwd=tmp_path)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "not valid TOML" in r.stderr, r.stderr
+    assert not (tmp_path / "out").exists()

@@ -78,7 +78,8 @@ PARAM_CASES = [
     ("quadrotor", "mass = 10.0", "simulate", 2, "cannot hover"),
     ("mount", "p_m_b = [1e30, 0, 0]", "simulate", 2, "cannot hover"),
     ("mount", "p_m_b = [2, 0, 0.04]", "simulate", 2, "cannot hover"),
-    ("contact", "stiffness = 1e30", "simulate", 2, "fastest mode"),
+    # a contact so stiff the default grasp's closing goes through the object: its setpoint beyond the link's
+    ("contact", "stiffness = 1e30", "simulate", 2, "the closing's finger joints reach"),
     ("quadrotor", "control_rate = 1e-30", "simulate", 2, "quadrotor.control_rate"),
     ("quadrotor", "control_rate = 1e-30", "verify", 2, "quadrotor.control_rate"),
     ("firmware", "cpu_frequency = 1e30", "arduino", 2, "firmware.cpu_frequency"),

@@ -150,3 +150,30 @@ def test_export_mjcf_writes_the_model_and_refuses_a_bad_folder(tmp_path):
     assert r.returncode == 2 and r.stderr.strip() == "flyinghand: error: --duration -1: the check flies 0 to 20 s (s)"
     assert not (tmp_path / "mj2").exists()
     assert sorted(p.name for p in (tmp_path / "theirs").iterdir()) == ["notes.txt"]
+
+
+@pytest.mark.parametrize("text, says", [
+    ("[payload]\nobject_mass = 1e-28\n", "payload.object_mass = 1e-28 kg"),
+    ("[quadrotor]\ninertia = [1e-20, 0.03, 0.055]\n", "quadrotor.inertia = [1e-20, 0.03, 0.055] kg*m^2"),
+    ("[manipulator]\nmass = 1e-28\n", None),
+    ("[payload]\ngripper_mass = 1e-28\n", None),
+    ("[quadrotor]\nmass = 1e-28\n", None),
+])
+def test_values_mujoco_refuses_are_one_line_and_exit_2(tmp_path, capsys, text, says):
+    """Values the parameter checks accept and MuJoCo does not (a mass below its mjMINVAL, an inertia that
+    breaks the triangle inequality): one line naming MuJoCo's reason and the parameters with their values,
+    exit 2, nothing written; never MuJoCo's traceback. Where MuJoCo takes them, the model is written."""
+    from flyinghand_sym.cli import main
+
+    f = tmp_path / "p.toml"
+    f.write_text(text)
+    rc = main(["export-mjcf", "--params", str(f), "--out", str(tmp_path / "mj")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc in (0, 2), err
+    if rc == 2:
+        assert len(err) == 1 and err[0].startswith("flyinghand: error: MuJoCo refuses the model of these parameters")
+        assert not (tmp_path / "mj").exists()
+    else:
+        assert (tmp_path / "mj" / "flying_hand.xml").is_file()
+    if says:
+        assert rc == 2 and says in err[0], err

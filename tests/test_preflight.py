@@ -191,3 +191,21 @@ def test_what_does_not_fit_names_each_figure_against_its_budget():
     assert fit_problems({"flash_bytes": 253_952, "sram_bytes": 4096, "tick": tick}, b, p) == []
     out = fit_problems({"flash_bytes": 253_953, "sram_bytes": 4097, "tick": tick}, b, p)
     assert len(out) == 2 and "253,953 B of flash" in out[0] and "by 1 B" in out[0] and "4,097 B" in out[1]
+
+
+def test_a_closing_setpoint_the_link_cannot_carry_is_refused_with_a_tendon_that_fixes_it(tmp_path):
+    """A soft tendon stretches the default grasp's closing setpoint beyond the link's setpoint.s_ref range:
+    every command's firmware check refuses it in one line (not the codec's error from inside the fit's
+    traffic), and the tendon stiffness it names brings the setpoint within the range (1 % more)."""
+    from flyinghand_sym.codegen.firmware import firmware_constants
+    from flyinghand_sym.params import ParameterError
+
+    f = tmp_path / "soft.toml"
+    f.write_text("[gripper]\ntendon_stiffness = 200.0\n")
+    p = load_params(f)
+    with pytest.raises(ParameterError, match=r"beyond the link's setpoint.s_ref range \[-0.1, 0.1\] m") as e:
+        firmware_constants(p)
+    k = float(re.search(r"tendon_stiffness of at least ([\d.]+) N/m", str(e.value)).group(1))
+    fixed = dataclasses.replace(p, gripper=dataclasses.replace(p.gripper, tendon_stiffness=1.01 * k))
+    assert firmware_constants(fixed).s_grasp <= 0.1
+    assert [c for c, r in checks(p) if r] == ["firmware"]

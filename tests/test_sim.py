@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import subprocess
 import sys
 
@@ -254,23 +255,28 @@ def test_a_joint_beyond_its_stop_stops_the_run_and_names_the_joint(params, missi
 
 @pytest.mark.slow
 @pytest.mark.parametrize("loop_rate", [None, 500.0])
-def test_a_large_setpoint_step_is_flown_at_the_tilt_limit(params, tmp_path, loop_rate):
-    """A 3 m step of the UAV setpoint away from the wall (a zero-length segment): the commanded thrust
-    axis stays within quadrotor.max_tilt (reached, 45 deg), the attitude follows it to within a degree and
-    the UAV arrives with little overshoot. (Without the limit the law asked for a near-horizontal thrust,
-    the UAV turned over and hit the wall about 0.5 s after the step.) With the firmware at 500 Hz too:
-    when its law read the base motion from each tick's plant, not the ground station's 100 Hz frames, the
-    UAV drifted 3 cm in its first second of hover and turned over 1.7 s after the step."""
+def test_a_large_position_error_is_flown_at_the_tilt_limit(params, tmp_path, loop_rate):
+    """The UAV released 3 m from its setpoint, on the wall's side (a mission may not step its setpoint: the
+    pre-flight refuses two waypoints at one time, so the error is in the initial state): the commanded
+    thrust axis stays within quadrotor.max_tilt (reached, 45 deg), the attitude follows it to within a
+    degree and the UAV arrives with little overshoot. (Without the limit the law asked for a near-horizontal
+    thrust and the UAV turned over.) With the firmware at 500 Hz too: when its law read the base motion from
+    each tick's plant, not the ground station's 100 Hz frames, the UAV turned over 1.7 s after a 3 m step."""
+    from flyinghand_sym.sim.integrators import initial_state
+
     if loop_rate is not None:
         from flyinghand_sym.params import params_from_dict
 
         d = params.to_dict()
         d["firmware"]["loop_rate"] = loop_rate
         params = params_from_dict(d)
-    f = tmp_path / "step.toml"
-    f.write_text("duration = 8.0\n[[waypoint]]\nt = 1.0\np = [-1.5, 0.0, -1.04]\n[[waypoint]]\nt = 1.0\n"
-                 "p = [-4.5, 0.0, -1.04]\n[[waypoint]]\nt = 8.0\np = [-4.5, 0.0, -1.04]\n")
-    res = run.simulate(params, load_mission(f))
+    f = tmp_path / "away.toml"
+    f.write_text("duration = 7.0\n[start]\np_b_i = [-4.5, 0.0, -1.04]\n[[waypoint]]\nt = 1.0\n"
+                 "p = [-4.5, 0.0, -1.04]\n[[waypoint]]\nt = 7.0\np = [-4.5, 0.0, -1.04]\n")
+    m = load_mission(f)
+    x0 = initial_state(params, m)
+    x0[run.STATE["p_b_i"]] = [-1.5, 0.0, -1.04]
+    res = run.simulate(params, m, x0=x0)
     assert not res.diverged
     x = res.log[run.LOG_X]
     R_des = res.log[run.LOG_HOLD][run.HOLD["R_des"]]
@@ -281,6 +287,26 @@ def test_a_large_setpoint_step_is_flown_at_the_tilt_limit(params, tmp_path, loop
     assert tilt.max() < params.quadrotor.max_tilt + np.radians(1.0)
     p_b = x[run.STATE["p_b_i"]]
     assert np.abs(p_b[:, -1] - [-4.5, 0.0, -1.04]).max() < 0.01 and p_b[0].min() > -4.6 and p_b[0].max() < -1.49
+
+
+def test_a_setpoint_step_is_refused_and_the_time_it_names_is_flyable(params, tmp_path):
+    """Two waypoints at the same time 1 m apart (a step no controller follows: the mission diverged at
+    1.66 s) are refused before the run naming both; the segment time the line names is flyable and 10 %
+    less is not (the number is the boundary the rotors set, to its 5 % search step)."""
+    from flyinghand_sym.sim.mission import MissionError, check_feasible, load_mission
+
+    def at(t1):
+        f = tmp_path / "m.toml"
+        f.write_text(f"[[waypoint]]\nt = 1.0\np = [-1.5, 0, -1.04]\n[[waypoint]]\nt = {t1!r}\n"
+                     "p = [-0.5, 0, -1.04]\n")
+        return load_mission(f)
+
+    with pytest.raises(MissionError, match=r"waypoint\[1\]\.p: at t = 1 s, the same time as waypoint\[0\]\.p") as e:
+        check_feasible(at(1.0), params)
+    T = float(re.search(r"needs about ([\d.]+) s", str(e.value)).group(1))
+    check_feasible(at(1.0 + T * 1.02), params)      # 2 %: the line rounds to two digits
+    with pytest.raises(MissionError, match="the minimum-jerk segment"):
+        check_feasible(at(1.0 + 0.9 * T), params)
 
 
 def _cli(*args, cwd):
@@ -302,7 +328,10 @@ def _cli(*args, cwd):
                                        ("[tracking]\nstroke = [0.2, 0.0, 0.0]\n", "tracking.stroke = [0.2, 0, 0]"),
                                        ("[start]\np_b_i = [0.0, 0, -1.04]\n", "closer than the rotor arms"),
                                        ("[[waypoint]]\nt = 2.0\np = [-1.5, 0, -1.0]\n[[waypoint]]\nt = 2.5\n"
-                                        "p = [-3.5, 0, -1.0]\n", "waypoint[1].p: the minimum-jerk segment")])
+                                        "p = [-3.5, 0, -1.0]\n", "waypoint[1].p: the minimum-jerk segment"),
+                                       ("[[waypoint]]\nt = 1.0\np = [-1.5, 0, -1.04]\n[[waypoint]]\nt = 1.0\n"
+                                        "p = [-0.5, 0, -1.04]\n", "waypoint[1].p: at t = 1 s, the same time as "
+                                        "waypoint[0].p, 1 m from it")])
 def test_bad_mission_is_one_line_and_writes_nothing(tmp_path, text, key):
     f = tmp_path / "m.toml"
     f.write_text(text)

@@ -17,15 +17,21 @@ run_ids=...)`` runs chosen runs on a client the caller keeps open over several c
 their builds.
 
 Results: ``DIR/runs/batch-<first>-<last>.parquet`` (pyarrow), one file per finished task, written
-atomically as it arrives; ``DIR/campaign.toml`` is the campaign's file as run. A rerun of the same
-campaign into DIR skips the runs its files hold (a different campaign there is refused); Ctrl-C or a
-killed worker loses no finished run. A task that fails (a worker that died) is retried once by Dask;
-failing again, its runs go one by one, and a run that still fails is recorded as failed with the reason.
+atomically as it arrives; ``DIR/campaign.json`` records the campaign's file as run, the mission's text
+that every run flies (read once, so that an edit of the file cannot reach a run) and the digests of
+everything the runs depend on: the campaign file, the mission, the parameter files and the code
+(``campaign_inputs``). A rerun of the same campaign into DIR skips the runs its files hold; a different
+campaign there, or the same one whose inputs changed, is refused naming what changed (``--restart``
+discards the runs and starts over), and a replay checks the same. Every check is made before DIR is
+created or the cluster started. Ctrl-C or a killed worker loses no finished run. A task that fails (a
+worker that died) is retried once by Dask; failing again, its runs go one by one, and a run that still
+fails is recorded as failed with the reason.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -40,7 +46,7 @@ import numpy as np
 
 from ..extras import require
 from ..fileio import record_tree, write_atomic
-from ..params import FlyingHandError, Params, load_params, params_from_dict
+from ..params import FlyingHandError, Params, load_params, params_from_dict, read_input_text
 from .spec import Campaign, CampaignError, parse_campaign, run_seed, run_values
 
 CAMPAIGN_FILE = "campaign.json"   # the campaign as run: its file's text and path, the parameters it varies
@@ -77,9 +83,39 @@ def _cause(msg: str) -> str:
     return next((kind for text, kind in CAUSES if text in msg), "other") if msg else ""
 
 
-def _mission(c: Campaign, values: dict):
+def _mission_file(c: Campaign) -> Path | None:
+    """The campaign's mission file: the package's ``mission_short.toml`` for "short", None for the default
+    mission (the package's ``mission.toml``, which no file overrides)."""
     from importlib import resources
 
+    if c.mission == "default":
+        return None
+    if c.mission == "short":
+        return Path(str(resources.files("flyinghand_sym.data") / "mission_short.toml"))
+    return Path(c.mission)
+
+
+def mission_text(c: Campaign) -> str:
+    """The text of the campaign's mission (its file's, or the package's default mission), read once: the
+    record keeps it and every run flies it, so an edit of the file during a campaign cannot reach a run.
+
+    Parameters
+    ----------
+    c : Campaign
+        The campaign.
+
+    Returns
+    -------
+    str
+        TOML (MissionError when the file cannot be read).
+    """
+    from ..sim.mission import MissionError, default_mission_text
+
+    f = _mission_file(c)
+    return default_mission_text() if f is None else read_input_text(f, "mission file", MissionError)
+
+
+def _mission(c: Campaign, values: dict, text: str | None = None):
     from ..sim.mission import load_mission
     over: dict = {}
     for key, v in values.items():
@@ -89,12 +125,8 @@ def _mission(c: Campaign, values: dict):
             for tb in tables:
                 t = t.setdefault(tb, {})
             t[name] = v
-    if c.mission == "default":
-        return load_mission(None, over)
-    if c.mission == "short":
-        with resources.as_file(resources.files("flyinghand_sym.data") / "mission_short.toml") as f:
-            return load_mission(f, over)
-    return load_mission(c.mission, over)
+    f = _mission_file(c)
+    return load_mission(None, over) if f is None else load_mission(f, over, text=text)
 
 
 def _params(base: Params, values: dict) -> Params:
@@ -198,7 +230,7 @@ def _common_step(c: Campaign, base: Params) -> tuple | None:
 
 
 def run_one(c: Campaign, run_id: int, base: Params | None = None, keep: bool = False,
-            step: tuple | None = None):
+            step: tuple | None = None, mission: str | None = None):
     """One run of the campaign: its values, the compiled mission, its outcome (the columns of ``COLUMNS``
     and ``v:<key>`` for each varied key). An invalid value or a failing run is recorded, not raised.
 
@@ -214,6 +246,8 @@ def run_one(c: Campaign, run_id: int, base: Params | None = None, keep: bool = F
         Return the run's ``sim.run.Result`` too (None when it did not run).
     step : (str, int), optional
         The campaign's integration step (``common_step``).
+    mission : str, optional
+        The mission's text as recorded (``mission_text``); its file is read when omitted.
 
     Returns
     -------
@@ -228,8 +262,7 @@ def run_one(c: Campaign, run_id: int, base: Params | None = None, keep: bool = F
     t0 = time.perf_counter()
     try:
         params = run_params(c, run_id, values, base)
-        mission = _mission(c, values)
-        res = simulate(params, mission, step_floor=step)
+        res = simulate(params, _mission(c, values, mission), step_floor=step)
     except FlyingHandError as e:        # a value outside a parameter's range, a mission it cannot fly
         row.update(status="failed", failure=f"{type(e).__name__}: {e}", wall_s=time.perf_counter() - t0)
         return (row, None) if keep else row
@@ -255,7 +288,9 @@ OUTCOME = tuple(k for k in COLUMNS if k not in ("wall_s", "attempts"))
 
 
 def replay(out: Path, run_id: int) -> tuple:
-    """Run ``run_id`` of the campaign recorded in ``out`` again, alone, from its recorded seed.
+    """Run ``run_id`` of the campaign recorded in ``out`` again, alone, from its recorded seed, its recorded
+    mission and parameters; refused (CampaignError, exit 2) when a recorded input that is still there (the
+    campaign file, the mission file, a parameter file) or the code has changed since (``changed_input``).
 
     Parameters
     ----------
@@ -271,7 +306,13 @@ def replay(out: Path, run_id: int) -> tuple:
         that differ from the recorded ones (floats to 1e-9 relative).
     """
     c, base = load_record(out)
-    row, res = run_one(c, run_id, base, keep=True, step=common_step(c, base))
+    rec = json.loads((out / CAMPAIGN_FILE).read_text())
+    changed = changed_input(rec, campaign_inputs(c, [p["path"] for p in rec["inputs"]["params"]], rec["mission_text"],
+                                                 present_only=True))
+    if changed:
+        raise CampaignError(f"--replay {out}: {changed}: a replay would not fly what was recorded; replay it with "
+                            "the inputs it was recorded with")
+    row, res = run_one(c, run_id, base, keep=True, step=common_step(c, base), mission=rec["mission_text"])
     old = next((r for r in read_rows(out) if r["run_id"] == run_id), None)
     diff = []
     if old is not None:
@@ -284,7 +325,8 @@ def replay(out: Path, run_id: int) -> tuple:
     return row, old, res, diff
 
 
-def run_batch(campaign_text: str, source: str, base: dict, run_ids: list, step: tuple | None = None) -> list:
+def run_batch(campaign_text: str, source: str, base: dict, run_ids: list, step: tuple | None = None,
+              mission: str | None = None) -> list:
     """The rows of ``run_ids`` (a worker's task: the campaign travels as its text, the parameters as a dict).
 
     Parameters
@@ -299,6 +341,8 @@ def run_batch(campaign_text: str, source: str, base: dict, run_ids: list, step: 
         The runs.
     step : (str, int), optional
         The campaign's integration step (``common_step``).
+    mission : str, optional
+        The mission's text as recorded (``mission_text``).
 
     Returns
     -------
@@ -307,7 +351,7 @@ def run_batch(campaign_text: str, source: str, base: dict, run_ids: list, step: 
     """
     c = _from_text(campaign_text, source)
     p = params_from_dict(base, source="campaign base")
-    return [run_one(c, i, p, step=step) for i in run_ids]
+    return [run_one(c, i, p, step=step, mission=mission) for i in run_ids]
 
 
 def _from_text(text: str, source: str) -> Campaign:
@@ -378,8 +422,101 @@ def read_rows(out: Path) -> list:
     return sorted(rows, key=lambda r: r["run_id"])
 
 
-def campaign_record(c: Campaign, base: Params) -> dict:
-    """What ``CAMPAIGN_FILE`` holds: the campaign file's text and path and the parameters it varies.
+def _sha256(data: str | bytes) -> str:
+    return hashlib.sha256(data.encode() if isinstance(data, str) else data).hexdigest()
+
+
+def campaign_inputs(c: Campaign, params_files=(), mission: str | None = None, present_only: bool = False) -> dict:
+    """Everything a campaign's runs depend on, by digest: the campaign file, the mission (its file's path,
+    absolute, or ``default``), the parameter files in the order given and the code (the package's version and
+    the SHA-256 of the sources the runs execute, ``cache.sources_of("campaign")``).
+
+    Parameters
+    ----------
+    c : Campaign
+        The campaign.
+    params_files : sequence of str, optional
+        The ``--params`` files, merged in this order.
+    mission : str, optional
+        The mission's text (``mission_text(c)`` when omitted).
+    present_only : bool, default False
+        Digest each file as it is now on disk, None for one that is not there (a replay's check), instead of
+        the campaign's and the mission's texts as read.
+
+    Returns
+    -------
+    dict
+        ``campaign``, ``mission``, ``params`` (each ``path`` and ``sha256``) and ``code``.
+    """
+    from importlib import metadata
+
+    from ..cache import source_digest, sources_of
+
+    def now(path) -> str | None:
+        try:
+            return _sha256(Path(path).read_bytes())
+        except OSError:
+            return None
+
+    mf = _mission_file(c)
+    text = mission_text(c) if mission is None else mission
+    return {"campaign": {"path": c.source, "sha256": now(c.source) if present_only else c.digest},
+            "mission": {"path": "default" if mf is None else str(mf.resolve()),
+                        "sha256": now(mf) if present_only and mf is not None else _sha256(text)},
+            "params": [{"path": str(Path(f).resolve()), "sha256": now(f)} for f in params_files],
+            "code": {"flyinghand_sym": metadata.version("flyinghand_sym"),
+                     "sha256": source_digest(sources_of("campaign"))}}
+
+
+def changed_input(record: dict, inputs: dict) -> str:
+    """The first of a recorded campaign's inputs that differs from ``inputs`` (``campaign_inputs``), in words
+    naming it ("" when none does; a file that is not there, None, is not a change).
+
+    Parameters
+    ----------
+    record : dict
+        ``CAMPAIGN_FILE``'s content.
+    inputs : dict
+        The inputs now.
+
+    Returns
+    -------
+    str
+        E.g. "the mission file /abs/m.toml changed since (sha256 3f2a9c1b0d4e to 77b0e5d1c2aa)".
+    """
+    old = record.get("inputs")
+    if not isinstance(old, dict):
+        return "the record predates the inputs' digests (an earlier version's)"
+
+    def differs(what, a, b):
+        if b.get("sha256") is None or a.get("sha256") == b["sha256"]:
+            return ""
+        return (f"{what} {b['path']} changed since (sha256 {str(a.get('sha256'))[:12]} to {b['sha256'][:12]})"
+                if a.get("path") == b["path"] else f"{what} is {b['path']}, not {a.get('path')}")
+
+    for what in ("campaign", "mission"):
+        d = differs(f"the {what} file" if inputs[what]["path"] != "default" else "the default mission",
+                    old.get(what, {}), inputs[what])
+        if d:
+            return d
+    was, now = old.get("params", []), inputs["params"]
+    if [p.get("path") for p in was] != [p["path"] for p in now]:
+        return (f"the parameter files are {', '.join(p['path'] for p in now) or 'none'}, not "
+                f"{', '.join(p.get('path', '?') for p in was) or 'none'}")
+    for a, b in zip(was, now):
+        d = differs("the parameter file", a, b)
+        if d:
+            return d
+    a, b = old.get("code", {}), inputs["code"]
+    if a != b:
+        return (f"the code changed since (flyinghand_sym {a.get('flyinghand_sym')}, sources sha256 "
+                f"{str(a.get('sha256'))[:12]}; now {b['flyinghand_sym']}, {b['sha256'][:12]})")
+    return ""
+
+
+def campaign_record(c: Campaign, base: Params, inputs: dict, mission: str) -> dict:
+    """What ``CAMPAIGN_FILE`` holds: the campaign file's text and path, the parameters it varies, the
+    mission's text every run flies and the digests of every input (``campaign_inputs``).
 
     Parameters
     ----------
@@ -387,13 +524,17 @@ def campaign_record(c: Campaign, base: Params) -> dict:
         The campaign.
     base : Params
         Its parameters.
+    inputs : dict
+        ``campaign_inputs``.
+    mission : str
+        The mission's text.
 
     Returns
     -------
     dict
-        ``text``, ``source``, ``sha256``, ``params``.
+        ``text``, ``source``, ``sha256``, ``params``, ``mission_text``, ``inputs``.
     """
-    return {"text": c.text, "source": c.source, "sha256": c.digest,
+    return {"text": c.text, "source": c.source, "sha256": c.digest, "mission_text": mission, "inputs": inputs,
             "params": json.loads(json.dumps(base.to_dict()))}      # as JSON holds it (tuples as lists)
 
 
@@ -415,14 +556,18 @@ def load_record(out: Path) -> tuple:
         raise CampaignError(f"{out}: holds no campaign ({CAMPAIGN_FILE} missing)")
     try:
         d = json.loads(f.read_text())
+        for k in ("mission_text", "inputs"):
+            if k not in d:
+                raise KeyError(f"{k!r}: an earlier version's record")
         return _from_text(d["text"], d["source"]), params_from_dict(d["params"], source=f"{f}")
     except (ValueError, KeyError, TypeError) as e:
         raise CampaignError(f"{f}: not a campaign record ({e})") from None
 
 
-def prepare(c: Campaign, base: Params, out: Path) -> set:
-    """Claim ``out`` for the campaign (its record written there) and return the run ids already done. A
-    folder holding another campaign's results (another file, other parameters) is refused.
+def check_out(c: Campaign, base: Params, out: Path, inputs: dict, restart: bool = False) -> set:
+    """The run ids already recorded in ``out`` for this campaign, nothing written: a folder holding another
+    campaign's results (another file, other parameters), or this one's made from other inputs
+    (``changed_input``), is refused unless ``restart`` (its runs are then discarded by ``claim_out``).
 
     Parameters
     ----------
@@ -432,6 +577,10 @@ def prepare(c: Campaign, base: Params, out: Path) -> set:
         Its parameters.
     out : Path
         The folder.
+    inputs : dict
+        ``campaign_inputs``.
+    restart : bool, default False
+        Start over: no run recorded there counts.
 
     Returns
     -------
@@ -439,24 +588,72 @@ def prepare(c: Campaign, base: Params, out: Path) -> set:
         The runs recorded there.
     """
     f = out / CAMPAIGN_FILE
-    rec = campaign_record(c, base)
-    if f.exists():
-        try:
-            old = json.loads(f.read_text())
-        except ValueError:
-            old = None
-        if not isinstance(old, dict) or old.get("text") != rec["text"] or old.get("params") != rec["params"]:
-            raise CampaignError(f"--out {out}: holds the results of another campaign (its file or parameters "
-                                f"differ from {c.source}'s); give another folder")
-    else:
-        record_tree(out, [f], "campaign")
-        write_atomic(f, json.dumps(rec, indent=1, sort_keys=True) + "\n")
-    (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
+    if not f.exists() or restart:
+        return set()
+    try:
+        old = json.loads(f.read_text())
+    except ValueError:
+        old = None
+    if not isinstance(old, dict) or old.get("text") != c.text or old.get("params") != json.loads(
+            json.dumps(base.to_dict())):
+        raise CampaignError(f"--out {out}: holds the results of another campaign (its file or parameters "
+                            f"differ from {c.source}'s); give another folder, or --restart to discard them")
+    changed = changed_input(old, inputs)
+    if changed:
+        n = len(read_rows(out))
+        raise CampaignError(f"--out {out}: {changed}: its {n} recorded runs flew other inputs; give another "
+                            "folder, or --restart to discard them and run every run again")
     done = {r["run_id"] for r in read_rows(out)}
     bad = sorted(i for i in done if i >= c.runs)
     if bad:
         raise CampaignError(f"--out {out}: holds run {bad[0]}, beyond this campaign's {c.runs} runs")
     return done
+
+
+def _discard(out: Path) -> None:
+    """Remove every file a campaign wrote in ``out`` (its ownership list's), and the folders they leave empty;
+    anything else there is kept."""
+    from ..fileio import OWNED, owned_files
+
+    mine = owned_files(out) or set()
+    for rel in sorted(mine):
+        p = out / rel
+        if p.is_file() or p.is_symlink():
+            p.unlink()
+    for d in sorted({(out / rel).parent for rel in mine}, key=lambda x: len(x.parts), reverse=True):
+        while d != out and d.is_dir() and not any(d.iterdir()):
+            d.rmdir()
+            d = d.parent
+    if (out / OWNED).exists():
+        (out / OWNED).unlink()
+
+
+def claim_out(c: Campaign, base: Params, out: Path, inputs: dict, mission: str, restart: bool = False) -> None:
+    """Claim ``out`` for the campaign (``check_out`` passed): with ``restart`` the files an earlier campaign
+    wrote there are removed first, then its record is written (once).
+
+    Parameters
+    ----------
+    c : Campaign
+        The campaign.
+    base : Params
+        Its parameters.
+    out : Path
+        The folder.
+    inputs : dict
+        ``campaign_inputs``.
+    mission : str
+        The mission's text.
+    restart : bool, default False
+        Discard what is recorded there.
+    """
+    f = out / CAMPAIGN_FILE
+    if restart and out.is_dir():
+        _discard(out)
+    if not f.exists():
+        record_tree(out, [f], "campaign")
+        write_atomic(f, json.dumps(campaign_record(c, base, inputs, mission), indent=1, sort_keys=True) + "\n")
+    (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
 
 
 def batches(todo: list, size: int, workers: int = 1) -> list:
@@ -581,7 +778,7 @@ def connect(scheduler: str | None = None, workers: int | None = None) -> tuple:
 
 
 def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = None, workers: int | None = None,
-                 quiet: bool = False, client=None, run_ids=None) -> dict:
+                 quiet: bool = False, client=None, run_ids=None, params_files=(), restart: bool = False) -> dict:
     """Run every run of ``c`` not yet recorded in ``out`` on Dask (see the module's text).
 
     Parameters
@@ -603,6 +800,10 @@ def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = N
         and ``workers`` are then not used.
     run_ids : iterable of int, optional
         Only these runs (each below ``c.runs``; those already recorded are skipped); all by default.
+    params_files : sequence of str, optional
+        The parameter files ``base`` was merged from, in order: their digests are recorded.
+    restart : bool, default False
+        Discard the runs recorded in ``out`` (the files the campaign wrote there) and run every run again.
 
     Returns
     -------
@@ -612,7 +813,12 @@ def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = N
         ``overhead_per_run_s``.
     """
     as_completed = require("distributed", "campaigns").as_completed
-    done = prepare(c, base, out)
+    # every check before anything is created: the mission parses, the folder takes this campaign, the runs
+    # exist, the scheduler answers (``connect``); only then is ``out`` claimed
+    mission = mission_text(c)
+    _mission(c, {}, mission)
+    inputs = campaign_inputs(c, params_files, mission)
+    done = check_out(c, base, out, inputs, restart)
     bd = base.to_dict()
     wanted = range(c.runs) if run_ids is None else sorted({int(i) for i in run_ids})
     beyond = [i for i in wanted if not 0 <= i < c.runs]
@@ -629,11 +835,12 @@ def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = N
     own = client is None
     client, cluster = connect(scheduler, workers) if own else (client, None)
     try:
+        claim_out(c, base, out, inputs, mission, restart)
         n_workers = max(1, len(client.scheduler_info()["workers"]))
         size = batch_size(c, len(todo), n_workers)
         summary.update(workers=n_workers, batch=size)
         prog = Progress(c.runs, len(done), quiet=quiet)
-        futs = {client.submit(run_batch, c.text, c.source, bd, b, step, retries=1, pure=False): b
+        futs = {client.submit(run_batch, c.text, c.source, bd, b, step, mission, retries=1, pure=False): b
                 for b in batches(todo, size, n_workers)}
         pending = as_completed(list(futs))
         for fut in pending:
@@ -644,7 +851,8 @@ def run_campaign(c: Campaign, base: Params, out: Path, scheduler: str | None = N
                 if len(ids) > 1:
                     summary["failed_tasks"] += 1
                     for i in ids:
-                        f = client.submit(run_batch, c.text, c.source, bd, [i], step, retries=0, pure=False)
+                        f = client.submit(run_batch, c.text, c.source, bd, [i], step, mission, retries=0,
+                                          pure=False)
                         futs[f] = [i]
                         pending.add(f)
                     continue

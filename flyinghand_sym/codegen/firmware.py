@@ -50,7 +50,7 @@ import numpy as np
 
 from ..control.impedance import loop_gains
 from ..frames import hover_gravity_m
-from ..link.messages import BAUD, MAX_FRAME
+from ..link.messages import BAUD, BY_NAME, MAX_FRAME
 from ..numeric.grasp import closing_setpoint, default_grasp, weight_feedforward
 from ..numeric.workspace import setpoint_box_refusal
 from ..params import ParameterError, Params
@@ -167,6 +167,29 @@ def firmware_constants(params: Params) -> FirmwareConstants:
     refusal = setpoint_box_refusal(d)
     if refusal:
         raise ParameterError(refusal)
+    s_grasp = closing_setpoint(params, grasp["closing"]["q"])
+    f = next(f for f in BY_NAME["setpoint"].fields if f.name == "s_ref")
+    if not f.lo <= s_grasp <= f.hi:
+        gp = params.gripper
+        stretch = gp.closing_tension / gp.tendon_stiffness
+        exc = s_grasp - stretch
+        fixes = []
+        if 0 < exc < f.hi:
+            fixes.append(f"gripper.tendon_stiffness of at least {gp.closing_tension / (f.hi - exc):.4g} N/m")
+        if exc > 0 and stretch < f.hi:
+            fixes.append(f"gripper.proximal_pulley and distal_pulley at most {(f.hi - stretch) / exc:.3g}x "
+                         f"theirs ({gp.proximal_pulley:g}, {gp.distal_pulley:g} m), at these joint angles")
+        q = np.abs(np.asarray(grasp["closing"]["q"], float))
+        if q.max() > math.pi:      # a finger joint past a half turn: the closing went through the object
+            fix = (f"; the closing's finger joints reach {q.max():.3g} rad, through the object: contact.stiffness "
+                   f"= {params.contact.stiffness:g} is beyond what the closing resolves")
+        else:
+            fix = ("; within it: " + ", or ".join(fixes)) if fixes else ""
+        raise ParameterError(
+            f"the default grasp's closing setpoint is s = {s_grasp:.4g} m, beyond the link's setpoint.s_ref range "
+            f"[{f.lo:g}, {f.hi:g}] m, so the ground station could not send it: the fingers' excursion at the grasp "
+            f"is {exc:.4g} m and the tendon's stretch at gripper.closing_tension = {gp.closing_tension:g} N "
+            f"(gripper.tendon_stiffness = {gp.tendon_stiffness:g} N/m) {stretch:.4g} m{fix} (m)")
     period_s = 1.0 / fw.loop_rate
     telemetry_bytes = MAX_FRAME  # the largest frame: telemetry
     return FirmwareConstants(
@@ -184,7 +207,7 @@ def firmware_constants(params: Params) -> FirmwareConstants:
         K=gm.stiffness, D=gm.damping, K_h=gh.stiffness, D_h=gh.damping,
         K_range=(lo * gm.stiffness, hi * gm.stiffness), D_range=(lo * gm.damping, hi * gm.damping),
         K_h_range=(lo * gh.stiffness, hi * gh.stiffness), D_h_range=(lo * gh.damping, hi * gh.damping),
-        s_grasp=closing_setpoint(params, grasp["closing"]["q"]),
+        s_grasp=s_grasp,
         T_close=params.gripper.closing_tension,
         T_hold=float(weight_feedforward(params, grasp)["T_ff_N"]),
         home=tuple(params.manipulator.home),

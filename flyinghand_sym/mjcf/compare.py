@@ -26,7 +26,7 @@ import numpy as np
 from ..extras import ExtraMissing, require
 from ..frames import rpy_matrix
 from ..models.quadrotor import SPIN
-from ..params import Params
+from ..params import ParameterError, Params
 from ..sim.integrators import initial_state, integrator
 from ..sim.plant import OUTPUT, STATE, build_plant, tick_par
 from . import model as mjm
@@ -43,6 +43,55 @@ def require_mujoco():
         ``mujoco``.
     """
     return require("mujoco", "the MuJoCo cross-check")
+
+
+# the parameters that decide each body of the written model (``model.write_mjcf``), for MuJoCo's refusals
+BODY_KEYS = (("object", ("payload.object_mass", "object.radius")), ("uav", ("quadrotor.mass", "quadrotor.inertia")),
+             ("effector", ("manipulator.mass", "payload.gripper_mass")), ("upper", ("manipulator.upper_arm",)),
+             ("fore", ("manipulator.forearm",)))
+
+
+def _shown(params: Params, key: str) -> str:
+    import dataclasses
+
+    table, name = key.split(".")
+    t = getattr(params, table)
+    unit = next(f.metadata.get("unit", "") for f in dataclasses.fields(t) if f.name == name)
+    v = getattr(t, name)
+    v = "[" + ", ".join(f"{x:g}" for x in v) + "]" if isinstance(v, tuple | list) else f"{v:g}"
+    return f"{key} = {v} {unit}".rstrip()
+
+
+def load_model(xml: str, params: Params | None = None):
+    """MuJoCo's model of ``xml``, or one line naming what MuJoCo refuses and the parameters behind the element
+    with their values (ParameterError, exit 2) where MuJoCo raises ValueError (a mass below its mjMINVAL, an
+    inertia that breaks the triangle inequality).
+
+    Parameters
+    ----------
+    xml : str
+        The MJCF.
+    params : Params, optional
+        The parameters it was written from (their values are named).
+
+    Returns
+    -------
+    mujoco.MjModel
+        The model.
+    """
+    import re
+
+    mujoco = require_mujoco()
+    try:
+        return mujoco.MjModel.from_xml_string(xml)
+    except ValueError as e:
+        why = re.sub(r"^Error:\s*", "", " ".join(str(e).split()))
+        why = why.replace("mjMINVAL", f"MuJoCo's mjMINVAL ({mujoco.mjMINVAL:g})")
+        el = re.search(r"Element name '([^']*)'", why)
+        keys = next((k for prefix, k in BODY_KEYS if el and el.group(1).startswith(prefix)), ())
+        set_by = "; ".join(_shown(params, k) if params is not None else k for k in keys)
+        raise ParameterError(f"MuJoCo refuses the model of these parameters: {why[:200]}"
+                             + (f" (set by {set_by})" if set_by else "")) from None
 
 
 def quat_R(q) -> np.ndarray:
@@ -232,7 +281,7 @@ class MujocoPlant:
         self.mj, self.params = mujoco, params
         self.ex = mjm.write_mjcf(params, start_p=np.asarray(x0)[STATE["p_b_i"]], arm_mass=arm_mass,
                                  solref=(2 * timestep, 1.0), timestep=timestep)
-        self.m = mujoco.MjModel.from_xml_string(self.ex.xml)
+        self.m = load_model(self.ex.xml, params)
         self.d = mujoco.MjData(self.m)
         m, d = self.m, params.manipulator
         ju = m.joint("uav")

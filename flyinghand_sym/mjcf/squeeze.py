@@ -33,7 +33,7 @@ import numpy as np
 from ..models.gripper import finger_frames
 from ..numeric.grasp import close_on_object, default_grasp
 from ..params import Params
-from .compare import require_mujoco
+from .compare import load_model, require_mujoco
 
 IMPEDANCE = 0.9  # MuJoCo's solimp (constant): the share of the reference acceleration a contact takes
 N_FINGERS = 3
@@ -119,7 +119,7 @@ class GraspModel:
     def __init__(self, params: Params, c_o, stiffness):
         mujoco = require_mujoco()
         self.mujoco, self.params = mujoco, params
-        self.m = mujoco.MjModel.from_xml_string(grasp_mjcf(params, c_o, stiffness))
+        self.m = load_model(grasp_mjcf(params, c_o, stiffness), params)
         self.d = mujoco.MjData(self.m)
         self.pair_of = {mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_GEOM, g): i for i, g in enumerate(PAIRS)}
 

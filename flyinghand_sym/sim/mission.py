@@ -196,7 +196,7 @@ def default_mission_text() -> str:
     return resources.files("flyinghand_sym").joinpath("data/mission.toml").read_text()
 
 
-def load_mission(path: str | Path | None = None, overrides: dict | None = None) -> Mission:
+def load_mission(path: str | Path | None = None, overrides: dict | None = None, text: str | None = None) -> Mission:
     """The default mission, overridden by the TOML file at ``path`` (if any) and then by ``overrides``,
     validated.
 
@@ -206,6 +206,9 @@ def load_mission(path: str | Path | None = None, overrides: dict | None = None) 
         A mission file.
     overrides : dict, optional
         Keys as the mission file's tables (``{"gripper": {"close_delay": 0.4}}``), applied last.
+    text : str, optional
+        The file's text as already read (a campaign's record, so that every run flies the same mission):
+        ``path`` is then not read, only named.
 
     Returns
     -------
@@ -216,9 +219,10 @@ def load_mission(path: str | Path | None = None, overrides: dict | None = None) 
     source = "default mission"
     if path is not None:
         p = Path(path)
-        if not p.exists() and not p.is_symlink():
-            raise MissionError(f"mission file {p}: not found")
-        text = read_input_text(p, "mission file", MissionError)
+        if text is None:
+            if not p.exists() and not p.is_symlink():
+                raise MissionError(f"mission file {p}: not found")
+            text = read_input_text(p, "mission file", MissionError)
         try:
             over = tomllib.loads(text)
         except tomllib.TOMLDecodeError as e:
@@ -436,19 +440,27 @@ def _check_segments(params, g: _Feasibility) -> None:
         bad = (norm > f_max) | (-F[:, 2] < cos_tilt * norm)
         return s, a, bad
 
+    def needs(dp, T):
+        for _ in range(2000):     # hover is feasible (checked above): a slower segment is eventually flyable
+            if not worst(dp, T)[2].any():
+                break
+            T *= 1.05
+        return T
+
     for (k0, t0, p0), (key, t1, p1) in zip(g.pts, g.pts[1:]):
         T = t1 - t0
-        if T <= 0 or not np.any(p1 != p0):
+        if not np.any(p1 != p0):
             continue
+        if T <= 0:     # a step of the setpoint: no controller follows it (the rotors saturate, it diverges)
+            raise MissionError(
+                f"mission {key}: at t = {t1:g} s, the same time as {k0}, {np.linalg.norm(p1 - p0):.4g} m from it "
+                f"({_fmt(p1 - p0)} m): a step of the setpoint no controller can follow; give {key[:-2]}.t a later time "
+                f"(the minimum-jerk segment needs about {needs(p1 - p0, 0.01):.2g} s or more) (s)")
         s, a, bad = worst(p1 - p0, T)
         if not bad.any():
             continue
         i = int(np.argmax(np.linalg.norm(a, axis=1) * bad))  # the largest of the accelerations it cannot give
-        T_ok = T
-        for _ in range(2000):     # hover is feasible (checked above): a slower segment is eventually flyable
-            if not worst(p1 - p0, T_ok)[2].any():
-                break
-            T_ok *= 1.05
+        T_ok = needs(p1 - p0, T)
         raise MissionError(
             f"mission {key}: the minimum-jerk segment from {k0} ({_fmt(p1 - p0)} m in {T:g} s) asks for "
             f"{_fmt(a[i])} m/s^2 at t = {t0 + s[i] * T:.3g} s, which the rotors cannot give upright (thrust <= "
