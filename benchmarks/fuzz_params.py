@@ -97,6 +97,23 @@ def markdown(doc: dict) -> str:
             + (f"\n{doc['note']}\n" if doc.get("note") else ""))
 
 
+def fuzz_document(doc: dict) -> str:
+    """``benchmarks/FUZZ.md``: the sweep on its own (it takes hours, so it is not part of ``benchmarks/run.py``).
+
+    Parameters
+    ----------
+    doc : dict
+        ``benchmarks/fuzz_results.json``.
+
+    Returns
+    -------
+    str
+        Markdown.
+    """
+    return ("# Extreme values: every scalar parameter at 1e-6x and 1e6x through the commands\n\n"
+            f"*Measured on {doc['date']} on {doc['machine']}.*\n\n" + markdown(doc))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--factors", type=float, nargs="+", default=[1e-6, 1e6])
@@ -141,6 +158,7 @@ def main(argv: list[str] | None = None) -> int:
             tag = "FAIL " + ", ".join(f"{r['command']}: {r['last_line'][:120]}" for r in bad) if bad else "clean"
             print(f"[{i}/{len(todo)}] {res[0]['key']} x{res[0]['factor']:g}: {tag}", flush=True)
     doc = save()
+    write_atomic(ROOT / "benchmarks" / "FUZZ.md", fuzz_document(doc))
     failures = [r for r in doc["rows"] if not r["clean"]]
     by_exit: dict = {}
     for r in rows:

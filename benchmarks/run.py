@@ -40,7 +40,7 @@ from flyinghand_sym.codegen.catalogue import entries
 from flyinghand_sym.codegen.fit import AVR_BUDGET
 from flyinghand_sym.codegen.generate import representative_vectors
 from flyinghand_sym.codegen.target import ARDUINO, ARDUINO_LIBFLOAT, ARDUINO_LIBM, HOST
-from flyinghand_sym.fileio import write_tree
+from flyinghand_sym.fileio import write_atomic, write_tree
 from flyinghand_sym.numeric.bridge import op_count, to_casadi
 from flyinghand_sym.params import load_params
 from flyinghand_sym.testing.host import HOST_CFLAGS
@@ -367,9 +367,7 @@ def sim_section(results: dict) -> str:
         rows.insert(1 + k, f"| the same, at commit {b['commit']} (warm, best of {len(b['wall_s'])}, same run) | "
                            f"{min(b['wall_s']):.2f} | {b['real_time_factor']:.1f}x "
                            f"({c['real_time_factor'] / b['real_time_factor']:.2f}x of it) |")
-    when = (f"This section was measured on {results['sim_measured']['date']} ({results['sim_measured']['cpu']}).\n\n"
-            if "sim_measured" in results else "")
-    return when + f"""The compiled frame function (the coupled plant and the four sampled controllers, CasADi C compiled with
+    return f"""The compiled frame function (the coupled plant and the four sampled controllers, CasADi C compiled with
 the host compiler, cached by content hash, called through ctypes) integrated with {what} at
 {step_s * 1e6:.1f} us, {c['steps_per_tick']} steps per 2 ms tick, against the same plant (`sim.plant.assemble` on
 NumPy, the subsystem models through `sympy.lambdify`) integrated by `scipy.integrate.solve_ivp` (RK45,
@@ -404,19 +402,24 @@ def main() -> None:
         print("python (CasADi Function, sympy.lambdify, hand-written NumPy) ...", flush=True)
         results["python"] = python_bench(params)
         results["numpy"] = numpy_bench(params)
+        results["host_c_ns_measured"] = machine()
         if not avr.missing_tools():
             print("AVR (simavr) ...", flush=True)
             results["avr"] = avr_bench(params, Path(tmp) / "avr")
+            results["avr_measured"] = machine()
             print("AVR: the fixed-point probe ...", flush=True)
             results["fixed_point"] = fixed_point.probe(params, Path(tmp) / "fixed")
+            results["fixed_point_measured"] = machine()
     print("cold flyinghand generate ...", flush=True)
     results["generate_s"] = generate_bench()
     results["startup_s"] = startup_bench()
+    results["generate_s_measured"] = machine()
     results["census"] = op_census(params)
     results["census_split"] = census_split(params)
     print("mission simulation against solve_ivp + sympy.lambdify (about 15 s) ...", flush=True)
     from sim_baseline import sim_bench
     results["sim"] = sim_bench(params)
+    results["sim_measured"] = machine()
     if not avr.missing_tools(sketch=True):
         print("flight firmware in simavr (about 10 minutes) ...", flush=True)
         from firmware import firmware_bench
@@ -436,13 +439,19 @@ def main() -> None:
     from mujoco_check import mujoco_bench
     results["mujoco"] = mujoco_bench(params)
     results["mujoco_measured"] = machine()
+    print("synthesis: flyinghand tune beside flyinghand verify on five plants (about 6 minutes) ...", flush=True)
+    import tune
+    results["tune"] = {name: tune.bench_plant(text, 3) for name, text in tune.PLANTS.items()}
+    results["tune_runs"] = 3
+    results["tune_measured"] = machine()
     print("peers: SymForce, sympy.printing.c, plain CasADi (a few minutes: SymForce's codegen) ...", flush=True)
     import peers
     with tempfile.TemporaryDirectory() as tmp:
         results["peers"] = {"host": peers.host_bench(params, Path(tmp) / "host"),
                             "avr": peers.avr_bench(params, Path(tmp) / "avr") if not avr.missing_tools() else {}}
-    (ROOT / "benchmarks" / "results.json").write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
-    (ROOT / "BENCHMARKS.md").write_text(render(results))
+    results["peers_measured"] = machine()
+    write_atomic(ROOT / "benchmarks" / "results.json", json.dumps(results, indent=2, sort_keys=True) + "\n")
+    write_atomic(ROOT / "BENCHMARKS.md", render(results))
     print((ROOT / "BENCHMARKS.md").read_text())
 
 
@@ -530,11 +539,11 @@ def render(r: dict) -> str:
     rerun = statistics.median(r["generate_s"]["rerun_s"])
     verdict = "met" if ctrl and ctrl["cycles"] <= budget else "NOT met"
     pair = ctrl.get("cycles", 0) + a.get("fh_gripper_control", {}).get("cycles", 0)
-    return f"""# Benchmarks
+    return with_section_dates(r, f"""# Benchmarks
 
 Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, {m['cc']}; run on {m['date']} with
-`python benchmarks/run.py` (raw numbers in `benchmarks/results.json`). Every figure is measured in the
-same run as its baseline; the machine is shared, so read the ratios.
+`python benchmarks/run.py` (raw numbers in `benchmarks/results.json`). {_one_run(r)} Every figure is
+measured in the same run as its baseline; the machine is shared, so read the ratios.
 
 ## Host: ns per call (double)
 
@@ -552,7 +561,7 @@ expressions with the same shared intermediates given as its CSE, on the same inp
 
 ## AVR: the Arduino build on the ATmega2560 (simavr, 16 MHz)
 
-{f"This section was measured on {r['avr_measured']['date']} ({r['avr_measured']['cpu']}); the others on the date above." + chr(10) + chr(10) if 'avr_measured' in r else ''}Cycles per call (the worst of 8 representative inputs) of the float library: sin and cos of each joint
+Cycles per call (the worst of 8 representative inputs) of the float library: sin and cos of each joint
 angle by `fh_sincos.S` (the polynomials in 24-bit fixed point, the upper arm length folded in; proven
 error bound, see the header) and the float multiply, fused multiply-add and add of `fh_fmul.S` /
 `fh_fadd.S` (truncating: < 5 ulp and < 2^-21 |a b| + 2 ulp; the add faithful, < 1 ulp; tested in simavr against the
@@ -613,7 +622,7 @@ what integer arithmetic would buy.
 
 {fixed_point.section(r)}## Peers: what a user would otherwise pick, for the same functions
 
-{f"The host table was measured on {r['peers_host_measured']['date']} ({r['peers_host_measured']['cpu']})." + chr(10) + chr(10) if 'peers_host_measured' in r else ''}The same SymPy expressions (our model, our intermediates) through SymForce 0.12 (C++ with Eigen, its
+The same SymPy expressions (our model, our intermediates) through SymForce 0.12 (C++ with Eigen, its
 SymEngine API; the chain substituted forward so that SymForce sees the shared subexpressions, Piecewise
 as its branchless selects; generation about 1.3 s per function), `sympy.printing.c` (our intermediates as C statements) and plain CasADi code generation (its
 defaults: no CSE, libm sin/cos, `casadi_int` long long). And what a CasADi user writes for the Jacobian:
@@ -650,7 +659,7 @@ multiply, fused multiply-add and add (the peers use avr-libc's float operations 
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)
 
 {sim_section(r)}
-{_firmware(r)}{_pil(r)}{_campaign(r)}{_mujoco(r)}{fuzz_section()}"""
+{_tune(r)}{_firmware(r)}{_pil(r)}{_campaign(r)}{_mujoco(r)}{fuzz_pointer()}""")
 
 
 def _firmware(r: dict) -> str:
@@ -660,8 +669,7 @@ def _firmware(r: dict) -> str:
     from firmware import firmware_section  # benchmarks/firmware.py
 
     fns = json.loads((ROOT / "generated" / "MANIFEST.json").read_text())["arduino"]["functions"]
-    when = f"\n\nThis section was measured on {r['firmware_measured']['date']} ({r['firmware_measured']['cpu']}).\n"
-    return firmware_section(r["firmware"], fns).replace("\n\nThe shipped firmware", when + "\nThe shipped firmware", 1)
+    return firmware_section(r["firmware"], fns)
 
 
 def _pil(r: dict) -> str:
@@ -670,8 +678,7 @@ def _pil(r: dict) -> str:
         return ""
     from pil import pil_section  # benchmarks/pil.py
 
-    when = f"\nThis section was measured on {r['pil_measured']['date']} ({r['pil_measured']['cpu']}).\n"
-    return pil_section(r["pil"]).replace("\n\nThe default", "\n" + when + "\nThe default", 1)
+    return pil_section(r["pil"])
 
 
 def _campaign(r: dict) -> str:
@@ -680,8 +687,7 @@ def _campaign(r: dict) -> str:
         return ""
     from campaign import campaign_section  # benchmarks/campaign.py
 
-    when = f"\nThis section was measured on {r['campaign_measured']['date']} ({r['campaign_measured']['cpu']}).\n"
-    return campaign_section(r["campaign"], r.get("campaign_history", [])).replace("\n\n", "\n" + when + "\n", 1)
+    return campaign_section(r["campaign"], r.get("campaign_history", []))
 
 
 def _mujoco(r: dict) -> str:
@@ -690,19 +696,75 @@ def _mujoco(r: dict) -> str:
         return ""
     from mujoco_check import mujoco_section  # benchmarks/mujoco_check.py
 
-    when = f"\nThis section was measured on {r['mujoco_measured']['date']} ({r['mujoco_measured']['cpu']}).\n"
-    return mujoco_section(r["mujoco"]).replace("\n\n", "\n" + when + "\n", 1)
+    return mujoco_section(r["mujoco"])
 
 
-def fuzz_section() -> str:
-    """The extreme-value sweep's section (benchmarks/fuzz_params.py), when its results are there."""
+def fuzz_pointer() -> str:
+    """Where the extreme-value sweep is recorded: its own file (it takes hours, so it is not part of this run)."""
     f = ROOT / "benchmarks" / "fuzz_results.json"
     if not f.exists():
         return ""
-    from fuzz_params import markdown  # benchmarks/fuzz_params.py
+    doc = json.loads(f.read_text())
+    return ("\n## Extreme values: every scalar parameter at 1e-6x and 1e6x through the commands\n\n"
+            "Not part of this run: the sweep takes hours on this machine. `python benchmarks/fuzz_params.py` "
+            f"records it in `benchmarks/FUZZ.md` with its own date and machine (its last run: {doc['date']}, "
+            f"{doc['runs']} runs, {doc['failures']} failures).\n")
 
-    return "\n## Extreme values: every scalar parameter at 1e-6x and 1e6x through the commands\n\n" + markdown(
-        json.loads(f.read_text()))
+
+def _tune(r: dict) -> str:
+    """The synthesis section (``benchmarks/tune.py``'s plants), when measured."""
+    if "tune" not in r:
+        return ""
+    from tune import section  # benchmarks/tune.py
+
+    meta = r["tune_measured"]
+    return section(r["tune"], {"date": meta["date"], "machine": meta["cpu"], "cores": meta["cores"],
+                               "python": meta["python"], "runs": r.get("tune_runs", 3)}) + "\n"
+
+
+# each section's heading and the results key whose measurement it shows
+SECTION_KEYS = (("Host:", "host_c_ns"), ("AVR:", "avr"), ("Pipeline", "generate_s"), ("Where the AVR", "avr"),
+                ("Fixed point", "fixed_point"), ("Peers", "peers"), ("Mission simulation", "sim"),
+                ("Synthesis", "tune"), ("Flight firmware", "firmware"), ("The mission with the firmware", "pil"),
+                ("Campaigns", "campaign"), ("The flying hand in MuJoCo", "mujoco"))
+
+
+def _measured(r: dict, key: str) -> dict:
+    return r.get(f"{key}_measured") or r["machine"]
+
+
+def _one_run(r: dict) -> str:
+    when = {(_measured(r, k)["date"], _measured(r, k)["cpu"]) for _, k in SECTION_KEYS if k in r}
+    if len(when) == 1:
+        return "Every section below was measured in this one run, on this machine."
+    return ("Sections were measured on different days or machines (each says which): "
+            + "; ".join(f"{d} on {c}" for d, c in sorted(when)) + ".")
+
+
+def with_section_dates(r: dict, text: str) -> str:
+    """``text`` with, under each section's heading, the date and the machine it was measured on.
+
+    Parameters
+    ----------
+    r : dict
+        The results (``<key>_measured`` for each section re-measured alone; ``machine`` for the whole run).
+    text : str
+        BENCHMARKS.md without those lines.
+
+    Returns
+    -------
+    str
+        The document.
+    """
+    out = []
+    for line in text.splitlines():
+        out.append(line)
+        if line.startswith("## "):
+            key = next((k for head, k in SECTION_KEYS if line[3:].startswith(head)), None)
+            if key is not None:
+                m = _measured(r, key)
+                out += ["", f"*Measured on {m['date']} on {m['cpu']} ({m['cores']} cores, Python {m['python']}).*"]
+    return "\n".join(out) + ("\n" if text.endswith("\n") else "")
 
 
 def _commits_note(before) -> str:

@@ -71,9 +71,10 @@ def bench_plant(text: str, runs: int) -> dict:
 def section(results: dict, meta: dict) -> str:
     """BENCHMARKS.md's section on tune."""
     out = ["## Synthesis: `flyinghand tune` beside one `flyinghand verify`", "",
-           f"Measured with `python benchmarks/tune.py` on {meta['date']} ({meta['machine']}, {meta['cores']} cores, "
-           f"Python {meta['python']}), each command a fresh process, {meta['runs']} runs, the median; raw rows in "
-           "`benchmarks/tune_results.json`. `tune` is the search (SLSQP on the verification's own checks) and the "
+           f"Measured with `benchmarks/tune.py`'s plants (also run by `benchmarks/run.py`) on {meta['date']} "
+           f"({meta['machine']}, {meta['cores']} cores, Python {meta['python']}), each command a fresh process, "
+           f"{meta['runs']} runs, the median; raw rows in `benchmarks/results.json` (`benchmarks/tune_results.json` "
+           "when run alone). `tune` is the search (SLSQP on the verification's own checks) and the "
            "final verification of the plant with the gains found (the whole of `verify` and the pre-flight "
            "checks), before the file is written; `verify` is then run on the plant with that file, and the "
            "mission flown with it.", "",

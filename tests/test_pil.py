@@ -76,6 +76,7 @@ def test_the_mission_in_the_loop_agrees_with_the_simulation(both):
     assert r["checks"]["events_within_s"]["value"] <= EVENT_BOUND_S
     names = [e["event"] for e in r["events"]]
     assert {"free_flight -> dock", "dock -> aerial_grasp", "object tracking enabled"} <= set(names), names
+    assert not any("#" in n for n in names), names      # each event in its own words and numbers
     assert set(r["paths"]) == {"free flight", "dock", "aerial grasp"}
     assert all(v["rms_m"] <= PATH_BOUND_M and v["ticks"] > 200 for v in r["paths"].values()), r["paths"]
     assert outcome(pil)["goal"]["reached"] and not outcome(pil)["object_dropped"]["dropped"]
@@ -84,6 +85,24 @@ def test_the_mission_in_the_loop_agrees_with_the_simulation(both):
     assert b["overruns"] == 0 and b["ticks_over_period"] == 0 and 0 < b["worst_load"] < 1
     assert b["telemetry_frames"] >= 0.9 * pil.t[-1] * pil.params.firmware.telemetry_rate
     assert sum(b["rejected"].values()) == 0 and b["failsafe_changes"] == []
+
+
+def test_events_pair_by_identity_and_keep_their_numbers():
+    """Two runs' events pair by their reason with the numbers taken out, and each row is named by the
+    simulation's own reason, numbers and all, with the firmware's beside it where its numbers differ."""
+    from flyinghand_sym.pil.compare import pair_events
+
+    ref = [{"time_s": 8.0, "before": "", "after": "", "reason": "grasp closed (tension within 10 % of 28 N)"},
+           {"time_s": 11.4, "before": "", "after": "", "reason": "the clip let go at a pull of 3.2 N"},
+           {"time_s": 6.9, "before": "free_flight", "after": "dock", "reason": ""}]
+    pil = [{"time_s": 8.04, "before": "", "after": "", "reason": "grasp closed (tension within 10 % of 28 N)"},
+           {"time_s": 11.45, "before": "", "after": "", "reason": "the clip let go at a pull of 3.3 N"},
+           {"time_s": 6.92, "before": "free_flight", "after": "dock", "reason": ""}]
+    rows = pair_events(ref, pil)
+    assert [r["event"] for r in rows] == ["free_flight -> dock", "grasp closed (tension within 10 % of 28 N)",
+                                          "the clip let go at a pull of 3.2 N; in the loop: the clip let go at a "
+                                          "pull of 3.3 N"]
+    assert [r["difference_s"] for r in rows] == [0.02, 0.04, 0.05]
 
 
 def params_rate(res) -> float:

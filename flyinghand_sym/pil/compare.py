@@ -33,6 +33,10 @@ def _key(e: dict) -> tuple:
     return (re.sub(r"[-+]?\d[\d.e+-]*", "#", e["reason"]),)
 
 
+def _ordinal(n: int) -> str:
+    return f"{n}{'th' if 10 <= n % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th')}"
+
+
 def pair_events(ref: list, pil: list) -> list[dict]:
     """The two runs' events paired by identity and order (the k-th dock with the k-th dock).
 
@@ -44,8 +48,8 @@ def pair_events(ref: list, pil: list) -> list[dict]:
     Returns
     -------
     list of dict
-        ``event``, ``simulation_s``, ``firmware_s`` (None when the run has no such event) and
-        ``difference_s``.
+        ``event`` (its transition, or the simulation's reason with its numbers and the firmware's where they
+        differ), ``simulation_s``, ``firmware_s`` (None when the run has no such event) and ``difference_s``.
     """
     def numbered(evs):
         seen, out = {}, {}
@@ -58,7 +62,11 @@ def pair_events(ref: list, pil: list) -> list[dict]:
     rows = []
     for k in list(a) + [k for k in b if k not in a]:
         ea, eb = a.get(k), b.get(k)
-        name = k[0][0] + (f" (#{k[1]})" if k[1] > 1 else "")
+        # named by the simulation's own words and numbers (the firmware's beside them where they differ)
+        said = [e["reason"] for e in (ea, eb) if e is not None and not (e.get("before") or e.get("after"))]
+        text = k[0][0] if not said else said[0] + (f"; in the loop: {said[1]}" if len(said) > 1 and said[1] != said[0]
+                                                    else "")
+        name = text + (f" (the {_ordinal(k[1])})" if k[1] > 1 else "")
         ta, tb = (ea or {}).get("time_s"), (eb or {}).get("time_s")
         rows.append({"event": name, "simulation_s": ta, "firmware_s": tb,
                      "difference_s": None if ta is None or tb is None else round(tb - ta, 6)})
