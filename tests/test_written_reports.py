@@ -20,7 +20,7 @@ def test_the_checker_finds_what_it_is_for():
     assert placeholders(good) == []
 
 
-@pytest.mark.parametrize("name", ["BENCHMARKS.md", "README.md"])
+@pytest.mark.parametrize("name", ["BENCHMARKS.md", "README.md", "benchmarks/FUZZ.md"])
 def test_the_committed_documents_hold_no_placeholder(name):
     assert placeholders((ROOT / name).read_text()) == []
 
