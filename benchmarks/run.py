@@ -425,6 +425,9 @@ def main() -> None:
         from firmware import firmware_bench
         results["firmware"] = firmware_bench(params)
         results["firmware_measured"] = machine()
+        # the functions' cycles the section quotes beside the firmware's, as generated/ held them in this run
+        results["firmware_functions"] = json.loads((ROOT / "generated" / "MANIFEST.json").read_text())["arduino"][
+            "functions"]
         print("the mission with the firmware in the loop (about 5 minutes) ...", flush=True)
         from pil import pil_bench
         results["pil"] = pil_bench(params)
@@ -668,7 +671,8 @@ def _firmware(r: dict) -> str:
         return ""
     from firmware import firmware_section  # benchmarks/firmware.py
 
-    fns = json.loads((ROOT / "generated" / "MANIFEST.json").read_text())["arduino"]["functions"]
+    fns = r.get("firmware_functions") or json.loads((ROOT / "generated" / "MANIFEST.json").read_text())["arduino"][
+        "functions"]
     return firmware_section(r["firmware"], fns)
 
 
@@ -807,6 +811,9 @@ def section_only(key: str, what: str, bench) -> None:
     before = dict(results)
     results[key] = bench(load_params())
     results[f"{key}_measured"] = machine()
+    if key == "firmware":
+        results["firmware_functions"] = json.loads((ROOT / "generated" / "MANIFEST.json").read_text())["arduino"][
+            "functions"]
     if key == "campaign":
         from campaign import keep_history
         results["campaign_history"] = keep_history(before, results[key], results[f"{key}_measured"])

@@ -15,7 +15,8 @@ Commands (each takes --params FILE, a full or partial TOML over the defaults; se
   all                     derive, generate, arduino, verify (+ the report), simulate with the default outputs
 Errors are one line on stderr and a non-zero exit (2: bad input, 3: toolchain, 1: check failed,
 4: the mission diverged, 5: the mission did not reach its goal, 6: the firmware in the loop disagreed with
-the simulation beyond the bounds; in these what was computed is written).
+the simulation beyond the bounds, 7: no gains meet the requirements, 8: the board did not answer on the
+link or the line was lost; in these what was computed or received is written).
 """
 
 from __future__ import annotations
@@ -321,10 +322,37 @@ def cmd_arduino(args) -> None:
          f"sketch {figs['sketch']['flash_bytes']} B flash / {figs['sketch']['sram_bytes']} B SRAM; wrote {args.json}")
 
 
+def _link_baud(args) -> int:
+    """``link``'s --baud, checked (one line, exit 2): at least 300 bit/s."""
+    from .link.messages import BAUD
+
+    baud = BAUD if args.baud is None else args.baud
+    if baud < 300:
+        raise OptionError(f"--baud {baud}: must be at least 300 (bit/s; the protocol's is {BAUD})")
+    return baud
+
+
+def _link_rate(args, p: Params, baud: int) -> float:
+    """``link``'s --rate, checked (one line, exit 2): finite, positive, and low enough that a setpoint and
+    its base motion each tick fit the line."""
+    from .link.messages import BY_NAME, CRC_SIZE, HEADER
+
+    rate = p.quadrotor.control_rate if args.rate is None else args.rate
+    # a setpoint and its base motion on the wire: header, payload, CRC, COBS's code byte and the delimiter
+    per_tick = sum(HEADER.size + BY_NAME[n].size + CRC_SIZE + 2 for n in ("setpoint", "base_motion"))
+    top = baud / 10 / per_tick         # 8N1: 10 bits a byte
+    if not (math.isfinite(rate) and 0 < rate <= top):
+        raise OptionError(f"--rate {rate:g}: must be above 0 and at most {top:.4g} Hz, what {baud} bit/s carries of "
+                          f"a setpoint and its base motion each tick (up to {per_tick} bytes) (Hz)")
+    return rate
+
+
 def cmd_link(args) -> None:
     """``flyinghand link``: stream a mission's manipulator and gripper setpoints and base motion over the
-    link (``--port``) at the ground station's rate, the board's telemetry to ``--telemetry`` (CSV) with a
-    live status line; ``--dry-run FILE`` writes the frames to FILE instead.
+    link (``--port``) at the ground station's rate, the board's telemetry to ``--telemetry`` (CSV, written as
+    it arrives) with a live status line; ``--dry-run FILE`` writes the frames to FILE instead. The port is
+    opened first and the board's first telemetry waited for before the gains and the arm go; Ctrl-C or a
+    line that hangs up disarms where the line still takes it and keeps what was received.
 
     Parameters
     ----------
@@ -332,11 +360,10 @@ def cmd_link(args) -> None:
         The command line (``build_parser``).
     """
     import csv
-    import io
 
     from .fileio import write_atomic
     from .link.codec import encode
-    from .link.messages import BAUD, Failsafe, markdown_table
+    from .link.messages import Failsafe, markdown_table
     from .sim.mission import load_mission
     from .sim.run import simulate
     from .sim.stream import ground_station_messages
@@ -346,27 +373,40 @@ def cmd_link(args) -> None:
         return
     if not args.port and not args.dry_run:
         raise OutputError("link: give --port PORT to stream, or --dry-run FILE to write the frames")
+    if args.boot_timeout is not None and not (math.isfinite(args.boot_timeout) and 0 < args.boot_timeout <= 600):
+        raise OptionError(f"--boot-timeout {args.boot_timeout:g}: must be above 0 and at most 600 (s)")
+    baud = _link_baud(args)
+    link = None
     if args.port:
         from .extras import require
 
-        require("serial", "the serial link")  # before the mission is simulated: one line naming the extra
-    p = _params(args)
-    m = load_mission(args.mission)
-    _say(f"link: simulating {m.source} ({m.duration:g} s) for its setpoints")
-    msgs = ground_station_messages(simulate(p, m), p, args.rate)
-    if args.dry_run:
-        frames = b"".join(encode(name, (i + 1) & 0xFFFF, int(round(t * 1e6)), **v)
-                          for i, (t, name, v) in enumerate(msgs))
-        write_atomic(Path(args.dry_run), frames)
-        _say(f"link --dry-run: {len(msgs)} frames ({len(frames):,} bytes) over {msgs[-1][0]:g} s; "
-             f"wrote {args.dry_run}")
-        return
-    from .link.port import TELEMETRY_COLUMNS, Link, stream
+        require("serial", "the serial link")  # before anything else: one line naming the extra
+        from .link.port import BOOT_TIMEOUT, TELEMETRY_COLUMNS, Link, stream, wait_for_board
 
+        try:                                  # first: a wrong port fails at once, not after the simulation
+            link = Link(args.port, baud)
+        except Exception as e:  # serial.SerialException and OSError: the port cannot be opened
+            raise OutputError(f"--port {args.port}: cannot open it ({e})") from None
     try:
-        link = Link(args.port, args.baud or BAUD)
-    except Exception as e:  # serial.SerialException and OSError: the port cannot be opened
-        raise OutputError(f"--port {args.port}: cannot open it ({e})") from None
+        p = _params(args)
+        rate = _link_rate(args, p, baud)
+        m = load_mission(args.mission)
+        _say(f"link: simulating {m.source} ({m.duration:g} s) for its setpoints")
+        msgs = ground_station_messages(simulate(p, m), p, rate)
+        if args.dry_run:
+            frames = b"".join(encode(name, (i + 1) & 0xFFFF, int(round(t * 1e6)), **v)
+                              for i, (t, name, v) in enumerate(msgs))
+            write_atomic(Path(args.dry_run), frames)
+            _say(f"link --dry-run: {len(msgs)} frames ({len(frames):,} bytes) over {msgs[-1][0]:g} s; "
+                 f"wrote {args.dry_run}")
+            return
+        boot = wait_for_board(link, args.port, BOOT_TIMEOUT if args.boot_timeout is None else args.boot_timeout)
+        _say(f"link: the board answers (state {boot.values['state']}, failsafe "
+             f"{Failsafe(boot.values['failsafe']).name.lower() if boot.values['failsafe'] in iter(Failsafe) else '?'})")
+    except BaseException:
+        if link is not None:
+            link.close()
+        raise
 
     def status(t, total, sent, telemetry, rejected, board):
         said = ""
@@ -378,19 +418,29 @@ def cmd_link(args) -> None:
                          f"rejected {rejected}{said}   ")
         sys.stderr.flush()
 
-    try:
-        rows = stream(link, msgs, None if args.quiet else status)
-    finally:
-        link.close()
-    if not args.quiet:
-        sys.stderr.write("\n")
-    buf = io.StringIO()
-    w = csv.writer(buf)
-    w.writerow(TELEMETRY_COLUMNS)
-    w.writerows(rows)
-    write_atomic(Path(args.telemetry), buf.getvalue())
-    _say(f"link: {len(msgs)} frames sent, {len(rows)} telemetry frames received "
-         f"({sum(link.decoder.rejected.values())} rejected); wrote {args.telemetry}")
+    # the telemetry as it arrives, beside the file it becomes (renamed over it at the end, however it ends)
+    final = Path(args.telemetry)
+    part = final.with_name(final.name + ".partial")
+    rows = []
+    with open(part, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(TELEMETRY_COLUMNS)
+
+        def sink(row):
+            w.writerow(row)
+            fh.flush()
+            rows.append(row)
+        try:
+            stream(link, msgs, None if args.quiet else status, sink=sink)
+        finally:
+            link.close()
+            fh.close()
+            os.replace(part, final)
+            if not args.quiet:
+                sys.stderr.write("\n")
+            _say(f"link: {len(rows)} telemetry frames received ({sum(link.decoder.rejected.values())} rejected); "
+                 f"wrote {args.telemetry}")
+    _say(f"link: {len(msgs)} frames sent")
 
 
 def cmd_simulate(args) -> None:
@@ -764,7 +814,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("link", cmd_link, "stream a mission's setpoints to the board over the serial link; telemetry to CSV")
     p.add_argument("--mission", metavar="FILE", help="TOML overriding data/mission.toml (full or partial)")
     p.add_argument("--port", help="serial port (/dev/ttyUSB0, a pty, or a pyserial URL such as socket://host:port)")
-    p.add_argument("--baud", type=int, default=None, help="bit/s (default: the protocol's, link.messages.BAUD)")
+    from .link.messages import BAUD  # a table of constants: nothing heavy is imported
+
+    p.add_argument("--baud", type=int, default=None, help=f"bit/s (default {BAUD}, the protocol's)")
+    p.add_argument("--boot-timeout", type=float, default=None, metavar="S",
+                   help="s to wait for the board's first telemetry after the port opens (default 5)")
     p.add_argument("--rate", type=float, default=None, help="Hz (default: quadrotor.control_rate)")
     p.add_argument("--telemetry", default="link_telemetry.csv", metavar="FILE", help="the board's telemetry (CSV)")
     p.add_argument("--dry-run", metavar="FILE", help="write the frames to FILE instead of a port")
@@ -857,7 +911,8 @@ def main(argv: list[str] | None = None) -> int:
     int
         The exit status: 0 done, 1 a check failed, 2 bad input, 3 a tool missing or failing, 4 the
         simulation diverged, 5 the mission did not reach its goal, 6 the firmware in the loop disagreed
-        with the simulation, 7 no gains meet the requirements (one line on stderr for each).
+        with the simulation, 7 no gains meet the requirements, 8 the board did not answer on the link or the
+        line was lost (one line on stderr for each).
     """
     args = build_parser().parse_args(argv)
     try:

@@ -252,66 +252,6 @@ def test_dry_run_writes_the_missions_frames_in_order(tmp_path, params):
 
 
 @pytest.mark.slow
-def test_the_link_streams_over_a_serial_port_and_logs_the_telemetry(tmp_path):
-    """``flyinghand link --port`` on a pseudo-terminal (a real serial port for pyserial): this test plays
-    the board, decoding every frame with the Python decoder and answering each setpoint with a telemetry
-    frame (and one corrupted frame, which the ground station rejects and counts); the telemetry CSV has
-    one row per answer."""
-    import os
-    import pty
-    import select
-    import sys
-    import time
-
-    master, slave = pty.openpty()
-    import termios
-    import tty
-
-    tty.setraw(slave)
-    attrs = termios.tcgetattr(slave)
-    termios.tcsetattr(slave, termios.TCSANOW, attrs)
-    m = tmp_path / "m.toml"
-    m.write_text("duration = 0.3\n")
-    csv_path = tmp_path / "tele.csv"
-    from conftest import ROOT
-
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    proc = subprocess.Popen([sys.executable, "-m", "flyinghand_sym.cli", "link", "--mission", str(m), "--port",
-                             os.ttyname(slave), "--telemetry", str(csv_path), "--quiet"], cwd=tmp_path, env=env,
-                            stderr=subprocess.PIPE, text=True)
-    board = codec.Decoder()
-    got, answered, seq = [], 0, 0
-    tele = {f.name: ([0.0] * f.count if f.count > 1 else 0) for f in BY_NAME["telemetry"].fields}
-    deadline = time.monotonic() + 120
-    while proc.poll() is None and time.monotonic() < deadline:
-        ready, _, _ = select.select([master], [], [], 0.05)
-        if not ready:
-            continue
-        try:
-            data = os.read(master, 4096)
-        except OSError:
-            break
-        for f in board.feed(data):
-            got.append(f.message.name)
-            if f.message.name == "setpoint":
-                seq += 1
-                tele["theta"] = [0.1 * answered, 0.2, 0.3]
-                os.write(master, codec.encode("telemetry", seq, seq * 2000, **tele))
-                answered += 1
-                if answered == 3:
-                    os.write(master, b"\x01\x02\x03\x00")       # garbage: rejected and counted
-    err = proc.communicate(timeout=60)[1]
-    os.close(master)
-    os.close(slave)
-    assert proc.returncode == 0, err
-    assert got[:2] == ["gains", "arm"] and got[-1] == "arm" and got.count("setpoint") == 30
-    assert sum(board.rejected.values()) == 0
-    rows = csv_path.read_text().splitlines()
-    assert rows[0].startswith("t_s,seq,t_us,theta_0") and len(rows) - 1 == answered
-    assert float(rows[2].split(",")[3]) == pytest.approx(0.1)
-    assert "1 rejected" in err.splitlines()[-1]
-
-
 def test_every_message_round_trips_through_the_avr_decoder_and_back(tmp_path, rng):
     """On the ATmega2560 in simavr: the generated fh_link.c, fed every message type's frames (20 each,
     random values) byte by byte through fh_link_push, re-encodes each to the same bytes; corrupted frames

@@ -178,6 +178,8 @@ class Decoder:
     rejected: dict = field(default_factory=lambda: {r: 0 for r in Reject})
     last_seq: int | None = None
     _buf: bytearray = field(default_factory=bytearray)
+    _overflow: bool = False    # the frame being received is already longer than any: dropped as it comes
+    received: int = 0          # bytes fed in all
 
     def feed(self, data: bytes) -> list[Frame]:
         """Accept what ``data`` completes.
@@ -193,12 +195,17 @@ class Decoder:
             The frames accepted, in order.
         """
         out = []
+        self.received += len(data)
         self._buf += data
         while True:
             k = self._buf.find(0)
             if k < 0:
                 break
             chunk, self._buf = bytes(self._buf[:k]), self._buf[k + 1:]
+            if self._overflow:      # the end of a frame longer than any: one LENGTH, as the C receiver says
+                self._overflow = False
+                self.rejected[Reject.LENGTH] += 1
+                continue
             if not chunk:
                 continue
             try:
@@ -211,4 +218,7 @@ class Decoder:
                 continue
             self.last_seq = f.seq
             out.append(f)
+        if len(self._buf) > MAX_FRAME - 1:     # no delimiter within the longest frame: bounded, never kept
+            self._overflow = True
+            self._buf = bytearray()
         return out

@@ -7,8 +7,23 @@ from __future__ import annotations
 import time
 
 from ..extras import require
+from ..params import FlyingHandError
 from .codec import Decoder, Frame, encode
 from .messages import BAUD, BY_NAME, Reject
+
+# s the ground station waits for the board's first telemetry after opening the port: the Mega resets when
+# its port opens (DTR), its bootloader waits about 1 s, the firmware then sends telemetry every few ticks
+BOOT_TIMEOUT = 5.0
+
+
+class BoardSilent(FlyingHandError):
+    """The board did not answer on the link (no valid telemetry), or the line was lost: exit 8, what was
+    received written first."""
+    exit_code = 8
+
+
+class LineLost(BoardSilent):
+    """The port hung up or failed while streaming (exit 8)."""
 
 
 class Link:
@@ -30,6 +45,7 @@ class Link:
         self.decoder = Decoder()
         self.seq = 0
         self.t0 = time.monotonic()
+        self.pending: list[Frame] = []     # frames received and looked at, not yet handed out
 
     def send(self, name: str, **values) -> bytes:
         """Send one message now (the next sequence number, the link's clock in us).
@@ -60,11 +76,59 @@ class Link:
             In arrival order.
         """
         n = self.serial.in_waiting
-        return self.decoder.feed(self.serial.read(n)) if n else []
+        out, self.pending = self.pending + (self.decoder.feed(self.serial.read(n)) if n else []), []
+        return out
 
     def close(self) -> None:
         """Close the port."""
         self.serial.close()
+
+    def heard(self) -> str:
+        """What came in so far, for an error line: bytes and frames rejected by reason."""
+        rej = {r.name.lower(): n for r, n in self.decoder.rejected.items() if n}
+        return (f"{self.decoder.received:,} bytes received, "
+                + (", ".join(f"{n} rejected ({r})" for r, n in rej.items()) if rej else "no frame rejected"))
+
+
+def wait_for_board(link: Link, port: str, timeout: float = BOOT_TIMEOUT) -> Frame:
+    """The board's first telemetry frame (its heartbeat), waited for after the port opened: the board has
+    booted and speaks the protocol. The frames received stay the link's (``Link.pending``) for the stream
+    to log. Raises BoardSilent (exit 8) naming what came instead.
+
+    Parameters
+    ----------
+    link : Link
+        The open link.
+    port : str
+        Its name, for the error line.
+    timeout : float, default BOOT_TIMEOUT
+        s.
+
+    Returns
+    -------
+    Frame
+        The telemetry frame.
+    """
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        frames = _receive(link, 0.0)
+        first = next((f for f in frames if f.message.name == "telemetry"), None)
+        if first is not None:
+            link.pending = frames + link.pending      # every frame is still the stream's to log
+            return first
+        time.sleep(0.005)
+    raise BoardSilent(f"--port {port}: no telemetry from the board in {timeout:g} s ({link.heard()}): is it "
+                      f"powered, flashed with the flight firmware (flyinghand arduino) and at {link.serial.baudrate} "
+                      "baud?")
+
+
+def _receive(link: Link, now: float) -> list[Frame]:
+    """``link.receive()``, a failing port raised as LineLost (exit 8)."""
+    try:
+        return link.receive()
+    except (OSError, ValueError) as e:           # serial.SerialException is an OSError; a closed port ValueError
+        raise LineLost(f"the port hung up at t = {now:.2f} s ({e.strerror or e if isinstance(e, OSError) else e})"
+                       ) from None
 
 
 TELEMETRY_COLUMNS = ["t_s", "seq", "t_us"] + [
@@ -93,9 +157,12 @@ def telemetry_row(t: float, f: Frame) -> list:
     return row
 
 
-def stream(link: Link, messages: list, status=None, speed: float = 1.0) -> list[list]:
+def stream(link: Link, messages: list, status=None, speed: float = 1.0, sink=None) -> list[list]:
     """Send ``messages`` ((time s, name, values), ``sim.stream.ground_station_messages``) at their times
-    (``speed`` times real time), collecting the telemetry that comes back.
+    (``speed`` times real time), collecting the telemetry that comes back, each row handed to ``sink`` as it
+    arrives. Ctrl-C, or a port that hangs up or fails, ends the stream: the board is disarmed where the line
+    still takes it, every row received has gone to ``sink``, and KeyboardInterrupt or LineLost (exit 8) is
+    raised. A board that answered nothing during the stream is BoardSilent (exit 8).
 
     Parameters
     ----------
@@ -108,11 +175,13 @@ def stream(link: Link, messages: list, status=None, speed: float = 1.0) -> list[
         last telemetry's values or None).
     speed : float, default 1.0
         Replay speed.
+    sink : callable, optional
+        Called with each telemetry row (``telemetry_row``) as it arrives.
 
     Returns
     -------
     list of list
-        The telemetry rows (``telemetry_row``).
+        The telemetry rows.
     """
     rows, start, last_status = [], time.monotonic(), 0.0
     total = messages[-1][0] if messages else 0.0
@@ -120,21 +189,39 @@ def stream(link: Link, messages: list, status=None, speed: float = 1.0) -> list[
 
     def collect():
         now = (time.monotonic() - start) * speed
-        for f in link.receive():
+        for f in _receive(link, now):
             if f.message.name == "telemetry":
                 rows.append(telemetry_row(now, f))
                 board[0] = f.values
+                if sink is not None:
+                    sink(rows[-1])
         return now
 
-    for i, (t, name, values) in enumerate(messages):
-        while (now := collect()) < t:
-            time.sleep(min(0.001, (t - now) / speed))
-        link.send(name, **values)
-        if status is not None and now - last_status >= 0.1:
-            last_status = now
-            status(now, total, i + 1, len(rows), sum(link.decoder.rejected[r] for r in Reject), board[0])
-    end = time.monotonic() + 0.2          # the last telemetry in flight
-    while time.monotonic() < end:
-        collect()
-        time.sleep(0.005)
+    def disarm():
+        try:
+            link.send("arm", armed=0)
+            link.serial.flush()
+        except (OSError, ValueError):     # the line is gone: nothing more can reach the board
+            pass
+
+    try:
+        for i, (t, name, values) in enumerate(messages):
+            while (now := collect()) < t:
+                time.sleep(min(0.001, (t - now) / speed))
+            try:
+                link.send(name, **values)
+            except (OSError, ValueError) as e:
+                raise LineLost(f"the port failed at t = {now:.2f} s, sending {name} ({e})") from None
+            if status is not None and now - last_status >= 0.1:
+                last_status = now
+                status(now, total, i + 1, len(rows), sum(link.decoder.rejected[r] for r in Reject), board[0])
+        end = time.monotonic() + 0.2          # the last telemetry in flight
+        while time.monotonic() < end:
+            collect()
+            time.sleep(0.005)
+    except (KeyboardInterrupt, LineLost):
+        disarm()
+        raise
+    if messages and not rows:
+        raise BoardSilent(f"the board sent no telemetry during the {total:g} s stream ({link.heard()})")
     return rows
