@@ -128,6 +128,7 @@ def test_the_station_waits_for_the_board_then_streams_and_writes_telemetry_as_it
     assert sum(board.decoder.rejected.values()) == 0 and "(1 rejected)" in err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode, says", [("silent", "0 bytes received, no frame rejected"),
                                         ("garbage", "rejected (framing)")])
 def test_a_silent_or_garbage_sending_board_is_exit_8_naming_what_came(tmp_path, mode, says):

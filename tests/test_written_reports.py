@@ -35,6 +35,7 @@ def test_benchmarks_md_is_its_results_rendered_with_no_placeholder(monkeypatch):
     assert text == (ROOT / "BENCHMARKS.md").read_text()
 
 
+@pytest.mark.slow
 def test_the_verification_and_the_passivity_report_hold_no_placeholder(tmp_path):
     from flyinghand_sym.cli import main
 
