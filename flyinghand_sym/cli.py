@@ -298,17 +298,27 @@ def cmd_arduino(args) -> None:
     import tempfile
 
     from .codegen import avr
+    from .codegen.firmware import SKETCH
+    from .codegen.flash import firmware_hex, flash, flash_commands
     from .codegen.generate import arduino_figures
     from .fileio import write_atomic
 
+    if args.port and "://" not in args.port and not args.port.startswith("net:") and not Path(args.port).exists():
+        raise OptionError(f"--port {args.port}: no such port (the Mega's is /dev/ttyACM0 or /dev/ttyUSB0 on Linux)")
     avr.require_tools(sketch=True)
     params = _params(args, fit=True)
+    hex_path = Path(args.hex) if args.hex else Path(args.json).with_name("FlyingHandFirmware.hex")
     from .fileio import foreign_files
 
     theirs = set(foreign_files(Path(args.build_dir))) if args.build_dir else set()
     with tempfile.TemporaryDirectory(prefix="fh_arduino_") as tmp:
         build = Path(args.build_dir) if args.build_dir else Path(tmp)
         figs = arduino_figures(params, build, _say)
+        _say("building the flight firmware against the Arduino core: its .hex")
+        elf = avr.build_sketch(build / "sketch" / "FlyingHand", build / "flight", SKETCH)
+        tmp_hex = Path(tmp) / "FlyingHandFirmware.hex"
+        figs["flight_firmware_hex"] = {**firmware_hex(elf, tmp_hex), "path": str(hex_path)}
+        write_atomic(hex_path, tmp_hex.read_bytes())
         if args.build_dir:
             record_tree(build, [p for p in build.rglob("*") if p.is_file() and p.name != ".flyinghand-owned.json"
                                 and p.relative_to(build).as_posix() not in theirs], "arduino")
@@ -320,6 +330,13 @@ def cmd_arduino(args) -> None:
     _say(f"fh_manipulator_control: {f['cycles_max']} cycles ({f['us_per_call_at_16MHz']} us), "
          f"library {figs['library_flash_bytes']} B flash / {figs['library_sram_bytes']} B SRAM; "
          f"sketch {figs['sketch']['flash_bytes']} B flash / {figs['sketch']['sram_bytes']} B SRAM; wrote {args.json}")
+    h = figs["flight_firmware_hex"]
+    cmds = flash_commands(hex_path, args.port or "/dev/ttyACM0")
+    _say(f"flight firmware: {h['flash_bytes']:,} B flash / {h['sram_bytes']:,} B static SRAM; wrote {hex_path}. "
+         f"Flash it with: {' '.join(cmds['avrdude'])}  (or: {' '.join(cmds['arduino-cli'])})")
+    if args.port:
+        _say(f"flashing {hex_path} onto {args.port} with avrdude")
+        _say(f"avrdude: {flash(hex_path, args.port)}")
 
 
 def _link_baud(args) -> int:
@@ -587,7 +604,8 @@ def all_steps(args) -> list:
     r = Path(args.reports)
     steps = (("derive", cmd_derive, {"out": "derivations", "check": False, "no_cache": False}),
              ("generate", cmd_generate, {"out": "generated", "check": False, "no_cache": False}),
-             ("arduino", cmd_arduino, {"json": str(r / "arduino.json"), "build_dir": None}),
+             ("arduino", cmd_arduino, {"json": str(r / "arduino.json"), "build_dir": None, "hex": None,
+                                       "port": None}),
              ("verify", cmd_verify, {"json": str(r / "verification.json"), "report": str(r / "passivity"),
                                      "generated": "generated", "strict": args.strict, "mission": None}),
              ("simulate", cmd_simulate, {"mission": None, "out": str(r / "mission"), "quiet": False}))
@@ -793,6 +811,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("arduino", cmd_arduino, "build the Arduino library + example, run in simavr, write the figures")
     p.add_argument("--json", required=True, metavar="FILE", help="the figures: cycles, flash, SRAM, stack (JSON)")
     p.add_argument("--build-dir", default=None, help="keep the AVR build here (default: a temporary folder)")
+    p.add_argument("--hex", default=None, metavar="FILE",
+                   help="the flight firmware's Intel HEX (default: FlyingHandFirmware.hex beside --json)")
+    p.add_argument("--port", default=None, help="flash the .hex onto the Mega 2560 on this port with avrdude")
     p = add("simulate", cmd_simulate, "simulate the mission; time series, events and plots in --out")
     p.add_argument("--mission", metavar="FILE", help="TOML overriding data/mission.toml (full or partial)")
     p.add_argument("--out", required=True, metavar="DIR", help="the folder for the time series, events, summary "
@@ -852,7 +873,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 # the output arguments of the commands: what each must be
 _OUTPUTS = {"out": "folder", "report": "folder", "build_dir": "folder", "reports": "folder", "json": "file",
-            "telemetry": "file", "dry_run": "file"}
+            "telemetry": "file", "dry_run": "file", "hex": "file"}
 
 
 def _check_output(path: Path, kind: str, flag: str) -> None:
@@ -888,7 +909,8 @@ def _claim_outputs(args) -> None:
         r = Path(args.reports)
         trees += [(Path("derivations"), "derivations"), (Path("generated"), "generated"),
                   (r / "passivity", "--reports"), (r / "mission", "--reports")]
-        refuse_folders_at("--reports", [r / "arduino.json", r / "verification.json", r / "verification.md"],
+        refuse_folders_at("--reports", [r / "arduino.json", r / "FlyingHandFirmware.hex", r / "verification.json",
+                                        r / "verification.md"],
                           r, "verification_")
     for root, flag in trees:
         claim_tree(root, flag, force)

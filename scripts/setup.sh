@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # Set up flyinghand_sym on a fresh Debian machine (as root): the AVR toolchain, simavr, the Arduino
-# AVR core, a host C compiler, and the Python package with its test and notebook extras.
+# AVR core, avrdude (flashing), a host C compiler, and the Python package with its test and notebook extras.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export DEBIAN_FRONTEND=noninteractive
 need=()
-for pkg in gcc make gcc-avr avr-libc binutils-avr simavr libsimavr-dev arduino-core-avr; do
+for pkg in gcc make gcc-avr avr-libc binutils-avr simavr libsimavr-dev arduino-core-avr avrdude; do
   dpkg-query -W -f '${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
 if [ ${#need[@]} -gt 0 ]; then
