@@ -436,10 +436,13 @@ def cmd_link(args) -> None:
         sys.stderr.flush()
 
     # the telemetry as it arrives, beside the file it becomes (renamed over it at the end, however it ends)
+    # under a name of its own (never a file of the user's beside it)
+    import tempfile
+
     final = Path(args.telemetry)
-    part = final.with_name(final.name + ".partial")
+    fd, part = tempfile.mkstemp(dir=final.parent, prefix=f".{final.name}.", suffix=".partial")
     rows = []
-    with open(part, "w", newline="") as fh:
+    with os.fdopen(fd, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(TELEMETRY_COLUMNS)
 

@@ -116,13 +116,16 @@ def test_the_station_waits_for_the_board_then_streams_and_writes_telemetry_as_it
     master, slave = _pty()
     board = Board(master)
     board.start()
+    (tmp_path / "tele.csv.partial").write_text("a user's file\n")          # beside the output: never touched
     proc = _link(tmp_path, os.ttyname(slave))
     err = _end(proc, board, master, slave)
     assert proc.returncode == 0, err
+    assert (tmp_path / "tele.csv.partial").read_text() == "a user's file\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.toml", "tele.csv", "tele.csv.partial"]
     assert "the board answers" in err and board.got[:2] == ["gains", "arm"] and board.armed[-1] == 0
     rows = (tmp_path / "tele.csv").read_text().splitlines()
     assert board.got.count("setpoint") == 30 and _seqs(rows) == list(range(_seqs(rows)[0], board.seq + 1))
-    assert not (tmp_path / "tele.csv.partial").exists() and rows[0].startswith("t_s,seq,t_us,theta_0")
+    assert rows[0].startswith("t_s,seq,t_us,theta_0")
     answers = [r.split(",") for r in rows[1:] if abs(float(r.split(",")[4]) - 0.2) < 1e-6]   # theta_1 0.2: answers
     assert len(answers) == 30 and float(answers[1][3]) == pytest.approx(0.2)          # the second's theta_0
     assert sum(board.decoder.rejected.values()) == 0 and "(1 rejected)" in err
