@@ -35,6 +35,15 @@ dist = "grid"
 values = [3.0, 300.0]
 """
 
+# SMALL with one of its two converging runs flying 150 s instead of 9 s (several seconds of wall time, when every
+# other run takes under a second or two): whichever run finishes first, that one is still flying, so a Ctrl-C
+# sent at the first finished run always leaves work for the resume
+UNEVEN = SMALL + """[[vary]]
+key = "mission.duration"
+dist = "grid"
+values = [9.0, 150.0]
+"""
+
 
 def _cli(*args, cwd, timeout=600):
     return subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", *args], capture_output=True, text=True,
@@ -99,22 +108,22 @@ def test_wilson_interval_is_the_score_interval():
 @pytest.mark.slow
 def test_a_small_campaign_on_two_workers_interrupted_resumed_and_replayed(tmp_path):
     """Four short missions on a local cluster of two workers, the two at gains.uav.natural_frequency = 300
-    rad/s diverging on purpose. Ctrl-C after the first finished run: what finished is kept; the rerun does
-    the rest, no run lost or done twice. One run replayed alone gives the recorded outcome. The report's
-    success rate is the runs' with its Wilson interval, and its failure type is the divergence with a
-    replay command."""
+    rad/s diverging on purpose, one of the others flying 150 s. Ctrl-C after the first finished run: what
+    finished is kept; the rerun does the rest, no run lost or done twice. One run replayed alone gives the
+    recorded outcome. The report's success rate is the runs' with its Wilson interval, and its failure type
+    is the divergence with a replay command."""
     f = tmp_path / "c.toml"
-    f.write_text(SMALL)
+    f.write_text(UNEVEN)
     out = tmp_path / "out"
     p = subprocess.Popen([sys.executable, "-m", "flyinghand_sym.cli", "campaign", str(f), "--out", str(out),
                           "--workers", "2", "--quiet"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
     t0 = time.monotonic()
     while not list((out / "runs").glob("*.parquet")) and time.monotonic() - t0 < 300 and p.poll() is None:
-        time.sleep(0.2)
+        time.sleep(0.05)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)
     first = engine.read_rows(out)
-    assert 1 <= len(first) <= 4, err
+    assert 1 <= len(first) <= 3, err                  # the 150 s run cannot have finished
     r = _cli("campaign", str(f), "--out", str(out), "--workers", "2", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert f"({len(first)} before, {4 - len(first)} now on 2 workers" in r.stderr
@@ -139,9 +148,9 @@ def test_a_small_campaign_on_two_workers_interrupted_resumed_and_replayed(tmp_pa
         assert fail["replay"] == f"flyinghand campaign --replay {out} {fail['example_run']}"
     assert (out / "report.html").read_text().startswith("<!DOCTYPE html>")
     assert (out / "ecdf.png").read_bytes().startswith(b"\x89PNG")
-    r = _cli("campaign", "--replay", str(out), "2", cwd=tmp_path)
-    assert r.returncode == 0 and "run 2 replayed: goal reached, the outcome recorded" in r.stderr, r.stderr
-    assert (out / "replay-2" / "summary.json").is_file()
+    r = _cli("campaign", "--replay", str(out), "0", cwd=tmp_path)     # run 0: 3 rad/s, the 9 s mission
+    assert r.returncode == 0 and "run 0 replayed: goal reached, the outcome recorded" in r.stderr, r.stderr
+    assert (out / "replay-0" / "summary.json").is_file()
     # the same folder for another campaign is refused, its results kept
     g = tmp_path / "other.toml"
     g.write_text(SMALL.replace("seed = 7", "seed = 8"))
