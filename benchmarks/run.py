@@ -55,16 +55,16 @@ BENCH_FUNCS = ["fh_delta_ik", "fh_delta_fk", "fh_delta_jacobian", "fh_manipulato
 def numpy_quad_dynamics(params):
     """A hand-written NumPy implementation of the quadrotor model (1): the peer a user would write."""
     from flyinghand_sym.frames import rpy_matrix
-    from flyinghand_sym.models.quadrotor import SPIN
+    from flyinghand_sym.models.quadrotor import rotor_geometry
 
     q_p = params.quadrotor
     m, g = q_p.mass, params.environment.gravity
     J = np.diag(q_p.inertia)
     Jinv = np.linalg.inv(J)
-    d, c = q_p.arm_length, q_p.torque_ratio
-    B = np.array([[0, -d, 0, d], [d, 0, -d, 0], [-c, c, -c, c]])
+    rot = rotor_geometry(q_p)                  # thrust along -z_b at (x, y): moment (-y f, x f, s c f)
+    B = np.array([-rot["position"][:, 1], rot["position"][:, 0], -rot["moment"] * rot["axis"][:, 2]])
     R_m_b, p_m_b = rpy_matrix(params.mount.rpy_m_b), np.array(params.mount.p_m_b)
-    spin = np.array(SPIN, float)
+    spin = rot["spin"]
     e_z = np.array([0.0, 0.0, 1.0])
 
     def f(p, v, q, w, thrust, f_man, M_man):

@@ -61,20 +61,70 @@ class EnvironmentParams:
                              "z_i = -floor_height (F_i z down)")
 
 
+ROTOR_DIRECTIONS = ("ccw", "cw")
+MAX_ROTORS = 12  # the allocation's closed form grows with the square of the rotor count
+
+
+@dataclass(frozen=True)
+class RotorParams:
+    """One rotor of a ``[[quadrotor.rotors]]`` list, in the vocabulary of PX4's ``CA_ROTORn_*`` parameters:
+    where it is (``position``, PX, PY, PZ), where it thrusts (``axis``, AX, AY, AZ), which way it turns
+    (``direction``; PX4 folds it into the sign of KM) and its coefficients and limits. The four last keys may
+    be left out of a rotor's table: they are then None here, and the ``[quadrotor]`` table's keys of the same
+    names are its own (``rotor_value``), so that a change of the table's value reaches every such rotor.
+    """
+    position: tuple = _p("m", "any", typ=tuple, length=3, doc="the rotor's centre in F_b")
+    axis: tuple = _p("-", "any", typ=tuple, length=3, doc="the direction of its thrust in F_b, a unit vector "
+                     "([0, 0, -1]: up, F_b's z pointing down)")
+    direction: str = _p("-", "choice", typ=str, doc="'ccw': it turns counter-clockwise seen from the tip of its "
+                        "axis, so its reaction torque on the body is -k_m f axis; 'cw': +k_m f axis")
+    thrust_coefficient: float = _p("N*s^2", doc="k_f: f = k_f Omega^2")
+    torque_ratio: float = _p("m", "nonneg", doc="k_m: the reaction torque per newton of thrust")
+    min_rotor_thrust: float = _p("N", "nonneg", doc="lowest thrust")
+    max_rotor_thrust: float = _p("N", doc="highest thrust")
+
+
+# a rotor's keys that the [quadrotor] table gives every rotor which does not give its own
+ROTOR_DEFAULTS = ("thrust_coefficient", "torque_ratio", "min_rotor_thrust", "max_rotor_thrust")
+
+
+def rotor_value(q, rotor: RotorParams, name: str) -> float:
+    """A rotor's coefficient or limit: its own, or the ``[quadrotor]`` table's when it gives none.
+
+    Parameters
+    ----------
+    q : QuadrotorParams
+        The vehicle.
+    rotor : RotorParams
+        One of its rotors.
+    name : str
+        One of ``ROTOR_DEFAULTS``.
+
+    Returns
+    -------
+    float
+        The value (its unit: N*s^2, m or N).
+    """
+    v = getattr(rotor, name)
+    return getattr(q, name) if v is None else v
+
+
 @dataclass(frozen=True)
 class QuadrotorParams:
-    """The ``[quadrotor]`` table of a parameter file: mass, inertia, arm length, rotor limits, tilt limit and
+    """The ``[quadrotor]`` table of a parameter file: mass, inertia, the rotors, their limits, tilt limit and
     the controllers' rates. Each field's unit and meaning are in its metadata (``dataclasses.fields``) and
     in ``data/default.toml``.
     """
     mass: float = _p("kg", doc="m_uav")
     inertia: tuple = _p("kg*m^2", "positive_vec", typ=tuple, length=3, doc="diagonal of J_uav in F_b")
-    arm_length: float = _p("m", doc="d: c.g. to rotor centre")
-    torque_ratio: float = _p("m", doc="c: rotor reaction torque per thrust")
-    min_rotor_thrust: float = _p("N", "nonneg", doc="lowest rotor thrust")
-    max_rotor_thrust: float = _p("N", doc="highest rotor thrust")
+    rotors: tuple = _p("-", "rotors", typ=RotorParams, doc="the rotors, a list of tables [[quadrotor.rotors]] "
+                       "(RotorParams)")
+    torque_ratio: float = _p("m", "nonneg", doc="k_m: rotor reaction torque per thrust (every rotor's unless "
+                             "its own)")
+    min_rotor_thrust: float = _p("N", "nonneg", doc="lowest rotor thrust (every rotor's unless its own)")
+    max_rotor_thrust: float = _p("N", doc="highest rotor thrust (every rotor's unless its own)")
     rotor_inertia: float = _p("kg*m^2", "nonneg", doc="J_r of one rotor (gyroscopic moment)")
-    thrust_coefficient: float = _p("N*s^2", doc="k_f: f_i = k_f Omega_i^2")
+    thrust_coefficient: float = _p("N*s^2", doc="k_f: f_i = k_f Omega_i^2 (every rotor's unless its own)")
     # the rates: sampled loops of at least 1 Hz, the simulation's common tick at most 20 kHz
     control_rate: float = _p("Hz", "range", lo=1.0, hi=1e4, doc="position loop rate")
     attitude_rate: float = _p("Hz", "range", lo=1.0, hi=2e4, doc="attitude loop rate (on board)")
@@ -443,6 +493,9 @@ def check_field(key: str, f: dataclasses.Field, v: Any) -> Any:
 # keys that moved to another table: a file that still gives one is told where it went
 MOVED = {f"verify.{k}": f"requirements.{k}" for k in ("attitude_over_position", "attitude_over_manipulator",
                                                       "gripper_over_manipulator", "min_ofp_share")}
+# keys that a description of another kind replaced: a file that still gives one is told what to write
+REPLACED = {"quadrotor.arm_length": "the rotors are a list now: give each one's position (m), axis and direction "
+                                    "in [[quadrotor.rotors]] (see data/default.toml)"}
 
 
 def _build(cls: type, data: dict, prefix: str) -> Any:
@@ -450,28 +503,90 @@ def _build(cls: type, data: dict, prefix: str) -> Any:
         raise ParameterError(f"{prefix.rstrip('.')} = {_fmt(data)}: must be a table")
     names = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
     for k in data:
+        if prefix + k in REPLACED:
+            raise ParameterError(f"{prefix}{k}: no longer a key; {REPLACED[prefix + k]}")
         if prefix + k in MOVED:
             raise ParameterError(f"{prefix}{k}: moved to {MOVED[prefix + k]} (write it in the "
                                  f"[{MOVED[prefix + k].rsplit('.', 1)[0]}] table)")
         if k not in names:
-            near = difflib.get_close_matches(k, names, n=1)
-            hint = f" (did you mean '{prefix}{near[0]}'?)" if near else ""
-            raise ParameterError(f"{prefix}{shown(k)}: unknown key{hint}; allowed: {', '.join(names)}")
+            _unknown_key(prefix, k, names)
     kwargs = {}
     for name, f in names.items():
         key = prefix + name
         if name not in data:
             unit = f.metadata.get("unit", "table") if f.metadata else "table"
             raise ParameterError(f"{key}: missing key ({unit})")
+        if f.metadata and f.metadata["kind"] == "rotors":
+            continue                                   # below, once the table's own values are known
         if dataclasses.is_dataclass(f.type if isinstance(f.type, type) else _TYPES.get(f.type)):
             kwargs[name] = _build(_TYPES.get(f.type, f.type), data[name], key + ".")
         else:
             kwargs[name] = check_field(key, f, _leaf_value(key, data[name], f.metadata["unit"]))
+    for name, f in names.items():
+        if f.metadata and f.metadata["kind"] == "rotors":
+            kwargs[name] = _build_rotors(prefix + name, data[name], kwargs)
     return cls(**kwargs)
 
 
-_TYPES = {c.__name__: c for c in (EnvironmentParams, QuadrotorParams, DeltaParams, MountParams, ContactParams,
-                                  GripperParams, ObjectParams, StatesParams, PayloadParams, LoopGains,
+def _unknown_key(prefix: str, k: str, names, full: bool = True) -> None:
+    """The one line for an unknown key: the nearest known one, if any, and every one allowed."""
+    near = difflib.get_close_matches(k, names, n=1)
+    hint = f" (did you mean '{prefix if full else ''}{near[0]}'?)" if near else ""
+    raise ParameterError(f"{prefix}{shown(k)}: unknown key{hint}; allowed: {', '.join(names)}")
+
+
+def _build_rotors(key: str, raw: Any, table: dict) -> tuple:
+    """``[[quadrotor.rotors]]``: 1 to ``MAX_ROTORS`` tables, each a ``RotorParams`` whose left-out
+    coefficients and limits are the table's (``ROTOR_DEFAULTS``); one line naming the rotor otherwise."""
+    if not isinstance(raw, (list, tuple)) or not all(isinstance(r, dict) for r in raw):
+        raise ParameterError(f"{key} = {_fmt(raw)}: must be a list of tables, one per rotor ([[{key}]] with "
+                             "position, axis and direction)")
+    if not 1 <= len(raw) <= MAX_ROTORS:
+        raise ParameterError(f"{key}: {len(raw)} rotors; give 1 to {MAX_ROTORS}")
+    fields = {f.name: f for f in dataclasses.fields(RotorParams)}
+    out = []
+    for i, r in enumerate(raw):
+        at = f"{key}[{i}]"
+        for k in r:
+            if k not in fields:
+                _unknown_key(f"{at}.", k, fields, full=False)
+        vals = {}
+        for name, f in fields.items():
+            if name not in r or (r[name] is None and name in ROTOR_DEFAULTS):   # None: to_dict's "the table's"
+                if name in ROTOR_DEFAULTS:
+                    vals[name] = None                  # the table's, read where it is used (``rotor_value``)
+                    continue
+                if name == "axis":
+                    vals[name] = (0.0, 0.0, -1.0)
+                    continue
+                raise ParameterError(f"{at}.{name}: missing key ({f.metadata['doc']})")
+            v = _leaf_value(f"{at}.{name}", r[name], f.metadata["unit"])
+            if name == "direction":
+                if v not in ROTOR_DIRECTIONS:
+                    raise ParameterError(f"{at}.direction = {_fmt(v)}: must be \"ccw\" or \"cw\" (seen from the "
+                                         "tip of the rotor's axis)")
+                vals[name] = v
+            else:
+                vals[name] = check_field(f"{at}.{name}", f, v)
+        norm = math.sqrt(sum(x * x for x in vals["axis"]))
+        if abs(norm - 1.0) > 1e-6:
+            raise ParameterError(f"{at}.axis = {list(vals['axis'])}: must be a unit vector (its length is "
+                                 f"{norm:.6g}) (-)")
+        lo_v, hi_v = (table[k] if vals[k] is None else vals[k] for k in ("min_rotor_thrust", "max_rotor_thrust"))
+        if lo_v >= hi_v:
+            lo, hi = ((at if vals[k] is not None else key.rsplit(".", 1)[0]) + "." + k
+                      for k in ("min_rotor_thrust", "max_rotor_thrust"))
+            raise ParameterError(f"{lo} = {lo_v:g}: must be < {hi} = {hi_v:g} (N)")
+        for j, other in enumerate(out):
+            if math.dist(other.position, vals["position"]) < 1e-6:
+                raise ParameterError(f"{at}.position = {list(vals['position'])}: the place of rotor {j} as well "
+                                     "(m)")
+        out.append(RotorParams(**vals))
+    return tuple(out)
+
+
+_TYPES = {c.__name__: c for c in (EnvironmentParams, QuadrotorParams, RotorParams, DeltaParams, MountParams,
+                                  ContactParams, GripperParams, ObjectParams, StatesParams, PayloadParams, LoopGains,
                                   GainsParams, FirmwareParams, VerifyParams,
                                   RequirementsParams)}
 

@@ -81,3 +81,23 @@ def poisoned_inputs(params, sf, rng):
                 v = {k: np.array(x, float).reshape(-1).copy() for k, x in base.items()}
                 v[p.name][i] = bad
                 yield f"{p.name}[{i}]={bad}", v
+
+
+def rk4(f, x, dt: float, n: int):
+    """``n`` classical Runge-Kutta steps of ``dt`` of x' = f(x): the independent integrator of the balance
+    tests."""
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f(x + dt / 2 * k1)
+        k3 = f(x + dt / 2 * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def quat_R(q) -> np.ndarray:
+    """The rotation of the quaternion (w, x, y, z), normalised: written here, not taken from the toolkit."""
+    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])

@@ -135,18 +135,20 @@ def test_hover_trim_balances_force_and_moment(params):
 
 @pytest.mark.parametrize("arm", [1.0, 1.7])
 def test_hover_trim_rotor_forces_balance_the_stack_at_the_rotors_places(params, arm):
-    """Force and moment balance from the rotors' places (``rotor_positions``, not the mixer): the four thrusts
-    at (x_i, y_i) carry the weight and their moment about the c.g. cancels the stack's, for the defaults'
-    arm and for a longer one asked after it (the trim's mixer is kept per quadrotor)."""
+    """Force and moment balance from the rotors' places (``quadrotor.rotors``, not the mixer): the four
+    thrusts at (x_i, y_i) carry the weight and their moment about the c.g. cancels the stack's, for the
+    defaults' arms and for longer ones asked after them (the trim's mixer is kept per quadrotor)."""
     import dataclasses
 
-    from flyinghand_sym.models.quadrotor import hover_thrusts, rotor_positions
+    from flyinghand_sym.models.quadrotor import hover_thrusts
 
-    q = dataclasses.replace(params.quadrotor, arm_length=arm * params.quadrotor.arm_length)
+    rotors = tuple(dataclasses.replace(r, position=tuple(arm * x for x in r.position))
+                   for r in params.quadrotor.rotors)
+    q = dataclasses.replace(params.quadrotor, rotors=rotors)
     pq = dataclasses.replace(params, quadrotor=q)
     g, m_s, p = params.environment.gravity, 0.5, np.array([0.2, -0.1, 0.05])
     f = hover_thrusts(pq, m_s, p)
-    r = np.array([[x, y, 0.0] for x, y in rotor_positions(q)])
+    r = np.array([[x, y, 0.0] for x, y, _ in (rr.position for rr in rotors)])
     assert abs(f.sum() - (q.mass + m_s) * g) < 1e-12
     moment = sum(np.cross(ri, [0.0, 0.0, fi]) for ri, fi in zip(r, f)) + np.cross(p, [0.0, 0.0, -m_s * g])
     assert np.allclose(moment[:2], 0.0, atol=1e-12)

@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 import sympy as sp
 from conftest import assert_rel
+from conftest import quat_R as _R
+from conftest import rk4 as _rk4
 
 from flyinghand_sym.control.impedance import attitude_gains, loop_gains
 from flyinghand_sym.control.uav import STATES, attitude_control, stack_mass, uav_control
@@ -21,7 +23,9 @@ def test_mixer_times_its_inverse_is_identity():
 def test_each_rotor_gives_the_torque_of_its_position_and_spin(params):
     q = params.quadrotor
     B = np.array(qm.mixer_matrix(q), dtype=float)
-    for i, (rx, ry) in enumerate(qm.rotor_positions(q)):
+    geo = qm.rotor_geometry(q)
+    assert list(geo["spin"]) == list(qm.SPIN)       # the list in default.toml is the paper's '+'
+    for i, (rx, ry, _) in enumerate(geo["position"]):
         f = 2.5
         force = np.array([0, 0, -f])  # thrust along -z_b
         moment = np.cross([rx, ry, 0.0], force) + np.array([0, 0, qm.SPIN[i] * q.torque_ratio * f])
@@ -158,23 +162,6 @@ def test_hover_thrust_is_the_weight_of_the_stack(params, state):
     x = evaluate(qm.quad_dynamics(params), p_b_i=[1, 2, -3], v_b_i=[0, 0, 0], q_b_i=[1, 0, 0, 0], omega_b=[0, 0, 0],
                  f=[r["thrust"][0] / 4] * 4, f_man_m=weight_m, M_man_m=np.zeros(3))
     assert np.max(np.abs(x["xdot"][3:6])) < 1e-12
-
-
-def _rk4(f, x, dt, n):
-    for _ in range(n):
-        k1 = f(x)
-        k2 = f(x + dt / 2 * k1)
-        k3 = f(x + dt / 2 * k2)
-        k4 = f(x + dt * k3)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
-
-
-def _R(q):
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 @pytest.mark.slow

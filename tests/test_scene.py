@@ -30,7 +30,7 @@ def test_the_side_view_draws_the_runs_geometry_at_its_events(result, params, tmp
         p_e = result.out("p_e_m")[:, k]
         expect = s["uav"] + R @ (np.asarray(params.mount.p_m_b) + rpy_matrix(params.mount.rpy_m_b) @ p_e)
         np.testing.assert_allclose(s["effector"], expect, atol=1e-9)
-        assert np.linalg.norm(s["rotors"][1] - s["rotors"][0]) == pytest.approx(2 * params.quadrotor.arm_length)
+        assert np.linalg.norm(s["rotors"][1] - s["rotors"][0]) == pytest.approx(2 * 0.21)  # the '+' arms
         np.testing.assert_allclose(s["rotors"].mean(axis=0), s["uav"], atol=1e-12)
     s0 = scene.scene_at(result, 0)
     assert abs(s0["object"][0] - params.object.position_i[0]) < 1e-9 and s0["state"] == "free_flight"

@@ -326,7 +326,7 @@ def _cli(*args, cwd):
                                        ("duration = 1e9\n", "mission duration = 1e+09: its time series would take"),
                                        ("[start]\np_b_i = [-1.5, 0, -5.0]\n", "needs about 1.8 s"),
                                        ("[tracking]\nstroke = [0.2, 0.0, 0.0]\n", "tracking.stroke = [0.2, 0, 0]"),
-                                       ("[start]\np_b_i = [0.0, 0, -1.04]\n", "closer than the rotor arms"),
+                                       ("[start]\np_b_i = [0.0, 0, -1.04]\n", "closer than the rotors reach (0.21 m"),
                                        ("[[waypoint]]\nt = 2.0\np = [-1.5, 0, -1.0]\n[[waypoint]]\nt = 2.5\n"
                                         "p = [-3.5, 0, -1.0]\n", "waypoint[1].p: the minimum-jerk segment"),
                                        ("[[waypoint]]\nt = 1.0\np = [-1.5, 0, -1.04]\n[[waypoint]]\nt = 1.0\n"

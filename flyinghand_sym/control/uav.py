@@ -30,6 +30,7 @@ import sympy as sp
 from ..frames import cross, quat_to_rot, vec, vee
 from ..models.delta import num
 from ..models.environment import STATES, Mode
+from ..models.quadrotor import thrust_range
 from ..params import Params
 from ..status import UavStatus
 from ..symbolic import Chain, Port, SymbolicFunction
@@ -59,6 +60,7 @@ def uav_control(params: Params) -> SymbolicFunction:
     Paper (5), (6), Sec. III-A.
     """
     q = params.quadrotor
+    n = len(q.rotors)
     m, g = num(q.mass), num(params.environment.gravity)
     p, v, p_ref = vec("p_b_i"), vec("v_b_i"), vec("p_ref")
     K, D = vec("K"), vec("D")
@@ -69,7 +71,7 @@ def uav_control(params: Params) -> SymbolicFunction:
     e_z = sp.Matrix([0, 0, 1])
     u = ch.let_matrix("u", impedance_law(p, v, p_ref, K, D, m_stack * g * e_z))
     Fu = ch.let_matrix("Fu", u - m * g * e_z)     # = f_p R_b_i (-e_z), paper (6), before the limit
-    up_min = num(4 * q.min_rotor_thrust)
+    up_min = num(thrust_range(q)[0])               # every rotor at its least thrust
     up = ch.let("up", sp.Max(-Fu[2], up_min))     # the upward part, at least the rotors' least thrust
     h = ch.let("h", sp.sqrt(Fu[0] ** 2 + Fu[1] ** 2))
     h_max = ch.let("hmax", up * num(math.tan(q.max_tilt)))
@@ -103,16 +105,16 @@ def uav_control(params: Params) -> SymbolicFunction:
                  Port("u_uav", u, "impedance force u_uav in F_i (N)"),
                  Port("limited", sp.Matrix([limited]),
                       "1 if the thrust vector was limited (tilt beyond quadrotor.max_tilt, or less upward thrust "
-                      "than 4 min_rotor_thrust asked), else 0"),
+                      f"than {n} min_rotor_thrust asked), else 0"),
                  Port("status", sp.Matrix([status]), "0 ok; 1 no thrust direction (the limited thrust below 1e-6 N: "
                       "only with quadrotor.min_rotor_thrust < 2.5e-7 N and free fall asked); 2 yaw undefined; "
                       "3 state not 0, 1 or 2")),
         doc="UAV position impedance law u = -K (p - p*) - D p' - m_stack g e_z and the input transform (6): "
             "thrust magnitude and desired attitude for a yaw setpoint, the thrust vector limited to an upward "
-            "part of at least 4 min_rotor_thrust and a tilt of at most quadrotor.max_tilt.",
+            f"part of at least {n} min_rotor_thrust and a tilt of at most quadrotor.max_tilt.",
         paper_ref="paper (5), (6), Sec. III-A", intermediates=ch.as_tuple(),
         status_doc="1: the thrust vector after the limit is shorter than 1e-6 N and has no direction; the limit "
-                   "keeps at least 4 min_rotor_thrust upward, so this happens only when min_rotor_thrust < 2.5e-7 N "
+                   f"keeps at least {n} min_rotor_thrust upward, so this happens only when min_rotor_thrust < 2.5e-7 N "
                    "and u_uav - m g e_z = 0 (free fall) is asked; otherwise free fall gives the least thrust, "
                    "level, with limited = 1. 2: the thrust axis is along the yaw heading. 3: the hybrid state is not "
                    "0, 1 or 2 (outputs zeroed)")

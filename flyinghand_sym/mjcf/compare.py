@@ -25,7 +25,7 @@ import numpy as np
 
 from ..extras import ExtraMissing, require
 from ..frames import rpy_matrix
-from ..models.quadrotor import SPIN
+from ..models.quadrotor import rotor_geometry
 from ..params import ParameterError, Params
 from ..sim.integrators import initial_state, integrator
 from ..sim.plant import OUTPUT, STATE, build_plant, tick_par
@@ -279,6 +279,7 @@ class MujocoPlant:
     def __init__(self, params: Params, x0, arm_mass: float = mjm.ARM_MASS, timestep: float = mjm.TIMESTEP):
         mujoco = require_mujoco()
         self.mj, self.params = mujoco, params
+        self.rotors = rotor_geometry(params.quadrotor)
         self.ex = mjm.write_mjcf(params, start_p=np.asarray(x0)[STATE["p_b_i"]], arm_mass=arm_mass,
                                  solref=(2 * timestep, 1.0), timestep=timestep)
         self.m = load_model(self.ex.xml, params)
@@ -350,8 +351,9 @@ class MujocoPlant:
         """
         m, d, qp = self.m, self.d, self.params.quadrotor
         d.ctrl[:7] = u[:7]
-        spin = sum(SPIN[i] * math.sqrt(max(u[i], 0.0) / qp.thrust_coefficient) for i in range(4))
-        h_r = np.array([0.0, 0.0, -qp.rotor_inertia * spin])      # the rotors' angular momentum in F_b
+        n = len(qp.rotors)
+        omega = np.sqrt(np.maximum(np.asarray(u[:n], float), 0.0) / self.rotors["k_f"])
+        h_r = qp.rotor_inertia * (self.rotors["spin"] * omega) @ self.rotors["axis"]   # angular momentum in F_b
         for _ in range(int(round(tick / m.opt.timestep))):
             w_b = d.qvel[self.va + 3:self.va + 6]
             d.xfrc_applied[self.uav, 3:] = d.xmat[self.uav].reshape(3, 3) @ -np.cross(w_b, h_r)

@@ -2,11 +2,12 @@
 
 Bodies (MuJoCo's world is F_i: x north, y east, z down, so gravity is +z):
 
-- ``uav``: a free body, ``quadrotor.mass`` and the diagonal ``quadrotor.inertia`` at its c.g.; four sites
-  at the rotors (positions from the mixer of ``models.quadrotor``: f_i along -z_b at (x_i, y_i), its
-  reaction torque s_i c f_i about z_b), each a ``motor`` actuator with gear (0, 0, -1, 0, 0, s_i c): the
-  rotor thrust in N. The rotors' gyroscopic moment of model (1) has no MuJoCo element: ``compare`` applies
-  it to the body (``xfrc_applied``) from the thrusts and the body rate.
+- ``uav``: a free body, ``quadrotor.mass`` and the diagonal ``quadrotor.inertia`` at its c.g.; a site
+  at each rotor of ``quadrotor.rotors`` (``models.quadrotor.rotor_geometry``: f_i along its axis a_i at
+  p_i, its reaction torque m_i f_i a_i), each a ``motor`` actuator with gear (a_i, m_i a_i): the rotor
+  thrust in N (for the paper's '+', (0, 0, -1, 0, 0, s_i c)). The rotors' gyroscopic moment of model (1)
+  has no MuJoCo element: ``compare`` applies it to the body (``xfrc_applied``) from the thrusts and the
+  body rate.
 - ``mount``: F_m on the UAV at ``mount.p_m_b``, ``mount.rpy_m_b``.
 - the delta: per arm k a shoulder hinge at R u_k about u_k x e_z (our theta_k: the XML's pose is the home
   pose, the hinge's ``ref`` its angle there, so MuJoCo's joint position is theta_k), an upper arm of length
@@ -33,7 +34,7 @@ import numpy as np
 
 from ..frames import rpy_matrix
 from ..models import delta as dm
-from ..models.quadrotor import mixer_matrix
+from ..models.quadrotor import rotor_geometry, rotor_reach
 from ..numeric.workspace import Delta
 from ..params import Params
 
@@ -56,7 +57,7 @@ class Exported:
     p_home : numpy.ndarray
         The effector's position there (m, F_m).
     rotors : numpy.ndarray
-        The rotors' (x, y) in F_b (m), 4 x 2.
+        The rotors' centres in F_b (m), N x 3.
     arm_mass : float
         Each arm link's mass (kg).
     """
@@ -114,7 +115,7 @@ def _v(x) -> str:
 
 
 def rotor_layout(params: Params) -> tuple[np.ndarray, np.ndarray]:
-    """The rotors' positions in F_b and their yaw-torque gears, from the mixer of ``models.quadrotor``.
+    """The rotors' positions in F_b and their actuators' gears, from ``models.quadrotor.rotor_geometry``.
 
     Parameters
     ----------
@@ -124,12 +125,13 @@ def rotor_layout(params: Params) -> tuple[np.ndarray, np.ndarray]:
     Returns
     -------
     (numpy.ndarray, numpy.ndarray)
-        (x, y) per rotor (m, 4 x 2) and the reaction torque per newton of thrust about z_b (m, 4).
+        The rotors' centres (m, N x 3) and, per rotor, the wrench of a newton of its thrust at its site in
+        F_b's orientation: the force along its axis and its reaction torque (N and N*m per N, N x 6).
     """
-    B = np.array(mixer_matrix(params.quadrotor), dtype=float)
-    # a thrust f along -z_b at (x, y): moment (-y f, x f, 0)
-    xy = np.column_stack([B[2], -B[1]])
-    return xy, B[3]
+    g = rotor_geometry(params.quadrotor)
+    a = g["axis"]
+    gear = np.hstack([a, g["moment"][:, None] * a]) + 0.0     # + 0.0: no negative zeros in the text
+    return g["position"] + 0.0, gear
 
 
 def write_mjcf(params: Params, start_p=(0.0, 0.0, -1.0), yaw: float = 0.0, arm_mass: float = ARM_MASS,
@@ -169,7 +171,7 @@ def write_mjcf(params: Params, start_p=(0.0, 0.0, -1.0), yaw: float = 0.0, arm_m
     e_z = np.array([0.0, 0.0, 1.0])
     p_home = np.array(d.home, float)
     th = np.asarray(Delta(d).ik(d.home), float)
-    xy, yaw_gear = rotor_layout(params)
+    xyz, gears = rotor_layout(params)
     root = ET.Element("mujoco", model="flying_hand")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
     opt = ET.SubElement(root, "option", timestep=f"{timestep:g}", gravity=_v([0, 0, params.environment.gravity]),
@@ -198,10 +200,10 @@ def write_mjcf(params: Params, start_p=(0.0, 0.0, -1.0), yaw: float = 0.0, arm_m
     uav = ET.SubElement(world, "body", name="uav", pos=_v(start_p), quat=_v([c, 0, 0, s]))
     ET.SubElement(uav, "freejoint", name="uav")
     ET.SubElement(uav, "inertial", pos="0 0 0", mass=f"{q.mass:.12g}", diaginertia=_v(q.inertia))
-    ET.SubElement(uav, "geom", name="frame", type="box", size=_v([q.arm_length, 0.02, 0.01]),
+    ET.SubElement(uav, "geom", name="frame", type="box", size=_v([rotor_reach(q), 0.02, 0.01]),
                   contype="0", conaffinity="0", rgba="0.2 0.2 0.2 1")
-    for i in range(4):
-        ET.SubElement(uav, "site", name=f"rotor{i + 1}", pos=_v([xy[i, 0], xy[i, 1], 0.0]), size="0.02")
+    for i in range(len(xyz)):
+        ET.SubElement(uav, "site", name=f"rotor{i + 1}", pos=_v(xyz[i]), size="0.02")
     R_m_b = rpy_matrix(params.mount.rpy_m_b)
     mount = ET.SubElement(uav, "body", name="mount", pos=_v(params.mount.p_m_b), quat=_v(_quat(R_m_b)))
     ET.SubElement(mount, "inertial", pos="0 0 0", mass=f"{arm_mass:.12g}", diaginertia=_v([arm_mass * 1e-4] * 3))
@@ -240,15 +242,14 @@ def write_mjcf(params: Params, start_p=(0.0, 0.0, -1.0), yaw: float = 0.0, arm_m
                       solref=_v(solref), solimp=SOLIMP)
     ET.SubElement(equality, "weld", name="clip", body1="object", solref="0.002 1")
     act = ET.SubElement(root, "actuator")
-    for i in range(4):
-        ET.SubElement(act, "motor", name=f"f{i + 1}", site=f"rotor{i + 1}",
-                      gear=_v([0, 0, -1, 0, 0, yaw_gear[i]]))
+    for i in range(len(xyz)):
+        ET.SubElement(act, "motor", name=f"f{i + 1}", site=f"rotor{i + 1}", gear=_v(gears[i]))
     for k in range(3):
         ET.SubElement(act, "motor", name=f"tau{k + 1}", joint=f"theta{k + 1}", gear="1")
     ET.indent(root)
     head = ("<!-- flyinghand_sym: the flying hand as MJCF, written from the parameters "
             f"({params.source}); regenerate with `flyinghand export-mjcf` rather than edit. -->\n")
-    return Exported(head + ET.tostring(root, encoding="unicode") + "\n", th, p_home, xy, arm_mass)
+    return Exported(head + ET.tostring(root, encoding="unicode") + "\n", th, p_home, xyz, arm_mass)
 
 
 def _frame_of_normal(n) -> np.ndarray:

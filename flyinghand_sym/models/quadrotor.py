@@ -1,26 +1,33 @@
-"""The quadrotor: mixer, allocation with rotor limits, Newton-Euler dynamics (1), reduced model (5)-(6).
+"""The multirotor: its rotors, mixer, allocation with rotor limits, Newton-Euler dynamics (1), reduced model
+(5)-(6).
 
 All parameters are in SI units and come from :class:`flyinghand_sym.params.QuadrotorParams`.
 
-Frames: F_i with z down (gravity +g e_z), F_b at the c.g. (x forward, y right, z down); thrust acts along
--z_b. Rotor positions implied by the paper's mixer (rows f_p, M_x, M_y, M_z)::
+Frames: F_i with z down (gravity +g e_z), F_b at the c.g. (x forward, y right, z down).
+
+The vehicle is its list of rotors (``quadrotor.rotors``, in the vocabulary of PX4's ``CA_ROTORn_*``): rotor i
+at p_i thrusts f_i along the unit axis a_i and turns about it with spin_i = +1 (counter-clockwise seen from
+the tip of a_i) or -1, so its reaction torque on the body is -spin_i k_m f_i a_i. Its unit thrust's wrench
+about the c.g. is the column [a_i; p_i x a_i - spin_i k_m a_i] of the effectiveness matrix E (6 x N, PX4's
+name); the mixer B (4 x N) is its upward thrust -E_z and its three moments. The paper's platform (Sec. II-C)
+is the '+' layout with arm d and torque ratio c::
 
                  x_b
-                  ^   1 (d, 0)
+                  ^   1 (d, 0)  cw
                   |
-     4 (0, -d) ---+--- 2 (0, d)   -> y_b
-                  |
-                  3 (-d, 0)
+     4 (0, -d) ---+--- 2 (0, d)  ccw  -> y_b
+        ccw       |
+                  3 (-d, 0)  cw
 
-A thrust f_i at r_i along -z_b gives the moment r_i x (-f_i e_z) = (-f_i r_iy, f_i r_ix, 0), and the rotor's
-reaction torque s_i c f_i about z_b, s = (-1, +1, -1, +1): the mixer's columns.
+with every axis -z_b: a thrust f_i at r_i gives the moment r_i x (-f_i e_z) = (-f_i r_iy, f_i r_ix, 0) and
+the reaction torque s_i c f_i about z_b, s = spin = (-1, +1, -1, +1): the paper's mixer's columns.
 
 Newton-Euler (derived in F_b for the rotation, F_i for the translation; the manipulator's wrench
 (f_man_m, M_man_m) acts at the F_m origin p_m_b, expressed in F_m):
-  m v' = m g e_z + R_b_i (-f_p e_z) + R_b_i R_m_b f_man_m
+  m v' = m g e_z + R_b_i (sum_i f_i a_i) + R_b_i R_m_b f_man_m
   J w' = -w x J w + M_gy + M_p + R_m_b M_man_m + p_m_b x (R_m_b f_man_m)
-with M_gy = -w x h_r, h_r = -J_r (sum_i s_i Omega_i) e_z the rotors' angular momentum (rotor i spins
-opposite to its reaction torque s_i c f_i on the body), Omega_i = sqrt(f_i / k_f).
+with M_p the rotors' moments (E's lower rows times f), M_gy = -w x h_r and h_r = J_r sum_i spin_i Omega_i a_i
+the rotors' angular momentum (for the '+': -J_r (sum_i s_i Omega_i) e_z), Omega_i = sqrt(f_i / k_f,i).
 """
 
 from __future__ import annotations
@@ -31,45 +38,222 @@ import numpy as np
 import sympy as sp
 
 from ..frames import cross, quat_rate, quat_to_rot, rpy_matrix, vec
-from ..params import Params, QuadrotorParams
+from ..params import Params, QuadrotorParams, rotor_value
 from ..symbolic import Chain, Port, SymbolicFunction
 from .delta import num
 
-SPIN = (-1, 1, -1, 1)  # s_i: the sign of rotor i's reaction torque about z_b
+SPIN = (-1, 1, -1, 1)  # the paper's mixer (Sec. II-C): the sign of rotor i's reaction torque about z_b
 
 
-def rotor_positions(q: QuadrotorParams) -> list[tuple[float, float]]:
-    """The rotors' positions in the body plane, the '+' configuration: front, left, back, right.
+def _snap(x: float):
+    """A matrix entry as SymPy: an integer below 1e-12 of it as that Integer (0, 1, -1 exactly), else its
+    Float, so that a layout's zeros and unit thrusts vanish from the generated code."""
+    r = round(x)
+    return sp.Integer(r) if abs(x - r) < 1e-12 and abs(r) <= 1 else num(float(x))
+
+
+def rotor_geometry(q: QuadrotorParams) -> dict:
+    """The rotors of ``quadrotor.rotors`` as arrays, one row per rotor.
 
     Parameters
     ----------
     q : QuadrotorParams
-        The quadrotor (``arm_length``, m).
+        The vehicle.
 
     Returns
     -------
-    list of 4 (float, float)
-        (x, y) of rotors 1..4 in F_b (m).
+    dict
+        ``position`` (m, N x 3) and ``axis`` (-, N x 3, the thrust's direction) in F_b; ``spin`` (N, +1 for a
+        rotor turning counter-clockwise about its axis, -1 clockwise: its angular velocity is ``spin * axis``);
+        ``moment`` (m, N: the signed reaction torque per newton of thrust, -spin k_m, along the axis);
+        ``k_f`` (N*s^2, N), ``min`` and ``max`` (N, N).
     """
-    d = q.arm_length
-    return [(d, 0.0), (0.0, d), (-d, 0.0), (0.0, -d)]
+    rs = q.rotors
+    spin = np.array([1.0 if r.direction == "ccw" else -1.0 for r in rs])
+
+    def each(name):
+        return np.array([rotor_value(q, r, name) for r in rs], float)
+    return {"position": np.array([r.position for r in rs], float), "axis": np.array([r.axis for r in rs], float),
+            "spin": spin, "moment": -spin * each("torque_ratio"), "k_f": each("thrust_coefficient"),
+            "min": each("min_rotor_thrust"), "max": each("max_rotor_thrust")}
 
 
-def mixer_matrix(q: QuadrotorParams | None = None) -> sp.Matrix:
-    """[f_p, M_x, M_y, M_z]^T = B [f_1..f_4]^T (paper, Sec. II-C); symbolic d, c when q is None.
+def _pure_thrust(q: QuadrotorParams) -> np.ndarray:
+    """c = B^-1 e_1: the rotor thrusts (N) of one newton of upward thrust with no torque."""
+    return np.linalg.solve(np.array(_mixer_rows(q), float), [1.0, 0.0, 0.0, 0.0])
+
+
+def _symmetric(q: QuadrotorParams) -> bool:
+    """Every rotor carries the same share of a pure thrust and has the same limits (the paper's '+', an X)."""
+    g, c = rotor_geometry(q), _pure_thrust(q)
+    n = len(c)
+    return bool(np.all(np.abs(c - 1.0 / n) < 1e-12) and np.all(g["min"] == g["min"][0])
+                and np.all(g["max"] == g["max"][0]))
+
+
+def thrust_range(q: QuadrotorParams) -> tuple:
+    """The least and the most upward thrust the rotors give with no torque: T c within every rotor's limits,
+    c = B^-1 e_1 the pure thrust's share of each rotor, so T in [max_i f_min,i / c_i, min_i f_max,i / c_i]
+    (N f_min and N f_max when every rotor carries an equal share).
 
     Parameters
     ----------
-    q : QuadrotorParams, optional
-        The quadrotor (``arm_length`` d in m, ``torque_ratio`` c in m); symbols d and c when omitted.
+    q : QuadrotorParams
+        The vehicle (``check_vehicle`` passed: every c_i > 0).
+
+    Returns
+    -------
+    (float, float)
+        (N), (N).
+    """
+    g = rotor_geometry(q)
+    if _symmetric(q):
+        n = len(q.rotors)
+        return float(n * g["min"][0]), float(n * g["max"][0])
+    c = _pure_thrust(q)
+    return float(np.max(g["min"] / c)), float(np.min(g["max"] / c))
+
+
+def rotor_reach(q: QuadrotorParams) -> float:
+    """The farthest rotor centre from the z_b axis (m): how far the rotors reach out sideways.
+
+    Parameters
+    ----------
+    q : QuadrotorParams
+        The vehicle.
+
+    Returns
+    -------
+    float
+        max_i sqrt(p_i,x^2 + p_i,y^2) (m).
+    """
+    return float(np.hypot(*rotor_geometry(q)["position"][:, :2].T).max())
+
+
+@cache
+def effectiveness_matrix(q: QuadrotorParams) -> sp.Matrix:
+    """The wrench of unit rotor thrusts: column i is [a_i; p_i x a_i + m_i a_i] for rotor i at p_i thrusting
+    along a_i with the signed reaction torque m_i per newton (``rotor_geometry``), as PX4's control allocator
+    builds its effectiveness matrix from ``CA_ROTORn_*``.
+
+    Parameters
+    ----------
+    q : QuadrotorParams
+        The vehicle (``rotors``).
 
     Returns
     -------
     sympy.Matrix
-        B (4 x 4): thrust (N) and torques (N*m) of the rotor thrusts (N).
+        E (6 x N): force (N) and moment about the c.g. (N*m) in F_b per newton of each rotor's thrust.
+
+    References
+    ----------
+    Paper Sec. II-C (the mixer is rows 3, 4, 5, 6 of E with the force row negated, for rotors along -z_b).
     """
-    d, c = (sp.symbols("d c", positive=True) if q is None else (num(q.arm_length), num(q.torque_ratio)))
-    return sp.Matrix([[1, 1, 1, 1], [0, -d, 0, d], [d, 0, -d, 0], [-c, c, -c, c]])
+    g = rotor_geometry(q)
+    cols = []
+    for p, a, m in zip(g["position"], g["axis"], g["moment"]):
+        cols.append([*a, *(np.cross(p, a) + m * a)])
+    return sp.Matrix(6, len(cols), lambda i, j: _snap(cols[j][i]))
+
+
+def allocation_rank(q: QuadrotorParams) -> int:
+    """The rank of the effectiveness matrix: the number of independent wrench directions the rotors make,
+    4 for a coplanar multirotor (thrust and three torques), up to 6 for a fully actuated one.
+
+    Parameters
+    ----------
+    q : QuadrotorParams
+        The vehicle.
+
+    Returns
+    -------
+    int
+        rank E (-).
+    """
+    return int(np.linalg.matrix_rank(np.array(effectiveness_matrix(q), float), tol=1e-9))
+
+
+def check_vehicle(q: QuadrotorParams) -> None:
+    """Refuse a rotor list the cascade cannot fly: the thrust along -z_b and the three torques must be
+    independent (rank 4) and the thrust must point up; the allocation takes four rotors.
+
+    Parameters
+    ----------
+    q : QuadrotorParams
+        The vehicle.
+
+    Raises
+    ------
+    ParameterError
+        One line naming the wrench the rotors cannot make, or the count.
+    """
+    from ..params import ParameterError
+
+    g = rotor_geometry(q)
+    n = len(q.rotors)
+    B = np.array(_mixer_rows(q), float)
+    rank = int(np.linalg.matrix_rank(B, tol=1e-9))
+    if rank < 4:
+        _, _, vt = np.linalg.svd(B.T)
+        lost = vt[-1] / np.abs(vt[-1]).max()
+        names = ("thrust", "roll torque", "pitch torque", "yaw torque")
+        what = " + ".join(f"{c:.3g} {nm}" for c, nm in zip(lost, names) if abs(c) > 1e-6)
+        raise ParameterError(f"quadrotor.rotors: the {n} rotors' thrust and torques have rank {rank}, not 4: "
+                             f"no thrusts make {what} (move a rotor off the line or plane of the others, or turn "
+                             "a rotor the other way)")
+    up = -g["axis"][:, 2]
+    if np.any(up <= 0):
+        i = int(np.argmin(up))
+        raise ParameterError(f"quadrotor.rotors[{i}].axis = {list(g['axis'][i])}: must thrust upward (a negative z "
+                             "component in F_b, z down)")
+    if n != 4:
+        raise ParameterError(f"quadrotor.rotors: {n} rotors; the allocation with rotor limits (fh_quad_allocate) "
+                             "takes 4, one per wrench component (give four rotors)")
+    c = _pure_thrust(q)
+    if np.any(c <= 1e-9):
+        i = int(np.argmin(c))
+        raise ParameterError(f"quadrotor.rotors[{i}]: a thrust with no torque needs {c[i]:.3g} N of this rotor per "
+                             "newton, and a rotor cannot pull (place the rotors around the c.g.)")
+    lo, hi = np.max(g["min"] / c), np.min(g["max"] / c)
+    if lo >= hi:
+        i, j = int(np.argmax(g["min"] / c)), int(np.argmin(g["max"] / c))
+        raise ParameterError(f"quadrotor.rotors: no thrust is free of torque within the limits: rotor {i} at its "
+                             f"least gives at least {lo:.3g} N, rotor {j} at its most at most {hi:.3g} N (move the "
+                             "rotors so that the c.g. is nearer their middle, or widen the limits)")
+
+
+def _mixer_rows(q: QuadrotorParams) -> sp.Matrix:
+    """[f_p, M_x, M_y, M_z] per newton of each rotor's thrust: E's upward force and its three moments."""
+    E = effectiveness_matrix(q)
+    return sp.Matrix.vstack(-E[2, :], E[3:, :])
+
+
+def mixer_matrix(q: QuadrotorParams | None = None) -> sp.Matrix:
+    """[f_p, M_x, M_y, M_z]^T = B [f_1..f_N]^T: the upward thrust along -z_b and the torques of the rotor
+    thrusts (paper, Sec. II-C); the paper's symbolic '+' mixer in d and c when q is None.
+
+    Parameters
+    ----------
+    q : QuadrotorParams, optional
+        The vehicle (``rotors``); the paper's mixer with symbols d (arm length, m) and c (torque ratio, m)
+        when omitted.
+
+    Returns
+    -------
+    sympy.Matrix
+        B (4 x N): thrust (N) and torques (N*m) per newton of each rotor's thrust.
+
+    Raises
+    ------
+    ParameterError
+        The rotors cannot fly the cascade (``check_vehicle``).
+    """
+    if q is None:
+        d, c = sp.symbols("d c", positive=True)
+        return sp.Matrix([[1, 1, 1, 1], [0, -d, 0, d], [d, 0, -d, 0], [-c, c, -c, c]])
+    check_vehicle(q)
+    return _mixer_rows(q)
 
 
 @cache
@@ -79,22 +263,23 @@ def quad_mixer(q: QuadrotorParams) -> SymbolicFunction:
     Parameters
     ----------
     q : QuadrotorParams
-        The quadrotor (``arm_length``, ``torque_ratio``, m).
+        The vehicle (``rotors``).
 
     Returns
     -------
     SymbolicFunction
-        f (N, 4) -> wrench [f_p (N), M_x, M_y, M_z (N*m)] in F_b.
+        f (N, one per rotor) -> wrench [f_p (N), M_x, M_y, M_z (N*m)] in F_b.
 
     References
     ----------
     Paper Sec. II-C.
     """
-    f = vec("f", 4)
+    B = mixer_matrix(q)
+    f = vec("f", B.shape[1])
     return SymbolicFunction(
         name="fh_quad_mixer",
-        inputs=(Port("f", f, "rotor thrusts f_1..f_4 (N)"),),
-        outputs=(Port("wrench", mixer_matrix(q) * f, "total thrust f_p (N) and torques M_x, M_y, M_z (N*m) in F_b"),),
+        inputs=(Port("f", f, f"rotor thrusts f_1..f_{B.shape[1]} (N)"),),
+        outputs=(Port("wrench", B * f, "total thrust f_p (N) and torques M_x, M_y, M_z (N*m) in F_b"),),
         doc="Quadrotor mixer: rotor thrusts to total thrust and body torques.", paper_ref="paper Sec. II-C (mixer)")
 
 
@@ -113,52 +298,92 @@ def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
     """Wrench -> rotor thrusts within [min, max]: keep the thrust, then as much roll/pitch as any yaw allows,
     then as much yaw as is left (paper Sec. II-C, the mixer inverse with rotor limits).
 
-    With the thrust T clipped to [4 f_min, 4 f_max], f = f_T + a f_rp + t s, where f_T = T/4 per rotor,
-    f_rp the inverse mixer of (0, M_x, M_y, 0), s = SPIN and t the yaw thrust per rotor (t = M_z / (4 c)
-    for the whole yaw torque), t between 0 and M_z / (4 c). Each rotor limit bounds t from one side by a
-    line in a: f_min <= f_Ti + a f_rp,i + s_i t <= f_max. The largest a in [0, 1] for which some t is left
-    is the least of the crossings of every lower bound with every upper bound (Fourier-Motzkin: 25 pairs
-    of lines), and t is then the whole yaw thrust clipped to what is left at that a. Every wrench that
-    thrusts within the limits produce is returned exactly (a = 1, t = M_z / (4 c)).
+    With the thrust T clipped to what the rotors give with no torque (``thrust_range``: [4 f_min, 4 f_max]
+    for the paper's '+'), so that f_T is within the limits, f = f_T + a f_rp + t u, where
+    f_T = B^-1 (T, 0, 0, 0), f_rp = B^-1 (0, M_x, M_y, 0), u the yaw column of B^-1 scaled so that the
+    rotor k of the largest entry has |u_k| = 1 (u = SPIN for the paper's '+') and t the yaw thrust of
+    rotor k (t = (B^-1 M_z e_4)_k / u_k for the whole yaw torque), t between 0 and that. Each rotor limit
+    bounds t from one side by a line in a: f_min,i <= f_T,i + a f_rp,i + u_i t <= f_max,i (a rotor with
+    u_i = 0 bounds a alone). The largest a in [0, 1] for which some t is left is the least of the crossings
+    of every lower bound with every upper bound (Fourier-Motzkin: 25 pairs of lines for four rotors), and t
+    is then the whole yaw thrust clipped to what is left at that a. Every wrench that thrusts within the
+    limits produce is returned exactly (a = 1, t whole). When the rotors' shares of a pure thrust or their
+    limits differ, a wrench can be within the limits with more (or less) thrust than the rotors give with no
+    torque: B^-1 w is then taken when it is within the limits, the priority otherwise (at the border
+    between the two the thrusts may jump; for the paper's '+' and an X the two agree and only the priority
+    is generated).
 
     Parameters
     ----------
     q : QuadrotorParams
-        The quadrotor (geometry in m, rotor limits in N).
+        The vehicle (four rotors: geometry in m, limits in N).
 
     Returns
     -------
     SymbolicFunction
-        ``fh_quad_allocate``: wrench [f_p (N), M (N*m)] -> f (N, 4), saturation flags.
+        ``fh_quad_allocate``: wrench [f_p (N), M (N*m)] -> f (N, one per rotor), saturation flags.
     """
     w = vec("wrench", 4)
-    lo, hi = num(q.min_rotor_thrust), num(q.max_rotor_thrust)
-    Binv = mixer_matrix(q).inv()
+    B = mixer_matrix(q)
+    n = B.shape[1]
+    geo = rotor_geometry(q)
+    lo = [num(float(x)) for x in geo["min"]]
+    hi = [num(float(x)) for x in geo["max"]]
+    if all(x == geo["min"][0] for x in geo["min"]):
+        lo = [lo[0]] * n                               # one number for every rotor: one constant in the code
+    if all(x == geo["max"][0] for x in geo["max"]):
+        hi = [hi[0]] * n
+    Binv = B.inv()
+    yaw = [float(Binv[i, 3]) for i in range(n)]
+    k = max(range(n), key=lambda i: (round(abs(yaw[i]), 12), i))
+    u = [_snap(y / abs(yaw[k])) for y in yaw]
     ch = Chain("al_")
-    T = ch.let("T", sp.Min(sp.Max(w[0], 4 * lo), 4 * hi))  # the thrust the rotors can give
+    if _symmetric(q):                                  # N f_min .. N f_max
+        T_lo, T_hi = n * lo[0], n * hi[0]
+    else:
+        T_lo, T_hi = (num(x) for x in thrust_range(q))
+    T = ch.let("T", sp.Min(sp.Max(w[0], T_lo), T_hi))
     base = [ch.let(f"b{i}", e) for i, e in enumerate(Binv * sp.Matrix([T, 0, 0, 0]))]
     drp = [ch.let(f"r{i}", e) for i, e in enumerate(Binv * sp.Matrix([0, w[1], w[2], 0]))]
-    t_full = ch.let("tz", (Binv * sp.Matrix([0, 0, 0, w[3]]))[3] / SPIN[3])  # the yaw thrust t of the whole M_z
+    t_full = ch.let("tz", (Binv * sp.Matrix([0, 0, 0, w[3]]))[k] / u[k])  # the yaw thrust t of the whole M_z
     # bounds on t as lines alpha + beta a: lower (t >= ...) and upper (t <= ...); the limits widened by
     # 1e-12 f_max so that a wrench made by thrusts on a limit, rounded, still counts as feasible
-    tol = num(1e-12 * q.max_rotor_thrust)
-    lw, hw = lo - tol, hi + tol
-    lower = [(sp.Min(t_full, 0), 0)] + [((lw - base[i]), -drp[i]) if SPIN[i] > 0
-                                         else ((base[i] - hw), drp[i]) for i in range(4)]
-    upper = [(sp.Max(t_full, 0), 0)] + [((hw - base[i]), -drp[i]) if SPIN[i] > 0
-                                         else ((base[i] - lw), drp[i]) for i in range(4)]
+    tol = [num(1e-12 * float(x)) for x in geo["max"]]
+    if all(x == geo["max"][0] for x in geo["max"]):
+        tol = [tol[0]] * n
+    lw, hw = [a - b for a, b in zip(lo, tol)], [a + b for a, b in zip(hi, tol)]
+    lower, upper, alone = [(sp.Min(t_full, 0), 0)], [(sp.Max(t_full, 0), 0)], []
+    for i in range(n):
+        if u[i] == 0:                                  # no yaw from rotor i: its limits bound a alone (<= 0)
+            alone += [(lw[i] - base[i], -drp[i]), (base[i] - hw[i], drp[i])]
+        elif u[i] > 0:
+            lower.append(((lw[i] - base[i]) / u[i], -drp[i] / u[i]))
+            upper.append(((hw[i] - base[i]) / u[i], -drp[i] / u[i]))
+        else:
+            lower.append(((base[i] - hw[i]) / -u[i], drp[i] / -u[i]))
+            upper.append(((base[i] - lw[i]) / -u[i], drp[i] / -u[i]))
     # a = 0 is feasible (T is clipped, t = 0): g0 <= 0 up to rounding, which the Min removes
-    g0 = [ch.let(f"g{j}{k}", sp.Min(lw[0] - up[0], 0)) for j, lw in enumerate(lower) for k, up in enumerate(upper)]
-    dg = [ch.let(f"h{j}{k}", lw[1] - up[1]) for j, lw in enumerate(lower) for k, up in enumerate(upper)]
+    g0 = [ch.let(f"g{j}{k}", sp.Min(lb[0] - ub[0], 0)) for j, lb in enumerate(lower) for k, ub in enumerate(upper)]
+    dg = [ch.let(f"h{j}{k}", lb[1] - ub[1]) for j, lb in enumerate(lower) for k, ub in enumerate(upper)]
+    g0 += [ch.let(f"ga{j}", sp.Min(c[0], 0)) for j, c in enumerate(alone)]
+    dg += [ch.let(f"ha{j}", c[1]) for j, c in enumerate(alone)]
     a_rp = ch.let("arp", _feasible_fraction(g0, dg))
     t_lo = ch.let("tlo", sp.Max(*[a + b * a_rp for a, b in lower]))
     t_hi = ch.let("thi", sp.Min(*[a + b * a_rp for a, b in upper]))
     t = ch.let("t", sp.Min(sp.Max(t_full, t_lo), t_hi))
-    f = sp.Matrix([sp.Min(sp.Max(base[i] + a_rp * drp[i] + SPIN[i] * t, lo), hi) for i in range(4)])
+    f = sp.Matrix([sp.Min(sp.Max(base[i] + a_rp * drp[i] + u[i] * t, lo[i]), hi[i]) for i in range(n)])
     eps = num(1e-9)
     sat = (sp.Piecewise((1, sp.Abs(t - t_full) > eps * (1 + sp.Abs(t_full))), (0, True))
            + sp.Piecewise((2, a_rp < 1 - eps), (0, True))
            + sp.Piecewise((4, sp.Abs(T - w[0]) > eps), (0, True)))
+    if not _symmetric(q):
+        # unequal shares or limits: a wrench the rotors give may thrust beyond what they give with no torque,
+        # where the priority above would clip it; such a wrench is taken exactly, B^-1 w, first
+        exact = [ch.let(f"x{i}", e) for i, e in enumerate(Binv * w)]
+        inside = sp.And(*[sp.And(exact[i] >= lw[i], exact[i] <= hw[i]) for i in range(n)])
+        f = sp.Matrix([sp.Piecewise((sp.Min(sp.Max(exact[i], lo[i]), hi[i]), inside), (f[i], True))
+                       for i in range(n)])
+        sat = sp.Piecewise((0, inside), (sat, True))
     return SymbolicFunction(
         name="fh_quad_allocate",
         inputs=(Port("wrench", w, "desired f_p (N), M_x, M_y, M_z (N*m)"),),
@@ -199,6 +424,31 @@ def hover_thrusts(params: Params, stack_kg: float, p_stack_b) -> np.ndarray:
     weight = stack_kg * g * np.array([0.0, 0.0, 1.0])
     moment = -np.cross(np.asarray(p_stack_b, float), weight)
     return np.linalg.solve(_mixer_values(q), np.array([(q.mass + stack_kg) * g, moment[0], moment[1], 0.0]))
+
+
+def hover_margin(params: Params, stack_kg: float, p_stack_b) -> tuple:
+    """How far the hover trim (``hover_thrusts``) is inside the rotor limits: the least of f_i - f_min,i and
+    f_max,i - f_i, and the rotor where it is least.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    stack_kg : float
+        The stack's mass (kg).
+    p_stack_b : 3-vector
+        Its position in F_b (m).
+
+    Returns
+    -------
+    (float, int, numpy.ndarray)
+        The margin (N; negative: the trim is beyond a limit by that much), the rotor, the trim f (N).
+    """
+    geo = rotor_geometry(params.quadrotor)
+    f = hover_thrusts(params, stack_kg, p_stack_b)
+    room = np.minimum(f - geo["min"], geo["max"] - f)
+    i = int(np.argmin(room))
+    return float(room[i]), i, f
 
 
 @cache
@@ -250,21 +500,38 @@ def quad_dynamics(params: Params) -> SymbolicFunction:
     m, g = num(qp.mass), num(params.environment.gravity)
     J = sp.diag(*[num(x) for x in qp.inertia])
     p, v, q, w = vec("p_b_i"), vec("v_b_i"), vec("q_b_i", 4), vec("omega_b")
-    f, f_man, M_man = vec("f", 4), vec("f_man_m"), vec("M_man_m")
+    check_vehicle(qp)
+    n = len(qp.rotors)
+    f, f_man, M_man = vec("f", n), vec("f_man_m"), vec("M_man_m")
     R_m_b, p_m_b = mount(params)
     ch = Chain("qd_")
     # the rotation of q / |q| from s = 2 / |q|^2: no square root, one division
     s2 = ch.let("s2", 2 / (q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2))
     R = ch.let_matrix("R", quat_to_rot(list(q), s2))
-    fp = ch.let("fp", f[0] + f[1] + f[2] + f[3])
-    Mp = mixer_matrix(qp)[1:, :] * f
+    E = effectiveness_matrix(qp)
+    geo = rotor_geometry(qp)
+    vertical = all(E[0, i] == 0 and E[1, i] == 0 and E[2, i] == -1 for i in range(n))
+    Mp = E[3:, :] * f
     f_b = ch.let_matrix("fb", R_m_b * f_man)                      # manipulator force in F_b
     e_z = sp.Matrix([0, 0, 1])
-    vdot = g * e_z + R * ch.let_matrix("fm", (f_b - fp * e_z) / m)
-    kf, Jr = num(qp.thrust_coefficient), num(qp.rotor_inertia)
-    # rotor i spins opposite to its reaction torque on the body (s_i about z_b): its angular momentum is
-    # h_i = -s_i J_r Omega_i z_b, and the rotors' gyroscopic moment on the body is -w x sum_i h_i
-    h_r = -Jr * sum(SPIN[i] * sp.sqrt(sp.Max(f[i], 0) / kf) for i in range(4)) * e_z
+    if vertical:                                                  # every rotor along -z_b: one sum
+        fp = ch.let("fp", sum(f[i] for i in range(n)))
+        vdot = g * e_z + R * ch.let_matrix("fm", (f_b - fp * e_z) / m)
+    else:
+        vdot = g * e_z + R * ch.let_matrix("fm", (f_b + E[:3, :] * f) / m)
+    kf = [num(float(x)) for x in geo["k_f"]]
+    if all(x == geo["k_f"][0] for x in geo["k_f"]):
+        kf = [kf[0]] * n
+    Jr = num(qp.rotor_inertia)
+    # rotor i turns about its axis a_i with the angular velocity spin_i Omega_i a_i, opposite to its reaction
+    # torque on the body: its angular momentum is h_i = spin_i J_r Omega_i a_i, and the rotors' gyroscopic
+    # moment on the body is -w x sum_i h_i (for rotors along -z_b: h_r = -J_r sum_i spin_i Omega_i z_b)
+    omega = [sp.sqrt(sp.Max(f[i], 0) / kf[i]) for i in range(n)]
+    spin = [int(x) for x in geo["spin"]]
+    if vertical:
+        h_r = -Jr * sum(spin[i] * omega[i] for i in range(n)) * e_z
+    else:
+        h_r = Jr * sum((spin[i] * omega[i] * E[:3, i] for i in range(n)), sp.zeros(3, 1))
     M_gy = -cross(w, h_r)
     M = -cross(w, J * w) + M_gy + Mp + R_m_b * M_man + cross(p_m_b, f_b)
     wdot = J.inv() * M

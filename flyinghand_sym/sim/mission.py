@@ -347,15 +347,15 @@ class _Feasibility:
 def _check_hover(params, g: _Feasibility) -> None:
     """The UAV holds its stack level (the hover trim) with the effector anywhere in the stroke box."""
     from ..control.uav import STATES, stack_mass
-    from ..models.quadrotor import hover_thrusts
+    from ..models.quadrotor import hover_margin, rotor_geometry
 
     q = params.quadrotor
+    geo = rotor_geometry(q)
     for state in ("free_flight", "aerial_grasp"):
         m_s = stack_mass(params, STATES[state])
         for p_e in [g.home, *g.box]:
-            f = hover_thrusts(params, m_s, g.p_m_b + g.R_m_b @ p_e)
-            i = int(np.argmax(np.maximum(f - q.max_rotor_thrust, q.min_rotor_thrust - f)))
-            if not q.min_rotor_thrust <= f[i] <= q.max_rotor_thrust:
+            room, i, f = hover_margin(params, m_s, g.p_m_b + g.R_m_b @ p_e)
+            if room < 0:
                 at_home = bool(np.allclose(p_e, g.home))
                 where = "at manipulator.home" if at_home else f"at {_fmt(p_e)} m in F_m, a corner of the stroke box"
                 raise MissionError(
@@ -363,7 +363,7 @@ def _check_hover(params, g: _Feasibility) -> None:
                     f"stack ({m_s:.3g} kg of manipulator, "
                     f"gripper{' and object' if state == 'aerial_grasp' else ''} at the effector, {where}): rotor "
                     f"{i + 1} "
-                    f"would need {f[i]:.3g} N, outside [{q.min_rotor_thrust:g}, {q.max_rotor_thrust:g}] N "
+                    f"would need {f[i]:.3g} N, outside [{geo['min'][i]:g}, {geo['max'][i]:g}] N "
                     f"(quadrotor.min_rotor_thrust, max_rotor_thrust; {(q.mass + m_s) * params.environment.gravity:.3g}"
                     " N of weight, payload and mount.p_m_b set the moment)")
 
@@ -394,12 +394,15 @@ def _check_clearances(mission: Mission, params, g: _Feasibility) -> None:
         raise MissionError(f"mission start.p_b_i = {_fmt(mission.start_p)}: puts the landing feet {below:.3g} m into "
                            f"the floor (the feet quadrotor.gear_depth = {q.gear_depth:g} m below the c.g., the floor "
                            f"at z_i = {z_floor:g}, F_i z down) (m)")
+    from ..models.quadrotor import rotor_reach
+
+    arms = rotor_reach(q)
     for key, _, p in g.pts:
         gap = float(n @ (p - c)) + params.object.radius
-        if gap < q.arm_length:
+        if gap < arms:
             raise MissionError(f"mission {key} = {_fmt(p)}: {gap:.3g} m from the wall (on its free side along "
-                               f"object.wall_normal_i), closer than the rotor arms (quadrotor.arm_length = "
-                               f"{q.arm_length:g} m) (m)")
+                               f"object.wall_normal_i), closer than the rotors reach ({arms:g} m from the z_b "
+                               "axis, quadrotor.rotors) (m)")
         palm_gap = float(n @ (p + R0 @ (g.p_m_b + g.R_m_b @ g.home) - c)) + params.object.radius
         if palm_gap < 0:
             raise MissionError(f"mission {key} = {_fmt(p)}: puts the palm {-palm_gap:.3g} m through the wall (the "
@@ -427,10 +430,11 @@ def _check_segments(params, g: _Feasibility) -> None:
     """Every minimum-jerk segment within the rotors' thrust upright, with the heaviest stack; a refusal says
     how long the segment needs."""
     from ..control.uav import STATES, stack_mass
+    from ..models.quadrotor import thrust_range
 
     q, grav = params.quadrotor, params.environment.gravity
     m = q.mass + stack_mass(params, STATES["aerial_grasp"])
-    f_max = 4 * q.max_rotor_thrust
+    f_max = thrust_range(q)[1]
     cos_tilt = math.cos(q.max_tilt)
 
     def worst(dp, T):

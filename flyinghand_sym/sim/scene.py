@@ -13,6 +13,7 @@ import numpy as np
 from ..fileio import write_atomic
 from ..frames import rpy_matrix
 from ..models.environment import NAMES
+from ..models.quadrotor import rotor_reach
 from .layout import LOG_X
 from .plant import STATE, _quat_R
 
@@ -45,7 +46,7 @@ def scene_at(res, k: int) -> dict:
     p = res.params
     xs = res.log[LOG_X, k]
     p_b, R = xs[STATE["p_b_i"]], _R(xs[STATE["q_b_i"]])
-    arm = p.quadrotor.arm_length
+    arm = rotor_reach(p.quadrotor)
     ex = R[:, 0]
     return {"t": float(res.t[k]), "state": NAMES[int(res.state[k])], "uav": p_b,
             "rotors": np.array([p_b - arm * ex, p_b + arm * ex]), "mount": p_b + R @ np.asarray(p.mount.p_m_b),

@@ -380,9 +380,10 @@ def criteria(name: str, res: dict) -> list:
             rows.append((f"hover thrust in {STATE_LABEL[s]} = weight", f"{h['thrust_N']:.4g} N",
                          f"{h['weight_N']:.4g} N", h["relative_error"] < 1e-9))
             lo, hi = min(h["trim_rotor_N"]), max(h["trim_rotor_N"])
+            limits = (min(h["rotor_limits_N"][0]), max(h["rotor_limits_N"][1]))
             rows.append((f"hover trim in {STATE_LABEL[s]} (stack at home): rotor thrusts", f"{lo:.3g} .. {hi:.3g} N",
-                         f"within [{h['rotor_limits_N'][0]:g}, {h['rotor_limits_N'][1]:g}] N",
-                         h["within_rotor_limits"]))
+                         f"within [{limits[0]:g}, {limits[1]:g}] N (rotor {h['tightest_rotor']}: "
+                         f"{h['trim_margin_N']:.3g} N inside)", h["within_rotor_limits"]))
         for s, c in res["cascade"].items():
             rows.append((f"UAV + manipulator cascade in {STATE_LABEL[s]}",
                          f"max Re {c['max_real_pole']:.3g} 1/s; nonlinear "

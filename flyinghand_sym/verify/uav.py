@@ -20,7 +20,7 @@ from ..control import linear
 from ..control.impedance import attitude_gains, loop_gains
 from ..control.uav import STATES, stack_mass, uav_control
 from ..frames import rpy_matrix
-from ..models.quadrotor import hover_thrusts
+from ..models.quadrotor import hover_margin, rotor_geometry
 from ..numeric.bridge import evaluate
 from ..params import Params
 from .loop import analyse_loop, lemma_6_7, requirements, storage_proof
@@ -179,6 +179,7 @@ def hover_equilibria(params: Params) -> dict:
     sf = uav_control(params)
     g = params.environment.gravity
     q = params.quadrotor
+    geo = rotor_geometry(q)
     gains = loop_gains(params, "uav")
     out = {}
     for name, s in STATES.items():
@@ -186,11 +187,11 @@ def hover_equilibria(params: Params) -> dict:
                      D=[gains.damping] * 3, yaw_ref=[0.0], state=[s])
         weight = (q.mass + stack_mass(params, s)) * g
         thrust = float(r["thrust"][0])
-        trim = hover_thrusts(params, stack_mass(params, s), p_home_b)
+        room, i, trim = hover_margin(params, stack_mass(params, s), p_home_b)
         out[name] = {"thrust_N": thrust, "weight_N": weight, "relative_error": abs(thrust - weight) / weight,
-                     "per_rotor_N": thrust / 4, "trim_rotor_N": trim.tolist(),
-                     "rotor_limits_N": [q.min_rotor_thrust, q.max_rotor_thrust],
-                     "within_rotor_limits": bool(np.all((q.min_rotor_thrust <= trim) & (trim <= q.max_rotor_thrust)))}
+                     "per_rotor_N": thrust / len(trim), "trim_rotor_N": trim.tolist(),
+                     "rotor_limits_N": [geo["min"].tolist(), geo["max"].tolist()],
+                     "trim_margin_N": room, "tightest_rotor": i + 1, "within_rotor_limits": room >= 0}
     return out
 
 
@@ -250,10 +251,10 @@ def verify_uav(params: Params, progress=None) -> UavVerdict:
         if h["relative_error"] > 1e-9:
             reasons.append(f"hover thrust in {name} is not the weight")
         if not h["within_rotor_limits"]:
-            lo, hi = min(h["trim_rotor_N"]), max(h["trim_rotor_N"])
-            reasons.append(f"hover in {name} needs rotor thrusts {lo:.3g} .. {hi:.3g} N (the stack's weight and "
-                           "moment), "
-                           f"beyond the limits [{q.min_rotor_thrust:g}, {q.max_rotor_thrust:g}] N")
+            i = h["tightest_rotor"]
+            reasons.append(f"hover in {name} needs rotor {i} at {h['trim_rotor_N'][i - 1]:.3g} N (the stack's "
+                           f"weight and moment), {-h['trim_margin_N']:.3g} N beyond its limits "
+                           f"[{h['rotor_limits_N'][0][i - 1]:g}, {h['rotor_limits_N'][1][i - 1]:g}] N")
     for name, c in cascade.items():
         if not c["stable"]:
             reasons.append(f"UAV + manipulator cascade unstable in {name}")

@@ -1,0 +1,293 @@
+"""A vehicle as a list of rotors (``[[quadrotor.rotors]]``): the paper's '+' from the list, other four-rotor
+layouts (the X of examples/quad_x.toml, an asymmetric one with a weaker rotor, one with tilted rotors), the
+laws every layout obeys (each rotor's wrench acts on its line, the allocation exact on its feasible set and
+following its priority, linear and angular momentum balance with every rotor), and the refusals of
+descriptions that cannot fly."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import sympy as sp
+from conftest import ROOT, quat_R, rk4
+
+from flyinghand_sym.models import quadrotor as qm
+from flyinghand_sym.numeric.bridge import to_casadi
+from flyinghand_sym.params import ParameterError, load_params, params_from_toml
+
+ASYMMETRIC = """[quadrotor]
+min_rotor_thrust = 0.25
+[[quadrotor.rotors]]
+position = [0.25, 0.02, 0.0]
+direction = "cw"
+[[quadrotor.rotors]]
+position = [-0.01, 0.18, -0.01]
+direction = "ccw"
+max_rotor_thrust = 7.0            # a weaker motor
+torque_ratio = 0.014
+[[quadrotor.rotors]]
+position = [-0.20, 0.0, 0.0]
+direction = "cw"
+[[quadrotor.rotors]]
+position = [0.02, -0.22, 0.01]
+direction = "ccw"
+min_rotor_thrust = 0.4
+"""
+
+
+def _tilted(deg: float) -> str:
+    """The '+' with each rotor tilted ``deg`` about its arm, alternately (rotors 1 and 3 one way, 2 and 4 the
+    other): the thrusts gain sideways parts that cancel at equal thrust."""
+    s, c = math.sin(math.radians(deg)), math.cos(math.radians(deg))
+    rows = []
+    for (x, y), d, k in zip(((0.21, 0), (0, 0.21), (-0.21, 0), (0, -0.21)), ("cw", "ccw", "cw", "ccw"), (1, -1, 1, -1)):
+        # about the arm (x, y): the axis turns in the plane normal to the arm
+        ax = (-y / 0.21 * s * k, x / 0.21 * s * k, -c)
+        rows.append(f"[[quadrotor.rotors]]\nposition = [{x}, {y}, 0.0]\naxis = [{ax[0]!r}, {ax[1]!r}, {ax[2]!r}]\n"
+                    f"direction = \"{d}\"\n")
+    return "\n".join(rows)
+
+
+VEHICLES = {
+    "plus": None,
+    "x": (ROOT / "examples" / "quad_x.toml").read_text(),
+    "asymmetric": ASYMMETRIC,
+    "tilted": _tilted(10.0),
+}
+
+
+@pytest.fixture(scope="module", params=list(VEHICLES))
+def vehicle(request):
+    text = VEHICLES[request.param]
+    return load_params() if text is None else params_from_toml(text, request.param)
+
+
+def test_the_list_in_the_defaults_is_the_papers_mixer_exactly(params):
+    """The '+' of default.toml gives the paper's mixer (Sec. II-C) with d = 0.21 m and c = 0.016 m entry for
+    entry, zeros and ones exact: so every generated function is the one the paper's mixer gave."""
+    d, c = sp.symbols("d c", positive=True)
+    paper = qm.mixer_matrix().subs({d: qm.num(0.21), c: qm.num(0.016)})
+    B = qm.mixer_matrix(params.quadrotor)
+    assert B.shape == (4, 4)
+    for i in range(4):
+        for j in range(4):
+            assert B[i, j] == paper[i, j] and type(B[i, j]) is type(paper[i, j]), (i, j, B[i, j], paper[i, j])
+    assert qm.allocation_rank(params.quadrotor) == 4
+
+
+def test_each_rotor_wrench_acts_on_its_line_with_the_reaction_along_its_axis(vehicle):
+    """Column i of E is the wrench of a newton of rotor i's thrust: the force is its axis; about any point of
+    its line of action p_i + s a_i the force has no moment, so what is left is the reaction torque, along
+    the axis, of size k_m, against the rotor's turning (ccw about a_i: -k_m a_i)."""
+    q = vehicle.quadrotor
+    E = np.array(qm.effectiveness_matrix(q), float)
+    for i, r in enumerate(q.rotors):
+        a, p = np.array(r.axis), np.array(r.position)
+        assert np.allclose(E[:3, i], a, atol=1e-15)
+        k_m = r.torque_ratio if r.torque_ratio is not None else q.torque_ratio
+        for s in (-0.3, 0.0, 0.7):
+            on_line = p + s * a
+            M = E[3:, i] - np.cross(on_line, E[:3, i])        # the moment about a point of the line
+            assert np.allclose(M, (-k_m if r.direction == "ccw" else k_m) * a, atol=1e-15), (i, s, M)
+
+
+def _limits(q):
+    g = qm.rotor_geometry(q)
+    return g["min"], g["max"]
+
+
+def _allocate_many(q, W):
+    F = to_casadi(qm.quad_allocate(q)).map(W.shape[0])
+    f, sat = F(W.T)
+    return np.asarray(f).T, np.asarray(sat).reshape(-1)
+
+
+def test_allocation_is_exact_on_the_feasible_set_of_every_layout(vehicle, rng):
+    """Thrusts inside each rotor's own limits, on its faces and the 16 corners: their wrench comes back
+    exactly, with flag 0."""
+    q = vehicle.quadrotor
+    lo, hi = _limits(q)
+    f = rng.uniform(lo, hi, (3000, 4))
+    pin = rng.integers(0, 3, (3000, 4))
+    f = np.where(pin == 1, lo, np.where(pin == 2, hi, f))
+    corners = np.array([[(lo, hi)[(k >> i) & 1][i] for i in range(4)] for k in range(16)])
+    f = np.vstack([f, corners])
+    B = np.array(qm.mixer_matrix(q), float)
+    got, sat = _allocate_many(q, f @ B.T)
+    assert np.all(sat == 0), f"{int(np.sum(sat != 0))} feasible wrenches flagged, e.g. f = {f[np.argmax(sat != 0)]}"
+    assert np.max(np.abs(got - f)) < 1e-9
+
+
+def test_allocation_follows_its_priority_against_linear_programs(vehicle, rng):
+    """Wrenches beyond the rotors: the thrust clipped to what the rotors give with no torque, then the
+    largest roll/pitch fraction a for which some yaw fraction b fits, then the largest b, solved by SciPy's
+    HiGHS."""
+    from scipy.optimize import linprog
+
+    q = vehicle.quadrotor
+    lo, hi = _limits(q)
+    B = np.array(qm.mixer_matrix(q), float)
+    Bi = np.linalg.inv(B)
+    n = 250
+    W = np.c_[rng.uniform(0, 5 * hi.max(), n), rng.uniform(-4, 4, (n, 2)), rng.uniform(-0.6, 0.6, n)]
+    got, _ = _allocate_many(q, W)
+    c = Bi[:, 0]                                       # the rotors' shares of a thrust with no torque
+    for w, f in zip(W, got):
+        if np.all(Bi @ w >= lo) and np.all(Bi @ w <= hi):    # a wrench the rotors give: exact
+            assert np.max(np.abs(f - Bi @ w)) < 1e-9
+            continue
+        T = min(max(w[0], np.max(lo / c)), np.min(hi / c))   # the thrusts T c within every rotor's limits
+        f0, frp, fy = Bi @ [T, 0, 0, 0], Bi @ [0, w[1], w[2], 0], Bi @ [0, 0, 0, w[3]]
+        A = np.vstack([np.c_[frp, fy], -np.c_[frp, fy]])
+        ub = np.concatenate([hi - f0, f0 - lo]) + 1e-12
+        a = linprog([-1, 0], A_ub=A, b_ub=ub, bounds=[(0, 1), (0, 1)], method="highs").x[0]
+        b = linprog([0, -1], A_ub=A, b_ub=ub, bounds=[(a - 1e-10, a), (0, 1)], method="highs").x[1]
+        ref = f0 + a * frp + b * fy
+        assert np.max(np.abs(f - ref)) < 1e-6, f"wrench {w}: {f} against the LP's {ref}"
+        assert np.all(f >= lo - 1e-12) and np.all(f <= hi + 1e-12)
+
+
+def test_linear_and_angular_momentum_balance_with_every_rotor(vehicle):
+    """Constant, unequal thrusts on a tumbling body: m v changes by the impulse of gravity and the rotors'
+    forces R sum f_i a_i; L = R (J w + h_r), the body's and its spinning rotors' angular momentum about the
+    c.g. (h_r = J_r sum spin_i Omega_i a_i), by the impulse of the rotors' moments R sum f_i (p_i x a_i +
+    reaction): the gyroscopic term moves momentum between body and rotors and makes none."""
+    q = vehicle.quadrotor
+    geo = qm.rotor_geometry(q)
+    F = to_casadi(qm.quad_dynamics(vehicle))
+    E = np.array(qm.effectiveness_matrix(q), float)
+    f = np.array([6.0, 2.5, 5.0, 3.5])
+    J = np.diag(q.inertia)
+    h = q.rotor_inertia * (geo["spin"] * np.sqrt(f / geo["k_f"])) @ geo["axis"]
+    m, g = q.mass, vehicle.environment.gravity
+    z3 = np.zeros(3)
+
+    def rhs(y):
+        x = y[:13]
+        xd = np.asarray(F(x[0:3], x[3:6], x[6:10], x[10:13], f, z3, z3)).reshape(-1)
+        R = quat_R(x[6:10])
+        return np.concatenate([xd, m * g * np.array([0, 0, 1.0]) + R @ (E[:3] @ f), R @ (E[3:] @ f)])
+
+    x0 = np.concatenate([z3, z3, [1, 0, 0, 0], [3.0, -2.0, 1.5]])
+    y = rk4(rhs, np.concatenate([x0, z3, z3]), 2e-4, 2500)     # 0.5 s
+    x = y[:13]
+    P0, P1 = m * x0[3:6], m * x[3:6]
+    assert np.linalg.norm(P1 - P0 - y[13:16]) < 1e-8 * np.linalg.norm(y[13:16])
+    L0 = quat_R(x0[6:10]) @ (J @ x0[10:13] + h)
+    L1 = quat_R(x[6:10]) @ (J @ x[10:13] + h)
+    assert np.linalg.norm(L1 - L0 - y[16:19]) < 1e-7 * max(np.linalg.norm(L0), np.linalg.norm(y[16:19]))
+
+
+def test_hover_trim_balances_the_stack_at_each_rotors_place(vehicle):
+    """The trim's thrusts along their axes at their places carry the weight and cancel the stack's moment
+    about the c.g. (force and moment from the rotor list, not from the mixer); the margin names the rotor
+    nearest its limit."""
+    q = vehicle.quadrotor
+    g, m_s, p = vehicle.environment.gravity, 0.5, np.array([0.2, -0.1, 0.05])
+    room, i, f = qm.hover_margin(vehicle, m_s, p)
+    force = sum(fi * np.array(r.axis) for fi, r in zip(f, q.rotors))
+    assert abs(-force[2] - (q.mass + m_s) * g) < 1e-9
+    moment = np.cross(p, [0.0, 0.0, m_s * g])
+    for fi, r in zip(f, q.rotors):                      # each thrust at its place, and its reaction torque
+        k_m = q.torque_ratio if r.torque_ratio is None else r.torque_ratio
+        moment = moment + np.cross(r.position, fi * np.array(r.axis))
+        moment = moment + (-k_m if r.direction == "ccw" else k_m) * fi * np.array(r.axis)
+    assert np.allclose(moment, 0.0, atol=1e-9)          # level, no yaw torque either
+    lo, hi = _limits(q)
+    assert room == pytest.approx(min(np.min(f - lo), np.min(hi - f))) and 0 <= i < 4
+
+
+@pytest.mark.parametrize("text, says", [
+    ("[[quadrotor.rotors]]\nposition = [0.2, 0, 0]\ndirection = 'cw'\n[[quadrotor.rotors]]\nposition = [-0.2, 0, 0]\n"
+     "direction = 'cw'\n[[quadrotor.rotors]]\nposition = [0.1, 0, 0]\ndirection = 'ccw'\n[[quadrotor.rotors]]\n"
+     "position = [-0.1, 0, 0]\ndirection = 'ccw'\n", "rank 3, not 4: no thrusts make"),
+    ("[[quadrotor.rotors]]\nposition = [0.2, 0, 0]\ndirection = 'cw'\n[[quadrotor.rotors]]\nposition = [0, 0.2, 0]\n"
+     "direction = 'cw'\n[[quadrotor.rotors]]\nposition = [-0.2, 0, 0]\ndirection = 'cw'\n[[quadrotor.rotors]]\n"
+     "position = [0, -0.2, 0]\ndirection = 'cw'\n", "rank 3, not 4: no thrusts make"),
+    ("[[quadrotor.rotors]]\nposition = [0.2, 0, 0]\ndirection = 'up'\n",
+     "direction = \"up\": must be \"ccw\" or \"cw\""),
+    ("[[quadrotor.rotors]]\nposition = [0.2, 0, 0]\naxis = [0, 0, -2]\ndirection = 'cw'\n",
+     "axis = [0.0, 0.0, -2.0]: must be a unit vector (its length is 2)"),
+    ("[[quadrotor.rotors]]\nposition = [0.2, 0, 0]\ndirection = 'cw'\nmax_rotr_thrust = 3\n",
+     "quadrotor.rotors[0].max_rotr_thrust: unknown key (did you mean 'max_rotor_thrust'?)"),
+    ("[[quadrotor.rotors]]\ndirection = 'cw'\n", "quadrotor.rotors[0].position: missing key"),
+    ("[[quadrotor.rotors]]\nposition = [0.2, 0, 0]\ndirection = 'cw'\n[[quadrotor.rotors]]\nposition = [0.2, 0, 0]\n"
+     "direction = 'ccw'\n", "quadrotor.rotors[1].position = [0.2, 0.0, 0.0]: the place of rotor 0 as well"),
+    ("[[quadrotor.rotors]]\nposition = [0.2, 0, 0]\ndirection = 'cw'\nmin_rotor_thrust = 5.0\nmax_rotor_thrust = 4.0\n",
+     "quadrotor.rotors[0].min_rotor_thrust = 5: must be < quadrotor.rotors[0].max_rotor_thrust = 4 (N)"),
+    ("[quadrotor]\narm_length = 0.3\n", "quadrotor.arm_length: no longer a key; the rotors are a list now"),
+    ("[quadrotor]\nrotors = 3\n", "must be a list of tables, one per rotor"),
+])
+def test_a_vehicle_that_cannot_be_flown_is_one_line_and_exit_2(tmp_path, text, says):
+    """From the command line: one line naming the problem, exit 2, nothing written."""
+    f = tmp_path / "v.toml"
+    f.write_text(text)
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "simulate", "--params", str(f), "--out", str(out)],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and says in lines[0], r.stderr
+    assert not out.exists()
+
+
+def test_a_vehicle_whose_rotors_cannot_hold_it_is_refused_with_the_rotor_and_the_numbers(tmp_path):
+    """Rotors of 4 N at most under a 1.65 kg UAV and its stack: the hover trim names the rotor, what it would
+    need and its limits."""
+    f = tmp_path / "weak.toml"
+    f.write_text("[quadrotor]\nmax_rotor_thrust = 4.0\n")
+    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "simulate", "--params", str(f), "--out",
+                        str(tmp_path / "out")], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert r.returncode == 2, r.stderr
+    assert "the UAV cannot hover level" in r.stderr and "outside [0.3, 4] N" in r.stderr, r.stderr
+
+
+def test_more_than_four_rotors_are_described_and_ranked_but_not_yet_allocated():
+    """A hexarotor loads, its effectiveness has rank 4 (coplanar) and a tilted one rank 6; the allocation
+    with rotor limits says it takes four rotors."""
+    ang = [math.radians(30 + 60 * k) for k in range(6)]
+    flat = "".join(f"[[quadrotor.rotors]]\nposition = [{0.25 * math.cos(a)!r}, {0.25 * math.sin(a)!r}, 0.0]\n"
+                   f"direction = \"{('ccw', 'cw')[k % 2]}\"\n" for k, a in enumerate(ang))
+    hexa = params_from_toml(flat, "hex")
+    assert qm.allocation_rank(hexa.quadrotor) == 4
+    tilted = []
+    for k, a in enumerate(ang):
+        t = math.radians(30) * (1 if k % 2 else -1)       # about the arm, alternately
+        axis = (-math.sin(a) * math.sin(t), math.cos(a) * math.sin(t), -math.cos(t))
+        tilted.append(dataclasses.replace(hexa.quadrotor.rotors[k], axis=axis))
+    assert qm.allocation_rank(dataclasses.replace(hexa.quadrotor, rotors=tuple(tilted))) == 6
+    with pytest.raises(ParameterError, match="6 rotors; the allocation with rotor limits"):
+        qm.quad_allocate(hexa.quadrotor)
+
+
+def test_a_change_of_the_tables_limit_reaches_every_rotor_that_gives_none():
+    """A rotor that leaves out its limit takes the [quadrotor] table's, also when the table is changed
+    later (a campaign's varied key, dataclasses.replace)."""
+    p = load_params()
+    q = dataclasses.replace(p.quadrotor, max_rotor_thrust=8.0)
+    assert list(qm.rotor_geometry(q)["max"]) == [8.0] * 4
+    a = params_from_toml(ASYMMETRIC, "asym").quadrotor
+    assert list(qm.rotor_geometry(a)["max"]) == [9.0, 7.0, 9.0, 9.0]
+    assert list(qm.rotor_geometry(a)["min"]) == [0.25, 0.25, 0.25, 0.4]
+
+
+@pytest.mark.slow
+def test_the_x_layout_flies_the_short_mission_to_the_goal(tmp_path):
+    """examples/quad_x.toml flies the short mission: it docks, grasps and pulls the object off."""
+    import json
+
+    out = tmp_path / "x"
+    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "simulate", "--params",
+                        str(ROOT / "examples" / "quad_x.toml"), "--mission",
+                        str(ROOT / "flyinghand_sym" / "data" / "mission_short.toml"), "--out", str(out)],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["goal"]["reached"] and s["diverged"] is None and not s["object_dropped"]["dropped"], s["goal"]
+    for event in ("docked", "grasped", "detached", "held_to_end"):
+        assert s["goal"][event]["reached"], event
