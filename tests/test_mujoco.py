@@ -110,13 +110,13 @@ def test_mujocos_own_energy_is_ours(params):
     (here 1 mg) arm links' share: the UAV moving at 1.2 m/s and turning at 0.6 rad/s, the joints at 1 rad/s."""
     from flyinghand_sym.sim.integrators import initial_state
     from flyinghand_sym.sim.mission import load_mission
-    from flyinghand_sym.sim.plant import STATE, build_plant, tick_par
+    from flyinghand_sym.sim.plant import N_INPUT, STATE, build_plant, tick_par
 
     x = initial_state(params, load_mission())
     x[STATE["v_b_i"]] = [1.0, 0.5, -0.4]
     x[STATE["omega_b"]] = [0.4, -0.3, 0.3]
     x[STATE["dtheta"]] = [1.0, -0.6, 0.4]
-    o = np.asarray(build_plant(params).rhs(x, np.zeros(8), tick_par(params, attached=0.0))[1]).ravel()
+    o = np.asarray(build_plant(params).rhs(x, np.zeros(N_INPUT), tick_par(params, attached=0.0))[1]).ravel()
     mp = compare.MujocoPlant(params, x, arm_mass=1e-6)
     mp.set_state(x, o[OUTPUT["p_e_m"]], o[OUTPUT["dp_e_m"]])
     mujoco.mj_energyPos(mp.m, mp.d)

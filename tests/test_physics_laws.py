@@ -218,7 +218,7 @@ def test_whole_plant_linear_momentum_balance(params, rng):
         x[STATE["v_o_i"]] = x[STATE["v_b_i"]] + rng.normal(0, 0.01, 3)
         x[STATE["omega_o_i"]] = rng.normal(0, 1.0, 3)
         u = u0.copy()
-        u[INPUT["f"]] += rng.normal(0, 1.0, 4)
+        u[INPUT["f"]] += rng.normal(0, 1.0, INPUT["f"].stop - INPUT["f"].start)   # the unused slots too
         u[INPUT["tau_man"]] = rng.normal(0, 0.2, 3)
         xd = np.asarray(plant.rhs(x, u, par)[0]).ravel()
         R_b = _quat_rot(x[STATE["q_b_i"]])
@@ -231,7 +231,7 @@ def test_whole_plant_linear_momentum_balance(params, rng):
         v_rel, a_rel = R_m_b @ (J @ dth), R_m_b @ (J @ ddth + Jdot @ dth)
         a_rel_i = np.cross(dw, r) + np.cross(w, np.cross(w, r)) + 2 * np.cross(w, v_rel) + a_rel
         a_e = xd[STATE["v_b_i"]] + R_b @ a_rel_i
-        thrust = -np.sum(u[INPUT["f"]]) * R_b[:, 2]
+        thrust = -np.sum(u[INPUT["f"]][:len(q.rotors)]) * R_b[:, 2]      # the vehicle's four rotors only
         lhs = q.mass * xd[STATE["v_b_i"]] + m_t * a_e + m_o * xd[STATE["v_o_i"]]
         rhs = (q.mass + m_t + m_o) * g * np.array([0, 0, 1.0]) + thrust
         assert np.linalg.norm(lhs - rhs) < 1e-6 * np.linalg.norm(rhs), (lhs, rhs)

@@ -67,6 +67,30 @@ def vehicle(request):
     return load_params() if text is None else params_from_toml(text, request.param)
 
 
+def _hexa(weak: bool = False) -> str:
+    """examples/hexarotor_x.toml, or it with rotor 3 weaker (6 N) and its least thrust higher."""
+    text = (ROOT / "examples" / "hexarotor_x.toml").read_text()
+    if not weak:
+        return text
+    parts = text.split("[[quadrotor.rotors]]")
+    parts[3] = parts[3].rstrip() + "\nmax_rotor_thrust = 6.0\nmin_rotor_thrust = 0.5\n\n"
+    return "[[quadrotor.rotors]]".join(parts)
+
+
+REDUNDANT = {"hexa": _hexa(), "hexa_weak": _hexa(weak=True)}
+
+
+@pytest.fixture(scope="module", params=list(REDUNDANT))
+def redundant(request):
+    return params_from_toml(REDUNDANT[request.param], request.param)
+
+
+@pytest.fixture(scope="module", params=list(VEHICLES) + list(REDUNDANT))
+def any_vehicle(request):
+    text = {**VEHICLES, **REDUNDANT}[request.param]
+    return load_params() if text is None else params_from_toml(text, request.param)
+
+
 def test_the_list_in_the_defaults_is_the_papers_mixer_exactly(params):
     """The '+' of default.toml gives the paper's mixer (Sec. II-C) with d = 0.21 m and c = 0.016 m entry for
     entry, zeros and ones exact: so every generated function is the one the paper's mixer gave."""
@@ -80,11 +104,11 @@ def test_the_list_in_the_defaults_is_the_papers_mixer_exactly(params):
     assert qm.allocation_rank(params.quadrotor) == 4
 
 
-def test_each_rotor_wrench_acts_on_its_line_with_the_reaction_along_its_axis(vehicle):
+def test_each_rotor_wrench_acts_on_its_line_with_the_reaction_along_its_axis(any_vehicle):
     """Column i of E is the wrench of a newton of rotor i's thrust: the force is its axis; about any point of
     its line of action p_i + s a_i the force has no moment, so what is left is the reaction torque, along
     the axis, of size k_m, against the rotor's turning (ccw about a_i: -k_m a_i)."""
-    q = vehicle.quadrotor
+    q = any_vehicle.quadrotor
     E = np.array(qm.effectiveness_matrix(q), float)
     for i, r in enumerate(q.rotors):
         a, p = np.array(r.axis), np.array(r.position)
@@ -107,16 +131,22 @@ def _allocate_many(q, W):
     return np.asarray(f).T, np.asarray(sat).reshape(-1)
 
 
+def _box_thrusts(q, rng, n=3000):
+    """Thrusts inside each rotor's own limits, uniform, on the faces and edges of the box, and its corners."""
+    lo, hi = _limits(q)
+    k = len(lo)
+    f = rng.uniform(lo, hi, (n, k))
+    pin = rng.integers(0, 3, (n, k))
+    f = np.where(pin == 1, lo, np.where(pin == 2, hi, f))
+    corners = np.array([[(lo, hi)[(c >> i) & 1][i] for i in range(k)] for c in range(2 ** k)])
+    return np.vstack([f, corners])
+
+
 def test_allocation_is_exact_on_the_feasible_set_of_every_layout(vehicle, rng):
     """Thrusts inside each rotor's own limits, on its faces and the 16 corners: their wrench comes back
     exactly, with flag 0."""
     q = vehicle.quadrotor
-    lo, hi = _limits(q)
-    f = rng.uniform(lo, hi, (3000, 4))
-    pin = rng.integers(0, 3, (3000, 4))
-    f = np.where(pin == 1, lo, np.where(pin == 2, hi, f))
-    corners = np.array([[(lo, hi)[(k >> i) & 1][i] for i in range(4)] for k in range(16)])
-    f = np.vstack([f, corners])
+    f = _box_thrusts(q, rng)
     B = np.array(qm.mixer_matrix(q), float)
     got, sat = _allocate_many(q, f @ B.T)
     assert np.all(sat == 0), f"{int(np.sum(sat != 0))} feasible wrenches flagged, e.g. f = {f[np.argmax(sat != 0)]}"
@@ -152,19 +182,19 @@ def test_allocation_follows_its_priority_against_linear_programs(vehicle, rng):
         assert np.all(f >= lo - 1e-12) and np.all(f <= hi + 1e-12)
 
 
-def test_linear_and_angular_momentum_balance_with_every_rotor(vehicle):
+def test_linear_and_angular_momentum_balance_with_every_rotor(any_vehicle):
     """Constant, unequal thrusts on a tumbling body: m v changes by the impulse of gravity and the rotors'
     forces R sum f_i a_i; L = R (J w + h_r), the body's and its spinning rotors' angular momentum about the
     c.g. (h_r = J_r sum spin_i Omega_i a_i), by the impulse of the rotors' moments R sum f_i (p_i x a_i +
     reaction): the gyroscopic term moves momentum between body and rotors and makes none."""
-    q = vehicle.quadrotor
+    q = any_vehicle.quadrotor
     geo = qm.rotor_geometry(q)
-    F = to_casadi(qm.quad_dynamics(vehicle))
+    F = to_casadi(qm.quad_dynamics(any_vehicle))
     E = np.array(qm.effectiveness_matrix(q), float)
-    f = np.array([6.0, 2.5, 5.0, 3.5])
+    f = np.array([6.0, 2.5, 5.0, 3.5, 4.5, 3.0])[:len(q.rotors)]
     J = np.diag(q.inertia)
     h = q.rotor_inertia * (geo["spin"] * np.sqrt(f / geo["k_f"])) @ geo["axis"]
-    m, g = q.mass, vehicle.environment.gravity
+    m, g = q.mass, any_vehicle.environment.gravity
     z3 = np.zeros(3)
 
     def rhs(y):
@@ -183,13 +213,13 @@ def test_linear_and_angular_momentum_balance_with_every_rotor(vehicle):
     assert np.linalg.norm(L1 - L0 - y[16:19]) < 1e-7 * max(np.linalg.norm(L0), np.linalg.norm(y[16:19]))
 
 
-def test_hover_trim_balances_the_stack_at_each_rotors_place(vehicle):
+def test_hover_trim_balances_the_stack_at_each_rotors_place(any_vehicle):
     """The trim's thrusts along their axes at their places carry the weight and cancel the stack's moment
     about the c.g. (force and moment from the rotor list, not from the mixer); the margin names the rotor
     nearest its limit."""
-    q = vehicle.quadrotor
-    g, m_s, p = vehicle.environment.gravity, 0.5, np.array([0.2, -0.1, 0.05])
-    room, i, f = qm.hover_margin(vehicle, m_s, p)
+    q = any_vehicle.quadrotor
+    g, m_s, p = any_vehicle.environment.gravity, 0.5, np.array([0.2, -0.1, 0.05])
+    room, i, f = qm.hover_margin(any_vehicle, m_s, p)
     force = sum(fi * np.array(r.axis) for fi, r in zip(f, q.rotors))
     assert abs(-force[2] - (q.mass + m_s) * g) < 1e-9
     moment = np.cross(p, [0.0, 0.0, m_s * g])
@@ -199,7 +229,8 @@ def test_hover_trim_balances_the_stack_at_each_rotors_place(vehicle):
         moment = moment + (-k_m if r.direction == "ccw" else k_m) * fi * np.array(r.axis)
     assert np.allclose(moment, 0.0, atol=1e-9)          # level, no yaw torque either
     lo, hi = _limits(q)
-    assert room == pytest.approx(min(np.min(f - lo), np.min(hi - f))) and 0 <= i < 4
+    assert room == pytest.approx(min(np.min(f - lo), np.min(hi - f))) and 0 <= i < len(q.rotors)
+    assert room > 0
 
 
 @pytest.mark.parametrize("text, says", [
@@ -247,22 +278,72 @@ def test_a_vehicle_whose_rotors_cannot_hold_it_is_refused_with_the_rotor_and_the
     assert "the UAV cannot hover level" in r.stderr and "outside [0.3, 4] N" in r.stderr, r.stderr
 
 
-def test_more_than_four_rotors_are_described_and_ranked_but_not_yet_allocated():
-    """A hexarotor loads, its effectiveness has rank 4 (coplanar) and a tilted one rank 6; the allocation
-    with rotor limits says it takes four rotors."""
-    ang = [math.radians(30 + 60 * k) for k in range(6)]
-    flat = "".join(f"[[quadrotor.rotors]]\nposition = [{0.25 * math.cos(a)!r}, {0.25 * math.sin(a)!r}, 0.0]\n"
-                   f"direction = \"{('ccw', 'cw')[k % 2]}\"\n" for k, a in enumerate(ang))
-    hexa = params_from_toml(flat, "hex")
+def test_a_hexarotor_has_rank_4_a_tilted_one_6_and_seven_rotors_are_refused():
+    """The hexarotor's effectiveness has rank 4 (coplanar) and with its rotors tilted 30 deg about their
+    arms alternately rank 6 (fully actuated); seven rotors are refused with the allocation's limit."""
+    hexa = params_from_toml(_hexa(), "hex")
     assert qm.allocation_rank(hexa.quadrotor) == 4
     tilted = []
-    for k, a in enumerate(ang):
-        t = math.radians(30) * (1 if k % 2 else -1)       # about the arm, alternately
+    for k, r in enumerate(hexa.quadrotor.rotors):
+        a = math.atan2(r.position[1], r.position[0])
+        t = math.radians(30) * (1 if k % 2 else -1)
         axis = (-math.sin(a) * math.sin(t), math.cos(a) * math.sin(t), -math.cos(t))
-        tilted.append(dataclasses.replace(hexa.quadrotor.rotors[k], axis=axis))
+        tilted.append(dataclasses.replace(r, axis=axis))
     assert qm.allocation_rank(dataclasses.replace(hexa.quadrotor, rotors=tuple(tilted))) == 6
-    with pytest.raises(ParameterError, match="6 rotors; the allocation with rotor limits"):
-        qm.quad_allocate(hexa.quadrotor)
+    seven = hexa.quadrotor.rotors + (dataclasses.replace(hexa.quadrotor.rotors[0], position=(0.0, 0.0, -0.1)),)
+    with pytest.raises(ParameterError, match="7 rotors; the allocation with rotor limits .* takes at most 6"):
+        qm.quad_allocate(dataclasses.replace(hexa.quadrotor, rotors=seven))
+
+
+def test_the_hexarotors_allocation_is_exact_on_its_feasible_set(redundant, rng):
+    """Thrusts inside each rotor's limits, on its faces, and the 64 corners: their wrench comes back
+    exactly (the thrusts need not: six rotors make four wrench components), flag 0, within the limits."""
+    q = redundant.quadrotor
+    lo, hi = _limits(q)
+    f = _box_thrusts(q, rng)
+    B = np.array(qm.mixer_matrix(q), float)
+    W = f @ B.T
+    got, sat = _allocate_many(q, W)
+    assert np.all(sat == 0), f"{int(np.sum(sat != 0))} feasible wrenches flagged, e.g. f = {f[np.argmax(sat != 0)]}"
+    assert np.max(np.abs(got @ B.T - W)) < 1e-9
+    assert np.all(got >= lo - 1e-12) and np.all(got <= hi + 1e-12)
+
+
+def test_the_hexarotors_allocation_follows_its_priority_against_linear_programs(redundant, rng):
+    """Wrenches beyond the rotors: the same priority as four rotors' (the thrust clipped to what the rotors
+    give with no torque, then the largest roll/pitch fraction a for which some yaw fraction b fits, then the
+    largest b), solved by HiGHS over the six thrusts themselves (no wrench set, no elimination)."""
+    from scipy.optimize import linprog
+
+    q = redundant.quadrotor
+    lo, hi = _limits(q)
+    B = np.array(qm.mixer_matrix(q), float)
+    n = 200
+    W = np.c_[rng.uniform(0, 5 * hi.max(), n), rng.uniform(-5, 5, (n, 2)), rng.uniform(-0.8, 0.8, n)]
+    got, _ = _allocate_many(q, W)
+    bounds_f = list(zip(lo, hi))
+    # the torque-free thrust range: min and max of f_p with B f = (T, 0, 0, 0)
+    Aeq0 = B[1:]
+    T_lo = linprog(B[0], A_eq=Aeq0, b_eq=np.zeros(3), bounds=bounds_f, method="highs").fun
+    T_hi = -linprog(-B[0], A_eq=Aeq0, b_eq=np.zeros(3), bounds=bounds_f, method="highs").fun
+    for w, f in zip(W, got):
+        assert np.all(f >= lo - 1e-12) and np.all(f <= hi + 1e-12)
+        exact = linprog(np.zeros(6), A_eq=B, b_eq=w, bounds=bounds_f, method="highs")
+        if exact.status == 0:                               # a wrench the rotors give: exact
+            assert np.max(np.abs(B @ f - w)) < 1e-8, w
+            continue
+        T = min(max(w[0], T_lo), T_hi)
+        # variables (f, a, b): B f - a (0, M_x, M_y, 0) - b (0, 0, 0, M_z) = (T, 0, 0, 0)
+        Aeq = np.c_[B, -np.r_[0, w[1], w[2], 0], -np.r_[0, 0, 0, w[3]]]
+        beq = np.r_[T, 0, 0, 0]
+        r1 = linprog(np.r_[np.zeros(6), -1, 0], A_eq=Aeq, b_eq=beq, bounds=bounds_f + [(0, 1), (0, 1)],
+                     method="highs")
+        a = r1.x[6]
+        r2 = linprog(np.r_[np.zeros(6), 0, -1], A_eq=Aeq, b_eq=beq, bounds=bounds_f + [(a - 1e-9, a), (0, 1)],
+                     method="highs")
+        b = r2.x[7]
+        ref = np.r_[T, a * w[1], a * w[2], b * w[3]]
+        assert np.max(np.abs(B @ f - ref)) < 1e-6, f"wrench {w}: {B @ f} against the LP's {ref}"
 
 
 def test_a_change_of_the_tables_limit_reaches_every_rotor_that_gives_none():
@@ -277,17 +358,64 @@ def test_a_change_of_the_tables_limit_reaches_every_rotor_that_gives_none():
 
 
 @pytest.mark.slow
-def test_the_x_layout_flies_the_short_mission_to_the_goal(tmp_path):
-    """examples/quad_x.toml flies the short mission: it docks, grasps and pulls the object off."""
+@pytest.mark.parametrize("example", ["quad_x.toml", "hexarotor_x.toml"])
+def test_each_example_vehicle_flies_the_short_mission_to_the_goal(tmp_path, example):
+    """examples/quad_x.toml and examples/hexarotor_x.toml fly the short mission: each docks, grasps, pulls the
+    object off and holds it to the end, its rotors' thrusts (as many columns as rotors) within their limits."""
+    import csv
     import json
 
     out = tmp_path / "x"
-    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "simulate", "--params",
-                        str(ROOT / "examples" / "quad_x.toml"), "--mission",
-                        str(ROOT / "flyinghand_sym" / "data" / "mission_short.toml"), "--out", str(out)],
+    params_file = ROOT / "examples" / example
+    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "simulate", "--params", str(params_file),
+                        "--mission", str(ROOT / "flyinghand_sym" / "data" / "mission_short.toml"), "--out", str(out)],
                        capture_output=True, text=True, cwd=tmp_path, timeout=600)
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["goal"]["reached"] and s["diverged"] is None and not s["object_dropped"]["dropped"], s["goal"]
     for event in ("docked", "grasped", "detached", "held_to_end"):
         assert s["goal"][event]["reached"], event
+    q = load_params(params_file).quadrotor
+    lo, hi = _limits(q)
+    with open(out / "timeseries.csv") as fh:
+        rows = csv.reader(fh)
+        head = next(rows)
+        cols = [k for k, h in enumerate(head) if h.startswith("rotor_N")]
+        assert len(cols) == len(q.rotors), head
+        f = np.array([[float(row[k]) for k in cols] for row in rows])
+    assert np.all(f >= lo - 1e-9) and np.all(f <= hi + 1e-9) and f.max() > f.min()
+
+
+def test_the_mjcf_actuators_give_each_rotors_wrench(any_vehicle):
+    """MuJoCo's actuator of each rotor gives the UAV the column of the effectiveness matrix: the force along
+    the rotor's axis and its moment about the c.g. (the tilted layout's sideways forces too)."""
+    mujoco = pytest.importorskip("mujoco", reason="MuJoCo is not installed: pip install 'flyinghand_sym[mujoco]'")
+    from flyinghand_sym.mjcf import model
+
+    m = mujoco.MjModel.from_xml_string(model.write_mjcf(any_vehicle).xml)
+    d = mujoco.MjData(m)
+    E = np.array(qm.effectiveness_matrix(any_vehicle.quadrotor), float)
+    va = m.joint("uav").dofadr[0]
+    for i in range(len(any_vehicle.quadrotor.rotors)):
+        d.ctrl[:] = 0.0
+        d.ctrl[i] = 1.0
+        mujoco.mj_forward(m, d)
+        wrench = d.qfrc_actuator[va:va + 6]           # force in F_i, moment in F_b (level, F_b = F_i's axes)
+        np.testing.assert_allclose(wrench[:3], E[:3, i], atol=1e-12)
+        np.testing.assert_allclose(wrench[3:], E[3:, i], atol=1e-12)
+
+
+@pytest.mark.slow
+def test_mujoco_and_our_plant_agree_tick_by_tick_on_the_hexarotor():
+    """The hexarotor's free flight (0.5 s) and random smooth inputs about it (0.2 s): MuJoCo (0.1 g arm links)
+    and our plant agree after each tick as the quadrotor's do (test_mujoco)."""
+    pytest.importorskip("mujoco", reason="MuJoCo is not installed: pip install 'flyinghand_sym[mujoco]'")
+    from flyinghand_sym.mjcf import compare
+
+    hexa = params_from_toml(_hexa(), "hex")
+    r = compare.cross_check(hexa, duration=0.5, arm_masses=(1e-4,), random_s=0.2, open_loop_s=0.1)
+    for name, res in r["inputs"].items():
+        t = res["tickwise"]["0.0001"]
+        assert t["max_position_m"] < 1e-7 and t["max_attitude_rad"] < 1e-6, (name, t)
+        assert t["max_theta_rad"] < 1e-6 and t["max_dtheta_rad_s"] < 1e-4, (name, t)
+        assert t["max_energy_J"] < 1e-6 and t["max_closure_m"] < 1e-7, (name, t)

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..extras import ExtraMissing, require
 from ..frames import rpy_matrix
-from ..models.quadrotor import rotor_geometry
+from ..models.quadrotor import ROTOR_SLOTS, rotor_geometry
 from ..params import ParameterError, Params
 from ..sim.integrators import initial_state, integrator
 from ..sim.plant import OUTPUT, STATE, build_plant, tick_par
@@ -184,7 +184,7 @@ def recorded_inputs(params: Params, mission, duration: float):
     Returns
     -------
     (numpy.ndarray, numpy.ndarray, Timing)
-        The start state, the inputs (ticks x 8: N, N*m) and the run's timing.
+        The start state, the inputs (ticks x the plant's inputs: N, N*m) and the run's timing.
     """
     from ..sim.run import simulate
 
@@ -194,30 +194,36 @@ def recorded_inputs(params: Params, mission, duration: float):
 
 
 def smooth_inputs(U_base: np.ndarray, tick: float, rng: np.random.Generator, thrust_n: float = 0.05,
-                  torque_nm: float = 1e-3) -> np.ndarray:
+                  torque_nm: float = 1e-3, n_rotors: int = 4) -> np.ndarray:
     """Random smooth inputs about ``U_base`` (the recorded ones): three sines added to each input, of random
     frequency (0.5 to 5 Hz) and phase.
 
     Parameters
     ----------
     U_base : numpy.ndarray
-        The inputs about which (ticks x 8: N, N*m).
+        The inputs about which (ticks x the plant's inputs: N, N*m).
     tick : float
         The tick (s).
     rng : numpy.random.Generator
         The draws.
     thrust_n, torque_nm : float
         Each sine's amplitude for the thrusts (N) and the joint torques (N*m).
+    n_rotors : int, default 4
+        The vehicle's rotors (the first of the rotor slots).
 
     Returns
     -------
     numpy.ndarray
-        ticks x 8.
+        The inputs, as ``U_base``.
     """
     U = np.array(U_base, float)
     t = np.arange(len(U)) * tick
-    amp = np.r_[[thrust_n] * 4, [torque_nm] * 3, 0.0]
-    for j in range(8):
+    # the plant's inputs: the rotor slots (the vehicle's rotors, then unused ones), the delta's three
+    # torques, the gripper's
+    amp = np.r_[[thrust_n] * n_rotors, [0.0] * (ROTOR_SLOTS - n_rotors), [torque_nm] * 3, 0.0]
+    for j in range(len(amp)):
+        if amp[j] == 0.0:
+            continue
         for _ in range(3):
             U[:, j] += amp[j] * np.sin(2 * np.pi * rng.uniform(0.5, 5.0) * t + rng.uniform(0, 2 * np.pi))
     return U
@@ -350,8 +356,9 @@ class MujocoPlant:
             Seconds.
         """
         m, d, qp = self.m, self.d, self.params.quadrotor
-        d.ctrl[:7] = u[:7]
-        n = len(qp.rotors)
+        n = len(self.params.quadrotor.rotors)
+        d.ctrl[:n] = u[:n]                                        # the rotors, then the delta's three torques
+        d.ctrl[n:n + 3] = u[ROTOR_SLOTS:ROTOR_SLOTS + 3]
         omega = np.sqrt(np.maximum(np.asarray(u[:n], float), 0.0) / self.rotors["k_f"])
         h_r = qp.rotor_inertia * (self.rotors["spin"] * omega) @ self.rotors["axis"]   # angular momentum in F_b
         for _ in range(int(round(tick / m.opt.timestep))):
@@ -506,7 +513,8 @@ def cross_check(params: Params, mission=None, duration: float = 2.0, arm_masses=
     n = int(round(duration / tick))
     U = U[:n]
     n_r = min(n, int(round(random_s / tick)))
-    sets = {"recorded": U, "random smooth": smooth_inputs(U[:n_r], tick, np.random.default_rng(seed))}
+    sets = {"recorded": U, "random smooth": smooth_inputs(U[:n_r], tick, np.random.default_rng(seed),
+                                                             n_rotors=len(params.quadrotor.rotors))}
     out = {"duration_s": n * tick, "tick_s": tick, "mujoco_timestep_s": mjm.TIMESTEP, "arm_masses_kg": list(arm_masses),
            "inputs": {}}
     series = {}

@@ -83,8 +83,66 @@ def _pure_thrust(q: QuadrotorParams) -> np.ndarray:
     return np.linalg.solve(np.array(_mixer_rows(q), float), [1.0, 0.0, 0.0, 0.0])
 
 
+MAX_REDUNDANT = 2   # rotors beyond four the allocation takes: its closed form eliminates that many free thrusts
+ROTOR_SLOTS = 4 + MAX_REDUNDANT  # the simulation's rotor inputs: a vehicle of fewer rotors leaves the rest at 0
+
+
+@cache
+def wrench_set(q: QuadrotorParams) -> dict:
+    """The wrenches [f_p, M_x, M_y, M_z] the rotors give within their limits, as half-spaces: the zonotope
+    B [f_min, f_max] has its facets' normals orthogonal to three independent columns of B, and its support
+    in a direction nu is nu . B c + sum_j r_j |nu . b_j| (c the limits' middle, r their half-widths).
+    Every such normal is taken (both signs, parallel ones once), so the half-spaces are exactly the set
+    also when the columns are not in general position (a hexarotor's opposite rotors: b_j + b_j+3 = 2 e_1).
+
+    Parameters
+    ----------
+    q : QuadrotorParams
+        The vehicle.
+
+    Returns
+    -------
+    dict
+        ``normal`` (K x 4, unit), ``support`` (K, about the centre: nu . (w - ``centre_w``) <= support),
+        ``centre_f`` (N, N) and ``centre_w`` (4, N and N*m).
+    """
+    from itertools import combinations
+
+    B = np.array(_mixer_rows(q), float)
+    g = rotor_geometry(q)
+    c, r = (g["min"] + g["max"]) / 2, (g["max"] - g["min"]) / 2
+    seen, normals = set(), []
+    for S in combinations(range(B.shape[1]), 3):
+        u, sv, _ = np.linalg.svd(B[:, S])
+        if sv[-1] < 1e-9 * sv[0]:
+            continue
+        nu = u[:, 3]
+        nu = nu / np.linalg.norm(nu)
+        key = tuple(np.round(nu * np.sign(nu[np.argmax(np.abs(nu) > 1e-9)]), 9))
+        if key in seen:
+            continue
+        seen.add(key)
+        normals += [nu, -nu]
+    N = np.array(normals)
+    support = np.abs(N @ B) @ r
+    return {"normal": N, "support": support, "centre_f": c, "centre_w": B @ c}
+
+
+def _redundant_thrust_range(q: QuadrotorParams) -> tuple:
+    """[T_lo, T_hi]: the thrusts T with T e_1 in ``wrench_set`` (no torque); T_lo > T_hi when there is none."""
+    z = wrench_set(q)
+    nu0, room = z["normal"][:, 0], z["support"] + z["normal"] @ z["centre_w"]
+    lo = max([room[k] / nu0[k] for k in range(len(nu0)) if nu0[k] < -1e-12], default=-np.inf)
+    hi = min([room[k] / nu0[k] for k in range(len(nu0)) if nu0[k] > 1e-12], default=np.inf)
+    if any(room[k] < -1e-9 for k in range(len(nu0)) if abs(nu0[k]) <= 1e-12):
+        return np.inf, -np.inf
+    return float(lo), float(hi)
+
+
 def _symmetric(q: QuadrotorParams) -> bool:
-    """Every rotor carries the same share of a pure thrust and has the same limits (the paper's '+', an X)."""
+    """Four rotors, each carrying the same share of a pure thrust, with the same limits (the '+', an X)."""
+    if len(q.rotors) != 4:
+        return False
     g, c = rotor_geometry(q), _pure_thrust(q)
     n = len(c)
     return bool(np.all(np.abs(c - 1.0 / n) < 1e-12) and np.all(g["min"] == g["min"][0])
@@ -92,9 +150,10 @@ def _symmetric(q: QuadrotorParams) -> bool:
 
 
 def thrust_range(q: QuadrotorParams) -> tuple:
-    """The least and the most upward thrust the rotors give with no torque: T c within every rotor's limits,
-    c = B^-1 e_1 the pure thrust's share of each rotor, so T in [max_i f_min,i / c_i, min_i f_max,i / c_i]
-    (N f_min and N f_max when every rotor carries an equal share).
+    """The least and the most upward thrust the rotors give with no torque: for four rotors T c within every
+    rotor's limits, c = B^-1 e_1 the pure thrust's share of each rotor, so T in [max_i f_min,i / c_i,
+    min_i f_max,i / c_i] (N f_min and N f_max when every rotor carries an equal share); for more, the thrust
+    axis's stretch inside ``wrench_set``.
 
     Parameters
     ----------
@@ -107,8 +166,10 @@ def thrust_range(q: QuadrotorParams) -> tuple:
         (N), (N).
     """
     g = rotor_geometry(q)
+    n = len(q.rotors)
+    if n > 4:
+        return _redundant_thrust_range(q)
     if _symmetric(q):
-        n = len(q.rotors)
         return float(n * g["min"][0]), float(n * g["max"][0])
     c = _pure_thrust(q)
     return float(np.max(g["min"] / c)), float(np.min(g["max"] / c))
@@ -176,7 +237,8 @@ def allocation_rank(q: QuadrotorParams) -> int:
 
 def check_vehicle(q: QuadrotorParams) -> None:
     """Refuse a rotor list the cascade cannot fly: the thrust along -z_b and the three torques must be
-    independent (rank 4) and the thrust must point up; the allocation takes four rotors.
+    independent (rank 4), every thrust must point up, some thrust within the limits must be free of torque,
+    and the allocation takes 4 to ``4 + MAX_REDUNDANT`` rotors.
 
     Parameters
     ----------
@@ -207,9 +269,17 @@ def check_vehicle(q: QuadrotorParams) -> None:
         i = int(np.argmin(up))
         raise ParameterError(f"quadrotor.rotors[{i}].axis = {list(g['axis'][i])}: must thrust upward (a negative z "
                              "component in F_b, z down)")
-    if n != 4:
+    if n > 4 + MAX_REDUNDANT:
         raise ParameterError(f"quadrotor.rotors: {n} rotors; the allocation with rotor limits (fh_quad_allocate) "
-                             "takes 4, one per wrench component (give four rotors)")
+                             f"takes at most {4 + MAX_REDUNDANT}: its closed form eliminates the {n - 4} thrusts "
+                             f"beyond the four wrench components, and grows as the power 2^{n - 4} of the "
+                             "constraints (give 4 to 6 rotors)")
+    if n > 4:
+        lo, hi = _redundant_thrust_range(q)
+        if not lo < hi:
+            raise ParameterError(f"quadrotor.rotors: no thrust within the {n} rotors' limits is free of torque "
+                                 "(move the rotors so that the c.g. is nearer their middle, or widen the limits)")
+        return
     c = _pure_thrust(q)
     if np.any(c <= 1e-9):
         i = int(np.argmin(c))
@@ -283,8 +353,13 @@ def quad_mixer(q: QuadrotorParams) -> SymbolicFunction:
         doc="Quadrotor mixer: rotor thrusts to total thrust and body torques.", paper_ref="paper Sec. II-C (mixer)")
 
 
-def _feasible_fraction(g0, dg):
-    """Largest a in [0, 1] with g0_k + a dg_k <= 0 for every k, given g0_k <= 0 (a = 0 feasible)."""
+def _feasible_fraction(g0, dg, flat: bool = False):
+    """Largest a in [0, 1] with g0_k + a dg_k <= 0 for every k, given g0_k <= 0 (a = 0 feasible).
+    ``flat``: one Min of all the candidates, left unevaluated (SymPy's pairwise simplification of a Min
+    grows as the square of its arguments: hundreds of them for five or six rotors)."""
+    if flat:
+        cands = [sp.Piecewise((-a / b, b > 0), (1, True)) for a, b in zip(g0, dg) if b != 0]
+        return sp.Max(sp.Min(sp.Integer(1), *cands, evaluate=False), 0, evaluate=False)
     out = sp.Integer(1)
     for a, b in zip(g0, dg):
         if b == 0:
@@ -326,6 +401,8 @@ def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
     w = vec("wrench", 4)
     B = mixer_matrix(q)
     n = B.shape[1]
+    if n > 4:
+        return _allocate_redundant(q, w)
     geo = rotor_geometry(q)
     lo = [num(float(x)) for x in geo["min"]]
     hi = [num(float(x)) for x in geo["max"]]
@@ -396,11 +473,127 @@ def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
         paper_ref="paper Sec. II-C (mixer inverse)", intermediates=ch.as_tuple())
 
 
+def _nz(x: float, tol: float = 1e-12):
+    """A constant coefficient as SymPy, 0 below ``tol``."""
+    return sp.Integer(0) if abs(x) < tol else num(float(x))
+
+
+def _eliminate(rows: list, k: int) -> list:
+    """Fourier-Motzkin: the constraints c . z <= e (c constant, e an expression) without z_k: every pair of
+    a positive and a negative coefficient of z_k combined, those without z_k kept."""
+    pos = [(c, e) for c, e in rows if c[k] > 1e-12]
+    neg = [(c, e) for c, e in rows if c[k] < -1e-12]
+    out = [(c, e) for c, e in rows if abs(c[k]) <= 1e-12]
+    for cp, ep in pos:
+        for cn, en in neg:
+            a, b = -cn[k], cp[k]                       # a cp + b cn has no z_k
+            c = a * cp + b * cn
+            c[k] = 0.0
+            out.append((c, a * ep + b * en))
+    return out
+
+
+def _preimage(ch: Chain, target: sp.Matrix, q: QuadrotorParams, lw: list, hw: list) -> list:
+    """Thrusts f with B f = target within [lw, hw], for a target the rotors give: f = B^+ target + Z z with
+    Z an orthonormal basis of B's null space, z found coordinate by coordinate: Fourier-Motzkin gives z_1's
+    interval, z_1 is its middle, then z_2's interval at that z_1 and its middle, and so on. Each interval
+    is not empty when the target is in ``wrench_set``, so f is within the limits (to rounding); the middles
+    are continuous in the target."""
+    B = _mixer_values(q)
+    n = B.shape[1]
+    P = np.linalg.pinv(B)
+    Z = np.linalg.svd(B)[2][4:].T                      # n x (n - 4)
+    m = Z.shape[1]
+    fp = [ch.let(f"p{i}", sum(_nz(P[i, j]) * target[j] for j in range(4))) for i in range(n)]
+    # lw_i <= fp_i + Z_i z <= hw_i as rows c . z <= e
+    rows = [(Z[i].copy(), hw[i] - fp[i]) for i in range(n)] + [(-Z[i].copy(), fp[i] - lw[i]) for i in range(n)]
+    systems = [rows]
+    for k in range(m - 1, 0, -1):
+        systems.append(_eliminate(systems[-1], k))
+    z = []
+    for k in range(m):
+        sys_k = systems[m - 1 - k]                     # the rows in z_0 .. z_k only
+        lows, highs = [], []
+        for c, e in sys_k:
+            known = e - sum(_nz(c[j]) * z[j] for j in range(k))
+            if c[k] > 1e-12:
+                highs.append(known / _nz(c[k]))
+            elif c[k] < -1e-12:
+                lows.append(known / _nz(c[k]))
+        lo_k = ch.let(f"zl{k}", sp.Max(*lows, evaluate=False))
+        hi_k = ch.let(f"zh{k}", sp.Min(*highs, evaluate=False))
+        z.append(ch.let(f"z{k}", (lo_k + hi_k) / 2))
+    return [fp[i] + sum(_nz(Z[i, k]) * z[k] for k in range(m)) for i in range(n)]
+
+
+def _allocate_redundant(q: QuadrotorParams, w: sp.Matrix) -> SymbolicFunction:
+    """``fh_quad_allocate`` for five or six rotors (see ``quad_allocate``): the same priority on the wrench
+    set's half-spaces (``wrench_set``) instead of the four rotors' limits, then the thrusts by ``_preimage``."""
+    z = wrench_set(q)
+    geo = rotor_geometry(q)
+    n = len(q.rotors)
+    Nrm, sup, wc = z["normal"], z["support"], z["centre_w"]
+    lo = [num(float(x)) for x in geo["min"]]
+    hi = [num(float(x)) for x in geo["max"]]
+    tol = [num(1e-12 * float(x)) for x in geo["max"]]
+    lw, hw = [a - b for a, b in zip(lo, tol)], [a + b for a, b in zip(hi, tol)]
+    ch = Chain("al_")
+    T_lo, T_hi = thrust_range(q)
+    T = ch.let("T", sp.Min(sp.Max(w[0], num(T_lo)), num(T_hi)))
+    # half-space k: nu . (T e1 + a (0, M_x, M_y, 0) + t e4 - w_c) <= support: a line in (a, t)
+    room = [num(float(sup[k] + Nrm[k] @ wc)) for k in range(len(sup))]
+    t_full = w[3]
+    lower, upper, alone = [(sp.Min(t_full, 0), 0)], [(sp.Max(t_full, 0), 0)], []
+    for k, nu in enumerate(Nrm):
+        rest = ch.let(f"q{k}", room[k] - _nz(nu[0]) * T)          # nu . (...) <= room - nu_0 T
+        d = ch.let(f"d{k}", _nz(nu[1]) * w[1] + _nz(nu[2]) * w[2])
+        if abs(nu[3]) <= 1e-12:
+            alone.append((-rest, d))
+        elif nu[3] > 0:
+            upper.append((rest / _nz(nu[3]), -d / _nz(nu[3])))
+        else:
+            lower.append((rest / _nz(nu[3]), -d / _nz(nu[3])))
+    g0 = [ch.let(f"g{j}_{k}", sp.Min(lb[0] - ub[0], 0)) for j, lb in enumerate(lower) for k, ub in enumerate(upper)]
+    dg = [ch.let(f"h{j}_{k}", lb[1] - ub[1]) for j, lb in enumerate(lower) for k, ub in enumerate(upper)]
+    g0 += [ch.let(f"ga{j}", sp.Min(c[0], 0)) for j, c in enumerate(alone)]
+    dg += [c[1] for c in alone]
+    a_rp = ch.let("arp", _feasible_fraction(g0, dg, flat=True))
+    t_lo = ch.let("tlo", sp.Max(*[a + b * a_rp for a, b in lower], evaluate=False))
+    t_hi = ch.let("thi", sp.Min(*[a + b * a_rp for a, b in upper], evaluate=False))
+    t = ch.let("t", sp.Min(sp.Max(t_full, t_lo), t_hi))
+    # a wrench the rotors give is taken as it is (its thrust may lie beyond the torque-free range)
+    worst = sp.Max(*[sum(_nz(nu[j]) * w[j] for j in range(4)) - room[k] for k, nu in enumerate(Nrm)],
+                   evaluate=False)
+    inside = ch.let("inside", sp.Piecewise((1, worst <= num(1e-9)), (0, True)))
+    target = sp.Matrix([ch.let(f"w{j}", sp.Piecewise((w[j], inside > 0.5), (v, True)))
+                        for j, v in enumerate((T, a_rp * w[1], a_rp * w[2], t))])
+    f = sp.Matrix([sp.Min(sp.Max(e, lo[i]), hi[i]) for i, e in enumerate(_preimage(ch, target, q, lw, hw))])
+    eps = num(1e-9)
+    sat = sp.Piecewise((0, inside > 0.5), (
+        sp.Piecewise((1, sp.Abs(t - t_full) > eps * (1 + sp.Abs(t_full))), (0, True))
+        + sp.Piecewise((2, a_rp < 1 - eps), (0, True))
+        + sp.Piecewise((4, sp.Abs(T - w[0]) > eps), (0, True)), True))
+    return SymbolicFunction(
+        name="fh_quad_allocate",
+        inputs=(Port("wrench", w, "desired f_p (N), M_x, M_y, M_z (N*m)"),),
+        outputs=(Port("f", f, "rotor thrusts within [min_rotor_thrust, max_rotor_thrust] (N)"),
+                 Port("saturation", sp.Matrix([sat]),
+                      "bit 1: yaw torque reduced, 2: roll/pitch reduced, 4: thrust clipped")),
+        doc=f"Control allocation with rotor limits for {n} rotors: exact for every wrench the rotors can give "
+            f"(the {len(sup)} half-spaces of the wrench set); otherwise the thrust kept (clipped to what the rotors "
+            "give with no torque), then the largest fraction of the roll/pitch torques for which some yaw torque "
+            "fits, then the largest fraction of the yaw torque; the thrusts the middle of the free ones that "
+            "make that wrench within the limits.",
+        paper_ref="paper Sec. II-C (mixer inverse), generalised", intermediates=ch.as_tuple())
+
+
 def hover_thrusts(params: Params, stack_kg: float, p_stack_b) -> np.ndarray:
     """Rotor thrusts (N) that hold the UAV level at rest with a point mass ``stack_kg`` (kg) at
     ``p_stack_b`` (m, F_b): the inverse mixer of [f_p, M_x, M_y, M_z] = [(m_uav + m_s) g, -(p x m_s g e_z), 0]
     (paper (1) at rest, level: the rotors carry the weight and cancel the stack's moment about the c.g.).
-    No limits are applied: compare the result with the rotor limits to see whether the trim exists.
+    No limits are applied: compare the result with the rotor limits to see whether the trim exists. With
+    more than four rotors the trim is not unique: the one farthest inside the limits (a linear program,
+    SciPy's HiGHS) is returned, which is beyond them only when no trim is within them.
 
     Parameters
     ----------
@@ -414,7 +607,7 @@ def hover_thrusts(params: Params, stack_kg: float, p_stack_b) -> np.ndarray:
     Returns
     -------
     numpy.ndarray
-        f_1..f_4 (N).
+        f_1..f_N (N).
 
     References
     ----------
@@ -423,7 +616,28 @@ def hover_thrusts(params: Params, stack_kg: float, p_stack_b) -> np.ndarray:
     q, g = params.quadrotor, params.environment.gravity
     weight = stack_kg * g * np.array([0.0, 0.0, 1.0])
     moment = -np.cross(np.asarray(p_stack_b, float), weight)
-    return np.linalg.solve(_mixer_values(q), np.array([(q.mass + stack_kg) * g, moment[0], moment[1], 0.0]))
+    w = np.array([(q.mass + stack_kg) * g, moment[0], moment[1], 0.0])
+    B = _mixer_values(q)
+    if B.shape[1] == 4:
+        return np.linalg.solve(B, w)
+    return _widest_preimage(q, w)
+
+
+def _widest_preimage(q: QuadrotorParams, w) -> np.ndarray:
+    """The thrusts f with B f = w farthest inside the limits: max s subject to f_min + s <= f <= f_max - s
+    (HiGHS); s < 0 when w is beyond what the rotors give."""
+    from scipy.optimize import linprog
+
+    B = _mixer_values(q)
+    g = rotor_geometry(q)
+    n = B.shape[1]
+    # variables (f, s): maximise s; f - f_max + s <= 0 and f_min - f + s <= 0
+    A = np.block([[np.eye(n), np.ones((n, 1))], [-np.eye(n), np.ones((n, 1))]])
+    res = linprog(np.r_[np.zeros(n), -1.0], A_ub=A, b_ub=np.r_[g["max"], -g["min"]],
+                  A_eq=np.c_[B, np.zeros(4)], b_eq=w, bounds=[(None, None)] * (n + 1), method="highs")
+    if res.status != 0:
+        return np.linalg.pinv(B) @ w
+    return res.x[:n]
 
 
 def hover_margin(params: Params, stack_kg: float, p_stack_b) -> tuple:

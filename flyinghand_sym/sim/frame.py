@@ -17,6 +17,7 @@ from ..control.uav import attitude_control, uav_control
 from ..frames import rpy_matrix
 from ..models import delta, quadrotor
 from ..models.contact import bristle_energy
+from ..models.quadrotor import ROTOR_SLOTS
 from ..numeric.bridge import to_casadi
 from ..params import ADC_LEVELS, PWM_TOP, Params, default_params
 from .compiled import native
@@ -176,6 +177,7 @@ class _FrameBuilder:
         self.advance = integrator(self.plant, method, substeps, step, refresh_w)
         self.uc, self.ac = to_casadi(uav_control(params)), to_casadi(attitude_control(params))
         self.al = to_casadi(quadrotor.quad_allocate(params.quadrotor))
+        self.n_rot = len(params.quadrotor.rotors)
         self.mk, self.mi = to_casadi(manipulator_kinematics(params)), to_casadi(manipulator_impedance(params))
         self.gc = to_casadi(gripper_control(params))
         self.n_core = params.firmware.core_ticks()          # firmware samples between two kinematic cores
@@ -305,6 +307,8 @@ class _FrameBuilder:
         C, K, Hc = self.C, self.K, self.H
         M_p = self.ac(X["q_b_i"], X["omega_b"], Hc["R_des"], K["K_R"], K["K_w"])[0] - C["on"] * O["M_man_b"]
         f_rot, sat = self.al(ca.vertcat(Hc["thrust"], M_p))
+        if self.n_rot < ROTOR_SLOTS:
+            f_rot = ca.vertcat(f_rot, ca.DM.zeros(ROTOR_SLOTS - self.n_rot))
         self.sample("attitude", k, {"f": C["on"] * f_rot, "alloc_sat": sat})
 
     def ground_station(self, k, X, t_k):

@@ -229,8 +229,9 @@ def grasp_hover_inputs(params: Params) -> tuple[np.ndarray, np.ndarray]:
         u (``plant.INPUT``: N, N*m) and par (``plant.PARAM``).
     """
     u = np.zeros(N_INPUT)
-    u[INPUT["f"]] = ((stack_mass(params, 0) + params.quadrotor.mass) * params.environment.gravity
-                    / len(params.quadrotor.rotors))
+    n = len(params.quadrotor.rotors)
+    u[INPUT["f"].start:INPUT["f"].start + n] = ((stack_mass(params, 0) + params.quadrotor.mass)
+                                                * params.environment.gravity / n)
     u[INPUT["tau_m"]] = params.gripper.closing_tension * params.gripper.motor_pulley
     return u, tick_par(params)
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+from ..models.quadrotor import ROTOR_SLOTS
 from ..params import ParameterError
 from .mission import MissionError
 from .plant import (
@@ -44,7 +45,7 @@ _CONST = (("K_u", 3), ("D_u", 3), ("K_R", 3), ("K_w", 3), ("K_m", 3), ("D_m", 3)
           # the link's delay: one-hot over the delay line's slots, 1 at the delay in firmware samples
           ("link_slot", LINK_SAMPLES + 1))
 # the zero-order-hold registers and accumulators carried from tick to tick
-_HOLD = (("f", 4), ("tau_man", 3), ("tau_m", 1), ("thrust", 1), ("R_des", 9),
+_HOLD = (("f", ROTOR_SLOTS), ("tau_man", 3), ("tau_m", 1), ("thrust", 1), ("R_des", 9),
          # the base motion in F_m as the ground station last sent it to the firmware (at the UAV loop's rate)
          ("g_m", 3), ("a_m", 3), ("omega_m", 3), ("domega_m", 3),
          ("p_ref_m", 3), ("p_ref_i", 3), ("s_ref", 1), ("J_uav", 1), ("J_man", 1), ("J_grip", 1),

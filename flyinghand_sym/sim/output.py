@@ -53,7 +53,8 @@ def series(res) -> dict[str, np.ndarray]:
     add("theta_rad", res.x("theta"), ("1", "2", "3"))
     add("tau_man_Nm", res.hold("tau_man"), ("1", "2", "3"))
     cols["tau_grip_Nm"] = res.hold("tau_m")[0]
-    add("rotor_N", res.hold("f"), ("1", "2", "3", "4"))
+    n_rot = len(res.params.quadrotor.rotors)
+    add("rotor_N", res.hold("f")[:n_rot], [str(i + 1) for i in range(n_rot)])
     cols["s_m"] = res.x("s")[0]
     add("q_finger_rad", res.x("q"), [f"{k}{j}" for k in range(1, 4) for j in (1, 2)])
     add("p_o_i_m", res.x("p_o_i"), xyz)

@@ -43,7 +43,7 @@ from ..params import Params, default_params
 _LAYOUT = (("p_b_i", 3), ("v_b_i", 3), ("q_b_i", 4), ("omega_b", 3), ("theta", 3), ("dtheta", 3),
            ("s", 1), ("ds", 1), ("q", 6), ("dq", 6), ("p_o_i", 3), ("v_o_i", 3), ("omega_o_i", 3),
            ("z_c", 21), ("z_w", 2), ("z_g", 2), ("z_f", 8), ("W_uav", 1), ("W_man", 1), ("W_grip", 1), ("W_fric", 1))
-INPUTS = (("f", 4), ("tau_man", 3), ("tau_m", 1))
+INPUTS = (("f", quadrotor.ROTOR_SLOTS), ("tau_man", 3), ("tau_m", 1))
 @dataclass(frozen=True)
 class RuntimeParameter:
     """A physical parameter the compiled plant takes at run time (in its ``par``), not compiled into it."""
@@ -318,7 +318,8 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     # the floor's wrench on the UAV, at the F_m origin in F_m as the manipulator's
     f_floor_m = ops.mtimes(R_m_b.T, ops.mtimes(R_b.T, F_feet))
     M_floor_m = ops.mtimes(R_m_b.T, M_feet_b)
-    xq = quad(X["p_b_i"], X["v_b_i"], X["q_b_i"], w_b, U["f"], f_man + f_floor_m, M_man + M_floor_m)[0]
+    f_rot = U["f"][:len(params.quadrotor.rotors)]            # the vehicle's rotors; the other slots unused
+    xq = quad(X["p_b_i"], X["v_b_i"], X["q_b_i"], w_b, f_rot, f_man + f_floor_m, M_man + M_floor_m)[0]
     dv_b, dw_b = xq[3:6], xq[10:13]
     a_b = ops.mtimes(R_b.T, dv_b) + ops.cross(dw_b, p_m_b) + ops.cross(w_b, ops.cross(w_b, p_m_b))
     a_m = ops.mtimes(R_m_b.T, a_b)

@@ -27,6 +27,7 @@ from ..control.uav import stack_mass
 from ..frames import hover_gravity_m
 from ..models.delta import ANGLE_MARGIN, angle_domain
 from ..models.environment import AERIAL_GRASP, DOCK, NAMES, HybridState
+from ..models.quadrotor import rotor_geometry
 from ..numeric.grasp import default_grasp, weight_feedforward
 from ..params import ADC_LEVELS, FlyingHandError, Params
 from .frame import build_frame, frame_params
@@ -382,6 +383,7 @@ class _Run:
         self.sup = HybridState(params)
         self.frames = int(round(total / (timing.tick * timing.ticks_per_frame)))
         self.rows = _LogRows()
+        self.rotor_limits = rotor_geometry(params.quadrotor)
         self.th_lo, self.th_hi = angle_domain(params.manipulator)[1:]   # the stops widened by the embedded margin
         self.logs, self.states, self.ts, self.refined = [], [], [], []
         self.close_at = self.detached_at = self.pinned_since = self.release_pull = None
@@ -516,9 +518,10 @@ class _Run:
 
     def pinned(self, log: np.ndarray) -> tuple[str, int]:
         """A rotor at a thrust limit for longer than the mission's ``rotor_pinned``: what, and the tick."""
-        qp, n = self.params.quadrotor, self.timing.ticks_per_frame
-        f_r = log[self.rows.f]
-        at = ((f_r <= qp.min_rotor_thrust + 1e-9) | (f_r >= qp.max_rotor_thrust - 1e-9)).any(axis=0)
+        n = self.timing.ticks_per_frame
+        geo = self.rotor_limits
+        f_r = log[self.rows.f][:len(geo["min"])]
+        at = ((f_r <= geo["min"][:, None] + 1e-9) | (f_r >= geo["max"][:, None] - 1e-9)).any(axis=0)
         bad, col = "", n - 1
         if self.controllers and (at.any() or self.pinned_since is not None):
             for k in range(n):
