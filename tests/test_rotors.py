@@ -419,3 +419,48 @@ def test_mujoco_and_our_plant_agree_tick_by_tick_on_the_hexarotor():
         assert t["max_position_m"] < 1e-7 and t["max_attitude_rad"] < 1e-6, (name, t)
         assert t["max_theta_rad"] < 1e-6 and t["max_dtheta_rad_s"] < 1e-4, (name, t)
         assert t["max_energy_J"] < 1e-6 and t["max_closure_m"] < 1e-7, (name, t)
+
+
+def _run(args, cwd, timeout=900):
+    return subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", *args], capture_output=True, text=True,
+                          cwd=cwd, timeout=timeout)
+
+
+@pytest.mark.slow
+def test_every_command_takes_the_hexarotor(tmp_path):
+    """verify passes it, generate writes its host C (the allocation of six rotors among it), tune finds gains
+    that verify passes, and a campaign varying the table's rotor limit flies it: the limit reaches every
+    rotor that gives none."""
+    import json
+
+    hexa = str(ROOT / "examples" / "hexarotor_x.toml")
+    r = _run(["verify", "--params", hexa, "--json", str(tmp_path / "v.json")], tmp_path)
+    assert r.returncode == 0, r.stderr
+    v = json.loads((tmp_path / "v.json").read_text())
+    assert v["verdict"] == "pass", v["verdict"]
+    r = _run(["generate", "--params", hexa, "--out", str(tmp_path / "gen")], tmp_path)
+    assert r.returncode == 0, r.stderr
+    api = (tmp_path / "gen" / "c" / "fh_api.c").read_text()
+    assert "int fh_quad_allocate(const fh_real wrench[4], fh_real f[6]" in api      # six thrusts out
+    assert "allocation with rotor limits for 6 rotors" in (tmp_path / "gen" / "c" / "flyinghand.h").read_text()
+    r = _run(["tune", "--params", hexa, "--out", str(tmp_path / "gains.toml")], tmp_path)
+    assert r.returncode == 0 and "verify passes with it" in r.stderr, r.stderr
+    (tmp_path / "c.toml").write_text('runs = 2\nseed = 3\nmission = "short"\n[[vary]]\n'
+                                     'key = "quadrotor.max_rotor_thrust"\ndist = "uniform"\nlow = 7.0\nhigh = 9.0\n')
+    r = _run(["campaign", str(tmp_path / "c.toml"), "--params", hexa, "--out", str(tmp_path / "camp"),
+              "--workers", "2", "--quiet"], tmp_path)
+    assert r.returncode == 0 and "2 reached the goal" in r.stderr, r.stderr
+
+
+@pytest.mark.slow
+def test_the_hexarotor_flies_with_the_firmware_in_the_loop(tmp_path):
+    """simulate --firmware on the hexarotor's short mission: the board's firmware in simavr, the goal reached,
+    its events and paths within the bounds of the firmware check."""
+    import json
+
+    r = _run(["simulate", "--firmware", "--params", str(ROOT / "examples" / "hexarotor_x.toml"), "--mission",
+              str(ROOT / "flyinghand_sym" / "data" / "mission_short.toml"), "--out", str(tmp_path / "fw")], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "0 overruns" in r.stderr, r.stderr
+    s = json.loads((tmp_path / "fw" / "summary.json").read_text())
+    assert s["goal"]["reached"], s["goal"]
