@@ -447,6 +447,10 @@ def main() -> None:
     results["tune"] = {name: tune.bench_plant(text, 3) for name, text in tune.PLANTS.items()}
     results["tune_runs"] = 3
     results["tune_measured"] = machine()
+    print("vehicles: the '+', the X and the hexarotor (about 4 minutes) ...", flush=True)
+    from vehicles import vehicles_bench
+    results["vehicles"] = vehicles_bench(params)
+    results["vehicles_measured"] = machine()
     print("peers: SymForce, sympy.printing.c, plain CasADi (a few minutes: SymForce's codegen) ...", flush=True)
     import peers
     with tempfile.TemporaryDirectory() as tmp:
@@ -662,7 +666,16 @@ multiply, fused multiply-add and add (the peers use avr-libc's float operations 
 ## Mission simulation (`flyinghand simulate`, the default 20 s mission)
 
 {sim_section(r)}
-{_tune(r)}{_firmware(r)}{_pil(r)}{_campaign(r)}{_mujoco(r)}{fuzz_pointer()}""")
+{_tune(r)}{_vehicles(r)}{_firmware(r)}{_pil(r)}{_campaign(r)}{_mujoco(r)}{fuzz_pointer()}""")
+
+
+def _vehicles(r: dict) -> str:
+    """The vehicles' section, when measured (``--vehicles``)."""
+    if "vehicles" not in r:
+        return ""
+    from vehicles import vehicles_section  # benchmarks/vehicles.py
+
+    return vehicles_section(r["vehicles"]) + "\n"
 
 
 def _firmware(r: dict) -> str:
@@ -729,7 +742,7 @@ def _tune(r: dict) -> str:
 # each section's heading and the results key whose measurement it shows
 SECTION_KEYS = (("Host:", "host_c_ns"), ("AVR:", "avr"), ("Pipeline", "generate_s"), ("Where the AVR", "avr"),
                 ("Fixed point", "fixed_point"), ("Peers", "peers"), ("Mission simulation", "sim"),
-                ("Synthesis", "tune"), ("Flight firmware", "firmware"), ("The mission with the firmware", "pil"),
+                ("Synthesis", "tune"), ("Vehicles", "vehicles"), ("Flight firmware", "firmware"), ("The mission with the firmware", "pil"),
                 ("Campaigns", "campaign"), ("The flying hand in MuJoCo", "mujoco"))
 
 
@@ -824,7 +837,7 @@ def section_only(key: str, what: str, bench) -> None:
 CAMPAIGN_WHAT = ("campaign throughput: a serial loop, two plain processes and a local Dask cluster, interleaved "
                  "(about 12 minutes)")
 USAGE = ("usage: python benchmarks/run.py [--render | --sim [--against REF[,REF...]] | --firmware | --pil | "
-         "--campaign | --mujoco]  "
+         "--campaign | --mujoco | --vehicles]  "
          "(no option: every section, about 45 minutes)")
 
 
@@ -837,7 +850,7 @@ def check_arguments(argv: list) -> None:
     argv : list of str
         The arguments after the script's name.
     """
-    known = {"--render", "--sim", "--against", "--firmware", "--pil", "--campaign", "--mujoco"}
+    known = {"--render", "--sim", "--against", "--firmware", "--pil", "--campaign", "--mujoco", "--vehicles"}
     args = list(argv)
     if "--against" in args:
         i = args.index("--against")
@@ -860,6 +873,10 @@ if __name__ == "__main__":
     if "--campaign" in sys.argv:
         from campaign import campaign_bench
         section_only("campaign", CAMPAIGN_WHAT, campaign_bench)
+        sys.exit(0)
+    if "--vehicles" in sys.argv:
+        from vehicles import vehicles_bench
+        section_only("vehicles", "vehicles: the '+', the X and the hexarotor (about 4 minutes)", vehicles_bench)
         sys.exit(0)
     if "--mujoco" in sys.argv:
         from mujoco_check import mujoco_bench
