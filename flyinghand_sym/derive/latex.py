@@ -68,6 +68,12 @@ class QuadrotorDerivationContext:
     f_man: tuple  # N, the example's force
     ours: tuple  # N*m, the moment term as derived
     paper: tuple  # N*m, as the paper's (1) writes it
+    effectiveness_column: str  # LaTeX of one rotor's column of E, symbolic
+    rotor_table: str  # the parameter set's rotors, Markdown table rows
+    effectiveness: str  # LaTeX of the parameter set's E
+    rank: int  # its rank
+    n_rotors: int  # its rotors
+    params_source: str  # where the parameters came from
 
 
 @dataclass(frozen=True)
@@ -187,9 +193,15 @@ def delta_markdown() -> str:
         closed_loop_zero=cl["residual_is_zero"], multirate_zero=mr["is_zero"], ours=tuple(ours), paper=tuple(paper)))
 
 
-def quadrotor_markdown() -> str:
-    """The quadrotor's derivation: the Newton-Euler model (1) with the corrected moment term, the mixer and its
-    inverse, the reduced model and input transform (5), (6), the UAV and attitude laws.
+def quadrotor_markdown(params: Params | None = None) -> str:
+    """The quadrotor's derivation: the vehicle's effectiveness matrix from its rotor list, the Newton-Euler model
+    (1) with the corrected moment term, the mixer and its inverse, the reduced model and input transform (5),
+    (6), the UAV and attitude laws.
+
+    Parameters
+    ----------
+    params : Params, optional
+        The parameter set whose rotor list is quoted (the defaults when omitted).
 
     Returns
     -------
@@ -203,6 +215,15 @@ def quadrotor_markdown() -> str:
     from ..frames import quat_rate, quat_to_rot
     from ..models import quadrotor as qm
 
+    params = load_params(None) if params is None else params
+    q = params.quadrotor
+    px, py, pz, ax, ay, az, km = sp.symbols("p_x p_y p_z a_x a_y a_z k_m", real=True)
+    sigma = sp.Symbol("sigma", real=True)
+    pv, av = sp.Matrix([px, py, pz]), sp.Matrix([ax, ay, az])
+    column = sp.Matrix.vstack(av, pv.cross(av) - sigma * km * av)
+    E = qm.effectiveness_matrix(q)
+    rotors = "\n".join(f"| {i + 1} | {tuple(r.position)} | {tuple(r.axis)} | {r.direction} |"
+                        for i, r in enumerate(q.rotors))
     B = qm.mixer_matrix()
     Binv = B.inv().applyfunc(lambda e: sp.factor(sp.cancel(e)))
     cols = []
@@ -223,7 +244,10 @@ def quadrotor_markdown() -> str:
         mixer=sp.latex(B), mixer_inverse=sp.latex(Binv), rotor_columns="\n".join("- " + x for x in cols),
         rotation=sp.latex(quat_to_rot(qv), symbol_names=qn),
         quaternion_rate=sp.latex(quat_rate(qv, w), symbol_names=qn),
-        p_m_b=tuple(p_m_b), f_man=tuple(f_man), ours=tuple(ours), paper=tuple(paper)))
+        p_m_b=tuple(p_m_b), f_man=tuple(f_man), ours=tuple(ours), paper=tuple(paper),
+        effectiveness_column=sp.latex(column), rotor_table=rotors,
+        effectiveness=sp.latex(E.applyfunc(lambda x: sp.Float(x, 4) if isinstance(x, sp.Float) else x)),
+        rank=qm.allocation_rank(q), n_rotors=len(q.rotors), params_source=params.source))
 
 
 def gripper_markdown(params: Params) -> str:
@@ -268,5 +292,5 @@ def derivation_files(params: Params | None = None) -> dict[str, str]:
         Relative path under ``derivations/`` -> Markdown text.
     """
     params = load_params(None) if params is None else params
-    return {"delta.md": delta_markdown(), "quadrotor.md": quadrotor_markdown(),
+    return {"delta.md": delta_markdown(), "quadrotor.md": quadrotor_markdown(params),
             "gripper.md": gripper_markdown(params)}
