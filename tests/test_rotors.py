@@ -78,6 +78,7 @@ def _hexa(weak: bool = False) -> str:
 
 
 REDUNDANT = {"hexa": _hexa(), "hexa_weak": _hexa(weak=True)}
+TILTED_HEXA = (ROOT / "examples" / "tilted_hexarotor.toml").read_text()
 
 
 @pytest.fixture(scope="module", params=list(REDUNDANT))
@@ -85,9 +86,9 @@ def redundant(request):
     return params_from_toml(REDUNDANT[request.param], request.param)
 
 
-@pytest.fixture(scope="module", params=list(VEHICLES) + list(REDUNDANT))
+@pytest.fixture(scope="module", params=list(VEHICLES) + list(REDUNDANT) + ["tilted_hexa"])
 def any_vehicle(request):
-    text = {**VEHICLES, **REDUNDANT}[request.param]
+    text = {**VEHICLES, **REDUNDANT, "tilted_hexa": TILTED_HEXA}[request.param]
     return load_params() if text is None else params_from_toml(text, request.param)
 
 
@@ -228,6 +229,8 @@ def test_hover_trim_balances_the_stack_at_each_rotors_place(any_vehicle):
         moment = moment + np.cross(r.position, fi * np.array(r.axis))
         moment = moment + (-k_m if r.direction == "ccw" else k_m) * fi * np.array(r.axis)
     assert np.allclose(moment, 0.0, atol=1e-9)          # level, no yaw torque either
+    if qm.fully_actuated(q):                            # and no sideways force: it hovers level
+        assert np.allclose(force[:2], 0.0, atol=1e-9), force
     lo, hi = _limits(q)
     assert room == pytest.approx(min(np.min(f - lo), np.min(hi - f))) and 0 <= i < len(q.rotors)
     assert room > 0
@@ -344,6 +347,70 @@ def test_the_hexarotors_allocation_follows_its_priority_against_linear_programs(
         b = r2.x[7]
         ref = np.r_[T, a * w[1], a * w[2], b * w[3]]
         assert np.max(np.abs(B @ f - ref)) < 1e-6, f"wrench {w}: {B @ f} against the LP's {ref}"
+
+
+def test_the_fully_actuated_allocation_is_exact_on_its_feasible_set_and_follows_its_priority(rng):
+    """The tilted hexarotor (rank 6): every wrench [F_b; M] that thrusts within the limits make comes back as
+    those thrusts (E is invertible), flag 0; beyond them, the priority solved by HiGHS over the six thrusts:
+    the thrust -F_z clipped to what the rotors give alone, the largest fraction c of the sideways force with
+    no torque, then the largest fraction a of the torque at that c."""
+    from scipy.optimize import linprog
+
+    p = params_from_toml(TILTED_HEXA, "tilted")
+    q = p.quadrotor
+    assert qm.fully_actuated(q)
+    E = np.array(qm.effectiveness_matrix(q), float)
+    lo, hi = _limits(q)
+    f = _box_thrusts(q, rng)
+    got, sat = _allocate_many(q, f @ E.T)
+    assert np.all(sat == 0) and np.max(np.abs(got - f)) < 1e-9
+    bounds = list(zip(lo, hi))
+    up = -E[2]
+    # the pure thrust's range: T with E f = (0, 0, -T, 0, 0, 0)
+    A0 = np.delete(E, 2, axis=0)
+    T_lo = linprog(up, A_eq=A0, b_eq=np.zeros(5), bounds=bounds, method="highs").fun
+    T_hi = -linprog(-up, A_eq=A0, b_eq=np.zeros(5), bounds=bounds, method="highs").fun
+    W = np.c_[rng.uniform(-25, 25, (200, 2)), rng.uniform(-70, 5, 200), rng.uniform(-3, 3, (200, 3))]
+    got, _ = _allocate_many(q, W)
+    Ei = np.linalg.inv(E)
+    for w, fg in zip(W, got):
+        assert np.all(fg >= lo - 1e-12) and np.all(fg <= hi + 1e-12)
+        if np.all(Ei @ w >= lo) and np.all(Ei @ w <= hi):
+            assert np.max(np.abs(E @ fg - w)) < 1e-8
+            continue
+        T = min(max(-w[2], T_lo), T_hi)
+        side, tq = np.r_[w[0], w[1], 0, 0, 0, 0], np.r_[0, 0, 0, w[3:]]
+        # max c with E f = (0, 0, -T, 0, 0, 0) + c side; then max a with + a tq at that c
+        r1 = linprog(np.r_[np.zeros(6), -1], A_eq=np.c_[E, -side], b_eq=np.r_[0, 0, -T, 0, 0, 0],
+                     bounds=bounds + [(0, 1)], method="highs")
+        c = r1.x[6]
+        r2 = linprog(np.r_[np.zeros(6), -1], A_eq=np.c_[E, -tq], b_eq=np.r_[0, 0, -T, 0, 0, 0] + c * side,
+                     bounds=bounds + [(0, 1)], method="highs")
+        a = r2.x[6]
+        ref = np.r_[c * w[0], c * w[1], -T, a * w[3:]]
+        assert np.max(np.abs(E @ fg - ref)) < 1e-6, f"wrench {w}: {E @ fg} against the LP's {ref}"
+
+
+@pytest.mark.slow
+def test_the_fully_actuated_hexarotor_flies_level_and_verify_passes_it(tmp_path):
+    """The tilted hexarotor flies the short mission to the goal holding its attitude within 0.5 deg of level
+    (the cascade's hexarotor tilts 7.5 deg), and verify passes it: the same loop (13), its passivity and
+    margins, with the force given as it is."""
+    import json
+
+    f = ROOT / "examples" / "tilted_hexarotor.toml"
+    r = _run(["simulate", "--params", str(f), "--mission", str(ROOT / "flyinghand_sym" / "data" / "mission_short.toml"),
+              "--out", str(tmp_path / "s")], tmp_path)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert s["goal"]["reached"] and s["diverged"] is None, s["goal"]
+    z = np.load(tmp_path / "s" / "timeseries.npz")
+    qv = np.c_[z["q_b_i_w"], z["q_b_i_x"], z["q_b_i_y"], z["q_b_i_z"]]
+    tilt = 2 * np.arcsin(np.clip(np.hypot(qv[:, 1], qv[:, 2]) / np.linalg.norm(qv, axis=1), 0, 1))
+    assert np.degrees(tilt.max()) < 0.5, np.degrees(tilt.max())
+    r = _run(["verify", "--params", str(f), "--json", str(tmp_path / "v.json")], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "v.json").read_text())["verdict"] == "pass"
 
 
 def test_a_change_of_the_tables_limit_reaches_every_rotor_that_gives_none():

@@ -30,13 +30,55 @@ import sympy as sp
 from ..frames import cross, quat_to_rot, vec, vee
 from ..models.delta import num
 from ..models.environment import STATES, Mode
-from ..models.quadrotor import thrust_range
+from ..models.quadrotor import fully_actuated, thrust_range
 from ..params import Params
 from ..status import UavStatus
 from ..symbolic import Chain, Port, SymbolicFunction
 from .impedance import impedance_law, stack_mass
 
 __all__ = ["STATES", "attitude_control", "stack_mass", "uav_control"]
+
+
+def _position_law(params: Params):
+    """The position impedance law's symbols, chain and force: u_uav = -K (p - p*) - D p' - m_stack g e_z and
+    F = u_uav - m g e_z, the force the rotors are to give in F_i (paper (5), (6))."""
+    q = params.quadrotor
+    m, g = num(q.mass), num(params.environment.gravity)
+    p, v, p_ref = vec("p_b_i"), vec("v_b_i"), vec("p_ref")
+    K, D = vec("K"), vec("D")
+    yaw, state = sp.Symbol("yaw_ref", real=True), sp.Symbol("state", real=True)
+    m_stack = sp.Piecewise((num(stack_mass(params, Mode.AERIAL_GRASP)), state > Mode.AERIAL_GRASP - 0.5),
+                           (num(stack_mass(params, Mode.FREE_FLIGHT)), True))
+    ch = Chain("uc_")
+    e_z = sp.Matrix([0, 0, 1])
+    u = ch.let_matrix("u", impedance_law(p, v, p_ref, K, D, m_stack * g * e_z))
+    Fu = ch.let_matrix("Fu", u - m * g * e_z)     # = f_p R_b_i (-e_z), paper (6), before the limit
+    return p, v, p_ref, K, D, yaw, state, ch, u, Fu
+
+
+def _uav_force_control(params: Params) -> SymbolicFunction:
+    """``fh_uav_control`` of a fully actuated vehicle: the same impedance law, its force F = u_uav - m g e_z
+    given by the rotors as it is (no tilt: the allocation takes the whole wrench), the attitude held level at
+    the yaw setpoint."""
+    p, v, p_ref, K, D, yaw, state, ch, u, Fu = _position_law(params)
+    R_des = sp.Matrix([[sp.cos(yaw), -sp.sin(yaw), 0], [sp.sin(yaw), sp.cos(yaw), 0], [0, 0, 1]])
+    known = sp.Or(*[sp.Eq(state, v) for v in STATES.values()])
+    status = sp.Piecewise((UavStatus.UNKNOWN_STATE.value, sp.Not(known)), (UavStatus.OK.value, True))
+    return SymbolicFunction(
+        name="fh_uav_control",
+        inputs=(Port("p_b_i", p, "UAV position in F_i (m)"), Port("v_b_i", v, "UAV velocity in F_i (m/s)"),
+                Port("p_ref", p_ref, "position setpoint p*_b_i (m)"), Port("K", K, "per-axis stiffness (N/m)"),
+                Port("D", D, "per-axis damping (N*s/m)"), Port("yaw_ref", sp.Matrix([yaw]), "yaw setpoint (rad)"),
+                Port("state", sp.Matrix([state]), "hybrid state: 0 free flight, 1 dock, 2 aerial grasp")),
+        outputs=(Port("force", Fu, "the force the rotors are to give, u_uav - m g e_z, in F_i (N)"),
+                 Port("R_des", R_des, "desired attitude R_b_i (level at the yaw setpoint), 3x3 column-major"),
+                 Port("u_uav", u, "impedance force u_uav in F_i (N)"),
+                 Port("status", sp.Matrix([status]), "0 ok; 3 state not 0, 1 or 2")),
+        doc="UAV position impedance law u = -K (p - p*) - D p' - m_stack g e_z for a fully actuated vehicle: the "
+            "rotors give F = u - m g e_z with the attitude held level at the yaw setpoint (the loop (13) as the "
+            "cascade's, with no tilt in between).",
+        paper_ref="paper (5), (6), Sec. III-A, for a fully actuated vehicle", intermediates=ch.as_tuple(),
+        status_doc="3: the hybrid state is not 0, 1 or 2 (outputs zeroed)")
 
 
 @cache
@@ -60,17 +102,10 @@ def uav_control(params: Params) -> SymbolicFunction:
     Paper (5), (6), Sec. III-A.
     """
     q = params.quadrotor
+    if fully_actuated(q):
+        return _uav_force_control(params)
     n = len(q.rotors)
-    m, g = num(q.mass), num(params.environment.gravity)
-    p, v, p_ref = vec("p_b_i"), vec("v_b_i"), vec("p_ref")
-    K, D = vec("K"), vec("D")
-    yaw, state = sp.Symbol("yaw_ref", real=True), sp.Symbol("state", real=True)
-    m_stack = sp.Piecewise((num(stack_mass(params, Mode.AERIAL_GRASP)), state > Mode.AERIAL_GRASP - 0.5),
-                           (num(stack_mass(params, Mode.FREE_FLIGHT)), True))
-    ch = Chain("uc_")
-    e_z = sp.Matrix([0, 0, 1])
-    u = ch.let_matrix("u", impedance_law(p, v, p_ref, K, D, m_stack * g * e_z))
-    Fu = ch.let_matrix("Fu", u - m * g * e_z)     # = f_p R_b_i (-e_z), paper (6), before the limit
+    p, v, p_ref, K, D, yaw, state, ch, u, Fu = _position_law(params)
     up_min = num(thrust_range(q)[0])               # every rotor at its least thrust
     up = ch.let("up", sp.Max(-Fu[2], up_min))     # the upward part, at least the rotors' least thrust
     h = ch.let("h", sp.sqrt(Fu[0] ** 2 + Fu[1] ** 2))

@@ -235,6 +235,24 @@ def allocation_rank(q: QuadrotorParams) -> int:
     return int(np.linalg.matrix_rank(np.array(effectiveness_matrix(q), float), tol=1e-9))
 
 
+def fully_actuated(q: QuadrotorParams) -> bool:
+    """Whether the rotors make every wrench direction (rank E = 6): the vehicle then holds its attitude and
+    its position independently (``control.uav.uav_control``'s force law, ``quad_allocate`` of the whole
+    wrench) instead of tilting to move.
+
+    Parameters
+    ----------
+    q : QuadrotorParams
+        The vehicle.
+
+    Returns
+    -------
+    bool
+        rank E = 6.
+    """
+    return allocation_rank(q) == 6
+
+
 def check_vehicle(q: QuadrotorParams) -> None:
     """Refuse a rotor list the cascade cannot fly: the thrust along -z_b and the three torques must be
     independent (rank 4), every thrust must point up, some thrust within the limits must be free of torque,
@@ -401,6 +419,8 @@ def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
     w = vec("wrench", 4)
     B = mixer_matrix(q)
     n = B.shape[1]
+    if fully_actuated(q):
+        return _allocate_full(q)
     if n > 4:
         return _allocate_redundant(q, w)
     geo = rotor_geometry(q)
@@ -587,6 +607,59 @@ def _allocate_redundant(q: QuadrotorParams, w: sp.Matrix) -> SymbolicFunction:
         paper_ref="paper Sec. II-C (mixer inverse), generalised", intermediates=ch.as_tuple())
 
 
+def _allocate_full(q: QuadrotorParams) -> SymbolicFunction:
+    """``fh_quad_allocate`` of a fully actuated vehicle (six rotors, rank E = 6): the whole wrench
+    [F (N, F_b); M (N*m)] -> f = E^-1 w when that is within the limits (every wrench the rotors give,
+    exactly); otherwise the thrust -F_z clipped to what the rotors give with no other force or torque, then
+    the largest fraction c of the rest of the force (F_x, F_y) and then the largest fraction a of the torque
+    that keep every rotor within its limits (c sized with no torque, a with what c leaves)."""
+    E = np.array(effectiveness_matrix(q), float)
+    Ei = np.linalg.inv(E)
+    geo = rotor_geometry(q)
+    n = len(q.rotors)
+    w = vec("wrench", 6)
+    lo = [num(float(x)) for x in geo["min"]]
+    hi = [num(float(x)) for x in geo["max"]]
+    tol = [num(1e-12 * float(x)) for x in geo["max"]]
+    lw, hw = [a - b for a, b in zip(lo, tol)], [a + b for a, b in zip(hi, tol)]
+    ch = Chain("al_")
+    # the pure thrust T (0, 0, -1, 0, 0, 0): its rotor shares and range within the limits
+    share = -Ei[:, 2]
+    T_lo = max(geo["min"][i] / share[i] for i in range(n) if share[i] > 1e-12)
+    T_hi = min(geo["max"][i] / share[i] for i in range(n) if share[i] > 1e-12)
+    T = ch.let("T", sp.Min(sp.Max(-w[2], num(T_lo)), num(T_hi)))
+    base = [ch.let(f"b{i}", _nz(share[i]) * T) for i in range(n)]
+    lat = [ch.let(f"r{i}", _nz(Ei[i, 0]) * w[0] + _nz(Ei[i, 1]) * w[1]) for i in range(n)]
+    tq = [ch.let(f"m{i}", sum(_nz(Ei[i, 3 + j]) * w[3 + j] for j in range(3))) for i in range(n)]
+    g0 = [ch.let(f"g{i}", sp.Min(base[i] - hw[i], 0)) for i in range(n)] + \
+         [ch.let(f"gl{i}", sp.Min(lw[i] - base[i], 0)) for i in range(n)]
+    c = ch.let("c", _feasible_fraction(g0, lat + [-x for x in lat], flat=True))
+    mid = [ch.let(f"k{i}", base[i] + c * lat[i]) for i in range(n)]
+    g1 = [ch.let(f"e{i}", sp.Min(mid[i] - hw[i], 0)) for i in range(n)] + \
+         [ch.let(f"el{i}", sp.Min(lw[i] - mid[i], 0)) for i in range(n)]
+    a = ch.let("a", _feasible_fraction(g1, tq + [-x for x in tq], flat=True))
+    exact = [ch.let(f"x{i}", sum(_nz(Ei[i, j]) * w[j] for j in range(6))) for i in range(n)]
+    inside = ch.let("inside", sp.Piecewise((1, sp.And(*[sp.And(exact[i] >= lw[i], exact[i] <= hw[i])
+                                                          for i in range(n)])), (0, True)))
+    f = sp.Matrix([sp.Min(sp.Max(sp.Piecewise((exact[i], inside > 0.5), (mid[i] + a * tq[i], True)), lo[i]), hi[i])
+                   for i in range(n)])
+    eps = num(1e-9)
+    sat = sp.Piecewise((0, inside > 0.5), (
+        sp.Piecewise((1, a < 1 - eps), (0, True)) + sp.Piecewise((2, c < 1 - eps), (0, True))
+        + sp.Piecewise((4, sp.Abs(T + w[2]) > eps), (0, True)), True))
+    return SymbolicFunction(
+        name="fh_quad_allocate",
+        inputs=(Port("wrench", w, "desired force F_x, F_y, F_z in F_b (N) and torques M_x, M_y, M_z (N*m)"),),
+        outputs=(Port("f", f, "rotor thrusts within [min_rotor_thrust, max_rotor_thrust] (N)"),
+                 Port("saturation", sp.Matrix([sat]),
+                      "bit 1: torque reduced, 2: sideways force reduced, 4: thrust clipped")),
+        doc=f"Control allocation of the whole wrench for {n} rotors (fully actuated, E invertible): E^-1 w, exact "
+            "for every wrench the rotors can give; otherwise the thrust kept (clipped to what the rotors give "
+            "alone), then the largest fraction of the sideways force, then the largest fraction of the torque.",
+        paper_ref="paper Sec. II-C (mixer inverse), generalised to a fully actuated vehicle",
+        intermediates=ch.as_tuple())
+
+
 def hover_thrusts(params: Params, stack_kg: float, p_stack_b) -> np.ndarray:
     """Rotor thrusts (N) that hold the UAV level at rest with a point mass ``stack_kg`` (kg) at
     ``p_stack_b`` (m, F_b): the inverse mixer of [f_p, M_x, M_y, M_z] = [(m_uav + m_s) g, -(p x m_s g e_z), 0]
@@ -617,6 +690,9 @@ def hover_thrusts(params: Params, stack_kg: float, p_stack_b) -> np.ndarray:
     weight = stack_kg * g * np.array([0.0, 0.0, 1.0])
     moment = -np.cross(np.asarray(p_stack_b, float), weight)
     w = np.array([(q.mass + stack_kg) * g, moment[0], moment[1], 0.0])
+    if fully_actuated(q):                              # level with no sideways force either
+        E = np.array(effectiveness_matrix(q), float)
+        return np.linalg.solve(E, np.r_[0.0, 0.0, -w[0], w[1:]])
     B = _mixer_values(q)
     if B.shape[1] == 4:
         return np.linalg.solve(B, w)

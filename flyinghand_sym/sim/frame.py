@@ -178,6 +178,7 @@ class _FrameBuilder:
         self.uc, self.ac = to_casadi(uav_control(params)), to_casadi(attitude_control(params))
         self.al = to_casadi(quadrotor.quad_allocate(params.quadrotor))
         self.n_rot = len(params.quadrotor.rotors)
+        self.full = quadrotor.fully_actuated(params.quadrotor)
         self.mk, self.mi = to_casadi(manipulator_kinematics(params)), to_casadi(manipulator_impedance(params))
         self.gc = to_casadi(gripper_control(params))
         self.n_core = params.firmware.core_ticks()          # firmware samples between two kinematic cores
@@ -298,6 +299,10 @@ class _FrameBuilder:
         """The UAV's position law (5), (6) on the mission's setpoint, linear within the frame."""
         C, K = self.C, self.K
         p_ref = C["p_ref_i"] + t_k * C["dp_ref_i"]
+        if self.full:                                 # the force itself, the attitude level
+            F_i, R_des, _, _ = self.uc(X["p_b_i"], X["v_b_i"], p_ref, K["K_u"], K["D_u"], C["yaw"], C["state"])
+            self.sample("uav", k, {"F_i": F_i, "R_des": R_des, "p_ref_i": p_ref})
+            return
         thrust, R_des, _, _, _ = self.uc(X["p_b_i"], X["v_b_i"], p_ref, K["K_u"], K["D_u"], C["yaw"], C["state"])
         self.sample("uav", k, {"thrust": thrust, "R_des": R_des, "p_ref_i": p_ref})
 
@@ -306,7 +311,11 @@ class _FrameBuilder:
         on the UAV (known on board from the delta's torques and pose) compensated by feed-forward."""
         C, K, Hc = self.C, self.K, self.H
         M_p = self.ac(X["q_b_i"], X["omega_b"], Hc["R_des"], K["K_R"], K["K_w"])[0] - C["on"] * O["M_man_b"]
-        f_rot, sat = self.al(ca.vertcat(Hc["thrust"], M_p))
+        if self.full:                                 # the whole wrench, the force turned into F_b
+            R_b = _quat_R(X["q_b_i"])
+            f_rot, sat = self.al(ca.vertcat(ca.mtimes(R_b.T, Hc["F_i"]), M_p))
+        else:
+            f_rot, sat = self.al(ca.vertcat(Hc["thrust"], M_p))
         if self.n_rot < ROTOR_SLOTS:
             f_rot = ca.vertcat(f_rot, ca.DM.zeros(ROTOR_SLOTS - self.n_rot))
         self.sample("attitude", k, {"f": C["on"] * f_rot, "alloc_sat": sat})

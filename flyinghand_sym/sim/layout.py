@@ -46,6 +46,8 @@ _CONST = (("K_u", 3), ("D_u", 3), ("K_R", 3), ("K_w", 3), ("K_m", 3), ("D_m", 3)
           ("link_slot", LINK_SAMPLES + 1))
 # the zero-order-hold registers and accumulators carried from tick to tick
 _HOLD = (("f", ROTOR_SLOTS), ("tau_man", 3), ("tau_m", 1), ("thrust", 1), ("R_des", 9),
+         # a fully actuated vehicle's force command in F_i (the cascade's is thrust along R_des)
+         ("F_i", 3),
          # the base motion in F_m as the ground station last sent it to the firmware (at the UAV loop's rate)
          ("g_m", 3), ("a_m", 3), ("omega_m", 3), ("domega_m", 3),
          ("p_ref_m", 3), ("p_ref_i", 3), ("s_ref", 1), ("J_uav", 1), ("J_man", 1), ("J_grip", 1),

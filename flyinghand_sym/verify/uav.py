@@ -104,7 +104,9 @@ def coupled_closed_loop(params: Params, state: int):
     x, a = ca.MX.sym("x", 12), ca.MX.sym("a", 3)
     p, v, th, dth = x[0:3], x[3:6], x[6:9], x[9:12]
     zero = ca.DM.zeros(3)
-    _, R_des, u_uav, _, _ = uav(p, v, p_ref_i, ca.DM([gu.stiffness] * 3), ca.DM([gu.damping] * 3), 0.0, float(state))
+    out = uav(p, v, p_ref_i, ca.DM([gu.stiffness] * 3), ca.DM([gu.damping] * 3), 0.0, float(state))
+    names = [o.name for o in uav_control(params).outputs]      # the cascade's law, or a fully actuated one's
+    R_des, u_uav = out[names.index("R_des")], out[names.index("u_uav")]
     R = ca.reshape(R_des, 3, 3)
     g_m = ca.mtimes(R_m_b.T, ca.mtimes(R.T, ca.DM([0.0, 0.0, g])))
 
@@ -186,7 +188,8 @@ def hover_equilibria(params: Params) -> dict:
         r = evaluate(sf, p_b_i=[0, 0, -1], v_b_i=[0, 0, 0], p_ref=[0, 0, -1], K=[gains.stiffness] * 3,
                      D=[gains.damping] * 3, yaw_ref=[0.0], state=[s])
         weight = (q.mass + stack_mass(params, s)) * g
-        thrust = float(r["thrust"][0])
+        # the cascade's thrust magnitude, or a fully actuated vehicle's upward force
+        thrust = float(r["thrust"][0]) if "thrust" in r else float(-r["force"][2])
         room, i, trim = hover_margin(params, stack_mass(params, s), p_home_b)
         out[name] = {"thrust_N": thrust, "weight_N": weight, "relative_error": abs(thrust - weight) / weight,
                      "per_rotor_N": thrust / len(trim), "trim_rotor_N": trim.tolist(),
