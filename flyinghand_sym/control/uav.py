@@ -56,6 +56,14 @@ def _position_law(params: Params):
     return p, v, p_ref, K, D, yaw, state, ch, u, Fu
 
 
+def _position_ports(p, v, p_ref, K, D, yaw, state) -> tuple:
+    """The position law's inputs, as both UAV laws take them."""
+    return (Port("p_b_i", p, "UAV position in F_i (m)"), Port("v_b_i", v, "UAV velocity in F_i (m/s)"),
+            Port("p_ref", p_ref, "position setpoint p*_b_i (m)"), Port("K", K, "per-axis stiffness (N/m)"),
+            Port("D", D, "per-axis damping (N*s/m)"), Port("yaw_ref", sp.Matrix([yaw]), "yaw setpoint (rad)"),
+            Port("state", sp.Matrix([state]), "hybrid state: 0 free flight, 1 dock, 2 aerial grasp"))
+
+
 def _uav_force_control(params: Params) -> SymbolicFunction:
     """``fh_uav_control`` of a fully actuated vehicle: the same impedance law, its force F = u_uav - m g e_z
     given by the rotors as it is (no tilt: the allocation takes the whole wrench), the attitude held level at
@@ -66,10 +74,7 @@ def _uav_force_control(params: Params) -> SymbolicFunction:
     status = sp.Piecewise((UavStatus.UNKNOWN_STATE.value, sp.Not(known)), (UavStatus.OK.value, True))
     return SymbolicFunction(
         name="fh_uav_control",
-        inputs=(Port("p_b_i", p, "UAV position in F_i (m)"), Port("v_b_i", v, "UAV velocity in F_i (m/s)"),
-                Port("p_ref", p_ref, "position setpoint p*_b_i (m)"), Port("K", K, "per-axis stiffness (N/m)"),
-                Port("D", D, "per-axis damping (N*s/m)"), Port("yaw_ref", sp.Matrix([yaw]), "yaw setpoint (rad)"),
-                Port("state", sp.Matrix([state]), "hybrid state: 0 free flight, 1 dock, 2 aerial grasp")),
+        inputs=_position_ports(p, v, p_ref, K, D, yaw, state),
         outputs=(Port("force", Fu, "the force the rotors are to give, u_uav - m g e_z, in F_i (N)"),
                  Port("R_des", R_des, "desired attitude R_b_i (level at the yaw setpoint), 3x3 column-major"),
                  Port("u_uav", u, "impedance force u_uav in F_i (N)"),
@@ -131,10 +136,7 @@ def uav_control(params: Params) -> SymbolicFunction:
                           (UavStatus.NO_YAW_DIRECTION.value, sp.Not(ok2)), (UavStatus.OK.value, True))
     return SymbolicFunction(
         name="fh_uav_control",
-        inputs=(Port("p_b_i", p, "UAV position in F_i (m)"), Port("v_b_i", v, "UAV velocity in F_i (m/s)"),
-                Port("p_ref", p_ref, "position setpoint p*_b_i (m)"), Port("K", K, "per-axis stiffness (N/m)"),
-                Port("D", D, "per-axis damping (N*s/m)"), Port("yaw_ref", sp.Matrix([yaw]), "yaw setpoint (rad)"),
-                Port("state", sp.Matrix([state]), "hybrid state: 0 free flight, 1 dock, 2 aerial grasp")),
+        inputs=_position_ports(p, v, p_ref, K, D, yaw, state),
         outputs=(Port("thrust", sp.Matrix([fp]), "total thrust f_p (N)"),
                  Port("R_des", R_des, "desired attitude R_b_i, 3x3 column-major"),
                  Port("u_uav", u, "impedance force u_uav in F_i (N)"),
