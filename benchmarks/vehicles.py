@@ -1,10 +1,10 @@
-"""Other vehicles from the same toolkit: the paper's '+' (the defaults), the X of examples/quad_x.toml and the
-hexarotor of examples/hexarotor_x.toml, measured in one run: the host C of the multirotor's functions (their
-cost grows with the rotors), the board's functions on the AVR (the Arduino library does not hold the
-multirotor's functions, so its cycles are the same for every vehicle: generate measures them in simavr for
-each), and the short and the default missions' real-time factor, warm.
+"""Other vehicles from the same toolkit: the paper's '+' (the defaults), the X of examples/quad_x.toml, the
+hexarotor of examples/hexarotor_x.toml and its fully actuated tilted version, measured in one run: the host C
+of the multirotor's functions (their cost grows with the rotors), the board's functions on the AVR (the
+Arduino library does not hold the multirotor's functions, so its cycles are the same for every vehicle:
+generate measures them in simavr for each), and the short and the default missions' real-time factor, warm.
 
-``python benchmarks/run.py --vehicles`` re-measures this section only (about 4 minutes here).
+``python benchmarks/run.py --vehicles`` re-measures this section only (about 5 minutes here).
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 VEHICLES = (("the paper's '+' (the defaults)", None), ("X, examples/quad_x.toml", "examples/quad_x.toml"),
-            ("hexarotor, examples/hexarotor_x.toml", "examples/hexarotor_x.toml"))
+            ("hexarotor, examples/hexarotor_x.toml", "examples/hexarotor_x.toml"),
+            ("tilted hexarotor (fully actuated), examples/tilted_hexarotor.toml", "examples/tilted_hexarotor.toml"))
 HOST_FUNCS = ("fh_quad_mixer", "fh_quad_allocate", "fh_quad_dynamics")
 BOARD_FUNCS = ("fh_manipulator_control", "fh_gripper_control")
 WARM_RUNS = 3
@@ -104,7 +105,7 @@ def vehicles_section(r: dict) -> str:
     """
     names = [n for n, _ in VEHICLES if n in r]        # the file's order (results.json sorts its keys)
     base = r[names[0]]
-    lines = ["## Vehicles: the '+', the X and a hexarotor from the same toolkit", "",
+    lines = ["## Vehicles: the '+', the X, a hexarotor and a tilted one from the same toolkit", "",
              "Each vehicle is its rotor list (docs/VEHICLE.md); everything else is the defaults'. Host C: ns per "
              "call (the ratio against the '+'); the board's functions: cycles at worst in simavr, as "
              "`flyinghand generate` measured them for each vehicle; the missions: best of "
@@ -123,14 +124,22 @@ def vehicles_section(r: dict) -> str:
                         for m in (v["missions"]["short"], v["missions"]["default"]))
         rank = f"{v['rank']}" + (f", {v['halfspaces']} half-spaces" if v["halfspaces"] else "")
         lines.append(f"| {n} | {v['rotors']} | {rank} | {host} | {board} | {ms} |")
-    hexa = r[names[-1]]
+    hexa = r[names[2]]
     ratio = hexa["host_ns"]["fh_quad_allocate"] / base["host_ns"]["fh_quad_allocate"]
     us = hexa["host_ns"]["fh_quad_allocate"] / 1000
     lines += ["", f"Reading: the hexarotor's allocation costs {ratio:.1f}x the '+' layout's on the host (the priority "
               "over the wrench set's half-spaces, then the free thrusts by elimination): "
               f"{us:.2f} us a call, once per attitude tick. The board's functions are the same code for every "
-              "vehicle, so their cycles are too. The X's multirotor functions cost more than the '+' layout's for the "
-              "zeros they lose: every rotor now has both an x and a y arm.", ""]
+              "vehicle, so their cycles are too."]
+    if len(names) > 3:
+        full = r[names[3]]
+        lines[-1] += (f" The tilted hexarotor allocates the whole wrench (E^-1 w and two fractions) in "
+                      f"{full['host_ns']['fh_quad_allocate']:.0f} ns, "
+                      f"{full['host_ns']['fh_quad_allocate'] / hexa['host_ns']['fh_quad_allocate']:.2f}x the "
+                      "cascade's hexarotor's.")
+    lines[-1] += (" The X's multirotor functions cost more than the '+' layout's for the zeros they lose: every "
+                  "rotor has both an x and a y arm.")
+    lines.append("")
     return "\n".join(lines)
 
 

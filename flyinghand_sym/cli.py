@@ -542,6 +542,35 @@ def _pairs(values, flag: str, kinds) -> tuple:
     return tuple(out)
 
 
+def _firmware_faults(args, p, m):
+    """The faults of ``simulate --firmware`` (``pil.board.Faults``), each checked against what the board and
+    the mission can hold: one line naming the option, the value and the bound."""
+    from .link import codec
+    from .link.messages import BAUD
+    from .pil.board import Faults
+
+    span_mv = p.firmware.adc_reference * 1e3
+    if args.adc_noise is not None and not (0 <= args.adc_noise <= span_mv):
+        raise OptionError(f"--adc-noise {args.adc_noise:g}: needs a standard deviation in [0, {span_mv:g}] mV (the "
+                          f"ADC's range, firmware.adc_reference = {p.firmware.adc_reference:g} V)")
+    link_loss = _pairs(args.link_loss, "--link-loss", (float, float))
+    bursts = _pairs(args.corrupt, "--corrupt", (float, int))
+    for flag, pairs in (("--link-loss", link_loss), ("--corrupt", bursts)):
+        for t0, _ in pairs:
+            if t0 >= m.duration:
+                raise OptionError(f"{flag} {t0:g},...: starts at or after the mission's end ({m.duration:g} s)")
+    # a corrupted frame is a setpoint's length on the wire: the burst must fit in what is left of the mission
+    frame = len(codec.encode("setpoint", 1, 0, p_ref=[0.0, 0.0, 0.0], s_ref=0.0, state=0))
+    for t0, n in bursts:
+        line_s = n * frame * 10 / BAUD                # 8N1: ten bits a byte
+        if line_s > m.duration - t0:
+            most = int((m.duration - t0) * BAUD / (10 * frame))
+            raise OptionError(f"--corrupt {t0:g},{n}: {n:,} frames of {frame} bytes take {line_s:.3g} s of the line at "
+                              f"{BAUD} baud, more than the {m.duration - t0:.3g} s of the mission after {t0:g} s "
+                              f"(at most {most:,})")
+    return Faults(link_loss=link_loss, corrupt_bursts=bursts, noise_mv=args.adc_noise or 0.0)
+
+
 def _simulate_firmware(args, p, m, progress) -> None:
     """``simulate --firmware``: the mission with the firmware in the loop and as simulated, side by side."""
     import io
@@ -549,15 +578,11 @@ def _simulate_firmware(args, p, m, progress) -> None:
     import numpy as np
 
     from .fileio import write_atomic
-    from .pil.board import Faults
     from .pil.compare import EVENT_BOUND_S, PATH_BOUND_M, compare, fly_both, plot_side_by_side
-    from .sim.output import write_outputs
+    from .sim.output import goal_line, write_outputs
+    from .sim.run import GoalNotReached
 
-    if args.adc_noise is not None and not (args.adc_noise >= 0):
-        raise OptionError(f"--adc-noise {args.adc_noise}: needs a standard deviation >= 0 (mV)")
-    faults = Faults(link_loss=_pairs(args.link_loss, "--link-loss", (float, float)),
-                    corrupt_bursts=_pairs(args.corrupt, "--corrupt", (float, int)),
-                    noise_mv=args.adc_noise or 0.0)
+    faults = _firmware_faults(args, p, m)
     _say("building FlyingHandFirmware (the Arduino core, the library, the sketch) for simavr")
     ref, pil, board = fly_both(p, m, faults=faults, progress=progress)
     out = Path(args.out)
@@ -574,9 +599,16 @@ def _simulate_firmware(args, p, m, progress) -> None:
     paths += [out / "firmware.json", out / "firmware.png", out / "board_ticks.csv"]
     record_tree(out, paths, "simulate")
     b, c = r["board"], r["checks"]
+    paired = [e for e in r["events"] if e["difference_s"] is not None]
+    ev = c["events_within_s"]
+    if not paired:
+        events = "no event of the simulation's and the firmware's to pair" + (
+            f" ({', '.join(ev['unpaired'])} in one run only)" if ev["unpaired"] else "")
+    else:
+        events = (f"events within {ev['value'] * 1e3:.0f} ms of the simulation's (bound {EVENT_BOUND_S * 1e3:g} ms"
+                  + (f"; {', '.join(ev['unpaired'])} in one run only" if ev["unpaired"] else "") + ")")
     _say(f"firmware in the loop: worst tick {b['worst_tick_cycles']:,} cycles ({100 * b['worst_load']:.0f} % of "
-         f"{b['period_cycles']:,}), {c['overruns']['value']} overruns; events within "
-         f"{c['events_within_s']['value'] * 1e3:.0f} ms of the simulation's (bound {EVENT_BOUND_S * 1e3:g} ms), paths "
+         f"{b['period_cycles']:,}), {c['overruns']['value']} overruns; {events}, paths "
          f"within {c['path_rms_m']['value'] * 1e3:.2f} mm RMS (bound {PATH_BOUND_M * 1e3:g} mm); "
          f"{pil.t[-1] if pil.t.size else 0:.2f} s in {pil.wall_time_s:.0f} s ({pil.real_time_factor:.2f}x real "
          f"time); wrote {out}")
@@ -587,6 +619,9 @@ def _simulate_firmware(args, p, m, progress) -> None:
         bad = ", ".join(k for k, v in c.items() if not v["met"])
         raise FirmwareDisagrees(f"the firmware in the loop left the side-by-side bounds ({bad}); see "
                                 f"{out / 'firmware.json'}")
+    missed = goal_line(pil)
+    if missed:
+        raise GoalNotReached(f"with the firmware in the loop: {missed}; every result is in {out}")
 
 
 
@@ -742,6 +777,16 @@ def cmd_all(args) -> None:
         fn(ns)
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse's parser whose refusal is one line (its usage stays in --help), exit 2 as documented."""
+
+    def error(self, message: str):
+        hint = ""
+        if "expected one argument" in message:
+            hint = " (a value that starts with '-' is written --OPTION=VALUE)"
+        self.exit(2, f"{self.prog}: error: {message}{hint}; see '{self.prog} --help'\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line's parser: one subcommand per job, each with ``--params`` and its outputs.
 
@@ -752,7 +797,7 @@ def build_parser() -> argparse.ArgumentParser:
     """
     from . import __version__
 
-    ap = argparse.ArgumentParser(
+    ap = _OneLineParser(
         prog="flyinghand", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Model, verify, generate and fly a flying hand: a quadrotor with a delta manipulator and a "
                     "three-finger gripper\n(SymPy models, CasADi C for the host and the Arduino Mega, "

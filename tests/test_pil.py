@@ -210,8 +210,9 @@ def test_the_models_resolution_is_the_firmwares(params):
 @pytest.mark.slow
 def test_simulate_firmware_on_the_command_line(tmp_path, arduino_core):
     """``flyinghand simulate --firmware``: the run in the loop and the plain one written side by side, the
-    board's ticks and the comparison, exit 0 within the bounds; a malformed fault is one line, exit 2,
-    before anything is built."""
+    board's ticks and the comparison within the bounds; a 0.6 s mission misses its goal, so exit 5 after every
+    result is written, as plain simulate; no event to pair is said so (not "within 0 ms"); a malformed fault
+    is one line, exit 2, before anything is built."""
     import json
     import subprocess
     import sys
@@ -221,8 +222,11 @@ def test_simulate_firmware_on_the_command_line(tmp_path, arduino_core):
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "simulate", "--firmware", "--quiet",
                         "--mission", str(mission), "--out", str(out)], capture_output=True, text=True, timeout=900)
-    assert r.returncode == 0, r.stderr
-    assert "firmware in the loop: worst tick" in r.stderr.strip().splitlines()[-1]
+    assert r.returncode == 5, r.stderr
+    last = r.stderr.strip().splitlines()
+    assert "with the firmware in the loop: " in last[-1] and "goal" in last[-1], r.stderr
+    assert "firmware in the loop: worst tick" in last[-2]
+    assert "no event of the simulation's and the firmware's to pair" in last[-2] and "within 0 ms" not in last[-2]
     res = json.loads((out / "firmware.json").read_text())
     assert res["met"] and res["board"]["ticks"] >= 140
     rows = np.loadtxt(out / "board_ticks.csv", delimiter=",", skiprows=1)
@@ -232,3 +236,26 @@ def test_simulate_firmware_on_the_command_line(tmp_path, arduino_core):
                           "--out", str(tmp_path / "bad")], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "--link-loss 7" in bad.stderr
     assert not (tmp_path / "bad").exists() or not any((tmp_path / "bad").iterdir())
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--corrupt", "0.1,1000000000"], "1,000,000,000 frames of 29 bytes take 2.52e+06 s of the line"),
+    (["--corrupt", "25,3"], "--corrupt 25,...: starts at or after the mission's end (20 s)"),
+    (["--adc-noise", "inf"], "--adc-noise inf: needs a standard deviation in [0, 5000] mV"),
+    (["--adc-noise", "1e308"], "--adc-noise 1e+308: needs a standard deviation in [0, 5000] mV"),
+    (["--link-loss", "-1,0.1"], "argument --link-loss: expected one argument (a value that starts with '-' is "
+                                "written --OPTION=VALUE)"),
+    (["--link-loss=-1,0.1"], "--link-loss -1,0.1: needs a time >= 0 s and a size > 0"),
+])
+def test_a_fault_the_board_or_the_mission_cannot_hold_is_one_line_and_exit_2(tmp_path, args, says):
+    """Faults of the firmware in the loop beyond what the line carries in the mission, noise beyond the ADC's
+    range, a negative start: one line naming the value and the bound, exit 2, before anything is built."""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "simulate", "--firmware", *args, "--out",
+                        str(tmp_path / "out")], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and says in lines[0], r.stderr
+    assert not (tmp_path / "out").exists()

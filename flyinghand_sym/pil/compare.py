@@ -217,8 +217,18 @@ def plot_side_by_side(ref, pil, board, path: Path) -> None:
     axs[0].legend(fontsize=7)
     d = np.linalg.norm(ref.out("p_e_i")[:, :n] - pil.out("p_e_i")[:, :n], axis=0)
     _shade(axs[2], t, ref.state[:n])
-    axs[2].plot(t, d * 1e3, color="k", lw=0.8)
-    axs[2].axhline(PATH_BOUND_M * 1e3, color="r", ls=":", lw=0.8, label="bound on the RMS per state")
+    axs[2].plot(t, d * 1e3, color="0.55", lw=0.7, label="distance at each tick")
+    # the bound is on each state's RMS (outside its entry transient): drawn against those RMS, not the distance
+    rms = path_rms(ref, pil)
+    first = True
+    for code, name in LABEL.items():
+        sel = np.asarray(ref.state[:n]) == code
+        if name not in rms or not sel.any():
+            continue
+        axs[2].hlines(rms[name]["rms_m"] * 1e3, t[sel][0], t[sel][-1], color="k", lw=2.0,
+                      label="RMS in each state (the bound's measure)" if first else None)
+        first = False
+    axs[2].axhline(PATH_BOUND_M * 1e3, color="r", ls=":", lw=0.8, label="bound on each state's RMS")
     axs[2].set_ylabel("distance (mm)")
     axs[2].legend(fontsize=7)
     log = board.run_log
