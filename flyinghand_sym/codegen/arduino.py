@@ -17,8 +17,17 @@ from .c_export import library_files, stamp
 from .firmware import firmware_files
 from .link_c import link_files
 from .render import render
-from .sketch_parts import joint_io, tendon_io, wait_for_period
+from .sketch_parts import (
+    GRIP_DIR_PIN,
+    GRIP_PWM_PIN,
+    JOINT_DIR_PINS,
+    JOINT_PWM_PINS,
+    joint_io,
+    tendon_io,
+    wait_for_period,
+)
 from .target import ARDUINO, Target
+from .wiring import pwm_frequency, wiring_svg
 
 LIB = "FlyingHand"
 
@@ -67,6 +76,8 @@ class LibraryReadmeContext:
     fw: object  # params.firmware
     url: str  # the project's home page
     baud: int  # the link's baud rate
+    pwm_hz: float  # the motors' PWM frequency (Hz)
+    pins: dict  # the motors' pins as the README names them
 
 
 def _report_header(params: Params) -> str:
@@ -195,7 +206,17 @@ def library_readme(params: Params) -> str:
 
     fw = params.firmware
     return stamp("the catalogue (library README) with the parameters of " + params.source, "html") + render(
-        "library/README.md.j2", LibraryReadmeContext(params=params, fw=fw, url=__url__, baud=BAUD))
+        "library/README.md.j2", LibraryReadmeContext(params=params, fw=fw, url=__url__, baud=BAUD,
+                                                      pwm_hz=pwm_frequency(params), pins=_pin_names()))
+
+
+def _pin_names() -> dict:
+    """The motors' pins (``sketch_parts``) as the library's README names them."""
+    def names(pins):
+        d = [f"D{p}" for p in pins]
+        return ", ".join(d[:-1]) + " and " + d[-1]
+    return {"joint_pwm": names(JOINT_PWM_PINS), "joint_dir": names(JOINT_DIR_PINS),
+            "grip": names((GRIP_PWM_PIN, GRIP_DIR_PIN))}
 
 
 def arduino_files(params: Params, target: Target = ARDUINO) -> dict[str, str]:
@@ -227,5 +248,6 @@ def arduino_files(params: Params, target: Target = ARDUINO) -> dict[str, str]:
     out["examples/ManipulatorImpedance/ManipulatorImpedance.ino"] = example_sketch(params)
     out["examples/GripperImpedance/GripperImpedance.ino"] = gripper_sketch(params)
     out.update(firmware_files(params))
+    out["extras/wiring.svg"] = wiring_svg(params)
     return out
 
