@@ -73,7 +73,8 @@ def vehicles_bench(_params=None) -> dict:
             subprocess.run(cmd, check=True, capture_output=True, text=True)
             fns = json.loads((Path(tmp) / "g" / "MANIFEST.json").read_text())["arduino"]["functions"]
         row = {"rotors": len(q.rotors), "rank": qm.allocation_rank(q),
-               "halfspaces": len(qm.wrench_set(q)["support"]) if len(q.rotors) > 4 else None,
+               "halfspaces": (len(qm.wrench_set(q)["support"]) if len(q.rotors) > 4 and not qm.fully_actuated(q)
+                              else None),
                "host_ns": {f: ns[f] for f in HOST_FUNCS},
                "avr": {f: {"cycles_max": fns[f]["cycles_max"], "flash_bytes": fns[f]["flash_bytes"]}
                        for f in BOARD_FUNCS},
@@ -137,8 +138,9 @@ def vehicles_section(r: dict) -> str:
                       f"{full['host_ns']['fh_quad_allocate']:.0f} ns, "
                       f"{full['host_ns']['fh_quad_allocate'] / hexa['host_ns']['fh_quad_allocate']:.2f}x the "
                       "cascade's hexarotor's.")
-    lines[-1] += (" The X's multirotor functions cost more than the '+' layout's for the zeros they lose: every "
-                  "rotor has both an x and a y arm.")
+    x = r[names[1]]["host_ns"]["fh_quad_dynamics"] / base["host_ns"]["fh_quad_dynamics"]
+    lines[-1] += (f" The X's dynamics cost {x:.2f}x the '+' layout's: every rotor has both an x and a y arm, so "
+                  "fewer of the mixer's entries are zero.")
     lines.append("")
     return "\n".join(lines)
 
