@@ -29,7 +29,7 @@ import sys
 import time
 from pathlib import Path
 
-from .fileio import OutputError, claim_tree, record_tree
+from .fileio import OutputError, claim_tree, plain_mode, record_tree
 from .params import FlyingHandError, ParameterError, Params, load_params
 
 
@@ -398,6 +398,8 @@ def cmd_link(args) -> None:
         from .extras import require
 
         require("serial", "the serial link")  # before anything else: one line naming the extra
+        if args.mcap:
+            require("mcap_ros2.writer", "--mcap")
         from .link.port import BOOT_TIMEOUT, TELEMETRY_COLUMNS, Link, stream, wait_for_board
 
         try:                                  # first: a wrong port fails at once, not after the simulation
@@ -417,12 +419,17 @@ def cmd_link(args) -> None:
             _say(f"link --dry-run: {len(msgs)} frames ({len(frames):,} bytes) over {msgs[-1][0]:g} s; "
                  f"wrote {args.dry_run}")
             return
+        if args.mcap:                         # from the board's first frame on
+            from .link.mcap_log import McapLog
+            link.log = McapLog(args.mcap)
         boot = wait_for_board(link, args.port, BOOT_TIMEOUT if args.boot_timeout is None else args.boot_timeout)
         _say(f"link: the board answers (state {boot.values['state']}, failsafe "
              f"{Failsafe(boot.values['failsafe']).name.lower() if boot.values['failsafe'] in iter(Failsafe) else '?'})")
     except BaseException:
         if link is not None:
             link.close()
+            if link.log is not None:          # nothing streamed: the log's temporary file goes
+                link.log.abandon()
         raise
 
     def status(t, total, sent, telemetry, rejected, board):
@@ -441,6 +448,7 @@ def cmd_link(args) -> None:
 
     final = Path(args.telemetry)
     fd, part = tempfile.mkstemp(dir=final.parent, prefix=f".{final.name}.", suffix=".partial")
+    os.fchmod(fd, plain_mode())                  # a plain open's permissions, not mkstemp's 0600
     rows = []
     with os.fdopen(fd, "w", newline="") as fh:
         w = csv.writer(fh)
@@ -456,6 +464,9 @@ def cmd_link(args) -> None:
             link.close()
             fh.close()
             os.replace(part, final)
+            if link.log is not None:                     # however the stream ended: what came is kept
+                link.log.close()
+                _say(f"link: {sum(link.log.counts.values())} messages logged; wrote {args.mcap}")
             if not args.quiet:
                 sys.stderr.write("\n")
             _say(f"link: {len(rows)} telemetry frames received ({sum(link.decoder.rejected.values())} rejected); "
@@ -476,6 +487,9 @@ def cmd_simulate(args) -> None:
     from .sim.output import goal_line, summary, write_outputs
     from .sim.run import GoalNotReached, SimulationDiverged, progress_bar, simulate
 
+    if args.mcap:
+        from .extras import require
+        require("mcap_ros2.writer", "--mcap")             # before any work: one line naming the extra
     p = _params(args)
     m = load_mission(args.mission)
     bar, said = (None if args.quiet else progress_bar()), []
@@ -502,6 +516,11 @@ def cmd_simulate(args) -> None:
         _say(f"animating the mission: {n} frames ({ANIMATION_EVERY_S:g} s each, {ANIMATION_FPS} frames/s)")
         written.append(animate(res, Path(args.out) / "mission.gif"))
     record_tree(Path(args.out), written, "simulate")
+    if args.mcap:
+        from .link.mcap_log import McapLog, log_result
+        with McapLog(args.mcap) as log:
+            log_result(log, res)
+        _say(f"simulate: {sum(log.counts.values())} messages logged; wrote {args.mcap}")
     s = summary(res)
     ev = s["events_vs_paper"]
     fmt = lambda v: "none" if v is None else f"{v:.2f} s"  # noqa: E731
@@ -598,6 +617,15 @@ def _simulate_firmware(args, p, m, progress) -> None:
     write_atomic(out / "board_ticks.csv", buf.getvalue())
     paths += [out / "firmware.json", out / "firmware.png", out / "board_ticks.csv"]
     record_tree(out, paths, "simulate")
+    if args.mcap:
+        from .link.mcap_log import McapLog, decoded_frame, log_result
+        from .pil.board import BOOT_S
+        with McapLog(args.mcap, origin=-BOOT_S) as mlog:          # the log's zero: the board's power-on
+            log_result(mlog, pil)
+            for t, direction, data in board.run_log.frames:
+                verdict, frame = decoded_frame(data)
+                mlog.frame(t, direction, data, frame, verdict)
+        _say(f"simulate: {sum(mlog.counts.values())} messages logged; wrote {args.mcap}")
     b, c = r["board"], r["checks"]
     paired = [e for e in r["events"] if e["difference_s"] is not None]
     ev = c["events_within_s"]
@@ -878,6 +906,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --firmware: no frame reaches the board over [START, START + DURATION) s (repeatable)")
     p.add_argument("--corrupt", action="append", metavar="TIME,FRAMES",
                    help="with --firmware: that many corrupted frames sent at TIME s (repeatable)")
+    p.add_argument("--mcap", metavar="FILE", help="also the run's state (and with --firmware the link's frames both "
+                   "ways) as MCAP with ROS 2 schemas, for Foxglove and ros2 bag")
     p.add_argument("--adc-noise", type=float, default=None, metavar="MV",
                    help="with --firmware: Gaussian noise on the ADC inputs, standard deviation in mV")
     p = add("link", cmd_link, "stream a mission's setpoints to the board over the serial link; telemetry to CSV")
@@ -890,6 +920,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="s to wait for the board's first telemetry after the port opens (default 5)")
     p.add_argument("--rate", type=float, default=None, help="Hz (default: quadrotor.control_rate)")
     p.add_argument("--telemetry", default="link_telemetry.csv", metavar="FILE", help="the board's telemetry (CSV)")
+    p.add_argument("--mcap", metavar="FILE", help="also every frame both ways (the state fed and the telemetry) as "
+                   "MCAP with ROS 2 schemas, for Foxglove and ros2 bag")
     p.add_argument("--dry-run", metavar="FILE", help="write the frames to FILE instead of a port")
     p.add_argument("--table", action="store_true", help="print the messages' table (Markdown) and exit")
     p.add_argument("--quiet", action="store_true", help="no status line")
@@ -921,7 +953,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 # the output arguments of the commands: what each must be
 _OUTPUTS = {"out": "folder", "report": "folder", "build_dir": "folder", "reports": "folder", "json": "file",
-            "telemetry": "file", "dry_run": "file", "hex": "file"}
+            "telemetry": "file", "dry_run": "file", "hex": "file", "mcap": "file"}
 
 
 def _check_output(path: Path, kind: str, flag: str) -> None:

@@ -10,6 +10,7 @@ extra        packages                          for
 campaign     distributed (Dask), pyarrow,      ``flyinghand campaign``: the runs on Dask, their
              SALib                             Parquet record, the global sensitivity
 link         pyserial                          ``flyinghand link``: the serial port
+logs         mcap, mcap-ros2-support           ``--mcap``: the logs as MCAP with ROS 2 schemas
 mujoco       mujoco                            ``flyinghand export-mjcf --check``
 notebooks    ipywidgets, jupytext, nbclient,   the gain-tuning notebooks (tomlkit: their gains
              ipykernel, tomlkit                written into a parameter file, the rest kept)
@@ -29,6 +30,8 @@ EXTRAS = {
     "pyarrow": ("campaign", "pyarrow"),
     "SALib": ("campaign", "SALib"),
     "serial": ("link", "pyserial"),
+    "mcap": ("logs", "mcap"),
+    "mcap_ros2": ("logs", "mcap-ros2-support"),
     "mujoco": ("mujoco", "mujoco"),
     "tomlkit": ("notebooks", "tomlkit"),
 }

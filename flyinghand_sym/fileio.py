@@ -140,6 +140,17 @@ def _umask() -> int:
     return mask
 
 
+def plain_mode() -> int:
+    """The permissions a plain ``open`` gives a new file: 0666 less the process's umask.
+
+    Returns
+    -------
+    int
+        The mode bits.
+    """
+    return 0o666 & ~_umask()
+
+
 def write_atomic(path: Path, text: str | bytes) -> None:
     """Write ``path`` through a temporary file and a rename: never a half-written file. The file gets the
     permissions a plain ``open`` would give it (0666 less the user's umask; the temporary file's own are

@@ -12,6 +12,7 @@ from __future__ import annotations
 import io
 
 from ..params import Params
+from .c_api import stamp
 from .sketch_parts import GRIP_DIR_PIN, GRIP_PWM_PIN, JOINT_DIR_PINS, JOINT_PWM_PINS
 
 # the Arduino core's set-up of Timers 3 and 4 (pins 2, 3, 5 and 6): prescaler 64, 8-bit phase-correct PWM
@@ -110,4 +111,6 @@ def wiring_svg(params: Params) -> str:
         buf = io.StringIO()
         fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
         plt.close(fig)
-    return buf.getvalue()
+    head, rest = buf.getvalue().split("\n", 1)              # the notice after the XML declaration
+    return head + "\n" + stamp("codegen/wiring.py (the sketches' pins) with the parameters of " + params.source,
+                               "html") + rest

@@ -8,7 +8,7 @@ import time
 
 from ..extras import require
 from ..params import FlyingHandError
-from .codec import Decoder, Frame, encode
+from .codec import Decoder, Frame, decode, encode
 from .messages import BAUD, BY_NAME, Reject
 
 # s the ground station waits for the board's first telemetry after opening the port: the Mega resets when
@@ -46,6 +46,7 @@ class Link:
         self.seq = 0
         self.t0 = time.monotonic()
         self.pending: list[Frame] = []     # frames received and looked at, not yet handed out
+        self.log = None                    # an McapLog (``link.mcap_log``): every frame both ways, when set
 
     def send(self, name: str, **values) -> bytes:
         """Send one message now (the next sequence number, the link's clock in us).
@@ -63,8 +64,11 @@ class Link:
             The frame sent.
         """
         self.seq = (self.seq + 1) & 0xFFFF
-        frame = encode(name, self.seq, int((time.monotonic() - self.t0) * 1e6), **values)
+        t = time.monotonic() - self.t0
+        frame = encode(name, self.seq, int(t * 1e6), **values)
         self.serial.write(frame)
+        if self.log is not None:
+            self.log.frame(t, "up", frame[:-1], decode(frame[:-1]))
         return frame
 
     def receive(self) -> list[Frame]:
@@ -76,7 +80,12 @@ class Link:
             In arrival order.
         """
         n = self.serial.in_waiting
-        out, self.pending = self.pending + (self.decoder.feed(self.serial.read(n)) if n else []), []
+        new = self.decoder.feed(self.serial.read(n)) if n else []
+        if self.log is not None:
+            t = time.monotonic() - self.t0
+            for f in new:   # an accepted frame's bytes are its encoding again: the codec is one-to-one
+                self.log.frame(t, "down", encode(f.message.name, f.seq, f.t_us, **f.values)[:-1], f)
+        out, self.pending = self.pending + new, []
         return out
 
     def close(self) -> None:

@@ -99,6 +99,9 @@ class BoardRun:
     dropped: int = 0
     simavr_wall_s: float = 0.0   # wall time spent in simavr's steps
     expected_rejected: dict = field(default_factory=dict)   # the corrupted frames as the Python decoder rejects them
+    # every frame on the line, as the board's UART had it: (time s, "up" from the ground station or "down"
+    # from the board, its bytes without the 0x00 delimiter)
+    frames: list = field(default_factory=list)
 
     def summary(self) -> dict:
         """The run's figures: ticks, worst and median cycles, the CPU load per tick, overruns, the last
@@ -234,6 +237,7 @@ class Board:
         fw = params.firmware
         self._noise_mv = self.faults.noise_mv or fw.adc_noise * fw.adc_reference * 1e3 / 1024
         self._inflight: list = []      # (arrival s, bytes): frames on their way (firmware.link_delay)
+        self._heard = b""              # the board's bytes after its last frame's delimiter
         self._bursts = sorted(self.faults.corrupt_bursts)
         self._taus = (np.zeros(3), 0.0)
         self._seq, self._next = 0, 0.0
@@ -355,12 +359,24 @@ class Board:
         w0 = time.perf_counter()
         step = self._ls.step(int(round((t1 + BOOT_S) * self.f_cpu)), self.adc_mv(x), wire)
         self.run_log.simavr_wall_s += time.perf_counter() - w0
+        self._keep(t0, wire, step.cycle / self.f_cpu - BOOT_S, step.uart)
         for f in self._decoder.feed(step.uart):
             if f.message.name == "telemetry":
                 self.run_log.telemetry.append((step.cycle / self.f_cpu - BOOT_S, f.values))
         self._ticks.extend(step.ticks)
         self._taus = self.torques(step)
         return now
+
+    def _keep(self, t_sent: float, sent: bytes, t_heard: float, heard: bytes) -> None:
+        """The frames of one step into ``run_log.frames``: those the board was sent, those it sent (a frame
+        split over two steps is kept whole, at the step that ends it)."""
+        for part in sent.split(b"\x00")[:-1]:
+            self.run_log.frames.append((t_sent, "up", part))
+        buf = self._heard + heard
+        *done, self._heard = buf.split(b"\x00")
+        for part in done:
+            if part:
+                self.run_log.frames.append((t_heard, "down", part))
 
     def _boot(self, x: np.ndarray, hold: np.ndarray, state: int, cmd: np.ndarray) -> None:
         """Boot the board, arm it and give it its setpoints, the plant held at x, over ``BOOT_S``: the ground
@@ -373,6 +389,7 @@ class Board:
             wire = self._messages(t, hold, None, state, cmd) if t >= talk - 1e-12 else b""
             self.run_log.sent += wire.count(b"\x00")
             step = self._ls.step(int(round((t + BOOT_S) * self.f_cpu)), self.adc_mv(x), wire)
+            self._keep(t - 1e-3, wire, t, step.uart)
             tel = next((f.values for f in reversed(self._decoder.feed(step.uart))
                         if f.message.name == "telemetry"), tel)
             self._taus = self.torques(step)
