@@ -121,7 +121,7 @@ def test_simulate_firmware_logs_the_links_frames_both_ways(tmp_path, arduino_cor
     board = json.loads((tmp_path / "fw" / "firmware.json").read_text())["board"]
     up = [r for r in rows if r[0] == "/link/raw" and r[3].direction == "up"]
     down = [r for r in rows if r[0] == "/link/raw" and r[3].direction == "down"]
-    assert len(up) == board["frames_sent"] if "frames_sent" in board else len(up) > 100
+    assert len(up) == board["frames_sent"] and board["frames_dropped"] == 0     # every frame the board was sent
     assert counts["/link/up/setpoint"] >= 50 and counts["/link/up/gains"] == 1 and counts["/link/up/arm"] == 1
     assert counts["/link/down/telemetry"] == len(down) >= board["telemetry_frames"]
     assert all(r[3].verdict == "accepted" for r in up + down)

@@ -171,8 +171,7 @@ def thrust_range(q: QuadrotorParams) -> tuple:
         return _redundant_thrust_range(q)
     if _symmetric(q):
         return float(n * g["min"][0]), float(n * g["max"][0])
-    c = _pure_thrust(q)
-    return float(np.max(g["min"] / c)), float(np.min(g["max"] / c))
+    return _share_range(_pure_thrust(q), g)
 
 
 def rotor_reach(q: QuadrotorParams) -> float:
@@ -303,7 +302,7 @@ def check_vehicle(q: QuadrotorParams) -> None:
         i = int(np.argmin(c))
         raise ParameterError(f"quadrotor.rotors[{i}]: a thrust with no torque needs {c[i]:.3g} N of this rotor per "
                              "newton, and a rotor cannot pull (place the rotors around the c.g.)")
-    lo, hi = np.max(g["min"] / c), np.min(g["max"] / c)
+    lo, hi = _share_range(c, g)
     if lo >= hi:
         i, j = int(np.argmax(g["min"] / c)), int(np.argmin(g["max"] / c))
         raise ParameterError(f"quadrotor.rotors: no thrust is free of torque within the limits: rotor {i} at its "
@@ -386,6 +385,27 @@ def _feasible_fraction(g0, dg, flat: bool = False):
     return sp.Max(out, 0)
 
 
+def _limit_symbols(geo: dict) -> tuple:
+    """The rotor limits as SymPy numbers for the allocations: (lo, hi) and the same widened by 1e-12 f_max
+    (lw, hw), so that a wrench made by thrusts on a limit, rounded, still counts as feasible; one number
+    for every rotor when every rotor has it (one constant in the generated code)."""
+    n = len(geo["min"])
+
+    def each(xs):
+        v = [num(float(x)) for x in xs]
+        return [v[0]] * n if all(x == xs[0] for x in xs) else v
+    lo, hi = each(geo["min"]), each(geo["max"])
+    tol = each(1e-12 * geo["max"])
+    return lo, hi, [a - b for a, b in zip(lo, tol)], [a + b for a, b in zip(hi, tol)]
+
+
+def _share_range(share, geo: dict) -> tuple:
+    """[max_i f_min,i / c_i, min_i f_max,i / c_i] (N): the thrusts T whose rotor thrusts T c (c the
+    rotors' shares of a newton, those above 0) are within every limit."""
+    on = share > 1e-12
+    return float(np.max(geo["min"][on] / share[on])), float(np.min(geo["max"][on] / share[on]))
+
+
 @cache
 def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
     """Wrench -> rotor thrusts within [min, max]: keep the thrust, then as much roll/pitch as any yaw allows,
@@ -424,12 +444,7 @@ def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
     if n > 4:
         return _allocate_redundant(q, w)
     geo = rotor_geometry(q)
-    lo = [num(float(x)) for x in geo["min"]]
-    hi = [num(float(x)) for x in geo["max"]]
-    if all(x == geo["min"][0] for x in geo["min"]):
-        lo = [lo[0]] * n                               # one number for every rotor: one constant in the code
-    if all(x == geo["max"][0] for x in geo["max"]):
-        hi = [hi[0]] * n
+    lo, hi, lw, hw = _limit_symbols(geo)
     Binv = B.inv()
     yaw = [float(Binv[i, 3]) for i in range(n)]
     k = max(range(n), key=lambda i: (round(abs(yaw[i]), 12), i))
@@ -443,12 +458,7 @@ def quad_allocate(q: QuadrotorParams) -> SymbolicFunction:
     base = [ch.let(f"b{i}", e) for i, e in enumerate(Binv * sp.Matrix([T, 0, 0, 0]))]
     drp = [ch.let(f"r{i}", e) for i, e in enumerate(Binv * sp.Matrix([0, w[1], w[2], 0]))]
     t_full = ch.let("tz", (Binv * sp.Matrix([0, 0, 0, w[3]]))[k] / u[k])  # the yaw thrust t of the whole M_z
-    # bounds on t as lines alpha + beta a: lower (t >= ...) and upper (t <= ...); the limits widened by
-    # 1e-12 f_max so that a wrench made by thrusts on a limit, rounded, still counts as feasible
-    tol = [num(1e-12 * float(x)) for x in geo["max"]]
-    if all(x == geo["max"][0] for x in geo["max"]):
-        tol = [tol[0]] * n
-    lw, hw = [a - b for a, b in zip(lo, tol)], [a + b for a, b in zip(hi, tol)]
+    # bounds on t as lines alpha + beta a: lower (t >= ...) and upper (t <= ...), on the widened limits
     lower, upper, alone = [(sp.Min(t_full, 0), 0)], [(sp.Max(t_full, 0), 0)], []
     for i in range(n):
         if u[i] == 0:                                  # no yaw from rotor i: its limits bound a alone (<= 0)
@@ -553,10 +563,7 @@ def _allocate_redundant(q: QuadrotorParams, w: sp.Matrix) -> SymbolicFunction:
     geo = rotor_geometry(q)
     n = len(q.rotors)
     Nrm, sup, wc = z["normal"], z["support"], z["centre_w"]
-    lo = [num(float(x)) for x in geo["min"]]
-    hi = [num(float(x)) for x in geo["max"]]
-    tol = [num(1e-12 * float(x)) for x in geo["max"]]
-    lw, hw = [a - b for a, b in zip(lo, tol)], [a + b for a, b in zip(hi, tol)]
+    lo, hi, lw, hw = _limit_symbols(geo)
     ch = Chain("al_")
     T_lo, T_hi = thrust_range(q)
     T = ch.let("T", sp.Min(sp.Max(w[0], num(T_lo)), num(T_hi)))
@@ -618,15 +625,11 @@ def _allocate_full(q: QuadrotorParams) -> SymbolicFunction:
     geo = rotor_geometry(q)
     n = len(q.rotors)
     w = vec("wrench", 6)
-    lo = [num(float(x)) for x in geo["min"]]
-    hi = [num(float(x)) for x in geo["max"]]
-    tol = [num(1e-12 * float(x)) for x in geo["max"]]
-    lw, hw = [a - b for a, b in zip(lo, tol)], [a + b for a, b in zip(hi, tol)]
+    lo, hi, lw, hw = _limit_symbols(geo)
     ch = Chain("al_")
     # the pure thrust T (0, 0, -1, 0, 0, 0): its rotor shares and range within the limits
     share = -Ei[:, 2]
-    T_lo = max(geo["min"][i] / share[i] for i in range(n) if share[i] > 1e-12)
-    T_hi = min(geo["max"][i] / share[i] for i in range(n) if share[i] > 1e-12)
+    T_lo, T_hi = _share_range(share, geo)
     T = ch.let("T", sp.Min(sp.Max(-w[2], num(T_lo)), num(T_hi)))
     base = [ch.let(f"b{i}", _nz(share[i]) * T) for i in range(n)]
     lat = [ch.let(f"r{i}", _nz(Ei[i, 0]) * w[0] + _nz(Ei[i, 1]) * w[1]) for i in range(n)]
