@@ -101,3 +101,18 @@ def quat_R(q) -> np.ndarray:
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def damper_power(result, params, loop: str) -> np.ndarray:
+    """The power (W) the loop's law takes out beyond its spring on the true position: for the UAV's,
+    D |p'|^2; for the manipulator's as the firmware runs it, p' . (D p'_law + K (p_law - p)) with p_law and
+    p'_law its FK and J theta'_est of its readings a sample late (the rest of its force is the spring on the
+    true position and the feed-forward)."""
+    from flyinghand_sym.control.impedance import loop_gains
+
+    g = loop_gains(params, "uav" if loop == "uav" else "manipulator")
+    if loop == "uav":
+        return g.damping * np.sum(result.x("v_b_i") ** 2, axis=0)
+    v = result.out("dp_e_m")
+    return np.sum(v * (g.damping * result.hold("dp_law") + g.stiffness * (result.hold("p_law") - result.out("p_e_m"))),
+                  axis=0)

@@ -14,7 +14,7 @@ import sys
 import numpy as np
 import pytest
 import sympy as sp
-from conftest import ROOT, quat_R, rk4
+from conftest import ROOT, damper_power, quat_R, rk4
 
 from flyinghand_sym.models import quadrotor as qm
 from flyinghand_sym.numeric.bridge import to_casadi
@@ -453,6 +453,35 @@ def test_each_example_vehicle_flies_the_short_mission_to_the_goal(tmp_path, exam
     assert np.all(f >= lo - 1e-9) and np.all(f <= hi + 1e-9) and f.max() > f.min()
 
 
+@pytest.fixture(scope="module", params=["quad_x.toml", "hexarotor_x.toml", "tilted_hexarotor.toml"])
+def example_flight(request):
+    """Each shipped vehicle's short mission, flown in this process: (its parameters, the run)."""
+    from flyinghand_sym.sim import run
+    from flyinghand_sym.sim.mission import load_mission
+
+    p = load_params(ROOT / "examples" / request.param)
+    return p, run.simulate(p, load_mission(ROOT / "flyinghand_sym" / "data" / "mission_short.toml"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("loop", ["man", "uav"])
+def test_each_example_vehicles_loops_keep_their_power_balance(example_flight, loop):
+    """Paper (13)'s power balance on each shipped vehicle's mission, as on the paper's (test_sim): the storage
+    gained beyond the port's work is minus what the law's damping took out, to 5 % of it, whether the UAV's
+    law is the cascade (the X, the hexarotor) or the whole wrench (the tilted hexarotor), and with the
+    manipulator loaded by each vehicle's own motion."""
+    from flyinghand_sym.sim.output import goal_line
+    from flyinghand_sym.sim.plots import passivity_excess
+
+    params, result = example_flight
+    assert goal_line(result) == ""
+    dissipated = np.cumsum(damper_power(result, params, loop)) * result.timing.tick
+    exc = passivity_excess(result, loop)
+    assert dissipated[-1] > 0
+    assert np.max(np.abs(exc + dissipated)) < 0.05 * dissipated[-1], (np.max(np.abs(exc + dissipated)),
+                                                                       dissipated[-1])
+
+
 def test_the_mjcf_actuators_give_each_rotors_wrench(any_vehicle):
     """MuJoCo's actuator of each rotor gives the UAV the column of the effectiveness matrix: the force along
     the rotor's axis and its moment about the c.g. (the tilted layout's sideways forces too)."""
@@ -473,14 +502,16 @@ def test_the_mjcf_actuators_give_each_rotors_wrench(any_vehicle):
 
 
 @pytest.mark.slow
-def test_mujoco_and_our_plant_agree_tick_by_tick_on_the_hexarotor():
-    """The hexarotor's free flight (0.5 s) and random smooth inputs about it (0.2 s): MuJoCo (0.1 g arm links)
-    and our plant agree after each tick as the quadrotor's do (test_mujoco)."""
+@pytest.mark.parametrize("example", ["quad_x.toml", "hexarotor_x.toml", "tilted_hexarotor.toml"])
+def test_mujoco_and_our_plant_agree_tick_by_tick_on_each_example_vehicle(example):
+    """Each shipped vehicle's free flight (0.5 s) and random smooth inputs about it (0.2 s): MuJoCo (0.1 g arm
+    links) and our plant agree after each tick as the paper's quadrotor's do (test_mujoco); the tilted
+    hexarotor's rotors thrust sideways as well, so its actuators are the six rotors' full wrenches."""
     pytest.importorskip("mujoco", reason="MuJoCo is not installed: pip install 'flyinghand_sym[mujoco]'")
     from flyinghand_sym.mjcf import compare
 
-    hexa = params_from_toml(_hexa(), "hex")
-    r = compare.cross_check(hexa, duration=0.5, arm_masses=(1e-4,), random_s=0.2, open_loop_s=0.1)
+    vehicle = params_from_toml((ROOT / "examples" / example).read_text(), example)
+    r = compare.cross_check(vehicle, duration=0.5, arm_masses=(1e-4,), random_s=0.2, open_loop_s=0.1)
     for name, res in r["inputs"].items():
         t = res["tickwise"]["0.0001"]
         assert t["max_position_m"] < 1e-7 and t["max_attitude_rad"] < 1e-6, (name, t)

@@ -11,6 +11,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import damper_power
 
 from flyinghand_sym.sim import integrators, plant, run
 from flyinghand_sym.sim.mission import load_mission
@@ -552,21 +553,6 @@ def test_one_dock_for_the_impact_bounces(result):
     assert summary(result)["contact_bounces"] >= 1
 
 
-def _damper_power(result, params, loop: str) -> np.ndarray:
-    """The power (W) the loop's law takes out beyond its spring on the true position: for the UAV's,
-    D |p'|^2; for the manipulator's as the firmware runs it, p' . (D p'_law + K (p_law - p)) with p_law and
-    p'_law its FK and J theta'_est of its readings a sample late (the rest of its force is the spring on the
-    true position and the feed-forward)."""
-    from flyinghand_sym.control.impedance import loop_gains
-
-    g = loop_gains(params, "uav" if loop == "uav" else "manipulator")
-    if loop == "uav":
-        return g.damping * np.sum(result.x("v_b_i") ** 2, axis=0)
-    v = result.out("dp_e_m")
-    return np.sum(v * (g.damping * result.hold("dp_law") + g.stiffness * (result.hold("p_law") - result.out("p_e_m"))),
-                  axis=0)
-
-
 @pytest.mark.parametrize("loop", ["man", "uav"])
 def test_the_loops_power_balance_along_the_mission(result, params, loop):
     """Paper (13)'s power balance dV/dt = p' . d - (the law's dissipation) along the whole nonlinear, sampled
@@ -577,7 +563,7 @@ def test_the_loops_power_balance_along_the_mission(result, params, loop):
     misses by 16 % (the mutation: the damper on the true rate)."""
     from flyinghand_sym.sim.plots import passivity_excess
 
-    dissipated = np.cumsum(_damper_power(result, params, loop)) * result.timing.tick
+    dissipated = np.cumsum(damper_power(result, params, loop)) * result.timing.tick
     exc = passivity_excess(result, loop)
     assert dissipated[-1] > 0
     assert np.max(np.abs(exc + dissipated)) < 0.05 * dissipated[-1]
