@@ -51,7 +51,8 @@ def baseline_run(params, res, start: float, horizon: float) -> dict:
     build = time.perf_counter() - t0
     tick = res.timing.tick
     k0, n_ticks = int(round(start / tick)), int(round(horizon / tick))
-    hold, xs = res.log[run.LOG_HOLD], res.log[run.LOG_X]
+    lg = res.layouts[1]
+    hold, xs = res.log[lg.hold], res.log[lg.x]
     x = run.initial_state(params, res.mission) if k0 == 0 else xs[:, k0 - 1].copy()
     nfev = 0
     t0 = time.perf_counter()

@@ -21,6 +21,7 @@ import json
 import math
 import stat
 import tomllib
+import types
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -184,19 +185,62 @@ class ContactParams:
                                    "normal force fell, the contact opened)")
 
 
+MAX_FINGERS, MAX_PHALANGES = 5, 3
+# a finger's per-phalanx lists that the [gripper] table gives a two-phalanx finger which gives none
+FINGER_LISTS = ("lengths", "pulleys", "springs")
+
+
+@dataclass(frozen=True)
+class FingerParams:
+    """One finger of a ``[[gripper.fingers]]`` list: where it stands on the palm (``angle`` about z_e from
+    x_e, its base at ``gripper.finger_base_radius``) and its phalanges, proximal first: their lengths, the
+    tendon's moment arm at each joint and each joint's return spring. The three lists may be left out
+    together: the finger then has two phalanges, and the ``[gripper]`` table's proximal and distal keys are
+    its own (None here; ``finger_phalanges``), so that a change of the table's value reaches every such finger.
+    """
+    angle: float = _p("deg", "range", lo=0.0, hi=360.0, doc="the finger's place on the palm, about z_e from x_e")
+    lengths: tuple = _p("m", "positive_vec", typ=tuple, doc="its phalanges' lengths, proximal first (1 to 3)")
+    pulleys: tuple = _p("m", "positive_vec", typ=tuple, doc="the tendon's moment arm at each of its joints")
+    springs: tuple = _p("N*m/rad", "positive_vec", typ=tuple, doc="the return spring of each of its joints")
+
+
+def finger_phalanges(gp, finger: FingerParams) -> tuple:
+    """A finger's phalanges as (length (m), pulley (m), spring (N*m/rad)), proximal first: its own lists, or
+    the ``[gripper]`` table's proximal and distal keys when it gives none.
+
+    Parameters
+    ----------
+    gp : GripperParams
+        The gripper.
+    finger : FingerParams
+        One of its fingers.
+
+    Returns
+    -------
+    tuple of (float, float, float)
+        One entry per phalanx.
+    """
+    if finger.lengths is None:
+        return ((gp.proximal_length, gp.proximal_pulley, gp.proximal_spring),
+                (gp.distal_length, gp.distal_pulley, gp.distal_spring))
+    return tuple(zip(finger.lengths, finger.pulleys, finger.springs))
+
+
 @dataclass(frozen=True)
 class GripperParams:
     """The ``[gripper]`` table of a parameter file: fingers, tendon, springs, motor and the closing tension.
     Each field's unit and meaning are in its metadata (``dataclasses.fields``) and in ``data/default.toml``.
     """
+    fingers: tuple = _p("-", "fingers", typ=FingerParams, doc="the fingers, a list of tables [[gripper.fingers]] "
+                        "(FingerParams), 2 to 5")
     finger_base_radius: float = _p("m", doc="radius of the finger bases on the palm")
-    proximal_length: float = _p("m", doc="proximal phalanx length")
-    distal_length: float = _p("m", doc="distal phalanx length")
+    proximal_length: float = _p("m", doc="proximal phalanx length (every two-phalanx finger's unless its own)")
+    distal_length: float = _p("m", doc="distal phalanx length (every two-phalanx finger's unless its own)")
     phalanx_radius: float = _p("m", doc="phalanx capsule radius")
-    proximal_pulley: float = _p("m", doc="tendon moment arm, base joint")
-    distal_pulley: float = _p("m", doc="tendon moment arm, middle joint")
-    proximal_spring: float = _p("N*m/rad", doc="return spring, base joint")
-    distal_spring: float = _p("N*m/rad", doc="return spring, middle joint")
+    proximal_pulley: float = _p("m", doc="tendon moment arm, base joint (every two-phalanx finger's unless its own)")
+    distal_pulley: float = _p("m", doc="tendon moment arm, middle joint (every two-phalanx finger's unless its own)")
+    proximal_spring: float = _p("N*m/rad", doc="return spring, base joint (every two-phalanx finger's unless its own)")
+    distal_spring: float = _p("N*m/rad", doc="return spring, middle joint (every two-phalanx finger's unless its own)")
     motor_pulley: float = _p("m", doc="motor spool radius")
     actuator_mass: float = _p("kg", doc="motor and spool inertia reflected to the tendon coordinate")
     max_motor_torque: float = _p("N*m", doc="gripper motor torque limit")
@@ -516,7 +560,7 @@ def _build(cls: type, data: dict, prefix: str) -> Any:
         if name not in data:
             unit = f.metadata.get("unit", "table") if f.metadata else "table"
             raise ParameterError(f"{key}: missing key ({unit})")
-        if f.metadata and f.metadata["kind"] == "rotors":
+        if f.metadata and f.metadata["kind"] in ("rotors", "fingers"):
             continue                                   # below, once the table's own values are known
         if dataclasses.is_dataclass(f.type if isinstance(f.type, type) else _TYPES.get(f.type)):
             kwargs[name] = _build(_TYPES.get(f.type, f.type), data[name], key + ".")
@@ -525,6 +569,8 @@ def _build(cls: type, data: dict, prefix: str) -> Any:
     for name, f in names.items():
         if f.metadata and f.metadata["kind"] == "rotors":
             kwargs[name] = _build_rotors(prefix + name, data[name], kwargs)
+        if f.metadata and f.metadata["kind"] == "fingers":
+            kwargs[name] = _build_fingers(prefix + name, data[name], kwargs)
     return cls(**kwargs)
 
 
@@ -585,9 +631,58 @@ def _build_rotors(key: str, raw: Any, table: dict) -> tuple:
     return tuple(out)
 
 
+def _build_fingers(key: str, raw: Any, table: dict) -> tuple:
+    """``[[gripper.fingers]]``: 2 to ``MAX_FINGERS`` tables, each a ``FingerParams`` with 1 to ``MAX_PHALANGES``
+    phalanges (its three lists of one length, or none of them: the table's two-phalanx finger); fingers at
+    distinct angles. One line naming the finger otherwise."""
+    if not isinstance(raw, (list, tuple)) or not all(isinstance(r, dict) for r in raw):
+        raise ParameterError(f"{key} = {_fmt(raw)}: must be a list of tables, one per finger ([[{key}]] with its "
+                             "angle in deg)")
+    if not 2 <= len(raw) <= MAX_FINGERS:
+        raise ParameterError(f"{key}: {len(raw)} fingers; give 2 to {MAX_FINGERS} (one tendon closes them all)")
+    fields = {f.name: f for f in dataclasses.fields(FingerParams)}
+    out = []
+    for i, r in enumerate(raw):
+        at = f"{key}[{i}]"
+        for k in r:
+            if k not in fields:
+                _unknown_key(f"{at}.", k, fields, full=False)
+        if "angle" not in r:
+            raise ParameterError(f"{at}.angle: missing key ({fields['angle'].metadata['doc']}, deg)")
+        vals = {"angle": check_field(f"{at}.angle", fields["angle"], _leaf_value(f"{at}.angle", r["angle"], "deg"))}
+        if vals["angle"] >= 360.0:
+            raise ParameterError(f"{at}.angle = {vals['angle']:g}: must be in [0, 360) (deg)")
+        given = [k for k in FINGER_LISTS if r.get(k) is not None]
+        if not given:
+            vals.update(dict.fromkeys(FINGER_LISTS))  # the table's two-phalanx finger (``finger_phalanges``)
+        else:
+            for k in FINGER_LISTS:
+                if k not in given:
+                    raise ParameterError(f"{at}.{k}: missing key ({fields[k].metadata['doc']}, "
+                                         f"{fields[k].metadata['unit']}); give lengths, pulleys and springs "
+                                         "together, one entry per phalanx, or none of them for the [gripper] "
+                                         "table's two-phalanx finger")
+                v = _leaf_value(f"{at}.{k}", r[k], fields[k].metadata["unit"])
+                if not isinstance(v, (list, tuple)) or not 1 <= len(v) <= MAX_PHALANGES:
+                    raise ParameterError(f"{at}.{k} = {_fmt(v)}: must be a list of 1 to {MAX_PHALANGES} values, "
+                                         "one per phalanx, proximal first")
+                sized = types.SimpleNamespace(metadata={**fields[k].metadata, "length": len(v)})
+                vals[k] = check_field(f"{at}.{k}", sized, v)
+            n = {k: len(vals[k]) for k in FINGER_LISTS}
+            if len(set(n.values())) > 1:
+                raise ParameterError(f"{at}: lengths has {n['lengths']} entries, pulleys {n['pulleys']}, springs "
+                                     f"{n['springs']}: give one of each per phalanx")
+        for j, other in enumerate(out):
+            gap = abs((vals["angle"] - other.angle + 180.0) % 360.0 - 180.0)
+            if gap < 1e-6:
+                raise ParameterError(f"{at}.angle = {vals['angle']:g}: the place of finger {j} as well (deg)")
+        out.append(FingerParams(**vals))
+    return tuple(out)
+
+
 _TYPES = {c.__name__: c for c in (EnvironmentParams, QuadrotorParams, RotorParams, DeltaParams, MountParams,
                                   ContactParams, GripperParams, ObjectParams, StatesParams, PayloadParams, LoopGains,
-                                  GainsParams, FirmwareParams, VerifyParams,
+                                  GainsParams, FirmwareParams, VerifyParams, FingerParams,
                                   RequirementsParams)}
 
 

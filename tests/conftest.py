@@ -116,3 +116,20 @@ def damper_power(result, params, loop: str) -> np.ndarray:
     v = result.out("dp_e_m")
     return np.sum(v * (g.damping * result.hold("dp_law") + g.stiffness * (result.hold("p_law") - result.out("p_e_m"))),
                   axis=0)
+
+
+def assert_refused(tmp_path, text: str, says: str) -> None:
+    """``simulate`` with the parameter file ``text``: one line containing ``says``, exit 2, nothing written."""
+    import subprocess
+    import sys
+
+    f = tmp_path / "refused.toml"
+    f.write_text(text)
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "simulate", "--params", str(f), "--out", str(out)],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and says in lines[0], r.stderr
+    assert not out.exists()
+

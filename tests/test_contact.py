@@ -95,7 +95,7 @@ def _random_frame(rng):
 
 
 def test_grasp_matrix_equals_the_summed_wrench(params, rng):
-    sf = cm.grasp_matrix()
+    sf = cm.grasp_matrix(7)
     for _ in range(10):
         p = rng.normal(0, 0.03, (7, 3))
         n = np.array([_random_frame(rng) for _ in range(7)])
@@ -128,13 +128,13 @@ def test_grasp_matrix_rank_of_a_seven_point_grasp_of_a_sphere(params):
             nrm.append(-x / R)
     pts.append([0, 0, -R])
     nrm.append([0, 0, 1.0])
-    G = evaluate(cm.grasp_matrix(), p_c=np.ravel(pts), n_c=np.ravel(nrm))["G"].reshape(6, 21, order="F")
+    G = evaluate(cm.grasp_matrix(7), p_c=np.ravel(pts), n_c=np.ravel(nrm))["G"].reshape(6, 21, order="F")
     s = np.linalg.svd(G, compute_uv=False)
     assert np.sum(s > 1e-9 * s[0]) == 6
 
 
 def test_zero_normal_is_reported(params):
-    r = evaluate(cm.grasp_matrix(), p_c=np.zeros(21), n_c=np.r_[np.zeros(3), np.ones(18)])
+    r = evaluate(cm.grasp_matrix(7), p_c=np.zeros(21), n_c=np.r_[np.zeros(3), np.ones(18)])
     assert r["status"][0] == 1
 
 

@@ -24,28 +24,70 @@ def _rot(axis, angle):
     return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
 
+MIXED = """[[gripper.fingers]]
+angle = 0.0
+lengths = [0.09]
+pulleys = [0.012]
+springs = [0.01]
+[[gripper.fingers]]
+angle = 120.0
+[[gripper.fingers]]
+angle = 240.0
+lengths = [0.035, 0.03, 0.025]
+pulleys = [0.012, 0.006, 0.003]
+springs = [0.01, 0.012, 0.014]
+"""
+
+
+@pytest.fixture(scope="module", params=["paper", "four_finger", "mixed"])
+def hand(request):
+    """The paper's hand, examples/four_finger_gripper.toml (four fingers of three phalanges), and one of a
+    single-phalanx, a two-phalanx and a three-phalanx finger."""
+    from conftest import ROOT
+
+    from flyinghand_sym.params import load_params, params_from_toml
+
+    if request.param == "paper":
+        return load_params()
+    if request.param == "four_finger":
+        return load_params(ROOT / "examples" / "four_finger_gripper.toml")
+    return params_from_toml(MIXED, "mixed")
+
+
 def _fingers(params):
-    """Base point b_k, joint axis a_k (closing positive) of each finger: the fingers stand at 120 deg."""
-    rb = params.gripper.finger_base_radius
+    """Each finger's base point b_k, joint axis a_k (closing positive) and phalanx lengths, from the parameter
+    file's angles and lengths (not the models' own)."""
+    from flyinghand_sym.params import finger_phalanges
+
+    gp = params.gripper
     out = []
-    for k in range(3):
-        u = np.array([np.cos(2 * np.pi * k / 3), np.sin(2 * np.pi * k / 3), 0.0])
-        out.append((rb * u, np.cross(u, [0.0, 0.0, 1.0])))
+    for f in gp.fingers:
+        a = np.radians(f.angle)
+        u = np.array([np.cos(a), np.sin(a), 0.0])
+        out.append((gp.finger_base_radius * u, np.cross(u, [0.0, 0.0, 1.0]),
+                    [ph[0] for ph in finger_phalanges(gp, f)]))
     return out
 
 
-def _phalanx_point_velocity(params, q, dq, k, distal, p, h=1e-7):
-    """Velocity (F_e, m/s) of the material point of finger k's phalanx that is at p now: the phalanx as a
-    rigid body turned about its joint, the point carried along, differentiated in time numerically."""
-    gp = params.gripper
-    b, a = _fingers(params)[k]
+def _contact_of(params):
+    """(finger, phalanx) of each contact but the palm, in the contacts' order."""
+    return [(k, i) for k, (_, _, ls) in enumerate(_fingers(params)) for i in range(len(ls))]
+
+
+def _phalanx_point_velocity(params, q, dq, k, i, p, h=1e-7):
+    """Velocity (F_e, m/s) of the material point of finger k's phalanx i that is at p now: the phalanx as a
+    rigid body turned about its joints, the point carried along, differentiated in time numerically."""
+    b, a, lengths = _fingers(params)[k]
     ez = np.array([0.0, 0.0, 1.0])
+    j0 = sum(len(f[2]) for f in _fingers(params)[:k])
 
     def pose(qq):
-        q1, q2 = qq[2 * k], qq[2 * k + 1]
-        if not distal:
-            return b, _rot(a, q1)
-        return b + gp.proximal_length * _rot(a, q1) @ ez, _rot(a, q1 + q2)
+        o, R = b, np.eye(3)
+        for m in range(i + 1):
+            R = _rot(a, sum(qq[j0:j0 + m + 1]))
+            if m < i:
+                o = o + lengths[m] * R @ ez
+        return o, R
 
     o0, R0 = pose(q)
     r = R0.T @ (p - o0)  # the material point in the phalanx's own frame
@@ -55,27 +97,34 @@ def _phalanx_point_velocity(params, q, dq, k, distal, p, h=1e-7):
 
 
 def _loaded_states(params, rng, n):
-    """Moving states with loaded contacts, the object sliding and turning: the closed grasp (the six
-    phalanges loaded) and, every third, the object pressed on the palm between open fingers."""
+    """Moving states with loaded contacts, the object sliding and turning: the closed grasp of the closing
+    statics (its phalanges loaded, the object pressed a little further in) and, every third, the object
+    pressed on the palm between open fingers."""
+    from flyinghand_sym.numeric.grasp import default_grasp
+
+    R = params.object.radius
+    q_c = default_grasp(params)["closing"]["q"]
+    nj, nc = len(q_c), len(q_c) + 1
     for i in range(n):
         if i % 3 == 2:
-            q, c = rng.normal(0, 0.01, 6), np.r_[rng.normal(0, 1e-3, 2), 0.0297 + rng.normal(0, 1e-4)]
+            q, c = rng.normal(0, 0.01, nj), np.r_[rng.normal(0, 1e-3, 2), R - 3e-4 + rng.normal(0, 1e-4)]
         else:
-            q, c = np.tile([0.9, 0.7], 3) + rng.normal(0, 0.005, 6), np.array([0, 0, 0.0655]) + rng.normal(0, 2e-4, 3)
-        yield dict(s=[0.02 + rng.uniform(0, 0.002)], ds=[rng.normal(0, 0.05)], q=q, dq=rng.normal(0, 0.5, 6),
+            q, c = q_c + rng.normal(0, 0.005, nj), np.array([0, 0, R + 5e-4]) + rng.normal(0, 2e-4, 3)
+        yield dict(s=[0.02 + rng.uniform(0, 0.002)], ds=[rng.normal(0, 0.05)], q=q, dq=rng.normal(0, 0.5, nj),
                    tau_m=[rng.normal(0.2, 0.05)], c_o=c, dc_o=rng.normal(0, 0.02, 3), w_o=rng.normal(0, 1.0, 3),
-                   z=rng.normal(0, 5e-5, 21))
+                   z=rng.normal(0, 5e-5, 3 * nc))
 
 
-def test_hand_reaction_is_the_opposite_of_the_object_wrench(params, rng):
-    """Newton's third law at the grasp (paper (3)): the moment of the object on the hand about the F_e
-    origin is -(M_obj + c_o x f_obj), friction included."""
-    sf = gm.gripper_dynamics(params)
-    r = evaluate(sf, s=[0.01], ds=[0], q=[0.9, 0.7] * 3, dq=np.zeros(6), tau_m=[0], c_o=[0, 0, 0.067],
-                 dc_o=[0.01, 0, 0], w_o=np.zeros(3), z=np.zeros(21))
-    assert_rel(r["M_hand"], -(r["M_obj"] + np.cross([0, 0, 0.067], r["f_obj"])), 1e-12, "M_hand", scale=1e-9)
-    assert abs(r["M_hand"][1]) > 1e-3  # friction included: the sliding object loads the hand
-    for st in _loaded_states(params, rng, 20):
+def test_hand_reaction_is_the_opposite_of_the_object_wrench(params, hand, rng):
+    """Newton's third law at the grasp (paper (3)), on every hand: the moment of the object on the hand about
+    the F_e origin is -(M_obj + c_o x f_obj), friction included."""
+    sf = gm.gripper_dynamics(hand)
+    if hand == params:
+        r = evaluate(sf, s=[0.01], ds=[0], q=[0.9, 0.7] * 3, dq=np.zeros(6), tau_m=[0], c_o=[0, 0, 0.067],
+                     dc_o=[0.01, 0, 0], w_o=np.zeros(3), z=np.zeros(21))
+        assert_rel(r["M_hand"], -(r["M_obj"] + np.cross([0, 0, 0.067], r["f_obj"])), 1e-12, "M_hand", scale=1e-9)
+        assert abs(r["M_hand"][1]) > 1e-3  # friction included: the sliding object loads the hand
+    for st in _loaded_states(hand, rng, 20):
         r = evaluate(sf, **st)
         assert np.count_nonzero(r["f_n"]) >= 1
         ref = -(r["M_obj"] + np.cross(st["c_o"], r["f_obj"]))
@@ -89,18 +138,28 @@ def _tangents(n):
     return t1, np.cross(n, t1)
 
 
-def test_gripper_power_balance_with_its_contacts(params, rng):
-    """Motor power - power given to the object = dE/dt + dissipation, E the actuator's and the fingers'
-    kinetic energy, the tendon's, the springs', the contacts' potential energy and the bristles'
+def test_gripper_power_balance_with_its_contacts(hand, rng):
+    """Motor power - power given to the object = dE/dt + dissipation, on every hand, E the actuator's and the
+    fingers' kinetic energy, the tendon's, the springs', the contacts' potential energy and the bristles'
     sigma_0 |z|^2 / 2; the dissipation of the joints, of Hunt-Crossley's damping and of friction,
     F_i . v_t,i - sigma_0 z_i . z'_i at each contact, with F_i from the single-contact law
     (``fh_contact_force``) at the sliding velocity of the phalanges' material points over the object's
-    surface (rigid-body kinematics). Each contact's friction dissipates (D_i >= 0)."""
+    surface (rigid-body kinematics of the parameter file's fingers). Each contact's friction dissipates
+    (D_i >= 0)."""
+    from flyinghand_sym.numeric.grasp import default_grasp
+    from flyinghand_sym.params import finger_phalanges
+
+    params = hand
     gp, cp = params.gripper, params.contact
     sf, st_sf = gm.gripper_dynamics(params), gm.gripper_statics(params)
     one = cm.contact_force(cp)
     n_hc, s0 = cp.exponent, cp.bristle_stiffness
-    loaded = np.zeros(7, int)
+    phal = [finger_phalanges(gp, f) for f in gp.fingers]
+    pulleys = np.array([r for ph in phal for _, r, _ in ph])
+    springs = np.array([k for ph in phal for _, _, k in ph])
+    where = _contact_of(params)
+    nc = len(where) + 1
+    loaded = np.zeros(nc, int)
     for st in _loaded_states(params, rng, 24):
         r = evaluate(sf, **st)
         q, dq, c, dc, w_o, z = st["q"], st["dq"], st["c_o"], st["dc_o"], st["w_o"], st["z"]
@@ -110,16 +169,17 @@ def test_gripper_power_balance_with_its_contacts(params, rng):
                     - evaluate(st_sf, q=q - h * dq, tension=[0], c_o=c - h * dc)["penetration"]) / (2 * h)
         geo = evaluate(st_sf, q=q, tension=[0], c_o=c)
         T = r["tension"][0]
-        exc_rate = np.mean([gp.proximal_pulley * dq[2 * k] + gp.distal_pulley * dq[2 * k + 1] for k in range(3)])
+        exc_rate = np.sum(pulleys * dq) / len(phal)         # the mean of the fingers' sum_i r_i q_i'
+
         dE = (gp.actuator_mass * st["ds"][0] * r["dds"][0] + gp.phalanx_inertia * dq @ r["ddq"]
               + (T * (st["ds"][0] - exc_rate) if T > 0 else 0.0)
-              + gp.proximal_spring * q[0::2] @ dq[0::2] + gp.distal_spring * q[1::2] @ dq[1::2]
+              + np.sum(springs * q * dq)
               + np.sum(cp.stiffness * np.maximum(pen, 0) ** n_hc * pen_rate)
               + s0 * z @ r["dz"])
         P_motor = st["tau_m"][0] / gp.motor_pulley * st["ds"][0]
         P_obj = r["f_obj"] @ dc + r["M_obj"] @ w_o
         D = gp.joint_damping * dq @ dq
-        for i in range(7):
+        for i in range(nc):
             zi, dzi = z[3 * i:3 * i + 3], r["dz"][3 * i:3 * i + 3]
             if pen[i] <= 0:  # open: no force, the bristle relaxes
                 D_i = -s0 * zi @ dzi
@@ -127,10 +187,9 @@ def test_gripper_power_balance_with_its_contacts(params, rng):
                 D += D_i
                 continue
             p_i, n_i = geo["p_contact"][3 * i:3 * i + 3], geo["n_contact"][3 * i:3 * i + 3]
-            v_h = (np.zeros(3) if i == 6 else
-                   _phalanx_point_velocity(params, q, dq, i // 2, i % 2 == 1, p_i))
+            v_h = (np.zeros(3) if i == nc - 1 else _phalanx_point_velocity(params, q, dq, *where[i], p_i))
             v_rel = v_h - (dc + np.cross(w_o, p_i - c))
-            rate = n_i @ v_rel if i < 6 else pen_rate[i]
+            rate = n_i @ v_rel if i < nc - 1 else pen_rate[i]
             v_t = v_rel - (n_i @ v_rel) * n_i
             t1, t2 = _tangents(n_i)
             law = evaluate(one, penetration=[pen[i]], penetration_rate=[rate], v_t=[v_t @ t1, v_t @ t2],
@@ -145,7 +204,9 @@ def test_gripper_power_balance_with_its_contacts(params, rng):
         scale = abs(P_motor) + abs(P_obj) + abs(D) + abs(dE)
         assert abs(P_motor - P_obj - dE - D) < 1e-6 * scale, (P_motor, P_obj, dE, D)
         loaded += pen > 0
-    assert np.all(loaded >= 8), f"contacts loaded in {loaded.tolist()} of 24 states"
+    grasped = default_grasp(params)["in_contact"]
+    grasped[-1] = True                                      # the palm: the object pressed on it
+    assert np.all(loaded[grasped] >= 8), f"contacts loaded in {loaded.tolist()} of 24 states"
 
 
 def test_manipulator_power_balance(params, rng):
@@ -193,7 +254,7 @@ def test_whole_plant_linear_momentum_balance(params, rng):
     from flyinghand_sym.frames import rpy_matrix
     from flyinghand_sym.sim import integrators, run
     from flyinghand_sym.sim.mission import load_mission
-    from flyinghand_sym.sim.plant import INPUT, PARAM, STATE, build_plant
+    from flyinghand_sym.sim.plant import INPUT, PARAM, STATE, build_plant, layout_of
 
     mission = load_mission()
     plant = build_plant(params)
@@ -214,7 +275,7 @@ def test_whole_plant_linear_momentum_balance(params, rng):
         x[STATE["v_b_i"]] = rng.normal(0, 0.3, 3)
         x[STATE["omega_b"]] = rng.normal(0, 0.5, 3)
         x[STATE["dtheta"]] = rng.normal(0, 0.5, 3)
-        x[STATE["dq"]] = rng.normal(0, 0.5, 6)
+        x[layout_of(params).state["dq"]] = rng.normal(0, 0.5, 6)
         x[STATE["v_o_i"]] = x[STATE["v_b_i"]] + rng.normal(0, 0.01, 3)
         x[STATE["omega_o_i"]] = rng.normal(0, 1.0, 3)
         u = u0.copy()

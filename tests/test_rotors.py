@@ -14,7 +14,7 @@ import sys
 import numpy as np
 import pytest
 import sympy as sp
-from conftest import ROOT, damper_power, quat_R, rk4
+from conftest import ROOT, assert_refused, damper_power, quat_R, rk4
 
 from flyinghand_sym.models import quadrotor as qm
 from flyinghand_sym.numeric.bridge import to_casadi
@@ -259,15 +259,7 @@ def test_hover_trim_balances_the_stack_at_each_rotors_place(any_vehicle):
 ])
 def test_a_vehicle_that_cannot_be_flown_is_one_line_and_exit_2(tmp_path, text, says):
     """From the command line: one line naming the problem, exit 2, nothing written."""
-    f = tmp_path / "v.toml"
-    f.write_text(text)
-    out = tmp_path / "out"
-    r = subprocess.run([sys.executable, "-m", "flyinghand_sym.cli", "simulate", "--params", str(f), "--out", str(out)],
-                       capture_output=True, text=True, cwd=tmp_path, timeout=300)
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and says in lines[0], r.stderr
-    assert not out.exists()
+    assert_refused(tmp_path, text, says)
 
 
 def test_a_vehicle_whose_rotors_cannot_hold_it_is_refused_with_the_rotor_and_the_numbers(tmp_path):

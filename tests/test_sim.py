@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 from conftest import damper_power
 
-from flyinghand_sym.sim import integrators, plant, run
+from flyinghand_sym.sim import integrators, run
 from flyinghand_sym.sim.mission import load_mission
+from flyinghand_sym.sim.plant import layout_of
 from flyinghand_sym.sim.plots import passivity_excess
 
 
@@ -119,7 +120,7 @@ def test_energy_drift_with_controllers_off_and_damping_removed(params, mission):
     from flyinghand_sym.sim.plant import build_plant, tick_par
     E_fn = build_plant(p).energy.map(res.t.size)
     par = np.tile(tick_par(p)[:, None], (1, res.t.size))
-    E = np.asarray(E_fn(res.log[run.LOG_X], par)).ravel()
+    E = np.asarray(E_fn(res.log[res.layouts[1].x], par)).ravel()
     E_0 = float(build_plant(p).energy(x0, par[:, 0]))
     scale = 0.5 * p.quadrotor.mass * 0.1 ** 2
 
@@ -128,12 +129,13 @@ def test_energy_drift_with_controllers_off_and_damping_removed(params, mission):
 
 
 
-def test_ros2_amplification_is_the_closed_form_on_fast_and_slow_modes():
+def test_ros2_amplification_is_the_closed_form_on_fast_and_slow_modes(params):
     """On x' = diag(lambda) x one ros2 step is R(z) = (1 + (1 - 2 gamma) z) / (1 - gamma z)^2 on the fast
     states (L-stable: R -> 0 as z -> -inf) and Heun's 1 + z + z^2 / 2 on the others (W = I there)."""
     rng = np.random.default_rng(3)
-    lam = -rng.uniform(1.0, 6e4, plant.N_STATE)
-    F = integrators.fast_index()
+    n = layout_of(params).n_state
+    lam = -rng.uniform(1.0, 6e4, n)
+    F = integrators.fast_index(n)
     R = integrators.ros2_amplification(np.diag(lam), 3e-4)
     z = 3e-4 * lam
     g = integrators.GAMMA
@@ -183,7 +185,7 @@ def test_ros2_converges_to_the_fine_rk4_solution(params, mission):
             x = np.asarray(f(x, u, par)).ravel()
         return x
     ref = run_for("rk4", 2 * integrators.rk4_steps(params, mission, 0.002))
-    th, q = run.STATE["theta"], run.STATE["q"]
+    th, q = run.STATE["theta"], layout_of(params).state["q"]
     angles = np.r_[np.arange(th.start, th.stop), np.arange(q.start, q.stop)]
     p_o = run.STATE["p_o_i"]
     err = {n: np.max(np.abs(run_for("ros2", n)[angles] - ref[angles])) for n in (12, 24, 48)}
@@ -246,7 +248,7 @@ def test_a_joint_beyond_its_stop_stops_the_run_and_names_the_joint(params, missi
     assert m, res.diverged
     t_at, j, said, side = float(m[1]), int(m[2]) - 1, float(m[3]), m[4]
     k = int(np.argmin(np.abs(res.t - t_at)))
-    th = res.log[run.LOG_X][run.STATE["theta"]]
+    th = res.log[res.layouts[1].x][run.STATE["theta"]]
     stop = getattr(params.manipulator, "theta_" + side)
     assert th[j, k] == pytest.approx(said, abs=1e-3)
     assert (said < stop - 0.1) if side == "min" else (said > stop + 0.1)
@@ -279,8 +281,8 @@ def test_a_large_position_error_is_flown_at_the_tilt_limit(params, tmp_path, loo
     x0[run.STATE["p_b_i"]] = [-1.5, 0.0, -1.04]
     res = run.simulate(params, m, x0=x0)
     assert not res.diverged
-    x = res.log[run.LOG_X]
-    R_des = res.log[run.LOG_HOLD][run.HOLD["R_des"]]
+    x = res.log[res.layouts[1].x]
+    R_des = res.log[res.layouts[1].hold][run.HOLD["R_des"]]
     q = x[run.STATE["q_b_i"]] / np.linalg.norm(x[run.STATE["q_b_i"]], axis=0)
     tilt_cmd = np.arccos(np.clip(R_des[8], -1, 1))             # R_des column-major: b_3 . e_z at index 8
     tilt = np.arccos(np.clip(1 - 2 * (q[1] ** 2 + q[2] ** 2), -1, 1))

@@ -181,7 +181,7 @@ def test_grasp_matrix_of_a_huge_normal_and_uav_control_of_an_unknown_state(param
     from flyinghand_sym.models import contact as cm
     from flyinghand_sym.numeric.bridge import evaluate
 
-    sf = cm.grasp_matrix()
+    sf = cm.grasp_matrix(7)
     P, N = rng.normal(size=21), rng.normal(size=21)
     ref = evaluate(sf, p_c=P, n_c=N)["G"]
     for scale in (1e200, 1.34e154 * 10, 1e-6):

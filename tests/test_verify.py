@@ -321,7 +321,7 @@ def test_gripper_verification_and_the_grasp_lps(params):
     nrm = np.tile([0.0, 0.0, 1.0], (7, 1))
     p[0], nrm[0] = [-R, 0, 0], [1, 0, 0]
     p[1], nrm[1] = [R, 0, 0], [-1, 0, 0]
-    G = evaluate(grasp_matrix(), p_c=p.ravel(), n_c=nrm.ravel())["G"].reshape(6, 21, order="F")
+    G = evaluate(grasp_matrix(7), p_c=p.ravel(), n_c=nrm.ravel())["G"].reshape(6, 21, order="F")
     fn = np.zeros(7)
     fn[:2] = N
     # the contacts. first tangents are -e_z and +e_z (normals near -+e_x); along them the inscribed octagon

@@ -50,7 +50,8 @@ CATALOGUE: tuple[Entry, ...] = (
     Entry("fh_uav_control", uav_control, (HOST,), "control/uav.py"),
     Entry("fh_attitude_control", attitude_control, (HOST,), "control/uav.py"),
     Entry("fh_contact_force", lambda p: contact.contact_force(p.contact), (HOST,), "models/contact.py"),
-    Entry("fh_grasp_matrix", lambda p: contact.grasp_matrix(), (HOST,), "models/contact.py"),
+    Entry("fh_grasp_matrix", lambda p: contact.grasp_matrix(gripper.n_contacts(p.gripper)), (HOST,),
+          "models/contact.py"),
     Entry("fh_gripper_dynamics", gripper.gripper_dynamics, (HOST,), "models/gripper.py"),
 )
 

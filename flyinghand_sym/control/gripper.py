@@ -10,7 +10,7 @@ tendon tension that holds the object's weight in the aerial-grasp state.
 How the paper's pseudoinverse of G is read here: the contact forces that hold the object's weight with
 the least effort are f_c = G^+ (-w_g) (w_g the weight wrench in F_o); the tendon tension that makes the
 fingers apply them follows from the fingers' statics (joint torques J_c^T f_c = r t). That needs the
-6 x 21 pseudoinverse, which belongs on the host (see ``tendon_feedforward``); the firmware takes T_FF as
+6 x 3n pseudoinverse (n contacts), which belongs on the host (see ``tendon_feedforward``); the firmware takes T_FF as
 an input, as the manipulator takes its payload mass.
 """
 

@@ -83,6 +83,7 @@ class GripperDerivationContext:
     params: Params  # the parameter set (its contact values quoted)
     law: str  # LaTeX of the Hunt-Crossley law
     example: str  # the law with ``params.contact``'s values
+    contacts: str  # how many contacts the hand has, and of what ("seven contacts (six phalanges, the palm)")
 
 
 def _latex_name(sym: sp.Symbol, prefix: str) -> str:
@@ -268,13 +269,16 @@ def gripper_markdown(params: Params) -> str:
     Paper (3), (4), (11), (12), Sec. II-F.
     """
     from ..models.contact import normal_force_expr, normal_force_law
+    from ..models.gripper import in_words, n_joints
 
     d, dd = sp.symbols("d d'", real=True)
     k, n, lam = sp.symbols("k n lambda", positive=True)
     hc = normal_force_law(k, n, lam, d, dd)
     example = normal_force_expr(params.contact, d, dd)
+    nj = n_joints(params.gripper)
+    contacts = f"{in_words(nj + 1)} contacts ({in_words(nj)} phalanges, the palm)"
     return render("gripper.md.j2", GripperDerivationContext(
-        params=params, law=sp.latex(hc), example=sp.latex(example)))
+        params=params, law=sp.latex(hc), example=sp.latex(example), contacts=contacts))
 
 
 def derivation_files(params: Params | None = None) -> dict[str, str]:

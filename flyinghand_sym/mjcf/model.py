@@ -17,7 +17,8 @@ Bodies (MuJoCo's world is F_i: x north, y east, z down, so gravity is +z):
   the lumped ``manipulator.mass`` + ``payload.gripper_mass`` at its centre; each forearm's end is held to the
   effector at r u_k by a ``connect`` equality (MuJoCo's soft constraint, ``solref``), the loop closure.
   Each shoulder has a ``motor`` actuator: the joint torque in N*m.
-- the gripper's palm and three fingers as geometry on the effector (their mass is the lumped one, as ours),
+- the gripper's palm as geometry on the effector (the fingers are ``mjcf.squeeze``'s hand; their mass is the
+  lumped one, as ours),
   the object (a solid sphere of ``payload.object_mass`` on a free joint, held to its mount by a ``weld``,
   the clip) and the wall (a static box behind it).
 

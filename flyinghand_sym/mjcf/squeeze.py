@@ -1,11 +1,11 @@
 """The closed grasp in MuJoCo beside ours: the steady squeeze and the frictionless pull-off.
 
-The hand alone (the palm fixed, gravity off, as ``numeric.grasp.close_on_object`` takes it): three fingers of
-two hinges each (about u_k x e_z, closing positive, at the finger bases r_b u_k and the middle joints),
-capsules of ``gripper.phalanx_radius`` along the phalanges, the palm a disc of radius r_b whose face is
-z_e = 0, the object a sphere held at c_o. Each joint carries its return spring and the tendon's torque
-r_j T / 3 (the whiffletree's equal split; ``qfrc_applied``), so that MuJoCo finds its own rest of the
-fingers against the object.
+The hand alone (the palm fixed, gravity off, as ``numeric.grasp.close_on_object`` takes it): its fingers
+(``[[gripper.fingers]]``), a hinge per phalanx (about u_k x e_z, closing positive, at the finger bases
+r_b u_k and between the phalanges), capsules of ``gripper.phalanx_radius`` along the phalanges, the palm a
+disc of radius r_b whose face is z_e = 0, the object a sphere held at c_o. Each joint carries its return
+spring and the tendon's torque r_j T / N over the N fingers (the whiffletree's equal split;
+``qfrc_applied``), so that MuJoCo finds its own rest of the fingers against the object.
 
 The contact models differ:
 
@@ -30,22 +30,31 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from ..models.gripper import finger_frames
+from ..models.gripper import contact_names, hand_shape, joint_pulleys, n_contacts
 from ..numeric.grasp import close_on_object, default_grasp
 from ..params import Params
 from .compare import load_model, require_mujoco
 
 IMPEDANCE = 0.9  # MuJoCo's solimp (constant): the share of the reference acceleration a contact takes
-N_FINGERS = 3
-PAIRS = ("p0", "t0", "p1", "t1", "p2", "t2", "palm")  # our contact order: each finger's proximal, distal; the palm
 STEP = 1e-4  # s
 SETTLE = 0.6  # s: the fingers' rest (their slowest mode, I / b = 10 ms with the defaults)
 PHALANX_MASS = 1e-3  # kg at each phalanx's middle (ours neglects the fingers' masses: statics does not see it)
 
 
-def _u(k: int) -> np.ndarray:
-    """Finger k's radial direction in F_e (``models.gripper.finger_frames``)."""
-    return np.array(finger_frames()[0][k], dtype=float).reshape(3)
+def pairs(params: Params) -> tuple:
+    """The hand's contact geoms in our contacts' order (``models.gripper.contact_names``).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``gripper.fingers``).
+
+    Returns
+    -------
+    tuple of str
+        Finger k's phalanx i is ``ph{k}_{i}`` (from 0), then ``palm``.
+    """
+    return tuple(f"ph{k}_{i}" for k, f in enumerate(hand_shape(params.gripper)) for i in range(f.n)) + ("palm",)
 
 
 def _v(x) -> str:
@@ -53,7 +62,7 @@ def _v(x) -> str:
 
 
 def grasp_mjcf(params: Params, c_o, stiffness, damping=None) -> str:
-    """The hand and the object held at ``c_o`` as MJCF, the seven contact pairs with the given K.
+    """The hand and the object held at ``c_o`` as MJCF, a contact pair per phalanx and the palm with the given K.
 
     Parameters
     ----------
@@ -61,9 +70,9 @@ def grasp_mjcf(params: Params, c_o, stiffness, damping=None) -> str:
         The parameter set (``gripper``, ``object.radius``).
     c_o : 3-vector
         The object's centre in F_e (m).
-    stiffness : sequence of 7
-        Each pair's K (MuJoCo's ``solref[0] = -K``; acceleration per metre of the reference).
-    damping : sequence of 7, optional
+    stiffness : sequence
+        Each pair's K (MuJoCo's ``solref[0] = -K``; acceleration per metre of the reference), in ``pairs``'s order.
+    damping : sequence, optional
         Each pair's B (``solref[1] = -B``): critical on the reference by default, 2 sqrt(K imp).
 
     Returns
@@ -90,23 +99,20 @@ def grasp_mjcf(params: Params, c_o, stiffness, damping=None) -> str:
         i_c = gp.phalanx_inertia - PHALANX_MASS * (length / 2) ** 2
         ET.SubElement(body, "inertial", pos=_v([0, 0, length / 2]), mass=f"{PHALANX_MASS:g}",
                       diaginertia=f"{i_c:.12g} {i_c:.12g} {i_c:.12g}")
-    for k in range(N_FINGERS):
-        u = _u(k)
+    for k, f in enumerate(hand_shape(gp)):
+        u = np.array(f.u, dtype=float)
         axis = np.cross(u, [0.0, 0.0, 1.0])
-        prox = ET.SubElement(world, "body", name=f"proximal{k}", pos=_v(gp.finger_base_radius * u))
-        inertial(prox, gp.proximal_length)
-        ET.SubElement(prox, "joint", name=f"q{k}1", type="hinge", axis=_v(axis),
-                      stiffness=f"{gp.proximal_spring:.12g}", damping=f"{gp.joint_damping:.12g}")
-        ET.SubElement(prox, "geom", name=f"p{k}", type="capsule", fromto=_v([0, 0, 0, 0, 0, gp.proximal_length]),
-                      size=f"{gp.phalanx_radius:.12g}", contype="0", conaffinity="0")
-        dist = ET.SubElement(prox, "body", name=f"distal{k}", pos=_v([0, 0, gp.proximal_length]))
-        inertial(dist, gp.distal_length)
-        ET.SubElement(dist, "joint", name=f"q{k}2", type="hinge", axis=_v(axis),
-                      stiffness=f"{gp.distal_spring:.12g}", damping=f"{gp.joint_damping:.12g}")
-        ET.SubElement(dist, "geom", name=f"t{k}", type="capsule", fromto=_v([0, 0, 0, 0, 0, gp.distal_length]),
-                      size=f"{gp.phalanx_radius:.12g}", contype="0", conaffinity="0")
+        parent, pos = world, gp.finger_base_radius * u
+        for i in range(f.n):
+            body = ET.SubElement(parent, "body", name=f"phalanx{k}_{i}", pos=_v(pos))
+            inertial(body, f.lengths[i])
+            ET.SubElement(body, "joint", name=f"q{k}_{i}", type="hinge", axis=_v(axis),
+                          stiffness=f"{f.springs[i]:.12g}", damping=f"{gp.joint_damping:.12g}")
+            ET.SubElement(body, "geom", name=f"ph{k}_{i}", type="capsule", fromto=_v([0, 0, 0, 0, 0, f.lengths[i]]),
+                          size=f"{gp.phalanx_radius:.12g}", contype="0", conaffinity="0")
+            parent, pos = body, [0, 0, f.lengths[i]]
     contact = ET.SubElement(root, "contact")
-    for i, g in enumerate(PAIRS):
+    for i, g in enumerate(pairs(params)):
         ET.SubElement(contact, "pair", geom1=g, geom2="object", condim="1",
                       solref=f"{-K[i]:.12g} {-B[i]:.12g}", solimp=f"{IMPEDANCE:g} {IMPEDANCE:g} 0.001 0.5 2")
     ET.indent(root)
@@ -121,12 +127,14 @@ class GraspModel:
         self.mujoco, self.params = mujoco, params
         self.m = load_model(grasp_mjcf(params, c_o, stiffness), params)
         self.d = mujoco.MjData(self.m)
-        self.pair_of = {mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_GEOM, g): i for i, g in enumerate(PAIRS)}
+        self.pair_of = {mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_GEOM, g): i
+                        for i, g in enumerate(pairs(params))}
+        self.nc = n_contacts(params.gripper)
 
     def torques(self, tension: float) -> np.ndarray:
-        """The tendon's joint torques r_j T / 3 (N*m), in qpos order (q_k1, q_k2 per finger)."""
-        gp = self.params.gripper
-        return np.tile([gp.proximal_pulley * tension / N_FINGERS, gp.distal_pulley * tension / N_FINGERS], N_FINGERS)
+        """The tendon's joint torques r_j T / N (N*m, N the fingers), in qpos order (finger by finger,
+        proximal first: our joints' order)."""
+        return np.array(joint_pulleys(self.params.gripper)) * tension / len(self.params.gripper.fingers)
 
     def rest(self, tension: float, c_o=None, seconds: float = SETTLE) -> dict:
         """Let the fingers come to rest under ``tension`` (N) with the object at ``c_o`` (m, F_e).
@@ -143,9 +151,9 @@ class GraspModel:
         Returns
         -------
         dict
-            ``q`` (rad, 6), ``penetration`` (m, 7, 0 where apart), ``f_n`` (N, 7), ``f_obj`` (N, the hand's
-            force on the object in F_e), ``A`` (1/kg, 7: ``efc_diagA`` of each contact's normal, nan where
-            apart), ``speed`` (rad/s, the largest joint rate at the end).
+            ``q`` (rad, per joint), ``penetration`` (m, per contact, 0 where apart), ``f_n`` (N), ``f_obj`` (N,
+            the hand's force on the object in F_e), ``A`` (1/kg: ``efc_diagA`` of each contact's normal, nan
+            where apart), ``speed`` (rad/s, the largest joint rate at the end).
         """
         mj, m, d = self.mujoco, self.m, self.d
         if c_o is not None:
@@ -154,7 +162,7 @@ class GraspModel:
         for _ in range(int(round(seconds / m.opt.timestep))):
             mj.mj_step(m, d)
         mj.mj_forward(m, d)
-        pen, fn, A = np.zeros(7), np.zeros(7), np.full(7, np.nan)
+        pen, fn, A = np.zeros(self.nc), np.zeros(self.nc), np.full(self.nc, np.nan)
         f_obj = np.zeros(3)
         out = np.zeros(6)
         obj = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, "object")
@@ -182,9 +190,9 @@ def matched_stiffness(params: Params, penetration, A) -> np.ndarray:
     ----------
     params : Params
         The parameter set (``contact``).
-    penetration : sequence of 7
-        Our penetrations (m).
-    A : sequence of 7
+    penetration : sequence
+        Our penetrations (m), one per contact.
+    A : sequence
         MuJoCo's ``efc_diagA`` of each contact (1/kg).
 
     Returns
@@ -227,31 +235,32 @@ def squeeze_check(params: Params, pull_steps: int = 24, pull_span: float | None 
     cl = g["closing"]
     c0 = np.array([0.0, 0.0, params.object.radius])
     # MuJoCo's A at our pose (the fingers set at our q), then the matched K, then MuJoCo's own rest
-    probe = GraspModel(params, c0, np.ones(7))
+    nc = n_contacts(params.gripper)
+    probe = GraspModel(params, c0, np.ones(nc))
     probe.d.qpos[:] = cl["q"]
     first = probe.rest(T, seconds=0.0)
     K = matched_stiffness(params, cl["penetration"], first["A"])
     mj = GraspModel(params, c0, K)
     rest = mj.rest(T)         # from the open hand: MuJoCo closes the fingers itself
     # one solref for every pair (the mean K): MuJoCo's slope then follows each contact's inverse weight
-    uniform = GraspModel(params, c0, np.full(7, float(np.mean(K[:6])))).rest(T)
-    squeeze = {"contacts": list(PAIRS), "ours_penetration_m": cl["penetration"].tolist(),
+    uniform = GraspModel(params, c0, np.full(nc, float(np.mean(K[:-1])))).rest(T)
+    squeeze = {"contacts": contact_names(params.gripper), "ours_penetration_m": cl["penetration"].tolist(),
                "mujoco_penetration_m": rest["penetration"].tolist(), "ours_f_n_N": g["normal_forces"].tolist(),
                "mujoco_f_n_N": rest["f_n"].tolist(), "ours_q_rad": cl["q"].tolist(),
                "mujoco_q_rad": rest["q"].tolist(), "mujoco_A_per_kg": first["A"].tolist(), "mujoco_K": K.tolist(),
-               "mujoco_joint_speed_rad_s": rest["speed"], "uniform_K": float(np.mean(K[:6])),
+               "mujoco_joint_speed_rad_s": rest["speed"], "uniform_K": float(np.mean(K[:-1])),
                "uniform_penetration_m": uniform["penetration"].tolist(), "uniform_f_n_N": uniform["f_n"].tolist()}
     span = params.object.radius if pull_span is None else pull_span
     zs = c0[2] + np.linspace(0.0, span, pull_steps + 1)
     ours, theirs, rematched = [], [], []
-    q = cl["q"][:2]
+    q = cl["q"]
     cp = params.contact
     for z in zs:
         c = np.array([0.0, 0.0, z])
         o = close_on_object(params, T, c, q0=q, steps=4)
-        q = o["q"][:2]
+        q = o["q"]
         fn = cp.stiffness * np.maximum(o["penetration"], 0) ** cp.exponent
-        ours.append(-float(np.sum(fn * o["n_contact"].reshape(7, 3)[:, 2])))
+        ours.append(-float(np.sum(fn * o["n_contact"].reshape(nc, 3)[:, 2])))
         theirs.append(-float(mj.rest(T, c_o=c, seconds=0.1)["f_obj"][2]))
         # the laws' shapes taken away: MuJoCo's K matched to our secant at this step's own load
         again = GraspModel(params, c, matched_stiffness(params, o["penetration"], first["A"]))

@@ -5,9 +5,10 @@ Contact frame of contact i: [t1_i, t2_i, n_i] with n_i the inward normal of the 
 contact (pointing into the object). f_ci = (f_t1, f_t2, f_n) is the force the hand applies to the object
 there, f_n >= 0 (a contact pushes, it never pulls). Then the wrench on the object about the F_o origin is
 
-    w = sum_i [R_i f_ci ; p_i x R_i f_ci] = G f_c,   G = [G_1 .. G_7], G_i = [R_i ; [p_i]x R_i]   (6 x 21)
+    w = sum_i [R_i f_ci ; p_i x R_i f_ci] = G f_c,   G = [G_1 .. G_n], G_i = [R_i ; [p_i]x R_i]   (6 x 3n)
 
-and the paper's w_obj, the wrench the object exerts on the hand, is -G f_c.
+and the paper's w_obj, the wrench the object exerts on the hand, is -G f_c (n = 7 on the paper's hand: six phalanges and
+the palm).
 
 Normal force (Hunt and Crossley 1975): f_n = k d^n (1 + lambda d') for penetration d > 0 (rate d' > 0
 approaching), clipped at 0: the contact releases instead of pulling when it separates fast. Friction on
@@ -38,8 +39,6 @@ from ..params import ContactParams
 from ..status import GraspStatus
 from ..symbolic import Chain, Port, SymbolicFunction
 from .delta import num
-
-N_CONTACTS = 7  # six phalanges (three fingers x proximal, distal) and the palm
 
 
 def _exponent(n: float):
@@ -327,13 +326,14 @@ def tangent_basis(n):
 
 
 @cache
-def grasp_matrix(n_contacts: int = N_CONTACTS) -> SymbolicFunction:
+def grasp_matrix(n_contacts: int) -> SymbolicFunction:
     """The grasp matrix of the dock state as a generated function, ``fh_grasp_matrix``.
 
     Parameters
     ----------
-    n_contacts : int, default 7
-        The number of contacts (six phalanges and the palm).
+    n_contacts : int
+        The number of contacts (``models.gripper.n_contacts``: one per phalanx and the palm; the paper's hand
+        has 7).
 
     Returns
     -------

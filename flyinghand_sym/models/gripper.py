@@ -1,60 +1,287 @@
-"""The underactuated gripper: three two-phalanx fingers on one tendon, contacts with the object.
+"""The underactuated gripper: a list of fingers (``[[gripper.fingers]]``) on one tendon, contacts with the object.
 
-All parameters are in SI units and come from :class:`flyinghand_sym.params.GripperParams`.
+All parameters are in SI units and come from :class:`flyinghand_sym.params.GripperParams`; the paper's hand has
+three two-phalanx fingers at 120 deg.
 
-Finger k (k = 0, 1, 2) stands at b_k = r_b u_k on the palm (F_e, palm plane z_e = 0), u_k at 120 deg
-about z_e, in the plane of u_k and e_z::
+Finger k stands at b_k = r_b u_k on the palm (F_e, palm plane z_e = 0), u_k at its angle about z_e from
+x_e, in the plane of u_k and e_z; its phalanges (1 to 3) hinge one on the other about u_k x e_z::
 
         e_z ^        tip = j + l_2 d_2
             |       /  distal (q_1 + q_2 from e_z)
             |      j = b + l_1 d_1
             |     /  proximal (q_1 from e_z)
-     axis --+----b_k ---> u_k        d_i = cos(angle) e_z - sin(angle) u_k: positive angles close inwards
+     axis --+----b_k ---> u_k        d_i = cos(q_1 + .. + q_i) e_z - sin(q_1 + .. + q_i) u_k: positive closes
 
-The motor pulls one tendon (tension T = tau_m / r_m) split equally over the fingers (t = T / 3), routed
-over pulleys of radii r_1, r_2 at the joints, against return springs k_1, k_2:
-    tau_1 = r_1 t - k_1 q_1,  tau_2 = r_2 t - k_2 q_2.
-With a stiffer distal spring the proximal phalanx closes first; once it touches, the tendon closes the
-distal one: the fingers wrap the object (self-adaptive). Phalanges are capsules of radius rho; a
+The motor pulls one tendon (tension T = tau_m / r_m) split equally over the N fingers by a whiffletree
+(t = T / N), routed over a pulley of radius r_i at each joint, against the return springs k_i:
+    tau_i = r_i t - k_i q_i.
+With stiffer outer springs the proximal phalanx closes first; once it touches, the tendon closes the
+next one: the fingers wrap the object (self-adaptive). Phalanges are capsules of radius rho; a
 phalanx touches a sphere (centre c, radius R) at its closest point x with penetration
 d = R + rho - |c - x| and inward normal n = (c - x)/|c - x|. Every contact force acts at the point
 c - R n of the object's surface on both bodies: the object pushes the phalanx back with -F there, which
 reaches the joints through the transposed Jacobian of the phalanx's material point at that point (so
-the hand's reaction is exactly the opposite of the object's wrench, friction included).
+the hand's reaction is exactly the opposite of the object's wrench, friction included). The contacts are
+the phalanges, finger by finger and proximal first, then the palm.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass
 from functools import cache
 
 import sympy as sp
 
 from ..frames import cross, vec
-from ..params import Params
+from ..params import Params, finger_phalanges
 from ..symbolic import Chain, Port, SymbolicFunction
-from .contact import N_CONTACTS, bristle_friction, normal_force_expr, runtime_contact
+from .contact import bristle_friction, normal_force_expr, runtime_contact
 from .delta import num
 
-N_FINGERS = 3
+
+@dataclass(frozen=True)
+class Finger:
+    """One finger as the models use it: its radial direction u (F_e, exact where its angle allows), its
+    phalanges' lengths (m), pulleys (m) and springs (N*m/rad), proximal first, and where its joints and
+    contacts start in the hand's vectors."""
+
+    u: tuple
+    lengths: tuple
+    pulleys: tuple
+    springs: tuple
+    joint0: int
+    contact0: int
+
+    @property
+    def n(self) -> int:
+        """Its phalanges (= its joints, = its contacts)."""
+        return len(self.lengths)
+
+
+def _exact(x: sp.Expr):
+    """A cosine or sine of a whole angle in degrees: exact when it is rational (0, 1, -1/2), else the double."""
+    x = sp.nsimplify(x)
+    return x if x.is_Rational else num(float(x))
+
+
+def hand_shape(gp) -> tuple:
+    """The fingers of ``gp`` in the models' terms (``Finger``), in the list's order.
+
+    Parameters
+    ----------
+    gp : GripperParams
+        The gripper (``fingers``, and the table's two-phalanx finger).
+
+    Returns
+    -------
+    tuple of Finger
+        Each finger's direction, phalanges and offsets: its joints q[joint0 : joint0 + n], its contacts'
+        entries from contact0.
+    """
+    out, j = [], 0
+    for f in gp.fingers:
+        a = sp.nsimplify(f.angle) * sp.pi / 180
+        u = (_exact(sp.cos(a)), _exact(sp.sin(a)), sp.Integer(0))
+        ph = finger_phalanges(gp, f)
+        out.append(Finger(u, *(tuple(x[i] for x in ph) for i in range(3)), joint0=j, contact0=j))
+        j += len(ph)
+    return tuple(out)
+
+
+def n_joints(gp) -> int:
+    """The hand's finger joints: one per phalanx.
+
+    Parameters
+    ----------
+    gp : GripperParams
+        The gripper.
+
+    Returns
+    -------
+    int
+        The joints (-): 6 on the paper's hand.
+    """
+    return sum(f.n for f in hand_shape(gp))
+
+
+def n_contacts(gp) -> int:
+    """The hand's contacts with the object: one per phalanx and the palm.
+
+    Parameters
+    ----------
+    gp : GripperParams
+        The gripper.
+
+    Returns
+    -------
+    int
+        The contacts (-): 7 on the paper's hand.
+    """
+    return n_joints(gp) + 1
+
+
+def joint_springs(gp) -> list:
+    """Every finger joint's return spring in the joints' order.
+
+    Parameters
+    ----------
+    gp : GripperParams
+        The gripper.
+
+    Returns
+    -------
+    list of float
+        k_i (N*m/rad), finger by finger, proximal first.
+    """
+    return [k for f in hand_shape(gp) for k in f.springs]
+
+
+def joint_pulleys(gp) -> list:
+    """Every finger joint's tendon moment arm in the joints' order.
+
+    Parameters
+    ----------
+    gp : GripperParams
+        The gripper.
+
+    Returns
+    -------
+    list of float
+        r_i (m), finger by finger, proximal first.
+    """
+    return [r for f in hand_shape(gp) for r in f.pulleys]
+
+
+def check_hand(params: Params) -> None:
+    """Refuse a hand that cannot grasp: two fingers whose capsules touch at rest (their bases closer than
+    2 ``phalanx_radius``), a motor that cannot pull the closing tension, or a finger that closes past the
+    object (the default sphere on the palm) without touching it at ``closing_tension``.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``gripper``, ``object.radius``).
+
+    Raises
+    ------
+    ParameterError
+        One line naming the finger or key, with the numbers and what to change.
+    """
+    import numpy as np
+
+    from ..params import ParameterError
+
+    gp, R = params.gripper, params.object.radius
+    rb, rho = gp.finger_base_radius, gp.phalanx_radius
+    fingers = hand_shape(gp)
+    for i, a in enumerate(gp.fingers):
+        for j, b in enumerate(gp.fingers[:i]):
+            gap = math.radians(abs((a.angle - b.angle + 180.0) % 360.0 - 180.0))
+            apart = 2 * rb * math.sin(gap / 2)
+            if apart < 2 * rho:
+                need = math.degrees(2 * math.asin(min(1.0, rho / rb)))
+                raise ParameterError(f"gripper.fingers[{i}].angle = {a.angle:g}: at rest finger {i} stands "
+                                     f"{apart * 1e3:.3g} mm from finger {j}, closer than their capsules' 2 x "
+                                     f"phalanx_radius = {2 * rho * 1e3:.3g} mm: place them at least {need:.3g} deg "
+                                     "apart, or widen gripper.finger_base_radius (deg)")
+    pull = gp.max_motor_torque / gp.motor_pulley
+    if gp.closing_tension > pull:
+        raise ParameterError(f"gripper.closing_tension = {gp.closing_tension:g}: the motor pulls at most "
+                             f"max_motor_torque / motor_pulley = {pull:.3g} N: lower it, or raise "
+                             "gripper.max_motor_torque (N)")
+    t = gp.closing_tension / len(fingers)
+    c = np.array([0.0, 0.0, R])
+    for k, f in enumerate(fingers):
+        u, ez = np.array(f.u, float), np.array([0.0, 0.0, 1.0])
+        q = np.array(f.pulleys) * t / np.array(f.springs)      # the free closing: no object in the way
+        closest = np.inf
+        for share in np.linspace(0.0, 1.0, 401):              # along it as the tension rises (linear springs)
+            p, a = rb * u, 0.0
+            for i in range(f.n):
+                a += share * q[i]
+                end = p + f.lengths[i] * (math.cos(a) * ez - math.sin(a) * u)
+                ab = end - p
+                s_ = min(max(float((c - p) @ ab / (ab @ ab)), 0.0), 1.0)
+                closest = min(closest, float(np.linalg.norm(c - (p + s_ * ab))))
+                p = end
+        if closest > R + rho:
+            raise ParameterError(f"gripper.fingers[{k}]: at closing_tension = {gp.closing_tension:g} N ({t:.3g} N on "
+                                 f"each of the {len(fingers)} fingers) it would close to q = "
+                                 f"[{', '.join(f'{x:.3g}' for x in q)}] rad, and on the way it passes "
+                                 f"{(closest - R - rho) * 1e3:.3g} mm clear of the object (radius {R:g} m on the "
+                                 "palm): the tendon cannot close it on the object; raise closing_tension or its "
+                                 "pulleys, or lengthen its phalanges (m)")
+
+
+def finger_length(gp) -> float:
+    """The longest finger, straight: the sum of its phalanges' lengths.
+
+    Parameters
+    ----------
+    gp : GripperParams
+        The gripper.
+
+    Returns
+    -------
+    float
+        m.
+    """
+    return max(sum(f.lengths) for f in hand_shape(gp))
+
+
+def contact_names(gp) -> list:
+    """Each contact's name in the contacts' order.
+
+    Parameters
+    ----------
+    gp : GripperParams
+        The gripper.
+
+    Returns
+    -------
+    list of str
+        'finger k phalanx i' (from 1), finger by finger, then 'palm'.
+    """
+    return [f"finger {k + 1} phalanx {i + 1}" for k, f in enumerate(hand_shape(gp)) for i in range(f.n)] + ["palm"]
+
+
+_WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "eleven", "twelve",
+          "thirteen", "fourteen", "fifteen", "sixteen")
+
+
+def in_words(n: int) -> str:
+    """A count as the docs write it.
+
+    Parameters
+    ----------
+    n : int
+        The count (-).
+
+    Returns
+    -------
+    str
+        'seven' for 7; the digits from 17 on.
+    """
+    return _WORDS[n] if n < len(_WORDS) else str(n)
+
+
+def _hand_words(gp) -> dict:
+    """How the generated functions' docs name the hand's parts: its fingers, joints and contacts."""
+    fingers = hand_shape(gp)
+    counts = {f.n for f in fingers}
+    kind = f"{in_words(counts.pop())}-phalanx" if len(counts) == 1 else "one- to three-phalanx"
+    n = max(f.n for f in fingers)
+    joints = ", ".join(f"q_{i + 1}" for i in range(n))
+    nj = sum(f.n for f in fingers)
+    return {"fingers": f"{in_words(len(fingers))} {kind} fingers", "n_fingers": len(fingers),
+            "joints": f"{joints} of fingers 1..{len(fingers)}", "phalanges": f"phalanges 1..{nj}",
+            "n_phalanges": in_words(nj), "contacts": in_words(nj + 1)}
 
 
 def _dot(a, b):
     return (a.T * b)[0, 0]
-
-
-def finger_frames():
-    """(u_k, e_z) for the three fingers (u_k exact at 0, 120, 240 deg).
-
-    Returns
-    -------
-    (list of 3 sympy.Matrix, sympy.Matrix)
-        The fingers' radial directions u_k and the palm normal e_z, in F_e.
-    """
-    h = num(math.sqrt(3.0) / 2.0)
-    u = [sp.Matrix([1, 0, 0]), sp.Matrix([-sp.Rational(1, 2), h, 0]), sp.Matrix([-sp.Rational(1, 2), -h, 0])]
-    return u, sp.Matrix([0, 0, 1])
 
 
 def _slide_force(ch: Chain, name: str, c_params, fn, n, v_slide, z):
@@ -141,13 +368,15 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
     ----------
     Paper (3), (4), (11).
     """
+    check_hand(params)
     gp, cp = params.gripper, params.contact
-    R, rho = num(params.object.radius), num(gp.phalanx_radius)
-    l1, l2, rb = num(gp.proximal_length), num(gp.distal_length), num(gp.finger_base_radius)
-    u, ez = finger_frames()
+    R, rho, rb = num(params.object.radius), num(gp.phalanx_radius), num(gp.finger_base_radius)
+    fingers = hand_shape(gp)
+    nj = sum(f.n for f in fingers)
+    ez = sp.Matrix([0, 0, 1])
     moving = dq is not None
     zero = sp.zeros(3, 1)
-    t = T / N_FINGERS
+    t = T / len(fingers)
     residual, pens, points, normals, fns, dzs = [], [], [], [], [], []
     power = 0
     f_obj, m_obj, m_hand = sp.zeros(3, 1), sp.zeros(3, 1), sp.zeros(3, 1)
@@ -159,44 +388,53 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
         m_obj += cross(-R * n, F)
         m_hand += cross(p, -F)
 
-    for k in range(N_FINGERS):
-        q1, q2 = q[2 * k], q[2 * k + 1]
-        b = rb * u[k]
-        d1 = sp.cos(q1) * ez - sp.sin(q1) * u[k]
-        d1p = -sp.sin(q1) * ez - sp.cos(q1) * u[k]
-        d2 = sp.cos(q1 + q2) * ez - sp.sin(q1 + q2) * u[k]
-        d2p = -sp.sin(q1 + q2) * ez - sp.cos(q1 + q2) * u[k]
-        d1, d1p = ch.let_matrix(f"d1{k}_", d1), ch.let_matrix(f"d1p{k}_", d1p)
-        d2, d2p = ch.let_matrix(f"d2{k}_", d2), ch.let_matrix(f"d2p{k}_", d2p)
-        j = ch.let_matrix(f"j{k}_", b + l1 * d1)
-        tip = j + l2 * d2
-        axis = cross(u[k], ez)                 # the joints' axis: d_i' = axis x d_i (closing positive)
-        rel1 = rel2 = None
+    for k, f in enumerate(fingers):
+        u = sp.Matrix(f.u)
+        qf = [q[f.joint0 + i] for i in range(f.n)]
+        b = rb * u
+        d, dp = [], []
+        for i in range(f.n):          # phalanx i's direction at the sum of the angles up to its joint, and its rate
+            a = sum(qf[:i + 1])
+            d.append(ch.let_matrix(f"d{i + 1}{k}_", sp.cos(a) * ez - sp.sin(a) * u))
+            dp.append(ch.let_matrix(f"d{i + 1}p{k}_", -sp.sin(a) * ez - sp.cos(a) * u))
+        joints = [b]                  # the phalanges' joints: the base, then each phalanx's end but the last
+        for i in range(f.n - 1):
+            joints.append(ch.let_matrix("j" + ("" if i == 0 else str(i + 1)) + f"{k}_",
+                                        joints[-1] + num(f.lengths[i]) * d[i]))
+        tip = joints[-1] + num(f.lengths[-1]) * d[-1]
+        ends = joints[1:] + [tip]
+        axis = cross(u, ez)           # the joints' axis: d_i' = axis x d_i (closing positive)
+        rels = [None] * f.n
         if moving:
-            dq1, dq12 = dq[2 * k], dq[2 * k] + dq[2 * k + 1]
-            vj = ch.let_matrix(f"vj{k}_", l1 * d1p * dq1)
-            rel1 = (zero, vj, dc, w_o, dq1 * axis)
-            rel2 = (vj, ch.let_matrix(f"vt{k}_", l2 * d2p * dq12), dc, w_o, dq12 * axis)
-        z1 = sp.Matrix(z[6 * k:6 * k + 3]) if moving else None
-        z2 = sp.Matrix(z[6 * k + 3:6 * k + 6]) if moving else None
-        s1, pc1, n1, p1, f1, t1, dz1, w1 = _segment_contact(ch, f"p{k}", b, j, c, R, rho, cp, rel1, z1)
-        s2, pc2, n2, p2, f2, t2, dz2, w2 = _segment_contact(ch, f"t{k}", j, tip, c, R, rho, cp, rel2, z2)
-        if moving:
-            dzs += list(dz1) + list(dz2)
-            power += w1 + w2
-        F1, F2 = f1 * n1 + t1, f2 * n2 + t2  # the hand's push on the object; the phalanges feel -F
-        # joint torques of -F at the contact points pc1, pc2: the virtual work of the material point there,
-        # d(x)/dq_1 = axis x (x - b) on both phalanges, d(pc2)/dq_2 = axis x (pc2 - j)
-        Q1 = -_dot(cross(axis, pc1 - b), F1) - _dot(cross(axis, pc2 - b), F2)
-        Q2 = -_dot(cross(axis, pc2 - j), F2)
-        residual += [num(gp.proximal_pulley) * t - num(gp.proximal_spring) * q1 + Q1,
-                     num(gp.distal_pulley) * t - num(gp.distal_spring) * q2 + Q2]
-        pens += [p1, p2]
-        fns += [f1, f2]
-        points += list(pc1) + list(pc2)
-        normals += list(n1) + list(n2)
-        on_object(F1, n1, pc1)
-        on_object(F2, n2, pc2)
+            v_joint = zero
+            for i in range(f.n):
+                w = sum(dq[f.joint0 + m] for m in range(i + 1))
+                v_seg = ch.let_matrix(("vj", "vt", "v3")[i] + f"{k}_", num(f.lengths[i]) * dp[i] * w)
+                rels[i] = (v_joint, v_seg, dc, w_o, w * axis)
+                v_joint = v_seg if i == 0 else v_joint + v_seg
+        Fs, pcs, ns = [], [], []
+        for i in range(f.n):
+            c_i = f.contact0 + i
+            zi = sp.Matrix(z[3 * c_i:3 * c_i + 3]) if moving else None
+            name = ("p" if i == 0 else "t" if i == f.n - 1 else "m") + str(k)
+            _, pc, n_c, pen, fn, ft, dz, w = _segment_contact(ch, name, joints[i], ends[i], c, R, rho, cp, rels[i], zi)
+            if moving:
+                dzs += list(dz)
+                power += w
+            Fs.append(fn * n_c + ft)  # the hand's push on the object; the phalanx feels -F
+            pcs.append(pc)
+            ns.append(n_c)
+            pens.append(pen)
+            fns.append(fn)
+            points += list(pc)
+            normals += list(n_c)
+        # joint torques of -F at the contact points: the virtual work of the material point there,
+        # d(x)/dq_m = axis x (x - joint_m) for every phalanx from joint m on
+        for m in range(f.n):
+            Q = sum(-_dot(cross(axis, pcs[i] - joints[m]), Fs[i]) for i in range(m, f.n))
+            residual.append(num(f.pulleys[m]) * t - num(f.springs[m]) * qf[m] + Q)
+        for i in range(f.n):
+            on_object(Fs[i], ns[i], pcs[i])
     # the palm, the disc z_e = 0 of radius r_b (the fingers stand on its rim), pushes along +z_e: the
     # penetration R - c_z, capped by (r_b^2 - c_x^2 - c_y^2) / (2 r_b) (about r_b - |c_xy| near the rim)
     # so that an object beside the hand, e.g. one falling past it, does not meet the palm's plane
@@ -208,7 +446,8 @@ def hand_contacts(params: Params, ch: Chain, q, T, c, dq=None, dc=None, w_o=None
     if moving:
         rate = sp.Piecewise((-dc[2], face <= rim), (-(c[0] * dc[0] + c[1] * dc[1]) / rb, True))
         fn = ch.let("palm_fn", normal_force_expr(cp, pen_palm, rate))
-        ftp, dzp, wp = _slide_force(ch, "palm", cp, fn, ez, -(dc + cross(w_o, -R * ez)), sp.Matrix(z[18:21]))
+        ftp, dzp, wp = _slide_force(ch, "palm", cp, fn, ez, -(dc + cross(w_o, -R * ez)),
+                                    sp.Matrix(z[3 * nj:3 * nj + 3]))
         Fp = fn * ez + ftp
         dzs += list(dzp)
         power += wp
@@ -269,45 +508,45 @@ def gripper_statics(params: Params, runtime: bool = False) -> SymbolicFunction:
     if runtime:
         cp, coef = runtime_contact(params.contact)
         params, extra = dataclasses.replace(params, contact=cp), (coef,)
-    q, T, c = vec("q", 6), sp.Symbol("tension", real=True), vec("c_o")
+    w = _hand_words(params.gripper)
+    q, T, c = vec("q", n_joints(params.gripper)), sp.Symbol("tension", real=True), vec("c_o")
     ch = Chain("gs_")
     residual, pens, points, normals = statics_chain(params, ch, q, T, c)
     return SymbolicFunction(
         name="fh_gripper_statics",
-        inputs=(Port("q", q, "joint angles q_1, q_2 of fingers 1..3 (rad), closing positive"),
+        inputs=(Port("q", q, f"joint angles {w['joints']} (rad), closing positive"),
                 Port("tension", sp.Matrix([T]), "tendon tension at the motor, T = tau_m / r_m (N)"),
                 Port("c_o", c, "object (sphere) centre in F_e (m)")) + extra,
         outputs=(Port("residual", sp.Matrix(residual), "joint torque balance per joint (N*m): 0 at equilibrium"),
                  Port("penetration", sp.Matrix(pens),
-                      "penetrations of phalanges 1..6 and the palm (m), > 0 in contact"),
+                      f"penetrations of {w['phalanges']} and the palm (m), > 0 in contact"),
                  Port("p_contact", sp.Matrix(points), "contact points on the object surface, in F_e (m)"),
                  Port("n_contact", sp.Matrix(normals), "inward normals at the contacts, in F_e")),
-        doc="Gripper statics: tendon torques r_i T/3, return springs, and the Hunt-Crossley contact forces "
-            "of the six phalanges on a sphere mapped to the joints.",
+        doc=f"Gripper statics: tendon torques r_i T/{w['n_fingers']}, return springs, and the Hunt-Crossley contact "
+            f"forces of the {w['n_phalanges']} phalanges on a sphere mapped to the joints.",
         paper_ref="paper (3), (11)", intermediates=ch.as_tuple())
 
 
 def tendon_excursion(params: Params, q) -> list:
-    """Tendon length each finger takes in, r_1 q_1 + r_2 q_2 (m).
+    """Tendon length each finger takes in, sum_i r_i q_i over its joints (m).
 
     Parameters
     ----------
     params : Params
-        The parameter set (``gripper`` pulley radii, m).
-    q : sequence of 6
-        Joint angles (rad).
+        The parameter set (``gripper``: its fingers' pulleys, m).
+    q : sequence
+        Joint angles (rad), ``n_joints`` of them.
 
     Returns
     -------
-    list of 3
+    list
         The tendon length per finger (m).
 
     References
     ----------
     Paper (11).
     """
-    gp = params.gripper
-    return [num(gp.proximal_pulley) * q[2 * k] + num(gp.distal_pulley) * q[2 * k + 1] for k in range(N_FINGERS)]
+    return [sum(num(r) * q[f.joint0 + i] for i, r in enumerate(f.pulleys)) for f in hand_shape(params.gripper)]
 
 
 @cache
@@ -343,13 +582,15 @@ def gripper_dynamics(params: Params, runtime: bool = False) -> SymbolicFunction:
         cp, coef = runtime_contact(params.contact)
         params, extra = dataclasses.replace(params, contact=cp), (coef,)
     s, ds, tau_m = sp.symbols("s ds tau_m", real=True)
-    q, dq, c, dc, w_o, z = vec("q", 6), vec("dq", 6), vec("c_o"), vec("dc_o"), vec("w_o"), vec("z", 3 * N_CONTACTS)
+    w, nj = _hand_words(gp), n_joints(gp)
+    q, dq, c, dc, w_o = vec("q", nj), vec("dq", nj), vec("c_o"), vec("dc_o"), vec("w_o")
+    z = vec("z", 3 * n_contacts(gp))
     ch = Chain("gd_")
     exc = tendon_excursion(params, q)
-    T = ch.let("T", num(gp.tendon_stiffness) * sp.Max(s - sum(exc) / N_FINGERS, 0))
+    T = ch.let("T", num(gp.tendon_stiffness) * sp.Max(s - sum(exc) / w["n_fingers"], 0))
     residual, pens, _, _, f_obj, m_obj, m_hand, fns, dz, p_fric = hand_contacts(params, ch, q, T, c, dq, dc, w_o, z)
     dds = (tau_m / num(gp.motor_pulley) - T) / num(gp.actuator_mass)
-    ddq = [(residual[j] - num(gp.joint_damping) * dq[j]) / num(gp.phalanx_inertia) for j in range(6)]
+    ddq = [(residual[j] - num(gp.joint_damping) * dq[j]) / num(gp.phalanx_inertia) for j in range(nj)]
     return SymbolicFunction(
         name="fh_gripper_dynamics",
         inputs=(Port("s", sp.Matrix([s]), "tendon excursion at the motor (m)"), Port("ds", sp.Matrix([ds]),
@@ -359,19 +600,19 @@ def gripper_dynamics(params: Params, runtime: bool = False) -> SymbolicFunction:
                 Port("c_o", c, "object centre in F_e (m)"),
                 Port("dc_o", dc, "object centre velocity relative to F_e, in F_e (m/s)"),
                 Port("w_o", w_o, "object angular velocity relative to F_e, in F_e (rad/s)"),
-                Port("z", z, "bristle deflections of phalanges 1..6 and the palm, 3 each, in F_e (m)")) + extra,
+                Port("z", z, f"bristle deflections of {w['phalanges']} and the palm, 3 each, in F_e (m)")) + extra,
         outputs=(Port("dds", sp.Matrix([dds]), "s'' (m/s^2)"), Port("ddq", sp.Matrix(ddq), "q'' (rad/s^2)"),
                  Port("tension", sp.Matrix([T]), "tendon tension at the motor (N)"),
-                 Port("penetration", sp.Matrix(pens), "contact penetrations, phalanges 1..6 and palm (m)"),
-                 Port("f_n", sp.Matrix(fns), "Hunt-Crossley normal forces of the seven contacts (N)"),
+                 Port("penetration", sp.Matrix(pens), f"contact penetrations, {w['phalanges']} and palm (m)"),
+                 Port("f_n", sp.Matrix(fns), f"Hunt-Crossley normal forces of the {w['contacts']} contacts (N)"),
                  Port("f_obj", f_obj, "force of the hand on the object, in F_e (N)"),
                  Port("M_obj", m_obj, "moment of the hand on the object about its centre, in F_e (N*m)"),
                  Port("M_hand", m_hand, "moment of the object on the hand about the F_e origin, in F_e (N*m)"),
                  Port("dz", sp.Matrix(dz), "the bristle deflections' rates z' (m/s)"),
-                 Port("P_fric", sp.Matrix([p_fric]), "the seven contacts' friction power sum F_i . v_t,i, taken from "
-                      "the hand and the object (W)")),
-        doc="Gripper dynamics: motor and spool on an elastic tendon split over three two-phalanx fingers with "
-            "return springs, joint damping and seven Hunt-Crossley contacts with elastoplastic friction (a bristle "
-            "deflection per contact: stiction below breakaway) "
+                 Port("P_fric", sp.Matrix([p_fric]), f"the {w['contacts']} contacts' friction power sum F_i . v_t,i, "
+                      "taken from the hand and the object (W)")),
+        doc=f"Gripper dynamics: motor and spool on an elastic tendon split over {w['fingers']} with "
+            f"return springs, joint damping and {w['contacts']} Hunt-Crossley contacts with elastoplastic friction "
+            "(a bristle deflection per contact: stiction below breakaway) "
             "against the object; the hand-object wrench for the coupled plant.",
         paper_ref="paper (3), (4), (11)", intermediates=ch.as_tuple())

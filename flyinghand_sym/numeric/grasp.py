@@ -14,7 +14,7 @@ from scipy.optimize import root
 from ..control.gripper import tendon_feedforward
 from ..frames import hover_gravity_m
 from ..models.contact import coefficients, contact_structure, grasp_matrix
-from ..models.gripper import N_FINGERS, gripper_statics, tendon_excursion
+from ..models.gripper import gripper_statics, hand_shape, joint_pulleys, n_contacts, n_joints, tendon_excursion
 from ..params import Params, default_params
 from .bridge import evaluate, to_casadi
 
@@ -32,7 +32,9 @@ MAX_JUMP = 0.2  # rad: the largest change of a joint angle over one continuation
 
 def close_on_object(params: Params, tension: float, c_o, q0=None, steps: int = 40) -> dict:
     """Quasi-static closing: the joint angles where the fingers rest under ``tension`` (N) against the
-    object at ``c_o`` (m, F_e), by symmetry one finger's two angles. Returns q, residual, penetrations.
+    object at ``c_o`` (m, F_e), each finger's own (a finger's balance involves its joints only), fingers of
+    one shape once when the object is on the palm's axis (where they see it alike). Returns q, residual,
+    penetrations.
 
     Parameters
     ----------
@@ -42,16 +44,16 @@ def close_on_object(params: Params, tension: float, c_o, q0=None, steps: int = 4
         Motor tension (N).
     c_o : 3-vector
         Object centre in F_e (m).
-    q0 : sequence of 2, optional
-        Starting angles of one finger (rad).
+    q0 : sequence, optional
+        Starting angles of every joint (rad, ``models.gripper.n_joints``); the open hand by default.
     steps : int, default 40
         Continuation steps of the tension.
 
     Returns
     -------
     dict
-        ``q`` (rad, 6), ``residual`` (N*m), ``penetration`` (m, 7), ``p_contact`` (m), ``n_contact``,
-        ``converged``.
+        ``q`` (rad, one per joint), ``residual`` (N*m), ``penetration`` (m, one per contact), ``p_contact``
+        (m), ``n_contact``, ``converged``, ``free_closing`` (rad, the joints with no object).
 
     References
     ----------
@@ -74,28 +76,46 @@ def _closing(gripper, obj, contact, tension: float, c_o: tuple, q0: tuple | None
     c_o = np.asarray(c_o, float)
 
     gp = gripper
-    t = tension / N_FINGERS
-    free = np.array([gp.proximal_pulley * t / gp.proximal_spring, gp.distal_pulley * t / gp.distal_spring])
+    fingers = hand_shape(gp)
+    nj = n_joints(gp)
+    if q0 is not None and len(q0) != nj:
+        raise ValueError(f"q0 has {len(q0)} angles; the hand has {nj} joints")
+    t = tension / len(fingers)
+    springs = np.array([k for f in fingers for k in f.springs])
+    free = np.array(joint_pulleys(gp)) * t / springs
+    on_axis = abs(c_o[0]) + abs(c_o[1]) == 0.0
     # continuation in the tension from the open hand: the quasi-static closing. A step whose solution jumps
     # by more than MAX_JUMP rad (on a stiff contact the solver can leap through the object to the free
     # closing) is halved, down to 1/2^12 of a step, so the fingers follow the object's surface
-    def solve(x, T_k):
-        def res_k(xx):
-            return np.asarray(F(np.tile(xx, N_FINGERS), T_k, c_o)[0]).reshape(-1)[:2]
-        return root(res_k, x, method="hybr", options={"xtol": 1e-13}).x
-
-    x = np.zeros(2) if q0 is None else np.asarray(q0, float)
-    T_prev, dT = 0.0, tension / steps
-    while T_prev < tension * (1 - 1e-12):
-        T_k = min(tension, T_prev + dT)
-        x_k = solve(x, T_k)
-        if np.max(np.abs(x_k - x)) > MAX_JUMP and dT > tension / steps / 4096:
-            dT /= 2
+    qq = np.zeros(nj) if q0 is None else np.asarray(q0, float).copy()
+    done: dict = {}
+    for f in fingers:
+        sl = slice(f.joint0, f.joint0 + f.n)
+        shape = (f.lengths, f.pulleys, f.springs)
+        if on_axis and shape in done:
+            qq[sl] = done[shape]
             continue
-        x, T_prev, dT = x_k, T_k, min(2 * dT, tension / steps)
-    qq = np.tile(x, N_FINGERS)
+
+        def solve(x, T_k, sl=sl):
+            def res_k(xx):
+                full = qq.copy()
+                full[sl] = xx
+                return np.asarray(F(full, T_k, c_o)[0]).reshape(-1)[sl]
+            return root(res_k, x, method="hybr", options={"xtol": 1e-13}).x
+
+        x = qq[sl].copy()
+        T_prev, dT = 0.0, tension / steps
+        while T_prev < tension * (1 - 1e-12):
+            T_k = min(tension, T_prev + dT)
+            x_k = solve(x, T_k)
+            if np.max(np.abs(x_k - x)) > MAX_JUMP and dT > tension / steps / 4096:
+                dT /= 2
+                continue
+            x, T_prev, dT = x_k, T_k, min(2 * dT, tension / steps)
+        qq[sl] = x
+        done[shape] = x
     out = F(qq, tension, c_o)
-    scale = max(gp.proximal_pulley, gp.distal_pulley) * max(t, 1e-9)
+    scale = max(joint_pulleys(gp)) * max(t, 1e-9)
     ok = bool(np.max(np.abs(np.asarray(out[0]))) < 1e-9 * scale)
     return {"q": qq, "residual": np.asarray(out[0]).reshape(-1), "penetration": np.asarray(out[1]).reshape(-1),
             "p_contact": np.asarray(out[2]).reshape(-1), "n_contact": np.asarray(out[3]).reshape(-1),
@@ -104,14 +124,14 @@ def _closing(gripper, obj, contact, tension: float, c_o: tuple, q0: tuple | None
 
 def closing_setpoint(params: Params, q) -> float:
     """The gripper's closing setpoint for fingers at q: the tendon's excursion at the motor, the fingers' mean
-    r_1 q_1 + r_2 q_2 plus the tendon's stretch at ``gripper.closing_tension`` (m).
+    sum_i r_i q_i plus the tendon's stretch at ``gripper.closing_tension`` (m).
 
     Parameters
     ----------
     params : Params
         The parameter set.
-    q : sequence of 6
-        Joint angles (rad).
+    q : sequence
+        Joint angles (rad), one per joint.
 
     Returns
     -------
@@ -129,7 +149,7 @@ def closing_setpoint(params: Params, q) -> float:
 
 def default_grasp(params: Params) -> dict:
     """The default grasp: the fingers closed at gripper.closing_tension on the object at its grasp
-    point (its radius above the palm, F_e), with the grasp matrix G of its seven contacts (paper (4)),
+    point (its radius above the palm, F_e), with the grasp matrix G of its contacts (paper (4)),
     their Hunt-Crossley normal forces (N) and which of them touch.
 
     Parameters
@@ -140,15 +160,16 @@ def default_grasp(params: Params) -> dict:
     Returns
     -------
     dict
-        ``closing`` (``close_on_object``'s result), ``G`` (6 x 21), ``normal_forces`` (N, 7), ``in_contact``
-        (bool, 7).
+        ``closing`` (``close_on_object``'s result), ``G`` (6 x 3 n, n the contacts), ``normal_forces`` (N, n),
+        ``in_contact`` (bool, n).
     """
     R = params.object.radius
     c = np.array([0.0, 0.0, R])
     g = close_on_object(params, params.gripper.closing_tension, c)
-    p = g["p_contact"].reshape(7, 3) - c  # contact points in F_o (origin at the centre, axes of F_e)
-    n = g["n_contact"].reshape(7, 3)
-    G = evaluate(grasp_matrix(), p_c=p.reshape(-1), n_c=n.reshape(-1))["G"].reshape(6, 21, order="F")
+    nc = n_contacts(params.gripper)
+    p = g["p_contact"].reshape(nc, 3) - c  # contact points in F_o (origin at the centre, axes of F_e)
+    n = g["n_contact"].reshape(nc, 3)
+    G = evaluate(grasp_matrix(nc), p_c=p.reshape(-1), n_c=n.reshape(-1))["G"].reshape(6, 3 * nc, order="F")
     cp = params.contact
     pen = g["penetration"]
     fn = cp.stiffness * np.maximum(pen, 0) ** cp.exponent
@@ -207,16 +228,17 @@ def weight_feedforward(params: Params, grasp: dict) -> dict:
     """
     gp = params.gripper
     F = _statics(params.gripper, params.object, contact_structure(params.contact))
-    q = ca.SX.sym("q", 6)
+    nj, nc = n_joints(gp), n_contacts(gp)
+    q = ca.SX.sym("q", nj)
     c = np.array([0.0, 0.0, params.object.radius])
     x = F(q, gp.closing_tension, c, coefficients(params.contact))[2]
-    J = np.asarray(ca.Function("J", [q], [ca.jacobian(x, q)])(grasp["closing"]["q"]))  # 21 x 6
+    J = np.asarray(ca.Function("J", [q], [ca.jacobian(x, q)])(grasp["closing"]["q"]))  # 3 nc x nj
     G = grasp["G"]
-    Rblk = np.zeros((21, 21))
-    for i in range(7):
+    Rblk = np.zeros((3 * nc, 3 * nc))
+    for i in range(nc):
         Rblk[3 * i:3 * i + 3, 3 * i:3 * i + 3] = G[:3, 3 * i:3 * i + 3]
     Jc_T = -J.T @ Rblk  # joint torques of contact forces (given on the object, in contact frames)
-    r_T = np.tile([gp.proximal_pulley, gp.distal_pulley], 3) / 3.0
+    r_T = np.array(joint_pulleys(gp)) / len(gp.fingers)
     g_o = hover_gravity_m(params.mount.rpy_m_b, params.environment.gravity)  # F_e, F_o parallel to F_m
     w_g = np.r_[params.payload.object_mass * g_o, np.zeros(3)]
     T_ff, f_c = tendon_feedforward(G, Jc_T, r_T, w_g)

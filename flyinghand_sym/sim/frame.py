@@ -38,11 +38,9 @@ from .layout import (
     link_delay_samples,
 )
 from .plant import (
-    N_STATE,
-    OUTPUT,
-    STATE,
     _quat_R,
     build_plant,
+    layout_of,
     plant_structure,
 )
 
@@ -173,6 +171,7 @@ class _FrameBuilder:
     def __init__(self, params: Params, every: dict, substeps: int, step: float, method: str, external: bool,
                  quantised: bool, refresh_w: bool):
         self.params, self.every, self.external, self.quantised = params, every, external, quantised
+        self.L = layout_of(params)
         self.plant = build_plant(params)
         self.advance = integrator(self.plant, method, substeps, step, refresh_w)
         self.uc, self.ac = to_casadi(uav_control(params)), to_casadi(attitude_control(params))
@@ -188,7 +187,7 @@ class _FrameBuilder:
         self.m_u, self.m_d = params.quadrotor.mass, params.manipulator.mass
         self.m_t = params.manipulator.mass + params.payload.gripper_mass
         self.m_h = params.gripper.actuator_mass
-        self.x0, self.hold = ca.MX.sym("x", N_STATE), ca.MX.sym("hold", N_HOLD)
+        self.x0, self.hold = ca.MX.sym("x", self.L.n_state), ca.MX.sym("hold", N_HOLD)
         self.x = self.x0
         self.cmd, self.const = ca.MX.sym("cmd", N_CMD), ca.MX.sym("const", N_CONST)
         self.C = {k: self.cmd[s] for k, s in CMD.items()}
@@ -203,8 +202,8 @@ class _FrameBuilder:
     def storages(self, xx, out):
         """The loops' storage functions (13) and the bristles' energy at the state xx."""
         K, Hc = self.K, self.H
-        X = {k: xx[s] for k, s in STATE.items()}
-        O = {k: out[s] for k, s in OUTPUT.items()}
+        X = {k: xx[s] for k, s in self.L.state.items()}
+        O = {k: out[s] for k, s in self.L.output.items()}
         return (sum(closed_loop_storage(self.m_u, K["K_u"], X["p_b_i"], X["v_b_i"], Hc["p_ref_i"], 0.5)),
                 sum(closed_loop_storage(self.m_t, K["K_m"], O["p_e_m"], O["dp_e_m"], Hc["p_ref_m"], 0.5)),
                 sum(closed_loop_storage(self.m_h, [K["K_h"]], [X["s"]], [X["ds"]], [Hc["s_ref"]], 0.5)),
@@ -256,11 +255,11 @@ class _FrameBuilder:
         """Tick k of the frame: the controllers that sample, the storages' supplied work, the plant's step, the
         ground station's base motion, the clip. Returns the tick's log column."""
         C, Hc, x = self.C, self.H, self.x
-        X = {n: x[s] for n, s in STATE.items()}
+        X = {n: x[s] for n, s in self.L.state.items()}
         # the plant's outputs do not depend on the feed-forward parameter (only the port's work does)
         u = ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"])
         out = self.plant.rhs(x, u, self.plant_par(None, ca.DM.zeros(3)))[1]
-        O = {n: out[s] for n, s in OUTPUT.items()}
+        O = {n: out[s] for n, s in self.L.output.items()}
         V_before = self.storages(x, out)
         t_k = k * self.tick_s
         if self.due("uav", k) is not None:
@@ -286,7 +285,7 @@ class _FrameBuilder:
         u = ca.vertcat(Hc["f"], Hc["tau_man"], Hc["tau_m"])
         x = self.x = self.advance(x, u, par)
         out = self.plant.rhs(x, u, par)[1]
-        O = {n: out[s] for n, s in OUTPUT.items()}
+        O = {n: out[s] for n, s in self.L.output.items()}
         if not self.external and (k + 1) % self.every["uav"] == 0:
             self.base_motion_out(O)
         # the clip lets go once the pull exceeds the release force (and stays open)

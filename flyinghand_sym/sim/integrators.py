@@ -33,9 +33,10 @@ from .plant import (
     INPUT,
     N_INPUT,
     N_PARAM,
-    N_STATE,
     STATE,
     build_plant,
+    layout_for,
+    layout_of,
     tick_par,
 )
 
@@ -53,7 +54,7 @@ def grasp_state(params: Params, mission: Mission) -> dict:
     Returns
     -------
     dict
-        ``q`` (rad, 6), ``s`` (m, the tendon's closing setpoint), ``c_e`` (m), ``converged``.
+        ``q`` (rad, one per joint), ``s`` (m, the tendon's closing setpoint), ``c_e`` (m), ``converged``.
     """
     gp = params.gripper
     c = np.array(mission.grasp_point_e)
@@ -81,13 +82,14 @@ def docked_state(params: Params, mission: Mission, g: dict) -> np.ndarray:
     """
     R_m_b, p_m_b = rpy_matrix(params.mount.rpy_m_b), np.array(params.mount.p_m_b)
     home = np.array(params.manipulator.home)
-    x = np.zeros(N_STATE)
+    L = layout_of(params)
+    x = np.zeros(L.n_state)
     p_obj = np.array(params.object.position_i)
     x[STATE["p_b_i"]] = p_obj - (p_m_b + R_m_b @ (home + g["c_e"]))
     x[STATE["q_b_i"]] = [1, 0, 0, 0]
     x[STATE["theta"]] = Delta(params.manipulator).ik(home)
     x[STATE["s"]] = g["s"]
-    x[STATE["q"]] = g["q"]
+    x[L.state["q"]] = g["q"]
     x[STATE["p_o_i"]] = p_obj
     return x
 
@@ -108,7 +110,7 @@ def initial_state(params: Params, mission: Mission) -> np.ndarray:
     numpy.ndarray
         The plant state (``plant.STATE``).
     """
-    x = np.zeros(N_STATE)
+    x = np.zeros(layout_of(params).n_state)
     x[STATE["p_b_i"]] = mission.start_p
     c, s = math.cos(mission.yaw / 2), math.sin(mission.yaw / 2)
     x[STATE["q_b_i"]] = [c, 0, 0, s]
@@ -127,15 +129,21 @@ GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 ROS2_TICK_COST = 4.0
 
 
-def fast_index() -> np.ndarray:
+def fast_index(n_state: int) -> np.ndarray:
     """The indices of the grasp's fast states (``FAST``) in the plant state, the block ros2 takes implicitly.
+
+    Parameters
+    ----------
+    n_state : int
+        The plant state's size (``plant.Layout.n_state``: the hand's).
 
     Returns
     -------
     numpy.ndarray
         Integer indices.
     """
-    return np.concatenate([np.arange(STATE[k].start, STATE[k].stop) for k in FAST])
+    st = layout_for(n_state).state
+    return np.concatenate([np.arange(st[k].start, st[k].stop) for k in FAST])
 
 
 def linearised_grasp(params: Params, mission: Mission) -> np.ndarray:
@@ -152,14 +160,15 @@ def linearised_grasp(params: Params, mission: Mission) -> np.ndarray:
     Returns
     -------
     numpy.ndarray
-        N_STATE x N_STATE (1/s).
+        n x n, n the hand's state (``plant.Layout.n_state``) (1/s).
     """
     plant = build_plant(params)
     x0 = docked_state(params, mission, grasp_state(params, mission))
     u, par = grasp_hover_inputs(params)
-    A = np.zeros((N_STATE, N_STATE))
-    for j in range(N_STATE):
-        dx = np.zeros(N_STATE)
+    n = len(x0)
+    A = np.zeros((n, n))
+    for j in range(n):
+        dx = np.zeros(n)
         dx[j] = 1e-7 * max(1.0, abs(x0[j]))
         up, down = np.asarray(plant.rhs(x0 + dx, u, par)[0]), np.asarray(plant.rhs(x0 - dx, u, par)[0])
         A[:, j] = (up - down).ravel() / (2 * dx[j])
@@ -176,9 +185,9 @@ def mode_shares(A: np.ndarray, names) -> tuple[np.ndarray, np.ndarray]:
     Parameters
     ----------
     A : numpy.ndarray
-        N_STATE x N_STATE (1/s).
+        n x n over the plant's state (1/s).
     names : sequence of str
-        State names (``plant.STATE``).
+        State names (``plant.Layout.state``).
 
     Returns
     -------
@@ -190,7 +199,8 @@ def mode_shares(A: np.ndarray, names) -> tuple[np.ndarray, np.ndarray]:
     lam, L, R = eig(A, left=True, right=True)
     P = np.abs(L.conj() * R)
     total = P.sum(axis=0)
-    idx = np.concatenate([np.arange(STATE[k].start, STATE[k].stop) for k in names])
+    st = layout_for(len(A)).state
+    idx = np.concatenate([np.arange(st[k].start, st[k].stop) for k in names])
     defective = np.abs(np.sum(L.conj() * R, axis=0)) < 1e-12
     share = np.where(defective | (total == 0), 0.0, P[idx].sum(axis=0) / np.where(total == 0, 1.0, total))
     return lam, share
@@ -242,7 +252,7 @@ def ros2_amplification(A: np.ndarray, h: float) -> np.ndarray:
     Parameters
     ----------
     A : numpy.ndarray
-        N_STATE x N_STATE (1/s).
+        n x n over the plant's state (1/s).
     h : float
         Step (s).
 
@@ -255,7 +265,7 @@ def ros2_amplification(A: np.ndarray, h: float) -> np.ndarray:
     ----------
     Verwer et al. (1999).
     """
-    F = fast_index()
+    F = fast_index(len(A))
     J = np.zeros_like(A)
     J[np.ix_(F, F)] = A[np.ix_(F, F)]
     Wi = np.linalg.inv(np.eye(len(A)) - GAMMA * h * J)
@@ -381,7 +391,7 @@ def choose_step(params: Params, mission: Mission, tick: float, stability: float 
     """
     A = linearised_grasp(params, mission) if A is None else A
     if not np.all(np.isfinite(A)):
-        bad = sorted({name for name, sl in STATE.items() if not np.all(np.isfinite(A[sl]))})
+        bad = sorted({name for name, sl in layout_for(len(A)).state.items() if not np.all(np.isfinite(A[sl]))})
         raise ParameterError(f"the plant linearised at the closed grasp is not finite (in {', '.join(bad)}): the "
                              "parameters are outside the range its models can be evaluated in")
     lam = np.linalg.eigvals(A)
@@ -393,7 +403,8 @@ def choose_step(params: Params, mission: Mission, tick: float, stability: float 
     if n_rk4 > MAX_RK4_STEPS:
         k = int(np.argmax(np.abs(lam)))
         vec = np.abs(np.linalg.eig(A)[1][:, k])
-        part = max(STATE, key=lambda name: float(np.max(vec[STATE[name]], initial=0.0)))
+        st = layout_for(len(A)).state
+        part = max(st, key=lambda name: float(np.max(vec[st[name]], initial=0.0)))
         raise ParameterError(
             f"the plant's fastest mode at the closed grasp, {abs(lam[k]):.3g} rad/s (mostly {part}), would need "
             f"{n_rk4:.3g} explicit integration steps per {tick * 1e3:g} ms tick (more than {MAX_RK4_STEPS:,}), and the "
@@ -424,7 +435,8 @@ def integrator(plant, method: str, substeps: int, h: float, refresh_w: bool = Fa
     casadi.Function
         (x, u, par) -> x.
     """
-    xs, us, ps = ca.SX.sym("x", N_STATE), ca.SX.sym("u", N_INPUT), ca.SX.sym("p", N_PARAM)
+    n = plant.rhs.size1_in(0)
+    xs, us, ps = ca.SX.sym("x", n), ca.SX.sym("u", N_INPUT), ca.SX.sym("p", N_PARAM)
 
     def f(x):
         return plant.rhs(x, us, ps)[0]
@@ -438,7 +450,7 @@ def integrator(plant, method: str, substeps: int, h: float, refresh_w: bool = Fa
         return rk4.fold(substeps)
     if method != "ros2":
         raise FlyingHandError(f"unknown integrator {method!r} (rk4 or ros2)")
-    F = fast_index().tolist()
+    F = fast_index(n).tolist()
     J = ca.jacobian(f(xs)[F], xs[F])
     J = ca.if_else(J - J == 0, J, 0)      # a non-finite derivative (a contact's first touch) -> explicit
     w_inv = ca.Function("ros2_w", [xs, us, ps], [ca.inv(ca.SX.eye(len(F)) - GAMMA * h * J)], {"cse": True})
@@ -451,7 +463,7 @@ def integrator(plant, method: str, substeps: int, h: float, refresh_w: bool = Fa
     k1 = solve(f(xs))
     k2 = solve(f(xs + h * k1) - 2 * k1)
     step = ca.Function("ros2", [xs, us, ps, Wi], [xs + 1.5 * h * k1 + 0.5 * h * k2], {"cse": True})
-    xm, um, pm = ca.MX.sym("x", N_STATE), ca.MX.sym("u", N_INPUT), ca.MX.sym("p", N_PARAM)
+    xm, um, pm = ca.MX.sym("x", n), ca.MX.sym("u", N_INPUT), ca.MX.sym("p", N_PARAM)
     if refresh_w:
         fresh = ca.Function("ros2_fresh", [xm, um, pm], [step(xm, um, pm, w_inv(xm, um, pm))])
         return fresh.fold(substeps)

@@ -7,16 +7,13 @@ own state, input and parameter layouts are ``sim.plant``'s.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from functools import cache
 
 from ..models.quadrotor import ROTOR_SLOTS
 from ..params import ParameterError
 from .mission import MissionError
-from .plant import (
-    N_OUTPUT,
-    N_RUNTIME,
-    N_STATE,
-    _slices,
-)
+from .plant import N_RUNTIME, _slices, layout, layout_of
 
 NOISE_SAMPLES = 64  # firmware samples a frame can carry readings' noise for
 LINK_SAMPLES = 32  # firmware samples the link's delay can span (firmware.link_delay)
@@ -78,13 +75,72 @@ HOLD, N_HOLD = _slices(_HOLD)
 LINK, _ = _slices(LINK_VALUES)
 N_HOLD_LOGGED = min(HOLD[k].start for k in UNLOGGED)
 LOGGED = tuple(k for k in HOLD if k not in UNLOGGED)
-LOG_X = slice(0, N_STATE)
-LOG_OUT = slice(N_STATE, N_STATE + N_OUTPUT)
-LOG_HOLD = slice(N_STATE + N_OUTPUT, N_STATE + N_OUTPUT + N_HOLD_LOGGED)
 _EX, N_EX = _slices(_LOG_EXTRA)
-LOG_EXTRA = {k: slice(LOG_HOLD.stop + s.start, LOG_HOLD.stop + s.stop) for k, s in _EX.items()}
-N_LOG = LOG_HOLD.stop + N_EX
 LOG_BUDGET_GIB = 4.0  # the in-memory time series of one run (N_LOG values, time and hybrid state per tick)
+
+
+@dataclass(frozen=True)
+class LogLayout:
+    """The log's rows for one hand (``plant.Layout``): the state, the plant outputs, the logged registers and
+    the loops' storage functions, in this order."""
+
+    x: slice
+    out: slice
+    hold: slice
+    extra: dict   # name -> slice
+    n: int        # rows
+
+
+@cache
+def _log_layout(n_state: int, n_output: int) -> LogLayout:
+    hold = slice(n_state + n_output, n_state + n_output + N_HOLD_LOGGED)
+    extra = {k: slice(hold.stop + s.start, hold.stop + s.stop) for k, s in _EX.items()}
+    return LogLayout(slice(0, n_state), slice(n_state, n_state + n_output), hold, extra, hold.stop + N_EX)
+
+
+def log_layout_for(n_rows: int) -> tuple:
+    """The plant's and the log's layouts of a log with ``n_rows`` rows (its size gives the hand: each joint
+    adds its q, q', a contact's bristle and normal force and penetration, ``plant.layout_for``).
+
+    Parameters
+    ----------
+    n_rows : int
+        The log's rows (-).
+
+    Returns
+    -------
+    (plant.Layout, LogLayout)
+        The slices.
+
+    Raises
+    ------
+    ValueError
+        No hand's log has this many rows.
+    """
+    one = layout(1, 2)
+    base = _log_layout(one.n_state, one.n_output).n - 7       # rows without the hand's: 7 per joint
+    n_joints, rest = divmod(n_rows - base, 7)
+    if rest or n_joints < 1:
+        raise ValueError(f"a log of {n_rows} rows is no hand's")
+    pl = layout(n_joints, n_joints + 1)
+    return pl, _log_layout(pl.n_state, pl.n_output)
+
+
+def log_layout(params) -> LogLayout:
+    """The log's rows for ``params``'s hand.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``gripper.fingers``: the sizes of the hand's state and outputs).
+
+    Returns
+    -------
+    LogLayout
+        The slices.
+    """
+    pl = layout_of(params)
+    return _log_layout(pl.n_state, pl.n_output)
 
 
 def link_delay_samples(params) -> int:
@@ -109,7 +165,7 @@ def link_delay_samples(params) -> int:
     return n
 
 
-def check_log_size(duration: float, tick: float) -> None:
+def check_log_size(duration: float, tick: float, n_log: int) -> None:
     """Refuse, before anything runs, a duration whose time series would not fit LOG_BUDGET_GIB.
 
     Parameters
@@ -118,11 +174,13 @@ def check_log_size(duration: float, tick: float) -> None:
         Simulated time (s).
     tick : float
         The tick (s).
+    n_log : int
+        The log's rows (``log_layout(params).n``).
     """
-    per_s = (N_LOG + 2) * 8 / tick
+    per_s = (n_log + 2) * 8 / tick
     need = duration * per_s / 2 ** 30
     if need > LOG_BUDGET_GIB:
-        raise MissionError(f"mission duration = {duration:g}: its time series would take {need:.3g} GiB ({N_LOG} "
+        raise MissionError(f"mission duration = {duration:g}: its time series would take {need:.3g} GiB ({n_log} "
                            "values "
                            f"every {tick * 1e3:g} ms tick), beyond the {LOG_BUDGET_GIB:g} GiB allowed; at most "
                            f"{math.floor(LOG_BUDGET_GIB * 2 ** 30 / per_s):,} s fit (s)")

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..models.gripper import finger_length
 from ..params import ParameterError, read_input_text, shown
 
 
@@ -299,7 +300,7 @@ def check_feasible(mission: Mission, params) -> None:
       within [min_rotor_thrust, max_rotor_thrust]);
     - a waypoint is closer to the wall than the rotor arms, or puts the palm (the effector at home)
       through the wall; the hand starts touching the object (its open fingers, a sphere of
-      finger_base_radius + proximal + distal + phalanx_radius about the effector, at the start);
+      finger_base_radius + the longest finger + phalanx_radius about the effector, at the start);
     - the start puts the landing feet (level, quadrotor.gear_depth below the c.g.) below the floor, or
       the object on its mount reaches into the floor (a waypoint below the floor lands the UAV: it
       presses on its feet);
@@ -376,7 +377,7 @@ def _check_clearances(mission: Mission, params, g: _Feasibility) -> None:
     c = np.asarray(params.object.position_i, float)
     cy, sy = math.cos(mission.yaw), math.sin(mission.yaw)
     R0 = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    reach = gp.finger_base_radius + gp.proximal_length + gp.distal_length + gp.phalanx_radius
+    reach = gp.finger_base_radius + finger_length(gp) + gp.phalanx_radius
     palm = np.asarray(mission.start_p, float) + R0 @ (g.p_m_b + g.R_m_b @ g.home)
     clear = float(np.linalg.norm(palm - c)) - params.object.radius - reach
     if clear <= 0:

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..fileio import write_atomic
 from ..models.environment import NAMES, Mode
+from ..models.gripper import hand_shape, n_joints
 from .plots import STORAGES, damper_work, passivity_excess, reading_work, write_plots
 from .run import grasp_closed
 from .scene import plot_side_view
@@ -56,9 +57,10 @@ def series(res) -> dict[str, np.ndarray]:
     n_rot = len(res.params.quadrotor.rotors)
     add("rotor_N", res.hold("f")[:n_rot], [str(i + 1) for i in range(n_rot)])
     cols["s_m"] = res.x("s")[0]
-    add("q_finger_rad", res.x("q"), [f"{k}{j}" for k in range(1, 4) for j in (1, 2)])
+    shape = hand_shape(res.params.gripper)
+    add("q_finger_rad", res.x("q"), [f"{k + 1}{j + 1}" for k, f in enumerate(shape) for j in range(f.n)])
     add("p_o_i_m", res.x("p_o_i"), xyz)
-    add("f_n_N", res.out("f_n"), [f"phalanx{k}" for k in range(1, 7)] + ["palm"])
+    add("f_n_N", res.out("f_n"), [f"phalanx{k}" for k in range(1, n_joints(res.params.gripper) + 1)] + ["palm"])
     add("f_floor_N", res.out("f_floor"), ["object"] + [f"foot{k}" for k in range(1, 5)])
     cols["tension_N"] = res.out("tension")[0]
     cols["pull_N"] = res.out("pull")[0]
@@ -89,7 +91,7 @@ def outcome(res) -> dict:
         ``goal`` (``docked``, ``grasped``, ``detached``, ``held_to_end``: {reached, time_s}; ``reached``),
         ``object_dropped`` ({dropped, time_s}), ``slip_in_hand`` (the object's displacement in F_e from
         the grasp's closing: ``max_mm``, ``end_mm``, ``from_s``; None before it closed) and ``grasp_at_end``
-        (``closed`` and the contacts loaded, of 7).
+        (``closed`` and the contacts loaded, of all the hand's).
     """
     def first(pred):
         return next((e["time_s"] for e in res.events if pred(e)), None)

@@ -40,9 +40,11 @@ from ..models import contact, delta, gripper, quadrotor
 from ..numeric.bridge import to_casadi
 from ..params import Params, default_params
 
-_LAYOUT = (("p_b_i", 3), ("v_b_i", 3), ("q_b_i", 4), ("omega_b", 3), ("theta", 3), ("dtheta", 3),
-           ("s", 1), ("ds", 1), ("q", 6), ("dq", 6), ("p_o_i", 3), ("v_o_i", 3), ("omega_o_i", 3),
-           ("z_c", 21), ("z_w", 2), ("z_g", 2), ("z_f", 8), ("W_uav", 1), ("W_man", 1), ("W_grip", 1), ("W_fric", 1))
+# the state: the bodies' entries and the integrals, the same for every hand (``STATE``), then the hand's own,
+# whose sizes follow its fingers (``Layout``: the joints q, q' and the contacts' bristles z_c)
+_FIXED_STATE = (("p_b_i", 3), ("v_b_i", 3), ("q_b_i", 4), ("omega_b", 3), ("theta", 3), ("dtheta", 3),
+                ("s", 1), ("ds", 1), ("p_o_i", 3), ("v_o_i", 3), ("omega_o_i", 3),
+                ("z_w", 2), ("z_g", 2), ("z_f", 8), ("W_uav", 1), ("W_man", 1), ("W_grip", 1), ("W_fric", 1))
 INPUTS = (("f", quadrotor.ROTOR_SLOTS), ("tau_man", 3), ("tau_m", 1))
 @dataclass(frozen=True)
 class RuntimeParameter:
@@ -79,7 +81,7 @@ def _slices(layout):
     return out, k
 
 
-STATE, N_STATE = _slices(_LAYOUT)
+STATE, _ = _slices(_FIXED_STATE)  # the entries every hand's state has, at these places (``Layout.state``: all)
 INPUT, N_INPUT = _slices(INPUTS)
 PARAM, N_PARAM = _slices(PARAMS)
 RUNTIME_SLICE = slice(PARAM[RUNTIME[0].slot].start, N_PARAM)  # the run-time parameters' part of par
@@ -208,11 +210,91 @@ class Plant:
     params: Params
 
 
-PLANT_OUTPUTS = (("p_e_m", 3), ("dp_e_m", 3), ("g_m", 3), ("a_m", 3), ("omega_m", 3), ("domega_m", 3),
-                 ("c_o_e", 3), ("f_n", 7), ("f_hand_e", 3), ("penetration", 7), ("tension", 1),
-                 ("pull", 1), ("wall_pen", 1), ("p_e_i", 3), ("delta_status", 1), ("M_man_b", 3),
-                 ("floor_pen", 5), ("f_floor", 5))
-OUTPUT, N_OUTPUT = _slices(PLANT_OUTPUTS)
+# the plant's outputs: those of every hand (``OUTPUT``), then the contacts' normal forces and penetrations
+_FIXED_OUTPUTS = (("p_e_m", 3), ("dp_e_m", 3), ("g_m", 3), ("a_m", 3), ("omega_m", 3), ("domega_m", 3),
+                  ("c_o_e", 3), ("f_hand_e", 3), ("tension", 1),
+                  ("pull", 1), ("wall_pen", 1), ("p_e_i", 3), ("delta_status", 1), ("M_man_b", 3),
+                  ("floor_pen", 5), ("f_floor", 5))
+OUTPUT, _ = _slices(_FIXED_OUTPUTS)  # the outputs every hand's plant has, at these places (``Layout.output``: all)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """The plant's state and output vectors for one hand: the fixed entries (``STATE``, ``OUTPUT``) and the
+    hand's, sized by its joints (one per phalanx) and contacts (one per phalanx and the palm)."""
+
+    n_joints: int
+    n_contacts: int
+    state: dict      # name -> slice of x
+    n_state: int
+    output: dict     # name -> slice of out
+    n_output: int
+    outputs: tuple   # (name, size) of out, in order
+
+
+@cache
+def layout(n_joints: int, n_contacts: int) -> Layout:
+    """The state and output layouts of a hand with ``n_joints`` finger joints and ``n_contacts`` contacts.
+
+    Parameters
+    ----------
+    n_joints : int
+        Finger joints (-).
+    n_contacts : int
+        Hand-object contacts (-).
+
+    Returns
+    -------
+    Layout
+        The slices.
+    """
+    st = _FIXED_STATE + (("q", n_joints), ("dq", n_joints), ("z_c", 3 * n_contacts))
+    outs = _FIXED_OUTPUTS + (("f_n", n_contacts), ("penetration", n_contacts))
+    state, n_state = _slices(st)
+    output, n_output = _slices(outs)
+    return Layout(n_joints, n_contacts, state, n_state, output, n_output, outs)
+
+
+def layout_for(n_state: int) -> Layout:
+    """The layout whose state has ``n_state`` entries: a hand's contacts are its joints and the palm, so the
+    size gives the hand (for a state vector or a matrix over it without its parameters at hand).
+
+    Parameters
+    ----------
+    n_state : int
+        The state's entries (-).
+
+    Returns
+    -------
+    Layout
+        The slices.
+
+    Raises
+    ------
+    ValueError
+        No hand has a state of this size.
+    """
+    fixed = _slices(_FIXED_STATE)[1]
+    n_joints, rest = divmod(n_state - fixed - 3, 5)        # q, q' and z_c: 2 n_j + 3 (n_j + 1)
+    if rest or n_joints < 1:
+        raise ValueError(f"a plant state of {n_state} entries is no hand's ({fixed} + 5 n_joints + 3)")
+    return layout(n_joints, n_joints + 1)
+
+
+def layout_of(params: Params) -> Layout:
+    """The plant's layout for ``params``'s hand (``layout``).
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (``gripper.fingers``).
+
+    Returns
+    -------
+    Layout
+        The slices.
+    """
+    return layout(gripper.n_joints(params.gripper), gripper.n_contacts(params.gripper))
 
 
 def subsystem_models(params: Params) -> dict:
@@ -280,7 +362,8 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     e_z = ops.const([0.0, 0.0, 1.0])
     zero3 = ops.const([0.0, 0.0, 0.0])
 
-    X = {k: x[s] for k, s in STATE.items()}
+    L = layout_of(params)
+    X = {k: x[s] for k, s in L.state.items()}
     U = {k: u[s] for k, s in INPUT.items()}
     R_b = _quat_R(X["q_b_i"], ops)
     R_e = ops.mtimes(R_b, R_m_b)
@@ -352,14 +435,19 @@ def assemble(params: Params, ops, fns: dict, x, u, par):
     d_uav = ops.mtimes(R_e, f_man) + F_feet - P["m_stack_ff"] * g * e_z
     d_man = (f_ext - (P["m_payload_ff"] - m_grip) * g_m - m_grip * a_base
              + P["ff_law"] + (m_d + P["m_payload_ff"]) * g_m - m_d * a_base)
-    xdot = ops.vcat(xq, X["dtheta"], ddth, X["ds"], dds, X["dq"], ddq, X["v_o_i"], F_o / m_o,
-                    M_o / sphere_inertia(params, m_o), dz_c, dz_w, dz_g, *dz_f,
-                    ops.dot(X["v_b_i"], d_uav), ops.dot(dp_e, d_man), X["ds"] * (P["T_ff"] - tension),
-                    p_hand + p_wall + p_g + p_feet)
+    rates = {"p_b_i": xq[0:3], "v_b_i": xq[3:6], "q_b_i": xq[6:10], "omega_b": xq[10:13], "theta": X["dtheta"],
+             "dtheta": ddth, "s": X["ds"], "ds": dds, "q": X["dq"], "dq": ddq, "p_o_i": X["v_o_i"],
+             "v_o_i": F_o / m_o, "omega_o_i": M_o / sphere_inertia(params, m_o), "z_c": dz_c, "z_w": dz_w,
+             "z_g": dz_g, "z_f": ops.vcat(*dz_f), "W_uav": ops.dot(X["v_b_i"], d_uav), "W_man": ops.dot(dp_e, d_man),
+             "W_grip": X["ds"] * (P["T_ff"] - tension), "W_fric": p_hand + p_wall + p_g + p_feet}
+    xdot = ops.vcat(*(rates[k] for k in L.state))
     floor_pen = ops.vcat(pen_o, *pen_f)
-    out = ops.vcat(p_e, dp_e, g_m, a_m, w_e, dw_m, c_e, f_n, f_ext, pens, tension, pull, wall_pen, p_e_i, st,
-                   ops.mtimes(R_m_b, M_man) + ops.cross(p_m_b, ops.mtimes(R_m_b, f_man)), floor_pen,
-                   ops.vcat(fn_g, *fn_f))
+    outs = {"p_e_m": p_e, "dp_e_m": dp_e, "g_m": g_m, "a_m": a_m, "omega_m": w_e, "domega_m": dw_m, "c_o_e": c_e,
+            "f_n": f_n, "f_hand_e": f_ext, "penetration": pens, "tension": tension, "pull": pull,
+            "wall_pen": wall_pen, "p_e_i": p_e_i, "delta_status": st,
+            "M_man_b": ops.mtimes(R_m_b, M_man) + ops.cross(p_m_b, ops.mtimes(R_m_b, f_man)), "floor_pen": floor_pen,
+            "f_floor": ops.vcat(fn_g, *fn_f)}
+    out = ops.vcat(*(outs[k] for k in L.output))
     return xdot, out, {"v_e_i": v_e_i, "p_e_i": p_e_i, "pens": pens, "tension": tension, "wall_pen": wall_pen,
                        "mount": mount, "floor_pen": floor_pen}
 
@@ -424,9 +512,10 @@ def _build_plant(params: Params) -> Plant:
         return call
 
     fns = {k: wrap(to_casadi(sf)) for k, sf in subsystem_models(params).items()}
-    x, u, par = ca.SX.sym("x", N_STATE), ca.SX.sym("u", N_INPUT), ca.SX.sym("par", N_PARAM)
+    L = layout_of(params)
+    x, u, par = ca.SX.sym("x", L.n_state), ca.SX.sym("u", N_INPUT), ca.SX.sym("par", N_PARAM)
     xdot, out, q = assemble(params, CasadiOps, fns, x, u, par)
-    X = {k: x[s] for k, s in STATE.items()}
+    X = {k: x[s] for k, s in L.state.items()}
     P = {k: par[s] for k, s in PARAM.items()}
     m_o, k_c = P["m_object"], P["coef"][0]
     w_b = X["omega_b"]
@@ -445,7 +534,7 @@ def _build_plant(params: Params) -> Plant:
          + 0.5 * gp.actuator_mass * X["ds"] ** 2 + 0.5 * gp.phalanx_inertia * ca.sumsqr(X["dq"])
          + 0.5 * m_o * ca.sumsqr(X["v_o_i"]) + 0.5 * sphere_inertia(params, m_o) * ca.sumsqr(X["omega_o_i"])
          - m_o * g * X["p_o_i"][2]
-         + 0.5 * gp.proximal_spring * ca.sumsqr(X["q"][0::2]) + 0.5 * gp.distal_spring * ca.sumsqr(X["q"][1::2])
+         + 0.5 * ca.dot(ca.DM(gripper.joint_springs(gp)), X["q"] ** 2)
          + 0.5 * tension ** 2 / gp.tendon_stiffness
          + k_c / (n_hc + 1) * (ca.sum1(ca.fmax(pens, 0) ** (n_hc + 1)) + ca.fmax(wall_pen, 0) ** (n_hc + 1)
                                         + ca.sum1(ca.fmax(floor_pen, 0) ** (n_hc + 1)))
@@ -453,4 +542,4 @@ def _build_plant(params: Params) -> Plant:
          + contact.bristle_energy(cp, ca.sumsqr(X["z_c"]) + ca.sumsqr(X["z_w"]) + ca.sumsqr(X["z_g"])
                                   + ca.sumsqr(X["z_f"])))
     energy = ca.Function("fh_plant_energy", [x, par], [E], ["x", "par"], ["E"])
-    return Plant(rhs, energy, PLANT_OUTPUTS, params)
+    return Plant(rhs, energy, L.outputs, params)

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..models.environment import NAMES
+from ..models.gripper import hand_shape
 
 SHADE = {0: "#ffffff", 1: "#fde9c9", 2: "#d7ecd9"}
 LABEL = {0: "free flight", 1: "dock", 2: "aerial grasp"}
@@ -335,10 +336,13 @@ def plot_contacts(res, path: Path) -> None:
         _shade(ax, res.t, res.state)
         ax.grid(alpha=0.3)
     fn = res.out("f_n")
-    for k in range(6):
-        axes[0].plot(res.t, fn[k], lw=0.8, ls="-" if k % 2 == 0 else "--", color=f"C{k // 2}",
-                     label=f"finger {k // 2 + 1} {'proximal' if k % 2 == 0 else 'distal'}")
-    axes[0].plot(res.t, fn[6], "k", lw=1.0, label="palm")
+    names = ("proximal", "middle", "distal")
+    for k, f in enumerate(hand_shape(res.params.gripper)):
+        for i in range(f.n):
+            name = names[0] if i == 0 else names[2] if i == f.n - 1 else names[1]
+            axes[0].plot(res.t, fn[f.contact0 + i], lw=0.8, ls=("-", "--", ":")[names.index(name)], color=f"C{k}",
+                         label=f"finger {k + 1} {name}")
+    axes[0].plot(res.t, fn[-1], "k", lw=1.0, label="palm")
     axes[0].set_ylabel("normal forces (N)")
     axes[0].legend(fontsize=6, ncol=4)
     axes[1].plot(res.t, res.out("tension")[0], label="tendon tension")
@@ -357,7 +361,7 @@ def plot_contacts(res, path: Path) -> None:
     axes[2].set_ylabel("penetration (mm)")
     axes[2].set_xlabel("time (s)")
     axes[2].legend(fontsize=7)
-    axes[0].set_title("Contacts: the seven Hunt-Crossley contacts, the tendon, the wall's clip and the floor",
+    axes[0].set_title(f"Contacts: the {fn.shape[0]} Hunt-Crossley contacts, the tendon, the wall's clip and the floor",
                       fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -27,6 +27,7 @@ from ..control.uav import stack_mass
 from ..frames import hover_gravity_m
 from ..models.delta import ANGLE_MARGIN, angle_domain
 from ..models.environment import AERIAL_GRASP, DOCK, NAMES, HybridState
+from ..models.gripper import in_words
 from ..models.quadrotor import rotor_geometry
 from ..numeric.grasp import default_grasp, weight_feedforward
 from ..params import ADC_LEVELS, FlyingHandError, Params
@@ -38,19 +39,16 @@ from .layout import (
     HOLD,
     LINK,
     LINK_SAMPLES,
-    LOG_EXTRA,
-    LOG_HOLD,
-    LOG_OUT,
-    LOG_X,
     N_CMD,
     N_CONST,
     N_HOLD,
     N_LINK,
-    N_LOG,
     link_delay_samples,
+    log_layout,
+    log_layout_for,
 )
 from .mission import Mission
-from .plant import OUTPUT, STATE, physical_values
+from .plant import STATE, layout_of, physical_values
 from .timing import Timing, preflight
 
 
@@ -76,7 +74,7 @@ class Result:
     state, the events, the timing, the wall time (s) and where it diverged, if it did.
     """
     t: np.ndarray  # s, per tick
-    log: np.ndarray  # N_LOG x ticks
+    log: np.ndarray  # the log's rows (``layout.log_layout``) x ticks
     state: np.ndarray  # hybrid state per tick
     events: list
     timing: Timing
@@ -86,17 +84,24 @@ class Result:
     params: Params | None = None
     extra: dict = field(default_factory=dict)
 
+    @property
+    def layouts(self) -> tuple:
+        """(plant.Layout, layout.LogLayout) of this run's hand, from its log's size."""
+        return log_layout_for(self.log.shape[0])
+
     def x(self, name: str) -> np.ndarray:
-        return self.log[LOG_X][STATE[name]]
+        pl, lg = self.layouts
+        return self.log[lg.x][pl.state[name]]
 
     def out(self, name: str) -> np.ndarray:
-        return self.log[LOG_OUT][OUTPUT[name]]
+        pl, lg = self.layouts
+        return self.log[lg.out][pl.output[name]]
 
     def hold(self, name: str) -> np.ndarray:
-        return self.log[LOG_HOLD][HOLD[name]]
+        return self.log[self.layouts[1].hold][HOLD[name]]
 
     def storage(self, name: str) -> np.ndarray:
-        return self.log[LOG_EXTRA[name]][0]
+        return self.log[self.layouts[1].extra[name]][0]
 
     @property
     def real_time_factor(self) -> float:
@@ -349,16 +354,20 @@ def initial_hold(params: Params, x: np.ndarray) -> np.ndarray:
 class _LogRows:
     """The log's rows the run reads every frame (the supervisor's and the divergence checks')."""
 
-    def __init__(self):
-        def out(name):
-            return slice(LOG_OUT.start + OUTPUT[name].start, LOG_OUT.start + OUTPUT[name].stop)
+    def __init__(self, params: Params):
+        pl, lg = layout_of(params), log_layout(params)
 
+        def out(name):
+            return slice(lg.out.start + pl.output[name].start, lg.out.start + pl.output[name].stop)
+
+        self.x, self.out_rows, self.state = lg.x, lg.out, pl.state
         self.f_n, self.floor = out("f_n"), out("floor_pen")
-        self.pull = LOG_OUT.start + OUTPUT["pull"].start
-        self.attached = LOG_HOLD.start + HOLD["attached"].start
+        self.pull = lg.out.start + pl.output["pull"].start
+        self.attached = lg.hold.start + HOLD["attached"].start
         self.pen = np.r_[np.arange(out("penetration").start, out("penetration").stop), out("wall_pen").start]
-        self.f = slice(LOG_HOLD.start + HOLD["f"].start, LOG_HOLD.start + HOLD["f"].stop)
-        self.theta = slice(LOG_X.start + STATE["theta"].start, LOG_X.start + STATE["theta"].stop)
+        self.f = slice(lg.hold.start + HOLD["f"].start, lg.hold.start + HOLD["f"].stop)
+        self.theta = slice(lg.x.start + STATE["theta"].start, lg.x.start + STATE["theta"].stop)
+        self.n = lg.n
 
 
 class _Run:
@@ -382,7 +391,7 @@ class _Run:
                                                              + [2 * np.pi * params.gripper.motor_pulley / ADC_LEVELS])
         self.sup = HybridState(params)
         self.frames = int(round(total / (timing.tick * timing.ticks_per_frame)))
-        self.rows = _LogRows()
+        self.rows = _LogRows(params)
         self.rotor_limits = rotor_geometry(params.quadrotor)
         self.th_lo, self.th_hi = angle_domain(params.manipulator)[1:]   # the stops widened by the embedded margin
         self.logs, self.states, self.ts, self.refined = [], [], [], []
@@ -430,7 +439,7 @@ class _Run:
                 cmd[CMD["due_" + name]] = float(i % every[name] == 0)
             cmd[CMD["due_base"]] = float(i % every["uav"] == 0 and i > 0)
             cmd[CMD["due_firmware"]] = 1.0       # the ground station's setpoint, from the tracked pose
-            last = self.logs[-1][LOG_OUT, -1] if self.logs else None
+            last = self.logs[-1][self.rows.out_rows, -1] if self.logs else None
             cmd[CMD["tau_man_ext"]], cmd[CMD["tau_m_ext"]] = self.firmware.run(t, t + tick, self.x, self.hold,
                                                                               last, state, cmd)
         return cmd
@@ -504,7 +513,7 @@ class _Run:
             return "", n - 1
         col = int(np.argmax(flags))
         if not finite[col]:
-            names = [nm for nm, s in STATE.items() if not np.all(np.isfinite(log[LOG_X][s, col]))]
+            names = [nm for nm, s in self.rows.state.items() if not np.all(np.isfinite(log[self.rows.x][s, col]))]
             return f"non-finite state ({', '.join(names) or 'outputs'})", col
         if pen[col] > m.max_penetration:
             return f"contact penetration {pen[col] * 1e3:.2f} mm > limit {m.max_penetration * 1e3:.2f} mm", col
@@ -537,7 +546,7 @@ class _Run:
     def divergence(self, log: np.ndarray, bad: str, col: int) -> str:
         """The line that says where and why the run stopped, with the sampled loops the gains make unstable."""
         n = self.timing.ticks_per_frame
-        p_b = log[LOG_X][STATE["p_b_i"], col]
+        p_b = log[self.rows.x][STATE["p_b_i"], col]
         p_b = p_b if np.all(np.isfinite(p_b)) else None
         line = f"diverged at t = {self.ts[-n + col]:.3f} s in {NAMES[self.sup.state]}: {bad}" + (
             f" (UAV at {np.round(p_b, 3).tolist()} m)" if p_b is not None else "")
@@ -558,18 +567,44 @@ class _Run:
         extra = {"bounces": self.sup.bounces, "refined_frames": self.refined}
         if self.firmware is not None:
             extra["firmware"] = self.firmware.finish()
-        res = Result(np.asarray(self.ts), np.concatenate(self.logs, axis=1) if self.logs else np.zeros((N_LOG, 0)),
-                     np.asarray(self.states), events, self.timing, wall, self.diverged, self.mission, self.params,
-                     extra=extra)
+        log = np.concatenate(self.logs, axis=1) if self.logs else np.zeros((self.rows.n, 0))
+        res = Result(np.asarray(self.ts), log, np.asarray(self.states), events, self.timing, wall, self.diverged,
+                     self.mission, self.params, extra=extra)
         tick = self.timing.tick
         res.events = sorted(({**e, "time_s": round(round(e["time_s"] / tick) * tick, 9)}
                              for e in events + mission_events(res)), key=lambda e: e["time_s"])
         return res
 
 
+def grasp_contacts(params: Params) -> np.ndarray:
+    """The contacts a closed grasp loads: those the closing statics loads (``default_grasp``; on the paper's
+    hand every phalanx) and the palm, which the object sits on.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        One per contact.
+    """
+    loaded = default_grasp(params)["in_contact"].copy()
+    loaded[-1] = True
+    return loaded
+
+
+def _grasp_words(params: Params) -> str:
+    loaded = grasp_contacts(params)
+    n = int(loaded.sum())
+    return f"all {in_words(n)} contacts loaded" if loaded.all() else \
+        f"the {n} contacts of the closing statics loaded, of {loaded.size}"
+
+
 def grasp_closed(res: Result) -> np.ndarray:
     """Per tick, whether the grasp is closed: the tendon's tension within 10 % of the closing tension and
-    all seven contacts loaded.
+    the grasp's contacts (``grasp_contacts``) loaded.
 
     Parameters
     ----------
@@ -582,12 +617,13 @@ def grasp_closed(res: Result) -> np.ndarray:
         One per tick.
     """
     T = res.out("tension")[0]
-    return (T > 0.9 * res.params.gripper.closing_tension) & np.all(res.out("f_n") > 0, axis=0)
+    want = grasp_contacts(res.params)
+    return (T > 0.9 * res.params.gripper.closing_tension) & np.all(res.out("f_n")[want] > 0, axis=0)
 
 
 def mission_events(res: Result) -> list:
-    """Tracking on/off and the grasp closing (tension within 10 % of the closing tension, all seven
-    contacts loaded) as events, from the logged ticks.
+    """Tracking on/off and the grasp closing (tension within 10 % of the closing tension, the grasp's
+    contacts loaded: ``grasp_closed``) as events, from the logged ticks.
 
     Parameters
     ----------
@@ -608,7 +644,8 @@ def mission_events(res: Result) -> list:
     ok = grasp_closed(res)
     if np.any(ok):
         out.append({"time_s": float(res.t[int(np.argmax(ok))]), "before": "", "after": "",
-                    "reason": "grasp closed (tension within 10 % of the closing tension, all seven contacts loaded)"})
+                    "reason": "grasp closed (tension within 10 % of the closing tension, "
+                              f"{_grasp_words(res.params)})"})
     att = res.hold("attached")[0]
     if np.any(att < 0.5):
         k = int(np.argmax(att < 0.5))

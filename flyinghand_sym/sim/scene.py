@@ -13,8 +13,8 @@ import numpy as np
 from ..fileio import write_atomic
 from ..frames import rpy_matrix
 from ..models.environment import NAMES
+from ..models.gripper import finger_length
 from ..models.quadrotor import rotor_reach
-from .layout import LOG_X
 from .plant import STATE, _quat_R
 
 ANIMATION_FPS = 10           # frames per second of the animation
@@ -44,7 +44,7 @@ def scene_at(res, k: int) -> dict:
         ``object``, ``state`` (its name) and ``t`` (s).
     """
     p = res.params
-    xs = res.log[LOG_X, k]
+    xs = res.log[res.layouts[1].x, k]
     p_b, R = xs[STATE["p_b_i"]], _R(xs[STATE["q_b_i"]])
     arm = rotor_reach(p.quadrotor)
     ex = R[:, 0]
@@ -71,7 +71,7 @@ def _draw(ax, res, k: int, alpha: float = 1.0, label: bool = True):
     side = s["R_m"] @ np.array([1.0, 0.0, 0.0])
     ax.plot(*xz(np.array([s["effector"] - r_b * side, s["effector"] + r_b * side])), color="tab:orange", lw=2.5,
             alpha=alpha)
-    tip = p.gripper.proximal_length + p.gripper.distal_length
+    tip = finger_length(p.gripper)
     for sign in (-1, 1):
         base = s["effector"] + sign * r_b * side
         ax.plot(*xz(np.array([base, base + 0.8 * tip * palm - 0.3 * sign * tip * side])), color="tab:orange",

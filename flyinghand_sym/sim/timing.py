@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 from ..control.impedance import LOOPS, loop_rate
 from ..params import ParameterError, Params
-from .layout import NOISE_SAMPLES, check_log_size, link_delay_samples
+from .layout import NOISE_SAMPLES, check_log_size, link_delay_samples, log_layout
 from .mission import Mission, MissionError, check_feasible
 
 
@@ -90,7 +90,7 @@ def preflight(params: Params, mission: Mission, controllers: bool = True,
     if round(total / (tick * n)) < 1:
         raise MissionError(f"mission duration = {total:g}: shorter than one frame of the controllers' common period "
                            f"({tick * n * 1e3:g} ms); give at least {tick * n:g} s (s)")
-    check_log_size(total, tick)
+    check_log_size(total, tick, log_layout(params).n)
     link_delay_samples(params)
     if params.firmware.adc_noise > 0 and n // every["firmware"] > NOISE_SAMPLES:
         raise ParameterError(f"firmware.adc_noise = {params.firmware.adc_noise:g}: the readings' noise is "

@@ -47,9 +47,9 @@ def force_closure(G: np.ndarray, contacts: np.ndarray, mu: float) -> dict:
     Parameters
     ----------
     G : numpy.ndarray
-        The grasp matrix (6 x 21).
+        The grasp matrix (6 x 3n, n the contacts).
     contacts : numpy.ndarray
-        Which contacts touch (bool, 7).
+        Which contacts touch (bool, n).
     mu : float
         Friction coefficient (-).
 
@@ -91,9 +91,9 @@ def max_pull(G: np.ndarray, fn: np.ndarray, mu: float) -> float:
     Parameters
     ----------
     G : numpy.ndarray
-        The grasp matrix (6 x 21).
+        The grasp matrix (6 x 3n, n the contacts).
     fn : numpy.ndarray
-        The contacts' normal forces (N, 7).
+        The contacts' normal forces (N, n).
     mu : float
         Friction coefficient (-).
 
@@ -228,7 +228,7 @@ def verify_gripper(params: Params, progress=None) -> GripperVerdict:
         states={name: dict(summary, feed_forward_tension_N=held_tension(params, name, grasp))
                 for name in NAMES.values()},
         weight_feedforward={k: v for k, v in ff.items() if k != "contact_forces"},
-        grasp={"closing_tension_N": gp.closing_tension, "joint_angles_rad": grasp["closing"]["q"][:2].tolist(),
+        grasp={"closing_tension_N": gp.closing_tension, "joint_angles_rad": grasp["closing"]["q"].tolist(),
                "contacts_touching": int(np.sum(grasp["in_contact"])),
                "normal_forces_N": grasp["normal_forces"].tolist(), "G_rank": fc["rank"],
                "G_singular_values": s.tolist(),
