@@ -447,7 +447,8 @@ def main() -> None:
     results["tune"] = {name: tune.bench_plant(text, 3) for name, text in tune.PLANTS.items()}
     results["tune_runs"] = 3
     results["tune_measured"] = machine()
-    print("vehicles: the '+', the X, the hexarotor and the tilted one (about 5 minutes) ...", flush=True)
+    print("vehicles: the '+', the X, the hexarotor, the tilted one and the four-finger hand (about 6 minutes) ...",
+          flush=True)
     from vehicles import vehicles_bench
     results["vehicles"] = vehicles_bench(params)
     results["vehicles_measured"] = machine()
@@ -876,7 +877,8 @@ if __name__ == "__main__":
         sys.exit(0)
     if "--vehicles" in sys.argv:
         from vehicles import vehicles_bench
-        section_only("vehicles", "vehicles: the '+', the X, the hexarotor and the tilted one (about 5 minutes)", vehicles_bench)
+        section_only("vehicles", "vehicles: the '+', the X, the hexarotor, the tilted one and the four-finger hand "
+                     "(about 6 minutes)", vehicles_bench)
         sys.exit(0)
     if "--mujoco" in sys.argv:
         from mujoco_check import mujoco_bench

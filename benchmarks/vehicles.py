@@ -1,8 +1,9 @@
-"""Other vehicles from the same toolkit: the paper's '+' (the defaults), the X of examples/quad_x.toml, the
-hexarotor of examples/hexarotor_x.toml and its fully actuated tilted version, measured in one run: the host C
-of the multirotor's functions (their cost grows with the rotors), the board's functions on the AVR (the
-Arduino library does not hold the multirotor's functions, so its cycles are the same for every vehicle:
-generate measures them in simavr for each), and the short and the default missions' real-time factor, warm.
+"""Other vehicles and hands from the same toolkit: the paper's '+' (the defaults), the X of examples/quad_x.toml,
+the hexarotor of examples/hexarotor_x.toml and its fully actuated tilted version, and the four-finger gripper of
+examples/four_finger_gripper.toml on the '+', measured in one run: the host C of the multirotor's functions
+(their cost grows with the rotors) and of the gripper's dynamics (with the contacts), the board's functions on
+the AVR (the Arduino library holds neither, so its cycles are the same for every one: generate measures them
+in simavr for each), and the short and the default missions' real-time factor, warm.
 
 ``python benchmarks/run.py --vehicles`` re-measures this section only (about 5 minutes here).
 """
@@ -18,8 +19,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 VEHICLES = (("the paper's '+' (the defaults)", None), ("X, examples/quad_x.toml", "examples/quad_x.toml"),
             ("hexarotor, examples/hexarotor_x.toml", "examples/hexarotor_x.toml"),
-            ("tilted hexarotor (fully actuated), examples/tilted_hexarotor.toml", "examples/tilted_hexarotor.toml"))
-HOST_FUNCS = ("fh_quad_mixer", "fh_quad_allocate", "fh_quad_dynamics")
+            ("tilted hexarotor (fully actuated), examples/tilted_hexarotor.toml", "examples/tilted_hexarotor.toml"),
+            ("four-finger gripper on the '+', examples/four_finger_gripper.toml", "examples/four_finger_gripper.toml"))
+HOST_FUNCS = ("fh_quad_mixer", "fh_quad_allocate", "fh_quad_dynamics", "fh_gripper_dynamics")
 BOARD_FUNCS = ("fh_manipulator_control", "fh_gripper_control")
 WARM_RUNS = 3
 
@@ -48,13 +50,15 @@ def vehicles_bench(_params=None) -> dict:
     Returns
     -------
     dict
-        Per vehicle: ``rotors``, ``rank``, ``halfspaces`` (of the wrench set, five or six rotors),
+        Per vehicle: ``rotors``, ``rank``, ``halfspaces`` (of the wrench set, five or six rotors), ``contacts``
+        (the hand's),
         ``host_ns`` (ns per call), ``avr`` (cycles_max, flash bytes per board function),
         ``missions`` (per mission: best-of wall s, real-time factor, events s, goal reached).
     """
     from run import host_c_bench  # benchmarks/run.py
 
     from flyinghand_sym.models import quadrotor as qm
+    from flyinghand_sym.models.gripper import n_contacts
     from flyinghand_sym.sim import run
     from flyinghand_sym.sim.output import outcome
 
@@ -72,7 +76,7 @@ def vehicles_bench(_params=None) -> dict:
                 cmd += ["--params", str(ROOT / path)]
             subprocess.run(cmd, check=True, capture_output=True, text=True)
             fns = json.loads((Path(tmp) / "g" / "MANIFEST.json").read_text())["arduino"]["functions"]
-        row = {"rotors": len(q.rotors), "rank": qm.allocation_rank(q),
+        row = {"rotors": len(q.rotors), "rank": qm.allocation_rank(q), "contacts": n_contacts(p.gripper),
                "halfspaces": (len(qm.wrench_set(q)["support"]) if len(q.rotors) > 4 and not qm.fully_actuated(q)
                               else None),
                "host_ns": {f: ns[f] for f in HOST_FUNCS},
@@ -106,15 +110,16 @@ def vehicles_section(r: dict) -> str:
     """
     names = [n for n, _ in VEHICLES if n in r]        # the file's order (results.json sorts its keys)
     base = r[names[0]]
-    lines = ["## Vehicles: the '+', the X, a hexarotor and a tilted one from the same toolkit", "",
-             "Each vehicle is its rotor list (docs/VEHICLE.md); everything else is the defaults'. Host C: ns per "
+    lines = ["## Vehicles and hands: the '+', the X, a hexarotor, a tilted one and a four-finger gripper", "",
+             "Each vehicle is its rotor list and each hand its finger list (docs/VEHICLE.md); everything else is the "
+             "defaults'. Host C: ns per "
              "call (the ratio against the '+'); the board's functions: cycles at worst in simavr, as "
              "`flyinghand generate` measured them for each vehicle; the missions: best of "
              f"{WARM_RUNS} warm runs.", "",
-             "| vehicle | rotors | rank | " + " | ".join(f"`{f}` (ns)" for f in HOST_FUNCS)
+             "| vehicle | rotors | rank | hand contacts | " + " | ".join(f"`{f}` (ns)" for f in HOST_FUNCS)
              + " | " + " | ".join(f"`{f}` (cycles)" for f in BOARD_FUNCS)
              + " | short mission (9 s) | default mission (20 s) |",
-             "|---|---|---|" + "---|" * (len(HOST_FUNCS) + len(BOARD_FUNCS) + 2)]
+             "|---|---|---|---|" + "---|" * (len(HOST_FUNCS) + len(BOARD_FUNCS) + 2)]
     for n in names:
         v = r[n]
         host = " | ".join(f"{v['host_ns'][f]:.0f} ({v['host_ns'][f] / base['host_ns'][f]:.2f}x)" for f in HOST_FUNCS)
@@ -124,7 +129,7 @@ def vehicles_section(r: dict) -> str:
                         + ("" if m["goal_reached"] else "; goal NOT reached")
                         for m in (v["missions"]["short"], v["missions"]["default"]))
         rank = f"{v['rank']}" + (f", {v['halfspaces']} half-spaces" if v["halfspaces"] else "")
-        lines.append(f"| {n} | {v['rotors']} | {rank} | {host} | {board} | {ms} |")
+        lines.append(f"| {n} | {v['rotors']} | {rank} | {v['contacts']} | {host} | {board} | {ms} |")
     hexa = r[names[2]]
     ratio = hexa["host_ns"]["fh_quad_allocate"] / base["host_ns"]["fh_quad_allocate"]
     us = hexa["host_ns"]["fh_quad_allocate"] / 1000
@@ -139,8 +144,20 @@ def vehicles_section(r: dict) -> str:
                       f"{full['host_ns']['fh_quad_allocate'] / hexa['host_ns']['fh_quad_allocate']:.2f}x the "
                       "cascade's hexarotor's.")
     x = r[names[1]]["host_ns"]["fh_quad_dynamics"] / base["host_ns"]["fh_quad_dynamics"]
-    lines[-1] += (f" The X's dynamics cost {x:.2f}x the '+' layout's: every rotor has both an x and a y arm, so "
-                  "fewer of the mixer's entries are zero.")
+    lines[-1] += (f" The X's dynamics cost {x:.2f}x the '+' layout's"
+                  + (": every rotor has both an x and a y arm, so fewer of the mixer's entries are zero." if x > 1.2
+                     else ", within the timing's spread (a few ns of tens)."))
+    if len(names) > 4:
+        hand, gd = r[names[4]], "fh_gripper_dynamics"
+        rtf = [v["missions"]["default"]["real_time_factor"] for v in (hand, base)]
+        # the four-finger row flies the '+' layout's own multirotor code: its ratios there are the run's spread
+        spread = [hand["host_ns"][f] / base["host_ns"][f] for f in HOST_FUNCS if f != gd]
+        lines[-1] += (f" The four-finger hand's {hand['contacts']} contacts make its gripper dynamics cost "
+                      f"{hand['host_ns'][gd] / base['host_ns'][gd]:.2f}x the paper's hand's "
+                      f"({base['contacts']} contacts), and its default mission runs at {rtf[0] / rtf[1]:.2f}x "
+                      "the paper's real-time factor. That row runs the '+' layout's multirotor functions, the same "
+                      f"code as the first row: their {min(spread):.2f}x to {max(spread):.2f}x there is how far this "
+                      "machine's speed moved during the run, so read the host ratios within that spread.")
     lines.append("")
     return "\n".join(lines)
 

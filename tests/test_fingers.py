@@ -104,7 +104,8 @@ def _run(args, cwd, timeout=900):
 def test_the_four_finger_hand_flies_the_short_mission_and_every_command_takes_it(tmp_path):
     """simulate flies it to the goal with its thirteen contacts (the timeseries has a column per joint and per
     contact); verify passes it; generate writes its host C (the gripper's dynamics over 12 joints and 13
-    contacts); derive names its contacts."""
+    contacts); derive names its contacts; tune finds gains verify passes; a campaign varying the closing
+    tension flies it."""
     import csv
 
     mission = str(ROOT / "flyinghand_sym" / "data" / "mission_short.toml")
@@ -126,6 +127,13 @@ def test_the_four_finger_hand_flies_the_short_mission_and_every_command_takes_it
     r = _run(["derive", "--params", str(FOUR), "--out", str(tmp_path / "der")], tmp_path)
     assert r.returncode == 0, r.stderr
     assert "thirteen contacts (twelve phalanges, the palm)" in (tmp_path / "der" / "gripper.md").read_text()
+    r = _run(["tune", "--params", str(FOUR), "--out", str(tmp_path / "gains.toml")], tmp_path)
+    assert r.returncode == 0 and "verify passes with it" in r.stderr, r.stderr
+    (tmp_path / "c.toml").write_text('runs = 2\nseed = 5\nmission = "short"\n[[vary]]\n'
+                                     'key = "gripper.closing_tension"\ndist = "uniform"\nlow = 27.0\nhigh = 29.0\n')
+    r = _run(["campaign", str(tmp_path / "c.toml"), "--params", str(FOUR), "--out", str(tmp_path / "camp"),
+              "--workers", "2", "--quiet"], tmp_path)
+    assert r.returncode == 0 and "2 reached the goal" in r.stderr, r.stderr
 
 
 @pytest.mark.slow
@@ -152,3 +160,20 @@ def test_mujocos_four_fingers_rest_on_the_object_where_ours_do():
     np.testing.assert_allclose(s["mujoco_q_rad"], s["ours_q_rad"], atol=1e-6)
     np.testing.assert_allclose(s["mujoco_f_n_N"], s["ours_f_n_N"], rtol=1e-4, atol=1e-6)
     assert r["pull_off_N"]["mujoco"] == pytest.approx(r["pull_off_N"]["ours"], rel=0.02)
+
+
+@pytest.mark.slow
+def test_mujoco_and_our_plant_agree_tick_by_tick_with_the_four_finger_hand():
+    """The flying hand with the four-finger gripper (its plant's state sized by the hand: 12 joints, 13
+    contacts' bristles): free flight (0.5 s) and random smooth inputs about it (0.2 s) agree with MuJoCo's
+    after each tick as the paper's hand's do (test_mujoco)."""
+    pytest.importorskip("mujoco", reason="MuJoCo is not installed: pip install 'flyinghand_sym[mujoco]'")
+    from flyinghand_sym.mjcf import compare
+
+    r = compare.cross_check(load_params(FOUR), duration=0.5, arm_masses=(1e-4,), random_s=0.2, open_loop_s=0.1)
+    for name, res in r["inputs"].items():
+        t = res["tickwise"]["0.0001"]
+        assert t["max_position_m"] < 1e-7 and t["max_attitude_rad"] < 1e-6, (name, t)
+        assert t["max_theta_rad"] < 1e-6 and t["max_dtheta_rad_s"] < 1e-4, (name, t)
+        assert t["max_energy_J"] < 1e-6 and t["max_closure_m"] < 1e-7, (name, t)
+
