@@ -19,7 +19,7 @@ from flyinghand_sym.codegen import avr
 from flyinghand_sym.codegen.firmware import SKETCH, firmware_constants
 from flyinghand_sym.link import codec
 from flyinghand_sym.link.messages import BAUD, Reject
-from flyinghand_sym.testing.link_frames import corrupted_stream
+from flyinghand_sym.testing.link_frames import TEST_SESSION, corrupted_stream, session_start
 
 ROOT = Path(__file__).resolve().parents[1]
 F_CPU = 16e6
@@ -40,15 +40,22 @@ def _ticks(run, period_cycles: float, core_ticks: int) -> dict:
             "least_free_for_core_cycles": int(k * period_cycles - busy.max()) if busy.size else 0}
 
 
-def _mission_stream(params) -> list[tuple[float, bytes]]:
-    """The ground station's frames for the default mission's first 3 s (``flyinghand link``'s)."""
+def _mission_stream(params) -> list[tuple[float, str, dict]]:
+    """The ground station's messages for the default mission's first 3 s (``flyinghand link``'s)."""
     from flyinghand_sym.sim.mission import load_mission
     from flyinghand_sym.sim.run import simulate
     from flyinghand_sym.sim.stream import ground_station_messages
 
     res = simulate(params, load_mission(), duration=3.0)
     msgs = ground_station_messages(res, params)
-    return [(t + 0.02, codec.encode(name, i + 1, int(t * 1e6), **v)) for i, (t, name, v) in enumerate(msgs)]
+    return msgs
+
+
+def _framed(msgs, challenge: int) -> list[tuple[float, bytes]]:
+    """The messages as the ground station's frames in its session, which answers the board's challenge at
+    15 ms (``boot_challenge``), each message 20 ms after its time."""
+    return [(0.015, session_start(challenge))] + [(t + 0.02, codec.encode(name, i + 2, int(t * 1e6), TEST_SESSION, **v))
+                                                  for i, (t, name, v) in enumerate(msgs)]
 
 
 def firmware_bench(params) -> dict:
@@ -73,20 +80,22 @@ def firmware_bench(params) -> dict:
         harness = avr.build_harness(Path(tmp) / "harness")
         flash, sram = avr.firmware_size(elf)
         print("  the ground station's stream of the default mission (3 s) ...", flush=True)
-        stream = _mission_stream(params)
+        msgs = _mission_stream(params)
+        challenge = avr.boot_challenge(elf, harness, MID)
+        stream = _framed(msgs, challenge)
         t0 = time.perf_counter()
         mission_run = avr.run_firmware(elf, harness, stream[-1][0] + 0.1, MID, stream)
         wall_mission = time.perf_counter() - t0
         print(f"  {N_CORRUPT:,} corrupted frames at the link's full rate ...", flush=True)
-        wire = corrupted_stream(N_CORRUPT, c, np.random.default_rng(7))
+        wire = corrupted_stream(N_CORRUPT, c, np.random.default_rng(7), challenge)
         seconds = 0.02 + len(wire) * 10 / BAUD * 1.3 + 0.1
         t0 = time.perf_counter()
         run = avr.run_firmware(elf, harness, seconds, MID, [(0.02, wire)])
         wall = time.perf_counter() - t0
         print(f"  the same firmware generated for 500 Hz: the stream, {N_CORRUPT_500:,} corrupted frames, the "
               "census ...", flush=True)
-        fast = _at_500_hz(params, stream, Path(tmp) / "fast", harness)
-    expect = codec.Decoder()
+        fast = _at_500_hz(params, msgs, Path(tmp) / "fast", harness)
+    expect = codec.Decoder(board=True, challenge=challenge)
     expect.feed(wire)
     tel = [f.values for f in codec.Decoder().feed(run.uart)]
     tel_mission = [f.values for f in codec.Decoder().feed(mission_run.uart)]
@@ -121,15 +130,16 @@ def _census(p500, files: dict, out: Path, harness: Path) -> dict:
     from flyinghand_sym.fileio import write_tree
 
     c = firmware_constants(p500)
-    frames, seq = [], 0
+    frames, seq = [], 2                 # 1 the session start, 2 the arm
     for i in range(80):
         t = 0.03 + 0.01 * i
         for name, values in (("setpoint", {"p_ref": [0.01, 0.0, 0.12], "s_ref": 0.5 * c.s_grasp, "state": 1}),
                              ("base_motion", {"g_m": list(c.g_hover), "a_m": [0.1, 0.0, 0.0],
                                               "omega_m": [0.0, 0.1, 0.0], "domega_m": [0.0, 0.0, 0.0]})):
             seq += 1
-            frames.append((t + 0.002 * (name == "base_motion"), codec.encode(name, seq, int(t * 1e6), **values)))
-    frames.insert(0, (0.02, codec.encode("arm", 0xFFFF, 0, armed=1)))
+            frames.append((t + 0.002 * (name == "base_motion"),
+                           codec.encode(name, seq, int(t * 1e6), TEST_SESSION, **values)))
+    frames.insert(0, (0.02, codec.encode("arm", 2, 0, TEST_SESSION, armed=1)))
     key = f"examples/{SKETCH}/{SKETCH}.ino"
     rows = {}
     for k, (label, cuts) in enumerate(CENSUS.items()):
@@ -140,13 +150,14 @@ def _census(p500, files: dict, out: Path, harness: Path) -> dict:
             variant[key] = variant[key].replace(old, new)
         write_tree(out / str(k) / "FlyingHand", variant)
         elf = avr.build_sketch(out / str(k) / "FlyingHand", out / str(k) / "build", SKETCH)
-        run = avr.run_firmware(elf, harness, 0.85, MID, frames)
+        run = avr.run_firmware(elf, harness, 0.85, MID, [(0.015, session_start(avr.boot_challenge(elf, harness, MID)))]
+                               + frames)
         cyc = run.tick_cycles[10:]
         rows[label] = {"median_cycles": int(np.median(cyc)), "max_cycles": int(cyc.max())}
     return rows
 
 
-def _at_500_hz(params, stream, out: Path, harness: Path) -> dict:
+def _at_500_hz(params, msgs, out: Path, harness: Path) -> dict:
     """The firmware generated with firmware.loop_rate = 500 Hz (all else the same), flown under the default
     mission's stream and under corrupted frames at the line's full rate, against the 32,000-cycle period and
     the goal; its census."""
@@ -161,8 +172,10 @@ def _at_500_hz(params, stream, out: Path, harness: Path) -> dict:
     elf = avr.build_sketch(out / "FlyingHand", out / "build", SKETCH)
     c = firmware_constants(p)
     period = F_CPU / 500
+    challenge = avr.boot_challenge(elf, harness, MID)
+    stream = _framed(msgs, challenge)
     mission_run = avr.run_firmware(elf, harness, stream[-1][0] + 0.1, MID, stream)
-    wire = corrupted_stream(N_CORRUPT_500, c, np.random.default_rng(8))
+    wire = corrupted_stream(N_CORRUPT_500, c, np.random.default_rng(8), challenge)
     run = avr.run_firmware(elf, harness, 0.02 + len(wire) * 10 / BAUD * 1.3 + 0.1, MID, [(0.02, wire)])
     tel = [f.values for f in codec.Decoder().feed(run.uart)]
     tel_m = [f.values for f in codec.Decoder().feed(mission_run.uart)]

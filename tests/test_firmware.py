@@ -14,7 +14,7 @@ from flyinghand_sym.codegen import avr
 from flyinghand_sym.codegen.firmware import SKETCH, firmware_constants
 from flyinghand_sym.link import codec
 from flyinghand_sym.link.messages import Failsafe, Reject
-from flyinghand_sym.testing.link_frames import corrupted_stream
+from flyinghand_sym.testing.link_frames import TEST_SESSION, corrupted_stream, session_start
 
 F_CPU = 16e6
 LIB = ROOT / "generated" / "arduino" / "FlyingHand"
@@ -29,15 +29,16 @@ def board(tmp_path_factory, arduino_core):
 
 
 class Ground:
-    """The ground station's frames, numbered in order."""
+    """The ground station's frames, numbered in order in its session: the board's first challenge answered
+    at 15 ms (``boot_challenge``: a simulated board boots alike every time)."""
 
-    def __init__(self):
-        self.seq = 0
-        self.frames: list[tuple[float, bytes]] = []
+    def __init__(self, board, mv=MID):
+        self.seq = 1
+        self.frames: list[tuple[float, bytes]] = [(0.015, session_start(avr.boot_challenge(*board, mv)))]
 
     def send(self, t: float, name: str, **values) -> bytes:
         self.seq += 1
-        f = codec.encode(name, self.seq, int(t * 1e6), **values)
+        f = codec.encode(name, self.seq, int(t * 1e6), TEST_SESSION, **values)
         self.frames.append((t, f))
         return f
 
@@ -60,7 +61,7 @@ def test_the_firmware_takes_its_setpoints_only_armed_and_falls_back_when_the_lin
     elf, harness = board
     c = firmware_constants(params)
     period = c.period_us * 1e-6
-    g = Ground()
+    g = Ground(board)
     g.send(0.020, "gains", K=[c.K_range[1] * 1.01] * 3, D=[c.D] * 3, K_h=c.K_h, D_h=c.D_h)
     g.send(0.050, "setpoint", p_ref=list(c.home), s_ref=0.0, state=0)       # taken, but before arming
     g.send(0.090, "arm", armed=1)           # a telemetry frame (every 40 ms) falls in each state before
@@ -104,7 +105,7 @@ def test_the_boards_guard_sees_the_grasp_lost_from_the_tendons_load(board, param
     pulling (it never opens)."""
     elf, harness = board
     c = firmware_constants(params)
-    g = Ground()
+    g = Ground(board, {**MID, 3: 2500})
     g.send(0.02, "arm", armed=1)
     for i in range(40):
         g.send(0.03 + 0.01 * i, "setpoint", p_ref=list(c.home), s_ref=c.s_grasp, state=2)
@@ -129,12 +130,13 @@ def test_corrupted_frames_on_the_real_uart_are_all_rejected_and_every_valid_one_
     would add one). The 10,000-frame run is in benchmarks/firmware.py."""
     elf, harness = board
     c = firmware_constants(params)
-    wire = corrupted_stream(1200, c, rng)
+    challenge = avr.boot_challenge(elf, harness, MID)
+    wire = corrupted_stream(1200, c, rng, challenge)
     # bytes queued back to back from 20 ms on; simavr hands them over some 8 % slower than 10 bit times
     # each at 115200 baud: a margin
     seconds = 0.02 + len(wire) * 10 / 115200 * 1.3 + 0.1
     run = avr.run_firmware(elf, harness, seconds, MID, [(0.02, wire)])
-    expect = codec.Decoder()
+    expect = codec.Decoder(board=True, challenge=challenge)
     expect.feed(wire)
     tel = [f.values for f in codec.Decoder().feed(run.uart)]
     got = tel[-1]["rejected"]

@@ -44,25 +44,31 @@ def _link(tmp_path, port, *extra, duration=0.3):
 
 
 class Board(threading.Thread):
-    """The board's end of the pty: a telemetry frame every 20 ms until the station speaks (its heartbeat),
-    then one for each setpoint; ``mode`` "silent" sends nothing, "garbage" only bytes that are no frame;
-    ``hang_up_after`` closes the line after that many setpoints."""
+    """The board's end of the pty, its receiver the board's (sessions): a telemetry frame every 20 ms until
+    the station speaks (its heartbeat, announcing the challenge), one when it takes a session, then one for
+    each setpoint; ``mode`` "silent" sends nothing, "garbage" only bytes that are no frame, "refuse" takes no
+    session (its challenge is not the one it announces); ``hang_up_after`` closes the line after that many
+    setpoints."""
 
     def __init__(self, master: int, mode: str = "answer", hang_up_after: int | None = None):
         super().__init__(daemon=True)
         self.master, self.mode, self.hang_up_after = master, mode, hang_up_after
-        self.got, self.armed, self.decoder, self.stop = [], [], codec.Decoder(), False
+        self.got, self.armed, self.stop = [], [], False
+        self.decoder = codec.Decoder(board=True, challenge=4321)
         self.tele = {f.name: ([0.0] * f.count if f.count > 1 else 0) for f in BY_NAME["telemetry"].fields}
         self.seq = 0
 
     def telemetry(self):
         self.seq += 1
-        os.write(self.master, codec.encode("telemetry", self.seq, self.seq * 2000, **self.tele))
+        d = self.decoder
+        announced = d.challenge if self.mode != "refuse" else d.challenge ^ 0x00F0
+        self.tele.update(session_id=d.session, challenge=announced, last_seq=d.last_seq or 0)
+        os.write(self.master, codec.encode("telemetry", self.seq, self.seq * 2000, d.session, **self.tele))
 
     def run(self):
         last = 0.0
         while not self.stop:
-            if self.mode == "answer" and not self.got and time.monotonic() - last > 0.02:
+            if self.mode in ("answer", "refuse") and not self.got and time.monotonic() - last > 0.02:
                 self.telemetry()
                 last = time.monotonic()
             if self.mode == "garbage" and time.monotonic() - last > 0.02:
@@ -76,6 +82,9 @@ class Board(threading.Thread):
             except OSError:
                 return
             for f in self.decoder.feed(data):
+                if f.message.name == "session":
+                    self.telemetry()              # the board's next telemetry shows the session taken
+                    continue
                 self.got.append(f.message.name)
                 if f.message.name == "arm":
                     self.armed.append(f.values["armed"])
@@ -146,6 +155,22 @@ def test_a_silent_or_garbage_sending_board_is_exit_8_naming_what_came(tmp_path, 
     assert proc.returncode == 8, err
     assert lines[-1].startswith("flyinghand: error: --port") and "no telemetry from the board in 0.5 s" in lines[-1]
     assert says in lines[-1] and board.got == []
+
+
+@pytest.mark.slow
+def test_a_board_that_does_not_take_the_session_is_exit_8_naming_its_session_and_challenge(tmp_path):
+    """A board that answers but refuses the session start (another station holds it, or its challenge is
+    not what it announces): exit 8 in --boot-timeout, one line with the board's session and challenge,
+    no gains or arm sent; the start was refused as SESSION."""
+    master, slave = _pty()
+    board = Board(master, "refuse")
+    board.start()
+    proc = _link(tmp_path, os.ttyname(slave), "--boot-timeout", "0.5")
+    err = _end(proc, board, master, slave)
+    lines = err.strip().splitlines()
+    assert proc.returncode == 8, err
+    assert "did not take this station's session in 0.5 s" in lines[-1] and "session 0, challenge" in lines[-1], err
+    assert board.got == [] and board.decoder.rejected[Reject.SESSION] >= 1
 
 
 @pytest.mark.slow
@@ -225,11 +250,14 @@ def test_the_decoders_buffer_is_bounded_and_its_verdict_the_c_receivers(clink): 
     for _ in range(50):
         assert d.feed(chunk) == []
         assert len(d._buf) <= MAX_FRAME - 1
-    frame = codec.encode("setpoint", 1, 0, p_ref=[0.0, 0.0, 0.1], s_ref=0.0, state=0)
+    frame = codec.encode("setpoint", 2, 0, 0x0404, p_ref=[0.0, 0.0, 0.1], s_ref=0.0, state=0)
     got = d.feed(b"\x00" + frame)
     assert d.rejected[Reject.LENGTH] == 1 and sum(d.rejected.values()) == 1
     assert [f.message.name for f in got] == ["setpoint"]
     rx = ctypes.create_string_buffer(4096)
+    clink.fh_link_rx_init(rx, 3)
+    start = codec.encode("session", 1, 0, 0x0404, challenge=3)
+    assert [v for v in (clink.fh_link_push(rx, b) for b in start) if v] == [1]
     verdicts = [clink.fh_link_push(rx, b) for b in b"\x05" * (4 * MAX_FRAME) + b"\x00"]
     assert [v for v in verdicts if v] == [2] and clink.fh_test_rejected(rx, int(Reject.LENGTH)) == 1
     assert [v for v in (clink.fh_link_push(rx, b) for b in frame) if v] == [1]

@@ -16,7 +16,16 @@ import pytest
 
 from flyinghand_sym.link import codec
 from flyinghand_sym.link.faults import corrupt
-from flyinghand_sym.link.messages import BY_NAME, HEADER, MAX_FRAME, MESSAGES, Reject
+from flyinghand_sym.link.messages import (
+    BY_NAME,
+    HEADER,
+    MAX_FRAME,
+    MESSAGES,
+    PROTOCOL_VERSION,
+    SEQ_WINDOW,
+    Reject,
+    next_challenge,
+)
 from flyinghand_sym.testing.link_frames import random_values
 
 
@@ -44,13 +53,19 @@ def clink(tmp_path_factory):
     lib.fh_link_decode.restype = ctypes.c_int
     lib.fh_link_decode.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_void_p, ctypes.c_void_p]
     lib.fh_link_encode.restype = ctypes.c_size_t
-    lib.fh_link_encode.argtypes = [ctypes.c_uint8, ctypes.c_uint16, ctypes.c_uint32, ctypes.c_void_p, ctypes.c_char_p]
+    lib.fh_link_encode.argtypes = [ctypes.c_uint8, ctypes.c_uint16, ctypes.c_uint16, ctypes.c_uint32, ctypes.c_void_p,
+                                   ctypes.c_char_p]
     lib.fh_link_push.restype = ctypes.c_int
     lib.fh_link_push.argtypes = [ctypes.c_void_p, ctypes.c_uint8]
     lib.fh_test_rejected.restype = ctypes.c_uint
     lib.fh_test_rejected.argtypes = [ctypes.c_void_p, ctypes.c_int]
     lib.fh_link_tx_begin.restype = ctypes.c_size_t
-    lib.fh_link_tx_begin.argtypes = [ctypes.c_void_p, ctypes.c_uint8, ctypes.c_uint16, ctypes.c_uint32, ctypes.c_void_p]
+    lib.fh_link_tx_begin.argtypes = [ctypes.c_void_p, ctypes.c_uint8, ctypes.c_uint16, ctypes.c_uint16, ctypes.c_uint32,
+                                     ctypes.c_void_p]
+    lib.fh_link_rx_init.restype = None
+    lib.fh_link_rx_init.argtypes = [ctypes.c_void_p, ctypes.c_uint16]
+    lib.fh_link_next_challenge.restype = ctypes.c_uint16
+    lib.fh_link_next_challenge.argtypes = [ctypes.c_uint16]
     lib.fh_link_tx_next.restype = ctypes.c_int
     lib.fh_link_tx_next.argtypes = [ctypes.c_void_p]
     return lib
@@ -63,8 +78,10 @@ def _c_decode(lib, frame: bytes):
     r = lib.fh_link_decode(body, len(body), hdr, msg)
     if r != 0:
         return r, None
-    mid, seq, t_us = hdr.raw[1], struct.unpack_from("<H", hdr.raw, 2)[0], struct.unpack_from("<I", hdr.raw, 4)[0]
-    n = lib.fh_link_encode(mid, seq, t_us, msg, out)
+    # fh_link_header as the host compiler lays it out: version, id, session, seq, then t_us aligned to 4
+    mid, session, seq = hdr.raw[1], *struct.unpack_from("<HH", hdr.raw, 2)
+    t_us = struct.unpack_from("<I", hdr.raw, 8)[0]
+    n = lib.fh_link_encode(mid, session, seq, t_us, msg, out)
     return 0, out.raw[:n]
 
 
@@ -94,7 +111,8 @@ def test_every_message_round_trips_between_python_and_c(clink, rng, name):
     m = BY_NAME[name]
     for _ in range(50):
         vals = random_values(m, rng)
-        frame = codec.encode(name, seq=int(rng.integers(0, 65536)), t_us=int(rng.integers(0, 2 ** 32)), **vals)
+        frame = codec.encode(name, seq=int(rng.integers(0, 65536)), t_us=int(rng.integers(0, 2 ** 32)),
+                             session=int(rng.integers(0, 65536)), **vals)
         assert len(frame) <= MAX_FRAME and frame.count(0) == 1 and frame[-1] == 0
         got = codec.decode(frame[:-1])
         assert got.message is m
@@ -112,20 +130,22 @@ def test_the_sender_spread_over_calls_sends_the_encoders_bytes(clink, rng):
     tx, msg, out = ctypes.create_string_buffer(256), ctypes.create_string_buffer(512), ctypes.create_string_buffer(512)
     for m in MESSAGES:
         for k in range(50):
-            vals = random_values(m, rng) if k % 5 else {f.name: [0] * f.count if f.count > 1 else 0 for f in m.fields}
-            frame = codec.encode(m.name, k + 1, int(rng.integers(0, 2 ** 32)), **vals)
+            least = {f.name: max(f.lo, 0) if math.isfinite(f.lo) else 0 for f in m.fields}     # 0, or the least taken
+            vals = random_values(m, rng) if k % 5 else {f.name: [least[f.name]] * f.count if f.count > 1
+                                                        else least[f.name] for f in m.fields}
+            frame = codec.encode(m.name, k + 1, int(rng.integers(0, 2 ** 32)), 7 * k, **vals)
             r, _ = _c_decode(clink, frame)
             assert r == 0
             body = frame[:-1]
             clink.fh_link_decode(body, len(body), ctypes.create_string_buffer(64), msg)
-            t_us = struct.unpack_from("<I", codec.cobs.decode(body), 4)[0]
-            n = clink.fh_link_encode(m.id, k + 1, t_us, msg, out)
-            assert clink.fh_link_tx_begin(tx, m.id, k + 1, t_us, msg) > 0
+            t_us = struct.unpack_from("<I", codec.cobs.decode(body), 6)[0]
+            n = clink.fh_link_encode(m.id, 7 * k, k + 1, t_us, msg, out)
+            assert clink.fh_link_tx_begin(tx, m.id, 7 * k, k + 1, t_us, msg) > 0
             sent = bytearray()
             while (b := clink.fh_link_tx_next(tx)) >= 0:
                 sent.append(b)
             assert bytes(sent) == out.raw[:n] == frame, m.name
-    assert clink.fh_link_tx_begin(tx, 99, 1, 0, msg) == 0 and clink.fh_link_tx_next(tx) == -1
+    assert clink.fh_link_tx_begin(tx, 99, 0, 1, 0, msg) == 0 and clink.fh_link_tx_next(tx) == -1
 
 
 def test_ranges_just_inside_are_accepted_and_just_outside_rejected_on_both_sides(clink):
@@ -143,7 +163,7 @@ def test_ranges_just_inside_are_accepted_and_just_outside_rejected_on_both_sides
                 codec.encode("setpoint", 1, 0, **vals)
             assert e.value.reason == Reject.RANGE
             # the same frame built by hand reaches the C decoder: rejected for its range
-            raw = HEADER.pack(1, 1, 1, 0) + struct.pack("<3ffB", v, 0.0, 0.15, 0.01, 1)
+            raw = HEADER.pack(PROTOCOL_VERSION, 1, 0, 1, 0) + struct.pack("<3ffB", v, 0.0, 0.15, 0.01, 1)
             from cobs import cobs
             frame = cobs.encode(raw + codec.crc16(raw).to_bytes(2, "little"))
             assert _c_decode(clink, frame)[0] == Reject.RANGE
@@ -157,12 +177,13 @@ def test_ranges_just_inside_are_accepted_and_just_outside_rejected_on_both_sides
 @pytest.mark.slow
 def test_ten_thousand_corrupted_frames_are_all_rejected_and_every_valid_one_accepted(clink, rng):
     """Bit flips (1 to 3), truncations, insertions, random bytes, replays of an accepted frame and
-    out-of-range values, 2,000 of each kind (12,000), each between two valid frames, through the C
-    receiver byte by byte and the Python Decoder: none of them accepted, every valid frame accepted, and
-    both sides reject each corrupted frame for the same reason."""
+    out-of-range values, 2,000 of each kind (12,000), each between two valid frames of the session, through
+    the C receiver byte by byte and the Python Decoder as the board's: none of them accepted, every valid
+    frame accepted, and both sides reject each corrupted frame for the same reason."""
     rx = ctypes.create_string_buffer(4096)
-    dec = codec.Decoder()
-    seq = 0
+    clink.fh_link_rx_init(rx, 77)
+    dec = codec.Decoder(board=True, challenge=77)
+    session, seq = 0x5151, 1
     kinds = ["flip", "truncate", "insert", "random", "replay", "range"]
     accepted = rejected = 0
 
@@ -173,8 +194,12 @@ def test_ten_thousand_corrupted_frames_are_all_rejected_and_every_valid_one_acce
         nonlocal seq
         seq = (seq + 1) & 0xFFFF
         m = MESSAGES[int(rng.integers(0, len(MESSAGES)))]
-        return codec.encode(m.name, seq, int(rng.integers(0, 2 ** 32)), **random_values(m, rng))
+        while m.name == "session":
+            m = MESSAGES[int(rng.integers(0, len(MESSAGES)))]
+        return codec.encode(m.name, seq, int(rng.integers(0, 2 ** 32)), session, **random_values(m, rng))
 
+    start = codec.encode("session", 1, 0, session, challenge=77)
+    assert push(start) == [1] and len(dec.feed(start)) == 1
     last = valid()
     assert push(last) == [1] and len(dec.feed(last)) == 1
     for i in range(12000):
@@ -182,7 +207,8 @@ def test_ten_thousand_corrupted_frames_are_all_rejected_and_every_valid_one_acce
         if kind == "replay":
             bad = last
         elif kind == "range":
-            raw = HEADER.pack(1, 1, (seq + 1) & 0xFFFF, 0) + struct.pack("<3ffB", 0.0, 0.0, 0.1, 0.01, 7)
+            raw = HEADER.pack(PROTOCOL_VERSION, 1, session, (seq + 1) & 0xFFFF, 0) + struct.pack(
+                "<3ffB", 0.0, 0.0, 0.1, 0.01, 7)
             from cobs import cobs
             bad = cobs.encode(raw + codec.crc16(raw).to_bytes(2, "little")) + b"\x00"
         else:
@@ -204,6 +230,70 @@ def test_ten_thousand_corrupted_frames_are_all_rejected_and_every_valid_one_acce
     assert sum(dec.rejected.values()) == rejected
     # the receiver (COBS and the CRC a byte at a time) counted each reason as the Python decoder did
     assert {r: clink.fh_test_rejected(rx, int(r)) for r in Reject} == dict(dec.rejected)
+
+
+def test_sessions_the_c_receiver_and_the_python_decoder_give_the_same_verdict(clink, rng):
+    """The board's receiver on both sides over 6,000 well-formed frames that probe the sessions: session
+    starts with the current, a spent or a random challenge and with id 0, frames of the session, of an old
+    session, of none, numbered 1..SEQ_WINDOW ahead, just past it, far ahead (30,000), equal and behind, and
+    replays of every kind of them: the same verdict on every frame, the same state after it (the session,
+    the challenge, the last number), and a frame far ahead moves nothing, so the next in-window frame is
+    taken. The challenge steps as the xorshift does (its C is the Python's)."""
+    assert all(clink.fh_link_next_challenge(x) == next_challenge(x) for x in range(1, 65536, 97))
+    rx = ctypes.create_string_buffer(4096)
+    clink.fh_link_rx_init(rx, 0)             # a zero seed is taken as 1, on both sides
+    dec = codec.Decoder(board=True, challenge=1)
+    sent: list[bytes] = []
+    sessions = [0x0101]
+    taken = {"session": 0, "other": 0}
+    for i in range(6000):
+        kind = int(rng.integers(0, 9))
+        cur = dec.session
+        last = dec.last_seq or 0
+        if kind == 0 or cur == 0:           # a session start, its challenge the current one or not
+            ch = dec.challenge if rng.random() < 0.6 else int(rng.integers(1, 65536))
+            sid = int(rng.integers(1, 65536)) if rng.random() < 0.9 else 0
+            f = codec.encode("session", int(rng.integers(0, 65536)), 0, sid, challenge=ch)
+            if sid:
+                sessions.append(sid)
+        elif kind == 1 and sent:            # a replay of anything sent before
+            f = sent[int(rng.integers(0, len(sent)))]
+        else:
+            ahead = {2: int(rng.integers(1, SEQ_WINDOW + 1)), 3: SEQ_WINDOW + 1, 4: 30000, 5: 0,
+                     6: -int(rng.integers(1, 100)), 7: 1, 8: int(rng.integers(1, 4))}[kind]
+            sid = cur if kind != 7 else sessions[int(rng.integers(0, len(sessions)))]
+            f = codec.encode("setpoint", (last + ahead) & 0xFFFF, 0, sid, p_ref=[0.0, 0.0, 0.1], s_ref=0.0, state=0)
+        before = (dec.session, dec.challenge, dec.last_seq)
+        got_py = len(dec.feed(f))
+        got_c = [r for r in (clink.fh_link_push(rx, b) for b in f) if r]
+        assert got_c == [1 if got_py else 2], (i, kind, f.hex(), before)
+        if got_py:
+            taken["session" if codec.decode(f[:-1]).message.name == "session" else "other"] += 1
+        sent.append(f)
+    assert {r: clink.fh_test_rejected(rx, int(r)) for r in Reject} == dict(dec.rejected)
+    assert dec.rejected[Reject.SESSION] > 500 and dec.rejected[Reject.SEQUENCE] > 500
+    assert taken["session"] > 100 and taken["other"] > 1000, taken
+
+
+def test_the_boards_session_rules_on_named_cases():
+    """The board's receiver (Python; the C gives the same verdicts, above): nothing before a session; a
+    session start with a spent challenge (a recording of one) is refused; an old session's frames are
+    refused after a new one; a frame 30,000 ahead is refused and the real station's next frame is taken."""
+    dec = codec.Decoder(board=True, challenge=9)
+
+    def sp(seq, sid):
+        return codec.encode("setpoint", seq, 0, sid, p_ref=[0.0, 0.0, 0.1], s_ref=0.0, state=0)
+    assert dec.feed(sp(1, 0)) == [] and dec.rejected[Reject.SESSION] == 1       # before any session
+    first = codec.encode("session", 10, 0, 0x1111, challenge=9)
+    assert len(dec.feed(first)) == 1 and dec.session == 0x1111 and dec.challenge == next_challenge(9)
+    old = [sp(10 + k, 0x1111) for k in range(1, 4)]
+    assert all(len(dec.feed(f)) == 1 for f in old)
+    assert dec.feed(first) == [] and dec.rejected[Reject.SESSION] == 2          # the recorded start, replayed
+    second = codec.encode("session", 1, 0, 0x2222, challenge=dec.challenge)      # a restarted station
+    assert len(dec.feed(second)) == 1 and dec.session == 0x2222
+    assert all(dec.feed(f) == [] for f in old) and dec.rejected[Reject.SESSION] == 5
+    assert dec.feed(sp(1 + 30000, 0x2222)) == [] and dec.rejected[Reject.SEQUENCE] == 1
+    assert len(dec.feed(sp(2, 0x2222))) == 1 and dec.last_seq == 2             # nobody locked out
 
 
 def test_the_docs_table_is_the_definitions():
@@ -264,11 +354,11 @@ def test_every_message_round_trips_through_the_avr_decoder_and_back(tmp_path, rn
             "apt-get install -y gcc-avr avr-libc binutils-avr simavr libsimavr-dev")
     elf = avr.build_link_bench(ROOT / "generated" / "arduino" / "FlyingHand" / "src", tmp_path / "build")
     harness = avr.build_harness(tmp_path / "harness")
-    frames, seq = [], 0
+    frames, seq = [codec.encode("session", 1, 0, 0x3131, challenge=1)], 1       # the bench's receiver: seed 1
     for m in MESSAGES:
-        for _ in range(20):
+        for _ in range(20 if m.name != "session" else 0):
             seq += 1
-            frames.append(codec.encode(m.name, seq, int(rng.integers(0, 2 ** 32)), **random_values(m, rng)))
+            frames.append(codec.encode(m.name, seq, int(rng.integers(0, 2 ** 32)), 0x3131, **random_values(m, rng)))
     bad = bytearray(frames[-1])
     bad[3] ^= 0x10
     stream = b"".join(b"\x01" + bytes([len(f)]) + f for f in frames)
@@ -281,7 +371,7 @@ def test_every_message_round_trips_through_the_avr_decoder_and_back(tmp_path, rn
     counts = list(calls[-1][2][1:])
     assert counts[Reject.SEQUENCE - 1] == 1 and sum(counts) == 2
     worst = {m.name: max(c for (c, _, _), f in zip(calls, frames) if codec.decode(f[:-1]).message is m)
-             for m in MESSAGES}
+             for m in MESSAGES}         # the session start among them
     print("AVR cycles to decode a frame, worst per message:", worst)
     assert all(0 < c < 16e6 / 500 for c in worst.values())   # each within one 500 Hz period
 

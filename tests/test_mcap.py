@@ -46,7 +46,7 @@ def test_every_link_message_has_a_ros2_schema_with_its_fields(tmp_path):
                 return x if fl.type == "f32" else int(x)
             values = {fl.name: ([inside(fl, i) for i in range(fl.count)] if fl.count > 1 else inside(fl, 0))
                       for fl in m.fields}
-            data = codec.encode(m.name, k + 1, 1000 * k, **values)[:-1]
+            data = codec.encode(m.name, k + 1, 1000 * k, 300 + k, **values)[:-1]
             frame = codec.decode(data)
             sent[m.name] = (data, frame)
             log.frame(0.01 * k, m.direction, data, frame)
@@ -60,6 +60,7 @@ def test_every_link_message_has_a_ros2_schema_with_its_fields(tmp_path):
         assert topic == f"/link/{m.direction}/{m.name}" and schema == message_type(m.name)
         data, frame = sent[m.name]
         assert msg.seq == frame.seq and msg.t_us == frame.t_us
+        assert msg.session == frame.session == 300 + MESSAGES.index(m)
         for fl in m.fields:
             got = getattr(msg, ros_field(fl.name))
             assert (list(got) if fl.count > 1 else got) == pytest.approx(frame.values[fl.name]), (m.name, fl.name)

@@ -41,19 +41,23 @@ def test_the_board_drives_the_torques_it_reports(params, tmp_path, arduino_core)
     direction) is the torque the firmware reports in its telemetry, to the half count of rounding."""
     elf = build_firmware(params, tmp_path)
     pins = dict(pwm_pins=(*JOINT_PWM_PINS, GRIP_PWM_PIN), digital_pins=(*JOINT_DIR_PINS, GRIP_DIR_PIN))
-    seq, dec, seen = 0, codec.Decoder(), 0
+    seq, dec, seen, challenge = 2, codec.Decoder(), 0, None
     with LockStep(elf, avr.build_harness(tmp_path / "h"), **pins) as ls:
         for k in range(160):               # 0.32 s at 2 ms
             wire = b""
-            if k == 10:
-                wire = codec.encode("arm", 1, 0, armed=1)
-            if k >= 12 and k % 5 == 0:     # a setpoint off the pose: the laws push
+            if k >= 30 and challenge is not None and seq == 2:      # the board's challenge heard: the session
+                wire = codec.encode("session", 1, 0, 0x0707, challenge=challenge)
+                wire += codec.encode("arm", 2, 0, 0x0707, armed=1)
+                seq = 3
+            if seq > 2 and k % 5 == 0:     # a setpoint off the pose: the laws push
                 seq += 1
-                wire += codec.encode("setpoint", seq + 1, k * 2000, p_ref=[0.02, -0.01, 0.14], s_ref=0.004,
+                wire += codec.encode("setpoint", seq, k * 2000, 0x0707, p_ref=[0.02, -0.01, 0.14], s_ref=0.004,
                                      state=1)
             step = ls.step(int((k + 1) * 0.002 * 16e6), [3100.0, 2400.0, 2000.0, 800.0], wire)
             tau, tau_m = motor_torques(params, step)
             for f in dec.feed(step.uart):
+                if f.message.name == "telemetry" and challenge is None:
+                    challenge = f.values["challenge"]
                 # telemetry goes out a few bytes a tick after it was taken: the pins have not changed since
                 # only while the inputs and the setpoint hold still, so compare the last ones only
                 if f.message.name == "telemetry" and k > 120 and f.values["failsafe"] == 0:
@@ -133,9 +137,10 @@ def test_link_loss_in_the_dock_and_a_corrupted_burst(params, short, both, arduin
     along."""
     ref, clean, _ = both
     dock = next(e["time_s"] for e in clean.events if e["after"] == "dock")
-    # the burst's 2,400 bytes fill the line's spare capacity for some 0.8 s (the valid frames queue behind
-    # them): the silence comes after the queue has drained, so its timeout runs from a frame sent on time
-    t_burst, t_loss = dock + 0.3, dock + 1.3
+    # the burst's 2,400 bytes fill the line's spare capacity (2,220 B/s beside the 100 Hz setpoints and base
+    # motion of 93 bytes) for some 1.1 s, the valid frames queued behind them: the silence comes after the
+    # queue has drained, so its timeout runs from a frame sent on time
+    t_burst, t_loss = dock + 0.3, dock + 1.6
     faults = Faults(link_loss=((t_loss, 0.5),), corrupt_bursts=((t_burst, 60),), noise_mv=2.0, seed=3)
     board = Board(params, faults)
     pil = simulate(params, short, duration=t_loss + 0.65, firmware=board)
@@ -239,7 +244,7 @@ def test_simulate_firmware_on_the_command_line(tmp_path, arduino_core):
 
 
 @pytest.mark.parametrize("args, says", [
-    (["--corrupt", "0.1,1000000000"], "1,000,000,000 frames of 29 bytes take 2.52e+06 s of the line"),
+    (["--corrupt", "0.1,1000000000"], "1,000,000,000 frames of 31 bytes take 2.69e+06 s of the line"),
     (["--corrupt", "25,3"], "--corrupt 25,...: starts at or after the mission's end (20 s)"),
     (["--adc-noise", "inf"], "--adc-noise inf: needs a standard deviation in [0, 5000] mV"),
     (["--adc-noise", "1e308"], "--adc-noise 1e+308: needs a standard deviation in [0, 5000] mV"),

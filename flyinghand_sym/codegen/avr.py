@@ -20,7 +20,7 @@ from .bench import (
     run_stream,
     run_vectors,
 )
-from .simavr import FirmwareRun, build_harness, run_firmware, run_harness, run_sketch
+from .simavr import FirmwareRun, boot_challenge, build_harness, run_firmware, run_harness, run_sketch
 from .toolchain import (
     ARDUINO_CORE,
     CFLAGS,
@@ -45,4 +45,5 @@ __all__ = ["ARDUINO_CORE", "CFLAGS", "FLOAT_IO_C", "LINK_BENCH_C", "MCU", "SIMAV
            "CallResult", "FirmwareRun", "LibraryBuild", "ToolchainError", "bench_firmware_source", "build_bench",
            "build_harness", "build_library", "build_link_bench", "build_sketch", "compile_object", "firmware_size",
            "float32_inputs", "function_flash", "link_firmware", "missing_tools", "object_size", "require_tools",
-           "run_firmware", "run_harness", "run_sketch", "run_stream", "run_tool", "run_vectors", "symbol_sizes"]
+           "boot_challenge", "run_firmware", "run_harness", "run_sketch", "run_stream", "run_tool", "run_vectors",
+           "symbol_sizes"]

@@ -57,9 +57,13 @@ def avr_budget(params: Params) -> dict:
             "fh_manipulator_control_cycles": period}
 
 
-def _traffic(params: Params) -> list[tuple[float, bytes]]:
-    """The ground station's frames (arrival time s, bytes): the gains, the arm and, at
-    ``quadrotor.control_rate``, a setpoint in the aerial grasp with its base motion."""
+SESSION = 0x5E55  # the traffic's link session
+
+
+def _traffic(params: Params, challenge: int) -> list[tuple[float, bytes]]:
+    """The ground station's frames (arrival time s, bytes): its session start (the board's ``challenge``),
+    the gains, the arm and, at ``quadrotor.control_rate``, a setpoint in the aerial grasp with its base
+    motion."""
     from ..link import codec
     from .firmware import firmware_constants
 
@@ -67,7 +71,8 @@ def _traffic(params: Params) -> list[tuple[float, bytes]]:
     frames = []
 
     def send(t, name, **values):
-        frames.append((t, codec.encode(name, len(frames) + 1, int(t * 1e6), **values)))
+        frames.append((t, codec.encode(name, len(frames) + 1, int(t * 1e6), SESSION, **values)))
+    send(0.015, "session", challenge=challenge)
     send(0.02, "gains", K=[c.K] * 3, D=[c.D] * 3, K_h=c.K_h, D_h=c.D_h)
     send(0.04, "arm", armed=1)
     dt = 1.0 / params.quadrotor.control_rate
@@ -97,16 +102,18 @@ def firmware_tick(params: Params, elf: Path, harness: Path) -> dict:
     dict
         ``ticks``, ``worst_cycles``, ``median_cycles``, ``period_cycles``, ``load`` (worst / period), ``traffic``.
     """
-    from .simavr import run_firmware
+    from .simavr import boot_challenge, run_firmware
 
-    frames = _traffic(params)
-    run = run_firmware(elf, harness, TICK_STREAM_S, {0: 2500, 1: 2500, 2: 2500, 3: 100}, frames)
+    mv = {0: 2500, 1: 2500, 2: 2500, 3: 100}
+    frames = _traffic(params, boot_challenge(elf, harness, mv))
+    run = run_firmware(elf, harness, TICK_STREAM_S, mv, frames)
     cyc = run.tick_cycles
     period = params.firmware.cpu_frequency / params.firmware.loop_rate
     dt = 1.0 / params.quadrotor.control_rate
     return {"ticks": int(cyc.size), "worst_cycles": int(cyc.max()), "median_cycles": int(np.median(cyc)),
             "period_cycles": period, "load": float(cyc.max() / period),
-            "traffic": f"{len(frames)} frames: gains, arm, then a setpoint and its base motion every {1e3 * dt:g} ms "
+            "traffic": f"{len(frames)} frames: the session start, gains, arm, then a setpoint and its base motion "
+                       f"every {1e3 * dt:g} ms "
                        f"in the aerial grasp, {TICK_STREAM_S:g} s simulated"}
 
 
@@ -157,7 +164,7 @@ def fit_key(params: Params) -> str:
     h = hashlib.sha256()
     for rel, text in sorted(arduino_files(params).items()):
         h.update(rel.encode() + b"\0" + text.encode() + b"\0")
-    for t, frame in _traffic(params):
+    for t, frame in _traffic(params, 1):      # the traffic's frames; the board's challenge follows from its build
         h.update(repr(t).encode() + frame)
     fw = params.firmware
     h.update(json.dumps([fw.cpu_frequency, fw.loop_rate, TICK_STREAM_S]).encode())

@@ -1,12 +1,13 @@
 """The link's C side, generated from ``link.messages``: ``fh_link.h`` (the message structs, the ids, the
-reject reasons, the API) and ``fh_link.c`` (CRC-16/MCRF4XX, COBS, encode by id, and a byte-at-a-time
-receiver that accepts a frame only when framing, length, CRC, version, id, ranges and sequence are all
-right). COBS and the CRC are written out here: the Arduino core has neither, and each is some twenty
-lines of C. The CRC on the AVR is avr-libc's ``_crc_ccitt_update`` (``util/crc16.h``, the same CRC);
-elsewhere four bits at a time from a 32-byte table. Each frame path exists once: the receiver decodes COBS
-and runs the CRC a byte at a time and ``fh_link_decode`` feeds a frame through the same bytes and the same
-chain of checks; the sender hands out a frame's bytes one at a time and ``fh_link_encode`` collects them.
-(``fh_link_cobs_encode`` / ``fh_link_cobs_decode`` stay as the API's COBS of a buffer.)
+reject reasons, the API) and ``fh_link.c`` (CRC-16/MCRF4XX, COBS, encode by id, and a byte-at-a-time receiver
+that accepts a frame only when framing, length, CRC, version, id, ranges, session and sequence are all right;
+``link.messages`` gives the sessions' rules). COBS and the CRC are written out here: the Arduino core has
+neither, and each is some twenty lines of C. The CRC on the AVR is avr-libc's ``_crc_ccitt_update``
+(``util/crc16.h``, the same CRC); elsewhere four bits at a time from a 32-byte table. Each frame path exists
+once: the receiver decodes COBS and runs the CRC a byte at a time and ``fh_link_decode`` feeds a frame through
+the same bytes and the same chain of checks; the sender hands out a frame's bytes one at a time and
+``fh_link_encode`` collects them. (``fh_link_cobs_encode`` / ``fh_link_cobs_decode`` stay as the API's COBS of
+a buffer.)
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from ..link.messages import (
     MAX_PAYLOAD,
     MESSAGES,
     PROTOCOL_VERSION,
+    SEQ_WINDOW,
     TYPES,
     Failsafe,
     Reject,
@@ -80,6 +82,7 @@ class LinkContext:
     max_frame: int  # the largest frame on the wire, COBS and the delimiter (bytes)
     crc_size: int  # the CRC (bytes)
     baud: int  # the serial port's baud rate
+    seq_window: int  # how far ahead of the last accepted frame the receiver takes one
     rejects: tuple  # (name, value) of every reject reason
     failsafes: tuple  # (name, value) of every fail-safe
     messages: tuple  # every LinkMessage
@@ -99,7 +102,8 @@ def _field(m, f) -> LinkField:
         keys = (float_key(max(f.lo, -FLT_MAX)), float_key(min(f.hi, FLT_MAX)))
     else:  # an unsigned integer: no check of a lower bound at or below 0
         lo = None if math.isinf(f.lo) or f.lo <= 0 else _c_int(f.lo)
-        hi = None if math.isinf(f.hi) else _c_int(f.hi)
+        top = 2 ** (8 * size) - 1      # no check of an upper bound at or above the type's own
+        hi = None if math.isinf(f.hi) or f.hi >= top else _c_int(f.hi)
     return LinkField(f.name, f.count, size * f.count, TYPES[f.type][1], f.unit, f.doc, items, keys, lo, hi)
 
 
@@ -113,7 +117,7 @@ def link_context() -> LinkContext:
     """
     messages = tuple(LinkMessage(m.id, m.name, m.size, m.doc, m.direction, tuple(_field(m, f) for f in m.fields))
                      for m in MESSAGES)
-    return LinkContext(GENERATED, PROTOCOL_VERSION, HEADER.size, MAX_PAYLOAD, MAX_FRAME, CRC_SIZE, BAUD,
+    return LinkContext(GENERATED, PROTOCOL_VERSION, HEADER.size, MAX_PAYLOAD, MAX_FRAME, CRC_SIZE, BAUD, SEQ_WINDOW,
                        tuple((r.name, r.value) for r in Reject), tuple((r.name, r.value) for r in Failsafe),
                        messages, _nibble_table())
 

@@ -154,3 +154,33 @@ def run_firmware(elf: Path, harness: Path, seconds: float, adc_mv: dict[int, int
     while out.startswith(b"Loaded "):
         out = out[out.index(b"\n") + 1:] if b"\n" in out else b""
     return FirmwareRun(out, rows[:, 0], rows[:, 1], rows[:, 2])
+
+
+def boot_challenge(elf: Path, harness: Path, adc_mv: dict[int, int]) -> int:
+    """The flight firmware's first link challenge (``link.messages``: a session start must carry it): the
+    firmware run alone for 150 ms, its first telemetry frame read. A simulated board boots the same way every
+    time (the same EEPROM, inputs and cycle counts), so a stream made in advance can start its session with
+    it.
+
+    Parameters
+    ----------
+    elf : Path
+        The flight firmware.
+    harness : Path
+        The simavr harness (``build_harness``).
+    adc_mv : dict of int to int
+        ADC channel -> the millivolts it reads (they seed the challenge).
+
+    Returns
+    -------
+    int
+        The challenge, 1..65535.
+    """
+    from ..link import codec
+
+    run = run_firmware(elf, harness, 0.15, adc_mv)
+    tel = [f for f in codec.Decoder().feed(run.uart) if f.message.name == "telemetry"]
+    if not tel:
+        raise ToolchainError("the firmware in simavr sent no telemetry in its first 150 ms")
+    return int(tel[0].values["challenge"])
+

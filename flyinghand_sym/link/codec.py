@@ -14,7 +14,18 @@ from dataclasses import dataclass, field
 from cobs import cobs
 from crc import Calculator, Configuration
 
-from .messages import BY_ID, BY_NAME, CRC_SIZE, HEADER, MAX_FRAME, PROTOCOL_VERSION, Message, Reject
+from .messages import (
+    BY_ID,
+    BY_NAME,
+    CRC_SIZE,
+    HEADER,
+    MAX_FRAME,
+    PROTOCOL_VERSION,
+    SEQ_WINDOW,
+    Message,
+    Reject,
+    next_challenge,
+)
 
 FLT_MAX = 3.4028234663852886e38
 MCRF4XX = Configuration(width=16, polynomial=0x1021, init_value=0xFFFF, final_xor_value=0x0000,
@@ -72,7 +83,7 @@ def _flat(m: Message, values: dict) -> list:
     return out
 
 
-def encode(name: str, seq: int, t_us: int, **values) -> bytes:
+def encode(name: str, seq: int, t_us: int, session: int = 0, **values) -> bytes:
     """One frame of message ``name``: COBS(header | payload | CRC) and the 0x00 delimiter.
 
     Parameters
@@ -83,6 +94,8 @@ def encode(name: str, seq: int, t_us: int, **values) -> bytes:
         Sequence number, 0..65535.
     t_us : int
         The sender's clock (us), 0..2^32 - 1 (wraps).
+    session : int, default 0
+        The link session the frame belongs to, 0..65535 (``messages``: the board takes its session's only).
     **values
         Every field of the message, each a number or a sequence of its count (its unit).
 
@@ -94,7 +107,8 @@ def encode(name: str, seq: int, t_us: int, **values) -> bytes:
     m = BY_NAME.get(name)
     if m is None:
         raise LinkError(Reject.ID, f"no message {name!r} (known: {', '.join(BY_NAME)})")
-    body = HEADER.pack(PROTOCOL_VERSION, m.id, seq & 0xFFFF, t_us & 0xFFFFFFFF) + m.payload.pack(*_flat(m, values))
+    body = (HEADER.pack(PROTOCOL_VERSION, m.id, session & 0xFFFF, seq & 0xFFFF, t_us & 0xFFFFFFFF)
+            + m.payload.pack(*_flat(m, values)))
     return cobs.encode(body + crc16(body).to_bytes(2, "little")) + b"\x00"
 
 
@@ -106,6 +120,7 @@ class Frame:
     seq: int
     t_us: int
     values: dict
+    session: int = 0
 
 
 def decode(frame: bytes) -> Frame:
@@ -134,7 +149,7 @@ def decode(frame: bytes) -> Frame:
     body, got = raw[:-CRC_SIZE], int.from_bytes(raw[-CRC_SIZE:], "little")
     if crc16(body) != got:
         raise LinkError(Reject.CRC, f"CRC {got:#06x}, computed {crc16(body):#06x}")
-    version, mid, seq, t_us = HEADER.unpack_from(body)
+    version, mid, session, seq, t_us = HEADER.unpack_from(body)
     if version != PROTOCOL_VERSION:
         raise LinkError(Reject.VERSION, f"protocol version {version}, this side speaks {PROTOCOL_VERSION}")
     m = BY_ID.get(mid)
@@ -151,7 +166,7 @@ def decode(frame: bytes) -> Frame:
             if not f.accepts(x):
                 raise LinkError(Reject.RANGE, f"{m.name}.{f.name} = {x!r}: outside [{f.lo:g}, {f.hi:g}] ({f.unit})")
         values[f.name] = vals if f.count > 1 else vals[0]
-    return Frame(m, seq, t_us, values)
+    return Frame(m, seq, t_us, values, session)
 
 
 def newer(seq: int, last: int) -> bool:
@@ -173,13 +188,44 @@ def newer(seq: int, last: int) -> bool:
 @dataclass
 class Decoder:
     """A stream decoder: ``feed`` bytes, get the accepted frames; ``rejected`` counts the others per
-    ``Reject`` reason. The sequence is checked per message direction's sender (one sender per link)."""
+    ``Reject`` reason.
+
+    As the board's receiver (``board=True``, the generated C's rules, ``messages``): only the current
+    session's frames, each 1..SEQ_WINDOW ahead of the last accepted one, and a ``session`` frame carrying
+    the current ``challenge`` starts a session (the challenge then steps, ``next_challenge``). As the ground
+    station's: the board's frames newer than the last (RFC 1982), the window started again whenever the
+    header's session changes (the board's reset, a new session)."""
 
     rejected: dict = field(default_factory=lambda: {r: 0 for r in Reject})
     last_seq: int | None = None
+    board: bool = False
+    session: int = 0           # the board's session (board) or the one the board's frames carry (station)
+    challenge: int = 1         # the board's current challenge (board)
     _buf: bytearray = field(default_factory=bytearray)
     _overflow: bool = False    # the frame being received is already longer than any: dropped as it comes
     received: int = 0          # bytes fed in all
+
+    def _verdict(self, f: Frame) -> Reject | None:
+        """The session's and the sequence's verdict on a well-formed frame (None: taken), the state moved
+        only for a taken one."""
+        if not self.board:
+            if f.session != self.session:
+                self.session, self.last_seq = f.session, None
+            if self.last_seq is not None and not newer(f.seq, self.last_seq):
+                return Reject.SEQUENCE
+            self.last_seq = f.seq
+            return None
+        if f.message.name == "session":
+            if f.session == 0 or f.values["challenge"] != self.challenge:
+                return Reject.SESSION
+            self.session, self.last_seq, self.challenge = f.session, f.seq, next_challenge(self.challenge)
+            return None
+        if self.session == 0 or f.session != self.session:
+            return Reject.SESSION
+        if not 1 <= ((f.seq - self.last_seq) & 0xFFFF) <= SEQ_WINDOW:
+            return Reject.SEQUENCE
+        self.last_seq = f.seq
+        return None
 
     def feed(self, data: bytes) -> list[Frame]:
         """Accept what ``data`` completes.
@@ -213,10 +259,10 @@ class Decoder:
             except LinkError as e:
                 self.rejected[e.reason] += 1
                 continue
-            if self.last_seq is not None and not newer(f.seq, self.last_seq):
-                self.rejected[Reject.SEQUENCE] += 1
+            why = self._verdict(f)
+            if why is not None:
+                self.rejected[why] += 1
                 continue
-            self.last_seq = f.seq
             out.append(f)
         if len(self._buf) > MAX_FRAME - 1:     # no delimiter within the longest frame: bounded, never kept
             self._overflow = True

@@ -4,8 +4,9 @@ and the ROS 2 tools (``ros2 bag``) read.
 Topics:
 
 - ``/link/up/<message>`` and ``/link/down/<message>``: every accepted frame of the serial link, the
-  ground station's (up) and the board's (down), as ``flyinghand_msgs/msg/<Message>``: its header (``seq``,
-  ``t_us``) and its fields with their types and counts (their names in lower case, as ROS 2 wants them),
+  ground station's (up) and the board's (down), as ``flyinghand_msgs/msg/<Message>``: its header
+  (``session``, ``seq``, ``t_us``) and its fields with their types and counts (their names in lower case, as
+  ROS 2 wants them),
   the schema made from ``link.messages.MESSAGES`` (one definition: the C structs, the codec,
   docs/LINK.md and these schemas all come from it);
 - ``/link/raw``: every frame's bytes as sent or received, ``flyinghand_msgs/msg/LinkFrame``, with its
@@ -83,7 +84,7 @@ def ros_field(name: str) -> str:
 
 def message_schema(m) -> str:
     """The ROS 2 message definition of a link message (``link.messages.Message``): a header, the frame's
-    sequence number and clock, then each field with its type and count.
+    session, sequence number and clock, then each field with its type and count.
 
     Parameters
     ----------
@@ -95,7 +96,7 @@ def message_schema(m) -> str:
     str
         ros2msg text with its dependencies.
     """
-    lines = ["std_msgs/Header header", "uint16 seq", "uint32 t_us"]
+    lines = ["std_msgs/Header header", "uint16 session", "uint16 seq", "uint32 t_us"]
     for f in m.fields:
         t = ROS2_TYPES[f.type]
         n = ros_field(f.name)
@@ -179,7 +180,7 @@ class McapLog:
                     {"header": _stamp(t, "link"), "direction": direction, "message": name, "data": bytes(data),
                      "verdict": "accepted" if verdict == 0 else Reject(verdict).name})
         if frame is not None:
-            msg = {"header": _stamp(t, "link"), "seq": frame.seq, "t_us": frame.t_us}
+            msg = {"header": _stamp(t, "link"), "session": frame.session, "seq": frame.seq, "t_us": frame.t_us}
             for f in frame.message.fields:
                 v = frame.values[f.name]
                 msg[ros_field(f.name)] = list(v) if f.count > 1 else v

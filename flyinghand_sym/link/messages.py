@@ -4,13 +4,24 @@ the Python side (``link.codec``) and the documentation's table (``markdown_table
 
 A frame on the wire is COBS(header | payload | crc) followed by one 0x00 byte. The header is
 
-    version u8 | id u8 | seq u16 | t_us u32
+    version u8 | id u8 | session u16 | seq u16 | t_us u32
 
-(little endian, as the ATmega2560 and x86 store numbers), ``seq`` the sender's sequence number (a frame
-older than the last accepted one from the same sender, in the sense of RFC 1982 serial numbers, is
-stale or replayed and rejected) and ``t_us`` the sender's clock in microseconds. ``crc`` is the
-CRC-16/MCRF4XX (MAVLink's X.25 checksum: polynomial 0x1021 reflected, initial 0xFFFF, no final XOR;
-check value 0x6F91) of header and payload, stored little endian.
+(little endian, as the ATmega2560 and x86 store numbers), ``session`` the link session the frame belongs
+to, ``seq`` the sender's sequence number within it and ``t_us`` the sender's clock in microseconds.
+``crc`` is the CRC-16/MCRF4XX (MAVLink's X.25 checksum: polynomial 0x1021 reflected, initial 0xFFFF, no
+final XOR; check value 0x6F91) of header and payload, stored little endian.
+
+Sessions (the board's receiver, ``codec.Decoder(board=True)`` and the generated C alike): the board
+accepts the ground station's frames of its current session only, each ``seq`` ahead of the last accepted
+one by 1 to ``SEQ_WINDOW`` (RFC 1982 serial numbers): a stale or replayed frame, or one numbered further
+ahead than the link could have lost, is rejected and moves nothing, so it locks nobody out. A ground
+station starts a session (after its own start, the board's reset, or when its frames are no longer
+taken) with a ``session`` frame: a fresh nonzero session id in its header and the board's current
+``challenge``, which the board announces in every telemetry frame. The board takes it when the challenge
+is its current one, makes its id the session, the frame's ``seq`` the window's start, and draws a new
+challenge: a recorded session start, replayed, carries a spent challenge and is refused, and so is every
+frame of an old session. The board's own frames carry its session (0 before the first), and the ground
+station's receiver starts its window again whenever that changes (the board's reset, a new session).
 """
 
 from __future__ import annotations
@@ -20,9 +31,12 @@ import struct
 from dataclasses import dataclass
 from enum import IntEnum
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 BAUD = 115200  # bit/s: the serial port's rate on both ends (8N1: 11,520 bytes/s)
-HEADER = struct.Struct("<BBHI")  # version, id, seq, t_us
+HEADER = struct.Struct("<BBHHI")  # version, id, session, seq, t_us
+# the board takes a frame numbered at most this far ahead of the last accepted one: the frames a burst of
+# losses can take (about 5 s of the ground station's 100 Hz setpoints and base motion)
+SEQ_WINDOW = 1024
 CRC_SIZE = 2
 
 # a field's scalar types: struct code, C type, bytes
@@ -40,7 +54,9 @@ class Reject(IntEnum):
     VERSION = 4   # another protocol version
     ID = 5        # no such message (or one the receiver does not take)
     RANGE = 6     # a value outside its field's range (or not finite)
-    SEQUENCE = 7  # not newer than the last accepted frame: stale or replayed
+    SEQUENCE = 7  # not 1..SEQ_WINDOW ahead of the last accepted frame: stale, replayed or forged ahead
+    SESSION = 8   # not of the board's session (an old one's, or before the first), or a session start with a
+                  # spent challenge
 
 
 class Failsafe(IntEnum):
@@ -129,6 +145,9 @@ MESSAGES: tuple[Message, ...] = (
         Field("D_h", "f32", 1, "N*s/m", "gripper damping", 0.0, 1e4))),
     Message(4, "arm", "up", "arm (1) or disarm (0) the board's outputs", (
         Field("armed", "u8", 1, "-", "1 arms, 0 disarms", 0, 1),)),
+    Message(5, "session", "up", "start a link session: the header's session id (nonzero, fresh) becomes the "
+            "board's, its seq the window's start, when the challenge is the board's current one", (
+                Field("challenge", "u16", 1, "-", "the board's challenge, as its last telemetry gave it", 1, 65535),)),
     Message(16, "telemetry", "down", "the board's state, once per telemetry period", (
         Field("theta", "f32", 3, "rad", "joint angles"),
         Field("dtheta", "f32", 3, "rad/s", "joint rates"),
@@ -143,13 +162,36 @@ MESSAGES: tuple[Message, ...] = (
         Field("failsafe", "u8", 1, "-", "why the outputs are not the commands (Failsafe, 0: none)"),
         Field("worst_tick", "u32", 1, "cycles", "longest control tick since the last telemetry"),
         Field("overruns", "u16", 1, "-", "ticks that ran over their period"),
-        Field("rejected", "u16", _REASONS, "-", "frames rejected, per reason (Reject 1.. in order)"))),
+        Field("rejected", "u16", _REASONS, "-", "frames rejected, per reason (Reject 1.. in order)"),
+        Field("session_id", "u16", 1, "-", "the session the board takes frames of (0: none yet)"),
+        Field("challenge", "u16", 1, "-", "the board's challenge: the next session frame must carry it"),
+        Field("last_seq", "u16", 1, "-", "the last accepted frame's sequence number"))),
 )
 BY_ID = {m.id: m for m in MESSAGES}
 BY_NAME = {m.name: m for m in MESSAGES}
 MAX_PAYLOAD = max(m.size for m in MESSAGES)
 # the largest frame on the wire: COBS adds one byte per 254 and the delimiter
 MAX_FRAME = HEADER.size + MAX_PAYLOAD + CRC_SIZE + (HEADER.size + MAX_PAYLOAD + CRC_SIZE) // 254 + 2
+
+
+def next_challenge(x: int) -> int:
+    """The board's next challenge after ``x``: one step of the 16-bit xorshift (7, 9, 8), whose period is
+    every nonzero value (the generated C runs the same step).
+
+    Parameters
+    ----------
+    x : int
+        The challenge, 1..65535.
+
+    Returns
+    -------
+    int
+        The next one, 1..65535.
+    """
+    x ^= (x << 7) & 0xFFFF
+    x ^= x >> 9
+    x ^= (x << 8) & 0xFFFF
+    return x
 
 
 def markdown_table() -> str:
@@ -161,8 +203,10 @@ def markdown_table() -> str:
         Markdown.
     """
     out = [f"Protocol version {PROTOCOL_VERSION}. A frame: COBS(header | payload | CRC-16/MCRF4XX) then 0x00; "
-           f"header `version u8 | id u8 | seq u16 | t_us u32` ({HEADER.size} bytes), little endian; the largest "
-           f"frame is {MAX_FRAME} bytes.", ""]
+           f"header `version u8 | id u8 | session u16 | seq u16 | t_us u32` ({HEADER.size} bytes), little endian; "
+           f"the largest frame is {MAX_FRAME} bytes. The board takes its session's frames only, each 1 to "
+           f"{SEQ_WINDOW} ahead of the last it took; a `session` frame with the board's current challenge starts "
+           "a session.", ""]
     for m in MESSAGES:
         way = "ground station -> board" if m.direction == "up" else "board -> ground station"
         out += [f"### {m.id}: `{m.name}` ({way}, {m.size} bytes)", "", m.doc[0].upper() + m.doc[1:] + ".", "",

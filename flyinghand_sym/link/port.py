@@ -10,6 +10,7 @@ from ..extras import require
 from ..params import FlyingHandError
 from .codec import Decoder, Frame, decode, encode
 from .messages import BAUD, BY_NAME, Reject
+from .session import Station
 
 # s the ground station waits for the board's first telemetry after opening the port: the Mega resets when
 # its port opens (DTR), its bootloader waits about 1 s, the firmware then sends telemetry every few ticks
@@ -27,8 +28,8 @@ class LineLost(BoardSilent):
 
 
 class Link:
-    """The ground station's end: frames out with their own sequence numbers and clock, frames in through
-    a ``Decoder`` (rejected ones counted by reason).
+    """The ground station's end: frames out in its session (``session.Station``: its id, its sequence
+    numbers) with its clock, frames in through a ``Decoder`` (rejected ones counted by reason).
 
     Parameters
     ----------
@@ -43,13 +44,13 @@ class Link:
 
         self.serial = serial.serial_for_url(port, baudrate=baud, timeout=0, write_timeout=1.0)
         self.decoder = Decoder()
-        self.seq = 0
+        self.station = Station()
         self.t0 = time.monotonic()
         self.pending: list[Frame] = []     # frames received and looked at, not yet handed out
         self.log = None                    # an McapLog (``link.mcap_log``): every frame both ways, when set
 
     def send(self, name: str, **values) -> bytes:
-        """Send one message now (the next sequence number, the link's clock in us).
+        """Send one message now (the session's next sequence number, the link's clock in us).
 
         Parameters
         ----------
@@ -63,9 +64,26 @@ class Link:
         bytes
             The frame sent.
         """
-        self.seq = (self.seq + 1) & 0xFFFF
         t = time.monotonic() - self.t0
-        frame = encode(name, self.seq, int(t * 1e6), **values)
+        return self._write(t, self.station.frame(name, int(t * 1e6), **values))
+
+    def start_session(self, challenge: int) -> bytes:
+        """Send a session start answering the board's ``challenge`` (``session.Station.start``).
+
+        Parameters
+        ----------
+        challenge : int
+            The board's challenge, from its telemetry.
+
+        Returns
+        -------
+        bytes
+            The frame sent.
+        """
+        t = time.monotonic() - self.t0
+        return self._write(t, self.station.start(challenge, int(t * 1e6)))
+
+    def _write(self, t: float, frame: bytes) -> bytes:
         self.serial.write(frame)
         if self.log is not None:
             self.log.frame(t, "up", frame[:-1], decode(frame[:-1]))
@@ -84,7 +102,7 @@ class Link:
         if self.log is not None:
             t = time.monotonic() - self.t0
             for f in new:   # an accepted frame's bytes are its encoding again: the codec is one-to-one
-                self.log.frame(t, "down", encode(f.message.name, f.seq, f.t_us, **f.values)[:-1], f)
+                self.log.frame(t, "down", encode(f.message.name, f.seq, f.t_us, f.session, **f.values)[:-1], f)
         out, self.pending = self.pending + new, []
         return out
 
@@ -100,9 +118,10 @@ class Link:
 
 
 def wait_for_board(link: Link, port: str, timeout: float = BOOT_TIMEOUT) -> Frame:
-    """The board's first telemetry frame (its heartbeat), waited for after the port opened: the board has
-    booted and speaks the protocol. The frames received stay the link's (``Link.pending``) for the stream
-    to log. Raises BoardSilent (exit 8) naming what came instead.
+    """The board's first telemetry frame of this station's session, after the port opened: its heartbeat
+    (the board has booted and speaks the protocol) answered with a session start (its challenge), until a
+    telemetry frame says the board takes the session. The frames received stay the link's
+    (``Link.pending``) for the stream to log. Raises BoardSilent (exit 8) naming what came instead.
 
     Parameters
     ----------
@@ -116,16 +135,29 @@ def wait_for_board(link: Link, port: str, timeout: float = BOOT_TIMEOUT) -> Fram
     Returns
     -------
     Frame
-        The telemetry frame.
+        The telemetry frame of the session.
     """
     end = time.monotonic() + timeout
+    seen: list = []
+    heard = None
     while time.monotonic() < end:
         frames = _receive(link, 0.0)
-        first = next((f for f in frames if f.message.name == "telemetry"), None)
-        if first is not None:
-            link.pending = frames + link.pending      # every frame is still the stream's to log
-            return first
+        seen += frames
+        for f in frames:
+            if f.message.name != "telemetry":
+                continue
+            heard = f
+            if link.station.id and f.values["session_id"] == link.station.id:
+                link.pending = seen + link.pending      # every frame is still the stream's to log
+                return f
+            if link.station.must_start(f.values):
+                link.start_session(f.values["challenge"])
         time.sleep(0.005)
+    link.pending = seen + link.pending
+    if heard is not None:
+        raise BoardSilent(f"--port {port}: the board answers but did not take this station's session in "
+                          f"{timeout:g} s ({link.heard()}; its last telemetry: session {heard.values['session_id']},"
+                          f" challenge {heard.values['challenge']}): is another ground station talking to it?")
     raise BoardSilent(f"--port {port}: no telemetry from the board in {timeout:g} s ({link.heard()}): is it "
                       f"powered, flashed with the flight firmware (flyinghand arduino) and at {link.serial.baudrate} "
                       "baud?")
@@ -202,6 +234,8 @@ def stream(link: Link, messages: list, status=None, speed: float = 1.0, sink=Non
             if f.message.name == "telemetry":
                 rows.append(telemetry_row(now, f))
                 board[0] = f.values
+                if link.station.must_start(f.values):      # the board reset, or another station took it
+                    link.start_session(f.values["challenge"])
                 if sink is not None:
                     sink(rows[-1])
         return now

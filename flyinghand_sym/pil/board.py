@@ -40,6 +40,7 @@ from ..fileio import write_tree
 from ..link import codec
 from ..link.faults import CORRUPTIONS, corrupt
 from ..link.messages import Reject
+from ..link.session import Station
 from ..params import PWM_TOP, FlyingHandError, Params
 from ..sim.layout import CMD, HOLD
 from ..sim.plant import OUTPUT, STATE
@@ -62,12 +63,23 @@ class Faults:
     noise_mv : float
         Standard deviation (mV) of Gaussian noise on every ADC input, each tick.
     seed : int
-        The noise's and the corruptions' random seed.
+        The noise's, the corruptions' and the session ids' random seed.
+    station_restarts : tuple of float
+        Times (s) at which the ground station restarts: its session forgotten, it waits for the board's
+        telemetry (its challenge) and starts a new session before it sends again.
+    replays : tuple of (float, int)
+        (time s, frames): that many frames the ground station sent before, of its first session, sent again
+        at that time (a recording played back, or a bridge's stray buffer).
+    seq_jumps : tuple of float
+        Times (s) at which one valid frame of the current session, numbered 30,000 ahead, is sent.
     """
     link_loss: tuple = ()
     corrupt_bursts: tuple = ()
     noise_mv: float = 0.0
     seed: int = 0
+    station_restarts: tuple = ()
+    replays: tuple = ()
+    seq_jumps: tuple = ()
 
     def silent(self, t: float) -> bool:
         """True when the link is down at t (s).
@@ -233,6 +245,7 @@ class Board:
         c = firmware_constants(params)
         self.period_cycles = c.period_us * 1e-6 * self.f_cpu
         self._rng = np.random.default_rng(self.faults.seed)
+        self._ids = np.random.default_rng([self.faults.seed, 1])     # the session ids: the noise's draws kept
         # the readings' noise: the faults', else firmware.adc_noise (counts of the 10-bit ADC) in mV
         fw = params.firmware
         self._noise_mv = self.faults.noise_mv or fw.adc_noise * fw.adc_reference * 1e3 / 1024
@@ -240,7 +253,15 @@ class Board:
         self._heard = b""              # the board's bytes after its last frame's delimiter
         self._bursts = sorted(self.faults.corrupt_bursts)
         self._taus = (np.zeros(3), 0.0)
-        self._seq, self._next = 0, 0.0
+        self._next = 0.0
+        self._station = self._new_station()
+        self._waiting = True             # the station has not started a session since its own start
+        self._challenge = None           # the board's challenge, when a session start is due
+        self._sessions: list = []        # (time s, session id): each session the station started
+        self._recorded: list = []        # the first session's frames, for the replays
+        self._restarts = sorted(self.faults.station_restarts)
+        self._replays = sorted(self.faults.replays)
+        self._jumps = sorted(self.faults.seq_jumps)
         self._decoder = codec.Decoder()
         self.run_log = BoardRun(self.period_cycles, np.zeros(0, np.int64), np.zeros(0, np.int64),
                                 np.zeros(0, np.int64))
@@ -282,19 +303,55 @@ class Board:
         return motor_torques(self.params, step)
 
     # -- the ground station
+    def _new_station(self) -> Station:
+        return Station(lambda: int(self._ids.integers(1, 0x10000)))
+
     def _frame(self, name: str, t: float, **values) -> bytes:
-        self._seq += 1
-        return codec.encode(name, self._seq, int(round(t * 1e6)) % 2 ** 32, **values)
+        frame = self._station.frame(name, int(round(t * 1e6)) % 2 ** 32, **values)
+        if len(self._sessions) == 1:
+            self._recorded.append(frame)
+        return frame
+
+    def _session(self, t: float) -> bytes:
+        """Before the station sends: a session start once the board's challenge is known (b"" before), at
+        the start, after a restart, or when the board's telemetry shows another session."""
+        if self._challenge is None:
+            return b""
+        frame = self._station.start(self._challenge, int(round(t * 1e6)) % 2 ** 32)
+        self._sessions.append((t, self._station.id))
+        self._challenge, self._waiting, self._started = None, False, False   # the gains and the arm again
+        if len(self._sessions) == 1:
+            self._recorded.append(frame)
+        return frame
 
     def _messages(self, t: float, hold: np.ndarray, out, state: int, cmd: np.ndarray) -> bytes:
-        """The frames the ground station sends at t: at its rate the setpoint and the base motion."""
+        """The frames the ground station sends at t: a session start when one is due, the gains and the arm
+        once a session is taken, then at its rate the setpoint and the base motion."""
         wire = b""
+        while self._restarts and self._restarts[0] <= t + 1e-12:
+            self._restarts.pop(0)
+            self._station, self._challenge, self._waiting = self._new_station(), None, True
+        wire += self._session(t)
+        if self._waiting:                   # no telemetry heard since its start: the station waits, as a real one
+            while self._next <= t + 1e-12:
+                self._next += 1.0 / self.rate
+            return wire
         if not self._started:
             gm, gh = loop_gains(self.params, "manipulator"), loop_gains(self.params, "gripper")
             wire += self._frame("gains", t, K=[gm.stiffness] * 3, D=[gm.damping] * 3, K_h=gh.stiffness,
                                 D_h=gh.damping)
             wire += self._frame("arm", t, armed=1)
             self._started = True
+        while self._replays and self._replays[0][0] <= t + 1e-12:
+            _, n = self._replays.pop(0)
+            wire += b"".join(self._recorded[:int(n)])
+        while self._jumps and self._jumps[0] <= t + 1e-12:
+            self._jumps.pop(0)
+            st = self._station
+            ahead = codec.encode("setpoint", (st.seq + 30000) & 0xFFFF, int(round(t * 1e6)) % 2 ** 32, st.id,
+                                 p_ref=hold[HOLD["p_ref_m"]].tolist(), s_ref=float(cmd[CMD["s_ref"]][0]),
+                                 state=int(state))
+            wire += ahead
         while self._next <= t + 1e-12:
             ts = self._next
             self._next += 1.0 / self.rate
@@ -309,7 +366,7 @@ class Board:
             for k in range(int(n)):
                 frame = self._frame("setpoint", t, p_ref=hold[HOLD["p_ref_m"]].tolist(),
                                     s_ref=float(cmd[CMD["s_ref"]][0]), state=int(state))
-                self._seq -= 1          # the valid frame after it reuses the number a corrupted one carried
+                self._station.seq -= 1  # the valid frame after it reuses the number a corrupted one carried
                 bad = corrupt(frame, self._rng, CORRUPTIONS[k % len(CORRUPTIONS)]) + b"\x00"
                 wire += bad
                 self.run_log.corrupted += 1
@@ -363,6 +420,7 @@ class Board:
         for f in self._decoder.feed(step.uart):
             if f.message.name == "telemetry":
                 self.run_log.telemetry.append((step.cycle / self.f_cpu - BOOT_S, f.values))
+                self._heard_telemetry(f.values)
         self._ticks.extend(step.ticks)
         self._taus = self.torques(step)
         return now
@@ -390,13 +448,20 @@ class Board:
             self.run_log.sent += wire.count(b"\x00")
             step = self._ls.step(int(round((t + BOOT_S) * self.f_cpu)), self.adc_mv(x), wire)
             self._keep(t - 1e-3, wire, t, step.uart)
-            tel = next((f.values for f in reversed(self._decoder.feed(step.uart))
-                        if f.message.name == "telemetry"), tel)
+            for f in self._decoder.feed(step.uart):
+                if f.message.name == "telemetry":
+                    tel = f.values
+                    self._heard_telemetry(tel)
             self._taus = self.torques(step)
         if tel is None or not tel["armed"] or tel["failsafe"] != 0:
             raise FlyingHandError(f"the firmware in simavr did not arm in its {BOOT_S:g} s boot (its last "
                                   f"telemetry: {tel})")
         self._next = 0.0
+
+    def _heard_telemetry(self, values: dict) -> None:
+        """The station reads the board's telemetry: its challenge, and whether a new session is due."""
+        if self._station.must_start(values):
+            self._challenge = values["challenge"]
 
     def finish(self) -> dict:
         """End the board's run and return its summary (``BoardRun.summary``); the run stays in ``run_log``.

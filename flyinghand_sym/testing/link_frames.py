@@ -42,13 +42,15 @@ KINDS = ("flip", "truncate", "insert", "random", "replay", "range")
 BOARD_MESSAGES = ("setpoint", "base_motion", "gains", "arm")
 
 
-def out_of_range_setpoint(seq: int) -> bytes:
+def out_of_range_setpoint(seq: int, session: int = 0) -> bytes:
     """A setpoint frame with the hybrid state 7: well framed, its CRC right, a value out of its range.
 
     Parameters
     ----------
     seq : int
         Its sequence number.
+    session : int, default 0
+        Its session.
 
     Returns
     -------
@@ -60,9 +62,9 @@ def out_of_range_setpoint(seq: int) -> bytes:
     from cobs import cobs
 
     from ..link import codec
-    from ..link.messages import HEADER
+    from ..link.messages import HEADER, PROTOCOL_VERSION
 
-    raw = HEADER.pack(1, 1, seq & 0xFFFF, 0) + struct.pack("<3ffB", 0.0, 0.0, 0.12, 0.0, 7)
+    raw = HEADER.pack(PROTOCOL_VERSION, 1, session, seq & 0xFFFF, 0) + struct.pack("<3ffB", 0.0, 0.0, 0.12, 0.0, 7)
     return cobs.encode(raw + codec.crc16(raw).to_bytes(2, "little")) + b"\x00"
 
 
@@ -100,9 +102,32 @@ def board_values(name: str, c: dict, rng) -> dict:
     return random_values(BY_NAME[name], rng)
 
 
-def corrupted_stream(n: int, c: dict, rng) -> bytes:
-    """The bytes of ``arm`` then n corrupted frames (the six KINDS in turn), each followed by a valid frame
-    of the messages the board takes (in turn), numbered from 1.
+TEST_SESSION = 0x2A2A  # the session the tests' streams start
+
+
+def session_start(challenge: int, seq: int = 1) -> bytes:
+    """The ``session`` frame of ``TEST_SESSION`` answering ``challenge``.
+
+    Parameters
+    ----------
+    challenge : int
+        The board's challenge.
+    seq : int, default 1
+        Its sequence number (the window's start).
+
+    Returns
+    -------
+    bytes
+        The frame.
+    """
+    from ..link import codec
+
+    return codec.encode("session", seq, 0, TEST_SESSION, challenge=challenge)
+
+
+def corrupted_stream(n: int, c: dict, rng, challenge: int) -> bytes:
+    """The bytes of a session start and ``arm``, then n corrupted frames (the six KINDS in turn), each followed
+    by a valid frame of the messages the board takes (in turn), numbered from 1 in ``TEST_SESSION``.
 
     Parameters
     ----------
@@ -112,6 +137,8 @@ def corrupted_stream(n: int, c: dict, rng) -> bytes:
         ``firmware_constants`` of the board.
     rng : numpy.random.Generator
         The random source.
+    challenge : int
+        The board's challenge (``boot_challenge``).
 
     Returns
     -------
@@ -120,19 +147,19 @@ def corrupted_stream(n: int, c: dict, rng) -> bytes:
     """
     from ..link import codec
 
-    seq = 1
-    last = codec.encode("arm", seq, 0, armed=1)
-    out = [last]
+    seq = 2
+    last = codec.encode("arm", seq, 0, TEST_SESSION, armed=1)
+    out = [session_start(challenge), last]
     for i in range(n):
         kind = KINDS[i % len(KINDS)]
         if kind == "replay":
             bad = last
         elif kind == "range":
-            bad = out_of_range_setpoint(seq + 1)
+            bad = out_of_range_setpoint(seq + 1, TEST_SESSION)
         else:
             bad = corrupt(last, rng, kind) + b"\x00"
         name = BOARD_MESSAGES[i % len(BOARD_MESSAGES)]
         seq += 1
-        last = codec.encode(name, seq & 0xFFFF, 0, **board_values(name, c, rng))
+        last = codec.encode(name, seq & 0xFFFF, 0, TEST_SESSION, **board_values(name, c, rng))
         out += [bad, last]
     return b"".join(out)

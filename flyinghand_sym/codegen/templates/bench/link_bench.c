@@ -10,7 +10,7 @@ static uint8_t buf[FH_LINK_MAX_FRAME + 8];
 static uint8_t out[FH_LINK_MAX_FRAME];
 
 int main(void) {
-  fh_link_rx_init(&rx);
+  fh_link_rx_init(&rx, 1);  /* the challenge the tests' session frames carry first */
   for (;;) {
     uint8_t cmd = GPIOR2;   /* 1: a frame follows (length, bytes incl. its 0x00); 0xFF: stop */
     if (cmd != 1) break;
@@ -22,7 +22,7 @@ int main(void) {
     GPIOR0 = 2;
     GPIOR1 = (uint8_t)r;
     if (r == 1) {
-      size_t m = fh_link_encode(rx.hdr.id, rx.hdr.seq, rx.hdr.t_us, &rx.msg, out);
+      size_t m = fh_link_encode(rx.hdr.id, rx.hdr.session, rx.hdr.seq, rx.hdr.t_us, &rx.msg, out);
       for (size_t i = 0; i < m; ++i) GPIOR1 = out[i];
     } else {
       for (uint8_t i = 0; i < FH_LINK_REASONS; ++i) GPIOR1 = (uint8_t)rx.rejected[i];

@@ -85,19 +85,21 @@ uint8_t fh_link_payload_size(uint8_t id)
     case 2: return 48;
     case 3: return 32;
     case 4: return 1;
-    case 16: return 81;
+    case 5: return 2;
+    case 16: return 89;
     default: return 0;
     }
 }
 
 /* header and payload of a frame into raw (FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2 bytes);
    returns their length, 0 for an unknown id */
-static size_t fh_link_serialise(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg,
-                                uint8_t *raw)
+static size_t fh_link_serialise(uint8_t id, uint16_t session, uint16_t seq, uint32_t t_us,
+                                const fh_link_msg *msg, uint8_t *raw)
 {
     uint8_t *p = raw;
     *p++ = FH_LINK_VERSION;
     *p++ = id;
+    memcpy(p, &session, 2); p += 2;
     memcpy(p, &seq, 2); p += 2;
     memcpy(p, &t_us, 4); p += 4;
     switch (id) {
@@ -121,6 +123,9 @@ static size_t fh_link_serialise(uint8_t id, uint16_t seq, uint32_t t_us, const f
     case 4:
         memcpy(p, &msg->arm.armed, 1); p += 1;
         break;
+    case 5:
+        memcpy(p, &msg->session.challenge, 2); p += 2;
+        break;
     case 16:
         memcpy(p, msg->telemetry.theta, 12); p += 12;
         memcpy(p, msg->telemetry.dtheta, 12); p += 12;
@@ -135,16 +140,20 @@ static size_t fh_link_serialise(uint8_t id, uint16_t seq, uint32_t t_us, const f
         memcpy(p, &msg->telemetry.failsafe, 1); p += 1;
         memcpy(p, &msg->telemetry.worst_tick, 4); p += 4;
         memcpy(p, &msg->telemetry.overruns, 2); p += 2;
-        memcpy(p, msg->telemetry.rejected, 14); p += 14;
+        memcpy(p, msg->telemetry.rejected, 16); p += 16;
+        memcpy(p, &msg->telemetry.session_id, 2); p += 2;
+        memcpy(p, &msg->telemetry.challenge, 2); p += 2;
+        memcpy(p, &msg->telemetry.last_seq, 2); p += 2;
         break;
     default: return 0;
     }
     return (size_t)(p - raw);
 }
 
-size_t fh_link_tx_load(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg)
+size_t fh_link_tx_load(fh_link_tx *tx, uint8_t id, uint16_t session, uint16_t seq, uint32_t t_us,
+                       const fh_link_msg *msg)
 {
-    size_t m = fh_link_serialise(id, seq, t_us, msg, tx->raw);
+    size_t m = fh_link_serialise(id, session, seq, t_us, msg, tx->raw);
     tx->n = (uint8_t)m;
     tx->i = 0;
     tx->crc = 0xFFFF;
@@ -173,9 +182,10 @@ int fh_link_tx_crc(fh_link_tx *tx, uint8_t n)
     return 1;
 }
 
-size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg)
+size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t session, uint16_t seq, uint32_t t_us,
+                        const fh_link_msg *msg)
 {
-    size_t m = fh_link_tx_load(tx, id, seq, t_us, msg);
+    size_t m = fh_link_tx_load(tx, id, session, seq, t_us, msg);
     fh_link_tx_crc(tx, 0xFF);
     return m;
 }
@@ -216,12 +226,13 @@ int fh_link_tx_next(fh_link_tx *tx)
 }
 
 /* the whole frame at once: the sender's bytes */
-size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out)
+size_t fh_link_encode(uint8_t id, uint16_t session, uint16_t seq, uint32_t t_us, const fh_link_msg *msg,
+                      uint8_t *out)
 {
     fh_link_tx tx;
     size_t n = 0;
     int b;
-    if (fh_link_tx_begin(&tx, id, seq, t_us, msg) == 0)
+    if (fh_link_tx_begin(&tx, id, session, seq, t_us, msg) == 0)
         return 0;
     while ((b = fh_link_tx_next(&tx)) >= 0)
         out[n++] = (uint8_t)b;
@@ -286,6 +297,13 @@ static int fh_link_get_arm(const uint8_t *p, fh_link_msg *msg)
     return FH_LINK_ACCEPTED;
 }
 
+static int fh_link_get_session(const uint8_t *p, fh_link_msg *msg)
+{
+    memcpy(&msg->session.challenge, p, 2); p += 2;
+    if (!(msg->session.challenge >= 1)) return FH_LINK_REJECT_RANGE;
+    return FH_LINK_ACCEPTED;
+}
+
 static int fh_link_get_telemetry(const uint8_t *p, fh_link_msg *msg)
 {
     memcpy(msg->telemetry.theta, p, 12); p += 12;
@@ -315,7 +333,10 @@ static int fh_link_get_telemetry(const uint8_t *p, fh_link_msg *msg)
     memcpy(&msg->telemetry.failsafe, p, 1); p += 1;
     memcpy(&msg->telemetry.worst_tick, p, 4); p += 4;
     memcpy(&msg->telemetry.overruns, p, 2); p += 2;
-    memcpy(msg->telemetry.rejected, p, 14); p += 14;
+    memcpy(msg->telemetry.rejected, p, 16); p += 16;
+    memcpy(&msg->telemetry.session_id, p, 2); p += 2;
+    memcpy(&msg->telemetry.challenge, p, 2); p += 2;
+    memcpy(&msg->telemetry.last_seq, p, 2); p += 2;
     return FH_LINK_ACCEPTED;
 }
 
@@ -327,14 +348,24 @@ static int fh_link_get(uint8_t id, const uint8_t *p, fh_link_msg *msg)
     case 2: return fh_link_get_base_motion(p, msg);
     case 3: return fh_link_get_gains(p, msg);
     case 4: return fh_link_get_arm(p, msg);
+    case 5: return fh_link_get_session(p, msg);
     case 16: return fh_link_get_telemetry(p, msg);
     default: return FH_LINK_REJECT_ID;
     }
 }
 
-void fh_link_rx_init(fh_link_rx *rx)
+void fh_link_rx_init(fh_link_rx *rx, uint16_t seed)
 {
     memset(rx, 0, sizeof *rx);
+    rx->challenge = seed ? seed : 1;
+}
+
+uint16_t fh_link_next_challenge(uint16_t x)
+{
+    x ^= (uint16_t)(x << 7);
+    x ^= (uint16_t)(x >> 9);
+    x ^= (uint16_t)(x << 8);
+    return x;
 }
 
 static inline __attribute__((always_inline)) void fh_link_put(fh_link_rx *rx, uint8_t b)
@@ -389,8 +420,9 @@ static int fh_link_check(fh_link_rx *rx, fh_link_header *hdr, fh_link_msg *msg)
     if (r == FH_LINK_ACCEPTED) {
         hdr->version = rx->raw[0];
         hdr->id = rx->raw[1];
-        memcpy(&hdr->seq, rx->raw + 2, 2);
-        memcpy(&hdr->t_us, rx->raw + 4, 4);
+        memcpy(&hdr->session, rx->raw + 2, 2);
+        memcpy(&hdr->seq, rx->raw + 4, 2);
+        memcpy(&hdr->t_us, rx->raw + 6, 4);
     }
     rx->n = 0;
     rx->m = 0;
@@ -421,8 +453,8 @@ int fh_link_decode(const uint8_t *frame, size_t n, fh_link_header *hdr, fh_link_
     return r;
 }
 
-/* the delimiter: the checks, then the sequence; all or nothing (kept out of fh_link_push: a byte
-   inside a frame stays cheap) */
+/* the delimiter: the checks, then the session and the sequence; all or nothing (kept out of
+   fh_link_push: a byte inside a frame stays cheap) */
 static int fh_link_end(fh_link_rx *rx) __attribute__((noinline));
 
 int fh_link_push(fh_link_rx *rx, uint8_t byte)
@@ -441,17 +473,30 @@ static int fh_link_end(fh_link_rx *rx)
     fh_link_header hdr;
     fh_link_msg msg;
     int r = fh_link_check(rx, &hdr, &msg);
-    if (r == FH_LINK_ACCEPTED && rx->have_seq) {
-        uint16_t ahead = (uint16_t)(hdr.seq - rx->last_seq);
-        if (ahead == 0 || ahead >= 0x8000u)
-            r = FH_LINK_REJECT_SEQUENCE;
+    uint8_t start = 0;
+    if (r == FH_LINK_ACCEPTED) {
+        if (hdr.id == FH_LINK_ID_SESSION) {  /* a session start: the board's current challenge, a nonzero id */
+            if (hdr.session == 0 || msg.session.challenge != rx->challenge)
+                r = FH_LINK_REJECT_SESSION;
+            else
+                start = 1;
+        } else if (rx->session == 0 || hdr.session != rx->session) {
+            r = FH_LINK_REJECT_SESSION;
+        } else {
+            uint16_t ahead = (uint16_t)(hdr.seq - rx->last_seq);
+            if (ahead == 0 || ahead > FH_LINK_SEQ_WINDOW)
+                r = FH_LINK_REJECT_SEQUENCE;
+        }
     }
     if (r != FH_LINK_ACCEPTED) {
         if (rx->rejected[r - 1] < 0xFFFF)
             rx->rejected[r - 1]++;
         return 2;
     }
-    rx->have_seq = 1;
+    if (start) {
+        rx->session = hdr.session;
+        rx->challenge = fh_link_next_challenge(rx->challenge);
+    }
     rx->last_seq = hdr.seq;
     rx->hdr = hdr;
     rx->msg = msg;

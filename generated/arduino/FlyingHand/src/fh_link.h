@@ -10,11 +10,12 @@
 extern "C" {
 #endif
 
-#define FH_LINK_VERSION 1
-#define FH_LINK_HEADER_SIZE 8
-#define FH_LINK_MAX_PAYLOAD 81
-#define FH_LINK_MAX_FRAME 93  /* COBS bytes and the 0x00 delimiter */
-#define FH_LINK_REASONS 7
+#define FH_LINK_VERSION 2
+#define FH_LINK_HEADER_SIZE 10
+#define FH_LINK_MAX_PAYLOAD 89
+#define FH_LINK_MAX_FRAME 103  /* COBS bytes and the 0x00 delimiter */
+#define FH_LINK_REASONS 8
+#define FH_LINK_SEQ_WINDOW 1024u  /* a frame at most this far ahead of the last accepted one is taken */
 #define FH_LINK_ACCEPTED 0
 #define FH_LINK_REJECT_FRAMING 1
 #define FH_LINK_REJECT_LENGTH 2
@@ -23,6 +24,7 @@ extern "C" {
 #define FH_LINK_REJECT_ID 5
 #define FH_LINK_REJECT_RANGE 6
 #define FH_LINK_REJECT_SEQUENCE 7
+#define FH_LINK_REJECT_SESSION 8
 #define FH_LINK_FAILSAFE_NONE 0
 #define FH_LINK_FAILSAFE_DISARMED 1
 #define FH_LINK_FAILSAFE_NO_SETPOINT 2
@@ -35,6 +37,7 @@ extern "C" {
 #define FH_LINK_ID_BASE_MOTION 2
 #define FH_LINK_ID_GAINS 3
 #define FH_LINK_ID_ARM 4
+#define FH_LINK_ID_SESSION 5
 #define FH_LINK_ID_TELEMETRY 16
 
 /* 1: the manipulator's and the gripper's setpoints and the hybrid state (up) */
@@ -65,6 +68,11 @@ typedef struct {
     uint8_t armed;  /* -: 1 arms, 0 disarms */
 } fh_link_arm;
 
+/* 5: start a link session: the header's session id (nonzero, fresh) becomes the board's, its seq the window's start, when the challenge is the board's current one (up) */
+typedef struct {
+    uint16_t challenge;  /* -: the board's challenge, as its last telemetry gave it */
+} fh_link_session;
+
 /* 16: the board's state, once per telemetry period (down) */
 typedef struct {
     float theta[3];  /* rad: joint angles */
@@ -80,7 +88,10 @@ typedef struct {
     uint8_t failsafe;  /* -: why the outputs are not the commands (Failsafe, 0: none) */
     uint32_t worst_tick;  /* cycles: longest control tick since the last telemetry */
     uint16_t overruns;  /* -: ticks that ran over their period */
-    uint16_t rejected[7];  /* -: frames rejected, per reason (Reject 1.. in order) */
+    uint16_t rejected[8];  /* -: frames rejected, per reason (Reject 1.. in order) */
+    uint16_t session_id;  /* -: the session the board takes frames of (0: none yet) */
+    uint16_t challenge;  /* -: the board's challenge: the next session frame must carry it */
+    uint16_t last_seq;  /* -: the last accepted frame's sequence number */
 } fh_link_telemetry;
 
 typedef union {
@@ -88,12 +99,14 @@ typedef union {
     fh_link_base_motion base_motion;
     fh_link_gains gains;
     fh_link_arm arm;
+    fh_link_session session;
     fh_link_telemetry telemetry;
 } fh_link_msg;
 
 typedef struct {
     uint8_t version;
     uint8_t id;
+    uint16_t session;
     uint16_t seq;
     uint32_t t_us;
 } fh_link_header;
@@ -108,7 +121,8 @@ typedef struct {
     uint8_t zero;      /* the block ended below 0xFF: a 0x00 before the next block */
     uint8_t overflow;  /* more decoded bytes than the largest frame */
     uint16_t crc;      /* CRC of raw[0 .. m - 3] (two bytes behind: the last two are the CRC) */
-    uint8_t have_seq;
+    uint16_t session;    /* the session whose frames are taken, 0 before the first */
+    uint16_t challenge;  /* the next session frame must carry it (nonzero) */
     uint16_t last_seq;
     uint8_t raw[FH_LINK_HEADER_SIZE + FH_LINK_MAX_PAYLOAD + 2];
     uint16_t rejected[FH_LINK_REASONS];
@@ -126,7 +140,8 @@ int fh_link_cobs_decode(const uint8_t *in, size_t n, uint8_t *out);
 uint8_t fh_link_payload_size(uint8_t id);
 /* one frame of message id (COBS and the 0x00 delimiter) into out (FH_LINK_MAX_FRAME bytes);
    returns its length, 0 for an unknown id */
-size_t fh_link_encode(uint8_t id, uint16_t seq, uint32_t t_us, const fh_link_msg *msg, uint8_t *out);
+size_t fh_link_encode(uint8_t id, uint16_t session, uint16_t seq, uint32_t t_us, const fh_link_msg *msg,
+                      uint8_t *out);
 /* a sender that spreads a frame over calls: fh_link_tx_begin serialises it and its CRC (or
    fh_link_tx_load serialises it and fh_link_tx_crc runs its CRC a few bytes a call), then
    fh_link_tx_next hands out its wire bytes one at a time (COBS as it goes, then the 0x00) and -1
@@ -142,20 +157,23 @@ typedef struct {
     uint16_t crc;        /* the CRC so far (state 4) */
 } fh_link_tx;
 /* start sending a frame of message id; returns its raw length, 0 (and idle) for an unknown id */
-size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us,
+size_t fh_link_tx_begin(fh_link_tx *tx, uint8_t id, uint16_t session, uint16_t seq, uint32_t t_us,
                         const fh_link_msg *msg);
 /* start a frame as fh_link_tx_begin does, its CRC left to fh_link_tx_crc (state 4) */
-size_t fh_link_tx_load(fh_link_tx *tx, uint8_t id, uint16_t seq, uint32_t t_us,
+size_t fh_link_tx_load(fh_link_tx *tx, uint8_t id, uint16_t session, uint16_t seq, uint32_t t_us,
                        const fh_link_msg *msg);
 /* run a loaded frame's CRC over at most n more bytes; 1 once the frame is ready to send */
 int fh_link_tx_crc(fh_link_tx *tx, uint8_t n);
 /* the frame's next wire byte (a loaded frame's CRC finished first), or -1 when it is all out */
 int fh_link_tx_next(fh_link_tx *tx);
 /* one frame (without its delimiter): FH_LINK_ACCEPTED with hdr and msg filled, or the reason it
-   is rejected (framing, length, CRC, version, id, range; the sequence is the receiver's) */
+   is rejected (framing, length, CRC, version, id, range; the session and the sequence are the
+   receiver's) */
 int fh_link_decode(const uint8_t *frame, size_t n, fh_link_header *hdr, fh_link_msg *msg);
-/* the receiver: starts with nothing accepted */
-void fh_link_rx_init(fh_link_rx *rx);
+/* the receiver: starts with no session, its challenge seed (0 is taken as 1) */
+void fh_link_rx_init(fh_link_rx *rx, uint16_t seed);
+/* the challenge after x: one step of the 16-bit xorshift (7, 9, 8), every nonzero value in its period */
+uint16_t fh_link_next_challenge(uint16_t x);
 /* one byte in: 0 nothing complete, 1 a frame accepted (rx->hdr, rx->msg), 2 a frame rejected
    (counted in rx->rejected[reason - 1]) */
 int fh_link_push(fh_link_rx *rx, uint8_t byte);

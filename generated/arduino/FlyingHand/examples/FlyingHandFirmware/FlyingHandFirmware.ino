@@ -28,6 +28,7 @@
 // ticks: do not use analogWrite on pins 44 to 46.
 
 #include <Arduino.h>
+#include <avr/eeprom.h>
 #include <avr/interrupt.h>
 #include <avr/wdt.h>
 #include <string.h>
@@ -37,6 +38,7 @@
 // ---- the parameters this firmware was generated with
 static const uint8_t CORE_TICKS = 2;  // ticks between two cores: ceil(loop_rate / kinematics_rate)
 static const unsigned long LINK_TIMEOUT_US = 250000UL;
+static uint16_t *const BOOT_COUNTER = (uint16_t *)0;  // EEPROM: the boots so far (the link's challenge)
 static const unsigned long LINK_HOLD_US = 500000UL;
 static const unsigned long HOME_RAMP_US = 1000000UL;
 static const unsigned long LOST_DWELL_US = 100000UL;
@@ -44,7 +46,7 @@ static const uint16_t TELEMETRY_TICKS = 10;
 static const float HOME[3] = {0.0f, 0.0f, 0.12f};  // m, manipulator.home in F_m
 static const float BOX_LO[3] = {-0.035f, -0.035f, 0.06f};  // m, the setpoint box's low corner in F_m
 static const float BOX_HI[3] = {0.035f, 0.035f, 0.18f};  // m, its high corner
-static const uint8_t TX_PER_TICK = 14;  // telemetry bytes handed to the port a tick at most
+static const uint8_t TX_PER_TICK = 16;  // telemetry bytes handed to the port a tick at most
 static const float G_HOVER[3] = {-9.81f, 0.0f, 0.0f};  // m/s^2, gravity in F_m at level hover
 static const float M_GRIPPER = 0.1f;  // kg
 static const float M_OBJECT = 0.05f;  // kg
@@ -339,6 +341,8 @@ static void apply(unsigned long now) {
     if (m.arm.armed && !armed) have_setpoint = 0;  // no torque before a setpoint after arming
     armed = m.arm.armed;
     break;
+  case FH_LINK_ID_SESSION:  // the receiver has made it the session: the station's frames are taken from now
+    break;
   default:  // a message the board sends, not takes
     count_reject(FH_LINK_REJECT_ID);
     break;
@@ -367,6 +371,9 @@ static void take_telemetry(unsigned long now) {
   m.telemetry.worst_tick = worst_cycles;
   m.telemetry.overruns = (uint16_t)(overruns < 0xFFFFUL ? overruns : 0xFFFFUL);
   memcpy(m.telemetry.rejected, rx.rejected, sizeof m.telemetry.rejected);
+  m.telemetry.session_id = rx.session;
+  m.telemetry.challenge = rx.challenge;
+  m.telemetry.last_seq = rx.last_seq;
   tel_t = now;
   worst_cycles = 0;
 }
@@ -379,7 +386,6 @@ void setup() {
   gripperBegin();
   TCCR1A = 0;  // Timer 1 counts the CPU clock (the worst tick in cycles)
   TCCR1B = _BV(CS10);
-  fh_link_rx_init(&rx);
   for (uint8_t k = 0; k < 3; ++k) {
     K[k] = K_DESIGN;
     D[k] = D_DESIGN;
@@ -392,6 +398,15 @@ void setup() {
   delay(2);  // the first sweep
   readJoints(theta_prev);
   s_prev = readTendon();
+  // the link's first challenge: a boot counter kept in EEPROM (every boot another, so a session start recorded
+  // before a reset is spent after it), mixed with the ADC's low bits and the cycle counter
+  uint16_t boots = eeprom_read_word(BOOT_COUNTER) + 1;
+  eeprom_update_word(BOOT_COUNTER, boots);
+  uint16_t seed = boots;
+  for (uint8_t k = 0; k < 8; ++k) seed = fh_link_next_challenge(seed ? seed : 1);
+  for (uint8_t k = 0; k < ADC_CHANNELS; ++k) seed ^= (uint16_t)(adcValue(k) << (4 * k));
+  seed ^= TCNT1;
+  fh_link_rx_init(&rx, seed);
   // the first kinematic core, at rest at the first reading, level hover, the gripper carried
   memcpy(core_in.theta, theta_prev, sizeof core_in.theta);
   memcpy(core_in.g_m, g_m, sizeof core_in.g_m);
@@ -410,7 +425,7 @@ void setup() {
 // the background: a telemetry frame and the kinematic core whenever a tick has handed one over
 void loop() {
   if (tel_state == TEL_REQUESTED) {
-    fh_link_tx_load(&tx, FH_LINK_ID_TELEMETRY, ++tx_seq, tel_t, &tel_msg);  // COBS as it goes out
+    fh_link_tx_load(&tx, FH_LINK_ID_TELEMETRY, rx.session, ++tx_seq, tel_t, &tel_msg);  // COBS as it goes out
     while (tx.state == 4) fh_link_tx_crc(&tx, 255);  // its CRC, all at once
     tel_state = TEL_READY;
   }
