@@ -158,9 +158,9 @@ def run_firmware(elf: Path, harness: Path, seconds: float, adc_mv: dict[int, int
 
 def boot_challenge(elf: Path, harness: Path, adc_mv: dict[int, int]) -> int:
     """The flight firmware's first link challenge (``link.messages``: a session start must carry it): the
-    firmware run alone for 150 ms, its first telemetry frame read. A simulated board boots the same way every
-    time (the same EEPROM, inputs and cycle counts), so a stream made in advance can start its session with
-    it.
+    firmware run alone (150 ms, longer for a slow loop), its first telemetry frame read. A simulated board
+    boots the same way every time (the same EEPROM, inputs and cycle counts), so a stream made in advance
+    can start its session with it.
 
     Parameters
     ----------
@@ -178,9 +178,10 @@ def boot_challenge(elf: Path, harness: Path, adc_mv: dict[int, int]) -> int:
     """
     from ..link import codec
 
-    run = run_firmware(elf, harness, 0.15, adc_mv)
-    tel = [f for f in codec.Decoder().feed(run.uart) if f.message.name == "telemetry"]
-    if not tel:
-        raise ToolchainError("the firmware in simavr sent no telemetry in its first 150 ms")
-    return int(tel[0].values["challenge"])
+    for seconds in (0.15, 0.6, 2.4):            # a slow loop sends its first telemetry later
+        run = run_firmware(elf, harness, seconds, adc_mv)
+        tel = [f for f in codec.Decoder().feed(run.uart) if f.message.name == "telemetry"]
+        if tel:
+            return int(tel[0].values["challenge"])
+    raise ToolchainError(f"the firmware in simavr sent no telemetry in its first {seconds:g} s")
 
