@@ -474,6 +474,72 @@ def cmd_link(args) -> None:
     _say(f"link: {len(msgs)} frames sent")
 
 
+def cmd_calibrate(args) -> None:
+    """``flyinghand calibrate``: the potentiometers' calibration over the link (``link.calibration``): the port
+    opened and the board's session started; at each pose (the joints at their lower stops and the tendon slack,
+    then at their upper stops and the tendon at ``--jig``) the user sets the hand and presses Enter, the raw
+    counts of ``--samples`` telemetry frames are averaged; each channel's offset and gain fitted, sent, stored
+    by the board in its EEPROM and its read-back checked; the fit written to ``--json``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command line (``build_parser``).
+    """
+    from .fileio import write_atomic
+    from .link.calibration import CHANNELS, calibrate
+    from .link.port import BOOT_TIMEOUT, Link, wait_for_board
+
+    if not (args.samples >= 1):
+        raise OptionError(f"--samples {args.samples}: must be at least 1")
+    if not (math.isfinite(args.jig) and args.jig > 0):
+        raise OptionError(f"--jig {args.jig:g}: must be a positive length (m)")
+    out = Path(args.json)
+    if out.is_dir():
+        raise OutputError(f"--json {out}: a folder, not a file")
+    p = _params(args)
+    baud = _link_baud(args)
+    from .extras import require
+
+    require("serial", "the serial link")
+    try:
+        link = Link(args.port, baud)
+    except Exception as e:  # serial.SerialException and OSError: the port cannot be opened
+        raise OutputError(f"--port {args.port}: cannot open it ({e})") from None
+
+    class _Io:
+        def send(self, name, **values):
+            link.send(name, **values)
+
+        def now(self):
+            return time.monotonic()
+
+        def telemetry(self, n, timeout):
+            got, end = [], time.monotonic() + timeout
+            while len(got) < n and time.monotonic() < end:
+                got += [f.values for f in link.receive() if f.message.name == "telemetry"]
+                time.sleep(0.005)
+            return got[:n] if len(got) >= n else got
+
+    def prompt(pose):
+        sys.stderr.write(f"calibrate: {pose.name}: put {pose.instruction}, then press Enter ")
+        sys.stderr.flush()
+        sys.stdin.readline()
+        link.receive()                       # what came while the hand was being set: not this pose's
+
+    try:
+        wait_for_board(link, args.port, BOOT_TIMEOUT if args.boot_timeout is None else args.boot_timeout)
+        r = calibrate(_Io(), p, args.jig, args.samples, prompt)
+    finally:
+        link.close()
+    for k, name in enumerate(CHANNELS):
+        _say(f"calibrate: {name}: counts {r['raw'][0][k]:.1f} and {r['raw'][1][k]:.1f} (ideal "
+             f"{r['ideal'][0][k]:.1f} and {r['ideal'][1][k]:.1f}): offset {r['offset'][k]:+.2f} counts, gain "
+             f"{r['gain'][k]:.4f}")
+    write_atomic(out, (json.dumps({**r, "channels": list(CHANNELS), "jig_m": args.jig}, indent=2) + "\n").encode())
+    _say(f"calibrate: stored on the board (EEPROM, read back: CRC {r['crc']:#06x}); wrote {out}")
+
+
 def cmd_simulate(args) -> None:
     """``flyinghand simulate``: fly the mission, write the time series, events, summary and plots; a diverged
     run exits 4 with what was computed kept.
@@ -925,6 +991,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dry-run", metavar="FILE", help="write the frames to FILE instead of a port")
     p.add_argument("--table", action="store_true", help="print the messages' table (Markdown) and exit")
     p.add_argument("--quiet", action="store_true", help="no status line")
+    p = add("calibrate", cmd_calibrate, "calibrate the board's potentiometers at the joints' stops and a tendon "
+                                         "jig; the fit stored in its EEPROM")
+    p.add_argument("--port", required=True, help="serial port (/dev/ttyUSB0, a pty, or a pyserial URL)")
+    p.add_argument("--jig", type=float, required=True, metavar="M",
+                   help="the tendon's excursion the jig holds at the second pose (m, within one spool turn)")
+    p.add_argument("--samples", type=int, default=10, help="telemetry frames averaged at each pose (default 10)")
+    p.add_argument("--baud", type=int, default=None, help=f"bit/s (default {BAUD}, the protocol's)")
+    p.add_argument("--boot-timeout", type=float, default=None, metavar="S",
+                   help="s to wait for the board's first telemetry after the port opens (default 5)")
+    p.add_argument("--json", default="calibration.json", metavar="FILE", help="the fit, the counts and the CRC")
     p = add("campaign", cmd_campaign, "a robustness campaign: many missions with varied parameters on Dask, "
                                        "results per batch (Parquet) and a report in --out")
     p.add_argument("spec", nargs="?", metavar="SPEC.toml", help="the campaign file (keys, distributions, runs, seed)")

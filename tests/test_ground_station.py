@@ -86,6 +86,12 @@ class Board(threading.Thread):
                     self.telemetry()              # the board's next telemetry shows the session taken
                     continue
                 self.got.append(f.message.name)
+                if f.message.name == "calibration":   # stored, read back: its CRC in the next telemetry
+                    from flyinghand_sym.link.calibration import block_crc
+
+                    self.tele["cal_crc"] = block_crc(f.values["offset"], f.values["gain"])
+                    self.calibration = f.values
+                    self.telemetry()
                 if f.message.name == "arm":
                     self.armed.append(f.values["armed"])
                 if f.message.name == "setpoint" and self.mode == "answer":
@@ -105,8 +111,8 @@ def _seqs(rows):
     return [int(r.split(",")[1]) for r in rows[1:]]
 
 
-def _end(proc, board, master, slave, timeout=120):
-    err = proc.communicate(timeout=timeout)[1]
+def _close(board, master, slave):
+    """Stop the board's thread and close both ends of the pty."""
     board.stop = True
     board.join(5)
     for fd in (master, slave):
@@ -114,6 +120,11 @@ def _end(proc, board, master, slave, timeout=120):
             os.close(fd)
         except OSError:
             pass
+
+
+def _end(proc, board, master, slave, timeout=120):
+    err = proc.communicate(timeout=timeout)[1]
+    _close(board, master, slave)
     return err
 
 

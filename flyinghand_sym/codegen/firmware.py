@@ -234,6 +234,7 @@ class FirmwareSketchContext:
     out_pins: str  # the motor pins,
     joint_io: str  # the joints' reading and writing,
     tendon_io: str  # the tendon's
+    cal: dict  # the calibration's EEPROM block (``link.calibration``): magic, address, size, the accepted ranges
 
 
 def firmware_sketch(params: Params) -> str:
@@ -264,7 +265,17 @@ def firmware_sketch(params: Params) -> str:
     return head + _render("firmware/FlyingHandFirmware.ino.j2", FirmwareSketchContext(
         params=params, fw=fw, pl=pl, c=c, baud=BAUD, wdt=wdt, kr=c.K_range, dr=c.D_range, khr=c.K_h_range,
         dhr=c.D_h_range, box_keys=box_keys, adc_sweep=adc_sweep(), out_pins=out_pins(),
-        joint_io=joint_io(params, sweep=True), tendon_io=tendon_io(params, sweep=True)))
+        joint_io=joint_io(params, sweep=True), tendon_io=tendon_io(params, sweep=True), cal=_calibration_block()))
+
+
+def _calibration_block() -> dict:
+    """The calibration's EEPROM block as the sketch lays it out (``link.calibration``)."""
+    from ..link import calibration as cal
+    from ..link.messages import BY_NAME
+
+    off, gain = BY_NAME["calibration"].fields
+    return {"magic": f"0x{cal.MAGIC:04X}", "address": cal.EEPROM_ADDRESS, "size": cal.BLOCK.size,
+            "offset_range": (off.lo, off.hi), "gain_range": (gain.lo, gain.hi)}
 
 
 def firmware_files(params: Params) -> dict[str, str]:

@@ -148,6 +148,12 @@ MESSAGES: tuple[Message, ...] = (
     Message(5, "session", "up", "start a link session: the header's session id (nonzero, fresh) becomes the "
             "board's, its seq the window's start, when the challenge is the board's current one", (
                 Field("challenge", "u16", 1, "-", "the board's challenge, as its last telemetry gave it", 1, 65535),)),
+    Message(6, "calibration", "up", "the potentiometers' calibration (``link.calibration``): the board takes it "
+            "disarmed only, stores it in its EEPROM, reads it back and uses it from then on and after every boot "
+            "(each corrected count = gain (count - offset))", (
+                Field("offset", "f32", 4, "-", "each channel's offset in ADC counts (joints 1..3, the tendon)",
+                      -256.0, 256.0),
+                Field("gain", "f32", 4, "-", "each channel's gain (the ideal counts per count read)", 0.5, 2.0))),
     Message(16, "telemetry", "down", "the board's state, once per telemetry period", (
         Field("theta", "f32", 3, "rad", "joint angles"),
         Field("dtheta", "f32", 3, "rad/s", "joint rates"),
@@ -165,7 +171,10 @@ MESSAGES: tuple[Message, ...] = (
         Field("rejected", "u16", _REASONS, "-", "frames rejected, per reason (Reject 1.. in order)"),
         Field("session_id", "u16", 1, "-", "the session the board takes frames of (0: none yet)"),
         Field("challenge", "u16", 1, "-", "the board's challenge: the next session frame must carry it"),
-        Field("last_seq", "u16", 1, "-", "the last accepted frame's sequence number"))),
+        Field("last_seq", "u16", 1, "-", "the last accepted frame's sequence number"),
+        Field("adc", "u16", 4, "counts", "the potentiometers' raw ADC counts (joints 1..3, the tendon)"),
+        Field("cal_crc", "u16", 1, "-", "CRC-16/MCRF4XX of the calibration in use as the EEPROM holds it (0: none, "
+              "the nominal mapping)"))),
 )
 BY_ID = {m.id: m for m in MESSAGES}
 BY_NAME = {m.name: m for m in MESSAGES}

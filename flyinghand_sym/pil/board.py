@@ -72,6 +72,8 @@ class Faults:
         at that time (a recording played back, or a bridge's stray buffer).
     seq_jumps : tuple of float
         Times (s) at which one valid frame of the current session, numbered 30,000 ahead, is sent.
+    sensor_offset_mv, sensor_scale : tuple of 4
+        The potentiometers' errors (joints 1..3, the tendon): each reads offset + scale (its ideal) mV.
     """
     link_loss: tuple = ()
     corrupt_bursts: tuple = ()
@@ -80,6 +82,8 @@ class Faults:
     station_restarts: tuple = ()
     replays: tuple = ()
     seq_jumps: tuple = ()
+    sensor_offset_mv: tuple = (0.0, 0.0, 0.0, 0.0)
+    sensor_scale: tuple = (1.0, 1.0, 1.0, 1.0)
 
     def silent(self, t: float) -> bool:
         """True when the link is down at t (s).
@@ -164,11 +168,38 @@ def sensor_mv(params: Params, x: np.ndarray) -> np.ndarray:
     numpy.ndarray
         mV, 4.
     """
+    return pot_mv(params, x[STATE["theta"]], x[STATE["s"]][0])
+
+
+def pot_mv(params: Params, theta, s: float, faults: Faults | None = None) -> np.ndarray:
+    """The potentiometers' four ADC inputs (mV) at joint angles theta (rad, 3) and tendon s (m): each its share
+    of its range times ``adc_reference``, then the faults' errors (``sensor_offset_mv + sensor_scale mV``),
+    clipped to [0, adc_reference].
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set.
+    theta : sequence of 3
+        Joint angles (rad).
+    s : float
+        The tendon at the motor (m).
+    faults : Faults, optional
+        The potentiometers' offset and scale errors; none by default.
+
+    Returns
+    -------
+    numpy.ndarray
+        mV, 4.
+    """
     d, gp = params.manipulator, params.gripper
     v_ref = params.firmware.adc_reference * 1e3
-    share = np.r_[(x[STATE["theta"]] - d.theta_min) / (d.theta_max - d.theta_min),
-                  x[STATE["s"]][0] / (2 * math.pi * gp.motor_pulley)]
-    return np.clip(v_ref * share, 0.0, v_ref)
+    share = np.r_[(np.asarray(theta, float) - d.theta_min) / (d.theta_max - d.theta_min),
+                  s / (2 * math.pi * gp.motor_pulley)]
+    mv = v_ref * share
+    if faults is not None:
+        mv = np.asarray(faults.sensor_offset_mv, float) + np.asarray(faults.sensor_scale, float) * mv
+    return np.clip(mv, 0.0, v_ref)
 
 
 def motor_torques(params: Params, step: Step) -> tuple[np.ndarray, float]:
@@ -224,9 +255,12 @@ class Board:
         What goes wrong.
     rate : float, optional
         The ground station's rate (Hz); ``quadrotor.control_rate`` by default.
+    eeprom : Path, optional
+        The board's EEPROM, kept in this file across runs (``pil.lockstep.LockStep``); erased without.
     """
 
-    def __init__(self, params: Params, faults: Faults | None = None, rate: float | None = None):
+    def __init__(self, params: Params, faults: Faults | None = None, rate: float | None = None,
+                 eeprom: Path | None = None):
         avr.require_tools(sketch=True)
         self.params, self.faults = params, faults or Faults()
         self.rate = params.quadrotor.control_rate if rate is None else rate
@@ -241,7 +275,8 @@ class Board:
         elf = build_firmware(params, tmp)
         self._ls = LockStep(elf, avr.build_harness(tmp / "harness"),
                                 pwm_pins=(*JOINT_PWM_PINS, GRIP_PWM_PIN),
-                                digital_pins=(*JOINT_DIR_PINS, GRIP_DIR_PIN), vcc=params.firmware.adc_reference)
+                                digital_pins=(*JOINT_DIR_PINS, GRIP_DIR_PIN), vcc=params.firmware.adc_reference,
+                                eeprom=eeprom)
         c = firmware_constants(params)
         self.period_cycles = c.period_us * 1e-6 * self.f_cpu
         self._rng = np.random.default_rng(self.faults.seed)
@@ -282,7 +317,7 @@ class Board:
         numpy.ndarray
             mV, 4.
         """
-        mv = sensor_mv(self.params, x)
+        mv = pot_mv(self.params, x[STATE["theta"]], x[STATE["s"]][0], self.faults)
         if self._noise_mv > 0:
             mv = np.clip(mv + self._rng.normal(0.0, self._noise_mv, 4), 0.0, self.params.firmware.adc_reference * 1e3)
         return mv

@@ -53,9 +53,13 @@ class LockStep:
         Digital pins whose level is read (22..29).
     vcc : float, default 5.0
         The supply and ADC reference (V).
+    eeprom : Path, optional
+        The board's EEPROM (4,096 bytes) loaded from it when it exists and written back to it when the run
+        ends (the harness's ``--eeprom``); erased at each run without.
     """
 
-    def __init__(self, elf: Path, harness: Path, pwm_pins=(), digital_pins=(), vcc: float = 5.0):
+    def __init__(self, elf: Path, harness: Path, pwm_pins=(), digital_pins=(), vcc: float = 5.0,
+                 eeprom: Path | None = None):
         bad = [p for p in pwm_pins if p not in MEGA_PWM] + [p for p in digital_pins if p not in MEGA_PORTA_PINS]
         if bad:
             raise FlyingHandError(f"pins {bad}: the lock-step reads PWM on {sorted(MEGA_PWM)} and levels on "
@@ -66,6 +70,8 @@ class LockStep:
             cmd += ["--pwm", ":".join(f"{v:x}" for v in MEGA_PWM[pin])]
         if self.digital_pins:
             cmd += ["--port", f"{MEGA_PORTA:x}"]
+        if eeprom is not None:
+            cmd += ["--eeprom", str(eeprom)]
         cmd.append(str(elf))
         self._p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                    text=True, bufsize=1)

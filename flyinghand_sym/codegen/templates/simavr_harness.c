@@ -19,7 +19,9 @@
  * (its compare register while the timer drives the pin, else 0 or 255 from the pin's port bit), the value
  * of each --port ADDR, what UART0 sent and the ticks the firmware marked since the last step. "quit" ends
  * the run. --vcc MV sets the supply and the ADC's references (5000 by default). The firmware's idle sleep is not throttled to the wall clock (simavr's default): the run goes
- * as fast as simavr can.
+ * as fast as simavr can. --eeprom FILE loads the EEPROM's 4,096 bytes from FILE when it exists (else it
+ * starts erased, 0xFF) and writes them back to FILE at the run's end (under a temporary name, renamed):
+ * the board's EEPROM across runs, as across a real board's resets.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <stdio.h>
@@ -28,6 +30,7 @@
 #include <simavr/sim_avr.h>
 #include <simavr/sim_elf.h>
 #include <simavr/sim_io.h>
+#include <simavr/avr_eeprom.h>
 #include <simavr/avr_uart.h>
 #include <simavr/avr_adc.h>
 
@@ -161,6 +164,41 @@ static uint32_t adc_in(double mv, unsigned ref_mv) {
 
 struct pwm_ch { unsigned tccr, com_bit, ocr, port, bit; };
 
+#define EEPROM_BYTES 4096
+static const char *eeprom_path;
+
+/* the EEPROM from eeprom_path, when it exists: 0 done (or nothing to load), 2 a bad file */
+static int eeprom_load(avr_t *avr) {
+  if (!eeprom_path) return 0;
+  FILE *fh = fopen(eeprom_path, "rb");
+  if (!fh) return 0;
+  static uint8_t buf[EEPROM_BYTES];
+  size_t n = fread(buf, 1, sizeof buf, fh);
+  int extra = fgetc(fh) != EOF;
+  fclose(fh);
+  if (n != sizeof buf || extra) { fprintf(stderr, "--eeprom %s: not %d bytes\n", eeprom_path, EEPROM_BYTES); return 2; }
+  avr_eeprom_desc_t d = {.ee = buf, .offset = 0, .size = sizeof buf};
+  /* simavr 1.6's EEPROM ioctls return -1 when done and -2 for a bad request */
+  if (avr_ioctl(avr, AVR_IOCTL_EEPROM_SET, &d) == -2) { fprintf(stderr, "--eeprom: simavr refused the load\n"); return 2; }
+  return 0;
+}
+
+/* the EEPROM to eeprom_path (a temporary file renamed over it): 0 done, 3 not written */
+static int eeprom_save(avr_t *avr) {
+  if (!eeprom_path) return 0;
+  static uint8_t buf[EEPROM_BYTES];
+  avr_eeprom_desc_t d = {.ee = buf, .offset = 0, .size = sizeof buf};
+  if (avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &d) == -2) { fprintf(stderr, "--eeprom: simavr refused the read\n"); return 3; }
+  char tmp[4096];
+  snprintf(tmp, sizeof tmp, "%s.partial", eeprom_path);
+  FILE *fh = fopen(tmp, "wb");
+  if (!fh || fwrite(buf, 1, sizeof buf, fh) != sizeof buf || fclose(fh) != 0 || rename(tmp, eeprom_path) != 0) {
+    fprintf(stderr, "--eeprom %s: cannot write it\n", eeprom_path);
+    return 3;
+  }
+  return 0;
+}
+
 int main(int argc, char **argv) {
   const char *fw = NULL, *rx_path = NULL, *ticks_path = NULL;
   int uart = 0, n_adc = 0, i;
@@ -177,6 +215,7 @@ int main(int argc, char **argv) {
     else if (!strcmp(argv[i], "--rx") && i + 1 < argc) rx_path = argv[++i];
     else if (!strcmp(argv[i], "--ticks") && i + 1 < argc) ticks_path = argv[++i];
     else if (!strcmp(argv[i], "--lockstep")) lockstep = 1;
+    else if (!strcmp(argv[i], "--eeprom") && i + 1 < argc) eeprom_path = argv[++i];
     else if (!strcmp(argv[i], "--vcc") && i + 1 < argc) vcc_mv = (unsigned)strtoul(argv[++i], NULL, 10);
     else if (!strcmp(argv[i], "--pwm") && i + 1 < argc && n_pwm < 8) {
       struct pwm_ch *c = &pwm[n_pwm++];
@@ -207,6 +246,7 @@ int main(int argc, char **argv) {
   avr->log = 0;
   avr->vcc = avr->avcc = avr->aref = vcc_mv;
   avr_load_firmware(avr, &f);
+  if (eeprom_load(avr) != 0) return 2;
   if (!uart) {
     size_t cap = 4096;
     in_buf = malloc(cap);
@@ -295,7 +335,7 @@ int main(int argc, char **argv) {
       tx_len = tk_len = 0;
     }
     free(line);
-    return 0;
+    return eeprom_save(avr);
   }
   while (state != cpu_Done && state != cpu_Crashed) {
     state = avr_run(avr);
@@ -315,5 +355,5 @@ int main(int argc, char **argv) {
   if (ticks) fclose(ticks);
   if (rx_k < rx_n) fprintf(stderr, "rx: %zu of %zu bursts sent when the run ended\n", rx_k, rx_n);
   if (state == cpu_Crashed) { fprintf(stderr, "firmware crashed at cycle %llu\n", (unsigned long long)avr->cycle); return 3; }
-  return 0;
+  return eeprom_save(avr);
 }

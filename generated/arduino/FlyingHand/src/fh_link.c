@@ -86,7 +86,8 @@ uint8_t fh_link_payload_size(uint8_t id)
     case 3: return 32;
     case 4: return 1;
     case 5: return 2;
-    case 16: return 89;
+    case 6: return 32;
+    case 16: return 99;
     default: return 0;
     }
 }
@@ -126,6 +127,10 @@ static size_t fh_link_serialise(uint8_t id, uint16_t session, uint16_t seq, uint
     case 5:
         memcpy(p, &msg->session.challenge, 2); p += 2;
         break;
+    case 6:
+        memcpy(p, msg->calibration.offset, 16); p += 16;
+        memcpy(p, msg->calibration.gain, 16); p += 16;
+        break;
     case 16:
         memcpy(p, msg->telemetry.theta, 12); p += 12;
         memcpy(p, msg->telemetry.dtheta, 12); p += 12;
@@ -144,6 +149,8 @@ static size_t fh_link_serialise(uint8_t id, uint16_t session, uint16_t seq, uint
         memcpy(p, &msg->telemetry.session_id, 2); p += 2;
         memcpy(p, &msg->telemetry.challenge, 2); p += 2;
         memcpy(p, &msg->telemetry.last_seq, 2); p += 2;
+        memcpy(p, msg->telemetry.adc, 8); p += 8;
+        memcpy(p, &msg->telemetry.cal_crc, 2); p += 2;
         break;
     default: return 0;
     }
@@ -304,6 +311,21 @@ static int fh_link_get_session(const uint8_t *p, fh_link_msg *msg)
     return FH_LINK_ACCEPTED;
 }
 
+static int fh_link_get_calibration(const uint8_t *p, fh_link_msg *msg)
+{
+    memcpy(msg->calibration.offset, p, 16); p += 16;
+    if (fh_link_out(msg->calibration.offset[0], -1132462080L, 1132462080L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->calibration.offset[1], -1132462080L, 1132462080L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->calibration.offset[2], -1132462080L, 1132462080L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->calibration.offset[3], -1132462080L, 1132462080L)) return FH_LINK_REJECT_RANGE;
+    memcpy(msg->calibration.gain, p, 16); p += 16;
+    if (fh_link_out(msg->calibration.gain[0], 1056964608L, 1073741824L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->calibration.gain[1], 1056964608L, 1073741824L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->calibration.gain[2], 1056964608L, 1073741824L)) return FH_LINK_REJECT_RANGE;
+    if (fh_link_out(msg->calibration.gain[3], 1056964608L, 1073741824L)) return FH_LINK_REJECT_RANGE;
+    return FH_LINK_ACCEPTED;
+}
+
 static int fh_link_get_telemetry(const uint8_t *p, fh_link_msg *msg)
 {
     memcpy(msg->telemetry.theta, p, 12); p += 12;
@@ -337,6 +359,8 @@ static int fh_link_get_telemetry(const uint8_t *p, fh_link_msg *msg)
     memcpy(&msg->telemetry.session_id, p, 2); p += 2;
     memcpy(&msg->telemetry.challenge, p, 2); p += 2;
     memcpy(&msg->telemetry.last_seq, p, 2); p += 2;
+    memcpy(msg->telemetry.adc, p, 8); p += 8;
+    memcpy(&msg->telemetry.cal_crc, p, 2); p += 2;
     return FH_LINK_ACCEPTED;
 }
 
@@ -349,6 +373,7 @@ static int fh_link_get(uint8_t id, const uint8_t *p, fh_link_msg *msg)
     case 3: return fh_link_get_gains(p, msg);
     case 4: return fh_link_get_arm(p, msg);
     case 5: return fh_link_get_session(p, msg);
+    case 6: return fh_link_get_calibration(p, msg);
     case 16: return fh_link_get_telemetry(p, msg);
     default: return FH_LINK_REJECT_ID;
     }

@@ -12,8 +12,8 @@ extern "C" {
 
 #define FH_LINK_VERSION 2
 #define FH_LINK_HEADER_SIZE 10
-#define FH_LINK_MAX_PAYLOAD 89
-#define FH_LINK_MAX_FRAME 103  /* COBS bytes and the 0x00 delimiter */
+#define FH_LINK_MAX_PAYLOAD 99
+#define FH_LINK_MAX_FRAME 113  /* COBS bytes and the 0x00 delimiter */
 #define FH_LINK_REASONS 8
 #define FH_LINK_SEQ_WINDOW 1024u  /* a frame at most this far ahead of the last accepted one is taken */
 #define FH_LINK_ACCEPTED 0
@@ -38,6 +38,7 @@ extern "C" {
 #define FH_LINK_ID_GAINS 3
 #define FH_LINK_ID_ARM 4
 #define FH_LINK_ID_SESSION 5
+#define FH_LINK_ID_CALIBRATION 6
 #define FH_LINK_ID_TELEMETRY 16
 
 /* 1: the manipulator's and the gripper's setpoints and the hybrid state (up) */
@@ -73,6 +74,12 @@ typedef struct {
     uint16_t challenge;  /* -: the board's challenge, as its last telemetry gave it */
 } fh_link_session;
 
+/* 6: the potentiometers' calibration (``link.calibration``): the board takes it disarmed only, stores it in its EEPROM, reads it back and uses it from then on and after every boot (each corrected count = gain (count - offset)) (up) */
+typedef struct {
+    float offset[4];  /* -: each channel's offset in ADC counts (joints 1..3, the tendon) */
+    float gain[4];  /* -: each channel's gain (the ideal counts per count read) */
+} fh_link_calibration;
+
 /* 16: the board's state, once per telemetry period (down) */
 typedef struct {
     float theta[3];  /* rad: joint angles */
@@ -92,6 +99,8 @@ typedef struct {
     uint16_t session_id;  /* -: the session the board takes frames of (0: none yet) */
     uint16_t challenge;  /* -: the board's challenge: the next session frame must carry it */
     uint16_t last_seq;  /* -: the last accepted frame's sequence number */
+    uint16_t adc[4];  /* counts: the potentiometers' raw ADC counts (joints 1..3, the tendon) */
+    uint16_t cal_crc;  /* -: CRC-16/MCRF4XX of the calibration in use as the EEPROM holds it (0: none, the nominal mapping) */
 } fh_link_telemetry;
 
 typedef union {
@@ -100,6 +109,7 @@ typedef union {
     fh_link_gains gains;
     fh_link_arm arm;
     fh_link_session session;
+    fh_link_calibration calibration;
     fh_link_telemetry telemetry;
 } fh_link_msg;
 

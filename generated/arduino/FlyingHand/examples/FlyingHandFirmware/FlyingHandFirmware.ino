@@ -46,7 +46,7 @@ static const uint16_t TELEMETRY_TICKS = 10;
 static const float HOME[3] = {0.0f, 0.0f, 0.12f};  // m, manipulator.home in F_m
 static const float BOX_LO[3] = {-0.035f, -0.035f, 0.06f};  // m, the setpoint box's low corner in F_m
 static const float BOX_HI[3] = {0.035f, 0.035f, 0.18f};  // m, its high corner
-static const uint8_t TX_PER_TICK = 16;  // telemetry bytes handed to the port a tick at most
+static const uint8_t TX_PER_TICK = 17;  // telemetry bytes handed to the port a tick at most
 static const float G_HOVER[3] = {-9.81f, 0.0f, 0.0f};  // m/s^2, gravity in F_m at level hover
 static const float M_GRIPPER = 0.1f;  // kg
 static const float M_OBJECT = 0.05f;  // kg
@@ -70,6 +70,23 @@ static const float RATE_KEEP = 0.7f;  // 1 - a
 static const float RATE_GAIN = 75.0f;  // a / T (1/s)
 
 static const uint8_t FREE_FLIGHT = 0, DOCK = 1, AERIAL_GRASP = 2;  // the hybrid states
+
+// ---- the potentiometers' calibration (flyinghand calibrate): each channel's corrected count is
+// gain (count - offset), from the block the EEPROM holds at CAL_BLOCK (magic, the offsets and the gains as
+// floats, their CRC-16), loaded at boot; none there, the nominal mapping (gain 1, offset 0)
+static const uint16_t CAL_MAGIC = 0xCA1B;
+static uint8_t *const CAL_BLOCK = (uint8_t *)16;
+static const uint8_t CAL_SIZE = 34;  // bytes before the CRC
+static const int32_t CAL_OFFSET_KEY[2] = {-1132462080L, 1132462080L}, CAL_GAIN_KEY[2] = {1056964608L, 1073741824L};
+static float cal_offset[4] = {0.0f, 0.0f, 0.0f, 0.0f}, cal_gain[4] = {1.0f, 1.0f, 1.0f, 1.0f};
+static uint8_t cal_on;    // 0: the nominal mapping
+static uint16_t cal_crc;  // the CRC of the block in use
+static uint8_t cal_buf[CAL_SIZE + 2];       // a block received, on its way into the EEPROM
+static volatile uint8_t cal_left, cal_check;  // its bytes loop() has yet to write; then its read-back due
+
+static inline float calibrated(uint8_t k, uint16_t count) {
+  return cal_on ? cal_gain[k] * ((float)count - cal_offset[k]) : (float)count;
+}
 
 // ---- the hardware: adapt these four to yours
 static const uint8_t ADC_CHANNELS = 4;
@@ -159,7 +176,7 @@ static const uint8_t DIR_PIN[3] = {22, 24, 26};
 // the joint angles (rad): adapt to your sensors
 static void readJoints(float out[3]) {
   for (uint8_t k = 0; k < 3; ++k) {
-    out[k] = THETA_0 + THETA_PER_COUNT * (float)adcValue(k);
+    out[k] = THETA_0 + THETA_PER_COUNT * calibrated(k, adcValue(k));
   }
 }
 
@@ -184,7 +201,7 @@ static const uint8_t GRIP_DIR_PIN = 28;
 
 // the tendon at the motor, s = r_m phi (m, closing positive): adapt to your sensor
 static float readTendon(void) {
-  return S_0 + S_PER_COUNT * (float)adcValue(3);
+  return S_0 + S_PER_COUNT * calibrated(3, adcValue(3));
 }
 
 // the gripper motor's torque (N*m): adapt to your motor driver (gripperBegin sets its pins)
@@ -301,6 +318,30 @@ static bool gains_ok(const fh_link_gains &g) {
   return within(g.K_h, K_H_KEY) && within(g.D_h, D_H_KEY);
 }
 
+// the calibration block the EEPROM holds, taken when its magic, CRC and values are right (1)
+static uint8_t cal_load(void) {
+  uint8_t b[CAL_SIZE + 2];
+  uint16_t magic, crc;
+  float off[4], gain[4];
+  eeprom_read_block(b, CAL_BLOCK, sizeof b);
+  memcpy(&magic, b, 2);
+  memcpy(off, b + 2, sizeof off);
+  memcpy(gain, b + 2 + sizeof off, sizeof gain);
+  memcpy(&crc, b + CAL_SIZE, 2);
+  if (magic != CAL_MAGIC || fh_link_crc16(b, CAL_SIZE) != crc) return 0;
+  for (uint8_t k = 0; k < 4; ++k) {
+    if (!within(off[k], CAL_OFFSET_KEY) || !within(gain[k], CAL_GAIN_KEY)) return 0;
+  }
+  uint8_t s = SREG;
+  cli();  // the tick reads them: all four channels change at once
+  memcpy(cal_offset, off, sizeof off);
+  memcpy(cal_gain, gain, sizeof gain);
+  cal_crc = crc;
+  cal_on = 1;
+  SREG = s;
+  return 1;
+}
+
 // one accepted frame, applied whole or not at all
 static void apply(unsigned long now) {
   const fh_link_msg &m = rx.msg;
@@ -343,6 +384,20 @@ static void apply(unsigned long now) {
     break;
   case FH_LINK_ID_SESSION:  // the receiver has made it the session: the station's frames are taken from now
     break;
+  case FH_LINK_ID_CALIBRATION: {  // disarmed only, one at a time: loop() writes it to the EEPROM
+    if (armed || cal_left || cal_check) {
+      count_reject(FH_LINK_REJECT_RANGE);
+      return;
+    }
+    uint16_t magic = CAL_MAGIC;
+    memcpy(cal_buf, &magic, 2);
+    memcpy(cal_buf + 2, m.calibration.offset, sizeof m.calibration.offset);
+    memcpy(cal_buf + 2 + sizeof m.calibration.offset, m.calibration.gain, sizeof m.calibration.gain);
+    uint16_t crc = fh_link_crc16(cal_buf, CAL_SIZE);
+    memcpy(cal_buf + CAL_SIZE, &crc, 2);
+    cal_left = CAL_SIZE + 2;
+    break;
+  }
   default:  // a message the board sends, not takes
     count_reject(FH_LINK_REJECT_ID);
     break;
@@ -374,6 +429,8 @@ static void take_telemetry(unsigned long now) {
   m.telemetry.session_id = rx.session;
   m.telemetry.challenge = rx.challenge;
   m.telemetry.last_seq = rx.last_seq;
+  for (uint8_t k = 0; k < 4; ++k) m.telemetry.adc[k] = adcValue(k);
+  m.telemetry.cal_crc = cal_on ? cal_crc : 0;
   tel_t = now;
   worst_cycles = 0;
 }
@@ -395,6 +452,7 @@ void setup() {
   K_h = K_H_DESIGN;
   D_h = D_H_DESIGN;
   adcStart();
+  cal_load();  // the potentiometers' calibration, if the EEPROM holds one
   delay(2);  // the first sweep
   readJoints(theta_prev);
   s_prev = readTendon();
@@ -432,6 +490,18 @@ void loop() {
   if (core_state == CORE_REQUESTED) {
     runCore();
     core_state = CORE_DONE;
+  }
+  if (cal_left && eeprom_is_ready()) {  // a calibration block, a byte a pass (the EEPROM takes 3.4 ms each)
+    uint8_t i = (uint8_t)(CAL_SIZE + 2 - cal_left);
+    uint8_t s = SREG;
+    cli();  // the write's timed two-step sequence must not be interrupted
+    eeprom_update_byte(CAL_BLOCK + i, cal_buf[i]);
+    SREG = s;
+    if (--cal_left == 0) cal_check = 1;
+  }
+  if (cal_check && eeprom_is_ready()) {  // read back: taken only as the EEPROM holds it
+    cal_check = 0;
+    cal_load();
   }
 }
 
