@@ -445,9 +445,11 @@ def test_each_example_vehicle_flies_the_short_mission_to_the_goal(tmp_path, exam
     assert np.all(f >= lo - 1e-9) and np.all(f <= hi + 1e-9) and f.max() > f.min()
 
 
-@pytest.fixture(scope="module", params=["quad_x.toml", "hexarotor_x.toml", "tilted_hexarotor.toml"])
+@pytest.fixture(scope="module", params=["quad_x.toml", "hexarotor_x.toml", "tilted_hexarotor.toml",
+                                        "four_finger_gripper.toml"])
 def example_flight(request):
-    """Each shipped vehicle's short mission, flown in this process: (its parameters, the run)."""
+    """Each shipped example's short mission (the vehicles, and the four-finger hand on the '+'), flown in this
+    process: (its parameters, the run)."""
     from flyinghand_sym.sim import run
     from flyinghand_sym.sim.mission import load_mission
 
@@ -458,10 +460,10 @@ def example_flight(request):
 @pytest.mark.slow
 @pytest.mark.parametrize("loop", ["man", "uav"])
 def test_each_example_vehicles_loops_keep_their_power_balance(example_flight, loop):
-    """Paper (13)'s power balance on each shipped vehicle's mission, as on the paper's (test_sim): the storage
+    """Paper (13)'s power balance on each shipped example's mission, as on the paper's (test_sim): the storage
     gained beyond the port's work is minus what the law's damping took out, to 5 % of it, whether the UAV's
-    law is the cascade (the X, the hexarotor) or the whole wrench (the tilted hexarotor), and with the
-    manipulator loaded by each vehicle's own motion."""
+    law is the cascade (the X, the hexarotor) or the whole wrench (the tilted hexarotor), with the
+    manipulator loaded by each vehicle's own motion and by the four-finger hand's grasp."""
     from flyinghand_sym.sim.output import goal_line
     from flyinghand_sym.sim.plots import passivity_excess
 
