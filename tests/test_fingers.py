@@ -104,7 +104,8 @@ def _run(args, cwd, timeout=900):
 def test_the_four_finger_hand_flies_the_short_mission_and_every_command_takes_it(tmp_path):
     """simulate flies it to the goal with its thirteen contacts (the timeseries has a column per joint and per
     contact); verify passes it; generate writes its host C (the gripper's dynamics over 12 joints and 13
-    contacts); derive names its contacts; tune finds gains verify passes; a campaign varying the closing
+    contacts); derive names its contacts; export-mjcf --check flies it beside MuJoCo; tune finds gains verify
+    passes; a campaign varying the closing
     tension flies it."""
     import csv
 
@@ -127,6 +128,9 @@ def test_the_four_finger_hand_flies_the_short_mission_and_every_command_takes_it
     r = _run(["derive", "--params", str(FOUR), "--out", str(tmp_path / "der")], tmp_path)
     assert r.returncode == 0, r.stderr
     assert "thirteen contacts (twelve phalanges, the palm)" in (tmp_path / "der" / "gripper.md").read_text()
+    r = _run(["export-mjcf", "--params", str(FOUR), "--out", str(tmp_path / "mj"), "--check", "--duration", "0.5"],
+             tmp_path)
+    assert r.returncode == 0 and (tmp_path / "mj" / "crosscheck.json").exists(), r.stderr
     r = _run(["tune", "--params", str(FOUR), "--out", str(tmp_path / "gains.toml")], tmp_path)
     assert r.returncode == 0 and "verify passes with it" in r.stderr, r.stderr
     (tmp_path / "c.toml").write_text('runs = 2\nseed = 5\nmission = "short"\n[[vary]]\n'

@@ -245,12 +245,14 @@ def test_manipulator_power_balance(params, rng):
         assert abs(dE - W) < 1e-8 * (abs(W) + 0.5 * m * np.sum((delta.jacobian(x_start[:3]) @ x_start[3:]) ** 2))
 
 
-def test_whole_plant_linear_momentum_balance(params, rng):
-    """The coupled plant with the object carried in the closed grasp, away from the wall, moving and
+def test_whole_plant_linear_momentum_balance(hand, rng):
+    """On every hand (its plant's state sized by its fingers), the coupled plant with the object carried in
+    the closed grasp, away from the wall, moving and
     turning: sum of m a over the UAV, the effector's lumped mass and the object equals gravity plus the
     rotors' thrust; every internal force (the manipulator's base wrench, the seven contacts) cancels.
     The effector's acceleration is rebuilt from rigid-body kinematics: the UAV's motion, the mount and
     the delta's forward kinematics and Jacobian (``workspace.Delta``) with theta'' of the plant."""
+    params = hand
     from flyinghand_sym.frames import rpy_matrix
     from flyinghand_sym.sim import integrators, run
     from flyinghand_sym.sim.mission import load_mission
@@ -275,7 +277,8 @@ def test_whole_plant_linear_momentum_balance(params, rng):
         x[STATE["v_b_i"]] = rng.normal(0, 0.3, 3)
         x[STATE["omega_b"]] = rng.normal(0, 0.5, 3)
         x[STATE["dtheta"]] = rng.normal(0, 0.5, 3)
-        x[layout_of(params).state["dq"]] = rng.normal(0, 0.5, 6)
+        dq = layout_of(params).state["dq"]
+        x[dq] = rng.normal(0, 0.5, dq.stop - dq.start)
         x[STATE["v_o_i"]] = x[STATE["v_b_i"]] + rng.normal(0, 0.01, 3)
         x[STATE["omega_o_i"]] = rng.normal(0, 1.0, 3)
         u = u0.copy()

@@ -244,6 +244,28 @@ def build_firmware(params: Params, out: Path) -> Path:
     return avr.build_sketch(out / "FlyingHand", out / "build", SKETCH)
 
 
+def board_lockstep(params: Params, tmp: Path, eeprom: Path | None = None) -> LockStep:
+    """FlyingHandFirmware built in ``tmp`` and started in simavr's lock-step with the board's pins read.
+
+    Parameters
+    ----------
+    params : Params
+        The parameter set (the firmware is generated from it).
+    tmp : Path
+        A folder for the build and the harness.
+    eeprom : Path, optional
+        The board's EEPROM file (``LockStep``).
+
+    Returns
+    -------
+    LockStep
+        The running board.
+    """
+    return LockStep(build_firmware(params, tmp), avr.build_harness(tmp / "harness"),
+                    pwm_pins=(*JOINT_PWM_PINS, GRIP_PWM_PIN), digital_pins=(*JOINT_DIR_PINS, GRIP_DIR_PIN),
+                    vcc=params.firmware.adc_reference, eeprom=eeprom)
+
+
 class Board:
     """``FlyingHandFirmware`` in simavr, stepped by ``sim.run.simulate(..., firmware=Board(...))``.
 
@@ -272,11 +294,7 @@ class Board:
                                   "Arduino Mega's 16 MHz")
         self._tmp = tempfile.TemporaryDirectory()
         tmp = Path(self._tmp.name)
-        elf = build_firmware(params, tmp)
-        self._ls = LockStep(elf, avr.build_harness(tmp / "harness"),
-                                pwm_pins=(*JOINT_PWM_PINS, GRIP_PWM_PIN),
-                                digital_pins=(*JOINT_DIR_PINS, GRIP_DIR_PIN), vcc=params.firmware.adc_reference,
-                                eeprom=eeprom)
+        self._ls = board_lockstep(params, tmp, eeprom)
         c = firmware_constants(params)
         self.period_cycles = c.period_us * 1e-6 * self.f_cpu
         self._rng = np.random.default_rng(self.faults.seed)

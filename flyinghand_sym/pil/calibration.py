@@ -12,8 +12,7 @@ from ..codegen import avr
 from ..link import codec
 from ..link.session import Station
 from ..params import FlyingHandError, Params
-from .board import GRIP_DIR_PIN, GRIP_PWM_PIN, JOINT_DIR_PINS, JOINT_PWM_PINS, Faults, build_firmware, pot_mv
-from .lockstep import LockStep
+from .board import Faults, board_lockstep, pot_mv
 
 STEP_S = 0.004  # s: one lock-step
 
@@ -36,9 +35,7 @@ class SimulatedBench:
         self.params, self.faults = params, faults
         self._tmp = tempfile.TemporaryDirectory()
         tmp = Path(self._tmp.name)
-        self._ls = LockStep(build_firmware(params, tmp), avr.build_harness(tmp / "harness"),
-                            pwm_pins=(*JOINT_PWM_PINS, GRIP_PWM_PIN), digital_pins=(*JOINT_DIR_PINS, GRIP_DIR_PIN),
-                            vcc=params.firmware.adc_reference, eeprom=eeprom)
+        self._ls = board_lockstep(params, tmp, eeprom)
         d = params.manipulator
         self.mv = pot_mv(params, [0.5 * (d.theta_min + d.theta_max)] * 3, 0.0, faults)
         self.t, self._out, self._tel = 0.0, b"", []
